@@ -1,0 +1,56 @@
+# NP-REPS learning service: one build for the learner, the workers and the tools.
+# Each folder adds its own targets; `ctest` runs every test (see tests/).
+cmake_minimum_required(VERSION 3.25)
+project(np_reps VERSION 0.1.0 LANGUAGES CXX)
+
+set(CMAKE_CXX_STANDARD 17)
+set(CMAKE_CXX_STANDARD_REQUIRED ON)
+set(CMAKE_CXX_EXTENSIONS OFF)
+set(CMAKE_EXPORT_COMPILE_COMMANDS ON)
+if(NOT CMAKE_BUILD_TYPE)
+  set(CMAKE_BUILD_TYPE Release CACHE STRING "Build type" FORCE)
+endif()
+
+option(REPS_SANITIZE "Build with AddressSanitizer and UndefinedBehaviorSanitizer" OFF)
+option(REPS_NATIVE_ARCH "Optimise for the build machine's CPU (-march=native)" ON)
+option(REPS_BUILD_BENCHMARKS "Build the Google Benchmark programs in tests/perf" ON)
+
+add_compile_options(-Wall -Wextra)
+if(REPS_NATIVE_ARCH AND NOT REPS_SANITIZE)
+  add_compile_options(-march=native)
+  # GCC 12's AVX-512 intrinsics (_mm512_undefined_pd) trip -Wmaybe-uninitialized inside Eigen
+  # (GCC bug 105593, fixed in GCC 13); -Wuninitialized for definite cases stays on.
+  if(CMAKE_CXX_COMPILER_ID STREQUAL "GNU" AND CMAKE_CXX_COMPILER_VERSION VERSION_LESS 13)
+    add_compile_options(-Wno-maybe-uninitialized)
+  endif()
+endif()
+if(REPS_SANITIZE)
+  add_compile_options(-fsanitize=address,undefined -fno-omit-frame-pointer -fno-sanitize-recover=undefined)
+  add_link_options(-fsanitize=address,undefined)
+endif()
+
+find_package(Eigen3 3.4 REQUIRED NO_MODULE)
+find_package(absl REQUIRED)
+find_package(Threads REQUIRED)
+
+enable_testing()
+include(GoogleTest)
+
+# reps_add_test(NAME SOURCES src... LIBS lib... [LABELS l...] [TIMEOUT s])
+# One GoogleTest binary registered as one CTest test per TEST().
+function(reps_add_test name)
+  cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} GTest::gmock GTest::gtest_main)
+  if(NOT ARG_TIMEOUT)
+    set(ARG_TIMEOUT 300)
+  endif()
+  gtest_discover_tests(${name}
+    WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
+    PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}"
+    DISCOVERY_TIMEOUT 60)
+endfunction()
+
+add_subdirectory(client)
+add_subdirectory(server)
+add_subdirectory(tests)

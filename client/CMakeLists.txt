@@ -1,0 +1,12 @@
+# client/runtime: the policy runtime a worker runs (no gRPC): generator, feature map, policies.
+add_library(reps_runtime
+  runtime/det_math.cc
+  runtime/rng.cc
+  runtime/feature_map.cc
+  runtime/policy.cc
+  runtime/gaussian_policy.cc)
+target_include_directories(reps_runtime PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_runtime PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)
+# The generator and the feature evaluation are specified bit for bit: no fused multiply-add.
+set_source_files_properties(runtime/det_math.cc runtime/rng.cc runtime/feature_map.cc
+  PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")

@@ -1,0 +1,85 @@
+// Random Fourier features (Rahimi and Recht 2007; paper Sec. 2.7) for a Gaussian kernel on
+// transformed inputs: periodic dims become (cos x, sin x) (the periodic kernel of Sec. 2.7),
+// every dim is divided by its bandwidth, and z(x) = sqrt(2/L) cos(Omega x~ + b) with
+// Omega ~ N(0, I) and b ~ U(0, 2 pi) drawn from the project's specified generator (rng.h), so
+// (layout, bandwidths, L, seed) determine Omega and b bit for bit on every platform.
+// z(x)^T z(y) approximates exp(-|x~ - y~|^2 / 2). Immutable after Create(); thread-safe to share.
+#ifndef REPS_CLIENT_RUNTIME_FEATURE_MAP_H_
+#define REPS_CLIENT_RUNTIME_FEATURE_MAP_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+
+namespace reps {
+
+struct FeatureMapSpec {
+  std::vector<bool> periodic;      // per input dim: angle in radians, kernel on (cos, sin)
+  std::vector<double> bandwidths;  // per input dim, > 0 and finite
+  int num_features = 0;            // L >= 0; L = 0 gives the empty map (constant policies)
+  uint64_t seed = 0;
+};
+
+class FeatureMap {
+ public:
+  // Validates the spec (names the offending field and value) and draws Omega and b.
+  static absl::StatusOr<FeatureMap> Create(FeatureMapSpec spec);
+
+  // The same random draws with other bandwidths (hyper-parameter searches use this).
+  absl::StatusOr<FeatureMap> WithBandwidths(std::vector<double> bandwidths) const;
+
+  int input_dim() const { return static_cast<int>(spec_.periodic.size()); }
+  // Dimension of the transformed input: input_dim() plus one per periodic dim.
+  int transformed_dim() const { return static_cast<int>(omega_.cols()); }
+  int num_features() const { return spec_.num_features; }
+  const FeatureMapSpec& spec() const { return spec_; }
+
+  // Stable 64-bit hash (FNV-1a) of layout, bandwidths, L and seed; identifies the map.
+  uint64_t fingerprint() const { return fingerprint_; }
+
+  // Omega: L x transformed_dim() standard-normal draws, before bandwidth scaling.
+  const Eigen::MatrixXd& omega() const { return omega_; }
+  // b: L phases in [0, 2 pi).
+  const Eigen::VectorXd& phase() const { return phase_; }
+  // For each transformed dim, the input dim it comes from.
+  const std::vector<int>& transformed_source() const { return source_; }
+
+  // Writes the unscaled transformed input of x (length input_dim()) into u (transformed_dim()).
+  void TransformInput(const double* x, double* u) const;
+  // Rows are samples: n x input_dim() -> n x transformed_dim(), unscaled.
+  Eigen::MatrixXd TransformInputs(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
+
+  // z(x) for one input, summed in a fixed order (bit-reproducible): the worker's path.
+  void Features(const double* x, double* z) const;
+  Eigen::VectorXd Features(const Eigen::Ref<const Eigen::VectorXd>& x) const;
+  // Rows are samples: n x input_dim() -> n x L, through a matrix product (the learner's
+  // path; equal to Features() up to rounding, since the product's summation order differs).
+  Eigen::MatrixXd FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
+
+  // Scale of every feature: sqrt(2 / L).
+  double amplitude() const { return amplitude_; }
+
+ // An empty map with no inputs and no features (a placeholder; use Create()).
+  FeatureMap() = default;
+
+ private:
+  void Rescale();
+
+  FeatureMapSpec spec_;
+  Eigen::MatrixXd omega_;         // L x D~, N(0, 1)
+  Eigen::MatrixXd scaled_omega_;  // L x D~, column j divided by the bandwidth of its source
+  Eigen::VectorXd phase_;
+  std::vector<int> source_;
+  double amplitude_ = 0.0;
+  uint64_t fingerprint_ = 0;
+};
+
+// Validates a bandwidth vector against a layout: one positive finite value per dim.
+absl::Status ValidateBandwidths(const std::vector<double>& bandwidths, int input_dim,
+                                const char* field);
+
+}  // namespace reps
+
+#endif  // REPS_CLIENT_RUNTIME_FEATURE_MAP_H_

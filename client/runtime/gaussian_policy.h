@@ -1,0 +1,58 @@
+// The random-Fourier-feature Gaussian policy of Eq. 15: a(s) ~ N(W^T phi(s), phi(s)^T S_n phi(s)
+// + 1/beta), with phi the policy's FeatureMap, W the L x action_dim mean weights, and S_n the
+// posterior covariance held as its lower Cholesky factor F (S_n = F F^T), so the variance is
+// |F^T phi(s)|^2 + 1/beta. This is what the learner ships and the workers run; the learner uses
+// the batch methods on the very same object, so fitting and execution cannot disagree.
+// Immutable after Create(); thread-safe to share.
+#ifndef REPS_CLIENT_RUNTIME_GAUSSIAN_POLICY_H_
+#define REPS_CLIENT_RUNTIME_GAUSSIAN_POLICY_H_
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "client/runtime/feature_map.h"
+#include "client/runtime/policy.h"
+
+namespace reps {
+
+class GaussianPolicy : public Policy {
+ public:
+  // Validates shapes (weights L x action dims, factor L x L lower triangular), finiteness and
+  // noise_variance > 0; names the offending field.
+  static absl::StatusOr<GaussianPolicy> Create(FeatureMap features, Eigen::MatrixXd mean_weights,
+                                               Eigen::MatrixXd covariance_factor,
+                                               double noise_variance, ActionBounds bounds);
+  // The exploratory initial policy: zero mean, standard deviation `stddev` everywhere.
+  static absl::StatusOr<GaussianPolicy> Exploratory(int state_dim, ActionBounds bounds,
+                                                    double stddev);
+
+  int state_dim() const override { return features_.input_dim(); }
+  int action_dim() const override { return bounds_.dim(); }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override;
+
+  Eigen::VectorXd Mean(const Eigen::Ref<const Eigen::VectorXd>& s) const;
+  double Variance(const Eigen::Ref<const Eigen::VectorXd>& s) const;
+  // Rows are states: n x state_dim -> n x action_dim means, n variances.
+  Eigen::MatrixXd MeanBatch(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
+  Eigen::VectorXd VarianceBatch(const Eigen::Ref<const Eigen::MatrixXd>& states) const;
+
+  const FeatureMap& features() const { return features_; }
+  const Eigen::MatrixXd& mean_weights() const { return mean_weights_; }
+  const Eigen::MatrixXd& covariance_factor() const { return covariance_factor_; }
+  double noise_variance() const { return noise_variance_; }
+  bool is_exploratory() const { return features_.num_features() == 0; }
+
+ private:
+  GaussianPolicy() = default;
+
+  FeatureMap features_;
+  Eigen::MatrixXd mean_weights_;       // L x action_dim
+  Eigen::MatrixXd covariance_factor_;  // L x L, lower triangular
+  double noise_variance_ = 1.0;        // 1 / beta
+  ActionBounds bounds_;
+};
+
+}  // namespace reps
+
+#endif  // REPS_CLIENT_RUNTIME_GAUSSIAN_POLICY_H_

@@ -1,0 +1,50 @@
+// The policy interface a roll-out worker executes: a Gaussian over actions given a state,
+// N(mean(s), variance(s) I), with the action clipped to the experiment's bounds on sampling.
+// Implementations: GaussianPolicy (random-Fourier-feature Bayesian linear regression, Eq. 15,
+// the one workers receive) and the learner's exact-kernel GP policy (Eq. 16-17).
+// Implementations are immutable after construction; Evaluate/Sample are thread-safe given
+// one Rng per thread.
+#ifndef REPS_CLIENT_RUNTIME_POLICY_H_
+#define REPS_CLIENT_RUNTIME_POLICY_H_
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "client/runtime/rng.h"
+
+namespace reps {
+
+struct ActionBounds {
+  Eigen::VectorXd low;   // per action dim
+  Eigen::VectorXd high;  // per action dim, high > low
+  int dim() const { return static_cast<int>(low.size()); }
+  // True if every dim is finite with low < high.
+  absl::Status Validate(const char* field) const;
+};
+
+struct ActionSample {
+  Eigen::VectorXd mean;    // policy mean at the state (unclipped)
+  double stddev = 0.0;     // policy standard deviation at the state (every action dim)
+  Eigen::VectorXd raw;     // the Gaussian draw before clipping
+  Eigen::VectorXd action;  // the draw clipped to the bounds: what is applied and recorded
+  bool clipped = false;    // whether any dim was clipped
+};
+
+class Policy {
+ public:
+  virtual ~Policy() = default;
+  virtual int state_dim() const = 0;
+  virtual int action_dim() const = 0;
+  virtual const ActionBounds& bounds() const = 0;
+  // Mean (action_dim()) and variance (shared by all action dims) at state s.
+  virtual void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                        double* variance) const = 0;
+
+  // Draws one action: mean + sqrt(variance) * N(0, 1) per dim (dims in order), then clips.
+  ActionSample Sample(const Eigen::Ref<const Eigen::VectorXd>& s, Rng& rng) const;
+  // The mean action clipped to the bounds (for deterministic evaluation).
+  Eigen::VectorXd MeanAction(const Eigen::Ref<const Eigen::VectorXd>& s) const;
+};
+
+}  // namespace reps
+
+#endif  // REPS_CLIENT_RUNTIME_POLICY_H_

@@ -1,0 +1,1 @@
+# server/learner: all NP-REPS maths (no gRPC, no SQLite).

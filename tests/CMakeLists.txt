@@ -1,0 +1,6 @@
+find_package(GTest REQUIRED)
+add_subdirectory(client)
+add_subdirectory(server)
+if(REPS_BUILD_BENCHMARKS)
+  add_subdirectory(perf)
+endif()
