@@ -51,6 +51,23 @@ function(reps_add_test name)
     DISCOVERY_TIMEOUT 60)
 endfunction()
 
+# reps_add_benchmark(NAME SOURCES src... LIBS lib... [SMOKE_ARGS args...])
+# A Google Benchmark program. CTest runs it once as a smoke test (every benchmark, one
+# iteration); real measurements are taken by running the binary itself (see README).
+function(reps_add_benchmark name)
+  cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SMOKE_ARGS" ${ARGN})
+  add_executable(${name} ${ARG_SOURCES})
+  target_link_libraries(${name} PRIVATE ${ARG_LIBS} benchmark::benchmark)
+  add_test(NAME ${name}_smoke
+    COMMAND ${name} --benchmark_min_time=0 ${ARG_SMOKE_ARGS})
+  set_tests_properties(${name}_smoke PROPERTIES LABELS "benchmark-smoke" TIMEOUT 600)
+endfunction()
+
+# Folders in dependency order: the wire contract, the policy runtime and client library, the
+# learner and its daemon, the simulators and workers, the robot bridge, then the tests.
+add_subdirectory(proto)
 add_subdirectory(client)
 add_subdirectory(server)
+add_subdirectory(sim)
+add_subdirectory(robot_bridge)
 add_subdirectory(tests)

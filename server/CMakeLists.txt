@@ -1,1 +1,1 @@
-# server/learner: all NP-REPS maths (no gRPC, no SQLite).
+# server/learner: all NP-REPS maths (no gRPC, no SQLite); the learner library follows.

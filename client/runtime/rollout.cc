@@ -1,0 +1,71 @@
+#include "client/runtime/rollout.h"
+
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace reps {
+namespace {
+
+absl::Status CheckFinite(const Eigen::MatrixXd& m, const char* field) {
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    for (Eigen::Index j = 0; j < m.cols(); ++j) {
+      if (!std::isfinite(m(i, j))) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(field, "[", i, "][", j, "] is ", m(i, j), "; every value must be finite"));
+      }
+    }
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_steps) const {
+  const Eigen::Index t = rewards.size();
+  if (t < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("rollout '", id, "': rewards is empty; a roll-out needs at least one step"));
+  }
+  if (max_steps > 0 && t > max_steps) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", t,
+                                                   " steps is longer than the maximum of ",
+                                                   max_steps));
+  }
+  if (observations.rows() != t + 1 || observations.cols() != observation_dim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "rollout '", id, "': observations must be ", t + 1, " x ", observation_dim,
+        " (steps + 1 rows of the observation dims), got ", observations.rows(), " x ",
+        observations.cols()));
+  }
+  if (actions.rows() != t || actions.cols() != action_dim) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': actions must be ", t,
+                                                   " x ", action_dim, " (steps x action dims), got ",
+                                                   actions.rows(), " x ", actions.cols()));
+  }
+  if (!clipped.empty() && static_cast<Eigen::Index>(clipped.size()) != t) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': clipped has ",
+                                                   clipped.size(), " entries for ", t, " steps"));
+  }
+  if (absl::Status s = CheckFinite(observations, "observations"); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", s.message()));
+  }
+  if (absl::Status s = CheckFinite(actions, "actions"); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", s.message()));
+  }
+  for (Eigen::Index i = 0; i < t; ++i) {
+    if (!std::isfinite(rewards(i))) {
+      return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': rewards[", i, "] is ",
+                                                     rewards(i), "; every value must be finite"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+int CountTransitions(const std::vector<Rollout>& rollouts) {
+  int n = 0;
+  for (const Rollout& r : rollouts) n += r.steps();
+  return n;
+}
+
+}  // namespace reps

@@ -1,0 +1,40 @@
+// A roll-out: what a worker records while running a policy from an initial state until the
+// reset (Sec. 2.3), and what the learner consumes. Plain data shared by the simulators, the
+// robot bridge, the client library, the service and the learner (no gRPC here).
+// Transition t is (observations.row(t), actions.row(t), rewards(t), observations.row(t + 1));
+// observations.row(0) is the roll-out's initial state.
+#ifndef REPS_CLIENT_RUNTIME_ROLLOUT_H_
+#define REPS_CLIENT_RUNTIME_ROLLOUT_H_
+
+#include <cstdint>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+
+namespace reps {
+
+struct Rollout {
+  std::string id;                // client-chosen, unique per experiment (service); may be empty
+  std::string worker_id;         // who produced it (service); may be empty
+  int64_t policy_version = 0;    // version of the policy that produced it (0: exploratory)
+  Eigen::MatrixXd observations;  // (T + 1) x observation dims
+  Eigen::MatrixXd actions;       // T x action dims: the applied actions, after clipping
+  Eigen::VectorXd rewards;       // T
+  std::vector<uint8_t> clipped;  // T: 1 where any action dim was clipped at that step
+  bool ended_by_reset = true;    // false when cut short (length cap, safe hold, shutdown)
+
+  int steps() const { return static_cast<int>(rewards.size()); }
+
+  // Checks shapes against the experiment's layout, T >= 1, T <= max_steps (0: no cap),
+  // and that every number is finite; the message names the field, the index and the value.
+  absl::Status Validate(int observation_dim, int action_dim, int max_steps = 0) const;
+};
+
+// Total number of transitions in a set of roll-outs.
+int CountTransitions(const std::vector<Rollout>& rollouts);
+
+}  // namespace reps
+
+#endif  // REPS_CLIENT_RUNTIME_ROLLOUT_H_

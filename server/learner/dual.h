@@ -1,0 +1,87 @@
+// The NP-REPS dual (Eq. 11-12, App. A) and its minimisation by the paper's coordinate descent
+// (Sec. 2.2): g(eta, alpha) = eta eps + eta log(1/n sum_i exp(delta_i / eta)) + l2 |alpha|^2,
+// with Bellman errors delta = r + D alpha for a design matrix D (n x m) built by either path
+// (features: D = gamma Z'_pred + (1 - gamma) 1 mu_1^T - Z; kernels: Eq. 12/14 in kernel form).
+// Log-sum-exp is max-shifted everywhere. Pure functions of their inputs; thread-compatible.
+#ifndef REPS_SERVER_LEARNER_DUAL_H_
+#define REPS_SERVER_LEARNER_DUAL_H_
+
+#include <string>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+
+namespace reps {
+
+class DualProblem {
+ public:
+  // rewards: n; design: n x m; epsilon > 0; l2 >= 0. Referenced, not copied: the arguments
+  // must outlive the problem.
+  DualProblem(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design, double epsilon,
+              double l2);
+
+  int num_samples() const { return static_cast<int>(rewards_.size()); }
+  int dimension() const { return static_cast<int>(design_.cols()); }
+
+  // delta = r + D alpha.
+  Eigen::VectorXd BellmanErrors(const Eigen::VectorXd& alpha) const;
+  double Value(double eta, const Eigen::VectorXd& alpha) const;
+  // Value, gradient and Hessian with respect to (eta, alpha) in that order (size 1 + m),
+  // analytic as in App. A (with u_i = [-delta_i / eta, D_i], see dual.cc).
+  void Derivatives(double eta, const Eigen::VectorXd& alpha, double* value,
+                   Eigen::VectorXd* gradient, Eigen::MatrixXd* hessian) const;
+
+ private:
+  const Eigen::VectorXd& rewards_;
+  const Eigen::MatrixXd& design_;
+  double epsilon_;
+  double l2_;
+};
+
+// Normalised weights w_i = exp(delta_i / eta) / sum_j exp(delta_j / eta) (max-shifted).
+Eigen::VectorXd SoftmaxWeights(const Eigen::VectorXd& delta, double eta);
+// KL(w || uniform) = sum_i w_i log(n w_i) for normalised weights w.
+double WeightsKl(const Eigen::VectorXd& normalized_weights);
+// Kish effective sample size 1 / sum_i w_i^2 for normalised weights (between 1 and n).
+double EffectiveSampleSize(const Eigen::VectorXd& normalized_weights);
+
+struct DualSolverOptions {
+  double kl_tolerance = 0.01;         // success needs |KL - eps| <= kl_tolerance * eps
+  double gradient_tolerance = 1e-6;   // |grad_alpha| <= tol x RMS row norm of the design
+  double usable_gradient_tolerance = 1e-3;  // looser bound for a not fully converged solution
+  int max_outer_iterations = 100;     // coordinate-descent rounds (eta step + alpha steps)
+  int newton_steps_per_round = 4;     // Newton steps on alpha per round
+  double eta_min = 1e-8;              // bounds of the 1-D minimisation on log eta
+  double eta_max = 1e8;
+  // Directions of alpha along which the design's squared singular value is below
+  // rank_tolerance x the largest do not change delta (to double precision) and are dropped.
+  double rank_tolerance = 1e-12;
+
+  absl::Status Validate() const;
+};
+
+struct DualSolution {
+  bool feasible = false;   // a finite solution whose weights meet the KL bound: usable
+  bool converged = false;  // feasible and the alpha gradient below gradient_tolerance
+  std::string message;     // why not, when not
+  double eta = 0;
+  Eigen::VectorXd alpha;   // in the design's coordinates (m)
+  Eigen::VectorXd delta;   // Bellman errors at the solution (n)
+  double value = 0;        // g(eta, alpha)
+  double kl = 0;           // achieved KL of the normalised weights
+  double ess = 0;          // effective sample size of the weights
+  double gradient_norm = 0;  // relative |grad_alpha| at the solution
+  int iterations = 0;      // coordinate-descent rounds used
+  int newton_steps = 0;    // Newton steps on alpha in total
+  int reduced_dimension = 0;  // dimension actually optimised after the rank reduction
+};
+
+// Minimises g over eta in [eta_min, eta_max] and alpha in R^m. eta0 > 0 and alpha0 (size m)
+// are warm starts (eta0 <= 0 or an empty alpha0: start from the reward-only solution).
+DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design,
+                          double epsilon, double l2, const DualSolverOptions& options,
+                          double eta0 = 0.0, const Eigen::VectorXd& alpha0 = Eigen::VectorXd());
+
+}  // namespace reps
+
+#endif  // REPS_SERVER_LEARNER_DUAL_H_

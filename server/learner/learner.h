@@ -1,0 +1,130 @@
+// One NP-REPS iteration (Algorithm 2, paper Sec. 2) on a window of roll-outs: features or
+// kernels, the transition embedding (Eq. 9-10), resets (Eq. 14), the dual (Eq. 11-12) by
+// coordinate descent, the sample weights, the generalising policy (Eq. 15 or Eq. 16-17) and the
+// hyper-parameter searches of Sec. 2.6. Pure maths: no gRPC, no storage, no threads of its own.
+// A Learner keeps warm-start state (the previous eta and hyper-parameters) between updates;
+// it is not thread-safe (one learner thread per experiment). Deterministic: the same options,
+// seed and sequence of windows give bit-identical policies.
+#ifndef REPS_SERVER_LEARNER_LEARNER_H_
+#define REPS_SERVER_LEARNER_LEARNER_H_
+
+#include <cstdint>
+#include <memory>
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "client/runtime/gaussian_policy.h"
+#include "client/runtime/policy.h"
+#include "client/runtime/rollout.h"
+#include "server/learner/dual.h"
+
+namespace reps {
+
+enum class LearnerMethod {
+  kFeatures,  // random Fourier features throughout (Sec. 2.7); what the service ships
+  kExact,     // exact kernels (Sec. 2.2-2.5), O(n^3): the reference and the small-n path
+};
+
+// Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied
+// together by LearnerOptions::bandwidth_groups) or per action dim. A value <= 0 (or an empty
+// vector) means "initialise from the data" (median heuristic); see LearnerOptions::optimize_*.
+struct HyperParameters {
+  std::vector<double> value_bandwidths;   // k_s: V and the state part of psi(s, a)
+  std::vector<double> action_bandwidths;  // k_a: the action part of psi(s, a)
+  double embedding_regularizer = 0.0;     // l_C of Eq. 10 (<= 0: default 1e-3 x n scale)
+  std::vector<double> policy_bandwidths;  // the policy's state kernel
+  double policy_prior_variance = 0.0;     // 1/alpha of Eq. 15: prior variance of the weights
+  double policy_noise_variance = 0.0;     // 1/beta of Eq. 15 (l of Eq. 16-17)
+};
+
+struct LearnerOptions {
+  // The problem: state layout and action bounds.
+  int state_dim = 0;
+  std::vector<bool> periodic;         // per state dim (angles in radians)
+  std::vector<int> bandwidth_groups;  // per state dim, ids 0..G-1; empty: one group per dim
+  ActionBounds action_bounds;
+
+  LearnerMethod method = LearnerMethod::kFeatures;
+  double gamma = 0.98;           // 1 - reset probability (Sec. 2.3, Eq. 14), in (0, 1]
+  double epsilon = 0.5;          // the KL bound of Eq. 4, > 0
+  double alpha_l2 = 0.0;         // optional l2 term alpha_l2 |alpha|^2 added to Eq. 11 (Sec. 3.6)
+  bool pca = false;              // project the value features for the dual only (Sec. 3.8)
+  double pca_min_ratio = 0.05;   // keep components with eigenvalue >= ratio x largest
+
+  int num_features_value = 500;      // L for V (kFeatures)
+  int num_features_embedding = 500;  // L for psi(s, a) (kFeatures)
+  int num_features_policy = 500;     // L for the policy (kFeatures)
+  uint64_t seed = 1;                 // seeds every feature map and every random split
+
+  HyperParameters hyper;  // initial values, or the fixed values where not optimised
+  bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)
+  bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
+  bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
+  int search_sweeps = 2;                  // coordinate sweeps of each 1-D search
+
+  DualSolverOptions dual;
+
+  // Every field checked; the message names the field and the value.
+  absl::Status Validate() const;
+  int action_dim() const { return action_bounds.dim(); }
+  int num_groups() const;
+};
+
+// Wall time of one update by phase, in seconds.
+struct PhaseSeconds {
+  double hyperparameters = 0;  // the Sec. 2.6 searches
+  double features = 0;         // feature matrices / Gram matrices for the final fit
+  double embedding = 0;        // Eq. 9-10 and the Bellman-error design matrix
+  double dual = 0;             // Eq. 11 minimisation
+  double policy = 0;           // Eq. 15 or Eq. 16-17
+  double total = 0;
+};
+
+struct UpdateDiagnostics {
+  int num_rollouts = 0;
+  int num_transitions = 0;
+  double mean_reward = 0;  // per step, over the window
+  DualSolution dual;       // eta, achieved KL, ESS, g, iterations, converged, message
+  int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA
+  HyperParameters hyper;   // the values used in this update
+  PhaseSeconds seconds;
+};
+
+struct UpdateResult {
+  // The new policy, or null when the dual had no acceptable solution (see diagnostics.dual):
+  // then the caller keeps its previous policy. On the kFeatures path this is a GaussianPolicy
+  // (also in feature_policy, which is what the service ships); on kExact a kernel GP policy.
+  std::shared_ptr<const Policy> policy;
+  std::optional<GaussianPolicy> feature_policy;
+  Eigen::VectorXd weights;  // per transition, w_i = exp(delta_i / eta) normalised to mean 1
+  UpdateDiagnostics diagnostics;
+};
+
+class Learner {
+ public:
+  static absl::StatusOr<Learner> Create(LearnerOptions options);
+
+  // One iteration on `window` (oldest first). Errors (InvalidArgument) for an empty window,
+  // NaN/Inf anywhere, dimensions that do not match the options, or a window with fewer
+  // roll-outs than a cross-validation search needs (two).
+  absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window);
+
+  const LearnerOptions& options() const { return options_; }
+  int updates() const { return updates_; }
+
+ private:
+  explicit Learner(LearnerOptions options) : options_(std::move(options)) {}
+
+  LearnerOptions options_;
+  int updates_ = 0;
+  // Warm starts carried between updates.
+  std::optional<HyperParameters> last_hyper_;
+  double last_eta_ = 0.0;
+};
+
+}  // namespace reps
+
+#endif  // REPS_SERVER_LEARNER_LEARNER_H_
