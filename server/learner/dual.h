@@ -7,6 +7,7 @@
 #define REPS_SERVER_LEARNER_DUAL_H_
 
 #include <string>
+#include <vector>
 
 #include "Eigen/Core"
 #include "absl/status/status.h"
@@ -53,9 +54,13 @@ struct DualSolverOptions {
   int newton_steps_per_round = 4;     // Newton steps on alpha per round
   double eta_min = 1e-8;              // bounds of the 1-D minimisation on log eta
   double eta_max = 1e8;
-  // Directions of alpha along which the design's squared singular value is below
+  // Directions of alpha along which the squared singular value of the design is below
   // rank_tolerance x the largest do not change delta (to double precision) and are dropped.
-  double rank_tolerance = 1e-12;
+  double rank_tolerance = 1e-10;
+  // When the constraints cannot be met (the dual is unbounded), the weakest constraint
+  // directions are the usual culprit (Sec. 3.8 drops them by PCA for the same reason): retry
+  // with these larger eigenvalue-ratio cut-offs in turn, reporting the one used. Empty: no retry.
+  std::vector<double> fallback_rank_tolerances = {1e-8, 1e-6, 1e-4};
 
   absl::Status Validate() const;
 };
@@ -74,6 +79,7 @@ struct DualSolution {
   int iterations = 0;      // coordinate-descent rounds used
   int newton_steps = 0;    // Newton steps on alpha in total
   int reduced_dimension = 0;  // dimension actually optimised after the rank reduction
+  double rank_tolerance_used = 0;  // the eigenvalue-ratio cut-off of that reduction
 };
 
 // Minimises g over eta in [eta_min, eta_max] and alpha in R^m. eta0 > 0 and alpha0 (size m)

@@ -1,1 +1,8 @@
-
+reps_add_test(reps_learner_test
+  SOURCES
+    learner/linalg_test.cc
+    learner/kernels_test.cc
+    learner/dual_test.cc
+    learner/embedding_test.cc
+    learner/policy_fit_test.cc
+  LIBS reps_learner LABELS unit)

@@ -1,0 +1,391 @@
+#include "server/learner/dual.h"
+
+#include <algorithm>
+#include <cmath>
+#include <limits>
+
+#include "Eigen/Cholesky"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "server/learner/linalg.h"
+
+namespace reps {
+namespace {
+
+// Log-sum-exp pieces of the dual at fixed delta and eta, max-shifted.
+struct SoftmaxStats {
+  Eigen::VectorXd weights;  // normalised softmax(delta / eta)
+  double log_mean_exp = 0;  // log(1/n sum exp(delta / eta))   (not multiplied by eta)
+  double mean_delta = 0;    // sum_i w_i delta_i
+  double var_delta = 0;     // sum_i w_i (delta_i - mean)^2
+  double kl = 0;            // sum_i w_i log(n w_i)
+};
+
+SoftmaxStats Stats(const Eigen::VectorXd& delta, double eta) {
+  SoftmaxStats s;
+  const double n = static_cast<double>(delta.size());
+  const double m = delta.maxCoeff();
+  s.weights = ((delta.array() - m) / eta).exp().matrix();
+  const double z = s.weights.sum();  // >= 1
+  s.weights /= z;
+  s.log_mean_exp = m / eta + std::log(z / n);
+  s.mean_delta = s.weights.dot(delta);
+  s.var_delta = s.weights.dot((delta.array() - s.mean_delta).square().matrix());
+  // KL = sum w (delta / eta) - log mean exp(delta / eta), written to avoid cancellation.
+  s.kl = std::max(0.0, (s.mean_delta - m) / eta - std::log(z / n));
+  return s;
+}
+
+// g at fixed eta as a function of the reduced coordinates: eta eps + eta log mean exp(delta/eta)
+// + l2 |beta|^2 (the reduction preserves |alpha| = |beta|).
+double ReducedValue(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& basis_design,
+                    const Eigen::VectorXd& beta, double eta, double epsilon, double l2) {
+  Eigen::VectorXd delta = rewards;
+  if (beta.size() > 0) delta.noalias() += basis_design * beta;
+  const double m = delta.maxCoeff();
+  const double z = ((delta.array() - m) / eta).exp().sum();
+  return eta * epsilon + m + eta * std::log(z / static_cast<double>(delta.size())) +
+         l2 * beta.squaredNorm();
+}
+
+// The 1-D minimisation over eta > 0 at fixed delta: g is convex in eta with derivative
+// eps - KL(eta), and KL decreases monotonically in eta, so the minimiser is the root of
+// KL(eta) = eps on [eta_min, eta_max] (or a bound if there is none). Safeguarded Newton on
+// u = log eta with a bisection bracket.
+double SolveEta(const Eigen::VectorXd& delta, double epsilon, double eta_min, double eta_max,
+                double guess) {
+  const double lo0 = std::log(eta_min), hi0 = std::log(eta_max);
+  auto f = [&](double u, double* deriv) {
+    const double eta = std::exp(u);
+    const SoftmaxStats s = Stats(delta, eta);
+    // d KL / d u = eta d KL / d eta = -Var_w(delta) / eta^2.
+    if (deriv != nullptr) *deriv = -s.var_delta / (eta * eta);
+    return s.kl - epsilon;
+  };
+  if (f(lo0, nullptr) <= 0.0) return eta_min;  // even the greediest weights are within eps
+  if (f(hi0, nullptr) >= 0.0) return eta_max;
+  double lo = lo0, hi = hi0;  // f(lo) > 0 > f(hi)
+  double u = (guess > 0.0 && std::isfinite(guess)) ? std::clamp(std::log(guess), lo, hi)
+                                                    : 0.5 * (lo + hi);
+  for (int it = 0; it < 200; ++it) {
+    double d = 0.0;
+    const double fu = f(u, &d);
+    if (std::abs(fu) <= 1e-10 * epsilon) break;
+    if (fu > 0.0) lo = u; else hi = u;
+    double next = (d < 0.0) ? u - fu / d : 0.5 * (lo + hi);
+    if (!(next > lo && next < hi)) next = 0.5 * (lo + hi);
+    if (hi - lo < 1e-14) break;
+    u = next;
+  }
+  return std::exp(u);
+}
+
+}  // namespace
+
+DualProblem::DualProblem(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design,
+                         double epsilon, double l2)
+    : rewards_(rewards), design_(design), epsilon_(epsilon), l2_(l2) {}
+
+Eigen::VectorXd DualProblem::BellmanErrors(const Eigen::VectorXd& alpha) const {
+  Eigen::VectorXd delta = rewards_;
+  delta.noalias() += design_ * alpha;
+  return delta;
+}
+
+double DualProblem::Value(double eta, const Eigen::VectorXd& alpha) const {
+  const SoftmaxStats s = Stats(BellmanErrors(alpha), eta);
+  return eta * epsilon_ + eta * s.log_mean_exp + l2_ * alpha.squaredNorm();
+}
+
+void DualProblem::Derivatives(double eta, const Eigen::VectorXd& alpha, double* value,
+                              Eigen::VectorXd* gradient, Eigen::MatrixXd* hessian) const {
+  const Eigen::VectorXd delta = BellmanErrors(alpha);
+  const SoftmaxStats s = Stats(delta, eta);
+  const int m = dimension();
+  if (value != nullptr) {
+    *value = eta * epsilon_ + eta * s.log_mean_exp + l2_ * alpha.squaredNorm();
+  }
+  const Eigen::VectorXd mean_row = design_.transpose() * s.weights;  // sum_i w_i D_i
+  if (gradient != nullptr) {
+    gradient->resize(1 + m);
+    (*gradient)(0) = epsilon_ - s.kl;  // d g / d eta
+    gradient->tail(m) = mean_row + 2.0 * l2_ * alpha;
+  }
+  if (hessian != nullptr) {
+    // App. A: H = (1/eta) sum_i w_i (u_i - u_bar)(u_i - u_bar)^T with u_i = [-delta_i/eta, D_i].
+    // (The paper prints -delta_i in the first entry; the 1/eta there is what the derivative of
+    // its gradient gives, and what the finite-difference test checks.)
+    hessian->resize(1 + m, 1 + m);
+    const Eigen::VectorXd centred = delta.array() - s.mean_delta;
+    (*hessian)(0, 0) = s.var_delta / (eta * eta * eta);
+    const Eigen::VectorXd cross =
+        -(design_.transpose() * (s.weights.cwiseProduct(centred))) / (eta * eta);
+    hessian->block(1, 0, m, 1) = cross;
+    hessian->block(0, 1, 1, m) = cross.transpose();
+    Eigen::MatrixXd haa = WeightedGramOfColumns(design_, s.weights);
+    haa.noalias() -= mean_row * mean_row.transpose();
+    haa /= eta;
+    haa.diagonal().array() += 2.0 * l2_;
+    hessian->block(1, 1, m, m) = haa;
+  }
+}
+
+Eigen::VectorXd SoftmaxWeights(const Eigen::VectorXd& delta, double eta) {
+  return Stats(delta, eta).weights;
+}
+
+double WeightsKl(const Eigen::VectorXd& w) {
+  const double n = static_cast<double>(w.size());
+  double kl = 0.0;
+  for (Eigen::Index i = 0; i < w.size(); ++i) {
+    if (w(i) > 0.0) kl += w(i) * std::log(n * w(i));
+  }
+  return std::max(0.0, kl);
+}
+
+double EffectiveSampleSize(const Eigen::VectorXd& w) { return 1.0 / w.squaredNorm(); }
+
+absl::Status DualSolverOptions::Validate() const {
+  auto positive = [](double v) { return v > 0.0 && std::isfinite(v); };
+  if (!positive(kl_tolerance) || kl_tolerance >= 1.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dual.kl_tolerance must be in (0, 1), got ", kl_tolerance));
+  }
+  if (!positive(gradient_tolerance)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dual.gradient_tolerance must be positive, got ", gradient_tolerance));
+  }
+  if (!(usable_gradient_tolerance >= gradient_tolerance) ||
+      !std::isfinite(usable_gradient_tolerance)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dual.usable_gradient_tolerance must be >= gradient_tolerance, got ",
+        usable_gradient_tolerance));
+  }
+  if (max_outer_iterations < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dual.max_outer_iterations must be >= 1, got ", max_outer_iterations));
+  }
+  if (newton_steps_per_round < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dual.newton_steps_per_round must be >= 1, got ", newton_steps_per_round));
+  }
+  if (!positive(eta_min) || !positive(eta_max) || !(eta_min < eta_max)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dual.eta_min and dual.eta_max must satisfy 0 < eta_min < eta_max, got ", eta_min,
+        " and ", eta_max));
+  }
+  if (!(rank_tolerance >= 0.0) || rank_tolerance >= 1e-2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dual.rank_tolerance must be in [0, 0.01), got ", rank_tolerance));
+  }
+  for (double t : fallback_rank_tolerances) {
+    if (!(t > 0.0) || t >= 1.0) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("dual.fallback_rank_tolerances entries must be in (0, 1), got ", t));
+    }
+  }
+  return absl::OkStatus();
+}
+
+namespace {
+
+// Coordinate descent on the reduced problem: delta = r + B beta with |alpha| = |beta|.
+struct ReducedRun {
+  double eta = 0;
+  Eigen::VectorXd beta;
+  double grad_rel = std::numeric_limits<double>::infinity();
+  bool finite = true;
+  int iterations = 0;
+  int newton_steps = 0;
+};
+
+ReducedRun SolveReduced(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& basis_design,
+                        double epsilon, double l2, const DualSolverOptions& options, double eta0,
+                        Eigen::VectorXd beta) {
+  ReducedRun run;
+  const Eigen::Index k = basis_design.cols();
+  const double row_scale =
+      k > 0 ? std::sqrt(basis_design.rowwise().squaredNorm().mean()) : 1.0;
+  auto deltas = [&](const Eigen::VectorXd& b) {
+    Eigen::VectorXd d = rewards;
+    if (k > 0) d.noalias() += basis_design * b;
+    return d;
+  };
+  double eta = eta0;
+  for (int round = 1; round <= options.max_outer_iterations; ++round) {
+    run.iterations = round;
+    // eta step (exact 1-D minimisation), warm-started from the previous eta.
+    eta = SolveEta(deltas(beta), epsilon, options.eta_min, options.eta_max, eta);
+    // Gradient in beta at the new eta decides convergence.
+    SoftmaxStats s = Stats(deltas(beta), eta);
+    Eigen::VectorXd grad = basis_design.transpose() * s.weights + 2.0 * l2 * beta;
+    run.grad_rel = k > 0 ? grad.norm() / row_scale : 0.0;
+    if (!std::isfinite(run.grad_rel) || !std::isfinite(eta)) {
+      run.finite = false;
+      break;
+    }
+    if (run.grad_rel <= options.gradient_tolerance) break;
+    // An unbounded dual (primal infeasible) shows as eta pinned at its upper bound while the
+    // weights stay concentrated: the Bellman errors have grown without bound.
+    if (eta >= options.eta_max && s.kl > epsilon * (1.0 + options.kl_tolerance)) break;
+    // alpha steps: damped Newton with Armijo backtracking at fixed eta.
+    for (int step = 0; step < options.newton_steps_per_round; ++step) {
+      const Eigen::VectorXd mean_row = basis_design.transpose() * s.weights;
+      grad = mean_row + 2.0 * l2 * beta;
+      Eigen::MatrixXd h = WeightedGramOfColumns(basis_design, s.weights);
+      h.noalias() -= mean_row * mean_row.transpose();
+      h /= eta;
+      h.diagonal().array() += 2.0 * l2;
+      // Levenberg damping keeps the step defined where the weighted samples do not span all
+      // directions (H is only positive semi-definite).
+      double mu = 1e-10 * std::max(h.trace() / static_cast<double>(k), 1e-300);
+      Eigen::VectorXd p;
+      for (int attempt = 0; attempt < 20; ++attempt) {
+        Eigen::MatrixXd hd = h;
+        hd.diagonal().array() += mu;
+        Eigen::LLT<Eigen::MatrixXd> llt(hd);
+        if (llt.info() == Eigen::Success) {
+          p = -llt.solve(grad);
+          if (p.allFinite()) break;
+        }
+        mu *= 100.0;
+      }
+      if (p.size() != k) break;
+      const double g0 = ReducedValue(rewards, basis_design, beta, eta, epsilon, l2);
+      const double slope = grad.dot(p);
+      if (!(slope < 0.0)) break;
+      double t = 1.0;
+      bool moved = false;
+      for (int ls = 0; ls < 40; ++ls) {
+        const Eigen::VectorXd trial = beta + t * p;
+        const double gt = ReducedValue(rewards, basis_design, trial, eta, epsilon, l2);
+        if (std::isfinite(gt) && gt <= g0 + 1e-4 * t * slope) {
+          beta = trial;
+          moved = true;
+          break;
+        }
+        t *= 0.5;
+      }
+      ++run.newton_steps;
+      if (!moved) break;
+      s = Stats(deltas(beta), eta);
+      if ((basis_design.transpose() * s.weights + 2.0 * l2 * beta).norm() / row_scale <=
+          0.1 * options.gradient_tolerance) {
+        break;
+      }
+    }
+  }
+  run.eta = eta;
+  run.beta = std::move(beta);
+  return run;
+}
+
+}  // namespace
+
+DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design,
+                          double epsilon, double l2, const DualSolverOptions& options,
+                          double eta0, const Eigen::VectorXd& alpha0) {
+  DualSolution sol;
+  const Eigen::Index n = rewards.size();
+  const Eigen::Index m = design.cols();
+
+  // Reduction to the numerical row space of D, keeping |alpha| = |beta| and delta unchanged:
+  // m <= n: D^T D = V L V^T, B = D V, alpha = V beta;
+  // m  > n: D D^T = U L U^T, B = U L^{1/2}, alpha = D^T U L^{-1/2} beta.
+  // Columns are ordered by decreasing eigenvalue, so a larger cut-off keeps a prefix.
+  Eigen::MatrixXd basis_design;  // B, n x K
+  Eigen::MatrixXd to_alpha;      // m x K: alpha = to_alpha * beta
+  Eigen::VectorXd eigenvalues;   // K, descending
+  if (m > 0) {
+    if (m <= n) {
+      RangeEigen re = RangeEigenDecomposition(GramOfColumns(design), options.rank_tolerance);
+      to_alpha = std::move(re.vectors);
+      eigenvalues = std::move(re.eigenvalues);
+      basis_design.noalias() = design * to_alpha;
+    } else {
+      RangeEigen re =
+          RangeEigenDecomposition(GramOfColumns(design.transpose()), options.rank_tolerance);
+      to_alpha.noalias() = design.transpose() *
+                           (re.vectors * re.eigenvalues.cwiseSqrt().cwiseInverse().asDiagonal());
+      // B = D to_alpha (~ U L^{1/2}), formed explicitly so that delta = r + D alpha holds for
+      // the reported alpha to rounding, not only to the accuracy of the eigenvectors.
+      basis_design.noalias() = design * to_alpha;
+      eigenvalues = std::move(re.eigenvalues);
+    }
+  } else {
+    basis_design.resize(n, 0);
+    to_alpha.resize(0, 0);
+  }
+  Eigen::VectorXd beta0 = Eigen::VectorXd::Zero(basis_design.cols());
+  if (alpha0.size() == m && m > 0 && alpha0.allFinite()) {
+    beta0 = to_alpha.transpose() * alpha0;  // to_alpha has orthonormal columns
+  }
+
+  std::vector<double> tolerances = {options.rank_tolerance};
+  for (double t : options.fallback_rank_tolerances) {
+    if (t > tolerances.back()) tolerances.push_back(t);
+  }
+  const double lambda_max = eigenvalues.size() > 0 ? eigenvalues(0) : 0.0;
+  Eigen::Index previous_k = -1;
+  for (std::size_t attempt = 0; attempt < tolerances.size(); ++attempt) {
+    Eigen::Index k = 0;
+    while (k < eigenvalues.size() && eigenvalues(k) > tolerances[attempt] * lambda_max) ++k;
+    if (k == previous_k) continue;  // same subspace as the last attempt
+    previous_k = k;
+    const ReducedRun run =
+        SolveReduced(rewards, basis_design.leftCols(k), epsilon, l2, options, eta0,
+                     attempt == 0 ? Eigen::VectorXd(beta0.head(k)) : Eigen::VectorXd::Zero(k));
+    sol = DualSolution{};
+    sol.reduced_dimension = static_cast<int>(k);
+    sol.rank_tolerance_used = tolerances[attempt];
+    sol.iterations = run.iterations;
+    sol.newton_steps = run.newton_steps;
+    sol.eta = run.eta;
+    sol.alpha = m > 0 ? Eigen::VectorXd(to_alpha.leftCols(k) * run.beta) : Eigen::VectorXd();
+    sol.delta = rewards;
+    if (k > 0) sol.delta.noalias() += basis_design.leftCols(k) * run.beta;
+    const SoftmaxStats s = Stats(sol.delta, run.eta);
+    sol.kl = s.kl;
+    sol.ess = EffectiveSampleSize(s.weights);
+    sol.value = run.eta * epsilon + run.eta * s.log_mean_exp + l2 * run.beta.squaredNorm();
+    sol.gradient_norm = run.grad_rel;
+    const bool finite = run.finite && std::isfinite(sol.value) && sol.alpha.allFinite() &&
+                        std::isfinite(sol.kl);
+    const bool kl_ok = sol.kl <= epsilon * (1.0 + options.kl_tolerance) &&
+                       (sol.kl >= epsilon * (1.0 - options.kl_tolerance) ||
+                        run.eta <= options.eta_min);
+    if (!finite) {
+      sol.message = "dual minimisation produced non-finite values";
+    } else if (run.grad_rel > options.usable_gradient_tolerance) {
+      sol.message = absl::StrFormat(
+          "no feasible solution: after %d rounds the relative gradient in alpha is %.3g and "
+          "the weights have KL %.3g at eta %.3g (the feature constraints cannot be met within "
+          "KL %.3g, even keeping only the %d strongest constraint directions; try a larger "
+          "epsilon, fewer value features, the PCA projection or an l2 term)",
+          sol.iterations, run.grad_rel, sol.kl, run.eta, epsilon, sol.reduced_dimension);
+    } else if (!kl_ok) {
+      sol.message = absl::StrFormat(
+          "achieved KL %.4g is not within %.2g%% of epsilon %.4g (eta %.3g)", sol.kl,
+          100 * options.kl_tolerance, epsilon, run.eta);
+    } else {
+      sol.feasible = true;
+      sol.converged = run.grad_rel <= options.gradient_tolerance;
+      if (attempt > 0) {
+        sol.message = absl::StrFormat(
+            "constraints infeasible with all %d directions; solved keeping the %d directions "
+            "with eigenvalue ratio > %.0e",
+            static_cast<int>(eigenvalues.size()), sol.reduced_dimension, tolerances[attempt]);
+      }
+      if (!sol.converged) {
+        if (!sol.message.empty()) sol.message += "; ";
+        sol.message += absl::StrFormat(
+            "stopped after %d rounds with relative gradient %.3g (usable; tolerance %.3g)",
+            sol.iterations, run.grad_rel, options.gradient_tolerance);
+      }
+      break;
+    }
+  }
+  return sol;
+}
+
+}  // namespace reps

@@ -1,0 +1,95 @@
+#include "server/learner/kernels.h"
+
+#include <algorithm>
+#include <cmath>
+
+namespace reps {
+
+Eigen::MatrixXd ScaledInputs(const KernelSpec& spec, const Eigen::Ref<const Eigen::MatrixXd>& x) {
+  int tdim = 0;
+  for (bool p : spec.periodic) tdim += p ? 2 : 1;
+  Eigen::MatrixXd u(x.rows(), tdim);
+  int j = 0;
+  for (std::size_t d = 0; d < spec.periodic.size(); ++d) {
+    const double inv = 1.0 / spec.bandwidths[d];
+    if (spec.periodic[d]) {
+      u.col(j++) = x.col(d).array().cos() * inv;
+      u.col(j++) = x.col(d).array().sin() * inv;
+    } else {
+      u.col(j++) = x.col(d) * inv;
+    }
+  }
+  return u;
+}
+
+double GaussianKernel(const KernelSpec& spec, const Eigen::Ref<const Eigen::VectorXd>& x,
+                      const Eigen::Ref<const Eigen::VectorXd>& y) {
+  double d2 = 0.0;
+  for (std::size_t d = 0; d < spec.periodic.size(); ++d) {
+    if (spec.periodic[d]) {
+      // |(cos x, sin x) - (cos y, sin y)|^2 = 4 sin^2((x - y) / 2).
+      const double s = std::sin(0.5 * (x(d) - y(d))) / spec.bandwidths[d];
+      d2 += 4.0 * s * s;
+    } else {
+      const double z = (x(d) - y(d)) / spec.bandwidths[d];
+      d2 += z * z;
+    }
+  }
+  return spec.variance * std::exp(-0.5 * d2);
+}
+
+Eigen::MatrixXd GaussianGram(const KernelSpec& spec, const Eigen::Ref<const Eigen::MatrixXd>& x,
+                             const Eigen::Ref<const Eigen::MatrixXd>& y) {
+  const Eigen::MatrixXd ux = ScaledInputs(spec, x);
+  const Eigen::MatrixXd uy = ScaledInputs(spec, y);
+  Eigen::MatrixXd k = -2.0 * (ux * uy.transpose());
+  k.colwise() += ux.rowwise().squaredNorm();
+  k.rowwise() += uy.rowwise().squaredNorm().transpose();
+  return spec.variance * (-0.5 * k.array().max(0.0)).exp().matrix();
+}
+
+Eigen::MatrixXd LinearGram(const Eigen::Ref<const Eigen::MatrixXd>& x,
+                           const Eigen::Ref<const Eigen::MatrixXd>& y) {
+  return x * y.transpose();
+}
+
+Eigen::MatrixXd IndicatorGram(const Eigen::Ref<const Eigen::MatrixXd>& x,
+                              const Eigen::Ref<const Eigen::MatrixXd>& y) {
+  Eigen::MatrixXd k(x.rows(), y.rows());
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    for (Eigen::Index j = 0; j < y.rows(); ++j) k(i, j) = (x.row(i) == y.row(j)) ? 1.0 : 0.0;
+  }
+  return k;
+}
+
+double MedianBandwidth(const Eigen::Ref<const Eigen::MatrixXd>& x, const std::vector<int>& dims,
+                       const std::vector<bool>& periodic) {
+  const Eigen::Index n = x.rows();
+  if (n < 2 || dims.empty()) return 1.0;
+  // Deterministic subsample of at most 200 rows, evenly spaced.
+  const Eigen::Index take = std::min<Eigen::Index>(n, 200);
+  std::vector<Eigen::Index> rows(take);
+  for (Eigen::Index i = 0; i < take; ++i) rows[i] = (i * n) / take;
+  std::vector<double> d2s;
+  d2s.reserve(take * (take - 1) / 2);
+  for (Eigen::Index a = 0; a < take; ++a) {
+    for (Eigen::Index b = a + 1; b < take; ++b) {
+      double d2 = 0.0;
+      for (int d : dims) {
+        const double xa = x(rows[a], d), xb = x(rows[b], d);
+        if (periodic[d]) {
+          const double s = std::sin(0.5 * (xa - xb));
+          d2 += 4.0 * s * s;
+        } else {
+          d2 += (xa - xb) * (xa - xb);
+        }
+      }
+      d2s.push_back(d2);
+    }
+  }
+  std::nth_element(d2s.begin(), d2s.begin() + d2s.size() / 2, d2s.end());
+  const double bw = std::sqrt(d2s[d2s.size() / 2]);
+  return (bw > 1e-12 && std::isfinite(bw)) ? bw : 1.0;
+}
+
+}  // namespace reps
