@@ -9,5 +9,8 @@ add_library(reps_runtime
 target_include_directories(reps_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_runtime PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)
 # The generator and the feature evaluation are specified bit for bit: no fused multiply-add.
-set_source_files_properties(runtime/det_math.cc runtime/rng.cc runtime/feature_map.cc
+# -fno-trapping-math only lets GCC vectorise floor() in the cosine loop; values stay IEEE.
+set_source_files_properties(runtime/rng.cc runtime/feature_map.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+set_source_files_properties(runtime/det_math.cc
+  PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")

@@ -192,8 +192,15 @@ Eigen::MatrixXd FeatureMap::FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd
   Eigen::MatrixXd z(x.rows(), num);
   if (num == 0 || x.rows() == 0) return z;
   const Eigen::MatrixXd u = TransformInputs(x);
-  z.noalias() = u * scaled_omega_.transpose();
-  z.rowwise() += phase_.transpose();
+  z.rowwise() = phase_.transpose();
+  if (transformed_dim() <= 16) {
+    // Few input dims: rank-one updates beat a packed matrix product by a wide margin.
+    for (int j = 0; j < transformed_dim(); ++j) {
+      z.noalias() += u.col(j) * scaled_omega_.col(j).transpose();
+    }
+  } else {
+    z.noalias() += u * scaled_omega_.transpose();
+  }
   DetScaledCosInPlace(z.data(), static_cast<std::size_t>(z.size()), amplitude_);
   return z;
 }

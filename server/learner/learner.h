@@ -34,7 +34,7 @@ enum class LearnerMethod {
 struct HyperParameters {
   std::vector<double> value_bandwidths;   // k_s: V and the state part of psi(s, a)
   std::vector<double> action_bandwidths;  // k_a: the action part of psi(s, a)
-  double embedding_regularizer = 0.0;     // l_C of Eq. 10 (<= 0: default 1e-3 x n scale)
+  double embedding_regularizer = 0.0;     // l_C of Eq. 10 (<= 0: default 0.1)
   std::vector<double> policy_bandwidths;  // the policy's state kernel
   double policy_prior_variance = 0.0;     // 1/alpha of Eq. 15: prior variance of the weights
   double policy_noise_variance = 0.0;     // 1/beta of Eq. 15 (l of Eq. 16-17)
@@ -63,7 +63,9 @@ struct LearnerOptions {
   bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
-  int search_sweeps = 2;                  // coordinate sweeps of each 1-D search
+  int search_sweeps = 2;                  // coordinate sweeps of each search
+  // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
+  double min_policy_noise_variance = 1e-4;
 
   DualSolverOptions dual;
 
@@ -76,10 +78,9 @@ struct LearnerOptions {
 // Wall time of one update by phase, in seconds.
 struct PhaseSeconds {
   double hyperparameters = 0;  // the Sec. 2.6 searches
-  double features = 0;         // feature matrices / Gram matrices for the final fit
-  double embedding = 0;        // Eq. 9-10 and the Bellman-error design matrix
+  double embedding = 0;        // V features/kernels, Eq. 9-10 and the Bellman-error design
   double dual = 0;             // Eq. 11 minimisation
-  double policy = 0;           // Eq. 15 or Eq. 16-17
+  double policy = 0;           // policy features/kernels and Eq. 15 or Eq. 16-17
   double total = 0;
 };
 

@@ -66,6 +66,7 @@ RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol) 
 }
 
 Eigen::MatrixXd GramOfColumns(const Eigen::MatrixXd& x) {
+  // Symmetric rank update: half the flops of the full product.
   Eigen::MatrixXd g = Eigen::MatrixXd::Zero(x.cols(), x.cols());
   g.selfadjointView<Eigen::Lower>().rankUpdate(x.transpose());
   g.triangularView<Eigen::StrictlyUpper>() = g.transpose();

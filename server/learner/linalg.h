@@ -28,7 +28,7 @@ struct RangeEigen {
 // cost is O(m k^2 + k^3) rather than O(m^3) when the numerical rank k is small.
 RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol);
 
-// G = X^T X, computed as a symmetric rank update (both triangles filled).
+// G = X^T X (both triangles).
 Eigen::MatrixXd GramOfColumns(const Eigen::MatrixXd& x);
 // G = X^T diag(w) X.
 Eigen::MatrixXd WeightedGramOfColumns(const Eigen::MatrixXd& x, const Eigen::VectorXd& w);

@@ -1,0 +1,274 @@
+#include "server/learner/learner.h"
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <set>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "client/runtime/rng.h"
+#include "client/runtime/status_macros.h"
+#include "server/learner/kernels.h"
+#include "server/learner/paths.h"
+#include "server/learner/search.h"
+#include "server/learner/window.h"
+
+namespace reps {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+double Seconds(Clock::time_point since) {
+  return std::chrono::duration<double>(Clock::now() - since).count();
+}
+
+absl::Status CheckPositiveVector(const std::vector<double>& v, std::size_t expected,
+                                 const char* field) {
+  if (v.empty()) return absl::OkStatus();  // initialise from the data
+  if (v.size() != expected) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": expected ", expected, " values, got ", v.size()));
+  }
+  for (std::size_t i = 0; i < v.size(); ++i) {
+    if (!(v[i] > 0.0) || !std::isfinite(v[i])) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, "[", i, "] must be positive and finite, got ", v[i]));
+    }
+  }
+  return absl::OkStatus();
+}
+
+// Seeds of the three feature maps, derived from the experiment seed; fixed across updates so
+// that a worker's frequency matrix stays valid while only the bandwidths change.
+uint64_t DerivedSeed(uint64_t seed, uint64_t purpose) {
+  SplitMix64 sm(seed ^ (0x9E3779B97F4A7C15ULL * purpose));
+  return sm.Next();
+}
+
+double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<Eigen::Index>(1, m.size()); }
+
+}  // namespace
+
+int LearnerOptions::num_groups() const {
+  if (bandwidth_groups.empty()) return state_dim;
+  return *std::max_element(bandwidth_groups.begin(), bandwidth_groups.end()) + 1;
+}
+
+absl::Status LearnerOptions::Validate() const {
+  if (state_dim < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("state_dim must be >= 1, got ", state_dim));
+  }
+  if (static_cast<int>(periodic.size()) != state_dim) {
+    return absl::InvalidArgumentError(absl::StrCat("periodic: expected ", state_dim,
+                                                   " flags (one per state dim), got ",
+                                                   periodic.size()));
+  }
+  if (!bandwidth_groups.empty()) {
+    if (static_cast<int>(bandwidth_groups.size()) != state_dim) {
+      return absl::InvalidArgumentError(absl::StrCat("bandwidth_groups: expected ", state_dim,
+                                                     " ids (one per state dim), got ",
+                                                     bandwidth_groups.size()));
+    }
+    std::set<int> ids(bandwidth_groups.begin(), bandwidth_groups.end());
+    const int g = *ids.rbegin() + 1;
+    if (*ids.begin() < 0 || static_cast<int>(ids.size()) != g) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("bandwidth_groups: ids must be 0..G-1 with every id used; got ",
+                       ids.size(), " distinct ids with largest ", g - 1));
+    }
+  }
+  RETURN_IF_ERROR(action_bounds.Validate("action_bounds"));
+  if (!(gamma > 0.0 && gamma <= 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("gamma must be in (0, 1], got ", gamma));
+  }
+  if (!(epsilon > 0.0) || !std::isfinite(epsilon)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("epsilon (the KL bound) must be positive and finite, got ", epsilon));
+  }
+  if (!(alpha_l2 >= 0.0) || !std::isfinite(alpha_l2)) {
+    return absl::InvalidArgumentError(absl::StrCat("alpha_l2 must be >= 0, got ", alpha_l2));
+  }
+  if (pca && method != LearnerMethod::kFeatures) {
+    return absl::InvalidArgumentError("pca: the PCA projection needs method kFeatures");
+  }
+  if (!(pca_min_ratio > 0.0 && pca_min_ratio < 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
+  }
+  if (method == LearnerMethod::kFeatures) {
+    for (auto [value, name] : {std::pair{num_features_value, "num_features_value"},
+                               std::pair{num_features_embedding, "num_features_embedding"},
+                               std::pair{num_features_policy, "num_features_policy"}}) {
+      if (value < 1 || value > 100000) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(name, " must be in [1, 100000], got ", value));
+      }
+    }
+  }
+  RETURN_IF_ERROR(CheckPositiveVector(hyper.value_bandwidths, num_groups(),
+                                      "hyper.value_bandwidths"));
+  RETURN_IF_ERROR(CheckPositiveVector(hyper.policy_bandwidths, num_groups(),
+                                      "hyper.policy_bandwidths"));
+  RETURN_IF_ERROR(CheckPositiveVector(hyper.action_bandwidths, action_dim(),
+                                      "hyper.action_bandwidths"));
+  for (auto [value, name] : {std::pair{hyper.embedding_regularizer, "hyper.embedding_regularizer"},
+                             std::pair{hyper.policy_prior_variance, "hyper.policy_prior_variance"},
+                             std::pair{hyper.policy_noise_variance, "hyper.policy_noise_variance"}}) {
+    if (!std::isfinite(value)) {
+      return absl::InvalidArgumentError(absl::StrCat(name, " must be finite, got ", value));
+    }
+  }
+  if (search_sweeps < 1 || search_sweeps > 10) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("search_sweeps must be in [1, 10], got ", search_sweeps));
+  }
+  if (!(min_policy_noise_variance > 0.0) || !std::isfinite(min_policy_noise_variance)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "min_policy_noise_variance must be positive, got ", min_policy_noise_variance));
+  }
+  return dual.Validate();
+}
+
+absl::StatusOr<Learner> Learner::Create(LearnerOptions options) {
+  RETURN_IF_ERROR(options.Validate());
+  if (options.bandwidth_groups.empty()) {
+    for (int d = 0; d < options.state_dim; ++d) options.bandwidth_groups.push_back(d);
+  }
+  return Learner(std::move(options));
+}
+
+absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window) {
+  const auto start = Clock::now();
+  const LearnerOptions& o = options_;
+  ASSIGN_OR_RETURN(const TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  const bool searching = o.optimize_embedding || o.optimize_value_bandwidths || o.optimize_policy;
+  if (searching && data.num_rollouts < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "window: ", data.num_rollouts,
+        " roll-out; the cross-validation searches of Sec. 2.6 (optimize_embedding, "
+        "optimize_value_bandwidths, optimize_policy) need at least two"));
+  }
+
+  PathSettings ps;
+  ps.periodic = o.periodic;
+  ps.groups = o.bandwidth_groups;
+  ps.bounds = o.action_bounds;
+  ps.gamma = o.gamma;
+  ps.epsilon = o.epsilon;
+  ps.alpha_l2 = o.alpha_l2;
+  ps.pca = o.pca;
+  ps.pca_min_ratio = o.pca_min_ratio;
+  ps.num_features_value = o.num_features_value;
+  ps.num_features_embedding = o.num_features_embedding;
+  ps.num_features_policy = o.num_features_policy;
+  ps.seed_value = DerivedSeed(o.seed, 1);
+  ps.seed_embedding = DerivedSeed(o.seed, 2);
+  ps.seed_policy = DerivedSeed(o.seed, 3);
+  ps.dual = o.dual;
+  const std::unique_ptr<LearnerPath> path =
+      o.method == LearnerMethod::kFeatures ? MakeFeaturePath(ps) : MakeKernelPath(ps);
+
+  // Hyper-parameters: fixed values from the options; searched ones start from the previous
+  // update's choice, else from the options, else from the data (median heuristic, moments).
+  HyperParameters h = o.hyper;
+  if (last_hyper_) {
+    if (o.optimize_value_bandwidths) h.value_bandwidths = last_hyper_->value_bandwidths;
+    if (o.optimize_embedding) {
+      h.action_bandwidths = last_hyper_->action_bandwidths;
+      h.embedding_regularizer = last_hyper_->embedding_regularizer;
+    }
+    if (o.optimize_policy) {
+      h.policy_bandwidths = last_hyper_->policy_bandwidths;
+      h.policy_prior_variance = last_hyper_->policy_prior_variance;
+      h.policy_noise_variance = last_hyper_->policy_noise_variance;
+    }
+  }
+  const int groups = o.num_groups();
+  std::vector<double> median_state(groups);
+  for (int g = 0; g < groups; ++g) {
+    std::vector<int> dims;
+    for (int d = 0; d < o.state_dim; ++d) {
+      if (o.bandwidth_groups[d] == g) dims.push_back(d);
+    }
+    median_state[g] = MedianBandwidth(data.all_states, dims, o.periodic);
+  }
+  std::vector<double> median_action(o.action_dim());
+  for (int a = 0; a < o.action_dim(); ++a) {
+    median_action[a] = MedianBandwidth(data.actions, {a}, std::vector<bool>(o.action_dim(), false));
+  }
+  const double action_scale = std::max(MeanSquare(data.actions), 1e-8);
+  if (h.value_bandwidths.empty()) h.value_bandwidths = median_state;
+  if (h.policy_bandwidths.empty()) h.policy_bandwidths = h.value_bandwidths;
+  if (h.action_bandwidths.empty()) h.action_bandwidths = median_action;
+  if (h.embedding_regularizer <= 0) h.embedding_regularizer = 0.1;
+  if (h.policy_prior_variance <= 0) h.policy_prior_variance = action_scale;
+  if (h.policy_noise_variance <= 0) h.policy_noise_variance = action_scale;
+  h.policy_noise_variance = std::max(h.policy_noise_variance, o.min_policy_noise_variance);
+
+  UpdateResult result;
+  UpdateDiagnostics& diag = result.diagnostics;
+  diag.num_rollouts = data.num_rollouts;
+  diag.num_transitions = data.size();
+  diag.mean_reward = data.rewards.mean();
+
+  SearchOptions so;
+  so.sweeps = o.search_sweeps;
+  auto bandwidth_params = [](std::vector<double>& values, const std::vector<double>& scale) {
+    std::vector<SearchParameter> params;
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      params.push_back({&values[i], scale[i] / 50.0, scale[i] * 50.0});
+    }
+    return params;
+  };
+
+  // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
+  auto t0 = Clock::now();
+  if (o.optimize_embedding) {
+    std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, median_action);
+    params.push_back({&h.embedding_regularizer, 1e-6, 1e3});
+    CoordinateSearch([&] { return path->EmbeddingCvError(data, h); }, params, so);
+  }
+  // Sec. 2.6 (2): the state bandwidths of V by two-fold CV of the mean squared TD error.
+  if (o.optimize_value_bandwidths) {
+    CoordinateSearch([&] { return path->TdCvError(data, h); },
+                     bandwidth_params(h.value_bandwidths, median_state), so);
+  }
+  diag.seconds.hyperparameters = Seconds(t0);
+
+  // The iteration itself: design (features + embedding), dual, weights.
+  t0 = Clock::now();
+  ASSIGN_OR_RETURN(const Design design, path->BuildDesign(data, h));
+  diag.seconds.embedding = Seconds(t0);
+  diag.dual_dimension = static_cast<int>(design.design.cols());
+  t0 = Clock::now();
+  diag.dual = MinimizeDual(data.rewards, design.design, o.epsilon, o.alpha_l2, o.dual, last_eta_);
+  diag.seconds.dual = Seconds(t0);
+  if (diag.dual.feasible) last_eta_ = diag.dual.eta;
+
+  if (diag.dual.feasible) {
+    result.weights = SoftmaxWeights(diag.dual.delta, diag.dual.eta) * static_cast<double>(data.size());
+    // Sec. 2.6 (3): policy bandwidths, prior and noise by the weighted predictive likelihood,
+    // one fold per roll-out.
+    t0 = Clock::now();
+    if (o.optimize_policy) {
+      std::vector<SearchParameter> params = bandwidth_params(h.policy_bandwidths, median_state);
+      params.push_back({&h.policy_prior_variance, action_scale * 1e-4, action_scale * 1e4});
+      params.push_back({&h.policy_noise_variance, o.min_policy_noise_variance,
+                        std::max(action_scale * 1e2, 2 * o.min_policy_noise_variance)});
+      CoordinateSearch([&] { return path->PolicyCvLoss(data, result.weights, h); }, params, so);
+    }
+    diag.seconds.hyperparameters += Seconds(t0);
+    t0 = Clock::now();
+    ASSIGN_OR_RETURN(FittedPolicy fitted, path->FitPolicy(data, result.weights, h));
+    diag.seconds.policy = Seconds(t0);
+    result.policy = std::move(fitted.policy);
+    result.feature_policy = std::move(fitted.feature_policy);
+  }
+  diag.hyper = h;
+  last_hyper_ = h;
+  ++updates_;
+  diag.seconds.total = Seconds(start);
+  return result;
+}
+
+}  // namespace reps

@@ -1,0 +1,55 @@
+#include "server/learner/paths.h"
+
+#include <cmath>
+#include <limits>
+
+namespace reps {
+
+std::vector<double> ExpandGroups(const std::vector<double>& per_group,
+                                 const std::vector<int>& groups) {
+  std::vector<double> out(groups.size());
+  for (std::size_t d = 0; d < groups.size(); ++d) out[d] = per_group[groups[d]];
+  return out;
+}
+
+double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
+                            const Eigen::VectorXd& variances, const Eigen::VectorXd& weights) {
+  double loss = 0.0;
+  for (Eigen::Index i = 0; i < actions.rows(); ++i) {
+    const double v = variances(i);
+    const double sq = (actions.row(i) - means.row(i)).squaredNorm();
+    loss += weights(i) * (0.5 * static_cast<double>(actions.cols()) * std::log(2.0 * M_PI * v) +
+                          0.5 * sq / v);
+  }
+  return loss;
+}
+
+double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters& h) const {
+  const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
+  double total = 0.0;
+  int count = 0;
+  for (int f = 0; f < 2; ++f) {
+    const TransitionData train = data.Subset(folds[1 - f]);
+    const TransitionData test = data.Subset(folds[f]);
+    absl::StatusOr<Design> design = BuildDesign(train, h);
+    if (!design.ok()) return std::numeric_limits<double>::infinity();
+    const DualSolution sol = MinimizeDual(train.rewards, design->design, settings_.epsilon,
+                                          settings_.alpha_l2, settings_.dual);
+    if (!sol.feasible) return std::numeric_limits<double>::infinity();
+    // Held-out TD errors of V = y^T alpha with the observed next state and the reset term
+    // (Eq. 14), centred by the training fold's mean Bellman error (the average-reward offset).
+    const double offset = sol.delta.mean();
+    const Eigen::VectorXd v_s = design->basis(test.states) * sol.alpha;
+    const Eigen::VectorXd v_next =
+        design->basis(TransitionData::Rows(test.all_states, test.next_row)) * sol.alpha;
+    const double v_reset = design->initial_mean.dot(sol.alpha);
+    const Eigen::VectorXd td = (test.rewards.array() - offset +
+                                settings_.gamma * v_next.array() +
+                                (1.0 - settings_.gamma) * v_reset - v_s.array()).matrix();
+    total += td.squaredNorm();
+    count += test.size();
+  }
+  return total / std::max(count, 1);
+}
+
+}  // namespace reps

@@ -1,0 +1,98 @@
+// The two representations an NP-REPS iteration can use, behind one interface: random Fourier
+// features (Sec. 2.7, what the service ships) and exact kernels (Sec. 2.2-2.5). Each builds
+// the Bellman-error design of Eq. 12/14 for a set of transitions, fits the generalising policy
+// (Eq. 15 or Eq. 16-17), and evaluates the three cross-validation objectives of Sec. 2.6.
+// Implementations are stateless apart from their settings; thread-compatible.
+#ifndef REPS_SERVER_LEARNER_PATHS_H_
+#define REPS_SERVER_LEARNER_PATHS_H_
+
+#include <cstdint>
+#include <functional>
+#include <memory>
+#include <optional>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "client/runtime/gaussian_policy.h"
+#include "client/runtime/policy.h"
+#include "server/learner/dual.h"
+#include "server/learner/learner.h"
+#include "server/learner/window.h"
+
+namespace reps {
+
+struct PathSettings {
+  std::vector<bool> periodic;  // per state dim
+  std::vector<int> groups;     // per state dim, bandwidth group ids 0..G-1
+  ActionBounds bounds;
+  double gamma = 0.98;
+  double epsilon = 0.5;
+  double alpha_l2 = 0.0;
+  bool pca = false;
+  double pca_min_ratio = 0.05;
+  int num_features_value = 500;
+  int num_features_embedding = 500;
+  int num_features_policy = 500;
+  uint64_t seed_value = 1, seed_embedding = 2, seed_policy = 3;
+  DualSolverOptions dual;
+
+  int state_dim() const { return static_cast<int>(periodic.size()); }
+  int action_dim() const { return bounds.dim(); }
+};
+
+// The value basis y(s) the dual works in (features projected on their numerical range, or
+// kernel functions centred at the sampled states) and the design built from it.
+struct Design {
+  Eigen::MatrixXd design;        // n x m: delta = r + design * alpha
+  Eigen::VectorXd initial_mean;  // m: mean of y over the initial states
+  // y at arbitrary states (q x state dims -> q x m), for held-out TD errors.
+  std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> basis;
+};
+
+struct FittedPolicy {
+  std::shared_ptr<const Policy> policy;
+  std::optional<GaussianPolicy> feature_policy;  // set on the feature path
+};
+
+class LearnerPath {
+ public:
+  virtual ~LearnerPath() = default;
+
+  virtual absl::StatusOr<Design> BuildDesign(const TransitionData& data,
+                                             const HyperParameters& h) const = 0;
+  virtual absl::StatusOr<FittedPolicy> FitPolicy(const TransitionData& data,
+                                                 const Eigen::VectorXd& weights,
+                                                 const HyperParameters& h) const = 0;
+
+  // Sec. 2.6 objectives; lower is better, +infinity where a fit fails.
+  // Two-fold CV (by roll-out) of the embedding's prediction error of the V basis at s'.
+  virtual double EmbeddingCvError(const TransitionData& data, const HyperParameters& h) const = 0;
+  // Two-fold CV of the mean squared TD error of the dual's V on held-out roll-outs.
+  double TdCvError(const TransitionData& data, const HyperParameters& h) const;
+  // Negative weighted predictive log-likelihood of the actions, one fold per roll-out.
+  virtual double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
+                              const HyperParameters& h) const = 0;
+
+  const PathSettings& settings() const { return settings_; }
+
+ protected:
+  explicit LearnerPath(PathSettings settings) : settings_(std::move(settings)) {}
+  PathSettings settings_;
+};
+
+std::unique_ptr<LearnerPath> MakeFeaturePath(PathSettings settings);
+std::unique_ptr<LearnerPath> MakeKernelPath(PathSettings settings);
+
+// Per-group values expanded to per-dim values through the group ids.
+std::vector<double> ExpandGroups(const std::vector<double>& per_group,
+                                 const std::vector<int>& groups);
+
+// Weighted Gaussian log-likelihood loss of actions under predictive means and variances:
+// sum_i w_i [0.5 log(2 pi v_i) + 0.5 |a_i - m_i|^2 / v_i] per action dim.
+double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
+                            const Eigen::VectorXd& variances, const Eigen::VectorXd& weights);
+
+}  // namespace reps
+
+#endif  // REPS_SERVER_LEARNER_PATHS_H_

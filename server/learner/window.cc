@@ -1,0 +1,100 @@
+#include "server/learner/window.h"
+
+#include <algorithm>
+
+#include "absl/strings/str_cat.h"
+
+namespace reps {
+
+Eigen::MatrixXd TransitionData::Rows(const Eigen::MatrixXd& m, const std::vector<int>& rows) {
+  Eigen::MatrixXd out(rows.size(), m.cols());
+  for (std::size_t i = 0; i < rows.size(); ++i) out.row(i) = m.row(rows[i]);
+  return out;
+}
+
+absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window, int state_dim,
+                                             int action_dim) {
+  if (window.empty()) {
+    return absl::InvalidArgumentError("window: no roll-outs; an update needs at least one");
+  }
+  int n = 0, m = 0;
+  for (std::size_t k = 0; k < window.size(); ++k) {
+    if (absl::Status s = window[k].Validate(state_dim, action_dim); !s.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat("window[", k, "]: ", s.message()));
+    }
+    n += window[k].steps();
+    m += window[k].steps() + 1;
+  }
+  TransitionData d;
+  d.num_rollouts = static_cast<int>(window.size());
+  d.states.resize(n, state_dim);
+  d.actions.resize(n, action_dim);
+  d.rewards.resize(n);
+  d.all_states.resize(m, state_dim);
+  d.state_row.resize(n);
+  d.next_row.resize(n);
+  d.rollout.resize(n);
+  int i = 0, row = 0;
+  for (std::size_t k = 0; k < window.size(); ++k) {
+    const Rollout& r = window[k];
+    d.initial_row.push_back(row);
+    d.all_states.middleRows(row, r.steps() + 1) = r.observations;
+    for (int t = 0; t < r.steps(); ++t, ++i) {
+      d.states.row(i) = r.observations.row(t);
+      d.actions.row(i) = r.actions.row(t);
+      d.rewards(i) = r.rewards(t);
+      d.state_row[i] = row + t;
+      d.next_row[i] = row + t + 1;
+      d.rollout[i] = static_cast<int>(k);
+    }
+    row += r.steps() + 1;
+  }
+  return d;
+}
+
+TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
+  // Roll-out k owns all_states rows [initial_row[k], next initial_row) and its transitions;
+  // the subset keeps the roll-outs in increasing order so that this stays true.
+  std::vector<int> rollouts = selection;
+  std::sort(rollouts.begin(), rollouts.end());
+  rollouts.erase(std::unique(rollouts.begin(), rollouts.end()), rollouts.end());
+  std::vector<int> keep_rollout(num_rollouts, -1);
+  for (std::size_t j = 0; j < rollouts.size(); ++j) keep_rollout[rollouts[j]] = static_cast<int>(j);
+  std::vector<int> state_map(all_states.rows(), -1), rows, trans;
+  for (int k = 0; k < num_rollouts; ++k) {
+    if (keep_rollout[k] < 0) continue;
+    const int begin = initial_row[k];
+    const int end = k + 1 < num_rollouts ? initial_row[k + 1] : static_cast<int>(all_states.rows());
+    for (int r = begin; r < end; ++r) {
+      state_map[r] = static_cast<int>(rows.size());
+      rows.push_back(r);
+    }
+  }
+  for (int i = 0; i < size(); ++i) {
+    if (keep_rollout[rollout[i]] >= 0) trans.push_back(i);
+  }
+  TransitionData d;
+  d.num_rollouts = static_cast<int>(rollouts.size());
+  d.all_states = Rows(all_states, rows);
+  d.states = Rows(states, trans);
+  d.actions = Rows(actions, trans);
+  d.rewards.resize(trans.size());
+  for (std::size_t j = 0; j < trans.size(); ++j) {
+    const int i = trans[j];
+    d.rewards(j) = rewards(i);
+    d.state_row.push_back(state_map[state_row[i]]);
+    d.next_row.push_back(state_map[next_row[i]]);
+    d.rollout.push_back(keep_rollout[rollout[i]]);
+  }
+  d.initial_row.resize(rollouts.size());
+  for (std::size_t j = 0; j < rollouts.size(); ++j) d.initial_row[j] = state_map[initial_row[rollouts[j]]];
+  return d;
+}
+
+std::vector<std::vector<int>> TwoFolds(int num_rollouts) {
+  std::vector<std::vector<int>> folds(2);
+  for (int k = 0; k < num_rollouts; ++k) folds[k % 2].push_back(k);
+  return folds;
+}
+
+}  // namespace reps

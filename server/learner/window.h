@@ -1,0 +1,45 @@
+// The learner's view of a window of roll-outs: transitions (s_i, a_i, r_i, s'_i) with, for
+// every transition, the row of s_i and s'_i in the matrix of all observed states (the set S~ of
+// Eq. 8, in which s'_t of a roll-out is s_{t+1}), the initial states, and which roll-out each
+// transition belongs to (for the roll-out-wise cross-validation folds of Sec. 2.6).
+#ifndef REPS_SERVER_LEARNER_WINDOW_H_
+#define REPS_SERVER_LEARNER_WINDOW_H_
+
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/statusor.h"
+#include "client/runtime/rollout.h"
+
+namespace reps {
+
+struct TransitionData {
+  Eigen::MatrixXd states;        // n x state dims: s_i
+  Eigen::MatrixXd actions;       // n x action dims: a_i
+  Eigen::VectorXd rewards;       // n: r_i
+  Eigen::MatrixXd all_states;    // M x state dims: every observation of every roll-out
+  std::vector<int> state_row;    // n: row of s_i in all_states
+  std::vector<int> next_row;     // n: row of s'_i in all_states
+  std::vector<int> initial_row;  // one per roll-out: row of its initial state
+  std::vector<int> rollout;      // n: index of the roll-out transition i belongs to
+  int num_rollouts = 0;
+
+  int size() const { return static_cast<int>(rewards.size()); }
+  // The transitions of the given roll-outs only (indices into 0..num_rollouts-1), re-indexed
+  // in increasing roll-out order.
+  TransitionData Subset(const std::vector<int>& rollouts) const;
+  // Rows of `m` selected by `rows`.
+  static Eigen::MatrixXd Rows(const Eigen::MatrixXd& m, const std::vector<int>& rows);
+};
+
+// Validates every roll-out against the layout (shapes, finiteness, at least one step) and
+// flattens them. InvalidArgument names the roll-out, field and value.
+absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window, int state_dim,
+                                             int action_dim);
+
+// Two folds by roll-out: even-indexed and odd-indexed roll-outs.
+std::vector<std::vector<int>> TwoFolds(int num_rollouts);
+
+}  // namespace reps
+
+#endif  // REPS_SERVER_LEARNER_WINDOW_H_
