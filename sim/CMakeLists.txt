@@ -1,4 +1,6 @@
 # sim: environments, the roll-out loop, reps-sim and reps-experiment.
+
 add_library(reps_sim
-  environment.cc)
+  environment.cc
+  pendulum.cc)
 target_link_libraries(reps_sim PUBLIC reps_runtime)

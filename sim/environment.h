@@ -52,6 +52,11 @@ class Environment {
   // Applies `action` (already clipped to action_bounds() by the policy) for one control step.
   virtual StepResult Step(const Eigen::VectorXd& action, Rng& rng) = 0;
 
+  // The simulator's true state, for tests, plots and task metrics (e.g. whether the puddle
+  // world's agent is in the goal, which its image observation does not say directly). Not what
+  // the learner sees. Default: empty (not available), so a real robot need not provide it.
+  virtual Eigen::VectorXd state() const { return Eigen::VectorXd(); }
+
   virtual std::unique_ptr<Environment> Clone() const = 0;
 };
 

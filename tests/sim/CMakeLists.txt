@@ -1,1 +1,7 @@
-
+# Sim tests: physics, rewards, rendering, the roll-out loop and the environment factory.
+# The whole binary runs in a few seconds; long learning runs belong in scripts, not here.
+reps_add_test(reps_sim_test
+  SOURCES
+    pendulum_test.cc
+  LIBS reps_sim
+  LABELS unit)
