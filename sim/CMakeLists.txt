@@ -1,6 +1,11 @@
 # sim: environments, the roll-out loop, reps-sim and reps-experiment.
+# OpenCV (Debian libopencv-dev) renders the puddle world's images and the robot's camera frames.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc)
 
 add_library(reps_sim
   environment.cc
-  pendulum.cc)
-target_link_libraries(reps_sim PUBLIC reps_runtime)
+  pendulum.cc
+  puddle_world.cc
+  reaching.cc)
+target_link_libraries(reps_sim PUBLIC reps_runtime opencv_core opencv_imgproc)
+target_include_directories(reps_sim SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

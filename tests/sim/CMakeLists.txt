@@ -3,5 +3,7 @@
 reps_add_test(reps_sim_test
   SOURCES
     pendulum_test.cc
+    puddle_world_test.cc
+    reaching_test.cc
   LIBS reps_sim
   LABELS unit)

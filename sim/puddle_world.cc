@@ -1,0 +1,161 @@
+#include "sim/puddle_world.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+#include "opencv2/core.hpp"
+#include "opencv2/imgproc.hpp"
+
+namespace reps {
+namespace {
+
+constexpr double kPuddleRadius = 0.1;
+constexpr double kPuddleSlope = 400.0;
+// cv::circle's fractional-coordinate precision: 8 bits (1/256 pixel).
+constexpr int kDrawShift = 8;
+
+double DistanceToSegment(const Eigen::Vector2d& p, const Eigen::Vector2d& a,
+                         const Eigen::Vector2d& b) {
+  const Eigen::Vector2d ab = b - a;
+  const double t = std::clamp((p - a).dot(ab) / ab.squaredNorm(), 0.0, 1.0);
+  return (p - (a + t * ab)).norm();
+}
+
+}  // namespace
+
+absl::Status PuddleWorldOptions::Validate() const {
+  if (!std::isfinite(step_size) || step_size <= 0.0 || step_size > 1.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("puddle step_size must be in (0, 1], got ", step_size));
+  }
+  if (!std::isfinite(noise_std) || noise_std < 0.0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("puddle noise_std must be finite and >= 0, got ", noise_std));
+  }
+  if (image_size < 2 || image_size > 256) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("puddle image_size must be in [2, 256], got ", image_size));
+  }
+  if (render_size < image_size || render_size > 1024) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "puddle render_size must be in [image_size = ", image_size, ", 1024], got ", render_size));
+  }
+  if (!(disc_diameter_fraction > 0.0 && disc_diameter_fraction <= 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "puddle disc_diameter_fraction must be in (0, 1], got ", disc_diameter_fraction));
+  }
+  if (!(blur_sigma_fraction > 0.0 && blur_sigma_fraction <= 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("puddle blur_sigma_fraction must be in (0, 1], got ", blur_sigma_fraction));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<PuddleWorld>> PuddleWorld::Create(
+    const PuddleWorldOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  std::unique_ptr<PuddleWorld> world(new PuddleWorld(options));
+  const double peak = world->RenderUnscaled(Eigen::Vector2d(0.5, 0.5)).maxCoeff();
+  if (!(peak > 0.0)) {
+    return absl::InternalError("puddle world: the image of a centred agent is black");
+  }
+  world->intensity_scale_ = 1.0 / peak;
+  return world;
+}
+
+std::vector<bool> PuddleWorld::periodic() const {
+  return std::vector<bool>(observation_dim(), false);
+}
+
+std::vector<int> PuddleWorld::bandwidth_groups() const {
+  return std::vector<int>(observation_dim(), 0);
+}
+
+ActionBounds PuddleWorld::action_bounds() const {
+  return {Eigen::VectorXd::Constant(2, -1.0), Eigen::VectorXd::Constant(2, 1.0)};
+}
+
+bool PuddleWorld::InGoal(const Eigen::Vector2d& position) {
+  return position.x() + position.y() >= kGoalSum;
+}
+
+double PuddleWorld::PuddlePenalty(const Eigen::Vector2d& position) {
+  const double d1 =
+      DistanceToSegment(position, Eigen::Vector2d(0.10, 0.75), Eigen::Vector2d(0.45, 0.75));
+  const double d2 =
+      DistanceToSegment(position, Eigen::Vector2d(0.45, 0.40), Eigen::Vector2d(0.45, 0.80));
+  double penalty = 0.0;
+  if (d1 < kPuddleRadius) penalty -= kPuddleSlope * (kPuddleRadius - d1);
+  if (d2 < kPuddleRadius) penalty -= kPuddleSlope * (kPuddleRadius - d2);
+  return penalty;
+}
+
+double PuddleWorld::Reward(const Eigen::Vector2d& position) {
+  return (InGoal(position) ? 0.0 : kStepReward) + PuddlePenalty(position);
+}
+
+void PuddleWorld::SetPosition(const Eigen::Vector2d& position) {
+  position_ = position.cwiseMax(0.0).cwiseMin(1.0);
+}
+
+Eigen::VectorXd PuddleWorld::RenderUnscaled(const Eigen::Vector2d& position) const {
+  const int n = options_.render_size;
+  cv::Mat canvas = cv::Mat::zeros(n, n, CV_8UC1);
+  // Pixel (c, r) covers [c, c + 1) x [r, r + 1) of the canvas; OpenCV's coordinates are those
+  // of pixel centres, hence the half-pixel shift.
+  const double scale = static_cast<double>(1 << kDrawShift);
+  const double cx = position.x() * n - 0.5;
+  const double cy = (1.0 - position.y()) * n - 0.5;
+  const double radius = 0.5 * options_.disc_diameter_fraction * n;
+  cv::circle(canvas,
+             cv::Point(static_cast<int>(std::lround(cx * scale)),
+                       static_cast<int>(std::lround(cy * scale))),
+             static_cast<int>(std::lround(radius * scale)), cv::Scalar(255), cv::FILLED,
+             cv::LINE_AA, kDrawShift);
+  cv::Mat image;
+  canvas.convertTo(image, CV_32F, 1.0 / 255.0);
+  const double sigma = options_.blur_sigma_fraction * n;
+  const int half = static_cast<int>(std::ceil(3.0 * sigma));
+  cv::GaussianBlur(image, image, cv::Size(2 * half + 1, 2 * half + 1), sigma, sigma,
+                   cv::BORDER_CONSTANT);
+  cv::Mat small;
+  cv::resize(image, small, cv::Size(options_.image_size, options_.image_size), 0, 0,
+             cv::INTER_AREA);
+  Eigen::VectorXd out(options_.image_size * options_.image_size);
+  for (int r = 0; r < options_.image_size; ++r) {
+    const float* row = small.ptr<float>(r);
+    for (int c = 0; c < options_.image_size; ++c) out(r * options_.image_size + c) = row[c];
+  }
+  return out;
+}
+
+Eigen::VectorXd PuddleWorld::Render(const Eigen::Vector2d& position) const {
+  return intensity_scale_ * RenderUnscaled(position);
+}
+
+Eigen::VectorXd PuddleWorld::Reset(Rng& rng) {
+  Eigen::Vector2d p;
+  do {
+    p = Eigen::Vector2d(rng.Uniform(), rng.Uniform());
+  } while (InGoal(p));
+  SetPosition(p);
+  return Render(position_);
+}
+
+StepResult PuddleWorld::Step(const Eigen::VectorXd& action, Rng& rng) {
+  const Eigen::Vector2d a(std::clamp(action(0), -1.0, 1.0), std::clamp(action(1), -1.0, 1.0));
+  StepResult result;
+  result.reward = Reward(position_);
+  const double nx = rng.Normal();
+  const double ny = rng.Normal();
+  SetPosition(position_ + options_.step_size * a + options_.noise_std * Eigen::Vector2d(nx, ny));
+  result.observation = Render(position_);
+  return result;
+}
+
+std::unique_ptr<Environment> PuddleWorld::Clone() const {
+  return std::unique_ptr<Environment>(new PuddleWorld(*this));
+}
+
+}  // namespace reps
