@@ -7,6 +7,7 @@ add_library(reps_sim
   pendulum.cc
   puddle_world.cc
   reaching.cc
+  robot_pendulum.cc
   rollout_loop.cc)
 target_link_libraries(reps_sim PUBLIC reps_runtime opencv_core opencv_imgproc)
 target_include_directories(reps_sim SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})

@@ -5,6 +5,7 @@ reps_add_test(reps_sim_test
     pendulum_test.cc
     puddle_world_test.cc
     reaching_test.cc
+    robot_pendulum_test.cc
     rollout_loop_test.cc
   LIBS reps_sim
   LABELS unit)
