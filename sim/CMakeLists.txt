@@ -4,6 +4,7 @@ find_package(OpenCV REQUIRED COMPONENTS core imgproc)
 
 add_library(reps_sim
   environment.cc
+  environments.cc
   pendulum.cc
   puddle_world.cc
   reaching.cc

@@ -2,6 +2,7 @@
 # The whole binary runs in a few seconds; long learning runs belong in scripts, not here.
 reps_add_test(reps_sim_test
   SOURCES
+    environments_test.cc
     pendulum_test.cc
     puddle_world_test.cc
     reaching_test.cc

@@ -1,0 +1,41 @@
+// The factory that turns an experiment's environment name into a simulator: "pendulum" (Sec.
+// 3.5, init "uniform" | "down"), "reaching" (3.4), "puddle" (3.6). The "robot" environment
+// (robot pendulum plus the App. C feedback) lives in robot_bridge/, not here.
+// Thread-safe (no shared state); each call returns a new, independent environment.
+#ifndef REPS_SIM_ENVIRONMENTS_H_
+#define REPS_SIM_ENVIRONMENTS_H_
+
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "sim/environment.h"
+#include "sim/pendulum.h"
+#include "sim/puddle_world.h"
+#include "sim/reaching.h"
+
+namespace reps {
+
+struct EnvironmentOptions {
+  // Initial-state distribution by name; empty means the environment's default. Valid values:
+  // pendulum "uniform" (default) | "down"; reaching "stretched" (default, the only one);
+  // puddle "uniform" (default: uniform outside the goal, the only one).
+  std::string init;
+  // Further settings of each environment; pendulum.init is overridden by `init` when set.
+  PendulumOptions pendulum;
+  ReachingOptions reaching;
+  PuddleWorldOptions puddle;
+};
+
+// The names MakeEnvironment accepts, in a stable order.
+std::vector<std::string> EnvironmentNames();
+
+// InvalidArgument naming the value and listing the valid ones for an unknown name or init, or
+// the failing option when an environment's options do not validate.
+absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(
+    const std::string& name, const EnvironmentOptions& options = {});
+
+}  // namespace reps
+
+#endif  // REPS_SIM_ENVIRONMENTS_H_
