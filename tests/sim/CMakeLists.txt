@@ -1,1 +1,12 @@
-
+# Sim tests: physics, rewards, rendering, the roll-out loop and the environment factory.
+# The whole binary runs in a few seconds; long learning runs belong in scripts, not here.
+reps_add_test(reps_sim_test
+  SOURCES
+    environments_test.cc
+    pendulum_test.cc
+    puddle_world_test.cc
+    reaching_test.cc
+    robot_pendulum_test.cc
+    rollout_loop_test.cc
+  LIBS reps_sim
+  LABELS unit)
