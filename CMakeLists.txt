@@ -36,7 +36,7 @@ find_package(Threads REQUIRED)
 enable_testing()
 include(GoogleTest)
 
-# reps_add_test(NAME SOURCES src... LIBS lib... [LABELS l...] [TIMEOUT s])
+# reps_add_test(NAME SOURCES src... LIBS lib... [LABELS label] [TIMEOUT s])
 # One GoogleTest binary registered as one CTest test per TEST().
 function(reps_add_test name)
   cmake_parse_arguments(ARG "" "TIMEOUT" "SOURCES;LIBS;LABELS" ${ARGN})
@@ -45,9 +45,14 @@ function(reps_add_test name)
   if(NOT ARG_TIMEOUT)
     set(ARG_TIMEOUT 300)
   endif()
+  if(NOT ARG_LABELS)
+    set(ARG_LABELS unit)
+  endif()
+  # gtest_discover_tests flattens list-valued PROPERTIES, so a test gets one label (its area).
+  list(GET ARG_LABELS 0 label)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
-    PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS "${ARG_LABELS}"
+    PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS ${label}
     DISCOVERY_TIMEOUT 60)
 endfunction()
 

@@ -5,4 +5,4 @@ reps_add_test(reps_learner_test
     learner/dual_test.cc
     learner/embedding_test.cc
     learner/policy_fit_test.cc
-  LIBS reps_learner LABELS unit)
+  LIBS reps_learner LABELS learner)

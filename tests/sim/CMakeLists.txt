@@ -9,4 +9,4 @@ reps_add_test(reps_sim_test
     robot_pendulum_test.cc
     rollout_loop_test.cc
   LIBS reps_sim
-  LABELS unit)
+  LABELS sim)
