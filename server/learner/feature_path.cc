@@ -1,7 +1,7 @@
 // The random-Fourier-feature path (Sec. 2.7): V, the embedding input psi(s, a) and the policy
 // each get their own feature map; the dual works in the numerical range of the V features
-// (or their leading principal components, Sec. 3.8), which leaves delta unchanged (exact path)
-// or drops the weak directions on purpose (PCA).
+// reduced to their leading principal components (LearnerOptions::value_basis_ratio, or the
+// coarser PCA of Sec. 3.8).
 #include <cmath>
 #include <limits>
 #include <utility>
@@ -18,7 +18,7 @@
 namespace reps {
 namespace {
 
-// Numerical range of the V features kept for the dual (eigenvalue ratio of Z^T Z).
+// Numerical range of the V features for the embedding objective (eigenvalue ratio of Z^T Z).
 constexpr double kValueRangeTolerance = 1e-10;
 
 class FeaturePath : public LearnerPath {
@@ -146,14 +146,17 @@ class FeaturePath : public LearnerPath {
                                          settings_.num_features_value, settings_.seed_value}));
     const Eigen::MatrixXd z = map.FeaturesBatch(data.all_states);
     ValueBasis vb{std::move(map), {}, {}, {}};
-    if (settings_.pca && !for_embedding_cv) {
-      // Sec. 3.8: principal components of the features with eigenvalue >= ratio x largest.
-      const Eigen::MatrixXd centred = z.rowwise() - z.colwise().mean();
-      RangeEigen re = RangeEigenDecomposition(GramOfColumns(centred), settings_.pca_min_ratio);
+    if (for_embedding_cv) {
+      // The embedding objective weighs prediction errors by the Gram of all V features.
+      RangeEigen re = RangeEigenDecomposition(GramOfColumns(z), kValueRangeTolerance);
       vb.projection = std::move(re.vectors);
       vb.eigenvalues = std::move(re.eigenvalues);
     } else {
-      RangeEigen re = RangeEigenDecomposition(GramOfColumns(z), kValueRangeTolerance);
+      // Principal components of the features (LearnerOptions::value_basis_ratio, Sec. 3.8).
+      // Only directions matter: adding a constant to V leaves delta unchanged.
+      const Eigen::MatrixXd centred = z.rowwise() - z.colwise().mean();
+      RangeEigen re =
+          RangeEigenDecomposition(GramOfColumns(centred), settings_.value_basis_ratio);
       vb.projection = std::move(re.vectors);
       vb.eigenvalues = std::move(re.eigenvalues);
     }

@@ -10,6 +10,7 @@
 #include "client/runtime/status_macros.h"
 #include "server/learner/embedding.h"
 #include "server/learner/kernels.h"
+#include "server/learner/linalg.h"
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
 
@@ -24,16 +25,27 @@ class KernelPath : public LearnerPath {
                                      const HyperParameters& h) const override {
     const KernelSpec ks = StateKernel(h);
     const Eigen::MatrixXd k_all = GaussianGram(ks, data.all_states, data.all_states);  // M x M
-    const Eigen::MatrixXd y_s = TransitionData::Rows(k_all, data.state_row);
-    const Eigen::MatrixXd y_next = TransitionData::Rows(k_all, data.next_row);
-    const Eigen::MatrixXd k_sa = StateActionGram(data, h, y_s);
+    // Kernel PCA of the V basis (LearnerOptions::value_basis_ratio): with the centred Gram
+    // H K H = U L U^T, the j-th component of a state is y_j(s) = k(s, S~) (H U L^{-1/2})_j, so
+    // V = sum_j beta_j y_j is the RKHS function with coefficients H U L^{-1/2} beta.
+    Eigen::MatrixXd centred = k_all;
+    centred.rowwise() -= k_all.colwise().mean();
+    centred.colwise() -= centred.rowwise().mean();
+    const RangeEigen re = RangeEigenDecomposition(centred, settings_.value_basis_ratio);
+    Eigen::MatrixXd coef = re.vectors * re.eigenvalues.cwiseSqrt().cwiseInverse().asDiagonal();
+    coef.rowwise() -= coef.colwise().mean();  // H U L^{-1/2}
+    const Eigen::MatrixXd y_all = k_all * coef;  // M x k
+    const Eigen::MatrixXd y_s = TransitionData::Rows(y_all, data.state_row);
+    const Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
+    const Eigen::MatrixXd k_s = TransitionData::Rows(
+        Eigen::MatrixXd(TransitionData::Rows(k_all, data.state_row).transpose()), data.state_row);
+    const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_s);
     ASSIGN_OR_RETURN(KernelEmbedding emb, KernelEmbedding::Fit(k_sa, h.embedding_regularizer));
     Design d;
-    d.initial_mean = TransitionData::Rows(k_all, data.initial_row).colwise().mean().transpose();
+    d.initial_mean = TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(y_s, emb.Predict(k_sa, y_next), d.initial_mean, settings_.gamma);
-    d.basis = [ks, centres = data.all_states](const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
-      return GaussianGram(ks, states, centres);
-    };
+    d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
+        -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
     return d;
   }
 
@@ -55,7 +67,8 @@ class KernelPath : public LearnerPath {
     const Eigen::MatrixXd k_all = GaussianGram(ks, data.all_states, data.all_states);
     const Eigen::MatrixXd y_s = TransitionData::Rows(k_all, data.state_row);
     const Eigen::MatrixXd y_next = TransitionData::Rows(k_all, data.next_row);
-    const Eigen::MatrixXd k_sa = StateActionGram(data, h, y_s);
+    const Eigen::MatrixXd k_sa =
+        StateActionGram(data, h, TransitionData::Rows(Eigen::MatrixXd(y_s.transpose()), data.state_row));
     const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
     std::vector<int> fold_of(data.num_rollouts);
     for (int f = 0; f < 2; ++f) {
@@ -126,11 +139,10 @@ class KernelPath : public LearnerPath {
     return {settings_.periodic, ExpandGroups(h.policy_bandwidths, settings_.groups),
             h.policy_prior_variance};
   }
-  // K_sa = K_s(S, S) o K_a(A, A): the product kernel of Eq. 9-10.
+  // K_sa = K_s(S, S) o K_a(A, A): the product kernel of Eq. 9-10; k_s is K_s(S, S).
   Eigen::MatrixXd StateActionGram(const TransitionData& data, const HyperParameters& h,
-                                  const Eigen::MatrixXd& y_s) const {
+                                  const Eigen::MatrixXd& k_s) const {
     const KernelSpec ka{std::vector<bool>(settings_.action_dim(), false), h.action_bandwidths, 1.0};
-    const Eigen::MatrixXd k_s = TransitionData::Rows(y_s.transpose(), data.state_row);
     return k_s.cwiseProduct(GaussianGram(ka, data.actions, data.actions));
   }
 };

@@ -88,8 +88,9 @@ absl::Status LearnerOptions::Validate() const {
   if (!(alpha_l2 >= 0.0) || !std::isfinite(alpha_l2)) {
     return absl::InvalidArgumentError(absl::StrCat("alpha_l2 must be >= 0, got ", alpha_l2));
   }
-  if (pca && method != LearnerMethod::kFeatures) {
-    return absl::InvalidArgumentError("pca: the PCA projection needs method kFeatures");
+  if (!(value_basis_ratio > 0.0 && value_basis_ratio < 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("value_basis_ratio must be in (0, 1), got ", value_basis_ratio));
   }
   if (!(pca_min_ratio > 0.0 && pca_min_ratio < 1.0)) {
     return absl::InvalidArgumentError(
@@ -156,8 +157,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.gamma = o.gamma;
   ps.epsilon = o.epsilon;
   ps.alpha_l2 = o.alpha_l2;
-  ps.pca = o.pca;
-  ps.pca_min_ratio = o.pca_min_ratio;
+  ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;

@@ -51,8 +51,14 @@ struct LearnerOptions {
   double gamma = 0.98;           // 1 - reset probability (Sec. 2.3, Eq. 14), in (0, 1]
   double epsilon = 0.5;          // the KL bound of Eq. 4, > 0
   double alpha_l2 = 0.0;         // optional l2 term alpha_l2 |alpha|^2 added to Eq. 11 (Sec. 3.6)
-  bool pca = false;              // project the value features for the dual only (Sec. 3.8)
-  double pca_min_ratio = 0.05;   // keep components with eigenvalue >= ratio x largest
+  // V lives in the principal components of its features (of its kernel functions on the exact
+  // path) with eigenvalue >= value_basis_ratio x the largest. The weaker directions are not
+  // determined by a window of ~1500 samples: keeping them lets the dual's V fit noise, and its
+  // held-out TD error (the Sec. 2.6 criterion for V's bandwidths) then favours bandwidths so
+  // wide that V is constant. 1e-3 was measured on the pendulum (README, "Value basis").
+  double value_basis_ratio = 1e-3;
+  bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
+  double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
   int num_features_value = 500;      // L for V (kFeatures)
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures)

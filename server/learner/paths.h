@@ -29,8 +29,7 @@ struct PathSettings {
   double gamma = 0.98;
   double epsilon = 0.5;
   double alpha_l2 = 0.0;
-  bool pca = false;
-  double pca_min_ratio = 0.05;
+  double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
