@@ -22,7 +22,8 @@ int CoordinateSearch(const std::function<double()>& objective,
   for (int sweep = 0; sweep < options.sweeps; ++sweep) {
     for (const SearchParameter& p : parameters) {
       const double lo = std::log(p.lower), hi = std::log(p.upper);
-      double x0 = std::clamp(std::log(*p.value), lo, hi);
+      const double start = *p.value;
+      double x0 = std::clamp(std::log(start), lo, hi);
       auto at = [&](double x) {
         *p.value = std::exp(x);
         return eval();
@@ -79,7 +80,8 @@ int CoordinateSearch(const std::function<double()>& objective,
           if (x < b) a = x; else c = x;
         }
       }
-      *p.value = std::exp(b);
+      // Keep the start's exact value when nothing beat it (exp(log(x)) need not be x).
+      *p.value = b == x0 ? start : std::exp(b);
       best = fb;
     }
   }

@@ -5,4 +5,8 @@ reps_add_test(reps_learner_test
     learner/dual_test.cc
     learner/embedding_test.cc
     learner/policy_fit_test.cc
+    learner/window_test.cc
+    learner/search_test.cc
+    learner/paths_test.cc
+    learner/learner_test.cc
   LIBS reps_learner LABELS learner)

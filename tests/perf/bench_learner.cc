@@ -1,0 +1,146 @@
+// Benchmarks of one NP-REPS iteration and of policy evaluation (issue 2). Data: roll-outs of
+// the paper's pendulum (sim/pendulum, Sec. 3.5) under a zero-mean Gaussian policy of std 10 Nm
+// with reset probability 0.02, as many roll-outs as needed for the requested number of
+// transitions (at least 30). Names are fixed so results compare across changes:
+//   BM_Update/<n>/<L>                     fixed hyper-parameters, L features for V, psi, policy
+//   BM_UpdateWithHyperparameters/<n>/<L>  the same with the Sec. 2.6 searches on
+//   BM_PolicySample/<input dims>/<L>      one action (mean, variance, sample)
+//   BM_ReferenceGram/<n>/<L>              an n x L feature Gram (Phi^T Phi): the machine's
+//                                         speed at the learner's dominant primitive, as a
+//                                         baseline to quote the others against
+#include <map>
+#include <memory>
+#include <utility>
+#include <vector>
+
+#include "benchmark/benchmark.h"
+#include "client/runtime/gaussian_policy.h"
+#include "server/learner/learner.h"
+#include "server/learner/linalg.h"
+#include "sim/environments.h"
+#include "sim/rollout_loop.h"
+
+namespace reps {
+namespace {
+
+const std::vector<Rollout>& PendulumWindow(int min_transitions) {
+  static auto* cache = new std::map<int, std::vector<Rollout>>();
+  auto it = cache->find(min_transitions);
+  if (it != cache->end()) return it->second;
+  auto env = MakeEnvironment("pendulum");
+  auto policy = GaussianPolicy::Exploratory(2, (*env)->action_bounds(), 10.0);
+  Rng rng(2024);
+  std::vector<Rollout> window;
+  int n = 0;
+  while (window.size() < 30 || n < min_transitions) {
+    auto r = RunRollout(**env, *policy, rng);
+    n += r->steps();
+    window.push_back(*std::move(r));
+  }
+  return cache->emplace(min_transitions, std::move(window)).first->second;
+}
+
+LearnerOptions PendulumOptions(int num_features, bool search) {
+  LearnerOptions o;
+  o.state_dim = 2;
+  o.periodic = {true, false};
+  o.action_bounds = {Eigen::VectorXd::Constant(1, -30.0), Eigen::VectorXd::Constant(1, 30.0)};
+  o.gamma = 0.98;
+  o.epsilon = 0.5;
+  o.num_features_value = o.num_features_embedding = o.num_features_policy = num_features;
+  o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
+  o.hyper.value_bandwidths = {0.5, 3.0};
+  o.hyper.policy_bandwidths = {0.5, 3.0};
+  o.hyper.action_bandwidths = {10.0};
+  o.hyper.embedding_regularizer = 0.1;
+  o.hyper.policy_prior_variance = 400.0;
+  o.hyper.policy_noise_variance = 100.0;
+  return o;
+}
+
+void RunUpdates(benchmark::State& state, bool search) {
+  const std::vector<Rollout>& window = PendulumWindow(static_cast<int>(state.range(0)));
+  const LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
+  int transitions = 0, dual_dim = 0;
+  double dual_seconds = 0, hyper_seconds = 0;
+  bool feasible = true;
+  for (auto _ : state) {
+    // A fresh learner each time: no warm start from a previous identical update.
+    auto learner = Learner::Create(options);
+    auto result = learner->Update(window);
+    if (!result.ok()) {
+      state.SkipWithError(std::string(result.status().message()).c_str());
+      return;
+    }
+    benchmark::DoNotOptimize(result->policy);
+    transitions = result->diagnostics.num_transitions;
+    dual_dim = result->diagnostics.dual.reduced_dimension;
+    dual_seconds = result->diagnostics.seconds.dual;
+    hyper_seconds = result->diagnostics.seconds.hyperparameters;
+    feasible = feasible && result->diagnostics.dual.feasible;
+  }
+  state.counters["n"] = transitions;
+  state.counters["dual_dim"] = dual_dim;
+  state.counters["dual_s"] = dual_seconds;
+  state.counters["search_s"] = hyper_seconds;
+  state.counters["feasible"] = feasible;
+}
+
+void BM_Update(benchmark::State& state) { RunUpdates(state, false); }
+BENCHMARK(BM_Update)
+    ->Args({1500, 500})
+    ->Args({1500, 100})
+    ->Args({1500, 1000})
+    ->Args({5000, 500})
+    ->Args({20000, 500})
+    ->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+void BM_UpdateWithHyperparameters(benchmark::State& state) { RunUpdates(state, true); }
+BENCHMARK(BM_UpdateWithHyperparameters)->Args({1500, 500})->Unit(benchmark::kMillisecond)
+    ->UseRealTime();
+
+void BM_PolicySample(benchmark::State& state) {
+  // A policy with random weights and a random dense Cholesky factor; input dims are
+  // non-periodic except for the pendulum's case of 3 transformed dims ([cos, sin](theta), thetadot).
+  const int dims = static_cast<int>(state.range(0));
+  const int num = static_cast<int>(state.range(1));
+  std::vector<bool> periodic;
+  if (dims == 3) {
+    periodic = {true, false};
+  } else {
+    periodic.assign(dims, false);
+  }
+  auto map = FeatureMap::Create({periodic, std::vector<double>(periodic.size(), 1.5), num, 5});
+  Rng rng(3);
+  Eigen::MatrixXd w(num, 1), f = Eigen::MatrixXd::Zero(num, num);
+  for (int i = 0; i < num; ++i) {
+    w(i, 0) = rng.Normal();
+    for (int j = 0; j <= i; ++j) f(i, j) = 0.01 * rng.Normal();
+  }
+  auto policy = GaussianPolicy::Create(*map, w, f, 0.5,
+                                       {Eigen::VectorXd::Constant(1, -30), Eigen::VectorXd::Constant(1, 30)});
+  Eigen::VectorXd s(periodic.size());
+  for (Eigen::Index d = 0; d < s.size(); ++d) s(d) = rng.Uniform(-1, 1);
+  for (auto _ : state) {
+    const ActionSample a = policy->Sample(s, rng);
+    benchmark::DoNotOptimize(a.action.data());
+  }
+}
+BENCHMARK(BM_PolicySample)->Args({601, 1000})->Args({3, 500})->Unit(benchmark::kMicrosecond);
+
+void BM_ReferenceGram(benchmark::State& state) {
+  Rng rng(1);
+  Eigen::MatrixXd x(state.range(0), state.range(1));
+  for (Eigen::Index i = 0; i < x.size(); ++i) x.data()[i] = rng.Normal();
+  for (auto _ : state) {
+    Eigen::MatrixXd g = GramOfColumns(x);
+    benchmark::DoNotOptimize(g.data());
+  }
+}
+BENCHMARK(BM_ReferenceGram)->Args({1500, 500})->Unit(benchmark::kMillisecond)->UseRealTime();
+
+}  // namespace
+}  // namespace reps
+
+BENCHMARK_MAIN();

@@ -1,0 +1,231 @@
+#include "server/learner/learner.h"
+
+#include <cmath>
+#include <cstring>
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/server/learner/test_data.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+
+LearnerOptions PendulumLikeOptions(int features, bool search) {
+  LearnerOptions o;
+  o.state_dim = 2;
+  o.periodic = {true, false};
+  o.action_bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
+  o.gamma = 0.95;
+  o.num_features_value = o.num_features_embedding = o.num_features_policy = features;
+  o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
+  o.search_sweeps = 1;
+  return o;
+}
+
+std::string Message(const absl::Status& s) { return std::string(s.message()); }
+
+// A one-step problem where only the action matters: r = -(a - 2)^2, s' = s + small noise.
+std::vector<Rollout> BanditRollouts(int count, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Rollout> out;
+  for (int k = 0; k < count; ++k) {
+    const int steps = 10;
+    Rollout r;
+    r.observations.resize(steps + 1, 1);
+    r.actions.resize(steps, 1);
+    r.rewards.resize(steps);
+    double s = rng.Uniform(-1, 1);
+    r.observations(0, 0) = s;
+    for (int t = 0; t < steps; ++t) {
+      const double a = std::clamp(rng.Normal(0.0, 2.0), -5.0, 5.0);
+      r.actions(t, 0) = a;
+      r.rewards(t) = -(a - 2.0) * (a - 2.0);
+      s = std::clamp(s + 0.1 * rng.Normal(), -1.0, 1.0);
+      r.observations(t + 1, 0) = s;
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
+  LearnerOptions o;
+  o.state_dim = 1;
+  o.periodic = {false};
+  o.action_bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
+  o.gamma = 0.9;
+  o.num_features_value = o.num_features_embedding = o.num_features_policy = 50;
+  for (bool search : {false, true}) {
+    o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
+    auto learner = Learner::Create(o);
+    ASSERT_TRUE(learner.ok()) << learner.status();
+    auto result = learner->Update(BanditRollouts(20, 1));
+    ASSERT_TRUE(result.ok()) << result.status();
+    ASSERT_NE(result->policy, nullptr) << result->diagnostics.dual.message;
+    ASSERT_TRUE(result->feature_policy.has_value());
+    EXPECT_NEAR(result->diagnostics.dual.kl, 0.5, 0.05);
+    // The data's actions have mean 0; reweighting by exp(delta / eta) favours a near 2.
+    for (double s : {-0.5, 0.0, 0.5}) {
+      const double mean = result->feature_policy->Mean(Eigen::VectorXd::Constant(1, s))(0);
+      EXPECT_GT(mean, 0.5) << "state " << s << " search " << search;
+      EXPECT_LT(mean, 3.0) << "state " << s << " search " << search;
+    }
+    // Heavier weights where the action was close to 2.
+    const auto& w = result->weights;
+    EXPECT_NEAR(w.mean(), 1.0, 1e-9);
+    EXPECT_LT(result->diagnostics.dual.ess, 200.0);
+  }
+}
+
+TEST(LearnerTest, SameSeedAndDataGiveBitIdenticalPolicies) {
+  const auto w1 = testing::PendulumRollouts(12, 3, 0.95, 60);
+  const auto w2 = testing::PendulumRollouts(12, 4, 0.95, 60);
+  for (LearnerMethod method : {LearnerMethod::kFeatures, LearnerMethod::kExact}) {
+    LearnerOptions o = PendulumLikeOptions(60, true);
+    o.method = method;
+    auto a = Learner::Create(o), b = Learner::Create(o);
+    ASSERT_TRUE(a.ok() && b.ok());
+    for (const auto* window : {&w1, &w2}) {
+      auto ra = a->Update(*window), rb = b->Update(*window);
+      ASSERT_TRUE(ra.ok() && rb.ok());
+      ASSERT_NE(ra->policy, nullptr) << ra->diagnostics.dual.message;
+      EXPECT_EQ(ra->diagnostics.dual.eta, rb->diagnostics.dual.eta);
+      EXPECT_EQ(ra->weights, rb->weights);
+      for (double th : {-2.0, 0.3, 2.5}) {
+        Eigen::VectorXd ma, mb;
+        double va, vb;
+        ra->policy->Evaluate(Eigen::Vector2d(th, 0.7), &ma, &va);
+        rb->policy->Evaluate(Eigen::Vector2d(th, 0.7), &mb, &vb);
+        EXPECT_EQ(std::memcmp(ma.data(), mb.data(), sizeof(double)), 0);
+        EXPECT_EQ(std::memcmp(&va, &vb, sizeof(double)), 0);
+      }
+      if (method == LearnerMethod::kFeatures) {
+        EXPECT_EQ(ra->feature_policy->mean_weights(), rb->feature_policy->mean_weights());
+        EXPECT_EQ(ra->feature_policy->covariance_factor(),
+                  rb->feature_policy->covariance_factor());
+      }
+    }
+  }
+}
+
+TEST(LearnerTest, ExactPathGivesAKernelPolicyAndNoFeaturePolicy) {
+  LearnerOptions o = PendulumLikeOptions(40, false);
+  o.method = LearnerMethod::kExact;
+  auto learner = Learner::Create(o);
+  ASSERT_TRUE(learner.ok());
+  auto result = learner->Update(testing::PendulumRollouts(12, 5, 0.95, 60));
+  ASSERT_TRUE(result.ok()) << result.status();
+  ASSERT_NE(result->policy, nullptr) << result->diagnostics.dual.message;
+  EXPECT_FALSE(result->feature_policy.has_value());
+  EXPECT_NEAR(result->diagnostics.dual.kl, 0.5, 0.05);
+}
+
+TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
+  const auto window = testing::PendulumRollouts(12, 6, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(150, false);
+  auto plain = Learner::Create(o);
+  o.pca = true;
+  auto pca = Learner::Create(o);
+  auto rp = plain->Update(window), rq = pca->Update(window);
+  ASSERT_TRUE(rp.ok() && rq.ok());
+  EXPECT_LT(rq->diagnostics.dual_dimension, rp->diagnostics.dual_dimension);
+  EXPECT_GT(rq->diagnostics.dual_dimension, 0);
+  const PhaseSeconds& t = rp->diagnostics.seconds;
+  EXPECT_GT(t.total, 0.0);
+  EXPECT_GE(t.total, t.embedding + t.dual + t.policy);
+  EXPECT_EQ(rp->diagnostics.num_transitions, CountTransitions(window));
+  EXPECT_EQ(rp->diagnostics.num_rollouts, 12);
+}
+
+TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.optimize_value_bandwidths = false;
+  o.hyper.value_bandwidths = {0.9, 2.5};
+  auto learner = Learner::Create(o);
+  auto r = learner->Update(window);
+  ASSERT_TRUE(r.ok()) << r.status();
+  const HyperParameters& h = r->diagnostics.hyper;
+  EXPECT_EQ(h.value_bandwidths, (std::vector<double>{0.9, 2.5}));  // fixed
+  ASSERT_EQ(h.action_bandwidths.size(), 1u);
+  ASSERT_EQ(h.policy_bandwidths.size(), 2u);
+  EXPECT_GT(h.embedding_regularizer, 0.0);
+  EXPECT_GE(h.policy_noise_variance, o.min_policy_noise_variance);
+  EXPECT_GT(r->diagnostics.seconds.hyperparameters, 0.0);
+}
+
+TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {
+  // Three short roll-outs, a rich value basis and no fallback: the constraints cannot be met.
+  LearnerOptions o = PendulumLikeOptions(200, false);
+  o.value_basis_ratio = 1e-9;
+  o.dual.fallback_rank_tolerances.clear();
+  o.epsilon = 0.1;
+  auto learner = Learner::Create(o);
+  auto r = learner->Update(testing::PendulumRollouts(3, 8, 0.7, 8));
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->diagnostics.dual.feasible);
+  EXPECT_EQ(r->policy, nullptr);
+  EXPECT_FALSE(r->feature_policy.has_value());
+  EXPECT_THAT(r->diagnostics.dual.message, HasSubstr("no feasible solution"));
+}
+
+TEST(LearnerTest, RejectsBadWindowsWithAMessageSayingWhat) {
+  auto learner = Learner::Create(PendulumLikeOptions(20, true));
+  ASSERT_TRUE(learner.ok());
+  EXPECT_THAT(Message(learner->Update({}).status()), HasSubstr("no roll-outs"));
+  auto nan_obs = testing::PendulumRollouts(3, 9);
+  nan_obs[2].observations(1, 1) = std::nan("");
+  EXPECT_THAT(Message(learner->Update(nan_obs).status()),
+              HasSubstr("window[2]: rollout 'r2': observations[1][1] is nan"));
+  auto inf_action = testing::PendulumRollouts(3, 9);
+  inf_action[0].actions(0, 0) = INFINITY;
+  EXPECT_THAT(Message(learner->Update(inf_action).status()), HasSubstr("actions[0][0] is inf"));
+  auto wrong_dims = testing::PendulumRollouts(3, 9);
+  wrong_dims[1].observations.conservativeResize(Eigen::NoChange, 3);
+  EXPECT_THAT(Message(learner->Update(wrong_dims).status()),
+              HasSubstr("observations must be"));
+  EXPECT_THAT(Message(learner->Update(testing::PendulumRollouts(1, 9)).status()),
+              HasSubstr("need at least two"));
+  // Without searches one roll-out is enough.
+  auto fixed = Learner::Create(PendulumLikeOptions(20, false));
+  EXPECT_TRUE(fixed->Update(testing::PendulumRollouts(1, 9, 0.95, 40)).ok());
+  for (const auto& s : {learner->Update({}).status()}) {
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+  }
+}
+
+TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
+  auto check = [](void (*mutate)(LearnerOptions&), const char* needle) {
+    LearnerOptions o = PendulumLikeOptions(20, true);
+    mutate(o);
+    const absl::Status s = o.Validate();
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << needle;
+    EXPECT_THAT(Message(s), HasSubstr(needle));
+  };
+  check([](LearnerOptions& o) { o.state_dim = 0; }, "state_dim must be >= 1, got 0");
+  check([](LearnerOptions& o) { o.periodic = {true}; }, "periodic: expected 2");
+  check([](LearnerOptions& o) { o.bandwidth_groups = {0, 2}; }, "bandwidth_groups");
+  check([](LearnerOptions& o) { o.gamma = 1.5; }, "gamma must be in (0, 1], got 1.5");
+  check([](LearnerOptions& o) { o.epsilon = 0; }, "epsilon");
+  check([](LearnerOptions& o) { o.alpha_l2 = -1; }, "alpha_l2");
+  check([](LearnerOptions& o) { o.num_features_policy = 0; }, "num_features_policy");
+  check([](LearnerOptions& o) { o.hyper.value_bandwidths = {1.0}; },
+        "hyper.value_bandwidths: expected 2 values, got 1");
+  check([](LearnerOptions& o) { o.hyper.action_bandwidths = {-2.0}; },
+        "hyper.action_bandwidths[0] must be positive");
+  check([](LearnerOptions& o) { o.action_bounds.high(0) = -10; }, "action_bounds[0]");
+  check([](LearnerOptions& o) { o.value_basis_ratio = 0; }, "value_basis_ratio");
+  check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
+  check([](LearnerOptions& o) { o.dual.eta_max = 0; }, "dual.eta_min and dual.eta_max");
+  EXPECT_FALSE(Learner::Create([] {
+                 LearnerOptions o;
+                 return o;
+               }()).ok());
+}
+
+}  // namespace
+}  // namespace reps

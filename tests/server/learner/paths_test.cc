@@ -1,0 +1,215 @@
+// The Sec. 2.6 objectives of both paths against slow, dense reference computations.
+#include "server/learner/paths.h"
+
+#include <algorithm>
+#include <cmath>
+#include <vector>
+
+#include "Eigen/LU"
+#include "client/runtime/feature_map.h"
+#include "gtest/gtest.h"
+#include "server/learner/embedding.h"
+#include "server/learner/kernels.h"
+#include "server/learner/policy_fit.h"
+#include "tests/server/learner/test_data.h"
+
+namespace reps {
+namespace {
+
+PathSettings Settings(int num_features) {
+  PathSettings s;
+  s.periodic = {true, false};
+  s.groups = {0, 1};
+  s.bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
+  s.gamma = 0.9;
+  s.num_features_value = s.num_features_embedding = s.num_features_policy = num_features;
+  return s;
+}
+
+HyperParameters Hyper() {
+  HyperParameters h;
+  h.value_bandwidths = {0.8, 2.0};
+  h.action_bandwidths = {1.5};
+  h.embedding_regularizer = 0.05;
+  h.policy_bandwidths = {0.7, 1.8};
+  h.policy_prior_variance = 3.0;
+  h.policy_noise_variance = 0.4;
+  return h;
+}
+
+TransitionData Data(int rollouts, uint64_t seed) {
+  auto d = FlattenWindow(testing::PendulumRollouts(rollouts, seed, 0.85, 15), 2, 1);
+  EXPECT_TRUE(d.ok());
+  return *std::move(d);
+}
+
+Eigen::VectorXd Weights(int n, uint64_t seed) {
+  Rng rng(seed);
+  Eigen::VectorXd w(n);
+  for (int i = 0; i < n; ++i) w(i) = std::exp(rng.Normal());
+  return w / w.mean();
+}
+
+std::vector<std::vector<int>> RowsByRollout(const TransitionData& d) {
+  std::vector<std::vector<int>> rows(d.num_rollouts);
+  for (int i = 0; i < d.size(); ++i) rows[d.rollout[i]].push_back(i);
+  return rows;
+}
+
+TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
+  const PathSettings s = Settings(30);
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(6, 1);
+  const Eigen::VectorXd w = Weights(d.size(), 2);
+  auto map = FeatureMap::Create({s.periodic, ExpandGroups(h.policy_bandwidths, s.groups), 30,
+                                 s.seed_policy});
+  ASSERT_TRUE(map.ok());
+  const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
+  const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
+  double loss = 0;
+  for (const std::vector<int>& test : RowsByRollout(d)) {
+    Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(30, 30);
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(30);
+    for (int i = 0; i < d.size(); ++i) {
+      if (std::find(test.begin(), test.end(), i) != test.end()) continue;
+      p += beta * w(i) * phi.row(i).transpose() * phi.row(i);
+      b += beta * w(i) * phi.row(i).transpose() * d.actions(i, 0);
+    }
+    const Eigen::MatrixXd s_n = p.fullPivLu().inverse();
+    for (int i : test) {
+      const Eigen::VectorXd f = phi.row(i).transpose();
+      const double mean = f.dot(s_n * b), var = f.dot(s_n * f) + h.policy_noise_variance;
+      const double r = d.actions(i, 0) - mean;
+      loss += w(i) * (0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var);
+    }
+  }
+  loss /= w.sum();
+  EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), loss, 1e-6 * std::abs(loss));
+}
+
+TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
+  const PathSettings s = Settings(30);
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(5, 3);
+  const Eigen::VectorXd w = Weights(d.size(), 4);
+  const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
+                     h.policy_prior_variance};
+  double loss = 0;
+  for (const std::vector<int>& test : RowsByRollout(d)) {
+    std::vector<int> train;
+    for (int i = 0; i < d.size(); ++i) {
+      if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
+    }
+    const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
+    Eigen::MatrixXd a = GaussianGram(k, st, st);
+    for (std::size_t j = 0; j < train.size(); ++j) a(j, j) += h.policy_noise_variance / w(train[j]);
+    const Eigen::MatrixXd a_inv = a.fullPivLu().inverse();
+    const Eigen::VectorXd y = TransitionData::Rows(d.actions, train).col(0);
+    for (int i : test) {
+      const Eigen::VectorXd kq = GaussianGram(k, st, d.states.row(i)).col(0);
+      const double mean = kq.dot(a_inv * y);
+      const double var = h.policy_prior_variance + h.policy_noise_variance - kq.dot(a_inv * kq);
+      const double r = d.actions(i, 0) - mean;
+      loss += w(i) * (0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var);
+    }
+  }
+  loss /= w.sum();
+  EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), loss, 1e-7 * std::abs(loss));
+}
+
+TEST(PathsTest, FeatureEmbeddingCvErrorEqualsTheGramWeightedError) {
+  // Sec. 2.6: sum over held-out i of e_i^T G e_i, G = Z~^T Z~ over all window states, with
+  // e_i the error of the ridge prediction of z(s'_i) from psi(s_i, a_i); two folds by roll-out.
+  const PathSettings s = Settings(25);
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(6, 5);
+  auto zmap = FeatureMap::Create({s.periodic, ExpandGroups(h.value_bandwidths, s.groups), 25,
+                                  s.seed_value});
+  auto psimap = FeatureMap::Create({{true, false, false}, {0.8, 2.0, 1.5}, 25, s.seed_embedding});
+  ASSERT_TRUE(zmap.ok() && psimap.ok());
+  const Eigen::MatrixXd z_all = zmap->FeaturesBatch(d.all_states);
+  const Eigen::MatrixXd g = z_all.transpose() * z_all;
+  Eigen::MatrixXd sa(d.size(), 3);
+  sa << d.states, d.actions;
+  const Eigen::MatrixXd psi = psimap->FeaturesBatch(sa);
+  const Eigen::MatrixXd z_next = TransitionData::Rows(z_all, d.next_row);
+  const auto folds = TwoFolds(d.num_rollouts);
+  double total = 0;
+  for (int f = 0; f < 2; ++f) {
+    std::vector<int> train, test;
+    for (int i = 0; i < d.size(); ++i) {
+      const bool in_test =
+          std::find(folds[f].begin(), folds[f].end(), d.rollout[i]) != folds[f].end();
+      (in_test ? test : train).push_back(i);
+    }
+    const Eigen::MatrixXd pt = TransitionData::Rows(psi, train);
+    const Eigen::MatrixXd wgt = (pt.transpose() * pt + h.embedding_regularizer *
+                                 Eigen::MatrixXd::Identity(25, 25)).fullPivLu()
+                                    .solve(pt.transpose() * TransitionData::Rows(z_next, train));
+    const Eigen::MatrixXd e =
+        TransitionData::Rows(z_next, test) - TransitionData::Rows(psi, test) * wgt;
+    total += (e * g * e.transpose()).trace();
+  }
+  total /= d.size();
+  EXPECT_NEAR(MakeFeaturePath(s)->EmbeddingCvError(d, h), total, 1e-6 * total);
+}
+
+TEST(PathsTest, KernelEmbeddingCvErrorEqualsTheDefinition) {
+  const PathSettings s = Settings(25);
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(4, 6);
+  const KernelSpec ks{s.periodic, ExpandGroups(h.value_bandwidths, s.groups), 1.0};
+  const KernelSpec ka{{false}, h.action_bandwidths, 1.0};
+  const auto folds = TwoFolds(d.num_rollouts);
+  const Eigen::MatrixXd next = TransitionData::Rows(d.all_states, d.next_row);
+  double total = 0;
+  for (int f = 0; f < 2; ++f) {
+    std::vector<int> train, test;
+    for (int i = 0; i < d.size(); ++i) {
+      const bool in_test =
+          std::find(folds[f].begin(), folds[f].end(), d.rollout[i]) != folds[f].end();
+      (in_test ? test : train).push_back(i);
+    }
+    const Eigen::MatrixXd s_tr = TransitionData::Rows(d.states, train);
+    const Eigen::MatrixXd a_tr = TransitionData::Rows(d.actions, train);
+    Eigen::MatrixXd k = GaussianGram(ks, s_tr, s_tr).cwiseProduct(GaussianGram(ka, a_tr, a_tr));
+    k += h.embedding_regularizer * Eigen::MatrixXd::Identity(train.size(), train.size());
+    for (int i : test) {
+      const Eigen::VectorXd kq = GaussianGram(ks, s_tr, d.states.row(i)).col(0).cwiseProduct(
+          GaussianGram(ka, a_tr, d.actions.row(i)).col(0));
+      const Eigen::VectorXd beta = k.fullPivLu().solve(kq);
+      for (int j = 0; j < d.all_states.rows(); ++j) {
+        double pred = 0;
+        for (std::size_t l = 0; l < train.size(); ++l) {
+          pred += beta(l) * GaussianKernel(ks, d.all_states.row(j).transpose(),
+                                           next.row(train[l]).transpose());
+        }
+        const double e = GaussianKernel(ks, d.all_states.row(j).transpose(),
+                                        next.row(i).transpose()) - pred;
+        total += e * e;
+      }
+    }
+  }
+  total /= d.size();
+  EXPECT_NEAR(MakeKernelPath(s)->EmbeddingCvError(d, h), total, 1e-8 * total);
+}
+
+TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  for (const auto& path : paths) {
+    const double td = path->TdCvError(d, h);
+    EXPECT_TRUE(std::isfinite(td));
+    EXPECT_GT(td, 0.0);
+  }
+}
+
+}  // namespace
+}  // namespace reps

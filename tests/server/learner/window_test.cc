@@ -1,0 +1,65 @@
+#include "server/learner/window.h"
+
+#include <cmath>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/server/learner/test_data.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+
+TEST(WindowTest, FlattensTransitionsWithRowsOfSampledStates) {
+  const auto rollouts = testing::PendulumRollouts(3, 1, 0.8, 10);
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok()) << data.status();
+  EXPECT_EQ(data->size(), CountTransitions(rollouts));
+  EXPECT_EQ(data->num_rollouts, 3);
+  EXPECT_EQ(data->all_states.rows(), data->size() + 3);
+  for (int i = 0; i < data->size(); ++i) {
+    EXPECT_EQ(data->all_states.row(data->state_row[i]), data->states.row(i));
+    EXPECT_EQ(data->next_row[i], data->state_row[i] + 1);
+  }
+  for (int k = 0; k < 3; ++k) {
+    EXPECT_EQ(data->all_states.row(data->initial_row[k]), rollouts[k].observations.row(0));
+  }
+}
+
+TEST(WindowTest, SubsetKeepsOnlyTheChosenRolloutsConsistently) {
+  const auto rollouts = testing::PendulumRollouts(5, 2, 0.8, 10);
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok());
+  const TransitionData sub = data->Subset({3, 1});
+  EXPECT_EQ(sub.num_rollouts, 2);
+  EXPECT_EQ(sub.size(), rollouts[1].steps() + rollouts[3].steps());
+  for (int i = 0; i < sub.size(); ++i) {
+    EXPECT_EQ(sub.all_states.row(sub.state_row[i]), sub.states.row(i));
+  }
+  // Roll-outs are kept in increasing order: roll-out 1 first.
+  EXPECT_EQ(sub.all_states.row(sub.initial_row[0]), rollouts[1].observations.row(0));
+  EXPECT_EQ(sub.all_states.row(sub.initial_row[1]), rollouts[3].observations.row(0));
+  EXPECT_EQ(sub.rollout.front(), 0);
+  EXPECT_EQ(sub.rollout.back(), 1);
+}
+
+TEST(WindowTest, RejectsEmptyWindowsAndBadRollouts) {
+  EXPECT_THAT(std::string(FlattenWindow({}, 2, 1).status().message()),
+              HasSubstr("no roll-outs"));
+  auto rollouts = testing::PendulumRollouts(2, 3, 0.8, 10);
+  rollouts[1].rewards(0) = std::nan("");
+  EXPECT_THAT(std::string(FlattenWindow(rollouts, 2, 1).status().message()),
+              HasSubstr("window[1]: rollout 'r1': rewards[0] is nan"));
+  EXPECT_THAT(std::string(FlattenWindow(testing::PendulumRollouts(1, 3), 3, 1).status().message()),
+              HasSubstr("observations must be"));
+}
+
+TEST(WindowTest, TwoFoldsAlternateRollouts) {
+  const auto folds = TwoFolds(5);
+  EXPECT_EQ(folds[0], (std::vector<int>{0, 2, 4}));
+  EXPECT_EQ(folds[1], (std::vector<int>{1, 3}));
+}
+
+}  // namespace
+}  // namespace reps
