@@ -1,0 +1,131 @@
+#include "robot_bridge/safety_feedback.h"
+
+#include <algorithm>
+#include <cmath>
+
+#include "absl/strings/str_cat.h"
+
+namespace reps {
+namespace {
+
+absl::Status CheckFinite(const char* field, double v) {
+  if (!std::isfinite(v)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SafetyFeedbackOptions.", field, " is ", v, "; it must be finite"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckNonNegative(const char* field, double v) {
+  if (!std::isfinite(v) || v < 0.0) {
+    return absl::InvalidArgumentError(absl::StrCat("SafetyFeedbackOptions.", field, " is ", v,
+                                                   "; it must be finite and >= 0"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status SafetyFeedbackOptions::Validate() const {
+  for (auto [name, v] : {std::pair<const char*, double>{"lower_threshold", lower_threshold},
+                         {"upper_threshold", upper_threshold},
+                         {"max_velocity", max_velocity},
+                         {"min_velocity", min_velocity},
+                         {"gravity_gain", gravity_gain}}) {
+    if (absl::Status s = CheckFinite(name, v); !s.ok()) return s;
+  }
+  for (auto [name, v] : {std::pair<const char*, double>{"spring_gain", spring_gain},
+                         {"damper_gain", damper_gain},
+                         {"velocity_gain", velocity_gain}}) {
+    if (absl::Status s = CheckNonNegative(name, v); !s.ok()) return s;
+  }
+  if (!(lower_threshold < upper_threshold)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SafetyFeedbackOptions.lower_threshold (", lower_threshold,
+                     ") must be below upper_threshold (", upper_threshold, ")"));
+  }
+  if (!(min_velocity < max_velocity)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("SafetyFeedbackOptions.min_velocity (", min_velocity,
+                     ") must be below max_velocity (", max_velocity, ")"));
+  }
+  if (!std::isfinite(bound_rate) || !(bound_rate > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("SafetyFeedbackOptions.bound_rate is ",
+                                                   bound_rate, "; it must be finite and > 0"));
+  }
+  if (std::isnan(max_abs_torque) || !(max_abs_torque > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("SafetyFeedbackOptions.max_abs_torque is ",
+                                                   max_abs_torque,
+                                                   "; it must be > 0 (infinity disables it)"));
+  }
+  return absl::OkStatus();
+}
+
+double SpringTorque(const SafetyFeedbackOptions& o, double theta) {
+  if (theta < o.lower_threshold) return o.spring_gain * (o.lower_threshold - theta);
+  if (theta > o.upper_threshold) return o.spring_gain * (o.upper_threshold - theta);
+  return 0.0;
+}
+
+double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
+  switch (o.damper_mode) {
+    case DamperMode::kAsPublished:
+      if (theta < o.lower_threshold && theta_dot > 0.0) {
+        return o.damper_gain * (o.lower_threshold - theta) * theta_dot;
+      }
+      if (theta > o.upper_threshold && theta_dot < 0.0) {
+        return o.damper_gain * (o.upper_threshold - theta) * theta_dot;
+      }
+      return 0.0;
+    case DamperMode::kOpposeApproach:
+      if (theta < o.lower_threshold && theta_dot < 0.0) {
+        return -o.damper_gain * (o.lower_threshold - theta) * theta_dot;  // > 0
+      }
+      if (theta > o.upper_threshold && theta_dot > 0.0) {
+        return -o.damper_gain * (theta - o.upper_threshold) * theta_dot;  // < 0
+      }
+      return 0.0;
+  }
+  return 0.0;
+}
+
+double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
+  return o.velocity_gain * (o.max_velocity - theta_dot) + o.gravity_gain * std::cos(theta);
+}
+
+double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
+  return o.velocity_gain * (o.min_velocity - theta_dot) + o.gravity_gain * std::cos(theta);
+}
+
+absl::StatusOr<SafetyFeedback> SafetyFeedback::Create(const SafetyFeedbackOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  return SafetyFeedback(options);
+}
+
+void SafetyFeedback::Reset() {
+  prev_max_ = std::numeric_limits<double>::infinity();
+  prev_min_ = -std::numeric_limits<double>::infinity();
+}
+
+FeedbackTerms SafetyFeedback::Apply(double tau_prev, double u, double theta, double theta_dot) {
+  const SafetyFeedbackOptions& o = options_;
+  FeedbackTerms f;
+  f.spring = SpringTorque(o, theta);
+  f.damper = DamperTorque(o, theta, theta_dot);
+  // inf + 0.05 stays inf, so the first step after Reset() takes the velocity bound alone.
+  f.tau_max = std::min(prev_max_ + o.bound_rate, VelocityUpperBound(o, theta, theta_dot));
+  f.tau_min = std::max(prev_min_ - o.bound_rate, VelocityLowerBound(o, theta, theta_dot));
+  prev_max_ = f.tau_max;
+  prev_min_ = f.tau_min;
+  f.requested = tau_prev + u + f.spring + f.damper;
+  f.bounds_crossed = f.tau_max < f.tau_min;
+  // The printed order: min with tau_max first, then max with tau_min (std::clamp would be
+  // undefined for crossed bounds; this order makes tau_min win, as printed).
+  double tau = std::max(std::min(f.requested, f.tau_max), f.tau_min);
+  tau = std::max(std::min(tau, o.max_abs_torque), -o.max_abs_torque);
+  f.applied = tau;
+  f.limited = tau != f.requested;
+  return f;
+}
+
+}  // namespace reps

@@ -1,0 +1,107 @@
+// The joint-limit and velocity-limit feedback of Appendix C: turns the policy's torque increment
+// u into the torque actually applied,
+//   tau(t+1) = max(min(tau(t) + u + tau_s(t) + tau_d(t), tau_max(t)), tau_min(t)),
+// with a spring term tau_s and a damper term tau_d inside the regions theta < -5/4 pi and
+// theta > 1/4 pi (the joint limit sits at 1/2 pi == -3/2 pi), and torque bounds that keep the
+// velocity inside its limit and may relax by only 0.05 per control step:
+//   tau_max(t) = min(tau_max(t-1) + 0.05, 20 (3.85 - theta_dot) + 4.5 cos theta)
+//   tau_min(t) = max(tau_min(t-1) - 0.05, 20 (-3.7 - theta_dot) + 4.5 cos theta).
+// Units: radians, rad/s, N m; theta = 0 is upright and positive torque accelerates theta
+// positively (the spring and the velocity bounds are only restoring under that convention).
+// "Time step" is the control step: Apply() is called once per step. Before the first step after
+// Reset() the previous bounds are taken as +/- infinity, so the first bounds are the velocity
+// bounds alone. Because tau(t) is the previously *applied* torque, the feedback terms accumulate
+// from step to step while the joint stays inside a region (the published form; integral-like).
+//
+// The damper's published sign/condition pairs disagree with each other: the upper branch,
+// 0.3 (1/4 pi - theta) theta_dot for theta_dot < 0, opposes the motion (dissipates while the joint
+// leaves the region), while the lower branch, 0.3 (-5/4 pi - theta) theta_dot for theta_dot > 0,
+// pushes along the motion (adds energy while leaving). At least one is a typo. DamperMode selects
+// the reading; see DamperMode below. The default is the one the text describes ("the feedback has
+// to be higher when the pendulum has a high velocity"): a damper that opposes motion *toward* the
+// limit, -0.3 * depth * theta_dot, which always has the spring's sign.
+//
+// Not thread-safe (holds the previous bounds); one instance per control loop.
+#ifndef REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
+#define REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
+
+#include <limits>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+
+namespace reps {
+
+enum class DamperMode {
+  // tau_d = -gain * depth * theta_dot while moving toward the limit (theta < lower and
+  // theta_dot < 0, or theta > upper and theta_dot > 0), 0 otherwise; depth = distance past the
+  // threshold (>= 0). Always adds to the spring's restoring torque.
+  kOpposeApproach,
+  // Appendix C as printed: gain (lower - theta) theta_dot if theta < lower and theta_dot > 0;
+  // gain (upper - theta) theta_dot if theta > upper and theta_dot < 0; 0 otherwise.
+  kAsPublished,
+};
+
+struct SafetyFeedbackOptions {
+  double lower_threshold = -1.25 * 3.14159265358979323846;  // -5/4 pi: lower feedback region
+  double upper_threshold = 0.25 * 3.14159265358979323846;   //  1/4 pi: upper feedback region
+  double spring_gain = 15.0;   // N m / rad past the threshold
+  double damper_gain = 0.3;    // N m / (rad * rad/s)
+  DamperMode damper_mode = DamperMode::kOpposeApproach;
+  double bound_rate = 0.05;      // N m per step the bounds may relax (grow apart) at most
+  double velocity_gain = 20.0;   // N m / (rad/s) in the velocity bounds
+  double max_velocity = 3.85;    // rad/s in tau_max
+  double min_velocity = -3.7;    // rad/s in tau_min
+  double gravity_gain = 4.5;     // N m: the 4.5 cos(theta) term of both bounds
+  // Not in Appendix C: an optional symmetric motor limit |tau| <= max_abs_torque applied after
+  // the bounds. Infinity (the default) disables it.
+  double max_abs_torque = std::numeric_limits<double>::infinity();
+
+  // Finite values, lower_threshold < upper_threshold, gains >= 0, bound_rate > 0,
+  // min_velocity < max_velocity, max_abs_torque > 0 (may be +inf).
+  absl::Status Validate() const;
+};
+
+// Everything one Apply() computed, for logging, the live view and the tests.
+struct FeedbackTerms {
+  double spring = 0.0;     // tau_s
+  double damper = 0.0;     // tau_d
+  double tau_max = 0.0;    // bound after the rate limit
+  double tau_min = 0.0;
+  double requested = 0.0;  // tau_prev + u + tau_s + tau_d, before the bounds
+  double applied = 0.0;    // the torque to command
+  bool limited = false;    // the bounds (or max_abs_torque) changed the requested torque
+  bool bounds_crossed = false;  // tau_max < tau_min: the printed order (min, then max) gives tau_min
+};
+
+// The terms as pure functions of the state (exposed for tests and the simulated environment).
+double SpringTorque(const SafetyFeedbackOptions& o, double theta);
+double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_dot);
+// The unrate-limited velocity bounds: velocity_gain (max_velocity - theta_dot) + gravity_gain
+// cos(theta), and the same with min_velocity.
+double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
+double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
+
+class SafetyFeedback {
+ public:
+  static absl::StatusOr<SafetyFeedback> Create(const SafetyFeedbackOptions& options);
+
+  // Forgets the previous bounds (start of a roll-out, after a reset).
+  void Reset();
+  // One control step: the torque to apply given the previously applied torque, the policy's
+  // increment u and the joint state measured now. Updates the previous bounds.
+  FeedbackTerms Apply(double tau_prev, double u, double theta, double theta_dot);
+
+  const SafetyFeedbackOptions& options() const { return options_; }
+
+ private:
+  explicit SafetyFeedback(const SafetyFeedbackOptions& options) : options_(options) {}
+
+  SafetyFeedbackOptions options_;
+  double prev_max_ = std::numeric_limits<double>::infinity();
+  double prev_min_ = -std::numeric_limits<double>::infinity();
+};
+
+}  // namespace reps
+
+#endif  // REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
