@@ -3,6 +3,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc videoio)
 
 add_library(reps_robot_bridge
   clock.cc
+  preprocessor.cc
   safety_feedback.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge
