@@ -2,6 +2,7 @@
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc videoio)
 
 add_library(reps_robot_bridge
+  camera_source.cc
   clock.cc
   preprocessor.cc
   safety_feedback.cc)
