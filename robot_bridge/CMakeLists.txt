@@ -5,6 +5,8 @@ add_library(reps_robot_bridge
   camera_source.cc
   clock.cc
   preprocessor.cc
+  robot_interface.cc
+  rollout_buffer.cc
   safety_feedback.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge

@@ -1,0 +1,511 @@
+#include "robot_bridge/rollout_buffer.h"
+
+#include <fcntl.h>
+#include <sys/stat.h>
+#include <unistd.h>
+
+#include <cerrno>
+#include <cstdio>
+#include <cstring>
+#include <filesystem>
+#include <fstream>
+#include <sstream>
+#include <utility>
+
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+
+namespace reps {
+namespace {
+
+static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
+              "the roll-out file encoding assumes a little-endian host");
+
+constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
+constexpr uint32_t kFormatVersion = 1;
+constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
+constexpr char kSuffix[] = ".rollout";
+constexpr char kTmpPrefix[] = ".tmp_";
+
+uint64_t Fnv1a64(std::string_view bytes) {
+  uint64_t h = 0xcbf29ce484222325ULL;
+  for (unsigned char c : bytes) {
+    h ^= c;
+    h *= 0x100000001b3ULL;
+  }
+  return h;
+}
+
+template <typename T>
+void Put(std::string* out, T v) {
+  out->append(reinterpret_cast<const char*>(&v), sizeof(T));
+}
+
+void PutString(std::string* out, const std::string& s) {
+  Put<uint32_t>(out, static_cast<uint32_t>(s.size()));
+  out->append(s);
+}
+
+void PutDoubles(std::string* out, const double* p, size_t n) {
+  out->append(reinterpret_cast<const char*>(p), n * sizeof(double));
+}
+
+class Reader {
+ public:
+  explicit Reader(std::string_view b) : b_(b) {}
+  template <typename T>
+  absl::Status Get(const char* field, T* v) {
+    if (b_.size() - pos_ < sizeof(T)) return Truncated(field);
+    std::memcpy(v, b_.data() + pos_, sizeof(T));
+    pos_ += sizeof(T);
+    return absl::OkStatus();
+  }
+  absl::Status GetString(const char* field, std::string* s) {
+    uint32_t n = 0;
+    if (absl::Status st = Get(field, &n); !st.ok()) return st;
+    if (b_.size() - pos_ < n) return Truncated(field);
+    s->assign(b_.data() + pos_, n);
+    pos_ += n;
+    return absl::OkStatus();
+  }
+  absl::Status GetBytes(const char* field, void* dst, uint64_t n) {
+    if (b_.size() - pos_ < n) return Truncated(field);
+    std::memcpy(dst, b_.data() + pos_, n);
+    pos_ += n;
+    return absl::OkStatus();
+  }
+  size_t pos() const { return pos_; }
+
+ private:
+  absl::Status Truncated(const char* field) const {
+    return absl::DataLossError(
+        absl::StrCat("roll-out file is truncated in field '", field, "' at byte ", pos_));
+  }
+  std::string_view b_;
+  size_t pos_ = 0;
+};
+
+bool ValidId(const std::string& id) {
+  if (id.empty() || id.size() > 200 || id[0] == '.') return false;
+  for (char c : id) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '.' || c == '_' || c == '-';
+    if (!ok) return false;
+  }
+  return true;
+}
+
+std::string ErrnoText(int e) { return std::strerror(e); }
+
+absl::Status FsyncDirectory(const std::string& dir) {
+  const int fd = ::open(dir.c_str(), O_RDONLY | O_DIRECTORY | O_CLOEXEC);
+  if (fd < 0) {
+    return absl::InternalError(absl::StrCat("open directory ", dir, ": ", ErrnoText(errno)));
+  }
+  const int rc = ::fsync(fd);
+  const int e = errno;
+  ::close(fd);
+  if (rc != 0) return absl::InternalError(absl::StrCat("fsync ", dir, ": ", ErrnoText(e)));
+  return absl::OkStatus();
+}
+
+absl::Status WriteFileDurably(const std::string& tmp, const std::string& final_path,
+                              const std::string& dir, std::string_view bytes) {
+  const int fd = ::open(tmp.c_str(), O_WRONLY | O_CREAT | O_TRUNC | O_CLOEXEC, 0644);
+  if (fd < 0) return absl::InternalError(absl::StrCat("create ", tmp, ": ", ErrnoText(errno)));
+  size_t done = 0;
+  while (done < bytes.size()) {
+    const ssize_t n = ::write(fd, bytes.data() + done, bytes.size() - done);
+    if (n < 0) {
+      if (errno == EINTR) continue;
+      const int e = errno;
+      ::close(fd);
+      ::unlink(tmp.c_str());
+      return absl::InternalError(absl::StrCat("write ", tmp, ": ", ErrnoText(e)));
+    }
+    done += static_cast<size_t>(n);
+  }
+  if (::fsync(fd) != 0) {
+    const int e = errno;
+    ::close(fd);
+    ::unlink(tmp.c_str());
+    return absl::InternalError(absl::StrCat("fsync ", tmp, ": ", ErrnoText(e)));
+  }
+  if (::close(fd) != 0) {
+    const int e = errno;
+    ::unlink(tmp.c_str());
+    return absl::InternalError(absl::StrCat("close ", tmp, ": ", ErrnoText(e)));
+  }
+  if (::rename(tmp.c_str(), final_path.c_str()) != 0) {
+    const int e = errno;
+    ::unlink(tmp.c_str());
+    return absl::InternalError(
+        absl::StrCat("rename ", tmp, " to ", final_path, ": ", ErrnoText(e)));
+  }
+  return FsyncDirectory(dir);
+}
+
+absl::StatusOr<std::string> ReadFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot read ", path));
+  std::ostringstream ss;
+  ss << in.rdbuf();
+  return ss.str();
+}
+
+}  // namespace
+
+std::string EncodeRollout(const Rollout& r) {
+  std::string out;
+  out.append(kMagic, sizeof(kMagic));
+  Put<uint32_t>(&out, kFormatVersion);
+  PutString(&out, r.id);
+  PutString(&out, r.worker_id);
+  Put<int64_t>(&out, r.policy_version);
+  Put<uint8_t>(&out, r.ended_by_reset ? 1 : 0);
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.observations.rows()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.observations.cols()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.actions.rows()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.actions.cols()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.rewards.size()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.clipped.size()));
+  // Row-major, so a file reads in time order.
+  for (Eigen::Index i = 0; i < r.observations.rows(); ++i) {
+    const Eigen::RowVectorXd row = r.observations.row(i);
+    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
+  }
+  for (Eigen::Index i = 0; i < r.actions.rows(); ++i) {
+    const Eigen::RowVectorXd row = r.actions.row(i);
+    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
+  }
+  PutDoubles(&out, r.rewards.data(), static_cast<size_t>(r.rewards.size()));
+  out.append(reinterpret_cast<const char*>(r.clipped.data()), r.clipped.size());
+  Put<uint64_t>(&out, Fnv1a64(out));
+  return out;
+}
+
+absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
+  if (bytes.size() < sizeof(kMagic) + sizeof(uint64_t) ||
+      std::memcmp(bytes.data(), kMagic, sizeof(kMagic)) != 0) {
+    return absl::DataLossError("not a roll-out file (bad magic or too short)");
+  }
+  const std::string_view body = bytes.substr(0, bytes.size() - sizeof(uint64_t));
+  uint64_t stored = 0;
+  std::memcpy(&stored, bytes.data() + body.size(), sizeof(stored));
+  if (stored != Fnv1a64(body)) {
+    return absl::DataLossError(absl::StrFormat(
+        "roll-out file checksum mismatch (stored %016x, computed %016x)", stored, Fnv1a64(body)));
+  }
+  Reader rd(body);
+  char magic[8];
+  Rollout r;
+  uint32_t version = 0;
+  uint8_t ended = 0;
+  uint64_t orows = 0, ocols = 0, arows = 0, acols = 0, nrew = 0, nclip = 0;
+  for (absl::Status s :
+       {rd.GetBytes("magic", magic, sizeof(magic)), rd.Get("format_version", &version)}) {
+    if (!s.ok()) return s;
+  }
+  if (version != kFormatVersion) {
+    return absl::DataLossError(absl::StrCat("roll-out file format_version is ", version,
+                                            "; this build reads ", kFormatVersion));
+  }
+  for (absl::Status s :
+       {rd.GetString("id", &r.id), rd.GetString("worker_id", &r.worker_id),
+        rd.Get("policy_version", &r.policy_version), rd.Get("ended_by_reset", &ended),
+        rd.Get("observations.rows", &orows), rd.Get("observations.cols", &ocols),
+        rd.Get("actions.rows", &arows), rd.Get("actions.cols", &acols),
+        rd.Get("rewards.size", &nrew), rd.Get("clipped.size", &nclip)}) {
+    if (!s.ok()) return s;
+  }
+  for (auto [name, n] : {std::pair<const char*, uint64_t>{"observations.rows", orows},
+                         {"observations.cols", ocols},
+                         {"actions.rows", arows},
+                         {"actions.cols", acols},
+                         {"rewards.size", nrew},
+                         {"clipped.size", nclip}}) {
+    if (n > kMaxElements) {
+      return absl::DataLossError(absl::StrCat("roll-out file field '", name, "' is ", n));
+    }
+  }
+  const uint64_t need = (orows * ocols + arows * acols + nrew) * sizeof(double) + nclip;
+  if (body.size() - rd.pos() != need) {
+    return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "' holds ",
+                                            body.size() - rd.pos(),
+                                            " payload bytes; its header says ", need));
+  }
+  r.ended_by_reset = ended != 0;
+  r.observations.resize(static_cast<Eigen::Index>(orows), static_cast<Eigen::Index>(ocols));
+  Eigen::RowVectorXd row;
+  for (uint64_t i = 0; i < orows; ++i) {
+    row.resize(static_cast<Eigen::Index>(ocols));
+    (void)rd.GetBytes("observations", row.data(), ocols * sizeof(double));
+    r.observations.row(static_cast<Eigen::Index>(i)) = row;
+  }
+  r.actions.resize(static_cast<Eigen::Index>(arows), static_cast<Eigen::Index>(acols));
+  for (uint64_t i = 0; i < arows; ++i) {
+    row.resize(static_cast<Eigen::Index>(acols));
+    (void)rd.GetBytes("actions", row.data(), acols * sizeof(double));
+    r.actions.row(static_cast<Eigen::Index>(i)) = row;
+  }
+  r.rewards.resize(static_cast<Eigen::Index>(nrew));
+  (void)rd.GetBytes("rewards", r.rewards.data(), nrew * sizeof(double));
+  r.clipped.resize(nclip);
+  (void)rd.GetBytes("clipped", r.clipped.data(), nclip);
+  return r;
+}
+
+absl::StatusOr<std::unique_ptr<RolloutBuffer>> RolloutBuffer::Open(const std::string& directory) {
+  namespace fs = std::filesystem;
+  if (directory.empty()) return absl::InvalidArgumentError("roll-out buffer directory is empty");
+  std::error_code ec;
+  fs::create_directories(directory, ec);
+  if (ec) {
+    return absl::InternalError(
+        absl::StrCat("cannot create roll-out buffer directory ", directory, ": ", ec.message()));
+  }
+  std::unique_ptr<RolloutBuffer> buf(new RolloutBuffer(directory));
+  absl::MutexLock lock(&buf->mu_);
+  for (const fs::directory_entry& e : fs::directory_iterator(directory, ec)) {
+    if (!e.is_regular_file()) continue;
+    const std::string name = e.path().filename().string();
+    if (name.rfind(kTmpPrefix, 0) == 0) {
+      fs::remove(e.path(), ec);  // an interrupted Put(): never acknowledged
+      continue;
+    }
+    const size_t suffix = name.size() >= sizeof(kSuffix) - 1 ? name.size() - (sizeof(kSuffix) - 1)
+                                                            : std::string::npos;
+    const size_t sep = name.find('_');
+    int64_t order = 0;
+    if (suffix == std::string::npos || name.compare(suffix, std::string::npos, kSuffix) != 0 ||
+        sep == std::string::npos || sep >= suffix ||
+        !absl::SimpleAtoi(name.substr(0, sep), &order)) {
+      continue;  // not ours
+    }
+    buf->entries_[order] = {name.substr(sep + 1, suffix - sep - 1), name};
+    buf->next_order_ = std::max(buf->next_order_, order + 1);
+  }
+  if (ec) {
+    return absl::InternalError(
+        absl::StrCat("cannot list roll-out buffer directory ", directory, ": ", ec.message()));
+  }
+  return buf;
+}
+
+absl::Status RolloutBuffer::Put(const Rollout& r) {
+  if (!ValidId(r.id)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "roll-out id '", r.id, "' is not 1-200 characters of [A-Za-z0-9._-] not starting with '.'"));
+  }
+  const std::string bytes = EncodeRollout(r);
+  absl::MutexLock lock(&mu_);
+  for (const auto& [order, entry] : entries_) {
+    if (entry.first == r.id) {
+      return absl::AlreadyExistsError(absl::StrCat("roll-out '", r.id, "' is already buffered"));
+    }
+  }
+  const int64_t order = next_order_;
+  const std::string name = absl::StrFormat("%016d_%s%s", order, r.id, kSuffix);
+  const std::string tmp = absl::StrCat(dir_, "/", kTmpPrefix, name);
+  if (absl::Status s = WriteFileDurably(tmp, absl::StrCat(dir_, "/", name), dir_, bytes);
+      !s.ok()) {
+    return s;
+  }
+  entries_[order] = {r.id, name};
+  next_order_ = order + 1;
+  return absl::OkStatus();
+}
+
+std::vector<std::string> RolloutBuffer::Ids() const {
+  absl::MutexLock lock(&mu_);
+  std::vector<std::string> ids;
+  ids.reserve(entries_.size());
+  for (const auto& [order, entry] : entries_) ids.push_back(entry.first);
+  return ids;
+}
+
+absl::StatusOr<Rollout> RolloutBuffer::Load(const std::string& id) {
+  absl::MutexLock lock(&mu_);
+  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+    if (it->second.first != id) continue;
+    const std::string path = absl::StrCat(dir_, "/", it->second.second);
+    absl::StatusOr<std::string> bytes = ReadFile(path);
+    absl::StatusOr<Rollout> r =
+        bytes.ok() ? DecodeRollout(*bytes) : absl::StatusOr<Rollout>(bytes.status());
+    if (r.ok() && r->id != id) {
+      r = absl::DataLossError(absl::StrCat("file holds roll-out '", r->id, "'"));
+    }
+    if (r.ok()) return r;
+    // Unreadable: keep it for a person to look at, out of the upload path.
+    namespace fs = std::filesystem;
+    std::error_code ec;
+    const std::string corrupt = absl::StrCat(dir_, "/corrupt");
+    fs::create_directories(corrupt, ec);
+    fs::rename(path, absl::StrCat(corrupt, "/", it->second.second), ec);
+    entries_.erase(it);
+    ++quarantined_;
+    return absl::DataLossError(absl::StrCat("buffered roll-out '", id, "' (", path,
+                                            ") is unreadable and was moved to ", corrupt, ": ",
+                                            r.status().message()));
+  }
+  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+}
+
+absl::Status RolloutBuffer::Remove(const std::string& id) {
+  absl::MutexLock lock(&mu_);
+  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+    if (it->second.first != id) continue;
+    const std::string path = absl::StrCat(dir_, "/", it->second.second);
+    if (::unlink(path.c_str()) != 0 && errno != ENOENT) {
+      return absl::InternalError(absl::StrCat("remove ", path, ": ", ErrnoText(errno)));
+    }
+    entries_.erase(it);
+    return FsyncDirectory(dir_);
+  }
+  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+}
+
+int64_t RolloutBuffer::size() const {
+  absl::MutexLock lock(&mu_);
+  return static_cast<int64_t>(entries_.size());
+}
+
+int RolloutBuffer::quarantined() const {
+  absl::MutexLock lock(&mu_);
+  return quarantined_;
+}
+
+absl::Status UploadPumpOptions::Validate() const {
+  if (batch_size < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("UploadPumpOptions.batch_size is ", batch_size, "; it must be >= 1"));
+  }
+  for (auto [name, d] :
+       {std::pair<const char*, absl::Duration>{"upload_timeout", upload_timeout},
+        {"initial_backoff", initial_backoff},
+        {"max_backoff", max_backoff},
+        {"idle_poll", idle_poll}}) {
+    if (!(d > absl::ZeroDuration()) || d == absl::InfiniteDuration()) {
+      return absl::InvalidArgumentError(absl::StrCat("UploadPumpOptions.", name, " is ",
+                                                     absl::FormatDuration(d),
+                                                     "; it must be finite and > 0"));
+    }
+  }
+  if (initial_backoff > max_backoff) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "UploadPumpOptions.initial_backoff (", absl::FormatDuration(initial_backoff),
+        ") exceeds max_backoff (", absl::FormatDuration(max_backoff), ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<std::unique_ptr<UploadPump>> UploadPump::Create(RolloutBuffer* buffer,
+                                                               RolloutUploader* uploader,
+                                                               Clock* clock,
+                                                               const UploadPumpOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  if (buffer == nullptr || uploader == nullptr || clock == nullptr) {
+    return absl::InvalidArgumentError("UploadPump::Create: buffer, uploader and clock are needed");
+  }
+  return std::unique_ptr<UploadPump>(new UploadPump(buffer, uploader, clock, options));
+}
+
+UploadPump::~UploadPump() { Stop(); }
+
+absl::StatusOr<int> UploadPump::PumpOnce() {
+  absl::MutexLock pump_lock(&pump_mu_);
+  std::vector<std::string> ids = buffer_->Ids();
+  if (ids.size() > static_cast<size_t>(options_.batch_size)) ids.resize(options_.batch_size);
+  std::vector<Rollout> batch;
+  std::string load_error;
+  for (const std::string& id : ids) {
+    absl::StatusOr<Rollout> r = buffer_->Load(id);
+    if (r.ok()) {
+      batch.push_back(*std::move(r));
+    } else {
+      load_error = std::string(r.status().message());
+    }
+  }
+  if (!load_error.empty()) {
+    absl::MutexLock lock(&mu_);
+    stats_.last_error = load_error;
+  }
+  if (batch.empty()) return 0;
+  const absl::Status sent = uploader_->Upload(batch, clock_->Now() + options_.upload_timeout);
+  if (!sent.ok()) {
+    absl::MutexLock lock(&mu_);
+    ++stats_.failed_attempts;
+    stats_.last_error = std::string(sent.message());
+    return sent;
+  }
+  int removed = 0;
+  std::string remove_error;
+  for (const Rollout& r : batch) {
+    if (absl::Status s = buffer_->Remove(r.id); s.ok()) {
+      ++removed;
+    } else {
+      remove_error = std::string(s.message());
+    }
+  }
+  absl::MutexLock lock(&mu_);
+  stats_.uploaded += static_cast<int64_t>(batch.size());
+  stats_.last_success = clock_->Now();
+  if (!remove_error.empty()) stats_.last_error = remove_error;
+  return static_cast<int>(batch.size());
+}
+
+void UploadPump::Start() {
+  absl::MutexLock lock(&mu_);
+  if (thread_.joinable() || stop_) return;
+  thread_ = std::thread([this] { Loop(); });
+}
+
+void UploadPump::Notify() {
+  absl::MutexLock lock(&mu_);
+  notified_ = true;
+}
+
+void UploadPump::Stop() {
+  {
+    absl::MutexLock lock(&mu_);
+    stop_ = true;
+  }
+  if (thread_.joinable()) thread_.join();
+}
+
+UploadStats UploadPump::stats() const {
+  absl::MutexLock lock(&mu_);
+  return stats_;
+}
+
+void UploadPump::Loop() {
+  absl::Duration backoff = options_.initial_backoff;
+  for (;;) {
+    {
+      absl::MutexLock lock(&mu_);
+      if (stop_) return;
+      notified_ = false;
+    }
+    const absl::StatusOr<int> n = PumpOnce();
+    absl::Duration wait;
+    bool wake_on_notify = true;
+    if (!n.ok()) {
+      // The learner is away: new roll-outs must not cut the backoff short.
+      wait = backoff;
+      backoff = std::min(backoff * 2, options_.max_backoff);
+      wake_on_notify = false;
+    } else {
+      backoff = options_.initial_backoff;
+      wait = (*n > 0 && buffer_->size() > 0) ? absl::ZeroDuration() : options_.idle_poll;
+    }
+    // Real-time waits: this thread paces network retries, not the control loop.
+    absl::MutexLock lock(&mu_);
+    auto wake = [this, wake_on_notify]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return stop_ || (wake_on_notify && notified_);
+    };
+    if (wait > absl::ZeroDuration()) mu_.AwaitWithTimeout(absl::Condition(&wake), wait);
+  }
+}
+
+}  // namespace reps

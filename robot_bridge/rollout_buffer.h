@@ -1,0 +1,134 @@
+// Finished roll-outs on local disk until the learner has them. RolloutBuffer is a directory of
+// one file per roll-out, written to a hidden temporary name, fsync'ed, renamed to its final name
+// and the directory fsync'ed: a crash at any instant leaves either no file or a complete one
+// under the final name, and a restart finds every roll-out Put() acknowledged (DESIGN §8).
+// Each file carries a checksum; one that fails it is moved to corrupt/ by Load(), not deleted.
+// UploadPump moves buffered roll-outs to a RolloutUploader (the service client library will
+// implement it), oldest first, removing each batch only once the learner acknowledged it; ids
+// make a resend after a crash harmless (the service treats a known id as a no-op).
+// RolloutBuffer and UploadPump are thread-safe (one internal mutex each).
+#ifndef REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_
+#define REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_
+
+#include <cstdint>
+#include <map>
+#include <memory>
+#include <string>
+#include <string_view>
+#include <thread>
+#include <vector>
+
+#include "absl/base/thread_annotations.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/time.h"
+#include "client/runtime/rollout.h"
+#include "robot_bridge/clock.h"
+
+namespace reps {
+
+// The on-disk encoding: "REPSROL1", then the fields (little-endian), then an FNV-1a 64 checksum
+// of everything before it. Decode rejects anything malformed with a message saying what.
+std::string EncodeRollout(const Rollout& r);
+absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes);
+
+class RolloutBuffer {
+ public:
+  // Creates the directory if needed, deletes leftover temporaries of an interrupted Put() (never
+  // acknowledged), and indexes the finished files (read and checked lazily, by Load()).
+  static absl::StatusOr<std::unique_ptr<RolloutBuffer>> Open(const std::string& directory);
+
+  // Durably stores r (its id: 1-200 chars of [A-Za-z0-9._-], not starting with '.'; unique in
+  // the buffer). OK means it survives a crash.
+  absl::Status Put(const Rollout& r);
+  // Buffered ids, oldest Put() first (the order survives restarts).
+  std::vector<std::string> Ids() const;
+  // DataLoss if the file is unreadable; it is then moved to <directory>/corrupt/ and dropped from
+  // the buffer (kept for a person to inspect, out of the upload path).
+  absl::StatusOr<Rollout> Load(const std::string& id);
+  absl::Status Remove(const std::string& id);
+  int64_t size() const;
+  // Files moved to corrupt/ by Load().
+  int quarantined() const;
+  const std::string& directory() const { return dir_; }
+
+ private:
+  explicit RolloutBuffer(std::string dir) : dir_(std::move(dir)) {}
+
+  const std::string dir_;
+  mutable absl::Mutex mu_;
+  int quarantined_ ABSL_GUARDED_BY(mu_) = 0;
+  // put order -> (id, file name)
+  std::map<int64_t, std::pair<std::string, std::string>> entries_ ABSL_GUARDED_BY(mu_);
+  int64_t next_order_ ABSL_GUARDED_BY(mu_) = 1;
+};
+
+class RolloutUploader {
+ public:
+  virtual ~RolloutUploader() = default;
+  // Sends a batch; OK only once the learner has acknowledged every roll-out in it as durable.
+  // Must return by `deadline` (on the pump's clock).
+  virtual absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) = 0;
+};
+
+struct UploadPumpOptions {
+  int batch_size = 10;
+  absl::Duration upload_timeout = absl::Seconds(10);  // deadline of one Upload()
+  absl::Duration initial_backoff = absl::Milliseconds(200);
+  absl::Duration max_backoff = absl::Seconds(10);
+  absl::Duration idle_poll = absl::Seconds(1);  // background thread: recheck an empty buffer
+  // batch_size >= 1; durations > 0; initial_backoff <= max_backoff.
+  absl::Status Validate() const;
+};
+
+struct UploadStats {
+  int64_t uploaded = 0;         // roll-outs acknowledged and removed
+  int64_t failed_attempts = 0;  // Upload() calls that failed
+  std::string last_error;
+  absl::Time last_success = absl::InfinitePast();
+};
+
+class UploadPump {
+ public:
+  // buffer, uploader and clock must outlive the pump.
+  static absl::StatusOr<std::unique_ptr<UploadPump>> Create(RolloutBuffer* buffer,
+                                                            RolloutUploader* uploader,
+                                                            Clock* clock,
+                                                            const UploadPumpOptions& options);
+  ~UploadPump();  // Stop()
+
+  // One attempt on the oldest batch_size roll-outs; the number uploaded (0 if the buffer is
+  // empty) or the uploader's error (the roll-outs stay buffered). A roll-out that cannot be
+  // loaded any more is skipped and reported in last_error.
+  absl::StatusOr<int> PumpOnce();
+
+  // A background thread that calls PumpOnce() while the buffer is non-empty, backing off
+  // exponentially after failures; Notify() wakes it (after a Put). Stop() joins it.
+  void Start();
+  void Notify();
+  void Stop();
+  UploadStats stats() const;
+
+ private:
+  UploadPump(RolloutBuffer* buffer, RolloutUploader* uploader, Clock* clock,
+             const UploadPumpOptions& options)
+      : buffer_(buffer), uploader_(uploader), clock_(clock), options_(options) {}
+  void Loop();
+
+  RolloutBuffer* const buffer_;
+  RolloutUploader* const uploader_;
+  Clock* const clock_;
+  const UploadPumpOptions options_;
+
+  absl::Mutex pump_mu_;  // serialises PumpOnce() (caller thread vs. background thread)
+  mutable absl::Mutex mu_;
+  UploadStats stats_ ABSL_GUARDED_BY(mu_);
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  bool notified_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;
+};
+
+}  // namespace reps
+
+#endif  // REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_

@@ -1,0 +1,242 @@
+#include "robot_bridge/rollout_buffer.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <filesystem>
+#include <fstream>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace reps {
+namespace {
+
+namespace fs = std::filesystem;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+std::string FreshDir(const std::string& name) {
+  static std::atomic<int> counter{0};
+  const std::string dir =
+      absl::StrCat(::testing::TempDir(), "/rollout_buffer_", name, "_", getpid(), "_", counter++);
+  fs::remove_all(dir);
+  return dir;
+}
+
+Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
+  Rollout r;
+  r.id = id;
+  r.worker_id = "robot-1";
+  r.policy_version = 7;
+  r.ended_by_reset = steps % 2 == 0;
+  r.observations.resize(steps + 1, obs_dim);
+  for (int i = 0; i <= steps; ++i) {
+    for (int j = 0; j < obs_dim; ++j) r.observations(i, j) = 0.1 * i - 0.01 * j + 1e-17 * i * j;
+  }
+  r.actions.resize(steps, 1);
+  r.rewards.resize(steps);
+  r.clipped.resize(steps);
+  for (int i = 0; i < steps; ++i) {
+    r.actions(i, 0) = -0.3 * i;
+    r.rewards(i) = 0.5 / (i + 1);
+    r.clipped[i] = i == 1;
+  }
+  return r;
+}
+
+void ExpectSame(const Rollout& a, const Rollout& b) {
+  EXPECT_EQ(a.id, b.id);
+  EXPECT_EQ(a.worker_id, b.worker_id);
+  EXPECT_EQ(a.policy_version, b.policy_version);
+  EXPECT_EQ(a.ended_by_reset, b.ended_by_reset);
+  EXPECT_EQ(a.observations, b.observations);  // bit-for-bit
+  EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.rewards, b.rewards);
+  EXPECT_EQ(a.clipped, b.clipped);
+}
+
+TEST(RolloutEncodingTest, RoundTripsBitForBit) {
+  const Rollout r = MakeRollout("r-1", 50, 601);
+  absl::StatusOr<Rollout> back = DecodeRollout(EncodeRollout(r));
+  ASSERT_TRUE(back.ok()) << back.status();
+  ExpectSame(r, *back);
+}
+
+TEST(RolloutEncodingTest, RejectsDamagedBytes) {
+  const std::string bytes = EncodeRollout(MakeRollout("r-1"));
+  EXPECT_THAT(DecodeRollout("hello").status().message(), HasSubstr("bad magic"));
+  EXPECT_THAT(DecodeRollout(bytes.substr(0, bytes.size() - 3)).status().message(),
+              HasSubstr("checksum mismatch"));
+  std::string flipped = bytes;
+  flipped[bytes.size() / 2] ^= 0x40;
+  EXPECT_EQ(DecodeRollout(flipped).status().code(), absl::StatusCode::kDataLoss);
+}
+
+TEST(RolloutBufferTest, PutIsDurableUnderTheFinalNameWithNoTemporaryLeft) {
+  const std::string dir = FreshDir("put");
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok()) << buf.status();
+  ASSERT_TRUE((*buf)->Put(MakeRollout("a")).ok());
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename());
+  EXPECT_THAT(names, ElementsAre("0000000000000001_a.rollout"));
+  EXPECT_EQ((*buf)->size(), 1);
+}
+
+TEST(RolloutBufferTest, SurvivesARestartInOrder) {
+  const std::string dir = FreshDir("restart");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    ASSERT_TRUE(buf.ok());
+    for (const char* id : {"c", "a", "b"}) ASSERT_TRUE((*buf)->Put(MakeRollout(id)).ok());
+  }
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("c", "a", "b"));  // Put order, not name order
+  absl::StatusOr<Rollout> a = (*buf)->Load("a");
+  ASSERT_TRUE(a.ok()) << a.status();
+  ExpectSame(*a, MakeRollout("a"));
+  // New roll-outs go after the old ones.
+  ASSERT_TRUE((*buf)->Put(MakeRollout("d")).ok());
+  ASSERT_TRUE((*buf)->Remove("c").ok());
+  auto again = RolloutBuffer::Open(dir);
+  EXPECT_THAT((*again)->Ids(), ElementsAre("a", "b", "d"));
+}
+
+TEST(RolloutBufferTest, AnInterruptedPutLeavesNothingBehindAfterRestart) {
+  const std::string dir = FreshDir("crash");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    ASSERT_TRUE((*buf)->Put(MakeRollout("kept")).ok());
+  }
+  // What a crash between write and rename leaves: a partial temporary.
+  const std::string bytes = EncodeRollout(MakeRollout("torn"));
+  std::ofstream(absl::StrCat(dir, "/.tmp_0000000000000002_torn.rollout"), std::ios::binary)
+      << bytes.substr(0, bytes.size() / 2);
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("kept"));
+  EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/.tmp_0000000000000002_torn.rollout")));
+}
+
+TEST(RolloutBufferTest, UnreadableFileIsQuarantinedNotDeleted) {
+  const std::string dir = FreshDir("corrupt");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    ASSERT_TRUE((*buf)->Put(MakeRollout("good")).ok());
+    ASSERT_TRUE((*buf)->Put(MakeRollout("bad")).ok());
+  }
+  const std::string bad = absl::StrCat(dir, "/0000000000000002_bad.rollout");
+  fs::resize_file(bad, fs::file_size(bad) - 10);
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  absl::StatusOr<Rollout> r = (*buf)->Load("bad");
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(r.status().message(), HasSubstr("moved to"));
+  EXPECT_TRUE(fs::exists(absl::StrCat(dir, "/corrupt/0000000000000002_bad.rollout")));
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("good"));
+  EXPECT_EQ((*buf)->quarantined(), 1);
+}
+
+TEST(RolloutBufferTest, RejectsUnsafeAndDuplicateIds) {
+  auto buf = RolloutBuffer::Open(FreshDir("ids"));
+  ASSERT_TRUE(buf.ok());
+  for (const char* id : {"", "../escape", "a/b", ".hidden", "sp ace"}) {
+    EXPECT_EQ((*buf)->Put(MakeRollout(id)).code(), absl::StatusCode::kInvalidArgument) << id;
+  }
+  ASSERT_TRUE((*buf)->Put(MakeRollout("x")).ok());
+  EXPECT_EQ((*buf)->Put(MakeRollout("x")).code(), absl::StatusCode::kAlreadyExists);
+}
+
+class RecordingUploader : public RolloutUploader {
+ public:
+  absl::Status Upload(const std::vector<Rollout>& batch, absl::Time) override {
+    absl::MutexLock lock(&mu_);
+    if (!fail_.ok()) return fail_;
+    for (const Rollout& r : batch) ids_.push_back(r.id);
+    batches_.push_back(static_cast<int>(batch.size()));
+    return absl::OkStatus();
+  }
+  void set_failure(absl::Status s) {
+    absl::MutexLock lock(&mu_);
+    fail_ = std::move(s);
+  }
+  std::vector<std::string> ids() {
+    absl::MutexLock lock(&mu_);
+    return ids_;
+  }
+  std::vector<int> batches() {
+    absl::MutexLock lock(&mu_);
+    return batches_;
+  }
+  bool HasAtLeast(size_t n) {
+    absl::MutexLock lock(&mu_);
+    return ids_.size() >= n;
+  }
+
+ private:
+  absl::Mutex mu_;
+  absl::Status fail_;
+  std::vector<std::string> ids_;
+  std::vector<int> batches_;
+};
+
+TEST(UploadPumpTest, UploadsOldestFirstInBatchesAndRemovesOnlyWhatWasAcknowledged) {
+  auto buf = RolloutBuffer::Open(FreshDir("pump"));
+  ASSERT_TRUE(buf.ok());
+  for (int i = 0; i < 5; ++i) ASSERT_TRUE((*buf)->Put(MakeRollout(absl::StrCat("r", i))).ok());
+  RecordingUploader up;
+  ManualClock clock;
+  UploadPumpOptions o;
+  o.batch_size = 2;
+  auto pump = UploadPump::Create(buf->get(), &up, &clock, o);
+  ASSERT_TRUE(pump.ok());
+
+  up.set_failure(absl::UnavailableError("learner down"));
+  EXPECT_EQ((*pump)->PumpOnce().status().code(), absl::StatusCode::kUnavailable);
+  EXPECT_EQ((*buf)->size(), 5);
+  EXPECT_EQ((*pump)->stats().failed_attempts, 1);
+  EXPECT_EQ((*pump)->stats().last_error, "learner down");
+
+  up.set_failure(absl::OkStatus());
+  EXPECT_EQ(*(*pump)->PumpOnce(), 2);
+  EXPECT_EQ(*(*pump)->PumpOnce(), 2);
+  EXPECT_EQ(*(*pump)->PumpOnce(), 1);
+  EXPECT_EQ(*(*pump)->PumpOnce(), 0);
+  EXPECT_THAT(up.ids(), ElementsAre("r0", "r1", "r2", "r3", "r4"));
+  EXPECT_THAT(up.batches(), ElementsAre(2, 2, 1));
+  EXPECT_EQ((*buf)->size(), 0);
+  EXPECT_EQ((*pump)->stats().uploaded, 5);
+  EXPECT_EQ((*pump)->stats().last_success, clock.Now());
+}
+
+TEST(UploadPumpTest, BackgroundThreadDrainsTheBuffer) {
+  auto buf = RolloutBuffer::Open(FreshDir("background"));
+  ASSERT_TRUE(buf.ok());
+  RecordingUploader up;
+  UploadPumpOptions o;
+  o.idle_poll = absl::Milliseconds(5);
+  auto pump = UploadPump::Create(buf->get(), &up, RealClock(), o);
+  ASSERT_TRUE(pump.ok());
+  (*pump)->Start();
+  for (int i = 0; i < 3; ++i) {
+    ASSERT_TRUE((*buf)->Put(MakeRollout(absl::StrCat("bg", i))).ok());
+    (*pump)->Notify();
+  }
+  // Liveness bound only (no timing is asserted): poll until the pump has caught up.
+  for (int i = 0; i < 3000 && !(up.HasAtLeast(3) && (*buf)->size() == 0); ++i) {
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  (*pump)->Stop();
+  EXPECT_THAT(up.ids(), ElementsAre("bg0", "bg1", "bg2"));
+  EXPECT_EQ((*buf)->size(), 0);
+}
+
+}  // namespace
+}  // namespace reps
