@@ -4,6 +4,7 @@ find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc videoio)
 add_library(reps_robot_bridge
   camera_source.cc
   clock.cc
+  control_loop.cc
   preprocessor.cc
   robot_interface.cc
   rollout_buffer.cc

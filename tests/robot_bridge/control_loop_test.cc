@@ -1,0 +1,499 @@
+#include "robot_bridge/control_loop.h"
+
+#include <unistd.h>
+
+#include <atomic>
+#include <cmath>
+#include <filesystem>
+#include <string>
+#include <vector>
+
+#include "absl/strings/str_cat.h"
+#include "client/runtime/gaussian_policy.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgproc.hpp"
+#include "tests/robot_bridge/fakes.h"
+
+namespace reps {
+namespace {
+
+using ::testing::Contains;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+
+constexpr double kPi = 3.14159265358979323846;
+const absl::Duration kFrame = absl::Seconds(1.0 / 30.0);
+const absl::Duration kStep = 3 * kFrame;
+
+std::shared_ptr<const Policy> ExploratoryPolicy(int dim) {
+  ActionBounds bounds{Eigen::VectorXd::Constant(1, -0.5), Eigen::VectorXd::Constant(1, 0.5)};
+  auto p = GaussianPolicy::Exploratory(dim, bounds, 0.2);
+  EXPECT_TRUE(p.ok()) << p.status();
+  return std::make_shared<GaussianPolicy>(*std::move(p));
+}
+
+cv::Mat RodImage() {
+  cv::Mat img(60, 80, CV_8UC3, cv::Scalar(120, 120, 120));
+  cv::line(img, cv::Point(40, 30), cv::Point(40, 55), cv::Scalar(0, 0, 255), 4);
+  return img;
+}
+
+std::string FreshDir(const std::string& name) {
+  static std::atomic<int> counter{0};
+  const std::string dir =
+      absl::StrCat(::testing::TempDir(), "/control_loop_", name, "_", getpid(), "_", counter++);
+  std::filesystem::remove_all(dir);
+  return dir;
+}
+
+// Everything a loop needs, on one manual clock.
+struct Rig {
+  explicit Rig(ObservationKind kind = ObservationKind::kJoints, std::string dir = "")
+      : camera(&clock, kFrame, RodImage()), robot(&clock) {
+    options.observation = kind;
+    options.rollout_id_prefix = "test-run";
+    options.worker_id = "bridge-test";
+    options.log = [this](std::string_view line) { logs.emplace_back(line); };
+    options.on_step = [this](const StepRecord& r) {
+      steps.push_back(r);
+      if (after_step) after_step(r);
+    };
+    policy.policy = ExploratoryPolicy(options.observation_dim());
+    policy.version = 3;
+    policy.last_contact = clock.Now();
+    auto b = RolloutBuffer::Open(dir.empty() ? FreshDir("rig") : dir);
+    EXPECT_TRUE(b.ok()) << b.status();
+    buffer = *std::move(b);
+  }
+  void Build() {
+    auto l = ControlLoop::Create(options, {&clock, &camera, &robot, &policy, buffer.get()});
+    ASSERT_TRUE(l.ok()) << l.status();
+    loop = *std::move(l);
+  }
+  ControlLoop::TickResult MustTick() {
+    if (learner_alive) policy.last_contact = clock.Now();
+    absl::StatusOr<ControlLoop::TickResult> r = loop->Tick();
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : ControlLoop::TickResult{};
+  }
+  // Ticks until a roll-out ends (completed or held); returns that tick's result.
+  ControlLoop::TickResult TickUntilRolloutEnds(int max_ticks = 1000) {
+    for (int i = 0; i < max_ticks; ++i) {
+      const ControlLoop::TickResult r = MustTick();
+      if (r.event == ControlLoop::Event::kRolloutCompleted || r.event == ControlLoop::Event::kHold) {
+        return r;
+      }
+    }
+    ADD_FAILURE() << "no roll-out end within " << max_ticks << " ticks";
+    return {};
+  }
+  Rollout OnlyBufferedRollout() {
+    const std::vector<std::string> ids = buffer->Ids();
+    EXPECT_EQ(ids.size(), 1u);
+    if (ids.empty()) return {};
+    absl::StatusOr<Rollout> r = buffer->Load(ids.back());
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? *r : Rollout{};
+  }
+  ManualClock clock;
+  FakeCamera camera;
+  FakeRobot robot;
+  FakePolicySource policy;
+  std::unique_ptr<RolloutBuffer> buffer;
+  ControlLoopOptions options;
+  std::unique_ptr<ControlLoop> loop;
+  std::vector<StepRecord> steps;
+  std::vector<std::string> logs;
+  std::function<void(const StepRecord&)> after_step;
+  bool learner_alive = true;  // MustTick() refreshes the learner's last contact
+};
+
+TEST(ControlLoopOptionsTest, DefaultsValidateAndRejectBadValuesNamingTheField) {
+  ControlLoopOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  EXPECT_EQ(o.observation_dim(), 601);
+  EXPECT_EQ(o.start_angles.size(), 10u);
+  o.frames_per_step = 0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("frames_per_step is 0"));
+  o = {};
+  o.start_angles = {1.5};
+  EXPECT_THAT(o.Validate().message(), HasSubstr("start_angles[0] is 1.5"));
+  o = {};
+  o.rollout_id_prefix = "a/b";
+  EXPECT_THAT(o.Validate().message(), HasSubstr("rollout_id_prefix is 'a/b'"));
+  o = {};
+  o.safe_max_angle = 2.0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("safe_max_angle <= hard_max_angle"));
+  o = {};
+  o.learner_timeout = absl::ZeroDuration();
+  EXPECT_THAT(o.Validate().message(), HasSubstr("learner_timeout is 0"));
+}
+
+TEST(RobotSwingUpRewardTest, MatchesSection38) {
+  EXPECT_DOUBLE_EQ(RobotSwingUpReward(0.0, 0.0), 1.0);
+  EXPECT_NEAR(RobotSwingUpReward(-kPi, 2.0), std::exp(-std::pow(1.5 * kPi, 2)) - 0.002, 1e-15);
+  // Past 0.25 rad the joint-limit term: exp(-(0.75)^2) - 2 * (0.5 - 0.25).
+  EXPECT_NEAR(RobotSwingUpReward(0.5, 0.0), std::exp(-0.5625) - 0.5, 1e-15);
+}
+
+TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
+  Rig rig(ObservationKind::kVision);
+  rig.camera.jitter = [](int64_t k) { return absl::Milliseconds((k * 7919) % 11 - 5); };
+  rig.Build();
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+
+  ASSERT_EQ(rig.steps.size(), 50u);
+  for (size_t i = 1; i < rig.steps.size(); ++i) {
+    EXPECT_EQ(rig.steps[i].frame_sequence - rig.steps[i - 1].frame_sequence, 3) << i;
+    EXPECT_EQ(rig.steps[i].frame_time, rig.camera.Arrival(rig.steps[i].frame_sequence));
+  }
+  // 50 step commands (ramped over one control step) and the hold sent at the roll-out's end.
+  ASSERT_EQ(rig.robot.commands.size(), 51u);
+  for (size_t i = 0; i < 50; ++i) {
+    EXPECT_EQ(rig.robot.commands[i].ramp, kStep);
+    EXPECT_EQ(rig.robot.commands[i].time, rig.steps[i].command_time);
+    EXPECT_EQ(rig.robot.commands[i].torque, rig.steps[i].feedback.applied);
+  }
+  // The measured period is the mean spacing of the control frames (jitter included).
+  const LoopStats& s = rig.loop->stats();
+  EXPECT_EQ(s.period.count, 50);  // 49 within the roll-out's steps + the final observation
+  EXPECT_EQ(s.period.sum, rig.camera.Arrival(rig.steps.back().frame_sequence + 3) -
+                              rig.camera.Arrival(rig.steps.front().frame_sequence));
+  EXPECT_GT(s.period.max, s.period.min);
+  EXPECT_EQ(s.overruns, 0);
+  EXPECT_EQ(s.rollouts_completed, 1);
+
+  const Rollout r = rig.OnlyBufferedRollout();
+  EXPECT_EQ(r.id, "test-run-000000");
+  EXPECT_EQ(r.worker_id, "bridge-test");
+  EXPECT_EQ(r.policy_version, 3);
+  EXPECT_TRUE(r.ended_by_reset);
+  EXPECT_TRUE(r.Validate(601, 1, 50).ok()) << r.Validate(601, 1, 50);
+  EXPECT_EQ(r.steps(), 50);
+  // The last observation element is the previously applied torque: the reset's holding torque,
+  // then each step's commanded torque.
+  EXPECT_EQ(r.observations(0, 600), rig.robot.holding_torque);
+  for (int t = 1; t <= 50; ++t) EXPECT_EQ(r.observations(t, 600), rig.steps[t - 1].feedback.applied);
+  // Nothing moves in the fake images: every difference image is zero.
+  EXPECT_EQ(r.observations.middleCols(300, 300).cwiseAbs().maxCoeff(), 0.0);
+  for (int t = 0; t < 50; ++t) EXPECT_EQ(r.actions(t, 0), rig.steps[t].u);
+}
+
+TEST(ControlLoopTest, ResetsEveryFiftyStepsCyclingThroughTheTenStartAngles) {
+  Rig rig;
+  rig.Build();
+  for (int i = 0; i < 12; ++i) {
+    EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+  }
+  const std::vector<double> angles = DefaultStartAngles();
+  ASSERT_EQ(rig.robot.starts.size(), 12u);
+  for (int i = 0; i < 12; ++i) EXPECT_EQ(rig.robot.starts[i], angles[i % 10]);
+  EXPECT_EQ(rig.buffer->size(), 12);
+  EXPECT_EQ(rig.buffer->Ids().back(), "test-run-000011");
+  absl::StatusOr<Rollout> r = rig.buffer->Load("test-run-000011");
+  ASSERT_TRUE(r.ok());
+  // Joint observations: [theta, theta_dot, tau_prev], starting at rest at the start angle.
+  EXPECT_EQ(r->observations(0, 0), angles[1]);
+  EXPECT_EQ(r->observations(0, 1), 0.0);
+  EXPECT_EQ(r->observations(0, 2), rig.robot.holding_torque);
+}
+
+TEST(ControlLoopTest, AppliesTheAppendixCFeedbackToEveryCommand) {
+  Rig rig;
+  rig.options.start_angles = {-4.0};  // inside the lower feedback region, inside the safe range
+  rig.Build();
+  rig.TickUntilRolloutEnds();
+  ASSERT_EQ(rig.steps.size(), 50u);
+  double tau = rig.robot.holding_torque;
+  for (const StepRecord& s : rig.steps) {
+    EXPECT_NEAR(s.feedback.spring, 1.0951377451914, 1e-12);  // 15 (-5/4 pi + 4)
+    EXPECT_NEAR(s.feedback.applied, std::min(tau + s.u + s.feedback.spring, s.feedback.tau_max),
+                1e-12);
+    tau = s.feedback.applied;
+  }
+}
+
+TEST(ControlLoopTest, ComputeOverrunIsCountedAndTheCycleSkippedNotRunLate) {
+  Rig rig;
+  rig.Build();
+  // Step 10's joint read stalls for two frame periods: past the one-frame budget.
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 9) rig.robot.on_read = [&](int) {
+      rig.robot.on_read = nullptr;
+      rig.clock.AdvanceBy(2 * kFrame);
+    };
+  };
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.event, ControlLoop::Event::kHold);
+  EXPECT_EQ(r.reason, HoldReason::kMissedDeadline);
+  EXPECT_EQ(rig.loop->stats().overruns, 1);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("its action is not applied"));
+  // Ten steps were applied, then one hold command; no late or catch-up step commands.
+  EXPECT_EQ(rig.steps.size(), 10u);
+  EXPECT_EQ(rig.robot.commands.size(), 11u);
+  const Rollout cut = rig.OnlyBufferedRollout();
+  EXPECT_FALSE(cut.ended_by_reset);
+  EXPECT_EQ(cut.steps(), 10);  // step 10's observation arrived in time and is the last state
+  EXPECT_TRUE(cut.Validate(3, 1).ok());
+  // The next tick starts a fresh roll-out from a reset.
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_EQ(rig.robot.starts.size(), 2u);
+}
+
+TEST(ControlLoopTest, MissedControlFrameIsAnOverrunAndIsNotActedOn) {
+  Rig rig;
+  rig.Build();
+  // After step 10's command the loop stalls for five frame periods: control frame 11 is
+  // replaced by newer frames before the loop looks.
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 10) rig.clock.AdvanceBy(5 * kFrame);
+  };
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kMissedDeadline);
+  EXPECT_EQ(rig.loop->stats().overruns, 1);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("was missed"));
+  EXPECT_EQ(rig.steps.size(), 11u);
+  EXPECT_EQ(rig.robot.commands.size(), 12u);  // 11 steps + 1 hold, none for the late frame
+  const Rollout cut = rig.OnlyBufferedRollout();
+  EXPECT_EQ(cut.steps(), 10);  // step 10's next state never came on time: dropped
+  EXPECT_TRUE(cut.Validate(3, 1).ok());
+}
+
+TEST(ControlLoopTest, StaleFrameHolds) {
+  Rig rig;
+  rig.Build();
+  rig.MustTick();  // starts at some frame s0
+  const int64_t s0 = rig.steps[0].frame_sequence;
+  // Control frame of step 5 comes with a timestamp 2.5 frame periods old.
+  rig.camera.lag = [s0](int64_t k) {
+    return k == s0 + 15 ? 2.5 * kFrame : absl::ZeroDuration();
+  };
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kStaleFrame);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("old (limit 66.7 ms)"));
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 4);
+  EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kStaleFrame)], 1);
+}
+
+TEST(ControlLoopTest, CameraThatStopsDeliveringHoldsAndKeepsHolding) {
+  Rig rig;
+  rig.Build();
+  rig.MustTick();
+  rig.camera.last_frame = rig.steps[0].frame_sequence + 3 * 6 + 1;  // nothing after step 6
+  EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kStaleFrame);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("did not arrive"));
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 6);
+  // Still no frames: every later tick resets, finds no frame and holds.
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(rig.MustTick().reason, HoldReason::kStaleFrame);
+  EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kStaleFrame)], 1);  // one episode
+  EXPECT_EQ(rig.loop->stats().rollouts_started, 1);
+}
+
+TEST(ControlLoopTest, NoPolicyHoldsOnAFixedRateScheduleWithoutMovingTheRobot) {
+  Rig rig;
+  rig.policy.policy = nullptr;
+  rig.Build();
+  const absl::Time t0 = rig.clock.Now();
+  for (int i = 0; i < 4; ++i) {
+    const ControlLoop::TickResult r = rig.MustTick();
+    EXPECT_EQ(r.event, ControlLoop::Event::kHold);
+    EXPECT_EQ(r.reason, HoldReason::kNoPolicy);
+  }
+  EXPECT_TRUE(rig.robot.starts.empty());
+  ASSERT_EQ(rig.robot.commands.size(), 4u);
+  for (int i = 0; i < 4; ++i) {
+    EXPECT_EQ(rig.robot.commands[i].time, t0 + i * kStep);  // next += period
+    EXPECT_EQ(rig.robot.commands[i].torque, 0.0);           // hanging at rest, no feedback
+  }
+  EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kNoPolicy)], 1);
+  EXPECT_EQ(rig.loop->stats().hold_ticks, 4);
+  EXPECT_THAT(rig.logs, Contains(HasSubstr("safe hold (no policy)")));
+  rig.policy.policy = ExploratoryPolicy(3);
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_THAT(rig.logs, Contains(HasSubstr("hold over (no policy)")));
+}
+
+TEST(ControlLoopTest, OverrunningHoldTicksAreSkippedNotBurstThrough) {
+  Rig rig;
+  rig.policy.policy = nullptr;
+  rig.Build();
+  const absl::Time t0 = rig.clock.Now();
+  rig.robot.on_command = [&](int n) {
+    if (n == 2) rig.clock.AdvanceBy(2.5 * kStep);  // the second hold tick overruns
+  };
+  for (int i = 0; i < 4; ++i) rig.MustTick();
+  ASSERT_EQ(rig.robot.commands.size(), 4u);
+  EXPECT_EQ(rig.robot.commands[0].time, t0);
+  EXPECT_EQ(rig.robot.commands[1].time, t0 + kStep);
+  // Slots t0 + 2 step and t0 + 3 step were missed and skipped; the schedule stays on the grid.
+  EXPECT_EQ(rig.robot.commands[2].time, t0 + 4 * kStep);
+  EXPECT_EQ(rig.robot.commands[3].time, t0 + 5 * kStep);
+  EXPECT_EQ(rig.loop->stats().hold_ticks_skipped, 2);
+}
+
+TEST(ControlLoopTest, PolicyWithTheWrongLayoutIsRefusedWithAClearMessage) {
+  Rig rig;
+  rig.policy.policy = ExploratoryPolicy(601);
+  rig.Build();
+  const ControlLoop::TickResult r = rig.MustTick();
+  EXPECT_EQ(r.reason, HoldReason::kPolicyMismatch);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail,
+              HasSubstr("takes a 601-dim state and gives a 1-dim action; this bridge produces "
+                        "3-dim observations"));
+  EXPECT_TRUE(rig.robot.starts.empty());
+}
+
+TEST(ControlLoopTest, LearnerUnreachableTooLongHoldsAtStartAndMidRollout) {
+  Rig rig;
+  rig.learner_alive = false;
+  rig.options.learner_timeout = absl::Seconds(30);
+  rig.Build();
+  rig.policy.last_contact = rig.clock.Now() - absl::Seconds(31);
+  EXPECT_EQ(rig.MustTick().reason, HoldReason::kLearnerUnreachable);
+  EXPECT_TRUE(rig.robot.starts.empty());
+  rig.policy.last_contact = rig.clock.Now();
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 19) rig.policy.last_contact = rig.clock.Now() - absl::Seconds(31);
+  };
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kLearnerUnreachable);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("no answer from the learner for 31"));
+  const Rollout cut = rig.OnlyBufferedRollout();
+  EXPECT_EQ(cut.steps(), 20);  // observation 20 arrived in time: kept as the last state
+  EXPECT_FALSE(cut.ended_by_reset);
+}
+
+TEST(ControlLoopTest, JointOutsideTheSafeRangeHoldsAndEndsTheRollout) {
+  Rig rig;
+  rig.Build();
+  const double outside = rig.options.safe_max_angle + 0.05;
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 6) rig.robot.position = outside;
+  };
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kJointOutOfRange);
+  const Rollout cut = rig.OnlyBufferedRollout();
+  EXPECT_EQ(cut.steps(), 7);
+  EXPECT_EQ(cut.observations(7, 0), outside);
+  // The hold still runs the App. C feedback: the spring pushes back down (negative torque).
+  EXPECT_LT(rig.robot.commands.back().torque, rig.steps.back().feedback.applied);
+  EXPECT_TRUE(rig.robot.estops.empty());
+}
+
+TEST(ControlLoopTest, TooFastIsOutOfRangeToo) {
+  Rig rig;
+  rig.Build();
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 3) rig.robot.velocity = -4.5;
+  };
+  EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kJointOutOfRange);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("theta_dot = -4.5"));
+}
+
+TEST(ControlLoopTest, JointPastTheHardLimitIsAnEmergencyStop) {
+  Rig rig;
+  rig.Build();
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 6) rig.robot.position = 0.5 * kPi + 0.01;
+  };
+  absl::StatusOr<ControlLoop::TickResult> r;
+  do {
+    r = rig.loop->Tick();
+  } while (r.ok());
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kAborted);
+  EXPECT_THAT(r.status().message(), HasSubstr("past its hard limits"));
+  ASSERT_EQ(rig.robot.estops.size(), 1u);
+  EXPECT_TRUE(rig.loop->stats().emergency_stopped);
+  EXPECT_EQ(rig.loop->Tick().status().code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 6);  // the data up to the stop is kept
+}
+
+TEST(ControlLoopTest, RobotErrorsAndALostCameraAreEmergencyStops) {
+  {
+    Rig rig;
+    rig.Build();
+    rig.MustTick();
+    rig.robot.read_error = absl::UnavailableError("fieldbus down");
+    EXPECT_THAT(rig.loop->Tick().status().message(), HasSubstr("fieldbus down"));
+    EXPECT_EQ(rig.robot.estops.size(), 1u);
+  }
+  {
+    Rig rig;
+    rig.Build();
+    rig.MustTick();
+    rig.camera.last_frame = rig.steps[0].frame_sequence + 2;
+    rig.camera.end_status = absl::OutOfRangeError("video ended");
+    EXPECT_THAT(rig.loop->Tick().status().message(), HasSubstr("camera lost: video ended"));
+    EXPECT_EQ(rig.robot.estops.size(), 1u);
+  }
+}
+
+TEST(ControlLoopTest, UnusableFrameHolds) {
+  Rig rig(ObservationKind::kVision);
+  rig.Build();
+  rig.MustTick();
+  const int64_t bad = rig.steps[0].frame_sequence + 9;
+  rig.camera.render = [bad](int64_t k) {
+    return k == bad ? cv::Mat(60, 80, CV_8UC1, cv::Scalar(0)) : RodImage();
+  };
+  EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kBadFrame);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("expected 8-bit BGR"));
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 2);  // step 2's action had no next state
+}
+
+TEST(ControlLoopTest, RunStopsOnRequestKeepingThePartialRolloutAndParksTheRobot) {
+  Rig rig;
+  rig.Build();
+  std::atomic<bool> stop{false};
+  rig.after_step = [&](const StepRecord& s) {
+    if (s.step == 12) stop = true;
+  };
+  EXPECT_TRUE(rig.loop->Run(&stop).ok());
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 12);
+  EXPECT_THAT(rig.robot.starts, ElementsAre(DefaultStartAngles()[0], DefaultStartAngles()[0]));
+  EXPECT_TRUE(rig.robot.estops.empty());
+  EXPECT_EQ(rig.loop->Tick().status().code(), absl::StatusCode::kFailedPrecondition);
+}
+
+TEST(ControlLoopTest, OfflineBufferSurvivesABridgeRestart) {
+  const std::string dir = FreshDir("restart");
+  std::vector<std::string> ids;
+  {
+    // The learner is down: roll-outs pile up on disk.
+    Rig rig(ObservationKind::kJoints, dir);
+    rig.Build();
+    FakeUploader down;
+    down.failure = absl::UnavailableError("connection refused");
+    auto pump = UploadPump::Create(rig.buffer.get(), &down, &rig.clock, {});
+    ASSERT_TRUE(pump.ok());
+    for (int i = 0; i < 3; ++i) {
+      EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+      EXPECT_FALSE((*pump)->PumpOnce().ok());
+    }
+    ids = rig.buffer->Ids();
+    EXPECT_THAT(ids, ElementsAre("test-run-000000", "test-run-000001", "test-run-000002"));
+  }  // the bridge goes away
+  auto buffer = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buffer.ok());
+  EXPECT_EQ((*buffer)->Ids(), ids);
+  for (const std::string& id : ids) {
+    absl::StatusOr<Rollout> r = (*buffer)->Load(id);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_TRUE(r->Validate(3, 1, 50).ok());
+    EXPECT_EQ(r->steps(), 50);
+  }
+  // The learner is back: everything goes up, oldest first, and leaves the disk.
+  FakeUploader up;
+  ManualClock clock;
+  auto pump = UploadPump::Create(buffer->get(), &up, &clock, {});
+  ASSERT_TRUE(pump.ok());
+  EXPECT_EQ(*(*pump)->PumpOnce(), 3);
+  EXPECT_EQ(up.ids, ids);
+  EXPECT_EQ((*buffer)->size(), 0);
+}
+
+}  // namespace
+}  // namespace reps
