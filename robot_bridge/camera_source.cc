@@ -137,6 +137,11 @@ absl::StatusOr<std::unique_ptr<OpenCvCamera>> OpenCvCamera::Open(
   std::unique_ptr<OpenCvCamera> cam(
       new OpenCvCamera(options, ResolveKind(options), clock, std::move(backend)));
   if (absl::Status s = cam->OpenCapture(); !s.ok()) return s;
+  if (cam->kind_ == SourceKind::kFile) {
+    // Fixed before the grabber starts (frame_period() is read by other threads unlocked).
+    const double fps = cam->capture_->Get(cv::CAP_PROP_FPS);
+    if (std::isfinite(fps) && fps > 0.0 && fps < 10000.0) cam->period_ = absl::Seconds(1.0 / fps);
+  }
   cam->grabber_ = std::thread([c = cam.get()] { c->GrabLoop(); });
   return cam;
 }
@@ -204,9 +209,6 @@ absl::Status OpenCvCamera::OpenCapture() {
       capture_->Set(cv::CAP_PROP_FRAME_HEIGHT, height_);
     }
     capture_->Set(cv::CAP_PROP_FPS, options_.fps);
-  } else if (kind_ == SourceKind::kFile) {
-    const double fps = capture_->Get(cv::CAP_PROP_FPS);
-    if (std::isfinite(fps) && fps > 0.0 && fps < 10000.0) period_ = absl::Seconds(1.0 / fps);
   }
   absl::MutexLock lock(&mu_);
   ++stats_.opens;

@@ -148,7 +148,7 @@ class OpenCvCamera : public CameraSource {
   const OpenCvCameraOptions options_;
   const SourceKind kind_;
   Clock* const clock_;
-  absl::Duration period_;
+  absl::Duration period_;  // fixed before the grabber starts
   std::unique_ptr<CaptureBackend> capture_;  // grabber thread only (after Open() returns)
   int width_ = 0, height_ = 0;  // expected size; grabber thread only
 

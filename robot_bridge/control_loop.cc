@@ -240,6 +240,9 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
     return EmergencyStop(
         absl::StrCat("reset to theta = ", angle, " failed: ", holding.status().message()));
   }
+  // From here the robot rests at the start angle: holds start from its holding torque.
+  tau_prev_ = *holding;
+  feedback_.Reset();
   // The first control frame is the first one captured after the reset finished.
   const absl::Time reset_done = deps_.clock->Now();
   const absl::Time deadline = reset_done + frame_period() * (1.0 + options_.stale_frame_periods);
@@ -262,8 +265,6 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   policy_ = std::move(cur.policy);
   policy_version_ = cur.version;
   preprocessor_.Reset();
-  feedback_.Reset();
-  tau_prev_ = *holding;
   step_ = 0;
   observations_.clear();
   actions_.clear();
