@@ -3,6 +3,7 @@ add_library(reps_learner
   learner/linalg.cc
   learner/kernels.cc
   learner/embedding.cc
+  learner/feature_stats.cc
   learner/dual.cc
   learner/policy_fit.cc
   learner/window.cc
@@ -11,4 +12,4 @@ add_library(reps_learner
   learner/feature_path.cc
   learner/kernel_path.cc
   learner/learner.cc)
-target_link_libraries(reps_learner PUBLIC reps_runtime)
+target_link_libraries(reps_learner PUBLIC reps_runtime Threads::Threads)

@@ -11,6 +11,7 @@
 #include "client/runtime/feature_map.h"
 #include "client/runtime/status_macros.h"
 #include "server/learner/embedding.h"
+#include "server/learner/feature_stats.h"
 #include "server/learner/linalg.h"
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
@@ -29,16 +30,25 @@ class FeaturePath : public LearnerPath {
                                      const HyperParameters& h) const override {
     ASSIGN_OR_RETURN(ValueBasis vb, MakeValueBasis(data, h));
     ASSIGN_OR_RETURN(FeatureMap sa_map, StateActionMap(h));
-    const Eigen::MatrixXd psi = sa_map.FeaturesBatch(StateActions(data));
-    ASSIGN_OR_RETURN(FeatureEmbedding emb, FeatureEmbedding::Fit(psi, h.embedding_regularizer));
-    const Eigen::MatrixXd y_s = TransitionData::Rows(vb.y_all, data.state_row);
+    // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'), streamed: one pass for
+    // Psi^T Psi and Psi^T Y', a solve, and a second pass for the predictions Psi W.
+    const Eigen::MatrixXd sa = StateActions(data);
     const Eigen::MatrixXd y_next = TransitionData::Rows(vb.y_all, data.next_row);
+    FeatureStats stats = AccumulateFeatureStats(sa_map, sa, Eigen::VectorXd(), y_next);
+    stats.gram.diagonal().array() += h.embedding_regularizer;
+    Eigen::LLT<Eigen::MatrixXd> llt(stats.gram);
+    if (llt.info() != Eigen::Success) {
+      return absl::InternalError(absl::StrCat(
+          "embedding: Cholesky of Psi^T Psi + l_C I failed (l_C = ", h.embedding_regularizer, ")"));
+    }
+    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, llt.solve(stats.cross));
     Design d;
     d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
-    d.design = BellmanDesign(y_s, emb.Predict(psi, y_next), d.initial_mean, settings_.gamma);
+    d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted,
+                             d.initial_mean, settings_.gamma);
     d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
                   const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
-      return map.FeaturesBatch(states) * proj;
+      return ProjectFeatures(map, states, proj);
     };
     return d;
   }
@@ -47,61 +57,95 @@ class FeaturePath : public LearnerPath {
                                          const Eigen::VectorXd& weights,
                                          const HyperParameters& h) const override {
     ASSIGN_OR_RETURN(FeatureMap map, PolicyMap(h));
-    const Eigen::MatrixXd phi = map.FeaturesBatch(data.states);
+    const Eigen::VectorXd w = NormalizePolicyWeights(weights);
+    const FeatureStats stats = AccumulateFeatureStats(map, data.states, w, data.actions);
     ASSIGN_OR_RETURN(GaussianPolicy policy,
-                     FitFeaturePolicy(map, phi, data.actions, weights, h.policy_prior_variance,
-                                      h.policy_noise_variance, settings_.bounds));
+                     FitFeaturePolicyFromStats(map, stats.gram, stats.cross,
+                                               h.policy_prior_variance, h.policy_noise_variance,
+                                               settings_.bounds));
     FittedPolicy out;
     out.feature_policy = policy;
     out.policy = std::make_shared<GaussianPolicy>(std::move(policy));
     return out;
   }
 
-  double EmbeddingCvError(const TransitionData& data, const HyperParameters& h) const override {
+  std::unique_ptr<CvCache> NewCache() const override { return std::make_unique<Cache>(); }
+
+  double EmbeddingCvError(const TransitionData& data, const HyperParameters& h,
+                          CvCache* cache) const override {
     // Paper Sec. 2.6: sum_i |phi(s~)^T phi(s'_i) - phi(s~)^T C psi(s_i, a_i)|^2 over held-out i,
     // i.e. e_i^T G e_i with G = Z~^T Z~ the Gram of the V features over all window states. In
     // the eigenbasis of G (its numerical range) this is sum_j lambda_j (e_i . v_j)^2.
-    absl::StatusOr<ValueBasis> vb = MakeValueBasis(data, h, /*for_embedding_cv=*/true);
-    absl::StatusOr<FeatureMap> sa_map = StateActionMap(h);
-    if (!vb.ok() || !sa_map.ok()) return std::numeric_limits<double>::infinity();
-    const Eigen::MatrixXd psi = sa_map->FeaturesBatch(StateActions(data));
-    const Eigen::MatrixXd y_next = TransitionData::Rows(vb->y_all, data.next_row);
-    const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
-    std::vector<int> fold_of(data.num_rollouts);
-    for (int f = 0; f < 2; ++f) {
-      for (int k : folds[f]) fold_of[k] = f;
+    // Everything but the regulariser depends only on the bandwidths: cached per bandwidths.
+    Cache local;
+    Cache& c = cache != nullptr ? static_cast<Cache&>(*cache) : local;
+    const std::vector<double> key = Concat(h.value_bandwidths, h.action_bandwidths);
+    if (!c.embedding_valid || c.embedding_key != key) {
+      c.embedding_valid = false;
+      absl::StatusOr<ValueBasis> vb = MakeValueBasis(data, h, /*for_embedding_cv=*/true);
+      absl::StatusOr<FeatureMap> sa_map = StateActionMap(h);
+      if (!vb.ok() || !sa_map.ok()) return std::numeric_limits<double>::infinity();
+      const Eigen::MatrixXd psi = sa_map->FeaturesBatch(StateActions(data));
+      const Eigen::MatrixXd y_next = TransitionData::Rows(vb->y_all, data.next_row);
+      const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
+      std::vector<int> fold_of(data.num_rollouts);
+      for (int f = 0; f < 2; ++f) {
+        for (int k : folds[f]) fold_of[k] = f;
+      }
+      for (int f = 0; f < 2; ++f) {
+        std::vector<int> train, test;
+        for (int i = 0; i < data.size(); ++i) {
+          (fold_of[data.rollout[i]] == f ? test : train).push_back(i);
+        }
+        const Eigen::MatrixXd psi_train = TransitionData::Rows(psi, train);
+        c.folds[f].gram = GramOfColumns(psi_train);
+        c.folds[f].psi_targets = psi_train.transpose() * TransitionData::Rows(y_next, train);
+        c.folds[f].psi_test = TransitionData::Rows(psi, test);
+        c.folds[f].targets_test = TransitionData::Rows(y_next, test);
+      }
+      c.weights = vb->eigenvalues;
+      c.embedding_key = key;
+      c.embedding_valid = true;
     }
     double total = 0.0;
-    for (int f = 0; f < 2; ++f) {
-      std::vector<int> train, test;
-      for (int i = 0; i < data.size(); ++i) (fold_of[data.rollout[i]] == f ? test : train).push_back(i);
-      absl::StatusOr<FeatureEmbedding> emb =
-          FeatureEmbedding::Fit(TransitionData::Rows(psi, train), h.embedding_regularizer);
-      if (!emb.ok()) return std::numeric_limits<double>::infinity();
-      const Eigen::MatrixXd pred =
-          emb->Predict(TransitionData::Rows(psi, test), TransitionData::Rows(y_next, train));
-      const Eigen::MatrixXd err = TransitionData::Rows(y_next, test) - pred;
-      total += (err.array().square().rowwise() * vb->eigenvalues.transpose().array()).sum();
+    for (const Cache::Fold& fold : c.folds) {
+      Eigen::MatrixXd g = fold.gram;
+      g.diagonal().array() += h.embedding_regularizer;
+      Eigen::LLT<Eigen::MatrixXd> llt(g);
+      if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
+      const Eigen::MatrixXd err = fold.targets_test - fold.psi_test * llt.solve(fold.psi_targets);
+      total += (err.array().square().rowwise() * c.weights.transpose().array()).sum();
     }
     return total / data.size();
   }
 
   double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
-                      const HyperParameters& h) const override {
+                      const HyperParameters& h, CvCache* cache) const override {
     // Leave-one-roll-out-out predictive log-likelihood of Eq. 15, weighted by w. In the
     // eigenbasis of G_w = Phi^T W Phi (its numerical range; beyond it phi of the window states
     // vanishes and only the prior remains) the posterior is diagonal,
     // S = V diag(1/(beta lambda + alpha)) V^T, and removing fold f is a rank-n_f downdate
-    // handled with the Woodbury identity on n_f x n_f systems.
-    absl::StatusOr<FeatureMap> map = PolicyMap(h);
-    if (!map.ok()) return std::numeric_limits<double>::infinity();
+    // handled with the Woodbury identity on n_f x n_f systems. The eigenbasis depends only on
+    // the bandwidths (and the weights): cached per bandwidths, so prior and noise are cheap.
+    Cache local;
+    Cache& c = cache != nullptr ? static_cast<Cache&>(*cache) : local;
     const Eigen::VectorXd w = NormalizePolicyWeights(weights);
-    const Eigen::MatrixXd phi = map->FeaturesBatch(data.states);
-    const RangeEigen re = RangeEigenDecomposition(WeightedGramOfColumns(phi, w), 1e-10);
-    const Eigen::MatrixXd f = phi * re.vectors;  // n x k
+    if (!c.policy_valid || c.policy_key != h.policy_bandwidths) {
+      c.policy_valid = false;
+      absl::StatusOr<FeatureMap> map = PolicyMap(h);
+      if (!map.ok()) return std::numeric_limits<double>::infinity();
+      const Eigen::MatrixXd phi = map->FeaturesBatch(data.states);
+      const RangeEigen re = RangeEigenDecomposition(WeightedGramOfColumns(phi, w), 1e-10);
+      c.f = phi * re.vectors;  // n x k
+      c.eigenvalues = re.eigenvalues;
+      c.fwa = c.f.transpose() * (w.asDiagonal() * data.actions);  // k x A
+      c.policy_key = h.policy_bandwidths;
+      c.policy_valid = true;
+    }
+    const Eigen::MatrixXd& f = c.f;
     const double beta = 1.0 / h.policy_noise_variance, alpha = 1.0 / h.policy_prior_variance;
-    const Eigen::VectorXd dvec = (beta * re.eigenvalues.array() + alpha).inverse().matrix();
-    const Eigen::MatrixXd c_all = beta * f.transpose() * (w.asDiagonal() * data.actions);  // k x A
+    const Eigen::VectorXd dvec = (beta * c.eigenvalues.array() + alpha).inverse().matrix();
+    const Eigen::MatrixXd c_all = beta * c.fwa;
     std::vector<std::vector<int>> fold_rows(data.num_rollouts);
     for (int i = 0; i < data.size(); ++i) fold_rows[data.rollout[i]].push_back(i);
     double loss = 0.0;
@@ -114,8 +158,8 @@ class FeaturePath : public LearnerPath {
       const Eigen::VectorXd sw = (beta * wf).cwiseSqrt();
       const Eigen::MatrixXd fd = ff * dvec.asDiagonal();                 // Phi_f S in V coords
       const Eigen::MatrixXd cmat = fd * ff.transpose();                  // Phi_f S Phi_f^T
-      const Eigen::MatrixXd c = c_all - beta * ff.transpose() * (wf.asDiagonal() * af);
-      const Eigen::MatrixXd mean0 = fd * c;                               // Phi_f S c
+      const Eigen::MatrixXd cvec = c_all - beta * ff.transpose() * (wf.asDiagonal() * af);
+      const Eigen::MatrixXd mean0 = fd * cvec;                            // Phi_f S c
       Eigen::MatrixXd m = -(sw.asDiagonal() * cmat * sw.asDiagonal());
       m.diagonal().array() += 1.0;                                       // I - U S U^T
       Eigen::LLT<Eigen::MatrixXd> llt(m);
@@ -131,6 +175,29 @@ class FeaturePath : public LearnerPath {
   }
 
  private:
+  struct Cache : CvCache {
+    struct Fold {
+      Eigen::MatrixXd gram;          // Psi_train^T Psi_train
+      Eigen::MatrixXd psi_targets;   // Psi_train^T Y'_train
+      Eigen::MatrixXd psi_test;      // Psi_test
+      Eigen::MatrixXd targets_test;  // Y'_test
+    };
+    bool embedding_valid = false;
+    std::vector<double> embedding_key;
+    Fold folds[2];
+    Eigen::VectorXd weights;  // eigenvalues of the V-feature Gram
+    bool policy_valid = false;
+    std::vector<double> policy_key;
+    Eigen::MatrixXd f;            // Phi V
+    Eigen::VectorXd eigenvalues;  // of Phi^T W Phi
+    Eigen::MatrixXd fwa;          // (Phi V)^T W A
+  };
+
+  static std::vector<double> Concat(std::vector<double> a, const std::vector<double>& b) {
+    a.insert(a.end(), b.begin(), b.end());
+    return a;
+  }
+
   struct ValueBasis {
     FeatureMap map;
     Eigen::MatrixXd projection;   // L_v x k, orthonormal columns
@@ -144,23 +211,22 @@ class FeaturePath : public LearnerPath {
                      FeatureMap::Create({settings_.periodic,
                                          ExpandGroups(h.value_bandwidths, settings_.groups),
                                          settings_.num_features_value, settings_.seed_value}));
-    const Eigen::MatrixXd z = map.FeaturesBatch(data.all_states);
-    ValueBasis vb{std::move(map), {}, {}, {}};
+    const FeatureStats stats = AccumulateFeatureStats(map, data.all_states);
+    RangeEigen re;
     if (for_embedding_cv) {
       // The embedding objective weighs prediction errors by the Gram of all V features.
-      RangeEigen re = RangeEigenDecomposition(GramOfColumns(z), kValueRangeTolerance);
-      vb.projection = std::move(re.vectors);
-      vb.eigenvalues = std::move(re.eigenvalues);
+      re = RangeEigenDecomposition(stats.gram, kValueRangeTolerance);
     } else {
-      // Principal components of the features (LearnerOptions::value_basis_ratio, Sec. 3.8).
-      // Only directions matter: adding a constant to V leaves delta unchanged.
-      const Eigen::MatrixXd centred = z.rowwise() - z.colwise().mean();
-      RangeEigen re =
-          RangeEigenDecomposition(GramOfColumns(centred), settings_.value_basis_ratio);
-      vb.projection = std::move(re.vectors);
-      vb.eigenvalues = std::move(re.eigenvalues);
+      // Principal components of the features (LearnerOptions::value_basis_ratio, Sec. 3.8):
+      // the covariance Z^T Z - M m m^T. Only directions matter: a constant added to V leaves
+      // delta unchanged.
+      const double m = static_cast<double>(data.all_states.rows());
+      const Eigen::VectorXd mean = stats.sum / m;
+      re = RangeEigenDecomposition(stats.gram - m * mean * mean.transpose(),
+                                   settings_.value_basis_ratio);
     }
-    vb.y_all = z * vb.projection;
+    ValueBasis vb{std::move(map), std::move(re.vectors), std::move(re.eigenvalues), {}};
+    vb.y_all = ProjectFeatures(vb.map, data.all_states, vb.projection);
     return vb;
   }
 

@@ -60,7 +60,8 @@ class KernelPath : public LearnerPath {
     return out;
   }
 
-  double EmbeddingCvError(const TransitionData& data, const HyperParameters& h) const override {
+  double EmbeddingCvError(const TransitionData& data, const HyperParameters& h,
+                          CvCache* /*cache*/) const override {
     // Sec. 2.6: sum_i sum_j (k(s~_j, s'_i) - sum_l beta_l(s_i, a_i) k(s~_j, s'_l))^2 over
     // held-out transitions i and all window states s~_j.
     const KernelSpec ks = StateKernel(h);
@@ -92,7 +93,7 @@ class KernelPath : public LearnerPath {
   }
 
   double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
-                      const HyperParameters& h) const override {
+                      const HyperParameters& h, CvCache* /*cache*/) const override {
     // Leave-one-roll-out-out predictions of the weighted GP (Eq. 16-17) from one factorisation
     // of A = K + l D (D_ii = 1/w_i), by the block form of the GP leave-out identities (Rasmussen
     // and Williams, Sec. 5.4.2): with B = A^{-1}, the held-out block f has predictive mean

@@ -226,14 +226,19 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (o.optimize_embedding) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, median_action);
     params.push_back({&h.embedding_regularizer, 1e-6, 1e3});
-    CoordinateSearch([&] { return path->EmbeddingCvError(data, h); }, params, so);
+    const std::unique_ptr<CvCache> cache = path->NewCache();
+    diag.search_evaluations += CoordinateSearch(
+        [&] { return path->EmbeddingCvError(data, h, cache.get()); }, params, so);
   }
+  diag.seconds.search_embedding = Seconds(t0);
   // Sec. 2.6 (2): the state bandwidths of V by two-fold CV of the mean squared TD error.
+  t0 = Clock::now();
   if (o.optimize_value_bandwidths) {
-    CoordinateSearch([&] { return path->TdCvError(data, h); },
-                     bandwidth_params(h.value_bandwidths, median_state), so);
+    diag.search_evaluations += CoordinateSearch(
+        [&] { return path->TdCvError(data, h); },
+        bandwidth_params(h.value_bandwidths, median_state), so);
   }
-  diag.seconds.hyperparameters = Seconds(t0);
+  diag.seconds.search_value = Seconds(t0);
 
   // The iteration itself: design (features + embedding), dual, weights.
   t0 = Clock::now();
@@ -255,15 +260,19 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
       params.push_back({&h.policy_prior_variance, action_scale * 1e-4, action_scale * 1e4});
       params.push_back({&h.policy_noise_variance, o.min_policy_noise_variance,
                         std::max(action_scale * 1e2, 2 * o.min_policy_noise_variance)});
-      CoordinateSearch([&] { return path->PolicyCvLoss(data, result.weights, h); }, params, so);
+      const std::unique_ptr<CvCache> cache = path->NewCache();
+      diag.search_evaluations += CoordinateSearch(
+          [&] { return path->PolicyCvLoss(data, result.weights, h, cache.get()); }, params, so);
     }
-    diag.seconds.hyperparameters += Seconds(t0);
+    diag.seconds.search_policy = Seconds(t0);
     t0 = Clock::now();
     ASSIGN_OR_RETURN(FittedPolicy fitted, path->FitPolicy(data, result.weights, h));
     diag.seconds.policy = Seconds(t0);
     result.policy = std::move(fitted.policy);
     result.feature_policy = std::move(fitted.feature_policy);
   }
+  diag.seconds.hyperparameters =
+      diag.seconds.search_embedding + diag.seconds.search_value + diag.seconds.search_policy;
   diag.hyper = h;
   last_hyper_ = h;
   ++updates_;

@@ -69,7 +69,7 @@ struct LearnerOptions {
   bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
-  int search_sweeps = 2;                  // coordinate sweeps of each search
+  int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 
@@ -83,7 +83,10 @@ struct LearnerOptions {
 
 // Wall time of one update by phase, in seconds.
 struct PhaseSeconds {
-  double hyperparameters = 0;  // the Sec. 2.6 searches
+  double hyperparameters = 0;  // the Sec. 2.6 searches, of which:
+  double search_embedding = 0;  //   l_C and action bandwidths (embedding CV)
+  double search_value = 0;      //   V's bandwidths (TD-error CV)
+  double search_policy = 0;     //   policy bandwidths, prior, noise (likelihood CV)
   double embedding = 0;        // V features/kernels, Eq. 9-10 and the Bellman-error design
   double dual = 0;             // Eq. 11 minimisation
   double policy = 0;           // policy features/kernels and Eq. 15 or Eq. 16-17
@@ -97,6 +100,7 @@ struct UpdateDiagnostics {
   DualSolution dual;       // eta, achieved KL, ESS, g, iterations, converged, message
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA
   HyperParameters hyper;   // the values used in this update
+  int search_evaluations = 0;  // objective evaluations of the three searches together
   PhaseSeconds seconds;
 };
 

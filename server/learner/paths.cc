@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <limits>
+#include <thread>
 
 namespace reps {
 
@@ -26,16 +27,24 @@ double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixX
 
 double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters& h) const {
   const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
-  double total = 0.0;
-  int count = 0;
-  for (int f = 0; f < 2; ++f) {
+  // The two folds are independent: one thread each (the result does not depend on which
+  // finishes first; they are combined in fold order).
+  double total[2] = {0.0, 0.0};
+  int count[2] = {0, 0};
+  auto fold = [&](int f) {
     const TransitionData train = data.Subset(folds[1 - f]);
     const TransitionData test = data.Subset(folds[f]);
     absl::StatusOr<Design> design = BuildDesign(train, h);
-    if (!design.ok()) return std::numeric_limits<double>::infinity();
+    if (!design.ok()) {
+      total[f] = std::numeric_limits<double>::infinity();
+      return;
+    }
     const DualSolution sol = MinimizeDual(train.rewards, design->design, settings_.epsilon,
                                           settings_.alpha_l2, settings_.dual);
-    if (!sol.feasible) return std::numeric_limits<double>::infinity();
+    if (!sol.feasible) {
+      total[f] = std::numeric_limits<double>::infinity();
+      return;
+    }
     // Held-out TD errors of V = y^T alpha with the observed next state and the reset term
     // (Eq. 14), centred by the training fold's mean Bellman error (the average-reward offset).
     const double offset = sol.delta.mean();
@@ -46,10 +55,13 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     const Eigen::VectorXd td = (test.rewards.array() - offset +
                                 settings_.gamma * v_next.array() +
                                 (1.0 - settings_.gamma) * v_reset - v_s.array()).matrix();
-    total += td.squaredNorm();
-    count += test.size();
-  }
-  return total / std::max(count, 1);
+    total[f] = td.squaredNorm();
+    count[f] = test.size();
+  };
+  std::thread other(fold, 1);
+  fold(0);
+  other.join();
+  return (total[0] + total[1]) / std::max(count[0] + count[1], 1);
 }
 
 }  // namespace reps

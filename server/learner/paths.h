@@ -49,6 +49,14 @@ struct Design {
   std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> basis;
 };
 
+// Work an objective can reuse between evaluations that differ only in some hyper-parameters
+// (a search varies one at a time): each path keeps its own kind of entry here. One cache per
+// search over one data set; not thread-safe.
+class CvCache {
+ public:
+  virtual ~CvCache() = default;
+};
+
 struct FittedPolicy {
   std::shared_ptr<const Policy> policy;
   std::optional<GaussianPolicy> feature_policy;  // set on the feature path
@@ -64,14 +72,18 @@ class LearnerPath {
                                                  const Eigen::VectorXd& weights,
                                                  const HyperParameters& h) const = 0;
 
-  // Sec. 2.6 objectives; lower is better, +infinity where a fit fails.
+  // Sec. 2.6 objectives; lower is better, +infinity where a fit fails. `cache` (optional,
+  // from NewCache(), owned by the caller) must only be shared by calls on the same data (and
+  // weights): it lets an evaluation reuse what does not depend on the parameter that changed.
   // Two-fold CV (by roll-out) of the embedding's prediction error of the V basis at s'.
-  virtual double EmbeddingCvError(const TransitionData& data, const HyperParameters& h) const = 0;
+  virtual double EmbeddingCvError(const TransitionData& data, const HyperParameters& h,
+                                  CvCache* cache = nullptr) const = 0;
   // Two-fold CV of the mean squared TD error of the dual's V on held-out roll-outs.
   double TdCvError(const TransitionData& data, const HyperParameters& h) const;
   // Negative weighted predictive log-likelihood of the actions, one fold per roll-out.
   virtual double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
-                              const HyperParameters& h) const = 0;
+                              const HyperParameters& h, CvCache* cache = nullptr) const = 0;
+  virtual std::unique_ptr<CvCache> NewCache() const { return nullptr; }
 
   const PathSettings& settings() const { return settings_; }
 

@@ -24,24 +24,24 @@ Eigen::VectorXd NormalizePolicyWeights(const Eigen::VectorXd& weights) {
   return w.cwiseMax(kMinPolicyWeight);
 }
 
-absl::StatusOr<GaussianPolicy> FitFeaturePolicy(const FeatureMap& features,
-                                                const Eigen::MatrixXd& phi,
-                                                const Eigen::MatrixXd& actions,
-                                                const Eigen::VectorXd& weights,
-                                                double prior_variance, double noise_variance,
-                                                const ActionBounds& bounds) {
+absl::StatusOr<GaussianPolicy> FitFeaturePolicyFromStats(const FeatureMap& features,
+                                                         const Eigen::MatrixXd& weighted_gram,
+                                                         const Eigen::MatrixXd& weighted_cross,
+                                                         double prior_variance,
+                                                         double noise_variance,
+                                                         const ActionBounds& bounds) {
   if (absl::Status s = CheckVariance(prior_variance, "policy prior variance"); !s.ok()) return s;
   if (absl::Status s = CheckVariance(noise_variance, "policy noise variance"); !s.ok()) return s;
   const Eigen::Index num = features.num_features();
-  if (phi.cols() != num || phi.rows() != actions.rows() || weights.size() != phi.rows()) {
+  if (weighted_gram.rows() != num || weighted_gram.cols() != num ||
+      weighted_cross.rows() != num) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "policy fit: phi is ", phi.rows(), " x ", phi.cols(), ", actions ", actions.rows(),
-        " rows, weights ", weights.size(), "; expected n x ", num, ", n, n"));
+        "policy fit: statistics are ", weighted_gram.rows(), " x ", weighted_gram.cols(), " and ",
+        weighted_cross.rows(), " x ", weighted_cross.cols(), "; expected ", num, " features"));
   }
-  const Eigen::VectorXd w = NormalizePolicyWeights(weights);
   const double beta = 1.0 / noise_variance;
   // Precision P = beta Phi^T W Phi + alpha I.
-  Eigen::MatrixXd precision = WeightedGramOfColumns(phi, w) * beta;
+  Eigen::MatrixXd precision = weighted_gram * beta;
   precision.diagonal().array() += 1.0 / prior_variance;
   // S_n = P^{-1} = F F^T with F lower triangular: with J the reversal permutation,
   // J P J = R R^T (Cholesky), so P = U U^T for the upper triangular U = J R J and
@@ -56,12 +56,29 @@ absl::StatusOr<GaussianPolicy> FitFeaturePolicy(const FeatureMap& features,
   Eigen::MatrixXd factor = r_inv_t.reverse();
   factor.triangularView<Eigen::StrictlyUpper>().setZero();
   // Mean weights beta S_n Phi^T W A = beta F F^T Phi^T W A.
-  const Eigen::MatrixXd rhs = phi.transpose() * (w.asDiagonal() * actions);
-  const Eigen::MatrixXd tmp = factor.triangularView<Eigen::Lower>().transpose() * rhs;
+  const Eigen::MatrixXd tmp = factor.triangularView<Eigen::Lower>().transpose() * weighted_cross;
   Eigen::MatrixXd mean_weights = factor.triangularView<Eigen::Lower>() * tmp;
   mean_weights *= beta;
   return GaussianPolicy::Create(features, std::move(mean_weights), std::move(factor),
                                 noise_variance, bounds);
+}
+
+absl::StatusOr<GaussianPolicy> FitFeaturePolicy(const FeatureMap& features,
+                                                const Eigen::MatrixXd& phi,
+                                                const Eigen::MatrixXd& actions,
+                                                const Eigen::VectorXd& weights,
+                                                double prior_variance, double noise_variance,
+                                                const ActionBounds& bounds) {
+  const Eigen::Index num = features.num_features();
+  if (phi.cols() != num || phi.rows() != actions.rows() || weights.size() != phi.rows()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "policy fit: phi is ", phi.rows(), " x ", phi.cols(), ", actions ", actions.rows(),
+        " rows, weights ", weights.size(), "; expected n x ", num, ", n, n"));
+  }
+  const Eigen::VectorXd w = NormalizePolicyWeights(weights);
+  return FitFeaturePolicyFromStats(features, WeightedGramOfColumns(phi, w),
+                                   phi.transpose() * (w.asDiagonal() * actions), prior_variance,
+                                   noise_variance, bounds);
 }
 
 absl::StatusOr<KernelPolicy> KernelPolicy::Fit(KernelSpec spec, const Eigen::MatrixXd& states,

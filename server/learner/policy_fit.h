@@ -22,6 +22,15 @@ inline constexpr double kMinPolicyWeight = 1e-12;
 // Weights scaled to mean 1 and floored at kMinPolicyWeight.
 Eigen::VectorXd NormalizePolicyWeights(const Eigen::VectorXd& weights);
 
+// Eq. 15 from its sufficient statistics: weighted_gram = Phi^T W Phi (L x L) and
+// weighted_cross = Phi^T W A (L x action dims), with W the normalised weights.
+absl::StatusOr<GaussianPolicy> FitFeaturePolicyFromStats(const FeatureMap& features,
+                                                         const Eigen::MatrixXd& weighted_gram,
+                                                         const Eigen::MatrixXd& weighted_cross,
+                                                         double prior_variance,
+                                                         double noise_variance,
+                                                         const ActionBounds& bounds);
+
 // Eq. 15. phi: n x L features of the states under `features`; actions: n x action dims;
 // weights: n (any positive scale). prior_variance = 1/alpha, noise_variance = 1/beta.
 absl::StatusOr<GaussianPolicy> FitFeaturePolicy(const FeatureMap& features,

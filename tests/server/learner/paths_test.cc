@@ -194,6 +194,22 @@ TEST(PathsTest, KernelEmbeddingCvErrorEqualsTheDefinition) {
   EXPECT_NEAR(MakeKernelPath(s)->EmbeddingCvError(d, h), total, 1e-8 * total);
 }
 
+TEST(PathsTest, CachedObjectivesEqualFreshOnesAsParametersChange) {
+  const PathSettings s = Settings(30);
+  const TransitionData d = Data(6, 8);
+  const Eigen::VectorXd w = Weights(d.size(), 9);
+  const auto path = MakeFeaturePath(s);
+  const std::unique_ptr<CvCache> cache = path->NewCache();
+  HyperParameters h = Hyper();
+  // A search's sequence: the cheap parameter, then a bandwidth, then the cheap one again.
+  for (int step = 0; step < 6; ++step) {
+    if (step % 3 == 1) h.action_bandwidths[0] *= 1.7; else h.embedding_regularizer *= 2.5;
+    if (step % 3 == 1) h.policy_bandwidths[1] *= 0.6; else h.policy_noise_variance *= 0.7;
+    EXPECT_EQ(path->EmbeddingCvError(d, h, cache.get()), path->EmbeddingCvError(d, h)) << step;
+    EXPECT_EQ(path->PolicyCvLoss(d, w, h, cache.get()), path->PolicyCvLoss(d, w, h)) << step;
+  }
+}
+
 TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
   PathSettings s = Settings(60);
   s.gamma = 0.95;
