@@ -123,6 +123,14 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("search_sweeps must be in [1, 10], got ", search_sweeps));
   }
+  if (!(search_range > 1.0) || !std::isfinite(search_range)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("search_range must be > 1, got ", search_range));
+  }
+  if (!(search_step_limit > 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("search_step_limit must be > 1, got ", search_step_limit));
+  }
   if (!(min_policy_noise_variance > 0.0) || !std::isfinite(min_policy_noise_variance)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "min_policy_noise_variance must be positive, got ", min_policy_noise_variance));
@@ -197,6 +205,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     median_action[a] = MedianBandwidth(data.actions, {a}, std::vector<bool>(o.action_dim(), false));
   }
   const double action_scale = std::max(MeanSquare(data.actions), 1e-8);
+  if (state_scale_.empty()) {
+    state_scale_ = median_state;
+    action_scale_ = median_action;
+    action_power_ = action_scale;
+  }
   if (h.value_bandwidths.empty()) h.value_bandwidths = median_state;
   if (h.policy_bandwidths.empty()) h.policy_bandwidths = h.value_bandwidths;
   if (h.action_bandwidths.empty()) h.action_bandwidths = median_action;
@@ -213,10 +226,21 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   SearchOptions so;
   so.sweeps = o.search_sweeps;
-  auto bandwidth_params = [](std::vector<double>& values, const std::vector<double>& scale) {
+  const bool warm = last_hyper_.has_value();
+  // Bounds of one searched value: the global range around its scale, intersected with the
+  // per-update step limit around its current (warm-started) value.
+  auto param = [&](double* value, double lower, double upper) {
+    if (warm) {
+      lower = std::max(lower, *value / o.search_step_limit);
+      upper = std::min(upper, *value * o.search_step_limit);
+    }
+    *value = std::clamp(*value, lower, upper);
+    return SearchParameter{value, lower, upper};
+  };
+  auto bandwidth_params = [&](std::vector<double>& values, const std::vector<double>& scale) {
     std::vector<SearchParameter> params;
     for (std::size_t i = 0; i < values.size(); ++i) {
-      params.push_back({&values[i], scale[i] / 50.0, scale[i] * 50.0});
+      params.push_back(param(&values[i], scale[i] / o.search_range, scale[i] * o.search_range));
     }
     return params;
   };
@@ -224,8 +248,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
   auto t0 = Clock::now();
   if (o.optimize_embedding) {
-    std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, median_action);
-    params.push_back({&h.embedding_regularizer, 1e-6, 1e3});
+    std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
+    params.push_back(param(&h.embedding_regularizer, 1e-6, 1e3));
     const std::unique_ptr<CvCache> cache = path->NewCache();
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->EmbeddingCvError(data, h, cache.get()); }, params, so);
@@ -236,7 +260,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (o.optimize_value_bandwidths) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
-        bandwidth_params(h.value_bandwidths, median_state), so);
+        bandwidth_params(h.value_bandwidths, state_scale_), so);
   }
   diag.seconds.search_value = Seconds(t0);
 
@@ -256,10 +280,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     // one fold per roll-out.
     t0 = Clock::now();
     if (o.optimize_policy) {
-      std::vector<SearchParameter> params = bandwidth_params(h.policy_bandwidths, median_state);
-      params.push_back({&h.policy_prior_variance, action_scale * 1e-4, action_scale * 1e4});
-      params.push_back({&h.policy_noise_variance, o.min_policy_noise_variance,
-                        std::max(action_scale * 1e2, 2 * o.min_policy_noise_variance)});
+      std::vector<SearchParameter> params = bandwidth_params(h.policy_bandwidths, state_scale_);
+      const double r2 = o.search_range * o.search_range;
+      params.push_back(param(&h.policy_prior_variance, action_power_ / r2, action_power_ * r2));
+      params.push_back(param(&h.policy_noise_variance, o.min_policy_noise_variance,
+                             std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
       const std::unique_ptr<CvCache> cache = path->NewCache();
       diag.search_evaluations += CoordinateSearch(
           [&] { return path->PolicyCvLoss(data, result.weights, h, cache.get()); }, params, so);

@@ -70,6 +70,14 @@ struct LearnerOptions {
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
+  // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
+  // data scale s (median distances; for variances the mean squared action), fixed at the first
+  // update so that a window that has narrowed onto the learned behaviour cannot drag the
+  // kernels to degenerate widths; regulariser l_C in [1e-6, 1e3].
+  double search_range = 10.0;
+  // Warm-started searches move each value by at most this factor per update (> 1), so that
+  // hyper-parameters follow the data gradually instead of jumping with the CV noise.
+  double search_step_limit = 2.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 
@@ -134,6 +142,9 @@ class Learner {
   // Warm starts carried between updates.
   std::optional<HyperParameters> last_hyper_;
   double last_eta_ = 0.0;
+  // Data scales of the first window (search ranges, see LearnerOptions::search_range).
+  std::vector<double> state_scale_, action_scale_;
+  double action_power_ = 0.0;
 };
 
 }  // namespace reps
