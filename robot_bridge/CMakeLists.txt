@@ -1,4 +1,5 @@
-# robot_bridge: camera, preprocessing, App. C feedback, the 10 Hz loop, reps-robot-bridge.
+# robot_bridge: camera, preprocessing, App. C feedback, the 10 Hz loop, the simulated robot and
+# camera (--robot=sim --camera=sim, --lockstep), the offline "robot" environment, reps-robot-bridge.
 find_package(OpenCV 4 REQUIRED COMPONENTS core imgproc videoio)
 
 add_library(reps_robot_bridge
@@ -11,5 +12,5 @@ add_library(reps_robot_bridge
   safety_feedback.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge
-  PUBLIC reps_runtime ${OpenCV_LIBS} absl::status absl::statusor absl::strings
+  PUBLIC reps_runtime reps_sim ${OpenCV_LIBS} absl::status absl::statusor absl::strings
          absl::synchronization absl::time Threads::Threads)

@@ -40,10 +40,15 @@ const char* HoldReasonName(HoldReason r) {
   return "?";
 }
 
-double RobotSwingUpReward(double theta, double u) {
-  const double a = 1.5 * theta;
-  const double limit = theta > 0.25 ? 2.0 * (theta - 0.25) : 0.0;
-  return std::exp(-a * a) - limit - 0.0005 * u * u;
+absl::Status BuildObservation(ObservationKind kind, const cv::Mat& frame, const JointState& joint,
+                              double tau_prev, Preprocessor* preprocessor, Eigen::VectorXd* out) {
+  if (kind == ObservationKind::kVision) return preprocessor->Process(frame, tau_prev, out);
+  // Element-wise: assigning a fixed Vector3d trips a GCC 12 -Warray-bounds false positive.
+  out->resize(3);
+  (*out)(0) = joint.position;
+  (*out)(1) = joint.velocity;
+  (*out)(2) = tau_prev;
+  return absl::OkStatus();
 }
 
 std::vector<double> DefaultStartAngles() {
@@ -328,13 +333,11 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ControlStep(const Frame& fr
                                       "]"));
   }
   Eigen::VectorXd obs;
-  if (options_.observation == ObservationKind::kVision) {
-    if (absl::Status s = preprocessor_.Process(frame.image, tau_prev_, &obs); !s.ok()) {
-      return Hold(HoldReason::kBadFrame,
-                  absl::StrCat("frame #", frame.sequence, " is unusable: ", s.message()));
-    }
-  } else {
-    obs = Eigen::Vector3d(theta, theta_dot, tau_prev_);
+  if (absl::Status s =
+          BuildObservation(options_.observation, frame.image, *js, tau_prev_, &preprocessor_, &obs);
+      !s.ok()) {
+    return Hold(HoldReason::kBadFrame,
+                absl::StrCat("frame #", frame.sequence, " is unusable: ", s.message()));
   }
   observations_.push_back(std::move(obs));
   if (step_ == options_.steps_per_rollout) {

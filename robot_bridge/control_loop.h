@@ -53,6 +53,7 @@
 #include "robot_bridge/robot_interface.h"
 #include "robot_bridge/rollout_buffer.h"
 #include "robot_bridge/safety_feedback.h"
+#include "sim/robot_pendulum.h"
 
 namespace reps {
 
@@ -89,12 +90,16 @@ enum class HoldReason {
 inline constexpr int kNumHoldReasons = 9;
 const char* HoldReasonName(HoldReason r);
 
-// The reward of Sec. 3.8: exp(-(1.5 theta)^2) - 2 (theta - 0.25) [theta > 0.25] - 0.0005 u^2.
-double RobotSwingUpReward(double theta, double u);
-
 // The ten start angles used by default: -pi + {-0.45, -0.35, ..., 0.45} (the paper does not list
 // its ten; these spread around hanging down).
 std::vector<double> DefaultStartAngles();
+
+// The observation of one control step, shared by the control loop and the offline robot
+// environment (robot_environment.h) so that both produce the same numbers: kVision ->
+// preprocessor->Process(frame, tau_prev) ([image, difference, tau_prev], 601 by default);
+// kJoints -> [theta, theta_dot, tau_prev] (the frame is not used). Errors from the preprocessor.
+absl::Status BuildObservation(ObservationKind kind, const cv::Mat& frame, const JointState& joint,
+                              double tau_prev, Preprocessor* preprocessor, Eigen::VectorXd* out);
 
 // One control step as it happened, for the live view, logs and benchmarks.
 struct StepRecord {
@@ -134,7 +139,9 @@ struct ControlLoopOptions {
   // binary uses the worker id and the start time) so ids never repeat across restarts.
   std::string rollout_id_prefix = "robot-bridge";
   uint64_t seed = 1;  // the policy's exploration noise
-  std::function<double(double theta, double u)> reward = RobotSwingUpReward;
+  // The reward of Sec. 3.8 (sim/robot_pendulum.h): exp(-(1.5 theta)^2) - 2 (theta - 0.25)
+  // [theta > 0.25] - 0.0005 u^2, theta measured at the step, u the torque increment.
+  std::function<double(double theta, double u)> reward = RobotReward;
   std::function<void(const StepRecord&)> on_step;  // optional
   std::function<void(std::string_view)> log;       // default: one line to stderr
 

@@ -130,13 +130,6 @@ TEST(ControlLoopOptionsTest, DefaultsValidateAndRejectBadValuesNamingTheField) {
   EXPECT_THAT(o.Validate().message(), HasSubstr("learner_timeout is 0"));
 }
 
-TEST(RobotSwingUpRewardTest, MatchesSection38) {
-  EXPECT_DOUBLE_EQ(RobotSwingUpReward(0.0, 0.0), 1.0);
-  EXPECT_NEAR(RobotSwingUpReward(-kPi, 2.0), std::exp(-std::pow(1.5 * kPi, 2)) - 0.002, 1e-15);
-  // Past 0.25 rad the joint-limit term: exp(-(0.75)^2) - 2 * (0.5 - 0.25).
-  EXPECT_NEAR(RobotSwingUpReward(0.5, 0.0), std::exp(-0.5625) - 0.5, 1e-15);
-}
-
 TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   Rig rig(ObservationKind::kVision);
   rig.camera.jitter = [](int64_t k) { return absl::Milliseconds((k * 7919) % 11 - 5); };
