@@ -31,7 +31,8 @@ absl::Status SafetyFeedbackOptions::Validate() const {
                          {"upper_threshold", upper_threshold},
                          {"max_velocity", max_velocity},
                          {"min_velocity", min_velocity},
-                         {"gravity_gain", gravity_gain}}) {
+                         {"gravity_gain", gravity_gain},
+                         {"gravity_phase", gravity_phase}}) {
     if (absl::Status s = CheckFinite(name, v); !s.ok()) return s;
   }
   for (auto [name, v] : {std::pair<const char*, double>{"spring_gain", spring_gain},
@@ -90,11 +91,28 @@ double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_d
 }
 
 double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
-  return o.velocity_gain * (o.max_velocity - theta_dot) + o.gravity_gain * std::cos(theta);
+  return o.velocity_gain * (o.max_velocity - theta_dot) + o.gravity_gain * std::cos(theta + o.gravity_phase);
 }
 
 double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
-  return o.velocity_gain * (o.min_velocity - theta_dot) + o.gravity_gain * std::cos(theta);
+  return o.velocity_gain * (o.min_velocity - theta_dot) + o.gravity_gain * std::cos(theta + o.gravity_phase);
+}
+
+SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit) {
+  SafetyFeedbackOptions o;
+  o.max_abs_torque = motor_limit;
+  o.bound_rate = 1.0;
+  o.max_velocity = 2.0;
+  o.min_velocity = -2.0;
+  o.gravity_phase = 0.5 * 3.14159265358979323846;
+  return o;
+}
+
+absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name) {
+  if (name == "paper") return SafetyFeedbackOptions{};
+  if (name == "sim-tuned") return SimTunedFeedbackOptions();
+  return absl::InvalidArgumentError(
+      absl::StrCat("feedback preset '", name, "' is unknown; valid: paper, sim-tuned"));
 }
 
 absl::StatusOr<SafetyFeedback> SafetyFeedback::Create(const SafetyFeedbackOptions& options) {

@@ -26,6 +26,7 @@
 #define REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
 
 #include <limits>
+#include <string>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -53,6 +54,12 @@ struct SafetyFeedbackOptions {
   double max_velocity = 3.85;    // rad/s in tau_max
   double min_velocity = -3.7;    // rad/s in tau_min
   double gravity_gain = 4.5;     // N m: the 4.5 cos(theta) term of both bounds
+  // Not printed in App. C (0 there): the bounds' gravity term is gravity_gain cos(theta +
+  // gravity_phase). With theta = 0 upright the rod's gravity torque is m g L/2 sin(theta), and
+  // 4.5 N m is about the rod's m g L/2, so the printed cos(theta) looks like a gravity
+  // compensation written in a joint coordinate 90 degrees away; gravity_phase = pi/2 gives
+  // -gravity_gain sin(theta), the compensation in Fig. 6b's coordinates. See README.
+  double gravity_phase = 0.0;    // rad
   // Not in Appendix C: an optional symmetric motor limit |tau| <= max_abs_torque applied after
   // the bounds. Infinity (the default) disables it.
   double max_abs_torque = std::numeric_limits<double>::infinity();
@@ -61,6 +68,24 @@ struct SafetyFeedbackOptions {
   // min_velocity < max_velocity, max_abs_torque > 0 (may be +inf).
   absl::Status Validate() const;
 };
+
+// App. C's form with constants for the simulated robot (sim/robot_pendulum.h: 2.5 N m motor,
+// 0.41 kg m^2, velocity limit 4.2 rad/s) when the feedback runs once per ~10 Hz control step, as
+// the bridge does. With the paper's constants there, about half of all vigorous random roll-outs
+// end in a drive fault (README "App. C on the simulated robot"); these change only constants:
+//   max_abs_torque = motor_limit  the applied (and remembered) torque is what the motor gives,
+//                                 so the feedback terms do not wind up far beyond it;
+//   bound_rate = 1 N m per step   the bounds relax within ~0.5 s instead of tens of seconds;
+//   max/min_velocity = +-2 rad/s  margin for one step of gravity (up to 3.9 N m) beating the
+//                                 2.5 N m brake, plus the ramp's delay;
+//   gravity_phase = pi/2          the 4.5 N m term becomes -4.5 sin(theta): gravity compensation
+//                                 in Fig. 6b's coordinates (braking starts earlier where gravity
+//                                 accelerates the fall).
+// Spring, damper and thresholds keep the paper's values.
+SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit = 2.5);
+// "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions()); InvalidArgument
+// naming the value otherwise.
+absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name);
 
 // Everything one Apply() computed, for logging, the live view and the tests.
 struct FeedbackTerms {
@@ -78,7 +103,7 @@ struct FeedbackTerms {
 double SpringTorque(const SafetyFeedbackOptions& o, double theta);
 double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_dot);
 // The unrate-limited velocity bounds: velocity_gain (max_velocity - theta_dot) + gravity_gain
-// cos(theta), and the same with min_velocity.
+// cos(theta + gravity_phase), and the same with min_velocity.
 double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
 double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
 

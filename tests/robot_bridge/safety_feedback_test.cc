@@ -212,5 +212,32 @@ TEST(SafetyFeedbackTest, OptionalMotorLimitAppliesLast) {
   EXPECT_NEAR(fb->Apply(-12.0, -1.0, -kPi, 0.0).applied, -2.0, kTol);
 }
 
+// gravity_phase shifts the bounds' 4.5 cos(theta) term; pi/2 makes it -4.5 sin(theta).
+TEST(SafetyFeedbackTest, GravityPhaseAndThePresets) {
+  SafetyFeedbackOptions o;
+  o.gravity_phase = kPi / 2;
+  // theta = -pi/2 (horizontal, left), theta_dot = 1: 20 (3.85 - 1) + 4.5 = 61.5 and
+  // 20 (-3.7 - 1) + 4.5 = -89.5 (the printed cos term would add 0 here).
+  EXPECT_NEAR(VelocityUpperBound(o, -kPi / 2, 1.0), 61.5, kTol);
+  EXPECT_NEAR(VelocityLowerBound(o, -kPi / 2, 1.0), -89.5, kTol);
+  EXPECT_NEAR(VelocityUpperBound(SafetyFeedbackOptions{}, -kPi / 2, 1.0), 57.0, kTol);
+
+  absl::StatusOr<SafetyFeedbackOptions> paper = FeedbackPreset("paper");
+  ASSERT_TRUE(paper.ok());
+  EXPECT_EQ(paper->bound_rate, 0.05);
+  EXPECT_EQ(paper->gravity_phase, 0.0);
+  absl::StatusOr<SafetyFeedbackOptions> tuned = FeedbackPreset("sim-tuned");
+  ASSERT_TRUE(tuned.ok());
+  EXPECT_TRUE(tuned->Validate().ok());
+  EXPECT_EQ(tuned->max_abs_torque, 2.5);
+  EXPECT_EQ(tuned->bound_rate, 1.0);
+  EXPECT_EQ(tuned->max_velocity, 2.0);
+  EXPECT_EQ(tuned->min_velocity, -2.0);
+  EXPECT_EQ(tuned->spring_gain, 15.0);  // the rest stays the paper's
+  EXPECT_EQ(tuned->upper_threshold, paper->upper_threshold);
+  // With the tuned bounds at theta = -pi/2, theta_dot = 1: 20 (2 - 1) + 4.5 = 24.5.
+  EXPECT_NEAR(VelocityUpperBound(*tuned, -kPi / 2, 1.0), 24.5, kTol);
+}
+
 }  // namespace
 }  // namespace reps
