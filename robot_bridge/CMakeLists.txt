@@ -9,7 +9,8 @@ add_library(reps_robot_bridge
   preprocessor.cc
   robot_interface.cc
   rollout_buffer.cc
-  safety_feedback.cc)
+  safety_feedback.cc
+  simulated_robot.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge
   PUBLIC reps_runtime reps_sim ${OpenCV_LIBS} absl::status absl::statusor absl::strings
