@@ -10,6 +10,7 @@ add_library(reps_robot_bridge
   robot_interface.cc
   rollout_buffer.cc
   safety_feedback.cc
+  simulated_camera.cc
   simulated_robot.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge
