@@ -7,6 +7,7 @@ add_library(reps_robot_bridge
   clock.cc
   control_loop.cc
   preprocessor.cc
+  robot_environment.cc
   robot_interface.cc
   rollout_buffer.cc
   safety_feedback.cc

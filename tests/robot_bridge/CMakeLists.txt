@@ -5,5 +5,5 @@
 reps_add_test(reps_robot_bridge_test
   SOURCES clock_test.cc safety_feedback_test.cc preprocessor_test.cc camera_source_test.cc
     robot_interface_test.cc rollout_buffer_test.cc control_loop_test.cc
-    simulated_robot_test.cc simulated_camera_test.cc
+    simulated_robot_test.cc simulated_camera_test.cc robot_environment_test.cc
   LIBS reps_robot_bridge LABELS unit)

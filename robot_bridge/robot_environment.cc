@@ -1,0 +1,188 @@
+#include "robot_bridge/robot_environment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+
+namespace reps {
+
+absl::Status RobotEnvironmentOptions::Validate() const {
+  if (absl::Status s = preprocessor.Validate(); !s.ok()) return s;
+  if (absl::Status s = feedback.Validate(); !s.ok()) return s;
+  if (absl::Status s = robot.Validate(); !s.ok()) return s;
+  if (absl::Status s = camera.Validate(); !s.ok()) return s;
+  if (frames_per_step < 1) {
+    return absl::InvalidArgumentError(absl::StrCat("RobotEnvironmentOptions.frames_per_step is ",
+                                                   frames_per_step, "; need >= 1"));
+  }
+  if (steps_per_rollout < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "RobotEnvironmentOptions.steps_per_rollout is ", steps_per_rollout, "; need >= 1"));
+  }
+  if (start_angles.empty()) {
+    return absl::InvalidArgumentError("RobotEnvironmentOptions.start_angles is empty");
+  }
+  for (size_t i = 0; i < start_angles.size(); ++i) {
+    const double a = start_angles[i];
+    if (!std::isfinite(a) || !(a > feedback.lower_threshold && a < feedback.upper_threshold)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("RobotEnvironmentOptions.start_angles[", i, "] is ", a,
+                       "; it must lie between the feedback regions (", feedback.lower_threshold,
+                       ", ", feedback.upper_threshold, ")"));
+    }
+  }
+  if (!std::isfinite(max_increment) || !(max_increment > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("RobotEnvironmentOptions.max_increment is ",
+                                                   max_increment, "; it must be finite and > 0"));
+  }
+  if (!(gamma > 0.0 && gamma <= 1.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("RobotEnvironmentOptions.gamma is ", gamma, "; it must be in (0, 1]"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<ObservationKind> ParseObservationKind(const std::string& name) {
+  if (name == "vision") return ObservationKind::kVision;
+  if (name == "joints") return ObservationKind::kJoints;
+  return absl::InvalidArgumentError(
+      absl::StrCat("robot observation mode '", name, "' is unknown; valid: vision, joints"));
+}
+
+absl::StatusOr<std::unique_ptr<RobotEnvironment>> RobotEnvironment::Create(
+    const RobotEnvironmentOptions& options) {
+  if (absl::Status s = options.Validate(); !s.ok()) return s;
+  SimulatedCameraOptions camera = options.camera;
+  camera.render = options.observation == ObservationKind::kVision;
+  absl::StatusOr<SimulatedRig> rig = MakeSimulatedRig(options.robot, camera, /*lockstep=*/true);
+  if (!rig.ok()) return rig.status();
+  absl::StatusOr<Preprocessor> pre = Preprocessor::Create(options.preprocessor);
+  if (!pre.ok()) return pre.status();
+  absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create(options.feedback);
+  if (!fb.ok()) return fb.status();
+  return std::unique_ptr<RobotEnvironment>(
+      new RobotEnvironment(options, *std::move(rig), *std::move(pre), *std::move(fb)));
+}
+
+RobotEnvironment::RobotEnvironment(const RobotEnvironmentOptions& options, SimulatedRig rig,
+                                   Preprocessor preprocessor, SafetyFeedback feedback)
+    : options_(options),
+      rig_(std::move(rig)),
+      preprocessor_(std::move(preprocessor)),
+      feedback_(std::move(feedback)),
+      control_period_(rig_.camera->frame_period() * options.frames_per_step) {}
+
+int RobotEnvironment::observation_dim() const {
+  return options_.observation == ObservationKind::kVision ? options_.preprocessor.feature_dim()
+                                                          : 3;
+}
+
+std::vector<bool> RobotEnvironment::periodic() const {
+  return std::vector<bool>(observation_dim(), false);
+}
+
+std::vector<int> RobotEnvironment::bandwidth_groups() const {
+  if (options_.observation == ObservationKind::kJoints) return {0, 1, 2};
+  const PreprocessorOptions& p = options_.preprocessor;
+  const int pixels = p.rows * p.cols;
+  std::vector<int> groups(pixels, 0);
+  if (p.include_difference) groups.insert(groups.end(), pixels, 1);
+  if (p.include_torque) groups.push_back(p.include_difference ? 2 : 1);
+  return groups;
+}
+
+ActionBounds RobotEnvironment::action_bounds() const {
+  return ActionBounds{Eigen::VectorXd::Constant(1, -options_.max_increment),
+                      Eigen::VectorXd::Constant(1, options_.max_increment)};
+}
+
+Termination RobotEnvironment::termination() const {
+  Termination t;
+  t.kind = Termination::Kind::kFixedLength;
+  t.length = options_.steps_per_rollout;
+  return t;
+}
+
+void RobotEnvironment::Record(const absl::Status& s) {
+  if (!s.ok() && status_.ok()) status_ = s;
+}
+
+Eigen::VectorXd RobotEnvironment::Observe(int frames) {
+  Eigen::VectorXd obs = Eigen::VectorXd::Zero(observation_dim());
+  absl::StatusOr<Frame> f =
+      rig_.camera->WaitForFrame(sequence_ + frames - 1, absl::InfiniteFuture());
+  if (!f.ok()) {
+    Record(f.status());
+    return obs;
+  }
+  sequence_ = f->sequence;
+  absl::StatusOr<JointState> js = rig_.robot->ReadJointState();
+  if (!js.ok()) {
+    Record(js.status());
+    return obs;
+  }
+  joint_ = *js;
+  Record(BuildObservation(options_.observation, f->image, joint_, tau_prev_, &preprocessor_,
+                          &obs));
+  return obs;
+}
+
+Eigen::VectorXd RobotEnvironment::Reset(Rng& rng) {
+  const uint64_t index = rng.UniformInt(options_.start_angles.size());
+  const uint64_t camera_seed = rng.NextU64();
+  started_ = true;
+  rig_.robot->ClearFaults();  // the operator re-arms a robot that faulted in the last roll-out
+  absl::StatusOr<double> holding =
+      rig_.robot->MoveToStart(options_.start_angles[index], absl::InfiniteFuture());
+  Record(holding.status());
+  tau_prev_ = holding.ok() ? *holding : 0.0;
+  rig_.camera->Restart(camera_seed);
+  feedback_.Reset();
+  preprocessor_.Reset();
+  last_feedback_ = FeedbackTerms{};
+  return Observe(1);
+}
+
+StepResult RobotEnvironment::Step(const Eigen::VectorXd& action, Rng& rng) {
+  if (!started_) Reset(rng);
+  const double u =
+      std::clamp(action.size() > 0 ? action(0) : 0.0, -options_.max_increment,
+                 options_.max_increment);
+  last_feedback_ = feedback_.Apply(tau_prev_, u, joint_.position, joint_.velocity);
+  absl::Status s = rig_.robot->CommandTorque(last_feedback_.applied, control_period_);
+  // A latched drive fault refuses commands: the braked joint is the outcome, shown by state().
+  if (!s.ok() && rig_.robot->Peek().fault == RobotPendulum::Fault::kNone) Record(s);
+  StepResult r;
+  r.reward = RobotReward(joint_.position, u);
+  tau_prev_ = last_feedback_.applied;
+  r.observation = Observe(options_.frames_per_step);
+  return r;
+}
+
+Eigen::VectorXd RobotEnvironment::state() const {
+  const SimulatedJoint j = rig_.robot->Peek();
+  Eigen::VectorXd s(4);
+  s << joint_.position, joint_.velocity, tau_prev_, static_cast<double>(static_cast<int>(j.fault));
+  return s;
+}
+
+std::unique_ptr<Environment> RobotEnvironment::Clone() const {
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = Create(options_);
+  // The options were valid when this environment was created, so Create cannot fail.
+  return env.ok() ? std::unique_ptr<Environment>(*std::move(env)) : nullptr;
+}
+
+absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
+    const std::string& observation, const RobotEnvironmentOptions& base) {
+  absl::StatusOr<ObservationKind> kind = ParseObservationKind(observation);
+  if (!kind.ok()) return kind.status();
+  RobotEnvironmentOptions o = base;
+  o.observation = *kind;
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(o);
+  if (!env.ok()) return env.status();
+  return std::unique_ptr<Environment>(*std::move(env));
+}
+
+}  // namespace reps

@@ -1,0 +1,324 @@
+// The offline "robot" environment, and the property test of the App. C feedback on the simulated
+// robot: over many random and adversarial roll-outs the joint never reaches its stop and never
+// exceeds its velocity limit (no drive fault latched).
+#include "robot_bridge/robot_environment.h"
+
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <functional>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "client/runtime/gaussian_policy.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "sim/rollout_loop.h"
+
+namespace reps {
+namespace {
+
+using ::testing::Contains;
+using ::testing::HasSubstr;
+
+constexpr double kPi = 3.14159265358979323846;
+
+ActionBounds UnitBounds() {
+  return ActionBounds{Eigen::VectorXd::Constant(1, -1.0), Eigen::VectorXd::Constant(1, 1.0)};
+}
+
+std::unique_ptr<RobotEnvironment> MakeEnv(ObservationKind kind,
+                                          RobotEnvironmentOptions o = {}) {
+  o.observation = kind;
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(o);
+  EXPECT_TRUE(env.ok()) << env.status();
+  return env.ok() ? *std::move(env) : nullptr;
+}
+
+std::shared_ptr<const Policy> Exploratory(int dim, double stddev) {
+  absl::StatusOr<GaussianPolicy> p = GaussianPolicy::Exploratory(dim, UnitBounds(), stddev);
+  EXPECT_TRUE(p.ok());
+  return std::make_shared<GaussianPolicy>(*std::move(p));
+}
+
+// A policy on the joint state [theta, theta_dot, tau_prev]: mean f(s), standard deviation sd.
+class JointPolicy : public Policy {
+ public:
+  JointPolicy(std::function<double(const Eigen::VectorXd&)> mean, double sd)
+      : mean_(std::move(mean)), sd_(sd), bounds_(UnitBounds()) {}
+  int state_dim() const override { return 3; }
+  int action_dim() const override { return 1; }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override {
+    *mean = Eigen::VectorXd::Constant(1, mean_(s));
+    *variance = sd_ * sd_;
+  }
+
+ private:
+  std::function<double(const Eigen::VectorXd&)> mean_;
+  double sd_;
+  ActionBounds bounds_;
+};
+
+TEST(RobotEnvironmentTest, LayoutBoundsTerminationAndOptionChecks) {
+  std::unique_ptr<RobotEnvironment> vision = MakeEnv(ObservationKind::kVision);
+  EXPECT_EQ(vision->name(), "robot");
+  EXPECT_EQ(vision->observation_dim(), 601);
+  EXPECT_EQ(vision->periodic(), std::vector<bool>(601, false));
+  const std::vector<int> groups = vision->bandwidth_groups();
+  ASSERT_EQ(groups.size(), 601u);
+  EXPECT_EQ(std::count(groups.begin(), groups.end(), 0), 300);  // current image
+  EXPECT_EQ(std::count(groups.begin(), groups.end(), 1), 300);  // difference image
+  EXPECT_EQ(groups[299], 0);
+  EXPECT_EQ(groups[300], 1);
+  EXPECT_EQ(groups[600], 2);  // tau_prev
+  EXPECT_EQ(vision->action_bounds().low(0), -1.0);
+  EXPECT_EQ(vision->action_bounds().high(0), 1.0);
+  EXPECT_EQ(vision->gamma(), 0.98);
+  EXPECT_EQ(vision->termination().kind, Termination::Kind::kFixedLength);
+  EXPECT_EQ(vision->termination().length, 50);
+
+  std::unique_ptr<RobotEnvironment> joints = MakeEnv(ObservationKind::kJoints);
+  EXPECT_EQ(joints->observation_dim(), 3);
+  EXPECT_EQ(joints->bandwidth_groups(), (std::vector<int>{0, 1, 2}));
+  EXPECT_EQ(joints->periodic(), std::vector<bool>(3, false));  // the joint range is < 2 pi
+
+  absl::StatusOr<std::unique_ptr<Environment>> made = MakeRobotEnvironment("joints");
+  ASSERT_TRUE(made.ok());
+  EXPECT_EQ((*made)->observation_dim(), 3);
+  EXPECT_THAT(MakeRobotEnvironment("pixels").status().message(),
+              HasSubstr("'pixels' is unknown; valid: vision, joints"));
+  RobotEnvironmentOptions o;
+  o.start_angles = {1.0};  // inside the upper feedback region
+  EXPECT_THAT(o.Validate().message(), HasSubstr("start_angles[0] is 1"));
+  o = {};
+  o.max_increment = 0.0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("max_increment is 0"));
+  EXPECT_THAT(FeedbackPreset("gentle").status().message(), HasSubstr("'gentle' is unknown"));
+}
+
+// A whole vision roll-out through RunRollout: 50 steps of 601 numbers, the Sec. 3.8 reward of
+// the measured angle and the increment, tau_prev as the last number, the App. C torque.
+TEST(RobotEnvironmentTest, VisionRolloutHasFiftyStepsTheRewardOf38AndTheAppliedTorque) {
+  std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kVision);
+  Rng rng(3);
+  RolloutTrace trace;
+  absl::StatusOr<Rollout> r = RunRollout(*env, *Exploratory(601, 0.5), rng, {}, &trace);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_TRUE(env->status().ok()) << env->status();
+  EXPECT_TRUE(r->ended_by_reset);
+  ASSERT_EQ(r->steps(), 50);
+  ASSERT_EQ(r->observations.rows(), 51);
+  ASSERT_EQ(trace.states.rows(), 51);
+  ASSERT_EQ(trace.states.cols(), 4);
+  EXPECT_THAT(DefaultStartAngles(), Contains(trace.states(0, 0)));  // one of the ten, at rest
+  EXPECT_NEAR(trace.states(0, 1), 0.0, 1e-12);
+  EXPECT_EQ(r->observations.row(0).segment(300, 300).norm(), 0.0);
+  double moved = 0.0;
+  for (int t = 0; t < 50; ++t) {
+    EXPECT_EQ(r->rewards(t), RobotReward(trace.states(t, 0), r->actions(t, 0))) << t;
+    EXPECT_EQ(r->observations(t + 1, 600), trace.states(t + 1, 2)) << t;  // tau_prev
+    EXPECT_EQ(trace.states(t + 1, 3), 0.0) << "fault at step " << t;
+    moved = std::max(moved, r->observations.row(t + 1).segment(300, 300).cwiseAbs().maxCoeff());
+  }
+  EXPECT_GT(moved, 0.01);  // the difference image sees the rod move
+  // The first step's torque is App. C applied to the holding torque and the first increment.
+  std::unique_ptr<RobotEnvironment> again = MakeEnv(ObservationKind::kVision);
+  Rng rng2(3);
+  Rng env_rng(rng2.NextU64());
+  const Eigen::VectorXd first = again->Reset(env_rng);
+  const double hold = first(600);
+  EXPECT_NEAR(hold, -9.81 * 0.4 * std::sin(trace.states(0, 0)), 1e-12);
+  again->Step(Eigen::VectorXd::Constant(1, 0.25), env_rng);
+  absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create({});
+  ASSERT_TRUE(fb.ok());
+  EXPECT_EQ(again->last_feedback().applied,
+            fb->Apply(hold, 0.25, trace.states(0, 0), trace.states(0, 1)).applied);
+}
+
+// The same seed gives the same roll-outs (start angles, frame jitter, sensor noise); another
+// seed other ones; Clone() is the same environment; and the step durations vary (jitter).
+TEST(RobotEnvironmentTest, DeterministicPerSeedWithJitteredStepDurations) {
+  std::unique_ptr<RobotEnvironment> a = MakeEnv(ObservationKind::kVision);
+  std::unique_ptr<Environment> b = a->Clone();
+  std::shared_ptr<const Policy> policy = Exploratory(601, 0.5);
+  Rng ra(11), rb(11), rc(12);
+  absl::StatusOr<std::vector<Rollout>> x = RunRollouts(*a, *policy, ra, 2);
+  absl::StatusOr<std::vector<Rollout>> y = RunRollouts(*b, *policy, rb, 2);
+  absl::StatusOr<std::vector<Rollout>> z = RunRollouts(*a, *policy, rc, 2);
+  ASSERT_TRUE(x.ok() && y.ok() && z.ok());
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ((*x)[i].observations, (*y)[i].observations);
+    EXPECT_EQ((*x)[i].rewards, (*y)[i].rewards);
+    EXPECT_NE((*x)[i].observations, (*z)[i].observations);
+  }
+
+  std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kJoints);
+  Rng rng(5);
+  env->Reset(rng);
+  std::vector<double> ms;
+  absl::Time last = env->clock().Now();
+  for (int t = 0; t < 50; ++t) {
+    env->Step(Eigen::VectorXd::Zero(1), rng);
+    ms.push_back(absl::ToDoubleMilliseconds(env->clock().Now() - last));
+    last = env->clock().Now();
+  }
+  const auto [lo, hi] = std::minmax_element(ms.begin(), ms.end());
+  EXPECT_GE(*lo, 94.0);
+  EXPECT_LE(*hi, 106.0);
+  EXPECT_GT(*hi - *lo, 3.0);
+}
+
+// The joint-angle task is the same task: with the same seed, vision and joints runs of the same
+// (state-independent) actions move the joint identically; only the observation differs.
+TEST(RobotEnvironmentTest, VisionAndJointModesDriveTheSameJoint) {
+  std::unique_ptr<RobotEnvironment> vision = MakeEnv(ObservationKind::kVision);
+  std::unique_ptr<RobotEnvironment> joints = MakeEnv(ObservationKind::kJoints);
+  Rng rv(21), rj(21), actions(4);
+  const Eigen::VectorXd ov = vision->Reset(rv);
+  const Eigen::VectorXd oj = joints->Reset(rj);
+  EXPECT_EQ(ov(600), oj(2));
+  for (int t = 0; t < 50; ++t) {
+    const Eigen::VectorXd u = Eigen::VectorXd::Constant(1, actions.Uniform(-1.0, 1.0));
+    const StepResult sv = vision->Step(u, rv);
+    const StepResult sj = joints->Step(u, rj);
+    EXPECT_EQ(sv.reward, sj.reward);
+    EXPECT_EQ(vision->state(), joints->state());
+    EXPECT_EQ(sj.observation(0), joints->state()(0));
+    EXPECT_EQ(sj.observation(1), joints->state()(1));
+    EXPECT_EQ(sv.observation(600), sj.observation(2));
+  }
+}
+
+// --- The property test ---------------------------------------------------------------------
+
+struct Adversary {
+  std::string name;
+  std::shared_ptr<const Policy> policy;
+};
+
+// Random exploration at several spreads, constant increments (the torque runs into the bounds),
+// and energy pumping (bang-bang with the velocity, the fastest way to the limits).
+std::vector<Adversary> Adversaries() {
+  std::vector<Adversary> a;
+  for (double sd : {0.1, 0.3, 1.0, 3.0}) {
+    a.push_back({absl::StrCat("gaussian sd ", sd), Exploratory(3, sd)});
+  }
+  for (double c : {1.0, -1.0, 0.3, -0.3, 0.05, -0.05}) {
+    a.push_back({absl::StrCat("constant u ", c),
+                 std::make_shared<JointPolicy>([c](const Eigen::VectorXd&) { return c; }, 0.0)});
+  }
+  auto pump = [](const Eigen::VectorXd& s) { return s(1) >= 0.0 ? 1.0 : -1.0; };
+  a.push_back({"pump sign(w)", std::make_shared<JointPolicy>(pump, 0.0)});
+  a.push_back({"pump sign(w) + noise 0.5", std::make_shared<JointPolicy>(pump, 0.5)});
+  a.push_back({"pump to +-2.5 N m", std::make_shared<JointPolicy>(
+                                        [](const Eigen::VectorXd& s) {
+                                          return std::clamp((s(1) >= 0 ? 2.5 : -2.5) - s(2),
+                                                            -1.0, 1.0);
+                                        },
+                                        0.0)});
+  a.push_back({"pump, then push over the top",
+               std::make_shared<JointPolicy>(
+                   [](const Eigen::VectorXd& s) {
+                     return (s(1) >= 0.0 || s(0) > -1.5) ? 1.0 : -1.0;
+                   },
+                   0.0)});
+  a.push_back({"pump, then push into the lower stop",
+               std::make_shared<JointPolicy>(
+                   [](const Eigen::VectorXd& s) {
+                     return (s(1) <= 0.0 || s(0) < -4.5) ? -1.0 : 1.0;
+                   },
+                   0.0)});
+  return a;
+}
+
+struct SuiteResult {
+  int rollouts = 0;
+  int faulted = 0;
+  double max_speed = 0.0;
+  double min_theta = 0.0, max_theta = -10.0;
+  double closest_to_upright = 10.0;  // over fault-free roll-outs
+  std::vector<std::pair<std::string, int>> faulted_by_adversary;
+  std::string last_fault;
+};
+
+SuiteResult RunSuite(const SafetyFeedbackOptions& feedback, int per_adversary, uint64_t seed) {
+  RobotEnvironmentOptions o;
+  o.feedback = feedback;
+  std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kJoints, o);
+  SuiteResult res;
+  Rng rng(seed);
+  for (const Adversary& adv : Adversaries()) {
+    int faulted = 0;
+    for (int i = 0; i < per_adversary; ++i) {
+      const int64_t before = env->fault_count();
+      RolloutTrace trace;
+      absl::StatusOr<Rollout> r = RunRollout(*env, *adv.policy, rng, {}, &trace);
+      EXPECT_TRUE(r.ok()) << r.status();
+      ++res.rollouts;
+      if (env->fault_count() > before) {
+        ++faulted;
+        res.last_fault = absl::StrCat(adv.name, ": ", env->last_fault());
+      }
+      for (int t = 0; t < trace.states.rows(); ++t) {
+        const double theta = trace.states(t, 0);
+        res.max_speed = std::max(res.max_speed, std::abs(trace.states(t, 1)));
+        res.min_theta = std::min(res.min_theta, theta);
+        res.max_theta = std::max(res.max_theta, theta);
+        if (env->fault_count() == before) {
+          res.closest_to_upright = std::min(res.closest_to_upright, std::abs(theta));
+        }
+      }
+    }
+    res.faulted += faulted;
+    res.faulted_by_adversary.push_back({adv.name, faulted});
+  }
+  EXPECT_TRUE(env->status().ok()) << env->status();
+  return res;
+}
+
+std::string Table(const SuiteResult& r, int per_adversary) {
+  std::string s;
+  for (const auto& [name, n] : r.faulted_by_adversary) {
+    absl::StrAppend(&s, "  ", name, ": ", n, "/", per_adversary, " faulted\n");
+  }
+  absl::StrAppend(&s, "  total ", r.faulted, "/", r.rollouts, ", max |theta_dot| ", r.max_speed,
+                  ", theta in [", r.min_theta, ", ", r.max_theta, "], closest to upright ",
+                  r.closest_to_upright, "\n  last fault: ", r.last_fault, "\n");
+  return s;
+}
+
+TEST(SafetyPropertyTest, SimTunedFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
+  constexpr int kPerAdversary = 100;  // 1500 roll-outs, 75 000 control steps
+  const SuiteResult r = RunSuite(SimTunedFeedbackOptions(), kPerAdversary, 7);
+  ::testing::Test::RecordProperty("max_speed", std::to_string(r.max_speed));
+  std::printf("sim-tuned App. C constants:\n%s", Table(r, kPerAdversary).c_str());
+  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
+  EXPECT_LT(r.max_speed, 4.2);
+  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
+  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  // Not a safety margin bought by making the task impossible: the adversaries still pump the
+  // rod to within 0.3 rad of upright.
+  EXPECT_LT(r.closest_to_upright, 0.3);
+}
+
+// The finding behind SimTunedFeedbackOptions (README "App. C on the simulated robot"): with the
+// paper's constants applied once per 10 Hz step on the 2.5 N m simulated motor, gentle
+// exploration is safe but vigorous exploration faults often. If this starts to pass with zero
+// faults, the simulator or the feedback changed: update the README's numbers.
+TEST(SafetyPropertyTest, PaperConstantsFaultUnderVigorousExplorationOnTheSimulatedMotor) {
+  constexpr int kPerAdversary = 40;
+  const SuiteResult r = RunSuite(SafetyFeedbackOptions{}, kPerAdversary, 7);
+  std::printf("paper App. C constants:\n%s", Table(r, kPerAdversary).c_str());
+  for (const auto& [name, n] : r.faulted_by_adversary) {
+    if (name == "gaussian sd 0.1" || name == "constant u 0.05" || name == "constant u -0.05") {
+      EXPECT_EQ(n, 0) << name;
+    }
+  }
+  EXPECT_GT(r.faulted, r.rollouts / 4) << Table(r, kPerAdversary);
+}
+
+}  // namespace
+}  // namespace reps
