@@ -111,8 +111,11 @@ void RobotEnvironment::Record(const absl::Status& s) {
 
 Eigen::VectorXd RobotEnvironment::Observe(int frames) {
   Eigen::VectorXd obs = Eigen::VectorXd::Zero(observation_dim());
-  absl::StatusOr<Frame> f =
-      rig_.camera->WaitForFrame(sequence_ + frames - 1, absl::InfiniteFuture());
+  // On the lockstep clock the wait is a jump, but it is bounded all the same: the frame is due
+  // `frames` periods from now (plus jitter).
+  const absl::Time deadline =
+      rig_.clock->Now() + rig_.camera->frame_period() * (frames + 1);
+  absl::StatusOr<Frame> f = rig_.camera->WaitForFrame(sequence_ + frames - 1, deadline);
   if (!f.ok()) {
     Record(f.status());
     return obs;
@@ -134,8 +137,9 @@ Eigen::VectorXd RobotEnvironment::Reset(Rng& rng) {
   const uint64_t camera_seed = rng.NextU64();
   started_ = true;
   rig_.robot->ClearFaults();  // the operator re-arms a robot that faulted in the last roll-out
-  absl::StatusOr<double> holding =
-      rig_.robot->MoveToStart(options_.start_angles[index], absl::InfiniteFuture());
+  absl::StatusOr<double> holding = rig_.robot->MoveToStart(
+      options_.start_angles[index],
+      rig_.clock->Now() + options_.robot.reset_duration + absl::Seconds(1));
   Record(holding.status());
   tau_prev_ = holding.ok() ? *holding : 0.0;
   rig_.camera->Restart(camera_seed);
