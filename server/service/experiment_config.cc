@@ -1,0 +1,372 @@
+#include "server/service/experiment_config.h"
+
+#include <cmath>
+#include <fstream>
+#include <set>
+#include <sstream>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "client/runtime/status_macros.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+
+namespace reps {
+namespace {
+
+absl::Status Invalid(const std::string& message) { return absl::InvalidArgumentError(message); }
+
+bool Finite(double x) { return std::isfinite(x); }
+
+class TextErrors : public google::protobuf::io::ErrorCollector {
+ public:
+  explicit TextErrors(std::string source) : source_(std::move(source)) {}
+  void AddError(int line, google::protobuf::io::ColumnNumber column,
+                const std::string& message) override {
+    errors_.push_back(absl::StrCat(source_, ":", line + 1, ":", column + 1, ": ", message));
+  }
+  void AddWarning(int line, google::protobuf::io::ColumnNumber column,
+                  const std::string& message) override {
+    AddError(line, column, message);
+  }
+  std::string Joined() const { return absl::StrJoin(errors_, "; "); }
+
+ private:
+  std::string source_;
+  std::vector<std::string> errors_;
+};
+
+absl::Status ValidateLayout(const v1::ExperimentConfig& c) {
+  const v1::ObservationLayout& o = c.observation();
+  if (o.dim() < 1 || o.dim() > static_cast<uint32_t>(kMaxObservationDim)) {
+    return Invalid(absl::StrCat("observation.dim is ", o.dim(), "; expected 1..",
+                                kMaxObservationDim));
+  }
+  std::set<uint32_t> seen;
+  for (int i = 0; i < o.periodic_dims_size(); ++i) {
+    const uint32_t d = o.periodic_dims(i);
+    if (d >= o.dim()) {
+      return Invalid(absl::StrCat("observation.periodic_dims[", i, "] is ", d,
+                                  "; expected an index < observation.dim = ", o.dim()));
+    }
+    if (!seen.insert(d).second) {
+      return Invalid(absl::StrCat("observation.periodic_dims[", i, "] repeats dim ", d));
+    }
+  }
+  if (o.bandwidth_group_size() > 0 && o.group_sizes_size() > 0) {
+    return Invalid(
+        "observation: give bandwidth_group (per dim) or group_sizes (runs), not both");
+  }
+  int groups = static_cast<int>(o.dim());
+  if (o.bandwidth_group_size() > 0) {
+    if (o.bandwidth_group_size() != static_cast<int>(o.dim())) {
+      return Invalid(absl::StrCat("observation.bandwidth_group has ", o.bandwidth_group_size(),
+                                  " entries; expected one per dim (observation.dim = ", o.dim(),
+                                  ")"));
+    }
+    uint32_t max_id = 0;
+    std::set<uint32_t> ids;
+    for (uint32_t g : o.bandwidth_group()) {
+      ids.insert(g);
+      max_id = std::max(max_id, g);
+    }
+    if (ids.size() != max_id + 1) {
+      return Invalid(absl::StrCat("observation.bandwidth_group uses ", ids.size(),
+                                  " distinct ids but the largest is ", max_id,
+                                  "; ids must be exactly 0..G-1"));
+    }
+    groups = static_cast<int>(ids.size());
+  } else if (o.group_sizes_size() > 0) {
+    uint64_t total = 0;
+    for (int i = 0; i < o.group_sizes_size(); ++i) {
+      if (o.group_sizes(i) < 1) {
+        return Invalid(absl::StrCat("observation.group_sizes[", i, "] is 0; expected >= 1"));
+      }
+      total += o.group_sizes(i);
+    }
+    if (total != o.dim()) {
+      return Invalid(absl::StrCat("observation.group_sizes sum to ", total,
+                                  "; expected observation.dim = ", o.dim()));
+    }
+    groups = o.group_sizes_size();
+  }
+  if (o.group_names_size() > 0 && o.group_names_size() != groups) {
+    return Invalid(absl::StrCat("observation.group_names has ", o.group_names_size(),
+                                " entries; expected one per bandwidth group (", groups, ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateBoundsProto(const v1::ActionBounds& b) {
+  if (b.low_size() < 1 || b.low_size() > kMaxActionDim) {
+    return Invalid(absl::StrCat("action_bounds.low has ", b.low_size(),
+                                " entries; expected 1..", kMaxActionDim, " (one per action dim)"));
+  }
+  if (b.high_size() != b.low_size()) {
+    return Invalid(absl::StrCat("action_bounds.high has ", b.high_size(),
+                                " entries; expected ", b.low_size(), " (as many as low)"));
+  }
+  for (int i = 0; i < b.low_size(); ++i) {
+    if (!Finite(b.low(i)) || !Finite(b.high(i)) || !(b.low(i) < b.high(i))) {
+      return Invalid(absl::StrCat("action_bounds[", i, "] is [", b.low(i), ", ", b.high(i),
+                                  "]; expected finite low < high"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidatePositiveList(const google::protobuf::RepeatedField<double>& v, int expected,
+                                  const char* field, const char* per) {
+  if (v.size() != 0 && v.size() != expected) {
+    return Invalid(absl::StrCat(field, " has ", v.size(), " entries; expected 0 or ", expected,
+                                " (one per ", per, ")"));
+  }
+  for (int i = 0; i < v.size(); ++i) {
+    if (!Finite(v[i])) {
+      return Invalid(absl::StrCat(field, "[", i, "] is ", v[i], "; expected a finite value"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
+  const v1::HyperParameterSettings& h = c.hyper();
+  const int groups = NumBandwidthGroups(c);
+  const int actions = c.action_bounds().low_size();
+  RETURN_IF_ERROR(
+      ValidatePositiveList(h.value_bandwidths(), groups, "hyper.value_bandwidths", "bandwidth group"));
+  RETURN_IF_ERROR(
+      ValidatePositiveList(h.action_bandwidths(), actions, "hyper.action_bandwidths", "action dim"));
+  RETURN_IF_ERROR(ValidatePositiveList(h.policy_bandwidths(), groups, "hyper.policy_bandwidths",
+                                       "bandwidth group"));
+  const std::pair<const char*, double> scalars[] = {
+      {"hyper.embedding_regularizer", h.embedding_regularizer()},
+      {"hyper.policy_prior_variance", h.policy_prior_variance()},
+      {"hyper.policy_noise_variance", h.policy_noise_variance()}};
+  for (const auto& [field, value] : scalars) {
+    if (!Finite(value)) return Invalid(absl::StrCat(field, " is ", value, "; expected finite"));
+  }
+  // A search that is switched off needs its values: the median heuristic then still applies to
+  // unset entries, which is allowed, but fixed bandwidths must be positive where given.
+  if (!h.optimize_value_bandwidths()) {
+    for (int i = 0; i < h.value_bandwidths_size(); ++i) {
+      if (!(h.value_bandwidths(i) > 0)) {
+        return Invalid(absl::StrCat("hyper.value_bandwidths[", i, "] is ", h.value_bandwidths(i),
+                                    "; a fixed bandwidth (optimize_value_bandwidths: false) must "
+                                    "be > 0"));
+      }
+    }
+  }
+  if (h.search_sweeps() < 1 || h.search_sweeps() > 100) {
+    return Invalid(absl::StrCat("hyper.search_sweeps is ", h.search_sweeps(), "; expected 1..100"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status ValidateExperimentName(const std::string& name, const char* field) {
+  if (name.empty() || name.size() > 64) {
+    return Invalid(absl::StrCat(field, " '", name, "' has ", name.size(),
+                                " characters; expected 1-64 of [a-z0-9_-]"));
+  }
+  for (std::size_t i = 0; i < name.size(); ++i) {
+    const char ch = name[i];
+    const bool alnum = (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9');
+    if (!(alnum || (i > 0 && (ch == '_' || ch == '-')))) {
+      return Invalid(absl::StrCat(field, " '", name, "': character ", i + 1,
+                                  " is not allowed; expected [a-z0-9_-], first a letter or digit"));
+    }
+  }
+  return absl::OkStatus();
+}
+
+v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
+  if (c.method() == v1::METHOD_UNSPECIFIED) c.set_method(v1::METHOD_FOURIER_FEATURES);
+  v1::FeatureCounts* f = c.mutable_features();
+  if (f->value() == 0) f->set_value(kDefaultNumFeatures);
+  if (f->embedding() == 0) f->set_embedding(kDefaultNumFeatures);
+  if (f->policy() == 0) f->set_policy(kDefaultNumFeatures);
+  v1::HyperParameterSettings* h = c.mutable_hyper();
+  if (!h->has_optimize_embedding()) h->set_optimize_embedding(true);
+  if (!h->has_optimize_value_bandwidths()) h->set_optimize_value_bandwidths(true);
+  if (!h->has_optimize_policy()) h->set_optimize_policy(true);
+  if (h->search_sweeps() == 0) h->set_search_sweeps(kDefaultSearchSweeps);
+  if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(kDefaultPcaMinRatio);
+  if (c.window_rollouts() == 0) c.set_window_rollouts(kDefaultWindowRollouts);
+  if (c.rollouts_per_update() == 0) c.set_rollouts_per_update(kDefaultRolloutsPerUpdate);
+  if (c.initial_rollouts() == 0) c.set_initial_rollouts(kDefaultInitialRollouts);
+  if (c.max_rollout_steps() == 0) c.set_max_rollout_steps(kDefaultMaxRolloutSteps);
+  return c;
+}
+
+absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
+  const v1::ExperimentConfig c = WithDefaults(raw);
+  RETURN_IF_ERROR(ValidateExperimentName(c.name(), "name"));
+  if (c.description().size() > 4096) {
+    return Invalid(absl::StrCat("description has ", c.description().size(),
+                                " characters; expected at most 4096"));
+  }
+  RETURN_IF_ERROR(ValidateLayout(c));
+  RETURN_IF_ERROR(ValidateBoundsProto(c.action_bounds()));
+  if (!(c.gamma() > 0.0 && c.gamma() <= 1.0)) {
+    return Invalid(absl::StrCat("gamma is ", c.gamma(), "; expected a value in (0, 1]"));
+  }
+  if (!(c.epsilon() > 0.0) || !Finite(c.epsilon())) {
+    return Invalid(absl::StrCat("epsilon is ", c.epsilon(), "; expected a finite value > 0"));
+  }
+  if (!(c.l2() >= 0.0) || !Finite(c.l2())) {
+    return Invalid(absl::StrCat("l2 is ", c.l2(), "; expected a finite value >= 0"));
+  }
+  if (!v1::Method_IsValid(c.method())) {
+    return Invalid(absl::StrCat("method is ", static_cast<int>(c.method()), "; unknown"));
+  }
+  const std::pair<const char*, uint32_t> counts[] = {{"features.value", c.features().value()},
+                                                     {"features.embedding", c.features().embedding()},
+                                                     {"features.policy", c.features().policy()}};
+  for (const auto& [field, n] : counts) {
+    if (n < 1 || n > static_cast<uint32_t>(kMaxNumFeatures)) {
+      return Invalid(absl::StrCat(field, " is ", n, "; expected 1..", kMaxNumFeatures));
+    }
+  }
+  RETURN_IF_ERROR(ValidateHyper(c));
+  if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() <= 1.0)) {
+    return Invalid(absl::StrCat("pca.min_ratio is ", c.pca().min_ratio(),
+                                "; expected a value in (0, 1]"));
+  }
+  if (c.window_rollouts() < 2 || c.window_rollouts() > static_cast<uint32_t>(kMaxWindowRollouts)) {
+    return Invalid(absl::StrCat("window_rollouts is ", c.window_rollouts(), "; expected 2..",
+                                kMaxWindowRollouts));
+  }
+  if (c.rollouts_per_update() < 1 || c.rollouts_per_update() > c.window_rollouts()) {
+    return Invalid(absl::StrCat("rollouts_per_update is ", c.rollouts_per_update(),
+                                "; expected 1..window_rollouts (", c.window_rollouts(), ")"));
+  }
+  if (c.initial_rollouts() < 2 || c.initial_rollouts() > static_cast<uint32_t>(kMaxWindowRollouts)) {
+    return Invalid(absl::StrCat("initial_rollouts is ", c.initial_rollouts(), "; expected 2..",
+                                kMaxWindowRollouts, " (cross-validation needs two roll-outs)"));
+  }
+  if (!(c.exploration_std() > 0.0) || !Finite(c.exploration_std())) {
+    return Invalid(absl::StrCat("exploration_std is ", c.exploration_std(),
+                                "; expected a finite value > 0 (required)"));
+  }
+  if (c.max_rollout_steps() > static_cast<uint32_t>(kMaxRolloutStepsLimit)) {
+    return Invalid(absl::StrCat("max_rollout_steps is ", c.max_rollout_steps(), "; expected <= ",
+                                kMaxRolloutStepsLimit));
+  }
+  if (c.fixed_rollout_steps() > c.max_rollout_steps()) {
+    return Invalid(absl::StrCat("fixed_rollout_steps is ", c.fixed_rollout_steps(),
+                                "; expected <= max_rollout_steps (", c.max_rollout_steps(), ")"));
+  }
+  if (c.fixed_rollout_steps() == 0 && c.gamma() >= 1.0) {
+    return Invalid("gamma is 1 but fixed_rollout_steps is 0: random resets need gamma < 1");
+  }
+  if (c.keep_rollout_data() != 0 && c.keep_rollout_data() < c.window_rollouts()) {
+    return Invalid(absl::StrCat("keep_rollout_data is ", c.keep_rollout_data(),
+                                "; expected 0 (keep all) or >= window_rollouts (",
+                                c.window_rollouts(), ")"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<v1::ExperimentConfig> NormalizeExperimentConfig(v1::ExperimentConfig config) {
+  RETURN_IF_ERROR(ValidateExperimentConfig(config));
+  return WithDefaults(std::move(config));
+}
+
+absl::StatusOr<v1::ExperimentConfig> ParseExperimentConfigText(const std::string& text,
+                                                               const std::string& source) {
+  v1::ExperimentConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  TextErrors errors(source);
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text, &config)) {
+    return Invalid(absl::StrCat("cannot parse experiment config: ", errors.Joined()));
+  }
+  return config;
+}
+
+absl::StatusOr<v1::ExperimentConfig> LoadExperimentConfigFile(const std::string& path) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat("cannot open experiment config '", path, "'"));
+  std::ostringstream text;
+  text << in.rdbuf();
+  return ParseExperimentConfigText(text.str(), path);
+}
+
+std::vector<int> BandwidthGroups(const v1::ExperimentConfig& c) {
+  const v1::ObservationLayout& o = c.observation();
+  std::vector<int> groups;
+  groups.reserve(o.dim());
+  if (o.bandwidth_group_size() > 0) {
+    for (uint32_t g : o.bandwidth_group()) groups.push_back(static_cast<int>(g));
+  } else if (o.group_sizes_size() > 0) {
+    for (int g = 0; g < o.group_sizes_size(); ++g) groups.insert(groups.end(), o.group_sizes(g), g);
+  } else {
+    for (uint32_t d = 0; d < o.dim(); ++d) groups.push_back(static_cast<int>(d));
+  }
+  return groups;
+}
+
+int NumBandwidthGroups(const v1::ExperimentConfig& c) {
+  const v1::ObservationLayout& o = c.observation();
+  if (o.group_sizes_size() > 0) return o.group_sizes_size();
+  if (o.bandwidth_group_size() > 0) {
+    uint32_t max_id = 0;
+    for (uint32_t g : o.bandwidth_group()) max_id = std::max(max_id, g);
+    return static_cast<int>(max_id) + 1;
+  }
+  return static_cast<int>(o.dim());
+}
+
+std::vector<bool> PeriodicDims(const v1::ExperimentConfig& c) {
+  std::vector<bool> periodic(c.observation().dim(), false);
+  for (uint32_t d : c.observation().periodic_dims()) periodic[d] = true;
+  return periodic;
+}
+
+ActionBounds ConfigActionBounds(const v1::ExperimentConfig& c) {
+  ActionBounds b;
+  const int a = c.action_bounds().low_size();
+  b.low.resize(a);
+  b.high.resize(a);
+  for (int i = 0; i < a; ++i) {
+    b.low(i) = c.action_bounds().low(i);
+    b.high(i) = c.action_bounds().high(i);
+  }
+  return b;
+}
+
+absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw) {
+  ASSIGN_OR_RETURN(const v1::ExperimentConfig c, NormalizeExperimentConfig(raw));
+  LearnerOptions o;
+  o.state_dim = static_cast<int>(c.observation().dim());
+  o.periodic = PeriodicDims(c);
+  o.bandwidth_groups = BandwidthGroups(c);
+  o.action_bounds = ConfigActionBounds(c);
+  o.method = c.method() == v1::METHOD_EXACT ? LearnerMethod::kExact : LearnerMethod::kFeatures;
+  o.gamma = c.gamma();
+  o.epsilon = c.epsilon();
+  o.alpha_l2 = c.l2();
+  o.pca = c.pca().enabled();
+  o.pca_min_ratio = c.pca().min_ratio();
+  o.num_features_value = static_cast<int>(c.features().value());
+  o.num_features_embedding = static_cast<int>(c.features().embedding());
+  o.num_features_policy = static_cast<int>(c.features().policy());
+  o.seed = c.seed();
+  const v1::HyperParameterSettings& h = c.hyper();
+  o.hyper.value_bandwidths.assign(h.value_bandwidths().begin(), h.value_bandwidths().end());
+  o.hyper.action_bandwidths.assign(h.action_bandwidths().begin(), h.action_bandwidths().end());
+  o.hyper.embedding_regularizer = h.embedding_regularizer();
+  o.hyper.policy_bandwidths.assign(h.policy_bandwidths().begin(), h.policy_bandwidths().end());
+  o.hyper.policy_prior_variance = h.policy_prior_variance();
+  o.hyper.policy_noise_variance = h.policy_noise_variance();
+  o.optimize_embedding = h.optimize_embedding();
+  o.optimize_value_bandwidths = h.optimize_value_bandwidths();
+  o.optimize_policy = h.optimize_policy();
+  o.search_sweeps = static_cast<int>(h.search_sweeps());
+  return o;
+}
+
+}  // namespace reps
