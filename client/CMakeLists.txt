@@ -11,3 +11,4 @@ target_link_libraries(reps_runtime PUBLIC Eigen3::Eigen absl::status absl::statu
 # The generator and the feature evaluation are specified bit for bit: no fused multiply-add.
 set_source_files_properties(runtime/det_math.cc runtime/rng.cc runtime/feature_map.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
+add_subdirectory(rpc)
