@@ -2,6 +2,7 @@ find_package(GTest REQUIRED)
 # One folder of tests per source folder; each owns its CMakeLists.txt.
 add_subdirectory(client)
 add_subdirectory(server)
+add_subdirectory(service)
 add_subdirectory(sim)
 add_subdirectory(robot_bridge)
 if(REPS_BUILD_BENCHMARKS)

@@ -1,0 +1,217 @@
+#include "server/service/experiment_config.h"
+
+#include <dirent.h>
+
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+
+#ifndef REPS_SOURCE_DIR
+#error "REPS_SOURCE_DIR must point at the source tree"
+#endif
+
+std::vector<std::string> ExperimentFiles() {
+  const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments";
+  std::vector<std::string> files;
+  DIR* d = opendir(dir.c_str());
+  if (d == nullptr) return files;
+  while (dirent* e = readdir(d)) {
+    const std::string name = e->d_name;
+    if (name.size() > 10 && name.substr(name.size() - 10) == ".textproto") {
+      files.push_back(dir + "/" + name);
+    }
+  }
+  closedir(d);
+  return files;
+}
+
+v1::ExperimentConfig Minimal() {
+  v1::ExperimentConfig c;
+  c.set_name("toy");
+  c.mutable_observation()->set_dim(2);
+  c.mutable_observation()->add_periodic_dims(0);
+  c.mutable_action_bounds()->add_low(-1);
+  c.mutable_action_bounds()->add_high(1);
+  c.set_gamma(0.9);
+  c.set_epsilon(0.5);
+  c.set_exploration_std(1.0);
+  return c;
+}
+
+TEST(ExperimentConfigTest, EveryDeployedConfigParsesAndValidates) {
+  const std::vector<std::string> files = ExperimentFiles();
+  ASSERT_GE(files.size(), 4u) << "deploy/experiments should hold pendulum, reaching, puddle, robot";
+  for (const std::string& f : files) {
+    SCOPED_TRACE(f);
+    absl::StatusOr<v1::ExperimentConfig> c = LoadExperimentConfigFile(f);
+    ASSERT_TRUE(c.ok()) << c.status();
+    absl::Status s = ValidateExperimentConfig(*c);
+    EXPECT_TRUE(s.ok()) << s;
+    absl::StatusOr<LearnerOptions> o = ToLearnerOptions(*c);
+    ASSERT_TRUE(o.ok()) << o.status();
+    EXPECT_EQ(o->state_dim, static_cast<int>(c->observation().dim()));
+    EXPECT_EQ(o->bandwidth_groups.size(), c->observation().dim());
+  }
+}
+
+TEST(ExperimentConfigTest, DeployedConfigsMatchThePaper) {
+  const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments/";
+  absl::StatusOr<v1::ExperimentConfig> pendulum = LoadExperimentConfigFile(dir + "pendulum.textproto");
+  ASSERT_TRUE(pendulum.ok()) << pendulum.status();
+  absl::StatusOr<LearnerOptions> p = ToLearnerOptions(*pendulum);
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->state_dim, 2);
+  EXPECT_EQ(p->periodic, (std::vector<bool>{true, false}));
+  EXPECT_DOUBLE_EQ(p->action_bounds.high(0), 30.0);
+  EXPECT_DOUBLE_EQ(p->gamma, 0.98);
+  EXPECT_DOUBLE_EQ(p->epsilon, 0.5);
+  EXPECT_EQ(p->num_features_policy, 500);
+  EXPECT_EQ(pendulum->window_rollouts(), 30u);
+  EXPECT_EQ(pendulum->rollouts_per_update(), 10u);
+  EXPECT_EQ(pendulum->initial_rollouts(), 30u);
+
+  absl::StatusOr<v1::ExperimentConfig> puddle = LoadExperimentConfigFile(dir + "puddle.textproto");
+  ASSERT_TRUE(puddle.ok()) << puddle.status();
+  absl::StatusOr<LearnerOptions> q = ToLearnerOptions(*puddle);
+  ASSERT_TRUE(q.ok());
+  EXPECT_EQ(q->state_dim, 400);
+  EXPECT_EQ(NumBandwidthGroups(*puddle), 1);
+  EXPECT_DOUBLE_EQ(q->alpha_l2, 1e-9);
+  EXPECT_EQ(q->hyper.value_bandwidths, std::vector<double>{0.5});
+  EXPECT_FALSE(q->optimize_value_bandwidths);
+  EXPECT_TRUE(q->optimize_policy);
+
+  absl::StatusOr<v1::ExperimentConfig> robot = LoadExperimentConfigFile(dir + "robot-vision.textproto");
+  ASSERT_TRUE(robot.ok()) << robot.status();
+  absl::StatusOr<LearnerOptions> r = ToLearnerOptions(*robot);
+  ASSERT_TRUE(r.ok());
+  EXPECT_EQ(r->state_dim, 601);
+  EXPECT_EQ(r->bandwidth_groups[0], 0);
+  EXPECT_EQ(r->bandwidth_groups[299], 0);
+  EXPECT_EQ(r->bandwidth_groups[300], 1);
+  EXPECT_EQ(r->bandwidth_groups[600], 2);
+  EXPECT_EQ(r->num_features_value, 1000);
+  EXPECT_DOUBLE_EQ(r->epsilon, 0.8);
+  EXPECT_TRUE(r->pca);
+  EXPECT_EQ(r->hyper.value_bandwidths, (std::vector<double>{0.5, 1.4, 4.0}));
+  EXPECT_EQ(robot->fixed_rollout_steps(), 50u);
+  EXPECT_DOUBLE_EQ(r->gamma, 0.98);
+}
+
+TEST(ExperimentConfigTest, DefaultsFillZeros) {
+  const v1::ExperimentConfig c = WithDefaults(Minimal());
+  EXPECT_EQ(c.method(), v1::METHOD_FOURIER_FEATURES);
+  EXPECT_EQ(c.features().value(), 500u);
+  EXPECT_EQ(c.window_rollouts(), 30u);
+  EXPECT_EQ(c.rollouts_per_update(), 10u);
+  EXPECT_EQ(c.initial_rollouts(), 30u);
+  EXPECT_EQ(c.max_rollout_steps(), 2000u);
+  EXPECT_TRUE(c.hyper().optimize_embedding());
+  EXPECT_TRUE(c.hyper().optimize_policy());
+  EXPECT_TRUE(c.hyper().optimize_value_bandwidths());
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+}
+
+struct BadCase {
+  const char* what;
+  void (*mutate)(v1::ExperimentConfig*);
+  const char* expected;
+};
+
+TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
+  const BadCase cases[] = {
+      {"name", [](v1::ExperimentConfig* c) { c->set_name("Bad Name"); }, "name 'Bad Name'"},
+      {"empty name", [](v1::ExperimentConfig* c) { c->clear_name(); }, "name ''"},
+      {"dim", [](v1::ExperimentConfig* c) { c->mutable_observation()->set_dim(0); },
+       "observation.dim is 0"},
+      {"periodic", [](v1::ExperimentConfig* c) { c->mutable_observation()->add_periodic_dims(5); },
+       "observation.periodic_dims[1] is 5"},
+      {"groups",
+       [](v1::ExperimentConfig* c) { c->mutable_observation()->add_bandwidth_group(0); },
+       "observation.bandwidth_group has 1 entries"},
+      {"group sizes",
+       [](v1::ExperimentConfig* c) { c->mutable_observation()->add_group_sizes(3); },
+       "observation.group_sizes sum to 3"},
+      {"bounds", [](v1::ExperimentConfig* c) { c->mutable_action_bounds()->set_low(0, 2); },
+       "action_bounds[0] is [2, 1]"},
+      {"bounds count", [](v1::ExperimentConfig* c) { c->mutable_action_bounds()->add_low(0); },
+       "action_bounds.high has 1 entries; expected 2"},
+      {"gamma", [](v1::ExperimentConfig* c) { c->set_gamma(1.5); }, "gamma is 1.5"},
+      {"gamma unset", [](v1::ExperimentConfig* c) { c->clear_gamma(); }, "gamma is 0"},
+      {"epsilon", [](v1::ExperimentConfig* c) { c->set_epsilon(-1); }, "epsilon is -1"},
+      {"l2", [](v1::ExperimentConfig* c) { c->set_l2(-1e-3); }, "l2 is -0.001"},
+      {"features",
+       [](v1::ExperimentConfig* c) { c->mutable_features()->set_policy(100000); },
+       "features.policy is 100000"},
+      {"value bandwidths",
+       [](v1::ExperimentConfig* c) { c->mutable_hyper()->add_value_bandwidths(1.0); },
+       "hyper.value_bandwidths has 1 entries; expected 0 or 2"},
+      {"fixed bandwidth",
+       [](v1::ExperimentConfig* c) {
+         c->mutable_hyper()->add_value_bandwidths(0.5);
+         c->mutable_hyper()->add_value_bandwidths(-1);
+         c->mutable_hyper()->set_optimize_value_bandwidths(false);
+       },
+       "hyper.value_bandwidths[1] is -1"},
+      {"window", [](v1::ExperimentConfig* c) { c->set_window_rollouts(1); },
+       "window_rollouts is 1"},
+      {"per update", [](v1::ExperimentConfig* c) { c->set_rollouts_per_update(31); },
+       "rollouts_per_update is 31"},
+      {"initial", [](v1::ExperimentConfig* c) { c->set_initial_rollouts(1); },
+       "initial_rollouts is 1"},
+      {"exploration", [](v1::ExperimentConfig* c) { c->clear_exploration_std(); },
+       "exploration_std is 0"},
+      {"fixed length", [](v1::ExperimentConfig* c) { c->set_fixed_rollout_steps(5000); },
+       "fixed_rollout_steps is 5000"},
+      {"pca", [](v1::ExperimentConfig* c) { c->mutable_pca()->set_min_ratio(2); },
+       "pca.min_ratio is 2"},
+      {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
+       "keep_rollout_data is 5"},
+  };
+  for (const BadCase& bad : cases) {
+    SCOPED_TRACE(bad.what);
+    v1::ExperimentConfig c = Minimal();
+    bad.mutate(&c);
+    const absl::Status s = ValidateExperimentConfig(c);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(s.message()), HasSubstr(bad.expected));
+  }
+}
+
+TEST(ExperimentConfigTest, TextParseErrorsNameFileAndLine) {
+  absl::StatusOr<v1::ExperimentConfig> c =
+      ParseExperimentConfigText("name: \"x\"\nobservation { dimm: 3 }\n", "bad.textproto");
+  ASSERT_FALSE(c.ok());
+  EXPECT_THAT(std::string(c.status().message()), HasSubstr("bad.textproto:2:"));
+  EXPECT_THAT(std::string(c.status().message()), HasSubstr("dimm"));
+}
+
+TEST(ExperimentConfigTest, MissingFileIsNotFound) {
+  EXPECT_EQ(LoadExperimentConfigFile("/nonexistent/x.textproto").status().code(),
+            absl::StatusCode::kNotFound);
+}
+
+TEST(ExperimentConfigTest, BandwidthGroupsFromEitherForm) {
+  v1::ExperimentConfig c = Minimal();
+  c.mutable_observation()->set_dim(3);
+  c.mutable_observation()->add_group_sizes(2);
+  c.mutable_observation()->add_group_sizes(1);
+  EXPECT_EQ(BandwidthGroups(c), (std::vector<int>{0, 0, 1}));
+  c.mutable_observation()->clear_group_sizes();
+  for (int g : {1, 0, 1}) c.mutable_observation()->add_bandwidth_group(g);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  EXPECT_EQ(BandwidthGroups(c), (std::vector<int>{1, 0, 1}));
+  EXPECT_EQ(NumBandwidthGroups(c), 2);
+  c.mutable_observation()->add_group_sizes(3);
+  EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()), HasSubstr("not both"));
+}
+
+}  // namespace
+}  // namespace reps
