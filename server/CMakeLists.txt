@@ -7,6 +7,8 @@
 find_package(SQLite3 REQUIRED)
 add_library(reps_service
   service/experiment_config.cc
+  service/experiment_manager.cc
+  service/logging.cc
   service/rollout_store.cc)
 target_include_directories(reps_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_service

@@ -1,0 +1,451 @@
+#include "server/service/experiment_manager.h"
+
+#include <cmath>
+#include <limits>
+#include <memory>
+#include <string>
+
+#include "absl/strings/str_cat.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/service/fake_updater.h"
+#include "tests/service/test_util.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using testing_util::FakeFactory;
+using testing_util::FakeLearnerState;
+using testing_util::MakeRolloutProto;
+using testing_util::SmallConfig;
+using testing_util::TempDir;
+using testing_util::WaitUntil;
+
+class ExperimentManagerTest : public ::testing::Test {
+ protected:
+  void SetUp() override {
+    fake_ = std::make_shared<FakeLearnerState>();
+    Open();
+  }
+  void TearDown() override {
+    fake_->SetBlock(false);
+    Close();
+  }
+  void Open() {
+    auto store = RolloutStore::Open({dir_.File("learner.db")});
+    ASSERT_TRUE(store.ok()) << store.status();
+    store_ = std::shared_ptr<RolloutStore>(std::move(*store));
+    ExperimentManagerOptions options;
+    options.idle_poll = absl::Milliseconds(50);
+    options.max_message_bytes = 1 << 20;
+    auto m = ExperimentManager::Create(options, store_, FakeFactory(fake_));
+    ASSERT_TRUE(m.ok()) << m.status();
+    manager_ = std::move(*m);
+  }
+  void Close() {
+    if (manager_) {
+      EXPECT_TRUE(manager_->Shutdown(absl::Seconds(30)));
+    }
+    manager_.reset();
+    if (store_) store_->Close();
+    store_.reset();
+  }
+
+  absl::StatusOr<v1::SubmitRolloutsResponse> Submit(const std::string& experiment,
+                                                    std::vector<v1::Rollout> rollouts) {
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment(experiment);
+    for (v1::Rollout& r : rollouts) *req.add_rollouts() = std::move(r);
+    return manager_->SubmitRollouts(req);
+  }
+  // Submits n valid roll-outs with ids prefix0..prefix(n-1).
+  void SubmitN(const std::string& experiment, const std::string& prefix, int n,
+               int64_t version = 1, const std::string& worker = "w0") {
+    std::vector<v1::Rollout> batch;
+    for (int i = 0; i < n; ++i) {
+      batch.push_back(MakeRolloutProto(absl::StrCat(prefix, i), 3 + i % 4, 2, 1, version, worker));
+    }
+    auto r = Submit(experiment, std::move(batch));
+    ASSERT_TRUE(r.ok()) << r.status();
+  }
+  v1::ExperimentStatus Status(const std::string& experiment) {
+    v1::GetStatusRequest req;
+    req.set_experiment(experiment);
+    req.set_include_curve(true);
+    auto s = manager_->GetStatus(req);
+    EXPECT_TRUE(s.ok()) << s.status();
+    return s.ok() ? s->experiments(0) : v1::ExperimentStatus();
+  }
+  int64_t Version(const std::string& experiment) { return Status(experiment).policy_version(); }
+  bool WaitVersion(const std::string& experiment, int64_t v) {
+    return WaitUntil([&] { return Version(experiment) >= v; });
+  }
+  void Create(const v1::ExperimentConfig& c) {
+    auto r = manager_->CreateExperiment(c);
+    ASSERT_TRUE(r.ok()) << r.status();
+  }
+
+  TempDir dir_;
+  std::shared_ptr<FakeLearnerState> fake_;
+  std::shared_ptr<RolloutStore> store_;
+  std::unique_ptr<ExperimentManager> manager_;
+};
+
+TEST_F(ExperimentManagerTest, NewExperimentServesExploratoryPolicyVersionOne) {
+  Create(SmallConfig("a"));
+  v1::GetPolicyRequest req;
+  req.set_experiment("a");
+  auto p = manager_->GetPolicy(req);
+  ASSERT_TRUE(p.ok()) << p.status();
+  EXPECT_EQ(p->version(), 1);
+  ASSERT_TRUE(p->has_policy());
+  EXPECT_TRUE(p->policy().exploratory());
+  EXPECT_EQ(p->policy().noise_variance(), 1.0);  // exploration_std 1
+  EXPECT_EQ(p->policy().iteration(), 0);
+  auto e = manager_->GetExperiment("a");
+  ASSERT_TRUE(e.ok());
+  EXPECT_EQ(e->config().window_rollouts(), 4u);
+  EXPECT_EQ(e->config().method(), v1::METHOD_FOURIER_FEATURES);  // defaults filled in
+}
+
+TEST_F(ExperimentManagerTest, UpdatesAfterInitialThenEveryBatchOnTheNewestWindow) {
+  Create(SmallConfig("a", /*initial=*/4, /*per_update=*/2, /*window=*/4));
+  SubmitN("a", "x", 3);
+  EXPECT_EQ(Status("a").rollouts_until_update(), 1);
+  EXPECT_EQ(fake_->Calls(), 0);
+  SubmitN("a", "y", 1);
+  ASSERT_TRUE(WaitVersion("a", 2));
+  {
+    absl::MutexLock lock(&fake_->mu);
+    ASSERT_EQ(fake_->windows.size(), 1u);
+    EXPECT_EQ(fake_->windows[0], (std::vector<std::string>{"x0", "x1", "x2", "y0"}));
+  }
+  v1::ExperimentStatus s = Status("a");
+  EXPECT_EQ(s.iteration(), 1);
+  EXPECT_EQ(s.rollouts_waiting(), 0);
+  EXPECT_EQ(s.rollouts_until_update(), 2);
+  ASSERT_EQ(s.curve_size(), 1);
+  EXPECT_EQ(s.curve(0).policy_version(), 2);
+  EXPECT_EQ(s.curve(0).num_rollouts(), 4u);
+  EXPECT_EQ(s.curve(0).window_last_seq(), 4);
+  SubmitN("a", "z", 1, /*version=*/2);
+  EXPECT_EQ(Status("a").rollouts_until_update(), 1);
+  SubmitN("a", "q", 1, 2);
+  ASSERT_TRUE(WaitVersion("a", 3));
+  absl::MutexLock lock(&fake_->mu);
+  ASSERT_EQ(fake_->windows.size(), 2u);
+  EXPECT_EQ(fake_->windows[1], (std::vector<std::string>{"x2", "y0", "z0", "q0"}));
+}
+
+TEST_F(ExperimentManagerTest, InfeasibleUpdateKeepsThePreviousPolicyAndSaysWhy) {
+  fake_->SetMode(FakeLearnerState::Mode::kInfeasible);
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4);
+  ASSERT_TRUE(WaitUntil([&] { return Status("a").iteration() == 1; }));
+  v1::ExperimentStatus s = Status("a");
+  EXPECT_EQ(s.policy_version(), 1);
+  EXPECT_FALSE(s.last_update().feasible());
+  EXPECT_EQ(s.last_update().policy_version(), 0);
+  EXPECT_THAT(s.state(), HasSubstr("published no policy: fake: no eta meets the KL bound"));
+  EXPECT_THAT(s.state(), HasSubstr("version 1 stays"));
+  // A learner error is recorded the same way and does not stop the next iteration.
+  fake_->SetMode(FakeLearnerState::Mode::kError);
+  SubmitN("a", "y", 2);
+  ASSERT_TRUE(WaitUntil([&] { return Status("a").iteration() == 2; }));
+  EXPECT_THAT(Status("a").last_update().message(), HasSubstr("fake learner error"));
+  fake_->SetMode(FakeLearnerState::Mode::kFeasible);
+  SubmitN("a", "z", 2);
+  ASSERT_TRUE(WaitVersion("a", 2));
+  EXPECT_EQ(Status("a").iteration(), 3);
+}
+
+TEST_F(ExperimentManagerTest, RpcsKeepAnsweringWhileAnUpdateRuns) {
+  fake_->SetBlock(true);
+  Create(SmallConfig("a"));
+  Create(SmallConfig("b"));
+  SubmitN("a", "x", 4);
+  ASSERT_TRUE(WaitUntil([&] { return fake_->Blocked(); }));
+  EXPECT_TRUE(Status("a").update_running());
+  EXPECT_THAT(Status("a").state(), HasSubstr("updating"));
+  // The learner thread is inside Update(): every other path still answers.
+  v1::GetPolicyRequest get;
+  get.set_experiment("a");
+  get.set_if_newer_than(1);
+  auto p = manager_->GetPolicy(get);
+  ASSERT_TRUE(p.ok());
+  EXPECT_FALSE(p->has_policy());
+  SubmitN("a", "more", 3);
+  SubmitN("b", "other", 2);
+  EXPECT_EQ(Status("a").rollouts_total(), 7);
+  EXPECT_EQ(manager_->ListExperiments().experiments_size(), 2);
+  fake_->SetBlock(false);
+  ASSERT_TRUE(WaitVersion("a", 2));
+  // The 3 roll-outs that arrived during the update are waiting; the next needs 2 → it runs.
+  ASSERT_TRUE(WaitVersion("a", 3));
+}
+
+TEST_F(ExperimentManagerTest, RestartResumesIterationVersionRolloutsAndWorkers) {
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4, 1, "robot-1");
+  ASSERT_TRUE(WaitVersion("a", 2));
+  SubmitN("a", "y", 1, 2, "sim-2");
+  const v1::ExperimentStatus before = Status("a");
+  Close();
+  Open();
+  const v1::ExperimentStatus after = Status("a");
+  EXPECT_EQ(after.iteration(), before.iteration());
+  EXPECT_EQ(after.policy_version(), 2);
+  EXPECT_EQ(after.rollouts_total(), 5);
+  EXPECT_EQ(after.rollouts_waiting(), 1);
+  EXPECT_EQ(after.window_rollouts(), 4u);
+  EXPECT_EQ(after.window_transitions(), before.window_transitions());
+  ASSERT_EQ(after.workers_size(), 2);
+  EXPECT_EQ(after.workers(0).worker_id(), "sim-2");
+  EXPECT_EQ(after.workers(0).policy_lag(), 0);
+  EXPECT_EQ(after.workers(1).policy_lag(), 1);
+  EXPECT_EQ(after.curve_size(), 1);
+  v1::GetPolicyRequest get;
+  get.set_experiment("a");
+  auto p = manager_->GetPolicy(get);
+  ASSERT_TRUE(p.ok());
+  EXPECT_EQ(p->policy().version(), 2);
+  EXPECT_EQ(p->policy().iteration(), 1);
+  // Learning continues from there.
+  SubmitN("a", "z", 1, 2);
+  ASSERT_TRUE(WaitVersion("a", 3));
+  EXPECT_EQ(Status("a").iteration(), 2);
+}
+
+TEST_F(ExperimentManagerTest, DuplicateIdsAreAcknowledgedButNotStoredTwice) {
+  Create(SmallConfig("a", 10, 2, 10));
+  SubmitN("a", "x", 3);
+  std::vector<v1::Rollout> again;
+  for (int i = 0; i < 3; ++i) again.push_back(MakeRolloutProto(absl::StrCat("x", i), 5));
+  again.push_back(MakeRolloutProto("new", 5));
+  auto r = Submit("a", again);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->accepted(), 1u);
+  EXPECT_EQ(r->duplicate_ids_size(), 3);
+  EXPECT_EQ(Status("a").rollouts_total(), 4);
+  EXPECT_EQ(*store_->CountRollouts(1), 4);
+}
+
+struct BadRollout {
+  const char* what;
+  void (*mutate)(v1::SubmitRolloutsRequest*);
+  const char* expected;
+};
+
+TEST_F(ExperimentManagerTest, BadSubmissionsAreRefusedNamingTheFieldAndChangeNothing) {
+  Create(SmallConfig("a", 10, 2, 10));
+  SubmitN("a", "ok", 2);
+  const float nan = std::numeric_limits<float>::quiet_NaN();
+  const BadRollout cases[] = {
+      {"unknown experiment", [](v1::SubmitRolloutsRequest* r) { r->set_experiment("nope"); },
+       "experiment 'nope' does not exist; known experiments: [a]"},
+      {"empty batch", [](v1::SubmitRolloutsRequest* r) { r->clear_rollouts(); },
+       "rollouts is empty"},
+      {"empty id", [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->clear_id(); },
+       "rollouts[1].id '' is not valid"},
+      {"id with space", [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(0)->set_id("a b"); },
+       "rollouts[0].id 'a b' is not valid"},
+      {"repeated id",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->set_id(r->rollouts(0).id()); },
+       "rollouts[1].id 'b0' repeats rollouts[0].id"},
+      {"wrong observation dims",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->add_observations(0.f); },
+       "rollouts[1]: rollout 'b1': observations has 9 values; expected 8 = (3 steps + 1) x 2"},
+      {"wrong action dims",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(0)->add_actions(0.f); },
+       "actions has 4 values; expected 3 = 3 steps x 1 action dims"},
+      {"NaN observation",
+       [](v1::SubmitRolloutsRequest* r) {
+         r->mutable_rollouts(1)->set_observations(5, std::numeric_limits<float>::quiet_NaN());
+       },
+       "rollouts[1]: rollout 'b1': observations[2][1] is nan"},
+      {"Inf reward",
+       [](v1::SubmitRolloutsRequest* r) {
+         r->mutable_rollouts(0)->set_rewards(2, std::numeric_limits<double>::infinity());
+       },
+       "rewards[2] is inf"},
+      {"no steps",
+       [](v1::SubmitRolloutsRequest* r) {
+         v1::Rollout* x = r->mutable_rollouts(0);
+         x->clear_rewards();
+         x->clear_actions();
+         x->clear_clipped();
+       },
+       "rewards is empty"},
+      {"too long",
+       [](v1::SubmitRolloutsRequest* r) {
+         *r->mutable_rollouts(0) = MakeRolloutProto("long", 101);
+       },
+       "101 steps is longer than the maximum of 100"},
+      {"future version",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(0)->set_policy_version(7); },
+       "rollouts[0].policy_version is 7; expected 0 (unknown) or a published version 1..1"},
+      {"fingerprint",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->set_feature_map_fingerprint(99); },
+       "rollouts[1].feature_map_fingerprint is 0000000000000063 but policy version 1"},
+  };
+  (void)nan;
+  for (const BadRollout& bad : cases) {
+    SCOPED_TRACE(bad.what);
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("a");
+    *req.add_rollouts() = MakeRolloutProto("b0", 3);
+    *req.add_rollouts() = MakeRolloutProto("b1", 3);
+    bad.mutate(&req);
+    auto r = manager_->SubmitRollouts(req);
+    ASSERT_FALSE(r.ok());
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(r.status().message()), HasSubstr(bad.expected));
+    EXPECT_EQ(Status("a").rollouts_total(), 2);  // nothing stored, nothing changed
+    EXPECT_EQ(*store_->CountRollouts(1), 2);
+  }
+  // The valid batch is still accepted afterwards.
+  v1::SubmitRolloutsRequest req;
+  req.set_experiment("a");
+  *req.add_rollouts() = MakeRolloutProto("b0", 3);
+  v1::GetPolicyRequest get;
+  get.set_experiment("a");
+  req.mutable_rollouts(0)->set_feature_map_fingerprint(
+      manager_->GetPolicy(get)->policy().feature_map().fingerprint());
+  EXPECT_TRUE(manager_->SubmitRollouts(req).ok());
+}
+
+TEST_F(ExperimentManagerTest, GetPolicyOmitsUnchangedPayloadAndShipsMatricesOnlyWhenUnknown) {
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4);
+  ASSERT_TRUE(WaitVersion("a", 2));
+  v1::GetPolicyRequest req;
+  req.set_experiment("a");
+  req.set_if_newer_than(2);
+  auto same = manager_->GetPolicy(req);
+  ASSERT_TRUE(same.ok());
+  EXPECT_EQ(same->version(), 2);
+  EXPECT_FALSE(same->has_policy());
+
+  req.set_if_newer_than(1);
+  auto newer = manager_->GetPolicy(req);
+  ASSERT_TRUE(newer->has_policy());
+  ASSERT_TRUE(newer->policy().has_feature_matrices());  // the worker listed no fingerprint
+  EXPECT_EQ(newer->policy().feature_matrices().rows(), 3u);
+  const uint64_t fp = newer->policy().feature_map().fingerprint();
+  absl::StatusOr<GaussianPolicy> decoded = PolicyFromProto(newer->policy());
+  ASSERT_TRUE(decoded.ok()) << decoded.status();
+
+  req.add_known_fingerprints(fp);
+  EXPECT_FALSE(manager_->GetPolicy(req)->policy().has_feature_matrices());
+  req.clear_known_fingerprints();
+  req.set_regenerates_feature_maps(true);
+  EXPECT_FALSE(manager_->GetPolicy(req)->policy().has_feature_matrices());
+
+  req.set_if_newer_than(-1);
+  auto bad = manager_->GetPolicy(req);
+  EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(bad.status().message()), HasSubstr("if_newer_than is -1"));
+  req.set_if_newer_than(0);
+  req.set_experiment("missing");
+  EXPECT_THAT(std::string(manager_->GetPolicy(req).status().message()),
+              HasSubstr("experiment 'missing' does not exist"));
+}
+
+TEST_F(ExperimentManagerTest, WatchSeesNewVersionsAndEndsOnDelete) {
+  Create(SmallConfig("a"));
+  auto watch = manager_->Watch("a");
+  ASSERT_TRUE(watch.ok());
+  auto first = (*watch)->Next(0, absl::Now() + absl::Seconds(5));
+  ASSERT_TRUE(first.ok() && *first != nullptr);
+  EXPECT_EQ((*first)->version(), 1);
+  auto none = (*watch)->Next(1, absl::Now() + absl::Milliseconds(20));
+  ASSERT_TRUE(none.ok());
+  EXPECT_EQ(*none, nullptr);
+  SubmitN("a", "x", 4);
+  auto next = (*watch)->Next(1, absl::Now() + absl::Seconds(60));
+  ASSERT_TRUE(next.ok() && *next != nullptr);
+  EXPECT_EQ((*next)->version(), 2);
+  ASSERT_TRUE(manager_->DeleteExperiment("a").ok());
+  EXPECT_EQ((*watch)->Next(2, absl::Now() + absl::Seconds(5)).status().code(),
+            absl::StatusCode::kNotFound);
+  EXPECT_EQ(manager_->GetExperiment("a").status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(manager_->Watch("a").status().code(), absl::StatusCode::kInvalidArgument);
+  // Recreating starts from scratch.
+  Create(SmallConfig("a"));
+  EXPECT_EQ(Version("a"), 1);
+  EXPECT_EQ(Status("a").rollouts_total(), 0);
+}
+
+TEST_F(ExperimentManagerTest, CreateIsIdempotentForTheSameConfigOnly) {
+  auto first = manager_->CreateExperiment(SmallConfig("a"));
+  ASSERT_TRUE(first.ok());
+  EXPECT_TRUE(first->created());
+  auto again = manager_->CreateExperiment(SmallConfig("a"));
+  ASSERT_TRUE(again.ok());
+  EXPECT_FALSE(again->created());
+  v1::ExperimentConfig other = SmallConfig("a");
+  other.set_epsilon(0.9);
+  EXPECT_EQ(manager_->CreateExperiment(other).status().code(), absl::StatusCode::kAlreadyExists);
+  v1::ExperimentConfig bad = SmallConfig("b");
+  bad.set_gamma(2);
+  auto refused = manager_->CreateExperiment(bad);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.status().message()), HasSubstr("gamma is 2"));
+  v1::ExperimentConfig huge = SmallConfig("c");
+  huge.mutable_observation()->set_dim(5000);
+  huge.clear_observation();
+  huge.mutable_observation()->set_dim(5000);
+  huge.set_max_rollout_steps(1000);  // ~20 MB per roll-out, over the 1 MiB test limit
+  auto too_big = manager_->CreateExperiment(huge);
+  EXPECT_THAT(std::string(too_big.status().message()), HasSubstr("over the server's message limit"));
+  EXPECT_EQ(manager_->num_experiments(), 1);
+}
+
+TEST_F(ExperimentManagerTest, ShutdownAbandonsAnUpdateThatDoesNotFinishInTime) {
+  fake_->SetBlock(true);
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4);
+  ASSERT_TRUE(WaitUntil([&] { return fake_->Blocked(); }));
+  EXPECT_FALSE(manager_->Shutdown(absl::Milliseconds(50)));
+  // Nothing of the abandoned update was stored; the store closes cleanly.
+  store_->Close();
+  fake_->SetBlock(false);
+  WaitUntil([&] { return !fake_->Blocked(); });
+  auto reopened = RolloutStore::Open({dir_.File("learner.db")});
+  ASSERT_TRUE(reopened.ok());
+  auto st = (*reopened)->LoadState(1, 4, 4);
+  ASSERT_TRUE(st.ok());
+  EXPECT_TRUE(st->iterations.empty());
+  EXPECT_EQ(st->total_rollouts, 4);
+  manager_.reset();
+}
+
+TEST_F(ExperimentManagerTest, ShutdownWaitsForARunningUpdateToFinish) {
+  fake_->SetBlock(true);
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4);
+  ASSERT_TRUE(WaitUntil([&] { return fake_->Blocked(); }));
+  manager_->BeginShutdown();
+  fake_->SetBlock(false);
+  EXPECT_TRUE(manager_->Shutdown(absl::Seconds(60)));
+  auto st = store_->LoadState(1, 4, 4);
+  ASSERT_TRUE(st.ok());
+  EXPECT_EQ(st->iterations.size(), 1u);
+  EXPECT_EQ(st->latest_policy->version(), 2);
+}
+
+TEST_F(ExperimentManagerTest, MetricsNameEveryExperimentAndWorkerLag) {
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4, 1, "w\"quoted");
+  ASSERT_TRUE(WaitVersion("a", 2));
+  const std::string text = manager_->RenderMetrics();
+  EXPECT_THAT(text, HasSubstr("reps_iteration{experiment=\"a\"} 1\n"));
+  EXPECT_THAT(text, HasSubstr("reps_policy_version{experiment=\"a\"} 2\n"));
+  EXPECT_THAT(text, HasSubstr("reps_rollouts_total{experiment=\"a\"} 4\n"));
+  EXPECT_THAT(text, HasSubstr("reps_last_update_seconds{experiment=\"a\",phase=\"dual\"}"));
+  EXPECT_THAT(text, HasSubstr("reps_worker_policy_lag{experiment=\"a\",worker=\"w\\\"quoted\"} 1\n"));
+}
+
+}  // namespace
+}  // namespace reps
