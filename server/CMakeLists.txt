@@ -6,12 +6,33 @@
 # (PolicyUpdater), so everything but the adapter builds and tests without it.
 find_package(SQLite3 REQUIRED)
 add_library(reps_service
+  service/auth.cc
   service/experiment_config.cc
   service/experiment_manager.cc
+  service/learner_server.cc
+  service/learner_service.cc
   service/logging.cc
+  service/metrics_http.cc
   service/rollout_store.cc)
 target_include_directories(reps_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_service
-  PUBLIC reps_convert reps_runtime reps_proto absl::status absl::statusor absl::strings
-         absl::str_format absl::synchronization absl::time
+  PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++ absl::status absl::statusor
+         absl::strings absl::str_format absl::synchronization absl::time
+  PRIVATE gRPC::grpc++_reflection
   PRIVATE SQLite::SQLite3 Threads::Threads)
+
+# The command line of the daemon (flags, signals, port file), shared by reps-server and the
+# fake-learner test server in tests/service.
+add_library(reps_server_main service/server_main.cc)
+target_link_libraries(reps_server_main PUBLIC reps_service absl::flags absl::flags_parse
+  absl::flags_usage absl::flags_config)
+
+# The production updater and the binary need the learner library (server/learner).
+if(TARGET reps_learner)
+  add_library(reps_service_learner service/learner_updater.cc)
+  target_link_libraries(reps_service_learner PUBLIC reps_service reps_learner)
+  add_executable(reps-server reps_server_main.cc)
+  target_link_libraries(reps-server PRIVATE reps_server_main reps_service_learner)
+else()
+  message(STATUS "reps_learner not defined yet: reps-server is not built")
+endif()

@@ -8,3 +8,24 @@ reps_add_test(reps_service_unit_test
   LABELS service unit)
 target_include_directories(reps_service_unit_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_unit_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+reps_add_test(reps_service_grpc_test
+  SOURCES learner_service_test.cc
+  LIBS reps_service
+  LABELS service integration)
+target_include_directories(reps_service_grpc_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_service_grpc_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# reps-server's command line with the fake learner, for the cross-process tests.
+add_executable(reps_fake_learner_server fake_server_main.cc)
+target_include_directories(reps_fake_learner_server PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_fake_learner_server PRIVATE reps_server_main)
+
+reps_add_test(reps_service_process_test
+  SOURCES server_process_test.cc
+  LIBS reps_service
+  LABELS service integration)
+add_dependencies(reps_service_process_test reps_fake_learner_server)
+target_include_directories(reps_service_process_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_service_process_test PRIVATE
+  REPS_FAKE_SERVER_PATH="$<TARGET_FILE:reps_fake_learner_server>")

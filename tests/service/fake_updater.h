@@ -23,6 +23,7 @@ struct FakeLearnerState {
   Mode mode ABSL_GUARDED_BY(mu) = Mode::kFeasible;
   bool block ABSL_GUARDED_BY(mu) = false;     // Update waits while true
   bool blocked ABSL_GUARDED_BY(mu) = false;   // an Update is waiting now
+  absl::Duration delay ABSL_GUARDED_BY(mu) = absl::ZeroDuration();  // each Update sleeps this long
   int calls ABSL_GUARDED_BY(mu) = 0;
   std::vector<std::vector<std::string>> windows ABSL_GUARDED_BY(mu);  // roll-out ids per call
 
@@ -51,6 +52,7 @@ class FakeUpdater : public PolicyUpdater {
 
   absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window) override {
     FakeLearnerState::Mode mode;
+    absl::Duration delay;
     {
       absl::MutexLock lock(&state_->mu);
       ++state_->calls;
@@ -65,7 +67,9 @@ class FakeUpdater : public PolicyUpdater {
       state_->mu.AwaitWithTimeout(absl::Condition(&released), absl::Seconds(60));
       state_->blocked = false;
       mode = state_->mode;
+      delay = state_->delay;
     }
+    absl::SleepFor(delay);
     ++updates_;
     if (mode == FakeLearnerState::Mode::kError) {
       return absl::InvalidArgumentError("fake learner error");

@@ -1,0 +1,278 @@
+#include "server/service/learner_server.h"
+
+#include <sys/stat.h>
+#include <sys/types.h>
+
+#include <cerrno>
+#include <cstring>
+#include <fstream>
+#include <sstream>
+#include <utility>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "client/runtime/status_macros.h"
+#include "grpcpp/ext/proto_server_reflection_plugin.h"
+#include "grpcpp/grpcpp.h"
+#include "grpcpp/health_check_service_interface.h"
+#include "grpcpp/security/server_credentials.h"
+#include "server/service/experiment_config.h"
+#include "server/service/learner_service.h"
+#include "server/service/logging.h"
+#include "server/service/metrics_http.h"
+
+namespace reps {
+namespace {
+
+constexpr char kServiceName[] = "reps.v1.Learner";
+
+absl::StatusOr<std::string> ReadFile(const std::string& path, const char* flag) {
+  std::ifstream in(path, std::ios::binary);
+  if (!in) return absl::NotFoundError(absl::StrCat(flag, ": cannot read '", path, "'"));
+  std::ostringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// mkdir -p with mode 0700 for created directories.
+absl::Status MakeDirs(const std::string& path) {
+  std::string partial;
+  for (std::size_t i = 0; i <= path.size(); ++i) {
+    if (i == path.size() || (path[i] == '/' && i > 0)) {
+      partial = path.substr(0, i);
+      if (mkdir(partial.c_str(), 0700) != 0 && errno != EEXIST) {
+        return absl::FailedPreconditionError(
+            absl::StrCat("data_dir: cannot create '", partial, "': ", std::strerror(errno)));
+      }
+    }
+  }
+  struct stat st;
+  if (stat(path.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
+    return absl::FailedPreconditionError(absl::StrCat("data_dir: '", path, "' is not a directory"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status SplitHostPort(const std::string& address, std::string* host, int* port) {
+  std::size_t colon;
+  if (!address.empty() && address[0] == '[') {
+    const std::size_t close = address.find(']');
+    if (close == std::string::npos || close + 1 >= address.size() || address[close + 1] != ':') {
+      return absl::InvalidArgumentError(
+          absl::StrCat("address '", address, "' is not [ipv6]:port"));
+    }
+    *host = address.substr(1, close - 1);
+    colon = close + 1;
+  } else {
+    colon = address.rfind(':');
+    if (colon == std::string::npos || colon == 0) {
+      return absl::InvalidArgumentError(absl::StrCat("address '", address, "' is not host:port"));
+    }
+    *host = address.substr(0, colon);
+  }
+  if (!absl::SimpleAtoi(address.substr(colon + 1), port) || *port < 0 || *port > 65535) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("address '", address, "': the port must be 0..65535"));
+  }
+  return absl::OkStatus();
+}
+
+bool IsLoopbackHost(const std::string& host) {
+  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
+}
+
+absl::Status LearnerServerOptions::Validate() const {
+  std::string host;
+  int port = 0;
+  RETURN_IF_ERROR(SplitHostPort(listen_address, &host, &port));
+  if (data_dir.empty()) return absl::InvalidArgumentError("data_dir is empty; give a directory");
+  if (tls_cert_file.empty() != tls_key_file.empty()) {
+    return absl::InvalidArgumentError(
+        "tls_cert and tls_key: give both (TLS) or neither (plain text)");
+  }
+  if (max_message_bytes < (1 << 20) || max_message_bytes > (1LL << 30)) {
+    return absl::InvalidArgumentError(absl::StrCat("max_message_bytes is ", max_message_bytes,
+                                                   "; expected 1 MiB..1 GiB"));
+  }
+  if (metrics_port < -1 || metrics_port > 65535) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("metrics_port is ", metrics_port, "; expected -1 (off) or 0..65535"));
+  }
+  if (rpc_drain < absl::ZeroDuration() || shutdown_grace < absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("rpc_drain and shutdown_grace must be >= 0");
+  }
+  if (watch_poll <= absl::ZeroDuration()) {
+    return absl::InvalidArgumentError("watch_poll must be > 0");
+  }
+  return absl::OkStatus();
+}
+
+LearnerServer::LearnerServer() = default;
+
+LearnerServer::~LearnerServer() { Shutdown(); }
+
+int LearnerServer::metrics_port() const { return metrics_ ? metrics_->port() : -1; }
+
+absl::StatusOr<std::unique_ptr<LearnerServer>> LearnerServer::Start(
+    LearnerServerOptions options, PolicyUpdaterFactory factory) {
+  std::unique_ptr<LearnerServer> s(new LearnerServer());
+  absl::Status status = s->Init(std::move(options), std::move(factory));
+  if (!status.ok()) {
+    s->Shutdown();
+    return status;
+  }
+  return s;
+}
+
+absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFactory factory) {
+  RETURN_IF_ERROR(options.Validate());
+  options_ = std::move(options);
+  options_.manager.max_message_bytes = options_.max_message_bytes;
+  std::string host;
+  int port = 0;
+  RETURN_IF_ERROR(SplitHostPort(options_.listen_address, &host, &port));
+  const bool tls = !options_.tls_cert_file.empty();
+  const bool tokens = !options_.tokens_file.empty();
+  std::string listen = options_.listen_address;
+  // The first log line says how the server is secured.
+  if (!tls && !tokens) {
+    listen = IsLoopbackHost(host) ? listen : absl::StrCat("127.0.0.1:", port);
+    security_summary_ = absl::StrCat(
+        "INSECURE: no TLS certificate and no tokens file, so listening on loopback only (", listen,
+        ") and every caller has the admin role",
+        IsLoopbackHost(host) ? "" : absl::StrCat("; requested '", options_.listen_address, "'"));
+  } else if (tls && tokens) {
+    security_summary_ = absl::StrCat("TLS on (", options_.tls_cert_file,
+                                     "), bearer tokens required (", options_.tokens_file, ")");
+  } else if (tls) {
+    security_summary_ = absl::StrCat("TLS on (", options_.tls_cert_file,
+                                     ") but no tokens file: every client that connects is admin");
+  } else {
+    security_summary_ = absl::StrCat("bearer tokens required (", options_.tokens_file,
+                                     ") but NO TLS: tokens travel in clear text");
+  }
+  REPS_LOG(INFO) << "reps-server: " << security_summary_;
+
+  if (tokens) {
+    ASSIGN_OR_RETURN(auth_, TokenAuthenticator::LoadFile(options_.tokens_file));
+    REPS_LOG(INFO) << "tokens: " << auth_.num_tokens(Role::kAdmin) << " admin, "
+                   << auth_.num_tokens(Role::kWorker) << " worker";
+  }
+  std::shared_ptr<grpc::ServerCredentials> creds;
+  if (tls) {
+    ASSIGN_OR_RETURN(std::string cert, ReadFile(options_.tls_cert_file, "tls_cert"));
+    ASSIGN_OR_RETURN(std::string key, ReadFile(options_.tls_key_file, "tls_key"));
+    grpc::SslServerCredentialsOptions ssl;
+    ssl.pem_key_cert_pairs.push_back({key, cert});
+    creds = grpc::SslServerCredentials(ssl);
+  } else {
+    creds = grpc::InsecureServerCredentials();
+  }
+
+  RETURN_IF_ERROR(MakeDirs(options_.data_dir));
+  RolloutStoreOptions store_options;
+  store_options.path = absl::StrCat(options_.data_dir, "/learner.db");
+  ASSIGN_OR_RETURN(std::unique_ptr<RolloutStore> store, RolloutStore::Open(store_options));
+  store_ = std::move(store);
+  REPS_LOG(INFO) << "store: " << store_->path() << " (SQLite, WAL, schema version "
+                 << kStoreSchemaVersion << ")";
+  ASSIGN_OR_RETURN(manager_, ExperimentManager::Create(options_.manager, store_, std::move(factory)));
+
+  for (const std::string& file : options_.experiment_files) {
+    ASSIGN_OR_RETURN(v1::ExperimentConfig config, LoadExperimentConfigFile(file));
+    absl::StatusOr<v1::CreateExperimentResponse> created = manager_->CreateExperiment(config);
+    if (created.ok()) {
+      if (!created->created()) {
+        REPS_LOG(INFO) << "experiment '" << config.name() << "' from " << file
+                       << " already exists with this config; resuming it";
+      }
+    } else if (created.status().code() == absl::StatusCode::kAlreadyExists) {
+      REPS_LOG(WARNING) << file << ": " << created.status().message()
+                        << "; the stored config is kept";
+    } else {
+      return absl::InvalidArgumentError(absl::StrCat(file, ": ", created.status().message()));
+    }
+  }
+
+  stats_ = std::make_unique<RpcStats>();
+  service_ = std::make_unique<LearnerServiceImpl>(manager_.get(), &auth_, stats_.get(),
+                                                  options_.watch_poll);
+  grpc::EnableDefaultHealthCheckService(true);
+  grpc::reflection::InitProtoReflectionServerBuilderPlugin();
+  grpc::ServerBuilder builder;
+  builder.AddListeningPort(listen, creds, &port_);
+  builder.RegisterService(service_.get());
+  builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
+  builder.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
+  // Workers keep long-lived channels with keepalive pings; allow them.
+  builder.AddChannelArgument(GRPC_ARG_KEEPALIVE_PERMIT_WITHOUT_CALLS, 1);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
+  builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
+  grpc::ResourceQuota quota("reps-server");
+  quota.SetMaxThreads(512);
+  builder.SetResourceQuota(quota);
+  server_ = builder.BuildAndStart();
+  if (server_ == nullptr || port_ == 0) {
+    return absl::UnavailableError(absl::StrCat("cannot listen on ", listen,
+                                               " (address in use or not local?)"));
+  }
+  std::string bound_host;
+  int ignored = 0;
+  RETURN_IF_ERROR(SplitHostPort(listen, &bound_host, &ignored));
+  address_ = absl::StrCat(bound_host.find(':') != std::string::npos ? "[" : "", bound_host,
+                          bound_host.find(':') != std::string::npos ? "]" : "", ":", port_);
+  grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();
+  if (health != nullptr) {
+    health->SetServingStatus(true);
+    health->SetServingStatus(kServiceName, true);
+  }
+  if (options_.metrics_port >= 0) {
+    ExperimentManager* manager = manager_.get();
+    RpcStats* stats = stats_.get();
+    ASSIGN_OR_RETURN(metrics_, MetricsHttpServer::Start(options_.metrics_host, options_.metrics_port,
+                                                        [manager, stats] {
+                                                          return manager->RenderMetrics() +
+                                                                 stats->Render();
+                                                        }));
+    REPS_LOG(INFO) << "metrics: http://" << options_.metrics_host << ":" << metrics_->port()
+                   << "/metrics";
+  }
+  REPS_LOG(INFO) << "listening on " << address_ << "; " << manager_->num_experiments()
+                 << " experiment(s); data in " << options_.data_dir << "; max message "
+                 << options_.max_message_bytes << " bytes";
+  return absl::OkStatus();
+}
+
+bool LearnerServer::Shutdown() {
+  if (shut_down_) return clean_;
+  shut_down_ = true;
+  if (server_ != nullptr) {
+    REPS_LOG(INFO) << "shutting down: draining RPCs (up to "
+                   << absl::FormatDuration(options_.rpc_drain) << ")";
+    grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();
+    if (health != nullptr) health->SetServingStatus(false);
+  }
+  if (manager_ != nullptr) manager_->BeginShutdown();  // ends WatchPolicy streams now
+  if (service_ != nullptr && !service_->Drain(options_.rpc_drain)) {
+    REPS_LOG(WARNING) << "RPCs still running after " << absl::FormatDuration(options_.rpc_drain)
+                      << "; cancelling them";
+  }
+  if (server_ != nullptr) {
+    // Nothing is in flight any more: close the listeners and connections now.
+    server_->Shutdown(absl::ToChronoTime(absl::Now()));
+    server_->Wait();
+  }
+  if (metrics_ != nullptr) metrics_->Stop();
+  if (manager_ != nullptr) clean_ = manager_->Shutdown(options_.shutdown_grace);
+  if (store_ != nullptr) store_->Close();
+  if (server_ != nullptr) {
+    REPS_LOG(INFO) << "stopped" << (clean_ ? "" : " (a running update was abandoned)");
+  }
+  return clean_;
+}
+
+}  // namespace reps

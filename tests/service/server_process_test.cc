@@ -1,0 +1,276 @@
+// The daemon across processes: the reps-server command line (with the fake learner, so the test
+// does not depend on the learner's speed) started as a child process on a free loopback port,
+// killed with SIGKILL during ingestion and restarted, stopped with SIGTERM, and --help.
+#include <signal.h>
+#include <sys/wait.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <cstdio>
+#include <fstream>
+#include <memory>
+#include <sstream>
+#include <string>
+#include <thread>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "gmock/gmock.h"
+#include "google/protobuf/text_format.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "reps/v1/learner_service.grpc.pb.h"
+#include "tests/service/fake_updater.h"
+#include "tests/service/test_util.h"
+
+#ifndef REPS_FAKE_SERVER_PATH
+#error "REPS_FAKE_SERVER_PATH must name the fake-learner server binary"
+#endif
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using testing_util::MakeRolloutProto;
+using testing_util::SmallConfig;
+using testing_util::TempDir;
+using testing_util::WaitUntil;
+
+std::string ReadAll(const std::string& path) {
+  std::ifstream in(path);
+  std::stringstream s;
+  s << in.rdbuf();
+  return s.str();
+}
+
+// A child process running the server binary; killed on destruction if still running.
+class ServerProcess {
+ public:
+  ServerProcess(const TempDir& dir, std::vector<std::string> args, int update_ms = 0)
+      : port_file_(dir.File(absl::StrCat("port", ++counter_))),
+        log_file_(dir.File(absl::StrCat("server", counter_, ".log"))) {
+    args.insert(args.begin(), REPS_FAKE_SERVER_PATH);
+    args.push_back(absl::StrCat("--port_file=", port_file_));
+    std::remove(port_file_.c_str());
+    pid_ = fork();
+    if (pid_ == 0) {
+      FILE* log = std::fopen(log_file_.c_str(), "w");
+      if (log != nullptr) {
+        dup2(fileno(log), STDOUT_FILENO);
+        dup2(fileno(log), STDERR_FILENO);
+      }
+      if (update_ms > 0) setenv("REPS_FAKE_UPDATE_MS", std::to_string(update_ms).c_str(), 1);
+      std::vector<char*> argv;
+      for (std::string& a : args) argv.push_back(a.data());
+      argv.push_back(nullptr);
+      execv(argv[0], argv.data());
+      _exit(127);
+    }
+  }
+  ~ServerProcess() {
+    if (running()) {
+      kill(pid_, SIGKILL);
+      Wait(absl::Seconds(30));
+    }
+  }
+
+  // Waits for the port file (the server is listening); false if the process died first.
+  bool WaitListening(absl::Duration timeout = absl::Seconds(60)) {
+    return WaitUntil(
+        [&] {
+          const std::string text = ReadAll(port_file_);
+          const std::size_t at = text.find("grpc=");
+          if (at != std::string::npos) {
+            address_ = text.substr(at + 5, text.find('\n', at) - at - 5);
+            return true;
+          }
+          return !running();
+        },
+        timeout) &&
+           !address_.empty();
+  }
+  bool running() {
+    if (exited_) return false;
+    int status = 0;
+    if (waitpid(pid_, &status, WNOHANG) == pid_) {
+      exited_ = true;
+      status_ = status;
+      return false;
+    }
+    return true;
+  }
+  void Signal(int sig) { kill(pid_, sig); }
+  // Waits for the exit (bounded); returns the wait status, or -1 on timeout.
+  int Wait(absl::Duration timeout) {
+    if (!WaitUntil([&] { return !running(); }, timeout)) return -1;
+    return status_;
+  }
+  const std::string& address() const { return address_; }
+  std::string log() const { return ReadAll(log_file_); }
+
+ private:
+  static inline int counter_ = 0;
+  std::string port_file_;
+  std::string log_file_;
+  std::string address_;
+  pid_t pid_ = -1;
+  bool exited_ = false;
+  int status_ = 0;
+};
+
+std::unique_ptr<grpc::ClientContext> Ctx(int seconds = 30) {
+  auto ctx = std::make_unique<grpc::ClientContext>();
+  ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(seconds));
+  return ctx;
+}
+
+std::string WriteConfig(const TempDir& dir, const v1::ExperimentConfig& c) {
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(c, &text);
+  const std::string path = dir.File(absl::StrCat(c.name(), ".textproto"));
+  std::ofstream(path) << text;
+  return path;
+}
+
+v1::ExperimentStatus Status(v1::Learner::Stub* stub, const std::string& experiment) {
+  v1::GetStatusRequest req;
+  req.set_experiment(experiment);
+  v1::GetStatusResponse resp;
+  grpc::Status s = stub->GetStatus(Ctx().get(), req, &resp);
+  EXPECT_TRUE(s.ok()) << s.error_message();
+  return s.ok() ? resp.experiments(0) : v1::ExperimentStatus();
+}
+
+TEST(ServerProcessTest, KillNineDuringIngestionThenRestartLosesNoAcknowledgedRollout) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("crash", 6, 3, 6));
+  const std::vector<std::string> args = {"--listen=127.0.0.1:0",
+                                         absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", config)};
+  std::vector<std::vector<v1::Rollout>> acked;  // every acknowledged batch
+  int64_t version_seen = 0;
+  {
+    ServerProcess server(dir, args, /*update_ms=*/20);
+    ASSERT_TRUE(server.WaitListening()) << server.log();
+    auto stub = v1::Learner::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    absl::Mutex mu;
+    std::atomic<bool> stop{false};
+    std::thread client([&] {
+      for (int b = 0; !stop; ++b) {
+        v1::SubmitRolloutsRequest req;
+        req.set_experiment("crash");
+        std::vector<v1::Rollout> batch;
+        for (int i = 0; i < 5; ++i) {
+          batch.push_back(MakeRolloutProto(absl::StrCat("b", b, "-", i), 10));
+          *req.add_rollouts() = batch.back();
+        }
+        v1::SubmitRolloutsResponse resp;
+        if (!stub->SubmitRollouts(Ctx(10).get(), req, &resp).ok()) return;
+        absl::MutexLock lock(&mu);
+        acked.push_back(std::move(batch));
+      }
+    });
+    ASSERT_TRUE(WaitUntil([&] {
+      absl::MutexLock lock(&mu);
+      return acked.size() >= 40;
+    }));
+    version_seen = Status(stub.get(), "crash").policy_version();
+    server.Signal(SIGKILL);  // the client is mid-stream: the kill lands during ingestion
+    const int status = server.Wait(absl::Seconds(30));
+    stop = true;
+    client.join();
+    ASSERT_TRUE(WIFSIGNALED(status));
+    EXPECT_GT(version_seen, 1);
+  }
+  ServerProcess server(dir, args);
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  EXPECT_THAT(server.log(), HasSubstr("experiment 'crash' resumed"));
+  auto stub = v1::Learner::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  const v1::ExperimentStatus after = Status(stub.get(), "crash");
+  const int64_t n = static_cast<int64_t>(acked.size()) * 5;
+  EXPECT_GE(after.rollouts_total(), n);
+  EXPECT_LE(after.rollouts_total(), n + 5);  // at most the one unacknowledged batch in flight
+  EXPECT_EQ(after.rollouts_total() % 5, 0);  // batches are atomic
+  EXPECT_GE(after.policy_version(), version_seen);
+  EXPECT_EQ(after.policy_version(), after.iteration() + 1);  // each update published, atomically
+  // Every acknowledged roll-out is stored: resubmitting it is a duplicate.
+  for (const auto& batch : acked) {
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("crash");
+    for (const v1::Rollout& r : batch) *req.add_rollouts() = r;
+    v1::SubmitRolloutsResponse resp;
+    ASSERT_TRUE(stub->SubmitRollouts(Ctx().get(), req, &resp).ok());
+    EXPECT_EQ(resp.accepted(), 0u) << "an acknowledged roll-out of " << batch[0].id() << " was lost";
+    EXPECT_EQ(resp.duplicate_ids_size(), 5);
+  }
+  EXPECT_EQ(Status(stub.get(), "crash").rollouts_total(), after.rollouts_total());
+  server.Signal(SIGTERM);
+  EXPECT_EQ(server.Wait(absl::Seconds(60)), 0);
+}
+
+TEST(ServerProcessTest, SigtermShutsDownGracefullyAndTheStoreReopens) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("g", 4, 2, 4));
+  const std::vector<std::string> args = {"--listen=127.0.0.1:0", "--metrics_port=0",
+                                         absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", config)};
+  {
+    ServerProcess server(dir, args, /*update_ms=*/200);
+    ASSERT_TRUE(server.WaitListening()) << server.log();
+    auto stub = v1::Learner::NewStub(
+        grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("g");
+    for (int i = 0; i < 4; ++i) *req.add_rollouts() = MakeRolloutProto(absl::StrCat("r", i), 5);
+    v1::SubmitRolloutsResponse resp;
+    ASSERT_TRUE(stub->SubmitRollouts(Ctx().get(), req, &resp).ok());
+    // SIGTERM while (most likely) the 200 ms update runs: it finishes and is stored.
+    server.Signal(SIGTERM);  // with the client's connection still open
+    EXPECT_EQ(server.Wait(absl::Seconds(60)), 0);
+    const std::string log = server.log();
+    EXPECT_THAT(log, HasSubstr("received SIGTERM; shutting down gracefully"));
+    EXPECT_THAT(log, HasSubstr("] stopped"));
+    EXPECT_THAT(log, ::testing::Not(HasSubstr("abandoned")));
+  }
+  ServerProcess server(dir, args);
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  auto stub = v1::Learner::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  const v1::ExperimentStatus s = Status(stub.get(), "g");
+  EXPECT_EQ(s.rollouts_total(), 4);
+  EXPECT_EQ(s.iteration(), 1);
+  EXPECT_EQ(s.policy_version(), 2);
+  server.Signal(SIGINT);
+  EXPECT_EQ(server.Wait(absl::Seconds(60)), 0);
+}
+
+TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
+  TempDir dir;
+  const std::string out = dir.File("help.txt");
+  const std::string cmd = absl::StrCat(REPS_FAKE_SERVER_PATH, " --help > '", out, "' 2>&1");
+  const int rc = std::system(cmd.c_str());
+  (void)rc;  // absl exits with 1 after --help
+  const std::string help = ReadAll(out);
+  EXPECT_THAT(help, HasSubstr("reps-server: the NP-REPS learning service"));
+  for (const char* flag : {"--listen", "--data_dir", "--experiments", "--tls_cert", "--tls_key",
+                           "--tokens_file", "--max_message_bytes", "--metrics_port",
+                           "--metrics_host", "--port_file", "--shutdown_grace"}) {
+    EXPECT_THAT(help, HasSubstr(absl::StrCat(flag, " ("))) << help;  // the flag's own entry
+  }
+}
+
+TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
+  TempDir dir;
+  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                             "--tls_cert=/nonexistent/cert.pem"});
+  EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
+  EXPECT_THAT(server.log(), HasSubstr("tls_cert and tls_key: give both"));
+}
+
+}  // namespace
+}  // namespace reps
