@@ -1,4 +1,11 @@
-# server/learner: all NP-REPS maths (no gRPC, no SQLite); the learner library follows.
+# server/learner: all NP-REPS maths (no gRPC, no SQLite).
+add_library(reps_learner
+  learner/linalg.cc
+  learner/kernels.cc
+  learner/embedding.cc
+  learner/dual.cc
+  learner/policy_fit.cc)
+target_link_libraries(reps_learner PUBLIC reps_runtime)
 
 # --- server/service: the daemon's pieces (experiment configs, the SQLite store, the experiment
 # manager, the gRPC service) and the reps-server binary. Owned by the service work; the learner
@@ -27,12 +34,15 @@ add_library(reps_server_main service/server_main.cc)
 target_link_libraries(reps_server_main PUBLIC reps_service absl::flags absl::flags_parse
   absl::flags_usage absl::flags_config)
 
-# The production updater and the binary need the learner library (server/learner).
+# The production updater and the binary need the Learner class (server/learner/learner.cc).
 if(TARGET reps_learner)
+  get_target_property(_reps_learner_sources reps_learner SOURCES)
+endif()
+if(TARGET reps_learner AND "learner/learner.cc" IN_LIST _reps_learner_sources)
   add_library(reps_service_learner service/learner_updater.cc)
   target_link_libraries(reps_service_learner PUBLIC reps_service reps_learner)
   add_executable(reps-server reps_server_main.cc)
   target_link_libraries(reps-server PRIVATE reps_server_main reps_service_learner)
 else()
-  message(STATUS "reps_learner not defined yet: reps-server is not built")
+  message(STATUS "reps_learner has no learner/learner.cc yet: reps-server is not built")
 endif()
