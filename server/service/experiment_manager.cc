@@ -619,6 +619,7 @@ class Experiment {
     }
     std::shared_ptr<const PolicySnapshot> snap;
     if (policy) snap = std::make_shared<const PolicySnapshot>(*std::move(policy));
+    std::string workers;
     {
       absl::MutexLock lock(&mu_);
       iteration_ = iteration;
@@ -630,13 +631,27 @@ class Experiment {
       curve_.push_back(m);
       store_error_.clear();
       update_running_ = false;
+      workers = WorkersLineLocked();
     }
     if (m.policy_version() > 0) {
-      REPS_LOG(INFO) << "experiment '" << name() << "' " << StatusLine(m);
+      REPS_LOG(INFO) << "experiment '" << name() << "' " << StatusLine(m) << "; " << workers;
     } else {
       REPS_LOG(WARNING) << "experiment '" << name() << "' " << StatusLine(m) << "; version "
-                        << version << " stays";
+                        << version << " stays; " << workers;
     }
+  }
+
+  // "3 workers, policy lag max 1 (w1 1, w2 0, w3 0)", at most 8 named.
+  std::string WorkersLineLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    int64_t max_lag = 0;
+    std::vector<std::string> named;
+    for (const auto& [id, w] : workers_) {
+      const int64_t lag = w.last_rollout_version > 0 ? policy_->version() - w.last_rollout_version : 0;
+      max_lag = std::max(max_lag, lag);
+      if (named.size() < 8) named.push_back(absl::StrCat(id.empty() ? "(unnamed)" : id, " ", lag));
+    }
+    return absl::StrCat(workers_.size(), " workers, policy lag max ", max_lag, " (",
+                        absl::StrJoin(named, ", "), workers_.size() > 8 ? ", ..." : "", ")");
   }
 
   void MarkIdle(const std::string& why) {

@@ -29,3 +29,13 @@ add_dependencies(reps_service_process_test reps_fake_learner_server)
 target_include_directories(reps_service_process_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_process_test PRIVATE
   REPS_FAKE_SERVER_PATH="$<TARGET_FILE:reps_fake_learner_server>")
+
+# Learning end to end with the real learner, once server/learner provides the Learner class.
+if(TARGET reps_service_learner)
+  reps_add_test(reps_service_learning_test
+    SOURCES learning_e2e_test.cc
+    LIBS reps_service reps_service_learner
+    LABELS service integration
+    TIMEOUT 600)
+  target_include_directories(reps_service_learning_test PRIVATE ${PROJECT_SOURCE_DIR})
+endif()

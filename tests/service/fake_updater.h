@@ -23,7 +23,8 @@ struct FakeLearnerState {
   Mode mode ABSL_GUARDED_BY(mu) = Mode::kFeasible;
   bool block ABSL_GUARDED_BY(mu) = false;     // Update waits while true
   bool blocked ABSL_GUARDED_BY(mu) = false;   // an Update is waiting now
-  absl::Duration delay ABSL_GUARDED_BY(mu) = absl::ZeroDuration();  // each Update sleeps this long
+  absl::Duration delay ABSL_GUARDED_BY(mu) = absl::ZeroDuration();  // each Update takes this long
+  bool burn_cpu ABSL_GUARDED_BY(mu) = false;  // ... spinning on a core instead of sleeping
   int calls ABSL_GUARDED_BY(mu) = 0;
   std::vector<std::vector<std::string>> windows ABSL_GUARDED_BY(mu);  // roll-out ids per call
 
@@ -53,6 +54,7 @@ class FakeUpdater : public PolicyUpdater {
   absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window) override {
     FakeLearnerState::Mode mode;
     absl::Duration delay;
+    bool burn = false;
     {
       absl::MutexLock lock(&state_->mu);
       ++state_->calls;
@@ -68,8 +70,17 @@ class FakeUpdater : public PolicyUpdater {
       state_->blocked = false;
       mode = state_->mode;
       delay = state_->delay;
+      burn = state_->burn_cpu;
     }
-    absl::SleepFor(delay);
+    if (burn) {
+      const absl::Time end = absl::Now() + delay;
+      volatile double sink = 0;
+      while (absl::Now() < end) {
+        for (int i = 0; i < 10000; ++i) sink = sink + 1e-9 * i;
+      }
+    } else {
+      absl::SleepFor(delay);
+    }
     ++updates_;
     if (mode == FakeLearnerState::Mode::kError) {
       return absl::InvalidArgumentError("fake learner error");
