@@ -5,14 +5,14 @@ reps_add_test(reps_service_unit_test
   SOURCES experiment_config_test.cc convert_test.cc rollout_store_test.cc
     experiment_manager_test.cc
   LIBS reps_service
-  LABELS service unit)
+  LABELS service)
 target_include_directories(reps_service_unit_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_unit_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 reps_add_test(reps_service_grpc_test
   SOURCES learner_service_test.cc
   LIBS reps_service
-  LABELS service integration)
+  LABELS service)
 target_include_directories(reps_service_grpc_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_grpc_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
@@ -24,7 +24,7 @@ target_link_libraries(reps_fake_learner_server PRIVATE reps_server_main)
 reps_add_test(reps_service_process_test
   SOURCES server_process_test.cc
   LIBS reps_service
-  LABELS service integration)
+  LABELS service)
 add_dependencies(reps_service_process_test reps_fake_learner_server)
 target_include_directories(reps_service_process_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_process_test PRIVATE
@@ -35,7 +35,7 @@ if(TARGET reps_service_learner)
   reps_add_test(reps_service_learning_test
     SOURCES learning_e2e_test.cc
     LIBS reps_service reps_service_learner
-    LABELS service integration
+    LABELS service
     TIMEOUT 600)
   target_include_directories(reps_service_learning_test PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
