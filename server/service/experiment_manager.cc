@@ -51,14 +51,13 @@ bool ValidId(const std::string& id) {
 std::string StatusLine(const v1::IterationMetrics& m) {
   return absl::StrFormat(
       "iteration %d: %s; window %d roll-outs / %d transitions; eta %.4g KL %.4g ESS %.1f; "
-      "mean reward (new) %.4g; learner %.3f s (hyper %.3f features %.3f embedding %.3f dual "
-      "%.3f policy %.3f), service %.3f s",
+      "mean reward (new) %.4g; learner %.3f s (hyper %.3f embedding %.3f dual %.3f policy "
+      "%.3f), service %.3f s",
       m.iteration(),
       m.policy_version() > 0 ? absl::StrCat("published version ", m.policy_version())
                              : absl::StrCat("no policy (", m.message(), ")"),
       m.num_rollouts(), m.num_transitions(), m.eta(), m.kl(), m.ess(), m.mean_reward_new(),
-      m.seconds().total(), m.seconds().hyperparameters(), m.seconds().features(),
-      m.seconds().embedding(), m.seconds().dual(), m.seconds().policy(),
+      m.seconds().total(), m.seconds().hyperparameters(), m.seconds().embedding(), m.seconds().dual(), m.seconds().policy(),
       m.seconds().service_total());
 }
 
@@ -357,10 +356,9 @@ class Experiment {
       absl::StrAppend(out, "reps_last_update_mean_reward{", e, "} ", m.mean_reward_new(), "\n");
       const v1::PhaseSeconds& t = m.seconds();
       const std::pair<const char*, double> phases[] = {
-          {"hyperparameters", t.hyperparameters()}, {"features", t.features()},
-          {"embedding", t.embedding()},             {"dual", t.dual()},
-          {"policy", t.policy()},                   {"learner_total", t.total()},
-          {"service_total", t.service_total()}};
+          {"hyperparameters", t.hyperparameters()}, {"embedding", t.embedding()},
+          {"dual", t.dual()},                       {"policy", t.policy()},
+          {"learner_total", t.total()},             {"service_total", t.service_total()}};
       for (const auto& [phase, sec] : phases) {
         absl::StrAppend(out, "reps_last_update_seconds{", e, ",phase=\"", phase, "\"} ", sec, "\n");
       }
@@ -671,7 +669,6 @@ class Experiment {
     m->set_mean_reward(d.mean_reward);
     v1::PhaseSeconds* t = m->mutable_seconds();
     t->set_hyperparameters(d.seconds.hyperparameters);
-    t->set_features(d.seconds.features);
     t->set_embedding(d.seconds.embedding);
     t->set_dual(d.seconds.dual);
     t->set_policy(d.seconds.policy);

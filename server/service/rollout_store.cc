@@ -70,7 +70,6 @@ CREATE TABLE iterations (
   mean_reward_new  REAL NOT NULL,    -- per step over the roll-outs new since the last update
   mean_return_new  REAL NOT NULL,    -- per roll-out over those
   seconds_hyperparameters REAL NOT NULL,
-  seconds_features REAL NOT NULL,
   seconds_embedding REAL NOT NULL,
   seconds_dual     REAL NOT NULL,
   seconds_policy   REAL NOT NULL,
@@ -635,9 +634,9 @@ absl::Status RolloutStore::RecordIteration(int64_t experiment_id,
          "INSERT INTO iterations (experiment_id, iteration, policy_version, feasible, message, "
          "num_rollouts, num_transitions, window_first_seq, window_last_seq, eta, kl, ess, "
          "dual_iterations, dual_dimension, mean_reward, mean_reward_new, mean_return_new, "
-         "seconds_hyperparameters, seconds_features, seconds_embedding, seconds_dual, "
-         "seconds_policy, seconds_learner, seconds_service, finished_unix_ms, metrics) "
-         "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
+         "seconds_hyperparameters, seconds_embedding, seconds_dual, seconds_policy, "
+         "seconds_learner, seconds_service, finished_unix_ms, metrics) "
+         "VALUES (?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?,?)");
   RETURN_IF_ERROR(q.status());
   const v1::PhaseSeconds& t = m.seconds();
   q.Int(1, experiment_id).Int(2, m.iteration());
@@ -661,14 +660,13 @@ absl::Status RolloutStore::RecordIteration(int64_t experiment_id,
       .Real(16, m.mean_reward_new())
       .Real(17, m.mean_return_new())
       .Real(18, t.hyperparameters())
-      .Real(19, t.features())
-      .Real(20, t.embedding())
-      .Real(21, t.dual())
-      .Real(22, t.policy())
-      .Real(23, t.total())
-      .Real(24, t.service_total())
-      .Int(25, m.finished_unix_ms())
-      .Blob(26, blob);
+      .Real(19, t.embedding())
+      .Real(20, t.dual())
+      .Real(21, t.policy())
+      .Real(22, t.total())
+      .Real(23, t.service_total())
+      .Int(24, m.finished_unix_ms())
+      .Blob(25, blob);
   absl::Status s = q.Run();
   if (!s.ok() && sqlite3_errcode(writer_) == SQLITE_CONSTRAINT) {
     return absl::AlreadyExistsError(

@@ -85,7 +85,7 @@ int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
   usage.version_string = [] { return std::string("reps-server 0.1.0\n"); };
   absl::SetFlagsUsageConfig(usage);
   absl::SetProgramUsageMessage(
-      "reps-server: the NP-REPS learning service. Workers submit roll-outs and fetch versioned "
+      "the NP-REPS learning service. Workers submit roll-outs and fetch versioned "
       "policies over gRPC (service reps.v1.Learner, proto/reps/v1); each experiment runs its own "
       "learner thread. Stop it with SIGTERM or Ctrl-C (graceful).\n"
       "Usage: reps-server [--listen=127.0.0.1:50051] [--data_dir=reps-data] "

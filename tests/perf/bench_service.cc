@@ -9,8 +9,10 @@
 //                                     stream, minus the learner's own time (service overhead)
 //   BM_GetPolicyP99DuringUpdate       GetPolicy p99 while an update keeps a core busy, against the
 //                                     idle p99 (ratio <= 3)
-// The learner is the test fake (tests/service/fake_updater.h) so the numbers are the service's;
-// the CPU-burning fake stands in for a learner update.
+//   BM_UpdateToWatcherPendulum        the same with the real learner on the pendulum (Sec. 3.5,
+//                                     500 features, window 30): overhead as a share of the update
+// Apart from the last, the learner is the test fake (tests/service/fake_updater.h), so the
+// numbers are the service's; the CPU-burning fake stands in for a learner update.
 #include <algorithm>
 #include <atomic>
 #include <memory>
@@ -28,6 +30,13 @@
 #include "server/service/logging.h"
 #include "tests/service/fake_updater.h"
 #include "tests/service/test_util.h"
+#ifdef REPS_HAVE_LEARNER
+#include "client/rpc/convert.h"
+#include "server/service/experiment_config.h"
+#include "server/service/learner_updater.h"
+#include "sim/pendulum.h"
+#include "sim/rollout_loop.h"
+#endif
 
 namespace reps {
 namespace {
@@ -267,6 +276,98 @@ void BM_GetPolicyP99DuringUpdate(benchmark::State& state) {
   state.counters["p99_ratio"] = ratio;
 }
 BENCHMARK(BM_GetPolicyP99DuringUpdate)->Iterations(1)->Unit(benchmark::kMillisecond);
+
+
+#ifdef REPS_HAVE_LEARNER
+// The real learner on the pendulum: 30 exploratory roll-outs, then per iteration 10 roll-outs
+// of the current policy (outside the timing), submitted in one batch that completes an update.
+void BM_UpdateToWatcherPendulum(benchmark::State& state) {
+  TempDir dir;
+  LearnerServerOptions options;
+  options.listen_address = "127.0.0.1:0";
+  options.data_dir = dir.File("data");
+  options.manager.idle_poll = absl::Milliseconds(100);
+  auto server = LearnerServer::Start(options, LearnerUpdaterFactory());
+  if (!server.ok()) {
+    state.SkipWithError(std::string(server.status().message()).c_str());
+    return;
+  }
+  auto config = LoadExperimentConfigFile(std::string(REPS_SOURCE_DIR) +
+                                         "/deploy/experiments/pendulum.textproto");
+  grpc::ChannelArguments args;
+  args.SetMaxReceiveMessageSize(64 << 20);
+  auto stub = v1::Learner::NewStub(
+      grpc::CreateCustomChannel((*server)->address(), grpc::InsecureChannelCredentials(), args));
+  {
+    v1::CreateExperimentRequest req;
+    *req.mutable_config() = *config;
+    v1::CreateExperimentResponse resp;
+    stub->CreateExperiment(Ctx().get(), req, &resp);
+  }
+  auto env = Pendulum::Create({});
+  Rng rng(11);
+  int64_t next = 0;
+  auto submit_from = [&](const v1::Policy& policy_msg, int n) {
+    absl::StatusOr<GaussianPolicy> policy = PolicyFromProto(policy_msg);
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("pendulum");
+    for (int i = 0; i < n; ++i) {
+      absl::StatusOr<Rollout> r = RunRollout(**env, *policy, rng);
+      r->id = absl::StrCat("p", next++);
+      r->policy_version = policy_msg.version();
+      RolloutToProto(*r, policy_msg.feature_map().fingerprint(), req.add_rollouts());
+    }
+    return req;
+  };
+  auto latest = [&] {
+    v1::GetPolicyRequest req;
+    req.set_experiment("pendulum");
+    req.set_regenerates_feature_maps(true);
+    v1::GetPolicyResponse resp;
+    stub->GetPolicy(Ctx().get(), req, &resp);
+    return resp.policy();
+  };
+  v1::Policy policy = latest();
+  double overhead = 0, learner = 0;
+  int64_t measured = 0;
+  for (auto _ : state) {
+    state.PauseTiming();
+    const int n = policy.version() == 1 ? static_cast<int>(config->initial_rollouts()) : 10;
+    v1::SubmitRolloutsRequest req = submit_from(policy, n);
+    Watcher watcher(stub.get(), "pendulum", policy.version());
+    v1::ExperimentStatus before;
+    LatestVersion(stub.get(), "pendulum", &before);
+    state.ResumeTiming();
+    v1::SubmitRolloutsResponse resp;
+    stub->SubmitRollouts(Ctx().get(), req, &resp);
+    const absl::Time acked = absl::Now();
+    // An infeasible update publishes nothing: wait for the iteration instead of the version.
+    absl::Time seen = absl::InfiniteFuture();
+    testing_util::WaitUntil(
+        [&] {
+          v1::ExperimentStatus st;
+          LatestVersion(stub.get(), "pendulum", &st);
+          return st.iteration() > before.iteration();
+        },
+        absl::Seconds(600));
+    seen = watcher.WaitBeyond(policy.version());
+    v1::ExperimentStatus st;
+    LatestVersion(stub.get(), "pendulum", &st);
+    const double total = absl::ToDoubleSeconds(
+        (seen == absl::InfiniteFuture() ? absl::Now() : seen) - acked);
+    state.SetIterationTime(total);
+    learner += st.last_update().seconds().total();
+    overhead += total - st.last_update().seconds().total();
+    ++measured;
+    policy = latest();
+  }
+  state.counters["learner_s"] = learner / std::max<int64_t>(1, measured);
+  state.counters["overhead_ms"] = 1e3 * overhead / std::max<int64_t>(1, measured);
+  state.counters["overhead_share"] = overhead / std::max(learner, 1e-9);
+  (*server)->Shutdown();
+}
+BENCHMARK(BM_UpdateToWatcherPendulum)->Iterations(3)->UseManualTime()->Unit(benchmark::kMillisecond);
+#endif
 
 }  // namespace
 }  // namespace reps

@@ -39,9 +39,9 @@ v1::ExperimentConfig PointMass() {
   c.mutable_features()->set_value(40);
   c.mutable_features()->set_embedding(40);
   c.mutable_features()->set_policy(40);
-  c.set_initial_rollouts(12);
-  c.set_rollouts_per_update(6);
-  c.set_window_rollouts(12);
+  c.set_initial_rollouts(20);
+  c.set_rollouts_per_update(10);
+  c.set_window_rollouts(20);
   c.set_max_rollout_steps(200);
   c.set_seed(3);
   return c;
@@ -101,7 +101,7 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
   int64_t version = 0;
   std::optional<GaussianPolicy> policy;
   int next_id = 0;
-  const int kIterations = 4;
+  const int kIterations = 8;
   for (int round = 0; round <= kIterations; ++round) {
     // Fetch the newest policy (the worker regenerates the feature map from its spec).
     v1::GetPolicyRequest get;
@@ -117,7 +117,7 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
     policy = *std::move(decoded);
     version = got.version();
     if (round == kIterations) break;
-    const int n = round == 0 ? 12 : 6;
+    const int n = round == 0 ? 20 : 10;
     v1::SubmitRolloutsRequest submit;
     submit.set_experiment("point-mass");
     for (int i = 0; i < n; ++i) {
@@ -157,7 +157,7 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
       EXPECT_LE(m.kl(), 0.5 * 1.05);  // the KL bound of Eq. 4 holds
       EXPECT_GT(m.ess(), 1);
     }
-    EXPECT_EQ(m.num_rollouts(), 12u);
+    EXPECT_EQ(m.num_rollouts(), 20u);
   }
   EXPECT_GE(feasible, kIterations - 1);
   EXPECT_EQ(st.policy_version(), 1 + feasible);
@@ -167,7 +167,11 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
   EXPECT_FALSE(policy->is_exploratory());
   EXPECT_LT(policy->Mean(Eigen::VectorXd::Constant(1, 1.5))(0),
             policy->Mean(Eigen::VectorXd::Constant(1, -1.5))(0));
-  EXPECT_GT(st.curve(kIterations - 1).mean_reward_new(), st.curve(0).mean_reward_new());
+  // Iteration 1 learned from the exploratory roll-outs; later ones from the learned policies.
+  const double exploratory = st.curve(0).mean_reward_new();
+  double late = 0;
+  for (int i = kIterations - 3; i < kIterations; ++i) late += st.curve(i).mean_reward_new() / 3;
+  EXPECT_GT(late, exploratory);
   EXPECT_TRUE((*server)->Shutdown());
 }
 

@@ -256,7 +256,7 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
   const int rc = std::system(cmd.c_str());
   (void)rc;  // absl exits with 1 after --help
   const std::string help = ReadAll(out);
-  EXPECT_THAT(help, HasSubstr("reps-server: the NP-REPS learning service"));
+  EXPECT_THAT(help, HasSubstr(": the NP-REPS learning service"));
   for (const char* flag : {"--listen", "--data_dir", "--experiments", "--tls_cert", "--tls_key",
                            "--tokens_file", "--max_message_bytes", "--metrics_port",
                            "--metrics_host", "--port_file", "--shutdown_grace"}) {
