@@ -1,6 +1,12 @@
 #include "server/service/experiment_manager.h"
 
+#include <sys/resource.h>
+#include <sys/syscall.h>
+#include <unistd.h>
+
 #include <algorithm>
+#include <cerrno>
+#include <cstring>
 #include <cmath>
 #include <deque>
 #include <set>
@@ -94,6 +100,10 @@ absl::Status ExperimentManagerOptions::Validate() const {
   if (max_workers_tracked < 1) {
     return Invalid(absl::StrCat("ExperimentManagerOptions.max_workers_tracked is ",
                                 max_workers_tracked, "; expected >= 1"));
+  }
+  if (learner_nice < 0 || learner_nice > 19) {
+    return Invalid(absl::StrCat("ExperimentManagerOptions.learner_nice is ", learner_nice,
+                                "; expected 0..19"));
   }
   if (max_batch_rollouts < 1) {
     return Invalid(absl::StrCat("ExperimentManagerOptions.max_batch_rollouts is ",
@@ -502,6 +512,12 @@ class Experiment {
   }
 
   void Run() {
+    // Lower this thread's priority only (on Linux a thread id names a schedulable entity).
+    if (options_.learner_nice > 0 &&
+        setpriority(PRIO_PROCESS, static_cast<id_t>(syscall(SYS_gettid)), options_.learner_nice) != 0) {
+      REPS_LOG(WARNING) << "experiment '" << name() << "': cannot lower the learner thread's "
+                        << "priority: " << std::strerror(errno);
+    }
     while (true) {
       int64_t last_seq = 0;
       int64_t prev_consumed = 0;

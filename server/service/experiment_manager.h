@@ -48,6 +48,9 @@ struct ExperimentManagerOptions {
   int max_workers_tracked = 1024;
   // Roll-outs per SubmitRollouts batch.
   int max_batch_rollouts = 1000;
+  // Nice value of the learner threads (Linux, 0..19): an update yields the CPU to RPC threads
+  // whenever they are runnable, so GetPolicy latency stays flat during updates on few cores.
+  int learner_nice = 10;
 
   absl::Status Validate() const;
 };

@@ -228,6 +228,7 @@ void BM_GetPolicyP99DuringUpdate(benchmark::State& state) {
   v1::GetPolicyRequest req;
   req.set_experiment("busy");
   double ratio = 0, idle_p99 = 0, busy_p99 = 0;
+  std::size_t idle_calls = 0, busy_calls = 0;
   for (auto _ : state) {
     const int64_t version = LatestVersion(stub, "busy");
     req.set_if_newer_than(version);
@@ -238,7 +239,9 @@ void BM_GetPolicyP99DuringUpdate(benchmark::State& state) {
       return absl::ToDoubleMicroseconds(absl::Now() - t0);
     };
     std::vector<double> idle, busy;
-    for (int i = 0; i < 1000; ++i) idle.push_back(timed_call());
+    // Equal 1.5 s windows idle and during the 2 s update, so external load affects both alike.
+    const absl::Time idle_end = absl::Now() + absl::Milliseconds(1500);
+    while (absl::Now() < idle_end && idle.size() < 20000) idle.push_back(timed_call());
     {
       absl::MutexLock lock(&F().fake->mu);
       F().fake->delay = absl::Seconds(2);
@@ -267,6 +270,8 @@ void BM_GetPolicyP99DuringUpdate(benchmark::State& state) {
     }
     testing_util::WaitUntil([&] { return LatestVersion(stub, "busy") > version; },
                             absl::Seconds(30));
+    idle_calls = idle.size();
+    busy_calls = busy.size();
     idle_p99 = P99(idle);
     busy_p99 = P99(busy);
     ratio = busy_p99 / std::max(idle_p99, 1e-9);
@@ -274,6 +279,8 @@ void BM_GetPolicyP99DuringUpdate(benchmark::State& state) {
   state.counters["idle_p99_us"] = idle_p99;
   state.counters["busy_p99_us"] = busy_p99;
   state.counters["p99_ratio"] = ratio;
+  state.counters["calls_idle"] = static_cast<double>(idle_calls);
+  state.counters["calls_busy"] = static_cast<double>(busy_calls);
 }
 BENCHMARK(BM_GetPolicyP99DuringUpdate)->Iterations(1)->Unit(benchmark::kMillisecond);
 

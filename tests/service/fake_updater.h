@@ -52,6 +52,7 @@ class FakeUpdater : public PolicyUpdater {
       : state_(std::move(state)), config_(std::move(config)) {}
 
   absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window) override {
+    const absl::Time start = absl::Now();
     FakeLearnerState::Mode mode;
     absl::Duration delay;
     bool burn = false;
@@ -91,7 +92,7 @@ class FakeUpdater : public PolicyUpdater {
     result.diagnostics.dual.eta = 1.0 + updates_;
     result.diagnostics.dual.kl = 0.5;
     result.diagnostics.dual.ess = 10;
-    result.diagnostics.seconds.total = 0.001;
+    result.diagnostics.seconds.total = absl::ToDoubleSeconds(absl::Now() - start);
     if (mode == FakeLearnerState::Mode::kInfeasible) {
       result.diagnostics.dual.feasible = false;
       result.diagnostics.dual.message = "fake: no eta meets the KL bound";
