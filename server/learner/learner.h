@@ -51,8 +51,14 @@ struct LearnerOptions {
   double gamma = 0.98;           // 1 - reset probability (Sec. 2.3, Eq. 14), in (0, 1]
   double epsilon = 0.5;          // the KL bound of Eq. 4, > 0
   double alpha_l2 = 0.0;         // optional l2 term alpha_l2 |alpha|^2 added to Eq. 11 (Sec. 3.6)
-  bool pca = false;              // project the value features for the dual only (Sec. 3.8)
-  double pca_min_ratio = 0.05;   // keep components with eigenvalue >= ratio x largest
+  // V lives in the principal components of its features (of its kernel functions on the exact
+  // path) with eigenvalue >= value_basis_ratio x the largest. The weaker directions are not
+  // determined by a window of ~1500 samples: keeping them lets the dual's V fit noise, and its
+  // held-out TD error (the Sec. 2.6 criterion for V's bandwidths) then favours bandwidths so
+  // wide that V is constant. 1e-3 was measured on the pendulum (README, "Value basis").
+  double value_basis_ratio = 1e-3;
+  bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
+  double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
   int num_features_value = 500;      // L for V (kFeatures)
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures)
@@ -63,7 +69,7 @@ struct LearnerOptions {
   bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
-  int search_sweeps = 2;                  // coordinate sweeps of each search
+  int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 
@@ -77,7 +83,10 @@ struct LearnerOptions {
 
 // Wall time of one update by phase, in seconds.
 struct PhaseSeconds {
-  double hyperparameters = 0;  // the Sec. 2.6 searches
+  double hyperparameters = 0;  // the Sec. 2.6 searches, of which:
+  double search_embedding = 0;  //   l_C and action bandwidths (embedding CV)
+  double search_value = 0;      //   V's bandwidths (TD-error CV)
+  double search_policy = 0;     //   policy bandwidths, prior, noise (likelihood CV)
   double embedding = 0;        // V features/kernels, Eq. 9-10 and the Bellman-error design
   double dual = 0;             // Eq. 11 minimisation
   double policy = 0;           // policy features/kernels and Eq. 15 or Eq. 16-17
@@ -91,6 +100,7 @@ struct UpdateDiagnostics {
   DualSolution dual;       // eta, achieved KL, ESS, g, iterations, converged, message
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA
   HyperParameters hyper;   // the values used in this update
+  int search_evaluations = 0;  // objective evaluations of the three searches together
   PhaseSeconds seconds;
 };
 
