@@ -192,8 +192,10 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (!h->has_optimize_embedding()) h->set_optimize_embedding(true);
   if (!h->has_optimize_value_bandwidths()) h->set_optimize_value_bandwidths(true);
   if (!h->has_optimize_policy()) h->set_optimize_policy(true);
-  if (h->search_sweeps() == 0) h->set_search_sweeps(kDefaultSearchSweeps);
-  if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(kDefaultPcaMinRatio);
+  const LearnerOptions learner_defaults;
+  if (h->search_sweeps() == 0) h->set_search_sweeps(static_cast<uint32_t>(learner_defaults.search_sweeps));
+  if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
+  if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
   if (c.window_rollouts() == 0) c.set_window_rollouts(kDefaultWindowRollouts);
   if (c.rollouts_per_update() == 0) c.set_rollouts_per_update(kDefaultRolloutsPerUpdate);
   if (c.initial_rollouts() == 0) c.set_initial_rollouts(kDefaultInitialRollouts);
@@ -234,6 +236,10 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() <= 1.0)) {
     return Invalid(absl::StrCat("pca.min_ratio is ", c.pca().min_ratio(),
                                 "; expected a value in (0, 1]"));
+  }
+  if (!(c.value_basis_ratio() > 0.0 && c.value_basis_ratio() < 1.0)) {
+    return Invalid(absl::StrCat("value_basis_ratio is ", c.value_basis_ratio(),
+                                "; expected a value in (0, 1)"));
   }
   if (c.window_rollouts() < 2 || c.window_rollouts() > static_cast<uint32_t>(kMaxWindowRollouts)) {
     return Invalid(absl::StrCat("window_rollouts is ", c.window_rollouts(), "; expected 2..",
@@ -351,6 +357,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.alpha_l2 = c.l2();
   o.pca = c.pca().enabled();
   o.pca_min_ratio = c.pca().min_ratio();
+  o.value_basis_ratio = c.value_basis_ratio();
   o.num_features_value = static_cast<int>(c.features().value());
   o.num_features_embedding = static_cast<int>(c.features().embedding());
   o.num_features_policy = static_cast<int>(c.features().policy());

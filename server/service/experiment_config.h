@@ -15,14 +15,13 @@
 
 namespace reps {
 
-// Defaults for fields left at zero (see experiment.proto).
+// Defaults for fields left at zero (see experiment.proto). search_sweeps, pca.min_ratio and
+// value_basis_ratio take the learner's own defaults (LearnerOptions).
 inline constexpr int kDefaultNumFeatures = 500;
 inline constexpr int kDefaultWindowRollouts = 30;
 inline constexpr int kDefaultRolloutsPerUpdate = 10;
 inline constexpr int kDefaultInitialRollouts = 30;
 inline constexpr int kDefaultMaxRolloutSteps = 2000;
-inline constexpr int kDefaultSearchSweeps = 2;
-inline constexpr double kDefaultPcaMinRatio = 0.05;
 // Upper limits that keep one experiment from exhausting the server.
 inline constexpr int kMaxObservationDim = 65536;
 inline constexpr int kMaxActionDim = 64;

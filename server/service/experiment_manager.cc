@@ -366,7 +366,9 @@ class Experiment {
       absl::StrAppend(out, "reps_last_update_mean_reward{", e, "} ", m.mean_reward_new(), "\n");
       const v1::PhaseSeconds& t = m.seconds();
       const std::pair<const char*, double> phases[] = {
-          {"hyperparameters", t.hyperparameters()}, {"embedding", t.embedding()},
+          {"hyperparameters", t.hyperparameters()}, {"search_embedding", t.search_embedding()},
+          {"search_value", t.search_value()},       {"search_policy", t.search_policy()},
+          {"embedding", t.embedding()},
           {"dual", t.dual()},                       {"policy", t.policy()},
           {"learner_total", t.total()},             {"service_total", t.service_total()}};
       for (const auto& [phase, sec] : phases) {
@@ -689,6 +691,10 @@ class Experiment {
     t->set_dual(d.seconds.dual);
     t->set_policy(d.seconds.policy);
     t->set_total(d.seconds.total);
+    t->set_search_embedding(d.seconds.search_embedding);
+    t->set_search_value(d.seconds.search_value);
+    t->set_search_policy(d.seconds.search_policy);
+    m->set_search_evaluations(d.search_evaluations);
     v1::HyperParameterValues* h = m->mutable_hyper();
     for (double v : d.hyper.value_bandwidths) h->add_value_bandwidths(v);
     for (double v : d.hyper.action_bandwidths) h->add_action_bandwidths(v);

@@ -116,6 +116,9 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_TRUE(c.hyper().optimize_embedding());
   EXPECT_TRUE(c.hyper().optimize_policy());
   EXPECT_TRUE(c.hyper().optimize_value_bandwidths());
+  EXPECT_EQ(static_cast<int>(c.hyper().search_sweeps()), LearnerOptions().search_sweeps);
+  EXPECT_EQ(c.value_basis_ratio(), LearnerOptions().value_basis_ratio);
+  EXPECT_EQ(c.pca().min_ratio(), LearnerOptions().pca_min_ratio);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -172,6 +175,8 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "fixed_rollout_steps is 5000"},
       {"pca", [](v1::ExperimentConfig* c) { c->mutable_pca()->set_min_ratio(2); },
        "pca.min_ratio is 2"},
+      {"value basis", [](v1::ExperimentConfig* c) { c->set_value_basis_ratio(1.5); },
+       "value_basis_ratio is 1.5"},
       {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
        "keep_rollout_data is 5"},
   };
