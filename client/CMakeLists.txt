@@ -14,3 +14,4 @@ set_source_files_properties(runtime/rng.cc runtime/feature_map.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 set_source_files_properties(runtime/det_math.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
+add_subdirectory(rpc)

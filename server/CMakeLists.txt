@@ -13,3 +13,36 @@ add_library(reps_learner
   learner/kernel_path.cc
   learner/learner.cc)
 target_link_libraries(reps_learner PUBLIC reps_runtime Threads::Threads)
+
+# --- server/service: the daemon's pieces (experiment configs, the SQLite store, the experiment
+# manager, the gRPC service) and the reps-server binary. Owned by the service work; the learner
+# lines above are the learner's. The service links the learner only through a small interface
+# (PolicyUpdater), so everything but the adapter builds and tests without it.
+find_package(SQLite3 REQUIRED)
+add_library(reps_service
+  service/auth.cc
+  service/experiment_config.cc
+  service/experiment_manager.cc
+  service/learner_server.cc
+  service/learner_service.cc
+  service/logging.cc
+  service/metrics_http.cc
+  service/rollout_store.cc)
+target_include_directories(reps_service PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_service
+  PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++ absl::status absl::statusor
+         absl::strings absl::str_format absl::synchronization absl::time
+  PRIVATE gRPC::grpc++_reflection
+  PRIVATE SQLite::SQLite3 Threads::Threads)
+
+# The command line of the daemon (flags, signals, port file), shared by reps-server and the
+# fake-learner test server in tests/service.
+add_library(reps_server_main service/server_main.cc)
+target_link_libraries(reps_server_main PUBLIC reps_service absl::flags absl::flags_parse
+  absl::flags_usage absl::flags_config)
+
+# The production updater (the Learner behind the PolicyUpdater interface) and the binary.
+add_library(reps_service_learner service/learner_updater.cc)
+target_link_libraries(reps_service_learner PUBLIC reps_service reps_learner)
+add_executable(reps-server reps_server_main.cc)
+target_link_libraries(reps-server PRIVATE reps_server_main reps_service_learner)

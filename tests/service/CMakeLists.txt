@@ -1,0 +1,41 @@
+# Tests of the service: configs, wire conversions, the SQLite store, the experiment manager,
+# the gRPC service in one process, and the reps-server binary across processes. Servers listen
+# on free loopback ports chosen by the kernel and are stopped by the tests.
+reps_add_test(reps_service_unit_test
+  SOURCES experiment_config_test.cc convert_test.cc rollout_store_test.cc
+    experiment_manager_test.cc
+  LIBS reps_service
+  LABELS service)
+target_include_directories(reps_service_unit_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_service_unit_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+reps_add_test(reps_service_grpc_test
+  SOURCES learner_service_test.cc
+  LIBS reps_service
+  LABELS service)
+target_include_directories(reps_service_grpc_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_service_grpc_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
+# reps-server's command line with the fake learner, for the cross-process tests.
+add_executable(reps_fake_learner_server fake_server_main.cc)
+target_include_directories(reps_fake_learner_server PRIVATE ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_fake_learner_server PRIVATE reps_server_main)
+
+reps_add_test(reps_service_process_test
+  SOURCES server_process_test.cc
+  LIBS reps_service
+  LABELS service)
+add_dependencies(reps_service_process_test reps_fake_learner_server)
+target_include_directories(reps_service_process_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_service_process_test PRIVATE
+  REPS_FAKE_SERVER_PATH="$<TARGET_FILE:reps_fake_learner_server>")
+
+# Learning end to end with the real learner, once server/learner provides the Learner class.
+if(TARGET reps_service_learner)
+  reps_add_test(reps_service_learning_test
+    SOURCES learning_e2e_test.cc
+    LIBS reps_service reps_service_learner
+    LABELS service
+    TIMEOUT 600)
+  target_include_directories(reps_service_learning_test PRIVATE ${PROJECT_SOURCE_DIR})
+endif()
