@@ -14,3 +14,18 @@ set_source_files_properties(runtime/rng.cc runtime/feature_map.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off")
 set_source_files_properties(runtime/det_math.cc
   PROPERTIES COMPILE_OPTIONS "-ffp-contract=off;-fno-trapping-math")
+
+# client/plot: line plots, heat maps and colour-coded scatter plots written to PNG with OpenCV
+# (no gRPC), for reps-experiment and reps-cli.
+find_package(OpenCV REQUIRED COMPONENTS core imgproc imgcodecs)
+add_library(reps_plot
+  plot/canvas.cc
+  plot/axes.cc
+  plot/colormap.cc
+  plot/line_plot.cc
+  plot/heat_map.cc
+  plot/scatter_plot.cc)
+target_include_directories(reps_plot PUBLIC ${PROJECT_SOURCE_DIR})
+target_include_directories(reps_plot SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+target_link_libraries(reps_plot PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings
+  opencv_core opencv_imgproc opencv_imgcodecs)

@@ -1,0 +1,62 @@
+// Drawing primitives shared by the plots in client/plot: text placed by alignment (Hershey
+// fonts, ASCII only), vertical text, anti-aliased sub-pixel lines and polylines, the figure
+// size check, and PNG output. Pure OpenCV (no gRPC), so every tool can link it. Functions are
+// stateless and thread-safe on distinct images. Colours are BGR cv::Scalar, images CV_8UC3.
+#ifndef REPS_CLIENT_PLOT_CANVAS_H_
+#define REPS_CLIENT_PLOT_CANVAS_H_
+
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "opencv2/core.hpp"
+#include "opencv2/imgproc.hpp"
+
+namespace reps {
+namespace plot {
+
+enum class HAlign { kLeft, kCenter, kRight };
+enum class VAlign { kTop, kMiddle, kBottom };
+
+struct TextStyle {
+  double scale = 0.5;  // Hershey font scale; 0.5 is about 10 px cap height
+  int thickness = 1;
+  cv::Scalar color = cv::Scalar(0, 0, 0);
+  int font = cv::FONT_HERSHEY_SIMPLEX;
+};
+
+// Size of the text's box (cap height plus descender) in pixels.
+cv::Size TextSize(const std::string& text, const TextStyle& style);
+// Draws `text` so that `anchor` is at the given horizontal/vertical position of its box.
+void DrawText(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,
+              const TextStyle& style);
+// Draws `text` rotated 90 degrees counter-clockwise (reading bottom to top), centred on `center`.
+// The box behind the text takes the colour `background` (the figure's background).
+void DrawVerticalText(cv::Mat& image, const std::string& text, cv::Point center,
+                      const TextStyle& style, const cv::Scalar& background);
+
+// Anti-aliased line between points given with sub-pixel precision.
+void DrawLine(cv::Mat& image, cv::Point2d a, cv::Point2d b, const cv::Scalar& color,
+              int thickness);
+// Anti-aliased open polyline through sub-pixel points.
+void DrawPolyline(cv::Mat& image, const std::vector<cv::Point2d>& points, const cv::Scalar& color,
+                  int thickness);
+// Filled polygon blended over the image with opacity `alpha` in [0, 1].
+void FillPolygonBlended(cv::Mat& image, const std::vector<cv::Point2d>& polygon,
+                        const cv::Scalar& color, double alpha);
+// Filled anti-aliased disc.
+void DrawDisc(cv::Mat& image, cv::Point2d center, double radius, const cv::Scalar& color);
+
+// InvalidArgument naming `field` unless 200 <= width <= 8000 and 150 <= height <= 8000.
+absl::Status ValidateFigureSize(int width, int height, const char* field);
+
+// Encodes `image` (non-empty, CV_8UC3 or CV_8UC1) as PNG and writes it to `path` through a
+// temporary file renamed into place, so a reader never sees a half-written file. The path must
+// end in ".png". InvalidArgument for a bad path or image; Internal when encoding or writing
+// fails (the message names the path and the reason).
+absl::Status WritePng(const cv::Mat& image, const std::string& path);
+
+}  // namespace plot
+}  // namespace reps
+
+#endif  // REPS_CLIENT_PLOT_CANVAS_H_

@@ -1,0 +1,142 @@
+#include "client/plot/axes.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "client/plot/canvas.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "tests/client/plot_test_util.h"
+
+namespace reps {
+namespace plot {
+namespace {
+
+using ::testing::DoubleNear;
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using ::testing::Pointwise;
+
+AxisSpec Labelled(const std::string& label) {
+  AxisSpec s;
+  s.label = label;
+  return s;
+}
+
+TEST(NiceTicksTest, UnitRangeGetsSteps) {
+  EXPECT_THAT(NiceTicks(0.0, 1.0, 6),
+              Pointwise(DoubleNear(1e-12), std::vector<double>{0.0, 0.2, 0.4, 0.6, 0.8, 1.0}));
+}
+
+TEST(NiceTicksTest, NegativeRewardRangeUsesRoundSteps) {
+  const std::vector<double> t = NiceTicks(-97.0, -12.0, 6);
+  ASSERT_GE(t.size(), 4u);
+  EXPECT_GE(t.front(), -97.0);
+  EXPECT_LE(t.back(), -12.0);
+  const double step = t[1] - t[0];
+  EXPECT_DOUBLE_EQ(step, 20.0);
+  for (double v : t) EXPECT_DOUBLE_EQ(std::fmod(v, 20.0), 0.0);
+}
+
+TEST(NiceTicksTest, EmptyOrInvalidRangeGivesNoTicks) {
+  EXPECT_TRUE(NiceTicks(1.0, 1.0, 5).empty());
+  EXPECT_TRUE(NiceTicks(0.0, NAN, 5).empty());
+}
+
+TEST(FormatTicksTest, UsesFewestDecimalsAndNoNegativeZero) {
+  EXPECT_THAT(FormatTicks({-0.5, 0.0, 0.5}), ElementsAre("-0.5", "0.0", "0.5"));
+  EXPECT_THAT(FormatTicks({0, 50, 100}), ElementsAre("0", "50", "100"));
+  EXPECT_THAT(FormatTicks({0.25, 0.5}), ElementsAre("0.25", "0.50"));
+  EXPECT_THAT(FormatTicks({-1e-17, 1.0}), ElementsAre("0", "1"));
+}
+
+TEST(AxisLimitsTest, PadsDataAndHonoursFixedLimits) {
+  AxisSpec spec;
+  auto lim = AxisLimits(spec, 0.0, 10.0, 0.1);
+  EXPECT_DOUBLE_EQ(lim.first, -1.0);
+  EXPECT_DOUBLE_EQ(lim.second, 11.0);
+  spec.min = 0.0;
+  lim = AxisLimits(spec, 0.0, 10.0, 0.1);
+  EXPECT_DOUBLE_EQ(lim.first, 0.0);
+  EXPECT_DOUBLE_EQ(lim.second, 11.0);
+}
+
+TEST(AxisLimitsTest, WidensADegenerateRange) {
+  const auto lim = AxisLimits(AxisSpec{}, 3.0, 3.0, 0.1);
+  EXPECT_LT(lim.first, 3.0);
+  EXPECT_GT(lim.second, 3.0);
+}
+
+TEST(AxisSpecTest, RejectsInvertedLimitsAndUnmatchedTickLabels) {
+  AxisSpec spec;
+  spec.min = 2.0;
+  spec.max = 1.0;
+  EXPECT_THAT(spec.Validate("x axis").message(), HasSubstr("x axis: min 2 must be below max 1"));
+  AxisSpec ticks;
+  ticks.ticks = {0, 1};
+  ticks.tick_labels = {"a"};
+  EXPECT_THAT(ticks.Validate("y axis").message(), HasSubstr("1 tick_labels for 2 ticks"));
+}
+
+TEST(AxesTest, MapsLimitsToTheAreaCorners) {
+  absl::StatusOr<Axes> axes =
+      Axes::Create(600, 400, 0, "t", Labelled("x"), {0.0, 10.0}, Labelled("y"), {-1.0, 1.0});
+  ASSERT_TRUE(axes.ok()) << axes.status();
+  const cv::Rect a = axes->area();
+  EXPECT_NEAR(axes->ToPixel(0.0, -1.0).x, a.x, 1e-9);
+  EXPECT_NEAR(axes->ToPixel(0.0, -1.0).y, a.br().y, 1e-9);
+  EXPECT_NEAR(axes->ToPixel(10.0, 1.0).x, a.br().x, 1e-9);
+  EXPECT_NEAR(axes->ToPixel(10.0, 1.0).y, a.y, 1e-9);
+  EXPECT_TRUE(axes->Contains(5.0, 0.0));
+  EXPECT_FALSE(axes->Contains(11.0, 0.0));
+}
+
+TEST(AxesTest, RejectsTinyFiguresAndBadLimits) {
+  EXPECT_FALSE(Axes::Create(100, 100, 0, "", {}, {0, 1}, {}, {0, 1}).ok());
+  EXPECT_THAT(Axes::Create(600, 400, 0, "", {}, {1, 1}, {}, {0, 1}).status().message(),
+              HasSubstr("x limits [1, 1]"));
+  EXPECT_THAT(Axes::Create(300, 200, 250, "", {}, {0, 1}, {}, {0, 1}).status().message(),
+              HasSubstr("plot area"));
+}
+
+TEST(AxesTest, DrawsFrameTicksAndLabels) {
+  absl::StatusOr<Axes> axes = Axes::Create(600, 400, 0, "Title", Labelled("roll-outs"),
+                                           {0.0, 200.0}, Labelled("reward"), {-100.0, 0.0});
+  ASSERT_TRUE(axes.ok());
+  cv::Mat image = axes->NewImage();
+  axes->DrawGrid(image);
+  axes->DrawFrame(image);
+  const cv::Rect a = axes->area();
+  // The frame is drawn in the foreground colour; the inside stays background.
+  EXPECT_EQ(testing_plot::ColorDistance(image, {a.x, a.y + a.height / 2}, {0, 0, 0}), 0);
+  // Tick numbers below the area and the y label left of it put ink into the margins.
+  EXPECT_GT(testing_plot::InkPixels(image(cv::Rect(0, a.br().y + 2, 600, 400 - a.br().y - 2))), 50);
+  EXPECT_GT(testing_plot::InkPixels(image(cv::Rect(0, 0, a.x - 2, 400))), 50);
+}
+
+TEST(WritePngTest, WritesAFileThatReadsBack) {
+  cv::Mat image(30, 40, CV_8UC3, cv::Scalar(10, 20, 30));
+  const std::string path = testing_plot::OutputPath("plot_axes_write.png");
+  ASSERT_TRUE(WritePng(image, path).ok());
+  const cv::Mat back = cv::imread(path);
+  ASSERT_FALSE(back.empty());
+  EXPECT_EQ(back.cols, 40);
+  EXPECT_EQ(back.rows, 30);
+  EXPECT_EQ(back.at<cv::Vec3b>(5, 5), cv::Vec3b(10, 20, 30));
+}
+
+TEST(WritePngTest, RejectsBadPathsAndImages) {
+  cv::Mat image(30, 40, CV_8UC3, cv::Scalar(0));
+  EXPECT_THAT(WritePng(image, "out.jpg").message(), HasSubstr("must end in .png"));
+  EXPECT_THAT(WritePng(cv::Mat(), testing_plot::OutputPath("x.png")).message(),
+              HasSubstr("non-empty"));
+  const absl::Status s = WritePng(image, "/nonexistent-dir/x.png");
+  EXPECT_EQ(s.code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(s.message(), HasSubstr("/nonexistent-dir/x.png"));
+}
+
+}  // namespace
+}  // namespace plot
+}  // namespace reps
