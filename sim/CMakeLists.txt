@@ -12,3 +12,14 @@ add_library(reps_sim
   rollout_loop.cc)
 target_link_libraries(reps_sim PUBLIC reps_runtime opencv_core opencv_imgproc)
 target_include_directories(reps_sim SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
+
+# The offline experiment runner of Sec. 3.1 (learner linked directly), its CSV and figures,
+# and the reps-experiment binary.
+add_library(reps_experiment
+  experiment.cc
+  experiment_csv.cc
+  experiment_plots.cc)
+target_link_libraries(reps_experiment PUBLIC reps_sim reps_learner reps_plot)
+add_executable(reps-experiment reps_experiment_main.cc)
+target_link_libraries(reps-experiment PRIVATE reps_experiment
+  absl::flags absl::flags_parse absl::flags_usage)

@@ -10,3 +10,12 @@ reps_add_test(reps_sim_test
     rollout_loop_test.cc
   LIBS reps_sim
   LABELS sim)
+# The experiment runner: options, protocol, CSV, figures (fast), and one short learning run.
+reps_add_test(reps_experiment_test
+  SOURCES experiment_test.cc experiment_csv_test.cc experiment_plots_test.cc
+  LIBS reps_experiment
+  LABELS experiment)
+reps_add_test(reps_experiment_learning_test
+  SOURCES experiment_learning_test.cc
+  LIBS reps_experiment
+  LABELS learning)

@@ -1,0 +1,326 @@
+#include "sim/experiment.h"
+
+#include <cmath>
+#include <deque>
+#include <utility>
+
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "client/runtime/gaussian_policy.h"
+#include "client/runtime/rng.h"
+#include "client/runtime/status_macros.h"
+#include "sim/puddle_world.h"
+#include "sim/reaching.h"
+#include "sim/rollout_loop.h"
+
+namespace reps {
+namespace {
+
+constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
+
+// Stream ids of the experiment seed: trial t collects roll-outs from Fork(t) and seeds its
+// learner (feature maps, CV splits) from Fork(kLearnerStreams + t), so trials differ in both.
+constexpr uint64_t kLearnerStreams = 1u << 20;
+
+absl::StatusOr<std::unique_ptr<Environment>> MakeEnv(const ExperimentOptions& o) {
+  EnvironmentOptions env_options = o.env_options;
+  env_options.init = o.init;
+  return MakeEnvironment(o.env, env_options);
+}
+
+double ExplorationStd(const ExperimentOptions& o) {
+  return o.exploration_std > 0 ? o.exploration_std : DefaultExplorationStd(o.env);
+}
+
+absl::Status CheckRange(int value, int lo, int hi, const char* field) {
+  if (value < lo || value > hi) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " must be in [", lo, ", ", hi, "], got ", value));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+double DefaultExplorationStd(const std::string& env) {
+  // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
+  // third of the draws saturate) makes roll-outs from `down` ever get near upright, without
+  // which the value function never sees a swing-up; smaller stds stalled in every seed.
+  if (env == "pendulum") return 30.0;
+  // Reaching: half the 50 rad/s^2 bound moves the arm across its workspace within an average
+  // roll-out (24 steps) while rarely saturating.
+  if (env == "reaching") return 25.0;
+  // Puddle world: the action bound (moves of up to 0.05 per step); a random walk from a
+  // uniform start then covers a good part of the square within the 25-step roll-outs.
+  if (env == "puddle") return 1.0;
+  return 0.0;
+}
+
+LearnerOptions DefaultLearnerOptions(const Environment& env) {
+  LearnerOptions o;
+  o.state_dim = env.observation_dim();
+  o.periodic = env.periodic();
+  o.bandwidth_groups = env.bandwidth_groups();
+  o.action_bounds = env.action_bounds();
+  o.gamma = env.gamma();
+  o.method = LearnerMethod::kFeatures;
+  o.epsilon = 0.5;  // Secs. 3.4-3.6: "good performance in all tasks we tried"
+  o.num_features_value = 500;
+  o.num_features_embedding = 500;
+  o.num_features_policy = 500;
+  // Every hyper-parameter is searched by the Sec. 2.6 objectives, starting from the median
+  // heuristic (empty HyperParameters), with the same settings for every seed.
+  o.optimize_embedding = true;
+  o.optimize_value_bandwidths = true;
+  o.optimize_policy = true;
+  if (env.name() == "puddle") {
+    // Sec. 3.6: "we set the bandwidth of the value function to half the maximal pixel
+    // intensity and added a l2 regularizer 1e-9 alpha^T alpha to Eq. (11)"; the pixels share
+    // one bandwidth (the environment's single bandwidth group).
+    o.hyper.value_bandwidths = {0.5};
+    o.optimize_value_bandwidths = false;
+    o.alpha_l2 = 1e-9;
+  }
+  return o;
+}
+
+absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& env,
+                                                           const std::string& init) {
+  ExperimentOptions o;
+  o.env = env;
+  o.init = init;
+  if (o.init.empty()) {  // name the default, so that output says which distribution ran
+    if (env == "pendulum") o.init = "uniform";
+    if (env == "reaching") o.init = "stretched";
+    if (env == "puddle") o.init = "uniform";
+  }
+  ASSIGN_OR_RETURN(std::unique_ptr<Environment> e, MakeEnv(o));
+  o.learner = DefaultLearnerOptions(*e);
+  o.exploration_std = DefaultExplorationStd(env);
+  return o;
+}
+
+absl::Status ExperimentOptions::Validate() const {
+  absl::StatusOr<std::unique_ptr<Environment>> e = MakeEnv(*this);
+  if (!e.ok()) return e.status();
+  RETURN_IF_ERROR(CheckRange(trials, 1, 10000, "trials"));
+  RETURN_IF_ERROR(CheckRange(iterations, 0, 10000, "iterations"));
+  // The Sec. 2.6 cross-validation needs two roll-outs in every window.
+  RETURN_IF_ERROR(CheckRange(initial_rollouts, 2, 100000, "initial_rollouts"));
+  RETURN_IF_ERROR(CheckRange(rollouts_per_iteration, 1, 100000, "rollouts_per_iteration"));
+  RETURN_IF_ERROR(CheckRange(window_rollouts, 2, 100000, "window_rollouts"));
+  RETURN_IF_ERROR(CheckRange(eval_rollouts, 1, 100000, "eval_rollouts"));
+  RETURN_IF_ERROR(CheckRange(max_steps, 1, 10000000, "max_steps"));
+  if (!(exploration_std >= 0.0) || !std::isfinite(exploration_std)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "exploration_std must be >= 0 and finite (0: the environment's default), got ",
+        exploration_std));
+  }
+  if (!(ExplorationStd(*this) > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "exploration_std: environment '", env, "' has no default; set a positive value"));
+  }
+  RETURN_IF_ERROR(learner.Validate());
+  const Environment& environment = **e;
+  if (learner.state_dim != environment.observation_dim()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "learner.state_dim is ", learner.state_dim, " but environment '", env,
+        "' has observation_dim ", environment.observation_dim()));
+  }
+  if (learner.periodic != environment.periodic()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "learner.periodic does not match environment '", env, "'s periodic dims"));
+  }
+  const ActionBounds bounds = environment.action_bounds();
+  if (learner.action_dim() != bounds.dim() || learner.action_bounds.low != bounds.low ||
+      learner.action_bounds.high != bounds.high) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "learner.action_bounds (", learner.action_dim(), " dims) must equal environment '", env,
+        "'s action bounds (", bounds.dim(), " dims)"));
+  }
+  return absl::OkStatus();
+}
+
+absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy,
+                                          const ExperimentOptions& options) {
+  RolloutOptions ro;
+  ro.max_steps = options.max_steps;
+  Rng rng(options.eval_seed);
+  const bool reaching = env.name() == "reaching";
+  const bool puddle = env.name() == "puddle";
+  double reward = 0.0, distance = 0.0;
+  long steps = 0;
+  int reached = 0;
+  for (int i = 0; i < options.eval_rollouts; ++i) {
+    RolloutTrace trace;
+    ASSIGN_OR_RETURN(const Rollout r, RunRollout(env, policy, rng, ro, &trace));
+    reward += r.rewards.sum();
+    steps += r.steps();
+    const int t_steps = r.steps();
+    if (reaching && trace.states.cols() >= 2) {
+      double sum = 0.0;
+      const int first = t_steps / 2;
+      for (int t = first; t < t_steps; ++t) {
+        const Eigen::Vector2d x = Reaching::EndEffector(trace.states(t, 0), trace.states(t, 1));
+        sum += (x - Reaching::Target()).norm();
+      }
+      distance += sum / (t_steps - first);
+    }
+    if (puddle && trace.states.cols() >= 2) {
+      for (int t = 1; t <= t_steps; ++t) {
+        if (PuddleWorld::InGoal(trace.states.row(t).head<2>().transpose())) {
+          ++reached;
+          break;
+        }
+      }
+    }
+  }
+  Evaluation e;
+  e.mean_reward = reward / static_cast<double>(steps);
+  e.transitions = static_cast<int>(steps);
+  if (reaching) e.metrics.reaching_distance = distance / options.eval_rollouts;
+  if (puddle) e.metrics.goal_fraction = static_cast<double>(reached) / options.eval_rollouts;
+  return e;
+}
+
+absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial,
+                                     const ProgressCallback& progress) {
+  RETURN_IF_ERROR(options.Validate());
+  if (trial < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("trial must be >= 0, got ", trial));
+  }
+  ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnv(options));
+  const Rng root(options.seed);
+  LearnerOptions lo = options.learner;
+  lo.seed = root.Fork(kLearnerStreams + static_cast<uint64_t>(trial)).NextU64();
+  ASSIGN_OR_RETURN(Learner learner, Learner::Create(lo));
+  Rng rng = root.Fork(static_cast<uint64_t>(trial));
+
+  ASSIGN_OR_RETURN(GaussianPolicy exploratory,
+                   GaussianPolicy::Exploratory(env->observation_dim(), env->action_bounds(),
+                                               ExplorationStd(options)));
+  std::shared_ptr<const Policy> current =
+      std::make_shared<const GaussianPolicy>(std::move(exploratory));
+  int64_t version = 0;
+
+  TrialResult result;
+  auto evaluate = [&](IterationRecord record) -> absl::Status {
+    ASSIGN_OR_RETURN(const Evaluation e, EvaluatePolicy(*env, *current, options));
+    record.eval_mean_reward = e.mean_reward;
+    record.metrics = e.metrics;
+    if (progress) progress(record);
+    result.records.push_back(std::move(record));
+    return absl::OkStatus();
+  };
+  IterationRecord initial;
+  initial.trial = trial;
+  initial.iteration = 0;
+  RETURN_IF_ERROR(evaluate(initial));
+
+  RolloutOptions ro;
+  ro.max_steps = options.max_steps;
+  std::deque<Rollout> window;
+  int total = 0;
+  auto collect = [&](int count) -> absl::Status {
+    for (int i = 0; i < count; ++i) {
+      ASSIGN_OR_RETURN(Rollout r, RunRollout(*env, *current, rng, ro));
+      r.id = absl::StrCat("trial", trial, "-rollout", total);
+      r.policy_version = version;
+      window.push_back(std::move(r));
+      ++total;
+    }
+    while (static_cast<int>(window.size()) > options.window_rollouts) window.pop_front();
+    return absl::OkStatus();
+  };
+  RETURN_IF_ERROR(collect(options.initial_rollouts));
+
+  for (int k = 1; k <= options.iterations; ++k) {
+    if (k > 1) RETURN_IF_ERROR(collect(options.rollouts_per_iteration));
+    const std::vector<Rollout> batch(window.begin(), window.end());
+    absl::StatusOr<UpdateResult> update = learner.Update(batch);
+    if (!update.ok()) {
+      return absl::Status(update.status().code(),
+                          absl::StrCat("trial ", trial, " iteration ", k, ": learner update: ",
+                                       update.status().message()));
+    }
+    const UpdateDiagnostics& d = update->diagnostics;
+    IterationRecord record;
+    record.trial = trial;
+    record.iteration = k;
+    record.rollouts = total;
+    record.transitions = d.num_transitions;
+    record.update_seconds = d.seconds.total;
+    record.seconds = d.seconds;
+    record.window_mean_reward = d.mean_reward;
+    record.policy_updated = update->policy != nullptr;
+    if (record.policy_updated) {
+      record.eta = d.dual.eta;
+      record.kl = d.dual.kl;
+      record.ess = d.dual.ess;
+      record.policy_noise_std = std::sqrt(d.hyper.policy_noise_variance);
+      current = update->policy;
+      version = k;
+    } else {
+      record.dual_message = d.dual.message.empty() ? "no feasible solution" : d.dual.message;
+    }
+    RETURN_IF_ERROR(evaluate(std::move(record)));
+  }
+  result.final_policy = current;
+  return result;
+}
+
+absl::StatusOr<std::vector<TrialResult>> RunExperiment(const ExperimentOptions& options,
+                                                       const ProgressCallback& progress) {
+  RETURN_IF_ERROR(options.Validate());
+  std::vector<TrialResult> trials;
+  for (int t = 0; t < options.trials; ++t) {
+    ASSIGN_OR_RETURN(TrialResult r, RunTrial(options, t, progress));
+    trials.push_back(std::move(r));
+  }
+  return trials;
+}
+
+std::vector<IterationRecord> AllRecords(const std::vector<TrialResult>& trials) {
+  std::vector<IterationRecord> all;
+  for (const TrialResult& t : trials) all.insert(all.end(), t.records.begin(), t.records.end());
+  return all;
+}
+
+std::string FormatMetrics(const TaskMetrics& m) {
+  std::string s;
+  if (!std::isnan(m.reaching_distance)) {
+    absl::StrAppend(&s, absl::StrFormat("end-effector distance to x_des (last half) %.3f",
+                                        m.reaching_distance));
+  }
+  if (!std::isnan(m.goal_fraction)) {
+    if (!s.empty()) s += ", ";
+    absl::StrAppend(&s, absl::StrFormat("goal reached in %.0f%% of evaluation roll-outs",
+                                        100.0 * m.goal_fraction));
+  }
+  return s;
+}
+
+std::string FormatProgress(const IterationRecord& r, int iterations) {
+  std::string s = absl::StrFormat("trial %d iter %d/%d: roll-outs %d", r.trial, r.iteration,
+                                  iterations, r.rollouts);
+  if (r.iteration == 0) {
+    absl::StrAppend(&s, absl::StrFormat(" | eval %.2f | exploratory policy", r.eval_mean_reward));
+  } else {
+    absl::StrAppend(&s, absl::StrFormat(", window %d transitions (reward %.2f) | eval %.2f",
+                                        r.transitions, r.window_mean_reward, r.eval_mean_reward));
+    if (r.policy_updated) {
+      absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f | noise sd %.3g", r.eta,
+                                          r.kl, r.ess, r.policy_noise_std));
+    } else {
+      absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");
+    }
+    absl::StrAppend(&s, absl::StrFormat(" | update %.2f s (search %.2f dual %.2f)",
+                                        r.update_seconds, r.seconds.hyperparameters,
+                                        r.seconds.dual));
+  }
+  const std::string metrics = FormatMetrics(r.metrics);
+  if (!metrics.empty()) absl::StrAppend(&s, " | ", metrics);
+  return s;
+}
+
+}  // namespace reps

@@ -1,0 +1,147 @@
+// The paper's offline experiment protocol (Sec. 3.1) with the learner linked directly. Per
+// trial: `initial_rollouts` roll-outs of the exploratory policy (zero mean, standard deviation
+// `exploration_std`, clipped to the action bounds); iteration 1 runs one NP-REPS update on
+// them; every later iteration first runs `rollouts_per_iteration` roll-outs with the current
+// stochastic policy and updates on the newest `window_rollouts` roll-outs. After every update
+// the current policy is evaluated on `eval_rollouts` roll-outs drawn from a generator seeded
+// with `eval_seed` alone: the same initial states and noise for every iteration, trial and
+// method (common random numbers), never used for learning. Iteration 0 evaluates the
+// exploratory policy, so a curve starts at the initial policy. With the defaults (30 + 10 per
+// iteration, 20 iterations) a trial performs 220 roll-outs, as in the paper.
+// When an update's dual has no feasible solution the previous policy is kept (and said so).
+// Deterministic: the same options give the same records, apart from the wall times.
+// Trials run one after another on the calling thread; nothing here is shared between calls.
+#ifndef REPS_SIM_EXPERIMENT_H_
+#define REPS_SIM_EXPERIMENT_H_
+
+#include <cstdint>
+#include <functional>
+#include <limits>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "client/runtime/policy.h"
+#include "client/runtime/rollout.h"
+#include "server/learner/learner.h"
+#include "sim/environment.h"
+#include "sim/environments.h"
+
+namespace reps {
+
+struct ExperimentOptions {
+  std::string env = "pendulum";  // a MakeEnvironment name: pendulum | reaching | puddle
+  std::string init;              // initial-state distribution; empty: the environment's default
+  EnvironmentOptions env_options;  // further simulator settings (init is taken from `init`)
+
+  int trials = 10;
+  int iterations = 20;              // NP-REPS updates per trial
+  int initial_rollouts = 30;        // of the exploratory policy, before the first update
+  int rollouts_per_iteration = 10;  // with the current policy, before every later update
+  int window_rollouts = 30;         // the newest roll-outs an update learns from
+  int eval_rollouts = 100;          // evaluation roll-outs per iteration (not learned from)
+  uint64_t seed = 1;                // seeds the trials' roll-outs and the learners' features
+  uint64_t eval_seed = 12345;       // the evaluation roll-outs' seed, fixed across everything
+  // Standard deviation of the exploratory policy, in action units; 0: the environment's
+  // default (DefaultExplorationStd).
+  double exploration_std = 0.0;
+  int max_steps = 2000;             // cap on the steps of one roll-out
+
+  // Everything but the seed, which each trial derives from `seed` and its index.
+  LearnerOptions learner;
+
+  // Every field checked (also that the environment exists and matches the learner's layout);
+  // InvalidArgument naming the field and the value.
+  absl::Status Validate() const;
+};
+
+// The documented defaults for an environment (see experiment.cc for the reasons):
+//   pendulum  L = 500 for V, psi and the policy, eps = 0.5, gamma from the environment,
+//             theta periodic, every hyper-parameter searched (Sec. 2.6), exploration 30 Nm.
+//   reaching  L = 500, eps = 0.5, both angles periodic, searched hyper-parameters,
+//             exploration 25 rad/s^2 (half the bound).
+//   puddle    L = 500, eps = 0.5, the 400 pixels in one bandwidth group, V's bandwidth fixed at
+//             0.5 (Sec. 3.6: half the maximal pixel intensity), l2 term 1e-9 on alpha (Sec.
+//             3.6), the other hyper-parameters searched, exploration 1 (the action bound).
+// An empty init is replaced by the environment's default's name (pendulum "uniform", reaching
+// "stretched", puddle "uniform"). InvalidArgument for an unknown environment or init.
+absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& env,
+                                                           const std::string& init = "");
+// The learner layout (state dims, periodic dims, bandwidth groups, bounds, gamma) of `env` and
+// the per-environment settings above.
+LearnerOptions DefaultLearnerOptions(const Environment& env);
+// The exploratory policy's standard deviation for an environment name (0 for unknown names).
+double DefaultExplorationStd(const std::string& env);
+
+// Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).
+struct TaskMetrics {
+  // reaching: per evaluation roll-out, the mean distance of the end-effector to x_des over the
+  // states in which the last half of its steps were taken (steps floor(T/2) .. T-1), averaged
+  // over the roll-outs.
+  double reaching_distance = std::numeric_limits<double>::quiet_NaN();
+  // puddle: the fraction of evaluation roll-outs that enter the goal region (x + y >= 1.8).
+  double goal_fraction = std::numeric_limits<double>::quiet_NaN();
+};
+
+struct Evaluation {
+  double mean_reward = 0.0;  // per step over all evaluation roll-outs (MeanRewardPerStep)
+  int transitions = 0;
+  TaskMetrics metrics;
+};
+
+// Runs `policy` on `options.eval_rollouts` roll-outs from Rng(options.eval_seed) in `env`.
+absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy,
+                                          const ExperimentOptions& options);
+
+// One row of the learning curve: what the CSV holds (first block) plus diagnostics.
+struct IterationRecord {
+  int trial = 0;        // 0-based
+  int iteration = 0;    // 0: the exploratory policy; k >= 1: after the k-th update
+  int rollouts = 0;     // roll-outs performed so far in the trial (0 at iteration 0)
+  int transitions = 0;  // transitions in the window of the update (0 at iteration 0)
+  double eval_mean_reward = 0.0;
+  // Of the update's dual; NaN at iteration 0 and when the dual had no feasible solution.
+  double eta = std::numeric_limits<double>::quiet_NaN();
+  double kl = std::numeric_limits<double>::quiet_NaN();
+  double ess = std::numeric_limits<double>::quiet_NaN();
+  double update_seconds = 0.0;  // wall time of Learner::Update
+
+  // Not in the CSV.
+  bool policy_updated = false;  // a new policy came out of this iteration's update
+  std::string dual_message;     // the solver's reason when it found no feasible solution
+  double window_mean_reward = std::numeric_limits<double>::quiet_NaN();
+  double policy_noise_std = std::numeric_limits<double>::quiet_NaN();  // sqrt(1/beta)
+  PhaseSeconds seconds;
+  TaskMetrics metrics;
+};
+
+struct TrialResult {
+  std::vector<IterationRecord> records;        // iterations 0..N
+  std::shared_ptr<const Policy> final_policy;  // the policy evaluated last
+};
+
+using ProgressCallback = std::function<void(const IterationRecord&)>;
+
+// One trial (index `trial`, 0-based). Errors from the options, the roll-outs or the learner.
+absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial,
+                                     const ProgressCallback& progress = nullptr);
+
+// All trials in sequence; `progress` is called after every iteration's evaluation.
+absl::StatusOr<std::vector<TrialResult>> RunExperiment(const ExperimentOptions& options,
+                                                       const ProgressCallback& progress = nullptr);
+
+// The records of every trial, in trial then iteration order.
+std::vector<IterationRecord> AllRecords(const std::vector<TrialResult>& trials);
+
+// The progress line printed per iteration, e.g.
+// "trial 0 iter 3/20: roll-outs 50, window 1462 transitions | eval -45.21 | eta 12.3 kl 0.5
+//  ess 812 | noise sd 3.1 | update 3.21 s (search 2.10 dual 0.50)".
+std::string FormatProgress(const IterationRecord& record, int iterations);
+// The task metrics that apply, e.g. "goal reached in 87% of evaluation roll-outs"; empty if none.
+std::string FormatMetrics(const TaskMetrics& metrics);
+
+}  // namespace reps
+
+#endif  // REPS_SIM_EXPERIMENT_H_

@@ -1,0 +1,157 @@
+#include "sim/experiment_plots.h"
+
+#include <algorithm>
+#include <cmath>
+#include <map>
+
+#include "absl/strings/str_cat.h"
+#include "client/plot/heat_map.h"
+#include "client/plot/line_plot.h"
+#include "client/runtime/gaussian_policy.h"
+#include "client/runtime/status_macros.h"
+#include "sim/pendulum.h"
+
+namespace reps {
+
+absl::StatusOr<CurveSummary> SummarizeCurve(const std::vector<IterationRecord>& records,
+                                            const std::string& label) {
+  if (records.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("curve '", label, "': no records"));
+  }
+  std::map<int, std::vector<const IterationRecord*>> by_iteration;
+  for (const IterationRecord& r : records) by_iteration[r.iteration].push_back(&r);
+  CurveSummary c;
+  c.label = label;
+  for (const auto& [iteration, rows] : by_iteration) {
+    const double n = static_cast<double>(rows.size());
+    double mean = 0.0, rollouts = 0.0;
+    for (const IterationRecord* r : rows) {
+      mean += r->eval_mean_reward;
+      rollouts += r->rollouts;
+    }
+    mean /= n;
+    double ss = 0.0;
+    for (const IterationRecord* r : rows) ss += (r->eval_mean_reward - mean) * (r->eval_mean_reward - mean);
+    const double se = rows.size() > 1 ? std::sqrt(ss / (n - 1.0)) / std::sqrt(n) : 0.0;
+    c.iterations.push_back(iteration);
+    c.rollouts.push_back(rollouts / n);
+    c.mean.push_back(mean);
+    c.two_se.push_back(2.0 * se);
+    c.trials.push_back(static_cast<int>(rows.size()));
+  }
+  return c;
+}
+
+absl::Status WriteLearningCurvePlot(const std::vector<CurveSummary>& curves,
+                                    const CurvePlotOptions& options, const std::string& path) {
+  if (curves.empty()) return absl::InvalidArgumentError("learning-curve plot: no curves");
+  plot::LinePlotOptions o;
+  o.width = options.width;
+  o.height = options.height;
+  o.title = options.title;
+  o.x.label = options.x == CurveAxis::kRollouts ? "roll-outs" : "iteration";
+  o.y.label = "mean reward per step (+- 2 s.e.)";
+  o.y.min = options.y_min;
+  o.y.max = options.y_max;
+  plot::LinePlot plot(o);
+  for (const CurveSummary& c : curves) {
+    plot::Series s;
+    s.label = c.label;
+    for (size_t i = 0; i < c.mean.size(); ++i) {
+      s.x.push_back(options.x == CurveAxis::kRollouts ? c.rollouts[i] : c.iterations[i]);
+    }
+    s.y = c.mean;
+    s.band = c.two_se;
+    RETURN_IF_ERROR(plot.AddSeries(std::move(s)));
+  }
+  return plot.WritePng(path);
+}
+
+absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
+    const Policy& policy, const PendulumPolicyPlotOptions& options, const std::string& path) {
+  if (policy.state_dim() != 2 || policy.action_dim() != 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "pendulum policy plot needs a policy with state_dim 2 and action_dim 1, got ",
+        policy.state_dim(), " and ", policy.action_dim()));
+  }
+  if (options.theta_cells < 2 || options.velocity_cells < 2 || options.trajectories < 0 ||
+      options.steps < 1 || !(options.max_velocity > 0) || options.upright_steps < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "pendulum policy plot options: theta_cells ", options.theta_cells, ", velocity_cells ",
+        options.velocity_cells, ", trajectories ", options.trajectories, ", steps ",
+        options.steps, ", max_velocity ", options.max_velocity, ", upright_steps ",
+        options.upright_steps, " (need >= 2, >= 2, >= 0, >= 1, > 0, >= 1)"));
+  }
+  const double lo = -M_PI / 2, hi = 3 * M_PI / 2, v = options.max_velocity;
+  const ActionBounds& bounds = policy.bounds();
+  Eigen::MatrixXd states(options.theta_cells * options.velocity_cells, 2);
+  for (int i = 0; i < options.velocity_cells; ++i) {
+    for (int j = 0; j < options.theta_cells; ++j) {
+      states.row(i * options.theta_cells + j) << lo + (j + 0.5) * (hi - lo) / options.theta_cells,
+          -v + (i + 0.5) * 2 * v / options.velocity_cells;
+    }
+  }
+  Eigen::VectorXd means(states.rows());
+  if (const auto* g = dynamic_cast<const GaussianPolicy*>(&policy)) {
+    means = g->MeanBatch(states).col(0);  // the batch path: one matrix product
+  } else {
+    for (Eigen::Index r = 0; r < states.rows(); ++r) means(r) = policy.MeanAction(states.row(r).transpose())(0);
+  }
+  Eigen::MatrixXd grid(options.velocity_cells, options.theta_cells);
+  for (int i = 0; i < options.velocity_cells; ++i) {
+    for (int j = 0; j < options.theta_cells; ++j) {
+      grid(i, j) = std::clamp(means(i * options.theta_cells + j), bounds.low(0), bounds.high(0));
+    }
+  }
+
+  PendulumOptions po;
+  po.control_noise_variance = 0.0;
+  ASSIGN_OR_RETURN(std::unique_ptr<Pendulum> pendulum, Pendulum::Create(po));
+  Rng unused(0);
+  PendulumPolicyPlotSummary summary;
+  summary.trajectories = options.trajectories;
+  for (int k = 0; k < options.trajectories; ++k) {
+    pendulum->SetState(WrapPendulumAngle(2 * M_PI * k / options.trajectories), 0.0);
+    Eigen::MatrixXd trajectory(options.steps + 1, 2);
+    trajectory.row(0) << pendulum->theta(), pendulum->theta_dot();
+    for (int t = 1; t <= options.steps; ++t) {
+      const Eigen::VectorXd s = pendulum->state();
+      pendulum->Step(policy.MeanAction(s), unused);
+      trajectory.row(t) << pendulum->theta(), pendulum->theta_dot();
+    }
+    const int last = std::min(options.upright_steps, options.steps + 1);
+    if ((trajectory.col(0).tail(last).array().abs() < options.upright_tolerance).all()) {
+      ++summary.reached_upright;
+    }
+    summary.paths.push_back(std::move(trajectory));
+  }
+
+  plot::HeatMapOptions ho;
+  ho.width = options.width;
+  ho.height = options.height;
+  ho.title = absl::StrCat(options.title, ": ", summary.reached_upright, " of ",
+                          summary.trajectories, " trajectories end upright");
+  ho.x.label = "theta (rad, 0 = upright)";
+  ho.x.ticks = {-M_PI / 2, 0, M_PI / 2, M_PI, 3 * M_PI / 2};
+  ho.x.tick_labels = {"-pi/2", "0", "pi/2", "pi", "3pi/2"};
+  ho.y.label = "dtheta/dt (rad/s)";
+  ho.colorbar_label = "mean torque (Nm)";
+  ho.colormap = plot::ColorMap::kDiverging;
+  ho.value_min = bounds.low(0);
+  ho.value_max = bounds.high(0);
+  plot::HeatMap map(ho);
+  RETURN_IF_ERROR(map.SetValues(grid, lo, hi, -v, v));
+  for (const Eigen::MatrixXd& p : summary.paths) {
+    plot::Path overlay;
+    overlay.x.assign(p.col(0).data(), p.col(0).data() + p.rows());
+    overlay.y.assign(p.col(1).data(), p.col(1).data() + p.rows());
+    overlay.break_jump = M_PI;  // theta wrapping from 3pi/2 to -pi/2 is not a segment
+    overlay.color = cv::Scalar(0, 0, 0);
+    overlay.thickness = 1;
+    RETURN_IF_ERROR(map.AddPath(std::move(overlay)));
+  }
+  RETURN_IF_ERROR(map.WritePng(path));
+  return summary;
+}
+
+}  // namespace reps

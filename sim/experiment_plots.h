@@ -1,0 +1,81 @@
+// The figures of reps-experiment, drawn with client/plot: learning curves (mean over trials
+// with twice the standard error of the mean, as the paper's Figs. 2, 4, 5), and for the
+// pendulum the learned policy's mean over (theta, theta') with trajectories superimposed
+// (Fig. 3). Stateless; thread-safe.
+#ifndef REPS_SIM_EXPERIMENT_PLOTS_H_
+#define REPS_SIM_EXPERIMENT_PLOTS_H_
+
+#include <optional>
+#include <string>
+#include <vector>
+
+#include "Eigen/Core"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "client/runtime/policy.h"
+#include "sim/experiment.h"
+
+namespace reps {
+
+// A learning curve summarised over trials, one entry per iteration present in the records.
+struct CurveSummary {
+  std::string label;
+  std::vector<int> iterations;
+  std::vector<double> rollouts;  // mean over the trials of the roll-outs performed
+  std::vector<double> mean;      // mean eval_mean_reward over the trials
+  std::vector<double> two_se;    // 2 x sample std (n - 1) / sqrt(n); 0 for a single trial
+  std::vector<int> trials;       // how many trials have this iteration
+};
+
+// Groups `records` by iteration. InvalidArgument when there are none.
+absl::StatusOr<CurveSummary> SummarizeCurve(const std::vector<IterationRecord>& records,
+                                            const std::string& label);
+
+enum class CurveAxis { kRollouts, kIterations };
+
+struct CurvePlotOptions {
+  std::string title;
+  CurveAxis x = CurveAxis::kRollouts;
+  int width = 900;
+  int height = 600;
+  std::optional<double> y_min;  // fixed y limits; unset: from the data
+  std::optional<double> y_max;
+};
+
+// One line per curve with a shaded +-2 s.e. band, legend from the labels.
+absl::Status WriteLearningCurvePlot(const std::vector<CurveSummary>& curves,
+                                    const CurvePlotOptions& options, const std::string& path);
+
+struct PendulumPolicyPlotOptions {
+  std::string title = "Mean of the learned policy (torque, Nm)";
+  int theta_cells = 240;       // over theta in [-pi/2, 3pi/2)
+  int velocity_cells = 160;    // over theta' in [-max_velocity, max_velocity]
+  // 16 rad/s: a swing-up passes the bottom at about 15.3 rad/s (energy 2 g l m = 98 J into
+  // the inertia m l^2 / 3), so the whole of a swing-up fits.
+  double max_velocity = 16.0;
+  int trajectories = 15;       // starts at theta' = 0, theta = 2 pi k / trajectories
+  int steps = 100;             // 5 s at 20 Hz (the average roll-out is 2.5 s)
+  // A trajectory "reaches upright" when |theta| < upright_tolerance over its last
+  // upright_steps steps.
+  double upright_tolerance = 0.3;
+  int upright_steps = 20;
+  int width = 950;
+  int height = 650;
+};
+
+struct PendulumPolicyPlotSummary {
+  int trajectories = 0;
+  int reached_upright = 0;
+  std::vector<Eigen::MatrixXd> paths;  // per trajectory: (steps + 1) x 2 [theta, theta']
+};
+
+// Simulates the trajectories with the policy's mean action (clipped to +-30 Nm) on a pendulum
+// without control noise, so the figure shows what the mean policy itself does, and draws the
+// policy's clipped mean action as a heat map under them. The policy must take the pendulum's
+// 2-D state and give a 1-D action.
+absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
+    const Policy& policy, const PendulumPolicyPlotOptions& options, const std::string& path);
+
+}  // namespace reps
+
+#endif  // REPS_SIM_EXPERIMENT_PLOTS_H_

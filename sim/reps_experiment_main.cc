@@ -1,0 +1,326 @@
+// reps-experiment: the paper's offline protocol (Sec. 3.1) with the learner linked directly
+// (sim/experiment.h), writing the learning-curve CSV and PNGs; or, with --csv_in, a plot of
+// several existing CSVs in one figure (e.g. eps in {0.05, 0.5, 5}, Fig. 2b).
+// Flag names use underscores (Abseil); dashes in flag names are accepted too and translated
+// before parsing, so --plot-policy=FILE works as --plot_policy=FILE.
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "sim/experiment.h"
+#include "sim/experiment_csv.h"
+#include "sim/experiment_plots.h"
+
+ABSL_FLAG(std::string, env, "pendulum",
+          "Environment: pendulum | reaching | puddle. (The robot environment is not available "
+          "here yet; it lives in robot_bridge/.)");
+ABSL_FLAG(std::string, init, "",
+          "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
+          "down (hanging at rest). Empty: the environment's default.");
+ABSL_FLAG(std::string, method, "rff",
+          "rff: random Fourier features (Sec. 2.7) | exact: exact kernels (Sec. 2.2-2.5, "
+          "O(n^3) in the window's transitions, slow).");
+ABSL_FLAG(int, features, 500,
+          "L, the number of random Fourier features of each of the three maps (V, the "
+          "embedding's psi(s, a), the policy). Used by --method=rff.");
+ABSL_FLAG(double, epsilon, 0.5, "The KL bound of each update (Eq. 4).");
+ABSL_FLAG(int, trials, 10, "Independent trials (different roll-out and feature seeds).");
+ABSL_FLAG(int, iterations, 20, "NP-REPS updates per trial.");
+ABSL_FLAG(uint64_t, seed, 1,
+          "Seeds every trial's roll-outs and learner (trial t uses streams derived from seed "
+          "and t).");
+ABSL_FLAG(uint64_t, eval_seed, 12345,
+          "Seed of the evaluation roll-outs: the same for every iteration, trial and method, and "
+          "never learned from.");
+ABSL_FLAG(double, exploration_std, 0.0,
+          "Standard deviation of the initial exploratory policy (zero mean, clipped to the "
+          "action bounds). 0: the environment's default (pendulum 30 Nm, reaching 25 rad/s^2, "
+          "puddle 1).");
+ABSL_FLAG(int, initial_rollouts, 30, "Roll-outs of the exploratory policy before the first update.");
+ABSL_FLAG(int, rollouts_per_iteration, 10,
+          "Roll-outs with the current policy before every later update.");
+ABSL_FLAG(int, window_rollouts, 30, "The newest roll-outs each update learns from.");
+ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic policy per iteration.");
+ABSL_FLAG(bool, search, true,
+          "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
+          "starting values (median heuristic; the puddle's V bandwidth stays 0.5).");
+ABSL_FLAG(std::string, csv, "",
+          "Write the learning curve here (rewritten after every iteration): header "
+          "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds.");
+ABSL_FLAG(std::string, plot, "",
+          "Write a PNG of the mean eval reward over trials with +-2 standard errors. With "
+          "--csv_in: the plot of those CSVs.");
+ABSL_FLAG(std::string, plot_policy, "",
+          "pendulum only: write a PNG of the learned policy's mean over (theta, theta') with 15 "
+          "noise-free trajectories of the mean policy from rest (Fig. 3).");
+ABSL_FLAG(int, plot_policy_trial, 0, "Whose final policy --plot_policy draws (0-based trial).");
+ABSL_FLAG(std::string, plot_x, "rollouts", "x axis of --plot: rollouts | iterations.");
+ABSL_FLAG(std::string, title, "", "Title of --plot. Empty: a description of the run.");
+ABSL_FLAG(std::vector<std::string>, csv_in, {},
+          "Comma-separated CSVs written by --csv: plot them as one curve each into --plot "
+          "instead of running anything.");
+ABSL_FLAG(std::vector<std::string>, labels, {},
+          "Comma-separated legend labels for --csv_in, one per file. Default: the file names.");
+
+namespace reps {
+namespace {
+
+using Clock = std::chrono::steady_clock;
+
+double SecondsSince(Clock::time_point start) {
+  return std::chrono::duration<double>(Clock::now() - start).count();
+}
+
+int Fail(const absl::Status& status) {
+  std::fprintf(stderr, "reps-experiment: %s\n", std::string(status.message()).c_str());
+  return 1;
+}
+
+// --foo-bar[=v] -> --foo_bar[=v] for every argument before a bare "--".
+std::vector<std::string> NormalizeFlagNames(int argc, char** argv) {
+  std::vector<std::string> args(argv, argv + argc);
+  for (size_t i = 1; i < args.size(); ++i) {
+    std::string& a = args[i];
+    if (a == "--") break;
+    if (!absl::StartsWith(a, "-")) continue;
+    const size_t start = a.find_first_not_of('-');
+    const size_t end = std::min(a.find('='), a.size());
+    for (size_t k = start; k < end && start != std::string::npos; ++k) {
+      if (a[k] == '-') a[k] = '_';
+    }
+  }
+  return args;
+}
+
+absl::StatusOr<CurveAxis> ParseCurveAxis(const std::string& s) {
+  if (s == "rollouts") return CurveAxis::kRollouts;
+  if (s == "iterations") return CurveAxis::kIterations;
+  return absl::InvalidArgumentError(
+      absl::StrCat("--plot_x '", s, "' is not valid; valid: rollouts, iterations"));
+}
+
+std::string BaseName(const std::string& path) {
+  const size_t slash = path.find_last_of('/');
+  std::string name = slash == std::string::npos ? path : path.substr(slash + 1);
+  if (absl::EndsWith(name, ".csv")) name.resize(name.size() - 4);
+  return name;
+}
+
+int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> labels,
+             CurveAxis axis) {
+  const std::string out = absl::GetFlag(FLAGS_plot);
+  if (out.empty()) return Fail(absl::InvalidArgumentError("--csv_in needs --plot=FILE.png"));
+  if (!labels.empty() && labels.size() != files.size()) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--labels has ", labels.size(), " entries but --csv_in has ", files.size())));
+  }
+  std::vector<CurveSummary> curves;
+  for (size_t i = 0; i < files.size(); ++i) {
+    absl::StatusOr<std::vector<IterationRecord>> records = ReadExperimentCsv(files[i]);
+    if (!records.ok()) return Fail(records.status());
+    absl::StatusOr<CurveSummary> c =
+        SummarizeCurve(*records, labels.empty() ? BaseName(files[i]) : labels[i]);
+    if (!c.ok()) return Fail(c.status());
+    std::printf("%s: %d iterations; final mean %.2f +- %.2f (2 s.e., %d trials)\n",
+                c->label.c_str(), c->iterations.back(), c->mean.back(), c->two_se.back(),
+                c->trials.back());
+    curves.push_back(*std::move(c));
+  }
+  CurvePlotOptions po;
+  po.x = axis;
+  po.title = absl::GetFlag(FLAGS_title);
+  if (absl::Status s = WriteLearningCurvePlot(curves, po, out); !s.ok()) return Fail(s);
+  std::printf("wrote %s\n", out.c_str());
+  return 0;
+}
+
+int Run() {
+  absl::StatusOr<CurveAxis> axis = ParseCurveAxis(absl::GetFlag(FLAGS_plot_x));
+  if (!axis.ok()) return Fail(axis.status());
+  if (!absl::GetFlag(FLAGS_csv_in).empty()) {
+    return PlotCsvs(absl::GetFlag(FLAGS_csv_in), absl::GetFlag(FLAGS_labels), *axis);
+  }
+  const std::string env = absl::GetFlag(FLAGS_env);
+  absl::StatusOr<ExperimentOptions> defaults =
+      DefaultExperimentOptions(env, absl::GetFlag(FLAGS_init));
+  if (!defaults.ok()) return Fail(defaults.status());
+  ExperimentOptions o = *std::move(defaults);
+  const std::string method = absl::GetFlag(FLAGS_method);
+  if (method == "rff") {
+    o.learner.method = LearnerMethod::kFeatures;
+  } else if (method == "exact") {
+    o.learner.method = LearnerMethod::kExact;
+  } else {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--method '", method, "' is not valid; valid: rff, exact")));
+  }
+  const int features = absl::GetFlag(FLAGS_features);
+  o.learner.num_features_value = o.learner.num_features_embedding =
+      o.learner.num_features_policy = features;
+  o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
+  if (!absl::GetFlag(FLAGS_search)) {
+    o.learner.optimize_embedding = o.learner.optimize_value_bandwidths =
+        o.learner.optimize_policy = false;
+  }
+  o.trials = absl::GetFlag(FLAGS_trials);
+  o.iterations = absl::GetFlag(FLAGS_iterations);
+  o.seed = absl::GetFlag(FLAGS_seed);
+  o.eval_seed = absl::GetFlag(FLAGS_eval_seed);
+  if (absl::GetFlag(FLAGS_exploration_std) != 0.0) {
+    o.exploration_std = absl::GetFlag(FLAGS_exploration_std);
+  }
+  o.initial_rollouts = absl::GetFlag(FLAGS_initial_rollouts);
+  o.rollouts_per_iteration = absl::GetFlag(FLAGS_rollouts_per_iteration);
+  o.window_rollouts = absl::GetFlag(FLAGS_window_rollouts);
+  o.eval_rollouts = absl::GetFlag(FLAGS_eval_rollouts);
+  if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
+  const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
+  const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial);
+  if (!plot_policy.empty()) {
+    if (env != "pendulum") {
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat("--plot_policy draws the pendulum's policy; --env is '", env, "'")));
+    }
+    if (policy_trial < 0 || policy_trial >= o.trials) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--plot_policy_trial must be in [0, ", o.trials - 1, "], got ", policy_trial)));
+    }
+  }
+
+  const std::string init_name = o.init.empty() ? "default" : o.init;
+  const std::string description = absl::StrFormat(
+      "%s (init %s), %s%s, eps %g, exploration std %g, %d trials x %d iterations", env,
+      init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
+      o.learner.epsilon, o.exploration_std, o.trials, o.iterations);
+  std::printf("reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
+              "%d evaluation roll-outs (seed %llu), search %s\n",
+              description.c_str(), o.initial_rollouts, o.rollouts_per_iteration,
+              o.window_rollouts, o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
+              absl::GetFlag(FLAGS_search) ? "on" : "off");
+  std::fflush(stdout);
+
+  const std::string csv = absl::GetFlag(FLAGS_csv);
+  std::vector<IterationRecord> records;
+  absl::Status csv_status;
+  const auto start = Clock::now();
+  absl::StatusOr<std::vector<TrialResult>> trials =
+      RunExperiment(o, [&](const IterationRecord& r) {
+        std::printf("%s\n", FormatProgress(r, o.iterations).c_str());
+        std::fflush(stdout);
+        records.push_back(r);
+        if (!csv.empty() && csv_status.ok()) csv_status = WriteExperimentCsv(csv, records);
+      });
+  if (!trials.ok()) return Fail(trials.status());
+  if (!csv_status.ok()) return Fail(csv_status);
+  const double wall = SecondsSince(start);
+
+  // Summary: the initial (random exploratory) and the final policies, over trials.
+  absl::StatusOr<CurveSummary> curve = SummarizeCurve(records, description);
+  if (!curve.ok()) return Fail(curve.status());
+  double update_total = 0;
+  int updates = 0, infeasible = 0;
+  for (const IterationRecord& r : records) {
+    if (r.iteration == 0) continue;
+    update_total += r.update_seconds;
+    ++updates;
+    infeasible += !r.policy_updated;
+  }
+  std::printf("summary: exploratory (random) policy %.2f +- %.2f", curve->mean.front(),
+              curve->two_se.front());
+  std::printf(" -> iteration %d: %.2f +- %.2f (mean +- 2 s.e. over %d trials)\n",
+              curve->iterations.back(), curve->mean.back(), curve->two_se.back(),
+              curve->trials.back());
+  TaskMetrics initial_metrics, final_metrics;
+  int n = 0;
+  for (const TrialResult& t : *trials) {
+    const IterationRecord& first = t.records.front();
+    const IterationRecord& last = t.records.back();
+    const std::string m = FormatMetrics(last.metrics);
+    std::printf("  trial %d final: eval %.2f%s%s\n", last.trial, last.eval_mean_reward,
+                m.empty() ? "" : " | ", m.c_str());
+    auto add = [&](TaskMetrics& sum, const TaskMetrics& x) {
+      if (n == 0) sum = x;
+      else {
+        sum.reaching_distance += x.reaching_distance;
+        sum.goal_fraction += x.goal_fraction;
+      }
+    };
+    add(initial_metrics, first.metrics);
+    add(final_metrics, last.metrics);
+    ++n;
+  }
+  for (TaskMetrics* m : {&initial_metrics, &final_metrics}) {
+    m->reaching_distance /= n;
+    m->goal_fraction /= n;
+  }
+  if (!FormatMetrics(final_metrics).empty()) {
+    std::printf("  mean over trials: exploratory (random) policy: %s\n",
+                FormatMetrics(initial_metrics).c_str());
+    std::printf("  mean over trials: final policy: %s\n", FormatMetrics(final_metrics).c_str());
+  }
+  std::printf("  %d updates, %d with an infeasible dual (previous policy kept), mean update "
+              "%.2f s; wall time %.1f s\n",
+              updates, infeasible, updates > 0 ? update_total / updates : 0.0, wall);
+  if (!csv.empty()) std::printf("wrote %s\n", csv.c_str());
+
+  const std::string plot = absl::GetFlag(FLAGS_plot);
+  if (!plot.empty()) {
+    CurvePlotOptions po;
+    po.x = *axis;
+    po.title = absl::GetFlag(FLAGS_title);
+    if (po.title.empty()) {
+      po.title = absl::StrFormat("%s (%s), %s%s, eps %g: mean over %d trials", env, init_name,
+                                 method, method == "rff" ? absl::StrCat(" L=", features) : "",
+                                 o.learner.epsilon, o.trials);
+    }
+    CurveSummary c = *curve;
+    c.label = absl::StrFormat("NP-REPS eps %g", o.learner.epsilon);
+    if (absl::Status s = WriteLearningCurvePlot({c}, po, plot); !s.ok()) return Fail(s);
+    std::printf("wrote %s\n", plot.c_str());
+  }
+  if (!plot_policy.empty()) {
+    PendulumPolicyPlotOptions po;
+    po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
+    absl::StatusOr<PendulumPolicyPlotSummary> s =
+        WritePendulumPolicyPlot(*(*trials)[policy_trial].final_policy, po, plot_policy);
+    if (!s.ok()) return Fail(s.status());
+    std::printf("wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright\n",
+                plot_policy.c_str(), s->reached_upright, s->trajectories);
+  }
+  return 0;
+}
+
+}  // namespace
+}  // namespace reps
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "Runs the NP-REPS paper's offline protocol (Sec. 3.1) on a simulator and writes the "
+      "learning curve.\n"
+      "  reps-experiment --env=pendulum --init=down --trials=10 --iterations=20 \\\n"
+      "      --csv=down.csv --plot=down.png --plot_policy=down_policy.png\n"
+      "  reps-experiment --csv_in=a.csv,b.csv --labels='eps 0.05,eps 0.5' --plot=eps.png\n"
+      "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).");
+  absl::FlagsUsageConfig config;
+  config.contains_help_flags = [](absl::string_view file) {
+    return absl::StrContains(file, "reps_experiment_main");
+  };
+  config.contains_helpshort_flags = config.contains_help_flags;
+  absl::SetFlagsUsageConfig(config);
+  std::vector<std::string> args = reps::NormalizeFlagNames(argc, argv);
+  std::vector<char*> cargs;
+  for (std::string& a : args) cargs.push_back(a.data());
+  absl::ParseCommandLine(static_cast<int>(cargs.size()), cargs.data());
+  return reps::Run();
+}

@@ -1,0 +1,118 @@
+#include "sim/experiment_plots.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "opencv2/imgcodecs.hpp"
+#include "sim/pendulum.h"
+#include "tests/sim/test_policies.h"
+
+namespace reps {
+namespace {
+
+using ::testing::ElementsAre;
+using ::testing::HasSubstr;
+using testing_sim::ConstantPolicy;
+
+IterationRecord Row(int trial, int iteration, int rollouts, double reward) {
+  IterationRecord r;
+  r.trial = trial;
+  r.iteration = iteration;
+  r.rollouts = rollouts;
+  r.eval_mean_reward = reward;
+  return r;
+}
+
+ActionBounds PendulumBounds() {
+  return {Eigen::VectorXd::Constant(1, -30.0), Eigen::VectorXd::Constant(1, 30.0)};
+}
+
+TEST(SummarizeCurveTest, MeanAndTwiceTheStandardErrorPerIteration) {
+  const std::vector<IterationRecord> rows = {Row(0, 0, 0, -90), Row(1, 0, 0, -90),
+                                             Row(2, 0, 0, -90), Row(0, 1, 30, -10),
+                                             Row(1, 1, 30, -20), Row(2, 1, 30, -30)};
+  absl::StatusOr<CurveSummary> c = SummarizeCurve(rows, "eps 0.5");
+  ASSERT_TRUE(c.ok());
+  EXPECT_EQ(c->label, "eps 0.5");
+  EXPECT_THAT(c->iterations, ElementsAre(0, 1));
+  EXPECT_THAT(c->rollouts, ElementsAre(0.0, 30.0));
+  EXPECT_THAT(c->trials, ElementsAre(3, 3));
+  EXPECT_DOUBLE_EQ(c->mean[1], -20.0);
+  EXPECT_DOUBLE_EQ(c->two_se[0], 0.0);
+  EXPECT_NEAR(c->two_se[1], 2.0 * 10.0 / std::sqrt(3.0), 1e-12);  // sample std 10
+}
+
+TEST(SummarizeCurveTest, OneTrialHasNoBandAndNoRecordsIsAnError) {
+  absl::StatusOr<CurveSummary> c = SummarizeCurve({Row(0, 0, 0, -5), Row(0, 1, 30, -4)}, "one");
+  ASSERT_TRUE(c.ok());
+  EXPECT_THAT(c->two_se, ElementsAre(0.0, 0.0));
+  EXPECT_THAT(SummarizeCurve({}, "none").status().message(), HasSubstr("no records"));
+}
+
+TEST(LearningCurvePlotTest, WritesAPngWithOneCurvePerSummary) {
+  absl::StatusOr<CurveSummary> a =
+      SummarizeCurve({Row(0, 0, 0, -90), Row(1, 0, 0, -88), Row(0, 1, 30, -60), Row(1, 1, 30, -50)},
+                     "eps 0.5");
+  absl::StatusOr<CurveSummary> b =
+      SummarizeCurve({Row(0, 0, 0, -90), Row(0, 1, 30, -80)}, "eps 0.05");
+  ASSERT_TRUE(a.ok() && b.ok());
+  const std::string path = ::testing::TempDir() + "/experiment_curves.png";
+  CurvePlotOptions o;
+  o.title = "test";
+  ASSERT_TRUE(WriteLearningCurvePlot({*a, *b}, o, path).ok());
+  const cv::Mat image = cv::imread(path);
+  EXPECT_EQ(image.cols, 900);
+  EXPECT_EQ(image.rows, 600);
+  EXPECT_THAT(WriteLearningCurvePlot({}, o, path).message(), HasSubstr("no curves"));
+}
+
+TEST(PendulumPolicyPlotTest, ZeroTorqueLeavesOnlyTheUprightStartUpright) {
+  const auto zero = ConstantPolicy(2, PendulumBounds(), 0.0);
+  PendulumPolicyPlotOptions o;
+  o.theta_cells = 40;
+  o.velocity_cells = 30;
+  const std::string path = ::testing::TempDir() + "/experiment_policy.png";
+  absl::StatusOr<PendulumPolicyPlotSummary> s = WritePendulumPolicyPlot(zero, o, path);
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->trajectories, 15);
+  ASSERT_EQ(s->paths.size(), 15u);
+  EXPECT_EQ(s->paths[0].rows(), 101);
+  // Without noise or torque the start at theta = 0 stays balanced; every other one falls.
+  EXPECT_EQ(s->reached_upright, 1);
+  EXPECT_DOUBLE_EQ(s->paths[0](100, 0), 0.0);
+  // Starts at rest, evenly spread over the circle (theta = 2 pi k / 15, wrapped).
+  EXPECT_NEAR(s->paths[5](0, 0), WrapPendulumAngle(2 * M_PI * 5 / 15), 1e-12);
+  EXPECT_EQ(s->paths[5](0, 1), 0.0);
+  const cv::Mat image = cv::imread(path);
+  EXPECT_EQ(image.cols, o.width);
+  EXPECT_EQ(image.rows, o.height);
+}
+
+TEST(PendulumPolicyPlotTest, ABalancingControllerKeepsNearUprightStartsUp) {
+  // A PD controller holds the pendulum from small angles (30 Nm beats g l m sin(theta) = 49
+  // sin(theta) up to about 0.66 rad).
+  testing_sim::FunctionPolicy pd(2, PendulumBounds(), [](const Eigen::VectorXd& s) {
+    const double theta = WrapPendulumAngle(s(0));
+    const double t = theta > M_PI ? theta - 2 * M_PI : theta;
+    return Eigen::VectorXd::Constant(1, -150.0 * t - 20.0 * s(1));
+  });
+  PendulumPolicyPlotOptions o;
+  o.theta_cells = 20;
+  o.velocity_cells = 20;
+  absl::StatusOr<PendulumPolicyPlotSummary> s =
+      WritePendulumPolicyPlot(pd, o, ::testing::TempDir() + "/experiment_policy_pd.png");
+  ASSERT_TRUE(s.ok());
+  EXPECT_GE(s->reached_upright, 3);  // theta = 0 and +-2pi/15 (0.42 rad)
+}
+
+TEST(PendulumPolicyPlotTest, RejectsPoliciesOfOtherShapes) {
+  const auto wide = ConstantPolicy(4, PendulumBounds(), 0.0);
+  EXPECT_THAT(WritePendulumPolicyPlot(wide, {}, ::testing::TempDir() + "/x.png").status().message(),
+              HasSubstr("state_dim 2 and action_dim 1, got 4 and 1"));
+}
+
+}  // namespace
+}  // namespace reps

@@ -1,0 +1,230 @@
+#include "sim/experiment.h"
+
+#include <cmath>
+#include <string>
+#include <vector>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "sim/experiment_csv.h"
+#include "sim/environments.h"
+#include "tests/sim/test_policies.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using testing_sim::ConstantPolicy;
+
+ExperimentOptions Defaults(const std::string& env, const std::string& init = "") {
+  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions(env, init);
+  EXPECT_TRUE(o.ok()) << o.status();
+  return *o;
+}
+
+// A pendulum run small enough for a unit test: tiny windows, few features, few evaluations.
+ExperimentOptions Tiny() {
+  ExperimentOptions o = Defaults("pendulum");
+  o.trials = 2;
+  o.iterations = 2;
+  o.initial_rollouts = 4;
+  o.rollouts_per_iteration = 2;
+  o.window_rollouts = 4;
+  o.eval_rollouts = 5;
+  o.learner.num_features_value = o.learner.num_features_embedding =
+      o.learner.num_features_policy = 20;
+  o.learner.search_sweeps = 1;
+  return o;
+}
+
+TEST(ExperimentOptionsTest, DefaultsOfEveryEnvironmentValidate) {
+  for (const std::string env : {"pendulum", "reaching", "puddle"}) {
+    const ExperimentOptions o = Defaults(env);
+    EXPECT_TRUE(o.Validate().ok()) << env << ": " << o.Validate();
+    EXPECT_EQ(o.learner.num_features_value, 500) << env;
+    EXPECT_DOUBLE_EQ(o.learner.epsilon, 0.5) << env;
+    EXPECT_GT(o.exploration_std, 0.0) << env;
+  }
+  EXPECT_TRUE(Defaults("pendulum", "down").Validate().ok());
+}
+
+TEST(ExperimentOptionsTest, DefaultsFollowThePaperPerEnvironment) {
+  const ExperimentOptions pendulum = Defaults("pendulum");
+  EXPECT_EQ(pendulum.init, "uniform");
+  EXPECT_DOUBLE_EQ(pendulum.exploration_std, 30.0);
+  EXPECT_DOUBLE_EQ(pendulum.learner.gamma, 0.98);
+  EXPECT_EQ(pendulum.learner.periodic, (std::vector<bool>{true, false}));
+  EXPECT_TRUE(pendulum.learner.optimize_value_bandwidths);
+  EXPECT_TRUE(pendulum.learner.optimize_policy);
+  const ExperimentOptions reaching = Defaults("reaching");
+  EXPECT_DOUBLE_EQ(reaching.learner.gamma, 0.96);
+  EXPECT_EQ(reaching.learner.periodic, (std::vector<bool>{true, true, false, false}));
+  const ExperimentOptions puddle = Defaults("puddle");
+  EXPECT_EQ(puddle.learner.state_dim, 400);
+  EXPECT_EQ(puddle.learner.num_groups(), 1);
+  EXPECT_EQ(puddle.learner.hyper.value_bandwidths, std::vector<double>{0.5});
+  EXPECT_FALSE(puddle.learner.optimize_value_bandwidths);
+  EXPECT_DOUBLE_EQ(puddle.learner.alpha_l2, 1e-9);
+}
+
+TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
+  struct Case {
+    void (*mutate)(ExperimentOptions&);
+    const char* message;
+  };
+  const Case cases[] = {
+      {[](ExperimentOptions& o) { o.trials = 0; }, "trials must be in [1, 10000], got 0"},
+      {[](ExperimentOptions& o) { o.iterations = -1; }, "iterations must be in"},
+      {[](ExperimentOptions& o) { o.initial_rollouts = 1; }, "initial_rollouts must be in [2"},
+      {[](ExperimentOptions& o) { o.rollouts_per_iteration = 0; }, "rollouts_per_iteration"},
+      {[](ExperimentOptions& o) { o.window_rollouts = 1; }, "window_rollouts must be in [2"},
+      {[](ExperimentOptions& o) { o.eval_rollouts = 0; }, "eval_rollouts must be in [1"},
+      {[](ExperimentOptions& o) { o.exploration_std = -1; }, "exploration_std must be >= 0"},
+      {[](ExperimentOptions& o) { o.exploration_std = NAN; }, "exploration_std"},
+      {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
+      {[](ExperimentOptions& o) { o.init = "sideways"; }, "sideways"},
+      {[](ExperimentOptions& o) { o.learner.epsilon = 0; }, "epsilon"},
+      {[](ExperimentOptions& o) { o.env = "reaching"; o.init = ""; },
+       "learner.state_dim is 2 but environment 'reaching' has observation_dim 4"},
+      {[](ExperimentOptions& o) { o.learner.action_bounds.high(0) = 10; },
+       "learner.action_bounds"},
+  };
+  for (const Case& c : cases) {
+    ExperimentOptions o = Defaults("pendulum");
+    c.mutate(o);
+    const absl::Status s = o.Validate();
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.message;
+    EXPECT_THAT(s.message(), HasSubstr(c.message));
+  }
+}
+
+TEST(ExperimentOptionsTest, UnknownEnvironmentHasNoDefaults) {
+  EXPECT_FALSE(DefaultExperimentOptions("robot").ok());
+  EXPECT_DOUBLE_EQ(DefaultExplorationStd("robot"), 0.0);
+}
+
+TEST(EvaluatePolicyTest, IsRepeatableWithTheFixedEvaluationSeed) {
+  ExperimentOptions o = Defaults("pendulum");
+  o.eval_rollouts = 20;
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("pendulum");
+  ASSERT_TRUE(env.ok());
+  const auto policy = ConstantPolicy(2, (*env)->action_bounds(), 0.0, 5.0);
+  absl::StatusOr<Evaluation> a = EvaluatePolicy(**env, policy, o);
+  absl::StatusOr<Evaluation> b = EvaluatePolicy(**env, policy, o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  EXPECT_EQ(a->mean_reward, b->mean_reward);
+  EXPECT_EQ(a->transitions, b->transitions);
+  EXPECT_TRUE(std::isnan(a->metrics.goal_fraction));
+  EXPECT_TRUE(std::isnan(a->metrics.reaching_distance));
+  o.eval_seed = 99;
+  absl::StatusOr<Evaluation> c = EvaluatePolicy(**env, policy, o);
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(a->mean_reward, c->mean_reward);
+}
+
+TEST(EvaluatePolicyTest, ReachingDistanceOfAStillArmIsItsStartDistance) {
+  ExperimentOptions o = Defaults("reaching");
+  o.eval_rollouts = 10;
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("reaching");
+  ASSERT_TRUE(env.ok());
+  const auto still = ConstantPolicy(4, (*env)->action_bounds(), 0.0);
+  absl::StatusOr<Evaluation> e = EvaluatePolicy(**env, still, o);
+  ASSERT_TRUE(e.ok()) << e.status();
+  // Stretched out at [0, 2]; x_des = [0.5, 0].
+  EXPECT_NEAR(e->metrics.reaching_distance, std::sqrt(0.25 + 4.0), 1e-9);
+  EXPECT_TRUE(std::isnan(e->metrics.goal_fraction));
+}
+
+TEST(EvaluatePolicyTest, PuddleGoalFractionSeparatesHeadingForTheGoalFromStandingStill) {
+  ExperimentOptions o = Defaults("puddle");
+  o.eval_rollouts = 30;
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("puddle");
+  ASSERT_TRUE(env.ok());
+  const auto towards = ConstantPolicy(400, (*env)->action_bounds(), 1.0);
+  const auto still = ConstantPolicy(400, (*env)->action_bounds(), 0.0);
+  absl::StatusOr<Evaluation> go = EvaluatePolicy(**env, towards, o);
+  absl::StatusOr<Evaluation> stay = EvaluatePolicy(**env, still, o);
+  ASSERT_TRUE(go.ok() && stay.ok());
+  EXPECT_GT(go->metrics.goal_fraction, 0.5);
+  EXPECT_LT(stay->metrics.goal_fraction, 0.1);
+  EXPECT_GT(go->mean_reward, stay->mean_reward);
+}
+
+TEST(RunTrialTest, RecordsFollowTheProtocol) {
+  const ExperimentOptions o = Tiny();
+  int calls = 0;
+  absl::StatusOr<TrialResult> r = RunTrial(o, 0, [&](const IterationRecord&) { ++calls; });
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->records.size(), 3u);
+  EXPECT_EQ(calls, 3);
+  const IterationRecord& first = r->records[0];
+  EXPECT_EQ(first.iteration, 0);
+  EXPECT_EQ(first.rollouts, 0);
+  EXPECT_EQ(first.transitions, 0);
+  EXPECT_TRUE(std::isnan(first.eta));
+  EXPECT_EQ(first.update_seconds, 0.0);
+  // Iteration 1 learns from the initial roll-outs; iteration 2 after 2 more (window of 4).
+  EXPECT_EQ(r->records[1].rollouts, 4);
+  EXPECT_EQ(r->records[2].rollouts, 6);
+  for (int k = 1; k <= 2; ++k) {
+    const IterationRecord& rec = r->records[k];
+    EXPECT_EQ(rec.trial, 0);
+    EXPECT_EQ(rec.iteration, k);
+    EXPECT_GT(rec.transitions, 0);
+    EXPECT_TRUE(std::isfinite(rec.eval_mean_reward));
+    EXPECT_GT(rec.update_seconds, 0.0);
+    if (rec.policy_updated) {
+      EXPECT_GT(rec.eta, 0.0);
+      EXPECT_GT(rec.ess, 0.0);
+    } else {
+      EXPECT_FALSE(rec.dual_message.empty());
+    }
+  }
+  ASSERT_NE(r->final_policy, nullptr);
+  EXPECT_FALSE(FormatProgress(r->records[1], o.iterations).empty());
+}
+
+TEST(RunExperimentTest, SameSeedGivesIdenticalRows) {
+  const ExperimentOptions o = Tiny();
+  absl::StatusOr<std::vector<TrialResult>> a = RunExperiment(o);
+  absl::StatusOr<std::vector<TrialResult>> b = RunExperiment(o);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  std::vector<IterationRecord> ra = AllRecords(*a), rb = AllRecords(*b);
+  ASSERT_EQ(ra.size(), 6u);
+  ASSERT_EQ(ra.size(), rb.size());
+  for (size_t i = 0; i < ra.size(); ++i) {
+    ra[i].update_seconds = rb[i].update_seconds = 0;  // wall time is the only difference
+    EXPECT_EQ(ExperimentCsvRow(ra[i]), ExperimentCsvRow(rb[i])) << "row " << i;
+  }
+  // Trials differ from each other, and another seed changes the learned curves.
+  EXPECT_NE(ra[1].eval_mean_reward, ra[4].eval_mean_reward);
+  ExperimentOptions other = o;
+  other.seed = 2;
+  other.trials = 1;
+  absl::StatusOr<std::vector<TrialResult>> c = RunExperiment(other);
+  ASSERT_TRUE(c.ok());
+  EXPECT_NE(AllRecords(*c)[1].eval_mean_reward, ra[1].eval_mean_reward);
+  // The exploratory policy's evaluation uses the fixed evaluation seed only.
+  EXPECT_EQ(AllRecords(*c)[0].eval_mean_reward, ra[0].eval_mean_reward);
+  EXPECT_EQ(ra[3].eval_mean_reward, ra[0].eval_mean_reward);
+}
+
+TEST(RunTrialTest, RejectsInvalidOptionsBeforeAnyWork) {
+  ExperimentOptions o = Tiny();
+  o.window_rollouts = 0;
+  EXPECT_THAT(RunTrial(o, 0).status().message(), HasSubstr("window_rollouts"));
+  EXPECT_THAT(RunTrial(Tiny(), -1).status().message(), HasSubstr("trial must be >= 0"));
+}
+
+TEST(FormatMetricsTest, NamesOnlyTheMetricsThatApply) {
+  TaskMetrics m;
+  EXPECT_EQ(FormatMetrics(m), "");
+  m.goal_fraction = 0.87;
+  EXPECT_EQ(FormatMetrics(m), "goal reached in 87% of evaluation roll-outs");
+  m = TaskMetrics();
+  m.reaching_distance = 0.0512;
+  EXPECT_EQ(FormatMetrics(m), "end-effector distance to x_des (last half) 0.051");
+}
+
+}  // namespace
+}  // namespace reps
