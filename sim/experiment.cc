@@ -112,31 +112,31 @@ absl::Status ExperimentOptions::Validate() const {
   RETURN_IF_ERROR(CheckRange(eval_rollouts, 1, 100000, "eval_rollouts"));
   RETURN_IF_ERROR(CheckRange(max_steps, 1, 10000000, "max_steps"));
   if (!(exploration_std >= 0.0) || !std::isfinite(exploration_std)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "exploration_std must be >= 0 and finite (0: the environment's default), got ",
-        exploration_std));
+    return absl::InvalidArgumentError(
+        absl::StrCat("exploration_std must be >= 0 and finite (0: the environment's default), got ",
+                     exploration_std));
   }
   if (!(ExplorationStd(*this) > 0.0)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "exploration_std: environment '", env, "' has no default; set a positive value"));
+    return absl::InvalidArgumentError(absl::StrCat("exploration_std: environment '", env,
+                                                   "' has no default; set a positive value"));
   }
   RETURN_IF_ERROR(learner.Validate());
   const Environment& environment = **e;
   if (learner.state_dim != environment.observation_dim()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "learner.state_dim is ", learner.state_dim, " but environment '", env,
-        "' has observation_dim ", environment.observation_dim()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("learner.state_dim is ", learner.state_dim, " but environment '", env,
+                     "' has observation_dim ", environment.observation_dim()));
   }
   if (learner.periodic != environment.periodic()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "learner.periodic does not match environment '", env, "'s periodic dims"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("learner.periodic does not match environment '", env, "'s periodic dims"));
   }
   const ActionBounds bounds = environment.action_bounds();
   if (learner.action_dim() != bounds.dim() || learner.action_bounds.low != bounds.low ||
       learner.action_bounds.high != bounds.high) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "learner.action_bounds (", learner.action_dim(), " dims) must equal environment '", env,
-        "'s action bounds (", bounds.dim(), " dims)"));
+    return absl::InvalidArgumentError(absl::StrCat("learner.action_bounds (", learner.action_dim(),
+                                                   " dims) must equal environment '", env,
+                                                   "'s action bounds (", bounds.dim(), " dims)"));
   }
   return absl::OkStatus();
 }
@@ -240,8 +240,8 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     absl::StatusOr<UpdateResult> update = learner.Update(batch);
     if (!update.ok()) {
       return absl::Status(update.status().code(),
-                          absl::StrCat("trial ", trial, " iteration ", k, ": learner update: ",
-                                       update.status().message()));
+                          absl::StrCat("trial ", trial, " iteration ", k,
+                                       ": learner update: ", update.status().message()));
     }
     const UpdateDiagnostics& d = update->diagnostics;
     IterationRecord record;
@@ -252,6 +252,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.update_seconds = d.seconds.total;
     record.seconds = d.seconds;
     record.window_mean_reward = d.mean_reward;
+    record.hyper = d.hyper;
     record.policy_updated = update->policy != nullptr;
     if (record.policy_updated) {
       record.eta = d.dual.eta;
@@ -286,6 +287,19 @@ std::vector<IterationRecord> AllRecords(const std::vector<TrialResult>& trials) 
   return all;
 }
 
+std::string FormatHyper(const HyperParameters& h) {
+  auto list = [](const std::vector<double>& v) {
+    std::string s = "[";
+    for (size_t i = 0; i < v.size(); ++i)
+      absl::StrAppend(&s, i ? " " : "", absl::StrFormat("%.3g", v[i]));
+    return s + "]";
+  };
+  return absl::StrFormat("V bw %s | a bw %s l_C %.3g | policy bw %s prior var %.3g noise var %.3g",
+                         list(h.value_bandwidths), list(h.action_bandwidths),
+                         h.embedding_regularizer, list(h.policy_bandwidths),
+                         h.policy_prior_variance, h.policy_noise_variance);
+}
+
 std::string FormatMetrics(const TaskMetrics& m) {
   std::string s;
   if (!std::isnan(m.reaching_distance)) {
@@ -314,9 +328,9 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
     } else {
       absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");
     }
-    absl::StrAppend(&s, absl::StrFormat(" | update %.2f s (search %.2f dual %.2f)",
-                                        r.update_seconds, r.seconds.hyperparameters,
-                                        r.seconds.dual));
+    absl::StrAppend(&s,
+                    absl::StrFormat(" | update %.2f s (search %.2f dual %.2f)", r.update_seconds,
+                                    r.seconds.hyperparameters, r.seconds.dual));
   }
   const std::string metrics = FormatMetrics(r.metrics);
   if (!metrics.empty()) absl::StrAppend(&s, " | ", metrics);

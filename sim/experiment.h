@@ -32,8 +32,8 @@
 namespace reps {
 
 struct ExperimentOptions {
-  std::string env = "pendulum";  // a MakeEnvironment name: pendulum | reaching | puddle
-  std::string init;              // initial-state distribution; empty: the environment's default
+  std::string env = "pendulum";    // a MakeEnvironment name: pendulum | reaching | puddle
+  std::string init;                // initial-state distribution; empty: the environment's default
   EnvironmentOptions env_options;  // further simulator settings (init is taken from `init`)
 
   int trials = 10;
@@ -47,7 +47,7 @@ struct ExperimentOptions {
   // Standard deviation of the exploratory policy, in action units; 0: the environment's
   // default (DefaultExplorationStd).
   double exploration_std = 0.0;
-  int max_steps = 2000;             // cap on the steps of one roll-out
+  int max_steps = 2000;  // cap on the steps of one roll-out
 
   // Everything but the seed, which each trial derives from `seed` and its index.
   LearnerOptions learner;
@@ -114,6 +114,7 @@ struct IterationRecord {
   double window_mean_reward = std::numeric_limits<double>::quiet_NaN();
   double policy_noise_std = std::numeric_limits<double>::quiet_NaN();  // sqrt(1/beta)
   PhaseSeconds seconds;
+  HyperParameters hyper;  // the values the update used (empty at iteration 0)
   TaskMetrics metrics;
 };
 
@@ -139,6 +140,9 @@ std::vector<IterationRecord> AllRecords(const std::vector<TrialResult>& trials);
 // "trial 0 iter 3/20: roll-outs 50, window 1462 transitions | eval -45.21 | eta 12.3 kl 0.5
 //  ess 812 | noise sd 3.1 | update 3.21 s (search 2.10 dual 0.50)".
 std::string FormatProgress(const IterationRecord& record, int iterations);
+// The hyper-parameters of an update on one line, e.g. "V bw [0.81 3.2] | a bw [12] l_C 0.03 |
+// policy bw [0.9 2.8] prior var 210 noise var 95".
+std::string FormatHyper(const HyperParameters& hyper);
 // The task metrics that apply, e.g. "goal reached in 87% of evaluation roll-outs"; empty if none.
 std::string FormatMetrics(const TaskMetrics& metrics);
 

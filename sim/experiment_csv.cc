@@ -69,8 +69,7 @@ absl::Status WriteExperimentCsv(const std::string& path,
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string reason = std::strerror(errno);
     std::remove(tmp.c_str());
-    return absl::InternalError(
-        absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
+    return absl::InternalError(absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
   }
   return absl::OkStatus();
 }
@@ -82,16 +81,16 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
   std::string line;
   int number = 0;
   bool header = false;
-  static const char* kColumns[] = {"trial", "iteration", "rollouts", "transitions",
-                                   "eval_mean_reward", "eta", "kl", "ess", "update_seconds"};
+  static const char* kColumns[] = {
+      "trial", "iteration", "rollouts", "transitions",   "eval_mean_reward",
+      "eta",   "kl",        "ess",      "update_seconds"};
   while (std::getline(in, line)) {
     ++number;
     absl::string_view view = absl::StripTrailingAsciiWhitespace(line);  // tolerates CRLF
     if (!header) {
       if (view != kExperimentCsvHeader) {
         return absl::InvalidArgumentError(absl::StrCat(source, ":1: header is '", view,
-                                                       "', expected '", kExperimentCsvHeader,
-                                                       "'"));
+                                                       "', expected '", kExperimentCsvHeader, "'"));
       }
       header = true;
       continue;
@@ -99,8 +98,8 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
     if (view.empty()) continue;
     const std::vector<absl::string_view> f = absl::StrSplit(view, ',');
     if (f.size() != 9) {
-      return absl::InvalidArgumentError(absl::StrCat(source, ":", number, ": ", f.size(),
-                                                     " fields, expected 9"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(source, ":", number, ": ", f.size(), " fields, expected 9"));
     }
     IterationRecord r;
     int* ints[] = {&r.trial, &r.iteration, &r.rollouts, &r.transitions};
@@ -118,8 +117,8 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
     records.push_back(r);
   }
   if (!header) {
-    return absl::InvalidArgumentError(absl::StrCat(source, ": empty file, expected the header '",
-                                                   kExperimentCsvHeader, "'"));
+    return absl::InvalidArgumentError(
+        absl::StrCat(source, ": empty file, expected the header '", kExperimentCsvHeader, "'"));
   }
   return records;
 }

@@ -31,7 +31,8 @@ absl::StatusOr<CurveSummary> SummarizeCurve(const std::vector<IterationRecord>& 
     }
     mean /= n;
     double ss = 0.0;
-    for (const IterationRecord* r : rows) ss += (r->eval_mean_reward - mean) * (r->eval_mean_reward - mean);
+    for (const IterationRecord* r : rows)
+      ss += (r->eval_mean_reward - mean) * (r->eval_mean_reward - mean);
     const double se = rows.size() > 1 ? std::sqrt(ss / (n - 1.0)) / std::sqrt(n) : 0.0;
     c.iterations.push_back(iteration);
     c.rollouts.push_back(rollouts / n);
@@ -70,17 +71,17 @@ absl::Status WriteLearningCurvePlot(const std::vector<CurveSummary>& curves,
 absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
     const Policy& policy, const PendulumPolicyPlotOptions& options, const std::string& path) {
   if (policy.state_dim() != 2 || policy.action_dim() != 1) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "pendulum policy plot needs a policy with state_dim 2 and action_dim 1, got ",
-        policy.state_dim(), " and ", policy.action_dim()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("pendulum policy plot needs a policy with state_dim 2 and action_dim 1, got ",
+                     policy.state_dim(), " and ", policy.action_dim()));
   }
   if (options.theta_cells < 2 || options.velocity_cells < 2 || options.trajectories < 0 ||
       options.steps < 1 || !(options.max_velocity > 0) || options.upright_steps < 1) {
     return absl::InvalidArgumentError(absl::StrCat(
         "pendulum policy plot options: theta_cells ", options.theta_cells, ", velocity_cells ",
-        options.velocity_cells, ", trajectories ", options.trajectories, ", steps ",
-        options.steps, ", max_velocity ", options.max_velocity, ", upright_steps ",
-        options.upright_steps, " (need >= 2, >= 2, >= 0, >= 1, > 0, >= 1)"));
+        options.velocity_cells, ", trajectories ", options.trajectories, ", steps ", options.steps,
+        ", max_velocity ", options.max_velocity, ", upright_steps ", options.upright_steps,
+        " (need >= 2, >= 2, >= 0, >= 1, > 0, >= 1)"));
   }
   const double lo = -M_PI / 2, hi = 3 * M_PI / 2, v = options.max_velocity;
   const ActionBounds& bounds = policy.bounds();
@@ -95,7 +96,8 @@ absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
   if (const auto* g = dynamic_cast<const GaussianPolicy*>(&policy)) {
     means = g->MeanBatch(states).col(0);  // the batch path: one matrix product
   } else {
-    for (Eigen::Index r = 0; r < states.rows(); ++r) means(r) = policy.MeanAction(states.row(r).transpose())(0);
+    for (Eigen::Index r = 0; r < states.rows(); ++r)
+      means(r) = policy.MeanAction(states.row(r).transpose())(0);
   }
   Eigen::MatrixXd grid(options.velocity_cells, options.theta_cells);
   for (int i = 0; i < options.velocity_cells; ++i) {

@@ -48,13 +48,13 @@ absl::Status WriteLearningCurvePlot(const std::vector<CurveSummary>& curves,
 
 struct PendulumPolicyPlotOptions {
   std::string title = "Mean of the learned policy (torque, Nm)";
-  int theta_cells = 240;       // over theta in [-pi/2, 3pi/2)
-  int velocity_cells = 160;    // over theta' in [-max_velocity, max_velocity]
+  int theta_cells = 240;     // over theta in [-pi/2, 3pi/2)
+  int velocity_cells = 160;  // over theta' in [-max_velocity, max_velocity]
   // 16 rad/s: a swing-up passes the bottom at about 15.3 rad/s (energy 2 g l m = 98 J into
   // the inertia m l^2 / 3), so the whole of a swing-up fits.
   double max_velocity = 16.0;
-  int trajectories = 15;       // starts at theta' = 0, theta = 2 pi k / trajectories
-  int steps = 100;             // 5 s at 20 Hz (the average roll-out is 2.5 s)
+  int trajectories = 15;  // starts at theta' = 0, theta = 2 pi k / trajectories
+  int steps = 100;        // 5 s at 20 Hz (the average roll-out is 2.5 s)
   // A trajectory "reaches upright" when |theta| < upright_tolerance over its last
   // upright_steps steps.
   double upright_tolerance = 0.3;

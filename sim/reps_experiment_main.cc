@@ -47,7 +47,8 @@ ABSL_FLAG(double, exploration_std, 0.0,
           "Standard deviation of the initial exploratory policy (zero mean, clipped to the "
           "action bounds). 0: the environment's default (pendulum 30 Nm, reaching 25 rad/s^2, "
           "puddle 1).");
-ABSL_FLAG(int, initial_rollouts, 30, "Roll-outs of the exploratory policy before the first update.");
+ABSL_FLAG(int, initial_rollouts, 30,
+          "Roll-outs of the exploratory policy before the first update.");
 ABSL_FLAG(int, rollouts_per_iteration, 10,
           "Roll-outs with the current policy before every later update.");
 ABSL_FLAG(int, window_rollouts, 30, "The newest roll-outs each update learns from.");
@@ -55,6 +56,13 @@ ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic polic
 ABSL_FLAG(bool, search, true,
           "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
           "starting values (median heuristic; the puddle's V bandwidth stays 0.5).");
+ABSL_FLAG(double, value_bandwidth, -1.0,
+          "Bandwidth of V's state kernel, for every bandwidth group. < 0: the environment's "
+          "default (searched, except the puddle world's fixed 0.5); 0: search it (Sec. 2.6 "
+          "TD-error CV, starting from the median heuristic); > 0: fix it at this value.");
+ABSL_FLAG(bool, print_hyper, false,
+          "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
+          "prior and noise variances).");
 ABSL_FLAG(std::string, csv, "",
           "Write the learning curve here (rewritten after every iteration): header "
           "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds.");
@@ -122,8 +130,8 @@ int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> lab
   const std::string out = absl::GetFlag(FLAGS_plot);
   if (out.empty()) return Fail(absl::InvalidArgumentError("--csv_in needs --plot=FILE.png"));
   if (!labels.empty() && labels.size() != files.size()) {
-    return Fail(absl::InvalidArgumentError(absl::StrCat(
-        "--labels has ", labels.size(), " entries but --csv_in has ", files.size())));
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--labels has ", labels.size(), " entries but --csv_in has ", files.size())));
   }
   std::vector<CurveSummary> curves;
   for (size_t i = 0; i < files.size(); ++i) {
@@ -166,12 +174,20 @@ int Run() {
         absl::StrCat("--method '", method, "' is not valid; valid: rff, exact")));
   }
   const int features = absl::GetFlag(FLAGS_features);
-  o.learner.num_features_value = o.learner.num_features_embedding =
-      o.learner.num_features_policy = features;
+  o.learner.num_features_value = o.learner.num_features_embedding = o.learner.num_features_policy =
+      features;
   o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
   if (!absl::GetFlag(FLAGS_search)) {
-    o.learner.optimize_embedding = o.learner.optimize_value_bandwidths =
-        o.learner.optimize_policy = false;
+    o.learner.optimize_embedding = o.learner.optimize_value_bandwidths = o.learner.optimize_policy =
+        false;
+  }
+  const double value_bandwidth = absl::GetFlag(FLAGS_value_bandwidth);
+  if (value_bandwidth == 0.0) {
+    o.learner.hyper.value_bandwidths.clear();
+    o.learner.optimize_value_bandwidths = true;
+  } else if (value_bandwidth > 0.0) {
+    o.learner.hyper.value_bandwidths.assign(o.learner.num_groups(), value_bandwidth);
+    o.learner.optimize_value_bandwidths = false;
   }
   o.trials = absl::GetFlag(FLAGS_trials);
   o.iterations = absl::GetFlag(FLAGS_iterations);
@@ -193,34 +209,36 @@ int Run() {
           absl::StrCat("--plot_policy draws the pendulum's policy; --env is '", env, "'")));
     }
     if (policy_trial < 0 || policy_trial >= o.trials) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(
-          "--plot_policy_trial must be in [0, ", o.trials - 1, "], got ", policy_trial)));
+      return Fail(absl::InvalidArgumentError(absl::StrCat("--plot_policy_trial must be in [0, ",
+                                                          o.trials - 1, "], got ", policy_trial)));
     }
   }
 
   const std::string init_name = o.init.empty() ? "default" : o.init;
-  const std::string description = absl::StrFormat(
-      "%s (init %s), %s%s, eps %g, exploration std %g, %d trials x %d iterations", env,
-      init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
-      o.learner.epsilon, o.exploration_std, o.trials, o.iterations);
-  std::printf("reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
-              "%d evaluation roll-outs (seed %llu), search %s\n",
-              description.c_str(), o.initial_rollouts, o.rollouts_per_iteration,
-              o.window_rollouts, o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
-              absl::GetFlag(FLAGS_search) ? "on" : "off");
+  const std::string description =
+      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration std %g, %d trials x %d iterations",
+                      env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
+                      o.learner.epsilon, o.exploration_std, o.trials, o.iterations);
+  std::printf(
+      "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
+      "%d evaluation roll-outs (seed %llu), search %s\n",
+      description.c_str(), o.initial_rollouts, o.rollouts_per_iteration, o.window_rollouts,
+      o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
+      absl::GetFlag(FLAGS_search) ? "on" : "off");
   std::fflush(stdout);
 
   const std::string csv = absl::GetFlag(FLAGS_csv);
+  const bool print_hyper = absl::GetFlag(FLAGS_print_hyper);
   std::vector<IterationRecord> records;
   absl::Status csv_status;
   const auto start = Clock::now();
-  absl::StatusOr<std::vector<TrialResult>> trials =
-      RunExperiment(o, [&](const IterationRecord& r) {
-        std::printf("%s\n", FormatProgress(r, o.iterations).c_str());
-        std::fflush(stdout);
-        records.push_back(r);
-        if (!csv.empty() && csv_status.ok()) csv_status = WriteExperimentCsv(csv, records);
-      });
+  absl::StatusOr<std::vector<TrialResult>> trials = RunExperiment(o, [&](const IterationRecord& r) {
+    std::printf("%s\n", FormatProgress(r, o.iterations).c_str());
+    if (print_hyper && r.iteration > 0) std::printf("  hyper: %s\n", FormatHyper(r.hyper).c_str());
+    std::fflush(stdout);
+    records.push_back(r);
+    if (!csv.empty() && csv_status.ok()) csv_status = WriteExperimentCsv(csv, records);
+  });
   if (!trials.ok()) return Fail(trials.status());
   if (!csv_status.ok()) return Fail(csv_status);
   const double wall = SecondsSince(start);
@@ -250,7 +268,8 @@ int Run() {
     std::printf("  trial %d final: eval %.2f%s%s\n", last.trial, last.eval_mean_reward,
                 m.empty() ? "" : " | ", m.c_str());
     auto add = [&](TaskMetrics& sum, const TaskMetrics& x) {
-      if (n == 0) sum = x;
+      if (n == 0)
+        sum = x;
       else {
         sum.reaching_distance += x.reaching_distance;
         sum.goal_fraction += x.goal_fraction;
@@ -269,9 +288,10 @@ int Run() {
                 FormatMetrics(initial_metrics).c_str());
     std::printf("  mean over trials: final policy: %s\n", FormatMetrics(final_metrics).c_str());
   }
-  std::printf("  %d updates, %d with an infeasible dual (previous policy kept), mean update "
-              "%.2f s; wall time %.1f s\n",
-              updates, infeasible, updates > 0 ? update_total / updates : 0.0, wall);
+  std::printf(
+      "  %d updates, %d with an infeasible dual (previous policy kept), mean update "
+      "%.2f s; wall time %.1f s\n",
+      updates, infeasible, updates > 0 ? update_total / updates : 0.0, wall);
   if (!csv.empty()) std::printf("wrote %s\n", csv.c_str());
 
   const std::string plot = absl::GetFlag(FLAGS_plot);

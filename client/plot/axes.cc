@@ -144,23 +144,25 @@ std::pair<double, double> AxisLimits(const AxisSpec& spec, double data_lo, doubl
   if (spec.min) lo = *spec.min;
   if (spec.max) hi = *spec.max;
   if (!(hi > lo)) {  // only one side fixed, beyond the data
-    if (spec.min) hi = lo + std::max(1.0, std::fabs(lo));
-    else lo = hi - std::max(1.0, std::fabs(hi));
+    if (spec.min)
+      hi = lo + std::max(1.0, std::fabs(lo));
+    else
+      lo = hi - std::max(1.0, std::fabs(hi));
   }
   return {lo, hi};
 }
 
-absl::StatusOr<Axes> Axes::Create(int width, int height, int right_panel,
-                                  const std::string& title, const AxisSpec& x,
-                                  std::pair<double, double> x_limits, const AxisSpec& y,
-                                  std::pair<double, double> y_limits, const FigureStyle& style) {
+absl::StatusOr<Axes> Axes::Create(int width, int height, int right_panel, const std::string& title,
+                                  const AxisSpec& x, std::pair<double, double> x_limits,
+                                  const AxisSpec& y, std::pair<double, double> y_limits,
+                                  const FigureStyle& style) {
   if (absl::Status s = ValidateFigureSize(width, height, "figure"); !s.ok()) return s;
   if (absl::Status s = x.Validate("x axis"); !s.ok()) return s;
   if (absl::Status s = y.Validate("y axis"); !s.ok()) return s;
   for (auto [lim, name] : {std::pair{x_limits, "x"}, std::pair{y_limits, "y"}}) {
     if (!(Finite(lim.first) && Finite(lim.second) && lim.first < lim.second)) {
-      return absl::InvalidArgumentError(absl::StrCat(name, " limits [", lim.first, ", ",
-                                                     lim.second, "] must be finite with min < max"));
+      return absl::InvalidArgumentError(absl::StrCat(name, " limits [", lim.first, ", ", lim.second,
+                                                     "] must be finite with min < max"));
     }
   }
   if (!(style.font_scale > 0.2 && style.font_scale < 10)) {
@@ -188,13 +190,13 @@ absl::StatusOr<Axes> Axes::Create(int width, int height, int right_panel,
   const int bottom = kOuterPad + (x.label.empty() ? 0 : label_h + kGap) + tick_h + kTickLength + 4;
   const int top = kOuterPad + title_h + tick_h / 2;
   // Half the widest x tick number may stick out right of the area.
-  const int right = std::max(kOuterPad + right_panel,
-                             MaxTextWidth(a.x_tick_labels_, tick) / 2 + kOuterPad);
+  const int right =
+      std::max(kOuterPad + right_panel, MaxTextWidth(a.x_tick_labels_, tick) / 2 + kOuterPad);
   a.area_ = cv::Rect(left, top, width - left - right, height - top - bottom);
   if (a.area_.width < 50 || a.area_.height < 50) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "figure ", width, " x ", height, " leaves a plot area of only ", a.area_.width, " x ",
-        a.area_.height, " pixels after the margins; make it larger"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("figure ", width, " x ", height, " leaves a plot area of only ", a.area_.width,
+                     " x ", a.area_.height, " pixels after the margins; make it larger"));
   }
   return a;
 }
@@ -274,8 +276,8 @@ void Axes::DrawFrame(cv::Mat& image) const {
   }
   const TextStyle label = LabelStyle();
   if (!x_label_.empty()) {
-    DrawText(image, x_label_, cv::Point(l + area_.width / 2, height_ - kOuterPad),
-             HAlign::kCenter, VAlign::kBottom, label);
+    DrawText(image, x_label_, cv::Point(l + area_.width / 2, height_ - kOuterPad), HAlign::kCenter,
+             VAlign::kBottom, label);
   }
   if (!y_label_.empty()) {
     const int h = TextSize(y_label_, label).height;
@@ -283,8 +285,8 @@ void Axes::DrawFrame(cv::Mat& image) const {
                      bg);
   }
   if (!title_.empty()) {
-    DrawText(image, title_, cv::Point(width_ / 2, kOuterPad / 2 + 2), HAlign::kCenter,
-             VAlign::kTop, TitleStyle());
+    DrawText(image, title_, cv::Point(width_ / 2, kOuterPad / 2 + 2), HAlign::kCenter, VAlign::kTop,
+             TitleStyle());
   }
 }
 

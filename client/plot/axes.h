@@ -23,8 +23,8 @@ struct AxisSpec {
   std::string label;          // ASCII (Hershey fonts have no Greek letters)
   std::optional<double> min;  // fixed limits; unset: from the data, padded
   std::optional<double> max;
-  std::vector<double> ticks;               // custom tick positions; empty: automatic
-  std::vector<std::string> tick_labels;    // labels of the custom ticks; empty: numbers
+  std::vector<double> ticks;             // custom tick positions; empty: automatic
+  std::vector<std::string> tick_labels;  // labels of the custom ticks; empty: numbers
 
   // Finite limits with min < max when both are set, finite ticks, and tick_labels empty or one
   // per tick; the message names `field`.
@@ -43,9 +43,9 @@ std::pair<double, double> AxisLimits(const AxisSpec& spec, double data_lo, doubl
 
 struct FigureStyle {
   cv::Scalar background = cv::Scalar(255, 255, 255);
-  cv::Scalar foreground = cv::Scalar(0, 0, 0);   // frame, ticks, text
+  cv::Scalar foreground = cv::Scalar(0, 0, 0);  // frame, ticks, text
   cv::Scalar grid = cv::Scalar(225, 225, 225);
-  double font_scale = 1.0;                       // multiplies every text size
+  double font_scale = 1.0;  // multiplies every text size
 };
 
 class Axes {

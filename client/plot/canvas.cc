@@ -99,20 +99,17 @@ void DrawDisc(cv::Mat& image, cv::Point2d center, double radius, const cv::Scala
 
 absl::Status ValidateFigureSize(int width, int height, const char* field) {
   if (width < 200 || width > 8000 || height < 150 || height > 8000) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        field, ": figure size ", width, " x ", height,
-        " is outside 200..8000 x 150..8000 pixels"));
+    return absl::InvalidArgumentError(absl::StrCat(field, ": figure size ", width, " x ", height,
+                                                   " is outside 200..8000 x 150..8000 pixels"));
   }
   return absl::OkStatus();
 }
 
 absl::Status WritePng(const cv::Mat& image, const std::string& path) {
   if (path.empty() || !absl::EndsWithIgnoreCase(path, ".png")) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("png path '", path, "' must end in .png"));
+    return absl::InvalidArgumentError(absl::StrCat("png path '", path, "' must end in .png"));
   }
-  if (image.empty() || image.depth() != CV_8U ||
-      (image.channels() != 3 && image.channels() != 1)) {
+  if (image.empty() || image.depth() != CV_8U || (image.channels() != 3 && image.channels() != 1)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "png image for '", path, "' must be a non-empty 8-bit 1- or 3-channel image, got ",
         image.cols, " x ", image.rows, " type ", image.type()));
@@ -143,8 +140,7 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string reason = std::strerror(errno);
     std::remove(tmp.c_str());
-    return absl::InternalError(
-        absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
+    return absl::InternalError(absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
   }
   return absl::OkStatus();
 }

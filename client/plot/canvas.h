@@ -36,8 +36,7 @@ void DrawVerticalText(cv::Mat& image, const std::string& text, cv::Point center,
                       const TextStyle& style, const cv::Scalar& background);
 
 // Anti-aliased line between points given with sub-pixel precision.
-void DrawLine(cv::Mat& image, cv::Point2d a, cv::Point2d b, const cv::Scalar& color,
-              int thickness);
+void DrawLine(cv::Mat& image, cv::Point2d a, cv::Point2d b, const cv::Scalar& color, int thickness);
 // Anti-aliased open polyline through sub-pixel points.
 void DrawPolyline(cv::Mat& image, const std::vector<cv::Point2d>& points, const cv::Scalar& color,
                   int thickness);

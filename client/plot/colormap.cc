@@ -29,15 +29,13 @@ const std::array<cv::Vec3b, 256>& ViridisTable() {
   return table;
 }
 
-cv::Scalar Mix(const cv::Scalar& a, const cv::Scalar& b, double f) {
-  return a * (1.0 - f) + b * f;
-}
+cv::Scalar Mix(const cv::Scalar& a, const cv::Scalar& b, double f) { return a * (1.0 - f) + b * f; }
 
 }  // namespace
 
 cv::Scalar SeriesColor(int index) {
   static const cv::Scalar kPalette[10] = {
-      {180, 119, 31}, {14, 127, 255}, {44, 160, 44},   {40, 39, 214},  {189, 103, 148},
+      {180, 119, 31}, {14, 127, 255},  {44, 160, 44},   {40, 39, 214},  {189, 103, 148},
       {75, 86, 140},  {194, 119, 227}, {127, 127, 127}, {34, 189, 188}, {207, 190, 23}};
   const int n = 10;
   return kPalette[((index % n) + n) % n];
@@ -57,8 +55,8 @@ cv::Scalar MapColor(ColorMap map, double t) {
 
 absl::Status ColorBarSpec::Validate() const {
   if (!(std::isfinite(min) && std::isfinite(max) && min < max)) {
-    return absl::InvalidArgumentError(absl::StrCat("colour bar limits [", min, ", ", max,
-                                                   "] must be finite with min < max"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("colour bar limits [", min, ", ", max, "] must be finite with min < max"));
   }
   return absl::OkStatus();
 }

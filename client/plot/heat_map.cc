@@ -13,13 +13,13 @@ absl::Status ValidatePoints(const std::vector<double>& x, const std::vector<doub
                             const std::string& field) {
   if (x.empty()) return absl::InvalidArgumentError(absl::StrCat(field, ": no points"));
   if (x.size() != y.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ": y has ", y.size(),
-                                                   " values but x has ", x.size()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": y has ", y.size(), " values but x has ", x.size()));
   }
   for (size_t i = 0; i < x.size(); ++i) {
     if (!std::isfinite(x[i]) || !std::isfinite(y[i])) {
-      return absl::InvalidArgumentError(absl::StrCat(field, ": point ", i, " (", x[i], ", ", y[i],
-                                                     ") must be finite"));
+      return absl::InvalidArgumentError(
+          absl::StrCat(field, ": point ", i, " (", x[i], ", ", y[i], ") must be finite"));
     }
   }
   return absl::OkStatus();
@@ -48,9 +48,9 @@ absl::Status HeatMapOptions::Validate() const {
   if (absl::Status s = y.Validate("y axis"); !s.ok()) return s;
   if ((value_min && !std::isfinite(*value_min)) || (value_max && !std::isfinite(*value_max)) ||
       (value_min && value_max && !(*value_min < *value_max))) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "heat map value_min/value_max must be finite with min < max, got ",
-        value_min ? *value_min : 0.0, " and ", value_max ? *value_max : 0.0));
+    return absl::InvalidArgumentError(
+        absl::StrCat("heat map value_min/value_max must be finite with min < max, got ",
+                     value_min ? *value_min : 0.0, " and ", value_max ? *value_max : 0.0));
   }
   return absl::OkStatus();
 }
@@ -61,8 +61,8 @@ absl::Status HeatMap::SetValues(const Eigen::MatrixXd& values, double x_min, dou
   for (Eigen::Index i = 0; i < values.rows(); ++i) {
     for (Eigen::Index j = 0; j < values.cols(); ++j) {
       if (!std::isfinite(values(i, j))) {
-        return absl::InvalidArgumentError(absl::StrCat("heat map values(", i, ", ", j,
-                                                       ") must be finite, got ", values(i, j)));
+        return absl::InvalidArgumentError(
+            absl::StrCat("heat map values(", i, ", ", j, ") must be finite, got ", values(i, j)));
       }
     }
   }
@@ -114,7 +114,8 @@ absl::StatusOr<cv::Mat> HeatMap::Render(cv::Rect* area) const {
   // Cells: colour each plot-area pixel by the cell under its centre (nearest cell, no
   // smoothing, so what is drawn is what was computed).
   const cv::Rect a = axes.area();
-  const double rows = static_cast<double>(values_.rows()), cols = static_cast<double>(values_.cols());
+  const double rows = static_cast<double>(values_.rows()),
+               cols = static_cast<double>(values_.cols());
   for (int py = 0; py < a.height; ++py) {
     const double y = y_lim.second - (py + 0.5) / a.height * (y_lim.second - y_lim.first);
     const int i = static_cast<int>(std::floor((y - y_min_) / (y_max_ - y_min_) * rows));

@@ -13,8 +13,8 @@ namespace reps {
 namespace plot {
 namespace {
 
-constexpr int kLegendPad = 8;       // legend box border to content
-constexpr int kSwatchLength = 32;   // legend line length
+constexpr int kLegendPad = 8;      // legend box border to content
+constexpr int kSwatchLength = 32;  // legend line length
 constexpr int kMaxMarkerPoints = 100;
 constexpr double kBandAlpha = 0.22;
 
@@ -27,8 +27,8 @@ absl::Status CheckValues(const std::vector<double>& v, const char* field, int in
                          const Series& s) {
   for (size_t i = 0; i < v.size(); ++i) {
     if (!std::isfinite(v[i])) {
-      return absl::InvalidArgumentError(absl::StrCat(SeriesName(index, s), ": ", field, "[", i,
-                                                     "] must be finite, got ", v[i]));
+      return absl::InvalidArgumentError(
+          absl::StrCat(SeriesName(index, s), ": ", field, "[", i, "] must be finite, got ", v[i]));
     }
   }
   return absl::OkStatus();
@@ -86,16 +86,16 @@ absl::Status LinePlot::AddSeries(Series s) {
   }
   if (!s.band.empty() && s.band.size() != s.x.size()) {
     return absl::InvalidArgumentError(absl::StrCat(SeriesName(index, s), ": band has ",
-                                                   s.band.size(), " values but x has ",
-                                                   s.x.size(), " (give one per point, or none)"));
+                                                   s.band.size(), " values but x has ", s.x.size(),
+                                                   " (give one per point, or none)"));
   }
   if (absl::Status st = CheckValues(s.x, "x", index, s); !st.ok()) return st;
   if (absl::Status st = CheckValues(s.y, "y", index, s); !st.ok()) return st;
   if (absl::Status st = CheckValues(s.band, "band", index, s); !st.ok()) return st;
   for (size_t i = 0; i < s.band.size(); ++i) {
     if (s.band[i] < 0) {
-      return absl::InvalidArgumentError(absl::StrCat(SeriesName(index, s), ": band[", i,
-                                                     "] must be >= 0, got ", s.band[i]));
+      return absl::InvalidArgumentError(
+          absl::StrCat(SeriesName(index, s), ": band[", i, "] must be >= 0, got ", s.band[i]));
     }
   }
   if (!s.color) s.color = SeriesColor(index);
@@ -121,8 +121,7 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
   const auto x_lim = AxisLimits(options_.x, x_lo, x_hi, 0.03);
   const auto y_lim = AxisLimits(options_.y, y_lo, y_hi, 0.06);
   absl::StatusOr<Axes> axes_or = Axes::Create(options_.width, options_.height, 0, options_.title,
-                                              options_.x, x_lim, options_.y, y_lim,
-                                              options_.style);
+                                              options_.x, x_lim, options_.y, y_lim, options_.style);
   if (!axes_or.ok()) return axes_or.status();
   const Axes& axes = *axes_or;
   cv::Mat image = axes.NewImage();
@@ -133,8 +132,10 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
     if (s.band.empty()) continue;
     if (options_.band_style == BandStyle::kShaded) {
       std::vector<cv::Point2d> polygon;
-      for (size_t i = 0; i < s.x.size(); ++i) polygon.push_back(axes.ToPixel(s.x[i], s.y[i] + s.band[i]));
-      for (size_t i = s.x.size(); i-- > 0;) polygon.push_back(axes.ToPixel(s.x[i], s.y[i] - s.band[i]));
+      for (size_t i = 0; i < s.x.size(); ++i)
+        polygon.push_back(axes.ToPixel(s.x[i], s.y[i] + s.band[i]));
+      for (size_t i = s.x.size(); i-- > 0;)
+        polygon.push_back(axes.ToPixel(s.x[i], s.y[i] - s.band[i]));
       FillPolygonBlended(image, polygon, *s.color, kBandAlpha);
     } else {
       for (size_t i = 0; i < s.x.size(); ++i) {
@@ -178,17 +179,26 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
     const cv::Point lr(a.br().x - m - box.width, a.br().y - m - box.height);
     cv::Point corner = lr;
     switch (options_.legend) {
-      case LegendPlacement::kUpperLeft: corner = ul; break;
-      case LegendPlacement::kUpperRight: corner = ur; break;
-      case LegendPlacement::kLowerLeft: corner = ll; break;
-      case LegendPlacement::kLowerRight: corner = lr; break;
+      case LegendPlacement::kUpperLeft:
+        corner = ul;
+        break;
+      case LegendPlacement::kUpperRight:
+        corner = ur;
+        break;
+      case LegendPlacement::kLowerLeft:
+        corner = ll;
+        break;
+      case LegendPlacement::kLowerRight:
+        corner = lr;
+        break;
       default: {
         const std::vector<cv::Point2d> ink = InkSamples(series_, axes);
         int best = std::numeric_limits<int>::max();
         for (const cv::Point& c : {lr, ul, ur, ll}) {  // ties: learning curves leave lr empty
           const cv::Rect r(c.x - 4, c.y - 4, box.width + 8, box.height + 8);
           int hits = 0;
-          for (const cv::Point2d& p : ink) hits += r.contains(cv::Point(static_cast<int>(p.x), static_cast<int>(p.y)));
+          for (const cv::Point2d& p : ink)
+            hits += r.contains(cv::Point(static_cast<int>(p.x), static_cast<int>(p.y)));
           if (hits < best) {
             best = hits;
             corner = c;
@@ -214,7 +224,9 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
       }
       DrawLine(image, cv::Point2d(x0, cy), cv::Point2d(x0 + kSwatchLength, cy), *s.color,
                options_.line_thickness);
-      if (s.markers) DrawDisc(image, cv::Point2d(x0 + kSwatchLength / 2.0, cy), options_.line_thickness + 1.5, *s.color);
+      if (s.markers)
+        DrawDisc(image, cv::Point2d(x0 + kSwatchLength / 2.0, cy), options_.line_thickness + 1.5,
+                 *s.color);
       out.legend_swatch[i] = cv::Point(x0 + kSwatchLength / 2, cy);
       DrawText(image, s.label, cv::Point(x0 + kSwatchLength + 8, cy), HAlign::kLeft,
                VAlign::kMiddle, text);

@@ -19,7 +19,7 @@ namespace reps {
 namespace plot {
 
 struct Series {
-  std::string label;                // legend text (ASCII); empty: no legend entry
+  std::string label;  // legend text (ASCII); empty: no legend entry
   std::vector<double> x;
   std::vector<double> y;            // one per x
   std::vector<double> band;         // half-width of the band around y (>= 0); empty: none
@@ -46,9 +46,9 @@ struct LinePlotOptions {
 
 // Where things were drawn (for tests and callers that annotate).
 struct LinePlotLayout {
-  cv::Rect area;                          // the plot area inside the frame
-  cv::Rect legend;                        // empty when there is no legend
-  std::vector<cv::Point> legend_swatch;   // per series: centre of its legend line (or -1, -1)
+  cv::Rect area;                         // the plot area inside the frame
+  cv::Rect legend;                       // empty when there is no legend
+  std::vector<cv::Point> legend_swatch;  // per series: centre of its legend line (or -1, -1)
 };
 
 class LinePlot {

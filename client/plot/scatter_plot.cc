@@ -27,8 +27,8 @@ absl::Status ScatterPlot::AddPoints(ColoredPoints p) {
   const std::string field = absl::StrCat("point group ", groups_.size());
   if (absl::Status s = ValidatePoints(p.x, p.y, field); !s.ok()) return s;
   if (p.value.size() != p.x.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(field, ": value has ", p.value.size(),
-                                                   " entries but x has ", p.x.size()));
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, ": value has ", p.value.size(), " entries but x has ", p.x.size()));
   }
   for (size_t i = 0; i < p.value.size(); ++i) {
     if (!std::isfinite(p.value[i])) {

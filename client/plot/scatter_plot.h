@@ -23,9 +23,9 @@ namespace plot {
 struct ColoredPoints {
   std::vector<double> x;
   std::vector<double> y;
-  std::vector<double> value;  // one per point: mapped to colour
-  bool connect = true;        // join consecutive points
-  double marker_radius = 2.5; // 0: no markers (then connect should be true)
+  std::vector<double> value;   // one per point: mapped to colour
+  bool connect = true;         // join consecutive points
+  double marker_radius = 2.5;  // 0: no markers (then connect should be true)
   int thickness = 2;
   double break_jump = std::numeric_limits<double>::infinity();
 };

@@ -1,9 +1,8 @@
-#include "client/plot/axes.h"
-
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "client/plot/axes.h"
 #include "client/plot/canvas.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"

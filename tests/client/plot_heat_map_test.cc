@@ -1,9 +1,8 @@
-#include "client/plot/heat_map.h"
-
 #include <cmath>
 #include <string>
 #include <vector>
 
+#include "client/plot/heat_map.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
@@ -76,8 +75,7 @@ TEST(HeatMapTest, FixedColourLimitsClampValues) {
   cv::Rect area;
   absl::StatusOr<cv::Mat> image = map.Render(&area);
   ASSERT_TRUE(image.ok());
-  EXPECT_LT(ColorDistance(*image, Pixel(area, 1.0, 1.0), MapColor(ColorMap::kDiverging, 0.45)),
-            2);
+  EXPECT_LT(ColorDistance(*image, Pixel(area, 1.0, 1.0), MapColor(ColorMap::kDiverging, 0.45)), 2);
 }
 
 TEST(HeatMapTest, PathsAreDrawnOnTopAndBrokenAtJumps) {

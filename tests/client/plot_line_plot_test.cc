@@ -1,10 +1,9 @@
-#include "client/plot/line_plot.h"
-
 #include <cmath>
 #include <string>
 #include <vector>
 
 #include "client/plot/colormap.h"
+#include "client/plot/line_plot.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"

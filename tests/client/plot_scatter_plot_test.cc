@@ -1,8 +1,7 @@
-#include "client/plot/scatter_plot.h"
-
 #include <cmath>
 #include <string>
 
+#include "client/plot/scatter_plot.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"

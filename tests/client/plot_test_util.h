@@ -22,7 +22,8 @@ inline double ColorDistance(const cv::Mat& image, cv::Point p, const cv::Scalar&
 }
 
 // Number of pixels that differ from `background`.
-inline int InkPixels(const cv::Mat& image, const cv::Scalar& background = cv::Scalar(255, 255, 255)) {
+inline int InkPixels(const cv::Mat& image,
+                     const cv::Scalar& background = cv::Scalar(255, 255, 255)) {
   int n = 0;
   for (int r = 0; r < image.rows; ++r) {
     for (int c = 0; c < image.cols; ++c) n += ColorDistance(image, {c, r}, background) > 0;

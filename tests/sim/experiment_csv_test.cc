@@ -36,8 +36,9 @@ std::vector<IterationRecord> TwoRows() {
 TEST(ExperimentCsvTest, HeaderIsExactlyTheProtocolsColumns) {
   EXPECT_STREQ(kExperimentCsvHeader,
                "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds");
-  EXPECT_THAT(ExperimentCsv({}), "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,"
-                                 "ess,update_seconds\n");
+  EXPECT_THAT(ExperimentCsv({}),
+              "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,"
+              "ess,update_seconds\n");
 }
 
 TEST(ExperimentCsvTest, RowsHaveNineFieldsAndNanWhereThereWasNoUpdate) {
@@ -70,7 +71,8 @@ TEST(ExperimentCsvTest, WriteThenReadGivesTheSameNumbers) {
 TEST(ExperimentCsvTest, RejectsAWrongHeader) {
   const auto r = ParseExperimentCsv("trial,iteration,reward\n0,0,-1\n", "x.csv");
   EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(r.status().message()), StartsWith("x.csv:1: header is 'trial,iteration,reward'"));
+  EXPECT_THAT(std::string(r.status().message()),
+              StartsWith("x.csv:1: header is 'trial,iteration,reward'"));
   EXPECT_THAT(ParseExperimentCsv("", "e.csv").status().message(), HasSubstr("empty file"));
 }
 
@@ -78,15 +80,13 @@ TEST(ExperimentCsvTest, RejectsMalformedRowsNamingLineAndColumn) {
   const std::string header = std::string(kExperimentCsvHeader) + "\n";
   EXPECT_THAT(ParseExperimentCsv(header + "0,0,0\n", "a.csv").status().message(),
               HasSubstr("a.csv:2: 3 fields, expected 9"));
-  EXPECT_THAT(ParseExperimentCsv(header + "0,0,0,0,-1,nan,nan,nan,0\n0,x,0,0,-1,1,1,1,0\n",
-                                 "b.csv")
+  EXPECT_THAT(ParseExperimentCsv(header + "0,0,0,0,-1,nan,nan,nan,0\n0,x,0,0,-1,1,1,1,0\n", "b.csv")
                   .status()
                   .message(),
               HasSubstr("b.csv:3: column iteration: 'x' is not a valid number"));
-  EXPECT_THAT(ParseExperimentCsv(header + "0,0,0,0,nan,nan,nan,nan,0\n", "c.csv")
-                  .status()
-                  .message(),
-              HasSubstr("column eval_mean_reward"));
+  EXPECT_THAT(
+      ParseExperimentCsv(header + "0,0,0,0,nan,nan,nan,nan,0\n", "c.csv").status().message(),
+      HasSubstr("column eval_mean_reward"));
 }
 
 TEST(ExperimentCsvTest, AcceptsWindowsLineEndings) {

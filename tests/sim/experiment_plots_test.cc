@@ -31,8 +31,8 @@ ActionBounds PendulumBounds() {
 }
 
 TEST(SummarizeCurveTest, MeanAndTwiceTheStandardErrorPerIteration) {
-  const std::vector<IterationRecord> rows = {Row(0, 0, 0, -90), Row(1, 0, 0, -90),
-                                             Row(2, 0, 0, -90), Row(0, 1, 30, -10),
+  const std::vector<IterationRecord> rows = {Row(0, 0, 0, -90),  Row(1, 0, 0, -90),
+                                             Row(2, 0, 0, -90),  Row(0, 1, 30, -10),
                                              Row(1, 1, 30, -20), Row(2, 1, 30, -30)};
   absl::StatusOr<CurveSummary> c = SummarizeCurve(rows, "eps 0.5");
   ASSERT_TRUE(c.ok());
@@ -53,9 +53,8 @@ TEST(SummarizeCurveTest, OneTrialHasNoBandAndNoRecordsIsAnError) {
 }
 
 TEST(LearningCurvePlotTest, WritesAPngWithOneCurvePerSummary) {
-  absl::StatusOr<CurveSummary> a =
-      SummarizeCurve({Row(0, 0, 0, -90), Row(1, 0, 0, -88), Row(0, 1, 30, -60), Row(1, 1, 30, -50)},
-                     "eps 0.5");
+  absl::StatusOr<CurveSummary> a = SummarizeCurve(
+      {Row(0, 0, 0, -90), Row(1, 0, 0, -88), Row(0, 1, 30, -60), Row(1, 1, 30, -50)}, "eps 0.5");
   absl::StatusOr<CurveSummary> b =
       SummarizeCurve({Row(0, 0, 0, -90), Row(0, 1, 30, -80)}, "eps 0.05");
   ASSERT_TRUE(a.ok() && b.ok());

@@ -6,8 +6,8 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
-#include "sim/experiment_csv.h"
 #include "sim/environments.h"
+#include "sim/experiment_csv.h"
 #include "tests/sim/test_policies.h"
 
 namespace reps {
@@ -31,8 +31,8 @@ ExperimentOptions Tiny() {
   o.rollouts_per_iteration = 2;
   o.window_rollouts = 4;
   o.eval_rollouts = 5;
-  o.learner.num_features_value = o.learner.num_features_embedding =
-      o.learner.num_features_policy = 20;
+  o.learner.num_features_value = o.learner.num_features_embedding = o.learner.num_features_policy =
+      20;
   o.learner.search_sweeps = 1;
   return o;
 }
@@ -84,10 +84,12 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
       {[](ExperimentOptions& o) { o.init = "sideways"; }, "sideways"},
       {[](ExperimentOptions& o) { o.learner.epsilon = 0; }, "epsilon"},
-      {[](ExperimentOptions& o) { o.env = "reaching"; o.init = ""; },
+      {[](ExperimentOptions& o) {
+         o.env = "reaching";
+         o.init = "";
+       },
        "learner.state_dim is 2 but environment 'reaching' has observation_dim 4"},
-      {[](ExperimentOptions& o) { o.learner.action_bounds.high(0) = 10; },
-       "learner.action_bounds"},
+      {[](ExperimentOptions& o) { o.learner.action_bounds.high(0) = 10; }, "learner.action_bounds"},
   };
   for (const Case& c : cases) {
     ExperimentOptions o = Defaults("pendulum");

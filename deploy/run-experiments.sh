@@ -1,0 +1,111 @@
+#!/usr/bin/env bash
+# The long learning experiments of issue 3 (paper Secs. 3.4-3.6), one after another (they
+# are CPU-heavy; never run two at once on a small machine). Writes per experiment a CSV, a
+# learning-curve PNG (mean +- 2 s.e. over trials), a log with every progress line, and for the
+# pendulum the Fig. 3 policy plot; plus the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how
+# long each experiment took.
+#
+#   deploy/run-experiments.sh                       # everything: 10 trials x 20 iterations
+#   deploy/run-experiments.sh --trials 2 --iterations 3 --only pendulum-uniform   # smoke run
+#
+# Options:
+#   --results DIR      output folder (default: results/ in the repository)
+#   --trials N         trials per experiment (default 10)
+#   --iterations K     iterations per trial (default 20; the puddle-paper run uses 15)
+#   --only A,B         run only these experiments (names below)
+#   --build DIR        build folder holding sim/reps-experiment (default: build/, or
+#                      $REPS_BUILD_DIR); the target is (re)built there with -j2 first
+#   --extra "FLAGS"    extra flags passed to every reps-experiment run
+# Experiments, in order: pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5
+#   reaching puddle puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+results="$here/results"
+trials=10
+iterations=20
+only=""
+build="${REPS_BUILD_DIR:-$here/build}"
+extra=""
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --results) results="$2"; shift 2 ;;
+    --trials) trials="$2"; shift 2 ;;
+    --iterations) iterations="$2"; shift 2 ;;
+    --only) only="$2"; shift 2 ;;
+    --build) build="$2"; shift 2 ;;
+    --extra) extra="$2"; shift 2 ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "run-experiments.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+
+all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 reaching puddle puddle-paper"
+selected="${only//,/ }"
+selected="${selected:-$all}"
+for name in $selected; do
+  if [[ " $all " != *" $name "* ]]; then
+    echo "run-experiments.sh: unknown experiment '$name'; valid: $all" >&2
+    exit 2
+  fi
+done
+
+if [[ ! -f "$build/CMakeCache.txt" ]]; then
+  cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
+fi
+cmake --build "$build" -j2 --target reps-experiment >/dev/null
+bin="$build/sim/reps-experiment"
+mkdir -p "$results"
+common=(--trials="$trials" --iterations="$iterations")
+
+# run NAME FLAGS...: one experiment, its progress on stdout and in NAME.log.
+run() {
+  local name="$1"; shift
+  [[ " $selected " == *" $name "* ]] || return 0
+  echo "=== $name: $* ${common[*]} $extra ($(date '+%F %T'))"
+  local start=$SECONDS
+  set +e
+  # shellcheck disable=SC2086  # $extra is a list of flags
+  "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" \
+    2>&1 | tee "$results/$name.log"
+  local status=${PIPESTATUS[0]}
+  set -e
+  local took=$((SECONDS - start))
+  local verdict="done"
+  if [[ $status -ne 0 ]]; then verdict="FAILED (exit $status)"; failures+=("$name"); fi
+  printf '=== %s: %s after %dm%02ds\n' "$name" "$verdict" $((took / 60)) $((took % 60)) |
+    tee -a "$results/timings.txt"
+}
+failures=()
+
+run pendulum-uniform --env=pendulum --init=uniform --epsilon=0.5 \
+  --plot_policy="$results/pendulum-uniform-policy.png"
+run pendulum-down --env=pendulum --init=down --epsilon=0.5 \
+  --plot_policy="$results/pendulum-down-policy.png"
+run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
+run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
+run reaching --env=reaching
+run puddle --env=puddle
+if [[ " $selected " == *" puddle-paper "* ]]; then
+  saved=("${common[@]}")
+  common=(--trials="$trials" --iterations="$((iterations < 15 ? iterations : 15))")
+  run puddle-paper --env=puddle --initial_rollouts=60 --rollouts_per_iteration=20 \
+    --window_rollouts=60
+  common=("${saved[@]}")
+fi
+
+# Fig. 2b: the three KL bounds in one plot, from whichever of the CSVs exist.
+csvs=() labels=()
+for pair in "pendulum-eps0.05:eps 0.05" "pendulum-uniform:eps 0.5" "pendulum-eps5:eps 5"; do
+  file="$results/${pair%%:*}.csv"
+  if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
+done
+if [[ ${#csvs[@]} -ge 2 ]]; then
+  (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
+     --title="Pendulum (uniform starts): KL bounds, mean +- 2 s.e." \
+     --plot="$results/pendulum-epsilon.png")
+fi
+echo "results in $results"
+if [[ ${#failures[@]} -gt 0 ]]; then
+  echo "failed: ${failures[*]}" >&2
+  exit 1
+fi
