@@ -4,6 +4,7 @@
 #include <string>
 #include <vector>
 
+#include "client/runtime/gaussian_policy.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
@@ -105,6 +106,18 @@ TEST(PendulumPolicyPlotTest, ABalancingControllerKeepsNearUprightStartsUp) {
       WritePendulumPolicyPlot(pd, o, ::testing::TempDir() + "/experiment_policy_pd.png");
   ASSERT_TRUE(s.ok());
   EXPECT_GE(s->reached_upright, 3);  // theta = 0 and +-2pi/15 (0.42 rad)
+}
+
+TEST(PendulumPolicyPlotTest, DrawsTheExploratoryPolicyWhenNoUpdateSucceeded) {
+  absl::StatusOr<GaussianPolicy> exploratory = GaussianPolicy::Exploratory(2, PendulumBounds(), 30);
+  ASSERT_TRUE(exploratory.ok());
+  PendulumPolicyPlotOptions o;
+  o.theta_cells = 20;
+  o.velocity_cells = 20;
+  absl::StatusOr<PendulumPolicyPlotSummary> s = WritePendulumPolicyPlot(
+      *exploratory, o, ::testing::TempDir() + "/experiment_policy_exploratory.png");
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->reached_upright, 1);  // zero mean: only the start at theta = 0 stays up
 }
 
 TEST(PendulumPolicyPlotTest, RejectsPoliciesOfOtherShapes) {
