@@ -41,8 +41,7 @@ class FeaturePath : public LearnerPath {
       return absl::InternalError(absl::StrCat(
           "embedding: Cholesky of Psi^T Psi + l_C I failed (l_C = ", h.embedding_regularizer, ")"));
     }
-    Eigen::MatrixXd weights = llt.solve(stats.cross);  // L_e x k
-    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, weights);
+    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, llt.solve(stats.cross));
     Design d;
     d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted,
@@ -50,13 +49,6 @@ class FeaturePath : public LearnerPath {
     d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
                   const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
       return ProjectFeatures(map, states, proj);
-    };
-    d.predict_next = [map = std::move(sa_map), w = std::move(weights)](
-                         const Eigen::MatrixXd& states,
-                         const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
-      Eigen::MatrixXd q(states.rows(), states.cols() + actions.cols());
-      q << states, actions;
-      return ProjectFeatures(map, q, w);
     };
     return d;
   }

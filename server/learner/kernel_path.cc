@@ -46,14 +46,6 @@ class KernelPath : public LearnerPath {
     d.design = BellmanDesign(y_s, emb.Predict(k_sa, y_next), d.initial_mean, settings_.gamma);
     d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
         -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
-    const KernelSpec ka{std::vector<bool>(settings_.action_dim(), false), h.action_bandwidths, 1.0};
-    d.predict_next = [ks, ka, emb = std::move(emb), train_s = data.states, train_a = data.actions,
-                      y_next](const Eigen::MatrixXd& states,
-                              const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
-      const Eigen::MatrixXd k = GaussianGram(ks, train_s, states).cwiseProduct(
-          GaussianGram(ka, train_a, actions));
-      return emb.Predict(k, y_next);
-    };
     return d;
   }
 

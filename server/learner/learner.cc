@@ -166,7 +166,6 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.epsilon = o.epsilon;
   ps.alpha_l2 = o.alpha_l2;
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
-  ps.td_error_sampled = o.td_error == LearnerOptions::TdError::kSampled;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;

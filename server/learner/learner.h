@@ -70,12 +70,6 @@ struct LearnerOptions {
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
-  // The TD error of the value-bandwidth search: kModel uses the transition embedding's
-  // expectation of V at the next state (the Bellman error of Eq. 12 on held-out roll-outs);
-  // kSampled uses the observed next state, whose transition noise adds Var[V(s') | s, a] to
-  // the criterion and so favours smooth V.
-  enum class TdError { kModel, kSampled };
-  TdError td_error = TdError::kModel;
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances; for variances the mean squared action), fixed at the first
   // update so that a window that has narrowed onto the learned behaviour cannot drag the

@@ -45,16 +45,12 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
       total[f] = std::numeric_limits<double>::infinity();
       return;
     }
-    // Held-out TD errors of V = y^T alpha with the reset term (Eq. 14), centred by the training
-    // fold's mean Bellman error (the average-reward offset). The next state's V is the
-    // embedding's expectation (the Bellman error of Eq. 12) or the observed one.
+    // Held-out TD errors of V = y^T alpha with the observed next state and the reset term
+    // (Eq. 14), centred by the training fold's mean Bellman error (the average-reward offset).
     const double offset = sol.delta.mean();
     const Eigen::VectorXd v_s = design->basis(test.states) * sol.alpha;
     const Eigen::VectorXd v_next =
-        (settings_.td_error_sampled
-             ? design->basis(TransitionData::Rows(test.all_states, test.next_row))
-             : design->predict_next(test.states, test.actions)) *
-        sol.alpha;
+        design->basis(TransitionData::Rows(test.all_states, test.next_row)) * sol.alpha;
     const double v_reset = design->initial_mean.dot(sol.alpha);
     const Eigen::VectorXd td = (test.rewards.array() - offset +
                                 settings_.gamma * v_next.array() +

@@ -30,7 +30,6 @@ struct PathSettings {
   double epsilon = 0.5;
   double alpha_l2 = 0.0;
   double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
-  bool td_error_sampled = false;    // LearnerOptions::td_error == kSampled
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
@@ -48,8 +47,6 @@ struct Design {
   Eigen::VectorXd initial_mean;  // m: mean of y over the initial states
   // y at arbitrary states (q x state dims -> q x m), for held-out TD errors.
   std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> basis;
-  // The embedding's prediction of y(s') at arbitrary (states, actions) (q rows each -> q x m).
-  std::function<Eigen::MatrixXd(const Eigen::MatrixXd&, const Eigen::MatrixXd&)> predict_next;
 };
 
 // Work an objective can reuse between evaluations that differ only in some hyper-parameters
