@@ -25,14 +25,16 @@ SoftmaxStats Stats(const Eigen::VectorXd& delta, double eta) {
   SoftmaxStats s;
   const double n = static_cast<double>(delta.size());
   const double m = delta.maxCoeff();
-  s.weights = ((delta.array() - m) / eta).exp().matrix();
+  const Eigen::ArrayXd x = (delta.array() - m) / eta;  // <= 0, the shifted exponents
+  s.weights = x.exp().matrix();
   const double z = s.weights.sum();  // >= 1
   s.weights /= z;
   s.log_mean_exp = m / eta + std::log(z / n);
   s.mean_delta = s.weights.dot(delta);
   s.var_delta = s.weights.dot((delta.array() - s.mean_delta).square().matrix());
-  // KL = sum w (delta / eta) - log mean exp(delta / eta), written to avoid cancellation.
-  s.kl = std::max(0.0, (s.mean_delta - m) / eta - std::log(z / n));
+  // KL = sum w (delta / eta) - log mean exp(delta / eta), from the shifted exponents so that
+  // a tiny eta does not amplify the rounding of sum w delta.
+  s.kl = std::max(0.0, s.weights.dot(x.matrix()) - std::log(z / n));
   return s;
 }
 
