@@ -5,3 +5,14 @@ add_library(reps_convert convert.cc)
 target_include_directories(reps_convert PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_convert PUBLIC reps_runtime reps_proto absl::status absl::statusor
   absl::strings)
+
+# The learner client: channel options, deadlines and retries (LearnerClient), the policy cache
+# and the background roll-out uploader. What workers (reps-sim, the robot bridge) and reps-cli
+# link.
+add_library(reps_client
+  learner_client.cc
+  policy_cache.cc
+  rollout_uploader.cc)
+target_include_directories(reps_client PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_client PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++
+  absl::status absl::statusor absl::strings absl::synchronization absl::time Threads::Threads)
