@@ -32,3 +32,5 @@ target_link_libraries(reps_plot PUBLIC Eigen3::Eigen absl::status absl::statusor
 
 # client/rpc: the gRPC client side (conversions, learner client).
 add_subdirectory(rpc)
+# client/cli: reps-cli and the connection flags shared with reps-sim.
+add_subdirectory(cli)

@@ -23,3 +23,13 @@ target_link_libraries(reps_experiment PUBLIC reps_sim reps_learner reps_plot)
 add_executable(reps-experiment reps_experiment_main.cc)
 target_link_libraries(reps-experiment PRIVATE reps_experiment
   absl::flags absl::flags_parse absl::flags_usage)
+
+# Simulator workers against a learner (sim/worker.h), the mean-policy evaluation, and the
+# reps-sim binary.
+add_library(reps_sim_worker
+  worker.cc
+  worker_eval.cc)
+target_link_libraries(reps_sim_worker PUBLIC reps_sim reps_client absl::str_format)
+add_executable(reps-sim reps_sim_main.cc)
+target_link_libraries(reps-sim PRIVATE reps_sim_worker reps_cli_flags
+  absl::flags absl::flags_parse absl::flags_usage)

@@ -39,3 +39,18 @@ if(TARGET reps_service_learner)
     TIMEOUT 600)
   target_include_directories(reps_service_learning_test PRIVATE ${PROJECT_SOURCE_DIR})
 endif()
+
+# The client binaries across processes: reps-sim and reps-cli against reps-server (real learner)
+# and the fake-learner server, on free loopback ports.
+reps_add_test(reps_client_process_test
+  SOURCES client_process_test.cc
+  LIBS reps_proto reps_convert
+  LABELS service
+  TIMEOUT 400)
+add_dependencies(reps_client_process_test reps-server reps_fake_learner_server reps-sim reps-cli)
+target_include_directories(reps_client_process_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_client_process_test PRIVATE
+  REPS_SERVER_PATH="$<TARGET_FILE:reps-server>"
+  REPS_FAKE_SERVER_PATH="$<TARGET_FILE:reps_fake_learner_server>"
+  REPS_SIM_PATH="$<TARGET_FILE:reps-sim>"
+  REPS_CLI_PATH="$<TARGET_FILE:reps-cli>")

@@ -1,0 +1,486 @@
+// reps-cli: the operator's tool for a reps-server: experiments (list, create from a text-format
+// config, delete), status, the current policy (as text or JSON, and its action at an
+// observation), and the learning curve (a table, and a PNG with --plot).
+#include <cmath>
+#include <cstdio>
+#include <fstream>
+#include <sstream>
+#include <string>
+#include <vector>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/strings/strip.h"
+#include "absl/time/time.h"
+#include "client/cli/connection_flags.h"
+#include "client/plot/line_plot.h"
+#include "client/rpc/convert.h"
+#include "client/rpc/learner_client.h"
+#include "google/protobuf/io/tokenizer.h"
+#include "google/protobuf/text_format.h"
+#include "google/protobuf/util/json_util.h"
+
+ABSL_FLAG(std::string, experiment, "",
+          "The experiment for status, policy and curve (status: empty lists every experiment).");
+ABSL_FLAG(std::string, config, "",
+          "experiments create: text-format reps.v1.ExperimentConfig file (e.g. "
+          "deploy/experiments/pendulum.textproto).");
+ABSL_FLAG(std::string, format, "text",
+          "Output of status, policy get, policy act and curve: text | json (curve also: csv).");
+ABSL_FLAG(std::string, observation, "",
+          "policy act: the observation, comma-separated numbers (e.g. 3.14,0 for the pendulum "
+          "hanging at rest), as many as the experiment's observation.dim.");
+ABSL_FLAG(std::string, plot, "",
+          "curve: also write a PNG of the mean training reward per step against the iteration.");
+
+namespace reps {
+namespace {
+
+constexpr char kUsage[] =
+    "reps-cli: talk to an NP-REPS learner (reps-server).\n"
+    "Commands:\n"
+    "  experiments list                       every experiment and its main settings\n"
+    "  experiments create --config=FILE       create from a text-format ExperimentConfig\n"
+    "  experiments delete NAME                delete with all roll-outs, policies, metrics\n"
+    "  status [--experiment=NAME]             iteration, window, last update, workers\n"
+    "  policy get --experiment=NAME           the current policy (--format=text|json)\n"
+    "  policy act --experiment=NAME --observation=x1,x2,...\n"
+    "                                         mean and std of the action there\n"
+    "  curve --experiment=NAME [--plot=F.png] the learning curve (--format=text|csv|json)\n"
+    "Connection: --server=host:port (default 127.0.0.1:50051), --tls_ca, --token_file.\n"
+    "Exit status: 0 success; 1 the server refused or could not be reached; 2 bad usage.";
+
+int Usage(const std::string& message) {
+  std::fprintf(stderr, "reps-cli: %s\nRun 'reps-cli --help' for the commands.\n",
+               message.c_str());
+  return 2;
+}
+
+// Errors of this program's own input start with the flag's name ("--observation ...") and exit
+// 2; the server's answers (and an unreachable server) are prefixed with their code and exit 1.
+int Fail(const absl::Status& s) {
+  const std::string message(s.message());
+  if (absl::StartsWith(message, "--")) {
+    std::fprintf(stderr, "reps-cli: %s\n", message.c_str());
+    return 2;
+  }
+  std::string hint;
+  if (s.code() == absl::StatusCode::kUnauthenticated) {
+    hint = " (give a token: --token_file=FILE, $REPS_TOKEN or --token)";
+  } else if (s.code() == absl::StatusCode::kPermissionDenied) {
+    hint = " (this command needs an admin token)";
+  }
+  std::fprintf(stderr, "reps-cli: %s: %s%s\n", absl::StatusCodeToString(s.code()).c_str(),
+               message.c_str(), hint.c_str());
+  return 1;
+}
+
+std::string Json(const google::protobuf::Message& m) {
+  std::string out;
+  google::protobuf::util::JsonPrintOptions o;
+  o.add_whitespace = true;
+  o.preserve_proto_field_names = true;
+  o.always_print_primitive_fields = true;
+  (void)google::protobuf::util::MessageToJsonString(m, &out, o);
+  return out;
+}
+
+std::string FormatTime(int64_t unix_ms) {
+  if (unix_ms <= 0) return "-";
+  return absl::FormatTime("%Y-%m-%d %H:%M:%S UTC", absl::FromUnixMillis(unix_ms),
+                          absl::UTCTimeZone());
+}
+
+std::string Vector(const std::vector<double>& v, const char* fmt = "%.6g") {
+  std::vector<std::string> parts;
+  for (double x : v) parts.push_back(absl::StrFormat(fmt, x));
+  return absl::StrCat("[", absl::StrJoin(parts, ", "), "]");
+}
+
+absl::StatusOr<std::string> RequireExperiment(const char* command) {
+  const std::string e = absl::GetFlag(FLAGS_experiment);
+  if (e.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat("--experiment is required for '", command,
+                                                   "' (reps-cli experiments list shows them)"));
+  }
+  return e;
+}
+
+absl::StatusOr<std::string> Format(std::initializer_list<const char*> valid) {
+  const std::string f = absl::GetFlag(FLAGS_format);
+  for (const char* v : valid) {
+    if (f == v) return f;
+  }
+  return absl::InvalidArgumentError(absl::StrCat("--format '", f, "' is not valid here; valid: ",
+                                                 absl::StrJoin(valid, ", ")));
+}
+
+// --- experiments ---
+
+class CollectErrors : public google::protobuf::io::ErrorCollector {
+ public:
+  explicit CollectErrors(std::string file) : file_(std::move(file)) {}
+  void AddError(int line, int column, const std::string& message) override {
+    absl::StrAppend(&errors_, errors_.empty() ? "" : "; ", file_, ":", line + 1, ":", column + 1,
+                    ": ", message);
+  }
+  const std::string& errors() const { return errors_; }
+
+ private:
+  std::string file_;
+  std::string errors_;
+};
+
+int ExperimentsList(LearnerClient& client) {
+  absl::StatusOr<v1::ListExperimentsResponse> r = client.ListExperiments();
+  if (!r.ok()) return Fail(r.status());
+  if (absl::GetFlag(FLAGS_format) == "json") {
+    std::printf("%s", Json(*r).c_str());
+    return 0;
+  }
+  if (r->experiments_size() == 0) {
+    std::printf("no experiments on %s (create one: reps-cli experiments create --config=FILE)\n",
+                client.address().c_str());
+    return 0;
+  }
+  std::printf("%-20s %4s %4s %16s %6s %6s %7s  %-23s %s\n", "name", "obs", "act",
+              "features V/E/pi", "window", "update", "initial", "created", "description");
+  for (const v1::GetExperimentResponse& e : r->experiments()) {
+    const v1::ExperimentConfig& c = e.config();
+    std::printf("%-20s %4u %4d %16s %6u %6u %7u  %-23s %s\n", c.name().c_str(),
+                c.observation().dim(), c.action_bounds().low_size(),
+                absl::StrCat(c.features().value(), "/", c.features().embedding(), "/",
+                             c.features().policy())
+                    .c_str(),
+                c.window_rollouts(), c.rollouts_per_update(), c.initial_rollouts(),
+                FormatTime(e.created_unix_ms()).c_str(), c.description().c_str());
+  }
+  return 0;
+}
+
+int ExperimentsCreate(LearnerClient& client) {
+  const std::string path = absl::GetFlag(FLAGS_config);
+  if (path.empty()) return Usage("experiments create needs --config=FILE (a .textproto)");
+  std::ifstream in(path);
+  if (!in) return Fail(absl::InvalidArgumentError(absl::StrCat("--config: cannot open '", path, "'")));
+  std::stringstream text;
+  text << in.rdbuf();
+  v1::ExperimentConfig config;
+  google::protobuf::TextFormat::Parser parser;
+  CollectErrors errors(path);
+  parser.RecordErrorsTo(&errors);
+  if (!parser.ParseFromString(text.str(), &config)) {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--config: not a text-format reps.v1.ExperimentConfig: ", errors.errors())));
+  }
+  absl::StatusOr<v1::CreateExperimentResponse> r = client.CreateExperiment(config);
+  if (!r.ok()) return Fail(r.status());
+  std::printf("%s experiment '%s' (%u observation dims, %d action dims; features %u/%u/%u; "
+              "first update after %u roll-outs, then every %u on the newest %u)\n",
+              r->created() ? "created" : "unchanged: identical existing", r->config().name().c_str(),
+              r->config().observation().dim(), r->config().action_bounds().low_size(),
+              r->config().features().value(), r->config().features().embedding(),
+              r->config().features().policy(), r->config().initial_rollouts(),
+              r->config().rollouts_per_update(), r->config().window_rollouts());
+  return 0;
+}
+
+int ExperimentsDelete(LearnerClient& client, const std::vector<std::string>& args) {
+  if (args.size() != 4) return Usage("usage: reps-cli experiments delete NAME");
+  absl::Status s = client.DeleteExperiment(args[3]);
+  if (!s.ok()) return Fail(s);
+  std::printf("deleted experiment '%s'\n", args[3].c_str());
+  return 0;
+}
+
+// --- status ---
+
+void PrintUpdate(const v1::IterationMetrics& m) {
+  const v1::PhaseSeconds& t = m.seconds();
+  std::printf("  last update: iteration %lld -> %s; window %u roll-outs (%llu transitions)\n",
+              static_cast<long long>(m.iteration()),
+              m.feasible() ? absl::StrCat("policy v", m.policy_version()).c_str()
+                           : "no policy (infeasible)",
+              m.num_rollouts(), static_cast<unsigned long long>(m.num_transitions()));
+  std::printf("    eta %.4g, KL %.4g, ESS %.1f, mean reward/step %.4g (new roll-outs %.4g)\n",
+              m.eta(), m.kl(), m.ess(), m.mean_reward(), m.mean_reward_new());
+  std::printf("    %.2f s (hyper-parameters %.2f, embedding %.2f, dual %.2f, policy %.2f; "
+              "service %.2f)\n",
+              t.total(), t.hyperparameters(), t.embedding(), t.dual(), t.policy(),
+              t.service_total());
+  if (!m.message().empty()) std::printf("    note: %s\n", m.message().c_str());
+}
+
+int Status(LearnerClient& client) {
+  absl::StatusOr<std::string> format = Format({"text", "json"});
+  if (!format.ok()) return Fail(format.status());
+  v1::GetStatusRequest req;
+  req.set_experiment(absl::GetFlag(FLAGS_experiment));
+  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req);
+  if (!r.ok()) return Fail(r.status());
+  if (*format == "json") {
+    std::printf("%s", Json(*r).c_str());
+    return 0;
+  }
+  std::printf("server %s (%s), up %.0f s\n", client.address().c_str(),
+              r->server_version().c_str(), r->uptime_seconds());
+  if (r->experiments_size() == 0) std::printf("no experiments\n");
+  for (const v1::ExperimentStatus& e : r->experiments()) {
+    std::printf("experiment '%s': iteration %lld, policy v%lld, %s\n", e.experiment().c_str(),
+                static_cast<long long>(e.iteration()), static_cast<long long>(e.policy_version()),
+                e.state().c_str());
+    std::printf("  roll-outs: %lld stored; window %u (%llu transitions); %lld waiting; %lld more "
+                "until the next update%s\n",
+                static_cast<long long>(e.rollouts_total()), e.window_rollouts(),
+                static_cast<unsigned long long>(e.window_transitions()),
+                static_cast<long long>(e.rollouts_waiting()),
+                static_cast<long long>(e.rollouts_until_update()),
+                e.update_running() ? " (an update is running)" : "");
+    if (e.has_last_update()) PrintUpdate(e.last_update());
+    if (e.workers_size() > 0) {
+      std::printf("  workers (%d): %-28s %8s %5s %9s  %s\n", e.workers_size(), "id", "fetched",
+                  "lag", "roll-outs", "last seen");
+      for (const v1::WorkerStatus& w : e.workers()) {
+        std::printf("               %-28s %8s %5lld %9lld  %s\n", w.worker_id().c_str(),
+                    absl::StrCat("v", w.last_fetched_version()).c_str(),
+                    static_cast<long long>(w.policy_lag()), static_cast<long long>(w.rollouts()),
+                    FormatTime(w.last_seen_unix_ms()).c_str());
+      }
+    }
+  }
+  return 0;
+}
+
+// --- policy ---
+
+absl::StatusOr<v1::GetPolicyResponse> FetchPolicy(LearnerClient& client,
+                                                  const std::string& experiment) {
+  v1::GetPolicyRequest req;
+  req.set_experiment(experiment);
+  req.set_worker_id("reps-cli");
+  req.set_regenerates_feature_maps(true);
+  absl::StatusOr<v1::GetPolicyResponse> r = client.GetPolicy(req);
+  if (r.ok() && !r->has_policy()) {
+    return absl::InternalError(absl::StrCat("the server sent no policy for '", experiment, "'"));
+  }
+  return r;
+}
+
+int PolicyGet(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("policy get");
+  if (!experiment.ok()) return Fail(experiment.status());
+  absl::StatusOr<std::string> format = Format({"text", "json"});
+  if (!format.ok()) return Fail(format.status());
+  absl::StatusOr<v1::GetPolicyResponse> r = FetchPolicy(client, *experiment);
+  if (!r.ok()) return Fail(r.status());
+  const v1::Policy& p = r->policy();
+  if (*format == "json") {
+    std::printf("%s", Json(p).c_str());
+    return 0;
+  }
+  absl::StatusOr<GaussianPolicy> policy = PolicyFromProto(p);
+  if (!policy.ok()) return Fail(policy.status());
+  std::printf("policy of '%s': version %lld, iteration %lld, %s, published %s\n",
+              p.experiment().c_str(), static_cast<long long>(p.version()),
+              static_cast<long long>(p.iteration()),
+              p.exploratory() ? "exploratory (zero mean)" : "learned", FormatTime(p.created_unix_ms()).c_str());
+  const v1::FeatureMapSpec& f = p.feature_map();
+  std::vector<std::string> inputs;
+  for (int d = 0; d < f.periodic_size(); ++d) {
+    inputs.push_back(absl::StrFormat("x%d%s bw %.4g", d, f.periodic(d) ? " (periodic)" : "",
+                                     d < f.bandwidths_size() ? f.bandwidths(d) : 0.0));
+  }
+  std::printf("  feature map: %u random Fourier features, seed %llu, fingerprint %016llx\n",
+              f.num_features(), static_cast<unsigned long long>(f.seed()),
+              static_cast<unsigned long long>(f.fingerprint()));
+  std::printf("  inputs: %s\n", absl::StrJoin(inputs, "; ").c_str());
+  std::vector<double> low(p.bounds().low().begin(), p.bounds().low().end());
+  std::vector<double> high(p.bounds().high().begin(), p.bounds().high().end());
+  std::printf("  actions: %u dims, low %s, high %s; noise variance %.4g (std %.4g)\n",
+              p.action_dim(), Vector(low).c_str(), Vector(high).c_str(), p.noise_variance(),
+              std::sqrt(p.noise_variance()));
+  if (!p.exploratory()) {
+    std::printf("  mean weights: %d values, |W| = %.4g, max |w| = %.4g; covariance factor: %d "
+                "values\n",
+                p.mean_weights_size(), policy->mean_weights().norm(),
+                policy->mean_weights().cwiseAbs().maxCoeff(), p.covariance_factor_size());
+  }
+  return 0;
+}
+
+absl::StatusOr<Eigen::VectorXd> ParseObservation(const std::string& text) {
+  if (text.empty()) {
+    return absl::InvalidArgumentError("--observation is required for 'policy act' (e.g. 3.14,0)");
+  }
+  std::vector<double> values;
+  for (absl::string_view part : absl::StrSplit(text, absl::ByAnyChar(", "), absl::SkipEmpty())) {
+    double v;
+    if (!absl::SimpleAtod(part, &v) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("--observation: '", part, "' is not a finite number"));
+    }
+    values.push_back(v);
+  }
+  return Eigen::Map<Eigen::VectorXd>(values.data(), static_cast<Eigen::Index>(values.size()));
+}
+
+int PolicyAct(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("policy act");
+  if (!experiment.ok()) return Fail(experiment.status());
+  absl::StatusOr<std::string> format = Format({"text", "json"});
+  if (!format.ok()) return Fail(format.status());
+  absl::StatusOr<Eigen::VectorXd> s = ParseObservation(absl::GetFlag(FLAGS_observation));
+  if (!s.ok()) return Fail(s.status());
+  absl::StatusOr<v1::GetPolicyResponse> r = FetchPolicy(client, *experiment);
+  if (!r.ok()) return Fail(r.status());
+  absl::StatusOr<GaussianPolicy> policy = PolicyFromProto(r->policy());
+  if (!policy.ok()) return Fail(policy.status());
+  if (s->size() != policy->state_dim()) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--observation has ", s->size(), " value", s->size() == 1 ? "" : "s",
+        ", but experiment '", *experiment, "' observes ", policy->state_dim(),
+        " (its observation.dim)")));
+  }
+  Eigen::VectorXd mean;
+  double variance = 0;
+  policy->Evaluate(*s, &mean, &variance);
+  const Eigen::VectorXd clipped = policy->MeanAction(*s);
+  std::vector<double> obs(s->data(), s->data() + s->size());
+  std::vector<double> m(mean.data(), mean.data() + mean.size());
+  std::vector<double> c(clipped.data(), clipped.data() + clipped.size());
+  if (*format == "json") {
+    std::printf("{\"experiment\": \"%s\", \"version\": %lld, \"observation\": %s, \"mean\": %s, "
+                "\"mean_clipped\": %s, \"std\": %.17g}\n",
+                experiment->c_str(), static_cast<long long>(r->version()),
+                Vector(obs, "%.17g").c_str(), Vector(m, "%.17g").c_str(),
+                Vector(c, "%.17g").c_str(), std::sqrt(variance));
+    return 0;
+  }
+  std::printf("policy v%lld of '%s' at observation %s:\n", static_cast<long long>(r->version()),
+              experiment->c_str(), Vector(obs).c_str());
+  std::printf("  mean action %s (clipped to the bounds: %s), std %.6g per action dim\n",
+              Vector(m).c_str(), Vector(c).c_str(), std::sqrt(variance));
+  return 0;
+}
+
+// --- curve ---
+
+int Curve(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("curve");
+  if (!experiment.ok()) return Fail(experiment.status());
+  absl::StatusOr<std::string> format = Format({"text", "csv", "json"});
+  if (!format.ok()) return Fail(format.status());
+  v1::GetStatusRequest req;
+  req.set_experiment(*experiment);
+  req.set_include_curve(true);
+  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req);
+  if (!r.ok()) return Fail(r.status());
+  if (r->experiments_size() != 1) {
+    return Fail(absl::InternalError("the server answered GetStatus without the experiment"));
+  }
+  const v1::ExperimentStatus& e = r->experiments(0);
+  if (*format == "json") {
+    v1::ExperimentStatus only;
+    *only.mutable_curve() = e.curve();
+    only.set_experiment(e.experiment());
+    std::printf("%s", Json(only).c_str());
+  } else if (*format == "csv") {
+    std::printf("iteration,policy_version,feasible,window_rollouts,mean_reward_new,"
+                "mean_return_new,eta,kl,ess,update_seconds\n");
+    for (const v1::IterationMetrics& m : e.curve()) {
+      std::printf("%lld,%lld,%d,%u,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g\n",
+                  static_cast<long long>(m.iteration()),
+                  static_cast<long long>(m.policy_version()), m.feasible() ? 1 : 0,
+                  m.num_rollouts(), m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
+                  m.ess(), m.seconds().service_total());
+    }
+  } else {
+    std::printf("learning curve of '%s' (%d iterations; reward = mean training reward per step "
+                "of the roll-outs that arrived since the previous update)\n",
+                e.experiment().c_str(), e.curve_size());
+    std::printf("%5s %7s %14s %12s %10s %8s %9s %9s  %s\n", "iter", "policy", "reward/step",
+                "return", "eta", "KL", "ESS", "update s", "note");
+    for (const v1::IterationMetrics& m : e.curve()) {
+      std::printf("%5lld %7s %14.4f %12.2f %10.4g %8.4f %9.1f %9.2f  %s\n",
+                  static_cast<long long>(m.iteration()),
+                  m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
+                  m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(), m.ess(),
+                  m.seconds().service_total(),
+                  m.feasible() ? m.message().c_str()
+                               : absl::StrCat("no policy: ", m.message()).c_str());
+    }
+  }
+  const std::string png = absl::GetFlag(FLAGS_plot);
+  if (!png.empty()) {
+    if (e.curve_size() == 0) {
+      return Fail(absl::FailedPreconditionError(
+          absl::StrCat("--plot: experiment '", e.experiment(), "' has no iterations yet")));
+    }
+    plot::Series s;
+    s.label = "mean training reward per step";
+    for (const v1::IterationMetrics& m : e.curve()) {
+      s.x.push_back(static_cast<double>(m.iteration()));
+      s.y.push_back(m.mean_reward_new());
+    }
+    plot::LinePlotOptions o;
+    o.title = absl::StrCat(e.experiment(), ": learning curve (", e.curve_size(), " iterations)");
+    o.x.label = "iteration";
+    o.y.label = "mean reward per step (new roll-outs)";
+    plot::LinePlot lp(o);
+    if (absl::Status st = lp.AddSeries(std::move(s)); !st.ok()) return Fail(st);
+    if (absl::Status st = lp.WritePng(png); !st.ok()) return Fail(st);
+    std::fprintf(*format == "text" ? stdout : stderr, "wrote %s\n", png.c_str());
+  }
+  return 0;
+}
+
+int Dispatch(const std::vector<std::string>& args) {
+  if (args.size() < 2) return Usage("no command given");
+  absl::StatusOr<LearnerClientOptions> options = ClientOptionsFromFlags();
+  if (!options.ok()) return Fail(options.status());
+  absl::StatusOr<std::unique_ptr<LearnerClient>> client = LearnerClient::Connect(*options);
+  if (!client.ok()) return Fail(client.status());
+  LearnerClient& c = **client;
+  const std::string& cmd = args[1];
+  const std::string sub = args.size() > 2 ? args[2] : "";
+  if (cmd == "experiments" || cmd == "experiment") {
+    if (sub == "list" && args.size() == 3) return ExperimentsList(c);
+    if (sub == "create" && args.size() == 3) return ExperimentsCreate(c);
+    if (sub == "delete") return ExperimentsDelete(c, args);
+    return Usage("usage: reps-cli experiments list | create --config=FILE | delete NAME");
+  }
+  if (cmd == "status" && args.size() == 2) return Status(c);
+  if (cmd == "policy") {
+    if (sub == "get" && args.size() == 3) return PolicyGet(c);
+    if (sub == "act" && args.size() == 3) return PolicyAct(c);
+    return Usage("usage: reps-cli policy get|act --experiment=NAME [...]");
+  }
+  if (cmd == "curve" && args.size() == 2) return Curve(c);
+  return Usage(absl::StrCat("unknown command '", absl::StrJoin(args.begin() + 1, args.end(), " "),
+                            "'"));
+}
+
+}  // namespace
+}  // namespace reps
+
+int main(int argc, char** argv) {
+  absl::FlagsUsageConfig usage;
+  usage.contains_help_flags = [](absl::string_view file) {
+    return absl::StrContains(file, "reps_cli_main.cc") ||
+           absl::StrContains(file, "connection_flags.cc");
+  };
+  usage.contains_helpshort_flags = usage.contains_help_flags;
+  absl::SetFlagsUsageConfig(usage);
+  absl::SetProgramUsageMessage(reps::kUsage);
+  std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
+  std::vector<std::string> args(positional.begin(), positional.end());
+  return reps::Dispatch(args);
+}

@@ -1,0 +1,437 @@
+// The client binaries across processes, against servers on free loopback ports started and
+// stopped here: reps-sim driving the real learner (reps-server) through several iterations of a
+// small pendulum experiment; reps-sim surviving a SIGKILL and restart of the server with no
+// roll-out lost or stored twice; 32 workers for a bounded time without errors; reps-cli's
+// commands (JSON that parses, clear errors for bad input and an unreachable server, tokens and
+// TLS). Most tests use the fake-learner server so they do not depend on the learner's speed.
+#include <cstdlib>
+#include <fstream>
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "gmock/gmock.h"
+#include "google/protobuf/struct.pb.h"
+#include "google/protobuf/text_format.h"
+#include "google/protobuf/util/json_util.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "reps/v1/learner_service.grpc.pb.h"
+#include "tests/service/process_util.h"
+#include "tests/service/test_util.h"
+
+#if !defined(REPS_SERVER_PATH) || !defined(REPS_FAKE_SERVER_PATH) || !defined(REPS_SIM_PATH) || \
+    !defined(REPS_CLI_PATH)
+#error "the binaries' paths must be defined by CMake"
+#endif
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using ::testing::Not;
+using testing_util::CommandResult;
+using testing_util::RunCommand;
+using testing_util::ServerChild;
+using testing_util::SmallConfig;
+using testing_util::TempDir;
+
+std::string WriteConfig(const TempDir& dir, const v1::ExperimentConfig& c) {
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(c, &text);
+  const std::string path = dir.File(absl::StrCat(c.name(), ".textproto"));
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::unique_ptr<v1::Learner::Stub> Stub(const std::string& address) {
+  return v1::Learner::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+}
+
+// GetStatus of one experiment (empty status if the call fails).
+v1::ExperimentStatus StatusOf(v1::Learner::Stub* stub, const std::string& experiment,
+                              bool curve = false) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  v1::GetStatusRequest req;
+  req.set_experiment(experiment);
+  req.set_include_curve(curve);
+  v1::GetStatusResponse resp;
+  if (!stub->GetStatus(&ctx, req, &resp).ok() || resp.experiments_size() != 1) return {};
+  return resp.experiments(0);
+}
+
+template <typename F>
+bool WaitUntil(F done, absl::Duration timeout = absl::Seconds(60)) {
+  const absl::Time end = absl::Now() + timeout;
+  while (!done()) {
+    if (absl::Now() > end) return false;
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  return true;
+}
+
+// The number after `label` in `text` (e.g. "roll-outs (" ... ) or -1.
+int64_t NumberBefore(const std::string& text, const std::string& label) {
+  const size_t at = text.rfind(label);
+  if (at == std::string::npos) return -1;
+  size_t start = at;
+  while (start > 0 && text[start - 1] == ' ') --start;
+  size_t begin = start;
+  while (begin > 0 && isdigit(static_cast<unsigned char>(text[begin - 1]))) --begin;
+  int64_t n = -1;
+  if (!absl::SimpleAtoi(text.substr(begin, start - begin), &n)) return -1;
+  return n;
+}
+
+// A server with the fake learner and one small experiment (2 observation dims, periodic dim 0,
+// actions in [-2, 2]: the pendulum simulator fits it).
+struct FakeServer {
+  FakeServer(const TempDir& dir, const std::string& experiment, std::vector<std::string> extra = {},
+             const std::string& tag = "fake")
+      : config(WriteConfig(dir, SmallConfig(experiment, 6, 3, 6))) {
+    std::vector<std::string> args = {"--listen=127.0.0.1:0",
+                                     absl::StrCat("--data_dir=", dir.File(tag + "-data")),
+                                     absl::StrCat("--experiments=", config)};
+    args.insert(args.end(), extra.begin(), extra.end());
+    server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, tag);
+  }
+  std::string config;
+  std::unique_ptr<ServerChild> server;
+};
+
+std::vector<std::string> Sim(const std::string& address, std::vector<std::string> args) {
+  std::vector<std::string> a = {REPS_SIM_PATH, absl::StrCat("--server=", address)};
+  a.insert(a.end(), args.begin(), args.end());
+  return a;
+}
+
+std::vector<std::string> Cli(const std::string& address, std::vector<std::string> args) {
+  std::vector<std::string> a = {REPS_CLI_PATH, absl::StrCat("--server=", address)};
+  a.insert(a.end(), args.begin(), args.end());
+  return a;
+}
+
+TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
+  TempDir dir;
+  v1::ExperimentConfig c = SmallConfig("pendulum-small", 10, 5, 10);
+  c.mutable_action_bounds()->set_low(0, -30);
+  c.mutable_action_bounds()->set_high(0, 30);
+  c.set_gamma(0.98);
+  c.set_exploration_std(30);
+  c.set_max_rollout_steps(2000);
+  c.set_seed(3);
+  const std::string config = WriteConfig(dir, c);
+  ServerChild server(REPS_SERVER_PATH, dir.path(),
+                     {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
+                      absl::StrCat("--experiments=", config)},
+                     "learner");
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  CommandResult r = RunCommand(Sim(server.address(), {"--experiment=pendulum-small",
+                                                      "--env=pendulum", "--workers=2",
+                                                      "--until_iteration=3", "--max_seconds=240",
+                                                      "--progress_seconds=1"}),
+                               dir.path(), absl::Seconds(300));
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=3 reached)")) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("0 refused, 0 unsent"));
+  auto stub = Stub(server.address());
+  const v1::ExperimentStatus st = StatusOf(stub.get(), "pendulum-small", /*curve=*/true);
+  EXPECT_GE(st.iteration(), 3);
+  EXPECT_GE(st.curve_size(), 3);
+  EXPECT_GE(st.rollouts_total(), 10 + 5 + 5);
+  EXPECT_GE(st.policy_version(), 2);  // at least one learned policy was published and used
+  int64_t newest_fetched = 0;
+  for (const v1::WorkerStatus& w : st.workers()) {
+    newest_fetched = std::max(newest_fetched, w.last_fetched_version());
+  }
+  EXPECT_GE(newest_fetched, 2);
+  // The CLI's curve of the same run, with its plot.
+  const std::string png = dir.File("curve.png");
+  CommandResult curve = RunCommand(
+      Cli(server.address(), {"curve", "--experiment=pendulum-small", absl::StrCat("--plot=", png)}),
+      dir.path());
+  EXPECT_EQ(curve.exit_code, 0) << curve.err;
+  EXPECT_THAT(curve.out, HasSubstr("learning curve of 'pendulum-small'"));
+  EXPECT_THAT(testing_util::ReadFileOrEmpty(png).substr(0, 4), "\x89PNG");
+  // The evaluation mode reads the same policy.
+  CommandResult eval = RunCommand(
+      Sim(server.address(), {"--experiment=pendulum-small", "--env=pendulum", "--evaluate",
+                             "--eval_episodes=2", "--eval_steps=20"}),
+      dir.path());
+  EXPECT_EQ(eval.exit_code, 0) << eval.err;
+  EXPECT_THAT(eval.out, HasSubstr("swing-up: "));
+  server.process().Signal(SIGTERM);
+  EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
+}
+
+TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollouts) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("restart", 6, 3, 6));
+  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", config)};
+  std::vector<std::string> args = base;
+  args.push_back("--listen=127.0.0.1:0");
+  auto server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "first");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  const std::string address = server->address();
+  const std::string port = server->port();
+  // 4 workers at 400 steps/s each (pendulum roll-outs average 50 steps): the 150 roll-outs take
+  // several seconds, so the restart below lands in the middle of the run.
+  testing_util::ChildProcess sim(
+      Sim(address, {"--experiment=restart", "--env=pendulum", "--workers=4", "--rate_hz=400",
+                    "--max_rollouts=150", "--progress_seconds=0.2", "--max_seconds=200"}),
+      dir.File("sim.out"), dir.File("sim.err"));
+  auto stub = Stub(address);
+  ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "restart").rollouts_total() >= 20; }))
+      << sim.out() << sim.err();
+  server->process().Signal(SIGKILL);
+  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  // reps-sim notices (its progress line says the server is unreachable) and keeps going.
+  EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), "unreachable"); },
+                        absl::Seconds(30)))
+      << sim.out();
+  EXPECT_TRUE(sim.running());
+  args = base;
+  args.push_back(absl::StrCat("--listen=127.0.0.1:", port));
+  server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "second");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  EXPECT_EQ(sim.ExitCode(absl::Seconds(180)), 0) << sim.out() << sim.err();
+  const std::string out = sim.out();
+  EXPECT_THAT(out, HasSubstr("stopped (--max_rollouts=150 reached)"));
+  EXPECT_THAT(out, HasSubstr("150 roll-outs"));
+  EXPECT_THAT(out, HasSubstr("150 acknowledged"));
+  EXPECT_THAT(out, HasSubstr("0 refused, 0 unsent"));
+  // Every roll-out is stored exactly once: none lost in the crash, none stored twice by the
+  // resubmits of batches whose answer the crash swallowed.
+  auto stub2 = Stub(server->address());
+  EXPECT_EQ(StatusOf(stub2.get(), "restart").rollouts_total(), 150);
+  server->process().Signal(SIGTERM);
+  EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
+}
+
+TEST(SimProcessTest, ThirtyTwoConcurrentWorkersRunWithoutErrors) {
+  TempDir dir;
+  FakeServer fake(dir, "many");
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  CommandResult r = RunCommand(
+      Sim(fake.server->address(), {"--experiment=many", "--env=pendulum", "--workers=32",
+                                   "--rate_hz=200", "--pace=free", "--max_seconds=4",
+                                   "--progress_seconds=1", "--worker_prefix=load"}),
+      dir.path(), absl::Seconds(120));
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_EQ(r.err, "");
+  EXPECT_THAT(r.out, HasSubstr("stopped (--max_seconds=4 reached)"));
+  EXPECT_THAT(r.out, HasSubstr("0 refused, 0 unsent"));
+  EXPECT_THAT(r.out, Not(HasSubstr("retrying")));
+  const int64_t acknowledged = NumberBefore(r.out, "acknowledged");
+  EXPECT_GT(acknowledged, 32);
+  auto stub = Stub(fake.server->address());
+  const v1::ExperimentStatus st = StatusOf(stub.get(), "many");
+  EXPECT_EQ(st.rollouts_total(), acknowledged);
+  int load_workers = 0;
+  for (const v1::WorkerStatus& w : st.workers()) {
+    load_workers += absl::StartsWith(w.worker_id(), "load/w") && w.rollouts() > 0 ? 1 : 0;
+  }
+  EXPECT_EQ(load_workers, 32);
+  EXPECT_THAT(fake.server->log(), Not(HasSubstr(" E ")));
+}
+
+TEST(SimProcessTest, RefusesAnEnvironmentThatDoesNotFitTheExperiment) {
+  TempDir dir;
+  FakeServer fake(dir, "mismatch");
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  CommandResult r = RunCommand(
+      Sim(fake.server->address(), {"--experiment=mismatch", "--env=reaching", "--max_rollouts=1"}),
+      dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("environment 'reaching' vs experiment 'mismatch': observation.dim "
+                               "is 2 but the environment observes 4"));
+}
+
+TEST(CliProcessTest, CommandsAgainstAServer) {
+  TempDir dir;
+  FakeServer fake(dir, "first");
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  const std::string a = fake.server->address();
+  const std::string config = WriteConfig(dir, SmallConfig("cli", 4, 2, 4));
+
+  CommandResult r = RunCommand(Cli(a, {"experiments", "create", absl::StrCat("--config=", config)}),
+                               dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("created experiment 'cli'"));
+  r = RunCommand(Cli(a, {"experiments", "create", absl::StrCat("--config=", config)}), dir.path());
+  EXPECT_THAT(r.out, HasSubstr("unchanged"));
+
+  r = RunCommand(Cli(a, {"experiments", "list"}), dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("first"));
+  EXPECT_THAT(r.out, HasSubstr("cli"));
+
+  // policy get: JSON that parses back into the message.
+  r = RunCommand(Cli(a, {"policy", "get", "--experiment=cli", "--format=json"}), dir.path());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  v1::Policy policy;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &policy).ok()) << r.out;
+  EXPECT_EQ(policy.experiment(), "cli");
+  EXPECT_EQ(policy.version(), 1);
+  EXPECT_TRUE(policy.exploratory());
+  r = RunCommand(Cli(a, {"policy", "get", "--experiment=cli"}), dir.path());
+  EXPECT_THAT(r.out, HasSubstr("policy of 'cli': version 1, iteration 0, exploratory"));
+
+  // policy act: the exploratory policy has mean 0 and std 1 (SmallConfig).
+  r = RunCommand(Cli(a, {"policy", "act", "--experiment=cli", "--observation=0.5,-0.1"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("mean action [0]"));
+  EXPECT_THAT(r.out, HasSubstr("std 1 per action dim"));
+  r = RunCommand(
+      Cli(a, {"policy", "act", "--experiment=cli", "--observation=0.5,-0.1", "--format=json"}),
+      dir.path());
+  google::protobuf::Struct act;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &act).ok()) << r.out;
+  EXPECT_EQ(act.fields().at("std").number_value(), 1.0);
+  EXPECT_EQ(act.fields().at("mean").list_value().values_size(), 1);
+  // A wrong observation size is a clear error.
+  r = RunCommand(Cli(a, {"policy", "act", "--experiment=cli", "--observation=1,2,3"}), dir.path());
+  EXPECT_NE(r.exit_code, 0);
+  EXPECT_THAT(r.err, HasSubstr("--observation has 3 values, but experiment 'cli' observes 2"));
+  r = RunCommand(Cli(a, {"policy", "act", "--experiment=cli", "--observation=1,x"}), dir.path());
+  EXPECT_THAT(r.err, HasSubstr("--observation: 'x' is not a finite number"));
+
+  // Roll-outs make the fake learner update (4 initial, then every 2); the curve lists them.
+  {
+    auto stub = Stub(a);
+    int next = 0;
+    for (int round = 1; round <= 2; ++round) {
+      grpc::ClientContext ctx;
+      ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+      v1::SubmitRolloutsRequest req;
+      req.set_experiment("cli");
+      for (int i = 0; i < (round == 1 ? 4 : 2); ++i) {
+        *req.add_rollouts() = testing_util::MakeRolloutProto(absl::StrCat("r", next++), 5);
+      }
+      v1::SubmitRolloutsResponse resp;
+      ASSERT_TRUE(stub->SubmitRollouts(&ctx, req, &resp).ok());
+      ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "cli").iteration() >= round; }));
+    }
+  }
+  const std::string png = dir.File("cli.png");
+  r = RunCommand(Cli(a, {"curve", "--experiment=cli", absl::StrCat("--plot=", png)}), dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("iter  policy"));
+  EXPECT_THAT(r.out, HasSubstr(absl::StrCat("wrote ", png)));
+  EXPECT_EQ(testing_util::ReadFileOrEmpty(png).substr(0, 4), "\x89PNG");
+  r = RunCommand(Cli(a, {"curve", "--experiment=cli", "--format=csv"}), dir.path());
+  std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
+  ASSERT_GE(lines.size(), 3u);
+  EXPECT_TRUE(absl::StartsWith(lines[0], "iteration,policy_version,feasible"));
+  r = RunCommand(Cli(a, {"status", "--experiment=cli", "--format=json"}), dir.path());
+  v1::GetStatusResponse status;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &status).ok()) << r.out;
+  ASSERT_EQ(status.experiments_size(), 1);
+  EXPECT_GE(status.experiments(0).iteration(), 2);
+  r = RunCommand(Cli(a, {"status"}), dir.path());
+  EXPECT_THAT(r.out, HasSubstr("experiment 'cli': iteration"));
+  EXPECT_THAT(r.out, HasSubstr("experiment 'first': iteration 0"));
+
+  r = RunCommand(Cli(a, {"experiments", "delete", "cli"}), dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  r = RunCommand(Cli(a, {"policy", "get", "--experiment=cli"}), dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("cli"));
+
+  // Usage errors.
+  r = RunCommand(Cli(a, {"policy", "get"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--experiment is required for 'policy get'"));
+  r = RunCommand(Cli(a, {"frobnicate"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("unknown command 'frobnicate'"));
+  r = RunCommand(Cli(a, {"experiments", "create", "--config=/nonexistent.textproto"}), dir.path());
+  EXPECT_THAT(r.err, HasSubstr("--config: cannot open '/nonexistent.textproto'"));
+}
+
+TEST(CliProcessTest, AnUnreachableServerIsNamed) {
+  TempDir dir;
+  CommandResult r = RunCommand({REPS_CLI_PATH, "--server=127.0.0.1:1", "status"}, dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("cannot reach the learner at 127.0.0.1:1 (is reps-server running "
+                               "there?)"));
+}
+
+TEST(CliProcessTest, HelpListsTheCommandsAndFlags) {
+  TempDir dir;
+  CommandResult r = RunCommand({REPS_CLI_PATH, "--help"}, dir.path());
+  const std::string help = r.out + r.err;
+  for (const char* s : {"experiments list", "experiments create --config=FILE",
+                        "experiments delete NAME", "status", "policy get", "policy act", "curve",
+                        "--server (", "--tls_ca (", "--token_file (", "--observation (",
+                        "--plot (", "--format ("}) {
+    EXPECT_THAT(help, HasSubstr(s)) << help;
+  }
+  r = RunCommand({REPS_SIM_PATH, "--help"}, dir.path());
+  const std::string sim_help = r.out + r.err;
+  for (const char* s : {"--workers (", "--rate_hz (", "--until_iteration (", "--max_rollouts (",
+                        "--max_seconds (", "--evaluate (", "--server (", "--tls_ca ("}) {
+    EXPECT_THAT(sim_help, HasSubstr(s)) << sim_help;
+  }
+}
+
+TEST(CliProcessTest, TokensAndTlsAreUsed) {
+  TempDir dir;
+  const std::string key = dir.File("key.pem");
+  const std::string cert = dir.File("cert.pem");
+  const std::string openssl = absl::StrCat(
+      "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
+      "-subj /CN=localhost -addext subjectAltName=DNS:localhost,IP:127.0.0.1 -keyout '",
+      key, "' -out '", cert, "' 2>/dev/null");
+  ASSERT_EQ(std::system(openssl.c_str()), 0) << "openssl could not make a test certificate";
+  const std::string tokens = dir.File("tokens");
+  std::ofstream(tokens) << "worker worker-token-0123456789 w\nadmin admin-token-0123456789 a\n";
+  std::ofstream(dir.File("admin.token")) << "admin-token-0123456789\n";
+  std::ofstream(dir.File("worker.token")) << "worker-token-0123456789\n";
+  FakeServer fake(dir, "secure",
+                  {absl::StrCat("--tls_cert=", cert), absl::StrCat("--tls_key=", key),
+                   absl::StrCat("--tokens_file=", tokens)});
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  const std::string a = fake.server->address();
+  const std::string ca = absl::StrCat("--tls_ca=", cert);
+  const std::string config = WriteConfig(dir, SmallConfig("other", 4, 2, 4));
+
+  CommandResult r = RunCommand(Cli(a, {ca, "experiments", "list"}), dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("UNAUTHENTICATED"));
+  r = RunCommand(Cli(a, {ca, absl::StrCat("--token_file=", dir.File("worker.token")),
+                         "experiments", "list"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("secure"));
+  r = RunCommand(Cli(a, {ca, absl::StrCat("--token_file=", dir.File("worker.token")),
+                         "experiments", "create", absl::StrCat("--config=", config)}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("PERMISSION_DENIED"));
+  r = RunCommand(Cli(a, {ca, "experiments", "create", absl::StrCat("--config=", config)}),
+                 dir.path(), absl::Seconds(60), {"REPS_TOKEN=admin-token-0123456789"});
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  // Plain text against the TLS server fails (and says where it tried).
+  r = RunCommand(Cli(a, {"--rpc_timeout=2s", "--token=admin-token-0123456789", "status"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr(a));
+  // reps-sim with the worker token over TLS.
+  r = RunCommand(Sim(a, {ca, absl::StrCat("--token_file=", dir.File("worker.token")),
+                         "--experiment=secure", "--env=pendulum", "--max_rollouts=10"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("10 acknowledged"));
+}
+
+}  // namespace
+}  // namespace reps
