@@ -247,7 +247,9 @@ int Run() {
   const absl::Time start = absl::Now();
   absl::Time next_progress = start + absl::Seconds(progress_seconds);
   absl::Time next_status = start;
+  absl::Time lost_at = absl::InfinitePast();
   int64_t iteration = -1;
+  bool reachable = true;
   std::string server_state;
   std::string stop_reason;
   while (stop_reason.empty()) {
@@ -281,11 +283,22 @@ int Run() {
       if (st.ok() && st->experiments_size() == 1) {
         iteration = st->experiments(0).iteration();
         server_state = st->experiments(0).state();
+        if (!reachable) {
+          std::printf("reps-sim: the learner at %s answers again (after %.1f s)\n",
+                      co->address.c_str(), absl::ToDoubleSeconds(now - lost_at));
+          reachable = true;
+        }
         if (until_iteration > 0 && iteration >= until_iteration) {
           stop_reason = absl::StrCat("--until_iteration=", until_iteration, " reached");
         }
-      } else {
-        server_state = absl::StrCat("unreachable: ", st.status().message());
+      } else if (reachable && !st.ok() && IsRetryable(st.status().code())) {
+        reachable = false;
+        lost_at = now;
+        std::printf("reps-sim: the learner is unreachable (%s); workers keep their policy and "
+                    "finished roll-outs stay queued for upload\n",
+                    std::string(st.status().message()).c_str());
+      } else if (!st.ok()) {
+        server_state = absl::StrCat("status error: ", st.status().message());
       }
     }
     if (progress_seconds > 0 && (now >= next_progress || !stop_reason.empty())) {
@@ -306,12 +319,18 @@ int Run() {
                                                p.window_reward / p.window_steps,
                                                static_cast<long long>(p.window_rollouts)));
       }
-      if (p.waiting == wo.workers && wo.pace == SimWorkerOptions::Pace::kLearner) {
-        absl::StrAppend(&line, " | waiting for the learner");
+      if (!reachable) {
+        absl::StrAppend(&line, " | server unreachable, retrying");
+      } else {
+        if (p.waiting == wo.workers && wo.pace == SimWorkerOptions::Pace::kLearner) {
+          absl::StrAppend(&line, " | waiting for the learner");
+        }
+        if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);
+        if (u.retrying) absl::StrAppend(&line, " | upload retrying");
+        if (!p.last_warning.empty() && !u.retrying) {
+          absl::StrAppend(&line, " | ", p.last_warning.substr(0, 160));
+        }
       }
-      if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);
-      if (u.retrying) absl::StrAppend(&line, " | upload retrying: ", u.last_error);
-      if (!p.last_warning.empty() && !u.retrying) absl::StrAppend(&line, " | ", p.last_warning);
       std::printf("%s\n", line.c_str());
       std::fflush(stdout);
     }

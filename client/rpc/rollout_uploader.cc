@@ -221,7 +221,7 @@ absl::Status RolloutUploader::SubmitUntilDone(const std::vector<v1::Rollout>& ba
     if (!IsRetryable(resp.status().code())) return resp.status();
     // Transient: the client already retried a few times; keep the same ids and wait a
     // backoff before the next round, without end (the server may be restarting).
-    absl::Duration wait = client_->Backoff(std::min(round + 3, 30));
+    absl::Duration wait = client_->Backoff(std::min(round, 30));
     absl::MutexLock lock(&mu_);
     ++stats_.failed_rounds;
     stats_.retrying = true;

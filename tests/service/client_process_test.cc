@@ -192,8 +192,8 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
       << sim.out() << sim.err();
   server->process().Signal(SIGKILL);
   ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
-  // reps-sim notices (its progress line says the server is unreachable) and keeps going.
-  EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), "unreachable"); },
+  // reps-sim notices (and says so) and keeps going.
+  EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), "the learner is unreachable"); },
                         absl::Seconds(30)))
       << sim.out();
   EXPECT_TRUE(sim.running());
@@ -204,6 +204,7 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
   EXPECT_EQ(sim.ExitCode(absl::Seconds(180)), 0) << sim.out() << sim.err();
   const std::string out = sim.out();
   EXPECT_THAT(out, HasSubstr("stopped (--max_rollouts=150 reached)"));
+  EXPECT_THAT(out, HasSubstr("answers again"));
   EXPECT_THAT(out, HasSubstr("150 roll-outs"));
   EXPECT_THAT(out, HasSubstr("150 acknowledged"));
   EXPECT_THAT(out, HasSubstr("0 refused, 0 unsent"));

@@ -19,3 +19,10 @@ reps_add_test(reps_experiment_learning_test
   SOURCES experiment_learning_test.cc
   LIBS reps_experiment
   LABELS learning)
+# The simulator workers' pure parts (layout check, mean-policy evaluation); the workers against
+# servers are tested across processes in tests/service/client_process_test.cc.
+reps_add_test(reps_sim_worker_test
+  SOURCES worker_test.cc
+  LIBS reps_sim_worker
+  LABELS sim)
+target_include_directories(reps_sim_worker_test PRIVATE ${PROJECT_SOURCE_DIR})

@@ -1,0 +1,123 @@
+// The worker library's pure parts: the environment/experiment layout check and the mean-policy
+// evaluation (the demo's swing-up verdict), with hand-made controllers.
+#include <cmath>
+
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "sim/environments.h"
+#include "sim/pendulum.h"
+#include "sim/worker.h"
+#include "sim/worker_eval.h"
+#include "tests/sim/test_policies.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using testing_sim::ConstantPolicy;
+using testing_sim::FunctionPolicy;
+
+ActionBounds PendulumBounds() { return (*Pendulum::Create({}))->action_bounds(); }
+
+v1::ExperimentConfig PendulumConfig() {
+  v1::ExperimentConfig c;
+  c.set_name("p");
+  c.mutable_observation()->set_dim(2);
+  c.mutable_observation()->add_periodic_dims(0);
+  c.mutable_action_bounds()->add_low(-30);
+  c.mutable_action_bounds()->add_high(30);
+  return c;
+}
+
+// Energy pumping far from upright, a PD catch near it (theta = 0 is upright).
+Eigen::VectorXd SwingUp(const Eigen::VectorXd& s) {
+  const double theta = std::atan2(std::sin(s(0)), std::cos(s(0)));
+  const double omega = s(1);
+  const double energy = 0.5 * Pendulum::kInertia * omega * omega +
+                        Pendulum::kGravityTorque * std::cos(theta);
+  double u;
+  if (std::cos(theta) > 0.85) {
+    u = -120.0 * theta - 25.0 * omega;
+  } else {
+    const double pump = Pendulum::kGravityTorque - energy;  // > 0: needs energy
+    u = (omega >= 0 ? 1.0 : -1.0) * (pump > 0 ? 30.0 : -5.0);
+  }
+  return Eigen::VectorXd::Constant(1, std::clamp(u, -30.0, 30.0));
+}
+
+TEST(WorkerEvalTest, AngleFromUprightWrapsAroundTheCircle) {
+  EXPECT_DOUBLE_EQ(AngleFromUpright(0.0), 0.0);
+  EXPECT_NEAR(AngleFromUpright(M_PI), M_PI, 1e-12);
+  EXPECT_NEAR(AngleFromUpright(2 * M_PI - 0.1), 0.1, 1e-12);
+  EXPECT_NEAR(AngleFromUpright(-0.2), 0.2, 1e-12);
+}
+
+TEST(WorkerEvalTest, NoTorqueLeavesThePendulumHanging) {
+  FunctionPolicy none = ConstantPolicy(2, PendulumBounds(), 0.0);
+  EvaluationOptions o;
+  o.episodes = 3;
+  absl::StatusOr<EvaluationResult> r = EvaluateMeanPolicy(none, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->is_pendulum);
+  EXPECT_FALSE(r->swings_up);
+  EXPECT_NEAR(r->final_angle_from_upright, M_PI, 1e-9);
+  EXPECT_EQ(r->first_upright_seconds, -1.0);
+  EXPECT_EQ(r->noisy_swing_ups, 0);
+  // Hanging costs -10 pi^2 per step (reward of Sec. 3.5, theta in [-pi/2, 3pi/2)), noise aside.
+  EXPECT_LT(r->mean_reward_per_step, -50);
+}
+
+TEST(WorkerEvalTest, AnEnergyPumpingControllerSwingsUp) {
+  FunctionPolicy controller(2, PendulumBounds(), SwingUp);
+  EvaluationOptions o;
+  o.episodes = 5;
+  absl::StatusOr<EvaluationResult> r = EvaluateMeanPolicy(controller, o);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->swings_up) << r->final_angle_from_upright;
+  EXPECT_LT(r->final_angle_from_upright, 0.05);
+  EXPECT_GT(r->first_upright_seconds, 0.0);
+  EXPECT_GT(r->noisy_swing_ups, 0);
+}
+
+TEST(WorkerEvalTest, RefusesAPolicyForAnotherEnvironment) {
+  FunctionPolicy none = ConstantPolicy(3, PendulumBounds(), 0.0);
+  EXPECT_THAT(std::string(EvaluateMeanPolicy(none, {}).status().message()),
+              HasSubstr("the policy maps 3 observation dims"));
+  EvaluationOptions bad;
+  bad.steps = 0;
+  EXPECT_THAT(std::string(EvaluateMeanPolicy(none, bad).status().message()),
+              HasSubstr("eval steps = 0"));
+}
+
+TEST(WorkerTest, EnvironmentMustMatchTheExperimentsLayout) {
+  std::unique_ptr<Environment> pendulum = *MakeEnvironment("pendulum");
+  EXPECT_TRUE(CheckEnvironmentMatchesExperiment(*pendulum, PendulumConfig()).ok());
+  v1::ExperimentConfig c = PendulumConfig();
+  c.mutable_observation()->clear_periodic_dims();
+  EXPECT_THAT(std::string(CheckEnvironmentMatchesExperiment(*pendulum, c).message()),
+              HasSubstr("observation.periodic_dims is [] but the environment's angles are [0]"));
+  c = PendulumConfig();
+  c.mutable_action_bounds()->set_high(0, 40);
+  EXPECT_THAT(std::string(CheckEnvironmentMatchesExperiment(*pendulum, c).message()),
+              HasSubstr("action_bounds[0] = [-30, 40] is not inside the environment's [-30, 30]"));
+  c = PendulumConfig();
+  c.mutable_observation()->set_dim(3);
+  EXPECT_THAT(std::string(CheckEnvironmentMatchesExperiment(*pendulum, c).message()),
+              HasSubstr("observation.dim is 3 but the environment observes 2"));
+}
+
+TEST(WorkerTest, OptionsAreValidatedNamingTheField) {
+  SimWorkerOptions o;
+  EXPECT_TRUE(o.Validate().ok());
+  o.workers = 0;
+  EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("workers = 0"));
+  o.workers = 1;
+  o.rate_hz = -1;
+  EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("rate_hz = -1"));
+  o.rate_hz = 10;
+  o.worker_prefix = "has space";
+  EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("worker_prefix 'has space'"));
+}
+
+}  // namespace
+}  // namespace reps
