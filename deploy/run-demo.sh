@@ -1,0 +1,165 @@
+#!/usr/bin/env bash
+# The NP-REPS demo, end to end on this machine: installs and builds (deploy/setup.sh), starts
+# reps-server on loopback with a temporary data directory, creates the pendulum swing-up
+# experiment (deploy/experiments/pendulum.textproto) with reps-cli, runs 4 simulator workers
+# (reps-sim --workers=4 --rate_hz=0) until the learner has done 20 iterations, prints the
+# learning curve, writes reps-demo/learning_curve.png, evaluates whether the final policy's
+# mean swings the pendulum up from hanging, and stops everything it started (also on Ctrl-C).
+#
+#   bash deploy/run-demo.sh                     # everything (as root or with sudo for apt)
+#   REPS_SKIP_APT=1 bash deploy/run-demo.sh     # machine already has the packages
+#   bash deploy/run-demo.sh --skip-setup        # binaries already built in build/
+#
+# Options:
+#   --iterations N   learner updates to wait for (default 20)
+#   --workers N      simulator worker threads (default 4)
+#   --out DIR        output folder (default: reps-demo/ in the repository)
+#   --max-seconds S  give up on the learning phase after S seconds (default 780, so the whole
+#                    demo stays within 15 minutes on a 2-core machine)
+#   --skip-setup     do not run deploy/setup.sh (use the binaries in build/ or $REPS_BUILD_DIR)
+# Output: DIR/learning_curve.png, DIR/learning_curve.csv, DIR/server.log, DIR/sim.log,
+# DIR/evaluation.txt. Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
+set -euo pipefail
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+build="${REPS_BUILD_DIR:-$here/build}"
+iterations=20
+workers=4
+out="$here/reps-demo"
+max_seconds=780
+skip_setup=0
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --iterations) iterations="$2"; shift 2 ;;
+    --workers) workers="$2"; shift 2 ;;
+    --out) out="$2"; shift 2 ;;
+    --max-seconds) max_seconds="$2"; shift 2 ;;
+    --skip-setup) skip_setup=1; shift ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+
+start=$SECONDS
+say() { printf '\n=== [%3ds] %s\n' $((SECONDS - start)) "$*"; }
+
+# --- Everything started below is recorded here and stopped on exit, Ctrl-C or TERM. ---
+pgids=()
+tmp=""
+cleanup() {
+  local status=$?
+  trap - EXIT INT TERM
+  for pg in "${pgids[@]}"; do
+    kill -TERM -- "-$pg" 2>/dev/null || true
+  done
+  for pg in "${pgids[@]}"; do
+    for _ in $(seq 1 100); do  # up to 10 s for a graceful stop
+      kill -0 -- "-$pg" 2>/dev/null || break
+      sleep 0.1
+    done
+    kill -KILL -- "-$pg" 2>/dev/null || true
+  done
+  if [[ -n "$tmp" ]]; then rm -rf "$tmp"; fi
+  exit "$status"
+}
+trap cleanup EXIT
+trap 'echo; echo "run-demo.sh: interrupted; stopping what it started"; exit 130' INT TERM
+
+# start_bg LOG CMD...: runs CMD in its own process group (setsid), output to LOG; sets $bg_pid.
+start_bg() {
+  local log="$1"; shift
+  setsid "$@" >"$log" 2>&1 < /dev/null &
+  bg_pid=$!
+  pgids+=("$bg_pid")
+}
+
+if [[ $skip_setup -eq 0 ]]; then
+  say "setup: packages and build (deploy/setup.sh)"
+  REPS_BUILD_DIR="$build" "$here/deploy/setup.sh"
+fi
+server_bin="$build/server/reps-server"
+cli="$build/client/reps-cli"
+sim="$build/sim/reps-sim"
+for b in "$server_bin" "$cli" "$sim"; do
+  if [[ ! -x "$b" ]]; then
+    echo "run-demo.sh: $b is missing; run without --skip-setup (or build first)" >&2
+    exit 1
+  fi
+done
+
+mkdir -p "$out"
+rm -f "$out/learning_curve.png" "$out/learning_curve.csv" "$out/evaluation.txt"
+tmp="$(mktemp -d "${TMPDIR:-/tmp}/reps-demo.XXXXXX")"
+
+say "starting reps-server on loopback (data in $tmp/data)"
+start_bg "$out/server.log" "$server_bin" --listen=127.0.0.1:0 --data_dir="$tmp/data" \
+  --port_file="$tmp/port" --metrics_port=0
+server_pid=$bg_pid
+for _ in $(seq 1 600); do
+  [[ -s "$tmp/port" ]] && break
+  if ! kill -0 "$server_pid" 2>/dev/null; then
+    echo "run-demo.sh: reps-server exited at start; its log:" >&2
+    cat "$out/server.log" >&2
+    exit 1
+  fi
+  sleep 0.1
+done
+address="$(sed -n 's/^grpc=//p' "$tmp/port")"
+metrics="$(sed -n 's/^metrics=//p' "$tmp/port")"
+if [[ -z "$address" ]]; then
+  echo "run-demo.sh: reps-server did not report its port within 60 s" >&2
+  exit 1
+fi
+echo "reps-server listening on $address (metrics: http://127.0.0.1:$metrics/metrics)"
+head -n 1 "$out/server.log"
+
+say "creating the pendulum experiment (reps-cli experiments create)"
+"$cli" --server="$address" experiments create --config="$here/deploy/experiments/pendulum.textproto"
+
+say "running $workers simulator workers until iteration $iterations (reps-sim; progress every 10 s)"
+learn_start=$SECONDS
+set +e
+"$sim" --server="$address" --experiment=pendulum --workers="$workers" --rate_hz=0 \
+  --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10 \
+  2>&1 | tee "$out/sim.log"
+sim_status=${PIPESTATUS[0]}
+set -e
+learn_seconds=$((SECONDS - learn_start))
+if [[ $sim_status -ne 0 ]]; then
+  echo "run-demo.sh: reps-sim exited with status $sim_status" >&2
+fi
+
+say "learning curve (reps-cli curve)"
+"$cli" --server="$address" curve --experiment=pendulum --plot="$out/learning_curve.png"
+"$cli" --server="$address" curve --experiment=pendulum --format=csv > "$out/learning_curve.csv"
+
+say "evaluating the final policy's mean from hanging at rest (reps-sim --evaluate)"
+"$sim" --server="$address" --experiment=pendulum --evaluate | tee "$out/evaluation.txt"
+
+iter_done=$(($(wc -l < "$out/learning_curve.csv") - 1))
+rollouts="$("$cli" --server="$address" status --experiment=pendulum |
+  sed -n 's/.*roll-outs: \([0-9]*\) stored.*/\1/p' | head -n 1)"
+first_reward="$(sed -n '2p' "$out/learning_curve.csv" | cut -d, -f5)"
+last_reward="$(tail -n 1 "$out/learning_curve.csv" | cut -d, -f5)"
+verdict="$(sed -n 's/^ *swing-up: //p' "$out/evaluation.txt")"
+final_angle="$(sed -n 's/.*after [0-9.]* s: \([0-9.]*\) rad from upright.*/\1/p' "$out/evaluation.txt")"
+
+say "stopping reps-server"
+kill -TERM "$server_pid" 2>/dev/null || true
+for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1; done
+
+total=$((SECONDS - start))
+echo
+echo "================ NP-REPS demo summary ================"
+printf 'iterations completed:     %s of %s (learning phase %dm%02ds; whole demo %dm%02ds)\n' \
+  "${iter_done:-?}" "$iterations" $((learn_seconds / 60)) $((learn_seconds % 60)) \
+  $((total / 60)) $((total % 60))
+printf 'roll-outs stored:         %s\n' "${rollouts:-?}"
+printf 'training reward per step: %s at iteration 1 -> %s at the last iteration\n' \
+  "${first_reward:-?}" "${last_reward:-?}"
+printf 'final angle from upright: %s rad after 10 s from hanging (mean policy, no noise)\n' \
+  "${final_angle:-?}"
+printf 'swing-up:                 %s\n' "${verdict:-unknown}"
+printf 'learning curve:           %s\n' "$out/learning_curve.png"
+echo "======================================================"
+[[ $sim_status -eq 0 && -s "$out/learning_curve.png" ]]
