@@ -49,11 +49,12 @@ tmp=""
 cleanup() {
   local status=$?
   trap - EXIT INT TERM
-  for pg in "${pgids[@]}"; do
-    kill -TERM -- "-$pg" 2>/dev/null || true
-  done
-  for pg in "${pgids[@]}"; do
-    for _ in $(seq 1 100); do  # up to 10 s for a graceful stop
+  # Newest first: the workers upload what they hold before the server stops.
+  local i pg
+  for ((i = ${#pgids[@]} - 1; i >= 0; i--)); do
+    pg="${pgids[$i]}"
+    kill -TERM -- "-$pg" 2>/dev/null || continue
+    for _ in $(seq 1 150); do  # up to 15 s for a graceful stop, then SIGKILL
       kill -0 -- "-$pg" 2>/dev/null || break
       sleep 0.1
     done
@@ -118,11 +119,17 @@ say "creating the pendulum experiment (reps-cli experiments create)"
 
 say "running $workers simulator workers until iteration $iterations (reps-sim; progress every 10 s)"
 learn_start=$SECONDS
+# reps-sim runs in its own process group like the server (the traps stop it cleanly); its
+# progress is shown by tail. `wait` lets INT/TERM traps run at once.
+start_bg "$out/sim.log" "$sim" --server="$address" --experiment=pendulum --workers="$workers" \
+  --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10
+sim_pid=$bg_pid
+tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
+tail_pid=$!
 set +e
-"$sim" --server="$address" --experiment=pendulum --workers="$workers" --rate_hz=0 \
-  --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10 \
-  2>&1 | tee "$out/sim.log"
-sim_status=${PIPESTATUS[0]}
+wait "$sim_pid"
+sim_status=$?
+wait "$tail_pid"
 set -e
 learn_seconds=$((SECONDS - learn_start))
 if [[ $sim_status -ne 0 ]]; then
@@ -143,6 +150,7 @@ first_reward="$(sed -n '2p' "$out/learning_curve.csv" | cut -d, -f5)"
 last_reward="$(tail -n 1 "$out/learning_curve.csv" | cut -d, -f5)"
 verdict="$(sed -n 's/^ *swing-up: //p' "$out/evaluation.txt")"
 final_angle="$(sed -n 's/.*after [0-9.]* s: \([0-9.]*\) rad from upright.*/\1/p' "$out/evaluation.txt")"
+noisy="$(sed -n 's/.*upright: \([0-9]* of [0-9]*\)$/\1/p' "$out/evaluation.txt")"
 
 say "stopping reps-server"
 kill -TERM "$server_pid" 2>/dev/null || true
@@ -159,6 +167,8 @@ printf 'training reward per step: %s at iteration 1 -> %s at the last iteration\
   "${first_reward:-?}" "${last_reward:-?}"
 printf 'final angle from upright: %s rad after 10 s from hanging (mean policy, no noise)\n' \
   "${final_angle:-?}"
+printf 'with control noise:       %s episodes from hanging end within 0.3 rad of upright\n' \
+  "${noisy:-?}"
 printf 'swing-up:                 %s\n' "${verdict:-unknown}"
 printf 'learning curve:           %s\n' "$out/learning_curve.png"
 echo "======================================================"

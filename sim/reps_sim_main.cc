@@ -356,6 +356,9 @@ int Run() {
               static_cast<long long>(unsent), static_cast<long long>(p.max_version));
   std::fflush(stdout);
   if (!(*pool)->status().ok()) return Fail((*pool)->status());
+  // Ctrl-C tells the calling shell script that the user interrupted (after the clean stop);
+  // SIGTERM is a service manager's orderly stop and exits 0.
+  const int exit_ok = g_signal.load() == SIGINT ? 130 : 0;
   if (u.refused > 0) {
     return Fail(absl::InternalError(absl::StrCat(u.refused, " roll-outs were refused by the "
                                                  "server; last error: ", u.last_error)));
@@ -366,7 +369,7 @@ int Run() {
                     u.last_error.empty() ? "" : absl::StrCat(" (last error: ", u.last_error, ")"))),
                 3);
   }
-  return 0;
+  return exit_ok;
 }
 
 }  // namespace
@@ -385,8 +388,9 @@ int main(int argc, char** argv) {
       "  reps-sim --server=127.0.0.1:50051 --experiment=pendulum --workers=4 --rate_hz=0 "
       "--until_iteration=20\n"
       "  reps-sim --experiment=pendulum --evaluate      # does the current policy swing up?\n"
-      "Exit status: 0 all roll-outs acknowledged; 1 error; 2 bad flags; 3 some roll-outs could "
-      "not be uploaded before the drain timeout.");
+      "Exit status: 0 all roll-outs acknowledged (also after SIGTERM); 130 the same after "
+      "SIGINT (Ctrl-C); 1 error; 2 bad flags; 3 some roll-outs could not be uploaded before the "
+      "drain timeout.");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }

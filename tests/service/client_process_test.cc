@@ -243,6 +243,27 @@ TEST(SimProcessTest, ThirtyTwoConcurrentWorkersRunWithoutErrors) {
   EXPECT_THAT(fake.server->log(), Not(HasSubstr(" E ")));
 }
 
+TEST(SimProcessTest, SigtermStopsCleanlyAfterUploadingWhatIsQueued) {
+  TempDir dir;
+  FakeServer fake(dir, "stop");
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  testing_util::ChildProcess sim(
+      Sim(fake.server->address(), {"--experiment=stop", "--env=pendulum", "--workers=3",
+                                   "--rate_hz=500", "--progress_seconds=0.5"}),
+      dir.File("sim.out"), dir.File("sim.err"));
+  auto stub = Stub(fake.server->address());
+  ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "stop").rollouts_total() >= 10; }))
+      << sim.out() << sim.err();
+  sim.Signal(SIGTERM);
+  EXPECT_EQ(sim.ExitCode(absl::Seconds(60)), 0) << sim.out() << sim.err();
+  const std::string out = sim.out();
+  EXPECT_THAT(out, HasSubstr("stopped (SIGTERM)"));
+  EXPECT_THAT(out, HasSubstr("0 refused, 0 unsent"));
+  // What it reports as acknowledged is what the server holds (the roll-outs cut short by the
+  // stop included).
+  EXPECT_EQ(StatusOf(stub.get(), "stop").rollouts_total(), NumberBefore(out, "acknowledged"));
+}
+
 TEST(SimProcessTest, RefusesAnEnvironmentThatDoesNotFitTheExperiment) {
   TempDir dir;
   FakeServer fake(dir, "mismatch");
