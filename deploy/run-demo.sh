@@ -159,7 +159,7 @@ for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1;
 total=$((SECONDS - start))
 echo
 echo "================ NP-REPS demo summary ================"
-printf 'iterations completed:     %s of %s (learning phase %dm%02ds; whole demo %dm%02ds)\n' \
+printf 'iterations completed:     %s (target %s; learning phase %dm%02ds; whole demo %dm%02ds)\n' \
   "${iter_done:-?}" "$iterations" $((learn_seconds / 60)) $((learn_seconds % 60)) \
   $((total / 60)) $((total % 60))
 printf 'roll-outs stored:         %s\n' "${rollouts:-?}"

@@ -1,0 +1,65 @@
+#!/usr/bin/env bash
+# Makes what a networked reps-server needs (it refuses anything but loopback without them): a
+# self-signed TLS certificate and key, and a tokens file with one admin and one worker token,
+# plus each token in its own file for the clients (--token_file). For compose, Kubernetes and
+# systemd (deploy/README.md). A real deployment should use certificates from its own CA.
+#
+#   deploy/make-secrets.sh [--out DIR] [--names learner,reps-learner,...] [--days N]
+#                          [--world-readable]
+#
+# --out    where to write (default deploy/secrets; created mode 0755 with a .gitignore of *)
+# --names  DNS names the certificate is valid for (default: learner, reps-learner and its
+#          Kubernetes service names, localhost); 127.0.0.1 is always included
+# --days   certificate lifetime (default 365)
+# --world-readable  make the key and tokens mode 0644 (default 0600), for containers that run
+#          as another uid and read DIR through a bind mount (compose); the server then warns
+#          that its tokens file is readable by others, rightly: keep DIR on a private host.
+# Files: server.pem (certificate, also the clients' --tls_ca), server.key, tokens,
+# admin.token, worker.token. Existing files are kept (delete them to rotate).
+set -euo pipefail
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")" && pwd)"
+out="$here/secrets"
+names="learner,reps-learner,reps-learner.default.svc,reps-learner.default.svc.cluster.local,localhost"
+days=365
+mode=0600
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --out) out="$2"; shift 2 ;;
+    --names) names="$2"; shift 2 ;;
+    --days) days="$2"; shift 2 ;;
+    --world-readable) mode=0644; shift ;;
+    -h|--help) sed -n '2,18p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "make-secrets.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+command -v openssl >/dev/null || { echo "make-secrets.sh: openssl is not installed" >&2; exit 1; }
+mkdir -p "$out"
+[[ -f "$out/.gitignore" ]] || printf '*\n' > "$out/.gitignore"
+
+san="IP:127.0.0.1"
+IFS=',' read -ra list <<< "$names"
+for n in "${list[@]}"; do san="$san,DNS:$n"; done
+first="${list[0]:-localhost}"
+
+if [[ ! -f "$out/server.pem" || ! -f "$out/server.key" ]]; then
+  openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days "$days" \
+    -subj "/CN=$first" -addext "subjectAltName=$san" \
+    -keyout "$out/server.key" -out "$out/server.pem" 2>/dev/null
+  echo "wrote $out/server.pem and server.key (valid for $san, $days days)"
+else
+  echo "kept the existing $out/server.pem and server.key"
+fi
+token() { head -c 24 /dev/urandom | od -An -tx1 | tr -d ' \n'; }
+if [[ ! -f "$out/tokens" ]]; then
+  admin="$(token)"
+  worker="$(token)"
+  printf '# <worker|admin> <token> [name]  (reps-server --tokens_file)\nadmin %s operator\nworker %s workers\n' \
+    "$admin" "$worker" > "$out/tokens"
+  printf '%s\n' "$admin" > "$out/admin.token"
+  printf '%s\n' "$worker" > "$out/worker.token"
+  echo "wrote $out/tokens, admin.token and worker.token"
+else
+  echo "kept the existing $out/tokens"
+fi
+chmod 0644 "$out/server.pem"
+chmod "$mode" "$out/server.key" "$out/tokens" "$out/admin.token" "$out/worker.token"
