@@ -8,6 +8,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <chrono>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -244,17 +245,25 @@ int Run() {
               pace.c_str(), static_cast<unsigned long long>(wo.seed), (*pool)->run_tag().c_str());
   std::fflush(stdout);
 
-  const absl::Time start = absl::Now();
-  absl::Time next_progress = start + absl::Seconds(progress_seconds);
-  absl::Time next_status = start;
-  absl::Time lost_at = absl::InfinitePast();
+  // Elapsed times on the steady clock (a wall-clock step must not stop or extend a run).
+  using Steady = std::chrono::steady_clock;
+  const auto seconds = [](double s) {
+    return std::chrono::duration_cast<Steady::duration>(std::chrono::duration<double>(s));
+  };
+  const Steady::time_point start = Steady::now();
+  const auto since = [&](Steady::time_point t) {
+    return std::chrono::duration<double>(Steady::now() - t).count();
+  };
+  Steady::time_point next_progress = start + seconds(progress_seconds);
+  Steady::time_point next_status = start;
+  Steady::time_point lost_at = start;
   int64_t iteration = -1;
   bool reachable = true;
   std::string server_state;
   std::string stop_reason;
   while (stop_reason.empty()) {
     absl::SleepFor(absl::Milliseconds(50));
-    const absl::Time now = absl::Now();
+    const Steady::time_point now = Steady::now();
     if (const int sig = g_signal.load(); sig != 0) {
       stop_reason = sig == SIGINT ? "SIGINT" : "SIGTERM";
       break;
@@ -267,12 +276,12 @@ int Run() {
       stop_reason = absl::StrCat("--max_rollouts=", wo.max_rollouts, " reached");
       break;
     }
-    if (max_seconds > 0 && now - start >= absl::Seconds(max_seconds)) {
+    if (max_seconds > 0 && now - start >= seconds(max_seconds)) {
       stop_reason = absl::StrCat("--max_seconds=", max_seconds, " reached");
       break;
     }
     if ((until_iteration > 0 || progress_seconds > 0) && now >= next_status) {
-      next_status = now + absl::Seconds(1);
+      next_status = now + seconds(1);
       v1::GetStatusRequest req;
       req.set_experiment(experiment);
       CallOptions once;
@@ -285,7 +294,7 @@ int Run() {
         server_state = st->experiments(0).state();
         if (!reachable) {
           std::printf("reps-sim: the learner at %s answers again (after %.1f s)\n",
-                      co->address.c_str(), absl::ToDoubleSeconds(now - lost_at));
+                      co->address.c_str(), since(lost_at));
           reachable = true;
         }
         if (until_iteration > 0 && iteration >= until_iteration) {
@@ -302,12 +311,12 @@ int Run() {
       }
     }
     if (progress_seconds > 0 && (now >= next_progress || !stop_reason.empty())) {
-      next_progress = now + absl::Seconds(progress_seconds);
+      next_progress = now + seconds(progress_seconds);
       const SimWorkerProgress p = (*pool)->TakeProgress();
       const RolloutUploaderStats u = uploader.stats();
       std::string line = absl::StrFormat(
           "[%6.1fs] roll-outs %lld run, %lld sent (%lld queued) | policy v%lld",
-          absl::ToDoubleSeconds(now - start), static_cast<long long>(p.rollouts),
+          since(start), static_cast<long long>(p.rollouts),
           static_cast<long long>(u.accepted + u.duplicates),
           static_cast<long long>(u.queued + u.in_flight), static_cast<long long>(p.max_version));
       if (p.min_version != p.max_version) {
@@ -323,7 +332,8 @@ int Run() {
         absl::StrAppend(&line, " | server unreachable, retrying");
       } else {
         if (p.waiting == wo.workers && wo.pace == SimWorkerOptions::Pace::kLearner) {
-          absl::StrAppend(&line, " | waiting for the learner");
+          absl::StrAppend(&line, " | waiting for the learner (wants ", p.demand_until,
+                          " more, ", p.demand_here, " here; newest v", p.demand_latest, ")");
         }
         if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);
         if (u.retrying) absl::StrAppend(&line, " | upload retrying");
@@ -349,7 +359,7 @@ int Run() {
   std::printf("reps-sim: stopped (%s) after %.1f s: %lld roll-outs (%lld steps) run, %lld "
               "acknowledged (%lld were resubmits the server already had), %lld refused, %lld "
               "unsent; last policy v%lld\n",
-              stop_reason.c_str(), absl::ToDoubleSeconds(absl::Now() - start),
+              stop_reason.c_str(), since(start),
               static_cast<long long>(p.rollouts), static_cast<long long>(p.steps),
               static_cast<long long>(u.accepted + u.duplicates),
               static_cast<long long>(u.duplicates), static_cast<long long>(u.refused),

@@ -208,6 +208,11 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
     first = false;
     p.waiting += s->waiting.load() ? 1 : 0;
   }
+  const RolloutUploaderStats u = uploader_->stats();
+  p.demand_latest = std::max(status_version_, u.latest_policy_version);
+  p.demand_until =
+      u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
+  p.demand_here = u.queued + u.in_flight + in_progress_.load();
   progress_.window_rollouts = 0;
   progress_.window_steps = 0;
   progress_.window_reward = 0.0;
@@ -221,22 +226,26 @@ bool SimWorkerPool::WaitForDemand(int64_t version) {
     if (stopping()) return false;
     const RolloutUploaderStats u = uploader_->stats();
     int64_t latest, until;
-    bool poll = false;
     {
       absl::MutexLock lock(&mu_);
       latest = std::max(status_version_, u.latest_policy_version);
-      until = status_until_update_;
-      if (u.last_ack_time > status_time_) until = u.rollouts_until_update;
-      if (!status_polling_ && absl::Now() - std::max(status_time_, u.last_ack_time) >=
-                                  options_.demand_poll) {
-        status_polling_ = true;
-        poll = true;
-      }
+      // The newer of the two views: an acknowledgement after the last status poll, or the poll.
+      until = u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
     }
     if (latest > version) return true;  // a newer policy: the caller refreshes
     // Roll-outs queued here or still running count toward the server's demand.
     const int64_t here = u.queued + u.in_flight + in_progress_.load();
-    if (until >= 0 && until - here > 0 && !poll) return true;
+    if (until >= 0 && until - here > 0) return true;
+    // No demand known: one worker at a time asks the server, at most every demand_poll.
+    bool poll = false;
+    {
+      absl::MutexLock lock(&mu_);
+      if (!status_polling_ && SteadyClock::now() - status_time_ >=
+                                  absl::ToChronoNanoseconds(options_.demand_poll)) {
+        status_polling_ = true;
+        poll = true;
+      }
+    }
     if (!poll) {
       absl::SleepFor(std::min(options_.demand_poll / 4, absl::Milliseconds(20)));
       continue;
@@ -247,11 +256,13 @@ bool SimWorkerPool::WaitForDemand(int64_t version) {
     call.max_attempts = 1;
     call.timeout = absl::Seconds(10);
     call.cancel = cancel_;
+    const int64_t batches_before = uploader_->stats().batches;
     absl::StatusOr<v1::GetStatusResponse> st = client_->GetStatus(req, call);
     {
       absl::MutexLock lock(&mu_);
       status_polling_ = false;
-      status_time_ = absl::Now();
+      status_time_ = SteadyClock::now();
+      status_after_batches_ = batches_before;
       if (st.ok() && st->experiments_size() == 1) {
         status_version_ = st->experiments(0).policy_version();
         status_until_update_ = st->experiments(0).rollouts_until_update();

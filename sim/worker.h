@@ -18,6 +18,7 @@
 #define REPS_SIM_WORKER_H_
 
 #include <atomic>
+#include <chrono>
 #include <cstdint>
 #include <memory>
 #include <string>
@@ -69,6 +70,11 @@ struct SimWorkerProgress {
   int64_t max_version = 0;
   int64_t overruns = 0;  // rate_hz: control cycles missed
   int64_t waiting = 0;   // workers waiting for the learner (demand or queue room) now
+  // Pace::kLearner, the demand as the pool sees it: roll-outs the server still wants (-1:
+  // unknown), roll-outs running or queued here, the newest version known.
+  int64_t demand_until = -1;
+  int64_t demand_here = 0;
+  int64_t demand_latest = 0;
   // Since the previous TakeProgress():
   int64_t window_rollouts = 0;
   int64_t window_steps = 0;
@@ -131,7 +137,10 @@ class SimWorkerPool {
   // The server's demand as last seen by GetStatus (Pace::kLearner).
   int64_t status_version_ ABSL_GUARDED_BY(mu_) = 0;
   int64_t status_until_update_ ABSL_GUARDED_BY(mu_) = -1;
-  absl::Time status_time_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  // When the last poll finished (steady clock) and how many acknowledgements the uploader had
+  // received before it was sent (later acknowledgements are newer information).
+  std::chrono::steady_clock::time_point status_time_ ABSL_GUARDED_BY(mu_);
+  int64_t status_after_batches_ ABSL_GUARDED_BY(mu_) = 0;
   bool status_polling_ ABSL_GUARDED_BY(mu_) = false;
   absl::Mutex join_mu_;  // serialises Join(); taken before mu_
 };

@@ -7,6 +7,7 @@
 #include <cmath>
 #include <fstream>
 #include <sstream>
+#include <thread>
 #include <utility>
 
 #include "absl/strings/match.h"
@@ -242,11 +243,12 @@ bool LearnerClient::Sleep(absl::Duration d, Canceller* cancel) {
   if (sleeper_) return sleeper_(d, cancelled) && !cancelled();
   // Short slices keep a cancelled call's wait under 10 ms without coupling the two Cancellers'
   // locks; backoffs are rare, so the polling costs nothing.
-  const absl::Time end = absl::Now() + d;
+  const auto end = std::chrono::steady_clock::now() + absl::ToChronoNanoseconds(d);
   while (!cancelled()) {
-    const absl::Duration left = end - absl::Now();
-    if (left <= absl::ZeroDuration()) return true;
-    absl::SleepFor(std::min(left, absl::Milliseconds(10)));
+    const auto now = std::chrono::steady_clock::now();
+    if (now >= end) return true;
+    std::this_thread::sleep_for(std::min<std::chrono::steady_clock::duration>(
+        end - now, std::chrono::milliseconds(10)));
   }
   return false;
 }
@@ -260,10 +262,14 @@ absl::StatusOr<Response> LearnerClient::Call(
   const absl::Duration timeout =
       call.timeout > absl::ZeroDuration() ? call.timeout : options_.rpc_timeout;
   const int max_attempts = call.max_attempts >= 0 ? call.max_attempts : options_.retry.max_attempts;
-  const absl::Time start = absl::Now();
-  const absl::Time end = call.total_timeout == absl::InfiniteDuration()
-                             ? absl::InfiniteFuture()
-                             : start + call.total_timeout;
+  // The total bound runs on the steady clock; gRPC takes each attempt's deadline as wall time.
+  using Steady = std::chrono::steady_clock;
+  const bool bounded = call.total_timeout != absl::InfiniteDuration();
+  const Steady::time_point end =
+      bounded ? Steady::now() + absl::ToChronoNanoseconds(call.total_timeout) : Steady::time_point();
+  const auto remaining = [&] {
+    return bounded ? absl::FromChrono(end - Steady::now()) : absl::InfiniteDuration();
+  };
   const auto cancelled = [&] {
     return root_.cancelled() || (call.cancel != nullptr && call.cancel->cancelled());
   };
@@ -279,7 +285,7 @@ absl::StatusOr<Response> LearnerClient::Call(
     if (cancelled()) return cancelled_error();
     if (attempts_out != nullptr) *attempts_out = attempt;
     grpc::ClientContext ctx;
-    ctx.set_deadline(absl::ToChronoTime(std::min(absl::Now() + timeout, end)));
+    ctx.set_deadline(absl::ToChronoTime(absl::Now() + std::min(timeout, remaining())));
     if (!options_.token.empty()) {
       ctx.AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
     }
@@ -302,7 +308,7 @@ absl::StatusOr<Response> LearnerClient::Call(
     if (cancelled()) return cancelled_error();
     if (IsRetryable(code) && (max_attempts == 0 || attempt < max_attempts)) {
       const absl::Duration backoff = Backoff(attempt);
-      if (absl::Now() + backoff < end) {
+      if (backoff < remaining()) {
         if (!Sleep(backoff, call.cancel)) return cancelled_error();
         continue;
       }

@@ -215,7 +215,6 @@ absl::Status RolloutUploader::SubmitUntilDone(const std::vector<v1::Rollout>& ba
       stats_.latest_policy_version =
           std::max(stats_.latest_policy_version, resp->latest_policy_version());
       stats_.rollouts_until_update = resp->rollouts_until_update();
-      stats_.last_ack_time = absl::Now();
       return absl::OkStatus();
     }
     if (!IsRetryable(resp.status().code())) return resp.status();

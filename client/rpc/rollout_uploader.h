@@ -68,10 +68,9 @@ struct RolloutUploaderStats {
   int64_t in_flight = 0;   // in the batch being sent now
   bool retrying = false;   // the current batch's last round failed and is being retried
   int64_t latest_policy_version = 0;  // newest version the server reported
-  // From the last acknowledgement: roll-outs the server still needs before its next update
-  // (0: due or running; -1: no acknowledgement yet), and when it arrived.
+  // From the last acknowledgement (number `batches`): roll-outs the server still needs before
+  // its next update (0: due or running; -1: no acknowledgement yet).
   int64_t rollouts_until_update = -1;
-  absl::Time last_ack_time = absl::InfinitePast();
   std::string last_error;  // last final refusal or transient failure, empty if none
 };
 

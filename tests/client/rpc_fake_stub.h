@@ -61,6 +61,13 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
     absl::MutexLock lock(&mu_);
     refused_ids_.insert(id);
   }
+  // Acts like a learner for paced workers: after every `per_update` new roll-outs the
+  // published policy's version goes up by one; SubmitRollouts and GetStatus report the
+  // roll-outs still needed (rollouts_until_update). 0: off.
+  void SetLearner(int per_update) {
+    absl::MutexLock lock(&mu_);
+    per_update_ = per_update;
+  }
   // The latest policy GetPolicy serves (its version is policy.version()).
   void Publish(const v1::Policy& policy) {
     absl::MutexLock lock(&mu_);
@@ -175,6 +182,15 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
           resp->add_duplicate_ids(r.id());
         }
       }
+      if (per_update_ > 0) {
+        since_update_ += static_cast<int>(resp->accepted());
+        while (since_update_ >= per_update_) {
+          since_update_ -= per_update_;
+          policy_.set_version(policy_.version() + 1);
+          ++iteration_;
+        }
+        resp->set_rollouts_until_update(per_update_ - since_update_);
+      }
       resp->set_latest_policy_version(policy_.version());
       return grpc::Status::OK;
     });
@@ -205,6 +221,8 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
       s->set_experiment(req.experiment());
       s->set_rollouts_total(static_cast<int64_t>(stored_.size()));
       s->set_policy_version(policy_.version());
+      s->set_iteration(iteration_);
+      if (per_update_ > 0) s->set_rollouts_until_update(per_update_ - since_update_);
       return grpc::Status::OK;
     });
   }
@@ -335,6 +353,9 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
   std::vector<int> batch_sizes_ ABSL_GUARDED_BY(mu_);
   std::vector<v1::GetPolicyRequest> policy_requests_ ABSL_GUARDED_BY(mu_);
   v1::Policy policy_ ABSL_GUARDED_BY(mu_);
+  int per_update_ ABSL_GUARDED_BY(mu_) = 0;
+  int since_update_ ABSL_GUARDED_BY(mu_) = 0;
+  int64_t iteration_ ABSL_GUARDED_BY(mu_) = 0;
 };
 
 }  // namespace testing_util

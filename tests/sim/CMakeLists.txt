@@ -25,4 +25,5 @@ reps_add_test(reps_sim_worker_test
   SOURCES worker_test.cc
   LIBS reps_sim_worker
   LABELS sim)
+# (worker_test.cc also drives the pool against the fake stub of tests/client/rpc_fake_stub.h.)
 target_include_directories(reps_sim_worker_test PRIVATE ${PROJECT_SOURCE_DIR})

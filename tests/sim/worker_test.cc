@@ -2,12 +2,16 @@
 // evaluation (the demo's swing-up verdict), with hand-made controllers.
 #include <cmath>
 
+#include "client/rpc/convert.h"
+#include "client/rpc/learner_client.h"
+#include "client/rpc/rollout_uploader.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "sim/environments.h"
 #include "sim/pendulum.h"
 #include "sim/worker.h"
 #include "sim/worker_eval.h"
+#include "tests/client/rpc_fake_stub.h"
 #include "tests/sim/test_policies.h"
 
 namespace reps {
@@ -117,6 +121,45 @@ TEST(WorkerTest, OptionsAreValidatedNamingTheField) {
   o.rate_hz = 10;
   o.worker_prefix = "has space";
   EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("worker_prefix 'has space'"));
+}
+
+// Workers paced by the learner's demand keep producing through many policy versions: the
+// fake learner publishes a new version after every 3 roll-outs and asks for 3 more, so the pool
+// alternates between "newer policy" and "demand known" on every version (this once left a
+// status poll claimed forever and the pool waiting).
+TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
+  auto stub = std::make_shared<testing_util::FakeLearnerStub>();
+  v1::Policy p;
+  ActionBounds b;
+  b.low = Eigen::VectorXd::Constant(1, -30);
+  b.high = Eigen::VectorXd::Constant(1, 30);
+  PolicyToProto(*GaussianPolicy::Exploratory(2, b, 5.0), {"p", 1, 0, 0}, false, &p);
+  stub->Publish(p);
+  stub->SetLearner(3);
+  LearnerClientOptions co;
+  co.address = "fake:1";
+  std::unique_ptr<LearnerClient> client = *LearnerClient::FromStub(stub, co);
+  RolloutUploaderOptions uo;
+  uo.experiment = "p";
+  RolloutUploader uploader(client.get(), uo);
+  SimWorkerOptions wo;
+  wo.workers = 4;
+  wo.max_rollouts = 90;
+  wo.demand_poll = absl::Milliseconds(5);
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(client.get(), &uploader, PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  const bool finished = (*pool)->Join(absl::Seconds(60));  // a bound against a hang
+  if (!finished) {
+    (*pool)->RequestStop();
+    cancel.Cancel();
+  }
+  ASSERT_TRUE(finished) << "the workers stopped producing at " << stub->StoredIds().size();
+  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+  ASSERT_TRUE(uploader.Flush(absl::Seconds(30)).ok());
+  EXPECT_EQ(stub->StoredIds().size(), 90u);
+  EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
 }  // namespace
