@@ -394,7 +394,7 @@ int main(int argc, char** argv) {
   usage.contains_helpshort_flags = usage.contains_help_flags;
   absl::SetFlagsUsageConfig(usage);
   absl::SetProgramUsageMessage(
-      "reps-sim: simulator roll-out workers for an NP-REPS learner (reps-server).\n"
+      "simulator roll-out workers for an NP-REPS learner (reps-server).\n"
       "  reps-sim --server=127.0.0.1:50051 --experiment=pendulum --workers=4 --rate_hz=0 "
       "--until_iteration=20\n"
       "  reps-sim --experiment=pendulum --evaluate      # does the current policy swing up?\n"

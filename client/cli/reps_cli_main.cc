@@ -45,7 +45,7 @@ namespace reps {
 namespace {
 
 constexpr char kUsage[] =
-    "reps-cli: talk to an NP-REPS learner (reps-server).\n"
+    "talk to an NP-REPS learner (reps-server).\n"
     "Commands:\n"
     "  experiments list                       every experiment and its main settings\n"
     "  experiments create --config=FILE       create from a text-format ExperimentConfig\n"
