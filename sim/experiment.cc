@@ -1,11 +1,15 @@
 #include "sim/experiment.h"
 
+#include <algorithm>
 #include <cmath>
 #include <deque>
 #include <utility>
 
+#include "absl/strings/ascii.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
@@ -41,6 +45,39 @@ absl::Status CheckRange(int value, int lo, int hi, const char* field) {
 }
 
 }  // namespace
+
+absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o) {
+  if (spec.empty()) return absl::OkStatus();
+  std::vector<double> values;
+  for (absl::string_view part : absl::StrSplit(spec, ',')) {
+    double v = 0;
+    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) || v < 0) {
+      return absl::InvalidArgumentError(absl::StrCat("--value_bandwidth '", spec, "': '", part,
+                                                     "' is not a finite number >= 0"));
+    }
+    values.push_back(v);
+  }
+  const int groups = o->num_groups();
+  if (values.size() == 1 && values[0] == 0.0) {
+    o->hyper.value_bandwidths.clear();
+    o->optimize_value_bandwidths = true;
+    return absl::OkStatus();
+  }
+  if (std::find(values.begin(), values.end(), 0.0) != values.end()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--value_bandwidth '", spec, "': 0 (search) is only valid alone; fixed bandwidths must be > 0"));
+  }
+  if (values.size() != 1 && static_cast<int>(values.size()) != groups) {
+    return absl::InvalidArgumentError(absl::StrCat("--value_bandwidth '", spec, "' has ",
+                                                   values.size(), " values; the environment has ",
+                                                   groups, " bandwidth groups (give 1 or ", groups,
+                                                   ")"));
+  }
+  if (values.size() == 1) values.assign(groups, values[0]);
+  o->hyper.value_bandwidths = values;
+  o->optimize_value_bandwidths = false;
+  return absl::OkStatus();
+}
 
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a

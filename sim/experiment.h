@@ -75,6 +75,12 @@ LearnerOptions DefaultLearnerOptions(const Environment& env);
 // The exploratory policy's standard deviation for an environment name (0 for unknown names).
 double DefaultExplorationStd(const std::string& env);
 
+// The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
+// (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated
+// value > 0 per group (o->num_groups()) fixes each. Anything else is INVALID_ARGUMENT naming
+// the spec and the offending part.
+absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o);
+
 // Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).
 struct TaskMetrics {
   // reaching: per evaluation roll-out, the mean distance of the end-effector to x_des over the

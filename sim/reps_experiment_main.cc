@@ -56,10 +56,11 @@ ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic polic
 ABSL_FLAG(bool, search, true,
           "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
           "starting values (median heuristic; the puddle's V bandwidth stays 0.5).");
-ABSL_FLAG(double, value_bandwidth, -1.0,
-          "Bandwidth of V's state kernel, for every bandwidth group. < 0: the environment's "
-          "default (searched, except the puddle world's fixed 0.5); 0: search it (Sec. 2.6 "
-          "TD-error CV, starting from the median heuristic); > 0: fix it at this value.");
+ABSL_FLAG(std::string, value_bandwidth, "",
+          "Bandwidths of V's state kernel: one value for every bandwidth group, or a "
+          "comma-separated value per group (pendulum: theta, theta_dot, e.g. 0.5,3). Empty: the "
+          "environment's default (searched, except the puddle world's fixed 0.5); 0: search it "
+          "(Sec. 2.6 TD-error CV, starting from the median heuristic); > 0: fix it.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances).");
@@ -181,13 +182,10 @@ int Run() {
     o.learner.optimize_embedding = o.learner.optimize_value_bandwidths = o.learner.optimize_policy =
         false;
   }
-  const double value_bandwidth = absl::GetFlag(FLAGS_value_bandwidth);
-  if (value_bandwidth == 0.0) {
-    o.learner.hyper.value_bandwidths.clear();
-    o.learner.optimize_value_bandwidths = true;
-  } else if (value_bandwidth > 0.0) {
-    o.learner.hyper.value_bandwidths.assign(o.learner.num_groups(), value_bandwidth);
-    o.learner.optimize_value_bandwidths = false;
+  if (absl::Status st =
+          ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
+      !st.ok()) {
+    return Fail(st);
   }
   o.trials = absl::GetFlag(FLAGS_trials);
   o.iterations = absl::GetFlag(FLAGS_iterations);

@@ -67,6 +67,34 @@ TEST(ExperimentOptionsTest, DefaultsFollowThePaperPerEnvironment) {
   EXPECT_DOUBLE_EQ(puddle.learner.alpha_l2, 1e-9);
 }
 
+TEST(ExperimentOptionsTest, ValueBandwidthSpecFixesSearchesOrRefuses) {
+  LearnerOptions o = Defaults("pendulum").learner;  // two groups: theta, theta_dot
+  ASSERT_TRUE(ApplyValueBandwidthSpec("", &o).ok());
+  EXPECT_TRUE(o.optimize_value_bandwidths);  // untouched
+  ASSERT_TRUE(ApplyValueBandwidthSpec("0.5,3", &o).ok());
+  EXPECT_EQ(o.hyper.value_bandwidths, (std::vector<double>{0.5, 3.0}));
+  EXPECT_FALSE(o.optimize_value_bandwidths);
+  ASSERT_TRUE(ApplyValueBandwidthSpec("2", &o).ok());
+  EXPECT_EQ(o.hyper.value_bandwidths, (std::vector<double>{2.0, 2.0}));
+  ASSERT_TRUE(ApplyValueBandwidthSpec("0", &o).ok());
+  EXPECT_TRUE(o.hyper.value_bandwidths.empty());
+  EXPECT_TRUE(o.optimize_value_bandwidths);
+  const std::pair<const char*, const char*> bad[] = {
+      {"0.5,3,1", "has 3 values; the environment has 2 bandwidth groups"},
+      {"0.5,x", "'x' is not a finite number >= 0"},
+      {"-1", "'-1' is not a finite number >= 0"},
+      {"nan", "'nan' is not a finite number >= 0"},
+      {"0,3", "0 (search) is only valid alone"},
+  };
+  for (const auto& [spec, message] : bad) {
+    LearnerOptions before = o;
+    const absl::Status st = ApplyValueBandwidthSpec(spec, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << spec;
+    EXPECT_THAT(std::string(st.message()), HasSubstr(message)) << spec;
+    EXPECT_EQ(o.hyper.value_bandwidths, before.hyper.value_bandwidths) << spec;
+  }
+}
+
 TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
   struct Case {
     void (*mutate)(ExperimentOptions&);
