@@ -401,7 +401,7 @@ absl::Status UploadPumpOptions::Validate() const {
 }
 
 absl::StatusOr<std::unique_ptr<UploadPump>> UploadPump::Create(RolloutBuffer* buffer,
-                                                               RolloutUploader* uploader,
+                                                               RolloutSender* uploader,
                                                                Clock* clock,
                                                                const UploadPumpOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;

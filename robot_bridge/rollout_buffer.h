@@ -3,7 +3,7 @@
 // and the directory fsync'ed: a crash at any instant leaves either no file or a complete one
 // under the final name, and a restart finds every roll-out Put() acknowledged (DESIGN §8).
 // Each file carries a checksum; one that fails it is moved to corrupt/ by Load(), not deleted.
-// UploadPump moves buffered roll-outs to a RolloutUploader (the service client library will
+// UploadPump moves buffered roll-outs to a RolloutSender (the service client library will
 // implement it), oldest first, removing each batch only once the learner acknowledged it; ids
 // make a resend after a crash harmless (the service treats a known id as a no-op).
 // RolloutBuffer and UploadPump are thread-safe (one internal mutex each).
@@ -64,9 +64,9 @@ class RolloutBuffer {
   int64_t next_order_ ABSL_GUARDED_BY(mu_) = 1;
 };
 
-class RolloutUploader {
+class RolloutSender {
  public:
-  virtual ~RolloutUploader() = default;
+  virtual ~RolloutSender() = default;
   // Sends a batch; OK only once the learner has acknowledged every roll-out in it as durable.
   // Must return by `deadline` (on the pump's clock).
   virtual absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) = 0;
@@ -93,7 +93,7 @@ class UploadPump {
  public:
   // buffer, uploader and clock must outlive the pump.
   static absl::StatusOr<std::unique_ptr<UploadPump>> Create(RolloutBuffer* buffer,
-                                                            RolloutUploader* uploader,
+                                                            RolloutSender* uploader,
                                                             Clock* clock,
                                                             const UploadPumpOptions& options);
   ~UploadPump();  // Stop()
@@ -111,13 +111,13 @@ class UploadPump {
   UploadStats stats() const;
 
  private:
-  UploadPump(RolloutBuffer* buffer, RolloutUploader* uploader, Clock* clock,
+  UploadPump(RolloutBuffer* buffer, RolloutSender* uploader, Clock* clock,
              const UploadPumpOptions& options)
       : buffer_(buffer), uploader_(uploader), clock_(clock), options_(options) {}
   void Loop();
 
   RolloutBuffer* const buffer_;
-  RolloutUploader* const uploader_;
+  RolloutSender* const uploader_;
   Clock* const clock_;
   const UploadPumpOptions options_;
 

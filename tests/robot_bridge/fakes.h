@@ -135,7 +135,7 @@ class FakePolicySource : public PolicySource {
   absl::Time LastContact() override { return last_contact; }
 };
 
-class FakeUploader : public RolloutUploader {
+class FakeUploader : public RolloutSender {
  public:
   absl::Status failure;
   std::vector<std::string> ids;

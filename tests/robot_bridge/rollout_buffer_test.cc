@@ -154,7 +154,7 @@ TEST(RolloutBufferTest, RejectsUnsafeAndDuplicateIds) {
   EXPECT_EQ((*buf)->Put(MakeRollout("x")).code(), absl::StatusCode::kAlreadyExists);
 }
 
-class RecordingUploader : public RolloutUploader {
+class RecordingUploader : public RolloutSender {
  public:
   absl::Status Upload(const std::vector<Rollout>& batch, absl::Time) override {
     absl::MutexLock lock(&mu_);
