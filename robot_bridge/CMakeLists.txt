@@ -17,3 +17,15 @@ target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${Open
 target_link_libraries(reps_robot_bridge
   PUBLIC reps_runtime reps_sim ${OpenCV_LIBS} absl::status absl::statusor absl::strings
          absl::synchronization absl::time Threads::Threads)
+
+# The bridge's link to the learner through the service client library (gRPC), and the --show
+# live view and phase plot (client/plot). Separate so reps_robot_bridge builds without gRPC.
+add_library(reps_robot_bridge_link
+  learner_link.cc
+  live_view.cc)
+target_link_libraries(reps_robot_bridge_link
+  PUBLIC reps_robot_bridge reps_client reps_plot absl::str_format)
+
+add_executable(reps-robot-bridge reps_robot_bridge_main.cc)
+target_link_libraries(reps-robot-bridge PRIVATE reps_robot_bridge_link reps_cli_flags
+  absl::flags absl::flags_parse absl::flags_usage)
