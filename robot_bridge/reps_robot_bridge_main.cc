@@ -1,0 +1,833 @@
+// reps-robot-bridge: the robot side of Sec. 3.8 against a reps-server. Camera frames become the
+// vision state (or the joint state), the policy's torque increment goes through the App. C
+// feedback to the robot every third frame, finished 50-step roll-outs go to an on-disk buffer
+// and from there through the client library's uploader to the learner; the policy is refreshed
+// between roll-outs. Thin: flags -> objects (robot_bridge/*, client/rpc/*) -> ControlLoop::Tick.
+#include <signal.h>
+#include <unistd.h>
+
+#include <atomic>
+#include <chrono>
+#include <cstdio>
+#include <cmath>
+#include <cstring>
+#include <deque>
+#include <map>
+#include <memory>
+#include <string>
+#include <thread>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/flags/usage_config.h"
+#include "absl/status/status.h"
+#include "absl/status/statusor.h"
+#include "absl/strings/match.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
+#include "absl/synchronization/mutex.h"
+#include "absl/time/clock.h"
+#include "client/cli/connection_flags.h"
+#include "client/rpc/learner_client.h"
+#include "client/rpc/policy_cache.h"
+#include "client/rpc/rollout_uploader.h"
+#include "robot_bridge/camera_source.h"
+#include "robot_bridge/control_loop.h"
+#include "robot_bridge/learner_link.h"
+#include "robot_bridge/live_view.h"
+#include "robot_bridge/robot_interface.h"
+#include "robot_bridge/rollout_buffer.h"
+#include "robot_bridge/safety_feedback.h"
+#include "robot_bridge/simulated_camera.h"
+#include "robot_bridge/simulated_robot.h"
+
+ABSL_FLAG(std::string, experiment, "robot-vision",
+          "The experiment on the server (deploy/experiments/robot-vision.textproto or "
+          "robot-joints.textproto).");
+ABSL_FLAG(std::string, observation, "vision",
+          "vision: the 601 numbers of Fig. 7 (15x20 image, its difference to the previous "
+          "control step, previous torque); joints: [theta, theta_dot, previous torque]. Must "
+          "match the experiment's observation dim (checked when the server answers).");
+ABSL_FLAG(std::string, robot, "sim",
+          "sim: the simulated robot pendulum (sim/robot_pendulum.h). No real driver is built into "
+          "this binary: a real robot plugs in by implementing reps::RobotInterface "
+          "(robot_bridge/robot_interface.h: ReadJointState, CommandTorque with a ramp, "
+          "MoveToStart, EmergencyStop), registering a factory with RegisterRobotDriver(name, ...) "
+          "in a binary linked with it, and choosing --robot=<name> --robot_config=<string>.");
+ABSL_FLAG(std::string, robot_config, "",
+          "Configuration string passed to a registered driver's factory (ignored for sim).");
+ABSL_FLAG(std::string, camera, "sim",
+          "sim: frames rendered from the simulated robot (needs --robot=sim); otherwise a "
+          "device index (\"0\"), a video file or a stream URL (contains \"://\"), read by "
+          "OpenCvCamera's grabber thread (640x480 BGR expected).");
+ABSL_FLAG(double, camera_fps, 30.0,
+          "Nominal camera frame rate (the simulated camera's rate; a device's requested rate).");
+ABSL_FLAG(int, frames_per_step, 3,
+          "Loop rate: a control step at every Nth camera frame (3 at 30 Hz: ~10 Hz).");
+ABSL_FLAG(int, steps_per_rollout, 50, "Control steps per roll-out before the reset.");
+ABSL_FLAG(std::string, safety, "paper",
+          "App. C feedback constants: paper (as printed) or sim-tuned (motor limit 2.5 N m, bound "
+          "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta; see "
+          "robot_bridge/README.md for why the simulated motor needs it).");
+ABSL_FLAG(double, max_abs_torque, 0.0,
+          "Overrides the preset's motor limit |tau| <= this in N m (0: the preset's; paper: none).");
+ABSL_FLAG(double, safe_max_speed, 4.2,
+          "|theta_dot| above this (rad/s) holds and ends the roll-out.");
+ABSL_FLAG(double, max_increment, 1.0,
+          "Largest torque increment |u| (N m per step) the bridge accepts: the experiment's "
+          "action bounds must lie inside [-this, this].");
+ABSL_FLAG(bool, lockstep, false,
+          "Simulated robot and camera on a manual clock that jumps to each frame: faster than "
+          "real time, same control loop (needs --robot=sim --camera=sim).");
+ABSL_FLAG(std::string, pace, "auto",
+          "learner: between roll-outs wait (clock frozen) until the server still needs data "
+          "for its next update, so --lockstep does not outrun the learner; free: never wait. "
+          "auto: learner with --lockstep, free otherwise (learner needs --lockstep).");
+ABSL_FLAG(uint64_t, seed, 1,
+          "Seeds the policy's exploration noise and the simulated camera's timing and noise.");
+ABSL_FLAG(int64_t, max_rollouts, 0,
+          "Stop after this many roll-outs were recorded (0: no limit).");
+ABSL_FLAG(int64_t, until_iteration, 0,
+          "Stop once the server has completed this many learner updates (0: no limit).");
+ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds of real time (0: no limit).");
+ABSL_FLAG(std::string, buffer_dir, "reps-robot-buffer",
+          "Directory of the offline buffer: every finished roll-out is stored here durably "
+          "first and removed once the learner acknowledged it; a restarted bridge sends what "
+          "is left.");
+ABSL_FLAG(absl::Duration, hold_after_unreachable, absl::Seconds(30),
+          "Safe hold once the learner has not answered for this long (on the loop's clock: "
+          "simulated time with --lockstep).");
+ABSL_FLAG(absl::Duration, policy_poll, absl::Seconds(1),
+          "Real-time runs: how often a background thread asks for a newer policy (used from "
+          "the next roll-out on). --lockstep asks between roll-outs instead.");
+ABSL_FLAG(std::string, show, "",
+          "Directory for the live view: live.png (camera frame, the two 15x20 feature images, "
+          "torque trace) every --show_every steps, trajectories.csv (the measured joint at "
+          "every step) and phase.png (theta vs theta_dot coloured by torque, Fig. 8a) after "
+          "every roll-out. Empty: none.");
+ABSL_FLAG(int, show_every, 10, "--show: write live.png every this many control steps.");
+ABSL_FLAG(double, progress_seconds, 2.0,
+          "A line per roll-out always; while holding, a status line every this many seconds "
+          "(0: none).");
+ABSL_FLAG(std::string, worker_id, "",
+          "Worker id reported to the server; also the start of the roll-out ids. Empty: "
+          "robot-<hostname>.");
+ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(15),
+          "On stop: how long to keep uploading buffered roll-outs (what is left stays on disk).");
+
+namespace reps {
+namespace {
+
+std::atomic<int> g_signal{0};
+
+void OnSignal(int sig) {
+  if (g_signal.exchange(sig) != 0) {
+    static const char kMsg[] = "reps-robot-bridge: second signal, exiting now\n";
+    (void)!write(STDERR_FILENO, kMsg, sizeof(kMsg) - 1);
+    _exit(130);
+  }
+}
+
+int Fail(const absl::Status& s, int code = 1) {
+  std::fprintf(stderr, "reps-robot-bridge: %s\n", std::string(s.message()).c_str());
+  return code;
+}
+
+std::string Sanitize(std::string s) {
+  for (char& c : s) {
+    const bool ok = (c >= 'a' && c <= 'z') || (c >= 'A' && c <= 'Z') || (c >= '0' && c <= '9') ||
+                    c == '.' || c == '_' || c == '-';
+    if (!ok) c = '-';
+  }
+  if (s.size() > 60) s.resize(60);
+  if (!s.empty() && s[0] == '.') s[0] = '_';
+  return s;
+}
+
+std::string DefaultWorkerId() {
+  char host[256] = {0};
+  if (gethostname(host, sizeof(host) - 1) != 0 || host[0] == '\0') std::strcpy(host, "host");
+  return absl::StrCat("robot-", Sanitize(host));
+}
+
+// Everything the flags decide, checked before anything starts.
+struct Settings {
+  LearnerClientOptions client;
+  std::string experiment;
+  ControlLoopOptions loop;
+  std::string robot, robot_config, camera;
+  double camera_fps = 30;
+  double max_increment = 1;
+  bool lockstep = false;
+  bool pace_learner = false;
+  uint64_t seed = 1;
+  int64_t max_rollouts = 0, until_iteration = 0;
+  double max_seconds = 0, progress_seconds = 0;
+  std::string buffer_dir, show;
+  int show_every = 10;
+  absl::Duration policy_poll, drain_timeout;
+};
+
+absl::StatusOr<Settings> SettingsFromFlags() {
+  Settings s;
+  absl::StatusOr<LearnerClientOptions> co = ClientOptionsFromFlags();
+  if (!co.ok()) return co.status();
+  s.client = *co;
+  s.experiment = absl::GetFlag(FLAGS_experiment);
+  if (s.experiment.empty()) return absl::InvalidArgumentError("--experiment is empty");
+  const std::string obs = absl::GetFlag(FLAGS_observation);
+  if (obs == "vision") {
+    s.loop.observation = ObservationKind::kVision;
+  } else if (obs == "joints") {
+    s.loop.observation = ObservationKind::kJoints;
+  } else {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--observation='", obs, "' is not valid; valid: vision, joints"));
+  }
+  s.robot = absl::GetFlag(FLAGS_robot);
+  s.robot_config = absl::GetFlag(FLAGS_robot_config);
+  s.camera = absl::GetFlag(FLAGS_camera);
+  if (s.robot.empty()) return absl::InvalidArgumentError("--robot is empty; valid: sim");
+  if (s.camera.empty()) {
+    return absl::InvalidArgumentError("--camera is empty; valid: sim, a device index, a file, a URL");
+  }
+  if (s.camera == "sim" && s.robot != "sim") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--camera=sim renders the simulated robot and needs --robot=sim (got --robot=", s.robot,
+        ")"));
+  }
+  s.camera_fps = absl::GetFlag(FLAGS_camera_fps);
+  if (!(s.camera_fps > 0 && s.camera_fps <= 1000)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--camera_fps=", s.camera_fps, " is not valid; need (0, 1000]"));
+  }
+  s.lockstep = absl::GetFlag(FLAGS_lockstep);
+  if (s.lockstep && (s.robot != "sim" || s.camera != "sim")) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--lockstep needs --robot=sim --camera=sim (got --robot=", s.robot, " --camera=",
+        s.camera, "): a real robot or camera cannot wait for a manual clock"));
+  }
+  const std::string pace = absl::GetFlag(FLAGS_pace);
+  if (pace == "auto") {
+    s.pace_learner = s.lockstep;
+  } else if (pace == "learner") {
+    if (!s.lockstep) {
+      return absl::InvalidArgumentError(
+          "--pace=learner needs --lockstep (a real-time robot cannot be paused between "
+          "roll-outs without a hold); use --pace=free or add --lockstep");
+    }
+    s.pace_learner = true;
+  } else if (pace != "free") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--pace='", pace, "' is not valid; valid: auto, learner, free"));
+  }
+  s.loop.frames_per_step = absl::GetFlag(FLAGS_frames_per_step);
+  if (s.loop.frames_per_step < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--frames_per_step=", s.loop.frames_per_step, " is not valid; need >= 1"));
+  }
+  s.loop.steps_per_rollout = absl::GetFlag(FLAGS_steps_per_rollout);
+  if (s.loop.steps_per_rollout < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--steps_per_rollout=", s.loop.steps_per_rollout, " is not valid; need >= 1"));
+  }
+  const std::string safety = absl::GetFlag(FLAGS_safety);
+  absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety);
+  if (!fb.ok()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--safety='", safety, "' is not valid; valid: paper, sim-tuned"));
+  }
+  s.loop.feedback = *fb;
+  const double max_abs_torque = absl::GetFlag(FLAGS_max_abs_torque);
+  if (max_abs_torque < 0 || !std::isfinite(max_abs_torque)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--max_abs_torque=", max_abs_torque, " is not valid; need > 0 (or 0: the preset's)"));
+  }
+  if (max_abs_torque > 0) s.loop.feedback.max_abs_torque = max_abs_torque;
+  s.loop.safe_max_speed = absl::GetFlag(FLAGS_safe_max_speed);
+  if (!(s.loop.safe_max_speed > 0) || !std::isfinite(s.loop.safe_max_speed)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--safe_max_speed=", s.loop.safe_max_speed, " is not valid; need finite > 0"));
+  }
+  s.max_increment = absl::GetFlag(FLAGS_max_increment);
+  if (!(s.max_increment > 0) || !std::isfinite(s.max_increment)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--max_increment=", s.max_increment, " is not valid; need finite > 0"));
+  }
+  s.loop.learner_timeout = absl::GetFlag(FLAGS_hold_after_unreachable);
+  if (!(s.loop.learner_timeout > absl::ZeroDuration()) ||
+      s.loop.learner_timeout == absl::InfiniteDuration()) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--hold_after_unreachable=", absl::FormatDuration(s.loop.learner_timeout),
+                     " is not valid; need finite > 0"));
+  }
+  s.seed = absl::GetFlag(FLAGS_seed);
+  s.loop.seed = s.seed;
+  s.max_rollouts = absl::GetFlag(FLAGS_max_rollouts);
+  s.until_iteration = absl::GetFlag(FLAGS_until_iteration);
+  s.max_seconds = absl::GetFlag(FLAGS_max_seconds);
+  s.progress_seconds = absl::GetFlag(FLAGS_progress_seconds);
+  for (auto [name, v] : {std::pair<const char*, double>{"max_rollouts", double(s.max_rollouts)},
+                         {"until_iteration", double(s.until_iteration)},
+                         {"max_seconds", s.max_seconds},
+                         {"progress_seconds", s.progress_seconds}}) {
+    if (!(v >= 0) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(absl::StrCat("--", name, "=", v, " is not valid; need >= 0"));
+    }
+  }
+  s.buffer_dir = absl::GetFlag(FLAGS_buffer_dir);
+  if (s.buffer_dir.empty()) return absl::InvalidArgumentError("--buffer_dir is empty");
+  s.show = absl::GetFlag(FLAGS_show);
+  s.show_every = absl::GetFlag(FLAGS_show_every);
+  if (s.show_every < 1) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--show_every=", s.show_every, " is not valid; need >= 1"));
+  }
+  s.policy_poll = absl::GetFlag(FLAGS_policy_poll);
+  if (!(s.policy_poll > absl::ZeroDuration()) || s.policy_poll == absl::InfiniteDuration()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--policy_poll=", absl::FormatDuration(s.policy_poll), " is not valid; need finite > 0"));
+  }
+  s.drain_timeout = absl::GetFlag(FLAGS_drain_timeout);
+  if (s.drain_timeout < absl::ZeroDuration()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--drain_timeout=", absl::FormatDuration(s.drain_timeout), " is not valid; need >= 0"));
+  }
+  std::string worker = absl::GetFlag(FLAGS_worker_id);
+  if (worker.empty()) worker = DefaultWorkerId();
+  if (worker.size() > 100) {
+    return absl::InvalidArgumentError(absl::StrCat("--worker_id is ", worker.size(),
+                                                   " characters; at most 100"));
+  }
+  s.loop.worker_id = worker;
+  // Unique per run: a restarted bridge never reuses an id its predecessor may have sent.
+  s.loop.rollout_id_prefix =
+      absl::StrFormat("%s-%d-%d", Sanitize(worker), absl::ToUnixMillis(absl::Now()), getpid());
+  if (absl::Status v = s.loop.Validate(); !v.ok()) return v;
+  return s;
+}
+
+// The experiment as the server has it, checked against this bridge. Unavailable if the server
+// does not answer (the bridge then starts holding); other errors are final.
+absl::Status CheckExperiment(LearnerClient& client, const Settings& s) {
+  CallOptions once;
+  once.max_attempts = 1;
+  once.timeout = absl::Seconds(5);
+  absl::StatusOr<v1::GetExperimentResponse> got = client.GetExperiment(s.experiment, once);
+  if (!got.ok()) {
+    if (IsRetryable(got.status().code())) return absl::UnavailableError(got.status().message());
+    return absl::Status(got.status().code(),
+                        absl::StrCat("--experiment=", s.experiment, ": ", got.status().message()));
+  }
+  const v1::ExperimentConfig& c = got->config();
+  const int dim = s.loop.observation_dim();
+  if (static_cast<int>(c.observation().dim()) != dim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment=", s.experiment, " has ", c.observation().dim(),
+        "-dim observations but --observation=", absl::GetFlag(FLAGS_observation), " gives ", dim,
+        " (vision: 601, joints: 3)"));
+  }
+  if (c.action_bounds().low_size() != 1) {
+    return absl::InvalidArgumentError(absl::StrCat("--experiment=", s.experiment, " has ",
+                                                   c.action_bounds().low_size(),
+                                                   " action dims; the bridge applies 1"));
+  }
+  if (c.action_bounds().low(0) < -s.max_increment || c.action_bounds().high(0) > s.max_increment) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment=", s.experiment, " allows torque increments in [", c.action_bounds().low(0),
+        ", ", c.action_bounds().high(0), "] N m, outside --max_increment=", s.max_increment));
+  }
+  if (c.fixed_rollout_steps() != 0 &&
+      static_cast<int>(c.fixed_rollout_steps()) != s.loop.steps_per_rollout) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment=", s.experiment, " has fixed_rollout_steps ", c.fixed_rollout_steps(),
+        " but --steps_per_rollout=", s.loop.steps_per_rollout));
+  }
+  return absl::OkStatus();
+}
+
+// The server's schedule, polled in the background (stop conditions, progress, contact).
+class StatusMonitor {
+ public:
+  struct Snapshot {
+    bool reachable = false;
+    bool answered = false;  // at least once
+    int64_t iteration = -1;
+    int64_t latest_version = 0;
+    int64_t until_update = -1;
+    std::string state, error;
+  };
+  StatusMonitor(LearnerClient* client, std::string experiment, CachedPolicySource* contact)
+      : client_(client), experiment_(std::move(experiment)), contact_(contact) {}
+  ~StatusMonitor() { Stop(); }
+
+  // One GetStatus now (also used directly for pacing).
+  Snapshot Poll() {
+    v1::GetStatusRequest req;
+    req.set_experiment(experiment_);
+    CallOptions once;
+    once.max_attempts = 1;
+    once.timeout = absl::Seconds(5);
+    once.cancel = &cancel_;
+    absl::StatusOr<v1::GetStatusResponse> st = client_->GetStatus(req, once);
+    absl::MutexLock lock(&mu_);
+    if (st.ok() && st->experiments_size() == 1) {
+      const v1::ExperimentStatus& e = st->experiments(0);
+      snap_.reachable = snap_.answered = true;
+      snap_.iteration = e.iteration();
+      snap_.latest_version = e.policy_version();
+      snap_.until_update = e.rollouts_until_update();
+      snap_.state = e.state();
+      snap_.error.clear();
+      contact_->NoteContact();
+    } else {
+      snap_.reachable = false;
+      snap_.error = st.ok() ? "no such experiment in the status" : std::string(st.status().message());
+    }
+    return snap_;
+  }
+  Snapshot last() const {
+    absl::MutexLock lock(&mu_);
+    return snap_;
+  }
+  void Start() {
+    thread_ = std::thread([this] {
+      for (;;) {
+        Poll();
+        absl::MutexLock lock(&mu_);
+        auto stopped = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return stop_; };
+        if (mu_.AwaitWithTimeout(absl::Condition(&stopped), absl::Milliseconds(500))) return;
+      }
+    });
+  }
+  void Stop() {
+    {
+      absl::MutexLock lock(&mu_);
+      stop_ = true;
+    }
+    cancel_.Cancel();
+    if (thread_.joinable()) thread_.join();
+  }
+
+ private:
+  LearnerClient* const client_;
+  const std::string experiment_;
+  CachedPolicySource* const contact_;
+  Canceller cancel_;
+  mutable absl::Mutex mu_;
+  Snapshot snap_ ABSL_GUARDED_BY(mu_);
+  bool stop_ ABSL_GUARDED_BY(mu_) = false;
+  std::thread thread_;
+};
+
+std::string HoldCounts(const LoopStats& st) {
+  std::string out;
+  for (int r = 1; r < kNumHoldReasons; ++r) {
+    if (st.holds[r] == 0) continue;
+    if (!out.empty()) out += ", ";
+    absl::StrAppend(&out, HoldReasonName(static_cast<HoldReason>(r)), " ", st.holds[r]);
+  }
+  return out.empty() ? "none" : out;
+}
+
+int Run() {
+  absl::StatusOr<Settings> settings = SettingsFromFlags();
+  if (!settings.ok()) return Fail(settings.status(), 2);
+  Settings& s = *settings;
+
+  struct sigaction sa;
+  std::memset(&sa, 0, sizeof(sa));
+  sa.sa_handler = OnSignal;
+  sigaction(SIGINT, &sa, nullptr);
+  sigaction(SIGTERM, &sa, nullptr);
+  signal(SIGPIPE, SIG_IGN);
+
+  // The robot, the camera and the loop's clock.
+  SimulatedRig rig;
+  std::unique_ptr<RobotInterface> driver;
+  std::unique_ptr<SimulatedRobot> sim_robot;  // --robot=sim with a real camera
+  std::unique_ptr<OpenCvCamera> opencv_camera;
+  Clock* clock = RealClock();
+  RobotInterface* robot = nullptr;
+  CameraSource* camera = nullptr;
+  SimulatedCameraOptions cam_options;
+  cam_options.fps = s.camera_fps;
+  cam_options.seed = s.seed * 2 + 1;  // another stream than the policy's noise
+  cam_options.render = s.loop.observation == ObservationKind::kVision || !s.show.empty();
+  if (s.robot == "sim" && s.camera == "sim") {
+    absl::StatusOr<SimulatedRig> r = MakeSimulatedRig({}, cam_options, s.lockstep);
+    if (!r.ok()) return Fail(r.status(), 2);
+    rig = *std::move(r);
+    clock = rig.clock;
+    robot = rig.robot.get();
+    camera = rig.camera.get();
+  } else {
+    if (s.robot == "sim") {
+      absl::StatusOr<std::unique_ptr<SimulatedRobot>> r = SimulatedRobot::Create({}, clock);
+      if (!r.ok()) return Fail(r.status(), 2);
+      sim_robot = *std::move(r);
+      robot = sim_robot.get();
+    } else {
+      absl::StatusOr<std::unique_ptr<RobotInterface>> r = CreateRobot(s.robot, s.robot_config);
+      if (!r.ok()) {
+        return Fail(absl::InvalidArgumentError(absl::StrCat(
+                        "--robot=", s.robot, ": ", r.status().message(),
+                        " (this binary registers no driver; valid: sim)")),
+                    2);
+      }
+      driver = *std::move(r);
+      robot = driver.get();
+    }
+    OpenCvCameraOptions co;
+    co.source = s.camera;
+    co.fps = s.camera_fps;
+    absl::StatusOr<std::unique_ptr<OpenCvCamera>> c = OpenCvCamera::Open(co, clock);
+    if (!c.ok()) {
+      return Fail(absl::InvalidArgumentError(
+                      absl::StrCat("--camera=", s.camera, ": ", c.status().message())),
+                  2);
+    }
+    opencv_camera = *std::move(c);
+    camera = opencv_camera.get();
+  }
+  FrameTap tap(camera);
+
+  absl::StatusOr<std::unique_ptr<RolloutBuffer>> buffer = RolloutBuffer::Open(s.buffer_dir);
+  if (!buffer.ok()) {
+    return Fail(absl::InvalidArgumentError(
+                    absl::StrCat("--buffer_dir=", s.buffer_dir, ": ", buffer.status().message())),
+                2);
+  }
+  const int64_t left_over = (*buffer)->size();
+
+  absl::StatusOr<std::unique_ptr<LearnerClient>> client = LearnerClient::Connect(s.client);
+  if (!client.ok()) return Fail(client.status(), 2);
+  const absl::Status experiment_ok = CheckExperiment(**client, s);
+  if (!experiment_ok.ok() && experiment_ok.code() != absl::StatusCode::kUnavailable) {
+    return Fail(experiment_ok, experiment_ok.code() == absl::StatusCode::kInvalidArgument ? 2 : 1);
+  }
+
+  PolicyCacheOptions pco;
+  pco.experiment = s.experiment;
+  pco.worker_id = s.loop.worker_id;
+  pco.expected_state_dim = s.loop.observation_dim();
+  pco.expected_action_dim = 1;
+  PolicyCache cache(client->get(), pco);
+  CachedPolicySource policy(&cache, clock);
+
+  RolloutUploaderOptions uo;
+  uo.experiment = s.experiment;
+  uo.max_batch_rollouts = 10;
+  if (absl::Status v = uo.Validate(); !v.ok()) return Fail(v, 2);
+  RolloutUploader uploader(client->get(), uo);
+  ClientRolloutSender sender(&uploader, RealClock(), [&policy] { policy.NoteContact(); });
+  absl::StatusOr<std::unique_ptr<UploadPump>> pump =
+      UploadPump::Create(buffer->get(), &sender, RealClock(), UploadPumpOptions{});
+  if (!pump.ok()) return Fail(pump.status(), 2);
+
+  std::unique_ptr<LiveView> view;
+  if (!s.show.empty()) {
+    LiveViewOptions vo;
+    vo.directory = s.show;
+    vo.every = s.show_every;
+    vo.preprocessor = s.loop.preprocessor;
+    absl::StatusOr<std::unique_ptr<LiveView>> v = LiveView::Create(vo, &tap);
+    if (!v.ok()) return Fail(v.status(), 2);
+    view = *std::move(v);
+  }
+
+  // Per roll-out bookkeeping from the loop's steps.
+  double rollout_reward = 0;
+  int rollout_steps = 0;
+  int64_t rollout_version = 0;  // the policy version of the roll-out being recorded
+  std::string view_error;
+  s.loop.on_step = [&](const StepRecord& rec) {
+    if (rec.step == 0) {
+      rollout_reward = 0;
+      rollout_steps = 0;
+      rollout_version = policy.version();  // the loop took its policy at this roll-out's start
+    }
+    rollout_reward += rec.reward;
+    ++rollout_steps;
+    if (view) {
+      if (absl::Status e = view->OnStep(rec, rollout_version); !e.ok() && view_error.empty()) {
+        view_error = std::string(e.message());
+        std::fprintf(stderr, "reps-robot-bridge: --show: %s\n", view_error.c_str());
+      }
+    }
+  };
+  s.loop.log = [](std::string_view line) {
+    std::printf("[robot-bridge] %.*s\n", static_cast<int>(line.size()), line.data());
+    std::fflush(stdout);
+  };
+  ControlLoop::Deps deps;
+  deps.clock = clock;
+  deps.camera = &tap;
+  deps.robot = robot;
+  deps.policy = &policy;
+  deps.buffer = buffer->get();
+  deps.pump = pump->get();
+  absl::StatusOr<std::unique_ptr<ControlLoop>> loop = ControlLoop::Create(s.loop, deps);
+  if (!loop.ok()) return Fail(loop.status(), 2);
+
+  StatusMonitor monitor(client->get(), s.experiment, &policy);
+  (*pump)->Start();
+  monitor.Start();
+  if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
+
+  std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s state, "
+              "safety %s, control every %d frames, %d steps per roll-out, pace %s, seed %llu; "
+              "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
+              s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
+              s.lockstep ? " (lockstep)" : "", absl::GetFlag(FLAGS_observation).c_str(),
+              absl::GetFlag(FLAGS_safety).c_str(), s.loop.frames_per_step,
+              s.loop.steps_per_rollout, s.pace_learner ? "learner" : "free",
+              static_cast<unsigned long long>(s.seed), s.loop.rollout_id_prefix.c_str(),
+              s.buffer_dir.c_str(), static_cast<long long>(left_over),
+              experiment_ok.ok() ? ""
+                                 : absl::StrCat("; the learner does not answer yet (",
+                                                experiment_ok.message(), ")")
+                                       .c_str());
+  std::fflush(stdout);
+
+  using Steady = std::chrono::steady_clock;
+  const Steady::time_point start = Steady::now();
+  const auto elapsed = [&] { return std::chrono::duration<double>(Steady::now() - start).count(); };
+  double next_hold_line = 0;
+  double next_lockstep_refresh = 0;
+  bool idle = true;  // between roll-outs
+  bool reachable = true;  // as last reported
+  int64_t ended_before = 0;
+  int64_t buffered_before = 0;
+  std::string stop_reason;
+  absl::Status fatal;
+  std::deque<double> recent_rewards;
+
+  const auto refresh_between_rollouts = [&] {
+    CallOptions once;
+    once.max_attempts = 1;
+    once.timeout = absl::Seconds(10);
+    (void)policy.RefreshNow(once);
+  };
+  // --pace=learner: wait (the manual clock stands still) while the server has all the data it
+  // wants for its next update and no newer policy is out.
+  const auto pace_wait = [&] {
+    for (;;) {
+      if (g_signal.load() != 0) return;
+      if (s.max_seconds > 0 && elapsed() >= s.max_seconds) return;
+      const StatusMonitor::Snapshot st = monitor.Poll();
+      if (!st.reachable) return;  // free-run; the loop's learner timeout decides
+      if (s.until_iteration > 0 && st.iteration >= s.until_iteration) return;
+      if (st.latest_version > policy.version()) {
+        refresh_between_rollouts();
+        return;
+      }
+      if (st.until_update - (*buffer)->size() > 0) return;
+      absl::SleepFor(absl::Milliseconds(50));
+    }
+  };
+
+  // One line per roll-out that ended since the last call; `how` says how it ended.
+  const auto report_rollout = [&](const std::string& how) {
+    const LoopStats& st = (*loop)->stats();
+    const int64_t ended = st.rollouts_completed + st.rollouts_cut;
+    if (ended > ended_before) {
+      ended_before = ended;
+      const int64_t index = ended - 1;
+      const bool recorded = st.rollouts_buffered > buffered_before;
+      buffered_before = st.rollouts_buffered;
+      if (!recorded) {
+        std::printf("[%7.1fs] no roll-out recorded: #%lld ended (%s) before its first "
+                    "transition\n",
+                    elapsed(), static_cast<long long>(index), how.c_str());
+        std::fflush(stdout);
+        rollout_steps = 0;
+        rollout_reward = 0;
+        return;
+      }
+      const std::string id = absl::StrFormat("%s-%06d", s.loop.rollout_id_prefix, index);
+      const double mean = rollout_steps > 0 ? rollout_reward / rollout_steps : 0.0;
+      if (rollout_steps > 0) {
+        recent_rewards.push_back(mean);
+        if (recent_rewards.size() > 10) recent_rewards.pop_front();
+      }
+      double recent = 0;
+      for (double v : recent_rewards) recent += v;
+      if (!recent_rewards.empty()) recent /= recent_rewards.size();
+      const UploadStats ps = (*pump)->stats();
+      const StatusMonitor::Snapshot ms = monitor.last();
+      std::printf(
+          "[%7.1fs] roll-out %s: %d steps, %s, mean reward/step %.3f (last %zu: %.3f) | "
+          "roll-outs %lld done, %lld sent, %lld buffered | policy v%lld%s | holds: %s | "
+          "overruns %lld\n",
+          elapsed(), id.c_str(), rollout_steps,
+          how.c_str(),
+          mean, recent_rewards.size(), recent, static_cast<long long>(st.rollouts_buffered),
+          static_cast<long long>(ps.uploaded), static_cast<long long>((*buffer)->size()),
+          static_cast<long long>(rollout_version),
+          ms.iteration >= 0 ? absl::StrCat(" | iteration ", ms.iteration).c_str() : "",
+          HoldCounts(st).c_str(), static_cast<long long>(st.overruns));
+      std::fflush(stdout);
+      rollout_steps = 0;
+      rollout_reward = 0;
+      if (view) {
+        if (absl::Status e = view->OnRolloutEnd(index); !e.ok() && view_error.empty()) {
+          view_error = std::string(e.message());
+          std::fprintf(stderr, "reps-robot-bridge: --show: %s\n", view_error.c_str());
+        }
+      }
+    }
+  };
+
+  while (stop_reason.empty()) {
+    if (const int sig = g_signal.load(); sig != 0) {
+      stop_reason = sig == SIGINT ? "SIGINT" : "SIGTERM";
+      break;
+    }
+    if (s.max_seconds > 0 && elapsed() >= s.max_seconds) {
+      stop_reason = absl::StrCat("--max_seconds=", s.max_seconds, " reached");
+      break;
+    }
+    if (s.until_iteration > 0 && monitor.last().iteration >= s.until_iteration) {
+      stop_reason = absl::StrCat("--until_iteration=", s.until_iteration, " reached");
+      break;
+    }
+    if (s.max_rollouts > 0 && (*loop)->stats().rollouts_buffered >= s.max_rollouts) {
+      stop_reason = absl::StrCat("--max_rollouts=", s.max_rollouts, " reached");
+      break;
+    }
+    if (const StatusMonitor::Snapshot ms = monitor.last(); ms.answered && ms.reachable != reachable) {
+      reachable = ms.reachable;
+      if (reachable) {
+        std::printf("[%7.1fs] the learner answers again; buffered roll-outs are being sent\n",
+                    elapsed());
+      } else {
+        std::printf("[%7.1fs] the learner is unreachable (%s); finished roll-outs stay in %s "
+                    "until it is back, safe hold after %s without an answer\n",
+                    elapsed(), ms.error.c_str(), s.buffer_dir.c_str(),
+                    absl::FormatDuration(s.loop.learner_timeout).c_str());
+      }
+      std::fflush(stdout);
+    }
+    if (idle && s.lockstep && elapsed() >= next_lockstep_refresh) {
+      refresh_between_rollouts();
+      next_lockstep_refresh = elapsed() + 0.2;
+      if (s.pace_learner) pace_wait();
+      continue;  // re-check the stop conditions
+    }
+    absl::StatusOr<ControlLoop::TickResult> r = (*loop)->Tick();
+    if (!r.ok()) {
+      fatal = r.status();
+      stop_reason = "error";
+      break;
+    }
+    const LoopStats& st = (*loop)->stats();
+    if (r->event == ControlLoop::Event::kRolloutStarted || r->event == ControlLoop::Event::kStep) {
+      idle = false;
+    } else {
+      idle = true;
+      next_lockstep_refresh = 0;
+    }
+    if (r->event == ControlLoop::Event::kRolloutCompleted) {
+      report_rollout("completed");
+    } else if (r->event == ControlLoop::Event::kHold) {
+      report_rollout(absl::StrCat("cut by hold (", HoldReasonName(r->reason), ")"));
+    }
+    if (r->event == ControlLoop::Event::kHold) {
+      // --lockstep: holds pass in real time, so the simulated clock does not race ahead of
+      // the learner it is waiting for (the loop paces its own hold ticks on its clock).
+      if (s.lockstep) absl::SleepFor(absl::Milliseconds(100));
+      if (s.progress_seconds > 0 && elapsed() >= next_hold_line) {
+        next_hold_line = elapsed() + s.progress_seconds;
+        const StatusMonitor::Snapshot ms = monitor.last();
+        const std::string why = policy.last_error().empty()
+                                    ? (ms.reachable || ms.error.empty() ? "" : ms.error)
+                                    : policy.last_error();
+        std::printf("[%7.1fs] holding (%s): %s%s | roll-outs %lld done, %lld sent, %lld "
+                    "buffered | policy v%lld\n",
+                    elapsed(), HoldReasonName(st.holding), st.last_hold_detail.c_str(),
+                    why.empty() ? "" : absl::StrCat(" | learner: ", why).c_str(),
+                    static_cast<long long>(st.rollouts_buffered),
+                    static_cast<long long>((*pump)->stats().uploaded),
+                    static_cast<long long>((*buffer)->size()),
+                    static_cast<long long>(policy.version()));
+        std::fflush(stdout);
+      }
+    }
+  }
+
+  // Stop: hold and park the robot (keeping the partial roll-out), then upload what is buffered.
+  if (fatal.ok()) {
+    if (absl::Status e = (*loop)->Shutdown(); !e.ok()) fatal = e;
+  }
+  report_rollout("cut by the stop");
+  policy.Stop();
+  monitor.Stop();
+  (*pump)->Stop();
+  const Steady::time_point drain_end =
+      Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
+  while ((*buffer)->size() > 0 && Steady::now() < drain_end) {
+    absl::StatusOr<int> n = (*pump)->PumpOnce();
+    if (!n.ok()) absl::SleepFor(absl::Milliseconds(200));
+  }
+  const int64_t unsent = uploader.Close(absl::Seconds(1));
+  (void)unsent;  // what Close() gave up on is still on disk in the buffer
+  const LoopStats& st = (*loop)->stats();
+  const UploadStats ps = (*pump)->stats();
+  const RolloutUploaderStats us = uploader.stats();
+  const int64_t left = (*buffer)->size();
+  std::printf("reps-robot-bridge: stopped (%s) after %.1f s: %lld roll-outs recorded (%lld "
+              "completed, %lld cut), %lld acknowledged by the learner (%lld were resubmits it "
+              "already had), %lld refused, %lld left in %s | holds: %s | overruns %lld | last "
+              "policy v%lld\n",
+              stop_reason.c_str(), elapsed(), static_cast<long long>(st.rollouts_buffered),
+              static_cast<long long>(st.rollouts_completed),
+              static_cast<long long>(st.rollouts_cut), static_cast<long long>(ps.uploaded),
+              static_cast<long long>(us.duplicates), static_cast<long long>(sender.refused()),
+              static_cast<long long>(left), s.buffer_dir.c_str(), HoldCounts(st).c_str(),
+              static_cast<long long>(st.overruns), static_cast<long long>(policy.version()));
+  std::fflush(stdout);
+  (*client)->Shutdown();
+  if (!fatal.ok()) return Fail(fatal);
+  if (sender.refused() > 0) {
+    return Fail(absl::InternalError(absl::StrCat(sender.refused(),
+                                                 " roll-outs were refused by the server; last: ",
+                                                 sender.last_refusal())));
+  }
+  if (left > 0) {
+    return Fail(absl::UnavailableError(absl::StrCat(
+                    left, " roll-outs could not be uploaded within --drain_timeout; they stay in ",
+                    s.buffer_dir, " and a bridge started with the same --buffer_dir sends them")),
+                3);
+  }
+  return g_signal.load() == SIGINT ? 130 : 0;
+}
+
+}  // namespace
+}  // namespace reps
+
+int main(int argc, char** argv) {
+  absl::FlagsUsageConfig usage;
+  usage.contains_help_flags = [](absl::string_view file) {
+    return absl::StrContains(file, "reps_robot_bridge_main.cc") ||
+           absl::StrContains(file, "connection_flags.cc");
+  };
+  usage.contains_helpshort_flags = usage.contains_help_flags;
+  absl::SetFlagsUsageConfig(usage);
+  absl::SetProgramUsageMessage(
+      "reps-robot-bridge: the robot pendulum of Sec. 3.8 / App. C as a worker of an NP-REPS "
+      "learner (reps-server).\n"
+      "  reps-robot-bridge --server=127.0.0.1:50051 --experiment=robot-vision --robot=sim "
+      "--camera=sim --lockstep --safety=sim-tuned --until_iteration=15\n"
+      "Only --robot=sim is built in; a real robot plugs in through reps::RobotInterface (see "
+      "--robot). The bridge holds (zero torque increment, App. C still applied) and says why "
+      "when there is no policy, the learner is unreachable for --hold_after_unreachable, a "
+      "frame is stale or unusable, a deadline is missed, or the joint leaves its safe range.\n"
+      "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM); 130 the "
+      "same after SIGINT; 1 error (emergency stop, refused roll-outs, unknown experiment); 2 bad "
+      "flags or an experiment that does not fit the bridge; 3 roll-outs left in --buffer_dir.");
+  absl::ParseCommandLine(argc, argv);
+  return reps::Run();
+}
