@@ -7,3 +7,16 @@ reps_add_test(reps_robot_bridge_test
     robot_interface_test.cc rollout_buffer_test.cc control_loop_test.cc
     simulated_robot_test.cc simulated_camera_test.cc robot_environment_test.cc
   LIBS reps_robot_bridge LABELS unit)
+
+# reps-robot-bridge across processes against reps-server on free loopback ports (the store is
+# read directly afterwards to compare roll-out ids).
+reps_add_test(reps_robot_bridge_process_test
+  SOURCES bridge_process_test.cc
+  LIBS reps_service reps_proto
+  LABELS service
+  TIMEOUT 300)
+add_dependencies(reps_robot_bridge_process_test reps-server reps-robot-bridge)
+target_include_directories(reps_robot_bridge_process_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_robot_bridge_process_test PRIVATE
+  REPS_SERVER_PATH="$<TARGET_FILE:reps-server>"
+  REPS_BRIDGE_PATH="$<TARGET_FILE:reps-robot-bridge>")

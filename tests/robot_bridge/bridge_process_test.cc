@@ -1,0 +1,348 @@
+// reps-robot-bridge across processes, against reps-server (the real learner) on free loopback
+// ports started and stopped here: --robot=sim --camera=sim --lockstep driving a small vision
+// experiment through learner updates; roll-outs buffered on disk while the server is down and
+// sent once it is back, none lost and none stored twice (roll-out ids compared with the store);
+// --help; bad flags and experiments that do not fit the bridge. Every wait is bounded (a guard
+// against hangs, not a timing assertion).
+#include <dirent.h>
+#include <signal.h>
+
+#include <algorithm>
+#include <cstdint>
+#include <fstream>
+#include <limits>
+#include <memory>
+#include <set>
+#include <string>
+#include <vector>
+
+#include "absl/strings/match.h"
+#include "absl/strings/numbers.h"
+#include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
+#include "gmock/gmock.h"
+#include "google/protobuf/text_format.h"
+#include "grpcpp/grpcpp.h"
+#include "gtest/gtest.h"
+#include "reps/v1/learner_service.grpc.pb.h"
+#include "server/service/rollout_store.h"
+#include "tests/service/process_util.h"
+#include "tests/service/test_util.h"
+
+#if !defined(REPS_SERVER_PATH) || !defined(REPS_BRIDGE_PATH)
+#error "the binaries' paths must be defined by CMake"
+#endif
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+using testing_util::ChildProcess;
+using testing_util::CommandResult;
+using testing_util::RunCommand;
+using testing_util::ServerChild;
+using testing_util::TempDir;
+
+// The robot-vision layout with a small learner (fast updates): 601 dims in groups 300/300/1,
+// increments in [-1, 1] N m, 50-step roll-outs.
+v1::ExperimentConfig SmallRobotConfig(const std::string& name, int initial, int per_update,
+                                      int window) {
+  v1::ExperimentConfig c;
+  c.set_name(name);
+  c.mutable_observation()->set_dim(601);
+  c.mutable_observation()->add_group_sizes(300);
+  c.mutable_observation()->add_group_sizes(300);
+  c.mutable_observation()->add_group_sizes(1);
+  c.mutable_action_bounds()->add_low(-1);
+  c.mutable_action_bounds()->add_high(1);
+  c.set_gamma(0.98);
+  c.set_epsilon(0.8);
+  c.mutable_features()->set_value(100);
+  c.mutable_features()->set_embedding(100);
+  c.mutable_features()->set_policy(100);
+  c.mutable_hyper()->add_value_bandwidths(0.5);
+  c.mutable_hyper()->add_value_bandwidths(1.4);
+  c.mutable_hyper()->add_value_bandwidths(4.0);
+  c.mutable_hyper()->set_optimize_value_bandwidths(false);
+  c.set_seed(1);
+  c.set_initial_rollouts(initial);
+  c.set_rollouts_per_update(per_update);
+  c.set_window_rollouts(window);
+  c.set_exploration_std(1.0);
+  c.set_max_rollout_steps(50);
+  c.set_fixed_rollout_steps(50);
+  return c;
+}
+
+std::string WriteConfig(const TempDir& dir, const v1::ExperimentConfig& c) {
+  std::string text;
+  google::protobuf::TextFormat::PrintToString(c, &text);
+  const std::string path = dir.File(absl::StrCat(c.name(), ".textproto"));
+  std::ofstream(path) << text;
+  return path;
+}
+
+std::unique_ptr<v1::Learner::Stub> Stub(const std::string& address) {
+  return v1::Learner::NewStub(grpc::CreateChannel(address, grpc::InsecureChannelCredentials()));
+}
+
+v1::ExperimentStatus StatusOf(v1::Learner::Stub* stub, const std::string& experiment) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(10));
+  v1::GetStatusRequest req;
+  req.set_experiment(experiment);
+  v1::GetStatusResponse resp;
+  if (!stub->GetStatus(&ctx, req, &resp).ok() || resp.experiments_size() != 1) return {};
+  return resp.experiments(0);
+}
+
+template <typename F>
+bool WaitUntil(F done, absl::Duration timeout = absl::Seconds(60)) {
+  const absl::Time end = absl::Now() + timeout;
+  while (!done()) {
+    if (absl::Now() > end) return false;
+    absl::SleepFor(absl::Milliseconds(20));
+  }
+  return true;
+}
+
+std::vector<std::string> Bridge(const std::string& address, std::vector<std::string> args) {
+  std::vector<std::string> a = {REPS_BRIDGE_PATH, absl::StrCat("--server=", address)};
+  a.insert(a.end(), args.begin(), args.end());
+  return a;
+}
+
+// Finished roll-out files in a buffer directory (not temporaries, not corrupt/).
+int BufferedFiles(const std::string& dir) {
+  int n = 0;
+  if (DIR* d = opendir(dir.c_str())) {
+    while (dirent* e = readdir(d)) {
+      if (absl::EndsWith(e->d_name, ".rollout") && e->d_name[0] != '.') ++n;
+    }
+    closedir(d);
+  }
+  return n;
+}
+
+// The ids of the bridge's per-roll-out lines ("roll-out <id>: ...").
+std::vector<std::string> RolloutIds(const std::string& out) {
+  std::vector<std::string> ids;
+  for (absl::string_view line : absl::StrSplit(out, '\n')) {
+    const size_t at = line.find("] roll-out ");
+    if (at == absl::string_view::npos) continue;
+    absl::string_view rest = line.substr(at + 11);
+    ids.emplace_back(rest.substr(0, rest.find(':')));
+  }
+  return ids;
+}
+
+// The ids the store holds for `experiment` (read after the server stopped).
+std::set<std::string> StoredIds(const std::string& db, const std::string& experiment) {
+  std::set<std::string> ids;
+  RolloutStoreOptions o;
+  o.path = db;
+  absl::StatusOr<std::unique_ptr<RolloutStore>> store = RolloutStore::Open(o);
+  if (!store.ok()) return ids;
+  absl::StatusOr<std::vector<StoredExperiment>> exps = (*store)->ListExperiments();
+  if (!exps.ok()) return ids;
+  for (const StoredExperiment& e : *exps) {
+    if (e.name != experiment) continue;
+    absl::StatusOr<std::vector<std::pair<int64_t, v1::Rollout>>> rs =
+        (*store)->NewestRollouts(e.experiment_id, std::numeric_limits<int64_t>::max(), 100000);
+    if (!rs.ok()) return ids;
+    for (const auto& [seq, r] : *rs) ids.insert(r.id());
+  }
+  return ids;
+}
+
+TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallRobotConfig("robot-small", 6, 3, 6));
+  ServerChild server(REPS_SERVER_PATH, dir.path(),
+                     {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
+                      absl::StrCat("--experiments=", config)},
+                     "learner");
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  CommandResult r = RunCommand(
+      Bridge(server.address(),
+             {"--experiment=robot-small", "--robot=sim", "--camera=sim", "--lockstep",
+              "--safety=sim-tuned", "--until_iteration=2", "--max_seconds=120",
+              absl::StrCat("--buffer_dir=", dir.File("buffer")),
+              absl::StrCat("--show=", dir.File("show")), "--show_every=20"}),
+      dir.path(), absl::Seconds(180));
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=2 reached)")) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("0 refused, 0 left in"));
+  // Roll-outs of the learned policies were run, not only of the exploratory one.
+  EXPECT_THAT(r.out, HasSubstr("| policy v2 |"));
+  auto stub = Stub(server.address());
+  const v1::ExperimentStatus st = StatusOf(stub.get(), "robot-small");
+  EXPECT_GE(st.iteration(), 2);
+  EXPECT_GE(st.policy_version(), 3);  // v1 exploratory, one more per update
+  EXPECT_GE(st.rollouts_total(), 6 + 3);
+  EXPECT_EQ(static_cast<int64_t>(RolloutIds(r.out).size()), st.rollouts_total()) << r.out;
+  // The live view and the phase plot were written.
+  for (const char* f : {"live.png", "phase.png"}) {
+    EXPECT_EQ(testing_util::ReadFileOrEmpty(dir.File(absl::StrCat("show/", f))).substr(0, 4),
+              "\x89PNG")
+        << f;
+  }
+  const std::string csv = testing_util::ReadFileOrEmpty(dir.File("show/trajectories.csv"));
+  EXPECT_THAT(csv, HasSubstr("rollout,step,policy_version,theta,theta_dot,u,torque,reward\n"));
+  EXPECT_GE(std::count(csv.begin(), csv.end(), '\n'), 1 + 50 * 9);
+  server.process().Signal(SIGTERM);
+  EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
+}
+
+TEST(BridgeProcessTest, BuffersRolloutsOnDiskWhileTheLearnerIsDownAndSendsThemWhenItIsBack) {
+  TempDir dir;
+  // The learner never updates (initial_rollouts is out of reach): the test is about transport.
+  const std::string config = WriteConfig(dir, SmallRobotConfig("robot-buffer", 10000, 10, 30));
+  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", config)};
+  std::vector<std::string> args = base;
+  args.push_back("--listen=127.0.0.1:0");
+  auto server = std::make_unique<ServerChild>(REPS_SERVER_PATH, dir.path(), args, "first");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  const std::string address = server->address();
+  const std::string port = server->port();
+  const std::string buffer = dir.File("buffer");
+  ChildProcess bridge(
+      Bridge(address, {"--experiment=robot-buffer", "--robot=sim", "--camera=sim", "--lockstep",
+                       "--safety=sim-tuned", "--hold_after_unreachable=1h", "--max_seconds=120",
+                       "--progress_seconds=0.5", absl::StrCat("--buffer_dir=", buffer)}),
+      dir.File("bridge.out"), dir.File("bridge.err"));
+  auto stub = Stub(address);
+  ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "robot-buffer").rollouts_total() >= 2; }))
+      << bridge.out() << bridge.err();
+  server->process().Signal(SIGKILL);
+  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  // The bridge keeps running and keeps its roll-outs on disk.
+  ASSERT_TRUE(WaitUntil([&] { return BufferedFiles(buffer) >= 4; }))
+      << bridge.out() << bridge.err();
+  EXPECT_TRUE(bridge.running());
+  EXPECT_THAT(bridge.out(), HasSubstr("the learner is unreachable"));
+  // The learner comes back on the same port with the same store.
+  args = base;
+  args.push_back(absl::StrCat("--listen=127.0.0.1:", port));
+  server = std::make_unique<ServerChild>(REPS_SERVER_PATH, dir.path(), args, "second");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  stub = Stub(address);
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(bridge.out(), "the learner answers again"); }))
+      << bridge.out();
+  const int64_t buffered_then = BufferedFiles(buffer);
+  ASSERT_TRUE(WaitUntil([&] {
+    return StatusOf(stub.get(), "robot-buffer").rollouts_total() >= 2 + buffered_then;
+  })) << bridge.out();
+  bridge.Signal(SIGTERM);
+  ASSERT_EQ(bridge.ExitCode(absl::Seconds(60)), 0) << bridge.out() << bridge.err();
+  const std::string out = bridge.out();
+  EXPECT_THAT(out, HasSubstr("0 refused, 0 left in"));
+  EXPECT_EQ(BufferedFiles(buffer), 0);
+  server->process().Signal(SIGTERM);
+  ASSERT_EQ(server->process().ExitCode(absl::Seconds(60)), 0) << server->log();
+  // Every roll-out the bridge recorded is stored exactly once under its id, and nothing else.
+  const std::vector<std::string> reported = RolloutIds(out);
+  const std::set<std::string> reported_set(reported.begin(), reported.end());
+  EXPECT_EQ(reported_set.size(), reported.size()) << out;
+  EXPECT_GE(reported.size(), 6u);
+  EXPECT_EQ(StoredIds(dir.File("data/learner.db"), "robot-buffer"), reported_set) << out;
+}
+
+TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
+  TempDir dir;
+  // Nothing listens on port 1: no policy ever arrives.
+  CommandResult r = RunCommand(
+      Bridge("127.0.0.1:1", {"--robot=sim", "--camera=sim", "--lockstep", "--max_seconds=2",
+                             "--progress_seconds=0.5",
+                             absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
+      dir.path(), absl::Seconds(60));
+  EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("the learner does not answer yet"));
+  EXPECT_THAT(r.out, HasSubstr("safe hold (no policy): no policy from the learner yet"));
+  EXPECT_THAT(r.out, HasSubstr("holding (no policy)"));
+  EXPECT_THAT(r.out, HasSubstr("stopped (--max_seconds=2 reached)"));
+  EXPECT_THAT(r.out, HasSubstr("0 roll-outs recorded"));
+}
+
+TEST(BridgeProcessTest, HelpDescribesTheFlagsAndHowARealRobotPlugsIn) {
+  TempDir dir;
+  CommandResult r = RunCommand({REPS_BRIDGE_PATH, "--help"}, dir.path());
+  const std::string help = r.out + r.err;
+  for (const char* s :
+       {"--server (", "--experiment (", "--robot (", "--camera (", "--tls_ca (", "--token_file (",
+        "--frames_per_step (", "--safety (", "--lockstep (", "--seed (", "--max_rollouts (",
+        "--until_iteration (", "--max_seconds (", "--buffer_dir (", "--hold_after_unreachable (",
+        "--show (", "--show_every (", "--progress_seconds (", "RobotInterface",
+        "RegisterRobotDriver", "paper", "sim-tuned", "Exit status"}) {
+    EXPECT_THAT(help, HasSubstr(s)) << help;
+  }
+}
+
+struct BadFlagCase {
+  std::vector<std::string> args;
+  std::string message;
+};
+
+TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
+  TempDir dir;
+  const std::vector<BadFlagCase> cases = {
+      {{"--robot=kuka"}, "--robot=kuka"},
+      {{"--robot=kuka", "--camera=sim"}, "--camera=sim renders the simulated robot"},
+      {{"--camera=0", "--lockstep"}, "--lockstep needs --robot=sim --camera=sim"},
+      {{"--camera=/nonexistent/video.avi"}, "--camera=/nonexistent/video.avi"},
+      {{"--safety=gentle"}, "--safety='gentle' is not valid"},
+      {{"--observation=pixels"}, "--observation='pixels' is not valid"},
+      {{"--frames_per_step=0"}, "--frames_per_step=0"},
+      {{"--pace=learner"}, "--pace=learner needs --lockstep"},
+      {{"--show_every=0"}, "--show_every=0"},
+      {{"--hold_after_unreachable=0s"}, "--hold_after_unreachable=0"},
+      {{"--max_increment=-1"}, "--max_increment=-1"},
+  };
+  for (const BadFlagCase& c : cases) {
+    std::vector<std::string> argv = {REPS_BRIDGE_PATH, "--server=127.0.0.1:1",
+                                     absl::StrCat("--buffer_dir=", dir.File("buffer"))};
+    argv.insert(argv.end(), c.args.begin(), c.args.end());
+    CommandResult r = RunCommand(argv, dir.path(), absl::Seconds(30));
+    EXPECT_EQ(r.exit_code, 2) << absl::StrJoin(c.args, " ") << "\n" << r.out << r.err;
+    EXPECT_THAT(r.err, HasSubstr(c.message)) << absl::StrJoin(c.args, " ");
+  }
+}
+
+TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
+  TempDir dir;
+  v1::ExperimentConfig wide = SmallRobotConfig("robot-wide", 6, 3, 6);
+  wide.mutable_action_bounds()->set_low(0, -2);
+  wide.mutable_action_bounds()->set_high(0, 2);
+  const std::string c1 = WriteConfig(dir, SmallRobotConfig("robot-fit", 6, 3, 6));
+  const std::string c2 = WriteConfig(dir, wide);
+  ServerChild server(REPS_SERVER_PATH, dir.path(),
+                     {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
+                      absl::StrCat("--experiments=", c1, ",", c2)},
+                     "learner");
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  const std::string buffer = absl::StrCat("--buffer_dir=", dir.File("buffer"));
+  CommandResult joints = RunCommand(
+      Bridge(server.address(), {"--experiment=robot-fit", "--observation=joints", "--lockstep",
+                                buffer}),
+      dir.path(), absl::Seconds(30));
+  EXPECT_EQ(joints.exit_code, 2) << joints.out << joints.err;
+  EXPECT_THAT(joints.err, HasSubstr("has 601-dim observations but --observation=joints gives 3"));
+  CommandResult bounds = RunCommand(
+      Bridge(server.address(), {"--experiment=robot-wide", "--lockstep", buffer}), dir.path(),
+      absl::Seconds(30));
+  EXPECT_EQ(bounds.exit_code, 2) << bounds.out << bounds.err;
+  EXPECT_THAT(bounds.err, HasSubstr("outside --max_increment=1"));
+  CommandResult missing = RunCommand(
+      Bridge(server.address(), {"--experiment=nope", "--lockstep", buffer}), dir.path(),
+      absl::Seconds(30));
+  EXPECT_EQ(missing.exit_code, 2) << missing.out << missing.err;
+  EXPECT_THAT(missing.err, HasSubstr("--experiment=nope"));
+  server.process().Signal(SIGTERM);
+  EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
+}
+
+}  // namespace
+}  // namespace reps
