@@ -9,6 +9,10 @@
 #include <atomic>
 #include <chrono>
 #include <cstdio>
+#include <sys/stat.h>
+
+#include <algorithm>
+#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <deque>
@@ -33,6 +37,7 @@
 #include "client/rpc/learner_client.h"
 #include "client/rpc/policy_cache.h"
 #include "client/rpc/rollout_uploader.h"
+#include "client/runtime/policy.h"
 #include "robot_bridge/camera_source.h"
 #include "robot_bridge/control_loop.h"
 #include "robot_bridge/learner_link.h"
@@ -114,6 +119,13 @@ ABSL_FLAG(double, progress_seconds, 2.0,
 ABSL_FLAG(std::string, worker_id, "",
           "Worker id reported to the server; also the start of the roll-out ids. Empty: "
           "robot-<hostname>.");
+ABSL_FLAG(int, evaluate, 0,
+          "Instead of learning: run this many roll-outs with the current policy's mean action "
+          "(no exploration noise), upload nothing, and report how many end within "
+          "--eval_radius of upright for the last --eval_last_steps steps (the issue's swing-up "
+          "criterion: at least half of 20). 0: off.");
+ABSL_FLAG(double, eval_radius, 0.3, "--evaluate: |theta| <= this (rad) counts as upright.");
+ABSL_FLAG(int, eval_last_steps, 10, "--evaluate: the roll-out's last this many steps must be upright.");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(15),
           "On stop: how long to keep uploading buffered roll-outs (what is left stays on disk).");
 
@@ -168,6 +180,9 @@ struct Settings {
   std::string buffer_dir, show;
   int show_every = 10;
   absl::Duration policy_poll, drain_timeout;
+  int evaluate = 0;
+  double eval_radius = 0.3;
+  int eval_last_steps = 10;
 };
 
 absl::StatusOr<Settings> SettingsFromFlags() {
@@ -295,6 +310,21 @@ absl::StatusOr<Settings> SettingsFromFlags() {
     return absl::InvalidArgumentError(absl::StrCat(
         "--drain_timeout=", absl::FormatDuration(s.drain_timeout), " is not valid; need >= 0"));
   }
+  s.evaluate = absl::GetFlag(FLAGS_evaluate);
+  s.eval_radius = absl::GetFlag(FLAGS_eval_radius);
+  s.eval_last_steps = absl::GetFlag(FLAGS_eval_last_steps);
+  if (s.evaluate < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("--evaluate=", s.evaluate, " is not valid; need >= 0"));
+  }
+  if (!(s.eval_radius > 0) || !std::isfinite(s.eval_radius)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--eval_radius=", s.eval_radius, " is not valid; need finite > 0"));
+  }
+  if (s.eval_last_steps < 1 || s.eval_last_steps > s.loop.steps_per_rollout) {
+    return absl::InvalidArgumentError(absl::StrCat("--eval_last_steps=", s.eval_last_steps,
+                                                   " is not valid; need 1..--steps_per_rollout"));
+  }
+  if (s.evaluate > 0) s.pace_learner = false;
   std::string worker = absl::GetFlag(FLAGS_worker_id);
   if (worker.empty()) worker = DefaultWorkerId();
   if (worker.size() > 100) {
@@ -422,6 +452,37 @@ class StatusMonitor {
   std::thread thread_;
 };
 
+// The mean action of a policy (variance 0): what --evaluate runs.
+class MeanPolicy : public Policy {
+ public:
+  explicit MeanPolicy(std::shared_ptr<const Policy> inner) : inner_(std::move(inner)) {}
+  int state_dim() const override { return inner_->state_dim(); }
+  int action_dim() const override { return inner_->action_dim(); }
+  const ActionBounds& bounds() const override { return inner_->bounds(); }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override {
+    inner_->Evaluate(s, mean, variance);
+    *variance = 0.0;
+  }
+
+ private:
+  std::shared_ptr<const Policy> inner_;
+};
+
+class MeanPolicySource : public PolicySource {
+ public:
+  explicit MeanPolicySource(PolicySource* inner) : inner_(inner) {}
+  Current GetPolicy() override {
+    Current c = inner_->GetPolicy();
+    if (c.policy != nullptr) c.policy = std::make_shared<MeanPolicy>(std::move(c.policy));
+    return c;
+  }
+  absl::Time LastContact() override { return inner_->LastContact(); }
+
+ private:
+  PolicySource* const inner_;
+};
+
 std::string HoldCounts(const LoopStats& st) {
   std::string out;
   for (int r = 1; r < kNumHoldReasons; ++r) {
@@ -494,7 +555,18 @@ int Run() {
   }
   FrameTap tap(camera);
 
-  absl::StatusOr<std::unique_ptr<RolloutBuffer>> buffer = RolloutBuffer::Open(s.buffer_dir);
+  // --evaluate keeps its roll-outs apart (a sub-directory the learning buffer does not index)
+  // and deletes each one once it is scored: nothing of it reaches the learner.
+  const bool evaluating = s.evaluate > 0;
+  if (evaluating) {
+    if (mkdir(s.buffer_dir.c_str(), 0755) != 0 && errno != EEXIST) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+                      "--buffer_dir=", s.buffer_dir, " cannot be created: ", std::strerror(errno))),
+                  2);
+    }
+  }
+  absl::StatusOr<std::unique_ptr<RolloutBuffer>> buffer =
+      RolloutBuffer::Open(evaluating ? s.buffer_dir + "/evaluation" : s.buffer_dir);
   if (!buffer.ok()) {
     return Fail(absl::InvalidArgumentError(
                     absl::StrCat("--buffer_dir=", s.buffer_dir, ": ", buffer.status().message())),
@@ -516,6 +588,7 @@ int Run() {
   pco.expected_action_dim = 1;
   PolicyCache cache(client->get(), pco);
   CachedPolicySource policy(&cache, clock);
+  MeanPolicySource mean_policy(&policy);
 
   RolloutUploaderOptions uo;
   uo.experiment = s.experiment;
@@ -542,13 +615,17 @@ int Run() {
   double rollout_reward = 0;
   int rollout_steps = 0;
   int64_t rollout_version = 0;  // the policy version of the roll-out being recorded
+  std::vector<double> rollout_theta;  // measured joint angle per step (--evaluate)
+  int64_t evaluated = 0, upright = 0;
   std::string view_error;
   s.loop.on_step = [&](const StepRecord& rec) {
     if (rec.step == 0) {
       rollout_reward = 0;
       rollout_steps = 0;
       rollout_version = policy.version();  // the loop took its policy at this roll-out's start
+      rollout_theta.clear();
     }
+    rollout_theta.push_back(rec.joint.position);
     rollout_reward += rec.reward;
     ++rollout_steps;
     if (view) {
@@ -566,14 +643,14 @@ int Run() {
   deps.clock = clock;
   deps.camera = &tap;
   deps.robot = robot;
-  deps.policy = &policy;
+  deps.policy = evaluating ? static_cast<PolicySource*>(&mean_policy) : &policy;
   deps.buffer = buffer->get();
-  deps.pump = pump->get();
+  deps.pump = evaluating ? nullptr : pump->get();
   absl::StatusOr<std::unique_ptr<ControlLoop>> loop = ControlLoop::Create(s.loop, deps);
   if (!loop.ok()) return Fail(loop.status(), 2);
 
   StatusMonitor monitor(client->get(), s.experiment, &policy);
-  (*pump)->Start();
+  if (!evaluating) (*pump)->Start();
   monitor.Start();
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
@@ -672,6 +749,24 @@ int Run() {
       std::fflush(stdout);
       rollout_steps = 0;
       rollout_reward = 0;
+      if (evaluating) {
+        double worst = 0;
+        const int n = static_cast<int>(rollout_theta.size());
+        const bool long_enough = n >= s.eval_last_steps;
+        for (int i = std::max(0, n - s.eval_last_steps); i < n; ++i) {
+          worst = std::max(worst, std::abs(rollout_theta[i]));
+        }
+        const bool ok = long_enough && worst <= s.eval_radius;
+        ++evaluated;
+        if (ok) ++upright;
+        std::printf("[%7.1fs] evaluation %lld/%d: %s (max |theta| over the last %d steps %.3f "
+                    "rad, final theta %.3f)\n",
+                    elapsed(), static_cast<long long>(evaluated), s.evaluate,
+                    ok ? "UPRIGHT" : "not upright", s.eval_last_steps, worst,
+                    n > 0 ? rollout_theta.back() : 0.0);
+        std::fflush(stdout);
+        (void)(*buffer)->Remove(id);
+      }
       if (view) {
         if (absl::Status e = view->OnRolloutEnd(index); !e.ok() && view_error.empty()) {
           view_error = std::string(e.message());
@@ -692,6 +787,10 @@ int Run() {
     }
     if (s.until_iteration > 0 && monitor.last().iteration >= s.until_iteration) {
       stop_reason = absl::StrCat("--until_iteration=", s.until_iteration, " reached");
+      break;
+    }
+    if (evaluating && evaluated >= s.evaluate) {
+      stop_reason = absl::StrCat("--evaluate=", s.evaluate, " done");
       break;
     }
     if (s.max_rollouts > 0 && (*loop)->stats().rollouts_buffered >= s.max_rollouts) {
@@ -766,6 +865,21 @@ int Run() {
   policy.Stop();
   monitor.Stop();
   (*pump)->Stop();
+  if (evaluating) {
+    // A roll-out cut by the stop is not part of the evaluation.
+    for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
+    std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld (mean action, seed %llu): "
+                "%lld of %lld roll-outs end within %.2f rad of upright for the last %d steps -> "
+                "swing-up %s (criterion: at least half)\n",
+                s.experiment.c_str(), static_cast<long long>(policy.version()),
+                static_cast<unsigned long long>(s.seed), static_cast<long long>(upright),
+                static_cast<long long>(evaluated), s.eval_radius, s.eval_last_steps,
+                evaluated > 0 && 2 * upright >= evaluated ? "YES" : "NO");
+    std::fflush(stdout);
+    (*client)->Shutdown();
+    if (!fatal.ok()) return Fail(fatal);
+    return evaluated >= s.evaluate ? 0 : 1;
+  }
   const Steady::time_point drain_end =
       Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
   while ((*buffer)->size() > 0 && Steady::now() < drain_end) {

@@ -192,6 +192,19 @@ TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
   const std::string csv = testing_util::ReadFileOrEmpty(dir.File("show/trajectories.csv"));
   EXPECT_THAT(csv, HasSubstr("rollout,step,policy_version,theta,theta_dot,u,torque,reward\n"));
   EXPECT_GE(std::count(csv.begin(), csv.end(), '\n'), 1 + 50 * 9);
+  // --evaluate runs the mean policy and uploads nothing.
+  CommandResult eval = RunCommand(
+      Bridge(server.address(),
+             {"--experiment=robot-small", "--robot=sim", "--camera=sim", "--lockstep",
+              "--safety=sim-tuned", "--evaluate=2", "--max_seconds=60",
+              absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
+      dir.path(), absl::Seconds(120));
+  EXPECT_EQ(eval.exit_code, 0) << eval.out << eval.err;
+  EXPECT_THAT(eval.out, HasSubstr("evaluation 2/2: "));
+  EXPECT_THAT(eval.out, HasSubstr(absl::StrCat("evaluation of 'robot-small' policy v",
+                                               st.policy_version(), " (mean action")));
+  EXPECT_THAT(eval.out, HasSubstr("roll-outs end within 0.30 rad of upright for the last 10 steps"));
+  EXPECT_EQ(StatusOf(stub.get(), "robot-small").rollouts_total(), st.rollouts_total());
   server.process().Signal(SIGTERM);
   EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
 }
