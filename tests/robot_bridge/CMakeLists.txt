@@ -20,3 +20,9 @@ target_include_directories(reps_robot_bridge_process_test PRIVATE ${PROJECT_SOUR
 target_compile_definitions(reps_robot_bridge_process_test PRIVATE
   REPS_SERVER_PATH="$<TARGET_FILE:reps-server>"
   REPS_BRIDGE_PATH="$<TARGET_FILE:reps-robot-bridge>")
+
+# The learner link (robot_bridge/learner_link.h) on the client library's fake stub.
+reps_add_test(reps_robot_bridge_link_test
+  SOURCES learner_link_test.cc
+  LIBS reps_robot_bridge_link reps_convert LABELS unit)
+target_include_directories(reps_robot_bridge_link_test PRIVATE ${PROJECT_SOURCE_DIR})

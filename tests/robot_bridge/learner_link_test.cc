@@ -1,0 +1,118 @@
+// The bridge's learner link against the client library's fake stub (tests/client): the
+// RolloutSender never queues an id twice however often the UploadPump retries while the learner
+// is away, reports done only once the learner acknowledged, drops (and counts) a roll-out the
+// server refuses for good; the PolicySource serves nothing before the first refresh, then the
+// cached policy, and records contact on the loop's clock.
+#include <memory>
+#include <string>
+#include <vector>
+
+#include "absl/time/clock.h"
+#include "client/rpc/learner_client.h"
+#include "client/rpc/policy_cache.h"
+#include "client/rpc/rollout_uploader.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "robot_bridge/clock.h"
+#include "robot_bridge/learner_link.h"
+#include "tests/client/rpc_fake_stub.h"
+#include "tests/service/test_util.h"
+
+namespace reps {
+namespace {
+
+using ::testing::ElementsAre;
+using testing_util::FakeLearnerStub;
+
+Rollout MakeRollout(const std::string& id) {
+  Rollout r;
+  r.id = id;
+  r.worker_id = "bridge";
+  r.policy_version = 1;
+  r.observations = Eigen::MatrixXd::Constant(3, 2, 0.5);
+  r.actions = Eigen::MatrixXd::Constant(2, 1, 0.1);
+  r.rewards = Eigen::VectorXd::Constant(2, -0.1);
+  return r;
+}
+
+struct Link {
+  std::shared_ptr<FakeLearnerStub> stub = std::make_shared<FakeLearnerStub>();
+  std::unique_ptr<LearnerClient> client;
+  std::unique_ptr<RolloutUploader> uploader;
+  Link() {
+    LearnerClientOptions o;
+    o.address = "fake:1";
+    o.jitter_seed = 7;
+    // Short real backoffs: the uploader retries a transient failure without end.
+    client = *LearnerClient::FromStub(stub, o, [](absl::Duration, const std::function<bool()>&) {
+      absl::SleepFor(absl::Milliseconds(2));
+      return true;
+    });
+    RolloutUploaderOptions uo;
+    uo.experiment = "robot";
+    uploader = std::make_unique<RolloutUploader>(client.get(), uo);
+  }
+  ~Link() { uploader->Close(absl::ZeroDuration()); }
+};
+
+TEST(ClientRolloutSenderTest, RetriedUploadsWhileTheLearnerIsAwayQueueEachIdOnce) {
+  Link l;
+  l.stub->FailAlways("SubmitRollouts", grpc::StatusCode::UNAVAILABLE);
+  ClientRolloutSender sender(l.uploader.get(), RealClock());
+  const std::vector<Rollout> batch = {MakeRollout("a"), MakeRollout("b")};
+  for (int attempt = 0; attempt < 3; ++attempt) {
+    const absl::Status s = sender.Upload(batch, RealClock()->Now() + absl::Milliseconds(30));
+    EXPECT_EQ(s.code(), absl::StatusCode::kUnavailable) << s;
+  }
+  EXPECT_EQ(l.uploader->stats().enqueued, 2);
+  l.stub->FailAlways("SubmitRollouts", grpc::StatusCode::OK);
+  EXPECT_TRUE(sender.Upload(batch, RealClock()->Now() + absl::Seconds(30)).ok());
+  EXPECT_THAT(l.stub->StoredIds(), ElementsAre("a", "b"));
+  EXPECT_EQ(l.uploader->stats().enqueued, 2);
+  EXPECT_EQ(sender.refused(), 0);
+}
+
+TEST(ClientRolloutSenderTest, ARefusedRolloutCountsAsDoneAndIsReported) {
+  Link l;
+  l.stub->RefuseId("bad");
+  int acks = 0;
+  ClientRolloutSender sender(l.uploader.get(), RealClock(), [&acks] { ++acks; });
+  EXPECT_TRUE(sender.Upload({MakeRollout("good"), MakeRollout("bad")},
+                            RealClock()->Now() + absl::Seconds(30))
+                  .ok());
+  EXPECT_THAT(l.stub->StoredIds(), ElementsAre("good"));
+  EXPECT_EQ(sender.refused(), 1);
+  EXPECT_FALSE(sender.last_refusal().empty());
+  EXPECT_EQ(acks, 1);
+}
+
+TEST(CachedPolicySourceTest, ServesNothingBeforeTheFirstRefreshThenTheCachedPolicy) {
+  Link l;
+  ManualClock clock;
+  PolicyCache cache(l.client.get(), {"robot", "bridge", 2, 1});
+  CachedPolicySource source(&cache, &clock);
+  EXPECT_EQ(source.GetPolicy().policy, nullptr);
+  EXPECT_EQ(source.LastContact(), absl::InfinitePast());
+  l.stub->Publish(testing_util::ExploratoryPolicyProto("robot", 2, 1.0, 3));
+  clock.AdvanceBy(absl::Seconds(5));
+  CallOptions once;
+  once.max_attempts = 1;
+  absl::StatusOr<bool> r = source.RefreshNow(once);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(*r);
+  const PolicySource::Current c = source.GetPolicy();
+  ASSERT_NE(c.policy, nullptr);
+  EXPECT_EQ(c.version, 3);
+  EXPECT_EQ(c.policy->state_dim(), 2);
+  EXPECT_EQ(source.LastContact(), clock.Now());
+  // A failed refresh keeps the policy and the last contact, and says why.
+  l.stub->FailNext("GetPolicy", {grpc::StatusCode::UNAVAILABLE});
+  clock.AdvanceBy(absl::Seconds(5));
+  EXPECT_FALSE(source.RefreshNow(once).ok());
+  EXPECT_EQ(source.GetPolicy().version, 3);
+  EXPECT_EQ(source.LastContact(), clock.Now() - absl::Seconds(5));
+  EXPECT_FALSE(source.last_error().empty());
+}
+
+}  // namespace
+}  // namespace reps
