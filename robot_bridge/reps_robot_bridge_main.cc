@@ -578,7 +578,10 @@ int Run() {
   if (!client.ok()) return Fail(client.status(), 2);
   const absl::Status experiment_ok = CheckExperiment(**client, s);
   if (!experiment_ok.ok() && experiment_ok.code() != absl::StatusCode::kUnavailable) {
-    return Fail(experiment_ok, experiment_ok.code() == absl::StatusCode::kInvalidArgument ? 2 : 1);
+    // The server answers an unknown experiment with INVALID_ARGUMENT (or NOT_FOUND): a bad flag.
+    const bool flag_problem = experiment_ok.code() == absl::StatusCode::kInvalidArgument ||
+                              experiment_ok.code() == absl::StatusCode::kNotFound;
+    return Fail(experiment_ok, flag_problem ? 2 : 1);
   }
 
   PolicyCacheOptions pco;
@@ -939,9 +942,10 @@ int main(int argc, char** argv) {
       "--robot). The bridge holds (zero torque increment, App. C still applied) and says why "
       "when there is no policy, the learner is unreachable for --hold_after_unreachable, a "
       "frame is stale or unusable, a deadline is missed, or the joint leaves its safe range.\n"
-      "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM); 130 the "
-      "same after SIGINT; 1 error (emergency stop, refused roll-outs, unknown experiment); 2 bad "
-      "flags or an experiment that does not fit the bridge; 3 roll-outs left in --buffer_dir.");
+      "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM; --evaluate: "
+      "all N roll-outs run); 130 the same after SIGINT; 1 error (emergency stop, refused "
+      "roll-outs, a server that refuses the caller); 2 bad flags, an experiment the server does "
+      "not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir.");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }
