@@ -229,7 +229,14 @@ TEST(ServerProcessTest, SigtermShutsDownGracefullyAndTheStoreReopens) {
     for (int i = 0; i < 4; ++i) *req.add_rollouts() = MakeRolloutProto(absl::StrCat("r", i), 5);
     v1::SubmitRolloutsResponse resp;
     ASSERT_TRUE(stub->SubmitRollouts(Ctx().get(), req, &resp).ok());
-    // SIGTERM while (most likely) the 200 ms update runs: it finishes and is stored.
+    // SIGTERM while the 200 ms update runs: it finishes and is stored. Wait until the learner
+    // thread has started it (a SIGTERM before that tests another path: nothing to finish), or,
+    // if polling missed the 200 ms, has already published it.
+    for (int poll = 0; poll < 6000; ++poll) {
+      const v1::ExperimentStatus s = Status(stub.get(), "g");
+      if (absl::StartsWith(s.state(), "updating") || s.iteration() >= 1) break;
+      absl::SleepFor(absl::Milliseconds(5));
+    }
     server.Signal(SIGTERM);  // with the client's connection still open
     EXPECT_EQ(server.Wait(absl::Seconds(60)), 0);
     const std::string log = server.log();
