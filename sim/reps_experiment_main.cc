@@ -55,11 +55,11 @@ ABSL_FLAG(int, window_rollouts, 30, "The newest roll-outs each update learns fro
 ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic policy per iteration.");
 ABSL_FLAG(bool, search, true,
           "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
-          "starting values (median heuristic; the puddle's V bandwidth stays 0.5).");
+          "starting values (median heuristic).");
 ABSL_FLAG(std::string, value_bandwidth, "",
           "Bandwidths of V's state kernel: one value for every bandwidth group, or a "
           "comma-separated value per group (pendulum: theta, theta_dot, e.g. 0.5,3). Empty: the "
-          "environment's default (searched, except the puddle world's fixed 0.5); 0: search it "
+          "environment's default (searched); 0: search it "
           "(Sec. 2.6 TD-error CV, starting from the median heuristic); > 0: fix it.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "

@@ -84,8 +84,8 @@ TEST(ExperimentConfigTest, DeployedConfigsMatchThePaper) {
   EXPECT_EQ(q->state_dim, 400);
   EXPECT_EQ(NumBandwidthGroups(*puddle), 1);
   EXPECT_DOUBLE_EQ(q->alpha_l2, 1e-9);
-  EXPECT_EQ(q->hyper.value_bandwidths, std::vector<double>{0.5});
-  EXPECT_FALSE(q->optimize_value_bandwidths);
+  EXPECT_TRUE(q->hyper.value_bandwidths.empty());  // searched: see puddle.textproto
+  EXPECT_TRUE(q->optimize_value_bandwidths);
   EXPECT_TRUE(q->optimize_policy);
 
   absl::StatusOr<v1::ExperimentConfig> robot = LoadExperimentConfigFile(dir + "robot-vision.textproto");

@@ -62,8 +62,9 @@ TEST(ExperimentOptionsTest, DefaultsFollowThePaperPerEnvironment) {
   const ExperimentOptions puddle = Defaults("puddle");
   EXPECT_EQ(puddle.learner.state_dim, 400);
   EXPECT_EQ(puddle.learner.num_groups(), 1);
-  EXPECT_EQ(puddle.learner.hyper.value_bandwidths, std::vector<double>{0.5});
-  EXPECT_FALSE(puddle.learner.optimize_value_bandwidths);
+  // V's bandwidth is searched (the paper's fixed 0.5 per pixel leaves the dual unbounded here).
+  EXPECT_TRUE(puddle.learner.hyper.value_bandwidths.empty());
+  EXPECT_TRUE(puddle.learner.optimize_value_bandwidths);
   EXPECT_DOUBLE_EQ(puddle.learner.alpha_l2, 1e-9);
 }
 
