@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
 # The NP-REPS demo, end to end on this machine: installs and builds (deploy/setup.sh), starts
 # reps-server on loopback with a temporary data directory, creates the pendulum swing-up
-# experiment (deploy/experiments/pendulum.textproto) with reps-cli, runs 4 simulator workers
+# experiment (deploy/experiments/pendulum-demo.textproto) with reps-cli, runs 4 simulator workers
 # (reps-sim --workers=4 --rate_hz=0) until the learner has done 20 iterations, prints the
 # learning curve, writes reps-demo/learning_curve.png, evaluates whether the final policy's
 # mean swings the pendulum up from hanging, and stops everything it started (also on Ctrl-C).
@@ -17,6 +17,9 @@
 #   --max-seconds S  give up on the learning phase after S seconds (default 780, so the whole
 #                    demo stays within 15 minutes on a 2-core machine)
 #   --skip-setup     do not run deploy/setup.sh (use the binaries in build/ or $REPS_BUILD_DIR)
+#   --config FILE    the pendulum experiment config (default deploy/experiments/pendulum-demo.textproto:
+#                    V's bandwidths fixed, the rest searched; deploy/experiments/pendulum.textproto
+#                    searches everything and swings up less reliably, see the README)
 # Output: DIR/learning_curve.png, DIR/learning_curve.csv, DIR/server.log, DIR/sim.log,
 # DIR/evaluation.txt. Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
 set -euo pipefail
@@ -28,6 +31,7 @@ workers=4
 out="$here/reps-demo"
 max_seconds=780
 skip_setup=0
+config="$here/deploy/experiments/pendulum-demo.textproto"
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --iterations) iterations="$2"; shift 2 ;;
@@ -35,10 +39,21 @@ while [[ $# -gt 0 ]]; do
     --out) out="$2"; shift 2 ;;
     --max-seconds) max_seconds="$2"; shift 2 ;;
     --skip-setup) skip_setup=1; shift ;;
-    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --config) config="$2"; shift 2 ;;
+    -h|--help) sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
+
+if [[ ! -f "$config" ]]; then
+  echo "run-demo.sh: --config '$config' does not exist" >&2
+  exit 2
+fi
+experiment="$(sed -n 's/^name: *"\([^"]*\)".*/\1/p' "$config" | head -n 1)"
+if [[ -z "$experiment" ]]; then
+  echo "run-demo.sh: --config '$config' has no top-level name: \"...\" line" >&2
+  exit 2
+fi
 
 start=$SECONDS
 say() { printf '\n=== [%3ds] %s\n' $((SECONDS - start)) "$*"; }
@@ -115,13 +130,13 @@ echo "reps-server listening on $address (metrics: http://127.0.0.1:$metrics/metr
 head -n 1 "$out/server.log"
 
 say "creating the pendulum experiment (reps-cli experiments create)"
-"$cli" --server="$address" experiments create --config="$here/deploy/experiments/pendulum.textproto"
+"$cli" --server="$address" experiments create --config="$config"
 
 say "running $workers simulator workers until iteration $iterations (reps-sim; progress every 10 s)"
 learn_start=$SECONDS
 # reps-sim runs in its own process group like the server (the traps stop it cleanly); its
 # progress is shown by tail. `wait` lets INT/TERM traps run at once.
-start_bg "$out/sim.log" "$sim" --server="$address" --experiment=pendulum --workers="$workers" \
+start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --workers="$workers" \
   --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10
 sim_pid=$bg_pid
 tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
@@ -137,14 +152,14 @@ if [[ $sim_status -ne 0 ]]; then
 fi
 
 say "learning curve (reps-cli curve)"
-"$cli" --server="$address" curve --experiment=pendulum --plot="$out/learning_curve.png"
-"$cli" --server="$address" curve --experiment=pendulum --format=csv > "$out/learning_curve.csv"
+"$cli" --server="$address" curve --experiment="$experiment" --plot="$out/learning_curve.png"
+"$cli" --server="$address" curve --experiment="$experiment" --format=csv > "$out/learning_curve.csv"
 
 say "evaluating the final policy's mean from hanging at rest (reps-sim --evaluate)"
-"$sim" --server="$address" --experiment=pendulum --evaluate | tee "$out/evaluation.txt"
+"$sim" --server="$address" --experiment="$experiment" --evaluate | tee "$out/evaluation.txt"
 
 iter_done=$(($(wc -l < "$out/learning_curve.csv") - 1))
-rollouts="$("$cli" --server="$address" status --experiment=pendulum |
+rollouts="$("$cli" --server="$address" status --experiment="$experiment" |
   sed -n 's/.*roll-outs: \([0-9]*\) stored.*/\1/p' | head -n 1)"
 first_reward="$(sed -n '2p' "$out/learning_curve.csv" | cut -d, -f5)"
 last_reward="$(tail -n 1 "$out/learning_curve.csv" | cut -d, -f5)"

@@ -61,6 +61,29 @@ TEST(ExperimentConfigTest, EveryDeployedConfigParsesAndValidates) {
   }
 }
 
+// The demo's config is the paper's pendulum with V's bandwidths fixed, nothing else changed.
+TEST(ExperimentConfigTest, TheDemoPendulumDiffersOnlyInTheValueBandwidths) {
+  const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments/";
+  absl::StatusOr<v1::ExperimentConfig> paper = LoadExperimentConfigFile(dir + "pendulum.textproto");
+  absl::StatusOr<v1::ExperimentConfig> demo =
+      LoadExperimentConfigFile(dir + "pendulum-demo.textproto");
+  ASSERT_TRUE(paper.ok()) << paper.status();
+  ASSERT_TRUE(demo.ok()) << demo.status();
+  EXPECT_EQ(demo->name(), "pendulum");  // the README's commands name it so
+  absl::StatusOr<LearnerOptions> d = ToLearnerOptions(*demo);
+  ASSERT_TRUE(d.ok()) << d.status();
+  EXPECT_EQ(d->hyper.value_bandwidths, (std::vector<double>{0.5, 3.0}));
+  EXPECT_FALSE(d->optimize_value_bandwidths);
+  EXPECT_TRUE(d->optimize_embedding);
+  EXPECT_TRUE(d->optimize_policy);
+  v1::ExperimentConfig a = *paper, b = *demo;
+  a.clear_hyper();
+  b.clear_hyper();
+  a.clear_description();
+  b.clear_description();
+  EXPECT_EQ(a.SerializeAsString(), b.SerializeAsString());
+}
+
 TEST(ExperimentConfigTest, DeployedConfigsMatchThePaper) {
   const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments/";
   absl::StatusOr<v1::ExperimentConfig> pendulum = LoadExperimentConfigFile(dir + "pendulum.textproto");
