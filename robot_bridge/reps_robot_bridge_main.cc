@@ -24,7 +24,6 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/flags/usage_config.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/strings/match.h"
@@ -926,15 +925,9 @@ int Run() {
 }  // namespace reps
 
 int main(int argc, char** argv) {
-  absl::FlagsUsageConfig usage;
-  usage.contains_help_flags = [](absl::string_view file) {
-    return absl::StrContains(file, "reps_robot_bridge_main.cc") ||
-           absl::StrContains(file, "connection_flags.cc");
-  };
-  usage.contains_helpshort_flags = usage.contains_help_flags;
-  absl::SetFlagsUsageConfig(usage);
+  reps::LimitHelpToConnectionFlagsAnd("reps_robot_bridge_main.cc");
   absl::SetProgramUsageMessage(
-      "reps-robot-bridge: the robot pendulum of Sec. 3.8 / App. C as a worker of an NP-REPS "
+      "the robot pendulum of Sec. 3.8 / App. C as a worker of an NP-REPS "
       "learner (reps-server).\n"
       "  reps-robot-bridge --server=127.0.0.1:50051 --experiment=robot-vision --robot=sim "
       "--camera=sim --lockstep --safety=sim-tuned --until_iteration=15\n"

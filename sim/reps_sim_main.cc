@@ -19,7 +19,6 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/flags/usage_config.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -386,13 +385,7 @@ int Run() {
 }  // namespace reps
 
 int main(int argc, char** argv) {
-  absl::FlagsUsageConfig usage;
-  usage.contains_help_flags = [](absl::string_view file) {
-    return absl::StrContains(file, "reps_sim_main.cc") ||
-           absl::StrContains(file, "connection_flags.cc");
-  };
-  usage.contains_helpshort_flags = usage.contains_help_flags;
-  absl::SetFlagsUsageConfig(usage);
+  reps::LimitHelpToConnectionFlagsAnd("reps_sim_main.cc");
   absl::SetProgramUsageMessage(
       "simulator roll-out workers for an NP-REPS learner (reps-server).\n"
       "  reps-sim --server=127.0.0.1:50051 --experiment=pendulum --workers=4 --rate_hz=0 "

@@ -6,6 +6,7 @@
 #include <string>
 
 #include "absl/flags/flag.h"
+#include "absl/flags/usage_config.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "absl/strings/ascii.h"
@@ -61,6 +62,16 @@ absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags() {
     return absl::InvalidArgumentError(msg);
   }
   return o;
+}
+
+void LimitHelpToConnectionFlagsAnd(const char* main_file) {
+  absl::FlagsUsageConfig usage;
+  const std::string own = main_file;
+  usage.contains_help_flags = [own](absl::string_view file) {
+    return absl::StrContains(file, own) || absl::StrContains(file, "connection_flags.cc");
+  };
+  usage.contains_helpshort_flags = usage.contains_help_flags;
+  absl::SetFlagsUsageConfig(usage);
 }
 
 }  // namespace reps

@@ -13,6 +13,11 @@ namespace reps {
 // --token is empty), validated. InvalidArgument naming the flag otherwise.
 absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags();
 
+// Makes --help and --helpshort list only the flags defined in `main_file` (the binary's own
+// source file name, e.g. "reps_sim_main.cc") and these connection flags, not Abseil's and
+// gRPC's internal ones. Call before absl::ParseCommandLine.
+void LimitHelpToConnectionFlagsAnd(const char* main_file);
+
 }  // namespace reps
 
 #endif  // REPS_CLIENT_CLI_CONNECTION_FLAGS_H_

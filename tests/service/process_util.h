@@ -105,13 +105,13 @@ class ChildProcess {
 class ServerChild {
  public:
   ServerChild(const std::string& binary, const std::string& dir, std::vector<std::string> args,
-              const std::string& tag) {
+              const std::string& tag, std::vector<std::string> env = {}) {
     port_file_ = absl::StrCat(dir, "/", tag, ".port");
     std::remove(port_file_.c_str());
     args.insert(args.begin(), binary);
     args.push_back(absl::StrCat("--port_file=", port_file_));
     child_ = std::make_unique<ChildProcess>(args, absl::StrCat(dir, "/", tag, ".out"),
-                                            absl::StrCat(dir, "/", tag, ".log"));
+                                            absl::StrCat(dir, "/", tag, ".log"), std::move(env));
   }
   // Waits for the port file; false if the server exited first or took over `timeout`.
   bool WaitListening(absl::Duration timeout = absl::Seconds(60)) {

@@ -24,6 +24,7 @@
 #include "gtest/gtest.h"
 #include "reps/v1/learner_service.grpc.pb.h"
 #include "tests/service/fake_updater.h"
+#include "tests/service/process_util.h"
 #include "tests/service/test_util.h"
 
 #ifndef REPS_FAKE_SERVER_PATH
@@ -39,86 +40,31 @@ using testing_util::SmallConfig;
 using testing_util::TempDir;
 using testing_util::WaitUntil;
 
-std::string ReadAll(const std::string& path) {
-  std::ifstream in(path);
-  std::stringstream s;
-  s << in.rdbuf();
-  return s.str();
-}
-
-// A child process running the server binary; killed on destruction if still running.
+// The fake-learner server binary as a child process (killed on destruction if still running);
+// `update_ms` > 0 makes each of its updates take that long. Its log is stdout then stderr.
 class ServerProcess {
  public:
   ServerProcess(const TempDir& dir, std::vector<std::string> args, int update_ms = 0)
-      : port_file_(dir.File(absl::StrCat("port", ++counter_))),
-        log_file_(dir.File(absl::StrCat("server", counter_, ".log"))) {
-    args.insert(args.begin(), REPS_FAKE_SERVER_PATH);
-    args.push_back(absl::StrCat("--port_file=", port_file_));
-    std::remove(port_file_.c_str());
-    pid_ = fork();
-    if (pid_ == 0) {
-      FILE* log = std::fopen(log_file_.c_str(), "w");
-      if (log != nullptr) {
-        dup2(fileno(log), STDOUT_FILENO);
-        dup2(fileno(log), STDERR_FILENO);
-      }
-      if (update_ms > 0) setenv("REPS_FAKE_UPDATE_MS", std::to_string(update_ms).c_str(), 1);
-      std::vector<char*> argv;
-      for (std::string& a : args) argv.push_back(a.data());
-      argv.push_back(nullptr);
-      execv(argv[0], argv.data());
-      _exit(127);
-    }
-  }
-  ~ServerProcess() {
-    if (running()) {
-      kill(pid_, SIGKILL);
-      Wait(absl::Seconds(30));
-    }
-  }
+      : server_(REPS_FAKE_SERVER_PATH, dir.path(), std::move(args),
+                absl::StrCat("server", ++counter_),
+                update_ms > 0
+                    ? std::vector<std::string>{absl::StrCat("REPS_FAKE_UPDATE_MS=", update_ms)}
+                    : std::vector<std::string>{}) {}
 
   // Waits for the port file (the server is listening); false if the process died first.
   bool WaitListening(absl::Duration timeout = absl::Seconds(60)) {
-    return WaitUntil(
-        [&] {
-          const std::string text = ReadAll(port_file_);
-          const std::size_t at = text.find("grpc=");
-          if (at != std::string::npos) {
-            address_ = text.substr(at + 5, text.find('\n', at) - at - 5);
-            return true;
-          }
-          return !running();
-        },
-        timeout) &&
-           !address_.empty();
+    return server_.WaitListening(timeout);
   }
-  bool running() {
-    if (exited_) return false;
-    int status = 0;
-    if (waitpid(pid_, &status, WNOHANG) == pid_) {
-      exited_ = true;
-      status_ = status;
-      return false;
-    }
-    return true;
-  }
-  void Signal(int sig) { kill(pid_, sig); }
+  bool running() { return server_.process().running(); }
+  void Signal(int sig) { server_.process().Signal(sig); }
   // Waits for the exit (bounded); returns the wait status, or -1 on timeout.
-  int Wait(absl::Duration timeout) {
-    if (!WaitUntil([&] { return !running(); }, timeout)) return -1;
-    return status_;
-  }
-  const std::string& address() const { return address_; }
-  std::string log() const { return ReadAll(log_file_); }
+  int Wait(absl::Duration timeout) { return server_.process().Wait(timeout); }
+  const std::string& address() const { return server_.address(); }
+  std::string log() { return server_.process().out() + server_.process().err(); }
 
  private:
   static inline int counter_ = 0;
-  std::string port_file_;
-  std::string log_file_;
-  std::string address_;
-  pid_t pid_ = -1;
-  bool exited_ = false;
-  int status_ = 0;
+  testing_util::ServerChild server_;
 };
 
 std::unique_ptr<grpc::ClientContext> Ctx(int seconds = 30) {
@@ -262,7 +208,7 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
   const std::string cmd = absl::StrCat(REPS_FAKE_SERVER_PATH, " --help > '", out, "' 2>&1");
   const int rc = std::system(cmd.c_str());
   (void)rc;  // absl exits with 1 after --help
-  const std::string help = ReadAll(out);
+  const std::string help = testing_util::ReadFileOrEmpty(out);
   EXPECT_THAT(help, HasSubstr(": the NP-REPS learning service"));
   for (const char* flag : {"--listen", "--data_dir", "--experiments", "--tls_cert", "--tls_key",
                            "--tokens_file", "--max_message_bytes", "--metrics_port",
