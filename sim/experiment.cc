@@ -64,8 +64,9 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
     return absl::OkStatus();
   }
   if (std::find(values.begin(), values.end(), 0.0) != values.end()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--value_bandwidth '", spec, "': 0 (search) is only valid alone; fixed bandwidths must be > 0"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--value_bandwidth '", spec,
+                     "': 0 (search) is only valid alone; fixed bandwidths must be > 0"));
   }
   if (values.size() != 1 && static_cast<int>(values.size()) != groups) {
     return absl::InvalidArgumentError(absl::StrCat("--value_bandwidth '", spec, "' has ",
