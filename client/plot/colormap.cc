@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <array>
 #include <cmath>
+#include <utility>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -59,6 +60,22 @@ absl::Status ColorBarSpec::Validate() const {
         absl::StrCat("colour bar limits [", min, ", ", max, "] must be finite with min < max"));
   }
   return absl::OkStatus();
+}
+
+absl::StatusOr<ColorBarSpec> MakeColorBar(std::string label, ColorMap map,
+                                          std::optional<double> min, std::optional<double> max,
+                                          double data_min, double data_max) {
+  ColorBarSpec bar;
+  bar.label = std::move(label);
+  bar.map = map;
+  bar.min = min.value_or(data_min);
+  bar.max = max.value_or(data_max);
+  if (!(bar.max > bar.min)) {  // constant data
+    bar.min -= 0.5;
+    bar.max += 0.5;
+  }
+  if (absl::Status s = bar.Validate(); !s.ok()) return s;
+  return bar;
 }
 
 int ColorBarPanelWidth(const ColorBarSpec& spec, const FigureStyle& style) {

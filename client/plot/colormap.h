@@ -4,9 +4,11 @@
 #ifndef REPS_CLIENT_PLOT_COLORMAP_H_
 #define REPS_CLIENT_PLOT_COLORMAP_H_
 
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "client/plot/axes.h"
 #include "opencv2/core.hpp"
 
@@ -32,6 +34,13 @@ struct ColorBarSpec {
 
   absl::Status Validate() const;  // finite limits with min < max
 };
+
+// The bar of a plot whose coloured values span [data_min, data_max]: the given limits where set,
+// the data's otherwise, widened by 0.5 on each side when they coincide (constant data), then
+// validated.
+absl::StatusOr<ColorBarSpec> MakeColorBar(std::string label, ColorMap map,
+                                          std::optional<double> min, std::optional<double> max,
+                                          double data_min, double data_max);
 
 // Width in pixels of the right-hand panel a colour bar with its numbers and label needs.
 int ColorBarPanelWidth(const ColorBarSpec& spec, const FigureStyle& style);

@@ -92,16 +92,11 @@ absl::Status HeatMap::AddPath(Path path) {
 absl::StatusOr<cv::Mat> HeatMap::Render(cv::Rect* area) const {
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   if (values_.size() == 0) return absl::InvalidArgumentError("heat map: no values set");
-  ColorBarSpec bar;
-  bar.label = options_.colorbar_label;
-  bar.map = options_.colormap;
-  bar.min = options_.value_min.value_or(values_.minCoeff());
-  bar.max = options_.value_max.value_or(values_.maxCoeff());
-  if (!(bar.max > bar.min)) {  // a constant grid
-    bar.min -= 0.5;
-    bar.max += 0.5;
-  }
-  if (absl::Status s = bar.Validate(); !s.ok()) return s;
+  absl::StatusOr<ColorBarSpec> bar_or = MakeColorBar(
+      options_.colorbar_label, options_.colormap, options_.value_min, options_.value_max, values_.minCoeff(),
+      values_.maxCoeff());
+  if (!bar_or.ok()) return bar_or.status();
+  const ColorBarSpec& bar = *bar_or;
   const auto x_lim = AxisLimits(options_.x, x_min_, x_max_, 0.0);
   const auto y_lim = AxisLimits(options_.y, y_min_, y_max_, 0.0);
   absl::StatusOr<Axes> axes_or =

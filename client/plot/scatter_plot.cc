@@ -60,16 +60,11 @@ absl::StatusOr<cv::Mat> ScatterPlot::Render(cv::Rect* area) const {
       v_hi = std::max(v_hi, g.value[i]);
     }
   }
-  ColorBarSpec bar;
-  bar.label = options_.colorbar_label;
-  bar.map = options_.colormap;
-  bar.min = options_.value_min.value_or(v_lo);
-  bar.max = options_.value_max.value_or(v_hi);
-  if (!(bar.max > bar.min)) {
-    bar.min -= 0.5;
-    bar.max += 0.5;
-  }
-  if (absl::Status s = bar.Validate(); !s.ok()) return s;
+  absl::StatusOr<ColorBarSpec> bar_or = MakeColorBar(
+      options_.colorbar_label, options_.colormap, options_.value_min, options_.value_max, v_lo,
+      v_hi);
+  if (!bar_or.ok()) return bar_or.status();
+  const ColorBarSpec& bar = *bar_or;
   const auto x_lim = AxisLimits(options_.x, x_lo, x_hi, 0.03);
   const auto y_lim = AxisLimits(options_.y, y_lo, y_hi, 0.05);
   absl::StatusOr<Axes> axes_or =
