@@ -13,6 +13,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "client/plot/canvas.h"
 
 namespace reps {
 namespace {
@@ -52,26 +53,7 @@ std::string ExperimentCsv(const std::vector<IterationRecord>& records) {
 
 absl::Status WriteExperimentCsv(const std::string& path,
                                 const std::vector<IterationRecord>& records) {
-  const std::string tmp = absl::StrCat(path, ".tmp");
-  {
-    std::ofstream out(tmp, std::ios::trunc);
-    if (!out) {
-      return absl::InternalError(
-          absl::StrCat("cannot open '", tmp, "' for writing: ", std::strerror(errno)));
-    }
-    out << ExperimentCsv(records);
-    out.close();
-    if (!out) {
-      std::remove(tmp.c_str());
-      return absl::InternalError(absl::StrCat("writing '", tmp, "' failed"));
-    }
-  }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
-    const std::string reason = std::strerror(errno);
-    std::remove(tmp.c_str());
-    return absl::InternalError(absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
-  }
-  return absl::OkStatus();
+  return plot::WriteFileAtomically(path, ExperimentCsv(records));
 }
 
 absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::string& text,

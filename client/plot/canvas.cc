@@ -122,6 +122,11 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
   } catch (const cv::Exception& e) {  // OpenCV reports some failures by exception
     return absl::InternalError(absl::StrCat("PNG encoding failed for '", path, "': ", e.what()));
   }
+  return WriteFileAtomically(
+      path, absl::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
+}
+
+absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes) {
   const std::string tmp = absl::StrCat(path, ".tmp");
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
@@ -129,8 +134,7 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
       return absl::InternalError(
           absl::StrCat("cannot open '", tmp, "' for writing: ", std::strerror(errno)));
     }
-    out.write(reinterpret_cast<const char*>(bytes.data()),
-              static_cast<std::streamsize>(bytes.size()));
+    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     out.close();
     if (!out) {
       std::remove(tmp.c_str());

@@ -9,6 +9,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "opencv2/core.hpp"
 #include "opencv2/imgproc.hpp"
 
@@ -54,6 +55,9 @@ absl::Status ValidateFigureSize(int width, int height, const char* field);
 // end in ".png". InvalidArgument for a bad path or image; Internal when encoding or writing
 // fails (the message names the path and the reason).
 absl::Status WritePng(const cv::Mat& image, const std::string& path);
+// Writes `bytes` to `path` through `path`.tmp and a rename, so a reader sees the old file or
+// the whole new one, never a partial write; the temporary is removed on failure.
+absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes);
 
 }  // namespace plot
 }  // namespace reps
