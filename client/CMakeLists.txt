@@ -24,7 +24,8 @@ add_library(reps_plot
   plot/colormap.cc
   plot/line_plot.cc
   plot/heat_map.cc
-  plot/scatter_plot.cc)
+  plot/scatter_plot.cc
+  plot/phase_plot.cc)
 target_include_directories(reps_plot PUBLIC ${PROJECT_SOURCE_DIR})
 target_include_directories(reps_plot SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_plot PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings

@@ -275,6 +275,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   actions_.clear();
   rewards_.clear();
   clipped_.clear();
+  measured_.clear();
   state_ = State::kRunning;
   next_hold_tick_.reset();
   if (stats_.holding != HoldReason::kNone) {
@@ -377,6 +378,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ControlStep(const Frame& fr
   actions_.push_back(u);
   rewards_.push_back(reward);
   clipped_.push_back(a.clipped ? 1 : 0);
+  measured_.push_back({theta, theta_dot, fb.applied});
   if (options_.on_step) {
     StepRecord rec;
     rec.rollout_index = rollout_index_;
@@ -460,6 +462,7 @@ void ControlLoop::EndRollout(bool completed) {
     actions_.pop_back();
     rewards_.pop_back();
     clipped_.pop_back();
+    measured_.pop_back();
   }
   const int steps = static_cast<int>(actions_.size());
   if (steps >= 1) {
@@ -478,6 +481,13 @@ void ControlLoop::EndRollout(bool completed) {
       r.rewards(i) = rewards_[i];
     }
     r.clipped = clipped_;
+    // The joint state the step was taken at and the torque commanded, for the Fig. 8a phase
+    // plot from the stored roll-outs (a vision observation does not contain them).
+    r.measurement_names = {"theta", "theta_dot", "torque"};
+    r.measurements.resize(steps, 3);
+    for (int i = 0; i < steps; ++i) {
+      for (int k = 0; k < 3; ++k) r.measurements(i, k) = measured_[i][k];
+    }
     if (absl::Status s = deps_.buffer->Put(r); s.ok()) {
       ++stats_.rollouts_buffered;
       if (deps_.pump != nullptr) deps_.pump->Notify();
@@ -490,6 +500,7 @@ void ControlLoop::EndRollout(bool completed) {
   actions_.clear();
   rewards_.clear();
   clipped_.clear();
+  measured_.clear();
   policy_.reset();
 }
 

@@ -247,6 +247,7 @@ class ControlLoop {
   std::vector<Eigen::VectorXd> observations_;
   std::vector<double> actions_, rewards_;
   std::vector<uint8_t> clipped_;
+  std::vector<std::array<double, 3>> measured_;  // per step: theta, theta_dot, applied torque
 };
 
 }  // namespace reps

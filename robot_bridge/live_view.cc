@@ -13,6 +13,7 @@
 #include "client/plot/canvas.h"
 #include "client/plot/colormap.h"
 #include "client/plot/line_plot.h"
+#include "client/plot/phase_plot.h"
 #include "client/plot/scatter_plot.h"
 #include "opencv2/imgproc.hpp"
 
@@ -86,36 +87,12 @@ absl::Status LiveViewOptions::Validate() const {
 
 absl::Status WritePhasePlot(const std::vector<JointTrajectory>& trajectories,
                             const std::string& title, const std::string& path) {
-  plot::ScatterPlotOptions o;
-  o.width = 900;
-  o.height = 650;
+  std::vector<plot::PhaseTrajectory> t;
+  t.reserve(trajectories.size());
+  for (const JointTrajectory& j : trajectories) t.push_back({j.theta, j.theta_dot, j.torque});
+  plot::PhasePlotOptions o;
   o.title = title;
-  o.x.label = "theta [rad] (0 upright, -pi hanging)";
-  o.y.label = "theta_dot [rad/s]";
-  o.colorbar_label = "applied torque [N m]";
-  o.colormap = plot::ColorMap::kDiverging;
-  double max_abs = 0.0;
-  for (const JointTrajectory& t : trajectories) {
-    for (double v : t.torque) max_abs = std::max(max_abs, std::abs(v));
-  }
-  if (max_abs > 0) {
-    o.value_min = -max_abs;
-    o.value_max = max_abs;
-  }
-  plot::ScatterPlot p(o);
-  int groups = 0;
-  for (const JointTrajectory& t : trajectories) {
-    if (t.theta.empty()) continue;
-    plot::ColoredPoints g;
-    g.x = t.theta;
-    g.y = t.theta_dot;
-    g.value = t.torque;
-    g.marker_radius = 2.0;
-    if (absl::Status s = p.AddPoints(std::move(g)); !s.ok()) return s;
-    ++groups;
-  }
-  if (groups == 0) return absl::InvalidArgumentError("phase plot: no trajectory has a point");
-  return p.WritePng(path);
+  return plot::WritePhasePlot(t, o, path);
 }
 
 absl::StatusOr<std::unique_ptr<LiveView>> LiveView::Create(const LiveViewOptions& options,

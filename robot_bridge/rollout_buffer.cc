@@ -23,7 +23,9 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
               "the roll-out file encoding assumes a little-endian host");
 
 constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
-constexpr uint32_t kFormatVersion = 1;
+// 1: no measurements; 2 (written now) appends the measurement section after `clipped`. Both
+// are read, so files buffered by an older bridge are still sent after an upgrade.
+constexpr uint32_t kFormatVersion = 2;
 constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
 constexpr char kSuffix[] = ".rollout";
 constexpr char kTmpPrefix[] = ".tmp_";
@@ -181,6 +183,14 @@ std::string EncodeRollout(const Rollout& r) {
   }
   PutDoubles(&out, r.rewards.data(), static_cast<size_t>(r.rewards.size()));
   out.append(reinterpret_cast<const char*>(r.clipped.data()), r.clipped.size());
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.measurement_names.size()));
+  for (const std::string& n : r.measurement_names) PutString(&out, n);
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.measurements.rows()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.measurements.cols()));
+  for (Eigen::Index i = 0; i < r.measurements.rows(); ++i) {
+    const Eigen::RowVectorXd row = r.measurements.row(i);
+    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
+  }
   Put<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
@@ -207,9 +217,9 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
        {rd.GetBytes("magic", magic, sizeof(magic)), rd.Get("format_version", &version)}) {
     if (!s.ok()) return s;
   }
-  if (version != kFormatVersion) {
+  if (version != 1 && version != kFormatVersion) {
     return absl::DataLossError(absl::StrCat("roll-out file format_version is ", version,
-                                            "; this build reads ", kFormatVersion));
+                                            "; this build reads 1 to ", kFormatVersion));
   }
   for (absl::Status s :
        {rd.GetString("id", &r.id), rd.GetString("worker_id", &r.worker_id),
@@ -230,7 +240,8 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
     }
   }
   const uint64_t need = (orows * ocols + arows * acols + nrew) * sizeof(double) + nclip;
-  if (body.size() - rd.pos() != need) {
+  // Version 2 has the measurement section after these arrays (checked when it is read).
+  if (version == 1 ? body.size() - rd.pos() != need : body.size() - rd.pos() < need) {
     return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "' holds ",
                                             body.size() - rd.pos(),
                                             " payload bytes; its header says ", need));
@@ -253,6 +264,33 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
   (void)rd.GetBytes("rewards", r.rewards.data(), nrew * sizeof(double));
   r.clipped.resize(nclip);
   (void)rd.GetBytes("clipped", r.clipped.data(), nclip);
+  if (version == 1) return r;
+  uint64_t names = 0, mrows = 0, mcols = 0;
+  if (absl::Status s = rd.Get("measurement_names.size", &names); !s.ok()) return s;
+  if (names > static_cast<uint64_t>(Rollout::kMaxMeasurements)) {
+    return absl::DataLossError(absl::StrCat("roll-out file field 'measurement_names.size' is ",
+                                            names));
+  }
+  r.measurement_names.resize(names);
+  for (std::string& n : r.measurement_names) {
+    if (absl::Status s = rd.GetString("measurement_names", &n); !s.ok()) return s;
+  }
+  for (absl::Status s :
+       {rd.Get("measurements.rows", &mrows), rd.Get("measurements.cols", &mcols)}) {
+    if (!s.ok()) return s;
+  }
+  if (mrows > kMaxElements || mcols > static_cast<uint64_t>(Rollout::kMaxMeasurements) ||
+      body.size() - rd.pos() != mrows * mcols * sizeof(double)) {
+    return absl::DataLossError(absl::StrCat(
+        "roll-out file '", r.id, "' has a ", mrows, " x ", mcols, " measurement section in ",
+        body.size() - rd.pos(), " bytes"));
+  }
+  r.measurements.resize(static_cast<Eigen::Index>(mrows), static_cast<Eigen::Index>(mcols));
+  for (uint64_t i = 0; i < mrows; ++i) {
+    row.resize(static_cast<Eigen::Index>(mcols));
+    (void)rd.GetBytes("measurements", row.data(), mcols * sizeof(double));
+    r.measurements.row(static_cast<Eigen::Index>(i)) = row;
+  }
   return r;
 }
 

@@ -1,7 +1,10 @@
 // reps-cli: the operator's tool for a reps-server: experiments (list, create from a text-format
 // config, delete), status, the current policy (as text or JSON, and its action at an
-// observation), and the learning curve (a table, and a PNG with --plot).
+// observation), the learning curve (a table, and a PNG with --plot), and the stored roll-outs
+// (a table, and the Fig. 8a phase plot).
+#include <algorithm>
 #include <cmath>
+#include <optional>
 #include <cstdio>
 #include <fstream>
 #include <sstream>
@@ -21,6 +24,7 @@
 #include "absl/time/time.h"
 #include "client/cli/connection_flags.h"
 #include "client/plot/line_plot.h"
+#include "client/plot/phase_plot.h"
 #include "client/rpc/convert.h"
 #include "client/rpc/learner_client.h"
 #include "google/protobuf/io/tokenizer.h"
@@ -38,7 +42,17 @@ ABSL_FLAG(std::string, observation, "",
           "policy act: the observation, comma-separated numbers (e.g. 3.14,0 for the pendulum "
           "hanging at rest), as many as the experiment's observation.dim.");
 ABSL_FLAG(std::string, plot, "",
-          "curve: also write a PNG of the mean training reward per step against the iteration.");
+          "curve: also write a PNG of the mean training reward per step against the iteration; "
+          "rollouts phase-plot: the PNG to write (required).");
+ABSL_FLAG(int, newest, 20, "rollouts list / phase-plot: how many of the newest stored roll-outs "
+          "(1 to 1000).");
+ABSL_FLAG(int64_t, min_policy_version, 0,
+          "rollouts list / phase-plot: only roll-outs of this policy version or newer (0: any).");
+ABSL_FLAG(std::string, phase, "auto",
+          "rollouts phase-plot: where angle, velocity and torque come from, three comma-separated "
+          "sources, each a measurement name (e.g. theta), obs:I (observation dim I) or act:I "
+          "(action dim I). auto: the measurements theta,theta_dot,torque where a roll-out has "
+          "them (the robot bridge sends them), else obs:0,obs:1,act:0 (the pendulum's layout).");
 
 namespace reps {
 namespace {
@@ -54,6 +68,12 @@ constexpr char kUsage[] =
     "  policy act --experiment=NAME --observation=x1,x2,...\n"
     "                                         mean and std of the action there\n"
     "  curve --experiment=NAME [--plot=F.png] the learning curve (--format=text|csv|json)\n"
+    "  rollouts list --experiment=NAME [--newest=20]\n"
+    "                                         the newest stored roll-outs: id, worker, policy\n"
+    "                                         version, steps, return, measurements\n"
+    "  rollouts phase-plot --experiment=NAME --plot=F.png [--newest=20] [--phase=auto]\n"
+    "                                         Fig. 8a: their (theta, theta_dot) trajectories\n"
+    "                                         coloured by the applied torque\n"
     "Connection: --server=host:port (default 127.0.0.1:50051), --tls_ca, --token_file.\n"
     "Exit status: 0 success; 1 the server refused or could not be reached; 2 bad usage.";
 
@@ -441,6 +461,205 @@ int Curve(LearnerClient& client) {
   return 0;
 }
 
+// --- rollouts ---
+
+absl::StatusOr<v1::ListRolloutsResponse> FetchRollouts(LearnerClient& client,
+                                                       const std::string& experiment,
+                                                       bool omit_observations) {
+  const int newest = absl::GetFlag(FLAGS_newest);
+  if (newest < 1 || newest > 1000) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--newest is ", newest, "; expected 1 to 1000 roll-outs"));
+  }
+  const int64_t min_version = absl::GetFlag(FLAGS_min_policy_version);
+  if (min_version < 0) {
+    return absl::InvalidArgumentError(absl::StrCat("--min_policy_version is ", min_version,
+                                                   "; expected 0 (any) or a version >= 1"));
+  }
+  v1::ListRolloutsRequest req;
+  req.set_experiment(experiment);
+  req.set_newest(static_cast<uint32_t>(newest));
+  req.set_min_policy_version(min_version);
+  req.set_omit_observations(omit_observations);
+  return client.ListRollouts(req);
+}
+
+int RolloutsList(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("rollouts list");
+  if (!experiment.ok()) return Fail(experiment.status());
+  absl::StatusOr<std::string> format = Format({"text", "json"});
+  if (!format.ok()) return Fail(format.status());
+  absl::StatusOr<v1::ListRolloutsResponse> r =
+      FetchRollouts(client, *experiment, /*omit_observations=*/true);
+  if (!r.ok()) return Fail(r.status());
+  if (*format == "json") {
+    std::printf("%s", Json(*r).c_str());
+    return 0;
+  }
+  std::printf("%d of the %lld roll-outs of '%s' (newest last; observations not shown)\n",
+              r->rollouts_size(), static_cast<long long>(r->rollouts_total()),
+              experiment->c_str());
+  std::printf("%7s  %-28s %-20s %7s %6s %11s  %s\n", "seq", "id", "worker", "policy", "steps",
+              "return", "measurements");
+  for (int i = 0; i < r->rollouts_size(); ++i) {
+    const v1::Rollout& ro = r->rollouts(i);
+    double total = 0.0;
+    for (double x : ro.rewards()) total += x;
+    std::printf("%7lld  %-28s %-20s %7s %6d %11.3f  %s\n",
+                static_cast<long long>(r->seqs(i)), ro.id().c_str(), ro.worker_id().c_str(),
+                absl::StrCat("v", ro.policy_version()).c_str(), ro.rewards_size(), total,
+                ro.measurement_names().empty()
+                    ? "-"
+                    : absl::StrJoin(ro.measurement_names(), ",").c_str());
+  }
+  return 0;
+}
+
+// One of --phase's sources: a measurement name, obs:I or act:I.
+struct PhaseSource {
+  enum Kind { kMeasurement, kObservation, kAction } kind = kMeasurement;
+  std::string name;
+  int index = 0;
+  std::string text;
+};
+
+absl::StatusOr<std::vector<PhaseSource>> ParsePhase(const std::string& spec) {
+  const std::vector<std::string> parts = absl::StrSplit(spec, ',');
+  if (parts.size() != 3) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--phase is '", spec, "'; expected auto or three comma-separated sources (angle, "
+        "velocity, torque), e.g. theta,theta_dot,torque or obs:0,obs:1,act:0"));
+  }
+  std::vector<PhaseSource> out;
+  for (const std::string& p : parts) {
+    PhaseSource s;
+    s.text = p;
+    absl::string_view rest = p;
+    if (absl::ConsumePrefix(&rest, "obs:") || absl::ConsumePrefix(&rest, "act:")) {
+      s.kind = absl::StartsWith(p, "obs:") ? PhaseSource::kObservation : PhaseSource::kAction;
+      if (!absl::SimpleAtoi(rest, &s.index) || s.index < 0) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--phase source '", p, "' needs a dimension index >= 0 after the colon"));
+      }
+    } else if (p.empty()) {
+      return absl::InvalidArgumentError(absl::StrCat("--phase '", spec, "' has an empty source"));
+    } else {
+      s.name = p;
+    }
+    out.push_back(std::move(s));
+  }
+  return out;
+}
+
+// The values of `src` along roll-out `r` (one per step; observations of steps 0..T-1).
+absl::StatusOr<std::vector<double>> PhaseValues(const v1::Rollout& r, const PhaseSource& src,
+                                                int observation_dim, int action_dim) {
+  const int t = r.rewards_size();
+  std::vector<double> v;
+  v.reserve(t);
+  if (src.kind == PhaseSource::kMeasurement) {
+    const int k = r.measurement_names_size();
+    int col = -1;
+    for (int j = 0; j < k; ++j) {
+      if (r.measurement_names(j) == src.name) col = j;
+    }
+    if (col < 0) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--phase: roll-out '", r.id(), "' has no measurement '", src.name, "' (it has: ",
+          k == 0 ? "none" : absl::StrJoin(r.measurement_names(), ","),
+          "); name another with --phase, e.g. obs:0,obs:1,act:0"));
+    }
+    for (int i = 0; i < t; ++i) v.push_back(r.measurements(i * k + col));
+    return v;
+  }
+  const bool obs = src.kind == PhaseSource::kObservation;
+  const int dim = obs ? observation_dim : action_dim;
+  if (src.index >= dim) {
+    return absl::InvalidArgumentError(absl::StrCat("--phase source '", src.text,
+                                                   "': the experiment has ", dim,
+                                                   obs ? " observation" : " action", " dims"));
+  }
+  for (int i = 0; i < t; ++i) {
+    v.push_back(obs ? r.observations(i * dim + src.index) : r.actions(i * dim + src.index));
+  }
+  return v;
+}
+
+int RolloutsPhasePlot(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("rollouts phase-plot");
+  if (!experiment.ok()) return Fail(experiment.status());
+  const std::string png = absl::GetFlag(FLAGS_plot);
+  if (png.empty()) {
+    return Fail(absl::InvalidArgumentError("--plot=FILE.png is required for rollouts phase-plot"));
+  }
+  const std::string spec = absl::GetFlag(FLAGS_phase);
+  std::optional<std::vector<PhaseSource>> fixed;
+  if (spec != "auto") {
+    absl::StatusOr<std::vector<PhaseSource>> p = ParsePhase(spec);
+    if (!p.ok()) return Fail(p.status());
+    fixed = *std::move(p);
+  }
+  bool need_observations = !fixed.has_value();
+  if (fixed) {
+    for (const PhaseSource& s : *fixed) need_observations |= s.kind == PhaseSource::kObservation;
+  }
+  absl::StatusOr<v1::GetExperimentResponse> e = client.GetExperiment(*experiment);
+  if (!e.ok()) return Fail(e.status());
+  const int obs_dim = static_cast<int>(e->config().observation().dim());
+  const int act_dim = e->config().action_bounds().low_size();
+  absl::StatusOr<v1::ListRolloutsResponse> r =
+      FetchRollouts(client, *experiment, !need_observations);
+  if (!r.ok()) return Fail(r.status());
+  if (r->rollouts_size() == 0) {
+    return Fail(absl::FailedPreconditionError(absl::StrCat(
+        "experiment '", *experiment, "' has no stored roll-outs",
+        absl::GetFlag(FLAGS_min_policy_version) > 0 ? " of that policy version or newer" : "")));
+  }
+  const std::vector<PhaseSource> measured = *ParsePhase("theta,theta_dot,torque");
+  const std::vector<PhaseSource> layout = *ParsePhase("obs:0,obs:1,act:0");
+  std::vector<plot::PhaseTrajectory> trajectories;
+  int64_t first_version = 0, last_version = 0;
+  std::string used;
+  for (const v1::Rollout& ro : r->rollouts()) {
+    const std::vector<PhaseSource>* src = fixed ? &*fixed : nullptr;
+    if (!src) {
+      bool has = true;
+      for (const char* n : {"theta", "theta_dot", "torque"}) {
+        has = has && std::find(ro.measurement_names().begin(), ro.measurement_names().end(),
+                               n) != ro.measurement_names().end();
+      }
+      src = has ? &measured : &layout;
+    }
+    plot::PhaseTrajectory t;
+    for (int k = 0; k < 3; ++k) {
+      absl::StatusOr<std::vector<double>> v = PhaseValues(ro, (*src)[k], obs_dim, act_dim);
+      if (!v.ok()) return Fail(v.status());
+      (k == 0 ? t.angle : k == 1 ? t.velocity : t.torque) = *std::move(v);
+    }
+    trajectories.push_back(std::move(t));
+    const std::string this_src =
+        absl::StrCat((*src)[0].text, ",", (*src)[1].text, ",", (*src)[2].text);
+    if (used.empty()) used = this_src;
+    else if (used != this_src && !absl::StrContains(used, " and ")) used += " and " + this_src;
+    if (first_version == 0) first_version = ro.policy_version();
+    last_version = ro.policy_version();
+  }
+  plot::PhasePlotOptions o;
+  o.title = absl::StrFormat("%s: %d roll-outs, policy v%d-v%d (colour: torque)", *experiment,
+                            r->rollouts_size(), first_version, last_version);
+  if (used.rfind("obs:", 0) == 0) {
+    o.angle_label = "observation[0] (angle)";
+    o.velocity_label = "observation[1] (angular velocity)";
+    o.torque_label = "action[0]";
+  }
+  if (absl::Status s = plot::WritePhasePlot(trajectories, o, png); !s.ok()) return Fail(s);
+  std::printf("wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s\n",
+              png.c_str(), r->rollouts_size(), experiment->c_str(),
+              static_cast<long long>(r->seqs(0)),
+              static_cast<long long>(r->seqs(r->seqs_size() - 1)), used.c_str());
+  return 0;
+}
+
 int Dispatch(const std::vector<std::string>& args) {
   if (args.size() < 2) return Usage("no command given");
   absl::StatusOr<LearnerClientOptions> options = ClientOptionsFromFlags();
@@ -463,6 +682,11 @@ int Dispatch(const std::vector<std::string>& args) {
     return Usage("usage: reps-cli policy get|act --experiment=NAME [...]");
   }
   if (cmd == "curve" && args.size() == 2) return Curve(c);
+  if (cmd == "rollouts") {
+    if (sub == "list" && args.size() == 3) return RolloutsList(c);
+    if (sub == "phase-plot" && args.size() == 3) return RolloutsPhasePlot(c);
+    return Usage("usage: reps-cli rollouts list|phase-plot --experiment=NAME [...]");
+  }
   return Usage(absl::StrCat("unknown command '", absl::StrJoin(args.begin() + 1, args.end(), " "),
                             "'"));
 }

@@ -191,6 +191,13 @@ void RolloutToProto(const Rollout& r, uint64_t feature_map_fingerprint, v1::Roll
   for (Eigen::Index t = 0; t < r.rewards.size(); ++t) out->add_rewards(r.rewards(t));
   for (uint8_t c : r.clipped) out->add_clipped(c != 0);
   out->set_ended_by_reset(r.ended_by_reset);
+  for (const std::string& n : r.measurement_names) out->add_measurement_names(n);
+  out->mutable_measurements()->Reserve(static_cast<int>(r.measurements.size()));
+  for (Eigen::Index t = 0; t < r.measurements.rows(); ++t) {
+    for (Eigen::Index d = 0; d < r.measurements.cols(); ++d) {
+      out->add_measurements(static_cast<float>(r.measurements(t, d)));
+    }
+  }
 }
 
 absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_dim,
@@ -232,6 +239,19 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
   }
   r.rewards = Eigen::Map<const Eigen::VectorXd>(in.rewards().data(), t);
   r.clipped.assign(in.clipped().begin(), in.clipped().end());
+  const int names = in.measurement_names_size();
+  if (in.measurements_size() != t * names) {
+    return Invalid(absl::StrCat("rollout '", in.id(), "': measurements has ",
+                                in.measurements_size(), " values; expected ", t * names, " = ", t,
+                                " steps x ", names, " measurement_names, row-major"));
+  }
+  r.measurement_names.assign(in.measurement_names().begin(), in.measurement_names().end());
+  r.measurements.resize(names > 0 ? t : 0, names);
+  k = 0;
+  for (Eigen::Index i = 0; i < r.measurements.rows(); ++i) {
+    for (int d = 0; d < names; ++d) r.measurements(i, d) = in.measurements(k++);
+  }
+  if (absl::Status s = r.ValidateMeasurements(); !s.ok()) return Invalid(std::string(s.message()));
   return r;
 }
 

@@ -385,4 +385,9 @@ absl::StatusOr<v1::GetStatusResponse> LearnerClient::GetStatus(const v1::GetStat
   return Call("GetStatus", request, call, &v1::Learner::StubInterface::GetStatus);
 }
 
+absl::StatusOr<v1::ListRolloutsResponse> LearnerClient::ListRollouts(
+    const v1::ListRolloutsRequest& request, const CallOptions& call) {
+  return Call("ListRollouts", request, call, &v1::Learner::StubInterface::ListRollouts);
+}
+
 }  // namespace reps

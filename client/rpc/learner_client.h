@@ -169,6 +169,8 @@ class LearnerClient {
       const v1::SubmitAndGetPolicyRequest& request, const CallOptions& call = {});
   absl::StatusOr<v1::GetStatusResponse> GetStatus(const v1::GetStatusRequest& request,
                                                   const CallOptions& call = {});
+  absl::StatusOr<v1::ListRolloutsResponse> ListRollouts(const v1::ListRolloutsRequest& request,
+                                                        const CallOptions& call = {});
 
   // Cancels running attempts and backoff waits of every call; later calls answer CANCELLED.
   // Idempotent.

@@ -59,7 +59,57 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
                                                      rewards(i), "; every value must be finite"));
     }
   }
+  return ValidateMeasurements();
+}
+
+absl::Status Rollout::ValidateMeasurements() const {
+  const Eigen::Index t = rewards.size();
+  const auto invalid = [this](const std::string& m) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", m));
+  };
+  if (measurement_names.empty()) {
+    if (measurements.size() != 0) {
+      return invalid(absl::StrCat("measurements is ", measurements.rows(), " x ",
+                                  measurements.cols(), " but measurement_names is empty"));
+    }
+    return absl::OkStatus();
+  }
+  if (static_cast<int>(measurement_names.size()) > kMaxMeasurements) {
+    return invalid(absl::StrCat("measurement_names has ", measurement_names.size(),
+                                " names; at most ", kMaxMeasurements));
+  }
+  for (size_t i = 0; i < measurement_names.size(); ++i) {
+    const std::string& n = measurement_names[i];
+    bool printable = !n.empty() && n.size() <= 64;
+    for (char c : n) printable = printable && c > ' ' && c < 127;
+    if (!printable) {
+      return invalid(absl::StrCat("measurement_names[", i, "] '", n,
+                                  "' is not 1-64 printable characters without spaces"));
+    }
+    for (size_t j = 0; j < i; ++j) {
+      if (measurement_names[j] == n) {
+        return invalid(absl::StrCat("measurement_names[", i, "] '", n,
+                                    "' repeats measurement_names[", j, "]"));
+      }
+    }
+  }
+  if (measurements.rows() != t ||
+      measurements.cols() != static_cast<Eigen::Index>(measurement_names.size())) {
+    return invalid(absl::StrCat("measurements must be ", t, " x ", measurement_names.size(),
+                                " (steps x measurement names), got ", measurements.rows(), " x ",
+                                measurements.cols()));
+  }
+  if (absl::Status s = CheckFinite(measurements, "measurements"); !s.ok()) {
+    return invalid(std::string(s.message()));
+  }
   return absl::OkStatus();
+}
+
+int Rollout::MeasurementIndex(const std::string& name) const {
+  for (size_t i = 0; i < measurement_names.size(); ++i) {
+    if (measurement_names[i] == name) return static_cast<int>(i);
+  }
+  return -1;
 }
 
 int CountTransitions(const std::vector<Rollout>& rollouts) {

@@ -24,12 +24,25 @@ struct Rollout {
   Eigen::VectorXd rewards;       // T
   std::vector<uint8_t> clipped;  // T: 1 where any action dim was clipped at that step
   bool ended_by_reset = true;    // false when cut short (length cap, safe hold, shutdown)
+  // Optional per-step measurements the learner does not use, for plots and diagnostics (the
+  // robot bridge records the joint angle, velocity and applied torque here, which a vision
+  // observation does not carry): T x measurement_names.size(), or both empty.
+  std::vector<std::string> measurement_names;
+  Eigen::MatrixXd measurements;
+
+  static constexpr int kMaxMeasurements = 16;
 
   int steps() const { return static_cast<int>(rewards.size()); }
+  // Column of the named measurement, or -1.
+  int MeasurementIndex(const std::string& name) const;
 
   // Checks shapes against the experiment's layout, T >= 1, T <= max_steps (0: no cap),
-  // and that every number is finite; the message names the field, the index and the value.
+  // that every number is finite and that the measurements have one row per step and one
+  // column per name (names: 1-64 printable characters, distinct, at most kMaxMeasurements);
+  // the message names the field, the index and the value.
   absl::Status Validate(int observation_dim, int action_dim, int max_steps = 0) const;
+  // The measurement part of Validate alone.
+  absl::Status ValidateMeasurements() const;
 };
 
 // Total number of transitions in a set of roll-outs.

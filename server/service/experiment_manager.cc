@@ -9,6 +9,7 @@
 #include <cstring>
 #include <cmath>
 #include <deque>
+#include <limits>
 #include <set>
 #include <thread>
 #include <utility>
@@ -969,6 +970,35 @@ absl::StatusOr<v1::GetStatusResponse> ExperimentManager::GetStatus(
   for (const auto& e : list) *resp.add_experiments() = e->Status(req.include_curve());
   resp.set_uptime_seconds(absl::ToDoubleSeconds(absl::Now() - started_));
   resp.set_server_version("reps-server 0.1.0");
+  return resp;
+}
+
+absl::StatusOr<v1::ListRolloutsResponse> ExperimentManager::ListRollouts(
+    const v1::ListRolloutsRequest& req) {
+  if (req.experiment().empty()) {
+    return Invalid("experiment is empty; name the experiment whose roll-outs to list");
+  }
+  ASSIGN_OR_RETURN(std::shared_ptr<Experiment> e, Find(req.experiment(), "experiment"));
+  if (req.newest() < 1 || req.newest() > static_cast<uint32_t>(kMaxListedRollouts)) {
+    return Invalid(absl::StrCat("newest is ", req.newest(), "; expected 1 to ",
+                                kMaxListedRollouts, " roll-outs"));
+  }
+  if (req.min_policy_version() < 0) {
+    return Invalid(absl::StrCat("min_policy_version is ", req.min_policy_version(),
+                                "; expected 0 (any) or a policy version >= 1"));
+  }
+  const int64_t id = e->stored().experiment_id;
+  ASSIGN_OR_RETURN(auto rows, store_->NewestRollouts(id, std::numeric_limits<int64_t>::max(),
+                                                     static_cast<int>(req.newest()),
+                                                     req.min_policy_version()));
+  v1::ListRolloutsResponse resp;
+  ASSIGN_OR_RETURN(int64_t total, store_->CountRollouts(id));
+  resp.set_rollouts_total(total);
+  for (auto& [seq, rollout] : rows) {
+    if (req.omit_observations()) rollout.clear_observations();
+    resp.add_seqs(seq);
+    *resp.add_rollouts() = std::move(rollout);
+  }
   return resp;
 }
 

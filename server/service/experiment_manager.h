@@ -121,6 +121,10 @@ class ExperimentManager {
   // A watch on one experiment for WatchPolicy. InvalidArgument if it does not exist.
   absl::StatusOr<std::unique_ptr<PolicyWatch>> Watch(const std::string& name);
   absl::StatusOr<v1::GetStatusResponse> GetStatus(const v1::GetStatusRequest& req);
+  // The newest stored roll-outs (ListRollouts). InvalidArgument for an unknown experiment or
+  // `newest` outside 1..kMaxListedRollouts.
+  absl::StatusOr<v1::ListRolloutsResponse> ListRollouts(const v1::ListRolloutsRequest& req);
+  static constexpr int kMaxListedRollouts = 1000;
 
   // Prometheus text exposition of every experiment's gauges.
   std::string RenderMetrics();

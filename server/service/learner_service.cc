@@ -183,4 +183,13 @@ grpc::Status LearnerServiceImpl::GetStatus(grpc::ServerContext* ctx,
   });
 }
 
+grpc::Status LearnerServiceImpl::ListRollouts(grpc::ServerContext* ctx,
+                                              const v1::ListRolloutsRequest* req,
+                                              v1::ListRolloutsResponse* resp) {
+  return Handle(ctx, "ListRollouts", Role::kWorker, [&]() -> absl::Status {
+    ASSIGN_OR_RETURN(*resp, manager_->ListRollouts(*req));
+    return absl::OkStatus();
+  });
+}
+
 }  // namespace reps

@@ -63,6 +63,8 @@ class LearnerServiceImpl final : public v1::Learner::Service {
                                   v1::SubmitAndGetPolicyResponse* resp) override;
   grpc::Status GetStatus(grpc::ServerContext* ctx, const v1::GetStatusRequest* req,
                          v1::GetStatusResponse* resp) override;
+  grpc::Status ListRollouts(grpc::ServerContext* ctx, const v1::ListRolloutsRequest* req,
+                            v1::ListRolloutsResponse* resp) override;
 
   // Refuses new calls (UNAVAILABLE) and waits up to `timeout` for the calls in progress to
   // finish. Returns true if none is left. (gRPC's own Shutdown deadline also waits for idle

@@ -564,13 +564,13 @@ absl::StatusOr<InsertResult> RolloutStore::InsertRollouts(
 }
 
 absl::StatusOr<std::vector<std::pair<int64_t, v1::Rollout>>> RolloutStore::NewestRollouts(
-    int64_t experiment_id, int64_t max_seq, int limit) {
+    int64_t experiment_id, int64_t max_seq, int limit, int64_t min_policy_version) {
   REPS_READER(lease);
   Stmt q(lease.get(),
          "SELECT seq, data FROM rollouts WHERE experiment_id = ? AND seq <= ? AND data IS NOT NULL "
-         "ORDER BY seq DESC LIMIT ?");
+         "AND policy_version >= ? ORDER BY seq DESC LIMIT ?");
   RETURN_IF_ERROR(q.status());
-  q.Int(1, experiment_id).Int(2, max_seq).Int(3, limit);
+  q.Int(1, experiment_id).Int(2, max_seq).Int(3, min_policy_version).Int(4, limit);
   std::vector<std::pair<int64_t, v1::Rollout>> out;
   out.reserve(limit > 0 ? limit : 0);
   while (true) {

@@ -125,9 +125,10 @@ class RolloutStore {
                                               const std::vector<const v1::Rollout*>& rollouts,
                                               int64_t now_unix_ms, int keep_data = 0);
 
-  // The data of the newest `limit` roll-outs with seq <= max_seq, oldest first (bounded).
+  // The data of the newest `limit` roll-outs with seq <= max_seq and a policy version >=
+  // min_policy_version whose data is still kept, oldest first (bounded).
   absl::StatusOr<std::vector<std::pair<int64_t, v1::Rollout>>> NewestRollouts(
-      int64_t experiment_id, int64_t max_seq, int limit);
+      int64_t experiment_id, int64_t max_seq, int limit, int64_t min_policy_version = 0);
   // Summary of one roll-out by id, if stored.
   absl::StatusOr<std::optional<RolloutSummary>> FindRollout(int64_t experiment_id,
                                                             const std::string& rollout_id);

@@ -1,6 +1,7 @@
 #include <cmath>
 #include <string>
 
+#include "client/plot/phase_plot.h"
 #include "client/plot/scatter_plot.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -83,6 +84,26 @@ TEST(ScatterPlotTest, RejectsBadInputs) {
   p.value = {0, 0};
   p.y = {1, NAN};
   EXPECT_THAT(plot.AddPoints(p).message(), HasSubstr("point 1"));
+}
+
+TEST(PhasePlotTest, WritesThePngWithTorqueSymmetricAboutZero) {
+  PhaseTrajectory a{{-3.1, -2.0, -1.0, 0.0}, {0.0, 2.0, 3.0, 0.5}, {-1.0, 2.0, 0.0, 0.5}};
+  PhasePlotOptions o;
+  o.title = "robot: 1 roll-out";
+  const std::string path = testing_plot::OutputPath("plot_phase.png");
+  ASSERT_TRUE(WritePhasePlot({a, PhaseTrajectory{}}, o, path).ok());
+  const cv::Mat back = cv::imread(path);
+  EXPECT_EQ(back.cols, 900);
+  EXPECT_EQ(back.rows, 650);
+}
+
+TEST(PhasePlotTest, RejectsEmptyAndRaggedTrajectories) {
+  const std::string path = testing_plot::OutputPath("plot_phase_bad.png");
+  EXPECT_THAT(WritePhasePlot({PhaseTrajectory{}}, {}, path).message(),
+              HasSubstr("no trajectory has a point"));
+  PhaseTrajectory ragged{{0.0, 1.0}, {0.0, 1.0}, {0.0}};
+  EXPECT_THAT(WritePhasePlot({ragged}, {}, path).message(),
+              HasSubstr("trajectory 0 has 2 angles, 2 velocities and 1 torques"));
 }
 
 }  // namespace

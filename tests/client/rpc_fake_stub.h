@@ -226,6 +226,12 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
       return grpc::Status::OK;
     });
   }
+  grpc::Status ListRollouts(grpc::ClientContext* ctx, const v1::ListRolloutsRequest&,
+                            v1::ListRolloutsResponse*) override {
+    return Handle("ListRollouts", ctx, [&]() {
+      return grpc::Status(grpc::StatusCode::UNIMPLEMENTED, "not faked");
+    });
+  }
 
  private:
   template <typename F>
@@ -335,6 +341,14 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
   }
   grpc::ClientAsyncResponseReaderInterface<v1::GetStatusResponse>* PrepareAsyncGetStatusRaw(
       grpc::ClientContext*, const v1::GetStatusRequest&, grpc::CompletionQueue*) override {
+    return nullptr;
+  }
+  grpc::ClientAsyncResponseReaderInterface<v1::ListRolloutsResponse>* AsyncListRolloutsRaw(
+      grpc::ClientContext*, const v1::ListRolloutsRequest&, grpc::CompletionQueue*) override {
+    return nullptr;
+  }
+  grpc::ClientAsyncResponseReaderInterface<v1::ListRolloutsResponse>* PrepareAsyncListRolloutsRaw(
+      grpc::ClientContext*, const v1::ListRolloutsRequest&, grpc::CompletionQueue*) override {
     return nullptr;
   }
 

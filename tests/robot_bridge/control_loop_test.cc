@@ -193,6 +193,25 @@ TEST(ControlLoopTest, ResetsEveryFiftyStepsCyclingThroughTheTenStartAngles) {
   EXPECT_EQ(r->observations(0, 2), rig.robot.holding_torque);
 }
 
+// Each step's joint state and commanded torque go with the roll-out as measurements (for the
+// Fig. 8a phase plot from the store), including in a vision roll-out that has no joint angle.
+TEST(ControlLoopTest, RolloutsCarryTheMeasuredJointStateAndTorquePerStep) {
+  Rig rig(ObservationKind::kVision);
+  rig.Build();
+  EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+  const Rollout r = rig.OnlyBufferedRollout();
+  ASSERT_EQ(r.steps(), 50);
+  EXPECT_THAT(r.measurement_names, ElementsAre("theta", "theta_dot", "torque"));
+  ASSERT_EQ(r.measurements.rows(), 50);
+  ASSERT_EQ(rig.steps.size(), 50u);
+  for (int i = 0; i < 50; ++i) {
+    EXPECT_EQ(r.measurements(i, 0), rig.steps[i].joint.position);
+    EXPECT_EQ(r.measurements(i, 1), rig.steps[i].joint.velocity);
+    EXPECT_EQ(r.measurements(i, 2), rig.steps[i].feedback.applied);
+  }
+  EXPECT_TRUE(r.Validate(601, 1, 50).ok());
+}
+
 TEST(ControlLoopTest, AppliesTheAppendixCFeedbackToEveryCommand) {
   Rig rig;
   rig.options.start_angles = {-4.0};  // inside the lower feedback region, inside the safe range

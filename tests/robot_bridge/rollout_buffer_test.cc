@@ -47,7 +47,19 @@ Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
     r.rewards(i) = 0.5 / (i + 1);
     r.clipped[i] = i == 1;
   }
+  r.measurement_names = {"theta", "theta_dot", "torque"};
+  r.measurements.resize(steps, 3);
+  for (int i = 0; i < steps; ++i) {
+    r.measurements.row(i) << -3.0 + 0.01 * i, 0.2 * i + 1e-15, 0.7 - 0.1 * i;
+  }
   return r;
+}
+
+// The FNV-1a 64 checksum of the file format, written out independently of the encoder.
+uint64_t ReferenceFnv1a(const std::string& bytes) {
+  uint64_t h = 14695981039346656037ULL;
+  for (unsigned char c : bytes) h = (h ^ c) * 1099511628211ULL;
+  return h;
 }
 
 void ExpectSame(const Rollout& a, const Rollout& b) {
@@ -59,6 +71,8 @@ void ExpectSame(const Rollout& a, const Rollout& b) {
   EXPECT_EQ(a.actions, b.actions);
   EXPECT_EQ(a.rewards, b.rewards);
   EXPECT_EQ(a.clipped, b.clipped);
+  EXPECT_EQ(a.measurement_names, b.measurement_names);
+  EXPECT_EQ(a.measurements, b.measurements);
 }
 
 TEST(RolloutEncodingTest, RoundTripsBitForBit) {
@@ -66,6 +80,32 @@ TEST(RolloutEncodingTest, RoundTripsBitForBit) {
   absl::StatusOr<Rollout> back = DecodeRollout(EncodeRollout(r));
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
+}
+
+// A file written by a bridge before measurements existed (format 1: the same layout without the
+// measurement section) is still read, so an upgrade does not strand buffered roll-outs.
+TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
+  Rollout r = MakeRollout("old-1", 5, 3);
+  r.measurement_names.clear();
+  r.measurements.resize(0, 0);
+  std::string bytes = EncodeRollout(r);
+  // Drop the checksum and the empty measurement section (3 x uint64), set version 1, re-sum.
+  bytes.resize(bytes.size() - 8 - 24);
+  const uint32_t one = 1;
+  bytes.replace(8, 4, reinterpret_cast<const char*>(&one), 4);
+  const uint64_t sum = ReferenceFnv1a(bytes);
+  bytes.append(reinterpret_cast<const char*>(&sum), 8);
+  absl::StatusOr<Rollout> back = DecodeRollout(bytes);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ExpectSame(r, *back);
+  // A version this build does not know is refused by name.
+  const uint32_t nine = 9;
+  bytes.replace(8, 4, reinterpret_cast<const char*>(&nine), 4);
+  bytes.resize(bytes.size() - 8);
+  const uint64_t sum9 = ReferenceFnv1a(bytes);
+  bytes.append(reinterpret_cast<const char*>(&sum9), 8);
+  EXPECT_THAT(DecodeRollout(bytes).status().message(),
+              HasSubstr("format_version is 9; this build reads 1 to 2"));
 }
 
 TEST(RolloutEncodingTest, RejectsDamagedBytes) {

@@ -337,6 +337,11 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
       req.set_experiment("cli");
       for (int i = 0; i < (round == 1 ? 4 : 2); ++i) {
         *req.add_rollouts() = testing_util::MakeRolloutProto(absl::StrCat("r", next++), 5);
+        if (round == 2) {  // as the robot bridge sends them
+          v1::Rollout* m = req.mutable_rollouts(i);
+          for (const char* n : {"theta", "theta_dot", "torque"}) m->add_measurement_names(n);
+          for (int k = 0; k < 15; ++k) m->add_measurements(-3.0f + 0.1f * static_cast<float>(k));
+        }
       }
       v1::SubmitRolloutsResponse resp;
       ASSERT_TRUE(stub->SubmitRollouts(&ctx, req, &resp).ok());
@@ -353,6 +358,44 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
   ASSERT_GE(lines.size(), 3u);
   EXPECT_TRUE(absl::StartsWith(lines[0], "iteration,policy_version,feasible"));
+  // The stored roll-outs: a table and the Fig. 8a phase plot, from the measurements where the
+  // roll-outs have them, else from the observation layout.
+  r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--newest=3"}), dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("3 of the 6 roll-outs of 'cli'"));
+  EXPECT_THAT(r.out, HasSubstr("r5"));
+  EXPECT_THAT(r.out, HasSubstr("theta,theta_dot,torque"));
+  EXPECT_THAT(r.out, Not(HasSubstr("r2 ")));
+  const std::string phase = dir.File("phase.png");
+  r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=2",
+                         absl::StrCat("--plot=", phase)}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("2 roll-outs of 'cli' (seq 5-6), angle,velocity,torque from "
+                               "theta,theta_dot,torque"));
+  EXPECT_EQ(testing_util::ReadFileOrEmpty(phase).substr(0, 4), "\x89PNG");
+  r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=6",
+                         absl::StrCat("--plot=", phase)}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("from obs:0,obs:1,act:0 and theta,theta_dot,torque"));
+  for (const auto& [args, message] : std::vector<std::pair<std::vector<std::string>, std::string>>{
+           {{"--phase=theta,theta_dot,torque", "--newest=6"},
+            "--phase: roll-out 'r0' has no measurement 'theta' (it has: none)"},
+           {{"--phase=obs:5,obs:1,act:0"},
+            "--phase source 'obs:5': the experiment has 2 observation dims"},
+           {{"--phase=theta,torque"}, "--phase is 'theta,torque'; expected auto or three"},
+           {{"--newest=0"}, "--newest is 0; expected 1 to 1000"}}) {
+    std::vector<std::string> cmd = {"rollouts", "phase-plot", "--experiment=cli",
+                                    absl::StrCat("--plot=", phase)};
+    cmd.insert(cmd.end(), args.begin(), args.end());
+    r = RunCommand(Cli(a, cmd), dir.path());
+    EXPECT_EQ(r.exit_code, 2) << r.err;
+    EXPECT_THAT(r.err, HasSubstr(message));
+  }
+  r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--plot=FILE.png is required for rollouts phase-plot"));
   r = RunCommand(Cli(a, {"status", "--experiment=cli", "--format=json"}), dir.path());
   v1::GetStatusResponse status;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &status).ok()) << r.out;
@@ -393,6 +436,7 @@ TEST(CliProcessTest, HelpListsTheCommandsAndFlags) {
   const std::string help = r.out + r.err;
   for (const char* s : {"experiments list", "experiments create --config=FILE",
                         "experiments delete NAME", "status", "policy get", "policy act", "curve",
+                        "rollouts list", "rollouts phase-plot", "--newest (", "--phase (",
                         "--server (", "--tls_ca (", "--token_file (", "--observation (",
                         "--plot (", "--format ("}) {
     EXPECT_THAT(help, HasSubstr(s)) << help;

@@ -153,6 +153,58 @@ TEST(ConvertTest, RolloutRoundTrip) {
   EXPECT_TRUE(back->Validate(2, 1, 10).ok());
 }
 
+TEST(ConvertTest, MeasurementsRoundTripRowMajor) {
+  Rollout r = MakeRollout();
+  r.measurement_names = {"theta", "torque"};
+  r.measurements.resize(3, 2);
+  r.measurements << -3.0, 0.5, -2.75, 1.0, -2.5, -1.25;  // exact in float
+  v1::Rollout msg;
+  RolloutToProto(r, 0, &msg);
+  ASSERT_EQ(msg.measurements_size(), 6);
+  EXPECT_EQ(msg.measurements(1), 0.5f);  // row 0, column 1
+  EXPECT_EQ(msg.measurements(2), -2.75f);
+  absl::StatusOr<Rollout> back = RolloutFromProto(msg, 2, 1);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->measurement_names, r.measurement_names);
+  EXPECT_EQ(back->measurements, r.measurements);
+  EXPECT_EQ(back->MeasurementIndex("torque"), 1);
+  EXPECT_EQ(back->MeasurementIndex("theta_dot"), -1);
+
+  v1::Rollout m = msg;
+  m.add_measurements(0.f);
+  EXPECT_THAT(std::string(RolloutFromProto(m, 2, 1).status().message()),
+              HasSubstr("measurements has 7 values; expected 6 = 3 steps x 2 measurement_names"));
+  m = msg;
+  m.set_measurement_names(1, "has space");
+  EXPECT_THAT(std::string(RolloutFromProto(m, 2, 1).status().message()),
+              HasSubstr("measurement_names[1] 'has space' is not 1-64 printable characters"));
+  m = msg;
+  m.set_measurements(3, std::nanf(""));
+  EXPECT_THAT(std::string(RolloutFromProto(m, 2, 1).status().message()),
+              HasSubstr("measurements[1][1] is nan"));
+}
+
+TEST(RolloutValidateTest, MeasurementsNeedOneRowPerStepAndOneColumnPerName) {
+  Rollout r = MakeRollout();
+  ASSERT_TRUE(r.Validate(2, 1).ok());
+  r.measurements = Eigen::MatrixXd::Zero(3, 1);
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()),
+              HasSubstr("measurements is 3 x 1 but measurement_names is empty"));
+  r.measurement_names = {"theta", "theta_dot"};
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()),
+              HasSubstr("measurements must be 3 x 2 (steps x measurement names), got 3 x 1"));
+  r.measurements = Eigen::MatrixXd::Zero(3, 2);
+  EXPECT_TRUE(r.Validate(2, 1).ok());
+  r.measurement_names.assign(17, "m");
+  for (int i = 0; i < 17; ++i) r.measurement_names[i] += std::to_string(i);
+  r.measurements = Eigen::MatrixXd::Zero(3, 17);
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()),
+              HasSubstr("measurement_names has 17 names; at most 16"));
+  r.measurement_names = {std::string(65, 'x')};
+  r.measurements = Eigen::MatrixXd::Zero(3, 1);
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()), HasSubstr("is not 1-64 printable"));
+}
+
 TEST(ConvertTest, ObservationsTravelAsFloat) {
   Rollout r = MakeRollout();
   r.observations(0, 0) = 0.1;  // not a float

@@ -161,6 +161,17 @@ TEST_F(LearnerServiceTest, EveryRpcWorksEndToEnd) {
   EXPECT_EQ(status.experiments(0).curve_size(), 1);
   EXPECT_EQ(status.experiments(0).workers(0).worker_id(), "w0");
 
+  v1::ListRolloutsRequest lreq;
+  lreq.set_experiment("a");
+  lreq.set_newest(3);
+  v1::ListRolloutsResponse listed;
+  ASSERT_TRUE(stub->ListRollouts(Ctx().get(), lreq, &listed).ok());
+  EXPECT_EQ(listed.rollouts_total(), 4);
+  ASSERT_EQ(listed.rollouts_size(), 3);  // the newest three, oldest first
+  EXPECT_EQ(listed.rollouts(0).id(), "x1");
+  EXPECT_EQ(listed.rollouts(2).id(), "y0");
+  EXPECT_EQ(listed.seqs(2), 4);
+
   v1::DeleteExperimentRequest del;
   del.set_experiment("a");
   v1::DeleteExperimentResponse del_resp;
@@ -210,6 +221,18 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
     cases.push_back({"SubmitRollouts", Submit(stub.get(), "a", batch, &resp),
                      "rollouts[1]: rollout 'x1': rewards[0] is nan"});
     batch = Batch("x", 1);
+    batch[0].add_measurement_names("theta");
+    batch[0].add_measurements(1.f);
+    cases.push_back({"SubmitRollouts (measurements)", Submit(stub.get(), "a", batch, &resp),
+                     "rollouts[0]: rollout 'x0': measurements has 1 values; expected 4 = 4 steps "
+                     "x 1 measurement_names"});
+    batch = Batch("x", 1);
+    for (int i = 0; i < 8; ++i) batch[0].add_measurements(0.f);
+    batch[0].add_measurement_names("a");
+    batch[0].add_measurement_names("a");
+    cases.push_back({"SubmitRollouts (measurement names)", Submit(stub.get(), "a", batch, &resp),
+                     "measurement_names[1] 'a' repeats measurement_names[0]"});
+    batch = Batch("x", 1);
     batch[0].mutable_observations()->RemoveLast();
     cases.push_back({"SubmitRollouts (shape)", Submit(stub.get(), "a", batch, &resp),
                      "observations has 9 values; expected 10 = (4 steps + 1) x 2 observation dims"});
@@ -255,6 +278,27 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
     cases.push_back({"GetStatus", stub->GetStatus(Ctx().get(), req, &resp),
                      "experiment 'zzz' does not exist"});
   }
+  {
+    v1::ListRolloutsRequest req;
+    v1::ListRolloutsResponse resp;
+    req.set_newest(5);
+    cases.push_back({"ListRollouts (no experiment)", stub->ListRollouts(Ctx().get(), req, &resp),
+                     "experiment is empty"});
+    req.set_experiment("zzz");
+    cases.push_back({"ListRollouts (experiment)", stub->ListRollouts(Ctx().get(), req, &resp),
+                     "experiment 'zzz' does not exist"});
+    req.set_experiment("a");
+    req.set_newest(0);
+    cases.push_back({"ListRollouts (newest 0)", stub->ListRollouts(Ctx().get(), req, &resp),
+                     "newest is 0; expected 1 to 1000 roll-outs"});
+    req.set_newest(1001);
+    cases.push_back({"ListRollouts (newest 1001)", stub->ListRollouts(Ctx().get(), req, &resp),
+                     "newest is 1001; expected 1 to 1000"});
+    req.set_newest(5);
+    req.set_min_policy_version(-1);
+    cases.push_back({"ListRollouts (version)", stub->ListRollouts(Ctx().get(), req, &resp),
+                     "min_policy_version is -1"});
+  }
   for (const Case& c : cases) {
     SCOPED_TRACE(c.rpc);
     EXPECT_EQ(c.status.error_code(), grpc::StatusCode::INVALID_ARGUMENT) << c.status.error_message();
@@ -266,6 +310,48 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
   ASSERT_TRUE(stub->GetStatus(Ctx().get(), req, &resp).ok());
   ASSERT_EQ(resp.experiments_size(), 1);
   EXPECT_EQ(resp.experiments(0).rollouts_total(), 0);
+}
+
+// Measurements travel with a roll-out into the store and back out of ListRollouts; the filters
+// (newest, policy version, observations left out) apply.
+TEST_F(LearnerServiceTest, ListRolloutsReturnsStoredMeasurementsAndFilters) {
+  StartServer();
+  auto stub = Stub();
+  ASSERT_TRUE(Create(stub.get(), SmallConfig("a")).ok());
+  std::vector<v1::Rollout> batch = Batch("m", 2);
+  for (v1::Rollout& r : batch) {
+    r.add_measurement_names("theta");
+    r.add_measurement_names("torque");
+    for (int i = 0; i < 8; ++i) r.add_measurements(0.25f * static_cast<float>(i));
+  }
+  batch[1].set_policy_version(1);
+  batch[0].set_policy_version(0);
+  v1::SubmitRolloutsResponse submitted;
+  ASSERT_TRUE(Submit(stub.get(), "a", batch, &submitted).ok());
+
+  v1::ListRolloutsRequest req;
+  req.set_experiment("a");
+  req.set_newest(10);
+  req.set_omit_observations(true);
+  v1::ListRolloutsResponse resp;
+  ASSERT_TRUE(stub->ListRollouts(Ctx().get(), req, &resp).ok());
+  ASSERT_EQ(resp.rollouts_size(), 2);
+  const v1::Rollout& back = resp.rollouts(1);
+  EXPECT_EQ(back.id(), "m1");
+  EXPECT_EQ(back.observations_size(), 0);  // omitted
+  EXPECT_EQ(back.rewards_size(), 4);
+  ASSERT_EQ(back.measurement_names_size(), 2);
+  EXPECT_EQ(back.measurement_names(1), "torque");
+  ASSERT_EQ(back.measurements_size(), 8);
+  EXPECT_EQ(back.measurements(7), 1.75f);
+
+  req.set_omit_observations(false);
+  req.set_min_policy_version(1);
+  ASSERT_TRUE(stub->ListRollouts(Ctx().get(), req, &resp).ok());
+  ASSERT_EQ(resp.rollouts_size(), 1);
+  EXPECT_EQ(resp.rollouts(0).id(), "m1");
+  EXPECT_EQ(resp.rollouts(0).observations_size(), 10);
+  EXPECT_EQ(resp.rollouts_total(), 2);
 }
 
 TEST_F(LearnerServiceTest, ResubmittedIdsAnswerOkAndAreNotStoredTwice) {
