@@ -29,3 +29,8 @@ target_link_libraries(reps_robot_bridge_link
 add_executable(reps-robot-bridge reps_robot_bridge_main.cc)
 target_link_libraries(reps-robot-bridge PRIVATE reps_robot_bridge_link reps_cli_flags
   absl::flags absl::flags_parse absl::flags_usage)
+
+# A diagnostic: a hand-written swing-up controller under the bridge's constraints (README).
+add_executable(reps-swingup-probe swingup_probe_main.cc)
+target_link_libraries(reps-swingup-probe PRIVATE reps_robot_bridge
+  absl::flags absl::flags_parse absl::flags_usage)

@@ -499,14 +499,19 @@ int RolloutsList(LearnerClient& client) {
   std::printf("%d of the %lld roll-outs of '%s' (newest last; observations not shown)\n",
               r->rollouts_size(), static_cast<long long>(r->rollouts_total()),
               experiment->c_str());
-  std::printf("%7s  %-28s %-20s %7s %6s %11s  %s\n", "seq", "id", "worker", "policy", "steps",
-              "return", "measurements");
+  int id_width = 2, worker_width = 6;
+  for (const v1::Rollout& ro : r->rollouts()) {
+    id_width = std::max(id_width, static_cast<int>(ro.id().size()));
+    worker_width = std::max(worker_width, static_cast<int>(ro.worker_id().size()));
+  }
+  std::printf("%7s  %-*s %-*s %7s %6s %11s  %s\n", "seq", id_width, "id", worker_width, "worker",
+              "policy", "steps", "return", "measurements");
   for (int i = 0; i < r->rollouts_size(); ++i) {
     const v1::Rollout& ro = r->rollouts(i);
     double total = 0.0;
     for (double x : ro.rewards()) total += x;
-    std::printf("%7lld  %-28s %-20s %7s %6d %11.3f  %s\n",
-                static_cast<long long>(r->seqs(i)), ro.id().c_str(), ro.worker_id().c_str(),
+    std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %s\n", static_cast<long long>(r->seqs(i)),
+                id_width, ro.id().c_str(), worker_width, ro.worker_id().c_str(),
                 absl::StrCat("v", ro.policy_version()).c_str(), ro.rewards_size(), total,
                 ro.measurement_names().empty()
                     ? "-"

@@ -26,3 +26,8 @@ reps_add_test(reps_robot_bridge_link_test
   SOURCES learner_link_test.cc
   LIBS reps_robot_bridge_link reps_convert LABELS unit)
 target_include_directories(reps_robot_bridge_link_test PRIVATE ${PROJECT_SOURCE_DIR})
+
+# reps-swingup-probe runs and reports (two roll-outs; the README quotes the full runs).
+add_test(NAME reps_swingup_probe_smoke COMMAND reps-swingup-probe --episodes=2)
+set_tests_properties(reps_swingup_probe_smoke PROPERTIES LABELS unit TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "reached upright in [0-9]+ of 2 roll-outs")

@@ -1,0 +1,139 @@
+// reps-swingup-probe: can the simulated robot be swung up within one roll-out at all, under the
+// bridge's constraints (10 Hz, torque increments |u| <= --max_increment, the App. C feedback
+// preset, the 2.5 N m motor)? Runs a hand-written energy-pumping controller with a speed guard
+// and a PD balance near upright on the offline "robot" environment (joint observations) and
+// reports how many roll-outs reach |theta| < --radius and how many end there (the issue's
+// evaluation: the last --last_steps steps upright), and the drive faults. A diagnostic for the
+// learning runs (robot_bridge/README.md), not a benchmark: a heuristic that fails does not
+// prove a task impossible, but one that succeeds shows a policy exists.
+#include <algorithm>
+#include <cmath>
+#include <cstdio>
+#include <string>
+
+#include "absl/flags/flag.h"
+#include "absl/flags/parse.h"
+#include "absl/flags/usage.h"
+#include "absl/strings/str_cat.h"
+#include "robot_bridge/robot_environment.h"
+#include "robot_bridge/safety_feedback.h"
+
+ABSL_FLAG(std::string, safety, "sim-tuned", "App. C feedback preset: paper | sim-tuned.");
+ABSL_FLAG(double, max_velocity, 0.0,
+          "Override the preset's max_velocity (rad/s) in tau_max (0: keep the preset's).");
+ABSL_FLAG(double, min_velocity, 0.0,
+          "Override the preset's min_velocity (rad/s, negative) in tau_min (0: keep).");
+ABSL_FLAG(double, torque_limit, 2.5, "The simulated motor's saturation (N m).");
+ABSL_FLAG(double, max_increment, 1.0, "Torque increment bound per control step (N m).");
+ABSL_FLAG(int, episodes, 20, "Roll-outs to run (start angles drawn as in learning).");
+ABSL_FLAG(int, steps, 50, "Control steps per roll-out.");
+ABSL_FLAG(uint64_t, seed, 5, "Seed of the start angles and frame timing.");
+ABSL_FLAG(double, radius, 0.3, "|theta| below this counts as upright (rad).");
+ABSL_FLAG(int, last_steps, 10, "A roll-out 'ends upright' if its last this many steps are.");
+ABSL_FLAG(bool, verbose, false, "Print every step of the first roll-out.");
+
+namespace reps {
+namespace {
+
+int Run() {
+  RobotEnvironmentOptions o;
+  o.observation = ObservationKind::kJoints;
+  o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);
+  o.max_increment = absl::GetFlag(FLAGS_max_increment);
+  o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
+  const std::string preset = absl::GetFlag(FLAGS_safety);
+  if (preset == "sim-tuned") {
+    o.feedback = SimTunedFeedbackOptions(o.robot.pendulum.torque_limit);
+  } else {
+    absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset);
+    if (!f.ok()) {
+      std::fprintf(stderr, "reps-swingup-probe: --safety: %s\n", f.status().ToString().c_str());
+      return 2;
+    }
+    o.feedback = *f;
+  }
+  if (absl::GetFlag(FLAGS_max_velocity) != 0.0) o.feedback.max_velocity = absl::GetFlag(FLAGS_max_velocity);
+  if (absl::GetFlag(FLAGS_min_velocity) != 0.0) o.feedback.min_velocity = absl::GetFlag(FLAGS_min_velocity);
+  const int episodes = absl::GetFlag(FLAGS_episodes);
+  const int last_steps = absl::GetFlag(FLAGS_last_steps);
+  if (episodes < 1 || last_steps < 1 || last_steps > o.steps_per_rollout) {
+    std::fprintf(stderr, "reps-swingup-probe: --episodes is %d (need >= 1), --last_steps %d "
+                 "(need 1..--steps = %d)\n", episodes, last_steps, o.steps_per_rollout);
+    return 2;
+  }
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(o);
+  if (!env.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", env.status().ToString().c_str());
+    return 2;
+  }
+  RobotEnvironment& e = **env;
+  const RobotPendulumOptions& p = o.robot.pendulum;
+  const double inertia = p.rod_mass * p.rod_length * p.rod_length / 3.0 + p.drive_inertia;
+  const double gravity = p.rod_mass * p.gravity * p.rod_length / 2.0;  // m g L/2
+  const double tmax = p.torque_limit;
+  const double radius = absl::GetFlag(FLAGS_radius);
+  std::printf("feedback %s: velocity bounds [%g, %g] rad/s; motor %g N m; |u| <= %g N m/step; "
+              "%d steps of ~0.1 s\n", preset.c_str(), o.feedback.min_velocity,
+              o.feedback.max_velocity, tmax, o.max_increment, o.steps_per_rollout);
+  Rng rng(absl::GetFlag(FLAGS_seed));
+  int reached = 0, ended = 0;
+  double first_sum = 0.0;
+  for (int ep = 0; ep < episodes; ++ep) {
+    Eigen::VectorXd obs = e.Reset(rng);
+    const double start = obs(0);
+    int first = -1, upright_tail = 0;
+    double fastest = 0.0, closest = 1e9;
+    const int64_t faults_before = e.fault_count();
+    for (int t = 0; t < o.steps_per_rollout; ++t) {
+      const double th = obs(0), w = obs(1), tau_prev = obs(2);
+      const double energy = 0.5 * inertia * w * w + gravity * std::cos(th);  // 0 rad upright
+      double target;
+      if (std::abs(th) < 0.5 && std::abs(w) < 2.5) {
+        target = -6.0 * th - 1.5 * w;  // balance
+      } else if (w == 0.0) {
+        target = tmax;  // start the first swing toward upright (the left half)
+      } else {
+        target = (energy < gravity ? tmax : -tmax) * (w > 0.0 ? 1.0 : -1.0);  // pump
+      }
+      Eigen::VectorXd u(1);
+      u(0) = std::clamp(target - tau_prev, -o.max_increment, o.max_increment);
+      obs = e.Step(u, rng).observation;
+      fastest = std::max(fastest, std::abs(obs(1)));
+      closest = std::min(closest, std::abs(obs(0)));
+      if (first < 0 && std::abs(obs(0)) < radius) first = t + 1;
+      if (t >= o.steps_per_rollout - last_steps) upright_tail += std::abs(obs(0)) < radius;
+      if (absl::GetFlag(FLAGS_verbose) && ep == 0) {
+        std::printf("  step %2d theta %7.3f theta_dot %6.3f torque %6.3f\n", t + 1, obs(0),
+                    obs(1), obs(2));
+      }
+    }
+    if (first >= 0) {
+      ++reached;
+      first_sum += first;
+    }
+    if (upright_tail == last_steps) ++ended;
+    std::printf("roll-out %2d: start %.3f, closest to upright %.3f rad, first upright at step %d, "
+                "fastest %.2f rad/s, faults %lld\n", ep, start, closest, first, fastest,
+                static_cast<long long>(e.fault_count() - faults_before));
+  }
+  if (!e.status().ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", e.status().ToString().c_str());
+    return 1;
+  }
+  std::printf("reached upright in %d of %d roll-outs (mean first step %.1f), upright at the end "
+              "(last %d steps) in %d of %d, drive faults %lld\n", reached, episodes,
+              reached ? first_sum / reached : -1.0, last_steps, ended, episodes,
+              static_cast<long long>(e.fault_count()));
+  return 0;
+}
+
+}  // namespace
+}  // namespace reps
+
+int main(int argc, char** argv) {
+  absl::SetProgramUsageMessage(
+      "does a hand-written energy-pumping controller swing the simulated robot up within one "
+      "roll-out under the bridge's constraints? (a diagnostic; see robot_bridge/README.md)");
+  absl::ParseCommandLine(argc, argv);
+  return reps::Run();
+}
