@@ -80,6 +80,44 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
   return absl::OkStatus();
 }
 
+absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
+                                const std::string& regularizer, LearnerOptions* o) {
+  if (action_bandwidth.empty() && regularizer.empty()) return absl::OkStatus();
+  if (action_bandwidth.empty() || regularizer.empty()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--action_bandwidth '", action_bandwidth, "' and --embedding_regularizer '", regularizer,
+        "': give both or neither (the Sec. 2.6 embedding search chooses them together)"));
+  }
+  std::vector<double> values;
+  for (absl::string_view part : absl::StrSplit(action_bandwidth, ',')) {
+    double v = 0;
+    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) || v <= 0) {
+      return absl::InvalidArgumentError(absl::StrCat("--action_bandwidth '", action_bandwidth,
+                                                     "': '", part,
+                                                     "' is not a finite number > 0"));
+    }
+    values.push_back(v);
+  }
+  const int dims = o->action_dim();
+  if (values.size() != 1 && static_cast<int>(values.size()) != dims) {
+    return absl::InvalidArgumentError(absl::StrCat("--action_bandwidth '", action_bandwidth,
+                                                   "' has ", values.size(),
+                                                   " values; the environment has ", dims,
+                                                   " action dims (give 1 or ", dims, ")"));
+  }
+  double l_c = 0;
+  if (!absl::SimpleAtod(absl::StripAsciiWhitespace(regularizer), &l_c) || !std::isfinite(l_c) ||
+      l_c <= 0) {
+    return absl::InvalidArgumentError(absl::StrCat("--embedding_regularizer '", regularizer,
+                                                   "' is not a finite number > 0"));
+  }
+  if (values.size() == 1) values.assign(dims, values[0]);
+  o->hyper.action_bandwidths = values;
+  o->hyper.embedding_regularizer = l_c;
+  o->optimize_embedding = false;
+  return absl::OkStatus();
+}
+
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
   // third of the draws saturate) makes roll-outs from `down` ever get near upright, without

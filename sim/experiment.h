@@ -80,6 +80,12 @@ double DefaultExplorationStd(const std::string& env);
 // value > 0 per group (o->num_groups()) fixes each. Anything else is INVALID_ARGUMENT naming
 // the spec and the offending part.
 absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o);
+// --action_bandwidth and --embedding_regularizer applied to `o`: both empty leaves `o` alone;
+// both given fixes the embedding's action bandwidths (one value for every action dim, or one
+// per dim) and l_C (> 0) and turns the embedding search off. One without the other, or a value
+// that is not a finite number > 0, is INVALID_ARGUMENT naming the flag and the value.
+absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
+                                const std::string& regularizer, LearnerOptions* o);
 
 // Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).
 struct TaskMetrics {

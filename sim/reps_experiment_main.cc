@@ -61,6 +61,11 @@ ABSL_FLAG(std::string, value_bandwidth, "",
           "comma-separated value per group (pendulum: theta, theta_dot, e.g. 0.5,3). Empty: the "
           "environment's default (searched); 0: search it "
           "(Sec. 2.6 TD-error CV, starting from the median heuristic); > 0: fix it.");
+ABSL_FLAG(std::string, action_bandwidth, "",
+          "Fix the embedding's action bandwidth (one value, or one per action dim, e.g. 10); "
+          "needs --embedding_regularizer. Empty: searched (Sec. 2.6 embedding CV).");
+ABSL_FLAG(std::string, embedding_regularizer, "",
+          "Fix l_C of Eq. 10 (> 0, e.g. 0.1); needs --action_bandwidth. Empty: searched.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances).");
@@ -184,6 +189,12 @@ int Run() {
   }
   if (absl::Status st =
           ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
+  if (absl::Status st = ApplyEmbeddingSpec(absl::GetFlag(FLAGS_action_bandwidth),
+                                           absl::GetFlag(FLAGS_embedding_regularizer),
+                                           &o.learner);
       !st.ok()) {
     return Fail(st);
   }

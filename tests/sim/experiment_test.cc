@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <string>
+#include <tuple>
 #include <vector>
 
 #include "gmock/gmock.h"
@@ -93,6 +94,35 @@ TEST(ExperimentOptionsTest, ValueBandwidthSpecFixesSearchesOrRefuses) {
     EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << spec;
     EXPECT_THAT(std::string(st.message()), HasSubstr(message)) << spec;
     EXPECT_EQ(o.hyper.value_bandwidths, before.hyper.value_bandwidths) << spec;
+  }
+}
+
+TEST(ExperimentOptionsTest, EmbeddingSpecFixesActionBandwidthAndRegularizerTogether) {
+  LearnerOptions o = Defaults("pendulum").learner;  // one action dim
+  ASSERT_TRUE(ApplyEmbeddingSpec("", "", &o).ok());
+  EXPECT_TRUE(o.optimize_embedding);  // untouched
+  ASSERT_TRUE(ApplyEmbeddingSpec("10", "0.1", &o).ok());
+  EXPECT_EQ(o.hyper.action_bandwidths, (std::vector<double>{10.0}));
+  EXPECT_DOUBLE_EQ(o.hyper.embedding_regularizer, 0.1);
+  EXPECT_FALSE(o.optimize_embedding);
+  LearnerOptions reaching = Defaults("reaching").learner;  // two action dims
+  ASSERT_TRUE(ApplyEmbeddingSpec("5", "0.01", &reaching).ok());
+  EXPECT_EQ(reaching.hyper.action_bandwidths, (std::vector<double>{5.0, 5.0}));
+  const std::tuple<const char*, const char*, const char*> bad[] = {
+      {"10", "", "give both or neither"},
+      {"", "0.1", "give both or neither"},
+      {"10,3", "0.1", "has 2 values; the environment has 1 action dims"},
+      {"0", "0.1", "--action_bandwidth '0': '0' is not a finite number > 0"},
+      {"10", "-1", "--embedding_regularizer '-1' is not a finite number > 0"},
+      {"10", "inf", "--embedding_regularizer 'inf' is not a finite number > 0"},
+  };
+  for (const auto& [abw, lc, message] : bad) {
+    LearnerOptions fresh = Defaults("pendulum").learner;
+    const absl::Status st = ApplyEmbeddingSpec(abw, lc, &fresh);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << abw << " " << lc;
+    EXPECT_THAT(std::string(st.message()), HasSubstr(message)) << abw << " " << lc;
+    EXPECT_TRUE(fresh.optimize_embedding);  // unchanged on error
+    EXPECT_TRUE(fresh.hyper.action_bandwidths.empty());
   }
 }
 
