@@ -14,9 +14,8 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/flags/usage_config.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
 
@@ -136,12 +135,7 @@ int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
       "does a hand-written energy-pumping controller swing the simulated robot up within one "
       "roll-out under the bridge's constraints? (a diagnostic; see robot_bridge/README.md)");
-  absl::FlagsUsageConfig usage;  // --help lists this program's flags, not Abseil's
-  usage.contains_help_flags = [](absl::string_view file) {
-    return absl::StrContains(file, "swingup_probe_main.cc");
-  };
-  usage.contains_helpshort_flags = usage.contains_help_flags;
-  absl::SetFlagsUsageConfig(usage);
+  reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"});
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }

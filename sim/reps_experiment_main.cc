@@ -12,12 +12,11 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/flags/usage_config.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
+#include "client/cli/help_flags.h"
 #include "sim/experiment.h"
 #include "sim/experiment_csv.h"
 #include "sim/experiment_plots.h"
@@ -341,12 +340,7 @@ int main(int argc, char** argv) {
       "      --csv=down.csv --plot=down.png --plot_policy=down_policy.png\n"
       "  reps-experiment --csv_in=a.csv,b.csv --labels='eps 0.05,eps 0.5' --plot=eps.png\n"
       "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).");
-  absl::FlagsUsageConfig config;
-  config.contains_help_flags = [](absl::string_view file) {
-    return absl::StrContains(file, "reps_experiment_main");
-  };
-  config.contains_helpshort_flags = config.contains_help_flags;
-  absl::SetFlagsUsageConfig(config);
+  reps::LimitHelpToFlagsFrom({"reps_experiment_main"});
   std::vector<std::string> args = reps::NormalizeFlagNames(argc, argv);
   std::vector<char*> cargs;
   for (std::string& a : args) cargs.push_back(a.data());

@@ -6,11 +6,10 @@
 #include <string>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/usage_config.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/strip.h"
 #include "absl/strings/ascii.h"
-#include "absl/strings/match.h"
+#include "client/cli/help_flags.h"
 
 ABSL_FLAG(std::string, server, "127.0.0.1:50051",
           "The learner (reps-server) as host:port.");
@@ -65,13 +64,7 @@ absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags() {
 }
 
 void LimitHelpToConnectionFlagsAnd(const char* main_file) {
-  absl::FlagsUsageConfig usage;
-  const std::string own = main_file;
-  usage.contains_help_flags = [own](absl::string_view file) {
-    return absl::StrContains(file, own) || absl::StrContains(file, "connection_flags.cc");
-  };
-  usage.contains_helpshort_flags = usage.contains_help_flags;
-  absl::SetFlagsUsageConfig(usage);
+  LimitHelpToFlagsFrom({main_file, "connection_flags.cc"});
 }
 
 }  // namespace reps

@@ -13,10 +13,9 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/flags/usage_config.h"
-#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/time.h"
+#include "client/cli/help_flags.h"
 #include "server/service/learner_server.h"
 #include "server/service/logging.h"
 
@@ -77,13 +76,7 @@ absl::Status WritePortFile(const std::string& path, const LearnerServer& server)
 
 int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
   // --help lists this file's flags whatever the binary is called (reps-server or a test server).
-  absl::FlagsUsageConfig usage;
-  usage.contains_help_flags = [](absl::string_view file) {
-    return absl::StrContains(file, "server_main");
-  };
-  usage.contains_helpshort_flags = usage.contains_help_flags;
-  usage.version_string = [] { return std::string("reps-server 0.1.0\n"); };
-  absl::SetFlagsUsageConfig(usage);
+  LimitHelpToFlagsFrom({"server_main"}, "reps-server 0.1.0\n");
   absl::SetProgramUsageMessage(
       "the NP-REPS learning service. Workers submit roll-outs and fetch versioned "
       "policies over gRPC (service reps.v1.Learner, proto/reps/v1); each experiment runs its own "
