@@ -604,7 +604,7 @@ int RolloutsPhasePlot(LearnerClient& client) {
     if (!p.ok()) return Fail(p.status());
     fixed = *std::move(p);
   }
-  bool need_observations = !fixed.has_value();
+  bool need_observations = false;
   if (fixed) {
     for (const PhaseSource& s : *fixed) need_observations |= s.kind == PhaseSource::kObservation;
   }
@@ -612,9 +612,24 @@ int RolloutsPhasePlot(LearnerClient& client) {
   if (!e.ok()) return Fail(e.status());
   const int obs_dim = static_cast<int>(e->config().observation().dim());
   const int act_dim = e->config().action_bounds().low_size();
+  const auto has_measurements = [](const v1::Rollout& ro) {
+    for (const char* n : {"theta", "theta_dot", "torque"}) {
+      if (std::find(ro.measurement_names().begin(), ro.measurement_names().end(), n) ==
+          ro.measurement_names().end()) {
+        return false;
+      }
+    }
+    return true;
+  };
+  // Observations are fetched only when needed (20 vision roll-outs carry 2.4 MB of them): auto
+  // asks without, and again with them if some roll-out lacks the measurements.
   absl::StatusOr<v1::ListRolloutsResponse> r =
       FetchRollouts(client, *experiment, !need_observations);
   if (!r.ok()) return Fail(r.status());
+  if (!fixed && !std::all_of(r->rollouts().begin(), r->rollouts().end(), has_measurements)) {
+    r = FetchRollouts(client, *experiment, /*omit_observations=*/false);
+    if (!r.ok()) return Fail(r.status());
+  }
   if (r->rollouts_size() == 0) {
     return Fail(absl::FailedPreconditionError(absl::StrCat(
         "experiment '", *experiment, "' has no stored roll-outs",
@@ -627,14 +642,7 @@ int RolloutsPhasePlot(LearnerClient& client) {
   std::string used;
   for (const v1::Rollout& ro : r->rollouts()) {
     const std::vector<PhaseSource>* src = fixed ? &*fixed : nullptr;
-    if (!src) {
-      bool has = true;
-      for (const char* n : {"theta", "theta_dot", "torque"}) {
-        has = has && std::find(ro.measurement_names().begin(), ro.measurement_names().end(),
-                               n) != ro.measurement_names().end();
-      }
-      src = has ? &measured : &layout;
-    }
+    if (!src) src = has_measurements(ro) ? &measured : &layout;
     plot::PhaseTrajectory t;
     for (int k = 0; k < 3; ++k) {
       absl::StatusOr<std::vector<double>> v = PhaseValues(ro, (*src)[k], obs_dim, act_dim);
