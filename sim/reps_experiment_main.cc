@@ -158,6 +158,24 @@ int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> lab
   return 0;
 }
 
+// Which Sec. 2.6 searches run and what is fixed, for the header line.
+std::string SearchesText(const LearnerOptions& l) {
+  const auto list = [](const std::vector<double>& v) {
+    return v.empty() ? std::string("median heuristic") : absl::StrJoin(v, ",");
+  };
+  return absl::StrCat(
+      "embedding ",
+      l.optimize_embedding
+          ? "yes"
+          : absl::StrCat("no (action bandwidth ", list(l.hyper.action_bandwidths), ", l_C ",
+                         l.hyper.embedding_regularizer > 0 ? absl::StrCat(l.hyper.embedding_regularizer)
+                                                           : "default",
+                         ")"),
+      ", V bandwidths ",
+      l.optimize_value_bandwidths ? "yes" : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")"),
+      ", policy ", l.optimize_policy ? "yes" : "no");
+}
+
 int Run() {
   absl::StatusOr<CurveAxis> axis = ParseCurveAxis(absl::GetFlag(FLAGS_plot_x));
   if (!axis.ok()) return Fail(axis.status());
@@ -229,10 +247,10 @@ int Run() {
                       o.learner.epsilon, o.exploration_std, o.trials, o.iterations);
   std::printf(
       "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
-      "%d evaluation roll-outs (seed %llu), search %s\n",
+      "%d evaluation roll-outs (seed %llu); searched: %s\n",
       description.c_str(), o.initial_rollouts, o.rollouts_per_iteration, o.window_rollouts,
       o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
-      absl::GetFlag(FLAGS_search) ? "on" : "off");
+      SearchesText(o.learner).c_str());
   std::fflush(stdout);
 
   const std::string csv = absl::GetFlag(FLAGS_csv);
