@@ -291,6 +291,11 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
     (void)rd.GetBytes("measurements", row.data(), mcols * sizeof(double));
     r.measurements.row(static_cast<Eigen::Index>(i)) = row;
   }
+  // A section that is well-formed bytes but not a valid measurement table (names and columns
+  // disagree, rows != steps, NaN) is damage: quarantined, never sent.
+  if (absl::Status s = r.ValidateMeasurements(); !s.ok()) {
+    return absl::DataLossError(absl::StrCat("roll-out file: ", s.message()));
+  }
   return r;
 }
 
@@ -336,6 +341,7 @@ absl::Status RolloutBuffer::Put(const Rollout& r) {
     return absl::InvalidArgumentError(absl::StrCat(
         "roll-out id '", r.id, "' is not 1-200 characters of [A-Za-z0-9._-] not starting with '.'"));
   }
+  if (absl::Status s = r.ValidateMeasurements(); !s.ok()) return s;
   const std::string bytes = EncodeRollout(r);
   absl::MutexLock lock(&mu_);
   for (const auto& [order, entry] : entries_) {

@@ -4,6 +4,7 @@
 // (a table, and the Fig. 8a phase plot).
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <optional>
 #include <cstdio>
 #include <fstream>
@@ -68,9 +69,10 @@ constexpr char kUsage[] =
     "  policy act --experiment=NAME --observation=x1,x2,...\n"
     "                                         mean and std of the action there\n"
     "  curve --experiment=NAME [--plot=F.png] the learning curve (--format=text|csv|json)\n"
-    "  rollouts list --experiment=NAME [--newest=20]\n"
+    "  rollouts list --experiment=NAME [--newest=20] [--min_policy_version=V]\n"
     "                                         the newest stored roll-outs: id, worker, policy\n"
     "                                         version, steps, return, measurements\n"
+    "                                         (--format=text|json)\n"
     "  rollouts phase-plot --experiment=NAME --plot=F.png [--newest=20] [--phase=auto]\n"
     "                                         Fig. 8a: their (theta, theta_dot) trajectories\n"
     "                                         coloured by the applied torque\n"
@@ -496,9 +498,11 @@ int RolloutsList(LearnerClient& client) {
     std::printf("%s", Json(*r).c_str());
     return 0;
   }
-  std::printf("%d of the %lld roll-outs of '%s' (newest last; observations not shown)\n",
+  std::printf("%d of the %lld roll-outs of '%s' (newest last; observations not shown)%s\n",
               r->rollouts_size(), static_cast<long long>(r->rollouts_total()),
-              experiment->c_str());
+              experiment->c_str(),
+              r->truncated() ? "; fewer than --newest: the rest did not fit the message limit"
+                             : "");
   int id_width = 2, worker_width = 6;
   for (const v1::Rollout& ro : r->rollouts()) {
     id_width = std::max(id_width, static_cast<int>(ro.id().size()));
@@ -638,8 +642,9 @@ int RolloutsPhasePlot(LearnerClient& client) {
   const std::vector<PhaseSource> measured = *ParsePhase("theta,theta_dot,torque");
   const std::vector<PhaseSource> layout = *ParsePhase("obs:0,obs:1,act:0");
   std::vector<plot::PhaseTrajectory> trajectories;
-  int64_t first_version = 0, last_version = 0;
-  std::string used;
+  int64_t min_version = std::numeric_limits<int64_t>::max(), max_version = 0;
+  std::vector<std::string> used;            // distinct source triples, in order of first use
+  std::vector<std::string> axis_sources[3];  // distinct sources per axis
   for (const v1::Rollout& ro : r->rollouts()) {
     const std::vector<PhaseSource>* src = fixed ? &*fixed : nullptr;
     if (!src) src = has_measurements(ro) ? &measured : &layout;
@@ -648,28 +653,50 @@ int RolloutsPhasePlot(LearnerClient& client) {
       absl::StatusOr<std::vector<double>> v = PhaseValues(ro, (*src)[k], obs_dim, act_dim);
       if (!v.ok()) return Fail(v.status());
       (k == 0 ? t.angle : k == 1 ? t.velocity : t.torque) = *std::move(v);
+      std::vector<std::string>& axis = axis_sources[k];
+      if (std::find(axis.begin(), axis.end(), (*src)[k].text) == axis.end()) {
+        axis.push_back((*src)[k].text);
+      }
     }
     trajectories.push_back(std::move(t));
-    const std::string this_src =
+    const std::string triple =
         absl::StrCat((*src)[0].text, ",", (*src)[1].text, ",", (*src)[2].text);
-    if (used.empty()) used = this_src;
-    else if (used != this_src && !absl::StrContains(used, " and ")) used += " and " + this_src;
-    if (first_version == 0) first_version = ro.policy_version();
-    last_version = ro.policy_version();
+    if (std::find(used.begin(), used.end(), triple) == used.end()) used.push_back(triple);
+    min_version = std::min(min_version, ro.policy_version());
+    max_version = std::max(max_version, ro.policy_version());
   }
+  // An axis label says what is on it: the physical name for the bridge's measurements, the
+  // observation/action dim otherwise, every source when roll-outs differ.
+  const auto label = [](const std::vector<std::string>& sources, const char* physical) {
+    if (sources.size() == 1 && sources[0] == physical) return std::string();
+    std::vector<std::string> parts;
+    for (const std::string& src : sources) {
+      absl::string_view rest = src;
+      if (absl::ConsumePrefix(&rest, "obs:")) {
+        parts.push_back(absl::StrCat("observation[", rest, "]"));
+      } else if (absl::ConsumePrefix(&rest, "act:")) {
+        parts.push_back(absl::StrCat("action[", rest, "]"));
+      } else {
+        parts.push_back(src);
+      }
+    }
+    return absl::StrJoin(parts, " / ");
+  };
   plot::PhasePlotOptions o;
   o.title = absl::StrFormat("%s: %d roll-outs, policy v%d-v%d (colour: torque)", *experiment,
-                            r->rollouts_size(), first_version, last_version);
-  if (used.rfind("obs:", 0) == 0) {
-    o.angle_label = "observation[0] (angle)";
-    o.velocity_label = "observation[1] (angular velocity)";
-    o.torque_label = "action[0]";
-  }
+                            r->rollouts_size(), min_version, max_version);
+  if (std::string l = label(axis_sources[0], "theta"); !l.empty()) o.angle_label = l;
+  if (std::string l = label(axis_sources[1], "theta_dot"); !l.empty()) o.velocity_label = l;
+  if (std::string l = label(axis_sources[2], "torque"); !l.empty()) o.torque_label = l;
   if (absl::Status s = plot::WritePhasePlot(trajectories, o, png); !s.ok()) return Fail(s);
-  std::printf("wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s\n",
+  std::printf("wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s%s\n",
               png.c_str(), r->rollouts_size(), experiment->c_str(),
               static_cast<long long>(r->seqs(0)),
-              static_cast<long long>(r->seqs(r->seqs_size() - 1)), used.c_str());
+              static_cast<long long>(r->seqs(r->seqs_size() - 1)),
+              absl::StrJoin(used, " and ").c_str(),
+              r->truncated() ? " (fewer than --newest: the rest did not fit the server's message "
+                               "limit)"
+                             : "");
   return 0;
 }
 

@@ -9,6 +9,16 @@
 namespace reps {
 namespace plot {
 
+double SymmetricTorqueLimit(const std::vector<PhaseTrajectory>& trajectories) {
+  double max_abs = 0.0;
+  for (const PhaseTrajectory& t : trajectories) {
+    for (double v : t.torque) {
+      if (std::isfinite(v)) max_abs = std::max(max_abs, std::abs(v));
+    }
+  }
+  return max_abs;
+}
+
 absl::Status WritePhasePlot(const std::vector<PhaseTrajectory>& trajectories,
                             const PhasePlotOptions& options, const std::string& path) {
   ScatterPlotOptions o;
@@ -19,7 +29,6 @@ absl::Status WritePhasePlot(const std::vector<PhaseTrajectory>& trajectories,
   o.y.label = options.velocity_label;
   o.colorbar_label = options.torque_label;
   o.colormap = ColorMap::kDiverging;
-  double max_abs = 0.0;
   for (size_t i = 0; i < trajectories.size(); ++i) {
     const PhaseTrajectory& t = trajectories[i];
     if (t.velocity.size() != t.angle.size() || t.torque.size() != t.angle.size()) {
@@ -27,10 +36,8 @@ absl::Status WritePhasePlot(const std::vector<PhaseTrajectory>& trajectories,
           "phase plot: trajectory ", i, " has ", t.angle.size(), " angles, ", t.velocity.size(),
           " velocities and ", t.torque.size(), " torques; expected one of each per point"));
     }
-    for (double v : t.torque) {
-      if (std::isfinite(v)) max_abs = std::max(max_abs, std::abs(v));
-    }
   }
+  const double max_abs = SymmetricTorqueLimit(trajectories);
   if (max_abs > 0) {  // symmetric about zero torque, so white means no torque
     o.value_min = -max_abs;
     o.value_max = max_abs;

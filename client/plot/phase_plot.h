@@ -32,6 +32,10 @@ struct PhasePlotOptions {
   double break_jump = 3.14159265358979323846;
 };
 
+// The colour scale: [-m, m] with m the largest finite |torque| (so zero torque is the map's
+// neutral middle), or 0 when there is no non-zero torque (then the plot picks its own).
+double SymmetricTorqueLimit(const std::vector<PhaseTrajectory>& trajectories);
+
 // Writes the PNG (atomically). InvalidArgument if no trajectory has a point or a trajectory's
 // vectors differ in length; the writer's error otherwise.
 absl::Status WritePhasePlot(const std::vector<PhaseTrajectory>& trajectories,

@@ -33,11 +33,14 @@ int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
 absl::Status Invalid(std::string message) { return absl::InvalidArgumentError(std::move(message)); }
 
 // Upper bound on the encoded size of the largest roll-out a config admits.
-int64_t MaxRolloutBytes(const v1::ExperimentConfig& c) {
+// Upper bound of the encoded size of a roll-out of max_rollout_steps (with the most
+// measurements a roll-out may carry; without observations when `observations` is false).
+int64_t MaxRolloutBytes(const v1::ExperimentConfig& c, bool observations = true) {
   const int64_t t = c.max_rollout_steps();
-  const int64_t obs = c.observation().dim();
+  const int64_t obs = observations ? c.observation().dim() : 0;
   const int64_t act = c.action_bounds().low_size();
-  return ((t + 1) * obs + t * act) * 4 + t * 9 + 1024;
+  const int64_t measurements = t * Rollout::kMaxMeasurements * 4 + Rollout::kMaxMeasurements * 70;
+  return ((t + 1) * obs + t * act) * 4 + t * 9 + measurements + 1024;
 }
 
 // Encoded size of a policy without its feature matrices.
@@ -988,16 +991,34 @@ absl::StatusOr<v1::ListRolloutsResponse> ExperimentManager::ListRollouts(
                                 "; expected 0 (any) or a policy version >= 1"));
   }
   const int64_t id = e->stored().experiment_id;
+  // The answer must fit the message limit: read no more roll-outs than could fit at their
+  // largest, then keep the newest that do fit at their actual size.
+  const int64_t budget = options_.max_message_bytes - (int64_t{64} << 10);
+  const int64_t largest = MaxRolloutBytes(e->config(), !req.omit_observations());
+  const int64_t readable = std::max<int64_t>(1, budget / std::max<int64_t>(largest, 1));
+  const int limit = static_cast<int>(std::min<int64_t>(req.newest(), readable));
   ASSIGN_OR_RETURN(auto rows, store_->NewestRollouts(id, std::numeric_limits<int64_t>::max(),
-                                                     static_cast<int>(req.newest()),
-                                                     req.min_policy_version()));
+                                                     limit, req.min_policy_version()));
   v1::ListRolloutsResponse resp;
   ASSIGN_OR_RETURN(int64_t total, store_->CountRollouts(id));
   resp.set_rollouts_total(total);
-  for (auto& [seq, rollout] : rows) {
-    if (req.omit_observations()) rollout.clear_observations();
-    resp.add_seqs(seq);
-    *resp.add_rollouts() = std::move(rollout);
+  int64_t used = 0;
+  size_t first = rows.size();  // rows[first..] are answered (the newest that fit)
+  while (first > 0) {
+    v1::Rollout& r = rows[first - 1].second;
+    if (req.omit_observations()) r.clear_observations();
+    const int64_t size = static_cast<int64_t>(r.ByteSizeLong()) + 16;
+    if (used + size > budget) break;
+    used += size;
+    --first;
+  }
+  // Fewer than asked for although more are stored: some did not fit, or the cap stopped the read.
+  const bool capped = limit < static_cast<int>(req.newest()) &&
+                      static_cast<int>(rows.size()) == limit && total > limit;
+  resp.set_truncated(first > 0 || capped);
+  for (size_t i = first; i < rows.size(); ++i) {
+    resp.add_seqs(rows[i].first);
+    *resp.add_rollouts() = std::move(rows[i].second);
   }
   return resp;
 }

@@ -95,6 +95,10 @@ TEST(PhasePlotTest, WritesThePngWithTorqueSymmetricAboutZero) {
   const cv::Mat back = cv::imread(path);
   EXPECT_EQ(back.cols, 900);
   EXPECT_EQ(back.rows, 650);
+  // The colour scale is [-2, 2] (the largest |torque|), not the data's [-1, 2].
+  EXPECT_EQ(SymmetricTorqueLimit({a}), 2.0);
+  EXPECT_EQ(SymmetricTorqueLimit({PhaseTrajectory{{0.0}, {0.0}, {-3.5}}, a}), 3.5);
+  EXPECT_EQ(SymmetricTorqueLimit({PhaseTrajectory{{0.0}, {0.0}, {0.0}}}), 0.0);
 }
 
 TEST(PhasePlotTest, RejectsEmptyAndRaggedTrajectories) {

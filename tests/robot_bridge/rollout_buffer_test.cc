@@ -3,6 +3,7 @@
 #include <unistd.h>
 
 #include <atomic>
+#include <cmath>
 #include <filesystem>
 #include <fstream>
 #include <string>
@@ -106,6 +107,25 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   bytes.append(reinterpret_cast<const char*>(&sum9), 8);
   EXPECT_THAT(DecodeRollout(bytes).status().message(),
               HasSubstr("format_version is 9; this build reads 1 to 2"));
+}
+
+// A checksum-valid file whose measurement section is not a valid table is refused as damage,
+// and Put refuses such a roll-out in the first place.
+TEST(RolloutEncodingTest, RejectsAnInconsistentMeasurementSection) {
+  Rollout r = MakeRollout("m-1", 4, 3);
+  r.measurement_names = {"theta", "theta_dot"};  // 2 names for 3 columns
+  absl::StatusOr<Rollout> back = DecodeRollout(EncodeRollout(r));
+  EXPECT_EQ(back.status().code(), absl::StatusCode::kDataLoss);
+  EXPECT_THAT(back.status().message(),
+              HasSubstr("measurements must be 4 x 2 (steps x measurement names), got 4 x 3"));
+  r = MakeRollout("m-2", 4, 3);
+  r.measurements(1, 1) = std::nan("");
+  EXPECT_THAT(DecodeRollout(EncodeRollout(r)).status().message(),
+              HasSubstr("measurements[1][1] is nan"));
+  auto buffer = RolloutBuffer::Open(FreshDir("bad_measurements"));
+  ASSERT_TRUE(buffer.ok());
+  EXPECT_EQ((*buffer)->Put(r).code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ((*buffer)->size(), 0);
 }
 
 TEST(RolloutEncodingTest, RejectsDamagedBytes) {

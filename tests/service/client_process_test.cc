@@ -396,6 +396,24 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli"}), dir.path());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr("--plot=FILE.png is required for rollouts phase-plot"));
+  r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--format=json"}), dir.path());
+  ASSERT_EQ(r.exit_code, 0) << r.err;
+  v1::ListRolloutsResponse listed;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &listed).ok()) << r.out;
+  EXPECT_EQ(listed.rollouts_size(), 6);
+  EXPECT_EQ(listed.rollouts(5).measurement_names(2), "torque");
+  EXPECT_EQ(listed.rollouts(5).observations_size(), 0);  // list leaves them out
+  // Every roll-out here is of policy version 1: asking for newer finds none.
+  r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--min_policy_version=2"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("0 of the 6 roll-outs of 'cli'"));
+  r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--min_policy_version=2",
+                         absl::StrCat("--plot=", phase)}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("experiment 'cli' has no stored roll-outs of that policy version "
+                               "or newer"));
   r = RunCommand(Cli(a, {"status", "--experiment=cli", "--format=json"}), dir.path());
   v1::GetStatusResponse status;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &status).ok()) << r.out;

@@ -435,6 +435,49 @@ TEST_F(ExperimentManagerTest, ShutdownWaitsForARunningUpdateToFinish) {
   EXPECT_EQ(st->latest_policy->version(), 2);
 }
 
+// ListRollouts answers only what fits the message limit (1 MiB here): the newest roll-outs,
+// flagged as truncated; without observations all of them fit.
+TEST_F(ExperimentManagerTest, ListRolloutsKeepsTheNewestThatFitTheMessageLimit) {
+  v1::ExperimentConfig c = SmallConfig("big", 100, 10, 100);
+  c.mutable_observation()->set_dim(500);
+  c.set_max_rollout_steps(50);
+  Create(c);
+  for (int b = 0; b < 3; ++b) {
+    std::vector<v1::Rollout> batch;
+    for (int i = 0; i < 5; ++i) {
+      batch.push_back(MakeRolloutProto(absl::StrCat("r", 5 * b + i), 50, 500, 1, 1));
+    }
+    ASSERT_TRUE(Submit("big", std::move(batch)).ok());
+  }
+  v1::ListRolloutsRequest req;
+  req.set_experiment("big");
+  req.set_newest(15);
+  absl::StatusOr<v1::ListRolloutsResponse> r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_TRUE(r->truncated());
+  EXPECT_EQ(r->rollouts_total(), 15);
+  ASSERT_GE(r->rollouts_size(), 5);
+  ASSERT_LT(r->rollouts_size(), 15);
+  EXPECT_LE(static_cast<int64_t>(r->ByteSizeLong()), int64_t{1} << 20);
+  EXPECT_EQ(r->rollouts(r->rollouts_size() - 1).id(), "r14");  // the newest are kept
+  EXPECT_EQ(r->seqs(r->seqs_size() - 1), 15);
+
+  req.set_omit_observations(true);
+  r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->truncated());
+  ASSERT_EQ(r->rollouts_size(), 15);
+  EXPECT_EQ(r->rollouts(0).id(), "r0");
+  EXPECT_EQ(r->rollouts(0).observations_size(), 0);
+
+  req.set_omit_observations(false);  // fewer asked than fit: not truncated
+  req.set_newest(3);
+  r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->truncated());
+  EXPECT_EQ(r->rollouts_size(), 3);
+}
+
 TEST_F(ExperimentManagerTest, MetricsNameEveryExperimentAndWorkerLag) {
   Create(SmallConfig("a"));
   SubmitN("a", "x", 4, 1, "w\"quoted");

@@ -441,6 +441,12 @@ TEST_F(AuthTest, NoTokenIsUnauthenticated) {
   v1::SubmitRolloutsResponse resp;
   EXPECT_EQ(Submit(stub.get(), "a", Batch("x", 1), &resp).error_code(),
             grpc::StatusCode::UNAUTHENTICATED);
+  v1::ListRolloutsRequest lreq;
+  lreq.set_experiment("a");
+  lreq.set_newest(1);
+  v1::ListRolloutsResponse listed;
+  EXPECT_EQ(stub->ListRollouts(Ctx().get(), lreq, &listed).error_code(),
+            grpc::StatusCode::UNAUTHENTICATED);
 }
 
 TEST_F(AuthTest, WorkerTokenOnAdminRpcIsPermissionDenied) {
@@ -464,6 +470,13 @@ TEST_F(AuthTest, WorkerTokenOnAdminRpcIsPermissionDenied) {
   EXPECT_TRUE(stub->GetPolicy(Ctx(kWorkerToken).get(), get, &policy).ok());
   v1::GetStatusResponse status;
   EXPECT_TRUE(stub->GetStatus(Ctx(kWorkerToken).get(), {}, &status).ok());
+  // Workers may read the stored roll-outs (they submit them; the plots run on worker tokens).
+  v1::ListRolloutsRequest lreq;
+  lreq.set_experiment("a");
+  lreq.set_newest(5);
+  v1::ListRolloutsResponse listed;
+  EXPECT_TRUE(stub->ListRollouts(Ctx(kWorkerToken).get(), lreq, &listed).ok());
+  EXPECT_EQ(listed.rollouts_size(), 1);
   EXPECT_TRUE(stub->DeleteExperiment(Ctx(kAdminToken).get(), del, &del_resp).ok());
 }
 
