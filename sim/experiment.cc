@@ -118,6 +118,16 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
   return absl::OkStatus();
 }
 
+absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
+  if (std_floor == 0.0) return absl::OkStatus();
+  if (!(std_floor > 0.0) || !std::isfinite(std_floor)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--min_policy_noise_std is ", std_floor, "; expected a finite number > 0 (or 0)"));
+  }
+  o->min_policy_noise_variance = std_floor * std_floor;
+  return absl::OkStatus();
+}
+
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
   // third of the draws saturate) makes roll-outs from `down` ever get near upright, without

@@ -65,6 +65,9 @@ ABSL_FLAG(std::string, action_bandwidth, "",
           "needs --embedding_regularizer. Empty: searched (Sec. 2.6 embedding CV).");
 ABSL_FLAG(std::string, embedding_regularizer, "",
           "Fix l_C of Eq. 10 (> 0, e.g. 0.1); needs --action_bandwidth. Empty: searched.");
+ABSL_FLAG(double, min_policy_noise_std, 0.0,
+          "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
+          "action units); 0: the learner's default (1e-2).");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances).");
@@ -206,6 +209,11 @@ int Run() {
   }
   if (absl::Status st =
           ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
+  if (absl::Status st =
+          ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);
       !st.ok()) {
     return Fail(st);
   }

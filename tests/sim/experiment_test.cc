@@ -126,6 +126,21 @@ TEST(ExperimentOptionsTest, EmbeddingSpecFixesActionBandwidthAndRegularizerToget
   }
 }
 
+TEST(ExperimentOptionsTest, MinPolicyNoiseStdSetsTheVarianceFloor) {
+  LearnerOptions o = Defaults("pendulum").learner;
+  const double before = o.min_policy_noise_variance;
+  ASSERT_TRUE(ApplyMinPolicyNoiseStd(0.0, &o).ok());
+  EXPECT_EQ(o.min_policy_noise_variance, before);
+  ASSERT_TRUE(ApplyMinPolicyNoiseStd(5.0, &o).ok());
+  EXPECT_EQ(o.min_policy_noise_variance, 25.0);
+  for (double bad : {-1.0, std::nan(""), HUGE_VAL}) {
+    const absl::Status st = ApplyMinPolicyNoiseStd(bad, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_THAT(std::string(st.message()), HasSubstr("--min_policy_noise_std is ")) << bad;
+    EXPECT_EQ(o.min_policy_noise_variance, 25.0);
+  }
+}
+
 TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
   struct Case {
     void (*mutate)(ExperimentOptions&);
