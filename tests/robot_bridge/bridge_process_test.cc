@@ -192,6 +192,44 @@ TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
   const std::string csv = testing_util::ReadFileOrEmpty(dir.File("show/trajectories.csv"));
   EXPECT_THAT(csv, HasSubstr("rollout,step,policy_version,theta,theta_dot,u,torque,reward\n"));
   EXPECT_GE(std::count(csv.begin(), csv.end(), '\n'), 1 + 50 * 9);
+  // The stored roll-outs carry the measured joint state and torque of every step (ListRollouts),
+  // the same numbers the bridge wrote to trajectories.csv.
+  {
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::ListRolloutsRequest req;
+    req.set_experiment("robot-small");
+    req.set_newest(3);
+    req.set_omit_observations(true);
+    v1::ListRolloutsResponse resp;
+    ASSERT_TRUE(stub->ListRollouts(&ctx, req, &resp).ok());
+    ASSERT_EQ(resp.rollouts_size(), 3);
+    // A completed one (a roll-out cut at shutdown drops its last, unanswered step).
+    int pick = 2;
+    while (pick > 0 && !resp.rollouts(pick).ended_by_reset()) --pick;
+    const v1::Rollout& ro = resp.rollouts(pick);
+    ASSERT_TRUE(ro.ended_by_reset());
+    ASSERT_EQ(ro.measurement_names_size(), 3);
+    EXPECT_EQ(ro.measurement_names(0), "theta");
+    EXPECT_EQ(ro.measurement_names(1), "theta_dot");
+    EXPECT_EQ(ro.measurement_names(2), "torque");
+    ASSERT_EQ(ro.measurements_size(), 3 * ro.rewards_size());
+    const int64_t index = std::stoll(ro.id().substr(ro.id().rfind('-') + 1));
+    std::vector<double> csv_theta;  // this roll-out's theta column, in step order
+    for (absl::string_view line : absl::StrSplit(csv, '\n', absl::SkipEmpty())) {
+      const std::vector<std::string> f = absl::StrSplit(line, ',');
+      int64_t rollout = -1;
+      double theta = 0;
+      if (f.size() == 8 && absl::SimpleAtoi(f[0], &rollout) && rollout == index &&
+          absl::SimpleAtod(f[3], &theta)) {
+        csv_theta.push_back(theta);
+      }
+    }
+    ASSERT_EQ(static_cast<int>(csv_theta.size()), ro.rewards_size()) << ro.id();
+    for (int t = 0; t < ro.rewards_size(); ++t) {
+      EXPECT_NEAR(ro.measurements(3 * t), csv_theta[t], 2e-6) << "step " << t;
+    }
+  }
   // --evaluate runs the mean policy and uploads nothing.
   CommandResult eval = RunCommand(
       Bridge(server.address(),
