@@ -18,6 +18,7 @@
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
+#include "sim/robot_pendulum.h"
 
 ABSL_FLAG(std::string, safety, "sim-tuned", "App. C feedback preset: paper | sim-tuned.");
 ABSL_FLAG(double, max_velocity, 0.0,
@@ -68,10 +69,15 @@ int Run() {
     return 2;
   }
   RobotEnvironment& e = **env;
-  const RobotPendulumOptions& p = o.robot.pendulum;
-  const double inertia = p.rod_mass * p.rod_length * p.rod_length / 3.0 + p.drive_inertia;
-  const double gravity = p.rod_mass * p.gravity * p.rod_length / 2.0;  // m g L/2
-  const double tmax = p.torque_limit;
+  // The rod's constants, from the same options the environment simulates.
+  absl::StatusOr<RobotPendulum> rod = RobotPendulum::Create(o.robot.pendulum);
+  if (!rod.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", rod.status().ToString().c_str());
+    return 2;
+  }
+  const double inertia = rod->inertia();
+  const double gravity = rod->gravity_torque();  // m g L/2
+  const double tmax = o.robot.pendulum.torque_limit;
   const double radius = absl::GetFlag(FLAGS_radius);
   std::printf("feedback %s: velocity bounds [%g, %g] rad/s; motor %g N m; |u| <= %g N m/step; "
               "%d steps of ~0.1 s\n", preset.c_str(), o.feedback.min_velocity,

@@ -44,20 +44,41 @@ absl::Status CheckRange(int value, int lo, int hi, const char* field) {
   return absl::OkStatus();
 }
 
+// A comma-separated list of finite numbers, each >= 0 (allow_zero) or > 0, for `flag`.
+absl::StatusOr<std::vector<double>> ParseNumberList(const char* flag, const std::string& spec,
+                                                    bool allow_zero) {
+  std::vector<double> values;
+  for (absl::string_view part : absl::StrSplit(spec, ',')) {
+    double v = 0;
+    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) ||
+        (allow_zero ? v < 0 : v <= 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(flag, " '", spec, "': '", part,
+                                                     "' is not a finite number ",
+                                                     allow_zero ? ">= 0" : "> 0"));
+    }
+    values.push_back(v);
+  }
+  return values;
+}
+
+// One value for all `n` (repeated), or one per item; `what` names the items ("action dims").
+absl::Status ExpandToCount(const char* flag, const std::string& spec, int n, const char* what,
+                           std::vector<double>* values) {
+  if (values->size() != 1 && static_cast<int>(values->size()) != n) {
+    return absl::InvalidArgumentError(absl::StrCat(flag, " '", spec, "' has ", values->size(),
+                                                   " values; the environment has ", n, " ", what,
+                                                   " (give 1 or ", n, ")"));
+  }
+  if (values->size() == 1) values->assign(n, (*values)[0]);
+  return absl::OkStatus();
+}
+
 }  // namespace
 
 absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o) {
   if (spec.empty()) return absl::OkStatus();
-  std::vector<double> values;
-  for (absl::string_view part : absl::StrSplit(spec, ',')) {
-    double v = 0;
-    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) || v < 0) {
-      return absl::InvalidArgumentError(absl::StrCat("--value_bandwidth '", spec, "': '", part,
-                                                     "' is not a finite number >= 0"));
-    }
-    values.push_back(v);
-  }
-  const int groups = o->num_groups();
+  ASSIGN_OR_RETURN(std::vector<double> values,
+                   ParseNumberList("--value_bandwidth", spec, /*allow_zero=*/true));
   if (values.size() == 1 && values[0] == 0.0) {
     o->hyper.value_bandwidths.clear();
     o->optimize_value_bandwidths = true;
@@ -68,13 +89,8 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
         absl::StrCat("--value_bandwidth '", spec,
                      "': 0 (search) is only valid alone; fixed bandwidths must be > 0"));
   }
-  if (values.size() != 1 && static_cast<int>(values.size()) != groups) {
-    return absl::InvalidArgumentError(absl::StrCat("--value_bandwidth '", spec, "' has ",
-                                                   values.size(), " values; the environment has ",
-                                                   groups, " bandwidth groups (give 1 or ", groups,
-                                                   ")"));
-  }
-  if (values.size() == 1) values.assign(groups, values[0]);
+  RETURN_IF_ERROR(
+      ExpandToCount("--value_bandwidth", spec, o->num_groups(), "bandwidth groups", &values));
   o->hyper.value_bandwidths = values;
   o->optimize_value_bandwidths = false;
   return absl::OkStatus();
@@ -88,30 +104,16 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
         "--action_bandwidth '", action_bandwidth, "' and --embedding_regularizer '", regularizer,
         "': give both or neither (the Sec. 2.6 embedding search chooses them together)"));
   }
-  std::vector<double> values;
-  for (absl::string_view part : absl::StrSplit(action_bandwidth, ',')) {
-    double v = 0;
-    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) || v <= 0) {
-      return absl::InvalidArgumentError(absl::StrCat("--action_bandwidth '", action_bandwidth,
-                                                     "': '", part,
-                                                     "' is not a finite number > 0"));
-    }
-    values.push_back(v);
-  }
-  const int dims = o->action_dim();
-  if (values.size() != 1 && static_cast<int>(values.size()) != dims) {
-    return absl::InvalidArgumentError(absl::StrCat("--action_bandwidth '", action_bandwidth,
-                                                   "' has ", values.size(),
-                                                   " values; the environment has ", dims,
-                                                   " action dims (give 1 or ", dims, ")"));
-  }
+  ASSIGN_OR_RETURN(std::vector<double> values,
+                   ParseNumberList("--action_bandwidth", action_bandwidth, /*allow_zero=*/false));
+  RETURN_IF_ERROR(ExpandToCount("--action_bandwidth", action_bandwidth, o->action_dim(),
+                                "action dims", &values));
   double l_c = 0;
   if (!absl::SimpleAtod(absl::StripAsciiWhitespace(regularizer), &l_c) || !std::isfinite(l_c) ||
       l_c <= 0) {
     return absl::InvalidArgumentError(absl::StrCat("--embedding_regularizer '", regularizer,
                                                    "' is not a finite number > 0"));
   }
-  if (values.size() == 1) values.assign(dims, values[0]);
   o->hyper.action_bandwidths = values;
   o->hyper.embedding_regularizer = l_c;
   o->optimize_embedding = false;

@@ -166,17 +166,19 @@ std::string SearchesText(const LearnerOptions& l) {
   const auto list = [](const std::vector<double>& v) {
     return v.empty() ? std::string("median heuristic") : absl::StrJoin(v, ",");
   };
-  return absl::StrCat(
-      "embedding ",
+  const std::string l_c = l.hyper.embedding_regularizer > 0
+                              ? absl::StrCat(l.hyper.embedding_regularizer)
+                              : std::string("default");
+  const std::string embedding =
       l.optimize_embedding
           ? "yes"
-          : absl::StrCat("no (action bandwidth ", list(l.hyper.action_bandwidths), ", l_C ",
-                         l.hyper.embedding_regularizer > 0 ? absl::StrCat(l.hyper.embedding_regularizer)
-                                                           : "default",
-                         ")"),
-      ", V bandwidths ",
-      l.optimize_value_bandwidths ? "yes" : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")"),
-      ", policy ", l.optimize_policy ? "yes" : "no");
+          : absl::StrCat("no (action bandwidth ", list(l.hyper.action_bandwidths), ", l_C ", l_c,
+                         ")");
+  const std::string value = l.optimize_value_bandwidths
+                                ? "yes"
+                                : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
+  return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ",
+                      l.optimize_policy ? "yes" : "no");
 }
 
 int Run() {

@@ -560,6 +560,14 @@ absl::StatusOr<std::vector<PhaseSource>> ParsePhase(const std::string& spec) {
   return out;
 }
 
+// Column of the named measurement in `r`, or -1.
+int MeasurementColumn(const v1::Rollout& r, absl::string_view name) {
+  for (int j = 0; j < r.measurement_names_size(); ++j) {
+    if (r.measurement_names(j) == name) return j;
+  }
+  return -1;
+}
+
 // The values of `src` along roll-out `r` (one per step; observations of steps 0..T-1).
 absl::StatusOr<std::vector<double>> PhaseValues(const v1::Rollout& r, const PhaseSource& src,
                                                 int observation_dim, int action_dim) {
@@ -568,10 +576,7 @@ absl::StatusOr<std::vector<double>> PhaseValues(const v1::Rollout& r, const Phas
   v.reserve(t);
   if (src.kind == PhaseSource::kMeasurement) {
     const int k = r.measurement_names_size();
-    int col = -1;
-    for (int j = 0; j < k; ++j) {
-      if (r.measurement_names(j) == src.name) col = j;
-    }
+    const int col = MeasurementColumn(r, src.name);
     if (col < 0) {
       return absl::InvalidArgumentError(absl::StrCat(
           "--phase: roll-out '", r.id(), "' has no measurement '", src.name, "' (it has: ",
@@ -618,10 +623,7 @@ int RolloutsPhasePlot(LearnerClient& client) {
   const int act_dim = e->config().action_bounds().low_size();
   const auto has_measurements = [](const v1::Rollout& ro) {
     for (const char* n : {"theta", "theta_dot", "torque"}) {
-      if (std::find(ro.measurement_names().begin(), ro.measurement_names().end(), n) ==
-          ro.measurement_names().end()) {
-        return false;
-      }
+      if (MeasurementColumn(ro, n) < 0) return false;
     }
     return true;
   };

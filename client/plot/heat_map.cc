@@ -92,9 +92,9 @@ absl::Status HeatMap::AddPath(Path path) {
 absl::StatusOr<cv::Mat> HeatMap::Render(cv::Rect* area) const {
   if (absl::Status s = options_.Validate(); !s.ok()) return s;
   if (values_.size() == 0) return absl::InvalidArgumentError("heat map: no values set");
-  absl::StatusOr<ColorBarSpec> bar_or = MakeColorBar(
-      options_.colorbar_label, options_.colormap, options_.value_min, options_.value_max, values_.minCoeff(),
-      values_.maxCoeff());
+  absl::StatusOr<ColorBarSpec> bar_or =
+      MakeColorBar(options_.colorbar_label, options_.colormap, options_.value_min,
+                   options_.value_max, values_.minCoeff(), values_.maxCoeff());
   if (!bar_or.ok()) return bar_or.status();
   const ColorBarSpec& bar = *bar_or;
   const auto x_lim = AxisLimits(options_.x, x_min_, x_max_, 0.0);
