@@ -237,8 +237,8 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
   Rng rng(options.eval_seed);
   const bool reaching = env.name() == "reaching";
   const bool puddle = env.name() == "puddle";
-  double reward = 0.0, distance = 0.0;
-  long steps = 0;
+  double reward = 0.0, distance_per_rollout = 0.0, distance_pooled = 0.0;
+  long steps = 0, distance_steps = 0;
   int reached = 0;
   for (int i = 0; i < options.eval_rollouts; ++i) {
     RolloutTrace trace;
@@ -253,7 +253,9 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
         const Eigen::Vector2d x = Reaching::EndEffector(trace.states(t, 0), trace.states(t, 1));
         sum += (x - Reaching::Target()).norm();
       }
-      distance += sum / (t_steps - first);
+      distance_per_rollout += sum / (t_steps - first);
+      distance_pooled += sum;
+      distance_steps += t_steps - first;
     }
     if (puddle && trace.states.cols() >= 2) {
       for (int t = 1; t <= t_steps; ++t) {
@@ -267,9 +269,22 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
   Evaluation e;
   e.mean_reward = reward / static_cast<double>(steps);
   e.transitions = static_cast<int>(steps);
-  if (reaching) e.metrics.reaching_distance = distance / options.eval_rollouts;
+  if (reaching) {
+    e.metrics.reaching_distance = distance_pooled / static_cast<double>(distance_steps);
+    e.metrics.reaching_distance_per_rollout = distance_per_rollout / options.eval_rollouts;
+  }
   if (puddle) e.metrics.goal_fraction = static_cast<double>(reached) / options.eval_rollouts;
   return e;
+}
+
+absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options) {
+  ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnv(options));
+  if (const auto* reaching = dynamic_cast<const Reaching*>(env.get()); reaching != nullptr) {
+    const ReachingReferencePolicy reference(reaching->dt());
+    return EvaluatePolicy(*env, reference, options);
+  }
+  return absl::NotFoundError(
+      absl::StrCat("environment '", options.env, "' has no reference controller"));
 }
 
 absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial,
@@ -394,6 +409,10 @@ std::string FormatMetrics(const TaskMetrics& m) {
   if (!std::isnan(m.reaching_distance)) {
     absl::StrAppend(&s, absl::StrFormat("end-effector distance to x_des (last half) %.3f",
                                         m.reaching_distance));
+    if (!std::isnan(m.reaching_distance_per_rollout)) {
+      absl::StrAppend(&s, absl::StrFormat(" (per roll-out mean %.3f)",
+                                          m.reaching_distance_per_rollout));
+    }
   }
   if (!std::isnan(m.goal_fraction)) {
     if (!s.empty()) s += ", ";

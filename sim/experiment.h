@@ -92,10 +92,14 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
 
 // Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).
 struct TaskMetrics {
-  // reaching: per evaluation roll-out, the mean distance of the end-effector to x_des over the
-  // states in which the last half of its steps were taken (steps floor(T/2) .. T-1), averaged
-  // over the roll-outs.
+  // reaching (the target): the mean distance of the end-effector to x_des over the last
+  // half of the evaluation roll-outs' steps, i.e. over the states in which steps floor(T/2) ..
+  // T-1 of every roll-out were taken, pooled (each step counts once).
   double reaching_distance = std::numeric_limits<double>::quiet_NaN();
+  // reaching: the same per roll-out, then averaged over the roll-outs. Short roll-outs weigh as
+  // much as long ones, so it cannot fall below 0.04 * 2.06 (a one-step roll-out's last half is
+  // its start state); the reference controller scores 0.21 here at 0.1 s (0.041 pooled).
+  double reaching_distance_per_rollout = std::numeric_limits<double>::quiet_NaN();
   // puddle: the fraction of evaluation roll-outs that enter the goal region (x + y >= 1.8).
   double goal_fraction = std::numeric_limits<double>::quiet_NaN();
 };
@@ -109,6 +113,11 @@ struct Evaluation {
 // Runs `policy` on `options.eval_rollouts` roll-outs from Rng(options.eval_seed) in `env`.
 absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy,
                                           const ExperimentOptions& options);
+
+// The evaluation (same roll-outs, seed and metrics as EvaluatePolicy) of the environment's
+// hand-written reference controller, for reading learned scores against what the task allows:
+// reaching has one (ReachingReferencePolicy, deterministic); NOT_FOUND for the others.
+absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options);
 
 // One row of the learning curve: what the CSV holds (first block) plus diagnostics.
 struct IterationRecord {

@@ -2,6 +2,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 
@@ -43,6 +44,19 @@ double Reaching::Reward(const Eigen::Vector2d& angles, const Eigen::Vector2d& ac
   return -1e-4 * action.squaredNorm() - (x - Target()).squaredNorm();
 }
 
+std::array<Eigen::Vector2d, 2> Reaching::TargetAngles() {
+  // |x|^2 = 2 + 2 cos theta2 for unit links; theta1 turns the bent arm onto x_des's direction.
+  const Eigen::Vector2d x = Target();
+  const double theta2 = std::acos(std::clamp((x.squaredNorm() - 2.0) / 2.0, -1.0, 1.0));
+  std::array<Eigen::Vector2d, 2> out;
+  for (int i = 0; i < 2; ++i) {
+    const double t2 = i == 0 ? theta2 : -theta2;
+    const double t1 = std::atan2(x(1), x(0)) - std::atan2(std::sin(t2), 1.0 + std::cos(t2));
+    out[i] = Eigen::Vector2d(WrapAngle(t1), t2);
+  }
+  return out;
+}
+
 void Reaching::SetState(const Eigen::Vector4d& state) {
   state_ = state;
   state_(0) = WrapAngle(state(0));
@@ -70,6 +84,34 @@ StepResult Reaching::Step(const Eigen::VectorXd& action, Rng& /*rng*/) {
 
 std::unique_ptr<Environment> Reaching::Clone() const {
   return std::unique_ptr<Environment>(new Reaching(*this));
+}
+
+}  // namespace reps
+
+namespace reps {
+
+ReachingReferencePolicy::ReachingReferencePolicy(double dt, double stddev)
+    : kp_(1.0 / (dt * dt)),
+      kd_(1.5 / dt),
+      variance_(stddev * stddev),
+      bounds_{Eigen::VectorXd::Constant(2, -Reaching::kMaxAcceleration),
+              Eigen::VectorXd::Constant(2, Reaching::kMaxAcceleration)} {}
+
+void ReachingReferencePolicy::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s,
+                                       Eigen::VectorXd* mean, double* variance) const {
+  double best_error[2] = {0.0, 0.0};
+  double best = std::numeric_limits<double>::infinity();
+  for (const Eigen::Vector2d& target : Reaching::TargetAngles()) {
+    const double e0 = WrapAngle(target(0) - s(0)), e1 = WrapAngle(target(1) - s(1));
+    if (std::abs(e0) + std::abs(e1) < best) {
+      best = std::abs(e0) + std::abs(e1);
+      best_error[0] = e0;
+      best_error[1] = e1;
+    }
+  }
+  mean->resize(2);
+  for (int d = 0; d < 2; ++d) (*mean)(d) = kp_ * best_error[d] - kd_ * s(2 + d);
+  *variance = variance_;
 }
 
 }  // namespace reps

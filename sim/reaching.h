@@ -11,6 +11,7 @@
 #ifndef REPS_SIM_REACHING_H_
 #define REPS_SIM_REACHING_H_
 
+#include <array>
 #include <memory>
 #include <string>
 #include <vector>
@@ -23,10 +24,19 @@
 namespace reps {
 
 struct ReachingOptions {
-  // Control period (s). The paper does not state it; 0.05 s (20 Hz, as the pendulum) lets the
-  // arm cross its workspace within the ~24 steps of an average roll-out at the 50 rad/s^2 limit
-  // (50 * 0.05^2 / 2 = 0.06 rad per step from rest, 2.5 rad/s gained per step).
-  double dt = 0.05;
+  // Control period (s). The paper does not state it. It decides whether the task's target can
+  // be met at all: roll-outs end with probability 1 - gamma = 0.04 after every step, so half of
+  // them last 17 steps or fewer, and the arm must fold its elbow by 2.6 rad (from the
+  // stretched-out start to x_des) at no more than 50 rad/s^2. Measured on the evaluation
+  // protocol (100 roll-outs, seed 12345) with the reference controller below
+  // (ReachingReferencePolicy, gains from dt alone), the end-effector distance over the last half
+  // of the steps is 1.10 at 0.02 s, 0.48 at 0.05 s (20 Hz, the pendulum's rate), 0.041 at 0.1 s,
+  // 0.012 at 0.15 s and 0.007 at 0.2 s. At 0.05 s the best of a grid of PD gains and of a
+  // switching-curve (bang-bang) controller reached 0.11 (4000 roll-outs): no controller we
+  // wrote met the task's 0.1 there. So 0.1 s (10 Hz, the robot's control rate), the shortest
+  // period at which the target is reachable with room to spare: 50 * 0.1^2 / 2 = 0.25 rad per
+  // step from rest, 5 rad/s gained per step.
+  double dt = 0.1;
 
   absl::Status Validate() const;
 };
@@ -55,18 +65,44 @@ class Reaching : public Environment {
   std::unique_ptr<Environment> Clone() const override;
 
   void SetState(const Eigen::Vector4d& state);
+  double dt() const { return options_.dt; }
 
   // End-effector position for joint angles (theta1, theta2).
   static Eigen::Vector2d EndEffector(double theta1, double theta2);
   static Eigen::Vector2d Target() { return Eigen::Vector2d(0.5, 0.0); }
   // The reward of Sec. 3.4 at joint angles `angles` and acceleration `action` (both 2-D).
   static double Reward(const Eigen::Vector2d& angles, const Eigen::Vector2d& action);
+  // The two joint-angle solutions (theta1, theta2) that put the end-effector on x_des: elbow
+  // bent one way (theta2 > 0) and the other.
+  static std::array<Eigen::Vector2d, 2> TargetAngles();
 
  private:
   explicit Reaching(const ReachingOptions& options) : options_(options) {}
 
   ReachingOptions options_;
   Eigen::VectorXd state_ = Eigen::VectorXd::Zero(4);
+};
+
+// A reference controller, not learned: it tells what the task allows, so a learned policy's
+// score can be read against it. PD control in joint space towards the nearer (in wrapped joint
+// distance) of the two inverse-kinematics solutions, a = kp (theta* - theta) - kd theta' with
+// kp = 1 / dt^2 and kd = 1.5 / dt: the dead-beat gains of the exactly discretised double
+// integrator (both closed-loop eigenvalues 0, so an unsaturated error is gone in two steps; a
+// grid over kp and kd found nothing clearly better on the evaluation protocol), clipped at +-50
+// by Policy::Sample. `stddev` adds Gaussian action noise
+// (0: deterministic). Immutable; thread-safe.
+class ReachingReferencePolicy : public Policy {
+ public:
+  ReachingReferencePolicy(double dt, double stddev = 0.0);
+  int state_dim() const override { return 4; }
+  int action_dim() const override { return 2; }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override;
+
+ private:
+  double kp_, kd_, variance_;
+  ActionBounds bounds_;
 };
 
 // Maps an angle into [-pi, pi).

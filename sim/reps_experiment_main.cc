@@ -261,6 +261,12 @@ int Run() {
       description.c_str(), o.initial_rollouts, o.rollouts_per_iteration, o.window_rollouts,
       o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
       SearchesText(o.learner).c_str());
+  if (absl::StatusOr<Evaluation> ref = EvaluateReference(o); ref.ok()) {
+    std::printf("reference controller (hand-written, not learned; what the task allows): eval %.2f"
+                " | %s\n", ref->mean_reward, FormatMetrics(ref->metrics).c_str());
+  } else if (!absl::IsNotFound(ref.status())) {
+    return Fail(ref.status());
+  }
   std::fflush(stdout);
 
   const std::string csv = absl::GetFlag(FLAGS_csv);
@@ -308,6 +314,7 @@ int Run() {
         sum = x;
       else {
         sum.reaching_distance += x.reaching_distance;
+        sum.reaching_distance_per_rollout += x.reaching_distance_per_rollout;
         sum.goal_fraction += x.goal_fraction;
       }
     };
@@ -317,6 +324,7 @@ int Run() {
   }
   for (TaskMetrics* m : {&initial_metrics, &final_metrics}) {
     m->reaching_distance /= n;
+    m->reaching_distance_per_rollout /= n;
     m->goal_fraction /= n;
   }
   if (!FormatMetrics(final_metrics).empty()) {

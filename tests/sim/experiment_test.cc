@@ -9,6 +9,8 @@
 #include "gtest/gtest.h"
 #include "sim/environments.h"
 #include "sim/experiment_csv.h"
+#include "sim/reaching.h"
+#include "sim/rollout_loop.h"
 #include "tests/sim/test_policies.h"
 
 namespace reps {
@@ -208,7 +210,57 @@ TEST(EvaluatePolicyTest, ReachingDistanceOfAStillArmIsItsStartDistance) {
   ASSERT_TRUE(e.ok()) << e.status();
   // Stretched out at [0, 2]; x_des = [0.5, 0].
   EXPECT_NEAR(e->metrics.reaching_distance, std::sqrt(0.25 + 4.0), 1e-9);
+  EXPECT_NEAR(e->metrics.reaching_distance_per_rollout, std::sqrt(0.25 + 4.0), 1e-9);
   EXPECT_TRUE(std::isnan(e->metrics.goal_fraction));
+}
+
+// Slow reference for both distance metrics: replay the evaluation's roll-outs by hand (same
+// seed, same roll-out loop) and average the last-half distances both ways.
+TEST(EvaluatePolicyTest, ReachingDistancePoolsTheLastHalfStepsAndAlsoAveragesPerRollout) {
+  ExperimentOptions o = Defaults("reaching");
+  o.eval_rollouts = 40;
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("reaching");
+  ASSERT_TRUE(env.ok());
+  const ReachingReferencePolicy policy(0.1, /*stddev=*/5.0);
+  absl::StatusOr<Evaluation> e = EvaluatePolicy(**env, policy, o);
+  ASSERT_TRUE(e.ok()) << e.status();
+
+  Rng rng(o.eval_seed);
+  RolloutOptions ro;
+  ro.max_steps = o.max_steps;
+  double pooled = 0.0, per_rollout = 0.0;
+  int pooled_steps = 0;
+  for (int i = 0; i < o.eval_rollouts; ++i) {
+    RolloutTrace trace;
+    absl::StatusOr<Rollout> r = RunRollout(**env, policy, rng, ro, &trace);
+    ASSERT_TRUE(r.ok());
+    std::vector<double> last_half;
+    for (int t = r->steps() / 2; t < r->steps(); ++t) {
+      last_half.push_back(
+          (Reaching::EndEffector(trace.states(t, 0), trace.states(t, 1)) - Reaching::Target())
+              .norm());
+    }
+    double sum = 0.0;
+    for (double d : last_half) sum += d;
+    pooled += sum;
+    pooled_steps += static_cast<int>(last_half.size());
+    per_rollout += sum / static_cast<double>(last_half.size());
+  }
+  EXPECT_NEAR(e->metrics.reaching_distance, pooled / pooled_steps, 1e-12);
+  EXPECT_NEAR(e->metrics.reaching_distance_per_rollout, per_rollout / o.eval_rollouts, 1e-12);
+  // Short roll-outs never get near the target, so averaging per roll-out weighs them more.
+  EXPECT_GT(e->metrics.reaching_distance_per_rollout, e->metrics.reaching_distance);
+}
+
+// The task's target (distance < 0.1) is reachable at the default control period: the
+// hand-written reference controller gets there on the evaluation protocol.
+TEST(EvaluateReferenceTest, TheReachingReferenceControllerMeetsTheDistanceTarget) {
+  ExperimentOptions o = Defaults("reaching");
+  absl::StatusOr<Evaluation> e = EvaluateReference(o);
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_LT(e->metrics.reaching_distance, 0.1);
+  EXPECT_GT(e->mean_reward, -1.0);
+  EXPECT_TRUE(absl::IsNotFound(EvaluateReference(Defaults("pendulum")).status()));
 }
 
 TEST(EvaluatePolicyTest, PuddleGoalFractionSeparatesHeadingForTheGoalFromStandingStill) {
@@ -300,6 +352,9 @@ TEST(FormatMetricsTest, NamesOnlyTheMetricsThatApply) {
   m = TaskMetrics();
   m.reaching_distance = 0.0512;
   EXPECT_EQ(FormatMetrics(m), "end-effector distance to x_des (last half) 0.051");
+  m.reaching_distance_per_rollout = 0.3;
+  EXPECT_EQ(FormatMetrics(m),
+            "end-effector distance to x_des (last half) 0.051 (per roll-out mean 0.300)");
 }
 
 }  // namespace

@@ -52,7 +52,9 @@ TEST(ReachingTest, RewardMatchesHandComputedValues) {
 }
 
 TEST(ReachingTest, StepIntegratesTheHeldAccelerationExactly) {
-  auto env = MakeReaching();
+  ReachingOptions options;
+  options.dt = 0.05;
+  auto env = MakeReaching(options);
   Rng rng(2);
   env->Reset(rng);
   const StepResult r1 = env->Step(Eigen::Vector2d(50.0, -50.0), rng);
@@ -105,6 +107,85 @@ TEST(ReachingTest, AnglesStayWrappedIntoMinusPiToPi) {
   }
   EXPECT_NEAR(WrapAngle(3.0 * M_PI / 2), -M_PI / 2, 1e-15);
   EXPECT_DOUBLE_EQ(WrapAngle(M_PI), -M_PI);
+}
+
+TEST(ReachingTest, TheDefaultControlPeriodIsATenthOfASecond) {
+  auto env = MakeReaching();
+  Rng rng(6);
+  env->Reset(rng);
+  // theta' += a dt with a = 50: 5 rad/s after one 0.1 s step.
+  EXPECT_NEAR(env->Step(Eigen::Vector2d(50.0, 0.0), rng).observation(2), 5.0, 1e-12);
+  EXPECT_DOUBLE_EQ(env->dt(), 0.1);
+}
+
+TEST(ReachingTest, TargetAnglesPutTheEndEffectorOnTheTarget) {
+  const auto solutions = Reaching::TargetAngles();
+  EXPECT_GT(solutions[0](1), 0.0);
+  EXPECT_LT(solutions[1](1), 0.0);
+  for (const Eigen::Vector2d& q : solutions) {
+    EXPECT_LT((Reaching::EndEffector(q(0), q(1)) - Reaching::Target()).norm(), 1e-12);
+  }
+}
+
+// From the start the PD law drives the arm onto the target and holds it there, at rest
+// (deterministic, so a long fixed roll-out must converge), and once unsaturated the dead-beat
+// gains leave no error two steps later.
+TEST(ReachingReferencePolicyTest, BringsTheArmToTheTargetAndHoldsIt) {
+  for (double dt : {0.05, 0.1, 0.2}) {
+    ReachingOptions options;
+    options.dt = dt;
+    auto env = MakeReaching(options);
+    const ReachingReferencePolicy policy(dt);
+    Rng rng(7);
+    Eigen::VectorXd s = env->Reset(rng);
+    double first_distance = 0.0;
+    for (int t = 0; t < 200; ++t) {
+      const Eigen::VectorXd a = policy.Sample(s, rng).action;
+      ASSERT_LE(a.cwiseAbs().maxCoeff(), Reaching::kMaxAcceleration);
+      s = env->Step(a, rng).observation;
+      if (t == 0) first_distance = (Reaching::EndEffector(s(0), s(1)) - Reaching::Target()).norm();
+    }
+    EXPECT_LT(first_distance, std::sqrt(4.25)) << "dt " << dt;
+    EXPECT_LT((Reaching::EndEffector(s(0), s(1)) - Reaching::Target()).norm(), 1e-6)
+        << "dt " << dt;
+    EXPECT_LT(s.tail<2>().norm(), 1e-6) << "dt " << dt;
+  }
+}
+
+TEST(ReachingReferencePolicyTest, DeadBeatGainsRemoveASmallErrorInTwoSteps) {
+  auto env = MakeReaching();  // dt 0.1
+  const ReachingReferencePolicy policy(0.1);
+  const Eigen::Vector2d q = Reaching::TargetAngles()[0];
+  env->SetState(Eigen::Vector4d(q(0) + 0.05, q(1) - 0.1, 0.2, 0.0));
+  Rng rng(8);
+  Eigen::VectorXd s = env->state();
+  for (int t = 0; t < 2; ++t) {
+    const ActionSample a = policy.Sample(s, rng);
+    ASSERT_FALSE(a.clipped);
+    s = env->Step(a.action, rng).observation;
+  }
+  EXPECT_NEAR(s(0), q(0), 1e-12);
+  EXPECT_NEAR(s(1), q(1), 1e-12);
+  EXPECT_NEAR(s(2), 0.0, 1e-12);
+  EXPECT_NEAR(s(3), 0.0, 1e-12);
+}
+
+TEST(ReachingReferencePolicyTest, FromTheTargetItAsksForNothing) {
+  const ReachingReferencePolicy policy(0.1, /*stddev=*/3.0);
+  for (const Eigen::Vector2d& q : Reaching::TargetAngles()) {
+    Eigen::VectorXd mean;
+    double variance = 0;
+    policy.Evaluate(Eigen::Vector4d(q(0), q(1), 0.0, 0.0), &mean, &variance);
+    EXPECT_LT(mean.norm(), 1e-9);
+    EXPECT_DOUBLE_EQ(variance, 9.0);
+  }
+  // Away from it: pushes towards the nearer solution and against the velocity.
+  Eigen::VectorXd mean;
+  double variance = 0;
+  const Eigen::Vector2d q = Reaching::TargetAngles()[0];
+  policy.Evaluate(Eigen::Vector4d(q(0) - 0.1, q(1) + 0.2, 1.0, 0.0), &mean, &variance);
+  EXPECT_NEAR(mean(0), 100.0 * 0.1 - 15.0 * 1.0, 1e-9);
+  EXPECT_NEAR(mean(1), 100.0 * -0.2, 1e-9);
 }
 
 TEST(ReachingTest, LayoutHasPeriodicAnglesAndTwoActionDims) {
