@@ -283,6 +283,10 @@ absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options) {
     const ReachingReferencePolicy reference(reaching->dt());
     return EvaluatePolicy(*env, reference, options);
   }
+  if (env->name() == "puddle") {
+    const PuddleReferencePolicy reference(env->observation_dim());
+    return EvaluatePolicy(*env, reference, options);
+  }
   return absl::NotFoundError(
       absl::StrCat("environment '", options.env, "' has no reference controller"));
 }

@@ -116,7 +116,8 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
 
 // The evaluation (same roll-outs, seed and metrics as EvaluatePolicy) of the environment's
 // hand-written reference controller, for reading learned scores against what the task allows:
-// reaching has one (ReachingReferencePolicy, deterministic); NOT_FOUND for the others.
+// reaching (ReachingReferencePolicy) and puddle (PuddleReferencePolicy) have one, both
+// deterministic; NOT_FOUND for the others.
 absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options);
 
 // One row of the learning curve: what the CSV holds (first block) plus diagnostics.

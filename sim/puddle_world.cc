@@ -159,3 +159,17 @@ std::unique_ptr<Environment> PuddleWorld::Clone() const {
 }
 
 }  // namespace reps
+
+namespace reps {
+
+PuddleReferencePolicy::PuddleReferencePolicy(int observation_dim)
+    : observation_dim_(observation_dim),
+      bounds_{Eigen::VectorXd::Constant(2, -1.0), Eigen::VectorXd::Constant(2, 1.0)} {}
+
+void PuddleReferencePolicy::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& /*s*/,
+                                     Eigen::VectorXd* mean, double* variance) const {
+  *mean = Eigen::VectorXd::Ones(2);
+  *variance = 0.0;
+}
+
+}  // namespace reps

@@ -88,6 +88,25 @@ class PuddleWorld : public Environment {
   Eigen::Vector2d position_ = Eigen::Vector2d(0.5, 0.5);
 };
 
+// A reference controller, not learned: the full move towards the goal corner, a = (1, 1), from
+// every state (it ignores the image and wades through any puddle in its way). Each step adds
+// 0.1 to x + y, so from an average start (x + y = 1) it reaches the goal in about 8 steps.
+// It tells what the evaluation protocol allows: roll-outs end with probability 0.04 per step,
+// so no policy reaches the goal from every start. Immutable; thread-safe.
+class PuddleReferencePolicy : public Policy {
+ public:
+  explicit PuddleReferencePolicy(int observation_dim);
+  int state_dim() const override { return observation_dim_; }
+  int action_dim() const override { return 2; }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override;
+
+ private:
+  int observation_dim_;
+  ActionBounds bounds_;
+};
+
 }  // namespace reps
 
 #endif  // REPS_SIM_PUDDLE_WORLD_H_

@@ -263,6 +263,16 @@ TEST(EvaluateReferenceTest, TheReachingReferenceControllerMeetsTheDistanceTarget
   EXPECT_TRUE(absl::IsNotFound(EvaluateReference(Defaults("pendulum")).status()));
 }
 
+// The puddle world's "goal in most roll-outs" is reachable too: heading straight for the goal
+// corner gets there in most evaluation roll-outs despite the 0.04 per-step reset.
+TEST(EvaluateReferenceTest, ThePuddleReferenceControllerReachesTheGoalInMostRollouts) {
+  ExperimentOptions o = Defaults("puddle");
+  absl::StatusOr<Evaluation> e = EvaluateReference(o);
+  ASSERT_TRUE(e.ok()) << e.status();
+  EXPECT_GT(e->metrics.goal_fraction, 0.5);
+  EXPECT_GT(e->mean_reward, -6.0);  // random: about -14.4
+}
+
 TEST(EvaluatePolicyTest, PuddleGoalFractionSeparatesHeadingForTheGoalFromStandingStill) {
   ExperimentOptions o = Defaults("puddle");
   o.eval_rollouts = 30;
