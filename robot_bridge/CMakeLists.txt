@@ -10,9 +10,11 @@ add_library(reps_robot_bridge
   robot_environment.cc
   robot_interface.cc
   rollout_buffer.cc
+  braking_envelope.cc
   safety_feedback.cc
   simulated_camera.cc
-  simulated_robot.cc)
+  simulated_robot.cc
+  swingup_planner.cc)
 target_include_directories(reps_robot_bridge PUBLIC ${PROJECT_SOURCE_DIR} ${OpenCV_INCLUDE_DIRS})
 target_link_libraries(reps_robot_bridge
   PUBLIC reps_runtime reps_sim ${OpenCV_LIBS} absl::status absl::statusor absl::strings

@@ -72,9 +72,11 @@ ABSL_FLAG(int, frames_per_step, 3,
           "Loop rate: a control step at every Nth camera frame (3 at 30 Hz: ~10 Hz).");
 ABSL_FLAG(int, steps_per_rollout, 50, "Control steps per roll-out before the reset.");
 ABSL_FLAG(std::string, safety, "paper",
-          "App. C feedback constants: paper (as printed) or sim-tuned (motor limit 2.5 N m, bound "
-          "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta; see "
-          "robot_bridge/README.md for why the simulated motor needs it).");
+          "App. C feedback constants: paper (as printed), sim-tuned (motor limit 2.5 N m, bound "
+          "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta) or sim-envelope "
+          "(sim-tuned with the paper's set-points lowered by a braking envelope for the "
+          "simulated rod where the brake cannot win); see robot_bridge/README.md for why the "
+          "simulated motor needs them.");
 ABSL_FLAG(double, max_abs_torque, 0.0,
           "Overrides the preset's motor limit |tau| <= this in N m (0: the preset's; paper: none).");
 ABSL_FLAG(double, safe_max_speed, 4.2,
@@ -251,7 +253,7 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety);
   if (!fb.ok()) {
     return absl::InvalidArgumentError(
-        absl::StrCat("--safety='", safety, "' is not valid; valid: paper, sim-tuned"));
+        absl::StrCat("--safety='", safety, "' is not valid; valid: paper, sim-tuned, sim-envelope"));
   }
   s.loop.feedback = *fb;
   const double max_abs_torque = absl::GetFlag(FLAGS_max_abs_torque);

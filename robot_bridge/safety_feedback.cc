@@ -4,6 +4,8 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
+#include "client/runtime/status_macros.h"
+#include "sim/robot_pendulum.h"
 
 namespace reps {
 namespace {
@@ -90,12 +92,18 @@ double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_d
   return 0.0;
 }
 
+double VelocityBound(const SafetyFeedbackOptions& o, double set_point, double theta,
+                     double theta_dot) {
+  return o.velocity_gain * (set_point - theta_dot) +
+         o.gravity_gain * std::cos(theta + o.gravity_phase);
+}
+
 double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
-  return o.velocity_gain * (o.max_velocity - theta_dot) + o.gravity_gain * std::cos(theta + o.gravity_phase);
+  return VelocityBound(o, o.max_velocity, theta, theta_dot);
 }
 
 double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot) {
-  return o.velocity_gain * (o.min_velocity - theta_dot) + o.gravity_gain * std::cos(theta + o.gravity_phase);
+  return VelocityBound(o, o.min_velocity, theta, theta_dot);
 }
 
 SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit) {
@@ -108,16 +116,45 @@ SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit) {
   return o;
 }
 
+SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_torque,
+                                                 double motor_limit) {
+  SafetyFeedbackOptions o = SimTunedFeedbackOptions(motor_limit);
+  o.max_velocity = 3.85;
+  o.min_velocity = -3.7;
+  BrakingEnvelopeOptions e;
+  e.inertia = inertia;
+  e.gravity_torque = gravity_torque;
+  e.brake_torque = 0.8 * motor_limit;
+  e.speed_cap = 3.9;
+  e.stop_margin = 0.15;
+  e.reaction_time = 0.2;
+  e.motor_torque = motor_limit;
+  o.envelope = e;
+  o.clamp_remembered_bounds = true;
+  o.crossed_bounds_brake = true;
+  return o;
+}
+
 absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name) {
   if (name == "paper") return SafetyFeedbackOptions{};
   if (name == "sim-tuned") return SimTunedFeedbackOptions();
-  return absl::InvalidArgumentError(
-      absl::StrCat("feedback preset '", name, "' is unknown; valid: paper, sim-tuned"));
+  if (name == "sim-envelope") {
+    const RobotPendulumOptions rod_options;
+    ASSIGN_OR_RETURN(const RobotPendulum rod, RobotPendulum::Create(rod_options));
+    return SimEnvelopeFeedbackOptions(rod.inertia(), rod.gravity_torque(),
+                                      rod_options.torque_limit);
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "feedback preset '", name, "' is unknown; valid: paper, sim-tuned, sim-envelope"));
 }
 
 absl::StatusOr<SafetyFeedback> SafetyFeedback::Create(const SafetyFeedbackOptions& options) {
   if (absl::Status s = options.Validate(); !s.ok()) return s;
-  return SafetyFeedback(options);
+  std::optional<BrakingEnvelope> envelope;
+  if (options.envelope.has_value()) {
+    ASSIGN_OR_RETURN(envelope, BrakingEnvelope::Create(*options.envelope));
+  }
+  return SafetyFeedback(options, std::move(envelope));
 }
 
 void SafetyFeedback::Reset() {
@@ -131,15 +168,28 @@ FeedbackTerms SafetyFeedback::Apply(double tau_prev, double u, double theta, dou
   f.spring = SpringTorque(o, theta);
   f.damper = DamperTorque(o, theta, theta_dot);
   // inf + 0.05 stays inf, so the first step after Reset() takes the velocity bound alone.
-  f.tau_max = std::min(prev_max_ + o.bound_rate, VelocityUpperBound(o, theta, theta_dot));
-  f.tau_min = std::max(prev_min_ - o.bound_rate, VelocityLowerBound(o, theta, theta_dot));
+  f.upper_set_point = o.max_velocity;
+  f.lower_set_point = o.min_velocity;
+  if (envelope_.has_value()) {
+    f.upper_set_point = std::min(f.upper_set_point, envelope_->MaxSpeedUp(theta));
+    f.lower_set_point = std::max(f.lower_set_point, -envelope_->MaxSpeedDown(theta));
+  }
+  f.tau_max = std::min(prev_max_ + o.bound_rate, VelocityBound(o, f.upper_set_point, theta,
+                                                               theta_dot));
+  f.tau_min = std::max(prev_min_ - o.bound_rate, VelocityBound(o, f.lower_set_point, theta,
+                                                               theta_dot));
   prev_max_ = f.tau_max;
   prev_min_ = f.tau_min;
+  if (o.clamp_remembered_bounds) {
+    prev_max_ = std::clamp(prev_max_, -o.max_abs_torque, o.max_abs_torque);
+    prev_min_ = std::clamp(prev_min_, -o.max_abs_torque, o.max_abs_torque);
+  }
   f.requested = tau_prev + u + f.spring + f.damper;
   f.bounds_crossed = f.tau_max < f.tau_min;
   // The printed order: min with tau_max first, then max with tau_min (std::clamp would be
   // undefined for crossed bounds; this order makes tau_min win, as printed).
   double tau = std::max(std::min(f.requested, f.tau_max), f.tau_min);
+  if (f.bounds_crossed && o.crossed_bounds_brake) tau = theta_dot > 0.0 ? f.tau_max : f.tau_min;
   tau = std::max(std::min(tau, o.max_abs_torque), -o.max_abs_torque);
   f.applied = tau;
   f.limited = tau != f.requested;

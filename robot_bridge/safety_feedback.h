@@ -26,10 +26,13 @@
 #define REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
 
 #include <limits>
+#include <optional>
 #include <string>
+#include <utility>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "robot_bridge/braking_envelope.h"
 
 namespace reps {
 
@@ -63,6 +66,22 @@ struct SafetyFeedbackOptions {
   // Not in Appendix C: an optional symmetric motor limit |tau| <= max_abs_torque applied after
   // the bounds. Infinity (the default) disables it.
   double max_abs_torque = std::numeric_limits<double>::infinity();
+  // Not in Appendix C: a braking envelope (braking_envelope.h) that lowers the velocity
+  // set-points where the brake could not stop the rod before the stop or under the speed cap:
+  // tau_max uses min(max_velocity, envelope.MaxSpeedUp(theta)) and tau_min
+  // max(min_velocity, -envelope.MaxSpeedDown(theta)). Unset (the default): App. C's constant
+  // set-points.
+  std::optional<BrakingEnvelopeOptions> envelope;
+  // Not in Appendix C: remember tau_max / tau_min clamped to +-max_abs_torque. A bound beyond
+  // the motor's range limits nothing now, but remembered unclamped it takes many bound_rate
+  // steps to relax, and meanwhile it can push the rod (crossed bounds give tau_min). Needed
+  // with an envelope, whose zero set-points near the stop make bounds of 20 |theta_dot| N m.
+  bool clamp_remembered_bounds = false;
+  // Not in Appendix C: when the bounds cross (tau_max < tau_min), apply the one that brakes the
+  // current motion (tau_max while theta_dot > 0, tau_min otherwise) instead of the printed
+  // order's tau_min. A bound left high by a fast approach to one stop otherwise keeps pushing
+  // the rod along its rebound, past the speed limit.
+  bool crossed_bounds_brake = false;
 
   // Finite values, lower_threshold < upper_threshold, gains >= 0, bound_rate > 0,
   // min_velocity < max_velocity, max_abs_torque > 0 (may be +inf).
@@ -83,8 +102,22 @@ struct SafetyFeedbackOptions {
 //                                 accelerates the fall).
 // Spring, damper and thresholds keep the paper's values.
 SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit = 2.5);
-// "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions()); InvalidArgument
-// naming the value otherwise.
+// "sim-envelope": SimTunedFeedbackOptions(motor_limit) with the paper's set-points (3.85 / -3.7
+// rad/s) made safe by a braking envelope for the rod (`inertia`, `gravity_torque` = m g L/2):
+// braking counted at 80 % of the motor, a speed cap of 3.9 rad/s, rest 0.15 rad before the stop,
+// and a reaction time of 0.2 s (the speed is seen once per 0.1 s step and a new command ramps
+// over the next one), plus remembered bounds clamped to the motor and crossed bounds resolved
+// toward braking. Where the brake can win the set-points are App. C's less the reaction
+// allowance (~2.7 rad/s through hanging); approaching upright from below they fall to ~0.6
+// rad/s, and where gravity beats the brake on the way to the stop (past ~0.5 rad on the stop
+// side, and falling from upright) to 0. Measured (robot_bridge/README.md): no drive fault over
+// the property test's 1500 adversarial roll-outs, and a fault-free swing-up and hold within 50
+// steps exists from 6 of the 10 start angles (sim-tuned: 0).
+SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_torque,
+                                                 double motor_limit = 2.5);
+// "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions()) | "sim-envelope"
+// (SimEnvelopeFeedbackOptions for the default simulated robot, sim/robot_pendulum.h);
+// InvalidArgument naming the value otherwise.
 absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name);
 
 // Everything one Apply() computed, for logging, the live view and the tests.
@@ -97,6 +130,8 @@ struct FeedbackTerms {
   double applied = 0.0;    // the torque to command
   bool limited = false;    // the bounds (or max_abs_torque) changed the requested torque
   bool bounds_crossed = false;  // tau_max < tau_min: the printed order (min, then max) gives tau_min
+  double upper_set_point = 0.0;  // rad/s in tau_max: max_velocity, or lower with an envelope
+  double lower_set_point = 0.0;  // rad/s in tau_min
 };
 
 // The terms as pure functions of the state (exposed for tests and the simulated environment).
@@ -106,6 +141,9 @@ double DamperTorque(const SafetyFeedbackOptions& o, double theta, double theta_d
 // cos(theta + gravity_phase), and the same with min_velocity.
 double VelocityUpperBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
 double VelocityLowerBound(const SafetyFeedbackOptions& o, double theta, double theta_dot);
+// The same with an explicit set-point (rad/s) in place of max_velocity / min_velocity.
+double VelocityBound(const SafetyFeedbackOptions& o, double set_point, double theta,
+                     double theta_dot);
 
 class SafetyFeedback {
  public:
@@ -120,9 +158,11 @@ class SafetyFeedback {
   const SafetyFeedbackOptions& options() const { return options_; }
 
  private:
-  explicit SafetyFeedback(const SafetyFeedbackOptions& options) : options_(options) {}
+  SafetyFeedback(const SafetyFeedbackOptions& options, std::optional<BrakingEnvelope> envelope)
+      : options_(options), envelope_(std::move(envelope)) {}
 
   SafetyFeedbackOptions options_;
+  std::optional<BrakingEnvelope> envelope_;
   double prev_max_ = std::numeric_limits<double>::infinity();
   double prev_min_ = -std::numeric_limits<double>::infinity();
 };

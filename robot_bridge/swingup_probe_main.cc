@@ -18,9 +18,12 @@
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
+#include "robot_bridge/swingup_planner.h"
 #include "sim/robot_pendulum.h"
 
-ABSL_FLAG(std::string, safety, "sim-tuned", "App. C feedback preset: paper | sim-tuned.");
+ABSL_FLAG(std::string, safety, "sim-tuned",
+          "App. C feedback preset: paper | sim-tuned | sim-envelope (the envelope is built for "
+          "--torque_limit).");
 ABSL_FLAG(double, max_velocity, 0.0,
           "Override the preset's max_velocity (rad/s) in tau_max (0: keep the preset's).");
 ABSL_FLAG(double, min_velocity, 0.0,
@@ -33,6 +36,11 @@ ABSL_FLAG(uint64_t, seed, 5, "Seed of the start angles and frame timing.");
 ABSL_FLAG(double, radius, 0.3, "|theta| below this counts as upright (rad).");
 ABSL_FLAG(int, last_steps, 10, "A roll-out 'ends upright' if its last this many steps are.");
 ABSL_FLAG(bool, verbose, false, "Print every step of the first roll-out.");
+ABSL_FLAG(std::string, controller, "heuristic",
+          "heuristic: the energy-pumping + PD controller on --episodes roll-outs; cem: for each "
+          "of the ten learning start angles, a cross-entropy search over open-loop increment "
+          "sequences (robot_bridge/swingup_planner.h) for a fault-free plan that ends upright.");
+ABSL_FLAG(int, cem_iterations, 30, "--controller=cem: search rounds (150 plans each).");
 
 namespace reps {
 namespace {
@@ -46,6 +54,14 @@ int Run() {
   const std::string preset = absl::GetFlag(FLAGS_safety);
   if (preset == "sim-tuned") {
     o.feedback = SimTunedFeedbackOptions(o.robot.pendulum.torque_limit);
+  } else if (preset == "sim-envelope") {
+    absl::StatusOr<RobotPendulum> r = RobotPendulum::Create(o.robot.pendulum);
+    if (!r.ok()) {
+      std::fprintf(stderr, "reps-swingup-probe: %s\n", r.status().ToString().c_str());
+      return 2;
+    }
+    o.feedback = SimEnvelopeFeedbackOptions(r->inertia(), r->gravity_torque(),
+                                            o.robot.pendulum.torque_limit);
   } else {
     absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset);
     if (!f.ok()) {
@@ -69,6 +85,39 @@ int Run() {
     return 2;
   }
   RobotEnvironment& e = **env;
+  const std::string controller = absl::GetFlag(FLAGS_controller);
+  if (controller == "cem") {
+    SwingUpPlannerOptions po;
+    po.iterations = absl::GetFlag(FLAGS_cem_iterations);
+    po.radius = absl::GetFlag(FLAGS_radius);
+    po.last_steps = last_steps;
+    std::printf("feedback %s: cross-entropy search, %d rounds x %d plans of %d increments "
+                "(|u| <= %g N m), per start angle\n", preset.c_str(), po.iterations,
+                po.population, o.steps_per_rollout, o.max_increment);
+    int feasible = 0;
+    const uint64_t seed = absl::GetFlag(FLAGS_seed);
+    for (size_t k = 0; k < o.start_angles.size(); ++k) {
+      absl::StatusOr<SwingUpPlan> plan = PlanSwingUp(o, o.start_angles[k], seed + k, po);
+      if (!plan.ok()) {
+        std::fprintf(stderr, "reps-swingup-probe: %s\n", plan.status().ToString().c_str());
+        return plan.status().code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+      }
+      feasible += plan->ends_upright(last_steps);
+      std::printf("start %.3f: best plan upright in %d of the last %d steps, closest %.3f rad, "
+                  "%s\n", o.start_angles[k], plan->upright_tail, last_steps, plan->closest,
+                  plan->faulted ? "drive fault" : "no fault");
+      std::fflush(stdout);
+    }
+    std::printf("%d of %zu start angles have a fault-free plan that ends upright (last %d "
+                "steps within %g rad)\n", feasible, o.start_angles.size(), last_steps,
+                absl::GetFlag(FLAGS_radius));
+    return 0;
+  }
+  if (controller != "heuristic") {
+    std::fprintf(stderr, "reps-swingup-probe: --controller='%s' is unknown; valid: heuristic, "
+                 "cem\n", controller.c_str());
+    return 2;
+  }
   // The rod's constants, from the same options the environment simulates.
   absl::StatusOr<RobotPendulum> rod = RobotPendulum::Create(o.robot.pendulum);
   if (!rod.ok()) {

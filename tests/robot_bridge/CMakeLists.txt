@@ -3,7 +3,8 @@
 # the simulated robot and camera (--lockstep end to end), the offline "robot" environment and
 # the App. C safety property test. One binary: ctest starts a process per test.
 reps_add_test(reps_robot_bridge_test
-  SOURCES clock_test.cc safety_feedback_test.cc preprocessor_test.cc camera_source_test.cc
+  SOURCES clock_test.cc braking_envelope_test.cc safety_feedback_test.cc preprocessor_test.cc
+    camera_source_test.cc swingup_planner_test.cc
     robot_interface_test.cc rollout_buffer_test.cc control_loop_test.cc
     simulated_robot_test.cc simulated_camera_test.cc robot_environment_test.cc
   LIBS reps_robot_bridge LABELS unit)

@@ -96,7 +96,7 @@ TEST(RobotEnvironmentTest, LayoutBoundsTerminationAndOptionChecks) {
   o = {};
   o.max_increment = 0.0;
   EXPECT_THAT(o.Validate().message(), HasSubstr("max_increment is 0"));
-  EXPECT_THAT(FeedbackPreset("gentle").status().message(), HasSubstr("'gentle' is unknown"));
+  EXPECT_THAT(FeedbackPreset("gentle").status().message(), HasSubstr("'gentle' is unknown; valid: paper, sim-tuned, sim-envelope"));
 }
 
 // A whole vision roll-out through RunRollout: 50 steps of 601 numbers, the Sec. 3.8 reward of
@@ -302,6 +302,22 @@ TEST(SafetyPropertyTest, SimTunedFeedbackNeverLetsTheJointReachItsStopOrExceedIt
   // Not a safety margin bought by making the task impossible: the adversaries still pump the
   // rod to within 0.3 rad of upright.
   EXPECT_LT(r.closest_to_upright, 0.3);
+}
+
+// The same property for the sim-envelope preset (App. C's set-points, a braking envelope where
+// the brake cannot win), the one that leaves room for a swing-up within a roll-out.
+TEST(SafetyPropertyTest, SimEnvelopeFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
+  constexpr int kPerAdversary = 100;
+  absl::StatusOr<SafetyFeedbackOptions> envelope = FeedbackPreset("sim-envelope");
+  ASSERT_TRUE(envelope.ok()) << envelope.status();
+  const SuiteResult r = RunSuite(*envelope, kPerAdversary, 7);
+  std::printf("sim-envelope:\n%s", Table(r, kPerAdversary).c_str());
+  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
+  EXPECT_LT(r.max_speed, 4.2);
+  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
+  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  // These adversaries stay > 1 rad from upright under the envelope; that it still leaves room
+  // for the task is shown by a planned fault-free swing-up and hold (swingup_planner_test.cc).
 }
 
 // The finding behind SimTunedFeedbackOptions (README "App. C on the simulated robot"): with the

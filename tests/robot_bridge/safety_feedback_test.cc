@@ -239,5 +239,51 @@ TEST(SafetyFeedbackTest, GravityPhaseAndThePresets) {
   EXPECT_NEAR(VelocityUpperBound(*tuned, -kPi / 2, 1.0), 24.5, kTol);
 }
 
+// The sim-envelope preset: App. C's set-points where the brake can win, the braking envelope's
+// where it cannot; everything else as sim-tuned.
+TEST(SafetyFeedbackTest, TheEnvelopeLowersTheSetPointsWhereTheBrakeCannotWin) {
+  absl::StatusOr<SafetyFeedbackOptions> o = FeedbackPreset("sim-envelope");
+  ASSERT_TRUE(o.ok()) << o.status();
+  ASSERT_TRUE(o->envelope.has_value());
+  EXPECT_EQ(o->max_velocity, 3.85);
+  EXPECT_EQ(o->min_velocity, -3.7);
+  EXPECT_EQ(o->max_abs_torque, 2.5);
+  EXPECT_EQ(o->bound_rate, 1.0);
+  EXPECT_EQ(o->envelope->brake_torque, 2.0);
+  EXPECT_EQ(o->envelope->speed_cap, 3.9);
+  EXPECT_EQ(o->envelope->reaction_time, 0.2);
+  absl::StatusOr<BrakingEnvelope> envelope = BrakingEnvelope::Create(*o->envelope);
+  ASSERT_TRUE(envelope.ok());
+  absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create(*o);
+  ASSERT_TRUE(fb.ok()) << fb.status();
+  for (const double theta : {-kPi, -1.0, -0.3, 0.0, 0.4, 0.9}) {
+    fb->Reset();
+    const FeedbackTerms f = fb->Apply(0.0, 0.0, theta, 0.5);
+    const double up = std::min(3.85, envelope->MaxSpeedUp(theta));
+    const double down = std::max(-3.7, -envelope->MaxSpeedDown(theta));
+    EXPECT_DOUBLE_EQ(f.upper_set_point, up) << theta;
+    EXPECT_DOUBLE_EQ(f.lower_set_point, down) << theta;
+    // First step after Reset: the bounds are the velocity bounds at those set-points.
+    EXPECT_DOUBLE_EQ(f.tau_max, 20.0 * (up - 0.5) - 4.5 * std::sin(theta)) << theta;
+    EXPECT_DOUBLE_EQ(f.tau_min, 20.0 * (down - 0.5) - 4.5 * std::sin(theta)) << theta;
+  }
+  // Hanging and moving up at 3.5 rad/s: over the 3.3 cap, so the motor brakes (tau_max < 0).
+  fb->Reset();
+  EXPECT_LT(fb->Apply(1.0, 1.0, -kPi, 3.5).applied, 0.0);
+  // At 0.9 rad on the stop side gravity beats the motor: the set-point toward the stop is 0.
+  fb->Reset();
+  EXPECT_EQ(fb->Apply(0.0, 0.0, 0.9, 0.2).upper_set_point, 0.0);
+  // Without an envelope the set-points are the constants.
+  absl::StatusOr<SafetyFeedback> paper = SafetyFeedback::Create(SafetyFeedbackOptions{});
+  ASSERT_TRUE(paper.ok());
+  const FeedbackTerms p = paper->Apply(0.0, 0.0, 0.9, 0.2);
+  EXPECT_EQ(p.upper_set_point, 3.85);
+  EXPECT_EQ(p.lower_set_point, -3.7);
+  // A bad envelope is refused by Create, naming the field.
+  SafetyFeedbackOptions bad = *o;
+  bad.envelope->speed_cap = -1.0;
+  EXPECT_THAT(SafetyFeedback::Create(bad).status().message(), HasSubstr("speed_cap"));
+}
+
 }  // namespace
 }  // namespace reps

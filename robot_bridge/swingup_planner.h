@@ -1,0 +1,47 @@
+// A feasibility check, not a controller for the robot: does any open-loop sequence of torque
+// increments swing the simulated robot up and hold it, without a drive fault, under a given
+// App. C feedback preset? A cross-entropy search (CEM) over the roll-out's increments in the
+// offline robot environment (joint observations; the feedback, motor and 10 Hz ramp exactly as
+// the bridge applies them), from one start angle with fixed frame timing. Finding a plan proves
+// the task feasible for that start; not finding one proves nothing. Used by reps-swingup-probe
+// and the tests.
+#ifndef REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
+#define REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
+
+#include <cstdint>
+#include <vector>
+
+#include "absl/status/statusor.h"
+#include "robot_bridge/robot_environment.h"
+
+namespace reps {
+
+struct SwingUpPlannerOptions {
+  int iterations = 30;       // CEM rounds
+  int population = 150;      // plans drawn per round
+  int elites = 15;           // best plans the next round's Gaussian is fitted to
+  double initial_std = 0.8;  // N m per step, of each increment
+  double min_std = 0.05;
+  double radius = 0.3;       // |theta| < radius counts as upright (rad)
+  int last_steps = 10;       // the plan "ends upright" if its last this many steps are
+  uint64_t seed = 1;         // the search's own randomness
+};
+
+struct SwingUpPlan {
+  std::vector<double> increments;  // u per step (N m), one per step of the roll-out
+  int upright_tail = 0;            // of the last `last_steps` steps, how many were upright
+  bool faulted = false;            // a drive fault during the best plan
+  double closest = 0.0;            // min |theta| over the plan (rad)
+  double score = 0.0;              // the search objective of the best plan
+  bool ends_upright(int last_steps) const { return upright_tail == last_steps && !faulted; }
+};
+
+// Searches plans for `env_options` (observation forced to joints) from `start_angle`, with the
+// frame timing of Rng(timing_seed). Objective: the roll-out's reward + 2 per upright step among
+// the last `last_steps`, - 100 for a fault. InvalidArgument for bad options.
+absl::StatusOr<SwingUpPlan> PlanSwingUp(RobotEnvironmentOptions env_options, double start_angle,
+                                        uint64_t timing_seed, const SwingUpPlannerOptions& options);
+
+}  // namespace reps
+
+#endif  // REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
