@@ -261,7 +261,14 @@ absl::StatusOr<Settings> SettingsFromFlags() {
     return absl::InvalidArgumentError(absl::StrCat(
         "--max_abs_torque=", max_abs_torque, " is not valid; need > 0 (or 0: the preset's)"));
   }
-  if (max_abs_torque > 0) s.loop.feedback.max_abs_torque = max_abs_torque;
+  if (max_abs_torque > 0) {
+    s.loop.feedback.max_abs_torque = max_abs_torque;
+    // The envelope counts on a share of the motor for braking: rebuild it for the new limit.
+    if (s.loop.feedback.envelope.has_value()) {
+      s.loop.feedback.envelope->brake_torque = kEnvelopeBrakeShare * max_abs_torque;
+      s.loop.feedback.envelope->motor_torque = max_abs_torque;
+    }
+  }
   s.loop.safe_max_speed = absl::GetFlag(FLAGS_safe_max_speed);
   if (!(s.loop.safe_max_speed > 0) || !std::isfinite(s.loop.safe_max_speed)) {
     return absl::InvalidArgumentError(absl::StrCat(

@@ -124,7 +124,7 @@ SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_
   BrakingEnvelopeOptions e;
   e.inertia = inertia;
   e.gravity_torque = gravity_torque;
-  e.brake_torque = 0.8 * motor_limit;
+  e.brake_torque = kEnvelopeBrakeShare * motor_limit;
   e.speed_cap = 3.9;
   e.stop_margin = 0.15;
   e.reaction_time = 0.2;

@@ -113,6 +113,7 @@ SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit = 2.5);
 // side, and falling from upright) to 0. Measured (robot_bridge/README.md): no drive fault over
 // the property test's 1500 adversarial roll-outs, and a fault-free swing-up and hold within 50
 // steps exists from 6 of the 10 start angles (sim-tuned: 0).
+inline constexpr double kEnvelopeBrakeShare = 0.8;  // of the motor limit, counted on for braking
 SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_torque,
                                                  double motor_limit = 2.5);
 // "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions()) | "sim-envelope"
