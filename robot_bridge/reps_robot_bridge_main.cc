@@ -666,11 +666,12 @@ int Run() {
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s state, "
-              "safety %s, control every %d frames, %d steps per roll-out, pace %s, seed %llu; "
+              "safety %s (%s), control every %d frames, %d steps per roll-out, pace %s, seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
               s.lockstep ? " (lockstep)" : "", absl::GetFlag(FLAGS_observation).c_str(),
-              absl::GetFlag(FLAGS_safety).c_str(), s.loop.frames_per_step,
+              absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
+              s.loop.frames_per_step,
               s.loop.steps_per_rollout, s.pace_learner ? "learner" : "free",
               static_cast<unsigned long long>(s.seed), s.loop.rollout_id_prefix.c_str(),
               s.buffer_dir.c_str(), static_cast<long long>(left_over),

@@ -135,6 +135,18 @@ SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_
   return o;
 }
 
+std::string DescribeFeedback(const SafetyFeedbackOptions& o) {
+  std::string s = std::isfinite(o.max_abs_torque)
+                      ? absl::StrCat("motor limit ", o.max_abs_torque, " N m, ")
+                      : std::string("no motor limit, ");
+  absl::StrAppend(&s, "set-points ", o.min_velocity, " / ", o.max_velocity, " rad/s");
+  if (o.envelope.has_value()) {
+    absl::StrAppend(&s, ", braking envelope (", o.envelope->brake_torque, " N m, cap ",
+                    o.envelope->speed_cap, " rad/s)");
+  }
+  return s;
+}
+
 absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name) {
   if (name == "paper") return SafetyFeedbackOptions{};
   if (name == "sim-tuned") return SimTunedFeedbackOptions();

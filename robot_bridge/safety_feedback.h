@@ -121,6 +121,11 @@ SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_
 // InvalidArgument naming the value otherwise.
 absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name);
 
+// One line for logs: the motor limit (if any), the velocity set-points and the envelope's
+// braking torque and cap (if any), e.g. "motor limit 2.5 N m, set-points -3.7 / 3.85 rad/s,
+// braking envelope (2 N m, cap 3.9 rad/s)".
+std::string DescribeFeedback(const SafetyFeedbackOptions& o);
+
 // Everything one Apply() computed, for logging, the live view and the tests.
 struct FeedbackTerms {
   double spring = 0.0;     // tau_s

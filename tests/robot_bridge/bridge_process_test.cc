@@ -307,10 +307,14 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
   // Nothing listens on port 1: no policy ever arrives.
   CommandResult r = RunCommand(
       Bridge("127.0.0.1:1", {"--robot=sim", "--camera=sim", "--lockstep", "--max_seconds=2",
-                             "--progress_seconds=0.5",
+                             "--progress_seconds=0.5", "--safety=sim-envelope",
+                             "--max_abs_torque=2",
                              absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
       dir.path(), absl::Seconds(60));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+  // --max_abs_torque also rebuilds the envelope: it brakes with 80 % of the new limit.
+  EXPECT_THAT(r.out, HasSubstr("safety sim-envelope (motor limit 2 N m, set-points -3.7 / 3.85 "
+                               "rad/s, braking envelope (1.6 N m, cap 3.9 rad/s))"));
   EXPECT_THAT(r.out, HasSubstr("the learner does not answer yet"));
   EXPECT_THAT(r.out, HasSubstr("safe hold (no policy): no policy from the learner yet"));
   EXPECT_THAT(r.out, HasSubstr("holding (no policy)"));
@@ -327,7 +331,7 @@ TEST(BridgeProcessTest, HelpDescribesTheFlagsAndHowARealRobotPlugsIn) {
         "--frames_per_step (", "--safety (", "--lockstep (", "--seed (", "--max_rollouts (",
         "--until_iteration (", "--max_seconds (", "--buffer_dir (", "--hold_after_unreachable (",
         "--show (", "--show_every (", "--progress_seconds (", "RobotInterface",
-        "RegisterRobotDriver", "paper", "sim-tuned", "Exit status"}) {
+        "RegisterRobotDriver", "paper", "sim-tuned", "sim-envelope", "Exit status"}) {
     EXPECT_THAT(help, HasSubstr(s)) << help;
   }
 }

@@ -279,6 +279,11 @@ TEST(SafetyFeedbackTest, TheEnvelopeLowersTheSetPointsWhereTheBrakeCannotWin) {
   const FeedbackTerms p = paper->Apply(0.0, 0.0, 0.9, 0.2);
   EXPECT_EQ(p.upper_set_point, 3.85);
   EXPECT_EQ(p.lower_set_point, -3.7);
+  EXPECT_EQ(DescribeFeedback(*o),
+            "motor limit 2.5 N m, set-points -3.7 / 3.85 rad/s, braking envelope (2 N m, cap 3.9 "
+            "rad/s)");
+  EXPECT_EQ(DescribeFeedback(SafetyFeedbackOptions{}),
+            "no motor limit, set-points -3.7 / 3.85 rad/s");
   // A bad envelope is refused by Create, naming the field.
   SafetyFeedbackOptions bad = *o;
   bad.envelope->speed_cap = -1.0;
