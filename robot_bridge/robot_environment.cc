@@ -1,5 +1,8 @@
 #include "robot_bridge/robot_environment.h"
 
+#include "absl/strings/str_split.h"
+#include "sim/environments.h"
+
 #include <algorithm>
 #include <cmath>
 #include <utility>
@@ -187,6 +190,28 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
   absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(o);
   if (!env.ok()) return env.status();
   return std::unique_ptr<Environment>(*std::move(env));
+}
+
+absl::Status RegisterRobotEnvironment() {
+  static const absl::Status* const registered = new absl::Status(RegisterEnvironment(
+      "robot", [](const EnvironmentOptions& options)
+                   -> absl::StatusOr<std::unique_ptr<Environment>> {
+        const std::string init = options.init.empty() ? "vision" : options.init;
+        const std::vector<std::string> parts = absl::StrSplit(init, absl::MaxSplits(':', 1));
+        const std::string feedback = parts.size() > 1 ? parts[1] : "sim-envelope";
+        absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
+        absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
+        if (!preset.ok() || !kind.ok()) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              "init '", init, "' is not valid for environment 'robot'; valid: "
+              "OBSERVATION[:FEEDBACK] with OBSERVATION vision | joints and FEEDBACK paper | "
+              "sim-tuned | sim-envelope (default sim-envelope)"));
+        }
+        RobotEnvironmentOptions o;
+        o.feedback = *preset;
+        return MakeRobotEnvironment(parts[0], o);
+      }));
+  return *registered;
 }
 
 }  // namespace reps

@@ -122,6 +122,12 @@ class RobotEnvironment : public Environment {
 absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
     const std::string& observation, const RobotEnvironmentOptions& base = {});
 
+// Registers "robot" with sim/environments.h's MakeEnvironment (for reps-experiment), once per
+// process (later calls are no-ops). Its init is "OBSERVATION[:FEEDBACK]": observation vision
+// (the default) | joints, feedback a FeedbackPreset name, default "sim-envelope" (the preset
+// under which the task is feasible and the drive safe; robot_bridge/README.md).
+absl::Status RegisterRobotEnvironment();
+
 }  // namespace reps
 
 #endif  // REPS_ROBOT_BRIDGE_ROBOT_ENVIRONMENT_H_

@@ -10,7 +10,7 @@ add_library(reps_sim
   reaching.cc
   robot_pendulum.cc
   rollout_loop.cc)
-target_link_libraries(reps_sim PUBLIC reps_runtime opencv_core opencv_imgproc)
+target_link_libraries(reps_sim PUBLIC reps_runtime opencv_core opencv_imgproc absl::synchronization)
 target_include_directories(reps_sim SYSTEM PUBLIC ${OpenCV_INCLUDE_DIRS})
 
 # The offline experiment runner of Sec. 3.1 (learner linked directly), its CSV and figures,
@@ -21,7 +21,8 @@ add_library(reps_experiment
   experiment_plots.cc)
 target_link_libraries(reps_experiment PUBLIC reps_sim reps_learner reps_plot)
 add_executable(reps-experiment reps_experiment_main.cc)
-target_link_libraries(reps-experiment PRIVATE reps_experiment
+# The binary (not the library) also links the robot bridge, to register --env=robot.
+target_link_libraries(reps-experiment PRIVATE reps_experiment reps_robot_bridge
   absl::flags absl::flags_parse absl::flags_usage)
 
 # Simulator workers against a learner (sim/worker.h), the mean-policy evaluation, and the

@@ -4,6 +4,7 @@
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/synchronization/mutex.h"
 
 namespace reps {
 namespace {
@@ -15,9 +16,44 @@ absl::Status CheckOnlyInit(const std::string& env, const std::string& init,
       absl::StrCat("init '", init, "' is not valid for environment '", env, "'; valid: ", valid));
 }
 
+struct Registry {
+  absl::Mutex mu;
+  std::vector<std::pair<std::string, EnvironmentFactory>> entries ABSL_GUARDED_BY(mu);
+};
+
+Registry& GetRegistry() {
+  static Registry* registry = new Registry;
+  return *registry;
+}
+
+const std::vector<std::string>& BuiltInNames() {
+  static const std::vector<std::string>* names =
+      new std::vector<std::string>{"pendulum", "reaching", "puddle"};
+  return *names;
+}
+
 }  // namespace
 
-std::vector<std::string> EnvironmentNames() { return {"pendulum", "reaching", "puddle"}; }
+std::vector<std::string> EnvironmentNames() {
+  std::vector<std::string> names = BuiltInNames();
+  Registry& r = GetRegistry();
+  absl::MutexLock lock(&r.mu);
+  for (const auto& [name, factory] : r.entries) names.push_back(name);
+  return names;
+}
+
+absl::Status RegisterEnvironment(const std::string& name, EnvironmentFactory factory) {
+  for (const std::string& n : EnvironmentNames()) {
+    if (n == name) {
+      return absl::AlreadyExistsError(
+          absl::StrCat("environment '", name, "' is already registered"));
+    }
+  }
+  Registry& r = GetRegistry();
+  absl::MutexLock lock(&r.mu);
+  r.entries.emplace_back(name, std::move(factory));
+  return absl::OkStatus();
+}
 
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const std::string& name,
                                                              const EnvironmentOptions& options) {
@@ -44,9 +80,17 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const std::string& 
     if (!env.ok()) return env.status();
     return std::unique_ptr<Environment>(std::move(*env));
   }
+  EnvironmentFactory factory;
+  {
+    Registry& r = GetRegistry();
+    absl::MutexLock lock(&r.mu);
+    for (const auto& [n, f] : r.entries) {
+      if (n == name) factory = f;
+    }
+  }
+  if (factory) return factory(options);
   return absl::InvalidArgumentError(absl::StrCat(
-      "environment '", name, "' is unknown; valid: ", absl::StrJoin(EnvironmentNames(), ", "),
-      " (the robot environment is in robot_bridge/)"));
+      "environment '", name, "' is unknown; valid: ", absl::StrJoin(EnvironmentNames(), ", ")));
 }
 
 }  // namespace reps

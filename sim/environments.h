@@ -1,10 +1,13 @@
 // The factory that turns an experiment's environment name into a simulator: "pendulum" (Sec.
-// 3.5, init "uniform" | "down"), "reaching" (3.4), "puddle" (3.6). The "robot" environment
-// (robot pendulum plus the App. C feedback) lives in robot_bridge/, not here.
-// Thread-safe (no shared state); each call returns a new, independent environment.
+// 3.5, init "uniform" | "down"), "reaching" (3.4), "puddle" (3.6), plus any environment a
+// binary registered with RegisterEnvironment: the "robot" environment (robot pendulum plus the
+// App. C feedback) lives in robot_bridge/ and registers itself there
+// (RegisterRobotEnvironment), since sim/ may not depend on robot_bridge/.
+// Thread-safe; each call returns a new, independent environment.
 #ifndef REPS_SIM_ENVIRONMENTS_H_
 #define REPS_SIM_ENVIRONMENTS_H_
 
+#include <functional>
 #include <memory>
 #include <string>
 #include <vector>
@@ -28,8 +31,16 @@ struct EnvironmentOptions {
   PuddleWorldOptions puddle;
 };
 
-// The names MakeEnvironment accepts, in a stable order.
+// The names MakeEnvironment accepts, in a stable order (the built-in ones, then the registered
+// ones in registration order).
 std::vector<std::string> EnvironmentNames();
+
+// Makes a registered environment from the options' `init` (the registered environment's own
+// names; empty: its default).
+using EnvironmentFactory =
+    std::function<absl::StatusOr<std::unique_ptr<Environment>>(const EnvironmentOptions&)>;
+// Adds `name` to MakeEnvironment. AlreadyExists if the name is taken (built-in or registered).
+absl::Status RegisterEnvironment(const std::string& name, EnvironmentFactory factory);
 
 // InvalidArgument naming the value and listing the valid ones for an unknown name or init, or
 // the failing option when an environment's options do not validate.

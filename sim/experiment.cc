@@ -141,6 +141,8 @@ double DefaultExplorationStd(const std::string& env) {
   // Puddle world: the action bound (moves of up to 0.05 per step); a random walk from a
   // uniform start then covers a good part of the square within the 25-step roll-outs.
   if (env == "puddle") return 1.0;
+  // Robot: the torque increment's bound, 1 N m per step (deploy/experiments/robot-*.textproto).
+  if (env == "robot") return 1.0;
   return 0.0;
 }
 
@@ -170,6 +172,14 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // is searched by the TD-error CV like every other task's (it settles near 10-12).
     o.alpha_l2 = 1e-9;
   }
+  if (env.name() == "robot" && env.observation_dim() > 3) {
+    // Sec. 3.8 from vision: the dual on the PCA projection, V's three bandwidths fixed by hand
+    // (current image, difference image, previous torque). The paper's eps 0.8 and L = 1000 are
+    // the --epsilon and --features flags.
+    o.pca = true;
+    o.hyper.value_bandwidths = {0.5, 1.4, 4.0};
+    o.optimize_value_bandwidths = false;
+  }
   return o;
 }
 
@@ -182,6 +192,7 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
     if (env == "pendulum") o.init = "uniform";
     if (env == "reaching") o.init = "stretched";
     if (env == "puddle") o.init = "uniform";
+    if (env == "robot") o.init = "vision";
   }
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> e, MakeEnv(o));
   o.learner = DefaultLearnerOptions(*e);
@@ -237,6 +248,8 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
   Rng rng(options.eval_seed);
   const bool reaching = env.name() == "reaching";
   const bool puddle = env.name() == "puddle";
+  const bool robot = env.name() == "robot";
+  int upright = 0;
   double reward = 0.0, distance_per_rollout = 0.0, distance_pooled = 0.0;
   long steps = 0, distance_steps = 0;
   int reached = 0;
@@ -257,6 +270,11 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
       distance_pooled += sum;
       distance_steps += t_steps - first;
     }
+    if (robot && trace.states.cols() >= 1 && t_steps >= 10) {
+      bool held = true;
+      for (int t = t_steps - 9; t <= t_steps; ++t) held = held && std::abs(trace.states(t, 0)) < 0.3;
+      upright += held;
+    }
     if (puddle && trace.states.cols() >= 2) {
       for (int t = 1; t <= t_steps; ++t) {
         if (PuddleWorld::InGoal(trace.states.row(t).head<2>().transpose())) {
@@ -274,6 +292,7 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
     e.metrics.reaching_distance_per_rollout = distance_per_rollout / options.eval_rollouts;
   }
   if (puddle) e.metrics.goal_fraction = static_cast<double>(reached) / options.eval_rollouts;
+  if (robot) e.metrics.upright_fraction = static_cast<double>(upright) / options.eval_rollouts;
   return e;
 }
 
@@ -417,6 +436,11 @@ std::string FormatMetrics(const TaskMetrics& m) {
       absl::StrAppend(&s, absl::StrFormat(" (per roll-out mean %.3f)",
                                           m.reaching_distance_per_rollout));
     }
+  }
+  if (!std::isnan(m.upright_fraction)) {
+    if (!s.empty()) s += ", ";
+    absl::StrAppend(&s, absl::StrFormat("upright for the last 10 steps in %.0f%% of evaluation "
+                                        "roll-outs", 100.0 * m.upright_fraction));
   }
   if (!std::isnan(m.goal_fraction)) {
     if (!s.empty()) s += ", ";

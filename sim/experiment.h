@@ -102,6 +102,9 @@ struct TaskMetrics {
   double reaching_distance_per_rollout = std::numeric_limits<double>::quiet_NaN();
   // puddle: the fraction of evaluation roll-outs that enter the goal region (x + y >= 1.8).
   double goal_fraction = std::numeric_limits<double>::quiet_NaN();
+  // robot: the fraction of evaluation roll-outs whose joint angle (state column 0) is within
+  // 0.3 rad of upright after each of their last 10 steps (issue 5's criterion).
+  double upright_fraction = std::numeric_limits<double>::quiet_NaN();
 };
 
 struct Evaluation {

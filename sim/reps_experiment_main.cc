@@ -17,16 +17,21 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
+#include "robot_bridge/robot_environment.h"
 #include "sim/experiment.h"
 #include "sim/experiment_csv.h"
 #include "sim/experiment_plots.h"
 
 ABSL_FLAG(std::string, env, "pendulum",
-          "Environment: pendulum | reaching | puddle. (The robot environment is not available "
-          "here yet; it lives in robot_bridge/.)");
+          "Environment: pendulum | reaching | puddle | robot (the simulated camera robot of "
+          "Sec. 3.8 through the bridge's preprocessing and App. C feedback; --init=vision | "
+          "joints, optionally :paper | :sim-tuned | :sim-envelope, the default feedback; use "
+          "--features=1000 --epsilon=0.8 for the paper's settings).");
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
-          "down (hanging at rest). Empty: the environment's default.");
+          "down (hanging at rest). robot: the observation and feedback, "
+          "OBSERVATION[:FEEDBACK] (default vision:sim-envelope). Empty: the environment's "
+          "default.");
 ABSL_FLAG(std::string, method, "rff",
           "rff: random Fourier features (Sec. 2.7) | exact: exact kernels (Sec. 2.2-2.5, "
           "O(n^3) in the window's transitions, slow).");
@@ -377,6 +382,12 @@ int main(int argc, char** argv) {
       "  reps-experiment --csv_in=a.csv,b.csv --labels='eps 0.05,eps 0.5' --plot=eps.png\n"
       "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).");
   reps::LimitHelpToFlagsFrom({"reps_experiment_main"});
+  // --env=robot: the bridge's offline robot environment (robot_bridge/ may not be a dependency
+  // of sim/'s libraries, so the binary registers it).
+  if (absl::Status s = reps::RegisterRobotEnvironment(); !s.ok()) {
+    std::fprintf(stderr, "reps-experiment: %s\n", s.ToString().c_str());
+    return 1;
+  }
   std::vector<std::string> args = reps::NormalizeFlagNames(argc, argv);
   std::vector<char*> cargs;
   for (std::string& a : args) cargs.push_back(a.data());

@@ -7,7 +7,7 @@ reps_add_test(reps_robot_bridge_test
     camera_source_test.cc swingup_planner_test.cc
     robot_interface_test.cc rollout_buffer_test.cc control_loop_test.cc
     simulated_robot_test.cc simulated_camera_test.cc robot_environment_test.cc
-  LIBS reps_robot_bridge LABELS unit)
+  LIBS reps_robot_bridge reps_experiment LABELS unit)
 
 # reps-robot-bridge across processes against reps-server on free loopback ports (the store is
 # read directly afterwards to compare roll-out ids).

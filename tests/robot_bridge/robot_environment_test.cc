@@ -11,9 +11,12 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "client/runtime/gaussian_policy.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "sim/environments.h"
+#include "sim/experiment.h"
 #include "sim/rollout_loop.h"
 
 namespace reps {
@@ -334,6 +337,96 @@ TEST(SafetyPropertyTest, PaperConstantsFaultUnderVigorousExplorationOnTheSimulat
     }
   }
   EXPECT_GT(r.faulted, r.rollouts / 4) << Table(r, kPerAdversary);
+}
+
+// reps-experiment --env=robot: the registered factory, its init parsing and the evaluation's
+// upright metric (issue 5's criterion) against a balancing and a limp policy from upright.
+TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservationAndFeedback) {
+  ASSERT_TRUE(RegisterRobotEnvironment().ok());
+  ASSERT_TRUE(RegisterRobotEnvironment().ok());  // idempotent
+  EXPECT_THAT(EnvironmentNames(), Contains("robot"));
+  EnvironmentOptions o;
+  o.init = "joints";
+  absl::StatusOr<std::unique_ptr<Environment>> joints = MakeEnvironment("robot", o);
+  ASSERT_TRUE(joints.ok()) << joints.status();
+  EXPECT_EQ((*joints)->observation_dim(), 3);
+  const auto* robot = dynamic_cast<const RobotEnvironment*>(joints->get());
+  ASSERT_NE(robot, nullptr);
+  EXPECT_TRUE(robot->options().feedback.envelope.has_value());  // sim-envelope by default
+  o.init = "vision:sim-tuned";
+  absl::StatusOr<std::unique_ptr<Environment>> vision = MakeEnvironment("robot", o);
+  ASSERT_TRUE(vision.ok()) << vision.status();
+  EXPECT_EQ((*vision)->observation_dim(), 601);
+  EXPECT_FALSE(dynamic_cast<const RobotEnvironment*>(vision->get())
+                   ->options().feedback.envelope.has_value());
+  o.init = "";
+  EXPECT_EQ(MakeEnvironment("robot", o).value()->observation_dim(), 601);  // vision by default
+  for (const char* bad : {"pixels", "joints:gentle"}) {
+    o.init = bad;
+    EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
+                HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));
+  }
+}
+
+TEST(RobotEnvironmentRegistryTest, EvaluationCountsRolloutsThatEndUpright) {
+  RobotEnvironmentOptions o;
+  o.feedback = *FeedbackPreset("sim-tuned");
+  o.start_angles = {0.05};  // at rest, just off upright
+  std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kJoints, o);
+  ExperimentOptions eo = *DefaultExperimentOptions("pendulum", "");  // only the eval settings
+  eo.eval_rollouts = 4;
+  // PD on the joint state holds the rod (6 N m/rad beats gravity's 3.9 near upright).
+  const JointPolicy balance(
+      [](const Eigen::VectorXd& s) {
+        return std::clamp(-6.0 * s(0) - 1.5 * s(1) - s(2), -1.0, 1.0);
+      },
+      0.0);
+  absl::StatusOr<Evaluation> held = EvaluatePolicy(*env, balance, eo);
+  ASSERT_TRUE(held.ok()) << held.status();
+  EXPECT_DOUBLE_EQ(held->metrics.upright_fraction, 1.0);
+  // Letting go (the torque back to 0; u = 0 would keep the reset's holding torque), it falls.
+  const JointPolicy limp(
+      [](const Eigen::VectorXd& s) { return std::clamp(-s(2), -1.0, 1.0); }, 0.0);
+  absl::StatusOr<Evaluation> fell = EvaluatePolicy(*env, limp, eo);
+  ASSERT_TRUE(fell.ok());
+  EXPECT_DOUBLE_EQ(fell->metrics.upright_fraction, 0.0);
+  EXPECT_TRUE(std::isnan(fell->metrics.goal_fraction));
+  EXPECT_THAT(FormatMetrics(held->metrics),
+              HasSubstr("upright for the last 10 steps in 100% of evaluation roll-outs"));
+  // Under sim-envelope the feedback itself keeps the rod from tipping near upright: it may not
+  // fall faster than the brake could stop it before the stop, or before the stretch where
+  // gravity beats the brake on the way down, so even letting go ends upright (README).
+  o.feedback = *FeedbackPreset("sim-envelope");
+  o.start_angles = {0.05, -0.05};
+  std::unique_ptr<RobotEnvironment> envelope = MakeEnv(ObservationKind::kJoints, o);
+  absl::StatusOr<Evaluation> caught = EvaluatePolicy(*envelope, limp, eo);
+  ASSERT_TRUE(caught.ok());
+  EXPECT_DOUBLE_EQ(caught->metrics.upright_fraction, 1.0);
+}
+
+// The offline protocol runs on it end to end (tiny: 1 trial, 2 iterations, L = 50).
+TEST(RobotEnvironmentRegistryTest, TheExperimentRunnerRunsTheRobotFromJoints) {
+  ASSERT_TRUE(RegisterRobotEnvironment().ok());
+  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions("robot", "joints");
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->exploration_std, 1.0);
+  EXPECT_FALSE(o->learner.pca);  // vision only
+  o->trials = 1;
+  o->iterations = 2;
+  o->eval_rollouts = 3;
+  o->learner.num_features_value = o->learner.num_features_embedding =
+      o->learner.num_features_policy = 50;
+  absl::StatusOr<TrialResult> t = RunTrial(*o, 0);
+  ASSERT_TRUE(t.ok()) << t.status();
+  ASSERT_EQ(t->records.size(), 3u);
+  EXPECT_EQ(t->records.back().transitions, 30 * 50);
+  EXPECT_GE(t->records.back().metrics.upright_fraction, 0.0);
+  absl::StatusOr<ExperimentOptions> vision = DefaultExperimentOptions("robot", "");
+  ASSERT_TRUE(vision.ok());
+  EXPECT_EQ(vision->init, "vision");
+  EXPECT_TRUE(vision->learner.pca);
+  EXPECT_EQ(vision->learner.hyper.value_bandwidths, (std::vector<double>{0.5, 1.4, 4.0}));
+  EXPECT_FALSE(vision->learner.optimize_value_bandwidths);
 }
 
 }  // namespace

@@ -177,8 +177,26 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
 }
 
 TEST(ExperimentOptionsTest, UnknownEnvironmentHasNoDefaults) {
-  EXPECT_FALSE(DefaultExperimentOptions("robot").ok());
-  EXPECT_DOUBLE_EQ(DefaultExplorationStd("robot"), 0.0);
+  // "robot" is unknown to sim/ until robot_bridge/ registers it (not in this test binary).
+  EXPECT_THAT(DefaultExperimentOptions("robot").status().message(),
+              HasSubstr("environment 'robot' is unknown"));
+  EXPECT_FALSE(DefaultExperimentOptions("cartpole").ok());
+  EXPECT_DOUBLE_EQ(DefaultExplorationStd("cartpole"), 0.0);
+}
+
+// A registered environment is made by MakeEnvironment and listed; names cannot be taken twice.
+TEST(EnvironmentRegistryTest, RegisteredEnvironmentsAreMadeAndListed) {
+  ASSERT_TRUE(RegisterEnvironment("test-reaching-twin", [](const EnvironmentOptions& o) {
+                return MakeEnvironment("reaching", o);
+              }).ok());
+  EXPECT_EQ(EnvironmentNames().back(), "test-reaching-twin");
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("test-reaching-twin");
+  ASSERT_TRUE(env.ok()) << env.status();
+  EXPECT_EQ((*env)->name(), "reaching");
+  const auto again = [](const EnvironmentOptions& o) { return MakeEnvironment("puddle", o); };
+  EXPECT_TRUE(absl::IsAlreadyExists(RegisterEnvironment("test-reaching-twin", again)));
+  EXPECT_TRUE(absl::IsAlreadyExists(RegisterEnvironment("pendulum", again)));
+  EXPECT_THAT(MakeEnvironment("nope").status().message(), HasSubstr("test-reaching-twin"));
 }
 
 TEST(EvaluatePolicyTest, IsRepeatableWithTheFixedEvaluationSeed) {
