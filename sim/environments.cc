@@ -43,14 +43,15 @@ std::vector<std::string> EnvironmentNames() {
 }
 
 absl::Status RegisterEnvironment(const std::string& name, EnvironmentFactory factory) {
-  for (const std::string& n : EnvironmentNames()) {
-    if (n == name) {
-      return absl::AlreadyExistsError(
-          absl::StrCat("environment '", name, "' is already registered"));
-    }
-  }
   Registry& r = GetRegistry();
-  absl::MutexLock lock(&r.mu);
+  absl::MutexLock lock(&r.mu);  // check and insert under one lock
+  bool taken = false;
+  for (const std::string& n : BuiltInNames()) taken = taken || n == name;
+  for (const auto& entry : r.entries) taken = taken || entry.first == name;
+  if (taken) {
+    return absl::AlreadyExistsError(
+        absl::StrCat("environment '", name, "' is already registered"));
+  }
   r.entries.emplace_back(name, std::move(factory));
   return absl::OkStatus();
 }
