@@ -1,13 +1,12 @@
 #include "robot_bridge/robot_environment.h"
 
-#include "absl/strings/str_split.h"
-#include "sim/environments.h"
-
 #include <algorithm>
 #include <cmath>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
+#include "sim/environments.h"
 
 namespace reps {
 

@@ -427,6 +427,21 @@ std::string FormatHyper(const HyperParameters& h) {
                          h.policy_prior_variance, h.policy_noise_variance);
 }
 
+TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics) {
+  TaskMetrics mean;
+  if (metrics.empty()) return mean;
+  auto average = [&](double TaskMetrics::*field) {
+    double sum = 0.0;
+    for (const TaskMetrics& m : metrics) sum += m.*field;
+    mean.*field = sum / static_cast<double>(metrics.size());
+  };
+  average(&TaskMetrics::reaching_distance);
+  average(&TaskMetrics::reaching_distance_per_rollout);
+  average(&TaskMetrics::goal_fraction);
+  average(&TaskMetrics::upright_fraction);
+  return mean;
+}
+
 std::string FormatMetrics(const TaskMetrics& m) {
   std::string s;
   if (!std::isnan(m.reaching_distance)) {

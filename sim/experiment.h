@@ -107,6 +107,10 @@ struct TaskMetrics {
   double upright_fraction = std::numeric_limits<double>::quiet_NaN();
 };
 
+// The mean of each metric over `metrics` (NaN stays NaN: a metric that does not apply; an empty
+// list gives all NaN).
+TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics);
+
 struct Evaluation {
   double mean_reward = 0.0;  // per step over all evaluation roll-outs (MeanRewardPerStep)
   int transitions = 0;

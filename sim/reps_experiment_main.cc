@@ -306,32 +306,17 @@ int Run() {
   std::printf(" -> iteration %d: %.2f +- %.2f (mean +- 2 s.e. over %d trials)\n",
               curve->iterations.back(), curve->mean.back(), curve->two_se.back(),
               curve->trials.back());
-  TaskMetrics initial_metrics, final_metrics;
-  int n = 0;
+  std::vector<TaskMetrics> initial_of_trials, final_of_trials;
   for (const TrialResult& t : *trials) {
-    const IterationRecord& first = t.records.front();
     const IterationRecord& last = t.records.back();
     const std::string m = FormatMetrics(last.metrics);
     std::printf("  trial %d final: eval %.2f%s%s\n", last.trial, last.eval_mean_reward,
                 m.empty() ? "" : " | ", m.c_str());
-    auto add = [&](TaskMetrics& sum, const TaskMetrics& x) {
-      if (n == 0)
-        sum = x;
-      else {
-        sum.reaching_distance += x.reaching_distance;
-        sum.reaching_distance_per_rollout += x.reaching_distance_per_rollout;
-        sum.goal_fraction += x.goal_fraction;
-      }
-    };
-    add(initial_metrics, first.metrics);
-    add(final_metrics, last.metrics);
-    ++n;
+    initial_of_trials.push_back(t.records.front().metrics);
+    final_of_trials.push_back(last.metrics);
   }
-  for (TaskMetrics* m : {&initial_metrics, &final_metrics}) {
-    m->reaching_distance /= n;
-    m->reaching_distance_per_rollout /= n;
-    m->goal_fraction /= n;
-  }
+  const TaskMetrics initial_metrics = MeanTaskMetrics(initial_of_trials);
+  const TaskMetrics final_metrics = MeanTaskMetrics(final_of_trials);
   if (!FormatMetrics(final_metrics).empty()) {
     std::printf("  mean over trials: exploratory (random) policy: %s\n",
                 FormatMetrics(initial_metrics).c_str());

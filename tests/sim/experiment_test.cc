@@ -372,6 +372,23 @@ TEST(RunTrialTest, RejectsInvalidOptionsBeforeAnyWork) {
   EXPECT_THAT(RunTrial(Tiny(), -1).status().message(), HasSubstr("trial must be >= 0"));
 }
 
+// Every metric is averaged (the summary's bug: upright_fraction was left out of the sum).
+TEST(MeanTaskMetricsTest, AveragesEveryMetricAndKeepsTheOnesThatDoNotApplyNaN) {
+  TaskMetrics a, b;
+  a.upright_fraction = 0.2;
+  b.upright_fraction = 0.6;
+  a.reaching_distance = 1.0;
+  b.reaching_distance = 3.0;
+  a.reaching_distance_per_rollout = 2.0;
+  b.reaching_distance_per_rollout = 4.0;
+  const TaskMetrics m = MeanTaskMetrics({a, b});
+  EXPECT_DOUBLE_EQ(m.upright_fraction, 0.4);
+  EXPECT_DOUBLE_EQ(m.reaching_distance, 2.0);
+  EXPECT_DOUBLE_EQ(m.reaching_distance_per_rollout, 3.0);
+  EXPECT_TRUE(std::isnan(m.goal_fraction));
+  EXPECT_TRUE(std::isnan(MeanTaskMetrics({}).upright_fraction));
+}
+
 TEST(FormatMetricsTest, NamesOnlyTheMetricsThatApply) {
   TaskMetrics m;
   EXPECT_EQ(FormatMetrics(m), "");
