@@ -46,6 +46,7 @@
 #include "robot_bridge/safety_feedback.h"
 #include "robot_bridge/simulated_camera.h"
 #include "robot_bridge/simulated_robot.h"
+#include "sim/robot_pendulum.h"
 
 ABSL_FLAG(std::string, experiment, "robot-vision",
           "The experiment on the server (deploy/experiments/robot-vision.textproto or "
@@ -250,25 +251,22 @@ absl::StatusOr<Settings> SettingsFromFlags() {
         "--steps_per_rollout=", s.loop.steps_per_rollout, " is not valid; need >= 1"));
   }
   const std::string safety = absl::GetFlag(FLAGS_safety);
-  absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety);
+  const double max_abs_torque = absl::GetFlag(FLAGS_max_abs_torque);
+  // The sim presets are built for the simulated robot's motor, or for --max_abs_torque's.
+  RobotPendulumOptions rod;
+  if (max_abs_torque > 0 && std::isfinite(max_abs_torque)) rod.torque_limit = max_abs_torque;
+  absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety, rod);
   if (!fb.ok()) {
     return absl::InvalidArgumentError(
         absl::StrCat("--safety='", safety, "' is not valid; valid: paper, sim-tuned, sim-envelope"));
   }
   s.loop.feedback = *fb;
-  const double max_abs_torque = absl::GetFlag(FLAGS_max_abs_torque);
   if (max_abs_torque < 0 || !std::isfinite(max_abs_torque)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "--max_abs_torque=", max_abs_torque, " is not valid; need > 0 (or 0: the preset's)"));
   }
-  if (max_abs_torque > 0) {
-    s.loop.feedback.max_abs_torque = max_abs_torque;
-    // The envelope counts on a share of the motor for braking: rebuild it for the new limit.
-    if (s.loop.feedback.envelope.has_value()) {
-      s.loop.feedback.envelope->brake_torque = kEnvelopeBrakeShare * max_abs_torque;
-      s.loop.feedback.envelope->motor_torque = max_abs_torque;
-    }
-  }
+  // The paper's preset has no motor limit of its own.
+  if (max_abs_torque > 0) s.loop.feedback.max_abs_torque = max_abs_torque;
   s.loop.safe_max_speed = absl::GetFlag(FLAGS_safe_max_speed);
   if (!(s.loop.safe_max_speed > 0) || !std::isfinite(s.loop.safe_max_speed)) {
     return absl::InvalidArgumentError(absl::StrCat(

@@ -5,7 +5,6 @@
 
 #include "absl/strings/str_cat.h"
 #include "client/runtime/status_macros.h"
-#include "sim/robot_pendulum.h"
 
 namespace reps {
 namespace {
@@ -124,7 +123,7 @@ SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_
   BrakingEnvelopeOptions e;
   e.inertia = inertia;
   e.gravity_torque = gravity_torque;
-  e.brake_torque = kEnvelopeBrakeShare * motor_limit;
+  e.brake_torque = 0.8 * motor_limit;  // the share of the motor counted on for braking
   e.speed_cap = 3.9;
   e.stop_margin = 0.15;
   e.reaction_time = 0.2;
@@ -147,14 +146,14 @@ std::string DescribeFeedback(const SafetyFeedbackOptions& o) {
   return s;
 }
 
-absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name) {
+absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name,
+                                                     const RobotPendulumOptions& rod) {
   if (name == "paper") return SafetyFeedbackOptions{};
-  if (name == "sim-tuned") return SimTunedFeedbackOptions();
+  if (name == "sim-tuned") return SimTunedFeedbackOptions(rod.torque_limit);
   if (name == "sim-envelope") {
-    const RobotPendulumOptions rod_options;
-    ASSIGN_OR_RETURN(const RobotPendulum rod, RobotPendulum::Create(rod_options));
-    return SimEnvelopeFeedbackOptions(rod.inertia(), rod.gravity_torque(),
-                                      rod_options.torque_limit);
+    ASSIGN_OR_RETURN(const RobotPendulum pendulum, RobotPendulum::Create(rod));
+    return SimEnvelopeFeedbackOptions(pendulum.inertia(), pendulum.gravity_torque(),
+                                      rod.torque_limit);
   }
   return absl::InvalidArgumentError(absl::StrCat(
       "feedback preset '", name, "' is unknown; valid: paper, sim-tuned, sim-envelope"));

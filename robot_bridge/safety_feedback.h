@@ -33,6 +33,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "robot_bridge/braking_envelope.h"
+#include "sim/robot_pendulum.h"
 
 namespace reps {
 
@@ -113,13 +114,14 @@ SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit = 2.5);
 // side, and falling from upright) to 0. Measured (robot_bridge/README.md): no drive fault over
 // the property test's 1500 adversarial roll-outs, and a fault-free swing-up and hold within 50
 // steps exists from 6 of the 10 start angles (sim-tuned: 0).
-inline constexpr double kEnvelopeBrakeShare = 0.8;  // of the motor limit, counted on for braking
 SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_torque,
                                                  double motor_limit = 2.5);
-// "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions()) | "sim-envelope"
-// (SimEnvelopeFeedbackOptions for the default simulated robot, sim/robot_pendulum.h);
-// InvalidArgument naming the value otherwise.
-absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name);
+// "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions) | "sim-envelope"
+// (SimEnvelopeFeedbackOptions), the sim presets built for `rod` (sim/robot_pendulum.h: its
+// torque_limit is the motor limit, its inertia and m g L/2 shape the envelope; the default is
+// the simulated robot). InvalidArgument naming the value otherwise, or `rod`'s own error.
+absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name,
+                                                     const RobotPendulumOptions& rod = {});
 
 // One line for logs: the motor limit (if any), the velocity set-points and the envelope's
 // braking torque and cap (if any), e.g. "motor limit 2.5 N m, set-points -3.7 / 3.85 rad/s,

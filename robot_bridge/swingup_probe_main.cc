@@ -52,24 +52,12 @@ int Run() {
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
   const std::string preset = absl::GetFlag(FLAGS_safety);
-  if (preset == "sim-tuned") {
-    o.feedback = SimTunedFeedbackOptions(o.robot.pendulum.torque_limit);
-  } else if (preset == "sim-envelope") {
-    absl::StatusOr<RobotPendulum> r = RobotPendulum::Create(o.robot.pendulum);
-    if (!r.ok()) {
-      std::fprintf(stderr, "reps-swingup-probe: %s\n", r.status().ToString().c_str());
-      return 2;
-    }
-    o.feedback = SimEnvelopeFeedbackOptions(r->inertia(), r->gravity_torque(),
-                                            o.robot.pendulum.torque_limit);
-  } else {
-    absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset);
-    if (!f.ok()) {
-      std::fprintf(stderr, "reps-swingup-probe: --safety: %s\n", f.status().ToString().c_str());
-      return 2;
-    }
-    o.feedback = *f;
+  absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset, o.robot.pendulum);
+  if (!f.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: --safety: %s\n", f.status().ToString().c_str());
+    return 2;
   }
+  o.feedback = *f;
   if (absl::GetFlag(FLAGS_max_velocity) != 0.0) o.feedback.max_velocity = absl::GetFlag(FLAGS_max_velocity);
   if (absl::GetFlag(FLAGS_min_velocity) != 0.0) o.feedback.min_velocity = absl::GetFlag(FLAGS_min_velocity);
   const int episodes = absl::GetFlag(FLAGS_episodes);

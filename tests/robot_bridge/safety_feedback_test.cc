@@ -284,6 +284,18 @@ TEST(SafetyFeedbackTest, TheEnvelopeLowersTheSetPointsWhereTheBrakeCannotWin) {
             "rad/s)");
   EXPECT_EQ(DescribeFeedback(SafetyFeedbackOptions{}),
             "no motor limit, set-points -3.7 / 3.85 rad/s");
+  // The sim presets are built for a given rod: its motor limit, and the envelope's brake share.
+  RobotPendulumOptions rod;
+  rod.torque_limit = 2.0;
+  absl::StatusOr<SafetyFeedbackOptions> weaker = FeedbackPreset("sim-envelope", rod);
+  ASSERT_TRUE(weaker.ok()) << weaker.status();
+  EXPECT_EQ(weaker->max_abs_torque, 2.0);
+  EXPECT_DOUBLE_EQ(weaker->envelope->brake_torque, 1.6);
+  EXPECT_EQ(weaker->envelope->motor_torque, 2.0);
+  EXPECT_EQ(FeedbackPreset("sim-tuned", rod)->max_abs_torque, 2.0);
+  EXPECT_TRUE(std::isinf(FeedbackPreset("paper", rod)->max_abs_torque));
+  rod.torque_limit = -1.0;
+  EXPECT_FALSE(FeedbackPreset("sim-envelope", rod).ok());
   // A bad envelope is refused by Create, naming the field.
   SafetyFeedbackOptions bad = *o;
   bad.envelope->speed_cap = -1.0;
