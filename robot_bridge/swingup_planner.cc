@@ -3,8 +3,6 @@
 #include <algorithm>
 #include <cmath>
 #include <limits>
-#include <numeric>
-#include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "client/runtime/rng.h"

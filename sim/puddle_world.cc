@@ -158,9 +158,6 @@ std::unique_ptr<Environment> PuddleWorld::Clone() const {
   return std::unique_ptr<Environment>(new PuddleWorld(*this));
 }
 
-}  // namespace reps
-
-namespace reps {
 
 PuddleReferencePolicy::PuddleReferencePolicy(int observation_dim)
     : observation_dim_(observation_dim),

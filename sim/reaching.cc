@@ -86,9 +86,6 @@ std::unique_ptr<Environment> Reaching::Clone() const {
   return std::unique_ptr<Environment>(new Reaching(*this));
 }
 
-}  // namespace reps
-
-namespace reps {
 
 ReachingReferencePolicy::ReachingReferencePolicy(double dt, double stddev)
     : kp_(1.0 / (dt * dt)),
