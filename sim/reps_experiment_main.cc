@@ -70,6 +70,15 @@ ABSL_FLAG(std::string, action_bandwidth, "",
           "needs --embedding_regularizer. Empty: searched (Sec. 2.6 embedding CV).");
 ABSL_FLAG(std::string, embedding_regularizer, "",
           "Fix l_C of Eq. 10 (> 0, e.g. 0.1); needs --action_bandwidth. Empty: searched.");
+ABSL_FLAG(std::string, value_cv, "td",
+          "The held-out criterion of V's bandwidth search (two folds by roll-out): td (Sec. "
+          "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
+          "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
+          "fold's eta and alpha on the held-out Bellman errors).");
+ABSL_FLAG(bool, separate_embedding_bandwidths, false,
+          "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
+          "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
+          "2.6), instead of V's.");
 ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
           "action units); 0: the learner's default (1e-2).");
@@ -218,6 +227,18 @@ int Run() {
           ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
       !st.ok()) {
     return Fail(st);
+  }
+  o.learner.separate_embedding_state_bandwidths =
+      absl::GetFlag(FLAGS_separate_embedding_bandwidths);
+  if (const std::string t = absl::GetFlag(FLAGS_value_cv); t == "td") {
+    o.learner.value_cv = ValueCvCriterion::kSampledTdError;
+  } else if (t == "td-predicted") {
+    o.learner.value_cv = ValueCvCriterion::kPredictedTdError;
+  } else if (t == "dual") {
+    o.learner.value_cv = ValueCvCriterion::kHeldOutDual;
+  } else {
+    return Fail(absl::InvalidArgumentError(
+        absl::StrCat("--value_cv '", t, "' is not valid; valid: td, td-predicted, dual")));
   }
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);

@@ -41,7 +41,8 @@ class FeaturePath : public LearnerPath {
       return absl::InternalError(absl::StrCat(
           "embedding: Cholesky of Psi^T Psi + l_C I failed (l_C = ", h.embedding_regularizer, ")"));
     }
-    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, llt.solve(stats.cross));
+    Eigen::MatrixXd embedding_weights = llt.solve(stats.cross);  // L_sa x k
+    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, embedding_weights);
     Design d;
     d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted,
@@ -49,6 +50,13 @@ class FeaturePath : public LearnerPath {
     d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
                   const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
       return ProjectFeatures(map, states, proj);
+    };
+    d.predict_next = [sa_map = std::move(sa_map), ew = std::move(embedding_weights)](
+                         const Eigen::MatrixXd& states,
+                         const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
+      Eigen::MatrixXd q(states.rows(), states.cols() + actions.cols());
+      q << states, actions;
+      return ProjectFeatures(sa_map, q, ew);
     };
     return d;
   }
@@ -79,7 +87,8 @@ class FeaturePath : public LearnerPath {
     // Everything but the regulariser depends only on the bandwidths: cached per bandwidths.
     Cache local;
     Cache& c = cache != nullptr ? static_cast<Cache&>(*cache) : local;
-    const std::vector<double> key = Concat(h.value_bandwidths, h.action_bandwidths);
+    const std::vector<double> key =
+        Concat(Concat(h.value_bandwidths, EmbeddingStateBandwidths(h)), h.action_bandwidths);
     if (!c.embedding_valid || c.embedding_key != key) {
       c.embedding_valid = false;
       absl::StatusOr<ValueBasis> vb = MakeValueBasis(data, h, /*for_embedding_cv=*/true);
@@ -232,7 +241,7 @@ class FeaturePath : public LearnerPath {
 
   absl::StatusOr<FeatureMap> StateActionMap(const HyperParameters& h) const {
     std::vector<bool> periodic = settings_.periodic;
-    std::vector<double> bw = ExpandGroups(h.value_bandwidths, settings_.groups);
+    std::vector<double> bw = ExpandGroups(EmbeddingStateBandwidths(h), settings_.groups);
     for (int a = 0; a < settings_.action_dim(); ++a) {
       periodic.push_back(false);
       bw.push_back(h.action_bandwidths[a]);

@@ -37,15 +37,21 @@ class KernelPath : public LearnerPath {
     const Eigen::MatrixXd y_all = k_all * coef;  // M x k
     const Eigen::MatrixXd y_s = TransitionData::Rows(y_all, data.state_row);
     const Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
-    const Eigen::MatrixXd k_s = TransitionData::Rows(
-        Eigen::MatrixXd(TransitionData::Rows(k_all, data.state_row).transpose()), data.state_row);
-    const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_s);
+    const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_all);
     ASSIGN_OR_RETURN(KernelEmbedding emb, KernelEmbedding::Fit(k_sa, h.embedding_regularizer));
     Design d;
     d.initial_mean = TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(y_s, emb.Predict(k_sa, y_next), d.initial_mean, settings_.gamma);
     d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
         -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
+    d.predict_next = [ke = EmbeddingStateKernel(h), ka = ActionKernel(h), train_states = data.states,
+                      train_actions = data.actions, emb = std::move(emb), y_next](
+                         const Eigen::MatrixXd& states,
+                         const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
+      const Eigen::MatrixXd cross = GaussianGram(ke, train_states, states)
+                                        .cwiseProduct(GaussianGram(ka, train_actions, actions));
+      return emb.Predict(cross, y_next);
+    };
     return d;
   }
 
@@ -66,10 +72,8 @@ class KernelPath : public LearnerPath {
     // held-out transitions i and all window states s~_j.
     const KernelSpec ks = StateKernel(h);
     const Eigen::MatrixXd k_all = GaussianGram(ks, data.all_states, data.all_states);
-    const Eigen::MatrixXd y_s = TransitionData::Rows(k_all, data.state_row);
     const Eigen::MatrixXd y_next = TransitionData::Rows(k_all, data.next_row);
-    const Eigen::MatrixXd k_sa =
-        StateActionGram(data, h, TransitionData::Rows(Eigen::MatrixXd(y_s.transpose()), data.state_row));
+    const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_all);
     const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
     std::vector<int> fold_of(data.num_rollouts);
     for (int f = 0; f < 2; ++f) {
@@ -136,15 +140,27 @@ class KernelPath : public LearnerPath {
   KernelSpec StateKernel(const HyperParameters& h) const {
     return {settings_.periodic, ExpandGroups(h.value_bandwidths, settings_.groups), 1.0};
   }
+  KernelSpec EmbeddingStateKernel(const HyperParameters& h) const {
+    return {settings_.periodic, ExpandGroups(EmbeddingStateBandwidths(h), settings_.groups), 1.0};
+  }
   KernelSpec PolicyKernel(const HyperParameters& h) const {
     return {settings_.periodic, ExpandGroups(h.policy_bandwidths, settings_.groups),
             h.policy_prior_variance};
   }
-  // K_sa = K_s(S, S) o K_a(A, A): the product kernel of Eq. 9-10; k_s is K_s(S, S).
+  KernelSpec ActionKernel(const HyperParameters& h) const {
+    return {std::vector<bool>(settings_.action_dim(), false), h.action_bandwidths, 1.0};
+  }
+  // K_sa = K_s(S, S) o K_a(A, A): the product kernel of Eq. 9-10 at the transitions' (s, a).
+  // k_all is V's Gram over all window states; the state part reuses it when tied.
   Eigen::MatrixXd StateActionGram(const TransitionData& data, const HyperParameters& h,
-                                  const Eigen::MatrixXd& k_s) const {
-    const KernelSpec ka{std::vector<bool>(settings_.action_dim(), false), h.action_bandwidths, 1.0};
-    return k_s.cwiseProduct(GaussianGram(ka, data.actions, data.actions));
+                                  const Eigen::MatrixXd& k_all) const {
+    const Eigen::MatrixXd k_s =
+        h.embedding_state_bandwidths.empty()
+            ? TransitionData::Rows(
+                  Eigen::MatrixXd(TransitionData::Rows(k_all, data.state_row).transpose()),
+                  data.state_row)
+            : GaussianGram(EmbeddingStateKernel(h), data.states, data.states);
+    return k_s.cwiseProduct(GaussianGram(ActionKernel(h), data.actions, data.actions));
   }
 };
 

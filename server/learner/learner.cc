@@ -108,6 +108,8 @@ absl::Status LearnerOptions::Validate() const {
   }
   RETURN_IF_ERROR(CheckPositiveVector(hyper.value_bandwidths, num_groups(),
                                       "hyper.value_bandwidths"));
+  RETURN_IF_ERROR(CheckPositiveVector(hyper.embedding_state_bandwidths, num_groups(),
+                                      "hyper.embedding_state_bandwidths"));
   RETURN_IF_ERROR(CheckPositiveVector(hyper.policy_bandwidths, num_groups(),
                                       "hyper.policy_bandwidths"));
   RETURN_IF_ERROR(CheckPositiveVector(hyper.action_bandwidths, action_dim(),
@@ -166,6 +168,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.epsilon = o.epsilon;
   ps.alpha_l2 = o.alpha_l2;
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
+  ps.value_cv = o.value_cv;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;
@@ -182,6 +185,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (last_hyper_) {
     if (o.optimize_value_bandwidths) h.value_bandwidths = last_hyper_->value_bandwidths;
     if (o.optimize_embedding) {
+      h.embedding_state_bandwidths = last_hyper_->embedding_state_bandwidths;
       h.action_bandwidths = last_hyper_->action_bandwidths;
       h.embedding_regularizer = last_hyper_->embedding_regularizer;
     }
@@ -212,6 +216,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   }
   if (h.value_bandwidths.empty()) h.value_bandwidths = median_state;
   if (h.policy_bandwidths.empty()) h.policy_bandwidths = h.value_bandwidths;
+  if (!o.separate_embedding_state_bandwidths) {
+    h.embedding_state_bandwidths.clear();  // tied to V's
+  } else if (h.embedding_state_bandwidths.empty()) {
+    h.embedding_state_bandwidths = h.value_bandwidths;
+  }
   if (h.action_bandwidths.empty()) h.action_bandwidths = median_action;
   if (h.embedding_regularizer <= 0) h.embedding_regularizer = 0.1;
   if (h.policy_prior_variance <= 0) h.policy_prior_variance = action_scale;
@@ -249,6 +258,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   auto t0 = Clock::now();
   if (o.optimize_embedding) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
+    if (o.separate_embedding_state_bandwidths) {
+      for (const SearchParameter& p : bandwidth_params(h.embedding_state_bandwidths, state_scale_)) {
+        params.push_back(p);
+      }
+    }
     params.push_back(param(&h.embedding_regularizer, 1e-6, 1e3));
     const std::unique_ptr<CvCache> cache = path->NewCache();
     diag.search_evaluations += CoordinateSearch(

@@ -28,11 +28,29 @@ enum class LearnerMethod {
   kExact,     // exact kernels (Sec. 2.2-2.5), O(n^3): the reference and the small-n path
 };
 
+// The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual
+// solved on one, scored on the other).
+enum class ValueCvCriterion {
+  // The paper's: mean squared TD error with V at the observed next state s'. Its mean square
+  // also holds gamma^2 Var[V(s') | s, a], the transition noise seen through V, which grows with
+  // V's slope along the noisy directions (double sampling).
+  kSampledTdError,
+  // Mean squared TD error with the training fold's embedding prediction E[V(s') | s, a] at the
+  // held-out (s, a) (Algorithm 2's Bellman error): no variance term.
+  kPredictedTdError,
+  // The dual g(eta, alpha) of Eq. 11 at the training fold's (eta, alpha) on the held-out
+  // Bellman errors (predicted next values): the objective the dual's V minimises, held out.
+  kHeldOutDual,
+};
+
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied
 // together by LearnerOptions::bandwidth_groups) or per action dim. A value <= 0 (or an empty
 // vector) means "initialise from the data" (median heuristic); see LearnerOptions::optimize_*.
 struct HyperParameters {
-  std::vector<double> value_bandwidths;   // k_s: V and the state part of psi(s, a)
+  std::vector<double> value_bandwidths;   // k_s: V (and the state part of psi(s, a) when tied)
+  // The state part of psi(s, a), the embedding's input kernel, when it has its own bandwidths
+  // (LearnerOptions::separate_embedding_state_bandwidths); empty: V's (tied).
+  std::vector<double> embedding_state_bandwidths;
   std::vector<double> action_bandwidths;  // k_a: the action part of psi(s, a)
   double embedding_regularizer = 0.0;     // l_C of Eq. 10 (<= 0: default 0.1)
   std::vector<double> policy_bandwidths;  // the policy's state kernel
@@ -67,7 +85,14 @@ struct LearnerOptions {
 
   HyperParameters hyper;  // initial values, or the fixed values where not optimised
   bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)
+  // Sec. 2.6 sets "the hyper-parameters of the kernels over s and a" of the conditional
+  // operator's input by the embedding CV, and only k_s of the predicted s' (V's) by the TD
+  // error. false: the input's state kernel is V's (tied; one bandwidth set for both). true: it
+  // has its own bandwidths (hyper.embedding_state_bandwidths), searched with the action
+  // bandwidths and l_C when optimize_embedding, starting from V's.
+  bool separate_embedding_state_bandwidths = false;
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
+  ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;  // that CV's criterion
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's

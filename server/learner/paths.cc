@@ -1,5 +1,7 @@
 #include "server/learner/paths.h"
 
+#include "server/learner/dual.h"
+
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -11,6 +13,10 @@ std::vector<double> ExpandGroups(const std::vector<double>& per_group,
   std::vector<double> out(groups.size());
   for (std::size_t d = 0; d < groups.size(); ++d) out[d] = per_group[groups[d]];
   return out;
+}
+
+const std::vector<double>& EmbeddingStateBandwidths(const HyperParameters& h) {
+  return h.embedding_state_bandwidths.empty() ? h.value_bandwidths : h.embedding_state_bandwidths;
 }
 
 double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
@@ -45,13 +51,29 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
       total[f] = std::numeric_limits<double>::infinity();
       return;
     }
-    // Held-out TD errors of V = y^T alpha with the observed next state and the reset term
-    // (Eq. 14), centred by the training fold's mean Bellman error (the average-reward offset).
+    if (settings_.value_cv == ValueCvCriterion::kHeldOutDual) {
+      // Eq. 11 on the held-out Bellman errors delta = r + D_test alpha, D_test built with the
+      // training fold's embedding and initial-state mean.
+      Eigen::MatrixXd d_test = settings_.gamma * design->predict_next(test.states, test.actions);
+      d_test.rowwise() += (1.0 - settings_.gamma) * design->initial_mean.transpose();
+      d_test -= design->basis(test.states);
+      const double g = DualProblem(test.rewards, d_test, settings_.epsilon, settings_.alpha_l2)
+                           .Value(sol.eta, sol.alpha);
+      total[f] = std::isfinite(g) ? g * test.size() : std::numeric_limits<double>::infinity();
+      count[f] = test.size();
+      return;
+    }
+    // Held-out TD errors of V = y^T alpha with the next value (observed s' or the embedding's
+    // prediction) and the reset term (Eq. 14), centred by the training fold's mean Bellman
+    // error (the average-reward offset).
     const double offset = sol.delta.mean();
     const Eigen::VectorXd v_s = design->basis(test.states) * sol.alpha;
-    const Eigen::VectorXd v_next =
-        design->basis(TransitionData::Rows(test.all_states, test.next_row)) * sol.alpha;
     const double v_reset = design->initial_mean.dot(sol.alpha);
+    const Eigen::VectorXd v_next =
+        (settings_.value_cv == ValueCvCriterion::kSampledTdError
+             ? design->basis(TransitionData::Rows(test.all_states, test.next_row))
+             : design->predict_next(test.states, test.actions)) *
+        sol.alpha;
     const Eigen::VectorXd td = (test.rewards.array() - offset +
                                 settings_.gamma * v_next.array() +
                                 (1.0 - settings_.gamma) * v_reset - v_s.array()).matrix();

@@ -30,6 +30,7 @@ struct PathSettings {
   double epsilon = 0.5;
   double alpha_l2 = 0.0;
   double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
+  ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
@@ -47,6 +48,9 @@ struct Design {
   Eigen::VectorXd initial_mean;  // m: mean of y over the initial states
   // y at arbitrary states (q x state dims -> q x m), for held-out TD errors.
   std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> basis;
+  // The embedding's prediction E[y(s') | s, a] at arbitrary state-actions (q x state dims,
+  // q x action dims -> q x m): the expected next value the design uses, at held-out samples.
+  std::function<Eigen::MatrixXd(const Eigen::MatrixXd&, const Eigen::MatrixXd&)> predict_next;
 };
 
 // Work an objective can reuse between evaluations that differ only in some hyper-parameters
@@ -78,7 +82,8 @@ class LearnerPath {
   // Two-fold CV (by roll-out) of the embedding's prediction error of the V basis at s'.
   virtual double EmbeddingCvError(const TransitionData& data, const HyperParameters& h,
                                   CvCache* cache = nullptr) const = 0;
-  // Two-fold CV of the mean squared TD error of the dual's V on held-out roll-outs.
+  // Two-fold CV of the dual's V on held-out roll-outs (settings().value_cv): the mean squared
+  // TD error per held-out transition, or the held-out dual value.
   double TdCvError(const TransitionData& data, const HyperParameters& h) const;
   // Negative weighted predictive log-likelihood of the actions, one fold per roll-out.
   virtual double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
@@ -94,6 +99,10 @@ class LearnerPath {
 
 std::unique_ptr<LearnerPath> MakeFeaturePath(PathSettings settings);
 std::unique_ptr<LearnerPath> MakeKernelPath(PathSettings settings);
+
+// The bandwidths (per group) of the state part of the embedding's input psi(s, a): its own
+// when set, else V's.
+const std::vector<double>& EmbeddingStateBandwidths(const HyperParameters& h);
 
 // Per-group values expanded to per-dim values through the group ids.
 std::vector<double> ExpandGroups(const std::vector<double>& per_group,

@@ -128,6 +128,21 @@ TEST(ExperimentOptionsTest, EmbeddingSpecFixesActionBandwidthAndRegularizerToget
   }
 }
 
+TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenSeparate) {
+  HyperParameters h;
+  h.value_bandwidths = {0.5, 3};
+  h.action_bandwidths = {10};
+  h.embedding_regularizer = 0.1;
+  h.policy_bandwidths = {0.4, 2};
+  h.policy_prior_variance = 100;
+  h.policy_noise_variance = 9;
+  EXPECT_EQ(FormatHyper(h),
+            "V bw [0.5 3] | a bw [10] l_C 0.1 | policy bw [0.4 2] prior var 100 noise var 9");
+  h.embedding_state_bandwidths = {0.7, 4.5};
+  EXPECT_EQ(FormatHyper(h), "V bw [0.5 3] | s bw [0.7 4.5] a bw [10] l_C 0.1 | policy bw "
+                            "[0.4 2] prior var 100 noise var 9");
+}
+
 TEST(ExperimentOptionsTest, MinPolicyNoiseStdSetsTheVarianceFloor) {
   LearnerOptions o = Defaults("pendulum").learner;
   const double before = o.min_policy_noise_variance;

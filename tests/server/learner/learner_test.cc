@@ -158,6 +158,45 @@ TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   EXPECT_GT(r->diagnostics.seconds.hyperparameters, 0.0);
 }
 
+TEST(LearnerTest, SeparateEmbeddingStateBandwidthsAreSearchedAndTiedOnesAreNot) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.optimize_value_bandwidths = false;
+  o.hyper.value_bandwidths = {0.9, 2.5};
+  auto tied = Learner::Create(o);
+  auto rt = tied->Update(window);
+  ASSERT_TRUE(rt.ok()) << rt.status();
+  EXPECT_TRUE(rt->diagnostics.hyper.embedding_state_bandwidths.empty());
+  o.separate_embedding_state_bandwidths = true;
+  auto separate = Learner::Create(o);
+  auto rs = separate->Update(window);
+  ASSERT_TRUE(rs.ok()) << rs.status();
+  const HyperParameters& h = rs->diagnostics.hyper;
+  ASSERT_EQ(h.embedding_state_bandwidths.size(), 2u);
+  EXPECT_EQ(h.value_bandwidths, (std::vector<double>{0.9, 2.5}));  // still fixed
+  // Searched from V's values: at least one of them moved.
+  EXPECT_NE(h.embedding_state_bandwidths, h.value_bandwidths);
+  // A second update warm-starts from the first's choice and moves each by at most the step
+  // limit.
+  auto rs2 = separate->Update(window);
+  ASSERT_TRUE(rs2.ok());
+  for (int g = 0; g < 2; ++g) {
+    const double before = h.embedding_state_bandwidths[g];
+    const double after = rs2->diagnostics.hyper.embedding_state_bandwidths[g];
+    EXPECT_LE(after, before * o.search_step_limit * (1 + 1e-12)) << g;
+    EXPECT_GE(after, before / o.search_step_limit * (1 - 1e-12)) << g;
+  }
+  // Fixed (no embedding search): stays where the options put it.
+  o.optimize_embedding = false;
+  o.hyper.embedding_state_bandwidths = {0.4, 1.5};
+  o.hyper.action_bandwidths = {3.0};
+  o.hyper.embedding_regularizer = 0.1;
+  auto fixed = Learner::Create(o);
+  auto rf = fixed->Update(window);
+  ASSERT_TRUE(rf.ok());
+  EXPECT_EQ(rf->diagnostics.hyper.embedding_state_bandwidths, (std::vector<double>{0.4, 1.5}));
+}
+
 TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {
   // Three short roll-outs, a rich value basis and no fallback: the constraints cannot be met.
   LearnerOptions o = PendulumLikeOptions(200, false);
@@ -217,6 +256,8 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         "hyper.value_bandwidths: expected 2 values, got 1");
   check([](LearnerOptions& o) { o.hyper.action_bandwidths = {-2.0}; },
         "hyper.action_bandwidths[0] must be positive");
+  check([](LearnerOptions& o) { o.hyper.embedding_state_bandwidths = {1.0, 0.0}; },
+        "hyper.embedding_state_bandwidths[1] must be positive");
   check([](LearnerOptions& o) { o.action_bounds.high(0) = -10; }, "action_bounds[0]");
   check([](LearnerOptions& o) { o.value_basis_ratio = 0; }, "value_basis_ratio");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");

@@ -8,7 +8,9 @@
 #include "Eigen/LU"
 #include "client/runtime/feature_map.h"
 #include "gtest/gtest.h"
+#include "server/learner/dual.h"
 #include "server/learner/embedding.h"
+#include "server/learner/learner.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
 #include "tests/server/learner/test_data.h"
@@ -224,6 +226,185 @@ TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
     const double td = path->TdCvError(d, h);
     EXPECT_TRUE(std::isfinite(td));
     EXPECT_GT(td, 0.0);
+  }
+}
+
+TEST(PathsTest, PredictNextReproducesTheDesignAtTheTrainingSamples) {
+  // The design is gamma E[y(s')|s, a] + (1 - gamma) mu_1 - y(s); predict_next must be that
+  // expectation, so at the training samples it gives the design back on both paths.
+  PathSettings s = Settings(40);
+  s.gamma = 0.93;
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(5, 11);
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  for (const auto& path : paths) {
+    auto design = path->BuildDesign(d, h);
+    ASSERT_TRUE(design.ok()) << design.status();
+    Eigen::MatrixXd rebuilt = s.gamma * design->predict_next(d.states, d.actions) -
+                              design->basis(d.states);
+    rebuilt.rowwise() += (1 - s.gamma) * design->initial_mean.transpose();
+    EXPECT_LT((rebuilt - design->design).cwiseAbs().maxCoeff(),
+              1e-9 * (1 + design->design.cwiseAbs().maxCoeff()));
+  }
+}
+
+TEST(PathsTest, EmbeddingStateBandwidthsEqualToVsGiveTheTiedDesign) {
+  const PathSettings s = Settings(40);
+  const HyperParameters tied = Hyper();
+  HyperParameters same = tied, other = tied;
+  same.embedding_state_bandwidths = tied.value_bandwidths;
+  other.embedding_state_bandwidths = {0.3, 4.0};
+  const TransitionData d = Data(5, 15);
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  for (const auto& path : paths) {
+    auto a = path->BuildDesign(d, tied), b = path->BuildDesign(d, same),
+         c = path->BuildDesign(d, other);
+    ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+    EXPECT_LT((a->design - b->design).cwiseAbs().maxCoeff(), 1e-12);
+    EXPECT_GT((a->design - c->design).cwiseAbs().maxCoeff(), 1e-3);  // the input kernel matters
+    EXPECT_EQ(path->EmbeddingCvError(d, tied), path->EmbeddingCvError(d, same));
+    EXPECT_NE(path->EmbeddingCvError(d, tied), path->EmbeddingCvError(d, other));
+  }
+}
+
+TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
+  // Eq. 9: E[y(s')|s, a] = sum_l beta_l(s, a) y(s'_l), beta = (K_sa + l_C I)^{-1} k_sa(s, a),
+  // at state-actions the design never saw; written out with the slow kernel. The embedding's
+  // input state kernel has its own bandwidths here (V's basis keeps value_bandwidths).
+  const PathSettings s = Settings(25);
+  HyperParameters h = Hyper();
+  h.embedding_state_bandwidths = {0.5, 3.0};
+  const TransitionData d = Data(3, 12);
+  const TransitionData q = Data(2, 13);
+  auto design = MakeKernelPath(s)->BuildDesign(d, h);
+  ASSERT_TRUE(design.ok()) << design.status();
+  const KernelSpec ks{s.periodic, ExpandGroups(h.embedding_state_bandwidths, s.groups), 1.0};
+  const KernelSpec ka{{false}, h.action_bandwidths, 1.0};
+  const int n = d.size();
+  Eigen::MatrixXd k(n, n);
+  for (int i = 0; i < n; ++i) {
+    for (int j = 0; j < n; ++j) {
+      k(i, j) = GaussianKernel(ks, d.states.row(i).transpose(), d.states.row(j).transpose()) *
+                GaussianKernel(ka, d.actions.row(i).transpose(), d.actions.row(j).transpose());
+    }
+  }
+  k += h.embedding_regularizer * Eigen::MatrixXd::Identity(n, n);
+  const Eigen::MatrixXd y_next =
+      design->basis(TransitionData::Rows(d.all_states, d.next_row));
+  const Eigen::MatrixXd got = design->predict_next(q.states, q.actions);
+  ASSERT_EQ(got.rows(), q.size());
+  for (int r = 0; r < q.size(); ++r) {
+    Eigen::VectorXd kq(n);
+    for (int i = 0; i < n; ++i) {
+      kq(i) = GaussianKernel(ks, d.states.row(i).transpose(), q.states.row(r).transpose()) *
+              GaussianKernel(ka, d.actions.row(i).transpose(), q.actions.row(r).transpose());
+    }
+    const Eigen::RowVectorXd want = k.fullPivLu().solve(kq).transpose() * y_next;
+    EXPECT_LT((got.row(r) - want).cwiseAbs().maxCoeff(), 1e-8 * (1 + want.cwiseAbs().maxCoeff()))
+        << r;
+  }
+}
+
+// The Sec. 2.6 TD-error CV written out: two folds by roll-out, the dual on the training fold,
+// held-out TD errors with the chosen next value, centred by the training fold's mean delta.
+double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
+                     bool predicted) {
+  const PathSettings& s = path.settings();
+  const auto folds = TwoFolds(d.num_rollouts);
+  double total = 0;
+  int count = 0;
+  for (int f = 0; f < 2; ++f) {
+    const TransitionData train = d.Subset(folds[1 - f]);
+    const TransitionData test = d.Subset(folds[f]);
+    auto design = path.BuildDesign(train, h);
+    EXPECT_TRUE(design.ok());
+    const DualSolution sol =
+        MinimizeDual(train.rewards, design->design, s.epsilon, s.alpha_l2, s.dual);
+    EXPECT_TRUE(sol.feasible);
+    const double offset = sol.delta.mean();
+    const double v0 = design->initial_mean.dot(sol.alpha);
+    for (int i = 0; i < test.size(); ++i) {
+      const Eigen::MatrixXd si = test.states.row(i);
+      const double v_s = (design->basis(si) * sol.alpha)(0);
+      const double v_next =
+          predicted ? (design->predict_next(si, test.actions.row(i)) * sol.alpha)(0)
+                    : (design->basis(test.all_states.row(test.next_row[i])) * sol.alpha)(0);
+      const double td = test.rewards(i) - offset + s.gamma * v_next + (1 - s.gamma) * v0 - v_s;
+      total += td * td;
+      ++count;
+    }
+  }
+  return total / count;
+}
+
+TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  for (ValueCvCriterion target :
+       {ValueCvCriterion::kSampledTdError, ValueCvCriterion::kPredictedTdError}) {
+    PathSettings s = Settings(60);
+    s.gamma = 0.95;
+    s.value_cv = target;
+    std::vector<std::unique_ptr<LearnerPath>> paths;
+    paths.push_back(MakeFeaturePath(s));
+    paths.push_back(MakeKernelPath(s));
+    for (const auto& path : paths) {
+      const double want = SlowTdCvError(*path, d, h, target == ValueCvCriterion::kPredictedTdError);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
+    }
+  }
+}
+
+TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
+  // Eq. 11 at the training fold's (eta, alpha) on the held-out Bellman errors
+  // delta_i = r_i + alpha^T (gamma E[y(s')|s_i, a_i] + (1 - gamma) mu_1 - y(s_i)), written
+  // out: eta eps + eta log(1/n sum exp(delta / eta)) + l2 |alpha|^2, weighted by fold size.
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  const HyperParameters h = Hyper();
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.alpha_l2 = 1e-3;
+  s.value_cv = ValueCvCriterion::kHeldOutDual;
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  for (const auto& path : paths) {
+    const auto folds = TwoFolds(d.num_rollouts);
+    double total = 0;
+    for (int f = 0; f < 2; ++f) {
+      const TransitionData train = d.Subset(folds[1 - f]);
+      const TransitionData test = d.Subset(folds[f]);
+      auto design = path->BuildDesign(train, h);
+      ASSERT_TRUE(design.ok());
+      const DualSolution sol = MinimizeDual(train.rewards, design->design, s.epsilon,
+                                            s.alpha_l2, s.dual);
+      ASSERT_TRUE(sol.feasible);
+      double sum_exp = 0;
+      for (int i = 0; i < test.size(); ++i) {
+        const Eigen::MatrixXd si = test.states.row(i);
+        const double delta =
+            test.rewards(i) +
+            (s.gamma * design->predict_next(si, test.actions.row(i)) - design->basis(si))
+                .row(0)
+                .dot(sol.alpha) +
+            (1 - s.gamma) * design->initial_mean.dot(sol.alpha);
+        sum_exp += std::exp(delta / sol.eta);
+      }
+      const double g = sol.eta * s.epsilon + sol.eta * std::log(sum_exp / test.size()) +
+                       s.alpha_l2 * sol.alpha.squaredNorm();
+      total += g * test.size();
+    }
+    const double want = total / d.size();
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * std::abs(want));
   }
 }
 
