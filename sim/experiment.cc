@@ -130,6 +130,18 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
   return absl::OkStatus();
 }
 
+absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
+  for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
+                             ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual}) {
+    if (name == ValueCvCriterionName(c)) {
+      o->value_cv = c;
+      return absl::OkStatus();
+    }
+  }
+  return absl::InvalidArgumentError(
+      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual"));
+}
+
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
   // third of the draws saturate) makes roll-outs from `down` ever get near upright, without

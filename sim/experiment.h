@@ -77,6 +77,9 @@ double DefaultExplorationStd(const std::string& env);
 // --min_policy_noise_std: 0 leaves `o` alone; a finite s > 0 sets the floor on the policy's
 // noise variance to s^2; anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o);
+// --value_cv: td | td-predicted | dual (ValueCvCriterion); anything else is INVALID_ARGUMENT
+// naming the flag, the value and the valid ones.
+absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
 // (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated

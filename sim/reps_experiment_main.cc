@@ -185,12 +185,14 @@ std::string SearchesText(const LearnerOptions& l) {
                               : std::string("default");
   const std::string embedding =
       l.optimize_embedding
-          ? "yes"
+          ? std::string(l.separate_embedding_state_bandwidths ? "yes (own state bandwidths)"
+                                                              : "yes (V's state bandwidths)")
           : absl::StrCat("no (action bandwidth ", list(l.hyper.action_bandwidths), ", l_C ", l_c,
                          ")");
-  const std::string value = l.optimize_value_bandwidths
-                                ? "yes"
-                                : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
+  const std::string value =
+      l.optimize_value_bandwidths
+          ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ")")
+          : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
   return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ",
                       l.optimize_policy ? "yes" : "no");
 }
@@ -230,15 +232,9 @@ int Run() {
   }
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
-  if (const std::string t = absl::GetFlag(FLAGS_value_cv); t == "td") {
-    o.learner.value_cv = ValueCvCriterion::kSampledTdError;
-  } else if (t == "td-predicted") {
-    o.learner.value_cv = ValueCvCriterion::kPredictedTdError;
-  } else if (t == "dual") {
-    o.learner.value_cv = ValueCvCriterion::kHeldOutDual;
-  } else {
-    return Fail(absl::InvalidArgumentError(
-        absl::StrCat("--value_cv '", t, "' is not valid; valid: td, td-predicted, dual")));
+  if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);
+      !st.ok()) {
+    return Fail(st);
   }
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);

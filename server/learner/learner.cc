@@ -49,6 +49,18 @@ double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<
 
 }  // namespace
 
+const char* ValueCvCriterionName(ValueCvCriterion c) {
+  switch (c) {
+    case ValueCvCriterion::kSampledTdError:
+      return "td";
+    case ValueCvCriterion::kPredictedTdError:
+      return "td-predicted";
+    case ValueCvCriterion::kHeldOutDual:
+      return "dual";
+  }
+  return "?";
+}
+
 int LearnerOptions::num_groups() const {
   if (bandwidth_groups.empty()) return state_dim;
   return *std::max_element(bandwidth_groups.begin(), bandwidth_groups.end()) + 1;

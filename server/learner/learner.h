@@ -42,6 +42,8 @@ enum class ValueCvCriterion {
   // Bellman errors (predicted next values): the objective the dual's V minimises, held out.
   kHeldOutDual,
 };
+// "td", "td-predicted", "dual".
+const char* ValueCvCriterionName(ValueCvCriterion c);
 
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied
 // together by LearnerOptions::bandwidth_groups) or per action dim. A value <= 0 (or an empty

@@ -143,6 +143,21 @@ TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenS
                             "[0.4 2] prior var 100 noise var 9");
 }
 
+TEST(ExperimentOptionsTest, ValueCvCriterionParsesTheThreeNamesAndRefusesOthers) {
+  LearnerOptions o;
+  for (ValueCvCriterion c : {ValueCvCriterion::kHeldOutDual, ValueCvCriterion::kSampledTdError,
+                             ValueCvCriterion::kPredictedTdError}) {
+    ASSERT_TRUE(ApplyValueCvCriterion(ValueCvCriterionName(c), &o).ok());
+    EXPECT_EQ(o.value_cv, c);
+  }
+  EXPECT_EQ(std::string(ValueCvCriterionName(ValueCvCriterion::kPredictedTdError)),
+            "td-predicted");
+  const absl::Status st = ApplyValueCvCriterion("TD", &o);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--value_cv 'TD' is not valid"));
+  EXPECT_EQ(o.value_cv, ValueCvCriterion::kPredictedTdError);  // unchanged
+}
+
 TEST(ExperimentOptionsTest, MinPolicyNoiseStdSetsTheVarianceFloor) {
   LearnerOptions o = Defaults("pendulum").learner;
   const double before = o.min_policy_noise_variance;
