@@ -440,8 +440,8 @@ std::string FormatHyper(const HyperParameters& h) {
   return absl::StrFormat(
       "V bw %s | %sa bw %s l_C %.3g | policy bw %s prior var %.3g noise var %.3g",
       list(h.value_bandwidths), embedding_state, list(h.action_bandwidths),
-                         h.embedding_regularizer, list(h.policy_bandwidths),
-                         h.policy_prior_variance, h.policy_noise_variance);
+      h.embedding_regularizer, list(h.policy_bandwidths), h.policy_prior_variance,
+      h.policy_noise_variance);
 }
 
 TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics) {

@@ -36,7 +36,7 @@ class KernelPath : public LearnerPath {
     coef.rowwise() -= coef.colwise().mean();  // H U L^{-1/2}
     const Eigen::MatrixXd y_all = k_all * coef;  // M x k
     const Eigen::MatrixXd y_s = TransitionData::Rows(y_all, data.state_row);
-    const Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
+    Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
     const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_all);
     ASSIGN_OR_RETURN(KernelEmbedding emb, KernelEmbedding::Fit(k_sa, h.embedding_regularizer));
     Design d;
@@ -45,7 +45,8 @@ class KernelPath : public LearnerPath {
     d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
         -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
     d.predict_next = [ke = EmbeddingStateKernel(h), ka = ActionKernel(h), train_states = data.states,
-                      train_actions = data.actions, emb = std::move(emb), y_next](
+                      train_actions = data.actions, emb = std::move(emb),
+                      y_next = std::move(y_next)](
                          const Eigen::MatrixXd& states,
                          const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
       const Eigen::MatrixXd cross = GaussianGram(ke, train_states, states)

@@ -1,10 +1,10 @@
 #include "server/learner/paths.h"
 
-#include "server/learner/dual.h"
-
 #include <cmath>
 #include <limits>
 #include <thread>
+
+#include "server/learner/dual.h"
 
 namespace reps {
 
