@@ -75,6 +75,9 @@ ABSL_FLAG(std::string, value_cv, "td",
           "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
           "fold's eta and alpha on the held-out Bellman errors).");
+ABSL_FLAG(double, value_basis_ratio, 0.0,
+          "V's basis: the principal components of its features with eigenvalue >= this ratio "
+          "x the largest, in (0, 1). 0: the learner's default (1e-3).");
 ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
           "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
@@ -229,6 +232,9 @@ int Run() {
           ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
       !st.ok()) {
     return Fail(st);
+  }
+  if (const double r = absl::GetFlag(FLAGS_value_basis_ratio); r != 0.0) {
+    o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
   }
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);

@@ -75,7 +75,8 @@ struct LearnerOptions {
   // path) with eigenvalue >= value_basis_ratio x the largest. The weaker directions are not
   // determined by a window of ~1500 samples: keeping them lets the dual's V fit noise, and its
   // held-out TD error (the Sec. 2.6 criterion for V's bandwidths) then favours bandwidths so
-  // wide that V is constant. 1e-3 was measured on the pendulum (README, "Value basis").
+  // wide that V is constant. 1e-3 was measured on the pendulum; 1e-2 and 1e-4 did not learn
+  // measurably differently (README, pendulum results).
   double value_basis_ratio = 1e-3;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
