@@ -96,6 +96,17 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
   return absl::OkStatus();
 }
 
+absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o) {
+  if (spec.empty()) return absl::OkStatus();
+  ASSIGN_OR_RETURN(std::vector<double> values,
+                   ParseNumberList("--policy_bandwidth", spec, /*allow_zero=*/false));
+  RETURN_IF_ERROR(
+      ExpandToCount("--policy_bandwidth", spec, o->num_groups(), "bandwidth groups", &values));
+  o->hyper.policy_bandwidths = values;
+  o->optimize_policy_bandwidths = false;
+  return absl::OkStatus();
+}
+
 absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
                                 const std::string& regularizer, LearnerOptions* o) {
   if (action_bandwidth.empty() && regularizer.empty()) return absl::OkStatus();

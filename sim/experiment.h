@@ -90,6 +90,10 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
 // both given fixes the embedding's action bandwidths (one value for every action dim, or one
 // per dim) and l_C (> 0) and turns the embedding search off. One without the other, or a value
 // that is not a finite number > 0, is INVALID_ARGUMENT naming the flag and the value.
+// The --policy_bandwidth spec: "" leaves `o` alone; one value > 0 (every group) or one per
+// bandwidth group fixes the policy's state bandwidths (prior and noise still searched);
+// anything else is INVALID_ARGUMENT naming the flag and the value.
+absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o);
 absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
                                 const std::string& regularizer, LearnerOptions* o);
 

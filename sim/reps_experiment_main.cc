@@ -75,6 +75,10 @@ ABSL_FLAG(std::string, value_cv, "td",
           "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
           "fold's eta and alpha on the held-out Bellman errors).");
+ABSL_FLAG(std::string, policy_bandwidth, "",
+          "Fix the policy's state bandwidths: one value for every bandwidth group or one per "
+          "group (pendulum: theta, theta_dot); the prior and noise variances are still searched. "
+          "Empty: searched (Sec. 2.6 weighted likelihood CV).");
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
@@ -196,8 +200,12 @@ std::string SearchesText(const LearnerOptions& l) {
       l.optimize_value_bandwidths
           ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ")")
           : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
-  return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ",
-                      l.optimize_policy ? "yes" : "no");
+  const std::string policy =
+      !l.optimize_policy ? "no"
+      : l.optimize_policy_bandwidths
+          ? "yes"
+          : absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths), ")");
+  return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ", policy);
 }
 
 int Run() {
@@ -230,6 +238,11 @@ int Run() {
   }
   if (absl::Status st =
           ApplyValueBandwidthSpec(absl::GetFlag(FLAGS_value_bandwidth), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
+  if (absl::Status st =
+          ApplyPolicyBandwidthSpec(absl::GetFlag(FLAGS_policy_bandwidth), &o.learner);
       !st.ok()) {
     return Fail(st);
   }

@@ -306,7 +306,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     // one fold per roll-out.
     t0 = Clock::now();
     if (o.optimize_policy) {
-      std::vector<SearchParameter> params = bandwidth_params(h.policy_bandwidths, state_scale_);
+      std::vector<SearchParameter> params;
+      if (o.optimize_policy_bandwidths) params = bandwidth_params(h.policy_bandwidths, state_scale_);
       const double r2 = o.search_range * o.search_range;
       params.push_back(param(&h.policy_prior_variance, action_power_ / r2, action_power_ * r2));
       params.push_back(param(&h.policy_noise_variance, o.min_policy_noise_variance,

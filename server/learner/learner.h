@@ -97,6 +97,9 @@ struct LearnerOptions {
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;  // that CV's criterion
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
+  // With optimize_policy: false keeps hyper.policy_bandwidths fixed (V's when empty) while the
+  // prior and noise variances are still searched.
+  bool optimize_policy_bandwidths = true;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances; for variances the mean squared action), fixed at the first

@@ -128,6 +128,28 @@ TEST(ExperimentOptionsTest, EmbeddingSpecFixesActionBandwidthAndRegularizerToget
   }
 }
 
+TEST(ExperimentOptionsTest, PolicyBandwidthSpecFixesOnlyTheBandwidthsOrRefuses) {
+  LearnerOptions o = Defaults("pendulum").learner;
+  ASSERT_TRUE(ApplyPolicyBandwidthSpec("", &o).ok());
+  EXPECT_TRUE(o.optimize_policy_bandwidths);  // untouched
+  ASSERT_TRUE(ApplyPolicyBandwidthSpec("0.5,3", &o).ok());
+  EXPECT_EQ(o.hyper.policy_bandwidths, (std::vector<double>{0.5, 3.0}));
+  EXPECT_FALSE(o.optimize_policy_bandwidths);
+  EXPECT_TRUE(o.optimize_policy);  // prior and noise still searched
+  ASSERT_TRUE(ApplyPolicyBandwidthSpec("2", &o).ok());
+  EXPECT_EQ(o.hyper.policy_bandwidths, (std::vector<double>{2.0, 2.0}));
+  for (const auto& [spec, message] : std::vector<std::pair<std::string, std::string>>{
+           {"0.5,3,1", "has 3 values; the environment has 2 bandwidth groups"},
+           {"0", "'0' is not a finite number > 0"},
+           {"1,inf", "'inf' is not a finite number > 0"}}) {
+    const absl::Status st = ApplyPolicyBandwidthSpec(spec, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << spec;
+    EXPECT_THAT(std::string(st.message()), HasSubstr("--policy_bandwidth '" + spec + "'"));
+    EXPECT_THAT(std::string(st.message()), HasSubstr(message)) << spec;
+    EXPECT_EQ(o.hyper.policy_bandwidths, (std::vector<double>{2.0, 2.0})) << spec;
+  }
+}
+
 TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenSeparate) {
   HyperParameters h;
   h.value_bandwidths = {0.5, 3};

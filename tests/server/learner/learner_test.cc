@@ -197,6 +197,35 @@ TEST(LearnerTest, SeparateEmbeddingStateBandwidthsAreSearchedAndTiedOnesAreNot) 
   EXPECT_EQ(rf->diagnostics.hyper.embedding_state_bandwidths, (std::vector<double>{0.4, 1.5}));
 }
 
+TEST(LearnerTest, FixedPolicyBandwidthsStayWhilePriorAndNoiseAreSearched) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.optimize_policy_bandwidths = false;
+  o.hyper.policy_bandwidths = {0.6, 2.2};
+  auto learner = Learner::Create(o);
+  auto r = learner->Update(window);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->diagnostics.hyper.policy_bandwidths, (std::vector<double>{0.6, 2.2}));
+  // The same learner with the bandwidths searched moves them; prior or noise move either way.
+  o.optimize_policy_bandwidths = true;
+  auto searched = Learner::Create(o);
+  auto rs = searched->Update(window);
+  ASSERT_TRUE(rs.ok());
+  EXPECT_NE(rs->diagnostics.hyper.policy_bandwidths, (std::vector<double>{0.6, 2.2}));
+  const HyperParameters& h = r->diagnostics.hyper;
+  const double mean_square = [&] {
+    double sum = 0;
+    int n = 0;
+    for (const Rollout& ro : window) {
+      sum += ro.actions.squaredNorm();
+      n += static_cast<int>(ro.actions.size());
+    }
+    return sum / n;
+  }();
+  // Both start at the actions' mean square; the search moves at least one of them.
+  EXPECT_TRUE(h.policy_prior_variance != mean_square || h.policy_noise_variance != mean_square);
+}
+
 TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {
   // Three short roll-outs, a rich value basis and no fallback: the constraints cannot be met.
   LearnerOptions o = PendulumLikeOptions(200, false);
