@@ -85,8 +85,8 @@ ABSL_FLAG(double, value_basis_ratio, 0.0,
 ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
           "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
-          "2.6), instead of V's. They start at V's first values; with the embedding search "
-          "off (--action_bandwidth) they stay there.");
+          "2.6), instead of V's, from which the search starts. With the embedding search off "
+          "(--action_bandwidth) they are V's at every update: no change.");
 ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
           "action units); 0: the learner's default (1e-2).");
