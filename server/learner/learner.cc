@@ -271,9 +271,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (o.optimize_embedding) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
     if (o.separate_embedding_state_bandwidths) {
-      for (const SearchParameter& p : bandwidth_params(h.embedding_state_bandwidths, state_scale_)) {
-        params.push_back(p);
-      }
+      const std::vector<SearchParameter> state =
+          bandwidth_params(h.embedding_state_bandwidths, state_scale_);
+      params.insert(params.end(), state.begin(), state.end());
     }
     params.push_back(param(&h.embedding_regularizer, 1e-6, 1e3));
     const std::unique_ptr<CvCache> cache = path->NewCache();

@@ -5,6 +5,7 @@
 #include <thread>
 
 #include "server/learner/dual.h"
+#include "server/learner/embedding.h"
 
 namespace reps {
 
@@ -54,9 +55,9 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     if (settings_.value_cv == ValueCvCriterion::kHeldOutDual) {
       // Eq. 11 on the held-out Bellman errors delta = r + D_test alpha, D_test built with the
       // training fold's embedding and initial-state mean.
-      Eigen::MatrixXd d_test = settings_.gamma * design->predict_next(test.states, test.actions);
-      d_test.rowwise() += (1.0 - settings_.gamma) * design->initial_mean.transpose();
-      d_test -= design->basis(test.states);
+      const Eigen::MatrixXd d_test =
+          BellmanDesign(design->basis(test.states), design->predict_next(test.states, test.actions),
+                        design->initial_mean, settings_.gamma);
       const double g = DualProblem(test.rewards, d_test, settings_.epsilon, settings_.alpha_l2)
                            .Value(sol.eta, sol.alpha);
       total[f] = std::isfinite(g) ? g * test.size() : std::numeric_limits<double>::infinity();
