@@ -101,31 +101,47 @@ void PuddleWorld::SetPosition(const Eigen::Vector2d& position) {
 
 Eigen::VectorXd PuddleWorld::RenderUnscaled(const Eigen::Vector2d& position) const {
   const int n = options_.render_size;
-  cv::Mat canvas = cv::Mat::zeros(n, n, CV_8UC1);
-  // Pixel (c, r) covers [c, c + 1) x [r, r + 1) of the canvas; OpenCV's coordinates are those
-  // of pixel centres, hence the half-pixel shift.
   const double scale = static_cast<double>(1 << kDrawShift);
-  const double cx = position.x() * n - 0.5;
-  const double cy = (1.0 - position.y()) * n - 0.5;
   const double radius = 0.5 * options_.disc_diameter_fraction * n;
-  cv::circle(canvas,
-             cv::Point(static_cast<int>(std::lround(cx * scale)),
-                       static_cast<int>(std::lround(cy * scale))),
-             static_cast<int>(std::lround(radius * scale)), cv::Scalar(255), cv::FILLED,
-             cv::LINE_AA, kDrawShift);
-  cv::Mat image;
-  canvas.convertTo(image, CV_32F, 1.0 / 255.0);
+  // The square's edges are mirrors: the disc and its mirror images across the edges and
+  // corners (the parts of them inside the canvas) are drawn and added, and the blur reflects
+  // at the edges, so the image always holds the whole disc's brightness. With a black canvas
+  // beyond the edges instead, an agent in a corner kept a quarter of it and the three corners
+  // away from the goal's rendered almost as the goal's corner does (tested).
+  cv::Mat image = cv::Mat::zeros(n, n, CV_32F);
+  cv::Mat canvas(n, n, CV_8UC1), layer;
+  const double r = 0.5 * options_.disc_diameter_fraction;
+  for (int mx = -1; mx <= 1; ++mx) {
+    const double x = mx == 0 ? position.x() : (mx < 0 ? -position.x() : 2.0 - position.x());
+    if (x + r < 0.0 || x - r > 1.0) continue;
+    for (int my = -1; my <= 1; ++my) {
+      const double y = my == 0 ? position.y() : (my < 0 ? -position.y() : 2.0 - position.y());
+      if (y + r < 0.0 || y - r > 1.0) continue;
+      // Pixel (c, r) covers [c, c + 1) x [r, r + 1) of the canvas; OpenCV's coordinates are
+      // those of pixel centres, hence the half-pixel shift.
+      const double cx = x * n - 0.5;
+      const double cy = (1.0 - y) * n - 0.5;
+      canvas.setTo(0);
+      cv::circle(canvas,
+                 cv::Point(static_cast<int>(std::lround(cx * scale)),
+                           static_cast<int>(std::lround(cy * scale))),
+                 static_cast<int>(std::lround(radius * scale)), cv::Scalar(255), cv::FILLED,
+                 cv::LINE_AA, kDrawShift);
+      canvas.convertTo(layer, CV_32F, 1.0 / 255.0);
+      image += layer;
+    }
+  }
   const double sigma = options_.blur_sigma_fraction * n;
   const int half = static_cast<int>(std::ceil(3.0 * sigma));
   cv::GaussianBlur(image, image, cv::Size(2 * half + 1, 2 * half + 1), sigma, sigma,
-                   cv::BORDER_CONSTANT);
+                   cv::BORDER_REFLECT);
   cv::Mat small;
   cv::resize(image, small, cv::Size(options_.image_size, options_.image_size), 0, 0,
              cv::INTER_AREA);
   Eigen::VectorXd out(options_.image_size * options_.image_size);
-  for (int r = 0; r < options_.image_size; ++r) {
-    const float* row = small.ptr<float>(r);
-    for (int c = 0; c < options_.image_size; ++c) out(r * options_.image_size + c) = row[c];
+  for (int row = 0; row < options_.image_size; ++row) {
+    const float* values = small.ptr<float>(row);
+    for (int c = 0; c < options_.image_size; ++c) out(row * options_.image_size + c) = values[c];
   }
   return out;
 }

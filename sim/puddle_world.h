@@ -9,8 +9,12 @@
 // Rendering: the agent is a filled disc of diameter 8% of the image side drawn anti-aliased at
 // sub-pixel precision on a black render_size x render_size canvas (x to the right, y up: row 0
 // is y = 1), blurred by a Gaussian with sigma = 20% of the image side (the "bandwidth", as Sec.
-// 3.8 uses the word; beyond the canvas is black), area-averaged down to 20 x 20, and scaled so
-// that an agent at the centre gives a peak of 1. Observation = the 20 x 20 image, row-major.
+// 3.8 uses the word), area-averaged down to 20 x 20, and scaled so that an agent at the centre
+// gives a peak of 1. The square's edges are mirrors: the disc's mirror images across the edges
+// are drawn too and the blur reflects at the edges, so every image holds the disc's whole
+// brightness (near an edge the folded blur peaks at up to 2, in a corner up to 4). Without
+// that, the corners' images were nearly black and nearly equal, and the learner took the
+// bottom-left corner for the goal's. Observation = the 20 x 20 image, row-major.
 #ifndef REPS_SIM_PUDDLE_WORLD_H_
 #define REPS_SIM_PUDDLE_WORLD_H_
 

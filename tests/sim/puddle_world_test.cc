@@ -142,12 +142,57 @@ TEST(PuddleWorldTest, ObservationIs400FiniteIntensitiesInTheUnitRange) {
     for (int i = 0; i < image.size(); ++i) {
       ASSERT_TRUE(std::isfinite(image(i)));
       ASSERT_GE(image(i), 0.0);
-      ASSERT_LE(image(i), 1.0 + 1e-3);  // 1 is the centred agent's peak
+      // 1 is the centred agent's peak; an edge folds the blur back (up to 2), a corner twice.
+      ASSERT_LE(image(i), 4.0);
     }
   }
   EXPECT_NEAR(env->Render(Eigen::Vector2d(0.5, 0.5)).maxCoeff(), 1.0, 1e-12);
-  // In a corner a quarter of the blurred disc remains (the canvas is black beyond its edge).
-  EXPECT_NEAR(env->Render(Eigen::Vector2d(0.0, 0.0)).maxCoeff(), 0.25, 0.03);
+  // In a corner the disc and its three mirror images coincide: four times the centred peak,
+  // less what the 20 x 20 area average spreads.
+  const double corner = env->Render(Eigen::Vector2d(0.0, 0.0)).maxCoeff();
+  EXPECT_GT(corner, 3.0);
+  EXPECT_LE(corner, 4.0);
+}
+
+TEST(PuddleWorldTest, EveryImageHoldsTheWholeDiscsBrightness) {
+  // The edges are mirrors, so no position loses brightness off the image: the pixel sums
+  // agree to the anti-aliasing's precision (2 % short in a corner, where four anti-aliased
+  // quarter discs meet; a black border lost three quarters there).
+  auto env = MakeWorld();
+  const double centre = env->Render(Eigen::Vector2d(0.5, 0.5)).sum();
+  for (const Eigen::Vector2d& p :
+       {Eigen::Vector2d(0.0, 0.0), Eigen::Vector2d(1.0, 1.0), Eigen::Vector2d(0.0, 0.6),
+        Eigen::Vector2d(0.97, 0.2), Eigen::Vector2d(0.3, 1.0), Eigen::Vector2d(0.02, 0.03)}) {
+    EXPECT_NEAR(env->Render(p).sum(), centre, 0.03 * centre) << p.transpose();
+  }
+}
+
+TEST(PuddleWorldTest, ImagesOfFarApartPositionsAreFarApart) {
+  // The bug this guards against: with a black canvas beyond the edges an agent in a corner
+  // kept a quarter of its brightness, so the corners' images were all nearly black and nearly
+  // equal (squared distance 2.0 between (0, 0) and the goal's corner (1, 1), against 1.55
+  // for one full step of 0.05 anywhere), and a learned V could not tell the bottom-left
+  // corner from the goal. Along the diagonal the image distance from (0, 0) must grow with
+  // the distance, and every two corners must be further apart than the centre is from a
+  // point 0.2 away from it.
+  auto env = MakeWorld();
+  const Eigen::VectorXd origin = env->Render(Eigen::Vector2d(0.0, 0.0));
+  double previous = 0.0;
+  for (int i = 1; i <= 10; ++i) {
+    const double t = 0.1 * i;
+    const double d = (env->Render(Eigen::Vector2d(t, t)) - origin).norm();
+    EXPECT_GT(d, previous) << "t = " << t;
+    previous = d;
+  }
+  const double near = (env->Render(Eigen::Vector2d(0.5, 0.5)) -
+                       env->Render(Eigen::Vector2d(0.7, 0.5))).norm();
+  const std::vector<Eigen::Vector2d> corners = {{0.0, 0.0}, {1.0, 0.0}, {0.0, 1.0}, {1.0, 1.0}};
+  for (std::size_t i = 0; i < corners.size(); ++i) {
+    for (std::size_t j = i + 1; j < corners.size(); ++j) {
+      EXPECT_GT((env->Render(corners[i]) - env->Render(corners[j])).norm(), near)
+          << corners[i].transpose() << " vs " << corners[j].transpose();
+    }
+  }
 }
 
 TEST(PuddleWorldTest, ImageCentroidMovesWithTheAgentInXAndY) {
