@@ -2,7 +2,7 @@
 # The long learning experiments of issue 3 (paper Secs. 3.4-3.6), one after another (they
 # are CPU-heavy; never run two at once on a small machine). Writes per experiment a CSV, a
 # learning-curve PNG (mean +- 2 s.e. over trials), a log with every progress line, and for the
-# pendulum the Fig. 3 policy plot; plus the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how
+# pendulum the Fig. 3 policy plot (for the puddle world its policy plot); plus the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how
 # long each experiment took.
 #
 #   deploy/run-experiments.sh                       # everything: 10 trials x 20 iterations
@@ -84,12 +84,12 @@ run pendulum-down --env=pendulum --init=down --epsilon=0.5 \
 run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
 run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
 run reaching --env=reaching
-run puddle --env=puddle
+run puddle --env=puddle --plot_policy="$results/puddle-policy.png"
 if [[ " $selected " == *" puddle-paper "* ]]; then
   saved=("${common[@]}")
   common=(--trials="$trials" --iterations="$((iterations < 15 ? iterations : 15))")
   run puddle-paper --env=puddle --initial_rollouts=60 --rollouts_per_iteration=20 \
-    --window_rollouts=60
+    --window_rollouts=60 --plot_policy="$results/puddle-paper-policy.png"
   common=("${saved[@]}")
 fi
 

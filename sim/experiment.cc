@@ -403,6 +403,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.seconds = d.seconds;
     record.window_mean_reward = d.mean_reward;
     record.hyper = d.hyper;
+    record.dual_dimension = d.dual_dimension;
     record.policy_updated = update->policy != nullptr;
     if (record.policy_updated) {
       record.eta = d.dual.eta;

@@ -154,6 +154,7 @@ struct IterationRecord {
   double policy_noise_std = std::numeric_limits<double>::quiet_NaN();  // sqrt(1/beta)
   PhaseSeconds seconds;
   HyperParameters hyper;  // the values the update used (empty at iteration 0)
+  int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA (0 at iteration 0)
   TaskMetrics metrics;
 };
 

@@ -10,6 +10,7 @@
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/status_macros.h"
 #include "sim/pendulum.h"
+#include "sim/puddle_world.h"
 
 namespace reps {
 
@@ -150,6 +151,114 @@ absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
     overlay.break_jump = M_PI;  // theta wrapping from 3pi/2 to -pi/2 is not a segment
     overlay.color = cv::Scalar(0, 0, 0);
     overlay.thickness = 1;
+    RETURN_IF_ERROR(map.AddPath(std::move(overlay)));
+  }
+  RETURN_IF_ERROR(map.WritePng(path));
+  return summary;
+}
+
+absl::StatusOr<PuddlePolicyPlotSummary> WritePuddlePolicyPlot(
+    const Policy& policy, const PuddleWorldOptions& world, const PuddlePolicyPlotOptions& options,
+    const std::string& path) {
+  if (options.reward_cells < 2 || options.arrow_cells < 1 || options.starts_per_side < 1 ||
+      options.steps < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "puddle policy plot options: reward_cells ", options.reward_cells, ", arrow_cells ",
+        options.arrow_cells, ", starts_per_side ", options.starts_per_side, ", steps ",
+        options.steps, " (need >= 2, >= 1, >= 1, >= 1)"));
+  }
+  PuddleWorldOptions quiet = world;
+  quiet.noise_std = 0.0;  // the figure shows what the mean policy itself does
+  ASSIGN_OR_RETURN(std::unique_ptr<PuddleWorld> env, PuddleWorld::Create(quiet));
+  if (policy.state_dim() != env->observation_dim() || policy.action_dim() != 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "puddle policy plot needs a policy with state_dim ", env->observation_dim(),
+        " (the world's image) and action_dim 2, got ", policy.state_dim(), " and ",
+        policy.action_dim()));
+  }
+  const ActionBounds& bounds = policy.bounds();
+  auto clipped_mean = [&](const Eigen::Vector2d& position) {
+    Eigen::VectorXd a = policy.MeanAction(env->Render(position));
+    for (int d = 0; d < 2; ++d) a(d) = std::clamp(a(d), bounds.low(d), bounds.high(d));
+    return Eigen::Vector2d(a(0), a(1));
+  };
+
+  PuddlePolicyPlotSummary summary;
+  const int na = options.arrow_cells;
+  summary.arrow_positions.resize(na * na, 2);
+  summary.arrow_means.resize(na * na, 2);
+  for (int i = 0; i < na; ++i) {
+    for (int j = 0; j < na; ++j) {
+      const Eigen::Vector2d p((j + 0.5) / na, (i + 0.5) / na);
+      summary.arrow_positions.row(i * na + j) = p.transpose();
+      summary.arrow_means.row(i * na + j) = clipped_mean(p).transpose();
+    }
+  }
+  Rng unused(0);
+  const int ns = options.starts_per_side;
+  for (int i = 0; i < ns; ++i) {
+    for (int j = 0; j < ns; ++j) {
+      const Eigen::Vector2d start((j + 0.5) / ns, (i + 0.5) / ns);
+      if (PuddleWorld::InGoal(start)) continue;
+      env->SetPosition(start);
+      Eigen::MatrixXd trajectory(options.steps + 1, 2);
+      trajectory.row(0) = env->position().transpose();
+      for (int t = 1; t <= options.steps; ++t) {
+        const Eigen::Vector2d a = clipped_mean(env->position());
+        env->Step(Eigen::VectorXd(a), unused);
+        trajectory.row(t) = env->position().transpose();
+      }
+      ++summary.trajectories;
+      if (PuddleWorld::InGoal(env->position())) ++summary.reached_goal;
+      summary.paths.push_back(std::move(trajectory));
+    }
+  }
+
+  const int nr = options.reward_cells;
+  Eigen::MatrixXd reward(nr, nr);
+  for (int i = 0; i < nr; ++i) {
+    for (int j = 0; j < nr; ++j) {
+      reward(i, j) = PuddleWorld::Reward(Eigen::Vector2d((j + 0.5) / nr, (i + 0.5) / nr));
+    }
+  }
+  plot::HeatMapOptions ho;
+  ho.width = options.width;
+  ho.height = options.height;
+  ho.title = absl::StrCat(options.title, ": ", summary.reached_goal, " of ", summary.trajectories,
+                          " trajectories end in the goal");
+  ho.x.label = "x";
+  ho.y.label = "y";
+  ho.colorbar_label = "reward per step";
+  ho.colormap = plot::ColorMap::kViridis;
+  ho.value_min = -50.0;  // -10 and a puddle core's -40; where the two overlap it is clamped
+  ho.value_max = 0.0;
+  plot::HeatMap map(ho);
+  RETURN_IF_ERROR(map.SetValues(reward, 0.0, 1.0, 0.0, 1.0));
+  // Arrows: half a cell long for a full move in one axis, with a head.
+  const double scale = 0.45 / na;
+  for (int r = 0; r < summary.arrow_positions.rows(); ++r) {
+    const Eigen::Vector2d tail = summary.arrow_positions.row(r).transpose();
+    const Eigen::Vector2d move = scale * summary.arrow_means.row(r).transpose();
+    const Eigen::Vector2d tip = tail + move;
+    plot::Path arrow;
+    arrow.x = {tail(0), tip(0)};
+    arrow.y = {tail(1), tip(1)};
+    if (move.norm() > 1e-3 / na) {
+      const Eigen::Vector2d back = -0.35 * move, side(-0.2 * move(1), 0.2 * move(0));
+      arrow.x.insert(arrow.x.end(), {tip(0) + back(0) + side(0), tip(0), tip(0) + back(0) - side(0)});
+      arrow.y.insert(arrow.y.end(), {tip(1) + back(1) + side(1), tip(1), tip(1) + back(1) - side(1)});
+    }
+    arrow.color = cv::Scalar(0, 0, 0);
+    arrow.thickness = 1;
+    arrow.mark_start = false;
+    RETURN_IF_ERROR(map.AddPath(std::move(arrow)));
+  }
+  for (const Eigen::MatrixXd& p : summary.paths) {
+    plot::Path overlay;
+    overlay.x.assign(p.col(0).data(), p.col(0).data() + p.rows());
+    overlay.y.assign(p.col(1).data(), p.col(1).data() + p.rows());
+    overlay.color = cv::Scalar(255, 255, 255);
+    overlay.thickness = 2;
     RETURN_IF_ERROR(map.AddPath(std::move(overlay)));
   }
   RETURN_IF_ERROR(map.WritePng(path));

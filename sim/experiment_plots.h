@@ -1,7 +1,8 @@
 // The figures of reps-experiment, drawn with client/plot: learning curves (mean over trials
 // with twice the standard error of the mean, as the paper's Figs. 2, 4, 5), and for the
 // pendulum the learned policy's mean over (theta, theta') with trajectories superimposed
-// (Fig. 3). Stateless; thread-safe.
+// (Fig. 3); for the puddle world the policy's mean move over the square with mean-policy
+// trajectories on the reward map. Stateless; thread-safe.
 #ifndef REPS_SIM_EXPERIMENT_PLOTS_H_
 #define REPS_SIM_EXPERIMENT_PLOTS_H_
 
@@ -14,6 +15,7 @@
 #include "absl/status/statusor.h"
 #include "client/runtime/policy.h"
 #include "sim/experiment.h"
+#include "sim/puddle_world.h"
 
 namespace reps {
 
@@ -75,6 +77,33 @@ struct PendulumPolicyPlotSummary {
 // 2-D state and give a 1-D action.
 absl::StatusOr<PendulumPolicyPlotSummary> WritePendulumPolicyPlot(
     const Policy& policy, const PendulumPolicyPlotOptions& options, const std::string& path);
+
+struct PuddlePolicyPlotOptions {
+  std::string title = "Mean of the learned policy";
+  int reward_cells = 200;  // the per-step reward map, reward_cells^2 over [0, 1]^2
+  int arrow_cells = 12;    // the mean move drawn at arrow_cells^2 cell centres
+  int starts_per_side = 4;  // trajectories from a grid of starts (those outside the goal)
+  int steps = 60;          // per trajectory; 25 is the mean roll-out length at gamma 0.96
+  int width = 800;
+  int height = 700;
+};
+
+struct PuddlePolicyPlotSummary {
+  int trajectories = 0;
+  int reached_goal = 0;  // trajectories whose last position is in the goal region
+  std::vector<Eigen::MatrixXd> paths;   // per trajectory: (steps + 1) x 2 [x, y]
+  Eigen::MatrixXd arrow_positions;      // arrow_cells^2 x 2
+  Eigen::MatrixXd arrow_means;          // arrow_cells^2 x 2, the clipped mean action there
+};
+
+// Reads the policy at the image `world` renders for each position: its clipped mean action at
+// a grid of positions (arrows, scaled to the move they make) and noise-free trajectories of
+// the mean policy (the world's move noise off) from a grid of starts, drawn on the per-step
+// reward (-10 outside the goal, 0 inside, plus the puddles' penalties). The policy must take
+// the world's image and give a 2-D action.
+absl::StatusOr<PuddlePolicyPlotSummary> WritePuddlePolicyPlot(
+    const Policy& policy, const PuddleWorldOptions& world, const PuddlePolicyPlotOptions& options,
+    const std::string& path);
 
 }  // namespace reps
 

@@ -100,8 +100,10 @@ ABSL_FLAG(std::string, plot, "",
           "Write a PNG of the mean eval reward over trials with +-2 standard errors. With "
           "--csv_in: the plot of those CSVs.");
 ABSL_FLAG(std::string, plot_policy, "",
-          "pendulum only: write a PNG of the learned policy's mean over (theta, theta') with 15 "
-          "noise-free trajectories of the mean policy from rest (Fig. 3).");
+          "Write a PNG of the learned policy. pendulum: its mean over (theta, theta') with 15 "
+          "noise-free trajectories of the mean policy from rest (Fig. 3). puddle: its mean move "
+          "over the square (arrows) with noise-free mean-policy trajectories from a 4 x 4 grid "
+          "of starts, on the reward map. Other environments: refused.");
 ABSL_FLAG(int, plot_policy_trial, 0, "Whose final policy --plot_policy draws (0-based trial).");
 ABSL_FLAG(std::string, plot_x, "rollouts", "x axis of --plot: rollouts | iterations.");
 ABSL_FLAG(std::string, title, "", "Title of --plot. Empty: a description of the run.");
@@ -282,9 +284,10 @@ int Run() {
   const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
   const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial);
   if (!plot_policy.empty()) {
-    if (env != "pendulum") {
-      return Fail(absl::InvalidArgumentError(
-          absl::StrCat("--plot_policy draws the pendulum's policy; --env is '", env, "'")));
+    if (env != "pendulum" && env != "puddle") {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--plot_policy draws the pendulum's or the puddle world's policy; --env is '", env,
+          "'")));
     }
     if (policy_trial < 0 || policy_trial >= o.trials) {
       return Fail(absl::InvalidArgumentError(absl::StrCat("--plot_policy_trial must be in [0, ",
@@ -318,7 +321,10 @@ int Run() {
   const auto start = Clock::now();
   absl::StatusOr<std::vector<TrialResult>> trials = RunExperiment(o, [&](const IterationRecord& r) {
     std::printf("%s\n", FormatProgress(r, o.iterations).c_str());
-    if (print_hyper && r.iteration > 0) std::printf("  hyper: %s\n", FormatHyper(r.hyper).c_str());
+    if (print_hyper && r.iteration > 0) {
+      std::printf("  hyper: %s | V basis %d of %d transitions\n", FormatHyper(r.hyper).c_str(),
+                  r.dual_dimension, r.transitions);
+    }
     std::fflush(stdout);
     records.push_back(r);
     if (!csv.empty() && csv_status.ok()) csv_status = WriteExperimentCsv(csv, records);
@@ -380,7 +386,15 @@ int Run() {
     if (absl::Status s = WriteLearningCurvePlot({c}, po, plot); !s.ok()) return Fail(s);
     std::printf("wrote %s\n", plot.c_str());
   }
-  if (!plot_policy.empty()) {
+  if (!plot_policy.empty() && env == "puddle") {
+    PuddlePolicyPlotOptions po;
+    po.title = absl::StrFormat("Policy mean, trial %d", policy_trial);
+    absl::StatusOr<PuddlePolicyPlotSummary> s = WritePuddlePolicyPlot(
+        *(*trials)[policy_trial].final_policy, o.env_options.puddle, po, plot_policy);
+    if (!s.ok()) return Fail(s.status());
+    std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
+                plot_policy.c_str(), s->reached_goal, s->trajectories);
+  } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
     absl::StatusOr<PendulumPolicyPlotSummary> s =

@@ -9,6 +9,7 @@
 #include "gtest/gtest.h"
 #include "opencv2/imgcodecs.hpp"
 #include "sim/pendulum.h"
+#include "sim/puddle_world.h"
 #include "tests/sim/test_policies.h"
 
 namespace reps {
@@ -124,6 +125,82 @@ TEST(PendulumPolicyPlotTest, RejectsPoliciesOfOtherShapes) {
   const auto wide = ConstantPolicy(4, PendulumBounds(), 0.0);
   EXPECT_THAT(WritePendulumPolicyPlot(wide, {}, ::testing::TempDir() + "/x.png").status().message(),
               HasSubstr("state_dim 2 and action_dim 1, got 4 and 1"));
+}
+
+ActionBounds PuddleBounds() {
+  return {Eigen::VectorXd::Constant(2, -1.0), Eigen::VectorXd::Constant(2, 1.0)};
+}
+
+TEST(PuddlePolicyPlotTest, TheDiagonalReferenceReachesTheGoalFromEveryStart) {
+  const PuddleWorldOptions world;
+  PuddleReferencePolicy diagonal(world.image_size * world.image_size);
+  PuddlePolicyPlotOptions o;
+  o.reward_cells = 40;
+  const std::string path = ::testing::TempDir() + "/puddle_policy.png";
+  absl::StatusOr<PuddlePolicyPlotSummary> s = WritePuddlePolicyPlot(diagonal, world, o, path);
+  ASSERT_TRUE(s.ok()) << s.status();
+  // A 4 x 4 grid of starts, none in the goal (the highest, (0.875, 0.875), sums to 1.75); the
+  // farthest needs (1.8 - 0.25) / 0.1 = 16 full diagonal moves of the 60.
+  EXPECT_EQ(s->trajectories, 16);
+  EXPECT_EQ(s->reached_goal, 16);
+  ASSERT_EQ(s->paths.size(), 16u);
+  EXPECT_EQ(s->paths[0].rows(), 61);
+  EXPECT_DOUBLE_EQ(s->paths[0](0, 0), 0.125);
+  EXPECT_DOUBLE_EQ(s->paths[0](0, 1), 0.125);
+  EXPECT_NEAR(s->paths[0](1, 0), 0.175, 1e-12);  // noise-free: exactly one step of 0.05
+  ASSERT_EQ(s->arrow_means.rows(), 144);
+  EXPECT_TRUE((s->arrow_means.array() == 1.0).all());
+  const cv::Mat image = cv::imread(path);
+  EXPECT_EQ(image.cols, o.width);
+  EXPECT_EQ(image.rows, o.height);
+}
+
+TEST(PuddlePolicyPlotTest, ThePolicyReadsTheRenderedImage) {
+  // Moves right while the image's brightness centroid is left of x = 0.7 (columns grow with
+  // x), else stays: every start left of 0.7 stops near 0.7, none reaches the goal.
+  const PuddleWorldOptions world;
+  const int n = world.image_size;
+  testing_sim::FunctionPolicy to_column(n * n, PuddleBounds(), [n](const Eigen::VectorXd& img) {
+    double mass = 0.0, cx = 0.0;
+    for (int r = 0; r < n; ++r) {
+      for (int c = 0; c < n; ++c) {
+        mass += img(r * n + c);
+        cx += img(r * n + c) * (c + 0.5) / n;
+      }
+    }
+    Eigen::VectorXd a = Eigen::VectorXd::Zero(2);
+    if (cx / mass < 0.7) a(0) = 1.0;
+    return a;
+  });
+  PuddlePolicyPlotOptions o;
+  o.reward_cells = 20;
+  o.arrow_cells = 4;
+  absl::StatusOr<PuddlePolicyPlotSummary> s =
+      WritePuddlePolicyPlot(to_column, world, o, ::testing::TempDir() + "/puddle_column.png");
+  ASSERT_TRUE(s.ok()) << s.status();
+  EXPECT_EQ(s->reached_goal, 0);
+  for (const Eigen::MatrixXd& p : s->paths) {
+    EXPECT_DOUBLE_EQ(p(p.rows() - 1, 1), p(0, 1));  // never moves in y
+    if (p(0, 0) < 0.6) {
+      EXPECT_NEAR(p(p.rows() - 1, 0), 0.7, 0.1) << "start x " << p(0, 0);
+    }
+  }
+  // The arrows at x = 0.125 and 0.375 point right, those at 0.875 are zero.
+  EXPECT_EQ(s->arrow_means(0, 0), 1.0);
+  EXPECT_EQ(s->arrow_means(3, 0), 0.0);
+}
+
+TEST(PuddlePolicyPlotTest, RejectsPoliciesOfOtherShapesAndBadOptions) {
+  const auto small = ConstantPolicy(4, PuddleBounds(), 0.0);
+  EXPECT_THAT(
+      WritePuddlePolicyPlot(small, {}, {}, ::testing::TempDir() + "/x.png").status().message(),
+      HasSubstr("state_dim 400 (the world's image) and action_dim 2, got 4 and 2"));
+  const auto ok = ConstantPolicy(400, PuddleBounds(), 0.0);
+  PuddlePolicyPlotOptions o;
+  o.steps = 0;
+  EXPECT_THAT(
+      WritePuddlePolicyPlot(ok, {}, o, ::testing::TempDir() + "/x.png").status().message(),
+      HasSubstr("steps 0"));
 }
 
 }  // namespace
