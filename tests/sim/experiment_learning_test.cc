@@ -1,6 +1,6 @@
-// The one short learning test of issue 3: a few NP-REPS iterations on the pendulum must clearly
-// improve on the exploratory policy. Fixed seeds; no timing assertions. Long runs are in
-// deploy/run-experiments.sh, not here.
+// The short learning tests of issue 3: a few NP-REPS iterations on the pendulum and on the
+// image puddle world must clearly improve on the exploratory policy. Fixed seeds; no timing
+// assertions. Long runs are in deploy/run-experiments.sh, not here.
 #include <cstdio>
 #include <vector>
 
@@ -29,6 +29,33 @@ TEST(ExperimentLearningTest, PendulumImprovesClearlyOnTheExploratoryPolicyInFive
   // means at least a fifth of that gap, 15 reward units per step, after five updates.
   EXPECT_GT(final_reward, initial + 15.0)
       << "exploratory policy " << initial << ", after 5 updates " << final_reward;
+}
+
+TEST(ExperimentLearningTest, PuddleWorldFromImagesFindsTheGoalInFiveIterations) {
+  // From 400-pixel images, the protocol's settings and its first trial (seed 1, as
+  // deploy/run-experiments.sh). The random exploratory policy reaches the goal in a few per
+  // cent of the evaluation roll-outs; "clearly" here: at least a fifth of them and three times
+  // the exploratory share after five updates. Not every trial gets there: with seed 7 (the
+  // pendulum test's) the first windows hold almost no goal transitions, the reward is -10 on
+  // three quarters of them, the dual's greedy weights stay within the KL bound and eta sits
+  // at its floor, so nothing but the puddles is learned in five updates (about 1 trial in 10
+  // of the 10-trial runs does that; README, puddle world).
+  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions("puddle", "");
+  ASSERT_TRUE(o.ok());
+  o->trials = 1;
+  o->iterations = 5;
+  o->seed = 1;
+  absl::StatusOr<TrialResult> trial = RunTrial(*o, 0, [&](const IterationRecord& r) {
+    std::printf("%s\n", FormatProgress(r, o->iterations).c_str());
+  });
+  ASSERT_TRUE(trial.ok()) << trial.status();
+  ASSERT_EQ(trial->records.size(), 6u);
+  const double initial = trial->records.front().metrics.goal_fraction;
+  const double final_share = trial->records.back().metrics.goal_fraction;
+  EXPECT_GE(final_share, 0.2) << "exploratory " << initial << ", after 5 updates " << final_share;
+  EXPECT_GE(final_share, 3.0 * initial)
+      << "exploratory " << initial << ", after 5 updates " << final_share;
+  EXPECT_GT(trial->records.back().eval_mean_reward, trial->records.front().eval_mean_reward);
 }
 
 }  // namespace
