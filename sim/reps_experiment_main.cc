@@ -92,7 +92,7 @@ ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "action units); 0: the learner's default (1e-2).");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
-          "prior and noise variances).");
+          "prior and noise variances) and the dimension of V's basis in the dual.");
 ABSL_FLAG(std::string, csv, "",
           "Write the learning curve here (rewritten after every iteration): header "
           "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds.");
