@@ -82,6 +82,9 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
+ABSL_FLAG(double, max_action_bandwidth, 0.0,
+          "Cap the searched action bandwidths of the embedding at this many half action ranges "
+          "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
 ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
           "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
@@ -195,8 +198,13 @@ std::string SearchesText(const LearnerOptions& l) {
                               : std::string("default");
   const std::string embedding =
       l.optimize_embedding
-          ? std::string(l.separate_embedding_state_bandwidths ? "yes (own state bandwidths)"
-                                                              : "yes (V's state bandwidths)")
+          ? absl::StrCat(l.separate_embedding_state_bandwidths ? "yes (own state bandwidths"
+                                                               : "yes (V's state bandwidths",
+                         l.max_action_bandwidth_half_ranges > 0
+                             ? absl::StrCat(", action bandwidths <= ",
+                                            l.max_action_bandwidth_half_ranges, " half ranges")
+                             : std::string(),
+                         ")")
           : absl::StrCat("no (action bandwidth ", list(l.hyper.action_bandwidths), ", l_C ", l_c,
                          ")");
   const std::string value =
@@ -252,6 +260,7 @@ int Run() {
   if (const double r = absl::GetFlag(FLAGS_value_basis_ratio); r != 0.0) {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
   }
+  o.learner.max_action_bandwidth_half_ranges = absl::GetFlag(FLAGS_max_action_bandwidth);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);

@@ -141,6 +141,11 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("search_range must be > 1, got ", search_range));
   }
+  if (!(std::isfinite(max_action_bandwidth_half_ranges) && max_action_bandwidth_half_ranges >= 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_action_bandwidth_half_ranges must be finite and >= 0, got ",
+        max_action_bandwidth_half_ranges));
+  }
   if (!(search_step_limit > 1.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("search_step_limit must be > 1, got ", search_step_limit));
@@ -270,6 +275,16 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   auto t0 = Clock::now();
   if (o.optimize_embedding) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
+    if (o.max_action_bandwidth_half_ranges > 0.0) {
+      for (int a = 0; a < o.action_dim(); ++a) {
+        const double cap = o.max_action_bandwidth_half_ranges * 0.5 *
+                           (o.action_bounds.high(a) - o.action_bounds.low(a));
+        SearchParameter& p = params[a];
+        p.upper = std::min(p.upper, cap);
+        if (p.lower >= p.upper) p.lower = p.upper / o.search_step_limit;
+        *p.value = std::clamp(*p.value, p.lower, p.upper);
+      }
+    }
     if (o.separate_embedding_state_bandwidths) {
       const std::vector<SearchParameter> state =
           bandwidth_params(h.embedding_state_bandwidths, state_scale_);

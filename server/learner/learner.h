@@ -109,6 +109,12 @@ struct LearnerOptions {
   // Warm-started searches move each value by at most this factor per update (> 1), so that
   // hyper-parameters follow the data gradually instead of jumping with the CV noise.
   double search_step_limit = 2.0;
+  // Upper bound on the searched action bandwidths as a multiple of half the action range
+  // (bounds high - low, over 2), per action dim; 0: none (only search_range). The embedding CV
+  // tends to widen k_a until the model hardly depends on the action (reaching: 227 over a
+  // range of +-50), and a model that cannot tell actions apart gives no advantage to choose
+  // by. At 1 the two ends of the range still differ by a factor exp(-2) in the kernel.
+  double max_action_bandwidth_half_ranges = 0.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 

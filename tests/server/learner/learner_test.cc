@@ -197,6 +197,35 @@ TEST(LearnerTest, SeparateEmbeddingStateBandwidthsAreSearchedAndTiedOnesAreNot) 
   EXPECT_EQ(rf->diagnostics.hyper.embedding_state_bandwidths, (std::vector<double>{0.4, 1.5}));
 }
 
+TEST(LearnerTest, ActionBandwidthCapBoundsTheEmbeddingSearch) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  // Uncapped, the search's answer on this window (from the median distance of the actions).
+  auto free_learner = Learner::Create(o);
+  ASSERT_TRUE(free_learner.ok());
+  double free_bandwidth = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    auto r = free_learner->Update(window);
+    ASSERT_TRUE(r.ok()) << r.status();
+    free_bandwidth = r->diagnostics.hyper.action_bandwidths[0];
+  }
+  // A cap below it: 0.2 half ranges of [-5, 5] = 1.0, at every update.
+  const double cap = 1.0;
+  ASSERT_GT(free_bandwidth, cap) << "the cap would not bind; the test would prove nothing";
+  o.max_action_bandwidth_half_ranges = 0.2;
+  auto capped = Learner::Create(o);
+  ASSERT_TRUE(capped.ok());
+  for (int k = 0; k < 3; ++k) {
+    auto r = capped->Update(window);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_LE(r->diagnostics.hyper.action_bandwidths[0], cap * (1 + 1e-12)) << "update " << k;
+    EXPECT_GT(r->diagnostics.hyper.action_bandwidths[0], 0.0);
+  }
+  o.max_action_bandwidth_half_ranges = -1.0;
+  EXPECT_THAT(Message(Learner::Create(o).status()),
+              HasSubstr("max_action_bandwidth_half_ranges must be finite and >= 0, got -1"));
+}
+
 TEST(LearnerTest, FixedPolicyBandwidthsStayWhilePriorAndNoiseAreSearched) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
