@@ -245,8 +245,9 @@ absl::StatusOr<PuddlePolicyPlotSummary> WritePuddlePolicyPlot(
     arrow.y = {tail(1), tip(1)};
     if (move.norm() > 1e-3 / na) {
       const Eigen::Vector2d back = -0.35 * move, side(-0.2 * move(1), 0.2 * move(0));
-      arrow.x.insert(arrow.x.end(), {tip(0) + back(0) + side(0), tip(0), tip(0) + back(0) - side(0)});
-      arrow.y.insert(arrow.y.end(), {tip(1) + back(1) + side(1), tip(1), tip(1) + back(1) - side(1)});
+      const Eigen::Vector2d left = tip + back + side, right = tip + back - side;
+      arrow.x.insert(arrow.x.end(), {left(0), tip(0), right(0)});
+      arrow.y.insert(arrow.y.end(), {left(1), tip(1), right(1)});
     }
     arrow.color = cv::Scalar(0, 0, 0);
     arrow.thickness = 1;

@@ -141,7 +141,7 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("search_range must be > 1, got ", search_range));
   }
-  if (!(std::isfinite(max_action_bandwidth_half_ranges) && max_action_bandwidth_half_ranges >= 0.0)) {
+  if (!std::isfinite(max_action_bandwidth_half_ranges) || max_action_bandwidth_half_ranges < 0.0) {
     return absl::InvalidArgumentError(absl::StrCat(
         "max_action_bandwidth_half_ranges must be finite and >= 0, got ",
         max_action_bandwidth_half_ranges));

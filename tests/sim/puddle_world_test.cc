@@ -133,7 +133,7 @@ TEST(PuddleWorldTest, ResetIsUniformOutsideTheGoal) {
   EXPECT_NEAR(sum.y() / n, expected, 4.0 * se);
 }
 
-TEST(PuddleWorldTest, ObservationIs400FiniteIntensitiesInTheUnitRange) {
+TEST(PuddleWorldTest, ObservationIs400FiniteNonNegativeIntensities) {
   auto env = MakeWorld();
   for (const Eigen::Vector2d& p : {Eigen::Vector2d(0.5, 0.5), Eigen::Vector2d(0.0, 0.0),
                                    Eigen::Vector2d(1.0, 0.3), Eigen::Vector2d(0.123, 0.987)}) {
