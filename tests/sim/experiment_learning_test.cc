@@ -1,7 +1,9 @@
 // The short learning tests of issue 3: a few NP-REPS iterations on the pendulum and on the
 // image puddle world must clearly improve on the exploratory policy. Fixed seeds; no timing
 // assertions. Long runs are in deploy/run-experiments.sh, not here.
+#include <cstdint>
 #include <cstdio>
+#include <string>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -10,17 +12,26 @@
 namespace reps {
 namespace {
 
-TEST(ExperimentLearningTest, PendulumImprovesClearlyOnTheExploratoryPolicyInFiveIterations) {
-  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions("pendulum", "uniform");
-  ASSERT_TRUE(o.ok());
+// Trial 0 of `env`'s default protocol with `seed`, 5 updates, L features for every kernel
+// (0: the default), its progress lines printed.
+absl::StatusOr<TrialResult> FiveUpdates(const std::string& env, const std::string& init,
+                                        uint64_t seed, int features) {
+  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions(env, init);
+  if (!o.ok()) return o.status();
   o->trials = 1;
   o->iterations = 5;
-  o->seed = 7;
-  o->learner.num_features_value = o->learner.num_features_embedding =
-      o->learner.num_features_policy = 200;
-  absl::StatusOr<TrialResult> trial = RunTrial(*o, 0, [&](const IterationRecord& r) {
+  o->seed = seed;
+  if (features > 0) {
+    o->learner.num_features_value = o->learner.num_features_embedding =
+        o->learner.num_features_policy = features;
+  }
+  return RunTrial(*o, 0, [&](const IterationRecord& r) {
     std::printf("%s\n", FormatProgress(r, o->iterations).c_str());
   });
+}
+
+TEST(ExperimentLearningTest, PendulumImprovesClearlyOnTheExploratoryPolicyInFiveIterations) {
+  absl::StatusOr<TrialResult> trial = FiveUpdates("pendulum", "uniform", 7, 200);
   ASSERT_TRUE(trial.ok()) << trial.status();
   ASSERT_EQ(trial->records.size(), 6u);
   const double initial = trial->records.front().eval_mean_reward;
@@ -40,14 +51,7 @@ TEST(ExperimentLearningTest, PuddleWorldFromImagesFindsTheGoalInFiveIterations) 
   // three quarters of them, the dual's greedy weights stay within the KL bound and eta sits
   // at its floor, so nothing but the puddles is learned in five updates (about 1 trial in 10
   // of the 10-trial runs does that; README, puddle world).
-  absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions("puddle", "");
-  ASSERT_TRUE(o.ok());
-  o->trials = 1;
-  o->iterations = 5;
-  o->seed = 1;
-  absl::StatusOr<TrialResult> trial = RunTrial(*o, 0, [&](const IterationRecord& r) {
-    std::printf("%s\n", FormatProgress(r, o->iterations).c_str());
-  });
+  absl::StatusOr<TrialResult> trial = FiveUpdates("puddle", "", 1, 0);
   ASSERT_TRUE(trial.ok()) << trial.status();
   ASSERT_EQ(trial->records.size(), 6u);
   const double initial = trial->records.front().metrics.goal_fraction;
