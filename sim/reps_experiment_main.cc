@@ -85,6 +85,10 @@ ABSL_FLAG(double, value_basis_ratio, 0.0,
 ABSL_FLAG(double, max_action_bandwidth, 0.0,
           "Cap the searched action bandwidths of the embedding at this many half action ranges "
           "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
+ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
+          "Cap every searched state bandwidth (V's, the policy's) of a periodic group (an angle, "
+          "measured on (cos, sin), where no two angles are further apart than 2) at this value; "
+          "0: no cap beyond the search range.");
 ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
           "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
@@ -216,7 +220,10 @@ std::string SearchesText(const LearnerOptions& l) {
       : l.optimize_policy_bandwidths
           ? "yes"
           : absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths), ")");
-  return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ", policy);
+  return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ", policy,
+                      l.max_periodic_bandwidth > 0
+                          ? absl::StrCat(", periodic bandwidths <= ", l.max_periodic_bandwidth)
+                          : std::string());
 }
 
 int Run() {
@@ -261,6 +268,7 @@ int Run() {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
   }
   o.learner.max_action_bandwidth_half_ranges = absl::GetFlag(FLAGS_max_action_bandwidth);
+  o.learner.max_periodic_bandwidth = absl::GetFlag(FLAGS_max_periodic_bandwidth);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);

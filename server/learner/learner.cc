@@ -146,6 +146,10 @@ absl::Status LearnerOptions::Validate() const {
         "max_action_bandwidth_half_ranges must be finite and >= 0, got ",
         max_action_bandwidth_half_ranges));
   }
+  if (!std::isfinite(max_periodic_bandwidth) || max_periodic_bandwidth < 0.0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_periodic_bandwidth must be finite and >= 0, got ", max_periodic_bandwidth));
+  }
   if (!(search_step_limit > 1.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("search_step_limit must be > 1, got ", search_step_limit));
@@ -270,6 +274,24 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     }
     return params;
   };
+  // The state groups whose dims are all periodic (for max_periodic_bandwidth).
+  std::vector<bool> periodic_group(groups, true);
+  for (int d = 0; d < o.state_dim; ++d) {
+    if (!o.periodic[d]) periodic_group[o.bandwidth_groups[d]] = false;
+  }
+  auto state_params = [&](std::vector<double>& values) {
+    std::vector<SearchParameter> params = bandwidth_params(values, state_scale_);
+    if (o.max_periodic_bandwidth > 0.0) {
+      for (int g = 0; g < groups; ++g) {
+        if (!periodic_group[g]) continue;
+        SearchParameter& p = params[g];
+        p.upper = std::min(p.upper, o.max_periodic_bandwidth);
+        if (p.lower >= p.upper) p.lower = p.upper / o.search_step_limit;
+        *p.value = std::clamp(*p.value, p.lower, p.upper);
+      }
+    }
+    return params;
+  };
 
   // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
   auto t0 = Clock::now();
@@ -287,7 +309,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     }
     if (o.separate_embedding_state_bandwidths) {
       const std::vector<SearchParameter> state =
-          bandwidth_params(h.embedding_state_bandwidths, state_scale_);
+          state_params(h.embedding_state_bandwidths);
       params.insert(params.end(), state.begin(), state.end());
     }
     params.push_back(param(&h.embedding_regularizer, 1e-6, 1e3));
@@ -301,7 +323,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (o.optimize_value_bandwidths) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
-        bandwidth_params(h.value_bandwidths, state_scale_), so);
+        state_params(h.value_bandwidths), so);
   }
   diag.seconds.search_value = Seconds(t0);
 
@@ -322,7 +344,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     t0 = Clock::now();
     if (o.optimize_policy) {
       std::vector<SearchParameter> params;
-      if (o.optimize_policy_bandwidths) params = bandwidth_params(h.policy_bandwidths, state_scale_);
+      if (o.optimize_policy_bandwidths) params = state_params(h.policy_bandwidths);
       const double r2 = o.search_range * o.search_range;
       params.push_back(param(&h.policy_prior_variance, action_power_ / r2, action_power_ * r2));
       params.push_back(param(&h.policy_noise_variance, o.min_policy_noise_variance,

@@ -115,6 +115,11 @@ struct LearnerOptions {
   // range of +-50), and a model that cannot tell actions apart gives no advantage to choose
   // by. At 1 the two ends of the range still differ by a factor exp(-2) in the kernel.
   double max_action_bandwidth_half_ranges = 0.0;
+  // Upper bound on every searched state bandwidth (V's, the policy's, the embedding's own) of
+  // a group whose dims are all periodic; 0: none. Periodic dims are measured on (cos, sin),
+  // where no two angles are further apart than 2, so a bandwidth well above 2 all but ignores
+  // the angle (2: the kernel varies by a factor exp(-1/2) over the whole circle).
+  double max_periodic_bandwidth = 0.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 

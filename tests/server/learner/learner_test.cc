@@ -226,6 +226,38 @@ TEST(LearnerTest, ActionBandwidthCapBoundsTheEmbeddingSearch) {
               HasSubstr("max_action_bandwidth_half_ranges must be finite and >= 0, got -1"));
 }
 
+TEST(LearnerTest, PeriodicBandwidthCapBoundsOnlyTheAngleGroups) {
+  // theta (periodic) and theta' (not): the cap binds theta's V and policy bandwidths only.
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.max_periodic_bandwidth = 0.3;
+  auto capped = Learner::Create(o);
+  ASSERT_TRUE(capped.ok());
+  bool velocity_above_cap = false;
+  for (int k = 0; k < 3; ++k) {
+    auto r = capped->Update(window);
+    ASSERT_TRUE(r.ok()) << r.status();
+    const HyperParameters& h = r->diagnostics.hyper;
+    EXPECT_LE(h.value_bandwidths[0], 0.3 * (1 + 1e-12)) << "update " << k;
+    EXPECT_LE(h.policy_bandwidths[0], 0.3 * (1 + 1e-12)) << "update " << k;
+    velocity_above_cap = velocity_above_cap || h.value_bandwidths[1] > 0.3;
+  }
+  EXPECT_TRUE(velocity_above_cap) << "theta' is not periodic and must not be capped";
+  // Without the cap theta's bandwidths go above it on this window (else the test proves
+  // nothing).
+  o.max_periodic_bandwidth = 0.0;
+  auto free_learner = Learner::Create(o);
+  ASSERT_TRUE(free_learner.ok());
+  auto r = free_learner->Update(window);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_GT(std::max(r->diagnostics.hyper.value_bandwidths[0],
+                     r->diagnostics.hyper.policy_bandwidths[0]),
+            0.3);
+  o.max_periodic_bandwidth = std::nan("");
+  EXPECT_THAT(Message(Learner::Create(o).status()),
+              HasSubstr("max_periodic_bandwidth must be finite and >= 0, got nan"));
+}
+
 TEST(LearnerTest, FixedPolicyBandwidthsStayWhilePriorAndNoiseAreSearched) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
