@@ -86,9 +86,9 @@ ABSL_FLAG(double, max_action_bandwidth, 0.0,
           "Cap the searched action bandwidths of the embedding at this many half action ranges "
           "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
-          "Cap every searched state bandwidth (V's, the policy's) of a periodic group (an angle, "
-          "measured on (cos, sin), where no two angles are further apart than 2) at this value; "
-          "0: no cap beyond the search range.");
+          "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
+          "periodic group (an angle, measured on (cos, sin), where no two angles are further "
+          "apart than 2) at this value; 0: no cap beyond the search range.");
 ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "Give the embedding's input state kernel (the state part of psi(s, a)) its own "
           "bandwidths, searched by the embedding CV with the action bandwidths and l_C (Sec. "
