@@ -274,6 +274,13 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     }
     return params;
   };
+  // Lowers a searched value's upper bound to `cap` (its lower bound moved below the cap if the
+  // range would be empty) and brings the value inside: the two optional caps below.
+  auto cap_upper = [&](double cap, SearchParameter* p) {
+    p->upper = std::min(p->upper, cap);
+    if (p->lower >= p->upper) p->lower = p->upper / o.search_step_limit;
+    *p->value = std::clamp(*p->value, p->lower, p->upper);
+  };
   // The state groups whose dims are all periodic (for max_periodic_bandwidth).
   std::vector<bool> periodic_group(groups, true);
   for (int d = 0; d < o.state_dim; ++d) {
@@ -283,11 +290,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     std::vector<SearchParameter> params = bandwidth_params(values, state_scale_);
     if (o.max_periodic_bandwidth > 0.0) {
       for (int g = 0; g < groups; ++g) {
-        if (!periodic_group[g]) continue;
-        SearchParameter& p = params[g];
-        p.upper = std::min(p.upper, o.max_periodic_bandwidth);
-        if (p.lower >= p.upper) p.lower = p.upper / o.search_step_limit;
-        *p.value = std::clamp(*p.value, p.lower, p.upper);
+        if (periodic_group[g]) cap_upper(o.max_periodic_bandwidth, &params[g]);
       }
     }
     return params;
@@ -299,12 +302,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
     if (o.max_action_bandwidth_half_ranges > 0.0) {
       for (int a = 0; a < o.action_dim(); ++a) {
-        const double cap = o.max_action_bandwidth_half_ranges * 0.5 *
-                           (o.action_bounds.high(a) - o.action_bounds.low(a));
-        SearchParameter& p = params[a];
-        p.upper = std::min(p.upper, cap);
-        if (p.lower >= p.upper) p.lower = p.upper / o.search_step_limit;
-        *p.value = std::clamp(*p.value, p.lower, p.upper);
+        cap_upper(o.max_action_bandwidth_half_ranges * 0.5 *
+                     (o.action_bounds.high(a) - o.action_bounds.low(a)),
+                 &params[a]);
       }
     }
     if (o.separate_embedding_state_bandwidths) {
