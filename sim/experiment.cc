@@ -143,14 +143,15 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
 
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
   for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
-                             ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual}) {
+                             ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual,
+                             ValueCvCriterion::kMonteCarloReturn}) {
     if (name == ValueCvCriterionName(c)) {
       o->value_cv = c;
       return absl::OkStatus();
     }
   }
   return absl::InvalidArgumentError(
-      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual"));
+      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns"));
 }
 
 double DefaultExplorationStd(const std::string& env) {

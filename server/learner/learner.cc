@@ -57,6 +57,8 @@ const char* ValueCvCriterionName(ValueCvCriterion c) {
       return "td-predicted";
     case ValueCvCriterion::kHeldOutDual:
       return "dual";
+    case ValueCvCriterion::kMonteCarloReturn:
+      return "returns";
   }
   return "?";
 }

@@ -41,8 +41,16 @@ enum class ValueCvCriterion {
   // The dual g(eta, alpha) of Eq. 11 at the training fold's (eta, alpha) on the held-out
   // Bellman errors (predicted next values): the objective the dual's V minimises, held out.
   kHeldOutDual,
+  // Not the dual's V at all: a least-squares fit (with an intercept) of the V basis to the
+  // training fold's Monte-Carlo returns, scored by its mean squared error on the held-out
+  // returns. With resets of probability 1 - gamma after every step, the undiscounted sum of a
+  // roll-out's rewards from step t to its reset is an unbiased sample of the discounted value
+  // V^pi(s_t) of the policy that collected it, so this asks which bandwidths represent the
+  // behaviour policy's value function, without bootstrapping and without the TD error's
+  // variance term.
+  kMonteCarloReturn,
 };
-// "td", "td-predicted", "dual".
+// "td", "td-predicted", "dual", "returns".
 const char* ValueCvCriterionName(ValueCvCriterion c);
 
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied

@@ -4,6 +4,7 @@
 #include <limits>
 #include <thread>
 
+#include "Eigen/QR"
 #include "server/learner/dual.h"
 #include "server/learner/embedding.h"
 
@@ -44,6 +45,23 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     absl::StatusOr<Design> design = BuildDesign(train, h);
     if (!design.ok()) {
       total[f] = std::numeric_limits<double>::infinity();
+      return;
+    }
+    if (settings_.value_cv == ValueCvCriterion::kMonteCarloReturn) {
+      // Least squares of the training returns on [y(s), 1]; held-out mean squared error.
+      const Eigen::MatrixXd y_train = design->basis(train.states);
+      Eigen::MatrixXd x(y_train.rows(), y_train.cols() + 1);
+      x << y_train, Eigen::VectorXd::Ones(y_train.rows());
+      // Rank-revealing QR: the basis is already cut to its numerical range, the intercept may
+      // still be (nearly) in its span.
+      const Eigen::VectorXd coef = x.colPivHouseholderQr().solve(train.ReturnsToGo());
+      const Eigen::MatrixXd y_test = design->basis(test.states);
+      const Eigen::VectorXd pred =
+          y_test * coef.head(y_test.cols()) +
+          Eigen::VectorXd::Constant(y_test.rows(), coef(y_test.cols()));
+      const double sq = (pred - test.ReturnsToGo()).squaredNorm();
+      total[f] = std::isfinite(sq) ? sq : std::numeric_limits<double>::infinity();
+      count[f] = test.size();
       return;
     }
     const DualSolution sol = MinimizeDual(train.rewards, design->design, settings_.epsilon,

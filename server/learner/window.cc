@@ -52,6 +52,18 @@ absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window,
   return d;
 }
 
+Eigen::VectorXd TransitionData::ReturnsToGo() const {
+  // A roll-out's transitions are contiguous and in time order (FlattenWindow, Subset).
+  Eigen::VectorXd g(size());
+  double sum = 0.0;
+  for (int i = size() - 1; i >= 0; --i) {
+    if (i + 1 == size() || rollout[i + 1] != rollout[i]) sum = 0.0;
+    sum += rewards(i);
+    g(i) = sum;
+  }
+  return g;
+}
+
 TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   // Roll-out k owns all_states rows [initial_row[k], next initial_row) and its transitions;
   // the subset keeps the roll-outs in increasing order so that this stays true.

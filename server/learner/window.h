@@ -28,6 +28,10 @@ struct TransitionData {
   // The transitions of the given roll-outs only (indices into 0..num_rollouts-1), re-indexed
   // in increasing roll-out order.
   TransitionData Subset(const std::vector<int>& rollouts) const;
+  // n: r_i + r_{i+1} + ... up to the last transition of i's roll-out (undiscounted: with the
+  // reset probability 1 - gamma after every step this is an unbiased sample of the discounted
+  // value of s_i under the policy that collected the roll-out).
+  Eigen::VectorXd ReturnsToGo() const;
   // Rows of `m` selected by `rows`.
   static Eigen::MatrixXd Rows(const Eigen::MatrixXd& m, const std::vector<int>& rows);
 };

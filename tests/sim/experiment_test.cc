@@ -165,15 +165,17 @@ TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenS
                             "[0.4 2] prior var 100 noise var 9");
 }
 
-TEST(ExperimentOptionsTest, ValueCvCriterionParsesTheThreeNamesAndRefusesOthers) {
+TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {
   LearnerOptions o;
   for (ValueCvCriterion c : {ValueCvCriterion::kHeldOutDual, ValueCvCriterion::kSampledTdError,
-                             ValueCvCriterion::kPredictedTdError}) {
+                             ValueCvCriterion::kPredictedTdError,
+                             ValueCvCriterion::kMonteCarloReturn}) {
     ASSERT_TRUE(ApplyValueCvCriterion(ValueCvCriterionName(c), &o).ok());
     EXPECT_EQ(o.value_cv, c);
   }
   EXPECT_EQ(std::string(ValueCvCriterionName(ValueCvCriterion::kPredictedTdError)),
             "td-predicted");
+  ASSERT_TRUE(ApplyValueCvCriterion("td-predicted", &o).ok());
   const absl::Status st = ApplyValueCvCriterion("TD", &o);
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(st.message()), HasSubstr("--value_cv 'TD' is not valid"));

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "Eigen/LU"
+#include "Eigen/SVD"
 #include "client/runtime/feature_map.h"
 #include "gtest/gtest.h"
 #include "server/learner/dual.h"
@@ -359,6 +360,48 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
       ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
       EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
     }
+  }
+}
+
+TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
+  // Per fold: least squares of the training returns-to-go on [y(s), 1] (normal equations,
+  // solved here by a dense SVD), then the held-out squared error per held-out transition.
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  const HyperParameters h = Hyper();
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv = ValueCvCriterion::kMonteCarloReturn;
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  for (const auto& path : paths) {
+    const auto folds = TwoFolds(d.num_rollouts);
+    double total = 0;
+    for (int f = 0; f < 2; ++f) {
+      const TransitionData train = d.Subset(folds[1 - f]);
+      const TransitionData test = d.Subset(folds[f]);
+      auto design = path->BuildDesign(train, h);
+      ASSERT_TRUE(design.ok());
+      auto with_one = [&](const Eigen::MatrixXd& states) {
+        const Eigen::MatrixXd y = design->basis(states);
+        Eigen::MatrixXd x(y.rows(), y.cols() + 1);
+        x << y, Eigen::VectorXd::Ones(y.rows());
+        return x;
+      };
+      const Eigen::MatrixXd x = with_one(train.states);
+      const Eigen::VectorXd coef =
+          x.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(train.ReturnsToGo());
+      const Eigen::MatrixXd xt = with_one(test.states);
+      for (int i = 0; i < test.size(); ++i) {
+        const double e = xt.row(i).dot(coef) - test.ReturnsToGo()(i);
+        total += e * e;
+      }
+    }
+    const double want = total / d.size();
+    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-6 * want);
   }
 }
 

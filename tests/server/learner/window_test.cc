@@ -44,6 +44,28 @@ TEST(WindowTest, SubsetKeepsOnlyTheChosenRolloutsConsistently) {
   EXPECT_EQ(sub.rollout.back(), 1);
 }
 
+TEST(WindowTest, ReturnsToGoSumEachRolloutsRemainingRewards) {
+  const auto rollouts = testing::PendulumRollouts(4, 3, 0.8, 10);
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok());
+  // Also on a subset, whose roll-outs are re-indexed.
+  for (const TransitionData& d : {*data, data->Subset({3, 0})}) {
+    const std::vector<Rollout> kept =
+        d.num_rollouts == 4 ? rollouts : std::vector<Rollout>{rollouts[0], rollouts[3]};
+    const Eigen::VectorXd g = d.ReturnsToGo();
+    ASSERT_EQ(g.size(), d.size());
+    int i = 0;
+    for (const Rollout& r : kept) {
+      for (int t = 0; t < r.steps(); ++t, ++i) {
+        double want = 0;
+        for (int u = t; u < r.steps(); ++u) want += r.rewards(u);
+        EXPECT_NEAR(g(i), want, 1e-12 * (1 + std::abs(want))) << "transition " << i;
+      }
+    }
+    EXPECT_EQ(i, d.size());
+  }
+}
+
 TEST(WindowTest, RejectsEmptyWindowsAndBadRollouts) {
   EXPECT_THAT(std::string(FlattenWindow({}, 2, 1).status().message()),
               HasSubstr("no roll-outs"));
