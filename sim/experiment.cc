@@ -25,6 +25,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Stream ids of the experiment seed: trial t collects roll-outs from Fork(t) and seeds its
 // learner (feature maps, CV splits) from Fork(kLearnerStreams + t), so trials differ in both.
 constexpr uint64_t kLearnerStreams = 1u << 20;
+// ... and draws feedback exploration's random policies from Fork(kExplorationStreams + t).
+constexpr uint64_t kExplorationStreams = 2u << 20;
 
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnv(const ExperimentOptions& o) {
   EnvironmentOptions env_options = o.env_options;
@@ -73,7 +75,51 @@ absl::Status ExpandToCount(const char* flag, const std::string& spec, int n, con
   return absl::OkStatus();
 }
 
+// The exploration modes; `field` names the flag or option in the error.
+absl::Status CheckExplorationMode(const std::string& mode, const char* field) {
+  if (mode == "white" || mode == "feedback") return absl::OkStatus();
+  return absl::InvalidArgumentError(
+      absl::StrCat(field, " '", mode, "' is not valid; valid: white, feedback"));
+}
+
+// Feedback exploration's bandwidths for `o` (its own or the environment's default), checked
+// against the environment's `state_dim`.
+absl::StatusOr<std::vector<double>> FeedbackBandwidths(const ExperimentOptions& o,
+                                                       int state_dim) {
+  const bool own = !o.exploration_bandwidths.empty();
+  std::vector<double> b = own ? o.exploration_bandwidths : DefaultExplorationBandwidths(o.env);
+  if (static_cast<int>(b.size()) != state_dim) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "exploration_bandwidths: environment '", o.env, "' has ", state_dim, " state dims, got ",
+        b.size(), own ? "" : " (it has no default; set them)"));
+  }
+  for (std::size_t i = 0; i < b.size(); ++i) {
+    if (!(b[i] > 0.0) || !std::isfinite(b[i])) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "exploration_bandwidths[", i, "] must be positive and finite, got ", b[i]));
+    }
+  }
+  return b;
+}
+
 }  // namespace
+
+absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
+                                  ExperimentOptions* o) {
+  RETURN_IF_ERROR(CheckExplorationMode(mode, "--exploration"));
+  std::vector<double> values;
+  if (!bandwidths.empty()) {
+    if (mode != "feedback") {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "--exploration_bandwidth '", bandwidths, "' needs --exploration=feedback"));
+    }
+    ASSIGN_OR_RETURN(values,
+                     ParseNumberList("--exploration_bandwidth", bandwidths, /*allow_zero=*/false));
+  }
+  o->exploration = mode;
+  o->exploration_bandwidths = std::move(values);
+  return absl::OkStatus();
+}
 
 absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o) {
   if (spec.empty()) return absl::OkStatus();
@@ -170,6 +216,45 @@ double DefaultExplorationStd(const std::string& env) {
   return 0.0;
 }
 
+std::vector<double> DefaultExplorationBandwidths(const std::string& env) {
+  // Angles: 1 on the (cos, sin) chord (opposite angles at distance 2). Velocities: about the
+  // speeds white-noise exploration reaches, so that f changes sign across a swing.
+  if (env == "pendulum") return {1.0, 4.0};
+  if (env == "reaching") return {1.0, 1.0, 4.0, 4.0};
+  return {};
+}
+
+absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const ExperimentOptions& o,
+                                                                    const Environment& env,
+                                                                    Rng& rng) {
+  const double stddev = ExplorationStd(o);
+  if (o.exploration == "white") {
+    ASSIGN_OR_RETURN(GaussianPolicy p, GaussianPolicy::Exploratory(env.observation_dim(),
+                                                                   env.action_bounds(), stddev));
+    return std::make_shared<const GaussianPolicy>(std::move(p));
+  }
+  RETURN_IF_ERROR(CheckExplorationMode(o.exploration, "exploration:"));
+  FeatureMapSpec spec;
+  spec.periodic = env.periodic();
+  ASSIGN_OR_RETURN(spec.bandwidths, FeedbackBandwidths(o, env.observation_dim()));
+  spec.num_features = kExplorationFeatures;
+  spec.seed = rng.NextU64();
+  ASSIGN_OR_RETURN(FeatureMap features, FeatureMap::Create(std::move(spec)));
+  // z(s)^T z(s) ~ 1, so weights N(0, stddev^2) give f(s) = W^T z(s) a standard deviation of
+  // about `stddev` at every state.
+  const int action_dim = env.action_bounds().dim();
+  Eigen::MatrixXd weights(kExplorationFeatures, action_dim);
+  for (int j = 0; j < kExplorationFeatures; ++j) {
+    for (int a = 0; a < action_dim; ++a) weights(j, a) = rng.Normal(0.0, stddev);
+  }
+  ASSIGN_OR_RETURN(
+      GaussianPolicy p,
+      GaussianPolicy::Create(std::move(features), std::move(weights),
+                             Eigen::MatrixXd::Zero(kExplorationFeatures, kExplorationFeatures),
+                             0.25 * stddev * stddev, env.action_bounds()));
+  return std::make_shared<const GaussianPolicy>(std::move(p));
+}
+
 LearnerOptions DefaultLearnerOptions(const Environment& env) {
   LearnerOptions o;
   o.state_dim = env.observation_dim();
@@ -243,6 +328,10 @@ absl::Status ExperimentOptions::Validate() const {
   if (!(ExplorationStd(*this) > 0.0)) {
     return absl::InvalidArgumentError(absl::StrCat("exploration_std: environment '", env,
                                                    "' has no default; set a positive value"));
+  }
+  RETURN_IF_ERROR(CheckExplorationMode(exploration, "exploration:"));
+  if (exploration == "feedback") {
+    RETURN_IF_ERROR(FeedbackBandwidths(*this, (*e)->observation_dim()).status());
   }
   RETURN_IF_ERROR(learner.Validate());
   const Environment& environment = **e;
@@ -347,11 +436,11 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
   ASSIGN_OR_RETURN(Learner learner, Learner::Create(lo));
   Rng rng = root.Fork(static_cast<uint64_t>(trial));
 
-  ASSIGN_OR_RETURN(GaussianPolicy exploratory,
-                   GaussianPolicy::Exploratory(env->observation_dim(), env->action_bounds(),
-                                               ExplorationStd(options)));
-  std::shared_ptr<const Policy> current =
-      std::make_shared<const GaussianPolicy>(std::move(exploratory));
+  // Feedback exploration draws its random functions from a stream of its own, so the white-
+  // noise path's roll-outs are unchanged by its existence. Iteration 0 evaluates the first draw.
+  Rng explore_rng = root.Fork(kExplorationStreams + static_cast<uint64_t>(trial));
+  ASSIGN_OR_RETURN(std::shared_ptr<const Policy> current,
+                   DrawExploratoryPolicy(options, *env, explore_rng));
   int64_t version = 0;
 
   TrialResult result;
@@ -374,6 +463,9 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
   int total = 0;
   auto collect = [&](int count) -> absl::Status {
     for (int i = 0; i < count; ++i) {
+      if (version == 0 && options.exploration == "feedback" && total > 0) {
+        ASSIGN_OR_RETURN(current, DrawExploratoryPolicy(options, *env, explore_rng));
+      }
       ASSIGN_OR_RETURN(Rollout r, RunRollout(*env, *current, rng, ro));
       r.id = absl::StrCat("trial", trial, "-rollout", total);
       r.policy_version = version;

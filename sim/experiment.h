@@ -47,6 +47,18 @@ struct ExperimentOptions {
   // Standard deviation of the exploratory policy, in action units; 0: the environment's
   // default (DefaultExplorationStd).
   double exploration_std = 0.0;
+  // How the initial roll-outs explore:
+  //   white     every action drawn independently: N(0, exploration_std^2), clipped.
+  //   feedback  every initial roll-out runs its own random smooth state feedback a = f(s) + e,
+  //             f a draw from a zero-mean Gaussian process with standard deviation
+  //             exploration_std and the squared-exponential kernel of `exploration_bandwidths`
+  //             (random Fourier features, kExplorationFeatures of them), e white noise of
+  //             standard deviation exploration_std / 2; clipped. Consistent feedback pumps
+  //             energy where white noise averages out.
+  std::string exploration = "white";
+  // Per state dim, for `feedback` (angles on their (cos, sin) chord); empty: the environment's
+  // default (DefaultExplorationBandwidths).
+  std::vector<double> exploration_bandwidths;
   int max_steps = 2000;  // cap on the steps of one roll-out
 
   // Everything but the seed, which each trial derives from `seed` and its index.
@@ -74,6 +86,15 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
 LearnerOptions DefaultLearnerOptions(const Environment& env);
 // The exploratory policy's standard deviation for an environment name (0 for unknown names).
 double DefaultExplorationStd(const std::string& env);
+// The state bandwidths of `feedback` exploration for an environment name (empty if unknown).
+std::vector<double> DefaultExplorationBandwidths(const std::string& env);
+// Random features of one `feedback` exploratory policy.
+inline constexpr int kExplorationFeatures = 200;
+// One exploratory policy of `o` for `env`: the white-noise one, or (feedback) a fresh random
+// state feedback drawn from `rng`. InvalidArgument for a bad exploration setting.
+absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const ExperimentOptions& o,
+                                                                    const Environment& env,
+                                                                    Rng& rng);
 // --min_policy_noise_std: 0 leaves `o` alone; a finite s > 0 sets the floor on the policy's
 // noise variance to s^2; anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o);
@@ -94,6 +115,12 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
 // bandwidth group fixes the policy's state bandwidths (prior and noise still searched);
 // anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o);
+// --exploration and --exploration_bandwidth: `mode` white | feedback; `bandwidths` empty (the
+// environment's default) or a comma-separated list of one value per state dim (> 0), only
+// with feedback. Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
+// unchanged then.
+absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
+                                  ExperimentOptions* o);
 absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
                                 const std::string& regularizer, LearnerOptions* o);
 

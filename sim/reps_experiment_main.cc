@@ -51,6 +51,15 @@ ABSL_FLAG(double, exploration_std, 0.0,
           "Standard deviation of the initial exploratory policy (zero mean, clipped to the "
           "action bounds). 0: the environment's default (pendulum 30 Nm, reaching 25 rad/s^2, "
           "puddle 1).");
+ABSL_FLAG(std::string, exploration, "white",
+          "How the initial roll-outs explore: white (every action drawn independently with "
+          "--exploration_std) | feedback (every initial roll-out runs its own random smooth state "
+          "feedback f(s), a Gaussian-process draw of standard deviation --exploration_std, plus "
+          "white noise of half that; clipped).");
+ABSL_FLAG(std::string, exploration_bandwidth, "",
+          "State bandwidths of --exploration=feedback's random functions, one per state dim "
+          "(angles on their (cos, sin) chord), e.g. 1,4. Empty: the environment's default "
+          "(pendulum 1,4; reaching 1,1,4,4).");
 ABSL_FLAG(int, initial_rollouts, 30,
           "Roll-outs of the exploratory policy before the first update.");
 ABSL_FLAG(int, rollouts_per_iteration, 10,
@@ -294,6 +303,11 @@ int Run() {
   if (absl::GetFlag(FLAGS_exploration_std) != 0.0) {
     o.exploration_std = absl::GetFlag(FLAGS_exploration_std);
   }
+  if (absl::Status st = ApplyExplorationSpec(absl::GetFlag(FLAGS_exploration),
+                                             absl::GetFlag(FLAGS_exploration_bandwidth), &o);
+      !st.ok()) {
+    return Fail(st);
+  }
   o.initial_rollouts = absl::GetFlag(FLAGS_initial_rollouts);
   o.rollouts_per_iteration = absl::GetFlag(FLAGS_rollouts_per_iteration);
   o.window_rollouts = absl::GetFlag(FLAGS_window_rollouts);
@@ -315,9 +329,10 @@ int Run() {
 
   const std::string init_name = o.init.empty() ? "default" : o.init;
   const std::string description =
-      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration std %g, %d trials x %d iterations",
+      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s std %g, %d trials x %d iterations",
                       env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
-                      o.learner.epsilon, o.exploration_std, o.trials, o.iterations);
+                      o.learner.epsilon, o.exploration, o.exploration_std, o.trials,
+                      o.iterations);
   std::printf(
       "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
       "%d evaluation roll-outs (seed %llu); searched: %s\n",

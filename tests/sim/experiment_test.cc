@@ -419,6 +419,97 @@ TEST(RunExperimentTest, SameSeedGivesIdenticalRows) {
   EXPECT_EQ(ra[3].eval_mean_reward, ra[0].eval_mean_reward);
 }
 
+TEST(ExplorationTest, WhiteIsZeroMeanWithTheExplorationStd) {
+  const ExperimentOptions o = Defaults("pendulum");
+  auto env = MakeEnvironment("pendulum", {});
+  ASSERT_TRUE(env.ok());
+  Rng rng(3);
+  auto p = DrawExploratoryPolicy(o, **env, rng);
+  ASSERT_TRUE(p.ok()) << p.status();
+  Eigen::VectorXd mean;
+  double variance = 0;
+  (*p)->Evaluate(Eigen::Vector2d(1.0, -2.0), &mean, &variance);
+  EXPECT_EQ(mean(0), 0.0);
+  EXPECT_DOUBLE_EQ(variance, 30.0 * 30.0);
+}
+
+TEST(ExplorationTest, FeedbackDrawsSmoothRandomFunctionsOfTheStatedSpread) {
+  ExperimentOptions o = Defaults("pendulum");
+  ASSERT_TRUE(ApplyExplorationSpec("feedback", "", &o).ok());
+  auto env = MakeEnvironment("pendulum", {});
+  ASSERT_TRUE(env.ok());
+  Rng rng(5);
+  // Across draws, f at a fixed state has mean 0 and standard deviation ~30 (the RFF draw's
+  // z^T z is ~1, not exactly: 15 % slack over 400 draws); the noise is 15 (a quarter of the
+  // variance); f is smooth: a nearby state (0.05 rad, 0.2 rad/s away, far inside the
+  // bandwidths 1 and 4) moves it by a small fraction of the spread, and a state across the
+  // circle is nearly independent of it.
+  const Eigen::Vector2d s0(0.3, 1.0), near(0.35, 1.2), far(0.3 + M_PI, -3.0);
+  double sum = 0, sum_sq = 0, near_sq = 0, far_prod = 0;
+  const int draws = 400;
+  for (int k = 0; k < draws; ++k) {
+    auto p = DrawExploratoryPolicy(o, **env, rng);
+    ASSERT_TRUE(p.ok()) << p.status();
+    Eigen::VectorXd m0, m1, m2;
+    double v = 0;
+    (*p)->Evaluate(s0, &m0, &v);
+    EXPECT_DOUBLE_EQ(v, 15.0 * 15.0);
+    (*p)->Evaluate(near, &m1, &v);
+    (*p)->Evaluate(far, &m2, &v);
+    sum += m0(0);
+    sum_sq += m0(0) * m0(0);
+    near_sq += (m1(0) - m0(0)) * (m1(0) - m0(0));
+    far_prod += m0(0) * m2(0);
+  }
+  const double sd = std::sqrt(sum_sq / draws);
+  EXPECT_NEAR(sd, 30.0, 0.15 * 30.0);
+  EXPECT_LT(std::abs(sum / draws), 4 * 30.0 / std::sqrt(draws));
+  EXPECT_LT(std::sqrt(near_sq / draws), 0.15 * sd);
+  EXPECT_LT(std::abs(far_prod / draws), 0.25 * sd * sd);
+}
+
+TEST(ExplorationTest, FeedbackTrialsAreRepeatablePerSeedAndDrawsDiffer) {
+  ExperimentOptions white = Tiny();
+  white.trials = 1;
+  white.iterations = 1;
+  ExperimentOptions feedback = white;
+  ASSERT_TRUE(ApplyExplorationSpec("feedback", "1,4", &feedback).ok());
+  auto a = RunTrial(white, 0), b = RunTrial(feedback, 0), c = RunTrial(feedback, 0);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok()) << a.status() << b.status() << c.status();
+  // Another exploratory policy: another iteration-0 evaluation; repeatable per seed.
+  EXPECT_NE(a->records[0].eval_mean_reward, b->records[0].eval_mean_reward);
+  EXPECT_EQ(b->records[0].eval_mean_reward, c->records[0].eval_mean_reward);
+  EXPECT_EQ(b->records[1].eval_mean_reward, c->records[1].eval_mean_reward);
+  // Successive draws from one stream are different functions.
+  auto env = MakeEnvironment("pendulum", {});
+  ASSERT_TRUE(env.ok());
+  Rng rng(11);
+  auto p1 = DrawExploratoryPolicy(feedback, **env, rng);
+  auto p2 = DrawExploratoryPolicy(feedback, **env, rng);
+  ASSERT_TRUE(p1.ok() && p2.ok());
+  EXPECT_NE((*p1)->MeanAction(Eigen::Vector2d(M_PI, 0.0))(0),
+            (*p2)->MeanAction(Eigen::Vector2d(M_PI, 0.0))(0));
+}
+
+TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
+  ExperimentOptions o = Defaults("pendulum");
+  absl::Status st = ApplyExplorationSpec("pink", "", &o);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration 'pink' is not valid"));
+  st = ApplyExplorationSpec("white", "1,4", &o);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("needs --exploration=feedback"));
+  st = ApplyExplorationSpec("feedback", "1,-4", &o);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_bandwidth '1,-4'"));
+  EXPECT_EQ(o.exploration, "white");  // unchanged by the refusals
+  ASSERT_TRUE(ApplyExplorationSpec("feedback", "1,4,2", &o).ok());
+  st = o.Validate();
+  EXPECT_THAT(std::string(st.message()), HasSubstr("exploration_bandwidths: environment "
+                                                   "'pendulum' has 2 state dims, got 3"));
+  ExperimentOptions puddle = Defaults("puddle");
+  puddle.exploration = "feedback";
+  EXPECT_THAT(std::string(puddle.Validate().message()), HasSubstr("it has no default"));
+}
+
 TEST(RunTrialTest, RejectsInvalidOptionsBeforeAnyWork) {
   ExperimentOptions o = Tiny();
   o.window_rollouts = 0;
