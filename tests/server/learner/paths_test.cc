@@ -213,6 +213,14 @@ TEST(PathsTest, CachedObjectivesEqualFreshOnesAsParametersChange) {
   }
 }
 
+// The feature path and the kernel path with the same settings.
+std::vector<std::unique_ptr<LearnerPath>> BothPaths(const PathSettings& s) {
+  std::vector<std::unique_ptr<LearnerPath>> paths;
+  paths.push_back(MakeFeaturePath(s));
+  paths.push_back(MakeKernelPath(s));
+  return paths;
+}
+
 TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
   PathSettings s = Settings(60);
   s.gamma = 0.95;
@@ -220,9 +228,7 @@ TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
   const TransitionData& d = *flat;
-  std::vector<std::unique_ptr<LearnerPath>> paths;
-  paths.push_back(MakeFeaturePath(s));
-  paths.push_back(MakeKernelPath(s));
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     const double td = path->TdCvError(d, h);
     EXPECT_TRUE(std::isfinite(td));
@@ -237,9 +243,7 @@ TEST(PathsTest, PredictNextReproducesTheDesignAtTheTrainingSamples) {
   s.gamma = 0.93;
   const HyperParameters h = Hyper();
   const TransitionData d = Data(5, 11);
-  std::vector<std::unique_ptr<LearnerPath>> paths;
-  paths.push_back(MakeFeaturePath(s));
-  paths.push_back(MakeKernelPath(s));
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     auto design = path->BuildDesign(d, h);
     ASSERT_TRUE(design.ok()) << design.status();
@@ -258,9 +262,7 @@ TEST(PathsTest, EmbeddingStateBandwidthsEqualToVsGiveTheTiedDesign) {
   same.embedding_state_bandwidths = tied.value_bandwidths;
   other.embedding_state_bandwidths = {0.3, 4.0};
   const TransitionData d = Data(5, 15);
-  std::vector<std::unique_ptr<LearnerPath>> paths;
-  paths.push_back(MakeFeaturePath(s));
-  paths.push_back(MakeKernelPath(s));
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     auto a = path->BuildDesign(d, tied), b = path->BuildDesign(d, same),
          c = path->BuildDesign(d, other);
@@ -352,9 +354,7 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
     PathSettings s = Settings(60);
     s.gamma = 0.95;
     s.value_cv = target;
-    std::vector<std::unique_ptr<LearnerPath>> paths;
-    paths.push_back(MakeFeaturePath(s));
-    paths.push_back(MakeKernelPath(s));
+    const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
     for (const auto& path : paths) {
       const double want = SlowTdCvError(*path, d, h, target == ValueCvCriterion::kPredictedTdError);
       ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
@@ -364,8 +364,8 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
 }
 
 TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
-  // Per fold: least squares of the training returns-to-go on [y(s), 1] (normal equations,
-  // solved here by a dense SVD), then the held-out squared error per held-out transition.
+  // Per fold: least squares of the training returns-to-go on [y(s), 1] (solved here by an
+  // SVD), then the held-out squared error per held-out transition.
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
   const TransitionData& d = *flat;
@@ -373,9 +373,7 @@ TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
   PathSettings s = Settings(60);
   s.gamma = 0.95;
   s.value_cv = ValueCvCriterion::kMonteCarloReturn;
-  std::vector<std::unique_ptr<LearnerPath>> paths;
-  paths.push_back(MakeFeaturePath(s));
-  paths.push_back(MakeKernelPath(s));
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     const auto folds = TwoFolds(d.num_rollouts);
     double total = 0;
@@ -417,9 +415,7 @@ TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
   s.gamma = 0.95;
   s.alpha_l2 = 1e-3;
   s.value_cv = ValueCvCriterion::kHeldOutDual;
-  std::vector<std::unique_ptr<LearnerPath>> paths;
-  paths.push_back(MakeFeaturePath(s));
-  paths.push_back(MakeKernelPath(s));
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     const auto folds = TwoFolds(d.num_rollouts);
     double total = 0;
