@@ -273,6 +273,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   step_ = 0;
   observations_.clear();
   actions_.clear();
+  raw_actions_.clear();
   rewards_.clear();
   clipped_.clear();
   measured_.clear();
@@ -376,6 +377,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ControlStep(const Frame& fr
   stats_.latency.Add(commanded - frame.timestamp);
   const double reward = options_.reward(theta, u);
   actions_.push_back(u);
+  raw_actions_.push_back(a.raw(0));
   rewards_.push_back(reward);
   clipped_.push_back(a.clipped ? 1 : 0);
   measured_.push_back({theta, theta_dot, fb.applied});
@@ -460,6 +462,7 @@ void ControlLoop::EndRollout(bool completed) {
   // An action whose next observation never arrived (in time) is not a transition.
   if (!actions_.empty() && actions_.size() == observations_.size()) {
     actions_.pop_back();
+    raw_actions_.pop_back();
     rewards_.pop_back();
     clipped_.pop_back();
     measured_.pop_back();
@@ -475,9 +478,11 @@ void ControlLoop::EndRollout(bool completed) {
     r.observations.resize(steps + 1, dim);
     for (int i = 0; i <= steps; ++i) r.observations.row(i) = observations_[i].transpose();
     r.actions.resize(steps, 1);
+    r.raw_actions.resize(steps, 1);
     r.rewards.resize(steps);
     for (int i = 0; i < steps; ++i) {
       r.actions(i, 0) = actions_[i];
+      r.raw_actions(i, 0) = raw_actions_[i];
       r.rewards(i) = rewards_[i];
     }
     r.clipped = clipped_;
@@ -498,6 +503,7 @@ void ControlLoop::EndRollout(bool completed) {
   }
   observations_.clear();
   actions_.clear();
+  raw_actions_.clear();
   rewards_.clear();
   clipped_.clear();
   measured_.clear();

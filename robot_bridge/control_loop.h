@@ -245,7 +245,7 @@ class ControlLoop {
   int64_t policy_version_ = 0;
   int step_ = 0;
   std::vector<Eigen::VectorXd> observations_;
-  std::vector<double> actions_, rewards_;
+  std::vector<double> actions_, raw_actions_, rewards_;  // applied u, its Gaussian draw, r
   std::vector<uint8_t> clipped_;
   std::vector<std::array<double, 3>> measured_;  // per step: theta, theta_dot, applied torque
 };

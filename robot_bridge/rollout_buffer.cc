@@ -25,7 +25,7 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
 constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
 // 1: no measurements; 2 (written now) appends the measurement section after `clipped`. Both
 // are read, so files buffered by an older bridge are still sent after an upgrade.
-constexpr uint32_t kFormatVersion = 2;
+constexpr uint32_t kFormatVersion = 3;
 constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
 constexpr char kSuffix[] = ".rollout";
 constexpr char kTmpPrefix[] = ".tmp_";
@@ -191,6 +191,13 @@ std::string EncodeRollout(const Rollout& r) {
     const Eigen::RowVectorXd row = r.measurements.row(i);
     PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
   }
+  // Version 3: the policy's draws before clipping (rows x cols, row-major; 0 x 0 for none).
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.rows()));
+  Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.cols()));
+  for (Eigen::Index i = 0; i < r.raw_actions.rows(); ++i) {
+    const Eigen::RowVectorXd row = r.raw_actions.row(i);
+    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
+  }
   Put<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
@@ -217,7 +224,7 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
        {rd.GetBytes("magic", magic, sizeof(magic)), rd.Get("format_version", &version)}) {
     if (!s.ok()) return s;
   }
-  if (version != 1 && version != kFormatVersion) {
+  if (version < 1 || version > kFormatVersion) {
     return absl::DataLossError(absl::StrCat("roll-out file format_version is ", version,
                                             "; this build reads 1 to ", kFormatVersion));
   }
@@ -279,8 +286,10 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
        {rd.Get("measurements.rows", &mrows), rd.Get("measurements.cols", &mcols)}) {
     if (!s.ok()) return s;
   }
+  // Version 3 has the raw-action section after the measurements.
+  const uint64_t mbytes = mrows * mcols * sizeof(double);
   if (mrows > kMaxElements || mcols > static_cast<uint64_t>(Rollout::kMaxMeasurements) ||
-      body.size() - rd.pos() != mrows * mcols * sizeof(double)) {
+      (version == 2 ? body.size() - rd.pos() != mbytes : body.size() - rd.pos() < mbytes)) {
     return absl::DataLossError(absl::StrCat(
         "roll-out file '", r.id, "' has a ", mrows, " x ", mcols, " measurement section in ",
         body.size() - rd.pos(), " bytes"));
@@ -290,6 +299,30 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
     row.resize(static_cast<Eigen::Index>(mcols));
     (void)rd.GetBytes("measurements", row.data(), mcols * sizeof(double));
     r.measurements.row(static_cast<Eigen::Index>(i)) = row;
+  }
+  if (version >= 3) {
+    uint64_t rrows = 0, rcols = 0;
+    for (absl::Status s : {rd.Get("raw_actions.rows", &rrows), rd.Get("raw_actions.cols", &rcols)}) {
+      if (!s.ok()) return s;
+    }
+    if (rrows > kMaxElements || rcols > kMaxElements ||
+        body.size() - rd.pos() != rrows * rcols * sizeof(double)) {
+      return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "' has a ", rrows, " x ",
+                                              rcols, " raw_actions section in ",
+                                              body.size() - rd.pos(), " bytes"));
+    }
+    r.raw_actions.resize(static_cast<Eigen::Index>(rrows), static_cast<Eigen::Index>(rcols));
+    for (uint64_t i = 0; i < rrows; ++i) {
+      row.resize(static_cast<Eigen::Index>(rcols));
+      (void)rd.GetBytes("raw_actions", row.data(), rcols * sizeof(double));
+      r.raw_actions.row(static_cast<Eigen::Index>(i)) = row;
+    }
+    if (r.raw_actions.size() != 0 &&
+        (r.raw_actions.rows() != r.actions.rows() || r.raw_actions.cols() != r.actions.cols())) {
+      return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "': raw_actions is ",
+                                              rrows, " x ", rcols, " for ", r.actions.rows(),
+                                              " x ", r.actions.cols(), " actions"));
+    }
   }
   // A section that is well-formed bytes but not a valid measurement table (names and columns
   // disagree, rows != steps, NaN) is damage: quarantined, never sent.
@@ -342,6 +375,12 @@ absl::Status RolloutBuffer::Put(const Rollout& r) {
         "roll-out id '", r.id, "' is not 1-200 characters of [A-Za-z0-9._-] not starting with '.'"));
   }
   if (absl::Status s = r.ValidateMeasurements(); !s.ok()) return s;
+  if (r.raw_actions.size() != 0 &&
+      (r.raw_actions.rows() != r.actions.rows() || r.raw_actions.cols() != r.actions.cols())) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "roll-out '", r.id, "': raw_actions is ", r.raw_actions.rows(), " x ",
+        r.raw_actions.cols(), " for ", r.actions.rows(), " x ", r.actions.cols(), " actions"));
+  }
   const std::string bytes = EncodeRollout(r);
   absl::MutexLock lock(&mu_);
   for (const auto& [order, entry] : entries_) {

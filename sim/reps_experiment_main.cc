@@ -107,6 +107,9 @@ ABSL_FLAG(bool, separate_embedding_bandwidths, false,
 ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
           "action units); 0: the learner's default (1e-2).");
+ABSL_FLAG(bool, fit_applied_actions, false,
+          "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
+          "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances) and the dimension of V's basis in the dual.");
@@ -285,6 +288,7 @@ int Run() {
       !st.ok()) {
     return Fail(st);
   }
+  o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);
       !st.ok()) {

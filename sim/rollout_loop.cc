@@ -84,6 +84,7 @@ absl::StatusOr<Rollout> RunRollout(Environment& env, const Policy& policy, Rng& 
   capacity = std::max(1, std::min(capacity, options.max_steps));
   Eigen::MatrixXd obs(capacity + 1, obs_dim);
   Eigen::MatrixXd actions(capacity, act_dim);
+  Eigen::MatrixXd raw_actions(capacity, act_dim);
   Eigen::VectorXd rewards(capacity);
   std::vector<uint8_t> clipped;
   clipped.reserve(capacity);
@@ -101,12 +102,14 @@ absl::StatusOr<Rollout> RunRollout(Environment& env, const Policy& policy, Rng& 
       capacity = std::min(2 * capacity, options.max_steps);
       obs.conservativeResize(capacity + 1, Eigen::NoChange);
       actions.conservativeResize(capacity, Eigen::NoChange);
+      raw_actions.conservativeResize(capacity, Eigen::NoChange);
       rewards.conservativeResize(capacity);
     }
     const ActionSample sample = policy.Sample(current, policy_rng);
     StepResult result = env.Step(sample.action, env_rng);
     if (absl::Status s = CheckObservation(env, result.observation, t + 1); !s.ok()) return s;
     actions.row(t) = sample.action.transpose();
+    raw_actions.row(t) = sample.raw.transpose();
     rewards(t) = result.reward;
     clipped.push_back(sample.clipped ? 1 : 0);
     obs.row(t + 1) = result.observation.transpose();
@@ -139,6 +142,7 @@ absl::StatusOr<Rollout> RunRollout(Environment& env, const Policy& policy, Rng& 
   Rollout rollout;
   rollout.observations = obs.topRows(t + 1);
   rollout.actions = actions.topRows(t);
+  rollout.raw_actions = raw_actions.topRows(t);
   rollout.rewards = rewards.head(t);
   rollout.clipped = std::move(clipped);
   rollout.ended_by_reset = ended_by_reset;

@@ -187,6 +187,12 @@ void RolloutToProto(const Rollout& r, uint64_t feature_map_fingerprint, v1::Roll
       out->add_actions(static_cast<float>(r.actions(t, d)));
     }
   }
+  out->mutable_raw_actions()->Reserve(static_cast<int>(r.raw_actions.size()));
+  for (Eigen::Index t = 0; t < r.raw_actions.rows(); ++t) {
+    for (Eigen::Index d = 0; d < r.raw_actions.cols(); ++d) {
+      out->add_raw_actions(static_cast<float>(r.raw_actions(t, d)));
+    }
+  }
   out->mutable_rewards()->Reserve(static_cast<int>(r.rewards.size()));
   for (Eigen::Index t = 0; t < r.rewards.size(); ++t) out->add_rewards(r.rewards(t));
   for (uint8_t c : r.clipped) out->add_clipped(c != 0);
@@ -218,6 +224,11 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
                                 " values; expected ", t * action_dim, " = ", t, " steps x ",
                                 action_dim, " action dims, row-major"));
   }
+  if (in.raw_actions_size() != 0 && in.raw_actions_size() != t * action_dim) {
+    return Invalid(absl::StrCat("rollout '", in.id(), "': raw_actions has ",
+                                in.raw_actions_size(), " values; expected 0 or ", t * action_dim,
+                                " = ", t, " steps x ", action_dim, " action dims, row-major"));
+  }
   if (in.clipped_size() != 0 && in.clipped_size() != t) {
     return Invalid(absl::StrCat("rollout '", in.id(), "': clipped has ", in.clipped_size(),
                                 " values; expected 0 or ", t, " (one per step)"));
@@ -236,6 +247,13 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
   k = 0;
   for (int64_t i = 0; i < t; ++i) {
     for (int d = 0; d < action_dim; ++d) r.actions(i, d) = in.actions(k++);
+  }
+  if (in.raw_actions_size() != 0) {
+    r.raw_actions.resize(t, action_dim);
+    k = 0;
+    for (int64_t i = 0; i < t; ++i) {
+      for (int d = 0; d < action_dim; ++d) r.raw_actions(i, d) = in.raw_actions(k++);
+    }
   }
   r.rewards = Eigen::Map<const Eigen::VectorXd>(in.rewards().data(), t);
   r.clipped.assign(in.clipped().begin(), in.clipped().end());

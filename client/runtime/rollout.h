@@ -21,6 +21,11 @@ struct Rollout {
   int64_t policy_version = 0;    // version of the policy that produced it (0: exploratory)
   Eigen::MatrixXd observations;  // (T + 1) x observation dims
   Eigen::MatrixXd actions;       // T x action dims: the applied actions, after clipping
+  // T x action dims, or empty: the policy's Gaussian draws before clipping (ActionSample::raw).
+  // The learner fits the next policy to these (Sec. 2.4: the weights p/q are over the draws of
+  // the Gaussian q, and clipping is part of what the system does with them); empty means the
+  // draws are not known and the applied actions stand in for them.
+  Eigen::MatrixXd raw_actions;
   Eigen::VectorXd rewards;       // T
   std::vector<uint8_t> clipped;  // T: 1 where any action dim was clipped at that step
   bool ended_by_reset = true;    // false when cut short (length cap, safe hold, shutdown)

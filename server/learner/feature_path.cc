@@ -66,7 +66,7 @@ class FeaturePath : public LearnerPath {
                                          const HyperParameters& h) const override {
     ASSIGN_OR_RETURN(FeatureMap map, PolicyMap(h));
     const Eigen::VectorXd w = NormalizePolicyWeights(weights);
-    const FeatureStats stats = AccumulateFeatureStats(map, data.states, w, data.actions);
+    const FeatureStats stats = AccumulateFeatureStats(map, data.states, w, data.policy_actions);
     ASSIGN_OR_RETURN(GaussianPolicy policy,
                      FitFeaturePolicyFromStats(map, stats.gram, stats.cross,
                                                h.policy_prior_variance, h.policy_noise_variance,
@@ -147,7 +147,7 @@ class FeaturePath : public LearnerPath {
       const RangeEigen re = RangeEigenDecomposition(WeightedGramOfColumns(phi, w), 1e-10);
       c.f = phi * re.vectors;  // n x k
       c.eigenvalues = re.eigenvalues;
-      c.fwa = c.f.transpose() * (w.asDiagonal() * data.actions);  // k x A
+      c.fwa = c.f.transpose() * (w.asDiagonal() * data.policy_actions);  // k x A
       c.policy_key = h.policy_bandwidths;
       c.policy_valid = true;
     }
@@ -161,7 +161,7 @@ class FeaturePath : public LearnerPath {
     for (const std::vector<int>& rows : fold_rows) {
       if (rows.empty()) continue;
       const Eigen::MatrixXd ff = TransitionData::Rows(f, rows);        // n_f x k
-      const Eigen::MatrixXd af = TransitionData::Rows(data.actions, rows);
+      const Eigen::MatrixXd af = TransitionData::Rows(data.policy_actions, rows);
       Eigen::VectorXd wf(rows.size());
       for (std::size_t j = 0; j < rows.size(); ++j) wf(j) = w(rows[j]);
       const Eigen::VectorXd sw = (beta * wf).cwiseSqrt();

@@ -60,7 +60,7 @@ class KernelPath : public LearnerPath {
                                          const Eigen::VectorXd& weights,
                                          const HyperParameters& h) const override {
     ASSIGN_OR_RETURN(KernelPolicy policy,
-                     KernelPolicy::Fit(PolicyKernel(h), data.states, data.actions, weights,
+                     KernelPolicy::Fit(PolicyKernel(h), data.states, data.policy_actions, weights,
                                        h.policy_noise_variance, settings_.bounds));
     FittedPolicy out;
     out.policy = std::make_shared<KernelPolicy>(std::move(policy));
@@ -112,7 +112,7 @@ class KernelPath : public LearnerPath {
     a.diagonal() += l * w.cwiseInverse();
     Eigen::LLT<Eigen::MatrixXd> llt(a);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-    const Eigen::MatrixXd ba = llt.solve(data.actions);  // B a
+    const Eigen::MatrixXd ba = llt.solve(data.policy_actions);  // B a
     std::vector<std::vector<int>> fold_rows(data.num_rollouts);
     for (int i = 0; i < data.size(); ++i) fold_rows[data.rollout[i]].push_back(i);
     double loss = 0.0;
@@ -124,7 +124,7 @@ class KernelPath : public LearnerPath {
       const Eigen::MatrixXd z = llt.matrixL().solve(e);
       Eigen::LLT<Eigen::MatrixXd> block(z.transpose() * z);  // B_ff
       if (block.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
-      const Eigen::MatrixXd af = TransitionData::Rows(data.actions, rows);
+      const Eigen::MatrixXd af = TransitionData::Rows(data.policy_actions, rows);
       const Eigen::MatrixXd mean = af - block.solve(TransitionData::Rows(ba, rows));
       const Eigen::MatrixXd cov = block.solve(Eigen::MatrixXd::Identity(nf, nf));
       Eigen::VectorXd var(nf), wf(nf);

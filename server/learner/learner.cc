@@ -174,7 +174,8 @@ absl::StatusOr<Learner> Learner::Create(LearnerOptions options) {
 absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window) {
   const auto start = Clock::now();
   const LearnerOptions& o = options_;
-  ASSIGN_OR_RETURN(const TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
   const bool searching = o.optimize_embedding || o.optimize_value_bandwidths || o.optimize_policy;
   if (searching && data.num_rollouts < 2) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -231,7 +232,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   for (int a = 0; a < o.action_dim(); ++a) {
     median_action[a] = MedianBandwidth(data.actions, {a}, std::vector<bool>(o.action_dim(), false));
   }
-  const double action_scale = std::max(MeanSquare(data.actions), 1e-8);
+  const double action_scale = std::max(MeanSquare(data.policy_actions), 1e-8);
   if (state_scale_.empty()) {
     state_scale_ = median_state;
     action_scale_ = median_action;

@@ -108,6 +108,13 @@ struct LearnerOptions {
   // With optimize_policy: false keeps hyper.policy_bandwidths fixed (V's when empty) while the
   // prior and noise variances are still searched.
   bool optimize_policy_bandwidths = true;
+  // What the policy (and its CV) is fitted to: true, the Gaussian draws before clipping where
+  // the roll-outs carry them (Rollout::raw_actions; Sec. 2.4's weights are over the draws of
+  // the Gaussian policy q, and clipping belongs to the system), false, the applied (clipped)
+  // actions. A Gaussian fitted to clipped draws has its mean pulled inside the bounds and its
+  // variance shrunk (N(0, 30^2) clipped at +-30 has sd 21.5), every update. The transition
+  // model always uses the applied actions.
+  bool fit_policy_to_draws = true;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances; for variances the mean squared action), fixed at the first

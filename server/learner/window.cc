@@ -29,6 +29,7 @@ absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window,
   d.num_rollouts = static_cast<int>(window.size());
   d.states.resize(n, state_dim);
   d.actions.resize(n, action_dim);
+  d.policy_actions.resize(n, action_dim);
   d.rewards.resize(n);
   d.all_states.resize(m, state_dim);
   d.state_row.resize(n);
@@ -42,6 +43,7 @@ absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window,
     for (int t = 0; t < r.steps(); ++t, ++i) {
       d.states.row(i) = r.observations.row(t);
       d.actions.row(i) = r.actions.row(t);
+      d.policy_actions.row(i) = r.raw_actions.size() != 0 ? r.raw_actions.row(t) : r.actions.row(t);
       d.rewards(i) = r.rewards(t);
       d.state_row[i] = row + t;
       d.next_row[i] = row + t + 1;
@@ -90,6 +92,7 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   d.all_states = Rows(all_states, rows);
   d.states = Rows(states, trans);
   d.actions = Rows(actions, trans);
+  d.policy_actions = Rows(policy_actions, trans);
   d.rewards.resize(trans.size());
   for (std::size_t j = 0; j < trans.size(); ++j) {
     const int i = trans[j];

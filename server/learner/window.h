@@ -15,7 +15,10 @@ namespace reps {
 
 struct TransitionData {
   Eigen::MatrixXd states;        // n x state dims: s_i
-  Eigen::MatrixXd actions;       // n x action dims: a_i
+  Eigen::MatrixXd actions;       // n x action dims: a_i, as applied (after clipping)
+  // n x action dims: what the policy fit regresses on, the Gaussian draws before clipping
+  // where the roll-out recorded them (Rollout::raw_actions), else a_i.
+  Eigen::MatrixXd policy_actions;
   Eigen::VectorXd rewards;       // n: r_i
   Eigen::MatrixXd all_states;    // M x state dims: every observation of every roll-out
   std::vector<int> state_row;    // n: row of s_i in all_states

@@ -172,6 +172,12 @@ TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   // Nothing moves in the fake images: every difference image is zero.
   EXPECT_EQ(r.observations.middleCols(300, 300).cwiseAbs().maxCoeff(), 0.0);
   for (int t = 0; t < 50; ++t) EXPECT_EQ(r.actions(t, 0), rig.steps[t].u);
+  // The policy's Gaussian draws travel with the roll-out; clipped to the increment bound they
+  // are the applied increments.
+  ASSERT_EQ(r.raw_actions.rows(), 50);
+  for (int t = 0; t < 50; ++t) {
+    EXPECT_EQ(r.clipped[t] == 0, r.raw_actions(t, 0) == r.actions(t, 0)) << t;
+  }
 }
 
 TEST(ControlLoopTest, ResetsEveryFiftyStepsCyclingThroughTheTenStartAngles) {

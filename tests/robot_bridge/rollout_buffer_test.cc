@@ -41,10 +41,12 @@ Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
     for (int j = 0; j < obs_dim; ++j) r.observations(i, j) = 0.1 * i - 0.01 * j + 1e-17 * i * j;
   }
   r.actions.resize(steps, 1);
+  r.raw_actions.resize(steps, 1);
   r.rewards.resize(steps);
   r.clipped.resize(steps);
   for (int i = 0; i < steps; ++i) {
     r.actions(i, 0) = -0.3 * i;
+    r.raw_actions(i, 0) = -0.3 * i - (i == 1 ? 0.25 : 0.0);  // step 1's draw was clipped
     r.rewards(i) = 0.5 / (i + 1);
     r.clipped[i] = i == 1;
   }
@@ -70,6 +72,7 @@ void ExpectSame(const Rollout& a, const Rollout& b) {
   EXPECT_EQ(a.ended_by_reset, b.ended_by_reset);
   EXPECT_EQ(a.observations, b.observations);  // bit-for-bit
   EXPECT_EQ(a.actions, b.actions);
+  EXPECT_EQ(a.raw_actions, b.raw_actions);
   EXPECT_EQ(a.rewards, b.rewards);
   EXPECT_EQ(a.clipped, b.clipped);
   EXPECT_EQ(a.measurement_names, b.measurement_names);
@@ -89,9 +92,11 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   Rollout r = MakeRollout("old-1", 5, 3);
   r.measurement_names.clear();
   r.measurements.resize(0, 0);
+  r.raw_actions.resize(0, 0);
   std::string bytes = EncodeRollout(r);
-  // Drop the checksum and the empty measurement section (3 x uint64), set version 1, re-sum.
-  bytes.resize(bytes.size() - 8 - 24);
+  // Drop the checksum, the empty raw-action section (2 x uint64) and the empty measurement
+  // section (3 x uint64), set version 1, re-sum.
+  bytes.resize(bytes.size() - 8 - 16 - 24);
   const uint32_t one = 1;
   bytes.replace(8, 4, reinterpret_cast<const char*>(&one), 4);
   const uint64_t sum = ReferenceFnv1a(bytes);
@@ -106,7 +111,34 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   const uint64_t sum9 = ReferenceFnv1a(bytes);
   bytes.append(reinterpret_cast<const char*>(&sum9), 8);
   EXPECT_THAT(DecodeRollout(bytes).status().message(),
-              HasSubstr("format_version is 9; this build reads 1 to 2"));
+              HasSubstr("format_version is 9; this build reads 1 to 3"));
+}
+
+// Format 2 (measurements, no raw actions) is read too: the roll-out comes back without draws
+// and the learner fits its policy to the applied actions.
+TEST(RolloutEncodingTest, ReadsFormatTwoFilesWithoutRawActions) {
+  Rollout r = MakeRollout("old-2", 5, 3);
+  r.raw_actions.resize(0, 0);
+  std::string bytes = EncodeRollout(r);
+  bytes.resize(bytes.size() - 8 - 16);
+  const uint32_t two = 2;
+  bytes.replace(8, 4, reinterpret_cast<const char*>(&two), 4);
+  const uint64_t sum = ReferenceFnv1a(bytes);
+  bytes.append(reinterpret_cast<const char*>(&sum), 8);
+  absl::StatusOr<Rollout> back = DecodeRollout(bytes);
+  ASSERT_TRUE(back.ok()) << back.status();
+  ExpectSame(r, *back);
+  EXPECT_EQ(back->raw_actions.size(), 0);
+}
+
+TEST(RolloutEncodingTest, RejectsARawActionSectionOfTheWrongShape) {
+  Rollout r = MakeRollout("raw-1", 4, 3);
+  r.raw_actions.resize(3, 1);  // 3 draws for 4 steps
+  EXPECT_THAT(DecodeRollout(EncodeRollout(r)).status().message(),
+              HasSubstr("raw_actions is 3 x 1 for 4 x 1 actions"));
+  auto buffer = RolloutBuffer::Open(FreshDir("bad_raw"));
+  ASSERT_TRUE(buffer.ok());
+  EXPECT_EQ((*buffer)->Put(r).code(), absl::StatusCode::kInvalidArgument);
 }
 
 // A checksum-valid file whose measurement section is not a valid table is refused as damage,

@@ -149,6 +149,7 @@ TEST(ConvertTest, RolloutRoundTrip) {
   EXPECT_EQ(back->actions, r.actions);
   EXPECT_EQ(back->rewards, r.rewards);
   EXPECT_EQ(back->clipped, r.clipped);
+  EXPECT_EQ(back->raw_actions.size(), 0);  // none sent, none received
   EXPECT_FALSE(back->ended_by_reset);
   EXPECT_TRUE(back->Validate(2, 1, 10).ok());
 }
@@ -182,6 +183,31 @@ TEST(ConvertTest, MeasurementsRoundTripRowMajor) {
   m.set_measurements(3, std::nanf(""));
   EXPECT_THAT(std::string(RolloutFromProto(m, 2, 1).status().message()),
               HasSubstr("measurements[1][1] is nan"));
+}
+
+TEST(ConvertTest, RawActionsRoundTripAndAreCheckedLikeActions) {
+  Rollout r = MakeRollout();
+  r.raw_actions.resize(3, 1);
+  r.raw_actions << 41.5, -0.5, 1.75;  // the first step's draw was clipped to 30
+  v1::Rollout msg;
+  RolloutToProto(r, 0, &msg);
+  ASSERT_EQ(msg.raw_actions_size(), 3);
+  absl::StatusOr<Rollout> back = RolloutFromProto(msg, 2, 1);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->raw_actions, r.raw_actions);
+  EXPECT_TRUE(back->Validate(2, 1).ok());
+  v1::Rollout m = msg;
+  m.add_raw_actions(0.f);
+  EXPECT_THAT(std::string(RolloutFromProto(m, 2, 1).status().message()),
+              HasSubstr("raw_actions has 4 values; expected 0 or 3 = 3 steps x 1 action dims"));
+  m = msg;
+  m.set_raw_actions(2, std::nanf(""));
+  absl::StatusOr<Rollout> bad = RolloutFromProto(m, 2, 1);  // shapes only; values by Validate
+  ASSERT_TRUE(bad.ok());
+  EXPECT_THAT(std::string(bad->Validate(2, 1).message()), HasSubstr("raw_actions[2][0] is nan"));
+  r.raw_actions.resize(2, 1);
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()),
+              HasSubstr("raw_actions must be empty or 3 x 1 (steps x action dims), got 2 x 1"));
 }
 
 TEST(RolloutValidateTest, MeasurementsNeedOneRowPerStepAndOneColumnPerName) {

@@ -92,10 +92,15 @@ TEST(RolloutLoopTest, RecordsTheClippedActionAndFlagsTheClip) {
   int clipped = 0, total = 0;
   for (const Rollout& r : *rollouts) {
     ASSERT_EQ(r.clipped.size(), static_cast<size_t>(r.steps()));
+    ASSERT_EQ(r.raw_actions.rows(), r.steps());
+    ASSERT_EQ(r.raw_actions.cols(), 1);
     for (int t = 0; t < r.steps(); ++t) {
       const double a = r.actions(t, 0);
       ASSERT_LE(std::abs(a), 30.0);
       EXPECT_EQ(r.clipped[t] == 1, std::abs(a) == 30.0) << a;
+      // The Gaussian draw behind it: the applied action is the draw clipped.
+      EXPECT_EQ(a, std::clamp(r.raw_actions(t, 0), -30.0, 30.0));
+      EXPECT_EQ(r.clipped[t] == 1, std::abs(r.raw_actions(t, 0)) > 30.0);
       clipped += r.clipped[t];
       ++total;
     }

@@ -81,6 +81,81 @@ TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
   }
 }
 
+// Draws of N(0, 4^2) applied clipped to +-5, rewarded by how close the applied action is to
+// the bound 5: the draws beyond 5 all earn the best reward.
+std::vector<Rollout> ClippedBanditRollouts(int count, uint64_t seed) {
+  Rng rng(seed);
+  std::vector<Rollout> out;
+  for (int k = 0; k < count; ++k) {
+    const int steps = 10;
+    Rollout r;
+    r.observations.resize(steps + 1, 1);
+    r.actions.resize(steps, 1);
+    r.raw_actions.resize(steps, 1);
+    r.rewards.resize(steps);
+    double s = rng.Uniform(-1, 1);
+    r.observations(0, 0) = s;
+    for (int t = 0; t < steps; ++t) {
+      r.raw_actions(t, 0) = rng.Normal(0.0, 4.0);
+      r.actions(t, 0) = std::clamp(r.raw_actions(t, 0), -5.0, 5.0);
+      r.rewards(t) = -(r.actions(t, 0) - 5.0) * (r.actions(t, 0) - 5.0);
+      s = std::clamp(s + 0.1 * rng.Normal(), -1.0, 1.0);
+      r.observations(t + 1, 0) = s;
+    }
+    out.push_back(std::move(r));
+  }
+  return out;
+}
+
+TEST(LearnerTest, FitsThePolicyToTheGaussianDrawsNotTheClippedActions) {
+  LearnerOptions o;
+  o.state_dim = 1;
+  o.periodic = {false};
+  o.action_bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
+  o.gamma = 0.9;
+  o.num_features_value = o.num_features_embedding = o.num_features_policy = 50;
+  o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = false;
+  // The same prior and noise for every fit (by default they start from the policy targets'
+  // mean square, which differs between draws and clipped actions).
+  o.hyper.policy_prior_variance = 25.0;
+  o.hyper.policy_noise_variance = 1.0;
+  const std::vector<Rollout> with_draws = ClippedBanditRollouts(20, 2);
+  std::vector<Rollout> without = with_draws;
+  for (Rollout& r : without) r.raw_actions.resize(0, 0);
+  LearnerOptions applied = o;
+  applied.fit_policy_to_draws = false;
+  auto a = Learner::Create(o), b = Learner::Create(applied), c = Learner::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok() && c.ok());
+  auto ra = a->Update(with_draws), rb = b->Update(with_draws), rc = c->Update(without);
+  ASSERT_TRUE(ra.ok() && rb.ok() && rc.ok());
+  ASSERT_TRUE(ra->feature_policy && rb->feature_policy && rc->feature_policy);
+  // The dual sees the applied actions only: the same weights all three times.
+  EXPECT_EQ(ra->weights, rb->weights);
+  EXPECT_EQ(ra->weights, rc->weights);
+  // fit_policy_to_draws = false is exactly the fit of a window that carries no draws.
+  EXPECT_EQ(rb->feature_policy->mean_weights(), rc->feature_policy->mean_weights());
+  EXPECT_EQ(rb->feature_policy->noise_variance(), rc->feature_policy->noise_variance());
+  // Fitted to the draws, the mean follows the rewarded draws beyond the bound instead of
+  // counting them as the bound: over the data, weighted as the fit weighs them, the mean policy
+  // is higher by about the difference of the weighted targets' means (draws - clipped).
+  double sw = 0, draws = 0, clipped = 0, mean_a = 0, mean_b = 0;
+  int i = 0;
+  for (const Rollout& r : with_draws) {
+    for (int t = 0; t < r.steps(); ++t, ++i) {
+      const double w = ra->weights(i);
+      const Eigen::VectorXd x = r.observations.row(t).transpose();
+      sw += w;
+      draws += w * r.raw_actions(t, 0);
+      clipped += w * r.actions(t, 0);
+      mean_a += w * ra->feature_policy->Mean(x)(0);
+      mean_b += w * rb->feature_policy->Mean(x)(0);
+    }
+  }
+  const double target_gap = (draws - clipped) / sw;
+  ASSERT_GT(target_gap, 0.2);  // the data do make the point
+  EXPECT_NEAR((mean_a - mean_b) / sw, target_gap, 0.5 * target_gap);
+}
+
 TEST(LearnerTest, SameSeedAndDataGiveBitIdenticalPolicies) {
   const auto w1 = testing::PendulumRollouts(12, 3, 0.95, 60);
   const auto w2 = testing::PendulumRollouts(12, 4, 0.95, 60);

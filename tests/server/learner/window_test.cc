@@ -44,6 +44,23 @@ TEST(WindowTest, SubsetKeepsOnlyTheChosenRolloutsConsistently) {
   EXPECT_EQ(sub.rollout.back(), 1);
 }
 
+TEST(WindowTest, PolicyActionsAreTheDrawsWhereRecordedElseTheAppliedActions) {
+  auto rollouts = testing::PendulumRollouts(3, 4, 0.8, 10);
+  rollouts[1].raw_actions = rollouts[1].actions.array() + 100.0;  // recognisable draws
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok()) << data.status();
+  for (int i = 0; i < data->size(); ++i) {
+    const double offset = data->rollout[i] == 1 ? 100.0 : 0.0;
+    EXPECT_EQ(data->policy_actions(i, 0), data->actions(i, 0) + offset) << "transition " << i;
+  }
+  const TransitionData sub = data->Subset({1});
+  ASSERT_EQ(sub.policy_actions.rows(), sub.size());
+  EXPECT_EQ(sub.policy_actions, (sub.actions.array() + 100.0).matrix());
+  rollouts[2].raw_actions = Eigen::MatrixXd::Zero(1, 1);
+  EXPECT_THAT(std::string(FlattenWindow(rollouts, 2, 1).status().message()),
+              HasSubstr("window[2]: rollout 'r2': raw_actions must be empty or"));
+}
+
 TEST(WindowTest, ReturnsToGoSumEachRolloutsRemainingRewards) {
   const auto rollouts = testing::PendulumRollouts(4, 3, 0.8, 10);
   auto data = FlattenWindow(rollouts, 2, 1);
