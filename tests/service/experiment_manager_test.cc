@@ -138,6 +138,23 @@ TEST_F(ExperimentManagerTest, UpdatesAfterInitialThenEveryBatchOnTheNewestWindow
   EXPECT_EQ(fake_->windows[1], (std::vector<std::string>{"x2", "y0", "z0", "q0"}));
 }
 
+// The policy's draws before clipping travel from the worker through storage to the learner's
+// window; roll-outs without them arrive without them.
+TEST_F(ExperimentManagerTest, RawActionsReachTheLearnersWindow) {
+  Create(SmallConfig("a", /*initial=*/2, /*per_update=*/2, /*window=*/2));
+  std::vector<v1::Rollout> batch = {MakeRolloutProto("d0", 3), MakeRolloutProto("n0", 3)};
+  for (float v : {41.5f, -0.5f, 1.75f}) batch[0].add_raw_actions(v);
+  ASSERT_TRUE(Submit("a", std::move(batch)).ok());
+  ASSERT_TRUE(WaitVersion("a", 2));
+  absl::MutexLock lock(&fake_->mu);
+  ASSERT_EQ(fake_->raw_actions.size(), 1u);
+  ASSERT_EQ(fake_->raw_actions[0].size(), 2u);
+  Eigen::MatrixXd want(3, 1);
+  want << 41.5, -0.5, 1.75;
+  EXPECT_EQ(fake_->raw_actions[0][0], want);
+  EXPECT_EQ(fake_->raw_actions[0][1].size(), 0);
+}
+
 TEST_F(ExperimentManagerTest, InfeasibleUpdateKeepsThePreviousPolicyAndSaysWhy) {
   fake_->SetMode(FakeLearnerState::Mode::kInfeasible);
   Create(SmallConfig("a"));
@@ -259,6 +276,16 @@ TEST_F(ExperimentManagerTest, BadSubmissionsAreRefusedNamingTheFieldAndChangeNot
       {"wrong action dims",
        [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(0)->add_actions(0.f); },
        "actions has 4 values; expected 3 = 3 steps x 1 action dims"},
+      {"wrong raw action count",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(0)->add_raw_actions(0.f); },
+       "raw_actions has 1 values; expected 0 or 3 = 3 steps x 1 action dims"},
+      {"NaN raw action",
+       [](v1::SubmitRolloutsRequest* r) {
+         v1::Rollout* x = r->mutable_rollouts(1);
+         for (int t = 0; t < 3; ++t) x->add_raw_actions(x->actions(t));
+         x->set_raw_actions(1, std::numeric_limits<float>::quiet_NaN());
+       },
+       "rollouts[1]: rollout 'b1': raw_actions[1][0] is nan"},
       {"NaN observation",
        [](v1::SubmitRolloutsRequest* r) {
          r->mutable_rollouts(1)->set_observations(5, std::numeric_limits<float>::quiet_NaN());

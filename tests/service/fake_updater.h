@@ -27,6 +27,8 @@ struct FakeLearnerState {
   bool burn_cpu ABSL_GUARDED_BY(mu) = false;  // ... spinning on a core instead of sleeping
   int calls ABSL_GUARDED_BY(mu) = 0;
   std::vector<std::vector<std::string>> windows ABSL_GUARDED_BY(mu);  // roll-out ids per call
+  // The roll-outs' raw_actions per call (empty matrices where a roll-out carried none).
+  std::vector<std::vector<Eigen::MatrixXd>> raw_actions ABSL_GUARDED_BY(mu);
 
   void SetMode(Mode m) {
     absl::MutexLock lock(&mu);
@@ -60,8 +62,13 @@ class FakeUpdater : public PolicyUpdater {
       absl::MutexLock lock(&state_->mu);
       ++state_->calls;
       std::vector<std::string> ids;
-      for (const Rollout& r : window) ids.push_back(r.id);
+      std::vector<Eigen::MatrixXd> raws;
+      for (const Rollout& r : window) {
+        ids.push_back(r.id);
+        raws.push_back(r.raw_actions);
+      }
       state_->windows.push_back(std::move(ids));
+      state_->raw_actions.push_back(std::move(raws));
       state_->blocked = true;
       const auto released = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(state_->mu) {
         return !state_->block;
