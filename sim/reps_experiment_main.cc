@@ -92,6 +92,10 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
+ABSL_FLAG(double, alpha_l2, -1.0,
+          "The l2 term alpha_l2 |alpha|^2 added to the dual (Eq. 11; Sec. 3.6 uses 1e-9 for the "
+          "puddle world), >= 0; in V's basis coordinates. -1: the environment's default (puddle "
+          "1e-9, else 0).");
 ABSL_FLAG(double, max_action_bandwidth, 0.0,
           "Cap the searched action bandwidths of the embedding at this many half action ranges "
           "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
@@ -279,6 +283,9 @@ int Run() {
   }
   if (const double r = absl::GetFlag(FLAGS_value_basis_ratio); r != 0.0) {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
+  }
+  if (const double l2 = absl::GetFlag(FLAGS_alpha_l2); l2 != -1.0) {
+    o.learner.alpha_l2 = l2;  // checked by LearnerOptions::Validate
   }
   o.learner.max_action_bandwidth_half_ranges = absl::GetFlag(FLAGS_max_action_bandwidth);
   o.learner.max_periodic_bandwidth = absl::GetFlag(FLAGS_max_periodic_bandwidth);
