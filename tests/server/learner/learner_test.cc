@@ -28,8 +28,11 @@ LearnerOptions PendulumLikeOptions(int features, bool search) {
 
 std::string Message(const absl::Status& s) { return std::string(s.message()); }
 
-// A one-step problem where only the action matters: r = -(a - 2)^2, s' = s + small noise.
-std::vector<Rollout> BanditRollouts(int count, uint64_t seed) {
+// A one-step problem where only the action matters: draws N(0, draw_std^2) applied clipped to
+// +-5, r = -(a - target)^2 for the applied a, s' = s + small noise. With record_draws the
+// roll-outs carry the draws (raw_actions).
+std::vector<Rollout> BanditRollouts(int count, uint64_t seed, double draw_std = 2.0,
+                                    double target = 2.0, bool record_draws = false) {
   Rng rng(seed);
   std::vector<Rollout> out;
   for (int k = 0; k < count; ++k) {
@@ -37,13 +40,16 @@ std::vector<Rollout> BanditRollouts(int count, uint64_t seed) {
     Rollout r;
     r.observations.resize(steps + 1, 1);
     r.actions.resize(steps, 1);
+    if (record_draws) r.raw_actions.resize(steps, 1);
     r.rewards.resize(steps);
     double s = rng.Uniform(-1, 1);
     r.observations(0, 0) = s;
     for (int t = 0; t < steps; ++t) {
-      const double a = std::clamp(rng.Normal(0.0, 2.0), -5.0, 5.0);
+      const double draw = rng.Normal(0.0, draw_std);
+      const double a = std::clamp(draw, -5.0, 5.0);
       r.actions(t, 0) = a;
-      r.rewards(t) = -(a - 2.0) * (a - 2.0);
+      if (record_draws) r.raw_actions(t, 0) = draw;
+      r.rewards(t) = -(a - target) * (a - target);
       s = std::clamp(s + 0.1 * rng.Normal(), -1.0, 1.0);
       r.observations(t + 1, 0) = s;
     }
@@ -52,13 +58,19 @@ std::vector<Rollout> BanditRollouts(int count, uint64_t seed) {
   return out;
 }
 
-TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
+// The learner layout of BanditRollouts: one state dim, one action in [-5, 5], 50 features.
+LearnerOptions BanditOptions() {
   LearnerOptions o;
   o.state_dim = 1;
   o.periodic = {false};
   o.action_bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
   o.gamma = 0.9;
   o.num_features_value = o.num_features_embedding = o.num_features_policy = 50;
+  return o;
+}
+
+TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
+  LearnerOptions o = BanditOptions();
   for (bool search : {false, true}) {
     o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
     auto learner = Learner::Create(o);
@@ -81,45 +93,17 @@ TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
   }
 }
 
-// Draws of N(0, 4^2) applied clipped to +-5, rewarded by how close the applied action is to
-// the bound 5: the draws beyond 5 all earn the best reward.
-std::vector<Rollout> ClippedBanditRollouts(int count, uint64_t seed) {
-  Rng rng(seed);
-  std::vector<Rollout> out;
-  for (int k = 0; k < count; ++k) {
-    const int steps = 10;
-    Rollout r;
-    r.observations.resize(steps + 1, 1);
-    r.actions.resize(steps, 1);
-    r.raw_actions.resize(steps, 1);
-    r.rewards.resize(steps);
-    double s = rng.Uniform(-1, 1);
-    r.observations(0, 0) = s;
-    for (int t = 0; t < steps; ++t) {
-      r.raw_actions(t, 0) = rng.Normal(0.0, 4.0);
-      r.actions(t, 0) = std::clamp(r.raw_actions(t, 0), -5.0, 5.0);
-      r.rewards(t) = -(r.actions(t, 0) - 5.0) * (r.actions(t, 0) - 5.0);
-      s = std::clamp(s + 0.1 * rng.Normal(), -1.0, 1.0);
-      r.observations(t + 1, 0) = s;
-    }
-    out.push_back(std::move(r));
-  }
-  return out;
-}
-
 TEST(LearnerTest, FitsThePolicyToTheGaussianDrawsNotTheClippedActions) {
-  LearnerOptions o;
-  o.state_dim = 1;
-  o.periodic = {false};
-  o.action_bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
-  o.gamma = 0.9;
-  o.num_features_value = o.num_features_embedding = o.num_features_policy = 50;
+  LearnerOptions o = BanditOptions();
   o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = false;
   // The same prior and noise for every fit (by default they start from the policy targets'
   // mean square, which differs between draws and clipped actions).
   o.hyper.policy_prior_variance = 25.0;
   o.hyper.policy_noise_variance = 1.0;
-  const std::vector<Rollout> with_draws = ClippedBanditRollouts(20, 2);
+  // Draws of N(0, 4^2) rewarded by how close the applied action is to the bound 5: the
+  // draws beyond 5 all earn the best reward.
+  const std::vector<Rollout> with_draws =
+      BanditRollouts(20, 2, /*draw_std=*/4.0, /*target=*/5.0, /*record_draws=*/true);
   std::vector<Rollout> without = with_draws;
   for (Rollout& r : without) r.raw_actions.resize(0, 0);
   LearnerOptions applied = o;
