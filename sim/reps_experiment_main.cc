@@ -48,9 +48,9 @@ ABSL_FLAG(uint64_t, eval_seed, 12345,
           "Seed of the evaluation roll-outs: the same for every iteration, trial and method, and "
           "never learned from.");
 ABSL_FLAG(double, exploration_std, 0.0,
-          "Standard deviation of the initial exploratory policy (zero mean, clipped to the "
-          "action bounds). 0: the environment's default (pendulum 30 Nm, reaching 25 rad/s^2, "
-          "puddle 1).");
+          "Standard deviation of the initial exploratory policy (clipped to the action bounds; "
+          "--exploration=white: zero mean; feedback: that of the random function f). 0: the "
+          "environment's default (pendulum 30 Nm, reaching 25 rad/s^2, puddle 1).");
 ABSL_FLAG(std::string, exploration, "white",
           "How the initial roll-outs explore: white (every action drawn independently with "
           "--exploration_std) | feedback (every initial roll-out runs its own random smooth state "
