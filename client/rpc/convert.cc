@@ -11,6 +11,25 @@ namespace {
 
 absl::Status Invalid(std::string message) { return absl::InvalidArgumentError(std::move(message)); }
 
+// The roll-out matrices travel row-major as float.
+void AppendRowMajor(const Eigen::MatrixXd& m, google::protobuf::RepeatedField<float>* out) {
+  out->Reserve(out->size() + static_cast<int>(m.size()));
+  for (Eigen::Index t = 0; t < m.rows(); ++t) {
+    for (Eigen::Index d = 0; d < m.cols(); ++d) out->Add(static_cast<float>(m(t, d)));
+  }
+}
+
+// `rows` x `cols` from a row-major field the caller has checked holds rows * cols values.
+Eigen::MatrixXd FromRowMajor(const google::protobuf::RepeatedField<float>& in, Eigen::Index rows,
+                             Eigen::Index cols) {
+  Eigen::MatrixXd m(rows, cols);
+  int k = 0;
+  for (Eigen::Index t = 0; t < rows; ++t) {
+    for (Eigen::Index d = 0; d < cols; ++d) m(t, d) = in.Get(k++);
+  }
+  return m;
+}
+
 }  // namespace
 
 void ActionBoundsToProto(const ActionBounds& bounds, v1::ActionBounds* out) {
@@ -175,35 +194,15 @@ void RolloutToProto(const Rollout& r, uint64_t feature_map_fingerprint, v1::Roll
   out->set_worker_id(r.worker_id);
   out->set_policy_version(r.policy_version);
   out->set_feature_map_fingerprint(feature_map_fingerprint);
-  out->mutable_observations()->Reserve(static_cast<int>(r.observations.size()));
-  for (Eigen::Index t = 0; t < r.observations.rows(); ++t) {
-    for (Eigen::Index d = 0; d < r.observations.cols(); ++d) {
-      out->add_observations(static_cast<float>(r.observations(t, d)));
-    }
-  }
-  out->mutable_actions()->Reserve(static_cast<int>(r.actions.size()));
-  for (Eigen::Index t = 0; t < r.actions.rows(); ++t) {
-    for (Eigen::Index d = 0; d < r.actions.cols(); ++d) {
-      out->add_actions(static_cast<float>(r.actions(t, d)));
-    }
-  }
-  out->mutable_raw_actions()->Reserve(static_cast<int>(r.raw_actions.size()));
-  for (Eigen::Index t = 0; t < r.raw_actions.rows(); ++t) {
-    for (Eigen::Index d = 0; d < r.raw_actions.cols(); ++d) {
-      out->add_raw_actions(static_cast<float>(r.raw_actions(t, d)));
-    }
-  }
+  AppendRowMajor(r.observations, out->mutable_observations());
+  AppendRowMajor(r.actions, out->mutable_actions());
+  AppendRowMajor(r.raw_actions, out->mutable_raw_actions());
   out->mutable_rewards()->Reserve(static_cast<int>(r.rewards.size()));
   for (Eigen::Index t = 0; t < r.rewards.size(); ++t) out->add_rewards(r.rewards(t));
   for (uint8_t c : r.clipped) out->add_clipped(c != 0);
   out->set_ended_by_reset(r.ended_by_reset);
   for (const std::string& n : r.measurement_names) out->add_measurement_names(n);
-  out->mutable_measurements()->Reserve(static_cast<int>(r.measurements.size()));
-  for (Eigen::Index t = 0; t < r.measurements.rows(); ++t) {
-    for (Eigen::Index d = 0; d < r.measurements.cols(); ++d) {
-      out->add_measurements(static_cast<float>(r.measurements(t, d)));
-    }
-  }
+  AppendRowMajor(r.measurements, out->mutable_measurements());
 }
 
 absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_dim,
@@ -238,23 +237,9 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
   r.worker_id = in.worker_id();
   r.policy_version = in.policy_version();
   r.ended_by_reset = in.ended_by_reset();
-  r.observations.resize(t + 1, observation_dim);
-  int k = 0;
-  for (int64_t i = 0; i <= t; ++i) {
-    for (int d = 0; d < observation_dim; ++d) r.observations(i, d) = in.observations(k++);
-  }
-  r.actions.resize(t, action_dim);
-  k = 0;
-  for (int64_t i = 0; i < t; ++i) {
-    for (int d = 0; d < action_dim; ++d) r.actions(i, d) = in.actions(k++);
-  }
-  if (in.raw_actions_size() != 0) {
-    r.raw_actions.resize(t, action_dim);
-    k = 0;
-    for (int64_t i = 0; i < t; ++i) {
-      for (int d = 0; d < action_dim; ++d) r.raw_actions(i, d) = in.raw_actions(k++);
-    }
-  }
+  r.observations = FromRowMajor(in.observations(), t + 1, observation_dim);
+  r.actions = FromRowMajor(in.actions(), t, action_dim);
+  if (in.raw_actions_size() != 0) r.raw_actions = FromRowMajor(in.raw_actions(), t, action_dim);
   r.rewards = Eigen::Map<const Eigen::VectorXd>(in.rewards().data(), t);
   r.clipped.assign(in.clipped().begin(), in.clipped().end());
   const int names = in.measurement_names_size();
@@ -264,11 +249,7 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
                                 " steps x ", names, " measurement_names, row-major"));
   }
   r.measurement_names.assign(in.measurement_names().begin(), in.measurement_names().end());
-  r.measurements.resize(names > 0 ? t : 0, names);
-  k = 0;
-  for (Eigen::Index i = 0; i < r.measurements.rows(); ++i) {
-    for (int d = 0; d < names; ++d) r.measurements(i, d) = in.measurements(k++);
-  }
+  r.measurements = FromRowMajor(in.measurements(), names > 0 ? t : 0, names);
   if (absl::Status s = r.ValidateMeasurements(); !s.ok()) return Invalid(std::string(s.message()));
   return r;
 }
