@@ -156,17 +156,6 @@ absl::StatusOr<std::string> ReadFile(const std::string& path) {
   return ss.str();
 }
 
-// Empty, or what is wrong with the shape of r.raw_actions (empty or one row per action row).
-std::string RawActionsShapeProblem(const Rollout& r) {
-  if (r.raw_actions.size() == 0 ||
-      (r.raw_actions.rows() == r.actions.rows() && r.raw_actions.cols() == r.actions.cols())) {
-    return "";
-  }
-  return absl::StrCat("roll-out '", r.id, "': raw_actions is ", r.raw_actions.rows(), " x ",
-                      r.raw_actions.cols(), " for ", r.actions.rows(), " x ", r.actions.cols(),
-                      " actions");
-}
-
 }  // namespace
 
 std::string EncodeRollout(const Rollout& r) {
@@ -328,8 +317,8 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
       (void)rd.GetBytes("raw_actions", row.data(), rcols * sizeof(double));
       r.raw_actions.row(static_cast<Eigen::Index>(i)) = row;
     }
-    if (std::string problem = RawActionsShapeProblem(r); !problem.empty()) {
-      return absl::DataLossError(absl::StrCat("roll-out file: ", problem));
+    if (absl::Status s = r.ValidateRawActions(); !s.ok()) {
+      return absl::DataLossError(absl::StrCat("roll-out file: ", s.message()));
     }
   }
   // A section that is well-formed bytes but not a valid measurement table (names and columns
@@ -383,9 +372,7 @@ absl::Status RolloutBuffer::Put(const Rollout& r) {
         "roll-out id '", r.id, "' is not 1-200 characters of [A-Za-z0-9._-] not starting with '.'"));
   }
   if (absl::Status s = r.ValidateMeasurements(); !s.ok()) return s;
-  if (std::string problem = RawActionsShapeProblem(r); !problem.empty()) {
-    return absl::InvalidArgumentError(problem);
-  }
+  if (absl::Status s = r.ValidateRawActions(); !s.ok()) return s;
   const std::string bytes = EncodeRollout(r);
   absl::MutexLock lock(&mu_);
   for (const auto& [order, entry] : entries_) {

@@ -43,11 +43,6 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
                                                    " x ", action_dim, " (steps x action dims), got ",
                                                    actions.rows(), " x ", actions.cols()));
   }
-  if (raw_actions.size() != 0 && (raw_actions.rows() != t || raw_actions.cols() != action_dim)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "rollout '", id, "': raw_actions must be empty or ", t, " x ", action_dim,
-        " (steps x action dims), got ", raw_actions.rows(), " x ", raw_actions.cols()));
-  }
   if (!clipped.empty() && static_cast<Eigen::Index>(clipped.size()) != t) {
     return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': clipped has ",
                                                    clipped.size(), " entries for ", t, " steps"));
@@ -58,9 +53,7 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
   if (absl::Status s = CheckFinite(actions, "actions"); !s.ok()) {
     return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", s.message()));
   }
-  if (absl::Status s = CheckFinite(raw_actions, "raw_actions"); !s.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", s.message()));
-  }
+  if (absl::Status s = ValidateRawActions(); !s.ok()) return s;
   for (Eigen::Index i = 0; i < t; ++i) {
     if (!std::isfinite(rewards(i))) {
       return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': rewards[", i, "] is ",
@@ -68,6 +61,20 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
     }
   }
   return ValidateMeasurements();
+}
+
+absl::Status Rollout::ValidateRawActions() const {
+  if (raw_actions.size() == 0) return absl::OkStatus();
+  if (raw_actions.rows() != actions.rows() || raw_actions.cols() != actions.cols()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "rollout '", id, "': raw_actions must be empty or ", actions.rows(), " x ",
+        actions.cols(), " (steps x action dims), got ", raw_actions.rows(), " x ",
+        raw_actions.cols()));
+  }
+  if (absl::Status s = CheckFinite(raw_actions, "raw_actions"); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': ", s.message()));
+  }
+  return absl::OkStatus();
 }
 
 absl::Status Rollout::ValidateMeasurements() const {

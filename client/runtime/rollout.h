@@ -48,6 +48,8 @@ struct Rollout {
   absl::Status Validate(int observation_dim, int action_dim, int max_steps = 0) const;
   // The measurement part of Validate alone.
   absl::Status ValidateMeasurements() const;
+  // The raw_actions part of Validate alone: empty, or the shape of `actions` and finite.
+  absl::Status ValidateRawActions() const;
 };
 
 // Total number of transitions in a set of roll-outs.

@@ -135,7 +135,7 @@ TEST(RolloutEncodingTest, RejectsARawActionSectionOfTheWrongShape) {
   Rollout r = MakeRollout("raw-1", 4, 3);
   r.raw_actions.resize(3, 1);  // 3 draws for 4 steps
   EXPECT_THAT(DecodeRollout(EncodeRollout(r)).status().message(),
-              HasSubstr("raw_actions is 3 x 1 for 4 x 1 actions"));
+              HasSubstr("raw_actions must be empty or 4 x 1 (steps x action dims), got 3 x 1"));
   auto buffer = RolloutBuffer::Open(FreshDir("bad_raw"));
   ASSERT_TRUE(buffer.ok());
   EXPECT_EQ((*buffer)->Put(r).code(), absl::StatusCode::kInvalidArgument);
