@@ -312,35 +312,45 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
   }
 }
 
+// The two folds by roll-out of the Sec. 2.6 CVs: per_fold(train, test, design built on train).
+template <typename PerFold>
+void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
+                 PerFold per_fold) {
+  const auto folds = TwoFolds(d.num_rollouts);
+  for (int f = 0; f < 2; ++f) {
+    const TransitionData train = d.Subset(folds[1 - f]);
+    const TransitionData test = d.Subset(folds[f]);
+    absl::StatusOr<Design> design = path.BuildDesign(train, h);
+    ASSERT_TRUE(design.ok()) << design.status();
+    per_fold(train, test, *design);
+  }
+}
+
 // The Sec. 2.6 TD-error CV written out: two folds by roll-out, the dual on the training fold,
 // held-out TD errors with the chosen next value, centred by the training fold's mean delta.
 double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
                      bool predicted) {
   const PathSettings& s = path.settings();
-  const auto folds = TwoFolds(d.num_rollouts);
   double total = 0;
   int count = 0;
-  for (int f = 0; f < 2; ++f) {
-    const TransitionData train = d.Subset(folds[1 - f]);
-    const TransitionData test = d.Subset(folds[f]);
-    auto design = path.BuildDesign(train, h);
-    EXPECT_TRUE(design.ok());
+  ForEachFold(path, d, h, [&](const TransitionData& train, const TransitionData& test,
+                              const Design& design) {
     const DualSolution sol =
-        MinimizeDual(train.rewards, design->design, s.epsilon, s.alpha_l2, s.dual);
+        MinimizeDual(train.rewards, design.design, s.epsilon, s.alpha_l2, s.dual);
     EXPECT_TRUE(sol.feasible);
     const double offset = sol.delta.mean();
-    const double v0 = design->initial_mean.dot(sol.alpha);
+    const double v0 = design.initial_mean.dot(sol.alpha);
     for (int i = 0; i < test.size(); ++i) {
       const Eigen::MatrixXd si = test.states.row(i);
-      const double v_s = (design->basis(si) * sol.alpha)(0);
+      const double v_s = (design.basis(si) * sol.alpha)(0);
       const double v_next =
-          predicted ? (design->predict_next(si, test.actions.row(i)) * sol.alpha)(0)
-                    : (design->basis(test.all_states.row(test.next_row[i])) * sol.alpha)(0);
+          predicted ? (design.predict_next(si, test.actions.row(i)) * sol.alpha)(0)
+                    : (design.basis(test.all_states.row(test.next_row[i])) * sol.alpha)(0);
       const double td = test.rewards(i) - offset + s.gamma * v_next + (1 - s.gamma) * v0 - v_s;
       total += td * td;
       ++count;
     }
-  }
+  });
   return total / count;
 }
 
@@ -375,15 +385,11 @@ TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
   s.value_cv = ValueCvCriterion::kMonteCarloReturn;
   const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
-    const auto folds = TwoFolds(d.num_rollouts);
     double total = 0;
-    for (int f = 0; f < 2; ++f) {
-      const TransitionData train = d.Subset(folds[1 - f]);
-      const TransitionData test = d.Subset(folds[f]);
-      auto design = path->BuildDesign(train, h);
-      ASSERT_TRUE(design.ok());
+    ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
+                                 const Design& design) {
       auto with_one = [&](const Eigen::MatrixXd& states) {
-        const Eigen::MatrixXd y = design->basis(states);
+        const Eigen::MatrixXd y = design.basis(states);
         Eigen::MatrixXd x(y.rows(), y.cols() + 1);
         x << y, Eigen::VectorXd::Ones(y.rows());
         return x;
@@ -392,11 +398,12 @@ TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
       const Eigen::VectorXd coef =
           x.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(train.ReturnsToGo());
       const Eigen::MatrixXd xt = with_one(test.states);
+      const Eigen::VectorXd returns = test.ReturnsToGo();
       for (int i = 0; i < test.size(); ++i) {
-        const double e = xt.row(i).dot(coef) - test.ReturnsToGo()(i);
+        const double e = xt.row(i).dot(coef) - returns(i);
         total += e * e;
       }
-    }
+    });
     const double want = total / d.size();
     ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
     EXPECT_NEAR(path->TdCvError(d, h), want, 1e-6 * want);
@@ -417,14 +424,10 @@ TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
   s.value_cv = ValueCvCriterion::kHeldOutDual;
   const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
-    const auto folds = TwoFolds(d.num_rollouts);
     double total = 0;
-    for (int f = 0; f < 2; ++f) {
-      const TransitionData train = d.Subset(folds[1 - f]);
-      const TransitionData test = d.Subset(folds[f]);
-      auto design = path->BuildDesign(train, h);
-      ASSERT_TRUE(design.ok());
-      const DualSolution sol = MinimizeDual(train.rewards, design->design, s.epsilon,
+    ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
+                                 const Design& design) {
+      const DualSolution sol = MinimizeDual(train.rewards, design.design, s.epsilon,
                                             s.alpha_l2, s.dual);
       ASSERT_TRUE(sol.feasible);
       double sum_exp = 0;
@@ -432,16 +435,16 @@ TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
         const Eigen::MatrixXd si = test.states.row(i);
         const double delta =
             test.rewards(i) +
-            (s.gamma * design->predict_next(si, test.actions.row(i)) - design->basis(si))
+            (s.gamma * design.predict_next(si, test.actions.row(i)) - design.basis(si))
                 .row(0)
                 .dot(sol.alpha) +
-            (1 - s.gamma) * design->initial_mean.dot(sol.alpha);
+            (1 - s.gamma) * design.initial_mean.dot(sol.alpha);
         sum_exp += std::exp(delta / sol.eta);
       }
       const double g = sol.eta * s.epsilon + sol.eta * std::log(sum_exp / test.size()) +
                        s.alpha_l2 * sol.alpha.squaredNorm();
       total += g * test.size();
-    }
+    });
     const double want = total / d.size();
     EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * std::abs(want));
   }
