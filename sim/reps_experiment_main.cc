@@ -92,6 +92,9 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
+ABSL_FLAG(int, value_basis_components, 0,
+          "Keep at most this many of V's leading principal components (a capacity that does "
+          "not change with V's bandwidths during their search), >= 0. 0: no cap (the default).");
 ABSL_FLAG(double, alpha_l2, -1.0,
           "The l2 term alpha_l2 |alpha|^2 added to the dual (Eq. 11; Sec. 3.6 uses 1e-9 for the "
           "puddle world), >= 0; in V's basis coordinates. -1: the environment's default (puddle "
@@ -284,6 +287,7 @@ int Run() {
   if (const double r = absl::GetFlag(FLAGS_value_basis_ratio); r != 0.0) {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
   }
+  o.learner.value_basis_components = absl::GetFlag(FLAGS_value_basis_components);
   if (const double l2 = absl::GetFlag(FLAGS_alpha_l2); l2 != -1.0) {
     o.learner.alpha_l2 = l2;  // checked by LearnerOptions::Validate
   }

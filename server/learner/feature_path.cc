@@ -232,7 +232,7 @@ class FeaturePath : public LearnerPath {
       const double m = static_cast<double>(data.all_states.rows());
       const Eigen::VectorXd mean = stats.sum / m;
       re = RangeEigenDecomposition(stats.gram - m * mean * mean.transpose(),
-                                   settings_.value_basis_ratio);
+                                   settings_.value_basis_ratio, settings_.value_basis_components);
     }
     ValueBasis vb{std::move(map), std::move(re.vectors), std::move(re.eigenvalues), {}};
     vb.y_all = ProjectFeatures(vb.map, data.all_states, vb.projection);

@@ -31,7 +31,8 @@ class KernelPath : public LearnerPath {
     Eigen::MatrixXd centred = k_all;
     centred.rowwise() -= k_all.colwise().mean();
     centred.colwise() -= centred.rowwise().mean();
-    const RangeEigen re = RangeEigenDecomposition(centred, settings_.value_basis_ratio);
+    const RangeEigen re = RangeEigenDecomposition(centred, settings_.value_basis_ratio,
+                                                   settings_.value_basis_components);
     Eigen::MatrixXd coef = re.vectors * re.eigenvalues.cwiseSqrt().cwiseInverse().asDiagonal();
     coef.rowwise() -= coef.colwise().mean();  // H U L^{-1/2}
     const Eigen::MatrixXd y_all = k_all * coef;  // M x k

@@ -106,6 +106,10 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("value_basis_ratio must be in (0, 1), got ", value_basis_ratio));
   }
+  if (value_basis_components < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "value_basis_components must be >= 0 (0: no cap), got ", value_basis_components));
+  }
   if (!(pca_min_ratio > 0.0 && pca_min_ratio < 1.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
@@ -192,6 +196,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.epsilon = o.epsilon;
   ps.alpha_l2 = o.alpha_l2;
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
+  ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;

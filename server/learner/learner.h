@@ -86,6 +86,9 @@ struct LearnerOptions {
   // wide that V is constant. 1e-3 was measured on the pendulum; 1e-2 and 1e-4 did not learn
   // measurably differently (README, pendulum results).
   double value_basis_ratio = 1e-3;
+  // > 0: keep at most this many of those components (the leading ones), so that V's capacity
+  // does not jump with its bandwidths during their search; 0: no cap (the default).
+  int value_basis_components = 0;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 

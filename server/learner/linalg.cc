@@ -36,7 +36,7 @@ Eigen::MatrixXd PivotedCholesky(const Eigen::MatrixXd& gram, double rel_tol, int
   return f;
 }
 
-RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol) {
+RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol, int max_keep) {
   // G ~ F F^T. With F = Q R (thin), the nonzero eigenpairs of G are those of R R^T lifted by
   // Q; equivalently, from F^T F = U S U^T: eigenvectors F U S^{-1/2}, eigenvalues S.
   // The factor must be accurate well below the eigenvalue threshold, whatever the threshold.
@@ -54,6 +54,7 @@ RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol) 
   for (Eigen::Index j = lambda.size() - 1; j >= 0; --j) {
     if (lambda(j) > rel_tol * lambda_max && lambda(j) > 0.0) ++keep;
   }
+  if (max_keep > 0) keep = std::min(keep, max_keep);
   out.eigenvalues.resize(keep);
   Eigen::MatrixXd u(f.cols(), keep);
   for (int j = 0; j < keep; ++j) {

@@ -25,8 +25,9 @@ struct RangeEigen {
 
 // Eigen-decomposition of a PSD Gram matrix on its numerical range: G ~ V diag(lambda) V^T with
 // the k eigenvalues lambda_j > rel_tol x lambda_max. Uses the pivoted Cholesky factor, so the
-// cost is O(m k^2 + k^3) rather than O(m^3) when the numerical rank k is small.
-RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol);
+// cost is O(m k^2 + k^3) rather than O(m^3) when the numerical rank k is small. max_keep > 0
+// keeps at most the max_keep leading eigenpairs of those.
+RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol, int max_keep = 0);
 
 // G = X^T X (both triangles).
 Eigen::MatrixXd GramOfColumns(const Eigen::MatrixXd& x);

@@ -30,6 +30,7 @@ struct PathSettings {
   double epsilon = 0.5;
   double alpha_l2 = 0.0;
   double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
+  int value_basis_components = 0;   // at most this many V basis components; 0: no cap
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
   int num_features_value = 500;
   int num_features_embedding = 500;

@@ -200,6 +200,21 @@ TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
   EXPECT_EQ(rp->diagnostics.num_rollouts, 12);
 }
 
+TEST(LearnerTest, ValueBasisComponentsCapsTheDualOnBothPaths) {
+  const auto window = testing::PendulumRollouts(12, 6, 0.95, 60);
+  for (const LearnerMethod method : {LearnerMethod::kFeatures, LearnerMethod::kExact}) {
+    LearnerOptions o = PendulumLikeOptions(150, false);
+    o.method = method;
+    auto plain = Learner::Create(o);
+    o.value_basis_components = 7;
+    auto capped = Learner::Create(o);
+    auto rp = plain->Update(window), rc = capped->Update(window);
+    ASSERT_TRUE(rp.ok() && rc.ok());
+    ASSERT_GT(rp->diagnostics.dual_dimension, 7);
+    EXPECT_EQ(rc->diagnostics.dual_dimension, 7);
+  }
+}
+
 TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
@@ -409,6 +424,8 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         "hyper.embedding_state_bandwidths[1] must be positive");
   check([](LearnerOptions& o) { o.action_bounds.high(0) = -10; }, "action_bounds[0]");
   check([](LearnerOptions& o) { o.value_basis_ratio = 0; }, "value_basis_ratio");
+  check([](LearnerOptions& o) { o.value_basis_components = -3; },
+        "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
   check([](LearnerOptions& o) { o.dual.eta_max = 0; }, "dual.eta_min and dual.eta_max");
   EXPECT_FALSE(Learner::Create([] {

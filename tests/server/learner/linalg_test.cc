@@ -59,6 +59,14 @@ TEST(LinalgTest, RangeEigenDropsSmallEigenvaluesByRatio) {
   ASSERT_EQ(re.eigenvalues.size(), 2);
   EXPECT_NEAR(re.eigenvalues(0), 100, 1e-8);
   EXPECT_NEAR(re.eigenvalues(1), 10, 1e-8);
+  // max_keep keeps the leading ones of those the ratio keeps, never more than the ratio does.
+  const RangeEigen one = RangeEigenDecomposition(g, 1e-6, 1);
+  ASSERT_EQ(one.eigenvalues.size(), 1);
+  EXPECT_NEAR(one.eigenvalues(0), 100, 1e-8);
+  EXPECT_LT((one.vectors.col(0) * one.vectors.col(0).dot(q.col(0)) - q.col(0)).norm(), 1e-8);
+  EXPECT_EQ(RangeEigenDecomposition(g, 1e-6, 3).eigenvalues.size(), 3);
+  EXPECT_EQ(RangeEigenDecomposition(g, 0.05, 3).eigenvalues.size(), 2);
+  EXPECT_EQ(RangeEigenDecomposition(g, 1e-6, 0).eigenvalues.size(), 4);
 }
 
 }  // namespace
