@@ -32,3 +32,16 @@ target_include_directories(reps_robot_bridge_link_test PRIVATE ${PROJECT_SOURCE_
 add_test(NAME reps_swingup_probe_smoke COMMAND reps-swingup-probe --episodes=2)
 set_tests_properties(reps_swingup_probe_smoke PROPERTIES LABELS unit TIMEOUT 120
   PASS_REGULAR_EXPRESSION "reached upright in [0-9]+ of 2 roll-outs")
+
+# deploy/run-robot.sh (issue 5's protocol through the service) end to end on one short run:
+# server, bridge learning for one update, the 20-roll-out evaluation, curve and phase plot;
+# and its refusal of a bad option. The full protocol's numbers are in robot_bridge/README.md.
+add_test(NAME reps_run_robot_script_smoke
+  COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/run-robot.sh --skip-build --build ${PROJECT_BINARY_DIR}
+    --only joints --seeds 7 --iterations 1 --results ${CMAKE_CURRENT_BINARY_DIR}/run-robot-smoke)
+set_tests_properties(reps_run_robot_script_smoke PROPERTIES LABELS service TIMEOUT 240
+  PASS_REGULAR_EXPRESSION "joints-seed7 +learn exit 0, eval exit 0, .*[0-9]+ of 20 roll-outs end within 0.30 rad")
+add_test(NAME reps_run_robot_script_bad_option
+  COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/run-robot.sh --skip-build --only arm)
+set_tests_properties(reps_run_robot_script_bad_option PROPERTIES LABELS unit TIMEOUT 30
+  PASS_REGULAR_EXPRESSION "--only: unknown observation 'arm'; valid: vision, joints")

@@ -1,0 +1,179 @@
+#!/usr/bin/env bash
+# Issue 5's acceptance protocol for the robot bridge, through the service, on this machine: per
+# observation (vision: the 601 camera numbers; joints: theta, theta_dot, previous torque) and
+# seed, a fresh reps-server (loopback, temporary data directory) with the committed experiment
+# config, reps-robot-bridge --robot=sim --camera=sim --lockstep learning until the learner has
+# done ITERATIONS updates (30 initial + 10 roll-outs per update), then an evaluation of the
+# newest policy's mean on 20 roll-outs with a fixed seed (nothing uploaded) against the issue's
+# criterion: at least half end within 0.3 rad of upright for their last 10 steps. Writes per run
+# the learning curve (CSV, PNG), the Fig. 8a phase plot of the last 10 learning roll-outs from
+# the server's store, and the logs; prints one summary line per run and a table at the end.
+# Runs one after another (each is CPU-heavy).
+#
+#   bash deploy/run-robot.sh                          # vision and joints, seeds 1 2 3
+#   bash deploy/run-robot.sh --only joints --seeds 1  # one run (about 2-3 min here)
+#
+# Options:
+#   --results DIR      output folder (default: results/robot/service in the repository)
+#   --seeds A,B        bridge seeds (exploration noise, camera timing and noise; default 1,2,3)
+#   --only A,B         observations to run: vision, joints (default both)
+#   --iterations K     learner updates before the evaluation (default 15)
+#   --safety NAME      the bridge's joint-limit feedback: paper, sim-tuned, sim-envelope
+#                      (default sim-envelope, the preset under which the swing-up exists; see
+#                      robot_bridge/README.md)
+#   --eval-seed S      the evaluation's seed (default 1000; never used for learning)
+#   --build DIR        build folder with the binaries (default build/ or $REPS_BUILD_DIR; the
+#                      three targets are (re)built there with -j2 first)
+#   --skip-build       use the binaries in the build folder as they are (the test suite does)
+# Exit status: 0 when every run completed (whatever the verdicts), 1 otherwise.
+set -euo pipefail
+
+here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
+results="$here/results/robot/service"
+seeds="1,2,3"
+only="vision,joints"
+iterations=15
+safety="sim-envelope"
+eval_seed=1000
+build="${REPS_BUILD_DIR:-$here/build}"
+skip_build=0
+while [[ $# -gt 0 ]]; do
+  case "$1" in
+    --results) results="$2"; shift 2 ;;
+    --seeds) seeds="$2"; shift 2 ;;
+    --only) only="$2"; shift 2 ;;
+    --iterations) iterations="$2"; shift 2 ;;
+    --safety) safety="$2"; shift 2 ;;
+    --eval-seed) eval_seed="$2"; shift 2 ;;
+    --build) build="$2"; shift 2 ;;
+    --skip-build) skip_build=1; shift ;;
+    -h|--help) sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    *) echo "run-robot.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
+  esac
+done
+for o in ${only//,/ }; do
+  if [[ "$o" != vision && "$o" != joints ]]; then
+    echo "run-robot.sh: --only: unknown observation '$o'; valid: vision, joints" >&2
+    exit 2
+  fi
+done
+for s in ${seeds//,/ }; do
+  if ! [[ "$s" =~ ^[0-9]+$ ]]; then
+    echo "run-robot.sh: --seeds: '$s' is not a non-negative integer" >&2
+    exit 2
+  fi
+done
+case "$safety" in
+  paper|sim-tuned|sim-envelope) ;;
+  *) echo "run-robot.sh: --safety: unknown preset '$safety'; valid: paper, sim-tuned, sim-envelope" >&2
+     exit 2 ;;
+esac
+if ! [[ "$eval_seed" =~ ^[0-9]+$ ]]; then
+  echo "run-robot.sh: --eval-seed: '$eval_seed' is not a non-negative integer" >&2
+  exit 2
+fi
+if ! [[ "$iterations" =~ ^[1-9][0-9]*$ ]]; then
+  echo "run-robot.sh: --iterations: '$iterations' is not a positive integer" >&2
+  exit 2
+fi
+
+if [[ $skip_build -eq 0 ]]; then
+  if [[ ! -f "$build/CMakeCache.txt" ]]; then
+    cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
+  fi
+  cmake --build "$build" -j2 --target reps-server reps-robot-bridge reps-cli >/dev/null
+fi
+server_bin="$build/server/reps-server"
+bridge="$build/robot_bridge/reps-robot-bridge"
+cli="$build/client/reps-cli"
+for b in "$server_bin" "$bridge" "$cli"; do
+  if [[ ! -x "$b" ]]; then
+    echo "run-robot.sh: $b is missing; build it (or drop --skip-build)" >&2
+    exit 1
+  fi
+done
+mkdir -p "$results"
+
+server_pid=""
+tmp=""
+stop_server() {
+  if [[ -n "$server_pid" ]]; then
+    kill -TERM "$server_pid" 2>/dev/null || true
+    for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1; done
+    kill -KILL "$server_pid" 2>/dev/null || true
+    server_pid=""
+  fi
+  if [[ -n "$tmp" ]]; then rm -rf "$tmp"; tmp=""; fi
+}
+trap stop_server EXIT
+trap 'echo; echo "run-robot.sh: interrupted; stopping the server"; exit 130' INT TERM
+
+summary=()
+failed=0
+start=$SECONDS
+for obs in ${only//,/ }; do
+  experiment="robot-$obs"
+  config="$here/deploy/experiments/$experiment.textproto"
+  for seed in ${seeds//,/ }; do
+    name="$obs-seed$seed"
+    run_start=$SECONDS
+    printf '\n=== [%4ds] %s: %s, --safety=%s, seed %s, %s updates\n' \
+      $((SECONDS - start)) "$name" "$experiment" "$safety" "$seed" "$iterations"
+    tmp="$(mktemp -d "${TMPDIR:-/tmp}/reps-robot.XXXXXX")"
+    "$server_bin" --listen=127.0.0.1:0 --data_dir="$tmp/data" --port_file="$tmp/port" \
+      --metrics_port=-1 --experiments="$config" >"$results/$name-server.log" 2>&1 </dev/null &
+    server_pid=$!
+    for _ in $(seq 1 600); do
+      [[ -s "$tmp/port" ]] && break
+      kill -0 "$server_pid" 2>/dev/null || break
+      sleep 0.1
+    done
+    address="$(sed -n 's/^grpc=//p' "$tmp/port" 2>/dev/null || true)"
+    if [[ -z "$address" ]]; then
+      echo "run-robot.sh: reps-server did not start; its log:" >&2
+      cat "$results/$name-server.log" >&2
+      stop_server
+      failed=1
+      summary+=("$name: server did not start")
+      continue
+    fi
+    common=(--server="$address" --experiment="$experiment" --observation="$obs" --robot=sim
+            --camera=sim --lockstep --safety="$safety")
+    set +e
+    "$bridge" "${common[@]}" --seed="$seed" --until_iteration="$iterations" \
+      --buffer_dir="$tmp/buffer" 2>&1 | tee "$results/$name-learn.log" |
+      awk '/^\[ *[0-9.]+s\] roll-out / {   # one roll-out line per learner iteration
+             if (match($0, /iteration [0-9]+/) && substr($0, RSTART, RLENGTH) != last) {
+               last = substr($0, RSTART, RLENGTH); print; fflush()
+             }
+             next
+           }
+           { print; fflush() }'
+    learn_status=${PIPESTATUS[0]}
+    "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --buffer_dir="$tmp/eval-buffer" \
+      >"$results/$name-eval.log" 2>&1
+    eval_status=$?
+    "$cli" --server="$address" curve --experiment="$experiment" --format=csv \
+      >"$results/$name-curve.csv"
+    "$cli" --server="$address" curve --experiment="$experiment" --plot="$results/$name-curve.png" \
+      >/dev/null
+    "$cli" --server="$address" rollouts phase-plot --experiment="$experiment" --newest=10 \
+      --plot="$results/$name-phase.png" >/dev/null
+    set -e
+    stop_server
+    verdict="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \(.*\) (criterion.*/\1/p' \
+      "$results/$name-eval.log" | tail -n 1)"
+    best="$(tail -n +2 "$results/$name-curve.csv" | cut -d, -f5 | sort -g | tail -n 1)"
+    line="$(printf '%-14s learn exit %s, eval exit %s, %4ds; best training reward/step %s; %s' \
+      "$name" "$learn_status" "$eval_status" $((SECONDS - run_start)) "${best:-?}" \
+      "${verdict:-no evaluation line (see $name-eval.log)}")"
+    echo "$line"
+    summary+=("$line")
+    if [[ $learn_status -ne 0 || $eval_status -ne 0 || -z "$verdict" ]]; then failed=1; fi
+  done
+done
+
+echo
+echo "================ robot protocol summary ($((SECONDS - start)) s; $results) ================"
+printf '%s\n' "${summary[@]}" | tee "$results/summary.txt"
+exit $failed
