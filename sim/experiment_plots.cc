@@ -52,6 +52,7 @@ absl::Status WriteLearningCurvePlot(const std::vector<CurveSummary>& curves,
   o.height = options.height;
   o.title = options.title;
   o.x.label = options.x == CurveAxis::kRollouts ? "roll-outs" : "iteration";
+  o.x.integer_ticks = true;
   o.y.label = "mean reward per step (+- 2 s.e.)";
   o.y.min = options.y_min;
   o.y.max = options.y_max;

@@ -454,6 +454,7 @@ int Curve(LearnerClient& client) {
     plot::LinePlotOptions o;
     o.title = absl::StrCat(e.experiment(), ": learning curve (", e.curve_size(), " iterations)");
     o.x.label = "iteration";
+    o.x.integer_ticks = true;
     o.y.label = "mean reward per step (new roll-outs)";
     plot::LinePlot lp(o);
     if (absl::Status st = lp.AddSeries(std::move(s)); !st.ok()) return Fail(st);

@@ -37,7 +37,7 @@ void MakeTicks(const AxisSpec& spec, std::pair<double, double> lim, int target,
     }
     return;
   }
-  *ticks = NiceTicks(lim.first, lim.second, target);
+  *ticks = NiceTicks(lim.first, lim.second, target, spec.integer_ticks);
   *labels = FormatTicks(*ticks);
 }
 
@@ -68,7 +68,7 @@ absl::Status AxisSpec::Validate(const std::string& field) const {
   return absl::OkStatus();
 }
 
-std::vector<double> NiceTicks(double lo, double hi, int target) {
+std::vector<double> NiceTicks(double lo, double hi, int target, bool integers) {
   std::vector<double> ticks;
   if (!(Finite(lo) && Finite(hi)) || !(hi > lo)) return ticks;
   target = std::max(target, 2);
@@ -76,11 +76,14 @@ std::vector<double> NiceTicks(double lo, double hi, int target) {
   const double magnitude = std::pow(10.0, std::floor(std::log10(rough)));
   double step = 10.0 * magnitude;
   for (double m : {1.0, 2.0, 2.5, 5.0, 10.0}) {
-    if (m * magnitude >= rough * 0.999) {
+    const double candidate = m * magnitude;
+    if (integers && candidate != std::round(candidate)) continue;
+    if (candidate >= rough * 0.999) {
       step = m * magnitude;
       break;
     }
   }
+  if (integers) step = std::max(std::round(step), 1.0);
   const double first = std::ceil(lo / step - 1e-9);
   const double last = std::floor(hi / step + 1e-9);
   for (double k = first; k <= last; k += 1.0) {
@@ -88,7 +91,8 @@ std::vector<double> NiceTicks(double lo, double hi, int target) {
     if (std::fabs(t) < step * 1e-9) t = 0.0;
     ticks.push_back(t);
   }
-  if (ticks.size() < 2) {  // a range narrower than a step: fall back to the ends
+  // A range narrower than a step: fall back to the ends (an integer axis keeps its one integer).
+  if (ticks.size() < 2 && !(integers && ticks.size() == 1)) {
     ticks = {lo, hi};
   }
   return ticks;

@@ -25,6 +25,7 @@ struct AxisSpec {
   std::optional<double> max;
   std::vector<double> ticks;             // custom tick positions; empty: automatic
   std::vector<std::string> tick_labels;  // labels of the custom ticks; empty: numbers
+  bool integer_ticks = false;  // automatic ticks at integers only (iterations, counts)
 
   // Finite limits with min < max when both are set, finite ticks, and tick_labels empty or one
   // per tick; the message names `field`.
@@ -32,8 +33,9 @@ struct AxisSpec {
 };
 
 // Tick positions at a "nice" step (1, 2, 2.5 or 5 times a power of ten) inside [lo, hi],
-// about `target` of them (at least two when lo < hi).
-std::vector<double> NiceTicks(double lo, double hi, int target);
+// about `target` of them (at least two when lo < hi). With `integers`, only integer steps (so
+// integer ticks): at least 1, never 2.5.
+std::vector<double> NiceTicks(double lo, double hi, int target, bool integers = false);
 // Numbers with the fewest decimals (at most 6) that keep distinct ticks distinct; no "-0".
 std::vector<std::string> FormatTicks(const std::vector<double>& ticks);
 // The limits of an axis: the spec's fixed ones where set, else the data range widened by

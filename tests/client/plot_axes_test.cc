@@ -39,6 +39,23 @@ TEST(NiceTicksTest, NegativeRewardRangeUsesRoundSteps) {
   for (double v : t) EXPECT_DOUBLE_EQ(std::fmod(v, 20.0), 0.0);
 }
 
+TEST(NiceTicksTest, IntegerAxesGetIntegerSteps) {
+  // An iteration axis 1..15 padded: the plain step is 2.5 (ticks 2.5, 7.5, 12.5), the
+  // integer one the next integer step, 5.
+  const std::vector<double> plain = NiceTicks(0.3, 15.7, 8);
+  ASSERT_GE(plain.size(), 2u);
+  EXPECT_DOUBLE_EQ(plain[1] - plain[0], 2.5);
+  const std::vector<double> t = NiceTicks(0.3, 15.7, 8, true);
+  EXPECT_THAT(t, ElementsAre(5.0, 10.0, 15.0));
+  EXPECT_THAT(FormatTicks(t), ElementsAre("5", "10", "15"));
+  // Ranges narrower than the smallest nice step: never a fractional tick.
+  EXPECT_THAT(NiceTicks(1.0, 3.0, 6, true), ElementsAre(1.0, 2.0, 3.0));
+  EXPECT_THAT(NiceTicks(0.7, 1.6, 6, true), ElementsAre(1.0));
+  EXPECT_THAT(NiceTicks(-0.02, 0.04, 6, true), ElementsAre(0.0));
+  // Large counts keep the usual 1-2-2.5-5 steps (25 is an integer).
+  EXPECT_THAT(NiceTicks(0.0, 100.0, 5, true), ElementsAre(0.0, 25.0, 50.0, 75.0, 100.0));
+}
+
 TEST(NiceTicksTest, EmptyOrInvalidRangeGivesNoTicks) {
   EXPECT_TRUE(NiceTicks(1.0, 1.0, 5).empty());
   EXPECT_TRUE(NiceTicks(0.0, NAN, 5).empty());
