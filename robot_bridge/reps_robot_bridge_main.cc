@@ -458,23 +458,7 @@ class StatusMonitor {
   std::thread thread_;
 };
 
-// The mean action of a policy (variance 0): what --evaluate runs.
-class MeanPolicy : public Policy {
- public:
-  explicit MeanPolicy(std::shared_ptr<const Policy> inner) : inner_(std::move(inner)) {}
-  int state_dim() const override { return inner_->state_dim(); }
-  int action_dim() const override { return inner_->action_dim(); }
-  const ActionBounds& bounds() const override { return inner_->bounds(); }
-  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
-                double* variance) const override {
-    inner_->Evaluate(s, mean, variance);
-    *variance = 0.0;
-  }
-
- private:
-  std::shared_ptr<const Policy> inner_;
-};
-
+// --evaluate runs the mean action of the served policy (MeanPolicy, client/runtime/policy.h).
 class MeanPolicySource : public PolicySource {
  public:
   explicit MeanPolicySource(PolicySource* inner) : inner_(inner) {}

@@ -448,6 +448,11 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     ASSIGN_OR_RETURN(const Evaluation e, EvaluatePolicy(*env, *current, options));
     record.eval_mean_reward = e.mean_reward;
     record.metrics = e.metrics;
+    if (options.eval_mean_policy) {
+      ASSIGN_OR_RETURN(const Evaluation m, EvaluatePolicy(*env, MeanPolicy(current), options));
+      record.mean_policy_eval_reward = m.mean_reward;
+      record.mean_policy_metrics = m.metrics;
+    }
     if (progress) progress(record);
     result.records.push_back(std::move(record));
     return absl::OkStatus();
@@ -607,6 +612,11 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
   }
   const std::string metrics = FormatMetrics(r.metrics);
   if (!metrics.empty()) absl::StrAppend(&s, " | ", metrics);
+  if (!std::isnan(r.mean_policy_eval_reward)) {
+    const std::string mean_metrics = FormatMetrics(r.mean_policy_metrics);
+    absl::StrAppend(&s, absl::StrFormat(" | mean policy: eval %.2f", r.mean_policy_eval_reward),
+                    mean_metrics.empty() ? "" : ", ", mean_metrics);
+  }
   return s;
 }
 

@@ -42,6 +42,10 @@ struct ExperimentOptions {
   int rollouts_per_iteration = 10;  // with the current policy, before every later update
   int window_rollouts = 30;         // the newest roll-outs an update learns from
   int eval_rollouts = 100;          // evaluation roll-outs per iteration (not learned from)
+  // Also evaluate the policy's mean (MeanPolicy: variance 0) on the same evaluation roll-outs
+  // (same seed) after every iteration: a diagnostic of what the exploration noise costs. Not in
+  // the CSV; IterationRecord::mean_policy_*.
+  bool eval_mean_policy = false;
   uint64_t seed = 1;                // seeds the trials' roll-outs and the learners' features
   uint64_t eval_seed = 12345;       // the evaluation roll-outs' seed, fixed across everything
   // Standard deviation of the exploratory policy, in action units; 0: the environment's
@@ -183,6 +187,10 @@ struct IterationRecord {
   HyperParameters hyper;  // the values the update used (empty at iteration 0)
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA (0 at iteration 0)
   TaskMetrics metrics;
+  // With ExperimentOptions::eval_mean_policy: the same evaluation of the policy's mean (NaN
+  // without it).
+  double mean_policy_eval_reward = std::numeric_limits<double>::quiet_NaN();
+  TaskMetrics mean_policy_metrics;
 };
 
 struct TrialResult {

@@ -66,6 +66,10 @@ ABSL_FLAG(int, rollouts_per_iteration, 10,
           "Roll-outs with the current policy before every later update.");
 ABSL_FLAG(int, window_rollouts, 30, "The newest roll-outs each update learns from.");
 ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic policy per iteration.");
+ABSL_FLAG(bool, eval_mean, false,
+          "Also evaluate the policy's mean (no exploration noise) on the same evaluation "
+          "roll-outs after every iteration: shown in the progress lines and the summary, not in "
+          "the CSV or the plot (which stay the stochastic policy's, the protocol's measure).");
 ABSL_FLAG(bool, search, true,
           "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
           "starting values (median heuristic).");
@@ -327,6 +331,7 @@ int Run() {
   o.rollouts_per_iteration = absl::GetFlag(FLAGS_rollouts_per_iteration);
   o.window_rollouts = absl::GetFlag(FLAGS_window_rollouts);
   o.eval_rollouts = absl::GetFlag(FLAGS_eval_rollouts);
+  o.eval_mean_policy = absl::GetFlag(FLAGS_eval_mean);
   if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
   const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
   const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial);
@@ -397,12 +402,21 @@ int Run() {
   std::printf(" -> iteration %d: %.2f +- %.2f (mean +- 2 s.e. over %d trials)\n",
               curve->iterations.back(), curve->mean.back(), curve->two_se.back(),
               curve->trials.back());
-  std::vector<TaskMetrics> initial_of_trials, final_of_trials;
+  std::vector<TaskMetrics> initial_of_trials, final_of_trials, final_mean_policy;
+  double mean_policy_sum = 0.0;
   for (const TrialResult& t : *trials) {
     const IterationRecord& last = t.records.back();
     const std::string m = FormatMetrics(last.metrics);
-    std::printf("  trial %d final: eval %.2f%s%s\n", last.trial, last.eval_mean_reward,
+    std::printf("  trial %d final: eval %.2f%s%s", last.trial, last.eval_mean_reward,
                 m.empty() ? "" : " | ", m.c_str());
+    if (o.eval_mean_policy) {
+      const std::string mm = FormatMetrics(last.mean_policy_metrics);
+      std::printf(" | mean policy: eval %.2f%s%s", last.mean_policy_eval_reward,
+                  mm.empty() ? "" : ", ", mm.c_str());
+      mean_policy_sum += last.mean_policy_eval_reward;
+      final_mean_policy.push_back(last.mean_policy_metrics);
+    }
+    std::printf("\n");
     initial_of_trials.push_back(t.records.front().metrics);
     final_of_trials.push_back(last.metrics);
   }
@@ -412,6 +426,12 @@ int Run() {
     std::printf("  mean over trials: exploratory (random) policy: %s\n",
                 FormatMetrics(initial_metrics).c_str());
     std::printf("  mean over trials: final policy: %s\n", FormatMetrics(final_metrics).c_str());
+  }
+  if (o.eval_mean_policy && !trials->empty()) {
+    const std::string mm = FormatMetrics(MeanTaskMetrics(final_mean_policy));
+    std::printf("  mean over trials: final policy's mean (no noise): eval %.2f%s%s\n",
+                mean_policy_sum / static_cast<double>(trials->size()), mm.empty() ? "" : ", ",
+                mm.c_str());
   }
   std::printf(
       "  %d updates, %d with an infeasible dual (previous policy kept), mean update "

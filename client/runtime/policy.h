@@ -7,6 +7,9 @@
 #ifndef REPS_CLIENT_RUNTIME_POLICY_H_
 #define REPS_CLIENT_RUNTIME_POLICY_H_
 
+#include <memory>
+#include <utility>
+
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "client/runtime/rng.h"
@@ -43,6 +46,24 @@ class Policy {
   ActionSample Sample(const Eigen::Ref<const Eigen::VectorXd>& s, Rng& rng) const;
   // The mean action clipped to the bounds (for deterministic evaluation).
   Eigen::VectorXd MeanAction(const Eigen::Ref<const Eigen::VectorXd>& s) const;
+};
+
+// Another policy's mean with variance 0: its Sample is the clipped mean (what the robot
+// bridge's --evaluate and reps-experiment --eval_mean run).
+class MeanPolicy : public Policy {
+ public:
+  explicit MeanPolicy(std::shared_ptr<const Policy> inner) : inner_(std::move(inner)) {}
+  int state_dim() const override { return inner_->state_dim(); }
+  int action_dim() const override { return inner_->action_dim(); }
+  const ActionBounds& bounds() const override { return inner_->bounds(); }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override {
+    inner_->Evaluate(s, mean, variance);
+    *variance = 0.0;
+  }
+
+ private:
+  std::shared_ptr<const Policy> inner_;
 };
 
 }  // namespace reps

@@ -89,6 +89,26 @@ TEST(GaussianPolicyTest, SampleClipsToBoundsAndSaysSo) {
   EXPECT_GT(clipped, 900);  // P(|N(0, 50^2)| > 1) is about 0.98
 }
 
+TEST(MeanPolicyTest, SamplesTheClippedMeanWithoutNoise) {
+  const auto inner = std::make_shared<GaussianPolicy>(RandomPolicy(30, 2, 4));
+  const MeanPolicy mean(inner);
+  EXPECT_EQ(mean.state_dim(), 2);
+  EXPECT_EQ(mean.action_dim(), 2);
+  EXPECT_EQ(mean.bounds().high, inner->bounds().high);
+  Rng rng(3);
+  for (int i = 0; i < 20; ++i) {
+    const Eigen::Vector2d s(rng.Normal(), 3.0 * rng.Normal());
+    Eigen::VectorXd m;
+    double var = -1.0;
+    mean.Evaluate(s, &m, &var);
+    EXPECT_EQ(var, 0.0);
+    EXPECT_EQ(m, inner->Mean(s));
+    const ActionSample a = mean.Sample(s, rng);
+    EXPECT_EQ(a.stddev, 0.0);
+    EXPECT_EQ(a.action, inner->MeanAction(s));  // clipped to the bounds like any draw
+  }
+}
+
 TEST(GaussianPolicyTest, RejectsInconsistentParameters) {
   auto map = FeatureMap::Create({{false}, {1.0}, 3, 1});
   ASSERT_TRUE(map.ok());

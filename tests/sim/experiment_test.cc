@@ -394,6 +394,38 @@ TEST(RunTrialTest, RecordsFollowTheProtocol) {
   EXPECT_FALSE(FormatProgress(r->records[1], o.iterations).empty());
 }
 
+TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchanged) {
+  ExperimentOptions o = Tiny();
+  o.trials = 1;
+  absl::StatusOr<TrialResult> plain = RunTrial(o, 0);
+  o.eval_mean_policy = true;
+  absl::StatusOr<TrialResult> with_mean = RunTrial(o, 0);
+  ASSERT_TRUE(plain.ok() && with_mean.ok()) << plain.status() << with_mean.status();
+  ASSERT_EQ(plain->records.size(), with_mean->records.size());
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("pendulum");
+  ASSERT_TRUE(env.ok());
+  for (size_t k = 0; k < plain->records.size(); ++k) {
+    const IterationRecord& a = plain->records[k];
+    const IterationRecord& b = with_mean->records[k];
+    // The stochastic evaluation, the learning and the CSV row are untouched.
+    EXPECT_EQ(a.eval_mean_reward, b.eval_mean_reward) << k;
+    if (k > 0) {
+      EXPECT_EQ(a.eta, b.eta) << k;  // NaN at iteration 0
+    }
+    EXPECT_TRUE(std::isnan(a.mean_policy_eval_reward));
+    EXPECT_TRUE(std::isfinite(b.mean_policy_eval_reward));
+    EXPECT_THAT(FormatProgress(b, o.iterations), HasSubstr("mean policy: eval"));
+    EXPECT_THAT(FormatProgress(a, o.iterations), ::testing::Not(HasSubstr("mean policy")));
+  }
+  // It is the evaluation of the final policy's mean, written out.
+  absl::StatusOr<Evaluation> direct =
+      EvaluatePolicy(**env, MeanPolicy(with_mean->final_policy), o);
+  ASSERT_TRUE(direct.ok());
+  EXPECT_EQ(with_mean->records.back().mean_policy_eval_reward, direct->mean_reward);
+  // The exploratory policy (iteration 0) has mean 0 and noise: its mean is a different policy.
+  EXPECT_NE(with_mean->records[0].mean_policy_eval_reward, with_mean->records[0].eval_mean_reward);
+}
+
 TEST(RunExperimentTest, SameSeedGivesIdenticalRows) {
   const ExperimentOptions o = Tiny();
   absl::StatusOr<std::vector<TrialResult>> a = RunExperiment(o);
