@@ -190,14 +190,15 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
   for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
                              ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual,
-                             ValueCvCriterion::kMonteCarloReturn}) {
+                             ValueCvCriterion::kMonteCarloReturn,
+                             ValueCvCriterion::kLstdTdError}) {
     if (name == ValueCvCriterionName(c)) {
       o->value_cv = c;
       return absl::OkStatus();
     }
   }
   return absl::InvalidArgumentError(
-      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns"));
+      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns, lstd"));
 }
 
 double DefaultExplorationStd(const std::string& env) {

@@ -88,7 +88,9 @@ ABSL_FLAG(std::string, value_cv, "td",
           "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
           "fold's eta and alpha on the held-out Bellman errors) | returns (a least-squares fit of V's "
-          "basis to the Monte-Carlo returns to the reset, its held-out squared error).");
+          "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
+          "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
+          "error).");
 ABSL_FLAG(std::string, policy_bandwidth, "",
           "Fix the policy's state bandwidths: one value for every bandwidth group or one per "
           "group (pendulum: theta, theta_dot); the prior and noise variances are still searched. "

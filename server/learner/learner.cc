@@ -59,6 +59,8 @@ const char* ValueCvCriterionName(ValueCvCriterion c) {
       return "dual";
     case ValueCvCriterion::kMonteCarloReturn:
       return "returns";
+    case ValueCvCriterion::kLstdTdError:
+      return "lstd";
   }
   return "?";
 }

@@ -49,8 +49,14 @@ enum class ValueCvCriterion {
   // behaviour policy's value function, without bootstrapping and without the TD error's
   // variance term.
   kMonteCarloReturn,
+  // Not the dual's V either: the LSTD fixed point of the V basis on the training fold (Parr et
+  // al., 2008, the feature-selection reading of Sec. 2.6's "(residual) TD error"), with the
+  // observed next states as LSTD's instruments need, the reset term of Eq. 14 and an
+  // average-reward offset, scored by its mean squared TD error on the held-out fold (observed
+  // next states). Bootstrapped like the TD error, so without the returns' variance.
+  kLstdTdError,
 };
-// "td", "td-predicted", "dual", "returns".
+// "td", "td-predicted", "dual", "returns", "lstd".
 const char* ValueCvCriterionName(ValueCvCriterion c);
 
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied

@@ -3,6 +3,7 @@
 #include <cmath>
 #include <limits>
 #include <thread>
+#include <utility>
 
 #include "Eigen/QR"
 #include "server/learner/dual.h"
@@ -60,6 +61,34 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
           y_test * coef.head(y_test.cols()) +
           Eigen::VectorXd::Constant(y_test.rows(), coef(y_test.cols()));
       const double sq = (pred - test.ReturnsToGo()).squaredNorm();
+      total[f] = std::isfinite(sq) ? sq : std::numeric_limits<double>::infinity();
+      count[f] = test.size();
+      return;
+    }
+    if (settings_.value_cv == ValueCvCriterion::kLstdTdError) {
+      // td = r - rho - x^T alpha with x = y(s) - gamma y(s') - (1 - gamma) mu_1 (Eq. 14's reset)
+      // and rho the average reward. LSTD on the training fold: the instruments z = [y(s), 1]
+      // are orthogonal to its TD errors, Z^T ([X, 1] [alpha; rho] - r) = 0, solved by
+      // rank-revealing QR (the intercept may be nearly in the basis' span).
+      auto regressors = [&](const TransitionData& part) {
+        const Eigen::MatrixXd y_s = design->basis(part.states);
+        const Eigen::MatrixXd y_next =
+            design->basis(TransitionData::Rows(part.all_states, part.next_row));
+        Eigen::MatrixXd x(part.size(), y_s.cols() + 1);
+        x.leftCols(y_s.cols()) = y_s - settings_.gamma * y_next;
+        x.leftCols(y_s.cols()).rowwise() -=
+            (1.0 - settings_.gamma) * design->initial_mean.transpose();
+        x.col(y_s.cols()).setOnes();
+        Eigen::MatrixXd z(part.size(), y_s.cols() + 1);
+        z << y_s, Eigen::VectorXd::Ones(part.size());
+        return std::make_pair(std::move(x), std::move(z));
+      };
+      const auto [x_train, z_train] = regressors(train);
+      const Eigen::VectorXd coef = (z_train.transpose() * x_train)
+                                       .colPivHouseholderQr()
+                                       .solve(z_train.transpose() * train.rewards);
+      const Eigen::MatrixXd x_test = regressors(test).first;
+      const double sq = (test.rewards - x_test * coef).squaredNorm();
       total[f] = std::isfinite(sq) ? sq : std::numeric_limits<double>::infinity();
       count[f] = test.size();
       return;

@@ -169,7 +169,8 @@ TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {
   LearnerOptions o;
   for (ValueCvCriterion c : {ValueCvCriterion::kHeldOutDual, ValueCvCriterion::kSampledTdError,
                              ValueCvCriterion::kPredictedTdError,
-                             ValueCvCriterion::kMonteCarloReturn}) {
+                             ValueCvCriterion::kMonteCarloReturn,
+                             ValueCvCriterion::kLstdTdError}) {
     ASSERT_TRUE(ApplyValueCvCriterion(ValueCvCriterionName(c), &o).ok());
     EXPECT_EQ(o.value_cv, c);
   }

@@ -410,6 +410,55 @@ TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
   }
 }
 
+TEST(PathsTest, LstdCvEqualsTheDefinition) {
+  // Per fold, written out transition by transition: the LSTD equations
+  //   sum_i z_i (r_i - rho - x_i^T alpha) = 0,  z_i = [y(s_i); 1],
+  //   x_i = y(s_i) - gamma y(s'_i) - (1 - gamma) mu_1,
+  // accumulated as a (k+1) x (k+1) system and solved by an SVD; then the held-out TD errors
+  // r - rho - x^T alpha, their mean square over all held-out transitions.
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  const HyperParameters h = Hyper();
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv = ValueCvCriterion::kLstdTdError;
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
+  for (const auto& path : paths) {
+    double total = 0;
+    ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
+                                 const Design& design) {
+      const int k = static_cast<int>(design.initial_mean.size());
+      auto x_of = [&](const TransitionData& part, int i) {
+        Eigen::VectorXd x(k + 1);
+        const Eigen::MatrixXd si = part.states.row(i);
+        const Eigen::MatrixXd ni = part.all_states.row(part.next_row[i]);
+        x.head(k) = (design.basis(si) - s.gamma * design.basis(ni)).row(0).transpose() -
+                    (1 - s.gamma) * design.initial_mean;
+        x(k) = 1.0;
+        return x;
+      };
+      Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k + 1, k + 1);
+      Eigen::VectorXd b = Eigen::VectorXd::Zero(k + 1);
+      for (int i = 0; i < train.size(); ++i) {
+        Eigen::VectorXd z(k + 1);
+        z.head(k) = design.basis(train.states.row(i)).row(0).transpose();
+        z(k) = 1.0;
+        a += z * x_of(train, i).transpose();
+        b += z * train.rewards(i);
+      }
+      const Eigen::VectorXd coef = a.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b);
+      for (int i = 0; i < test.size(); ++i) {
+        const double td = test.rewards(i) - x_of(test, i).dot(coef);
+        total += td * td;
+      }
+    });
+    const double want = total / d.size();
+    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-6 * want);
+  }
+}
+
 TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
   // Eq. 11 at the training fold's (eta, alpha) on the held-out Bellman errors
   // delta_i = r_i + alpha^T (gamma E[y(s')|s_i, a_i] + (1 - gamma) mu_1 - y(s_i)), written
