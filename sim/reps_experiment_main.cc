@@ -123,6 +123,10 @@ ABSL_FLAG(double, min_policy_noise_std, 0.0,
 ABSL_FLAG(bool, fit_applied_actions, false,
           "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
           "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
+ABSL_FLAG(bool, censored_policy_cv, false,
+          "The policy search's held-out likelihood treats clipped steps as censored (the "
+          "probability of a draw beyond the bound) instead of scoring the draw's density "
+          "(LearnerOptions::censored_policy_cv). Ignored with --fit_applied_actions.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances) and the dimension of V's basis in the dual.");
@@ -306,6 +310,7 @@ int Run() {
     return Fail(st);
   }
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
+  o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);
       !st.ok()) {

@@ -133,7 +133,7 @@ class KernelPath : public LearnerPath {
         wf(j) = w(rows[j]);
         var(j) = std::max(cov(j, j) - l / wf(j) + l, 1e-6 * l);
       }
-      loss += WeightedGaussianLoss(af, mean, var, wf);
+      loss += HeldOutPolicyLoss(data, rows, mean, var, wf);
     }
     return loss / w.sum();
   }

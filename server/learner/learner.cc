@@ -200,6 +200,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
   ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
+  ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;

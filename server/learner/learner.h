@@ -124,6 +124,14 @@ struct LearnerOptions {
   // variance shrunk (N(0, 30^2) clipped at +-30 has sd 21.5), every update. The transition
   // model always uses the applied actions.
   bool fit_policy_to_draws = true;
+  // The policy search's held-out likelihood with the system's clipping as censoring: a clipped
+  // step contributes the probability that the policy's draw lands beyond the bound it was
+  // clipped to (what the system executes), an unclipped one the draw's density. Draws beyond a
+  // bound all apply the same action, so their spread says nothing about the policy's noise;
+  // with the plain likelihood of the draws, the saturated states (about a third of the
+  // pendulum's steps) hold the noise near its previous value at every update. Needs the
+  // roll-outs' raw_actions (without them nothing counts as clipped).
+  bool censored_policy_cv = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances; for variances the mean squared action), fixed at the first

@@ -34,6 +34,48 @@ double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixX
   return loss;
 }
 
+double LogNormalCdf(double x) {
+  if (x > -30.0) return std::log(0.5 * std::erfc(-x / std::sqrt(2.0)));
+  // Far tail: Phi(x) = phi(x) / |x| (1 - 1/x^2 + 3/x^4 - ...).
+  const double x2 = x * x;
+  return -0.5 * x2 - std::log(-x) - 0.5 * std::log(2.0 * M_PI) +
+         std::log1p(-1.0 / x2 + 3.0 / (x2 * x2));
+}
+
+double WeightedCensoredGaussianLoss(const Eigen::MatrixXd& raw, const Eigen::MatrixXd& applied,
+                                    const ActionBounds& bounds, const Eigen::MatrixXd& means,
+                                    const Eigen::VectorXd& variances,
+                                    const Eigen::VectorXd& weights) {
+  double loss = 0.0;
+  for (Eigen::Index i = 0; i < raw.rows(); ++i) {
+    const double v = variances(i), sd = std::sqrt(v);
+    double term = 0.0;
+    for (Eigen::Index d = 0; d < raw.cols(); ++d) {
+      const double m = means(i, d);
+      if (raw(i, d) != applied(i, d) && applied(i, d) >= bounds.high(d)) {
+        term -= LogNormalCdf((m - bounds.high(d)) / sd);
+      } else if (raw(i, d) != applied(i, d) && applied(i, d) <= bounds.low(d)) {
+        term -= LogNormalCdf((bounds.low(d) - m) / sd);
+      } else {
+        const double e = raw(i, d) - m;
+        term += 0.5 * std::log(2.0 * M_PI * v) + 0.5 * e * e / v;
+      }
+    }
+    loss += weights(i) * term;
+  }
+  return loss;
+}
+
+double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
+                                      const Eigen::MatrixXd& means,
+                                      const Eigen::VectorXd& variances,
+                                      const Eigen::VectorXd& weights) const {
+  const Eigen::MatrixXd raw = TransitionData::Rows(data.policy_actions, rows);
+  if (!settings_.censored_policy_cv) return WeightedGaussianLoss(raw, means, variances, weights);
+  return WeightedCensoredGaussianLoss(raw, TransitionData::Rows(data.actions, rows),
+                                      settings_.bounds, means, variances, weights);
+}
+
 double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters& h) const {
   const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
   // The two folds are independent: one thread each (the result does not depend on which

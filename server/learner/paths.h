@@ -32,6 +32,7 @@ struct PathSettings {
   double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
   int value_basis_components = 0;   // at most this many V basis components; 0: no cap
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
+  bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
@@ -95,6 +96,11 @@ class LearnerPath {
 
  protected:
   explicit LearnerPath(PathSettings settings) : settings_(std::move(settings)) {}
+  // The held-out policy loss of one fold (rows of `data`) under its predictive means and
+  // variances: WeightedGaussianLoss of the draws, or with censored_policy_cv the censored one.
+  double HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
+                           const Eigen::MatrixXd& means, const Eigen::VectorXd& variances,
+                           const Eigen::VectorXd& weights) const;
   PathSettings settings_;
 };
 
@@ -113,6 +119,19 @@ std::vector<double> ExpandGroups(const std::vector<double>& per_group,
 // sum_i w_i [0.5 log(2 pi v_i) + 0.5 |a_i - m_i|^2 / v_i] per action dim.
 double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
                             const Eigen::VectorXd& variances, const Eigen::VectorXd& weights);
+
+// The same loss with the system's clipping as censoring: where the draw was clipped (raw !=
+// applied, per action dim), the term is -log P(draw beyond the bound it was clipped to) =
+// -log Phi((m - high) / sqrt(v)) or -log Phi((low - m) / sqrt(v)), the likelihood of the
+// applied action under the policy as the system executes it; elsewhere the Gaussian term of
+// the draw.
+double WeightedCensoredGaussianLoss(const Eigen::MatrixXd& raw, const Eigen::MatrixXd& applied,
+                                    const ActionBounds& bounds, const Eigen::MatrixXd& means,
+                                    const Eigen::VectorXd& variances,
+                                    const Eigen::VectorXd& weights);
+
+// log Phi(x), the standard normal CDF, accurate far into the lower tail.
+double LogNormalCdf(double x);
 
 }  // namespace reps
 

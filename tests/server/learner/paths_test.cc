@@ -90,6 +90,120 @@ TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
   EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), loss, 1e-6 * std::abs(loss));
 }
 
+// Phi(x) by Simpson's rule over [x - 14, x] (the mass below x - 14 is below 1e-40 of Phi(x)
+// for x <= 0), or 1 - the mass above x for x > 0.
+double SlowNormalCdf(double x) {
+  const double lo = x <= 0 ? x - 14.0 : x, hi = x <= 0 ? x : x + 14.0;
+  const int n = 20000;
+  const double h = (hi - lo) / n;
+  auto phi = [](double t) { return std::exp(-0.5 * t * t) / std::sqrt(2 * M_PI); };
+  double sum = phi(lo) + phi(hi);
+  for (int i = 1; i < n; ++i) sum += (i % 2 ? 4.0 : 2.0) * phi(lo + i * h);
+  const double mass = sum * h / 3.0;
+  return x <= 0 ? mass : 1.0 - mass;
+}
+
+TEST(PathsTest, LogNormalCdfMatchesNumericalIntegrationIntoTheFarTail) {
+  for (double x : {-37.0, -31.0, -30.0, -29.9, -12.0, -3.0, -0.5, 0.0, 1.0, 2.5}) {
+    const double want = std::log(SlowNormalCdf(x));
+    EXPECT_NEAR(LogNormalCdf(x), want, 1e-6 * std::max(1.0, std::abs(want))) << x;
+  }
+}
+
+TEST(PathsTest, CensoredLossScoresClippedDrawsByTheirTailProbability) {
+  const ActionBounds b{Eigen::Vector2d(-1.0, -2.0), Eigen::Vector2d(1.0, 2.0)};
+  Eigen::MatrixXd raw(3, 2), applied(3, 2), means(3, 2);
+  raw << 0.3, 2.5,  // dim 1 clipped at its upper bound
+      -1.7, -0.4,   // dim 0 clipped at its lower bound
+      1.0, 0.0;     // exactly at the bound but not clipped: an ordinary draw
+  applied << 0.3, 2.0, -1.0, -0.4, 1.0, 0.0;
+  means << 0.1, 1.2, -0.2, 0.3, 0.8, -0.1;
+  const Eigen::Vector3d var(0.5, 2.0, 0.3), w(1.5, 0.7, 1.1);
+  auto gauss = [](double a, double m, double v) {
+    return 0.5 * std::log(2 * M_PI * v) + 0.5 * (a - m) * (a - m) / v;
+  };
+  const double want =
+      w(0) * (gauss(0.3, 0.1, 0.5) - std::log(SlowNormalCdf((1.2 - 2.0) / std::sqrt(0.5)))) +
+      w(1) * (-std::log(SlowNormalCdf((-1.0 + 0.2) / std::sqrt(2.0))) + gauss(-0.4, 0.3, 2.0)) +
+      w(2) * (gauss(1.0, 0.8, 0.3) + gauss(0.0, -0.1, 0.3));
+  EXPECT_NEAR(WeightedCensoredGaussianLoss(raw, applied, b, means, var, w), want, 1e-9);
+  // Nothing clipped: the plain loss of the draws.
+  EXPECT_NEAR(WeightedCensoredGaussianLoss(applied, applied, b, means, var, w),
+              WeightedGaussianLoss(applied, means, var, w), 1e-12);
+}
+
+TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
+  // Dense leave-one-roll-out-out refits on the draws (as FeaturePolicyCvLossEqualsDenseRefits),
+  // scored with the censored term where the draw was clipped to +-5.
+  PathSettings s = Settings(30);
+  s.censored_policy_cv = true;
+  const HyperParameters h = Hyper();
+  TransitionData d = Data(6, 5);
+  d.policy_actions = d.actions;
+  int clipped = 0;
+  for (int i = 0; i < d.size(); i += 3) {  // every third step drew beyond a bound
+    const double sign = i % 2 ? 1.0 : -1.0;
+    d.policy_actions(i, 0) = sign * (5.0 + 0.5 + 0.1 * (i % 7));
+    d.actions(i, 0) = sign * 5.0;
+    ++clipped;
+  }
+  ASSERT_GT(clipped, 5);
+  const Eigen::VectorXd w = Weights(d.size(), 6);
+  auto term = [&](int i, double mean, double var) {
+    if (d.policy_actions(i, 0) != d.actions(i, 0)) {
+      const double z = d.actions(i, 0) > 0 ? (mean - 5.0) : (-5.0 - mean);
+      return -std::log(SlowNormalCdf(z / std::sqrt(var)));
+    }
+    const double r = d.policy_actions(i, 0) - mean;
+    return 0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var;
+  };
+  // Feature path.
+  auto map = FeatureMap::Create({s.periodic, ExpandGroups(h.policy_bandwidths, s.groups), 30,
+                                 s.seed_policy});
+  ASSERT_TRUE(map.ok());
+  const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
+  const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
+  double feature_loss = 0, kernel_loss = 0;
+  const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
+                     h.policy_prior_variance};
+  for (const std::vector<int>& test : RowsByRollout(d)) {
+    std::vector<int> train;
+    for (int i = 0; i < d.size(); ++i) {
+      if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
+    }
+    Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(30, 30);
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(30);
+    for (int i : train) {
+      p += beta * w(i) * phi.row(i).transpose() * phi.row(i);
+      b += beta * w(i) * phi.row(i).transpose() * d.policy_actions(i, 0);
+    }
+    const Eigen::MatrixXd s_n = p.fullPivLu().inverse();
+    const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
+    Eigen::MatrixXd a = GaussianGram(k, st, st);
+    for (std::size_t j = 0; j < train.size(); ++j) a(j, j) += h.policy_noise_variance / w(train[j]);
+    const Eigen::MatrixXd a_inv = a.fullPivLu().inverse();
+    const Eigen::VectorXd y = TransitionData::Rows(d.policy_actions, train).col(0);
+    for (int i : test) {
+      const Eigen::VectorXd f = phi.row(i).transpose();
+      feature_loss +=
+          w(i) * term(i, f.dot(s_n * b), f.dot(s_n * f) + h.policy_noise_variance);
+      const Eigen::VectorXd kq = GaussianGram(k, st, d.states.row(i)).col(0);
+      kernel_loss += w(i) * term(i, kq.dot(a_inv * y),
+                                 h.policy_prior_variance + h.policy_noise_variance -
+                                     kq.dot(a_inv * kq));
+    }
+  }
+  feature_loss /= w.sum();
+  kernel_loss /= w.sum();
+  EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), feature_loss,
+              1e-6 * std::abs(feature_loss));
+  EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), kernel_loss, 1e-6 * std::abs(kernel_loss));
+  // Off, the same data are scored by the draws' density: a different number.
+  s.censored_policy_cv = false;
+  EXPECT_GT(std::abs(MakeFeaturePath(s)->PolicyCvLoss(d, w, h) - feature_loss),
+            1e-3 * std::abs(feature_loss));
+}
+
 TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
   const PathSettings s = Settings(30);
   const HyperParameters h = Hyper();
