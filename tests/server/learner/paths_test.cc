@@ -487,41 +487,63 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
   }
 }
 
-TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
-  // Per fold: least squares of the training returns-to-go on [y(s), 1] (solved here by an
-  // SVD), then the held-out squared error per held-out transition.
+// The window of the written-out V-criterion tests below.
+TransitionData CriterionWindow() {
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
+  EXPECT_TRUE(flat.ok()) << flat.status();
+  return *std::move(flat);
+}
+
+// TdCvError of `s` on both paths against a written-out definition: the sum over the two folds
+// of per_fold(settings, train, test, design built on train), divided by all transitions.
+template <typename PerFold>
+void ExpectTdCvEqualsPerFoldSum(const PathSettings& s, double rel_tol, PerFold per_fold) {
+  const TransitionData d = CriterionWindow();
   const HyperParameters h = Hyper();
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
-  s.value_cv = ValueCvCriterion::kMonteCarloReturn;
-  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
-  for (const auto& path : paths) {
+  for (const auto& path : BothPaths(s)) {
     double total = 0;
     ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
                                  const Design& design) {
-      auto with_one = [&](const Eigen::MatrixXd& states) {
-        const Eigen::MatrixXd y = design.basis(states);
-        Eigen::MatrixXd x(y.rows(), y.cols() + 1);
-        x << y, Eigen::VectorXd::Ones(y.rows());
-        return x;
-      };
-      const Eigen::MatrixXd x = with_one(train.states);
-      const Eigen::VectorXd coef =
-          x.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(train.ReturnsToGo());
-      const Eigen::MatrixXd xt = with_one(test.states);
-      const Eigen::VectorXd returns = test.ReturnsToGo();
-      for (int i = 0; i < test.size(); ++i) {
-        const double e = xt.row(i).dot(coef) - returns(i);
-        total += e * e;
-      }
+      total += per_fold(train, test, design);
     });
     const double want = total / d.size();
-    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
-    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-6 * want);
+    ASSERT_TRUE(std::isfinite(want)) << want;
+    EXPECT_NEAR(path->TdCvError(d, h), want, rel_tol * std::abs(want));
   }
+}
+
+PathSettings CriterionSettings(ValueCvCriterion c) {
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv = c;
+  return s;
+}
+
+TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
+  // Per fold: least squares of the training returns-to-go on [y(s), 1] (solved here by an
+  // SVD), then the held-out squared error per held-out transition.
+  ExpectTdCvEqualsPerFoldSum(
+      CriterionSettings(ValueCvCriterion::kMonteCarloReturn), 1e-6,
+      [](const TransitionData& train, const TransitionData& test, const Design& design) {
+        auto with_one = [&](const Eigen::MatrixXd& states) {
+          const Eigen::MatrixXd y = design.basis(states);
+          Eigen::MatrixXd x(y.rows(), y.cols() + 1);
+          x << y, Eigen::VectorXd::Ones(y.rows());
+          return x;
+        };
+        const Eigen::MatrixXd x = with_one(train.states);
+        const Eigen::VectorXd coef =
+            x.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(train.ReturnsToGo());
+        const Eigen::MatrixXd xt = with_one(test.states);
+        const Eigen::VectorXd returns = test.ReturnsToGo();
+        double sum = 0;
+        for (int i = 0; i < test.size(); ++i) {
+          const double e = xt.row(i).dot(coef) - returns(i);
+          sum += e * e;
+        }
+        EXPECT_GT(sum, 0);
+        return sum;
+      });
 }
 
 TEST(PathsTest, LstdCvEqualsTheDefinition) {
@@ -530,87 +552,66 @@ TEST(PathsTest, LstdCvEqualsTheDefinition) {
   //   x_i = y(s_i) - gamma y(s'_i) - (1 - gamma) mu_1,
   // accumulated as a (k+1) x (k+1) system and solved by an SVD; then the held-out TD errors
   // r - rho - x^T alpha, their mean square over all held-out transitions.
-  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
-  const HyperParameters h = Hyper();
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
-  s.value_cv = ValueCvCriterion::kLstdTdError;
-  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
-  for (const auto& path : paths) {
-    double total = 0;
-    ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
-                                 const Design& design) {
-      const int k = static_cast<int>(design.initial_mean.size());
-      auto x_of = [&](const TransitionData& part, int i) {
-        Eigen::VectorXd x(k + 1);
-        const Eigen::MatrixXd si = part.states.row(i);
-        const Eigen::MatrixXd ni = part.all_states.row(part.next_row[i]);
-        x.head(k) = (design.basis(si) - s.gamma * design.basis(ni)).row(0).transpose() -
-                    (1 - s.gamma) * design.initial_mean;
-        x(k) = 1.0;
-        return x;
-      };
-      Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k + 1, k + 1);
-      Eigen::VectorXd b = Eigen::VectorXd::Zero(k + 1);
-      for (int i = 0; i < train.size(); ++i) {
-        Eigen::VectorXd z(k + 1);
-        z.head(k) = design.basis(train.states.row(i)).row(0).transpose();
-        z(k) = 1.0;
-        a += z * x_of(train, i).transpose();
-        b += z * train.rewards(i);
-      }
-      const Eigen::VectorXd coef = a.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b);
-      for (int i = 0; i < test.size(); ++i) {
-        const double td = test.rewards(i) - x_of(test, i).dot(coef);
-        total += td * td;
-      }
-    });
-    const double want = total / d.size();
-    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
-    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-6 * want);
-  }
+  const PathSettings s = CriterionSettings(ValueCvCriterion::kLstdTdError);
+  ExpectTdCvEqualsPerFoldSum(
+      s, 1e-6, [&](const TransitionData& train, const TransitionData& test, const Design& design) {
+        const int k = static_cast<int>(design.initial_mean.size());
+        auto x_of = [&](const TransitionData& part, int i) {
+          Eigen::VectorXd x(k + 1);
+          const Eigen::MatrixXd si = part.states.row(i);
+          const Eigen::MatrixXd ni = part.all_states.row(part.next_row[i]);
+          x.head(k) = (design.basis(si) - s.gamma * design.basis(ni)).row(0).transpose() -
+                      (1 - s.gamma) * design.initial_mean;
+          x(k) = 1.0;
+          return x;
+        };
+        Eigen::MatrixXd a = Eigen::MatrixXd::Zero(k + 1, k + 1);
+        Eigen::VectorXd b = Eigen::VectorXd::Zero(k + 1);
+        for (int i = 0; i < train.size(); ++i) {
+          Eigen::VectorXd z(k + 1);
+          z.head(k) = design.basis(train.states.row(i)).row(0).transpose();
+          z(k) = 1.0;
+          a += z * x_of(train, i).transpose();
+          b += z * train.rewards(i);
+        }
+        const Eigen::VectorXd coef =
+            a.jacobiSvd(Eigen::ComputeThinU | Eigen::ComputeThinV).solve(b);
+        double sum = 0;
+        for (int i = 0; i < test.size(); ++i) {
+          const double td = test.rewards(i) - x_of(test, i).dot(coef);
+          sum += td * td;
+        }
+        EXPECT_GT(sum, 0);
+        return sum;
+      });
 }
 
 TEST(PathsTest, HeldOutDualCvEqualsTheDefinition) {
   // Eq. 11 at the training fold's (eta, alpha) on the held-out Bellman errors
   // delta_i = r_i + alpha^T (gamma E[y(s')|s_i, a_i] + (1 - gamma) mu_1 - y(s_i)), written
   // out: eta eps + eta log(1/n sum exp(delta / eta)) + l2 |alpha|^2, weighted by fold size.
-  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
-  const HyperParameters h = Hyper();
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
+  PathSettings s = CriterionSettings(ValueCvCriterion::kHeldOutDual);
   s.alpha_l2 = 1e-3;
-  s.value_cv = ValueCvCriterion::kHeldOutDual;
-  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
-  for (const auto& path : paths) {
-    double total = 0;
-    ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
-                                 const Design& design) {
-      const DualSolution sol = MinimizeDual(train.rewards, design.design, s.epsilon,
-                                            s.alpha_l2, s.dual);
-      ASSERT_TRUE(sol.feasible);
-      double sum_exp = 0;
-      for (int i = 0; i < test.size(); ++i) {
-        const Eigen::MatrixXd si = test.states.row(i);
-        const double delta =
-            test.rewards(i) +
-            (s.gamma * design.predict_next(si, test.actions.row(i)) - design.basis(si))
-                .row(0)
-                .dot(sol.alpha) +
-            (1 - s.gamma) * design.initial_mean.dot(sol.alpha);
-        sum_exp += std::exp(delta / sol.eta);
-      }
-      const double g = sol.eta * s.epsilon + sol.eta * std::log(sum_exp / test.size()) +
-                       s.alpha_l2 * sol.alpha.squaredNorm();
-      total += g * test.size();
-    });
-    const double want = total / d.size();
-    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * std::abs(want));
-  }
+  ExpectTdCvEqualsPerFoldSum(
+      s, 1e-8, [&](const TransitionData& train, const TransitionData& test, const Design& design) {
+        const DualSolution sol =
+            MinimizeDual(train.rewards, design.design, s.epsilon, s.alpha_l2, s.dual);
+        EXPECT_TRUE(sol.feasible);
+        double sum_exp = 0;
+        for (int i = 0; i < test.size(); ++i) {
+          const Eigen::MatrixXd si = test.states.row(i);
+          const double delta =
+              test.rewards(i) +
+              (s.gamma * design.predict_next(si, test.actions.row(i)) - design.basis(si))
+                  .row(0)
+                  .dot(sol.alpha) +
+              (1 - s.gamma) * design.initial_mean.dot(sol.alpha);
+          sum_exp += std::exp(delta / sol.eta);
+        }
+        const double g = sol.eta * s.epsilon + sol.eta * std::log(sum_exp / test.size()) +
+                         s.alpha_l2 * sol.alpha.squaredNorm();
+        return g * test.size();
+      });
 }
 
 }  // namespace
