@@ -197,8 +197,8 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
       return absl::OkStatus();
     }
   }
-  return absl::InvalidArgumentError(
-      absl::StrCat("--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns, lstd"));
+  return absl::InvalidArgumentError(absl::StrCat(
+      "--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns, lstd"));
 }
 
 double DefaultExplorationStd(const std::string& env) {

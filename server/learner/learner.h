@@ -93,7 +93,8 @@ struct LearnerOptions {
   // measurably differently (README, pendulum results).
   double value_basis_ratio = 1e-3;
   // > 0: keep at most this many of those components (the leading ones), so that V's capacity
-  // does not jump with its bandwidths during their search; 0: no cap (the default).
+  // does not jump with its bandwidths during their search; 0: no cap (the default). Measured
+  // on the pendulum at 30 and 60: no better, V's bandwidths searched as smooth (README).
   int value_basis_components = 0;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
@@ -127,10 +128,9 @@ struct LearnerOptions {
   // The policy search's held-out likelihood with the system's clipping as censoring: a clipped
   // step contributes the probability that the policy's draw lands beyond the bound it was
   // clipped to (what the system executes), an unclipped one the draw's density. Draws beyond a
-  // bound all apply the same action, so their spread says nothing about the policy's noise;
-  // with the plain likelihood of the draws, the saturated states (about a third of the
-  // pendulum's steps) hold the noise near its previous value at every update. Needs the
-  // roll-outs' raw_actions (without them nothing counts as clipped).
+  // bound all apply the same action, so their spread says nothing about the policy's noise.
+  // Needs the roll-outs' raw_actions (without them nothing counts as clipped). Measured on the
+  // pendulum: the final noise a little lower, the learning no better (README); off.
   bool censored_policy_cv = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
