@@ -53,6 +53,15 @@ void PutDoubles(std::string* out, const double* p, size_t n) {
   out->append(reinterpret_cast<const char*>(p), n * sizeof(double));
 }
 
+// A matrix's values row-major (its dimensions are written by the caller), so a file reads in
+// time order.
+void PutRowMajor(std::string* out, const Eigen::MatrixXd& m) {
+  for (Eigen::Index i = 0; i < m.rows(); ++i) {
+    const Eigen::RowVectorXd row = m.row(i);
+    PutDoubles(out, row.data(), static_cast<size_t>(row.size()));
+  }
+}
+
 class Reader {
  public:
   explicit Reader(std::string_view b) : b_(b) {}
@@ -76,6 +85,17 @@ class Reader {
     std::memcpy(dst, b_.data() + pos_, n);
     pos_ += n;
     return absl::OkStatus();
+  }
+  // A rows x cols matrix written by PutRowMajor; the caller has checked that the bytes are
+  // there.
+  Eigen::MatrixXd GetRowMajor(const char* field, uint64_t rows, uint64_t cols) {
+    Eigen::MatrixXd m(static_cast<Eigen::Index>(rows), static_cast<Eigen::Index>(cols));
+    Eigen::RowVectorXd row(static_cast<Eigen::Index>(cols));
+    for (uint64_t i = 0; i < rows; ++i) {
+      (void)GetBytes(field, row.data(), cols * sizeof(double));
+      m.row(static_cast<Eigen::Index>(i)) = row;
+    }
+    return m;
   }
   size_t pos() const { return pos_; }
 
@@ -172,32 +192,19 @@ std::string EncodeRollout(const Rollout& r) {
   Put<uint64_t>(&out, static_cast<uint64_t>(r.actions.cols()));
   Put<uint64_t>(&out, static_cast<uint64_t>(r.rewards.size()));
   Put<uint64_t>(&out, static_cast<uint64_t>(r.clipped.size()));
-  // Row-major, so a file reads in time order.
-  for (Eigen::Index i = 0; i < r.observations.rows(); ++i) {
-    const Eigen::RowVectorXd row = r.observations.row(i);
-    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
-  }
-  for (Eigen::Index i = 0; i < r.actions.rows(); ++i) {
-    const Eigen::RowVectorXd row = r.actions.row(i);
-    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
-  }
+  PutRowMajor(&out, r.observations);
+  PutRowMajor(&out, r.actions);
   PutDoubles(&out, r.rewards.data(), static_cast<size_t>(r.rewards.size()));
   out.append(reinterpret_cast<const char*>(r.clipped.data()), r.clipped.size());
   Put<uint64_t>(&out, static_cast<uint64_t>(r.measurement_names.size()));
   for (const std::string& n : r.measurement_names) PutString(&out, n);
   Put<uint64_t>(&out, static_cast<uint64_t>(r.measurements.rows()));
   Put<uint64_t>(&out, static_cast<uint64_t>(r.measurements.cols()));
-  for (Eigen::Index i = 0; i < r.measurements.rows(); ++i) {
-    const Eigen::RowVectorXd row = r.measurements.row(i);
-    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
-  }
+  PutRowMajor(&out, r.measurements);
   // Version 3: the policy's draws before clipping (rows x cols, row-major; 0 x 0 for none).
   Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.rows()));
   Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.cols()));
-  for (Eigen::Index i = 0; i < r.raw_actions.rows(); ++i) {
-    const Eigen::RowVectorXd row = r.raw_actions.row(i);
-    PutDoubles(&out, row.data(), static_cast<size_t>(row.size()));
-  }
+  PutRowMajor(&out, r.raw_actions);
   Put<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
@@ -254,19 +261,8 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
                                             " payload bytes; its header says ", need));
   }
   r.ended_by_reset = ended != 0;
-  r.observations.resize(static_cast<Eigen::Index>(orows), static_cast<Eigen::Index>(ocols));
-  Eigen::RowVectorXd row;
-  for (uint64_t i = 0; i < orows; ++i) {
-    row.resize(static_cast<Eigen::Index>(ocols));
-    (void)rd.GetBytes("observations", row.data(), ocols * sizeof(double));
-    r.observations.row(static_cast<Eigen::Index>(i)) = row;
-  }
-  r.actions.resize(static_cast<Eigen::Index>(arows), static_cast<Eigen::Index>(acols));
-  for (uint64_t i = 0; i < arows; ++i) {
-    row.resize(static_cast<Eigen::Index>(acols));
-    (void)rd.GetBytes("actions", row.data(), acols * sizeof(double));
-    r.actions.row(static_cast<Eigen::Index>(i)) = row;
-  }
+  r.observations = rd.GetRowMajor("observations", orows, ocols);
+  r.actions = rd.GetRowMajor("actions", arows, acols);
   r.rewards.resize(static_cast<Eigen::Index>(nrew));
   (void)rd.GetBytes("rewards", r.rewards.data(), nrew * sizeof(double));
   r.clipped.resize(nclip);
@@ -294,12 +290,7 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
         "roll-out file '", r.id, "' has a ", mrows, " x ", mcols, " measurement section in ",
         body.size() - rd.pos(), " bytes"));
   }
-  r.measurements.resize(static_cast<Eigen::Index>(mrows), static_cast<Eigen::Index>(mcols));
-  for (uint64_t i = 0; i < mrows; ++i) {
-    row.resize(static_cast<Eigen::Index>(mcols));
-    (void)rd.GetBytes("measurements", row.data(), mcols * sizeof(double));
-    r.measurements.row(static_cast<Eigen::Index>(i)) = row;
-  }
+  r.measurements = rd.GetRowMajor("measurements", mrows, mcols);
   if (version >= 3) {
     uint64_t rrows = 0, rcols = 0;
     for (absl::Status s : {rd.Get("raw_actions.rows", &rrows), rd.Get("raw_actions.cols", &rcols)}) {
@@ -311,12 +302,7 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
                                               rcols, " raw_actions section in ",
                                               body.size() - rd.pos(), " bytes"));
     }
-    r.raw_actions.resize(static_cast<Eigen::Index>(rrows), static_cast<Eigen::Index>(rcols));
-    for (uint64_t i = 0; i < rrows; ++i) {
-      row.resize(static_cast<Eigen::Index>(rcols));
-      (void)rd.GetBytes("raw_actions", row.data(), rcols * sizeof(double));
-      r.raw_actions.row(static_cast<Eigen::Index>(i)) = row;
-    }
+    r.raw_actions = rd.GetRowMajor("raw_actions", rrows, rcols);
     if (absl::Status s = r.ValidateRawActions(); !s.ok()) {
       return absl::DataLossError(absl::StrCat("roll-out file: ", s.message()));
     }
