@@ -67,10 +67,9 @@ double WeightedCensoredGaussianLoss(const Eigen::MatrixXd& raw, const Eigen::Mat
 }
 
 double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
-                                      const Eigen::MatrixXd& means,
+                                      const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
                                       const Eigen::VectorXd& variances,
                                       const Eigen::VectorXd& weights) const {
-  const Eigen::MatrixXd raw = TransitionData::Rows(data.policy_actions, rows);
   if (!settings_.censored_policy_cv) return WeightedGaussianLoss(raw, means, variances, weights);
   return WeightedCensoredGaussianLoss(raw, TransitionData::Rows(data.actions, rows),
                                       settings_.bounds, means, variances, weights);

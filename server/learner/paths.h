@@ -96,11 +96,12 @@ class LearnerPath {
 
  protected:
   explicit LearnerPath(PathSettings settings) : settings_(std::move(settings)) {}
-  // The held-out policy loss of one fold (rows of `data`) under its predictive means and
-  // variances: WeightedGaussianLoss of the draws, or with censored_policy_cv the censored one.
+  // The held-out policy loss of one fold (rows of `data`, whose draws `raw` the caller has
+  // gathered) under its predictive means and variances: WeightedGaussianLoss of the draws, or
+  // with censored_policy_cv the censored one.
   double HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
-                           const Eigen::MatrixXd& means, const Eigen::VectorXd& variances,
-                           const Eigen::VectorXd& weights) const;
+                           const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
+                           const Eigen::VectorXd& variances, const Eigen::VectorXd& weights) const;
   PathSettings settings_;
 };
 
