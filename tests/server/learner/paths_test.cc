@@ -59,34 +59,93 @@ std::vector<std::vector<int>> RowsByRollout(const TransitionData& d) {
   return rows;
 }
 
+struct Prediction {
+  double mean = 0, var = 0;
+};
+
+// The complement of a roll-out's transitions.
+std::vector<int> TrainingRows(const TransitionData& d, const std::vector<int>& test) {
+  std::vector<int> train;
+  for (int i = 0; i < d.size(); ++i) {
+    if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
+  }
+  return train;
+}
+
+// Per transition, the prediction of Eq. 15 refitted densely (explicit inverse of the posterior
+// precision) to `targets` on every other roll-out: the feature path's policy CV written out.
+std::vector<Prediction> DenseFeatureRefits(const PathSettings& s, const HyperParameters& h,
+                                           const TransitionData& d, const Eigen::VectorXd& w,
+                                           const Eigen::MatrixXd& targets) {
+  const int num = s.num_features_policy;
+  auto map = FeatureMap::Create({s.periodic, ExpandGroups(h.policy_bandwidths, s.groups), num,
+                                 s.seed_policy});
+  EXPECT_TRUE(map.ok());
+  const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
+  const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
+  std::vector<Prediction> out(d.size());
+  for (const std::vector<int>& test : RowsByRollout(d)) {
+    Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(num, num);
+    Eigen::VectorXd b = Eigen::VectorXd::Zero(num);
+    for (int i : TrainingRows(d, test)) {
+      p += beta * w(i) * phi.row(i).transpose() * phi.row(i);
+      b += beta * w(i) * phi.row(i).transpose() * targets(i, 0);
+    }
+    const Eigen::MatrixXd s_n = p.fullPivLu().inverse();
+    for (int i : test) {
+      const Eigen::VectorXd f = phi.row(i).transpose();
+      out[i] = {f.dot(s_n * b), f.dot(s_n * f) + h.policy_noise_variance};
+    }
+  }
+  return out;
+}
+
+// The same for Eq. 16-17 (explicit inverse of K + l D): the kernel path's policy CV.
+std::vector<Prediction> DenseKernelRefits(const PathSettings& s, const HyperParameters& h,
+                                          const TransitionData& d, const Eigen::VectorXd& w,
+                                          const Eigen::MatrixXd& targets) {
+  const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
+                     h.policy_prior_variance};
+  std::vector<Prediction> out(d.size());
+  for (const std::vector<int>& test : RowsByRollout(d)) {
+    const std::vector<int> train = TrainingRows(d, test);
+    const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
+    Eigen::MatrixXd a = GaussianGram(k, st, st);
+    for (std::size_t j = 0; j < train.size(); ++j) a(j, j) += h.policy_noise_variance / w(train[j]);
+    const Eigen::MatrixXd a_inv = a.fullPivLu().inverse();
+    const Eigen::VectorXd y = TransitionData::Rows(targets, train).col(0);
+    for (int i : test) {
+      const Eigen::VectorXd kq = GaussianGram(k, st, d.states.row(i)).col(0);
+      out[i] = {kq.dot(a_inv * y),
+                h.policy_prior_variance + h.policy_noise_variance - kq.dot(a_inv * kq)};
+    }
+  }
+  return out;
+}
+
+double GaussTerm(double a, double mean, double var) {
+  return 0.5 * std::log(2 * M_PI * var) + 0.5 * (a - mean) * (a - mean) / var;
+}
+
+// sum_i w_i term(i, prediction_i) / sum_i w_i.
+template <typename Term>
+double WeightedMeanLoss(const std::vector<Prediction>& pred, const Eigen::VectorXd& w,
+                        Term term) {
+  double loss = 0;
+  for (std::size_t i = 0; i < pred.size(); ++i) {
+    loss += w(static_cast<Eigen::Index>(i)) * term(static_cast<int>(i), pred[i]);
+  }
+  return loss / w.sum();
+}
+
 TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
   const PathSettings s = Settings(30);
   const HyperParameters h = Hyper();
   const TransitionData d = Data(6, 1);
   const Eigen::VectorXd w = Weights(d.size(), 2);
-  auto map = FeatureMap::Create({s.periodic, ExpandGroups(h.policy_bandwidths, s.groups), 30,
-                                 s.seed_policy});
-  ASSERT_TRUE(map.ok());
-  const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
-  const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
-  double loss = 0;
-  for (const std::vector<int>& test : RowsByRollout(d)) {
-    Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(30, 30);
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(30);
-    for (int i = 0; i < d.size(); ++i) {
-      if (std::find(test.begin(), test.end(), i) != test.end()) continue;
-      p += beta * w(i) * phi.row(i).transpose() * phi.row(i);
-      b += beta * w(i) * phi.row(i).transpose() * d.actions(i, 0);
-    }
-    const Eigen::MatrixXd s_n = p.fullPivLu().inverse();
-    for (int i : test) {
-      const Eigen::VectorXd f = phi.row(i).transpose();
-      const double mean = f.dot(s_n * b), var = f.dot(s_n * f) + h.policy_noise_variance;
-      const double r = d.actions(i, 0) - mean;
-      loss += w(i) * (0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var);
-    }
-  }
-  loss /= w.sum();
+  const double loss = WeightedMeanLoss(
+      DenseFeatureRefits(s, h, d, w, d.actions), w,
+      [&](int i, const Prediction& p) { return GaussTerm(d.actions(i, 0), p.mean, p.var); });
   EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), loss, 1e-6 * std::abs(loss));
 }
 
@@ -119,9 +178,7 @@ TEST(PathsTest, CensoredLossScoresClippedDrawsByTheirTailProbability) {
   applied << 0.3, 2.0, -1.0, -0.4, 1.0, 0.0;
   means << 0.1, 1.2, -0.2, 0.3, 0.8, -0.1;
   const Eigen::Vector3d var(0.5, 2.0, 0.3), w(1.5, 0.7, 1.1);
-  auto gauss = [](double a, double m, double v) {
-    return 0.5 * std::log(2 * M_PI * v) + 0.5 * (a - m) * (a - m) / v;
-  };
+  const auto gauss = GaussTerm;
   const double want =
       w(0) * (gauss(0.3, 0.1, 0.5) - std::log(SlowNormalCdf((1.2 - 2.0) / std::sqrt(0.5)))) +
       w(1) * (-std::log(SlowNormalCdf((-1.0 + 0.2) / std::sqrt(2.0))) + gauss(-0.4, 0.3, 2.0)) +
@@ -133,7 +190,7 @@ TEST(PathsTest, CensoredLossScoresClippedDrawsByTheirTailProbability) {
 }
 
 TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
-  // Dense leave-one-roll-out-out refits on the draws (as FeaturePolicyCvLossEqualsDenseRefits),
+  // Dense leave-one-roll-out-out refits on the draws (DenseFeatureRefits, DenseKernelRefits),
   // scored with the censored term where the draw was clipped to +-5.
   PathSettings s = Settings(30);
   s.censored_policy_cv = true;
@@ -149,52 +206,17 @@ TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
   }
   ASSERT_GT(clipped, 5);
   const Eigen::VectorXd w = Weights(d.size(), 6);
-  auto term = [&](int i, double mean, double var) {
+  auto term = [&](int i, const Prediction& p) {
     if (d.policy_actions(i, 0) != d.actions(i, 0)) {
-      const double z = d.actions(i, 0) > 0 ? (mean - 5.0) : (-5.0 - mean);
-      return -std::log(SlowNormalCdf(z / std::sqrt(var)));
+      const double z = d.actions(i, 0) > 0 ? (p.mean - 5.0) : (-5.0 - p.mean);
+      return -std::log(SlowNormalCdf(z / std::sqrt(p.var)));
     }
-    const double r = d.policy_actions(i, 0) - mean;
-    return 0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var;
+    return GaussTerm(d.policy_actions(i, 0), p.mean, p.var);
   };
-  // Feature path.
-  auto map = FeatureMap::Create({s.periodic, ExpandGroups(h.policy_bandwidths, s.groups), 30,
-                                 s.seed_policy});
-  ASSERT_TRUE(map.ok());
-  const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
-  const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
-  double feature_loss = 0, kernel_loss = 0;
-  const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
-                     h.policy_prior_variance};
-  for (const std::vector<int>& test : RowsByRollout(d)) {
-    std::vector<int> train;
-    for (int i = 0; i < d.size(); ++i) {
-      if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
-    }
-    Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(30, 30);
-    Eigen::VectorXd b = Eigen::VectorXd::Zero(30);
-    for (int i : train) {
-      p += beta * w(i) * phi.row(i).transpose() * phi.row(i);
-      b += beta * w(i) * phi.row(i).transpose() * d.policy_actions(i, 0);
-    }
-    const Eigen::MatrixXd s_n = p.fullPivLu().inverse();
-    const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
-    Eigen::MatrixXd a = GaussianGram(k, st, st);
-    for (std::size_t j = 0; j < train.size(); ++j) a(j, j) += h.policy_noise_variance / w(train[j]);
-    const Eigen::MatrixXd a_inv = a.fullPivLu().inverse();
-    const Eigen::VectorXd y = TransitionData::Rows(d.policy_actions, train).col(0);
-    for (int i : test) {
-      const Eigen::VectorXd f = phi.row(i).transpose();
-      feature_loss +=
-          w(i) * term(i, f.dot(s_n * b), f.dot(s_n * f) + h.policy_noise_variance);
-      const Eigen::VectorXd kq = GaussianGram(k, st, d.states.row(i)).col(0);
-      kernel_loss += w(i) * term(i, kq.dot(a_inv * y),
-                                 h.policy_prior_variance + h.policy_noise_variance -
-                                     kq.dot(a_inv * kq));
-    }
-  }
-  feature_loss /= w.sum();
-  kernel_loss /= w.sum();
+  const double feature_loss =
+      WeightedMeanLoss(DenseFeatureRefits(s, h, d, w, d.policy_actions), w, term);
+  const double kernel_loss =
+      WeightedMeanLoss(DenseKernelRefits(s, h, d, w, d.policy_actions), w, term);
   EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), feature_loss,
               1e-6 * std::abs(feature_loss));
   EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), kernel_loss, 1e-6 * std::abs(kernel_loss));
@@ -209,28 +231,9 @@ TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
   const HyperParameters h = Hyper();
   const TransitionData d = Data(5, 3);
   const Eigen::VectorXd w = Weights(d.size(), 4);
-  const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
-                     h.policy_prior_variance};
-  double loss = 0;
-  for (const std::vector<int>& test : RowsByRollout(d)) {
-    std::vector<int> train;
-    for (int i = 0; i < d.size(); ++i) {
-      if (std::find(test.begin(), test.end(), i) == test.end()) train.push_back(i);
-    }
-    const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
-    Eigen::MatrixXd a = GaussianGram(k, st, st);
-    for (std::size_t j = 0; j < train.size(); ++j) a(j, j) += h.policy_noise_variance / w(train[j]);
-    const Eigen::MatrixXd a_inv = a.fullPivLu().inverse();
-    const Eigen::VectorXd y = TransitionData::Rows(d.actions, train).col(0);
-    for (int i : test) {
-      const Eigen::VectorXd kq = GaussianGram(k, st, d.states.row(i)).col(0);
-      const double mean = kq.dot(a_inv * y);
-      const double var = h.policy_prior_variance + h.policy_noise_variance - kq.dot(a_inv * kq);
-      const double r = d.actions(i, 0) - mean;
-      loss += w(i) * (0.5 * std::log(2 * M_PI * var) + 0.5 * r * r / var);
-    }
-  }
-  loss /= w.sum();
+  const double loss = WeightedMeanLoss(
+      DenseKernelRefits(s, h, d, w, d.actions), w,
+      [&](int i, const Prediction& p) { return GaussTerm(d.actions(i, 0), p.mean, p.var); });
   EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), loss, 1e-7 * std::abs(loss));
 }
 
