@@ -65,6 +65,17 @@ uint64_t ReferenceFnv1a(const std::string& bytes) {
   return h;
 }
 
+// An encoded file as an older (or unknown) format would have it: the checksum and the last
+// `drop_tail` bytes before it removed, the format_version (bytes 8-11) set to `version`, the
+// checksum recomputed.
+std::string AsFormat(std::string bytes, size_t drop_tail, uint32_t version) {
+  bytes.resize(bytes.size() - 8 - drop_tail);
+  bytes.replace(8, 4, reinterpret_cast<const char*>(&version), 4);
+  const uint64_t sum = ReferenceFnv1a(bytes);
+  bytes.append(reinterpret_cast<const char*>(&sum), 8);
+  return bytes;
+}
+
 void ExpectSame(const Rollout& a, const Rollout& b) {
   EXPECT_EQ(a.id, b.id);
   EXPECT_EQ(a.worker_id, b.worker_id);
@@ -93,24 +104,14 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   r.measurement_names.clear();
   r.measurements.resize(0, 0);
   r.raw_actions.resize(0, 0);
-  std::string bytes = EncodeRollout(r);
-  // Drop the checksum, the empty raw-action section (2 x uint64) and the empty measurement
-  // section (3 x uint64), set version 1, re-sum.
-  bytes.resize(bytes.size() - 8 - 16 - 24);
-  const uint32_t one = 1;
-  bytes.replace(8, 4, reinterpret_cast<const char*>(&one), 4);
-  const uint64_t sum = ReferenceFnv1a(bytes);
-  bytes.append(reinterpret_cast<const char*>(&sum), 8);
+  // Without the empty raw-action section (2 x uint64) and the empty measurement section
+  // (3 x uint64), as version 1.
+  const std::string bytes = AsFormat(EncodeRollout(r), 16 + 24, 1);
   absl::StatusOr<Rollout> back = DecodeRollout(bytes);
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   // A version this build does not know is refused by name.
-  const uint32_t nine = 9;
-  bytes.replace(8, 4, reinterpret_cast<const char*>(&nine), 4);
-  bytes.resize(bytes.size() - 8);
-  const uint64_t sum9 = ReferenceFnv1a(bytes);
-  bytes.append(reinterpret_cast<const char*>(&sum9), 8);
-  EXPECT_THAT(DecodeRollout(bytes).status().message(),
+  EXPECT_THAT(DecodeRollout(AsFormat(bytes, 0, 9)).status().message(),
               HasSubstr("format_version is 9; this build reads 1 to 3"));
 }
 
@@ -119,13 +120,8 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
 TEST(RolloutEncodingTest, ReadsFormatTwoFilesWithoutRawActions) {
   Rollout r = MakeRollout("old-2", 5, 3);
   r.raw_actions.resize(0, 0);
-  std::string bytes = EncodeRollout(r);
-  bytes.resize(bytes.size() - 8 - 16);
-  const uint32_t two = 2;
-  bytes.replace(8, 4, reinterpret_cast<const char*>(&two), 4);
-  const uint64_t sum = ReferenceFnv1a(bytes);
-  bytes.append(reinterpret_cast<const char*>(&sum), 8);
-  absl::StatusOr<Rollout> back = DecodeRollout(bytes);
+  // Without the empty raw-action section (2 x uint64), as version 2.
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 16, 2));
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   EXPECT_EQ(back->raw_actions.size(), 0);
