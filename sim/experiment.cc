@@ -8,6 +8,7 @@
 #include "absl/strings/ascii.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "client/runtime/gaussian_policy.h"
@@ -188,6 +189,7 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
 }
 
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
+  std::vector<std::string> valid;
   for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
                              ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual,
                              ValueCvCriterion::kMonteCarloReturn,
@@ -196,9 +198,10 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
       o->value_cv = c;
       return absl::OkStatus();
     }
+    valid.push_back(ValueCvCriterionName(c));
   }
-  return absl::InvalidArgumentError(absl::StrCat(
-      "--value_cv '", name, "' is not valid; valid: td, td-predicted, dual, returns, lstd"));
+  return absl::InvalidArgumentError(absl::StrCat("--value_cv '", name, "' is not valid; valid: ",
+                                                 absl::StrJoin(valid, ", ")));
 }
 
 double DefaultExplorationStd(const std::string& env) {
