@@ -178,6 +178,28 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
   return absl::OkStatus();
 }
 
+absl::Status ApplyPolicyVarianceSpec(double noise_std, double prior_std, LearnerOptions* o) {
+  if (noise_std == 0.0 && prior_std == 0.0) return absl::OkStatus();
+  for (auto [v, name] : {std::pair{noise_std, "--policy_noise_std"},
+                         std::pair{prior_std, "--policy_prior_std"}}) {
+    if (!(v > 0.0) || !std::isfinite(v)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          name, " is ", v, "; --policy_noise_std and --policy_prior_std must both be finite "
+          "numbers > 0 (or both 0: searched)"));
+    }
+  }
+  if (o->optimize_policy_bandwidths) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--policy_noise_std ", noise_std, " and --policy_prior_std ", prior_std,
+        " turn the policy search off, so they need the policy's bandwidths fixed too "
+        "(--policy_bandwidth)"));
+  }
+  o->hyper.policy_noise_variance = noise_std * noise_std;
+  o->hyper.policy_prior_variance = prior_std * prior_std;
+  o->optimize_policy = false;
+  return absl::OkStatus();
+}
+
 absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
   if (std_floor == 0.0) return absl::OkStatus();
   if (!(std_floor > 0.0) || !std::isfinite(std_floor)) {

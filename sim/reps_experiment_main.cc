@@ -120,6 +120,14 @@ ABSL_FLAG(bool, separate_embedding_bandwidths, false,
 ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
           "action units); 0: the learner's default (1e-2).");
+ABSL_FLAG(double, policy_noise_std, 0.0,
+          "Fix the policy's noise standard deviation (sqrt(1/beta) of Eq. 15, action units); "
+          "needs --policy_prior_std and --policy_bandwidth, and turns the policy search off. "
+          "0: searched (Sec. 2.6 weighted likelihood CV).");
+ABSL_FLAG(double, policy_prior_std, 0.0,
+          "Fix the prior standard deviation of the policy's feature weights (sqrt(1/alpha) of "
+          "Eq. 15; with z(s)^T z(s) ~ 1 also the mean's prior spread, action units); needs "
+          "--policy_noise_std. 0: searched.");
 ABSL_FLAG(bool, fit_applied_actions, false,
           "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
           "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
@@ -127,6 +135,11 @@ ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "
           "(LearnerOptions::censored_policy_cv). Ignored with --fit_applied_actions.");
+ABSL_FLAG(bool, policy_cv_weighted_noise, false,
+          "The policy search's held-out likelihood as the weighted GP's own (Eq. 16-17, D_ii = "
+          "1/w_i): each held-out step's noise variance l / w_j, unweighted, instead of the "
+          "likelihood raised to the power w_j (LearnerOptions::policy_cv_weighted_noise). Not "
+          "with --censored_policy_cv.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
           "prior and noise variances) and the dimension of V's basis in the dual.");
@@ -311,8 +324,14 @@ int Run() {
   }
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
+  o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
+  if (absl::Status st = ApplyPolicyVarianceSpec(absl::GetFlag(FLAGS_policy_noise_std),
+                                                absl::GetFlag(FLAGS_policy_prior_std), &o.learner);
       !st.ok()) {
     return Fail(st);
   }

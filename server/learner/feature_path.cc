@@ -178,7 +178,7 @@ class FeaturePath : public LearnerPath {
       const Eigen::MatrixXd lq = llt.matrixL().solve(q.transpose());
       const Eigen::VectorXd var = cmat.diagonal() + lq.colwise().squaredNorm().transpose() +
                                   Eigen::VectorXd::Constant(rows.size(), h.policy_noise_variance);
-      loss += HeldOutPolicyLoss(data, rows, af, mean, var, wf);
+      loss += HeldOutPolicyLoss(data, rows, af, mean, var, wf, h.policy_noise_variance);
     }
     return loss / w.sum();
   }

@@ -133,7 +133,7 @@ class KernelPath : public LearnerPath {
         wf(j) = w(rows[j]);
         var(j) = std::max(cov(j, j) - l / wf(j) + l, 1e-6 * l);
       }
-      loss += HeldOutPolicyLoss(data, rows, af, mean, var, wf);
+      loss += HeldOutPolicyLoss(data, rows, af, mean, var, wf, l);
     }
     return loss / w.sum();
   }

@@ -162,6 +162,11 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("search_step_limit must be > 1, got ", search_step_limit));
   }
+  if (censored_policy_cv && policy_cv_weighted_noise) {
+    return absl::InvalidArgumentError(
+        "censored_policy_cv and policy_cv_weighted_noise are two different held-out policy "
+        "losses; choose one");
+  }
   if (!(min_policy_noise_variance > 0.0) || !std::isfinite(min_policy_noise_variance)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "min_policy_noise_variance must be positive, got ", min_policy_noise_variance));
@@ -201,6 +206,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
+  ps.policy_cv_weighted_noise = o.policy_cv_weighted_noise;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;

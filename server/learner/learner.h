@@ -132,6 +132,13 @@ struct LearnerOptions {
   // Needs the roll-outs' raw_actions (without them nothing counts as clipped). Measured on the
   // pendulum: the final noise a little lower, the learning no better (README); off.
   bool censored_policy_cv = false;
+  // The policy search's held-out likelihood read as the weighted GP's own (Eq. 16-17 with
+  // D_ii = 1/w_i): a held-out step j is a draw with noise variance l / w_j, scored unweighted,
+  // -log N(a_j; mu_j, sigma_f,j^2 + l / w_j), instead of w_j x -log N(a_j; mu_j, sigma_f,j^2 + l)
+  // (the likelihood raised to the power w_j, Sec. 2.4). The two agree on the noise l for a
+  // fixed mean; they differ in how much a high-weight step's epistemic variance sigma_f^2
+  // costs. Not with censored_policy_cv. Off by default.
+  bool policy_cv_weighted_noise = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances; for variances the mean squared action), fixed at the first

@@ -34,6 +34,18 @@ double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixX
   return loss;
 }
 
+double WeightedNoiseGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
+                                 const Eigen::VectorXd& variances, const Eigen::VectorXd& weights,
+                                 double noise_variance) {
+  double loss = 0.0;
+  for (Eigen::Index i = 0; i < actions.rows(); ++i) {
+    const double v = variances(i) + noise_variance * (1.0 / weights(i) - 1.0);
+    const double sq = (actions.row(i) - means.row(i)).squaredNorm();
+    loss += 0.5 * static_cast<double>(actions.cols()) * std::log(2.0 * M_PI * v) + 0.5 * sq / v;
+  }
+  return loss;
+}
+
 double LogNormalCdf(double x) {
   if (x > -30.0) return std::log(0.5 * std::erfc(-x / std::sqrt(2.0)));
   // Far tail: Phi(x) = phi(x) / |x| (1 - 1/x^2 + 3/x^4 - ...).
@@ -69,7 +81,11 @@ double WeightedCensoredGaussianLoss(const Eigen::MatrixXd& raw, const Eigen::Mat
 double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
                                       const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
                                       const Eigen::VectorXd& variances,
-                                      const Eigen::VectorXd& weights) const {
+                                      const Eigen::VectorXd& weights,
+                                      double noise_variance) const {
+  if (settings_.policy_cv_weighted_noise) {
+    return WeightedNoiseGaussianLoss(raw, means, variances, weights, noise_variance);
+  }
   if (!settings_.censored_policy_cv) return WeightedGaussianLoss(raw, means, variances, weights);
   return WeightedCensoredGaussianLoss(raw, TransitionData::Rows(data.actions, rows),
                                       settings_.bounds, means, variances, weights);

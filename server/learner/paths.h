@@ -33,6 +33,7 @@ struct PathSettings {
   int value_basis_components = 0;   // at most this many V basis components; 0: no cap
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
   bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
+  bool policy_cv_weighted_noise = false;  // LearnerOptions::policy_cv_weighted_noise
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
@@ -97,11 +98,13 @@ class LearnerPath {
  protected:
   explicit LearnerPath(PathSettings settings) : settings_(std::move(settings)) {}
   // The held-out policy loss of one fold (rows of `data`, whose draws `raw` the caller has
-  // gathered) under its predictive means and variances: WeightedGaussianLoss of the draws, or
-  // with censored_policy_cv the censored one.
+  // gathered) under its predictive means and the policy's variances (sigma_f^2 + l, l =
+  // `noise_variance`): WeightedGaussianLoss of the draws, with censored_policy_cv the censored
+  // one, with policy_cv_weighted_noise WeightedNoiseGaussianLoss.
   double HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
                            const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
-                           const Eigen::VectorXd& variances, const Eigen::VectorXd& weights) const;
+                           const Eigen::VectorXd& variances, const Eigen::VectorXd& weights,
+                           double noise_variance) const;
   PathSettings settings_;
 };
 
@@ -120,6 +123,14 @@ std::vector<double> ExpandGroups(const std::vector<double>& per_group,
 // sum_i w_i [0.5 log(2 pi v_i) + 0.5 |a_i - m_i|^2 / v_i] per action dim.
 double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
                             const Eigen::VectorXd& variances, const Eigen::VectorXd& weights);
+
+// The weighted GP's held-out loss (LearnerOptions::policy_cv_weighted_noise): step i is a draw
+// with noise variance `noise_variance` / w_i on top of its epistemic part (variances(i) -
+// noise_variance), scored unweighted: sum_i 0.5 d log(2 pi v_i) + 0.5 |a_i - m_i|^2 / v_i with
+// v_i = variances(i) + noise_variance (1 / w_i - 1).
+double WeightedNoiseGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
+                                 const Eigen::VectorXd& variances, const Eigen::VectorXd& weights,
+                                 double noise_variance);
 
 // The same loss with the system's clipping as censoring: where the draw was clipped (raw !=
 // applied, per action dim), the term is -log P(draw beyond the bound it was clipped to) =

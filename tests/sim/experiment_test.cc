@@ -183,6 +183,30 @@ TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {
   EXPECT_EQ(o.value_cv, ValueCvCriterion::kPredictedTdError);  // unchanged
 }
 
+TEST(ExperimentOptionsTest, PolicyVarianceSpecFixesNoiseAndPriorAndNeedsFixedBandwidths) {
+  LearnerOptions o = Defaults("pendulum").learner;
+  ASSERT_TRUE(ApplyPolicyVarianceSpec(0.0, 0.0, &o).ok());
+  EXPECT_TRUE(o.optimize_policy);
+  // The search of the policy's bandwidths is still on: refused, nothing changed.
+  absl::Status st = ApplyPolicyVarianceSpec(10.0, 30.0, &o);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--policy_bandwidth"));
+  EXPECT_TRUE(o.optimize_policy);
+  ASSERT_TRUE(ApplyPolicyBandwidthSpec("0.5,3", &o).ok());
+  for (auto [noise, prior, flag] : {std::tuple{10.0, 0.0, "--policy_prior_std is 0"},
+                                    std::tuple{-1.0, 30.0, "--policy_noise_std is -1"},
+                                    std::tuple{10.0, HUGE_VAL, "--policy_prior_std is inf"}}) {
+    st = ApplyPolicyVarianceSpec(noise, prior, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << flag;
+    EXPECT_THAT(std::string(st.message()), HasSubstr(flag));
+    EXPECT_TRUE(o.optimize_policy);
+  }
+  ASSERT_TRUE(ApplyPolicyVarianceSpec(10.0, 30.0, &o).ok());
+  EXPECT_FALSE(o.optimize_policy);
+  EXPECT_EQ(o.hyper.policy_noise_variance, 100.0);
+  EXPECT_EQ(o.hyper.policy_prior_variance, 900.0);
+}
+
 TEST(ExperimentOptionsTest, MinPolicyNoiseStdSetsTheVarianceFloor) {
   LearnerOptions o = Defaults("pendulum").learner;
   const double before = o.min_policy_noise_variance;

@@ -427,6 +427,12 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
   check([](LearnerOptions& o) { o.value_basis_components = -3; },
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
+  check(
+      [](LearnerOptions& o) {
+        o.censored_policy_cv = true;
+        o.policy_cv_weighted_noise = true;
+      },
+      "censored_policy_cv and policy_cv_weighted_noise");
   check([](LearnerOptions& o) { o.dual.eta_max = 0; }, "dual.eta_min and dual.eta_max");
   EXPECT_FALSE(Learner::Create([] {
                  LearnerOptions o;

@@ -226,6 +226,41 @@ TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
             1e-3 * std::abs(feature_loss));
 }
 
+TEST(PathsTest, WeightedNoiseLossScoresEachStepWithNoiseOverItsWeight) {
+  Eigen::MatrixXd a(3, 1), m(3, 1);
+  a << 0.5, -1.0, 2.0;
+  m << 0.1, 0.4, 2.5;
+  // variances: epistemic part 0.2, 0.0, 1.0 plus the noise 0.5
+  const Eigen::Vector3d var(0.7, 0.5, 1.5), w(2.0, 0.25, 1.0);
+  const double want = GaussTerm(0.5, 0.1, 0.2 + 0.5 / 2.0) + GaussTerm(-1.0, 0.4, 0.5 / 0.25) +
+                      GaussTerm(2.0, 2.5, 1.0 + 0.5);
+  EXPECT_NEAR(WeightedNoiseGaussianLoss(a, m, var, w, 0.5), want, 1e-12);
+}
+
+TEST(PathsTest, WeightedNoisePolicyCvLossEqualsDenseRefitsOnBothPaths) {
+  // The same dense leave-one-roll-out-out refits, each held-out step scored unweighted with
+  // its noise l / w_i: sigma_f^2 + l / w_i = prediction variance - l + l / w_i.
+  PathSettings s = Settings(30);
+  s.policy_cv_weighted_noise = true;
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(6, 7);
+  const Eigen::VectorXd w = Weights(d.size(), 8);
+  const double l = h.policy_noise_variance;
+  auto term = [&](int i, const Prediction& p) {
+    return GaussTerm(d.actions(i, 0), p.mean, p.var - l + l / w(i)) / w(i);
+  };
+  // WeightedMeanLoss multiplies by w_i and divides by sum w: the unweighted sum / sum w.
+  const double feature_loss = WeightedMeanLoss(DenseFeatureRefits(s, h, d, w, d.actions), w, term);
+  const double kernel_loss = WeightedMeanLoss(DenseKernelRefits(s, h, d, w, d.actions), w, term);
+  EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), feature_loss,
+              1e-6 * std::abs(feature_loss));
+  EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), kernel_loss, 1e-6 * std::abs(kernel_loss));
+  // Off, the weighted likelihood: a different number.
+  s.policy_cv_weighted_noise = false;
+  EXPECT_GT(std::abs(MakeFeaturePath(s)->PolicyCvLoss(d, w, h) - feature_loss),
+            1e-3 * std::abs(feature_loss));
+}
+
 TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
   const PathSettings s = Settings(30);
   const HyperParameters h = Hyper();
