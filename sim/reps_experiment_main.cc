@@ -98,6 +98,10 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
+ABSL_FLAG(double, update_value_basis_ratio, 0.0,
+          "> 0: the update's dual uses V's basis cut at this ratio, the TD-error CV of V's "
+          "bandwidths keeps --value_basis_ratio (LearnerOptions::update_value_basis_ratio). "
+          "0: one cut for both.");
 ABSL_FLAG(int, value_basis_components, 0,
           "Keep at most this many of V's leading principal components (a capacity that does "
           "not change with V's bandwidths during their search), >= 0. 0: no cap (the default).");
@@ -311,6 +315,7 @@ int Run() {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
   }
   o.learner.value_basis_components = absl::GetFlag(FLAGS_value_basis_components);
+  o.learner.update_value_basis_ratio = absl::GetFlag(FLAGS_update_value_basis_ratio);
   if (const double l2 = absl::GetFlag(FLAGS_alpha_l2); l2 != -1.0) {
     o.learner.alpha_l2 = l2;  // checked by LearnerOptions::Validate
   }

@@ -104,6 +104,11 @@ absl::Status LearnerOptions::Validate() const {
   if (!(alpha_l2 >= 0.0) || !std::isfinite(alpha_l2)) {
     return absl::InvalidArgumentError(absl::StrCat("alpha_l2 must be >= 0, got ", alpha_l2));
   }
+  if (update_value_basis_ratio != 0.0 &&
+      !(update_value_basis_ratio > 0.0 && update_value_basis_ratio < 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "update_value_basis_ratio must be 0 (off) or in (0, 1), got ", update_value_basis_ratio));
+  }
   if (!(value_basis_ratio > 0.0 && value_basis_ratio < 1.0)) {
     return absl::InvalidArgumentError(
         absl::StrCat("value_basis_ratio must be in (0, 1), got ", value_basis_ratio));
@@ -346,7 +351,13 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   // The iteration itself: design (features + embedding), dual, weights.
   t0 = Clock::now();
-  ASSIGN_OR_RETURN(const Design design, path->BuildDesign(data, h));
+  std::unique_ptr<LearnerPath> update_path;
+  if (o.update_value_basis_ratio > 0.0 && !o.pca) {
+    PathSettings us = path->settings();
+    us.value_basis_ratio = o.update_value_basis_ratio;
+    update_path = o.method == LearnerMethod::kFeatures ? MakeFeaturePath(us) : MakeKernelPath(us);
+  }
+  ASSIGN_OR_RETURN(const Design design, (update_path ? update_path : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);
   diag.dual_dimension = static_cast<int>(design.design.cols());
   t0 = Clock::now();

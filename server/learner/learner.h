@@ -96,6 +96,11 @@ struct LearnerOptions {
   // does not jump with its bandwidths during their search; 0: no cap (the default). Measured
   // on the pendulum at 30 and 60: no better, V's bandwidths searched as smooth (README).
   int value_basis_components = 0;
+  // > 0: the update's own dual (and the weights and policy fitted from it) uses V's basis cut
+  // at this ratio instead, while the TD-error CV of V's bandwidths keeps value_basis_ratio.
+  // The cut keeps that search from choosing a constant V, but with V's bandwidths set by hand
+  // a finer basis learns better (README); this separates the two. 0: off (the default).
+  double update_value_basis_ratio = 0.0;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 

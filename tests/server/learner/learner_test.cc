@@ -215,6 +215,32 @@ TEST(LearnerTest, ValueBasisComponentsCapsTheDualOnBothPaths) {
   }
 }
 
+TEST(LearnerTest, UpdateValueBasisRatioRefinesOnlyTheUpdatesDual) {
+  // V's bandwidths searched (on the default cut basis), the update's dual on a finer one: the
+  // search's choices are those without the option, the dual has more directions, and a ratio
+  // equal to the search's gives the plain update bit for bit.
+  const auto window = testing::PendulumRollouts(12, 8, 0.95, 60);
+  for (const LearnerMethod method : {LearnerMethod::kFeatures, LearnerMethod::kExact}) {
+    LearnerOptions o = PendulumLikeOptions(150, false);
+    o.method = method;
+    o.optimize_value_bandwidths = true;
+    auto plain = Learner::Create(o);
+    o.update_value_basis_ratio = o.value_basis_ratio;
+    auto same = Learner::Create(o);
+    o.update_value_basis_ratio = 1e-12;
+    auto fine = Learner::Create(o);
+    ASSERT_TRUE(plain.ok() && same.ok() && fine.ok());
+    auto rp = plain->Update(window), rs = same->Update(window), rf = fine->Update(window);
+    ASSERT_TRUE(rp.ok() && rs.ok() && rf.ok()) << rf.status();
+    EXPECT_EQ(rf->diagnostics.hyper.value_bandwidths, rp->diagnostics.hyper.value_bandwidths);
+    EXPECT_GT(rf->diagnostics.dual_dimension, rp->diagnostics.dual_dimension);
+    EXPECT_NE(rf->diagnostics.dual.eta, rp->diagnostics.dual.eta);
+    EXPECT_EQ(rs->diagnostics.dual_dimension, rp->diagnostics.dual_dimension);
+    EXPECT_EQ(rs->diagnostics.dual.eta, rp->diagnostics.dual.eta);
+    EXPECT_EQ(rs->weights, rp->weights);
+  }
+}
+
 TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
@@ -427,6 +453,8 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
   check([](LearnerOptions& o) { o.value_basis_components = -3; },
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
+  check([](LearnerOptions& o) { o.update_value_basis_ratio = 1.5; },
+        "update_value_basis_ratio must be 0 (off) or in (0, 1), got 1.5");
   check(
       [](LearnerOptions& o) {
         o.censored_policy_cv = true;
