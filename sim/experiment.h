@@ -131,7 +131,7 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
 // fixes the policy's noise variance (1/beta of Eq. 15) and its weights' prior variance
 // (1/alpha) at their squares and turns the policy search off, which needs the policy's
 // bandwidths fixed too (--policy_bandwidth). One without the other, a value that is not a
-// finite number >= 0, or no fixed bandwidths is INVALID_ARGUMENT naming the flag and value.
+// finite number > 0, or no fixed bandwidths is INVALID_ARGUMENT naming the flag and value.
 absl::Status ApplyPolicyVarianceSpec(double noise_std, double prior_std, LearnerOptions* o);
 
 // Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).

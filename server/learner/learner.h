@@ -100,6 +100,7 @@ struct LearnerOptions {
   // at this ratio instead, while the TD-error CV of V's bandwidths keeps value_basis_ratio.
   // The cut keeps that search from choosing a constant V, but with V's bandwidths set by hand
   // a finer basis learns better (README); this separates the two. 0: off (the default).
+  // Ignored with pca (Sec. 3.8's cut, pca_min_ratio, is the dual's own).
   double update_value_basis_ratio = 0.0;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
