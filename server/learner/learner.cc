@@ -219,8 +219,10 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.seed_embedding = DerivedSeed(o.seed, 2);
   ps.seed_policy = DerivedSeed(o.seed, 3);
   ps.dual = o.dual;
-  const std::unique_ptr<LearnerPath> path =
-      o.method == LearnerMethod::kFeatures ? MakeFeaturePath(ps) : MakeKernelPath(ps);
+  auto make_path = [&o](const PathSettings& s) {
+    return o.method == LearnerMethod::kFeatures ? MakeFeaturePath(s) : MakeKernelPath(s);
+  };
+  const std::unique_ptr<LearnerPath> path = make_path(ps);
 
   // Hyper-parameters: fixed values from the options; searched ones start from the previous
   // update's choice, else from the options, else from the data (median heuristic, moments).
@@ -351,11 +353,12 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   // The iteration itself: design (features + embedding), dual, weights.
   t0 = Clock::now();
+  // update_value_basis_ratio: the same path with a finer V basis for the update's own dual.
   std::unique_ptr<LearnerPath> update_path;
   if (o.update_value_basis_ratio > 0.0 && !o.pca) {
-    PathSettings us = path->settings();
+    PathSettings us = ps;
     us.value_basis_ratio = o.update_value_basis_ratio;
-    update_path = o.method == LearnerMethod::kFeatures ? MakeFeaturePath(us) : MakeKernelPath(us);
+    update_path = make_path(us);
   }
   ASSIGN_OR_RETURN(const Design design, (update_path ? update_path : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);

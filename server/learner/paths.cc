@@ -37,13 +37,9 @@ double WeightedGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixX
 double WeightedNoiseGaussianLoss(const Eigen::MatrixXd& actions, const Eigen::MatrixXd& means,
                                  const Eigen::VectorXd& variances, const Eigen::VectorXd& weights,
                                  double noise_variance) {
-  double loss = 0.0;
-  for (Eigen::Index i = 0; i < actions.rows(); ++i) {
-    const double v = variances(i) + noise_variance * (1.0 / weights(i) - 1.0);
-    const double sq = (actions.row(i) - means.row(i)).squaredNorm();
-    loss += 0.5 * static_cast<double>(actions.cols()) * std::log(2.0 * M_PI * v) + 0.5 * sq / v;
-  }
-  return loss;
+  const Eigen::VectorXd v =
+      variances.array() + noise_variance * (weights.array().inverse() - 1.0);
+  return WeightedGaussianLoss(actions, means, v, Eigen::VectorXd::Ones(actions.rows()));
 }
 
 double LogNormalCdf(double x) {
