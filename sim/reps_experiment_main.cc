@@ -91,6 +91,12 @@ ABSL_FLAG(std::string, value_cv, "td",
           "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
           "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
           "error).");
+ABSL_FLAG(int, value_cv_folds, 2,
+          "Folds by roll-out of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the "
+          "paper's two is the default; capped at the window's roll-out count).");
+ABSL_FLAG(bool, value_bandwidth_common_scale, false,
+          "V's bandwidth search varies one common factor of all groups instead of each group "
+          "(LearnerOptions::value_bandwidth_common_scale).");
 ABSL_FLAG(std::string, policy_bandwidth, "",
           "Fix the policy's state bandwidths: one value for every bandwidth group or one per "
           "group (pendulum: theta, theta_dot); the prior and noise variances are still searched. "
@@ -260,7 +266,9 @@ std::string SearchesText(const LearnerOptions& l) {
                          ")");
   const std::string value =
       l.optimize_value_bandwidths
-          ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ")")
+          ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ", ",
+                         l.value_cv_folds, " folds",
+                         l.value_bandwidth_common_scale ? ", one common scale" : "", ")")
           : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
   const std::string policy =
       !l.optimize_policy ? "no"
@@ -327,6 +335,8 @@ int Run() {
       !st.ok()) {
     return Fail(st);
   }
+  o.learner.value_cv_folds = absl::GetFlag(FLAGS_value_cv_folds);  // checked by Validate
+  o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
   o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);

@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <limits>
 #include <set>
 #include <utility>
 
@@ -103,6 +104,10 @@ absl::Status LearnerOptions::Validate() const {
   }
   if (!(alpha_l2 >= 0.0) || !std::isfinite(alpha_l2)) {
     return absl::InvalidArgumentError(absl::StrCat("alpha_l2 must be >= 0, got ", alpha_l2));
+  }
+  if (value_cv_folds < 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("value_cv_folds must be >= 2, got ", value_cv_folds));
   }
   if (update_value_basis_ratio != 0.0 &&
       !(update_value_basis_ratio > 0.0 && update_value_basis_ratio < 1.0)) {
@@ -210,6 +215,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
   ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
+  ps.value_cv_folds = o.value_cv_folds;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
   ps.policy_cv_weighted_noise = o.policy_cv_weighted_noise;
   ps.num_features_value = o.num_features_value;
@@ -344,10 +350,31 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   diag.seconds.search_embedding = Seconds(t0);
   // Sec. 2.6 (2): the state bandwidths of V by two-fold CV of the mean squared TD error.
   t0 = Clock::now();
-  if (o.optimize_value_bandwidths) {
+  if (o.optimize_value_bandwidths && !o.value_bandwidth_common_scale) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
         state_params(h.value_bandwidths), so);
+  } else if (o.optimize_value_bandwidths) {
+    // One factor on the (range-clamped) start values, within every group's range.
+    const std::vector<SearchParameter> groups_params = state_params(h.value_bandwidths);
+    const std::vector<double> base = h.value_bandwidths;
+    double scale = 1.0, lower = 0.0, upper = std::numeric_limits<double>::infinity();
+    for (std::size_t g = 0; g < base.size(); ++g) {
+      lower = std::max(lower, groups_params[g].lower / base[g]);
+      upper = std::min(upper, groups_params[g].upper / base[g]);
+    }
+    auto apply = [&] {
+      for (std::size_t g = 0; g < base.size(); ++g) h.value_bandwidths[g] = base[g] * scale;
+    };
+    if (lower < upper) {
+      diag.search_evaluations += CoordinateSearch(
+          [&] {
+            apply();
+            return path->TdCvError(data, h);
+          },
+          {SearchParameter{&scale, lower, upper}}, so);
+      apply();
+    }
   }
   diag.seconds.search_value = Seconds(t0);
 

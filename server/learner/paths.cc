@@ -1,5 +1,6 @@
 #include "server/learner/paths.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 #include <thread>
@@ -88,13 +89,19 @@ double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vec
 }
 
 double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters& h) const {
-  const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
-  // The two folds are independent: one thread each (the result does not depend on which
-  // finishes first; they are combined in fold order).
-  double total[2] = {0.0, 0.0};
-  int count[2] = {0, 0};
+  const int k = std::clamp(settings_.value_cv_folds, 2, std::max(data.num_rollouts, 2));
+  const std::vector<std::vector<int>> folds = Folds(data.num_rollouts, k);
+  // The folds are independent: two threads take alternate folds (the result does not depend
+  // on which finishes first; they are combined in fold order).
+  std::vector<double> total(k, 0.0);
+  std::vector<int> count(k, 0);
   auto fold = [&](int f) {
-    const TransitionData train = data.Subset(folds[1 - f]);
+    std::vector<int> train_rows;
+    for (int g = 0; g < k; ++g) {
+      if (g != f) train_rows.insert(train_rows.end(), folds[g].begin(), folds[g].end());
+    }
+    std::sort(train_rows.begin(), train_rows.end());
+    const TransitionData train = data.Subset(train_rows);
     const TransitionData test = data.Subset(folds[f]);
     absl::StatusOr<Design> design = BuildDesign(train, h);
     if (!design.ok()) {
@@ -181,10 +188,18 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     total[f] = td.squaredNorm();
     count[f] = test.size();
   };
-  std::thread other(fold, 1);
-  fold(0);
+  std::thread other([&] {
+    for (int f = 1; f < k; f += 2) fold(f);
+  });
+  for (int f = 0; f < k; f += 2) fold(f);
   other.join();
-  return (total[0] + total[1]) / std::max(count[0] + count[1], 1);
+  double sum = 0.0;
+  int n = 0;
+  for (int f = 0; f < k; ++f) {
+    sum += total[f];
+    n += count[f];
+  }
+  return sum / std::max(n, 1);
 }
 
 }  // namespace reps

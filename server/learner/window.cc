@@ -106,9 +106,11 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   return d;
 }
 
-std::vector<std::vector<int>> TwoFolds(int num_rollouts) {
-  std::vector<std::vector<int>> folds(2);
-  for (int k = 0; k < num_rollouts; ++k) folds[k % 2].push_back(k);
+std::vector<std::vector<int>> TwoFolds(int num_rollouts) { return Folds(num_rollouts, 2); }
+
+std::vector<std::vector<int>> Folds(int num_rollouts, int k) {
+  std::vector<std::vector<int>> folds(k);
+  for (int r = 0; r < num_rollouts; ++r) folds[r % k].push_back(r);
   return folds;
 }
 

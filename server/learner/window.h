@@ -46,6 +46,9 @@ absl::StatusOr<TransitionData> FlattenWindow(const std::vector<Rollout>& window,
 
 // Two folds by roll-out: even-indexed and odd-indexed roll-outs.
 std::vector<std::vector<int>> TwoFolds(int num_rollouts);
+// k folds by roll-out, interleaved: roll-out r is in fold r mod k (k in [2, num_rollouts];
+// Folds(n, 2) == TwoFolds(n)).
+std::vector<std::vector<int>> Folds(int num_rollouts, int k);
 
 }  // namespace reps
 

@@ -241,6 +241,24 @@ TEST(LearnerTest, UpdateValueBasisRatioRefinesOnlyTheUpdatesDual) {
   }
 }
 
+TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.hyper.value_bandwidths = {0.5, 3.0};  // the start (ratio 6)
+  auto per_group = Learner::Create(o);
+  o.value_bandwidth_common_scale = true;
+  auto common = Learner::Create(o);
+  ASSERT_TRUE(per_group.ok() && common.ok());
+  auto rp = per_group->Update(window), rc = common->Update(window);
+  ASSERT_TRUE(rp.ok() && rc.ok()) << rc.status();
+  const std::vector<double>& c = rc->diagnostics.hyper.value_bandwidths;
+  const std::vector<double>& p = rp->diagnostics.hyper.value_bandwidths;
+  ASSERT_EQ(c.size(), 2u);
+  EXPECT_NEAR(c[1] / c[0], 6.0, 1e-9);
+  EXPECT_GT(std::abs(std::log(c[0] / 0.5)), 1e-3);  // the scale was searched, not kept
+  EXPECT_GT(std::abs(p[1] / p[0] - 6.0), 1e-3);     // per group, the ratio moves
+}
+
 TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
@@ -453,6 +471,7 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
   check([](LearnerOptions& o) { o.value_basis_components = -3; },
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
+  check([](LearnerOptions& o) { o.value_cv_folds = 1; }, "value_cv_folds must be >= 2, got 1");
   check([](LearnerOptions& o) { o.update_value_basis_ratio = 1.5; },
         "update_value_basis_ratio must be 0 (off) or in (0, 1), got 1.5");
   check(

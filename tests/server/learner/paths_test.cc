@@ -464,24 +464,26 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
   }
 }
 
-// The two folds by roll-out of the Sec. 2.6 CVs: per_fold(train, test, design built on train).
+// The k folds by roll-out of the Sec. 2.6 CVs (roll-out r held out in fold r mod k; two by
+// default): per_fold(train, test, design built on train).
 template <typename PerFold>
 void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                 PerFold per_fold) {
-  const auto folds = TwoFolds(d.num_rollouts);
-  for (int f = 0; f < 2; ++f) {
-    const TransitionData train = d.Subset(folds[1 - f]);
-    const TransitionData test = d.Subset(folds[f]);
+                 PerFold per_fold, int k = 2) {
+  for (int f = 0; f < k; ++f) {
+    std::vector<int> train_rollouts, test_rollouts;
+    for (int r = 0; r < d.num_rollouts; ++r) (r % k == f ? test_rollouts : train_rollouts).push_back(r);
+    const TransitionData train = d.Subset(train_rollouts);
+    const TransitionData test = d.Subset(test_rollouts);
     absl::StatusOr<Design> design = path.BuildDesign(train, h);
     ASSERT_TRUE(design.ok()) << design.status();
     per_fold(train, test, *design);
   }
 }
 
-// The Sec. 2.6 TD-error CV written out: two folds by roll-out, the dual on the training fold,
+// The Sec. 2.6 TD-error CV written out: k folds by roll-out, the dual on the training fold,
 // held-out TD errors with the chosen next value, centred by the training fold's mean delta.
 double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                     bool predicted) {
+                     bool predicted, int k = 2) {
   const PathSettings& s = path.settings();
   double total = 0;
   int count = 0;
@@ -502,7 +504,7 @@ double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const Hyp
       total += td * td;
       ++count;
     }
-  });
+  }, k);
   return total / count;
 }
 
@@ -523,6 +525,35 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
       EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
     }
   }
+}
+
+TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  // 16 folds: leave one roll-out out.
+  for (int k : {3, 5, 16}) {
+    s.value_cv_folds = k;
+    for (const auto& path : BothPaths(s)) {
+      const double want = SlowTdCvError(*path, d, h, false, k);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << k;
+    }
+  }
+  // More folds than roll-outs: one per roll-out.
+  s.value_cv_folds = 40;
+  for (const auto& path : BothPaths(s)) {
+    const double want = SlowTdCvError(*path, d, h, false, 16);
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
+  }
+  // The folds change the criterion (not the same number under another name).
+  s.value_cv_folds = 2;
+  const double two = BothPaths(s)[0]->TdCvError(d, h);
+  s.value_cv_folds = 5;
+  EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - two), 1e-6 * two);
 }
 
 // The window of the written-out V-criterion tests below.

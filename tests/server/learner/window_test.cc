@@ -100,5 +100,16 @@ TEST(WindowTest, TwoFoldsAlternateRollouts) {
   EXPECT_EQ(folds[1], (std::vector<int>{1, 3}));
 }
 
+TEST(WindowTest, KFoldsInterleaveRolloutsAndTwoAreTwoFolds) {
+  const auto folds = Folds(7, 3);
+  ASSERT_EQ(folds.size(), 3u);
+  EXPECT_EQ(folds[0], (std::vector<int>{0, 3, 6}));
+  EXPECT_EQ(folds[1], (std::vector<int>{1, 4}));
+  EXPECT_EQ(folds[2], (std::vector<int>{2, 5}));
+  EXPECT_EQ(Folds(9, 2), TwoFolds(9));
+  const auto loo = Folds(4, 4);
+  for (int r = 0; r < 4; ++r) EXPECT_EQ(loo[r], (std::vector<int>{r}));
+}
+
 }  // namespace
 }  // namespace reps
