@@ -57,6 +57,12 @@ std::vector<double> DefaultStartAngles() {
   return angles;
 }
 
+std::vector<double> SpreadStartAngles() {
+  std::vector<double> angles;
+  for (int i = 0; i < 10; ++i) angles.push_back(-3.7 + (0.5 - -3.7) * i / 9.0);
+  return angles;
+}
+
 void IntervalStats::Add(absl::Duration d) {
   ++count;
   last = d;

@@ -93,6 +93,11 @@ const char* HoldReasonName(HoldReason r);
 // The ten start angles used by default: -pi + {-0.45, -0.35, ..., 0.45} (the paper does not list
 // its ten; these spread around hanging down).
 std::vector<double> DefaultStartAngles();
+// Ten start angles spread over the joint's safe range instead, evenly from -3.7 to 0.5 rad
+// (inside App. C's -5/4 pi and 1/4 pi; two of them within 0.5 rad of upright), so that
+// learning sees the states near upright from the start, as the pendulum's `uniform` does: a
+// curriculum for learning runs, scored from DefaultStartAngles().
+std::vector<double> SpreadStartAngles();
 
 // The observation of one control step, shared by the control loop and the offline robot
 // environment (robot_environment.h) so that both produce the same numbers: kVision ->

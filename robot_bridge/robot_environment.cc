@@ -196,18 +196,24 @@ absl::Status RegisterRobotEnvironment() {
       "robot", [](const EnvironmentOptions& options)
                    -> absl::StatusOr<std::unique_ptr<Environment>> {
         const std::string init = options.init.empty() ? "vision" : options.init;
-        const std::vector<std::string> parts = absl::StrSplit(init, absl::MaxSplits(':', 1));
-        const std::string feedback = parts.size() > 1 ? parts[1] : "sim-envelope";
+        const std::vector<std::string> parts = absl::StrSplit(init, ':');
+        const std::string feedback =
+            parts.size() > 1 && !parts[1].empty() ? parts[1] : "sim-envelope";
+        const std::string starts = parts.size() > 2 ? parts[2] : "hanging";
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
-        if (!preset.ok() || !kind.ok()) {
+        if (!preset.ok() || !kind.ok() || parts.size() > 3 ||
+            (starts != "hanging" && starts != "spread")) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
-              "OBSERVATION[:FEEDBACK] with OBSERVATION vision | joints and FEEDBACK paper | "
-              "sim-tuned | sim-envelope (default sim-envelope)"));
+              "OBSERVATION[:FEEDBACK[:STARTS]] with OBSERVATION vision | joints, FEEDBACK paper "
+              "| sim-tuned | sim-envelope (default sim-envelope) and STARTS hanging (the ten "
+              "start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from -3.7 to "
+              "0.5 rad)"));
         }
         RobotEnvironmentOptions o;
         o.feedback = *preset;
+        if (starts == "spread") o.start_angles = SpreadStartAngles();
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

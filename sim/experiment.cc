@@ -35,6 +35,14 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEnv(const ExperimentOptions& o)
   return MakeEnvironment(o.env, env_options);
 }
 
+// The evaluation's environment: `init` unless eval_init is set.
+absl::StatusOr<std::unique_ptr<Environment>> MakeEvalEnv(const ExperimentOptions& o) {
+  if (o.eval_init.empty()) return MakeEnv(o);
+  ExperimentOptions e = o;
+  e.init = o.eval_init;
+  return MakeEnv(e);
+}
+
 double ExplorationStd(const ExperimentOptions& o) {
   return o.exploration_std > 0 ? o.exploration_std : DefaultExplorationStd(o.env);
 }
@@ -338,6 +346,21 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
 absl::Status ExperimentOptions::Validate() const {
   absl::StatusOr<std::unique_ptr<Environment>> e = MakeEnv(*this);
   if (!e.ok()) return e.status();
+  if (!eval_init.empty()) {
+    absl::StatusOr<std::unique_ptr<Environment>> ev = MakeEvalEnv(*this);
+    if (!ev.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("eval_init '", eval_init, "': ", ev.status().message()));
+    }
+    const ActionBounds a = (*e)->action_bounds(), b = (*ev)->action_bounds();
+    if ((*ev)->observation_dim() != (*e)->observation_dim() || a.dim() != b.dim() ||
+        a.low != b.low || a.high != b.high) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "eval_init '", eval_init, "' gives ", (*ev)->observation_dim(),
+          " observation dims and ", b.dim(), " action dims; init '", init, "' gives ",
+          (*e)->observation_dim(), " and ", a.dim(), " (they must match, bounds too)"));
+    }
+  }
   RETURN_IF_ERROR(CheckRange(trials, 1, 10000, "trials"));
   RETURN_IF_ERROR(CheckRange(iterations, 0, 10000, "iterations"));
   // The Sec. 2.6 cross-validation needs two roll-outs in every window.
@@ -456,6 +479,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     return absl::InvalidArgumentError(absl::StrCat("trial must be >= 0, got ", trial));
   }
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnv(options));
+  ASSIGN_OR_RETURN(std::unique_ptr<Environment> eval_env, MakeEvalEnv(options));
   const Rng root(options.seed);
   LearnerOptions lo = options.learner;
   lo.seed = root.Fork(kLearnerStreams + static_cast<uint64_t>(trial)).NextU64();
@@ -471,11 +495,12 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
 
   TrialResult result;
   auto evaluate = [&](IterationRecord record) -> absl::Status {
-    ASSIGN_OR_RETURN(const Evaluation e, EvaluatePolicy(*env, *current, options));
+    ASSIGN_OR_RETURN(const Evaluation e, EvaluatePolicy(*eval_env, *current, options));
     record.eval_mean_reward = e.mean_reward;
     record.metrics = e.metrics;
     if (options.eval_mean_policy) {
-      ASSIGN_OR_RETURN(const Evaluation m, EvaluatePolicy(*env, MeanPolicy(current), options));
+      ASSIGN_OR_RETURN(const Evaluation m,
+                       EvaluatePolicy(*eval_env, MeanPolicy(current), options));
       record.mean_policy_eval_reward = m.mean_reward;
       record.mean_policy_metrics = m.metrics;
     }

@@ -34,6 +34,10 @@ namespace reps {
 struct ExperimentOptions {
   std::string env = "pendulum";    // a MakeEnvironment name: pendulum | reaching | puddle
   std::string init;                // initial-state distribution; empty: the environment's default
+  // The evaluation roll-outs' initial-state distribution; empty: `init`. Learning from one
+  // distribution and scoring from another (e.g. pendulum uniform -> down; robot spread ->
+  // hanging start angles) needs the same observation layout and action bounds.
+  std::string eval_init;
   EnvironmentOptions env_options;  // further simulator settings (init is taken from `init`)
 
   int trials = 10;

@@ -29,9 +29,13 @@ ABSL_FLAG(std::string, env, "pendulum",
           "--features=1000 --epsilon=0.8 for the paper's settings).");
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
-          "down (hanging at rest). robot: the observation and feedback, "
-          "OBSERVATION[:FEEDBACK] (default vision:sim-envelope). Empty: the environment's "
-          "default.");
+          "down (hanging at rest). robot: the observation, feedback and start angles, "
+          "OBSERVATION[:FEEDBACK[:STARTS]] (default vision:sim-envelope:hanging; STARTS "
+          "hanging | spread). Empty: the environment's default.");
+ABSL_FLAG(std::string, eval_init, "",
+          "The evaluation roll-outs' initial-state distribution, in --init's terms (same "
+          "observation layout and action bounds), e.g. learn from --init=uniform and score from "
+          "--eval_init=down, or --init=joints::spread --eval_init=joints. Empty: --init.");
 ABSL_FLAG(std::string, method, "rff",
           "rff: random Fourier features (Sec. 2.7) | exact: exact kernels (Sec. 2.2-2.5, "
           "O(n^3) in the window's transitions, slow).");
@@ -292,6 +296,7 @@ int Run() {
       DefaultExperimentOptions(env, absl::GetFlag(FLAGS_init));
   if (!defaults.ok()) return Fail(defaults.status());
   ExperimentOptions o = *std::move(defaults);
+  o.eval_init = absl::GetFlag(FLAGS_eval_init);  // checked by ExperimentOptions::Validate
   const std::string method = absl::GetFlag(FLAGS_method);
   if (method == "rff") {
     o.learner.method = LearnerMethod::kFeatures;
@@ -388,7 +393,9 @@ int Run() {
     }
   }
 
-  const std::string init_name = o.init.empty() ? "default" : o.init;
+  const std::string init_name =
+      (o.init.empty() ? std::string("default") : o.init) +
+      (o.eval_init.empty() ? std::string() : absl::StrCat(", evaluated from ", o.eval_init));
   const std::string description =
       absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s std %g, %d trials x %d iterations",
                       env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",

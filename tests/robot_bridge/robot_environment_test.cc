@@ -8,6 +8,7 @@
 #include <cstdio>
 #include <functional>
 #include <memory>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -361,11 +362,59 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
                    ->options().feedback.envelope.has_value());
   o.init = "";
   EXPECT_EQ(MakeEnvironment("robot", o).value()->observation_dim(), 601);  // vision by default
-  for (const char* bad : {"pixels", "joints:gentle"}) {
+  // STARTS: spread gives the ten SpreadStartAngles, hanging (the default) the ten near -pi.
+  o.init = "joints::spread";
+  absl::StatusOr<std::unique_ptr<Environment>> spread = MakeEnvironment("robot", o);
+  ASSERT_TRUE(spread.ok()) << spread.status();
+  const auto* spread_robot = dynamic_cast<const RobotEnvironment*>(spread->get());
+  EXPECT_EQ(spread_robot->options().start_angles, SpreadStartAngles());
+  EXPECT_TRUE(spread_robot->options().feedback.envelope.has_value());  // FEEDBACK left empty
+  EXPECT_EQ(robot->options().start_angles, DefaultStartAngles());
+  o.init = "joints:paper:hanging";
+  EXPECT_TRUE(MakeEnvironment("robot", o).ok());
+  // An experiment may learn from spread starts and score from hanging ones, not from another
+  // observation.
+  absl::StatusOr<ExperimentOptions> eo = DefaultExperimentOptions("robot", "joints::spread");
+  ASSERT_TRUE(eo.ok()) << eo.status();
+  eo->eval_init = "joints";
+  EXPECT_TRUE(eo->Validate().ok()) << eo->Validate();
+  eo->eval_init = "vision";
+  EXPECT_THAT(eo->Validate().message(),
+              HasSubstr("eval_init 'vision' gives 601 observation dims and 1 action dims; init "
+                        "'joints::spread' gives 3 and 1"));
+  for (const char* bad : {"pixels", "joints:gentle", "joints:sim-envelope:sideways",
+                          "joints:paper:spread:x"}) {
     o.init = bad;
     EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
                 HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));
   }
+}
+
+TEST(RobotEnvironmentTest, SpreadStartAnglesCoverTheSafeRangeAndAreValid) {
+  const std::vector<double> a = SpreadStartAngles();
+  ASSERT_EQ(a.size(), 10u);
+  EXPECT_DOUBLE_EQ(a.front(), -3.7);
+  EXPECT_NEAR(a.back(), 0.5, 1e-12);
+  for (size_t i = 1; i < a.size(); ++i) EXPECT_NEAR(a[i] - a[i - 1], 4.2 / 9, 1e-12);
+  RobotEnvironmentOptions o;
+  o.start_angles = a;
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate();  // inside the range, outside App. C's regions
+  // Every reset starts at one of them, at rest; the first observation comes a frame later,
+  // when gravity has moved the rod by a little (at most ~0.002 rad, 0.1 rad/s).
+  std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kJoints, o);
+  Rng rng(3);
+  std::set<int> seen;
+  for (int k = 0; k < 40; ++k) {
+    const Eigen::VectorXd s = env->Reset(rng);
+    EXPECT_LT(std::abs(s(1)), 0.15);
+    int nearest = 0;
+    for (int i = 1; i < static_cast<int>(a.size()); ++i) {
+      if (std::abs(s(0) - a[i]) < std::abs(s(0) - a[nearest])) nearest = i;
+    }
+    EXPECT_LT(std::abs(s(0) - a[nearest]), 0.005) << s(0);
+    seen.insert(nearest);
+  }
+  EXPECT_GE(seen.size(), 8u);  // drawn from all ten, not a few
 }
 
 TEST(RobotEnvironmentRegistryTest, EvaluationCountsRolloutsThatEndUpright) {

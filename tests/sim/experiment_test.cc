@@ -238,6 +238,7 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.exploration_std = NAN; }, "exploration_std"},
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
       {[](ExperimentOptions& o) { o.init = "sideways"; }, "sideways"},
+      {[](ExperimentOptions& o) { o.eval_init = "sideways"; }, "eval_init 'sideways'"},
       {[](ExperimentOptions& o) { o.learner.epsilon = 0; }, "epsilon"},
       {[](ExperimentOptions& o) {
          o.env = "reaching";
@@ -449,6 +450,26 @@ TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchange
   EXPECT_EQ(with_mean->records.back().mean_policy_eval_reward, direct->mean_reward);
   // The exploratory policy (iteration 0) has mean 0 and noise: its mean is a different policy.
   EXPECT_NE(with_mean->records[0].mean_policy_eval_reward, with_mean->records[0].eval_mean_reward);
+}
+
+TEST(RunTrialTest, EvalInitScoresFromItsOwnStartsAndLeavesTheLearningAlone) {
+  ExperimentOptions o = Tiny();
+  o.init = "uniform";
+  absl::StatusOr<TrialResult> uniform = RunTrial(o, 0);
+  o.eval_init = "down";
+  absl::StatusOr<TrialResult> uniform_eval_down = RunTrial(o, 0);
+  o.init = "down";
+  o.eval_init = "";
+  absl::StatusOr<TrialResult> down = RunTrial(o, 0);
+  ASSERT_TRUE(uniform.ok() && uniform_eval_down.ok() && down.ok());
+  // Iteration 0 scores the same exploratory policy: from down starts as a down run does.
+  EXPECT_EQ(uniform_eval_down->records[0].eval_mean_reward, down->records[0].eval_mean_reward);
+  EXPECT_NE(uniform_eval_down->records[0].eval_mean_reward, uniform->records[0].eval_mean_reward);
+  // The learning is the uniform run's: the same windows, the same updates.
+  for (size_t k = 1; k < uniform->records.size(); ++k) {
+    EXPECT_EQ(uniform_eval_down->records[k].eta, uniform->records[k].eta) << k;
+    EXPECT_EQ(uniform_eval_down->records[k].transitions, uniform->records[k].transitions) << k;
+  }
 }
 
 TEST(RunExperimentTest, SameSeedGivesIdenticalRows) {
