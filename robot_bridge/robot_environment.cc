@@ -4,6 +4,7 @@
 #include <cmath>
 #include <utility>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "sim/environments.h"
@@ -200,20 +201,31 @@ absl::Status RegisterRobotEnvironment() {
         const std::string feedback =
             parts.size() > 1 && !parts[1].empty() ? parts[1] : "sim-envelope";
         const std::string starts = parts.size() > 2 ? parts[2] : "hanging";
+        // STARTS: hanging | spread | angles in radians separated by '/', e.g. -0.3/0/0.3.
+        std::vector<double> angles;
+        bool angles_ok = starts == "hanging" || starts == "spread";
+        if (!angles_ok) {
+          angles_ok = true;
+          for (absl::string_view a : absl::StrSplit(starts, '/')) {
+            double x = 0.0;
+            angles_ok = angles_ok && absl::SimpleAtod(a, &x) && std::isfinite(x);
+            angles.push_back(x);
+          }
+        }
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
-        if (!preset.ok() || !kind.ok() || parts.size() > 3 ||
-            (starts != "hanging" && starts != "spread")) {
+        if (!preset.ok() || !kind.ok() || parts.size() > 3 || !angles_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
               "OBSERVATION[:FEEDBACK[:STARTS]] with OBSERVATION vision | joints, FEEDBACK paper "
               "| sim-tuned | sim-envelope (default sim-envelope) and STARTS hanging (the ten "
               "start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from -3.7 to "
-              "0.5 rad)"));
+              "0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3)"));
         }
         RobotEnvironmentOptions o;
         o.feedback = *preset;
         if (starts == "spread") o.start_angles = SpreadStartAngles();
+        if (!angles.empty()) o.start_angles = angles;  // checked by Create's Validate
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

@@ -372,6 +372,13 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ(robot->options().start_angles, DefaultStartAngles());
   o.init = "joints:paper:hanging";
   EXPECT_TRUE(MakeEnvironment("robot", o).ok());
+  o.init = "joints::-0.3/0/0.25";
+  absl::StatusOr<std::unique_ptr<Environment>> listed = MakeEnvironment("robot", o);
+  ASSERT_TRUE(listed.ok()) << listed.status();
+  EXPECT_EQ(dynamic_cast<const RobotEnvironment*>(listed->get())->options().start_angles,
+            (std::vector<double>{-0.3, 0.0, 0.25}));
+  o.init = "joints::0/1.2";  // inside App. C's upper feedback region (> pi/4)
+  EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("start_angles[1]"));
   // An experiment may learn from spread starts and score from hanging ones, not from another
   // observation.
   absl::StatusOr<ExperimentOptions> eo = DefaultExperimentOptions("robot", "joints::spread");
@@ -383,7 +390,7 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
               HasSubstr("eval_init 'vision' gives 601 observation dims and 1 action dims; init "
                         "'joints::spread' gives 3 and 1"));
   for (const char* bad : {"pixels", "joints:gentle", "joints:sim-envelope:sideways",
-                          "joints:paper:spread:x"}) {
+                          "joints:paper:spread:x", "joints::0/x", "joints::0//1"}) {
     o.init = bad;
     EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
                 HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));
