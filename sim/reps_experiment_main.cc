@@ -31,7 +31,8 @@ ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
           "down (hanging at rest). robot: the observation, feedback and start angles, "
           "OBSERVATION[:FEEDBACK[:STARTS]] (default vision:sim-envelope:hanging; STARTS "
-          "hanging | spread). Empty: the environment's default.");
+          "hanging | spread | angles in radians separated by '/', e.g. joints::-0.3/0/0.3). "
+          "Empty: the environment's default.");
 ABSL_FLAG(std::string, eval_init, "",
           "The evaluation roll-outs' initial-state distribution, in --init's terms (same "
           "observation layout and action bounds), e.g. learn from --init=uniform and score from "

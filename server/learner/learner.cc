@@ -348,7 +348,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
         [&] { return path->EmbeddingCvError(data, h, cache.get()); }, params, so);
   }
   diag.seconds.search_embedding = Seconds(t0);
-  // Sec. 2.6 (2): the state bandwidths of V by two-fold CV of the mean squared TD error.
+  // Sec. 2.6 (2): the state bandwidths of V by two-fold (value_cv_folds) CV of the mean
+  // squared TD error.
   t0 = Clock::now();
   if (o.optimize_value_bandwidths && !o.value_bandwidth_common_scale) {
     diag.search_evaluations += CoordinateSearch(

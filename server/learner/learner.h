@@ -124,10 +124,12 @@ struct LearnerOptions {
   // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs overfits
   // at narrower bandwidths than one fitted to the 30 the update uses, so two folds lean
   // towards smooth V. k folds train on (k - 1)/k of the window, at k/2 times the cost.
+  // Measured on the pendulum with 5: no clear gain (README).
   int value_cv_folds = 2;
   // That search varies one common factor of all V's bandwidth groups instead of each group
   // (their ratios stay those of the median heuristic, or of the fixed or warm-started start):
-  // one degree of freedom for the CV to fit instead of one per group. Off by default.
+  // one degree of freedom for the CV to fit instead of one per group. Measured on the
+  // pendulum: no gain, the factor still goes up to 3 (README). Off by default.
   bool value_bandwidth_common_scale = false;
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
   // With optimize_policy: false keeps hyper.policy_bandwidths fixed (V's when empty) while the
