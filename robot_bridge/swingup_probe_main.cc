@@ -14,7 +14,9 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
@@ -40,6 +42,9 @@ ABSL_FLAG(std::string, controller, "heuristic",
           "heuristic: the energy-pumping + PD controller on --episodes roll-outs; cem: for each "
           "of the ten learning start angles, a cross-entropy search over open-loop increment "
           "sequences (robot_bridge/swingup_planner.h) for a fault-free plan that ends upright.");
+ABSL_FLAG(std::string, start_angles, "",
+          "Comma-separated start angles in radians (each inside the joint's safe range), e.g. "
+          "-1.2,-1,-0.8. Empty: the ten learning start angles, -pi + {-0.45, ..., 0.45}.");
 ABSL_FLAG(int, cem_iterations, 30, "--controller=cem: search rounds (150 plans each).");
 
 namespace reps {
@@ -51,6 +56,18 @@ int Run() {
   o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
+  if (const std::string list = absl::GetFlag(FLAGS_start_angles); !list.empty()) {
+    o.start_angles.clear();
+    for (absl::string_view a : absl::StrSplit(list, ',')) {
+      double x = 0.0;
+      if (!absl::SimpleAtod(a, &x) || !std::isfinite(x)) {
+        std::fprintf(stderr, "reps-swingup-probe: --start_angles: '%s' is not a number\n",
+                     std::string(a).c_str());
+        return 2;
+      }
+      o.start_angles.push_back(x);
+    }
+  }
   const std::string preset = absl::GetFlag(FLAGS_safety);
   absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset, o.robot.pendulum);
   if (!f.ok()) {

@@ -32,6 +32,16 @@ target_include_directories(reps_robot_bridge_link_test PRIVATE ${PROJECT_SOURCE_
 add_test(NAME reps_swingup_probe_smoke COMMAND reps-swingup-probe --episodes=2)
 set_tests_properties(reps_swingup_probe_smoke PROPERTIES LABELS unit TIMEOUT 120
   PASS_REGULAR_EXPRESSION "reached upright in [0-9]+ of 2 roll-outs")
+# --start_angles: the planner runs from exactly the listed angles; a bad entry is refused by name.
+add_test(NAME reps_swingup_probe_start_angles
+  COMMAND reps-swingup-probe --controller=cem --cem_iterations=1 --safety=sim-envelope
+    --start_angles=-1,-2.5)
+set_tests_properties(reps_swingup_probe_start_angles PROPERTIES LABELS unit TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "start -1.000: .*start -2.500: .*of 2 start angles")
+add_test(NAME reps_swingup_probe_bad_start_angle
+  COMMAND reps-swingup-probe --start_angles=-1,x)
+set_tests_properties(reps_swingup_probe_bad_start_angle PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "--start_angles: 'x' is not a number")
 
 # deploy/run-robot.sh (issue 5's protocol through the service) end to end on one short run:
 # server, bridge learning for one update, the 20-roll-out evaluation, curve and phase plot;
