@@ -4,8 +4,10 @@
 #include <cstdio>
 #include <utility>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_split.h"
 
 namespace reps {
 namespace {
@@ -60,6 +62,19 @@ std::vector<double> DefaultStartAngles() {
 std::vector<double> SpreadStartAngles() {
   std::vector<double> angles;
   for (int i = 0; i < 10; ++i) angles.push_back(-3.7 + (0.5 - -3.7) * i / 9.0);
+  return angles;
+}
+
+absl::StatusOr<std::vector<double>> ParseStartAngles(absl::string_view text, char separator) {
+  std::vector<double> angles;
+  for (absl::string_view a : absl::StrSplit(text, separator)) {
+    double x = 0.0;
+    if (!absl::SimpleAtod(a, &x) || !std::isfinite(x)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("start angle '", a, "' (in '", text, "') is not a number"));
+    }
+    angles.push_back(x);
+  }
   return angles;
 }
 

@@ -43,6 +43,7 @@
 #include "Eigen/Core"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "absl/time/time.h"
 #include "client/runtime/policy.h"
 #include "client/runtime/rng.h"
@@ -98,6 +99,10 @@ std::vector<double> DefaultStartAngles();
 // learning sees the states near upright from the start, as the pendulum's `uniform` does: a
 // curriculum for learning runs, scored from DefaultStartAngles().
 std::vector<double> SpreadStartAngles();
+// Start angles in radians from text, separated by `separator` ("-0.3/0/0.3" with '/'):
+// InvalidArgument naming the entry that is not a finite number. Range checks are the
+// options' Validate().
+absl::StatusOr<std::vector<double>> ParseStartAngles(absl::string_view text, char separator);
 
 // The observation of one control step, shared by the control loop and the offline robot
 // environment (robot_environment.h) so that both produce the same numbers: kVision ->

@@ -4,7 +4,6 @@
 #include <cmath>
 #include <utility>
 
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "sim/environments.h"
@@ -205,12 +204,9 @@ absl::Status RegisterRobotEnvironment() {
         std::vector<double> angles;
         bool angles_ok = starts == "hanging" || starts == "spread";
         if (!angles_ok) {
-          angles_ok = true;
-          for (absl::string_view a : absl::StrSplit(starts, '/')) {
-            double x = 0.0;
-            angles_ok = angles_ok && absl::SimpleAtod(a, &x) && std::isfinite(x);
-            angles.push_back(x);
-          }
+          absl::StatusOr<std::vector<double>> listed = ParseStartAngles(starts, '/');
+          angles_ok = listed.ok();
+          if (angles_ok) angles = *std::move(listed);
         }
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);

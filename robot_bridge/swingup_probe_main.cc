@@ -14,9 +14,7 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
@@ -57,16 +55,13 @@ int Run() {
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
   if (const std::string list = absl::GetFlag(FLAGS_start_angles); !list.empty()) {
-    o.start_angles.clear();
-    for (absl::string_view a : absl::StrSplit(list, ',')) {
-      double x = 0.0;
-      if (!absl::SimpleAtod(a, &x) || !std::isfinite(x)) {
-        std::fprintf(stderr, "reps-swingup-probe: --start_angles: '%s' is not a number\n",
-                     std::string(a).c_str());
-        return 2;
-      }
-      o.start_angles.push_back(x);
+    absl::StatusOr<std::vector<double>> angles = ParseStartAngles(list, ',');
+    if (!angles.ok()) {
+      std::fprintf(stderr, "reps-swingup-probe: --start_angles: %s\n",
+                   std::string(angles.status().message()).c_str());
+      return 2;
     }
+    o.start_angles = *std::move(angles);
   }
   const std::string preset = absl::GetFlag(FLAGS_safety);
   absl::StatusOr<SafetyFeedbackOptions> f = FeedbackPreset(preset, o.robot.pendulum);

@@ -41,7 +41,7 @@ set_tests_properties(reps_swingup_probe_start_angles PROPERTIES LABELS unit TIME
 add_test(NAME reps_swingup_probe_bad_start_angle
   COMMAND reps-swingup-probe --start_angles=-1,x)
 set_tests_properties(reps_swingup_probe_bad_start_angle PROPERTIES LABELS unit TIMEOUT 60
-  PASS_REGULAR_EXPRESSION "--start_angles: 'x' is not a number")
+  PASS_REGULAR_EXPRESSION "--start_angles: start angle 'x' \\(in '-1,x'\\) is not a number")
 
 # deploy/run-robot.sh (issue 5's protocol through the service) end to end on one short run:
 # server, bridge learning for one update, the 20-roll-out evaluation, curve and phase plot;

@@ -130,6 +130,18 @@ TEST(ControlLoopOptionsTest, DefaultsValidateAndRejectBadValuesNamingTheField) {
   EXPECT_THAT(o.Validate().message(), HasSubstr("learner_timeout is 0"));
 }
 
+TEST(ControlLoopOptionsTest, ParseStartAnglesReadsListsAndNamesTheBadEntry) {
+  absl::StatusOr<std::vector<double>> a = ParseStartAngles("-0.3/0/0.25", '/');
+  ASSERT_TRUE(a.ok()) << a.status();
+  EXPECT_EQ(*a, (std::vector<double>{-0.3, 0.0, 0.25}));
+  EXPECT_EQ(ParseStartAngles("-1.5", ',').value(), (std::vector<double>{-1.5}));
+  for (const char* bad : {"-1,x", "-1,,2", "-1,nan", ""}) {
+    const absl::Status s = ParseStartAngles(bad, ',').status();
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_THAT(std::string(s.message()), HasSubstr(absl::StrCat("(in '", bad, "')")));
+  }
+}
+
 TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   Rig rig(ObservationKind::kVision);
   rig.camera.jitter = [](int64_t k) { return absl::Milliseconds((k * 7919) % 11 - 5); };
