@@ -121,9 +121,9 @@ struct LearnerOptions {
   bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;  // that CV's criterion
   // That CV's folds by roll-out (>= 2; capped at the window's roll-out count). The paper's is
-  // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs overfits
-  // at narrower bandwidths than one fitted to the 30 the update uses, so two folds lean
-  // towards smooth V. k folds train on (k - 1)/k of the window, at k/2 times the cost.
+  // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs already
+  // overfits at bandwidths where one fitted to the 30 the update uses does not, so two folds
+  // lean towards smooth V. k folds train on (k - 1)/k of the window, at k/2 times the cost.
   // Measured on the pendulum with 5: no clear gain (README).
   int value_cv_folds = 2;
   // That search varies one common factor of all V's bandwidth groups instead of each group
