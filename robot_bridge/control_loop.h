@@ -95,7 +95,7 @@ const char* HoldReasonName(HoldReason r);
 // its ten; these spread around hanging down).
 std::vector<double> DefaultStartAngles();
 // Ten start angles spread over the joint's safe range instead, evenly from -3.7 to 0.5 rad
-// (inside App. C's -5/4 pi and 1/4 pi; two of them within 0.5 rad of upright), so that
+// (inside App. C's -5/4 pi and 1/4 pi; -0.43, 0.03 and 0.5 near upright), so that
 // learning sees the states near upright from the start, as the pendulum's `uniform` does: a
 // curriculum for learning runs, scored from DefaultStartAngles().
 std::vector<double> SpreadStartAngles();
