@@ -289,8 +289,9 @@ void Axes::DrawFrame(cv::Mat& image) const {
                      bg);
   }
   if (!title_.empty()) {
-    DrawText(image, title_, cv::Point(width_ / 2, kOuterPad / 2 + 2), HAlign::kCenter, VAlign::kTop,
-             TitleStyle());
+    const auto [text, style] = FitText(title_, TitleStyle(), width_ - 2 * kOuterPad);
+    DrawText(image, text, cv::Point(width_ / 2, kOuterPad / 2 + 2), HAlign::kCenter, VAlign::kTop,
+             style);
   }
 }
 

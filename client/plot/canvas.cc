@@ -1,5 +1,6 @@
 #include "client/plot/canvas.h"
 
+#include <algorithm>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
@@ -29,6 +30,24 @@ cv::Size TextSize(const std::string& text, const TextStyle& style) {
   int baseline = 0;
   cv::Size size = cv::getTextSize(text, style.font, style.scale, style.thickness, &baseline);
   return cv::Size(size.width, size.height + baseline);
+}
+
+std::pair<std::string, TextStyle> FitText(const std::string& text, const TextStyle& style,
+                                          int max_width) {
+  const int width = TextSize(text, style).width;
+  if (width <= max_width || text.empty()) return {text, style};
+  // Text width is not exactly proportional to the scale (rounding, the stroke's thickness):
+  // step down from the proportional guess until it fits or reaches 60 %.
+  TextStyle fitted = style;
+  const double floor = 0.6 * style.scale;
+  fitted.scale = std::max(floor, style.scale * max_width / width);
+  while (TextSize(text, fitted).width > max_width && fitted.scale > floor) {
+    fitted.scale = std::max(floor, fitted.scale * 0.97);
+  }
+  if (TextSize(text, fitted).width <= max_width) return {text, fitted};
+  std::string cut = text;
+  while (!cut.empty() && TextSize(cut + "...", fitted).width > max_width) cut.pop_back();
+  return {cut + "...", fitted};
 }
 
 void DrawText(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,

@@ -6,6 +6,7 @@
 #define REPS_CLIENT_PLOT_CANVAS_H_
 
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/status/status.h"
@@ -28,6 +29,11 @@ struct TextStyle {
 
 // Size of the text's box (cap height plus descender) in pixels.
 cv::Size TextSize(const std::string& text, const TextStyle& style);
+// `text` and `style` made to fit in `max_width` pixels: unchanged if they do; else the font
+// shrunk to fit, down to 60% of its scale; else, at that scale, the text cut at the end and
+// "..." appended. (Long titles, e.g. a robot experiment's list of start angles.)
+std::pair<std::string, TextStyle> FitText(const std::string& text, const TextStyle& style,
+                                          int max_width);
 // Draws `text` so that `anchor` is at the given horizontal/vertical position of its box.
 void DrawText(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,
               const TextStyle& style);

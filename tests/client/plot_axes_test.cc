@@ -24,6 +24,30 @@ AxisSpec Labelled(const std::string& label) {
   return s;
 }
 
+TEST(FitTextTest, KeepsShrinksOrElidesToTheWidth) {
+  const TextStyle style;  // scale 0.5
+  const std::string short_text = "pendulum";
+  auto [same, same_style] = FitText(short_text, style, 400);
+  EXPECT_EQ(same, short_text);
+  EXPECT_EQ(same_style.scale, style.scale);
+  // A little too wide: the same text, smaller, within the width.
+  const int w = TextSize(short_text, style).width;
+  auto [shrunk, shrunk_style] = FitText(short_text, style, w * 4 / 5);
+  EXPECT_EQ(shrunk, short_text);
+  EXPECT_LT(shrunk_style.scale, style.scale);
+  EXPECT_GE(shrunk_style.scale, 0.6 * style.scale);
+  EXPECT_LE(TextSize(shrunk, shrunk_style).width, w * 4 / 5);
+  // Far too wide: 60 % of the scale and cut, ending in "...", within the width.
+  const std::string long_text(200, 'x');
+  auto [cut, cut_style] = FitText(long_text, style, 300);
+  EXPECT_DOUBLE_EQ(cut_style.scale, 0.6 * style.scale);
+  ASSERT_GE(cut.size(), 4u);
+  EXPECT_EQ(cut.substr(cut.size() - 3), "...");
+  EXPECT_LT(cut.size(), long_text.size());
+  EXPECT_LE(TextSize(cut, cut_style).width, 300);
+  EXPECT_GT(TextSize(cut + "x", cut_style).width, 300 - TextSize("...", cut_style).width - 1);
+}
+
 TEST(NiceTicksTest, UnitRangeGetsSteps) {
   EXPECT_THAT(NiceTicks(0.0, 1.0, 6),
               Pointwise(DoubleNear(1e-12), std::vector<double>{0.0, 0.2, 0.4, 0.6, 0.8, 1.0}));

@@ -60,6 +60,25 @@ TEST(LinePlotTest, WritesAPngOfTheRequestedSizeThatIsNotBlank) {
   EXPECT_GT(testing_plot::InkPixels(image), 2000);
 }
 
+TEST(LinePlotTest, ALongTitleStaysInsideTheFigure) {
+  LinePlotOptions o = FixedOptions();
+  o.width = 600;
+  o.height = 400;
+  o.title = "robot (init joints::-0.4/-0.3/-0.2/-0.1/0/0.1/0.2/0.3/0.4/0.5), rff L=1000, eps "
+            "0.8: mean over 3 trials";
+  LinePlot plot(o);
+  ASSERT_TRUE(plot.AddSeries(Flat("eps = 0.8", 2.0)).ok());
+  const std::string path = testing_plot::OutputPath("plot_line_long_title.png");
+  ASSERT_TRUE(plot.WritePng(path).ok());
+  const cv::Mat image = cv::imread(path);
+  ASSERT_FALSE(image.empty());
+  // The title row has ink, but none in the outer margins on either side.
+  const cv::Mat title_rows = image.rowRange(0, 30);
+  EXPECT_GT(testing_plot::InkPixels(title_rows), 100);
+  EXPECT_EQ(testing_plot::InkPixels(title_rows.colRange(0, 6).clone()), 0);
+  EXPECT_EQ(testing_plot::InkPixels(title_rows.colRange(o.width - 6, o.width).clone()), 0);
+}
+
 TEST(LinePlotTest, LinesAndLegendSwatchesHaveTheirSeriesColours) {
   LinePlot plot(FixedOptions());
   ASSERT_TRUE(plot.AddSeries(Flat("low", 1.0)).ok());
