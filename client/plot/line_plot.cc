@@ -177,6 +177,10 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
     const cv::Point ul(a.x + m, a.y + m), ur(a.br().x - m - box.width, a.y + m);
     const cv::Point ll(a.x + m, a.br().y - m - box.height);
     const cv::Point lr(a.br().x - m - box.width, a.br().y - m - box.height);
+    // Halfway up the left and right edges: for curves that cover all four corners (one
+    // flat at the top, one at the bottom).
+    const int mid_y = a.y + (a.height - box.height) / 2;
+    const cv::Point ml(a.x + m, mid_y), mr(a.br().x - m - box.width, mid_y);
     cv::Point corner = lr;
     switch (options_.legend) {
       case LegendPlacement::kUpperLeft:
@@ -194,7 +198,8 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
       default: {
         const std::vector<cv::Point2d> ink = InkSamples(series_, axes);
         int best = std::numeric_limits<int>::max();
-        for (const cv::Point& c : {lr, ul, ur, ll}) {  // ties: learning curves leave lr empty
+        // Ties go to the first: learning curves leave lr empty; the corners before the edges.
+        for (const cv::Point& c : {lr, ul, ur, ll, mr, ml}) {
           const cv::Rect r(c.x - 4, c.y - 4, box.width + 8, box.height + 8);
           int hits = 0;
           for (const cv::Point2d& p : ink)

@@ -37,7 +37,9 @@ struct LinePlotOptions {
   AxisSpec x;
   AxisSpec y;
   BandStyle band_style = BandStyle::kShaded;
-  LegendPlacement legend = LegendPlacement::kAuto;  // kAuto: the corner covering least data
+  // kAuto: of the four corners and the middles of the left and right edges, the place that
+  // covers least data (ties: lower right, the corners first).
+  LegendPlacement legend = LegendPlacement::kAuto;
   int line_thickness = 2;                           // 1..10 pixels
   FigureStyle style;
 

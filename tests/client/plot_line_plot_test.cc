@@ -105,6 +105,17 @@ TEST(LinePlotTest, AutomaticLegendAvoidsTheData) {
   EXPECT_GT(layout.legend.y, layout.area.y + layout.area.height / 2);
 }
 
+TEST(LinePlotTest, AutomaticLegendGoesToAnEdgeMiddleWhenEveryCornerHasData) {
+  LinePlot plot(FixedOptions());
+  ASSERT_TRUE(plot.AddSeries(Flat("top", 3.8)).ok());
+  ASSERT_TRUE(plot.AddSeries(Flat("bottom", 0.2)).ok());
+  LinePlotLayout layout;
+  ASSERT_TRUE(plot.Render(&layout).ok());
+  const int centre = layout.legend.y + layout.legend.height / 2;
+  EXPECT_NEAR(centre, layout.area.y + layout.area.height / 2, 2);
+  EXPECT_GT(layout.legend.x, layout.area.x + layout.area.width / 2);  // the right edge first
+}
+
 TEST(LinePlotTest, ShadedBandTintsAroundTheLine) {
   LinePlot plot(FixedOptions());
   ASSERT_TRUE(plot.AddSeries(Flat("mean +- 2 s.e.", 2.0, std::vector<double>(11, 1.0))).ok());
