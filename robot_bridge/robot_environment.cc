@@ -201,16 +201,13 @@ absl::Status RegisterRobotEnvironment() {
             parts.size() > 1 && !parts[1].empty() ? parts[1] : "sim-envelope";
         const std::string starts = parts.size() > 2 ? parts[2] : "hanging";
         // STARTS: hanging | spread | angles in radians separated by '/', e.g. -0.3/0/0.3.
-        std::vector<double> angles;
-        bool angles_ok = starts == "hanging" || starts == "spread";
-        if (!angles_ok) {
-          absl::StatusOr<std::vector<double>> listed = ParseStartAngles(starts, '/');
-          angles_ok = listed.ok();
-          if (angles_ok) angles = *std::move(listed);
-        }
+        const absl::StatusOr<std::vector<double>> angles =
+            starts == "hanging"  ? DefaultStartAngles()
+            : starts == "spread" ? SpreadStartAngles()
+                                 : ParseStartAngles(starts, '/');
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
-        if (!preset.ok() || !kind.ok() || parts.size() > 3 || !angles_ok) {
+        if (!preset.ok() || !kind.ok() || parts.size() > 3 || !angles.ok()) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
               "OBSERVATION[:FEEDBACK[:STARTS]] with OBSERVATION vision | joints, FEEDBACK paper "
@@ -220,8 +217,7 @@ absl::Status RegisterRobotEnvironment() {
         }
         RobotEnvironmentOptions o;
         o.feedback = *preset;
-        if (starts == "spread") o.start_angles = SpreadStartAngles();
-        if (!angles.empty()) o.start_angles = angles;  // checked by Create's Validate
+        o.start_angles = *angles;  // range-checked by Create's Validate
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

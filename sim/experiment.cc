@@ -35,12 +35,16 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEnv(const ExperimentOptions& o)
   return MakeEnvironment(o.env, env_options);
 }
 
-// The evaluation's environment: `init` unless eval_init is set.
+// The environment of the evaluation roll-outs when they have their own initial states
+// (o.eval_init set; otherwise the evaluation runs in the learning's environment).
 absl::StatusOr<std::unique_ptr<Environment>> MakeEvalEnv(const ExperimentOptions& o) {
-  if (o.eval_init.empty()) return MakeEnv(o);
   ExperimentOptions e = o;
   e.init = o.eval_init;
   return MakeEnv(e);
+}
+
+bool SameBounds(const ActionBounds& a, const ActionBounds& b) {
+  return a.dim() == b.dim() && a.low == b.low && a.high == b.high;
 }
 
 double ExplorationStd(const ExperimentOptions& o) {
@@ -353,8 +357,7 @@ absl::Status ExperimentOptions::Validate() const {
           absl::StrCat("eval_init '", eval_init, "': ", ev.status().message()));
     }
     const ActionBounds a = (*e)->action_bounds(), b = (*ev)->action_bounds();
-    if ((*ev)->observation_dim() != (*e)->observation_dim() || a.dim() != b.dim() ||
-        a.low != b.low || a.high != b.high) {
+    if ((*ev)->observation_dim() != (*e)->observation_dim() || !SameBounds(a, b)) {
       return absl::InvalidArgumentError(absl::StrCat(
           "eval_init '", eval_init, "' gives ", (*ev)->observation_dim(),
           " observation dims and ", b.dim(), " action dims; init '", init, "' gives ",
@@ -394,8 +397,7 @@ absl::Status ExperimentOptions::Validate() const {
         absl::StrCat("learner.periodic does not match environment '", env, "'s periodic dims"));
   }
   const ActionBounds bounds = environment.action_bounds();
-  if (learner.action_dim() != bounds.dim() || learner.action_bounds.low != bounds.low ||
-      learner.action_bounds.high != bounds.high) {
+  if (!SameBounds(learner.action_bounds, bounds)) {
     return absl::InvalidArgumentError(absl::StrCat("learner.action_bounds (", learner.action_dim(),
                                                    " dims) must equal environment '", env,
                                                    "'s action bounds (", bounds.dim(), " dims)"));
@@ -479,7 +481,12 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     return absl::InvalidArgumentError(absl::StrCat("trial must be >= 0, got ", trial));
   }
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnv(options));
-  ASSIGN_OR_RETURN(std::unique_ptr<Environment> eval_env, MakeEvalEnv(options));
+  // The evaluation's own environment only when its initial states differ.
+  std::unique_ptr<Environment> eval_own;
+  if (!options.eval_init.empty()) {
+    ASSIGN_OR_RETURN(eval_own, MakeEvalEnv(options));
+  }
+  Environment* const eval_env = eval_own ? eval_own.get() : env.get();
   const Rng root(options.seed);
   LearnerOptions lo = options.learner;
   lo.seed = root.Fork(kLearnerStreams + static_cast<uint64_t>(trial)).NextU64();
