@@ -26,7 +26,8 @@ constexpr double kNaN = std::numeric_limits<double>::quiet_NaN();
 // Stream ids of the experiment seed: trial t collects roll-outs from Fork(t) and seeds its
 // learner (feature maps, CV splits) from Fork(kLearnerStreams + t), so trials differ in both.
 constexpr uint64_t kLearnerStreams = 1u << 20;
-// ... and draws feedback exploration's random policies from Fork(kExplorationStreams + t).
+// ... and draws feedback and held exploration's random policies from
+// Fork(kExplorationStreams + t).
 constexpr uint64_t kExplorationStreams = 2u << 20;
 
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnv(const ExperimentOptions& o) {
@@ -90,10 +91,49 @@ absl::Status ExpandToCount(const char* flag, const std::string& spec, int n, con
 
 // The exploration modes; `field` names the flag or option in the error.
 absl::Status CheckExplorationMode(const std::string& mode, const char* field) {
-  if (mode == "white" || mode == "feedback") return absl::OkStatus();
+  if (mode == "white" || mode == "feedback" || mode == "held") return absl::OkStatus();
   return absl::InvalidArgumentError(
-      absl::StrCat(field, " '", mode, "' is not valid; valid: white, feedback"));
+      absl::StrCat(field, " '", mode, "' is not valid; valid: white, feedback, held"));
 }
+
+int ExplorationHold(const ExperimentOptions& o) {
+  return o.exploration_hold > 0 ? o.exploration_hold : DefaultExplorationHold(o.env);
+}
+
+// `held` exploration: N(0, stddev^2) per action dim, drawn at the policy's first call and then
+// every `hold` calls, returned as the mean with variance 0 (so Sample's draw is the held value,
+// clipped). Stateful (mutable draw and call count): one roll-out at a time, one thread.
+class HeldNoisePolicy : public Policy {
+ public:
+  HeldNoisePolicy(int state_dim, ActionBounds bounds, double stddev, int hold, uint64_t seed)
+      : state_dim_(state_dim),
+        bounds_(std::move(bounds)),
+        stddev_(stddev),
+        hold_(hold),
+        rng_(seed),
+        held_(Eigen::VectorXd::Zero(bounds_.dim())) {}
+  int state_dim() const override { return state_dim_; }
+  int action_dim() const override { return bounds_.dim(); }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& /*s*/, Eigen::VectorXd* mean,
+                double* variance) const override {
+    if (calls_ % hold_ == 0) {
+      for (Eigen::Index a = 0; a < held_.size(); ++a) held_(a) = rng_.Normal(0.0, stddev_);
+    }
+    ++calls_;
+    *mean = held_;
+    *variance = 0.0;
+  }
+
+ private:
+  int state_dim_;
+  ActionBounds bounds_;
+  double stddev_;
+  int hold_;
+  mutable Rng rng_;
+  mutable Eigen::VectorXd held_;
+  mutable int64_t calls_ = 0;
+};
 
 // Feedback exploration's bandwidths for `o` (its own or the environment's default), checked
 // against the environment's `state_dim`.
@@ -118,8 +158,16 @@ absl::StatusOr<std::vector<double>> FeedbackBandwidths(const ExperimentOptions& 
 }  // namespace
 
 absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
-                                  ExperimentOptions* o) {
+                                  ExperimentOptions* o, int hold) {
   RETURN_IF_ERROR(CheckExplorationMode(mode, "--exploration"));
+  if (hold < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--exploration_hold must be >= 1 (0: the environment's default), got ", hold));
+  }
+  if (hold != 0 && mode != "held") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--exploration_hold ", hold, " needs --exploration=held"));
+  }
   std::vector<double> values;
   if (!bandwidths.empty()) {
     if (mode != "feedback") {
@@ -131,6 +179,7 @@ absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& ba
   }
   o->exploration = mode;
   o->exploration_bandwidths = std::move(values);
+  o->exploration_hold = hold;
   return absl::OkStatus();
 }
 
@@ -254,6 +303,16 @@ double DefaultExplorationStd(const std::string& env) {
   return 0.0;
 }
 
+int DefaultExplorationHold(const std::string& env) {
+  // Pendulum: 6 steps (0.3 s, about a quarter of the 1.16 s small-swing period). Chosen on
+  // the exploratory roll-outs alone (no learning, no evaluation set): 1000 roll-outs from
+  // hanging at std 30, the share that comes within 0.5 rad of upright is 6 % for white noise
+  // (hold 1) and 17, 33, 41, 43, 34 % for holds 2, 4, 6, 8, 12; the mean closest approach is
+  // smallest at 6 (1.31 rad; white 2.23). From `uniform` starts: 33 % white, 64 % at 6.
+  if (env == "pendulum") return 6;
+  return 1;
+}
+
 std::vector<double> DefaultExplorationBandwidths(const std::string& env) {
   // Angles: 1 on the (cos, sin) chord (opposite angles at distance 2). Velocities: about the
   // speeds white-noise exploration reaches, so that f changes sign across a swing.
@@ -272,6 +331,15 @@ absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const Experi
     return std::make_shared<const GaussianPolicy>(std::move(p));
   }
   RETURN_IF_ERROR(CheckExplorationMode(o.exploration, "exploration:"));
+  if (o.exploration == "held") {
+    RETURN_IF_ERROR(env.action_bounds().Validate("action_bounds"));
+    if (!(stddev > 0.0) || !std::isfinite(stddev)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("exploration_std must be positive and finite, got ", stddev));
+    }
+    return std::make_shared<const HeldNoisePolicy>(env.observation_dim(), env.action_bounds(),
+                                                   stddev, ExplorationHold(o), rng.NextU64());
+  }
   FeatureMapSpec spec;
   spec.periodic = env.periodic();
   ASSIGN_OR_RETURN(spec.bandwidths, FeedbackBandwidths(o, env.observation_dim()));
@@ -384,6 +452,11 @@ absl::Status ExperimentOptions::Validate() const {
   RETURN_IF_ERROR(CheckExplorationMode(exploration, "exploration:"));
   if (exploration == "feedback") {
     RETURN_IF_ERROR(FeedbackBandwidths(*this, (*e)->observation_dim()).status());
+  }
+  if (exploration_hold < 0 || (exploration_hold != 0 && exploration != "held")) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "exploration_hold must be 0 (the default) or, with exploration 'held', >= 1; got ",
+        exploration_hold, " with exploration '", exploration, "'"));
   }
   RETURN_IF_ERROR(learner.Validate());
   const Environment& environment = **e;
@@ -526,7 +599,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
   int total = 0;
   auto collect = [&](int count) -> absl::Status {
     for (int i = 0; i < count; ++i) {
-      if (version == 0 && options.exploration == "feedback" && total > 0) {
+      if (version == 0 && options.exploration != "white" && total > 0) {
         ASSIGN_OR_RETURN(current, DrawExploratoryPolicy(options, *env, explore_rng));
       }
       ASSIGN_OR_RETURN(Rollout r, RunRollout(*env, *current, rng, ro));

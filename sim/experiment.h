@@ -63,7 +63,14 @@ struct ExperimentOptions {
   //             (random Fourier features, kExplorationFeatures of them), e white noise of
   //             standard deviation exploration_std / 2; clipped. Consistent feedback pumps
   //             energy where white noise averages out.
+  //   held      every initial roll-out draws N(0, exploration_std^2) once every
+  //             `exploration_hold` steps and holds it in between (piecewise-constant noise,
+  //             clipped): sustained pushes in one direction for about a quarter swing, which
+  //             white noise of the same size averages out step by step.
   std::string exploration = "white";
+  // Steps a `held` draw is kept (>= 1; 1 is white noise); 0: the environment's default
+  // (DefaultExplorationHold). Only with exploration == "held".
+  int exploration_hold = 0;
   // Per state dim, for `feedback` (angles on their (cos, sin) chord); empty: the environment's
   // default (DefaultExplorationBandwidths).
   std::vector<double> exploration_bandwidths;
@@ -94,12 +101,17 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
 LearnerOptions DefaultLearnerOptions(const Environment& env);
 // The exploratory policy's standard deviation for an environment name (0 for unknown names).
 double DefaultExplorationStd(const std::string& env);
+// The steps one `held` exploration draw is kept for an environment name (1 if unknown).
+int DefaultExplorationHold(const std::string& env);
 // The state bandwidths of `feedback` exploration for an environment name (empty if unknown).
 std::vector<double> DefaultExplorationBandwidths(const std::string& env);
 // Random features of one `feedback` exploratory policy.
 inline constexpr int kExplorationFeatures = 200;
-// One exploratory policy of `o` for `env`: the white-noise one, or (feedback) a fresh random
-// state feedback drawn from `rng`. InvalidArgument for a bad exploration setting.
+// One exploratory policy of `o` for `env`: the white-noise one, (feedback) a fresh random
+// state feedback drawn from `rng`, or (held) a fresh held-noise policy seeded from `rng`. A
+// held-noise policy is the one stateful policy: its draws follow its own calls (one per step
+// of the roll-out loop), so it serves exactly one roll-out at a time, on one thread.
+// InvalidArgument for a bad exploration setting.
 absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const ExperimentOptions& o,
                                                                     const Environment& env,
                                                                     Rng& rng);
@@ -123,12 +135,13 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
 // bandwidth group fixes the policy's state bandwidths (prior and noise still searched);
 // anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o);
-// --exploration and --exploration_bandwidth: `mode` white | feedback; `bandwidths` empty (the
-// environment's default) or a comma-separated list of one value per state dim (> 0), only
-// with feedback. Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
+// --exploration, --exploration_bandwidth and --exploration_hold: `mode` white | feedback |
+// held; `bandwidths` empty (the environment's default) or a comma-separated list of one value
+// per state dim (> 0), only with feedback; `hold` 0 (the environment's default) or >= 1 steps,
+// only with held. Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
 // unchanged then.
 absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
-                                  ExperimentOptions* o);
+                                  ExperimentOptions* o, int hold = 0);
 absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
                                 const std::string& regularizer, LearnerOptions* o);
 // --policy_noise_std and --policy_prior_std applied to `o`: both 0 leaves `o` alone; both > 0

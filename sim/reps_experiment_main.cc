@@ -60,7 +60,12 @@ ABSL_FLAG(std::string, exploration, "white",
           "How the initial roll-outs explore: white (every action drawn independently with "
           "--exploration_std) | feedback (every initial roll-out runs its own random smooth state "
           "feedback f(s), a Gaussian-process draw of standard deviation --exploration_std, plus "
-          "white noise of half that; clipped).");
+          "white noise of half that; clipped) | held (every initial roll-out draws "
+          "N(0, --exploration_std^2) once every --exploration_hold steps and holds it; "
+          "clipped).");
+ABSL_FLAG(int, exploration_hold, 0,
+          "Steps one --exploration=held draw is kept (>= 1). 0: the environment's default "
+          "(pendulum 6, i.e. 0.3 s; others 1).");
 ABSL_FLAG(std::string, exploration_bandwidth, "",
           "State bandwidths of --exploration=feedback's random functions, one per state dim "
           "(angles on their (cos, sin) chord), e.g. 1,4. Empty: the environment's default "
@@ -370,7 +375,8 @@ int Run() {
     o.exploration_std = absl::GetFlag(FLAGS_exploration_std);
   }
   if (absl::Status st = ApplyExplorationSpec(absl::GetFlag(FLAGS_exploration),
-                                             absl::GetFlag(FLAGS_exploration_bandwidth), &o);
+                                             absl::GetFlag(FLAGS_exploration_bandwidth), &o,
+                                             absl::GetFlag(FLAGS_exploration_hold));
       !st.ok()) {
     return Fail(st);
   }
@@ -398,10 +404,17 @@ int Run() {
       (o.init.empty() ? std::string("default") : o.init) +
       (o.eval_init.empty() ? std::string() : absl::StrCat(", evaluated from ", o.eval_init));
   const std::string description =
-      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s std %g, %d trials x %d iterations",
+      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s%s std %g, %d trials x %d "
+                      "iterations",
                       env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
-                      o.learner.epsilon, o.exploration, o.exploration_std, o.trials,
-                      o.iterations);
+                      o.learner.epsilon, o.exploration,
+                      o.exploration == "held"
+                          ? absl::StrCat(" (hold ",
+                                         o.exploration_hold > 0 ? o.exploration_hold
+                                                                : DefaultExplorationHold(env),
+                                         " steps)")
+                          : "",
+                      o.exploration_std, o.trials, o.iterations);
   std::printf(
       "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
       "%d evaluation roll-outs (seed %llu); searched: %s\n",

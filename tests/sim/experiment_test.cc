@@ -1,5 +1,6 @@
 #include "sim/experiment.h"
 
+#include <algorithm>
 #include <cmath>
 #include <string>
 #include <tuple>
@@ -9,6 +10,7 @@
 #include "gtest/gtest.h"
 #include "sim/environments.h"
 #include "sim/experiment_csv.h"
+#include "sim/pendulum.h"
 #include "sim/reaching.h"
 #include "sim/rollout_loop.h"
 #include "tests/sim/test_policies.h"
@@ -569,6 +571,100 @@ TEST(ExplorationTest, FeedbackTrialsAreRepeatablePerSeedAndDrawsDiffer) {
             (*p2)->MeanAction(Eigen::Vector2d(M_PI, 0.0))(0));
 }
 
+TEST(ExplorationTest, HeldDrawsAreKeptForTheHoldAndClipped) {
+  ExperimentOptions o = Defaults("pendulum", "down");
+  ASSERT_TRUE(ApplyExplorationSpec("held", "", &o, 4).ok());
+  ASSERT_TRUE(o.Validate().ok()) << o.Validate();
+  EnvironmentOptions down;
+  down.init = "down";
+  auto env = MakeEnvironment("pendulum", down);
+  ASSERT_TRUE(env.ok());
+  Rng rng(3);
+  auto p = DrawExploratoryPolicy(o, **env, rng);
+  ASSERT_TRUE(p.ok()) << p.status();
+  Rng rollout_rng(9);
+  RolloutOptions ro;
+  ro.max_steps = 400;
+  // Roll-outs until one has at least 40 steps (gamma 0.98: most do).
+  absl::StatusOr<Rollout> r;
+  do {
+    r = RunRollout(**env, **p, rollout_rng, ro);
+    ASSERT_TRUE(r.ok()) << r.status();
+  } while (r->steps() < 40);
+  // The draws are piecewise constant in blocks of 4 (counted over the policy's calls, so
+  // the block phase runs on across roll-outs): inside a block they are equal, and across at
+  // least one of every block boundary they change; the applied action is the clipped draw.
+  int changes = 0, same = 0;
+  for (int t = 1; t < r->steps(); ++t) {
+    if (r->raw_actions(t, 0) == r->raw_actions(t - 1, 0)) ++same;
+    else ++changes;
+    EXPECT_DOUBLE_EQ(r->actions(t, 0), std::clamp(r->raw_actions(t, 0), -30.0, 30.0));
+    EXPECT_EQ(r->clipped[t] != 0, std::abs(r->raw_actions(t, 0)) > 30.0);
+  }
+  const int steps = r->steps();
+  EXPECT_GE(changes, (steps - 1) / 4 - 1);
+  EXPECT_LE(changes, (steps - 1) / 4 + 1);
+  EXPECT_EQ(changes + same, steps - 1);
+
+  // Across many blocks the held values are N(0, 30^2): mean 0, standard deviation 30
+  // (within 4 standard errors, and 15 % for the spread).
+  auto q = DrawExploratoryPolicy(o, **env, rng);
+  ASSERT_TRUE(q.ok());
+  double sum = 0, sum_sq = 0;
+  const int blocks = 800;
+  for (int b = 0; b < blocks; ++b) {
+    Eigen::VectorXd first, m;
+    double v = -1;
+    (*q)->Evaluate(Eigen::Vector2d(M_PI, 0.0), &first, &v);
+    EXPECT_EQ(v, 0.0);
+    for (int k = 1; k < 4; ++k) {
+      (*q)->Evaluate(Eigen::Vector2d(0.1 * k, 1.0), &m, &v);
+      EXPECT_EQ(m(0), first(0));
+    }
+    sum += first(0);
+    sum_sq += first(0) * first(0);
+  }
+  EXPECT_LT(std::abs(sum / blocks), 4 * 30.0 / std::sqrt(blocks));
+  EXPECT_NEAR(std::sqrt(sum_sq / blocks), 30.0, 0.15 * 30.0);
+}
+
+// What held exploration is for (DefaultExplorationHold's measurement): from hanging, far more
+// held roll-outs than white-noise ones of the same std come near upright.
+TEST(ExplorationTest, HeldNoiseBringsMoreRolloutsFromHangingNearUpright) {
+  EnvironmentOptions down;
+  down.init = "down";
+  auto env = MakeEnvironment("pendulum", down);
+  ASSERT_TRUE(env.ok());
+  auto share_near_upright = [&](const ExperimentOptions& o) {
+    Rng rng(21), policy_rng(22);
+    int near = 0;
+    const int rollouts = 200;
+    for (int i = 0; i < rollouts; ++i) {
+      auto p = DrawExploratoryPolicy(o, **env, policy_rng);
+      EXPECT_TRUE(p.ok());
+      auto r = RunRollout(**env, **p, rng);
+      EXPECT_TRUE(r.ok());
+      double closest = 10.0;
+      for (int t = 0; t <= r->steps(); ++t) {
+        closest = std::min(closest, std::abs(WrapPendulumAngle(r->observations(t, 0))));
+      }
+      if (closest < 0.5) ++near;
+    }
+    return static_cast<double>(near) / rollouts;
+  };
+  ExperimentOptions white = Defaults("pendulum", "down");
+  ExperimentOptions held = white;
+  ASSERT_TRUE(ApplyExplorationSpec("held", "", &held).ok());
+  const double w = share_near_upright(white), h = share_near_upright(held);
+  EXPECT_LT(w, 0.15);
+  EXPECT_GT(h, 0.25);
+  EXPECT_GT(h, 3.0 * w);
+  // hold 1 is white noise drawn one step at a time: the white share, not the held one.
+  ExperimentOptions held1 = white;
+  ASSERT_TRUE(ApplyExplorationSpec("held", "", &held1, 1).ok());
+  EXPECT_LT(share_near_upright(held1), 0.15);
+}
+
 TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
   ExperimentOptions o = Defaults("pendulum");
   absl::Status st = ApplyExplorationSpec("pink", "", &o);
@@ -586,6 +682,20 @@ TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
   ExperimentOptions puddle = Defaults("puddle");
   puddle.exploration = "feedback";
   EXPECT_THAT(std::string(puddle.Validate().message()), HasSubstr("it has no default"));
+
+  ExperimentOptions h = Defaults("pendulum");
+  st = ApplyExplorationSpec("held", "", &h, -2);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold must be >= 1"));
+  st = ApplyExplorationSpec("white", "", &h, 3);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold 3 needs --exploration=held"));
+  st = ApplyExplorationSpec("held", "1,4", &h);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("needs --exploration=feedback"));
+  EXPECT_EQ(h.exploration, "white");
+  EXPECT_EQ(h.exploration_hold, 0);
+  h.exploration_hold = 5;  // set directly, without the mode
+  EXPECT_THAT(std::string(h.Validate().message()),
+              HasSubstr("exploration_hold must be 0 (the default) or, with exploration 'held'"));
 }
 
 TEST(RunTrialTest, RejectsInvalidOptionsBeforeAnyWork) {
