@@ -157,8 +157,9 @@ absl::StatusOr<std::vector<double>> FeedbackBandwidths(const ExperimentOptions& 
 
 }  // namespace
 
-absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
+absl::Status ApplyExplorationSpec(const std::string& given_mode, const std::string& bandwidths,
                                   ExperimentOptions* o, int hold) {
+  const std::string mode = given_mode.empty() ? o->exploration : given_mode;
   RETURN_IF_ERROR(CheckExplorationMode(mode, "--exploration"));
   if (hold < 0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -303,6 +304,16 @@ double DefaultExplorationStd(const std::string& env) {
   return 0.0;
 }
 
+std::string DefaultExploration(const std::string& env, const std::string& init) {
+  // Pendulum from hanging: white noise at 20 Hz averages out and most trials stall at the
+  // lean (README); held draws pump. Over three 10-trial seed sets at iteration 20, white
+  // noise gave -43.0, -53.2 (the protocol's seeds) and -43.3, held -39.0, -33.0 and -32.7.
+  // From `uniform` starts held gave -31.2 and -36.5 against white's -34.5 and -29.8: no
+  // clear change, so white noise stays there.
+  if (env == "pendulum" && init == "down") return "held";
+  return "white";
+}
+
 int DefaultExplorationHold(const std::string& env) {
   // Pendulum: 6 steps (0.3 s, about a quarter of the 1.16 s small-swing period). Chosen on
   // the exploratory roll-outs alone (no learning, no evaluation set): 1000 roll-outs from
@@ -412,6 +423,7 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> e, MakeEnv(o));
   o.learner = DefaultLearnerOptions(*e);
   o.exploration_std = DefaultExplorationStd(env);
+  o.exploration = DefaultExploration(env, o.init);
   return o;
 }
 

@@ -86,7 +86,8 @@ struct ExperimentOptions {
 
 // The documented defaults for an environment (see experiment.cc for the reasons):
 //   pendulum  L = 500 for V, psi and the policy, eps = 0.5, gamma from the environment,
-//             theta periodic, every hyper-parameter searched (Sec. 2.6), exploration 30 Nm.
+//             theta periodic, every hyper-parameter searched (Sec. 2.6), exploration 30 Nm:
+//             white noise from `uniform`, held for 6 steps (DefaultExplorationHold) from `down`.
 //   reaching  L = 500, eps = 0.5, both angles periodic, searched hyper-parameters,
 //             exploration 25 rad/s^2 (half the bound).
 //   puddle    L = 500, eps = 0.5, the 400 pixels in one bandwidth group, V's bandwidth fixed at
@@ -101,6 +102,9 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
 LearnerOptions DefaultLearnerOptions(const Environment& env);
 // The exploratory policy's standard deviation for an environment name (0 for unknown names).
 double DefaultExplorationStd(const std::string& env);
+// The exploration mode of an experiment: "held" for the pendulum from `down` (hanging; see
+// experiment.cc), "white" for every other environment and start distribution.
+std::string DefaultExploration(const std::string& env, const std::string& init);
 // The steps one `held` exploration draw is kept for an environment name (1 if unknown).
 int DefaultExplorationHold(const std::string& env);
 // The state bandwidths of `feedback` exploration for an environment name (empty if unknown).
@@ -136,9 +140,9 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
 // anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o);
 // --exploration, --exploration_bandwidth and --exploration_hold: `mode` white | feedback |
-// held; `bandwidths` empty (the environment's default) or a comma-separated list of one value
+// held, or empty (keep o->exploration, the experiment's default); `bandwidths` empty (the environment's default) or a comma-separated list of one value
 // per state dim (> 0), only with feedback; `hold` 0 (the environment's default) or >= 1 steps,
-// only with held. Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
+// only with held (the mode given or kept). Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
 // unchanged then.
 absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
                                   ExperimentOptions* o, int hold = 0);

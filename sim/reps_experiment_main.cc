@@ -56,9 +56,10 @@ ABSL_FLAG(double, exploration_std, 0.0,
           "Standard deviation of the initial exploratory policy (clipped to the action bounds; "
           "--exploration=white: zero mean; feedback: that of the random function f). 0: the "
           "environment's default (pendulum 30 Nm, reaching 25 rad/s^2, puddle 1).");
-ABSL_FLAG(std::string, exploration, "white",
-          "How the initial roll-outs explore: white (every action drawn independently with "
-          "--exploration_std) | feedback (every initial roll-out runs its own random smooth state "
+ABSL_FLAG(std::string, exploration, "",
+          "How the initial roll-outs explore; empty: the experiment's default (held for the "
+          "pendulum from --init=down, white otherwise): white (every action drawn independently "
+          "with --exploration_std) | feedback (every initial roll-out runs its own random smooth state "
           "feedback f(s), a Gaussian-process draw of standard deviation --exploration_std, plus "
           "white noise of half that; clipped) | held (every initial roll-out draws "
           "N(0, --exploration_std^2) once every --exploration_hold steps and holds it; "

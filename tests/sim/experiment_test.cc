@@ -653,6 +653,7 @@ TEST(ExplorationTest, HeldNoiseBringsMoreRolloutsFromHangingNearUpright) {
     return static_cast<double>(near) / rollouts;
   };
   ExperimentOptions white = Defaults("pendulum", "down");
+  ASSERT_TRUE(ApplyExplorationSpec("white", "", &white).ok());
   ExperimentOptions held = white;
   ASSERT_TRUE(ApplyExplorationSpec("held", "", &held).ok());
   const double w = share_near_upright(white), h = share_near_upright(held);
@@ -663,6 +664,27 @@ TEST(ExplorationTest, HeldNoiseBringsMoreRolloutsFromHangingNearUpright) {
   ExperimentOptions held1 = white;
   ASSERT_TRUE(ApplyExplorationSpec("held", "", &held1, 1).ok());
   EXPECT_LT(share_near_upright(held1), 0.15);
+}
+
+TEST(ExplorationTest, HeldIsThePendulumsDefaultFromHangingOnly) {
+  EXPECT_EQ(Defaults("pendulum", "down").exploration, "held");
+  EXPECT_EQ(Defaults("pendulum", "uniform").exploration, "white");
+  EXPECT_EQ(Defaults("pendulum").exploration, "white");
+  for (const char* env : {"reaching", "puddle"}) {
+    EXPECT_EQ(Defaults(env).exploration, "white") << env;
+  }
+  // An empty mode keeps the experiment's default, and a hold goes with it only when held.
+  ExperimentOptions down = Defaults("pendulum", "down");
+  ASSERT_TRUE(ApplyExplorationSpec("", "", &down, 4).ok());
+  EXPECT_EQ(down.exploration, "held");
+  EXPECT_EQ(down.exploration_hold, 4);
+  ASSERT_TRUE(ApplyExplorationSpec("white", "", &down).ok());
+  EXPECT_EQ(down.exploration, "white");
+  EXPECT_EQ(down.exploration_hold, 0);
+  ExperimentOptions uniform = Defaults("pendulum", "uniform");
+  const absl::Status st = ApplyExplorationSpec("", "", &uniform, 4);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold 4 needs --exploration=held"));
+  EXPECT_EQ(uniform.exploration, "white");
 }
 
 TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
