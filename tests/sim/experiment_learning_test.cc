@@ -12,14 +12,14 @@
 namespace reps {
 namespace {
 
-// Trial 0 of `env`'s default protocol with `seed`, 5 updates, L features for every kernel
-// (0: the default), its progress lines printed.
+// Trial 0 of `env`'s default protocol with `seed`, `iterations` updates (default 5), L
+// features for every kernel (0: the default), its progress lines printed.
 absl::StatusOr<TrialResult> FiveUpdates(const std::string& env, const std::string& init,
-                                        uint64_t seed, int features) {
+                                        uint64_t seed, int features, int iterations = 5) {
   absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions(env, init);
   if (!o.ok()) return o.status();
   o->trials = 1;
-  o->iterations = 5;
+  o->iterations = iterations;
   o->seed = seed;
   if (features > 0) {
     o->learner.num_features_value = o->learner.num_features_embedding =
@@ -40,6 +40,17 @@ TEST(ExperimentLearningTest, PendulumImprovesClearlyOnTheExploratoryPolicyInFive
   // means at least a fifth of that gap, 15 reward units per step, after five updates.
   EXPECT_GT(final_reward, initial + 15.0)
       << "exploratory policy " << initial << ", after 5 updates " << final_reward;
+}
+
+// From hanging (the default held exploration), ten updates get past the lean: holding the
+// pendulum as far from hanging as the torque allows earns -62.6 per step (README), a swing-up
+// more. Seed 7 as above; with --exploration=white the same trial ends at -62.0, the lean.
+TEST(ExperimentLearningTest, PendulumFromHangingGetsPastTheLeanInTenIterations) {
+  absl::StatusOr<TrialResult> trial = FiveUpdates("pendulum", "down", 7, 200, 10);
+  ASSERT_TRUE(trial.ok()) << trial.status();
+  ASSERT_EQ(trial->records.size(), 11u);
+  const double final_reward = trial->records.back().eval_mean_reward;
+  EXPECT_GT(final_reward, -50.0) << "after 10 updates from hanging: " << final_reward;
 }
 
 TEST(ExperimentLearningTest, PuddleWorldFromImagesFindsTheGoalInFiveIterations) {
