@@ -12,6 +12,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "client/runtime/gaussian_policy.h"
+#include "client/runtime/held_draw_policy.h"
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
 #include "sim/puddle_world.h"
@@ -99,41 +100,6 @@ absl::Status CheckExplorationMode(const std::string& mode, const char* field) {
 int ExplorationHold(const ExperimentOptions& o) {
   return o.exploration_hold > 0 ? o.exploration_hold : DefaultExplorationHold(o.env);
 }
-
-// `held` exploration: N(0, stddev^2) per action dim, drawn at the policy's first call and then
-// every `hold` calls, returned as the mean with variance 0 (so Sample's draw is the held value,
-// clipped). Stateful (mutable draw and call count): one roll-out at a time, one thread.
-class HeldNoisePolicy : public Policy {
- public:
-  HeldNoisePolicy(int state_dim, ActionBounds bounds, double stddev, int hold, uint64_t seed)
-      : state_dim_(state_dim),
-        bounds_(std::move(bounds)),
-        stddev_(stddev),
-        hold_(hold),
-        rng_(seed),
-        held_(Eigen::VectorXd::Zero(bounds_.dim())) {}
-  int state_dim() const override { return state_dim_; }
-  int action_dim() const override { return bounds_.dim(); }
-  const ActionBounds& bounds() const override { return bounds_; }
-  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& /*s*/, Eigen::VectorXd* mean,
-                double* variance) const override {
-    if (calls_ % hold_ == 0) {
-      for (Eigen::Index a = 0; a < held_.size(); ++a) held_(a) = rng_.Normal(0.0, stddev_);
-    }
-    ++calls_;
-    *mean = held_;
-    *variance = 0.0;
-  }
-
- private:
-  int state_dim_;
-  ActionBounds bounds_;
-  double stddev_;
-  int hold_;
-  mutable Rng rng_;
-  mutable Eigen::VectorXd held_;
-  mutable int64_t calls_ = 0;
-};
 
 // Feedback exploration's bandwidths for `o` (its own or the environment's default), checked
 // against the environment's `state_dim`.
@@ -336,21 +302,16 @@ absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const Experi
                                                                     const Environment& env,
                                                                     Rng& rng) {
   const double stddev = ExplorationStd(o);
-  if (o.exploration == "white") {
+  if (o.exploration == "white" || o.exploration == "held") {
     ASSIGN_OR_RETURN(GaussianPolicy p, GaussianPolicy::Exploratory(env.observation_dim(),
                                                                    env.action_bounds(), stddev));
-    return std::make_shared<const GaussianPolicy>(std::move(p));
+    auto white = std::make_shared<const GaussianPolicy>(std::move(p));
+    if (o.exploration == "white") return white;
+    ASSIGN_OR_RETURN(std::unique_ptr<HeldDrawPolicy> held,
+                     HeldDrawPolicy::Create(std::move(white), ExplorationHold(o), rng.NextU64()));
+    return std::shared_ptr<const Policy>(std::move(held));
   }
   RETURN_IF_ERROR(CheckExplorationMode(o.exploration, "exploration:"));
-  if (o.exploration == "held") {
-    RETURN_IF_ERROR(env.action_bounds().Validate("action_bounds"));
-    if (!(stddev > 0.0) || !std::isfinite(stddev)) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("exploration_std must be positive and finite, got ", stddev));
-    }
-    return std::make_shared<const HeldNoisePolicy>(env.observation_dim(), env.action_bounds(),
-                                                   stddev, ExplorationHold(o), rng.NextU64());
-  }
   FeatureMapSpec spec;
   spec.periodic = env.periodic();
   ASSIGN_OR_RETURN(spec.bandwidths, FeedbackBandwidths(o, env.observation_dim()));

@@ -3,7 +3,8 @@
 // Implementations: GaussianPolicy (random-Fourier-feature Bayesian linear regression, Eq. 15,
 // the one workers receive) and the learner's exact-kernel GP policy (Eq. 16-17).
 // Implementations are immutable after construction; Evaluate/Sample are thread-safe given
-// one Rng per thread.
+// one Rng per thread. The one exception is HeldDrawPolicy (held_draw_policy.h), whose draws
+// follow its own calls: one roll-out at a time, one thread.
 #ifndef REPS_CLIENT_RUNTIME_POLICY_H_
 #define REPS_CLIENT_RUNTIME_POLICY_H_
 
