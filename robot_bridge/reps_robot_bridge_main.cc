@@ -381,6 +381,11 @@ absl::Status CheckExperiment(LearnerClient& client, const Settings& s) {
         "--experiment=", s.experiment, " has fixed_rollout_steps ", c.fixed_rollout_steps(),
         " but --steps_per_rollout=", s.loop.steps_per_rollout));
   }
+  if (c.exploration_hold_steps() > 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment=", s.experiment, " has exploration_hold_steps ", c.exploration_hold_steps(),
+        "; the bridge explores with a new draw every step (0 or 1)"));
+  }
   return absl::OkStatus();
 }
 

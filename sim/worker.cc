@@ -11,6 +11,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/time/clock.h"
+#include "client/runtime/held_draw_policy.h"
 #include "client/runtime/rng.h"
 #include "sim/rollout_loop.h"
 
@@ -347,8 +348,23 @@ void SimWorkerPool::RunWorker(int index) {
     if (options_.max_rollouts > 0 && claimed_.fetch_add(1) >= options_.max_rollouts) break;
     next = SteadyClock::now();
     overruns = 0;
+    // Held exploration (ExperimentConfig.exploration_hold_steps): the exploratory policy's
+    // draws are kept for that many steps, from a seed of the worker's stream.
+    std::unique_ptr<HeldDrawPolicy> held;
+    if (policy->exploratory && config_.exploration_hold_steps() > 1) {
+      absl::StatusOr<std::unique_ptr<HeldDrawPolicy>> h = HeldDrawPolicy::Create(
+          std::shared_ptr<const Policy>(policy, &policy->policy),
+          static_cast<int>(config_.exploration_hold_steps()), rng.NextU64());
+      if (!h.ok()) {
+        Fail(absl::Status(h.status().code(),
+                          absl::StrCat(state.worker_id, ": ", h.status().message())));
+        break;
+      }
+      held = *std::move(h);
+    }
     ++in_progress_;
-    absl::StatusOr<Rollout> rollout = RunRollout(env, policy->policy, rng, ro);
+    absl::StatusOr<Rollout> rollout =
+        RunRollout(env, held ? static_cast<const Policy&>(*held) : policy->policy, rng, ro);
     if (!rollout.ok()) {
       --in_progress_;
       Fail(absl::Status(rollout.status().code(),

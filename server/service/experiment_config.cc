@@ -261,6 +261,11 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
     return Invalid(absl::StrCat("max_rollout_steps is ", c.max_rollout_steps(), "; expected <= ",
                                 kMaxRolloutStepsLimit));
   }
+  if (c.exploration_hold_steps() > c.max_rollout_steps()) {
+    return Invalid(absl::StrCat("exploration_hold_steps is ", c.exploration_hold_steps(),
+                                "; expected <= max_rollout_steps (", c.max_rollout_steps(),
+                                "; 0 or 1: white noise)"));
+  }
   if (c.fixed_rollout_steps() > c.max_rollout_steps()) {
     return Invalid(absl::StrCat("fixed_rollout_steps is ", c.fixed_rollout_steps(),
                                 "; expected <= max_rollout_steps (", c.max_rollout_steps(), ")"));

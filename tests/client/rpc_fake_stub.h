@@ -89,6 +89,11 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
     absl::MutexLock lock(&mu_);
     return stored_order_;
   }
+  // Every roll-out stored (its first copy), in arrival order.
+  std::vector<v1::Rollout> StoredRollouts() const {
+    absl::MutexLock lock(&mu_);
+    return stored_rollouts_;
+  }
   int Duplicates() const {
     absl::MutexLock lock(&mu_);
     return duplicates_;
@@ -176,6 +181,7 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
       for (const v1::Rollout& r : req.rollouts()) {
         if (stored_.insert(r.id()).second) {
           stored_order_.push_back(r.id());
+          stored_rollouts_.push_back(r);
           resp->set_accepted(resp->accepted() + 1);
         } else {
           ++duplicates_;
@@ -363,6 +369,7 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
   std::map<std::string, v1::ExperimentConfig> experiments_ ABSL_GUARDED_BY(mu_);
   std::set<std::string> stored_ ABSL_GUARDED_BY(mu_);
   std::vector<std::string> stored_order_ ABSL_GUARDED_BY(mu_);
+  std::vector<v1::Rollout> stored_rollouts_ ABSL_GUARDED_BY(mu_);
   int duplicates_ ABSL_GUARDED_BY(mu_) = 0;
   std::vector<int> batch_sizes_ ABSL_GUARDED_BY(mu_);
   std::vector<v1::GetPolicyRequest> policy_requests_ ABSL_GUARDED_BY(mu_);

@@ -371,11 +371,14 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
   v1::ExperimentConfig wide = SmallRobotConfig("robot-wide", 6, 3, 6);
   wide.mutable_action_bounds()->set_low(0, -2);
   wide.mutable_action_bounds()->set_high(0, 2);
+  v1::ExperimentConfig held = SmallRobotConfig("robot-held", 6, 3, 6);
+  held.set_exploration_hold_steps(5);
   const std::string c1 = WriteConfig(dir, SmallRobotConfig("robot-fit", 6, 3, 6));
   const std::string c2 = WriteConfig(dir, wide);
+  const std::string c3 = WriteConfig(dir, held);
   ServerChild server(REPS_SERVER_PATH, dir.path(),
                      {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
-                      absl::StrCat("--experiments=", c1, ",", c2)},
+                      absl::StrCat("--experiments=", c1, ",", c2, ",", c3)},
                      "learner");
   ASSERT_TRUE(server.WaitListening()) << server.log();
   const std::string buffer = absl::StrCat("--buffer_dir=", dir.File("buffer"));
@@ -390,6 +393,12 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
       absl::Seconds(30));
   EXPECT_EQ(bounds.exit_code, 2) << bounds.out << bounds.err;
   EXPECT_THAT(bounds.err, HasSubstr("outside --max_increment=1"));
+  CommandResult hold = RunCommand(
+      Bridge(server.address(), {"--experiment=robot-held", "--lockstep", buffer}), dir.path(),
+      absl::Seconds(30));
+  EXPECT_EQ(hold.exit_code, 2) << hold.out << hold.err;
+  EXPECT_THAT(hold.err, HasSubstr("has exploration_hold_steps 5; the bridge explores with a new "
+                                  "draw every step"));
   CommandResult missing = RunCommand(
       Bridge(server.address(), {"--experiment=nope", "--lockstep", buffer}), dir.path(),
       absl::Seconds(30));

@@ -196,6 +196,8 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "exploration_std is 0"},
       {"fixed length", [](v1::ExperimentConfig* c) { c->set_fixed_rollout_steps(5000); },
        "fixed_rollout_steps is 5000"},
+      {"hold", [](v1::ExperimentConfig* c) { c->set_exploration_hold_steps(5000); },
+       "exploration_hold_steps is 5000; expected <= max_rollout_steps"},
       {"pca", [](v1::ExperimentConfig* c) { c->mutable_pca()->set_min_ratio(2); },
        "pca.min_ratio is 2"},
       {"value basis", [](v1::ExperimentConfig* c) { c->set_value_basis_ratio(1.5); },

@@ -1,6 +1,9 @@
 // The worker library's pure parts: the environment/experiment layout check and the mean-policy
 // evaluation (the demo's swing-up verdict), with hand-made controllers.
+#include <algorithm>
 #include <cmath>
+#include <utility>
+#include <vector>
 
 #include "client/rpc/convert.h"
 #include "client/rpc/learner_client.h"
@@ -160,6 +163,63 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   ASSERT_TRUE(uploader.Flush(absl::Seconds(30)).ok());
   EXPECT_EQ(stub->StoredIds().size(), 90u);
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
+}
+
+// ExperimentConfig.exploration_hold_steps: the exploratory policy's draws are held for that
+// many steps in the roll-outs a worker sends; without it every step draws anew.
+TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
+  auto run = [](uint32_t hold) {
+    auto stub = std::make_shared<testing_util::FakeLearnerStub>();
+    v1::Policy p;
+    ActionBounds b;
+    b.low = Eigen::VectorXd::Constant(1, -30);
+    b.high = Eigen::VectorXd::Constant(1, 30);
+    PolicyToProto(*GaussianPolicy::Exploratory(2, b, 30.0), {"p", 1, 0, 0}, false, &p);
+    stub->Publish(p);
+    LearnerClientOptions co;
+    co.address = "fake:1";
+    std::unique_ptr<LearnerClient> client = *LearnerClient::FromStub(stub, co);
+    RolloutUploaderOptions uo;
+    uo.experiment = "p";
+    RolloutUploader uploader(client.get(), uo);
+    SimWorkerOptions wo;
+    wo.workers = 1;
+    wo.max_rollouts = 6;
+    wo.pace = SimWorkerOptions::Pace::kFree;
+    Canceller cancel;
+    v1::ExperimentConfig config = PendulumConfig();
+    config.set_exploration_hold_steps(hold);
+    absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+        SimWorkerPool::Start(client.get(), &uploader, config, wo, &cancel);
+    EXPECT_TRUE(pool.ok()) << pool.status();
+    EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
+    EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+    EXPECT_TRUE(uploader.Flush(absl::Seconds(30)).ok());
+    return stub->StoredRollouts();
+  };
+  // Per roll-out: steps whose draw differs from the previous step's, and steps in all.
+  auto changes = [](const std::vector<v1::Rollout>& rollouts) {
+    int changed = 0, steps = 0;
+    for (const v1::Rollout& r : rollouts) {
+      EXPECT_GT(r.raw_actions_size(), 0);
+      for (int t = 1; t < r.raw_actions_size(); ++t) {
+        changed += r.raw_actions(t) != r.raw_actions(t - 1);
+      }
+      steps += std::max(r.raw_actions_size() - 1, 0);
+    }
+    return std::make_pair(changed, steps);
+  };
+  const std::vector<v1::Rollout> held = run(4), white = run(0);
+  ASSERT_EQ(held.size(), 6u);
+  ASSERT_EQ(white.size(), 6u);
+  // Held: one new draw every 4 steps (counted over the worker's run, so per roll-out about a
+  // quarter of the step boundaries, within one per roll-out); white: a new draw every step.
+  const auto [held_changed, held_steps] = changes(held);
+  EXPECT_GT(held_steps, 40);
+  EXPECT_LE(held_changed, held_steps / 4 + 6);
+  EXPECT_GE(held_changed, held_steps / 4 - 6);
+  const auto [white_changed, white_steps] = changes(white);
+  EXPECT_EQ(white_changed, white_steps);
 }
 
 }  // namespace
