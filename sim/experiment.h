@@ -112,9 +112,9 @@ std::vector<double> DefaultExplorationBandwidths(const std::string& env);
 // Random features of one `feedback` exploratory policy.
 inline constexpr int kExplorationFeatures = 200;
 // One exploratory policy of `o` for `env`: the white-noise one, (feedback) a fresh random
-// state feedback drawn from `rng`, or (held) a fresh held-noise policy seeded from `rng`. A
-// held-noise policy is the one stateful policy: its draws follow its own calls (one per step
-// of the roll-out loop), so it serves exactly one roll-out at a time, on one thread.
+// state feedback drawn from `rng`, or (held) a fresh HeldDrawPolicy around the white-noise one,
+// seeded from `rng`. That one is stateful (its draws follow its own calls, one per step of the
+// roll-out loop), so it serves one roll-out at a time, on one thread.
 // InvalidArgument for a bad exploration setting.
 absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const ExperimentOptions& o,
                                                                     const Environment& env,
@@ -140,9 +140,10 @@ absl::Status ApplyValueBandwidthSpec(const std::string& spec, LearnerOptions* o)
 // anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyPolicyBandwidthSpec(const std::string& spec, LearnerOptions* o);
 // --exploration, --exploration_bandwidth and --exploration_hold: `mode` white | feedback |
-// held, or empty (keep o->exploration, the experiment's default); `bandwidths` empty (the environment's default) or a comma-separated list of one value
-// per state dim (> 0), only with feedback; `hold` 0 (the environment's default) or >= 1 steps,
-// only with held (the mode given or kept). Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
+// held, or empty (keep o->exploration, the experiment's default); `bandwidths` empty (the
+// environment's default) or a comma-separated list of one value per state dim (> 0), only with
+// feedback; `hold` 0 (the environment's default) or >= 1 steps, only with held (the mode given
+// or kept). Anything else is INVALID_ARGUMENT naming the flag and the value; `o` is left
 // unchanged then.
 absl::Status ApplyExplorationSpec(const std::string& mode, const std::string& bandwidths,
                                   ExperimentOptions* o, int hold = 0);

@@ -59,11 +59,11 @@ ABSL_FLAG(double, exploration_std, 0.0,
 ABSL_FLAG(std::string, exploration, "",
           "How the initial roll-outs explore; empty: the experiment's default (held for the "
           "pendulum from --init=down, white otherwise): white (every action drawn independently "
-          "with --exploration_std) | feedback (every initial roll-out runs its own random smooth state "
-          "feedback f(s), a Gaussian-process draw of standard deviation --exploration_std, plus "
-          "white noise of half that; clipped) | held (every initial roll-out draws "
-          "N(0, --exploration_std^2) once every --exploration_hold steps and holds it; "
-          "clipped).");
+          "with --exploration_std) | feedback (every initial roll-out runs its own random "
+          "smooth state feedback f(s), a Gaussian-process draw of standard deviation "
+          "--exploration_std, plus white noise of half that; clipped) | held (every initial "
+          "roll-out draws N(0, --exploration_std^2) once every --exploration_hold steps and "
+          "holds it; clipped).");
 ABSL_FLAG(int, exploration_hold, 0,
           "Steps one --exploration=held draw is kept (>= 1). 0: the environment's default "
           "(pendulum 6, i.e. 0.3 s; others 1).");

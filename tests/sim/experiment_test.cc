@@ -683,7 +683,8 @@ TEST(ExplorationTest, HeldIsThePendulumsDefaultFromHangingOnly) {
   EXPECT_EQ(down.exploration_hold, 0);
   ExperimentOptions uniform = Defaults("pendulum", "uniform");
   const absl::Status st = ApplyExplorationSpec("", "", &uniform, 4);
-  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold 4 needs --exploration=held"));
+  EXPECT_THAT(std::string(st.message()),
+              HasSubstr("--exploration_hold 4 needs --exploration=held"));
   EXPECT_EQ(uniform.exploration, "white");
 }
 
@@ -710,7 +711,8 @@ TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold must be >= 1"));
   st = ApplyExplorationSpec("white", "", &h, 3);
-  EXPECT_THAT(std::string(st.message()), HasSubstr("--exploration_hold 3 needs --exploration=held"));
+  EXPECT_THAT(std::string(st.message()),
+              HasSubstr("--exploration_hold 3 needs --exploration=held"));
   st = ApplyExplorationSpec("held", "1,4", &h);
   EXPECT_THAT(std::string(st.message()), HasSubstr("needs --exploration=feedback"));
   EXPECT_EQ(h.exploration, "white");
