@@ -2,6 +2,7 @@
 // evaluation (the demo's swing-up verdict), with hand-made controllers.
 #include <algorithm>
 #include <cmath>
+#include <memory>
 #include <utility>
 #include <vector>
 
@@ -35,6 +36,28 @@ v1::ExperimentConfig PendulumConfig() {
   c.mutable_action_bounds()->add_high(30);
   return c;
 }
+
+// A fake learner serving the pendulum's exploratory policy (version 1, zero mean, `stddev`),
+// a client on it and an uploader to experiment "p".
+struct FakeLearnerRig {
+  std::shared_ptr<testing_util::FakeLearnerStub> stub =
+      std::make_shared<testing_util::FakeLearnerStub>();
+  std::unique_ptr<LearnerClient> client;
+  std::unique_ptr<RolloutUploader> uploader;
+
+  explicit FakeLearnerRig(double stddev) {
+    v1::Policy p;
+    PolicyToProto(*GaussianPolicy::Exploratory(2, PendulumBounds(), stddev), {"p", 1, 0, 0},
+                  false, &p);
+    stub->Publish(p);
+    LearnerClientOptions co;
+    co.address = "fake:1";
+    client = *LearnerClient::FromStub(stub, co);
+    RolloutUploaderOptions uo;
+    uo.experiment = "p";
+    uploader = std::make_unique<RolloutUploader>(client.get(), uo);
+  }
+};
 
 // Energy pumping far from upright, a PD catch near it (theta = 0 is upright).
 Eigen::VectorXd SwingUp(const Eigen::VectorXd& s) {
@@ -131,27 +154,17 @@ TEST(WorkerTest, OptionsAreValidatedNamingTheField) {
 // alternates between "newer policy" and "demand known" on every version (this once left a
 // status poll claimed forever and the pool waiting).
 TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
-  auto stub = std::make_shared<testing_util::FakeLearnerStub>();
-  v1::Policy p;
-  ActionBounds b;
-  b.low = Eigen::VectorXd::Constant(1, -30);
-  b.high = Eigen::VectorXd::Constant(1, 30);
-  PolicyToProto(*GaussianPolicy::Exploratory(2, b, 5.0), {"p", 1, 0, 0}, false, &p);
-  stub->Publish(p);
+  FakeLearnerRig rig(5.0);
+  auto& stub = rig.stub;
   stub->SetLearner(3);
-  LearnerClientOptions co;
-  co.address = "fake:1";
-  std::unique_ptr<LearnerClient> client = *LearnerClient::FromStub(stub, co);
-  RolloutUploaderOptions uo;
-  uo.experiment = "p";
-  RolloutUploader uploader(client.get(), uo);
+  RolloutUploader& uploader = *rig.uploader;
   SimWorkerOptions wo;
   wo.workers = 4;
   wo.max_rollouts = 90;
   wo.demand_poll = absl::Milliseconds(5);
   Canceller cancel;
   absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-      SimWorkerPool::Start(client.get(), &uploader, PendulumConfig(), wo, &cancel);
+      SimWorkerPool::Start(rig.client.get(), &uploader, PendulumConfig(), wo, &cancel);
   ASSERT_TRUE(pool.ok()) << pool.status();
   const bool finished = (*pool)->Join(absl::Seconds(60));  // a bound against a hang
   if (!finished) {
@@ -169,19 +182,7 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
 // many steps in the roll-outs a worker sends; without it every step draws anew.
 TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
   auto run = [](uint32_t hold) {
-    auto stub = std::make_shared<testing_util::FakeLearnerStub>();
-    v1::Policy p;
-    ActionBounds b;
-    b.low = Eigen::VectorXd::Constant(1, -30);
-    b.high = Eigen::VectorXd::Constant(1, 30);
-    PolicyToProto(*GaussianPolicy::Exploratory(2, b, 30.0), {"p", 1, 0, 0}, false, &p);
-    stub->Publish(p);
-    LearnerClientOptions co;
-    co.address = "fake:1";
-    std::unique_ptr<LearnerClient> client = *LearnerClient::FromStub(stub, co);
-    RolloutUploaderOptions uo;
-    uo.experiment = "p";
-    RolloutUploader uploader(client.get(), uo);
+    FakeLearnerRig rig(30.0);
     SimWorkerOptions wo;
     wo.workers = 1;
     wo.max_rollouts = 6;
@@ -190,12 +191,12 @@ TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
     v1::ExperimentConfig config = PendulumConfig();
     config.set_exploration_hold_steps(hold);
     absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-        SimWorkerPool::Start(client.get(), &uploader, config, wo, &cancel);
+        SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), config, wo, &cancel);
     EXPECT_TRUE(pool.ok()) << pool.status();
     EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
     EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
-    EXPECT_TRUE(uploader.Flush(absl::Seconds(30)).ok());
-    return stub->StoredRollouts();
+    EXPECT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+    return rig.stub->StoredRollouts();
   };
   // Per roll-out: steps whose draw differs from the previous step's, and steps in all.
   auto changes = [](const std::vector<v1::Rollout>& rollouts) {
