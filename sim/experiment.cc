@@ -97,6 +97,13 @@ absl::Status CheckExplorationMode(const std::string& mode, const char* field) {
       absl::StrCat(field, " '", mode, "' is not valid; valid: white, feedback, held"));
 }
 
+// The policy whose mean --eval_mean evaluates: a held exploratory policy's inner one (its
+// held draws are noise, not a mean), otherwise `p` itself.
+std::shared_ptr<const Policy> MeanOf(const std::shared_ptr<const Policy>& p) {
+  if (const auto* held = dynamic_cast<const HeldDrawPolicy*>(p.get())) return held->inner();
+  return p;
+}
+
 int ExplorationHold(const ExperimentOptions& o) {
   return o.exploration_hold > 0 ? o.exploration_hold : DefaultExplorationHold(o.env);
 }
@@ -553,7 +560,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.metrics = e.metrics;
     if (options.eval_mean_policy) {
       ASSIGN_OR_RETURN(const Evaluation m,
-                       EvaluatePolicy(*eval_env, MeanPolicy(current), options));
+                       EvaluatePolicy(*eval_env, MeanPolicy(MeanOf(current)), options));
       record.mean_policy_eval_reward = m.mean_reward;
       record.mean_policy_metrics = m.metrics;
     }

@@ -33,6 +33,8 @@ class HeldDrawPolicy : public Policy {
                 double* variance) const override;
 
   int hold() const { return hold_; }
+  // The wrapped policy (whose mean, not the held draws, is this policy's mean policy).
+  const std::shared_ptr<const Policy>& inner() const { return inner_; }
 
  private:
   HeldDrawPolicy(std::shared_ptr<const Policy> inner, int hold, uint64_t seed)

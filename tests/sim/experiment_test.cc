@@ -688,6 +688,21 @@ TEST(ExplorationTest, HeldIsThePendulumsDefaultFromHangingOnly) {
   EXPECT_EQ(uniform.exploration, "white");
 }
 
+// --eval_mean of the exploratory policy is its zero mean whether the draws are white or held
+// (the held draws are noise, not the policy's mean); the stochastic evaluations differ.
+TEST(ExplorationTest, TheMeanOfHeldExplorationIsTheWhitePolicysMean) {
+  ExperimentOptions white = Tiny();
+  white.trials = 1;
+  white.iterations = 0;
+  white.eval_mean_policy = true;
+  ExperimentOptions held = white;
+  ASSERT_TRUE(ApplyExplorationSpec("held", "", &held, 5).ok());
+  auto a = RunTrial(white, 0), b = RunTrial(held, 0);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  EXPECT_EQ(a->records[0].mean_policy_eval_reward, b->records[0].mean_policy_eval_reward);
+  EXPECT_NE(a->records[0].eval_mean_reward, b->records[0].eval_mean_reward);
+}
+
 TEST(ExplorationTest, BadSettingsAreRefusedNamingTheFlag) {
   ExperimentOptions o = Defaults("pendulum");
   absl::Status st = ApplyExplorationSpec("pink", "", &o);
