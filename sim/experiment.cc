@@ -104,10 +104,6 @@ std::shared_ptr<const Policy> MeanOf(const std::shared_ptr<const Policy>& p) {
   return p;
 }
 
-int ExplorationHold(const ExperimentOptions& o) {
-  return o.exploration_hold > 0 ? o.exploration_hold : DefaultExplorationHold(o.env);
-}
-
 // Feedback exploration's bandwidths for `o` (its own or the environment's default), checked
 // against the environment's `state_dim`.
 absl::StatusOr<std::vector<double>> FeedbackBandwidths(const ExperimentOptions& o,
@@ -275,6 +271,10 @@ double DefaultExplorationStd(const std::string& env) {
   // Robot: the torque increment's bound, 1 N m per step (deploy/experiments/robot-*.textproto).
   if (env == "robot") return 1.0;
   return 0.0;
+}
+
+int ExplorationHold(const ExperimentOptions& o) {
+  return o.exploration_hold > 0 ? o.exploration_hold : DefaultExplorationHold(o.env);
 }
 
 std::string DefaultExploration(const std::string& env, const std::string& init) {

@@ -107,6 +107,8 @@ double DefaultExplorationStd(const std::string& env);
 std::string DefaultExploration(const std::string& env, const std::string& init);
 // The steps one `held` exploration draw is kept for an environment name (1 if unknown).
 int DefaultExplorationHold(const std::string& env);
+// The steps `o`'s held draws are kept: o.exploration_hold, or the environment's default.
+int ExplorationHold(const ExperimentOptions& o);
 // The state bandwidths of `feedback` exploration for an environment name (empty if unknown).
 std::vector<double> DefaultExplorationBandwidths(const std::string& env);
 // Random features of one `feedback` exploratory policy.

@@ -410,10 +410,7 @@ int Run() {
                       env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
                       o.learner.epsilon, o.exploration,
                       o.exploration == "held"
-                          ? absl::StrCat(" (hold ",
-                                         o.exploration_hold > 0 ? o.exploration_hold
-                                                                : DefaultExplorationHold(env),
-                                         " steps)")
+                          ? absl::StrCat(" (hold ", ExplorationHold(o), " steps)")
                           : "",
                       o.exploration_std, o.trials, o.iterations);
   std::printf(
