@@ -246,7 +246,8 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
   for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
                              ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual,
                              ValueCvCriterion::kMonteCarloReturn,
-                             ValueCvCriterion::kLstdTdError}) {
+                             ValueCvCriterion::kLstdTdError,
+                             ValueCvCriterion::kAbsoluteTdError}) {
     if (name == ValueCvCriterionName(c)) {
       o->value_cv = c;
       return absl::OkStatus();

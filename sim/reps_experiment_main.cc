@@ -95,16 +95,20 @@ ABSL_FLAG(std::string, action_bandwidth, "",
 ABSL_FLAG(std::string, embedding_regularizer, "",
           "Fix l_C of Eq. 10 (> 0, e.g. 0.1); needs --action_bandwidth. Empty: searched.");
 ABSL_FLAG(std::string, value_cv, "td",
-          "The held-out criterion of V's bandwidth search (two folds by roll-out): td (Sec. "
+          "The held-out criterion of V's bandwidth search (two folds by roll-out by default): td (Sec. "
           "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
           "fold's eta and alpha on the held-out Bellman errors) | returns (a least-squares fit of V's "
           "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
           "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
-          "error).");
+          "error) | td-abs (td's TD error, its mean absolute value).");
 ABSL_FLAG(int, value_cv_folds, 2,
-          "Folds by roll-out of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the "
-          "paper's two is the default; capped at the window's roll-out count).");
+          "Folds of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the paper's two "
+          "is the default; by roll-out, capped at the window's roll-out count, or by "
+          "transition with --value_cv_by_transition).");
+ABSL_FLAG(bool, value_cv_by_transition, false,
+          "V's bandwidth CV draws its folds by transition (step i in fold i mod "
+          "--value_cv_folds) instead of by roll-out (LearnerOptions::value_cv_by_transition).");
 ABSL_FLAG(bool, value_bandwidth_common_scale, false,
           "V's bandwidth search varies one common factor of all groups instead of each group "
           "(LearnerOptions::value_bandwidth_common_scale).");
@@ -278,7 +282,8 @@ std::string SearchesText(const LearnerOptions& l) {
   const std::string value =
       l.optimize_value_bandwidths
           ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ", ",
-                         l.value_cv_folds, " folds",
+                         l.value_cv_folds,
+                         l.value_cv_by_transition ? " folds by transition" : " folds by roll-out",
                          l.value_bandwidth_common_scale ? ", one common scale" : "", ")")
           : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
   const std::string policy =
@@ -348,6 +353,7 @@ int Run() {
     return Fail(st);
   }
   o.learner.value_cv_folds = absl::GetFlag(FLAGS_value_cv_folds);  // checked by Validate
+  o.learner.value_cv_by_transition = absl::GetFlag(FLAGS_value_cv_by_transition);
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);

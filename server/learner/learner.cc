@@ -62,6 +62,8 @@ const char* ValueCvCriterionName(ValueCvCriterion c) {
       return "returns";
     case ValueCvCriterion::kLstdTdError:
       return "lstd";
+    case ValueCvCriterion::kAbsoluteTdError:
+      return "td-abs";
   }
   return "?";
 }
@@ -108,6 +110,11 @@ absl::Status LearnerOptions::Validate() const {
   if (value_cv_folds < 2) {
     return absl::InvalidArgumentError(
         absl::StrCat("value_cv_folds must be >= 2, got ", value_cv_folds));
+  }
+  if (value_cv_by_transition && value_cv == ValueCvCriterion::kMonteCarloReturn) {
+    return absl::InvalidArgumentError(
+        "value_cv_by_transition needs whole roll-outs in each fold for value_cv = returns "
+        "(the Monte-Carlo return to the reset); use folds by roll-out or another criterion");
   }
   if (update_value_basis_ratio != 0.0 &&
       !(update_value_basis_ratio > 0.0 && update_value_basis_ratio < 1.0)) {
@@ -216,6 +223,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
   ps.value_cv_folds = o.value_cv_folds;
+  ps.value_cv_by_transition = o.value_cv_by_transition;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
   ps.policy_cv_weighted_noise = o.policy_cv_weighted_noise;
   ps.num_features_value = o.num_features_value;

@@ -55,8 +55,13 @@ enum class ValueCvCriterion {
   // average-reward offset, scored by its mean squared TD error on the held-out fold (observed
   // next states). Bootstrapped like the TD error, so without the returns' variance.
   kLstdTdError,
+  // The paper's TD error of the dual's V (observed s'), scored by its mean absolute value
+  // instead of its mean square. The squared error is ruled by the largest rewards: with the
+  // pendulum's reward, states past horizontal on the far side (theta near 1.5 pi) cost up to
+  // 222 per step against at most 99 elsewhere, so a few transitions there decide V's bandwidths.
+  kAbsoluteTdError,
 };
-// "td", "td-predicted", "dual", "returns", "lstd".
+// "td", "td-predicted", "dual", "returns", "lstd", "td-abs".
 const char* ValueCvCriterionName(ValueCvCriterion c);
 
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied
@@ -126,6 +131,15 @@ struct LearnerOptions {
   // lean towards smooth V. k folds train on (k - 1)/k of the window, at k/2 times the cost.
   // Measured on the pendulum with 5: no clear gain (README).
   int value_cv_folds = 2;
+  // How that CV's folds are drawn. Sec. 2.6 says "every roll-out is used as separate fold"
+  // only of the policy's CV, not of the TD error's. false (the default): by roll-out, roll-out
+  // r in fold r mod value_cv_folds, so V is scored on roll-outs it never saw. true: by
+  // transition, transition i in fold i mod value_cv_folds, so consecutive steps alternate
+  // folds and V is scored on held-out rewards and Bellman consistency at states next to its
+  // training states, which is where the update uses it (the dual evaluates V only at the
+  // window's own samples). Not with value_cv = kMonteCarloReturn (returns need whole
+  // roll-outs).
+  bool value_cv_by_transition = false;
   // That search varies one common factor of all V's bandwidth groups instead of each group
   // (their ratios stay those of the median heuristic, or of the fixed or warm-started start):
   // one degree of freedom for the CV to fit instead of one per group. Measured on the

@@ -89,8 +89,11 @@ double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vec
 }
 
 double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters& h) const {
-  const int k = std::clamp(settings_.value_cv_folds, 2, std::max(data.num_rollouts, 2));
-  const std::vector<std::vector<int>> folds = Folds(data.num_rollouts, k);
+  const bool by_transition = settings_.value_cv_by_transition;
+  const int units = by_transition ? data.size() : data.num_rollouts;
+  const int k = std::clamp(settings_.value_cv_folds, 2, std::max(units, 2));
+  const std::vector<std::vector<int>> folds =
+      by_transition ? TransitionFolds(units, k) : Folds(units, k);
   // The folds are independent: two threads take alternate folds (the result does not depend
   // on which finishes first; they are combined in fold order).
   std::vector<double> total(k, 0.0);
@@ -101,8 +104,10 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
       if (g != f) train_rows.insert(train_rows.end(), folds[g].begin(), folds[g].end());
     }
     std::sort(train_rows.begin(), train_rows.end());
-    const TransitionData train = data.Subset(train_rows);
-    const TransitionData test = data.Subset(folds[f]);
+    const TransitionData train =
+        by_transition ? data.SubsetTransitions(train_rows) : data.Subset(train_rows);
+    const TransitionData test =
+        by_transition ? data.SubsetTransitions(folds[f]) : data.Subset(folds[f]);
     absl::StatusOr<Design> design = BuildDesign(train, h);
     if (!design.ok()) {
       total[f] = std::numeric_limits<double>::infinity();
@@ -178,14 +183,15 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     const Eigen::VectorXd v_s = design->basis(test.states) * sol.alpha;
     const double v_reset = design->initial_mean.dot(sol.alpha);
     const Eigen::VectorXd v_next =
-        (settings_.value_cv == ValueCvCriterion::kSampledTdError
+        (settings_.value_cv != ValueCvCriterion::kPredictedTdError
              ? design->basis(TransitionData::Rows(test.all_states, test.next_row))
              : design->predict_next(test.states, test.actions)) *
         sol.alpha;
     const Eigen::VectorXd td = (test.rewards.array() - offset +
                                 settings_.gamma * v_next.array() +
                                 (1.0 - settings_.gamma) * v_reset - v_s.array()).matrix();
-    total[f] = td.squaredNorm();
+    total[f] = settings_.value_cv == ValueCvCriterion::kAbsoluteTdError ? td.lpNorm<1>()
+                                                                         : td.squaredNorm();
     count[f] = test.size();
   };
   std::thread other([&] {

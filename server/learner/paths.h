@@ -33,6 +33,7 @@ struct PathSettings {
   int value_basis_components = 0;   // at most this many V basis components; 0: no cap
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
   int value_cv_folds = 2;  // LearnerOptions::value_cv_folds (capped at the roll-out count)
+  bool value_cv_by_transition = false;  // LearnerOptions::value_cv_by_transition
   bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
   bool policy_cv_weighted_noise = false;  // LearnerOptions::policy_cv_weighted_noise
   int num_features_value = 500;

@@ -106,11 +106,39 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   return d;
 }
 
+TransitionData TransitionData::SubsetTransitions(const std::vector<int>& transitions) const {
+  std::vector<int> trans = transitions;
+  std::sort(trans.begin(), trans.end());
+  trans.erase(std::unique(trans.begin(), trans.end()), trans.end());
+  TransitionData d;
+  d.num_rollouts = num_rollouts;
+  d.all_states = all_states;
+  d.initial_row = initial_row;
+  d.states = Rows(states, trans);
+  d.actions = Rows(actions, trans);
+  d.policy_actions = Rows(policy_actions, trans);
+  d.rewards.resize(trans.size());
+  for (std::size_t j = 0; j < trans.size(); ++j) {
+    const int i = trans[j];
+    d.rewards(j) = rewards(i);
+    d.state_row.push_back(state_row[i]);
+    d.next_row.push_back(next_row[i]);
+    d.rollout.push_back(rollout[i]);
+  }
+  return d;
+}
+
 std::vector<std::vector<int>> TwoFolds(int num_rollouts) { return Folds(num_rollouts, 2); }
 
 std::vector<std::vector<int>> Folds(int num_rollouts, int k) {
   std::vector<std::vector<int>> folds(k);
   for (int r = 0; r < num_rollouts; ++r) folds[r % k].push_back(r);
+  return folds;
+}
+
+std::vector<std::vector<int>> TransitionFolds(int num_transitions, int k) {
+  std::vector<std::vector<int>> folds(std::max(k, 1));
+  for (int i = 0; i < num_transitions; ++i) folds[i % folds.size()].push_back(i);
   return folds;
 }
 

@@ -31,6 +31,11 @@ struct TransitionData {
   // The transitions of the given roll-outs only (indices into 0..num_rollouts-1), re-indexed
   // in increasing roll-out order.
   TransitionData Subset(const std::vector<int>& rollouts) const;
+  // The given transitions only (indices into 0..size()-1, any order: kept in increasing
+  // order), with every roll-out's states, initial state and index kept. A roll-out's kept
+  // transitions stay contiguous and in time order, but need not be all of its steps, so
+  // ReturnsToGo() of such a subset is not a return.
+  TransitionData SubsetTransitions(const std::vector<int>& transitions) const;
   // n: r_i + r_{i+1} + ... up to the last transition of i's roll-out (undiscounted: with the
   // reset probability 1 - gamma after every step this is an unbiased sample of the discounted
   // value of s_i under the policy that collected the roll-out).
@@ -49,6 +54,9 @@ std::vector<std::vector<int>> TwoFolds(int num_rollouts);
 // k folds by roll-out, interleaved: roll-out r is in fold r mod k (k in [2, num_rollouts];
 // Folds(n, 2) == TwoFolds(n)).
 std::vector<std::vector<int>> Folds(int num_rollouts, int k);
+// k folds by transition, interleaved: transition i is in fold i mod k (k in [2, size]), so
+// consecutive steps of a roll-out are in different folds.
+std::vector<std::vector<int>> TransitionFolds(int num_transitions, int k);
 
 }  // namespace reps
 

@@ -172,7 +172,8 @@ TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {
   for (ValueCvCriterion c : {ValueCvCriterion::kHeldOutDual, ValueCvCriterion::kSampledTdError,
                              ValueCvCriterion::kPredictedTdError,
                              ValueCvCriterion::kMonteCarloReturn,
-                             ValueCvCriterion::kLstdTdError}) {
+                             ValueCvCriterion::kLstdTdError,
+                             ValueCvCriterion::kAbsoluteTdError}) {
     ASSERT_TRUE(ApplyValueCvCriterion(ValueCvCriterionName(c), &o).ok());
     EXPECT_EQ(o.value_cv, c);
   }

@@ -472,6 +472,12 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
   check([](LearnerOptions& o) { o.value_cv_folds = 1; }, "value_cv_folds must be >= 2, got 1");
+  check(
+      [](LearnerOptions& o) {
+        o.value_cv_by_transition = true;
+        o.value_cv = ValueCvCriterion::kMonteCarloReturn;
+      },
+      "value_cv_by_transition needs whole roll-outs");
   check([](LearnerOptions& o) { o.update_value_basis_ratio = 1.5; },
         "update_value_basis_ratio must be 0 (off) or in (0, 1), got 1.5");
   check(

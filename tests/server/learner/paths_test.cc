@@ -468,12 +468,15 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
 // default): per_fold(train, test, design built on train).
 template <typename PerFold>
 void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                 PerFold per_fold, int k = 2) {
+                 PerFold per_fold, int k = 2, bool by_transition = false) {
   for (int f = 0; f < k; ++f) {
-    std::vector<int> train_rollouts, test_rollouts;
-    for (int r = 0; r < d.num_rollouts; ++r) (r % k == f ? test_rollouts : train_rollouts).push_back(r);
-    const TransitionData train = d.Subset(train_rollouts);
-    const TransitionData test = d.Subset(test_rollouts);
+    std::vector<int> train_units, test_units;
+    const int units = by_transition ? d.size() : d.num_rollouts;
+    for (int u = 0; u < units; ++u) (u % k == f ? test_units : train_units).push_back(u);
+    const TransitionData train =
+        by_transition ? d.SubsetTransitions(train_units) : d.Subset(train_units);
+    const TransitionData test =
+        by_transition ? d.SubsetTransitions(test_units) : d.Subset(test_units);
     absl::StatusOr<Design> design = path.BuildDesign(train, h);
     ASSERT_TRUE(design.ok()) << design.status();
     per_fold(train, test, *design);
@@ -483,7 +486,8 @@ void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperPa
 // The Sec. 2.6 TD-error CV written out: k folds by roll-out, the dual on the training fold,
 // held-out TD errors with the chosen next value, centred by the training fold's mean delta.
 double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                     bool predicted, int k = 2) {
+                     bool predicted, int k = 2, bool by_transition = false,
+                     bool absolute = false) {
   const PathSettings& s = path.settings();
   double total = 0;
   int count = 0;
@@ -501,10 +505,10 @@ double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const Hyp
           predicted ? (design.predict_next(si, test.actions.row(i)) * sol.alpha)(0)
                     : (design.basis(test.all_states.row(test.next_row[i])) * sol.alpha)(0);
       const double td = test.rewards(i) - offset + s.gamma * v_next + (1 - s.gamma) * v0 - v_s;
-      total += td * td;
+      total += absolute ? std::abs(td) : td * td;
       ++count;
     }
-  }, k);
+  }, k, by_transition);
   return total / count;
 }
 
@@ -554,6 +558,48 @@ TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
   const double two = BothPaths(s)[0]->TdCvError(d, h);
   s.value_cv_folds = 5;
   EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - two), 1e-6 * two);
+}
+
+TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv_by_transition = true;
+  for (int k : {2, 3}) {
+    s.value_cv_folds = k;
+    for (const auto& path : BothPaths(s)) {
+      const double want = SlowTdCvError(*path, d, h, false, k, /*by_transition=*/true);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << k;
+    }
+  }
+  // Not the roll-out folds under another name.
+  s.value_cv_folds = 2;
+  const double by_transition = BothPaths(s)[0]->TdCvError(d, h);
+  s.value_cv_by_transition = false;
+  const double by_rollout = BothPaths(s)[0]->TdCvError(d, h);
+  EXPECT_GT(std::abs(by_transition - by_rollout), 1e-6 * by_rollout);
+}
+
+TEST(PathsTest, AbsoluteTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv = ValueCvCriterion::kAbsoluteTdError;
+  for (const auto& path : BothPaths(s)) {
+    const double want = SlowTdCvError(*path, d, h, false, 2, false, /*absolute=*/true);
+    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
+    // And not the mean square: its square is at most the mean square, and strictly here.
+    const double squared = SlowTdCvError(*path, d, h, false);
+    EXPECT_LT(want * want, squared);
+  }
 }
 
 // The window of the written-out V-criterion tests below.

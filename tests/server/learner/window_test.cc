@@ -44,6 +44,31 @@ TEST(WindowTest, SubsetKeepsOnlyTheChosenRolloutsConsistently) {
   EXPECT_EQ(sub.rollout.back(), 1);
 }
 
+TEST(WindowTest, SubsetTransitionsKeepsEveryStateAndOnlyTheChosenTransitions) {
+  const auto rollouts = testing::PendulumRollouts(3, 4, 0.8, 10);
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok());
+  ASSERT_GE(data->size(), 6);
+  const int last = data->size() - 1;
+  // Any order and repeats: kept once each, in increasing order.
+  const TransitionData sub = data->SubsetTransitions({last, 1, 4, 1});
+  ASSERT_EQ(sub.size(), 3);
+  EXPECT_EQ(sub.num_rollouts, data->num_rollouts);
+  EXPECT_EQ(sub.all_states, data->all_states);
+  EXPECT_EQ(sub.initial_row, data->initial_row);
+  const std::vector<int> kept = {1, 4, last};
+  for (int j = 0; j < 3; ++j) {
+    const int i = kept[j];
+    EXPECT_EQ(sub.states.row(j), data->states.row(i));
+    EXPECT_EQ(sub.actions.row(j), data->actions.row(i));
+    EXPECT_EQ(sub.policy_actions.row(j), data->policy_actions.row(i));
+    EXPECT_EQ(sub.rewards(j), data->rewards(i));
+    EXPECT_EQ(sub.all_states.row(sub.state_row[j]), data->states.row(i));
+    EXPECT_EQ(sub.all_states.row(sub.next_row[j]), data->all_states.row(data->next_row[i]));
+    EXPECT_EQ(sub.rollout[j], data->rollout[i]);
+  }
+}
+
 TEST(WindowTest, PolicyActionsAreTheDrawsWhereRecordedElseTheAppliedActions) {
   auto rollouts = testing::PendulumRollouts(3, 4, 0.8, 10);
   rollouts[1].raw_actions = rollouts[1].actions.array() + 100.0;  // recognisable draws
@@ -109,6 +134,14 @@ TEST(WindowTest, KFoldsInterleaveRolloutsAndTwoAreTwoFolds) {
   EXPECT_EQ(Folds(9, 2), TwoFolds(9));
   const auto loo = Folds(4, 4);
   for (int r = 0; r < 4; ++r) EXPECT_EQ(loo[r], (std::vector<int>{r}));
+}
+
+TEST(WindowTest, TransitionFoldsInterleaveSteps) {
+  const auto folds = TransitionFolds(7, 3);
+  ASSERT_EQ(folds.size(), 3u);
+  EXPECT_EQ(folds[0], (std::vector<int>{0, 3, 6}));
+  EXPECT_EQ(folds[1], (std::vector<int>{1, 4}));
+  EXPECT_EQ(folds[2], (std::vector<int>{2, 5}));
 }
 
 }  // namespace
