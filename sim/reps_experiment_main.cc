@@ -109,6 +109,9 @@ ABSL_FLAG(int, value_cv_folds, 2,
 ABSL_FLAG(bool, value_cv_by_transition, false,
           "V's bandwidth CV draws its folds by transition (step i in fold i mod "
           "--value_cv_folds) instead of by roll-out (LearnerOptions::value_cv_by_transition).");
+ABSL_FLAG(bool, value_bandwidth_from_policy, false,
+          "From the second update on, V's bandwidths are the previous update's searched policy "
+          "bandwidths, V's own search skipped (LearnerOptions::value_bandwidths_from_policy).");
 ABSL_FLAG(bool, value_bandwidth_common_scale, false,
           "V's bandwidth search varies one common factor of all groups instead of each group "
           "(LearnerOptions::value_bandwidth_common_scale).");
@@ -133,6 +136,9 @@ ABSL_FLAG(double, alpha_l2, -1.0,
 ABSL_FLAG(double, max_action_bandwidth, 0.0,
           "Cap the searched action bandwidths of the embedding at this many half action ranges "
           "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
+ABSL_FLAG(double, max_policy_prior, 0.0,
+          "Cap the searched policy prior's standard deviation at this many half action ranges "
+          "(LearnerOptions::max_policy_prior_half_ranges); 0: no cap.");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
           "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
           "periodic group (an angle, measured on (cos, sin), where no two angles are further "
@@ -284,7 +290,11 @@ std::string SearchesText(const LearnerOptions& l) {
           ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ", ",
                          l.value_cv_folds,
                          l.value_cv_by_transition ? " folds by transition" : " folds by roll-out",
-                         l.value_bandwidth_common_scale ? ", one common scale" : "", ")")
+                         l.value_bandwidth_common_scale ? ", one common scale" : "",
+                         l.value_bandwidths_from_policy
+                             ? "; from the 2nd update the previous policy bandwidths"
+                             : "",
+                         ")")
           : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
   const std::string policy =
       !l.optimize_policy ? "no"
@@ -346,6 +356,7 @@ int Run() {
   }
   o.learner.max_action_bandwidth_half_ranges = absl::GetFlag(FLAGS_max_action_bandwidth);
   o.learner.max_periodic_bandwidth = absl::GetFlag(FLAGS_max_periodic_bandwidth);
+  o.learner.max_policy_prior_half_ranges = absl::GetFlag(FLAGS_max_policy_prior);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);
@@ -354,6 +365,7 @@ int Run() {
   }
   o.learner.value_cv_folds = absl::GetFlag(FLAGS_value_cv_folds);  // checked by Validate
   o.learner.value_cv_by_transition = absl::GetFlag(FLAGS_value_cv_by_transition);
+  o.learner.value_bandwidths_from_policy = absl::GetFlag(FLAGS_value_bandwidth_from_policy);
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);

@@ -111,6 +111,11 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("value_cv_folds must be >= 2, got ", value_cv_folds));
   }
+  if (value_bandwidths_from_policy && !(optimize_policy && optimize_policy_bandwidths)) {
+    return absl::InvalidArgumentError(
+        "value_bandwidths_from_policy needs the policy's bandwidths searched "
+        "(optimize_policy and optimize_policy_bandwidths)");
+  }
   if (value_cv_by_transition && value_cv == ValueCvCriterion::kMonteCarloReturn) {
     return absl::InvalidArgumentError(
         "value_cv_by_transition needs whole roll-outs in each fold for value_cv = returns "
@@ -170,6 +175,10 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat(
         "max_action_bandwidth_half_ranges must be finite and >= 0, got ",
         max_action_bandwidth_half_ranges));
+  }
+  if (!std::isfinite(max_policy_prior_half_ranges) || max_policy_prior_half_ranges < 0.0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_policy_prior_half_ranges must be finite and >= 0, got ", max_policy_prior_half_ranges));
   }
   if (!std::isfinite(max_periodic_bandwidth) || max_periodic_bandwidth < 0.0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -243,6 +252,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   HyperParameters h = o.hyper;
   if (last_hyper_) {
     if (o.optimize_value_bandwidths) h.value_bandwidths = last_hyper_->value_bandwidths;
+    if (o.value_bandwidths_from_policy) h.value_bandwidths = last_hyper_->policy_bandwidths;
     if (o.optimize_embedding) {
       h.embedding_state_bandwidths = last_hyper_->embedding_state_bandwidths;
       h.action_bandwidths = last_hyper_->action_bandwidths;
@@ -359,11 +369,13 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   // Sec. 2.6 (2): the state bandwidths of V by two-fold (value_cv_folds) CV of the mean
   // squared TD error.
   t0 = Clock::now();
-  if (o.optimize_value_bandwidths && !o.value_bandwidth_common_scale) {
+  const bool search_value =
+      o.optimize_value_bandwidths && !(o.value_bandwidths_from_policy && last_hyper_);
+  if (search_value && !o.value_bandwidth_common_scale) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
         state_params(h.value_bandwidths), so);
-  } else if (o.optimize_value_bandwidths) {
+  } else if (search_value) {
     // One factor on the (range-clamped) start values, within every group's range.
     const std::vector<SearchParameter> groups_params = state_params(h.value_bandwidths);
     const std::vector<double> base = h.value_bandwidths;
@@ -414,6 +426,14 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
       if (o.optimize_policy_bandwidths) params = state_params(h.policy_bandwidths);
       const double r2 = o.search_range * o.search_range;
       params.push_back(param(&h.policy_prior_variance, action_power_ / r2, action_power_ * r2));
+      if (o.max_policy_prior_half_ranges > 0.0) {
+        double half = 0.0;
+        for (int a = 0; a < o.action_dim(); ++a) {
+          half = std::max(half, 0.5 * (o.action_bounds.high(a) - o.action_bounds.low(a)));
+        }
+        const double cap = o.max_policy_prior_half_ranges * o.max_policy_prior_half_ranges;
+        cap_upper(cap * half * half, &params.back());
+      }
       params.push_back(param(&h.policy_noise_variance, o.min_policy_noise_variance,
                              std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
       const std::unique_ptr<CvCache> cache = path->NewCache();

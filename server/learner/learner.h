@@ -145,6 +145,14 @@ struct LearnerOptions {
   // one degree of freedom for the CV to fit instead of one per group. Measured on the
   // pendulum: no gain, the factor still goes up to 3 (README). Off by default.
   bool value_bandwidth_common_scale = false;
+  // From the second update on, V's bandwidths (and the embedding's state kernel tied to them)
+  // are the policy bandwidths the previous update's weighted-likelihood search chose, and V's
+  // own search is skipped; the first update searches V as above. The reasoning: V's features
+  // are the stationarity constraints of the new state distribution (Eq. 11), and constraints
+  // finer than the policy can resolve, or coarser than it does, do not match the distribution
+  // the policy fit then realises. Needs optimize_policy and optimize_policy_bandwidths. Off by
+  // default (README: measured on the pendulum).
+  bool value_bandwidths_from_policy = false;
   bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
   // With optimize_policy: false keeps hyper.policy_bandwidths fixed (V's when empty) while the
   // prior and noise variances are still searched.
@@ -190,6 +198,13 @@ struct LearnerOptions {
   // where no two angles are further apart than 2, so a bandwidth well above 2 all but ignores
   // the angle (2: the kernel varies by a factor exp(-1/2) over the whole circle).
   double max_periodic_bandwidth = 0.0;
+  // Upper bound on the searched policy prior's standard deviation as a multiple of half the
+  // action range (the largest over action dims); 0: none (only search_range around the actions' mean
+  // square). With the policy fitted to the Gaussian draws, whose weighted extremes lie beyond
+  // the bounds, the search can raise the prior far past the range (pendulum: sd 45-57 N m over
+  // +-30) and pair it with narrow bandwidths; a prior of the range's size says a priori that
+  // the mean stays inside the bounds.
+  double max_policy_prior_half_ranges = 0.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 

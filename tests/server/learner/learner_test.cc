@@ -259,6 +259,37 @@ TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
   EXPECT_GT(std::abs(p[1] / p[0] - 6.0), 1e-3);     // per group, the ratio moves
 }
 
+TEST(LearnerTest, ValueBandwidthsFromPolicyTakeThePreviousPolicyBandwidthsAfterTheFirstUpdate) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  const auto window2 = testing::PendulumRollouts(12, 8, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.value_bandwidths_from_policy = true;
+  auto learner = Learner::Create(o);
+  ASSERT_TRUE(learner.ok()) << learner.status();
+  // The first update searches V as usual: the same choice as without the option.
+  LearnerOptions plain_options = o;
+  plain_options.value_bandwidths_from_policy = false;
+  auto plain = Learner::Create(plain_options);
+  ASSERT_TRUE(plain.ok());
+  auto r1 = learner->Update(window), p1 = plain->Update(window);
+  ASSERT_TRUE(r1.ok() && p1.ok()) << r1.status();
+  EXPECT_EQ(r1->diagnostics.hyper.value_bandwidths, p1->diagnostics.hyper.value_bandwidths);
+  const std::vector<double> policy1 = r1->diagnostics.hyper.policy_bandwidths;
+  ASSERT_EQ(policy1.size(), 2u);
+  ASSERT_NE(policy1, r1->diagnostics.hyper.value_bandwidths);  // else the test shows nothing
+  // The second: V's bandwidths are the first update's policy bandwidths, kept unsearched.
+  auto r2 = learner->Update(window2);
+  ASSERT_TRUE(r2.ok()) << r2.status();
+  EXPECT_EQ(r2->diagnostics.hyper.value_bandwidths, policy1);
+  // It needs the policy's bandwidths searched.
+  o.optimize_policy_bandwidths = false;
+  o.hyper.policy_bandwidths = {0.5, 3.0};
+  const auto bad = Learner::Create(o);
+  ASSERT_FALSE(bad.ok());
+  EXPECT_THAT(std::string(bad.status().message()),
+              HasSubstr("value_bandwidths_from_policy needs the policy's bandwidths searched"));
+}
+
 TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
@@ -342,6 +373,34 @@ TEST(LearnerTest, ActionBandwidthCapBoundsTheEmbeddingSearch) {
   o.max_action_bandwidth_half_ranges = -1.0;
   EXPECT_THAT(Message(Learner::Create(o).status()),
               HasSubstr("max_action_bandwidth_half_ranges must be finite and >= 0, got -1"));
+}
+
+TEST(LearnerTest, PolicyPriorCapBoundsThePriorSearch) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);  // actions in [-5, 5]
+  auto free_learner = Learner::Create(o);
+  ASSERT_TRUE(free_learner.ok());
+  double free_prior = 0.0;
+  for (int k = 0; k < 3; ++k) {
+    auto r = free_learner->Update(window);
+    ASSERT_TRUE(r.ok()) << r.status();
+    free_prior = r->diagnostics.hyper.policy_prior_variance;
+  }
+  // 0.1 half ranges of [-5, 5]: a prior sd of at most 0.5, variance 0.25.
+  const double cap = 0.25;
+  ASSERT_GT(free_prior, cap) << "the cap would not bind; the test would prove nothing";
+  o.max_policy_prior_half_ranges = 0.1;
+  auto capped = Learner::Create(o);
+  ASSERT_TRUE(capped.ok());
+  for (int k = 0; k < 3; ++k) {
+    auto r = capped->Update(window);
+    ASSERT_TRUE(r.ok()) << r.status();
+    EXPECT_LE(r->diagnostics.hyper.policy_prior_variance, cap * (1 + 1e-12)) << "update " << k;
+    EXPECT_GT(r->diagnostics.hyper.policy_prior_variance, 0.0);
+  }
+  o.max_policy_prior_half_ranges = -2.0;
+  EXPECT_THAT(Message(Learner::Create(o).status()),
+              HasSubstr("max_policy_prior_half_ranges must be finite and >= 0, got -2"));
 }
 
 TEST(LearnerTest, PeriodicBandwidthCapBoundsOnlyTheAngleGroups) {
