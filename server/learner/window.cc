@@ -87,20 +87,13 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   for (int i = 0; i < size(); ++i) {
     if (keep_rollout[rollout[i]] >= 0) trans.push_back(i);
   }
-  TransitionData d;
+  // Those roll-outs' transitions, then only their states, renumbered.
+  TransitionData d = SubsetTransitions(trans);
   d.num_rollouts = static_cast<int>(rollouts.size());
   d.all_states = Rows(all_states, rows);
-  d.states = Rows(states, trans);
-  d.actions = Rows(actions, trans);
-  d.policy_actions = Rows(policy_actions, trans);
-  d.rewards.resize(trans.size());
-  for (std::size_t j = 0; j < trans.size(); ++j) {
-    const int i = trans[j];
-    d.rewards(j) = rewards(i);
-    d.state_row.push_back(state_map[state_row[i]]);
-    d.next_row.push_back(state_map[next_row[i]]);
-    d.rollout.push_back(keep_rollout[rollout[i]]);
-  }
+  for (int& r : d.state_row) r = state_map[r];
+  for (int& r : d.next_row) r = state_map[r];
+  for (int& k : d.rollout) k = keep_rollout[k];
   d.initial_row.resize(rollouts.size());
   for (std::size_t j = 0; j < rollouts.size(); ++j) d.initial_row[j] = state_map[initial_row[rollouts[j]]];
   return d;

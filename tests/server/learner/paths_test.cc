@@ -560,48 +560,6 @@ TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
   EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - two), 1e-6 * two);
 }
 
-TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
-  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
-  s.value_cv_by_transition = true;
-  for (int k : {2, 3}) {
-    s.value_cv_folds = k;
-    for (const auto& path : BothPaths(s)) {
-      const double want = SlowTdCvError(*path, d, h, false, k, /*by_transition=*/true);
-      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
-      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << k;
-    }
-  }
-  // Not the roll-out folds under another name.
-  s.value_cv_folds = 2;
-  const double by_transition = BothPaths(s)[0]->TdCvError(d, h);
-  s.value_cv_by_transition = false;
-  const double by_rollout = BothPaths(s)[0]->TdCvError(d, h);
-  EXPECT_GT(std::abs(by_transition - by_rollout), 1e-6 * by_rollout);
-}
-
-TEST(PathsTest, AbsoluteTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
-  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
-  s.value_cv = ValueCvCriterion::kAbsoluteTdError;
-  for (const auto& path : BothPaths(s)) {
-    const double want = SlowTdCvError(*path, d, h, false, 2, false, /*absolute=*/true);
-    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
-    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
-    // And not the mean square: its square is at most the mean square, and strictly here.
-    const double squared = SlowTdCvError(*path, d, h, false);
-    EXPECT_LT(want * want, squared);
-  }
-}
-
 // The window of the written-out V-criterion tests below.
 TransitionData CriterionWindow() {
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
@@ -632,6 +590,41 @@ PathSettings CriterionSettings(ValueCvCriterion c) {
   s.gamma = 0.95;
   s.value_cv = c;
   return s;
+}
+
+TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  const TransitionData d = CriterionWindow();
+  PathSettings s = CriterionSettings(ValueCvCriterion::kSampledTdError);
+  s.value_cv_by_transition = true;
+  for (int k : {2, 3}) {
+    s.value_cv_folds = k;
+    for (const auto& path : BothPaths(s)) {
+      const double want = SlowTdCvError(*path, d, h, false, k, /*by_transition=*/true);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << k;
+    }
+  }
+  // Not the roll-out folds under another name.
+  s.value_cv_folds = 2;
+  const double by_transition = BothPaths(s)[0]->TdCvError(d, h);
+  s.value_cv_by_transition = false;
+  const double by_rollout = BothPaths(s)[0]->TdCvError(d, h);
+  EXPECT_GT(std::abs(by_transition - by_rollout), 1e-6 * by_rollout);
+}
+
+TEST(PathsTest, AbsoluteTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  const TransitionData d = CriterionWindow();
+  const PathSettings s = CriterionSettings(ValueCvCriterion::kAbsoluteTdError);
+  for (const auto& path : BothPaths(s)) {
+    const double want = SlowTdCvError(*path, d, h, false, 2, false, /*absolute=*/true);
+    ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+    EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
+    // And not the mean square: its square is at most the mean square, and strictly here.
+    const double squared = SlowTdCvError(*path, d, h, false);
+    EXPECT_LT(want * want, squared);
+  }
 }
 
 TEST(PathsTest, ReturnsCvEqualsTheDefinition) {
