@@ -124,8 +124,8 @@ absl::StatusOr<std::shared_ptr<const Policy>> DrawExploratoryPolicy(const Experi
 // --min_policy_noise_std: 0 leaves `o` alone; a finite s > 0 sets the floor on the policy's
 // noise variance to s^2; anything else is INVALID_ARGUMENT naming the flag and the value.
 absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o);
-// --value_cv: td | td-predicted | dual | returns | lstd | td-abs (ValueCvCriterion); anything else is INVALID_ARGUMENT
-// naming the flag, the value and the valid ones.
+// --value_cv: td | td-predicted | dual | returns | lstd | td-abs (ValueCvCriterion); anything
+// else is INVALID_ARGUMENT naming the flag, the value and the valid ones.
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths

@@ -95,8 +95,8 @@ ABSL_FLAG(std::string, action_bandwidth, "",
 ABSL_FLAG(std::string, embedding_regularizer, "",
           "Fix l_C of Eq. 10 (> 0, e.g. 0.1); needs --action_bandwidth. Empty: searched.");
 ABSL_FLAG(std::string, value_cv, "td",
-          "The held-out criterion of V's bandwidth search (two folds by roll-out by default): td (Sec. "
-          "2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
+          "The held-out criterion of V's bandwidth search (two folds by roll-out by default): "
+          "td (Sec. 2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
           "fold's eta and alpha on the held-out Bellman errors) | returns (a least-squares fit of V's "
           "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "

@@ -177,8 +177,9 @@ absl::Status LearnerOptions::Validate() const {
         max_action_bandwidth_half_ranges));
   }
   if (!std::isfinite(max_policy_prior_half_ranges) || max_policy_prior_half_ranges < 0.0) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "max_policy_prior_half_ranges must be finite and >= 0, got ", max_policy_prior_half_ranges));
+    return absl::InvalidArgumentError(
+        absl::StrCat("max_policy_prior_half_ranges must be finite and >= 0, got ",
+                     max_policy_prior_half_ranges));
   }
   if (!std::isfinite(max_periodic_bandwidth) || max_periodic_bandwidth < 0.0) {
     return absl::InvalidArgumentError(absl::StrCat(

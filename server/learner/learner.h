@@ -199,8 +199,8 @@ struct LearnerOptions {
   // the angle (2: the kernel varies by a factor exp(-1/2) over the whole circle).
   double max_periodic_bandwidth = 0.0;
   // Upper bound on the searched policy prior's standard deviation as a multiple of half the
-  // action range (the largest over action dims); 0: none (only search_range around the actions' mean
-  // square). With the policy fitted to the Gaussian draws, whose weighted extremes lie beyond
+  // action range (the largest over action dims); 0: none (only search_range around the
+  // actions' mean square). With the policy fitted to the Gaussian draws, whose weighted extremes lie beyond
   // the bounds, the search can raise the prior far past the range (pendulum: sd 45-57 N m over
   // +-30) and pair it with narrow bandwidths; a prior of the range's size says a priori that
   // the mean stays inside the bounds.

@@ -95,7 +95,9 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   for (int& r : d.next_row) r = state_map[r];
   for (int& k : d.rollout) k = keep_rollout[k];
   d.initial_row.resize(rollouts.size());
-  for (std::size_t j = 0; j < rollouts.size(); ++j) d.initial_row[j] = state_map[initial_row[rollouts[j]]];
+  for (std::size_t j = 0; j < rollouts.size(); ++j) {
+    d.initial_row[j] = state_map[initial_row[rollouts[j]]];
+  }
   return d;
 }
 
