@@ -200,10 +200,11 @@ struct LearnerOptions {
   double max_periodic_bandwidth = 0.0;
   // Upper bound on the searched policy prior's standard deviation as a multiple of half the
   // action range (the largest over action dims); 0: none (only search_range around the
-  // actions' mean square). With the policy fitted to the Gaussian draws, whose weighted extremes lie beyond
-  // the bounds, the search can raise the prior far past the range (pendulum: sd 45-57 N m over
-  // +-30) and pair it with narrow bandwidths; a prior of the range's size says a priori that
-  // the mean stays inside the bounds.
+  // actions' mean square). With the policy fitted to the Gaussian draws, whose weighted
+  // extremes lie beyond the bounds, the search can raise the prior far past the range
+  // (pendulum: sd 45-57 N m over +-30) and pair it with narrow bandwidths; a prior of the
+  // range's size says a priori that the mean stays inside the bounds. Measured on the
+  // pendulum with 1: better on every seed set, not yet the default (README).
   double max_policy_prior_half_ranges = 0.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
