@@ -213,8 +213,9 @@ TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
   const std::vector<v1::Rollout> held = run(4), white = run(0);
   ASSERT_EQ(held.size(), 6u);
   ASSERT_EQ(white.size(), 6u);
-  // Held: one new draw every 4 steps (counted over the worker's run, so per roll-out about a
-  // quarter of the step boundaries, within one per roll-out); white: a new draw every step.
+  // Held: the worker wraps each roll-out in a fresh HeldDrawPolicy, so a roll-out of n steps
+  // changes its draw at steps 4, 8, ...: floor((n - 1) / 4) of its n - 1 step boundaries, a
+  // quarter within one per roll-out; white: a new draw every step.
   const auto [held_changed, held_steps] = changes(held);
   EXPECT_GT(held_steps, 40);
   EXPECT_LE(held_changed, held_steps / 4 + 6);
