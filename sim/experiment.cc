@@ -614,6 +614,7 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.window_mean_reward = d.mean_reward;
     record.hyper = d.hyper;
     record.dual_dimension = d.dual_dimension;
+    record.update_basis_fallback = d.update_basis_fallback;
     record.policy_updated = update->policy != nullptr;
     if (record.policy_updated) {
       record.eta = d.dual.eta;
@@ -717,6 +718,9 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
                                           r.kl, r.ess, r.policy_noise_std));
     } else {
       absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");
+    }
+    if (r.update_basis_fallback) {
+      absl::StrAppend(&s, " | the finer update basis was infeasible: V's search basis used");
     }
     absl::StrAppend(&s,
                     absl::StrFormat(" | update %.2f s (search %.2f dual %.2f)", r.update_seconds,

@@ -216,6 +216,7 @@ struct IterationRecord {
   PhaseSeconds seconds;
   HyperParameters hyper;  // the values the update used (empty at iteration 0)
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA (0 at iteration 0)
+  bool update_basis_fallback = false;  // UpdateDiagnostics::update_basis_fallback
   TaskMetrics metrics;
   // With ExperimentOptions::eval_mean_policy: the same evaluation of the policy's mean (NaN
   // without it).

@@ -122,10 +122,10 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
-ABSL_FLAG(double, update_value_basis_ratio, 0.0,
+ABSL_FLAG(double, update_value_basis_ratio, reps::LearnerOptions{}.update_value_basis_ratio,
           "> 0: the update's dual uses V's basis cut at this ratio, the TD-error CV of V's "
           "bandwidths keeps --value_basis_ratio (LearnerOptions::update_value_basis_ratio). "
-          "0: one cut for both.");
+          "0: one cut for both. Ignored with PCA (the robot-vision set-up).");
 ABSL_FLAG(int, value_basis_components, 0,
           "Keep at most this many of V's leading principal components (a capacity that does "
           "not change with V's bandwidths during their search), >= 0. 0: no cap (the default).");
@@ -136,7 +136,7 @@ ABSL_FLAG(double, alpha_l2, -1.0,
 ABSL_FLAG(double, max_action_bandwidth, 0.0,
           "Cap the searched action bandwidths of the embedding at this many half action ranges "
           "(pendulum: 1 = 30 Nm); 0: no cap beyond the search range.");
-ABSL_FLAG(double, max_policy_prior, 0.0,
+ABSL_FLAG(double, max_policy_prior, reps::LearnerOptions{}.max_policy_prior_half_ranges,
           "Cap the searched policy prior's standard deviation at this many half action ranges "
           "(LearnerOptions::max_policy_prior_half_ranges); 0: no cap.");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
@@ -296,15 +296,28 @@ std::string SearchesText(const LearnerOptions& l) {
                              : "",
                          ")")
           : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
-  const std::string policy =
-      !l.optimize_policy ? "no"
-      : l.optimize_policy_bandwidths
-          ? "yes"
-          : absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths), ")");
+  const std::string prior_cap =
+      l.max_policy_prior_half_ranges > 0
+          ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
+          : std::string();
+  std::string policy = "no";
+  if (l.optimize_policy && l.optimize_policy_bandwidths) {
+    policy = prior_cap.empty() ? "yes" : absl::StrCat("yes (", prior_cap, ")");
+  } else if (l.optimize_policy) {
+    policy = absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths),
+                          prior_cap.empty() ? "" : ", ", prior_cap, ")");
+  }
+  const std::string basis =
+      l.pca ? absl::StrCat("PCA ", l.pca_min_ratio)
+      : l.update_value_basis_ratio > 0
+          ? absl::StrCat(l.value_basis_ratio, " for V's search, ", l.update_value_basis_ratio,
+                         " for the update")
+          : absl::StrCat(l.value_basis_ratio);
   return absl::StrCat("embedding ", embedding, ", V bandwidths ", value, ", policy ", policy,
                       l.max_periodic_bandwidth > 0
                           ? absl::StrCat(", periodic bandwidths <= ", l.max_periodic_bandwidth)
-                          : std::string());
+                          : std::string(),
+                      "; V basis ratio ", basis);
 }
 
 int Run() {

@@ -409,11 +409,18 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     us.value_basis_ratio = o.update_value_basis_ratio;
     update_path = make_path(us);
   }
-  ASSIGN_OR_RETURN(const Design design, (update_path ? update_path : path)->BuildDesign(data, h));
+  ASSIGN_OR_RETURN(Design design, (update_path ? update_path : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);
   diag.dual_dimension = static_cast<int>(design.design.cols());
   t0 = Clock::now();
   diag.dual = MinimizeDual(data.rewards, design.design, o.epsilon, o.alpha_l2, o.dual, last_eta_);
+  if (!diag.dual.feasible && update_path) {
+    // The finer basis asks more of the weights than the KL bound allows: the search's cut.
+    ASSIGN_OR_RETURN(design, path->BuildDesign(data, h));
+    diag.update_basis_fallback = true;
+    diag.dual_dimension = static_cast<int>(design.design.cols());
+    diag.dual = MinimizeDual(data.rewards, design.design, o.epsilon, o.alpha_l2, o.dual, last_eta_);
+  }
   diag.seconds.dual = Seconds(t0);
   if (diag.dual.feasible) last_eta_ = diag.dual.eta;
 

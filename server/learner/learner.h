@@ -104,9 +104,13 @@ struct LearnerOptions {
   // > 0: the update's own dual (and the weights and policy fitted from it) uses V's basis cut
   // at this ratio instead, while the TD-error CV of V's bandwidths keeps value_basis_ratio.
   // The cut keeps that search from choosing a constant V, but with V's bandwidths set by hand
-  // a finer basis learns better (README); this separates the two. 0: off (the default).
-  // Ignored with pca (Sec. 3.8's cut, pca_min_ratio, is the dual's own).
-  double update_value_basis_ratio = 0.0;
+  // a finer basis learns better (README); this separates the two. If the finer dual has no
+  // acceptable solution (small windows, the exact method), the update falls back to
+  // value_basis_ratio's cut (UpdateDiagnostics::update_basis_fallback). 0: off. The default, 1e-16,
+  // keeps every direction above rounding: measured with max_policy_prior_half_ranges = 1 on
+  // every experiment of the protocol table (README). Ignored with pca (Sec. 3.8's cut,
+  // pca_min_ratio, is the dual's own).
+  double update_value_basis_ratio = 1e-16;
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
@@ -203,9 +207,10 @@ struct LearnerOptions {
   // actions' mean square). With the policy fitted to the Gaussian draws, whose weighted
   // extremes lie beyond the bounds, the search can raise the prior far past the range
   // (pendulum: sd 45-57 N m over +-30) and pair it with narrow bandwidths; a prior of the
-  // range's size says a priori that the mean stays inside the bounds. Measured on the
-  // pendulum with 1: better on every seed set, not yet the default (README).
-  double max_policy_prior_half_ranges = 0.0;
+  // range's size says a priori that the mean stays inside the bounds. The default, 1, was
+  // measured with update_value_basis_ratio = 1e-16: better on every pendulum seed set, the
+  // same on the puddle world and reaching (README).
+  double max_policy_prior_half_ranges = 1.0;
   // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
   double min_policy_noise_variance = 1e-4;
 
@@ -235,6 +240,9 @@ struct UpdateDiagnostics {
   double mean_reward = 0;  // per step, over the window
   DualSolution dual;       // eta, achieved KL, ESS, g, iterations, converged, message
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA
+  // With update_value_basis_ratio: the finer basis's dual had no acceptable solution, so this
+  // update's dual (and everything after it) used value_basis_ratio's cut instead.
+  bool update_basis_fallback = false;
   HyperParameters hyper;   // the values used in this update
   int search_evaluations = 0;  // objective evaluations of the three searches together
   PhaseSeconds seconds;

@@ -423,6 +423,15 @@ TEST(RunTrialTest, RecordsFollowTheProtocol) {
   EXPECT_FALSE(FormatProgress(r->records[1], o.iterations).empty());
 }
 
+TEST(FormatProgressTest, SaysWhenTheUpdateFellBackToTheSearchBasis) {
+  IterationRecord r;
+  r.iteration = 1;
+  r.policy_updated = true;
+  EXPECT_THAT(FormatProgress(r, 5), ::testing::Not(HasSubstr("finer update basis")));
+  r.update_basis_fallback = true;
+  EXPECT_THAT(FormatProgress(r, 5), HasSubstr("the finer update basis was infeasible"));
+}
+
 TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchanged) {
   ExperimentOptions o = Tiny();
   o.trials = 1;

@@ -144,6 +144,7 @@ TEST(LearnerTest, SameSeedAndDataGiveBitIdenticalPolicies) {
   const auto w1 = testing::PendulumRollouts(12, 3, 0.95, 60);
   const auto w2 = testing::PendulumRollouts(12, 4, 0.95, 60);
   for (LearnerMethod method : {LearnerMethod::kFeatures, LearnerMethod::kExact}) {
+    SCOPED_TRACE(method == LearnerMethod::kExact ? "exact" : "features");
     LearnerOptions o = PendulumLikeOptions(60, true);
     o.method = method;
     auto a = Learner::Create(o), b = Learner::Create(o);
@@ -224,6 +225,7 @@ TEST(LearnerTest, UpdateValueBasisRatioRefinesOnlyTheUpdatesDual) {
     LearnerOptions o = PendulumLikeOptions(150, false);
     o.method = method;
     o.optimize_value_bandwidths = true;
+    o.update_value_basis_ratio = 0.0;  // off (the default is a finer cut)
     auto plain = Learner::Create(o);
     o.update_value_basis_ratio = o.value_basis_ratio;
     auto same = Learner::Create(o);
@@ -239,6 +241,39 @@ TEST(LearnerTest, UpdateValueBasisRatioRefinesOnlyTheUpdatesDual) {
     EXPECT_EQ(rs->diagnostics.dual.eta, rp->diagnostics.dual.eta);
     EXPECT_EQ(rs->weights, rp->weights);
   }
+}
+
+TEST(LearnerTest, AnInfeasibleFinerUpdateBasisFallsBackToTheSearchBasis) {
+  // A small window on the exact path: with every direction kept (the default 1e-16) the dual's
+  // constraints cannot be met within KL 0.5. The update then solves on V's search basis and is
+  // the update without the option, bit for bit.
+  const auto window = testing::PendulumRollouts(12, 3, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.method = LearnerMethod::kExact;
+  ASSERT_EQ(o.update_value_basis_ratio, 1e-16);
+  auto fine = Learner::Create(o);
+  o.update_value_basis_ratio = 0.0;
+  auto plain = Learner::Create(o);
+  ASSERT_TRUE(fine.ok() && plain.ok());
+  auto rf = fine->Update(window), rp = plain->Update(window);
+  ASSERT_TRUE(rf.ok() && rp.ok());
+  ASSERT_NE(rp->policy, nullptr) << rp->diagnostics.dual.message;
+  EXPECT_FALSE(rp->diagnostics.update_basis_fallback);
+  EXPECT_TRUE(rf->diagnostics.update_basis_fallback);
+  ASSERT_NE(rf->policy, nullptr) << rf->diagnostics.dual.message;
+  EXPECT_EQ(rf->diagnostics.dual_dimension, rp->diagnostics.dual_dimension);
+  EXPECT_EQ(rf->diagnostics.dual.eta, rp->diagnostics.dual.eta);
+  EXPECT_EQ(rf->weights, rp->weights);
+
+  // The finer dual itself is what failed: without the fallback path (the same fine cut as the
+  // search's) the dual is infeasible.
+  o.value_basis_ratio = 1e-16;
+  auto all_fine = Learner::Create(o);
+  ASSERT_TRUE(all_fine.ok());
+  auto ra = all_fine->Update(window);
+  ASSERT_TRUE(ra.ok());
+  EXPECT_EQ(ra->policy, nullptr);
+  EXPECT_FALSE(ra->diagnostics.update_basis_fallback);
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
