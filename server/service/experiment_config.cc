@@ -196,6 +196,12 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (h->search_sweeps() == 0) h->set_search_sweeps(static_cast<uint32_t>(learner_defaults.search_sweeps));
   if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
   if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
+  if (!c.has_update_value_basis_ratio()) {
+    c.set_update_value_basis_ratio(learner_defaults.update_value_basis_ratio);
+  }
+  if (!c.has_max_policy_prior_half_ranges()) {
+    c.set_max_policy_prior_half_ranges(learner_defaults.max_policy_prior_half_ranges);
+  }
   if (c.window_rollouts() == 0) c.set_window_rollouts(kDefaultWindowRollouts);
   if (c.rollouts_per_update() == 0) c.set_rollouts_per_update(kDefaultRolloutsPerUpdate);
   if (c.initial_rollouts() == 0) c.set_initial_rollouts(kDefaultInitialRollouts);
@@ -240,6 +246,16 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   if (!(c.value_basis_ratio() > 0.0 && c.value_basis_ratio() < 1.0)) {
     return Invalid(absl::StrCat("value_basis_ratio is ", c.value_basis_ratio(),
                                 "; expected a value in (0, 1)"));
+  }
+  if (c.update_value_basis_ratio() != 0.0 &&
+      !(c.update_value_basis_ratio() > 0.0 && c.update_value_basis_ratio() < 1.0)) {
+    return Invalid(absl::StrCat("update_value_basis_ratio is ", c.update_value_basis_ratio(),
+                                "; expected 0 (off) or a value in (0, 1)"));
+  }
+  if (!(c.max_policy_prior_half_ranges() >= 0.0) || !Finite(c.max_policy_prior_half_ranges())) {
+    return Invalid(absl::StrCat("max_policy_prior_half_ranges is ",
+                                c.max_policy_prior_half_ranges(),
+                                "; expected 0 (no cap) or a finite value > 0"));
   }
   if (c.window_rollouts() < 2 || c.window_rollouts() > static_cast<uint32_t>(kMaxWindowRollouts)) {
     return Invalid(absl::StrCat("window_rollouts is ", c.window_rollouts(), "; expected 2..",
@@ -363,6 +379,8 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.pca = c.pca().enabled();
   o.pca_min_ratio = c.pca().min_ratio();
   o.value_basis_ratio = c.value_basis_ratio();
+  o.update_value_basis_ratio = c.update_value_basis_ratio();
+  o.max_policy_prior_half_ranges = c.max_policy_prior_half_ranges();
   o.num_features_value = static_cast<int>(c.features().value());
   o.num_features_embedding = static_cast<int>(c.features().embedding());
   o.num_features_policy = static_cast<int>(c.features().policy());

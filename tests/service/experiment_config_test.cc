@@ -2,6 +2,7 @@
 
 #include <dirent.h>
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -141,7 +142,31 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_TRUE(c.hyper().optimize_value_bandwidths());
   EXPECT_EQ(static_cast<int>(c.hyper().search_sweeps()), LearnerOptions().search_sweeps);
   EXPECT_EQ(c.value_basis_ratio(), LearnerOptions().value_basis_ratio);
+  EXPECT_EQ(c.update_value_basis_ratio(), LearnerOptions().update_value_basis_ratio);
+  EXPECT_EQ(c.max_policy_prior_half_ranges(), LearnerOptions().max_policy_prior_half_ranges);
   EXPECT_EQ(c.pca().min_ratio(), LearnerOptions().pca_min_ratio);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+}
+
+TEST(ExperimentConfigTest, AnExplicitZeroTurnsTheFineUpdateBasisAndThePriorCapOff) {
+  // proto3 presence: unset takes the learner's defaults, 0 is "off", a value is passed on.
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_GT(unset->update_value_basis_ratio, 0.0);
+  EXPECT_GT(unset->max_policy_prior_half_ranges, 0.0);
+  c.set_update_value_basis_ratio(0.0);
+  c.set_max_policy_prior_half_ranges(0.0);
+  absl::StatusOr<LearnerOptions> off = ToLearnerOptions(c);
+  ASSERT_TRUE(off.ok()) << off.status();
+  EXPECT_EQ(off->update_value_basis_ratio, 0.0);
+  EXPECT_EQ(off->max_policy_prior_half_ranges, 0.0);
+  c.set_update_value_basis_ratio(1e-8);
+  c.set_max_policy_prior_half_ranges(2.5);
+  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+  ASSERT_TRUE(set.ok()) << set.status();
+  EXPECT_EQ(set->update_value_basis_ratio, 1e-8);
+  EXPECT_EQ(set->max_policy_prior_half_ranges, 2.5);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -202,6 +227,17 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "pca.min_ratio is 2"},
       {"value basis", [](v1::ExperimentConfig* c) { c->set_value_basis_ratio(1.5); },
        "value_basis_ratio is 1.5"},
+      {"update basis", [](v1::ExperimentConfig* c) { c->set_update_value_basis_ratio(-1e-3); },
+       "update_value_basis_ratio is -0.001; expected 0 (off) or a value in (0, 1)"},
+      {"update basis 1", [](v1::ExperimentConfig* c) { c->set_update_value_basis_ratio(1); },
+       "update_value_basis_ratio is 1;"},
+      {"prior cap", [](v1::ExperimentConfig* c) { c->set_max_policy_prior_half_ranges(-2); },
+       "max_policy_prior_half_ranges is -2"},
+      {"prior cap inf",
+       [](v1::ExperimentConfig* c) {
+         c->set_max_policy_prior_half_ranges(std::numeric_limits<double>::infinity());
+       },
+       "max_policy_prior_half_ranges is inf"},
       {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
        "keep_rollout_data is 5"},
   };
