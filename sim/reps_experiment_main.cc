@@ -139,6 +139,10 @@ ABSL_FLAG(double, max_action_bandwidth, 0.0,
 ABSL_FLAG(double, max_policy_prior, reps::LearnerOptions{}.max_policy_prior_half_ranges,
           "Cap the searched policy prior's standard deviation at this many half action ranges "
           "(LearnerOptions::max_policy_prior_half_ranges); 0: no cap.");
+ABSL_FLAG(int, search_sweeps, reps::LearnerOptions{}.search_sweeps,
+          "Coordinate sweeps of each Sec. 2.6 search per update (each warm-started from the "
+          "previous update's values), >= 1 (LearnerOptions::search_sweeps; the service "
+          "config's hyper.search_sweeps).");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
           "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
           "periodic group (an angle, measured on (cos, sin), where no two angles are further "
@@ -370,6 +374,7 @@ int Run() {
   o.learner.max_action_bandwidth_half_ranges = absl::GetFlag(FLAGS_max_action_bandwidth);
   o.learner.max_periodic_bandwidth = absl::GetFlag(FLAGS_max_periodic_bandwidth);
   o.learner.max_policy_prior_half_ranges = absl::GetFlag(FLAGS_max_policy_prior);
+  o.learner.search_sweeps = absl::GetFlag(FLAGS_search_sweeps);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);
