@@ -265,8 +265,8 @@ TEST(LearnerTest, AnInfeasibleFinerUpdateBasisFallsBackToTheSearchBasis) {
   EXPECT_EQ(rf->diagnostics.dual.eta, rp->diagnostics.dual.eta);
   EXPECT_EQ(rf->weights, rp->weights);
 
-  // The finer dual itself is what failed: without the fallback path (the same fine cut as the
-  // search's) the dual is infeasible.
+  // The fine basis is what fails here: a learner with the fine cut for its searches and its
+  // update alike (so nothing to fall back to) finds no feasible dual on this window.
   o.value_basis_ratio = 1e-16;
   auto all_fine = Learner::Create(o);
   ASSERT_TRUE(all_fine.ok());
