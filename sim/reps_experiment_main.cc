@@ -299,7 +299,11 @@ std::string SearchesText(const LearnerOptions& l) {
                              ? "; from the 2nd update the previous policy bandwidths"
                              : "",
                          ")")
-          : absl::StrCat("no (", list(l.hyper.value_bandwidths), ")");
+          : absl::StrCat("no (", list(l.hyper.value_bandwidths),
+                         l.value_bandwidths_from_policy
+                             ? "; from the 2nd update the previous policy bandwidths"
+                             : "",
+                         ")");
   const std::string prior_cap =
       l.max_policy_prior_half_ranges > 0
           ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
