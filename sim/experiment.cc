@@ -720,7 +720,7 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
       absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");
     }
     if (r.update_basis_fallback) {
-      absl::StrAppend(&s, " | the finer update basis was infeasible: V's search basis used");
+      absl::StrAppend(&s, " | ", UpdateDiagnostics::kUpdateBasisFallbackNote);
     }
     absl::StrAppend(&s,
                     absl::StrFormat(" | update %.2f s (search %.2f dual %.2f)", r.update_seconds,

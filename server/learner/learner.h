@@ -243,6 +243,9 @@ struct UpdateDiagnostics {
   // With update_value_basis_ratio: the finer basis's dual had no acceptable solution, so this
   // update's dual (and everything after it) used value_basis_ratio's cut instead.
   bool update_basis_fallback = false;
+  // How progress lines and the service's iteration message say that update_basis_fallback is set.
+  static constexpr const char* kUpdateBasisFallbackNote =
+      "the finer update basis was infeasible: V's search basis used";
   HyperParameters hyper;   // the values used in this update
   int search_evaluations = 0;  // objective evaluations of the three searches together
   PhaseSeconds seconds;

@@ -683,8 +683,8 @@ class Experiment {
   static void FillDiagnostics(const UpdateDiagnostics& d, v1::IterationMetrics* m) {
     m->set_feasible(d.dual.feasible);
     m->set_message(d.update_basis_fallback
-                       ? absl::StrCat("the finer update basis was infeasible: V's search basis "
-                                      "used", d.dual.message.empty() ? "" : "; ", d.dual.message)
+                       ? absl::StrCat(UpdateDiagnostics::kUpdateBasisFallbackNote,
+                                      d.dual.message.empty() ? "" : "; ", d.dual.message)
                        : d.dual.message);
     m->set_eta(d.dual.eta);
     m->set_kl(d.dual.kl);
