@@ -413,6 +413,7 @@ TEST(LearnerTest, ActionBandwidthCapBoundsTheEmbeddingSearch) {
 TEST(LearnerTest, PolicyPriorCapBoundsThePriorSearch) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);  // actions in [-5, 5]
+  o.max_policy_prior_half_ranges = 0.0;  // uncapped (the default caps at 1 half range)
   auto free_learner = Learner::Create(o);
   ASSERT_TRUE(free_learner.ok());
   double free_prior = 0.0;
