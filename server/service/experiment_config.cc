@@ -161,6 +161,10 @@ absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
   if (h.search_sweeps() < 1 || h.search_sweeps() > 100) {
     return Invalid(absl::StrCat("hyper.search_sweeps is ", h.search_sweeps(), "; expected 1..100"));
   }
+  if (h.value_cv_folds() < 2 || h.value_cv_folds() > 100) {
+    return Invalid(absl::StrCat("hyper.value_cv_folds is ", h.value_cv_folds(),
+                                "; expected 2..100 (0: the learner's default)"));
+  }
   return absl::OkStatus();
 }
 
@@ -194,6 +198,9 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (!h->has_optimize_policy()) h->set_optimize_policy(true);
   const LearnerOptions learner_defaults;
   if (h->search_sweeps() == 0) h->set_search_sweeps(static_cast<uint32_t>(learner_defaults.search_sweeps));
+  if (h->value_cv_folds() == 0) {
+    h->set_value_cv_folds(static_cast<uint32_t>(learner_defaults.value_cv_folds));
+  }
   if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
   if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
   if (!c.has_update_value_basis_ratio()) {
@@ -396,6 +403,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.optimize_value_bandwidths = h.optimize_value_bandwidths();
   o.optimize_policy = h.optimize_policy();
   o.search_sweeps = static_cast<int>(h.search_sweeps());
+  o.value_cv_folds = static_cast<int>(h.value_cv_folds());
   return o;
 }
 

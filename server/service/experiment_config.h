@@ -15,8 +15,8 @@
 
 namespace reps {
 
-// Defaults for fields left at zero (see experiment.proto). search_sweeps, pca.min_ratio and
-// value_basis_ratio take the learner's own defaults (LearnerOptions).
+// Defaults for fields left at zero (see experiment.proto). search_sweeps, value_cv_folds,
+// pca.min_ratio and value_basis_ratio take the learner's own defaults (LearnerOptions).
 inline constexpr int kDefaultNumFeatures = 500;
 inline constexpr int kDefaultWindowRollouts = 30;
 inline constexpr int kDefaultRolloutsPerUpdate = 10;

@@ -141,6 +141,7 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_TRUE(c.hyper().optimize_policy());
   EXPECT_TRUE(c.hyper().optimize_value_bandwidths());
   EXPECT_EQ(static_cast<int>(c.hyper().search_sweeps()), LearnerOptions().search_sweeps);
+  EXPECT_EQ(static_cast<int>(c.hyper().value_cv_folds()), LearnerOptions().value_cv_folds);
   EXPECT_EQ(c.value_basis_ratio(), LearnerOptions().value_basis_ratio);
   EXPECT_EQ(c.update_value_basis_ratio(), LearnerOptions().update_value_basis_ratio);
   EXPECT_EQ(c.max_policy_prior_half_ranges(), LearnerOptions().max_policy_prior_half_ranges);
@@ -167,6 +168,18 @@ TEST(ExperimentConfigTest, AnExplicitZeroTurnsTheFineUpdateBasisAndThePriorCapOf
   ASSERT_TRUE(set.ok()) << set.status();
   EXPECT_EQ(set->update_value_basis_ratio, 1e-8);
   EXPECT_EQ(set->max_policy_prior_half_ranges, 2.5);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+}
+
+TEST(ExperimentConfigTest, ValueCvFoldsReachTheLearner) {
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_EQ(unset->value_cv_folds, LearnerOptions().value_cv_folds);
+  c.mutable_hyper()->set_value_cv_folds(10);
+  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+  ASSERT_TRUE(set.ok()) << set.status();
+  EXPECT_EQ(set->value_cv_folds, 10);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -240,6 +253,11 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "max_policy_prior_half_ranges is inf"},
       {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
        "keep_rollout_data is 5"},
+      {"one V fold", [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_folds(1); },
+       "hyper.value_cv_folds is 1; expected 2..100"},
+      {"many V folds",
+       [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_folds(101); },
+       "hyper.value_cv_folds is 101; expected 2..100"},
   };
   for (const BadCase& bad : cases) {
     SCOPED_TRACE(bad.what);
