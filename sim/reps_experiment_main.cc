@@ -102,10 +102,10 @@ ABSL_FLAG(std::string, value_cv, "td",
           "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
           "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
           "error) | td-abs (td's TD error, its mean absolute value).");
-ABSL_FLAG(int, value_cv_folds, 2,
-          "Folds of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the paper's two "
-          "is the default; by roll-out, capped at the window's roll-out count, or by "
-          "transition with --value_cv_by_transition).");
+ABSL_FLAG(int, value_cv_folds, reps::LearnerOptions{}.value_cv_folds,
+          "Folds of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the paper's is 2; "
+          "by roll-out, capped at the window's roll-out count, or by transition with "
+          "--value_cv_by_transition).");
 ABSL_FLAG(bool, value_cv_by_transition, false,
           "V's bandwidth CV draws its folds by transition (step i in fold i mod "
           "--value_cv_folds) instead of by roll-out (LearnerOptions::value_cv_by_transition).");

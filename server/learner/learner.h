@@ -127,13 +127,16 @@ struct LearnerOptions {
   // has its own bandwidths (hyper.embedding_state_bandwidths), searched with the action
   // bandwidths and l_C when optimize_embedding, starting from V's.
   bool separate_embedding_state_bandwidths = false;
-  bool optimize_value_bandwidths = true;  // V's state bandwidths: 2-fold CV of the TD error
+  bool optimize_value_bandwidths = true;  // V's state bandwidths: K-fold CV of the TD error
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;  // that CV's criterion
   // That CV's folds by roll-out (>= 2; capped at the window's roll-out count). The paper's is
   // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs already
   // overfits at bandwidths where one fitted to the 30 the update uses does not, so two folds
-  // lean towards smooth V. k folds train on (k - 1)/k of the window, at k/2 times the cost.
-  // Measured on the pendulum with 5: no clear gain (README).
+  // lean towards smooth V. k folds train on (k - 1)/k of the window, at about k/2 times the
+  // cost of V's search (or more: the robot's joint-state config's first updates took 30-50
+  // times as long with 10). 10 measured better than 2 from uniform pendulum starts on three
+  // seed sets and no worse on the other experiments, but is not the default because of that
+  // cost (README, results/STUDIES.md).
   int value_cv_folds = 2;
   // How that CV's folds are drawn. Sec. 2.6 says "every roll-out is used as separate fold"
   // only of the policy's CV, not of the TD error's. false (the default): by roll-out, roll-out

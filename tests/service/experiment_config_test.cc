@@ -176,10 +176,12 @@ TEST(ExperimentConfigTest, ValueCvFoldsReachTheLearner) {
   absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
   ASSERT_TRUE(unset.ok()) << unset.status();
   EXPECT_EQ(unset->value_cv_folds, LearnerOptions().value_cv_folds);
-  c.mutable_hyper()->set_value_cv_folds(10);
+  // Not the default, so the check fails if the field is not mapped.
+  ASSERT_NE(LearnerOptions().value_cv_folds, 7);
+  c.mutable_hyper()->set_value_cv_folds(7);
   absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
   ASSERT_TRUE(set.ok()) << set.status();
-  EXPECT_EQ(set->value_cv_folds, 10);
+  EXPECT_EQ(set->value_cv_folds, 7);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 

@@ -250,6 +250,9 @@ TEST(LearnerTest, AnInfeasibleFinerUpdateBasisFallsBackToTheSearchBasis) {
   const auto window = testing::PendulumRollouts(12, 3, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
   o.method = LearnerMethod::kExact;
+  // The paper's two folds for V's search (the default), pinned: the bandwidths they pick on
+  // this window make the fine dual infeasible; ten folds pick a V whose fine dual is feasible.
+  o.value_cv_folds = 2;
   ASSERT_EQ(o.update_value_basis_ratio, 1e-16);
   auto fine = Learner::Create(o);
   o.update_value_basis_ratio = 0.0;

@@ -464,14 +464,16 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
   }
 }
 
-// The k folds by roll-out of the Sec. 2.6 CVs (roll-out r held out in fold r mod k; two by
-// default): per_fold(train, test, design built on train).
+// The k folds by roll-out of the Sec. 2.6 CVs (roll-out r held out in fold r mod k; k = 0:
+// the path's value_cv_folds, at most one per unit): per_fold(train, test, design built on
+// train).
 template <typename PerFold>
 void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                 PerFold per_fold, int k = 2, bool by_transition = false) {
+                 PerFold per_fold, int k = 0, bool by_transition = false) {
+  const int units = by_transition ? d.size() : d.num_rollouts;
+  if (k == 0) k = std::min(path.settings().value_cv_folds, units);
   for (int f = 0; f < k; ++f) {
     std::vector<int> train_units, test_units;
-    const int units = by_transition ? d.size() : d.num_rollouts;
     for (int u = 0; u < units; ++u) (u % k == f ? test_units : train_units).push_back(u);
     const TransitionData train =
         by_transition ? d.SubsetTransitions(train_units) : d.Subset(train_units);
@@ -486,7 +488,7 @@ void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperPa
 // The Sec. 2.6 TD-error CV written out: k folds by roll-out, the dual on the training fold,
 // held-out TD errors with the chosen next value, centred by the training fold's mean delta.
 double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                     bool predicted, int k = 2, bool by_transition = false,
+                     bool predicted, int k = 0, bool by_transition = false,
                      bool absolute = false) {
   const PathSettings& s = path.settings();
   double total = 0;
@@ -539,7 +541,7 @@ TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
   PathSettings s = Settings(60);
   s.gamma = 0.95;
   // 16 folds: leave one roll-out out.
-  for (int k : {3, 5, 16}) {
+  for (int k : {3, 5, 10, 16}) {
     s.value_cv_folds = k;
     for (const auto& path : BothPaths(s)) {
       const double want = SlowTdCvError(*path, d, h, false, k);
@@ -567,7 +569,7 @@ TransitionData CriterionWindow() {
   return *std::move(flat);
 }
 
-// TdCvError of `s` on both paths against a written-out definition: the sum over the two folds
+// TdCvError of `s` on both paths against a written-out definition: the sum over s's folds
 // of per_fold(settings, train, test, design built on train), divided by all transitions.
 template <typename PerFold>
 void ExpectTdCvEqualsPerFoldSum(const PathSettings& s, double rel_tol, PerFold per_fold) {
@@ -618,7 +620,7 @@ TEST(PathsTest, AbsoluteTdCvErrorEqualsTheDefinition) {
   const TransitionData d = CriterionWindow();
   const PathSettings s = CriterionSettings(ValueCvCriterion::kAbsoluteTdError);
   for (const auto& path : BothPaths(s)) {
-    const double want = SlowTdCvError(*path, d, h, false, 2, false, /*absolute=*/true);
+    const double want = SlowTdCvError(*path, d, h, false, 0, false, /*absolute=*/true);
     ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
     EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want);
     // And not the mean square: its square is at most the mean square, and strictly here.
