@@ -8,6 +8,12 @@
 //                                         the previous update's choice (an update on another
 //                                         window of the same policy, done before timing)
 //   BM_UpdateWithHyperparametersCold/<n>/<L>  the first iteration: searches from the defaults
+//   BM_UpdateOnSearchBasis/<n>/<L>        BM_Update with the update's dual on V's search basis
+//                                         (LearnerOptions::update_value_basis_ratio = 0, the
+//                                         default before 2026-12-17): what the fine basis costs
+//   BM_UpdateWithValueCvFolds/<n>/<L>/<K> BM_UpdateWithHyperparameters with K folds for V's
+//                                         TD-error CV (LearnerOptions::value_cv_folds; the
+//                                         default is 2): what more folds cost
 //   BM_PolicySample/<input dims>/<L>      one action (mean, variance, sample)
 //   BM_ReferenceGram/<n>/<L>              an n x L feature Gram (Phi^T Phi): the machine's
 //                                         speed at the learner's dominant primitive, as a
@@ -62,9 +68,13 @@ LearnerOptions PendulumOptions(int num_features, bool search) {
   return o;
 }
 
-void RunUpdates(benchmark::State& state, bool search, bool warm = false) {
+// value_cv_folds > 0 and update_value_basis_ratio >= 0 override the defaults.
+void RunUpdates(benchmark::State& state, bool search, bool warm = false, int value_cv_folds = 0,
+                double update_value_basis_ratio = -1) {
   const std::vector<Rollout>& window = PendulumWindow(static_cast<int>(state.range(0)));
-  const LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
+  LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
+  if (value_cv_folds > 0) options.value_cv_folds = value_cv_folds;
+  if (update_value_basis_ratio >= 0) options.update_value_basis_ratio = update_value_basis_ratio;
   int transitions = 0, dual_dim = 0;
   double dual_seconds = 0, hyper_seconds = 0;
   bool feasible = true;
@@ -104,6 +114,10 @@ BENCHMARK(BM_Update)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+void BM_UpdateOnSearchBasis(benchmark::State& state) { RunUpdates(state, false, false, 0, 0.0); }
+BENCHMARK(BM_UpdateOnSearchBasis)->Args({1500, 500})->Args({20000, 500})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_UpdateWithHyperparameters(benchmark::State& state) { RunUpdates(state, true, true); }
 BENCHMARK(BM_UpdateWithHyperparameters)->Args({1500, 500})->Unit(benchmark::kMillisecond)
     ->UseRealTime();
@@ -111,6 +125,12 @@ BENCHMARK(BM_UpdateWithHyperparameters)->Args({1500, 500})->Unit(benchmark::kMil
 void BM_UpdateWithHyperparametersCold(benchmark::State& state) { RunUpdates(state, true); }
 BENCHMARK(BM_UpdateWithHyperparametersCold)->Args({1500, 500})->Unit(benchmark::kMillisecond)
     ->UseRealTime();
+
+void BM_UpdateWithValueCvFolds(benchmark::State& state) {
+  RunUpdates(state, true, true, static_cast<int>(state.range(2)));
+}
+BENCHMARK(BM_UpdateWithValueCvFolds)->Args({1500, 500, 2})->Args({1500, 500, 10})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_PolicySample(benchmark::State& state) {
   // A policy with random weights and a random dense Cholesky factor; input dims are
