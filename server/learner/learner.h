@@ -133,7 +133,7 @@ struct LearnerOptions {
   // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs already
   // overfits at bandwidths where one fitted to the 30 the update uses does not, so two folds
   // lean towards smooth V. k folds train on (k - 1)/k of the window, at about k/2 times the
-  // cost of V's search (or more: the robot's joint-state config's first updates took 30-50
+  // cost of V's search (or more: the robot's joint-state config's first updates took 30-45
   // times as long with 10). 10 measured better than 2 from uniform pendulum starts on three
   // seed sets and no worse on the other experiments, but is not the default because of that
   // cost (README, results/STUDIES.md).
