@@ -18,6 +18,7 @@
 //   BM_ReferenceGram/<n>/<L>              an n x L feature Gram (Phi^T Phi): the machine's
 //                                         speed at the learner's dominant primitive, as a
 //                                         baseline to quote the others against
+#include <functional>
 #include <map>
 #include <memory>
 #include <utility>
@@ -68,13 +69,12 @@ LearnerOptions PendulumOptions(int num_features, bool search) {
   return o;
 }
 
-// value_cv_folds > 0 and update_value_basis_ratio >= 0 override the defaults.
-void RunUpdates(benchmark::State& state, bool search, bool warm = false, int value_cv_folds = 0,
-                double update_value_basis_ratio = -1) {
+// adjust, when given, changes the options away from their defaults before the learner is made.
+void RunUpdates(benchmark::State& state, bool search, bool warm = false,
+                const std::function<void(LearnerOptions&)>& adjust = nullptr) {
   const std::vector<Rollout>& window = PendulumWindow(static_cast<int>(state.range(0)));
   LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
-  if (value_cv_folds > 0) options.value_cv_folds = value_cv_folds;
-  if (update_value_basis_ratio >= 0) options.update_value_basis_ratio = update_value_basis_ratio;
+  if (adjust) adjust(options);
   int transitions = 0, dual_dim = 0;
   double dual_seconds = 0, hyper_seconds = 0;
   bool feasible = true;
@@ -114,7 +114,9 @@ BENCHMARK(BM_Update)
     ->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
-void BM_UpdateOnSearchBasis(benchmark::State& state) { RunUpdates(state, false, false, 0, 0.0); }
+void BM_UpdateOnSearchBasis(benchmark::State& state) {
+  RunUpdates(state, false, false, [](LearnerOptions& o) { o.update_value_basis_ratio = 0.0; });
+}
 BENCHMARK(BM_UpdateOnSearchBasis)->Args({1500, 500})->Args({20000, 500})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
@@ -127,7 +129,8 @@ BENCHMARK(BM_UpdateWithHyperparametersCold)->Args({1500, 500})->Unit(benchmark::
     ->UseRealTime();
 
 void BM_UpdateWithValueCvFolds(benchmark::State& state) {
-  RunUpdates(state, true, true, static_cast<int>(state.range(2)));
+  const int folds = static_cast<int>(state.range(2));
+  RunUpdates(state, true, true, [folds](LearnerOptions& o) { o.value_cv_folds = folds; });
 }
 BENCHMARK(BM_UpdateWithValueCvFolds)->Args({1500, 500, 2})->Args({1500, 500, 10})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
