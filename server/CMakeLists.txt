@@ -13,6 +13,11 @@ add_library(reps_learner
   learner/kernel_path.cc
   learner/learner.cc)
 target_link_libraries(reps_learner PUBLIC reps_runtime Threads::Threads)
+# The malloc settings of the programs that run updates; its own target so that the daemon's
+# command line (reps_server_main) does not link the learner.
+add_library(reps_malloc_tuning learner/malloc_tuning.cc)
+target_include_directories(reps_malloc_tuning PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_malloc_tuning PUBLIC absl::status absl::strings)
 
 # --- server/service: the daemon's pieces (experiment configs, the SQLite store, the experiment
 # manager, the gRPC service) and the reps-server binary. Owned by the service work; the learner
@@ -38,7 +43,7 @@ target_link_libraries(reps_service
 # The command line of the daemon (flags, signals, port file), shared by reps-server and the
 # fake-learner test server in tests/service.
 add_library(reps_server_main service/server_main.cc)
-target_link_libraries(reps_server_main PUBLIC reps_service absl::flags absl::flags_parse
+target_link_libraries(reps_server_main PUBLIC reps_service reps_malloc_tuning absl::flags absl::flags_parse
   absl::flags_usage absl::flags_config)
 
 # The production updater (the Learner behind the PolicyUpdater interface) and the binary.

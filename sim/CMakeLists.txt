@@ -22,7 +22,7 @@ add_library(reps_experiment
 target_link_libraries(reps_experiment PUBLIC reps_sim reps_learner reps_plot)
 add_executable(reps-experiment reps_experiment_main.cc)
 # The binary (not the library) also links the robot bridge, to register --env=robot.
-target_link_libraries(reps-experiment PRIVATE reps_experiment reps_robot_bridge
+target_link_libraries(reps-experiment PRIVATE reps_experiment reps_robot_bridge reps_malloc_tuning
   absl::flags absl::flags_parse absl::flags_usage)
 
 # Simulator workers against a learner (sim/worker.h), the mean-policy evaluation, and the

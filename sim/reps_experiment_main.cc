@@ -18,6 +18,7 @@
 #include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
+#include "server/learner/malloc_tuning.h"
 #include "sim/experiment.h"
 #include "sim/experiment_csv.h"
 #include "sim/experiment_plots.h"
@@ -195,6 +196,11 @@ ABSL_FLAG(std::string, title, "", "Title of --plot. Empty: a description of the 
 ABSL_FLAG(std::vector<std::string>, csv_in, {},
           "Comma-separated CSVs written by --csv: plot them as one curve each into --plot "
           "instead of running anything.");
+ABSL_FLAG(int64_t, malloc_retain_mib, reps::kDefaultMallocRetainMib,
+          "glibc malloc: keep up to this many MiB of freed memory for reuse instead of "
+          "returning it to the kernel, and serve blocks up to 32 MiB from the heap; each update "
+          "then reuses its pages instead of faulting them in afresh (about 40% of an update's "
+          "time with the defaults, measured). 0: glibc's defaults.");
 ABSL_FLAG(std::vector<std::string>, labels, {},
           "Comma-separated legend labels for --csv_in, one per file. Default: the file names.");
 
@@ -596,5 +602,10 @@ int main(int argc, char** argv) {
   std::vector<char*> cargs;
   for (std::string& a : args) cargs.push_back(a.data());
   absl::ParseCommandLine(static_cast<int>(cargs.size()), cargs.data());
+  if (absl::Status s = reps::KeepFreedMemoryForReuse(absl::GetFlag(FLAGS_malloc_retain_mib));
+      !s.ok() && !absl::IsUnimplemented(s)) {
+    std::fprintf(stderr, "reps-experiment: %s\n", std::string(s.message()).c_str());
+    return 2;
+  }
   return reps::Run();
 }

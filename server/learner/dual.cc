@@ -214,6 +214,7 @@ ReducedRun SolveReduced(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& b
     return d;
   };
   double eta = eta0;
+  Eigen::MatrixXd weighted_rows;  // WeightedGramOfColumns' scratch, n x k, reused every step
   for (int round = 1; round <= options.max_outer_iterations; ++round) {
     run.iterations = round;
     // eta step (exact 1-D minimisation), warm-started from the previous eta.
@@ -234,7 +235,7 @@ ReducedRun SolveReduced(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& b
     for (int step = 0; step < options.newton_steps_per_round; ++step) {
       const Eigen::VectorXd mean_row = basis_design.transpose() * s.weights;
       grad = mean_row + 2.0 * l2 * beta;
-      Eigen::MatrixXd h = WeightedGramOfColumns(basis_design, s.weights);
+      Eigen::MatrixXd h = WeightedGramOfColumns(basis_design, s.weights, &weighted_rows);
       h.noalias() -= mean_row * mean_row.transpose();
       h /= eta;
       h.diagonal().array() += 2.0 * l2;

@@ -74,8 +74,13 @@ Eigen::MatrixXd GramOfColumns(const Eigen::MatrixXd& x) {
   return g;
 }
 
-Eigen::MatrixXd WeightedGramOfColumns(const Eigen::MatrixXd& x, const Eigen::VectorXd& w) {
-  const Eigen::MatrixXd xw = w.cwiseSqrt().asDiagonal() * x;
+Eigen::MatrixXd WeightedGramOfColumns(const Eigen::MatrixXd& x, const Eigen::VectorXd& w,
+                                      Eigen::MatrixXd* scratch) {
+  Eigen::MatrixXd local;
+  Eigen::MatrixXd& xw = scratch != nullptr ? *scratch : local;
+  xw.resize(x.rows(), x.cols());  // keeps the buffer when the shape is unchanged
+  const Eigen::VectorXd sw = w.cwiseSqrt();
+  for (Eigen::Index j = 0; j < x.cols(); ++j) xw.col(j) = x.col(j).cwiseProduct(sw);
   return GramOfColumns(xw);
 }
 

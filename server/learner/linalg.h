@@ -31,8 +31,11 @@ RangeEigen RangeEigenDecomposition(const Eigen::MatrixXd& gram, double rel_tol, 
 
 // G = X^T X (both triangles).
 Eigen::MatrixXd GramOfColumns(const Eigen::MatrixXd& x);
-// G = X^T diag(w) X.
-Eigen::MatrixXd WeightedGramOfColumns(const Eigen::MatrixXd& x, const Eigen::VectorXd& w);
+// G = X^T diag(w) X (w >= 0). `scratch`, when given, holds diag(sqrt w) X: repeated calls on
+// matrices of one shape (the dual's Newton steps) then reuse one n x k buffer instead of
+// allocating, and faulting in, a fresh one each time.
+Eigen::MatrixXd WeightedGramOfColumns(const Eigen::MatrixXd& x, const Eigen::VectorXd& w,
+                                      Eigen::MatrixXd* scratch = nullptr);
 
 }  // namespace reps
 

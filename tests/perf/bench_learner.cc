@@ -18,6 +18,8 @@
 //   BM_ReferenceGram/<n>/<L>              an n x L feature Gram (Phi^T Phi): the machine's
 //                                         speed at the learner's dominant primitive, as a
 //                                         baseline to quote the others against
+#include <cstdio>
+#include <cstdlib>
 #include <functional>
 #include <map>
 #include <memory>
@@ -28,6 +30,7 @@
 #include "client/runtime/gaussian_policy.h"
 #include "server/learner/learner.h"
 #include "server/learner/linalg.h"
+#include "server/learner/malloc_tuning.h"
 #include "sim/environments.h"
 #include "sim/rollout_loop.h"
 
@@ -75,7 +78,7 @@ void RunUpdates(benchmark::State& state, bool search, bool warm = false,
   const std::vector<Rollout>& window = PendulumWindow(static_cast<int>(state.range(0)));
   LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
   if (adjust) adjust(options);
-  int transitions = 0, dual_dim = 0;
+  int transitions = 0, dual_dim = 0, dual_rounds = 0, dual_newton = 0;
   double dual_seconds = 0, hyper_seconds = 0;
   bool feasible = true;
   for (auto _ : state) {
@@ -93,6 +96,8 @@ void RunUpdates(benchmark::State& state, bool search, bool warm = false,
     benchmark::DoNotOptimize(result->policy);
     transitions = result->diagnostics.num_transitions;
     dual_dim = result->diagnostics.dual.reduced_dimension;
+    dual_rounds = result->diagnostics.dual.iterations;
+    dual_newton = result->diagnostics.dual.newton_steps;
     dual_seconds = result->diagnostics.seconds.dual;
     hyper_seconds = result->diagnostics.seconds.hyperparameters;
     feasible = feasible && result->diagnostics.dual.feasible;
@@ -100,6 +105,8 @@ void RunUpdates(benchmark::State& state, bool search, bool warm = false,
   state.counters["n"] = transitions;
   state.counters["dual_dim"] = dual_dim;
   state.counters["dual_s"] = dual_seconds;
+  state.counters["dual_rounds"] = dual_rounds;
+  state.counters["dual_newton"] = dual_newton;
   state.counters["search_s"] = hyper_seconds;
   state.counters["feasible"] = feasible;
 }
@@ -178,4 +185,19 @@ BENCHMARK(BM_ReferenceGram)->Args({1500, 500})->Unit(benchmark::kMillisecond)->U
 }  // namespace
 }  // namespace reps
 
-BENCHMARK_MAIN();
+// The malloc settings of reps-server and reps-experiment (server/learner/malloc_tuning.h), so
+// that the figures are those of the programs that run updates. REPS_BENCH_MALLOC_RETAIN_MIB=0
+// measures with glibc's defaults instead.
+int main(int argc, char** argv) {
+  int64_t retain = reps::kDefaultMallocRetainMib;
+  if (const char* env = std::getenv("REPS_BENCH_MALLOC_RETAIN_MIB")) retain = std::atoll(env);
+  if (absl::Status s = reps::KeepFreedMemoryForReuse(retain); !s.ok()) {
+    std::fprintf(stderr, "bench_learner: %s\n", std::string(s.message()).c_str());
+    return 2;
+  }
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  return 0;
+}

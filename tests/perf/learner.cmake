@@ -1,3 +1,3 @@
 reps_add_benchmark(bench_learner
   SOURCES bench_learner.cc
-  LIBS reps_learner reps_sim)
+  LIBS reps_learner reps_sim reps_malloc_tuning)

@@ -10,4 +10,5 @@ reps_add_test(reps_learner_test
     learner/search_test.cc
     learner/paths_test.cc
     learner/learner_test.cc
-  LIBS reps_learner LABELS learner)
+    learner/malloc_tuning_test.cc
+  LIBS reps_learner reps_malloc_tuning LABELS learner)

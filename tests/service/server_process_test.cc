@@ -212,7 +212,8 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
   EXPECT_THAT(help, HasSubstr(": the NP-REPS learning service"));
   for (const char* flag : {"--listen", "--data_dir", "--experiments", "--tls_cert", "--tls_key",
                            "--tokens_file", "--max_message_bytes", "--metrics_port",
-                           "--metrics_host", "--port_file", "--shutdown_grace"}) {
+                           "--metrics_host", "--port_file", "--malloc_retain_mib",
+                           "--shutdown_grace"}) {
     EXPECT_THAT(help, HasSubstr(absl::StrCat(flag, " ("))) << help;  // the flag's own entry
   }
 }
@@ -223,6 +224,14 @@ TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
                              "--tls_cert=/nonexistent/cert.pem"});
   EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
   EXPECT_THAT(server.log(), HasSubstr("tls_cert and tls_key: give both"));
+}
+
+TEST(ServerProcessTest, RefusesANegativeMallocRetention) {
+  TempDir dir;
+  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                             "--malloc_retain_mib=-5"});
+  EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
+  EXPECT_THAT(server.log(), HasSubstr("malloc_retain_mib must be in [0, 2047] (MiB), got -5"));
 }
 
 }  // namespace

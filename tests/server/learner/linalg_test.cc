@@ -19,6 +19,29 @@ TEST(LinalgTest, GramOfColumnsEqualsDenseProduct) {
             1e-12);
 }
 
+TEST(LinalgTest, WeightedGramWithScratchMatchesWithoutAndReusesTheBuffer) {
+  Rng rng(11);
+  const Eigen::MatrixXd x = testing::RandomMatrix(50, 9, rng);
+  Eigen::MatrixXd scratch;
+  for (int call = 0; call < 3; ++call) {
+    const Eigen::VectorXd w = testing::RandomMatrix(50, 1, rng).cwiseAbs();
+    const Eigen::MatrixXd g = WeightedGramOfColumns(x, w, &scratch);
+    EXPECT_EQ(g, WeightedGramOfColumns(x, w)) << "call " << call;  // bit-identical
+    EXPECT_LT((g - x.transpose() * w.asDiagonal() * x).cwiseAbs().maxCoeff(), 1e-12);
+    ASSERT_EQ(scratch.rows(), 50);
+    ASSERT_EQ(scratch.cols(), 9);
+    const double* buffer = scratch.data();
+    (void)WeightedGramOfColumns(x, w, &scratch);
+    EXPECT_EQ(scratch.data(), buffer) << "same shape: the buffer is reused, not reallocated";
+  }
+  // A different shape resizes the scratch.
+  const Eigen::MatrixXd y = testing::RandomMatrix(20, 4, rng);
+  const Eigen::VectorXd v = Eigen::VectorXd::Ones(20);
+  EXPECT_LT((WeightedGramOfColumns(y, v, &scratch) - y.transpose() * y).cwiseAbs().maxCoeff(),
+            1e-12);
+  EXPECT_EQ(scratch.rows(), 20);
+}
+
 TEST(LinalgTest, PivotedCholeskyRecoversLowRankMatrixAndItsRank) {
   Rng rng(2);
   const Eigen::MatrixXd a = testing::RandomMatrix(40, 6, rng);

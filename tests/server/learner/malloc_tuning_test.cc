@@ -1,0 +1,45 @@
+#include "server/learner/malloc_tuning.h"
+
+#include <cstdlib>
+#include <cstring>
+
+#include "gtest/gtest.h"
+
+#if defined(__GLIBC__)
+#include <malloc.h>
+#endif
+
+namespace reps {
+namespace {
+
+TEST(MallocTuningTest, RejectsOutOfRangeValuesByName) {
+  for (int64_t bad : {int64_t{-1}, kMaxMallocRetainMib + 1}) {
+    const absl::Status s = KeepFreedMemoryForReuse(bad);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_NE(s.message().find("malloc_retain_mib"), absl::string_view::npos) << s;
+    EXPECT_NE(s.message().find(std::to_string(bad)), absl::string_view::npos) << s;
+  }
+  EXPECT_TRUE(KeepFreedMemoryForReuse(0).ok());  // glibc's defaults: nothing changed
+}
+
+#if defined(__GLIBC__)
+// With glibc's defaults an 8 MiB block is mmap'ed (threshold 128 KiB until a first free of a
+// larger mmap'ed block raises it); after the tuning it comes from the heap: the number of
+// mmap'ed blocks does not grow while it is held.
+TEST(MallocTuningTest, LargeBlocksComeFromTheHeapAfterTuning) {
+  ASSERT_TRUE(KeepFreedMemoryForReuse(kDefaultMallocRetainMib).ok());
+  constexpr std::size_t kBytes = 8u << 20;
+  const std::size_t mapped_before = mallinfo2().hblks;
+  char* block = static_cast<char*>(std::malloc(kBytes));
+  ASSERT_NE(block, nullptr);
+  std::memset(block, 1, kBytes);
+  EXPECT_EQ(mallinfo2().hblks, mapped_before) << "the 8 MiB block was mmap'ed";
+  std::free(block);
+  // Freed, it stays with the process for the next one (the heap top is not trimmed below
+  // the retained amount): the arena still holds at least that much free memory.
+  EXPECT_GE(mallinfo2().fordblks, kBytes);
+}
+#endif
+
+}  // namespace
+}  // namespace reps
