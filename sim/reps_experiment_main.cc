@@ -197,10 +197,10 @@ ABSL_FLAG(std::vector<std::string>, csv_in, {},
           "Comma-separated CSVs written by --csv: plot them as one curve each into --plot "
           "instead of running anything.");
 ABSL_FLAG(int64_t, malloc_retain_mib, reps::kDefaultMallocRetainMib,
-          "glibc malloc: keep up to this many MiB of freed memory for reuse instead of "
-          "returning it to the kernel, and serve blocks up to 32 MiB from the heap; each update "
-          "then reuses its pages instead of faulting them in afresh (about 40% of an update's "
-          "time with the defaults, measured). 0: glibc's defaults.");
+          "glibc malloc: serve every block from the heap, not mmap, and keep up to this many "
+          "MiB of freed memory for reuse instead of returning it to the kernel; each update then "
+          "reuses its pages instead of faulting them in afresh (40-55% of an update's time with "
+          "the defaults, measured). 0: glibc's defaults.");
 ABSL_FLAG(std::vector<std::string>, labels, {},
           "Comma-separated legend labels for --csv_in, one per file. Default: the file names.");
 

@@ -3,8 +3,9 @@
 // n x k design, the V features of every window state, the dual's weighted rows) many times.
 // With glibc's defaults, blocks above 128 KiB are mmap'ed and unmapped again, and the freed
 // top of the heap is returned to the kernel, so every update faults the same pages back in,
-// zero-filled by the kernel: measured 2026-12-18, BM_Update/1500/500 took 208 ms with the
-// defaults and 114-122 ms with these settings (the difference was page faults, in perf).
+// zero-filled by the kernel. Measured 2026-12-18 (perf showed the difference as page faults):
+// BM_Update/1500/500 208 ms with the defaults, 114-122 ms with large blocks from the heap;
+// BM_Update/20000/500, warm, 2.7 s with blocks above 32 MiB still mmap'ed, 1.26 s without.
 // Call once from main(), before starting threads; not a library side effect.
 #ifndef REPS_SERVER_LEARNER_MALLOC_TUNING_H_
 #define REPS_SERVER_LEARNER_MALLOC_TUNING_H_
@@ -15,11 +16,12 @@
 
 namespace reps {
 
-// Keeps up to `retain_mib` MiB of freed memory mapped for reuse (M_TRIM_THRESHOLD) and serves
-// blocks up to 32 MiB, glibc's largest allowed threshold, from the heap (M_MMAP_THRESHOLD).
-// retain_mib = 0 leaves glibc's defaults untouched. The cost is resident memory: a process may
-// keep up to retain_mib MiB more than it uses. InvalidArgument outside [0, kMaxMallocRetainMib];
-// Unimplemented (and nothing changed) on a C library other than glibc.
+// Serves every block from the heap instead of mmap (M_MMAP_MAX = 0) and keeps up to
+// `retain_mib` MiB of freed memory at the heap's top for reuse (M_TRIM_THRESHOLD).
+// retain_mib = 0 leaves glibc's defaults untouched. The cost is resident memory: a process
+// keeps about its peak use (freed blocks inside the heap are reused, not returned) plus up to
+// retain_mib MiB. InvalidArgument outside [0, kMaxMallocRetainMib]; Unimplemented (and nothing
+// changed) on a C library other than glibc.
 absl::Status KeepFreedMemoryForReuse(int64_t retain_mib);
 
 // The default of the binaries' --malloc_retain_mib flags, and the largest value (mallopt

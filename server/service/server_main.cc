@@ -54,11 +54,11 @@ ABSL_FLAG(std::string, port_file, "",
           "If set, once listening write 'grpc=<host:port>' and 'metrics=<port or -1>' lines to "
           "this file (atomically, via rename), for scripts and tests.");
 ABSL_FLAG(int64_t, malloc_retain_mib, reps::kDefaultMallocRetainMib,
-          "glibc malloc: keep up to this many MiB of freed memory for reuse instead of "
-          "returning it to the kernel, and serve blocks up to 32 MiB from the heap; each update "
-          "then reuses its pages instead of faulting them in afresh (about 40% of an update's "
-          "time with the defaults, measured). The cost: resident memory up to this much above "
-          "what is in use. 0: glibc's defaults.");
+          "glibc malloc: serve every block from the heap, not mmap, and keep up to this many "
+          "MiB of freed memory for reuse instead of returning it to the kernel; each update then "
+          "reuses its pages instead of faulting them in afresh (40-55% of an update's time with "
+          "the defaults, measured). The cost: resident memory stays near its peak, plus up to "
+          "this much. 0: glibc's defaults.");
 ABSL_FLAG(absl::Duration, shutdown_grace, absl::Seconds(30),
           "On SIGTERM/SIGINT: how long to wait for running updates to finish and be stored "
           "before abandoning them (an abandoned update reruns after the next start).");

@@ -23,21 +23,23 @@ TEST(MallocTuningTest, RejectsOutOfRangeValuesByName) {
 }
 
 #if defined(__GLIBC__)
-// With glibc's defaults an 8 MiB block is mmap'ed (threshold 128 KiB until a first free of a
-// larger mmap'ed block raises it); after the tuning it comes from the heap: the number of
-// mmap'ed blocks does not grow while it is held.
+// With glibc's defaults an 8 MiB block is mmap'ed (the threshold is 128 KiB until a free of a
+// larger mmap'ed block raises it, to at most 32 MiB) and a 64 MiB one always; after the tuning
+// both come from the heap: the number of mmap'ed blocks does not grow while they are held.
 TEST(MallocTuningTest, LargeBlocksComeFromTheHeapAfterTuning) {
   ASSERT_TRUE(KeepFreedMemoryForReuse(kDefaultMallocRetainMib).ok());
-  constexpr std::size_t kBytes = 8u << 20;
-  const std::size_t mapped_before = mallinfo2().hblks;
-  char* block = static_cast<char*>(std::malloc(kBytes));
-  ASSERT_NE(block, nullptr);
-  std::memset(block, 1, kBytes);
-  EXPECT_EQ(mallinfo2().hblks, mapped_before) << "the 8 MiB block was mmap'ed";
-  std::free(block);
-  // Freed, it stays with the process for the next one (the heap top is not trimmed below
-  // the retained amount): the arena still holds at least that much free memory.
-  EXPECT_GE(mallinfo2().fordblks, kBytes);
+  for (std::size_t mib : {8u, 64u}) {
+    const std::size_t bytes = mib << 20;
+    const std::size_t mapped_before = mallinfo2().hblks;
+    char* block = static_cast<char*>(std::malloc(bytes));
+    ASSERT_NE(block, nullptr);
+    std::memset(block, 1, bytes);
+    EXPECT_EQ(mallinfo2().hblks, mapped_before) << "the " << mib << " MiB block was mmap'ed";
+    std::free(block);
+    // Freed, it stays with the process for the next one (the heap top is trimmed only beyond
+    // the retained amount): the arena holds at least that much free memory.
+    EXPECT_GE(mallinfo2().fordblks, bytes) << mib << " MiB";
+  }
 }
 #endif
 
