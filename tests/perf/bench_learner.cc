@@ -79,8 +79,13 @@ void RunUpdates(benchmark::State& state, bool search, bool warm = false,
   LearnerOptions options = PendulumOptions(static_cast<int>(state.range(1)), search);
   if (adjust) adjust(options);
   int transitions = 0, dual_dim = 0, dual_rounds = 0, dual_newton = 0;
-  double dual_seconds = 0, hyper_seconds = 0;
+  double dual_seconds = 0, hyper_seconds = 0, design_seconds = 0, policy_seconds = 0;
   bool feasible = true;
+  // One untimed update first: the process heap is then as a running daemon's is after its
+  // first update (main() applies reps-server's malloc settings, which keep freed memory for
+  // reuse). Without it, a benchmark of one iteration (n = 20000) would time the one-off cost
+  // of faulting in every page of the update's matrices.
+  if (auto warm_up = Learner::Create(options); warm_up.ok()) (void)warm_up->Update(window);
   for (auto _ : state) {
     // A fresh learner each time: no warm start from a previous identical update. The warm
     // variant first updates on another window (untimed), as the previous iteration would.
@@ -99,12 +104,16 @@ void RunUpdates(benchmark::State& state, bool search, bool warm = false,
     dual_rounds = result->diagnostics.dual.iterations;
     dual_newton = result->diagnostics.dual.newton_steps;
     dual_seconds = result->diagnostics.seconds.dual;
+    design_seconds = result->diagnostics.seconds.embedding;
+    policy_seconds = result->diagnostics.seconds.policy;
     hyper_seconds = result->diagnostics.seconds.hyperparameters;
     feasible = feasible && result->diagnostics.dual.feasible;
   }
   state.counters["n"] = transitions;
   state.counters["dual_dim"] = dual_dim;
   state.counters["dual_s"] = dual_seconds;
+  state.counters["design_s"] = design_seconds;  // V basis, embedding and Bellman design
+  state.counters["policy_s"] = policy_seconds;  // the final policy fit
   state.counters["dual_rounds"] = dual_rounds;
   state.counters["dual_newton"] = dual_newton;
   state.counters["search_s"] = hyper_seconds;
