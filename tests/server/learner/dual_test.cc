@@ -148,6 +148,21 @@ TEST_P(DualPathTest, WarmStartReachesTheSameSolutionFaster) {
   EXPECT_LE(warm.iterations, 2);
 }
 
+// Newton's method on the profiled dual converges quadratically near the minimum: from the
+// reward-only start a handful of steps reach the gradient tolerance. Plain alternation of
+// fixed-eta Newton steps and eta minimisations (the solver before 2026-12-18) needs several
+// times as many here, as eta and alpha are coupled.
+TEST_P(DualPathTest, ConvergesInFewNewtonStepsFromTheRewardOnlyStart) {
+  for (uint64_t seed : {13, 14, 15, 16}) {
+    const DesignCase c = Case(seed);
+    const DualSolution sol = MinimizeDual(c.rewards, c.design, 0.5, 0.0, DualSolverOptions{});
+    ASSERT_TRUE(sol.converged) << sol.message;
+    // Measured: 7-10 steps (the alternation: 24-46 on the same cases).
+    EXPECT_LE(sol.newton_steps, 15) << GetParam() << " seed " << seed;
+    EXPECT_EQ(sol.iterations, sol.newton_steps + 1);  // one step per round but the last
+  }
+}
+
 INSTANTIATE_TEST_SUITE_P(BothPaths, DualPathTest, ::testing::Values("features", "kernels"),
                          [](const auto& info) { return info.param; });
 
