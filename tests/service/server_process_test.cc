@@ -219,19 +219,20 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
 }
 
 TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
-  TempDir dir;
-  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
-                             "--tls_cert=/nonexistent/cert.pem"});
-  EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
-  EXPECT_THAT(server.log(), HasSubstr("tls_cert and tls_key: give both"));
-}
-
-TEST(ServerProcessTest, RefusesANegativeMallocRetention) {
-  TempDir dir;
-  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
-                             "--malloc_retain_mib=-5"});
-  EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
-  EXPECT_THAT(server.log(), HasSubstr("malloc_retain_mib must be in [0, 2047] (MiB), got -5"));
+  const struct {
+    const char* flag;
+    const char* message;
+  } cases[] = {
+      {"--tls_cert=/nonexistent/cert.pem", "tls_cert and tls_key: give both"},
+      {"--malloc_retain_mib=-5", "malloc_retain_mib must be in [0, 2047] (MiB), got -5"},
+  };
+  for (const auto& c : cases) {
+    TempDir dir;
+    ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                               c.flag});
+    EXPECT_NE(server.Wait(absl::Seconds(60)), 0) << c.flag;
+    EXPECT_THAT(server.log(), HasSubstr(c.message)) << c.flag;
+  }
 }
 
 }  // namespace
