@@ -2,6 +2,7 @@
 
 #include <cstdlib>
 #include <cstring>
+#include <thread>
 
 #include "gtest/gtest.h"
 
@@ -40,6 +41,23 @@ TEST(MallocTuningTest, LargeBlocksComeFromTheHeapAfterTuning) {
     // the retained amount): the arena holds at least that much free memory.
     EXPECT_GE(mallinfo2().fordblks, bytes) << mib << " MiB";
   }
+}
+
+// The service runs updates on learner threads, whose arenas' heaps are at most 64 MiB; with
+// mmap off a larger block must still be served (glibc retries in the main arena).
+TEST(MallocTuningTest, ThreadsStillGetBlocksLargerThanAnArenaHeap) {
+  ASSERT_TRUE(KeepFreedMemoryForReuse(kDefaultMallocRetainMib).ok());
+  bool ok = false;
+  std::thread worker([&ok] {
+    constexpr std::size_t kBytes = 200u << 20;
+    char* block = static_cast<char*>(std::malloc(kBytes));
+    if (block == nullptr) return;
+    std::memset(block, 1, kBytes);
+    ok = block[kBytes - 1] == 1;
+    std::free(block);
+  });
+  worker.join();
+  EXPECT_TRUE(ok) << "a 200 MiB block on a thread";
 }
 #endif
 
