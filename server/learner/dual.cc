@@ -165,6 +165,14 @@ absl::Status DualSolverOptions::Validate() const {
     return absl::InvalidArgumentError(absl::StrCat(
         "dual.max_outer_iterations must be >= 1, got ", max_outer_iterations));
   }
+  if (max_profiled_steps < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("dual.max_profiled_steps must be >= 0, got ", max_profiled_steps));
+  }
+  if (newton_steps_per_round < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "dual.newton_steps_per_round must be >= 1, got ", newton_steps_per_round));
+  }
   if (!positive(eta_min) || !positive(eta_max) || !(eta_min < eta_max)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "dual.eta_min and dual.eta_max must satisfy 0 < eta_min < eta_max, got ", eta_min,
@@ -186,15 +194,22 @@ absl::Status DualSolverOptions::Validate() const {
 namespace {
 
 // The reduced problem, delta = r + B beta with |alpha| = |beta|, by the coordinate descent of
-// Sec. 2.2 with the Newton step on beta aware of eta's response. Each round minimises eta
-// exactly (SolveEta, warm-started) and takes one damped Newton step on beta for the profiled
-// function g(beta) = min_eta G(eta, beta). By the envelope theorem its gradient is G_beta at
-// eta*(beta); its Hessian is the Schur complement G_bb - G_be G_eb / G_ee of App. A's blocks
-// (at a bound of [eta_min, eta_max] eta does not respond, and G_bb alone is used). The line
-// search re-minimises eta at every trial point. Plain alternation (fixed-eta Newton steps,
-// then eta) zig-zags when eta and beta are coupled, as they are here: on the pendulum
-// benchmark (n = 1514, 207 directions) it took 20 Newton steps where this takes 7, to the same
-// gradient tolerance.
+// Sec. 2.2 in two phases.
+//
+// 1. Up to max_profiled_steps rounds of Newton's method on the profiled dual
+//    g(beta) = min_eta G(eta, beta): each round minimises eta exactly (SolveEta, warm-started)
+//    and takes one damped Newton step on beta. By the envelope theorem g's gradient is G_beta
+//    at eta*(beta); its Hessian is the Schur complement G_bb - G_be G_eb / G_ee of App. A's
+//    blocks (at a bound of [eta_min, eta_max] eta does not respond, and G_bb alone is used).
+//    The line search re-minimises eta at every trial point. Plain alternation zig-zags when
+//    eta and beta are coupled, as they usually are: on the pendulum benchmark (n = 1514, 207
+//    directions) it took 20 Newton steps where this takes 7, to the same tolerance.
+// 2. If that has not converged, the plain alternation from where it stopped: an exact eta step,
+//    then up to newton_steps_per_round Newton steps on beta at that fixed eta. This is the
+//    phase that finishes when the KL bound does not bind (a large epsilon, e.g. 5 on the
+//    pendulum): the minimum is then at eta -> 0, where g is nearly piecewise linear and the
+//    profiled steps crawl while eta hovers just above eta_min; at eta = eta_min exactly the
+//    fixed-eta problem is smooth at that scale and Newton converges.
 struct ReducedRun {
   double eta = 0;
   Eigen::VectorXd beta;
@@ -202,99 +217,166 @@ struct ReducedRun {
   bool finite = true;
   int iterations = 0;
   int newton_steps = 0;
+  int profiled_steps = 0;  // of newton_steps, in phase 1
 };
 
-ReducedRun SolveReduced(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& basis_design,
-                        double epsilon, double l2, const DualSolverOptions& options, double eta0,
-                        Eigen::VectorXd beta) {
-  ReducedRun run;
-  const Eigen::Index k = basis_design.cols();
-  const double row_scale =
-      k > 0 ? std::sqrt(basis_design.rowwise().squaredNorm().mean()) : 1.0;
-  auto deltas = [&](const Eigen::VectorXd& b) {
-    Eigen::VectorXd d = rewards;
-    if (k > 0) d.noalias() += basis_design * b;
-    return d;
-  };
-  Eigen::VectorXd delta = deltas(beta);
-  double eta = SolveEta(delta, epsilon, options.eta_min, options.eta_max, eta0);
-  Eigen::MatrixXd weighted_rows;  // WeightedGramOfColumns' scratch, n x k, reused every step
-  for (int round = 1; round <= options.max_outer_iterations; ++round) {
-    run.iterations = round;
-    const SoftmaxStats s = Stats(delta, eta);
-    const Eigen::VectorXd mean_row = basis_design.transpose() * s.weights;  // sum_i w_i B_i
-    const Eigen::VectorXd grad = mean_row + 2.0 * l2 * beta;
-    run.grad_rel = k > 0 ? grad.norm() / row_scale : 0.0;
-    if (!std::isfinite(run.grad_rel) || !std::isfinite(eta)) {
-      run.finite = false;
-      break;
+// p = -(H + mu I)^{-1} grad with the smallest Levenberg damping mu (from 1e-10 of H's mean
+// diagonal, times 100 per attempt) for which the Cholesky succeeds: H is only positive
+// semi-definite where the weighted samples do not span all directions (and a Schur complement
+// may round to slightly indefinite). Empty if no damping works.
+Eigen::VectorXd DampedNewtonStep(const Eigen::MatrixXd& h, const Eigen::VectorXd& grad) {
+  const Eigen::Index k = h.rows();
+  double mu = 1e-10 * std::max(h.trace() / static_cast<double>(k), 1e-300);
+  for (int attempt = 0; attempt < 20; ++attempt) {
+    Eigen::MatrixXd hd = h;
+    hd.diagonal().array() += mu;
+    Eigen::LLT<Eigen::MatrixXd> llt(hd);
+    if (llt.info() == Eigen::Success) {
+      Eigen::VectorXd p = -llt.solve(grad);
+      if (p.allFinite()) return p;
     }
-    if (run.grad_rel <= options.gradient_tolerance) break;
+    mu *= 100.0;
+  }
+  return Eigen::VectorXd();
+}
+
+class ReducedSolver {
+ public:
+  ReducedSolver(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& basis_design,
+                double epsilon, double l2, const DualSolverOptions& options)
+      : rewards_(rewards), b_(basis_design), epsilon_(epsilon), l2_(l2), options_(options),
+        k_(basis_design.cols()),
+        row_scale_(k_ > 0 ? std::sqrt(basis_design.rowwise().squaredNorm().mean()) : 1.0) {}
+
+  ReducedRun Run(double eta0, Eigen::VectorXd beta) {
+    run_ = ReducedRun{};
+    beta_ = std::move(beta);
+    delta_ = Deltas(beta_);
+    eta_ = eta0;
+    bool done = false;
+    for (int step = 0; step < options_.max_profiled_steps && !done; ++step) {
+      if (step == 0) eta_ = Eta(delta_, eta_);
+      if (Check()) {
+        done = true;
+      } else if (!ProfiledStep()) {
+        break;  // no descent along the profiled step: phase 2 takes over
+      }
+    }
+    for (int round = 0; round < options_.max_outer_iterations && !done; ++round) {
+      eta_ = Eta(delta_, eta_);
+      if (Check()) break;
+      for (int step = 0; step < options_.newton_steps_per_round; ++step) {
+        if (!FixedEtaStep()) break;
+        if (GradRel(Stats(delta_, eta_)) <= 0.1 * options_.gradient_tolerance) break;
+      }
+    }
+    run_.eta = eta_;
+    run_.beta = std::move(beta_);
+    return run_;
+  }
+
+ private:
+  Eigen::VectorXd Deltas(const Eigen::VectorXd& beta) const {
+    Eigen::VectorXd d = rewards_;
+    if (k_ > 0) d.noalias() += b_ * beta;
+    return d;
+  }
+  double Eta(const Eigen::VectorXd& delta, double guess) const {
+    return SolveEta(delta, epsilon_, options_.eta_min, options_.eta_max, guess);
+  }
+  Eigen::VectorXd Gradient(const SoftmaxStats& s) const {
+    return b_.transpose() * s.weights + 2.0 * l2_ * beta_;
+  }
+  double GradRel(const SoftmaxStats& s) const {
+    return k_ > 0 ? Gradient(s).norm() / row_scale_ : 0.0;
+  }
+  // A new round at (beta, eta): true when it should stop (converged, non-finite, or the
+  // unbounded dual's signature).
+  bool Check() {
+    ++run_.iterations;
+    const SoftmaxStats s = Stats(delta_, eta_);
+    run_.grad_rel = GradRel(s);
+    if (!std::isfinite(run_.grad_rel) || !std::isfinite(eta_)) {
+      run_.finite = false;
+      return true;
+    }
+    if (run_.grad_rel <= options_.gradient_tolerance) return true;
     // An unbounded dual (primal infeasible) shows as eta pinned at its upper bound while the
     // weights stay concentrated: the Bellman errors have grown without bound.
-    if (eta >= options.eta_max && s.kl > epsilon * (1.0 + options.kl_tolerance)) break;
-    // Hessian of the profiled g: G_bb - G_be G_eb / G_ee (App. A's blocks), with
-    // G_bb = (B^T W B - m m^T) / eta, G_be = -B^T (w o (delta - mean)) / eta^2 and
-    // G_ee = Var_w(delta) / eta^3. At a bound of eta's interval eta does not respond.
-    Eigen::MatrixXd h = WeightedGramOfColumns(basis_design, s.weights, &weighted_rows);
+    return eta_ >= options_.eta_max && s.kl > epsilon_ * (1.0 + options_.kl_tolerance);
+  }
+  // G_bb without the l2 term: (B^T W B - m m^T) / eta, App. A's alpha block.
+  Eigen::MatrixXd AlphaBlock(const SoftmaxStats& s, const Eigen::VectorXd& mean_row) {
+    Eigen::MatrixXd h = WeightedGramOfColumns(b_, s.weights, &weighted_rows_);
     h.noalias() -= mean_row * mean_row.transpose();
-    h /= eta;
-    const bool eta_interior = eta > options.eta_min && eta < options.eta_max;
-    if (eta_interior && s.var_delta > 0.0) {
+    h /= eta_;
+    return h;
+  }
+  // Armijo backtracking from (beta, delta, eta) along p; `profiled` re-minimises eta at each
+  // trial point, otherwise eta stays fixed. Moves and returns true on sufficient decrease.
+  bool LineSearch(const Eigen::VectorXd& p, const Eigen::VectorXd& grad, bool profiled) {
+    const double slope = grad.dot(p);
+    if (!(slope < 0.0)) return false;
+    const Eigen::VectorXd bp = b_ * p;
+    const double g0 = ValueAt(delta_, beta_.squaredNorm(), eta_, epsilon_, l2_);
+    double t = 1.0;
+    for (int ls = 0; ls < 40; ++ls, t *= 0.5) {
+      const Eigen::VectorXd trial_delta = delta_ + t * bp;
+      const Eigen::VectorXd trial_beta = beta_ + t * p;
+      const double trial_eta = profiled ? Eta(trial_delta, eta_) : eta_;
+      const double gt = ValueAt(trial_delta, trial_beta.squaredNorm(), trial_eta, epsilon_, l2_);
+      if (std::isfinite(gt) && gt <= g0 + 1e-4 * t * slope) {
+        beta_ = trial_beta;
+        eta_ = trial_eta;
+        delta_ = Deltas(beta_);  // exact, not accumulated along the steps
+        return true;
+      }
+    }
+    return false;
+  }
+  bool ProfiledStep() {
+    const SoftmaxStats s = Stats(delta_, eta_);
+    const Eigen::VectorXd mean_row = b_.transpose() * s.weights;  // sum_i w_i B_i
+    const Eigen::VectorXd grad = mean_row + 2.0 * l2_ * beta_;
+    Eigen::MatrixXd h = AlphaBlock(s, mean_row);
+    if (eta_ > options_.eta_min && eta_ < options_.eta_max && s.var_delta > 0.0) {
+      // G_be = -B^T (w o (delta - mean)) / eta^2, G_ee = Var_w(delta) / eta^3.
       const Eigen::VectorXd g_be =
-          (basis_design.transpose() *
-           s.weights.cwiseProduct((delta.array() - s.mean_delta).matrix())) /
-          (-eta * eta);
-      const double g_ee = s.var_delta / (eta * eta * eta);
+          (b_.transpose() * s.weights.cwiseProduct((delta_.array() - s.mean_delta).matrix())) /
+          (-eta_ * eta_);
+      const double g_ee = s.var_delta / (eta_ * eta_ * eta_);
       h.noalias() -= g_be * (g_be.transpose() / g_ee);
     }
-    h.diagonal().array() += 2.0 * l2;
-    // Levenberg damping keeps the step defined where the weighted samples do not span all
-    // directions (H is only positive semi-definite, and the Schur complement may round to
-    // slightly indefinite).
-    double mu = 1e-10 * std::max(h.trace() / static_cast<double>(k), 1e-300);
-    Eigen::VectorXd p;
-    for (int attempt = 0; attempt < 20; ++attempt) {
-      Eigen::MatrixXd hd = h;
-      hd.diagonal().array() += mu;
-      Eigen::LLT<Eigen::MatrixXd> llt(hd);
-      if (llt.info() == Eigen::Success) {
-        p = -llt.solve(grad);
-        if (p.allFinite()) break;
-      }
-      mu *= 100.0;
-    }
-    if (p.size() != k) break;
-    const double slope = grad.dot(p);  // d/dt g(beta + t p) at 0 (envelope theorem)
-    if (!(slope < 0.0)) break;
-    // Armijo backtracking on the profiled g: each trial re-minimises eta (O(n) per trial, as
-    // delta moves along B p).
-    const Eigen::VectorXd bp = basis_design * p;
-    const double g0 = ValueAt(delta, beta.squaredNorm(), eta, epsilon, l2);
-    double t = 1.0;
-    bool moved = false;
-    for (int ls = 0; ls < 40; ++ls) {
-      const Eigen::VectorXd trial_delta = delta + t * bp;
-      const Eigen::VectorXd trial_beta = beta + t * p;
-      const double trial_eta =
-          SolveEta(trial_delta, epsilon, options.eta_min, options.eta_max, eta);
-      const double gt = ValueAt(trial_delta, trial_beta.squaredNorm(), trial_eta, epsilon, l2);
-      if (std::isfinite(gt) && gt <= g0 + 1e-4 * t * slope) {
-        beta = trial_beta;
-        eta = trial_eta;
-        moved = true;
-        break;
-      }
-      t *= 0.5;
-    }
-    ++run.newton_steps;
-    if (!moved) break;
-    delta = deltas(beta);  // exact, not accumulated along the steps
+    h.diagonal().array() += 2.0 * l2_;
+    const Eigen::VectorXd p = DampedNewtonStep(h, grad);
+    if (p.size() != k_) return false;
+    ++run_.newton_steps;
+    ++run_.profiled_steps;
+    return LineSearch(p, grad, /*profiled=*/true);
   }
-  run.eta = eta;
-  run.beta = std::move(beta);
-  return run;
-}
+  bool FixedEtaStep() {
+    const SoftmaxStats s = Stats(delta_, eta_);
+    const Eigen::VectorXd mean_row = b_.transpose() * s.weights;
+    const Eigen::VectorXd grad = mean_row + 2.0 * l2_ * beta_;
+    Eigen::MatrixXd h = AlphaBlock(s, mean_row);
+    h.diagonal().array() += 2.0 * l2_;
+    const Eigen::VectorXd p = DampedNewtonStep(h, grad);
+    if (p.size() != k_) return false;
+    ++run_.newton_steps;
+    return LineSearch(p, grad, /*profiled=*/false);
+  }
+
+  const Eigen::VectorXd& rewards_;
+  const Eigen::MatrixXd& b_;
+  const double epsilon_, l2_;
+  const DualSolverOptions& options_;
+  const Eigen::Index k_;
+  const double row_scale_;
+  ReducedRun run_;
+  Eigen::VectorXd beta_, delta_;
+  double eta_ = 0.0;
+  Eigen::MatrixXd weighted_rows_;  // WeightedGramOfColumns' scratch, n x k, reused every step
+};
 
 }  // namespace
 
@@ -348,13 +430,18 @@ DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd&
     while (k < eigenvalues.size() && eigenvalues(k) > tolerances[attempt] * lambda_max) ++k;
     if (k == previous_k) continue;  // same subspace as the last attempt
     previous_k = k;
-    const ReducedRun run = SolveReduced(rewards, basis_design.leftCols(k), epsilon, l2, options, eta0,
-                     attempt == 0 ? Eigen::VectorXd(beta0.head(k)) : Eigen::VectorXd::Zero(k));
+    const Eigen::MatrixXd truncated =
+        k < basis_design.cols() ? Eigen::MatrixXd(basis_design.leftCols(k)) : Eigen::MatrixXd();
+    ReducedSolver solver(rewards, k < basis_design.cols() ? truncated : basis_design, epsilon, l2,
+                         options);
+    const ReducedRun run =
+        solver.Run(eta0, attempt == 0 ? Eigen::VectorXd(beta0.head(k)) : Eigen::VectorXd::Zero(k));
     sol = DualSolution{};
     sol.reduced_dimension = static_cast<int>(k);
     sol.rank_tolerance_used = tolerances[attempt];
     sol.iterations = run.iterations;
     sol.newton_steps = run.newton_steps;
+    sol.profiled_steps = run.profiled_steps;
     sol.eta = run.eta;
     sol.alpha = m > 0 ? Eigen::VectorXd(to_alpha.leftCols(k) * run.beta) : Eigen::VectorXd();
     sol.delta = rewards;

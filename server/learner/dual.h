@@ -1,5 +1,5 @@
 // The NP-REPS dual (Eq. 11-12, App. A) and its minimisation by the paper's coordinate descent
-// (Sec. 2.2; the alpha steps are Newton steps that account for eta's response, see dual.cc):
+// (Sec. 2.2; first with alpha steps that account for eta's response, see dual.cc):
 // g(eta, alpha) = eta eps + eta log(1/n sum_i exp(delta_i / eta)) + l2 |alpha|^2,
 // with Bellman errors delta = r + D alpha for a design matrix D (n x m) built by either path
 // (features: D = gamma Z'_pred + (1 - gamma) 1 mu_1^T - Z; kernels: Eq. 12/14 in kernel form).
@@ -51,8 +51,12 @@ struct DualSolverOptions {
   double kl_tolerance = 0.01;         // success needs |KL - eps| <= kl_tolerance * eps
   double gradient_tolerance = 1e-6;   // |grad_alpha| <= tol x RMS row norm of the design
   double usable_gradient_tolerance = 1e-3;  // looser bound for a not fully converged solution
-  // Coordinate-descent rounds: an eta minimisation and one Newton step on alpha each.
+  // Phase 1 (dual.cc): Newton steps on the dual with eta minimised out, one per round.
+  int max_profiled_steps = 15;
+  // Phase 2, if phase 1 has not converged: rounds of an eta step and up to
+  // newton_steps_per_round Newton steps on alpha at that fixed eta.
   int max_outer_iterations = 100;
+  int newton_steps_per_round = 4;
   double eta_min = 1e-8;              // bounds of the 1-D minimisation on log eta
   double eta_max = 1e8;
   // Directions of alpha along which the squared singular value of the design is below
@@ -78,7 +82,8 @@ struct DualSolution {
   double ess = 0;          // effective sample size of the weights
   double gradient_norm = 0;  // relative |grad_alpha| at the solution
   int iterations = 0;      // coordinate-descent rounds used
-  int newton_steps = 0;    // Newton steps on alpha in total (one per round but the last)
+  int newton_steps = 0;    // Newton steps on alpha in total
+  int profiled_steps = 0;  // of those, steps with eta minimised out (phase 1)
   int reduced_dimension = 0;  // dimension actually optimised after the rank reduction
   double rank_tolerance_used = 0;  // the eigenvalue-ratio cut-off of that reduction
 };

@@ -157,14 +157,49 @@ TEST_P(DualPathTest, ConvergesInFewNewtonStepsFromTheRewardOnlyStart) {
     const DesignCase c = Case(seed);
     const DualSolution sol = MinimizeDual(c.rewards, c.design, 0.5, 0.0, DualSolverOptions{});
     ASSERT_TRUE(sol.converged) << sol.message;
-    // Measured: 7-10 steps (the alternation: 24-46 on the same cases).
+    // Measured: 7-10 steps (the plain alternation: 24-46 on the same cases).
     EXPECT_LE(sol.newton_steps, 15) << GetParam() << " seed " << seed;
+    EXPECT_EQ(sol.profiled_steps, sol.newton_steps);  // phase 1 only
     EXPECT_EQ(sol.iterations, sol.newton_steps + 1);  // one step per round but the last
   }
 }
 
 INSTANTIATE_TEST_SUITE_P(BothPaths, DualPathTest, ::testing::Values("features", "kernels"),
                          [](const auto& info) { return info.param; });
+
+// With a large epsilon the KL bound need not bind: the minimum is at eta -> 0 (g tends to
+// max_i delta_i, a linear program in alpha), with KL below epsilon. The profiled Newton steps
+// crawl there (the dual is nearly piecewise linear); the solver's second phase, the plain
+// alternation, ends at eta_min. Without it this case stopped after 100 rounds at a relative
+// gradient of about 0.6, reported infeasible (the pendulum with epsilon = 5 did so in 197 of
+// 200 updates).
+TEST(DualTest, LargeEpsilonWhereTheKlBoundDoesNotBindEndsAtEtaMin) {
+  const DesignCase c = testing::FeatureDesignCase(16);
+  const double eps = 4.0;
+  const DualSolverOptions options;
+  const DualSolution sol = MinimizeDual(c.rewards, c.design, eps, 0.0, options);
+  ASSERT_TRUE(sol.feasible) << sol.message;
+  EXPECT_TRUE(sol.converged) << sol.message;
+  EXPECT_EQ(sol.eta, options.eta_min);
+  EXPECT_LT(sol.kl, 0.9 * eps);
+  EXPECT_EQ(sol.profiled_steps, options.max_profiled_steps) << "phase 1 ran out";
+  EXPECT_GT(sol.newton_steps, sol.profiled_steps) << "phase 2 finished";
+  // Optimal against perturbations of alpha, at eta_min and at larger eta.
+  const DualProblem dual(c.rewards, c.design, eps, 0.0);
+  EXPECT_NEAR(dual.Value(sol.eta, sol.alpha), sol.value, 1e-9 * std::abs(sol.value));
+  Rng rng(8);
+  for (int k = 0; k < 40; ++k) {
+    const double scale = (k % 4 + 1) * 0.02;
+    Eigen::VectorXd alpha_p = sol.alpha;
+    for (Eigen::Index j = 0; j < alpha_p.size(); ++j) {
+      alpha_p(j) += scale * (std::abs(sol.alpha(j)) + 1e-3) * rng.Normal();
+    }
+    for (double eta : {options.eta_min, 1e-4, 1e-1}) {
+      EXPECT_GE(dual.Value(eta, alpha_p), sol.value - 1e-9 * std::abs(sol.value))
+          << "perturbation " << k << " eta " << eta;
+    }
+  }
+}
 
 TEST(DualTest, RankReductionDoesNotChangeTheMinimum) {
   // D = A B has the row space of B: the minimum over alpha equals the minimum of the full-rank
