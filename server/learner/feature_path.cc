@@ -4,6 +4,8 @@
 // coarser PCA of Sec. 3.8).
 #include <cmath>
 #include <limits>
+#include <memory>
+#include <thread>
 #include <utility>
 
 #include "Eigen/Cholesky"
@@ -28,21 +30,30 @@ class FeaturePath : public LearnerPath {
 
   absl::StatusOr<Design> BuildDesign(const TransitionData& data,
                                      const HyperParameters& h) const override {
-    ASSIGN_OR_RETURN(ValueBasis vb, MakeValueBasis(data, h));
     ASSIGN_OR_RETURN(FeatureMap sa_map, StateActionMap(h));
-    // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'), streamed: one pass for
-    // Psi^T Psi and Psi^T Y', a solve, and a second pass for the predictions Psi W.
+    // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'): Psi^T Psi, Psi^T Y', a solve and
+    // the predictions Psi W. Psi and Psi^T Psi do not depend on V's basis, so a second thread
+    // computes them while this one builds the basis (the same numbers as in turn).
     const Eigen::MatrixXd sa = StateActions(data);
-    const Eigen::MatrixXd y_next = TransitionData::Rows(vb.y_all, data.next_row);
-    FeatureStats stats = AccumulateFeatureStats(sa_map, sa, Eigen::VectorXd(), y_next);
-    stats.gram.diagonal().array() += h.embedding_regularizer;
-    Eigen::LLT<Eigen::MatrixXd> llt(stats.gram);
+    std::unique_ptr<BlockFeatures> psi;
+    Eigen::MatrixXd psi_gram;
+    std::thread embedding_gram([&] {
+      psi = std::make_unique<BlockFeatures>(sa_map, sa, /*hold=*/true);
+      psi_gram = psi->Stats().gram;
+    });
+    absl::StatusOr<ValueBasis> value_basis = MakeValueBasis(data, h);
+    embedding_gram.join();
+    if (!value_basis.ok()) return value_basis.status();
+    ValueBasis& vb = *value_basis;
+    psi_gram.diagonal().array() += h.embedding_regularizer;
+    Eigen::LLT<Eigen::MatrixXd> llt(psi_gram);
     if (llt.info() != Eigen::Success) {
       return absl::InternalError(absl::StrCat(
           "embedding: Cholesky of Psi^T Psi + l_C I failed (l_C = ", h.embedding_regularizer, ")"));
     }
-    Eigen::MatrixXd embedding_weights = llt.solve(stats.cross);  // L_sa x k
-    const Eigen::MatrixXd predicted = ProjectFeatures(sa_map, sa, embedding_weights);
+    Eigen::MatrixXd embedding_weights =
+        llt.solve(psi->Cross(TransitionData::Rows(vb.y_all, data.next_row)));  // L_sa x k
+    const Eigen::MatrixXd predicted = psi->Project(embedding_weights);
     Design d;
     d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted,
@@ -220,7 +231,9 @@ class FeaturePath : public LearnerPath {
                      FeatureMap::Create({settings_.periodic,
                                          ExpandGroups(h.value_bandwidths, settings_.groups),
                                          settings_.num_features_value, settings_.seed_value}));
-    const FeatureStats stats = AccumulateFeatureStats(map, data.all_states);
+    // Held when they fit: the Gram and the projection below both need them.
+    const BlockFeatures z(map, data.all_states, /*hold=*/true);
+    const FeatureStats stats = z.Stats();
     RangeEigen re;
     if (for_embedding_cv) {
       // The embedding objective weighs prediction errors by the Gram of all V features.
@@ -234,9 +247,9 @@ class FeaturePath : public LearnerPath {
       re = RangeEigenDecomposition(stats.gram - m * mean * mean.transpose(),
                                    settings_.value_basis_ratio, settings_.value_basis_components);
     }
-    ValueBasis vb{std::move(map), std::move(re.vectors), std::move(re.eigenvalues), {}};
-    vb.y_all = ProjectFeatures(vb.map, data.all_states, vb.projection);
-    return vb;
+    Eigen::MatrixXd y_all = z.Project(re.vectors);
+    return ValueBasis{std::move(map), std::move(re.vectors), std::move(re.eigenvalues),
+                      std::move(y_all)};
   }
 
   absl::StatusOr<FeatureMap> StateActionMap(const HyperParameters& h) const {

@@ -1,9 +1,14 @@
-// Sufficient statistics of random Fourier features computed block by block, so that the n x L
-// feature matrix of a window is never held in memory: Grams, weighted Grams, cross products
-// with targets and projections. Memory O(L^2 + L * targets); cost linear in n with a cache-
-// sized working set, which keeps large windows (20000 transitions) linear in time.
+// Sufficient statistics of random Fourier features computed block by block: Grams, weighted
+// Grams, cross products with targets and projections. Streamed (the default), the n x L feature
+// matrix of a window is never held in memory: memory O(L^2 + L * targets), cost linear in n with
+// a cache-sized working set, which keeps large windows (20000 transitions) linear in time.
+// BlockFeatures may instead hold the features when they are needed more than once and fit a
+// budget; it computes them in the same row blocks, so every result is bit-identical either way.
 #ifndef REPS_SERVER_LEARNER_FEATURE_STATS_H_
 #define REPS_SERVER_LEARNER_FEATURE_STATS_H_
+
+#include <cstdint>
+#include <vector>
 
 #include "Eigen/Core"
 #include "client/runtime/feature_map.h"
@@ -16,13 +21,43 @@ struct FeatureStats {
   Eigen::VectorXd sum;    // Z^T w (L)
 };
 
-// Statistics of the features z(x_i) of the rows of `inputs`, with per-row weights (empty:
-// all 1) and optional targets (rows aligned with the inputs; 0 columns: none).
+// The features z(x_i) of the rows of `inputs`, block by block. Holds them (n x L doubles) when
+// `hold` and n x L <= kMaxHeldFeatureValues; otherwise recomputes them on every use. Keeps
+// references to `map` and `inputs`, which must outlive it. Thread-compatible.
+class BlockFeatures {
+ public:
+  // 2^25 doubles = 256 MiB: n = 20000 with L = 1000 fits, so every window of the paper's
+  // experiments does.
+  static constexpr int64_t kMaxHeldFeatureValues = int64_t{1} << 25;
+
+  BlockFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs, bool hold);
+
+  bool held() const { return !held_.empty() || inputs_.rows() == 0; }
+  // Statistics with per-row weights (empty: all 1) and optional targets (rows aligned with the
+  // inputs; 0 columns: none).
+  FeatureStats Stats(const Eigen::VectorXd& weights = Eigen::VectorXd(),
+                     const Eigen::MatrixXd& targets = Eigen::MatrixXd()) const;
+  // Z^T T alone (the `cross` of Stats(empty, T)).
+  Eigen::MatrixXd Cross(const Eigen::MatrixXd& targets) const;
+  // Z P (n x P.cols()).
+  Eigen::MatrixXd Project(const Eigen::MatrixXd& projection) const;
+
+ private:
+  // f(begin, z): z the features of rows [begin, begin + z.rows()).
+  template <typename F>
+  void ForEachBlock(F&& f) const;
+
+  const FeatureMap& map_;
+  const Eigen::MatrixXd& inputs_;
+  std::vector<Eigen::MatrixXd> held_;  // the features of each row block, when held
+};
+
+// BlockFeatures(map, inputs, /*hold=*/false).Stats(weights, targets).
 FeatureStats AccumulateFeatureStats(const FeatureMap& map, const Eigen::MatrixXd& inputs,
                                     const Eigen::VectorXd& weights = Eigen::VectorXd(),
                                     const Eigen::MatrixXd& targets = Eigen::MatrixXd());
 
-// Z P for the rows of `inputs` (n x P.cols()), block by block.
+// BlockFeatures(map, inputs, /*hold=*/false).Project(projection).
 Eigen::MatrixXd ProjectFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs,
                                 const Eigen::MatrixXd& projection);
 
