@@ -199,8 +199,8 @@ ABSL_FLAG(std::vector<std::string>, csv_in, {},
 ABSL_FLAG(int64_t, malloc_retain_mib, reps::kDefaultMallocRetainMib,
           "glibc malloc: serve every block from the heap, not mmap, and keep up to this many "
           "MiB of freed memory for reuse instead of returning it to the kernel; each update then "
-          "reuses its pages instead of faulting them in afresh (40-55% of an update's time with "
-          "the defaults, measured). 0: glibc's defaults.");
+          "reuses its pages instead of faulting them in afresh (with the defaults an update took "
+          "1.7-1.9 times as long, measured). 0: glibc's defaults.");
 ABSL_FLAG(std::vector<std::string>, labels, {},
           "Comma-separated legend labels for --csv_in, one per file. Default: the file names.");
 

@@ -3,9 +3,10 @@
 // n x k design, the V features of every window state, the dual's weighted rows) many times.
 // With glibc's defaults, blocks above 128 KiB are mmap'ed and unmapped again, and the freed
 // top of the heap is returned to the kernel, so every update faults the same pages back in,
-// zero-filled by the kernel. Measured 2026-12-18 (perf showed the difference as page faults):
-// BM_Update/1500/500 208 ms with the defaults, 114-122 ms with large blocks from the heap;
-// BM_Update/20000/500, warm, 2.7 s with blocks above 32 MiB still mmap'ed, 1.26 s without.
+// zero-filled by the kernel (perf showed it as page faults). Measured 2026-12-18, same build:
+// BM_Update/1500/500 131 ms with glibc's defaults, 79 ms with these settings; /20000/500
+// 1608 ms and 862 ms. A 32 MiB mmap threshold alone was not enough at n = 20000 (2.7 s against
+// 1.26 s in an earlier build): the 37 MB design stays above it.
 // Call once from main(), before starting threads; not a library side effect.
 #ifndef REPS_SERVER_LEARNER_MALLOC_TUNING_H_
 #define REPS_SERVER_LEARNER_MALLOC_TUNING_H_
