@@ -258,7 +258,7 @@ class ReducedSolver {
       if (step == 0) eta_ = Eta(delta_, eta_);
       if (Check()) {
         done = true;
-      } else if (!ProfiledStep()) {
+      } else if (!NewtonStep(/*profiled=*/true)) {
         break;  // no descent along the profiled step: phase 2 takes over
       }
     }
@@ -266,8 +266,9 @@ class ReducedSolver {
       eta_ = Eta(delta_, eta_);
       if (Check()) break;
       for (int step = 0; step < options_.newton_steps_per_round; ++step) {
-        if (!FixedEtaStep()) break;
-        if (GradRel(Stats(delta_, eta_)) <= 0.1 * options_.gradient_tolerance) break;
+        if (!NewtonStep(/*profiled=*/false)) break;
+        Refresh();
+        if (GradRel() <= 0.1 * options_.gradient_tolerance) break;
       }
     }
     run_.eta = eta_;
@@ -284,18 +285,20 @@ class ReducedSolver {
   double Eta(const Eigen::VectorXd& delta, double guess) const {
     return SolveEta(delta, epsilon_, options_.eta_min, options_.eta_max, guess);
   }
-  Eigen::VectorXd Gradient(const SoftmaxStats& s) const {
-    return b_.transpose() * s.weights + 2.0 * l2_ * beta_;
+  // The softmax statistics and sum_i w_i B_i at the current (delta, eta). Check() and the
+  // steps' callers refresh them whenever beta or eta has moved; each step starts from them.
+  void Refresh() {
+    s_ = Stats(delta_, eta_);
+    mean_row_.noalias() = b_.transpose() * s_.weights;
   }
-  double GradRel(const SoftmaxStats& s) const {
-    return k_ > 0 ? Gradient(s).norm() / row_scale_ : 0.0;
-  }
+  Eigen::VectorXd Gradient() const { return mean_row_ + 2.0 * l2_ * beta_; }
+  double GradRel() const { return k_ > 0 ? Gradient().norm() / row_scale_ : 0.0; }
   // A new round at (beta, eta): true when it should stop (converged, non-finite, or the
   // unbounded dual's signature).
   bool Check() {
     ++run_.iterations;
-    const SoftmaxStats s = Stats(delta_, eta_);
-    run_.grad_rel = GradRel(s);
+    Refresh();
+    run_.grad_rel = GradRel();
     if (!std::isfinite(run_.grad_rel) || !std::isfinite(eta_)) {
       run_.finite = false;
       return true;
@@ -303,14 +306,7 @@ class ReducedSolver {
     if (run_.grad_rel <= options_.gradient_tolerance) return true;
     // An unbounded dual (primal infeasible) shows as eta pinned at its upper bound while the
     // weights stay concentrated: the Bellman errors have grown without bound.
-    return eta_ >= options_.eta_max && s.kl > epsilon_ * (1.0 + options_.kl_tolerance);
-  }
-  // G_bb without the l2 term: (B^T W B - m m^T) / eta, App. A's alpha block.
-  Eigen::MatrixXd AlphaBlock(const SoftmaxStats& s, const Eigen::VectorXd& mean_row) {
-    Eigen::MatrixXd h = WeightedGramOfColumns(b_, s.weights, &weighted_rows_);
-    h.noalias() -= mean_row * mean_row.transpose();
-    h /= eta_;
-    return h;
+    return eta_ >= options_.eta_max && s_.kl > epsilon_ * (1.0 + options_.kl_tolerance);
   }
   // Armijo backtracking from (beta, delta, eta) along p; `profiled` re-minimises eta at each
   // trial point, otherwise eta stays fixed. Moves and returns true on sufficient decrease.
@@ -334,36 +330,30 @@ class ReducedSolver {
     }
     return false;
   }
-  bool ProfiledStep() {
-    const SoftmaxStats s = Stats(delta_, eta_);
-    const Eigen::VectorXd mean_row = b_.transpose() * s.weights;  // sum_i w_i B_i
-    const Eigen::VectorXd grad = mean_row + 2.0 * l2_ * beta_;
-    Eigen::MatrixXd h = AlphaBlock(s, mean_row);
-    if (eta_ > options_.eta_min && eta_ < options_.eta_max && s.var_delta > 0.0) {
+  // One damped Newton step on beta from the refreshed statistics. `profiled`: on g with eta
+  // minimised out, whose Hessian is G_bb - G_be G_eb / G_ee (App. A's blocks; G_bb alone at a
+  // bound of eta's interval, where eta does not respond), eta re-minimised along the line
+  // search; otherwise at fixed eta, Hessian G_bb.
+  bool NewtonStep(bool profiled) {
+    const Eigen::VectorXd grad = Gradient();
+    // G_bb without the l2 term: (B^T W B - m m^T) / eta.
+    Eigen::MatrixXd h = WeightedGramOfColumns(b_, s_.weights, &weighted_rows_);
+    h.noalias() -= mean_row_ * mean_row_.transpose();
+    h /= eta_;
+    if (profiled && eta_ > options_.eta_min && eta_ < options_.eta_max && s_.var_delta > 0.0) {
       // G_be = -B^T (w o (delta - mean)) / eta^2, G_ee = Var_w(delta) / eta^3.
       const Eigen::VectorXd g_be =
-          (b_.transpose() * s.weights.cwiseProduct((delta_.array() - s.mean_delta).matrix())) /
+          (b_.transpose() * s_.weights.cwiseProduct((delta_.array() - s_.mean_delta).matrix())) /
           (-eta_ * eta_);
-      const double g_ee = s.var_delta / (eta_ * eta_ * eta_);
+      const double g_ee = s_.var_delta / (eta_ * eta_ * eta_);
       h.noalias() -= g_be * (g_be.transpose() / g_ee);
     }
     h.diagonal().array() += 2.0 * l2_;
     const Eigen::VectorXd p = DampedNewtonStep(h, grad);
     if (p.size() != k_) return false;
     ++run_.newton_steps;
-    ++run_.profiled_steps;
-    return LineSearch(p, grad, /*profiled=*/true);
-  }
-  bool FixedEtaStep() {
-    const SoftmaxStats s = Stats(delta_, eta_);
-    const Eigen::VectorXd mean_row = b_.transpose() * s.weights;
-    const Eigen::VectorXd grad = mean_row + 2.0 * l2_ * beta_;
-    Eigen::MatrixXd h = AlphaBlock(s, mean_row);
-    h.diagonal().array() += 2.0 * l2_;
-    const Eigen::VectorXd p = DampedNewtonStep(h, grad);
-    if (p.size() != k_) return false;
-    ++run_.newton_steps;
-    return LineSearch(p, grad, /*profiled=*/false);
+    if (profiled) ++run_.profiled_steps;
+    return LineSearch(p, grad, profiled);
   }
 
   const Eigen::VectorXd& rewards_;
@@ -375,6 +365,8 @@ class ReducedSolver {
   ReducedRun run_;
   Eigen::VectorXd beta_, delta_;
   double eta_ = 0.0;
+  SoftmaxStats s_;            // at (delta_, eta_) after Refresh()
+  Eigen::VectorXd mean_row_;  // B^T s_.weights
   Eigen::MatrixXd weighted_rows_;  // WeightedGramOfColumns' scratch, n x k, reused every step
 };
 
