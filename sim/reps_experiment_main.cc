@@ -197,10 +197,7 @@ ABSL_FLAG(std::vector<std::string>, csv_in, {},
           "Comma-separated CSVs written by --csv: plot them as one curve each into --plot "
           "instead of running anything.");
 ABSL_FLAG(int64_t, malloc_retain_mib, reps::kDefaultMallocRetainMib,
-          "glibc malloc: serve every block from the heap, not mmap, and keep up to this many "
-          "MiB of freed memory for reuse instead of returning it to the kernel; each update then "
-          "reuses its pages instead of faulting them in afresh (with the defaults an update took "
-          "1.7-1.9 times as long, measured). 0: glibc's defaults.");
+          reps::kMallocRetainMibHelp);
 ABSL_FLAG(std::vector<std::string>, labels, {},
           "Comma-separated legend labels for --csv_in, one per file. Default: the file names.");
 

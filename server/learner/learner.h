@@ -133,10 +133,10 @@ struct LearnerOptions {
   // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs already
   // overfits at bandwidths where one fitted to the 30 the update uses does not, so two folds
   // lean towards smooth V. k folds train on (k - 1)/k of the window, at about k/2 times the
-  // cost of V's search (or more: the robot's joint-state config's first updates took 30-45
-  // times as long with 10). 10 measured better than 2 from uniform pendulum starts on three
-  // seed sets and no worse on the other experiments, but is not the default because of that
-  // cost (README, results/STUDIES.md).
+  // cost of V's search (or more: with 10, the robot's joint-state config's updates took about
+  // three times as long, 10.6-17.5 s, in 2026-12-18's run). 10 measured better than 2 from
+  // uniform pendulum starts on three seed sets and no worse on the other experiments, but is
+  // not the default because of that cost (README, results/STUDIES.md).
   int value_cv_folds = 2;
   // How that CV's folds are drawn. Sec. 2.6 says "every roll-out is used as separate fold"
   // only of the policy's CV, not of the TD error's. false (the default): by roll-out, roll-out

@@ -29,6 +29,13 @@ absl::Status KeepFreedMemoryForReuse(int64_t retain_mib);
 // takes an int number of bytes).
 inline constexpr int64_t kDefaultMallocRetainMib = 1024;
 inline constexpr int64_t kMaxMallocRetainMib = 2047;
+// The flags' help text, one for every binary that has the flag.
+inline constexpr char kMallocRetainMibHelp[] =
+    "glibc malloc: serve every block from the heap, not mmap, and keep up to this many MiB of "
+    "freed memory for reuse instead of returning it to the kernel; each update then reuses its "
+    "pages instead of faulting them in afresh (with the defaults an update took 1.7-1.9 times "
+    "as long, measured). The cost: resident memory stays near its peak, plus up to this much. "
+    "0: glibc's defaults.";
 
 }  // namespace reps
 
