@@ -414,6 +414,7 @@ absl::Status ExperimentOptions::Validate() const {
     }
   }
   RETURN_IF_ERROR(CheckRange(trials, 1, 10000, "trials"));
+  RETURN_IF_ERROR(CheckRange(first_trial, 0, 1000000, "first_trial"));
   RETURN_IF_ERROR(CheckRange(iterations, 0, 10000, "iterations"));
   // The Sec. 2.6 cross-validation needs two roll-outs in every window.
   RETURN_IF_ERROR(CheckRange(initial_rollouts, 2, 100000, "initial_rollouts"));
@@ -636,7 +637,7 @@ absl::StatusOr<std::vector<TrialResult>> RunExperiment(const ExperimentOptions& 
                                                        const ProgressCallback& progress) {
   RETURN_IF_ERROR(options.Validate());
   std::vector<TrialResult> trials;
-  for (int t = 0; t < options.trials; ++t) {
+  for (int t = options.first_trial; t < options.first_trial + options.trials; ++t) {
     ASSIGN_OR_RETURN(TrialResult r, RunTrial(options, t, progress));
     trials.push_back(std::move(r));
   }

@@ -41,6 +41,11 @@ struct ExperimentOptions {
   EnvironmentOptions env_options;  // further simulator settings (init is taken from `init`)
 
   int trials = 10;
+  // The index of the first trial run: RunExperiment runs trials first_trial, ...,
+  // first_trial + trials - 1, each exactly as in a run from 0 (a trial's roll-outs, exploration
+  // and learner are seeded from `seed` and its index alone), so one trial of a seed set can be
+  // rerun on its own.
+  int first_trial = 0;
   int iterations = 20;              // NP-REPS updates per trial
   int initial_rollouts = 30;        // of the exploratory policy, before the first update
   int rollouts_per_iteration = 10;  // with the current policy, before every later update
@@ -235,7 +240,8 @@ using ProgressCallback = std::function<void(const IterationRecord&)>;
 absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial,
                                      const ProgressCallback& progress = nullptr);
 
-// All trials in sequence; `progress` is called after every iteration's evaluation.
+// Trials first_trial .. first_trial + trials - 1 in sequence; `progress` is called after every
+// iteration's evaluation.
 absl::StatusOr<std::vector<TrialResult>> RunExperiment(const ExperimentOptions& options,
                                                        const ProgressCallback& progress = nullptr);
 

@@ -46,6 +46,10 @@ ABSL_FLAG(int, features, 500,
           "embedding's psi(s, a), the policy). Used by --method=rff.");
 ABSL_FLAG(double, epsilon, 0.5, "The KL bound of each update (Eq. 4).");
 ABSL_FLAG(int, trials, 10, "Independent trials (different roll-out and feature seeds).");
+ABSL_FLAG(int, first_trial, 0,
+          "Index of the first trial: runs trials --first_trial .. --first_trial + --trials - 1, "
+          "each exactly as in a run from trial 0 with the same --seed (e.g. --first_trial=4 "
+          "--trials=1 reruns trial 4 alone). The CSV and the progress lines keep the index.");
 ABSL_FLAG(int, iterations, 20, "NP-REPS updates per trial.");
 ABSL_FLAG(uint64_t, seed, 1,
           "Seeds every trial's roll-outs and learner (trial t uses streams derived from seed "
@@ -190,7 +194,9 @@ ABSL_FLAG(std::string, plot_policy, "",
           "noise-free trajectories of the mean policy from rest (Fig. 3). puddle: its mean move "
           "over the square (arrows) with noise-free mean-policy trajectories from a 4 x 4 grid "
           "of starts, on the reward map. Other environments: refused.");
-ABSL_FLAG(int, plot_policy_trial, 0, "Whose final policy --plot_policy draws (0-based trial).");
+ABSL_FLAG(int, plot_policy_trial, -1,
+          "Whose final policy --plot_policy draws (a trial index among those run); -1: the first "
+          "trial run (--first_trial).");
 ABSL_FLAG(std::string, plot_x, "rollouts", "x axis of --plot: rollouts | iterations.");
 ABSL_FLAG(std::string, title, "", "Title of --plot. Empty: a description of the run.");
 ABSL_FLAG(std::vector<std::string>, csv_in, {},
@@ -412,6 +418,7 @@ int Run() {
     return Fail(st);
   }
   o.trials = absl::GetFlag(FLAGS_trials);
+  o.first_trial = absl::GetFlag(FLAGS_first_trial);
   o.iterations = absl::GetFlag(FLAGS_iterations);
   o.seed = absl::GetFlag(FLAGS_seed);
   o.eval_seed = absl::GetFlag(FLAGS_eval_seed);
@@ -431,16 +438,19 @@ int Run() {
   o.eval_mean_policy = absl::GetFlag(FLAGS_eval_mean);
   if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
   const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
-  const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial);
+  const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial) < 0
+                               ? o.first_trial
+                               : absl::GetFlag(FLAGS_plot_policy_trial);
   if (!plot_policy.empty()) {
     if (env != "pendulum" && env != "puddle") {
       return Fail(absl::InvalidArgumentError(absl::StrCat(
           "--plot_policy draws the pendulum's or the puddle world's policy; --env is '", env,
           "'")));
     }
-    if (policy_trial < 0 || policy_trial >= o.trials) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat("--plot_policy_trial must be in [0, ",
-                                                          o.trials - 1, "], got ", policy_trial)));
+    if (policy_trial < o.first_trial || policy_trial >= o.first_trial + o.trials) {
+      return Fail(absl::InvalidArgumentError(
+          absl::StrCat("--plot_policy_trial must be -1 or in [", o.first_trial, ", ",
+                       o.first_trial + o.trials - 1, "] (the trials run), got ", policy_trial)));
     }
   }
 
@@ -448,14 +458,18 @@ int Run() {
       (o.init.empty() ? std::string("default") : o.init) +
       (o.eval_init.empty() ? std::string() : absl::StrCat(", evaluated from ", o.eval_init));
   const std::string description =
-      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s%s std %g, %d trials x %d "
+      absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s%s std %g, %d trials%s x %d "
                       "iterations",
                       env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
                       o.learner.epsilon, o.exploration,
                       o.exploration == "held"
                           ? absl::StrCat(" (hold ", ExplorationHold(o), " steps)")
                           : "",
-                      o.exploration_std, o.trials, o.iterations);
+                      o.exploration_std, o.trials,
+                      o.first_trial == 0
+                          ? std::string()
+                          : absl::StrCat(" (", o.first_trial, "..", o.first_trial + o.trials - 1, ")"),
+                      o.iterations);
   std::printf(
       "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
       "%d evaluation roll-outs (seed %llu); searched: %s\n",
@@ -561,7 +575,7 @@ int Run() {
     PuddlePolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, trial %d", policy_trial);
     absl::StatusOr<PuddlePolicyPlotSummary> s = WritePuddlePolicyPlot(
-        *(*trials)[policy_trial].final_policy, o.env_options.puddle, po, plot_policy);
+        *(*trials)[policy_trial - o.first_trial].final_policy, o.env_options.puddle, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
                 plot_policy.c_str(), s->reached_goal, s->trajectories);
@@ -569,7 +583,7 @@ int Run() {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
     absl::StatusOr<PendulumPolicyPlotSummary> s =
-        WritePendulumPolicyPlot(*(*trials)[policy_trial].final_policy, po, plot_policy);
+        WritePendulumPolicyPlot(*(*trials)[policy_trial - o.first_trial].final_policy, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright\n",
                 plot_policy.c_str(), s->reached_upright, s->trajectories);

@@ -232,6 +232,7 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
   };
   const Case cases[] = {
       {[](ExperimentOptions& o) { o.trials = 0; }, "trials must be in [1, 10000], got 0"},
+      {[](ExperimentOptions& o) { o.first_trial = -1; }, "first_trial must be in [0, 1000000], got -1"},
       {[](ExperimentOptions& o) { o.iterations = -1; }, "iterations must be in"},
       {[](ExperimentOptions& o) { o.initial_rollouts = 1; }, "initial_rollouts must be in [2"},
       {[](ExperimentOptions& o) { o.rollouts_per_iteration = 0; }, "rollouts_per_iteration"},
@@ -507,6 +508,26 @@ TEST(RunExperimentTest, SameSeedGivesIdenticalRows) {
   // The exploratory policy's evaluation uses the fixed evaluation seed only.
   EXPECT_EQ(AllRecords(*c)[0].eval_mean_reward, ra[0].eval_mean_reward);
   EXPECT_EQ(ra[3].eval_mean_reward, ra[0].eval_mean_reward);
+}
+
+TEST(RunExperimentTest, FirstTrialRerunsALaterTrialExactly) {
+  const ExperimentOptions o = Tiny();  // trials 0 and 1
+  absl::StatusOr<std::vector<TrialResult>> both = RunExperiment(o);
+  ExperimentOptions second = o;
+  second.first_trial = 1;
+  second.trials = 1;
+  absl::StatusOr<std::vector<TrialResult>> alone = RunExperiment(second);
+  ASSERT_TRUE(both.ok() && alone.ok()) << both.status() << alone.status();
+  ASSERT_EQ(alone->size(), 1u);
+  std::vector<IterationRecord> ra = (*both)[1].records, rb = (*alone)[0].records;
+  ASSERT_EQ(ra.size(), rb.size());
+  for (size_t i = 0; i < ra.size(); ++i) {
+    EXPECT_EQ(rb[i].trial, 1);
+    ra[i].update_seconds = rb[i].update_seconds = 0;  // wall time
+    EXPECT_EQ(ExperimentCsvRow(ra[i]), ExperimentCsvRow(rb[i])) << "iteration " << i;
+  }
+  // Not trial 0's curve (that one is the first of `both`).
+  EXPECT_NE((*both)[0].records[1].eval_mean_reward, rb[1].eval_mean_reward);
 }
 
 TEST(ExplorationTest, WhiteIsZeroMeanWithTheExplorationStd) {
