@@ -468,7 +468,8 @@ int Run() {
                       o.exploration_std, o.trials,
                       o.first_trial == 0
                           ? std::string()
-                          : absl::StrCat(" (", o.first_trial, "..", o.first_trial + o.trials - 1, ")"),
+                          : absl::StrCat(" (", o.first_trial, "..",
+                                         o.first_trial + o.trials - 1, ")"),
                       o.iterations);
   std::printf(
       "reps-experiment: %s; %d initial + %d per iteration roll-outs, window %d, "
@@ -574,16 +575,17 @@ int Run() {
   if (!plot_policy.empty() && env == "puddle") {
     PuddlePolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, trial %d", policy_trial);
-    absl::StatusOr<PuddlePolicyPlotSummary> s = WritePuddlePolicyPlot(
-        *(*trials)[policy_trial - o.first_trial].final_policy, o.env_options.puddle, po, plot_policy);
+    absl::StatusOr<PuddlePolicyPlotSummary> s =
+        WritePuddlePolicyPlot(*(*trials)[policy_trial - o.first_trial].final_policy,
+                              o.env_options.puddle, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
                 plot_policy.c_str(), s->reached_goal, s->trajectories);
   } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
-    absl::StatusOr<PendulumPolicyPlotSummary> s =
-        WritePendulumPolicyPlot(*(*trials)[policy_trial - o.first_trial].final_policy, po, plot_policy);
+    absl::StatusOr<PendulumPolicyPlotSummary> s = WritePendulumPolicyPlot(
+        *(*trials)[policy_trial - o.first_trial].final_policy, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright\n",
                 plot_policy.c_str(), s->reached_upright, s->trajectories);

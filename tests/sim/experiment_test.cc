@@ -232,7 +232,8 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
   };
   const Case cases[] = {
       {[](ExperimentOptions& o) { o.trials = 0; }, "trials must be in [1, 10000], got 0"},
-      {[](ExperimentOptions& o) { o.first_trial = -1; }, "first_trial must be in [0, 1000000], got -1"},
+      {[](ExperimentOptions& o) { o.first_trial = -1; },
+       "first_trial must be in [0, 1000000], got -1"},
       {[](ExperimentOptions& o) { o.iterations = -1; }, "iterations must be in"},
       {[](ExperimentOptions& o) { o.initial_rollouts = 1; }, "initial_rollouts must be in [2"},
       {[](ExperimentOptions& o) { o.rollouts_per_iteration = 0; }, "rollouts_per_iteration"},
