@@ -438,9 +438,8 @@ int Run() {
   o.eval_mean_policy = absl::GetFlag(FLAGS_eval_mean);
   if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
   const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
-  const int policy_trial = absl::GetFlag(FLAGS_plot_policy_trial) < 0
-                               ? o.first_trial
-                               : absl::GetFlag(FLAGS_plot_policy_trial);
+  const int policy_trial_flag = absl::GetFlag(FLAGS_plot_policy_trial);
+  const int policy_trial = policy_trial_flag < 0 ? o.first_trial : policy_trial_flag;
   if (!plot_policy.empty()) {
     if (env != "pendulum" && env != "puddle") {
       return Fail(absl::InvalidArgumentError(absl::StrCat(
@@ -572,20 +571,22 @@ int Run() {
     if (absl::Status s = WriteLearningCurvePlot({c}, po, plot); !s.ok()) return Fail(s);
     std::printf("wrote %s\n", plot.c_str());
   }
+  // RunExperiment returns the trials run in order, the first being o.first_trial.
+  const Policy* plotted =
+      plot_policy.empty() ? nullptr : (*trials)[policy_trial - o.first_trial].final_policy.get();
   if (!plot_policy.empty() && env == "puddle") {
     PuddlePolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, trial %d", policy_trial);
     absl::StatusOr<PuddlePolicyPlotSummary> s =
-        WritePuddlePolicyPlot(*(*trials)[policy_trial - o.first_trial].final_policy,
-                              o.env_options.puddle, po, plot_policy);
+        WritePuddlePolicyPlot(*plotted, o.env_options.puddle, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
                 plot_policy.c_str(), s->reached_goal, s->trajectories);
   } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
-    absl::StatusOr<PendulumPolicyPlotSummary> s = WritePendulumPolicyPlot(
-        *(*trials)[policy_trial - o.first_trial].final_policy, po, plot_policy);
+    absl::StatusOr<PendulumPolicyPlotSummary> s =
+        WritePendulumPolicyPlot(*plotted, po, plot_policy);
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright\n",
                 plot_policy.c_str(), s->reached_upright, s->trajectories);
