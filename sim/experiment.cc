@@ -258,6 +258,19 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
                                                  absl::StrJoin(valid, ", ")));
 }
 
+absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o) {
+  std::vector<std::string> valid;
+  for (TransitionModel m : {TransitionModel::kEmbedding, TransitionModel::kSamples}) {
+    if (name == TransitionModelName(m)) {
+      o->transition_model = m;
+      return absl::OkStatus();
+    }
+    valid.push_back(TransitionModelName(m));
+  }
+  return absl::InvalidArgumentError(absl::StrCat(
+      "--transition_model '", name, "' is not valid; valid: ", absl::StrJoin(valid, ", ")));
+}
+
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
   // third of the draws saturate) makes roll-outs from `down` ever get near upright, without

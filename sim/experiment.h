@@ -132,6 +132,9 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o);
 // --value_cv: td | td-predicted | dual | returns | lstd | td-abs (ValueCvCriterion); anything
 // else is INVALID_ARGUMENT naming the flag, the value and the valid ones.
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o);
+// Sets o->transition_model from its name ("embedding", "samples"); InvalidArgument lists the
+// valid names.
+absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
 // (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated

@@ -107,6 +107,12 @@ ABSL_FLAG(std::string, value_cv, "td",
           "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
           "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
           "error) | td-abs (td's TD error, its mean absolute value).");
+ABSL_FLAG(std::string, transition_model, "embedding",
+          "The expected next value in the Bellman errors: embedding (Eq. 9-10, the paper's "
+          "NP-REPS, l_C and action bandwidths searched when the embedding search is on) | "
+          "samples (the observed successor itself: the sample-based model of Sec. 3.4 and "
+          "Fig. 1, exact for the deterministic reaching task; no embedding, no embedding "
+          "search; needs --value_cv=td, td-abs, returns or lstd).");
 ABSL_FLAG(int, value_cv_folds, reps::LearnerOptions{}.value_cv_folds,
           "Folds of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the paper's is 2; "
           "by roll-out, capped at the window's roll-out count, or by transition with "
@@ -288,7 +294,9 @@ std::string SearchesText(const LearnerOptions& l) {
                               ? absl::StrCat(l.hyper.embedding_regularizer)
                               : std::string("default");
   const std::string embedding =
-      l.optimize_embedding
+      l.transition_model == TransitionModel::kSamples
+          ? std::string("none (samples: the observed successors)")
+      : l.optimize_embedding
           ? absl::StrCat(l.separate_embedding_state_bandwidths ? "yes (own state bandwidths"
                                                                : "yes (V's state bandwidths",
                          l.max_action_bandwidth_half_ranges > 0
@@ -390,6 +398,10 @@ int Run() {
   o.learner.search_sweeps = absl::GetFlag(FLAGS_search_sweeps);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
+  if (absl::Status st = ApplyTransitionModel(absl::GetFlag(FLAGS_transition_model), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
   if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);
       !st.ok()) {
     return Fail(st);

@@ -30,6 +30,21 @@ class FeaturePath : public LearnerPath {
 
   absl::StatusOr<Design> BuildDesign(const TransitionData& data,
                                      const HyperParameters& h) const override {
+    if (settings_.transition_model == TransitionModel::kSamples) {
+      // E[y(s') | s_i, a_i] = y(s'_i): no embedding.
+      ASSIGN_OR_RETURN(ValueBasis vb, MakeValueBasis(data, h));
+      Design d;
+      d.initial_mean =
+          TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
+      d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row),
+                               TransitionData::Rows(vb.y_all, data.next_row), d.initial_mean,
+                               settings_.gamma);
+      d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
+                    const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
+        return ProjectFeatures(map, states, proj);
+      };
+      return d;
+    }
     ASSIGN_OR_RETURN(FeatureMap sa_map, StateActionMap(h));
     // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'): Psi^T Psi, Psi^T Y', a solve and
     // the predictions Psi W. Psi and Psi^T Psi do not depend on V's basis, so a second thread

@@ -38,6 +38,16 @@ class KernelPath : public LearnerPath {
     const Eigen::MatrixXd y_all = k_all * coef;  // M x k
     const Eigen::MatrixXd y_s = TransitionData::Rows(y_all, data.state_row);
     Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
+    if (settings_.transition_model == TransitionModel::kSamples) {
+      // E[y(s') | s_i, a_i] = y(s'_i): no embedding.
+      Design d;
+      d.initial_mean =
+          TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
+      d.design = BellmanDesign(y_s, y_next, d.initial_mean, settings_.gamma);
+      d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
+          -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
+      return d;
+    }
     const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_all);
     ASSIGN_OR_RETURN(KernelEmbedding emb, KernelEmbedding::Fit(k_sa, h.embedding_regularizer));
     Design d;

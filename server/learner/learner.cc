@@ -50,6 +50,16 @@ double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<
 
 }  // namespace
 
+const char* TransitionModelName(TransitionModel m) {
+  switch (m) {
+    case TransitionModel::kEmbedding:
+      return "embedding";
+    case TransitionModel::kSamples:
+      return "samples";
+  }
+  return "?";
+}
+
 const char* ValueCvCriterionName(ValueCvCriterion c) {
   switch (c) {
     case ValueCvCriterion::kSampledTdError:
@@ -115,6 +125,14 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         "value_bandwidths_from_policy needs the policy's bandwidths searched "
         "(optimize_policy and optimize_policy_bandwidths)");
+  }
+  if (transition_model == TransitionModel::kSamples &&
+      (value_cv == ValueCvCriterion::kPredictedTdError ||
+       value_cv == ValueCvCriterion::kHeldOutDual)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "value_cv = ", ValueCvCriterionName(value_cv),
+        " needs the embedding's prediction at held-out (s, a), which transition_model = "
+        "samples does not have; use td, td-abs, returns or lstd"));
   }
   if (value_cv_by_transition && value_cv == ValueCvCriterion::kMonteCarloReturn) {
     return absl::InvalidArgumentError(
@@ -232,6 +250,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_basis_ratio = o.pca ? o.pca_min_ratio : o.value_basis_ratio;
   ps.value_basis_components = o.value_basis_components;
   ps.value_cv = o.value_cv;
+  ps.transition_model = o.transition_model;
   ps.value_cv_folds = o.value_cv_folds;
   ps.value_cv_by_transition = o.value_cv_by_transition;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
@@ -347,7 +366,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
   auto t0 = Clock::now();
-  if (o.optimize_embedding) {
+  // (The sample-based model has no embedding to tune.)
+  if (o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
     if (o.max_action_bandwidth_half_ranges > 0.0) {
       for (int a = 0; a < o.action_dim(); ++a) {

@@ -64,6 +64,20 @@ enum class ValueCvCriterion {
 // "td", "td-predicted", "dual", "returns", "lstd", "td-abs".
 const char* ValueCvCriterionName(ValueCvCriterion c);
 
+// What the Bellman errors of Eq. 12/14 take as the expected next value E[y(s') | s_i, a_i].
+enum class TransitionModel {
+  // The paper's: the conditional embedding of Eq. 9-10 (learned, with l_C and the action
+  // bandwidths set by the embedding CV of Sec. 2.6).
+  kEmbedding,
+  // The observed successor y(s'_i) itself: the sample-based model of Sec. 3.4 / Fig. 1, exact
+  // for a deterministic system ("the sample-based model is optimal and provides an upper
+  // bound"), a one-sample estimate otherwise. No embedding, so no embedding search; V's CV
+  // must use the observed s' (value_cv td, td-abs, returns or lstd).
+  kSamples,
+};
+// "embedding", "samples".
+const char* TransitionModelName(TransitionModel m);
+
 // Kernel and model hyper-parameters. Bandwidths are per bandwidth group (state dims tied
 // together by LearnerOptions::bandwidth_groups) or per action dim. A value <= 0 (or an empty
 // vector) means "initialise from the data" (median heuristic); see LearnerOptions::optimize_*.
@@ -129,6 +143,7 @@ struct LearnerOptions {
   bool separate_embedding_state_bandwidths = false;
   bool optimize_value_bandwidths = true;  // V's state bandwidths: K-fold CV of the TD error
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;  // that CV's criterion
+  TransitionModel transition_model = TransitionModel::kEmbedding;
   // That CV's folds by roll-out (>= 2; capped at the window's roll-out count). The paper's is
   // two: each fold's dual then sees half the window, and a V fitted to 15 roll-outs already
   // overfits at bandwidths where one fitted to the 30 the update uses does not, so two folds

@@ -32,6 +32,7 @@ struct PathSettings {
   double value_basis_ratio = 1e-3;  // eigenvalue ratio of the V basis (PCA: pca_min_ratio)
   int value_basis_components = 0;   // at most this many V basis components; 0: no cap
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
+  TransitionModel transition_model = TransitionModel::kEmbedding;  // LearnerOptions'
   int value_cv_folds = 2;  // LearnerOptions::value_cv_folds (capped at the roll-out count)
   bool value_cv_by_transition = false;  // LearnerOptions::value_cv_by_transition
   bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
@@ -55,6 +56,7 @@ struct Design {
   std::function<Eigen::MatrixXd(const Eigen::MatrixXd&)> basis;
   // The embedding's prediction E[y(s') | s, a] at arbitrary state-actions (q x state dims,
   // q x action dims -> q x m): the expected next value the design uses, at held-out samples.
+  // Empty with TransitionModel::kSamples (no model of unseen (s, a)).
   std::function<Eigen::MatrixXd(const Eigen::MatrixXd&, const Eigen::MatrixXd&)> predict_next;
 };
 

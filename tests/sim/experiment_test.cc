@@ -186,6 +186,19 @@ TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {
   EXPECT_EQ(o.value_cv, ValueCvCriterion::kPredictedTdError);  // unchanged
 }
 
+TEST(ExperimentOptionsTest, TransitionModelParsesBothNamesAndRefusesOthers) {
+  LearnerOptions o;
+  ASSERT_TRUE(ApplyTransitionModel("samples", &o).ok());
+  EXPECT_EQ(o.transition_model, TransitionModel::kSamples);
+  const absl::Status st = ApplyTransitionModel("sample", &o);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()),
+              HasSubstr("--transition_model 'sample' is not valid; valid: embedding, samples"));
+  EXPECT_EQ(o.transition_model, TransitionModel::kSamples);  // unchanged
+  ASSERT_TRUE(ApplyTransitionModel("embedding", &o).ok());
+  EXPECT_EQ(o.transition_model, TransitionModel::kEmbedding);
+}
+
 TEST(ExperimentOptionsTest, PolicyVarianceSpecFixesNoiseAndPriorAndNeedsFixedBandwidths) {
   LearnerOptions o = Defaults("pendulum").learner;
   ASSERT_TRUE(ApplyPolicyVarianceSpec(0.0, 0.0, &o).ok());

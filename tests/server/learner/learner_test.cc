@@ -345,6 +345,27 @@ TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   EXPECT_GT(r->diagnostics.seconds.hyperparameters, 0.0);
 }
 
+TEST(LearnerTest, SampleTransitionModelSkipsTheEmbeddingSearchAndChangesTheUpdate) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.hyper.action_bandwidths = {3.5};
+  o.hyper.embedding_regularizer = 0.07;
+  auto embedding = Learner::Create(o);
+  o.transition_model = TransitionModel::kSamples;
+  auto samples = Learner::Create(o);
+  ASSERT_TRUE(embedding.ok() && samples.ok());
+  auto e = embedding->Update(window);
+  auto s = samples->Update(window);
+  ASSERT_TRUE(e.ok() && s.ok()) << e.status() << s.status();
+  // No embedding to tune: its parameters stay as given (the embedding run moves them).
+  EXPECT_EQ(s->diagnostics.hyper.action_bandwidths, (std::vector<double>{3.5}));
+  EXPECT_EQ(s->diagnostics.hyper.embedding_regularizer, 0.07);
+  EXPECT_NE(e->diagnostics.hyper.embedding_regularizer, 0.07);
+  EXPECT_TRUE(s->diagnostics.dual.feasible);
+  EXPECT_NEAR(s->diagnostics.dual.kl, o.epsilon, 0.05 * o.epsilon);
+  EXPECT_NE(s->diagnostics.dual.eta, e->diagnostics.dual.eta);
+}
+
 TEST(LearnerTest, SeparateEmbeddingStateBandwidthsAreSearchedAndTiedOnesAreNot) {
   const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(60, true);
@@ -576,6 +597,18 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         o.value_cv = ValueCvCriterion::kMonteCarloReturn;
       },
       "value_cv_by_transition needs whole roll-outs");
+  check(
+      [](LearnerOptions& o) {
+        o.transition_model = TransitionModel::kSamples;
+        o.value_cv = ValueCvCriterion::kPredictedTdError;
+      },
+      "value_cv = td-predicted needs the embedding's prediction");
+  check(
+      [](LearnerOptions& o) {
+        o.transition_model = TransitionModel::kSamples;
+        o.value_cv = ValueCvCriterion::kHeldOutDual;
+      },
+      "value_cv = dual needs the embedding's prediction");
   check([](LearnerOptions& o) { o.update_value_basis_ratio = 1.5; },
         "update_value_basis_ratio must be 0 (off) or in (0, 1), got 1.5");
   check(

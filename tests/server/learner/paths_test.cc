@@ -407,6 +407,36 @@ TEST(PathsTest, PredictNextReproducesTheDesignAtTheTrainingSamples) {
   }
 }
 
+TEST(PathsTest, SampleTransitionModelUsesTheObservedSuccessorsOnBothPaths) {
+  // Eq. 14 with E[y(s') | s_i, a_i] = y(s'_i): the design is gamma y(s') + (1 - gamma) mu_1 -
+  // y(s), written out from the basis at the window's states.
+  PathSettings s = Settings(40);
+  s.gamma = 0.93;
+  s.transition_model = TransitionModel::kSamples;
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(5, 11);
+  PathSettings embedding = s;
+  embedding.transition_model = TransitionModel::kEmbedding;
+  const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
+  const std::vector<std::unique_ptr<LearnerPath>> embedding_paths = BothPaths(embedding);
+  for (std::size_t p = 0; p < paths.size(); ++p) {
+    auto design = paths[p]->BuildDesign(d, h);
+    ASSERT_TRUE(design.ok()) << design.status();
+    EXPECT_FALSE(design->predict_next);
+    const Eigen::MatrixXd next = TransitionData::Rows(d.all_states, d.next_row);
+    const Eigen::MatrixXd initial = TransitionData::Rows(d.all_states, d.initial_row);
+    const Eigen::VectorXd mu = design->basis(initial).colwise().mean().transpose();
+    Eigen::MatrixXd want = s.gamma * design->basis(next) - design->basis(d.states);
+    want.rowwise() += (1 - s.gamma) * mu.transpose();
+    EXPECT_LT((want - design->design).cwiseAbs().maxCoeff(),
+              1e-9 * (1 + want.cwiseAbs().maxCoeff()));
+    // Not the embedding's design under another name.
+    auto learned = embedding_paths[p]->BuildDesign(d, h);
+    ASSERT_TRUE(learned.ok()) << learned.status();
+    EXPECT_GT((learned->design - design->design).cwiseAbs().maxCoeff(), 1e-3);
+  }
+}
+
 TEST(PathsTest, EmbeddingStateBandwidthsEqualToVsGiveTheTiedDesign) {
   const PathSettings s = Settings(40);
   const HyperParameters tied = Hyper();
