@@ -27,3 +27,27 @@ reps_add_test(reps_sim_worker_test
   LABELS sim)
 # (worker_test.cc also drives the pool against the fake stub of tests/client/rpc_fake_stub.h.)
 target_include_directories(reps_sim_worker_test PRIVATE ${PROJECT_SOURCE_DIR})
+
+# reps-experiment as a process: its refusals of bad flags (the message names the flag and the
+# value, and the exit status is non-zero), and one tiny run with the sample-based model.
+function(reps_experiment_refuses name args regex)
+  add_test(NAME ${name}
+    COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" ${args}; echo \"exit=$?\"")
+  set_tests_properties(${name} PROPERTIES LABELS unit TIMEOUT 60
+    PASS_REGULAR_EXPRESSION "${regex}.*exit=[1-9]")
+endfunction()
+reps_experiment_refuses(reps_experiment_bad_transition_model "--transition_model=sample"
+  "--transition_model 'sample' is not valid; valid: embedding, samples")
+reps_experiment_refuses(reps_experiment_samples_need_observed_next
+  "--transition_model=samples --value_cv=dual"
+  "value_cv = dual needs the embedding's prediction at held-out")
+reps_experiment_refuses(reps_experiment_bad_first_trial "--first_trial=-1"
+  "first_trial must be in .0, 1000000., got -1")
+reps_experiment_refuses(reps_experiment_bad_plot_policy_trial
+  "--trials=1 --plot_policy_trial=3 --plot_policy=unused.png"
+  "--plot_policy_trial must be -1 or in .0, 0. .the trials run., got 3")
+add_test(NAME reps_experiment_samples_smoke
+  COMMAND reps-experiment --env=reaching --transition_model=samples --trials=1 --iterations=2
+    --features=50 --eval_rollouts=10)
+set_tests_properties(reps_experiment_samples_smoke PROPERTIES LABELS experiment TIMEOUT 120
+  PASS_REGULAR_EXPRESSION "embedding none \\(samples: the observed successors\\).*trial 0 iter 2/2: .*kl 0\\.[0-9]+.* 2 updates, 0 with an infeasible dual")
