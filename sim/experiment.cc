@@ -271,6 +271,11 @@ absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o) {
       "--transition_model '", name, "' is not valid; valid: ", absl::StrJoin(valid, ", ")));
 }
 
+absl::StatusOr<std::vector<double>> ParseReferenceNoiseStds(const std::string& spec) {
+  if (spec.empty()) return std::vector<double>();
+  return ParseNumberList("--reference_noise_std", spec, /*allow_zero=*/true);
+}
+
 double DefaultExplorationStd(const std::string& env) {
   // Pendulum: issue 3 measured that only a std of 30 Nm (the torque bound; clipped, so a
   // third of the draws saturate) makes roll-outs from `down` ever get near upright, without
@@ -528,11 +533,20 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
   return e;
 }
 
-absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options) {
+absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options,
+                                             double noise_std) {
+  if (!(noise_std >= 0.0) || !std::isfinite(noise_std)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("reference noise std must be finite and >= 0, got ", noise_std));
+  }
   ASSIGN_OR_RETURN(std::unique_ptr<Environment> env, MakeEnv(options));
   if (const auto* reaching = dynamic_cast<const Reaching*>(env.get()); reaching != nullptr) {
-    const ReachingReferencePolicy reference(reaching->dt());
+    const ReachingReferencePolicy reference(reaching->dt(), noise_std);
     return EvaluatePolicy(*env, reference, options);
+  }
+  if (noise_std > 0.0 && env->name() == "puddle") {
+    return absl::InvalidArgumentError(
+        "environment 'puddle': its reference controller has no noisy version (reaching's has)");
   }
   if (env->name() == "puddle") {
     const PuddleReferencePolicy reference(env->observation_dim());

@@ -82,6 +82,11 @@ ABSL_FLAG(int, rollouts_per_iteration, 10,
           "Roll-outs with the current policy before every later update.");
 ABSL_FLAG(int, window_rollouts, 30, "The newest roll-outs each update learns from.");
 ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic policy per iteration.");
+ABSL_FLAG(std::string, reference_noise_std, "",
+          "Comma-separated action-noise stds: before learning, also evaluate the hand-written "
+          "reference controller (reaching only) with Gaussian action noise of each std on the "
+          "evaluation roll-outs: the best a policy with that much noise can expect, to read a "
+          "learned stochastic policy's score (and its noise sd, in the progress lines) against.");
 ABSL_FLAG(bool, eval_mean, false,
           "Also evaluate the policy's mean (no exploration noise) on the same evaluation "
           "roll-outs after every iteration: shown in the progress lines and the summary, not in "
@@ -493,6 +498,15 @@ int Run() {
                 " | %s\n", ref->mean_reward, FormatMetrics(ref->metrics).c_str());
   } else if (!absl::IsNotFound(ref.status())) {
     return Fail(ref.status());
+  }
+  absl::StatusOr<std::vector<double>> noisy =
+      ParseReferenceNoiseStds(absl::GetFlag(FLAGS_reference_noise_std));
+  if (!noisy.ok()) return Fail(noisy.status());
+  for (double sd : *noisy) {
+    absl::StatusOr<Evaluation> ref = EvaluateReference(o, sd);
+    if (!ref.ok()) return Fail(ref.status());
+    std::printf("reference controller with action noise sd %g: eval %.2f | %s\n", sd,
+                ref->mean_reward, FormatMetrics(ref->metrics).c_str());
   }
   std::fflush(stdout);
 

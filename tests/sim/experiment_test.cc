@@ -379,6 +379,31 @@ TEST(EvaluateReferenceTest, TheReachingReferenceControllerMeetsTheDistanceTarget
   EXPECT_TRUE(absl::IsNotFound(EvaluateReference(Defaults("pendulum")).status()));
 }
 
+// With action noise the reference controller scores worse the more noise (the yardstick for
+// a learned stochastic policy); noise 0 is the deterministic controller; bad stds are refused.
+TEST(EvaluateReferenceTest, NoisyReachingReferenceDegradesWithTheNoise) {
+  ExperimentOptions o = Defaults("reaching");
+  o.eval_rollouts = 40;
+  const absl::StatusOr<Evaluation> none = EvaluateReference(o);
+  const absl::StatusOr<Evaluation> zero = EvaluateReference(o, 0.0);
+  const absl::StatusOr<Evaluation> some = EvaluateReference(o, 10.0);
+  const absl::StatusOr<Evaluation> more = EvaluateReference(o, 25.0);
+  ASSERT_TRUE(none.ok() && zero.ok() && some.ok() && more.ok());
+  EXPECT_EQ(zero->metrics.reaching_distance, none->metrics.reaching_distance);
+  EXPECT_GT(some->metrics.reaching_distance, none->metrics.reaching_distance + 0.02);
+  EXPECT_GT(more->metrics.reaching_distance, some->metrics.reaching_distance + 0.05);
+  EXPECT_LT(more->mean_reward, some->mean_reward);
+  EXPECT_EQ(EvaluateReference(o, -1.0).status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(EvaluateReference(Defaults("puddle"), 1.0).status().code(),
+            absl::StatusCode::kInvalidArgument);
+  absl::StatusOr<std::vector<double>> stds = ParseReferenceNoiseStds("0, 2.5,10");
+  ASSERT_TRUE(stds.ok()) << stds.status();
+  EXPECT_EQ(*stds, (std::vector<double>{0.0, 2.5, 10.0}));
+  EXPECT_TRUE(ParseReferenceNoiseStds("")->empty());
+  EXPECT_THAT(std::string(ParseReferenceNoiseStds("1,-2").status().message()),
+              HasSubstr("--reference_noise_std '1,-2': '-2' is not a finite number >= 0"));
+}
+
 // The puddle world's "goal in most roll-outs" is reachable too: heading straight for the goal
 // corner gets there in most evaluation roll-outs despite the 0.04 per-step reset.
 TEST(EvaluateReferenceTest, ThePuddleReferenceControllerReachesTheGoalInMostRollouts) {
