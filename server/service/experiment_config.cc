@@ -188,6 +188,9 @@ absl::Status ValidateExperimentName(const std::string& name, const char* field) 
 
 v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (c.method() == v1::METHOD_UNSPECIFIED) c.set_method(v1::METHOD_FOURIER_FEATURES);
+  if (c.transition_model() == v1::TRANSITION_MODEL_UNSPECIFIED) {
+    c.set_transition_model(v1::TRANSITION_MODEL_EMBEDDING);
+  }
   v1::FeatureCounts* f = c.mutable_features();
   if (f->value() == 0) f->set_value(kDefaultNumFeatures);
   if (f->embedding() == 0) f->set_embedding(kDefaultNumFeatures);
@@ -236,6 +239,10 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   }
   if (!v1::Method_IsValid(c.method())) {
     return Invalid(absl::StrCat("method is ", static_cast<int>(c.method()), "; unknown"));
+  }
+  if (!v1::TransitionModel_IsValid(c.transition_model())) {
+    return Invalid(absl::StrCat("transition_model is ", static_cast<int>(c.transition_model()),
+                                "; unknown (1: embedding, 2: samples)"));
   }
   const std::pair<const char*, uint32_t> counts[] = {{"features.value", c.features().value()},
                                                      {"features.embedding", c.features().embedding()},
@@ -380,6 +387,9 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.bandwidth_groups = BandwidthGroups(c);
   o.action_bounds = ConfigActionBounds(c);
   o.method = c.method() == v1::METHOD_EXACT ? LearnerMethod::kExact : LearnerMethod::kFeatures;
+  o.transition_model = c.transition_model() == v1::TRANSITION_MODEL_SAMPLES
+                           ? TransitionModel::kSamples
+                           : TransitionModel::kEmbedding;
   o.gamma = c.gamma();
   o.epsilon = c.epsilon();
   o.alpha_l2 = c.l2();

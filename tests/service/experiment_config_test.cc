@@ -146,6 +146,7 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_EQ(c.update_value_basis_ratio(), LearnerOptions().update_value_basis_ratio);
   EXPECT_EQ(c.max_policy_prior_half_ranges(), LearnerOptions().max_policy_prior_half_ranges);
   EXPECT_EQ(c.pca().min_ratio(), LearnerOptions().pca_min_ratio);
+  EXPECT_EQ(c.transition_model(), v1::TRANSITION_MODEL_EMBEDDING);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -182,6 +183,18 @@ TEST(ExperimentConfigTest, ValueCvFoldsReachTheLearner) {
   absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
   ASSERT_TRUE(set.ok()) << set.status();
   EXPECT_EQ(set->value_cv_folds, 7);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+}
+
+TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_EQ(unset->transition_model, TransitionModel::kEmbedding);
+  c.set_transition_model(v1::TRANSITION_MODEL_SAMPLES);
+  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+  ASSERT_TRUE(set.ok()) << set.status();
+  EXPECT_EQ(set->transition_model, TransitionModel::kSamples);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -255,6 +268,11 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "max_policy_prior_half_ranges is inf"},
       {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
        "keep_rollout_data is 5"},
+      {"transition model",
+       [](v1::ExperimentConfig* c) {
+         c->set_transition_model(static_cast<v1::TransitionModel>(9));
+       },
+       "transition_model is 9; unknown (1: embedding, 2: samples)"},
       {"one V fold", [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_folds(1); },
        "hyper.value_cv_folds is 1; expected 2..100"},
       {"many V folds",
