@@ -3,8 +3,11 @@
 #include <algorithm>
 #include <cmath>
 #include <map>
+#include <vector>
+#include <memory>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/plot/heat_map.h"
 #include "client/plot/line_plot.h"
 #include "client/runtime/gaussian_policy.h"
@@ -265,6 +268,115 @@ absl::StatusOr<PuddlePolicyPlotSummary> WritePuddlePolicyPlot(
   }
   RETURN_IF_ERROR(map.WritePng(path));
   return summary;
+}
+
+absl::StatusOr<ReachingPolicyPlotSummary> WriteReachingPolicyPlot(
+    const Policy& policy, const ReachingOptions& task, const ReachingPolicyPlotOptions& options,
+    const std::string& path) {
+  if (options.steps < 2 || options.rollouts < 2) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("reaching policy plot options: steps ", options.steps, ", rollouts ",
+                     options.rollouts, " (need >= 2 each)"));
+  }
+  ASSIGN_OR_RETURN(std::unique_ptr<Reaching> env, Reaching::Create(task));
+  if (policy.state_dim() != 4 || policy.action_dim() != 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "reaching policy plot needs a policy with state_dim 4 and action_dim 2, got ",
+        policy.state_dim(), " and ", policy.action_dim()));
+  }
+  auto distance = [&] {
+    const Eigen::VectorXd s = env->state();
+    return (Reaching::EndEffector(s(0), s(1)) - Reaching::Target()).norm();
+  };
+  // One roll-out of `steps` steps: distances, and the policy's sd at each visited state.
+  auto run = [&](const Policy& p, bool sample, Rng& rng, std::vector<double>* sds) {
+    env->Reset(rng);
+    std::vector<double> d{distance()};
+    for (int t = 0; t < options.steps; ++t) {
+      const ActionSample a = p.Sample(env->state(), rng);
+      if (sds != nullptr) sds->push_back(a.stddev);
+      Eigen::VectorXd action = a.action;
+      if (!sample) {
+        action = a.mean;
+        for (int k = 0; k < 2; ++k) {
+          action(k) = std::clamp(action(k), p.bounds().low(k), p.bounds().high(k));
+        }
+      }
+      env->Step(action, rng);
+      d.push_back(distance());
+    }
+    return d;
+  };
+  auto last_half = [&](const std::vector<double>& d) {
+    double sum = 0;
+    int n = 0;
+    for (std::size_t t = d.size() / 2; t < d.size(); ++t, ++n) sum += d[t];
+    return sum / n;
+  };
+  // Mean and 2 s.e. per step over `rollouts` noisy roll-outs.
+  auto noisy = [&](const Policy& p, std::vector<double>* band) {
+    Rng rng(options.seed);
+    std::vector<std::vector<double>> all;
+    for (int r = 0; r < options.rollouts; ++r) all.push_back(run(p, true, rng, nullptr));
+    std::vector<double> mean(options.steps + 1, 0.0);
+    band->assign(options.steps + 1, 0.0);
+    for (int t = 0; t <= options.steps; ++t) {
+      for (const auto& d : all) mean[t] += d[t] / options.rollouts;
+      double ss = 0;
+      for (const auto& d : all) ss += (d[t] - mean[t]) * (d[t] - mean[t]);
+      (*band)[t] = 2.0 * std::sqrt(ss / (options.rollouts - 1) / options.rollouts);
+    }
+    return mean;
+  };
+
+  ReachingPolicyPlotSummary out;
+  Rng unused(0);
+  std::vector<double> sds;
+  out.mean_policy = run(policy, false, unused, &sds);
+  for (double sd : sds) out.noise_std += sd / sds.size();
+  const ReachingReferencePolicy reference(task.dt);
+  const ReachingReferencePolicy noisy_reference(task.dt, out.noise_std);
+  out.reference = run(reference, false, unused, nullptr);
+  std::vector<double> stochastic_band, noisy_reference_band;
+  out.stochastic = noisy(policy, &stochastic_band);
+  out.noisy_reference = noisy(noisy_reference, &noisy_reference_band);
+  out.mean_policy_last_half = last_half(out.mean_policy);
+  out.stochastic_last_half = last_half(out.stochastic);
+  out.reference_last_half = last_half(out.reference);
+  out.noisy_reference_last_half = last_half(out.noisy_reference);
+
+  plot::LinePlotOptions lo;
+  lo.width = options.width;
+  lo.height = options.height;
+  lo.title = options.title;
+  lo.x.label = absl::StrCat("step (", task.dt, " s), from the stretched-out start, no resets");
+  lo.y.label = "end-effector distance to x_des";
+  plot::LinePlot lp(lo);
+  std::vector<double> steps(options.steps + 1);
+  for (int t = 0; t <= options.steps; ++t) steps[t] = t;
+  auto add = [&](const std::string& label, const std::vector<double>& y,
+                 const std::vector<double>& band) {
+    plot::Series s;
+    s.label = label;
+    s.x = steps;
+    s.y = y;
+    s.band = band;
+    return lp.AddSeries(std::move(s));
+  };
+  const std::string sd = absl::StrFormat("%.3g", out.noise_std);
+  RETURN_IF_ERROR(add(absl::StrFormat("learned policy, mean action (last half %.3f)",
+                                      out.mean_policy_last_half),
+                      out.mean_policy, {}));
+  RETURN_IF_ERROR(add(absl::StrFormat("learned policy, with its noise (sd %s; %.3f)", sd,
+                                      out.stochastic_last_half),
+                      out.stochastic, stochastic_band));
+  RETURN_IF_ERROR(add(absl::StrFormat("reference controller (%.3f)", out.reference_last_half),
+                      out.reference, {}));
+  RETURN_IF_ERROR(add(absl::StrFormat("reference + noise sd %s (%.3f)", sd,
+                                      out.noisy_reference_last_half),
+                      out.noisy_reference, noisy_reference_band));
+  RETURN_IF_ERROR(lp.WritePng(path));
+  return out;
 }
 
 }  // namespace reps

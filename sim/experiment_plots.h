@@ -6,6 +6,7 @@
 #ifndef REPS_SIM_EXPERIMENT_PLOTS_H_
 #define REPS_SIM_EXPERIMENT_PLOTS_H_
 
+#include <cstdint>
 #include <optional>
 #include <string>
 #include <vector>
@@ -16,6 +17,7 @@
 #include "client/runtime/policy.h"
 #include "sim/experiment.h"
 #include "sim/puddle_world.h"
+#include "sim/reaching.h"
 
 namespace reps {
 
@@ -103,6 +105,33 @@ struct PuddlePolicyPlotSummary {
 // the world's image and give a 2-D action.
 absl::StatusOr<PuddlePolicyPlotSummary> WritePuddlePolicyPlot(
     const Policy& policy, const PuddleWorldOptions& world, const PuddlePolicyPlotOptions& options,
+    const std::string& path);
+
+struct ReachingPolicyPlotOptions {
+  std::string title = "Learned reaching policy";
+  int steps = 60;     // per roll-out from the stretched-out start, no resets (25 at gamma 0.96)
+  int rollouts = 20;  // of each stochastic controller
+  uint64_t seed = 1;  // of their noise
+  int width = 900;
+  int height = 600;
+};
+
+struct ReachingPolicyPlotSummary {
+  // End-effector distance to x_des per step (steps + 1 entries; the stochastic ones averaged
+  // over the roll-outs), and its mean over the last half of the steps.
+  std::vector<double> mean_policy, stochastic, reference, noisy_reference;
+  double mean_policy_last_half = 0, stochastic_last_half = 0, reference_last_half = 0,
+         noisy_reference_last_half = 0;
+  double noise_std = 0;  // the policy's mean sd along its mean trajectory (the noisy reference's)
+};
+
+// The end-effector's distance to x_des over time from the stretched-out start, without resets:
+// the policy's mean, the policy itself (its noise; mean +- 2 s.e. over the roll-outs), the
+// hand-written reference controller, and the reference with the policy's noise sd. Separates
+// what the learned mean does from what its noise costs. The policy must take the reaching
+// task's 4-D state and give a 2-D action.
+absl::StatusOr<ReachingPolicyPlotSummary> WriteReachingPolicyPlot(
+    const Policy& policy, const ReachingOptions& task, const ReachingPolicyPlotOptions& options,
     const std::string& path);
 
 }  // namespace reps

@@ -204,7 +204,10 @@ ABSL_FLAG(std::string, plot_policy, "",
           "Write a PNG of the learned policy. pendulum: its mean over (theta, theta') with 15 "
           "noise-free trajectories of the mean policy from rest (Fig. 3). puddle: its mean move "
           "over the square (arrows) with noise-free mean-policy trajectories from a 4 x 4 grid "
-          "of starts, on the reward map. Other environments: refused.");
+          "of starts, on the reward map. reaching: the end-effector's distance to x_des over "
+          "60 steps from the start without resets, for the policy's mean, the policy with its "
+          "noise (20 roll-outs), the reference controller and the reference with the policy's "
+          "noise sd. Other environments: refused.");
 ABSL_FLAG(int, plot_policy_trial, -1,
           "Whose final policy --plot_policy draws (a trial index among those run); -1: the first "
           "trial run (--first_trial).");
@@ -458,10 +461,10 @@ int Run() {
   const int policy_trial_flag = absl::GetFlag(FLAGS_plot_policy_trial);
   const int policy_trial = policy_trial_flag < 0 ? o.first_trial : policy_trial_flag;
   if (!plot_policy.empty()) {
-    if (env != "pendulum" && env != "puddle") {
+    if (env != "pendulum" && env != "puddle" && env != "reaching") {
       return Fail(absl::InvalidArgumentError(absl::StrCat(
-          "--plot_policy draws the pendulum's or the puddle world's policy; --env is '", env,
-          "'")));
+          "--plot_policy draws the pendulum's, the reaching task's or the puddle world's "
+          "policy; --env is '", env, "'")));
     }
     if (policy_trial < o.first_trial || policy_trial >= o.first_trial + o.trials) {
       return Fail(absl::InvalidArgumentError(
@@ -608,6 +611,18 @@ int Run() {
     if (!s.ok()) return Fail(s.status());
     std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
                 plot_policy.c_str(), s->reached_goal, s->trajectories);
+  } else if (!plot_policy.empty() && env == "reaching") {
+    ReachingPolicyPlotOptions po;
+    po.title =
+        absl::StrFormat("Reaching, trial %d: end-effector distance over time", policy_trial);
+    absl::StatusOr<ReachingPolicyPlotSummary> s =
+        WriteReachingPolicyPlot(*plotted, o.env_options.reaching, po, plot_policy);
+    if (!s.ok()) return Fail(s.status());
+    std::printf(
+        "wrote %s: distance over the last half of %d steps without resets: mean action %.3f, "
+        "with its noise (sd %.3g) %.3f; reference controller %.3f, with that noise %.3f\n",
+        plot_policy.c_str(), po.steps, s->mean_policy_last_half, s->noise_std,
+        s->stochastic_last_half, s->reference_last_half, s->noisy_reference_last_half);
   } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);

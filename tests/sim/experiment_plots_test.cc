@@ -10,6 +10,7 @@
 #include "opencv2/imgcodecs.hpp"
 #include "sim/pendulum.h"
 #include "sim/puddle_world.h"
+#include "sim/reaching.h"
 #include "tests/sim/test_policies.h"
 
 namespace reps {
@@ -201,6 +202,43 @@ TEST(PuddlePolicyPlotTest, RejectsPoliciesOfOtherShapesAndBadOptions) {
   EXPECT_THAT(
       WritePuddlePolicyPlot(ok, {}, o, ::testing::TempDir() + "/x.png").status().message(),
       HasSubstr("steps 0"));
+}
+
+// The reference controller as "the learned policy": its mean run is the reference's own
+// (deterministic: it settles on x_des), and with noise sd 10 the policy's noisy roll-outs are
+// the noisy reference's, roll-out for roll-out (same seed), worse than the mean.
+TEST(ReachingPolicyPlotTest, TheNoisyReferenceAsThePolicyMatchesTheNoisyReferenceLine) {
+  const ReachingOptions task;
+  const ReachingReferencePolicy noisy(task.dt, 10.0);
+  const std::string path = ::testing::TempDir() + "/reaching_policy.png";
+  ReachingPolicyPlotOptions o;
+  o.steps = 40;
+  absl::StatusOr<ReachingPolicyPlotSummary> s = WriteReachingPolicyPlot(noisy, task, o, path);
+  ASSERT_TRUE(s.ok()) << s.status();
+  ASSERT_EQ(s->mean_policy.size(), 41u);
+  EXPECT_NEAR(s->mean_policy.front(), 2.0616, 1e-3);  // |[0, 2] - [0.5, 0]|
+  EXPECT_EQ(s->mean_policy, s->reference);
+  EXPECT_LT(s->reference_last_half, 1e-3);
+  EXPECT_DOUBLE_EQ(s->noise_std, 10.0);
+  EXPECT_EQ(s->stochastic, s->noisy_reference);
+  EXPECT_GT(s->stochastic_last_half, s->reference_last_half + 0.02);
+  const cv::Mat image = cv::imread(path);
+  EXPECT_EQ(image.cols, o.width);
+  EXPECT_EQ(image.rows, o.height);
+}
+
+TEST(ReachingPolicyPlotTest, RejectsPoliciesOfOtherShapesAndBadOptions) {
+  const auto wrong = ConstantPolicy(2, PendulumBounds(), 0.0);
+  EXPECT_THAT(WriteReachingPolicyPlot(wrong, {}, {}, ::testing::TempDir() + "/x.png")
+                  .status()
+                  .message(),
+              HasSubstr("state_dim 4 and action_dim 2, got 2 and 1"));
+  ReachingPolicyPlotOptions o;
+  o.rollouts = 1;
+  const ReachingReferencePolicy reference(0.1);
+  EXPECT_THAT(
+      WriteReachingPolicyPlot(reference, {}, o, ::testing::TempDir() + "/x.png").status().message(),
+      HasSubstr("rollouts 1"));
 }
 
 }  // namespace
