@@ -83,7 +83,7 @@ run pendulum-down --env=pendulum --init=down --epsilon=0.5 \
   --plot_policy="$results/pendulum-down-policy.png"
 run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
 run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
-run reaching --env=reaching
+run reaching --env=reaching --plot_policy="$results/reaching-policy.png"
 run puddle --env=puddle --plot_policy="$results/puddle-policy.png"
 if [[ " $selected " == *" puddle-paper "* ]]; then
   saved=("${common[@]}")
