@@ -684,15 +684,17 @@ std::string FormatHyper(const HyperParameters& h) {
       absl::StrAppend(&s, i ? " " : "", absl::StrFormat("%.3g", v[i]));
     return s + "]";
   };
-  const std::string embedding_state =
-      h.embedding_state_bandwidths.empty()
-          ? std::string()
-          : absl::StrCat("s bw ", list(h.embedding_state_bandwidths), " ");
-  return absl::StrFormat(
-      "V bw %s | %sa bw %s l_C %.3g | policy bw %s prior var %.3g noise var %.3g",
-      list(h.value_bandwidths), embedding_state, list(h.action_bandwidths),
-      h.embedding_regularizer, list(h.policy_bandwidths), h.policy_prior_variance,
-      h.policy_noise_variance);
+  const std::string embedding =
+      h.action_bandwidths.empty()
+          ? std::string("no embedding (samples)")
+          : absl::StrFormat("%sa bw %s l_C %.3g",
+                            h.embedding_state_bandwidths.empty()
+                                ? std::string()
+                                : absl::StrCat("s bw ", list(h.embedding_state_bandwidths), " "),
+                            list(h.action_bandwidths), h.embedding_regularizer);
+  return absl::StrFormat("V bw %s | %s | policy bw %s prior var %.3g noise var %.3g",
+                         list(h.value_bandwidths), embedding, list(h.policy_bandwidths),
+                         h.policy_prior_variance, h.policy_noise_variance);
 }
 
 TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics) {

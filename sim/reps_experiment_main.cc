@@ -457,6 +457,14 @@ int Run() {
   o.eval_rollouts = absl::GetFlag(FLAGS_eval_rollouts);
   o.eval_mean_policy = absl::GetFlag(FLAGS_eval_mean);
   if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
+  absl::StatusOr<std::vector<double>> noisy_reference =
+      ParseReferenceNoiseStds(absl::GetFlag(FLAGS_reference_noise_std));
+  if (!noisy_reference.ok()) return Fail(noisy_reference.status());
+  if (!noisy_reference->empty() && env != "reaching") {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--reference_noise_std '", absl::GetFlag(FLAGS_reference_noise_std),
+        "': only reaching has a noisy reference controller; --env is '", env, "'")));
+  }
   const std::string plot_policy = absl::GetFlag(FLAGS_plot_policy);
   const int policy_trial_flag = absl::GetFlag(FLAGS_plot_policy_trial);
   const int policy_trial = policy_trial_flag < 0 ? o.first_trial : policy_trial_flag;
@@ -502,10 +510,7 @@ int Run() {
   } else if (!absl::IsNotFound(ref.status())) {
     return Fail(ref.status());
   }
-  absl::StatusOr<std::vector<double>> noisy =
-      ParseReferenceNoiseStds(absl::GetFlag(FLAGS_reference_noise_std));
-  if (!noisy.ok()) return Fail(noisy.status());
-  for (double sd : *noisy) {
+  for (double sd : *noisy_reference) {
     absl::StatusOr<Evaluation> ref = EvaluateReference(o, sd);
     if (!ref.ok()) return Fail(ref.status());
     std::printf("reference controller with action noise sd %g: eval %.2f | %s\n", sd,

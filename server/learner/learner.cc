@@ -232,7 +232,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   const LearnerOptions& o = options_;
   ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
-  const bool searching = o.optimize_embedding || o.optimize_value_bandwidths || o.optimize_policy;
+  const bool embedding_search =
+      o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;
+  const bool searching = embedding_search || o.optimize_value_bandwidths || o.optimize_policy;
   if (searching && data.num_rollouts < 2) {
     return absl::InvalidArgumentError(absl::StrCat(
         "window: ", data.num_rollouts,
@@ -367,7 +369,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
   auto t0 = Clock::now();
   // (The sample-based model has no embedding to tune.)
-  if (o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding) {
+  if (embedding_search) {
     std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
     if (o.max_action_bandwidth_half_ranges > 0.0) {
       for (int a = 0; a < o.action_dim(); ++a) {
@@ -477,6 +479,12 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   }
   diag.seconds.hyperparameters =
       diag.seconds.search_embedding + diag.seconds.search_value + diag.seconds.search_policy;
+  if (o.transition_model == TransitionModel::kSamples) {
+    // No embedding: report none rather than values nothing used.
+    h.embedding_state_bandwidths.clear();
+    h.action_bandwidths.clear();
+    h.embedding_regularizer = 0.0;
+  }
   diag.hyper = h;
   last_hyper_ = h;
   ++updates_;

@@ -72,7 +72,9 @@ enum class TransitionModel {
   // The observed successor y(s'_i) itself: the sample-based model of Sec. 3.4 / Fig. 1, exact
   // for a deterministic system ("the sample-based model is optimal and provides an upper
   // bound"), a one-sample estimate otherwise. No embedding, so no embedding search; V's CV
-  // must use the observed s' (value_cv td, td-abs, returns or lstd).
+  // must use the observed s' (value_cv td, td-abs, returns or lstd). The update's reported
+  // hyper-parameters (UpdateDiagnostics::hyper) then have no embedding ones (empty action
+  // bandwidths, l_C 0).
   kSamples,
 };
 // "embedding", "samples".

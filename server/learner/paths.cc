@@ -109,7 +109,10 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     const TransitionData test =
         by_transition ? data.SubsetTransitions(folds[f]) : data.Subset(folds[f]);
     absl::StatusOr<Design> design = BuildDesign(train, h);
-    if (!design.ok()) {
+    const bool needs_prediction = settings_.value_cv == ValueCvCriterion::kHeldOutDual ||
+                                  settings_.value_cv == ValueCvCriterion::kPredictedTdError;
+    // (No prediction: TransitionModel::kSamples, which LearnerOptions refuses with these.)
+    if (!design.ok() || (needs_prediction && !design->predict_next)) {
       total[f] = std::numeric_limits<double>::infinity();
       return;
     }

@@ -33,7 +33,7 @@ target_include_directories(reps_sim_worker_test PRIVATE ${PROJECT_SOURCE_DIR})
 function(reps_experiment_refuses name args regex)
   add_test(NAME ${name}
     COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" ${args}; echo \"exit=$?\"")
-  set_tests_properties(${name} PROPERTIES LABELS unit TIMEOUT 60
+  set_tests_properties(${name} PROPERTIES LABELS experiment TIMEOUT 60
     PASS_REGULAR_EXPRESSION "${regex}.*exit=[1-9]")
 endfunction()
 reps_experiment_refuses(reps_experiment_bad_transition_model "--transition_model=sample"
@@ -46,8 +46,15 @@ reps_experiment_refuses(reps_experiment_bad_first_trial "--first_trial=-1"
 reps_experiment_refuses(reps_experiment_bad_plot_policy_trial
   "--trials=1 --plot_policy_trial=3 --plot_policy=unused.png"
   "--plot_policy_trial must be -1 or in .0, 0. .the trials run., got 3")
+reps_experiment_refuses(reps_experiment_noisy_reference_reaching_only
+  "--env=puddle --reference_noise_std=0,5"
+  "--reference_noise_std '0,5': only reaching has a noisy reference controller")
+set(samples_smoke_regex
+  "embedding none .samples: the observed successors.*trial 0 iter 2/2: .*kl 0[.][0-9]+"
+  ".* 2 updates, 0 with an infeasible dual.*exit=0")
+string(JOIN "" samples_smoke_regex ${samples_smoke_regex})
 add_test(NAME reps_experiment_samples_smoke
-  COMMAND reps-experiment --env=reaching --transition_model=samples --trials=1 --iterations=2
-    --features=50 --eval_rollouts=10)
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=reaching --transition_model=samples \
+--trials=1 --iterations=2 --features=50 --eval_rollouts=10; echo \"exit=$?\"")
 set_tests_properties(reps_experiment_samples_smoke PROPERTIES LABELS experiment TIMEOUT 120
-  PASS_REGULAR_EXPRESSION "embedding none \\(samples: the observed successors\\).*trial 0 iter 2/2: .*kl 0\\.[0-9]+.* 2 updates, 0 with an infeasible dual")
+  PASS_REGULAR_EXPRESSION "${samples_smoke_regex}")

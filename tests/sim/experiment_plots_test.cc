@@ -227,6 +227,28 @@ TEST(ReachingPolicyPlotTest, TheNoisyReferenceAsThePolicyMatchesTheNoisyReferenc
   EXPECT_EQ(image.rows, o.height);
 }
 
+// A policy that is not the reference: zero mean acceleration (the arm stays stretched out) with
+// noise sd 10. Its mean run never moves; its noisy runs drift; the reference lines are the
+// controller's own, with the policy's noise sd.
+TEST(ReachingPolicyPlotTest, ADoNothingPolicyStaysAtTheStartAndTheReferenceStillReaches) {
+  const ReachingOptions task;
+  const ActionBounds bounds{Eigen::VectorXd::Constant(2, -50.0),
+                            Eigen::VectorXd::Constant(2, 50.0)};
+  const auto still = ConstantPolicy(4, bounds, 0.0, 10.0);
+  ReachingPolicyPlotOptions o;
+  o.steps = 30;
+  absl::StatusOr<ReachingPolicyPlotSummary> s =
+      WriteReachingPolicyPlot(still, task, o, ::testing::TempDir() + "/reaching_still.png");
+  ASSERT_TRUE(s.ok()) << s.status();
+  for (double d : s->mean_policy) EXPECT_NEAR(d, 2.0616, 1e-3);
+  EXPECT_DOUBLE_EQ(s->noise_std, 10.0);
+  EXPECT_NE(s->stochastic, s->mean_policy);
+  EXPECT_NE(s->stochastic, s->noisy_reference);
+  EXPECT_LT(s->reference_last_half, 1e-3);
+  EXPECT_LT(s->noisy_reference_last_half, 0.3);
+  EXPECT_GT(s->stochastic_last_half, 1.0);
+}
+
 TEST(ReachingPolicyPlotTest, RejectsPoliciesOfOtherShapesAndBadOptions) {
   const auto wrong = ConstantPolicy(2, PendulumBounds(), 0.0);
   EXPECT_THAT(WriteReachingPolicyPlot(wrong, {}, {}, ::testing::TempDir() + "/x.png")
@@ -239,6 +261,11 @@ TEST(ReachingPolicyPlotTest, RejectsPoliciesOfOtherShapesAndBadOptions) {
   EXPECT_THAT(
       WriteReachingPolicyPlot(reference, {}, o, ::testing::TempDir() + "/x.png").status().message(),
       HasSubstr("rollouts 1"));
+  o = ReachingPolicyPlotOptions();
+  o.steps = 1;
+  EXPECT_THAT(
+      WriteReachingPolicyPlot(reference, {}, o, ::testing::TempDir() + "/x.png").status().message(),
+      HasSubstr("steps 1"));
 }
 
 }  // namespace

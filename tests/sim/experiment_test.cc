@@ -165,6 +165,12 @@ TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenS
   h.embedding_state_bandwidths = {0.7, 4.5};
   EXPECT_EQ(FormatHyper(h), "V bw [0.5 3] | s bw [0.7 4.5] a bw [10] l_C 0.1 | policy bw "
                             "[0.4 2] prior var 100 noise var 9");
+  // The sample-based model reports no embedding (empty action bandwidths).
+  h.embedding_state_bandwidths.clear();
+  h.action_bandwidths.clear();
+  h.embedding_regularizer = 0;
+  EXPECT_EQ(FormatHyper(h), "V bw [0.5 3] | no embedding (samples) | policy bw [0.4 2] prior "
+                            "var 100 noise var 9");
 }
 
 TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {

@@ -357,10 +357,20 @@ TEST(LearnerTest, SampleTransitionModelSkipsTheEmbeddingSearchAndChangesTheUpdat
   auto e = embedding->Update(window);
   auto s = samples->Update(window);
   ASSERT_TRUE(e.ok() && s.ok()) << e.status() << s.status();
-  // No embedding to tune: its parameters stay as given (the embedding run moves them).
-  EXPECT_EQ(s->diagnostics.hyper.action_bandwidths, (std::vector<double>{3.5}));
-  EXPECT_EQ(s->diagnostics.hyper.embedding_regularizer, 0.07);
+  // No embedding to tune (the embedding run moves l_C from the given 0.07), and none reported.
+  EXPECT_TRUE(s->diagnostics.hyper.action_bandwidths.empty());
+  EXPECT_EQ(s->diagnostics.hyper.embedding_regularizer, 0.0);
   EXPECT_NE(e->diagnostics.hyper.embedding_regularizer, 0.07);
+  // A one-roll-out window is refused only for the searches that run: with the policy's and
+  // V's searches off, the sample model has none.
+  o.optimize_value_bandwidths = o.optimize_policy = false;
+  o.hyper.value_bandwidths = {0.9, 2.5};
+  o.hyper.policy_bandwidths = {0.9, 2.5};
+  o.hyper.policy_prior_variance = o.hyper.policy_noise_variance = 4.0;
+  auto single = Learner::Create(o);
+  ASSERT_TRUE(single.ok()) << single.status();
+  const std::vector<Rollout> one(window.begin(), window.begin() + 1);
+  EXPECT_TRUE(single->Update(one).ok());
   EXPECT_TRUE(s->diagnostics.dual.feasible);
   EXPECT_NEAR(s->diagnostics.dual.kl, o.epsilon, 0.05 * o.epsilon);
   EXPECT_NE(s->diagnostics.dual.eta, e->diagnostics.dual.eta);
@@ -609,6 +619,15 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         o.value_cv = ValueCvCriterion::kHeldOutDual;
       },
       "value_cv = dual needs the embedding's prediction");
+  // ... and the criteria that use the observed s' are accepted with it.
+  for (ValueCvCriterion c :
+       {ValueCvCriterion::kSampledTdError, ValueCvCriterion::kAbsoluteTdError,
+        ValueCvCriterion::kMonteCarloReturn, ValueCvCriterion::kLstdTdError}) {
+    LearnerOptions o = PendulumLikeOptions(20, true);
+    o.transition_model = TransitionModel::kSamples;
+    o.value_cv = c;
+    EXPECT_TRUE(o.Validate().ok()) << ValueCvCriterionName(c);
+  }
   check([](LearnerOptions& o) { o.update_value_basis_ratio = 1.5; },
         "update_value_basis_ratio must be 0 (off) or in (0, 1), got 1.5");
   check(

@@ -3,6 +3,7 @@
 
 #include <algorithm>
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "Eigen/LU"
@@ -434,6 +435,40 @@ TEST(PathsTest, SampleTransitionModelUsesTheObservedSuccessorsOnBothPaths) {
     auto learned = embedding_paths[p]->BuildDesign(d, h);
     ASSERT_TRUE(learned.ok()) << learned.status();
     EXPECT_GT((learned->design - design->design).cwiseAbs().maxCoeff(), 1e-3);
+  }
+}
+
+// V's CV with the sample model: the criteria that LearnerOptions accepts with it give a finite
+// error (they never ask for a prediction), on the feature path all four, on the exact path the
+// two without a dual (on these 8-roll-out folds its TD criteria come out +inf with the sample
+// model: no acceptable dual solution; whole windows of the experiments solve); the two criteria
+// LearnerOptions refuses give +inf instead of calling the missing predict_next.
+TEST(PathsTest, SampleTransitionModelTdCvErrorUsesOnlyTheObservedSuccessors) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.transition_model = TransitionModel::kSamples;
+  for (ValueCvCriterion c :
+       {ValueCvCriterion::kSampledTdError, ValueCvCriterion::kAbsoluteTdError,
+        ValueCvCriterion::kMonteCarloReturn, ValueCvCriterion::kLstdTdError}) {
+    s.value_cv = c;
+    const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
+    const bool dual = c == ValueCvCriterion::kSampledTdError ||
+                      c == ValueCvCriterion::kAbsoluteTdError;
+    for (std::size_t p = 0; p < (dual ? 1 : paths.size()); ++p) {
+      const double e = paths[p]->TdCvError(*flat, h);
+      EXPECT_TRUE(std::isfinite(e) && e > 0) << ValueCvCriterionName(c) << ": " << e << ", path "
+                                             << p;
+    }
+  }
+  for (ValueCvCriterion c : {ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual}) {
+    s.value_cv = c;
+    for (const auto& path : BothPaths(s)) {
+      EXPECT_EQ(path->TdCvError(*flat, h), std::numeric_limits<double>::infinity())
+          << ValueCvCriterionName(c);
+    }
   }
 }
 
