@@ -2,8 +2,8 @@
 # The long learning experiments of issue 3 (paper Secs. 3.4-3.6), one after another (they
 # are CPU-heavy; never run two at once on a small machine). Writes per experiment a CSV, a
 # learning-curve PNG (mean +- 2 s.e. over trials), a log with every progress line, and for the
-# pendulum the Fig. 3 policy plot (for the puddle world its policy plot); plus the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how
-# long each experiment took.
+# pendulum the Fig. 3 policy plot (for reaching and the puddle world their policy plots); plus
+# the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how long each experiment took.
 #
 #   deploy/run-experiments.sh                       # everything: 10 trials x 20 iterations
 #   deploy/run-experiments.sh --trials 2 --iterations 3 --only pendulum-uniform   # smoke run
@@ -17,7 +17,8 @@
 #                      $REPS_BUILD_DIR); the target is (re)built there with -j2 first
 #   --extra "FLAGS"    extra flags passed to every reps-experiment run
 # Experiments, in order: pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5
-#   reaching puddle puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
+#   reaching reaching-samples (the sample-based model of Sec. 3.4 / Fig. 1) puddle
+#   puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 results="$here/results"
@@ -39,7 +40,8 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 
-all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 reaching puddle puddle-paper"
+all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 reaching reaching-samples"
+all="$all puddle puddle-paper"
 selected="${only//,/ }"
 selected="${selected:-$all}"
 for name in $selected; do
@@ -84,6 +86,7 @@ run pendulum-down --env=pendulum --init=down --epsilon=0.5 \
 run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
 run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
 run reaching --env=reaching --plot_policy="$results/reaching-policy.png"
+run reaching-samples --env=reaching --transition_model=samples
 run puddle --env=puddle --plot_policy="$results/puddle-policy.png"
 if [[ " $selected " == *" puddle-paper "* ]]; then
   saved=("${common[@]}")
