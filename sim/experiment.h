@@ -201,8 +201,9 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
 // hand-written reference controller, for reading learned scores against what the task allows:
 // reaching (ReachingReferencePolicy) and puddle (PuddleReferencePolicy) have one, both
 // deterministic; NOT_FOUND for the others. noise_std > 0 adds Gaussian action noise of that
-// std to the reaching controller (how a policy with that much noise can score at best, read
-// against a learned stochastic policy's noise); InvalidArgument for puddle's, which has none.
+// std to the reaching controller (a yardstick: what a good controller scores with that much
+// noise, read against a learned stochastic policy's); InvalidArgument for puddle's, which has
+// none.
 absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options,
                                              double noise_std = 0.0);
 // --reference_noise_std: "" is none; else a comma-separated list of finite stds >= 0.

@@ -85,8 +85,9 @@ ABSL_FLAG(int, eval_rollouts, 100, "Evaluation roll-outs of the stochastic polic
 ABSL_FLAG(std::string, reference_noise_std, "",
           "Comma-separated action-noise stds: before learning, also evaluate the hand-written "
           "reference controller (reaching only) with Gaussian action noise of each std on the "
-          "evaluation roll-outs: the best a policy with that much noise can expect, to read a "
-          "learned stochastic policy's score (and its noise sd, in the progress lines) against.");
+          "evaluation roll-outs: a yardstick (what a good controller scores with that much "
+          "noise) to read a learned stochastic policy's score (and its noise sd, in the "
+          "progress lines) against.");
 ABSL_FLAG(bool, eval_mean, false,
           "Also evaluate the policy's mean (no exploration noise) on the same evaluation "
           "roll-outs after every iteration: shown in the progress lines and the summary, not in "
