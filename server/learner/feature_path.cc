@@ -31,19 +31,10 @@ class FeaturePath : public LearnerPath {
   absl::StatusOr<Design> BuildDesign(const TransitionData& data,
                                      const HyperParameters& h) const override {
     if (settings_.transition_model == TransitionModel::kSamples) {
-      // E[y(s') | s_i, a_i] = y(s'_i): no embedding.
+      // E[y(s') | s_i, a_i] = y(s'_i): no embedding, no predict_next.
       ASSIGN_OR_RETURN(ValueBasis vb, MakeValueBasis(data, h));
-      Design d;
-      d.initial_mean =
-          TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
-      d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row),
-                               TransitionData::Rows(vb.y_all, data.next_row), d.initial_mean,
-                               settings_.gamma);
-      d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
-                    const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
-        return ProjectFeatures(map, states, proj);
-      };
-      return d;
+      const Eigen::MatrixXd next = TransitionData::Rows(vb.y_all, data.next_row);
+      return BasisDesign(data, std::move(vb), next);
     }
     ASSIGN_OR_RETURN(FeatureMap sa_map, StateActionMap(h));
     // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'): Psi^T Psi, Psi^T Y', a solve and
@@ -69,14 +60,7 @@ class FeaturePath : public LearnerPath {
     Eigen::MatrixXd embedding_weights =
         llt.solve(psi->Cross(TransitionData::Rows(vb.y_all, data.next_row)));  // L_sa x k
     const Eigen::MatrixXd predicted = psi->Project(embedding_weights);
-    Design d;
-    d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
-    d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted,
-                             d.initial_mean, settings_.gamma);
-    d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
-                  const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
-      return ProjectFeatures(map, states, proj);
-    };
+    Design d = BasisDesign(data, std::move(vb), predicted);
     d.predict_next = [sa_map = std::move(sa_map), ew = std::move(embedding_weights)](
                          const Eigen::MatrixXd& states,
                          const Eigen::MatrixXd& actions) -> Eigen::MatrixXd {
@@ -239,6 +223,21 @@ class FeaturePath : public LearnerPath {
     Eigen::VectorXd eigenvalues;  // k: eigenvalues of the feature Gram on those columns
     Eigen::MatrixXd y_all;        // all_states x k
   };
+
+  // The design of Eq. 14 on `vb` with `predicted_next` (n x k) as E[y(s') | s_i, a_i], its
+  // initial-state mean and its basis; predict_next is left to the caller.
+  Design BasisDesign(const TransitionData& data, ValueBasis vb,
+                     const Eigen::MatrixXd& predicted_next) const {
+    Design d;
+    d.initial_mean = TransitionData::Rows(vb.y_all, data.initial_row).colwise().mean().transpose();
+    d.design = BellmanDesign(TransitionData::Rows(vb.y_all, data.state_row), predicted_next,
+                             d.initial_mean, settings_.gamma);
+    d.basis = [map = std::move(vb.map), proj = std::move(vb.projection)](
+                  const Eigen::MatrixXd& states) -> Eigen::MatrixXd {
+      return ProjectFeatures(map, states, proj);
+    };
+    return d;
+  }
 
   absl::StatusOr<ValueBasis> MakeValueBasis(const TransitionData& data, const HyperParameters& h,
                                             bool for_embedding_cv = false) const {

@@ -38,23 +38,18 @@ class KernelPath : public LearnerPath {
     const Eigen::MatrixXd y_all = k_all * coef;  // M x k
     const Eigen::MatrixXd y_s = TransitionData::Rows(y_all, data.state_row);
     Eigen::MatrixXd y_next = TransitionData::Rows(y_all, data.next_row);
+    Design d;
+    d.initial_mean = TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
+    d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
+        -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
     if (settings_.transition_model == TransitionModel::kSamples) {
-      // E[y(s') | s_i, a_i] = y(s'_i): no embedding.
-      Design d;
-      d.initial_mean =
-          TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
+      // E[y(s') | s_i, a_i] = y(s'_i): no embedding, no predict_next.
       d.design = BellmanDesign(y_s, y_next, d.initial_mean, settings_.gamma);
-      d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
-          -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
       return d;
     }
     const Eigen::MatrixXd k_sa = StateActionGram(data, h, k_all);
     ASSIGN_OR_RETURN(KernelEmbedding emb, KernelEmbedding::Fit(k_sa, h.embedding_regularizer));
-    Design d;
-    d.initial_mean = TransitionData::Rows(y_all, data.initial_row).colwise().mean().transpose();
     d.design = BellmanDesign(y_s, emb.Predict(k_sa, y_next), d.initial_mean, settings_.gamma);
-    d.basis = [ks, centres = data.all_states, coef](const Eigen::MatrixXd& states)
-        -> Eigen::MatrixXd { return GaussianGram(ks, states, centres) * coef; };
     d.predict_next = [ke = EmbeddingStateKernel(h), ka = ActionKernel(h), train_states = data.states,
                       train_actions = data.actions, emb = std::move(emb),
                       y_next = std::move(y_next)](
