@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <cmath>
 #include <deque>
+#include <initializer_list>
 #include <utility>
 
 #include "absl/strings/ascii.h"
@@ -43,6 +44,24 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEvalEnv(const ExperimentOptions
   ExperimentOptions e = o;
   e.init = o.eval_init;
   return MakeEnv(e);
+}
+
+// Sets *out to the one of `values` whose name_of is `name`; otherwise InvalidArgument naming
+// `flag`, the value and the valid names (out unchanged).
+template <typename Enum>
+absl::Status ApplyNamed(const char* flag, const std::string& name,
+                        std::initializer_list<Enum> values, const char* (*name_of)(Enum),
+                        Enum* out) {
+  std::vector<std::string> valid;
+  for (Enum v : values) {
+    if (name == name_of(v)) {
+      *out = v;
+      return absl::OkStatus();
+    }
+    valid.push_back(name_of(v));
+  }
+  return absl::InvalidArgumentError(absl::StrCat(flag, " '", name, "' is not valid; valid: ",
+                                                 absl::StrJoin(valid, ", ")));
 }
 
 bool SameBounds(const ActionBounds& a, const ActionBounds& b) {
@@ -242,33 +261,17 @@ absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
 }
 
 absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o) {
-  std::vector<std::string> valid;
-  for (ValueCvCriterion c : {ValueCvCriterion::kSampledTdError,
-                             ValueCvCriterion::kPredictedTdError, ValueCvCriterion::kHeldOutDual,
-                             ValueCvCriterion::kMonteCarloReturn,
-                             ValueCvCriterion::kLstdTdError,
-                             ValueCvCriterion::kAbsoluteTdError}) {
-    if (name == ValueCvCriterionName(c)) {
-      o->value_cv = c;
-      return absl::OkStatus();
-    }
-    valid.push_back(ValueCvCriterionName(c));
-  }
-  return absl::InvalidArgumentError(absl::StrCat("--value_cv '", name, "' is not valid; valid: ",
-                                                 absl::StrJoin(valid, ", ")));
+  return ApplyNamed("--value_cv", name,
+                    {ValueCvCriterion::kSampledTdError, ValueCvCriterion::kPredictedTdError,
+                     ValueCvCriterion::kHeldOutDual, ValueCvCriterion::kMonteCarloReturn,
+                     ValueCvCriterion::kLstdTdError, ValueCvCriterion::kAbsoluteTdError},
+                    ValueCvCriterionName, &o->value_cv);
 }
 
 absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o) {
-  std::vector<std::string> valid;
-  for (TransitionModel m : {TransitionModel::kEmbedding, TransitionModel::kSamples}) {
-    if (name == TransitionModelName(m)) {
-      o->transition_model = m;
-      return absl::OkStatus();
-    }
-    valid.push_back(TransitionModelName(m));
-  }
-  return absl::InvalidArgumentError(absl::StrCat(
-      "--transition_model '", name, "' is not valid; valid: ", absl::StrJoin(valid, ", ")));
+  return ApplyNamed("--transition_model", name,
+                    {TransitionModel::kEmbedding, TransitionModel::kSamples},
+                    TransitionModelName, &o->transition_model);
 }
 
 absl::StatusOr<std::vector<double>> ParseReferenceNoiseStds(const std::string& spec) {
@@ -544,11 +547,11 @@ absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options,
     const ReachingReferencePolicy reference(reaching->dt(), noise_std);
     return EvaluatePolicy(*env, reference, options);
   }
-  if (noise_std > 0.0 && env->name() == "puddle") {
-    return absl::InvalidArgumentError(
-        "environment 'puddle': its reference controller has no noisy version (reaching's has)");
-  }
   if (env->name() == "puddle") {
+    if (noise_std > 0.0) {
+      return absl::InvalidArgumentError(
+          "environment 'puddle': its reference controller has no noisy version (reaching's has)");
+    }
     const PuddleReferencePolicy reference(env->observation_dim());
     return EvaluatePolicy(*env, reference, options);
   }

@@ -288,21 +288,15 @@ absl::StatusOr<ReachingPolicyPlotSummary> WriteReachingPolicyPlot(
     const Eigen::VectorXd s = env->state();
     return (Reaching::EndEffector(s(0), s(1)) - Reaching::Target()).norm();
   };
-  // One roll-out of `steps` steps: distances, and the policy's sd at each visited state.
+  // One roll-out of `steps` steps, with the policy's draws (`sample`) or its clipped mean:
+  // distances, and the policy's sd at each visited state.
   auto run = [&](const Policy& p, bool sample, Rng& rng, std::vector<double>* sds) {
     env->Reset(rng);
     std::vector<double> d{distance()};
     for (int t = 0; t < options.steps; ++t) {
       const ActionSample a = p.Sample(env->state(), rng);
       if (sds != nullptr) sds->push_back(a.stddev);
-      Eigen::VectorXd action = a.action;
-      if (!sample) {
-        action = a.mean;
-        for (int k = 0; k < 2; ++k) {
-          action(k) = std::clamp(action(k), p.bounds().low(k), p.bounds().high(k));
-        }
-      }
-      env->Step(action, rng);
+      env->Step(sample ? a.action : p.MeanAction(env->state()), rng);
       d.push_back(distance());
     }
     return d;
