@@ -25,6 +25,9 @@ struct SwingUpPlannerOptions {
   double radius = 0.3;       // |theta| < radius counts as upright (rad)
   int last_steps = 10;       // the plan "ends upright" if its last this many steps are
   uint64_t seed = 1;         // the search's own randomness
+  // Frame timings each plan is scored on (the mean objective), Rng(timing_seed + j) for
+  // j < timing_draws, in [1, 100]. 1: one fixed timing, as the plan is then exact for it only.
+  int timing_draws = 1;
 };
 
 struct SwingUpPlan {
@@ -32,15 +35,27 @@ struct SwingUpPlan {
   int upright_tail = 0;            // of the last `last_steps` steps, how many were upright
   bool faulted = false;            // a drive fault during the best plan
   double closest = 0.0;            // min |theta| over the plan (rad)
-  double score = 0.0;              // the search objective of the best plan
+  double score = 0.0;              // the search objective of the best plan (mean over draws)
+  int upright_draws = 0;           // of the search's timing draws, in how many it ends upright
+  // upright_tail, closest: of the first draw (timing_seed); faulted: in any draw.
   bool ends_upright(int last_steps) const { return upright_tail == last_steps && !faulted; }
 };
 
 // Searches plans for `env_options` (observation forced to joints) from `start_angle`, with the
-// frame timing of Rng(timing_seed). Objective: the roll-out's reward + 2 per upright step among
-// the last `last_steps`, - 100 for a fault. InvalidArgument for bad options.
+// frame timings of Rng(timing_seed), ... (options.timing_draws). Objective: the roll-out's
+// reward + 2 per upright step among the last `last_steps`, - 100 for a fault, averaged over the
+// draws. InvalidArgument for bad options.
 absl::StatusOr<SwingUpPlan> PlanSwingUp(RobotEnvironmentOptions env_options, double start_angle,
                                         uint64_t timing_seed, const SwingUpPlannerOptions& options);
+
+// Replays `increments` open-loop from `start_angle` once per frame timing Rng(seed) of
+// `timing_seeds` (the same step-by-step replay the planner scores) and returns in how many the
+// roll-out is fault-free and ends upright (options.radius, options.last_steps): how far a plan
+// found for some timings carries to others, i.e. to the transition noise of fresh roll-outs.
+absl::StatusOr<int> CountUprightReplays(RobotEnvironmentOptions env_options, double start_angle,
+                                        const std::vector<double>& increments,
+                                        const std::vector<uint64_t>& timing_seeds,
+                                        const SwingUpPlannerOptions& options);
 
 }  // namespace reps
 

@@ -44,6 +44,12 @@ ABSL_FLAG(std::string, start_angles, "",
           "Comma-separated start angles in radians (each inside the joint's safe range), e.g. "
           "-1.2,-1,-0.8. Empty: the ten learning start angles, -pi + {-0.45, ..., 0.45}.");
 ABSL_FLAG(int, cem_iterations, 30, "--controller=cem: search rounds (150 plans each).");
+ABSL_FLAG(int, cem_timings, 1,
+          "--controller=cem: frame timings (the robot's transition noise) each plan is scored "
+          "on, the objective averaged over them (1 to 100). 1: one fixed timing per start angle.");
+ABSL_FLAG(int, cem_validation, 20,
+          "--controller=cem: fresh frame timings the best plan of each start angle is replayed "
+          "on, open-loop, to count how often it still ends upright (0: none).");
 
 namespace reps {
 namespace {
@@ -91,26 +97,56 @@ int Run() {
     po.iterations = absl::GetFlag(FLAGS_cem_iterations);
     po.radius = absl::GetFlag(FLAGS_radius);
     po.last_steps = last_steps;
+    po.timing_draws = absl::GetFlag(FLAGS_cem_timings);
+    const int validation = absl::GetFlag(FLAGS_cem_validation);
+    if (validation < 0) {
+      std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n",
+                   validation);
+      return 2;
+    }
     std::printf("feedback %s: cross-entropy search, %d rounds x %d plans of %d increments "
-                "(|u| <= %g N m), per start angle\n", preset.c_str(), po.iterations,
-                po.population, o.steps_per_rollout, o.max_increment);
-    int feasible = 0;
+                "(|u| <= %g N m), per start angle, each plan scored on %d frame timing(s)\n",
+                preset.c_str(), po.iterations, po.population, o.steps_per_rollout,
+                o.max_increment, po.timing_draws);
+    int feasible = 0, replays_upright = 0;
     const uint64_t seed = absl::GetFlag(FLAGS_seed);
     for (size_t k = 0; k < o.start_angles.size(); ++k) {
-      absl::StatusOr<SwingUpPlan> plan = PlanSwingUp(o, o.start_angles[k], seed + k, po);
+      const uint64_t timing_seed = seed + k;
+      absl::StatusOr<SwingUpPlan> plan = PlanSwingUp(o, o.start_angles[k], timing_seed, po);
       if (!plan.ok()) {
         std::fprintf(stderr, "reps-swingup-probe: %s\n", plan.status().ToString().c_str());
         return plan.status().code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
       }
       feasible += plan->ends_upright(last_steps);
+      std::string carried;
+      if (validation > 0) {
+        // Fresh timings: none of any start's search draws (seed + k + j, j < 100).
+        std::vector<uint64_t> fresh;
+        for (int j = 0; j < validation; ++j) fresh.push_back(seed + 1000000 + 1000 * k + j);
+        absl::StatusOr<int> up = CountUprightReplays(o, o.start_angles[k], plan->increments,
+                                                     fresh, po);
+        if (!up.ok()) {
+          std::fprintf(stderr, "reps-swingup-probe: %s\n", up.status().ToString().c_str());
+          return 1;
+        }
+        replays_upright += *up;
+        carried = absl::StrCat("; on ", validation, " fresh frame timings it ends upright in ",
+                               *up);
+      }
       std::printf("start %.3f: best plan upright in %d of the last %d steps, closest %.3f rad, "
-                  "%s\n", o.start_angles[k], plan->upright_tail, last_steps, plan->closest,
-                  plan->faulted ? "drive fault" : "no fault");
+                  "%s, ends upright in %d of its %d search timing(s)%s\n", o.start_angles[k],
+                  plan->upright_tail, last_steps, plan->closest,
+                  plan->faulted ? "drive fault" : "no fault", plan->upright_draws,
+                  po.timing_draws, carried.c_str());
       std::fflush(stdout);
     }
     std::printf("%d of %zu start angles have a fault-free plan that ends upright (last %d "
                 "steps within %g rad)\n", feasible, o.start_angles.size(), last_steps,
                 absl::GetFlag(FLAGS_radius));
+    if (validation > 0) {
+      std::printf("replayed open-loop on fresh frame timings: %d of %zu end upright\n",
+                  replays_upright, validation * o.start_angles.size());
+    }
     return 0;
   }
   if (controller != "heuristic") {

@@ -38,6 +38,18 @@ add_test(NAME reps_swingup_probe_start_angles
     --start_angles=-1,-2.5)
 set_tests_properties(reps_swingup_probe_start_angles PROPERTIES LABELS unit TIMEOUT 120
   PASS_REGULAR_EXPRESSION "start -1.000: .*start -2.500: .*of 2 start angles")
+# --cem_timings / --cem_validation: the plan is scored on two timings and replayed on three
+# fresh ones, and the summary counts the replays; a negative validation count is refused.
+add_test(NAME reps_swingup_probe_cem_timings
+  COMMAND reps-swingup-probe --controller=cem --cem_iterations=1 --safety=sim-envelope
+    --start_angles=-1 --cem_timings=2 --cem_validation=3)
+set_tests_properties(reps_swingup_probe_cem_timings PROPERTIES LABELS unit TIMEOUT 120
+  PASS_REGULAR_EXPRESSION
+  "scored on 2 frame timing.*of its 2 search timing.*on 3 fresh frame timings it ends upright in [0-3].*fresh frame timings: [0-3] of 3 end upright")
+add_test(NAME reps_swingup_probe_bad_validation
+  COMMAND reps-swingup-probe --controller=cem --cem_validation=-1)
+set_tests_properties(reps_swingup_probe_bad_validation PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "--cem_validation is -1, need >= 0")
 add_test(NAME reps_swingup_probe_bad_start_angle
   COMMAND reps-swingup-probe --start_angles=-1,x)
 set_tests_properties(reps_swingup_probe_bad_start_angle PROPERTIES LABELS unit TIMEOUT 60
