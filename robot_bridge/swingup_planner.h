@@ -4,14 +4,18 @@
 // offline robot environment (joint observations; the feedback, motor and 10 Hz ramp exactly as
 // the bridge applies them), from one start angle with fixed frame timing. Finding a plan proves
 // the task feasible for that start; not finding one proves nothing. Used by reps-swingup-probe
-// and the tests.
+// and the tests. PlanFeedbackSwingUp asks the same of state feedback: is there a policy of the
+// learner's form, u = clip(z(s)^T w) on random Fourier features of the joint state, that swings up
+// from every start angle under fresh frame timings?
 #ifndef REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
 #define REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
 
 #include <cstdint>
 #include <vector>
 
+#include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "client/runtime/feature_map.h"
 #include "robot_bridge/robot_environment.h"
 
 namespace reps {
@@ -56,6 +60,48 @@ absl::StatusOr<int> CountUprightReplays(RobotEnvironmentOptions env_options, dou
                                         const std::vector<double>& increments,
                                         const std::vector<uint64_t>& timing_seeds,
                                         const SwingUpPlannerOptions& options);
+
+struct FeedbackPlannerOptions {
+  int iterations = 30;       // CEM rounds
+  int population = 100;      // weight vectors drawn per round
+  int elites = 10;
+  double initial_std = 1.0;  // of each weight
+  double min_std = 0.02;
+  int num_features = 100;    // L of the feature map on (theta, theta_dot, previous torque)
+  std::vector<double> bandwidths = {0.5, 1.5, 1.0};  // per joint-state dim
+  int timing_draws = 3;      // frame timings per start angle each candidate is scored on
+  double radius = 0.3;
+  int last_steps = 10;
+  uint64_t seed = 1;         // the search's randomness and the feature map's draws
+};
+
+struct FeedbackPlan {
+  FeatureMap features;
+  Eigen::VectorXd weights;  // L
+  double score = 0.0;       // the search objective (mean over its roll-outs)
+  int rollouts = 0;         // of the search's roll-outs for the best weights:
+  int upright = 0;          //   how many end upright, fault-free
+  int faulted = 0;          //   how many faulted the drive
+};
+
+// The increment the plan's feedback commands in joint state s (clipped to +-bound).
+double FeedbackIncrement(const FeedbackPlan& plan, const Eigen::VectorXd& s, double bound);
+
+// Cross-entropy search over w for `env_options` (observation forced to joints): every candidate
+// runs one roll-out from each of env_options.start_angles under each of the timings
+// Rng(timing_seed + 1000 k + j), j < timing_draws, for start k; the objective is the mean over
+// them of the planner's (reward + 2 per upright step among the last ones - 100 per fault).
+// InvalidArgument for bad options.
+absl::StatusOr<FeedbackPlan> PlanFeedbackSwingUp(RobotEnvironmentOptions env_options,
+                                                 uint64_t timing_seed,
+                                                 const FeedbackPlannerOptions& options);
+
+// Runs the plan's feedback from every start angle under each of `timing_seeds`; returns how many
+// of those roll-outs are fault-free and end upright.
+absl::StatusOr<int> CountUprightFeedback(RobotEnvironmentOptions env_options,
+                                         const FeedbackPlan& plan,
+                                         const std::vector<uint64_t>& timing_seeds,
+                                         const FeedbackPlannerOptions& options);
 
 }  // namespace reps
 

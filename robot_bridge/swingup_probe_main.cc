@@ -14,7 +14,9 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
@@ -39,7 +41,14 @@ ABSL_FLAG(bool, verbose, false, "Print every step of the first roll-out.");
 ABSL_FLAG(std::string, controller, "heuristic",
           "heuristic: the energy-pumping + PD controller on --episodes roll-outs; cem: for each "
           "of the ten learning start angles, a cross-entropy search over open-loop increment "
-          "sequences (robot_bridge/swingup_planner.h) for a fault-free plan that ends upright.");
+          "sequences (robot_bridge/swingup_planner.h) for a fault-free plan that ends upright; "
+          "cem-feedback: one cross-entropy search over the weights of a state feedback of the "
+          "learner's form, u = clip(z(s)^T w) on random Fourier features of (theta, theta_dot, "
+          "previous torque), scored on every start angle at once (--cem_timings per start).");
+ABSL_FLAG(int, feedback_features, 100, "--controller=cem-feedback: random Fourier features L.");
+ABSL_FLAG(std::string, feedback_bandwidths, "0.5,1.5,1",
+          "--controller=cem-feedback: the features' bandwidths on theta (rad), theta_dot "
+          "(rad/s) and the previous torque (N m).");
 ABSL_FLAG(std::string, start_angles, "",
           "Comma-separated start angles in radians (each inside the joint's safe range), e.g. "
           "-1.2,-1,-0.8. Empty: the ten learning start angles, -pi + {-0.45, ..., 0.45}.");
@@ -53,6 +62,59 @@ ABSL_FLAG(int, cem_validation, 20,
 
 namespace reps {
 namespace {
+
+// --controller=cem-feedback: one state feedback for all start angles, validated on fresh
+// frame timings.
+int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& preset,
+                      int last_steps) {
+  FeedbackPlannerOptions fo;
+  fo.iterations = absl::GetFlag(FLAGS_cem_iterations);
+  fo.timing_draws = absl::GetFlag(FLAGS_cem_timings);
+  fo.radius = absl::GetFlag(FLAGS_radius);
+  fo.last_steps = last_steps;
+  fo.num_features = absl::GetFlag(FLAGS_feedback_features);
+  std::vector<double> bandwidths;
+  bool parsed = true;
+  for (absl::string_view part : absl::StrSplit(absl::GetFlag(FLAGS_feedback_bandwidths), ',')) {
+    double b = 0.0;
+    parsed = parsed && absl::SimpleAtod(part, &b) && b > 0.0 && std::isfinite(b);
+    bandwidths.push_back(b);
+  }
+  const int validation = absl::GetFlag(FLAGS_cem_validation);
+  if (!parsed || bandwidths.size() != 3 || validation < 0) {
+    std::fprintf(stderr, "reps-swingup-probe: --feedback_bandwidths '%s' (need three positive "
+                 "numbers) or --cem_validation %d (need >= 0) is not valid\n",
+                 absl::GetFlag(FLAGS_feedback_bandwidths).c_str(), validation);
+    return 2;
+  }
+  fo.bandwidths = bandwidths;
+  const uint64_t seed = absl::GetFlag(FLAGS_seed);
+  fo.seed = seed;
+  std::printf("feedback %s: cross-entropy search over the %d weights of u = clip(z(s)^T w), "
+              "bandwidths %s, %d rounds x %d candidates, each run from %zu start angles x %d "
+              "frame timing(s)\n", preset.c_str(), fo.num_features,
+              absl::GetFlag(FLAGS_feedback_bandwidths).c_str(), fo.iterations, fo.population,
+              o.start_angles.size(), fo.timing_draws);
+  absl::StatusOr<FeedbackPlan> plan = PlanFeedbackSwingUp(o, seed, fo);
+  if (!plan.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", plan.status().ToString().c_str());
+    return plan.status().code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+  }
+  std::printf("best feedback: ends upright in %d of its %d search roll-outs, %d drive faults, "
+              "objective %.2f\n", plan->upright, plan->rollouts, plan->faulted, plan->score);
+  if (validation > 0) {
+    std::vector<uint64_t> fresh;
+    for (int j = 0; j < validation; ++j) fresh.push_back(seed + 2000000 + j);
+    absl::StatusOr<int> up = CountUprightFeedback(o, *plan, fresh, fo);
+    if (!up.ok()) {
+      std::fprintf(stderr, "reps-swingup-probe: %s\n", up.status().ToString().c_str());
+      return 1;
+    }
+    std::printf("on %d fresh frame timings per start angle: %d of %zu roll-outs end upright\n",
+                validation, *up, validation * o.start_angles.size());
+  }
+  return 0;
+}
 
 int Run() {
   RobotEnvironmentOptions o;
@@ -149,9 +211,10 @@ int Run() {
     }
     return 0;
   }
+  if (controller == "cem-feedback") return RunFeedbackSearch(o, preset, last_steps);
   if (controller != "heuristic") {
     std::fprintf(stderr, "reps-swingup-probe: --controller='%s' is unknown; valid: heuristic, "
-                 "cem\n", controller.c_str());
+                 "cem, cem-feedback\n", controller.c_str());
     return 2;
   }
   // The rod's constants, from the same options the environment simulates.

@@ -46,6 +46,18 @@ add_test(NAME reps_swingup_probe_cem_timings
 set_tests_properties(reps_swingup_probe_cem_timings PROPERTIES LABELS unit TIMEOUT 120
   PASS_REGULAR_EXPRESSION
   "scored on 2 frame timing.*of its 2 search timing.*on 3 fresh frame timings it ends upright in [0-3].*fresh frame timings: [0-3] of 3 end upright")
+# --controller=cem-feedback: one round of the feedback search, validated on two fresh timings;
+# bandwidths that are not three positive numbers are refused.
+add_test(NAME reps_swingup_probe_cem_feedback
+  COMMAND reps-swingup-probe --controller=cem-feedback --cem_iterations=1 --safety=sim-envelope
+    --feedback_features=10 --cem_validation=2)
+set_tests_properties(reps_swingup_probe_cem_feedback PROPERTIES LABELS unit TIMEOUT 120
+  PASS_REGULAR_EXPRESSION
+  "over the 10 weights.*ends upright in [0-9]+ of its 10 search roll-outs.*on 2 fresh frame timings per start angle: [0-9]+ of 20 roll-outs end upright")
+add_test(NAME reps_swingup_probe_bad_feedback_bandwidths
+  COMMAND reps-swingup-probe --controller=cem-feedback --feedback_bandwidths=1,-2,1)
+set_tests_properties(reps_swingup_probe_bad_feedback_bandwidths PROPERTIES LABELS unit
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--feedback_bandwidths '1,-2,1' \\(need three positive")
 add_test(NAME reps_swingup_probe_bad_validation
   COMMAND reps-swingup-probe --controller=cem --cem_validation=-1)
 set_tests_properties(reps_swingup_probe_bad_validation PROPERTIES LABELS unit TIMEOUT 60

@@ -1,5 +1,6 @@
 #include "robot_bridge/swingup_planner.h"
 
+#include <algorithm>
 #include <cmath>
 
 #include "client/runtime/rng.h"
@@ -103,6 +104,90 @@ TEST(SwingUpPlannerTest, SeveralTimingDrawsScoreThePlanOnEach) {
   EXPECT_LE(plan->upright_draws, 3);
 }
 
+// A feedback of the learner's form, run from three start angles under two frame timings, written
+// out step by step (the slow reference), against CountUprightFeedback's count; and the increment
+// against the feature formula written out.
+TEST(SwingUpPlannerTest, FeedbackReplayCountsWhatAWrittenOutLoopCounts) {
+  RobotEnvironmentOptions o = EnvelopeOptions();
+  o.observation = ObservationKind::kJoints;
+  o.start_angles = {-0.05, 0.05, -3.0};
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> probe = RobotEnvironment::Create(o);
+  ASSERT_TRUE(probe.ok()) << probe.status();
+  const std::vector<double> bandwidths = {0.5, 1.5, 1.0};
+  FeedbackPlan plan;
+  absl::StatusOr<FeatureMap> map = FeatureMap::Create({(*probe)->periodic(), bandwidths, 20, 3});
+  ASSERT_TRUE(map.ok()) << map.status();
+  plan.features = *map;
+  plan.weights.resize(20);
+  Rng draw(9);
+  for (int l = 0; l < 20; ++l) plan.weights(l) = 0.3 * draw.Normal();
+
+  // z_l(s) = sqrt(2/L) cos(sum_j omega_lj s~_j / b_source(j) + phase_l), u = clip(z^T w, +-1).
+  const Eigen::Vector3d s(-2.0, 1.5, 0.4);
+  Eigen::VectorXd t(plan.features.transformed_dim());
+  plan.features.TransformInput(s.data(), t.data());
+  double dot = 0.0;
+  for (int l = 0; l < 20; ++l) {
+    double arg = plan.features.phase()(l);
+    for (int j = 0; j < t.size(); ++j) {
+      arg += plan.features.omega()(l, j) * t(j) / bandwidths[plan.features.transformed_source()[j]];
+    }
+    dot += plan.weights(l) * plan.features.amplitude() * std::cos(arg);
+  }
+  EXPECT_NEAR(FeedbackIncrement(plan, s, 1.0), std::clamp(dot, -1.0, 1.0), 1e-12);
+  EXPECT_NEAR(FeedbackIncrement(plan, s, 1e-3), std::clamp(dot, -1e-3, 1e-3), 1e-15);
+
+  // Two feedbacks: these random weights, and zero weights (the torque stays where it starts,
+  // which near upright the envelope turns into a hold).
+  const Eigen::VectorXd random_weights = plan.weights;
+  int upright_in_all = 0;
+  for (const double scale : {1.0, 0.0}) {
+    plan.weights = scale * random_weights;
+    int expected = 0;
+    for (const double start : o.start_angles) {
+      RobotEnvironmentOptions one = o;
+      one.start_angles = {start};
+      for (const uint64_t seed : {1u, 2u}) {
+        absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(one);
+        ASSERT_TRUE(env.ok());
+        Rng timing(seed);
+        Eigen::VectorXd obs = (*env)->Reset(timing);
+        int tail = 0;
+        for (int step = 0; step < 50; ++step) {
+          Eigen::VectorXd u(1);
+          u(0) = std::clamp(plan.features.Features(obs).dot(plan.weights), -1.0, 1.0);
+          obs = (*env)->Step(u, timing).observation;
+          if (step >= 40 && std::abs(obs(0)) < 0.3) ++tail;
+        }
+        expected += tail == 10 && (*env)->fault_count() == 0;
+      }
+    }
+    absl::StatusOr<int> count = CountUprightFeedback(o, plan, {1, 2}, {});
+    ASSERT_TRUE(count.ok()) << count.status();
+    EXPECT_EQ(*count, expected) << "weights scaled by " << scale;
+    upright_in_all += expected;
+  }
+  // Not a count of nothing: some of these roll-outs end upright, some do not (from -3.0).
+  EXPECT_GT(upright_in_all, 0);
+  EXPECT_LT(upright_in_all, 12);
+
+  // The search's own count for its best weights is the replay's on the search's timings.
+  FeedbackPlannerOptions fo;
+  fo.iterations = 2;
+  fo.population = 6;
+  fo.elites = 2;
+  fo.num_features = 20;
+  fo.timing_draws = 2;
+  RobotEnvironmentOptions near = o;
+  near.start_angles = {0.05};
+  absl::StatusOr<FeedbackPlan> found = PlanFeedbackSwingUp(near, 40, fo);
+  ASSERT_TRUE(found.ok()) << found.status();
+  EXPECT_EQ(found->rollouts, 2);
+  absl::StatusOr<int> again = CountUprightFeedback(near, *found, {40, 41}, fo);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(found->upright, *again);
+}
+
 TEST(SwingUpPlannerTest, RejectsBadOptionsNamingThem) {
   SwingUpPlannerOptions p;
   p.elites = 0;
@@ -118,6 +203,22 @@ TEST(SwingUpPlannerTest, RejectsBadOptionsNamingThem) {
               HasSubstr("timing_draws 0"));
   EXPECT_THAT(CountUprightReplays(EnvelopeOptions(), -3.0, {0.0, 0.0}, {1}, {}).status().message(),
               HasSubstr("increments has 2 steps"));
+  FeedbackPlannerOptions fo;
+  fo.bandwidths = {0.5, 1.5};
+  EXPECT_THAT(PlanFeedbackSwingUp(EnvelopeOptions(), 1, fo).status().message(),
+              HasSubstr("2 bandwidths"));
+  fo = {};
+  fo.num_features = 0;
+  EXPECT_THAT(PlanFeedbackSwingUp(EnvelopeOptions(), 1, fo).status().message(),
+              HasSubstr("num_features 0"));
+  FeedbackPlan wrong;
+  absl::StatusOr<FeatureMap> map =
+      FeatureMap::Create({{false, false, false}, {1.0, 1.0, 1.0}, 4, 1});
+  ASSERT_TRUE(map.ok());
+  wrong.features = *map;
+  wrong.weights = Eigen::VectorXd::Zero(3);
+  EXPECT_THAT(CountUprightFeedback(EnvelopeOptions(), wrong, {1}, {}).status().message(),
+              HasSubstr("3 weights for a map of 4 features"));
   // A start angle the environment refuses (inside the upper feedback region).
   EXPECT_FALSE(PlanSwingUp(EnvelopeOptions(), 1.0, 1, {}).ok());
 }
