@@ -31,6 +31,9 @@ ABSL_FLAG(double, max_velocity, 0.0,
 ABSL_FLAG(double, min_velocity, 0.0,
           "Override the preset's min_velocity (rad/s, negative) in tau_min (0: keep).");
 ABSL_FLAG(double, torque_limit, 2.5, "The simulated motor's saturation (N m).");
+ABSL_FLAG(double, frame_jitter_ms, 3.0,
+          "Bound of each simulated camera frame's arrival jitter (ms; a control step spans three "
+          "frames, so step durations vary by up to twice this): the transition noise.");
 ABSL_FLAG(double, max_increment, 1.0, "Torque increment bound per control step (N m).");
 ABSL_FLAG(int, episodes, 20, "Roll-outs to run (start angles drawn as in learning).");
 ABSL_FLAG(int, steps, 50, "Control steps per roll-out.");
@@ -120,6 +123,7 @@ int Run() {
   RobotEnvironmentOptions o;
   o.observation = ObservationKind::kJoints;
   o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);
+  o.camera.jitter = absl::Milliseconds(absl::GetFlag(FLAGS_frame_jitter_ms));
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
   if (const std::string list = absl::GetFlag(FLAGS_start_angles); !list.empty()) {

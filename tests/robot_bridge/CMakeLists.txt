@@ -58,6 +58,20 @@ add_test(NAME reps_swingup_probe_bad_feedback_bandwidths
   COMMAND reps-swingup-probe --controller=cem-feedback --feedback_bandwidths=1,-2,1)
 set_tests_properties(reps_swingup_probe_bad_feedback_bandwidths PROPERTIES LABELS unit
   TIMEOUT 60 PASS_REGULAR_EXPRESSION "--feedback_bandwidths '1,-2,1' \\(need three positive")
+# --frame_jitter_ms reaches the simulated camera: with no jitter every timing is the same, so the
+# plan found from the first start angle (seed 5) ends upright on all three fresh timings too
+# (with the default 3 ms it carries to 3 of 20); a jitter of more than half the frame period
+# is refused by the camera's own check.
+add_test(NAME reps_swingup_probe_no_jitter
+  COMMAND reps-swingup-probe --controller=cem --safety=sim-envelope --start_angles=-3.5916
+    --frame_jitter_ms=0 --cem_validation=3)
+set_tests_properties(reps_swingup_probe_no_jitter PROPERTIES LABELS unit TIMEOUT 120
+  PASS_REGULAR_EXPRESSION
+  "ends upright in 1 of its 1 search timing\\(s\\); on 3 fresh frame timings it ends upright in 3")
+add_test(NAME reps_swingup_probe_bad_jitter
+  COMMAND reps-swingup-probe --controller=cem --frame_jitter_ms=20)
+set_tests_properties(reps_swingup_probe_bad_jitter PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "SimulatedCameraOptions.jitter is 20ms")
 add_test(NAME reps_swingup_probe_bad_validation
   COMMAND reps-swingup-probe --controller=cem --cem_validation=-1)
 set_tests_properties(reps_swingup_probe_bad_validation PROPERTIES LABELS unit TIMEOUT 60
