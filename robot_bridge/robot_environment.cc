@@ -4,6 +4,7 @@
 #include <cmath>
 #include <utility>
 
+#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_split.h"
 #include "sim/environments.h"
@@ -199,7 +200,7 @@ absl::Status RegisterRobotEnvironment() {
         const std::vector<std::string> parts = absl::StrSplit(init, ':');
         const std::string feedback =
             parts.size() > 1 && !parts[1].empty() ? parts[1] : "sim-envelope";
-        const std::string starts = parts.size() > 2 ? parts[2] : "hanging";
+        const std::string starts = parts.size() > 2 && !parts[2].empty() ? parts[2] : "hanging";
         // STARTS: hanging | spread | angles in radians separated by '/', e.g. -0.3/0/0.3.
         const absl::StatusOr<std::vector<double>> angles =
             starts == "hanging"  ? DefaultStartAngles()
@@ -207,17 +208,23 @@ absl::Status RegisterRobotEnvironment() {
                                  : ParseStartAngles(starts, '/');
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
-        if (!preset.ok() || !kind.ok() || parts.size() > 3 || !angles.ok()) {
+        // JITTER: the camera's frame jitter bound in ms (the transition noise), default 3.
+        RobotEnvironmentOptions o;
+        double jitter_ms = absl::ToDoubleMilliseconds(o.camera.jitter);
+        const bool jitter_ok = parts.size() < 4 || (absl::SimpleAtod(parts[3], &jitter_ms) &&
+                                                    std::isfinite(jitter_ms) && jitter_ms >= 0);
+        if (!preset.ok() || !kind.ok() || parts.size() > 4 || !angles.ok() || !jitter_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
-              "OBSERVATION[:FEEDBACK[:STARTS]] with OBSERVATION vision | joints, FEEDBACK paper "
-              "| sim-tuned | sim-envelope (default sim-envelope) and STARTS hanging (the ten "
-              "start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from -3.7 to "
-              "0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3)"));
+              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] with OBSERVATION vision | joints, "
+              "FEEDBACK paper | sim-tuned | sim-envelope (default sim-envelope), STARTS hanging "
+              "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "
+              "-3.7 to 0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3), and "
+              "JITTER the camera's frame jitter bound in ms (default 3)"));
         }
-        RobotEnvironmentOptions o;
         o.feedback = *preset;
         o.start_angles = *angles;  // range-checked by Create's Validate
+        o.camera.jitter = absl::Milliseconds(jitter_ms);  // range-checked likewise
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

@@ -123,9 +123,11 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
     const std::string& observation, const RobotEnvironmentOptions& base = {});
 
 // Registers "robot" with sim/environments.h's MakeEnvironment (for reps-experiment), once per
-// process (later calls are no-ops). Its init is "OBSERVATION[:FEEDBACK]": observation vision
-// (the default) | joints, feedback a FeedbackPreset name, default "sim-envelope" (the preset
-// under which the task is feasible and the drive safe; robot_bridge/README.md).
+// process (later calls are no-ops). Its init is "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]]":
+// observation vision (the default) | joints, feedback a FeedbackPreset name, default
+// "sim-envelope" (the preset under which the task is feasible and the drive safe;
+// robot_bridge/README.md), the start angles (hanging | spread | a '/'-separated list) and the
+// camera's frame jitter bound in ms (default 3: the transition noise).
 absl::Status RegisterRobotEnvironment();
 
 }  // namespace reps

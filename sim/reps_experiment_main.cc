@@ -31,8 +31,10 @@ ABSL_FLAG(std::string, env, "pendulum",
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
           "down (hanging at rest). robot: the observation, feedback and start angles, "
-          "OBSERVATION[:FEEDBACK[:STARTS]] (default vision:sim-envelope:hanging; STARTS "
-          "hanging | spread | angles in radians separated by '/', e.g. joints::-0.3/0/0.3). "
+          "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] (default vision:sim-envelope:hanging:3; "
+          "STARTS hanging | spread | angles in radians separated by '/', e.g. "
+          "joints::-0.3/0/0.3; JITTER the camera's frame jitter bound in ms, e.g. "
+          "joints:::0 for no transition noise). "
           "Empty: the environment's default.");
 ABSL_FLAG(std::string, eval_init, "",
           "The evaluation roll-outs' initial-state distribution, in --init's terms (same "

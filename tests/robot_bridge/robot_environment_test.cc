@@ -377,6 +377,16 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   ASSERT_TRUE(listed.ok()) << listed.status();
   EXPECT_EQ(dynamic_cast<const RobotEnvironment*>(listed->get())->options().start_angles,
             (std::vector<double>{-0.3, 0.0, 0.25}));
+  // JITTER: the camera's frame jitter in ms; empty STARTS keeps the hanging ones.
+  o.init = "joints:::0.5";
+  absl::StatusOr<std::unique_ptr<Environment>> calm = MakeEnvironment("robot", o);
+  ASSERT_TRUE(calm.ok()) << calm.status();
+  const auto* calm_robot = dynamic_cast<const RobotEnvironment*>(calm->get());
+  EXPECT_EQ(calm_robot->options().camera.jitter, absl::Microseconds(500));
+  EXPECT_EQ(calm_robot->options().start_angles, DefaultStartAngles());
+  EXPECT_EQ(robot->options().camera.jitter, absl::Milliseconds(3));
+  o.init = "joints:::20";  // more than half the frame period: the camera's own check
+  EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("jitter is 20ms"));
   o.init = "joints::0/1.2";  // inside App. C's upper feedback region (> pi/4)
   EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("start_angles[1]"));
   // An experiment may learn from spread starts and score from hanging ones, not from another
@@ -390,7 +400,8 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
               HasSubstr("eval_init 'vision' gives 601 observation dims and 1 action dims; init "
                         "'joints::spread' gives 3 and 1"));
   for (const char* bad : {"pixels", "joints:gentle", "joints:sim-envelope:sideways",
-                          "joints:paper:spread:x", "joints::0/x", "joints::0//1"}) {
+                          "joints:paper:spread:x", "joints::0/x", "joints::0//1",
+                          "joints:::-1", "joints:::1:2"}) {
     o.init = bad;
     EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
                 HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));
