@@ -55,13 +55,17 @@ ABSL_FLAG(std::string, feedback_bandwidths, "0.5,1.5,1",
 ABSL_FLAG(std::string, start_angles, "",
           "Comma-separated start angles in radians (each inside the joint's safe range), e.g. "
           "-1.2,-1,-0.8. Empty: the ten learning start angles, -pi + {-0.45, ..., 0.45}.");
-ABSL_FLAG(int, cem_iterations, 30, "--controller=cem: search rounds (150 plans each).");
+ABSL_FLAG(int, cem_iterations, 30,
+          "--controller=cem and cem-feedback: search rounds (150 plans, or 100 weight vectors, "
+          "each).");
 ABSL_FLAG(int, cem_timings, 1,
-          "--controller=cem: frame timings (the robot's transition noise) each plan is scored "
-          "on, the objective averaged over them (1 to 100). 1: one fixed timing per start angle.");
+          "--controller=cem and cem-feedback: frame timings (the robot's transition noise) per "
+          "start angle each plan or feedback is scored on, the objective averaged over them (cem "
+          "1 to 100, cem-feedback 1 to 1000). 1: one fixed timing per start angle.");
 ABSL_FLAG(int, cem_validation, 20,
-          "--controller=cem: fresh frame timings the best plan of each start angle is replayed "
-          "on, open-loop, to count how often it still ends upright (0: none).");
+          "--controller=cem and cem-feedback: fresh frame timings per start angle the best plan "
+          "(open-loop) or feedback is run on, to count how often it still ends upright (0: "
+          "none).");
 
 namespace reps {
 namespace {
