@@ -34,5 +34,5 @@ target_link_libraries(reps-robot-bridge PRIVATE reps_robot_bridge_link reps_cli_
 
 # A diagnostic: a hand-written swing-up controller under the bridge's constraints (README).
 add_executable(reps-swingup-probe swingup_probe_main.cc)
-target_link_libraries(reps-swingup-probe PRIVATE reps_robot_bridge
+target_link_libraries(reps-swingup-probe PRIVATE reps_robot_bridge reps_experiment
   absl::flags absl::flags_parse absl::flags_usage)

@@ -14,13 +14,12 @@
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
-#include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
-#include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
 #include "robot_bridge/swingup_planner.h"
+#include "sim/experiment.h"
 #include "sim/robot_pendulum.h"
 
 ABSL_FLAG(std::string, safety, "sim-tuned",
@@ -80,21 +79,22 @@ int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& prese
   fo.radius = absl::GetFlag(FLAGS_radius);
   fo.last_steps = last_steps;
   fo.num_features = absl::GetFlag(FLAGS_feedback_features);
-  std::vector<double> bandwidths;
-  bool parsed = true;
-  for (absl::string_view part : absl::StrSplit(absl::GetFlag(FLAGS_feedback_bandwidths), ',')) {
-    double b = 0.0;
-    parsed = parsed && absl::SimpleAtod(part, &b) && b > 0.0 && std::isfinite(b);
-    bandwidths.push_back(b);
-  }
-  const int validation = absl::GetFlag(FLAGS_cem_validation);
-  if (!parsed || bandwidths.size() != 3 || validation < 0) {
-    std::fprintf(stderr, "reps-swingup-probe: --feedback_bandwidths '%s' (need three positive "
-                 "numbers) or --cem_validation %d (need >= 0) is not valid\n",
-                 absl::GetFlag(FLAGS_feedback_bandwidths).c_str(), validation);
+  const absl::StatusOr<std::vector<double>> bandwidths =
+      ParseNumberList("--feedback_bandwidths", absl::GetFlag(FLAGS_feedback_bandwidths),
+                      /*allow_zero=*/false);
+  if (!bandwidths.ok() || bandwidths->size() != 3) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n",
+                 bandwidths.ok() ? "--feedback_bandwidths needs three values (theta, theta_dot, "
+                                   "previous torque)"
+                                 : std::string(bandwidths.status().message()).c_str());
     return 2;
   }
-  fo.bandwidths = bandwidths;
+  const int validation = absl::GetFlag(FLAGS_cem_validation);
+  if (validation < 0) {
+    std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n", validation);
+    return 2;
+  }
+  fo.bandwidths = *bandwidths;
   const uint64_t seed = absl::GetFlag(FLAGS_seed);
   fo.seed = seed;
   std::printf("feedback %s: cross-entropy search over the %d weights of u = clip(z(s)^T w), "

@@ -80,23 +80,6 @@ absl::Status CheckRange(int value, int lo, int hi, const char* field) {
   return absl::OkStatus();
 }
 
-// A comma-separated list of finite numbers, each >= 0 (allow_zero) or > 0, for `flag`.
-absl::StatusOr<std::vector<double>> ParseNumberList(const char* flag, const std::string& spec,
-                                                    bool allow_zero) {
-  std::vector<double> values;
-  for (absl::string_view part : absl::StrSplit(spec, ',')) {
-    double v = 0;
-    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) ||
-        (allow_zero ? v < 0 : v <= 0)) {
-      return absl::InvalidArgumentError(absl::StrCat(flag, " '", spec, "': '", part,
-                                                     "' is not a finite number ",
-                                                     allow_zero ? ">= 0" : "> 0"));
-    }
-    values.push_back(v);
-  }
-  return values;
-}
-
 // One value for all `n` (repeated), or one per item; `what` names the items ("action dims").
 absl::Status ExpandToCount(const char* flag, const std::string& spec, int n, const char* what,
                            std::vector<double>* values) {
@@ -144,6 +127,22 @@ absl::StatusOr<std::vector<double>> FeedbackBandwidths(const ExperimentOptions& 
 }
 
 }  // namespace
+
+absl::StatusOr<std::vector<double>> ParseNumberList(const char* flag, const std::string& spec,
+                                                    bool allow_zero) {
+  std::vector<double> values;
+  for (absl::string_view part : absl::StrSplit(spec, ',')) {
+    double v = 0;
+    if (!absl::SimpleAtod(absl::StripAsciiWhitespace(part), &v) || !std::isfinite(v) ||
+        (allow_zero ? v < 0 : v <= 0)) {
+      return absl::InvalidArgumentError(absl::StrCat(flag, " '", spec, "': '", part,
+                                                     "' is not a finite number ",
+                                                     allow_zero ? ">= 0" : "> 0"));
+    }
+    values.push_back(v);
+  }
+  return values;
+}
 
 absl::Status ApplyExplorationSpec(const std::string& given_mode, const std::string& bandwidths,
                                   ExperimentOptions* o, int hold) {

@@ -206,6 +206,10 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
 // none.
 absl::StatusOr<Evaluation> EvaluateReference(const ExperimentOptions& options,
                                              double noise_std = 0.0);
+// A comma-separated list of finite numbers, each >= 0 (allow_zero) or > 0: a flag's value,
+// INVALID_ARGUMENT naming `flag`, the whole value and the bad part otherwise.
+absl::StatusOr<std::vector<double>> ParseNumberList(const char* flag, const std::string& spec,
+                                                    bool allow_zero);
 // --reference_noise_std: "" is none; else a comma-separated list of finite stds >= 0.
 absl::StatusOr<std::vector<double>> ParseReferenceNoiseStds(const std::string& spec);
 

@@ -57,7 +57,7 @@ set_tests_properties(reps_swingup_probe_cem_feedback PROPERTIES LABELS unit TIME
 add_test(NAME reps_swingup_probe_bad_feedback_bandwidths
   COMMAND reps-swingup-probe --controller=cem-feedback --feedback_bandwidths=1,-2,1)
 set_tests_properties(reps_swingup_probe_bad_feedback_bandwidths PROPERTIES LABELS unit
-  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--feedback_bandwidths '1,-2,1' \\(need three positive")
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--feedback_bandwidths '1,-2,1': '-2' is not a finite number > 0")
 # --frame_jitter_ms reaches the simulated camera: with no jitter every timing is the same, so the
 # plan found from the first start angle (seed 5) ends upright on all three fresh timings too
 # (with the default 3 ms it carries to 3 of 20); a jitter of more than half the frame period
