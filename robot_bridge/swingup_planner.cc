@@ -4,6 +4,7 @@
 #include <cmath>
 #include <limits>
 #include <memory>
+#include <string>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -14,19 +15,32 @@ namespace reps {
 
 namespace {
 
-absl::Status CheckOptions(const SwingUpPlannerOptions& o, const RobotEnvironmentOptions& env) {
+// The checks both searches share (the cross-entropy settings, the upright criterion and the
+// timing draws, at most max_draws), plus `extra_ok` with its fields and needs; InvalidArgument
+// prefixed by `what` naming every value otherwise.
+template <typename Options>
+absl::Status CheckSearchOptions(const Options& o, const RobotEnvironmentOptions& env,
+                                const char* what, int max_draws, bool extra_ok,
+                                const std::string& extra_fields,
+                                const std::string& extra_needs) {
   if (o.iterations < 1 || o.population < 2 || o.elites < 1 || o.elites > o.population ||
       !(o.initial_std > 0.0) || !(o.min_std >= 0.0) || !(o.radius > 0.0) ||
       o.last_steps < 1 || o.last_steps > env.steps_per_rollout || o.timing_draws < 1 ||
-      o.timing_draws > 100) {
+      o.timing_draws > max_draws || !extra_ok) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "swing-up planner: iterations ", o.iterations, ", population ", o.population,
+        what, ": iterations ", o.iterations, ", population ", o.population,
         ", elites ", o.elites, ", initial_std ", o.initial_std, ", min_std ", o.min_std,
         ", radius ", o.radius, ", last_steps ", o.last_steps, ", timing_draws ", o.timing_draws,
+        extra_fields,
         ": need iterations >= 1, 1 <= elites <= population (>= 2), stds > 0 (min >= 0), "
-        "radius > 0, 1 <= last_steps <= steps_per_rollout, 1 <= timing_draws <= 100"));
+        "radius > 0, 1 <= last_steps <= steps_per_rollout, 1 <= timing_draws <= ", max_draws,
+        extra_needs));
   }
   return absl::OkStatus();
+}
+
+absl::Status CheckOptions(const SwingUpPlannerOptions& o, const RobotEnvironmentOptions& env) {
+  return CheckSearchOptions(o, env, "swing-up planner", 100, true, "", "");
 }
 
 absl::StatusOr<std::unique_ptr<RobotEnvironment>> PlanningEnvironment(
@@ -75,20 +89,78 @@ SwingUpPlan Replay(RobotEnvironment& env, const std::vector<double>& u, uint64_t
 
 absl::Status CheckFeedbackOptions(const FeedbackPlannerOptions& o,
                                   const RobotEnvironmentOptions& env) {
-  if (o.iterations < 1 || o.population < 2 || o.elites < 1 || o.elites > o.population ||
-      !(o.initial_std > 0.0) || !(o.min_std >= 0.0) || !(o.radius > 0.0) ||
-      o.last_steps < 1 || o.last_steps > env.steps_per_rollout || o.timing_draws < 1 ||
-      o.timing_draws > 1000 || o.num_features < 1 || o.bandwidths.size() != 3) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "feedback swing-up planner: iterations ", o.iterations, ", population ", o.population,
-        ", elites ", o.elites, ", initial_std ", o.initial_std, ", min_std ", o.min_std,
-        ", radius ", o.radius, ", last_steps ", o.last_steps, ", timing_draws ", o.timing_draws,
-        ", num_features ", o.num_features, ", ", o.bandwidths.size(), " bandwidths",
-        ": need iterations >= 1, 1 <= elites <= population (>= 2), stds > 0 (min >= 0), "
-        "radius > 0, 1 <= last_steps <= steps_per_rollout, 1 <= timing_draws <= 1000, "
-        "num_features >= 1, 3 bandwidths (theta, theta_dot, previous torque)"));
+  return CheckSearchOptions(
+      o, env, "feedback swing-up planner", 1000,
+      o.num_features >= 1 && o.bandwidths.size() == 3,
+      absl::StrCat(", num_features ", o.num_features, ", ", o.bandwidths.size(), " bandwidths"),
+      ", num_features >= 1, 3 bandwidths (theta, theta_dot, previous torque)");
+}
+
+// The cross-entropy method both searches use: a diagonal Gaussian over `dim` parameters (mean
+// 0 and sd initial_std at first) and `population` draws per round, each parameter clamped to
+// +-clamp. The `elites` best of a round refit the mean and the sd (at least min_std). Slot 0 of
+// every round holds the best so far. With rerun_kept_best that slot is drawn like the others,
+// then replaced by the best, which is evaluated again: the open-loop search has always done so,
+// and since its planning environment is reused, dropping that roll-out shifts the later ones
+// (measured: 4 of 10 start angles with a plan instead of 6), so its documented plans depend
+// on it. evaluate(params) returns a Candidate with a `score`; the best params and candidate
+// come back.
+struct CemSettings {
+  int iterations = 1;
+  int population = 2;
+  int elites = 1;
+  double initial_std = 1.0;
+  double min_std = 0.0;
+  double clamp = std::numeric_limits<double>::infinity();
+  bool rerun_kept_best = false;
+};
+
+template <typename Candidate>
+struct CemEntry {
+  std::vector<double> params;
+  Candidate candidate;
+};
+
+template <typename Candidate, typename Evaluate>
+CemEntry<Candidate> CrossEntropySearch(int dim, const CemSettings& s, Rng& search,
+                                       const Evaluate& evaluate) {
+  CemEntry<Candidate> best{std::vector<double>(dim, 0.0), {}};
+  best.candidate = evaluate(best.params);
+  std::vector<double> mean(dim, 0.0), stddev(dim, s.initial_std);
+  std::vector<CemEntry<Candidate>> population(s.population);
+  for (int it = 0; it < s.iterations; ++it) {
+    for (int i = 0; i < s.population; ++i) {
+      CemEntry<Candidate>& e = population[i];
+      if (i > 0 || s.rerun_kept_best) {
+        e.params.resize(dim);
+        for (int d = 0; d < dim; ++d) {
+          e.params[d] = std::clamp(mean[d] + stddev[d] * search.Normal(), -s.clamp, s.clamp);
+        }
+      }
+      if (i == 0) {
+        e = best;  // the best so far stays in the race
+        if (s.rerun_kept_best) e.candidate = evaluate(e.params);
+      } else {
+        e.candidate = evaluate(e.params);
+      }
+      if (e.candidate.score > best.candidate.score) best = e;
+    }
+    std::sort(population.begin(), population.end(),
+              [](const CemEntry<Candidate>& a, const CemEntry<Candidate>& b) {
+                return a.candidate.score > b.candidate.score;
+              });
+    for (int d = 0; d < dim; ++d) {
+      double m = 0.0, v = 0.0;
+      for (int i = 0; i < s.elites; ++i) m += population[i].params[d];
+      m /= s.elites;
+      for (int i = 0; i < s.elites; ++i) {
+        v += (population[i].params[d] - m) * (population[i].params[d] - m);
+      }
+      mean[d] = m;
+      stddev[d] = std::max(s.min_std, std::sqrt(v / s.elites));
+    }
   }
-  return absl::OkStatus();
+  return best;
 }
 
 // One joint-observation environment per start angle of `env_options`.
@@ -103,27 +175,40 @@ absl::StatusOr<std::vector<std::unique_ptr<RobotEnvironment>>> StartEnvironments
   return envs;
 }
 
-// The plan's feedback from every start under the timings seeds(k) of start k: sums of the
-// roll-outs' scores, upright endings and faults in `out` (score is the mean).
+// How a feedback did over its roll-outs (the search's objective and counts).
+struct FeedbackScore {
+  double score = 0.0;  // mean over the roll-outs
+  int rollouts = 0;
+  int upright = 0;
+  int faulted = 0;
+};
+
+double Increment(const FeatureMap& features, const Eigen::VectorXd& weights,
+                 const Eigen::VectorXd& s, double bound) {
+  return std::clamp(features.Features(s).dot(weights), -bound, bound);
+}
+
+// The feedback (features, weights) from every start under the timings seeds(k) of start k.
 template <typename Seeds>
-void RunFeedback(std::vector<std::unique_ptr<RobotEnvironment>>& envs, int steps,
-                 double bound, const FeedbackPlannerOptions& o, const Seeds& seeds,
-                 FeedbackPlan* out) {
+FeedbackScore RunFeedback(std::vector<std::unique_ptr<RobotEnvironment>>& envs, int steps,
+                          double bound, const FeedbackPlannerOptions& o, const Seeds& seeds,
+                          const FeatureMap& features, const Eigen::VectorXd& weights) {
   double total = 0.0;
-  out->rollouts = out->upright = out->faulted = 0;
+  FeedbackScore out;
   auto controller = [&](const Eigen::VectorXd& s, int) {
-    return FeedbackIncrement(*out, s, bound);
+    return Increment(features, weights, s, bound);
   };
   for (std::size_t k = 0; k < envs.size(); ++k) {
     for (const uint64_t seed : seeds(k)) {
       const SwingUpPlan r = Rollout(*envs[k], steps, controller, seed, o.radius, o.last_steps);
       total += r.score;
-      ++out->rollouts;
-      out->upright += r.upright_draws;
-      out->faulted += r.faulted;
+      ++out.rollouts;
+      out.upright += r.upright_draws;
+      out.faulted += r.faulted;
     }
   }
-  out->score = total / std::max(out->rollouts, 1);
+  out.score = total / std::max(out.rollouts, 1);
+  return out;
 }
 
 }  // namespace
@@ -151,40 +236,16 @@ absl::StatusOr<SwingUpPlan> PlanSwingUp(RobotEnvironmentOptions env_options, dou
     return p;
   };
 
-  SwingUpPlan plan;
+  CemSettings cem{o.iterations, o.population, o.elites, o.initial_std, o.min_std, bound,
+                  /*rerun_kept_best=*/true};
   Rng search(o.seed);
-  std::vector<double> mean(steps, 0.0), stddev(steps, o.initial_std);
-  plan = evaluate(mean);
-  std::vector<SwingUpPlan> population(o.population);
-  for (int it = 0; it < o.iterations; ++it) {
-    for (int i = 0; i < o.population; ++i) {
-      std::vector<double> u(steps);
-      for (int t = 0; t < steps; ++t) {
-        u[t] = std::clamp(mean[t] + stddev[t] * search.Normal(), -bound, bound);
-      }
-      if (i == 0) u = plan.increments;  // keep the best so far in the race
-      population[i] = evaluate(u);
-      if (population[i].score > plan.score) plan = population[i];
-    }
-    std::sort(population.begin(), population.end(),
-              [](const SwingUpPlan& a, const SwingUpPlan& b) { return a.score > b.score; });
-    for (int t = 0; t < steps; ++t) {
-      double m = 0.0, v = 0.0;
-      for (int i = 0; i < o.elites; ++i) m += population[i].increments[t];
-      m /= o.elites;
-      for (int i = 0; i < o.elites; ++i) {
-        v += (population[i].increments[t] - m) * (population[i].increments[t] - m);
-      }
-      mean[t] = m;
-      stddev[t] = std::max(o.min_std, std::sqrt(v / o.elites));
-    }
-  }
+  const SwingUpPlan plan = CrossEntropySearch<SwingUpPlan>(steps, cem, search, evaluate).candidate;
   RETURN_IF_ERROR(env->status());
   return plan;
 }
 
 double FeedbackIncrement(const FeedbackPlan& plan, const Eigen::VectorXd& s, double bound) {
-  return std::clamp(plan.features.Features(s).dot(plan.weights), -bound, bound);
+  return Increment(plan.features, plan.weights, s, bound);
 }
 
 absl::StatusOr<FeedbackPlan> PlanFeedbackSwingUp(RobotEnvironmentOptions env_options,
@@ -205,37 +266,21 @@ absl::StatusOr<FeedbackPlan> PlanFeedbackSwingUp(RobotEnvironmentOptions env_opt
     for (int j = 0; j < o.timing_draws; ++j) out.push_back(timing_seed + 1000 * k + j);
     return out;
   };
-  const int dim = o.num_features;
+  auto evaluate = [&](const std::vector<double>& params) {
+    const Eigen::VectorXd weights = Eigen::Map<const Eigen::VectorXd>(
+        params.data(), static_cast<Eigen::Index>(params.size()));
+    return RunFeedback(envs, steps, bound, o, seeds, plan.features, weights);
+  };
+  CemSettings cem{o.iterations, o.population, o.elites, o.initial_std, o.min_std};
   Rng search(o.seed + 1);
-  Eigen::VectorXd mean = Eigen::VectorXd::Zero(dim);
-  Eigen::VectorXd stddev = Eigen::VectorXd::Constant(dim, o.initial_std);
-  plan.weights = mean;
-  RunFeedback(envs, steps, bound, o, seeds, &plan);
-  std::vector<FeedbackPlan> population(o.population, plan);
-  for (int it = 0; it < o.iterations; ++it) {
-    for (int i = 0; i < o.population; ++i) {
-      FeedbackPlan& c = population[i];
-      if (i == 0) {
-        c = plan;  // the best so far stays in the race
-      } else {
-        for (int d = 0; d < dim; ++d) c.weights(d) = mean(d) + stddev(d) * search.Normal();
-        RunFeedback(envs, steps, bound, o, seeds, &c);
-      }
-      if (c.score > plan.score) plan = c;
-    }
-    std::sort(population.begin(), population.end(),
-              [](const FeedbackPlan& a, const FeedbackPlan& b) { return a.score > b.score; });
-    for (int d = 0; d < dim; ++d) {
-      double m = 0.0, v = 0.0;
-      for (int i = 0; i < o.elites; ++i) m += population[i].weights(d);
-      m /= o.elites;
-      for (int i = 0; i < o.elites; ++i) {
-        v += (population[i].weights(d) - m) * (population[i].weights(d) - m);
-      }
-      mean(d) = m;
-      stddev(d) = std::max(o.min_std, std::sqrt(v / o.elites));
-    }
-  }
+  const CemEntry<FeedbackScore> best =
+      CrossEntropySearch<FeedbackScore>(o.num_features, cem, search, evaluate);
+  plan.weights = Eigen::Map<const Eigen::VectorXd>(
+      best.params.data(), static_cast<Eigen::Index>(best.params.size()));
+  plan.score = best.candidate.score;
+  plan.rollouts = best.candidate.rollouts;
+  plan.upright = best.candidate.upright;
+  plan.faulted = best.candidate.faulted;
   for (const auto& env : envs) RETURN_IF_ERROR(env->status());
   return plan;
 }
@@ -253,9 +298,9 @@ absl::StatusOr<int> CountUprightFeedback(RobotEnvironmentOptions env_options,
   }
   ASSIGN_OR_RETURN(std::vector<std::unique_ptr<RobotEnvironment>> envs,
                    StartEnvironments(env_options));
-  FeedbackPlan run = plan;
-  RunFeedback(envs, env_options.steps_per_rollout, env_options.max_increment, options,
-              [&](std::size_t) { return timing_seeds; }, &run);
+  const FeedbackScore run =
+      RunFeedback(envs, env_options.steps_per_rollout, env_options.max_increment, options,
+                  [&](std::size_t) { return timing_seeds; }, plan.features, plan.weights);
   for (const auto& env : envs) RETURN_IF_ERROR(env->status());
   return run.upright;
 }
