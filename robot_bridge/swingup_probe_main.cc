@@ -72,7 +72,7 @@ namespace {
 // --controller=cem-feedback: one state feedback for all start angles, validated on fresh
 // frame timings.
 int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& preset,
-                      int last_steps) {
+                      int last_steps, int validation) {
   FeedbackPlannerOptions fo;
   fo.iterations = absl::GetFlag(FLAGS_cem_iterations);
   fo.timing_draws = absl::GetFlag(FLAGS_cem_timings);
@@ -87,11 +87,6 @@ int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& prese
                  bandwidths.ok() ? "--feedback_bandwidths needs three values (theta, theta_dot, "
                                    "previous torque)"
                                  : std::string(bandwidths.status().message()).c_str());
-    return 2;
-  }
-  const int validation = absl::GetFlag(FLAGS_cem_validation);
-  if (validation < 0) {
-    std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n", validation);
     return 2;
   }
   fo.bandwidths = *bandwidths;
@@ -162,18 +157,17 @@ int Run() {
   }
   RobotEnvironment& e = **env;
   const std::string controller = absl::GetFlag(FLAGS_controller);
+  const int validation = absl::GetFlag(FLAGS_cem_validation);
+  if ((controller == "cem" || controller == "cem-feedback") && validation < 0) {
+    std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n", validation);
+    return 2;
+  }
   if (controller == "cem") {
     SwingUpPlannerOptions po;
     po.iterations = absl::GetFlag(FLAGS_cem_iterations);
     po.radius = absl::GetFlag(FLAGS_radius);
     po.last_steps = last_steps;
     po.timing_draws = absl::GetFlag(FLAGS_cem_timings);
-    const int validation = absl::GetFlag(FLAGS_cem_validation);
-    if (validation < 0) {
-      std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n",
-                   validation);
-      return 2;
-    }
     std::printf("feedback %s: cross-entropy search, %d rounds x %d plans of %d increments "
                 "(|u| <= %g N m), per start angle, each plan scored on %d frame timing(s)\n",
                 preset.c_str(), po.iterations, po.population, o.steps_per_rollout,
@@ -219,7 +213,7 @@ int Run() {
     }
     return 0;
   }
-  if (controller == "cem-feedback") return RunFeedbackSearch(o, preset, last_steps);
+  if (controller == "cem-feedback") return RunFeedbackSearch(o, preset, last_steps, validation);
   if (controller != "heuristic") {
     std::fprintf(stderr, "reps-swingup-probe: --controller='%s' is unknown; valid: heuristic, "
                  "cem, cem-feedback\n", controller.c_str());
