@@ -21,6 +21,40 @@ RobotEnvironmentOptions EnvelopeOptions() {
   return o;
 }
 
+// The slow reference for every replay below: one 50-step roll-out written out step by step in a
+// fresh joint-observation environment from `start` under Rng(seed), controller(observation, t)
+// giving each increment.
+struct WrittenOut {
+  double start_theta = 0.0;  // the observation after Reset
+  int tail = 0;              // upright steps (|theta| < 0.3) among the last 10
+  int64_t faults = 0;
+  double fastest = 0.0;      // max |theta_dot|
+  bool ends_upright() const { return tail == 10 && faults == 0; }
+};
+
+template <typename Controller>
+WrittenOut RunWrittenOut(RobotEnvironmentOptions options, double start, uint64_t seed,
+                         const Controller& controller) {
+  options.observation = ObservationKind::kJoints;
+  options.start_angles = {start};
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(options);
+  EXPECT_TRUE(env.ok()) << env.status();
+  WrittenOut out;
+  if (!env.ok()) return out;
+  Rng timing(seed);
+  Eigen::VectorXd s = (*env)->Reset(timing);
+  out.start_theta = s(0);
+  for (int t = 0; t < 50; ++t) {
+    Eigen::VectorXd u(1);
+    u(0) = controller(s, t);
+    s = (*env)->Step(u, timing).observation;
+    out.fastest = std::max(out.fastest, std::abs(s(1)));
+    if (t >= 40 && std::abs(s(0)) < 0.3) ++out.tail;
+  }
+  out.faults = (*env)->fault_count();
+  return out;
+}
+
 // The sim-envelope preset leaves room for the task: from the first learning start angle a
 // fault-free 50-step plan exists that ends within 0.3 rad of upright for its last 10 steps. The
 // plan is replayed step by step through a fresh environment (the slow reference) and must do
@@ -34,28 +68,13 @@ TEST(SwingUpPlannerTest, UnderTheEnvelopeAFaultFreeSwingUpAndHoldExists) {
   EXPECT_TRUE(plan->ends_upright(10)) << "tail " << plan->upright_tail << " faulted "
                                       << plan->faulted << " closest " << plan->closest;
 
-  RobotEnvironmentOptions replay_options = o;
-  replay_options.observation = ObservationKind::kJoints;
-  replay_options.start_angles = {start};
-  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env =
-      RobotEnvironment::Create(replay_options);
-  ASSERT_TRUE(env.ok());
-  Rng rng(5);
-  Eigen::VectorXd s = (*env)->Reset(rng);
-  EXPECT_NEAR(s(0), start, 1e-12);
-  int tail = 0;
-  double fastest = 0.0;
-  for (int t = 0; t < 50; ++t) {
-    ASSERT_LE(std::abs(plan->increments[t]), 1.0);
-    Eigen::VectorXd u(1);
-    u(0) = plan->increments[t];
-    s = (*env)->Step(u, rng).observation;
-    fastest = std::max(fastest, std::abs(s(1)));
-    if (t >= 40 && std::abs(s(0)) < 0.3) ++tail;
-  }
-  EXPECT_EQ(tail, plan->upright_tail);
-  EXPECT_EQ((*env)->fault_count(), 0);
-  EXPECT_LT(fastest, 4.2);
+  for (const double u : plan->increments) ASSERT_LE(std::abs(u), 1.0);
+  const auto open_loop = [&](const Eigen::VectorXd&, int t) { return plan->increments[t]; };
+  const WrittenOut replay = RunWrittenOut(o, start, 5, open_loop);
+  EXPECT_NEAR(replay.start_theta, start, 1e-12);
+  EXPECT_EQ(replay.tail, plan->upright_tail);
+  EXPECT_EQ(replay.faults, 0);
+  EXPECT_LT(replay.fastest, 4.2);
   EXPECT_EQ(plan->upright_draws, 1);
 
   // CountUprightReplays replays the same way: under the search's own timing the plan ends
@@ -66,19 +85,7 @@ TEST(SwingUpPlannerTest, UnderTheEnvelopeAFaultFreeSwingUpAndHoldExists) {
   EXPECT_EQ(*same, 1);
   int expected = 1;
   for (const uint64_t seed : {11u, 12u}) {
-    absl::StatusOr<std::unique_ptr<RobotEnvironment>> fresh =
-        RobotEnvironment::Create(replay_options);
-    ASSERT_TRUE(fresh.ok());
-    Rng timing(seed);
-    (*fresh)->Reset(timing);
-    int upright_tail = 0;
-    for (int t = 0; t < 50; ++t) {
-      Eigen::VectorXd u(1);
-      u(0) = plan->increments[t];
-      const double theta = (*fresh)->Step(u, timing).observation(0);
-      if (t >= 40 && std::abs(theta) < 0.3) ++upright_tail;
-    }
-    expected += upright_tail == 10 && (*fresh)->fault_count() == 0;
+    expected += RunWrittenOut(o, start, seed, open_loop).ends_upright();
   }
   absl::StatusOr<int> three = CountUprightReplays(o, start, plan->increments, {5, 11, 12}, {});
   ASSERT_TRUE(three.ok()) << three.status();
@@ -144,22 +151,12 @@ TEST(SwingUpPlannerTest, FeedbackReplayCountsWhatAWrittenOutLoopCounts) {
   for (const double scale : {1.0, 0.0}) {
     plan.weights = scale * random_weights;
     int expected = 0;
+    const auto feedback = [&](const Eigen::VectorXd& obs, int) {
+      return std::clamp(plan.features.Features(obs).dot(plan.weights), -1.0, 1.0);
+    };
     for (const double start : o.start_angles) {
-      RobotEnvironmentOptions one = o;
-      one.start_angles = {start};
       for (const uint64_t seed : {1u, 2u}) {
-        absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = RobotEnvironment::Create(one);
-        ASSERT_TRUE(env.ok());
-        Rng timing(seed);
-        Eigen::VectorXd obs = (*env)->Reset(timing);
-        int tail = 0;
-        for (int step = 0; step < 50; ++step) {
-          Eigen::VectorXd u(1);
-          u(0) = std::clamp(plan.features.Features(obs).dot(plan.weights), -1.0, 1.0);
-          obs = (*env)->Step(u, timing).observation;
-          if (step >= 40 && std::abs(obs(0)) < 0.3) ++tail;
-        }
-        expected += tail == 10 && (*env)->fault_count() == 0;
+        expected += RunWrittenOut(o, start, seed, feedback).ends_upright();
       }
     }
     absl::StatusOr<int> count = CountUprightFeedback(o, plan, {1, 2}, {});
