@@ -42,8 +42,14 @@ SimulatedCamera::SimulatedCamera(const SimulatedCameraOptions& options, Simulate
 
 absl::Time SimulatedCamera::ArrivalLocked(int64_t k) const {
   if (k <= k0_) return absl::InfinitePast();
-  const double u = base_.Fork(static_cast<uint64_t>(k)).Uniform();  // the first draw of frame k
+  const double u = FrameRngLocked(k).Uniform();  // the first draw of frame k
   return origin_ + (k - k0_) * period_ + (2.0 * u - 1.0) * options_.jitter;
+}
+
+Rng SimulatedCamera::FrameRngLocked(int64_t k) const {
+  // By the frame's place in the schedule, not its sequence number: the schedule after a
+  // Restart(seed) must not depend on how many frames came before it.
+  return base_.Fork(static_cast<uint64_t>(k - k0_));
 }
 
 int64_t SimulatedCamera::NewestArrivedLocked(absl::Time t) const {
@@ -85,7 +91,7 @@ absl::StatusOr<Frame> SimulatedCamera::WaitForFrame(int64_t after_sequence, absl
         f.sequence = newest;
         f.timestamp = ArrivalLocked(newest);
         if (options_.render) {
-          Rng rng = base_.Fork(static_cast<uint64_t>(newest));
+          Rng rng = FrameRngLocked(newest);
           rng.Uniform();  // the arrival jitter's draw
           absl::StatusOr<cv::Mat> image = robot_->RenderAt(f.timestamp, rng);
           if (!image.ok()) return image.status();

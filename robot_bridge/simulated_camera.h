@@ -1,8 +1,9 @@
 // SimulatedCamera: the CameraSource of `--camera=sim`, frames of a SimulatedRobot rendered at
 // about 30 Hz. Frame k (sequence numbers 1, 2, ...) arrives at
 //   origin + (k - k0) * period + jitter_k,   jitter_k ~ U(-jitter, +jitter), |jitter| < period/2,
-// drawn, with the frame's sensor noise, from Rng(seed).Fork(k): the schedule and the images are
-// fixed by the seed, whichever frames a reader happens to fetch. Because the control loop acts on
+// drawn, with the frame's sensor noise, from Rng(seed).Fork(k - k0): the schedule and the images
+// are fixed by the seed, whichever frames a reader happens to fetch and however many frames came
+// before the last Restart. Because the control loop acts on
 // every third frame, the time between control steps varies by up to +-2 jitter: the transition
 // noise of Sec. 3.8. Restart() moves the origin to Now() with a new seed (the offline environment
 // draws one per roll-out from its Rng); sequence numbers keep growing.
@@ -67,6 +68,8 @@ class SimulatedCamera : public CameraSource {
   SimulatedCamera(const SimulatedCameraOptions& options, SimulatedRobot* robot, Clock* clock);
 
   absl::Time ArrivalLocked(int64_t k) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Frame k's generator: base_.Fork(k - k0), its jitter draw first, then its sensor noise.
+  Rng FrameRngLocked(int64_t k) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // The newest sequence arrived by `t` (k0 if none of this schedule yet).
   int64_t NewestArrivedLocked(absl::Time t) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
@@ -76,7 +79,7 @@ class SimulatedCamera : public CameraSource {
   Clock* const clock_;
 
   mutable absl::Mutex mu_;
-  Rng base_ ABSL_GUARDED_BY(mu_);  // Rng(seed); frame k draws from base_.Fork(k)
+  Rng base_ ABSL_GUARDED_BY(mu_);  // Rng(seed); frame k draws from base_.Fork(k - k0_)
   absl::Time origin_ ABSL_GUARDED_BY(mu_);
   int64_t k0_ ABSL_GUARDED_BY(mu_) = 0;  // the schedule's frames are k0 + 1, k0 + 2, ...
   int64_t rendered_ ABSL_GUARDED_BY(mu_) = 0;

@@ -496,5 +496,30 @@ TEST(RobotEnvironmentRegistryTest, TheExperimentRunnerRunsTheRobotFromJoints) {
   EXPECT_FALSE(vision->learner.optimize_value_bandwidths);
 }
 
+// A roll-out depends only on the draws of its own Reset: after a roll-out of other actions, the
+// same Rng state and actions give bit-identical observations and rewards in a used and a fresh
+// environment. (The camera used to draw its jitter by frame sequence number, which grows across
+// roll-outs: up to 0.03 rad apart within 50 steps.)
+TEST(RobotEnvironmentTest, ARolloutDependsOnlyOnItsOwnResetDraws) {
+  for (ObservationKind kind : {ObservationKind::kJoints, ObservationKind::kVision}) {
+    SCOPED_TRACE(static_cast<int>(kind));
+    std::unique_ptr<RobotEnvironment> used = MakeEnv(kind), fresh = MakeEnv(kind);
+    Rng warm(3);
+    used->Reset(warm);
+    for (int t = 0; t < 37; ++t) {
+      used->Step(Eigen::VectorXd::Constant(1, t % 7 < 3 ? 1.0 : -0.6), warm);
+    }
+    Rng ra(11), rb(11);
+    EXPECT_EQ(used->Reset(ra), fresh->Reset(rb));
+    for (int t = 0; t < 50; ++t) {
+      const Eigen::VectorXd u = Eigen::VectorXd::Constant(1, std::sin(0.3 * t));
+      const StepResult a = used->Step(u, ra), b = fresh->Step(u, rb);
+      ASSERT_EQ(a.observation, b.observation) << "step " << t;
+      ASSERT_EQ(a.reward, b.reward) << "step " << t;
+    }
+    EXPECT_TRUE(used->status().ok() && fresh->status().ok());
+  }
+}
+
 }  // namespace
 }  // namespace reps

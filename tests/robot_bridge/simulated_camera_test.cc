@@ -120,6 +120,38 @@ TEST(SimulatedCameraTest, LateReadersGetTheNewestFrameDeadlinesHoldAndSeedsFixEv
   EXPECT_THAT(bad.Validate().message(), HasSubstr("below half the frame period"));
 }
 
+// After Restart(seed) the schedule and the noise are the seed's alone: a camera that has
+// already delivered many frames and a fresh one give the same arrival offsets and the same pixels.
+// (Frames used to draw from the sequence number, so a roll-out depended on how many came before.)
+TEST(SimulatedCameraTest, RestartGivesTheSameScheduleAndNoiseWhateverCameBefore) {
+  SimulatedRig used = MakeRig(), fresh = MakeRig();
+  used.manual_clock->AdvanceBy(100.4 * kPeriod);  // 100 frames of the first schedule
+  for (SimulatedRig* rig : {&used, &fresh}) {
+    ASSERT_TRUE(rig->robot->SetState(-kPi + 0.3, 0.0, 0.0).ok());  // the same swing from here
+    rig->camera->Restart(9);
+  }
+  const absl::Time used_origin = used.clock->Now(), fresh_origin = fresh.clock->Now();
+  int64_t used_seq = 0, fresh_seq = 0;
+  std::vector<double> offsets_ms;
+  for (int j = 0; j < 10; ++j) {
+    absl::StatusOr<Frame> a = used.camera->WaitForFrame(used_seq, absl::InfiniteFuture());
+    absl::StatusOr<Frame> b = fresh.camera->WaitForFrame(fresh_seq, absl::InfiniteFuture());
+    ASSERT_TRUE(a.ok() && b.ok());
+    used_seq = a->sequence;
+    fresh_seq = b->sequence;
+    EXPECT_EQ(a->sequence - 100, b->sequence);
+    EXPECT_EQ(a->timestamp - used_origin, b->timestamp - fresh_origin) << "frame " << j;
+    EXPECT_EQ(cv::norm(a->image, b->image, cv::NORM_INF), 0.0) << "frame " << j;
+    offsets_ms.push_back(absl::ToDoubleMilliseconds(b->timestamp - fresh_origin));
+  }
+  // The offsets are jittered (not a bare grid), so equal offsets say the draws are equal.
+  double max_dev = 0.0;
+  for (int j = 0; j < 10; ++j) {
+    max_dev = std::max(max_dev, std::abs(offsets_ms[j] - (j + 1) * 1000.0 / 30.0));
+  }
+  EXPECT_GT(max_dev, 0.5);
+}
+
 std::string FreshDir(const std::string& name) {
   static std::atomic<int> counter{0};
   const std::string dir =
