@@ -99,12 +99,8 @@ absl::Status CheckFeedbackOptions(const FeedbackPlannerOptions& o,
 // The cross-entropy method both searches use: a diagonal Gaussian over `dim` parameters (mean
 // 0 and sd initial_std at first) and `population` draws per round, each parameter clamped to
 // +-clamp. The `elites` best of a round refit the mean and the sd (at least min_std). Slot 0 of
-// every round holds the best so far. With rerun_kept_best that slot is drawn like the others,
-// then replaced by the best, which is evaluated again: the open-loop search has always done so,
-// and since its planning environment is reused, dropping that roll-out shifts the later ones
-// (measured: 4 of 10 start angles with a plan instead of 6), so its documented plans depend
-// on it. evaluate(params) returns a Candidate with a `score`; the best params and candidate
-// come back.
+// every round holds the best so far, not evaluated again (every evaluation is deterministic).
+// evaluate(params) returns a Candidate with a `score`; the best params and candidate come back.
 struct CemSettings {
   int iterations = 1;
   int population = 2;
@@ -112,7 +108,6 @@ struct CemSettings {
   double initial_std = 1.0;
   double min_std = 0.0;
   double clamp = std::numeric_limits<double>::infinity();
-  bool rerun_kept_best = false;
 };
 
 template <typename Candidate>
@@ -131,16 +126,13 @@ CemEntry<Candidate> CrossEntropySearch(int dim, const CemSettings& s, Rng& searc
   for (int it = 0; it < s.iterations; ++it) {
     for (int i = 0; i < s.population; ++i) {
       CemEntry<Candidate>& e = population[i];
-      if (i > 0 || s.rerun_kept_best) {
+      if (i == 0) {
+        e = best;  // the best so far stays in the race
+      } else {
         e.params.resize(dim);
         for (int d = 0; d < dim; ++d) {
           e.params[d] = std::clamp(mean[d] + stddev[d] * search.Normal(), -s.clamp, s.clamp);
         }
-      }
-      if (i == 0) {
-        e = best;  // the best so far stays in the race
-        if (s.rerun_kept_best) e.candidate = evaluate(e.params);
-      } else {
         e.candidate = evaluate(e.params);
       }
       if (e.candidate.score > best.candidate.score) best = e;
@@ -236,8 +228,7 @@ absl::StatusOr<SwingUpPlan> PlanSwingUp(RobotEnvironmentOptions env_options, dou
     return p;
   };
 
-  CemSettings cem{o.iterations, o.population, o.elites, o.initial_std, o.min_std, bound,
-                  /*rerun_kept_best=*/true};
+  CemSettings cem{o.iterations, o.population, o.elites, o.initial_std, o.min_std, bound};
   Rng search(o.seed);
   const SwingUpPlan plan = CrossEntropySearch<SwingUpPlan>(steps, cem, search, evaluate).candidate;
   RETURN_IF_ERROR(env->status());
