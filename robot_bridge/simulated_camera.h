@@ -3,10 +3,10 @@
 //   origin + (k - k0) * period + jitter_k,   jitter_k ~ U(-jitter, +jitter), |jitter| < period/2,
 // drawn, with the frame's sensor noise, from Rng(seed).Fork(k - k0): the schedule and the images
 // are fixed by the seed, whichever frames a reader happens to fetch and however many frames came
-// before the last Restart. Because the control loop acts on
-// every third frame, the time between control steps varies by up to +-2 jitter: the transition
-// noise of Sec. 3.8. Restart() moves the origin to Now() with a new seed (the offline environment
-// draws one per roll-out from its Rng); sequence numbers keep growing.
+// before the last Restart. Because the control loop acts on every third frame, the time between
+// control steps varies by up to +-2 jitter: the transition noise of Sec. 3.8. Restart() moves the
+// origin to Now() with a new seed (the offline environment draws one per roll-out from its Rng);
+// sequence numbers keep growing.
 //
 // Frames are rendered lazily, when WaitForFrame returns them: the camera sleeps on the clock
 // until the frame's arrival and renders the robot's pose at that instant. On a ManualClock the
