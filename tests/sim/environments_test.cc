@@ -93,5 +93,29 @@ TEST(EnvironmentsTest, CloneIsAnIndependentCopy) {
   }
 }
 
+// Reset makes a roll-out depend only on the Rng: after 30 steps of other actions, the same Rng
+// state and actions give identical roll-outs in a used and a fresh environment. (The robot
+// environment, registered by robot_bridge, has the same test there.)
+TEST(EnvironmentsTest, ResetLeavesNothingOfThePreviousRollout) {
+  for (const std::string& name : EnvironmentNames()) {
+    auto used = MakeEnvironment(name);
+    auto fresh = MakeEnvironment(name);
+    ASSERT_TRUE(used.ok() && fresh.ok()) << name;
+    const ActionBounds& bounds = (*used)->action_bounds();
+    Rng warm(5);
+    (*used)->Reset(warm);
+    for (int t = 0; t < 30; ++t) (*used)->Step(t % 2 ? bounds.high : bounds.low, warm);
+    Rng ra(9), rb(9);
+    EXPECT_EQ((*used)->Reset(ra), (*fresh)->Reset(rb)) << name;
+    for (int t = 0; t < 20; ++t) {
+      const Eigen::VectorXd u = 0.5 * (bounds.low + bounds.high) +
+                                0.5 * std::sin(0.7 * t) * (bounds.high - bounds.low);
+      const StepResult a = (*used)->Step(u, ra), b = (*fresh)->Step(u, rb);
+      ASSERT_EQ(a.observation, b.observation) << name << " step " << t;
+      ASSERT_EQ(a.reward, b.reward) << name << " step " << t;
+    }
+  }
+}
+
 }  // namespace
 }  // namespace reps
