@@ -30,6 +30,9 @@ ABSL_FLAG(double, max_velocity, 0.0,
 ABSL_FLAG(double, min_velocity, 0.0,
           "Override the preset's min_velocity (rad/s, negative) in tau_min (0: keep).");
 ABSL_FLAG(double, torque_limit, 2.5, "The simulated motor's saturation (N m).");
+ABSL_FLAG(double, drive_inertia, reps::RobotPendulumOptions{}.drive_inertia,
+          "The simulated joint's reflected drive inertia (kg m^2, >= 0; the rod adds m L^2 / 3 = "
+          "0.213). The sim-envelope feedback is built for it.");
 ABSL_FLAG(double, frame_jitter_ms, 3.0,
           "Bound of each simulated camera frame's arrival jitter (ms; a control step spans three "
           "frames, so step durations vary by up to twice this): the transition noise.");
@@ -122,6 +125,11 @@ int Run() {
   RobotEnvironmentOptions o;
   o.observation = ObservationKind::kJoints;
   o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);
+  o.robot.pendulum.drive_inertia = absl::GetFlag(FLAGS_drive_inertia);
+  if (absl::Status s = o.robot.pendulum.Validate(); !s.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", std::string(s.message()).c_str());
+    return 2;
+  }
   o.camera.jitter = absl::Milliseconds(absl::GetFlag(FLAGS_frame_jitter_ms));
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
@@ -156,6 +164,14 @@ int Run() {
     return 2;
   }
   RobotEnvironment& e = **env;
+  // The set-up first, so that a saved log says what it measured.
+  const RobotPendulumOptions& rp = o.robot.pendulum;
+  const double rod_inertia = rp.rod_mass * rp.rod_length * rp.rod_length / 3.0;
+  std::printf("simulated robot: motor %g N m, inertia %.3f kg m^2 (rod %.3f + drive %g), frame "
+              "jitter +-%g ms, %d steps per roll-out, seed %llu\n",
+              rp.torque_limit, rod_inertia + rp.drive_inertia, rod_inertia, rp.drive_inertia,
+              absl::ToDoubleMilliseconds(o.camera.jitter), o.steps_per_rollout,
+              static_cast<unsigned long long>(absl::GetFlag(FLAGS_seed)));
   const std::string controller = absl::GetFlag(FLAGS_controller);
   const int validation = absl::GetFlag(FLAGS_cem_validation);
   if ((controller == "cem" || controller == "cem-feedback") && validation < 0) {

@@ -60,7 +60,7 @@ set_tests_properties(reps_swingup_probe_bad_feedback_bandwidths PROPERTIES LABEL
   TIMEOUT 60 PASS_REGULAR_EXPRESSION "--feedback_bandwidths '1,-2,1': '-2' is not a finite number > 0")
 # --frame_jitter_ms reaches the simulated camera: with no jitter every timing is the same, so the
 # plan found from the first start angle (seed 5) ends upright on all three fresh timings too
-# (with the default 3 ms it carries to 3 of 20); a jitter of more than half the frame period
+# (with the default 3 ms it carries to 4 of 20); a jitter of more than half the frame period
 # is refused by the camera's own check.
 add_test(NAME reps_swingup_probe_no_jitter
   COMMAND reps-swingup-probe --controller=cem --safety=sim-envelope --start_angles=-3.5916
@@ -76,6 +76,17 @@ add_test(NAME reps_swingup_probe_bad_validation
   COMMAND reps-swingup-probe --controller=cem --cem_validation=-1)
 set_tests_properties(reps_swingup_probe_bad_validation PROPERTIES LABELS unit TIMEOUT 60
   PASS_REGULAR_EXPRESSION "--cem_validation is -1, need >= 0")
+# --drive_inertia reaches the simulated robot (the set-up line adds the rod's 0.213 kg m^2) and
+# is checked by the robot's own option check.
+add_test(NAME reps_swingup_probe_drive_inertia
+  COMMAND reps-swingup-probe --episodes=1 --drive_inertia=0.1 --torque_limit=2.7)
+set_tests_properties(reps_swingup_probe_drive_inertia PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION
+  "simulated robot: motor 2.7 N m, inertia 0.313 kg m\\^2 \\(rod 0.213 \\+ drive 0.1\\)")
+add_test(NAME reps_swingup_probe_bad_drive_inertia
+  COMMAND reps-swingup-probe --drive_inertia=-1)
+set_tests_properties(reps_swingup_probe_bad_drive_inertia PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "robot pendulum drive_inertia must be finite and >= 0, got -1")
 add_test(NAME reps_swingup_probe_bad_start_angle
   COMMAND reps-swingup-probe --start_angles=-1,x)
 set_tests_properties(reps_swingup_probe_bad_start_angle PROPERTIES LABELS unit TIMEOUT 60
