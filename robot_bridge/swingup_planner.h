@@ -4,10 +4,10 @@
 // offline robot environment (joint observations; the feedback, motor and 10 Hz ramp exactly as
 // the bridge applies them), from one start angle with one fixed frame timing or several
 // (timing_draws). Finding a plan proves the task feasible for that start and those timings;
-// not finding one proves nothing; CountUprightReplays says how far a plan carries to others. Used by reps-swingup-probe
-// and the tests. PlanFeedbackSwingUp asks the same of state feedback: is there a policy of the
-// learner's form, u = clip(z(s)^T w) on random Fourier features of the joint state, that swings up
-// from every start angle under fresh frame timings?
+// not finding one proves nothing; CountUprightReplays says how far a plan carries to others.
+// Used by reps-swingup-probe and the tests. PlanFeedbackSwingUp asks the same of state
+// feedback: is there a policy of the learner's form, u = clip(z(s)^T w) on random Fourier
+// features of the joint state, that swings up from every start angle under fresh frame timings?
 #ifndef REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
 #define REPS_ROBOT_BRIDGE_SWINGUP_PLANNER_H_
 

@@ -126,10 +126,6 @@ int Run() {
   o.observation = ObservationKind::kJoints;
   o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);
   o.robot.pendulum.drive_inertia = absl::GetFlag(FLAGS_drive_inertia);
-  if (absl::Status s = o.robot.pendulum.Validate(); !s.ok()) {
-    std::fprintf(stderr, "reps-swingup-probe: %s\n", std::string(s.message()).c_str());
-    return 2;
-  }
   o.camera.jitter = absl::Milliseconds(absl::GetFlag(FLAGS_frame_jitter_ms));
   o.max_increment = absl::GetFlag(FLAGS_max_increment);
   o.steps_per_rollout = absl::GetFlag(FLAGS_steps);
