@@ -125,6 +125,9 @@ ABSL_FLAG(int, value_cv_folds, reps::LearnerOptions{}.value_cv_folds,
           "Folds of V's bandwidth CV, >= 2 (LearnerOptions::value_cv_folds; the paper's is 2; "
           "by roll-out, capped at the window's roll-out count, or by transition with "
           "--value_cv_by_transition).");
+ABSL_FLAG(int, value_cv_scored_folds, reps::LearnerOptions{}.value_cv_scored_folds,
+          "Of --value_cv_folds, hold out only the first this many (each still trains on all the "
+          "others; LearnerOptions::value_cv_scored_folds); 0: all.");
 ABSL_FLAG(bool, value_cv_by_transition, false,
           "V's bandwidth CV draws its folds by transition (step i in fold i mod "
           "--value_cv_folds) instead of by roll-out (LearnerOptions::value_cv_by_transition).");
@@ -322,6 +325,9 @@ std::string SearchesText(const LearnerOptions& l) {
           ? absl::StrCat("yes (criterion ", ValueCvCriterionName(l.value_cv), ", ",
                          l.value_cv_folds,
                          l.value_cv_by_transition ? " folds by transition" : " folds by roll-out",
+                         l.value_cv_scored_folds > 0 && l.value_cv_scored_folds < l.value_cv_folds
+                             ? absl::StrCat(", ", l.value_cv_scored_folds, " of them scored")
+                             : std::string(),
                          l.value_bandwidth_common_scale ? ", one common scale" : "",
                          l.value_bandwidths_from_policy
                              ? "; from the 2nd update the previous policy bandwidths"
@@ -418,6 +424,7 @@ int Run() {
     return Fail(st);
   }
   o.learner.value_cv_folds = absl::GetFlag(FLAGS_value_cv_folds);  // checked by Validate
+  o.learner.value_cv_scored_folds = absl::GetFlag(FLAGS_value_cv_scored_folds);
   o.learner.value_cv_by_transition = absl::GetFlag(FLAGS_value_cv_by_transition);
   o.learner.value_bandwidths_from_policy = absl::GetFlag(FLAGS_value_bandwidth_from_policy);
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);

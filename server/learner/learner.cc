@@ -121,6 +121,10 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("value_cv_folds must be >= 2, got ", value_cv_folds));
   }
+  if (value_cv_scored_folds < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "value_cv_scored_folds must be >= 0 (0: all folds), got ", value_cv_scored_folds));
+  }
   if (value_bandwidths_from_policy && !(optimize_policy && optimize_policy_bandwidths)) {
     return absl::InvalidArgumentError(
         "value_bandwidths_from_policy needs the policy's bandwidths searched "
@@ -254,6 +258,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.value_cv = o.value_cv;
   ps.transition_model = o.transition_model;
   ps.value_cv_folds = o.value_cv_folds;
+  ps.value_cv_scored_folds = o.value_cv_scored_folds;
   ps.value_cv_by_transition = o.value_cv_by_transition;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
   ps.policy_cv_weighted_noise = o.policy_cv_weighted_noise;

@@ -96,6 +96,10 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
       by_transition ? TransitionFolds(units, k) : Folds(units, k);
   // The folds are independent: two threads take alternate folds (the result does not depend
   // on which finishes first; they are combined in fold order).
+  // Only the first `scored` folds are held out (value_cv_scored_folds); each still trains on
+  // every other fold.
+  const int scored =
+      settings_.value_cv_scored_folds > 0 ? std::min(settings_.value_cv_scored_folds, k) : k;
   std::vector<double> total(k, 0.0);
   std::vector<int> count(k, 0);
   auto fold = [&](int f) {
@@ -198,9 +202,9 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
     count[f] = test.size();
   };
   std::thread other([&] {
-    for (int f = 1; f < k; f += 2) fold(f);
+    for (int f = 1; f < scored; f += 2) fold(f);
   });
-  for (int f = 0; f < k; f += 2) fold(f);
+  for (int f = 0; f < scored; f += 2) fold(f);
   other.join();
   double sum = 0.0;
   int n = 0;

@@ -34,6 +34,7 @@ struct PathSettings {
   ValueCvCriterion value_cv = ValueCvCriterion::kSampledTdError;
   TransitionModel transition_model = TransitionModel::kEmbedding;  // LearnerOptions'
   int value_cv_folds = 2;  // LearnerOptions::value_cv_folds (capped at the roll-out count)
+  int value_cv_scored_folds = 0;  // LearnerOptions::value_cv_scored_folds (0: all)
   bool value_cv_by_transition = false;  // LearnerOptions::value_cv_by_transition
   bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
   bool policy_cv_weighted_noise = false;  // LearnerOptions::policy_cv_weighted_noise

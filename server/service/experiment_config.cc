@@ -165,6 +165,10 @@ absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
     return Invalid(absl::StrCat("hyper.value_cv_folds is ", h.value_cv_folds(),
                                 "; expected 2..100 (0: the learner's default)"));
   }
+  if (h.value_cv_scored_folds() > 100) {
+    return Invalid(absl::StrCat("hyper.value_cv_scored_folds is ", h.value_cv_scored_folds(),
+                                "; expected 0..100 (0: all folds)"));
+  }
   return absl::OkStatus();
 }
 
@@ -203,6 +207,9 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (h->search_sweeps() == 0) h->set_search_sweeps(static_cast<uint32_t>(learner_defaults.search_sweeps));
   if (h->value_cv_folds() == 0) {
     h->set_value_cv_folds(static_cast<uint32_t>(learner_defaults.value_cv_folds));
+  }
+  if (!h->has_value_cv_scored_folds()) {
+    h->set_value_cv_scored_folds(static_cast<uint32_t>(learner_defaults.value_cv_scored_folds));
   }
   if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
   if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
@@ -414,6 +421,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.optimize_policy = h.optimize_policy();
   o.search_sweeps = static_cast<int>(h.search_sweeps());
   o.value_cv_folds = static_cast<int>(h.value_cv_folds());
+  o.value_cv_scored_folds = static_cast<int>(h.value_cv_scored_folds());
   return o;
 }
 

@@ -11,9 +11,11 @@
 //   BM_UpdateOnSearchBasis/<n>/<L>        BM_Update with the update's dual on V's search basis
 //                                         (LearnerOptions::update_value_basis_ratio = 0, the
 //                                         default before 2026-12-17): what the fine basis costs
-//   BM_UpdateWithValueCvFolds/<n>/<L>/<K> BM_UpdateWithHyperparameters with K folds for V's
+//   BM_UpdateWithValueCvFolds/<n>/<L>/<K>/<m>
+//                                         BM_UpdateWithHyperparameters with K folds for V's
 //                                         TD-error CV (LearnerOptions::value_cv_folds; the
-//                                         default is 2): what more folds cost
+//                                         default is 2), m of them scored (0: all;
+//                                         value_cv_scored_folds): what more folds cost
 //   BM_PolicySample/<input dims>/<L>      one action (mean, variance, sample)
 //   BM_ReferenceGram/<n>/<L>              an n x L feature Gram (Phi^T Phi): the machine's
 //                                         speed at the learner's dominant primitive, as a
@@ -146,9 +148,14 @@ BENCHMARK(BM_UpdateWithHyperparametersCold)->Args({1500, 500})->Unit(benchmark::
 
 void BM_UpdateWithValueCvFolds(benchmark::State& state) {
   const int folds = static_cast<int>(state.range(2));
-  RunUpdates(state, true, true, [folds](LearnerOptions& o) { o.value_cv_folds = folds; });
+  const int scored = static_cast<int>(state.range(3));
+  RunUpdates(state, true, true, [folds, scored](LearnerOptions& o) {
+    o.value_cv_folds = folds;
+    o.value_cv_scored_folds = scored;
+  });
 }
-BENCHMARK(BM_UpdateWithValueCvFolds)->Args({1500, 500, 2})->Args({1500, 500, 10})
+BENCHMARK(BM_UpdateWithValueCvFolds)->Args({1500, 500, 2, 0})->Args({1500, 500, 10, 0})
+    ->Args({1500, 500, 10, 3})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_PolicySample(benchmark::State& state) {

@@ -184,6 +184,14 @@ TEST(ExperimentConfigTest, ValueCvFoldsReachTheLearner) {
   ASSERT_TRUE(set.ok()) << set.status();
   EXPECT_EQ(set->value_cv_folds, 7);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  // Scored folds: unset takes the learner's default, a value (0 included: all) is passed on.
+  EXPECT_EQ(unset->value_cv_scored_folds, LearnerOptions().value_cv_scored_folds);
+  for (int m : {3, 0}) {
+    c.mutable_hyper()->set_value_cv_scored_folds(m);
+    absl::StatusOr<LearnerOptions> scored = ToLearnerOptions(c);
+    ASSERT_TRUE(scored.ok()) << scored.status();
+    EXPECT_EQ(scored->value_cv_scored_folds, m);
+  }
 }
 
 TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
@@ -278,6 +286,9 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
       {"many V folds",
        [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_folds(101); },
        "hyper.value_cv_folds is 101; expected 2..100"},
+      {"many scored V folds",
+       [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_scored_folds(101); },
+       "hyper.value_cv_scored_folds is 101; expected 0..100"},
   };
   for (const BadCase& bad : cases) {
     SCOPED_TRACE(bad.what);

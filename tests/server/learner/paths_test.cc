@@ -530,14 +530,14 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
 }
 
 // The k folds by roll-out of the Sec. 2.6 CVs (roll-out r held out in fold r mod k; k = 0:
-// the path's value_cv_folds, at most one per unit): per_fold(train, test, design built on
-// train).
+// the path's value_cv_folds, at most one per unit; scored > 0: only folds 0 .. scored - 1):
+// per_fold(train, test, design built on train).
 template <typename PerFold>
 void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
-                 PerFold per_fold, int k = 0, bool by_transition = false) {
+                 PerFold per_fold, int k = 0, bool by_transition = false, int scored = 0) {
   const int units = by_transition ? d.size() : d.num_rollouts;
   if (k == 0) k = std::min(path.settings().value_cv_folds, units);
-  for (int f = 0; f < k; ++f) {
+  for (int f = 0; f < (scored > 0 ? std::min(scored, k) : k); ++f) {
     std::vector<int> train_units, test_units;
     for (int u = 0; u < units; ++u) (u % k == f ? test_units : train_units).push_back(u);
     const TransitionData train =
@@ -554,7 +554,7 @@ void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperPa
 // held-out TD errors with the chosen next value, centred by the training fold's mean delta.
 double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const HyperParameters& h,
                      bool predicted, int k = 0, bool by_transition = false,
-                     bool absolute = false) {
+                     bool absolute = false, int scored = 0) {
   const PathSettings& s = path.settings();
   double total = 0;
   int count = 0;
@@ -575,7 +575,7 @@ double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const Hyp
       total += absolute ? std::abs(td) : td * td;
       ++count;
     }
-  }, k, by_transition);
+  }, k, by_transition, scored);
   return total / count;
 }
 
@@ -625,6 +625,34 @@ TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
   const double two = BothPaths(s)[0]->TdCvError(d, h);
   s.value_cv_folds = 5;
   EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - two), 1e-6 * two);
+}
+
+TEST(PathsTest, ScoredFoldsTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
+  ASSERT_TRUE(flat.ok());
+  const TransitionData& d = *flat;
+  PathSettings s = Settings(60);
+  s.gamma = 0.95;
+  s.value_cv_folds = 8;
+  // Each scored fold trains on the other seven eighths; only folds 0 .. m - 1 are held out.
+  for (int m : {1, 2, 3}) {
+    s.value_cv_scored_folds = m;
+    for (const auto& path : BothPaths(s)) {
+      const double want = SlowTdCvError(*path, d, h, false, 8, false, false, m);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << m;
+    }
+  }
+  // As many scored folds as folds, or more, or 0: all of them.
+  const double all = SlowTdCvError(*BothPaths(s)[0], d, h, false, 8);
+  for (int m : {0, 8, 20}) {
+    s.value_cv_scored_folds = m;
+    EXPECT_NEAR(BothPaths(s)[0]->TdCvError(d, h), all, 1e-8 * all) << m;
+  }
+  // Scoring fewer folds changes the criterion.
+  s.value_cv_scored_folds = 2;
+  EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - all), 1e-6 * all);
 }
 
 // The window of the written-out V-criterion tests below.
