@@ -627,34 +627,6 @@ TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
   EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - two), 1e-6 * two);
 }
 
-TEST(PathsTest, ScoredFoldsTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
-  auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
-  ASSERT_TRUE(flat.ok());
-  const TransitionData& d = *flat;
-  PathSettings s = Settings(60);
-  s.gamma = 0.95;
-  s.value_cv_folds = 8;
-  // Each scored fold trains on the other seven eighths; only folds 0 .. m - 1 are held out.
-  for (int m : {1, 2, 3}) {
-    s.value_cv_scored_folds = m;
-    for (const auto& path : BothPaths(s)) {
-      const double want = SlowTdCvError(*path, d, h, false, 8, false, false, m);
-      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
-      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << m;
-    }
-  }
-  // As many scored folds as folds, or more, or 0: all of them.
-  const double all = SlowTdCvError(*BothPaths(s)[0], d, h, false, 8);
-  for (int m : {0, 8, 20}) {
-    s.value_cv_scored_folds = m;
-    EXPECT_NEAR(BothPaths(s)[0]->TdCvError(d, h), all, 1e-8 * all) << m;
-  }
-  // Scoring fewer folds changes the criterion.
-  s.value_cv_scored_folds = 2;
-  EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - all), 1e-6 * all);
-}
-
 // The window of the written-out V-criterion tests below.
 TransitionData CriterionWindow() {
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
@@ -685,6 +657,31 @@ PathSettings CriterionSettings(ValueCvCriterion c) {
   s.gamma = 0.95;
   s.value_cv = c;
   return s;
+}
+
+TEST(PathsTest, ScoredFoldsTdCvErrorEqualsTheDefinition) {
+  const HyperParameters h = Hyper();
+  const TransitionData d = CriterionWindow();
+  PathSettings s = CriterionSettings(ValueCvCriterion::kSampledTdError);
+  s.value_cv_folds = 8;
+  // Each scored fold trains on the other seven eighths; only folds 0 .. m - 1 are held out.
+  for (int m : {1, 2, 3}) {
+    s.value_cv_scored_folds = m;
+    for (const auto& path : BothPaths(s)) {
+      const double want = SlowTdCvError(*path, d, h, false, 8, false, false, m);
+      ASSERT_TRUE(std::isfinite(want) && want > 0) << want;
+      EXPECT_NEAR(path->TdCvError(d, h), want, 1e-8 * want) << m;
+    }
+  }
+  // As many scored folds as folds, or more, or 0: all of them.
+  const double all = SlowTdCvError(*BothPaths(s)[0], d, h, false, 8);
+  for (int m : {0, 8, 20}) {
+    s.value_cv_scored_folds = m;
+    EXPECT_NEAR(BothPaths(s)[0]->TdCvError(d, h), all, 1e-8 * all) << m;
+  }
+  // Scoring fewer folds changes the criterion.
+  s.value_cv_scored_folds = 2;
+  EXPECT_GT(std::abs(BothPaths(s)[0]->TdCvError(d, h) - all), 1e-6 * all);
 }
 
 TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
