@@ -155,12 +155,12 @@ struct LearnerOptions {
   // uniform pendulum starts on three seed sets and no worse on the other experiments, but is
   // not the default because of that cost (README, results/STUDIES.md).
   int value_cv_folds = 2;
-  // Of those folds, score only the first value_cv_scored_folds (0: all). With k folds each
-  // scored fold's dual still trains on (k - 1)/k of the window, so the CV keeps k folds' lean
-  // towards the bandwidths that suit the whole window, at m/k of their cost; the held-out
-  // error is then a mean over m k-th of the window instead of all of it. Measured from uniform
-  // pendulum starts with k = 10, m = 3: part of ten folds' gain (not on every seed set) at 2.2
-  // times the default's update; m = 2 worse than the default (README). Off by default.
+  // Of those folds, score only the first value_cv_scored_folds = m (0: all). Each scored
+  // fold's dual still trains on (k - 1)/k of the window, and V's search costs about m/k of all
+  // k folds'; the held-out error is then a mean over m k-ths of the window, not all of it.
+  // Measured from uniform pendulum starts with k = 10, m = 3: part of ten folds' gain (not on
+  // every seed set) at 2.2 times the default's update (ten folds: 3.8); m = 2 worse than the
+  // default. So the training size is not all of ten folds' gain (README). Off by default.
   int value_cv_scored_folds = 0;
   // How that CV's folds are drawn. Sec. 2.6 says "every roll-out is used as separate fold"
   // only of the policy's CV, not of the TD error's. false (the default): by roll-out, roll-out
