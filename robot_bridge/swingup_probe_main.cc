@@ -162,10 +162,11 @@ int Run() {
   RobotEnvironment& e = **env;
   // The set-up first, so that a saved log says what it measured.
   const RobotPendulumOptions& rp = o.robot.pendulum;
-  const double rod_inertia = rp.rod_mass * rp.rod_length * rp.rod_length / 3.0;
+  // The model's own inertia (its options were accepted with the environment's).
+  const double total_inertia = RobotPendulum::Create(rp)->inertia();
   std::printf("simulated robot: motor %g N m, inertia %.3f kg m^2 (rod %.3f + drive %g), frame "
               "jitter +-%g ms, %d steps per roll-out, seed %llu\n",
-              rp.torque_limit, rod_inertia + rp.drive_inertia, rod_inertia, rp.drive_inertia,
+              rp.torque_limit, total_inertia, total_inertia - rp.drive_inertia, rp.drive_inertia,
               absl::ToDoubleMilliseconds(o.camera.jitter), o.steps_per_rollout,
               static_cast<unsigned long long>(absl::GetFlag(FLAGS_seed)));
   const std::string controller = absl::GetFlag(FLAGS_controller);
