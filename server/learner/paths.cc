@@ -94,14 +94,12 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
   const int k = std::clamp(settings_.value_cv_folds, 2, std::max(units, 2));
   const std::vector<std::vector<int>> folds =
       by_transition ? TransitionFolds(units, k) : Folds(units, k);
-  // The folds are independent: two threads take alternate folds (the result does not depend
-  // on which finishes first; they are combined in fold order).
   // Only the first `scored` folds are held out (value_cv_scored_folds); each still trains on
   // every other fold.
   const int scored =
       settings_.value_cv_scored_folds > 0 ? std::min(settings_.value_cv_scored_folds, k) : k;
-  std::vector<double> total(k, 0.0);
-  std::vector<int> count(k, 0);
+  std::vector<double> total(scored, 0.0);
+  std::vector<int> count(scored, 0);
   auto fold = [&](int f) {
     std::vector<int> train_rows;
     for (int g = 0; g < k; ++g) {
@@ -201,6 +199,8 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
                                                                          : td.squaredNorm();
     count[f] = test.size();
   };
+  // The folds are independent: two threads take alternate folds (the result does not depend
+  // on which finishes first; they are combined in fold order).
   std::thread other([&] {
     for (int f = 1; f < scored; f += 2) fold(f);
   });
@@ -208,7 +208,7 @@ double LearnerPath::TdCvError(const TransitionData& data, const HyperParameters&
   other.join();
   double sum = 0.0;
   int n = 0;
-  for (int f = 0; f < k; ++f) {
+  for (int f = 0; f < scored; ++f) {
     sum += total[f];
     n += count[f];
   }

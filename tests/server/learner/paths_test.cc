@@ -537,7 +537,8 @@ void ForEachFold(const LearnerPath& path, const TransitionData& d, const HyperPa
                  PerFold per_fold, int k = 0, bool by_transition = false, int scored = 0) {
   const int units = by_transition ? d.size() : d.num_rollouts;
   if (k == 0) k = std::min(path.settings().value_cv_folds, units);
-  for (int f = 0; f < (scored > 0 ? std::min(scored, k) : k); ++f) {
+  const int held_out = scored > 0 ? std::min(scored, k) : k;
+  for (int f = 0; f < held_out; ++f) {
     std::vector<int> train_units, test_units;
     for (int u = 0; u < units; ++u) (u % k == f ? test_units : train_units).push_back(u);
     const TransitionData train =
