@@ -22,7 +22,8 @@ namespace reps {
 
 struct EnvironmentOptions {
   // Initial-state distribution by name; empty means the environment's default. Valid values:
-  // pendulum "uniform" (default) | "down"; reaching "stretched" (default, the only one);
+  // pendulum "uniform" (default) | "down"; reaching "stretched" (default, the only start;
+  // "stretched:DT" also sets the control period to DT seconds);
   // puddle "uniform" (default: uniform outside the goal, the only one).
   std::string init;
   // Further settings of each environment; pendulum.init is overridden by `init` when set.

@@ -30,7 +30,8 @@ ABSL_FLAG(std::string, env, "pendulum",
           "--features=1000 --epsilon=0.8 for the paper's settings).");
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
-          "down (hanging at rest). robot: the observation, feedback and start angles, "
+          "down (hanging at rest). reaching: stretched (the only start), optionally "
+          "stretched:DT for a control period of DT seconds (default 0.1). robot: the observation, feedback and start angles, "
           "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] (default vision:sim-envelope:hanging:3; "
           "STARTS hanging | spread | angles in radians separated by '/', e.g. "
           "joints::-0.3/0/0.3; JITTER the camera's frame jitter bound in ms, e.g. "
@@ -165,6 +166,13 @@ ABSL_FLAG(int, search_sweeps, reps::LearnerOptions{}.search_sweeps,
           "Coordinate sweeps of each Sec. 2.6 search per update (each warm-started from the "
           "previous update's values), >= 1 (LearnerOptions::search_sweeps; the service "
           "config's hyper.search_sweeps).");
+ABSL_FLAG(double, search_step_limit, reps::LearnerOptions{}.search_step_limit,
+          "The factor by which a warm-started Sec. 2.6 search may move each value per update, "
+          "> 1 (LearnerOptions::search_step_limit); values stay within --search_range of the "
+          "first window's scales.");
+ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
+          "Searched bandwidths stay within [s / R, s * R] of the first window's data scale s, "
+          "variances likewise, > 1 (LearnerOptions::search_range).");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
           "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
           "periodic group (an angle, measured on (cos, sin), where no two angles are further "
@@ -413,6 +421,8 @@ int Run() {
   o.learner.max_periodic_bandwidth = absl::GetFlag(FLAGS_max_periodic_bandwidth);
   o.learner.max_policy_prior_half_ranges = absl::GetFlag(FLAGS_max_policy_prior);
   o.learner.search_sweeps = absl::GetFlag(FLAGS_search_sweeps);
+  o.learner.search_step_limit = absl::GetFlag(FLAGS_search_step_limit);
+  o.learner.search_range = absl::GetFlag(FLAGS_search_range);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   if (absl::Status st = ApplyTransitionModel(absl::GetFlag(FLAGS_transition_model), &o.learner);

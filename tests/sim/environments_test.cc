@@ -5,6 +5,7 @@
 #include "client/runtime/rng.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "sim/reaching.h"
 
 namespace reps {
 namespace {
@@ -67,6 +68,29 @@ TEST(EnvironmentsTest, UnknownInitIsRejectedNamingTheValue) {
   EXPECT_THAT(reaching.status().message(), HasSubstr("stretched"));
   options.init = "uniform";
   EXPECT_TRUE(MakeEnvironment("puddle", options).ok());
+}
+
+TEST(EnvironmentsTest, ReachingInitCanSetTheControlPeriod) {
+  EnvironmentOptions options;
+  options.init = "stretched:0.2";
+  auto reaching = MakeEnvironment("reaching", options);
+  ASSERT_TRUE(reaching.ok()) << reaching.status();
+  const auto* task = dynamic_cast<const Reaching*>(reaching->get());
+  ASSERT_NE(task, nullptr);
+  EXPECT_DOUBLE_EQ(task->dt(), 0.2);
+  // One step of full acceleration from rest moves each joint by a dt^2 / 2.
+  Rng rng(1);
+  (*reaching)->Reset(rng);
+  const StepResult step = (*reaching)->Step(Eigen::Vector2d(50.0, 0.0), rng);
+  EXPECT_NEAR(step.observation(0) - M_PI / 2, 50.0 * 0.2 * 0.2 / 2, 1e-12);
+  EXPECT_NEAR(step.observation(2), 50.0 * 0.2, 1e-12);
+  options.init = "stretched";
+  EXPECT_DOUBLE_EQ(dynamic_cast<const Reaching*>(MakeEnvironment("reaching", options)->get())->dt(),
+                   ReachingOptions().dt);
+  options.init = "stretched:fast";
+  EXPECT_THAT(MakeEnvironment("reaching", options).status().message(), HasSubstr("'fast'"));
+  options.init = "stretched:-1";
+  EXPECT_THAT(MakeEnvironment("reaching", options).status().message(), HasSubstr("dt"));
 }
 
 TEST(EnvironmentsTest, InvalidOptionsAreReportedByField) {
