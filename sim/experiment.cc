@@ -442,6 +442,10 @@ absl::Status ExperimentOptions::Validate() const {
   RETURN_IF_ERROR(CheckRange(window_rollouts, 2, 100000, "window_rollouts"));
   RETURN_IF_ERROR(CheckRange(eval_rollouts, 1, 100000, "eval_rollouts"));
   RETURN_IF_ERROR(CheckRange(max_steps, 1, 10000000, "max_steps"));
+  if (!(eval_mean_noise_std >= 0.0) || !std::isfinite(eval_mean_noise_std)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "eval_mean_noise_std must be >= 0 and finite (0: no noise), got ", eval_mean_noise_std));
+  }
   if (!(exploration_std >= 0.0) || !std::isfinite(exploration_std)) {
     return absl::InvalidArgumentError(
         absl::StrCat("exploration_std must be >= 0 and finite (0: the environment's default), got ",
@@ -590,9 +594,12 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.eval_mean_reward = e.mean_reward;
     record.metrics = e.metrics;
     if (options.eval_mean_policy) {
-      ASSIGN_OR_RETURN(const Evaluation m,
-                       EvaluatePolicy(*eval_env, MeanPolicy(MeanOf(current)), options));
+      const double sd = options.eval_mean_noise_std;
+      ASSIGN_OR_RETURN(
+          const Evaluation m,
+          EvaluatePolicy(*eval_env, FixedVariancePolicy(MeanOf(current), sd * sd), options));
       record.mean_policy_eval_reward = m.mean_reward;
+      record.mean_policy_noise_std = sd;
       record.mean_policy_metrics = m.metrics;
     }
     if (progress) progress(record);
@@ -762,10 +769,15 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
   if (!metrics.empty()) absl::StrAppend(&s, " | ", metrics);
   if (!std::isnan(r.mean_policy_eval_reward)) {
     const std::string mean_metrics = FormatMetrics(r.mean_policy_metrics);
-    absl::StrAppend(&s, absl::StrFormat(" | mean policy: eval %.2f", r.mean_policy_eval_reward),
+    absl::StrAppend(&s, " | mean policy", MeanPolicyNoiseLabel(r.mean_policy_noise_std),
+                    absl::StrFormat(": eval %.2f", r.mean_policy_eval_reward),
                     mean_metrics.empty() ? "" : ", ", mean_metrics);
   }
   return s;
+}
+
+std::string MeanPolicyNoiseLabel(double noise_std) {
+  return noise_std > 0.0 ? absl::StrCat(" with noise sd ", noise_std) : "";
 }
 
 }  // namespace reps

@@ -55,6 +55,10 @@ struct ExperimentOptions {
   // (same seed) after every iteration: a diagnostic of what the exploration noise costs. Not in
   // the CSV; IterationRecord::mean_policy_*.
   bool eval_mean_policy = false;
+  // With eval_mean_policy: the mean is evaluated with Gaussian noise of this sd (action units)
+  // at every state instead of none (FixedVariancePolicy): a learned mean scored with a given
+  // noise, to compare policies whose noise differs. 0: none (MeanPolicy).
+  double eval_mean_noise_std = 0.0;
   uint64_t seed = 1;                // seeds the trials' roll-outs and the learners' features
   uint64_t eval_seed = 12345;       // the evaluation roll-outs' seed, fixed across everything
   // Standard deviation of the exploratory policy, in action units; 0: the environment's
@@ -240,6 +244,7 @@ struct IterationRecord {
   // without it).
   double mean_policy_eval_reward = std::numeric_limits<double>::quiet_NaN();
   TaskMetrics mean_policy_metrics;
+  double mean_policy_noise_std = 0.0;  // ExperimentOptions::eval_mean_noise_std
 };
 
 struct TrialResult {
@@ -270,6 +275,8 @@ std::string FormatProgress(const IterationRecord& record, int iterations);
 std::string FormatHyper(const HyperParameters& hyper);
 // The task metrics that apply, e.g. "goal reached in 87% of evaluation roll-outs"; empty if none.
 std::string FormatMetrics(const TaskMetrics& metrics);
+// " with noise sd X" for a mean-policy evaluation with noise (eval_mean_noise_std), else "".
+std::string MeanPolicyNoiseLabel(double noise_std);
 
 }  // namespace reps
 

@@ -95,6 +95,10 @@ ABSL_FLAG(bool, eval_mean, false,
           "Also evaluate the policy's mean (no exploration noise) on the same evaluation "
           "roll-outs after every iteration: shown in the progress lines and the summary, not in "
           "the CSV or the plot (which stay the stochastic policy's, the protocol's measure).");
+ABSL_FLAG(double, eval_mean_noise_std, 0.0,
+          "With --eval_mean: evaluate the mean with Gaussian action noise of this sd at every "
+          "state instead of none (policies whose noise differs, compared at one noise level). "
+          "0: no noise.");
 ABSL_FLAG(bool, search, true,
           "Choose hyper-parameters by the Sec. 2.6 cross-validation searches. false: keep the "
           "starting values (median heuristic).");
@@ -476,6 +480,7 @@ int Run() {
   o.window_rollouts = absl::GetFlag(FLAGS_window_rollouts);
   o.eval_rollouts = absl::GetFlag(FLAGS_eval_rollouts);
   o.eval_mean_policy = absl::GetFlag(FLAGS_eval_mean);
+  o.eval_mean_noise_std = absl::GetFlag(FLAGS_eval_mean_noise_std);
   if (absl::Status s = o.Validate(); !s.ok()) return Fail(s);
   absl::StatusOr<std::vector<double>> noisy_reference =
       ParseReferenceNoiseStds(absl::GetFlag(FLAGS_reference_noise_std));
@@ -582,8 +587,9 @@ int Run() {
                 m.empty() ? "" : " | ", m.c_str());
     if (o.eval_mean_policy) {
       const std::string mm = FormatMetrics(last.mean_policy_metrics);
-      std::printf(" | mean policy: eval %.2f%s%s", last.mean_policy_eval_reward,
-                  mm.empty() ? "" : ", ", mm.c_str());
+      std::printf(" | mean policy%s: eval %.2f%s%s",
+                  reps::MeanPolicyNoiseLabel(o.eval_mean_noise_std).c_str(),
+                  last.mean_policy_eval_reward, mm.empty() ? "" : ", ", mm.c_str());
       mean_policy_sum += last.mean_policy_eval_reward;
       final_mean_policy.push_back(last.mean_policy_metrics);
     }
@@ -600,7 +606,10 @@ int Run() {
   }
   if (o.eval_mean_policy && !trials->empty()) {
     const std::string mm = FormatMetrics(MeanTaskMetrics(final_mean_policy));
-    std::printf("  mean over trials: final policy's mean (no noise): eval %.2f%s%s\n",
+    std::printf("  mean over trials: final policy's mean (%s): eval %.2f%s%s\n",
+                o.eval_mean_noise_std > 0.0
+                    ? absl::StrCat("noise sd ", o.eval_mean_noise_std).c_str()
+                    : "no noise",
                 mean_policy_sum / static_cast<double>(trials->size()), mm.empty() ? "" : ", ",
                 mm.c_str());
   }

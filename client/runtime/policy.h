@@ -49,22 +49,32 @@ class Policy {
   Eigen::VectorXd MeanAction(const Eigen::Ref<const Eigen::VectorXd>& s) const;
 };
 
-// Another policy's mean with variance 0: its Sample is the clipped mean (what the robot
-// bridge's --evaluate and reps-experiment --eval_mean run).
-class MeanPolicy : public Policy {
+// Another policy's mean with a fixed variance in place of its own, the same at every state
+// (reps-experiment --eval_mean_noise_std: what a learned mean scores with a given noise).
+class FixedVariancePolicy : public Policy {
  public:
-  explicit MeanPolicy(std::shared_ptr<const Policy> inner) : inner_(std::move(inner)) {}
+  FixedVariancePolicy(std::shared_ptr<const Policy> inner, double variance)
+      : inner_(std::move(inner)), variance_(variance) {}
   int state_dim() const override { return inner_->state_dim(); }
   int action_dim() const override { return inner_->action_dim(); }
   const ActionBounds& bounds() const override { return inner_->bounds(); }
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                 double* variance) const override {
     inner_->Evaluate(s, mean, variance);
-    *variance = 0.0;
+    *variance = variance_;
   }
 
  private:
   std::shared_ptr<const Policy> inner_;
+  double variance_;
+};
+
+// Another policy's mean with variance 0: its Sample is the clipped mean (what the robot
+// bridge's --evaluate and reps-experiment --eval_mean run).
+class MeanPolicy : public FixedVariancePolicy {
+ public:
+  explicit MeanPolicy(std::shared_ptr<const Policy> inner)
+      : FixedVariancePolicy(std::move(inner), 0.0) {}
 };
 
 }  // namespace reps

@@ -260,6 +260,8 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.eval_rollouts = 0; }, "eval_rollouts must be in [1"},
       {[](ExperimentOptions& o) { o.exploration_std = -1; }, "exploration_std must be >= 0"},
       {[](ExperimentOptions& o) { o.exploration_std = NAN; }, "exploration_std"},
+      {[](ExperimentOptions& o) { o.eval_mean_noise_std = -2; },
+       "eval_mean_noise_std must be >= 0 and finite (0: no noise), got -2"},
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
       {[](ExperimentOptions& o) { o.init = "sideways"; }, "sideways"},
       {[](ExperimentOptions& o) { o.eval_init = "sideways"; }, "eval_init 'sideways'"},
@@ -508,6 +510,33 @@ TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchange
   EXPECT_EQ(with_mean->records.back().mean_policy_eval_reward, direct->mean_reward);
   // The exploratory policy (iteration 0) has mean 0 and noise: its mean is a different policy.
   EXPECT_NE(with_mean->records[0].mean_policy_eval_reward, with_mean->records[0].eval_mean_reward);
+}
+
+TEST(RunTrialTest, MeanPolicyWithNoiseIsTheMeanScoredWithThatNoise) {
+  ExperimentOptions o = Tiny();
+  o.trials = 1;
+  o.eval_mean_policy = true;
+  absl::StatusOr<TrialResult> noiseless = RunTrial(o, 0);
+  o.eval_mean_noise_std = 7.0;
+  absl::StatusOr<TrialResult> noisy = RunTrial(o, 0);
+  ASSERT_TRUE(noiseless.ok() && noisy.ok()) << noiseless.status() << noisy.status();
+  const IterationRecord& last = noisy->records.back();
+  // The learning and the protocol's evaluation are untouched; the mean's score changes.
+  EXPECT_EQ(last.eval_mean_reward, noiseless->records.back().eval_mean_reward);
+  EXPECT_NE(last.mean_policy_eval_reward, noiseless->records.back().mean_policy_eval_reward);
+  EXPECT_THAT(FormatProgress(last, o.iterations), HasSubstr("mean policy with noise sd 7: eval"));
+  // Written out: the final policy's mean with variance 49 at every state.
+  absl::StatusOr<std::unique_ptr<Environment>> env = MakeEnvironment("pendulum");
+  ASSERT_TRUE(env.ok());
+  absl::StatusOr<Evaluation> direct =
+      EvaluatePolicy(**env, FixedVariancePolicy(noisy->final_policy, 49.0), o);
+  ASSERT_TRUE(direct.ok());
+  EXPECT_EQ(last.mean_policy_eval_reward, direct->mean_reward);
+  Eigen::VectorXd mean;
+  double variance = 0.0;
+  FixedVariancePolicy(noisy->final_policy, 49.0).Evaluate(Eigen::Vector2d(0.3, -1.0), &mean,
+                                                          &variance);
+  EXPECT_EQ(variance, 49.0);
 }
 
 TEST(RunTrialTest, EvalInitScoresFromItsOwnStartsAndLeavesTheLearningAlone) {
