@@ -211,10 +211,13 @@ struct LearnerOptions {
   bool policy_cv_weighted_noise = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
-  // data scale s (median distances; for variances the mean squared action), fixed at the first
-  // update so that a window that has narrowed onto the learned behaviour cannot drag the
-  // kernels to degenerate widths; regulariser l_C in [1e-6, 1e3].
-  double search_range = 10.0;
+  // data scale s (median distances), the policy prior's variance within a factor search_range^2
+  // of the mean squared action, fixed at the first update so that a window that has narrowed
+  // onto the learned behaviour cannot drag the kernels to degenerate widths; regulariser l_C in
+  // [1e-6, 1e3]. 3 since 2026-12-21 (10 before): it keeps the policy's angle bandwidth from
+  // narrowing to 0.15 rad, finer than 500 random features resolve, and V's from growing as far;
+  // measured better on every pendulum seed set and from `down`, no worse elsewhere (README).
+  double search_range = 3.0;
   // Warm-started searches move each value by at most this factor per update (> 1), so that
   // hyper-parameters follow the data gradually instead of jumping with the CV noise.
   double search_step_limit = 2.0;
