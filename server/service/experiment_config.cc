@@ -169,6 +169,10 @@ absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
     return Invalid(absl::StrCat("hyper.value_cv_scored_folds is ", h.value_cv_scored_folds(),
                                 "; expected 0..100 (0: all folds)"));
   }
+  if (h.has_search_range() && !(h.search_range() > 1.0 && h.search_range() <= 1000.0)) {
+    return Invalid(absl::StrCat("hyper.search_range is ", h.search_range(),
+                                "; expected > 1 and <= 1000 (unset: the learner's default)"));
+  }
   return absl::OkStatus();
 }
 
@@ -211,6 +215,7 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (!h->has_value_cv_scored_folds()) {
     h->set_value_cv_scored_folds(static_cast<uint32_t>(learner_defaults.value_cv_scored_folds));
   }
+  if (!h->has_search_range()) h->set_search_range(learner_defaults.search_range);
   if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
   if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
   if (!c.has_update_value_basis_ratio()) {
@@ -422,6 +427,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.search_sweeps = static_cast<int>(h.search_sweeps());
   o.value_cv_folds = static_cast<int>(h.value_cv_folds());
   o.value_cv_scored_folds = static_cast<int>(h.value_cv_scored_folds());
+  if (h.has_search_range()) o.search_range = h.search_range();
   return o;
 }
 

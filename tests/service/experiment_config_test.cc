@@ -194,6 +194,23 @@ TEST(ExperimentConfigTest, ValueCvFoldsReachTheLearner) {
   }
 }
 
+TEST(ExperimentConfigTest, SearchRangeReachesTheLearnerAndIsFilledIn) {
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_EQ(unset->search_range, LearnerOptions().search_range);
+  ASSERT_NE(LearnerOptions().search_range, 10.0);
+  c.mutable_hyper()->set_search_range(10.0);
+  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+  ASSERT_TRUE(set.ok()) << set.status();
+  EXPECT_EQ(set->search_range, 10.0);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  // Created without it, the stored config names the default it learns with.
+  const v1::ExperimentConfig filled = WithDefaults(Minimal());
+  EXPECT_TRUE(filled.hyper().has_search_range());
+  EXPECT_EQ(filled.hyper().search_range(), LearnerOptions().search_range);
+}
+
 TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
   v1::ExperimentConfig c = Minimal();
   absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
@@ -274,6 +291,8 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
          c->set_max_policy_prior_half_ranges(std::numeric_limits<double>::infinity());
        },
        "max_policy_prior_half_ranges is inf"},
+      {"search range", [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_search_range(1); },
+       "hyper.search_range is 1; expected > 1 and <= 1000"},
       {"keep", [](v1::ExperimentConfig* c) { c->set_keep_rollout_data(5); },
        "keep_rollout_data is 5"},
       {"transition model",
@@ -289,6 +308,7 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
       {"many scored V folds",
        [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_scored_folds(101); },
        "hyper.value_cv_scored_folds is 101; expected 0..100"},
+
   };
   for (const BadCase& bad : cases) {
     SCOPED_TRACE(bad.what);
