@@ -31,7 +31,8 @@ ABSL_FLAG(std::string, env, "pendulum",
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
           "down (hanging at rest). reaching: stretched (the only start), optionally "
-          "stretched:DT for a control period of DT seconds (default 0.1). robot: the observation, feedback and start angles, "
+          "stretched:DT for a control period of DT seconds (default 0.1). robot: the "
+          "observation, feedback and start angles, "
           "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] (default vision:sim-envelope:hanging:3; "
           "STARTS hanging | spread | angles in radians separated by '/', e.g. "
           "joints::-0.3/0/0.3; JITTER the camera's frame jitter bound in ms, e.g. "
@@ -175,8 +176,10 @@ ABSL_FLAG(double, search_step_limit, reps::LearnerOptions{}.search_step_limit,
           "> 1 (LearnerOptions::search_step_limit); values stay within --search_range of the "
           "first window's scales.");
 ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
-          "Searched bandwidths stay within [s / R, s * R] of the first window's data scale s, "
-          "variances likewise, > 1 (LearnerOptions::search_range).");
+          "Searched bandwidths stay within [s / R, s * R] of the first window's median "
+          "distance s, the policy prior's variance within a factor R^2 of the mean squared "
+          "action; > 1 (LearnerOptions::search_range, the service config's "
+          "hyper.search_range; 3 since 2026-12-21, 10 before).");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
           "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
           "periodic group (an angle, measured on (cos, sin), where no two angles are further "

@@ -308,7 +308,6 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
       {"many scored V folds",
        [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_value_cv_scored_folds(101); },
        "hyper.value_cv_scored_folds is 101; expected 0..100"},
-
   };
   for (const BadCase& bad : cases) {
     SCOPED_TRACE(bad.what);

@@ -601,7 +601,8 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
   check([](LearnerOptions& o) { o.value_cv_folds = 1; }, "value_cv_folds must be >= 2, got 1");
-  check([](LearnerOptions& o) { o.search_step_limit = 1; }, "search_step_limit must be > 1, got 1");
+  check([](LearnerOptions& o) { o.search_step_limit = 1; },
+        "search_step_limit must be > 1, got 1");
   check([](LearnerOptions& o) { o.search_range = 0.5; }, "search_range must be > 1, got 0.5");
   check([](LearnerOptions& o) { o.value_cv_scored_folds = -1; },
         "value_cv_scored_folds must be >= 0 (0: all folds), got -1");
