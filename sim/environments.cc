@@ -2,10 +2,11 @@
 
 #include <utility>
 
-#include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/string_view.h"
+#include "absl/strings/strip.h"
 #include "absl/synchronization/mutex.h"
 
 namespace reps {
@@ -75,16 +76,15 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const std::string& 
     ReachingOptions o = options.reaching;
     // "stretched" or "stretched:DT", DT the control period in seconds (a study's knob; the
     // default period is ReachingOptions::dt's).
-    std::string init = options.init;
-    if (absl::StartsWith(init, "stretched:")) {
-      const std::string dt = init.substr(std::string("stretched:").size());
+    absl::string_view dt = options.init;
+    if (absl::ConsumePrefix(&dt, "stretched:")) {
       if (!absl::SimpleAtod(dt, &o.dt)) {
         return absl::InvalidArgumentError(absl::StrCat(
-            "init '", init, "': the control period '", dt, "' is not a number (seconds)"));
+            "init '", options.init, "': the control period '", dt, "' is not a number (seconds)"));
       }
-      init = "stretched";
+    } else if (absl::Status s = CheckOnlyInit(name, options.init, "stretched"); !s.ok()) {
+      return s;
     }
-    if (absl::Status s = CheckOnlyInit(name, init, "stretched"); !s.ok()) return s;
     absl::StatusOr<std::unique_ptr<Reaching>> env = Reaching::Create(o);
     if (!env.ok()) return env.status();
     return std::unique_ptr<Environment>(std::move(*env));
