@@ -203,6 +203,11 @@ ABSL_FLAG(double, policy_prior_std, 0.0,
 ABSL_FLAG(bool, fit_applied_actions, false,
           "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
           "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
+ABSL_FLAG(bool, policy_noise_in_sample, false,
+          "After the policy search, re-estimate the policy's noise variance as the weighted "
+          "in-sample residual variance of the fitted mean (weighted maximum likelihood), "
+          "scaling the prior by the same factor so the mean stays the search's "
+          "(LearnerOptions::policy_noise_in_sample).");
 ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "
@@ -374,6 +379,8 @@ std::string SearchesText(const LearnerOptions& l) {
                       l.max_periodic_bandwidth > 0
                           ? absl::StrCat(", periodic bandwidths <= ", l.max_periodic_bandwidth)
                           : std::string(),
+                      l.policy_noise_in_sample ? ", policy noise by in-sample weighted ML"
+                                               : "",
                       "; V basis ratio ", basis);
 }
 
@@ -447,6 +454,7 @@ int Run() {
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
+  o.learner.policy_noise_in_sample = absl::GetFlag(FLAGS_policy_noise_in_sample);
   o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);

@@ -12,6 +12,7 @@
 #include "client/runtime/status_macros.h"
 #include "server/learner/kernels.h"
 #include "server/learner/paths.h"
+#include "server/learner/policy_fit.h"
 #include "server/learner/search.h"
 #include "server/learner/window.h"
 
@@ -478,6 +479,16 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     diag.seconds.search_policy = Seconds(t0);
     t0 = Clock::now();
     ASSIGN_OR_RETURN(FittedPolicy fitted, path->FitPolicy(data, result.weights, h));
+    if (o.policy_noise_in_sample) {
+      const double noise = std::max(
+          WeightedResidualVariance(*fitted.policy, data.states, data.policy_actions,
+                                   NormalizePolicyWeights(result.weights)),
+          o.min_policy_noise_variance);
+      const double factor = noise / h.policy_noise_variance;
+      h.policy_noise_variance = noise;
+      h.policy_prior_variance *= factor;  // the same ratio, so the same mean
+      ASSIGN_OR_RETURN(fitted, path->FitPolicy(data, result.weights, h));
+    }
     diag.seconds.policy = Seconds(t0);
     result.policy = std::move(fitted.policy);
     result.feature_policy = std::move(fitted.feature_policy);

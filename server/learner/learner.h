@@ -209,6 +209,13 @@ struct LearnerOptions {
   // fixed mean; they differ in how much a high-weight step's epistemic variance sigma_f^2
   // costs. Not with censored_policy_cv. Off by default.
   bool policy_cv_weighted_noise = false;
+  // After the policy search, the noise variance re-estimated by weighted maximum likelihood in
+  // sample: sum_i w_i |a_i - mu(s_i)|^2 / (A sum_i w_i) of the fitted mean mu, with the prior
+  // variance scaled by the same factor so that the mean (which depends on their ratio only) is
+  // the one the search chose. The held-out likelihood's noise also covers the mean's error at
+  // unseen roll-outs; this one is the spread of the weighted actions about the mean, the
+  // variance of REPS's own weighted fit (Sec. 2.4). Off by default.
+  bool policy_noise_in_sample = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's
   // data scale s (median distances), the policy prior's variance within a factor search_range^2

@@ -24,6 +24,18 @@ Eigen::VectorXd NormalizePolicyWeights(const Eigen::VectorXd& weights) {
   return w.cwiseMax(kMinPolicyWeight);
 }
 
+double WeightedResidualVariance(const Policy& policy, const Eigen::MatrixXd& states,
+                                const Eigen::MatrixXd& actions, const Eigen::VectorXd& weights) {
+  double total = 0.0;
+  Eigen::VectorXd mean;
+  double variance = 0.0;
+  for (Eigen::Index i = 0; i < states.rows(); ++i) {
+    policy.Evaluate(states.row(i).transpose(), &mean, &variance);
+    total += weights(i) * (actions.row(i).transpose() - mean).squaredNorm();
+  }
+  return total / (static_cast<double>(actions.cols()) * weights.sum());
+}
+
 absl::StatusOr<GaussianPolicy> FitFeaturePolicyFromStats(const FeatureMap& features,
                                                          const Eigen::MatrixXd& weighted_gram,
                                                          const Eigen::MatrixXd& weighted_cross,

@@ -40,6 +40,13 @@ absl::StatusOr<GaussianPolicy> FitFeaturePolicy(const FeatureMap& features,
                                                 double prior_variance, double noise_variance,
                                                 const ActionBounds& bounds);
 
+// The weighted in-sample residual variance of a policy's mean, per action dim:
+// sum_i w_i |actions_i - mean(states_i)|^2 / (action dims x sum_i w_i) (the weighted maximum-
+// likelihood noise of a Gaussian about that mean). states: n x state dims, actions:
+// n x action dims, weights: n, non-negative with a positive sum.
+double WeightedResidualVariance(const Policy& policy, const Eigen::MatrixXd& states,
+                                const Eigen::MatrixXd& actions, const Eigen::VectorXd& weights);
+
 // Eq. 16-17 with kernel k = spec (spec.variance is the prior variance) and l = noise_variance.
 class KernelPolicy : public Policy {
  public:

@@ -7,6 +7,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "server/learner/policy_fit.h"
 #include "tests/server/learner/test_data.h"
 
 namespace reps {
@@ -532,6 +533,47 @@ TEST(LearnerTest, FixedPolicyBandwidthsStayWhilePriorAndNoiseAreSearched) {
   }();
   // Both start at the actions' mean square; the search moves at least one of them.
   EXPECT_TRUE(h.policy_prior_variance != mean_square || h.policy_noise_variance != mean_square);
+}
+
+TEST(LearnerTest, InSampleNoiseIsTheWeightedResidualVarianceAndKeepsTheSearchedMean) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  auto plain = Learner::Create(o);
+  o.policy_noise_in_sample = true;
+  auto in_sample = Learner::Create(o);
+  ASSERT_TRUE(plain.ok() && in_sample.ok());
+  auto a = plain->Update(window);
+  auto b = in_sample->Update(window);
+  ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+  ASSERT_TRUE(a->feature_policy.has_value() && b->feature_policy.has_value());
+  // The same searches and weights; only the noise and prior move, by one factor.
+  const HyperParameters& ha = a->diagnostics.hyper;
+  const HyperParameters& hb = b->diagnostics.hyper;
+  EXPECT_EQ(ha.policy_bandwidths, hb.policy_bandwidths);
+  EXPECT_EQ(a->weights, b->weights);
+  EXPECT_NEAR(hb.policy_prior_variance / hb.policy_noise_variance,
+              ha.policy_prior_variance / ha.policy_noise_variance,
+              1e-12 * ha.policy_prior_variance / ha.policy_noise_variance);
+  // The slow reference: the weighted mean square of the window's actions about the searched
+  // policy's mean, from the roll-outs themselves.
+  const Eigen::VectorXd w = NormalizePolicyWeights(a->weights);
+  double sum = 0, total_weight = 0;
+  int i = 0;
+  for (const Rollout& r : window) {
+    for (Eigen::Index t = 0; t < r.actions.rows(); ++t, ++i) {
+      const Eigen::VectorXd s = r.observations.row(t).transpose();
+      const double e = r.actions(t, 0) - a->feature_policy->Mean(s)(0);
+      sum += w(i) * e * e;
+      total_weight += w(i);
+    }
+  }
+  ASSERT_EQ(i, w.size());
+  EXPECT_NEAR(hb.policy_noise_variance, sum / total_weight, 1e-9 * sum / total_weight);
+  EXPECT_NE(hb.policy_noise_variance, ha.policy_noise_variance);
+  for (double th : {-2.0, 0.0, 1.0}) {
+    const Eigen::Vector2d s(th, 0.3);
+    EXPECT_NEAR(b->feature_policy->Mean(s)(0), a->feature_policy->Mean(s)(0), 1e-8) << th;
+  }
 }
 
 TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {

@@ -118,6 +118,36 @@ TEST(PolicyFitTest, FeaturePolicyApproachesKernelPolicyWithManyFeatures) {
   }
 }
 
+// A policy with mean (2 s_0, -s_0) at every state, for the residual variance below.
+class LinearMeanPolicy : public Policy {
+ public:
+  int state_dim() const override { return 1; }
+  int action_dim() const override { return 2; }
+  const ActionBounds& bounds() const override { return bounds_; }
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override {
+    *mean = Eigen::Vector2d(2 * s(0), -s(0));
+    *variance = 7.0;  // not part of the residual
+  }
+
+ private:
+  ActionBounds bounds_{Eigen::VectorXd::Constant(2, -10), Eigen::VectorXd::Constant(2, 10)};
+};
+
+TEST(PolicyFitTest, WeightedResidualVarianceIsTheWeightedMeanSquareAboutTheMeanPerDim) {
+  const LinearMeanPolicy policy;
+  Eigen::MatrixXd states(3, 1), actions(3, 2);
+  states << 0, 1, -1;
+  actions << 1, 0,   // residuals (1, 0): 1
+      2, 1,          // (0, 2): 4
+      0, 0;          // (2, -1): 5
+  const Eigen::Vector3d weights(1, 2, 0.5);
+  // By hand: (1 x 1 + 2 x 4 + 0.5 x 5) / (2 dims x 3.5) = 11.5 / 7.
+  EXPECT_NEAR(WeightedResidualVariance(policy, states, actions, weights), 11.5 / 7, 1e-14);
+  // Only the weights' ratios matter.
+  EXPECT_NEAR(WeightedResidualVariance(policy, states, actions, 4 * weights), 11.5 / 7, 1e-14);
+}
+
 TEST(PolicyFitTest, RejectsBadVariancesAndShapes) {
   auto map = FeatureMap::Create({{false}, {1.0}, 4, 1});
   const Eigen::MatrixXd phi = Eigen::MatrixXd::Ones(3, 4);
