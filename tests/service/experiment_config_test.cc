@@ -211,6 +211,20 @@ TEST(ExperimentConfigTest, SearchRangeReachesTheLearnerAndIsFilledIn) {
   EXPECT_EQ(filled.hyper().search_range(), LearnerOptions().search_range);
 }
 
+TEST(ExperimentConfigTest, InSampleNoiseReachesTheLearnerAndIsFilledIn) {
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_EQ(unset->policy_noise_in_sample, LearnerOptions().policy_noise_in_sample);
+  c.mutable_hyper()->set_policy_noise_in_sample(!LearnerOptions().policy_noise_in_sample);
+  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+  ASSERT_TRUE(set.ok()) << set.status();
+  EXPECT_EQ(set->policy_noise_in_sample, !LearnerOptions().policy_noise_in_sample);
+  const v1::ExperimentConfig filled = WithDefaults(Minimal());
+  EXPECT_TRUE(filled.hyper().has_policy_noise_in_sample());
+  EXPECT_EQ(filled.hyper().policy_noise_in_sample(), LearnerOptions().policy_noise_in_sample);
+}
+
 TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
   v1::ExperimentConfig c = Minimal();
   absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
