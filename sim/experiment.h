@@ -139,6 +139,13 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o);
 // Sets o->transition_model from its name ("embedding", "samples"); InvalidArgument lists the
 // valid names.
 absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o);
+// --policy_noise: "" leaves `o` alone (the experiment's default), "cv" is Sec. 2.6's held-out
+// likelihood alone, "in-sample" sets o->policy_noise_in_sample; anything else is
+// INVALID_ARGUMENT naming the flag, the value and the valid ones.
+absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o);
+// Whether an environment's experiments set the policy noise in sample by default: reaching
+// only (measured, README).
+bool DefaultPolicyNoiseInSample(const std::string& env);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
 // (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated

@@ -203,11 +203,12 @@ ABSL_FLAG(double, policy_prior_std, 0.0,
 ABSL_FLAG(bool, fit_applied_actions, false,
           "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
           "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
-ABSL_FLAG(bool, policy_noise_in_sample, false,
-          "After the policy search, re-estimate the policy's noise variance as the weighted "
-          "in-sample residual variance of the fitted mean (weighted maximum likelihood), "
-          "scaling the prior by the same factor so the mean stays the search's "
-          "(LearnerOptions::policy_noise_in_sample).");
+ABSL_FLAG(std::string, policy_noise, "",
+          "How the policy's noise variance is set after the Sec. 2.6 policy search: cv (the "
+          "held-out likelihood's own choice) | in-sample (the weighted in-sample residual "
+          "variance of the searched mean, the prior scaled so the mean stays the search's; "
+          "LearnerOptions::policy_noise_in_sample). Empty: the experiment's default (reaching "
+          "in-sample, the others cv).");
 ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "
@@ -454,7 +455,10 @@ int Run() {
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
-  o.learner.policy_noise_in_sample = absl::GetFlag(FLAGS_policy_noise_in_sample);
+  if (absl::Status st = ApplyPolicyNoiseEstimate(absl::GetFlag(FLAGS_policy_noise), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
   o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);

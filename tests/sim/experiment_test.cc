@@ -205,6 +205,25 @@ TEST(ExperimentOptionsTest, TransitionModelParsesBothNamesAndRefusesOthers) {
   EXPECT_EQ(o.transition_model, TransitionModel::kEmbedding);
 }
 
+TEST(ExperimentOptionsTest, PolicyNoiseEstimateHasReachingsDefaultAndParsesItsNames) {
+  EXPECT_TRUE(Defaults("reaching").learner.policy_noise_in_sample);
+  for (const char* env : {"pendulum", "puddle"}) {
+    EXPECT_FALSE(Defaults(env).learner.policy_noise_in_sample) << env;
+  }
+  LearnerOptions o = Defaults("reaching").learner;
+  ASSERT_TRUE(ApplyPolicyNoiseEstimate("", &o).ok());  // the experiment's default stays
+  EXPECT_TRUE(o.policy_noise_in_sample);
+  ASSERT_TRUE(ApplyPolicyNoiseEstimate("cv", &o).ok());
+  EXPECT_FALSE(o.policy_noise_in_sample);
+  const absl::Status st = ApplyPolicyNoiseEstimate("insample", &o);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()),
+              HasSubstr("--policy_noise 'insample' is not valid; valid: cv, in-sample"));
+  EXPECT_FALSE(o.policy_noise_in_sample);  // unchanged
+  ASSERT_TRUE(ApplyPolicyNoiseEstimate("in-sample", &o).ok());
+  EXPECT_TRUE(o.policy_noise_in_sample);
+}
+
 TEST(ExperimentOptionsTest, PolicyVarianceSpecFixesNoiseAndPriorAndNeedsFixedBandwidths) {
   LearnerOptions o = Defaults("pendulum").learner;
   ASSERT_TRUE(ApplyPolicyVarianceSpec(0.0, 0.0, &o).ok());
