@@ -285,8 +285,8 @@ absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o
 
 bool DefaultPolicyNoiseInSample(const std::string& env) {
   // Reaching (2026-12-22, 10 trials on each of three seed sets): the noise by in-sample
-  // weighted ML ends iteration 20 at 0.298, 0.304 and 0.340 from x_des against 0.380, 0.404
-  // and 0.450 with the held-out likelihood's noise. The pendulum is no better with it (-22.4
+  // weighted ML ends iteration 20 at 0.298, 0.304 and 0.340 from x_des against 0.380, 0.411
+  // and 0.463 with the held-out likelihood's noise. The pendulum is no better with it (-22.4
   // against -21.7 over 30 trials, more trials collapsing), so it keeps Sec. 2.6's.
   return env == "reaching";
 }

@@ -126,7 +126,9 @@ class LinearMeanPolicy : public Policy {
   const ActionBounds& bounds() const override { return bounds_; }
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                 double* variance) const override {
-    *mean = Eigen::Vector2d(2 * s(0), -s(0));
+    mean->resize(2);
+    (*mean)(0) = 2 * s(0);
+    (*mean)(1) = -s(0);
     *variance = 7.0;  // not part of the residual
   }
 
