@@ -8,30 +8,14 @@
 #include "client/runtime/rng.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/client/linear_test_policy.h"
 
 namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
 
-// A state-dependent inner policy: mean (s0, -s0), variance 4 + s0^2.
-class LinearPolicy : public Policy {
- public:
-  LinearPolicy() : bounds_{Eigen::VectorXd::Constant(2, -3.0), Eigen::VectorXd::Constant(2, 3.0)} {}
-  int state_dim() const override { return 1; }
-  int action_dim() const override { return 2; }
-  const ActionBounds& bounds() const override { return bounds_; }
-  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
-                double* variance) const override {
-    mean->resize(2);
-    (*mean)(0) = s(0);
-    (*mean)(1) = -s(0);
-    *variance = 4.0 + s(0) * s(0);
-  }
-
- private:
-  ActionBounds bounds_;
-};
+using LinearPolicy = testing::LinearTestPolicy;  // mean (s0, -s0), variance 4 + s0^2
 
 TEST(HeldDrawPolicyTest, DrawsTheInnerPolicyEveryHoldCallsAndRepeatsInBetween) {
   auto inner = std::make_shared<const LinearPolicy>();

@@ -5,6 +5,7 @@
 #include "Eigen/LU"
 #include "gtest/gtest.h"
 #include "server/learner/kernels.h"
+#include "tests/client/linear_test_policy.h"
 #include "tests/server/learner/test_data.h"
 
 namespace reps {
@@ -118,31 +119,13 @@ TEST(PolicyFitTest, FeaturePolicyApproachesKernelPolicyWithManyFeatures) {
   }
 }
 
-// A policy with mean (2 s_0, -s_0) at every state, for the residual variance below.
-class LinearMeanPolicy : public Policy {
- public:
-  int state_dim() const override { return 1; }
-  int action_dim() const override { return 2; }
-  const ActionBounds& bounds() const override { return bounds_; }
-  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
-                double* variance) const override {
-    mean->resize(2);
-    (*mean)(0) = 2 * s(0);
-    (*mean)(1) = -s(0);
-    *variance = 7.0;  // not part of the residual
-  }
-
- private:
-  ActionBounds bounds_{Eigen::VectorXd::Constant(2, -10), Eigen::VectorXd::Constant(2, 10)};
-};
-
 TEST(PolicyFitTest, WeightedResidualVarianceIsTheWeightedMeanSquareAboutTheMeanPerDim) {
-  const LinearMeanPolicy policy;
+  const testing::LinearTestPolicy policy;  // mean (s0, -s0); its variance plays no part
   Eigen::MatrixXd states(3, 1), actions(3, 2);
   states << 0, 1, -1;
   actions << 1, 0,   // residuals (1, 0): 1
-      2, 1,          // (0, 2): 4
-      0, 0;          // (2, -1): 5
+      1, 1,          // (0, 2): 4
+      1, 0;          // (2, -1): 5
   const Eigen::Vector3d weights(1, 2, 0.5);
   // By hand: (1 x 1 + 2 x 4 + 0.5 x 5) / (2 dims x 3.5) = 11.5 / 7.
   EXPECT_NEAR(WeightedResidualVariance(policy, states, actions, weights), 11.5 / 7, 1e-14);
