@@ -207,8 +207,8 @@ ABSL_FLAG(std::string, policy_noise, "",
           "How the policy's noise variance is set after the Sec. 2.6 policy search: cv (the "
           "held-out likelihood's own choice) | in-sample (the weighted in-sample residual "
           "variance of the searched mean, the prior scaled so the mean stays the search's; "
-          "LearnerOptions::policy_noise_in_sample). Empty: the experiment's default (reaching "
-          "in-sample, the others cv).");
+          "LearnerOptions::policy_noise_in_sample; a hand-set noise, --policy_noise_std, stays). "
+          "Empty: the experiment's default (reaching in-sample, the others cv).");
 ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "

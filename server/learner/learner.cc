@@ -479,7 +479,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     diag.seconds.search_policy = Seconds(t0);
     t0 = Clock::now();
     ASSIGN_OR_RETURN(FittedPolicy fitted, path->FitPolicy(data, result.weights, h));
-    if (o.policy_noise_in_sample) {
+    if (o.policy_noise_in_sample && o.optimize_policy) {  // a hand-set noise stays
       const double noise = std::max(
           WeightedResidualVariance(*fitted.policy, data.states, data.policy_actions,
                                    NormalizePolicyWeights(result.weights)),

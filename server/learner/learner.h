@@ -214,7 +214,8 @@ struct LearnerOptions {
   // variance scaled by the same factor so that the mean (which depends on their ratio only) is
   // the one the search chose. The held-out likelihood's noise also covers the mean's error at
   // unseen roll-outs; this one is the spread of the weighted actions about the mean, the
-  // variance of REPS's own weighted fit (Sec. 2.4). Off by default.
+  // variance of REPS's own weighted fit (Sec. 2.4). Only with optimize_policy: a hand-set
+  // noise stays as set. Off by default.
   bool policy_noise_in_sample = false;
   int search_sweeps = 1;                  // coordinate sweeps of each search (warm-started)
   // Search ranges: bandwidths within [s / search_range, s * search_range] of the first window's

@@ -574,6 +574,16 @@ TEST(LearnerTest, InSampleNoiseIsTheWeightedResidualVarianceAndKeepsTheSearchedM
     const Eigen::Vector2d s(th, 0.3);
     EXPECT_NEAR(b->feature_policy->Mean(s)(0), a->feature_policy->Mean(s)(0), 1e-8) << th;
   }
+  // Without the policy search a hand-set noise and prior stay as they are.
+  o.optimize_policy = false;
+  o.hyper.policy_noise_variance = 0.7;
+  o.hyper.policy_prior_variance = 2.5;
+  auto fixed = Learner::Create(o);
+  ASSERT_TRUE(fixed.ok());
+  auto c = fixed->Update(window);
+  ASSERT_TRUE(c.ok()) << c.status();
+  EXPECT_EQ(c->diagnostics.hyper.policy_noise_variance, 0.7);
+  EXPECT_EQ(c->diagnostics.hyper.policy_prior_variance, 2.5);
 }
 
 TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {
