@@ -275,20 +275,10 @@ absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o) {
 
 absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o) {
   if (name.empty()) return absl::OkStatus();
-  if (name != "cv" && name != "in-sample") {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--policy_noise '", name, "' is not valid; valid: cv, in-sample"));
-  }
-  o->policy_noise_in_sample = name == "in-sample";
-  return absl::OkStatus();
-}
-
-bool DefaultPolicyNoiseInSample(const std::string& env) {
-  // Reaching (2026-12-22, 10 trials on each of three seed sets): the noise by in-sample
-  // weighted ML ends iteration 20 at 0.298, 0.304 and 0.340 from x_des against 0.380, 0.411
-  // and 0.463 with the held-out likelihood's noise. The pendulum is no better with it (-22.4
-  // against -21.7 over 30 trials, more trials collapsing), so it keeps Sec. 2.6's.
-  return env == "reaching";
+  return ApplyNamed<bool>(
+      "--policy_noise", name, {false, true},
+      [](bool in_sample) { return in_sample ? "in-sample" : "cv"; },
+      &o->policy_noise_in_sample);
 }
 
 absl::StatusOr<std::vector<double>> ParseReferenceNoiseStds(const std::string& spec) {
@@ -413,6 +403,13 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     o.hyper.value_bandwidths = {0.5, 1.4, 4.0};
     o.optimize_value_bandwidths = false;
   }
+  if (env.name() == "reaching") {
+    // The policy's noise by in-sample weighted ML (2026-12-22, 10 trials on each of three seed
+    // sets): iteration 20 ends at 0.298, 0.304 and 0.340 from x_des against 0.380, 0.411 and
+    // 0.463 with the held-out likelihood's noise. The pendulum is no better with it (-22.4
+    // against -21.7 over 30 trials, more trials collapsing), so it keeps Sec. 2.6's.
+    o.policy_noise_in_sample = true;
+  }
   return o;
 }
 
@@ -431,7 +428,6 @@ absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& en
   o.learner = DefaultLearnerOptions(*e);
   o.exploration_std = DefaultExplorationStd(env);
   o.exploration = DefaultExploration(env, o.init);
-  o.learner.policy_noise_in_sample = DefaultPolicyNoiseInSample(env);
   return o;
 }
 

@@ -97,8 +97,9 @@ struct ExperimentOptions {
 //   pendulum  L = 500 for V, psi and the policy, eps = 0.5, gamma from the environment,
 //             theta periodic, every hyper-parameter searched (Sec. 2.6), exploration 30 Nm:
 //             white noise from `uniform`, held for 6 steps (DefaultExplorationHold) from `down`.
-//   reaching  L = 500, eps = 0.5, both angles periodic, searched hyper-parameters,
-//             exploration 25 rad/s^2 (half the bound).
+//   reaching  L = 500, eps = 0.5, both angles periodic, searched hyper-parameters, the
+//             policy's noise then set in sample (policy_noise_in_sample), exploration
+//             25 rad/s^2 (half the bound).
 //   puddle    L = 500, eps = 0.5, the 400 pixels in one bandwidth group, V's bandwidth fixed at
 //             0.5 (Sec. 3.6: half the maximal pixel intensity), l2 term 1e-9 on alpha (Sec.
 //             3.6), the other hyper-parameters searched, exploration 1 (the action bound).
@@ -143,9 +144,6 @@ absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o);
 // likelihood alone, "in-sample" sets o->policy_noise_in_sample; anything else is
 // INVALID_ARGUMENT naming the flag, the value and the valid ones.
 absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o);
-// Whether an environment's experiments set the policy noise in sample by default: reaching
-// only (measured, README).
-bool DefaultPolicyNoiseInSample(const std::string& env);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
 // (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated
