@@ -281,6 +281,13 @@ absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o
       &o->policy_noise_in_sample);
 }
 
+absl::Status ApplyValueRange(const std::string& name, LearnerOptions* o) {
+  if (name.empty()) return absl::OkStatus();
+  return ApplyNamed<bool>(
+      "--value_range", name, {false, true},
+      [](bool window) { return window ? "window" : "first"; }, &o->value_range_from_window);
+}
+
 absl::StatusOr<std::vector<double>> ParseReferenceNoiseStds(const std::string& spec) {
   if (spec.empty()) return std::vector<double>();
   return ParseNumberList("--reference_noise_std", spec, /*allow_zero=*/true);
@@ -402,6 +409,13 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     o.pca = true;
     o.hyper.value_bandwidths = {0.5, 1.4, 4.0};
     o.optimize_value_bandwidths = false;
+  }
+  if (env.name() == "pendulum") {
+    // V's search range around each window's median distances (2026-12-22, sixth session, 10
+    // trials on each of three seed sets, same machine): uniform -20.4, -20.9, -22.1 at
+    // iteration 20 against -25.6, -21.1, -22.5 with the first window's; down -25.1 against
+    // -26.4. Reaching is worse with it (0.352 against 0.298), so only the pendulum.
+    o.value_range_from_window = true;
   }
   if (env.name() == "reaching") {
     // The policy's noise by in-sample weighted ML (2026-12-22, 10 trials on each of three seed

@@ -144,6 +144,11 @@ absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o);
 // likelihood alone, "in-sample" sets o->policy_noise_in_sample; anything else is
 // INVALID_ARGUMENT naming the flag, the value and the valid ones.
 absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o);
+// --value_range: "" leaves `o` alone (the experiment's default), "first" keeps V's search range
+// around the first window's median distances, "window" around each window's
+// (o->value_range_from_window); anything else is INVALID_ARGUMENT naming the flag, the value
+// and the valid ones.
+absl::Status ApplyValueRange(const std::string& name, LearnerOptions* o);
 
 // The --value_bandwidth spec applied to `o`: "" leaves `o` alone; "0" searches V's bandwidths
 // (Sec. 2.6 TD-error CV); one value > 0 fixes every bandwidth group at it; one comma-separated

@@ -180,6 +180,11 @@ ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
           "distance s, the policy prior's variance within a factor R^2 of the mean squared "
           "action; > 1 (LearnerOptions::search_range, the service config's "
           "hyper.search_range; 3 since 2026-12-21, 10 before).");
+ABSL_FLAG(std::string, value_range, "",
+          "Around which median distances V's searched bandwidths stay within --search_range: "
+          "first (the first window's, as every other search) | window (each window's own; "
+          "LearnerOptions::value_range_from_window). Empty: the experiment's default (the "
+          "pendulum window, the others first).");
 ABSL_FLAG(double, max_periodic_bandwidth, 0.0,
           "Cap every searched state bandwidth (V's, the policy's, the embedding's own) of a "
           "periodic group (an angle, measured on (cos, sin), where no two angles are further "
@@ -382,6 +387,8 @@ std::string SearchesText(const LearnerOptions& l) {
                           : std::string(),
                       l.policy_noise_in_sample ? ", policy noise by in-sample weighted ML"
                                                : "",
+                      l.value_range_from_window ? ", V's range around each window's medians"
+                                                : "",
                       "; V basis ratio ", basis);
 }
 
@@ -455,6 +462,10 @@ int Run() {
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
+  if (absl::Status st = ApplyValueRange(absl::GetFlag(FLAGS_value_range), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
   if (absl::Status st = ApplyPolicyNoiseEstimate(absl::GetFlag(FLAGS_policy_noise), &o.learner);
       !st.ok()) {
     return Fail(st);

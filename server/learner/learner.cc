@@ -336,7 +336,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   // Bounds of one searched value: the global range around its scale, intersected with the
   // per-update step limit around its current (warm-started) value.
   auto param = [&](double* value, double lower, double upper) {
-    if (warm) {
+    // The two can only miss each other when the range moved with the window
+    // (value_range_from_window): then the range alone bounds this update.
+    if (warm && *value / o.search_step_limit <= upper && *value * o.search_step_limit >= lower) {
       lower = std::max(lower, *value / o.search_step_limit);
       upper = std::min(upper, *value * o.search_step_limit);
     }
@@ -362,8 +364,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   for (int d = 0; d < o.state_dim; ++d) {
     if (!o.periodic[d]) periodic_group[o.bandwidth_groups[d]] = false;
   }
-  auto state_params = [&](std::vector<double>& values) {
-    std::vector<SearchParameter> params = bandwidth_params(values, state_scale_);
+  auto state_params = [&](std::vector<double>& values,
+                          const std::vector<double>* scale = nullptr) {
+    std::vector<SearchParameter> params = bandwidth_params(values, scale ? *scale : state_scale_);
     if (o.max_periodic_bandwidth > 0.0) {
       for (int g = 0; g < groups; ++g) {
         if (periodic_group[g]) cap_upper(o.max_periodic_bandwidth, &params[g]);
@@ -400,13 +403,16 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   t0 = Clock::now();
   const bool search_value =
       o.optimize_value_bandwidths && !(o.value_bandwidths_from_policy && last_hyper_);
+  // value_range_from_window: V's range around this window's medians, not the first window's.
+  const std::vector<double>* value_scale = o.value_range_from_window ? &median_state : nullptr;
   if (search_value && !o.value_bandwidth_common_scale) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
-        state_params(h.value_bandwidths), so);
+        state_params(h.value_bandwidths, value_scale), so);
   } else if (search_value) {
     // One factor on the (range-clamped) start values, within every group's range.
-    const std::vector<SearchParameter> groups_params = state_params(h.value_bandwidths);
+    const std::vector<SearchParameter> groups_params =
+        state_params(h.value_bandwidths, value_scale);
     const std::vector<double> base = h.value_bandwidths;
     double scale = 1.0, lower = 0.0, upper = std::numeric_limits<double>::infinity();
     for (std::size_t g = 0; g < base.size(); ++g) {

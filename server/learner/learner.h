@@ -226,6 +226,15 @@ struct LearnerOptions {
   // narrowing to 0.15 rad, finer than 500 random features resolve, and V's from growing as far;
   // measured better on every pendulum seed set and from `down`, no worse elsewhere (README).
   double search_range = 3.0;
+  // V's bandwidth range around the current window's median distances instead of the first
+  // window's (the other searches keep the first window's). As good behaviour narrows the
+  // window, V's TD-error CV drifts to bandwidths far wider than the data's spread (pendulum:
+  // theta' to 21 where the window's states need 4-8; results/STUDIES.md, 2026-12-22); this keeps
+  // V's range at the data's scale. Where the moved range and the step limit around the
+  // warm-started value miss each other, the range alone bounds that update. Off by default;
+  // reps-experiment's pendulum default (better on its three seed sets and from `down`, worse
+  // on reaching).
+  bool value_range_from_window = false;
   // Warm-started searches move each value by at most this factor per update (> 1), so that
   // hyper-parameters follow the data gradually instead of jumping with the CV noise.
   double search_step_limit = 2.0;

@@ -219,6 +219,9 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (!h->has_policy_noise_in_sample()) {
     h->set_policy_noise_in_sample(learner_defaults.policy_noise_in_sample);
   }
+  if (!h->has_value_range_from_window()) {
+    h->set_value_range_from_window(learner_defaults.value_range_from_window);
+  }
   if (c.pca().min_ratio() == 0) c.mutable_pca()->set_min_ratio(learner_defaults.pca_min_ratio);
   if (c.value_basis_ratio() == 0) c.set_value_basis_ratio(learner_defaults.value_basis_ratio);
   if (!c.has_update_value_basis_ratio()) {
@@ -432,6 +435,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.value_cv_scored_folds = static_cast<int>(h.value_cv_scored_folds());
   if (h.has_search_range()) o.search_range = h.search_range();
   if (h.has_policy_noise_in_sample()) o.policy_noise_in_sample = h.policy_noise_in_sample();
+  if (h.has_value_range_from_window()) o.value_range_from_window = h.value_range_from_window();
   return o;
 }
 

@@ -211,18 +211,42 @@ TEST(ExperimentConfigTest, SearchRangeReachesTheLearnerAndIsFilledIn) {
   EXPECT_EQ(filled.hyper().search_range(), LearnerOptions().search_range);
 }
 
-TEST(ExperimentConfigTest, InSampleNoiseReachesTheLearnerAndIsFilledIn) {
-  v1::ExperimentConfig c = Minimal();
-  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
-  ASSERT_TRUE(unset.ok()) << unset.status();
-  EXPECT_EQ(unset->policy_noise_in_sample, LearnerOptions().policy_noise_in_sample);
-  c.mutable_hyper()->set_policy_noise_in_sample(!LearnerOptions().policy_noise_in_sample);
-  absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
-  ASSERT_TRUE(set.ok()) << set.status();
-  EXPECT_EQ(set->policy_noise_in_sample, !LearnerOptions().policy_noise_in_sample);
-  const v1::ExperimentConfig filled = WithDefaults(Minimal());
-  EXPECT_TRUE(filled.hyper().has_policy_noise_in_sample());
-  EXPECT_EQ(filled.hyper().policy_noise_in_sample(), LearnerOptions().policy_noise_in_sample);
+TEST(ExperimentConfigTest, OnOffHyperOptionsReachTheLearnerAndAreFilledIn) {
+  // hyper.policy_noise_in_sample and hyper.value_range_from_window: unset gives the learner's
+  // default, set gives the value, and a created config names the default it learns with.
+  struct Switch {
+    const char* name;
+    void (*set)(v1::HyperParameterSettings*, bool);
+    bool (*has)(const v1::HyperParameterSettings&);
+    bool (*get)(const v1::HyperParameterSettings&);
+    bool LearnerOptions::*field;
+  };
+  const Switch switches[] = {
+      {"policy_noise_in_sample",
+       [](v1::HyperParameterSettings* h, bool v) { h->set_policy_noise_in_sample(v); },
+       [](const v1::HyperParameterSettings& h) { return h.has_policy_noise_in_sample(); },
+       [](const v1::HyperParameterSettings& h) { return h.policy_noise_in_sample(); },
+       &LearnerOptions::policy_noise_in_sample},
+      {"value_range_from_window",
+       [](v1::HyperParameterSettings* h, bool v) { h->set_value_range_from_window(v); },
+       [](const v1::HyperParameterSettings& h) { return h.has_value_range_from_window(); },
+       [](const v1::HyperParameterSettings& h) { return h.value_range_from_window(); },
+       &LearnerOptions::value_range_from_window},
+  };
+  for (const Switch& sw : switches) {
+    const bool def = LearnerOptions().*sw.field;
+    v1::ExperimentConfig c = Minimal();
+    absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+    ASSERT_TRUE(unset.ok()) << unset.status();
+    EXPECT_EQ((*unset).*sw.field, def) << sw.name;
+    sw.set(c.mutable_hyper(), !def);
+    absl::StatusOr<LearnerOptions> set = ToLearnerOptions(c);
+    ASSERT_TRUE(set.ok()) << set.status();
+    EXPECT_EQ((*set).*sw.field, !def) << sw.name;
+    const v1::ExperimentConfig filled = WithDefaults(Minimal());
+    EXPECT_TRUE(sw.has(filled.hyper())) << sw.name;
+    EXPECT_EQ(sw.get(filled.hyper()), def) << sw.name;
+  }
 }
 
 TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {

@@ -205,23 +205,41 @@ TEST(ExperimentOptionsTest, TransitionModelParsesBothNamesAndRefusesOthers) {
   EXPECT_EQ(o.transition_model, TransitionModel::kEmbedding);
 }
 
-TEST(ExperimentOptionsTest, PolicyNoiseEstimateHasReachingsDefaultAndParsesItsNames) {
-  EXPECT_TRUE(Defaults("reaching").learner.policy_noise_in_sample);
-  for (const char* env : {"pendulum", "puddle"}) {
-    EXPECT_FALSE(Defaults(env).learner.policy_noise_in_sample) << env;
+TEST(ExperimentOptionsTest, OnOffFlagsHaveTheirEnvironmentsDefaultAndParseTheirNames) {
+  // --policy_noise (reaching's default in-sample) and --value_range (the pendulum's window):
+  // "" keeps the experiment's default, the two names set it, anything else is refused with the
+  // flag, the value and the valid names, and changes nothing.
+  struct Flag {
+    absl::Status (*apply)(const std::string&, LearnerOptions*);
+    bool LearnerOptions::*field;
+    const char* on_env;
+    const char* off;
+    const char* on;
+    const char* bad;
+    const char* message;
+  };
+  const Flag flags[] = {
+      {ApplyPolicyNoiseEstimate, &LearnerOptions::policy_noise_in_sample, "reaching", "cv",
+       "in-sample", "insample", "--policy_noise 'insample' is not valid; valid: cv, in-sample"},
+      {ApplyValueRange, &LearnerOptions::value_range_from_window, "pendulum", "first", "window",
+       "windows", "--value_range 'windows' is not valid; valid: first, window"},
+  };
+  for (const Flag& f : flags) {
+    for (const char* env : {"pendulum", "reaching", "puddle"}) {
+      EXPECT_EQ(Defaults(env).learner.*f.field, std::string(env) == f.on_env) << env << " " << f.on;
+    }
+    LearnerOptions o = Defaults(f.on_env).learner;
+    ASSERT_TRUE(f.apply("", &o).ok());  // the experiment's default stays
+    EXPECT_TRUE(o.*f.field) << f.on;
+    ASSERT_TRUE(f.apply(f.off, &o).ok());
+    EXPECT_FALSE(o.*f.field) << f.off;
+    const absl::Status st = f.apply(f.bad, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(std::string(st.message()), HasSubstr(f.message));
+    EXPECT_FALSE(o.*f.field) << "unchanged by " << f.bad;
+    ASSERT_TRUE(f.apply(f.on, &o).ok());
+    EXPECT_TRUE(o.*f.field) << f.on;
   }
-  LearnerOptions o = Defaults("reaching").learner;
-  ASSERT_TRUE(ApplyPolicyNoiseEstimate("", &o).ok());  // the experiment's default stays
-  EXPECT_TRUE(o.policy_noise_in_sample);
-  ASSERT_TRUE(ApplyPolicyNoiseEstimate("cv", &o).ok());
-  EXPECT_FALSE(o.policy_noise_in_sample);
-  const absl::Status st = ApplyPolicyNoiseEstimate("insample", &o);
-  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(std::string(st.message()),
-              HasSubstr("--policy_noise 'insample' is not valid; valid: cv, in-sample"));
-  EXPECT_FALSE(o.policy_noise_in_sample);  // unchanged
-  ASSERT_TRUE(ApplyPolicyNoiseEstimate("in-sample", &o).ok());
-  EXPECT_TRUE(o.policy_noise_in_sample);
 }
 
 TEST(ExperimentOptionsTest, PolicyVarianceSpecFixesNoiseAndPriorAndNeedsFixedBandwidths) {

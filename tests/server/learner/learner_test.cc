@@ -7,6 +7,7 @@
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
 #include "tests/server/learner/test_data.h"
 
@@ -504,6 +505,44 @@ TEST(LearnerTest, PeriodicBandwidthCapBoundsOnlyTheAngleGroups) {
   o.max_periodic_bandwidth = std::nan("");
   EXPECT_THAT(Message(Learner::Create(o).status()),
               HasSubstr("max_periodic_bandwidth must be finite and >= 0, got nan"));
+}
+
+TEST(LearnerTest, ValueRangeFromWindowBoundsVByTheCurrentWindowsScale) {
+  // The same roll-outs squeezed 100-fold in state: a window narrowed onto one behaviour.
+  const auto wide = testing::PendulumRollouts(12, 7, 0.95, 60);
+  std::vector<Rollout> narrow = wide;
+  int rows = 0;
+  for (Rollout& r : narrow) {
+    r.observations *= 0.01;
+    rows += static_cast<int>(r.observations.rows());
+  }
+  Eigen::MatrixXd states(rows, 2);
+  rows = 0;
+  for (const Rollout& r : narrow) {
+    states.middleRows(rows, r.observations.rows()) = r.observations;
+    rows += static_cast<int>(r.observations.rows());
+  }
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  std::vector<double> upper(2);
+  for (int d = 0; d < 2; ++d) upper[d] = o.search_range * MedianBandwidth(states, {d}, o.periodic);
+  auto run = [&](bool follow) {
+    o.value_range_from_window = follow;
+    auto learner = Learner::Create(o);
+    EXPECT_TRUE(learner.ok());
+    EXPECT_TRUE(learner->Update(wide).ok());
+    auto r = learner->Update(narrow);
+    EXPECT_TRUE(r.ok()) << r.status();
+    return r.ok() ? r->diagnostics.hyper.value_bandwidths : std::vector<double>{};
+  };
+  const std::vector<double> follow = run(true), first = run(false);
+  ASSERT_EQ(follow.size(), 2u);
+  ASSERT_EQ(first.size(), 2u);
+  for (int d = 0; d < 2; ++d) {
+    // Following the window, V's range is the narrow window's, whatever the step limit allows.
+    EXPECT_LE(follow[d], upper[d] * (1 + 1e-12)) << "dim " << d;
+    // The first window's range keeps V far wider (else the test proves nothing).
+    EXPECT_GT(first[d], upper[d]) << "dim " << d;
+  }
 }
 
 TEST(LearnerTest, FixedPolicyBandwidthsStayWhilePriorAndNoiseAreSearched) {
