@@ -416,12 +416,16 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // iteration 20 against -25.6, -21.1, -22.5 with the first window's; down -25.1 against
     // -26.4. Reaching is worse with it (0.352 against 0.298), so only the pendulum.
     o.value_range_from_window = true;
+    // With it, the policy's noise by in-sample weighted ML (the same day and seed sets): -19.1,
+    // -19.3, -20.6 against -20.4, -20.9, -22.1 with the held-out likelihood's noise alone
+    // (noise sd 6-7 at iteration 20 instead of 12-16). Without the window's range the in-sample
+    // noise was no gain here (STUDIES).
+    o.policy_noise_in_sample = true;
   }
   if (env.name() == "reaching") {
     // The policy's noise by in-sample weighted ML (2026-12-22, 10 trials on each of three seed
     // sets): iteration 20 ends at 0.298, 0.304 and 0.340 from x_des against 0.380, 0.411 and
-    // 0.463 with the held-out likelihood's noise. The pendulum is no better with it (-22.4
-    // against -21.7 over 30 trials, more trials collapsing), so it keeps Sec. 2.6's.
+    // 0.463 with the held-out likelihood's noise.
     o.policy_noise_in_sample = true;
   }
   return o;

@@ -206,29 +206,32 @@ TEST(ExperimentOptionsTest, TransitionModelParsesBothNamesAndRefusesOthers) {
 }
 
 TEST(ExperimentOptionsTest, OnOffFlagsHaveTheirEnvironmentsDefaultAndParseTheirNames) {
-  // --policy_noise (reaching's default in-sample) and --value_range (the pendulum's window):
+  // --policy_noise (the pendulum's and reaching's default in-sample) and --value_range (the
+  // pendulum's window):
   // "" keeps the experiment's default, the two names set it, anything else is refused with the
   // flag, the value and the valid names, and changes nothing.
   struct Flag {
     absl::Status (*apply)(const std::string&, LearnerOptions*);
     bool LearnerOptions::*field;
-    const char* on_env;
+    std::vector<std::string> on_envs;  // the first is tested below
     const char* off;
     const char* on;
     const char* bad;
     const char* message;
   };
   const Flag flags[] = {
-      {ApplyPolicyNoiseEstimate, &LearnerOptions::policy_noise_in_sample, "reaching", "cv",
-       "in-sample", "insample", "--policy_noise 'insample' is not valid; valid: cv, in-sample"},
-      {ApplyValueRange, &LearnerOptions::value_range_from_window, "pendulum", "first", "window",
-       "windows", "--value_range 'windows' is not valid; valid: first, window"},
+      {ApplyPolicyNoiseEstimate, &LearnerOptions::policy_noise_in_sample,
+       {"reaching", "pendulum"}, "cv", "in-sample", "insample",
+       "--policy_noise 'insample' is not valid; valid: cv, in-sample"},
+      {ApplyValueRange, &LearnerOptions::value_range_from_window, {"pendulum"}, "first",
+       "window", "windows", "--value_range 'windows' is not valid; valid: first, window"},
   };
   for (const Flag& f : flags) {
     for (const char* env : {"pendulum", "reaching", "puddle"}) {
-      EXPECT_EQ(Defaults(env).learner.*f.field, std::string(env) == f.on_env) << env << " " << f.on;
+      const bool on = std::find(f.on_envs.begin(), f.on_envs.end(), env) != f.on_envs.end();
+      EXPECT_EQ(Defaults(env).learner.*f.field, on) << env << " " << f.on;
     }
-    LearnerOptions o = Defaults(f.on_env).learner;
+    LearnerOptions o = Defaults(f.on_envs.front()).learner;
     ASSERT_TRUE(f.apply("", &o).ok());  // the experiment's default stays
     EXPECT_TRUE(o.*f.field) << f.on;
     ASSERT_TRUE(f.apply(f.off, &o).ok());
