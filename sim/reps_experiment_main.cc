@@ -7,6 +7,7 @@
 #include <cmath>
 #include <cstdio>
 #include <string>
+#include <utility>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -448,13 +449,16 @@ int Run() {
   o.learner.search_range = absl::GetFlag(FLAGS_search_range);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
-  if (absl::Status st = ApplyTransitionModel(absl::GetFlag(FLAGS_transition_model), &o.learner);
-      !st.ok()) {
-    return Fail(st);
-  }
-  if (absl::Status st = ApplyValueCvCriterion(absl::GetFlag(FLAGS_value_cv), &o.learner);
-      !st.ok()) {
-    return Fail(st);
+  // The options chosen by name; the first error (naming the flag and the valid names) stops.
+  using NamedOption = absl::Status (*)(const std::string&, LearnerOptions*);
+  const std::pair<NamedOption, std::string> named[] = {
+      {ApplyTransitionModel, absl::GetFlag(FLAGS_transition_model)},
+      {ApplyValueCvCriterion, absl::GetFlag(FLAGS_value_cv)},
+      {ApplyValueRange, absl::GetFlag(FLAGS_value_range)},
+      {ApplyPolicyNoiseEstimate, absl::GetFlag(FLAGS_policy_noise)},
+  };
+  for (const auto& [apply, name] : named) {
+    if (absl::Status st = apply(name, &o.learner); !st.ok()) return Fail(st);
   }
   o.learner.value_cv_folds = absl::GetFlag(FLAGS_value_cv_folds);  // checked by Validate
   o.learner.value_cv_scored_folds = absl::GetFlag(FLAGS_value_cv_scored_folds);
@@ -463,14 +467,6 @@ int Run() {
   o.learner.value_bandwidth_common_scale = absl::GetFlag(FLAGS_value_bandwidth_common_scale);
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
-  if (absl::Status st = ApplyValueRange(absl::GetFlag(FLAGS_value_range), &o.learner);
-      !st.ok()) {
-    return Fail(st);
-  }
-  if (absl::Status st = ApplyPolicyNoiseEstimate(absl::GetFlag(FLAGS_policy_noise), &o.learner);
-      !st.ok()) {
-    return Fail(st);
-  }
   o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);

@@ -9,6 +9,7 @@
 #include "gtest/gtest.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
+#include "server/learner/window.h"
 #include "tests/server/learner/test_data.h"
 
 namespace reps {
@@ -511,20 +512,14 @@ TEST(LearnerTest, ValueRangeFromWindowBoundsVByTheCurrentWindowsScale) {
   // The same roll-outs squeezed 100-fold in state: a window narrowed onto one behaviour.
   const auto wide = testing::PendulumRollouts(12, 7, 0.95, 60);
   std::vector<Rollout> narrow = wide;
-  int rows = 0;
-  for (Rollout& r : narrow) {
-    r.observations *= 0.01;
-    rows += static_cast<int>(r.observations.rows());
-  }
-  Eigen::MatrixXd states(rows, 2);
-  rows = 0;
-  for (const Rollout& r : narrow) {
-    states.middleRows(rows, r.observations.rows()) = r.observations;
-    rows += static_cast<int>(r.observations.rows());
-  }
+  for (Rollout& r : narrow) r.observations *= 0.01;
+  const absl::StatusOr<TransitionData> data = FlattenWindow(narrow, 2, 1);
+  ASSERT_TRUE(data.ok()) << data.status();
   LearnerOptions o = PendulumLikeOptions(60, true);
   std::vector<double> upper(2);
-  for (int d = 0; d < 2; ++d) upper[d] = o.search_range * MedianBandwidth(states, {d}, o.periodic);
+  for (int d = 0; d < 2; ++d) {
+    upper[d] = o.search_range * MedianBandwidth(data->all_states, {d}, o.periodic);
+  }
   auto run = [&](bool follow) {
     o.value_range_from_window = follow;
     auto learner = Learner::Create(o);
