@@ -49,6 +49,13 @@ ABSL_FLAG(std::string, method, "rff",
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
           "embedding's psi(s, a), the policy). Used by --method=rff.");
+ABSL_FLAG(int, value_features, 0,
+          "L of V's map alone, where it should differ from --features (a diagnostic: what "
+          "each map's rank costs); 0: --features.");
+ABSL_FLAG(int, embedding_features, 0,
+          "L of the embedding's psi(s, a) alone (as --value_features); 0: --features.");
+ABSL_FLAG(int, policy_features, 0,
+          "L of the policy's map alone (as --value_features); 0: --features.");
 ABSL_FLAG(double, epsilon, 0.5, "The KL bound of each update (Eq. 4).");
 ABSL_FLAG(int, trials, 10, "Independent trials (different roll-out and feature seeds).");
 ABSL_FLAG(int, first_trial, 0,
@@ -418,6 +425,14 @@ int Run() {
   const int features = absl::GetFlag(FLAGS_features);
   o.learner.num_features_value = o.learner.num_features_embedding = o.learner.num_features_policy =
       features;
+  // The per-map overrides (diagnostics); the learner range-checks every count.
+  for (const auto& [flag, count] : {std::pair{&FLAGS_value_features, &o.learner.num_features_value},
+                                    std::pair{&FLAGS_embedding_features,
+                                              &o.learner.num_features_embedding},
+                                    std::pair{&FLAGS_policy_features,
+                                              &o.learner.num_features_policy}}) {
+    if (absl::GetFlag(*flag) != 0) *count = absl::GetFlag(*flag);
+  }
   o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
   if (!absl::GetFlag(FLAGS_search)) {
     o.learner.optimize_embedding = o.learner.optimize_value_bandwidths = o.learner.optimize_policy =
@@ -532,10 +547,19 @@ int Run() {
   const std::string init_name =
       (o.init.empty() ? std::string("default") : o.init) +
       (o.eval_init.empty() ? std::string() : absl::StrCat(", evaluated from ", o.eval_init));
+  // " L=500", or each map's count where --value/embedding/policy_features set them apart.
+  const LearnerOptions& lo = o.learner;
+  const std::string features_text =
+      method != "rff" ? std::string()
+      : lo.num_features_value == lo.num_features_embedding &&
+              lo.num_features_embedding == lo.num_features_policy
+          ? absl::StrCat(" L=", lo.num_features_value)
+          : absl::StrCat(" L=", lo.num_features_value, " (V) / ", lo.num_features_embedding,
+                         " (embedding) / ", lo.num_features_policy, " (policy)");
   const std::string description =
       absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s%s std %g, %d trials%s x %d "
                       "iterations",
-                      env, init_name, method, method == "rff" ? absl::StrCat(" L=", features) : "",
+                      env, init_name, method, features_text,
                       o.learner.epsilon, o.exploration,
                       o.exploration == "held"
                           ? absl::StrCat(" (hold ", ExplorationHold(o), " steps)")
@@ -649,7 +673,7 @@ int Run() {
     po.title = absl::GetFlag(FLAGS_title);
     if (po.title.empty()) {
       po.title = absl::StrFormat("%s (%s), %s%s, eps %g: mean over %d trials", env, init_name,
-                                 method, method == "rff" ? absl::StrCat(" L=", features) : "",
+                                 method, features_text,
                                  o.learner.epsilon, o.trials);
     }
     CurveSummary c = *curve;

@@ -49,6 +49,15 @@ reps_experiment_refuses(reps_experiment_bad_plot_policy_trial
 reps_experiment_refuses(reps_experiment_noisy_reference_reaching_only
   "--env=puddle --reference_noise_std=0,5"
   "--reference_noise_std '0,5': only reaching has a noisy reference controller")
+reps_experiment_refuses(reps_experiment_bad_policy_features "--policy_features=-1"
+  "num_features_policy must be in .1, 100000., got -1")
+# The per-map feature counts reach the learner: the header names each, and one update runs.
+add_test(NAME reps_experiment_per_map_features_smoke
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \
+--features=40 --embedding_features=60 --eval_rollouts=5; echo \"exit=$?\"")
+set_tests_properties(reps_experiment_per_map_features_smoke PROPERTIES LABELS experiment
+  TIMEOUT 120 PASS_REGULAR_EXPRESSION
+  "rff L=40 .V. / 60 .embedding. / 40 .policy.*trial 0 iter 1/1: .*exit=0")
 set(samples_smoke_regex
   "embedding none .samples: the observed successors.*trial 0 iter 2/2: .*kl 0[.][0-9]+"
   ".* 2 updates, 0 with an infeasible dual.*exit=0")
