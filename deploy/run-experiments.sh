@@ -17,8 +17,9 @@
 #                      $REPS_BUILD_DIR); the target is (re)built there with -j2 first
 #   --extra "FLAGS"    extra flags passed to every reps-experiment run
 # Experiments, in order: pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5
-#   pendulum-samples (the sample-based model, a baseline of Fig. 2a) reaching
-#   reaching-samples (the sample-based model of Sec. 3.4 / Fig. 1) puddle
+#   pendulum-samples (the sample-based model, a baseline of Fig. 2a) pendulum-exact (exact
+#   kernels, no random features; about 20 min) reaching reaching-samples (the sample-based
+#   model of Sec. 3.4 / Fig. 1) puddle
 #   puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -36,13 +37,13 @@ while [[ $# -gt 0 ]]; do
     --only) only="$2"; shift 2 ;;
     --build) build="$2"; shift 2 ;;
     --extra) extra="$2"; shift 2 ;;
-    -h|--help) sed -n '2,22p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,23p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-experiments.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
 all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 pendulum-samples"
-all="$all reaching reaching-samples puddle puddle-paper"
+all="$all pendulum-exact reaching reaching-samples puddle puddle-paper"
 selected="${only//,/ }"
 selected="${selected:-$all}"
 for name in $selected; do
@@ -88,6 +89,8 @@ run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
 run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
 run pendulum-samples --env=pendulum --init=uniform --transition_model=samples \
   --plot_policy="$results/pendulum-samples-policy.png"
+run pendulum-exact --env=pendulum --init=uniform --method=exact \
+  --plot_policy="$results/pendulum-exact-policy.png"
 run reaching --env=reaching --plot_policy="$results/reaching-policy.png"
 run reaching-samples --env=reaching --transition_model=samples
 run puddle --env=puddle --plot_policy="$results/puddle-policy.png"
