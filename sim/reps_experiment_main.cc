@@ -422,16 +422,16 @@ int Run() {
     return Fail(absl::InvalidArgumentError(
         absl::StrCat("--method '", method, "' is not valid; valid: rff, exact")));
   }
+  // Each map's L: its own flag (a diagnostic) where set, else --features; the learner
+  // range-checks every count.
   const int features = absl::GetFlag(FLAGS_features);
-  o.learner.num_features_value = o.learner.num_features_embedding = o.learner.num_features_policy =
-      features;
-  // The per-map overrides (diagnostics); the learner range-checks every count.
   for (const auto& [flag, count] : {std::pair{&FLAGS_value_features, &o.learner.num_features_value},
                                     std::pair{&FLAGS_embedding_features,
                                               &o.learner.num_features_embedding},
                                     std::pair{&FLAGS_policy_features,
                                               &o.learner.num_features_policy}}) {
-    if (absl::GetFlag(*flag) != 0) *count = absl::GetFlag(*flag);
+    const int own = absl::GetFlag(*flag);
+    *count = own != 0 ? own : features;
   }
   o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
   if (!absl::GetFlag(FLAGS_search)) {
