@@ -273,6 +273,23 @@ absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o) {
                     TransitionModelName, &o->transition_model);
 }
 
+namespace {
+const char* FeatureDrawName(FeatureDraw d) { return d == FeatureDraw::kIid ? "iid" : "halton"; }
+}  // namespace
+
+absl::Status ApplyValueFeatureDraw(const std::string& name, LearnerOptions* o) {
+  if (name.empty()) return absl::OkStatus();
+  return ApplyNamed("--value_feature_draw", name, {FeatureDraw::kIid, FeatureDraw::kHaltonPaired},
+                    FeatureDrawName, &o->value_feature_draw);
+}
+
+absl::Status ApplyEmbeddingFeatureDraw(const std::string& name, LearnerOptions* o) {
+  if (name.empty()) return absl::OkStatus();
+  return ApplyNamed("--embedding_feature_draw", name,
+                    {FeatureDraw::kIid, FeatureDraw::kHaltonPaired}, FeatureDrawName,
+                    &o->embedding_feature_draw);
+}
+
 absl::Status ApplyPolicyNoiseEstimate(const std::string& name, LearnerOptions* o) {
   if (name.empty()) return absl::OkStatus();
   return ApplyNamed<bool>(

@@ -142,6 +142,12 @@ absl::Status ApplyValueCvCriterion(const std::string& name, LearnerOptions* o);
 // Sets o->transition_model from its name ("embedding", "samples"); InvalidArgument lists the
 // valid names.
 absl::Status ApplyTransitionModel(const std::string& name, LearnerOptions* o);
+// --value_feature_draw / --embedding_feature_draw: "" leaves `o` alone (the experiment's
+// default), "iid" or "halton" sets o->value_feature_draw / o->embedding_feature_draw
+// (FeatureDraw::kIid, kHaltonPaired); anything else is INVALID_ARGUMENT naming the flag, the
+// value and the valid ones.
+absl::Status ApplyValueFeatureDraw(const std::string& name, LearnerOptions* o);
+absl::Status ApplyEmbeddingFeatureDraw(const std::string& name, LearnerOptions* o);
 // --policy_noise: "" leaves `o` alone (the experiment's default), "cv" is Sec. 2.6's held-out
 // likelihood alone, "in-sample" sets o->policy_noise_in_sample; anything else is
 // INVALID_ARGUMENT naming the flag, the value and the valid ones.

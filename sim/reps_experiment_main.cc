@@ -56,6 +56,14 @@ ABSL_FLAG(int, embedding_features, 0,
           "L of the embedding's psi(s, a) alone (as --value_features); 0: --features.");
 ABSL_FLAG(int, policy_features, 0,
           "L of the policy's map alone (as --value_features); 0: --features.");
+ABSL_FLAG(std::string, value_feature_draw, "",
+          "How V's random Fourier features draw their frequencies (--method=rff): iid (the "
+          "paper's: independent Gaussian frequencies and uniform phases) | halton (randomised "
+          "quasi-Monte Carlo frequencies in sine/cosine pairs: a smaller kernel error at the same "
+          "L in low dims; at most 32 transformed input dims). Empty: the experiment's default.");
+ABSL_FLAG(std::string, embedding_feature_draw, "",
+          "The same for the embedding's psi(s, a) (as --value_feature_draw). The policy's map "
+          "is always iid: workers rebuild it from its seed.");
 ABSL_FLAG(double, epsilon, 0.5, "The KL bound of each update (Eq. 4).");
 ABSL_FLAG(int, trials, 10, "Independent trials (different roll-out and feature seeds).");
 ABSL_FLAG(int, first_trial, 0,
@@ -471,6 +479,8 @@ int Run() {
       {ApplyValueCvCriterion, absl::GetFlag(FLAGS_value_cv)},
       {ApplyValueRange, absl::GetFlag(FLAGS_value_range)},
       {ApplyPolicyNoiseEstimate, absl::GetFlag(FLAGS_policy_noise)},
+      {ApplyValueFeatureDraw, absl::GetFlag(FLAGS_value_feature_draw)},
+      {ApplyEmbeddingFeatureDraw, absl::GetFlag(FLAGS_embedding_feature_draw)},
   };
   for (const auto& [apply, name] : named) {
     if (absl::Status st = apply(name, &o.learner); !st.ok()) return Fail(st);
@@ -556,10 +566,20 @@ int Run() {
           ? absl::StrCat(" L=", lo.num_features_value)
           : absl::StrCat(" L=", lo.num_features_value, " (V) / ", lo.num_features_embedding,
                          " (embedding) / ", lo.num_features_policy, " (policy)");
+  // Named only where a map draws its frequencies other than the paper's way.
+  const bool halton_value = lo.value_feature_draw == FeatureDraw::kHaltonPaired;
+  const bool halton_embedding = lo.embedding_feature_draw == FeatureDraw::kHaltonPaired;
+  const std::string draw_text =
+      method != "rff" || !(halton_value || halton_embedding) ? std::string()
+      : absl::StrCat(" (Halton-paired frequencies: ",
+                     halton_value && halton_embedding ? "V and embedding"
+                     : halton_value                   ? "V"
+                                                      : "embedding",
+                     ")");
   const std::string description =
       absl::StrFormat("%s (init %s), %s%s, eps %g, exploration %s%s std %g, %d trials%s x %d "
                       "iterations",
-                      env, init_name, method, features_text,
+                      env, init_name, method, features_text + draw_text,
                       o.learner.epsilon, o.exploration,
                       o.exploration == "held"
                           ? absl::StrCat(" (hold ", ExplorationHold(o), " steps)")

@@ -13,6 +13,7 @@ namespace reps {
 namespace {
 
 constexpr double kTwoPi = 6.28318530717958647692e+00;
+constexpr double kPi = 3.14159265358979323846e+00;
 constexpr int kMaxFeatures = 1 << 20;
 constexpr int kMaxInputDim = 1 << 16;
 
@@ -42,6 +43,65 @@ class Fnv1a {
   uint64_t hash_ = 0xCBF29CE484222325ULL;
 };
 
+constexpr int kPrimes[kMaxHaltonDims] = {2,  3,  5,  7,  11, 13, 17, 19, 23, 29,  31,
+                                         37, 41, 43, 47, 53, 59, 61, 67, 71, 73,  79,
+                                         83, 89, 97, 101, 103, 107, 109, 113, 127, 131};
+
+// The radical inverse of i in base p: digits of i mirrored about the radix point, in [0, 1).
+double RadicalInverse(uint64_t i, int p) {
+  const double inv = 1.0 / p;
+  double f = 1.0, r = 0.0;
+  while (i > 0) {
+    f *= inv;
+    r += f * static_cast<double>(i % p);
+    i /= p;
+  }
+  return r;
+}
+
+// kIid: Omega row by row (feature l, then transformed dim j), then b, all from one generator.
+void DrawIid(Rng& rng, Eigen::MatrixXd& omega, Eigen::VectorXd& phase) {
+  for (Eigen::Index l = 0; l < omega.rows(); ++l) {
+    for (Eigen::Index j = 0; j < omega.cols(); ++j) omega(l, j) = rng.Normal();
+  }
+  for (Eigen::Index l = 0; l < phase.size(); ++l) phase(l) = kTwoPi * rng.Uniform();
+}
+
+// kHaltonPaired (see FeatureDraw): from the generator, the 2 ceil(D~/2) shifts, then the
+// ceil(L/2) pair phases.
+void DrawHaltonPaired(Rng& rng, Eigen::MatrixXd& omega, Eigen::VectorXd& phase) {
+  const int num = static_cast<int>(omega.rows());
+  const int tdim = static_cast<int>(omega.cols());
+  const int pairs = (tdim + 1) / 2;
+  const int freqs = (num + 1) / 2;
+  std::vector<double> shift(2 * pairs);
+  for (double& s : shift) s = rng.Uniform();
+  for (int k = 0; k < freqs; ++k) {
+    const double b = kTwoPi * rng.Uniform();
+    for (int p = 0; p < pairs; ++p) {
+      double u[2];
+      for (int c = 0; c < 2; ++c) {
+        u[c] = RadicalInverse(static_cast<uint64_t>(k) + 1, kPrimes[2 * p + c]) + shift[2 * p + c];
+        if (u[c] >= 1.0) u[c] -= 1.0;
+      }
+      // Box-Muller with 1 - u in (0, 1] under the logarithm.
+      const double radius = std::sqrt(-2.0 * DetLog(1.0 - u[0]));
+      const double angle = kTwoPi * u[1];
+      for (int c = 0; c < 2 && 2 * p + c < tdim; ++c) {
+        const double w = radius * (c == 0 ? DetCos(angle) : DetSin(angle));
+        omega(2 * k, 2 * p + c) = w;
+        if (2 * k + 1 < num) omega(2 * k + 1, 2 * p + c) = w;
+      }
+    }
+    phase(2 * k) = b;
+    if (2 * k + 1 < num) {
+      // cos(z + b + pi/2) = -sin(z + b): the pair's products sum to cos(w^T (x - y)).
+      const double b2 = b + 0.5 * kPi;
+      phase(2 * k + 1) = b2 >= kTwoPi ? b2 - kTwoPi : b2;
+    }
+  }
+}
+
 uint64_t Fingerprint(const FeatureMapSpec& spec) {
   Fnv1a h;
   const char tag[] = "reps.rff.v1";
@@ -53,6 +113,8 @@ uint64_t Fingerprint(const FeatureMapSpec& spec) {
   }
   h.U64(static_cast<uint64_t>(spec.num_features));
   h.U64(spec.seed);
+  // kIid maps keep the fingerprints they had before FeatureDraw existed.
+  if (spec.draw != FeatureDraw::kIid) h.U64(static_cast<uint64_t>(spec.draw));
   return h.hash();
 }
 
@@ -89,6 +151,10 @@ absl::StatusOr<FeatureMap> FeatureMap::Create(FeatureMapSpec spec) {
     return absl::InvalidArgumentError(absl::StrCat("FeatureMapSpec.num_features must be in [0, ",
                                                    kMaxFeatures, "], got ", spec.num_features));
   }
+  if (spec.draw != FeatureDraw::kIid && spec.draw != FeatureDraw::kHaltonPaired) {
+    return absl::InvalidArgumentError(absl::StrCat("FeatureMapSpec.draw: unknown value ",
+                                                   static_cast<int>(spec.draw)));
+  }
   FeatureMap map;
   map.spec_ = std::move(spec);
   for (int d = 0; d < dim; ++d) {
@@ -97,14 +163,19 @@ absl::StatusOr<FeatureMap> FeatureMap::Create(FeatureMapSpec spec) {
   }
   const int num = map.spec_.num_features;
   const int tdim = static_cast<int>(map.source_.size());
-  // The specified draw order: Omega row by row (feature l, then transformed dim j), then b.
+  if (map.spec_.draw == FeatureDraw::kHaltonPaired && tdim > kMaxHaltonDims) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "FeatureMapSpec.draw: kHaltonPaired needs at most ", kMaxHaltonDims,
+        " transformed input dims (one per non-periodic dim, two per periodic dim), got ", tdim));
+  }
   Rng rng(map.spec_.seed);
   map.omega_.resize(num, tdim);
-  for (int l = 0; l < num; ++l) {
-    for (int j = 0; j < tdim; ++j) map.omega_(l, j) = rng.Normal();
-  }
   map.phase_.resize(num);
-  for (int l = 0; l < num; ++l) map.phase_(l) = kTwoPi * rng.Uniform();
+  if (map.spec_.draw == FeatureDraw::kIid) {
+    DrawIid(rng, map.omega_, map.phase_);
+  } else {
+    DrawHaltonPaired(rng, map.omega_, map.phase_);
+  }
   map.amplitude_ = num > 0 ? std::sqrt(2.0 / static_cast<double>(num)) : 0.0;
   map.Rescale();
   return map;

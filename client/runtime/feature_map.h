@@ -15,11 +15,29 @@
 
 namespace reps {
 
+// How Omega and b are drawn.
+// - kIid: the paper's (Rahimi and Recht): every row of Omega an independent N(0, I) draw, every
+//   phase an independent U(0, 2 pi) draw. The policy's map, which workers rebuild from the
+//   spec, is always kIid.
+// - kHaltonPaired: randomised quasi-Monte Carlo frequencies in sine/cosine pairs, for the
+//   learner's own maps (V's and the embedding's) when the transformed input has few dims.
+//   Frequency k (k = 0 .. ceil(L/2) - 1) is point k + 1 of the Halton sequence in
+//   2 ceil(D~/2) dims (bases the first primes), shifted modulo 1 by one uniform draw per dim
+//   (Cranley and Patterson), mapped to N(0, I) pair by pair with Box-Muller; features 2k and
+//   2k + 1 share it, with phases b_k and b_k + pi/2, so their products sum to cos(w^T(x - y))
+//   with no phase noise. Unbiased like kIid (each frequency is marginally N(0, I)), with a
+//   smaller kernel error at the same L in low dims (Avron et al. 2016, JMLR 17(120); Sutherland
+//   and Schneider 2015). At most kMaxHaltonDims transformed dims: Halton points in higher dims
+//   are poorly spread.
+enum class FeatureDraw { kIid = 0, kHaltonPaired = 1 };
+constexpr int kMaxHaltonDims = 32;
+
 struct FeatureMapSpec {
   std::vector<bool> periodic;      // per input dim: angle in radians, kernel on (cos, sin)
   std::vector<double> bandwidths;  // per input dim, > 0 and finite
   int num_features = 0;            // L >= 0; L = 0 gives the empty map (constant policies)
   uint64_t seed = 0;
+  FeatureDraw draw = FeatureDraw::kIid;
 };
 
 class FeatureMap {

@@ -244,7 +244,8 @@ class FeaturePath : public LearnerPath {
     ASSIGN_OR_RETURN(FeatureMap map,
                      FeatureMap::Create({settings_.periodic,
                                          ExpandGroups(h.value_bandwidths, settings_.groups),
-                                         settings_.num_features_value, settings_.seed_value}));
+                                         settings_.num_features_value, settings_.seed_value,
+                                         settings_.draw_value}));
     // Held when they fit: the Gram and the projection below both need them.
     const BlockFeatures z(map, data.all_states, /*hold=*/true);
     const FeatureStats stats = z.Stats();
@@ -274,7 +275,8 @@ class FeaturePath : public LearnerPath {
       bw.push_back(h.action_bandwidths[a]);
     }
     return FeatureMap::Create({std::move(periodic), std::move(bw),
-                               settings_.num_features_embedding, settings_.seed_embedding});
+                               settings_.num_features_embedding, settings_.seed_embedding,
+                               settings_.draw_embedding});
   }
 
   absl::StatusOr<FeatureMap> PolicyMap(const HyperParameters& h) const {

@@ -5,6 +5,7 @@
 #include <cmath>
 #include <limits>
 #include <set>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
@@ -170,6 +171,20 @@ absl::Status LearnerOptions::Validate() const {
             absl::StrCat(name, " must be in [1, 100000], got ", value));
       }
     }
+    // V's map sees the state, the embedding's the state and the action (FeatureMap's
+    // transformed dims: two per periodic dim).
+    int value_dims = 0;
+    for (bool p : periodic) value_dims += p ? 2 : 1;
+    for (auto [draw, dims, name] :
+         {std::tuple{value_feature_draw, value_dims, "value_feature_draw"},
+          std::tuple{embedding_feature_draw, value_dims + action_dim(), "embedding_feature_draw"}}) {
+      if (draw == FeatureDraw::kHaltonPaired && dims > kMaxHaltonDims) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            name, " = halton: kHaltonPaired needs at most ", kMaxHaltonDims,
+            " transformed input dims (one per non-periodic dim, two per periodic dim), got ",
+            dims));
+      }
+    }
   }
   RETURN_IF_ERROR(CheckPositiveVector(hyper.value_bandwidths, num_groups(),
                                       "hyper.value_bandwidths"));
@@ -269,6 +284,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.seed_value = DerivedSeed(o.seed, 1);
   ps.seed_embedding = DerivedSeed(o.seed, 2);
   ps.seed_policy = DerivedSeed(o.seed, 3);
+  ps.draw_value = o.value_feature_draw;
+  ps.draw_embedding = o.embedding_feature_draw;
   ps.dual = o.dual;
   auto make_path = [&o](const PathSettings& s) {
     return o.method == LearnerMethod::kFeatures ? MakeFeaturePath(s) : MakeKernelPath(s);

@@ -16,6 +16,7 @@
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "client/runtime/feature_map.h"
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/policy.h"
 #include "client/runtime/rollout.h"
@@ -134,6 +135,10 @@ struct LearnerOptions {
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures)
   int num_features_policy = 500;     // L for the policy (kFeatures)
   uint64_t seed = 1;                 // seeds every feature map and every random split
+  // How V's and the embedding's maps draw their frequencies (kFeatures; FeatureDraw in
+  // client/runtime/feature_map.h). The policy's map is always kIid: workers rebuild it.
+  FeatureDraw value_feature_draw = FeatureDraw::kIid;
+  FeatureDraw embedding_feature_draw = FeatureDraw::kIid;
 
   HyperParameters hyper;  // initial values, or the fixed values where not optimised
   bool optimize_embedding = true;         // l_C and action bandwidths: 2-fold CV (Sec. 2.6)

@@ -14,6 +14,7 @@
 
 #include "Eigen/Core"
 #include "absl/status/statusor.h"
+#include "client/runtime/feature_map.h"
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/policy.h"
 #include "server/learner/dual.h"
@@ -42,6 +43,8 @@ struct PathSettings {
   int num_features_embedding = 500;
   int num_features_policy = 500;
   uint64_t seed_value = 1, seed_embedding = 2, seed_policy = 3;
+  FeatureDraw draw_value = FeatureDraw::kIid;      // LearnerOptions::value_feature_draw
+  FeatureDraw draw_embedding = FeatureDraw::kIid;  // LearnerOptions::embedding_feature_draw
   DualSolverOptions dual;
 
   int state_dim() const { return static_cast<int>(periodic.size()); }

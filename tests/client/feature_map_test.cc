@@ -1,6 +1,7 @@
 #include "client/runtime/feature_map.h"
 
 #include <cmath>
+#include <cstdio>
 #include <cstring>
 #include <vector>
 
@@ -122,6 +123,111 @@ TEST(FeatureMapTest, InnerProductApproachesKernelLikeInverseSqrtL) {
   EXPECT_GT(errors[1] / errors[2], 2.0);
   EXPECT_LT(errors[1] / errors[2], 5.0);
   EXPECT_LT(errors[2], 0.02);
+}
+
+// Mean absolute error of the feature Gram against the exact kernel over the points' pairs.
+double MeanGramError(const FeatureMap& map, const Eigen::MatrixXd& x) {
+  const Eigen::MatrixXd z = map.FeaturesBatch(x);
+  const Eigen::MatrixXd gram = z * z.transpose();
+  double err = 0;
+  for (Eigen::Index i = 0; i < x.rows(); ++i) {
+    for (Eigen::Index j = 0; j < x.rows(); ++j) {
+      err += std::abs(gram(i, j) - ExactKernel(map.spec().periodic, map.spec().bandwidths,
+                                               x.row(i).transpose(), x.row(j).transpose()));
+    }
+  }
+  return err / static_cast<double>(x.rows() * x.rows());
+}
+
+FeatureMap MakeDrawnMap(FeatureDraw draw, int num, uint64_t seed, std::vector<bool> periodic,
+                        std::vector<double> bw) {
+  auto map = FeatureMap::Create({std::move(periodic), std::move(bw), num, seed, draw});
+  EXPECT_TRUE(map.ok()) << map.status();
+  return *std::move(map);
+}
+
+TEST(FeatureMapTest, HaltonPairedDrawIsTheSpecifiedConstruction) {
+  // Rebuilt by hand from the specification in feature_map.h with <cmath>: shifts, then per
+  // frequency a phase; Halton point k + 1 in bases 2, 3 (and 5, 7), Box-Muller, shared by the
+  // pair, the second phase pi/2 later.
+  const std::vector<bool> periodic = {true, false};  // 3 transformed dims: 2 Box-Muller pairs
+  const int num = 7;                                 // odd: the last frequency has one feature
+  const FeatureMap map =
+      MakeDrawnMap(FeatureDraw::kHaltonPaired, num, 77, periodic, {0.7, 2.0});
+  auto radical = [](int i, int p) {
+    double f = 1, r = 0;
+    for (; i > 0; i /= p) r += (f /= p) * (i % p);
+    return r;
+  };
+  Rng rng(77);
+  double shift[4];
+  for (double& s : shift) s = rng.Uniform();
+  const int primes[4] = {2, 3, 5, 7};
+  for (int k = 0; k < 4; ++k) {
+    const double b = 2 * M_PI * rng.Uniform();
+    double w[4];
+    for (int p = 0; p < 2; ++p) {
+      const double u0 = std::fmod(radical(k + 1, primes[2 * p]) + shift[2 * p], 1.0);
+      const double u1 = std::fmod(radical(k + 1, primes[2 * p + 1]) + shift[2 * p + 1], 1.0);
+      w[2 * p] = std::sqrt(-2 * std::log(1 - u0)) * std::cos(2 * M_PI * u1);
+      w[2 * p + 1] = std::sqrt(-2 * std::log(1 - u0)) * std::sin(2 * M_PI * u1);
+    }
+    for (int row : {2 * k, 2 * k + 1}) {
+      if (row >= num) continue;
+      for (int j = 0; j < 3; ++j) EXPECT_NEAR(map.omega()(row, j), w[j], 1e-12) << row << j;
+    }
+    EXPECT_NEAR(map.phase()(2 * k), b, 1e-12);
+    if (2 * k + 1 < num) {
+      EXPECT_NEAR(map.phase()(2 * k + 1), std::fmod(b + M_PI / 2, 2 * M_PI), 1e-12);
+    }
+  }
+}
+
+TEST(FeatureMapTest, HaltonPairedApproximatesTheKernelBetterThanIid) {
+  // The pendulum's layouts (V: angle and velocity; the embedding adds the action), random
+  // points, five seeds each: the same L, a clearly smaller Gram error, and a faster than
+  // Monte Carlo convergence.
+  Rng rng(23);
+  for (const std::vector<bool>& periodic :
+       {std::vector<bool>{true, false}, std::vector<bool>{true, false, false}}) {
+    const std::vector<double> bw(periodic.size(), 0.8);
+    Eigen::MatrixXd x(40, periodic.size());
+    for (int i = 0; i < 40; ++i) {
+      for (std::size_t d = 0; d < periodic.size(); ++d) x(i, d) = rng.Uniform(-3, 3);
+    }
+    double iid = 0, halton = 0, halton_large = 0;
+    for (uint64_t seed = 1; seed <= 5; ++seed) {
+      iid += MeanGramError(MakeDrawnMap(FeatureDraw::kIid, 500, seed, periodic, bw), x);
+      halton +=
+          MeanGramError(MakeDrawnMap(FeatureDraw::kHaltonPaired, 500, seed, periodic, bw), x);
+      halton_large +=
+          MeanGramError(MakeDrawnMap(FeatureDraw::kHaltonPaired, 5000, seed, periodic, bw), x);
+    }
+    std::printf("dims %zu: mean |gram error| at L=500: iid %.5f, halton %.5f; halton L=5000 %.5f\n",
+                periodic.size(), iid / 5, halton / 5, halton_large / 5);
+    // Measured: 0.54 and 0.70 of iid's error; tenfold L divides it by 4.7 (iid's Monte Carlo
+    // rate would be sqrt(10) = 3.2).
+    EXPECT_LT(halton, 0.8 * iid);
+    EXPECT_LT(halton_large, 0.3 * halton);
+  }
+}
+
+TEST(FeatureMapTest, HaltonPairedLimitsAndFingerprint) {
+  const FeatureMap iid = MakeDrawnMap(FeatureDraw::kIid, 50, 1, {true, false}, {0.7, 2.0});
+  const FeatureMap halton =
+      MakeDrawnMap(FeatureDraw::kHaltonPaired, 50, 1, {true, false}, {0.7, 2.0});
+  EXPECT_EQ(iid.fingerprint(), MakeMap(50, 1).fingerprint());  // kIid's hash is unchanged
+  EXPECT_NE(iid.fingerprint(), halton.fingerprint());
+  // 33 transformed dims: one more than the Halton bases.
+  auto wide = FeatureMap::Create({std::vector<bool>(33, false), std::vector<double>(33, 1.0), 10,
+                                  1, FeatureDraw::kHaltonPaired});
+  EXPECT_EQ(wide.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(wide.status().message(), HasSubstr("at most 32 transformed input dims"));
+  EXPECT_TRUE(FeatureMap::Create({std::vector<bool>(32, false), std::vector<double>(32, 1.0), 10,
+                                  1, FeatureDraw::kHaltonPaired})
+                  .ok());
+  auto bad = FeatureMap::Create({{false}, {1.0}, 10, 1, static_cast<FeatureDraw>(7)});
+  EXPECT_THAT(bad.status().message(), HasSubstr("FeatureMapSpec.draw"));
 }
 
 TEST(FeatureMapTest, FingerprintIdentifiesLayoutBandwidthsSizeAndSeed) {

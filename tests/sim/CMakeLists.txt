@@ -58,6 +58,20 @@ add_test(NAME reps_experiment_per_map_features_smoke
 set_tests_properties(reps_experiment_per_map_features_smoke PROPERTIES LABELS experiment
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
   "rff L=40 .V. / 60 .embedding. / 40 .policy.*trial 0 iter 1/1: .*exit=0")
+reps_experiment_refuses(reps_experiment_bad_value_feature_draw "--value_feature_draw=sobol"
+  "--value_feature_draw .sobol. is not valid; valid: iid, halton")
+# The robot's 601 image numbers are far beyond the Halton bases: refused before any roll-out.
+reps_experiment_refuses(reps_experiment_halton_too_many_dims
+  "--env=robot --embedding_feature_draw=halton --iterations=1 --trials=1"
+  "kHaltonPaired needs at most 32 transformed input dims")
+# The draws reach the learner: the header names them, and an update runs.
+add_test(NAME reps_experiment_halton_smoke
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \
+--features=40 --value_feature_draw=halton --embedding_feature_draw=halton --eval_rollouts=5; \
+echo \"exit=$?\"")
+set_tests_properties(reps_experiment_halton_smoke PROPERTIES LABELS experiment
+  TIMEOUT 120 PASS_REGULAR_EXPRESSION
+  "rff L=40 .Halton-paired frequencies: V and embedding.*trial 0 iter 1/1: .*exit=0")
 set(samples_smoke_regex
   "embedding none .samples: the observed successors.*trial 0 iter 2/2: .*kl 0[.][0-9]+"
   ".* 2 updates, 0 with an infeasible dual.*exit=0")

@@ -96,6 +96,48 @@ TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
   }
 }
 
+TEST(LearnerTest, HaltonDrawsChangeTheLearnersOwnMapsOnly) {
+  LearnerOptions o = BanditOptions();
+  o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = false;
+  const std::vector<Rollout> data = BanditRollouts(20, 1);
+  auto iid = Learner::Create(o);
+  ASSERT_TRUE(iid.ok());
+  auto r_iid = iid->Update(data);
+  ASSERT_TRUE(r_iid.ok()) << r_iid.status();
+  for (int which = 0; which < 2; ++which) {
+    LearnerOptions h = o;
+    (which == 0 ? h.value_feature_draw : h.embedding_feature_draw) = FeatureDraw::kHaltonPaired;
+    auto halton = Learner::Create(h);
+    ASSERT_TRUE(halton.ok()) << halton.status();
+    auto r = halton->Update(data);
+    ASSERT_TRUE(r.ok()) << r.status();
+    ASSERT_TRUE(r->feature_policy && r_iid->feature_policy);
+    // Another V (or another embedding of it) weighs the samples differently ...
+    EXPECT_GT((r->weights - r_iid->weights).cwiseAbs().maxCoeff(), 1e-6) << which;
+    // ... while the policy's map, which workers rebuild from its spec, is the same iid map.
+    EXPECT_EQ(r->feature_policy->features().fingerprint(),
+              r_iid->feature_policy->features().fingerprint());
+    EXPECT_EQ(r->feature_policy->features().spec().draw, FeatureDraw::kIid);
+    EXPECT_NEAR(r->diagnostics.dual.kl, 0.5, 0.05);
+    EXPECT_GT(r->feature_policy->Mean(Eigen::VectorXd::Zero(1))(0), 0.5);
+  }
+}
+
+TEST(LearnerTest, RefusesHaltonDrawsBeyondTheirDims) {
+  LearnerOptions o = BanditOptions();
+  o.state_dim = 20;
+  o.periodic.assign(20, false);
+  o.periodic[0] = o.periodic[1] = true;  // 22 transformed dims: V fits, with 11 actions not
+  o.action_bounds = {Eigen::VectorXd::Constant(11, -5), Eigen::VectorXd::Constant(11, 5)};
+  o.value_feature_draw = FeatureDraw::kHaltonPaired;
+  EXPECT_TRUE(o.Validate().ok()) << o.Validate();
+  o.embedding_feature_draw = FeatureDraw::kHaltonPaired;
+  EXPECT_THAT(Message(o.Validate()),
+              HasSubstr("embedding_feature_draw = halton: kHaltonPaired needs at most 32 "
+                        "transformed input dims (one per non-periodic dim, two per periodic "
+                        "dim), got 33"));
+}
+
 TEST(LearnerTest, FitsThePolicyToTheGaussianDrawsNotTheClippedActions) {
   LearnerOptions o = BanditOptions();
   o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = false;
