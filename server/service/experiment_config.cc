@@ -4,10 +4,12 @@
 #include <fstream>
 #include <set>
 #include <sstream>
+#include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
+#include "client/runtime/feature_map.h"
 #include "client/runtime/status_macros.h"
 #include "google/protobuf/io/tokenizer.h"
 #include "google/protobuf/text_format.h"
@@ -203,6 +205,10 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (f->value() == 0) f->set_value(kDefaultNumFeatures);
   if (f->embedding() == 0) f->set_embedding(kDefaultNumFeatures);
   if (f->policy() == 0) f->set_policy(kDefaultNumFeatures);
+  if (f->value_draw() == v1::FEATURE_DRAW_UNSPECIFIED) f->set_value_draw(v1::FEATURE_DRAW_IID);
+  if (f->embedding_draw() == v1::FEATURE_DRAW_UNSPECIFIED) {
+    f->set_embedding_draw(v1::FEATURE_DRAW_IID);
+  }
   v1::HyperParameterSettings* h = c.mutable_hyper();
   if (!h->has_optimize_embedding()) h->set_optimize_embedding(true);
   if (!h->has_optimize_value_bandwidths()) h->set_optimize_value_bandwidths(true);
@@ -268,6 +274,24 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   for (const auto& [field, n] : counts) {
     if (n < 1 || n > static_cast<uint32_t>(kMaxNumFeatures)) {
       return Invalid(absl::StrCat(field, " is ", n, "; expected 1..", kMaxNumFeatures));
+    }
+  }
+  // V's map sees the observation, the embedding's also the action; two dims per periodic one.
+  const int value_dims =
+      static_cast<int>(c.observation().dim()) + c.observation().periodic_dims_size();
+  const std::tuple<const char*, v1::FeatureDraw, int> draws[] = {
+      {"features.value_draw", c.features().value_draw(), value_dims},
+      {"features.embedding_draw", c.features().embedding_draw(),
+       value_dims + c.action_bounds().low_size()}};
+  for (const auto& [field, draw, dims] : draws) {
+    if (!v1::FeatureDraw_IsValid(draw)) {
+      return Invalid(absl::StrCat(field, " is ", static_cast<int>(draw),
+                                  "; unknown (1: iid, 2: halton paired)"));
+    }
+    if (draw == v1::FEATURE_DRAW_HALTON_PAIRED && dims > kMaxHaltonDims) {
+      return Invalid(absl::StrCat(field, " is FEATURE_DRAW_HALTON_PAIRED, which needs at most ",
+                                  kMaxHaltonDims, " transformed input dims; this map has ", dims,
+                                  " (one per non-periodic dim, two per periodic dim)"));
     }
   }
   RETURN_IF_ERROR(ValidateHyper(c));
@@ -419,6 +443,11 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.num_features_value = static_cast<int>(c.features().value());
   o.num_features_embedding = static_cast<int>(c.features().embedding());
   o.num_features_policy = static_cast<int>(c.features().policy());
+  auto draw = [](v1::FeatureDraw d) {
+    return d == v1::FEATURE_DRAW_HALTON_PAIRED ? FeatureDraw::kHaltonPaired : FeatureDraw::kIid;
+  };
+  o.value_feature_draw = draw(c.features().value_draw());
+  o.embedding_feature_draw = draw(c.features().embedding_draw());
   o.seed = c.seed();
   const v1::HyperParameterSettings& h = c.hyper();
   o.hyper.value_bandwidths.assign(h.value_bandwidths().begin(), h.value_bandwidths().end());

@@ -147,6 +147,8 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_EQ(c.max_policy_prior_half_ranges(), LearnerOptions().max_policy_prior_half_ranges);
   EXPECT_EQ(c.pca().min_ratio(), LearnerOptions().pca_min_ratio);
   EXPECT_EQ(c.transition_model(), v1::TRANSITION_MODEL_EMBEDDING);
+  EXPECT_EQ(c.features().value_draw(), v1::FEATURE_DRAW_IID);
+  EXPECT_EQ(c.features().embedding_draw(), v1::FEATURE_DRAW_IID);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
@@ -261,6 +263,42 @@ TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
+TEST(ExperimentConfigTest, FeatureDrawsReachTheLearner) {
+  v1::ExperimentConfig c = Minimal();
+  absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);
+  ASSERT_TRUE(unset.ok()) << unset.status();
+  EXPECT_EQ(unset->value_feature_draw, FeatureDraw::kIid);
+  EXPECT_EQ(unset->embedding_feature_draw, FeatureDraw::kIid);
+  for (int which = 0; which < 2; ++which) {
+    v1::ExperimentConfig one = c;
+    if (which == 0) {
+      one.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+    } else {
+      one.mutable_features()->set_embedding_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+    }
+    absl::StatusOr<LearnerOptions> set = ToLearnerOptions(one);
+    ASSERT_TRUE(set.ok()) << set.status();
+    EXPECT_EQ(set->value_feature_draw, which == 0 ? FeatureDraw::kHaltonPaired : FeatureDraw::kIid);
+    EXPECT_EQ(set->embedding_feature_draw,
+              which == 1 ? FeatureDraw::kHaltonPaired : FeatureDraw::kIid);
+  }
+}
+
+TEST(ExperimentConfigTest, HaltonDrawsNeedFewDims) {
+  // 30 dims with one periodic: V's map has 31 transformed dims, the embedding's 32 with one
+  // action (the limit) and 33 with two.
+  v1::ExperimentConfig c = Minimal();
+  c.mutable_observation()->set_dim(30);
+  c.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+  c.mutable_features()->set_embedding_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok()) << ValidateExperimentConfig(c);
+  c.mutable_action_bounds()->add_low(-1);
+  c.mutable_action_bounds()->add_high(1);
+  EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()),
+              HasSubstr("features.embedding_draw is FEATURE_DRAW_HALTON_PAIRED, which needs at "
+                        "most 32 transformed input dims; this map has 33"));
+}
+
 struct BadCase {
   const char* what;
   void (*mutate)(v1::ExperimentConfig*);
@@ -292,6 +330,16 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
       {"features",
        [](v1::ExperimentConfig* c) { c->mutable_features()->set_policy(100000); },
        "features.policy is 100000"},
+      {"value draw",
+       [](v1::ExperimentConfig* c) {
+         c->mutable_features()->set_value_draw(static_cast<v1::FeatureDraw>(9));
+       },
+       "features.value_draw is 9; unknown"},
+      {"embedding draw",
+       [](v1::ExperimentConfig* c) {
+         c->mutable_features()->set_embedding_draw(static_cast<v1::FeatureDraw>(-1));
+       },
+       "features.embedding_draw is -1; unknown"},
       {"value bandwidths",
        [](v1::ExperimentConfig* c) { c->mutable_hyper()->add_value_bandwidths(1.0); },
        "hyper.value_bandwidths has 1 entries; expected 0 or 2"},
