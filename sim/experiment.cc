@@ -441,7 +441,7 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // V's and the embedding's maps with Halton-paired frequencies, a smaller kernel error at
     // the same L (2026-12-23, eighth session, 10 trials per seed set, same machine): uniform
     // -18.2, -16.8, -18.3, -18.5 on seeds 101, 1 (protocol), 202, 303 against -19.1, -19.3,
-    // -20.6, -18.4 with iid frequencies (over the 40 trials -18.0 against -19.4); down -24.9
+    // -20.6, -18.4 with iid frequencies (over the 40 trials -18.0 against -19.3); down -24.9
     // against -25.3. Reaching is the same with them (0.304 against 0.298), so only the
     // pendulum.
     o.value_feature_draw = FeatureDraw::kHaltonPaired;
