@@ -60,7 +60,7 @@ ABSL_FLAG(std::string, value_feature_draw, "",
           "How V's random Fourier features draw their frequencies (--method=rff): iid (the "
           "paper's: independent Gaussian frequencies and uniform phases) | halton (randomised "
           "quasi-Monte Carlo frequencies in sine/cosine pairs: a smaller kernel error at the same "
-          "L in low dims; at most 32 transformed input dims). Empty: the experiment's default.");
+          "L in low dims; at most 12 transformed input dims). Empty: the experiment's default.");
 ABSL_FLAG(std::string, embedding_feature_draw, "",
           "The same for the embedding's psi(s, a) (as --value_feature_draw). The policy's map "
           "is always iid: workers rebuild it from its seed.");

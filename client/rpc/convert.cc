@@ -46,6 +46,9 @@ absl::StatusOr<ActionBounds> ActionBoundsFromProto(const v1::ActionBounds& in, c
   return b;
 }
 
+// The wire spec has no FeatureDraw: only the policy's map is sent, and it is always kIid
+// (LearnerOptions). A kHaltonPaired map would be rebuilt as kIid by the receiver and refused
+// there, because its fingerprint hashes the draw.
 void FeatureMapSpecToProto(const FeatureMap& map, v1::FeatureMapSpec* out) {
   out->Clear();
   const FeatureMapSpec& spec = map.spec();

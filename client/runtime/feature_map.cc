@@ -43,9 +43,7 @@ class Fnv1a {
   uint64_t hash_ = 0xCBF29CE484222325ULL;
 };
 
-constexpr int kPrimes[kMaxHaltonDims] = {2,  3,  5,  7,  11, 13, 17, 19, 23, 29,  31,
-                                         37, 41, 43, 47, 53, 59, 61, 67, 71, 73,  79,
-                                         83, 89, 97, 101, 103, 107, 109, 113, 127, 131};
+constexpr int kPrimes[kMaxHaltonDims] = {2, 3, 5, 7, 11, 13, 17, 19, 23, 29, 31, 37};
 
 // The radical inverse of i in base p: digits of i mirrored about the radix point, in [0, 1).
 double RadicalInverse(uint64_t i, int p) {
@@ -95,7 +93,7 @@ void DrawHaltonPaired(Rng& rng, Eigen::MatrixXd& omega, Eigen::VectorXd& phase) 
     }
     phase(2 * k) = b;
     if (2 * k + 1 < num) {
-      // cos(z + b + pi/2) = -sin(z + b): the pair's products sum to cos(w^T (x - y)).
+      // cos(z + b + pi/2) = -sin(z + b): the pair's products sum to (2/L) cos(w^T (x - y)).
       const double b2 = b + 0.5 * kPi;
       phase(2 * k + 1) = b2 >= kTwoPi ? b2 - kTwoPi : b2;
     }

@@ -24,13 +24,15 @@ namespace reps {
 //   Frequency k (k = 0 .. ceil(L/2) - 1) is point k + 1 of the Halton sequence in
 //   2 ceil(D~/2) dims (bases the first primes), shifted modulo 1 by one uniform draw per dim
 //   (Cranley and Patterson), mapped to N(0, I) pair by pair with Box-Muller; features 2k and
-//   2k + 1 share it, with phases b_k and b_k + pi/2, so their products sum to cos(w^T(x - y))
-//   with no phase noise. Unbiased like kIid (each frequency is marginally N(0, I)), with a
-//   smaller kernel error at the same L in low dims (Avron et al. 2016, JMLR 17(120); Sutherland
-//   and Schneider 2015). At most kMaxHaltonDims transformed dims: Halton points in higher dims
-//   are poorly spread.
+//   2k + 1 share it, with phases b_k and b_k + pi/2, so their products sum to
+//   (2/L) cos(w^T(x - y)) with no phase noise. Unbiased like kIid (each frequency is
+//   marginally N(0, I)), with a smaller kernel error at the same L in low dims (Avron et al.
+//   2016, JMLR 17(120); Sutherland and Schneider 2015). At most kMaxHaltonDims transformed
+//   dims: Box-Muller pairs neighbouring large primes, whose first few hundred Halton points lie
+//   near lines, and at L = 500 the Gram error measured 0.2-1.0 of iid's at 8 dims, 0.6-1.1 at
+//   16 and 1.3-2.2 at 24-32 (2026-12-23, a review's check).
 enum class FeatureDraw { kIid = 0, kHaltonPaired = 1 };
-constexpr int kMaxHaltonDims = 32;
+constexpr int kMaxHaltonDims = 12;
 
 struct FeatureMapSpec {
   std::vector<bool> periodic;      // per input dim: angle in radians, kernel on (cos, sin)
@@ -54,7 +56,8 @@ class FeatureMap {
   int num_features() const { return spec_.num_features; }
   const FeatureMapSpec& spec() const { return spec_; }
 
-  // Stable 64-bit hash (FNV-1a) of layout, bandwidths, L and seed; identifies the map.
+  // Stable 64-bit hash (FNV-1a) of layout, bandwidths, L, seed and (unless kIid) the draw;
+  // identifies the map.
   uint64_t fingerprint() const { return fingerprint_; }
 
   // Omega: L x transformed_dim() standard-normal draws, before bandwidth scaling.

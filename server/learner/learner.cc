@@ -177,7 +177,12 @@ absl::Status LearnerOptions::Validate() const {
     for (bool p : periodic) value_dims += p ? 2 : 1;
     for (auto [draw, dims, name] :
          {std::tuple{value_feature_draw, value_dims, "value_feature_draw"},
-          std::tuple{embedding_feature_draw, value_dims + action_dim(), "embedding_feature_draw"}}) {
+          std::tuple{embedding_feature_draw, value_dims + action_dim(),
+                     "embedding_feature_draw"}}) {
+      if (draw != FeatureDraw::kIid && draw != FeatureDraw::kHaltonPaired) {
+        return absl::InvalidArgumentError(
+            absl::StrCat(name, " is ", static_cast<int>(draw), "; unknown (0: iid, 1: halton)"));
+      }
       if (draw == FeatureDraw::kHaltonPaired && dims > kMaxHaltonDims) {
         return absl::InvalidArgumentError(absl::StrCat(
             name, " = halton: kHaltonPaired needs at most ", kMaxHaltonDims,

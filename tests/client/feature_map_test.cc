@@ -125,18 +125,20 @@ TEST(FeatureMapTest, InnerProductApproachesKernelLikeInverseSqrtL) {
   EXPECT_LT(errors[2], 0.02);
 }
 
-// Mean absolute error of the feature Gram against the exact kernel over the points' pairs.
+// Mean absolute error of the feature Gram against the exact kernel over the pairs of distinct
+// points (the diagonal is exact for paired features, so it would flatter them).
 double MeanGramError(const FeatureMap& map, const Eigen::MatrixXd& x) {
   const Eigen::MatrixXd z = map.FeaturesBatch(x);
   const Eigen::MatrixXd gram = z * z.transpose();
   double err = 0;
   for (Eigen::Index i = 0; i < x.rows(); ++i) {
     for (Eigen::Index j = 0; j < x.rows(); ++j) {
+      if (i == j) continue;
       err += std::abs(gram(i, j) - ExactKernel(map.spec().periodic, map.spec().bandwidths,
                                                x.row(i).transpose(), x.row(j).transpose()));
     }
   }
-  return err / static_cast<double>(x.rows() * x.rows());
+  return err / static_cast<double>(x.rows() * (x.rows() - 1));
 }
 
 FeatureMap MakeDrawnMap(FeatureDraw draw, int num, uint64_t seed, std::vector<bool> periodic,
@@ -203,12 +205,36 @@ TEST(FeatureMapTest, HaltonPairedApproximatesTheKernelBetterThanIid) {
       halton_large +=
           MeanGramError(MakeDrawnMap(FeatureDraw::kHaltonPaired, 5000, seed, periodic, bw), x);
     }
-    std::printf("dims %zu: mean |gram error| at L=500: iid %.5f, halton %.5f; halton L=5000 %.5f\n",
+    std::printf("%zu input dims: mean |gram error| at L=500: iid %.5f, halton %.5f; "
+                "halton L=5000 %.5f\n",
                 periodic.size(), iid / 5, halton / 5, halton_large / 5);
-    // Measured: 0.54 and 0.70 of iid's error; tenfold L divides it by 4.7 (iid's Monte Carlo
-    // rate would be sqrt(10) = 3.2).
+    // Measured: 0.55 and 0.72 of iid's error; tenfold L divides it by 4.6-4.8 (iid's Monte
+    // Carlo rate would be sqrt(10) = 3.2).
     EXPECT_LT(halton, 0.8 * iid);
     EXPECT_LT(halton_large, 0.3 * halton);
+  }
+}
+
+TEST(FeatureMapTest, HaltonPairedIsUnbiased) {
+  // Over many map seeds the mean of z(x)^T z(y) is the kernel, for an odd L (the last
+  // frequency with one feature) as for an even one: within 4 standard errors of the mean.
+  const std::vector<bool> periodic = {true, false};
+  const std::vector<double> bw = {0.7, 2.0};
+  const Eigen::Vector2d x(0.3, -1.0), y(1.4, 0.5);
+  const double exact = ExactKernel(periodic, bw, x, y);
+  for (int num : {8, 9}) {
+    const int seeds = 4000;
+    double sum = 0, sum2 = 0;
+    for (int s = 0; s < seeds; ++s) {
+      const FeatureMap map = MakeDrawnMap(FeatureDraw::kHaltonPaired, num, 1000 + s, periodic, bw);
+      const double k = map.Features(x).dot(map.Features(y));
+      sum += k;
+      sum2 += k * k;
+    }
+    const double mean = sum / seeds;
+    const double se = std::sqrt((sum2 / seeds - mean * mean) / seeds);
+    EXPECT_NEAR(mean, exact, 4 * se) << "L = " << num << ", s.e. " << se;
+    EXPECT_LT(se, 0.01);
   }
 }
 
@@ -218,12 +244,15 @@ TEST(FeatureMapTest, HaltonPairedLimitsAndFingerprint) {
       MakeDrawnMap(FeatureDraw::kHaltonPaired, 50, 1, {true, false}, {0.7, 2.0});
   EXPECT_EQ(iid.fingerprint(), MakeMap(50, 1).fingerprint());  // kIid's hash is unchanged
   EXPECT_NE(iid.fingerprint(), halton.fingerprint());
-  // 33 transformed dims: one more than the Halton bases.
-  auto wide = FeatureMap::Create({std::vector<bool>(33, false), std::vector<double>(33, 1.0), 10,
-                                  1, FeatureDraw::kHaltonPaired});
+  // 13 transformed dims: one more than the Halton bases (6 periodic dims count twice).
+  std::vector<bool> periodic(7, true);
+  periodic[6] = false;
+  auto wide = FeatureMap::Create(
+      {periodic, std::vector<double>(7, 1.0), 10, 1, FeatureDraw::kHaltonPaired});
   EXPECT_EQ(wide.status().code(), absl::StatusCode::kInvalidArgument);
-  EXPECT_THAT(wide.status().message(), HasSubstr("at most 32 transformed input dims"));
-  EXPECT_TRUE(FeatureMap::Create({std::vector<bool>(32, false), std::vector<double>(32, 1.0), 10,
+  EXPECT_THAT(wide.status().message(), HasSubstr("at most 12 transformed input dims"));
+  EXPECT_THAT(wide.status().message(), HasSubstr("got 13"));
+  EXPECT_TRUE(FeatureMap::Create({std::vector<bool>(12, false), std::vector<double>(12, 1.0), 10,
                                   1, FeatureDraw::kHaltonPaired})
                   .ok());
   auto bad = FeatureMap::Create({{false}, {1.0}, 10, 1, static_cast<FeatureDraw>(7)});

@@ -100,6 +100,11 @@ TEST(ExperimentConfigTest, DeployedConfigsMatchThePaper) {
   // Not the paper's iid frequencies for V and the embedding: reps-experiment's pendulum default.
   EXPECT_EQ(p->value_feature_draw, FeatureDraw::kHaltonPaired);
   EXPECT_EQ(p->embedding_feature_draw, FeatureDraw::kHaltonPaired);
+  absl::StatusOr<v1::ExperimentConfig> down =
+      LoadExperimentConfigFile(dir + "pendulum-down.textproto");
+  ASSERT_TRUE(down.ok()) << down.status();
+  EXPECT_EQ(down->features().value_draw(), v1::FEATURE_DRAW_HALTON_PAIRED);
+  EXPECT_EQ(down->features().embedding_draw(), v1::FEATURE_DRAW_HALTON_PAIRED);
   EXPECT_EQ(pendulum->window_rollouts(), 30u);
   EXPECT_EQ(pendulum->rollouts_per_update(), 10u);
   EXPECT_EQ(pendulum->initial_rollouts(), 30u);
@@ -288,10 +293,10 @@ TEST(ExperimentConfigTest, FeatureDrawsReachTheLearner) {
 }
 
 TEST(ExperimentConfigTest, HaltonDrawsNeedFewDims) {
-  // 30 dims with one periodic: V's map has 31 transformed dims, the embedding's 32 with one
-  // action (the limit) and 33 with two.
+  // 10 dims with one periodic: V's map has 11 transformed dims, the embedding's 12 with one
+  // action (the limit) and 13 with two.
   v1::ExperimentConfig c = Minimal();
-  c.mutable_observation()->set_dim(30);
+  c.mutable_observation()->set_dim(10);
   c.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
   c.mutable_features()->set_embedding_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok()) << ValidateExperimentConfig(c);
@@ -299,7 +304,7 @@ TEST(ExperimentConfigTest, HaltonDrawsNeedFewDims) {
   c.mutable_action_bounds()->add_high(1);
   EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()),
               HasSubstr("features.embedding_draw is FEATURE_DRAW_HALTON_PAIRED, which needs at "
-                        "most 32 transformed input dims; this map has 33"));
+                        "most 12 transformed input dims; this map has 13"));
 }
 
 struct BadCase {

@@ -63,7 +63,7 @@ reps_experiment_refuses(reps_experiment_bad_value_feature_draw "--value_feature_
 # The robot's 601 image numbers are far beyond the Halton bases: refused before any roll-out.
 reps_experiment_refuses(reps_experiment_halton_too_many_dims
   "--env=robot --embedding_feature_draw=halton --iterations=1 --trials=1"
-  "kHaltonPaired needs at most 32 transformed input dims")
+  "kHaltonPaired needs at most 12 transformed input dims")
 # The draws reach the learner: the header names them, and an update runs.
 add_test(NAME reps_experiment_halton_smoke
   COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \

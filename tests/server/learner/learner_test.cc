@@ -125,17 +125,19 @@ TEST(LearnerTest, HaltonDrawsChangeTheLearnersOwnMapsOnly) {
 
 TEST(LearnerTest, RefusesHaltonDrawsBeyondTheirDims) {
   LearnerOptions o = BanditOptions();
-  o.state_dim = 20;
-  o.periodic.assign(20, false);
-  o.periodic[0] = o.periodic[1] = true;  // 22 transformed dims: V fits, with 11 actions not
-  o.action_bounds = {Eigen::VectorXd::Constant(11, -5), Eigen::VectorXd::Constant(11, 5)};
+  o.state_dim = 4;
+  o.periodic = {true, true, false, false};  // 6 transformed dims: V fits, with 7 actions not
+  o.action_bounds = {Eigen::VectorXd::Constant(7, -5), Eigen::VectorXd::Constant(7, 5)};
   o.value_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_TRUE(o.Validate().ok()) << o.Validate();
   o.embedding_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_THAT(Message(o.Validate()),
-              HasSubstr("embedding_feature_draw = halton: kHaltonPaired needs at most 32 "
+              HasSubstr("embedding_feature_draw = halton: kHaltonPaired needs at most 12 "
                         "transformed input dims (one per non-periodic dim, two per periodic "
-                        "dim), got 33"));
+                        "dim), got 13"));
+  o.embedding_feature_draw = FeatureDraw::kIid;
+  o.value_feature_draw = static_cast<FeatureDraw>(7);
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("value_feature_draw is 7; unknown"));
 }
 
 TEST(LearnerTest, FitsThePolicyToTheGaussianDrawsNotTheClippedActions) {
