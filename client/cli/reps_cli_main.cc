@@ -204,12 +204,21 @@ int ExperimentsCreate(LearnerClient& client) {
   }
   absl::StatusOr<v1::CreateExperimentResponse> r = client.CreateExperiment(config);
   if (!r.ok()) return Fail(r.status());
-  std::printf("%s experiment '%s' (%u observation dims, %d action dims; features %u/%u/%u; "
+  // Named only where a learner map's frequencies are not the paper's iid ones.
+  const v1::FeatureCounts& f = r->config().features();
+  const bool halton_v = f.value_draw() == v1::FEATURE_DRAW_HALTON_PAIRED;
+  const bool halton_e = f.embedding_draw() == v1::FEATURE_DRAW_HALTON_PAIRED;
+  const std::string draws =
+      !halton_v && !halton_e ? std::string()
+      : absl::StrCat(", ", halton_v && halton_e ? "V's and the embedding's"
+                           : halton_v           ? "V's"
+                                                : "the embedding's",
+                     " frequencies Halton-paired");
+  std::printf("%s experiment '%s' (%u observation dims, %d action dims; features %u/%u/%u%s; "
               "first update after %u roll-outs, then every %u on the newest %u)\n",
               r->created() ? "created" : "unchanged: identical existing", r->config().name().c_str(),
               r->config().observation().dim(), r->config().action_bounds().low_size(),
-              r->config().features().value(), r->config().features().embedding(),
-              r->config().features().policy(), r->config().initial_rollouts(),
+              f.value(), f.embedding(), f.policy(), draws.c_str(), r->config().initial_rollouts(),
               r->config().rollouts_per_update(), r->config().window_rollouts());
   return 0;
 }

@@ -287,8 +287,17 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
                                dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("created experiment 'cli'"));
+  EXPECT_THAT(r.out, Not(HasSubstr("Halton")));  // iid maps: nothing to say
   r = RunCommand(Cli(a, {"experiments", "create", absl::StrCat("--config=", config)}), dir.path());
   EXPECT_THAT(r.out, HasSubstr("unchanged"));
+  v1::ExperimentConfig halton = SmallConfig("cli-halton", 4, 2, 4);
+  halton.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+  r = RunCommand(Cli(a, {"experiments", "create",
+                         absl::StrCat("--config=", WriteConfig(dir, halton))}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("created experiment 'cli-halton'"));
+  EXPECT_THAT(r.out, HasSubstr("features 20/20/20, V's frequencies Halton-paired;"));
 
   r = RunCommand(Cli(a, {"experiments", "list"}), dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
