@@ -133,9 +133,9 @@ ABSL_FLAG(std::string, value_cv, "td",
           "The held-out criterion of V's bandwidth search (two folds by roll-out by default): "
           "td (Sec. 2.6: mean squared TD error with V at the observed s') | td-predicted (with the "
           "embedding's E[V(s') | s, a] instead) | dual (the dual g of Eq. 11 at the training "
-          "fold's eta and alpha on the held-out Bellman errors) | returns (a least-squares fit of V's "
-          "basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd (the "
-          "LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
+          "fold's eta and alpha on the held-out Bellman errors) | returns (a least-squares fit of "
+          "V's basis to the Monte-Carlo returns to the reset, its held-out squared error) | lstd "
+          "(the LSTD fixed point of V's basis on the training fold, its held-out mean squared TD "
           "error) | td-abs (td's TD error, its mean absolute value).");
 ABSL_FLAG(std::string, transition_model, "embedding",
           "The expected next value in the Bellman errors: embedding (Eq. 9-10, the paper's "
