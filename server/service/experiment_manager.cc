@@ -846,7 +846,10 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
     absl::MutexLock lock(&mu_);
     auto it = experiments_.find(config.name());
     if (it != experiments_.end()) {
-      if (google::protobuf::util::MessageDifferencer::Equals(it->second->config(), config)) {
+      // The stored config had the defaults of its day filled in; fields added since are unset
+      // in it, so it is compared with today's defaults filled in too.
+      if (google::protobuf::util::MessageDifferencer::Equals(WithDefaults(it->second->config()),
+                                                             config)) {
         v1::CreateExperimentResponse resp;
         *resp.mutable_config() = config;
         resp.set_created(false);

@@ -16,6 +16,7 @@ namespace {
 
 using ::testing::HasSubstr;
 using testing_util::FakeFactory;
+using testing_util::ExploratoryPolicyProto;
 using testing_util::FakeLearnerState;
 using testing_util::MakeRolloutProto;
 using testing_util::SmallConfig;
@@ -427,6 +428,24 @@ TEST_F(ExperimentManagerTest, CreateIsIdempotentForTheSameConfigOnly) {
   auto too_big = manager_->CreateExperiment(huge);
   EXPECT_THAT(std::string(too_big.status().message()), HasSubstr("over the server's message limit"));
   EXPECT_EQ(manager_->num_experiments(), 1);
+}
+
+TEST_F(ExperimentManagerTest, CreateMatchesAConfigStoredBeforeNewerFieldsExisted) {
+  // A server before 2026-12-23 stored configs without features.value_draw / embedding_draw
+  // (WithDefaults fills them in now). Creating the same experiment from the same file again must
+  // find it unchanged, not "a different config"; a real difference is still refused.
+  v1::ExperimentConfig old = WithDefaults(SmallConfig("old"));
+  old.mutable_features()->clear_value_draw();
+  old.mutable_features()->clear_embedding_draw();
+  ASSERT_TRUE(store_->CreateExperiment(old, ExploratoryPolicyProto("old", 2, 1.0), 1).ok());
+  Close();
+  Open();
+  auto again = manager_->CreateExperiment(SmallConfig("old"));
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_FALSE(again->created());
+  v1::ExperimentConfig other = SmallConfig("old");
+  other.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+  EXPECT_EQ(manager_->CreateExperiment(other).status().code(), absl::StatusCode::kAlreadyExists);
 }
 
 TEST_F(ExperimentManagerTest, ShutdownAbandonsAnUpdateThatDoesNotFinishInTime) {
