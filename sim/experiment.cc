@@ -438,14 +438,12 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // (noise sd 6-7 at iteration 20 instead of 12-16). Without the window's range the in-sample
     // noise was no gain here (STUDIES).
     o.policy_noise_in_sample = true;
-    // V's and the embedding's maps with Halton-paired frequencies, a smaller kernel error at
-    // the same L (2026-12-23, eighth session, 10 trials per seed set, same machine): uniform
-    // -18.2, -16.8, -18.3, -18.5 on seeds 101, 1 (protocol), 202, 303 against -19.1, -19.3,
-    // -20.6, -18.4 with iid frequencies (over the 40 trials -18.0 against -19.3); down -24.9
-    // against -25.3. Reaching is the same with them (0.304 against 0.298), so only the
-    // pendulum.
-    o.value_feature_draw = FeatureDraw::kHaltonPaired;
-    o.embedding_feature_draw = FeatureDraw::kHaltonPaired;
+    // V's and the embedding's maps stay iid (the paper's draw). Halton-paired frequencies
+    // (FeatureDraw::kHaltonPaired) have a smaller kernel error at the same L but learned no
+    // measurably better (2026-12-23, eighth session, 10 trials on each of six seed sets, same
+    // machine): uniform -18.5 against -19.2 over the 60 trials (difference 0.6, standard error
+    // 0.9), and on the three sets run after the first three -19.3 against -18.7. README,
+    // results/STUDIES.md.
   }
   if (env.name() == "reaching") {
     // The policy's noise by in-sample weighted ML (2026-12-22, 10 trials on each of three seed

@@ -97,10 +97,8 @@ struct ExperimentOptions {
 //   pendulum  L = 500 for V, psi and the policy, eps = 0.5, gamma from the environment,
 //             theta periodic, every hyper-parameter searched (Sec. 2.6), V's range around each
 //             window's medians (value_range_from_window), the policy's noise then set in
-//             sample (policy_noise_in_sample), V's and the embedding's maps with
-//             Halton-paired frequencies (value/embedding_feature_draw; the policy's iid),
-//             exploration 30 Nm: white noise from `uniform`, held for 6 steps
-//             (DefaultExplorationHold) from `down`.
+//             sample (policy_noise_in_sample), exploration 30 Nm: white noise from `uniform`,
+//             held for 6 steps (DefaultExplorationHold) from `down`.
 //   reaching  L = 500, eps = 0.5, both angles periodic, searched hyper-parameters, the
 //             policy's noise then set in sample (policy_noise_in_sample), exploration
 //             25 rad/s^2 (half the bound).

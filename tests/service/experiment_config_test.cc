@@ -97,14 +97,9 @@ TEST(ExperimentConfigTest, DeployedConfigsMatchThePaper) {
   EXPECT_DOUBLE_EQ(p->gamma, 0.98);
   EXPECT_DOUBLE_EQ(p->epsilon, 0.5);
   EXPECT_EQ(p->num_features_policy, 500);
-  // Not the paper's iid frequencies for V and the embedding: reps-experiment's pendulum default.
-  EXPECT_EQ(p->value_feature_draw, FeatureDraw::kHaltonPaired);
-  EXPECT_EQ(p->embedding_feature_draw, FeatureDraw::kHaltonPaired);
-  absl::StatusOr<v1::ExperimentConfig> down =
-      LoadExperimentConfigFile(dir + "pendulum-down.textproto");
-  ASSERT_TRUE(down.ok()) << down.status();
-  EXPECT_EQ(down->features().value_draw(), v1::FEATURE_DRAW_HALTON_PAIRED);
-  EXPECT_EQ(down->features().embedding_draw(), v1::FEATURE_DRAW_HALTON_PAIRED);
+  // The paper's iid frequencies (Halton-paired ones measured no better, README).
+  EXPECT_EQ(p->value_feature_draw, FeatureDraw::kIid);
+  EXPECT_EQ(p->embedding_feature_draw, FeatureDraw::kIid);
   EXPECT_EQ(pendulum->window_rollouts(), 30u);
   EXPECT_EQ(pendulum->rollouts_per_update(), 10u);
   EXPECT_EQ(pendulum->initial_rollouts(), 30u);
