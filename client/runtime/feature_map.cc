@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "client/runtime/det_math.h"
 #include "client/runtime/rng.h"
+#include "client/runtime/status_macros.h"
 
 namespace reps {
 namespace {
@@ -118,6 +119,20 @@ uint64_t Fingerprint(const FeatureMapSpec& spec) {
 
 }  // namespace
 
+int TransformedDim(const std::vector<bool>& periodic) {
+  int dims = 0;
+  for (bool p : periodic) dims += p ? 2 : 1;
+  return dims;
+}
+
+absl::Status CheckHaltonDims(int transformed_dims, const std::string& field) {
+  if (transformed_dims <= kMaxHaltonDims) return absl::OkStatus();
+  return absl::InvalidArgumentError(absl::StrCat(
+      field, "kHaltonPaired needs at most ", kMaxHaltonDims,
+      " transformed input dims (one per non-periodic dim, two per periodic dim), got ",
+      transformed_dims));
+}
+
 absl::Status ValidateBandwidths(const std::vector<double>& bandwidths, int input_dim,
                                 const char* field) {
   if (static_cast<int>(bandwidths.size()) != input_dim) {
@@ -161,10 +176,8 @@ absl::StatusOr<FeatureMap> FeatureMap::Create(FeatureMapSpec spec) {
   }
   const int num = map.spec_.num_features;
   const int tdim = static_cast<int>(map.source_.size());
-  if (map.spec_.draw == FeatureDraw::kHaltonPaired && tdim > kMaxHaltonDims) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "FeatureMapSpec.draw: kHaltonPaired needs at most ", kMaxHaltonDims,
-        " transformed input dims (one per non-periodic dim, two per periodic dim), got ", tdim));
+  if (map.spec_.draw == FeatureDraw::kHaltonPaired) {
+    RETURN_IF_ERROR(CheckHaltonDims(tdim, "FeatureMapSpec.draw: "));
   }
   Rng rng(map.spec_.seed);
   map.omega_.resize(num, tdim);

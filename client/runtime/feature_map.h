@@ -8,6 +8,7 @@
 #define REPS_CLIENT_RUNTIME_FEATURE_MAP_H_
 
 #include <cstdint>
+#include <string>
 #include <vector>
 
 #include "Eigen/Core"
@@ -96,6 +97,13 @@ class FeatureMap {
   double amplitude_ = 0.0;
   uint64_t fingerprint_ = 0;
 };
+
+// Dims of the transformed input of a layout: one per non-periodic dim, two per periodic dim.
+int TransformedDim(const std::vector<bool>& periodic);
+
+// OK if a kHaltonPaired map fits `transformed_dims` (at most kMaxHaltonDims); else
+// INVALID_ARGUMENT: `field` followed by "kHaltonPaired needs at most ..., got N".
+absl::Status CheckHaltonDims(int transformed_dims, const std::string& field);
 
 // Validates a bandwidth vector against a layout: one positive finite value per dim.
 absl::Status ValidateBandwidths(const std::vector<double>& bandwidths, int input_dim,

@@ -3,12 +3,12 @@
 #include <algorithm>
 #include <cmath>
 
+#include "client/runtime/feature_map.h"
+
 namespace reps {
 
 Eigen::MatrixXd ScaledInputs(const KernelSpec& spec, const Eigen::Ref<const Eigen::MatrixXd>& x) {
-  int tdim = 0;
-  for (bool p : spec.periodic) tdim += p ? 2 : 1;
-  Eigen::MatrixXd u(x.rows(), tdim);
+  Eigen::MatrixXd u(x.rows(), TransformedDim(spec.periodic));
   int j = 0;
   for (std::size_t d = 0; d < spec.periodic.size(); ++d) {
     const double inv = 1.0 / spec.bandwidths[d];

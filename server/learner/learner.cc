@@ -171,10 +171,8 @@ absl::Status LearnerOptions::Validate() const {
             absl::StrCat(name, " must be in [1, 100000], got ", value));
       }
     }
-    // V's map sees the state, the embedding's the state and the action (FeatureMap's
-    // transformed dims: two per periodic dim).
-    int value_dims = 0;
-    for (bool p : periodic) value_dims += p ? 2 : 1;
+    // V's map sees the state, the embedding's the state and the action.
+    const int value_dims = TransformedDim(periodic);
     for (auto [draw, dims, name] :
          {std::tuple{value_feature_draw, value_dims, "value_feature_draw"},
           std::tuple{embedding_feature_draw, value_dims + action_dim(),
@@ -183,11 +181,8 @@ absl::Status LearnerOptions::Validate() const {
         return absl::InvalidArgumentError(
             absl::StrCat(name, " is ", static_cast<int>(draw), "; unknown (0: iid, 1: halton)"));
       }
-      if (draw == FeatureDraw::kHaltonPaired && dims > kMaxHaltonDims) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            name, " = halton: kHaltonPaired needs at most ", kMaxHaltonDims,
-            " transformed input dims (one per non-periodic dim, two per periodic dim), got ",
-            dims));
+      if (draw == FeatureDraw::kHaltonPaired) {
+        RETURN_IF_ERROR(CheckHaltonDims(dims, absl::StrCat(name, " = halton: ")));
       }
     }
   }
