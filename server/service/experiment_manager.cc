@@ -780,6 +780,9 @@ absl::StatusOr<std::unique_ptr<ExperimentManager>> ExperimentManager::Create(
       new ExperimentManager(std::move(options), std::move(store), std::move(factory)));
   ASSIGN_OR_RETURN(std::vector<StoredExperiment> stored, m->store_->ListExperiments());
   for (StoredExperiment& e : stored) {
+    // Stored with the defaults of its day filled in; fields added since are unset in it, so
+    // today's defaults fill them (every reader, and CreateExperiment's comparison, sees them).
+    e.config = WithDefaults(std::move(e.config));
     const int window = static_cast<int>(e.config.window_rollouts());
     ASSIGN_OR_RETURN(ExperimentState st,
                      m->store_->LoadState(e.experiment_id, window, m->options_.max_workers_tracked));
@@ -846,10 +849,7 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
     absl::MutexLock lock(&mu_);
     auto it = experiments_.find(config.name());
     if (it != experiments_.end()) {
-      // The stored config had the defaults of its day filled in; fields added since are unset
-      // in it, so it is compared with today's defaults filled in too.
-      if (google::protobuf::util::MessageDifferencer::Equals(WithDefaults(it->second->config()),
-                                                             config)) {
+      if (google::protobuf::util::MessageDifferencer::Equals(it->second->config(), config)) {
         v1::CreateExperimentResponse resp;
         *resp.mutable_config() = config;
         resp.set_created(false);

@@ -440,6 +440,9 @@ TEST_F(ExperimentManagerTest, CreateMatchesAConfigStoredBeforeNewerFieldsExisted
   ASSERT_TRUE(store_->CreateExperiment(old, ExploratoryPolicyProto("old", 2, 1.0), 1).ok());
   Close();
   Open();
+  auto loaded = manager_->GetExperiment("old");
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->config().features().value_draw(), v1::FEATURE_DRAW_IID);  // filled at load
   auto again = manager_->CreateExperiment(SmallConfig("old"));
   ASSERT_TRUE(again.ok()) << again.status();
   EXPECT_FALSE(again->created());
