@@ -9,6 +9,15 @@ reps_add_test(reps_service_unit_test
 target_include_directories(reps_service_unit_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_unit_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+# The deployed configs against reps-experiment's per-environment defaults (links the offline
+# experiment library too: it is what the README's results are measured with).
+reps_add_test(reps_deployed_configs_test
+  SOURCES deployed_configs_test.cc
+  LIBS reps_service reps_experiment
+  LABELS service)
+target_include_directories(reps_deployed_configs_test PRIVATE ${PROJECT_SOURCE_DIR})
+target_compile_definitions(reps_deployed_configs_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+
 reps_add_test(reps_service_grpc_test
   SOURCES learner_service_test.cc
   LIBS reps_service

@@ -62,7 +62,9 @@ TEST(ExperimentConfigTest, EveryDeployedConfigParsesAndValidates) {
   }
 }
 
-// The demo's config is the paper's pendulum with V's bandwidths fixed, nothing else changed.
+// The demo's config is the paper's pendulum with V's bandwidths fixed; nothing else changed but
+// the hyper block, which drops pendulum.textproto's two settings for V's search and the noise
+// (in-sample noise was measured as a gain only with V searched in the window's range, README).
 TEST(ExperimentConfigTest, TheDemoPendulumDiffersOnlyInTheValueBandwidths) {
   const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments/";
   absl::StatusOr<v1::ExperimentConfig> paper = LoadExperimentConfigFile(dir + "pendulum.textproto");
@@ -77,6 +79,11 @@ TEST(ExperimentConfigTest, TheDemoPendulumDiffersOnlyInTheValueBandwidths) {
   EXPECT_FALSE(d->optimize_value_bandwidths);
   EXPECT_TRUE(d->optimize_embedding);
   EXPECT_TRUE(d->optimize_policy);
+  EXPECT_FALSE(d->policy_noise_in_sample);
+  absl::StatusOr<LearnerOptions> p = ToLearnerOptions(*paper);
+  ASSERT_TRUE(p.ok()) << p.status();
+  EXPECT_TRUE(p->policy_noise_in_sample);
+  EXPECT_TRUE(p->value_range_from_window);
   v1::ExperimentConfig a = *paper, b = *demo;
   a.clear_hyper();
   b.clear_hyper();
