@@ -45,10 +45,12 @@ ABSL_FLAG(std::string, eval_init, "",
           "--eval_init=down, or --init=joints::spread --eval_init=joints. Empty: --init.");
 ABSL_FLAG(std::string, method, "rff",
           "rff: random Fourier features (Sec. 2.7) | exact: exact kernels (Sec. 2.2-2.5, "
-          "O(n^3) in the window's transitions, slow).");
+          "O(n^3) in the window's transitions, slow) | rff-exact-dual: the Sec. 2.6 searches "
+          "and the policy on random features, the update's own dual on exact kernels (one "
+          "O(n^3) build per update; LearnerMethod::kFeaturesExactDual).");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
-          "embedding's psi(s, a), the policy). Used by --method=rff.");
+          "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual.");
 ABSL_FLAG(int, value_features, 0,
           "L of V's map alone, where it should differ from --features (a diagnostic: what "
           "each map's rank costs); 0: --features.");
@@ -426,9 +428,11 @@ int Run() {
     o.learner.method = LearnerMethod::kFeatures;
   } else if (method == "exact") {
     o.learner.method = LearnerMethod::kExact;
+  } else if (method == "rff-exact-dual") {
+    o.learner.method = LearnerMethod::kFeaturesExactDual;
   } else {
-    return Fail(absl::InvalidArgumentError(
-        absl::StrCat("--method '", method, "' is not valid; valid: rff, exact")));
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--method '", method, "' is not valid; valid: rff, exact, rff-exact-dual")));
   }
   // Each map's L: its own flag (a diagnostic) where set, else --features; the learner
   // range-checks every count.
@@ -560,7 +564,7 @@ int Run() {
   // " L=500", or each map's count where --value/embedding/policy_features set them apart.
   const LearnerOptions& lo = o.learner;
   const std::string features_text =
-      method != "rff" ? std::string()
+      method == "exact" ? std::string()
       : lo.num_features_value == lo.num_features_embedding &&
               lo.num_features_embedding == lo.num_features_policy
           ? absl::StrCat(" L=", lo.num_features_value)
@@ -570,7 +574,7 @@ int Run() {
   const bool halton_value = lo.value_feature_draw == FeatureDraw::kHaltonPaired;
   const bool halton_embedding = lo.embedding_feature_draw == FeatureDraw::kHaltonPaired;
   const std::string draw_text =
-      method != "rff" || !(halton_value || halton_embedding) ? std::string()
+      method == "exact" || !(halton_value || halton_embedding) ? std::string()
       : absl::StrCat(" (Halton-paired frequencies: ",
                      halton_value && halton_embedding ? "V and embedding"
                      : halton_value                   ? "V"

@@ -162,7 +162,16 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
   }
-  if (method == LearnerMethod::kFeatures) {
+  if (method != LearnerMethod::kFeatures && method != LearnerMethod::kExact &&
+      method != LearnerMethod::kFeaturesExactDual) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("method ", static_cast<int>(method), " is unknown"));
+  }
+  if (method == LearnerMethod::kFeaturesExactDual && pca) {
+    return absl::InvalidArgumentError(
+        "method = rff-exact-dual needs pca off (the exact kernels have no PCA projection)");
+  }
+  if (method != LearnerMethod::kExact) {
     for (auto [value, name] : {std::pair{num_features_value, "num_features_value"},
                                std::pair{num_features_embedding, "num_features_embedding"},
                                std::pair{num_features_policy, "num_features_policy"}}) {
@@ -288,7 +297,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.draw_embedding = o.embedding_feature_draw;
   ps.dual = o.dual;
   auto make_path = [&o](const PathSettings& s) {
-    return o.method == LearnerMethod::kFeatures ? MakeFeaturePath(s) : MakeKernelPath(s);
+    return o.method == LearnerMethod::kExact ? MakeKernelPath(s) : MakeFeaturePath(s);
   };
   const std::unique_ptr<LearnerPath> path = make_path(ps);
 
@@ -459,6 +468,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     PathSettings us = ps;
     us.value_basis_ratio = o.update_value_basis_ratio;
     update_path = make_path(us);
+  }
+  if (o.method == LearnerMethod::kFeaturesExactDual) {
+    PathSettings us = ps;
+    if (o.update_value_basis_ratio > 0.0) us.value_basis_ratio = o.update_value_basis_ratio;
+    update_path = MakeKernelPath(us);
   }
   ASSIGN_OR_RETURN(Design design, (update_path ? update_path : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);

@@ -27,6 +27,12 @@ namespace reps {
 enum class LearnerMethod {
   kFeatures,  // random Fourier features throughout (Sec. 2.7); what the service ships
   kExact,     // exact kernels (Sec. 2.2-2.5), O(n^3): the reference and the small-n path
+  // Random features for the Sec. 2.6 searches and the policy (so the policy is the feature
+  // policy workers run), exact kernels for the update's own dual: V's basis the kernel
+  // functions at the window's states and the embedding's exact conditional operator (Eq.
+  // 9-14), one O(n^3) build per update instead of one per search evaluation. Should the dual
+  // be infeasible there, the update falls back to the features' design with the search's cut.
+  kFeaturesExactDual,
 };
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual

@@ -295,6 +295,11 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
     }
   }
   RETURN_IF_ERROR(ValidateHyper(c));
+  if (c.method() == v1::METHOD_FEATURES_EXACT_DUAL && c.pca().enabled()) {
+    return Invalid(
+        "method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false (the exact kernels "
+        "have no PCA projection)");
+  }
   if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() <= 1.0)) {
     return Invalid(absl::StrCat("pca.min_ratio is ", c.pca().min_ratio(),
                                 "; expected a value in (0, 1]"));
@@ -428,7 +433,9 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.periodic = PeriodicDims(c);
   o.bandwidth_groups = BandwidthGroups(c);
   o.action_bounds = ConfigActionBounds(c);
-  o.method = c.method() == v1::METHOD_EXACT ? LearnerMethod::kExact : LearnerMethod::kFeatures;
+  o.method = c.method() == v1::METHOD_EXACT                ? LearnerMethod::kExact
+             : c.method() == v1::METHOD_FEATURES_EXACT_DUAL ? LearnerMethod::kFeaturesExactDual
+                                                            : LearnerMethod::kFeatures;
   o.transition_model = c.transition_model() == v1::TRANSITION_MODEL_SAMPLES
                            ? TransitionModel::kSamples
                            : TransitionModel::kEmbedding;

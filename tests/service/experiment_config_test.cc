@@ -273,6 +273,27 @@ TEST(ExperimentConfigTest, TransitionModelReachesTheLearner) {
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
 }
 
+TEST(ExperimentConfigTest, MethodsReachTheLearner) {
+  v1::ExperimentConfig c = Minimal();
+  for (const auto& [method, expected] :
+       {std::pair{v1::METHOD_UNSPECIFIED, LearnerMethod::kFeatures},
+        std::pair{v1::METHOD_FOURIER_FEATURES, LearnerMethod::kFeatures},
+        std::pair{v1::METHOD_EXACT, LearnerMethod::kExact},
+        std::pair{v1::METHOD_FEATURES_EXACT_DUAL, LearnerMethod::kFeaturesExactDual}}) {
+    c.set_method(method);
+    absl::StatusOr<LearnerOptions> o = ToLearnerOptions(c);
+    ASSERT_TRUE(o.ok()) << o.status();
+    EXPECT_EQ(o->method, expected) << v1::Method_Name(method);
+    EXPECT_TRUE(ValidateExperimentConfig(c).ok()) << v1::Method_Name(method);
+  }
+  c.set_method(v1::METHOD_FEATURES_EXACT_DUAL);
+  c.mutable_pca()->set_enabled(true);
+  const absl::Status st = ValidateExperimentConfig(c);
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()),
+              HasSubstr("method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false"));
+}
+
 TEST(ExperimentConfigTest, FeatureDrawsReachTheLearner) {
   v1::ExperimentConfig c = Minimal();
   absl::StatusOr<LearnerOptions> unset = ToLearnerOptions(c);

@@ -72,6 +72,15 @@ echo \"exit=$?\"")
 set_tests_properties(reps_experiment_halton_smoke PROPERTIES LABELS experiment
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
   "rff L=40 .Halton-paired frequencies: V and embedding.*trial 0 iter 1/1: .*exit=0")
+# --method=rff-exact-dual: one update of a tiny run, named in the header; a bad method is refused.
+add_test(NAME reps_experiment_rff_exact_dual_smoke
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \
+--features=40 --method=rff-exact-dual --eval_rollouts=5; echo \"exit=$?\"")
+set_tests_properties(reps_experiment_rff_exact_dual_smoke PROPERTIES LABELS experiment
+  TIMEOUT 120 PASS_REGULAR_EXPRESSION
+  "rff-exact-dual L=40, .*trial 0 iter 1/1: .*kl 0[.][0-9]+.*exit=0")
+reps_experiment_refuses(reps_experiment_bad_method "--method=kernel"
+  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual")
 set(samples_smoke_regex
   "embedding none .samples: the observed successors.*trial 0 iter 2/2: .*kl 0[.][0-9]+"
   ".* 2 updates, 0 with an infeasible dual.*exit=0")

@@ -231,6 +231,54 @@ TEST(LearnerTest, ExactPathGivesAKernelPolicyAndNoFeaturePolicy) {
   EXPECT_NEAR(result->diagnostics.dual.kl, 0.5, 0.05);
 }
 
+TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
+  // kFeaturesExactDual: the update's dual is the exact method's (bit for bit, with the same
+  // hyper-parameters), the searches are the features' (the same choices as kFeatures), and
+  // the policy is a feature policy fitted to the exact dual's weights.
+  const auto window = testing::PendulumRollouts(12, 5, 0.95, 60);
+  for (const bool search : {false, true}) {
+    SCOPED_TRACE(search ? "searched" : "fixed hyper-parameters");
+    LearnerOptions o = PendulumLikeOptions(40, search);
+    o.optimize_policy = false;  // the policy search depends on the weights, which differ
+    o.method = LearnerMethod::kFeatures;
+    auto features = Learner::Create(o);
+    o.method = LearnerMethod::kExact;
+    auto exact = Learner::Create(o);
+    o.method = LearnerMethod::kFeaturesExactDual;
+    auto mixed = Learner::Create(o);
+    ASSERT_TRUE(features.ok() && exact.ok() && mixed.ok()) << mixed.status();
+    auto rf = features->Update(window), re = exact->Update(window), rm = mixed->Update(window);
+    ASSERT_TRUE(rf.ok() && re.ok() && rm.ok()) << rm.status();
+    ASSERT_TRUE(rm->diagnostics.dual.feasible) << rm->diagnostics.dual.message;
+    EXPECT_EQ(rm->diagnostics.hyper.value_bandwidths, rf->diagnostics.hyper.value_bandwidths);
+    EXPECT_EQ(rm->diagnostics.hyper.action_bandwidths, rf->diagnostics.hyper.action_bandwidths);
+    EXPECT_EQ(rm->diagnostics.hyper.embedding_regularizer,
+              rf->diagnostics.hyper.embedding_regularizer);
+    if (!search) {
+      EXPECT_EQ(rm->diagnostics.dual_dimension, re->diagnostics.dual_dimension);
+      EXPECT_EQ(rm->diagnostics.dual.eta, re->diagnostics.dual.eta);
+      EXPECT_EQ(rm->weights, re->weights);
+    }
+    EXPECT_NE(rm->diagnostics.dual.eta, rf->diagnostics.dual.eta);
+    ASSERT_TRUE(rm->feature_policy.has_value());
+    EXPECT_FALSE(re->feature_policy.has_value());
+    ASSERT_TRUE(rf->feature_policy.has_value());
+    // The same policy map (seed, bandwidths), other weights.
+    EXPECT_EQ(rm->feature_policy->features().fingerprint(),
+              rf->feature_policy->features().fingerprint());
+    EXPECT_NE(rm->feature_policy->mean_weights(), rf->feature_policy->mean_weights());
+  }
+  LearnerOptions bad = PendulumLikeOptions(40, false);
+  bad.method = LearnerMethod::kFeaturesExactDual;
+  bad.pca = true;
+  absl::Status st = bad.Validate();
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(Message(st), HasSubstr("rff-exact-dual needs pca off"));
+  bad.pca = false;
+  bad.method = static_cast<LearnerMethod>(7);
+  EXPECT_THAT(Message(bad.Validate()), HasSubstr("method 7 is unknown"));
+}
+
 TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
   const auto window = testing::PendulumRollouts(12, 6, 0.95, 60);
   LearnerOptions o = PendulumLikeOptions(150, false);
