@@ -19,7 +19,9 @@
 #   --skip-setup     do not run deploy/setup.sh (use the binaries in build/ or $REPS_BUILD_DIR)
 #   --config FILE    the pendulum experiment config (default deploy/experiments/pendulum-demo.textproto:
 #                    V's bandwidths fixed, the rest searched; deploy/experiments/pendulum.textproto
-#                    searches everything and swings up less reliably, see the README)
+#                    searches everything and swings up less reliably, see the README;
+#                    pendulum-exact-dual.textproto searches everything with the dual on exact
+#                    kernels). Any experiment name: the workers are told --env=pendulum.
 # Output: DIR/learning_curve.png, DIR/learning_curve.csv, DIR/server.log, DIR/sim.log,
 # DIR/evaluation.txt. Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
 set -euo pipefail
@@ -40,7 +42,7 @@ while [[ $# -gt 0 ]]; do
     --max-seconds) max_seconds="$2"; shift 2 ;;
     --skip-setup) skip_setup=1; shift ;;
     --config) config="$2"; shift 2 ;;
-    -h|--help) sed -n '2,24p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,26p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -136,8 +138,8 @@ say "running $workers simulator workers until iteration $iterations (reps-sim; p
 learn_start=$SECONDS
 # reps-sim runs in its own process group like the server (the traps stop it cleanly); its
 # progress is shown by tail. `wait` lets INT/TERM traps run at once.
-start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --workers="$workers" \
-  --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10
+start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --env=pendulum \
+  --workers="$workers" --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10
 sim_pid=$bg_pid
 tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
 tail_pid=$!
@@ -156,7 +158,7 @@ say "learning curve (reps-cli curve)"
 "$cli" --server="$address" curve --experiment="$experiment" --format=csv > "$out/learning_curve.csv"
 
 say "evaluating the final policy's mean from hanging at rest (reps-sim --evaluate)"
-"$sim" --server="$address" --experiment="$experiment" --evaluate | tee "$out/evaluation.txt"
+"$sim" --server="$address" --experiment="$experiment" --env=pendulum --evaluate | tee "$out/evaluation.txt"
 
 iter_done=$(($(wc -l < "$out/learning_curve.csv") - 1))
 rollouts="$("$cli" --server="$address" status --experiment="$experiment" |

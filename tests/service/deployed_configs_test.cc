@@ -26,6 +26,9 @@ struct Deployed {
   // The Sec. 3.1 schedule (initial roll-outs, roll-outs per update, window) when the config
   // follows another measured row than reps-experiment's default one; 0: the default's.
   int initial_rollouts = 0, rollouts_per_update = 0, window_rollouts = 0;
+  // reps-experiment's --method and --policy_features where the config is not the default run.
+  LearnerMethod method = LearnerMethod::kFeatures;
+  int policy_features = 0;  // 0: the default's
 };
 
 void PrintTo(const Deployed& d, std::ostream* os) { *os << d.file; }
@@ -41,7 +44,9 @@ TEST_P(DeployedConfigTest, AsksTheLearnerForTheOfflineExperimentsSettings) {
   ASSERT_TRUE(service.ok()) << service.status();
   absl::StatusOr<ExperimentOptions> offline_experiment = DefaultExperimentOptions(d.env, d.init);
   ASSERT_TRUE(offline_experiment.ok()) << offline_experiment.status();
-  const LearnerOptions& offline = offline_experiment->learner;
+  LearnerOptions& offline = offline_experiment->learner;
+  offline.method = d.method;
+  if (d.policy_features > 0) offline.num_features_policy = d.policy_features;
   const LearnerOptions& s = *service;
 
   EXPECT_EQ(s.state_dim, offline.state_dim);
@@ -97,6 +102,8 @@ INSTANTIATE_TEST_SUITE_P(
     Deploy, DeployedConfigTest,
     ::testing::Values(Deployed{"pendulum.textproto", "pendulum", "uniform"},
                       Deployed{"pendulum-down.textproto", "pendulum", "down"},
+                      Deployed{"pendulum-exact-dual.textproto", "pendulum", "uniform", 0, 0, 0,
+                               LearnerMethod::kFeaturesExactDual, 1500},
                       Deployed{"reaching.textproto", "reaching", ""},
                       Deployed{"puddle.textproto", "puddle", "", 60, 20, 60}),
     [](const ::testing::TestParamInfo<Deployed>& info) {
