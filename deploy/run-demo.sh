@@ -139,7 +139,8 @@ learn_start=$SECONDS
 # reps-sim runs in its own process group like the server (the traps stop it cleanly); its
 # progress is shown by tail. `wait` lets INT/TERM traps run at once.
 start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --env=pendulum \
-  --workers="$workers" --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" --progress_seconds=10
+  --workers="$workers" --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" \
+  --progress_seconds=10
 sim_pid=$bg_pid
 tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
 tail_pid=$!
@@ -158,7 +159,8 @@ say "learning curve (reps-cli curve)"
 "$cli" --server="$address" curve --experiment="$experiment" --format=csv > "$out/learning_curve.csv"
 
 say "evaluating the final policy's mean from hanging at rest (reps-sim --evaluate)"
-"$sim" --server="$address" --experiment="$experiment" --env=pendulum --evaluate | tee "$out/evaluation.txt"
+"$sim" --server="$address" --experiment="$experiment" --env=pendulum --evaluate |
+  tee "$out/evaluation.txt"
 
 iter_done=$(($(wc -l < "$out/learning_curve.csv") - 1))
 rollouts="$("$cli" --server="$address" status --experiment="$experiment" |
