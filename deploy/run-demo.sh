@@ -22,6 +22,8 @@
 #                    searches everything and swings up less reliably, see the README;
 #                    pendulum-exact-dual.textproto searches everything with the dual on exact
 #                    kernels). Any experiment name: the workers are told --env=pendulum.
+#   --init NAME      the workers' start distribution: uniform (default) | down (for
+#                    pendulum-down.textproto); the verdict is always from hanging
 # Output: DIR/learning_curve.png, DIR/learning_curve.csv, DIR/server.log, DIR/sim.log,
 # DIR/evaluation.txt. Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
 set -euo pipefail
@@ -34,6 +36,7 @@ out="$here/reps-demo"
 max_seconds=780
 skip_setup=0
 config="$here/deploy/experiments/pendulum-demo.textproto"
+init=uniform
 while [[ $# -gt 0 ]]; do
   case "$1" in
     --iterations) iterations="$2"; shift 2 ;;
@@ -42,11 +45,16 @@ while [[ $# -gt 0 ]]; do
     --max-seconds) max_seconds="$2"; shift 2 ;;
     --skip-setup) skip_setup=1; shift ;;
     --config) config="$2"; shift 2 ;;
-    -h|--help) sed -n '2,26p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --init) init="$2"; shift 2 ;;
+    -h|--help) sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
+if [[ "$init" != uniform && "$init" != down ]]; then
+  echo "run-demo.sh: --init '$init' is not valid; valid: uniform, down" >&2
+  exit 2
+fi
 if [[ ! -f "$config" ]]; then
   echo "run-demo.sh: --config '$config' does not exist" >&2
   exit 2
@@ -139,8 +147,8 @@ learn_start=$SECONDS
 # reps-sim runs in its own process group like the server (the traps stop it cleanly); its
 # progress is shown by tail. `wait` lets INT/TERM traps run at once.
 start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --env=pendulum \
-  --workers="$workers" --rate_hz=0 --until_iteration="$iterations" --max_seconds="$max_seconds" \
-  --progress_seconds=10
+  --init="$init" --workers="$workers" --rate_hz=0 --until_iteration="$iterations" \
+  --max_seconds="$max_seconds" --progress_seconds=10
 sim_pid=$bg_pid
 tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
 tail_pid=$!

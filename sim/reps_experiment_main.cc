@@ -59,8 +59,9 @@ ABSL_FLAG(int, embedding_features, 0,
 ABSL_FLAG(int, policy_features, 0,
           "L of the policy's map alone (as --value_features); 0: --features.");
 ABSL_FLAG(std::string, value_feature_draw, "",
-          "How V's random Fourier features draw their frequencies (--method=rff): iid (the "
-          "paper's: independent Gaussian frequencies and uniform phases) | halton (randomised "
+          "How V's random Fourier features draw their frequencies (--method=rff, "
+          "rff-exact-dual): iid (the paper's: independent Gaussian frequencies and uniform "
+          "phases) | halton (randomised "
           "quasi-Monte Carlo frequencies in sine/cosine pairs: a smaller kernel error at the same "
           "L in low dims; at most 12 transformed input dims). Empty: the experiment's default.");
 ABSL_FLAG(std::string, embedding_feature_draw, "",

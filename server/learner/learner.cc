@@ -164,12 +164,14 @@ absl::Status LearnerOptions::Validate() const {
   }
   if (method != LearnerMethod::kFeatures && method != LearnerMethod::kExact &&
       method != LearnerMethod::kFeaturesExactDual) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("method ", static_cast<int>(method), " is unknown"));
+    return absl::InvalidArgumentError(absl::StrCat(
+        "method ", static_cast<int>(method),
+        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual)"));
   }
   if (method == LearnerMethod::kFeaturesExactDual && pca) {
     return absl::InvalidArgumentError(
-        "method = rff-exact-dual needs pca off (the exact kernels have no PCA projection)");
+        "method = rff-exact-dual needs pca off (its update would replace the PCA cut by "
+        "update_value_basis_ratio's; not implemented)");
   }
   if (method != LearnerMethod::kExact) {
     for (auto [value, name] : {std::pair{num_features_value, "num_features_value"},
@@ -464,15 +466,15 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   t0 = Clock::now();
   // update_value_basis_ratio: the same path with a finer V basis for the update's own dual.
   std::unique_ptr<LearnerPath> update_path;
-  if (o.update_value_basis_ratio > 0.0 && !o.pca) {
-    PathSettings us = ps;
-    us.value_basis_ratio = o.update_value_basis_ratio;
-    update_path = make_path(us);
-  }
+  // kFeaturesExactDual: the exact kernels' path for the update's own dual (pca is refused).
   if (o.method == LearnerMethod::kFeaturesExactDual) {
     PathSettings us = ps;
     if (o.update_value_basis_ratio > 0.0) us.value_basis_ratio = o.update_value_basis_ratio;
     update_path = MakeKernelPath(us);
+  } else if (o.update_value_basis_ratio > 0.0 && !o.pca) {
+    PathSettings us = ps;
+    us.value_basis_ratio = o.update_value_basis_ratio;
+    update_path = make_path(us);
   }
   ASSIGN_OR_RETURN(Design design, (update_path ? update_path : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);

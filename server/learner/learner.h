@@ -137,11 +137,11 @@ struct LearnerOptions {
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
-  int num_features_value = 500;      // L for V (kFeatures)
-  int num_features_embedding = 500;  // L for psi(s, a) (kFeatures)
-  int num_features_policy = 500;     // L for the policy (kFeatures)
+  int num_features_value = 500;      // L for V (kFeatures, kFeaturesExactDual)
+  int num_features_embedding = 500;  // L for psi(s, a) (kFeatures, kFeaturesExactDual)
+  int num_features_policy = 500;     // L for the policy (kFeatures, kFeaturesExactDual)
   uint64_t seed = 1;                 // seeds every feature map and every random split
-  // How V's and the embedding's maps draw their frequencies (kFeatures; FeatureDraw in
+  // How V's and the embedding's maps draw their frequencies (not kExact; FeatureDraw in
   // client/runtime/feature_map.h). The policy's map is always kIid: workers rebuild it.
   FeatureDraw value_feature_draw = FeatureDraw::kIid;
   FeatureDraw embedding_feature_draw = FeatureDraw::kIid;
@@ -298,12 +298,14 @@ struct UpdateDiagnostics {
   double mean_reward = 0;  // per step, over the window
   DualSolution dual;       // eta, achieved KL, ESS, g, iterations, converged, message
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA
-  // With update_value_basis_ratio: the finer basis's dual had no acceptable solution, so this
-  // update's dual (and everything after it) used value_basis_ratio's cut instead.
+  // The update's own dual (with update_value_basis_ratio the finer basis; with
+  // kFeaturesExactDual the exact kernels) had no acceptable solution, so this update's dual (and
+  // everything after it) used the searches' basis instead: value_basis_ratio's cut on the
+  // searches' path (the features for kFeaturesExactDual).
   bool update_basis_fallback = false;
   // How progress lines and the service's iteration message say that update_basis_fallback is set.
   static constexpr const char* kUpdateBasisFallbackNote =
-      "the finer update basis was infeasible: V's search basis used";
+      "the update's own dual (finer basis or exact kernels) was infeasible: V's search basis used";
   HyperParameters hyper;   // the values used in this update
   int search_evaluations = 0;  // objective evaluations of the three searches together
   PhaseSeconds seconds;

@@ -297,8 +297,8 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   RETURN_IF_ERROR(ValidateHyper(c));
   if (c.method() == v1::METHOD_FEATURES_EXACT_DUAL && c.pca().enabled()) {
     return Invalid(
-        "method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false (the exact kernels "
-        "have no PCA projection)");
+        "method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false (not implemented "
+        "with the PCA projection)");
   }
   if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() <= 1.0)) {
     return Invalid(absl::StrCat("pca.min_ratio is ", c.pca().min_ratio(),

@@ -16,7 +16,8 @@ reps_add_test(reps_deployed_configs_test
   LIBS reps_service reps_experiment
   LABELS service)
 target_include_directories(reps_deployed_configs_test PRIVATE ${PROJECT_SOURCE_DIR})
-target_compile_definitions(reps_deployed_configs_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
+target_compile_definitions(reps_deployed_configs_test
+  PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
 reps_add_test(reps_service_grpc_test
   SOURCES learner_service_test.cc

@@ -3,7 +3,10 @@
 // reps-experiment, so a config that learns the same task through the service must ask the
 // learner for the same settings, or the service learns something nobody measured. The test
 // compares every learner setting that reps-experiment chooses per environment.
+#include <dirent.h>
+
 #include <ostream>
+#include <set>
 #include <string>
 #include <vector>
 
@@ -75,6 +78,28 @@ TEST_P(DeployedConfigTest, AsksTheLearnerForTheOfflineExperimentsSettings) {
   EXPECT_EQ(s.policy_noise_in_sample, offline.policy_noise_in_sample) << d.file;
   EXPECT_EQ(s.value_range_from_window, offline.value_range_from_window) << d.file;
   EXPECT_DOUBLE_EQ(s.max_policy_prior_half_ranges, offline.max_policy_prior_half_ranges);
+  EXPECT_EQ(s.action_bounds.low, offline.action_bounds.low);
+  EXPECT_EQ(s.action_bounds.high, offline.action_bounds.high);
+  EXPECT_EQ(s.hyper.action_bandwidths, offline.hyper.action_bandwidths);
+  EXPECT_EQ(s.hyper.policy_bandwidths, offline.hyper.policy_bandwidths);
+  EXPECT_EQ(s.hyper.embedding_state_bandwidths, offline.hyper.embedding_state_bandwidths);
+  EXPECT_DOUBLE_EQ(s.hyper.embedding_regularizer, offline.hyper.embedding_regularizer);
+  EXPECT_DOUBLE_EQ(s.hyper.policy_prior_variance, offline.hyper.policy_prior_variance);
+  EXPECT_DOUBLE_EQ(s.hyper.policy_noise_variance, offline.hyper.policy_noise_variance);
+  EXPECT_EQ(s.optimize_policy_bandwidths, offline.optimize_policy_bandwidths);
+  EXPECT_EQ(s.separate_embedding_state_bandwidths, offline.separate_embedding_state_bandwidths);
+  EXPECT_EQ(s.value_cv_scored_folds, offline.value_cv_scored_folds);
+  EXPECT_EQ(s.value_cv_by_transition, offline.value_cv_by_transition);
+  EXPECT_EQ(s.value_basis_components, offline.value_basis_components);
+  EXPECT_DOUBLE_EQ(s.pca_min_ratio, offline.pca_min_ratio);
+  EXPECT_EQ(s.fit_policy_to_draws, offline.fit_policy_to_draws);
+  EXPECT_EQ(s.censored_policy_cv, offline.censored_policy_cv);
+  EXPECT_EQ(s.policy_cv_weighted_noise, offline.policy_cv_weighted_noise);
+  EXPECT_EQ(s.search_sweeps, offline.search_sweeps);
+  EXPECT_DOUBLE_EQ(s.search_step_limit, offline.search_step_limit);
+  EXPECT_DOUBLE_EQ(s.max_periodic_bandwidth, offline.max_periodic_bandwidth);
+  EXPECT_DOUBLE_EQ(s.max_action_bandwidth_half_ranges, offline.max_action_bandwidth_half_ranges);
+  EXPECT_DOUBLE_EQ(s.min_policy_noise_variance, offline.min_policy_noise_variance);
 
   // The exploratory policy and the Sec. 3.1 schedule.
   EXPECT_DOUBLE_EQ(config->exploration_std(), offline_experiment->exploration_std);
@@ -91,6 +116,28 @@ TEST_P(DeployedConfigTest, AsksTheLearnerForTheOfflineExperimentsSettings) {
             d.rollouts_per_update > 0 ? d.rollouts_per_update : e.rollouts_per_iteration);
   EXPECT_EQ(static_cast<int>(config->window_rollouts()),
             d.window_rollouts > 0 ? d.window_rollouts : e.window_rollouts);
+}
+
+// Every file in deploy/experiments/ is compared above or left out on purpose below.
+TEST(DeployedConfigFilesTest, EveryDeployedConfigIsComparedOrNamedAsAnException) {
+  const std::set<std::string> compared = {"pendulum.textproto", "pendulum-down.textproto",
+                                          "pendulum-exact-dual.textproto", "reaching.textproto",
+                                          "puddle.textproto"};
+  const std::set<std::string> exceptions = {"pendulum-demo.textproto", "robot-joints.textproto",
+                                            "robot-vision.textproto"};
+  const std::string dir = std::string(REPS_SOURCE_DIR) + "/deploy/experiments";
+  DIR* d = opendir(dir.c_str());
+  ASSERT_NE(d, nullptr) << dir;
+  int seen = 0;
+  while (dirent* e = readdir(d)) {
+    const std::string name = e->d_name;
+    if (name.size() < 10 || name.substr(name.size() - 10) != ".textproto") continue;
+    ++seen;
+    EXPECT_TRUE(compared.count(name) + exceptions.count(name) == 1)
+        << name << " is neither compared with reps-experiment's settings nor an exception";
+  }
+  closedir(d);
+  EXPECT_EQ(seen, static_cast<int>(compared.size() + exceptions.size()));
 }
 
 // Left out on purpose: pendulum-demo.textproto fixes V's bandwidths for the demo (its own test

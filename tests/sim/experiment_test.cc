@@ -515,9 +515,10 @@ TEST(FormatProgressTest, SaysWhenTheUpdateFellBackToTheSearchBasis) {
   IterationRecord r;
   r.iteration = 1;
   r.policy_updated = true;
-  EXPECT_THAT(FormatProgress(r, 5), ::testing::Not(HasSubstr("finer update basis")));
+  EXPECT_THAT(FormatProgress(r, 5),
+              ::testing::Not(HasSubstr(UpdateDiagnostics::kUpdateBasisFallbackNote)));
   r.update_basis_fallback = true;
-  EXPECT_THAT(FormatProgress(r, 5), HasSubstr("the finer update basis was infeasible"));
+  EXPECT_THAT(FormatProgress(r, 5), HasSubstr(UpdateDiagnostics::kUpdateBasisFallbackNote));
 }
 
 TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchanged) {

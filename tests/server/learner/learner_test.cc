@@ -276,7 +276,8 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   EXPECT_THAT(Message(st), HasSubstr("rff-exact-dual needs pca off"));
   bad.pca = false;
   bad.method = static_cast<LearnerMethod>(7);
-  EXPECT_THAT(Message(bad.Validate()), HasSubstr("method 7 is unknown"));
+  EXPECT_THAT(Message(bad.Validate()),
+              HasSubstr("method 7 is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual)"));
 }
 
 TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
@@ -372,6 +373,31 @@ TEST(LearnerTest, AnInfeasibleFinerUpdateBasisFallsBackToTheSearchBasis) {
   ASSERT_TRUE(ra.ok());
   EXPECT_EQ(ra->policy, nullptr);
   EXPECT_FALSE(ra->diagnostics.update_basis_fallback);
+}
+
+TEST(LearnerTest, AnInfeasibleExactDualFallsBackToTheFeaturesSearchBasis) {
+  // kFeaturesExactDual on a small window whose exact dual (every direction kept) cannot meet
+  // KL 0.5: the update then solves the features' dual on V's search basis, which is what
+  // kFeatures without the finer update basis solves, bit for bit, and still ships a feature
+  // policy.
+  const auto window = testing::PendulumRollouts(8, 3, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.value_cv_folds = 2;
+  o.method = LearnerMethod::kFeaturesExactDual;
+  auto mixed = Learner::Create(o);
+  o.method = LearnerMethod::kFeatures;
+  o.update_value_basis_ratio = 0.0;
+  auto plain = Learner::Create(o);
+  ASSERT_TRUE(mixed.ok() && plain.ok());
+  auto rm = mixed->Update(window), rp = plain->Update(window);
+  ASSERT_TRUE(rm.ok() && rp.ok());
+  ASSERT_TRUE(rm->diagnostics.update_basis_fallback)
+      << "the exact dual was feasible on this window; the test needs another";
+  EXPECT_FALSE(rp->diagnostics.update_basis_fallback);
+  EXPECT_EQ(rm->diagnostics.dual_dimension, rp->diagnostics.dual_dimension);
+  EXPECT_EQ(rm->diagnostics.dual.eta, rp->diagnostics.dual.eta);
+  EXPECT_EQ(rm->weights, rp->weights);
+  EXPECT_TRUE(rm->feature_policy.has_value());
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
