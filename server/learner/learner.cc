@@ -466,14 +466,12 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   t0 = Clock::now();
   // update_value_basis_ratio: the same path with a finer V basis for the update's own dual.
   std::unique_ptr<LearnerPath> update_path;
-  // kFeaturesExactDual: the exact kernels' path for the update's own dual (pca is refused).
+  // kFeaturesExactDual: the exact kernels' path for it, with that basis when set (pca refused).
+  PathSettings us = ps;
+  if (o.update_value_basis_ratio > 0.0) us.value_basis_ratio = o.update_value_basis_ratio;
   if (o.method == LearnerMethod::kFeaturesExactDual) {
-    PathSettings us = ps;
-    if (o.update_value_basis_ratio > 0.0) us.value_basis_ratio = o.update_value_basis_ratio;
     update_path = MakeKernelPath(us);
   } else if (o.update_value_basis_ratio > 0.0 && !o.pca) {
-    PathSettings us = ps;
-    us.value_basis_ratio = o.update_value_basis_ratio;
     update_path = make_path(us);
   }
   ASSIGN_OR_RETURN(Design design, (update_path ? update_path : path)->BuildDesign(data, h));
