@@ -522,6 +522,15 @@ absl::Status ExperimentOptions::Validate() const {
   }
   RETURN_IF_ERROR(learner.Validate());
   const Environment& environment = **e;
+  // The exact methods' O(n^3) build, before any roll-out is run (Update checks the real count).
+  const Termination termination = environment.termination();
+  const double steps = termination.kind == Termination::Kind::kFixedLength
+                           ? std::min(termination.length, max_steps)
+                           : ExpectedRolloutSteps(environment.gamma(), max_steps);
+  RETURN_IF_ERROR(CheckExactTransitions(
+      learner, window_rollouts * steps,
+      absl::StrFormat("expected window (window_rollouts %d x %.1f steps per roll-out on average)",
+                      window_rollouts, steps)));
   if (learner.state_dim != environment.observation_dim()) {
     return absl::InvalidArgumentError(
         absl::StrCat("learner.state_dim is ", learner.state_dim, " but environment '", env,

@@ -199,6 +199,11 @@ ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
           "distance s, the policy prior's variance within a factor R^2 of the mean squared "
           "action; > 1 (LearnerOptions::search_range, the service config's "
           "hyper.search_range; 3 since 2026-12-21, 10 before).");
+ABSL_FLAG(int32_t, max_exact_transitions, reps::LearnerOptions{}.max_exact_transitions,
+          "--method=exact and rff-exact-dual refuse a window of more transitions than this "
+          "(their n x n kernel matrices: 8 n^2 bytes each, O(n^3) per update), checked on the "
+          "expected window before the run and on every real one; 0: no cap "
+          "(LearnerOptions::max_exact_transitions, the service config's max_exact_transitions).");
 ABSL_FLAG(std::string, value_range, "",
           "Around which median distances V's searched bandwidths stay within --search_range: "
           "first (the first window's, as every other search) | window (each window's own; "
@@ -475,6 +480,7 @@ int Run() {
   o.learner.search_sweeps = absl::GetFlag(FLAGS_search_sweeps);
   o.learner.search_step_limit = absl::GetFlag(FLAGS_search_step_limit);
   o.learner.search_range = absl::GetFlag(FLAGS_search_range);
+  o.learner.max_exact_transitions = absl::GetFlag(FLAGS_max_exact_transitions);
   o.learner.separate_embedding_state_bandwidths =
       absl::GetFlag(FLAGS_separate_embedding_bandwidths);
   // The options chosen by name; the first error (naming the flag and the valid names) stops.

@@ -1,6 +1,7 @@
 #include "client/runtime/rollout.h"
 
 #include <cmath>
+#include <limits>
 
 #include "absl/strings/str_cat.h"
 
@@ -131,6 +132,12 @@ int CountTransitions(const std::vector<Rollout>& rollouts) {
   int n = 0;
   for (const Rollout& r : rollouts) n += r.steps();
   return n;
+}
+
+double ExpectedRolloutSteps(double gamma, int max_steps) {
+  if (gamma >= 1.0) return max_steps > 0 ? max_steps : std::numeric_limits<double>::infinity();
+  const double capped = max_steps > 0 ? std::pow(gamma, max_steps) : 0.0;
+  return (1.0 - capped) / (1.0 - gamma);
 }
 
 }  // namespace reps

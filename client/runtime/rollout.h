@@ -55,6 +55,10 @@ struct Rollout {
 // Total number of transitions in a set of roll-outs.
 int CountTransitions(const std::vector<Rollout>& rollouts);
 
+// Mean steps of a roll-out that ends after every step with probability 1 - gamma (Sec. 2.3) and
+// is cut at max_steps (<= 0: no cap): (1 - gamma^max_steps) / (1 - gamma); max_steps for gamma 1.
+double ExpectedRolloutSteps(double gamma, int max_steps);
+
 }  // namespace reps
 
 #endif  // REPS_CLIENT_RUNTIME_ROLLOUT_H_

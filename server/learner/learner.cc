@@ -9,6 +9,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
 #include "server/learner/kernels.h"
@@ -51,6 +52,33 @@ uint64_t DerivedSeed(uint64_t seed, uint64_t purpose) {
 double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<Eigen::Index>(1, m.size()); }
 
 }  // namespace
+
+const char* LearnerMethodName(LearnerMethod m) {
+  switch (m) {
+    case LearnerMethod::kFeatures:
+      return "rff";
+    case LearnerMethod::kExact:
+      return "exact";
+    case LearnerMethod::kFeaturesExactDual:
+      return "rff-exact-dual";
+  }
+  return "?";
+}
+
+absl::Status CheckExactTransitions(const LearnerOptions& o, double transitions,
+                                   std::string_view what) {
+  if (o.method == LearnerMethod::kFeatures || o.max_exact_transitions <= 0 ||
+      !(std::round(transitions) > o.max_exact_transitions)) {
+    return absl::OkStatus();
+  }
+  const double gb = 8.0 * transitions * transitions / 1e9;
+  return absl::InvalidArgumentError(absl::StrFormat(
+      "%s: %.0f transitions, more than max_exact_transitions = %d: method = %s builds %.0f x %.0f "
+      "kernel matrices (%.2g GB each) and factorises them, O(n^3) per update; use fewer "
+      "roll-outs per window, method = rff, or raise max_exact_transitions (0: no cap)",
+      what, transitions, o.max_exact_transitions, LearnerMethodName(o.method), transitions,
+      transitions, gb));
+}
 
 const char* TransitionModelName(TransitionModel m) {
   switch (m) {
@@ -168,6 +196,10 @@ absl::Status LearnerOptions::Validate() const {
         "method ", static_cast<int>(method),
         " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual)"));
   }
+  if (max_exact_transitions < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "max_exact_transitions must be >= 0 (0: no cap), got ", max_exact_transitions));
+  }
   if (method == LearnerMethod::kFeaturesExactDual && pca) {
     return absl::InvalidArgumentError(
         "method = rff-exact-dual needs pca off (its update would replace the PCA cut by "
@@ -262,6 +294,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   const auto start = Clock::now();
   const LearnerOptions& o = options_;
   ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  RETURN_IF_ERROR(CheckExactTransitions(o, data.size(), "window"));
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
   const bool embedding_search =
       o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;

@@ -12,6 +12,7 @@
 #include <memory>
 #include <optional>
 #include <string>
+#include <string_view>
 #include <vector>
 
 #include "Eigen/Core"
@@ -34,6 +35,8 @@ enum class LearnerMethod {
   // be infeasible there, the update falls back to the features' design with the search's cut.
   kFeaturesExactDual,
 };
+// "rff", "exact", "rff-exact-dual" (reps-experiment's --method values).
+const char* LearnerMethodName(LearnerMethod m);
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual
 // solved on one, scored on the other).
@@ -137,6 +140,14 @@ struct LearnerOptions {
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
+  // kExact and kFeaturesExactDual build n x n kernel matrices on the window's n transitions and
+  // factorise them: 8 n^2 bytes each, O(n^3) time (kExact: in every search evaluation,
+  // kFeaturesExactDual: once per update). An update on a window with more transitions is
+  // refused (InvalidArgument, naming this field) instead of running for hours or exhausting
+  // memory; 0: no cap. kFeatures ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1);
+  // measured with kExact on the pendulum (README): 3158 transitions 57 s and 0.7 GB per update,
+  // 6409 transitions 801 s and 2.3 GB.
+  int max_exact_transitions = 4000;
   int num_features_value = 500;      // L for V (kFeatures, kFeaturesExactDual)
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures, kFeaturesExactDual)
   int num_features_policy = 500;     // L for the policy (kFeatures, kFeaturesExactDual)
@@ -279,6 +290,12 @@ struct LearnerOptions {
   int action_dim() const { return action_bounds.dim(); }
   int num_groups() const;
 };
+
+// What Update checks before it builds anything: OK, or InvalidArgument when the method
+// builds exact kernels and `transitions` exceeds options.max_exact_transitions. `what` names the
+// count ("window" in Update; a config that estimates its window before any data says so).
+absl::Status CheckExactTransitions(const LearnerOptions& options, double transitions,
+                                   std::string_view what);
 
 // Wall time of one update by phase, in seconds.
 struct PhaseSeconds {

@@ -2,14 +2,17 @@
 
 #include <cmath>
 #include <fstream>
+#include <limits>
 #include <set>
 #include <sstream>
 #include <tuple>
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "client/runtime/feature_map.h"
+#include "client/runtime/rollout.h"
 #include "client/runtime/status_macros.h"
 #include "google/protobuf/io/tokenizer.h"
 #include "google/protobuf/text_format.h"
@@ -236,6 +239,9 @@ v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (!c.has_max_policy_prior_half_ranges()) {
     c.set_max_policy_prior_half_ranges(learner_defaults.max_policy_prior_half_ranges);
   }
+  if (!c.has_max_exact_transitions()) {
+    c.set_max_exact_transitions(static_cast<uint32_t>(learner_defaults.max_exact_transitions));
+  }
   if (c.window_rollouts() == 0) c.set_window_rollouts(kDefaultWindowRollouts);
   if (c.rollouts_per_update() == 0) c.set_rollouts_per_update(kDefaultRolloutsPerUpdate);
   if (c.initial_rollouts() == 0) c.set_initial_rollouts(kDefaultInitialRollouts);
@@ -350,6 +356,28 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   if (c.fixed_rollout_steps() == 0 && c.gamma() >= 1.0) {
     return Invalid("gamma is 1 but fixed_rollout_steps is 0: random resets need gamma < 1");
   }
+  if (c.max_exact_transitions() > static_cast<uint32_t>(std::numeric_limits<int>::max())) {
+    return Invalid(absl::StrCat("max_exact_transitions is ", c.max_exact_transitions(),
+                                "; expected 0 (no cap) or at most ",
+                                std::numeric_limits<int>::max()));
+  }
+  if ((c.method() == v1::METHOD_EXACT || c.method() == v1::METHOD_FEATURES_EXACT_DUAL) &&
+      c.max_exact_transitions() > 0) {
+    const double steps =
+        c.fixed_rollout_steps() > 0
+            ? c.fixed_rollout_steps()
+            : ExpectedRolloutSteps(c.gamma(), static_cast<int>(c.max_rollout_steps()));
+    const double expected = std::round(c.window_rollouts() * steps);  // as the message prints
+    if (expected > c.max_exact_transitions()) {
+      return Invalid(absl::StrFormat(
+          "window_rollouts is %u, about %.0f transitions per window (%.1f steps per roll-out on "
+          "average), more than max_exact_transitions (%u): %s builds n x n kernel matrices on "
+          "them (%.2g GB each) and factorises them, O(n^3) per update; use a smaller "
+          "window_rollouts, METHOD_FOURIER_FEATURES, or raise max_exact_transitions (0: no cap)",
+          c.window_rollouts(), expected, steps, c.max_exact_transitions(),
+          v1::Method_Name(c.method()), 8.0 * expected * expected / 1e9));
+    }
+  }
   if (c.keep_rollout_data() != 0 && c.keep_rollout_data() < c.window_rollouts()) {
     return Invalid(absl::StrCat("keep_rollout_data is ", c.keep_rollout_data(),
                                 "; expected 0 (keep all) or >= window_rollouts (",
@@ -447,6 +475,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.value_basis_ratio = c.value_basis_ratio();
   o.update_value_basis_ratio = c.update_value_basis_ratio();
   o.max_policy_prior_half_ranges = c.max_policy_prior_half_ranges();
+  o.max_exact_transitions = static_cast<int>(c.max_exact_transitions());
   o.num_features_value = static_cast<int>(c.features().value());
   o.num_features_embedding = static_cast<int>(c.features().embedding());
   o.num_features_policy = static_cast<int>(c.features().policy());

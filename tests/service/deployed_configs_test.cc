@@ -78,6 +78,7 @@ TEST_P(DeployedConfigTest, AsksTheLearnerForTheOfflineExperimentsSettings) {
   EXPECT_EQ(s.policy_noise_in_sample, offline.policy_noise_in_sample) << d.file;
   EXPECT_EQ(s.value_range_from_window, offline.value_range_from_window) << d.file;
   EXPECT_DOUBLE_EQ(s.max_policy_prior_half_ranges, offline.max_policy_prior_half_ranges);
+  EXPECT_EQ(s.max_exact_transitions, offline.max_exact_transitions);
   EXPECT_EQ(s.action_bounds.low, offline.action_bounds.low);
   EXPECT_EQ(s.action_bounds.high, offline.action_bounds.high);
   EXPECT_EQ(s.hyper.action_bandwidths, offline.hyper.action_bandwidths);

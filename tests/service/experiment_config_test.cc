@@ -6,6 +6,7 @@
 #include <string>
 #include <vector>
 
+#include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 
@@ -155,6 +156,7 @@ TEST(ExperimentConfigTest, DefaultsFillZeros) {
   EXPECT_EQ(c.value_basis_ratio(), LearnerOptions().value_basis_ratio);
   EXPECT_EQ(c.update_value_basis_ratio(), LearnerOptions().update_value_basis_ratio);
   EXPECT_EQ(c.max_policy_prior_half_ranges(), LearnerOptions().max_policy_prior_half_ranges);
+  EXPECT_EQ(static_cast<int>(c.max_exact_transitions()), LearnerOptions().max_exact_transitions);
   EXPECT_EQ(c.pca().min_ratio(), LearnerOptions().pca_min_ratio);
   EXPECT_EQ(c.transition_model(), v1::TRANSITION_MODEL_EMBEDDING);
   EXPECT_EQ(c.features().value_draw(), v1::FEATURE_DRAW_IID);
@@ -292,6 +294,39 @@ TEST(ExperimentConfigTest, MethodsReachTheLearner) {
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(std::string(st.message()),
               HasSubstr("method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false"));
+}
+
+TEST(ExperimentConfigTest, TheExactMethodsRefuseAnExpectedWindowAboveTheirCap) {
+  // gamma 0.9: roll-outs average 10 steps (the 2000-step cap hardly cuts them).
+  v1::ExperimentConfig c = Minimal();
+  c.set_window_rollouts(401);  // about 4010 transitions, above the learner's default 4000
+  c.set_rollouts_per_update(10);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok()) << "METHOD_FOURIER_FEATURES: no cap";
+  for (v1::Method m : {v1::METHOD_EXACT, v1::METHOD_FEATURES_EXACT_DUAL}) {
+    c.set_method(m);
+    const absl::Status st = ValidateExperimentConfig(c);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << v1::Method_Name(m);
+    EXPECT_THAT(std::string(st.message()),
+                HasSubstr(absl::StrCat("window_rollouts is 401, about 4010 transitions per window "
+                                       "(10.0 steps per roll-out on average), more than "
+                                       "max_exact_transitions (4000): ",
+                                       v1::Method_Name(m))));
+  }
+  c.set_window_rollouts(400);  // at the cap
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  c.set_fixed_rollout_steps(11);  // 4400 transitions, whatever gamma says
+  EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()),
+              HasSubstr("about 4400 transitions per window (11.0 steps per roll-out"));
+  c.set_max_exact_transitions(0);  // no cap
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  c.set_max_exact_transitions(5000);
+  EXPECT_TRUE(ValidateExperimentConfig(c).ok());
+  absl::StatusOr<LearnerOptions> o = ToLearnerOptions(c);
+  ASSERT_TRUE(o.ok()) << o.status();
+  EXPECT_EQ(o->max_exact_transitions, 5000);
+  c.clear_max_exact_transitions();
+  EXPECT_EQ(WithDefaults(c).max_exact_transitions(),
+            static_cast<uint32_t>(LearnerOptions().max_exact_transitions));
 }
 
 TEST(ExperimentConfigTest, FeatureDrawsReachTheLearner) {

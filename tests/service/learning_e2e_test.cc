@@ -80,52 +80,61 @@ Rollout RunRollout(const GaussianPolicy& policy, int64_t version, Rng& rng, cons
   return r;
 }
 
-TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
+struct Service {
   TempDir dir;
+  std::unique_ptr<LearnerServer> server;
+  std::unique_ptr<v1::Learner::Stub> stub;
+};
+
+// A LearnerServer with the real learner on a free loopback port, and the experiment created.
+void StartWith(const v1::ExperimentConfig& config, Service* service) {
   LearnerServerOptions options;
   options.listen_address = "127.0.0.1:0";
-  options.data_dir = dir.File("data");
+  options.data_dir = service->dir.File("data");
   options.manager.idle_poll = absl::Milliseconds(50);
   auto server = LearnerServer::Start(options, LearnerUpdaterFactory());
   ASSERT_TRUE(server.ok()) << server.status();
-  auto stub = v1::Learner::NewStub(
-      grpc::CreateChannel((*server)->address(), grpc::InsecureChannelCredentials()));
-  {
-    v1::CreateExperimentRequest req;
-    *req.mutable_config() = PointMass();
-    v1::CreateExperimentResponse resp;
-    grpc::Status s = stub->CreateExperiment(Ctx().get(), req, &resp);
-    ASSERT_TRUE(s.ok()) << s.error_message();
-  }
+  service->server = *std::move(server);
+  service->stub = v1::Learner::NewStub(
+      grpc::CreateChannel(service->server->address(), grpc::InsecureChannelCredentials()));
+  v1::CreateExperimentRequest req;
+  *req.mutable_config() = config;
+  v1::CreateExperimentResponse resp;
+  grpc::Status s = service->stub->CreateExperiment(Ctx().get(), req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+}
+
+// The worker: `iterations` rounds of fetching the newest policy (the feature map regenerated
+// from its spec) and submitting the roll-outs that complete the next update (20, then 10), each
+// round waiting for that update, so the run is deterministic; then the last policy is fetched.
+void RunWorker(v1::Learner::Stub& stub, const std::string& experiment, int iterations,
+               std::optional<GaussianPolicy>* policy) {
   Rng rng(7);
   int64_t version = 0;
-  std::optional<GaussianPolicy> policy;
   int next_id = 0;
-  const int kIterations = 8;
-  for (int round = 0; round <= kIterations; ++round) {
-    // Fetch the newest policy (the worker regenerates the feature map from its spec).
+  for (int round = 0; round <= iterations; ++round) {
     v1::GetPolicyRequest get;
-    get.set_experiment("point-mass");
+    get.set_experiment(experiment);
     get.set_if_newer_than(version);
     get.set_regenerates_feature_maps(true);
     get.set_worker_id("e2e");
     v1::GetPolicyResponse got;
-    ASSERT_TRUE(stub->GetPolicy(Ctx().get(), get, &got).ok());
+    ASSERT_TRUE(stub.GetPolicy(Ctx().get(), get, &got).ok());
     ASSERT_TRUE(got.has_policy()) << "round " << round;
     absl::StatusOr<GaussianPolicy> decoded = PolicyFromProto(got.policy());
     ASSERT_TRUE(decoded.ok()) << decoded.status();
-    policy = *std::move(decoded);
+    *policy = *std::move(decoded);
     version = got.version();
-    if (round == kIterations) break;
+    if (round == iterations) break;
     const int n = round == 0 ? 20 : 10;
     v1::SubmitRolloutsRequest submit;
-    submit.set_experiment("point-mass");
+    submit.set_experiment(experiment);
     for (int i = 0; i < n; ++i) {
-      Rollout r = RunRollout(*policy, version, rng, absl::StrCat("r", next_id++));
-      RolloutToProto(r, policy->features().fingerprint(), submit.add_rollouts());
+      Rollout r = RunRollout(**policy, version, rng, absl::StrCat("r", next_id++));
+      RolloutToProto(r, (*policy)->features().fingerprint(), submit.add_rollouts());
     }
     v1::SubmitRolloutsResponse submitted;
-    grpc::Status s = stub->SubmitRollouts(Ctx().get(), submit, &submitted);
+    grpc::Status s = stub.SubmitRollouts(Ctx().get(), submit, &submitted);
     ASSERT_TRUE(s.ok()) << s.error_message();
     EXPECT_EQ(submitted.accepted(), static_cast<uint32_t>(n));
     // Wait (bounded) for the update this batch completed; it may publish nothing, then the
@@ -133,13 +142,22 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
     ASSERT_TRUE(testing_util::WaitUntil(
         [&] {
           v1::GetStatusRequest sreq;
-          sreq.set_experiment("point-mass");
+          sreq.set_experiment(experiment);
           v1::GetStatusResponse status;
-          return stub->GetStatus(Ctx().get(), sreq, &status).ok() &&
+          return stub.GetStatus(Ctx().get(), sreq, &status).ok() &&
                  status.experiments(0).iteration() == round + 1;
         },
         absl::Seconds(300)));
   }
+}
+
+TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
+  Service service;
+  ASSERT_NO_FATAL_FAILURE(StartWith(PointMass(), &service));
+  v1::Learner::Stub* stub = service.stub.get();
+  std::optional<GaussianPolicy> policy;
+  const int kIterations = 8;
+  ASSERT_NO_FATAL_FAILURE(RunWorker(*stub, "point-mass", kIterations, &policy));
   v1::GetStatusRequest sreq;
   sreq.set_experiment("point-mass");
   sreq.set_include_curve(true);
@@ -172,7 +190,49 @@ TEST(LearningEndToEndTest, LearningProgressesOverSeveralIterations) {
   double late = 0;
   for (int i = kIterations - 3; i < kIterations; ++i) late += st.curve(i).mean_reward_new() / 3;
   EXPECT_GT(late, exploratory);
-  EXPECT_TRUE((*server)->Shutdown());
+  EXPECT_TRUE(service.server->Shutdown());
+}
+
+// METHOD_FEATURES_EXACT_DUAL through the service (deploy/experiments/pendulum-exact-dual.textproto
+// ships 1500 policy features against V's 500): each update's dual on exact kernels, and what
+// workers get is a feature policy on the policy's own, larger map, which they rebuild from its
+// spec and run. The same config with METHOD_FOURIER_FEATURES learns from the same first window
+// (the exploratory roll-outs do not depend on the method) and solves another dual there.
+TEST(LearningEndToEndTest, TheExactDualMethodPublishesAFeaturePolicyOnItsOwnMap) {
+  auto run = [](v1::Method method, v1::ExperimentStatus* st, std::optional<GaussianPolicy>* p) {
+    v1::ExperimentConfig config = PointMass();
+    config.set_method(method);
+    config.mutable_features()->set_policy(120);  // V's and the embedding's maps keep 40
+    Service service;
+    ASSERT_NO_FATAL_FAILURE(StartWith(config, &service));
+    ASSERT_NO_FATAL_FAILURE(RunWorker(*service.stub, "point-mass", 3, p));
+    v1::GetStatusRequest sreq;
+    sreq.set_experiment("point-mass");
+    sreq.set_include_curve(true);
+    v1::GetStatusResponse status;
+    ASSERT_TRUE(service.stub->GetStatus(Ctx().get(), sreq, &status).ok());
+    *st = status.experiments(0);
+    EXPECT_TRUE(service.server->Shutdown());
+  };
+  v1::ExperimentStatus exact_dual, features;
+  std::optional<GaussianPolicy> policy, features_policy;
+  ASSERT_NO_FATAL_FAILURE(run(v1::METHOD_FEATURES_EXACT_DUAL, &exact_dual, &policy));
+  ASSERT_NO_FATAL_FAILURE(run(v1::METHOD_FOURIER_FEATURES, &features, &features_policy));
+  ASSERT_EQ(exact_dual.curve_size(), 3);
+  for (const v1::IterationMetrics& m : exact_dual.curve()) {
+    SCOPED_TRACE(absl::StrCat("iteration ", m.iteration(), ": ", m.message()));
+    EXPECT_TRUE(m.feasible());
+    EXPECT_LE(m.kl(), 0.5 * 1.05);
+  }
+  EXPECT_EQ(exact_dual.policy_version(), 4);
+  ASSERT_GE(features.curve_size(), 1);
+  EXPECT_EQ(exact_dual.curve(0).window_last_seq(), features.curve(0).window_last_seq());
+  EXPECT_NE(exact_dual.curve(0).eta(), features.curve(0).eta()) << "the method did not arrive";
+  ASSERT_TRUE(policy.has_value());
+  EXPECT_FALSE(policy->is_exploratory());
+  EXPECT_EQ(policy->features().num_features(), 120);
+  EXPECT_LT(policy->Mean(Eigen::VectorXd::Constant(1, 1.5))(0),
+            policy->Mean(Eigen::VectorXd::Constant(1, -1.5))(0));
 }
 
 }  // namespace

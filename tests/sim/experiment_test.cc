@@ -312,6 +312,22 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
        },
        "learner.state_dim is 2 but environment 'reaching' has observation_dim 4"},
       {[](ExperimentOptions& o) { o.learner.action_bounds.high(0) = 10; }, "learner.action_bounds"},
+      // The pendulum's roll-outs average 50 steps (max_steps 2000 hardly cuts them): 81 of them
+      // are about 4050 transitions, above the exact methods' default cap of 4000.
+      {[](ExperimentOptions& o) {
+         o.learner.method = LearnerMethod::kExact;
+         o.window_rollouts = 81;
+       },
+       "expected window (window_rollouts 81 x 50.0 steps per roll-out on average): 4050 "
+       "transitions, more than max_exact_transitions = 4000: method = exact"},
+      {[](ExperimentOptions& o) {
+         o.learner.method = LearnerMethod::kFeaturesExactDual;
+         o.window_rollouts = 60;
+         o.learner.max_exact_transitions = 2000;
+       },
+       "method = rff-exact-dual"},
+      {[](ExperimentOptions& o) { o.learner.max_exact_transitions = -5; },
+       "max_exact_transitions must be >= 0"},
   };
   for (const Case& c : cases) {
     ExperimentOptions o = Defaults("pendulum");
@@ -320,6 +336,19 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
     EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.message;
     EXPECT_THAT(s.message(), HasSubstr(c.message));
   }
+}
+
+TEST(ExperimentOptionsTest, TheExactCapBindsOnlyTheExactMethodsAndZeroLiftsIt) {
+  ExperimentOptions o = Defaults("pendulum");
+  o.window_rollouts = 81;  // about 4050 transitions
+  EXPECT_TRUE(o.Validate().ok()) << "rff: no cap";
+  o.learner.method = LearnerMethod::kExact;
+  EXPECT_FALSE(o.Validate().ok());
+  o.learner.max_exact_transitions = 0;
+  EXPECT_TRUE(o.Validate().ok()) << "0: no cap";
+  o.learner.max_exact_transitions = 4000;
+  o.window_rollouts = 80;  // about 4000: at the cap
+  EXPECT_TRUE(o.Validate().ok());
 }
 
 TEST(ExperimentOptionsTest, UnknownEnvironmentHasNoDefaults) {

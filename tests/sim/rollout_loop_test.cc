@@ -135,6 +135,35 @@ TEST(RolloutLoopTest, MeanRolloutLengthIsOneOverOneMinusGamma) {
   }
 }
 
+// ExpectedRolloutSteps against the loop: the mean length of capped roll-outs (gamma 0.9, cap
+// 15, so the cap binds in about a fifth of them) and the plain sum of P(T >= k) = gamma^(k-1).
+TEST(RolloutLoopTest, ExpectedRolloutStepsIsTheCappedLoopsMean) {
+  const double gamma = 0.9;
+  const int cap = 15;
+  double reference = 0.0;
+  for (int k = 1; k <= cap; ++k) reference += std::pow(gamma, k - 1);
+  EXPECT_NEAR(ExpectedRolloutSteps(gamma, cap), reference, 1e-12);
+  CountingEnvironment env(gamma, {});
+  const FunctionPolicy policy = ConstantPolicy(1, Unit(), 0.0);
+  Rng rng(6);
+  RolloutOptions options;
+  options.max_steps = cap;
+  const int n = 4000;
+  double sum = 0.0, sum2 = 0.0;
+  for (int i = 0; i < n; ++i) {
+    auto r = RunRollout(env, policy, rng, options);
+    ASSERT_TRUE(r.ok());
+    sum += r->steps();
+    sum2 += static_cast<double>(r->steps()) * r->steps();
+  }
+  const double mean = sum / n;
+  const double se = std::sqrt((sum2 / n - mean * mean) / n);
+  EXPECT_NEAR(mean, ExpectedRolloutSteps(gamma, cap), 4.0 * se);
+  EXPECT_NEAR(ExpectedRolloutSteps(0.98, 0), 50.0, 1e-9);        // no cap: 1 / (1 - gamma)
+  EXPECT_NEAR(ExpectedRolloutSteps(0.98, 100000), 50.0, 1e-9);
+  EXPECT_EQ(ExpectedRolloutSteps(1.0, 50), 50.0);                // no resets: the cap
+}
+
 TEST(RolloutLoopTest, PendulumRolloutsAverageFiftySteps) {
   auto env = MakePendulum();
   const GaussianPolicy policy = Exploratory(*env, 10.0);

@@ -6,6 +6,7 @@
 #include <vector>
 
 #include "gmock/gmock.h"
+#include "absl/strings/str_cat.h"
 #include "gtest/gtest.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
@@ -398,6 +399,42 @@ TEST(LearnerTest, AnInfeasibleExactDualFallsBackToTheFeaturesSearchBasis) {
   EXPECT_EQ(rm->diagnostics.dual.eta, rp->diagnostics.dual.eta);
   EXPECT_EQ(rm->weights, rp->weights);
   EXPECT_TRUE(rm->feature_policy.has_value());
+}
+
+TEST(LearnerTest, ExactMethodsRefuseAWindowAboveMaxExactTransitions) {
+  // The exact methods' n x n build is refused above the cap, before any work, with the count and
+  // the field in the message; at the cap it runs, and the features method ignores the cap.
+  const auto window = testing::PendulumRollouts(6, 5, 0.95, 60);
+  const int n = CountTransitions(window);
+  ASSERT_GT(n, 20);
+  for (LearnerMethod m : {LearnerMethod::kExact, LearnerMethod::kFeaturesExactDual}) {
+    LearnerOptions o = PendulumLikeOptions(40, false);
+    o.method = m;
+    o.max_exact_transitions = n - 1;
+    auto refusing = Learner::Create(o);
+    ASSERT_TRUE(refusing.ok()) << refusing.status();
+    const auto refused = refusing->Update(window);
+    ASSERT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument)
+        << LearnerMethodName(m) << ": " << refused.status();
+    EXPECT_THAT(Message(refused.status()),
+                HasSubstr(absl::StrCat("window: ", n, " transitions, more than "
+                                       "max_exact_transitions = ", n - 1)));
+    EXPECT_THAT(Message(refused.status()),
+                HasSubstr(absl::StrCat("method = ", LearnerMethodName(m))));
+    EXPECT_EQ(refusing->updates(), 0);
+    o.max_exact_transitions = n;
+    auto at_cap = Learner::Create(o);
+    ASSERT_TRUE(at_cap.ok());
+    EXPECT_TRUE(at_cap->Update(window).ok()) << LearnerMethodName(m);
+  }
+  LearnerOptions o = PendulumLikeOptions(40, false);
+  o.max_exact_transitions = 1;
+  auto features = Learner::Create(o);
+  ASSERT_TRUE(features.ok());
+  EXPECT_TRUE(features->Update(window).ok());
+  o.max_exact_transitions = -1;
+  EXPECT_THAT(Message(Learner::Create(o).status()),
+              HasSubstr("max_exact_transitions must be >= 0 (0: no cap), got -1"));
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
