@@ -146,6 +146,25 @@ void BM_UpdateWithHyperparametersCold(benchmark::State& state) { RunUpdates(stat
 BENCHMARK(BM_UpdateWithHyperparametersCold)->Args({1500, 500})->Unit(benchmark::kMillisecond)
     ->UseRealTime();
 
+// One searched, warm update per method on the same window (args: n, L, method as
+// LearnerMethod's value, the policy's L): rff (the baseline), rff-exact-dual with 500 and with
+// 1500 policy features (deploy/experiments/pendulum-exact-dual.textproto), exact.
+void BM_UpdateByMethod(benchmark::State& state) {
+  const auto method = static_cast<LearnerMethod>(state.range(2));
+  const int policy_features = static_cast<int>(state.range(3));
+  state.SetLabel(LearnerMethodName(method));
+  RunUpdates(state, true, true, [method, policy_features](LearnerOptions& o) {
+    o.method = method;
+    o.num_features_policy = policy_features;
+  });
+}
+BENCHMARK(BM_UpdateByMethod)
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kFeatures), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kFeaturesExactDual), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kFeaturesExactDual), 1500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kExact), 500})
+    ->Unit(benchmark::kMillisecond)->UseRealTime();
+
 void BM_UpdateWithValueCvFolds(benchmark::State& state) {
   const int folds = static_cast<int>(state.range(2));
   const int scored = static_cast<int>(state.range(3));
