@@ -522,15 +522,19 @@ absl::Status ExperimentOptions::Validate() const {
   }
   RETURN_IF_ERROR(learner.Validate());
   const Environment& environment = **e;
-  // The exact methods' O(n^3) build, before any roll-out is run (Update checks the real count).
+  // The exact methods' O(n^3) build, before any roll-out is run (Update checks the real count):
+  // the window's mean + 3 sd, so that an accepted run rarely meets a refused update.
   const Termination termination = environment.termination();
-  const double steps = termination.kind == Termination::Kind::kFixedLength
-                           ? std::min(termination.length, max_steps)
-                           : ExpectedRolloutSteps(environment.gamma(), max_steps);
+  const bool fixed = termination.kind == Termination::Kind::kFixedLength;
+  const double steps = fixed ? std::min(termination.length, max_steps)
+                             : ExpectedRolloutSteps(environment.gamma(), max_steps);
+  const double steps_sd = fixed ? 0.0 : RolloutStepsStddev(environment.gamma(), max_steps);
+  const double mean = window_rollouts * steps, sd = std::sqrt(window_rollouts) * steps_sd;
   RETURN_IF_ERROR(CheckExactTransitions(
-      learner, window_rollouts * steps,
-      absl::StrFormat("expected window (window_rollouts %d x %.1f steps per roll-out on average)",
-                      window_rollouts, steps)));
+      learner, mean + 3.0 * sd,
+      absl::StrFormat("window_rollouts %d (roll-outs of %.1f +- %.1f steps: %.0f +- %.0f "
+                      "transitions per window; its mean + 3 sd)",
+                      window_rollouts, steps, steps_sd, mean, sd)));
   if (learner.state_dim != environment.observation_dim()) {
     return absl::InvalidArgumentError(
         absl::StrCat("learner.state_dim is ", learner.state_dim, " but environment '", env,

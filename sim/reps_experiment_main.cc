@@ -202,7 +202,7 @@ ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
 ABSL_FLAG(int32_t, max_exact_transitions, reps::LearnerOptions{}.max_exact_transitions,
           "--method=exact and rff-exact-dual refuse a window of more transitions than this "
           "(their n x n kernel matrices: 8 n^2 bytes each, O(n^3) per update), checked on the "
-          "expected window before the run and on every real one; 0: no cap "
+          "window's mean + 3 sd before the run and on every real window; 0: no cap "
           "(LearnerOptions::max_exact_transitions, the service config's max_exact_transitions).");
 ABSL_FLAG(std::string, value_range, "",
           "Around which median distances V's searched bandwidths stay within --search_range: "

@@ -1,5 +1,6 @@
 #include "client/runtime/rollout.h"
 
+#include <algorithm>
 #include <cmath>
 #include <limits>
 
@@ -138,6 +139,21 @@ double ExpectedRolloutSteps(double gamma, int max_steps) {
   if (gamma >= 1.0) return max_steps > 0 ? max_steps : std::numeric_limits<double>::infinity();
   const double capped = max_steps > 0 ? std::pow(gamma, max_steps) : 0.0;
   return (1.0 - capped) / (1.0 - gamma);
+}
+
+double RolloutStepsStddev(double gamma, int max_steps) {
+  if (gamma >= 1.0) return 0.0;
+  if (max_steps <= 0) return std::sqrt(gamma) / (1.0 - gamma);
+  // E[T^2] = sum_{k=1..max_steps} (2k - 1) gamma^(k-1): P(T >= k) = gamma^(k-1). The terms
+  // fall geometrically, so the sum stops once they no longer change it.
+  double second = 0.0, p = 1.0;
+  for (int k = 1; k <= max_steps; ++k, p *= gamma) {
+    const double term = (2.0 * k - 1.0) * p;
+    second += term;
+    if (term < 1e-17 * second) break;
+  }
+  const double mean = ExpectedRolloutSteps(gamma, max_steps);
+  return std::sqrt(std::max(second - mean * mean, 0.0));
 }
 
 }  // namespace reps

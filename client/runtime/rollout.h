@@ -58,6 +58,9 @@ int CountTransitions(const std::vector<Rollout>& rollouts);
 // Mean steps of a roll-out that ends after every step with probability 1 - gamma (Sec. 2.3) and
 // is cut at max_steps (<= 0: no cap): (1 - gamma^max_steps) / (1 - gamma); max_steps for gamma 1.
 double ExpectedRolloutSteps(double gamma, int max_steps);
+// The standard deviation of those steps: sqrt(gamma) / (1 - gamma) without a cap, less with one;
+// 0 for gamma 1. A window of W such roll-outs holds W x the mean transitions, sd sqrt(W) x this.
+double RolloutStepsStddev(double gamma, int max_steps);
 
 }  // namespace reps
 

@@ -67,17 +67,17 @@ const char* LearnerMethodName(LearnerMethod m) {
 
 absl::Status CheckExactTransitions(const LearnerOptions& o, double transitions,
                                    std::string_view what) {
+  const double n = std::round(transitions);  // compared and printed
   if (o.method == LearnerMethod::kFeatures || o.max_exact_transitions <= 0 ||
-      !(std::round(transitions) > o.max_exact_transitions)) {
+      !(n > o.max_exact_transitions)) {
     return absl::OkStatus();
   }
-  const double gb = 8.0 * transitions * transitions / 1e9;
   return absl::InvalidArgumentError(absl::StrFormat(
       "%s: %.0f transitions, more than max_exact_transitions = %d: method = %s builds %.0f x %.0f "
       "kernel matrices (%.2g GB each) and factorises them, O(n^3) per update; use fewer "
-      "roll-outs per window, method = rff, or raise max_exact_transitions (0: no cap)",
-      what, transitions, o.max_exact_transitions, LearnerMethodName(o.method), transitions,
-      transitions, gb));
+      "roll-outs per window, the random-feature method (rff), or raise max_exact_transitions "
+      "(0: no cap)",
+      what, n, o.max_exact_transitions, LearnerMethodName(o.method), n, n, 8.0 * n * n / 1e9));
 }
 
 const char* TransitionModelName(TransitionModel m) {

@@ -144,7 +144,7 @@ struct LearnerOptions {
   // factorise them: 8 n^2 bytes each, O(n^3) time (kExact: in every search evaluation,
   // kFeaturesExactDual: once per update). An update on a window with more transitions is
   // refused (InvalidArgument, naming this field) instead of running for hours or exhausting
-  // memory; 0: no cap. kFeatures ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1);
+  // memory (configs check their window's mean + 3 sd before any data); 0: no cap. kFeatures ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1);
   // measured with kExact on the pendulum (README): 3158 transitions 57 s and 0.7 GB per update,
   // 6409 transitions 801 s and 2.3 GB.
   int max_exact_transitions = 4000;
@@ -292,8 +292,9 @@ struct LearnerOptions {
 };
 
 // What Update checks before it builds anything: OK, or InvalidArgument when the method
-// builds exact kernels and `transitions` exceeds options.max_exact_transitions. `what` names the
-// count ("window" in Update; a config that estimates its window before any data says so).
+// builds exact kernels and `transitions` (rounded) exceeds options.max_exact_transitions. `what`
+// names the count ("window" in Update; a config that bounds its window before any data says
+// how).
 absl::Status CheckExactTransitions(const LearnerOptions& options, double transitions,
                                    std::string_view what);
 

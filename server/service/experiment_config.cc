@@ -363,19 +363,29 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   }
   if ((c.method() == v1::METHOD_EXACT || c.method() == v1::METHOD_FEATURES_EXACT_DUAL) &&
       c.max_exact_transitions() > 0) {
+    // The window's mean + 3 sd, so that an accepted experiment rarely has an update refused
+    // (the learner checks each real window).
+    const bool fixed = c.fixed_rollout_steps() > 0;
+    const int cap_steps = static_cast<int>(c.max_rollout_steps());
     const double steps =
-        c.fixed_rollout_steps() > 0
-            ? c.fixed_rollout_steps()
-            : ExpectedRolloutSteps(c.gamma(), static_cast<int>(c.max_rollout_steps()));
-    const double expected = std::round(c.window_rollouts() * steps);  // as the message prints
-    if (expected > c.max_exact_transitions()) {
+        fixed ? c.fixed_rollout_steps() : ExpectedRolloutSteps(c.gamma(), cap_steps);
+    const double steps_sd = fixed ? 0.0 : RolloutStepsStddev(c.gamma(), cap_steps);
+    const double mean = c.window_rollouts() * steps;
+    const double sd = std::sqrt(static_cast<double>(c.window_rollouts())) * steps_sd;
+    const double bound = std::round(mean + 3.0 * sd);  // as the message prints
+    if (bound > c.max_exact_transitions()) {
       return Invalid(absl::StrFormat(
-          "window_rollouts is %u, about %.0f transitions per window (%.1f steps per roll-out on "
-          "average), more than max_exact_transitions (%u): %s builds n x n kernel matrices on "
+          "window_rollouts is %u: %.0f +- %.0f transitions per window (%s), whose mean + 3 sd, "
+          "%.0f, is more than max_exact_transitions (%u): %s builds n x n kernel matrices on "
           "them (%.2g GB each) and factorises them, O(n^3) per update; use a smaller "
           "window_rollouts, METHOD_FOURIER_FEATURES, or raise max_exact_transitions (0: no cap)",
-          c.window_rollouts(), expected, steps, c.max_exact_transitions(),
-          v1::Method_Name(c.method()), 8.0 * expected * expected / 1e9));
+          c.window_rollouts(), mean, sd,
+          fixed ? absl::StrFormat("fixed_rollout_steps %u", c.fixed_rollout_steps())
+                : absl::StrFormat("roll-outs of %.1f +- %.1f steps from gamma %g and "
+                                  "max_rollout_steps %u", steps, steps_sd, c.gamma(),
+                                  c.max_rollout_steps()),
+          bound, c.max_exact_transitions(), v1::Method_Name(c.method()),
+          8.0 * bound * bound / 1e9));
     }
   }
   if (c.keep_rollout_data() != 0 && c.keep_rollout_data() < c.window_rollouts()) {

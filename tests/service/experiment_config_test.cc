@@ -297,9 +297,10 @@ TEST(ExperimentConfigTest, MethodsReachTheLearner) {
 }
 
 TEST(ExperimentConfigTest, TheExactMethodsRefuseAnExpectedWindowAboveTheirCap) {
-  // gamma 0.9: roll-outs average 10 steps (the 2000-step cap hardly cuts them).
+  // gamma 0.9: roll-outs of 10 +- 9.5 steps (the 2000-step cap hardly cuts them), so 348 of
+  // them are 3480 +- 177 transitions, whose mean + 3 sd (4011) is above the default cap 4000.
   v1::ExperimentConfig c = Minimal();
-  c.set_window_rollouts(401);  // about 4010 transitions, above the learner's default 4000
+  c.set_window_rollouts(348);
   c.set_rollouts_per_update(10);
   EXPECT_TRUE(ValidateExperimentConfig(c).ok()) << "METHOD_FOURIER_FEATURES: no cap";
   for (v1::Method m : {v1::METHOD_EXACT, v1::METHOD_FEATURES_EXACT_DUAL}) {
@@ -307,16 +308,22 @@ TEST(ExperimentConfigTest, TheExactMethodsRefuseAnExpectedWindowAboveTheirCap) {
     const absl::Status st = ValidateExperimentConfig(c);
     EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << v1::Method_Name(m);
     EXPECT_THAT(std::string(st.message()),
-                HasSubstr(absl::StrCat("window_rollouts is 401, about 4010 transitions per window "
-                                       "(10.0 steps per roll-out on average), more than "
-                                       "max_exact_transitions (4000): ",
+                HasSubstr(absl::StrCat("window_rollouts is 348: 3480 +- 177 transitions per window "
+                                       "(roll-outs of 10.0 +- 9.5 steps from gamma 0.9 and "
+                                       "max_rollout_steps 2000), whose mean + 3 sd, 4011, is "
+                                       "more than max_exact_transitions (4000): ",
                                        v1::Method_Name(m))));
   }
-  c.set_window_rollouts(400);  // at the cap
+  c.set_window_rollouts(347);  // mean + 3 sd: 4000, at the cap
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
-  c.set_fixed_rollout_steps(11);  // 4400 transitions, whatever gamma says
+  c.set_fixed_rollout_steps(12);  // exactly 4164 transitions, whatever gamma says
   EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()),
-              HasSubstr("about 4400 transitions per window (11.0 steps per roll-out"));
+              HasSubstr("4164 +- 0 transitions per window (fixed_rollout_steps 12), whose mean "
+                        "+ 3 sd, 4164, is more than"));
+  c.set_max_exact_transitions(3000000000u);
+  EXPECT_THAT(std::string(ValidateExperimentConfig(c).message()),
+              HasSubstr("max_exact_transitions is 3000000000; expected 0 (no cap) or at most "
+                        "2147483647"));
   c.set_max_exact_transitions(0);  // no cap
   EXPECT_TRUE(ValidateExperimentConfig(c).ok());
   c.set_max_exact_transitions(5000);

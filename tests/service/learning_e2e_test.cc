@@ -3,10 +3,12 @@
 // on a small stochastic regulation task (1-D point mass: s' = clip(s + 0.2 a) + noise, reward
 // -s^2 - 0.01 a^2, reset with probability 1 - gamma) and submits its roll-outs; after each batch
 // that completes an update it waits for the new version, so the run is deterministic. Small
-// feature counts keep it fast.
+// feature counts keep it fast. Two tests: the default method learns over several iterations,
+// and METHOD_FEATURES_EXACT_DUAL publishes a feature policy on its own map.
 #include <algorithm>
 #include <cmath>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -226,8 +228,12 @@ TEST(LearningEndToEndTest, TheExactDualMethodPublishesAFeaturePolicyOnItsOwnMap)
   }
   EXPECT_EQ(exact_dual.policy_version(), 4);
   ASSERT_GE(features.curve_size(), 1);
-  EXPECT_EQ(exact_dual.curve(0).window_last_seq(), features.curve(0).window_last_seq());
+  EXPECT_EQ(exact_dual.curve(0).num_transitions(), features.curve(0).num_transitions());
+  EXPECT_EQ(exact_dual.curve(0).mean_reward_new(), features.curve(0).mean_reward_new());
   EXPECT_NE(exact_dual.curve(0).eta(), features.curve(0).eta()) << "the method did not arrive";
+  ASSERT_TRUE(features_policy.has_value());
+  EXPECT_NE(policy->Mean(Eigen::VectorXd::Constant(1, 1.0))(0),
+            features_policy->Mean(Eigen::VectorXd::Constant(1, 1.0))(0));
   ASSERT_TRUE(policy.has_value());
   EXPECT_FALSE(policy->is_exploratory());
   EXPECT_EQ(policy->features().num_features(), 120);

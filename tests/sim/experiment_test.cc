@@ -312,14 +312,15 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
        },
        "learner.state_dim is 2 but environment 'reaching' has observation_dim 4"},
       {[](ExperimentOptions& o) { o.learner.action_bounds.high(0) = 10; }, "learner.action_bounds"},
-      // The pendulum's roll-outs average 50 steps (max_steps 2000 hardly cuts them): 81 of them
-      // are about 4050 transitions, above the exact methods' default cap of 4000.
+      // The pendulum's roll-outs have 50 +- 49.5 steps (max_steps 2000 hardly cuts them): 58 of
+      // them are 2900 +- 377 transitions, whose mean + 3 sd is above the default cap of 4000.
       {[](ExperimentOptions& o) {
          o.learner.method = LearnerMethod::kExact;
-         o.window_rollouts = 81;
+         o.window_rollouts = 58;
        },
-       "expected window (window_rollouts 81 x 50.0 steps per roll-out on average): 4050 "
-       "transitions, more than max_exact_transitions = 4000: method = exact"},
+       "window_rollouts 58 (roll-outs of 50.0 +- 49.5 steps: 2900 +- 377 transitions per window; "
+       "its mean + 3 sd): 4031 transitions, more than max_exact_transitions = 4000: method = "
+       "exact"},
       {[](ExperimentOptions& o) {
          o.learner.method = LearnerMethod::kFeaturesExactDual;
          o.window_rollouts = 60;
@@ -340,14 +341,14 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
 
 TEST(ExperimentOptionsTest, TheExactCapBindsOnlyTheExactMethodsAndZeroLiftsIt) {
   ExperimentOptions o = Defaults("pendulum");
-  o.window_rollouts = 81;  // about 4050 transitions
+  o.window_rollouts = 58;  // mean + 3 sd: 4031 transitions
   EXPECT_TRUE(o.Validate().ok()) << "rff: no cap";
   o.learner.method = LearnerMethod::kExact;
   EXPECT_FALSE(o.Validate().ok());
   o.learner.max_exact_transitions = 0;
   EXPECT_TRUE(o.Validate().ok()) << "0: no cap";
   o.learner.max_exact_transitions = 4000;
-  o.window_rollouts = 80;  // about 4000: at the cap
+  o.window_rollouts = 57;  // mean + 3 sd: 3971, under the cap
   EXPECT_TRUE(o.Validate().ok());
 }
 

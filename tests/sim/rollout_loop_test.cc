@@ -135,8 +135,9 @@ TEST(RolloutLoopTest, MeanRolloutLengthIsOneOverOneMinusGamma) {
   }
 }
 
-// ExpectedRolloutSteps against the loop: the mean length of capped roll-outs (gamma 0.9, cap
-// 15, so the cap binds in about a fifth of them) and the plain sum of P(T >= k) = gamma^(k-1).
+// ExpectedRolloutSteps and RolloutStepsStddev against the loop: the mean and sd of capped
+// roll-outs' lengths (gamma 0.9, cap 15, so the cap binds in about a fifth of them), and the
+// plain sums of P(T >= k) = gamma^(k-1) and of (2k - 1) gamma^(k-1) = E[T^2].
 TEST(RolloutLoopTest, ExpectedRolloutStepsIsTheCappedLoopsMean) {
   const double gamma = 0.9;
   const int cap = 15;
@@ -157,8 +158,15 @@ TEST(RolloutLoopTest, ExpectedRolloutStepsIsTheCappedLoopsMean) {
     sum2 += static_cast<double>(r->steps()) * r->steps();
   }
   const double mean = sum / n;
-  const double se = std::sqrt((sum2 / n - mean * mean) / n);
-  EXPECT_NEAR(mean, ExpectedRolloutSteps(gamma, cap), 4.0 * se);
+  const double sd = std::sqrt(sum2 / n - mean * mean);
+  EXPECT_NEAR(mean, ExpectedRolloutSteps(gamma, cap), 4.0 * sd / std::sqrt(n));
+  EXPECT_NEAR(sd, RolloutStepsStddev(gamma, cap), 0.1 * sd);  // about 4 s.e. of an sd
+  double second = 0.0;
+  for (int k = 1; k <= cap; ++k) second += (2.0 * k - 1.0) * std::pow(gamma, k - 1);
+  EXPECT_NEAR(RolloutStepsStddev(gamma, cap), std::sqrt(second - reference * reference), 1e-9);
+  EXPECT_NEAR(RolloutStepsStddev(0.98, 0), std::sqrt(0.98) / 0.02, 1e-9);  // no cap
+  EXPECT_NEAR(RolloutStepsStddev(0.98, 100000), std::sqrt(0.98) / 0.02, 1e-6);
+  EXPECT_EQ(RolloutStepsStddev(1.0, 50), 0.0);
   EXPECT_NEAR(ExpectedRolloutSteps(0.98, 0), 50.0, 1e-9);        // no cap: 1 / (1 - gamma)
   EXPECT_NEAR(ExpectedRolloutSteps(0.98, 100000), 50.0, 1e-9);
   EXPECT_EQ(ExpectedRolloutSteps(1.0, 50), 50.0);                // no resets: the cap
