@@ -144,9 +144,10 @@ struct LearnerOptions {
   // factorise them: 8 n^2 bytes each, O(n^3) time (kExact: in every search evaluation,
   // kFeaturesExactDual: once per update). An update on a window with more transitions is
   // refused (InvalidArgument, naming this field) instead of running for hours or exhausting
-  // memory (configs check their window's mean + 3 sd before any data); 0: no cap. kFeatures ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1);
-  // measured with kExact on the pendulum (README): 3158 transitions 57 s and 0.7 GB per update,
-  // 6409 transitions 801 s and 2.3 GB.
+  // memory (configs check their window's mean + 3 sd before any data); 0: no cap. kFeatures
+  // ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1); measured with kExact on the
+  // pendulum (README): 3158 transitions 57 s and 0.7 GB per update, 6409 transitions 801 s and
+  // 2.3 GB.
   int max_exact_transitions = 4000;
   int num_features_value = 500;      // L for V (kFeatures, kFeaturesExactDual)
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures, kFeaturesExactDual)
