@@ -525,16 +525,14 @@ absl::Status ExperimentOptions::Validate() const {
   // The exact methods' O(n^3) build, before any roll-out is run (Update checks the real count):
   // the window's mean + 3 sd, so that an accepted run rarely meets a refused update.
   const Termination termination = environment.termination();
-  const bool fixed = termination.kind == Termination::Kind::kFixedLength;
-  const double steps = fixed ? std::min(termination.length, max_steps)
-                             : ExpectedRolloutSteps(environment.gamma(), max_steps);
-  const double steps_sd = fixed ? 0.0 : RolloutStepsStddev(environment.gamma(), max_steps);
-  const double mean = window_rollouts * steps, sd = std::sqrt(window_rollouts) * steps_sd;
+  const WindowSize w = ExpectedWindowSize(
+      window_rollouts, environment.gamma(), max_steps,
+      termination.kind == Termination::Kind::kFixedLength ? termination.length : 0);
   RETURN_IF_ERROR(CheckExactTransitions(
-      learner, mean + 3.0 * sd,
+      learner, w.MeanPlus3Sd(),
       absl::StrFormat("window_rollouts %d (roll-outs of %.1f +- %.1f steps: %.0f +- %.0f "
                       "transitions per window; its mean + 3 sd)",
-                      window_rollouts, steps, steps_sd, mean, sd)));
+                      window_rollouts, w.steps, w.steps_sd, w.mean, w.sd)));
   if (learner.state_dim != environment.observation_dim()) {
     return absl::InvalidArgumentError(
         absl::StrCat("learner.state_dim is ", learner.state_dim, " but environment '", env,

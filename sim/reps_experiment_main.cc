@@ -3,6 +3,7 @@
 // several existing CSVs in one figure (e.g. eps in {0.05, 0.5, 5}, Fig. 2b).
 // Flag names use underscores (Abseil); dashes in flag names are accepted too and translated
 // before parsing, so --plot-policy=FILE works as --plot_policy=FILE.
+#include <algorithm>
 #include <chrono>
 #include <cmath>
 #include <cstdio>
@@ -430,15 +431,17 @@ int Run() {
   ExperimentOptions o = *std::move(defaults);
   o.eval_init = absl::GetFlag(FLAGS_eval_init);  // checked by ExperimentOptions::Validate
   const std::string method = absl::GetFlag(FLAGS_method);
-  if (method == "rff") {
-    o.learner.method = LearnerMethod::kFeatures;
-  } else if (method == "exact") {
-    o.learner.method = LearnerMethod::kExact;
-  } else if (method == "rff-exact-dual") {
-    o.learner.method = LearnerMethod::kFeaturesExactDual;
-  } else {
-    return Fail(absl::InvalidArgumentError(absl::StrCat(
-        "--method '", method, "' is not valid; valid: rff, exact, rff-exact-dual")));
+  {
+    constexpr LearnerMethod kMethods[] = {LearnerMethod::kFeatures, LearnerMethod::kExact,
+                                          LearnerMethod::kFeaturesExactDual};
+    std::vector<std::string> names;
+    for (LearnerMethod m : kMethods) names.push_back(LearnerMethodName(m));
+    const auto it = std::find(names.begin(), names.end(), method);
+    if (it == names.end()) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--method '", method, "' is not valid; valid: ", absl::StrJoin(names, ", "))));
+    }
+    o.learner.method = kMethods[it - names.begin()];
   }
   // Each map's L: its own flag (a diagnostic) where set, else --features; the learner
   // range-checks every count.

@@ -156,4 +156,17 @@ double RolloutStepsStddev(double gamma, int max_steps) {
   return std::sqrt(std::max(second - mean * mean, 0.0));
 }
 
+WindowSize ExpectedWindowSize(int window_rollouts, double gamma, int max_steps, int fixed_steps) {
+  WindowSize w;
+  if (fixed_steps > 0) {
+    w.steps = max_steps > 0 ? std::min(fixed_steps, max_steps) : fixed_steps;
+  } else {
+    w.steps = ExpectedRolloutSteps(gamma, max_steps);
+    w.steps_sd = RolloutStepsStddev(gamma, max_steps);
+  }
+  w.mean = window_rollouts * w.steps;
+  w.sd = std::sqrt(static_cast<double>(window_rollouts)) * w.steps_sd;
+  return w;
+}
+
 }  // namespace reps

@@ -59,8 +59,19 @@ int CountTransitions(const std::vector<Rollout>& rollouts);
 // is cut at max_steps (<= 0: no cap): (1 - gamma^max_steps) / (1 - gamma); max_steps for gamma 1.
 double ExpectedRolloutSteps(double gamma, int max_steps);
 // The standard deviation of those steps: sqrt(gamma) / (1 - gamma) without a cap, less with one;
-// 0 for gamma 1. A window of W such roll-outs holds W x the mean transitions, sd sqrt(W) x this.
+// 0 for gamma 1.
 double RolloutStepsStddev(double gamma, int max_steps);
+
+// The transitions in a window of independent roll-outs, before any data: each roll-out's steps
+// (mean and sd) and the window's (W times the mean, sqrt(W) times the sd).
+struct WindowSize {
+  double steps = 0, steps_sd = 0;  // per roll-out
+  double mean = 0, sd = 0;         // per window
+  double MeanPlus3Sd() const { return mean + 3.0 * sd; }
+};
+// fixed_steps > 0: every roll-out has exactly that many steps (cut at max_steps > 0); else
+// random resets with probability 1 - gamma, cut at max_steps (ExpectedRolloutSteps).
+WindowSize ExpectedWindowSize(int window_rollouts, double gamma, int max_steps, int fixed_steps);
 
 }  // namespace reps
 

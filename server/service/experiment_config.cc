@@ -366,23 +366,20 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
     // The window's mean + 3 sd, so that an accepted experiment rarely has an update refused
     // (the learner checks each real window).
     const bool fixed = c.fixed_rollout_steps() > 0;
-    const int cap_steps = static_cast<int>(c.max_rollout_steps());
-    const double steps =
-        fixed ? c.fixed_rollout_steps() : ExpectedRolloutSteps(c.gamma(), cap_steps);
-    const double steps_sd = fixed ? 0.0 : RolloutStepsStddev(c.gamma(), cap_steps);
-    const double mean = c.window_rollouts() * steps;
-    const double sd = std::sqrt(static_cast<double>(c.window_rollouts())) * steps_sd;
-    const double bound = std::round(mean + 3.0 * sd);  // as the message prints
+    const WindowSize w = ExpectedWindowSize(
+        static_cast<int>(c.window_rollouts()), c.gamma(), static_cast<int>(c.max_rollout_steps()),
+        static_cast<int>(c.fixed_rollout_steps()));
+    const double bound = std::round(w.MeanPlus3Sd());  // as the message prints
     if (bound > c.max_exact_transitions()) {
       return Invalid(absl::StrFormat(
           "window_rollouts is %u: %.0f +- %.0f transitions per window (%s), whose mean + 3 sd, "
           "%.0f, is more than max_exact_transitions (%u): %s builds n x n kernel matrices on "
           "them (%.2g GB each) and factorises them, O(n^3) per update; use a smaller "
           "window_rollouts, METHOD_FOURIER_FEATURES, or raise max_exact_transitions (0: no cap)",
-          c.window_rollouts(), mean, sd,
+          c.window_rollouts(), w.mean, w.sd,
           fixed ? absl::StrFormat("fixed_rollout_steps %u", c.fixed_rollout_steps())
                 : absl::StrFormat("roll-outs of %.1f +- %.1f steps from gamma %g and "
-                                  "max_rollout_steps %u", steps, steps_sd, c.gamma(),
+                                  "max_rollout_steps %u", w.steps, w.steps_sd, c.gamma(),
                                   c.max_rollout_steps()),
           bound, c.max_exact_transitions(), v1::Method_Name(c.method()),
           8.0 * bound * bound / 1e9));

@@ -172,6 +172,20 @@ TEST(RolloutLoopTest, ExpectedRolloutStepsIsTheCappedLoopsMean) {
   EXPECT_EQ(ExpectedRolloutSteps(1.0, 50), 50.0);                // no resets: the cap
 }
 
+TEST(RolloutLoopTest, ExpectedWindowSizeScalesTheRolloutsMomentsByTheWindow) {
+  const WindowSize random = ExpectedWindowSize(30, 0.98, 2000, 0);
+  EXPECT_EQ(random.steps, ExpectedRolloutSteps(0.98, 2000));
+  EXPECT_EQ(random.steps_sd, RolloutStepsStddev(0.98, 2000));
+  EXPECT_NEAR(random.mean, 30 * random.steps, 1e-9);
+  EXPECT_NEAR(random.sd, std::sqrt(30.0) * random.steps_sd, 1e-9);
+  EXPECT_NEAR(random.MeanPlus3Sd(), random.mean + 3 * random.sd, 1e-9);
+  const WindowSize fixed = ExpectedWindowSize(30, 0.98, 2000, 50);  // gamma plays no part
+  EXPECT_EQ(fixed.steps, 50.0);
+  EXPECT_EQ(fixed.sd, 0.0);
+  EXPECT_EQ(fixed.MeanPlus3Sd(), 1500.0);
+  EXPECT_EQ(ExpectedWindowSize(30, 0.98, 40, 50).steps, 40.0);  // cut at max_steps
+}
+
 TEST(RolloutLoopTest, PendulumRolloutsAverageFiftySteps) {
   auto env = MakePendulum();
   const GaussianPolicy policy = Exploratory(*env, 10.0);
