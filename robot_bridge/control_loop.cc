@@ -290,6 +290,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   }
   policy_ = std::move(cur.policy);
   policy_version_ = cur.version;
+  policy_fingerprint_ = cur.fingerprint;
   preprocessor_.Reset();
   step_ = 0;
   observations_.clear();
@@ -494,6 +495,7 @@ void ControlLoop::EndRollout(bool completed) {
     r.id = absl::StrFormat("%s-%06d", options_.rollout_id_prefix, index);
     r.worker_id = options_.worker_id;
     r.policy_version = policy_version_;
+    r.feature_map_fingerprint = policy_fingerprint_;
     r.ended_by_reset = completed;
     const int dim = static_cast<int>(observations_[0].size());
     r.observations.resize(steps + 1, dim);

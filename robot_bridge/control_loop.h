@@ -65,6 +65,7 @@ class PolicySource {
   struct Current {
     std::shared_ptr<const Policy> policy;  // null: none yet
     int64_t version = 0;
+    uint64_t fingerprint = 0;  // of the policy's feature map (0: unknown, not checked)
   };
   // The newest policy held. Never blocks: implementations refresh in the background.
   virtual Current GetPolicy() = 0;
@@ -253,6 +254,7 @@ class ControlLoop {
   // The roll-out being recorded.
   std::shared_ptr<const Policy> policy_;
   int64_t policy_version_ = 0;
+  uint64_t policy_fingerprint_ = 0;  // of that policy's feature map (Current::fingerprint)
   int step_ = 0;
   std::vector<Eigen::VectorXd> observations_;
   std::vector<double> actions_, raw_actions_, rewards_;  // applied u, its Gaussian draw, r

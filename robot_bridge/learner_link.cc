@@ -17,6 +17,7 @@ PolicySource::Current CachedPolicySource::GetPolicy() {
   // Aliasing: the Policy lives inside the CachedPolicy and shares its lifetime.
   c.policy = std::shared_ptr<const Policy>(p, &p->policy);
   c.version = p->version;
+  c.fingerprint = p->fingerprint;
   return c;
 }
 
@@ -86,8 +87,9 @@ absl::Status ClientRolloutSender::Upload(const std::vector<Rollout>& batch, absl
       if (with_uploader_.count(r.id) > 0) continue;
     }
     const absl::Duration left = std::max(deadline - clock_->Now(), absl::ZeroDuration());
-    // Fingerprint 0: the buffer does not keep it; the policy version is checked by the server.
-    if (absl::Status s = uploader_->Enqueue(r, 0, left); !s.ok()) {
+    // The server checks the fingerprint against the map of r's policy version (0, from a file
+    // an older bridge buffered: not checked).
+    if (absl::Status s = uploader_->Enqueue(r, r.feature_map_fingerprint, left); !s.ok()) {
       return absl::UnavailableError(
           absl::StrCat("could not queue roll-out ", r.id, " for upload: ", s.message()));
     }

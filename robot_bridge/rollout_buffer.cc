@@ -23,9 +23,10 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
               "the roll-out file encoding assumes a little-endian host");
 
 constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
-// 1: no measurements; 2 (written now) appends the measurement section after `clipped`. Both
-// are read, so files buffered by an older bridge are still sent after an upgrade.
-constexpr uint32_t kFormatVersion = 3;
+// 1: no measurements; 2 appends the measurement section after `clipped`; 3 the raw actions
+// after that; 4 (written now) the policy's feature-map fingerprint at the end. All are read, so
+// files buffered by an older bridge are still sent after an upgrade (fingerprint 0: unchecked).
+constexpr uint32_t kFormatVersion = 4;
 constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
 constexpr char kSuffix[] = ".rollout";
 constexpr char kTmpPrefix[] = ".tmp_";
@@ -205,6 +206,8 @@ std::string EncodeRollout(const Rollout& r) {
   Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.rows()));
   Put<uint64_t>(&out, static_cast<uint64_t>(r.raw_actions.cols()));
   PutRowMajor(&out, r.raw_actions);
+  // Version 4: the fingerprint of the feature map of the policy that produced it (0: unknown).
+  Put<uint64_t>(&out, r.feature_map_fingerprint);
   Put<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
@@ -296,13 +299,21 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
     for (absl::Status s : {rd.Get("raw_actions.rows", &rrows), rd.Get("raw_actions.cols", &rcols)}) {
       if (!s.ok()) return s;
     }
+    // Version 4 has the fingerprint (one uint64) after the raw actions.
+    const uint64_t tail = version >= 4 ? sizeof(uint64_t) : 0;
     if (rrows > kMaxElements || rcols > kMaxElements ||
-        body.size() - rd.pos() != rrows * rcols * sizeof(double)) {
+        body.size() - rd.pos() != rrows * rcols * sizeof(double) + tail) {
       return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "' has a ", rrows, " x ",
                                               rcols, " raw_actions section in ",
                                               body.size() - rd.pos(), " bytes"));
     }
     r.raw_actions = rd.GetRowMajor("raw_actions", rrows, rcols);
+    if (version >= 4) {
+      if (absl::Status s = rd.Get("feature_map_fingerprint", &r.feature_map_fingerprint);
+          !s.ok()) {
+        return s;
+      }
+    }
     if (absl::Status s = r.ValidateRawActions(); !s.ok()) {
       return absl::DataLossError(absl::StrCat("roll-out file: ", s.message()));
     }

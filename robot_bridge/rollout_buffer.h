@@ -28,8 +28,8 @@
 
 namespace reps {
 
-// The on-disk encoding: "REPSROL1", then the fields (little-endian), then an FNV-1a 64 checksum
-// of everything before it. Decode rejects anything malformed with a message saying what.
+// The on-disk encoding: "REPSROL1", a format version (4 now; 1-3 still read), the fields
+// (little-endian), then an FNV-1a 64 checksum of everything before it. Decode rejects anything malformed with a message saying what.
 std::string EncodeRollout(const Rollout& r);
 absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes);
 

@@ -19,6 +19,10 @@ struct Rollout {
   std::string id;                // client-chosen, unique per experiment (service); may be empty
   std::string worker_id;         // who produced it (service); may be empty
   int64_t policy_version = 0;    // version of the policy that produced it (0: exploratory)
+  // Fingerprint of that policy's feature map, or 0 (unknown: the service then does not check
+  // it). Workers that upload at once pass it to the uploader directly; the robot bridge keeps
+  // it here, through its disk buffer, so the service can refuse roll-outs of another layout.
+  uint64_t feature_map_fingerprint = 0;
   Eigen::MatrixXd observations;  // (T + 1) x observation dims
   Eigen::MatrixXd actions;       // T x action dims: the applied actions, after clipping
   // T x action dims, or empty: the policy's Gaussian draws before clipping (ActionSample::raw).

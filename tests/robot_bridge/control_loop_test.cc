@@ -61,6 +61,7 @@ struct Rig {
     };
     policy.policy = ExploratoryPolicy(options.observation_dim());
     policy.version = 3;
+    policy.fingerprint = 0xfeedbeef01ULL;
     policy.last_contact = clock.Now();
     auto b = RolloutBuffer::Open(dir.empty() ? FreshDir("rig") : dir);
     EXPECT_TRUE(b.ok()) << b.status();
@@ -174,6 +175,7 @@ TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   EXPECT_EQ(r.id, "test-run-000000");
   EXPECT_EQ(r.worker_id, "bridge-test");
   EXPECT_EQ(r.policy_version, 3);
+  EXPECT_EQ(r.feature_map_fingerprint, 0xfeedbeef01ULL);  // the server checks it on upload
   EXPECT_TRUE(r.ended_by_reset);
   EXPECT_TRUE(r.Validate(601, 1, 50).ok()) << r.Validate(601, 1, 50);
   EXPECT_EQ(r.steps(), 50);

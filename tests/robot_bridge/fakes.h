@@ -130,8 +130,9 @@ class FakePolicySource : public PolicySource {
  public:
   std::shared_ptr<const Policy> policy;
   int64_t version = 0;
+  uint64_t fingerprint = 0;
   absl::Time last_contact = absl::InfinitePast();
-  Current GetPolicy() override { return {policy, version}; }
+  Current GetPolicy() override { return {policy, version, fingerprint}; }
   absl::Time LastContact() override { return last_contact; }
 };
 

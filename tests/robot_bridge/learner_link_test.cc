@@ -72,6 +72,20 @@ TEST(ClientRolloutSenderTest, RetriedUploadsWhileTheLearnerIsAwayQueueEachIdOnce
   EXPECT_EQ(sender.refused(), 0);
 }
 
+// The fingerprint a roll-out carries (from its policy, through the disk buffer) is what is
+// sent, so the server can refuse roll-outs of another feature map.
+TEST(ClientRolloutSenderTest, SendsEachRolloutsOwnFingerprint) {
+  Link l;
+  ClientRolloutSender sender(l.uploader.get(), RealClock());
+  Rollout a = MakeRollout("a"), b = MakeRollout("b");
+  a.feature_map_fingerprint = 0xabcdef12345ULL;
+  ASSERT_TRUE(sender.Upload({a, b}, RealClock()->Now() + absl::Seconds(30)).ok());
+  const std::vector<v1::Rollout> stored = l.stub->StoredRollouts();
+  ASSERT_EQ(stored.size(), 2u);
+  EXPECT_EQ(stored[0].feature_map_fingerprint(), 0xabcdef12345ULL);
+  EXPECT_EQ(stored[1].feature_map_fingerprint(), 0u);
+}
+
 TEST(ClientRolloutSenderTest, ARefusedRolloutCountsAsDoneAndIsReported) {
   Link l;
   l.stub->RefuseId("bad");
@@ -104,6 +118,8 @@ TEST(CachedPolicySourceTest, ServesNothingBeforeTheFirstRefreshThenTheCachedPoli
   ASSERT_NE(c.policy, nullptr);
   EXPECT_EQ(c.version, 3);
   EXPECT_EQ(c.policy->state_dim(), 2);
+  EXPECT_EQ(c.fingerprint, static_cast<const GaussianPolicy&>(*c.policy).features().fingerprint());
+  EXPECT_NE(c.fingerprint, 0u);
   EXPECT_EQ(source.LastContact(), clock.Now());
   // A failed refresh keeps the policy and the last contact, and says why.
   l.stub->FailNext("GetPolicy", {grpc::StatusCode::UNAVAILABLE});

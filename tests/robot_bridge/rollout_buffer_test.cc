@@ -35,6 +35,7 @@ Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
   r.id = id;
   r.worker_id = "robot-1";
   r.policy_version = 7;
+  r.feature_map_fingerprint = 0x0123456789abcdefULL;
   r.ended_by_reset = steps % 2 == 0;
   r.observations.resize(steps + 1, obs_dim);
   for (int i = 0; i <= steps; ++i) {
@@ -80,6 +81,7 @@ void ExpectSame(const Rollout& a, const Rollout& b) {
   EXPECT_EQ(a.id, b.id);
   EXPECT_EQ(a.worker_id, b.worker_id);
   EXPECT_EQ(a.policy_version, b.policy_version);
+  EXPECT_EQ(a.feature_map_fingerprint, b.feature_map_fingerprint);
   EXPECT_EQ(a.ended_by_reset, b.ended_by_reset);
   EXPECT_EQ(a.observations, b.observations);  // bit-for-bit
   EXPECT_EQ(a.actions, b.actions);
@@ -104,15 +106,16 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   r.measurement_names.clear();
   r.measurements.resize(0, 0);
   r.raw_actions.resize(0, 0);
-  // Without the empty raw-action section (2 x uint64) and the empty measurement section
-  // (3 x uint64), as version 1.
-  const std::string bytes = AsFormat(EncodeRollout(r), 16 + 24, 1);
+  r.feature_map_fingerprint = 0;
+  // Without the fingerprint (uint64), the empty raw-action section (2 x uint64) and the empty
+  // measurement section (3 x uint64), as version 1.
+  const std::string bytes = AsFormat(EncodeRollout(r), 8 + 16 + 24, 1);
   absl::StatusOr<Rollout> back = DecodeRollout(bytes);
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   // A version this build does not know is refused by name.
   EXPECT_THAT(DecodeRollout(AsFormat(bytes, 0, 9)).status().message(),
-              HasSubstr("format_version is 9; this build reads 1 to 3"));
+              HasSubstr("format_version is 9; this build reads 1 to 4"));
 }
 
 // Format 2 (measurements, no raw actions) is read too: the roll-out comes back without draws
@@ -120,11 +123,26 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
 TEST(RolloutEncodingTest, ReadsFormatTwoFilesWithoutRawActions) {
   Rollout r = MakeRollout("old-2", 5, 3);
   r.raw_actions.resize(0, 0);
-  // Without the empty raw-action section (2 x uint64), as version 2.
-  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 16, 2));
+  r.feature_map_fingerprint = 0;
+  // Without the fingerprint and the empty raw-action section (3 x uint64), as version 2.
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8 + 16, 2));
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   EXPECT_EQ(back->raw_actions.size(), 0);
+}
+
+// Format 3 (raw actions, no fingerprint) is read too: the roll-out comes back with fingerprint
+// 0, which the service does not check.
+TEST(RolloutEncodingTest, ReadsFormatThreeFilesWithoutAFingerprint) {
+  Rollout r = MakeRollout("old-3", 5, 3);
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8, 3));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->feature_map_fingerprint, 0u);
+  r.feature_map_fingerprint = 0;
+  ExpectSame(r, *back);
+  // A format-4 file cut short of its fingerprint is damage, not an older format.
+  EXPECT_EQ(DecodeRollout(AsFormat(EncodeRollout(r), 8, 4)).status().code(),
+            absl::StatusCode::kDataLoss);
 }
 
 TEST(RolloutEncodingTest, RejectsARawActionSectionOfTheWrongShape) {
