@@ -6,6 +6,7 @@ add_library(reps_runtime
   runtime/policy.cc
   runtime/gaussian_policy.cc
   runtime/held_draw_policy.cc
+  runtime/policy_divergence.cc
   runtime/rollout.cc)
 target_include_directories(reps_runtime PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_runtime PUBLIC Eigen3::Eigen absl::status absl::statusor absl::strings)

@@ -14,6 +14,7 @@
 #include "absl/strings/str_split.h"
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/held_draw_policy.h"
+#include "client/runtime/policy_divergence.h"
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
 #include "sim/puddle_world.h"
@@ -725,6 +726,9 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
       record.kl = d.dual.kl;
       record.ess = d.dual.ess;
       record.policy_noise_std = std::sqrt(d.hyper.policy_noise_variance);
+      const absl::StatusOr<double> moved =
+          MeanPolicyKl(*update->policy, *MeanOf(current), WindowActionStates(batch));
+      if (moved.ok()) record.policy_kl = *moved;
       current = update->policy;
       version = k;
     } else {
@@ -820,8 +824,9 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
     absl::StrAppend(&s, absl::StrFormat(", window %d transitions (reward %.2f) | eval %.2f",
                                         r.transitions, r.window_mean_reward, r.eval_mean_reward));
     if (r.policy_updated) {
-      absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f | noise sd %.3g", r.eta,
-                                          r.kl, r.ess, r.policy_noise_std));
+      absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f", r.eta, r.kl, r.ess));
+      if (!std::isnan(r.policy_kl)) absl::StrAppend(&s, absl::StrFormat(" | policy kl %.3f", r.policy_kl));
+      absl::StrAppend(&s, absl::StrFormat(" | noise sd %.3g", r.policy_noise_std));
     } else {
       absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");
     }

@@ -253,6 +253,10 @@ struct IterationRecord {
   std::string dual_message;     // the solver's reason when it found no feasible solution
   double window_mean_reward = std::numeric_limits<double>::quiet_NaN();
   double policy_noise_std = std::numeric_limits<double>::quiet_NaN();  // sqrt(1/beta)
+  // KL(new policy || policy before the update), averaged over the window's states
+  // (MeanPolicyKl, client/runtime/policy_divergence.h): how far the fitted policy moved, next
+  // to the sample weights' kl; NaN when no policy came out or it has no finite value.
+  double policy_kl = std::numeric_limits<double>::quiet_NaN();
   PhaseSeconds seconds;
   HyperParameters hyper;  // the values the update used (empty at iteration 0)
   int dual_dimension = 0;  // dimension of alpha after the rank reduction / PCA (0 at iteration 0)

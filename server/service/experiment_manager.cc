@@ -20,6 +20,7 @@
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "client/rpc/convert.h"
+#include "client/runtime/policy_divergence.h"
 #include "client/runtime/status_macros.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "server/service/experiment_config.h"
@@ -43,11 +44,14 @@ int64_t MaxRolloutBytes(const v1::ExperimentConfig& c, bool observations = true)
   return ((t + 1) * obs + t * act) * 4 + t * 9 + measurements + 1024;
 }
 
-// Encoded size of a policy without its feature matrices.
+// Upper bound of the encoded size of the largest GetPolicy answer: the policy with its feature
+// matrices (Omega, L x transformed dims, and b), which a worker that does not regenerate maps
+// receives.
 int64_t PolicyBytes(const v1::ExperimentConfig& c) {
   const int64_t l = c.features().policy();
   const int64_t a = c.action_bounds().low_size();
-  return (l * a + PackedTriangleSize(l)) * 8 + c.observation().dim() * 10 + 1024;
+  const int64_t matrices = l * (TransformedDim(PeriodicDims(c)) + 1) * 8 + 64;
+  return (l * a + PackedTriangleSize(l)) * 8 + matrices + c.observation().dim() * 10 + 1024;
 }
 
 bool ValidId(const std::string& id) {
@@ -60,13 +64,15 @@ bool ValidId(const std::string& id) {
 
 std::string StatusLine(const v1::IterationMetrics& m) {
   return absl::StrFormat(
-      "iteration %d: %s; window %d roll-outs / %d transitions; eta %.4g KL %.4g ESS %.1f; "
+      "iteration %d: %s; window %d roll-outs / %d transitions; eta %.4g KL %.4g ESS %.1f%s; "
       "mean reward (new) %.4g; learner %.3f s (hyper %.3f embedding %.3f dual %.3f policy "
       "%.3f), service %.3f s",
       m.iteration(),
       m.policy_version() > 0 ? absl::StrCat("published version ", m.policy_version())
                              : absl::StrCat("no policy (", m.message(), ")"),
-      m.num_rollouts(), m.num_transitions(), m.eta(), m.kl(), m.ess(), m.mean_reward_new(),
+      m.num_rollouts(), m.num_transitions(), m.eta(), m.kl(), m.ess(),
+      m.has_policy_kl() ? absl::StrFormat("; policy KL %.4g", m.policy_kl()) : "",
+      m.mean_reward_new(),
       m.seconds().total(), m.seconds().hyperparameters(), m.seconds().embedding(), m.seconds().dual(), m.seconds().policy(),
       m.seconds().service_total());
 }
@@ -367,6 +373,9 @@ class Experiment {
       absl::StrAppend(out, "reps_last_update_eta{", e, "} ", m.eta(), "\n");
       absl::StrAppend(out, "reps_last_update_kl{", e, "} ", m.kl(), "\n");
       absl::StrAppend(out, "reps_last_update_ess{", e, "} ", m.ess(), "\n");
+      if (m.has_policy_kl()) {
+        absl::StrAppend(out, "reps_last_update_policy_kl{", e, "} ", m.policy_kl(), "\n");
+      }
       absl::StrAppend(out, "reps_last_update_mean_reward{", e, "} ", m.mean_reward_new(), "\n");
       const v1::PhaseSeconds& t = m.seconds();
       const std::pair<const char*, double> phases[] = {
@@ -603,12 +612,15 @@ class Experiment {
                           /*include_feature_matrices=*/false, &*policy);
             m.set_policy_version(version + 1);
             m.set_feasible(true);
+            SetPolicyKl(*result->feature_policy, window, &m);
           } else if (result->feature_policy.has_value()) {
+            m.set_feasible(false);  // nothing published (IterationMetrics.feasible)
             m.set_message(absl::StrCat("the learner's policy has ", result->feature_policy->state_dim(),
                                        " state / ", result->feature_policy->action_dim(),
                                        " action dims; the experiment has ", obs_dim_, " / ",
                                        action_dim_));
           } else if (result->policy != nullptr) {
+            m.set_feasible(false);
             m.set_message("the learner produced no feature policy (METHOD_EXACT); workers keep the "
                           "previous version");
           } else if (m.message().empty()) {
@@ -678,6 +690,28 @@ class Experiment {
     REPS_LOG(WARNING) << "experiment '" << name() << "': " << why;
     absl::MutexLock lock(&mu_);
     update_running_ = false;
+  }
+
+  // m.policy_kl: the new policy's KL from the one served now, over the window's states. The
+  // served policy cannot change during an update (only this thread publishes).
+  void SetPolicyKl(const GaussianPolicy& next, const std::vector<Rollout>& window,
+                   v1::IterationMetrics* m) {
+    std::shared_ptr<const PolicySnapshot> served;
+    {
+      absl::MutexLock lock(&mu_);
+      served = policy_;
+    }
+    absl::StatusOr<GaussianPolicy> previous = PolicyFromProto(served->proto());
+    absl::StatusOr<double> kl = previous.ok()
+                                    ? MeanPolicyKl(next, *previous, WindowActionStates(window))
+                                    : absl::StatusOr<double>(previous.status());
+    if (kl.ok()) {
+      m->set_policy_kl(*kl);
+    } else {
+      REPS_LOG(WARNING) << "experiment '" << name() << "' iteration " << m->iteration()
+                        << ": no policy KL from version " << served->version() << ": "
+                        << kl.status();
+    }
   }
 
   static void FillDiagnostics(const UpdateDiagnostics& d, v1::IterationMetrics* m) {
@@ -829,6 +863,16 @@ absl::StatusOr<std::shared_ptr<Experiment>> ExperimentManager::Find(const std::s
 absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment(
     const v1::ExperimentConfig& raw) {
   ASSIGN_OR_RETURN(v1::ExperimentConfig config, NormalizeExperimentConfig(raw));
+  if (config.method() == v1::METHOD_EXACT) {
+    // Its policy is an exact-kernel GP (Eq. 16-17) over the window's states, which no worker can
+    // run: the experiment would serve its exploratory policy for ever. Stored ones still load.
+    return Invalid(
+        "method is METHOD_EXACT: its policy is a kernel GP over the window's states that workers "
+        "cannot run, so the experiment would never publish a policy; use "
+        "METHOD_FEATURES_EXACT_DUAL (exact kernels for each update's dual, a feature policy for "
+        "the workers) or METHOD_FOURIER_FEATURES; exact kernels throughout are for offline runs "
+        "(reps-experiment --method=exact)");
+  }
   if (MaxRolloutBytes(config) > options_.max_message_bytes) {
     return Invalid(absl::StrCat(
         "max_rollout_steps is ", config.max_rollout_steps(), ": a roll-out of that length with ",
@@ -838,7 +882,9 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
   }
   if (PolicyBytes(config) > options_.max_message_bytes) {
     return Invalid(absl::StrCat("features.policy is ", config.features().policy(),
-                                ": its policy message is about ", PolicyBytes(config),
+                                ": its policy message (with the feature matrices a worker "
+                                "that does not regenerate maps receives) is about ",
+                                PolicyBytes(config),
                                 " bytes, over the server's message limit of ",
                                 options_.max_message_bytes, " bytes; raise --max_message_bytes"));
   }
@@ -1056,6 +1102,8 @@ std::string ExperimentManager::RenderMetrics() {
       "# TYPE reps_last_update_kl gauge\n"
       "# HELP reps_last_update_ess Effective sample size of the last update.\n"
       "# TYPE reps_last_update_ess gauge\n"
+      "# HELP reps_last_update_policy_kl KL of the last published policy from the one before, "
+      "averaged over the window's states.\n# TYPE reps_last_update_policy_kl gauge\n"
       "# HELP reps_last_update_mean_reward Mean reward per step of the roll-outs new to the "
       "last update.\n# TYPE reps_last_update_mean_reward gauge\n"
       "# HELP reps_last_update_seconds Wall time of the last update by phase.\n"

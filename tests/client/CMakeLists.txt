@@ -1,6 +1,6 @@
 reps_add_test(reps_runtime_test
   SOURCES det_math_test.cc rng_test.cc feature_map_test.cc gaussian_policy_test.cc
-    held_draw_policy_test.cc
+    held_draw_policy_test.cc policy_divergence_test.cc
   LIBS reps_runtime LABELS runtime)
 reps_add_test(reps_plot_test
   SOURCES plot_axes_test.cc plot_line_plot_test.cc plot_heat_map_test.cc plot_scatter_plot_test.cc

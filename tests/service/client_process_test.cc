@@ -361,12 +361,15 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   r = RunCommand(Cli(a, {"curve", "--experiment=cli", absl::StrCat("--plot=", png)}), dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("iter  policy"));
+  EXPECT_THAT(r.out, HasSubstr("policy KL"));
   EXPECT_THAT(r.out, HasSubstr(absl::StrCat("wrote ", png)));
   EXPECT_EQ(testing_util::ReadFileOrEmpty(png).substr(0, 4), "\x89PNG");
   r = RunCommand(Cli(a, {"curve", "--experiment=cli", "--format=csv"}), dir.path());
   std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
   ASSERT_GE(lines.size(), 3u);
   EXPECT_TRUE(absl::StartsWith(lines[0], "iteration,policy_version,feasible"));
+  EXPECT_TRUE(absl::EndsWith(lines[0], ",update_seconds,policy_kl")) << lines[0];
+  EXPECT_FALSE(absl::EndsWith(lines[1], ",")) << lines[1];  // a published version has its KL
   // The stored roll-outs: a table and the Fig. 8a phase plot, from the measurements where the
   // roll-outs have them, else from the observation layout.
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--newest=3"}), dir.path());
@@ -430,6 +433,7 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_GE(status.experiments(0).iteration(), 2);
   r = RunCommand(Cli(a, {"status"}), dir.path());
   EXPECT_THAT(r.out, HasSubstr("experiment 'cli': iteration"));
+  EXPECT_THAT(r.out, HasSubstr(", policy KL "));
   EXPECT_THAT(r.out, HasSubstr("experiment 'first': iteration 0"));
 
   r = RunCommand(Cli(a, {"experiments", "delete", "cli"}), dir.path());

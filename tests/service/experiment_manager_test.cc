@@ -6,6 +6,8 @@
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "client/rpc/convert.h"
+#include "client/runtime/policy_divergence.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/service/fake_updater.h"
@@ -154,6 +156,101 @@ TEST_F(ExperimentManagerTest, RawActionsReachTheLearnersWindow) {
   want << 41.5, -0.5, 1.75;
   EXPECT_EQ(fake_->raw_actions[0][0], want);
   EXPECT_EQ(fake_->raw_actions[0][1].size(), 0);
+}
+
+// Each published version's KL from the version served before it, over the states of the
+// update's window, is in the curve (and survives a restart); an update that publishes nothing
+// has none.
+TEST_F(ExperimentManagerTest, ThePolicyKlIsTheNewVersionsFromTheOneServedBeforeOverTheWindow) {
+  Create(SmallConfig("a", /*initial=*/2, /*per_update=*/2, /*window=*/2));
+  const auto newest = [&]() -> GaussianPolicy {
+    v1::GetPolicyRequest get;
+    get.set_experiment("a");
+    auto p = manager_->GetPolicy(get);
+    EXPECT_TRUE(p.ok()) << p.status();
+    absl::StatusOr<GaussianPolicy> decoded = PolicyFromProto(p->policy());
+    EXPECT_TRUE(decoded.ok()) << decoded.status();
+    return *std::move(decoded);
+  };
+  const auto states_of = [](const std::vector<v1::Rollout>& protos) {
+    std::vector<Rollout> window;
+    for (const v1::Rollout& p : protos) window.push_back(*RolloutFromProto(p, 2, 1));
+    return WindowActionStates(window);
+  };
+  const GaussianPolicy v1 = newest();
+  ASSERT_TRUE(v1.is_exploratory());
+  std::vector<v1::Rollout> first = {MakeRolloutProto("x0", 3), MakeRolloutProto("x1", 5)};
+  ASSERT_TRUE(Submit("a", first).ok());
+  ASSERT_TRUE(WaitVersion("a", 2));
+  const GaussianPolicy v2 = newest();
+  std::vector<v1::Rollout> second = {MakeRolloutProto("y0", 4, 2, 1, 2),
+                                     MakeRolloutProto("y1", 2, 2, 1, 2)};
+  ASSERT_TRUE(Submit("a", second).ok());
+  ASSERT_TRUE(WaitVersion("a", 3));
+  const GaussianPolicy v3 = newest();
+  const double want_2 = *MeanPolicyKl(v2, v1, states_of(first));
+  const double want_3 = *MeanPolicyKl(v3, v2, states_of(second));
+  EXPECT_GT(std::abs(want_2 - want_3), 1e-6);  // the two updates moved differently
+  v1::ExperimentStatus s = Status("a");
+  ASSERT_EQ(s.curve_size(), 2);
+  ASSERT_TRUE(s.curve(0).has_policy_kl());
+  ASSERT_TRUE(s.curve(1).has_policy_kl());
+  EXPECT_NEAR(s.curve(0).policy_kl(), want_2, 1e-12 * (1 + want_2));
+  EXPECT_NEAR(s.curve(1).policy_kl(), want_3, 1e-12 * (1 + want_3));
+  EXPECT_THAT(manager_->RenderMetrics(), HasSubstr("reps_last_update_policy_kl{experiment=\"a\"} "));
+
+  fake_->SetMode(FakeLearnerState::Mode::kInfeasible);
+  SubmitN("a", "z", 2, 3);
+  ASSERT_TRUE(WaitUntil([&] { return Status("a").iteration() == 3; }));
+  Close();
+  Open();
+  s = Status("a");
+  ASSERT_EQ(s.curve_size(), 3);
+  EXPECT_NEAR(s.curve(1).policy_kl(), want_3, 1e-12 * (1 + want_3));
+  EXPECT_FALSE(s.curve(2).has_policy_kl());
+}
+
+// METHOD_EXACT's policy is a kernel GP no worker can run: refused at creation, and an update
+// that yields no feature policy (a stored METHOD_EXACT experiment) publishes nothing and is not
+// counted feasible.
+TEST_F(ExperimentManagerTest, MethodExactIsRefusedAndAnUpdateWithoutAFeaturePolicyIsNotFeasible) {
+  v1::ExperimentConfig exact = SmallConfig("e");
+  exact.set_method(v1::METHOD_EXACT);
+  auto refused = manager_->CreateExperiment(exact);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("method is METHOD_EXACT"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("METHOD_FEATURES_EXACT_DUAL"));
+  exact.set_method(v1::METHOD_FEATURES_EXACT_DUAL);
+  Create(exact);
+
+  fake_->SetMode(FakeLearnerState::Mode::kKernelOnly);
+  SubmitN("e", "x", 4);
+  ASSERT_TRUE(WaitUntil([&] { return Status("e").iteration() == 1; }));
+  const v1::ExperimentStatus s = Status("e");
+  EXPECT_EQ(s.policy_version(), 1);
+  ASSERT_EQ(s.curve_size(), 1);
+  EXPECT_FALSE(s.curve(0).feasible());
+  EXPECT_EQ(s.curve(0).policy_version(), 0);
+  EXPECT_FALSE(s.curve(0).has_policy_kl());
+  EXPECT_THAT(s.curve(0).message(), HasSubstr("no feature policy"));
+  EXPECT_THAT(manager_->RenderMetrics(), HasSubstr("reps_last_update_feasible{experiment=\"e\"} 0\n"));
+}
+
+// The policy's size check counts the feature matrices a worker that does not regenerate maps
+// receives (Omega: L x 601 here, and b): with the test's 1 MiB limit and 601 observation dims,
+// 186 policy features fit and 187 do not (without the matrices up to 508 would have passed).
+TEST_F(ExperimentManagerTest, ThePolicySizeCheckCountsTheFeatureMatrices) {
+  v1::ExperimentConfig c = SmallConfig("big");
+  c.mutable_observation()->set_dim(601);
+  c.mutable_observation()->clear_periodic_dims();
+  c.mutable_features()->set_policy(187);
+  auto refused = manager_->CreateExperiment(c);
+  EXPECT_EQ(refused.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(refused.status().message(), HasSubstr("features.policy is 187"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("feature matrices"));
+  EXPECT_THAT(refused.status().message(), HasSubstr("raise --max_message_bytes"));
+  c.mutable_features()->set_policy(186);
+  Create(c);
 }
 
 TEST_F(ExperimentManagerTest, InfeasibleUpdateKeepsThePreviousPolicyAndSaysWhy) {

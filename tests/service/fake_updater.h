@@ -18,7 +18,8 @@ namespace reps {
 namespace testing_util {
 
 struct FakeLearnerState {
-  enum class Mode { kFeasible, kInfeasible, kError };
+  // kKernelOnly: a policy but no feature policy, as METHOD_EXACT's learner answers.
+  enum class Mode { kFeasible, kInfeasible, kError, kKernelOnly };
   absl::Mutex mu;
   Mode mode ABSL_GUARDED_BY(mu) = Mode::kFeasible;
   bool block ABSL_GUARDED_BY(mu) = false;     // Update waits while true
@@ -116,8 +117,8 @@ class FakeUpdater : public PolicyUpdater {
         *std::move(map), Eigen::MatrixXd::Constant(3, bounds.dim(), 0.1 * updates_),
         Eigen::MatrixXd::Identity(3, 3) * 0.1, 0.5, bounds);
     if (!p.ok()) return p.status();
-    result.feature_policy = *p;
     result.policy = std::make_shared<GaussianPolicy>(*p);
+    if (mode != FakeLearnerState::Mode::kKernelOnly) result.feature_policy = *p;
     return result;
   }
 

@@ -1,0 +1,166 @@
+#include "client/runtime/policy_divergence.h"
+
+#include <cmath>
+#include <memory>
+
+#include "client/runtime/gaussian_policy.h"
+#include "client/runtime/rng.h"
+#include "gmock/gmock.h"
+#include "gtest/gtest.h"
+#include "tests/client/linear_test_policy.h"
+
+namespace reps {
+namespace {
+
+using ::testing::HasSubstr;
+
+// LinearTestPolicy's mean moved by +1 in the first action dim and its variance halved.
+class ShiftedTestPolicy : public testing::LinearTestPolicy {
+ public:
+  void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
+                double* variance) const override {
+    LinearTestPolicy::Evaluate(s, mean, variance);
+    (*mean)(0) += 1.0;
+    *variance *= 0.5;
+  }
+};
+
+// The slow reference: E_p[log p(a) - log q(a)] by Monte Carlo over `draws` draws of p, with
+// its standard error.
+struct Estimate {
+  double mean;
+  double standard_error;
+};
+Estimate MonteCarloKl(const Eigen::VectorXd& mp, double vp, const Eigen::VectorXd& mq, double vq,
+                      int draws, Rng& rng) {
+  const int d = static_cast<int>(mp.size());
+  double sum = 0.0, sum_sq = 0.0;
+  for (int k = 0; k < draws; ++k) {
+    Eigen::VectorXd a(d);
+    for (int j = 0; j < d; ++j) a(j) = mp(j) + std::sqrt(vp) * rng.Normal();
+    const double log_p = -0.5 * ((a - mp).squaredNorm() / vp + d * std::log(2 * M_PI * vp));
+    const double log_q = -0.5 * ((a - mq).squaredNorm() / vq + d * std::log(2 * M_PI * vq));
+    sum += log_p - log_q;
+    sum_sq += (log_p - log_q) * (log_p - log_q);
+  }
+  const double m = sum / draws;
+  return {m, std::sqrt((sum_sq / draws - m * m) / draws)};
+}
+
+TEST(PolicyDivergenceTest, GaussianKlMatchesAHandComputedValue) {
+  // d = 2, |mean difference|^2 = 1, variance ratio 2: (2 (2 - 1 - log 2) + 1) / 2.
+  const double kl = GaussianKl(Eigen::Vector2d(1, 0), 2.0, Eigen::Vector2d(0, 0), 1.0);
+  EXPECT_NEAR(kl, (2 * (1 - std::log(2.0)) + 1) / 2, 1e-14);
+  EXPECT_NEAR(GaussianKl(Eigen::Vector2d(0.3, -2), 1.7, Eigen::Vector2d(0.3, -2), 1.7), 0.0,
+              1e-15);
+}
+
+TEST(PolicyDivergenceTest, GaussianKlMatchesMonteCarlo) {
+  Rng rng(17);
+  for (int trial = 0; trial < 5; ++trial) {
+    const int d = 1 + trial % 3;
+    Eigen::VectorXd mp(d), mq(d);
+    for (int j = 0; j < d; ++j) {
+      mp(j) = rng.Normal();
+      mq(j) = rng.Normal();
+    }
+    const double vp = 0.2 + rng.Uniform(), vq = 0.2 + rng.Uniform();
+    const Estimate mc = MonteCarloKl(mp, vp, mq, vq, 200000, rng);
+    EXPECT_NEAR(GaussianKl(mp, vp, mq, vq), mc.mean, 5 * mc.standard_error + 1e-12)
+        << "trial " << trial;
+  }
+}
+
+TEST(PolicyDivergenceTest, MeanPolicyKlAveragesOverTheStates) {
+  const ShiftedTestPolicy next;
+  const testing::LinearTestPolicy previous;
+  Eigen::MatrixXd states(2, 1);
+  states << 0.0, 1.0;
+  // Per state: (2 (1/2 - 1 - log(1/2)) + 1 / (4 + s^2)) / 2.
+  const auto per_state = [](double s) {
+    return (2 * (0.5 - 1 - std::log(0.5)) + 1 / (4 + s * s)) / 2;
+  };
+  absl::StatusOr<double> kl = MeanPolicyKl(next, previous, states);
+  ASSERT_TRUE(kl.ok()) << kl.status();
+  EXPECT_NEAR(*kl, (per_state(0.0) + per_state(1.0)) / 2, 1e-14);
+  // The direction matters: KL(previous || next) is another number.
+  absl::StatusOr<double> back = MeanPolicyKl(previous, next, states);
+  ASSERT_TRUE(back.ok());
+  EXPECT_GT(std::abs(*back - *kl), 0.01);
+}
+
+TEST(PolicyDivergenceTest, APolicyIsAtZeroFromItselfAndAwayFromTheExploratoryOne) {
+  auto map = FeatureMap::Create({{true, false}, {0.8, 3.0}, 30, 5});
+  ASSERT_TRUE(map.ok());
+  Rng rng(6);
+  Eigen::MatrixXd w(30, 1), f = Eigen::MatrixXd::Zero(30, 30);
+  for (int i = 0; i < 30; ++i) {
+    w(i, 0) = rng.Normal();
+    f(i, i) = 0.1;
+  }
+  const ActionBounds bounds{Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
+  absl::StatusOr<GaussianPolicy> p = GaussianPolicy::Create(*map, w, f, 0.3, bounds);
+  absl::StatusOr<GaussianPolicy> explore = GaussianPolicy::Exploratory(2, bounds, 2.0);
+  ASSERT_TRUE(p.ok() && explore.ok());
+  Eigen::MatrixXd states(50, 2);
+  for (int i = 0; i < 50; ++i) states.row(i) << rng.Normal(), 2 * rng.Normal();
+  absl::StatusOr<double> self = MeanPolicyKl(*p, *p, states);
+  ASSERT_TRUE(self.ok());
+  EXPECT_NEAR(*self, 0.0, 1e-12);
+  // The slow reference: the per-state formula written out for one action dim.
+  double expected = 0.0;
+  for (int i = 0; i < 50; ++i) {
+    const double m = p->Mean(states.row(i).transpose())(0);
+    const double v = p->Variance(states.row(i).transpose());
+    expected += 0.5 * (v / 4.0 - 1 - std::log(v / 4.0) + m * m / 4.0);
+  }
+  absl::StatusOr<double> kl = MeanPolicyKl(*p, *explore, states);
+  ASSERT_TRUE(kl.ok());
+  EXPECT_NEAR(*kl, expected / 50, 1e-12);
+}
+
+TEST(PolicyDivergenceTest, RefusesWhatHasNoFiniteKl) {
+  const testing::LinearTestPolicy p;
+  Eigen::MatrixXd states(3, 1);
+  states << -1, 0, 2;
+  absl::StatusOr<double> none = MeanPolicyKl(p, p, Eigen::MatrixXd(0, 1));
+  EXPECT_EQ(none.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(none.status().message(), HasSubstr("no states"));
+
+  absl::StatusOr<double> wrong_states = MeanPolicyKl(p, p, Eigen::MatrixXd::Zero(3, 2));
+  EXPECT_THAT(wrong_states.status().message(), HasSubstr("states 2"));
+
+  const auto shared = std::make_shared<testing::LinearTestPolicy>();
+  const MeanPolicy deterministic(shared);
+  absl::StatusOr<double> zero_prev = MeanPolicyKl(p, deterministic, states);
+  EXPECT_EQ(zero_prev.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(zero_prev.status().message(), HasSubstr("previous policy's variance at state row 0 is 0"));
+  absl::StatusOr<double> zero_next = MeanPolicyKl(deterministic, p, states);
+  EXPECT_THAT(zero_next.status().message(), HasSubstr("next policy's variance"));
+
+  auto explore = GaussianPolicy::Exploratory(
+      1, {Eigen::VectorXd::Constant(1, -1), Eigen::VectorXd::Constant(1, 1)}, 1.0);
+  ASSERT_TRUE(explore.ok());
+  absl::StatusOr<double> actions = MeanPolicyKl(p, *explore, states);
+  EXPECT_THAT(actions.status().message(), HasSubstr("action dims differ: next policy 2"));
+}
+
+TEST(PolicyDivergenceTest, WindowActionStatesTakesEveryStepButTheLastObservation) {
+  Rollout a, b, empty;
+  a.observations = Eigen::MatrixXd(3, 2);
+  a.observations << 1, 2, 3, 4, 5, 6;
+  a.rewards = Eigen::VectorXd::Zero(2);
+  b.observations = Eigen::MatrixXd(2, 2);
+  b.observations << 7, 8, 9, 10;
+  b.rewards = Eigen::VectorXd::Zero(1);
+  empty.observations = Eigen::MatrixXd(1, 2);
+  empty.rewards = Eigen::VectorXd(0);
+  const Eigen::MatrixXd s = WindowActionStates({a, empty, b});
+  Eigen::MatrixXd expected(3, 2);
+  expected << 1, 2, 3, 4, 7, 8;
+  EXPECT_EQ(s, expected);
+  EXPECT_EQ(WindowActionStates({}).rows(), 0);
+}
+
+}  // namespace
+}  // namespace reps
