@@ -48,10 +48,14 @@ ABSL_FLAG(std::string, method, "rff",
           "rff: random Fourier features (Sec. 2.7) | exact: exact kernels (Sec. 2.2-2.5, "
           "O(n^3) in the window's transitions, slow) | rff-exact-dual: the Sec. 2.6 searches "
           "and the policy on random features, the update's own dual on exact kernels (one "
-          "O(n^3) build per update; LearnerMethod::kFeaturesExactDual).");
+          "O(n^3) build per update; LearnerMethod::kFeaturesExactDual) | subsample: Sec. "
+          "3.3's sub-sampling baseline, exact kernels on --features transitions drawn at random "
+          "from the window at every update, the rest ignored (LearnerMethod::kSubsample).");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
-          "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual.");
+          "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual; with "
+          "--method=subsample the number of transitions kept per update (the paper's 'number "
+          "of features or inducing inputs', Sec. 3.7).");
 ABSL_FLAG(int, value_features, 0,
           "L of V's map alone, where it should differ from --features (a diagnostic: what "
           "each map's rank costs); 0: --features.");
@@ -433,7 +437,8 @@ int Run() {
   const std::string method = absl::GetFlag(FLAGS_method);
   {
     constexpr LearnerMethod kMethods[] = {LearnerMethod::kFeatures, LearnerMethod::kExact,
-                                          LearnerMethod::kFeaturesExactDual};
+                                          LearnerMethod::kFeaturesExactDual,
+                                          LearnerMethod::kSubsample};
     std::vector<std::string> names;
     for (LearnerMethod m : kMethods) names.push_back(LearnerMethodName(m));
     const auto it = std::find(names.begin(), names.end(), method);
@@ -454,6 +459,7 @@ int Run() {
     const int own = absl::GetFlag(*flag);
     *count = own != 0 ? own : features;
   }
+  o.learner.subsample_transitions = features;
   o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
   if (!absl::GetFlag(FLAGS_search)) {
     o.learner.optimize_embedding = o.learner.optimize_value_bandwidths = o.learner.optimize_policy =
@@ -575,6 +581,8 @@ int Run() {
   const LearnerOptions& lo = o.learner;
   const std::string features_text =
       method == "exact" ? std::string()
+      : method == "subsample"
+          ? absl::StrCat(" of ", lo.subsample_transitions, " transitions per update")
       : lo.num_features_value == lo.num_features_embedding &&
               lo.num_features_embedding == lo.num_features_policy
           ? absl::StrCat(" L=", lo.num_features_value)
@@ -584,7 +592,8 @@ int Run() {
   const bool halton_value = lo.value_feature_draw == FeatureDraw::kHaltonPaired;
   const bool halton_embedding = lo.embedding_feature_draw == FeatureDraw::kHaltonPaired;
   const std::string draw_text =
-      method == "exact" || !(halton_value || halton_embedding) ? std::string()
+      method == "exact" || method == "subsample" || !(halton_value || halton_embedding)
+          ? std::string()
       : absl::StrCat(" (Halton-paired frequencies: ",
                      halton_value && halton_embedding ? "V and embedding"
                      : halton_value                   ? "V"

@@ -61,13 +61,17 @@ const char* LearnerMethodName(LearnerMethod m) {
       return "exact";
     case LearnerMethod::kFeaturesExactDual:
       return "rff-exact-dual";
+    case LearnerMethod::kSubsample:
+      return "subsample";
   }
   return "?";
 }
 
 absl::Status CheckExactTransitions(const LearnerOptions& o, double transitions,
                                    std::string_view what) {
-  const double n = std::round(transitions);  // compared and printed
+  const double n = std::round(o.method == LearnerMethod::kSubsample
+                                  ? std::min<double>(transitions, o.subsample_transitions)
+                                  : transitions);  // compared and printed
   if (o.method == LearnerMethod::kFeatures || o.max_exact_transitions <= 0 ||
       !(n > o.max_exact_transitions)) {
     return absl::OkStatus();
@@ -191,10 +195,15 @@ absl::Status LearnerOptions::Validate() const {
         absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
   }
   if (method != LearnerMethod::kFeatures && method != LearnerMethod::kExact &&
-      method != LearnerMethod::kFeaturesExactDual) {
+      method != LearnerMethod::kFeaturesExactDual && method != LearnerMethod::kSubsample) {
     return absl::InvalidArgumentError(absl::StrCat(
         "method ", static_cast<int>(method),
-        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual)"));
+        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, 3: kSubsample)"));
+  }
+  if (method == LearnerMethod::kSubsample &&
+      !(subsample_transitions >= 2 && subsample_transitions <= 100000)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "subsample_transitions must be in [2, 100000], got ", subsample_transitions));
   }
   if (max_exact_transitions < 0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -205,7 +214,7 @@ absl::Status LearnerOptions::Validate() const {
         "method = rff-exact-dual needs pca off (its update would replace the PCA cut by "
         "update_value_basis_ratio's; not implemented)");
   }
-  if (method != LearnerMethod::kExact) {
+  if (method != LearnerMethod::kExact && method != LearnerMethod::kSubsample) {
     for (auto [value, name] : {std::pair{num_features_value, "num_features_value"},
                                std::pair{num_features_embedding, "num_features_embedding"},
                                std::pair{num_features_policy, "num_features_policy"}}) {
@@ -295,6 +304,18 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   const LearnerOptions& o = options_;
   ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
   RETURN_IF_ERROR(CheckExactTransitions(o, data.size(), "window"));
+  if (o.method == LearnerMethod::kSubsample && data.size() > o.subsample_transitions) {
+    // A uniform subset without replacement (a partial Fisher-Yates shuffle), anew each update.
+    Rng rng(DerivedSeed(o.seed, 1000 + static_cast<uint64_t>(updates_)));
+    std::vector<int> order(data.size());
+    for (int i = 0; i < data.size(); ++i) order[i] = i;
+    for (int i = 0; i < o.subsample_transitions; ++i) {
+      const int j = i + static_cast<int>(rng.UniformInt(static_cast<uint64_t>(data.size() - i)));
+      std::swap(order[i], order[j]);
+    }
+    order.resize(o.subsample_transitions);
+    data = data.CompactSubset(order);
+  }
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
   const bool embedding_search =
       o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;
@@ -332,7 +353,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.draw_embedding = o.embedding_feature_draw;
   ps.dual = o.dual;
   auto make_path = [&o](const PathSettings& s) {
-    return o.method == LearnerMethod::kExact ? MakeKernelPath(s) : MakeFeaturePath(s);
+    return o.method == LearnerMethod::kExact || o.method == LearnerMethod::kSubsample
+               ? MakeKernelPath(s)
+               : MakeFeaturePath(s);
   };
   const std::unique_ptr<LearnerPath> path = make_path(ps);
 

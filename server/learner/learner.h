@@ -34,8 +34,13 @@ enum class LearnerMethod {
   // 9-14), one O(n^3) build per update instead of one per search evaluation. Should the dual
   // be infeasible there, the update falls back to the features' design with the search's cut.
   kFeaturesExactDual,
+  // Sec. 3.3's sub-sampling baseline: kExact on subsample_transitions transitions drawn from the
+  // window at random (without replacement, anew at every update); the states of the others are
+  // ignored (TransitionData::CompactSubset). Its policy is the exact GP over the subset, so it
+  // runs offline only (reps-experiment --method=subsample).
+  kSubsample,
 };
-// "rff", "exact", "rff-exact-dual" (reps-experiment's --method values).
+// "rff", "exact", "rff-exact-dual", "subsample" (reps-experiment's --method values).
 const char* LearnerMethodName(LearnerMethod m);
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual
@@ -149,6 +154,9 @@ struct LearnerOptions {
   // pendulum (README): 3158 transitions 57 s and 0.7 GB per update, 6409 transitions 801 s and
   // 2.3 GB.
   int max_exact_transitions = 4000;
+  // kSubsample: the transitions each update keeps, in [2, 100000] (every one when the window
+  // has no more). kSubsample's max_exact_transitions check counts these, not the window.
+  int subsample_transitions = 500;
   int num_features_value = 500;      // L for V (kFeatures, kFeaturesExactDual)
   int num_features_embedding = 500;  // L for psi(s, a) (kFeatures, kFeaturesExactDual)
   int num_features_policy = 500;     // L for the policy (kFeatures, kFeaturesExactDual)

@@ -123,6 +123,40 @@ TransitionData TransitionData::SubsetTransitions(const std::vector<int>& transit
   return d;
 }
 
+TransitionData TransitionData::CompactSubset(const std::vector<int>& transitions) const {
+  TransitionData d = SubsetTransitions(transitions);
+  std::vector<int> keep_rollout(num_rollouts, -1);
+  std::vector<char> used(static_cast<std::size_t>(all_states.rows()), 0);
+  for (int j = 0; j < d.size(); ++j) {
+    keep_rollout[d.rollout[j]] = 0;
+    used[d.state_row[j]] = 1;
+    used[d.next_row[j]] = 1;
+  }
+  int kept = 0;
+  for (int k = 0; k < num_rollouts; ++k) {
+    if (keep_rollout[k] < 0) continue;
+    keep_rollout[k] = kept++;
+    used[initial_row[k]] = 1;
+  }
+  // Rows in their original order: each roll-out's rows stay contiguous, its initial one first.
+  std::vector<int> state_map(all_states.rows(), -1), rows;
+  for (int r = 0; r < static_cast<int>(all_states.rows()); ++r) {
+    if (!used[r]) continue;
+    state_map[r] = static_cast<int>(rows.size());
+    rows.push_back(r);
+  }
+  d.all_states = Rows(all_states, rows);
+  for (int& r : d.state_row) r = state_map[r];
+  for (int& r : d.next_row) r = state_map[r];
+  for (int& k : d.rollout) k = keep_rollout[k];
+  d.initial_row.clear();
+  for (int k = 0; k < num_rollouts; ++k) {
+    if (keep_rollout[k] >= 0) d.initial_row.push_back(state_map[initial_row[k]]);
+  }
+  d.num_rollouts = kept;
+  return d;
+}
+
 std::vector<std::vector<int>> TwoFolds(int num_rollouts) { return Folds(num_rollouts, 2); }
 
 std::vector<std::vector<int>> Folds(int num_rollouts, int k) {

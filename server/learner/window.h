@@ -36,6 +36,11 @@ struct TransitionData {
   // transitions stay contiguous and in time order, but need not be all of its steps, so
   // ReturnsToGo() of such a subset is not a return.
   TransitionData SubsetTransitions(const std::vector<int>& transitions) const;
+  // The given transitions only, and only the states they use: their s_i and s'_i and the
+  // initial states of the roll-outs they belong to (roll-outs with none are dropped,
+  // re-indexed in increasing order; each keeps its rows contiguous, initial state first). The
+  // data of Sec. 3.3's sub-sampling baseline: everything outside the subset is ignored.
+  TransitionData CompactSubset(const std::vector<int>& transitions) const;
   // n: r_i + r_{i+1} + ... up to the last transition of i's roll-out (undiscounted: with the
   // reset probability 1 - gamma after every step this is an unbiased sample of the discounted
   // value of s_i under the policy that collected the roll-out).

@@ -278,7 +278,8 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   bad.pca = false;
   bad.method = static_cast<LearnerMethod>(7);
   EXPECT_THAT(Message(bad.Validate()),
-              HasSubstr("method 7 is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual)"));
+              HasSubstr("method 7 is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, "
+                        "3: kSubsample)"));
 }
 
 TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
@@ -435,6 +436,57 @@ TEST(LearnerTest, ExactMethodsRefuseAWindowAboveMaxExactTransitions) {
   o.max_exact_transitions = -1;
   EXPECT_THAT(Message(Learner::Create(o).status()),
               HasSubstr("max_exact_transitions must be >= 0 (0: no cap), got -1"));
+}
+
+TEST(LearnerTest, SubsampleIsTheExactMethodOnARandomSubsetOfTheWindow) {
+  // Sec. 3.3's sub-sampling baseline: with at least the window's transitions it is the exact
+  // method; with fewer, each update uses that many (its weights, its diagnostics), drawn by the
+  // learner's seed, and the exact cap counts them, not the window.
+  const auto window = testing::PendulumRollouts(12, 5, 0.95, 60);
+  const int n = CountTransitions(window);
+  ASSERT_GT(n, 100);
+  LearnerOptions o = PendulumLikeOptions(40, false);
+  o.method = LearnerMethod::kExact;
+  auto exact = Learner::Create(o);
+  o.method = LearnerMethod::kSubsample;
+  o.subsample_transitions = n;
+  auto all = Learner::Create(o);
+  ASSERT_TRUE(exact.ok() && all.ok()) << all.status();
+  auto re = exact->Update(window), ra = all->Update(window);
+  ASSERT_TRUE(re.ok() && ra.ok()) << ra.status();
+  EXPECT_EQ(ra->weights, re->weights);
+  EXPECT_EQ(ra->diagnostics.dual.eta, re->diagnostics.dual.eta);
+
+  const int m = n / 2;
+  o.subsample_transitions = m;
+  o.max_exact_transitions = m;  // counts the subset: runs although the window has n > m
+  auto a = Learner::Create(o), b = Learner::Create(o);
+  o.seed = 2;
+  auto other = Learner::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok() && other.ok());
+  auto r1 = a->Update(window), r2 = b->Update(window), r3 = other->Update(window);
+  ASSERT_TRUE(r1.ok() && r2.ok() && r3.ok()) << r1.status();
+  ASSERT_NE(r1->policy, nullptr) << r1->diagnostics.dual.message;
+  EXPECT_FALSE(r1->feature_policy.has_value());
+  EXPECT_EQ(r1->weights.size(), m);
+  EXPECT_EQ(r1->diagnostics.num_transitions, m);
+  EXPECT_LT(r1->diagnostics.num_rollouts, 13);
+  EXPECT_NEAR(r1->diagnostics.dual.kl, 0.5, 0.05);
+  EXPECT_EQ(r1->weights, r2->weights);  // the learner's seed draws the subset
+  EXPECT_NE(r1->diagnostics.mean_reward, r3->diagnostics.mean_reward);  // another subset
+  EXPECT_NE(r1->diagnostics.mean_reward, re->diagnostics.mean_reward);
+  // A later update draws anew.
+  auto r1b = a->Update(window);
+  ASSERT_TRUE(r1b.ok());
+  EXPECT_NE(r1b->diagnostics.mean_reward, r1->diagnostics.mean_reward);
+
+  o.max_exact_transitions = m - 1;
+  auto capped = Learner::Create(o);
+  ASSERT_TRUE(capped.ok());
+  EXPECT_THAT(Message(capped->Update(window).status()),
+              HasSubstr(absl::StrCat("window: ", m, " transitions, more than max_exact_transitions")));
+  o.subsample_transitions = 1;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("subsample_transitions must be in [2, 100000], got 1"));
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {

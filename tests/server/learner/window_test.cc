@@ -1,6 +1,7 @@
 #include "server/learner/window.h"
 
 #include <cmath>
+#include <set>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -67,6 +68,43 @@ TEST(WindowTest, SubsetTransitionsKeepsEveryStateAndOnlyTheChosenTransitions) {
     EXPECT_EQ(sub.all_states.row(sub.next_row[j]), data->all_states.row(data->next_row[i]));
     EXPECT_EQ(sub.rollout[j], data->rollout[i]);
   }
+}
+
+TEST(WindowTest, CompactSubsetKeepsOnlyTheChosenTransitionsAndTheStatesTheyUse) {
+  const auto rollouts = testing::PendulumRollouts(3, 4, 0.8, 10);
+  auto data = FlattenWindow(rollouts, 2, 1);
+  ASSERT_TRUE(data.ok());
+  const int last = data->size() - 1;
+  ASSERT_EQ(data->rollout[1], 0);
+  ASSERT_EQ(data->rollout[last], 2);
+  ASSERT_EQ(data->num_rollouts, 3);
+  // Transitions of roll-outs 0 and 2 only: roll-out 1 is dropped.
+  const TransitionData sub = data->CompactSubset({last, 1});
+  ASSERT_EQ(sub.size(), 2);
+  EXPECT_EQ(sub.num_rollouts, 2);
+  EXPECT_EQ(sub.rollout, (std::vector<int>{0, 1}));
+  // s_i, s'_i of each and the two initial states, nothing else.
+  std::set<int> used = {data->state_row[1], data->next_row[1], data->state_row[last],
+                        data->next_row[last], data->initial_row[0], data->initial_row[2]};
+  EXPECT_EQ(sub.all_states.rows(), static_cast<Eigen::Index>(used.size()));
+  const std::vector<int> kept = {1, last};
+  for (int j = 0; j < 2; ++j) {
+    const int i = kept[j];
+    EXPECT_EQ(sub.states.row(j), data->states.row(i));
+    EXPECT_EQ(sub.rewards(j), data->rewards(i));
+    EXPECT_EQ(sub.all_states.row(sub.state_row[j]), data->states.row(i));
+    EXPECT_EQ(sub.all_states.row(sub.next_row[j]), data->all_states.row(data->next_row[i]));
+  }
+  EXPECT_EQ(sub.all_states.row(sub.initial_row[0]), rollouts[0].observations.row(0));
+  EXPECT_EQ(sub.all_states.row(sub.initial_row[1]), rollouts[2].observations.row(0));
+  // Each roll-out's rows stay contiguous, initial state first, so the folds' Subset works.
+  EXPECT_EQ(sub.initial_row[0], 0);
+  EXPECT_LT(sub.initial_row[0], sub.initial_row[1]);
+  const TransitionData second = sub.Subset({1});
+  ASSERT_EQ(second.size(), 1);
+  EXPECT_EQ(second.states.row(0), data->states.row(last));
+  EXPECT_EQ(second.all_states.row(second.next_row[0]), data->all_states.row(data->next_row[last]));
+  EXPECT_EQ(second.all_states.row(second.initial_row[0]), rollouts[2].observations.row(0));
 }
 
 TEST(WindowTest, PolicyActionsAreTheDrawsWhereRecordedElseTheAppliedActions) {
