@@ -24,7 +24,7 @@ target_compile_definitions(reps_robot_bridge_process_test PRIVATE
 
 # The learner link (robot_bridge/learner_link.h) on the client library's fake stub.
 reps_add_test(reps_robot_bridge_link_test
-  SOURCES learner_link_test.cc
+  SOURCES learner_link_test.cc live_view_test.cc
   LIBS reps_robot_bridge_link reps_convert LABELS unit)
 target_include_directories(reps_robot_bridge_link_test PRIVATE ${PROJECT_SOURCE_DIR})
 
