@@ -4,6 +4,7 @@ add_library(reps_learner
   learner/kernels.cc
   learner/embedding.cc
   learner/feature_stats.cc
+  learner/nystrom.cc
   learner/dual.cc
   learner/policy_fit.cc
   learner/window.cc

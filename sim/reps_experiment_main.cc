@@ -50,10 +50,14 @@ ABSL_FLAG(std::string, method, "rff",
           "and the policy on random features, the update's own dual on exact kernels (one "
           "O(n^3) build per update; LearnerMethod::kFeaturesExactDual) | subsample: Sec. "
           "3.3's sub-sampling baseline, exact kernels on --features transitions drawn at random "
-          "from the window at every update, the rest ignored (LearnerMethod::kSubsample).");
+          "from the window at every update, the rest ignored (LearnerMethod::kSubsample) | "
+          "nystrom-dual: as rff, but V's and the embedding's features are Nystrom features at "
+          "--features window states / state-actions drawn at every update (Sec. 2.7's "
+          "sparsification; LearnerMethod::kNystromDual); the policy stays on random features.");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
-          "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual; with "
+          "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual (and "
+          "nystrom-dual: its inducing inputs for V and the embedding); with "
           "--method=subsample the number of transitions kept per update (the paper's 'number "
           "of features or inducing inputs', Sec. 3.7).");
 ABSL_FLAG(int, value_features, 0,
@@ -438,7 +442,7 @@ int Run() {
   {
     constexpr LearnerMethod kMethods[] = {LearnerMethod::kFeatures, LearnerMethod::kExact,
                                           LearnerMethod::kFeaturesExactDual,
-                                          LearnerMethod::kSubsample};
+                                          LearnerMethod::kSubsample, LearnerMethod::kNystromDual};
     std::vector<std::string> names;
     for (LearnerMethod m : kMethods) names.push_back(LearnerMethodName(m));
     const auto it = std::find(names.begin(), names.end(), method);

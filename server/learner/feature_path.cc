@@ -15,6 +15,7 @@
 #include "server/learner/embedding.h"
 #include "server/learner/feature_stats.h"
 #include "server/learner/linalg.h"
+#include "server/learner/nystrom.h"
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
 
@@ -36,7 +37,7 @@ class FeaturePath : public LearnerPath {
       const Eigen::MatrixXd next = TransitionData::Rows(vb.y_all, data.next_row);
       return BasisDesign(data, std::move(vb), next);
     }
-    ASSIGN_OR_RETURN(FeatureMap sa_map, StateActionMap(h));
+    ASSIGN_OR_RETURN(FeatureFunction sa_map, StateActionMap(h));
     // Eq. 9-10 as ridge regression from psi(s, a) onto y(s'): Psi^T Psi, Psi^T Y', a solve and
     // the predictions Psi W. Psi and Psi^T Psi do not depend on V's basis, so a second thread
     // computes them while this one builds the basis (the same numbers as in turn).
@@ -102,7 +103,7 @@ class FeaturePath : public LearnerPath {
     if (!c.embedding_valid || c.embedding_key != key) {
       c.embedding_valid = false;
       absl::StatusOr<ValueBasis> vb = MakeValueBasis(data, h, /*for_embedding_cv=*/true);
-      absl::StatusOr<FeatureMap> sa_map = StateActionMap(h);
+      absl::StatusOr<FeatureFunction> sa_map = StateActionMap(h);
       if (!vb.ok() || !sa_map.ok()) return std::numeric_limits<double>::infinity();
       const Eigen::MatrixXd psi = sa_map->FeaturesBatch(StateActions(data));
       const Eigen::MatrixXd y_next = TransitionData::Rows(vb->y_all, data.next_row);
@@ -218,7 +219,7 @@ class FeaturePath : public LearnerPath {
   }
 
   struct ValueBasis {
-    FeatureMap map;
+    FeatureFunction map;
     Eigen::MatrixXd projection;   // L_v x k, orthonormal columns
     Eigen::VectorXd eigenvalues;  // k: eigenvalues of the feature Gram on those columns
     Eigen::MatrixXd y_all;        // all_states x k
@@ -241,11 +242,7 @@ class FeaturePath : public LearnerPath {
 
   absl::StatusOr<ValueBasis> MakeValueBasis(const TransitionData& data, const HyperParameters& h,
                                             bool for_embedding_cv = false) const {
-    ASSIGN_OR_RETURN(FeatureMap map,
-                     FeatureMap::Create({settings_.periodic,
-                                         ExpandGroups(h.value_bandwidths, settings_.groups),
-                                         settings_.num_features_value, settings_.seed_value,
-                                         settings_.draw_value}));
+    ASSIGN_OR_RETURN(FeatureFunction map, ValueMap(h));
     // Held when they fit: the Gram and the projection below both need them.
     const BlockFeatures z(map, data.all_states, /*hold=*/true);
     const FeatureStats stats = z.Stats();
@@ -267,16 +264,39 @@ class FeaturePath : public LearnerPath {
                       std::move(y_all)};
   }
 
-  absl::StatusOr<FeatureMap> StateActionMap(const HyperParameters& h) const {
+  // V's features: random Fourier features, or Nystrom features at settings_.value_inducing.
+  absl::StatusOr<FeatureFunction> ValueMap(const HyperParameters& h) const {
+    std::vector<double> bw = ExpandGroups(h.value_bandwidths, settings_.groups);
+    if (settings_.value_inducing.rows() > 0) {
+      ASSIGN_OR_RETURN(NystromMap m, NystromMap::Create({settings_.periodic, std::move(bw), 1.0},
+                                                        settings_.value_inducing));
+      return m.AsFeatureFunction();
+    }
+    ASSIGN_OR_RETURN(FeatureMap map,
+                     FeatureMap::Create({settings_.periodic, std::move(bw),
+                                         settings_.num_features_value, settings_.seed_value,
+                                         settings_.draw_value}));
+    return FeatureFunction::Of(std::move(map));
+  }
+
+  // psi(s, a): random Fourier features, or Nystrom features at settings_.embedding_inducing.
+  absl::StatusOr<FeatureFunction> StateActionMap(const HyperParameters& h) const {
     std::vector<bool> periodic = settings_.periodic;
     std::vector<double> bw = ExpandGroups(EmbeddingStateBandwidths(h), settings_.groups);
     for (int a = 0; a < settings_.action_dim(); ++a) {
       periodic.push_back(false);
       bw.push_back(h.action_bandwidths[a]);
     }
-    return FeatureMap::Create({std::move(periodic), std::move(bw),
-                               settings_.num_features_embedding, settings_.seed_embedding,
-                               settings_.draw_embedding});
+    if (settings_.embedding_inducing.rows() > 0) {
+      ASSIGN_OR_RETURN(NystromMap m, NystromMap::Create({std::move(periodic), std::move(bw), 1.0},
+                                                        settings_.embedding_inducing));
+      return m.AsFeatureFunction();
+    }
+    ASSIGN_OR_RETURN(FeatureMap map,
+                     FeatureMap::Create({std::move(periodic), std::move(bw),
+                                         settings_.num_features_embedding, settings_.seed_embedding,
+                                         settings_.draw_embedding}));
+    return FeatureFunction::Of(std::move(map));
   }
 
   absl::StatusOr<FeatureMap> PolicyMap(const HyperParameters& h) const {

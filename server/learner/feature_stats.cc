@@ -2,6 +2,8 @@
 
 #include <algorithm>
 #include <cstddef>
+#include <memory>
+#include <utility>
 
 namespace reps {
 namespace {
@@ -11,15 +13,30 @@ constexpr Eigen::Index kBlockRows = 256;
 
 }  // namespace
 
-BlockFeatures::BlockFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs, bool hold)
-    : map_(map), inputs_(inputs) {
-  const int64_t values = static_cast<int64_t>(inputs.rows()) * map.num_features();
+FeatureFunction FeatureFunction::Of(FeatureMap map) {
+  auto owned = std::make_shared<const FeatureMap>(std::move(map));
+  const int num = owned->num_features();
+  return FeatureFunction(
+      [owned](const Eigen::Ref<const Eigen::MatrixXd>& x) { return owned->FeaturesBatch(x); },
+      num);
+}
+
+FeatureFunction FeatureFunction::Referring(const FeatureMap& map) {
+  const FeatureMap* m = &map;
+  return FeatureFunction(
+      [m](const Eigen::Ref<const Eigen::MatrixXd>& x) { return m->FeaturesBatch(x); },
+      map.num_features());
+}
+
+BlockFeatures::BlockFeatures(FeatureFunction map, const Eigen::MatrixXd& inputs, bool hold)
+    : map_(std::move(map)), inputs_(inputs) {
+  const int64_t values = static_cast<int64_t>(inputs.rows()) * map_.num_features();
   if (!hold || values == 0 || values > kMaxHeldFeatureValues) return;
   // One matrix per block, as FeaturesBatch returns it: the products below then see the same
   // layout (and alignment) as on the streamed path, which their rounding depends on.
   for (Eigen::Index begin = 0; begin < inputs.rows(); begin += kBlockRows) {
     const Eigen::Index rows = std::min(kBlockRows, inputs.rows() - begin);
-    held_.push_back(map.FeaturesBatch(inputs.middleRows(begin, rows)));
+    held_.push_back(map_.FeaturesBatch(inputs.middleRows(begin, rows)));
   }
 }
 
@@ -88,6 +105,11 @@ FeatureStats AccumulateFeatureStats(const FeatureMap& map, const Eigen::MatrixXd
 }
 
 Eigen::MatrixXd ProjectFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs,
+                                const Eigen::MatrixXd& projection) {
+  return BlockFeatures(map, inputs, /*hold=*/false).Project(projection);
+}
+
+Eigen::MatrixXd ProjectFeatures(const FeatureFunction& map, const Eigen::MatrixXd& inputs,
                                 const Eigen::MatrixXd& projection) {
   return BlockFeatures(map, inputs, /*hold=*/false).Project(projection);
 }

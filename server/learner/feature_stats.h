@@ -8,12 +8,38 @@
 #define REPS_SERVER_LEARNER_FEATURE_STATS_H_
 
 #include <cstdint>
+#include <functional>
+#include <memory>
+#include <utility>
 #include <vector>
 
 #include "Eigen/Core"
 #include "client/runtime/feature_map.h"
 
 namespace reps {
+
+// What BlockFeatures evaluates: rows of inputs -> rows of features. A random Fourier FeatureMap
+// (the paper's Sec. 2.7 features; Of() keeps its own copy) or any other map of that shape, such
+// as the Nystrom features of nystrom.h. Cheap to copy; thread-safe to call.
+class FeatureFunction {
+ public:
+  using Batch = std::function<Eigen::MatrixXd(const Eigen::Ref<const Eigen::MatrixXd>&)>;
+  FeatureFunction(Batch batch, int num_features)
+      : batch_(std::move(batch)), num_features_(num_features) {}
+  // Owns a copy of `map`.
+  static FeatureFunction Of(FeatureMap map);
+  // Refers to `map`, which must outlive every copy.
+  static FeatureFunction Referring(const FeatureMap& map);
+
+  Eigen::MatrixXd FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd>& x) const {
+    return batch_(x);
+  }
+  int num_features() const { return num_features_; }
+
+ private:
+  Batch batch_;
+  int num_features_ = 0;
+};
 
 struct FeatureStats {
   Eigen::MatrixXd gram;   // Z^T diag(w) Z (L x L, both triangles)
@@ -30,7 +56,9 @@ class BlockFeatures {
   // experiments does.
   static constexpr int64_t kMaxHeldFeatureValues = int64_t{1} << 25;
 
-  BlockFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs, bool hold);
+  BlockFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs, bool hold)
+      : BlockFeatures(FeatureFunction::Referring(map), inputs, hold) {}
+  BlockFeatures(FeatureFunction map, const Eigen::MatrixXd& inputs, bool hold);
 
   bool held() const { return !held_.empty() || inputs_.rows() == 0; }
   // Statistics with per-row weights (empty: all 1) and optional targets (rows aligned with the
@@ -47,7 +75,7 @@ class BlockFeatures {
   template <typename F>
   void ForEachBlock(F&& f) const;
 
-  const FeatureMap& map_;
+  const FeatureFunction map_;
   const Eigen::MatrixXd& inputs_;
   std::vector<Eigen::MatrixXd> held_;  // the features of each row block, when held
 };
@@ -59,6 +87,8 @@ FeatureStats AccumulateFeatureStats(const FeatureMap& map, const Eigen::MatrixXd
 
 // BlockFeatures(map, inputs, /*hold=*/false).Project(projection).
 Eigen::MatrixXd ProjectFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs,
+                                const Eigen::MatrixXd& projection);
+Eigen::MatrixXd ProjectFeatures(const FeatureFunction& map, const Eigen::MatrixXd& inputs,
                                 const Eigen::MatrixXd& projection);
 
 }  // namespace reps

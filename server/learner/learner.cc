@@ -49,6 +49,20 @@ uint64_t DerivedSeed(uint64_t seed, uint64_t purpose) {
   return sm.Next();
 }
 
+// m distinct indices of 0 .. n-1 drawn uniformly (a partial Fisher-Yates shuffle), in draw
+// order; all n when m >= n.
+std::vector<int> RandomSubset(int n, int m, Rng& rng) {
+  std::vector<int> order(n);
+  for (int i = 0; i < n; ++i) order[i] = i;
+  m = std::min(m, n);
+  for (int i = 0; i < m; ++i) {
+    const int j = i + static_cast<int>(rng.UniformInt(static_cast<uint64_t>(n - i)));
+    std::swap(order[i], order[j]);
+  }
+  order.resize(m);
+  return order;
+}
+
 double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<Eigen::Index>(1, m.size()); }
 
 }  // namespace
@@ -63,6 +77,8 @@ const char* LearnerMethodName(LearnerMethod m) {
       return "rff-exact-dual";
     case LearnerMethod::kSubsample:
       return "subsample";
+    case LearnerMethod::kNystromDual:
+      return "nystrom-dual";
   }
   return "?";
 }
@@ -195,10 +211,12 @@ absl::Status LearnerOptions::Validate() const {
         absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
   }
   if (method != LearnerMethod::kFeatures && method != LearnerMethod::kExact &&
-      method != LearnerMethod::kFeaturesExactDual && method != LearnerMethod::kSubsample) {
+      method != LearnerMethod::kFeaturesExactDual && method != LearnerMethod::kSubsample &&
+      method != LearnerMethod::kNystromDual) {
     return absl::InvalidArgumentError(absl::StrCat(
         "method ", static_cast<int>(method),
-        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, 3: kSubsample)"));
+        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, 3: kSubsample, "
+        "4: kNystromDual)"));
   }
   if (method == LearnerMethod::kSubsample &&
       !(subsample_transitions >= 2 && subsample_transitions <= 100000)) {
@@ -305,16 +323,9 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
   RETURN_IF_ERROR(CheckExactTransitions(o, data.size(), "window"));
   if (o.method == LearnerMethod::kSubsample && data.size() > o.subsample_transitions) {
-    // A uniform subset without replacement (a partial Fisher-Yates shuffle), anew each update.
+    // A uniform subset without replacement, anew each update.
     Rng rng(DerivedSeed(o.seed, 1000 + static_cast<uint64_t>(updates_)));
-    std::vector<int> order(data.size());
-    for (int i = 0; i < data.size(); ++i) order[i] = i;
-    for (int i = 0; i < o.subsample_transitions; ++i) {
-      const int j = i + static_cast<int>(rng.UniformInt(static_cast<uint64_t>(data.size() - i)));
-      std::swap(order[i], order[j]);
-    }
-    order.resize(o.subsample_transitions);
-    data = data.CompactSubset(order);
+    data = data.CompactSubset(RandomSubset(data.size(), o.subsample_transitions, rng));
   }
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
   const bool embedding_search =
@@ -352,6 +363,17 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   ps.draw_value = o.value_feature_draw;
   ps.draw_embedding = o.embedding_feature_draw;
   ps.dual = o.dual;
+  if (o.method == LearnerMethod::kNystromDual) {
+    // Inducing inputs drawn from this window, anew each update.
+    Rng rng(DerivedSeed(o.seed, 2000 + static_cast<uint64_t>(updates_)));
+    ps.value_inducing = TransitionData::Rows(
+        data.all_states,
+        RandomSubset(static_cast<int>(data.all_states.rows()), o.num_features_value, rng));
+    Eigen::MatrixXd sa(data.size(), data.states.cols() + data.actions.cols());
+    sa << data.states, data.actions;
+    ps.embedding_inducing =
+        TransitionData::Rows(sa, RandomSubset(data.size(), o.num_features_embedding, rng));
+  }
   auto make_path = [&o](const PathSettings& s) {
     return o.method == LearnerMethod::kExact || o.method == LearnerMethod::kSubsample
                ? MakeKernelPath(s)

@@ -39,8 +39,16 @@ enum class LearnerMethod {
   // ignored (TransitionData::CompactSubset). Its policy is the exact GP over the subset, so it
   // runs offline only (reps-experiment --method=subsample).
   kSubsample,
+  // The sparsifications of Sec. 2.7 for the dual: V's basis and the embedding's psi(s, a) are
+  // Nystrom features (nystrom.h) at num_features_value window states and num_features_embedding
+  // window state-actions drawn at random (anew each update), instead of random Fourier
+  // features: the effective kernel k_m(x)^T K_mm^{-1} k_m(x'), a basis where the data is. The
+  // searches and the dual run on them as on kFeatures; the policy is kFeatures' (random
+  // features, so workers run it).
+  kNystromDual,
 };
-// "rff", "exact", "rff-exact-dual", "subsample" (reps-experiment's --method values).
+// "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual" (reps-experiment's --method
+// values).
 const char* LearnerMethodName(LearnerMethod m);
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual

@@ -45,6 +45,11 @@ struct PathSettings {
   uint64_t seed_value = 1, seed_embedding = 2, seed_policy = 3;
   FeatureDraw draw_value = FeatureDraw::kIid;      // LearnerOptions::value_feature_draw
   FeatureDraw draw_embedding = FeatureDraw::kIid;  // LearnerOptions::embedding_feature_draw
+  // The feature path only: inducing inputs for Nystrom features (nystrom.h) in place of V's
+  // random features (states, m x state dims) and of the embedding's psi(s, a) (state-actions,
+  // m x (state + action dims)); empty: random Fourier features (LearnerMethod::kNystromDual).
+  Eigen::MatrixXd value_inducing;
+  Eigen::MatrixXd embedding_inducing;
   DualSolverOptions dual;
 
   int state_dim() const { return static_cast<int>(periodic.size()); }

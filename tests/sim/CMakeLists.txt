@@ -80,7 +80,7 @@ set_tests_properties(reps_experiment_rff_exact_dual_smoke PROPERTIES LABELS expe
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
   "rff-exact-dual L=40, .*trial 0 iter 1/1: .*kl 0[.][0-9]+.*exit=0")
 reps_experiment_refuses(reps_experiment_bad_method "--method=kernel"
-  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample")
+  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample, nystrom-dual")
 # --method=subsample: --features transitions per update (the header and the window say so).
 add_test(NAME reps_experiment_subsample_smoke
   COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \

@@ -279,7 +279,7 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   bad.method = static_cast<LearnerMethod>(7);
   EXPECT_THAT(Message(bad.Validate()),
               HasSubstr("method 7 is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, "
-                        "3: kSubsample)"));
+                        "3: kSubsample, 4: kNystromDual)"));
 }
 
 TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
@@ -487,6 +487,33 @@ TEST(LearnerTest, SubsampleIsTheExactMethodOnARandomSubsetOfTheWindow) {
               HasSubstr(absl::StrCat("window: ", m, " transitions, more than max_exact_transitions")));
   o.subsample_transitions = 1;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("subsample_transitions must be in [2, 100000], got 1"));
+}
+
+TEST(LearnerTest, NystromDualSolvesOnNystromFeaturesAndShipsTheFeaturePolicy) {
+  // kNystromDual: V's and the embedding's features are Nystrom features at window points (so
+  // the dual differs from kFeatures'), drawn by the learner's seed; the policy is kFeatures'
+  // kind, on the same policy map.
+  const auto window = testing::PendulumRollouts(12, 5, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(40, /*search=*/true);
+  o.optimize_policy = false;
+  auto features = Learner::Create(o);
+  o.method = LearnerMethod::kNystromDual;
+  auto a = Learner::Create(o), b = Learner::Create(o);
+  o.seed = 5;
+  auto other = Learner::Create(o);
+  ASSERT_TRUE(features.ok() && a.ok() && b.ok() && other.ok()) << a.status();
+  auto rf = features->Update(window), ra = a->Update(window), rb = b->Update(window),
+       ro = other->Update(window);
+  ASSERT_TRUE(rf.ok() && ra.ok() && rb.ok() && ro.ok()) << ra.status();
+  ASSERT_TRUE(ra->diagnostics.dual.feasible) << ra->diagnostics.dual.message;
+  EXPECT_NEAR(ra->diagnostics.dual.kl, 0.5, 0.05);
+  EXPECT_NE(ra->diagnostics.dual.eta, rf->diagnostics.dual.eta);
+  EXPECT_EQ(ra->weights, rb->weights);  // the seed draws the inducing inputs
+  EXPECT_NE(ra->weights, ro->weights);
+  ASSERT_TRUE(ra->feature_policy.has_value());
+  ASSERT_TRUE(rf->feature_policy.has_value());
+  EXPECT_EQ(ra->feature_policy->features().num_features(), 40);
+  EXPECT_NE(ra->feature_policy->mean_weights(), rf->feature_policy->mean_weights());
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {
