@@ -713,7 +713,8 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
     record.trial = trial;
     record.iteration = k;
     record.rollouts = total;
-    record.transitions = d.num_transitions;
+    record.transitions = CountTransitions(batch);
+    record.used_transitions = d.num_transitions;
     record.update_seconds = d.seconds.total;
     record.seconds = d.seconds;
     record.window_mean_reward = d.mean_reward;
@@ -821,8 +822,14 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
   if (r.iteration == 0) {
     absl::StrAppend(&s, absl::StrFormat(" | eval %.2f | exploratory policy", r.eval_mean_reward));
   } else {
-    absl::StrAppend(&s, absl::StrFormat(", window %d transitions (reward %.2f) | eval %.2f",
-                                        r.transitions, r.window_mean_reward, r.eval_mean_reward));
+    absl::StrAppend(&s, absl::StrFormat(", window %d transitions", r.transitions));
+    if (r.used_transitions > 0 && r.used_transitions != r.transitions) {
+      absl::StrAppend(&s, absl::StrFormat(" (%d sampled: reward %.2f)", r.used_transitions,
+                                          r.window_mean_reward));
+    } else {
+      absl::StrAppend(&s, absl::StrFormat(" (reward %.2f)", r.window_mean_reward));
+    }
+    absl::StrAppend(&s, absl::StrFormat(" | eval %.2f", r.eval_mean_reward));
     if (r.policy_updated) {
       absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f", r.eta, r.kl, r.ess));
       if (!std::isnan(r.policy_kl)) absl::StrAppend(&s, absl::StrFormat(" | policy kl %.3f", r.policy_kl));

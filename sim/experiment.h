@@ -251,7 +251,9 @@ struct IterationRecord {
   // Not in the CSV.
   bool policy_updated = false;  // a new policy came out of this iteration's update
   std::string dual_message;     // the solver's reason when it found no feasible solution
-  double window_mean_reward = std::numeric_limits<double>::quiet_NaN();
+  // Transitions the update used: `transitions`, or the subset of --method=subsample.
+  int used_transitions = 0;
+  double window_mean_reward = std::numeric_limits<double>::quiet_NaN();  // over those
   double policy_noise_std = std::numeric_limits<double>::quiet_NaN();  // sqrt(1/beta)
   // KL(new policy || policy before the update), averaged over the window's states
   // (MeanPolicyKl, client/runtime/policy_divergence.h): how far the fitted policy moved, next

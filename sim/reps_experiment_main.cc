@@ -52,7 +52,8 @@ ABSL_FLAG(std::string, method, "rff",
           "3.3's sub-sampling baseline, exact kernels on --features transitions drawn at random "
           "from the window at every update, the rest ignored (LearnerMethod::kSubsample) | "
           "nystrom-dual: as rff, but V's and the embedding's features are Nystrom features at "
-          "--features window states / state-actions drawn at every update (Sec. 2.7's "
+          "--features (or --value_features / --embedding_features) window states / "
+          "state-actions drawn at every update (Sec. 2.7's "
           "sparsification; LearnerMethod::kNystromDual); the policy stays on random features.");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "

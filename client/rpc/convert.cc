@@ -239,6 +239,7 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
   r.id = in.id();
   r.worker_id = in.worker_id();
   r.policy_version = in.policy_version();
+  r.feature_map_fingerprint = in.feature_map_fingerprint();
   r.ended_by_reset = in.ended_by_reset();
   r.observations = FromRowMajor(in.observations(), t + 1, observation_dim);
   r.actions = FromRowMajor(in.actions(), t, action_dim);

@@ -305,11 +305,7 @@ class FeaturePath : public LearnerPath {
                                settings_.num_features_policy, settings_.seed_policy});
   }
 
-  static Eigen::MatrixXd StateActions(const TransitionData& data) {
-    Eigen::MatrixXd sa(data.size(), data.states.cols() + data.actions.cols());
-    sa << data.states, data.actions;
-    return sa;
-  }
+  static Eigen::MatrixXd StateActions(const TransitionData& data) { return data.StateActions(); }
 };
 
 }  // namespace

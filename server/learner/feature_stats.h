@@ -59,6 +59,10 @@ class BlockFeatures {
   BlockFeatures(const FeatureMap& map, const Eigen::MatrixXd& inputs, bool hold)
       : BlockFeatures(FeatureFunction::Referring(map), inputs, hold) {}
   BlockFeatures(FeatureFunction map, const Eigen::MatrixXd& inputs, bool hold);
+  // It keeps references: no temporaries.
+  BlockFeatures(FeatureMap&&, const Eigen::MatrixXd&, bool) = delete;
+  BlockFeatures(const FeatureMap&, Eigen::MatrixXd&&, bool) = delete;
+  BlockFeatures(FeatureFunction, Eigen::MatrixXd&&, bool) = delete;
 
   bool held() const { return !held_.empty() || inputs_.rows() == 0; }
   // Statistics with per-row weights (empty: all 1) and optional targets (rows aligned with the

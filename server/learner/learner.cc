@@ -67,6 +67,11 @@ double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<
 
 }  // namespace
 
+bool BuildsExactKernels(LearnerMethod m) {
+  return m == LearnerMethod::kExact || m == LearnerMethod::kFeaturesExactDual ||
+         m == LearnerMethod::kSubsample;
+}
+
 const char* LearnerMethodName(LearnerMethod m) {
   switch (m) {
     case LearnerMethod::kFeatures:
@@ -88,7 +93,7 @@ absl::Status CheckExactTransitions(const LearnerOptions& o, double transitions,
   const double n = std::round(o.method == LearnerMethod::kSubsample
                                   ? std::min<double>(transitions, o.subsample_transitions)
                                   : transitions);  // compared and printed
-  if (o.method == LearnerMethod::kFeatures || o.max_exact_transitions <= 0 ||
+  if (!BuildsExactKernels(o.method) || o.max_exact_transitions <= 0 ||
       !(n > o.max_exact_transitions)) {
     return absl::OkStatus();
   }
@@ -187,6 +192,25 @@ absl::Status LearnerOptions::Validate() const {
         "value_cv = ", ValueCvCriterionName(value_cv),
         " needs the embedding's prediction at held-out (s, a), which transition_model = "
         "samples does not have; use td, td-abs, returns or lstd"));
+  }
+  if (method == LearnerMethod::kSubsample && value_cv == ValueCvCriterion::kMonteCarloReturn) {
+    return absl::InvalidArgumentError(
+        "method = subsample keeps scattered transitions of each roll-out, whose rewards do not sum "
+        "to the return value_cv = returns scores; use another criterion");
+  }
+  if (method == LearnerMethod::kSubsample && max_exact_transitions > 0 &&
+      subsample_transitions > max_exact_transitions) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "subsample_transitions is ", subsample_transitions, " (reps-experiment: --features), more "
+        "than max_exact_transitions = ", max_exact_transitions,
+        ": method = subsample builds exact kernels on that many; lower it or raise the cap (0: no "
+        "cap)"));
+  }
+  if (method == LearnerMethod::kNystromDual &&
+      (value_feature_draw != FeatureDraw::kIid || embedding_feature_draw != FeatureDraw::kIid)) {
+    return absl::InvalidArgumentError(
+        "method = nystrom-dual has no random frequencies for V and the embedding "
+        "(value_feature_draw / embedding_feature_draw must stay iid)");
   }
   if (value_cv_by_transition && value_cv == ValueCvCriterion::kMonteCarloReturn) {
     return absl::InvalidArgumentError(
@@ -369,10 +393,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     ps.value_inducing = TransitionData::Rows(
         data.all_states,
         RandomSubset(static_cast<int>(data.all_states.rows()), o.num_features_value, rng));
-    Eigen::MatrixXd sa(data.size(), data.states.cols() + data.actions.cols());
-    sa << data.states, data.actions;
-    ps.embedding_inducing =
-        TransitionData::Rows(sa, RandomSubset(data.size(), o.num_features_embedding, rng));
+    ps.embedding_inducing = TransitionData::Rows(
+        data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
   }
   auto make_path = [&o](const PathSettings& s) {
     return o.method == LearnerMethod::kExact || o.method == LearnerMethod::kSubsample

@@ -49,7 +49,10 @@ enum class LearnerMethod {
 };
 // "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual" (reps-experiment's --method
 // values).
+// Whether the method builds n x n exact kernel matrices (max_exact_transitions applies): kExact,
+// kFeaturesExactDual, kSubsample (on its subset).
 const char* LearnerMethodName(LearnerMethod m);
+bool BuildsExactKernels(LearnerMethod m);
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual
 // solved on one, scored on the other).

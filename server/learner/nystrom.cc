@@ -15,9 +15,11 @@ absl::StatusOr<NystromMap> NystromMap::Create(KernelSpec spec, Eigen::MatrixXd i
         "Nystrom map: ", spec.periodic.size(), " periodic flags and ", spec.bandwidths.size(),
         " bandwidths for inducing inputs of ", inducing.cols(), " dims"));
   }
-  for (double b : spec.bandwidths) {
+  for (std::size_t d = 0; d < spec.bandwidths.size(); ++d) {
+    const double b = spec.bandwidths[d];
     if (!(std::isfinite(b) && b > 0)) {
-      return absl::InvalidArgumentError(absl::StrCat("Nystrom map: bandwidth ", b, "; need > 0"));
+      return absl::InvalidArgumentError(
+          absl::StrCat("Nystrom map: bandwidth of dim ", d, " is ", b, "; need > 0"));
     }
   }
   if (!inducing.allFinite()) {

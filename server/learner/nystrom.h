@@ -30,7 +30,7 @@ class NystromMap {
   int num_features() const { return static_cast<int>(inducing_.rows()); }
   // n x m: phi(x_i)^T as rows.
   Eigen::MatrixXd FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
-  // The same map as a FeatureFunction (shares this map's data).
+  // The same map as a FeatureFunction (holding its own copy of the map).
   FeatureFunction AsFeatureFunction() const;
 
  private:

@@ -123,6 +123,12 @@ TransitionData TransitionData::SubsetTransitions(const std::vector<int>& transit
   return d;
 }
 
+Eigen::MatrixXd TransitionData::StateActions() const {
+  Eigen::MatrixXd sa(size(), states.cols() + actions.cols());
+  sa << states, actions;
+  return sa;
+}
+
 TransitionData TransitionData::CompactSubset(const std::vector<int>& transitions) const {
   TransitionData d = SubsetTransitions(transitions);
   std::vector<int> keep_rollout(num_rollouts, -1);

@@ -28,6 +28,8 @@ struct TransitionData {
   int num_rollouts = 0;
 
   int size() const { return static_cast<int>(rewards.size()); }
+  // n x (state + action dims): [s_i, a_i] (the embedding's inputs).
+  Eigen::MatrixXd StateActions() const;
   // The transitions of the given roll-outs only (indices into 0..num_rollouts-1), re-indexed
   // in increasing roll-out order.
   TransitionData Subset(const std::vector<int>& rollouts) const;

@@ -863,9 +863,29 @@ absl::StatusOr<std::shared_ptr<Experiment>> ExperimentManager::Find(const std::s
 absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment(
     const v1::ExperimentConfig& raw) {
   ASSIGN_OR_RETURN(v1::ExperimentConfig config, NormalizeExperimentConfig(raw));
+  absl::MutexLock admin(&admin_mu_);
+  if (shut_down_) return absl::UnavailableError("the server is shutting down");
+  ReapRetired();
+  {
+    absl::MutexLock lock(&mu_);
+    auto it = experiments_.find(config.name());
+    if (it != experiments_.end()) {
+      if (google::protobuf::util::MessageDifferencer::Equals(it->second->config(), config)) {
+        v1::CreateExperimentResponse resp;
+        *resp.mutable_config() = config;
+        resp.set_created(false);
+        return resp;
+      }
+      return absl::AlreadyExistsError(absl::StrCat(
+          "experiment '", config.name(),
+          "' already exists with a different config; delete it first or choose another name"));
+    }
+  }
   if (config.method() == v1::METHOD_EXACT) {
     // Its policy is an exact-kernel GP (Eq. 16-17) over the window's states, which no worker can
-    // run: the experiment would serve its exploratory policy for ever. Stored ones still load.
+    // run: the experiment would serve its exploratory policy for ever. Checked after the lookup
+    // above, like the size checks below, so an experiment stored before these refusals is still
+    // found (created = false) when a server restarts with the file that made it.
     return Invalid(
         "method is METHOD_EXACT: its policy is a kernel GP over the window's states that workers "
         "cannot run, so the experiment would never publish a policy; use "
@@ -887,24 +907,6 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
                                 PolicyBytes(config),
                                 " bytes, over the server's message limit of ",
                                 options_.max_message_bytes, " bytes; raise --max_message_bytes"));
-  }
-  absl::MutexLock admin(&admin_mu_);
-  if (shut_down_) return absl::UnavailableError("the server is shutting down");
-  ReapRetired();
-  {
-    absl::MutexLock lock(&mu_);
-    auto it = experiments_.find(config.name());
-    if (it != experiments_.end()) {
-      if (google::protobuf::util::MessageDifferencer::Equals(it->second->config(), config)) {
-        v1::CreateExperimentResponse resp;
-        *resp.mutable_config() = config;
-        resp.set_created(false);
-        return resp;
-      }
-      return absl::AlreadyExistsError(absl::StrCat(
-          "experiment '", config.name(),
-          "' already exists with a different config; delete it first or choose another name"));
-    }
   }
   absl::StatusOr<std::unique_ptr<PolicyUpdater>> updater = factory_(config);
   if (!updater.ok()) {

@@ -145,6 +145,7 @@ TEST(ConvertTest, RolloutRoundTrip) {
   EXPECT_EQ(back->id, r.id);
   EXPECT_EQ(back->worker_id, r.worker_id);
   EXPECT_EQ(back->policy_version, 3);
+  EXPECT_EQ(back->feature_map_fingerprint, 0xABCDu);  // the message's, into the struct
   EXPECT_EQ(back->observations, r.observations);
   EXPECT_EQ(back->actions, r.actions);
   EXPECT_EQ(back->rewards, r.rewards);

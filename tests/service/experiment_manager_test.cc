@@ -236,6 +236,25 @@ TEST_F(ExperimentManagerTest, MethodExactIsRefusedAndAnUpdateWithoutAFeaturePoli
   EXPECT_THAT(manager_->RenderMetrics(), HasSubstr("reps_last_update_feasible{experiment=\"e\"} 0\n"));
 }
 
+// An experiment stored with METHOD_EXACT before the refusal still loads, and the file that
+// created it is still accepted at the next start (it finds the stored experiment).
+TEST_F(ExperimentManagerTest, AMethodExactExperimentStoredBeforeTheRefusalStillLoads) {
+  v1::ExperimentConfig exact = SmallConfig("old-exact");
+  exact.set_method(v1::METHOD_EXACT);
+  ASSERT_TRUE(store_
+                  ->CreateExperiment(WithDefaults(exact),
+                                     ExploratoryPolicyProto("old-exact", 2, 1.0), 1)
+                  .ok());
+  Close();
+  Open();
+  auto loaded = manager_->GetExperiment("old-exact");
+  ASSERT_TRUE(loaded.ok()) << loaded.status();
+  EXPECT_EQ(loaded->config().method(), v1::METHOD_EXACT);
+  auto again = manager_->CreateExperiment(exact);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_FALSE(again->created());
+}
+
 // The policy's size check counts the feature matrices a worker that does not regenerate maps
 // receives (Omega: L x 601 here, and b): with the test's 1 MiB limit and 601 observation dims,
 // 186 policy features fit and 187 do not (without the matrices up to 508 would have passed).

@@ -87,7 +87,7 @@ add_test(NAME reps_experiment_subsample_smoke
 --features=150 --method=subsample --eval_rollouts=5; echo \"exit=$?\"")
 set_tests_properties(reps_experiment_subsample_smoke PROPERTIES LABELS experiment
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
-  "subsample of 150 transitions per update.*trial 0 iter 1/1: roll-outs 30, window 150 transitions.*kl 0[.][0-9]+.*exit=0")
+  "subsample of 150 transitions per update.*trial 0 iter 1/1: roll-outs 30, window [0-9]+ transitions .150 sampled: reward.*kl 0[.][0-9]+.*exit=0")
 set(samples_smoke_regex
   "embedding none .samples: the observed successors.*trial 0 iter 2/2: .*kl 0[.][0-9]+"
   ".* 2 updates, 0 with an infeasible dual.*exit=0")

@@ -65,7 +65,8 @@ TEST(FeatureStatsTest, FeaturesAboveTheBudgetAreStreamed) {
   const Eigen::MatrixXd x =
       Eigen::MatrixXd::Zero(BlockFeatures::kMaxHeldFeatureValues / 4 + 1, 1);
   EXPECT_FALSE(BlockFeatures(*map, x, /*hold=*/true).held());
-  EXPECT_TRUE(BlockFeatures(*map, x.topRows(10), /*hold=*/true).held());
+  const Eigen::MatrixXd few = x.topRows(10);
+  EXPECT_TRUE(BlockFeatures(*map, few, /*hold=*/true).held());
 }
 
 }  // namespace

@@ -480,13 +480,17 @@ TEST(LearnerTest, SubsampleIsTheExactMethodOnARandomSubsetOfTheWindow) {
   ASSERT_TRUE(r1b.ok());
   EXPECT_NE(r1b->diagnostics.mean_reward, r1->diagnostics.mean_reward);
 
-  o.max_exact_transitions = m - 1;
-  auto capped = Learner::Create(o);
-  ASSERT_TRUE(capped.ok());
-  EXPECT_THAT(Message(capped->Update(window).status()),
-              HasSubstr(absl::StrCat("window: ", m, " transitions, more than max_exact_transitions")));
+  // A subset above the cap is refused by the options themselves (below).
   o.subsample_transitions = 1;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("subsample_transitions must be in [2, 100000], got 1"));
+  o.subsample_transitions = 600;
+  o.max_exact_transitions = 500;
+  EXPECT_THAT(Message(o.Validate()),
+              HasSubstr("subsample_transitions is 600 (reps-experiment: --features), more than "
+                        "max_exact_transitions = 500"));
+  o.max_exact_transitions = 4000;
+  o.value_cv = ValueCvCriterion::kMonteCarloReturn;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("method = subsample keeps scattered transitions"));
 }
 
 TEST(LearnerTest, NystromDualSolvesOnNystromFeaturesAndShipsTheFeaturePolicy) {
@@ -514,6 +518,14 @@ TEST(LearnerTest, NystromDualSolvesOnNystromFeaturesAndShipsTheFeaturePolicy) {
   ASSERT_TRUE(rf->feature_policy.has_value());
   EXPECT_EQ(ra->feature_policy->features().num_features(), 40);
   EXPECT_NE(ra->feature_policy->mean_weights(), rf->feature_policy->mean_weights());
+  // No n x n kernels: the exact methods' cap does not apply.
+  o.max_exact_transitions = 10;
+  auto uncapped = Learner::Create(o);
+  ASSERT_TRUE(uncapped.ok());
+  EXPECT_TRUE(uncapped->Update(window).ok());
+  EXPECT_FALSE(BuildsExactKernels(LearnerMethod::kNystromDual));
+  o.value_feature_draw = FeatureDraw::kHaltonPaired;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("nystrom-dual has no random frequencies"));
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {

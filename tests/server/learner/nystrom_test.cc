@@ -71,7 +71,7 @@ TEST(NystromTest, RefusesWhatItCannotBuild) {
   EXPECT_THAT(NystromMap::Create({{false}, {0.0}, 1.0}, Eigen::MatrixXd::Zero(3, 1))
                   .status()
                   .message(),
-              HasSubstr("bandwidth 0; need > 0"));
+              HasSubstr("bandwidth of dim 0 is 0; need > 0"));
   // Duplicate inducing inputs are fine: the jitter keeps K_ZZ positive definite.
   EXPECT_TRUE(NystromMap::Create(kSpec, Eigen::MatrixXd::Ones(4, 2)).ok());
 }
