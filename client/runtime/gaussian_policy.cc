@@ -107,6 +107,12 @@ Eigen::MatrixXd GaussianPolicy::MeanBatch(const Eigen::Ref<const Eigen::MatrixXd
   return features_.FeaturesBatch(states) * mean_weights_;
 }
 
+void GaussianPolicy::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                   Eigen::MatrixXd* means, Eigen::VectorXd* variances) const {
+  *means = MeanBatch(states);
+  *variances = VarianceBatch(states);
+}
+
 Eigen::VectorXd GaussianPolicy::VarianceBatch(
     const Eigen::Ref<const Eigen::MatrixXd>& states) const {
   Eigen::VectorXd out = Eigen::VectorXd::Constant(states.rows(), noise_variance_);

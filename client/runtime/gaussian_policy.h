@@ -31,6 +31,10 @@ class GaussianPolicy : public Policy {
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                 double* variance) const override;
 
+  // MeanBatch and VarianceBatch.
+  void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::MatrixXd* means,
+                     Eigen::VectorXd* variances) const override;
+
   Eigen::VectorXd Mean(const Eigen::Ref<const Eigen::VectorXd>& s) const;
   double Variance(const Eigen::Ref<const Eigen::VectorXd>& s) const;
   // Rows are states: n x state_dim -> n x action_dim means, n variances.

@@ -24,6 +24,17 @@ absl::Status ActionBounds::Validate(const char* field) const {
   return absl::OkStatus();
 }
 
+void Policy::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                           Eigen::MatrixXd* means, Eigen::VectorXd* variances) const {
+  means->resize(states.rows(), action_dim());
+  variances->resize(states.rows());
+  Eigen::VectorXd mean;
+  for (Eigen::Index i = 0; i < states.rows(); ++i) {
+    Evaluate(states.row(i).transpose(), &mean, &(*variances)(i));
+    means->row(i) = mean.transpose();
+  }
+}
+
 ActionSample Policy::Sample(const Eigen::Ref<const Eigen::VectorXd>& s, Rng& rng) const {
   ActionSample out;
   double variance = 0.0;

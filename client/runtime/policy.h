@@ -43,6 +43,13 @@ class Policy {
   virtual void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                         double* variance) const = 0;
 
+  // Evaluate at every row of `states` (n x state_dim): means n x action_dim, variances n.
+  // The default calls Evaluate row by row; GaussianPolicy and the learner's kernel policy use
+  // matrix products (the same values up to rounding). Not for stateful policies
+  // (HeldDrawPolicy draws in Evaluate).
+  virtual void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                             Eigen::MatrixXd* means, Eigen::VectorXd* variances) const;
+
   // Draws one action: mean + sqrt(variance) * N(0, 1) per dim (dims in order), then clips.
   ActionSample Sample(const Eigen::Ref<const Eigen::VectorXd>& s, Rng& rng) const;
   // The mean action clipped to the bounds (for deterministic evaluation).

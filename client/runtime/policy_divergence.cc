@@ -3,7 +3,6 @@
 #include <cmath>
 
 #include "absl/strings/str_cat.h"
-#include "client/runtime/gaussian_policy.h"
 
 namespace reps {
 namespace {
@@ -13,24 +12,6 @@ absl::Status CheckVariance(const char* which, double variance, int row) {
   return absl::InvalidArgumentError(absl::StrCat("policy KL: the ", which,
                                                  " policy's variance at state row ", row, " is ",
                                                  variance, "; it must be finite and > 0"));
-}
-
-// Means (n x action dims) and variances (n) of `p` at the rows of `states`: the batch methods for
-// a GaussianPolicy (matrix products instead of one L x L triangular product per state).
-void EvaluateRows(const Policy& p, const Eigen::Ref<const Eigen::MatrixXd>& states,
-                  Eigen::MatrixXd* means, Eigen::VectorXd* variances) {
-  if (const auto* g = dynamic_cast<const GaussianPolicy*>(&p)) {
-    *means = g->MeanBatch(states);
-    *variances = g->VarianceBatch(states);
-    return;
-  }
-  means->resize(states.rows(), p.action_dim());
-  variances->resize(states.rows());
-  Eigen::VectorXd mean;
-  for (Eigen::Index i = 0; i < states.rows(); ++i) {
-    p.Evaluate(states.row(i).transpose(), &mean, &(*variances)(i));
-    means->row(i) = mean.transpose();
-  }
 }
 
 }  // namespace
@@ -57,8 +38,8 @@ absl::StatusOr<double> MeanPolicyKl(const Policy& next, const Policy& previous,
   }
   Eigen::MatrixXd mean_p, mean_q;
   Eigen::VectorXd var_p, var_q;
-  EvaluateRows(next, states, &mean_p, &var_p);
-  EvaluateRows(previous, states, &mean_q, &var_q);
+  next.EvaluateBatch(states, &mean_p, &var_p);
+  previous.EvaluateBatch(states, &mean_q, &var_q);
   double sum = 0.0;
   for (Eigen::Index i = 0; i < states.rows(); ++i) {
     const int row = static_cast<int>(i);

@@ -133,4 +133,15 @@ void KernelPolicy::Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::V
   *variance = std::max(spec_.variance + noise_variance_ - v.squaredNorm(), noise_variance_ * 1e-6);
 }
 
+void KernelPolicy::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
+                                 Eigen::MatrixXd* means, Eigen::VectorXd* variances) const {
+  Eigen::MatrixXd ks = GaussianGram(spec_, states_, states);  // n x q
+  *means = ks.transpose() * coefficients_;                    // q x action dims
+  llt_.matrixL().solveInPlace(ks);
+  *variances = ((spec_.variance + noise_variance_) -
+                ks.colwise().squaredNorm().transpose().array())
+                   .max(noise_variance_ * 1e-6)
+                   .matrix();
+}
+
 }  // namespace reps

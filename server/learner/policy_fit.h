@@ -60,6 +60,9 @@ class KernelPolicy : public Policy {
   const ActionBounds& bounds() const override { return bounds_; }
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                 double* variance) const override;
+  // One Gram matrix and one triangular solve with every state as a right-hand side.
+  void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::MatrixXd* means,
+                     Eigen::VectorXd* variances) const override;
 
  private:
   KernelSpec spec_;

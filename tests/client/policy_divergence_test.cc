@@ -119,6 +119,43 @@ TEST(PolicyDivergenceTest, APolicyIsAtZeroFromItselfAndAwayFromTheExploratoryOne
   EXPECT_NEAR(*kl, expected / 50, 1e-12);
 }
 
+// Policy::EvaluateBatch: the default row loop and GaussianPolicy's matrix products agree with
+// Evaluate.
+TEST(PolicyDivergenceTest, EvaluateBatchAgreesWithEvaluate) {
+  const testing::LinearTestPolicy linear;
+  Eigen::MatrixXd states(3, 1);
+  states << -1, 0, 2;
+  Eigen::MatrixXd means;
+  Eigen::VectorXd variances;
+  linear.EvaluateBatch(states, &means, &variances);
+  ASSERT_EQ(means.rows(), 3);
+  ASSERT_EQ(means.cols(), 2);
+  EXPECT_EQ(means(2, 1), -2.0);
+  EXPECT_EQ(variances(2), 8.0);
+  auto map = FeatureMap::Create({{true, false}, {0.8, 3.0}, 30, 5});
+  ASSERT_TRUE(map.ok());
+  Rng rng(8);
+  Eigen::MatrixXd w(30, 2), f = Eigen::MatrixXd::Zero(30, 30);
+  for (int i = 0; i < 30; ++i) {
+    w(i, 0) = rng.Normal();
+    w(i, 1) = rng.Normal();
+    for (int j = 0; j <= i; ++j) f(i, j) = 0.1 * rng.Normal();
+  }
+  const ActionBounds bounds{Eigen::VectorXd::Constant(2, -5), Eigen::VectorXd::Constant(2, 5)};
+  auto p = GaussianPolicy::Create(*map, w, f, 0.3, bounds);
+  ASSERT_TRUE(p.ok());
+  Eigen::MatrixXd s2(20, 2);
+  for (int i = 0; i < 20; ++i) s2.row(i) << rng.Normal(), 2 * rng.Normal();
+  p->EvaluateBatch(s2, &means, &variances);
+  for (int i = 0; i < 20; ++i) {
+    Eigen::VectorXd m;
+    double v;
+    p->Evaluate(s2.row(i).transpose(), &m, &v);
+    EXPECT_LT((means.row(i).transpose() - m).norm(), 1e-12);
+    EXPECT_NEAR(variances(i), v, 1e-12);
+  }
+}
+
 TEST(PolicyDivergenceTest, RefusesWhatHasNoFiniteKl) {
   const testing::LinearTestPolicy p;
   Eigen::MatrixXd states(3, 1);

@@ -65,6 +65,19 @@ TEST(PolicyFitTest, UniformWeightsGiveOrdinaryGpRegression) {
     const double var = 1.5 + noise - kq.col(j).dot(k.fullPivLu().solve(kq.col(j)));
     EXPECT_NEAR(v, var, 1e-9);
   }
+  // The batch path gives the same numbers.
+  Eigen::MatrixXd means;
+  Eigen::VectorXd variances;
+  policy->EvaluateBatch(q, &means, &variances);
+  ASSERT_EQ(means.rows(), 5);
+  ASSERT_EQ(variances.size(), 5);
+  for (int j = 0; j < 5; ++j) {
+    Eigen::VectorXd m;
+    double v;
+    policy->Evaluate(q.row(j).transpose(), &m, &v);
+    EXPECT_NEAR(means(j, 0), m(0), 1e-12);
+    EXPECT_NEAR(variances(j), v, 1e-12);
+  }
 }
 
 TEST(PolicyFitTest, ConcentratedWeightsMakeTheMeanFitThatSubset) {
