@@ -47,6 +47,24 @@ Estimate MonteCarloKl(const Eigen::VectorXd& mp, double vp, const Eigen::VectorX
   return {m, std::sqrt((sum_sq / draws - m * m) / draws)};
 }
 
+// A feature policy on 30 random features of (angle, velocity) with random mean weights and a
+// random lower-triangular covariance factor, actions in [-5, 5].
+GaussianPolicy RandomFeaturePolicy(int action_dims, uint64_t seed) {
+  auto map = FeatureMap::Create({{true, false}, {0.8, 3.0}, 30, 5});
+  EXPECT_TRUE(map.ok());
+  Rng rng(seed);
+  Eigen::MatrixXd w(30, action_dims), f = Eigen::MatrixXd::Zero(30, 30);
+  for (int i = 0; i < 30; ++i) {
+    for (int a = 0; a < action_dims; ++a) w(i, a) = rng.Normal();
+    for (int j = 0; j <= i; ++j) f(i, j) = 0.1 * rng.Normal();
+  }
+  const ActionBounds bounds{Eigen::VectorXd::Constant(action_dims, -5),
+                            Eigen::VectorXd::Constant(action_dims, 5)};
+  auto p = GaussianPolicy::Create(*map, w, f, 0.3, bounds);
+  EXPECT_TRUE(p.ok()) << p.status();
+  return *std::move(p);
+}
+
 TEST(PolicyDivergenceTest, GaussianKlMatchesAHandComputedValue) {
   // d = 2, |mean difference|^2 = 1, variance ratio 2: (2 (2 - 1 - log 2) + 1) / 2.
   const double kl = GaussianKl(Eigen::Vector2d(1, 0), 2.0, Eigen::Vector2d(0, 0), 1.0);
@@ -90,31 +108,24 @@ TEST(PolicyDivergenceTest, MeanPolicyKlAveragesOverTheStates) {
 }
 
 TEST(PolicyDivergenceTest, APolicyIsAtZeroFromItselfAndAwayFromTheExploratoryOne) {
-  auto map = FeatureMap::Create({{true, false}, {0.8, 3.0}, 30, 5});
-  ASSERT_TRUE(map.ok());
-  Rng rng(6);
-  Eigen::MatrixXd w(30, 1), f = Eigen::MatrixXd::Zero(30, 30);
-  for (int i = 0; i < 30; ++i) {
-    w(i, 0) = rng.Normal();
-    f(i, i) = 0.1;
-  }
+  const GaussianPolicy p = RandomFeaturePolicy(1, 6);
   const ActionBounds bounds{Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
-  absl::StatusOr<GaussianPolicy> p = GaussianPolicy::Create(*map, w, f, 0.3, bounds);
   absl::StatusOr<GaussianPolicy> explore = GaussianPolicy::Exploratory(2, bounds, 2.0);
-  ASSERT_TRUE(p.ok() && explore.ok());
+  ASSERT_TRUE(explore.ok());
+  Rng rng(7);
   Eigen::MatrixXd states(50, 2);
   for (int i = 0; i < 50; ++i) states.row(i) << rng.Normal(), 2 * rng.Normal();
-  absl::StatusOr<double> self = MeanPolicyKl(*p, *p, states);
+  absl::StatusOr<double> self = MeanPolicyKl(p, p, states);
   ASSERT_TRUE(self.ok());
   EXPECT_NEAR(*self, 0.0, 1e-12);
   // The slow reference: the per-state formula written out for one action dim.
   double expected = 0.0;
   for (int i = 0; i < 50; ++i) {
-    const double m = p->Mean(states.row(i).transpose())(0);
-    const double v = p->Variance(states.row(i).transpose());
+    const double m = p.Mean(states.row(i).transpose())(0);
+    const double v = p.Variance(states.row(i).transpose());
     expected += 0.5 * (v / 4.0 - 1 - std::log(v / 4.0) + m * m / 4.0);
   }
-  absl::StatusOr<double> kl = MeanPolicyKl(*p, *explore, states);
+  absl::StatusOr<double> kl = MeanPolicyKl(p, *explore, states);
   ASSERT_TRUE(kl.ok());
   EXPECT_NEAR(*kl, expected / 50, 1e-12);
 }
@@ -132,25 +143,15 @@ TEST(PolicyDivergenceTest, EvaluateBatchAgreesWithEvaluate) {
   ASSERT_EQ(means.cols(), 2);
   EXPECT_EQ(means(2, 1), -2.0);
   EXPECT_EQ(variances(2), 8.0);
-  auto map = FeatureMap::Create({{true, false}, {0.8, 3.0}, 30, 5});
-  ASSERT_TRUE(map.ok());
-  Rng rng(8);
-  Eigen::MatrixXd w(30, 2), f = Eigen::MatrixXd::Zero(30, 30);
-  for (int i = 0; i < 30; ++i) {
-    w(i, 0) = rng.Normal();
-    w(i, 1) = rng.Normal();
-    for (int j = 0; j <= i; ++j) f(i, j) = 0.1 * rng.Normal();
-  }
-  const ActionBounds bounds{Eigen::VectorXd::Constant(2, -5), Eigen::VectorXd::Constant(2, 5)};
-  auto p = GaussianPolicy::Create(*map, w, f, 0.3, bounds);
-  ASSERT_TRUE(p.ok());
+  const GaussianPolicy p = RandomFeaturePolicy(2, 8);
+  Rng rng(9);
   Eigen::MatrixXd s2(20, 2);
   for (int i = 0; i < 20; ++i) s2.row(i) << rng.Normal(), 2 * rng.Normal();
-  p->EvaluateBatch(s2, &means, &variances);
+  p.EvaluateBatch(s2, &means, &variances);
   for (int i = 0; i < 20; ++i) {
     Eigen::VectorXd m;
     double v;
-    p->Evaluate(s2.row(i).transpose(), &m, &v);
+    p.Evaluate(s2.row(i).transpose(), &m, &v);
     EXPECT_LT((means.row(i).transpose() - m).norm(), 1e-12);
     EXPECT_NEAR(variances(i), v, 1e-12);
   }
