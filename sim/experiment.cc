@@ -832,7 +832,9 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
     absl::StrAppend(&s, absl::StrFormat(" | eval %.2f", r.eval_mean_reward));
     if (r.policy_updated) {
       absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f", r.eta, r.kl, r.ess));
-      if (!std::isnan(r.policy_kl)) absl::StrAppend(&s, absl::StrFormat(" | policy kl %.3f", r.policy_kl));
+      if (!std::isnan(r.policy_kl)) {
+        absl::StrAppend(&s, absl::StrFormat(" | policy kl %.3f", r.policy_kl));
+      }
       absl::StrAppend(&s, absl::StrFormat(" | noise sd %.3g", r.policy_noise_std));
     } else {
       absl::StrAppend(&s, " | dual infeasible (", r.dual_message, "): kept the previous policy");

@@ -67,11 +67,6 @@ double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<
 
 }  // namespace
 
-bool BuildsExactKernels(LearnerMethod m) {
-  return m == LearnerMethod::kExact || m == LearnerMethod::kFeaturesExactDual ||
-         m == LearnerMethod::kSubsample;
-}
-
 const char* LearnerMethodName(LearnerMethod m) {
   switch (m) {
     case LearnerMethod::kFeatures:

@@ -49,10 +49,14 @@ enum class LearnerMethod {
 };
 // "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual" (reps-experiment's --method
 // values).
-// Whether the method builds n x n exact kernel matrices (max_exact_transitions applies): kExact,
-// kFeaturesExactDual, kSubsample (on its subset).
 const char* LearnerMethodName(LearnerMethod m);
-bool BuildsExactKernels(LearnerMethod m);
+// Whether the method builds n x n exact kernel matrices, so that max_exact_transitions applies:
+// kExact, kFeaturesExactDual, kSubsample (on its subset). Inline: the service's config check
+// uses it without linking the learner.
+inline bool BuildsExactKernels(LearnerMethod m) {
+  return m == LearnerMethod::kExact || m == LearnerMethod::kFeaturesExactDual ||
+         m == LearnerMethod::kSubsample;
+}
 
 // The held-out criterion of V's bandwidth search (Sec. 2.6: two folds by roll-out, the dual
 // solved on one, scored on the other).
@@ -156,21 +160,22 @@ struct LearnerOptions {
   bool pca = false;              // Sec. 3.8: use pca_min_ratio instead (a much coarser basis)
   double pca_min_ratio = 0.05;   // the paper's 5% of the largest eigenvalue
 
-  // kExact and kFeaturesExactDual build n x n kernel matrices on the window's n transitions and
-  // factorise them: 8 n^2 bytes each, O(n^3) time (kExact: in every search evaluation,
-  // kFeaturesExactDual: once per update). An update on a window with more transitions is
-  // refused (InvalidArgument, naming this field) instead of running for hours or exhausting
-  // memory (configs check their window's mean + 3 sd before any data); 0: no cap. kFeatures
-  // ignores it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1); measured with kExact on the
+  // The methods that BuildsExactKernels() names build n x n kernel matrices on the window's n
+  // transitions (kSubsample: on its subset) and factorise them: 8 n^2 bytes each, O(n^3) time
+  // (kExact: in every search evaluation, kFeaturesExactDual: once per update). An update on a
+  // window with more transitions is refused (InvalidArgument, naming this field) instead of
+  // running for hours or exhausting memory (configs check their window's mean + 3 sd before any
+  // data); 0: no cap. kFeatures and kNystromDual ignore it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1); measured with kExact on the
   // pendulum (README): 3158 transitions 57 s and 0.7 GB per update, 6409 transitions 801 s and
   // 2.3 GB.
   int max_exact_transitions = 4000;
   // kSubsample: the transitions each update keeps, in [2, 100000] (every one when the window
   // has no more). kSubsample's max_exact_transitions check counts these, not the window.
   int subsample_transitions = 500;
-  int num_features_value = 500;      // L for V (kFeatures, kFeaturesExactDual)
-  int num_features_embedding = 500;  // L for psi(s, a) (kFeatures, kFeaturesExactDual)
-  int num_features_policy = 500;     // L for the policy (kFeatures, kFeaturesExactDual)
+  // L of each map (kFeatures, kFeaturesExactDual, kNystromDual: V's and psi's inducing inputs).
+  int num_features_value = 500;      // V
+  int num_features_embedding = 500;  // psi(s, a)
+  int num_features_policy = 500;     // the policy
   uint64_t seed = 1;                 // seeds every feature map and every random split
   // How V's and the embedding's maps draw their frequencies (not kExact; FeatureDraw in
   // client/runtime/feature_map.h). The policy's map is always kIid: workers rebuild it.

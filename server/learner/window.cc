@@ -66,6 +66,33 @@ Eigen::VectorXd TransitionData::ReturnsToGo() const {
   return g;
 }
 
+namespace {
+
+// `d` holds some of `from`'s transitions (SubsetTransitions, so its rows and roll-outs are still
+// `from`'s). Keeps the roll-outs with keep_rollout[k] >= 0 (their new indices, increasing in k)
+// and the all_states rows marked in `used`, in their original order, so each kept roll-out's rows
+// stay contiguous; renumbers d's rows and roll-outs to match.
+void KeepRolloutsAndRows(const TransitionData& from, const std::vector<int>& keep_rollout,
+                         const std::vector<char>& used, TransitionData* d) {
+  std::vector<int> state_map(from.all_states.rows(), -1), rows;
+  for (int r = 0; r < static_cast<int>(from.all_states.rows()); ++r) {
+    if (!used[r]) continue;
+    state_map[r] = static_cast<int>(rows.size());
+    rows.push_back(r);
+  }
+  d->all_states = TransitionData::Rows(from.all_states, rows);
+  for (int& r : d->state_row) r = state_map[r];
+  for (int& r : d->next_row) r = state_map[r];
+  for (int& k : d->rollout) k = keep_rollout[k];
+  d->initial_row.clear();
+  for (int k = 0; k < from.num_rollouts; ++k) {
+    if (keep_rollout[k] >= 0) d->initial_row.push_back(state_map[from.initial_row[k]]);
+  }
+  d->num_rollouts = static_cast<int>(d->initial_row.size());
+}
+
+}  // namespace
+
 TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   // Roll-out k owns all_states rows [initial_row[k], next initial_row) and its transitions;
   // the subset keeps the roll-outs in increasing order so that this stays true.
@@ -74,30 +101,20 @@ TransitionData TransitionData::Subset(const std::vector<int>& selection) const {
   rollouts.erase(std::unique(rollouts.begin(), rollouts.end()), rollouts.end());
   std::vector<int> keep_rollout(num_rollouts, -1);
   for (std::size_t j = 0; j < rollouts.size(); ++j) keep_rollout[rollouts[j]] = static_cast<int>(j);
-  std::vector<int> state_map(all_states.rows(), -1), rows, trans;
+  std::vector<char> used(static_cast<std::size_t>(all_states.rows()), 0);
   for (int k = 0; k < num_rollouts; ++k) {
     if (keep_rollout[k] < 0) continue;
     const int begin = initial_row[k];
     const int end = k + 1 < num_rollouts ? initial_row[k + 1] : static_cast<int>(all_states.rows());
-    for (int r = begin; r < end; ++r) {
-      state_map[r] = static_cast<int>(rows.size());
-      rows.push_back(r);
-    }
+    std::fill(used.begin() + begin, used.begin() + end, 1);
   }
+  std::vector<int> trans;
   for (int i = 0; i < size(); ++i) {
     if (keep_rollout[rollout[i]] >= 0) trans.push_back(i);
   }
   // Those roll-outs' transitions, then only their states, renumbered.
   TransitionData d = SubsetTransitions(trans);
-  d.num_rollouts = static_cast<int>(rollouts.size());
-  d.all_states = Rows(all_states, rows);
-  for (int& r : d.state_row) r = state_map[r];
-  for (int& r : d.next_row) r = state_map[r];
-  for (int& k : d.rollout) k = keep_rollout[k];
-  d.initial_row.resize(rollouts.size());
-  for (std::size_t j = 0; j < rollouts.size(); ++j) {
-    d.initial_row[j] = state_map[initial_row[rollouts[j]]];
-  }
+  KeepRolloutsAndRows(*this, keep_rollout, used, &d);
   return d;
 }
 
@@ -144,22 +161,7 @@ TransitionData TransitionData::CompactSubset(const std::vector<int>& transitions
     keep_rollout[k] = kept++;
     used[initial_row[k]] = 1;
   }
-  // Rows in their original order: each roll-out's rows stay contiguous, its initial one first.
-  std::vector<int> state_map(all_states.rows(), -1), rows;
-  for (int r = 0; r < static_cast<int>(all_states.rows()); ++r) {
-    if (!used[r]) continue;
-    state_map[r] = static_cast<int>(rows.size());
-    rows.push_back(r);
-  }
-  d.all_states = Rows(all_states, rows);
-  for (int& r : d.state_row) r = state_map[r];
-  for (int& r : d.next_row) r = state_map[r];
-  for (int& k : d.rollout) k = keep_rollout[k];
-  d.initial_row.clear();
-  for (int k = 0; k < num_rollouts; ++k) {
-    if (keep_rollout[k] >= 0) d.initial_row.push_back(state_map[initial_row[k]]);
-  }
-  d.num_rollouts = kept;
+  KeepRolloutsAndRows(*this, keep_rollout, used, &d);
   return d;
 }
 

@@ -24,6 +24,13 @@ absl::Status Invalid(const std::string& message) { return absl::InvalidArgumentE
 
 bool Finite(double x) { return std::isfinite(x); }
 
+// The learner's method for a config's (METHOD_UNSPECIFIED filled in or not: the features).
+LearnerMethod ToLearnerMethod(v1::Method m) {
+  return m == v1::METHOD_EXACT                ? LearnerMethod::kExact
+         : m == v1::METHOD_FEATURES_EXACT_DUAL ? LearnerMethod::kFeaturesExactDual
+                                               : LearnerMethod::kFeatures;
+}
+
 class TextErrors : public google::protobuf::io::ErrorCollector {
  public:
   explicit TextErrors(std::string source) : source_(std::move(source)) {}
@@ -361,8 +368,7 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
                                 "; expected 0 (no cap) or at most ",
                                 std::numeric_limits<int>::max()));
   }
-  if ((c.method() == v1::METHOD_EXACT || c.method() == v1::METHOD_FEATURES_EXACT_DUAL) &&
-      c.max_exact_transitions() > 0) {
+  if (BuildsExactKernels(ToLearnerMethod(c.method())) && c.max_exact_transitions() > 0) {
     // The window's mean + 3 sd, so that an accepted experiment rarely has an update refused
     // (the learner checks each real window).
     const bool fixed = c.fixed_rollout_steps() > 0;
@@ -468,9 +474,7 @@ absl::StatusOr<LearnerOptions> ToLearnerOptions(const v1::ExperimentConfig& raw)
   o.periodic = PeriodicDims(c);
   o.bandwidth_groups = BandwidthGroups(c);
   o.action_bounds = ConfigActionBounds(c);
-  o.method = c.method() == v1::METHOD_EXACT                ? LearnerMethod::kExact
-             : c.method() == v1::METHOD_FEATURES_EXACT_DUAL ? LearnerMethod::kFeaturesExactDual
-                                                            : LearnerMethod::kFeatures;
+  o.method = ToLearnerMethod(c.method());
   o.transition_model = c.transition_model() == v1::TRANSITION_MODEL_SAMPLES
                            ? TransitionModel::kSamples
                            : TransitionModel::kEmbedding;
