@@ -109,18 +109,28 @@ Eigen::MatrixXd GaussianPolicy::MeanBatch(const Eigen::Ref<const Eigen::MatrixXd
 
 void GaussianPolicy::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states,
                                    Eigen::MatrixXd* means, Eigen::VectorXd* variances) const {
-  *means = MeanBatch(states);
-  *variances = VarianceBatch(states);
+  if (features_.num_features() == 0) {
+    *means = Eigen::MatrixXd::Zero(states.rows(), action_dim());
+    *variances = Eigen::VectorXd::Constant(states.rows(), noise_variance_);
+    return;
+  }
+  // The features once for both.
+  const Eigen::MatrixXd phi = features_.FeaturesBatch(states);
+  *means = phi * mean_weights_;
+  *variances = VariancesOf(phi);
 }
 
 Eigen::VectorXd GaussianPolicy::VarianceBatch(
     const Eigen::Ref<const Eigen::MatrixXd>& states) const {
-  Eigen::VectorXd out = Eigen::VectorXd::Constant(states.rows(), noise_variance_);
-  if (features_.num_features() == 0) return out;
-  const Eigen::MatrixXd phi = features_.FeaturesBatch(states);
+  if (features_.num_features() == 0) {
+    return Eigen::VectorXd::Constant(states.rows(), noise_variance_);
+  }
+  return VariancesOf(features_.FeaturesBatch(states));
+}
+
+Eigen::VectorXd GaussianPolicy::VariancesOf(const Eigen::MatrixXd& phi) const {
   const Eigen::MatrixXd v = phi * covariance_factor_.triangularView<Eigen::Lower>();
-  out += v.rowwise().squaredNorm();
-  return out;
+  return (v.rowwise().squaredNorm().array() + noise_variance_).matrix();
 }
 
 }  // namespace reps

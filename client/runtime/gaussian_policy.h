@@ -31,7 +31,7 @@ class GaussianPolicy : public Policy {
   void Evaluate(const Eigen::Ref<const Eigen::VectorXd>& s, Eigen::VectorXd* mean,
                 double* variance) const override;
 
-  // MeanBatch and VarianceBatch.
+  // MeanBatch and VarianceBatch, the features computed once.
   void EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& states, Eigen::MatrixXd* means,
                      Eigen::VectorXd* variances) const override;
 
@@ -49,6 +49,8 @@ class GaussianPolicy : public Policy {
 
  private:
   GaussianPolicy() = default;
+  // noise + |F^T phi|^2 per row of phi (n x L features of the states; L > 0).
+  Eigen::VectorXd VariancesOf(const Eigen::MatrixXd& phi) const;
 
   FeatureMap features_;
   Eigen::MatrixXd mean_weights_;       // L x action_dim
