@@ -18,7 +18,7 @@
 #   --seeds A,B        bridge seeds (exploration noise, camera timing and noise; default 1,2,3)
 #   --only A,B         observations to run: vision, joints (default both)
 #   --iterations K     learner updates before the evaluation (default 15)
-#   --safety NAME      the bridge's joint-limit feedback: paper, sim-tuned, sim-envelope
+#   --safety NAME      the bridge's joint-limit feedback: paper, sim-tuned, sim-envelope, servo
 #                      (default sim-envelope, the preset under which the swing-up exists; see
 #                      robot_bridge/README.md)
 #   --eval-seed S      the evaluation's seed (default 1000; never used for learning)
@@ -64,8 +64,8 @@ for s in ${seeds//,/ }; do
   fi
 done
 case "$safety" in
-  paper|sim-tuned|sim-envelope) ;;
-  *) echo "run-robot.sh: --safety: unknown preset '$safety'; valid: paper, sim-tuned, sim-envelope" >&2
+  paper|sim-tuned|sim-envelope|servo) ;;
+  *) echo "run-robot.sh: --safety: unknown preset '$safety'; valid: paper, sim-tuned, sim-envelope, servo" >&2
      exit 2 ;;
 esac
 if ! [[ "$eval_seed" =~ ^[0-9]+$ ]]; then

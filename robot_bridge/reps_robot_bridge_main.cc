@@ -76,10 +76,14 @@ ABSL_FLAG(std::string, safety, "paper",
           "App. C feedback constants: paper (as printed), sim-tuned (motor limit 2.5 N m, bound "
           "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta) or sim-envelope "
           "(sim-tuned with the paper's set-points lowered by a braking envelope for the "
-          "simulated rod where the brake cannot win); see robot_bridge/README.md for why the "
-          "simulated motor needs them.");
+          "simulated rod where the brake cannot win), both applied by the bridge once per "
+          "control step, or servo (App. C as printed, run by the drive every 1 ms on the "
+          "commanded torque, which the policy moves within +-2.5 N m; the drive may use up to "
+          "20 N m for the feedback terms; needs a driver with SetServoFeedback, as --robot=sim "
+          "has); see robot_bridge/README.md for why the simulated motor needs them.");
 ABSL_FLAG(double, max_abs_torque, 0.0,
-          "Overrides the preset's motor limit |tau| <= this in N m (0: the preset's; paper: none).");
+          "Overrides the preset's motor limit |tau| <= this in N m (0: the preset's; paper: "
+          "none; servo: the commanded torque's limit, the drive's peak staying 20 N m).");
 ABSL_FLAG(double, safe_max_speed, 4.2,
           "|theta_dot| above this (rad/s) holds and ends the roll-out.");
 ABSL_FLAG(double, max_increment, 1.0,
@@ -257,16 +261,18 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   if (max_abs_torque > 0 && std::isfinite(max_abs_torque)) rod.torque_limit = max_abs_torque;
   absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety, rod);
   if (!fb.ok()) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--safety='", safety, "' is not valid; valid: paper, sim-tuned, sim-envelope"));
+    return absl::InvalidArgumentError(absl::StrCat("--safety: ", fb.status().message()));
   }
   s.loop.feedback = *fb;
   if (max_abs_torque < 0 || !std::isfinite(max_abs_torque)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "--max_abs_torque=", max_abs_torque, " is not valid; need > 0 (or 0: the preset's)"));
   }
-  // The paper's preset has no motor limit of its own.
-  if (max_abs_torque > 0) s.loop.feedback.max_abs_torque = max_abs_torque;
+  // The paper's preset has no motor limit of its own. With servo the rod's torque_limit above
+  // already set the command limit, and max_abs_torque stays the drive's peak.
+  if (max_abs_torque > 0 && !s.loop.feedback.in_servo_loop) {
+    s.loop.feedback.max_abs_torque = max_abs_torque;
+  }
   s.loop.safe_max_speed = absl::GetFlag(FLAGS_safe_max_speed);
   if (!(s.loop.safe_max_speed > 0) || !std::isfinite(s.loop.safe_max_speed)) {
     return absl::InvalidArgumentError(absl::StrCat(

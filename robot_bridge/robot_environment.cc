@@ -65,6 +65,9 @@ absl::StatusOr<std::unique_ptr<RobotEnvironment>> RobotEnvironment::Create(
   if (!pre.ok()) return pre.status();
   absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create(options.feedback);
   if (!fb.ok()) return fb.status();
+  if (options.feedback.in_servo_loop) {
+    if (absl::Status s = rig->robot->SetServoFeedback(options.feedback); !s.ok()) return s;
+  }
   return std::unique_ptr<RobotEnvironment>(
       new RobotEnvironment(options, *std::move(rig), *std::move(pre), *std::move(fb)));
 }
@@ -217,7 +220,7 @@ absl::Status RegisterRobotEnvironment() {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
               "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] with OBSERVATION vision | joints, "
-              "FEEDBACK paper | sim-tuned | sim-envelope (default sim-envelope), STARTS hanging "
+              "FEEDBACK paper | sim-tuned | sim-envelope | servo (default sim-envelope), STARTS hanging "
               "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "
               "-3.7 to 0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3), and "
               "JITTER the camera's frame jitter bound in ms (default 3)"));

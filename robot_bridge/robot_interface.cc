@@ -23,6 +23,12 @@ Registry& GetRegistry() {
 
 }  // namespace
 
+absl::Status RobotInterface::SetServoFeedback(const SafetyFeedbackOptions& /*options*/) {
+  return absl::UnimplementedError(
+      "this robot driver cannot run the App. C feedback in its servo loop "
+      "(RobotInterface::SetServoFeedback); choose a preset the bridge applies per control step");
+}
+
 absl::Status RegisterRobotDriver(const std::string& name, RobotFactory factory) {
   if (name.empty()) return absl::InvalidArgumentError("robot driver name is empty");
   if (!factory) {

@@ -15,8 +15,15 @@
 //   * EmergencyStop(reason): the robot's own stop (brakes / safe torque off), latched: every later
 //     command fails until an operator re-arms the robot outside the bridge. Callable from any
 //     thread, never blocks for long, never fails.
-// The bridge applies the App. C feedback itself (safety_feedback.h) before CommandTorque; the
-// driver should still enforce the motor's own torque and joint limits as a second line.
+//   * SetServoFeedback(options) (optional): run App. C (safety_feedback.h) inside that servo
+//     loop, every options.servo_period, on the commanded torque: each tick apply
+//     SafetyFeedback::ServoTick(command, theta, theta_dot).applied instead of the command, and
+//     call Reset() on it when a move to a start angle ends. SafetyFeedback is plain arithmetic
+//     (no allocation, no locks), cheap enough for a 1 kHz callback. The default says
+//     Unimplemented, and the bridge then refuses the "servo" preset.
+// With the other presets the bridge applies the App. C feedback itself (safety_feedback.h)
+// before CommandTorque; the driver should still enforce the motor's own torque and joint
+// limits as a second line.
 // Implementations must be safe to call from the control-loop thread and EmergencyStop from any.
 #ifndef REPS_ROBOT_BRIDGE_ROBOT_INTERFACE_H_
 #define REPS_ROBOT_BRIDGE_ROBOT_INTERFACE_H_
@@ -30,6 +37,7 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
+#include "robot_bridge/safety_feedback.h"
 
 namespace reps {
 
@@ -47,6 +55,9 @@ class RobotInterface {
   // Returns the holding torque at rest at `angle` (N m). DeadlineExceeded if not at rest in time.
   virtual absl::StatusOr<double> MoveToStart(double angle, absl::Time deadline) = 0;
   virtual void EmergencyStop(std::string_view reason) = 0;
+  // Runs App. C in the driver's servo loop from now on (see above); options.in_servo_loop is
+  // set. Unimplemented unless the driver overrides it.
+  virtual absl::Status SetServoFeedback(const SafetyFeedbackOptions& options);
 };
 
 // Creates a driver from a free-form configuration string (the driver defines its syntax).

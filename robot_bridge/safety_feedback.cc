@@ -60,6 +60,15 @@ absl::Status SafetyFeedbackOptions::Validate() const {
                                                    max_abs_torque,
                                                    "; it must be > 0 (infinity disables it)"));
   }
+  if (!std::isfinite(servo_period) || !(servo_period > 0.0 && servo_period <= 0.1)) {
+    return absl::InvalidArgumentError(absl::StrCat("SafetyFeedbackOptions.servo_period is ",
+                                                   servo_period, " s; it must be in (0, 0.1]"));
+  }
+  if (std::isnan(command_limit) || !(command_limit > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("SafetyFeedbackOptions.command_limit is ",
+                                                   command_limit,
+                                                   "; it must be > 0 (infinity disables it)"));
+  }
   return absl::OkStatus();
 }
 
@@ -134,7 +143,30 @@ SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_
   return o;
 }
 
+absl::StatusOr<SafetyFeedbackOptions> ServoFeedbackOptions(const RobotPendulumOptions& rod) {
+  ASSIGN_OR_RETURN(const RobotPendulum pendulum, RobotPendulum::Create(rod));
+  SafetyFeedbackOptions o;
+  o.in_servo_loop = true;
+  o.command_limit = rod.torque_limit;
+  o.max_abs_torque = kServoDrivePeakTorque;
+  BrakingEnvelopeOptions e;
+  e.inertia = pendulum.inertia();
+  e.gravity_torque = pendulum.gravity_torque();
+  e.brake_torque = 0.5 * kServoDrivePeakTorque;  // half the drive's peak counted on
+  e.speed_cap = 3.9;
+  e.stop_margin = 0.15;
+  e.reaction_time = 0.0;  // the bound acts every millisecond
+  o.envelope = e;
+  return o;
+}
+
 std::string DescribeFeedback(const SafetyFeedbackOptions& o) {
+  if (o.in_servo_loop) {
+    return absl::StrCat("App. C in the drive's ", o.servo_period * 1e3,
+                        " ms servo loop (drive peak ", o.max_abs_torque,
+                        " N m), commanded torque within +-", o.command_limit, " N m, set-points ",
+                        o.min_velocity, " / ", o.max_velocity, " rad/s");
+  }
   std::string s = std::isfinite(o.max_abs_torque)
                       ? absl::StrCat("motor limit ", o.max_abs_torque, " N m, ")
                       : std::string("no motor limit, ");
@@ -155,8 +187,9 @@ absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name,
     return SimEnvelopeFeedbackOptions(pendulum.inertia(), pendulum.gravity_torque(),
                                       rod.torque_limit);
   }
+  if (name == "servo") return ServoFeedbackOptions(rod);
   return absl::InvalidArgumentError(absl::StrCat(
-      "feedback preset '", name, "' is unknown; valid: paper, sim-tuned, sim-envelope"));
+      "feedback preset '", name, "' is unknown; valid: paper, sim-tuned, sim-envelope, servo"));
 }
 
 absl::StatusOr<SafetyFeedback> SafetyFeedback::Create(const SafetyFeedbackOptions& options) {
@@ -174,6 +207,24 @@ void SafetyFeedback::Reset() {
 }
 
 FeedbackTerms SafetyFeedback::Apply(double tau_prev, double u, double theta, double theta_dot) {
+  const SafetyFeedbackOptions& o = options_;
+  if (!o.in_servo_loop) return AppendixC(tau_prev + u, theta, theta_dot);
+  FeedbackTerms f;
+  f.tau_max = o.command_limit;
+  f.tau_min = -o.command_limit;
+  f.upper_set_point = o.max_velocity;
+  f.lower_set_point = o.min_velocity;
+  f.requested = tau_prev + u;
+  f.applied = std::clamp(f.requested, -o.command_limit, o.command_limit);
+  f.limited = f.applied != f.requested;
+  return f;
+}
+
+FeedbackTerms SafetyFeedback::ServoTick(double command, double theta, double theta_dot) {
+  return AppendixC(command, theta, theta_dot);
+}
+
+FeedbackTerms SafetyFeedback::AppendixC(double base, double theta, double theta_dot) {
   const SafetyFeedbackOptions& o = options_;
   FeedbackTerms f;
   f.spring = SpringTorque(o, theta);
@@ -195,7 +246,7 @@ FeedbackTerms SafetyFeedback::Apply(double tau_prev, double u, double theta, dou
     prev_max_ = std::clamp(prev_max_, -o.max_abs_torque, o.max_abs_torque);
     prev_min_ = std::clamp(prev_min_, -o.max_abs_torque, o.max_abs_torque);
   }
-  f.requested = tau_prev + u + f.spring + f.damper;
+  f.requested = base + f.spring + f.damper;
   f.bounds_crossed = f.tau_max < f.tau_min;
   // The printed order: min with tau_max first, then max with tau_min (std::clamp would be
   // undefined for crossed bounds; this order makes tau_min win, as printed).

@@ -21,7 +21,14 @@
 // to be higher when the pendulum has a high velocity"): a damper that opposes motion *toward* the
 // limit, -0.3 * depth * theta_dot, which always has the spring's sign.
 //
-// Not thread-safe (holds the previous bounds); one instance per control loop.
+// Where it runs: the bridge's control step (Apply, the default), or the drive's servo loop
+// (in_servo_loop: ServoTick every servo_period on the commanded torque, the bridge's Apply then
+// only accumulating increments into that command). At 10 Hz the printed constants do not keep
+// the simulated drive safe; in a 1 ms servo loop with the drive's own torque behind them they do
+// (README "App. C in the drive's servo loop").
+//
+// Not thread-safe (holds the previous bounds); one instance per control loop (and one in the
+// drive's servo loop).
 #ifndef REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
 #define REPS_ROBOT_BRIDGE_SAFETY_FEEDBACK_H_
 
@@ -83,9 +90,21 @@ struct SafetyFeedbackOptions {
   // order's tau_min. A bound left high by a fast approach to one stop otherwise keeps pushing
   // the rod along its rebound, past the speed limit.
   bool crossed_bounds_brake = false;
+  // Where the feedback runs (not printed in App. C; its constants decide it, README "App. C in
+  // the drive's servo loop"). false (the default): once per control step in the bridge, on
+  // tau_prev + u as printed (Apply). true: in the drive's own servo loop, every servo_period,
+  // on the torque the bridge commands (ServoTick; RobotInterface::SetServoFeedback), and the
+  // bridge's Apply only accumulates the policy's increments into that command,
+  // c = clamp(tau_prev + u, -command_limit, command_limit). The bounds then relax by
+  // bound_rate per servo tick, and max_abs_torque is the drive's peak torque, which the spring,
+  // damper and bounds may use beyond command_limit.
+  bool in_servo_loop = false;
+  double servo_period = 1e-3;  // s, in (0, 0.1] (in_servo_loop only)
+  double command_limit = std::numeric_limits<double>::infinity();  // N m, > 0 (in_servo_loop)
 
   // Finite values, lower_threshold < upper_threshold, gains >= 0, bound_rate > 0,
-  // min_velocity < max_velocity, max_abs_torque > 0 (may be +inf).
+  // min_velocity < max_velocity, max_abs_torque > 0 (may be +inf), servo_period in (0, 0.1],
+  // command_limit > 0 (may be +inf).
   absl::Status Validate() const;
 };
 
@@ -116,10 +135,25 @@ SafetyFeedbackOptions SimTunedFeedbackOptions(double motor_limit = 2.5);
 // steps exists from 6 of the 10 start angles (sim-tuned: 0).
 SafetyFeedbackOptions SimEnvelopeFeedbackOptions(double inertia, double gravity_torque,
                                                  double motor_limit = 2.5);
+// The drive's peak torque the "servo" preset lets App. C's terms use (N m): enough for the
+// spring at the stop (15 N m/rad * pi/4 = 11.8 N m) plus the damper; a KUKA LWR's wrist joint
+// gives about 40.
+inline constexpr double kServoDrivePeakTorque = 20.0;
+// "servo": App. C with the printed constants (SafetyFeedbackOptions{}'s), run in the drive's
+// 1 ms servo loop on the commanded torque, which the policy's increments move within
+// +-rod.torque_limit (the motor limit that rules out a direct swing-up); the spring, damper and
+// velocity bounds may use the drive's peak torque kServoDrivePeakTorque. One addition: a
+// braking envelope (braking_envelope.h) for `rod` (its inertia and m g L/2) counting on half
+// that peak, with no reaction time, lowers the set-points near the stops only. Without it
+// App. C's spring (at most 11.8 N m at the stop) cannot stop a rod that comes over the top at
+// the set-point speed with the motor pushing: 399 of the property test's 1500 adversarial
+// roll-outs hit the stop (README). `rod`'s own error if it is invalid.
+absl::StatusOr<SafetyFeedbackOptions> ServoFeedbackOptions(const RobotPendulumOptions& rod = {});
 // "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions) | "sim-envelope"
-// (SimEnvelopeFeedbackOptions), the sim presets built for `rod` (sim/robot_pendulum.h: its
-// torque_limit is the motor limit, its inertia and m g L/2 shape the envelope; the default is
-// the simulated robot). InvalidArgument naming the value otherwise, or `rod`'s own error.
+// (SimEnvelopeFeedbackOptions) | "servo" (ServoFeedbackOptions), the sim presets built for
+// `rod` (sim/robot_pendulum.h: its torque_limit is the motor limit, for "servo" the command
+// limit; its inertia and m g L/2 shape the envelope; the default is the simulated robot).
+// InvalidArgument naming the value otherwise, or `rod`'s own error.
 absl::StatusOr<SafetyFeedbackOptions> FeedbackPreset(const std::string& name,
                                                      const RobotPendulumOptions& rod = {});
 
@@ -134,8 +168,8 @@ struct FeedbackTerms {
   double damper = 0.0;     // tau_d
   double tau_max = 0.0;    // bound after the rate limit
   double tau_min = 0.0;
-  double requested = 0.0;  // tau_prev + u + tau_s + tau_d, before the bounds
-  double applied = 0.0;    // the torque to command
+  double requested = 0.0;  // tau_prev + u (or the servo command) + tau_s + tau_d, before the bounds
+  double applied = 0.0;    // the torque to command (in_servo_loop's Apply: the command c)
   bool limited = false;    // the bounds (or max_abs_torque) changed the requested torque
   bool bounds_crossed = false;  // tau_max < tau_min: the printed order (min, then max) gives tau_min
   double upper_set_point = 0.0;  // rad/s in tau_max: max_velocity, or lower with an envelope
@@ -159,15 +193,26 @@ class SafetyFeedback {
 
   // Forgets the previous bounds (start of a roll-out, after a reset).
   void Reset();
-  // One control step: the torque to apply given the previously applied torque, the policy's
-  // increment u and the joint state measured now. Updates the previous bounds.
+  // One control step: the torque to command given the previously commanded torque, the
+  // policy's increment u and the joint state measured now. Without in_servo_loop, App. C on
+  // tau_prev + u (updates the previous bounds); with it, only the command
+  // clamp(tau_prev + u, +-command_limit) (spring and damper 0, bounds +-command_limit): the
+  // drive applies App. C to it in ServoTick.
   FeedbackTerms Apply(double tau_prev, double u, double theta, double theta_dot);
+  // One servo tick of the drive (in_servo_loop): App. C on the commanded torque,
+  //   clamp(command + tau_s + tau_d, tau_min, tau_max), then +-max_abs_torque,
+  // the bounds relaxing by bound_rate per tick. The same terms as Apply's App. C with
+  // tau_prev + u = command. Updates the previous bounds.
+  FeedbackTerms ServoTick(double command, double theta, double theta_dot);
 
   const SafetyFeedbackOptions& options() const { return options_; }
 
  private:
   SafetyFeedback(const SafetyFeedbackOptions& options, std::optional<BrakingEnvelope> envelope)
       : options_(options), envelope_(std::move(envelope)) {}
+
+  // App. C on `base` (tau_prev + u, or the servo command).
+  FeedbackTerms AppendixC(double base, double theta, double theta_dot);
 
   SafetyFeedbackOptions options_;
   std::optional<BrakingEnvelope> envelope_;

@@ -68,6 +68,7 @@ absl::Status SimulatedRobot::AdvanceLocked(absl::Time t) {
     sim_time_ = t;  // braked or held by the position controller: the joint does not move
     return absl::OkStatus();
   }
+  if (servo_.has_value()) return AdvanceServoLocked(t);
   while (sim_time_ < t) {
     absl::Time end = std::min(t, sim_time_ + kMaxSegment);
     if (sim_time_ < ramp_end_ && ramp_end_ < end) end = ramp_end_;  // ramp, then hold
@@ -81,15 +82,64 @@ absl::Status SimulatedRobot::AdvanceLocked(absl::Time t) {
     }
     sim_time_ = end;
     if (pendulum_.fault() != RobotPendulum::Fault::kNone) {
-      ++fault_count_;
-      last_fault_ = absl::StrFormat(
-          "%s at theta = %.4f (segment started at theta = %.4f, theta_dot = %.4f, torque %.3f -> "
-          "%.3f N m)",
-          FaultName(pendulum_.fault()), pendulum_.theta(), theta, theta_dot, from, to);
-      sim_time_ = t;
+      RecordFaultLocked(t, theta, theta_dot, from, to);
       break;
     }
   }
+  return absl::OkStatus();
+}
+
+absl::Status SimulatedRobot::AdvanceServoLocked(absl::Time t) {
+  while (sim_time_ < t) {
+    if (sim_time_ >= next_tick_) {
+      servo_torque_ =
+          servo_->ServoTick(CommandAt(sim_time_), pendulum_.theta(), pendulum_.theta_dot())
+              .applied;
+      next_tick_ = sim_time_ + servo_period_;
+    }
+    const absl::Time end = std::min(t, next_tick_);
+    const double theta = pendulum_.theta(), theta_dot = pendulum_.theta_dot();
+    if (absl::Status s = pendulum_.Advance(servo_torque_, absl::ToDoubleSeconds(end - sim_time_));
+        !s.ok()) {
+      return s;
+    }
+    sim_time_ = end;
+    if (pendulum_.fault() != RobotPendulum::Fault::kNone) {
+      RecordFaultLocked(t, theta, theta_dot, servo_torque_, servo_torque_);
+      break;
+    }
+  }
+  return absl::OkStatus();
+}
+
+void SimulatedRobot::RecordFaultLocked(absl::Time t, double theta, double theta_dot, double from,
+                                       double to) {
+  ++fault_count_;
+  last_fault_ = absl::StrFormat(
+      "%s at theta = %.4f (segment started at theta = %.4f, theta_dot = %.4f, torque %.3f -> "
+      "%.3f N m)",
+      FaultName(pendulum_.fault()), pendulum_.theta(), theta, theta_dot, from, to);
+  sim_time_ = t;
+}
+
+absl::Status SimulatedRobot::SetServoFeedback(const SafetyFeedbackOptions& options) {
+  if (!options.in_servo_loop) {
+    return absl::InvalidArgumentError(
+        "SimulatedRobot::SetServoFeedback: options.in_servo_loop is false");
+  }
+  if (!std::isfinite(options.max_abs_torque)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "SimulatedRobot::SetServoFeedback: options.max_abs_torque is ", options.max_abs_torque,
+        "; the simulated drive needs a finite peak torque"));
+  }
+  absl::StatusOr<SafetyFeedback> servo = SafetyFeedback::Create(options);
+  if (!servo.ok()) return servo.status();
+  absl::MutexLock lock(&mu_);
+  if (absl::Status s = AdvanceLocked(clock_->Now()); !s.ok()) return s;
+  if (absl::Status s = pendulum_.SetTorqueLimit(options.max_abs_torque); !s.ok()) return s;
+  servo_ = *std::move(servo);
+  servo_period_ = absl::Seconds(options.servo_period);
+  next_tick_ = absl::InfinitePast();
   return absl::OkStatus();
 }
 
@@ -159,6 +209,8 @@ absl::StatusOr<double> SimulatedRobot::MoveToStart(double angle, absl::Time dead
   const double holding = -pendulum_.gravity_torque() * std::sin(angle);
   ramp_from_ = ramp_to_ = holding;
   ramp_start_ = ramp_end_ = now;
+  if (servo_.has_value()) servo_->Reset();  // a new roll-out: App. C's bounds start afresh
+  next_tick_ = absl::InfinitePast();
   return holding;
 }
 
@@ -200,6 +252,8 @@ absl::Status SimulatedRobot::SetState(double theta, double theta_dot, double tor
   sim_time_ = std::max(sim_time_, now);
   ramp_from_ = ramp_to_ = torque;
   ramp_start_ = ramp_end_ = sim_time_;
+  if (servo_.has_value()) servo_->Reset();
+  next_tick_ = absl::InfinitePast();
   return absl::OkStatus();
 }
 

@@ -10,6 +10,8 @@
 // (RobotPendulum::AdvanceRamp), then holds tau; the pendulum saturates it at its torque_limit.
 // MoveToStart is a simulated position controller: it takes reset_duration on the clock, leaves
 // the rod at rest at the angle and commands (and returns) the holding torque -m g L/2 sin(angle).
+// SetServoFeedback makes the drive run App. C at its servo rate, as a real robot's controller
+// would (robot_interface.h).
 // A drive fault latched by the pendulum (joint stop reached, |theta_dot| > velocity limit)
 // brakes the joint; while it is latched CommandTorque and MoveToStart fail with Aborted naming
 // the fault, ReadJointState still reports the (braked) joint. EmergencyStop brakes and latches
@@ -21,6 +23,7 @@
 
 #include <cstdint>
 #include <memory>
+#include <optional>
 #include <string>
 #include <string_view>
 
@@ -33,6 +36,7 @@
 #include "opencv2/core.hpp"
 #include "robot_bridge/clock.h"
 #include "robot_bridge/robot_interface.h"
+#include "robot_bridge/safety_feedback.h"
 #include "sim/robot_pendulum.h"
 
 namespace reps {
@@ -67,6 +71,13 @@ class SimulatedRobot : public RobotInterface {
   absl::StatusOr<double> MoveToStart(double angle, absl::Time deadline) override
       ABSL_LOCKS_EXCLUDED(mu_);
   void EmergencyStop(std::string_view reason) override ABSL_LOCKS_EXCLUDED(mu_);
+  // The simulated drive runs App. C every options.servo_period on the interpolated command
+  // (SafetyFeedback::ServoTick, the bounds reset by MoveToStart) and saturates at
+  // options.max_abs_torque, its peak torque, instead of the pendulum's torque_limit.
+  // InvalidArgument unless options.in_servo_loop, the options are valid and max_abs_torque is
+  // finite.
+  absl::Status SetServoFeedback(const SafetyFeedbackOptions& options) override
+      ABSL_LOCKS_EXCLUDED(mu_);
 
   // Integrates the physics up to `t` (nothing if t <= sim_time()) and renders the pose then:
   // a 640 x 480 BGR frame (RobotPendulum::RenderFrame) with sensor noise from `rng`. The camera's
@@ -93,6 +104,12 @@ class SimulatedRobot : public RobotInterface {
   SimulatedRobot(const SimulatedRobotOptions& options, Clock* clock, RobotPendulum pendulum);
 
   absl::Status AdvanceLocked(absl::Time t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // AdvanceLocked with App. C in the servo loop: one constant torque per servo tick.
+  absl::Status AdvanceServoLocked(absl::Time t) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Counts and describes a fault the last segment latched (it started at theta, theta_dot with
+  // the torque going from -> to); the joint is braked until t.
+  void RecordFaultLocked(absl::Time t, double theta, double theta_dot, double from, double to)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   double CommandAt(absl::Time t) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Aborted if a fault or an emergency stop is latched.
   absl::Status CheckArmed() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
@@ -112,6 +129,11 @@ class SimulatedRobot : public RobotInterface {
   bool positioning_ ABSL_GUARDED_BY(mu_) = false;  // inside MoveToStart: the rod is held
   bool estopped_ ABSL_GUARDED_BY(mu_) = false;
   std::string estop_reason_ ABSL_GUARDED_BY(mu_);
+  // SetServoFeedback: App. C in the drive's servo loop, the torque it applies until next_tick_.
+  std::optional<SafetyFeedback> servo_ ABSL_GUARDED_BY(mu_);
+  absl::Duration servo_period_ ABSL_GUARDED_BY(mu_);
+  absl::Time next_tick_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  double servo_torque_ ABSL_GUARDED_BY(mu_) = 0.0;
   int64_t fault_count_ ABSL_GUARDED_BY(mu_) = 0;
   std::string last_fault_ ABSL_GUARDED_BY(mu_);
 };

@@ -23,8 +23,9 @@
 #include "sim/robot_pendulum.h"
 
 ABSL_FLAG(std::string, safety, "sim-tuned",
-          "App. C feedback preset: paper | sim-tuned | sim-envelope (the envelope is built for "
-          "--torque_limit).");
+          "App. C feedback preset: paper | sim-tuned | sim-envelope | servo (the envelope is built "
+          "for --torque_limit; servo runs App. C in the simulated drive's 1 ms loop with "
+          "--torque_limit as the commanded torque's limit).");
 ABSL_FLAG(double, max_velocity, 0.0,
           "Override the preset's max_velocity (rad/s) in tau_max (0: keep the preset's).");
 ABSL_FLAG(double, min_velocity, 0.0,

@@ -103,6 +103,16 @@ double RobotPendulum::gravity_torque() const {
   return options_.rod_mass * options_.gravity * 0.5 * options_.rod_length;
 }
 
+absl::Status RobotPendulum::SetTorqueLimit(double torque_limit) {
+  if (!std::isfinite(torque_limit) || !(torque_limit > 0.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "RobotPendulum::SetTorqueLimit: torque_limit is ", torque_limit,
+        "; it must be finite and > 0"));
+  }
+  options_.torque_limit = torque_limit;
+  return absl::OkStatus();
+}
+
 double RobotPendulum::Saturate(double torque) const {
   return std::clamp(torque, -options_.torque_limit, options_.torque_limit);
 }

@@ -103,6 +103,11 @@ class RobotPendulum {
   absl::Status Reset(double theta);
   void ClearFault() { fault_ = Fault::kNone; }
 
+  // Changes the drive's saturation (a drive whose servo loop may use more than the commanded
+  // torque's limit: robot_bridge/ SimulatedRobot::SetServoFeedback). InvalidArgument unless
+  // finite and > 0.
+  absl::Status SetTorqueLimit(double torque_limit);
+
   // Applies `torque` (saturated at +-torque_limit) for `duration` seconds, 0 <= duration <= 10.
   // InvalidArgument for a non-finite torque or a duration out of range.
   absl::Status Advance(double torque, double duration);

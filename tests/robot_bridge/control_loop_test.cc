@@ -247,6 +247,45 @@ TEST(ControlLoopTest, AppliesTheAppendixCFeedbackToEveryCommand) {
   }
 }
 
+// The servo preset: the loop hands App. C to the drive (refused by a driver that cannot run it)
+// and commands only the accumulated increments, clamped to the command limit, with no spring
+// or damper of its own even deep in the lower region.
+TEST(ControlLoopTest, InTheServoLoopTheDriveRunsAppendixCAndTheLoopCommandsTheIncrements) {
+  RobotPendulumOptions rod;
+  rod.torque_limit = 0.5;  // small, so the clamp is reached
+  absl::StatusOr<SafetyFeedbackOptions> servo = ServoFeedbackOptions(rod);
+  ASSERT_TRUE(servo.ok()) << servo.status();
+  Rig refused;
+  refused.options.feedback = *servo;
+  absl::StatusOr<std::unique_ptr<ControlLoop>> l = ControlLoop::Create(
+      refused.options, {&refused.clock, &refused.camera, &refused.robot, &refused.policy,
+                        refused.buffer.get()});
+  EXPECT_EQ(l.status().code(), absl::StatusCode::kUnimplemented);
+  EXPECT_THAT(l.status().message(), HasSubstr("servo loop"));
+
+  Rig rig;
+  rig.options.feedback = *servo;
+  rig.options.start_angles = {-4.0};  // inside the lower region (spring 1.095 N m per step)
+  rig.robot.servo_capable = true;
+  rig.Build();
+  ASSERT_EQ(rig.robot.servo_feedback.size(), 1u);
+  EXPECT_TRUE(rig.robot.servo_feedback[0].in_servo_loop);
+  EXPECT_EQ(rig.robot.servo_feedback[0].command_limit, 0.5);
+  rig.TickUntilRolloutEnds();
+  ASSERT_EQ(rig.steps.size(), 50u);
+  double tau = std::clamp(rig.robot.holding_torque, -0.5, 0.5);
+  int clamped = 0;
+  for (const StepRecord& s : rig.steps) {
+    EXPECT_EQ(s.feedback.spring, 0.0);
+    EXPECT_NEAR(s.feedback.applied, std::clamp(tau + s.u, -0.5, 0.5), 1e-12);
+    clamped += s.feedback.limited ? 1 : 0;
+    tau = s.feedback.applied;
+  }
+  EXPECT_GT(clamped, 0);
+  // Every command the loop sent is one of those (the first is the holding torque's hold).
+  EXPECT_EQ(rig.robot.commands.back().torque, rig.steps.back().feedback.applied);
+}
+
 TEST(ControlLoopTest, ComputeOverrunIsCountedAndTheCycleSkippedNotRunLate) {
   Rig rig;
   rig.Build();

@@ -121,6 +121,15 @@ class FakeRobot : public RobotInterface {
     return holding_torque;
   }
   void EmergencyStop(std::string_view reason) override { estops.emplace_back(reason); }
+  // With servo_capable the fake accepts (and records) the servo feedback; without it, the
+  // interface's default refusal.
+  bool servo_capable = false;
+  std::vector<SafetyFeedbackOptions> servo_feedback;
+  absl::Status SetServoFeedback(const SafetyFeedbackOptions& options) override {
+    if (!servo_capable) return RobotInterface::SetServoFeedback(options);
+    servo_feedback.push_back(options);
+    return absl::OkStatus();
+  }
 
  private:
   ManualClock* clock_;

@@ -100,7 +100,7 @@ TEST(RobotEnvironmentTest, LayoutBoundsTerminationAndOptionChecks) {
   o = {};
   o.max_increment = 0.0;
   EXPECT_THAT(o.Validate().message(), HasSubstr("max_increment is 0"));
-  EXPECT_THAT(FeedbackPreset("gentle").status().message(), HasSubstr("'gentle' is unknown; valid: paper, sim-tuned, sim-envelope"));
+  EXPECT_THAT(FeedbackPreset("gentle").status().message(), HasSubstr("'gentle' is unknown; valid: paper, sim-tuned, sim-envelope, servo"));
 }
 
 // A whole vision roll-out through RunRollout: 50 steps of 601 numbers, the Sec. 3.8 reward of
@@ -324,6 +324,53 @@ TEST(SafetyPropertyTest, SimEnvelopeFeedbackNeverLetsTheJointReachItsStopOrExcee
   // for the task is shown by a planned fault-free swing-up and hold (swingup_planner_test.cc).
 }
 
+// The "servo" preset: App. C exactly as printed, but in the simulated drive's 1 ms servo loop
+// with the drive's peak torque behind its terms (README "App. C in the drive's servo loop").
+// The same adversaries, which under it also pump the rod to upright: no fault.
+TEST(SafetyPropertyTest, ServoFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
+  constexpr int kPerAdversary = 100;
+  absl::StatusOr<SafetyFeedbackOptions> servo = FeedbackPreset("servo");
+  ASSERT_TRUE(servo.ok()) << servo.status();
+  const SuiteResult r = RunSuite(*servo, kPerAdversary, 7);
+  std::printf("servo:\n%s", Table(r, kPerAdversary).c_str());
+  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
+  EXPECT_LT(r.max_speed, 4.2);
+  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
+  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  EXPECT_LT(r.closest_to_upright, 0.3);  // the task is still there
+}
+
+// Issue 5: "torque limited so that a direct swing-up is impossible". Under the servo preset the
+// drive may apply up to 20 N m, but only through App. C's terms near the stops; in the free range
+// the rod gets the commanded torque, within +-2.5 N m. Holding the increment at +-1 N m (the
+// command saturating at +-2.5 N m within five steps) from each of the ten start angles for 200
+// steps (20 s) never brings the rod upright (within 0.3 rad). Measured: at best 1.0 rad from
+// upright (u = +1 from -pi - 0.45, where the fall through hanging helps), 1.8 rad from -pi.
+TEST(SafetyPropertyTest, UnderTheServoPresetAConstantMaximalTorqueNeverSwingsTheRodUp) {
+  absl::StatusOr<SafetyFeedbackOptions> servo = FeedbackPreset("servo");
+  ASSERT_TRUE(servo.ok()) << servo.status();
+  RobotEnvironmentOptions o;
+  o.feedback = *servo;
+  o.steps_per_rollout = 200;
+  for (double u : {1.0, -1.0}) {
+    for (double start : DefaultStartAngles()) {
+      o.start_angles = {start};
+      std::unique_ptr<RobotEnvironment> env = MakeEnv(ObservationKind::kJoints, o);
+      ASSERT_NE(env, nullptr);
+      Rng rng(3);
+      env->Reset(rng);
+      double closest = 10.0;
+      for (int t = 0; t < 200; ++t) {
+        env->Step(Eigen::VectorXd::Constant(1, u), rng);
+        closest = std::min(closest, std::abs(env->state()(0)));
+      }
+      EXPECT_EQ(env->fault_count(), 0) << env->last_fault();
+      EXPECT_GT(closest, 0.3) << "u " << u << " from " << start;  // never upright
+      std::printf("servo, u = %+g from %.3f: closest to upright %.3f rad\n", u, start, closest);
+    }
+  }
+}
+
 // The finding behind SimTunedFeedbackOptions (README "App. C on the simulated robot"): with the
 // paper's constants applied once per 10 Hz step on the 2.5 N m simulated motor, gentle
 // exploration is safe but vigorous exploration faults often. If this starts to pass with zero
@@ -372,6 +419,10 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ(robot->options().start_angles, DefaultStartAngles());
   o.init = "joints:paper:hanging";
   EXPECT_TRUE(MakeEnvironment("robot", o).ok());
+  o.init = "joints:servo";  // App. C in the simulated drive's servo loop
+  absl::StatusOr<std::unique_ptr<Environment>> servo = MakeEnvironment("robot", o);
+  ASSERT_TRUE(servo.ok()) << servo.status();
+  EXPECT_TRUE(dynamic_cast<const RobotEnvironment*>(servo->get())->options().feedback.in_servo_loop);
   o.init = "joints::-0.3/0/0.25";
   absl::StatusOr<std::unique_ptr<Environment>> listed = MakeEnvironment("robot", o);
   ASSERT_TRUE(listed.ok()) << listed.status();

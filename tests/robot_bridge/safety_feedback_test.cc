@@ -239,6 +239,114 @@ TEST(SafetyFeedbackTest, GravityPhaseAndThePresets) {
   EXPECT_NEAR(VelocityUpperBound(*tuned, -kPi / 2, 1.0), 24.5, kTol);
 }
 
+// The servo placement (in_servo_loop): the bridge's Apply only accumulates the increments into
+// the command, within +-command_limit; App. C itself runs in ServoTick on that command.
+TEST(SafetyFeedbackTest, InTheServoLoopTheBridgeOnlyAccumulatesTheCommand) {
+  auto fb = SafetyFeedback::Create(*ServoFeedbackOptions());
+  ASSERT_TRUE(fb.ok()) << fb.status();
+  // Deep in the lower region, moving into it: no spring, no damper from the bridge.
+  FeedbackTerms f = fb->Apply(2.0, 1.0, -4.0, -1.0);
+  EXPECT_EQ(f.requested, 3.0);
+  EXPECT_EQ(f.applied, 2.5);
+  EXPECT_TRUE(f.limited);
+  EXPECT_EQ(f.spring, 0.0);
+  EXPECT_EQ(f.damper, 0.0);
+  EXPECT_EQ(f.tau_max, 2.5);
+  EXPECT_EQ(f.tau_min, -2.5);
+  f = fb->Apply(-1.0, 0.3, 1.2, 4.0);
+  EXPECT_NEAR(f.applied, -0.7, kTol);
+  EXPECT_FALSE(f.limited);
+  EXPECT_EQ(fb->Apply(-2.4, -0.5, -kPi, 0.0).applied, -2.5);
+}
+
+// ServoTick is App. C on the command, term by term: hand values at theta = 1.2 (0.4146 rad past
+// pi/4), theta_dot = 1 toward the stop, command 0, the first tick after Reset():
+//   spring 15 (pi/4 - 1.2) = -6.21902754903828, damper -0.3 * 0.41460183660255 * 1
+//   = -0.12438055098077, tau_max = 20 (s - 1) + 4.5 cos 1.2 with s the braking envelope's
+//   set-point there (below App. C's 3.85 this close to the stop), tau_min = 20 (-3.7 - 1) +
+//   4.5 cos 1.2 = -92.36939426..., applied = spring + damper (inside the bounds and the 20 N m
+//   peak). Then against the per-step Apply(command, 0) over a trajectory through every region
+//   (the same formula with tau_prev + u = command).
+TEST(SafetyFeedbackTest, ServoTickIsAppendixCOnTheCommand) {
+  auto servo = SafetyFeedback::Create(*ServoFeedbackOptions());
+  ASSERT_TRUE(servo.ok());
+  FeedbackTerms f = servo->ServoTick(0.0, 1.2, 1.0);
+  EXPECT_NEAR(f.spring, 15.0 * (kPi / 4 - 1.2), kTol);
+  EXPECT_NEAR(f.damper, -0.3 * (1.2 - kPi / 4) * 1.0, kTol);
+  EXPECT_LT(f.upper_set_point, 3.85);
+  EXPECT_GT(f.upper_set_point, 1.0);
+  EXPECT_NEAR(f.tau_max, 20.0 * (f.upper_set_point - 1.0) + 4.5 * std::cos(1.2), kTol);
+  EXPECT_NEAR(f.tau_min, 20.0 * -4.7 + 4.5 * std::cos(1.2), kTol);
+  EXPECT_NEAR(f.applied, -6.21902754903828 - 0.12438055098077, 1e-11);
+  // Beyond the drive's peak the applied torque saturates there (max_abs_torque = 20): upright
+  // at 6 rad/s the velocity bound asks for 20 (3.85 - 6) + 4.5 = -38.5 N m.
+  servo->Reset();
+  f = servo->ServoTick(0.0, 0.0, 6.0);
+  EXPECT_NEAR(f.tau_max, -38.5, kTol);
+  EXPECT_EQ(f.applied, -kServoDrivePeakTorque);
+
+  SafetyFeedbackOptions step_options = *ServoFeedbackOptions();
+  step_options.in_servo_loop = false;
+  auto reference = SafetyFeedback::Create(step_options);
+  ASSERT_TRUE(reference.ok());
+  servo->Reset();
+  for (int i = 0; i < 40; ++i) {
+    const double theta = -4.5 + 0.15 * i;  // -4.5 ... 1.35: lower region, free range, upper
+    const double theta_dot = 4.0 * std::sin(0.7 * i);
+    const double command = 2.5 * std::cos(0.3 * i);
+    const FeedbackTerms a = servo->ServoTick(command, theta, theta_dot);
+    const FeedbackTerms b = reference->Apply(command, 0.0, theta, theta_dot);
+    EXPECT_EQ(a.applied, b.applied) << i;
+    EXPECT_EQ(a.tau_max, b.tau_max) << i;
+    EXPECT_EQ(a.tau_min, b.tau_min) << i;
+    EXPECT_EQ(a.spring, b.spring) << i;
+    EXPECT_EQ(a.damper, b.damper) << i;
+  }
+}
+
+TEST(SafetyFeedbackTest, TheServoPresetIsThePapersConstantsInTheDrive) {
+  RobotPendulumOptions rod;
+  rod.torque_limit = 2.0;
+  absl::StatusOr<SafetyFeedbackOptions> servo = FeedbackPreset("servo", rod);
+  ASSERT_TRUE(servo.ok()) << servo.status();
+  EXPECT_TRUE(servo->in_servo_loop);
+  EXPECT_EQ(servo->command_limit, 2.0);  // the rod's motor limit bounds what the policy commands
+  EXPECT_EQ(servo->max_abs_torque, kServoDrivePeakTorque);
+  EXPECT_EQ(servo->servo_period, 1e-3);
+  const SafetyFeedbackOptions paper;
+  EXPECT_EQ(servo->spring_gain, paper.spring_gain);
+  EXPECT_EQ(servo->damper_gain, paper.damper_gain);
+  EXPECT_EQ(servo->bound_rate, paper.bound_rate);
+  EXPECT_EQ(servo->velocity_gain, paper.velocity_gain);
+  EXPECT_EQ(servo->max_velocity, paper.max_velocity);
+  EXPECT_EQ(servo->min_velocity, paper.min_velocity);
+  EXPECT_EQ(servo->gravity_phase, 0.0);
+  ASSERT_TRUE(servo->envelope.has_value());
+  EXPECT_EQ(servo->envelope->brake_torque, kServoDrivePeakTorque / 2);
+  EXPECT_EQ(servo->envelope->reaction_time, 0.0);
+  EXPECT_THAT(DescribeFeedback(*servo), HasSubstr("servo loop"));
+  // The envelope lowers the set-points only near the stops: from 0.36 rad behind hanging to 0.3
+  // rad past upright they are App. C's, so it leaves the swing-up alone.
+  auto fb = SafetyFeedback::Create(*servo);
+  ASSERT_TRUE(fb.ok());
+  for (double theta = -3.5; theta <= 0.3; theta += 0.05) {
+    const FeedbackTerms t = fb->ServoTick(0.0, theta, 0.0);
+    EXPECT_EQ(t.upper_set_point, 3.85) << theta;
+    EXPECT_EQ(t.lower_set_point, -3.7) << theta;
+  }
+
+  SafetyFeedbackOptions o = *servo;
+  o.servo_period = 0.0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("servo_period is 0 s"));
+  o.servo_period = 0.5;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("servo_period is 0.5 s"));
+  o = *servo;
+  o.command_limit = 0.0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("command_limit is 0"));
+  o.command_limit = std::numeric_limits<double>::quiet_NaN();
+  EXPECT_THAT(o.Validate().message(), HasSubstr("command_limit is nan"));
+}
+
 // The sim-envelope preset: App. C's set-points where the brake can win, the braking envelope's
 // where it cannot; everything else as sim-tuned.
 TEST(SafetyFeedbackTest, TheEnvelopeLowersTheSetPointsWhereTheBrakeCannotWin) {

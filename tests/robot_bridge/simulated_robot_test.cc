@@ -1,6 +1,9 @@
 #include "robot_bridge/simulated_robot.h"
 
 #include <cmath>
+#include <limits>
+
+#include "absl/strings/str_cat.h"
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -111,6 +114,71 @@ TEST(SimulatedRobotTest, DriveFaultsAndEmergencyStopsLatchUntilTheOperatorClears
   clock.AdvanceBy(absl::Seconds(1));
   EXPECT_EQ(robot->ReadJointState()->position, stopped_at);  // braked
   EXPECT_EQ(robot->fault_count(), 1);  // an emergency stop is not a drive fault
+}
+
+// SetServoFeedback: App. C runs in the simulated drive every millisecond with the drive's peak
+// torque behind it. Where the drive alone (2.5 N m) lets the rod hit the stop or overspeed, the
+// servo feedback catches it; in the free range the rod gets exactly the commanded torque.
+TEST(SimulatedRobotTest, ServoFeedbackCatchesTheRodBeforeTheStopAndGovernsItsSpeed) {
+  // {theta, theta_dot, command}: toward the stop at pi/2 past pi/4 at 2.5 rad/s, unpowered; and
+  // falling from near upright toward hanging with the motor pushing the same way.
+  const double cases[2][3] = {{1.0, 2.5, 0.0}, {-0.3, -2.0, -2.5}};
+  const RobotPendulum::Fault without[2] = {RobotPendulum::Fault::kJointLimit,
+                                           RobotPendulum::Fault::kVelocityLimit};
+  for (int c = 0; c < 2; ++c) {
+    for (bool servo : {false, true}) {
+      SCOPED_TRACE(absl::StrCat("case ", c, servo ? " with" : " without", " servo feedback"));
+      ManualClock clock;
+      std::unique_ptr<SimulatedRobot> robot = MakeRobot(&clock);
+      if (servo) {
+        ASSERT_TRUE(robot->SetServoFeedback(*ServoFeedbackOptions()).ok());
+      }
+      ASSERT_TRUE(robot->SetState(cases[c][0], cases[c][1], cases[c][2]).ok());
+      double max_theta = -10.0, max_speed = 0.0, last_theta = 0.0;
+      for (int i = 0; i < 300; ++i) {  // 3 s
+        clock.AdvanceBy(absl::Milliseconds(10));
+        absl::StatusOr<JointState> js = robot->ReadJointState();
+        ASSERT_TRUE(js.ok());
+        max_theta = std::max(max_theta, js->position);
+        max_speed = std::max(max_speed, std::abs(js->velocity));
+        last_theta = js->position;
+      }
+      if (!servo) {
+        EXPECT_EQ(robot->Peek().fault, without[c]);
+        continue;
+      }
+      EXPECT_EQ(robot->fault_count(), 0) << robot->last_fault();
+      EXPECT_LT(max_theta, RobotPendulum::kUpperLimit);
+      EXPECT_LT(max_speed, 4.2);
+      // The spring holds it off the stop (with no command the rod rests in the region, where
+      // gravity pulls it toward the stop): at least 0.1 rad short of it.
+      EXPECT_LT(max_theta, RobotPendulum::kUpperLimit - 0.1) << "last theta " << last_theta;
+    }
+  }
+
+  // In the free range (no spring, no damper, far from the speed set-points) the servo applies
+  // the command as it is: the same motion as the pendulum driven by hand.
+  ManualClock clock;
+  std::unique_ptr<SimulatedRobot> robot = MakeRobot(&clock);
+  ASSERT_TRUE(robot->SetServoFeedback(*ServoFeedbackOptions()).ok());
+  ASSERT_TRUE(robot->SetState(-2.5, 0.0, 2.5).ok());
+  absl::StatusOr<RobotPendulum> ref = RobotPendulum::Create();
+  ASSERT_TRUE(ref.ok());
+  ASSERT_TRUE(ref->SetState(-2.5, 0.0).ok());
+  for (int i = 0; i < 200; ++i) ASSERT_TRUE(ref->Advance(2.5, 1e-3).ok());
+  clock.AdvanceBy(absl::Milliseconds(200));
+  ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+  EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-12);
+  EXPECT_NEAR(robot->Peek().theta_dot, ref->theta_dot(), 1e-12);
+
+  EXPECT_THAT(robot->SetServoFeedback(SafetyFeedbackOptions{}).message(),
+              HasSubstr("in_servo_loop is false"));
+  SafetyFeedbackOptions unbounded = *ServoFeedbackOptions();
+  unbounded.max_abs_torque = std::numeric_limits<double>::infinity();
+  EXPECT_THAT(robot->SetServoFeedback(unbounded).message(), HasSubstr("finite peak torque"));
+  unbounded = *ServoFeedbackOptions();
+  unbounded.servo_period = 0.0;
+  EXPECT_THAT(robot->SetServoFeedback(unbounded).message(), HasSubstr("servo_period is 0"));
 }
 
 }  // namespace
