@@ -19,7 +19,8 @@
 #   --only A,B         observations to run: vision, joints (default both)
 #   --iterations K     learner updates before the evaluation (default 15)
 #   --safety NAME      the bridge's joint-limit feedback: paper, sim-tuned, sim-envelope, servo
-#                      (default sim-envelope, the preset under which the swing-up exists; see
+#                      (default servo, App. C in the simulated drive's 1 ms loop, under which
+#                      the swing-up exists and survives the frame timing; see
 #                      robot_bridge/README.md)
 #   --eval-seed S      the evaluation's seed (default 1000; never used for learning)
 #   --build DIR        build folder with the binaries (default build/ or $REPS_BUILD_DIR; the
@@ -33,7 +34,7 @@ results="$here/results/robot/service"
 seeds="1,2,3"
 only="vision,joints"
 iterations=15
-safety="sim-envelope"
+safety="servo"
 eval_seed=1000
 build="${REPS_BUILD_DIR:-$here/build}"
 skip_build=0

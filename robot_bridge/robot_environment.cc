@@ -202,7 +202,7 @@ absl::Status RegisterRobotEnvironment() {
         const std::string init = options.init.empty() ? "vision" : options.init;
         const std::vector<std::string> parts = absl::StrSplit(init, ':');
         const std::string feedback =
-            parts.size() > 1 && !parts[1].empty() ? parts[1] : "sim-envelope";
+            parts.size() > 1 && !parts[1].empty() ? parts[1] : "servo";
         const std::string starts = parts.size() > 2 && !parts[2].empty() ? parts[2] : "hanging";
         // STARTS: hanging | spread | angles in radians separated by '/', e.g. -0.3/0/0.3.
         const absl::StatusOr<std::vector<double>> angles =
@@ -220,7 +220,7 @@ absl::Status RegisterRobotEnvironment() {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
               "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] with OBSERVATION vision | joints, "
-              "FEEDBACK paper | sim-tuned | sim-envelope | servo (default sim-envelope), STARTS hanging "
+              "FEEDBACK paper | sim-tuned | sim-envelope | servo (default servo), STARTS hanging "
               "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "
               "-3.7 to 0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3), and "
               "JITTER the camera's frame jitter bound in ms (default 3)"));

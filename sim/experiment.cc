@@ -560,7 +560,7 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
   const bool reaching = env.name() == "reaching";
   const bool puddle = env.name() == "puddle";
   const bool robot = env.name() == "robot";
-  int upright = 0;
+  int upright = 0, reached_upright = 0;
   double reward = 0.0, distance_per_rollout = 0.0, distance_pooled = 0.0;
   long steps = 0, distance_steps = 0;
   int reached = 0;
@@ -585,6 +585,9 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
       bool held = true;
       for (int t = t_steps - 9; t <= t_steps; ++t) held = held && std::abs(trace.states(t, 0)) < 0.3;
       upright += held;
+      bool got_there = false;
+      for (int t = 1; t <= t_steps; ++t) got_there = got_there || std::abs(trace.states(t, 0)) < 0.3;
+      reached_upright += got_there;
     }
     if (puddle && trace.states.cols() >= 2) {
       for (int t = 1; t <= t_steps; ++t) {
@@ -603,7 +606,10 @@ absl::StatusOr<Evaluation> EvaluatePolicy(Environment& env, const Policy& policy
     e.metrics.reaching_distance_per_rollout = distance_per_rollout / options.eval_rollouts;
   }
   if (puddle) e.metrics.goal_fraction = static_cast<double>(reached) / options.eval_rollouts;
-  if (robot) e.metrics.upright_fraction = static_cast<double>(upright) / options.eval_rollouts;
+  if (robot) {
+    e.metrics.upright_fraction = static_cast<double>(upright) / options.eval_rollouts;
+    e.metrics.reached_fraction = static_cast<double>(reached_upright) / options.eval_rollouts;
+  }
   return e;
 }
 
@@ -790,6 +796,7 @@ TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics) {
   average(&TaskMetrics::reaching_distance_per_rollout);
   average(&TaskMetrics::goal_fraction);
   average(&TaskMetrics::upright_fraction);
+  average(&TaskMetrics::reached_fraction);
   return mean;
 }
 
@@ -807,6 +814,10 @@ std::string FormatMetrics(const TaskMetrics& m) {
     if (!s.empty()) s += ", ";
     absl::StrAppend(&s, absl::StrFormat("upright for the last 10 steps in %.0f%% of evaluation "
                                         "roll-outs", 100.0 * m.upright_fraction));
+    if (!std::isnan(m.reached_fraction)) {
+      absl::StrAppend(&s, absl::StrFormat(" (reached upright in %.0f%%)",
+                                          100.0 * m.reached_fraction));
+    }
   }
   if (!std::isnan(m.goal_fraction)) {
     if (!s.empty()) s += ", ";

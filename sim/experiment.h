@@ -203,6 +203,9 @@ struct TaskMetrics {
   // robot: the fraction of evaluation roll-outs whose joint angle (state column 0) is within
   // 0.3 rad of upright after each of their last 10 steps (issue 5's criterion).
   double upright_fraction = std::numeric_limits<double>::quiet_NaN();
+  // robot: the fraction whose joint angle comes within 0.3 rad of upright after any step (the
+  // roll-out got there, whether or not it stayed): how often exploration finds the reward.
+  double reached_fraction = std::numeric_limits<double>::quiet_NaN();
 };
 
 // The mean of each metric over `metrics` (NaN stays NaN: a metric that does not apply; an empty

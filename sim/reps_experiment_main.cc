@@ -28,14 +28,15 @@
 ABSL_FLAG(std::string, env, "pendulum",
           "Environment: pendulum | reaching | puddle | robot (the simulated camera robot of "
           "Sec. 3.8 through the bridge's preprocessing and App. C feedback; --init=vision | "
-          "joints, optionally :paper | :sim-tuned | :sim-envelope, the default feedback; use "
+          "joints, optionally :paper | :sim-tuned | :sim-envelope | :servo (the default feedback: "
+          "App. C in the simulated drive's 1 ms servo loop); use "
           "--features=1000 --epsilon=0.8 for the paper's settings).");
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
           "down (hanging at rest). reaching: stretched (the only start), optionally "
           "stretched:DT for a control period of DT seconds (default 0.1). robot: the "
           "observation, feedback and start angles, "
-          "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] (default vision:sim-envelope:hanging:3; "
+          "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] (default vision:servo:hanging:3; "
           "STARTS hanging | spread | angles in radians separated by '/', e.g. "
           "joints::-0.3/0/0.3; JITTER the camera's frame jitter bound in ms, e.g. "
           "joints:::0 for no transition noise). "

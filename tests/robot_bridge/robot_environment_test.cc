@@ -400,7 +400,7 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ((*joints)->observation_dim(), 3);
   const auto* robot = dynamic_cast<const RobotEnvironment*>(joints->get());
   ASSERT_NE(robot, nullptr);
-  EXPECT_TRUE(robot->options().feedback.envelope.has_value());  // sim-envelope by default
+  EXPECT_TRUE(robot->options().feedback.in_servo_loop);  // servo by default
   o.init = "vision:sim-tuned";
   absl::StatusOr<std::unique_ptr<Environment>> vision = MakeEnvironment("robot", o);
   ASSERT_TRUE(vision.ok()) << vision.status();
@@ -415,7 +415,7 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   ASSERT_TRUE(spread.ok()) << spread.status();
   const auto* spread_robot = dynamic_cast<const RobotEnvironment*>(spread->get());
   EXPECT_EQ(spread_robot->options().start_angles, SpreadStartAngles());
-  EXPECT_TRUE(spread_robot->options().feedback.envelope.has_value());  // FEEDBACK left empty
+  EXPECT_TRUE(spread_robot->options().feedback.in_servo_loop);  // FEEDBACK left empty
   EXPECT_EQ(robot->options().start_angles, DefaultStartAngles());
   o.init = "joints:paper:hanging";
   EXPECT_TRUE(MakeEnvironment("robot", o).ok());
@@ -508,7 +508,18 @@ TEST(RobotEnvironmentRegistryTest, EvaluationCountsRolloutsThatEndUpright) {
   absl::StatusOr<Evaluation> fell = EvaluatePolicy(*env, limp, eo);
   ASSERT_TRUE(fell.ok());
   EXPECT_DOUBLE_EQ(fell->metrics.upright_fraction, 0.0);
+  EXPECT_DOUBLE_EQ(fell->metrics.reached_fraction, 1.0);  // it was upright before it fell
+  EXPECT_DOUBLE_EQ(held->metrics.reached_fraction, 1.0);
   EXPECT_TRUE(std::isnan(fell->metrics.goal_fraction));
+  EXPECT_THAT(FormatMetrics(fell->metrics),
+              HasSubstr("upright for the last 10 steps in 0% of evaluation roll-outs (reached "
+                        "upright in 100%)"));
+  o.start_angles = {-kPi};  // hanging, and kept still: never there
+  std::unique_ptr<RobotEnvironment> hanging = MakeEnv(ObservationKind::kJoints, o);
+  const JointPolicy still([](const Eigen::VectorXd&) { return 0.0; }, 0.0);
+  absl::StatusOr<Evaluation> down = EvaluatePolicy(*hanging, still, eo);
+  ASSERT_TRUE(down.ok());
+  EXPECT_DOUBLE_EQ(down->metrics.reached_fraction, 0.0);
   EXPECT_THAT(FormatMetrics(held->metrics),
               HasSubstr("upright for the last 10 steps in 100% of evaluation roll-outs"));
   // Under sim-envelope the feedback itself keeps the rod from tipping near upright: it may not
@@ -520,6 +531,14 @@ TEST(RobotEnvironmentRegistryTest, EvaluationCountsRolloutsThatEndUpright) {
   absl::StatusOr<Evaluation> caught = EvaluatePolicy(*envelope, limp, eo);
   ASSERT_TRUE(caught.ok());
   EXPECT_DOUBLE_EQ(caught->metrics.upright_fraction, 1.0);
+  // Under servo (the default since 2026-12-24) the envelope acts near the stops only: letting go
+  // near upright, the rod falls, so balancing is the policy's work.
+  o.feedback = *FeedbackPreset("servo");
+  std::unique_ptr<RobotEnvironment> servo = MakeEnv(ObservationKind::kJoints, o);
+  absl::StatusOr<Evaluation> dropped = EvaluatePolicy(*servo, limp, eo);
+  ASSERT_TRUE(dropped.ok());
+  EXPECT_DOUBLE_EQ(dropped->metrics.upright_fraction, 0.0);
+  EXPECT_EQ(servo->fault_count(), 0) << servo->last_fault();
 }
 
 // The offline protocol runs on it end to end (tiny: 1 trial, 2 iterations, L = 50).

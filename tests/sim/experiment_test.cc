@@ -925,12 +925,15 @@ TEST(MeanTaskMetricsTest, AveragesEveryMetricAndKeepsTheOnesThatDoNotApplyNaN) {
   TaskMetrics a, b;
   a.upright_fraction = 0.2;
   b.upright_fraction = 0.6;
+  a.reached_fraction = 0.5;
+  b.reached_fraction = 1.0;
   a.reaching_distance = 1.0;
   b.reaching_distance = 3.0;
   a.reaching_distance_per_rollout = 2.0;
   b.reaching_distance_per_rollout = 4.0;
   const TaskMetrics m = MeanTaskMetrics({a, b});
   EXPECT_DOUBLE_EQ(m.upright_fraction, 0.4);
+  EXPECT_DOUBLE_EQ(m.reached_fraction, 0.75);
   EXPECT_DOUBLE_EQ(m.reaching_distance, 2.0);
   EXPECT_DOUBLE_EQ(m.reaching_distance_per_rollout, 3.0);
   EXPECT_TRUE(std::isnan(m.goal_fraction));
