@@ -420,6 +420,15 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // is searched by the TD-error CV like every other task's (it settles near 10-12).
     o.alpha_l2 = 1e-9;
   }
+  if (env.name() == "robot") {
+    // The policy's noise by in-sample weighted ML, as the pendulum and reaching (2026-12-24,
+    // with the servo feedback; robot_bridge/README.md). Thin evidence, from joints at iteration
+    // 15: the only runs that ended upright used it (offline 1 of 6 trials, 90 % of the
+    // evaluation roll-outs; through the service 1 of 3 seeds, 2 of 20), none with the held-out
+    // likelihood's noise (offline 0 of 3, service 0 of 2), whose noise stays at sd 0.6-0.8.
+    // deploy/experiments/robot-*.textproto set the same.
+    o.policy_noise_in_sample = true;
+  }
   if (env.name() == "robot" && env.observation_dim() > 3) {
     // Sec. 3.8 from vision: the dual on the PCA projection, V's three bandwidths fixed by hand
     // (current image, difference image, previous torque). The paper's eps 0.8 and L = 1000 are

@@ -105,6 +105,9 @@ struct ExperimentOptions {
 //   puddle    L = 500, eps = 0.5, the 400 pixels in one bandwidth group, V's bandwidth fixed at
 //             0.5 (Sec. 3.6: half the maximal pixel intensity), l2 term 1e-9 on alpha (Sec.
 //             3.6), the other hyper-parameters searched, exploration 1 (the action bound).
+//   robot     (registered by robot_bridge/) the policy's noise set in sample
+//             (policy_noise_in_sample), exploration 1 N m; from vision also the dual on the
+//             PCA projection and V's bandwidths fixed at 0.5, 1.4, 4.0 (Sec. 3.8).
 // An empty init is replaced by the environment's default's name (pendulum "uniform", reaching
 // "stretched", puddle "uniform"). InvalidArgument for an unknown environment or init.
 absl::StatusOr<ExperimentOptions> DefaultExperimentOptions(const std::string& env,

@@ -248,8 +248,8 @@ ABSL_FLAG(std::string, policy_noise, "",
           "held-out likelihood's own choice) | in-sample (the weighted in-sample residual "
           "variance of the searched mean, the prior scaled so the mean stays the search's; "
           "LearnerOptions::policy_noise_in_sample; a hand-set noise, --policy_noise_std, stays). "
-          "Empty: the experiment's default (the pendulum and reaching in-sample, the others "
-          "cv).");
+          "Empty: the experiment's default (the pendulum, reaching and the robot in-sample, the "
+          "puddle world cv).");
 ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "

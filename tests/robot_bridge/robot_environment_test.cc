@@ -547,6 +547,7 @@ TEST(RobotEnvironmentRegistryTest, TheExperimentRunnerRunsTheRobotFromJoints) {
   absl::StatusOr<ExperimentOptions> o = DefaultExperimentOptions("robot", "joints");
   ASSERT_TRUE(o.ok()) << o.status();
   EXPECT_EQ(o->exploration_std, 1.0);
+  EXPECT_TRUE(o->learner.policy_noise_in_sample);  // as deploy/experiments/robot-*.textproto
   EXPECT_FALSE(o->learner.pca);  // vision only
   o->trials = 1;
   o->iterations = 2;
