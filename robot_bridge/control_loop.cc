@@ -165,13 +165,7 @@ absl::StatusOr<std::unique_ptr<ControlLoop>> ControlLoop::Create(const ControlLo
   if (!pre.ok()) return pre.status();
   absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create(options.feedback);
   if (!fb.ok()) return fb.status();
-  if (options.feedback.in_servo_loop) {
-    if (absl::Status s = deps.robot->SetServoFeedback(options.feedback); !s.ok()) {
-      return absl::Status(s.code(), absl::StrCat("the App. C feedback in the drive's servo loop "
-                                                 "(in_servo_loop, the \"servo\" preset): ",
-                                                 s.message()));
-    }
-  }
+  if (absl::Status s = HandFeedbackToDriver(*deps.robot, options.feedback); !s.ok()) return s;
   return std::unique_ptr<ControlLoop>(
       new ControlLoop(options, deps, *std::move(pre), *std::move(fb)));
 }

@@ -77,10 +77,11 @@ ABSL_FLAG(std::string, safety, "paper",
           "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta) or sim-envelope "
           "(sim-tuned with the paper's set-points lowered by a braking envelope for the "
           "simulated rod where the brake cannot win), both applied by the bridge once per "
-          "control step, or servo (App. C as printed, run by the drive every 1 ms on the "
-          "commanded torque, which the policy moves within +-2.5 N m; the drive may use up to "
-          "20 N m for the feedback terms; needs a driver with SetServoFeedback, as --robot=sim "
-          "has); see robot_bridge/README.md for why the simulated motor needs them.");
+          "control step, or servo (App. C's printed constants plus a braking envelope near the "
+          "stops, run by the drive every 1 ms on the commanded torque, which the policy moves "
+          "within +-2.5 N m or +-max_abs_torque; the drive may use up to 20 N m for the "
+          "feedback terms; needs a driver with SetServoFeedback, as --robot=sim has); see "
+          "robot_bridge/README.md for why the simulated motor needs them.");
 ABSL_FLAG(double, max_abs_torque, 0.0,
           "Overrides the preset's motor limit |tau| <= this in N m (0: the preset's; paper: "
           "none; servo: the commanded torque's limit, the drive's peak staying 20 N m).");
@@ -261,7 +262,8 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   if (max_abs_torque > 0 && std::isfinite(max_abs_torque)) rod.torque_limit = max_abs_torque;
   absl::StatusOr<SafetyFeedbackOptions> fb = FeedbackPreset(safety, rod);
   if (!fb.ok()) {
-    return absl::InvalidArgumentError(absl::StrCat("--safety: ", fb.status().message()));
+    return absl::InvalidArgumentError(
+        absl::StrCat("--safety='", safety, "' is not valid: ", fb.status().message()));
   }
   s.loop.feedback = *fb;
   if (max_abs_torque < 0 || !std::isfinite(max_abs_torque)) {

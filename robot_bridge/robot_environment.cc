@@ -65,9 +65,7 @@ absl::StatusOr<std::unique_ptr<RobotEnvironment>> RobotEnvironment::Create(
   if (!pre.ok()) return pre.status();
   absl::StatusOr<SafetyFeedback> fb = SafetyFeedback::Create(options.feedback);
   if (!fb.ok()) return fb.status();
-  if (options.feedback.in_servo_loop) {
-    if (absl::Status s = rig->robot->SetServoFeedback(options.feedback); !s.ok()) return s;
-  }
+  if (absl::Status s = HandFeedbackToDriver(*rig->robot, options.feedback); !s.ok()) return s;
   return std::unique_ptr<RobotEnvironment>(
       new RobotEnvironment(options, *std::move(rig), *std::move(pre), *std::move(fb)));
 }

@@ -43,7 +43,8 @@ namespace reps {
 struct RobotEnvironmentOptions {
   ObservationKind observation = ObservationKind::kVision;
   PreprocessorOptions preprocessor;  // Fig. 7 (used by kVision)
-  // App. C with the paper's constants; FeedbackPreset("sim-tuned") for learning runs.
+  // App. C with the paper's constants; FeedbackPreset("servo") for learning runs (the registered
+  // "robot" environment's default since 2026-12-24; "sim-envelope" before).
   SafetyFeedbackOptions feedback;
   SimulatedRobotOptions robot;       // sim/robot_pendulum.h physics and rendering
   // Frame rate and jitter; the seed is ignored (every Reset() draws one); render is forced to

@@ -7,6 +7,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_join.h"
 #include "absl/synchronization/mutex.h"
+#include "robot_bridge/safety_feedback.h"
 
 namespace reps {
 namespace {
@@ -27,6 +28,15 @@ absl::Status RobotInterface::SetServoFeedback(const SafetyFeedbackOptions& /*opt
   return absl::UnimplementedError(
       "this robot driver cannot run the App. C feedback in its servo loop "
       "(RobotInterface::SetServoFeedback); choose a preset the bridge applies per control step");
+}
+
+absl::Status HandFeedbackToDriver(RobotInterface& robot, const SafetyFeedbackOptions& feedback) {
+  if (!feedback.in_servo_loop) return absl::OkStatus();
+  absl::Status s = robot.SetServoFeedback(feedback);
+  if (s.ok()) return s;
+  return absl::Status(s.code(), absl::StrCat("the App. C feedback in the drive's servo loop "
+                                             "(in_servo_loop, the \"servo\" preset): ",
+                                             s.message()));
 }
 
 absl::Status RegisterRobotDriver(const std::string& name, RobotFactory factory) {

@@ -37,9 +37,10 @@
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
-#include "robot_bridge/safety_feedback.h"
 
 namespace reps {
+
+struct SafetyFeedbackOptions;  // robot_bridge/safety_feedback.h
 
 struct JointState {
   double position = 0.0;  // theta, rad
@@ -59,6 +60,11 @@ class RobotInterface {
   // set. Unimplemented unless the driver overrides it.
   virtual absl::Status SetServoFeedback(const SafetyFeedbackOptions& options);
 };
+
+// The control loop's and the offline environment's hand-over: with feedback.in_servo_loop,
+// robot.SetServoFeedback(feedback), its error prefixed with what was asked; otherwise OK and
+// nothing (the bridge applies the feedback per control step).
+absl::Status HandFeedbackToDriver(RobotInterface& robot, const SafetyFeedbackOptions& feedback);
 
 // Creates a driver from a free-form configuration string (the driver defines its syntax).
 using RobotFactory =

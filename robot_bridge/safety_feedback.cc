@@ -69,6 +69,12 @@ absl::Status SafetyFeedbackOptions::Validate() const {
                                                    command_limit,
                                                    "; it must be > 0 (infinity disables it)"));
   }
+  if (in_servo_loop && command_limit > max_abs_torque) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "SafetyFeedbackOptions.command_limit (", command_limit,
+        " N m) is above max_abs_torque (", max_abs_torque,
+        " N m), the drive's peak in the servo loop"));
+  }
   return absl::OkStatus();
 }
 
@@ -162,10 +168,16 @@ absl::StatusOr<SafetyFeedbackOptions> ServoFeedbackOptions(const RobotPendulumOp
 
 std::string DescribeFeedback(const SafetyFeedbackOptions& o) {
   if (o.in_servo_loop) {
-    return absl::StrCat("App. C in the drive's ", o.servo_period * 1e3,
-                        " ms servo loop (drive peak ", o.max_abs_torque,
-                        " N m), commanded torque within +-", o.command_limit, " N m, set-points ",
-                        o.min_velocity, " / ", o.max_velocity, " rad/s");
+    std::string s = absl::StrCat("App. C in the drive's ", o.servo_period * 1e3,
+                                 " ms servo loop (drive peak ", o.max_abs_torque,
+                                 " N m), commanded torque within +-", o.command_limit,
+                                 " N m, set-points ", o.min_velocity, " / ", o.max_velocity,
+                                 " rad/s");
+    if (o.envelope.has_value()) {
+      absl::StrAppend(&s, ", braking envelope near the stops (", o.envelope->brake_torque,
+                      " N m)");
+    }
+    return s;
   }
   std::string s = std::isfinite(o.max_abs_torque)
                       ? absl::StrCat("motor limit ", o.max_abs_torque, " N m, ")

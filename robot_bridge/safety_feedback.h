@@ -147,7 +147,11 @@ inline constexpr double kServoDrivePeakTorque = 20.0;
 // that peak, with no reaction time, lowers the set-points near the stops only. Without it
 // App. C's spring (at most 11.8 N m at the stop) cannot stop a rod that comes over the top at
 // the set-point speed with the motor pushing: 399 of the property test's 1500 adversarial
-// roll-outs hit the stop (README). `rod`'s own error if it is invalid.
+// roll-outs hit the stop (README). Remembered bounds are not clamped and crossed bounds keep
+// the printed order (sim-envelope changes both): per 1 ms tick the bounds relax by bound_rate,
+// 50 N m/s, so a bound left at -80 N m by a fast approach has relaxed to 0 within 1.6 s, and the
+// property test finds no fault with the printed behaviour.
+// `rod`'s own error if it is invalid.
 absl::StatusOr<SafetyFeedbackOptions> ServoFeedbackOptions(const RobotPendulumOptions& rod = {});
 // "paper" (SafetyFeedbackOptions{}) | "sim-tuned" (SimTunedFeedbackOptions) | "sim-envelope"
 // (SimEnvelopeFeedbackOptions) | "servo" (ServoFeedbackOptions), the sim presets built for

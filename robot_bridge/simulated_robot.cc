@@ -1,6 +1,7 @@
 #include "robot_bridge/simulated_robot.h"
 
 #include <algorithm>
+#include <limits>
 #include <cmath>
 #include <utility>
 
@@ -105,7 +106,8 @@ absl::Status SimulatedRobot::AdvanceServoLocked(absl::Time t) {
     }
     sim_time_ = end;
     if (pendulum_.fault() != RobotPendulum::Fault::kNone) {
-      RecordFaultLocked(t, theta, theta_dot, servo_torque_, servo_torque_);
+      // "torque c -> tau": the command and what the servo feedback applied for it.
+      RecordFaultLocked(t, theta, theta_dot, CommandAt(sim_time_), servo_torque_);
       break;
     }
   }
@@ -139,8 +141,13 @@ absl::Status SimulatedRobot::SetServoFeedback(const SafetyFeedbackOptions& optio
   if (absl::Status s = pendulum_.SetTorqueLimit(options.max_abs_torque); !s.ok()) return s;
   servo_ = *std::move(servo);
   servo_period_ = absl::Seconds(options.servo_period);
-  next_tick_ = absl::InfinitePast();
+  ResetServoLocked();
   return absl::OkStatus();
+}
+
+void SimulatedRobot::ResetServoLocked() {
+  if (servo_.has_value()) servo_->Reset();
+  next_tick_ = absl::InfinitePast();  // the next integration starts a tick
 }
 
 absl::Status SimulatedRobot::AdvanceTo(absl::Time t) {
@@ -207,11 +214,15 @@ absl::StatusOr<double> SimulatedRobot::MoveToStart(double angle, absl::Time dead
   if (absl::Status s = CheckArmed(); !s.ok()) return s;  // stopped during the move
   if (absl::Status s = pendulum_.Reset(angle); !s.ok()) return s;
   const double holding = -pendulum_.gravity_torque() * std::sin(angle);
-  ramp_from_ = ramp_to_ = holding;
+  // With the servo feedback only +-command_limit may be commanded: where the limited motor cannot
+  // hold the rod, it starts to fall when the position controller lets go.
+  const double limit = servo_.has_value() ? servo_->options().command_limit
+                                          : std::numeric_limits<double>::infinity();
+  const double command = std::clamp(holding, -limit, limit);
+  ramp_from_ = ramp_to_ = command;
   ramp_start_ = ramp_end_ = now;
-  if (servo_.has_value()) servo_->Reset();  // a new roll-out: App. C's bounds start afresh
-  next_tick_ = absl::InfinitePast();
-  return holding;
+  ResetServoLocked();  // a new roll-out: App. C's bounds start afresh
+  return command;
 }
 
 void SimulatedRobot::EmergencyStop(std::string_view reason) {
@@ -252,8 +263,7 @@ absl::Status SimulatedRobot::SetState(double theta, double theta_dot, double tor
   sim_time_ = std::max(sim_time_, now);
   ramp_from_ = ramp_to_ = torque;
   ramp_start_ = ramp_end_ = sim_time_;
-  if (servo_.has_value()) servo_->Reset();
-  next_tick_ = absl::InfinitePast();
+  ResetServoLocked();
   return absl::OkStatus();
 }
 
@@ -263,6 +273,7 @@ void SimulatedRobot::ClearFaults() {
   // MoveToStart before anything else, or it faults again at once).
   (void)AdvanceLocked(clock_->Now());
   pendulum_.ClearFault();
+  ResetServoLocked();
   estopped_ = false;
   estop_reason_.clear();
 }

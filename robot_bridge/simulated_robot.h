@@ -72,10 +72,12 @@ class SimulatedRobot : public RobotInterface {
       ABSL_LOCKS_EXCLUDED(mu_);
   void EmergencyStop(std::string_view reason) override ABSL_LOCKS_EXCLUDED(mu_);
   // The simulated drive runs App. C every options.servo_period on the interpolated command
-  // (SafetyFeedback::ServoTick, the bounds reset by MoveToStart) and saturates at
-  // options.max_abs_torque, its peak torque, instead of the pendulum's torque_limit.
-  // InvalidArgument unless options.in_servo_loop, the options are valid and max_abs_torque is
-  // finite.
+  // (SafetyFeedback::ServoTick, the bounds reset by MoveToStart, SetState and ClearFaults) and
+  // saturates at options.max_abs_torque, its peak torque, instead of the pendulum's
+  // torque_limit; MoveToStart then commands (and returns) the holding torque clamped to
+  // +-options.command_limit. For the life of the robot: there is no way back to the plain
+  // drive. InvalidArgument unless options.in_servo_loop, the options are valid and
+  // max_abs_torque is finite.
   absl::Status SetServoFeedback(const SafetyFeedbackOptions& options) override
       ABSL_LOCKS_EXCLUDED(mu_);
 
@@ -110,6 +112,8 @@ class SimulatedRobot : public RobotInterface {
   // the torque going from -> to); the joint is braked until t.
   void RecordFaultLocked(absl::Time t, double theta, double theta_dot, double from, double to)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // Forgets the servo feedback's bounds and starts a new tick at the next integration.
+  void ResetServoLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   double CommandAt(absl::Time t) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Aborted if a fault or an emergency stop is latched.
   absl::Status CheckArmed() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);

@@ -165,9 +165,14 @@ int Run() {
   const RobotPendulumOptions& rp = o.robot.pendulum;
   // The model's own inertia (its options were accepted with the environment's).
   const double total_inertia = RobotPendulum::Create(rp)->inertia();
-  std::printf("simulated robot: motor %g N m, inertia %.3f kg m^2 (rod %.3f + drive %g), frame "
+  const std::string motor =
+      o.feedback.in_servo_loop
+          ? absl::StrCat("commanded torque within +-", o.feedback.command_limit,
+                         " N m, drive peak ", o.feedback.max_abs_torque, " N m")
+          : absl::StrCat("motor ", rp.torque_limit, " N m");
+  std::printf("simulated robot: %s, inertia %.3f kg m^2 (rod %.3f + drive %g), frame "
               "jitter +-%g ms, %d steps per roll-out, seed %llu\n",
-              rp.torque_limit, total_inertia, total_inertia - rp.drive_inertia, rp.drive_inertia,
+              motor.c_str(), total_inertia, total_inertia - rp.drive_inertia, rp.drive_inertia,
               absl::ToDoubleMilliseconds(o.camera.jitter), o.steps_per_rollout,
               static_cast<unsigned long long>(absl::GetFlag(FLAGS_seed)));
   const std::string controller = absl::GetFlag(FLAGS_controller);

@@ -520,6 +520,12 @@ TEST(RobotEnvironmentRegistryTest, EvaluationCountsRolloutsThatEndUpright) {
   absl::StatusOr<Evaluation> down = EvaluatePolicy(*hanging, still, eo);
   ASSERT_TRUE(down.ok());
   EXPECT_DOUBLE_EQ(down->metrics.reached_fraction, 0.0);
+  // The initial state does not count: from 0.2999 rad the limp rod is past 0.3 after one step.
+  o.start_angles = {0.2999};
+  std::unique_ptr<RobotEnvironment> edge = MakeEnv(ObservationKind::kJoints, o);
+  absl::StatusOr<Evaluation> leaving = EvaluatePolicy(*edge, limp, eo);
+  ASSERT_TRUE(leaving.ok());
+  EXPECT_DOUBLE_EQ(leaving->metrics.reached_fraction, 0.0);
   EXPECT_THAT(FormatMetrics(held->metrics),
               HasSubstr("upright for the last 10 steps in 100% of evaluation roll-outs"));
   // Under sim-envelope the feedback itself keeps the rod from tipping near upright: it may not

@@ -341,6 +341,8 @@ TEST(SafetyFeedbackTest, TheServoPresetIsThePapersConstantsInTheDrive) {
   o.servo_period = 0.5;
   EXPECT_THAT(o.Validate().message(), HasSubstr("servo_period is 0.5 s"));
   o = *servo;
+  o.command_limit = 25.0;  // above the drive's 20 N m peak
+  EXPECT_THAT(o.Validate().message(), HasSubstr("command_limit (25 N m) is above max_abs_torque"));
   o.command_limit = 0.0;
   EXPECT_THAT(o.Validate().message(), HasSubstr("command_limit is 0"));
   o.command_limit = std::numeric_limits<double>::quiet_NaN();

@@ -171,6 +171,17 @@ TEST(SimulatedRobotTest, ServoFeedbackCatchesTheRodBeforeTheStopAndGovernsItsSpe
   EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-12);
   EXPECT_NEAR(robot->Peek().theta_dot, ref->theta_dot(), 1e-12);
 
+  // Only +-command_limit may be commanded: at -1.83 rad holding needs 3.79 N m, so the move
+  // hands over 2.5 N m and the rod starts to fall.
+  absl::StatusOr<double> hold = robot->MoveToStart(-1.83, absl::InfiniteFuture());
+  ASSERT_TRUE(hold.ok()) << hold.status();
+  EXPECT_EQ(*hold, 2.5);
+  EXPECT_EQ(robot->Peek().commanded_torque, 2.5);
+  clock.AdvanceBy(absl::Milliseconds(500));
+  EXPECT_LT(robot->ReadJointState()->position, -1.9);
+  EXPECT_NEAR(*robot->MoveToStart(-kPi + 0.3, absl::InfiniteFuture()),
+              -9.81 * 0.4 * std::sin(-kPi + 0.3), 1e-12);  // 1.16 N m: held as before
+
   EXPECT_THAT(robot->SetServoFeedback(SafetyFeedbackOptions{}).message(),
               HasSubstr("in_servo_loop is false"));
   SafetyFeedbackOptions unbounded = *ServoFeedbackOptions();
