@@ -294,15 +294,23 @@ std::string Table(const SuiteResult& r, int per_adversary) {
   return s;
 }
 
+// The property: over 100 roll-outs of every adversary (1500 roll-outs, 75 000 control steps) no
+// drive fault, the speed below the 4.2 rad/s limit and the joint inside its range. Returns the
+// suite for further checks.
+SuiteResult ExpectNeverFaults(const SafetyFeedbackOptions& feedback, const char* name) {
+  constexpr int kPerAdversary = 100;
+  const SuiteResult r = RunSuite(feedback, kPerAdversary, 7);
+  ::testing::Test::RecordProperty(absl::StrCat(name, "_max_speed"), std::to_string(r.max_speed));
+  std::printf("%s:\n%s", name, Table(r, kPerAdversary).c_str());
+  EXPECT_EQ(r.faulted, 0) << name << "\n" << Table(r, kPerAdversary);
+  EXPECT_LT(r.max_speed, 4.2) << name;
+  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit) << name;
+  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit) << name;
+  return r;
+}
+
 TEST(SafetyPropertyTest, SimTunedFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
-  constexpr int kPerAdversary = 100;  // 1500 roll-outs, 75 000 control steps
-  const SuiteResult r = RunSuite(SimTunedFeedbackOptions(), kPerAdversary, 7);
-  ::testing::Test::RecordProperty("max_speed", std::to_string(r.max_speed));
-  std::printf("sim-tuned App. C constants:\n%s", Table(r, kPerAdversary).c_str());
-  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
-  EXPECT_LT(r.max_speed, 4.2);
-  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
-  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  const SuiteResult r = ExpectNeverFaults(SimTunedFeedbackOptions(), "sim-tuned");
   // Not a safety margin bought by making the task impossible: the adversaries still pump the
   // rod to within 0.3 rad of upright.
   EXPECT_LT(r.closest_to_upright, 0.3);
@@ -311,32 +319,21 @@ TEST(SafetyPropertyTest, SimTunedFeedbackNeverLetsTheJointReachItsStopOrExceedIt
 // The same property for the sim-envelope preset (App. C's set-points, a braking envelope where
 // the brake cannot win), the one that leaves room for a swing-up within a roll-out.
 TEST(SafetyPropertyTest, SimEnvelopeFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
-  constexpr int kPerAdversary = 100;
   absl::StatusOr<SafetyFeedbackOptions> envelope = FeedbackPreset("sim-envelope");
   ASSERT_TRUE(envelope.ok()) << envelope.status();
-  const SuiteResult r = RunSuite(*envelope, kPerAdversary, 7);
-  std::printf("sim-envelope:\n%s", Table(r, kPerAdversary).c_str());
-  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
-  EXPECT_LT(r.max_speed, 4.2);
-  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
-  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  ExpectNeverFaults(*envelope, "sim-envelope");
   // These adversaries stay > 1 rad from upright under the envelope; that it still leaves room
   // for the task is shown by a planned fault-free swing-up and hold (swingup_planner_test.cc).
 }
 
-// The "servo" preset: App. C exactly as printed, but in the simulated drive's 1 ms servo loop
-// with the drive's peak torque behind its terms (README "App. C in the drive's servo loop").
-// The same adversaries, which under it also pump the rod to upright: no fault.
+// The "servo" preset: App. C's printed constants (and a braking envelope near the stops) in the
+// simulated drive's 1 ms servo loop, with the drive's peak torque behind its terms (README "App.
+// C in the drive's servo loop"). The same adversaries, which under it also pump the rod to
+// upright: no fault.
 TEST(SafetyPropertyTest, ServoFeedbackNeverLetsTheJointReachItsStopOrExceedItsSpeedLimit) {
-  constexpr int kPerAdversary = 100;
   absl::StatusOr<SafetyFeedbackOptions> servo = FeedbackPreset("servo");
   ASSERT_TRUE(servo.ok()) << servo.status();
-  const SuiteResult r = RunSuite(*servo, kPerAdversary, 7);
-  std::printf("servo:\n%s", Table(r, kPerAdversary).c_str());
-  EXPECT_EQ(r.faulted, 0) << Table(r, kPerAdversary);
-  EXPECT_LT(r.max_speed, 4.2);
-  EXPECT_GT(r.min_theta, RobotPendulum::kLowerLimit);
-  EXPECT_LT(r.max_theta, RobotPendulum::kUpperLimit);
+  const SuiteResult r = ExpectNeverFaults(*servo, "servo");
   EXPECT_LT(r.closest_to_upright, 0.3);  // the task is still there
 }
 
