@@ -128,8 +128,9 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
 // observation vision (the default) | joints, feedback a FeedbackPreset name (servo: App. C in
 // the simulated drive's servo loop, SimulatedRobot::SetServoFeedback), default "servo" (App.
 // C's constants where they hold: the drive safe and the swing-up robust to the frame timing;
-// robot_bridge/README.md; "sim-envelope" until 2026-12-24), the start angles (hanging | spread | a '/'-separated list) and the
-// camera's frame jitter bound in ms (default 3: the transition noise).
+// robot_bridge/README.md; "sim-envelope" until 2026-12-24), the start angles (hanging | spread
+// | a '/'-separated list) and the camera's frame jitter bound in ms (default 3: the transition
+// noise).
 absl::Status RegisterRobotEnvironment();
 
 }  // namespace reps

@@ -24,8 +24,8 @@
 // Where it runs: the bridge's control step (Apply, the default), or the drive's servo loop
 // (in_servo_loop: ServoTick every servo_period on the commanded torque, the bridge's Apply then
 // only accumulating increments into that command). At 10 Hz the printed constants do not keep
-// the simulated drive safe; in a 1 ms servo loop with the drive's own torque behind them they do
-// (README "App. C in the drive's servo loop").
+// the simulated drive safe; in a 1 ms servo loop with the drive's own torque behind them, and a
+// braking envelope near the stops, they do (README "App. C in the drive's servo loop").
 //
 // Not thread-safe (holds the previous bounds); one instance per control loop (and one in the
 // drive's servo loop).
