@@ -5,7 +5,8 @@
 # config, reps-robot-bridge --robot=sim --camera=sim --lockstep learning until the learner has
 # done ITERATIONS updates (30 initial + 10 roll-outs per update), then an evaluation of the
 # newest policy's mean on 20 roll-outs with a fixed seed (nothing uploaded) against the issue's
-# criterion: at least half end within 0.3 rad of upright for their last 10 steps. Writes per run
+# criterion: at least half end within 0.3 rad of upright for their last 10 steps, and the same 20
+# roll-outs with actions sampled from the policy (its noise, as in learning). Writes per run
 # the learning curve (CSV, PNG), the Fig. 8a phase plot of the last 10 learning roll-outs from
 # the server's store, and the logs; prints one summary line per run and a table at the end.
 # Runs one after another (each is CPU-heavy).
@@ -154,6 +155,10 @@ for obs in ${only//,/ }; do
     "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --buffer_dir="$tmp/eval-buffer" \
       >"$results/$name-eval.log" 2>&1
     eval_status=$?
+    # The same 20 roll-outs with the policy's own noise (as learning runs it), for the record.
+    "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --eval_action=sample \
+      --buffer_dir="$tmp/eval-sample-buffer" >"$results/$name-eval-sampled.log" 2>&1
+    sampled_status=$?
     "$cli" --server="$address" curve --experiment="$experiment" --format=csv \
       >"$results/$name-curve.csv"
     "$cli" --server="$address" curve --experiment="$experiment" --plot="$results/$name-curve.png" \
@@ -164,10 +169,13 @@ for obs in ${only//,/ }; do
     stop_server
     verdict="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \(.*\) (criterion.*/\1/p' \
       "$results/$name-eval.log" | tail -n 1)"
+    sampled="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \([0-9]* of [0-9]*\) roll-outs.*/\1/p' \
+      "$results/$name-eval-sampled.log" | tail -n 1)"
     best="$(tail -n +2 "$results/$name-curve.csv" | cut -d, -f5 | sort -g | tail -n 1)"
-    line="$(printf '%-14s learn exit %s, eval exit %s, %4ds; best training reward/step %s; %s' \
+    line="$(printf '%-14s learn exit %s, eval exit %s, %4ds; best training reward/step %s; %s; with sampled actions %s' \
       "$name" "$learn_status" "$eval_status" $((SECONDS - run_start)) "${best:-?}" \
-      "${verdict:-no evaluation line (see $name-eval.log)}")"
+      "${verdict:-no evaluation line (see $name-eval.log)}" \
+      "${sampled:-? (exit $sampled_status, see $name-eval-sampled.log)}")"
     echo "$line"
     summary+=("$line")
     if [[ $learn_status -ne 0 || $eval_status -ne 0 || -z "$verdict" ]]; then failed=1; fi

@@ -131,6 +131,10 @@ ABSL_FLAG(int, evaluate, 0,
           "(no exploration noise), upload nothing, and report how many end within "
           "--eval_radius of upright for the last --eval_last_steps steps (the issue's swing-up "
           "criterion: at least half of 20). 0: off.");
+ABSL_FLAG(std::string, eval_action, "mean",
+          "--evaluate: mean (the policy's mean action, no exploration noise) | sample (actions "
+          "drawn from the policy with its noise, as in learning; the offline runner reports "
+          "both).");
 ABSL_FLAG(double, eval_radius, 0.3, "--evaluate: |theta| <= this (rad) counts as upright.");
 ABSL_FLAG(int, eval_last_steps, 10, "--evaluate: the roll-out's last this many steps must be upright.");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(15),
@@ -188,6 +192,7 @@ struct Settings {
   int show_every = 10;
   absl::Duration policy_poll, drain_timeout;
   int evaluate = 0;
+  bool eval_sample = false;  // --eval_action=sample
   double eval_radius = 0.3;
   int eval_last_steps = 10;
 };
@@ -325,6 +330,12 @@ absl::StatusOr<Settings> SettingsFromFlags() {
         "--drain_timeout=", absl::FormatDuration(s.drain_timeout), " is not valid; need >= 0"));
   }
   s.evaluate = absl::GetFlag(FLAGS_evaluate);
+  const std::string eval_action = absl::GetFlag(FLAGS_eval_action);
+  if (eval_action != "mean" && eval_action != "sample") {
+    return absl::InvalidArgumentError(
+        absl::StrCat("--eval_action='", eval_action, "' is not valid; valid: mean, sample"));
+  }
+  s.eval_sample = eval_action == "sample";
   s.eval_radius = absl::GetFlag(FLAGS_eval_radius);
   s.eval_last_steps = absl::GetFlag(FLAGS_eval_last_steps);
   if (s.evaluate < 0) {
@@ -649,7 +660,7 @@ int Run() {
   deps.clock = clock;
   deps.camera = &tap;
   deps.robot = robot;
-  deps.policy = evaluating ? static_cast<PolicySource*>(&mean_policy) : &policy;
+  deps.policy = evaluating && !s.eval_sample ? static_cast<PolicySource*>(&mean_policy) : &policy;
   deps.buffer = buffer->get();
   deps.pump = evaluating ? nullptr : pump->get();
   absl::StatusOr<std::unique_ptr<ControlLoop>> loop = ControlLoop::Create(s.loop, deps);
@@ -875,10 +886,11 @@ int Run() {
   if (evaluating) {
     // A roll-out cut by the stop is not part of the evaluation.
     for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
-    std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld (mean action, seed %llu): "
+    std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld (%s, seed %llu): "
                 "%lld of %lld roll-outs end within %.2f rad of upright for the last %d steps -> "
                 "swing-up %s (criterion: at least half)\n",
                 s.experiment.c_str(), static_cast<long long>(policy.version()),
+                s.eval_sample ? "sampled actions" : "mean action",
                 static_cast<unsigned long long>(s.seed), static_cast<long long>(upright),
                 static_cast<long long>(evaluated), s.eval_radius, s.eval_last_steps,
                 evaluated > 0 && 2 * upright >= evaluated ? "YES" : "NO");

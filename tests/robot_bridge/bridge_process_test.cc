@@ -242,6 +242,27 @@ TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
   EXPECT_THAT(eval.out, HasSubstr(absl::StrCat("evaluation of 'robot-small' policy v",
                                                st.policy_version(), " (mean action")));
   EXPECT_THAT(eval.out, HasSubstr("roll-outs end within 0.30 rad of upright for the last 10 steps"));
+  // --eval_action=sample: the same roll-outs (same seed) with the policy's noise, so other
+  // trajectories; nothing uploaded either.
+  CommandResult sampled = RunCommand(
+      Bridge(server.address(),
+             {"--experiment=robot-small", "--robot=sim", "--camera=sim", "--lockstep",
+              "--safety=sim-tuned", "--evaluate=2", "--eval_action=sample", "--max_seconds=60",
+              absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
+      dir.path(), absl::Seconds(120));
+  EXPECT_EQ(sampled.exit_code, 0) << sampled.out << sampled.err;
+  EXPECT_THAT(sampled.out, HasSubstr(absl::StrCat("evaluation of 'robot-small' policy v",
+                                                  st.policy_version(), " (sampled actions")));
+  auto evaluation_lines = [](const std::string& out) {
+    std::string lines;
+    for (absl::string_view l : absl::StrSplit(out, '\n')) {
+      const size_t at = l.find("evaluation 1/2: ");
+      if (at != absl::string_view::npos) absl::StrAppend(&lines, l.substr(at), "\n");
+    }
+    return lines;
+  };
+  EXPECT_FALSE(evaluation_lines(eval.out).empty()) << eval.out;
+  EXPECT_NE(evaluation_lines(eval.out), evaluation_lines(sampled.out));
   EXPECT_EQ(StatusOf(stub.get(), "robot-small").rollouts_total(), st.rollouts_total());
   server.process().Signal(SIGTERM);
   EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
@@ -355,6 +376,7 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--show_every=0"}, "--show_every=0"},
       {{"--hold_after_unreachable=0s"}, "--hold_after_unreachable=0"},
       {{"--max_increment=-1"}, "--max_increment=-1"},
+      {{"--eval_action=noisy"}, "--eval_action='noisy' is not valid; valid: mean, sample"},
   };
   for (const BadFlagCase& c : cases) {
     std::vector<std::string> argv = {REPS_BRIDGE_PATH, "--server=127.0.0.1:1",
