@@ -172,7 +172,8 @@ struct FeedbackTerms {
   double damper = 0.0;     // tau_d
   double tau_max = 0.0;    // bound after the rate limit
   double tau_min = 0.0;
-  double requested = 0.0;  // tau_prev + u (or the servo command) + tau_s + tau_d, before the bounds
+  // tau_prev + u (or the servo command) + tau_s + tau_d, before the bounds
+  double requested = 0.0;
   double applied = 0.0;    // the torque to command (in_servo_loop's Apply: the command c)
   bool limited = false;    // the bounds (or max_abs_torque) changed the requested torque
   bool bounds_crossed = false;  // tau_max < tau_min: the printed order (min, then max) gives tau_min

@@ -428,14 +428,14 @@ LearnerOptions DefaultLearnerOptions(const Environment& env) {
     // likelihood's noise (offline 0 of 3, service 0 of 2), whose noise stays at sd 0.6-0.8.
     // deploy/experiments/robot-*.textproto set the same.
     o.policy_noise_in_sample = true;
-  }
-  if (env.name() == "robot" && env.observation_dim() > 3) {
-    // Sec. 3.8 from vision: the dual on the PCA projection, V's three bandwidths fixed by hand
-    // (current image, difference image, previous torque). The paper's eps 0.8 and L = 1000 are
-    // the --epsilon and --features flags.
-    o.pca = true;
-    o.hyper.value_bandwidths = {0.5, 1.4, 4.0};
-    o.optimize_value_bandwidths = false;
+    if (env.observation_dim() > 3) {
+      // Sec. 3.8 from vision: the dual on the PCA projection, V's three bandwidths fixed by
+      // hand (current image, difference image, previous torque). The paper's eps 0.8 and
+      // L = 1000 are the --epsilon and --features flags.
+      o.pca = true;
+      o.hyper.value_bandwidths = {0.5, 1.4, 4.0};
+      o.optimize_value_bandwidths = false;
+    }
   }
   if (env.name() == "pendulum") {
     // V's search range around each window's median distances (2026-12-22, sixth session, 10

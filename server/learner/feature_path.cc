@@ -264,22 +264,30 @@ class FeaturePath : public LearnerPath {
                       std::move(y_all)};
   }
 
-  // V's features: random Fourier features, or Nystrom features at settings_.value_inducing.
-  absl::StatusOr<FeatureFunction> ValueMap(const HyperParameters& h) const {
-    std::vector<double> bw = ExpandGroups(h.value_bandwidths, settings_.groups);
-    if (settings_.value_inducing.rows() > 0) {
-      ASSIGN_OR_RETURN(NystromMap m, NystromMap::Create({settings_.periodic, std::move(bw), 1.0},
-                                                        settings_.value_inducing));
-      return m.AsFeatureFunction();
+  // Nystrom features at `inducing` when it has rows (LearnerMethod::kNystromDual), random
+  // Fourier features otherwise.
+  static absl::StatusOr<FeatureFunction> MapOf(std::vector<bool> periodic, std::vector<double> bw,
+                                               const Eigen::MatrixXd& inducing, int num_features,
+                                               uint64_t seed, FeatureDraw draw) {
+    if (inducing.rows() > 0) {
+      ASSIGN_OR_RETURN(NystromMap m,
+                       NystromMap::Create({std::move(periodic), std::move(bw), 1.0}, inducing));
+      return FeatureFunction::Of(std::move(m));
     }
     ASSIGN_OR_RETURN(FeatureMap map,
-                     FeatureMap::Create({settings_.periodic, std::move(bw),
-                                         settings_.num_features_value, settings_.seed_value,
-                                         settings_.draw_value}));
+                     FeatureMap::Create({std::move(periodic), std::move(bw), num_features, seed,
+                                         draw}));
     return FeatureFunction::Of(std::move(map));
   }
 
-  // psi(s, a): random Fourier features, or Nystrom features at settings_.embedding_inducing.
+  // V's features.
+  absl::StatusOr<FeatureFunction> ValueMap(const HyperParameters& h) const {
+    return MapOf(settings_.periodic, ExpandGroups(h.value_bandwidths, settings_.groups),
+                 settings_.value_inducing, settings_.num_features_value, settings_.seed_value,
+                 settings_.draw_value);
+  }
+
+  // psi(s, a).
   absl::StatusOr<FeatureFunction> StateActionMap(const HyperParameters& h) const {
     std::vector<bool> periodic = settings_.periodic;
     std::vector<double> bw = ExpandGroups(EmbeddingStateBandwidths(h), settings_.groups);
@@ -287,16 +295,9 @@ class FeaturePath : public LearnerPath {
       periodic.push_back(false);
       bw.push_back(h.action_bandwidths[a]);
     }
-    if (settings_.embedding_inducing.rows() > 0) {
-      ASSIGN_OR_RETURN(NystromMap m, NystromMap::Create({std::move(periodic), std::move(bw), 1.0},
-                                                        settings_.embedding_inducing));
-      return m.AsFeatureFunction();
-    }
-    ASSIGN_OR_RETURN(FeatureMap map,
-                     FeatureMap::Create({std::move(periodic), std::move(bw),
-                                         settings_.num_features_embedding, settings_.seed_embedding,
-                                         settings_.draw_embedding}));
-    return FeatureFunction::Of(std::move(map));
+    return MapOf(std::move(periodic), std::move(bw), settings_.embedding_inducing,
+                 settings_.num_features_embedding, settings_.seed_embedding,
+                 settings_.draw_embedding);
   }
 
   absl::StatusOr<FeatureMap> PolicyMap(const HyperParameters& h) const {

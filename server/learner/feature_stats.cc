@@ -13,14 +13,6 @@ constexpr Eigen::Index kBlockRows = 256;
 
 }  // namespace
 
-FeatureFunction FeatureFunction::Of(FeatureMap map) {
-  auto owned = std::make_shared<const FeatureMap>(std::move(map));
-  const int num = owned->num_features();
-  return FeatureFunction(
-      [owned](const Eigen::Ref<const Eigen::MatrixXd>& x) { return owned->FeaturesBatch(x); },
-      num);
-}
-
 FeatureFunction FeatureFunction::Referring(const FeatureMap& map) {
   const FeatureMap* m = &map;
   return FeatureFunction(

@@ -19,15 +19,23 @@
 namespace reps {
 
 // What BlockFeatures evaluates: rows of inputs -> rows of features. A random Fourier FeatureMap
-// (the paper's Sec. 2.7 features; Of() keeps its own copy) or any other map of that shape, such
-// as the Nystrom features of nystrom.h. Cheap to copy; thread-safe to call.
+// (the paper's Sec. 2.7 features) or any other map of that shape, such as the Nystrom features
+// of nystrom.h. Cheap to copy; thread-safe to call.
 class FeatureFunction {
  public:
   using Batch = std::function<Eigen::MatrixXd(const Eigen::Ref<const Eigen::MatrixXd>&)>;
   FeatureFunction(Batch batch, int num_features)
       : batch_(std::move(batch)), num_features_(num_features) {}
-  // Owns a copy of `map`.
-  static FeatureFunction Of(FeatureMap map);
+  // Owns `map` (anything with a const FeaturesBatch(x) and num_features(): FeatureMap,
+  // NystromMap), shared by the copies.
+  template <typename Map>
+  static FeatureFunction Of(Map map) {
+    auto owned = std::make_shared<const Map>(std::move(map));
+    const int num = owned->num_features();
+    return FeatureFunction(
+        [owned](const Eigen::Ref<const Eigen::MatrixXd>& x) { return owned->FeaturesBatch(x); },
+        num);
+  }
   // Refers to `map`, which must outlive every copy.
   static FeatureFunction Referring(const FeatureMap& map);
 

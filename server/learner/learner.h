@@ -163,11 +163,11 @@ struct LearnerOptions {
   // The methods that BuildsExactKernels() names build n x n kernel matrices on the window's n
   // transitions (kSubsample: on its subset) and factorise them: 8 n^2 bytes each, O(n^3) time
   // (kExact: in every search evaluation, kFeaturesExactDual: once per update). An update on a
-  // window with more transitions is refused (InvalidArgument, naming this field) instead of
-  // running for hours or exhausting memory (configs check their window's mean + 3 sd before any
-  // data); 0: no cap. kFeatures and kNystromDual ignore it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1); measured with kExact on the
-  // pendulum (README): 3158 transitions 57 s and 0.7 GB per update, 6409 transitions 801 s and
-  // 2.3 GB.
+  // window with more transitions is refused (InvalidArgument, naming this field) instead of running
+  // for hours or exhausting memory (configs check their window's mean + 3 sd before any data); 0:
+  // no cap. kFeatures and kNystromDual ignore it. 4000 is 2.7 times the paper's ~1500 (Sec. 3.1);
+  // measured with kExact on the pendulum (README): 3158 transitions 57 s and 0.7 GB per update,
+  // 6409 transitions 801 s and 2.3 GB.
   int max_exact_transitions = 4000;
   // kSubsample: the transitions each update keeps, in [2, 100000] (every one when the window
   // has no more). kSubsample's max_exact_transitions check counts these, not the window.

@@ -46,11 +46,4 @@ Eigen::MatrixXd NystromMap::FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd
   return kzx.transpose();
 }
 
-FeatureFunction NystromMap::AsFeatureFunction() const {
-  auto self = std::make_shared<const NystromMap>(*this);
-  return FeatureFunction(
-      [self](const Eigen::Ref<const Eigen::MatrixXd>& x) { return self->FeaturesBatch(x); },
-      num_features());
-}
-
 }  // namespace reps

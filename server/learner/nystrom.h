@@ -28,10 +28,8 @@ class NystromMap {
   static absl::StatusOr<NystromMap> Create(KernelSpec spec, Eigen::MatrixXd inducing);
 
   int num_features() const { return static_cast<int>(inducing_.rows()); }
-  // n x m: phi(x_i)^T as rows.
+  // n x m: phi(x_i)^T as rows. FeatureFunction::Of(map) wraps it for BlockFeatures.
   Eigen::MatrixXd FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd>& x) const;
-  // The same map as a FeatureFunction (holding its own copy of the map).
-  FeatureFunction AsFeatureFunction() const;
 
  private:
   NystromMap() = default;

@@ -56,7 +56,7 @@ TEST(NystromTest, FeatureProductsAreTheEffectiveKernel) {
   // Away from them it is smaller (a projection): k_eff(x, x) <= k(x, x) = 1.
   EXPECT_LE(phi.rowwise().squaredNorm().maxCoeff(), 1.0 + 1e-9);
   // The FeatureFunction view computes the same numbers, and block statistics work on it.
-  const FeatureFunction f = map->AsFeatureFunction();
+  const FeatureFunction f = FeatureFunction::Of(*map);
   EXPECT_EQ(f.num_features(), 25);
   EXPECT_EQ(f.FeaturesBatch(x), phi);
   const FeatureStats stats = BlockFeatures(f, x, /*hold=*/false).Stats();
