@@ -63,6 +63,11 @@ std::vector<int> RandomSubset(int n, int m, Rng& rng) {
   return order;
 }
 
+// The methods with exact kernels throughout (the kernel path, no feature maps).
+bool UsesKernelPath(LearnerMethod m) {
+  return m == LearnerMethod::kExact || m == LearnerMethod::kSubsample;
+}
+
 double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<Eigen::Index>(1, m.size()); }
 
 }  // namespace
@@ -251,7 +256,7 @@ absl::Status LearnerOptions::Validate() const {
         "method = rff-exact-dual needs pca off (its update would replace the PCA cut by "
         "update_value_basis_ratio's; not implemented)");
   }
-  if (method != LearnerMethod::kExact && method != LearnerMethod::kSubsample) {
+  if (!UsesKernelPath(method)) {
     for (auto [value, name] : {std::pair{num_features_value, "num_features_value"},
                                std::pair{num_features_embedding, "num_features_embedding"},
                                std::pair{num_features_policy, "num_features_policy"}}) {
@@ -392,9 +397,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
         data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
   }
   auto make_path = [&o](const PathSettings& s) {
-    return o.method == LearnerMethod::kExact || o.method == LearnerMethod::kSubsample
-               ? MakeKernelPath(s)
-               : MakeFeaturePath(s);
+    return UsesKernelPath(o.method) ? MakeKernelPath(s) : MakeFeaturePath(s);
   };
   const std::unique_ptr<LearnerPath> path = make_path(ps);
 
