@@ -240,10 +240,11 @@ void PrintUpdate(const v1::IterationMetrics& m) {
               m.feasible() ? absl::StrCat("policy v", m.policy_version()).c_str()
                            : "no policy (infeasible)",
               m.num_rollouts(), static_cast<unsigned long long>(m.num_transitions()));
-  std::printf("    eta %.4g, KL %.4g, ESS %.1f%s, mean reward/step %.4g (new roll-outs %.4g)\n",
+  std::printf("    eta %.4g, KL %.4g, ESS %.1f%s, dual dimension %d, mean reward/step %.4g "
+              "(new roll-outs %.4g)\n",
               m.eta(), m.kl(), m.ess(),
               m.has_policy_kl() ? absl::StrFormat(", policy KL %.4g", m.policy_kl()).c_str() : "",
-              m.mean_reward(), m.mean_reward_new());
+              m.dual_dimension(), m.mean_reward(), m.mean_reward_new());
   std::printf("    %.2f s (hyper-parameters %.2f, embedding %.2f, dual %.2f, policy %.2f; "
               "service %.2f)\n",
               t.total(), t.hyperparameters(), t.embedding(), t.dual(), t.policy(),
@@ -426,28 +427,30 @@ int Curve(LearnerClient& client) {
     std::printf("%s", Json(only).c_str());
   } else if (*format == "csv") {
     std::printf("iteration,policy_version,feasible,window_rollouts,mean_reward_new,"
-                "mean_return_new,eta,kl,ess,update_seconds,policy_kl\n");
+                "mean_return_new,eta,kl,ess,update_seconds,policy_kl,dual_dimension\n");
     for (const v1::IterationMetrics& m : e.curve()) {
-      std::printf("%lld,%lld,%d,%u,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g,%s\n",
+      std::printf("%lld,%lld,%d,%u,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g,%s,%d\n",
                   static_cast<long long>(m.iteration()),
                   static_cast<long long>(m.policy_version()), m.feasible() ? 1 : 0,
                   m.num_rollouts(), m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
                   m.ess(), m.seconds().service_total(),
-                  m.has_policy_kl() ? absl::StrFormat("%.10g", m.policy_kl()).c_str() : "");
+                  m.has_policy_kl() ? absl::StrFormat("%.10g", m.policy_kl()).c_str() : "",
+                  m.dual_dimension());
     }
   } else {
     std::printf("learning curve of '%s' (%d iterations; reward = mean training reward per step "
                 "of the roll-outs that arrived since the previous update)\n",
                 e.experiment().c_str(), e.curve_size());
-    std::printf("%5s %7s %14s %12s %10s %8s %9s %9s %9s  %s\n", "iter", "policy",
-                "reward/step", "return", "eta", "KL", "policy KL", "ESS", "update s", "note");
+    std::printf("%5s %7s %14s %12s %10s %8s %9s %9s %8s %9s  %s\n", "iter", "policy",
+                "reward/step", "return", "eta", "KL", "policy KL", "ESS", "dual dim", "update s",
+                "note");
     for (const v1::IterationMetrics& m : e.curve()) {
-      std::printf("%5lld %7s %14.4f %12.2f %10.4g %8.4f %9s %9.1f %9.2f  %s\n",
+      std::printf("%5lld %7s %14.4f %12.2f %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
                   static_cast<long long>(m.iteration()),
                   m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
                   m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
                   m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-",
-                  m.ess(),
+                  m.ess(), m.dual_dimension(),
                   m.seconds().service_total(),
                   m.feasible() ? m.message().c_str()
                                : absl::StrCat("no policy: ", m.message()).c_str());

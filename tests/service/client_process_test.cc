@@ -362,14 +362,22 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("iter  policy"));
   EXPECT_THAT(r.out, HasSubstr("policy KL"));
+  EXPECT_THAT(r.out, HasSubstr("dual dim"));
   EXPECT_THAT(r.out, HasSubstr(absl::StrCat("wrote ", png)));
   EXPECT_EQ(testing_util::ReadFileOrEmpty(png).substr(0, 4), "\x89PNG");
   r = RunCommand(Cli(a, {"curve", "--experiment=cli", "--format=csv"}), dir.path());
   std::vector<std::string> lines = absl::StrSplit(r.out, '\n', absl::SkipEmpty());
   ASSERT_GE(lines.size(), 3u);
   EXPECT_TRUE(absl::StartsWith(lines[0], "iteration,policy_version,feasible"));
-  EXPECT_TRUE(absl::EndsWith(lines[0], ",update_seconds,policy_kl")) << lines[0];
-  EXPECT_FALSE(absl::EndsWith(lines[1], ",")) << lines[1];  // a published version has its KL
+  EXPECT_TRUE(absl::EndsWith(lines[0], ",update_seconds,policy_kl,dual_dimension")) << lines[0];
+  const std::vector<std::string> row = absl::StrSplit(lines[1], ',');
+  ASSERT_EQ(row.size(), 12u) << lines[1];
+  EXPECT_FALSE(row[10].empty()) << lines[1];  // a published version has its KL
+  // The dual's dimension (V's basis after rank reduction or PCA): what a vision experiment
+  // reads to see whether its fixed bandwidths suit the camera's units. The fake learner
+  // reports 3 + its update count.
+  EXPECT_EQ(row[0], "1") << lines[1];
+  EXPECT_EQ(row[11], "4") << lines[1];
   // The stored roll-outs: a table and the Fig. 8a phase plot, from the measurements where the
   // roll-outs have them, else from the observation layout.
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--newest=3"}), dir.path());

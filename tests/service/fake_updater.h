@@ -100,6 +100,7 @@ class FakeUpdater : public PolicyUpdater {
     result.diagnostics.dual.eta = 1.0 + updates_;
     result.diagnostics.dual.kl = 0.5;
     result.diagnostics.dual.ess = 10;
+    result.diagnostics.dual_dimension = 3 + updates_;  // 4 at the first update
     result.diagnostics.seconds.total = absl::ToDoubleSeconds(absl::Now() - start);
     if (mode == FakeLearnerState::Mode::kInfeasible) {
       result.diagnostics.dual.feasible = false;
