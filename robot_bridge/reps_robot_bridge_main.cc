@@ -90,6 +90,12 @@ ABSL_FLAG(double, safe_max_speed, 4.2,
 ABSL_FLAG(double, max_increment, 1.0,
           "Largest torque increment |u| (N m per step) the bridge accepts: the experiment's "
           "action bounds must lie inside [-this, this].");
+ABSL_FLAG(double, intensity_scale, 1.0 / 255.0,
+          "--observation=vision: feature units per 8-bit intensity level of the red-minus-"
+          "brightness image (Fig. 7). The experiment's fixed value bandwidths (robot-vision: "
+          "0.5, 1.4, 4.0, Sec. 3.8) are in these units, so a camera that sees the rod smaller "
+          "or larger than the paper's may need another scale; the iterations' dual dimension "
+          "(reps-cli curve) shows how many principal components the dual keeps.");
 ABSL_FLAG(bool, lockstep, false,
           "Simulated robot and camera on a manual clock that jumps to each frame: faster than "
           "real time, same control loop (needs --robot=sim --camera=sim).");
@@ -212,6 +218,13 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   } else {
     return absl::InvalidArgumentError(
         absl::StrCat("--observation='", obs, "' is not valid; valid: vision, joints"));
+  }
+  s.loop.preprocessor.intensity_scale = absl::GetFlag(FLAGS_intensity_scale);
+  if (!std::isfinite(s.loop.preprocessor.intensity_scale) ||
+      !(s.loop.preprocessor.intensity_scale > 0)) {
+    return absl::InvalidArgumentError(absl::StrCat("--intensity_scale=",
+                                                   s.loop.preprocessor.intensity_scale,
+                                                   " is not valid; need finite > 0"));
   }
   s.robot = absl::GetFlag(FLAGS_robot);
   s.robot_config = absl::GetFlag(FLAGS_robot_config);
@@ -671,11 +684,16 @@ int Run() {
   monitor.Start();
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
-  std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s state, "
+  std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s, "
               "safety %s (%s), control every %d frames, %d steps per roll-out, pace %s, seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
-              s.lockstep ? " (lockstep)" : "", absl::GetFlag(FLAGS_observation).c_str(),
+              s.lockstep ? " (lockstep)" : "",
+              s.loop.observation == ObservationKind::kVision
+                  ? absl::StrFormat("vision state (intensity scale %.6g per level)",
+                                    s.loop.preprocessor.intensity_scale)
+                        .c_str()
+                  : "joints state",
               absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
               s.loop.frames_per_step,
               s.loop.steps_per_rollout, s.pace_learner ? "learner" : "free",

@@ -212,20 +212,31 @@ absl::Status RegisterRobotEnvironment() {
         // JITTER: the camera's frame jitter bound in ms (the transition noise), default 3.
         RobotEnvironmentOptions o;
         double jitter_ms = absl::ToDoubleMilliseconds(o.camera.jitter);
-        const bool jitter_ok = parts.size() < 4 || (absl::SimpleAtod(parts[3], &jitter_ms) &&
-                                                    std::isfinite(jitter_ms) && jitter_ms >= 0);
-        if (!preset.ok() || !kind.ok() || parts.size() > 4 || !angles.ok() || !jitter_ok) {
+        const bool jitter_ok = parts.size() < 4 || parts[3].empty() ||
+                               (absl::SimpleAtod(parts[3], &jitter_ms) &&
+                                std::isfinite(jitter_ms) && jitter_ms >= 0);
+        // SCALE: the preprocessor's feature units per 8-bit intensity level (vision only),
+        // reps-robot-bridge --intensity_scale; default 1/255.
+        double scale = o.preprocessor.intensity_scale;
+        const bool scale_ok = parts.size() < 5 || (absl::SimpleAtod(parts[4], &scale) &&
+                                                   std::isfinite(scale) && scale > 0);
+        if (!preset.ok() || !kind.ok() || parts.size() > 5 || !angles.ok() || !jitter_ok ||
+            !scale_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
-              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER]]] with OBSERVATION vision | joints, "
+              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE]]]] with OBSERVATION vision | "
+              "joints, "
               "FEEDBACK paper | sim-tuned | sim-envelope | servo (default servo), STARTS hanging "
               "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "
               "-3.7 to 0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3), and "
-              "JITTER the camera's frame jitter bound in ms (default 3)"));
+              "JITTER the camera's frame jitter bound in ms (default 3), SCALE the vision "
+              "features' units per 8-bit intensity level (> 0, default 1/255; "
+              "reps-robot-bridge --intensity_scale)"));
         }
         o.feedback = *preset;
         o.start_angles = *angles;  // range-checked by Create's Validate
         o.camera.jitter = absl::Milliseconds(jitter_ms);  // range-checked likewise
+        o.preprocessor.intensity_scale = scale;
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

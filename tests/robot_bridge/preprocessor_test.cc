@@ -108,6 +108,26 @@ TEST(PreprocessorTest, ConfigurableSizes) {
   EXPECT_EQ(out(48), 3.0);
 }
 
+// reps-robot-bridge --intensity_scale: the image and difference parts are in these units, the
+// torque is not. Two frames, scale 1/255 and 50/255: the images 50 times larger, the torque the
+// same (linear in the intensity, as red minus brightness and the blur are).
+TEST(PreprocessorTest, IntensityScaleScalesTheImagesNotTheTorque) {
+  PreprocessorOptions big;
+  big.intensity_scale = 50.0 / 255.0;
+  auto p = Preprocessor::Create({});
+  auto q = Preprocessor::Create(big);
+  ASSERT_TRUE(p.ok() && q.ok());
+  Eigen::VectorXd a, b;
+  for (double phi : {0.2, 0.9}) {
+    ASSERT_TRUE(p->Process(BarFrame(phi), 1.5, &a).ok());
+    ASSERT_TRUE(q->Process(BarFrame(phi), 1.5, &b).ok());
+  }
+  ASSERT_GT(a.head(300).cwiseAbs().maxCoeff(), 0.05);
+  ASSERT_GT(a.segment(300, 300).cwiseAbs().maxCoeff(), 0.05);
+  for (int i = 0; i < 600; ++i) EXPECT_NEAR(b(i), 50.0 * a(i), 1e-9 * (1 + std::abs(b(i)))) << i;
+  EXPECT_EQ(b(600), 1.5);
+}
+
 TEST(PreprocessorTest, IdenticalFramesGiveAZeroDifferenceImage) {
   auto p = Preprocessor::Create({});
   ASSERT_TRUE(p.ok());

@@ -435,6 +435,15 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ(robot->options().camera.jitter, absl::Milliseconds(3));
   o.init = "joints:::20";  // more than half the frame period: the camera's own check
   EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("jitter is 20ms"));
+  // SCALE: the vision features' units per intensity level (reps-robot-bridge
+  // --intensity_scale); an empty JITTER keeps its default.
+  o.init = "vision::::0.196";
+  absl::StatusOr<std::unique_ptr<Environment>> scaled = MakeEnvironment("robot", o);
+  ASSERT_TRUE(scaled.ok()) << scaled.status();
+  const auto* scaled_robot = dynamic_cast<const RobotEnvironment*>(scaled->get());
+  EXPECT_EQ(scaled_robot->options().preprocessor.intensity_scale, 0.196);
+  EXPECT_EQ(scaled_robot->options().camera.jitter, absl::Milliseconds(3));
+  EXPECT_EQ(robot->options().preprocessor.intensity_scale, 1.0 / 255.0);
   o.init = "joints::0/1.2";  // inside App. C's upper feedback region (> pi/4)
   EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("start_angles[1]"));
   // An experiment may learn from spread starts and score from hanging ones, not from another
@@ -449,7 +458,8 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
                         "'joints::spread' gives 3 and 1"));
   for (const char* bad : {"pixels", "joints:gentle", "joints:sim-envelope:sideways",
                           "joints:paper:spread:x", "joints::0/x", "joints::0//1",
-                          "joints:::-1", "joints:::1:2"}) {
+                          "joints:::-1", "joints:::1:0", "vision::::-0.2", "vision::::x",
+                          "joints:::1:2:3"}) {
     o.init = bad;
     EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
                 HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));
