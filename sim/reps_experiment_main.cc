@@ -443,17 +443,9 @@ int Run() {
   o.eval_init = absl::GetFlag(FLAGS_eval_init);  // checked by ExperimentOptions::Validate
   const std::string method = absl::GetFlag(FLAGS_method);
   {
-    constexpr LearnerMethod kMethods[] = {LearnerMethod::kFeatures, LearnerMethod::kExact,
-                                          LearnerMethod::kFeaturesExactDual,
-                                          LearnerMethod::kSubsample, LearnerMethod::kNystromDual};
-    std::vector<std::string> names;
-    for (LearnerMethod m : kMethods) names.push_back(LearnerMethodName(m));
-    const auto it = std::find(names.begin(), names.end(), method);
-    if (it == names.end()) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(
-          "--method '", method, "' is not valid; valid: ", absl::StrJoin(names, ", "))));
-    }
-    o.learner.method = kMethods[it - names.begin()];
+    absl::StatusOr<LearnerMethod> m = ParseLearnerMethod(method);
+    if (!m.ok()) return Fail(absl::InvalidArgumentError(absl::StrCat("--", m.status().message())));
+    o.learner.method = *m;
   }
   // Each map's L: its own flag (a diagnostic) where set, else --features; the learner
   // range-checks every count.

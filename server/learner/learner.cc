@@ -3,13 +3,18 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <iterator>
 #include <limits>
 #include <set>
+#include <string>
+#include <string_view>
 #include <tuple>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
+#include "absl/strings/str_join.h"
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
 #include "server/learner/kernels.h"
@@ -86,6 +91,17 @@ const char* LearnerMethodName(LearnerMethod m) {
       return "nystrom-dual";
   }
   return "?";
+}
+
+absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name) {
+  std::vector<std::string> names;
+  for (LearnerMethod m : kAllLearnerMethods) {
+    if (name == LearnerMethodName(m)) return m;
+    names.push_back(LearnerMethodName(m));
+  }
+  return absl::InvalidArgumentError(absl::StrCat("method '", std::string(name),
+                                                 "' is not valid; valid: ",
+                                                 absl::StrJoin(names, ", ")));
 }
 
 absl::Status CheckExactTransitions(const LearnerOptions& o, double transitions,
@@ -234,13 +250,14 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("pca_min_ratio must be in (0, 1), got ", pca_min_ratio));
   }
-  if (method != LearnerMethod::kFeatures && method != LearnerMethod::kExact &&
-      method != LearnerMethod::kFeaturesExactDual && method != LearnerMethod::kSubsample &&
-      method != LearnerMethod::kNystromDual) {
+  if (std::find(std::begin(kAllLearnerMethods), std::end(kAllLearnerMethods), method) ==
+      std::end(kAllLearnerMethods)) {
+    std::vector<std::string> known;
+    for (LearnerMethod m : kAllLearnerMethods) {
+      known.push_back(absl::StrCat(static_cast<int>(m), ": ", LearnerMethodName(m)));
+    }
     return absl::InvalidArgumentError(absl::StrCat(
-        "method ", static_cast<int>(method),
-        " is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, 3: kSubsample, "
-        "4: kNystromDual)"));
+        "method ", static_cast<int>(method), " is unknown (", absl::StrJoin(known, ", "), ")"));
   }
   if (method == LearnerMethod::kSubsample &&
       !(subsample_transitions >= 2 && subsample_transitions <= 100000)) {

@@ -47,9 +47,16 @@ enum class LearnerMethod {
   // features, so workers run it).
   kNystromDual,
 };
+// Every LearnerMethod, in declaration order: the one list Validate and the --method parsers
+// check against.
+inline constexpr LearnerMethod kAllLearnerMethods[] = {
+    LearnerMethod::kFeatures, LearnerMethod::kExact, LearnerMethod::kFeaturesExactDual,
+    LearnerMethod::kSubsample, LearnerMethod::kNystromDual};
 // "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual" (reps-experiment's --method
 // values).
 const char* LearnerMethodName(LearnerMethod m);
+// The method of that name; InvalidArgument naming `name` and the valid names otherwise.
+absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name);
 // Whether the method builds n x n exact kernel matrices, so that max_exact_transitions applies:
 // kExact, kFeaturesExactDual, kSubsample (on its subset). Inline: the service's config check
 // uses it without linking the learner.

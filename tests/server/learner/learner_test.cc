@@ -17,6 +17,7 @@ namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 
 LearnerOptions PendulumLikeOptions(int features, bool search) {
   LearnerOptions o;
@@ -278,8 +279,32 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   bad.pca = false;
   bad.method = static_cast<LearnerMethod>(7);
   EXPECT_THAT(Message(bad.Validate()),
-              HasSubstr("method 7 is unknown (0: kFeatures, 1: kExact, 2: kFeaturesExactDual, "
-                        "3: kSubsample, 4: kNystromDual)"));
+              HasSubstr("method 7 is unknown (0: rff, 1: exact, 2: rff-exact-dual, "
+                        "3: subsample, 4: nystrom-dual)"));
+}
+
+// One list of methods: the enumerators in declaration order without gaps (so a new one
+// inserted before kNystromDual and left out of the list fails here), each accepted by Validate
+// and its name parsing back to it; other names are refused with the valid ones.
+TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
+  const int n = static_cast<int>(std::size(kAllLearnerMethods));
+  EXPECT_EQ(n, static_cast<int>(LearnerMethod::kNystromDual) + 1);
+  for (int i = 0; i < n; ++i) {
+    const LearnerMethod m = kAllLearnerMethods[i];
+    EXPECT_EQ(static_cast<int>(m), i);
+    absl::StatusOr<LearnerMethod> back = ParseLearnerMethod(LearnerMethodName(m));
+    ASSERT_TRUE(back.ok()) << back.status();
+    EXPECT_EQ(*back, m);
+    LearnerOptions o = PendulumLikeOptions(40, false);
+    o.method = m;
+    if (m == LearnerMethod::kSubsample) o.subsample_transitions = 20;
+    EXPECT_THAT(Message(o.Validate()), Not(HasSubstr("is unknown"))) << LearnerMethodName(m);
+  }
+  EXPECT_THAT(Message(ParseLearnerMethod("kernel").status()),
+              HasSubstr("method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, "
+                        "subsample, nystrom-dual"));
+  EXPECT_FALSE(ParseLearnerMethod("").ok());
+  EXPECT_FALSE(ParseLearnerMethod("RFF").ok());
 }
 
 TEST(LearnerTest, PcaProjectionShrinksTheDualAndReportsPhases) {
