@@ -92,10 +92,11 @@ ABSL_FLAG(double, max_increment, 1.0,
           "action bounds must lie inside [-this, this].");
 ABSL_FLAG(double, intensity_scale, 1.0 / 255.0,
           "--observation=vision: feature units per 8-bit intensity level of the red-minus-"
-          "brightness image (Fig. 7). The experiment's fixed value bandwidths (robot-vision: "
-          "0.5, 1.4, 4.0, Sec. 3.8) are in these units, so a camera that sees the rod smaller "
-          "or larger than the paper's may need another scale; the iterations' dual dimension "
-          "(reps-cli curve) shows how many principal components the dual keeps.");
+          "brightness image (Fig. 7). The experiment's fixed value bandwidths of the image and "
+          "the difference image (robot-vision: 0.5 and 1.4, Sec. 3.8) are in these units (the "
+          "torque's 4.0 is in N m), so a camera that sees the rod smaller or larger than the "
+          "paper's may need another scale; the iterations' dual dimension (reps-cli curve) "
+          "shows how many principal components the dual keeps (the paper: 100-200).");
 ABSL_FLAG(bool, lockstep, false,
           "Simulated robot and camera on a manual clock that jumps to each frame: faster than "
           "real time, same control loop (needs --robot=sim --camera=sim).");

@@ -198,7 +198,8 @@ absl::Status RegisterRobotEnvironment() {
       "robot", [](const EnvironmentOptions& options)
                    -> absl::StatusOr<std::unique_ptr<Environment>> {
         const std::string init = options.init.empty() ? "vision" : options.init;
-        const std::vector<std::string> parts = absl::StrSplit(init, ':');
+        std::vector<std::string> parts = absl::StrSplit(init, ':');
+        if (parts[0].empty()) parts[0] = "vision";  // empty parts keep their defaults
         const std::string feedback =
             parts.size() > 1 && !parts[1].empty() ? parts[1] : "servo";
         const std::string starts = parts.size() > 2 && !parts[2].empty() ? parts[2] : "hanging";
@@ -218,8 +219,9 @@ absl::Status RegisterRobotEnvironment() {
         // SCALE: the preprocessor's feature units per 8-bit intensity level (vision only),
         // reps-robot-bridge --intensity_scale; default 1/255.
         double scale = o.preprocessor.intensity_scale;
-        const bool scale_ok = parts.size() < 5 || (absl::SimpleAtod(parts[4], &scale) &&
-                                                   std::isfinite(scale) && scale > 0);
+        const bool scale_ok = parts.size() < 5 || parts[4].empty() ||
+                              (absl::SimpleAtod(parts[4], &scale) && std::isfinite(scale) &&
+                               scale > 0);
         if (!preset.ok() || !kind.ok() || parts.size() > 5 || !angles.ok() || !jitter_ok ||
             !scale_ok) {
           return absl::InvalidArgumentError(absl::StrCat(

@@ -444,6 +444,14 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ(scaled_robot->options().preprocessor.intensity_scale, 0.196);
   EXPECT_EQ(scaled_robot->options().camera.jitter, absl::Milliseconds(3));
   EXPECT_EQ(robot->options().preprocessor.intensity_scale, 1.0 / 255.0);
+  o.init = ":::3:";  // every part empty or default: vision, servo, hanging, 3 ms, 1/255
+  absl::StatusOr<std::unique_ptr<Environment>> defaults = MakeEnvironment("robot", o);
+  ASSERT_TRUE(defaults.ok()) << defaults.status();
+  const auto* default_robot = dynamic_cast<const RobotEnvironment*>(defaults->get());
+  EXPECT_EQ((*defaults)->observation_dim(), 601);
+  EXPECT_TRUE(default_robot->options().feedback.in_servo_loop);
+  EXPECT_EQ(default_robot->options().start_angles, DefaultStartAngles());
+  EXPECT_EQ(default_robot->options().preprocessor.intensity_scale, 1.0 / 255.0);
   o.init = "joints::0/1.2";  // inside App. C's upper feedback region (> pi/4)
   EXPECT_THAT(MakeEnvironment("robot", o).status().message(), HasSubstr("start_angles[1]"));
   // An experiment may learn from spread starts and score from hanging ones, not from another

@@ -442,6 +442,9 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   r = RunCommand(Cli(a, {"status"}), dir.path());
   EXPECT_THAT(r.out, HasSubstr("experiment 'cli': iteration"));
   EXPECT_THAT(r.out, HasSubstr(", policy KL "));
+  // The last update's dual dimension: the fake learner's 3 + its update count.
+  EXPECT_THAT(r.out, HasSubstr(absl::StrCat(", dual dimension ",
+                                            3 + status.experiments(0).iteration(), ",")));
   EXPECT_THAT(r.out, HasSubstr("experiment 'first': iteration 0"));
 
   r = RunCommand(Cli(a, {"experiments", "delete", "cli"}), dir.path());

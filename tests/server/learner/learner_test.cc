@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstring>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -17,7 +18,6 @@ namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
-using ::testing::Not;
 
 LearnerOptions PendulumLikeOptions(int features, bool search) {
   LearnerOptions o;
@@ -298,7 +298,7 @@ TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
     LearnerOptions o = PendulumLikeOptions(40, false);
     o.method = m;
     if (m == LearnerMethod::kSubsample) o.subsample_transitions = 20;
-    EXPECT_THAT(Message(o.Validate()), Not(HasSubstr("is unknown"))) << LearnerMethodName(m);
+    EXPECT_TRUE(o.Validate().ok()) << LearnerMethodName(m) << ": " << o.Validate();
   }
   EXPECT_THAT(Message(ParseLearnerMethod("kernel").status()),
               HasSubstr("method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, "
