@@ -8,6 +8,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
+#include "absl/time/clock.h"
 
 namespace reps {
 namespace {
@@ -498,6 +499,9 @@ void ControlLoop::EndRollout(bool completed) {
     r.policy_version = policy_version_;
     r.feature_map_fingerprint = policy_fingerprint_;
     r.ended_by_reset = completed;
+    // Wall time, not the loop's clock (a manual one under --lockstep): when it was recorded,
+    // which the disk buffer keeps until the learner has it.
+    r.finished_unix_ms = absl::ToUnixMillis(absl::Now());
     const int dim = static_cast<int>(observations_[0].size());
     r.observations.resize(steps + 1, dim);
     for (int i = 0; i <= steps; ++i) r.observations.row(i) = observations_[i].transpose();

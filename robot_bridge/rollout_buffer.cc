@@ -26,7 +26,7 @@ constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
 // 1: no measurements; 2 appends the measurement section after `clipped`; 3 the raw actions
 // after that; 4 (written now) the policy's feature-map fingerprint at the end. All are read, so
 // files buffered by an older bridge are still sent after an upgrade (fingerprint 0: unchecked).
-constexpr uint32_t kFormatVersion = 4;
+constexpr uint32_t kFormatVersion = 5;
 constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
 constexpr char kSuffix[] = ".rollout";
 constexpr char kTmpPrefix[] = ".tmp_";
@@ -208,6 +208,8 @@ std::string EncodeRollout(const Rollout& r) {
   PutRowMajor(&out, r.raw_actions);
   // Version 4: the fingerprint of the feature map of the policy that produced it (0: unknown).
   Put<uint64_t>(&out, r.feature_map_fingerprint);
+  // Version 5: when the bridge finished it (Unix ms; 0: unknown).
+  Put<int64_t>(&out, r.finished_unix_ms);
   Put<uint64_t>(&out, Fnv1a64(out));
   return out;
 }
@@ -299,8 +301,11 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
     for (absl::Status s : {rd.Get("raw_actions.rows", &rrows), rd.Get("raw_actions.cols", &rcols)}) {
       if (!s.ok()) return s;
     }
-    // Version 4 has the fingerprint (one uint64) after the raw actions.
-    const uint64_t tail = version >= 4 ? sizeof(uint64_t) : 0;
+    // Version 4 has the fingerprint (one uint64) after the raw actions, version 5 then the
+    // finish time (one int64).
+    const uint64_t tail = version >= 5   ? sizeof(uint64_t) + sizeof(int64_t)
+                          : version >= 4 ? sizeof(uint64_t)
+                                         : 0;
     if (rrows > kMaxElements || rcols > kMaxElements ||
         body.size() - rd.pos() != rrows * rcols * sizeof(double) + tail) {
       return absl::DataLossError(absl::StrCat("roll-out file '", r.id, "' has a ", rrows, " x ",
@@ -313,6 +318,9 @@ absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes) {
           !s.ok()) {
         return s;
       }
+    }
+    if (version >= 5) {
+      if (absl::Status s = rd.Get("finished_unix_ms", &r.finished_unix_ms); !s.ok()) return s;
     }
     if (absl::Status s = r.ValidateRawActions(); !s.ok()) {
       return absl::DataLossError(absl::StrCat("roll-out file: ", s.message()));

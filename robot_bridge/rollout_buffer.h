@@ -28,7 +28,7 @@
 
 namespace reps {
 
-// The on-disk encoding: "REPSROL1", a format version (4 now; 1-3 still read), the fields
+// The on-disk encoding: "REPSROL1", a format version (5 now; 1-4 still read), the fields
 // (little-endian), then an FNV-1a 64 checksum of everything before it. Decode rejects anything malformed with a message saying what.
 std::string EncodeRollout(const Rollout& r);
 absl::StatusOr<Rollout> DecodeRollout(std::string_view bytes);

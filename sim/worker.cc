@@ -374,6 +374,7 @@ void SimWorkerPool::RunWorker(int index) {
     rollout->id = absl::StrCat(state.worker_id, "/", run_tag_, "/", sequence++);
     rollout->worker_id = state.worker_id;
     rollout->policy_version = policy->version;
+    rollout->finished_unix_ms = absl::ToUnixMillis(absl::Now());
     bool queued = false;
     for (;;) {
       absl::Status s = uploader_->Enqueue(*rollout, policy->fingerprint, options_.enqueue_wait);

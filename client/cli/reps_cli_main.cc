@@ -526,15 +526,22 @@ int RolloutsList(LearnerClient& client) {
     id_width = std::max(id_width, static_cast<int>(ro.id().size()));
     worker_width = std::max(worker_width, static_cast<int>(ro.worker_id().size()));
   }
-  std::printf("%7s  %-*s %-*s %7s %6s %11s  %s\n", "seq", id_width, "id", worker_width, "worker",
-              "policy", "steps", "return", "measurements");
+  std::printf("%7s  %-*s %-*s %7s %6s %11s  %-23s  %s\n", "seq", id_width, "id", worker_width,
+              "worker", "policy", "steps", "return", "finished (UTC)", "measurements");
   for (int i = 0; i < r->rollouts_size(); ++i) {
     const v1::Rollout& ro = r->rollouts(i);
     double total = 0.0;
     for (double x : ro.rewards()) total += x;
-    std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %s\n", static_cast<long long>(r->seqs(i)),
+    // The worker's finish time (a robot's buffered roll-outs arrive later); "-" if not sent.
+    const std::string finished =
+        ro.finished_unix_ms() > 0
+            ? absl::FormatTime("%Y-%m-%d %H:%M:%E3S", absl::FromUnixMillis(ro.finished_unix_ms()),
+                               absl::UTCTimeZone())
+            : "-";
+    std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %-23s  %s\n", static_cast<long long>(r->seqs(i)),
                 id_width, ro.id().c_str(), worker_width, ro.worker_id().c_str(),
                 absl::StrCat("v", ro.policy_version()).c_str(), ro.rewards_size(), total,
+                finished.c_str(),
                 ro.measurement_names().empty()
                     ? "-"
                     : absl::StrJoin(ro.measurement_names(), ",").c_str());

@@ -204,6 +204,7 @@ void RolloutToProto(const Rollout& r, uint64_t feature_map_fingerprint, v1::Roll
   for (Eigen::Index t = 0; t < r.rewards.size(); ++t) out->add_rewards(r.rewards(t));
   for (uint8_t c : r.clipped) out->add_clipped(c != 0);
   out->set_ended_by_reset(r.ended_by_reset);
+  out->set_finished_unix_ms(r.finished_unix_ms);
   for (const std::string& n : r.measurement_names) out->add_measurement_names(n);
   AppendRowMajor(r.measurements, out->mutable_measurements());
 }
@@ -241,6 +242,7 @@ absl::StatusOr<Rollout> RolloutFromProto(const v1::Rollout& in, int observation_
   r.policy_version = in.policy_version();
   r.feature_map_fingerprint = in.feature_map_fingerprint();
   r.ended_by_reset = in.ended_by_reset();
+  r.finished_unix_ms = in.finished_unix_ms();
   r.observations = FromRowMajor(in.observations(), t + 1, observation_dim);
   r.actions = FromRowMajor(in.actions(), t, action_dim);
   if (in.raw_actions_size() != 0) r.raw_actions = FromRowMajor(in.raw_actions(), t, action_dim);

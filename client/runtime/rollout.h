@@ -33,6 +33,10 @@ struct Rollout {
   Eigen::VectorXd rewards;       // T
   std::vector<uint8_t> clipped;  // T: 1 where any action dim was clipped at that step
   bool ended_by_reset = true;    // false when cut short (length cap, safe hold, shutdown)
+  // When the worker finished it (Unix time, ms; 0: unknown). Informational: the service stores
+  // it with the roll-out and `reps-cli rollouts list` shows it beside the arrival order, which
+  // for roll-outs buffered on a robot's disk can be much later.
+  int64_t finished_unix_ms = 0;
   // Optional per-step measurements the learner does not use, for plots and diagnostics (the
   // robot bridge records the joint angle, velocity and applied torque here, which a vision
   // observation does not carry): T x measurement_names.size(), or both empty.

@@ -9,6 +9,8 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "client/runtime/gaussian_policy.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -144,6 +146,7 @@ TEST(ControlLoopOptionsTest, ParseStartAnglesReadsListsAndNamesTheBadEntry) {
 }
 
 TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
+  const int64_t before_ms = absl::ToUnixMillis(absl::Now());
   Rig rig(ObservationKind::kVision);
   rig.camera.jitter = [](int64_t k) { return absl::Milliseconds((k * 7919) % 11 - 5); };
   rig.Build();
@@ -177,6 +180,9 @@ TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   EXPECT_EQ(r.policy_version, 3);
   EXPECT_EQ(r.feature_map_fingerprint, 0xfeedbeef01ULL);  // the server checks it on upload
   EXPECT_TRUE(r.ended_by_reset);
+  // Stamped with the wall time when it ended (the loop's own clock is a fake here).
+  EXPECT_GE(r.finished_unix_ms, before_ms);
+  EXPECT_LE(r.finished_unix_ms, absl::ToUnixMillis(absl::Now()));
   EXPECT_TRUE(r.Validate(601, 1, 50).ok()) << r.Validate(601, 1, 50);
   EXPECT_EQ(r.steps(), 50);
   // The last observation element is the previously applied torque: the reset's holding torque,

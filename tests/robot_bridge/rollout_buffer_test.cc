@@ -36,6 +36,7 @@ Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
   r.worker_id = "robot-1";
   r.policy_version = 7;
   r.feature_map_fingerprint = 0x0123456789abcdefULL;
+  r.finished_unix_ms = 1797000000123;  // 2026-12-09
   r.ended_by_reset = steps % 2 == 0;
   r.observations.resize(steps + 1, obs_dim);
   for (int i = 0; i <= steps; ++i) {
@@ -82,6 +83,7 @@ void ExpectSame(const Rollout& a, const Rollout& b) {
   EXPECT_EQ(a.worker_id, b.worker_id);
   EXPECT_EQ(a.policy_version, b.policy_version);
   EXPECT_EQ(a.feature_map_fingerprint, b.feature_map_fingerprint);
+  EXPECT_EQ(a.finished_unix_ms, b.finished_unix_ms);
   EXPECT_EQ(a.ended_by_reset, b.ended_by_reset);
   EXPECT_EQ(a.observations, b.observations);  // bit-for-bit
   EXPECT_EQ(a.actions, b.actions);
@@ -107,15 +109,16 @@ TEST(RolloutEncodingTest, ReadsFormatOneFilesWithoutMeasurements) {
   r.measurements.resize(0, 0);
   r.raw_actions.resize(0, 0);
   r.feature_map_fingerprint = 0;
-  // Without the fingerprint (uint64), the empty raw-action section (2 x uint64) and the empty
-  // measurement section (3 x uint64), as version 1.
-  const std::string bytes = AsFormat(EncodeRollout(r), 8 + 16 + 24, 1);
+  r.finished_unix_ms = 0;
+  // Without the finish time (int64), the fingerprint (uint64), the empty raw-action section (2 x
+  // uint64) and the empty measurement section (3 x uint64), as version 1.
+  const std::string bytes = AsFormat(EncodeRollout(r), 8 + 8 + 16 + 24, 1);
   absl::StatusOr<Rollout> back = DecodeRollout(bytes);
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   // A version this build does not know is refused by name.
   EXPECT_THAT(DecodeRollout(AsFormat(bytes, 0, 9)).status().message(),
-              HasSubstr("format_version is 9; this build reads 1 to 4"));
+              HasSubstr("format_version is 9; this build reads 1 to 5"));
 }
 
 // Format 2 (measurements, no raw actions) is read too: the roll-out comes back without draws
@@ -124,8 +127,10 @@ TEST(RolloutEncodingTest, ReadsFormatTwoFilesWithoutRawActions) {
   Rollout r = MakeRollout("old-2", 5, 3);
   r.raw_actions.resize(0, 0);
   r.feature_map_fingerprint = 0;
-  // Without the fingerprint and the empty raw-action section (3 x uint64), as version 2.
-  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8 + 16, 2));
+  r.finished_unix_ms = 0;
+  // Without the finish time, the fingerprint and the empty raw-action section (4 x 8 bytes), as
+  // version 2.
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8 + 8 + 16, 2));
   ASSERT_TRUE(back.ok()) << back.status();
   ExpectSame(r, *back);
   EXPECT_EQ(back->raw_actions.size(), 0);
@@ -135,13 +140,28 @@ TEST(RolloutEncodingTest, ReadsFormatTwoFilesWithoutRawActions) {
 // 0, which the service does not check.
 TEST(RolloutEncodingTest, ReadsFormatThreeFilesWithoutAFingerprint) {
   Rollout r = MakeRollout("old-3", 5, 3);
-  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8, 3));
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8 + 8, 3));
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->feature_map_fingerprint, 0u);
   r.feature_map_fingerprint = 0;
+  r.finished_unix_ms = 0;
   ExpectSame(r, *back);
   // A format-4 file cut short of its fingerprint is damage, not an older format.
-  EXPECT_EQ(DecodeRollout(AsFormat(EncodeRollout(r), 8, 4)).status().code(),
+  EXPECT_EQ(DecodeRollout(AsFormat(EncodeRollout(r), 8 + 8, 4)).status().code(),
+            absl::StatusCode::kDataLoss);
+}
+
+// Format 4 (the fingerprint, no finish time) is read too: the roll-out comes back with
+// finished_unix_ms 0 (unknown). A format-5 file cut short of it is damage.
+TEST(RolloutEncodingTest, ReadsFormatFourFilesWithoutAFinishTime) {
+  Rollout r = MakeRollout("old-4", 5, 3);
+  absl::StatusOr<Rollout> back = DecodeRollout(AsFormat(EncodeRollout(r), 8, 4));
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->finished_unix_ms, 0);
+  EXPECT_EQ(back->feature_map_fingerprint, r.feature_map_fingerprint);
+  r.finished_unix_ms = 0;
+  ExpectSame(r, *back);
+  EXPECT_EQ(DecodeRollout(AsFormat(EncodeRollout(r), 4, 5)).status().code(),
             absl::StatusCode::kDataLoss);
 }
 

@@ -350,6 +350,7 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
           v1::Rollout* m = req.mutable_rollouts(i);
           for (const char* n : {"theta", "theta_dot", "torque"}) m->add_measurement_names(n);
           for (int k = 0; k < 15; ++k) m->add_measurements(-3.0f + 0.1f * static_cast<float>(k));
+          m->set_finished_unix_ms(1797000000123 + i);  // 2026-12-11 14:40:00.123 UTC (+ i ms)
         }
       }
       v1::SubmitRolloutsResponse resp;
@@ -385,6 +386,15 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_THAT(r.out, HasSubstr("3 of the 6 roll-outs of 'cli'"));
   EXPECT_THAT(r.out, HasSubstr("r5"));
   EXPECT_THAT(r.out, HasSubstr("theta,theta_dot,torque"));
+  // The worker's finish time where it sent one (r4, r5), "-" where not (r3).
+  EXPECT_THAT(r.out, HasSubstr("finished (UTC)"));
+  EXPECT_THAT(r.out, HasSubstr("2026-12-11 14:40:00.124"));
+  EXPECT_THAT(r.out, HasSubstr("2026-12-11 14:40:00.123"));
+  for (absl::string_view line : absl::StrSplit(r.out, '\n')) {
+    if (absl::StrContains(line, " r3 ")) {
+      EXPECT_THAT(line, HasSubstr(" -  ")) << line;
+    }
+  }
   EXPECT_THAT(r.out, Not(HasSubstr("r2 ")));
   const std::string phase = dir.File("phase.png");
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=2",

@@ -130,6 +130,7 @@ Rollout MakeRollout() {
   r.rewards << -1.0 / 3.0, -2.5, 0.1;  // double precision kept
   r.clipped = {1, 0, 0};
   r.ended_by_reset = false;
+  r.finished_unix_ms = 1797000000123;
   return r;
 }
 
@@ -140,6 +141,7 @@ TEST(ConvertTest, RolloutRoundTrip) {
   EXPECT_EQ(msg.observations_size(), 8);
   EXPECT_EQ(msg.actions_size(), 3);
   EXPECT_EQ(msg.feature_map_fingerprint(), 0xABCDu);
+  EXPECT_EQ(msg.finished_unix_ms(), 1797000000123);
   absl::StatusOr<Rollout> back = RolloutFromProto(msg, 2, 1);
   ASSERT_TRUE(back.ok()) << back.status();
   EXPECT_EQ(back->id, r.id);
@@ -152,6 +154,7 @@ TEST(ConvertTest, RolloutRoundTrip) {
   EXPECT_EQ(back->clipped, r.clipped);
   EXPECT_EQ(back->raw_actions.size(), 0);  // none sent, none received
   EXPECT_FALSE(back->ended_by_reset);
+  EXPECT_EQ(back->finished_unix_ms, 1797000000123);
   EXPECT_TRUE(back->Validate(2, 1, 10).ok());
 }
 

@@ -6,6 +6,8 @@
 #include <utility>
 #include <vector>
 
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "client/rpc/convert.h"
 #include "client/rpc/learner_client.h"
 #include "client/rpc/rollout_uploader.h"
@@ -180,6 +182,33 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
 
 // ExperimentConfig.exploration_hold_steps: the exploratory policy's draws are held for that
 // many steps in the roll-outs a worker sends; without it every step draws anew.
+// Each uploaded roll-out carries the wall time its worker finished it (Rollout.finished_unix_ms,
+// which `reps-cli rollouts list` shows), in the order they were run.
+TEST(WorkerTest, UploadedRolloutsCarryTheirFinishTime) {
+  const int64_t before_ms = absl::ToUnixMillis(absl::Now());
+  FakeLearnerRig rig(30.0);
+  SimWorkerOptions wo;
+  wo.workers = 1;
+  wo.max_rollouts = 3;
+  wo.pace = SimWorkerOptions::Pace::kFree;
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
+  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+  EXPECT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  const int64_t after_ms = absl::ToUnixMillis(absl::Now());
+  const std::vector<v1::Rollout> stored = rig.stub->StoredRollouts();
+  ASSERT_EQ(stored.size(), 3u);
+  int64_t previous = before_ms;
+  for (const v1::Rollout& r : stored) {
+    EXPECT_GE(r.finished_unix_ms(), previous) << r.id();
+    EXPECT_LE(r.finished_unix_ms(), after_ms) << r.id();
+    previous = r.finished_unix_ms();
+  }
+}
+
 TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
   auto run = [](uint32_t hold) {
     FakeLearnerRig rig(30.0);
