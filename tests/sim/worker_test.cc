@@ -180,26 +180,32 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
-// ExperimentConfig.exploration_hold_steps: the exploratory policy's draws are held for that
-// many steps in the roll-outs a worker sends; without it every step draws anew.
+// One free-running worker against the fake learner until it has sent `rollouts` roll-outs:
+// the roll-outs as stored.
+std::vector<v1::Rollout> StoredRolloutsOfOneWorker(const v1::ExperimentConfig& config,
+                                                   int rollouts) {
+  FakeLearnerRig rig(30.0);
+  SimWorkerOptions wo;
+  wo.workers = 1;
+  wo.max_rollouts = rollouts;
+  wo.pace = SimWorkerOptions::Pace::kFree;
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), config, wo, &cancel);
+  EXPECT_TRUE(pool.ok()) << pool.status();
+  if (!pool.ok()) return {};
+  EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
+  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+  EXPECT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  return rig.stub->StoredRollouts();
+}
+
 // Each uploaded roll-out carries the wall time its worker finished it (Rollout.finished_unix_ms,
 // which `reps-cli rollouts list` shows), in the order they were run.
 TEST(WorkerTest, UploadedRolloutsCarryTheirFinishTime) {
   const int64_t before_ms = absl::ToUnixMillis(absl::Now());
-  FakeLearnerRig rig(30.0);
-  SimWorkerOptions wo;
-  wo.workers = 1;
-  wo.max_rollouts = 3;
-  wo.pace = SimWorkerOptions::Pace::kFree;
-  Canceller cancel;
-  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
-  ASSERT_TRUE(pool.ok()) << pool.status();
-  EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
-  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
-  EXPECT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  const std::vector<v1::Rollout> stored = StoredRolloutsOfOneWorker(PendulumConfig(), 3);
   const int64_t after_ms = absl::ToUnixMillis(absl::Now());
-  const std::vector<v1::Rollout> stored = rig.stub->StoredRollouts();
   ASSERT_EQ(stored.size(), 3u);
   int64_t previous = before_ms;
   for (const v1::Rollout& r : stored) {
@@ -209,23 +215,13 @@ TEST(WorkerTest, UploadedRolloutsCarryTheirFinishTime) {
   }
 }
 
+// ExperimentConfig.exploration_hold_steps: the exploratory policy's draws are held for that
+// many steps in the roll-outs a worker sends; without it every step draws anew.
 TEST(WorkerTest, HeldExplorationKeepsEachDrawForTheConfiguredSteps) {
   auto run = [](uint32_t hold) {
-    FakeLearnerRig rig(30.0);
-    SimWorkerOptions wo;
-    wo.workers = 1;
-    wo.max_rollouts = 6;
-    wo.pace = SimWorkerOptions::Pace::kFree;
-    Canceller cancel;
     v1::ExperimentConfig config = PendulumConfig();
     config.set_exploration_hold_steps(hold);
-    absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-        SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), config, wo, &cancel);
-    EXPECT_TRUE(pool.ok()) << pool.status();
-    EXPECT_TRUE((*pool)->Join(absl::Seconds(60)));
-    EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
-    EXPECT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
-    return rig.stub->StoredRollouts();
+    return StoredRolloutsOfOneWorker(config, 6);
   };
   // Per roll-out: steps whose draw differs from the previous step's, and steps in all.
   auto changes = [](const std::vector<v1::Rollout>& rollouts) {
