@@ -9,6 +9,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
+#include "client/runtime/held_draw_policy.h"
 
 namespace reps {
 namespace {
@@ -91,6 +92,10 @@ absl::Status ControlLoopOptions::Validate() const {
   if (frames_per_step < 1) {
     return absl::InvalidArgumentError(
         absl::StrCat("ControlLoopOptions.frames_per_step is ", frames_per_step, "; need >= 1"));
+  }
+  if (exploration_hold_steps < 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "ControlLoopOptions.exploration_hold_steps is ", exploration_hold_steps, "; need >= 1"));
   }
   if (steps_per_rollout < 1) {
     return absl::InvalidArgumentError(absl::StrCat("ControlLoopOptions.steps_per_rollout is ",
@@ -291,6 +296,15 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
     }
   }
   policy_ = std::move(cur.policy);
+  if (cur.exploratory && options_.exploration_hold_steps > 1) {
+    // Held exploration: one HeldDrawPolicy per roll-out, seeded from the loop's stream.
+    absl::StatusOr<std::unique_ptr<HeldDrawPolicy>> held =
+        HeldDrawPolicy::Create(policy_, options_.exploration_hold_steps, rng_.NextU64());
+    if (!held.ok()) {
+      return EmergencyStop(absl::StrCat("held exploration: ", held.status().message()));
+    }
+    policy_ = std::shared_ptr<const Policy>(*std::move(held));
+  }
   policy_version_ = cur.version;
   policy_fingerprint_ = cur.fingerprint;
   preprocessor_.Reset();

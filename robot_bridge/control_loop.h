@@ -66,6 +66,7 @@ class PolicySource {
     std::shared_ptr<const Policy> policy;  // null: none yet
     int64_t version = 0;
     uint64_t fingerprint = 0;  // of the policy's feature map (0: unknown, not checked)
+    bool exploratory = false;  // the experiment's initial exploratory policy
   };
   // The newest policy held. Never blocks: implementations refresh in the background.
   virtual Current GetPolicy() = 0;
@@ -150,6 +151,10 @@ struct ControlLoopOptions {
   // binary uses the worker id and the start time) so ids never repeat across restarts.
   std::string rollout_id_prefix = "robot-bridge";
   uint64_t seed = 1;  // the policy's exploration noise
+  // ExperimentConfig.exploration_hold_steps: while the policy is the exploratory one, each draw
+  // is kept for this many control steps (client/runtime/held_draw_policy.h), as reps-sim's
+  // workers do; 1 draws anew every step. Learned policies always draw every step.
+  int exploration_hold_steps = 1;
   // The reward of Sec. 3.8 (sim/robot_pendulum.h): exp(-(1.5 theta)^2) - 2 (theta - 0.25)
   // [theta > 0.25] - 0.0005 u^2, theta measured at the step, u the torque increment.
   std::function<double(double theta, double u)> reward = RobotReward;

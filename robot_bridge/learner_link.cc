@@ -18,6 +18,7 @@ PolicySource::Current CachedPolicySource::GetPolicy() {
   c.policy = std::shared_ptr<const Policy>(p, &p->policy);
   c.version = p->version;
   c.fingerprint = p->fingerprint;
+  c.exploratory = p->exploratory;
   return c;
 }
 

@@ -378,9 +378,10 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   return s;
 }
 
-// The experiment as the server has it, checked against this bridge. Unavailable if the server
-// does not answer (the bridge then starts holding); other errors are final.
-absl::Status CheckExperiment(LearnerClient& client, const Settings& s) {
+// The experiment as the server has it, checked against this bridge, and what the loop takes
+// from it (exploration_hold_steps). Unavailable if the server does not answer (the bridge then
+// starts holding, exploring with a new draw every step); other errors are final.
+absl::Status CheckExperiment(LearnerClient& client, Settings& s) {
   CallOptions once;
   once.max_attempts = 1;
   once.timeout = absl::Seconds(5);
@@ -414,11 +415,7 @@ absl::Status CheckExperiment(LearnerClient& client, const Settings& s) {
         "--experiment=", s.experiment, " has fixed_rollout_steps ", c.fixed_rollout_steps(),
         " but --steps_per_rollout=", s.loop.steps_per_rollout));
   }
-  if (c.exploration_hold_steps() > 1) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--experiment=", s.experiment, " has exploration_hold_steps ", c.exploration_hold_steps(),
-        "; the bridge explores with a new draw every step (0 or 1)"));
-  }
+  s.loop.exploration_hold_steps = std::max<int>(1, static_cast<int>(c.exploration_hold_steps()));
   return absl::OkStatus();
 }
 
@@ -686,7 +683,7 @@ int Run() {
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s, "
-              "safety %s (%s), control every %d frames, %d steps per roll-out, pace %s, seed %llu; "
+              "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
               s.lockstep ? " (lockstep)" : "",
@@ -697,7 +694,13 @@ int Run() {
                   : "joints state",
               absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
               s.loop.frames_per_step,
-              s.loop.steps_per_rollout, s.pace_learner ? "learner" : "free",
+              s.loop.steps_per_rollout,
+              s.loop.exploration_hold_steps > 1
+                  ? absl::StrFormat(" (exploratory draws held %d steps)",
+                                    s.loop.exploration_hold_steps)
+                        .c_str()
+                  : "",
+              s.pace_learner ? "learner" : "free",
               static_cast<unsigned long long>(s.seed), s.loop.rollout_id_prefix.c_str(),
               s.buffer_dir.c_str(), static_cast<long long>(left_over),
               experiment_ok.ok() ? ""

@@ -418,12 +418,13 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
       absl::Seconds(30));
   EXPECT_EQ(bounds.exit_code, 2) << bounds.out << bounds.err;
   EXPECT_THAT(bounds.err, HasSubstr("outside --max_increment=1"));
+  // exploration_hold_steps fits since 2026-12-24: the bridge holds the exploratory draws.
   CommandResult hold = RunCommand(
-      Bridge(server.address(), {"--experiment=robot-held", "--lockstep", buffer}), dir.path(),
-      absl::Seconds(30));
-  EXPECT_EQ(hold.exit_code, 2) << hold.out << hold.err;
-  EXPECT_THAT(hold.err, HasSubstr("has exploration_hold_steps 5; the bridge explores with a new "
-                                  "draw every step"));
+      Bridge(server.address(), {"--experiment=robot-held", "--lockstep", "--max_rollouts=2",
+                                "--pace=free", "--safety=servo", buffer}),
+      dir.path(), absl::Seconds(60));
+  EXPECT_EQ(hold.exit_code, 0) << hold.out << hold.err;
+  EXPECT_THAT(hold.out, HasSubstr("(exploratory draws held 5 steps)"));
   CommandResult missing = RunCommand(
       Bridge(server.address(), {"--experiment=nope", "--lockstep", buffer}), dir.path(),
       absl::Seconds(30));

@@ -145,6 +145,36 @@ TEST(ControlLoopOptionsTest, ParseStartAnglesReadsListsAndNamesTheBadEntry) {
   }
 }
 
+// ExperimentConfig.exploration_hold_steps through the bridge: while the policy is the
+// exploratory one, each draw is kept for that many steps (raw draws piecewise constant, a new
+// one at steps 0, 4, 8, ...); a learned policy, or a hold of 1, draws anew every step.
+TEST(ControlLoopTest, ExploratoryDrawsAreHeldForTheConfiguredSteps) {
+  // Steps whose raw draw differs from the previous step's, in one 50-step roll-out.
+  auto changes = [](bool exploratory, int hold) {
+    Rig rig(ObservationKind::kJoints);
+    rig.policy.exploratory = exploratory;
+    rig.options.exploration_hold_steps = hold;
+    rig.Build();
+    EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+    EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+    const Rollout r = rig.OnlyBufferedRollout();
+    EXPECT_EQ(r.steps(), 50);
+    std::vector<int> at;
+    for (int t = 1; t < r.steps(); ++t) {
+      if (r.raw_actions(t, 0) != r.raw_actions(t - 1, 0)) at.push_back(t);
+    }
+    return at;
+  };
+  std::vector<int> every_fourth;
+  for (int t = 4; t < 50; t += 4) every_fourth.push_back(t);
+  EXPECT_EQ(changes(true, 4), every_fourth);
+  EXPECT_EQ(changes(false, 4).size(), 49u);  // a learned policy: no hold
+  EXPECT_EQ(changes(true, 1).size(), 49u);
+  ControlLoopOptions o;
+  o.exploration_hold_steps = 0;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("exploration_hold_steps is 0; need >= 1"));
+}
+
 TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   const int64_t before_ms = absl::ToUnixMillis(absl::Now());
   Rig rig(ObservationKind::kVision);

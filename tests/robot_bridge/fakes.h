@@ -140,8 +140,9 @@ class FakePolicySource : public PolicySource {
   std::shared_ptr<const Policy> policy;
   int64_t version = 0;
   uint64_t fingerprint = 0;
+  bool exploratory = false;
   absl::Time last_contact = absl::InfinitePast();
-  Current GetPolicy() override { return {policy, version, fingerprint}; }
+  Current GetPolicy() override { return {policy, version, fingerprint, exploratory}; }
   absl::Time LastContact() override { return last_contact; }
 };
 
