@@ -500,6 +500,7 @@ class MeanPolicySource : public PolicySource {
   Current GetPolicy() override {
     Current c = inner_->GetPolicy();
     if (c.policy != nullptr) c.policy = std::make_shared<MeanPolicy>(std::move(c.policy));
+    c.exploratory = false;  // the mean is evaluated as it is, never with held draws
     return c;
   }
   absl::Time LastContact() override { return inner_->LastContact(); }
@@ -683,7 +684,8 @@ int Run() {
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s, "
-              "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, seed %llu; "
+              "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, "
+              "seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
               s.lockstep ? " (lockstep)" : "",
