@@ -24,8 +24,9 @@ static_assert(__BYTE_ORDER__ == __ORDER_LITTLE_ENDIAN__,
 
 constexpr char kMagic[8] = {'R', 'E', 'P', 'S', 'R', 'O', 'L', '1'};
 // 1: no measurements; 2 appends the measurement section after `clipped`; 3 the raw actions
-// after that; 4 (written now) the policy's feature-map fingerprint at the end. All are read, so
-// files buffered by an older bridge are still sent after an upgrade (fingerprint 0: unchecked).
+// after that; 4 the policy's feature-map fingerprint at the end; 5 (written now) the finish time
+// after it. All are read, so files buffered by an older bridge are still sent after an upgrade
+// (fingerprint 0: unchecked; finish time 0: unknown).
 constexpr uint32_t kFormatVersion = 5;
 constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absurd headers
 constexpr char kSuffix[] = ".rollout";

@@ -538,8 +538,8 @@ int RolloutsList(LearnerClient& client) {
             ? absl::FormatTime("%Y-%m-%d %H:%M:%E3S", absl::FromUnixMillis(ro.finished_unix_ms()),
                                absl::UTCTimeZone())
             : "-";
-    std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %-23s  %s\n", static_cast<long long>(r->seqs(i)),
-                id_width, ro.id().c_str(), worker_width, ro.worker_id().c_str(),
+    std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %-23s  %s\n",
+                static_cast<long long>(r->seqs(i)), id_width, ro.id().c_str(), worker_width, ro.worker_id().c_str(),
                 absl::StrCat("v", ro.policy_version()).c_str(), ro.rewards_size(), total,
                 finished.c_str(),
                 ro.measurement_names().empty()
