@@ -304,6 +304,11 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
       return EmergencyStop(absl::StrCat("held exploration: ", held.status().message()));
     }
     policy_ = std::shared_ptr<const Policy>(*std::move(held));
+    if (!logged_held_exploration_) {
+      Log(absl::StrCat("exploratory policy v", cur.version, ": each draw held ",
+                       options_.exploration_hold_steps, " control steps"));
+      logged_held_exploration_ = true;
+    }
   }
   policy_version_ = cur.version;
   policy_fingerprint_ = cur.fingerprint;

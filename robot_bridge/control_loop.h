@@ -250,6 +250,7 @@ class ControlLoop {
   enum class State { kIdle, kRunning, kStopped };
   State state_ = State::kIdle;
   std::string stop_reason_;
+  bool logged_held_exploration_ = false;  // the first held roll-out says so, once
   double tau_prev_ = 0.0;
   int64_t last_sequence_ = 0;     // newest frame sequence seen
   int64_t next_control_seq_ = 0;  // the control frame the schedule expects next

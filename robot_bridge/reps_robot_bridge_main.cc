@@ -415,6 +415,7 @@ absl::Status CheckExperiment(LearnerClient& client, Settings& s) {
         "--experiment=", s.experiment, " has fixed_rollout_steps ", c.fixed_rollout_steps(),
         " but --steps_per_rollout=", s.loop.steps_per_rollout));
   }
+  // The server refuses a hold above the experiment's max_rollout_steps, so this fits an int.
   s.loop.exploration_hold_steps = std::max<int>(1, static_cast<int>(c.exploration_hold_steps()));
   return absl::OkStatus();
 }

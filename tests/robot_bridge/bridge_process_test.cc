@@ -425,6 +425,9 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
       dir.path(), absl::Seconds(60));
   EXPECT_EQ(hold.exit_code, 0) << hold.out << hold.err;
   EXPECT_THAT(hold.out, HasSubstr("(exploratory draws held 5 steps)"));
+  // ... and the loop itself got it (it logs the first held roll-out).
+  EXPECT_THAT(hold.out, HasSubstr("[robot-bridge] exploratory policy v1: each draw held 5 control "
+                                  "steps"));
   CommandResult missing = RunCommand(
       Bridge(server.address(), {"--experiment=nope", "--lockstep", buffer}), dir.path(),
       absl::Seconds(30));

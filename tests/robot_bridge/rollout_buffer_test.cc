@@ -36,7 +36,7 @@ Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
   r.worker_id = "robot-1";
   r.policy_version = 7;
   r.feature_map_fingerprint = 0x0123456789abcdefULL;
-  r.finished_unix_ms = 1797000000123;  // 2026-12-09
+  r.finished_unix_ms = 1797000000123;  // 2026-12-11 14:40:00.123 UTC
   r.ended_by_reset = steps % 2 == 0;
   r.observations.resize(steps + 1, obs_dim);
   for (int i = 0; i <= steps; ++i) {

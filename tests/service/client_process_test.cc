@@ -390,11 +390,14 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_THAT(r.out, HasSubstr("finished (UTC)"));
   EXPECT_THAT(r.out, HasSubstr("2026-12-11 14:40:00.124"));
   EXPECT_THAT(r.out, HasSubstr("2026-12-11 14:40:00.123"));
+  int r3_lines = 0;
   for (absl::string_view line : absl::StrSplit(r.out, '\n')) {
     if (absl::StrContains(line, " r3 ")) {
+      ++r3_lines;
       EXPECT_THAT(line, HasSubstr(" -  ")) << line;
     }
   }
+  EXPECT_EQ(r3_lines, 1) << r.out;
   EXPECT_THAT(r.out, Not(HasSubstr("r2 ")));
   const std::string phase = dir.File("phase.png");
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=2",
