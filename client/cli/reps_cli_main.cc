@@ -114,10 +114,10 @@ std::string Json(const google::protobuf::Message& m) {
   return out;
 }
 
-std::string FormatTime(int64_t unix_ms) {
+// A Unix time in ms as UTC in `format` (absl::FormatTime's), "-" when unknown (<= 0).
+std::string FormatTime(int64_t unix_ms, const char* format = "%Y-%m-%d %H:%M:%S UTC") {
   if (unix_ms <= 0) return "-";
-  return absl::FormatTime("%Y-%m-%d %H:%M:%S UTC", absl::FromUnixMillis(unix_ms),
-                          absl::UTCTimeZone());
+  return absl::FormatTime(format, absl::FromUnixMillis(unix_ms), absl::UTCTimeZone());
 }
 
 std::string Vector(const std::vector<double>& v, const char* fmt = "%.6g") {
@@ -533,15 +533,11 @@ int RolloutsList(LearnerClient& client) {
     double total = 0.0;
     for (double x : ro.rewards()) total += x;
     // The worker's finish time (a robot's buffered roll-outs arrive later); "-" if not sent.
-    const std::string finished =
-        ro.finished_unix_ms() > 0
-            ? absl::FormatTime("%Y-%m-%d %H:%M:%E3S", absl::FromUnixMillis(ro.finished_unix_ms()),
-                               absl::UTCTimeZone())
-            : "-";
     std::printf("%7lld  %-*s %-*s %7s %6d %11.3f  %-23s  %s\n",
-                static_cast<long long>(r->seqs(i)), id_width, ro.id().c_str(), worker_width, ro.worker_id().c_str(),
-                absl::StrCat("v", ro.policy_version()).c_str(), ro.rewards_size(), total,
-                finished.c_str(),
+                static_cast<long long>(r->seqs(i)), id_width, ro.id().c_str(), worker_width,
+                ro.worker_id().c_str(), absl::StrCat("v", ro.policy_version()).c_str(),
+                ro.rewards_size(), total,
+                FormatTime(ro.finished_unix_ms(), "%Y-%m-%d %H:%M:%E3S").c_str(),
                 ro.measurement_names().empty()
                     ? "-"
                     : absl::StrJoin(ro.measurement_names(), ",").c_str());
