@@ -210,18 +210,20 @@ absl::Status RegisterRobotEnvironment() {
                                  : ParseStartAngles(starts, '/');
         absl::StatusOr<SafetyFeedbackOptions> preset = FeedbackPreset(feedback);
         absl::StatusOr<ObservationKind> kind = ParseObservationKind(parts[0]);
-        // JITTER: the camera's frame jitter bound in ms (the transition noise), default 3.
+        // Part i as a finite number into *v, which keeps its default when the part is absent
+        // or empty; false if it is not a finite number.
+        auto number_part = [&parts](size_t i, double* v) {
+          return parts.size() <= i || parts[i].empty() ||
+                 (absl::SimpleAtod(parts[i], v) && std::isfinite(*v));
+        };
         RobotEnvironmentOptions o;
+        // JITTER: the camera's frame jitter bound in ms (the transition noise), default 3.
         double jitter_ms = absl::ToDoubleMilliseconds(o.camera.jitter);
-        const bool jitter_ok = parts.size() < 4 || parts[3].empty() ||
-                               (absl::SimpleAtod(parts[3], &jitter_ms) &&
-                                std::isfinite(jitter_ms) && jitter_ms >= 0);
+        const bool jitter_ok = number_part(3, &jitter_ms) && jitter_ms >= 0;
         // SCALE: the preprocessor's feature units per 8-bit intensity level (vision only),
         // reps-robot-bridge --intensity_scale; default 1/255.
         double scale = o.preprocessor.intensity_scale;
-        const bool scale_ok = parts.size() < 5 || parts[4].empty() ||
-                              (absl::SimpleAtod(parts[4], &scale) && std::isfinite(scale) &&
-                               scale > 0);
+        const bool scale_ok = number_part(4, &scale) && scale > 0;
         if (!preset.ok() || !kind.ok() || parts.size() > 5 || !angles.ok() || !jitter_ok ||
             !scale_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
