@@ -56,7 +56,16 @@ ABSL_FLAG(std::string, method, "rff",
           "nystrom-dual: as rff, but V's and the embedding's features are Nystrom features at "
           "--features (or --value_features / --embedding_features) window states / "
           "state-actions drawn at every update (Sec. 2.7's "
-          "sparsification; LearnerMethod::kNystromDual); the policy stays on random features.");
+          "sparsification; LearnerMethod::kNystromDual); the policy stays on random features | "
+          "rbf-grid: Sec. 3.2's feature-based REPS with fixed basis functions (Fig. 2a's "
+          "baseline): as nystrom-dual, but V's and the embedding's centres are a regular grid of "
+          "--grid_points per dim, fixed at the first update (angles: the circle; other state "
+          "dims: the first window's range; actions: their bounds; LearnerMethod::kRbfGrid).");
+ABSL_FLAG(int, grid_points, 10,
+          "--method=rbf-grid: grid points per dimension, in [2, 100]: V's basis has "
+          "grid_points^(state dims) centres, the embedding's grid_points^(state + action dims), "
+          "at most 20000 (the paper's pendulum grid: 10 x 10 x 10, Sec. 3.5). The policy keeps "
+          "--features (or --policy_features) random features.");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
           "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual (and "
@@ -459,6 +468,7 @@ int Run() {
     *count = own != 0 ? own : features;
   }
   o.learner.subsample_transitions = features;
+  o.learner.grid_points = absl::GetFlag(FLAGS_grid_points);
   o.learner.epsilon = absl::GetFlag(FLAGS_epsilon);
   if (!absl::GetFlag(FLAGS_search)) {
     o.learner.optimize_embedding = o.learner.optimize_value_bandwidths = o.learner.optimize_policy =
@@ -582,6 +592,10 @@ int Run() {
       method == "exact" ? std::string()
       : method == "subsample"
           ? absl::StrCat(" of ", lo.subsample_transitions, " transitions per update")
+      : method == "rbf-grid"
+          ? absl::StrCat(" ", lo.grid_points, "^", lo.state_dim, " (V) / ", lo.grid_points, "^",
+                         lo.state_dim + lo.action_dim(), " (embedding) grid centres, policy L=",
+                         lo.num_features_policy)
       : lo.num_features_value == lo.num_features_embedding &&
               lo.num_features_embedding == lo.num_features_policy
           ? absl::StrCat(" L=", lo.num_features_value)
@@ -591,7 +605,8 @@ int Run() {
   const bool halton_value = lo.value_feature_draw == FeatureDraw::kHaltonPaired;
   const bool halton_embedding = lo.embedding_feature_draw == FeatureDraw::kHaltonPaired;
   const std::string draw_text =
-      method == "exact" || method == "subsample" || !(halton_value || halton_embedding)
+      method == "exact" || method == "subsample" || method == "rbf-grid" ||
+              !(halton_value || halton_embedding)
           ? std::string()
       : absl::StrCat(" (Halton-paired frequencies: ",
                      halton_value && halton_embedding ? "V and embedding"

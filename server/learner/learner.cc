@@ -18,6 +18,7 @@
 #include "client/runtime/rng.h"
 #include "client/runtime/status_macros.h"
 #include "server/learner/kernels.h"
+#include "server/learner/nystrom.h"
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
 #include "server/learner/search.h"
@@ -89,6 +90,8 @@ const char* LearnerMethodName(LearnerMethod m) {
       return "subsample";
     case LearnerMethod::kNystromDual:
       return "nystrom-dual";
+    case LearnerMethod::kRbfGrid:
+      return "rbf-grid";
   }
   return "?";
 }
@@ -222,11 +225,28 @@ absl::Status LearnerOptions::Validate() const {
         ": method = subsample builds exact kernels on that many; lower it or raise the cap (0: no "
         "cap)"));
   }
-  if (method == LearnerMethod::kNystromDual &&
+  if ((method == LearnerMethod::kNystromDual || method == LearnerMethod::kRbfGrid) &&
       (value_feature_draw != FeatureDraw::kIid || embedding_feature_draw != FeatureDraw::kIid)) {
-    return absl::InvalidArgumentError(
-        "method = nystrom-dual has no random frequencies for V and the embedding "
-        "(value_feature_draw / embedding_feature_draw must stay iid)");
+    return absl::InvalidArgumentError(absl::StrCat(
+        "method = ", LearnerMethodName(method),
+        " has no random frequencies for V and the embedding "
+        "(value_feature_draw / embedding_feature_draw must stay iid)"));
+  }
+  if (method == LearnerMethod::kRbfGrid) {
+    if (!(grid_points >= 2 && grid_points <= 100)) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("grid_points must be in [2, 100], got ", grid_points));
+    }
+    // The embedding's grid is the larger: grid_points^(state + action dims) centres.
+    const int dims = state_dim + action_dim();
+    const double centres = std::pow(static_cast<double>(grid_points), dims);
+    if (centres > kMaxGridCentres) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "method = rbf-grid with grid_points = %d over %d state and %d action dims needs %.3g "
+          "centres for the embedding's grid, more than %d: a fixed grid is for low-dimensional "
+          "states (the paper's pendulum: 10 x 10 x 10); lower grid_points or use another method",
+          grid_points, state_dim, action_dim(), centres, kMaxGridCentres));
+    }
   }
   if (value_cv_by_transition && value_cv == ValueCvCriterion::kMonteCarloReturn) {
     return absl::InvalidArgumentError(
@@ -412,6 +432,29 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
         RandomSubset(static_cast<int>(data.all_states.rows()), o.num_features_value, rng));
     ps.embedding_inducing = TransitionData::Rows(
         data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
+  }
+  if (o.method == LearnerMethod::kRbfGrid) {
+    if (value_grid_.size() == 0) {
+      // Fixed at the first update: the circle for angles, this window's range for other state
+      // dims, the bounds for actions.
+      std::vector<double> low(o.state_dim), high(o.state_dim);
+      for (int d = 0; d < o.state_dim; ++d) {
+        low[d] = data.all_states.col(d).minCoeff();
+        high[d] = data.all_states.col(d).maxCoeff();
+      }
+      ASSIGN_OR_RETURN(value_grid_,
+                       RegularGrid(low, high, o.periodic, o.grid_points, o.kMaxGridCentres));
+      std::vector<bool> periodic = o.periodic;
+      for (int a = 0; a < o.action_dim(); ++a) {
+        low.push_back(o.action_bounds.low[a]);
+        high.push_back(o.action_bounds.high[a]);
+        periodic.push_back(false);
+      }
+      ASSIGN_OR_RETURN(embedding_grid_,
+                       RegularGrid(low, high, periodic, o.grid_points, o.kMaxGridCentres));
+    }
+    ps.value_inducing = value_grid_;
+    ps.embedding_inducing = embedding_grid_;
   }
   auto make_path = [&o](const PathSettings& s) {
     return UsesKernelPath(o.method) ? MakeKernelPath(s) : MakeFeaturePath(s);

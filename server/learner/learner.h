@@ -46,14 +46,21 @@ enum class LearnerMethod {
   // searches and the dual run on them as on kFeatures; the policy is kFeatures' (random
   // features, so workers run it).
   kNystromDual,
+  // Sec. 3.2's feature-based REPS with fixed basis functions (Peters et al. 2010), the baseline
+  // of Fig. 2a: kNystromDual's path with the inducing inputs on a regular grid of grid_points
+  // per dimension instead of at window points, and fixed for the learner's life: V's centres
+  // over the state space, psi(s, a)'s over the state-action space. A periodic dim's grid covers
+  // the circle, an action's its bounds, another state dim the range of the first window's
+  // states (as the search ranges' scales, state_scale_). Offline only, as kNystromDual.
+  kRbfGrid,
 };
 // Every LearnerMethod, in declaration order: the one list Validate and the --method parsers
 // check against.
 inline constexpr LearnerMethod kAllLearnerMethods[] = {
     LearnerMethod::kFeatures, LearnerMethod::kExact, LearnerMethod::kFeaturesExactDual,
-    LearnerMethod::kSubsample, LearnerMethod::kNystromDual};
-// "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual" (reps-experiment's --method
-// values).
+    LearnerMethod::kSubsample, LearnerMethod::kNystromDual, LearnerMethod::kRbfGrid};
+// "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual", "rbf-grid" (reps-experiment's
+// --method values).
 const char* LearnerMethodName(LearnerMethod m);
 // The method of that name; InvalidArgument naming `name` and the valid names otherwise.
 absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name);
@@ -179,6 +186,11 @@ struct LearnerOptions {
   // kSubsample: the transitions each update keeps, in [2, 100000] (every one when the window
   // has no more). kSubsample's max_exact_transitions check counts these, not the window.
   int subsample_transitions = 500;
+  // kRbfGrid: centres per dimension, in [2, 100]; V's grid has grid_points^state_dim centres,
+  // psi(s, a)'s grid_points^(state_dim + action_dim), each at most kMaxGridCentres. The paper's
+  // pendulum grid is 10 x 10 x 10 (Sec. 3.5). num_features_value / _embedding do not apply.
+  int grid_points = 10;
+  static constexpr int kMaxGridCentres = 20000;
   // L of each map (kFeatures, kFeaturesExactDual, kNystromDual: V's and psi's inducing inputs).
   int num_features_value = 500;      // V
   int num_features_embedding = 500;  // psi(s, a)
@@ -382,6 +394,10 @@ class Learner {
 
   const LearnerOptions& options() const { return options_; }
   int updates() const { return updates_; }
+  // kRbfGrid: the fixed centres of V's basis (states) and of psi(s, a) (state-actions), set by
+  // the first update; empty before it and for the other methods.
+  const Eigen::MatrixXd& value_grid() const { return value_grid_; }
+  const Eigen::MatrixXd& embedding_grid() const { return embedding_grid_; }
 
  private:
   explicit Learner(LearnerOptions options) : options_(std::move(options)) {}
@@ -394,6 +410,7 @@ class Learner {
   // Data scales of the first window (search ranges, see LearnerOptions::search_range).
   std::vector<double> state_scale_, action_scale_;
   double action_power_ = 0.0;
+  Eigen::MatrixXd value_grid_, embedding_grid_;  // kRbfGrid's centres (value_grid())
 };
 
 }  // namespace reps

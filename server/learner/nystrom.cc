@@ -46,4 +46,53 @@ Eigen::MatrixXd NystromMap::FeaturesBatch(const Eigen::Ref<const Eigen::MatrixXd
   return kzx.transpose();
 }
 
+absl::StatusOr<Eigen::MatrixXd> RegularGrid(const std::vector<double>& low,
+                                            const std::vector<double>& high,
+                                            const std::vector<bool>& periodic, int points,
+                                            int max_centres) {
+  const std::size_t dims = periodic.size();
+  if (low.size() != dims || high.size() != dims) {
+    return absl::InvalidArgumentError(absl::StrCat("grid: ", low.size(), " lower and ",
+                                                   high.size(), " upper ends for ", dims, " dims"));
+  }
+  if (points < 2) return absl::InvalidArgumentError(absl::StrCat("grid: points is ", points));
+  // The values of each dim, and the number of combinations (checked before it can overflow).
+  std::vector<std::vector<double>> values(dims);
+  double count = 1;
+  for (std::size_t d = 0; d < dims; ++d) {
+    if (periodic[d]) {
+      for (int k = 0; k < points; ++k) values[d].push_back(-M_PI + 2.0 * M_PI * k / points);
+    } else {
+      if (!(std::isfinite(low[d]) && std::isfinite(high[d]) && low[d] <= high[d])) {
+        return absl::InvalidArgumentError(
+            absl::StrCat("grid: the range of dim ", d, " is [", low[d], ", ", high[d], "]"));
+      }
+      if (low[d] == high[d]) {
+        values[d].push_back(low[d]);
+      } else {
+        for (int k = 0; k < points; ++k) {
+          values[d].push_back(low[d] + (high[d] - low[d]) * k / (points - 1));
+        }
+      }
+    }
+    count *= static_cast<double>(values[d].size());
+  }
+  if (count > max_centres) {
+    return absl::InvalidArgumentError(absl::StrCat("grid: ", count, " centres (", points,
+                                                   " per dim over ", dims,
+                                                   " dims), more than ", max_centres));
+  }
+  const int n = static_cast<int>(count);
+  Eigen::MatrixXd grid(n, static_cast<Eigen::Index>(dims));
+  for (int i = 0; i < n; ++i) {
+    int rest = i;  // mixed-radix digits of i, the last dim's the least significant
+    for (std::size_t d = dims; d-- > 0;) {
+      const int size = static_cast<int>(values[d].size());
+      grid(i, static_cast<Eigen::Index>(d)) = values[d][rest % size];
+      rest /= size;
+    }
+  }
+  return grid;
+}
+
 }  // namespace reps

@@ -8,6 +8,7 @@
 #define REPS_SERVER_LEARNER_NYSTROM_H_
 
 #include <memory>
+#include <vector>
 
 #include "Eigen/Cholesky"
 #include "Eigen/Core"
@@ -37,6 +38,18 @@ class NystromMap {
   Eigen::MatrixXd inducing_;
   std::shared_ptr<const Eigen::LLT<Eigen::MatrixXd>> llt_;
 };
+
+// Inducing inputs on a regular grid (Sec. 3.2's fixed basis functions, LearnerMethod::kRbfGrid),
+// in the kernel's input layout: per dim `points` values, a periodic dim's (an angle) at
+// -pi + 2 pi k / points (the circle without a duplicate), another's evenly from low to high,
+// both included (one value where low == high: a constant dim needs no more); every combination,
+// the first dim varying slowest. low/high are ignored for periodic dims. InvalidArgument for
+// points < 2, sizes that differ, a non-finite or inverted range, or more than max_centres
+// combinations (naming the count).
+absl::StatusOr<Eigen::MatrixXd> RegularGrid(const std::vector<double>& low,
+                                            const std::vector<double>& high,
+                                            const std::vector<bool>& periodic, int points,
+                                            int max_centres);
 
 }  // namespace reps
 

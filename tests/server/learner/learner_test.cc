@@ -1,5 +1,6 @@
 #include "server/learner/learner.h"
 
+#include <algorithm>
 #include <cmath>
 #include <cstring>
 #include <iterator>
@@ -280,15 +281,15 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   bad.method = static_cast<LearnerMethod>(7);
   EXPECT_THAT(Message(bad.Validate()),
               HasSubstr("method 7 is unknown (0: rff, 1: exact, 2: rff-exact-dual, "
-                        "3: subsample, 4: nystrom-dual)"));
+                        "3: subsample, 4: nystrom-dual, 5: rbf-grid)"));
 }
 
 // One list of methods: the enumerators in declaration order without gaps (so a new one
-// inserted before kNystromDual and left out of the list fails here), each accepted by Validate
+// inserted before kRbfGrid and left out of the list fails here), each accepted by Validate
 // and its name parsing back to it; other names are refused with the valid ones.
 TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
   const int n = static_cast<int>(std::size(kAllLearnerMethods));
-  EXPECT_EQ(n, static_cast<int>(LearnerMethod::kNystromDual) + 1);
+  EXPECT_EQ(n, static_cast<int>(LearnerMethod::kRbfGrid) + 1);
   for (int i = 0; i < n; ++i) {
     const LearnerMethod m = kAllLearnerMethods[i];
     EXPECT_EQ(static_cast<int>(m), i);
@@ -302,7 +303,7 @@ TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
   }
   EXPECT_THAT(Message(ParseLearnerMethod("kernel").status()),
               HasSubstr("method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, "
-                        "subsample, nystrom-dual"));
+                        "subsample, nystrom-dual, rbf-grid"));
   EXPECT_FALSE(ParseLearnerMethod("").ok());
   EXPECT_FALSE(ParseLearnerMethod("RFF").ok());
 }
@@ -551,6 +552,61 @@ TEST(LearnerTest, NystromDualSolvesOnNystromFeaturesAndShipsTheFeaturePolicy) {
   EXPECT_FALSE(BuildsExactKernels(LearnerMethod::kNystromDual));
   o.value_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("nystrom-dual has no random frequencies"));
+}
+
+TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {
+  // kRbfGrid: V's centres on a 5 x 5 grid over (angle, velocity), psi's on 5 x 5 x 5 over
+  // (angle, velocity, torque): the circle, the first window's velocity range, the action bounds.
+  const auto window = testing::PendulumRollouts(12, 5, 0.95, 60);
+  const auto later = testing::PendulumRollouts(12, 9, 0.95, 60, /*action_std=*/4.0);
+  LearnerOptions o = PendulumLikeOptions(40, /*search=*/true);
+  o.optimize_policy = false;
+  o.method = LearnerMethod::kRbfGrid;
+  o.grid_points = 5;
+  auto a = Learner::Create(o), b = Learner::Create(o);
+  o.method = LearnerMethod::kNystromDual;
+  auto nystrom = Learner::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok() && nystrom.ok()) << a.status();
+  EXPECT_EQ(a->value_grid().size(), 0);  // set by the first update
+  auto ra = a->Update(window), rb = b->Update(window), rn = nystrom->Update(window);
+  ASSERT_TRUE(ra.ok() && rb.ok() && rn.ok()) << ra.status();
+  ASSERT_TRUE(ra->diagnostics.dual.feasible) << ra->diagnostics.dual.message;
+  EXPECT_NEAR(ra->diagnostics.dual.kl, 0.5, 0.05);
+  EXPECT_LE(ra->diagnostics.dual_dimension, 25);  // V's basis: the 25 centres at most
+  EXPECT_EQ(ra->weights, rb->weights);
+  EXPECT_NE(ra->diagnostics.dual.eta, rn->diagnostics.dual.eta);
+  ASSERT_TRUE(ra->feature_policy.has_value());
+  EXPECT_EQ(ra->feature_policy->features().num_features(), 40);  // the policy keeps its L
+
+  const Eigen::MatrixXd grid = a->value_grid();
+  ASSERT_EQ(grid.rows(), 25);
+  ASSERT_EQ(a->embedding_grid().rows(), 125);
+  double lo = 1e300, hi = -1e300;
+  for (const Rollout& r : window) {
+    lo = std::min(lo, r.observations.col(1).minCoeff());
+    hi = std::max(hi, r.observations.col(1).maxCoeff());
+  }
+  EXPECT_DOUBLE_EQ(grid.col(1).minCoeff(), lo);
+  EXPECT_DOUBLE_EQ(grid.col(1).maxCoeff(), hi);
+  EXPECT_NEAR(grid.col(0).minCoeff(), -M_PI, 1e-12);
+  EXPECT_DOUBLE_EQ(a->embedding_grid().col(2).minCoeff(), -5.0);
+  EXPECT_DOUBLE_EQ(a->embedding_grid().col(2).maxCoeff(), 5.0);
+  // A later window with a wider range leaves the grid where it is.
+  ASSERT_TRUE(a->Update(later).ok());
+  EXPECT_EQ(a->value_grid(), grid);
+
+  o.method = LearnerMethod::kRbfGrid;
+  o.grid_points = 1;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("grid_points must be in [2, 100], got 1"));
+  o.grid_points = 10;
+  o.state_dim = 5;
+  o.periodic = std::vector<bool>(5, false);
+  EXPECT_THAT(Message(o.Validate()),
+              HasSubstr("grid_points = 10 over 5 state and 1 action dims needs 1e+06 centres"));
+  o = PendulumLikeOptions(40, true);
+  o.method = LearnerMethod::kRbfGrid;
+  o.embedding_feature_draw = FeatureDraw::kHaltonPaired;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("rbf-grid has no random frequencies"));
 }
 
 TEST(LearnerTest, CommonScaleSearchKeepsTheBandwidthRatiosAndMovesTheScale) {

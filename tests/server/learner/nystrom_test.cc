@@ -1,5 +1,6 @@
 #include "server/learner/nystrom.h"
 
+#include <cmath>
 #include <vector>
 
 #include "Eigen/LU"
@@ -74,6 +75,52 @@ TEST(NystromTest, RefusesWhatItCannotBuild) {
               HasSubstr("bandwidth of dim 0 is 0; need > 0"));
   // Duplicate inducing inputs are fine: the jitter keeps K_ZZ positive definite.
   EXPECT_TRUE(NystromMap::Create(kSpec, Eigen::MatrixXd::Ones(4, 2)).ok());
+}
+
+// The slow reference: three nested loops over hand-written values, the first dim slowest.
+TEST(RegularGridTest, ListsEveryCombinationOnceInOrder) {
+  const std::vector<double> angle = {-M_PI, -M_PI / 2, 0.0, M_PI / 2};  // the circle, 4 points
+  const std::vector<double> speed = {-3.0, -1.0, 1.0, 3.0};             // both ends included
+  const std::vector<double> torque = {2.0, 4.0, 6.0, 8.0};
+  auto grid = RegularGrid({123.0, -3.0, 2.0}, {456.0, 3.0, 8.0}, {true, false, false}, 4, 64);
+  ASSERT_TRUE(grid.ok()) << grid.status();
+  ASSERT_EQ(grid->rows(), 64);
+  ASSERT_EQ(grid->cols(), 3);
+  int row = 0;
+  for (double a : angle) {
+    for (double s : speed) {
+      for (double t : torque) {
+        EXPECT_NEAR((*grid)(row, 0), a, 1e-12) << row;
+        EXPECT_NEAR((*grid)(row, 1), s, 1e-12) << row;
+        EXPECT_NEAR((*grid)(row, 2), t, 1e-12) << row;
+        ++row;
+      }
+    }
+  }
+  // A constant dim has one value, so the grid has no duplicate centres.
+  auto flat = RegularGrid({0.0, 5.0}, {1.0, 5.0}, {false, false}, 3, 100);
+  ASSERT_TRUE(flat.ok()) << flat.status();
+  EXPECT_EQ(*flat, (Eigen::MatrixXd(3, 2) << 0.0, 5.0, 0.5, 5.0, 1.0, 5.0).finished());
+}
+
+TEST(RegularGridTest, RefusesWhatItCannotBuild) {
+  EXPECT_THAT(RegularGrid({0}, {1}, {false}, 1, 100).status().message(),
+              HasSubstr("points is 1"));
+  EXPECT_THAT(RegularGrid({0}, {1, 2}, {false}, 3, 100).status().message(),
+              HasSubstr("1 lower and 2 upper ends for 1 dims"));
+  EXPECT_THAT(RegularGrid({0, 2}, {1, 1}, {false, false}, 3, 100).status().message(),
+              HasSubstr("the range of dim 1 is [2, 1]"));
+  EXPECT_THAT(RegularGrid({0, NAN}, {1, 1}, {false, false}, 3, 100).status().message(),
+              HasSubstr("the range of dim 1 is [nan, 1]"));
+  EXPECT_THAT(RegularGrid(std::vector<double>(5, 0.0), std::vector<double>(5, 1.0),
+                          std::vector<bool>(5, false), 10, 20000)
+                  .status()
+                  .message(),
+              HasSubstr("100000 centres (10 per dim over 5 dims), more than 20000"));
+  // Too many to count in an int is refused, not wrapped round.
+  EXPECT_FALSE(RegularGrid(std::vector<double>(601, 0.0), std::vector<double>(601, 1.0),
+                           std::vector<bool>(601, false), 10, 20000)
+                   .ok());
 }
 
 TEST(FeatureStatsTest, AFeatureFunctionOfAMapGivesItsStatisticsBitForBit) {
