@@ -3,7 +3,8 @@
 # are CPU-heavy; never run two at once on a small machine). Writes per experiment a CSV, a
 # learning-curve PNG (mean +- 2 s.e. over trials), a log with every progress line, and for the
 # pendulum the Fig. 3 policy plot (for reaching and the puddle world their policy plots); plus
-# the Fig. 2b plot of eps in {0.05, 0.5, 5}. Prints how long each experiment took.
+# the Fig. 2b plot of eps in {0.05, 0.5, 5} and the Fig. 2a plot of the REPS baselines. Prints
+# how long each experiment took.
 #
 #   deploy/run-experiments.sh                       # everything: 10 trials x 20 iterations
 #   deploy/run-experiments.sh --trials 2 --iterations 3 --only pendulum-uniform   # smoke run
@@ -17,7 +18,8 @@
 #                      $REPS_BUILD_DIR); the target is (re)built there with -j2 first
 #   --extra "FLAGS"    extra flags passed to every reps-experiment run
 # Experiments, in order: pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5
-#   pendulum-samples (the sample-based model, a baseline of Fig. 2a) pendulum-exact (exact
+#   pendulum-samples (the sample-based model, a baseline of Fig. 2a) pendulum-grid (REPS with
+#   a fixed 10 x 10 (x 10) RBF grid, Fig. 2a's other REPS baseline) pendulum-exact (exact
 #   kernels, no random features; about 20 min) reaching reaching-samples (the sample-based
 #   model of Sec. 3.4 / Fig. 1) puddle
 #   puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
@@ -37,13 +39,13 @@ while [[ $# -gt 0 ]]; do
     --only) only="$2"; shift 2 ;;
     --build) build="$2"; shift 2 ;;
     --extra) extra="$2"; shift 2 ;;
-    -h|--help) sed -n '2,23p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,25p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-experiments.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
 all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 pendulum-samples"
-all="$all pendulum-exact reaching reaching-samples puddle puddle-paper"
+all="$all pendulum-grid pendulum-exact reaching reaching-samples puddle puddle-paper"
 selected="${only//,/ }"
 selected="${selected:-$all}"
 for name in $selected; do
@@ -89,6 +91,8 @@ run pendulum-eps0.05 --env=pendulum --init=uniform --epsilon=0.05
 run pendulum-eps5 --env=pendulum --init=uniform --epsilon=5
 run pendulum-samples --env=pendulum --init=uniform --transition_model=samples \
   --plot_policy="$results/pendulum-samples-policy.png"
+run pendulum-grid --env=pendulum --init=uniform --method=rbf-grid --grid_points=10 \
+  --plot_policy="$results/pendulum-grid-policy.png"
 run pendulum-exact --env=pendulum --init=uniform --method=exact \
   --plot_policy="$results/pendulum-exact-policy.png"
 run reaching --env=reaching --plot_policy="$results/reaching-policy.png"
@@ -112,6 +116,18 @@ if [[ ${#csvs[@]} -ge 2 ]]; then
   (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
      --title="Pendulum (uniform starts): KL bounds, mean +- 2 s.e." \
      --plot="$results/pendulum-epsilon.png")
+fi
+# Fig. 2a: NP-REPS against the REPS baselines (and exact kernels), from whichever CSVs exist.
+csvs=() labels=()
+for pair in "pendulum-uniform:NP-REPS (rff 500)" "pendulum-samples:sample-based model" \
+            "pendulum-grid:fixed RBF grid 10x10(x10)" "pendulum-exact:exact kernels"; do
+  file="$results/${pair%%:*}.csv"
+  if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
+done
+if [[ ${#csvs[@]} -ge 2 ]]; then
+  (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
+     --title="Pendulum (uniform starts): Fig. 2a's baselines, mean +- 2 s.e." \
+     --plot="$results/pendulum-baselines.png")
 fi
 echo "results in $results"
 if [[ ${#failures[@]} -gt 0 ]]; then
