@@ -64,12 +64,13 @@ ABSL_FLAG(std::string, method, "rff",
 ABSL_FLAG(int, grid_points, 10,
           "--method=rbf-grid: grid points per dimension, in [2, 100]: V's basis has "
           "grid_points^(state dims) centres, the embedding's grid_points^(state + action dims), "
-          "at most 20000 (the paper's pendulum grid: 10 x 10 x 10, Sec. 3.5). The policy keeps "
+          "at most 4000 (the paper's pendulum grid: 10 x 10 x 10, Sec. 3.5). The policy keeps "
           "--features (or --policy_features) random features.");
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
           "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual (and "
-          "nystrom-dual: its inducing inputs for V and the embedding); with "
+          "nystrom-dual: its inducing inputs for V and the embedding; rbf-grid: the policy's "
+          "alone, V's and the embedding's centres being --grid_points'); with "
           "--method=subsample the number of transitions kept per update (the paper's 'number "
           "of features or inducing inputs', Sec. 3.7).");
 ABSL_FLAG(int, value_features, 0,

@@ -434,24 +434,33 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
         data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
   }
   if (o.method == LearnerMethod::kRbfGrid) {
-    if (value_grid_.size() == 0) {
+    if (value_grid_.size() == 0 || embedding_grid_.size() == 0) {
       // Fixed at the first update: the circle for angles, this window's range for other state
-      // dims, the bounds for actions.
+      // dims, the bounds for actions. Both or neither.
       std::vector<double> low(o.state_dim), high(o.state_dim);
       for (int d = 0; d < o.state_dim; ++d) {
         low[d] = data.all_states.col(d).minCoeff();
         high[d] = data.all_states.col(d).maxCoeff();
       }
-      ASSIGN_OR_RETURN(value_grid_,
-                       RegularGrid(low, high, o.periodic, o.grid_points, o.kMaxGridCentres));
+      absl::StatusOr<Eigen::MatrixXd> value_grid = RegularGrid(
+          low, high, o.periodic, o.grid_points, LearnerOptions::kMaxGridCentres);
       std::vector<bool> periodic = o.periodic;
       for (int a = 0; a < o.action_dim(); ++a) {
         low.push_back(o.action_bounds.low[a]);
         high.push_back(o.action_bounds.high[a]);
         periodic.push_back(false);
       }
-      ASSIGN_OR_RETURN(embedding_grid_,
-                       RegularGrid(low, high, periodic, o.grid_points, o.kMaxGridCentres));
+      absl::StatusOr<Eigen::MatrixXd> embedding_grid = RegularGrid(
+          low, high, periodic, o.grid_points, LearnerOptions::kMaxGridCentres);
+      for (const auto* grid : {&value_grid, &embedding_grid}) {
+        if (!grid->ok()) {
+          return absl::InvalidArgumentError(absl::StrCat(
+              "method = rbf-grid, the grid over the first window's states (",
+              grid == &value_grid ? "V's" : "the embedding's", "): ", grid->status().message()));
+        }
+      }
+      value_grid_ = *std::move(value_grid);
+      embedding_grid_ = *std::move(embedding_grid);
     }
     ps.value_inducing = value_grid_;
     ps.embedding_inducing = embedding_grid_;

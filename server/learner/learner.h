@@ -188,9 +188,12 @@ struct LearnerOptions {
   int subsample_transitions = 500;
   // kRbfGrid: centres per dimension, in [2, 100]; V's grid has grid_points^state_dim centres,
   // psi(s, a)'s grid_points^(state_dim + action_dim), each at most kMaxGridCentres. The paper's
-  // pendulum grid is 10 x 10 x 10 (Sec. 3.5). num_features_value / _embedding do not apply.
+  // pendulum grid is 10 x 10 x 10 (Sec. 3.5). num_features_value / _embedding do not apply
+  // (Validate still range-checks them). The cap is max_exact_transitions' default: a Nystrom map
+  // factorises its m x m K_ZZ at every search evaluation, O(m^3) (pendulum: 1000 centres 2.3 s
+  // per update, 3375 centres 40 s).
   int grid_points = 10;
-  static constexpr int kMaxGridCentres = 20000;
+  static constexpr int kMaxGridCentres = 4000;
   // L of each map (kFeatures, kFeaturesExactDual, kNystromDual: V's and psi's inducing inputs).
   int num_features_value = 500;      // V
   int num_features_embedding = 500;  // psi(s, a)
@@ -395,7 +398,8 @@ class Learner {
   const LearnerOptions& options() const { return options_; }
   int updates() const { return updates_; }
   // kRbfGrid: the fixed centres of V's basis (states) and of psi(s, a) (state-actions), set by
-  // the first update; empty before it and for the other methods.
+  // the first Update call that passes the window's checks (kept even if that update then
+  // fails, as the search ranges' scales are); empty before it and for the other methods.
   const Eigen::MatrixXd& value_grid() const { return value_grid_; }
   const Eigen::MatrixXd& embedding_grid() const { return embedding_grid_; }
 

@@ -65,7 +65,8 @@ absl::StatusOr<Eigen::MatrixXd> RegularGrid(const std::vector<double>& low,
     } else {
       if (!(std::isfinite(low[d]) && std::isfinite(high[d]) && low[d] <= high[d])) {
         return absl::InvalidArgumentError(
-            absl::StrCat("grid: the range of dim ", d, " is [", low[d], ", ", high[d], "]"));
+            absl::StrCat("grid: the range of dim ", d, " is [", low[d], ", ", high[d],
+                         "]; need finite low <= high"));
       }
       if (low[d] == high[d]) {
         values[d].push_back(low[d]);

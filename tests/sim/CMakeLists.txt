@@ -80,7 +80,17 @@ set_tests_properties(reps_experiment_rff_exact_dual_smoke PROPERTIES LABELS expe
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
   "rff-exact-dual L=40, .*trial 0 iter 1/1: .*kl 0[.][0-9]+.*exit=0")
 reps_experiment_refuses(reps_experiment_bad_method "--method=kernel"
-  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample, nystrom-dual")
+  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample, nystrom-dual, rbf-grid")
+# --method=rbf-grid: the grid named in the header and one update on it; a grid too large for
+# the state (reaching: 4 state and 2 action dims, 10^6 centres) is refused before any roll-out.
+add_test(NAME reps_experiment_rbf_grid_smoke
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \
+--features=40 --method=rbf-grid --grid_points=3 --eval_rollouts=5; echo \"exit=$?\"")
+set_tests_properties(reps_experiment_rbf_grid_smoke PROPERTIES LABELS experiment
+  TIMEOUT 120 PASS_REGULAR_EXPRESSION
+  "rbf-grid 3.2 .V. / 3.3 .embedding. grid centres, policy L=40.*trial 0 iter 1/1: .*kl 0[.][0-9]+.*exit=0")
+reps_experiment_refuses(reps_experiment_rbf_grid_too_large "--env=reaching --method=rbf-grid"
+  "grid_points = 10 over 4 state and 2 action dims needs 1e[+]06 centres for the embedding's grid, more than 4000")
 # --method=subsample: --features transitions per update (the header and the window say so).
 add_test(NAME reps_experiment_subsample_smoke
   COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \

@@ -573,7 +573,7 @@ TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {
   ASSERT_TRUE(ra->diagnostics.dual.feasible) << ra->diagnostics.dual.message;
   EXPECT_NEAR(ra->diagnostics.dual.kl, 0.5, 0.05);
   EXPECT_LE(ra->diagnostics.dual_dimension, 25);  // V's basis: the 25 centres at most
-  EXPECT_EQ(ra->weights, rb->weights);
+  EXPECT_EQ(ra->weights, rb->weights);  // the same options, the same update
   EXPECT_NE(ra->diagnostics.dual.eta, rn->diagnostics.dual.eta);
   ASSERT_TRUE(ra->feature_policy.has_value());
   EXPECT_EQ(ra->feature_policy->features().num_features(), 40);  // the policy keeps its L
@@ -591,9 +591,38 @@ TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {
   EXPECT_NEAR(grid.col(0).minCoeff(), -M_PI, 1e-12);
   EXPECT_DOUBLE_EQ(a->embedding_grid().col(2).minCoeff(), -5.0);
   EXPECT_DOUBLE_EQ(a->embedding_grid().col(2).maxCoeff(), 5.0);
-  // A later window with a wider range leaves the grid where it is.
+  // A later window with another velocity range leaves the grid where it is.
+  double later_lo = 1e300, later_hi = -1e300;
+  for (const Rollout& r : later) {
+    later_lo = std::min(later_lo, r.observations.col(1).minCoeff());
+    later_hi = std::max(later_hi, r.observations.col(1).maxCoeff());
+  }
+  ASSERT_TRUE(later_lo != lo && later_hi != hi);
   ASSERT_TRUE(a->Update(later).ok());
   EXPECT_EQ(a->value_grid(), grid);
+  EXPECT_EQ(a->embedding_grid().rows(), 125);
+
+  // The maps use the grid: with no searches nothing in V or the embedding depends on the seed,
+  // so another seed gives the same dual weights, update after update (random features would
+  // not: the contrast below).
+  LearnerOptions fixed = PendulumLikeOptions(40, /*search=*/false);
+  fixed.method = LearnerMethod::kRbfGrid;
+  fixed.grid_points = 4;
+  auto g1 = Learner::Create(fixed);
+  fixed.seed = 5;
+  auto g5 = Learner::Create(fixed);
+  fixed.method = LearnerMethod::kFeatures;
+  auto f5 = Learner::Create(fixed);
+  fixed.seed = 1;
+  auto f1 = Learner::Create(fixed);
+  ASSERT_TRUE(g1.ok() && g5.ok() && f1.ok() && f5.ok());
+  for (const auto* w : {&window, &later}) {
+    auto r1 = g1->Update(*w), r5 = g5->Update(*w), rf1 = f1->Update(*w), rf5 = f5->Update(*w);
+    ASSERT_TRUE(r1.ok() && r5.ok() && rf1.ok() && rf5.ok()) << r1.status();
+    EXPECT_EQ(r1->weights, r5->weights);
+    EXPECT_LE(r1->diagnostics.dual_dimension, 16);  // 4 x 4 centres
+    EXPECT_NE(rf1->weights, rf5->weights);
+  }
 
   o.method = LearnerMethod::kRbfGrid;
   o.grid_points = 1;
@@ -602,7 +631,8 @@ TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {
   o.state_dim = 5;
   o.periodic = std::vector<bool>(5, false);
   EXPECT_THAT(Message(o.Validate()),
-              HasSubstr("grid_points = 10 over 5 state and 1 action dims needs 1e+06 centres"));
+              HasSubstr("grid_points = 10 over 5 state and 1 action dims needs 1e+06 centres "
+                        "for the embedding's grid, more than 4000"));
   o = PendulumLikeOptions(40, true);
   o.method = LearnerMethod::kRbfGrid;
   o.embedding_feature_draw = FeatureDraw::kHaltonPaired;

@@ -117,6 +117,8 @@ TEST(RegularGridTest, RefusesWhatItCannotBuild) {
                   .status()
                   .message(),
               HasSubstr("100000 centres (10 per dim over 5 dims), more than 20000"));
+  EXPECT_THAT(RegularGrid({0, 2}, {1, 1}, {false, false}, 3, 100).status().message(),
+              HasSubstr("need finite low <= high"));
   // Too many to count in an int is refused, not wrapped round.
   EXPECT_FALSE(RegularGrid(std::vector<double>(601, 0.0), std::vector<double>(601, 1.0),
                            std::vector<bool>(601, false), 10, 20000)
