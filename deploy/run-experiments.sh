@@ -106,29 +106,28 @@ if [[ " $selected " == *" puddle-paper "* ]]; then
   common=("${saved[@]}")
 fi
 
-# Fig. 2b: the three KL bounds in one plot, from whichever of the CSVs exist.
-csvs=() labels=()
-for pair in "pendulum-eps0.05:eps 0.05" "pendulum-uniform:eps 0.5" "pendulum-eps5:eps 5"; do
-  file="$results/${pair%%:*}.csv"
-  if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
-done
-if [[ ${#csvs[@]} -ge 2 ]]; then
-  (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
-     --title="Pendulum (uniform starts): KL bounds, mean +- 2 s.e." \
-     --plot="$results/pendulum-epsilon.png")
-fi
-# Fig. 2a: NP-REPS against the REPS baselines (and exact kernels), from whichever CSVs exist.
-csvs=() labels=()
-for pair in "pendulum-uniform:NP-REPS (rff 500)" "pendulum-samples:sample-based model" \
-            "pendulum-grid:fixed RBF grid 10x10(x10)" "pendulum-exact:exact kernels"; do
-  file="$results/${pair%%:*}.csv"
-  if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
-done
-if [[ ${#csvs[@]} -ge 2 ]]; then
-  (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
-     --title="Pendulum (uniform starts): Fig. 2a's baselines, mean +- 2 s.e." \
-     --plot="$results/pendulum-baselines.png")
-fi
+# plot_together OUT TITLE NAME:LABEL...: one plot of the named experiments' curves, from
+# whichever of their CSVs exist (at least two).
+plot_together() {
+  local out="$1" title="$2"; shift 2
+  local csvs=() labels=() pair file
+  for pair in "$@"; do
+    file="$results/${pair%%:*}.csv"
+    if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
+  done
+  if [[ ${#csvs[@]} -ge 2 ]]; then
+    (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" --title="$title" \
+       --plot="$results/$out")
+  fi
+}
+# Fig. 2b: the three KL bounds.
+plot_together pendulum-epsilon.png "Pendulum (uniform starts): KL bounds, mean +- 2 s.e." \
+  "pendulum-eps0.05:eps 0.05" "pendulum-uniform:eps 0.5" "pendulum-eps5:eps 5"
+# Fig. 2a: NP-REPS against the REPS baselines (and exact kernels).
+plot_together pendulum-baselines.png \
+  "Pendulum (uniform starts): Fig. 2a's baselines, mean +- 2 s.e." \
+  "pendulum-uniform:NP-REPS (rff 500)" "pendulum-samples:sample-based model" \
+  "pendulum-grid:fixed RBF grid 10x10(x10)" "pendulum-exact:exact kernels"
 echo "results in $results"
 if [[ ${#failures[@]} -gt 0 ]]; then
   echo "failed: ${failures[*]}" >&2
