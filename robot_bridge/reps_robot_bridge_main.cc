@@ -97,6 +97,11 @@ ABSL_FLAG(double, intensity_scale, 1.0 / 255.0,
           "torque's 4.0 is in N m), so a camera that sees the rod smaller or larger than the "
           "paper's may need another scale; the iterations' dual dimension (reps-cli curve) "
           "shows how many principal components the dual keeps (the paper: 100-200).");
+ABSL_FLAG(double, sim_disturbance_std, 0.0,
+          "--robot=sim: the sd (N m) of an external torque on the simulated rod, redrawn every "
+          "100 ms of simulated time from --seed (process noise: vibration, cable drag); 0, the "
+          "default: none, so the frame timing is the only transition noise (Sec. 3.8). With it "
+          "a rod at rest near upright on its holding torque falls, as a real one would.");
 ABSL_FLAG(bool, lockstep, false,
           "Simulated robot and camera on a manual clock that jumps to each frame: faster than "
           "real time, same control loop (needs --robot=sim --camera=sim).");
@@ -190,6 +195,7 @@ struct Settings {
   std::string robot, robot_config, camera;
   double camera_fps = 30;
   double max_increment = 1;
+  double sim_disturbance_std = 0;
   bool lockstep = false;
   bool pace_learner = false;
   uint64_t seed = 1;
@@ -229,6 +235,15 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   }
   s.robot = absl::GetFlag(FLAGS_robot);
   s.robot_config = absl::GetFlag(FLAGS_robot_config);
+  s.sim_disturbance_std = absl::GetFlag(FLAGS_sim_disturbance_std);
+  if (!std::isfinite(s.sim_disturbance_std) || s.sim_disturbance_std < 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--sim_disturbance_std=", s.sim_disturbance_std, " is not valid; need finite >= 0"));
+  }
+  if (s.sim_disturbance_std > 0 && s.robot != "sim") {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--sim_disturbance_std is for the simulated robot; got --robot=", s.robot));
+  }
   s.camera = absl::GetFlag(FLAGS_camera);
   if (s.robot.empty()) return absl::InvalidArgumentError("--robot is empty; valid: sim");
   if (s.camera.empty()) {
@@ -544,8 +559,11 @@ int Run() {
   cam_options.fps = s.camera_fps;
   cam_options.seed = s.seed * 2 + 1;  // another stream than the policy's noise
   cam_options.render = s.loop.observation == ObservationKind::kVision || !s.show.empty();
+  SimulatedRobotOptions sim_options;
+  sim_options.disturbance_std = s.sim_disturbance_std;
+  sim_options.disturbance_seed = s.seed * 2 + 2;  // a third stream
   if (s.robot == "sim" && s.camera == "sim") {
-    absl::StatusOr<SimulatedRig> r = MakeSimulatedRig({}, cam_options, s.lockstep);
+    absl::StatusOr<SimulatedRig> r = MakeSimulatedRig(sim_options, cam_options, s.lockstep);
     if (!r.ok()) return Fail(r.status(), 2);
     rig = *std::move(r);
     clock = rig.clock;
@@ -553,7 +571,8 @@ int Run() {
     camera = rig.camera.get();
   } else {
     if (s.robot == "sim") {
-      absl::StatusOr<std::unique_ptr<SimulatedRobot>> r = SimulatedRobot::Create({}, clock);
+      absl::StatusOr<std::unique_ptr<SimulatedRobot>> r =
+          SimulatedRobot::Create(sim_options, clock);
       if (!r.ok()) return Fail(r.status(), 2);
       sim_robot = *std::move(r);
       robot = sim_robot.get();
@@ -684,11 +703,15 @@ int Run() {
   monitor.Start();
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
-  std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s, camera %s%s, %s, "
+  std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s%s, camera %s%s, %s, "
               "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, "
               "seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
-              s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(), s.camera.c_str(),
+              s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(),
+              s.sim_disturbance_std > 0
+                  ? absl::StrFormat(" (disturbance sd %g N m)", s.sim_disturbance_std).c_str()
+                  : "",
+              s.camera.c_str(),
               s.lockstep ? " (lockstep)" : "",
               s.loop.observation == ObservationKind::kVision
                   ? absl::StrFormat("vision state (intensity scale %.6g per level)",

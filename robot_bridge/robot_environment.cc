@@ -139,6 +139,8 @@ Eigen::VectorXd RobotEnvironment::Observe(int frames) {
 Eigen::VectorXd RobotEnvironment::Reset(Rng& rng) {
   const uint64_t index = rng.UniformInt(options_.start_angles.size());
   const uint64_t camera_seed = rng.NextU64();
+  // Drawn only with a disturbance, so that runs without one draw as before.
+  if (options_.robot.disturbance_std > 0) rig_.robot->ReseedDisturbance(rng.NextU64());
   started_ = true;
   rig_.robot->ClearFaults();  // the operator re-arms a robot that faulted in the last roll-out
   absl::StatusOr<double> holding = rig_.robot->MoveToStart(
@@ -224,23 +226,30 @@ absl::Status RegisterRobotEnvironment() {
         // reps-robot-bridge --intensity_scale; default 1/255.
         double scale = o.preprocessor.intensity_scale;
         const bool scale_ok = number_part(4, &scale) && scale > 0;
-        if (!preset.ok() || !kind.ok() || parts.size() > 5 || !angles.ok() || !jitter_ok ||
-            !scale_ok) {
+        // DISTURBANCE: the sd of the simulated robot's external torque (N m, redrawn every
+        // 100 ms; SimulatedRobotOptions::disturbance_std), default 0.
+        double disturbance = o.robot.disturbance_std;
+        const bool disturbance_ok = number_part(5, &disturbance) && disturbance >= 0;
+        if (!preset.ok() || !kind.ok() || parts.size() > 6 || !angles.ok() || !jitter_ok ||
+            !scale_ok || !disturbance_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
-              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE]]]] with OBSERVATION vision | "
+              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]] with OBSERVATION vision | "
               "joints, "
               "FEEDBACK paper | sim-tuned | sim-envelope | servo (default servo), STARTS hanging "
               "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "
               "-3.7 to 0.5 rad) | angles in radians separated by '/' (e.g. -0.3/0/0.3), and "
               "JITTER the camera's frame jitter bound in ms (default 3), SCALE the vision "
               "features' units per 8-bit intensity level (> 0, default 1/255; "
-              "reps-robot-bridge --intensity_scale)"));
+              "reps-robot-bridge --intensity_scale), DISTURBANCE the simulated robot's external "
+              "torque sd in N m, redrawn every 100 ms (>= 0, default 0; reps-robot-bridge "
+              "--sim_disturbance_std)"));
         }
         o.feedback = *preset;
         o.start_angles = *angles;  // range-checked by Create's Validate
         o.camera.jitter = absl::Milliseconds(jitter_ms);  // range-checked likewise
         o.preprocessor.intensity_scale = scale;
+        o.robot.disturbance_std = disturbance;
         return MakeRobotEnvironment(parts[0], o);
       }));
   return *registered;

@@ -125,14 +125,15 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeRobotEnvironment(
 
 // Registers "robot" with sim/environments.h's MakeEnvironment (for reps-experiment), once per
 // process (later calls are no-ops). Its init is
-// "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE]]]]":
+// "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]]":
 // observation vision (the default) | joints, feedback a FeedbackPreset name (servo: App. C in
 // the simulated drive's servo loop, SimulatedRobot::SetServoFeedback), default "servo" (App.
 // C's constants where they hold: the drive safe and the swing-up robust to the frame timing;
 // robot_bridge/README.md; "sim-envelope" until 2026-12-24), the start angles (hanging | spread
 // | a '/'-separated list), the camera's frame jitter bound in ms (default 3: the transition
-// noise) and the vision features' units per 8-bit intensity level (default 1/255;
-// reps-robot-bridge --intensity_scale). Empty parts keep their defaults.
+// noise), the vision features' units per 8-bit intensity level (default 1/255;
+// reps-robot-bridge --intensity_scale) and the sd of the simulated robot's external torque in
+// N m (SimulatedRobotOptions::disturbance_std, default 0). Empty parts keep their defaults.
 absl::Status RegisterRobotEnvironment();
 
 }  // namespace reps

@@ -23,6 +23,17 @@ absl::Status SimulatedRobotOptions::Validate() const {
                                                    absl::FormatDuration(reset_duration),
                                                    "; it must be finite and >= 0"));
   }
+  if (!(std::isfinite(disturbance_std) && disturbance_std >= 0)) {
+    return absl::InvalidArgumentError(absl::StrCat("SimulatedRobotOptions.disturbance_std is ",
+                                                   disturbance_std,
+                                                   " N m; it must be finite and >= 0"));
+  }
+  if (disturbance_period <= absl::ZeroDuration() ||
+      disturbance_period == absl::InfiniteDuration()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "SimulatedRobotOptions.disturbance_period is ", absl::FormatDuration(disturbance_period),
+        "; it must be finite and > 0"));
+  }
   return absl::OkStatus();
 }
 
@@ -38,7 +49,10 @@ absl::StatusOr<std::unique_ptr<SimulatedRobot>> SimulatedRobot::Create(
 
 SimulatedRobot::SimulatedRobot(const SimulatedRobotOptions& options, Clock* clock,
                                RobotPendulum pendulum)
-    : options_(options), clock_(clock), pendulum_(std::move(pendulum)) {
+    : options_(options),
+      clock_(clock),
+      pendulum_(std::move(pendulum)),
+      disturbance_rng_(options.disturbance_seed) {
   const absl::Time now = clock_->Now();
   sim_time_ = now;
   ramp_start_ = now;
@@ -63,6 +77,24 @@ absl::Status SimulatedRobot::CheckArmed() const {
   return absl::OkStatus();
 }
 
+absl::Time SimulatedRobot::DisturbanceLocked() {
+  if (options_.disturbance_std <= 0) return absl::InfiniteFuture();
+  if (sim_time_ >= next_disturbance_) {
+    // Finite by construction (Validate), so SetDisturbanceTorque cannot fail.
+    pendulum_.SetDisturbanceTorque(disturbance_rng_.Normal(0.0, options_.disturbance_std))
+        .IgnoreError();
+    next_disturbance_ = sim_time_ + options_.disturbance_period;
+  }
+  return next_disturbance_;
+}
+
+void SimulatedRobot::ReseedDisturbance(uint64_t seed) {
+  absl::MutexLock lock(&mu_);
+  if (options_.disturbance_std <= 0) return;
+  disturbance_rng_ = Rng(seed);
+  next_disturbance_ = absl::InfinitePast();
+}
+
 absl::Status SimulatedRobot::AdvanceLocked(absl::Time t) {
   if (t <= sim_time_) return absl::OkStatus();
   if (estopped_ || positioning_ || pendulum_.fault() != RobotPendulum::Fault::kNone) {
@@ -71,7 +103,7 @@ absl::Status SimulatedRobot::AdvanceLocked(absl::Time t) {
   }
   if (servo_.has_value()) return AdvanceServoLocked(t);
   while (sim_time_ < t) {
-    absl::Time end = std::min(t, sim_time_ + kMaxSegment);
+    absl::Time end = std::min({t, sim_time_ + kMaxSegment, DisturbanceLocked()});
     if (sim_time_ < ramp_end_ && ramp_end_ < end) end = ramp_end_;  // ramp, then hold
     const double from = CommandAt(sim_time_);
     const double to = CommandAt(end);
@@ -98,7 +130,7 @@ absl::Status SimulatedRobot::AdvanceServoLocked(absl::Time t) {
               .applied;
       next_tick_ = sim_time_ + servo_period_;
     }
-    const absl::Time end = std::min(t, next_tick_);
+    const absl::Time end = std::min({t, next_tick_, DisturbanceLocked()});
     const double theta = pendulum_.theta(), theta_dot = pendulum_.theta_dot();
     if (absl::Status s = pendulum_.Advance(servo_torque_, absl::ToDoubleSeconds(end - sim_time_));
         !s.ok()) {

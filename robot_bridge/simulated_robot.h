@@ -45,8 +45,18 @@ struct SimulatedRobotOptions {
   RobotPendulumOptions pendulum;  // physics and camera rendering (sim/robot_pendulum.h)
   // How long the simulated position controller takes to bring the rod to a start angle.
   absl::Duration reset_duration = absl::Seconds(2);
+  // Process noise: an external torque on the rod, N(0, disturbance_std^2) N m, drawn anew every
+  // disturbance_period of simulated time and held in between (RobotPendulum::
+  // SetDisturbanceTorque), while the joint moves; the draws come from disturbance_seed
+  // (ReseedDisturbance). 0: none, the default, so that the frame timing is the only transition
+  // noise as in Sec. 3.8. A real rod is never free of it: with it a rod at rest near upright on
+  // its holding torque falls (the tests).
+  double disturbance_std = 0.0;
+  absl::Duration disturbance_period = absl::Milliseconds(100);
+  uint64_t disturbance_seed = 1;
 
-  // pendulum valid; reset_duration finite and >= 0.
+  // pendulum valid; reset_duration finite and >= 0; disturbance_std finite and >= 0;
+  // disturbance_period finite and > 0.
   absl::Status Validate() const;
 };
 
@@ -96,6 +106,10 @@ class SimulatedRobot : public RobotInterface {
   // The operator re-arms the robot: clears a latched fault and an emergency stop.
   void ClearFaults() ABSL_LOCKS_EXCLUDED(mu_);
   int64_t fault_count() const ABSL_LOCKS_EXCLUDED(mu_);
+  // Restarts the disturbance's draws from `seed` at the next integration (the offline
+  // environment does this at every reset, from its roll-out's generator). A no-op without a
+  // disturbance.
+  void ReseedDisturbance(uint64_t seed) ABSL_LOCKS_EXCLUDED(mu_);
   // "joint_limit at theta = ..., theta_dot = ..." of the latest fault; empty if none ever.
   std::string last_fault() const ABSL_LOCKS_EXCLUDED(mu_);
 
@@ -115,6 +129,9 @@ class SimulatedRobot : public RobotInterface {
   // Forgets the servo feedback's bounds and starts a new tick at the next integration.
   void ResetServoLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   double CommandAt(absl::Time t) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+  // With a disturbance: draws a new one if it is due at sim_time_, and returns the end of the
+  // current draw's hold; InfiniteFuture() without one.
+  absl::Time DisturbanceLocked() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   // Aborted if a fault or an emergency stop is latched.
   absl::Status CheckArmed() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
@@ -138,6 +155,9 @@ class SimulatedRobot : public RobotInterface {
   absl::Duration servo_period_ ABSL_GUARDED_BY(mu_);
   absl::Time next_tick_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   double servo_torque_ ABSL_GUARDED_BY(mu_) = 0.0;
+  // options.disturbance_std > 0: the draws, and when the next one is due.
+  Rng disturbance_rng_ ABSL_GUARDED_BY(mu_);
+  absl::Time next_disturbance_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
   int64_t fault_count_ ABSL_GUARDED_BY(mu_) = 0;
   std::string last_fault_ ABSL_GUARDED_BY(mu_);
 };

@@ -36,11 +36,14 @@ ABSL_FLAG(std::string, init, "",
           "down (hanging at rest). reaching: stretched (the only start), optionally "
           "stretched:DT for a control period of DT seconds (default 0.1). robot: the "
           "observation, feedback and start angles, "
-          "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE]]]], empty parts their defaults "
+          "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]], empty parts their "
+          "defaults "
           "(vision:servo:hanging:3 and SCALE 1/255 ~ 0.0039216; STARTS hanging | spread | "
           "angles in radians separated by '/', e.g. joints::-0.3/0/0.3; JITTER the camera's "
           "frame jitter bound in ms, e.g. joints:::0 for no transition noise; SCALE the vision "
-          "features' units per 8-bit intensity level, e.g. vision::::0.196078 for 50/255). "
+          "features' units per 8-bit intensity level, e.g. vision::::0.196078 for 50/255; "
+          "DISTURBANCE the sd of an external torque on the simulated rod in N m, redrawn every "
+          "100 ms, e.g. joints:::::0.1 (default 0: the frame timing is the only noise)). "
           "Empty: the environment's default.");
 ABSL_FLAG(std::string, eval_init, "",
           "The evaluation roll-outs' initial-state distribution, in --init's terms (same "

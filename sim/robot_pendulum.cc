@@ -113,6 +113,15 @@ absl::Status RobotPendulum::SetTorqueLimit(double torque_limit) {
   return absl::OkStatus();
 }
 
+absl::Status RobotPendulum::SetDisturbanceTorque(double torque) {
+  if (!std::isfinite(torque)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("robot pendulum disturbance torque must be finite, got ", torque));
+  }
+  disturbance_torque_ = torque;
+  return absl::OkStatus();
+}
+
 double RobotPendulum::Saturate(double torque) const {
   return std::clamp(torque, -options_.torque_limit, options_.torque_limit);
 }
@@ -121,7 +130,8 @@ double RobotPendulum::Acceleration(double theta, double theta_dot, double torque
   const double friction =
       options_.viscous_friction * theta_dot +
       options_.coulomb_friction * std::tanh(theta_dot / options_.coulomb_smoothing_velocity);
-  return (gravity_torque() * std::sin(theta) + torque - friction) / inertia();
+  return (gravity_torque() * std::sin(theta) + torque + disturbance_torque_ - friction) /
+         inertia();
 }
 
 absl::Status RobotPendulum::SetState(double theta, double theta_dot) {

@@ -103,6 +103,12 @@ class RobotPendulum {
   absl::Status Reset(double theta);
   void ClearFault() { fault_ = Fault::kNone; }
 
+  // An external torque on the rod (N m; a disturbance: vibration, cable drag, the holding
+  // controller's ripple), added to the drive's saturated torque in every later Advance until
+  // changed. Not saturated, not in applied_torque(). InvalidArgument unless finite.
+  absl::Status SetDisturbanceTorque(double torque);
+  double disturbance_torque() const { return disturbance_torque_; }
+
   // Changes the drive's saturation (a drive whose servo loop may use more than the commanded
   // torque's limit: robot_bridge/ SimulatedRobot::SetServoFeedback). InvalidArgument unless
   // finite and > 0.
@@ -130,6 +136,7 @@ class RobotPendulum {
   double theta_dot_ = 0.0;
   double time_ = 0.0;
   double applied_torque_ = 0.0;
+  double disturbance_torque_ = 0.0;
   Fault fault_ = Fault::kNone;
 };
 

@@ -330,10 +330,12 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
       Bridge("127.0.0.1:1", {"--robot=sim", "--camera=sim", "--lockstep", "--max_seconds=2",
                              "--progress_seconds=0.5", "--safety=sim-envelope",
                              "--max_abs_torque=2", "--intensity_scale=0.2",
+                             "--sim_disturbance_std=0.05",
                              absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
       dir.path(), absl::Seconds(60));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_THAT(r.out, HasSubstr("vision state (intensity scale 0.2 per level)"));
+  EXPECT_THAT(r.out, HasSubstr("robot sim (disturbance sd 0.05 N m), camera sim"));
   // --max_abs_torque also rebuilds the envelope: it brakes with 80 % of the new limit.
   EXPECT_THAT(r.out, HasSubstr("safety sim-envelope (motor limit 2 N m, set-points -3.7 / 3.85 "
                                "rad/s, braking envelope (1.6 N m, cap 3.9 rad/s))"));
@@ -380,6 +382,9 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--eval_action=noisy"}, "--eval_action='noisy' is not valid; valid: mean, sample"},
       {{"--intensity_scale=0"}, "--intensity_scale=0 is not valid; need finite > 0"},
       {{"--intensity_scale=-0.5"}, "--intensity_scale=-0.5 is not valid; need finite > 0"},
+      {{"--sim_disturbance_std=-0.1"}, "--sim_disturbance_std=-0.1 is not valid; need finite >= 0"},
+      {{"--robot=kuka", "--camera=0", "--sim_disturbance_std=0.1"},
+       "--sim_disturbance_std is for the simulated robot; got --robot=kuka"},
   };
   for (const BadFlagCase& c : cases) {
     std::vector<std::string> argv = {REPS_BRIDGE_PATH, "--server=127.0.0.1:1",

@@ -175,6 +175,30 @@ TEST(RobotEnvironmentTest, DeterministicPerSeedWithJitteredStepDurations) {
   EXPECT_GT(*hi - *lo, 3.0);
 }
 
+// With process noise each reset draws the disturbance's seed from the roll-out's generator:
+// the same generator seed gives the same roll-outs, in a fresh environment too, another seed
+// other ones, and they differ from the noise-free ones. (Without a disturbance nothing more is
+// drawn: the committed noise-free results do not move, which the learning tests' numbers see.)
+TEST(RobotEnvironmentTest, ADisturbanceIsDrawnPerResetFromTheRolloutGenerator) {
+  RobotEnvironmentOptions o;
+  o.robot.disturbance_std = 0.2;
+  std::unique_ptr<RobotEnvironment> a = MakeEnv(ObservationKind::kJoints, o);
+  std::unique_ptr<RobotEnvironment> b = MakeEnv(ObservationKind::kJoints, o);
+  std::unique_ptr<RobotEnvironment> calm = MakeEnv(ObservationKind::kJoints);
+  std::shared_ptr<const Policy> policy = Exploratory(3, 0.01);
+  Rng r1(21), r2(22), r3(21), r4(21);
+  absl::StatusOr<std::vector<Rollout>> first = RunRollouts(*a, *policy, r1, 2);
+  absl::StatusOr<std::vector<Rollout>> other = RunRollouts(*a, *policy, r2, 2);
+  absl::StatusOr<std::vector<Rollout>> again = RunRollouts(*b, *policy, r3, 2);
+  absl::StatusOr<std::vector<Rollout>> still = RunRollouts(*calm, *policy, r4, 2);
+  ASSERT_TRUE(first.ok() && other.ok() && again.ok() && still.ok());
+  for (int i = 0; i < 2; ++i) {
+    EXPECT_EQ((*first)[i].observations, (*again)[i].observations);
+    EXPECT_NE((*first)[i].observations, (*other)[i].observations);
+    EXPECT_NE((*first)[i].observations, (*still)[i].observations);
+  }
+}
+
 // The joint-angle task is the same task: with the same seed, vision and joints runs of the same
 // (state-independent) actions move the joint identically; only the observation differs.
 TEST(RobotEnvironmentTest, VisionAndJointModesDriveTheSameJoint) {
@@ -444,6 +468,13 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   EXPECT_EQ(scaled_robot->options().preprocessor.intensity_scale, 0.196);
   EXPECT_EQ(scaled_robot->options().camera.jitter, absl::Milliseconds(3));
   EXPECT_EQ(robot->options().preprocessor.intensity_scale, 1.0 / 255.0);
+  // DISTURBANCE: the simulated robot's external torque sd in N m (default 0).
+  o.init = "joints:::::0.1";
+  absl::StatusOr<std::unique_ptr<Environment>> shaken = MakeEnvironment("robot", o);
+  ASSERT_TRUE(shaken.ok()) << shaken.status();
+  EXPECT_EQ(dynamic_cast<const RobotEnvironment*>(shaken->get())->options().robot.disturbance_std,
+            0.1);
+  EXPECT_EQ(robot->options().robot.disturbance_std, 0.0);
   o.init = ":::3:";  // every part empty or default: vision, servo, hanging, 3 ms, 1/255
   absl::StatusOr<std::unique_ptr<Environment>> defaults = MakeEnvironment("robot", o);
   ASSERT_TRUE(defaults.ok()) << defaults.status();
@@ -467,7 +498,7 @@ TEST(RobotEnvironmentRegistryTest, RegistersRobotForMakeEnvironmentWithObservati
   for (const char* bad : {"pixels", "joints:gentle", "joints:sim-envelope:sideways",
                           "joints:paper:spread:x", "joints::0/x", "joints::0//1",
                           "joints:::-1", "joints:::1:0", "vision::::-0.2", "vision::::x",
-                          "joints:::1:2:3"}) {
+                          "joints:::1:2:3:4", "joints:::::-0.1", "joints:::::x"}) {
     o.init = bad;
     EXPECT_THAT(MakeEnvironment("robot", o).status().message(),
                 HasSubstr(absl::StrCat("init '", bad, "' is not valid for environment 'robot'")));

@@ -4,6 +4,7 @@
 #include <limits>
 
 #include "absl/strings/str_cat.h"
+#include "client/runtime/rng.h"
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -58,6 +59,90 @@ TEST(SimulatedRobotTest, CommandRampsFromTheCurrentCommandOverTheStepThenHolds) 
   EXPECT_EQ(robot->Peek().theta, theta);
   EXPECT_EQ(robot->Peek().commanded_torque, 0.3);
   EXPECT_THAT(robot->CommandTorque(NAN, absl::ZeroDuration()).message(), HasSubstr("torque is nan"));
+}
+
+// Process noise against RobotPendulum driven by hand with the same draws: N(0, sd^2) from the
+// seed, one per disturbance_period, held in between. The robot is first integrated in pieces
+// aligned with the periods, then in 70 ms pieces that straddle them.
+TEST(SimulatedRobotTest, DisturbanceIsASeededTorqueHeldForEachPeriod) {
+  SimulatedRobotOptions o;
+  o.disturbance_std = 0.3;
+  o.disturbance_seed = 7;
+  ManualClock clock;
+  std::unique_ptr<SimulatedRobot> robot = MakeRobot(&clock, o);
+  absl::StatusOr<RobotPendulum> ref = RobotPendulum::Create();
+  ASSERT_TRUE(ref.ok());
+  ASSERT_TRUE(robot->SetState(-2.8, 0.0, 0.5).ok());
+  ASSERT_TRUE(ref->SetState(-2.8, 0.0).ok());
+  Rng draws(7);
+  for (int period = 0; period < 6; ++period) {
+    ASSERT_TRUE(ref->SetDisturbanceTorque(draws.Normal(0.0, 0.3)).ok());
+    ASSERT_TRUE(ref->Advance(0.5, 0.1).ok());
+    clock.AdvanceBy(absl::Milliseconds(40));
+    ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+    clock.AdvanceBy(absl::Milliseconds(60));
+    ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+    EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-9) << period;
+    EXPECT_NEAR(robot->Peek().theta_dot, ref->theta_dot(), 1e-9) << period;
+  }
+  for (int period = 0; period < 6; ++period) {
+    ASSERT_TRUE(ref->SetDisturbanceTorque(draws.Normal(0.0, 0.3)).ok());
+    ASSERT_TRUE(ref->Advance(0.5, 0.1).ok());
+  }
+  for (int ms : {70, 70, 70, 70, 70, 70, 70, 70, 40}) {
+    clock.AdvanceBy(absl::Milliseconds(ms));
+    ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+  }
+  EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-9);
+  EXPECT_NEAR(robot->Peek().theta_dot, ref->theta_dot(), 1e-9);
+  // Without the disturbance the same commands give another path.
+  std::unique_ptr<SimulatedRobot> calm = MakeRobot(&clock);
+  ASSERT_TRUE(calm->SetState(-2.8, 0.0, 0.5).ok());
+  clock.AdvanceBy(absl::Milliseconds(1200));
+  ASSERT_TRUE(calm->AdvanceTo(clock.Now()).ok());
+  EXPECT_GT(std::abs(calm->Peek().theta - ref->theta()), 1e-4);
+  // Reseeding restarts the draws.
+  robot->ReseedDisturbance(7);
+  ASSERT_TRUE(robot->SetState(-2.8, 0.0, 0.5).ok());
+  ASSERT_TRUE(ref->SetState(-2.8, 0.0).ok());
+  draws = Rng(7);
+  ASSERT_TRUE(ref->SetDisturbanceTorque(draws.Normal(0.0, 0.3)).ok());
+  ASSERT_TRUE(ref->Advance(0.5, 0.1).ok());
+  clock.AdvanceBy(absl::Milliseconds(100));
+  ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+  EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-9);
+
+  o.disturbance_std = -1;
+  EXPECT_THAT(o.Validate().message(), HasSubstr("disturbance_std is -1 N m"));
+  o.disturbance_std = 0.1;
+  o.disturbance_period = absl::ZeroDuration();
+  EXPECT_THAT(o.Validate().message(), HasSubstr("disturbance_period is 0"));
+  EXPECT_THAT(ref->SetDisturbanceTorque(NAN).message(), HasSubstr("must be finite, got nan"));
+}
+
+// Near upright on its holding torque the rod stays put without process noise (Sec. 3.8's start:
+// velocity and acceleration zero). A disturbance mostly below the gear's Coulomb friction
+// (0.1 N m) barely moves it; one above it topples the rod, as it would a real one.
+TEST(SimulatedRobotTest, AHeldRodNearUprightFallsOnlyWithADisturbanceAboveTheFriction) {
+  for (double sd : {0.0, 0.02, 0.2}) {
+    SimulatedRobotOptions o;
+    o.disturbance_std = sd;
+    ManualClock clock;
+    std::unique_ptr<SimulatedRobot> robot = MakeRobot(&clock, o);
+    absl::StatusOr<double> hold = robot->MoveToStart(0.2, clock.Now() + absl::Seconds(3));
+    ASSERT_TRUE(hold.ok()) << hold.status();
+    ASSERT_TRUE(robot->CommandTorque(*hold, absl::ZeroDuration()).ok());
+    clock.AdvanceBy(absl::Seconds(5));
+    ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+    const double moved = std::abs(robot->Peek().theta - 0.2);
+    if (sd == 0.0) {
+      EXPECT_LT(moved, 1e-6);
+    } else if (sd < 0.1) {
+      EXPECT_LT(moved, 0.02) << sd;
+    } else {
+      EXPECT_GT(moved, 0.3) << sd;
+    }
+  }
 }
 
 TEST(SimulatedRobotTest, MoveToStartTakesItsTimeAndLeavesTheRodAtRestUnderItsHoldingTorque) {
