@@ -100,8 +100,9 @@ ABSL_FLAG(double, intensity_scale, 1.0 / 255.0,
 ABSL_FLAG(double, sim_disturbance_std, 0.0,
           "--robot=sim: the sd (N m) of an external torque on the simulated rod, redrawn every "
           "100 ms of simulated time from --seed (process noise: vibration, cable drag); 0, the "
-          "default: none, so the frame timing is the only transition noise (Sec. 3.8). With it "
-          "a rod at rest near upright on its holding torque falls, as a real one would.");
+          "default: none, so the frame timing is the only transition noise (Sec. 3.8). With an "
+          "sd above the gear's friction (0.1 N m) a rod at rest near upright on its holding "
+          "torque falls, as a real one would.");
 ABSL_FLAG(bool, lockstep, false,
           "Simulated robot and camera on a manual clock that jumps to each frame: faster than "
           "real time, same control loop (needs --robot=sim --camera=sim).");
@@ -235,6 +236,8 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   }
   s.robot = absl::GetFlag(FLAGS_robot);
   s.robot_config = absl::GetFlag(FLAGS_robot_config);
+  s.camera = absl::GetFlag(FLAGS_camera);
+  if (s.robot.empty()) return absl::InvalidArgumentError("--robot is empty; valid: sim");
   s.sim_disturbance_std = absl::GetFlag(FLAGS_sim_disturbance_std);
   if (!std::isfinite(s.sim_disturbance_std) || s.sim_disturbance_std < 0) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -242,10 +245,9 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   }
   if (s.sim_disturbance_std > 0 && s.robot != "sim") {
     return absl::InvalidArgumentError(absl::StrCat(
-        "--sim_disturbance_std is for the simulated robot; got --robot=", s.robot));
+        "--sim_disturbance_std=", s.sim_disturbance_std,
+        " is for the simulated robot; got --robot=", s.robot));
   }
-  s.camera = absl::GetFlag(FLAGS_camera);
-  if (s.robot.empty()) return absl::InvalidArgumentError("--robot is empty; valid: sim");
   if (s.camera.empty()) {
     return absl::InvalidArgumentError("--camera is empty; valid: sim, a device index, a file, a URL");
   }
@@ -703,13 +705,18 @@ int Run() {
   monitor.Start();
   if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
 
+  // What the simulated robot was built with (not the flag): the start line says what runs.
+  const double sim_disturbance =
+      rig.robot != nullptr ? rig.robot->options().disturbance_std
+      : sim_robot != nullptr ? sim_robot->options().disturbance_std
+                             : 0.0;
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s%s, camera %s%s, %s, "
               "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, "
               "seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(),
-              s.sim_disturbance_std > 0
-                  ? absl::StrFormat(" (disturbance sd %g N m)", s.sim_disturbance_std).c_str()
+              sim_disturbance > 0
+                  ? absl::StrFormat(" (disturbance sd %g N m)", sim_disturbance).c_str()
                   : "",
               s.camera.c_str(),
               s.lockstep ? " (lockstep)" : "",

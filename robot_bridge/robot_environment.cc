@@ -140,13 +140,17 @@ Eigen::VectorXd RobotEnvironment::Reset(Rng& rng) {
   const uint64_t index = rng.UniformInt(options_.start_angles.size());
   const uint64_t camera_seed = rng.NextU64();
   // Drawn only with a disturbance, so that runs without one draw as before.
-  if (options_.robot.disturbance_std > 0) rig_.robot->ReseedDisturbance(rng.NextU64());
+  const bool disturbed = options_.robot.disturbance_std > 0;
+  const uint64_t disturbance_seed = disturbed ? rng.NextU64() : 0;
   started_ = true;
   rig_.robot->ClearFaults();  // the operator re-arms a robot that faulted in the last roll-out
   absl::StatusOr<double> holding = rig_.robot->MoveToStart(
       options_.start_angles[index],
       rig_.clock->Now() + options_.robot.reset_duration + absl::Seconds(1));
   Record(holding.status());
+  // After the move, so that the roll-out's first draw is its own (not spent on a lag of the
+  // last roll-out's clock).
+  if (disturbed) rig_.robot->ReseedDisturbance(disturbance_seed);
   tau_prev_ = holding.ok() ? *holding : 0.0;
   rig_.camera->Restart(camera_seed);
   feedback_.Reset();
@@ -234,7 +238,8 @@ absl::Status RegisterRobotEnvironment() {
             !scale_ok || !disturbance_ok) {
           return absl::InvalidArgumentError(absl::StrCat(
               "init '", init, "' is not valid for environment 'robot'; valid: "
-              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]] with OBSERVATION vision | "
+              "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]] with OBSERVATION "
+              "vision | "
               "joints, "
               "FEEDBACK paper | sim-tuned | sim-envelope | servo (default servo), STARTS hanging "
               "(the ten start angles -pi + {-0.45, ..., 0.45}, the default) | spread (ten from "

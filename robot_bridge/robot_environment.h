@@ -13,8 +13,9 @@
 // Action: the torque increment u in N m per control step, bounded by |u| <= max_increment.
 // Reward: RobotReward(theta, u) (Sec. 3.8) with theta measured when u is chosen. Roll-outs have
 // exactly 50 steps (Termination::kFixedLength); gamma = 0.98 is the learner's discount.
-// Randomness: Reset() takes exactly two values from the Rng, Step() none, so roll-outs with the
-// same seed see the same start angle, frame timing and sensor noise whatever the policy does.
+// Randomness: Reset() takes exactly two values from the Rng (three with robot.disturbance_std >
+// 0: the disturbance's seed), Step() none, so roll-outs with the same seed see the same start
+// angle, frame timing, sensor noise and disturbance whatever the policy does.
 // Feedback constants: the paper's by default; with them about half of all vigorous random
 // roll-outs on this simulated motor end in a drive fault (joint stop or velocity limit), with
 // SimTunedFeedbackOptions() none did in the property test (safety_feedback.h, README). A fault
@@ -46,7 +47,9 @@ struct RobotEnvironmentOptions {
   // App. C with the paper's constants; FeedbackPreset("servo") for learning runs (the registered
   // "robot" environment's default since 2026-12-24; "sim-envelope" before).
   SafetyFeedbackOptions feedback;
-  SimulatedRobotOptions robot;       // sim/robot_pendulum.h physics and rendering
+  // sim/robot_pendulum.h physics and rendering; robot.disturbance_seed is ignored (every Reset()
+  // draws one).
+  SimulatedRobotOptions robot;
   // Frame rate and jitter; the seed is ignored (every Reset() draws one); render is forced to
   // what the observation needs (off for kJoints).
   SimulatedCameraOptions camera;

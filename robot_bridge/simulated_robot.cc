@@ -28,11 +28,11 @@ absl::Status SimulatedRobotOptions::Validate() const {
                                                    disturbance_std,
                                                    " N m; it must be finite and >= 0"));
   }
-  if (disturbance_period <= absl::ZeroDuration() ||
+  if (disturbance_period < absl::Milliseconds(1) ||
       disturbance_period == absl::InfiniteDuration()) {
     return absl::InvalidArgumentError(absl::StrCat(
         "SimulatedRobotOptions.disturbance_period is ", absl::FormatDuration(disturbance_period),
-        "; it must be finite and > 0"));
+        "; it must be finite and >= 1ms (each period is an integration segment)"));
   }
   return absl::OkStatus();
 }
@@ -245,6 +245,7 @@ absl::StatusOr<double> SimulatedRobot::MoveToStart(double angle, absl::Time dead
   sim_time_ = std::max(sim_time_, now);
   if (absl::Status s = CheckArmed(); !s.ok()) return s;  // stopped during the move
   if (absl::Status s = pendulum_.Reset(angle); !s.ok()) return s;
+  next_disturbance_ = absl::InfinitePast();  // a fresh draw when the rod is let go
   const double holding = -pendulum_.gravity_torque() * std::sin(angle);
   // With the servo feedback only +-command_limit may be commanded: where the limited motor cannot
   // hold the rod, it starts to fall when the position controller lets go.

@@ -48,7 +48,7 @@ struct SimulatedRobotOptions {
   // Process noise: an external torque on the rod, N(0, disturbance_std^2) N m, drawn anew every
   // disturbance_period of simulated time and held in between (RobotPendulum::
   // SetDisturbanceTorque), while the joint moves; the draws come from disturbance_seed
-  // (ReseedDisturbance). 0: none, the default, so that the frame timing is the only transition
+  // (ReseedDisturbance); MoveToStart draws afresh when it lets the rod go. 0: none, the default, so that the frame timing is the only transition
   // noise as in Sec. 3.8. A real rod is never free of it: with it a rod at rest near upright on
   // its holding torque falls (the tests).
   double disturbance_std = 0.0;
@@ -56,7 +56,7 @@ struct SimulatedRobotOptions {
   uint64_t disturbance_seed = 1;
 
   // pendulum valid; reset_duration finite and >= 0; disturbance_std finite and >= 0;
-  // disturbance_period finite and > 0.
+  // disturbance_period finite and >= 1 ms.
   absl::Status Validate() const;
 };
 

@@ -43,7 +43,8 @@ ABSL_FLAG(std::string, init, "",
           "frame jitter bound in ms, e.g. joints:::0 for no transition noise; SCALE the vision "
           "features' units per 8-bit intensity level, e.g. vision::::0.196078 for 50/255; "
           "DISTURBANCE the sd of an external torque on the simulated rod in N m, redrawn every "
-          "100 ms, e.g. joints:::::0.1 (default 0: the frame timing is the only noise)). "
+          "100 ms, e.g. joints:::::0.1 (default 0: the frame timing is the only transition "
+          "noise)). "
           "Empty: the environment's default.");
 ABSL_FLAG(std::string, eval_init, "",
           "The evaluation roll-outs' initial-state distribution, in --init's terms (same "

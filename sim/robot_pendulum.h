@@ -12,9 +12,11 @@
 //
 // Physics, integrated with RK4 at sub-steps of at most max_substep:
 //   (I_rod + I_drive) theta'' = m g (L/2) sin(theta) + tau - b theta' - f_c tanh(theta' / v_c),
-// tau the commanded torque saturated at +-torque_limit. The dynamics are deterministic;
-// transition noise comes from the caller's varying step durations (Sec. 3.8: frame arrival sets
-// the clock).
+//   + d,
+// tau the commanded torque saturated at +-torque_limit, d the external torque of
+// SetDisturbanceTorque (0 unless set). The dynamics are deterministic given d; transition noise
+// comes from the caller's varying step durations (Sec. 3.8: frame arrival sets the clock) and,
+// where the caller draws one, from d (robot_bridge/ SimulatedRobot's process noise).
 //
 // Faults (latched, like a real drive's safety stop): leaving the joint range (reaching either
 // side of the stop) raises kJointLimit with theta clamped at the stop; |theta'| above

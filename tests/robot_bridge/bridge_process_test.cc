@@ -384,7 +384,7 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--intensity_scale=-0.5"}, "--intensity_scale=-0.5 is not valid; need finite > 0"},
       {{"--sim_disturbance_std=-0.1"}, "--sim_disturbance_std=-0.1 is not valid; need finite >= 0"},
       {{"--robot=kuka", "--camera=0", "--sim_disturbance_std=0.1"},
-       "--sim_disturbance_std is for the simulated robot; got --robot=kuka"},
+       "--sim_disturbance_std=0.1 is for the simulated robot; got --robot=kuka"},
   };
   for (const BadFlagCase& c : cases) {
     std::vector<std::string> argv = {REPS_BRIDGE_PATH, "--server=127.0.0.1:1",

@@ -175,27 +175,25 @@ TEST(RobotEnvironmentTest, DeterministicPerSeedWithJitteredStepDurations) {
   EXPECT_GT(*hi - *lo, 3.0);
 }
 
-// With process noise each reset draws the disturbance's seed from the roll-out's generator:
-// the same generator seed gives the same roll-outs, in a fresh environment too, another seed
-// other ones, and they differ from the noise-free ones. (Without a disturbance nothing more is
-// drawn: the committed noise-free results do not move, which the learning tests' numbers see.)
+// With process noise each reset draws the disturbance's seed from the roll-out's generator: the
+// same generator seed gives the same roll-outs, in a fresh environment and again in a used one
+// (so the reset reseeds: the used one's own draws have moved on), another seed other ones.
 TEST(RobotEnvironmentTest, ADisturbanceIsDrawnPerResetFromTheRolloutGenerator) {
   RobotEnvironmentOptions o;
   o.robot.disturbance_std = 0.2;
   std::unique_ptr<RobotEnvironment> a = MakeEnv(ObservationKind::kJoints, o);
   std::unique_ptr<RobotEnvironment> b = MakeEnv(ObservationKind::kJoints, o);
-  std::unique_ptr<RobotEnvironment> calm = MakeEnv(ObservationKind::kJoints);
   std::shared_ptr<const Policy> policy = Exploratory(3, 0.01);
   Rng r1(21), r2(22), r3(21), r4(21);
   absl::StatusOr<std::vector<Rollout>> first = RunRollouts(*a, *policy, r1, 2);
   absl::StatusOr<std::vector<Rollout>> other = RunRollouts(*a, *policy, r2, 2);
   absl::StatusOr<std::vector<Rollout>> again = RunRollouts(*b, *policy, r3, 2);
-  absl::StatusOr<std::vector<Rollout>> still = RunRollouts(*calm, *policy, r4, 2);
-  ASSERT_TRUE(first.ok() && other.ok() && again.ok() && still.ok());
+  absl::StatusOr<std::vector<Rollout>> reused = RunRollouts(*a, *policy, r4, 2);
+  ASSERT_TRUE(first.ok() && other.ok() && again.ok() && reused.ok());
   for (int i = 0; i < 2; ++i) {
     EXPECT_EQ((*first)[i].observations, (*again)[i].observations);
+    EXPECT_EQ((*first)[i].observations, (*reused)[i].observations);
     EXPECT_NE((*first)[i].observations, (*other)[i].observations);
-    EXPECT_NE((*first)[i].observations, (*still)[i].observations);
   }
 }
 

@@ -2,6 +2,8 @@
 
 #include <cmath>
 #include <limits>
+#include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "client/runtime/rng.h"
@@ -101,23 +103,52 @@ TEST(SimulatedRobotTest, DisturbanceIsASeededTorqueHeldForEachPeriod) {
   clock.AdvanceBy(absl::Milliseconds(1200));
   ASSERT_TRUE(calm->AdvanceTo(clock.Now()).ok());
   EXPECT_GT(std::abs(calm->Peek().theta - ref->theta()), 1e-4);
-  // Reseeding restarts the draws.
-  robot->ReseedDisturbance(7);
-  ASSERT_TRUE(robot->SetState(-2.8, 0.0, 0.5).ok());
-  ASSERT_TRUE(ref->SetState(-2.8, 0.0).ok());
-  draws = Rng(7);
+  // Reseeding mid-period restarts the draws there: a new one at once, held for a whole period.
+  clock.AdvanceBy(absl::Milliseconds(50));
+  ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+  robot->ReseedDisturbance(9);
+  ASSERT_TRUE(ref->SetState(robot->Peek().theta, robot->Peek().theta_dot).ok());
+  draws = Rng(9);
   ASSERT_TRUE(ref->SetDisturbanceTorque(draws.Normal(0.0, 0.3)).ok());
   ASSERT_TRUE(ref->Advance(0.5, 0.1).ok());
-  clock.AdvanceBy(absl::Milliseconds(100));
+  ASSERT_TRUE(ref->SetDisturbanceTorque(draws.Normal(0.0, 0.3)).ok());
+  ASSERT_TRUE(ref->Advance(0.5, 0.05).ok());
+  clock.AdvanceBy(absl::Milliseconds(150));
   ASSERT_TRUE(robot->AdvanceTo(clock.Now()).ok());
   EXPECT_NEAR(robot->Peek().theta, ref->theta(), 1e-9);
+  EXPECT_NEAR(robot->Peek().theta_dot, ref->theta_dot(), 1e-9);
 
   o.disturbance_std = -1;
   EXPECT_THAT(o.Validate().message(), HasSubstr("disturbance_std is -1 N m"));
   o.disturbance_std = 0.1;
-  o.disturbance_period = absl::ZeroDuration();
-  EXPECT_THAT(o.Validate().message(), HasSubstr("disturbance_period is 0"));
+  o.disturbance_period = absl::Microseconds(500);
+  EXPECT_THAT(o.Validate().message(), HasSubstr("disturbance_period is 500us"));
   EXPECT_THAT(ref->SetDisturbanceTorque(NAN).message(), HasSubstr("must be finite, got nan"));
+}
+
+// In the servo loop (the offline environment's default) the path does not depend on how time is
+// cut either: pieces that straddle the periods give the path of one long call, and the
+// disturbance changes it.
+TEST(SimulatedRobotTest, DisturbanceInTheServoLoopDoesNotDependOnHowTimeIsCut) {
+  auto run = [](double sd, const std::vector<int>& pieces_ms) {
+    SimulatedRobotOptions o;
+    o.disturbance_std = sd;
+    ManualClock clock;
+    std::unique_ptr<SimulatedRobot> robot = MakeRobot(&clock, o);
+    EXPECT_TRUE(robot->SetServoFeedback(*ServoFeedbackOptions()).ok());
+    EXPECT_TRUE(robot->SetState(-2.8, 0.0, 0.5).ok());
+    EXPECT_TRUE(robot->CommandTorque(1.5, absl::Milliseconds(100)).ok());
+    for (int ms : pieces_ms) {
+      clock.AdvanceBy(absl::Milliseconds(ms));
+      EXPECT_TRUE(robot->AdvanceTo(clock.Now()).ok());
+    }
+    return std::pair{robot->Peek().theta, robot->Peek().theta_dot};
+  };
+  const auto whole = run(0.3, {600});
+  const auto pieces = run(0.3, {70, 70, 70, 70, 70, 70, 70, 70, 40});
+  EXPECT_NEAR(pieces.first, whole.first, 1e-9);
+  EXPECT_NEAR(pieces.second, whole.second, 1e-9);
+  EXPECT_GT(std::abs(run(0.0, {600}).first - whole.first), 1e-4);
 }
 
 // Near upright on its holding torque the rod stays put without process noise (Sec. 3.8's start:
