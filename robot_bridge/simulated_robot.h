@@ -48,9 +48,10 @@ struct SimulatedRobotOptions {
   // Process noise: an external torque on the rod, N(0, disturbance_std^2) N m, drawn anew every
   // disturbance_period of simulated time and held in between (RobotPendulum::
   // SetDisturbanceTorque), while the joint moves; the draws come from disturbance_seed
-  // (ReseedDisturbance); MoveToStart draws afresh when it lets the rod go. 0: none, the default, so that the frame timing is the only transition
-  // noise as in Sec. 3.8. A real rod is never free of it: with it a rod at rest near upright on
-  // its holding torque falls (the tests).
+  // (ReseedDisturbance); MoveToStart draws afresh when it lets the rod go. 0: none, the
+  // default, so that the frame timing is the only transition noise as in Sec. 3.8. A real rod
+  // is never free of it: with an sd above the gear's Coulomb friction (0.1 N m) a rod at rest
+  // near upright on its holding torque falls (the tests).
   double disturbance_std = 0.0;
   absl::Duration disturbance_period = absl::Milliseconds(100);
   uint64_t disturbance_seed = 1;
