@@ -594,10 +594,10 @@ int Run() {
   // " L=500", or each map's count where --value/embedding/policy_features set them apart.
   const LearnerOptions& lo = o.learner;
   const std::string features_text =
-      method == "exact" ? std::string()
-      : method == "subsample"
+      lo.method == LearnerMethod::kExact ? std::string()
+      : lo.method == LearnerMethod::kSubsample
           ? absl::StrCat(" of ", lo.subsample_transitions, " transitions per update")
-      : method == "rbf-grid"
+      : lo.method == LearnerMethod::kRbfGrid
           ? absl::StrCat(" ", lo.grid_points, "^", lo.state_dim, " (V) / ", lo.grid_points, "^",
                          lo.state_dim + lo.action_dim(), " (embedding) grid centres, policy L=",
                          lo.num_features_policy)
@@ -609,8 +609,10 @@ int Run() {
   // Named only where a map draws its frequencies other than the paper's way.
   const bool halton_value = lo.value_feature_draw == FeatureDraw::kHaltonPaired;
   const bool halton_embedding = lo.embedding_feature_draw == FeatureDraw::kHaltonPaired;
+  // (Validate refuses Halton-paired draws for nystrom-dual and rbf-grid; exact and subsample
+  // have no random frequencies to draw.)
   const std::string draw_text =
-      method == "exact" || method == "subsample" || method == "rbf-grid" ||
+      lo.method == LearnerMethod::kExact || lo.method == LearnerMethod::kSubsample ||
               !(halton_value || halton_embedding)
           ? std::string()
       : absl::StrCat(" (Halton-paired frequencies: ",
