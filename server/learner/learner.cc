@@ -74,6 +74,10 @@ bool UsesKernelPath(LearnerMethod m) {
   return m == LearnerMethod::kExact || m == LearnerMethod::kSubsample;
 }
 
+std::unique_ptr<LearnerPath> MakePath(LearnerMethod method, const PathSettings& settings) {
+  return UsesKernelPath(method) ? MakeKernelPath(settings) : MakeFeaturePath(settings);
+}
+
 double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<Eigen::Index>(1, m.size()); }
 
 }  // namespace
@@ -378,10 +382,82 @@ absl::StatusOr<Learner> Learner::Create(LearnerOptions options) {
   return Learner(std::move(options));
 }
 
-absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window) {
-  const auto start = Clock::now();
+// Everything an update's searches and fits share: the window as transitions, the path, the
+// hyper-parameters they start from, and this window's median distances.
+struct Learner::Prepared {
+  TransitionData data;
+  std::unique_ptr<LearnerPath> path;
+  PathSettings settings;
+  HyperParameters h;
+  std::vector<double> median_state;  // per bandwidth group
+};
+
+// The bounds of one update's searched values (Sec. 2.6): each value's global range around its
+// scale (LearnerOptions::search_range), intersected with the per-update step limit around its
+// warm-started value.
+class Learner::SearchBounds {
+ public:
+  SearchBounds(const LearnerOptions& o, bool warm, const std::vector<double>& state_scale)
+      : o_(o), warm_(warm), state_scale_(state_scale), periodic_group_(o.num_groups(), true) {
+    for (int d = 0; d < o.state_dim; ++d) {
+      if (!o.periodic[d]) periodic_group_[o.bandwidth_groups[d]] = false;
+    }
+  }
+
+  SearchParameter Param(double* value, double lower, double upper) const {
+    // The two can only miss each other when the range moved with the window
+    // (value_range_from_window): then the range alone bounds this update.
+    if (warm_ && *value / o_.search_step_limit <= upper &&
+        *value * o_.search_step_limit >= lower) {
+      lower = std::max(lower, *value / o_.search_step_limit);
+      upper = std::min(upper, *value * o_.search_step_limit);
+    }
+    *value = std::clamp(*value, lower, upper);
+    return SearchParameter{value, lower, upper};
+  }
+
+  std::vector<SearchParameter> Bandwidths(std::vector<double>& values,
+                                          const std::vector<double>& scale) const {
+    std::vector<SearchParameter> params;
+    for (std::size_t i = 0; i < values.size(); ++i) {
+      params.push_back(Param(&values[i], scale[i] / o_.search_range, scale[i] * o_.search_range));
+    }
+    return params;
+  }
+
+  // Lowers a searched value's upper bound to `cap` (its lower bound moved below the cap if the
+  // range would be empty) and brings the value inside: the optional caps.
+  void CapUpper(double cap, SearchParameter* p) const {
+    p->upper = std::min(p->upper, cap);
+    if (p->lower >= p->upper) p->lower = p->upper / o_.search_step_limit;
+    *p->value = std::clamp(*p->value, p->lower, p->upper);
+  }
+
+  // State bandwidths per group around `scale` (default: the first window's medians), the
+  // groups whose dims are all periodic capped at max_periodic_bandwidth.
+  std::vector<SearchParameter> States(std::vector<double>& values,
+                                      const std::vector<double>* scale = nullptr) const {
+    std::vector<SearchParameter> params = Bandwidths(values, scale ? *scale : state_scale_);
+    if (o_.max_periodic_bandwidth > 0.0) {
+      for (std::size_t g = 0; g < periodic_group_.size(); ++g) {
+        if (periodic_group_[g]) CapUpper(o_.max_periodic_bandwidth, &params[g]);
+      }
+    }
+    return params;
+  }
+
+ private:
+  const LearnerOptions& o_;
+  const bool warm_;
+  const std::vector<double>& state_scale_;
+  std::vector<bool> periodic_group_;
+};
+
+absl::StatusOr<Learner::Prepared> Learner::Prepare(const std::vector<Rollout>& window) {
   const LearnerOptions& o = options_;
-  ASSIGN_OR_RETURN(TransitionData data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  Prepared p;
+  ASSIGN_OR_RETURN(p.data, FlattenWindow(window, o.state_dim, o.action_dim()));
+  TransitionData& data = p.data;
   RETURN_IF_ERROR(CheckExactTransitions(o, data.size(), "window"));
   if (o.method == LearnerMethod::kSubsample && data.size() > o.subsample_transitions) {
     // A uniform subset without replacement, anew each update.
@@ -389,17 +465,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     data = data.CompactSubset(RandomSubset(data.size(), o.subsample_transitions, rng));
   }
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
-  const bool embedding_search =
-      o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;
-  const bool searching = embedding_search || o.optimize_value_bandwidths || o.optimize_policy;
-  if (searching && data.num_rollouts < 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "window: ", data.num_rollouts,
-        " roll-out; the cross-validation searches of Sec. 2.6 (optimize_embedding, "
-        "optimize_value_bandwidths, optimize_policy) need at least two"));
-  }
-
-  PathSettings ps;
+  PathSettings& ps = p.settings;
   ps.periodic = o.periodic;
   ps.groups = o.bandwidth_groups;
   ps.bounds = o.action_bounds;
@@ -465,14 +531,12 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     ps.value_inducing = value_grid_;
     ps.embedding_inducing = embedding_grid_;
   }
-  auto make_path = [&o](const PathSettings& s) {
-    return UsesKernelPath(o.method) ? MakeKernelPath(s) : MakeFeaturePath(s);
-  };
-  const std::unique_ptr<LearnerPath> path = make_path(ps);
+  p.path = MakePath(o.method, ps);
 
   // Hyper-parameters: fixed values from the options; searched ones start from the previous
   // update's choice, else from the options, else from the data (median heuristic, moments).
-  HyperParameters h = o.hyper;
+  p.h = o.hyper;
+  HyperParameters& h = p.h;
   if (last_hyper_) {
     if (o.optimize_value_bandwidths) h.value_bandwidths = last_hyper_->value_bandwidths;
     if (o.value_bandwidths_from_policy) h.value_bandwidths = last_hyper_->policy_bandwidths;
@@ -488,7 +552,8 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
     }
   }
   const int groups = o.num_groups();
-  std::vector<double> median_state(groups);
+  std::vector<double>& median_state = p.median_state;
+  median_state.resize(groups);
   for (int g = 0; g < groups; ++g) {
     std::vector<int> dims;
     for (int d = 0; d < o.state_dim; ++d) {
@@ -519,6 +584,77 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (h.policy_noise_variance <= 0) h.policy_noise_variance = action_scale;
   h.policy_noise_variance = std::max(h.policy_noise_variance, o.min_policy_noise_variance);
 
+  return p;
+}
+
+absl::Status Learner::SearchAndFitPolicy(const Prepared& p, const SearchBounds& bounds,
+                                         const Eigen::VectorXd& weights, HyperParameters* h,
+                                         UpdateResult* result) const {
+  const LearnerOptions& o = options_;
+  const LearnerPath& path = *p.path;
+  UpdateDiagnostics& diag = result->diagnostics;
+  // Sec. 2.6 (3): policy bandwidths, prior and noise by the weighted predictive likelihood,
+  // one fold per roll-out.
+  auto t0 = Clock::now();
+  if (o.optimize_policy) {
+    std::vector<SearchParameter> params;
+    if (o.optimize_policy_bandwidths) params = bounds.States(h->policy_bandwidths);
+    const double r2 = o.search_range * o.search_range;
+    params.push_back(
+        bounds.Param(&h->policy_prior_variance, action_power_ / r2, action_power_ * r2));
+    if (o.max_policy_prior_half_ranges > 0.0) {
+      double half = 0.0;
+      for (int a = 0; a < o.action_dim(); ++a) {
+        half = std::max(half, 0.5 * (o.action_bounds.high(a) - o.action_bounds.low(a)));
+      }
+      const double cap = o.max_policy_prior_half_ranges * o.max_policy_prior_half_ranges;
+      bounds.CapUpper(cap * half * half, &params.back());
+    }
+    params.push_back(bounds.Param(&h->policy_noise_variance, o.min_policy_noise_variance,
+                                  std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
+    SearchOptions so;
+    so.sweeps = o.search_sweeps;
+    const std::unique_ptr<CvCache> cache = path.NewCache();
+    diag.search_evaluations += CoordinateSearch(
+        [&] { return path.PolicyCvLoss(p.data, weights, *h, cache.get()); }, params, so);
+  }
+  diag.seconds.search_policy = Seconds(t0);
+  t0 = Clock::now();
+  ASSIGN_OR_RETURN(FittedPolicy fitted, path.FitPolicy(p.data, weights, *h));
+  if (o.policy_noise_in_sample && o.optimize_policy) {  // a hand-set noise stays
+    const double noise = std::max(
+        WeightedResidualVariance(*fitted.policy, p.data.states, p.data.policy_actions,
+                                 NormalizePolicyWeights(weights)),
+        o.min_policy_noise_variance);
+    const double factor = noise / h->policy_noise_variance;
+    h->policy_noise_variance = noise;
+    h->policy_prior_variance *= factor;  // the same ratio, so the same mean
+    ASSIGN_OR_RETURN(fitted, path.FitPolicy(p.data, weights, *h));
+  }
+  diag.seconds.policy = Seconds(t0);
+  result->policy = std::move(fitted.policy);
+  result->feature_policy = std::move(fitted.feature_policy);
+  return absl::OkStatus();
+}
+
+absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window) {
+  const auto start = Clock::now();
+  const LearnerOptions& o = options_;
+  ASSIGN_OR_RETURN(Prepared p, Prepare(window));
+  const TransitionData& data = p.data;
+  const bool embedding_search =
+      o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;
+  const bool searching = embedding_search || o.optimize_value_bandwidths || o.optimize_policy;
+  if (searching && data.num_rollouts < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "window: ", data.num_rollouts,
+        " roll-out; the cross-validation searches of Sec. 2.6 (optimize_embedding, "
+        "optimize_value_bandwidths, optimize_policy) need at least two"));
+  }
+  const LearnerPath* path = p.path.get();
+  HyperParameters& h = p.h;
+  const std::vector<double>& median_state = p.median_state;
+
   UpdateResult result;
   UpdateDiagnostics& diag = result.diagnostics;
   diag.num_rollouts = data.num_rollouts;
@@ -527,67 +663,25 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   SearchOptions so;
   so.sweeps = o.search_sweeps;
-  const bool warm = last_hyper_.has_value();
-  // Bounds of one searched value: the global range around its scale, intersected with the
-  // per-update step limit around its current (warm-started) value.
-  auto param = [&](double* value, double lower, double upper) {
-    // The two can only miss each other when the range moved with the window
-    // (value_range_from_window): then the range alone bounds this update.
-    if (warm && *value / o.search_step_limit <= upper && *value * o.search_step_limit >= lower) {
-      lower = std::max(lower, *value / o.search_step_limit);
-      upper = std::min(upper, *value * o.search_step_limit);
-    }
-    *value = std::clamp(*value, lower, upper);
-    return SearchParameter{value, lower, upper};
-  };
-  auto bandwidth_params = [&](std::vector<double>& values, const std::vector<double>& scale) {
-    std::vector<SearchParameter> params;
-    for (std::size_t i = 0; i < values.size(); ++i) {
-      params.push_back(param(&values[i], scale[i] / o.search_range, scale[i] * o.search_range));
-    }
-    return params;
-  };
-  // Lowers a searched value's upper bound to `cap` (its lower bound moved below the cap if the
-  // range would be empty) and brings the value inside: the two optional caps below.
-  auto cap_upper = [&](double cap, SearchParameter* p) {
-    p->upper = std::min(p->upper, cap);
-    if (p->lower >= p->upper) p->lower = p->upper / o.search_step_limit;
-    *p->value = std::clamp(*p->value, p->lower, p->upper);
-  };
-  // The state groups whose dims are all periodic (for max_periodic_bandwidth).
-  std::vector<bool> periodic_group(groups, true);
-  for (int d = 0; d < o.state_dim; ++d) {
-    if (!o.periodic[d]) periodic_group[o.bandwidth_groups[d]] = false;
-  }
-  auto state_params = [&](std::vector<double>& values,
-                          const std::vector<double>* scale = nullptr) {
-    std::vector<SearchParameter> params = bandwidth_params(values, scale ? *scale : state_scale_);
-    if (o.max_periodic_bandwidth > 0.0) {
-      for (int g = 0; g < groups; ++g) {
-        if (periodic_group[g]) cap_upper(o.max_periodic_bandwidth, &params[g]);
-      }
-    }
-    return params;
-  };
+  const SearchBounds bounds(o, last_hyper_.has_value(), state_scale_);
 
   // Sec. 2.6 (1): l_C and the action bandwidths by two-fold CV of the embedding error.
   auto t0 = Clock::now();
   // (The sample-based model has no embedding to tune.)
   if (embedding_search) {
-    std::vector<SearchParameter> params = bandwidth_params(h.action_bandwidths, action_scale_);
+    std::vector<SearchParameter> params = bounds.Bandwidths(h.action_bandwidths, action_scale_);
     if (o.max_action_bandwidth_half_ranges > 0.0) {
       for (int a = 0; a < o.action_dim(); ++a) {
-        cap_upper(o.max_action_bandwidth_half_ranges * 0.5 *
-                     (o.action_bounds.high(a) - o.action_bounds.low(a)),
-                 &params[a]);
+        bounds.CapUpper(o.max_action_bandwidth_half_ranges * 0.5 *
+                            (o.action_bounds.high(a) - o.action_bounds.low(a)),
+                        &params[a]);
       }
     }
     if (o.separate_embedding_state_bandwidths) {
-      const std::vector<SearchParameter> state =
-          state_params(h.embedding_state_bandwidths);
+      const std::vector<SearchParameter> state = bounds.States(h.embedding_state_bandwidths);
       params.insert(params.end(), state.begin(), state.end());
     }
-    params.push_back(param(&h.embedding_regularizer, 1e-6, 1e3));
+    params.push_back(bounds.Param(&h.embedding_regularizer, 1e-6, 1e3));
     const std::unique_ptr<CvCache> cache = path->NewCache();
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->EmbeddingCvError(data, h, cache.get()); }, params, so);
@@ -603,11 +697,11 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   if (search_value && !o.value_bandwidth_common_scale) {
     diag.search_evaluations += CoordinateSearch(
         [&] { return path->TdCvError(data, h); },
-        state_params(h.value_bandwidths, value_scale), so);
+        bounds.States(h.value_bandwidths, value_scale), so);
   } else if (search_value) {
     // One factor on the (range-clamped) start values, within every group's range.
     const std::vector<SearchParameter> groups_params =
-        state_params(h.value_bandwidths, value_scale);
+        bounds.States(h.value_bandwidths, value_scale);
     const std::vector<double> base = h.value_bandwidths;
     double scale = 1.0, lower = 0.0, upper = std::numeric_limits<double>::infinity();
     for (std::size_t g = 0; g < base.size(); ++g) {
@@ -634,14 +728,15 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   // update_value_basis_ratio: the same path with a finer V basis for the update's own dual.
   std::unique_ptr<LearnerPath> update_path;
   // kFeaturesExactDual: the exact kernels' path for it, with that basis when set (pca refused).
-  PathSettings us = ps;
+  PathSettings us = p.settings;
   if (o.update_value_basis_ratio > 0.0) us.value_basis_ratio = o.update_value_basis_ratio;
   if (o.method == LearnerMethod::kFeaturesExactDual) {
     update_path = MakeKernelPath(us);
   } else if (o.update_value_basis_ratio > 0.0 && !o.pca) {
-    update_path = make_path(us);
+    update_path = MakePath(o.method, us);
   }
-  ASSIGN_OR_RETURN(Design design, (update_path ? update_path : path)->BuildDesign(data, h));
+  ASSIGN_OR_RETURN(Design design,
+                   (update_path ? update_path.get() : path)->BuildDesign(data, h));
   diag.seconds.embedding = Seconds(t0);
   diag.dual_dimension = static_cast<int>(design.design.cols());
   t0 = Clock::now();
@@ -658,44 +753,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   if (diag.dual.feasible) {
     result.weights = SoftmaxWeights(diag.dual.delta, diag.dual.eta) * static_cast<double>(data.size());
-    // Sec. 2.6 (3): policy bandwidths, prior and noise by the weighted predictive likelihood,
-    // one fold per roll-out.
-    t0 = Clock::now();
-    if (o.optimize_policy) {
-      std::vector<SearchParameter> params;
-      if (o.optimize_policy_bandwidths) params = state_params(h.policy_bandwidths);
-      const double r2 = o.search_range * o.search_range;
-      params.push_back(param(&h.policy_prior_variance, action_power_ / r2, action_power_ * r2));
-      if (o.max_policy_prior_half_ranges > 0.0) {
-        double half = 0.0;
-        for (int a = 0; a < o.action_dim(); ++a) {
-          half = std::max(half, 0.5 * (o.action_bounds.high(a) - o.action_bounds.low(a)));
-        }
-        const double cap = o.max_policy_prior_half_ranges * o.max_policy_prior_half_ranges;
-        cap_upper(cap * half * half, &params.back());
-      }
-      params.push_back(param(&h.policy_noise_variance, o.min_policy_noise_variance,
-                             std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
-      const std::unique_ptr<CvCache> cache = path->NewCache();
-      diag.search_evaluations += CoordinateSearch(
-          [&] { return path->PolicyCvLoss(data, result.weights, h, cache.get()); }, params, so);
-    }
-    diag.seconds.search_policy = Seconds(t0);
-    t0 = Clock::now();
-    ASSIGN_OR_RETURN(FittedPolicy fitted, path->FitPolicy(data, result.weights, h));
-    if (o.policy_noise_in_sample && o.optimize_policy) {  // a hand-set noise stays
-      const double noise = std::max(
-          WeightedResidualVariance(*fitted.policy, data.states, data.policy_actions,
-                                   NormalizePolicyWeights(result.weights)),
-          o.min_policy_noise_variance);
-      const double factor = noise / h.policy_noise_variance;
-      h.policy_noise_variance = noise;
-      h.policy_prior_variance *= factor;  // the same ratio, so the same mean
-      ASSIGN_OR_RETURN(fitted, path->FitPolicy(data, result.weights, h));
-    }
-    diag.seconds.policy = Seconds(t0);
-    result.policy = std::move(fitted.policy);
-    result.feature_policy = std::move(fitted.feature_policy);
+    RETURN_IF_ERROR(SearchAndFitPolicy(p, bounds, result.weights, &h, &result));
   }
   diag.seconds.hyperparameters =
       diag.seconds.search_embedding + diag.seconds.search_value + diag.seconds.search_policy;
@@ -708,6 +766,51 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
   diag.hyper = h;
   last_hyper_ = h;
   ++updates_;
+  diag.seconds.total = Seconds(start);
+  return result;
+}
+
+absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& window,
+                                                const Eigen::VectorXd& weights) {
+  const auto start = Clock::now();
+  const LearnerOptions& o = options_;
+  if (o.method == LearnerMethod::kSubsample) {
+    return absl::InvalidArgumentError(
+        "FitPolicy: method = subsample fits on a subset of the window, so per-transition "
+        "weights of the window do not apply");
+  }
+  ASSIGN_OR_RETURN(Prepared p, Prepare(window));
+  if (o.optimize_policy && p.data.num_rollouts < 2) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "window: ", p.data.num_rollouts,
+        " roll-out; the policy's cross-validation search (optimize_policy) needs at least two"));
+  }
+  if (weights.size() != p.data.size()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "weights: ", weights.size(), " values for a window of ", p.data.size(),
+        " transitions"));
+  }
+  if (!weights.allFinite() || (weights.array() < 0.0).any() || !(weights.sum() > 0.0)) {
+    return absl::InvalidArgumentError(
+        "weights: need finite values >= 0 with a positive sum");
+  }
+  UpdateResult result;
+  result.weights = weights * (static_cast<double>(weights.size()) / weights.sum());
+  UpdateDiagnostics& diag = result.diagnostics;
+  diag.num_rollouts = p.data.num_rollouts;
+  diag.num_transitions = p.data.size();
+  diag.mean_reward = p.data.rewards.mean();
+  // The previous FitPolicy's policy values are this one's warm start (Update's are not).
+  if (last_fit_hyper_ && o.optimize_policy) {
+    p.h.policy_bandwidths = last_fit_hyper_->policy_bandwidths;
+    p.h.policy_prior_variance = last_fit_hyper_->policy_prior_variance;
+    p.h.policy_noise_variance = last_fit_hyper_->policy_noise_variance;
+  }
+  const SearchBounds bounds(o, last_fit_hyper_.has_value(), state_scale_);
+  RETURN_IF_ERROR(SearchAndFitPolicy(p, bounds, result.weights, &p.h, &result));
+  diag.seconds.hyperparameters = diag.seconds.search_policy;
+  diag.hyper = p.h;
+  last_fit_hyper_ = p.h;
   diag.seconds.total = Seconds(start);
   return result;
 }

@@ -395,6 +395,22 @@ class Learner {
   // roll-outs than a cross-validation search needs (two).
   absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window);
 
+  // The policy step alone, with given weights in place of the dual's: Sec. 2.6's policy search
+  // (as optimize_policy and the other policy options say, within this learner's search ranges
+  // and warm starts) and the fit of Eq. 15 or 16-17, on `window` with one weight per transition
+  // (finite, >= 0, a positive sum; any scale). Uniform weights fit the policy to the window's
+  // draws (raw_actions, else the actions) by plain regression: imitation of a known controller
+  // (robot_bridge/imitation.h); the weights of another learner's dual fit this one's policy to
+  // them (a dual on other inputs). The result's dual is empty and its weights are `weights`
+  // normalised to mean 1. Like Update, the learner's first window sets the search ranges'
+  // scales. The policy search starts from the previous FitPolicy's values when there is one
+  // (within the step limit, as successive updates do), else where Update's would; FitPolicy
+  // changes neither Update's warm starts nor updates(). InvalidArgument for
+  // bad weights, for method = subsample (it fits a subset), and for what Update refuses in a
+  // window.
+  absl::StatusOr<UpdateResult> FitPolicy(const std::vector<Rollout>& window,
+                                         const Eigen::VectorXd& weights);
+
   const LearnerOptions& options() const { return options_; }
   int updates() const { return updates_; }
   // kRbfGrid: the fixed centres of V's basis (states) and of psi(s, a) (state-actions), set by
@@ -405,11 +421,22 @@ class Learner {
 
  private:
   explicit Learner(LearnerOptions options) : options_(std::move(options)) {}
+  struct Prepared;     // the window as transitions, the path and the starting values
+  class SearchBounds;  // the searched values' ranges in one update
+  // What Update and FitPolicy share: the window checked and flattened, the path, the starting
+  // hyper-parameters (warm starts, options, medians); sets the first window's scales.
+  absl::StatusOr<Prepared> Prepare(const std::vector<Rollout>& window);
+  // Sec. 2.6 (3) and the policy's fit with `weights`, then the in-sample noise
+  // (policy_noise_in_sample): into result's policy and its diagnostics' policy timings.
+  absl::Status SearchAndFitPolicy(const Prepared& p, const SearchBounds& bounds,
+                                  const Eigen::VectorXd& weights, HyperParameters* h,
+                                  UpdateResult* result) const;
 
   LearnerOptions options_;
   int updates_ = 0;
   // Warm starts carried between updates.
   std::optional<HyperParameters> last_hyper_;
+  std::optional<HyperParameters> last_fit_hyper_;  // FitPolicy's own (policy fields used)
   double last_eta_ = 0.0;
   // Data scales of the first window (search ranges, see LearnerOptions::search_range).
   std::vector<double> state_scale_, action_scale_;

@@ -977,6 +977,162 @@ TEST(LearnerTest, InSampleNoiseIsTheWeightedResidualVarianceAndKeepsTheSearchedM
   EXPECT_EQ(c->diagnostics.hyper.policy_prior_variance, 2.5);
 }
 
+TEST(LearnerTest, FitPolicyWithTheUpdatesWeightsIsTheUpdatesPolicyStep) {
+  const auto window = testing::PendulumRollouts(12, 7, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.policy_noise_in_sample = true;
+  auto updating = Learner::Create(o);
+  auto fitting = Learner::Create(o);
+  ASSERT_TRUE(updating.ok() && fitting.ok());
+  auto u = updating->Update(window);
+  ASSERT_TRUE(u.ok()) << u.status();
+  ASSERT_TRUE(u->feature_policy.has_value());
+  auto f = fitting->FitPolicy(window, 3.0 * u->weights);  // any scale
+  ASSERT_TRUE(f.ok()) << f.status();
+  ASSERT_TRUE(f->feature_policy.has_value());
+  EXPECT_NEAR((f->weights - u->weights).cwiseAbs().maxCoeff(), 0.0, 1e-12);
+  const HyperParameters& hu = u->diagnostics.hyper;
+  const HyperParameters& hf = f->diagnostics.hyper;
+  ASSERT_EQ(hf.policy_bandwidths.size(), hu.policy_bandwidths.size());
+  for (std::size_t g = 0; g < hu.policy_bandwidths.size(); ++g) {
+    EXPECT_NEAR(hf.policy_bandwidths[g], hu.policy_bandwidths[g], 1e-9 * hu.policy_bandwidths[g]);
+  }
+  EXPECT_NEAR(hf.policy_noise_variance, hu.policy_noise_variance, 1e-9 * hu.policy_noise_variance);
+  for (double th : {-2.0, 0.0, 1.0}) {
+    const Eigen::Vector2d s(th, 0.3);
+    EXPECT_NEAR(f->feature_policy->Mean(s)(0), u->feature_policy->Mean(s)(0), 1e-8) << th;
+  }
+  EXPECT_GT(f->diagnostics.search_evaluations, 0);
+  EXPECT_FALSE(f->diagnostics.dual.feasible);  // no dual ran
+}
+
+TEST(LearnerTest, FitPolicyWithUniformWeightsIsRidgeRegressionOnTheDrawsAndLeavesTheLearnerAlone) {
+  auto window = testing::PendulumRollouts(8, 9, 0.95, 40);
+  // Labels other than the applied actions: the fit must regress on the draws.
+  for (Rollout& r : window) {
+    r.raw_actions.resize(r.steps(), 1);
+    for (int t = 0; t < r.steps(); ++t) {
+      r.raw_actions(t, 0) = 2.0 * std::sin(r.observations(t, 0)) - 0.5 * r.observations(t, 1);
+    }
+  }
+  LearnerOptions o = PendulumLikeOptions(80, false);
+  o.hyper.policy_bandwidths = {0.8, 2.0};
+  o.hyper.policy_prior_variance = 3.0;
+  o.hyper.policy_noise_variance = 0.05;
+  auto learner = Learner::Create(o);
+  ASSERT_TRUE(learner.ok());
+  long n = 0;
+  for (const Rollout& r : window) n += r.steps();
+  auto f = learner->FitPolicy(window, Eigen::VectorXd::Ones(n));
+  ASSERT_TRUE(f.ok()) << f.status();
+  ASSERT_TRUE(f->feature_policy.has_value());
+  EXPECT_EQ(learner->updates(), 0);
+  // The slow reference: ridge regression in the policy's features, (Phi^T Phi + l/p I) m =
+  // Phi^T y, solved from the normal equations built row by row.
+  const FeatureMap& map = f->feature_policy->features();
+  const int L = map.num_features();
+  Eigen::MatrixXd gram = Eigen::MatrixXd::Zero(L, L);
+  Eigen::VectorXd cross = Eigen::VectorXd::Zero(L);
+  for (const Rollout& r : window) {
+    for (int t = 0; t < r.steps(); ++t) {
+      const Eigen::VectorXd z = map.Features(r.observations.row(t).transpose());
+      gram += z * z.transpose();
+      cross += z * r.raw_actions(t, 0);
+    }
+  }
+  gram.diagonal().array() += 0.05 / 3.0;
+  const Eigen::VectorXd m = gram.ldlt().solve(cross);
+  double worst = 0.0;
+  for (double th : {-2.5, -1.0, 0.0, 0.7, 2.0}) {
+    for (double w : {-1.0, 0.0, 1.5}) {
+      const Eigen::Vector2d s(th, w);
+      worst = std::max(worst, std::abs(f->feature_policy->Mean(s)(0) - map.Features(s).dot(m)));
+    }
+  }
+  EXPECT_LT(worst, 1e-6);
+  // The fit reproduces the labels, not the applied (random) actions.
+  const Eigen::Vector2d s(1.0, 0.5);
+  EXPECT_NEAR(f->feature_policy->Mean(s)(0), 2.0 * std::sin(1.0) - 0.25, 0.3);
+  // Nothing carried into the next update: it is a fresh learner's update.
+  o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = true;
+  auto a = Learner::Create(o);
+  auto b = Learner::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  ASSERT_TRUE(a->FitPolicy(window, Eigen::VectorXd::Ones(n)).ok());
+  auto ua = a->Update(window);
+  auto ub = b->Update(window);
+  ASSERT_TRUE(ua.ok() && ub.ok()) << ua.status() << ub.status();
+  EXPECT_EQ(ua->weights, ub->weights);
+  EXPECT_EQ(ua->diagnostics.hyper.policy_bandwidths, ub->diagnostics.hyper.policy_bandwidths);
+  EXPECT_EQ(a->updates(), 1);
+}
+
+TEST(LearnerTest, SuccessiveFitPolicyCallsAreWarmStartedWithinTheStepLimit) {
+  const auto first = testing::PendulumRollouts(8, 9, 0.95, 40);
+  const auto second = testing::PendulumRollouts(8, 31, 0.95, 40);
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.search_step_limit = 1.01;
+  auto count = [](const std::vector<Rollout>& w) {
+    long n = 0;
+    for (const Rollout& r : w) n += r.steps();
+    return n;
+  };
+  auto warm = Learner::Create(o);
+  auto cold = Learner::Create(o);
+  ASSERT_TRUE(warm.ok() && cold.ok());
+  auto a = warm->FitPolicy(first, Eigen::VectorXd::Ones(count(first)));
+  ASSERT_TRUE(a.ok()) << a.status();
+  ASSERT_TRUE(cold->FitPolicy(first, Eigen::VectorXd::Ones(count(first))).ok());
+  auto b = warm->FitPolicy(second, Eigen::VectorXd::Ones(count(second)));
+  // The contrast: a learner whose only fit is on `second` is not held near `first`'s values.
+  auto fresh = Learner::Create(o);
+  ASSERT_TRUE(fresh.ok());
+  auto c = fresh->FitPolicy(second, Eigen::VectorXd::Ones(count(second)));
+  ASSERT_TRUE(b.ok() && c.ok()) << b.status() << c.status();
+  const std::vector<double>& ha = a->diagnostics.hyper.policy_bandwidths;
+  const std::vector<double>& hb = b->diagnostics.hyper.policy_bandwidths;
+  const std::vector<double>& hc = c->diagnostics.hyper.policy_bandwidths;
+  bool fresh_moves_further = false;
+  for (std::size_t g = 0; g < ha.size(); ++g) {
+    EXPECT_LE(hb[g], ha[g] * 1.01 * (1 + 1e-12)) << g;
+    EXPECT_GE(hb[g], ha[g] / 1.01 * (1 - 1e-12)) << g;
+    fresh_moves_further |= std::abs(std::log(hc[g] / ha[g])) > std::log(1.01) * 1.5;
+  }
+  EXPECT_TRUE(fresh_moves_further) << "the contrast: without the warm start the search goes further";
+  EXPECT_EQ(warm->updates(), 0);
+}
+
+TEST(LearnerTest, FitPolicyRefusesBadWeightsAndTheSubsampleMethod) {
+  const auto window = testing::PendulumRollouts(4, 3, 0.9, 20);
+  long n = 0;
+  for (const Rollout& r : window) n += r.steps();
+  auto learner = Learner::Create(PendulumLikeOptions(40, true));
+  ASSERT_TRUE(learner.ok());
+  auto wrong_size = learner->FitPolicy(window, Eigen::VectorXd::Ones(n + 1));
+  EXPECT_EQ(wrong_size.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(Message(wrong_size.status()), HasSubstr(absl::StrCat(n + 1, " values")));
+  Eigen::VectorXd negative = Eigen::VectorXd::Ones(n);
+  negative(2) = -1.0;
+  Eigen::VectorXd nan = Eigen::VectorXd::Ones(n);
+  nan(0) = std::nan("");
+  for (const Eigen::VectorXd& w : {negative, nan, Eigen::VectorXd::Zero(n).eval()}) {
+    auto r = learner->FitPolicy(window, w);
+    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+    EXPECT_THAT(Message(r.status()), HasSubstr("weights"));
+  }
+  auto one = learner->FitPolicy({window[0]}, Eigen::VectorXd::Ones(window[0].steps()));
+  EXPECT_THAT(Message(one.status()), HasSubstr("at least two"));
+  LearnerOptions so = PendulumLikeOptions(40, true);
+  so.method = LearnerMethod::kSubsample;
+  so.subsample_transitions = 10;
+  auto sub = Learner::Create(so);
+  ASSERT_TRUE(sub.ok()) << sub.status();
+  auto r = sub->FitPolicy(window, Eigen::VectorXd::Ones(n));
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(Message(r.status()), HasSubstr("subsample"));
+  EXPECT_EQ(learner->updates(), 0);
+}
+
 TEST(LearnerTest, KeepsNoPolicyWhenTheDualIsInfeasibleAndSaysWhy) {
   // Three short roll-outs, a rich value basis and no fallback: the constraints cannot be met.
   LearnerOptions o = PendulumLikeOptions(200, false);
