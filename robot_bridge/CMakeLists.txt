@@ -32,7 +32,12 @@ add_executable(reps-robot-bridge reps_robot_bridge_main.cc)
 target_link_libraries(reps-robot-bridge PRIVATE reps_robot_bridge_link reps_cli_flags
   absl::flags absl::flags_parse absl::flags_usage)
 
+# Imitation of a joint-state controller by the learner's policy fit (imitation.h): a diagnostic
+# of the policy class from vision. Its own target: it links the learner, the bridge does not.
+add_library(reps_imitation imitation.cc)
+target_link_libraries(reps_imitation PUBLIC reps_robot_bridge reps_experiment)
+
 # A diagnostic: a hand-written swing-up controller under the bridge's constraints (README).
 add_executable(reps-swingup-probe swingup_probe_main.cc)
-target_link_libraries(reps-swingup-probe PRIVATE reps_robot_bridge reps_experiment
+target_link_libraries(reps-swingup-probe PRIVATE reps_imitation
   absl::flags absl::flags_parse absl::flags_usage)

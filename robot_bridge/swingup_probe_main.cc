@@ -5,7 +5,10 @@
 // reports how many roll-outs reach |theta| < --radius and how many end there (the issue's
 // evaluation: the last --last_steps steps upright), and the drive faults. A diagnostic for the
 // learning runs (robot_bridge/README.md), not a benchmark: a heuristic that fails does not
-// prove a task impossible, but one that succeeds shows a policy exists.
+// prove a task impossible, but one that succeeds shows a policy exists. --controller=cem and
+// cem-feedback search open-loop plans and state feedbacks instead (swingup_planner.h);
+// --controller=imitate fits the learner's own policy to the searched feedback from vision or
+// joints (imitation.h), to tell what the policy class can represent from what learning finds.
 #include <algorithm>
 #include <cmath>
 #include <cstdio>
@@ -15,7 +18,10 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
+#include "client/runtime/status_macros.h"
 #include "client/cli/help_flags.h"
+#include "robot_bridge/imitation.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
 #include "robot_bridge/swingup_planner.h"
@@ -50,7 +56,15 @@ ABSL_FLAG(std::string, controller, "heuristic",
           "sequences (robot_bridge/swingup_planner.h) for a fault-free plan that ends upright; "
           "cem-feedback: one cross-entropy search over the weights of a state feedback of the "
           "learner's form, u = clip(z(s)^T w) on random Fourier features of (theta, theta_dot, "
-          "previous torque), scored on every start angle at once (--cem_timings per start).");
+          "previous torque), scored on every start angle at once (--cem_timings per start); "
+          "imitate: the cem-feedback search's best feedback as a teacher, and the learner's "
+          "policy (its Sec. 2.6 policy search and Eq. 15 with --features features, weights "
+          "uniform) fitted to its increments from --observation (robot_bridge/imitation.h), "
+          "then scored with its mean action on --eval_rollouts roll-outs beside the teacher; "
+          "joint-dual: learning (30 initial white-noise roll-outs of sd 1 N m, 10 per "
+          "iteration, window 30) with the dual on the joint state and the policy on "
+          "--observation fitted with the dual's weights (imitation.h), its mean scored after "
+          "every update.");
 ABSL_FLAG(int, feedback_features, 100, "--controller=cem-feedback: random Fourier features L.");
 ABSL_FLAG(std::string, feedback_bandwidths, "0.5,1.5,1",
           "--controller=cem-feedback: the features' bandwidths on theta (rad), theta_dot "
@@ -70,32 +84,103 @@ ABSL_FLAG(int, cem_validation, 20,
           "(open-loop) or feedback is run on, to count how often it still ends upright (0: "
           "none).");
 
+ABSL_FLAG(std::string, observation, "vision",
+          "--controller=imitate and joint-dual: what the fitted policy sees, vision (the 601 numbers of Fig. 7) "
+          "or joints (theta, theta_dot, previous torque). The teacher reads the joint state.");
+ABSL_FLAG(double, intensity_scale, reps::PreprocessorOptions{}.intensity_scale,
+          "--controller=imitate and joint-dual, --observation=vision: the feature images' units per 8-bit "
+          "intensity level (reps-robot-bridge --intensity_scale).");
+ABSL_FLAG(int, imitation_rollouts, 30,
+          "--controller=imitate: labelled roll-outs per round (30: the learner's window).");
+ABSL_FLAG(double, imitation_noise, 0.2,
+          "--controller=imitate: sd (N m) of the Gaussian noise on the executed increments while "
+          "collecting, so that the data covers the teacher's neighbourhood; the labels are the "
+          "teacher's clean increments.");
+ABSL_FLAG(int, imitation_rounds, 1,
+          "--controller=imitate: rounds of collection and fit. Round 1 runs the noisy teacher; "
+          "each later round runs the last fitted policy's mean plus the noise, labels its states "
+          "with the teacher and refits on all data so far (DAgger).");
+ABSL_FLAG(int, features, 1000,
+          "--controller=imitate and joint-dual: random Fourier features of the learner's maps (the policy's is "
+          "the one that matters; the robot-vision config's 1000).");
+ABSL_FLAG(int, eval_rollouts, 20,
+          "--controller=imitate and joint-dual: evaluation roll-outs of the fitted policy's mean "
+          "(and of the teacher), the same ones for each.");
+ABSL_FLAG(uint64_t, eval_seed, 1000,
+          "--controller=imitate and joint-dual: the evaluation roll-outs' seed.");
+ABSL_FLAG(double, epsilon, 0.8, "--controller=joint-dual: the KL bound (the robot configs' 0.8).");
+ABSL_FLAG(int, iterations, 15, "--controller=joint-dual: updates after the 30 initial roll-outs.");
+
 namespace reps {
 namespace {
 
-// --controller=cem-feedback: one state feedback for all start angles, validated on fresh
-// frame timings.
-int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& preset,
-                      int last_steps, int validation) {
+// The cem-feedback search's options from the flags; InvalidArgument for a bad bandwidth list.
+absl::StatusOr<FeedbackPlannerOptions> FeedbackOptionsFromFlags(int last_steps) {
   FeedbackPlannerOptions fo;
   fo.iterations = absl::GetFlag(FLAGS_cem_iterations);
   fo.timing_draws = absl::GetFlag(FLAGS_cem_timings);
   fo.radius = absl::GetFlag(FLAGS_radius);
   fo.last_steps = last_steps;
   fo.num_features = absl::GetFlag(FLAGS_feedback_features);
-  const absl::StatusOr<std::vector<double>> bandwidths =
-      ParseNumberList("--feedback_bandwidths", absl::GetFlag(FLAGS_feedback_bandwidths),
-                      /*allow_zero=*/false);
-  if (!bandwidths.ok() || bandwidths->size() != 3) {
-    std::fprintf(stderr, "reps-swingup-probe: %s\n",
-                 bandwidths.ok() ? "--feedback_bandwidths needs three values (theta, theta_dot, "
-                                   "previous torque)"
-                                 : std::string(bandwidths.status().message()).c_str());
+  ASSIGN_OR_RETURN(fo.bandwidths,
+                   ParseNumberList("--feedback_bandwidths",
+                                   absl::GetFlag(FLAGS_feedback_bandwidths),
+                                   /*allow_zero=*/false));
+  if (fo.bandwidths.size() != 3) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--feedback_bandwidths is '", absl::GetFlag(FLAGS_feedback_bandwidths),
+        "': need three values (theta, theta_dot, previous torque)"));
+  }
+  fo.seed = absl::GetFlag(FLAGS_seed);
+  return fo;
+}
+
+// Prints a failed status; the exit code: 2 for bad input, 1 otherwise.
+int Fail(const absl::Status& s) {
+  std::fprintf(stderr, "reps-swingup-probe: %s\n", s.ToString().c_str());
+  return s.code() == absl::StatusCode::kInvalidArgument ? 2 : 1;
+}
+
+// --controller=imitate and joint-dual: the robot `o` observing --observation, with
+// --intensity_scale for vision.
+absl::StatusOr<std::unique_ptr<RobotEnvironment>> ObservationEnvironment(
+    RobotEnvironmentOptions o) {
+  absl::StatusOr<ObservationKind> kind = ParseObservationKind(absl::GetFlag(FLAGS_observation));
+  if (!kind.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("--observation: ", kind.status().message()));
+  }
+  o.observation = *kind;
+  o.preprocessor.intensity_scale = absl::GetFlag(FLAGS_intensity_scale);
+  return RobotEnvironment::Create(o);
+}
+
+// --controller=imitate and joint-dual: the learner's options for `env` with --features on
+// every map, and the evaluation (--eval_rollouts from --eval_seed).
+LearnerOptions StudentLearnerOptions(const Environment& env) {
+  LearnerOptions lo = DefaultLearnerOptions(env);
+  const int features = absl::GetFlag(FLAGS_features);
+  lo.num_features_value = lo.num_features_embedding = lo.num_features_policy = features;
+  return lo;
+}
+ExperimentOptions EvaluationFromFlags() {
+  ExperimentOptions eval;
+  eval.env = "robot";
+  eval.eval_rollouts = absl::GetFlag(FLAGS_eval_rollouts);
+  eval.eval_seed = absl::GetFlag(FLAGS_eval_seed);
+  return eval;
+}
+
+// --controller=cem-feedback: one state feedback for all start angles, validated on fresh
+// frame timings.
+int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& preset,
+                      int last_steps, int validation) {
+  absl::StatusOr<FeedbackPlannerOptions> fo_or = FeedbackOptionsFromFlags(last_steps);
+  if (!fo_or.ok()) {
+    std::fprintf(stderr, "reps-swingup-probe: %s\n", std::string(fo_or.status().message()).c_str());
     return 2;
   }
-  fo.bandwidths = *bandwidths;
-  const uint64_t seed = absl::GetFlag(FLAGS_seed);
-  fo.seed = seed;
+  const FeedbackPlannerOptions& fo = *fo_or;
+  const uint64_t seed = fo.seed;
   std::printf("feedback %s: cross-entropy search over the %d weights of u = clip(z(s)^T w), "
               "bandwidths %s, %d rounds x %d candidates, each run from %zu start angles x %d "
               "frame timing(s)\n", preset.c_str(), fo.num_features,
@@ -119,6 +204,182 @@ int RunFeedbackSearch(const RobotEnvironmentOptions& o, const std::string& prese
     std::printf("on %d fresh frame timings per start angle: %d of %zu roll-outs end upright\n",
                 validation, *up, validation * o.start_angles.size());
   }
+  return 0;
+}
+
+// --controller=imitate: the cem-feedback teacher, then the learner's policy fitted to it from
+// --observation (robot_bridge/imitation.h), round by round, each scored beside the teacher.
+int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_steps,
+                 int validation) {
+  const int rollouts = absl::GetFlag(FLAGS_imitation_rollouts);
+  const int rounds = absl::GetFlag(FLAGS_imitation_rounds);
+  const double noise = absl::GetFlag(FLAGS_imitation_noise);
+  const int features = absl::GetFlag(FLAGS_features);
+  if (rollouts < 2 || rounds < 1 || !(noise >= 0.0) || !std::isfinite(noise) ||
+      features < 1 ||
+      absl::GetFlag(FLAGS_eval_rollouts) < 1) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--imitation_rollouts is ", rollouts, " (need >= 2), --imitation_rounds ", rounds,
+        " (need >= 1), --imitation_noise ", noise, " (need finite >= 0), --features ", features,
+        " (need >= 1), --eval_rollouts ",
+        absl::GetFlag(FLAGS_eval_rollouts), " (need >= 1)")));
+  }
+  // The student's environment (checked before the teacher's search).
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = ObservationEnvironment(o);
+  if (!env.ok()) return Fail(env.status());
+  absl::StatusOr<FeedbackPlannerOptions> fo = FeedbackOptionsFromFlags(last_steps);
+  if (!fo.ok()) return Fail(fo.status());
+
+  // The teacher: the state feedback the cross-entropy search finds (joint observations).
+  std::printf("teacher: cem-feedback %s, %d rounds x %d candidates, %d features, bandwidths "
+              "%s, %zu start angles x %d frame timing(s)\n", preset.c_str(), fo->iterations,
+              fo->population, fo->num_features,
+              absl::GetFlag(FLAGS_feedback_bandwidths).c_str(), o.start_angles.size(),
+              fo->timing_draws);
+  std::fflush(stdout);
+  absl::StatusOr<FeedbackPlan> plan = PlanFeedbackSwingUp(o, fo->seed, *fo);
+  if (!plan.ok()) return Fail(plan.status());
+  std::printf("teacher: ends upright in %d of its %d search roll-outs, %d drive faults\n",
+              plan->upright, plan->rollouts, plan->faulted);
+  if (validation > 0) {
+    std::vector<uint64_t> fresh;
+    for (int j = 0; j < validation; ++j) fresh.push_back(fo->seed + 2000000 + j);
+    absl::StatusOr<int> up = CountUprightFeedback(o, *plan, fresh, *fo);
+    if (!up.ok()) return Fail(up.status());
+    std::printf("teacher: on %d fresh frame timings per start angle %d of %zu end upright\n",
+                validation, *up, validation * o.start_angles.size());
+  }
+  const double bound = o.max_increment;
+  const JointController teacher = [&plan, bound](const Eigen::VectorXd& s) {
+    return FeedbackIncrement(*plan, s, bound);
+  };
+
+  const LearnerOptions lo = StudentLearnerOptions(**env);
+  const ExperimentOptions eval = EvaluationFromFlags();
+  const PrivilegedPolicy clean_teacher(env->get(), teacher, 0.0);
+  absl::StatusOr<Evaluation> te = EvaluatePolicy(**env, clean_teacher, eval);
+  if (!te.ok()) return Fail(te.status());
+  std::printf("teacher on the %d evaluation roll-outs (seed %llu): ends upright in %.0f %%, "
+              "reaches upright in %.0f %%, reward per step %.3f\n", eval.eval_rollouts,
+              static_cast<unsigned long long>(eval.eval_seed),
+              100 * te->metrics.upright_fraction, 100 * te->metrics.reached_fraction,
+              te->mean_reward);
+  std::printf("student: the learner's policy from %s (%d state dims), %d features, fitted "
+              "with uniform weights to the teacher's increments; %d roll-outs per round, noise "
+              "sd %g N m on the executed increments\n",
+              absl::GetFlag(FLAGS_observation).c_str(), (*env)->observation_dim(), features,
+              rollouts, noise);
+  std::fflush(stdout);
+
+  Rng rng(fo->seed + 3000000);
+  std::vector<Rollout> data;
+  std::shared_ptr<const Policy> student;
+  for (int round = 1; round <= rounds; ++round) {
+    const PrivilegedPolicy noisy_teacher(env->get(), teacher, noise);
+    std::unique_ptr<FixedVariancePolicy> noisy_student;
+    if (student) noisy_student = std::make_unique<FixedVariancePolicy>(student, noise * noise);
+    const Policy& actor = student ? static_cast<const Policy&>(*noisy_student)
+                                  : static_cast<const Policy&>(noisy_teacher);
+    absl::StatusOr<std::vector<Rollout>> batch =
+        LabelledRollouts(**env, actor, teacher, rollouts, rng);
+    if (!batch.ok()) return Fail(batch.status());
+    const double on_new = student ? RmsLabelError(*student, *batch) : 0.0;
+    data.insert(data.end(), batch->begin(), batch->end());
+    absl::StatusOr<ImitationFit> fit = FitToLabels(data, lo);
+    if (!fit.ok()) return Fail(fit.status());
+    student = fit->update.policy;
+    const HyperParameters& h = fit->update.diagnostics.hyper;
+    std::vector<std::string> bw;
+    for (double b : h.policy_bandwidths) bw.push_back(absl::StrCat(absl::SixDigits(b)));
+    const MeanPolicy mean(student);
+    absl::StatusOr<Evaluation> se = EvaluatePolicy(**env, mean, eval);
+    if (!se.ok()) return Fail(se.status());
+    std::printf("round %d: %zu roll-outs (%s), fit rms %.3f N m on them%s; policy bandwidths "
+                "%s, prior sd %.3g, noise sd %.3g, %.1f s; mean policy ends upright "
+                "in %.0f %%, reaches upright in %.0f %%, reward per step %.3f\n",
+                round, data.size(), round == 1 ? "the noisy teacher" : "+ the student's",
+                fit->rms_error,
+                student && round > 1 ? absl::StrCat(" (the previous student's error on the "
+                                                    "new states: ", absl::SixDigits(on_new),
+                                                    ")").c_str()
+                                     : "",
+                absl::StrJoin(bw, ",").c_str(), std::sqrt(h.policy_prior_variance),
+                std::sqrt(h.policy_noise_variance),
+                fit->update.diagnostics.seconds.total, 100 * se->metrics.upright_fraction,
+                100 * se->metrics.reached_fraction, se->mean_reward);
+    std::fflush(stdout);
+  }
+  if (!(*env)->status().ok()) return Fail((*env)->status());
+  return 0;
+}
+
+// --controller=joint-dual: REPS with its dual on the joint state and its policy on
+// --observation (robot_bridge/imitation.h, LearnWithJointDual), scored after every update.
+int RunJointDual(RobotEnvironmentOptions o) {
+  const int features = absl::GetFlag(FLAGS_features);
+  const double epsilon = absl::GetFlag(FLAGS_epsilon);
+  if (features < 1 || !(epsilon > 0.0) || !std::isfinite(epsilon) ||
+      absl::GetFlag(FLAGS_eval_rollouts) < 1) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--features is ", features, " (need >= 1), --epsilon ", epsilon,
+        " (need finite > 0), --eval_rollouts ", absl::GetFlag(FLAGS_eval_rollouts),
+        " (need >= 1)")));
+  }
+  SplitLearningOptions so;
+  so.iterations = absl::GetFlag(FLAGS_iterations);
+  if (absl::Status s = so.Validate(); !s.ok()) return Fail(s);
+  const uint64_t seed = absl::GetFlag(FLAGS_seed);
+  // The joint-state layout from a joints environment of the same robot.
+  o.observation = ObservationKind::kJoints;
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> joints_env = RobotEnvironment::Create(o);
+  if (!joints_env.ok()) return Fail(joints_env.status());
+  absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = ObservationEnvironment(o);
+  if (!env.ok()) return Fail(env.status());
+  auto learner_options = [&](const Environment& e, uint64_t stream) {
+    LearnerOptions lo = StudentLearnerOptions(e);
+    lo.epsilon = epsilon;
+    lo.seed = 2 * seed + stream;
+    return lo;
+  };
+  absl::StatusOr<Learner> joint_learner = Learner::Create(learner_options(**joints_env, 1));
+  absl::StatusOr<Learner> observation_learner = Learner::Create(learner_options(**env, 2));
+  if (!joint_learner.ok()) return Fail(joint_learner.status());
+  if (!observation_learner.ok()) return Fail(observation_learner.status());
+  const ExperimentOptions eval = EvaluationFromFlags();
+  std::printf("joint dual: the dual (V, the embedding, the weights) on the joint state, the "
+              "policy on %s (%d dims) fitted with its weights; %d features, epsilon %g, %d + %d "
+              "per iteration roll-outs, window %d, %d iterations, exploration sd %g N m, seed "
+              "%llu; evaluation: the mean policy on %d roll-outs (seed %llu)\n",
+              absl::GetFlag(FLAGS_observation).c_str(), (*env)->observation_dim(), features,
+              epsilon, so.initial_rollouts, so.rollouts_per_iteration, so.window_rollouts,
+              so.iterations, so.exploration_std, static_cast<unsigned long long>(seed),
+              eval.eval_rollouts, static_cast<unsigned long long>(eval.eval_seed));
+  std::fflush(stdout);
+  Rng rng(seed);
+  const absl::Status run = LearnWithJointDual(
+      **env, *joint_learner, *observation_learner, so, rng,
+      [&](const SplitIteration& it) -> absl::Status {
+        ASSIGN_OR_RETURN(const Evaluation e,
+                         EvaluatePolicy(**env, MeanPolicy(it.current), eval));
+        auto list = [](const std::vector<double>& v) {
+          std::vector<std::string> out;
+          for (double x : v) out.push_back(absl::StrCat(absl::SixDigits(x)));
+          return absl::StrJoin(out, ",");
+        };
+        std::printf("iteration %d: window reward per step %.3f | dual eta %.3g kl %.3f ess %.0f, "
+                    "V bw %s | policy bw %s, noise sd %.3g | %.1f + %.1f s | mean policy ends "
+                    "upright in %.0f %%, reaches upright in %.0f %%\n",
+                    it.iteration, it.window_reward, it.dual.dual.eta, it.dual.dual.kl,
+                    it.dual.dual.ess, list(it.dual.hyper.value_bandwidths).c_str(),
+                    list(it.policy.hyper.policy_bandwidths).c_str(),
+                    std::sqrt(it.policy.hyper.policy_noise_variance), it.dual.seconds.total,
+                    it.policy.seconds.total, 100 * e.metrics.upright_fraction,
+                    100 * e.metrics.reached_fraction);
+        std::fflush(stdout);
+        return absl::OkStatus();
+      });
+  if (!run.ok()) return Fail(run);
+  if (!(*env)->status().ok()) return Fail((*env)->status());
   return 0;
 }
 
@@ -177,7 +438,8 @@ int Run() {
               static_cast<unsigned long long>(absl::GetFlag(FLAGS_seed)));
   const std::string controller = absl::GetFlag(FLAGS_controller);
   const int validation = absl::GetFlag(FLAGS_cem_validation);
-  if ((controller == "cem" || controller == "cem-feedback") && validation < 0) {
+  if ((controller == "cem" || controller == "cem-feedback" || controller == "imitate") &&
+      validation < 0) {
     std::fprintf(stderr, "reps-swingup-probe: --cem_validation is %d, need >= 0\n", validation);
     return 2;
   }
@@ -233,9 +495,11 @@ int Run() {
     return 0;
   }
   if (controller == "cem-feedback") return RunFeedbackSearch(o, preset, last_steps, validation);
+  if (controller == "imitate") return RunImitation(o, preset, last_steps, validation);
+  if (controller == "joint-dual") return RunJointDual(o);
   if (controller != "heuristic") {
     std::fprintf(stderr, "reps-swingup-probe: --controller='%s' is unknown; valid: heuristic, "
-                 "cem, cem-feedback\n", controller.c_str());
+                 "cem, cem-feedback, imitate, joint-dual\n", controller.c_str());
     return 2;
   }
   // The rod's constants, from the same options the environment simulates.
@@ -308,8 +572,10 @@ int Run() {
 
 int main(int argc, char** argv) {
   absl::SetProgramUsageMessage(
-      "does a hand-written energy-pumping controller swing the simulated robot up within one "
-      "roll-out under the bridge's constraints? (a diagnostic; see robot_bridge/README.md)");
+      "can the simulated robot be swung up within one roll-out under the bridge's constraints "
+      "(a hand-written controller, searched plans or feedbacks), and can the learner's policy "
+      "do it from vision when fitted to such a feedback? (a diagnostic; see "
+      "robot_bridge/README.md)");
   reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"});
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
