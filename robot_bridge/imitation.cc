@@ -36,16 +36,21 @@ absl::StatusOr<std::vector<Rollout>> LabelledRollouts(Environment& env, const Po
         "imitation: the environment '", env.name(), "' has ", env.action_bounds().dim(),
         " action dims; the teacher gives one"));
   }
+  // Before any roll-out: a privileged actor would read the same missing state.
+  if (const Eigen::Index n = env.state().size(); n < 3) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "imitation: the environment '", env.name(),
+        "' gives no joint state (Environment::state() has ", n, " entries, need >= 3)"));
+  }
   std::vector<Rollout> out;
   out.reserve(std::max(count, 0));
   for (int i = 0; i < count; ++i) {
     RolloutTrace trace;
     ASSIGN_OR_RETURN(Rollout r, RunRollout(env, actor, rng, {}, &trace));
-    if (trace.states.cols() < 3 || trace.states.rows() < r.steps()) {
-      return absl::FailedPreconditionError(absl::StrCat(
-          "imitation: the environment '", env.name(),
-          "' gives no joint state (Environment::state() has ", trace.states.cols(),
-          " entries, need >= 3)"));
+    if (trace.states.cols() < 3 || trace.states.rows() != r.steps() + 1) {
+      return absl::InternalError(absl::StrCat(
+          "imitation: the environment '", env.name(), "' traced ", trace.states.rows(), " x ",
+          trace.states.cols(), " states for a roll-out of ", r.steps(), " steps"));
     }
     r.raw_actions.resize(r.steps(), 1);
     for (int t = 0; t < r.steps(); ++t) {
@@ -99,6 +104,11 @@ absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
                                 const std::function<absl::Status(const SplitIteration&)>&
                                     on_iteration) {
   RETURN_IF_ERROR(options.Validate());
+  if (const Eigen::Index n = env.state().size(); n < 3) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "split learning: the environment '", env.name(),
+        "' gives no joint state (Environment::state() has ", n, " entries, need >= 3)"));
+  }
   ASSIGN_OR_RETURN(GaussianPolicy exploratory,
                    GaussianPolicy::Exploratory(env.observation_dim(), env.action_bounds(),
                                                options.exploration_std));
@@ -110,8 +120,9 @@ absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
       RolloutTrace trace;
       ASSIGN_OR_RETURN(Rollout r, RunRollout(env, *current, rng, {}, &trace));
       if (trace.states.cols() < 3 || trace.states.rows() != r.steps() + 1) {
-        return absl::FailedPreconditionError(absl::StrCat(
-            "split learning: the environment '", env.name(), "' gives no joint state"));
+        return absl::InternalError(absl::StrCat(
+            "split learning: the environment '", env.name(), "' traced ", trace.states.rows(),
+            " x ", trace.states.cols(), " states for a roll-out of ", r.steps(), " steps"));
       }
       Rollout j = r;
       j.observations = trace.states.leftCols(3);
@@ -138,6 +149,7 @@ absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
       ASSIGN_OR_RETURN(UpdateResult fit, observation_learner.FitPolicy(observed_window,
                                                                         dual.weights));
       it.policy = fit.diagnostics;
+      it.policy_updated = true;
       current = fit.policy;
     }
     it.current = current;

@@ -55,8 +55,9 @@ class PrivilegedPolicy : public Policy {
 
 // `count` roll-outs of `actor` in `env` (RunRollout, seeds from `rng`), each with its draws
 // (raw_actions) replaced by the teacher's increment at the state the step was taken in: the
-// labels the fit regresses on. The applied actions stay the actor's. FailedPrecondition when
-// `env` has no true state (Environment::state() empty) or a one-dim action is not what it takes.
+// labels the fit regresses on. The applied actions stay the actor's. FailedPrecondition, before
+// any roll-out, when `env` has no joint state (Environment::state() shorter than 3) or more than
+// one action dim.
 absl::StatusOr<std::vector<Rollout>> LabelledRollouts(Environment& env, const Policy& actor,
                                                       const JointController& teacher, int count,
                                                       Rng& rng);
@@ -97,15 +98,19 @@ struct SplitLearningOptions {
 struct SplitIteration {
   int iteration = 0;
   double window_reward = 0.0;       // per step over the window
-  UpdateDiagnostics dual;           // the joint-state learner's update (its dual, weights, V)
-  UpdateDiagnostics policy;         // the observation learner's FitPolicy (the policy search)
+  UpdateDiagnostics dual;    // the joint-state learner's update: its dual and V's values
+  // The observation learner's FitPolicy (the policy search), when the dual had a solution
+  // (policy_updated); else empty, and `current` is the previous policy.
+  UpdateDiagnostics policy;
+  bool policy_updated = false;
   std::shared_ptr<const Policy> current;  // the policy after this iteration (observation)
 };
 
 // Runs the protocol in `env` (observations as the environment gives them; state() must hold
 // the joint state) with roll-out seeds from `rng`, calling `on_iteration` after each update
 // (an error from it stops the run). A dual without a solution keeps the previous policy, as
-// the experiment runner does. InvalidArgument for bad options; the learners' errors.
+// the experiment runner does. InvalidArgument for bad options, FailedPrecondition for an
+// environment without a joint state; the learners' errors.
 absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
                                 Learner& observation_learner, const SplitLearningOptions& options,
                                 Rng& rng,

@@ -366,15 +366,20 @@ int RunJointDual(RobotEnvironmentOptions o) {
           for (double x : v) out.push_back(absl::StrCat(absl::SixDigits(x)));
           return absl::StrJoin(out, ",");
         };
+        const std::string policy =
+            it.policy_updated
+                ? absl::StrCat("policy bw ", list(it.policy.hyper.policy_bandwidths),
+                               ", noise sd ",
+                               absl::SixDigits(std::sqrt(it.policy.hyper.policy_noise_variance)))
+                : absl::StrCat("the dual had no solution (", it.dual.dual.message,
+                               "): the previous policy kept");
         std::printf("iteration %d: window reward per step %.3f | dual eta %.3g kl %.3f ess %.0f, "
-                    "V bw %s | policy bw %s, noise sd %.3g | %.1f + %.1f s | mean policy ends "
-                    "upright in %.0f %%, reaches upright in %.0f %%\n",
+                    "V bw %s | %s | %.1f + %.1f s | mean policy ends upright in %.0f %%, "
+                    "reaches upright in %.0f %%\n",
                     it.iteration, it.window_reward, it.dual.dual.eta, it.dual.dual.kl,
                     it.dual.dual.ess, list(it.dual.hyper.value_bandwidths).c_str(),
-                    list(it.policy.hyper.policy_bandwidths).c_str(),
-                    std::sqrt(it.policy.hyper.policy_noise_variance), it.dual.seconds.total,
-                    it.policy.seconds.total, 100 * e.metrics.upright_fraction,
-                    100 * e.metrics.reached_fraction);
+                    policy.c_str(), it.dual.seconds.total, it.policy.seconds.total,
+                    100 * e.metrics.upright_fraction, 100 * e.metrics.reached_fraction);
         std::fflush(stdout);
         return absl::OkStatus();
       });

@@ -195,6 +195,10 @@ ABSL_FLAG(std::string, policy_bandwidth, "",
 ABSL_FLAG(double, value_basis_ratio, 0.0,
           "V's basis: the principal components of its features with eigenvalue >= this ratio "
           "x the largest, in (0, 1). 0: the learner's default (1e-3).");
+ABSL_FLAG(double, pca_min_ratio, 0.0,
+          "With the PCA projection (the robot-vision set-up, Sec. 3.8): the dual keeps the "
+          "principal components with eigenvalue >= this ratio x the largest, in (0, 1). 0: the "
+          "learner's default (the paper's 5 %).");
 ABSL_FLAG(double, update_value_basis_ratio, reps::LearnerOptions{}.update_value_basis_ratio,
           "> 0: the update's dual uses V's basis cut at this ratio, the TD-error CV of V's "
           "bandwidths keeps --value_basis_ratio (LearnerOptions::update_value_basis_ratio). "
@@ -491,6 +495,14 @@ int Run() {
   }
   if (const double r = absl::GetFlag(FLAGS_value_basis_ratio); r != 0.0) {
     o.learner.value_basis_ratio = r;  // checked by LearnerOptions::Validate
+  }
+  if (const double r = absl::GetFlag(FLAGS_pca_min_ratio); r != 0.0) {
+    if (!o.learner.pca) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--pca_min_ratio=", r, " applies only with the PCA projection (--env=robot from "
+          "vision); this experiment's dual has none (--value_basis_ratio cuts its basis)")));
+    }
+    o.learner.pca_min_ratio = r;  // checked by LearnerOptions::Validate
   }
   o.learner.value_basis_components = absl::GetFlag(FLAGS_value_basis_components);
   o.learner.update_value_basis_ratio = absl::GetFlag(FLAGS_update_value_basis_ratio);

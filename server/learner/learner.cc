@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <chrono>
 #include <cmath>
+#include <functional>
 #include <iterator>
 #include <limits>
 #include <set>
@@ -453,7 +454,9 @@ class Learner::SearchBounds {
   std::vector<bool> periodic_group_;
 };
 
-absl::StatusOr<Learner::Prepared> Learner::Prepare(const std::vector<Rollout>& window) {
+absl::StatusOr<Learner::Prepared> Learner::Prepare(
+    const std::vector<Rollout>& window,
+    const std::function<absl::Status(const TransitionData&)>& check) {
   const LearnerOptions& o = options_;
   Prepared p;
   ASSIGN_OR_RETURN(p.data, FlattenWindow(window, o.state_dim, o.action_dim()));
@@ -465,6 +468,9 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(const std::vector<Rollout>& w
     data = data.CompactSubset(RandomSubset(data.size(), o.subsample_transitions, rng));
   }
   if (!o.fit_policy_to_draws) data.policy_actions = data.actions;
+  // The caller's checks come before anything that changes the learner (the first window's
+  // scales, rbf-grid's grid): a refused window leaves it as it was.
+  RETURN_IF_ERROR(check(data));
   PathSettings& ps = p.settings;
   ps.periodic = o.periodic;
   ps.groups = o.bandwidth_groups;
@@ -640,17 +646,20 @@ absl::Status Learner::SearchAndFitPolicy(const Prepared& p, const SearchBounds& 
 absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window) {
   const auto start = Clock::now();
   const LearnerOptions& o = options_;
-  ASSIGN_OR_RETURN(Prepared p, Prepare(window));
-  const TransitionData& data = p.data;
   const bool embedding_search =
       o.optimize_embedding && o.transition_model == TransitionModel::kEmbedding;
   const bool searching = embedding_search || o.optimize_value_bandwidths || o.optimize_policy;
-  if (searching && data.num_rollouts < 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "window: ", data.num_rollouts,
-        " roll-out; the cross-validation searches of Sec. 2.6 (optimize_embedding, "
-        "optimize_value_bandwidths, optimize_policy) need at least two"));
-  }
+  ASSIGN_OR_RETURN(Prepared p, Prepare(window, [&](const TransitionData& d) {
+                     if (searching && d.num_rollouts < 2) {
+                       return absl::InvalidArgumentError(absl::StrCat(
+                           "window: ", d.num_rollouts,
+                           " roll-out; the cross-validation searches of Sec. 2.6 "
+                           "(optimize_embedding, optimize_value_bandwidths, optimize_policy) "
+                           "need at least two"));
+                     }
+                     return absl::OkStatus();
+                   }));
+  const TransitionData& data = p.data;
   const LearnerPath* path = p.path.get();
   HyperParameters& h = p.h;
   const std::vector<double>& median_state = p.median_state;
@@ -779,23 +788,31 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
         "FitPolicy: method = subsample fits on a subset of the window, so per-transition "
         "weights of the window do not apply");
   }
-  ASSIGN_OR_RETURN(Prepared p, Prepare(window));
-  if (o.optimize_policy && p.data.num_rollouts < 2) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "window: ", p.data.num_rollouts,
-        " roll-out; the policy's cross-validation search (optimize_policy) needs at least two"));
-  }
-  if (weights.size() != p.data.size()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "weights: ", weights.size(), " values for a window of ", p.data.size(),
-        " transitions"));
-  }
-  if (!weights.allFinite() || (weights.array() < 0.0).any() || !(weights.sum() > 0.0)) {
-    return absl::InvalidArgumentError(
-        "weights: need finite values >= 0 with a positive sum");
-  }
+  ASSIGN_OR_RETURN(Prepared p, Prepare(window, [&](const TransitionData& d) {
+                     if (o.optimize_policy && d.num_rollouts < 2) {
+                       return absl::InvalidArgumentError(absl::StrCat(
+                           "window: ", d.num_rollouts,
+                           " roll-out; the policy's cross-validation search (optimize_policy) "
+                           "needs at least two"));
+                     }
+                     if (weights.size() != d.size()) {
+                       return absl::InvalidArgumentError(
+                           absl::StrCat("weights: ", weights.size(), " values for a window of ",
+                                        d.size(), " transitions"));
+                     }
+                     // Scaled by the largest first, so that the sum cannot overflow.
+                     const double largest =
+                         weights.size() > 0 ? weights.cwiseAbs().maxCoeff() : 0.0;
+                     if (!weights.allFinite() || (weights.array() < 0.0).any() ||
+                         !(largest > 0.0)) {
+                       return absl::InvalidArgumentError(
+                           "weights: need finite values >= 0 with a positive sum");
+                     }
+                     return absl::OkStatus();
+                   }));
   UpdateResult result;
-  result.weights = weights * (static_cast<double>(weights.size()) / weights.sum());
+  const Eigen::VectorXd scaled = weights / weights.maxCoeff();
+  result.weights = scaled * (static_cast<double>(scaled.size()) / scaled.sum());
   UpdateDiagnostics& diag = result.diagnostics;
   diag.num_rollouts = p.data.num_rollouts;
   diag.num_transitions = p.data.size();
@@ -806,7 +823,10 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
     p.h.policy_prior_variance = last_fit_hyper_->policy_prior_variance;
     p.h.policy_noise_variance = last_fit_hyper_->policy_noise_variance;
   }
-  const SearchBounds bounds(o, last_fit_hyper_.has_value(), state_scale_);
+  // Warm (the step limit applies) after an earlier FitPolicy, or, as in Update, after an
+  // update whose values it starts from.
+  const bool warm = last_fit_hyper_.has_value() || (last_hyper_.has_value() && o.optimize_policy);
+  const SearchBounds bounds(o, warm, state_scale_);
   RETURN_IF_ERROR(SearchAndFitPolicy(p, bounds, result.weights, &p.h, &result));
   diag.seconds.hyperparameters = diag.seconds.search_policy;
   diag.hyper = p.h;

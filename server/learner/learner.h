@@ -9,6 +9,7 @@
 #define REPS_SERVER_LEARNER_LEARNER_H_
 
 #include <cstdint>
+#include <functional>
 #include <memory>
 #include <optional>
 #include <string>
@@ -16,6 +17,7 @@
 #include <vector>
 
 #include "Eigen/Core"
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
 #include "client/runtime/feature_map.h"
 #include "client/runtime/gaussian_policy.h"
@@ -24,6 +26,8 @@
 #include "server/learner/dual.h"
 
 namespace reps {
+
+struct TransitionData;  // server/learner/window.h
 
 enum class LearnerMethod {
   kFeatures,  // random Fourier features throughout (Sec. 2.7); what the service ships
@@ -396,18 +400,20 @@ class Learner {
   absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window);
 
   // The policy step alone, with given weights in place of the dual's: Sec. 2.6's policy search
-  // (as optimize_policy and the other policy options say, within this learner's search ranges
-  // and warm starts) and the fit of Eq. 15 or 16-17, on `window` with one weight per transition
-  // (finite, >= 0, a positive sum; any scale). Uniform weights fit the policy to the window's
-  // draws (raw_actions, else the actions) by plain regression: imitation of a known controller
-  // (robot_bridge/imitation.h); the weights of another learner's dual fit this one's policy to
-  // them (a dual on other inputs). The result's dual is empty and its weights are `weights`
-  // normalised to mean 1. Like Update, the learner's first window sets the search ranges'
-  // scales. The policy search starts from the previous FitPolicy's values when there is one
-  // (within the step limit, as successive updates do), else where Update's would; FitPolicy
-  // changes neither Update's warm starts nor updates(). InvalidArgument for
-  // bad weights, for method = subsample (it fits a subset), and for what Update refuses in a
-  // window.
+  // (as optimize_policy and the other policy options say, within this learner's search ranges)
+  // and the fit of Eq. 15 or 16-17, on `window` with one weight per transition (finite, >= 0, a
+  // positive sum; any scale). Uniform weights fit the policy to the window's draws (raw_actions
+  // where the roll-outs carry them and fit_policy_to_draws is on, the default; else the applied
+  // actions) by plain regression: imitation of a known controller (robot_bridge/imitation.h). The
+  // weights of another learner's dual fit this one's policy to them (a dual on other inputs). The
+  // result's dual is empty and its weights are `weights` normalised to mean 1. Like Update, the
+  // learner's first accepted window sets the search ranges' scales (and rbf-grid's grid); a
+  // refused call changes nothing. The policy search starts from the previous FitPolicy's values
+  // when there is one, else where Update's would (the last update's values, the options, the
+  // medians), and within the step limit of its start whenever that start is a previous search's,
+  // as in Update. FitPolicy changes neither Update's warm starts nor updates(). InvalidArgument
+  // for bad weights, for method = subsample (it fits a subset), for a window FlattenWindow
+  // refuses, and for one roll-out when the policy search is on.
   absl::StatusOr<UpdateResult> FitPolicy(const std::vector<Rollout>& window,
                                          const Eigen::VectorXd& weights);
 
@@ -424,8 +430,11 @@ class Learner {
   struct Prepared;     // the window as transitions, the path and the starting values
   class SearchBounds;  // the searched values' ranges in one update
   // What Update and FitPolicy share: the window checked and flattened, the path, the starting
-  // hyper-parameters (warm starts, options, medians); sets the first window's scales.
-  absl::StatusOr<Prepared> Prepare(const std::vector<Rollout>& window);
+  // hyper-parameters (warm starts, options, medians); sets the first window's scales (and
+  // rbf-grid's grid). `check` runs on the flattened window before anything changes the learner.
+  absl::StatusOr<Prepared> Prepare(
+      const std::vector<Rollout>& window,
+      const std::function<absl::Status(const TransitionData&)>& check);
   // Sec. 2.6 (3) and the policy's fit with `weights`, then the in-sample noise
   // (policy_noise_in_sample): into result's policy and its diagnostics' policy timings.
   absl::Status SearchAndFitPolicy(const Prepared& p, const SearchBounds& bounds,

@@ -36,6 +36,11 @@ function(reps_experiment_refuses name args regex)
   set_tests_properties(${name} PROPERTIES LABELS experiment TIMEOUT 60
     PASS_REGULAR_EXPRESSION "${regex}.*exit=[1-9]")
 endfunction()
+reps_experiment_refuses(reps_experiment_pca_min_ratio_without_pca
+  "--env=pendulum --pca_min_ratio=0.001"
+  "--pca_min_ratio=0.001 applies only with the PCA projection")
+reps_experiment_refuses(reps_experiment_bad_pca_min_ratio "--env=robot --pca_min_ratio=2"
+  "pca_min_ratio must be in \\(0, 1\\), got 2")
 reps_experiment_refuses(reps_experiment_bad_transition_model "--transition_model=sample"
   "--transition_model 'sample' is not valid; valid: embedding, samples")
 reps_experiment_refuses(reps_experiment_samples_need_observed_next

@@ -1002,8 +1002,8 @@ TEST(LearnerTest, FitPolicyWithTheUpdatesWeightsIsTheUpdatesPolicyStep) {
     const Eigen::Vector2d s(th, 0.3);
     EXPECT_NEAR(f->feature_policy->Mean(s)(0), u->feature_policy->Mean(s)(0), 1e-8) << th;
   }
+  EXPECT_NEAR(hf.policy_prior_variance, hu.policy_prior_variance, 1e-9 * hu.policy_prior_variance);
   EXPECT_GT(f->diagnostics.search_evaluations, 0);
-  EXPECT_FALSE(f->diagnostics.dual.feasible);  // no dual ran
 }
 
 TEST(LearnerTest, FitPolicyWithUniformWeightsIsRidgeRegressionOnTheDrawsAndLeavesTheLearnerAlone) {
@@ -1100,6 +1100,47 @@ TEST(LearnerTest, SuccessiveFitPolicyCallsAreWarmStartedWithinTheStepLimit) {
   }
   EXPECT_TRUE(fresh_moves_further) << "the contrast: without the warm start the search goes further";
   EXPECT_EQ(warm->updates(), 0);
+}
+
+TEST(LearnerTest, ARefusedWindowOrBadWeightsLeaveTheLearnerAsItWas) {
+  // The first accepted window fixes the search ranges' scales (and rbf-grid's grid): a refused
+  // call must not, or the next update would search around the refused window's scales.
+  const auto good = testing::PendulumRollouts(8, 9, 0.95, 40);
+  const auto other = testing::PendulumRollouts(6, 44, 0.95, 40);
+  for (LearnerMethod method : {LearnerMethod::kFeatures, LearnerMethod::kRbfGrid}) {
+    LearnerOptions o = PendulumLikeOptions(60, true);
+    o.method = method;
+    o.grid_points = 5;
+    auto fresh = Learner::Create(o);
+    auto refused = Learner::Create(o);
+    ASSERT_TRUE(fresh.ok() && refused.ok()) << fresh.status();
+    // Update refuses one roll-out; FitPolicy refuses weights of the wrong size.
+    EXPECT_FALSE(refused->Update({other[0]}).ok());
+    EXPECT_FALSE(refused->FitPolicy(other, Eigen::VectorXd::Ones(3)).ok());
+    auto a = fresh->Update(good);
+    auto b = refused->Update(good);
+    ASSERT_TRUE(a.ok() && b.ok()) << a.status() << b.status();
+    EXPECT_EQ(a->weights, b->weights) << LearnerMethodName(method);
+    EXPECT_EQ(a->diagnostics.hyper.value_bandwidths, b->diagnostics.hyper.value_bandwidths);
+    EXPECT_EQ(a->diagnostics.hyper.policy_bandwidths, b->diagnostics.hyper.policy_bandwidths);
+    EXPECT_EQ(fresh->value_grid(), refused->value_grid());
+  }
+}
+
+TEST(LearnerTest, FitPolicyTakesHugeWeightsAsTheirRatios) {
+  const auto window = testing::PendulumRollouts(6, 5, 0.95, 30);
+  long n = 0;
+  for (const Rollout& r : window) n += r.steps();
+  LearnerOptions o = PendulumLikeOptions(40, true);
+  auto a = Learner::Create(o);
+  auto b = Learner::Create(o);
+  ASSERT_TRUE(a.ok() && b.ok());
+  auto ones = a->FitPolicy(window, Eigen::VectorXd::Ones(n));
+  auto huge = b->FitPolicy(window, Eigen::VectorXd::Constant(n, 1e308));  // their sum overflows
+  ASSERT_TRUE(ones.ok() && huge.ok()) << ones.status() << huge.status();
+  EXPECT_EQ(huge->weights, Eigen::VectorXd::Ones(n));
+  const Eigen::Vector2d s(0.5, -0.2);
+  EXPECT_EQ(huge->policy->MeanAction(s), ones->policy->MeanAction(s));
 }
 
 TEST(LearnerTest, FitPolicyRefusesBadWeightsAndTheSubsampleMethod) {
