@@ -85,11 +85,12 @@ ABSL_FLAG(int, cem_validation, 20,
           "none).");
 
 ABSL_FLAG(std::string, observation, "vision",
-          "--controller=imitate and joint-dual: what the fitted policy sees, vision (the 601 numbers of Fig. 7) "
-          "or joints (theta, theta_dot, previous torque). The teacher reads the joint state.");
+          "--controller=imitate and joint-dual: what the fitted policy sees, vision (the 601 "
+          "numbers of Fig. 7) or joints (theta, theta_dot, previous torque). The teacher, and "
+          "joint-dual's dual, read the joint state.");
 ABSL_FLAG(double, intensity_scale, reps::PreprocessorOptions{}.intensity_scale,
-          "--controller=imitate and joint-dual, --observation=vision: the feature images' units per 8-bit "
-          "intensity level (reps-robot-bridge --intensity_scale).");
+          "--controller=imitate and joint-dual with --observation=vision: the feature images' "
+          "units per 8-bit intensity level (reps-robot-bridge --intensity_scale).");
 ABSL_FLAG(int, imitation_rollouts, 30,
           "--controller=imitate: labelled roll-outs per round (30: the learner's window).");
 ABSL_FLAG(double, imitation_noise, 0.2,
@@ -101,8 +102,8 @@ ABSL_FLAG(int, imitation_rounds, 1,
           "each later round runs the last fitted policy's mean plus the noise, labels its states "
           "with the teacher and refits on all data so far (DAgger).");
 ABSL_FLAG(int, features, 1000,
-          "--controller=imitate and joint-dual: random Fourier features of the learner's maps (the policy's is "
-          "the one that matters; the robot-vision config's 1000).");
+          "--controller=imitate and joint-dual: random Fourier features of every map of the "
+          "learners (the robot-vision config's 1000).");
 ABSL_FLAG(int, eval_rollouts, 20,
           "--controller=imitate and joint-dual: evaluation roll-outs of the fitted policy's mean "
           "(and of the teacher), the same ones for each.");

@@ -1098,7 +1098,8 @@ TEST(LearnerTest, SuccessiveFitPolicyCallsAreWarmStartedWithinTheStepLimit) {
     EXPECT_GE(hb[g], ha[g] / 1.01 * (1 - 1e-12)) << g;
     fresh_moves_further |= std::abs(std::log(hc[g] / ha[g])) > std::log(1.01) * 1.5;
   }
-  EXPECT_TRUE(fresh_moves_further) << "the contrast: without the warm start the search goes further";
+  // The contrast: without the warm start the search goes further.
+  EXPECT_TRUE(fresh_moves_further);
   EXPECT_EQ(warm->updates(), 0);
 }
 
