@@ -413,7 +413,8 @@ class Learner {
   // medians), and within the step limit of its start whenever that start is a previous search's,
   // as in Update. FitPolicy changes neither Update's warm starts nor updates(). InvalidArgument
   // for bad weights, for method = subsample (it fits a subset), for a window FlattenWindow
-  // refuses, and for one roll-out when the policy search is on.
+  // refuses or one above max_exact_transitions (exact methods), for an rbf-grid grid too large,
+  // and for one roll-out when the policy search is on; none of these changes the learner.
   absl::StatusOr<UpdateResult> FitPolicy(const std::vector<Rollout>& window,
                                          const Eigen::VectorXd& weights);
 

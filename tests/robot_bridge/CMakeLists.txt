@@ -110,22 +110,22 @@ set_tests_properties(reps_run_robot_script_bad_option PROPERTIES LABELS unit TIM
 add_test(NAME reps_swingup_probe_imitate
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --safety=servo --observation=joints --feedback_features=20 --cem_iterations=2 --cem_validation=0 --imitation_rollouts=4 --imitation_rounds=2 --features=100 --eval_rollouts=3; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_imitate PROPERTIES LABELS unit TIMEOUT 120
-  PASS_REGULAR_EXPRESSION "teacher on the 3 evaluation roll-outs.*round 1: 4 roll-outs.*round 2: 8 roll-outs \\(\\+ the student's\\).*mean policy ends upright in [0-9]+ %.*exit=0")
+  PASS_REGULAR_EXPRESSION "teacher on the 3 evaluation roll-outs.*round 1: 4 roll-outs.*round 2: 8 roll-outs \\(\\+ the student's\\).*mean policy ends upright in [0-9]+ %.*exit=0([^0-9]|$)")
 add_test(NAME reps_swingup_probe_imitate_bad_observation
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --observation=pixels --cem_iterations=1 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_imitate_bad_observation PROPERTIES LABELS unit
-  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--observation: robot observation mode 'pixels' is unknown.*exit=2")
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--observation: robot observation mode 'pixels' is unknown.*exit=2([^0-9]|$)")
 add_test(NAME reps_swingup_probe_imitate_bad_rollouts
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --imitation_rollouts=1 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_imitate_bad_rollouts PROPERTIES LABELS unit
-  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--imitation_rollouts is 1 \\(need >= 2\\).*exit=2")
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--imitation_rollouts is 1 \\(need >= 2\\).*exit=2([^0-9]|$)")
 # --controller=joint-dual: one update with the dual on the joint state and the policy on the
 # observation (vision: the 601 numbers), scored, exit 0; a bad iteration count is refused.
 add_test(NAME reps_swingup_probe_joint_dual
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=joint-dual --safety=servo --observation=vision --features=40 --iterations=1 --eval_rollouts=2; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_joint_dual PROPERTIES LABELS unit TIMEOUT 120
-  PASS_REGULAR_EXPRESSION "policy on vision \\(601 dims\\).*iteration 1: window reward per step .*mean policy ends upright in [0-9]+ %.*exit=0")
+  PASS_REGULAR_EXPRESSION "policy on vision \\(601 dims\\).*iteration 1: window reward per step .*mean policy ends upright in [0-9]+ %.*exit=0([^0-9]|$)")
 add_test(NAME reps_swingup_probe_joint_dual_bad_iterations
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=joint-dual --iterations=-1 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_joint_dual_bad_iterations PROPERTIES LABELS unit
-  TIMEOUT 60 PASS_REGULAR_EXPRESSION "iterations -1 \\(need >= 0\\).*exit=2")
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "iterations -1 \\(need >= 0\\).*exit=2([^0-9]|$)")

@@ -1103,6 +1103,37 @@ TEST(LearnerTest, SuccessiveFitPolicyCallsAreWarmStartedWithinTheStepLimit) {
   EXPECT_EQ(warm->updates(), 0);
 }
 
+TEST(LearnerTest, FitPolicyAfterAnUpdateStartsFromItsValuesWithinTheStepLimit) {
+  // As in a second update: the policy search starts from the update's values and moves them by
+  // at most the step limit.
+  const auto first = testing::PendulumRollouts(8, 9, 0.95, 40);
+  const auto second = testing::PendulumRollouts(8, 31, 0.95, 40);
+  long n = 0;
+  for (const Rollout& r : second) n += r.steps();
+  LearnerOptions o = PendulumLikeOptions(60, true);
+  o.search_step_limit = 1.01;
+  auto updated = Learner::Create(o);
+  auto fresh = Learner::Create(o);
+  ASSERT_TRUE(updated.ok() && fresh.ok());
+  auto u = updated->Update(first);
+  ASSERT_TRUE(u.ok() && u->policy) << u.status();
+  auto f = updated->FitPolicy(second, Eigen::VectorXd::Ones(n));
+  auto c = fresh->FitPolicy(second, Eigen::VectorXd::Ones(n));
+  ASSERT_TRUE(f.ok() && c.ok()) << f.status() << c.status();
+  const std::vector<double>& hu = u->diagnostics.hyper.policy_bandwidths;
+  const std::vector<double>& hf = f->diagnostics.hyper.policy_bandwidths;
+  const std::vector<double>& hc = c->diagnostics.hyper.policy_bandwidths;
+  bool fresh_moves_further = false;
+  for (std::size_t g = 0; g < hu.size(); ++g) {
+    EXPECT_LE(hf[g], hu[g] * 1.01 * (1 + 1e-12)) << g;
+    EXPECT_GE(hf[g], hu[g] / 1.01 * (1 - 1e-12)) << g;
+    fresh_moves_further |= std::abs(std::log(hc[g] / hu[g])) > std::log(1.01) * 1.5;
+  }
+  // The contrast: a learner without that update is not held near its values.
+  EXPECT_TRUE(fresh_moves_further);
+  EXPECT_EQ(updated->updates(), 1);
+}
+
 TEST(LearnerTest, ARefusedWindowOrBadWeightsLeaveTheLearnerAsItWas) {
   // The first accepted window fixes the search ranges' scales (and rbf-grid's grid): a refused
   // call must not, or the next update would search around the refused window's scales.
