@@ -78,10 +78,9 @@ absl::StatusOr<ImitationFit> FitToLabels(const std::vector<Rollout>& data,
                                          LearnerOptions options) {
   options.fit_policy_to_draws = true;  // the labels are the draws
   ASSIGN_OR_RETURN(Learner learner, Learner::Create(options));
-  long steps = 0;
-  for (const Rollout& r : data) steps += r.steps();
   ImitationFit fit;
-  ASSIGN_OR_RETURN(fit.update, learner.FitPolicy(data, Eigen::VectorXd::Ones(steps)));
+  ASSIGN_OR_RETURN(fit.update,
+                   learner.FitPolicy(data, Eigen::VectorXd::Ones(CountTransitions(data))));
   fit.rms_error = RmsLabelError(*fit.update.policy, data);
   return fit;
 }

@@ -34,6 +34,23 @@ LearnerOptions PendulumLikeOptions(int features, bool search) {
 
 std::string Message(const absl::Status& s) { return std::string(s.message()); }
 
+// A warm-started policy search: every searched bandwidth within `limit` of its start, while an
+// unheld search on the same data (the contrast that makes the check able to fail) moves at least
+// one of them further than 1.5 times the limit.
+void ExpectHeldWithinStepLimit(const std::vector<double>& start,
+                               const std::vector<double>& searched,
+                               const std::vector<double>& unheld, double limit) {
+  ASSERT_EQ(searched.size(), start.size());
+  ASSERT_EQ(unheld.size(), start.size());
+  bool unheld_moves_further = false;
+  for (std::size_t g = 0; g < start.size(); ++g) {
+    EXPECT_LE(searched[g], start[g] * limit * (1 + 1e-12)) << g;
+    EXPECT_GE(searched[g], start[g] / limit * (1 - 1e-12)) << g;
+    unheld_moves_further |= std::abs(std::log(unheld[g] / start[g])) > std::log(limit) * 1.5;
+  }
+  EXPECT_TRUE(unheld_moves_further);
+}
+
 // A one-step problem where only the action matters: draws N(0, draw_std^2) applied clipped to
 // +-5, r = -(a - target)^2 for the applied a, s' = s + small noise. With record_draws the
 // roll-outs carry the draws (raw_actions).
@@ -1021,8 +1038,7 @@ TEST(LearnerTest, FitPolicyWithUniformWeightsIsRidgeRegressionOnTheDrawsAndLeave
   o.hyper.policy_noise_variance = 0.05;
   auto learner = Learner::Create(o);
   ASSERT_TRUE(learner.ok());
-  long n = 0;
-  for (const Rollout& r : window) n += r.steps();
+  const int n = CountTransitions(window);
   auto f = learner->FitPolicy(window, Eigen::VectorXd::Ones(n));
   ASSERT_TRUE(f.ok()) << f.status();
   ASSERT_TRUE(f->feature_policy.has_value());
@@ -1072,34 +1088,18 @@ TEST(LearnerTest, SuccessiveFitPolicyCallsAreWarmStartedWithinTheStepLimit) {
   const auto second = testing::PendulumRollouts(8, 31, 0.95, 40);
   LearnerOptions o = PendulumLikeOptions(60, true);
   o.search_step_limit = 1.01;
-  auto count = [](const std::vector<Rollout>& w) {
-    long n = 0;
-    for (const Rollout& r : w) n += r.steps();
-    return n;
-  };
   auto warm = Learner::Create(o);
-  auto cold = Learner::Create(o);
-  ASSERT_TRUE(warm.ok() && cold.ok());
-  auto a = warm->FitPolicy(first, Eigen::VectorXd::Ones(count(first)));
-  ASSERT_TRUE(a.ok()) << a.status();
-  ASSERT_TRUE(cold->FitPolicy(first, Eigen::VectorXd::Ones(count(first))).ok());
-  auto b = warm->FitPolicy(second, Eigen::VectorXd::Ones(count(second)));
-  // The contrast: a learner whose only fit is on `second` is not held near `first`'s values.
   auto fresh = Learner::Create(o);
-  ASSERT_TRUE(fresh.ok());
-  auto c = fresh->FitPolicy(second, Eigen::VectorXd::Ones(count(second)));
+  ASSERT_TRUE(warm.ok() && fresh.ok());
+  auto a = warm->FitPolicy(first, Eigen::VectorXd::Ones(CountTransitions(first)));
+  ASSERT_TRUE(a.ok()) << a.status();
+  auto b = warm->FitPolicy(second, Eigen::VectorXd::Ones(CountTransitions(second)));
+  // The contrast: a learner whose only fit is on `second` is not held near `first`'s values.
+  auto c = fresh->FitPolicy(second, Eigen::VectorXd::Ones(CountTransitions(second)));
   ASSERT_TRUE(b.ok() && c.ok()) << b.status() << c.status();
-  const std::vector<double>& ha = a->diagnostics.hyper.policy_bandwidths;
-  const std::vector<double>& hb = b->diagnostics.hyper.policy_bandwidths;
-  const std::vector<double>& hc = c->diagnostics.hyper.policy_bandwidths;
-  bool fresh_moves_further = false;
-  for (std::size_t g = 0; g < ha.size(); ++g) {
-    EXPECT_LE(hb[g], ha[g] * 1.01 * (1 + 1e-12)) << g;
-    EXPECT_GE(hb[g], ha[g] / 1.01 * (1 - 1e-12)) << g;
-    fresh_moves_further |= std::abs(std::log(hc[g] / ha[g])) > std::log(1.01) * 1.5;
-  }
-  // The contrast: without the warm start the search goes further.
-  EXPECT_TRUE(fresh_moves_further);
+  ExpectHeldWithinStepLimit(a->diagnostics.hyper.policy_bandwidths,
+                            b->diagnostics.hyper.policy_bandwidths,
+                            c->diagnostics.hyper.policy_bandwidths, 1.01);
   EXPECT_EQ(warm->updates(), 0);
 }
 
@@ -1108,8 +1108,7 @@ TEST(LearnerTest, FitPolicyAfterAnUpdateStartsFromItsValuesWithinTheStepLimit) {
   // at most the step limit.
   const auto first = testing::PendulumRollouts(8, 9, 0.95, 40);
   const auto second = testing::PendulumRollouts(8, 31, 0.95, 40);
-  long n = 0;
-  for (const Rollout& r : second) n += r.steps();
+  const int n = CountTransitions(second);
   LearnerOptions o = PendulumLikeOptions(60, true);
   o.search_step_limit = 1.01;
   auto updated = Learner::Create(o);
@@ -1118,19 +1117,12 @@ TEST(LearnerTest, FitPolicyAfterAnUpdateStartsFromItsValuesWithinTheStepLimit) {
   auto u = updated->Update(first);
   ASSERT_TRUE(u.ok() && u->policy) << u.status();
   auto f = updated->FitPolicy(second, Eigen::VectorXd::Ones(n));
+  // The contrast: a learner without that update is not held near its values.
   auto c = fresh->FitPolicy(second, Eigen::VectorXd::Ones(n));
   ASSERT_TRUE(f.ok() && c.ok()) << f.status() << c.status();
-  const std::vector<double>& hu = u->diagnostics.hyper.policy_bandwidths;
-  const std::vector<double>& hf = f->diagnostics.hyper.policy_bandwidths;
-  const std::vector<double>& hc = c->diagnostics.hyper.policy_bandwidths;
-  bool fresh_moves_further = false;
-  for (std::size_t g = 0; g < hu.size(); ++g) {
-    EXPECT_LE(hf[g], hu[g] * 1.01 * (1 + 1e-12)) << g;
-    EXPECT_GE(hf[g], hu[g] / 1.01 * (1 - 1e-12)) << g;
-    fresh_moves_further |= std::abs(std::log(hc[g] / hu[g])) > std::log(1.01) * 1.5;
-  }
-  // The contrast: a learner without that update is not held near its values.
-  EXPECT_TRUE(fresh_moves_further);
+  ExpectHeldWithinStepLimit(u->diagnostics.hyper.policy_bandwidths,
+                            f->diagnostics.hyper.policy_bandwidths,
+                            c->diagnostics.hyper.policy_bandwidths, 1.01);
   EXPECT_EQ(updated->updates(), 1);
 }
 
@@ -1161,8 +1153,7 @@ TEST(LearnerTest, ARefusedWindowOrBadWeightsLeaveTheLearnerAsItWas) {
 
 TEST(LearnerTest, FitPolicyTakesHugeWeightsAsTheirRatios) {
   const auto window = testing::PendulumRollouts(6, 5, 0.95, 30);
-  long n = 0;
-  for (const Rollout& r : window) n += r.steps();
+  const int n = CountTransitions(window);
   LearnerOptions o = PendulumLikeOptions(40, true);
   auto a = Learner::Create(o);
   auto b = Learner::Create(o);
@@ -1177,8 +1168,7 @@ TEST(LearnerTest, FitPolicyTakesHugeWeightsAsTheirRatios) {
 
 TEST(LearnerTest, FitPolicyRefusesBadWeightsAndTheSubsampleMethod) {
   const auto window = testing::PendulumRollouts(4, 3, 0.9, 20);
-  long n = 0;
-  for (const Rollout& r : window) n += r.steps();
+  const int n = CountTransitions(window);
   auto learner = Learner::Create(PendulumLikeOptions(40, true));
   ASSERT_TRUE(learner.ok());
   auto wrong_size = learner->FitPolicy(window, Eigen::VectorXd::Ones(n + 1));
