@@ -593,11 +593,11 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
   return p;
 }
 
-absl::Status Learner::SearchAndFitPolicy(const Prepared& p, const SearchBounds& bounds,
+absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const TransitionData& data,
+                                         const SearchBounds& bounds,
                                          const Eigen::VectorXd& weights, HyperParameters* h,
                                          UpdateResult* result) const {
   const LearnerOptions& o = options_;
-  const LearnerPath& path = *p.path;
   UpdateDiagnostics& diag = result->diagnostics;
   // Sec. 2.6 (3): policy bandwidths, prior and noise by the weighted predictive likelihood,
   // one fold per roll-out.
@@ -622,20 +622,20 @@ absl::Status Learner::SearchAndFitPolicy(const Prepared& p, const SearchBounds& 
     so.sweeps = o.search_sweeps;
     const std::unique_ptr<CvCache> cache = path.NewCache();
     diag.search_evaluations += CoordinateSearch(
-        [&] { return path.PolicyCvLoss(p.data, weights, *h, cache.get()); }, params, so);
+        [&] { return path.PolicyCvLoss(data, weights, *h, cache.get()); }, params, so);
   }
   diag.seconds.search_policy = Seconds(t0);
   t0 = Clock::now();
-  ASSIGN_OR_RETURN(FittedPolicy fitted, path.FitPolicy(p.data, weights, *h));
+  ASSIGN_OR_RETURN(FittedPolicy fitted, path.FitPolicy(data, weights, *h));
   if (o.policy_noise_in_sample && o.optimize_policy) {  // a hand-set noise stays
     const double noise = std::max(
-        WeightedResidualVariance(*fitted.policy, p.data.states, p.data.policy_actions,
+        WeightedResidualVariance(*fitted.policy, data.states, data.policy_actions,
                                  NormalizePolicyWeights(weights)),
         o.min_policy_noise_variance);
     const double factor = noise / h->policy_noise_variance;
     h->policy_noise_variance = noise;
     h->policy_prior_variance *= factor;  // the same ratio, so the same mean
-    ASSIGN_OR_RETURN(fitted, path.FitPolicy(p.data, weights, *h));
+    ASSIGN_OR_RETURN(fitted, path.FitPolicy(data, weights, *h));
   }
   diag.seconds.policy = Seconds(t0);
   result->policy = std::move(fitted.policy);
@@ -762,7 +762,7 @@ absl::StatusOr<UpdateResult> Learner::Update(const std::vector<Rollout>& window)
 
   if (diag.dual.feasible) {
     result.weights = SoftmaxWeights(diag.dual.delta, diag.dual.eta) * static_cast<double>(data.size());
-    RETURN_IF_ERROR(SearchAndFitPolicy(p, bounds, result.weights, &h, &result));
+    RETURN_IF_ERROR(SearchAndFitPolicy(*path, data, bounds, result.weights, &h, &result));
   }
   diag.seconds.hyperparameters =
       diag.seconds.search_embedding + diag.seconds.search_value + diag.seconds.search_policy;
@@ -788,6 +788,9 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
         "FitPolicy: method = subsample fits on a subset of the window, so per-transition "
         "weights of the window do not apply");
   }
+  // The weights are scaled by their largest before they are summed, so that the sum cannot
+  // overflow (checked below: all finite and >= 0, so this is the largest magnitude).
+  const double largest = weights.size() > 0 ? weights.maxCoeff() : 0.0;
   ASSIGN_OR_RETURN(Prepared p, Prepare(window, [&](const TransitionData& d) {
                      if (o.optimize_policy && d.num_rollouts < 2) {
                        return absl::InvalidArgumentError(absl::StrCat(
@@ -800,9 +803,6 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
                            absl::StrCat("weights: ", weights.size(), " values for a window of ",
                                         d.size(), " transitions"));
                      }
-                     // Scaled by the largest first, so that the sum cannot overflow.
-                     const double largest =
-                         weights.size() > 0 ? weights.cwiseAbs().maxCoeff() : 0.0;
                      if (!weights.allFinite() || (weights.array() < 0.0).any() ||
                          !(largest > 0.0)) {
                        return absl::InvalidArgumentError(
@@ -811,7 +811,7 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
                      return absl::OkStatus();
                    }));
   UpdateResult result;
-  const Eigen::VectorXd scaled = weights / weights.maxCoeff();
+  const Eigen::VectorXd scaled = weights / largest;
   result.weights = scaled * (static_cast<double>(scaled.size()) / scaled.sum());
   UpdateDiagnostics& diag = result.diagnostics;
   diag.num_rollouts = p.data.num_rollouts;
@@ -827,7 +827,7 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
   // update whose values it starts from.
   const bool warm = last_fit_hyper_.has_value() || (last_hyper_.has_value() && o.optimize_policy);
   const SearchBounds bounds(o, warm, state_scale_);
-  RETURN_IF_ERROR(SearchAndFitPolicy(p, bounds, result.weights, &p.h, &result));
+  RETURN_IF_ERROR(SearchAndFitPolicy(*p.path, p.data, bounds, result.weights, &p.h, &result));
   diag.seconds.hyperparameters = diag.seconds.search_policy;
   diag.hyper = p.h;
   last_fit_hyper_ = p.h;

@@ -27,6 +27,7 @@
 
 namespace reps {
 
+class LearnerPath;      // server/learner/paths.h
 struct TransitionData;  // server/learner/window.h
 
 enum class LearnerMethod {
@@ -421,8 +422,8 @@ class Learner {
   const LearnerOptions& options() const { return options_; }
   int updates() const { return updates_; }
   // kRbfGrid: the fixed centres of V's basis (states) and of psi(s, a) (state-actions), set by
-  // the first Update call that passes the window's checks (kept even if that update then
-  // fails, as the search ranges' scales are); empty before it and for the other methods.
+  // the first Update or FitPolicy call that passes the window's checks (kept even if that call
+  // then fails, as the search ranges' scales are); empty before it and for the other methods.
   const Eigen::MatrixXd& value_grid() const { return value_grid_; }
   const Eigen::MatrixXd& embedding_grid() const { return embedding_grid_; }
 
@@ -438,9 +439,9 @@ class Learner {
       const std::function<absl::Status(const TransitionData&)>& check);
   // Sec. 2.6 (3) and the policy's fit with `weights`, then the in-sample noise
   // (policy_noise_in_sample): into result's policy and its diagnostics' policy timings.
-  absl::Status SearchAndFitPolicy(const Prepared& p, const SearchBounds& bounds,
-                                  const Eigen::VectorXd& weights, HyperParameters* h,
-                                  UpdateResult* result) const;
+  absl::Status SearchAndFitPolicy(const LearnerPath& path, const TransitionData& data,
+                                  const SearchBounds& bounds, const Eigen::VectorXd& weights,
+                                  HyperParameters* h, UpdateResult* result) const;
 
   LearnerOptions options_;
   int updates_ = 0;
