@@ -163,6 +163,13 @@ LearnerOptions StudentLearnerOptions(const Environment& env) {
   lo.num_features_value = lo.num_features_embedding = lo.num_features_policy = features;
   return lo;
 }
+// "1.5469,1.93309,1.35155": searched values on a probe line.
+std::string JoinNumbers(const std::vector<double>& values) {
+  std::vector<std::string> out;
+  for (double x : values) out.push_back(absl::StrCat(absl::SixDigits(x)));
+  return absl::StrJoin(out, ",");
+}
+
 ExperimentOptions EvaluationFromFlags() {
   ExperimentOptions eval;
   eval.env = "robot";
@@ -290,8 +297,6 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
     if (!fit.ok()) return Fail(fit.status());
     student = fit->update.policy;
     const HyperParameters& h = fit->update.diagnostics.hyper;
-    std::vector<std::string> bw;
-    for (double b : h.policy_bandwidths) bw.push_back(absl::StrCat(absl::SixDigits(b)));
     const MeanPolicy mean(student);
     absl::StatusOr<Evaluation> se = EvaluatePolicy(**env, mean, eval);
     if (!se.ok()) return Fail(se.status());
@@ -304,7 +309,7 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
                                                     "new states: ", absl::SixDigits(on_new),
                                                     ")").c_str()
                                      : "",
-                absl::StrJoin(bw, ",").c_str(), std::sqrt(h.policy_prior_variance),
+                JoinNumbers(h.policy_bandwidths).c_str(), std::sqrt(h.policy_prior_variance),
                 std::sqrt(h.policy_noise_variance),
                 fit->update.diagnostics.seconds.total, 100 * se->metrics.upright_fraction,
                 100 * se->metrics.reached_fraction, se->mean_reward);
@@ -362,14 +367,9 @@ int RunJointDual(RobotEnvironmentOptions o) {
       [&](const SplitIteration& it) -> absl::Status {
         ASSIGN_OR_RETURN(const Evaluation e,
                          EvaluatePolicy(**env, MeanPolicy(it.current), eval));
-        auto list = [](const std::vector<double>& v) {
-          std::vector<std::string> out;
-          for (double x : v) out.push_back(absl::StrCat(absl::SixDigits(x)));
-          return absl::StrJoin(out, ",");
-        };
         const std::string policy =
             it.policy_updated
-                ? absl::StrCat("policy bw ", list(it.policy.hyper.policy_bandwidths),
+                ? absl::StrCat("policy bw ", JoinNumbers(it.policy.hyper.policy_bandwidths),
                                ", noise sd ",
                                absl::SixDigits(std::sqrt(it.policy.hyper.policy_noise_variance)))
                 : absl::StrCat("the dual had no solution (", it.dual.dual.message,
@@ -378,7 +378,7 @@ int RunJointDual(RobotEnvironmentOptions o) {
                     "V bw %s | %s | %.1f + %.1f s | mean policy ends upright in %.0f %%, "
                     "reaches upright in %.0f %%\n",
                     it.iteration, it.window_reward, it.dual.dual.eta, it.dual.dual.kl,
-                    it.dual.dual.ess, list(it.dual.hyper.value_bandwidths).c_str(),
+                    it.dual.dual.ess, JoinNumbers(it.dual.hyper.value_bandwidths).c_str(),
                     policy.c_str(), it.dual.seconds.total, it.policy.seconds.total,
                     100 * e.metrics.upright_fraction, 100 * e.metrics.reached_fraction);
         std::fflush(stdout);
