@@ -12,6 +12,32 @@
 
 namespace reps {
 
+namespace {
+
+// What both collectors need of `env`: the joint state, before any roll-out (a privileged actor
+// would read the same missing state). `who` begins the message.
+absl::Status CheckJointState(const Environment& env, const char* who) {
+  if (const Eigen::Index n = env.state().size(); n < 3) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        who, ": the environment '", env.name(), "' gives no joint state (Environment::state() has ",
+        n, " entries, need >= 3)"));
+  }
+  return absl::OkStatus();
+}
+
+// A trace of one state per step and one after the last, each with the joint state.
+absl::Status CheckTrace(const Environment& env, const RolloutTrace& trace, const Rollout& r,
+                        const char* who) {
+  if (trace.states.cols() < 3 || trace.states.rows() != r.steps() + 1) {
+    return absl::InternalError(absl::StrCat(who, ": the environment '", env.name(), "' traced ",
+                                            trace.states.rows(), " x ", trace.states.cols(),
+                                            " states for a roll-out of ", r.steps(), " steps"));
+  }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
 PrivilegedPolicy::PrivilegedPolicy(const Environment* env, JointController controller,
                                    double noise_std)
     : env_(env),
@@ -36,22 +62,13 @@ absl::StatusOr<std::vector<Rollout>> LabelledRollouts(Environment& env, const Po
         "imitation: the environment '", env.name(), "' has ", env.action_bounds().dim(),
         " action dims; the teacher gives one"));
   }
-  // Before any roll-out: a privileged actor would read the same missing state.
-  if (const Eigen::Index n = env.state().size(); n < 3) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "imitation: the environment '", env.name(),
-        "' gives no joint state (Environment::state() has ", n, " entries, need >= 3)"));
-  }
+  RETURN_IF_ERROR(CheckJointState(env, "imitation"));
   std::vector<Rollout> out;
   out.reserve(std::max(count, 0));
   for (int i = 0; i < count; ++i) {
     RolloutTrace trace;
     ASSIGN_OR_RETURN(Rollout r, RunRollout(env, actor, rng, {}, &trace));
-    if (trace.states.cols() < 3 || trace.states.rows() != r.steps() + 1) {
-      return absl::InternalError(absl::StrCat(
-          "imitation: the environment '", env.name(), "' traced ", trace.states.rows(), " x ",
-          trace.states.cols(), " states for a roll-out of ", r.steps(), " steps"));
-    }
+    RETURN_IF_ERROR(CheckTrace(env, trace, r, "imitation"));
     r.raw_actions.resize(r.steps(), 1);
     for (int t = 0; t < r.steps(); ++t) {
       r.raw_actions(t, 0) = teacher(trace.states.row(t).head(3).transpose());
@@ -103,11 +120,7 @@ absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
                                 const std::function<absl::Status(const SplitIteration&)>&
                                     on_iteration) {
   RETURN_IF_ERROR(options.Validate());
-  if (const Eigen::Index n = env.state().size(); n < 3) {
-    return absl::FailedPreconditionError(absl::StrCat(
-        "split learning: the environment '", env.name(),
-        "' gives no joint state (Environment::state() has ", n, " entries, need >= 3)"));
-  }
+  RETURN_IF_ERROR(CheckJointState(env, "split learning"));
   ASSIGN_OR_RETURN(GaussianPolicy exploratory,
                    GaussianPolicy::Exploratory(env.observation_dim(), env.action_bounds(),
                                                options.exploration_std));
@@ -118,11 +131,7 @@ absl::Status LearnWithJointDual(Environment& env, Learner& joint_learner,
     for (int i = 0; i < count; ++i) {
       RolloutTrace trace;
       ASSIGN_OR_RETURN(Rollout r, RunRollout(env, *current, rng, {}, &trace));
-      if (trace.states.cols() < 3 || trace.states.rows() != r.steps() + 1) {
-        return absl::InternalError(absl::StrCat(
-            "split learning: the environment '", env.name(), "' traced ", trace.states.rows(),
-            " x ", trace.states.cols(), " states for a roll-out of ", r.steps(), " steps"));
-      }
+      RETURN_IF_ERROR(CheckTrace(env, trace, r, "split learning"));
       Rollout j = r;
       j.observations = trace.states.leftCols(3);
       observed.push_back(std::move(r));
