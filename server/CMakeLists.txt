@@ -7,6 +7,8 @@ add_library(reps_learner
   learner/nystrom.cc
   learner/dual.cc
   learner/policy_fit.cc
+  learner/sparse_policy.cc
+  learner/sparse_path.cc
   learner/window.cc
   learner/search.cc
   learner/paths.cc

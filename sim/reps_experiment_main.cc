@@ -64,7 +64,12 @@ ABSL_FLAG(std::string, method, "rff",
           "rbf-grid: Sec. 3.2's feature-based REPS with fixed basis functions (Fig. 2a's "
           "baseline): as nystrom-dual, but V's and the embedding's centres are a regular grid of "
           "--grid_points per dim, fixed at the first update (angles: the circle; other state "
-          "dims: the first window's range; actions: their bounds; LearnerMethod::kRbfGrid).");
+          "dims: the first window's range; actions: their bounds; LearnerMethod::kRbfGrid) | "
+          "spgp, plv, sparse-gp: Sec. 2.7's sparse GP policies (Fig. 5's SPGP, LPV and "
+          "regression-based 'Sparse'): nystrom-dual's dual, the policy a weighted sparse GP on "
+          "--features (or --policy_features) window states drawn at every update, its "
+          "bandwidths, prior and noise by two-fold CV (Sec. 3.7). Offline only: their "
+          "policies are not feature policies.");
 ABSL_FLAG(int, grid_points, 10,
           "--method=rbf-grid: grid points per dimension, in [2, 100]: V's basis has "
           "grid_points^(state dims) centres, the embedding's grid_points^(state + action dims), "
@@ -73,7 +78,8 @@ ABSL_FLAG(int, grid_points, 10,
 ABSL_FLAG(int, features, 500,
           "L, the number of random Fourier features of each of the three maps (V, the "
           "embedding's psi(s, a), the policy). Used by --method=rff and rff-exact-dual (and "
-          "nystrom-dual: its inducing inputs for V and the embedding; rbf-grid: the policy's "
+          "nystrom-dual: its inducing inputs for V and the embedding; spgp, plv, sparse-gp: the "
+          "inducing inputs of all three; rbf-grid: the policy's "
           "alone, V's and the embedding's centres being --grid_points'); with "
           "--method=subsample the number of transitions kept per update (the paper's 'number "
           "of features or inducing inputs', Sec. 3.7).");

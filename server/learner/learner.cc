@@ -5,6 +5,7 @@
 #include <cmath>
 #include <functional>
 #include <iterator>
+#include <optional>
 #include <limits>
 #include <set>
 #include <string>
@@ -23,6 +24,7 @@
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
 #include "server/learner/search.h"
+#include "server/learner/sparse_policy.h"
 #include "server/learner/window.h"
 
 namespace reps {
@@ -75,7 +77,29 @@ bool UsesKernelPath(LearnerMethod m) {
   return m == LearnerMethod::kExact || m == LearnerMethod::kSubsample;
 }
 
+// The sparse GP policy a method fits, if any.
+std::optional<SparsePolicyKind> SparsePolicyOf(LearnerMethod m) {
+  switch (m) {
+    case LearnerMethod::kSpgp:
+      return SparsePolicyKind::kSpgp;
+    case LearnerMethod::kPlv:
+      return SparsePolicyKind::kPlv;
+    case LearnerMethod::kSparseRegression:
+      return SparsePolicyKind::kRegression;
+    default:
+      return std::nullopt;
+  }
+}
+
+// The methods whose dual works on Nystrom features at window points drawn each update.
+bool DrawsWindowInducingInputs(LearnerMethod m) {
+  return m == LearnerMethod::kNystromDual || SparsePolicyOf(m).has_value();
+}
+
 std::unique_ptr<LearnerPath> MakePath(LearnerMethod method, const PathSettings& settings) {
+  if (const std::optional<SparsePolicyKind> kind = SparsePolicyOf(method)) {
+    return MakeSparsePolicyPath(settings, *kind);
+  }
   return UsesKernelPath(method) ? MakeKernelPath(settings) : MakeFeaturePath(settings);
 }
 
@@ -97,6 +121,10 @@ const char* LearnerMethodName(LearnerMethod m) {
       return "nystrom-dual";
     case LearnerMethod::kRbfGrid:
       return "rbf-grid";
+    case LearnerMethod::kSpgp:
+    case LearnerMethod::kPlv:
+    case LearnerMethod::kSparseRegression:
+      return SparsePolicyKindName(*SparsePolicyOf(m));
   }
   return "?";
 }
@@ -230,7 +258,7 @@ absl::Status LearnerOptions::Validate() const {
         ": method = subsample builds exact kernels on that many; lower it or raise the cap (0: no "
         "cap)"));
   }
-  if ((method == LearnerMethod::kNystromDual || method == LearnerMethod::kRbfGrid) &&
+  if ((DrawsWindowInducingInputs(method) || method == LearnerMethod::kRbfGrid) &&
       (value_feature_draw != FeatureDraw::kIid || embedding_feature_draw != FeatureDraw::kIid)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "method = ", LearnerMethodName(method),
@@ -496,7 +524,7 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
   ps.draw_value = o.value_feature_draw;
   ps.draw_embedding = o.embedding_feature_draw;
   ps.dual = o.dual;
-  if (o.method == LearnerMethod::kNystromDual) {
+  if (DrawsWindowInducingInputs(o.method)) {
     // Inducing inputs drawn from this window, anew each update.
     Rng rng(DerivedSeed(o.seed, 2000 + static_cast<uint64_t>(updates_)));
     ps.value_inducing = TransitionData::Rows(
@@ -504,6 +532,12 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
         RandomSubset(static_cast<int>(data.all_states.rows()), o.num_features_value, rng));
     ps.embedding_inducing = TransitionData::Rows(
         data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
+  }
+  if (SparsePolicyOf(o.method).has_value()) {
+    // The policy's inducing inputs: states of this window's transitions, anew each update.
+    Rng rng(DerivedSeed(o.seed, 3000 + static_cast<uint64_t>(updates_)));
+    ps.policy_inducing = TransitionData::Rows(
+        data.states, RandomSubset(data.size(), o.num_features_policy, rng));
   }
   if (o.method == LearnerMethod::kRbfGrid) {
     if (value_grid_.size() == 0 || embedding_grid_.size() == 0) {

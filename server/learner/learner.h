@@ -58,14 +58,24 @@ enum class LearnerMethod {
   // the circle, an action's its bounds, another state dim the range of the first window's
   // states (as the search ranges' scales, state_scale_). Offline only, as kNystromDual.
   kRbfGrid,
+  // The sparse GP policies of Sec. 2.7 / 3.3 (Fig. 5's 'SPGP', 'LPV' and 'Sparse'):
+  // kNystromDual's dual (V's and the embedding's Nystrom features at window points, the
+  // effective kernel of these sparsifications), and the policy a SparseGpPolicy
+  // (sparse_policy.h) at num_features_policy window states drawn at random anew each update, its
+  // bandwidths, prior and noise searched by two-fold CV by roll-out (Sec. 3.7) with the policy
+  // options' ranges. Offline only: the policy is not a feature policy.
+  kSpgp,              // Snelson and Ghahramani's pseudo-input GP, with the reward weighting
+  kPlv,               // Seeger et al.'s projected latent variables, with the reward weighting
+  kSparseRegression,  // the regression-based sparse GP (pseudo-outputs by weighted regression)
 };
 // Every LearnerMethod, in declaration order: the one list Validate and the --method parsers
 // check against.
 inline constexpr LearnerMethod kAllLearnerMethods[] = {
     LearnerMethod::kFeatures, LearnerMethod::kExact, LearnerMethod::kFeaturesExactDual,
-    LearnerMethod::kSubsample, LearnerMethod::kNystromDual, LearnerMethod::kRbfGrid};
-// "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual", "rbf-grid" (reps-experiment's
-// --method values).
+    LearnerMethod::kSubsample, LearnerMethod::kNystromDual, LearnerMethod::kRbfGrid,
+    LearnerMethod::kSpgp, LearnerMethod::kPlv, LearnerMethod::kSparseRegression};
+// "rff", "exact", "rff-exact-dual", "subsample", "nystrom-dual", "rbf-grid", "spgp", "plv",
+// "sparse-gp" (reps-experiment's --method values).
 const char* LearnerMethodName(LearnerMethod m);
 // The method of that name; InvalidArgument naming `name` and the valid names otherwise.
 absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name);
@@ -199,7 +209,8 @@ struct LearnerOptions {
   // per update, 3375 centres 40 s).
   int grid_points = 10;
   static constexpr int kMaxGridCentres = 4000;
-  // L of each map (kFeatures, kFeaturesExactDual, kNystromDual: V's and psi's inducing inputs).
+  // L of each map (kFeatures, kFeaturesExactDual, kNystromDual and the sparse GP policies:
+  // V's and psi's inducing inputs; kSpgp, kPlv, kSparseRegression: the policy's).
   int num_features_value = 500;      // V
   int num_features_embedding = 500;  // psi(s, a)
   int num_features_policy = 500;     // the policy
@@ -384,7 +395,8 @@ struct UpdateDiagnostics {
 struct UpdateResult {
   // The new policy, or null when the dual had no acceptable solution (see diagnostics.dual):
   // then the caller keeps its previous policy. On the kFeatures path this is a GaussianPolicy
-  // (also in feature_policy, which is what the service ships); on kExact a kernel GP policy.
+  // (also in feature_policy, which is what the service ships); on kExact and kSubsample a kernel
+  // GP policy, on kSpgp, kPlv and kSparseRegression a SparseGpPolicy (no feature_policy).
   std::shared_ptr<const Policy> policy;
   std::optional<GaussianPolicy> feature_policy;
   Eigen::VectorXd weights;  // per transition, w_i = exp(delta_i / eta) normalised to mean 1

@@ -19,6 +19,7 @@
 #include "client/runtime/policy.h"
 #include "server/learner/dual.h"
 #include "server/learner/learner.h"
+#include "server/learner/sparse_policy.h"
 #include "server/learner/window.h"
 
 namespace reps {
@@ -50,6 +51,8 @@ struct PathSettings {
   // m x (state + action dims)); empty: random Fourier features (LearnerMethod::kNystromDual).
   Eigen::MatrixXd value_inducing;
   Eigen::MatrixXd embedding_inducing;
+  // MakeSparsePolicyPath only: the sparse GP policy's inducing inputs (m x state dims).
+  Eigen::MatrixXd policy_inducing;
   DualSolverOptions dual;
 
   int state_dim() const { return static_cast<int>(periodic.size()); }
@@ -123,6 +126,15 @@ class LearnerPath {
 
 std::unique_ptr<LearnerPath> MakeFeaturePath(PathSettings settings);
 std::unique_ptr<LearnerPath> MakeKernelPath(PathSettings settings);
+// The sparse GP policies of Sec. 2.7 (sparse_policy.h, LearnerMethod kPlv, kSpgp,
+// kSparseRegression) on the feature path: the design and the embedding's CV are the feature
+// path's (with settings.value_inducing / embedding_inducing, Nystrom features: the effective
+// kernel k_m^T K_mm^{-1} k_m of these sparsifications, as Sec. 3.3 uses K_nm as the dual's
+// features), the policy is a SparseGpPolicy at settings.policy_inducing, and its CV is Sec. 3.7's
+// two folds by roll-out (a sparse fit has no cheap leave-one-roll-out downdate): the policy
+// fitted on one fold, at the same inducing inputs, scored on the other by the held-out
+// likelihood of the other paths. FitPolicy's result has no feature_policy.
+std::unique_ptr<LearnerPath> MakeSparsePolicyPath(PathSettings settings, SparsePolicyKind kind);
 
 // The bandwidths (per group) of the state part of the embedding's input psi(s, a): its own
 // when set, else V's.

@@ -8,6 +8,7 @@ reps_add_test(reps_learner_test
     learner/window_test.cc
     learner/feature_stats_test.cc
     learner/nystrom_test.cc
+    learner/sparse_policy_test.cc
     learner/search_test.cc
     learner/paths_test.cc
     learner/learner_test.cc

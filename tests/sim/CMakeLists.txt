@@ -85,7 +85,7 @@ set_tests_properties(reps_experiment_rff_exact_dual_smoke PROPERTIES LABELS expe
   TIMEOUT 120 PASS_REGULAR_EXPRESSION
   "rff-exact-dual L=40, .*trial 0 iter 1/1: .*kl 0[.][0-9]+.*exit=0")
 reps_experiment_refuses(reps_experiment_bad_method "--method=kernel"
-  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample, nystrom-dual, rbf-grid")
+  "--method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, subsample, nystrom-dual, rbf-grid, spgp, plv, sparse-gp")
 # --method=rbf-grid: the grid named in the header and one update on it; a grid too large for
 # the state (reaching: 4 state and 2 action dims, 10^6 centres) is refused before any roll-out.
 add_test(NAME reps_experiment_rbf_grid_smoke

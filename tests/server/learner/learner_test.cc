@@ -12,6 +12,7 @@
 #include "gtest/gtest.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
+#include "server/learner/sparse_policy.h"
 #include "server/learner/window.h"
 #include "tests/server/learner/test_data.h"
 
@@ -295,18 +296,19 @@ TEST(LearnerTest, FeaturesExactDualSolvesTheExactDualAndShipsAFeaturePolicy) {
   EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
   EXPECT_THAT(Message(st), HasSubstr("rff-exact-dual needs pca off"));
   bad.pca = false;
-  bad.method = static_cast<LearnerMethod>(7);
+  bad.method = static_cast<LearnerMethod>(12);
   EXPECT_THAT(Message(bad.Validate()),
-              HasSubstr("method 7 is unknown (0: rff, 1: exact, 2: rff-exact-dual, "
-                        "3: subsample, 4: nystrom-dual, 5: rbf-grid)"));
+              HasSubstr("method 12 is unknown (0: rff, 1: exact, 2: rff-exact-dual, "
+                        "3: subsample, 4: nystrom-dual, 5: rbf-grid, 6: spgp, 7: plv, "
+                        "8: sparse-gp)"));
 }
 
 // One list of methods: the enumerators in declaration order without gaps (so a new one
-// inserted before kRbfGrid and left out of the list fails here), each accepted by Validate
+// inserted before kSparseRegression and left out of the list fails here), each accepted by Validate
 // and its name parsing back to it; other names are refused with the valid ones.
 TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
   const int n = static_cast<int>(std::size(kAllLearnerMethods));
-  EXPECT_EQ(n, static_cast<int>(LearnerMethod::kRbfGrid) + 1);
+  EXPECT_EQ(n, static_cast<int>(LearnerMethod::kSparseRegression) + 1);
   for (int i = 0; i < n; ++i) {
     const LearnerMethod m = kAllLearnerMethods[i];
     EXPECT_EQ(static_cast<int>(m), i);
@@ -320,7 +322,7 @@ TEST(LearnerTest, EveryMethodIsListedAndItsNameParsesBack) {
   }
   EXPECT_THAT(Message(ParseLearnerMethod("kernel").status()),
               HasSubstr("method 'kernel' is not valid; valid: rff, exact, rff-exact-dual, "
-                        "subsample, nystrom-dual, rbf-grid"));
+                        "subsample, nystrom-dual, rbf-grid, spgp, plv, sparse-gp"));
   EXPECT_FALSE(ParseLearnerMethod("").ok());
   EXPECT_FALSE(ParseLearnerMethod("RFF").ok());
 }
@@ -569,6 +571,65 @@ TEST(LearnerTest, NystromDualSolvesOnNystromFeaturesAndShipsTheFeaturePolicy) {
   EXPECT_FALSE(BuildsExactKernels(LearnerMethod::kNystromDual));
   o.value_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("nystrom-dual has no random frequencies"));
+}
+
+TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
+  // kSpgp, kPlv, kSparseRegression: kNystromDual's dual (the same inducing draws, so the same
+  // weights), the policy a SparseGpPolicy at num_features_policy window states drawn by the
+  // seed, its hyper-parameters searched by the two-fold CV.
+  const auto window = testing::PendulumRollouts(12, 5, 0.95, 60);
+  LearnerOptions o = PendulumLikeOptions(40, /*search=*/true);
+  o.optimize_policy = false;
+  o.method = LearnerMethod::kNystromDual;
+  auto nystrom = Learner::Create(o);
+  ASSERT_TRUE(nystrom.ok());
+  auto rn = nystrom->Update(window);
+  ASSERT_TRUE(rn.ok()) << rn.status();
+  for (LearnerMethod m :
+       {LearnerMethod::kSpgp, LearnerMethod::kPlv, LearnerMethod::kSparseRegression}) {
+    SCOPED_TRACE(LearnerMethodName(m));
+    o.method = m;
+    o.optimize_policy = false;
+    o.num_features_policy = 25;
+    auto a = Learner::Create(o);
+    ASSERT_TRUE(a.ok()) << a.status();
+    auto ra = a->Update(window);
+    ASSERT_TRUE(ra.ok()) << ra.status();
+    ASSERT_TRUE(ra->diagnostics.dual.feasible) << ra->diagnostics.dual.message;
+    EXPECT_EQ(ra->weights, rn->weights);
+    EXPECT_FALSE(ra->feature_policy.has_value());
+    const auto* sparse = dynamic_cast<const SparseGpPolicy*>(ra->policy.get());
+    ASSERT_NE(sparse, nullptr);
+    EXPECT_EQ(sparse->num_inducing(), 25);
+    EXPECT_EQ(LearnerMethodName(m), std::string(SparsePolicyKindName(sparse->kind())));
+    // With the policy search: deterministic per seed, the seed draws the inducing inputs.
+    o.optimize_policy = true;
+    auto b = Learner::Create(o), c = Learner::Create(o);
+    o.seed = 8;
+    auto other = Learner::Create(o);
+    o.seed = 1;
+    ASSERT_TRUE(b.ok() && c.ok() && other.ok());
+    auto rb = b->Update(window), rc = c->Update(window), ro = other->Update(window);
+    ASSERT_TRUE(rb.ok() && rc.ok() && ro.ok()) << rb.status();
+    ASSERT_NE(rb->policy, nullptr);
+    ASSERT_NE(ro->policy, nullptr);
+    EXPECT_GT(rb->diagnostics.search_evaluations, ra->diagnostics.search_evaluations);
+    Eigen::VectorXd mb, mc, mo;
+    double vb, vc, vo;
+    const Eigen::Vector2d s(0.4, -1.0);
+    rb->policy->Evaluate(s, &mb, &vb);
+    rc->policy->Evaluate(s, &mc, &vc);
+    ro->policy->Evaluate(s, &mo, &vo);
+    EXPECT_EQ(mb, mc);
+    EXPECT_EQ(vb, vc);
+    EXPECT_NE(mb, mo);
+    // FitPolicy works on these methods too.
+    auto fit = b->FitPolicy(window, Eigen::VectorXd::Ones(rb->diagnostics.num_transitions));
+    ASSERT_TRUE(fit.ok()) << fit.status();
+    EXPECT_NE(dynamic_cast<const SparseGpPolicy*>(fit->policy.get()), nullptr);
+  }
+  o.value_feature_draw = FeatureDraw::kHaltonPaired;
+  EXPECT_THAT(Message(o.Validate()), HasSubstr("sparse-gp has no random frequencies"));
 }
 
 TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {

@@ -1,0 +1,92 @@
+// The sparse GP policies' path (paths.h, MakeSparsePolicyPath): the feature path for the dual
+// and the embedding, a SparseGpPolicy for the policy.
+#include <limits>
+#include <utility>
+#include <vector>
+
+#include "client/runtime/status_macros.h"
+#include "server/learner/paths.h"
+#include "server/learner/policy_fit.h"
+#include "server/learner/sparse_policy.h"
+
+namespace reps {
+namespace {
+
+class SparsePolicyPath : public LearnerPath {
+ public:
+  SparsePolicyPath(PathSettings s, SparsePolicyKind kind)
+      : LearnerPath(s), kind_(kind), inner_(MakeFeaturePath(std::move(s))) {}
+
+  absl::StatusOr<Design> BuildDesign(const TransitionData& data,
+                                     const HyperParameters& h) const override {
+    return inner_->BuildDesign(data, h);
+  }
+  double EmbeddingCvError(const TransitionData& data, const HyperParameters& h,
+                          CvCache* cache) const override {
+    return inner_->EmbeddingCvError(data, h, cache);
+  }
+  // The feature path's cache (EmbeddingCvError's); the policy CV keeps none.
+  std::unique_ptr<CvCache> NewCache() const override { return inner_->NewCache(); }
+
+  absl::StatusOr<FittedPolicy> FitPolicy(const TransitionData& data,
+                                         const Eigen::VectorXd& weights,
+                                         const HyperParameters& h) const override {
+    ASSIGN_OR_RETURN(SparseGpPolicy policy, Fit(data.states, data.policy_actions, weights, h));
+    FittedPolicy out;
+    out.policy = std::make_shared<SparseGpPolicy>(std::move(policy));
+    return out;
+  }
+
+  double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
+                      const HyperParameters& h, CvCache* /*cache*/) const override {
+    const Eigen::VectorXd w = NormalizePolicyWeights(weights);
+    const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
+    std::vector<int> fold_of(data.num_rollouts);
+    for (int f = 0; f < 2; ++f) {
+      for (int r : folds[f]) fold_of[r] = f;
+    }
+    double loss = 0.0;
+    for (int f = 0; f < 2; ++f) {
+      std::vector<int> train, test;
+      for (int i = 0; i < data.size(); ++i) {
+        (fold_of[data.rollout[i]] == f ? test : train).push_back(i);
+      }
+      if (train.empty() || test.empty()) return std::numeric_limits<double>::infinity();
+      absl::StatusOr<SparseGpPolicy> policy =
+          Fit(TransitionData::Rows(data.states, train),
+              TransitionData::Rows(data.policy_actions, train),
+              TransitionData::Rows(w, train), h);
+      if (!policy.ok()) return std::numeric_limits<double>::infinity();
+      Eigen::MatrixXd mean;
+      Eigen::VectorXd var;
+      policy->EvaluateBatch(TransitionData::Rows(data.states, test), &mean, &var);
+      const Eigen::MatrixXd af = TransitionData::Rows(data.policy_actions, test);
+      const Eigen::VectorXd wf = TransitionData::Rows(w, test);
+      loss += HeldOutPolicyLoss(data, test, af, mean, var, wf, h.policy_noise_variance);
+    }
+    return loss / w.sum();
+  }
+
+ private:
+  absl::StatusOr<SparseGpPolicy> Fit(const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
+                                     const Eigen::VectorXd& weights,
+                                     const HyperParameters& h) const {
+    return SparseGpPolicy::Fit(
+        kind_,
+        {settings_.periodic, ExpandGroups(h.policy_bandwidths, settings_.groups),
+         h.policy_prior_variance},
+        settings_.policy_inducing, states, actions, weights, h.policy_noise_variance,
+        settings_.bounds);
+  }
+
+  SparsePolicyKind kind_;
+  std::unique_ptr<LearnerPath> inner_;
+};
+
+}  // namespace
+
+std::unique_ptr<LearnerPath> MakeSparsePolicyPath(PathSettings settings, SparsePolicyKind kind) {
+  return std::make_unique<SparsePolicyPath>(std::move(settings), kind);
+}
+
+}  // namespace reps
