@@ -279,6 +279,10 @@ ABSL_FLAG(bool, censored_policy_cv, false,
           "The policy search's held-out likelihood treats clipped steps as censored (the "
           "probability of a draw beyond the bound) instead of scoring the draw's density "
           "(LearnerOptions::censored_policy_cv). Ignored with --fit_applied_actions.");
+ABSL_FLAG(int, policy_cv_folds, 0,
+          "The policy search's folds by roll-out (LearnerOptions::policy_cv_folds): 0, the "
+          "method's own (one per roll-out, Sec. 2.6; two for spgp, plv and sparse-gp, Sec. "
+          "3.7); k >= 2: roll-out r in fold r mod k.");
 ABSL_FLAG(bool, policy_cv_weighted_noise, false,
           "The policy search's held-out likelihood as the weighted GP's own (Eq. 16-17, D_ii = "
           "1/w_i): each held-out step's noise variance l / w_j, unweighted, instead of the "
@@ -429,9 +433,15 @@ std::string SearchesText(const LearnerOptions& l) {
       l.max_policy_prior_half_ranges > 0
           ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
           : std::string();
+  const std::string policy_folds =
+      l.policy_cv_folds >= 2 ? absl::StrCat(l.policy_cv_folds, " folds by roll-out")
+                             : std::string();
+  const std::string policy_notes =
+      prior_cap.empty() || policy_folds.empty() ? prior_cap + policy_folds
+                                                 : absl::StrCat(prior_cap, ", ", policy_folds);
   std::string policy = "no";
   if (l.optimize_policy && l.optimize_policy_bandwidths) {
-    policy = prior_cap.empty() ? "yes" : absl::StrCat("yes (", prior_cap, ")");
+    policy = policy_notes.empty() ? "yes" : absl::StrCat("yes (", policy_notes, ")");
   } else if (l.optimize_policy) {
     policy = absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths),
                           prior_cap.empty() ? "" : ", ", prior_cap, ")");
@@ -545,6 +555,7 @@ int Run() {
   o.learner.fit_policy_to_draws = !absl::GetFlag(FLAGS_fit_applied_actions);
   o.learner.censored_policy_cv = absl::GetFlag(FLAGS_censored_policy_cv);
   o.learner.policy_cv_weighted_noise = absl::GetFlag(FLAGS_policy_cv_weighted_noise);
+  o.learner.policy_cv_folds = absl::GetFlag(FLAGS_policy_cv_folds);
   if (absl::Status st =
           ApplyMinPolicyNoiseStd(absl::GetFlag(FLAGS_min_policy_noise_std), &o.learner);
       !st.ok()) {

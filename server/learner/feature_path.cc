@@ -166,8 +166,7 @@ class FeaturePath : public LearnerPath {
     const double beta = 1.0 / h.policy_noise_variance, alpha = 1.0 / h.policy_prior_variance;
     const Eigen::VectorXd dvec = (beta * c.eigenvalues.array() + alpha).inverse().matrix();
     const Eigen::MatrixXd c_all = beta * c.fwa;
-    std::vector<std::vector<int>> fold_rows(data.num_rollouts);
-    for (int i = 0; i < data.size(); ++i) fold_rows[data.rollout[i]].push_back(i);
+    const std::vector<std::vector<int>> fold_rows = PolicyFolds(data, 0);
     double loss = 0.0;
     for (const std::vector<int>& rows : fold_rows) {
       if (rows.empty()) continue;

@@ -119,8 +119,7 @@ class KernelPath : public LearnerPath {
     Eigen::LLT<Eigen::MatrixXd> llt(a);
     if (llt.info() != Eigen::Success) return std::numeric_limits<double>::infinity();
     const Eigen::MatrixXd ba = llt.solve(data.policy_actions);  // B a
-    std::vector<std::vector<int>> fold_rows(data.num_rollouts);
-    for (int i = 0; i < data.size(); ++i) fold_rows[data.rollout[i]].push_back(i);
+    const std::vector<std::vector<int>> fold_rows = PolicyFolds(data, 0);
     double loss = 0.0;
     for (const std::vector<int>& rows : fold_rows) {
       if (rows.empty()) continue;

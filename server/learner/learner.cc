@@ -391,6 +391,10 @@ absl::Status LearnerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("search_step_limit must be > 1, got ", search_step_limit));
   }
+  if (policy_cv_folds < 0 || policy_cv_folds == 1) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "policy_cv_folds must be 0 (the method's own folds) or >= 2, got ", policy_cv_folds));
+  }
   if (censored_policy_cv && policy_cv_weighted_noise) {
     return absl::InvalidArgumentError(
         "censored_policy_cv and policy_cv_weighted_noise are two different held-out policy "
@@ -515,6 +519,7 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
   ps.value_cv_by_transition = o.value_cv_by_transition;
   ps.censored_policy_cv = o.censored_policy_cv && o.fit_policy_to_draws;
   ps.policy_cv_weighted_noise = o.policy_cv_weighted_noise;
+  ps.policy_cv_folds = o.policy_cv_folds;
   ps.num_features_value = o.num_features_value;
   ps.num_features_embedding = o.num_features_embedding;
   ps.num_features_policy = o.num_features_policy;

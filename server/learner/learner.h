@@ -294,6 +294,11 @@ struct LearnerOptions {
   // fixed mean; they differ in how much a high-weight step's epistemic variance sigma_f^2
   // costs. Not with censored_policy_cv. Off by default.
   bool policy_cv_weighted_noise = false;
+  // The policy search's folds by roll-out: 0, the method's own (one fold per roll-out as Sec.
+  // 2.6 says, on rff, exact and the other kernel or feature policies; two for the sparse GP
+  // policies, as Sec. 3.7 trained them); k >= 2, k folds, roll-out r in fold r mod k (capped at
+  // the window's roll-out count). Fewer folds hold out more of the window per fit.
+  int policy_cv_folds = 0;
   // After the policy search, the noise variance re-estimated by weighted maximum likelihood in
   // sample: sum_i w_i |a_i - mu(s_i)|^2 / (A sum_i w_i) of the fitted mean mu, with the prior
   // variance scaled by the same factor so that the mean (which depends on their ratio only) is

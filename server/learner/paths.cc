@@ -75,6 +75,15 @@ double WeightedCensoredGaussianLoss(const Eigen::MatrixXd& raw, const Eigen::Mat
   return loss;
 }
 
+std::vector<std::vector<int>> LearnerPath::PolicyFolds(const TransitionData& data,
+                                                       int own) const {
+  int k = settings_.policy_cv_folds >= 2 ? settings_.policy_cv_folds : own;
+  if (k <= 0 || k > data.num_rollouts) k = data.num_rollouts;
+  std::vector<std::vector<int>> rows(k);
+  for (int i = 0; i < data.size(); ++i) rows[data.rollout[i] % k].push_back(i);
+  return rows;
+}
+
 double LearnerPath::HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
                                       const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
                                       const Eigen::VectorXd& variances,

@@ -40,6 +40,7 @@ struct PathSettings {
   bool value_cv_by_transition = false;  // LearnerOptions::value_cv_by_transition
   bool censored_policy_cv = false;  // LearnerOptions::censored_policy_cv
   bool policy_cv_weighted_noise = false;  // LearnerOptions::policy_cv_weighted_noise
+  int policy_cv_folds = 0;  // LearnerOptions::policy_cv_folds (0: the path's own)
   int num_features_value = 500;
   int num_features_embedding = 500;
   int num_features_policy = 500;
@@ -117,6 +118,10 @@ class LearnerPath {
   // gathered) under its predictive means and the policy's variances (sigma_f^2 + l, l =
   // `noise_variance`): WeightedGaussianLoss of the draws, with censored_policy_cv the censored
   // one, with policy_cv_weighted_noise WeightedNoiseGaussianLoss.
+  // The policy CV's folds, each the rows of its roll-outs in order: with policy_cv_folds = k
+  // >= 2, roll-out r in fold r mod k (k capped at the roll-out count), else `own` folds (0:
+  // one per roll-out).
+  std::vector<std::vector<int>> PolicyFolds(const TransitionData& data, int own) const;
   double HeldOutPolicyLoss(const TransitionData& data, const std::vector<int>& rows,
                            const Eigen::MatrixXd& raw, const Eigen::MatrixXd& means,
                            const Eigen::VectorXd& variances, const Eigen::VectorXd& weights,

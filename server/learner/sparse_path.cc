@@ -40,16 +40,17 @@ class SparsePolicyPath : public LearnerPath {
   double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
                       const HyperParameters& h, CvCache* /*cache*/) const override {
     const Eigen::VectorXd w = NormalizePolicyWeights(weights);
-    const std::vector<std::vector<int>> folds = TwoFolds(data.num_rollouts);
-    std::vector<int> fold_of(data.num_rollouts);
-    for (int f = 0; f < 2; ++f) {
-      for (int r : folds[f]) fold_of[r] = f;
+    const std::vector<std::vector<int>> folds = PolicyFolds(data, 2);
+    std::vector<int> fold_of(data.size());
+    for (std::size_t f = 0; f < folds.size(); ++f) {
+      for (int i : folds[f]) fold_of[i] = static_cast<int>(f);
     }
     double loss = 0.0;
-    for (int f = 0; f < 2; ++f) {
-      std::vector<int> train, test;
+    for (std::size_t f = 0; f < folds.size(); ++f) {
+      const std::vector<int>& test = folds[f];
+      std::vector<int> train;
       for (int i = 0; i < data.size(); ++i) {
-        (fold_of[data.rollout[i]] == f ? test : train).push_back(i);
+        if (fold_of[i] != static_cast<int>(f)) train.push_back(i);
       }
       if (train.empty() || test.empty()) return std::numeric_limits<double>::infinity();
       absl::StatusOr<SparseGpPolicy> policy =

@@ -148,7 +148,9 @@ BENCHMARK(BM_UpdateWithHyperparametersCold)->Args({1500, 500})->Unit(benchmark::
 
 // One searched, warm update per method on the same window (args: n, L, method as
 // LearnerMethod's value, the policy's L): rff (the baseline), rff-exact-dual with 500 and with
-// 1500 policy features (deploy/experiments/pendulum-exact-dual.textproto), exact.
+// 1500 policy features (deploy/experiments/pendulum-exact-dual.textproto), exact; then Fig. 5d's
+// approximations at 500 features or inducing inputs: sub-sampling, nystrom-dual, and the three
+// sparse GP policies (spgp, plv, sparse-gp).
 void BM_UpdateByMethod(benchmark::State& state) {
   const auto method = static_cast<LearnerMethod>(state.range(2));
   const int policy_features = static_cast<int>(state.range(3));
@@ -163,6 +165,11 @@ BENCHMARK(BM_UpdateByMethod)
     ->Args({1500, 500, static_cast<int>(LearnerMethod::kFeaturesExactDual), 500})
     ->Args({1500, 500, static_cast<int>(LearnerMethod::kFeaturesExactDual), 1500})
     ->Args({1500, 500, static_cast<int>(LearnerMethod::kExact), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kSubsample), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kNystromDual), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kSpgp), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kPlv), 500})
+    ->Args({1500, 500, static_cast<int>(LearnerMethod::kSparseRegression), 500})
     ->Unit(benchmark::kMillisecond)->UseRealTime();
 
 void BM_UpdateWithValueCvFolds(benchmark::State& state) {

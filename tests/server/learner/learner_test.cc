@@ -1324,6 +1324,9 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
         "value_basis_components must be >= 0 (0: no cap), got -3");
   check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
   check([](LearnerOptions& o) { o.value_cv_folds = 1; }, "value_cv_folds must be >= 2, got 1");
+  check([](LearnerOptions& o) { o.policy_cv_folds = 1; },
+        "policy_cv_folds must be 0 (the method's own folds) or >= 2, got 1");
+  check([](LearnerOptions& o) { o.policy_cv_folds = -2; }, "policy_cv_folds must be 0");
   check([](LearnerOptions& o) { o.search_step_limit = 1; },
         "search_step_limit must be > 1, got 1");
   check([](LearnerOptions& o) { o.search_range = 0.5; }, "search_range must be > 1, got 0.5");

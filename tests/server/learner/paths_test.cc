@@ -60,6 +60,15 @@ std::vector<std::vector<int>> RowsByRollout(const TransitionData& d) {
   return rows;
 }
 
+// The policy CV's folds as PathSettings::policy_cv_folds says: one per roll-out (0), or
+// roll-out r in fold r mod k.
+std::vector<std::vector<int>> PolicyFoldRows(const PathSettings& s, const TransitionData& d) {
+  if (s.policy_cv_folds < 2) return RowsByRollout(d);
+  std::vector<std::vector<int>> rows(s.policy_cv_folds);
+  for (int i = 0; i < d.size(); ++i) rows[d.rollout[i] % s.policy_cv_folds].push_back(i);
+  return rows;
+}
+
 struct Prediction {
   double mean = 0, var = 0;
 };
@@ -85,7 +94,7 @@ std::vector<Prediction> DenseFeatureRefits(const PathSettings& s, const HyperPar
   const Eigen::MatrixXd phi = map->FeaturesBatch(d.states);
   const double beta = 1 / h.policy_noise_variance, alpha = 1 / h.policy_prior_variance;
   std::vector<Prediction> out(d.size());
-  for (const std::vector<int>& test : RowsByRollout(d)) {
+  for (const std::vector<int>& test : PolicyFoldRows(s, d)) {
     Eigen::MatrixXd p = alpha * Eigen::MatrixXd::Identity(num, num);
     Eigen::VectorXd b = Eigen::VectorXd::Zero(num);
     for (int i : TrainingRows(d, test)) {
@@ -108,7 +117,7 @@ std::vector<Prediction> DenseKernelRefits(const PathSettings& s, const HyperPara
   const KernelSpec k{s.periodic, ExpandGroups(h.policy_bandwidths, s.groups),
                      h.policy_prior_variance};
   std::vector<Prediction> out(d.size());
-  for (const std::vector<int>& test : RowsByRollout(d)) {
+  for (const std::vector<int>& test : PolicyFoldRows(s, d)) {
     const std::vector<int> train = TrainingRows(d, test);
     const Eigen::MatrixXd st = TransitionData::Rows(d.states, train);
     Eigen::MatrixXd a = GaussianGram(k, st, st);
@@ -148,6 +157,34 @@ TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
       DenseFeatureRefits(s, h, d, w, d.actions), w,
       [&](int i, const Prediction& p) { return GaussTerm(d.actions(i, 0), p.mean, p.var); });
   EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), loss, 1e-6 * std::abs(loss));
+}
+
+TEST(PathsTest, PolicyCvFoldsGroupRollOutsOnBothPaths) {
+  // policy_cv_folds = 3 on 6 roll-outs: roll-outs {0, 3}, {1, 4}, {2, 5} held out together.
+  PathSettings s = Settings(30);
+  const HyperParameters h = Hyper();
+  const TransitionData d = Data(6, 1);
+  const Eigen::VectorXd w = Weights(d.size(), 2);
+  auto loss_of = [&](const std::vector<Prediction>& pred) {
+    return WeightedMeanLoss(pred, w, [&](int i, const Prediction& p) {
+      return GaussTerm(d.actions(i, 0), p.mean, p.var);
+    });
+  };
+  const double feature_per_rollout = MakeFeaturePath(s)->PolicyCvLoss(d, w, h);
+  const double kernel_per_rollout = MakeKernelPath(s)->PolicyCvLoss(d, w, h);
+  s.policy_cv_folds = 3;
+  const double feature_loss = loss_of(DenseFeatureRefits(s, h, d, w, d.actions));
+  const double kernel_loss = loss_of(DenseKernelRefits(s, h, d, w, d.actions));
+  EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), feature_loss,
+              1e-6 * std::abs(feature_loss));
+  EXPECT_NEAR(MakeKernelPath(s)->PolicyCvLoss(d, w, h), kernel_loss, 1e-6 * std::abs(kernel_loss));
+  // Holding out more per fit is a different score.
+  EXPECT_GT(std::abs(feature_loss - feature_per_rollout), 1e-3 * std::abs(feature_loss));
+  EXPECT_GT(std::abs(kernel_loss - kernel_per_rollout), 1e-3 * std::abs(kernel_loss));
+  // More folds than roll-outs: one per roll-out.
+  s.policy_cv_folds = 50;
+  EXPECT_NEAR(MakeFeaturePath(s)->PolicyCvLoss(d, w, h), feature_per_rollout,
+              1e-12 * std::abs(feature_per_rollout));
 }
 
 // Phi(x) by Simpson's rule over [x - 14, x] (the mass below x - 14 is below 1e-40 of Phi(x)
