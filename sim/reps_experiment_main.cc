@@ -282,7 +282,8 @@ ABSL_FLAG(bool, censored_policy_cv, false,
 ABSL_FLAG(int, policy_cv_folds, 0,
           "The policy search's folds by roll-out (LearnerOptions::policy_cv_folds): 0, the "
           "method's own (one per roll-out, Sec. 2.6; two for spgp, plv and sparse-gp, Sec. "
-          "3.7); k >= 2: roll-out r in fold r mod k.");
+          "3.7); k >= 2: roll-out r in fold r mod k (one per roll-out when k exceeds the "
+          "window's roll-outs). 1 and negative values are refused.");
 ABSL_FLAG(bool, policy_cv_weighted_noise, false,
           "The policy search's held-out likelihood as the weighted GP's own (Eq. 16-17, D_ii = "
           "1/w_i): each held-out step's noise variance l / w_j, unweighted, instead of the "
@@ -433,9 +434,12 @@ std::string SearchesText(const LearnerOptions& l) {
       l.max_policy_prior_half_ranges > 0
           ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
           : std::string();
+  const bool sparse_policy = l.method == LearnerMethod::kSpgp ||
+                             l.method == LearnerMethod::kPlv ||
+                             l.method == LearnerMethod::kSparseRegression;
+  const int folds = l.policy_cv_folds >= 2 ? l.policy_cv_folds : sparse_policy ? 2 : 0;
   const std::string policy_folds =
-      l.policy_cv_folds >= 2 ? absl::StrCat(l.policy_cv_folds, " folds by roll-out")
-                             : std::string();
+      folds >= 2 ? absl::StrCat(folds, " folds by roll-out") : std::string();
   const std::string policy_notes =
       prior_cap.empty() || policy_folds.empty() ? prior_cap + policy_folds
                                                  : absl::StrCat(prior_cap, ", ", policy_folds);
@@ -444,7 +448,7 @@ std::string SearchesText(const LearnerOptions& l) {
     policy = policy_notes.empty() ? "yes" : absl::StrCat("yes (", policy_notes, ")");
   } else if (l.optimize_policy) {
     policy = absl::StrCat("prior and noise (bandwidths ", list(l.hyper.policy_bandwidths),
-                          prior_cap.empty() ? "" : ", ", prior_cap, ")");
+                          policy_notes.empty() ? "" : ", ", policy_notes, ")");
   }
   const std::string basis =
       l.pca ? absl::StrCat("PCA ", l.pca_min_ratio)

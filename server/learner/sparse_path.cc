@@ -31,7 +31,10 @@ class SparsePolicyPath : public LearnerPath {
   absl::StatusOr<FittedPolicy> FitPolicy(const TransitionData& data,
                                          const Eigen::VectorXd& weights,
                                          const HyperParameters& h) const override {
-    ASSIGN_OR_RETURN(SparseGpPolicy policy, Fit(data.states, data.policy_actions, weights, h));
+    ASSIGN_OR_RETURN(SparseGpPolicy policy,
+                     SparseGpPolicy::Fit(kind_, Kernel(h), settings_.policy_inducing, data.states,
+                                         data.policy_actions, weights, h.policy_noise_variance,
+                                         settings_.bounds));
     FittedPolicy out;
     out.policy = std::make_shared<SparseGpPolicy>(std::move(policy));
     return out;
@@ -53,10 +56,11 @@ class SparsePolicyPath : public LearnerPath {
         if (fold_of[i] != static_cast<int>(f)) train.push_back(i);
       }
       if (train.empty() || test.empty()) return std::numeric_limits<double>::infinity();
-      absl::StatusOr<SparseGpPolicy> policy =
-          Fit(TransitionData::Rows(data.states, train),
-              TransitionData::Rows(data.policy_actions, train),
-              TransitionData::Rows(w, train), h);
+      // The window's normalisation, not the fold's (as the other paths' downdates).
+      absl::StatusOr<SparseGpPolicy> policy = SparseGpPolicy::FitWithNoiseWeights(
+          kind_, Kernel(h), settings_.policy_inducing, TransitionData::Rows(data.states, train),
+          TransitionData::Rows(data.policy_actions, train), TransitionData::Rows(w, train),
+          h.policy_noise_variance, settings_.bounds);
       if (!policy.ok()) return std::numeric_limits<double>::infinity();
       Eigen::MatrixXd mean;
       Eigen::VectorXd var;
@@ -69,15 +73,9 @@ class SparsePolicyPath : public LearnerPath {
   }
 
  private:
-  absl::StatusOr<SparseGpPolicy> Fit(const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
-                                     const Eigen::VectorXd& weights,
-                                     const HyperParameters& h) const {
-    return SparseGpPolicy::Fit(
-        kind_,
-        {settings_.periodic, ExpandGroups(h.policy_bandwidths, settings_.groups),
-         h.policy_prior_variance},
-        settings_.policy_inducing, states, actions, weights, h.policy_noise_variance,
-        settings_.bounds);
+  KernelSpec Kernel(const HyperParameters& h) const {
+    return {settings_.periodic, ExpandGroups(h.policy_bandwidths, settings_.groups),
+            h.policy_prior_variance};
   }
 
   SparsePolicyKind kind_;

@@ -1,5 +1,6 @@
 #include "server/learner/sparse_policy.h"
 
+#include <algorithm>
 #include <cmath>
 #include <utility>
 
@@ -14,6 +15,14 @@ absl::Status CheckPositive(double v, const char* field) {
   if (!(v > 0.0) || !std::isfinite(v)) {
     return absl::InvalidArgumentError(
         absl::StrCat("sparse GP policy: ", field, " must be positive and finite, got ", v));
+  }
+  return absl::OkStatus();
+}
+
+absl::Status CheckWeights(const Eigen::VectorXd& weights) {
+  if (!weights.allFinite() || (weights.array() < 0.0).any() || !(weights.sum() > 0.0)) {
+    return absl::InvalidArgumentError(
+        "sparse GP policy: weights need finite values >= 0 with a positive sum");
   }
   return absl::OkStatus();
 }
@@ -38,6 +47,15 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
                                                    const Eigen::MatrixXd& actions,
                                                    const Eigen::VectorXd& weights,
                                                    double noise_variance, ActionBounds bounds) {
+  if (absl::Status s = CheckWeights(weights); !s.ok()) return s;
+  return FitWithNoiseWeights(kind, std::move(spec), std::move(inducing), states, actions,
+                             NormalizePolicyWeights(weights), noise_variance, std::move(bounds));
+}
+
+absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
+    SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
+    const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
+    const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds) {
   if (absl::Status s = CheckPositive(spec.variance, "prior variance"); !s.ok()) return s;
   if (absl::Status s = CheckPositive(noise_variance, "noise variance"); !s.ok()) return s;
   if (absl::Status s = bounds.Validate("policy bounds"); !s.ok()) return s;
@@ -61,11 +79,8 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
     return absl::InvalidArgumentError(
         "sparse GP policy: inducing inputs, states and actions must be finite");
   }
-  if (!weights.allFinite() || (weights.array() < 0.0).any() || !(weights.sum() > 0.0)) {
-    return absl::InvalidArgumentError(
-        "sparse GP policy: weights need finite values >= 0 with a positive sum");
-  }
-  const Eigen::VectorXd w = NormalizePolicyWeights(weights);
+  if (absl::Status s = CheckWeights(weights); !s.ok()) return s;
+  const Eigen::VectorXd w = weights.cwiseMax(kMinPolicyWeight);
   const double l = noise_variance;
   const Eigen::Index m = inducing.rows();
 
@@ -74,7 +89,8 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
   Eigen::MatrixXd kmm = GaussianGram(spec, inducing, inducing);
   Eigen::MatrixXd kmn = GaussianGram(spec, inducing, states);  // m x n
   if (kind == SparsePolicyKind::kRegression) {
-    kmm.diagonal().array() += l;  // K~ = K_mm + l I
+    // K~ = K_mm + l I, with at least the jitter of the other kinds on its diagonal.
+    kmm.diagonal().array() += std::max(l, NystromMap::kRelativeJitter * spec.variance);
     p.outer_.compute(kmm);
     if (p.outer_.info() != Eigen::Success) {
       return absl::InternalError(

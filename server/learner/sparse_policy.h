@@ -15,8 +15,13 @@
 // weighted linear regression with the design K_nm K~^{-1}, K~ = K_mm + l I:
 //   y~ = (K~^{-1} K_mn W K_nm K~^{-1} + l_2 I)^{-1} K~^{-1} K_mn W Y,  W = diag(w),
 //   mu(x) = k_m(x)^T K~^{-1} y~,  sigma^2(x) = k(x, x) - k_m(x)^T K~^{-1} k_m(x) + l
-// (the paper's "D" in y~ is the regression's weighting; its l_2 is set to l / variance, the
-// ridge of a prior of the kernel's variance on the pseudo-outputs, as Eq. 15's alpha / beta).
+// (the paper's "D" in y~ is the regression's weighting W, the desirabilities; its l_2, "an
+// additional regularization parameter", is not searched but set to l / variance, the ridge of a
+// prior of the kernel's variance on the pseudo-outputs, as Eq. 15's alpha / beta, so that the
+// mean depends on the prior and noise only through their ratio, as the other policies' does).
+// This variance depends on neither the data nor the weights, as the paper writes it: the
+// policy CV sets it through l and the kernel alone. K~'s diagonal term is at least
+// NystromMap::kRelativeJitter x variance.
 //
 // K_mm gets NystromMap::kRelativeJitter x variance on its diagonal ("we regularize K_mm where
 // necessary"). Every product goes through Cholesky factors (Q = L B L^T with K_mm = L L^T), no
@@ -43,14 +48,21 @@ class SparseGpPolicy : public Policy {
  public:
   // spec: the policy kernel (spec.variance the prior variance); inducing: m x state dims
   // (m >= 1); states n x state dims, actions n x action dims, weights n (>= 0, positive sum,
-  // any scale); noise_variance l > 0. InvalidArgument names the mismatched or bad input,
-  // Internal a failed factorisation.
+  // any scale: normalised to mean 1, then floored at kMinPolicyWeight); noise_variance l > 0.
+  // InvalidArgument names the mismatched or bad input, Internal a failed factorisation.
   static absl::StatusOr<SparseGpPolicy> Fit(SparsePolicyKind kind, KernelSpec spec,
                                             Eigen::MatrixXd inducing,
                                             const Eigen::MatrixXd& states,
                                             const Eigen::MatrixXd& actions,
                                             const Eigen::VectorXd& weights, double noise_variance,
                                             ActionBounds bounds);
+  // The same with the weights as given (floored at kMinPolicyWeight, not normalised): sample
+  // i's noise is l / w_i. The policy CV's fits on part of a window use it with the window's
+  // normalisation, as the other paths' leave-out downdates keep it.
+  static absl::StatusOr<SparseGpPolicy> FitWithNoiseWeights(
+      SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
+      const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
+      const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds);
 
   SparsePolicyKind kind() const { return kind_; }
   int num_inducing() const { return static_cast<int>(inducing_.rows()); }

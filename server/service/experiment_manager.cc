@@ -621,8 +621,9 @@ class Experiment {
                                        action_dim_));
           } else if (result->policy != nullptr) {
             m.set_feasible(false);
-            m.set_message("the learner produced no feature policy (METHOD_EXACT); workers keep the "
-                          "previous version");
+            m.set_message(absl::StrCat("the learner produced no feature policy (",
+                                       v1::Method_Name(config().method()),
+                                       "); workers keep the previous version"));
           } else if (m.message().empty()) {
             m.set_message("the dual had no usable solution");
           }

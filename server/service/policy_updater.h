@@ -18,8 +18,9 @@ namespace reps {
 class PolicyUpdater {
  public:
   virtual ~PolicyUpdater() = default;
-  // One iteration on `window` (oldest first). A result without feature_policy means the dual
-  // had no usable solution: the service keeps its previous policy and reports why.
+  // One iteration on `window` (oldest first). A result without feature_policy (the dual had
+  // no usable solution, or a method whose policy is not a feature policy) publishes nothing: the
+  // service keeps its previous policy and reports why.
   virtual absl::StatusOr<UpdateResult> Update(const std::vector<Rollout>& window) = 0;
 };
 

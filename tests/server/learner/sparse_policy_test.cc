@@ -1,5 +1,6 @@
 // The sparse GP policies of Sec. 2.7 against the paper's formulas written out densely (single
-// kernel evaluations, pivoted LU solves, the pre-Woodbury forms), against the exact weighted GP
+// kernel evaluations, pivoted LU solves, PLV and SPGP as GPs with the effective kernel before
+// the Woodbury identity), against the exact weighted GP
 // of Eq. 16-17 when every state is an inducing input, and their path's two-fold policy CV
 // against a refit by hand.
 #include "server/learner/sparse_policy.h"
@@ -26,8 +27,10 @@ const ActionBounds kBounds{Eigen::VectorXd::Constant(2, -5), Eigen::VectorXd::Co
 constexpr double kNoise = 0.3;
 
 struct Problem {
-  Eigen::MatrixXd z, x, y, q;  // inducing, states, actions (2 dims), query states
-  Eigen::VectorXd w;           // weights, mean 1
+  Eigen::MatrixXd z, x, y, q;  // inducing, states, actions, query states
+  Eigen::VectorXd w;           // weights, used as given: sample i's noise is noise / w_i
+  KernelSpec spec = kSpec;
+  double noise = kNoise;
 };
 
 Problem MakeProblem(int m, int n, uint64_t seed) {
@@ -43,11 +46,12 @@ Problem MakeProblem(int m, int n, uint64_t seed) {
   return p;
 }
 
-Eigen::MatrixXd SlowGram(const Eigen::MatrixXd& a, const Eigen::MatrixXd& b) {
+Eigen::MatrixXd SlowGram(const KernelSpec& spec, const Eigen::MatrixXd& a,
+                         const Eigen::MatrixXd& b) {
   Eigen::MatrixXd k(a.rows(), b.rows());
   for (Eigen::Index i = 0; i < a.rows(); ++i) {
     for (Eigen::Index j = 0; j < b.rows(); ++j) {
-      k(i, j) = GaussianKernel(kSpec, a.row(i).transpose(), b.row(j).transpose());
+      k(i, j) = GaussianKernel(spec, a.row(i).transpose(), b.row(j).transpose());
     }
   }
   return k;
@@ -58,55 +62,55 @@ struct Reference {
   Eigen::VectorXd var;
 };
 
-// PLV and SPGP as the paper first writes them (before the Woodbury identity):
-// mu(x) = k_m(x)^T K_mm^{-1} K_mn (K_nm K_mm^{-1} K_mn + G)^{-1} y, G = l D (+ Lambda);
-// sigma^2(x) = k(x, x) - k_m(x)^T (K_mm^{-1} - Q^{-1}) k_m(x) + l, Q = K_mm + K_mn G^{-1} K_nm.
+// PLV and SPGP as GPs with the effective kernel Q_ab = K_am K_mm^{-1} K_mb (the paper's form
+// before the Woodbury identity), observed with noise G = l D (+ Lambda), D_ii = 1 / w_i:
+// mu(x) = Q_xn (Q_nn + G)^{-1} y, sigma^2(x) = k(x, x) - Q_xn (Q_nn + G)^{-1} Q_nx + l.
 Reference SlowPlvOrSpgp(const Problem& p, bool spgp) {
-  Eigen::MatrixXd kmm = SlowGram(p.z, p.z);
-  kmm.diagonal().array() += NystromMap::kRelativeJitter * kSpec.variance;
-  const Eigen::MatrixXd kmn = SlowGram(p.z, p.x);
+  Eigen::MatrixXd kmm = SlowGram(p.spec, p.z, p.z);
+  kmm.diagonal().array() += NystromMap::kRelativeJitter * p.spec.variance;
   const Eigen::FullPivLU<Eigen::MatrixXd> kmm_lu(kmm);
-  const Eigen::MatrixXd kmm_inv_kmn = kmm_lu.solve(kmn);
-  Eigen::VectorXd g = kNoise * p.w.cwiseInverse();
-  if (spgp) {
-    for (Eigen::Index i = 0; i < p.x.rows(); ++i) {
-      g(i) += kSpec.variance - kmn.col(i).dot(kmm_inv_kmn.col(i));
-    }
-  }
-  Eigen::MatrixXd cov = kmn.transpose() * kmm_inv_kmn;  // K_nm K_mm^{-1} K_mn
+  const Eigen::MatrixXd kmn = SlowGram(p.spec, p.z, p.x), kmq = SlowGram(p.spec, p.z, p.q);
+  const Eigen::MatrixXd qnn = kmn.transpose() * kmm_lu.solve(kmn);
+  const Eigen::MatrixXd qqn = kmq.transpose() * kmm_lu.solve(kmn);
+  Eigen::VectorXd g = p.noise * p.w.cwiseInverse();
+  if (spgp) g.array() += p.spec.variance - qnn.diagonal().array();  // Lambda
+  Eigen::MatrixXd cov = qnn;
   cov.diagonal() += g;
-  const Eigen::MatrixXd alpha = cov.fullPivLu().solve(p.y);
-  const Eigen::MatrixXd kmq = SlowGram(p.z, p.q);
+  const Eigen::FullPivLU<Eigen::MatrixXd> cov_lu(cov);
   Reference r;
-  r.mean = kmq.transpose() * kmm_lu.solve(kmn * alpha);
-  const Eigen::MatrixXd q = kmm + kmn * g.cwiseInverse().asDiagonal() * kmn.transpose();
-  const Eigen::MatrixXd diff = kmm_lu.solve(kmq) - q.fullPivLu().solve(kmq);
+  r.mean = qqn * cov_lu.solve(p.y);
+  const Eigen::MatrixXd sol = cov_lu.solve(qqn.transpose());
   r.var.resize(p.q.rows());
   for (Eigen::Index j = 0; j < p.q.rows(); ++j) {
-    r.var(j) = kSpec.variance - kmq.col(j).dot(diff.col(j)) + kNoise;
+    r.var(j) = p.spec.variance - qqn.row(j).dot(sol.col(j)) + p.noise;
   }
   return r;
 }
 
 // The regression-based sparse GP as the paper writes it, with W = diag(w) and l_2 = l / variance.
 Reference SlowRegression(const Problem& p) {
-  Eigen::MatrixXd kt = SlowGram(p.z, p.z);
-  kt.diagonal().array() += kNoise;  // K~
+  Eigen::MatrixXd kt = SlowGram(p.spec, p.z, p.z);
+  kt.diagonal().array() += p.noise;  // K~
   const Eigen::FullPivLU<Eigen::MatrixXd> kt_lu(kt);
-  const Eigen::MatrixXd design = kt_lu.solve(SlowGram(p.z, p.x)).transpose();  // K_nm K~^{-1}
+  const Eigen::MatrixXd design = kt_lu.solve(SlowGram(p.spec, p.z, p.x)).transpose();
   Eigen::MatrixXd normal = design.transpose() * p.w.asDiagonal() * design;
-  normal.diagonal().array() += kNoise / kSpec.variance;
+  normal.diagonal().array() += p.noise / p.spec.variance;
   const Eigen::MatrixXd pseudo =
       normal.fullPivLu().solve(design.transpose() * p.w.asDiagonal() * p.y);
-  const Eigen::MatrixXd kmq = SlowGram(p.z, p.q);
+  const Eigen::MatrixXd kmq = SlowGram(p.spec, p.z, p.q);
   Reference r;
   r.mean = kmq.transpose() * kt_lu.solve(pseudo);
   const Eigen::MatrixXd sol = kt_lu.solve(kmq);
   r.var.resize(p.q.rows());
   for (Eigen::Index j = 0; j < p.q.rows(); ++j) {
-    r.var(j) = kSpec.variance - kmq.col(j).dot(sol.col(j)) + kNoise;
+    r.var(j) = p.spec.variance - kmq.col(j).dot(sol.col(j)) + p.noise;
   }
   return r;
+}
+
+Reference Slow(SparsePolicyKind kind, const Problem& p) {
+  return kind == SparsePolicyKind::kRegression ? SlowRegression(p)
+                                                : SlowPlvOrSpgp(p, kind == SparsePolicyKind::kSpgp);
 }
 
 void ExpectMatches(const SparseGpPolicy& policy, const Problem& p, const Reference& r,
@@ -115,7 +119,7 @@ void ExpectMatches(const SparseGpPolicy& policy, const Problem& p, const Referen
   Eigen::VectorXd vars;
   policy.EvaluateBatch(p.q, &means, &vars);
   ASSERT_EQ(means.rows(), p.q.rows());
-  ASSERT_EQ(means.cols(), 2);
+  ASSERT_EQ(means.cols(), r.mean.cols());
   EXPECT_LT((means - r.mean).cwiseAbs().maxCoeff(), tol * (1 + r.mean.cwiseAbs().maxCoeff()));
   EXPECT_LT((vars - r.var).cwiseAbs().maxCoeff(), tol * (1 + r.var.cwiseAbs().maxCoeff()));
   // Evaluate (one state) gives the batch's numbers.
@@ -143,10 +147,14 @@ TEST(SparsePolicyTest, EachKindIsThePapersFormula) {
     EXPECT_EQ(policy->num_inducing(), 12);
     EXPECT_EQ(policy->state_dim(), 2);
     EXPECT_EQ(policy->action_dim(), 2);
-    const Reference r = kind == SparsePolicyKind::kRegression
-                            ? SlowRegression(p)
-                            : SlowPlvOrSpgp(p, kind == SparsePolicyKind::kSpgp);
-    ExpectMatches(*policy, p, r, 1e-7);
+    ExpectMatches(*policy, p, Slow(kind, p), 1e-7);
+    // FitWithNoiseWeights takes the weights as given: 7 w is seven times less noise per sample.
+    Problem seven = p;
+    seven.w *= 7.0;
+    absl::StatusOr<SparseGpPolicy> as_given = SparseGpPolicy::FitWithNoiseWeights(
+        kind, kSpec, p.z, p.x, p.y, seven.w, kNoise, kBounds);
+    ASSERT_TRUE(as_given.ok()) << as_given.status();
+    ExpectMatches(*as_given, seven, Slow(kind, seven), 1e-7);
   }
   // The three are different estimators: PLV and SPGP differ by Lambda, the regression form
   // by its pseudo-outputs.
@@ -280,27 +288,39 @@ TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
     direct->Evaluate(d.states.row(3).transpose(), &m2, &v2);
     EXPECT_EQ(m1, m2);
     EXPECT_EQ(v1, v2);
-    // The CV: fit on the odd roll-outs, score the even ones, and the other way round; the
-    // weighted Gaussian loss over the held-out steps, divided by the weights' sum.
-    double loss = 0.0;
-    for (int held = 0; held < 2; ++held) {
-      std::vector<int> train, test;
-      for (int i = 0; i < d.size(); ++i) {
-        (d.rollout[i] % 2 == held ? test : train).push_back(i);
+    // The CV: fit on the odd roll-outs, score the even ones, and the other way round, with
+    // the window's normalisation of the weights (not each fold's); the weighted Gaussian loss
+    // over the held-out steps, divided by the weights' sum. The fits are the dense references.
+    auto by_hand = [&](int folds, bool renormalise) {
+      double loss = 0.0;
+      for (int held = 0; held < folds; ++held) {
+        std::vector<int> train, test;
+        for (int i = 0; i < d.size(); ++i) {
+          (d.rollout[i] % folds == held ? test : train).push_back(i);
+        }
+        Problem fold;
+        fold.z = s.policy_inducing;
+        fold.x = TransitionData::Rows(d.states, train);
+        fold.y = TransitionData::Rows(d.policy_actions, train);
+        fold.w = TransitionData::Rows(w, train);
+        if (renormalise) fold.w /= fold.w.mean();
+        fold.q = TransitionData::Rows(d.states, test);
+        fold.spec = spec;
+        fold.noise = 0.4;
+        const Reference r = Slow(kind, fold);
+        loss += WeightedGaussianLoss(TransitionData::Rows(d.policy_actions, test), r.mean, r.var,
+                                     TransitionData::Rows(w, test));
       }
-      absl::StatusOr<SparseGpPolicy> fold = SparseGpPolicy::Fit(
-          kind, spec, s.policy_inducing, TransitionData::Rows(d.states, train),
-          TransitionData::Rows(d.policy_actions, train), TransitionData::Rows(w, train), 0.4,
-          s.bounds);
-      ASSERT_TRUE(fold.ok());
-      Eigen::MatrixXd means;
-      Eigen::VectorXd vars;
-      fold->EvaluateBatch(TransitionData::Rows(d.states, test), &means, &vars);
-      loss += WeightedGaussianLoss(TransitionData::Rows(d.policy_actions, test), means, vars,
-                                   TransitionData::Rows(w, test));
-    }
-    loss /= w.sum();
-    EXPECT_NEAR(path->PolicyCvLoss(d, w, h), loss, 1e-9 * std::abs(loss));
+      return loss / w.sum();
+    };
+    const double loss = by_hand(2, false);
+    EXPECT_NEAR(path->PolicyCvLoss(d, w, h), loss, 1e-7 * std::abs(loss));
+    EXPECT_GT(std::abs(by_hand(2, true) - loss), 1e-4 * std::abs(loss));  // the contrast
+    PathSettings three = s;
+    three.policy_cv_folds = 3;
+    const double loss3 = by_hand(3, false);
+    EXPECT_NEAR(MakeSparsePolicyPath(three, kind)->PolicyCvLoss(d, w, h), loss3,
+                1e-7 * std::abs(loss3));
     // It is not the feature path's leave-one-roll-out loss.
     EXPECT_GT(std::abs(features->PolicyCvLoss(d, w, h) - loss), 1e-3 * std::abs(loss));
   }
