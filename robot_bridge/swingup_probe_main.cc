@@ -22,6 +22,7 @@
 #include "client/runtime/status_macros.h"
 #include "client/cli/help_flags.h"
 #include "robot_bridge/imitation.h"
+#include "server/learner/learner.h"
 #include "robot_bridge/robot_environment.h"
 #include "robot_bridge/safety_feedback.h"
 #include "robot_bridge/swingup_planner.h"
@@ -104,6 +105,12 @@ ABSL_FLAG(int, imitation_rounds, 1,
 ABSL_FLAG(int, features, 1000,
           "--controller=imitate and joint-dual: random Fourier features of every map of the "
           "learners (the robot-vision config's 1000).");
+ABSL_FLAG(std::string, policy_method, "rff",
+          "--controller=imitate and joint-dual: the method (reps-experiment's --method) of the "
+          "learner whose policy is fitted on --observation: rff (random features, what workers "
+          "run), or spgp, plv, sparse-gp (Sec. 2.7's sparse GP policies at --features window "
+          "states), nystrom-dual, exact; not subsample (it fits a subset). The joint-dual's own "
+          "dual stays rff.");
 ABSL_FLAG(int, eval_rollouts, 20,
           "--controller=imitate and joint-dual: evaluation roll-outs of the fitted policy's mean "
           "(and of the teacher), the same ones for each.");
@@ -157,8 +164,21 @@ absl::StatusOr<std::unique_ptr<RobotEnvironment>> ObservationEnvironment(
 
 // --controller=imitate and joint-dual: the learner's options for `env` with --features on
 // every map, and the evaluation (--eval_rollouts from --eval_seed).
-LearnerOptions StudentLearnerOptions(const Environment& env) {
+// --policy_method, parsed; InvalidArgument for an unknown name or subsample.
+absl::StatusOr<LearnerMethod> PolicyMethodFromFlag() {
+  absl::StatusOr<LearnerMethod> m = ParseLearnerMethod(absl::GetFlag(FLAGS_policy_method));
+  if (!m.ok()) return absl::InvalidArgumentError(absl::StrCat("--policy_method: ", m.status().message()));
+  if (*m == LearnerMethod::kSubsample) {
+    return absl::InvalidArgumentError(
+        "--policy_method=subsample fits a subset of the window, not per-transition weights");
+  }
+  return *m;
+}
+
+LearnerOptions StudentLearnerOptions(const Environment& env,
+                                     LearnerMethod method = LearnerMethod::kFeatures) {
   LearnerOptions lo = DefaultLearnerOptions(env);
+  lo.method = method;
   const int features = absl::GetFlag(FLAGS_features);
   lo.num_features_value = lo.num_features_embedding = lo.num_features_policy = features;
   return lo;
@@ -232,6 +252,8 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
         " (need >= 1), --eval_rollouts ",
         absl::GetFlag(FLAGS_eval_rollouts), " (need >= 1)")));
   }
+  absl::StatusOr<LearnerMethod> method = PolicyMethodFromFlag();
+  if (!method.ok()) return Fail(method.status());
   // The student's environment (checked before the teacher's search).
   absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = ObservationEnvironment(o);
   if (!env.ok()) return Fail(env.status());
@@ -262,7 +284,7 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
     return FeedbackIncrement(*plan, s, bound);
   };
 
-  const LearnerOptions lo = StudentLearnerOptions(**env);
+  const LearnerOptions lo = StudentLearnerOptions(**env, *method);
   const ExperimentOptions eval = EvaluationFromFlags();
   const PrivilegedPolicy clean_teacher(env->get(), teacher, 0.0);
   absl::StatusOr<Evaluation> te = EvaluatePolicy(**env, clean_teacher, eval);
@@ -272,11 +294,11 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
               static_cast<unsigned long long>(eval.eval_seed),
               100 * te->metrics.upright_fraction, 100 * te->metrics.reached_fraction,
               te->mean_reward);
-  std::printf("student: the learner's policy from %s (%d state dims), %d features, fitted "
+  std::printf("student: the learner's policy (%s) from %s (%d state dims), %d features, fitted "
               "with uniform weights to the teacher's increments; %d roll-outs per round, noise "
               "sd %g N m on the executed increments\n",
-              absl::GetFlag(FLAGS_observation).c_str(), (*env)->observation_dim(), features,
-              rollouts, noise);
+              LearnerMethodName(*method), absl::GetFlag(FLAGS_observation).c_str(),
+              (*env)->observation_dim(), features, rollouts, noise);
   std::fflush(stdout);
 
   Rng rng(fo->seed + 3000000);
@@ -331,6 +353,8 @@ int RunJointDual(RobotEnvironmentOptions o) {
         " (need finite > 0), --eval_rollouts ", absl::GetFlag(FLAGS_eval_rollouts),
         " (need >= 1)")));
   }
+  absl::StatusOr<LearnerMethod> method = PolicyMethodFromFlag();
+  if (!method.ok()) return Fail(method.status());
   SplitLearningOptions so;
   so.iterations = absl::GetFlag(FLAGS_iterations);
   if (absl::Status s = so.Validate(); !s.ok()) return Fail(s);
@@ -341,23 +365,25 @@ int RunJointDual(RobotEnvironmentOptions o) {
   if (!joints_env.ok()) return Fail(joints_env.status());
   absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = ObservationEnvironment(o);
   if (!env.ok()) return Fail(env.status());
-  auto learner_options = [&](const Environment& e, uint64_t stream) {
-    LearnerOptions lo = StudentLearnerOptions(e);
+  auto learner_options = [&](const Environment& e, uint64_t stream, LearnerMethod m) {
+    LearnerOptions lo = StudentLearnerOptions(e, m);
     lo.epsilon = epsilon;
     lo.seed = 2 * seed + stream;
     return lo;
   };
-  absl::StatusOr<Learner> joint_learner = Learner::Create(learner_options(**joints_env, 1));
-  absl::StatusOr<Learner> observation_learner = Learner::Create(learner_options(**env, 2));
+  absl::StatusOr<Learner> joint_learner =
+      Learner::Create(learner_options(**joints_env, 1, LearnerMethod::kFeatures));
+  absl::StatusOr<Learner> observation_learner =
+      Learner::Create(learner_options(**env, 2, *method));
   if (!joint_learner.ok()) return Fail(joint_learner.status());
   if (!observation_learner.ok()) return Fail(observation_learner.status());
   const ExperimentOptions eval = EvaluationFromFlags();
   std::printf("joint dual: the dual (V, the embedding, the weights) on the joint state, the "
-              "policy on %s (%d dims) fitted with its weights; %d features, epsilon %g, %d + %d "
+              "policy (%s) on %s (%d dims) fitted with its weights; %d features, epsilon %g, %d + %d "
               "per iteration roll-outs, window %d, %d iterations, exploration sd %g N m, seed "
               "%llu; evaluation: the mean policy on %d roll-outs (seed %llu)\n",
-              absl::GetFlag(FLAGS_observation).c_str(), (*env)->observation_dim(), features,
-              epsilon, so.initial_rollouts, so.rollouts_per_iteration, so.window_rollouts,
+              LearnerMethodName(*method), absl::GetFlag(FLAGS_observation).c_str(),
+              (*env)->observation_dim(), features, epsilon, so.initial_rollouts, so.rollouts_per_iteration, so.window_rollouts,
               so.iterations, so.exploration_std, static_cast<unsigned long long>(seed),
               eval.eval_rollouts, static_cast<unsigned long long>(eval.eval_seed));
   std::fflush(stdout);
