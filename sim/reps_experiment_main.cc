@@ -434,10 +434,9 @@ std::string SearchesText(const LearnerOptions& l) {
       l.max_policy_prior_half_ranges > 0
           ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
           : std::string();
-  const bool sparse_policy = l.method == LearnerMethod::kSpgp ||
-                             l.method == LearnerMethod::kPlv ||
-                             l.method == LearnerMethod::kSparseRegression;
-  const int folds = l.policy_cv_folds >= 2 ? l.policy_cv_folds : sparse_policy ? 2 : 0;
+  const int folds = l.policy_cv_folds >= 2            ? l.policy_cv_folds
+                    : FitsSparseGpPolicy(l.method) ? 2
+                                                   : 0;
   const std::string policy_folds =
       folds >= 2 ? absl::StrCat(folds, " folds by roll-out") : std::string();
   const std::string policy_notes =

@@ -5,8 +5,8 @@
 #include <cmath>
 #include <functional>
 #include <iterator>
-#include <optional>
 #include <limits>
+#include <optional>
 #include <set>
 #include <string>
 #include <string_view>
@@ -93,7 +93,7 @@ std::optional<SparsePolicyKind> SparsePolicyOf(LearnerMethod m) {
 
 // The methods whose dual works on Nystrom features at window points drawn each update.
 bool DrawsWindowInducingInputs(LearnerMethod m) {
-  return m == LearnerMethod::kNystromDual || SparsePolicyOf(m).has_value();
+  return m == LearnerMethod::kNystromDual || FitsSparseGpPolicy(m);
 }
 
 std::unique_ptr<LearnerPath> MakePath(LearnerMethod method, const PathSettings& settings) {
@@ -538,7 +538,7 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
     ps.embedding_inducing = TransitionData::Rows(
         data.StateActions(), RandomSubset(data.size(), o.num_features_embedding, rng));
   }
-  if (SparsePolicyOf(o.method).has_value()) {
+  if (FitsSparseGpPolicy(o.method)) {
     // The policy's inducing inputs: states of this window's transitions, anew each update.
     Rng rng(DerivedSeed(o.seed, 3000 + static_cast<uint64_t>(updates_)));
     ps.policy_inducing = TransitionData::Rows(

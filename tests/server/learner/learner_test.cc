@@ -588,6 +588,7 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
   for (LearnerMethod m :
        {LearnerMethod::kSpgp, LearnerMethod::kPlv, LearnerMethod::kSparseRegression}) {
     SCOPED_TRACE(LearnerMethodName(m));
+    EXPECT_TRUE(FitsSparseGpPolicy(m));
     o.method = m;
     o.optimize_policy = false;
     o.num_features_policy = 25;
@@ -628,6 +629,8 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
     ASSERT_TRUE(fit.ok()) << fit.status();
     EXPECT_NE(dynamic_cast<const SparseGpPolicy*>(fit->policy.get()), nullptr);
   }
+  EXPECT_FALSE(FitsSparseGpPolicy(LearnerMethod::kNystromDual));
+  EXPECT_FALSE(FitsSparseGpPolicy(LearnerMethod::kExact));
   o.value_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("sparse-gp has no random frequencies"));
 }
