@@ -15,44 +15,16 @@
 #include "server/learner/learner.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
+#include "tests/server/learner/path_fixtures.h"
 #include "tests/server/learner/test_data.h"
 
 namespace reps {
 namespace {
 
-PathSettings Settings(int num_features) {
-  PathSettings s;
-  s.periodic = {true, false};
-  s.groups = {0, 1};
-  s.bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
-  s.gamma = 0.9;
-  s.num_features_value = s.num_features_embedding = s.num_features_policy = num_features;
-  return s;
-}
-
-HyperParameters Hyper() {
-  HyperParameters h;
-  h.value_bandwidths = {0.8, 2.0};
-  h.action_bandwidths = {1.5};
-  h.embedding_regularizer = 0.05;
-  h.policy_bandwidths = {0.7, 1.8};
-  h.policy_prior_variance = 3.0;
-  h.policy_noise_variance = 0.4;
-  return h;
-}
-
-TransitionData Data(int rollouts, uint64_t seed) {
-  auto d = FlattenWindow(testing::PendulumRollouts(rollouts, seed, 0.85, 15), 2, 1);
-  EXPECT_TRUE(d.ok());
-  return *std::move(d);
-}
-
-Eigen::VectorXd Weights(int n, uint64_t seed) {
-  Rng rng(seed);
-  Eigen::VectorXd w(n);
-  for (int i = 0; i < n; ++i) w(i) = std::exp(rng.Normal());
-  return w / w.mean();
-}
+using testing::LogNormalWeights;
+using testing::SmallPathData;
+using testing::SmallPathHyper;
+using testing::SmallPathSettings;
 
 std::vector<std::vector<int>> RowsByRollout(const TransitionData& d) {
   std::vector<std::vector<int>> rows(d.num_rollouts);
@@ -149,10 +121,10 @@ double WeightedMeanLoss(const std::vector<Prediction>& pred, const Eigen::Vector
 }
 
 TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
-  const PathSettings s = Settings(30);
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(6, 1);
-  const Eigen::VectorXd w = Weights(d.size(), 2);
+  const PathSettings s = SmallPathSettings(30);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(6, 1);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 2);
   const double loss = WeightedMeanLoss(
       DenseFeatureRefits(s, h, d, w, d.actions), w,
       [&](int i, const Prediction& p) { return GaussTerm(d.actions(i, 0), p.mean, p.var); });
@@ -161,10 +133,10 @@ TEST(PathsTest, FeaturePolicyCvLossEqualsDenseRefits) {
 
 TEST(PathsTest, PolicyCvFoldsGroupRollOutsOnBothPaths) {
   // policy_cv_folds = 3 on 6 roll-outs: roll-outs {0, 3}, {1, 4}, {2, 5} held out together.
-  PathSettings s = Settings(30);
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(6, 1);
-  const Eigen::VectorXd w = Weights(d.size(), 2);
+  PathSettings s = SmallPathSettings(30);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(6, 1);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 2);
   auto loss_of = [&](const std::vector<Prediction>& pred) {
     return WeightedMeanLoss(pred, w, [&](int i, const Prediction& p) {
       return GaussTerm(d.actions(i, 0), p.mean, p.var);
@@ -230,10 +202,10 @@ TEST(PathsTest, CensoredLossScoresClippedDrawsByTheirTailProbability) {
 TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
   // Dense leave-one-roll-out-out refits on the draws (DenseFeatureRefits, DenseKernelRefits),
   // scored with the censored term where the draw was clipped to +-5.
-  PathSettings s = Settings(30);
+  PathSettings s = SmallPathSettings(30);
   s.censored_policy_cv = true;
-  const HyperParameters h = Hyper();
-  TransitionData d = Data(6, 5);
+  const HyperParameters h = SmallPathHyper();
+  TransitionData d = SmallPathData(6, 5);
   d.policy_actions = d.actions;
   int clipped = 0;
   for (int i = 0; i < d.size(); i += 3) {  // every third step drew beyond a bound
@@ -243,7 +215,7 @@ TEST(PathsTest, CensoredPolicyCvLossEqualsDenseRefitsOnBothPaths) {
     ++clipped;
   }
   ASSERT_GT(clipped, 5);
-  const Eigen::VectorXd w = Weights(d.size(), 6);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 6);
   auto term = [&](int i, const Prediction& p) {
     if (d.policy_actions(i, 0) != d.actions(i, 0)) {
       const double z = d.actions(i, 0) > 0 ? (p.mean - 5.0) : (-5.0 - p.mean);
@@ -278,11 +250,11 @@ TEST(PathsTest, WeightedNoiseLossScoresEachStepWithNoiseOverItsWeight) {
 TEST(PathsTest, WeightedNoisePolicyCvLossEqualsDenseRefitsOnBothPaths) {
   // The same dense leave-one-roll-out-out refits, each held-out step scored unweighted with
   // its noise l / w_i: sigma_f^2 + l / w_i = prediction variance - l + l / w_i.
-  PathSettings s = Settings(30);
+  PathSettings s = SmallPathSettings(30);
   s.policy_cv_weighted_noise = true;
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(6, 7);
-  const Eigen::VectorXd w = Weights(d.size(), 8);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(6, 7);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 8);
   const double l = h.policy_noise_variance;
   auto term = [&](int i, const Prediction& p) {
     return GaussTerm(d.actions(i, 0), p.mean, p.var - l + l / w(i)) / w(i);
@@ -300,10 +272,10 @@ TEST(PathsTest, WeightedNoisePolicyCvLossEqualsDenseRefitsOnBothPaths) {
 }
 
 TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
-  const PathSettings s = Settings(30);
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(5, 3);
-  const Eigen::VectorXd w = Weights(d.size(), 4);
+  const PathSettings s = SmallPathSettings(30);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(5, 3);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 4);
   const double loss = WeightedMeanLoss(
       DenseKernelRefits(s, h, d, w, d.actions), w,
       [&](int i, const Prediction& p) { return GaussTerm(d.actions(i, 0), p.mean, p.var); });
@@ -313,9 +285,9 @@ TEST(PathsTest, KernelPolicyCvLossEqualsDenseRefits) {
 TEST(PathsTest, FeatureEmbeddingCvErrorEqualsTheGramWeightedError) {
   // Sec. 2.6: sum over held-out i of e_i^T G e_i, G = Z~^T Z~ over all window states, with
   // e_i the error of the ridge prediction of z(s'_i) from psi(s_i, a_i); two folds by roll-out.
-  const PathSettings s = Settings(25);
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(6, 5);
+  const PathSettings s = SmallPathSettings(25);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(6, 5);
   auto zmap = FeatureMap::Create({s.periodic, ExpandGroups(h.value_bandwidths, s.groups), 25,
                                   s.seed_value});
   auto psimap = FeatureMap::Create({{true, false, false}, {0.8, 2.0, 1.5}, 25, s.seed_embedding});
@@ -348,9 +320,9 @@ TEST(PathsTest, FeatureEmbeddingCvErrorEqualsTheGramWeightedError) {
 }
 
 TEST(PathsTest, KernelEmbeddingCvErrorEqualsTheDefinition) {
-  const PathSettings s = Settings(25);
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(4, 6);
+  const PathSettings s = SmallPathSettings(25);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(4, 6);
   const KernelSpec ks{s.periodic, ExpandGroups(h.value_bandwidths, s.groups), 1.0};
   const KernelSpec ka{{false}, h.action_bandwidths, 1.0};
   const auto folds = TwoFolds(d.num_rollouts);
@@ -388,12 +360,12 @@ TEST(PathsTest, KernelEmbeddingCvErrorEqualsTheDefinition) {
 }
 
 TEST(PathsTest, CachedObjectivesEqualFreshOnesAsParametersChange) {
-  const PathSettings s = Settings(30);
-  const TransitionData d = Data(6, 8);
-  const Eigen::VectorXd w = Weights(d.size(), 9);
+  const PathSettings s = SmallPathSettings(30);
+  const TransitionData d = SmallPathData(6, 8);
+  const Eigen::VectorXd w = LogNormalWeights(d.size(), 9);
   const auto path = MakeFeaturePath(s);
   const std::unique_ptr<CvCache> cache = path->NewCache();
-  HyperParameters h = Hyper();
+  HyperParameters h = SmallPathHyper();
   // A search's sequence: the cheap parameter, then a bandwidth, then the cheap one again.
   for (int step = 0; step < 6; ++step) {
     if (step % 3 == 1) h.action_bandwidths[0] *= 1.7; else h.embedding_regularizer *= 2.5;
@@ -412,9 +384,9 @@ std::vector<std::unique_ptr<LearnerPath>> BothPaths(const PathSettings& s) {
 }
 
 TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
-  PathSettings s = Settings(60);
+  PathSettings s = SmallPathSettings(60);
   s.gamma = 0.95;
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
   const TransitionData& d = *flat;
@@ -429,10 +401,10 @@ TEST(PathsTest, TdCvErrorIsFiniteAndPositiveOnBothPaths) {
 TEST(PathsTest, PredictNextReproducesTheDesignAtTheTrainingSamples) {
   // The design is gamma E[y(s')|s, a] + (1 - gamma) mu_1 - y(s); predict_next must be that
   // expectation, so at the training samples it gives the design back on both paths.
-  PathSettings s = Settings(40);
+  PathSettings s = SmallPathSettings(40);
   s.gamma = 0.93;
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(5, 11);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(5, 11);
   const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     auto design = path->BuildDesign(d, h);
@@ -448,11 +420,11 @@ TEST(PathsTest, PredictNextReproducesTheDesignAtTheTrainingSamples) {
 TEST(PathsTest, SampleTransitionModelUsesTheObservedSuccessorsOnBothPaths) {
   // Eq. 14 with E[y(s') | s_i, a_i] = y(s'_i): the design is gamma y(s') + (1 - gamma) mu_1 -
   // y(s), written out from the basis at the window's states.
-  PathSettings s = Settings(40);
+  PathSettings s = SmallPathSettings(40);
   s.gamma = 0.93;
   s.transition_model = TransitionModel::kSamples;
-  const HyperParameters h = Hyper();
-  const TransitionData d = Data(5, 11);
+  const HyperParameters h = SmallPathHyper();
+  const TransitionData d = SmallPathData(5, 11);
   PathSettings embedding = s;
   embedding.transition_model = TransitionModel::kEmbedding;
   const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
@@ -481,10 +453,10 @@ TEST(PathsTest, SampleTransitionModelUsesTheObservedSuccessorsOnBothPaths) {
 // model: no acceptable dual solution; whole windows of the experiments solve); the two criteria
 // LearnerOptions refuses give +inf instead of calling the missing predict_next.
 TEST(PathsTest, SampleTransitionModelTdCvErrorUsesOnlyTheObservedSuccessors) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
-  PathSettings s = Settings(60);
+  PathSettings s = SmallPathSettings(60);
   s.gamma = 0.95;
   s.transition_model = TransitionModel::kSamples;
   for (ValueCvCriterion c :
@@ -510,12 +482,12 @@ TEST(PathsTest, SampleTransitionModelTdCvErrorUsesOnlyTheObservedSuccessors) {
 }
 
 TEST(PathsTest, EmbeddingStateBandwidthsEqualToVsGiveTheTiedDesign) {
-  const PathSettings s = Settings(40);
-  const HyperParameters tied = Hyper();
+  const PathSettings s = SmallPathSettings(40);
+  const HyperParameters tied = SmallPathHyper();
   HyperParameters same = tied, other = tied;
   same.embedding_state_bandwidths = tied.value_bandwidths;
   other.embedding_state_bandwidths = {0.3, 4.0};
-  const TransitionData d = Data(5, 15);
+  const TransitionData d = SmallPathData(5, 15);
   const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
   for (const auto& path : paths) {
     auto a = path->BuildDesign(d, tied), b = path->BuildDesign(d, same),
@@ -532,11 +504,11 @@ TEST(PathsTest, KernelPredictNextAtNewPointsEqualsTheEmbeddingDefinition) {
   // Eq. 9: E[y(s')|s, a] = sum_l beta_l(s, a) y(s'_l), beta = (K_sa + l_C I)^{-1} k_sa(s, a),
   // at state-actions the design never saw; written out with the slow kernel. The embedding's
   // input state kernel has its own bandwidths here (V's basis keeps value_bandwidths).
-  const PathSettings s = Settings(25);
-  HyperParameters h = Hyper();
+  const PathSettings s = SmallPathSettings(25);
+  HyperParameters h = SmallPathHyper();
   h.embedding_state_bandwidths = {0.5, 3.0};
-  const TransitionData d = Data(3, 12);
-  const TransitionData q = Data(2, 13);
+  const TransitionData d = SmallPathData(3, 12);
+  const TransitionData q = SmallPathData(2, 13);
   auto design = MakeKernelPath(s)->BuildDesign(d, h);
   ASSERT_TRUE(design.ok()) << design.status();
   const KernelSpec ks{s.periodic, ExpandGroups(h.embedding_state_bandwidths, s.groups), 1.0};
@@ -618,13 +590,13 @@ double SlowTdCvError(const LearnerPath& path, const TransitionData& d, const Hyp
 }
 
 TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
   const TransitionData& d = *flat;
   for (ValueCvCriterion target :
        {ValueCvCriterion::kSampledTdError, ValueCvCriterion::kPredictedTdError}) {
-    PathSettings s = Settings(60);
+    PathSettings s = SmallPathSettings(60);
     s.gamma = 0.95;
     s.value_cv = target;
     const std::vector<std::unique_ptr<LearnerPath>> paths = BothPaths(s);
@@ -637,11 +609,11 @@ TEST(PathsTest, TdCvErrorEqualsTheDefinitionForBothNextValues) {
 }
 
 TEST(PathsTest, KFoldTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   auto flat = FlattenWindow(testing::PendulumRollouts(16, 7, 0.95, 60), 2, 1);
   ASSERT_TRUE(flat.ok());
   const TransitionData& d = *flat;
-  PathSettings s = Settings(60);
+  PathSettings s = SmallPathSettings(60);
   s.gamma = 0.95;
   // 16 folds: leave one roll-out out.
   for (int k : {3, 5, 10, 16}) {
@@ -677,7 +649,7 @@ TransitionData CriterionWindow() {
 template <typename PerFold>
 void ExpectTdCvEqualsPerFoldSum(const PathSettings& s, double rel_tol, PerFold per_fold) {
   const TransitionData d = CriterionWindow();
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   for (const auto& path : BothPaths(s)) {
     double total = 0;
     ForEachFold(*path, d, h, [&](const TransitionData& train, const TransitionData& test,
@@ -691,14 +663,14 @@ void ExpectTdCvEqualsPerFoldSum(const PathSettings& s, double rel_tol, PerFold p
 }
 
 PathSettings CriterionSettings(ValueCvCriterion c) {
-  PathSettings s = Settings(60);
+  PathSettings s = SmallPathSettings(60);
   s.gamma = 0.95;
   s.value_cv = c;
   return s;
 }
 
 TEST(PathsTest, ScoredFoldsTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   const TransitionData d = CriterionWindow();
   PathSettings s = CriterionSettings(ValueCvCriterion::kSampledTdError);
   s.value_cv_folds = 8;
@@ -723,7 +695,7 @@ TEST(PathsTest, ScoredFoldsTdCvErrorEqualsTheDefinition) {
 }
 
 TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   const TransitionData d = CriterionWindow();
   PathSettings s = CriterionSettings(ValueCvCriterion::kSampledTdError);
   s.value_cv_by_transition = true;
@@ -744,7 +716,7 @@ TEST(PathsTest, TransitionFoldTdCvErrorEqualsTheDefinition) {
 }
 
 TEST(PathsTest, AbsoluteTdCvErrorEqualsTheDefinition) {
-  const HyperParameters h = Hyper();
+  const HyperParameters h = SmallPathHyper();
   const TransitionData d = CriterionWindow();
   const PathSettings s = CriterionSettings(ValueCvCriterion::kAbsoluteTdError);
   for (const auto& path : BothPaths(s)) {

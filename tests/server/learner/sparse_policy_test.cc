@@ -15,6 +15,7 @@
 #include "server/learner/paths.h"
 #include "server/learner/policy_fit.h"
 #include "server/learner/window.h"
+#include "tests/server/learner/path_fixtures.h"
 #include "tests/server/learner/test_data.h"
 
 namespace reps {
@@ -241,28 +242,13 @@ TEST(SparsePolicyTest, BadInputsAreRefusedByName) {
 }
 
 TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
-  auto window = FlattenWindow(testing::PendulumRollouts(6, 4, 0.85, 15), 2, 1);
-  ASSERT_TRUE(window.ok()) << window.status();
-  const TransitionData& d = *window;
-  PathSettings s;
-  s.periodic = {true, false};
-  s.groups = {0, 1};
-  s.bounds = {Eigen::VectorXd::Constant(1, -5), Eigen::VectorXd::Constant(1, 5)};
-  s.num_features_value = s.num_features_embedding = s.num_features_policy = 20;
+  const TransitionData d = testing::SmallPathData(6, 4);
+  PathSettings s = testing::SmallPathSettings(20);
   s.value_inducing = d.all_states.topRows(10);
   s.embedding_inducing = d.StateActions().topRows(10);
   s.policy_inducing = d.states.bottomRows(15);
-  HyperParameters h;
-  h.value_bandwidths = {0.8, 2.0};
-  h.action_bandwidths = {1.5};
-  h.embedding_regularizer = 0.05;
-  h.policy_bandwidths = {0.7, 1.8};
-  h.policy_prior_variance = 3.0;
-  h.policy_noise_variance = 0.4;
-  Rng rng(9);
-  Eigen::VectorXd w(d.size());
-  for (int i = 0; i < d.size(); ++i) w(i) = std::exp(rng.Normal());
-  w /= w.mean();
+  const HyperParameters h = testing::SmallPathHyper();
+  const Eigen::VectorXd w = testing::LogNormalWeights(d.size(), 9);
   const KernelSpec spec{s.periodic, h.policy_bandwidths, h.policy_prior_variance};
 
   for (SparsePolicyKind kind :
