@@ -62,8 +62,9 @@ enum class LearnerMethod {
   // kNystromDual's dual (V's and the embedding's Nystrom features at window points, the
   // effective kernel of these sparsifications), and the policy a SparseGpPolicy
   // (sparse_policy.h) at num_features_policy window states drawn at random anew each update, its
-  // bandwidths, prior and noise searched by two-fold CV by roll-out (Sec. 3.7) with the policy
-  // options' ranges. Offline only: the policy is not a feature policy.
+  // bandwidths, prior and noise searched by two-fold CV by roll-out (Sec. 3.7; policy_cv_folds
+  // sets another count) with the policy options' ranges. Offline only: the policy is not a
+  // feature policy.
   kSpgp,              // Snelson and Ghahramani's pseudo-input GP, with the reward weighting
   kPlv,               // Seeger et al.'s projected latent variables, with the reward weighting
   kSparseRegression,  // the regression-based sparse GP (pseudo-outputs by weighted regression)

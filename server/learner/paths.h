@@ -136,7 +136,8 @@ std::unique_ptr<LearnerPath> MakeKernelPath(PathSettings settings);
 // path's (with settings.value_inducing / embedding_inducing, Nystrom features: the effective
 // kernel k_m^T K_mm^{-1} k_m of these sparsifications, as Sec. 3.3 uses K_nm as the dual's
 // features), the policy is a SparseGpPolicy at settings.policy_inducing, and its CV is Sec. 3.7's
-// two folds by roll-out (a sparse fit has no cheap leave-one-roll-out downdate): the policy
+// two folds by roll-out (a sparse fit has no cheap leave-one-roll-out downdate; settings.
+// policy_cv_folds >= 2 sets another count), the window's weights as normalised: the policy
 // fitted on one fold, at the same inducing inputs, scored on the other by the held-out
 // likelihood of the other paths. FitPolicy's result has no feature_policy.
 std::unique_ptr<LearnerPath> MakeSparsePolicyPath(PathSettings settings, SparsePolicyKind kind);
