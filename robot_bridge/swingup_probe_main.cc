@@ -107,10 +107,13 @@ ABSL_FLAG(int, features, 1000,
           "learners (the robot-vision config's 1000).");
 ABSL_FLAG(std::string, policy_method, "rff",
           "--controller=imitate and joint-dual: the method (reps-experiment's --method) of the "
-          "learner whose policy is fitted on --observation: rff (random features, what workers "
-          "run), or spgp, plv, sparse-gp (Sec. 2.7's sparse GP policies at --features window "
-          "states), nystrom-dual, exact; not subsample (it fits a subset). The joint-dual's own "
-          "dual stays rff.");
+          "learner whose policy is fitted on --observation. The policy class differs for rff "
+          "(random features, what workers run; nystrom-dual, rff-exact-dual and rbf-grid fit the "
+          "same kind), exact (a GP over every window state, slow) and spgp, plv, sparse-gp "
+          "(Sec. 2.7's sparse GP policies at --features window states); subsample is refused "
+          "(it fits a subset), and options the learner refuses (rff-exact-dual or rbf-grid on "
+          "vision) are refused before the teacher's search. The joint-dual's own dual stays "
+          "rff.");
 ABSL_FLAG(int, eval_rollouts, 20,
           "--controller=imitate and joint-dual: evaluation roll-outs of the fitted policy's mean "
           "(and of the teacher), the same ones for each.");
@@ -162,8 +165,6 @@ absl::StatusOr<std::unique_ptr<RobotEnvironment>> ObservationEnvironment(
   return RobotEnvironment::Create(o);
 }
 
-// --controller=imitate and joint-dual: the learner's options for `env` with --features on
-// every map, and the evaluation (--eval_rollouts from --eval_seed).
 // --policy_method, parsed; InvalidArgument for an unknown name or subsample.
 absl::StatusOr<LearnerMethod> PolicyMethodFromFlag() {
   absl::StatusOr<LearnerMethod> m = ParseLearnerMethod(absl::GetFlag(FLAGS_policy_method));
@@ -175,6 +176,8 @@ absl::StatusOr<LearnerMethod> PolicyMethodFromFlag() {
   return *m;
 }
 
+// --controller=imitate and joint-dual: the learner's options for `env` with --features on
+// every map and `method`, and the evaluation (--eval_rollouts from --eval_seed).
 LearnerOptions StudentLearnerOptions(const Environment& env,
                                      LearnerMethod method = LearnerMethod::kFeatures) {
   LearnerOptions lo = DefaultLearnerOptions(env);
@@ -257,6 +260,14 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
   // The student's environment (checked before the teacher's search).
   absl::StatusOr<std::unique_ptr<RobotEnvironment>> env = ObservationEnvironment(o);
   if (!env.ok()) return Fail(env.status());
+  // The student's options, checked before the teacher's search (e.g. rff-exact-dual refuses
+  // vision's PCA).
+  const LearnerOptions lo = StudentLearnerOptions(**env, *method);
+  if (absl::Status s = lo.Validate(); !s.ok()) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--policy_method=", LearnerMethodName(*method), " on ", absl::GetFlag(FLAGS_observation),
+        ": ", s.message())));
+  }
   absl::StatusOr<FeedbackPlannerOptions> fo = FeedbackOptionsFromFlags(last_steps);
   if (!fo.ok()) return Fail(fo.status());
 
@@ -284,7 +295,6 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
     return FeedbackIncrement(*plan, s, bound);
   };
 
-  const LearnerOptions lo = StudentLearnerOptions(**env, *method);
   const ExperimentOptions eval = EvaluationFromFlags();
   const PrivilegedPolicy clean_teacher(env->get(), teacher, 0.0);
   absl::StatusOr<Evaluation> te = EvaluatePolicy(**env, clean_teacher, eval);

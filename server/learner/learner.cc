@@ -639,7 +639,7 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
   const LearnerOptions& o = options_;
   UpdateDiagnostics& diag = result->diagnostics;
   // Sec. 2.6 (3): policy bandwidths, prior and noise by the weighted predictive likelihood,
-  // one fold per roll-out.
+  // one fold per roll-out (the sparse GP policies: two; policy_cv_folds sets another count).
   auto t0 = Clock::now();
   if (o.optimize_policy) {
     std::vector<SearchParameter> params;

@@ -119,16 +119,17 @@ add_test(NAME reps_swingup_probe_imitate_bad_rollouts
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --imitation_rollouts=1 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_imitate_bad_rollouts PROPERTIES LABELS unit
   TIMEOUT 60 PASS_REGULAR_EXPRESSION "--imitation_rollouts is 1 \\(need >= 2\\).*exit=2([^0-9]|$)")
-# --policy_method: the student a sparse GP policy (Sec. 2.7's PLV); subsample and unknown names
-# refused before the teacher's search.
+# --policy_method: the student a sparse GP policy (Sec. 2.7's PLV); subsample, unknown names and
+# options the learner refuses (rff-exact-dual with vision's PCA) refused before the teacher's
+# search.
 add_test(NAME reps_swingup_probe_imitate_sparse_student
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --safety=servo --observation=joints --feedback_features=20 --cem_iterations=2 --cem_validation=0 --imitation_rollouts=4 --imitation_rounds=1 --features=30 --eval_rollouts=2 --policy_method=plv; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_imitate_sparse_student PROPERTIES LABELS unit TIMEOUT 120
   PASS_REGULAR_EXPRESSION "student: the learner's policy \\(plv\\) from joints.*round 1: 4 roll-outs.*mean policy ends upright in [0-9]+ %.*exit=0([^0-9]|$)")
 add_test(NAME reps_swingup_probe_bad_policy_method
-  COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=joint-dual --policy_method=subsample 2>&1; \"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --policy_method=kernel 2>&1; echo \"exit=$?\"")
+  COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=joint-dual --policy_method=subsample 2>&1; \"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --policy_method=kernel 2>&1; \"$<TARGET_FILE:reps-swingup-probe>\" --controller=imitate --observation=vision --policy_method=rff-exact-dual 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_bad_policy_method PROPERTIES LABELS unit
-  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--policy_method=subsample fits a subset.*--policy_method: method 'kernel' is not valid.*exit=2([^0-9]|$)")
+  TIMEOUT 60 PASS_REGULAR_EXPRESSION "--policy_method=subsample fits a subset.*--policy_method: method 'kernel' is not valid.*--policy_method=rff-exact-dual on vision: method = rff-exact-dual needs pca off.*exit=2([^0-9]|$)")
 # --controller=joint-dual: one update with the dual on the joint state and the policy on the
 # observation (vision: the 601 numbers), scored, exit 0; a bad iteration count is refused.
 add_test(NAME reps_swingup_probe_joint_dual

@@ -301,6 +301,8 @@ TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
     };
     const double loss = by_hand(2, false);
     EXPECT_NEAR(path->PolicyCvLoss(d, w, h), loss, 1e-7 * std::abs(loss));
+    // The CV normalises the weights it is given to mean 1 over the window first.
+    EXPECT_NEAR(path->PolicyCvLoss(d, 7.0 * w, h), loss, 1e-7 * std::abs(loss));
     EXPECT_GT(std::abs(by_hand(2, true) - loss), 1e-4 * std::abs(loss));  // the contrast
     PathSettings three = s;
     three.policy_cv_folds = 3;
