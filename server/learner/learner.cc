@@ -107,6 +107,8 @@ double MeanSquare(const Eigen::MatrixXd& m) { return m.squaredNorm() / std::max<
 
 }  // namespace
 
+bool FitsSparseGpPolicy(LearnerMethod m) { return SparsePolicyOf(m).has_value(); }
+
 const char* LearnerMethodName(LearnerMethod m) {
   switch (m) {
     case LearnerMethod::kFeatures:
@@ -842,12 +844,7 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
                            absl::StrCat("weights: ", weights.size(), " values for a window of ",
                                         d.size(), " transitions"));
                      }
-                     if (!weights.allFinite() || (weights.array() < 0.0).any() ||
-                         !(largest > 0.0)) {
-                       return absl::InvalidArgumentError(
-                           "weights: need finite values >= 0 with a positive sum");
-                     }
-                     return absl::OkStatus();
+                     return CheckPolicyWeights(weights, "weights:");
                    }));
   UpdateResult result;
   const Eigen::VectorXd scaled = weights / largest;

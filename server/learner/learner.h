@@ -82,10 +82,7 @@ const char* LearnerMethodName(LearnerMethod m);
 absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name);
 // Whether the method's policy is a sparse GP policy (kSpgp, kPlv, kSparseRegression; their
 // policy CV has two folds unless policy_cv_folds says otherwise).
-inline bool FitsSparseGpPolicy(LearnerMethod m) {
-  return m == LearnerMethod::kSpgp || m == LearnerMethod::kPlv ||
-         m == LearnerMethod::kSparseRegression;
-}
+bool FitsSparseGpPolicy(LearnerMethod m);
 // Whether the method builds n x n exact kernel matrices, so that max_exact_transitions applies:
 // kExact, kFeaturesExactDual, kSubsample (on its subset). Inline: the service's config check
 // uses it without linking the learner.

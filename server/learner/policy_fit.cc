@@ -7,7 +7,6 @@
 #include "server/learner/linalg.h"
 
 namespace reps {
-namespace {
 
 absl::Status CheckVariance(double v, const char* field) {
   if (!(v > 0.0) || !std::isfinite(v)) {
@@ -16,7 +15,14 @@ absl::Status CheckVariance(double v, const char* field) {
   return absl::OkStatus();
 }
 
-}  // namespace
+absl::Status CheckPolicyWeights(const Eigen::VectorXd& weights, const char* what) {
+  if (weights.size() == 0 || !weights.allFinite() || (weights.array() < 0.0).any() ||
+      !(weights.maxCoeff() > 0.0)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(what, " need finite values >= 0 with a positive sum"));
+  }
+  return absl::OkStatus();
+}
 
 Eigen::VectorXd NormalizePolicyWeights(const Eigen::VectorXd& weights) {
   const double mean = weights.mean();

@@ -22,6 +22,13 @@ inline constexpr double kMinPolicyWeight = 1e-12;
 // Weights scaled to mean 1 and floored at kMinPolicyWeight.
 Eigen::VectorXd NormalizePolicyWeights(const Eigen::VectorXd& weights);
 
+// OK when v is positive and finite; else InvalidArgument "<field> must be positive and finite,
+// got <v>".
+absl::Status CheckVariance(double v, const char* field);
+// OK when every weight is finite and >= 0 and one is positive (its largest, so no sum can
+// overflow); else InvalidArgument "<what> need finite values >= 0 with a positive sum".
+absl::Status CheckPolicyWeights(const Eigen::VectorXd& weights, const char* what);
+
 // Eq. 15 from its sufficient statistics: weighted_gram = Phi^T W Phi (L x L) and
 // weighted_cross = Phi^T W A (L x action dims), with W the normalised weights.
 absl::StatusOr<GaussianPolicy> FitFeaturePolicyFromStats(const FeatureMap& features,

@@ -11,21 +11,7 @@
 namespace reps {
 namespace {
 
-absl::Status CheckPositive(double v, const char* field) {
-  if (!(v > 0.0) || !std::isfinite(v)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("sparse GP policy: ", field, " must be positive and finite, got ", v));
-  }
-  return absl::OkStatus();
-}
-
-absl::Status CheckWeights(const Eigen::VectorXd& weights) {
-  if (!weights.allFinite() || (weights.array() < 0.0).any() || !(weights.sum() > 0.0)) {
-    return absl::InvalidArgumentError(
-        "sparse GP policy: weights need finite values >= 0 with a positive sum");
-  }
-  return absl::OkStatus();
-}
+constexpr char kWeights[] = "sparse GP policy: weights";
 
 }  // namespace
 
@@ -47,7 +33,7 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
                                                    const Eigen::MatrixXd& actions,
                                                    const Eigen::VectorXd& weights,
                                                    double noise_variance, ActionBounds bounds) {
-  if (absl::Status s = CheckWeights(weights); !s.ok()) return s;
+  if (absl::Status s = CheckPolicyWeights(weights, kWeights); !s.ok()) return s;
   return FitWithNoiseWeights(kind, std::move(spec), std::move(inducing), states, actions,
                              NormalizePolicyWeights(weights), noise_variance, std::move(bounds));
 }
@@ -56,8 +42,8 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
     const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
     const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds) {
-  if (absl::Status s = CheckPositive(spec.variance, "prior variance"); !s.ok()) return s;
-  if (absl::Status s = CheckPositive(noise_variance, "noise variance"); !s.ok()) return s;
+  if (absl::Status s = CheckVariance(spec.variance, "sparse GP policy: prior variance"); !s.ok()) return s;
+  if (absl::Status s = CheckVariance(noise_variance, "sparse GP policy: noise variance"); !s.ok()) return s;
   if (absl::Status s = bounds.Validate("policy bounds"); !s.ok()) return s;
   const Eigen::Index dims = static_cast<Eigen::Index>(spec.periodic.size());
   if (spec.bandwidths.size() != spec.periodic.size() || inducing.rows() < 1 ||
@@ -79,7 +65,7 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     return absl::InvalidArgumentError(
         "sparse GP policy: inducing inputs, states and actions must be finite");
   }
-  if (absl::Status s = CheckWeights(weights); !s.ok()) return s;
+  if (absl::Status s = CheckPolicyWeights(weights, kWeights); !s.ok()) return s;
   const Eigen::VectorXd w = weights.cwiseMax(kMinPolicyWeight);
   const double l = noise_variance;
   const Eigen::Index m = inducing.rows();

@@ -1,6 +1,7 @@
 #include "server/learner/policy_fit.h"
 
 #include <cmath>
+#include <string>
 
 #include "Eigen/LU"
 #include "gtest/gtest.h"
@@ -17,6 +18,21 @@ Eigen::MatrixXd States(int n, Rng& rng) {
   Eigen::MatrixXd s(n, 2);
   for (int i = 0; i < n; ++i) s.row(i) << rng.Uniform(-M_PI, M_PI), rng.Uniform(-3, 3);
   return s;
+}
+
+TEST(PolicyFitTest, VarianceAndWeightChecksNameWhatTheyRefuse) {
+  EXPECT_TRUE(CheckVariance(0.5, "noise").ok());
+  EXPECT_EQ(std::string(CheckVariance(0.0, "noise").message()),
+            "noise must be positive and finite, got 0");
+  EXPECT_FALSE(CheckVariance(INFINITY, "noise").ok());
+  EXPECT_FALSE(CheckVariance(NAN, "noise").ok());
+  const Eigen::Vector3d ok(0.0, 1e308, 1e308);  // zeros allowed; the sum of these overflows
+  EXPECT_TRUE(CheckPolicyWeights(ok, "weights:").ok());
+  EXPECT_EQ(std::string(CheckPolicyWeights(Eigen::Vector3d::Zero(), "weights:").message()),
+            "weights: need finite values >= 0 with a positive sum");
+  EXPECT_FALSE(CheckPolicyWeights(Eigen::Vector3d(1.0, -1e-9, 1.0), "w").ok());
+  EXPECT_FALSE(CheckPolicyWeights(Eigen::Vector3d(1.0, NAN, 1.0), "w").ok());
+  EXPECT_FALSE(CheckPolicyWeights(Eigen::VectorXd(0), "w").ok());
 }
 
 TEST(PolicyFitTest, Eq15PosteriorEqualsDenseClosedForm) {
