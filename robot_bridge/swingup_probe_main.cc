@@ -168,7 +168,9 @@ absl::StatusOr<std::unique_ptr<RobotEnvironment>> ObservationEnvironment(
 // --policy_method, parsed; InvalidArgument for an unknown name or subsample.
 absl::StatusOr<LearnerMethod> PolicyMethodFromFlag() {
   absl::StatusOr<LearnerMethod> m = ParseLearnerMethod(absl::GetFlag(FLAGS_policy_method));
-  if (!m.ok()) return absl::InvalidArgumentError(absl::StrCat("--policy_method: ", m.status().message()));
+  if (!m.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("--policy_method: ", m.status().message()));
+  }
   if (*m == LearnerMethod::kSubsample) {
     return absl::InvalidArgumentError(
         "--policy_method=subsample fits a subset of the window, not per-transition weights");
@@ -389,11 +391,12 @@ int RunJointDual(RobotEnvironmentOptions o) {
   if (!observation_learner.ok()) return Fail(observation_learner.status());
   const ExperimentOptions eval = EvaluationFromFlags();
   std::printf("joint dual: the dual (V, the embedding, the weights) on the joint state, the "
-              "policy (%s) on %s (%d dims) fitted with its weights; %d features, epsilon %g, %d + %d "
-              "per iteration roll-outs, window %d, %d iterations, exploration sd %g N m, seed "
+              "policy (%s) on %s (%d dims) fitted with its weights; %d features, epsilon %g, %d "
+              "+ %d per iteration roll-outs, window %d, %d iterations, exploration sd %g N m, seed "
               "%llu; evaluation: the mean policy on %d roll-outs (seed %llu)\n",
               LearnerMethodName(*method), absl::GetFlag(FLAGS_observation).c_str(),
-              (*env)->observation_dim(), features, epsilon, so.initial_rollouts, so.rollouts_per_iteration, so.window_rollouts,
+              (*env)->observation_dim(), features, epsilon, so.initial_rollouts,
+              so.rollouts_per_iteration, so.window_rollouts,
               so.iterations, so.exploration_std, static_cast<unsigned long long>(seed),
               eval.eval_rollouts, static_cast<unsigned long long>(eval.eval_seed));
   std::fflush(stdout);

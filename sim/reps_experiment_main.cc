@@ -435,7 +435,7 @@ std::string SearchesText(const LearnerOptions& l) {
           ? absl::StrCat("prior sd <= ", l.max_policy_prior_half_ranges, " half ranges")
           : std::string();
   const int folds = l.policy_cv_folds >= 2            ? l.policy_cv_folds
-                    : FitsSparseGpPolicy(l.method) ? 2
+                    : FitsSparseGpPolicy(l.method) ? kSparsePolicyCvFolds
                                                    : 0;
   const std::string policy_folds =
       folds >= 2 ? absl::StrCat(folds, " folds by roll-out") : std::string();

@@ -81,8 +81,11 @@ const char* LearnerMethodName(LearnerMethod m);
 // The method of that name; InvalidArgument naming `name` and the valid names otherwise.
 absl::StatusOr<LearnerMethod> ParseLearnerMethod(std::string_view name);
 // Whether the method's policy is a sparse GP policy (kSpgp, kPlv, kSparseRegression; their
-// policy CV has two folds unless policy_cv_folds says otherwise).
+// policy CV has kSparsePolicyCvFolds folds unless policy_cv_folds says otherwise).
 bool FitsSparseGpPolicy(LearnerMethod m);
+// The sparse GP policies' own policy-CV folds by roll-out: Sec. 3.7's two (a sparse fit has no
+// cheap leave-one-roll-out downdate).
+inline constexpr int kSparsePolicyCvFolds = 2;
 // Whether the method builds n x n exact kernel matrices, so that max_exact_transitions applies:
 // kExact, kFeaturesExactDual, kSubsample (on its subset). Inline: the service's config check
 // uses it without linking the learner.

@@ -43,7 +43,7 @@ class SparsePolicyPath : public LearnerPath {
   double PolicyCvLoss(const TransitionData& data, const Eigen::VectorXd& weights,
                       const HyperParameters& h, CvCache* /*cache*/) const override {
     const Eigen::VectorXd w = NormalizePolicyWeights(weights);
-    const std::vector<std::vector<int>> folds = PolicyFolds(data, 2);
+    const std::vector<std::vector<int>> folds = PolicyFolds(data, kSparsePolicyCvFolds);
     std::vector<int> fold_of(data.size());
     for (std::size_t f = 0; f < folds.size(); ++f) {
       for (int i : folds[f]) fold_of[i] = static_cast<int>(f);

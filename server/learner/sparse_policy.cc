@@ -5,6 +5,7 @@
 #include <utility>
 
 #include "absl/strings/str_cat.h"
+#include "client/runtime/status_macros.h"
 #include "server/learner/nystrom.h"
 #include "server/learner/policy_fit.h"
 
@@ -33,7 +34,7 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
                                                    const Eigen::MatrixXd& actions,
                                                    const Eigen::VectorXd& weights,
                                                    double noise_variance, ActionBounds bounds) {
-  if (absl::Status s = CheckPolicyWeights(weights, kWeights); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckPolicyWeights(weights, kWeights));
   return FitWithNoiseWeights(kind, std::move(spec), std::move(inducing), states, actions,
                              NormalizePolicyWeights(weights), noise_variance, std::move(bounds));
 }
@@ -42,8 +43,8 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
     const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
     const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds) {
-  if (absl::Status s = CheckVariance(spec.variance, "sparse GP policy: prior variance"); !s.ok()) return s;
-  if (absl::Status s = CheckVariance(noise_variance, "sparse GP policy: noise variance"); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckVariance(spec.variance, "sparse GP policy: prior variance"));
+  RETURN_IF_ERROR(CheckVariance(noise_variance, "sparse GP policy: noise variance"));
   if (absl::Status s = bounds.Validate("policy bounds"); !s.ok()) return s;
   const Eigen::Index dims = static_cast<Eigen::Index>(spec.periodic.size());
   if (spec.bandwidths.size() != spec.periodic.size() || inducing.rows() < 1 ||
@@ -65,7 +66,7 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     return absl::InvalidArgumentError(
         "sparse GP policy: inducing inputs, states and actions must be finite");
   }
-  if (absl::Status s = CheckPolicyWeights(weights, kWeights); !s.ok()) return s;
+  RETURN_IF_ERROR(CheckPolicyWeights(weights, kWeights));
   const Eigen::VectorXd w = weights.cwiseMax(kMinPolicyWeight);
   const double l = noise_variance;
   const Eigen::Index m = inducing.rows();
@@ -142,7 +143,8 @@ void SparseGpPolicy::EvaluateBatch(const Eigen::Ref<const Eigen::MatrixXd>& stat
   Eigen::MatrixXd k = GaussianGram(spec_, inducing_, states);  // m x q
   *means = k.transpose() * coefficients_;
   outer_.matrixL().solveInPlace(k);  // L^{-1} k_m(x)
-  Eigen::ArrayXd v = spec_.variance + noise_variance_ - k.colwise().squaredNorm().transpose().array();
+  Eigen::ArrayXd v =
+      spec_.variance + noise_variance_ - k.colwise().squaredNorm().transpose().array();
   if (inner_) {
     inner_->matrixL().solveInPlace(k);  // L_B^{-1} L^{-1} k_m(x)
     v += k.colwise().squaredNorm().transpose().array();
