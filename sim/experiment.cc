@@ -788,9 +788,13 @@ std::string FormatHyper(const HyperParameters& h) {
                                 ? std::string()
                                 : absl::StrCat("s bw ", list(h.embedding_state_bandwidths), " "),
                             list(h.action_bandwidths), h.embedding_regularizer);
-  return absl::StrFormat("V bw %s | %s | policy bw %s prior var %.3g noise var %.3g",
+  // The regression-based sparse GP's l_2 factor, where it is not its default.
+  const std::string ridge = h.policy_ridge_factor == 1.0
+                                ? std::string()
+                                : absl::StrFormat(" ridge factor %.3g", h.policy_ridge_factor);
+  return absl::StrFormat("V bw %s | %s | policy bw %s prior var %.3g noise var %.3g%s",
                          list(h.value_bandwidths), embedding, list(h.policy_bandwidths),
-                         h.policy_prior_variance, h.policy_noise_variance);
+                         h.policy_prior_variance, h.policy_noise_variance, ridge);
 }
 
 TaskMetrics MeanTaskMetrics(const std::vector<TaskMetrics>& metrics) {

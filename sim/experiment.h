@@ -301,7 +301,8 @@ std::vector<IterationRecord> AllRecords(const std::vector<TrialResult>& trials);
 //  ess 812 | noise sd 3.1 | update 3.21 s (search 2.10 dual 0.50)".
 std::string FormatProgress(const IterationRecord& record, int iterations);
 // The hyper-parameters of an update on one line, e.g. "V bw [0.81 3.2] | a bw [12] l_C 0.03 |
-// policy bw [0.9 2.8] prior var 210 noise var 95".
+// policy bw [0.9 2.8] prior var 210 noise var 95", with " ridge factor F" after it when the
+// regression-based sparse GP's l_2 factor is not 1.
 std::string FormatHyper(const HyperParameters& hyper);
 // The task metrics that apply, e.g. "goal reached in 87% of evaluation roll-outs"; empty if none.
 std::string FormatMetrics(const TaskMetrics& metrics);

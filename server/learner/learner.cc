@@ -360,6 +360,10 @@ absl::Status LearnerOptions::Validate() const {
                                       "hyper.policy_bandwidths"));
   RETURN_IF_ERROR(CheckPositiveVector(hyper.action_bandwidths, action_dim(),
                                       "hyper.action_bandwidths"));
+  if (!(hyper.policy_ridge_factor > 0.0) || !std::isfinite(hyper.policy_ridge_factor)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "hyper.policy_ridge_factor must be positive and finite, got ", hyper.policy_ridge_factor));
+  }
   for (auto [value, name] : {std::pair{hyper.embedding_regularizer, "hyper.embedding_regularizer"},
                              std::pair{hyper.policy_prior_variance, "hyper.policy_prior_variance"},
                              std::pair{hyper.policy_noise_variance, "hyper.policy_noise_variance"}}) {
@@ -596,6 +600,7 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
       h.policy_bandwidths = last_hyper_->policy_bandwidths;
       h.policy_prior_variance = last_hyper_->policy_prior_variance;
       h.policy_noise_variance = last_hyper_->policy_noise_variance;
+      h.policy_ridge_factor = last_hyper_->policy_ridge_factor;
     }
   }
   const int groups = o.num_groups();
@@ -659,6 +664,11 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
     }
     params.push_back(bounds.Param(&h->policy_noise_variance, o.min_policy_noise_variance,
                                   std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
+    // The regression-based sparse GP's l_2 (Sec. 2.7's "additional regularization parameter"),
+    // as a multiple of l / prior variance.
+    if (o.method == LearnerMethod::kSparseRegression) {
+      params.push_back(bounds.Param(&h->policy_ridge_factor, 1.0 / (r2 * r2), r2 * r2));
+    }
     SearchOptions so;
     so.sweeps = o.search_sweeps;
     const std::unique_ptr<CvCache> cache = path.NewCache();
@@ -858,6 +868,7 @@ absl::StatusOr<UpdateResult> Learner::FitPolicy(const std::vector<Rollout>& wind
     p.h.policy_bandwidths = last_fit_hyper_->policy_bandwidths;
     p.h.policy_prior_variance = last_fit_hyper_->policy_prior_variance;
     p.h.policy_noise_variance = last_fit_hyper_->policy_noise_variance;
+    p.h.policy_ridge_factor = last_fit_hyper_->policy_ridge_factor;
   }
   // Warm (the step limit applies) after an earlier FitPolicy, or, as in Update, after an
   // update whose values it starts from.

@@ -159,6 +159,9 @@ struct HyperParameters {
   std::vector<double> policy_bandwidths;  // the policy's state kernel
   double policy_prior_variance = 0.0;     // 1/alpha of Eq. 15: prior variance of the weights
   double policy_noise_variance = 0.0;     // 1/beta of Eq. 15 (l of Eq. 16-17)
+  // kSparseRegression's l_2 (Sec. 2.7) as a multiple of l / prior variance; searched with the
+  // policy when optimize_policy (within search_range^4 either way of 1), ignored otherwise.
+  double policy_ridge_factor = 1.0;
 };
 
 struct LearnerOptions {

@@ -34,7 +34,7 @@ class SparsePolicyPath : public LearnerPath {
     ASSIGN_OR_RETURN(SparseGpPolicy policy,
                      SparseGpPolicy::Fit(kind_, Kernel(h), settings_.policy_inducing, data.states,
                                          data.policy_actions, weights, h.policy_noise_variance,
-                                         settings_.bounds));
+                                         settings_.bounds, h.policy_ridge_factor));
     FittedPolicy out;
     out.policy = std::make_shared<SparseGpPolicy>(std::move(policy));
     return out;
@@ -60,7 +60,7 @@ class SparsePolicyPath : public LearnerPath {
       absl::StatusOr<SparseGpPolicy> policy = SparseGpPolicy::FitWithNoiseWeights(
           kind_, Kernel(h), settings_.policy_inducing, TransitionData::Rows(data.states, train),
           TransitionData::Rows(data.policy_actions, train), TransitionData::Rows(w, train),
-          h.policy_noise_variance, settings_.bounds);
+          h.policy_noise_variance, settings_.bounds, h.policy_ridge_factor);
       if (!policy.ok()) return std::numeric_limits<double>::infinity();
       Eigen::MatrixXd mean;
       Eigen::VectorXd var;

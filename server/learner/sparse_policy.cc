@@ -33,18 +33,22 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::Fit(SparsePolicyKind kind, Kernel
                                                    const Eigen::MatrixXd& states,
                                                    const Eigen::MatrixXd& actions,
                                                    const Eigen::VectorXd& weights,
-                                                   double noise_variance, ActionBounds bounds) {
+                                                   double noise_variance, ActionBounds bounds,
+                                                   double ridge_factor) {
   RETURN_IF_ERROR(CheckPolicyWeights(weights, kWeights));
   return FitWithNoiseWeights(kind, std::move(spec), std::move(inducing), states, actions,
-                             NormalizePolicyWeights(weights), noise_variance, std::move(bounds));
+                             NormalizePolicyWeights(weights), noise_variance, std::move(bounds),
+                             ridge_factor);
 }
 
 absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
     const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
-    const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds) {
+    const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds,
+    double ridge_factor) {
   RETURN_IF_ERROR(CheckVariance(spec.variance, "sparse GP policy: prior variance"));
   RETURN_IF_ERROR(CheckVariance(noise_variance, "sparse GP policy: noise variance"));
+  RETURN_IF_ERROR(CheckVariance(ridge_factor, "sparse GP policy: ridge factor"));
   if (absl::Status s = bounds.Validate("policy bounds"); !s.ok()) return s;
   const Eigen::Index dims = static_cast<Eigen::Index>(spec.periodic.size());
   if (spec.bandwidths.size() != spec.periodic.size() || inducing.rows() < 1 ||
@@ -86,7 +90,7 @@ absl::StatusOr<SparseGpPolicy> SparseGpPolicy::FitWithNoiseWeights(
     // Design K_nm K~^{-1} (n x m), as its transpose K~^{-1} K_mn.
     const Eigen::MatrixXd design_t = p.outer_.solve(kmn);
     Eigen::MatrixXd normal = design_t * w.asDiagonal() * design_t.transpose();
-    normal.diagonal().array() += l / spec.variance;  // l_2
+    normal.diagonal().array() += ridge_factor * l / spec.variance;  // l_2
     Eigen::LLT<Eigen::MatrixXd> llt(normal);
     if (llt.info() != Eigen::Success) {
       return absl::InternalError(absl::StrCat(

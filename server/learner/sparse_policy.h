@@ -16,9 +16,11 @@
 //   y~ = (K~^{-1} K_mn W K_nm K~^{-1} + l_2 I)^{-1} K~^{-1} K_mn W Y,  W = diag(w),
 //   mu(x) = k_m(x)^T K~^{-1} y~,  sigma^2(x) = k(x, x) - k_m(x)^T K~^{-1} k_m(x) + l
 // (the paper's "D" in y~ is the regression's weighting W, the desirabilities; its l_2, "an
-// additional regularization parameter", is not searched but set to l / variance, the ridge of a
-// prior of the kernel's variance on the pseudo-outputs, as Eq. 15's alpha / beta, so that the
-// mean depends on the prior and noise only through their ratio, as the other policies' does).
+// additional regularization parameter", is ridge_factor x l / variance: 1 is the ridge of a
+// prior of the kernel's variance on the pseudo-outputs, as Eq. 15's alpha / beta, and the learner
+// searches the factor with the policy's other hyper-parameters (HyperParameters::
+// policy_ridge_factor); as a multiple of l / variance it keeps the mean depending on the prior
+// and noise only through their ratio, as the other policies' does).
 // This variance depends on neither the data nor the weights, as the paper writes it: the
 // policy CV sets it through l and the kernel alone. K~'s diagonal term is at least
 // NystromMap::kRelativeJitter x variance.
@@ -48,21 +50,23 @@ class SparseGpPolicy : public Policy {
  public:
   // spec: the policy kernel (spec.variance the prior variance); inducing: m x state dims
   // (m >= 1); states n x state dims, actions n x action dims, weights n (>= 0, positive sum,
-  // any scale: normalised to mean 1, then floored at kMinPolicyWeight); noise_variance l > 0.
-  // InvalidArgument names the mismatched or bad input, Internal a failed factorisation.
+  // any scale: normalised to mean 1, then floored at kMinPolicyWeight); noise_variance l > 0;
+  // ridge_factor > 0 (kRegression's l_2 = ridge_factor x l / variance; the other kinds ignore
+  // it). InvalidArgument names the mismatched or bad input, Internal a failed factorisation.
   static absl::StatusOr<SparseGpPolicy> Fit(SparsePolicyKind kind, KernelSpec spec,
                                             Eigen::MatrixXd inducing,
                                             const Eigen::MatrixXd& states,
                                             const Eigen::MatrixXd& actions,
                                             const Eigen::VectorXd& weights, double noise_variance,
-                                            ActionBounds bounds);
+                                            ActionBounds bounds, double ridge_factor = 1.0);
   // The same with the weights as given (floored at kMinPolicyWeight, not normalised): sample
   // i's noise is l / w_i. The policy CV's fits on part of a window use it with the window's
   // normalisation, as the other paths' leave-out downdates keep it.
   static absl::StatusOr<SparseGpPolicy> FitWithNoiseWeights(
       SparsePolicyKind kind, KernelSpec spec, Eigen::MatrixXd inducing,
       const Eigen::MatrixXd& states, const Eigen::MatrixXd& actions,
-      const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds);
+      const Eigen::VectorXd& weights, double noise_variance, ActionBounds bounds,
+      double ridge_factor = 1.0);
 
   SparsePolicyKind kind() const { return kind_; }
   int num_inducing() const { return static_cast<int>(inducing_.rows()); }

@@ -171,6 +171,10 @@ TEST(ExperimentOptionsTest, FormatHyperShowsTheEmbeddingStateBandwidthsOnlyWhenS
   h.embedding_regularizer = 0;
   EXPECT_EQ(FormatHyper(h), "V bw [0.5 3] | no embedding (samples) | policy bw [0.4 2] prior "
                             "var 100 noise var 9");
+  // The regression-based sparse GP's l_2 factor, only when it is not its default 1.
+  h.policy_ridge_factor = 0.25;
+  EXPECT_EQ(FormatHyper(h), "V bw [0.5 3] | no embedding (samples) | policy bw [0.4 2] prior "
+                            "var 100 noise var 9 ridge factor 0.25");
 }
 
 TEST(ExperimentOptionsTest, ValueCvCriterionParsesEveryNameAndRefusesOthers) {

@@ -615,6 +615,24 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
     ASSERT_NE(rb->policy, nullptr);
     ASSERT_NE(ro->policy, nullptr);
     EXPECT_GT(rb->diagnostics.search_evaluations, ra->diagnostics.search_evaluations);
+    // The regression form's l_2 factor is searched with the policy, within 3^4 either way of
+    // 1: started at either end of that range it moves inside (on this window the CV prefers a
+    // factor between). The other kinds keep the value they are given.
+    for (double start : {1.0 / 81, 81.0}) {
+      LearnerOptions so = o;
+      so.hyper.policy_ridge_factor = start;
+      auto sl = Learner::Create(so);
+      ASSERT_TRUE(sl.ok());
+      auto sr = sl->Update(window);
+      ASSERT_TRUE(sr.ok()) << sr.status();
+      const double ridge = sr->diagnostics.hyper.policy_ridge_factor;
+      if (m == LearnerMethod::kSparseRegression) {
+        EXPECT_GT(ridge, 1.0 / 81 * (1 + 1e-6)) << start;
+        EXPECT_LT(ridge, 81.0 * (1 - 1e-6)) << start;
+      } else {
+        EXPECT_EQ(ridge, start);
+      }
+    }
     Eigen::VectorXd mb, mc, mo;
     double vb, vc, vo;
     const Eigen::Vector2d s(0.4, -1.0);
@@ -633,6 +651,10 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
   EXPECT_FALSE(FitsSparseGpPolicy(LearnerMethod::kExact));
   o.value_feature_draw = FeatureDraw::kHaltonPaired;
   EXPECT_THAT(Message(o.Validate()), HasSubstr("sparse-gp has no random frequencies"));
+  o.value_feature_draw = FeatureDraw::kIid;
+  o.hyper.policy_ridge_factor = 0.0;
+  EXPECT_THAT(Message(o.Validate()),
+              HasSubstr("hyper.policy_ridge_factor must be positive and finite, got 0"));
 }
 
 TEST(LearnerTest, RbfGridSolvesOnAGridFixedAtTheFirstUpdate) {

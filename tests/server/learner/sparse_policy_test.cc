@@ -6,6 +6,7 @@
 #include "server/learner/sparse_policy.h"
 
 #include <cmath>
+#include <limits>
 #include <vector>
 
 #include "Eigen/LU"
@@ -32,6 +33,7 @@ struct Problem {
   Eigen::VectorXd w;           // weights, used as given: sample i's noise is noise / w_i
   KernelSpec spec = kSpec;
   double noise = kNoise;
+  double ridge = 1.0;  // the regression form's l_2 = ridge x noise / variance
 };
 
 Problem MakeProblem(int m, int n, uint64_t seed) {
@@ -88,14 +90,15 @@ Reference SlowPlvOrSpgp(const Problem& p, bool spgp) {
   return r;
 }
 
-// The regression-based sparse GP as the paper writes it, with W = diag(w) and l_2 = l / variance.
+// The regression-based sparse GP as the paper writes it, with W = diag(w) and
+// l_2 = ridge x l / variance.
 Reference SlowRegression(const Problem& p) {
   Eigen::MatrixXd kt = SlowGram(p.spec, p.z, p.z);
   kt.diagonal().array() += p.noise;  // K~
   const Eigen::FullPivLU<Eigen::MatrixXd> kt_lu(kt);
   const Eigen::MatrixXd design = kt_lu.solve(SlowGram(p.spec, p.z, p.x)).transpose();
   Eigen::MatrixXd normal = design.transpose() * p.w.asDiagonal() * design;
-  normal.diagonal().array() += p.noise / p.spec.variance;
+  normal.diagonal().array() += p.ridge * p.noise / p.spec.variance;
   const Eigen::MatrixXd pseudo =
       normal.fullPivLu().solve(design.transpose() * p.w.asDiagonal() * p.y);
   const Eigen::MatrixXd kmq = SlowGram(p.spec, p.z, p.q);
@@ -162,6 +165,38 @@ TEST(SparsePolicyTest, EachKindIsThePapersFormula) {
   const Reference plv = SlowPlvOrSpgp(p, false), spgp = SlowPlvOrSpgp(p, true);
   EXPECT_GT((plv.mean - spgp.mean).cwiseAbs().maxCoeff(), 1e-3);
   EXPECT_GT((plv.mean - SlowRegression(p).mean).cwiseAbs().maxCoeff(), 1e-3);
+}
+
+TEST(SparsePolicyTest, TheRidgeFactorScalesTheRegressionFormsL2Only) {
+  Problem p = MakeProblem(12, 40, 6);
+  Problem ridge = p;
+  ridge.ridge = 30.0;
+  for (SparsePolicyKind kind :
+       {SparsePolicyKind::kPlv, SparsePolicyKind::kSpgp, SparsePolicyKind::kRegression}) {
+    SCOPED_TRACE(SparsePolicyKindName(kind));
+    absl::StatusOr<SparseGpPolicy> one = FitKind(kind, p, p.w);
+    absl::StatusOr<SparseGpPolicy> thirty =
+        SparseGpPolicy::Fit(kind, kSpec, p.z, p.x, p.y, p.w, kNoise, kBounds, 30.0);
+    ASSERT_TRUE(one.ok() && thirty.ok()) << thirty.status();
+    Eigen::MatrixXd m1, m30;
+    Eigen::VectorXd v1, v30;
+    one->EvaluateBatch(p.q, &m1, &v1);
+    thirty->EvaluateBatch(p.q, &m30, &v30);
+    EXPECT_EQ(v1, v30);  // the variance does not depend on the pseudo-outputs
+    if (kind == SparsePolicyKind::kRegression) {
+      ExpectMatches(*thirty, ridge, SlowRegression(ridge), 1e-7);
+      EXPECT_GT((m1 - m30).cwiseAbs().maxCoeff(), 1e-3);  // the contrast
+    } else {
+      EXPECT_EQ(m1, m30);
+    }
+    for (double bad : {0.0, -1.0, std::numeric_limits<double>::quiet_NaN()}) {
+      EXPECT_THAT(std::string(SparseGpPolicy::Fit(kind, kSpec, p.z, p.x, p.y, p.w, kNoise,
+                                                  kBounds, bad)
+                                  .status()
+                                  .message()),
+                  HasSubstr("ridge factor must be positive and finite"));
+    }
+  }
 }
 
 TEST(SparsePolicyTest, EveryStateAnInducingInputIsTheWeightedGp) {
@@ -277,7 +312,7 @@ TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
     // The CV: fit on the odd roll-outs, score the even ones, and the other way round, with
     // the window's normalisation of the weights (not each fold's); the weighted Gaussian loss
     // over the held-out steps, divided by the weights' sum. The fits are the dense references.
-    auto by_hand = [&](int folds, bool renormalise) {
+    auto by_hand = [&](int folds, bool renormalise, double ridge = 1.0) {
       double loss = 0.0;
       for (int held = 0; held < folds; ++held) {
         std::vector<int> train, test;
@@ -293,6 +328,7 @@ TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
         fold.q = TransitionData::Rows(d.states, test);
         fold.spec = spec;
         fold.noise = 0.4;
+        fold.ridge = ridge;
         const Reference r = Slow(kind, fold);
         loss += WeightedGaussianLoss(TransitionData::Rows(d.policy_actions, test), r.mean, r.var,
                                      TransitionData::Rows(w, test));
@@ -311,6 +347,23 @@ TEST(SparsePolicyTest, PathFitsTheSparsePolicyAndItsCvIsTwoFoldsByHand) {
                 1e-7 * std::abs(loss3));
     // It is not the feature path's leave-one-roll-out loss.
     EXPECT_GT(std::abs(features->PolicyCvLoss(d, w, h) - loss), 1e-3 * std::abs(loss));
+    // The regression form's l_2 factor reaches the fits and the CV; the other kinds ignore it.
+    HyperParameters ridged = h;
+    ridged.policy_ridge_factor = 30.0;
+    if (kind == SparsePolicyKind::kRegression) {
+      const double loss30 = by_hand(2, false, 30.0);
+      EXPECT_GT(std::abs(loss30 - loss), 1e-4 * std::abs(loss));
+      EXPECT_NEAR(path->PolicyCvLoss(d, w, ridged), loss30, 1e-7 * std::abs(loss30));
+    } else {
+      EXPECT_EQ(path->PolicyCvLoss(d, w, ridged), path->PolicyCvLoss(d, w, h));
+    }
+    absl::StatusOr<FittedPolicy> fitted30 = path->FitPolicy(d, w, ridged);
+    absl::StatusOr<SparseGpPolicy> direct30 = SparseGpPolicy::Fit(
+        kind, spec, s.policy_inducing, d.states, d.policy_actions, w, 0.4, s.bounds, 30.0);
+    ASSERT_TRUE(fitted30.ok() && direct30.ok());
+    fitted30->policy->Evaluate(d.states.row(3).transpose(), &m1, &v1);
+    direct30->Evaluate(d.states.row(3).transpose(), &m2, &v2);
+    EXPECT_EQ(m1, m2);
   }
 }
 
