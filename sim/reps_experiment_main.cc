@@ -233,7 +233,8 @@ ABSL_FLAG(double, search_step_limit, reps::LearnerOptions{}.search_step_limit,
 ABSL_FLAG(double, search_range, reps::LearnerOptions{}.search_range,
           "Searched bandwidths stay within [s / R, s * R] of the first window's median "
           "distance s, the policy prior's variance within a factor R^2 of the mean squared "
-          "action; > 1 (LearnerOptions::search_range, the service config's "
+          "action, the sparse-gp policy's l_2 factor within [R^-8, R^4]; > 1 "
+          "(LearnerOptions::search_range, the service config's "
           "hyper.search_range; 3 since 2026-12-21, 10 before).");
 ABSL_FLAG(int32_t, max_exact_transitions, reps::LearnerOptions{}.max_exact_transitions,
           "--method=exact and rff-exact-dual refuse a window of more transitions than this "
@@ -291,7 +292,8 @@ ABSL_FLAG(bool, policy_cv_weighted_noise, false,
           "with --censored_policy_cv.");
 ABSL_FLAG(bool, print_hyper, false,
           "After every update, print the hyper-parameters it used (bandwidths, l_C, policy "
-          "prior and noise variances) and the dimension of V's basis in the dual.");
+          "prior and noise variances, sparse-gp's l_2 factor when not 1) and the dimension of "
+          "V's basis in the dual.");
 ABSL_FLAG(std::string, csv, "",
           "Write the learning curve here (rewritten after every iteration): header "
           "trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds.");
@@ -437,11 +439,14 @@ std::string SearchesText(const LearnerOptions& l) {
   const int folds = l.policy_cv_folds >= 2            ? l.policy_cv_folds
                     : FitsSparseGpPolicy(l.method) ? kSparsePolicyCvFolds
                                                    : 0;
-  const std::string policy_folds =
-      folds >= 2 ? absl::StrCat(folds, " folds by roll-out") : std::string();
-  const std::string policy_notes =
-      prior_cap.empty() || policy_folds.empty() ? prior_cap + policy_folds
-                                                 : absl::StrCat(prior_cap, ", ", policy_folds);
+  std::string policy_notes = prior_cap;
+  auto add_note = [&policy_notes](const std::string& note) {
+    policy_notes = policy_notes.empty() ? note : absl::StrCat(policy_notes, ", ", note);
+  };
+  if (folds >= 2) add_note(absl::StrCat(folds, " folds by roll-out"));
+  if (l.method == LearnerMethod::kSparseRegression && l.optimize_policy) {
+    add_note("the l_2 factor searched");
+  }
   std::string policy = "no";
   if (l.optimize_policy && l.optimize_policy_bandwidths) {
     policy = policy_notes.empty() ? "yes" : absl::StrCat("yes (", policy_notes, ")");

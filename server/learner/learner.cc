@@ -665,9 +665,11 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
     params.push_back(bounds.Param(&h->policy_noise_variance, o.min_policy_noise_variance,
                                   std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
     // The regression-based sparse GP's l_2 (Sec. 2.7's "additional regularization parameter"),
-    // as a multiple of l / prior variance.
+    // as a multiple of l / prior variance. The CV prefers well below 1 (pendulum: medians
+    // 0.03-0.07, a fifth of the updates at 3^-4 when that was the floor), so the range reaches
+    // further down than up.
     if (o.method == LearnerMethod::kSparseRegression) {
-      params.push_back(bounds.Param(&h->policy_ridge_factor, 1.0 / (r2 * r2), r2 * r2));
+      params.push_back(bounds.Param(&h->policy_ridge_factor, 1.0 / (r2 * r2 * r2 * r2), r2 * r2));
     }
     SearchOptions so;
     so.sweeps = o.search_sweeps;

@@ -159,8 +159,10 @@ struct HyperParameters {
   std::vector<double> policy_bandwidths;  // the policy's state kernel
   double policy_prior_variance = 0.0;     // 1/alpha of Eq. 15: prior variance of the weights
   double policy_noise_variance = 0.0;     // 1/beta of Eq. 15 (l of Eq. 16-17)
-  // kSparseRegression's l_2 (Sec. 2.7) as a multiple of l / prior variance; searched with the
-  // policy when optimize_policy (within search_range^4 either way of 1), ignored otherwise.
+  // kSparseRegression's l_2 (Sec. 2.7) as a multiple of l / prior variance: used by that method
+  // only, searched with the policy when optimize_policy (within [search_range^-8,
+  // search_range^4]), fixed otherwise. Must be > 0 (unlike the fields above, 0 is refused);
+  // 1 by default.
   double policy_ridge_factor = 1.0;
 };
 
@@ -279,7 +281,7 @@ struct LearnerOptions {
   // the policy fit then realises. Needs optimize_policy and optimize_policy_bandwidths. Off by
   // default (README: measured on the pendulum).
   bool value_bandwidths_from_policy = false;
-  bool optimize_policy = true;            // policy bandwidths, prior, noise: weighted CV
+  bool optimize_policy = true;            // policy bandwidths, prior, noise (, l_2): weighted CV
   // With optimize_policy: false keeps hyper.policy_bandwidths fixed (V's when empty) while the
   // prior and noise variances are still searched.
   bool optimize_policy_bandwidths = true;
@@ -322,7 +324,8 @@ struct LearnerOptions {
   // data scale s (median distances), the policy prior's variance within a factor search_range^2
   // of the mean squared action, fixed at the first update so that a window that has narrowed
   // onto the learned behaviour cannot drag the kernels to degenerate widths; regulariser l_C in
-  // [1e-6, 1e3]. 3 since 2026-12-21 (10 before): it keeps the policy's angle bandwidth from
+  // [1e-6, 1e3], the regression-based sparse GP's l_2 factor within [search_range^-8,
+  // search_range^4]. 3 since 2026-12-21 (10 before): it keeps the policy's angle bandwidth from
   // narrowing to 0.15 rad, finer than 500 random features resolve, and V's from growing as far;
   // measured better on every pendulum seed set and from `down`, no worse elsewhere (README).
   double search_range = 3.0;

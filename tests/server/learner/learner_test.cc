@@ -615,10 +615,12 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
     ASSERT_NE(rb->policy, nullptr);
     ASSERT_NE(ro->policy, nullptr);
     EXPECT_GT(rb->diagnostics.search_evaluations, ra->diagnostics.search_evaluations);
-    // The regression form's l_2 factor is searched with the policy, within 3^4 either way of
-    // 1: started at either end of that range it moves inside (on this window the CV prefers a
-    // factor between). The other kinds keep the value they are given.
-    for (double start : {1.0 / 81, 81.0}) {
+    // The regression form's l_2 factor is searched with the policy, within [3^-8, 3^4]:
+    // started at either end of that range it moves inside (on this window the CV prefers a
+    // factor between). The next Update and FitPolicy start from the factor before, within the
+    // step limit. The other kinds keep the value they are given.
+    constexpr double kLow = 1.0 / 6561, kHigh = 81.0;
+    for (double start : {kLow, kHigh}) {
       LearnerOptions so = o;
       so.hyper.policy_ridge_factor = start;
       auto sl = Learner::Create(so);
@@ -626,11 +628,31 @@ TEST(LearnerTest, SparseGpMethodsShareNystromDualsDualAndFitSparsePolicies) {
       auto sr = sl->Update(window);
       ASSERT_TRUE(sr.ok()) << sr.status();
       const double ridge = sr->diagnostics.hyper.policy_ridge_factor;
+      auto again = sl->Update(window);
+      ASSERT_TRUE(again.ok()) << again.status();
+      const double next = again->diagnostics.hyper.policy_ridge_factor;
+      // FitPolicy on a learner without updates: its first fit starts from the option's value
+      // (not warm: the whole range), its second from the first's, here within a step limit of
+      // 1.01.
+      so.search_step_limit = 1.01;
+      auto fl = Learner::Create(so);
+      ASSERT_TRUE(fl.ok());
+      auto fit = fl->FitPolicy(window, again->weights);
+      auto fit2 = fl->FitPolicy(window, again->weights);
+      ASSERT_TRUE(fit.ok() && fit2.ok());
+      const double fitted = fit->diagnostics.hyper.policy_ridge_factor;
+      const double refit = fit2->diagnostics.hyper.policy_ridge_factor;
       if (m == LearnerMethod::kSparseRegression) {
-        EXPECT_GT(ridge, 1.0 / 81 * (1 + 1e-6)) << start;
-        EXPECT_LT(ridge, 81.0 * (1 - 1e-6)) << start;
+        EXPECT_GT(ridge, kLow * (1 + 1e-6)) << start;
+        EXPECT_LT(ridge, kHigh * (1 - 1e-6)) << start;
+        EXPECT_GE(next, ridge / 2 * (1 - 1e-9)) << start;
+        EXPECT_LE(next, ridge * 2 * (1 + 1e-9)) << start;
+        EXPECT_GE(refit, fitted / 1.01 * (1 - 1e-9)) << start;
+        EXPECT_LE(refit, fitted * 1.01 * (1 + 1e-9)) << start;
       } else {
         EXPECT_EQ(ridge, start);
+        EXPECT_EQ(next, start);
+        EXPECT_EQ(refit, start);
       }
     }
     Eigen::VectorXd mb, mc, mo;

@@ -186,6 +186,17 @@ TEST(SparsePolicyTest, TheRidgeFactorScalesTheRegressionFormsL2Only) {
     if (kind == SparsePolicyKind::kRegression) {
       ExpectMatches(*thirty, ridge, SlowRegression(ridge), 1e-7);
       EXPECT_GT((m1 - m30).cwiseAbs().maxCoeff(), 1e-3);  // the contrast
+      // The prior and the noise scaled together (the learner's in-sample noise step) leave
+      // the mean as it was, whatever the factor.
+      KernelSpec scaled = kSpec;
+      scaled.variance *= 3.7;
+      absl::StatusOr<SparseGpPolicy> both =
+          SparseGpPolicy::Fit(kind, scaled, p.z, p.x, p.y, p.w, 3.7 * kNoise, kBounds, 30.0);
+      ASSERT_TRUE(both.ok());
+      Eigen::MatrixXd mb;
+      Eigen::VectorXd vb;
+      both->EvaluateBatch(p.q, &mb, &vb);
+      EXPECT_LT((mb - m30).cwiseAbs().maxCoeff(), 1e-9 * (1 + m30.cwiseAbs().maxCoeff()));
     } else {
       EXPECT_EQ(m1, m30);
     }
