@@ -360,10 +360,7 @@ absl::Status LearnerOptions::Validate() const {
                                       "hyper.policy_bandwidths"));
   RETURN_IF_ERROR(CheckPositiveVector(hyper.action_bandwidths, action_dim(),
                                       "hyper.action_bandwidths"));
-  if (!(hyper.policy_ridge_factor > 0.0) || !std::isfinite(hyper.policy_ridge_factor)) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "hyper.policy_ridge_factor must be positive and finite, got ", hyper.policy_ridge_factor));
-  }
+  RETURN_IF_ERROR(CheckVariance(hyper.policy_ridge_factor, "hyper.policy_ridge_factor"));
   for (auto [value, name] : {std::pair{hyper.embedding_regularizer, "hyper.embedding_regularizer"},
                              std::pair{hyper.policy_prior_variance, "hyper.policy_prior_variance"},
                              std::pair{hyper.policy_noise_variance, "hyper.policy_noise_variance"}}) {
