@@ -1,8 +1,13 @@
 // reps-cli: the operator's tool for a reps-server: experiments (list, create from a text-format
 // config, delete), status, the current policy (as text or JSON, and its action at an
-// observation), the learning curve (a table, and a PNG with --plot), and the stored roll-outs
-// (a table, and the Fig. 8a phase plot).
+// observation), the learning curve (a table, and a PNG with --plot; `watch` follows it live
+// through the WatchPolicy stream), and the stored roll-outs (a table, and the Fig. 8a phase
+// plot).
+#include <pthread.h>
+#include <signal.h>
+
 #include <algorithm>
+#include <atomic>
 #include <cmath>
 #include <limits>
 #include <optional>
@@ -10,6 +15,7 @@
 #include <fstream>
 #include <sstream>
 #include <string>
+#include <thread>
 #include <vector>
 
 #include "absl/flags/flag.h"
@@ -33,18 +39,24 @@
 #include "google/protobuf/util/json_util.h"
 
 ABSL_FLAG(std::string, experiment, "",
-          "The experiment for status, policy and curve (status: empty lists every experiment).");
+          "The experiment for status, policy, curve, watch and rollouts (status: empty lists every "
+          "experiment).");
 ABSL_FLAG(std::string, config, "",
           "experiments create: text-format reps.v1.ExperimentConfig file (e.g. "
           "deploy/experiments/pendulum.textproto).");
 ABSL_FLAG(std::string, format, "text",
-          "Output of status, policy get, policy act and curve: text | json (curve also: csv).");
+          "Output of status, policy get, policy act and curve: text | json (curve also: csv); "
+          "watch: text | csv.");
 ABSL_FLAG(std::string, observation, "",
           "policy act: the observation, comma-separated numbers (e.g. 3.14,0 for the pendulum "
           "hanging at rest), as many as the experiment's observation.dim.");
 ABSL_FLAG(std::string, plot, "",
-          "curve: also write a PNG of the mean training reward per step against the iteration; "
-          "rollouts phase-plot: the PNG to write (required).");
+          "curve: also write a PNG of the mean training reward per step against the iteration "
+          "(watch: redrawn after each update); rollouts phase-plot: the PNG to write "
+          "(required).");
+ABSL_FLAG(int64_t, until_iteration, 0,
+          "watch: stop (exit 0) once this iteration's update is printed; 0: until Ctrl-C or "
+          "SIGTERM.");
 ABSL_FLAG(int, newest, 20, "rollouts list / phase-plot: how many of the newest stored roll-outs "
           "(1 to 1000).");
 ABSL_FLAG(int64_t, min_policy_version, 0,
@@ -69,6 +81,10 @@ constexpr char kUsage[] =
     "  policy act --experiment=NAME --observation=x1,x2,...\n"
     "                                         mean and std of the action there\n"
     "  curve --experiment=NAME [--plot=F.png] the learning curve (--format=text|csv|json)\n"
+    "  watch --experiment=NAME [--plot=F.png] [--until_iteration=N]\n"
+    "                                         follow the learning: a line per update as it is\n"
+    "                                         published (--format=text|csv), the plot redrawn;\n"
+    "                                         rides out server restarts; Ctrl-C stops\n"
     "  rollouts list --experiment=NAME [--newest=20] [--min_policy_version=V]\n"
     "                                         the newest stored roll-outs: id, worker, policy\n"
     "                                         version, steps, return, measurements\n"
@@ -406,78 +422,218 @@ int PolicyAct(LearnerClient& client) {
 
 // --- curve ---
 
+constexpr char kCurveCsvHeader[] =
+    "iteration,policy_version,feasible,window_rollouts,mean_reward_new,mean_return_new,eta,kl,"
+    "ess,update_seconds,policy_kl,dual_dimension\n";
+
+void PrintCurveCsvRow(const v1::IterationMetrics& m) {
+  std::printf("%lld,%lld,%d,%u,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g,%s,%d\n",
+              static_cast<long long>(m.iteration()), static_cast<long long>(m.policy_version()),
+              m.feasible() ? 1 : 0, m.num_rollouts(), m.mean_reward_new(), m.mean_return_new(),
+              m.eta(), m.kl(), m.ess(), m.seconds().service_total(),
+              m.has_policy_kl() ? absl::StrFormat("%.10g", m.policy_kl()).c_str() : "",
+              m.dual_dimension());
+}
+
+// The text table's header and rows; `prefix` is printed first on each (watch: the time).
+void PrintCurveTextHeader(const char* prefix = "") {
+  std::printf("%s%5s %7s %14s %12s %10s %8s %9s %9s %8s %9s  %s\n", prefix, "iter", "policy",
+              "reward/step", "return", "eta", "KL", "policy KL", "ESS", "dual dim", "update s",
+              "note");
+}
+
+void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix = "") {
+  std::printf("%s%5lld %7s %14.4f %12.2f %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
+              prefix.c_str(), static_cast<long long>(m.iteration()),
+              m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
+              m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
+              m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-", m.ess(),
+              m.dual_dimension(), m.seconds().service_total(),
+              m.feasible() ? m.message().c_str()
+                           : absl::StrCat("no policy: ", m.message()).c_str());
+}
+
+// The learning curve's PNG: the mean training reward per step against the iteration.
+absl::Status WriteCurvePlot(const v1::ExperimentStatus& e, const std::string& png) {
+  if (e.curve_size() == 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("--plot: experiment '", e.experiment(), "' has no iterations yet"));
+  }
+  plot::Series s;
+  s.label = "mean training reward per step";
+  for (const v1::IterationMetrics& m : e.curve()) {
+    s.x.push_back(static_cast<double>(m.iteration()));
+    s.y.push_back(m.mean_reward_new());
+  }
+  plot::LinePlotOptions o;
+  o.title = absl::StrCat(e.experiment(), ": learning curve (", e.curve_size(), " iterations)");
+  o.x.label = "iteration";
+  o.x.integer_ticks = true;
+  o.y.label = "mean reward per step (new roll-outs)";
+  plot::LinePlot lp(o);
+  if (absl::Status st = lp.AddSeries(std::move(s)); !st.ok()) return st;
+  return lp.WritePng(png);
+}
+
+// GetStatus of one experiment with its curve.
+absl::StatusOr<v1::ExperimentStatus> FetchCurve(LearnerClient& client,
+                                                const std::string& experiment) {
+  v1::GetStatusRequest req;
+  req.set_experiment(experiment);
+  req.set_include_curve(true);
+  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req);
+  if (!r.ok()) return r.status();
+  if (r->experiments_size() != 1) {
+    return absl::InternalError("the server answered GetStatus without the experiment");
+  }
+  return r->experiments(0);
+}
+
 int Curve(LearnerClient& client) {
   absl::StatusOr<std::string> experiment = RequireExperiment("curve");
   if (!experiment.ok()) return Fail(experiment.status());
   absl::StatusOr<std::string> format = Format({"text", "csv", "json"});
   if (!format.ok()) return Fail(format.status());
-  v1::GetStatusRequest req;
-  req.set_experiment(*experiment);
-  req.set_include_curve(true);
-  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req);
-  if (!r.ok()) return Fail(r.status());
-  if (r->experiments_size() != 1) {
-    return Fail(absl::InternalError("the server answered GetStatus without the experiment"));
-  }
-  const v1::ExperimentStatus& e = r->experiments(0);
+  absl::StatusOr<v1::ExperimentStatus> status = FetchCurve(client, *experiment);
+  if (!status.ok()) return Fail(status.status());
+  const v1::ExperimentStatus& e = *status;
   if (*format == "json") {
     v1::ExperimentStatus only;
     *only.mutable_curve() = e.curve();
     only.set_experiment(e.experiment());
     std::printf("%s", Json(only).c_str());
   } else if (*format == "csv") {
-    std::printf("iteration,policy_version,feasible,window_rollouts,mean_reward_new,"
-                "mean_return_new,eta,kl,ess,update_seconds,policy_kl,dual_dimension\n");
-    for (const v1::IterationMetrics& m : e.curve()) {
-      std::printf("%lld,%lld,%d,%u,%.10g,%.10g,%.10g,%.10g,%.10g,%.6g,%s,%d\n",
-                  static_cast<long long>(m.iteration()),
-                  static_cast<long long>(m.policy_version()), m.feasible() ? 1 : 0,
-                  m.num_rollouts(), m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
-                  m.ess(), m.seconds().service_total(),
-                  m.has_policy_kl() ? absl::StrFormat("%.10g", m.policy_kl()).c_str() : "",
-                  m.dual_dimension());
-    }
+    std::printf("%s", kCurveCsvHeader);
+    for (const v1::IterationMetrics& m : e.curve()) PrintCurveCsvRow(m);
   } else {
     std::printf("learning curve of '%s' (%d iterations; reward = mean training reward per step "
                 "of the roll-outs that arrived since the previous update)\n",
                 e.experiment().c_str(), e.curve_size());
-    std::printf("%5s %7s %14s %12s %10s %8s %9s %9s %8s %9s  %s\n", "iter", "policy",
-                "reward/step", "return", "eta", "KL", "policy KL", "ESS", "dual dim", "update s",
-                "note");
-    for (const v1::IterationMetrics& m : e.curve()) {
-      std::printf("%5lld %7s %14.4f %12.2f %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
-                  static_cast<long long>(m.iteration()),
-                  m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
-                  m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
-                  m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-",
-                  m.ess(), m.dual_dimension(),
-                  m.seconds().service_total(),
-                  m.feasible() ? m.message().c_str()
-                               : absl::StrCat("no policy: ", m.message()).c_str());
-    }
+    PrintCurveTextHeader();
+    for (const v1::IterationMetrics& m : e.curve()) PrintCurveTextRow(m);
   }
   const std::string png = absl::GetFlag(FLAGS_plot);
   if (!png.empty()) {
-    if (e.curve_size() == 0) {
-      return Fail(absl::FailedPreconditionError(
-          absl::StrCat("--plot: experiment '", e.experiment(), "' has no iterations yet")));
-    }
-    plot::Series s;
-    s.label = "mean training reward per step";
-    for (const v1::IterationMetrics& m : e.curve()) {
-      s.x.push_back(static_cast<double>(m.iteration()));
-      s.y.push_back(m.mean_reward_new());
-    }
-    plot::LinePlotOptions o;
-    o.title = absl::StrCat(e.experiment(), ": learning curve (", e.curve_size(), " iterations)");
-    o.x.label = "iteration";
-    o.x.integer_ticks = true;
-    o.y.label = "mean reward per step (new roll-outs)";
-    plot::LinePlot lp(o);
-    if (absl::Status st = lp.AddSeries(std::move(s)); !st.ok()) return Fail(st);
-    if (absl::Status st = lp.WritePng(png); !st.ok()) return Fail(st);
+    if (absl::Status st = WriteCurvePlot(e, png); !st.ok()) return Fail(st);
     std::fprintf(*format == "text" ? stdout : stderr, "wrote %s\n", png.c_str());
   }
+  return 0;
+}
+
+// --- watch ---
+
+// SIGINT and SIGTERM stop a watch: they are blocked in every thread (before the channel starts
+// gRPC's) and taken by one thread with sigwait, which cancels the stream. SIGUSR1 ends that
+// thread when the watch stops by itself.
+sigset_t StopSignals() {
+  sigset_t set;
+  sigemptyset(&set);
+  sigaddset(&set, SIGINT);
+  sigaddset(&set, SIGTERM);
+  sigaddset(&set, SIGUSR1);
+  return set;
+}
+
+int Watch(LearnerClient& client) {
+  absl::StatusOr<std::string> experiment = RequireExperiment("watch");
+  if (!experiment.ok()) return Fail(experiment.status());
+  absl::StatusOr<std::string> format = Format({"text", "csv"});
+  if (!format.ok()) return Fail(format.status());
+  const int64_t until = absl::GetFlag(FLAGS_until_iteration);
+  if (until < 0) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--until_iteration is ", until, "; expected 0 (until stopped) or an iteration >= 1")));
+  }
+  const std::string png = absl::GetFlag(FLAGS_plot);
+  const bool text = *format == "text";
+  // Progress and notes go to stderr with --format=csv, so stdout stays a CSV file.
+  FILE* notes = text ? stdout : stderr;
+
+  absl::StatusOr<v1::ExperimentStatus> start = FetchCurve(client, *experiment);
+  if (!start.ok()) return Fail(start.status());
+  int64_t printed = 0;  // the newest iteration printed
+  bool done = false;
+  // Prints the curve's iterations after `printed` (an infeasible update publishes no version:
+  // it shows with the next one), redraws the plot, and notes whether --until_iteration is reached.
+  const auto show = [&](const v1::ExperimentStatus& e, bool only_newest) {
+    bool any = false;
+    for (int i = 0; i < e.curve_size(); ++i) {
+      const v1::IterationMetrics& m = e.curve(i);
+      if (m.iteration() <= printed || (only_newest && i + 1 < e.curve_size())) continue;
+      if (text) {
+        PrintCurveTextRow(m, absl::StrCat(FormatTime(m.finished_unix_ms(), "%H:%M:%S"), " "));
+      } else {
+        PrintCurveCsvRow(m);
+      }
+      printed = m.iteration();
+      any = true;
+    }
+    std::fflush(stdout);
+    if (any && !png.empty()) {
+      if (absl::Status st = WriteCurvePlot(e, png); !st.ok()) {
+        std::fprintf(stderr, "reps-cli: --plot: %s\n", std::string(st.message()).c_str());
+      }
+    }
+    if (until > 0 && printed >= until) done = true;
+  };
+  std::fprintf(notes, "watching '%s' on %s: iteration %lld, policy v%lld, %s; a line per update%s\n",
+               experiment->c_str(), client.address().c_str(),
+               static_cast<long long>(start->iteration()),
+               static_cast<long long>(start->policy_version()), start->state().c_str(),
+               until > 0 ? absl::StrCat(" until iteration ", until).c_str()
+                         : " (Ctrl-C stops)");
+  if (text) {
+    PrintCurveTextHeader("    time ");
+  } else {
+    std::printf("%s", kCurveCsvHeader);
+  }
+  show(*start, /*only_newest=*/true);
+  if (done) return 0;
+
+  Canceller cancel;
+  std::atomic<int> stopped_by{0};
+  const sigset_t signals = StopSignals();
+  std::thread signal_thread([&] {
+    int sig = 0;
+    if (sigwait(&signals, &sig) == 0 && sig != SIGUSR1) {
+      stopped_by = sig;
+      cancel.Cancel();
+    }
+  });
+  v1::WatchPolicyRequest req;
+  req.set_experiment(*experiment);
+  req.set_if_newer_than(start->policy_version());
+  req.set_regenerates_feature_maps(true);  // versions only: no frequency matrices
+  CallOptions call;
+  call.max_attempts = 0;  // ride out server restarts until stopped
+  call.cancel = &cancel;
+  const absl::Status watched = client.WatchPolicy(
+      req,
+      [&](const v1::GetPolicyResponse&) {
+        absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment);
+        if (!e.ok()) {
+          std::fprintf(stderr, "reps-cli: %s (the next version catches up)\n",
+                       std::string(e.status().message()).c_str());
+          return true;
+        }
+        show(*e, /*only_newest=*/false);
+        return !done;
+      },
+      call,
+      [&](const absl::Status& error, absl::Duration backoff) {
+        std::fprintf(stderr, "reps-cli: %s; reconnecting in %s\n",
+                     std::string(error.message()).c_str(),
+                     absl::FormatDuration(absl::Trunc(backoff, absl::Milliseconds(1))).c_str());
+      });
+  pthread_kill(signal_thread.native_handle(), SIGUSR1);
+  signal_thread.join();
+  if (stopped_by != 0) {
+    std::fprintf(notes, "stopped (%s) after iteration %lld\n",
+                 stopped_by == SIGINT ? "interrupt" : "terminate",
+                 static_cast<long long>(printed));
+    return 0;
+  }
+  if (!watched.ok()) return Fail(watched);
   return 0;
 }
 
@@ -725,6 +881,11 @@ int RolloutsPhasePlot(LearnerClient& client) {
 
 int Dispatch(const std::vector<std::string>& args) {
   if (args.size() < 2) return Usage("no command given");
+  if (args[1] == "watch") {
+    // Before the channel exists, so that every gRPC thread inherits the mask (see Watch).
+    const sigset_t signals = StopSignals();
+    pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  }
   absl::StatusOr<LearnerClientOptions> options = ClientOptionsFromFlags();
   if (!options.ok()) return Fail(options.status());
   absl::StatusOr<std::unique_ptr<LearnerClient>> client = LearnerClient::Connect(*options);
@@ -745,6 +906,7 @@ int Dispatch(const std::vector<std::string>& args) {
     return Usage("usage: reps-cli policy get|act --experiment=NAME [...]");
   }
   if (cmd == "curve" && args.size() == 2) return Curve(c);
+  if (cmd == "watch" && args.size() == 2) return Watch(c);
   if (cmd == "rollouts") {
     if (sub == "list" && args.size() == 3) return RolloutsList(c);
     if (sub == "phase-plot" && args.size() == 3) return RolloutsPhasePlot(c);

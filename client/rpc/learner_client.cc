@@ -314,21 +314,27 @@ absl::StatusOr<Response> LearnerClient::Call(
       }
     }
     // Final.
-    const std::string tries = Plural(attempt, "attempt");
-    if (code == absl::StatusCode::kUnavailable) {
-      return absl::UnavailableError(absl::StrCat(
-          method, ": cannot reach the learner at ", options_.address,
-          " (is reps-server running there?) after ", tries, ": ", status.error_message()));
-    }
     if (code == absl::StatusCode::kDeadlineExceeded) {
       return absl::DeadlineExceededError(absl::StrCat(
           method, ": the learner at ", options_.address, " did not answer within ",
-          absl::FormatDuration(timeout), " (", tries, "): ", status.error_message()));
+          absl::FormatDuration(timeout), " (", Plural(attempt, "attempt"),
+          "): ", status.error_message()));
     }
-    absl::Status s = FromGrpc(status);
-    return absl::Status(s.code(), absl::StrCat(method, " (learner at ", options_.address, ", ",
-                                               tries, "): ", s.message()));
+    return FinalError(method, status, attempt);
   }
+}
+
+absl::Status LearnerClient::FinalError(const char* method, const grpc::Status& status,
+                                       int attempts) const {
+  const std::string tries = Plural(attempts, "attempt");
+  if (status.error_code() == grpc::StatusCode::UNAVAILABLE) {
+    return absl::UnavailableError(absl::StrCat(
+        method, ": cannot reach the learner at ", options_.address,
+        " (is reps-server running there?) after ", tries, ": ", status.error_message()));
+  }
+  absl::Status s = FromGrpc(status);
+  return absl::Status(s.code(), absl::StrCat(method, " (learner at ", options_.address, ", ",
+                                             tries, "): ", s.message()));
 }
 
 absl::StatusOr<v1::CreateExperimentResponse> LearnerClient::CreateExperiment(
@@ -383,6 +389,111 @@ absl::StatusOr<v1::SubmitAndGetPolicyResponse> LearnerClient::SubmitAndGetPolicy
 absl::StatusOr<v1::GetStatusResponse> LearnerClient::GetStatus(const v1::GetStatusRequest& request,
                                                                const CallOptions& call) {
   return Call("GetStatus", request, call, &v1::Learner::StubInterface::GetStatus);
+}
+
+absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
+                                        const PolicyVersionHandler& on_version,
+                                        const CallOptions& call,
+                                        const ReconnectHandler& on_reconnect) {
+  constexpr char kMethod[] = "WatchPolicy";
+  if (!on_version) return absl::InvalidArgumentError("WatchPolicy: on_version is empty");
+  const int max_attempts = call.max_attempts >= 0 ? call.max_attempts : options_.retry.max_attempts;
+  using Steady = std::chrono::steady_clock;
+  const bool bounded = call.total_timeout != absl::InfiniteDuration();
+  const Steady::time_point end =
+      bounded ? Steady::now() + absl::ToChronoNanoseconds(call.total_timeout) : Steady::time_point();
+  const auto remaining = [&] {
+    return bounded ? absl::FromChrono(end - Steady::now()) : absl::InfiniteDuration();
+  };
+  const auto cancelled = [&] {
+    return root_.cancelled() || (call.cancel != nullptr && call.cancel->cancelled());
+  };
+  const auto cancelled_error = [&] {
+    return absl::CancelledError(absl::StrCat(
+        kMethod, ": cancelled", root_.cancelled() ? " (the client is shutting down)" : ""));
+  };
+  {
+    absl::MutexLock lock(&mu_);
+    ++stats_.calls;
+  }
+  // What a reopened stream asks for: versions after the newest received, without the matrices
+  // already received.
+  v1::WatchPolicyRequest req = request;
+  std::set<uint64_t> known(req.known_fingerprints().begin(), req.known_fingerprints().end());
+  int streak = 0;  // attempts in a row; one that delivered and then broke counts as the first
+  for (int attempt = 1;; ++attempt) {
+    if (cancelled()) return cancelled_error();
+    grpc::ClientContext ctx;
+    if (bounded) ctx.set_deadline(absl::ToChronoTime(absl::Now() + remaining()));
+    if (!options_.token.empty()) {
+      ctx.AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
+    }
+    if (!root_.Register(&ctx)) return cancelled_error();
+    if (call.cancel != nullptr && !call.cancel->Register(&ctx)) {
+      root_.Unregister(&ctx);
+      return cancelled_error();
+    }
+    bool delivered = false, stopped = false;
+    grpc::Status status;
+    std::unique_ptr<grpc::ClientReaderInterface<v1::GetPolicyResponse>> reader =
+        stub_->WatchPolicy(&ctx, req);
+    if (reader == nullptr) {
+      status = grpc::Status(grpc::StatusCode::INTERNAL, "the stub opened no stream");
+    } else {
+      v1::GetPolicyResponse resp;
+      while (reader->Read(&resp)) {
+        delivered = true;
+        req.set_if_newer_than(std::max(req.if_newer_than(), resp.version()));
+        if (resp.has_policy() && resp.policy().has_feature_matrices()) {
+          const uint64_t fp = resp.policy().feature_map().fingerprint();
+          if (known.insert(fp).second) req.add_known_fingerprints(fp);
+        }
+        if (!on_version(resp)) {
+          stopped = true;
+          ctx.TryCancel();
+          while (reader->Read(&resp)) {
+          }
+          break;
+        }
+      }
+      status = reader->Finish();
+    }
+    if (call.cancel != nullptr) call.cancel->Unregister(&ctx);
+    root_.Unregister(&ctx);
+    {
+      absl::MutexLock lock(&mu_);
+      ++stats_.attempts;
+      if (attempt > 1) ++stats_.retries;
+    }
+    if (stopped) return absl::OkStatus();
+    if (cancelled()) return cancelled_error();
+    streak = delivered ? 1 : streak + 1;
+    const absl::StatusCode code = static_cast<absl::StatusCode>(status.error_code());
+    if (code == absl::StatusCode::kDeadlineExceeded && bounded) {
+      return absl::DeadlineExceededError(
+          absl::StrCat(kMethod, ": the watch's total timeout (",
+                       absl::FormatDuration(call.total_timeout), ") has passed"));
+    }
+    if (code == absl::StatusCode::kUnavailable && (max_attempts == 0 || streak < max_attempts)) {
+      const absl::Duration backoff = Backoff(streak);
+      if (backoff < remaining()) {
+        if (on_reconnect) {
+          on_reconnect(absl::UnavailableError(absl::StrCat(
+                           kMethod, " (learner at ", options_.address, ", ",
+                           Plural(streak, "attempt"), " in a row): ", status.error_message())),
+                       backoff);
+        }
+        if (!Sleep(backoff, call.cancel)) return cancelled_error();
+        continue;
+      }
+    }
+    if (status.ok()) {
+      // The service never ends a watch with OK; say so rather than pretend it was asked to.
+      return absl::InternalError(absl::StrCat(kMethod, ": the learner at ", options_.address,
+                                              " ended the stream without an error"));
+    }
+    return FinalError(kMethod, status, streak);
+  }
 }
 
 absl::StatusOr<v1::ListRolloutsResponse> LearnerClient::ListRollouts(

@@ -172,6 +172,28 @@ class LearnerClient {
   absl::StatusOr<v1::ListRolloutsResponse> ListRollouts(const v1::ListRolloutsRequest& request,
                                                         const CallOptions& call = {});
 
+  // WatchPolicy, the server stream of policy versions. Calls `on_version` with each answer as it
+  // arrives, in order, on the calling thread, and returns when
+  //   - on_version returns false: OK (the stream is cancelled);
+  //   - `call.cancel` or Shutdown() stops it: CANCELLED;
+  //   - the server ends it with a code that is not retried: NOT_FOUND once the experiment is
+  //     deleted, INVALID_ARGUMENT for a bad request (an unknown experiment, a negative
+  //     if_newer_than), UNAUTHENTICATED, ... (the message names the RPC and the address);
+  //   - call.total_timeout has passed since the call started: DEADLINE_EXCEEDED.
+  // A stream that breaks with UNAVAILABLE (the server restarts or shuts down, the connection is
+  // lost or cannot be made) is reopened after the usual backoff, asking for the versions newer
+  // than the newest one received and listing the fingerprints whose matrices already arrived,
+  // so no version is delivered twice and no matrix is sent again. call.max_attempts (or
+  // RetryOptions::max_attempts) bounds the attempts in a row that deliver nothing: after the
+  // last one the call answers UNAVAILABLE; 0: reconnect until stopped. `on_reconnect`, when
+  // set, is told each such error and the backoff before the next attempt (for logs). The
+  // stream has no per-attempt deadline (call.timeout is not used): it lasts until stopped.
+  using PolicyVersionHandler = std::function<bool(const v1::GetPolicyResponse&)>;
+  using ReconnectHandler = std::function<void(const absl::Status& error, absl::Duration backoff)>;
+  absl::Status WatchPolicy(const v1::WatchPolicyRequest& request,
+                           const PolicyVersionHandler& on_version, const CallOptions& call = {},
+                           const ReconnectHandler& on_reconnect = nullptr);
+
   // Cancels running attempts and backoff waits of every call; later calls answer CANCELLED.
   // Idempotent.
   void Shutdown();
@@ -195,6 +217,10 @@ class LearnerClient {
       grpc::Status (v1::Learner::StubInterface::*rpc)(grpc::ClientContext*, const Request&,
                                                        Response*),
       int* attempts_out = nullptr);
+  // The error of a call that will not be retried again: for UNAVAILABLE, that the learner
+  // cannot be reached; otherwise the server's code and message. Both name the RPC, the address
+  // and the attempts.
+  absl::Status FinalError(const char* method, const grpc::Status& status, int attempts) const;
   // The backoff wait; false when cancelled (by Shutdown or `cancel`).
   bool Sleep(absl::Duration d, Canceller* cancel);
 

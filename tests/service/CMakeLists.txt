@@ -26,6 +26,13 @@ reps_add_test(reps_service_grpc_test
 target_include_directories(reps_service_grpc_test PRIVATE ${PROJECT_SOURCE_DIR})
 target_compile_definitions(reps_service_grpc_test PRIVATE REPS_SOURCE_DIR="${PROJECT_SOURCE_DIR}")
 
+# The client library's WatchPolicy against the in-process server.
+reps_add_test(reps_client_watch_test
+  SOURCES learner_client_watch_test.cc
+  LIBS reps_service reps_client
+  LABELS service)
+target_include_directories(reps_client_watch_test PRIVATE ${PROJECT_SOURCE_DIR})
+
 # reps-server's command line with the fake learner, for the cross-process tests.
 add_executable(reps_fake_learner_server fake_server_main.cc)
 target_include_directories(reps_fake_learner_server PRIVATE ${PROJECT_SOURCE_DIR})

@@ -35,7 +35,9 @@ namespace {
 
 using ::testing::HasSubstr;
 using ::testing::Not;
+using testing_util::ChildProcess;
 using testing_util::CommandResult;
+using testing_util::ReadFileOrEmpty;
 using testing_util::RunCommand;
 using testing_util::ServerChild;
 using testing_util::SmallConfig;
@@ -477,6 +479,80 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_THAT(r.err, HasSubstr("--config: cannot open '/nonexistent.textproto'"));
 }
 
+// Submits `n` small roll-outs to experiment `e` (ids prefix0...).
+void SubmitSmall(v1::Learner::Stub* stub, const std::string& e, const std::string& prefix, int n) {
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+  v1::SubmitRolloutsRequest req;
+  req.set_experiment(e);
+  for (int i = 0; i < n; ++i) {
+    *req.add_rollouts() = testing_util::MakeRolloutProto(absl::StrCat(prefix, i), 4);
+  }
+  v1::SubmitRolloutsResponse resp;
+  const grpc::Status s = stub->SubmitRollouts(&ctx, req, &resp);
+  ASSERT_TRUE(s.ok()) << s.error_message();
+}
+
+// reps-cli watch prints each update as it is published (not all at the end), redraws the plot,
+// ends at --until_iteration or on SIGINT (exit 0 both), keeps stdout a CSV with --format=csv,
+// and refuses bad input.
+TEST(CliProcessTest, WatchPrintsEachUpdateAsItIsPublished) {
+  TempDir dir;
+  FakeServer fake(dir, "w");  // the first update after 6 roll-outs, then every 3
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  const std::string a = fake.server->address();
+  auto stub = Stub(a);
+  const std::string png = dir.File("watch.png");
+  {
+    ChildProcess watch(
+        Cli(a, {"watch", "--experiment=w", "--until_iteration=2", absl::StrCat("--plot=", png)}),
+        dir.File("watch.out"), dir.File("watch.err"));
+    ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "until iteration 2"); }))
+        << watch.out() << watch.err();
+    EXPECT_THAT(watch.out(), HasSubstr("watching 'w' on "));
+    SubmitSmall(stub.get(), "w", "a", 6);  // iteration 1, policy v2
+    ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "v2"); }))
+        << watch.out() << watch.err();
+    EXPECT_TRUE(watch.running());  // iteration 2 is still to come
+    EXPECT_THAT(watch.out(), Not(HasSubstr("v3")));
+    SubmitSmall(stub.get(), "w", "b", 3);  // iteration 2, policy v3: the watch ends
+    EXPECT_EQ(watch.ExitCode(absl::Seconds(60)), 0) << watch.out() << watch.err();
+    EXPECT_THAT(watch.out(), HasSubstr("v3"));
+    EXPECT_THAT(watch.out(), HasSubstr("reward/step"));
+    EXPECT_EQ(ReadFileOrEmpty(png).substr(0, 4), "\x89PNG");
+  }
+  {
+    // Started after iteration 2: it shows that one, then follows; SIGINT stops it.
+    ChildProcess watch(Cli(a, {"watch", "--experiment=w", "--format=csv"}),
+                       dir.File("watch2.out"), dir.File("watch2.err"));
+    ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "\n2,3,1,"); }))
+        << watch.out() << watch.err();
+    SubmitSmall(stub.get(), "w", "c", 3);  // iteration 3, policy v4
+    ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "\n3,4,1,"); }))
+        << watch.out() << watch.err();
+    watch.Signal(SIGINT);
+    EXPECT_EQ(watch.ExitCode(absl::Seconds(30)), 0) << watch.err();
+    const std::string out = watch.out();
+    EXPECT_TRUE(absl::StartsWith(out, "iteration,policy_version,feasible,")) << out;
+    EXPECT_THAT(out, Not(HasSubstr("\n1,2,1,")));  // only the newest when it started
+    EXPECT_THAT(watch.err(), HasSubstr("watching 'w'"));
+    EXPECT_THAT(watch.err(), HasSubstr("stopped (interrupt) after iteration 3"));
+  }
+  CommandResult r =
+      RunCommand(Cli(a, {"watch", "--experiment=w", "--until_iteration=-1"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--until_iteration is -1"));
+  r = RunCommand(Cli(a, {"watch", "--experiment=w", "--format=json"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--format 'json' is not valid here; valid: text, csv"));
+  r = RunCommand(Cli(a, {"watch"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--experiment is required for 'watch'"));
+  r = RunCommand(Cli(a, {"watch", "--experiment=nope"}), dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("nope"));
+}
+
 TEST(CliProcessTest, AnUnreachableServerIsNamed) {
   TempDir dir;
   CommandResult r = RunCommand({REPS_CLI_PATH, "--server=127.0.0.1:1", "status"}, dir.path());
@@ -491,7 +567,8 @@ TEST(CliProcessTest, HelpListsTheCommandsAndFlags) {
   const std::string help = r.out + r.err;
   for (const char* s : {"experiments list", "experiments create --config=FILE",
                         "experiments delete NAME", "status", "policy get", "policy act", "curve",
-                        "rollouts list", "rollouts phase-plot", "--newest (", "--phase (",
+                        "rollouts list", "rollouts phase-plot", "watch --experiment=NAME",
+                        "--until_iteration (", "--newest (", "--phase (",
                         "--server (", "--tls_ca (", "--token_file (", "--observation (",
                         "--plot (", "--format ("}) {
     EXPECT_THAT(help, HasSubstr(s)) << help;
