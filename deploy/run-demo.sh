@@ -24,8 +24,9 @@
 #                    kernels). Any experiment name: the workers are told --env=pendulum.
 #   --init NAME      the workers' start distribution: uniform (default) | down (for
 #                    pendulum-down.textproto); the verdict is always from hanging
-# Output: DIR/learning_curve.png, DIR/learning_curve.csv, DIR/server.log, DIR/sim.log,
-# DIR/evaluation.txt. Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
+# Output: DIR/learning_curve.png (redrawn after every update while it runs),
+# DIR/learning_curve.csv, DIR/server.log, DIR/sim.log, DIR/watch.log, DIR/evaluation.txt.
+# Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -46,7 +47,7 @@ while [[ $# -gt 0 ]]; do
     --skip-setup) skip_setup=1; shift ;;
     --config) config="$2"; shift 2 ;;
     --init) init="$2"; shift 2 ;;
-    -h|--help) sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,29p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -142,21 +143,30 @@ head -n 1 "$out/server.log"
 say "creating the pendulum experiment (reps-cli experiments create)"
 "$cli" --server="$address" experiments create --config="$config"
 
-say "running $workers simulator workers until iteration $iterations (reps-sim; progress every 10 s)"
+say "running $workers simulator workers until iteration $iterations (progress: a line per learner update from reps-cli watch, the workers' every 10 s from reps-sim)"
 learn_start=$SECONDS
-# reps-sim runs in its own process group like the server (the traps stop it cleanly); its
-# progress is shown by tail. `wait` lets INT/TERM traps run at once.
+# reps-sim and reps-cli watch run in their own process groups like the server (the traps stop
+# them cleanly); their output is shown by tail. The watch redraws the curve's PNG after every
+# update, so it can be opened while the demo runs. `wait` lets INT/TERM traps run at once.
+start_bg "$out/watch.log" "$cli" --server="$address" watch --experiment="$experiment" \
+  --until_iteration="$iterations" --plot="$out/learning_curve.png"
+watch_pid=$bg_pid
 start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --env=pendulum \
   --init="$init" --workers="$workers" --rate_hz=0 --until_iteration="$iterations" \
   --max_seconds="$max_seconds" --progress_seconds=10
 sim_pid=$bg_pid
-tail -n +1 -f --pid="$sim_pid" "$out/sim.log" &
+tail -q -n +1 -f --pid="$sim_pid" "$out/watch.log" "$out/sim.log" &
 tail_pid=$!
 set +e
 wait "$sim_pid"
 sim_status=$?
 wait "$tail_pid"
 set -e
+# The watch ends by itself at the last iteration; if the workers stopped short (--max-seconds),
+# it is told to stop. Its lines after the workers' last one:
+for _ in $(seq 1 50); do kill -0 "$watch_pid" 2>/dev/null || break; sleep 0.1; done
+kill -TERM -- "-$watch_pid" 2>/dev/null || true
+for _ in $(seq 1 50); do kill -0 "$watch_pid" 2>/dev/null || break; sleep 0.1; done
 learn_seconds=$((SECONDS - learn_start))
 if [[ $sim_status -ne 0 ]]; then
   echo "run-demo.sh: reps-sim exited with status $sim_status" >&2
