@@ -477,11 +477,12 @@ absl::Status WriteCurvePlot(const v1::ExperimentStatus& e, const std::string& pn
 
 // GetStatus of one experiment with its curve.
 absl::StatusOr<v1::ExperimentStatus> FetchCurve(LearnerClient& client,
-                                                const std::string& experiment) {
+                                                const std::string& experiment,
+                                                const CallOptions& call = {}) {
   v1::GetStatusRequest req;
   req.set_experiment(experiment);
   req.set_include_curve(true);
-  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req);
+  absl::StatusOr<v1::GetStatusResponse> r = client.GetStatus(req, call);
   if (!r.ok()) return r.status();
   if (r->experiments_size() != 1) {
     return absl::InternalError("the server answered GetStatus without the experiment");
@@ -523,8 +524,8 @@ int Curve(LearnerClient& client) {
 // --- watch ---
 
 // SIGINT and SIGTERM stop a watch: they are blocked in every thread (before the channel starts
-// gRPC's) and taken by one thread with sigwait, which cancels the stream. SIGUSR1 ends that
-// thread when the watch stops by itself.
+// gRPC's) and taken by one thread with sigwait, which cancels the watch's calls; a second one
+// exits at once. SIGUSR1 ends that thread once the watch has finished.
 sigset_t StopSignals() {
   sigset_t set;
   sigemptyset(&set);
@@ -549,19 +550,62 @@ int Watch(LearnerClient& client) {
   // Progress and notes go to stderr with --format=csv, so stdout stays a CSV file.
   FILE* notes = text ? stdout : stderr;
 
-  absl::StatusOr<v1::ExperimentStatus> start = FetchCurve(client, *experiment);
-  if (!start.ok()) return Fail(start.status());
+  Canceller cancel;
+  std::atomic<int> stopped_by{0};
+  std::atomic<bool> finished{false};
+  const sigset_t signals = StopSignals();
+  std::thread signal_thread([&] {
+    for (;;) {
+      int sig = 0;
+      if (sigwait(&signals, &sig) != 0) return;
+      if (sig == SIGUSR1) {
+        if (finished) return;
+        continue;  // not ours
+      }
+      if (stopped_by != 0) _exit(130);  // a second Ctrl-C: the user means it
+      stopped_by = sig;
+      cancel.Cancel();
+    }
+  });
   int64_t printed = 0;  // the newest iteration printed
+  // Ends the signal thread; exit 0 when a signal stopped the watch (whatever the calls then
+  // answered), else `s`'s.
+  const auto finish = [&](const absl::Status& s) {
+    finished = true;
+    pthread_kill(signal_thread.native_handle(), SIGUSR1);
+    signal_thread.join();
+    if (stopped_by != 0) {
+      std::fprintf(notes, "stopped (%s) after iteration %lld\n",
+                   stopped_by == SIGINT ? "interrupt" : "terminate",
+                   static_cast<long long>(printed));
+      return 0;
+    }
+    return s.ok() ? 0 : Fail(s);
+  };
+  CallOptions cancellable;
+  cancellable.cancel = &cancel;
+
+  absl::StatusOr<v1::ExperimentStatus> start = FetchCurve(client, *experiment, cancellable);
+  if (!start.ok()) return finish(start.status());
   bool done = false;
   // Prints the curve's iterations after `printed` (an infeasible update publishes no version:
-  // it shows with the next one), redraws the plot, and notes whether --until_iteration is reached.
+  // it shows with the next one), redraws the plot, and notes whether --until_iteration is
+  // reached.
   const auto show = [&](const v1::ExperimentStatus& e, bool only_newest) {
+    if (e.curve_size() > 0 && e.curve(e.curve_size() - 1).iteration() < printed) {
+      std::fprintf(notes, "the server's curve now ends at iteration %lld, before the %lld "
+                          "printed (its store was replaced?): following it from there\n",
+                   static_cast<long long>(e.curve(e.curve_size() - 1).iteration()),
+                   static_cast<long long>(printed));
+      printed = 0;
+      only_newest = true;
+    }
     bool any = false;
     for (int i = 0; i < e.curve_size(); ++i) {
       const v1::IterationMetrics& m = e.curve(i);
       if (m.iteration() <= printed || (only_newest && i + 1 < e.curve_size())) continue;
       if (text) {
-        PrintCurveTextRow(m, absl::StrCat(FormatTime(m.finished_unix_ms(), "%H:%M:%S"), " "));
+        PrintCurveTextRow(m, absl::StrFormat("%8s ", FormatTime(m.finished_unix_ms(), "%H:%M:%S")));
       } else {
         PrintCurveCsvRow(m);
       }
@@ -583,36 +627,26 @@ int Watch(LearnerClient& client) {
                until > 0 ? absl::StrCat(" until iteration ", until).c_str()
                          : " (Ctrl-C stops)");
   if (text) {
-    PrintCurveTextHeader("    time ");
+    PrintCurveTextHeader("UTC time ");
   } else {
     std::printf("%s", kCurveCsvHeader);
   }
   show(*start, /*only_newest=*/true);
-  if (done) return 0;
+  if (done) return finish(absl::OkStatus());
 
-  Canceller cancel;
-  std::atomic<int> stopped_by{0};
-  const sigset_t signals = StopSignals();
-  std::thread signal_thread([&] {
-    int sig = 0;
-    if (sigwait(&signals, &sig) == 0 && sig != SIGUSR1) {
-      stopped_by = sig;
-      cancel.Cancel();
-    }
-  });
   v1::WatchPolicyRequest req;
   req.set_experiment(*experiment);
   req.set_if_newer_than(start->policy_version());
   req.set_regenerates_feature_maps(true);  // versions only: no frequency matrices
-  CallOptions call;
+  CallOptions call = cancellable;
   call.max_attempts = 0;  // ride out server restarts until stopped
-  call.cancel = &cancel;
   const absl::Status watched = client.WatchPolicy(
       req,
       [&](const v1::GetPolicyResponse&) {
-        absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment);
+        absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment, cancellable);
         if (!e.ok()) {
-          std::fprintf(stderr, "reps-cli: %s (the next version catches up)\n",
+          if (e.status().code() == absl::StatusCode::kCancelled) return false;
+          std::fprintf(stderr, "reps-cli: %s (tried again at the next version)\n",
                        std::string(e.status().message()).c_str());
           return true;
         }
@@ -625,16 +659,7 @@ int Watch(LearnerClient& client) {
                      std::string(error.message()).c_str(),
                      absl::FormatDuration(absl::Trunc(backoff, absl::Milliseconds(1))).c_str());
       });
-  pthread_kill(signal_thread.native_handle(), SIGUSR1);
-  signal_thread.join();
-  if (stopped_by != 0) {
-    std::fprintf(notes, "stopped (%s) after iteration %lld\n",
-                 stopped_by == SIGINT ? "interrupt" : "terminate",
-                 static_cast<long long>(printed));
-    return 0;
-  }
-  if (!watched.ok()) return Fail(watched);
-  return 0;
+  return finish(watched);
 }
 
 // --- rollouts ---

@@ -420,7 +420,7 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
   // already received.
   v1::WatchPolicyRequest req = request;
   std::set<uint64_t> known(req.known_fingerprints().begin(), req.known_fingerprints().end());
-  int streak = 0;  // attempts in a row; one that delivered and then broke counts as the first
+  int streak = 0;  // attempts in a row that delivered nothing
   for (int attempt = 1;; ++attempt) {
     if (cancelled()) return cancelled_error();
     grpc::ClientContext ctx;
@@ -443,7 +443,9 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
       v1::GetPolicyResponse resp;
       while (reader->Read(&resp)) {
         delivered = true;
-        req.set_if_newer_than(std::max(req.if_newer_than(), resp.version()));
+        // The stream's versions increase; a server whose store was replaced starts again from
+        // its own latest (the service sends it to a request that is ahead of it).
+        req.set_if_newer_than(resp.version());
         if (resp.has_policy() && resp.policy().has_feature_matrices()) {
           const uint64_t fp = resp.policy().feature_map().fingerprint();
           if (known.insert(fp).second) req.add_known_fingerprints(fp);
@@ -467,7 +469,7 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
     }
     if (stopped) return absl::OkStatus();
     if (cancelled()) return cancelled_error();
-    streak = delivered ? 1 : streak + 1;
+    streak = delivered ? 0 : streak + 1;
     const absl::StatusCode code = static_cast<absl::StatusCode>(status.error_code());
     if (code == absl::StatusCode::kDeadlineExceeded && bounded) {
       return absl::DeadlineExceededError(
@@ -475,13 +477,16 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
                        absl::FormatDuration(call.total_timeout), ") has passed"));
     }
     if (code == absl::StatusCode::kUnavailable && (max_attempts == 0 || streak < max_attempts)) {
-      const absl::Duration backoff = Backoff(streak);
+      const absl::Duration backoff = Backoff(std::max(streak, 1));
       if (backoff < remaining()) {
         if (on_reconnect) {
-          on_reconnect(absl::UnavailableError(absl::StrCat(
-                           kMethod, " (learner at ", options_.address, ", ",
-                           Plural(streak, "attempt"), " in a row): ", status.error_message())),
-                       backoff);
+          on_reconnect(
+              absl::UnavailableError(absl::StrCat(
+                  kMethod, " (learner at ", options_.address, "): ",
+                  delivered ? "the stream broke"
+                            : absl::StrCat(Plural(streak, "attempt"), " in a row failed"),
+                  ": ", status.error_message())),
+              backoff);
         }
         if (!Sleep(backoff, call.cancel)) return cancelled_error();
         continue;
@@ -492,7 +497,7 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
       return absl::InternalError(absl::StrCat(kMethod, ": the learner at ", options_.address,
                                               " ended the stream without an error"));
     }
-    return FinalError(kMethod, status, streak);
+    return FinalError(kMethod, status, std::max(streak, 1));
   }
 }
 

@@ -173,21 +173,26 @@ class LearnerClient {
                                                         const CallOptions& call = {});
 
   // WatchPolicy, the server stream of policy versions. Calls `on_version` with each answer as it
-  // arrives, in order, on the calling thread, and returns when
+  // arrives, on the calling thread: the newest version each time one is published (versions
+  // published while the handler runs or the stream is down arrive as the newest of them only),
+  // in increasing order, never one twice. Returns when
   //   - on_version returns false: OK (the stream is cancelled);
   //   - `call.cancel` or Shutdown() stops it: CANCELLED;
   //   - the server ends it with a code that is not retried: NOT_FOUND once the experiment is
-  //     deleted, INVALID_ARGUMENT for a bad request (an unknown experiment, a negative
-  //     if_newer_than), UNAUTHENTICATED, ... (the message names the RPC and the address);
-  //   - call.total_timeout has passed since the call started: DEADLINE_EXCEEDED.
+  //     deleted (INVALID_ARGUMENT "does not exist" if that happened while the stream was down),
+  //     INVALID_ARGUMENT for a bad request (an unknown experiment, a negative if_newer_than),
+  //     UNAUTHENTICATED, ... (the message names the RPC and the address);
+  //   - call.total_timeout has passed since the call started: DEADLINE_EXCEEDED (UNAVAILABLE if
+  //     the stream was down and the next reconnect would not fit in the time left).
   // A stream that breaks with UNAVAILABLE (the server restarts or shuts down, the connection is
   // lost or cannot be made) is reopened after the usual backoff, asking for the versions newer
   // than the newest one received and listing the fingerprints whose matrices already arrived,
   // so no version is delivered twice and no matrix is sent again. call.max_attempts (or
-  // RetryOptions::max_attempts) bounds the attempts in a row that deliver nothing: after the
-  // last one the call answers UNAVAILABLE; 0: reconnect until stopped. `on_reconnect`, when
-  // set, is told each such error and the backoff before the next attempt (for logs). The
-  // stream has no per-attempt deadline (call.timeout is not used): it lasts until stopped.
+  // RetryOptions::max_attempts) bounds the attempts in a row that deliver nothing (a stream
+  // that delivered and then broke is always reopened): after the last one the call answers
+  // UNAVAILABLE; 0: reconnect until stopped. `on_reconnect`, when set, is told each such error
+  // and the backoff before the next attempt (for logs). The stream has no per-attempt deadline
+  // (call.timeout is not used): it lasts until stopped.
   using PolicyVersionHandler = std::function<bool(const v1::GetPolicyResponse&)>;
   using ReconnectHandler = std::function<void(const absl::Status& error, absl::Duration backoff)>;
   absl::Status WatchPolicy(const v1::WatchPolicyRequest& request,

@@ -143,6 +143,14 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
     std::vector<uint64_t> known(req->known_fingerprints().begin(),
                                 req->known_fingerprints().end());
     int64_t after = req->if_newer_than();
+    if (after > 0) {
+      // A watcher ahead of the latest version (the server's store was replaced, e.g. a fresh
+      // data directory) gets the latest first, as GetPolicy answers it, rather than waiting
+      // until this store passes its version.
+      ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> latest,
+                       watch->Next(0, absl::InfinitePast()));
+      if (latest != nullptr && latest->version() < after) after = latest->version() - 1;
+    }
     while (!ctx->IsCancelled()) {
       ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> snap,
                        watch->Next(after, absl::Now() + watch_poll_));

@@ -4,6 +4,11 @@
 // roll-out lost or stored twice; 32 workers for a bounded time without errors; reps-cli's
 // commands (JSON that parses, clear errors for bad input and an unreachable server, tokens and
 // TLS). Most tests use the fake-learner server so they do not depend on the learner's speed.
+#include <arpa/inet.h>
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
 #include <cstdlib>
 #include <fstream>
 #include <memory>
@@ -530,6 +535,9 @@ TEST(CliProcessTest, WatchPrintsEachUpdateAsItIsPublished) {
     SubmitSmall(stub.get(), "w", "c", 3);  // iteration 3, policy v4
     ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "\n3,4,1,"); }))
         << watch.out() << watch.err();
+    watch.Signal(SIGUSR1);  // someone else's signal: ignored, the watch goes on
+    absl::SleepFor(absl::Milliseconds(200));
+    EXPECT_TRUE(watch.running());
     watch.Signal(SIGINT);
     EXPECT_EQ(watch.ExitCode(absl::Seconds(30)), 0) << watch.err();
     const std::string out = watch.out();
@@ -551,6 +559,32 @@ TEST(CliProcessTest, WatchPrintsEachUpdateAsItIsPublished) {
   r = RunCommand(Cli(a, {"watch", "--experiment=nope"}), dir.path());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("nope"));
+}
+
+// A watch interrupted while its first call waits on a server that never answers (a socket that
+// listens and never speaks) ends with exit 0 and says it was stopped, not that the call failed
+// (before the fix: the signal waited for the call, which then failed, exit 1).
+TEST(CliProcessTest, WatchStopsOnInterruptWhileACallIsWaiting) {
+  TempDir dir;
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  ASSERT_GE(fd, 0);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+  addr.sin_port = 0;
+  ASSERT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&addr), sizeof(addr)), 0);
+  ASSERT_EQ(listen(fd, 16), 0);
+  socklen_t len = sizeof(addr);
+  ASSERT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&addr), &len), 0);
+  const std::string address = absl::StrCat("127.0.0.1:", ntohs(addr.sin_port));
+  ChildProcess watch(Cli(address, {"watch", "--experiment=w", "--rpc_timeout=60s"}),
+                     dir.File("mute.out"), dir.File("mute.err"));
+  absl::SleepFor(absl::Seconds(1));
+  EXPECT_TRUE(watch.running());  // waiting for the first GetStatus
+  watch.Signal(SIGINT);
+  EXPECT_EQ(watch.ExitCode(absl::Seconds(20)), 0) << watch.out() << watch.err();
+  EXPECT_THAT(watch.out(), HasSubstr("stopped (interrupt)"));
+  close(fd);
 }
 
 TEST(CliProcessTest, AnUnreachableServerIsNamed) {

@@ -2,6 +2,8 @@
 // port: each version once and in order, a stop from the handler, a Canceller, a deleted
 // experiment, bad requests, an unreachable server, the total timeout, and a server restart in
 // the middle of a watch (resumed after the newest version, without matrices it already sent).
+#include <cstdlib>
+#include <fstream>
 #include <memory>
 #include <string>
 #include <thread>
@@ -13,6 +15,7 @@
 #include "absl/time/clock.h"
 #include "client/rpc/learner_client.h"
 #include "gmock/gmock.h"
+#include "google/protobuf/text_format.h"
 #include "gtest/gtest.h"
 #include "server/service/learner_server.h"
 #include "tests/service/fake_updater.h"
@@ -35,6 +38,7 @@ struct Seen {
   std::vector<int64_t> versions ABSL_GUARDED_BY(mu);
   std::vector<bool> with_matrices ABSL_GUARDED_BY(mu);
   std::vector<std::string> reconnects ABSL_GUARDED_BY(mu);
+  absl::Time last_reconnect ABSL_GUARDED_BY(mu) = absl::Now();
 
   void Add(const v1::GetPolicyResponse& r) {
     absl::MutexLock lock(&mu);
@@ -48,6 +52,23 @@ struct Seen {
       return versions.size() >= n;
     };
     return mu.AwaitWithTimeout(absl::Condition(&enough), absl::Seconds(30));
+  }
+  void AddReconnect(const absl::Status& error) {
+    absl::MutexLock lock(&mu);
+    reconnects.push_back(std::string(error.message()));
+    last_reconnect = absl::Now();
+  }
+  // True once no reconnect was reported for `quiet` (waits up to 30 s).
+  bool WaitQuiet(absl::Duration quiet) {
+    const absl::Time end = absl::Now() + absl::Seconds(30);
+    while (absl::Now() < end) {
+      {
+        absl::MutexLock lock(&mu);
+        if (absl::Now() - last_reconnect >= quiet) return true;
+      }
+      absl::SleepFor(absl::Milliseconds(20));
+    }
+    return false;
   }
   std::vector<int64_t> Versions() {
     absl::MutexLock lock(&mu);
@@ -64,8 +85,10 @@ class WatchTest : public ::testing::Test {
   }
 
   // `address` empty: a free port (kept for restarts).
-  void StartServer(const std::string& address = "") {
+  void StartServer(const std::string& address = "",
+                   std::vector<std::string> experiment_files = {}) {
     LearnerServerOptions options;
+    options.experiment_files = std::move(experiment_files);
     options.data_dir = dir_.File("data");
     options.listen_address = address.empty() ? "127.0.0.1:0" : address;
     options.metrics_port = 0;
@@ -83,6 +106,7 @@ class WatchTest : public ::testing::Test {
     o.retry.initial_backoff = absl::Milliseconds(20);
     o.retry.max_backoff = absl::Milliseconds(200);
     o.jitter_seed = 7;
+    o.max_reconnect_backoff = absl::Milliseconds(100);  // gRPC's own, below the retries'
     auto c = LearnerClient::Connect(o);
     EXPECT_TRUE(c.ok()) << c.status();
     return c.ok() ? *std::move(c) : nullptr;
@@ -156,10 +180,7 @@ TEST_F(WatchTest, ResumesAfterAServerRestartFromTheNewestVersionWithoutResending
           return r.version() < 3;
         },
         {},
-        [&](const absl::Status& error, absl::Duration) {
-          absl::MutexLock lock(&seen.mu);
-          seen.reconnects.push_back(std::string(error.message()));
-        });
+        [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
   });
   ASSERT_TRUE(seen.WaitFor(1));
   Submit(*client, "x", 4);
@@ -170,9 +191,10 @@ TEST_F(WatchTest, ResumesAfterAServerRestartFromTheNewestVersionWithoutResending
   server_.reset();
   absl::SleepFor(absl::Milliseconds(300));  // the watch fails to reconnect meanwhile
   StartServer(address);
-  // Long enough for the watch to reconnect (backoffs are at most 200 ms here) before version 3
-  // exists, so that a resumed stream that asked for everything would get version 2 again.
-  absl::SleepFor(absl::Seconds(1));
+  // Let the watch reconnect before version 3 exists (so that a resumed stream asking for
+  // everything would get version 2 again): failed attempts are reported within 200 ms of each
+  // other here, so a second without one means the stream is open.
+  ASSERT_TRUE(seen.WaitQuiet(absl::Seconds(1)));
   Submit(*client, "y", 2);
   watch.join();
   EXPECT_TRUE(result.ok()) << result;
@@ -182,6 +204,69 @@ TEST_F(WatchTest, ResumesAfterAServerRestartFromTheNewestVersionWithoutResending
   ASSERT_FALSE(seen.reconnects.empty());
   EXPECT_THAT(seen.reconnects[0], HasSubstr("WatchPolicy"));
   EXPECT_THAT(seen.reconnects[0], HasSubstr(address));
+  EXPECT_THAT(seen.reconnects[0], HasSubstr("the stream broke"));
+}
+
+TEST_F(WatchTest, AStreamThatDeliveredIsReopenedEvenWithOneAttempt) {
+  StartServer();
+  const std::string address = server_->address();
+  auto client = Client(address, /*max_attempts=*/1);
+  ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
+  Seen seen;
+  absl::Status result;
+  std::thread watch([&] {
+    result = client->WatchPolicy(
+        Request(),
+        [&](const v1::GetPolicyResponse& r) {
+          seen.Add(r);
+          return true;
+        },
+        {}, [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
+  });
+  ASSERT_TRUE(seen.WaitFor(1));
+  ASSERT_TRUE(server_->Shutdown());  // and it stays down
+  server_.reset();
+  watch.join();
+  // The broken stream is reopened once; that attempt delivers nothing and is the one allowed.
+  EXPECT_EQ(result.code(), absl::StatusCode::kUnavailable) << result;
+  EXPECT_THAT(result.message(), HasSubstr("after 1 attempt:"));
+  absl::MutexLock lock(&seen.mu);
+  ASSERT_EQ(seen.reconnects.size(), 1u);
+  EXPECT_THAT(seen.reconnects[0], HasSubstr("the stream broke"));
+}
+
+TEST_F(WatchTest, AServerWithAFreshStoreIsFollowedFromItsLatestVersion) {
+  StartServer();
+  const std::string address = server_->address();
+  auto client = Client(address, /*max_attempts=*/0);
+  ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
+  Seen seen;
+  absl::Status result;
+  std::thread watch([&] {
+    result = client->WatchPolicy(
+        Request(),
+        [&](const v1::GetPolicyResponse& r) {
+          seen.Add(r);
+          return seen.Versions().size() < 3;
+        },
+        {}, [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
+  });
+  ASSERT_TRUE(seen.WaitFor(1));
+  Submit(*client, "x", 4);
+  ASSERT_TRUE(seen.WaitFor(2));  // versions 1 and 2 seen
+  ASSERT_TRUE(server_->Shutdown());
+  server_.reset();
+  ASSERT_EQ(std::system(absl::StrCat("rm -rf '", dir_.File("data"), "'").c_str()), 0);
+  // An empty store with the experiment made at start (before it listens, so the watch never
+  // finds it missing): it starts again at version 1.
+  const std::string config = dir_.File("a.textproto");
+  std::string text;
+  ASSERT_TRUE(google::protobuf::TextFormat::PrintToString(SmallConfig("a"), &text));
+  std::ofstream(config) << text;
+  StartServer(address, {config});
+  watch.join();
+  EXPECT_TRUE(result.ok()) << result;
+  EXPECT_THAT(seen.Versions(), ElementsAre(1, 2, 1));  // not a wait for version 3 of the new one
 }
 
 TEST_F(WatchTest, ADeletedExperimentEndsTheWatchWithNotFound) {

@@ -397,6 +397,32 @@ TEST_F(LearnerServiceTest, WatchPolicyStreamsEachNewVersion) {
   EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
 }
 
+TEST_F(LearnerServiceTest, WatchPolicyAheadOfTheLatestVersionGetsTheLatestFirst) {
+  // As GetPolicy: a watcher that holds a version this store never reached (its store was
+  // replaced) is sent the latest one instead of waiting until the store passes it.
+  StartServer();
+  auto stub = Stub();
+  ASSERT_TRUE(Create(stub.get(), SmallConfig("a")).ok());
+  grpc::ClientContext ctx;
+  ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+  v1::WatchPolicyRequest req;
+  req.set_experiment("a");
+  req.set_if_newer_than(50);
+  auto reader = stub->WatchPolicy(&ctx, req);
+  v1::GetPolicyResponse resp;
+  ASSERT_TRUE(reader->Read(&resp));
+  EXPECT_EQ(resp.version(), 1);
+  EXPECT_TRUE(resp.has_policy());
+  v1::SubmitRolloutsResponse sresp;
+  ASSERT_TRUE(Submit(stub.get(), "a", Batch("x", 4), &sresp).ok());
+  ASSERT_TRUE(reader->Read(&resp));
+  EXPECT_EQ(resp.version(), 2);  // then each newer one, as for any watcher
+  ctx.TryCancel();
+  while (reader->Read(&resp)) {
+  }
+  EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+}
+
 TEST_F(LearnerServiceTest, GetPolicyAnswersWhileAnUpdateIsRunning) {
   fake_->SetBlock(true);
   StartServer();
