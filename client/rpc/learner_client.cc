@@ -253,6 +253,69 @@ bool LearnerClient::Sleep(absl::Duration d, Canceller* cancel) {
   return false;
 }
 
+class LearnerClient::CallScope {
+ public:
+  // Counts the call.
+  CallScope(LearnerClient* client, const char* method, const CallOptions& call)
+      : client_(client),
+        method_(method),
+        call_(call),
+        bounded_(call.total_timeout != absl::InfiniteDuration()),
+        end_(bounded_ ? Steady::now() + absl::ToChronoNanoseconds(call.total_timeout)
+                      : Steady::time_point()) {
+    absl::MutexLock lock(&client_->mu_);
+    ++client_->stats_.calls;
+  }
+
+  int max_attempts() const {
+    return call_.max_attempts >= 0 ? call_.max_attempts : client_->options_.retry.max_attempts;
+  }
+  bool bounded() const { return bounded_; }
+  // Until the total timeout; infinite without one. (gRPC takes deadlines as wall time.)
+  absl::Duration remaining() const {
+    return bounded_ ? absl::FromChrono(end_ - Steady::now()) : absl::InfiniteDuration();
+  }
+  bool cancelled() const {
+    return client_->root_.cancelled() || (call_.cancel != nullptr && call_.cancel->cancelled());
+  }
+  absl::Status cancelled_error() const {
+    return absl::CancelledError(
+        absl::StrCat(method_, ": cancelled",
+                     client_->root_.cancelled() ? " (the client is shutting down)" : ""));
+  }
+  // Adds the token to an attempt's context and registers it with both cancellers; false (and
+  // nothing registered) when the call is cancelled.
+  bool Begin(grpc::ClientContext* ctx) {
+    if (!client_->options_.token.empty()) {
+      ctx->AddMetadata("authorization", absl::StrCat("Bearer ", client_->options_.token));
+    }
+    if (!client_->root_.Register(ctx)) return false;
+    if (call_.cancel != nullptr && !call_.cancel->Register(ctx)) {
+      client_->root_.Unregister(ctx);
+      return false;
+    }
+    return true;
+  }
+  // Unregisters the attempt and counts it.
+  void End(grpc::ClientContext* ctx, int attempt) {
+    if (call_.cancel != nullptr) call_.cancel->Unregister(ctx);
+    client_->root_.Unregister(ctx);
+    absl::MutexLock lock(&client_->mu_);
+    ++client_->stats_.attempts;
+    if (attempt > 1) ++client_->stats_.retries;
+  }
+  // The backoff wait; false when cancelled.
+  bool Sleep(absl::Duration d) { return client_->Sleep(d, call_.cancel); }
+
+ private:
+  using Steady = std::chrono::steady_clock;
+  LearnerClient* const client_;
+  const char* const method_;
+  const CallOptions& call_;
+  const bool bounded_;
+  const Steady::time_point end_;
+};
+
 template <typename Request, typename Response>
 absl::StatusOr<Response> LearnerClient::Call(
     const char* method, const Request& request, const CallOptions& call,
@@ -261,55 +324,24 @@ absl::StatusOr<Response> LearnerClient::Call(
     int* attempts_out) {
   const absl::Duration timeout =
       call.timeout > absl::ZeroDuration() ? call.timeout : options_.rpc_timeout;
-  const int max_attempts = call.max_attempts >= 0 ? call.max_attempts : options_.retry.max_attempts;
-  // The total bound runs on the steady clock; gRPC takes each attempt's deadline as wall time.
-  using Steady = std::chrono::steady_clock;
-  const bool bounded = call.total_timeout != absl::InfiniteDuration();
-  const Steady::time_point end =
-      bounded ? Steady::now() + absl::ToChronoNanoseconds(call.total_timeout) : Steady::time_point();
-  const auto remaining = [&] {
-    return bounded ? absl::FromChrono(end - Steady::now()) : absl::InfiniteDuration();
-  };
-  const auto cancelled = [&] {
-    return root_.cancelled() || (call.cancel != nullptr && call.cancel->cancelled());
-  };
-  const auto cancelled_error = [&] {
-    return absl::CancelledError(absl::StrCat(
-        method, ": cancelled", root_.cancelled() ? " (the client is shutting down)" : ""));
-  };
-  {
-    absl::MutexLock lock(&mu_);
-    ++stats_.calls;
-  }
+  CallScope scope(this, method, call);
+  const int max_attempts = scope.max_attempts();
   for (int attempt = 1;; ++attempt) {
-    if (cancelled()) return cancelled_error();
+    if (scope.cancelled()) return scope.cancelled_error();
     if (attempts_out != nullptr) *attempts_out = attempt;
     grpc::ClientContext ctx;
-    ctx.set_deadline(absl::ToChronoTime(absl::Now() + std::min(timeout, remaining())));
-    if (!options_.token.empty()) {
-      ctx.AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
-    }
-    if (!root_.Register(&ctx)) return cancelled_error();
-    if (call.cancel != nullptr && !call.cancel->Register(&ctx)) {
-      root_.Unregister(&ctx);
-      return cancelled_error();
-    }
+    ctx.set_deadline(absl::ToChronoTime(absl::Now() + std::min(timeout, scope.remaining())));
+    if (!scope.Begin(&ctx)) return scope.cancelled_error();
     Response response;
     const grpc::Status status = (stub_.get()->*rpc)(&ctx, request, &response);
-    if (call.cancel != nullptr) call.cancel->Unregister(&ctx);
-    root_.Unregister(&ctx);
-    {
-      absl::MutexLock lock(&mu_);
-      ++stats_.attempts;
-      if (attempt > 1) ++stats_.retries;
-    }
+    scope.End(&ctx, attempt);
     if (status.ok()) return response;
     const absl::StatusCode code = static_cast<absl::StatusCode>(status.error_code());
-    if (cancelled()) return cancelled_error();
+    if (scope.cancelled()) return scope.cancelled_error();
     if (IsRetryable(code) && (max_attempts == 0 || attempt < max_attempts)) {
       const absl::Duration backoff = Backoff(attempt);
-      if (backoff < remaining()) {
-        if (!Sleep(backoff, call.cancel)) return cancelled_error();
+      if (backoff < scope.remaining()) {
+        if (!scope.Sleep(backoff)) return scope.cancelled_error();
         continue;
       }
     }
@@ -397,42 +429,18 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
                                         const ReconnectHandler& on_reconnect) {
   constexpr char kMethod[] = "WatchPolicy";
   if (!on_version) return absl::InvalidArgumentError("WatchPolicy: on_version is empty");
-  const int max_attempts = call.max_attempts >= 0 ? call.max_attempts : options_.retry.max_attempts;
-  using Steady = std::chrono::steady_clock;
-  const bool bounded = call.total_timeout != absl::InfiniteDuration();
-  const Steady::time_point end =
-      bounded ? Steady::now() + absl::ToChronoNanoseconds(call.total_timeout) : Steady::time_point();
-  const auto remaining = [&] {
-    return bounded ? absl::FromChrono(end - Steady::now()) : absl::InfiniteDuration();
-  };
-  const auto cancelled = [&] {
-    return root_.cancelled() || (call.cancel != nullptr && call.cancel->cancelled());
-  };
-  const auto cancelled_error = [&] {
-    return absl::CancelledError(absl::StrCat(
-        kMethod, ": cancelled", root_.cancelled() ? " (the client is shutting down)" : ""));
-  };
-  {
-    absl::MutexLock lock(&mu_);
-    ++stats_.calls;
-  }
+  CallScope scope(this, kMethod, call);
+  const int max_attempts = scope.max_attempts();
   // What a reopened stream asks for: versions after the newest received, without the matrices
   // already received.
   v1::WatchPolicyRequest req = request;
   std::set<uint64_t> known(req.known_fingerprints().begin(), req.known_fingerprints().end());
   int streak = 0;  // attempts in a row that delivered nothing
   for (int attempt = 1;; ++attempt) {
-    if (cancelled()) return cancelled_error();
+    if (scope.cancelled()) return scope.cancelled_error();
     grpc::ClientContext ctx;
-    if (bounded) ctx.set_deadline(absl::ToChronoTime(absl::Now() + remaining()));
-    if (!options_.token.empty()) {
-      ctx.AddMetadata("authorization", absl::StrCat("Bearer ", options_.token));
-    }
-    if (!root_.Register(&ctx)) return cancelled_error();
-    if (call.cancel != nullptr && !call.cancel->Register(&ctx)) {
-      root_.Unregister(&ctx);
-      return cancelled_error();
-    }
+    if (scope.bounded()) ctx.set_deadline(absl::ToChronoTime(absl::Now() + scope.remaining()));
+    if (!scope.Begin(&ctx)) return scope.cancelled_error();
     bool delivered = false, stopped = false;
     grpc::Status status;
     std::unique_ptr<grpc::ClientReaderInterface<v1::GetPolicyResponse>> reader =
@@ -460,25 +468,19 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
       }
       status = reader->Finish();
     }
-    if (call.cancel != nullptr) call.cancel->Unregister(&ctx);
-    root_.Unregister(&ctx);
-    {
-      absl::MutexLock lock(&mu_);
-      ++stats_.attempts;
-      if (attempt > 1) ++stats_.retries;
-    }
+    scope.End(&ctx, attempt);
     if (stopped) return absl::OkStatus();
-    if (cancelled()) return cancelled_error();
+    if (scope.cancelled()) return scope.cancelled_error();
     streak = delivered ? 0 : streak + 1;
     const absl::StatusCode code = static_cast<absl::StatusCode>(status.error_code());
-    if (code == absl::StatusCode::kDeadlineExceeded && bounded) {
+    if (code == absl::StatusCode::kDeadlineExceeded && scope.bounded()) {
       return absl::DeadlineExceededError(
           absl::StrCat(kMethod, ": the watch's total timeout (",
                        absl::FormatDuration(call.total_timeout), ") has passed"));
     }
     if (code == absl::StatusCode::kUnavailable && (max_attempts == 0 || streak < max_attempts)) {
       const absl::Duration backoff = Backoff(std::max(streak, 1));
-      if (backoff < remaining()) {
+      if (backoff < scope.remaining()) {
         if (on_reconnect) {
           on_reconnect(
               absl::UnavailableError(absl::StrCat(
@@ -488,7 +490,7 @@ absl::Status LearnerClient::WatchPolicy(const v1::WatchPolicyRequest& request,
                   ": ", status.error_message())),
               backoff);
         }
-        if (!Sleep(backoff, call.cancel)) return cancelled_error();
+        if (!scope.Sleep(backoff)) return scope.cancelled_error();
         continue;
       }
     }

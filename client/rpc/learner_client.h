@@ -216,6 +216,10 @@ class LearnerClient {
   LearnerClient(std::shared_ptr<v1::Learner::StubInterface> stub, LearnerClientOptions options,
                 Sleeper sleeper);
 
+  // One call's state across its attempts (learner_client.cc): the total timeout on the steady
+  // clock, cancellation by Shutdown() or CallOptions::cancel, and each attempt's context.
+  class CallScope;
+
   template <typename Request, typename Response>
   absl::StatusOr<Response> Call(
       const char* method, const Request& request, const CallOptions& call,

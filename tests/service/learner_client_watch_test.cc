@@ -128,6 +128,22 @@ class WatchTest : public ::testing::Test {
     return req;
   }
 
+  // Runs client->WatchPolicy(Request()) on a thread that records into `seen` (versions and
+  // reconnect notes) and stops the watch after `stop_after` versions (0: never); the result
+  // lands in `result` when the thread ends.
+  static std::thread StartWatch(LearnerClient* client, Seen* seen, size_t stop_after,
+                                absl::Status* result, CallOptions call = {}) {
+    return std::thread([=] {
+      *result = client->WatchPolicy(
+          Request(),
+          [=](const v1::GetPolicyResponse& r) {
+            seen->Add(r);
+            return stop_after == 0 || seen->Versions().size() < stop_after;
+          },
+          call, [=](const absl::Status& error, absl::Duration) { seen->AddReconnect(error); });
+    });
+  }
+
   TempDir dir_;
   std::shared_ptr<FakeLearnerState> fake_ = std::make_shared<FakeLearnerState>();
   std::unique_ptr<LearnerServer> server_;
@@ -139,12 +155,7 @@ TEST_F(WatchTest, DeliversEachVersionOnceInOrderAndStopsWhenTheHandlerSaysSo) {
   ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
   Seen seen;
   absl::Status result;
-  std::thread watch([&] {
-    result = client->WatchPolicy(Request(), [&](const v1::GetPolicyResponse& r) {
-      seen.Add(r);
-      return r.version() < 3;
-    });
-  });
+  std::thread watch = StartWatch(client.get(), &seen, 3, &result);
   ASSERT_TRUE(seen.WaitFor(1));  // the current version first
   Submit(*client, "x", 4);       // the first update: version 2
   ASSERT_TRUE(seen.WaitFor(2));
@@ -172,16 +183,7 @@ TEST_F(WatchTest, ResumesAfterAServerRestartFromTheNewestVersionWithoutResending
   ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
   Seen seen;
   absl::Status result;
-  std::thread watch([&] {
-    result = client->WatchPolicy(
-        Request(),
-        [&](const v1::GetPolicyResponse& r) {
-          seen.Add(r);
-          return r.version() < 3;
-        },
-        {},
-        [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
-  });
+  std::thread watch = StartWatch(client.get(), &seen, 3, &result);
   ASSERT_TRUE(seen.WaitFor(1));
   Submit(*client, "x", 4);
   ASSERT_TRUE(seen.WaitFor(2));
@@ -214,15 +216,7 @@ TEST_F(WatchTest, AStreamThatDeliveredIsReopenedEvenWithOneAttempt) {
   ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
   Seen seen;
   absl::Status result;
-  std::thread watch([&] {
-    result = client->WatchPolicy(
-        Request(),
-        [&](const v1::GetPolicyResponse& r) {
-          seen.Add(r);
-          return true;
-        },
-        {}, [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
-  });
+  std::thread watch = StartWatch(client.get(), &seen, 0, &result);
   ASSERT_TRUE(seen.WaitFor(1));
   ASSERT_TRUE(server_->Shutdown());  // and it stays down
   server_.reset();
@@ -242,15 +236,7 @@ TEST_F(WatchTest, AServerWithAFreshStoreIsFollowedFromItsLatestVersion) {
   ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
   Seen seen;
   absl::Status result;
-  std::thread watch([&] {
-    result = client->WatchPolicy(
-        Request(),
-        [&](const v1::GetPolicyResponse& r) {
-          seen.Add(r);
-          return seen.Versions().size() < 3;
-        },
-        {}, [&](const absl::Status& error, absl::Duration) { seen.AddReconnect(error); });
-  });
+  std::thread watch = StartWatch(client.get(), &seen, 3, &result);
   ASSERT_TRUE(seen.WaitFor(1));
   Submit(*client, "x", 4);
   ASSERT_TRUE(seen.WaitFor(2));  // versions 1 and 2 seen
@@ -275,12 +261,7 @@ TEST_F(WatchTest, ADeletedExperimentEndsTheWatchWithNotFound) {
   ASSERT_TRUE(client->CreateExperiment(SmallConfig("a")).ok());
   Seen seen;
   absl::Status result;
-  std::thread watch([&] {
-    result = client->WatchPolicy(Request(), [&](const v1::GetPolicyResponse& r) {
-      seen.Add(r);
-      return true;
-    });
-  });
+  std::thread watch = StartWatch(client.get(), &seen, 0, &result);
   ASSERT_TRUE(seen.WaitFor(1));
   ASSERT_TRUE(client->DeleteExperiment("a").ok());
   watch.join();
@@ -299,15 +280,7 @@ TEST_F(WatchTest, ACancellerOrShutdownStopsAWatchThatIsWaiting) {
     CallOptions call;
     call.cancel = &cancel;
     absl::Status result;
-    std::thread watch([&] {
-      result = client->WatchPolicy(
-          Request(),
-          [&](const v1::GetPolicyResponse& r) {
-            seen.Add(r);
-            return true;
-          },
-          call);
-    });
+    std::thread watch = StartWatch(client.get(), &seen, 0, &result, call);
     ASSERT_TRUE(seen.WaitFor(1));
     const absl::Time start = absl::Now();
     if (by_shutdown) {
