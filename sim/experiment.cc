@@ -250,6 +250,21 @@ absl::Status ApplyPolicyVarianceSpec(double noise_std, double prior_std, Learner
   return absl::OkStatus();
 }
 
+absl::Status ApplyPolicyRidgeFactor(double factor, LearnerOptions* o) {
+  if (factor == 0.0) return absl::OkStatus();
+  if (!(factor > 0.0) || !std::isfinite(factor)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--policy_ridge_factor is ", factor, "; expected a finite number > 0 (or 0: 1)"));
+  }
+  if (o->method != LearnerMethod::kSparseRegression) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--policy_ridge_factor is the l_2 of --method=sparse-gp only; the method is '",
+        LearnerMethodName(o->method), "'"));
+  }
+  o->hyper.policy_ridge_factor = factor;
+  return absl::OkStatus();
+}
+
 absl::Status ApplyMinPolicyNoiseStd(double std_floor, LearnerOptions* o) {
   if (std_floor == 0.0) return absl::OkStatus();
   if (!(std_floor > 0.0) || !std::isfinite(std_floor)) {

@@ -190,6 +190,12 @@ absl::Status ApplyEmbeddingSpec(const std::string& action_bandwidth,
 // bandwidths fixed too (--policy_bandwidth). One without the other, a value that is not a
 // finite number > 0, or no fixed bandwidths is INVALID_ARGUMENT naming the flag and value.
 absl::Status ApplyPolicyVarianceSpec(double noise_std, double prior_std, LearnerOptions* o);
+// --policy_ridge_factor applied to `o`: 0 leaves it alone (1, i.e. l_2 = l / prior variance);
+// a finite number > 0 sets the regression-based sparse GP's l_2 factor (Sec. 2.7), the start
+// of its search when the policy search is on (then clamped into [range^-8, range^4]), its value
+// when it is off. Only `o->method` kSparseRegression uses it, so any other method, like a value
+// that is not a finite number > 0, is INVALID_ARGUMENT naming the flag; `o` is unchanged then.
+absl::Status ApplyPolicyRidgeFactor(double factor, LearnerOptions* o);
 
 // Task metrics of one evaluation, from the simulator's true states (NaN where not applicable).
 struct TaskMetrics {

@@ -266,6 +266,10 @@ ABSL_FLAG(double, policy_prior_std, 0.0,
           "Fix the prior standard deviation of the policy's feature weights (sqrt(1/alpha) of "
           "Eq. 15; with z(s)^T z(s) ~ 1 also the mean's prior spread, action units); needs "
           "--policy_noise_std. 0: searched.");
+ABSL_FLAG(double, policy_ridge_factor, 0.0,
+          "--method=sparse-gp only: its l_2 (Sec. 2.7) as a multiple of l / prior variance, the "
+          "start of its search (within [range^-8, range^4]), or its value with the policy "
+          "search off (--policy_noise_std, --policy_prior_std). 0: 1.");
 ABSL_FLAG(bool, fit_applied_actions, false,
           "Fit the policy to the applied (clipped) actions instead of the policy's Gaussian "
           "draws before clipping (the learner's behaviour before 2026-12-16; an ablation).");
@@ -571,6 +575,11 @@ int Run() {
   }
   if (absl::Status st = ApplyPolicyVarianceSpec(absl::GetFlag(FLAGS_policy_noise_std),
                                                 absl::GetFlag(FLAGS_policy_prior_std), &o.learner);
+      !st.ok()) {
+    return Fail(st);
+  }
+  if (absl::Status st =
+          ApplyPolicyRidgeFactor(absl::GetFlag(FLAGS_policy_ridge_factor), &o.learner);
       !st.ok()) {
     return Fail(st);
   }

@@ -273,6 +273,25 @@ TEST(ExperimentOptionsTest, PolicyVarianceSpecFixesNoiseAndPriorAndNeedsFixedBan
   EXPECT_EQ(o.hyper.policy_prior_variance, 900.0);
 }
 
+TEST(ExperimentOptionsTest, PolicyRidgeFactorIsSparseGpsOnly) {
+  LearnerOptions o = Defaults("pendulum").learner;
+  ASSERT_TRUE(ApplyPolicyRidgeFactor(0.0, &o).ok());
+  EXPECT_EQ(o.hyper.policy_ridge_factor, 1.0);
+  absl::Status st = ApplyPolicyRidgeFactor(30.0, &o);  // the default method, rff
+  EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(st.message()), HasSubstr("--method=sparse-gp only; the method is 'rff'"));
+  EXPECT_EQ(o.hyper.policy_ridge_factor, 1.0);
+  o.method = LearnerMethod::kSparseRegression;
+  for (double bad : {-1.0, std::nan(""), HUGE_VAL}) {
+    st = ApplyPolicyRidgeFactor(bad, &o);
+    EXPECT_EQ(st.code(), absl::StatusCode::kInvalidArgument) << bad;
+    EXPECT_THAT(std::string(st.message()), HasSubstr("--policy_ridge_factor is ")) << bad;
+    EXPECT_EQ(o.hyper.policy_ridge_factor, 1.0);
+  }
+  ASSERT_TRUE(ApplyPolicyRidgeFactor(30.0, &o).ok());
+  EXPECT_EQ(o.hyper.policy_ridge_factor, 30.0);
+}
+
 TEST(ExperimentOptionsTest, MinPolicyNoiseStdSetsTheVarianceFloor) {
   LearnerOptions o = Defaults("pendulum").learner;
   const double before = o.min_policy_noise_variance;
