@@ -57,6 +57,9 @@ ABSL_FLAG(std::string, plot, "",
 ABSL_FLAG(int64_t, until_iteration, 0,
           "watch: stop (exit 0) once this iteration's update is printed; 0: until Ctrl-C or "
           "SIGTERM.");
+ABSL_FLAG(double, recheck_seconds, 10,
+          "watch: also re-read the curve this often, so that an update that publishes no "
+          "policy version (an infeasible dual) is shown within it; 0: only at new versions.");
 ABSL_FLAG(int, newest, 20, "rollouts list / phase-plot: how many of the newest stored roll-outs "
           "(1 to 1000).");
 ABSL_FLAG(int64_t, min_policy_version, 0,
@@ -545,6 +548,11 @@ int Watch(LearnerClient& client) {
     return Fail(absl::InvalidArgumentError(absl::StrCat(
         "--until_iteration is ", until, "; expected 0 (until stopped) or an iteration >= 1")));
   }
+  const double recheck = absl::GetFlag(FLAGS_recheck_seconds);
+  if (!(recheck >= 0) || !std::isfinite(recheck)) {
+    return Fail(absl::InvalidArgumentError(absl::StrCat(
+        "--recheck_seconds is ", recheck, "; expected a number of seconds >= 0 (0: never)")));
+  }
   const std::string png = absl::GetFlag(FLAGS_plot);
   const bool text = *format == "text";
   // Progress and notes go to stderr with --format=csv, so stdout stays a CSV file.
@@ -634,32 +642,50 @@ int Watch(LearnerClient& client) {
   show(*start, /*only_newest=*/true);
   if (done) return finish(absl::OkStatus());
 
-  v1::WatchPolicyRequest req;
-  req.set_experiment(*experiment);
-  req.set_if_newer_than(start->policy_version());
-  req.set_regenerates_feature_maps(true);  // versions only: no frequency matrices
+  // Reads the curve and prints what is new; false when the watch should end (cancelled, or
+  // --until_iteration reached).
+  const auto update = [&] {
+    absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment, cancellable);
+    if (!e.ok()) {
+      if (e.status().code() == absl::StatusCode::kCancelled) return false;
+      std::fprintf(stderr, "reps-cli: %s (tried again later)\n",
+                   std::string(e.status().message()).c_str());
+      return true;
+    }
+    show(*e, /*only_newest=*/false);
+    return !done;
+  };
+  int64_t newest = start->policy_version();
   CallOptions call = cancellable;
   call.max_attempts = 0;  // ride out server restarts until stopped
-  const absl::Status watched = client.WatchPolicy(
-      req,
-      [&](const v1::GetPolicyResponse&) {
-        absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment, cancellable);
-        if (!e.ok()) {
-          if (e.status().code() == absl::StatusCode::kCancelled) return false;
-          std::fprintf(stderr, "reps-cli: %s (tried again at the next version)\n",
-                       std::string(e.status().message()).c_str());
-          return true;
-        }
-        show(*e, /*only_newest=*/false);
-        return !done;
-      },
-      call,
-      [&](const absl::Status& error, absl::Duration backoff) {
-        std::fprintf(stderr, "reps-cli: %s; reconnecting in %s\n",
-                     std::string(error.message()).c_str(),
-                     absl::FormatDuration(absl::Trunc(backoff, absl::Milliseconds(1))).c_str());
-      });
-  return finish(watched);
+  // An update that publishes no version (an infeasible dual) is seen by re-reading the curve
+  // every --recheck_seconds: each watch call lasts that long, then the next resumes after the
+  // newest version.
+  if (recheck > 0) call.total_timeout = absl::Seconds(recheck);
+  for (;;) {
+    v1::WatchPolicyRequest req;
+    req.set_experiment(*experiment);
+    req.set_if_newer_than(newest);
+    req.set_regenerates_feature_maps(true);  // versions only: no frequency matrices
+    bool ended = false;
+    const absl::Status watched = client.WatchPolicy(
+        req,
+        [&](const v1::GetPolicyResponse& r) {
+          newest = r.version();
+          ended = !update();
+          return !ended;
+        },
+        call,
+        [&](const absl::Status& error, absl::Duration backoff) {
+          std::fprintf(stderr, "reps-cli: %s; reconnecting in %s\n",
+                       std::string(error.message()).c_str(),
+                       absl::FormatDuration(absl::Trunc(backoff, absl::Milliseconds(1))).c_str());
+        });
+    const bool timed_out = watched.code() == absl::StatusCode::kDeadlineExceeded ||
+                           watched.code() == absl::StatusCode::kUnavailable;
+    if (ended || stopped_by != 0 || recheck <= 0 || !timed_out) return finish(watched);
+    if (!update()) return finish(absl::OkStatus());  // the recheck
+  }
 }
 
 // --- rollouts ---

@@ -561,6 +561,31 @@ TEST(CliProcessTest, WatchPrintsEachUpdateAsItIsPublished) {
   EXPECT_THAT(r.err, HasSubstr("nope"));
 }
 
+// An update that publishes no version (an infeasible dual) still gets its line: the watch
+// re-reads the curve every --recheck_seconds, and --until_iteration counts it.
+TEST(CliProcessTest, WatchShowsAnInfeasibleUpdateByRereadingTheCurve) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("w", 6, 3, 6));
+  ServerChild server(REPS_FAKE_SERVER_PATH, dir.path(),
+                     {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
+                      absl::StrCat("--experiments=", config)},
+                     "infeasible", {"REPS_FAKE_INFEASIBLE=1"});
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  ChildProcess watch(Cli(server.address(), {"watch", "--experiment=w", "--until_iteration=1",
+                                            "--recheck_seconds=0.5"}),
+                     dir.File("watch.out"), dir.File("watch.err"));
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "until iteration 1"); }))
+      << watch.out() << watch.err();
+  auto stub = Stub(server.address());
+  SubmitSmall(stub.get(), "w", "a", 6);  // iteration 1: no policy, so no new version
+  EXPECT_EQ(watch.ExitCode(absl::Seconds(30)), 0) << watch.out() << watch.err();
+  EXPECT_THAT(watch.out(), HasSubstr("no policy: fake: no eta meets the KL bound"));
+  const CommandResult r = RunCommand(
+      Cli(server.address(), {"watch", "--experiment=w", "--recheck_seconds=-1"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--recheck_seconds is -1"));
+}
+
 // A watch interrupted while its first call waits on a server that never answers (a socket that
 // listens and never speaks) ends with exit 0 and says it was stopped, not that the call failed
 // (before the fix: the signal waited for the call, which then failed, exit 1).

@@ -1,6 +1,7 @@
 // reps-server's command line with the fake learner (tests/service/fake_updater.h) instead of
 // NP-REPS, for cross-process tests that must not depend on the learner's speed. Environment:
-// REPS_FAKE_UPDATE_MS makes every update take that long.
+// REPS_FAKE_UPDATE_MS makes every update take that long; REPS_FAKE_INFEASIBLE=1 makes every
+// update infeasible (no policy published), as a dual with no feasible eta answers.
 #include <cstdlib>
 #include <memory>
 
@@ -12,6 +13,9 @@ int main(int argc, char** argv) {
   if (const char* ms = std::getenv("REPS_FAKE_UPDATE_MS")) {
     absl::MutexLock lock(&state->mu);
     state->delay = absl::Milliseconds(std::atoi(ms));
+  }
+  if (const char* inf = std::getenv("REPS_FAKE_INFEASIBLE"); inf != nullptr && inf[0] == '1') {
+    state->SetMode(reps::testing_util::FakeLearnerState::Mode::kInfeasible);
   }
   return reps::ServerMain(argc, argv, reps::testing_util::FakeFactory(state));
 }
