@@ -99,14 +99,16 @@ int64_t NumberBefore(const std::string& text, const std::string& label) {
 // A server with the fake learner and one small experiment (2 observation dims, periodic dim 0,
 // actions in [-2, 2]: the pendulum simulator fits it).
 struct FakeServer {
+  // `env`: the fake learner's settings (tests/service/fake_server_main.cc).
   FakeServer(const TempDir& dir, const std::string& experiment, std::vector<std::string> extra = {},
-             const std::string& tag = "fake")
+             const std::string& tag = "fake", std::vector<std::string> env = {})
       : config(WriteConfig(dir, SmallConfig(experiment, 6, 3, 6))) {
     std::vector<std::string> args = {"--listen=127.0.0.1:0",
                                      absl::StrCat("--data_dir=", dir.File(tag + "-data")),
                                      absl::StrCat("--experiments=", config)};
     args.insert(args.end(), extra.begin(), extra.end());
-    server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, tag);
+    server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, tag,
+                                           std::move(env));
   }
   std::string config;
   std::unique_ptr<ServerChild> server;
@@ -565,11 +567,8 @@ TEST(CliProcessTest, WatchPrintsEachUpdateAsItIsPublished) {
 // re-reads the curve every --recheck_seconds, and --until_iteration counts it.
 TEST(CliProcessTest, WatchShowsAnInfeasibleUpdateByRereadingTheCurve) {
   TempDir dir;
-  const std::string config = WriteConfig(dir, SmallConfig("w", 6, 3, 6));
-  ServerChild server(REPS_FAKE_SERVER_PATH, dir.path(),
-                     {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
-                      absl::StrCat("--experiments=", config)},
-                     "infeasible", {"REPS_FAKE_INFEASIBLE=1"});
+  FakeServer fake(dir, "w", {}, "infeasible", {"REPS_FAKE_INFEASIBLE=1"});
+  ServerChild& server = *fake.server;
   ASSERT_TRUE(server.WaitListening()) << server.log();
   ChildProcess watch(Cli(server.address(), {"watch", "--experiment=w", "--until_iteration=1",
                                             "--recheck_seconds=0.5"}),
