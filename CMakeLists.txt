@@ -58,13 +58,16 @@ endfunction()
 
 # reps_add_benchmark(NAME SOURCES src... LIBS lib... [SMOKE_ARGS args...])
 # A Google Benchmark program. CTest runs it once as a smoke test (every benchmark, one
-# iteration); real measurements are taken by running the binary itself (see README).
+# iteration) with a private $TMPDIR that must be empty afterwards (a benchmark that leaves its
+# scratch files behind fails); real measurements are taken by running the binary itself (see
+# README).
 function(reps_add_benchmark name)
   cmake_parse_arguments(ARG "" "" "SOURCES;LIBS;SMOKE_ARGS" ${ARGN})
   add_executable(${name} ${ARG_SOURCES})
   target_link_libraries(${name} PRIVATE ${ARG_LIBS} benchmark::benchmark)
   add_test(NAME ${name}_smoke
-    COMMAND ${name} --benchmark_min_time=0 ${ARG_SMOKE_ARGS})
+    COMMAND sh -c "d=$(mktemp -d) && TMPDIR=\"$d\" \"$0\" \"$@\" && { rmdir \"$d\" || { echo \"left in TMPDIR:\"; ls -A \"$d\"; rm -rf \"$d\"; exit 1; }; }"
+      $<TARGET_FILE:${name}> --benchmark_min_time=0 ${ARG_SMOKE_ARGS})
   set_tests_properties(${name}_smoke PROPERTIES LABELS "benchmark-smoke" TIMEOUT 600)
 endfunction()
 

@@ -94,8 +94,17 @@ struct Fixture {
   std::atomic<int64_t> next_id{0};
 };
 
+// The shared fixture, made by the first benchmark that needs it; main destroys it after the
+// benchmarks (not static destruction, where gRPC may already be gone), which stops its server
+// and removes its data directory.
+std::atomic<Fixture*> made_fixture{nullptr};
+
 Fixture& F() {
-  static Fixture* f = new Fixture();  // lives until exit; the OS reclaims it
+  static Fixture* f = [] {
+    auto* made = new Fixture();
+    made_fixture = made;
+    return made;
+  }();
   return *f;
 }
 
@@ -377,6 +386,16 @@ BENCHMARK(BM_UpdateToWatcherPendulum)->Iterations(3)->UseManualTime()->Unit(benc
 #endif
 
 }  // namespace
+
+void DestroyBenchFixture() { delete made_fixture.exchange(nullptr); }
+
 }  // namespace reps
 
-BENCHMARK_MAIN();
+int main(int argc, char** argv) {
+  benchmark::Initialize(&argc, argv);
+  if (benchmark::ReportUnrecognizedArguments(argc, argv)) return 1;
+  benchmark::RunSpecifiedBenchmarks();
+  benchmark::Shutdown();
+  reps::DestroyBenchFixture();
+  return 0;
+}

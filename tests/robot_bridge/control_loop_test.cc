@@ -15,6 +15,7 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgproc.hpp"
+#include "tests/robot_bridge/test_dirs.h"
 #include "tests/robot_bridge/fakes.h"
 
 namespace reps {
@@ -42,11 +43,7 @@ cv::Mat RodImage() {
 }
 
 std::string FreshDir(const std::string& name) {
-  static std::atomic<int> counter{0};
-  const std::string dir =
-      absl::StrCat(::testing::TempDir(), "/control_loop_", name, "_", getpid(), "_", counter++);
-  std::filesystem::remove_all(dir);
-  return dir;
+  return testing_util::FreshTestDir("control_loop", name);
 }
 
 // Everything a loop needs, on one manual clock.

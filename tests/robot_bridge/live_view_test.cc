@@ -18,6 +18,7 @@
 #include "opencv2/imgcodecs.hpp"
 #include "opencv2/imgproc.hpp"
 #include "tests/robot_bridge/fakes.h"
+#include "tests/robot_bridge/test_dirs.h"
 
 namespace reps {
 namespace {
@@ -25,7 +26,7 @@ namespace {
 using ::testing::HasSubstr;
 
 std::string FreshDir(const std::string& name) {
-  return absl::StrCat(::testing::TempDir(), "/live_view_", name, "_", getpid());
+  return testing_util::FreshTestDir("live_view", name);
 }
 
 std::string ReadFile(const std::string& path) {

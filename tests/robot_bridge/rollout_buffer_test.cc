@@ -1,5 +1,6 @@
 #include "robot_bridge/rollout_buffer.h"
 
+#include <sys/wait.h>
 #include <unistd.h>
 
 #include <atomic>
@@ -14,6 +15,7 @@
 #include "absl/time/clock.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "tests/robot_bridge/test_dirs.h"
 
 namespace reps {
 namespace {
@@ -23,11 +25,7 @@ using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 
 std::string FreshDir(const std::string& name) {
-  static std::atomic<int> counter{0};
-  const std::string dir =
-      absl::StrCat(::testing::TempDir(), "/rollout_buffer_", name, "_", getpid(), "_", counter++);
-  fs::remove_all(dir);
-  return dir;
+  return testing_util::FreshTestDir("rollout_buffer", name);
 }
 
 Rollout MakeRollout(const std::string& id, int steps = 4, int obs_dim = 3) {
@@ -312,6 +310,35 @@ class RecordingUploader : public RolloutSender {
   std::vector<std::string> ids_;
   std::vector<int> batches_;
 };
+
+// The tests' scratch directories (test_dirs.h) do not outlive the program: a child makes one
+// with a file inside and exits normally; afterwards the directory is gone.
+TEST(TestDirsTest, AFreshTestDirIsRemovedWhenTheProgramExits) {
+  int fds[2];
+  ASSERT_EQ(pipe(fds), 0);
+  const pid_t pid = fork();
+  ASSERT_GE(pid, 0);
+  if (pid == 0) {
+    close(fds[0]);
+    const std::string d = testing_util::FreshTestDir("test_dirs", "child");
+    fs::create_directories(d + "/sub");
+    std::ofstream(d + "/sub/file") << "kept until exit";
+    const bool written = write(fds[1], d.data(), d.size()) == static_cast<ssize_t>(d.size());
+    close(fds[1]);
+    std::exit(written && fs::exists(d + "/sub/file") ? 0 : 1);  // runs the static destructors
+  }
+  close(fds[1]);
+  std::string path;
+  char buf[512];
+  for (ssize_t n; (n = read(fds[0], buf, sizeof(buf))) > 0;) path.append(buf, n);
+  close(fds[0]);
+  int status = 0;
+  ASSERT_EQ(waitpid(pid, &status, 0), pid);
+  ASSERT_TRUE(WIFEXITED(status));
+  EXPECT_EQ(WEXITSTATUS(status), 0);
+  ASSERT_THAT(path, HasSubstr("/test_dirs_child_"));
+  EXPECT_FALSE(fs::exists(path)) << path;
+}
 
 TEST(UploadPumpTest, UploadsOldestFirstInBatchesAndRemovesOnlyWhatWasAcknowledged) {
   auto buf = RolloutBuffer::Open(FreshDir("pump"));

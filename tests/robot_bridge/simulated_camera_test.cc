@@ -17,6 +17,7 @@
 #include "gtest/gtest.h"
 #include "robot_bridge/control_loop.h"
 #include "robot_bridge/rollout_buffer.h"
+#include "tests/robot_bridge/test_dirs.h"
 #include "tests/robot_bridge/fakes.h"
 
 namespace reps {
@@ -153,11 +154,7 @@ TEST(SimulatedCameraTest, RestartGivesTheSameScheduleAndNoiseWhateverCameBefore)
 }
 
 std::string FreshDir(const std::string& name) {
-  static std::atomic<int> counter{0};
-  const std::string dir =
-      absl::StrCat(::testing::TempDir(), "/sim_camera_", name, "_", getpid(), "_", counter++);
-  std::filesystem::remove_all(dir);
-  return dir;
+  return testing_util::FreshTestDir("sim_camera", name);
 }
 
 // --lockstep end to end: the unchanged control loop on the simulated camera and robot, driven
