@@ -266,14 +266,7 @@ class Experiment {
 
   absl::StatusOr<v1::GetPolicyResponse> GetPolicy(const v1::GetPolicyRequest& req,
                                                   const std::string& prefix) {
-    if (req.if_newer_than() < 0) {
-      return Invalid(absl::StrCat(prefix, "if_newer_than is ", req.if_newer_than(),
-                                  "; expected a version >= 0"));
-    }
-    if (req.worker_id().size() > 128) {
-      return Invalid(absl::StrCat(prefix, "worker_id has ", req.worker_id().size(),
-                                  " characters; expected at most 128"));
-    }
+    RETURN_IF_ERROR(CheckPolicyQuery(req.if_newer_than(), req.worker_id(), prefix));
     std::shared_ptr<const PolicySnapshot> snap = Snapshot();
     std::vector<uint64_t> known(req.known_fingerprints().begin(), req.known_fingerprints().end());
     v1::GetPolicyResponse resp;
@@ -286,8 +279,7 @@ class Experiment {
                     const std::string& worker_id, bool regenerates, std::vector<uint64_t>* known,
                     v1::GetPolicyResponse* resp) {
     resp->set_version(snap.version());
-    // A worker ahead of the server (its store was replaced) gets the server's policy too.
-    if (snap.version() > if_newer_than || if_newer_than > snap.version()) {
+    if (Needs(if_newer_than, snap.version())) {
       v1::Policy* p = resp->mutable_policy();
       *p = snap.proto();
       if (!regenerates &&
@@ -307,18 +299,25 @@ class Experiment {
     return policy_;
   }
 
-  absl::StatusOr<std::shared_ptr<const PolicySnapshot>> WaitNewer(int64_t after,
-                                                                  absl::Time deadline) {
+  // Whether a client holding version `held` (0: none) needs the latest version: it is older,
+  // or ahead of this server (its store was replaced), which GetPolicy and WatchPolicy answer
+  // with the latest too.
+  static bool Needs(int64_t held, int64_t latest) { return held != latest; }
+
+  // The latest version once a client holding `held` needs it (see Needs), or null at
+  // `deadline`.
+  absl::StatusOr<std::shared_ptr<const PolicySnapshot>> WaitNeeded(int64_t held,
+                                                                   absl::Time deadline) {
     absl::MutexLock lock(&mu_);
-    const auto ready = [this, after]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-      return stopping_ || policy_->version() > after;
+    const auto ready = [this, held]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+      return stopping_ || Needs(held, policy_->version());
     };
     mu_.AwaitWithDeadline(absl::Condition(&ready), deadline);
     if (deleted_) {
       return absl::NotFoundError(absl::StrCat("experiment '", name(), "' was deleted"));
     }
     if (stopping_) return absl::UnavailableError("the server is shutting down");
-    if (policy_->version() > after) return policy_;
+    if (Needs(held, policy_->version())) return policy_;
     return std::shared_ptr<const PolicySnapshot>();
   }
 
@@ -787,7 +786,7 @@ class Experiment {
 
 absl::StatusOr<std::shared_ptr<const PolicySnapshot>> PolicyWatch::Next(int64_t after,
                                                                        absl::Time deadline) {
-  return experiment_->WaitNewer(after, deadline);
+  return experiment_->WaitNeeded(after, deadline);
 }
 
 void PolicyWatch::Fill(const PolicySnapshot& snapshot, const std::string& worker_id,
@@ -1003,6 +1002,19 @@ absl::StatusOr<v1::GetPolicyResponse> ExperimentManager::GetPolicy(
   ASSIGN_OR_RETURN(std::shared_ptr<Experiment> e,
                    Find(req.experiment(), absl::StrCat(field_prefix, "experiment")));
   return e->GetPolicy(req, field_prefix);
+}
+
+absl::Status CheckPolicyQuery(int64_t if_newer_than, const std::string& worker_id,
+                              const std::string& field_prefix) {
+  if (if_newer_than < 0) {
+    return Invalid(absl::StrCat(field_prefix, "if_newer_than is ", if_newer_than,
+                                "; expected a version >= 0"));
+  }
+  if (worker_id.size() > 128) {
+    return Invalid(absl::StrCat(field_prefix, "worker_id has ", worker_id.size(),
+                                " characters; expected at most 128"));
+  }
+  return absl::OkStatus();
 }
 
 absl::StatusOr<std::unique_ptr<PolicyWatch>> ExperimentManager::Watch(const std::string& name) {

@@ -75,13 +75,20 @@ class PolicySnapshot {
 
 class Experiment;
 
+// The fields GetPolicy and WatchPolicy share: if_newer_than >= 0, worker_id of at most 128
+// characters. InvalidArgument naming the field (after `field_prefix`) and the value.
+absl::Status CheckPolicyQuery(int64_t if_newer_than, const std::string& worker_id,
+                              const std::string& field_prefix = "");
+
 // A WatchPolicy stream's hold on one experiment (it outlives a delete, which it then reports).
 class PolicyWatch {
  public:
   explicit PolicyWatch(std::shared_ptr<Experiment> experiment)
       : experiment_(std::move(experiment)) {}
-  // Waits until a version newer than `after` is published (returns it) or `deadline` passes
-  // (returns null). NotFound once the experiment is deleted; Unavailable during shutdown.
+  // Returns the latest version once it differs from `after` (a newer one is published, or at
+  // once when `after` is ahead of it: the store was replaced, as GetPolicy answers), or null
+  // when `deadline` passes. NotFound once the experiment is deleted; Unavailable during
+  // shutdown.
   absl::StatusOr<std::shared_ptr<const PolicySnapshot>> Next(int64_t after, absl::Time deadline);
   // The response for one snapshot, recording the worker's fetch; `known` gains the fingerprint
   // when matrices are sent.

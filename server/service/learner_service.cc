@@ -131,26 +131,11 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
                                              const v1::WatchPolicyRequest* req,
                                              grpc::ServerWriter<v1::GetPolicyResponse>* writer) {
   return Handle(ctx, "WatchPolicy", Role::kWorker, [&]() -> absl::Status {
-    if (req->if_newer_than() < 0) {
-      return absl::InvalidArgumentError(
-          absl::StrCat("if_newer_than is ", req->if_newer_than(), "; expected a version >= 0"));
-    }
-    if (req->worker_id().size() > 128) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "worker_id has ", req->worker_id().size(), " characters; expected at most 128"));
-    }
+    RETURN_IF_ERROR(CheckPolicyQuery(req->if_newer_than(), req->worker_id()));
     ASSIGN_OR_RETURN(std::unique_ptr<PolicyWatch> watch, manager_->Watch(req->experiment()));
     std::vector<uint64_t> known(req->known_fingerprints().begin(),
                                 req->known_fingerprints().end());
     int64_t after = req->if_newer_than();
-    if (after > 0) {
-      // A watcher ahead of the latest version (the server's store was replaced, e.g. a fresh
-      // data directory) gets the latest first, as GetPolicy answers it, rather than waiting
-      // until this store passes its version.
-      ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> latest,
-                       watch->Next(0, absl::InfinitePast()));
-      if (latest != nullptr && latest->version() < after) after = latest->version() - 1;
-    }
     while (!ctx->IsCancelled()) {
       ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> snap,
                        watch->Next(after, absl::Now() + watch_poll_));

@@ -486,6 +486,13 @@ TEST_F(ExperimentManagerTest, GetPolicyOmitsUnchangedPayloadAndShipsMatricesOnly
   req.set_regenerates_feature_maps(true);
   EXPECT_FALSE(manager_->GetPolicy(req)->policy().has_feature_matrices());
 
+  // A worker ahead of the server (its store was replaced) gets the server's latest too.
+  req.set_if_newer_than(50);
+  auto ahead = manager_->GetPolicy(req);
+  ASSERT_TRUE(ahead.ok()) << ahead.status();
+  EXPECT_EQ(ahead->version(), 2);
+  EXPECT_TRUE(ahead->has_policy());
+
   req.set_if_newer_than(-1);
   auto bad = manager_->GetPolicy(req);
   EXPECT_EQ(bad.status().code(), absl::StatusCode::kInvalidArgument);

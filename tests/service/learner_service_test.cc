@@ -249,13 +249,24 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
     cases.push_back({"GetPolicy", stub->GetPolicy(Ctx().get(), req, &resp), "if_newer_than is -3"});
   }
   {
+    // A bad watch ends before its first answer.
+    const auto watch_error = [&](const v1::WatchPolicyRequest& req) {
+      auto ctx = Ctx();
+      auto reader = stub->WatchPolicy(ctx.get(), req);
+      v1::GetPolicyResponse resp;
+      EXPECT_FALSE(reader->Read(&resp));
+      return reader->Finish();
+    };
     v1::WatchPolicyRequest req;
     req.set_experiment("zzz");
-    auto ctx = Ctx();
-    auto reader = stub->WatchPolicy(ctx.get(), req);
-    v1::GetPolicyResponse resp;
-    EXPECT_FALSE(reader->Read(&resp));
-    cases.push_back({"WatchPolicy", reader->Finish(), "experiment 'zzz' does not exist"});
+    cases.push_back({"WatchPolicy", watch_error(req), "experiment 'zzz' does not exist"});
+    req.set_experiment("a");
+    req.set_if_newer_than(-2);
+    cases.push_back({"WatchPolicy (if_newer_than)", watch_error(req), "if_newer_than is -2"});
+    req.set_if_newer_than(0);
+    req.set_worker_id(std::string(129, 'w'));
+    cases.push_back({"WatchPolicy (worker_id)", watch_error(req),
+                     "worker_id has 129 characters; expected at most 128"});
   }
   {
     v1::SubmitAndGetPolicyRequest req;
