@@ -1,10 +1,7 @@
 #include "robot_bridge/control_loop.h"
 
-#include <unistd.h>
-
 #include <atomic>
 #include <cmath>
-#include <filesystem>
 #include <string>
 #include <vector>
 
@@ -15,8 +12,8 @@
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "opencv2/imgproc.hpp"
-#include "tests/robot_bridge/test_dirs.h"
 #include "tests/robot_bridge/fakes.h"
+#include "tests/robot_bridge/test_dirs.h"
 
 namespace reps {
 namespace {

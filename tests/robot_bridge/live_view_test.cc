@@ -4,8 +4,6 @@
 // real lockstep run.)
 #include "robot_bridge/live_view.h"
 
-#include <unistd.h>
-
 #include <algorithm>
 #include <fstream>
 #include <sstream>

@@ -1,12 +1,8 @@
 // SimulatedCamera timing on the manual clock, and the lockstep rig under the real control loop.
 #include "robot_bridge/simulated_camera.h"
 
-#include <unistd.h>
-
 #include <algorithm>
-#include <atomic>
 #include <cmath>
-#include <filesystem>
 #include <memory>
 #include <string>
 #include <vector>
@@ -17,8 +13,8 @@
 #include "gtest/gtest.h"
 #include "robot_bridge/control_loop.h"
 #include "robot_bridge/rollout_buffer.h"
-#include "tests/robot_bridge/test_dirs.h"
 #include "tests/robot_bridge/fakes.h"
+#include "tests/robot_bridge/test_dirs.h"
 
 namespace reps {
 namespace {
