@@ -596,9 +596,8 @@ int Watch(LearnerClient& client) {
   absl::StatusOr<v1::ExperimentStatus> start = FetchCurve(client, *experiment, cancellable);
   if (!start.ok()) return finish(start.status());
   bool done = false;
-  // Prints the curve's iterations after `printed` (an infeasible update publishes no version:
-  // it shows with the next one), redraws the plot, and notes whether --until_iteration is
-  // reached.
+  // Prints the curve's iterations after `printed`, redraws the plot, and notes whether
+  // --until_iteration is reached.
   const auto show = [&](const v1::ExperimentStatus& e, bool only_newest) {
     if (e.curve_size() > 0 && e.curve(e.curve_size() - 1).iteration() < printed) {
       std::fprintf(notes, "the server's curve now ends at iteration %lld, before the %lld "
@@ -667,13 +666,12 @@ int Watch(LearnerClient& client) {
     req.set_experiment(*experiment);
     req.set_if_newer_than(newest);
     req.set_regenerates_feature_maps(true);  // versions only: no frequency matrices
-    bool ended = false;
+    // OK only when `update` ended the watch.
     const absl::Status watched = client.WatchPolicy(
         req,
         [&](const v1::GetPolicyResponse& r) {
           newest = r.version();
-          ended = !update();
-          return !ended;
+          return update();
         },
         call,
         [&](const absl::Status& error, absl::Duration backoff) {
@@ -683,7 +681,7 @@ int Watch(LearnerClient& client) {
         });
     const bool timed_out = watched.code() == absl::StatusCode::kDeadlineExceeded ||
                            watched.code() == absl::StatusCode::kUnavailable;
-    if (ended || stopped_by != 0 || recheck <= 0 || !timed_out) return finish(watched);
+    if (stopped_by != 0 || recheck <= 0 || !timed_out) return finish(watched);
     if (!update()) return finish(absl::OkStatus());  // the recheck
   }
 }
