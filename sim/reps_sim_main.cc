@@ -27,6 +27,7 @@
 #include "client/cli/connection_flags.h"
 #include "client/rpc/learner_client.h"
 #include "client/rpc/policy_cache.h"
+#include "client/rpc/reachability_notes.h"
 #include "client/rpc/rollout_uploader.h"
 #include "sim/environments.h"
 #include "sim/worker.h"
@@ -255,9 +256,9 @@ int Run() {
   };
   Steady::time_point next_progress = start + seconds(progress_seconds);
   Steady::time_point next_status = start;
-  Steady::time_point lost_at = start;
   int64_t iteration = -1;
-  bool reachable = true;
+  // The progress lines say "unreachable" while it lasts, so no reminders.
+  ReachabilityNotes outage(co->address, absl::InfiniteDuration());
   std::string server_state;
   std::string stop_reason;
   while (stop_reason.empty()) {
@@ -291,20 +292,16 @@ int Run() {
       if (st.ok() && st->experiments_size() == 1) {
         iteration = st->experiments(0).iteration();
         server_state = st->experiments(0).state();
-        if (!reachable) {
-          std::printf("reps-sim: the learner at %s answers again (after %.1f s)\n",
-                      co->address.c_str(), since(lost_at));
-          reachable = true;
-        }
+        if (auto n = outage.Answered(absl::Now())) std::printf("reps-sim: %s\n", n->text.c_str());
         if (until_iteration > 0 && iteration >= until_iteration) {
           stop_reason = absl::StrCat("--until_iteration=", until_iteration, " reached");
         }
-      } else if (reachable && !st.ok() && IsRetryable(st.status().code())) {
-        reachable = false;
-        lost_at = now;
-        std::printf("reps-sim: the learner is unreachable (%s); workers keep their policy and "
-                    "finished roll-outs stay queued for upload\n",
-                    std::string(st.status().message()).c_str());
+      } else if (!st.ok() && IsRetryable(st.status().code())) {
+        if (auto n = outage.Failed(st.status(), absl::Now())) {
+          std::printf("reps-sim: %s; workers keep their policy and finished roll-outs stay queued "
+                      "for upload\n",
+                      n->text.c_str());
+        }
       } else if (!st.ok()) {
         server_state = absl::StrCat("status error: ", st.status().message());
       }
@@ -327,7 +324,7 @@ int Run() {
                                                p.window_reward / p.window_steps,
                                                static_cast<long long>(p.window_rollouts)));
       }
-      if (!reachable) {
+      if (!outage.reachable()) {
         absl::StrAppend(&line, " | server unreachable, retrying");
       } else {
         if (p.waiting == wo.workers && wo.pace == SimWorkerOptions::Pace::kLearner) {

@@ -28,12 +28,14 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/strings/strip.h"
+#include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "client/cli/connection_flags.h"
 #include "client/plot/line_plot.h"
 #include "client/plot/phase_plot.h"
 #include "client/rpc/convert.h"
 #include "client/rpc/learner_client.h"
+#include "client/rpc/reachability_notes.h"
 #include "google/protobuf/io/tokenizer.h"
 #include "google/protobuf/text_format.h"
 #include "google/protobuf/util/json_util.h"
@@ -641,16 +643,31 @@ int Watch(LearnerClient& client) {
   show(*start, /*only_newest=*/true);
   if (done) return finish(absl::OkStatus());
 
+  // While the server is away, one note when it goes, one a minute while it stays away and one
+  // when it is back, not one per failed attempt.
+  ReachabilityNotes outage(client.address());
+  const auto note = [&](const std::optional<ReachabilityNotes::Note>& n) {
+    if (!n) return;
+    std::fprintf(stderr, "reps-cli: %s%s\n", n->text.c_str(),
+                 n->kind == ReachabilityNotes::Kind::kLost
+                     ? "; the watch retries until it answers (Ctrl-C stops)"
+                     : "");
+  };
   // Reads the curve and prints what is new; false when the watch should end (cancelled, or
   // --until_iteration reached).
   const auto update = [&] {
     absl::StatusOr<v1::ExperimentStatus> e = FetchCurve(client, *experiment, cancellable);
     if (!e.ok()) {
       if (e.status().code() == absl::StatusCode::kCancelled) return false;
-      std::fprintf(stderr, "reps-cli: %s (tried again later)\n",
-                   std::string(e.status().message()).c_str());
+      if (IsRetryable(e.status().code())) {
+        note(outage.Failed(e.status(), absl::Now()));
+      } else {
+        std::fprintf(stderr, "reps-cli: %s (tried again later)\n",
+                     std::string(e.status().message()).c_str());
+      }
       return true;
     }
+    note(outage.Answered(absl::Now()));
     show(*e, /*only_newest=*/false);
     return !done;
   };
@@ -674,10 +691,8 @@ int Watch(LearnerClient& client) {
           return update();
         },
         call,
-        [&](const absl::Status& error, absl::Duration backoff) {
-          std::fprintf(stderr, "reps-cli: %s; reconnecting in %s\n",
-                       std::string(error.message()).c_str(),
-                       absl::FormatDuration(absl::Trunc(backoff, absl::Milliseconds(1))).c_str());
+        [&](const absl::Status& error, absl::Duration) {
+          note(outage.Failed(error, absl::Now()));
         });
     const bool timed_out = watched.code() == absl::StatusCode::kDeadlineExceeded ||
                            watched.code() == absl::StatusCode::kUnavailable;

@@ -12,6 +12,7 @@ target_link_libraries(reps_convert PUBLIC reps_runtime reps_proto absl::status a
 add_library(reps_client
   learner_client.cc
   policy_cache.cc
+  reachability_notes.cc
   rollout_uploader.cc)
 target_include_directories(reps_client PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_client PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++

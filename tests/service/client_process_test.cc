@@ -202,7 +202,7 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
   server->process().Signal(SIGKILL);
   ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
   // reps-sim notices (and says so) and keeps going.
-  EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), "the learner is unreachable"); },
+  EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), " is unreachable ("); },
                         absl::Seconds(30)))
       << sim.out();
   EXPECT_TRUE(sim.running());
@@ -583,6 +583,56 @@ TEST(CliProcessTest, WatchShowsAnInfeasibleUpdateByRereadingTheCurve) {
       Cli(server.address(), {"watch", "--experiment=w", "--recheck_seconds=-1"}), dir.path());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr("--recheck_seconds is -1"));
+}
+
+// A watch rides out a server crash and restart with one note when the server goes and one
+// when it is back (before the fix: a note per failed attempt, several a second), then goes on
+// showing updates.
+TEST(CliProcessTest, WatchNotesAnOutageOnceAndGoesOnAfterTheRestart) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("w", 6, 3, 6));
+  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", config)};
+  std::vector<std::string> args = base;
+  args.push_back("--listen=127.0.0.1:0");
+  auto server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "first");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  const std::string address = server->address();
+  ChildProcess watch(Cli(address, {"watch", "--experiment=w", "--recheck_seconds=0.5"}),
+                     dir.File("watch.out"), dir.File("watch.err"));
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "a line per update"); }))
+      << watch.out() << watch.err();
+  server->process().Signal(SIGKILL);
+  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.err(), " is unreachable ("); }))
+      << watch.err();
+  // Three seconds of outage: about six rechecks and many failed attempts, and no more notes.
+  absl::SleepFor(absl::Seconds(3));
+  EXPECT_TRUE(watch.running());
+  std::string err = watch.err();
+  EXPECT_EQ(std::vector<std::string>(absl::StrSplit(err, '\n', absl::SkipEmpty())).size(), 1u)
+      << err;
+  args = base;
+  args.push_back(absl::StrCat("--listen=127.0.0.1:", server->port()));
+  server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "second");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.err(), "answers again (after "); }))
+      << watch.err();
+  auto stub = Stub(address);
+  SubmitSmall(stub.get(), "w", "a", 6);  // iteration 1, policy v2
+  ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "v2"); }))
+      << watch.out() << watch.err();
+  watch.Signal(SIGINT);
+  EXPECT_EQ(watch.ExitCode(absl::Seconds(30)), 0) << watch.err();
+  err = watch.err();
+  EXPECT_THAT(err, Not(HasSubstr("reconnecting in")));
+  std::vector<std::string> lines = absl::StrSplit(err, '\n', absl::SkipEmpty());
+  ASSERT_EQ(lines.size(), 2u) << err;
+  EXPECT_THAT(lines[0], HasSubstr("is unreachable ("));
+  EXPECT_THAT(lines[1], HasSubstr("answers again"));
+  EXPECT_THAT(watch.out(), HasSubstr("stopped (interrupt) after iteration 1"));
+  server->process().Signal(SIGTERM);
+  EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
 }
 
 // A watch interrupted while its first call waits on a server that never answers (a socket that
