@@ -114,6 +114,31 @@ struct FakeServer {
   std::unique_ptr<ServerChild> server;
 };
 
+// A fake-learner server with one small experiment that can be killed and started again on the
+// same port with the same data directory (a crash and restart).
+class RestartableServer {
+ public:
+  RestartableServer(const TempDir& dir, const std::string& experiment)
+      : dir_(dir),
+        base_({absl::StrCat("--data_dir=", dir.File("data")),
+               absl::StrCat("--experiments=",
+                            WriteConfig(dir, SmallConfig(experiment, 6, 3, 6)))}) {}
+  // Starts it (on a free port the first time, on the same port after that); false if it did
+  // not listen.
+  bool Start(const std::string& tag) {
+    std::vector<std::string> args = base_;
+    args.push_back(absl::StrCat("--listen=127.0.0.1:", server_ ? server_->port() : "0"));
+    server_ = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir_.path(), args, tag);
+    return server_->WaitListening();
+  }
+  ServerChild& server() { return *server_; }
+
+ private:
+  const TempDir& dir_;
+  const std::vector<std::string> base_;
+  std::unique_ptr<ServerChild> server_;
+};
+
 std::vector<std::string> Sim(const std::string& address, std::vector<std::string> args) {
   std::vector<std::string> a = {REPS_SIM_PATH, absl::StrCat("--server=", address)};
   a.insert(a.end(), args.begin(), args.end());
@@ -181,15 +206,9 @@ TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
 
 TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollouts) {
   TempDir dir;
-  const std::string config = WriteConfig(dir, SmallConfig("restart", 6, 3, 6));
-  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
-                                         absl::StrCat("--experiments=", config)};
-  std::vector<std::string> args = base;
-  args.push_back("--listen=127.0.0.1:0");
-  auto server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "first");
-  ASSERT_TRUE(server->WaitListening()) << server->log();
-  const std::string address = server->address();
-  const std::string port = server->port();
+  RestartableServer restartable(dir, "restart");
+  ASSERT_TRUE(restartable.Start("first")) << restartable.server().log();
+  const std::string address = restartable.server().address();
   // 4 workers at 400 steps/s each (pendulum roll-outs average 50 steps): the 150 roll-outs take
   // several seconds, so the restart below lands in the middle of the run.
   testing_util::ChildProcess sim(
@@ -199,17 +218,14 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
   auto stub = Stub(address);
   ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "restart").rollouts_total() >= 20; }))
       << sim.out() << sim.err();
-  server->process().Signal(SIGKILL);
-  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  restartable.server().process().Signal(SIGKILL);
+  ASSERT_NE(restartable.server().process().Wait(absl::Seconds(30)), -1);
   // reps-sim notices (and says so) and keeps going.
   EXPECT_TRUE(WaitUntil([&] { return absl::StrContains(sim.out(), " is unreachable ("); },
                         absl::Seconds(30)))
       << sim.out();
   EXPECT_TRUE(sim.running());
-  args = base;
-  args.push_back(absl::StrCat("--listen=127.0.0.1:", port));
-  server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "second");
-  ASSERT_TRUE(server->WaitListening()) << server->log();
+  ASSERT_TRUE(restartable.Start("second")) << restartable.server().log();
   EXPECT_EQ(sim.ExitCode(absl::Seconds(180)), 0) << sim.out() << sim.err();
   const std::string out = sim.out();
   EXPECT_THAT(out, HasSubstr("stopped (--max_rollouts=150 reached)"));
@@ -219,10 +235,10 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
   EXPECT_THAT(out, HasSubstr("0 refused, 0 unsent"));
   // Every roll-out is stored exactly once: none lost in the crash, none stored twice by the
   // resubmits of batches whose answer the crash swallowed.
-  auto stub2 = Stub(server->address());
+  auto stub2 = Stub(restartable.server().address());
   EXPECT_EQ(StatusOf(stub2.get(), "restart").rollouts_total(), 150);
-  server->process().Signal(SIGTERM);
-  EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
+  restartable.server().process().Signal(SIGTERM);
+  EXPECT_EQ(restartable.server().process().ExitCode(absl::Seconds(60)), 0);
 }
 
 TEST(SimProcessTest, ThirtyTwoConcurrentWorkersRunWithoutErrors) {
@@ -590,20 +606,15 @@ TEST(CliProcessTest, WatchShowsAnInfeasibleUpdateByRereadingTheCurve) {
 // showing updates.
 TEST(CliProcessTest, WatchNotesAnOutageOnceAndGoesOnAfterTheRestart) {
   TempDir dir;
-  const std::string config = WriteConfig(dir, SmallConfig("w", 6, 3, 6));
-  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
-                                         absl::StrCat("--experiments=", config)};
-  std::vector<std::string> args = base;
-  args.push_back("--listen=127.0.0.1:0");
-  auto server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "first");
-  ASSERT_TRUE(server->WaitListening()) << server->log();
-  const std::string address = server->address();
+  RestartableServer restartable(dir, "w");
+  ASSERT_TRUE(restartable.Start("first")) << restartable.server().log();
+  const std::string address = restartable.server().address();
   ChildProcess watch(Cli(address, {"watch", "--experiment=w", "--recheck_seconds=0.5"}),
                      dir.File("watch.out"), dir.File("watch.err"));
   ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.out(), "a line per update"); }))
       << watch.out() << watch.err();
-  server->process().Signal(SIGKILL);
-  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  restartable.server().process().Signal(SIGKILL);
+  ASSERT_NE(restartable.server().process().Wait(absl::Seconds(30)), -1);
   ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.err(), " is unreachable ("); }))
       << watch.err();
   // Three seconds of outage: about six rechecks and many failed attempts, and no more notes.
@@ -612,10 +623,7 @@ TEST(CliProcessTest, WatchNotesAnOutageOnceAndGoesOnAfterTheRestart) {
   std::string err = watch.err();
   EXPECT_EQ(std::vector<std::string>(absl::StrSplit(err, '\n', absl::SkipEmpty())).size(), 1u)
       << err;
-  args = base;
-  args.push_back(absl::StrCat("--listen=127.0.0.1:", server->port()));
-  server = std::make_unique<ServerChild>(REPS_FAKE_SERVER_PATH, dir.path(), args, "second");
-  ASSERT_TRUE(server->WaitListening()) << server->log();
+  ASSERT_TRUE(restartable.Start("second")) << restartable.server().log();
   ASSERT_TRUE(WaitUntil([&] { return absl::StrContains(watch.err(), "answers again (after "); }))
       << watch.err();
   auto stub = Stub(address);
@@ -631,8 +639,8 @@ TEST(CliProcessTest, WatchNotesAnOutageOnceAndGoesOnAfterTheRestart) {
   EXPECT_THAT(lines[0], HasSubstr("is unreachable ("));
   EXPECT_THAT(lines[1], HasSubstr("answers again"));
   EXPECT_THAT(watch.out(), HasSubstr("stopped (interrupt) after iteration 1"));
-  server->process().Signal(SIGTERM);
-  EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
+  restartable.server().process().Signal(SIGTERM);
+  EXPECT_EQ(restartable.server().process().ExitCode(absl::Seconds(60)), 0);
 }
 
 // A watch interrupted while its first call waits on a server that never answers (a socket that
