@@ -18,6 +18,7 @@
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "client/runtime/status_macros.h"
 #include "client/cli/help_flags.h"
@@ -335,7 +336,7 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
     absl::StatusOr<Evaluation> se = EvaluatePolicy(**env, mean, eval);
     if (!se.ok()) return Fail(se.status());
     std::printf("round %d: %zu roll-outs (%s), fit rms %.3f N m on them%s; policy bandwidths "
-                "%s, prior sd %.3g, noise sd %.3g, %.1f s; mean policy ends upright "
+                "%s, prior sd %.3g, noise sd %.3g%s, %.1f s; mean policy ends upright "
                 "in %.0f %%, reaches upright in %.0f %%, reward per step %.3f\n",
                 round, data.size(), round == 1 ? "the noisy teacher" : "+ the student's",
                 fit->rms_error,
@@ -345,6 +346,10 @@ int RunImitation(RobotEnvironmentOptions o, const std::string& preset, int last_
                                      : "",
                 JoinNumbers(h.policy_bandwidths).c_str(), std::sqrt(h.policy_prior_variance),
                 std::sqrt(h.policy_noise_variance),
+                // sparse-gp's l_2 factor (FormatHyper's rule: shown where it is not 1)
+                h.policy_ridge_factor == 1.0
+                    ? ""
+                    : absl::StrFormat(", ridge factor %.3g", h.policy_ridge_factor).c_str(),
                 fit->update.diagnostics.seconds.total, 100 * se->metrics.upright_fraction,
                 100 * se->metrics.reached_fraction, se->mean_reward);
     std::fflush(stdout);
