@@ -29,6 +29,7 @@ target_link_libraries(reps_malloc_tuning PUBLIC absl::status absl::strings)
 find_package(SQLite3 REQUIRED)
 add_library(reps_service
   service/auth.cc
+  service/data_dir.cc
   service/experiment_config.cc
   service/experiment_manager.cc
   service/learner_server.cc
@@ -40,7 +41,7 @@ target_include_directories(reps_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_service
   PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++ absl::status absl::statusor
          absl::strings absl::str_format absl::synchronization absl::time
-  PRIVATE gRPC::grpc++_reflection
+  PRIVATE reps_host_port gRPC::grpc++_reflection
   PRIVATE SQLite::SQLite3 Threads::Threads)
 
 # The command line of the daemon (flags, signals, port file), shared by reps-server and the

@@ -6,6 +6,11 @@ target_include_directories(reps_convert PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_convert PUBLIC reps_runtime reps_proto absl::status absl::statusor
   absl::strings)
 
+# host:port parsing, shared by the server's --listen and the clients' --server (no gRPC).
+add_library(reps_host_port host_port.cc)
+target_include_directories(reps_host_port PUBLIC ${PROJECT_SOURCE_DIR})
+target_link_libraries(reps_host_port PUBLIC absl::status absl::strings)
+
 # The learner client: channel options, deadlines and retries (LearnerClient), the policy cache
 # and the background roll-out uploader. What workers (reps-sim, the robot bridge) and reps-cli
 # link.
@@ -15,5 +20,5 @@ add_library(reps_client
   reachability_notes.cc
   rollout_uploader.cc)
 target_include_directories(reps_client PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(reps_client PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++
-  absl::status absl::statusor absl::strings absl::synchronization absl::time Threads::Threads)
+target_link_libraries(reps_client PUBLIC reps_convert reps_host_port reps_runtime reps_proto
+  gRPC::grpc++ absl::status absl::statusor absl::strings absl::synchronization absl::time Threads::Threads)

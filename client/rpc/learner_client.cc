@@ -13,6 +13,8 @@
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/rpc/host_port.h"
+#include "client/runtime/status_macros.h"
 #include "grpcpp/grpcpp.h"
 
 namespace reps {
@@ -99,6 +101,13 @@ absl::Status LearnerClientOptions::Validate() const {
   if (absl::StrContains(address, ' ')) {
     return absl::InvalidArgumentError(
         absl::StrCat("address '", address, "' contains a space: give host:port"));
+  }
+  std::string host;
+  int port = 0;
+  if (!SplitHostPort(address, &host, &port).ok() || port == 0) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "address '", address, "' is not host:port with a port 1..65535 (an IPv6 address as "
+        "[::1]:port); give the address reps-server listens on (its first log line says it)"));
   }
   if (!root_cert_file.empty() && !root_cert_pem.empty()) {
     return absl::InvalidArgumentError("root_cert_file and root_cert_pem: give at most one");
@@ -199,7 +208,7 @@ absl::StatusOr<std::unique_ptr<LearnerClient>> LearnerClient::FromStub(
     Sleeper sleeper) {
   if (stub == nullptr) return absl::InvalidArgumentError("stub is null");
   LearnerClientOptions o = options;
-  if (o.address.empty()) o.address = "(fake stub)";
+  if (o.address.empty()) o.address = "fake-stub:1";  // named in messages only
   if (absl::Status s = o.Validate(); !s.ok()) return s;
   return std::unique_ptr<LearnerClient>(
       new LearnerClient(std::move(stub), std::move(o), std::move(sleeper)));

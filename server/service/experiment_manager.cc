@@ -13,10 +13,12 @@
 #include <set>
 #include <thread>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "absl/strings/str_split.h"
 #include "absl/synchronization/notification.h"
 #include "absl/time/clock.h"
 #include "client/rpc/convert.h"
@@ -28,6 +30,25 @@
 
 namespace reps {
 namespace {
+
+// How `given` differs from `stored`, MessageDifferencer's report ("modified: epsilon: 0.5 ->
+// 0.8") on one line, its first three differences and a count of the rest.
+std::string ConfigDifferences(const v1::ExperimentConfig& stored,
+                              const v1::ExperimentConfig& given) {
+  std::string report;
+  {
+    google::protobuf::util::MessageDifferencer differ;
+    differ.ReportDifferencesToString(&report);  // flushed when `differ` goes
+    differ.Compare(stored, given);
+  }
+  std::vector<absl::string_view> lines =
+      absl::StrSplit(report, '\n', absl::SkipWhitespace());
+  const size_t shown = std::min<size_t>(lines.size(), 3);
+  if (lines.empty()) return "the differencer names no field";
+  std::string text = absl::StrJoin(lines.begin(), lines.begin() + shown, "; ");
+  if (lines.size() > shown) absl::StrAppend(&text, "; and ", lines.size() - shown, " more");
+  return text;
+}
 
 int64_t NowUnixMs() { return absl::ToUnixMillis(absl::Now()); }
 
@@ -876,9 +897,11 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
         resp.set_created(false);
         return resp;
       }
-      return absl::AlreadyExistsError(absl::StrCat(
-          "experiment '", config.name(),
-          "' already exists with a different config; delete it first or choose another name"));
+      return absl::AlreadyExistsError(
+          absl::StrCat("experiment '", config.name(),
+                       "' already exists with a different config (stored -> given: ",
+                       ConfigDifferences(it->second->config(), config),
+                       "); delete it first or choose another name"));
     }
   }
   if (config.method() == v1::METHOD_EXACT) {

@@ -1,23 +1,19 @@
 #include "server/service/learner_server.h"
 
-#include <sys/stat.h>
-#include <sys/types.h>
-
-#include <cerrno>
-#include <cstring>
 #include <fstream>
 #include <sstream>
 #include <utility>
 
-#include "absl/strings/match.h"
-#include "absl/strings/numbers.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
+#include "client/rpc/host_port.h"
 #include "client/runtime/status_macros.h"
 #include "grpcpp/ext/proto_server_reflection_plugin.h"
 #include "grpcpp/grpcpp.h"
 #include "grpcpp/health_check_service_interface.h"
 #include "grpcpp/security/server_credentials.h"
+#include "server/service/data_dir.h"
 #include "server/service/experiment_config.h"
 #include "server/service/learner_service.h"
 #include "server/service/logging.h"
@@ -36,54 +32,7 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const char* flag) 
   return s.str();
 }
 
-// mkdir -p with mode 0700 for created directories.
-absl::Status MakeDirs(const std::string& path) {
-  std::string partial;
-  for (std::size_t i = 0; i <= path.size(); ++i) {
-    if (i == path.size() || (path[i] == '/' && i > 0)) {
-      partial = path.substr(0, i);
-      if (mkdir(partial.c_str(), 0700) != 0 && errno != EEXIST) {
-        return absl::FailedPreconditionError(
-            absl::StrCat("data_dir: cannot create '", partial, "': ", std::strerror(errno)));
-      }
-    }
-  }
-  struct stat st;
-  if (stat(path.c_str(), &st) != 0 || !S_ISDIR(st.st_mode)) {
-    return absl::FailedPreconditionError(absl::StrCat("data_dir: '", path, "' is not a directory"));
-  }
-  return absl::OkStatus();
-}
-
 }  // namespace
-
-absl::Status SplitHostPort(const std::string& address, std::string* host, int* port) {
-  std::size_t colon;
-  if (!address.empty() && address[0] == '[') {
-    const std::size_t close = address.find(']');
-    if (close == std::string::npos || close + 1 >= address.size() || address[close + 1] != ':') {
-      return absl::InvalidArgumentError(
-          absl::StrCat("address '", address, "' is not [ipv6]:port"));
-    }
-    *host = address.substr(1, close - 1);
-    colon = close + 1;
-  } else {
-    colon = address.rfind(':');
-    if (colon == std::string::npos || colon == 0) {
-      return absl::InvalidArgumentError(absl::StrCat("address '", address, "' is not host:port"));
-    }
-    *host = address.substr(0, colon);
-  }
-  if (!absl::SimpleAtoi(address.substr(colon + 1), port) || *port < 0 || *port > 65535) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("address '", address, "': the port must be 0..65535"));
-  }
-  return absl::OkStatus();
-}
-
-bool IsLoopbackHost(const std::string& host) {
-  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
-}
 
 absl::Status LearnerServerOptions::Validate() const {
   std::string host;
@@ -173,7 +122,23 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     creds = grpc::InsecureServerCredentials();
   }
 
-  RETURN_IF_ERROR(MakeDirs(options_.data_dir));
+  // Every --experiments file is read and its fields checked before anything is opened or
+  // created, so a typo or an invalid field in one file creates none of them (names are trimmed:
+  // "a.textproto, b.textproto"). The manager's own limits (message size, the learner's refusal)
+  // are checked as each is created.
+  std::vector<std::pair<std::string, v1::ExperimentConfig>> configs;
+  for (const std::string& entry : options_.experiment_files) {
+    const std::string file(absl::StripAsciiWhitespace(entry));
+    if (file.empty()) continue;
+    ASSIGN_OR_RETURN(v1::ExperimentConfig config, LoadExperimentConfigFile(file));
+    if (absl::Status valid = NormalizeExperimentConfig(config).status(); !valid.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(file, ": ", valid.message()));
+    }
+    configs.emplace_back(file, std::move(config));
+  }
+
+  ASSIGN_OR_RETURN(DataDirLock lock, DataDirLock::Acquire(options_.data_dir));
+  data_lock_.emplace(std::move(lock));
   RolloutStoreOptions store_options;
   store_options.path = absl::StrCat(options_.data_dir, "/learner.db");
   ASSIGN_OR_RETURN(std::unique_ptr<RolloutStore> store, RolloutStore::Open(store_options));
@@ -182,8 +147,7 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
                  << kStoreSchemaVersion << ")";
   ASSIGN_OR_RETURN(manager_, ExperimentManager::Create(options_.manager, store_, std::move(factory)));
 
-  for (const std::string& file : options_.experiment_files) {
-    ASSIGN_OR_RETURN(v1::ExperimentConfig config, LoadExperimentConfigFile(file));
+  for (const auto& [file, config] : configs) {
     absl::StatusOr<v1::CreateExperimentResponse> created = manager_->CreateExperiment(config);
     if (created.ok()) {
       if (!created->created()) {
@@ -205,6 +169,9 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
   builder.AddListeningPort(listen, creds, &port_);
+  // gRPC sets SO_REUSEPORT by default: a second server on a busy port would bind beside the
+  // first, and clients would be split between the two stores. Refuse the port instead.
+  builder.AddChannelArgument(GRPC_ARG_ALLOW_REUSEPORT, 0);
   builder.RegisterService(service_.get());
   builder.SetMaxReceiveMessageSize(static_cast<int>(options_.max_message_bytes));
   builder.SetMaxSendMessageSize(static_cast<int>(options_.max_message_bytes));
@@ -269,6 +236,7 @@ bool LearnerServer::Shutdown() {
   if (metrics_ != nullptr) metrics_->Stop();
   if (manager_ != nullptr) clean_ = manager_->Shutdown(options_.shutdown_grace);
   if (store_ != nullptr) store_->Close();
+  data_lock_.reset();  // the store is closed: another server may have the directory now
   if (server_ != nullptr) {
     REPS_LOG(INFO) << "stopped" << (clean_ ? "" : " (a running update was abandoned)");
   }

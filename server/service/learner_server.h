@@ -8,6 +8,7 @@
 #define REPS_SERVER_SERVICE_LEARNER_SERVER_H_
 
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -15,6 +16,7 @@
 #include "absl/status/statusor.h"
 #include "absl/time/time.h"
 #include "server/service/auth.h"
+#include "server/service/data_dir.h"
 #include "server/service/experiment_manager.h"
 #include "server/service/policy_updater.h"
 
@@ -32,10 +34,12 @@ struct LearnerServerOptions {
   // host:port to serve gRPC on; port 0 picks a free one. Without TLS and tokens a non-loopback
   // host is replaced by 127.0.0.1.
   std::string listen_address = "127.0.0.1:50051";
-  // Directory of the store (learner.db and its WAL); created if missing.
+  // Directory of the store (learner.db and its WAL); created if missing and held by this
+  // server alone while it runs (DataDirLock: <dir>/LOCK).
   std::string data_dir;
-  // Text-format ExperimentConfig files created at start (an existing identical experiment is
-  // resumed; an existing different one keeps its stored config, with a warning).
+  // Text-format ExperimentConfig files created at start, all read and validated before any is
+  // created (names trimmed; empty ones skipped). An existing identical experiment is resumed;
+  // an existing different one keeps its stored config, with a warning naming the fields.
   std::vector<std::string> experiment_files;
   // PEM certificate chain and private key; both or neither.
   std::string tls_cert_file;
@@ -86,6 +90,7 @@ class LearnerServer {
   int port_ = 0;
   std::string security_summary_;
   TokenAuthenticator auth_ = TokenAuthenticator::AllowAll();
+  std::optional<DataDirLock> data_lock_;  // held until after the store is closed
   std::shared_ptr<RolloutStore> store_;
   std::unique_ptr<ExperimentManager> manager_;
   std::unique_ptr<RpcStats> stats_;
@@ -95,10 +100,6 @@ class LearnerServer {
   bool shut_down_ = false;
   bool clean_ = true;
 };
-
-// "host:port" -> host (brackets of an IPv6 literal removed) and port; InvalidArgument otherwise.
-absl::Status SplitHostPort(const std::string& address, std::string* host, int* port);
-bool IsLoopbackHost(const std::string& host);
 
 }  // namespace reps
 

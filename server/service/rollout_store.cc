@@ -7,6 +7,7 @@
 #include <cstdio>
 #include <cstdlib>
 
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "client/runtime/status_macros.h"
@@ -319,7 +320,13 @@ class RolloutStore::ReaderLease {
 absl::StatusOr<std::unique_ptr<RolloutStore>> RolloutStore::Open(RolloutStoreOptions options) {
   RETURN_IF_ERROR(options.Validate());
   std::unique_ptr<RolloutStore> store(new RolloutStore(std::move(options)));
-  RETURN_IF_ERROR(store->Init());
+  if (absl::Status s = store->Init(); !s.ok()) {
+    // SQLite's own messages ("attempt to write a readonly database", "file is not a
+    // database") do not say which file; the server's log must.
+    const std::string path = store->options_.path;
+    if (absl::StrContains(s.message(), path)) return s;
+    return absl::Status(s.code(), absl::StrCat("store '", path, "': ", s.message()));
+  }
   return store;
 }
 

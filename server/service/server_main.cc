@@ -27,11 +27,13 @@ ABSL_FLAG(std::string, listen, "127.0.0.1:50051",
 ABSL_FLAG(std::string, data_dir, "reps-data",
           "Directory of the store, created if missing: learner.db (SQLite, WAL mode) holds the "
           "experiments, roll-outs, policy versions and per-iteration metrics. Restarting with the "
-          "same directory resumes every experiment.");
+          "same directory resumes every experiment. One server per directory: a second one is "
+          "refused (flock on <dir>/LOCK, released when the holder exits).");
 ABSL_FLAG(std::vector<std::string>, experiments, {},
           "Comma-separated text-format reps.v1.ExperimentConfig files (e.g. "
-          "deploy/experiments/pendulum.textproto) to create at start. An existing experiment with "
-          "the same config is resumed; one with a different config keeps its stored config.");
+          "deploy/experiments/pendulum.textproto) to create at start; all are read and checked "
+          "before any is created. An existing experiment with the same config is resumed; one "
+          "with a different config keeps its stored config (the warning names the fields).");
 ABSL_FLAG(std::string, tls_cert, "",
           "PEM certificate chain; with --tls_key the server speaks TLS only.");
 ABSL_FLAG(std::string, tls_key, "", "PEM private key of --tls_cert.");

@@ -228,6 +228,20 @@ TEST(LearnerClientTest, OptionsAreValidatedNamingTheField) {
   EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("address is empty"));
   o.address = "127.0.0.1:1";
   EXPECT_TRUE(o.Validate().ok());
+  // The port as reps-server's --listen reads it (before, gRPC dialled 117636 as 52100 and
+  // "abc" as 0); port 0 names no server.
+  for (const char* bad : {"127.0.0.1:117636", "127.0.0.1:abc", "127.0.0.1:", "127.0.0.1",
+                          "127.0.0.1:+80", "127.0.0.1:0", "[::1:80", "::1"}) {
+    o.address = bad;
+    EXPECT_THAT(std::string(o.Validate().message()),
+                HasSubstr(absl::StrCat("address '", bad, "'")))
+        << bad;
+  }
+  for (const char* good : {"localhost:65535", "[::1]:50051", "learner.lab:50051"}) {
+    o.address = good;
+    EXPECT_TRUE(o.Validate().ok()) << good;
+  }
+  o.address = "127.0.0.1:1";
   o.retry.jitter = 2;
   EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("retry.jitter = 2"));
   o.retry = {};

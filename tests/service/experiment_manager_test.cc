@@ -571,7 +571,12 @@ TEST_F(ExperimentManagerTest, CreateMatchesAConfigStoredBeforeNewerFieldsExisted
   EXPECT_FALSE(again->created());
   v1::ExperimentConfig other = SmallConfig("old");
   other.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
-  EXPECT_EQ(manager_->CreateExperiment(other).status().code(), absl::StatusCode::kAlreadyExists);
+  const absl::Status refused = manager_->CreateExperiment(other).status();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kAlreadyExists);
+  // The refusal says which field differs and how (before: only "a different config").
+  EXPECT_THAT(std::string(refused.message()),
+              HasSubstr("(stored -> given: modified: features.value_draw: FEATURE_DRAW_IID -> "
+                        "FEATURE_DRAW_HALTON_PAIRED)"));
 }
 
 TEST_F(ExperimentManagerTest, ShutdownAbandonsAnUpdateThatDoesNotFinishInTime) {

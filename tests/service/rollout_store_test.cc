@@ -5,6 +5,7 @@
 #include <unistd.h>
 
 #include <cstdio>
+#include <fstream>
 #include <map>
 #include <set>
 #include <sstream>
@@ -75,6 +76,18 @@ TEST(RolloutStoreTest, RefusesUnknownSchemaVersion) {
   absl::StatusOr<std::unique_ptr<RolloutStore>> s = RolloutStore::Open({path});
   ASSERT_FALSE(s.ok());
   EXPECT_THAT(std::string(s.status().message()), ::testing::HasSubstr("schema version 7"));
+}
+
+// A file SQLite cannot use is named in the error (before: "sqlite exec: file is not a
+// database", INTERNAL, with no path), as a read-only one is.
+TEST(RolloutStoreTest, AFileThatIsNoStoreIsNamed) {
+  TempDir dir;
+  const std::string path = dir.File("learner.db");
+  std::ofstream(path) << std::string(4096, 'x');
+  absl::StatusOr<std::unique_ptr<RolloutStore>> s = RolloutStore::Open({path});
+  ASSERT_FALSE(s.ok());
+  EXPECT_THAT(std::string(s.status().message()),
+              ::testing::HasSubstr(absl::StrCat("store '", path, "': ")));
 }
 
 TEST(RolloutStoreTest, DuplicateIdsAreNotStoredTwice) {

@@ -235,5 +235,61 @@ TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
   }
 }
 
+// --experiments: every file is read and checked before any is created (before, a bad second
+// file stopped the server after the first had been created), and "a, b" with a space works.
+TEST(ServerProcessTest, ExperimentFilesAreAllCheckedBeforeAnyIsCreated) {
+  TempDir dir;
+  const std::string a = WriteConfig(dir, SmallConfig("a", 6, 3, 6));
+  const std::string b = WriteConfig(dir, SmallConfig("b", 6, 3, 6));
+  v1::ExperimentConfig bad_config = SmallConfig("bad", 6, 3, 6);
+  bad_config.set_epsilon(-1);
+  const std::string bad = WriteConfig(dir, bad_config);
+  {
+    ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                               absl::StrCat("--experiments=", a, ",", bad)});
+    EXPECT_NE(server.Wait(absl::Seconds(60)), 0);
+    EXPECT_THAT(server.log(), HasSubstr(absl::StrCat(bad, ": epsilon")));
+    EXPECT_FALSE(std::ifstream(dir.File("d/learner.db")).good());  // nothing was created
+  }
+  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                             absl::StrCat("--experiments=", a, ", ", b)});
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  auto stub = v1::Learner::NewStub(
+      grpc::CreateChannel(server.address(), grpc::InsecureChannelCredentials()));
+  EXPECT_EQ(Status(stub.get(), "a").experiment(), "a");
+  EXPECT_EQ(Status(stub.get(), "b").experiment(), "b");
+  server.Signal(SIGTERM);
+  EXPECT_EQ(server.Wait(absl::Seconds(60)), 0) << server.log();
+}
+
+// A second server on a busy port or on a data directory in use is refused, with a message
+// saying which (before: gRPC's SO_REUSEPORT let it bind beside the first, and clients were
+// split between the two; on one directory it served a stale copy of the store).
+TEST(ServerProcessTest, RefusesABusyPortAndADataDirectoryInUse) {
+  TempDir dir;
+  const std::string config = WriteConfig(dir, SmallConfig("busy", 6, 3, 6));
+  ServerProcess first(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d1")),
+                            absl::StrCat("--experiments=", config)});
+  ASSERT_TRUE(first.WaitListening()) << first.log();
+  ServerProcess same_port(dir, {absl::StrCat("--listen=", first.address()),
+                                absl::StrCat("--data_dir=", dir.File("d2"))});
+  EXPECT_NE(same_port.Wait(absl::Seconds(60)), 0);
+  EXPECT_THAT(same_port.log(),
+              HasSubstr(absl::StrCat("cannot listen on ", first.address(), " (address in use")));
+  ServerProcess same_dir(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d1")),
+                               absl::StrCat("--experiments=", config)});
+  EXPECT_NE(same_dir.Wait(absl::Seconds(60)), 0);
+  EXPECT_THAT(same_dir.log(), HasSubstr(absl::StrCat("data_dir '", dir.File("d1"),
+                                                     "' is in use by another reps-server")));
+  EXPECT_TRUE(first.running());
+  first.Signal(SIGTERM);
+  EXPECT_EQ(first.Wait(absl::Seconds(60)), 0) << first.log();
+  // Free again once the first is gone.
+  ServerProcess after(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d1"))});
+  EXPECT_TRUE(after.WaitListening()) << after.log();
+  after.Signal(SIGTERM);
+  EXPECT_EQ(after.Wait(absl::Seconds(60)), 0);
+}
+
 }  // namespace
 }  // namespace reps

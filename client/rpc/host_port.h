@@ -1,0 +1,24 @@
+// "host:port" as both sides of the wire spell an address: reps-server's --listen and the
+// clients' --server (reps-cli, reps-sim, the robot bridge). One parser, so a port the server
+// would refuse is refused by a client too, before gRPC dials something else (it reduced
+// 127.0.0.1:117636 to port 52100 and read "127.0.0.1:abc" as port 0). Pure functions; no gRPC.
+#ifndef REPS_CLIENT_RPC_HOST_PORT_H_
+#define REPS_CLIENT_RPC_HOST_PORT_H_
+
+#include <string>
+
+#include "absl/status/status.h"
+
+namespace reps {
+
+// "host:port" or "[ipv6]:port" -> host (brackets removed) and port, which must be decimal
+// digits in 0..65535; an unbracketed host may not contain ':'. InvalidArgument naming the
+// address otherwise.
+absl::Status SplitHostPort(const std::string& address, std::string* host, int* port);
+
+// localhost, ::1 or 127.x.y.z.
+bool IsLoopbackHost(const std::string& host);
+
+}  // namespace reps
+
+#endif  // REPS_CLIENT_RPC_HOST_PORT_H_
