@@ -151,9 +151,11 @@ learn_start=$SECONDS
 start_bg "$out/watch.log" "$cli" --server="$address" watch --experiment="$experiment" \
   --until_iteration="$iterations" --plot="$out/learning_curve.png"
 watch_pid=$bg_pid
+# --seed=1: the workers' seed the README's tally of demo runs was measured with (reps-sim's
+# default is a fresh seed per run); the runs still differ in timing, so in data.
 start_bg "$out/sim.log" "$sim" --server="$address" --experiment="$experiment" --env=pendulum \
   --init="$init" --workers="$workers" --rate_hz=0 --until_iteration="$iterations" \
-  --max_seconds="$max_seconds" --progress_seconds=10
+  --max_seconds="$max_seconds" --progress_seconds=10 --seed=1
 sim_pid=$bg_pid
 tail -q -n +1 -f --pid="$sim_pid" "$out/watch.log" "$out/sim.log" &
 tail_pid=$!

@@ -15,6 +15,7 @@
 #include <memory>
 #include <string>
 #include <thread>
+#include <utility>
 
 #include "absl/flags/flag.h"
 #include "absl/flags/parse.h"
@@ -29,6 +30,7 @@
 #include "client/rpc/policy_cache.h"
 #include "client/rpc/reachability_notes.h"
 #include "client/rpc/rollout_uploader.h"
+#include "client/runtime/rng.h"
 #include "sim/environments.h"
 #include "sim/worker.h"
 #include "sim/worker_eval.h"
@@ -48,9 +50,11 @@ ABSL_FLAG(std::string, pace, "learner",
           "learner: start roll-outs only while the server still needs data for its next "
           "update (or once a newer policy is out), so fast simulators do not flood it; free: "
           "produce continuously (load tests), limited only by the upload queue.");
-ABSL_FLAG(uint64_t, seed, 1,
-          "Seeds the workers' roll-outs (worker i uses stream i). Roll-out ids stay unique "
-          "across runs either way.");
+ABSL_FLAG(uint64_t, seed, 0,
+          "Seeds the workers' roll-outs (worker i uses stream i). 0: a fresh seed from the "
+          "system's entropy, printed in the start line, so separate runs and replicas do not "
+          "replay the same noise; give it to repeat a run. Roll-out ids stay unique across "
+          "runs either way.");
 ABSL_FLAG(int64_t, max_rollouts, 0, "Stop after this many roll-outs in total (0: no limit).");
 ABSL_FLAG(int64_t, until_iteration, 0,
           "Stop once the server has completed this many learner updates (0: no limit).");
@@ -139,13 +143,6 @@ absl::StatusOr<std::string> EnvironmentName(const std::string& experiment) {
 }
 
 int Evaluate(LearnerClient& client, const std::string& experiment, const std::string& env) {
-  PolicyCache cache(&client, {experiment, "reps-sim-evaluate", -1, -1});
-  CallOptions call;
-  call.max_attempts = 0;
-  call.total_timeout = absl::GetFlag(FLAGS_connect_timeout);
-  absl::StatusOr<bool> got = cache.Refresh(call);
-  if (!got.ok()) return Fail(got.status());
-  std::shared_ptr<const CachedPolicy> p = cache.current();
   EvaluationOptions o;
   o.environment = env;
   o.init = absl::GetFlag(FLAGS_init);
@@ -153,6 +150,27 @@ int Evaluate(LearnerClient& client, const std::string& experiment, const std::st
   o.steps = absl::GetFlag(FLAGS_eval_steps);
   o.seed = absl::GetFlag(FLAGS_eval_seed);
   o.upright_radius = absl::GetFlag(FLAGS_eval_radius);
+  if (absl::Status s = o.Validate(); !s.ok()) {  // named as flags, before asking the server
+    const std::string message(s.message());
+    const std::pair<std::string, std::string> flags[] = {
+        {"episodes", "eval_episodes"}, {"steps", "eval_steps"}, {"upright_radius", "eval_radius"}};
+    for (const auto& [field, flag] : flags) {
+      if (absl::StartsWith(message, field + " =")) {
+        return Fail(absl::InvalidArgumentError(
+                        absl::StrCat("--", flag, message.substr(field.size()))),
+                    2);
+      }
+    }
+    return Fail(s, 2);
+  }
+  // No worker id: an evaluation submits nothing, so it stays out of the status's worker list.
+  PolicyCache cache(&client, {experiment, "", -1, -1});
+  CallOptions call;
+  call.max_attempts = 0;
+  call.total_timeout = absl::GetFlag(FLAGS_connect_timeout);
+  absl::StatusOr<bool> got = cache.Refresh(call);
+  if (!got.ok()) return Fail(got.status());
+  std::shared_ptr<const CachedPolicy> p = cache.current();
   absl::StatusOr<EvaluationResult> r = EvaluateMeanPolicy(p->policy, o);
   if (!r.ok()) return Fail(r.status());
   std::printf("evaluation of '%s' policy version %lld (iteration %lld%s), mean action:\n",
@@ -203,6 +221,7 @@ int Run() {
                 2);
   }
   wo.seed = absl::GetFlag(FLAGS_seed);
+  if (wo.seed == 0) wo.seed = FreshSeed();
   wo.max_rollouts = absl::GetFlag(FLAGS_max_rollouts);
   wo.worker_prefix = absl::GetFlag(FLAGS_worker_prefix);
   if (wo.worker_prefix.empty()) wo.worker_prefix = DefaultPrefix();
@@ -389,8 +408,9 @@ int main(int argc, char** argv) {
       "--until_iteration=20\n"
       "  reps-sim --experiment=pendulum --evaluate      # does the current policy swing up?\n"
       "Exit status: 0 all roll-outs acknowledged (also after SIGTERM); 130 the same after "
-      "SIGINT (Ctrl-C); 1 error; 2 bad flags; 3 some roll-outs could not be uploaded before the "
-      "drain timeout.");
+      "SIGINT (Ctrl-C); 1 error; 2 a bad flag value; 3 some roll-outs could not be uploaded "
+      "before the drain timeout. The flag parser itself exits 1 on an unknown or malformed flag "
+      "and after --help.");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }

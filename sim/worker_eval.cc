@@ -27,10 +27,10 @@ double AngleFromUpright(double theta) { return std::fabs(std::atan2(std::sin(the
 
 absl::Status EvaluationOptions::Validate() const {
   if (episodes < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("eval episodes = ", episodes, ": must be >= 1"));
+    return absl::InvalidArgumentError(absl::StrCat("episodes = ", episodes, ": must be >= 1"));
   }
   if (steps < 1) {
-    return absl::InvalidArgumentError(absl::StrCat("eval steps = ", steps, ": must be >= 1"));
+    return absl::InvalidArgumentError(absl::StrCat("steps = ", steps, ": must be >= 1"));
   }
   if (!(upright_radius > 0)) {
     return absl::InvalidArgumentError(

@@ -2,6 +2,7 @@
 #include "client/runtime/rng.h"
 
 #include <cmath>
+#include <random>
 
 #include "client/runtime/det_math.h"
 
@@ -74,6 +75,13 @@ double Rng::Normal() {
 Rng Rng::Fork(uint64_t stream) const {
   SplitMix64 sm(seed_ ^ (0xD1B54A32D192ED03ULL * (stream + 1)));
   return Rng(sm.Next());
+}
+
+uint64_t FreshSeed() {
+  std::random_device device;
+  uint64_t seed = 0;
+  while (seed == 0) seed = (static_cast<uint64_t>(device()) << 32) ^ device();
+  return seed;
 }
 
 }  // namespace reps

@@ -51,6 +51,10 @@ class Rng {
   double spare_ = 0.0;
 };
 
+// A seed for a run that asked for none: 64 bits from std::random_device (the kernel's
+// entropy), never 0. Print it, so that the run can be repeated with it.
+uint64_t FreshSeed();
+
 }  // namespace reps
 
 #endif  // REPS_CLIENT_RUNTIME_RNG_H_

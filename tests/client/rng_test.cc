@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <cstdint>
+#include <set>
 #include <vector>
 
 #include "gtest/gtest.h"
@@ -82,6 +83,18 @@ TEST(RngTest, SameSeedSameStreamAndForksDiffer) {
   EXPECT_NE(f1.NextU64(), f2.NextU64());
   Rng f1c = Rng(99).Fork(1);
   EXPECT_EQ(f1b.NextU64(), f1c.NextU64());  // a fork depends on seed and stream only
+}
+
+// A run without a seed gets a fresh one: never 0 (0 asks for a fresh seed) and not the same
+// twice (before, every reps-sim run and replica used seed 1 and replayed the same noise).
+TEST(RngTest, FreshSeedsAreNonZeroAndDiffer) {
+  std::set<uint64_t> seen;
+  for (int i = 0; i < 20; ++i) {
+    const uint64_t seed = FreshSeed();
+    EXPECT_NE(seed, 0u);
+    seen.insert(seed);
+  }
+  EXPECT_EQ(seen.size(), 20u);
 }
 
 }  // namespace

@@ -118,7 +118,7 @@ TEST(WorkerEvalTest, RefusesAPolicyForAnotherEnvironment) {
   EvaluationOptions bad;
   bad.steps = 0;
   EXPECT_THAT(std::string(EvaluateMeanPolicy(none, bad).status().message()),
-              HasSubstr("eval steps = 0"));
+              HasSubstr("steps = 0"));
 }
 
 TEST(WorkerTest, EnvironmentMustMatchTheExperimentsLayout) {
