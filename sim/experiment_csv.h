@@ -24,8 +24,8 @@ std::string ExperimentCsvRow(const IterationRecord& record);
 // Header plus rows, each line ending in '\n'.
 std::string ExperimentCsv(const std::vector<IterationRecord>& records);
 // Writes ExperimentCsv() to `path` through a temporary file renamed into place (a reader never
-// sees a half-written file, so it can be rewritten after every iteration). Internal on I/O
-// errors, naming the path.
+// sees a half-written file, so it can be rewritten after every iteration). FailedPrecondition
+// when it cannot be written (plot::WriteFileAtomically), naming the path.
 absl::Status WriteExperimentCsv(const std::string& path,
                                 const std::vector<IterationRecord>& records);
 // Parses a CSV written by WriteExperimentCsv: the header must match exactly; InvalidArgument

@@ -19,6 +19,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "client/cli/help_flags.h"
+#include "client/plot/canvas.h"
 #include "robot_bridge/robot_environment.h"
 #include "server/learner/malloc_tuning.h"
 #include "sim/experiment.h"
@@ -631,6 +632,19 @@ int Run() {
       return Fail(absl::InvalidArgumentError(
           absl::StrCat("--plot_policy_trial must be -1 or in [", o.first_trial, ", ",
                        o.first_trial + o.trials - 1, "] (the trials run), got ", policy_trial)));
+    }
+  }
+
+  // The outputs are written after the run: a path that cannot be written fails now, not after
+  // hours of trials.
+  const std::pair<const char*, std::string> outputs[] = {
+      {"csv", absl::GetFlag(FLAGS_csv)}, {"plot", absl::GetFlag(FLAGS_plot)},
+      {"plot_policy", plot_policy}};
+  for (const auto& [flag, path] : outputs) {
+    if (path.empty()) continue;
+    const bool png = flag != std::string("csv");
+    if (absl::Status s = png ? plot::CheckWritablePng(path) : plot::CheckWritable(path); !s.ok()) {
+      return Fail(absl::FailedPreconditionError(absl::StrCat("--", flag, ": ", s.message())));
     }
   }
 

@@ -1,5 +1,8 @@
 #include "client/plot/canvas.h"
 
+#include <fcntl.h>
+#include <unistd.h>
+
 #include <algorithm>
 #include <cerrno>
 #include <cmath>
@@ -124,10 +127,19 @@ absl::Status ValidateFigureSize(int width, int height, const char* field) {
   return absl::OkStatus();
 }
 
-absl::Status WritePng(const cv::Mat& image, const std::string& path) {
+namespace {
+
+absl::Status CheckPngPath(const std::string& path) {
   if (path.empty() || !absl::EndsWithIgnoreCase(path, ".png")) {
     return absl::InvalidArgumentError(absl::StrCat("png path '", path, "' must end in .png"));
   }
+  return absl::OkStatus();
+}
+
+}  // namespace
+
+absl::Status WritePng(const cv::Mat& image, const std::string& path) {
+  if (absl::Status s = CheckPngPath(path); !s.ok()) return s;
   if (image.empty() || image.depth() != CV_8U || (image.channels() != 3 && image.channels() != 1)) {
     return absl::InvalidArgumentError(absl::StrCat(
         "png image for '", path, "' must be a non-empty 8-bit 1- or 3-channel image, got ",
@@ -145,25 +157,46 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
       path, absl::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
 }
 
+absl::Status CheckWritable(const std::string& path) {
+  // A name of its own (O_EXCL), so that a writer's "<path>.tmp" in the same place is left alone.
+  const std::string probe = absl::StrCat(path, ".", getpid(), ".check");
+  const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
+  if (fd < 0) {
+    if (errno == EEXIST) return absl::OkStatus();  // a leftover probe: the directory is writable
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot write '", path, "': ", std::strerror(errno)));
+  }
+  close(fd);
+  unlink(probe.c_str());
+  return absl::OkStatus();
+}
+
+absl::Status CheckWritablePng(const std::string& path) {
+  if (absl::Status s = CheckPngPath(path); !s.ok()) return s;
+  return CheckWritable(path);
+}
+
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes) {
   const std::string tmp = absl::StrCat(path, ".tmp");
   {
     std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
     if (!out) {
-      return absl::InternalError(
-          absl::StrCat("cannot open '", tmp, "' for writing: ", std::strerror(errno)));
+      return absl::FailedPreconditionError(
+          absl::StrCat("cannot write '", path, "': ", std::strerror(errno)));
     }
     out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
     out.close();
     if (!out) {
       std::remove(tmp.c_str());
-      return absl::InternalError(absl::StrCat("writing '", tmp, "' failed"));
+      return absl::InternalError(
+          absl::StrCat("cannot write '", path, "': writing '", tmp, "' failed (disk full?)"));
     }
   }
   if (std::rename(tmp.c_str(), path.c_str()) != 0) {
     const std::string reason = std::strerror(errno);
     std::remove(tmp.c_str());
-    return absl::InternalError(absl::StrCat("cannot rename '", tmp, "' to '", path, "': ", reason));
+    return absl::FailedPreconditionError(absl::StrCat("cannot write '", path, "': ", reason,
+                                                      " (renaming '", tmp, "' onto it)"));
   }
   return absl::OkStatus();
 }

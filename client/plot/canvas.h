@@ -58,12 +58,22 @@ absl::Status ValidateFigureSize(int width, int height, const char* field);
 
 // Encodes `image` (non-empty, CV_8UC3 or CV_8UC1) as PNG and writes it to `path` through a
 // temporary file renamed into place, so a reader never sees a half-written file. The path must
-// end in ".png". InvalidArgument for a bad path or image; Internal when encoding or writing
-// fails (the message names the path and the reason).
+// end in ".png". InvalidArgument for a bad path or image; Internal when encoding fails;
+// WriteFileAtomically's errors when writing does (the message names the path and the reason).
 absl::Status WritePng(const cv::Mat& image, const std::string& path);
 // Writes `bytes` to `path` through `path`.tmp and a rename, so a reader sees the old file or
 // the whole new one, never a partial write; the temporary is removed on failure.
+// FailedPrecondition "cannot write '<path>': <reason> (...)" when the directory is missing or
+// not writable.
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes);
+// Whether a file can be created beside `path` as WriteFileAtomically(path, ...) creates its
+// temporary: the same error ("cannot write '<path>': <reason>"), at once. For programs that
+// write their output after a long run, so a typo in an output path fails before the run
+// instead of after it. Probes with a name of its own and leaves nothing behind (an existing
+// `path` and its temporary are untouched).
+absl::Status CheckWritable(const std::string& path);
+// CheckWritable for WritePng: also its InvalidArgument for a path not ending in ".png".
+absl::Status CheckWritablePng(const std::string& path);
 
 }  // namespace plot
 }  // namespace reps

@@ -1,4 +1,6 @@
 #include <cmath>
+#include <cstdio>
+#include <fstream>
 #include <string>
 #include <vector>
 
@@ -172,9 +174,36 @@ TEST(WritePngTest, RejectsBadPathsAndImages) {
   EXPECT_THAT(WritePng(image, "out.jpg").message(), HasSubstr("must end in .png"));
   EXPECT_THAT(WritePng(cv::Mat(), testing_plot::OutputPath("x.png")).message(),
               HasSubstr("non-empty"));
+  // A missing directory names the file asked for (before: only its temporary "x.png.tmp").
   const absl::Status s = WritePng(image, "/nonexistent-dir/x.png");
-  EXPECT_EQ(s.code(), absl::StatusCode::kInternal);
-  EXPECT_THAT(s.message(), HasSubstr("/nonexistent-dir/x.png"));
+  EXPECT_EQ(s.code(), absl::StatusCode::kFailedPrecondition);
+  EXPECT_THAT(s.message(),
+              HasSubstr("cannot write '/nonexistent-dir/x.png': No such file or directory"));
+}
+
+TEST(WritePngTest, CheckWritableSaysWhatWritingWouldSayAndLeavesNothing) {
+  EXPECT_EQ(CheckWritable("/nonexistent-dir/x.png").message(),
+            WriteFileAtomically("/nonexistent-dir/x.png", "bytes").message());
+  const std::string path = testing_plot::OutputPath("plot_axes_check_writable.csv");
+  std::remove(path.c_str());
+  EXPECT_TRUE(CheckWritable(path).ok());
+  EXPECT_FALSE(std::ifstream(path).good());
+  EXPECT_FALSE(std::ifstream(path + ".tmp").good());
+  ASSERT_TRUE(WriteFileAtomically(path, "kept").ok());
+  std::ofstream(path + ".tmp") << "another writer's";
+  EXPECT_TRUE(CheckWritable(path).ok());
+  const auto first_line = [](const std::string& file) {
+    std::ifstream in(file);
+    std::string text;
+    std::getline(in, text);
+    return text;
+  };
+  EXPECT_EQ(first_line(path), "kept");  // an existing file and a temporary are untouched
+  EXPECT_EQ(first_line(path + ".tmp"), "another writer's");
+  std::remove((path + ".tmp").c_str());
+  EXPECT_THAT(CheckWritablePng("/tmp/curve.jpg").message(), HasSubstr("must end in .png"));
+  EXPECT_THAT(CheckWritablePng("/nonexistent-dir/x.png").message(),
+              HasSubstr("cannot write '/nonexistent-dir/x.png'"));
 }
 
 }  // namespace

@@ -186,7 +186,8 @@ TEST(LinePlotTest, RejectsBadOptions) {
 TEST(LinePlotTest, WritePngReportsAnUnwritablePath) {
   LinePlot plot(FixedOptions());
   ASSERT_TRUE(plot.AddSeries(Flat("a", 1.0)).ok());
-  EXPECT_EQ(plot.WritePng("/nonexistent-dir/curve.png").code(), absl::StatusCode::kInternal);
+  EXPECT_EQ(plot.WritePng("/nonexistent-dir/curve.png").code(),
+            absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace

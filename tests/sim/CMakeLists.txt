@@ -56,6 +56,14 @@ reps_experiment_refuses(reps_experiment_noisy_reference_reaching_only
   "--reference_noise_std '0,5': only reaching has a noisy reference controller")
 reps_experiment_refuses(reps_experiment_bad_policy_features "--policy_features=-1"
   "num_features_policy must be in .1, 100000., got -1")
+# An output path that cannot be written is refused before the run (the default protocol, ten
+# trials of twenty updates, would outlast the test's 60 s), naming the flag and the path.
+reps_experiment_refuses(reps_experiment_unwritable_outputs_before_the_run
+  "--env=pendulum --plot=/nonexistent-dir/curve.png"
+  "--plot: cannot write '/nonexistent-dir/curve.png': No such file or directory")
+reps_experiment_refuses(reps_experiment_unwritable_csv_before_the_run
+  "--env=pendulum --csv=/nonexistent-dir/run.csv"
+  "--csv: cannot write '/nonexistent-dir/run.csv': No such file or directory")
 # The per-map feature counts reach the learner: the header names each, and one update runs.
 add_test(NAME reps_experiment_per_map_features_smoke
   COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \

@@ -100,7 +100,7 @@ TEST(ExperimentCsvTest, ReportsMissingAndUnwritableFiles) {
   EXPECT_EQ(ReadExperimentCsv("/nonexistent-dir/a.csv").status().code(),
             absl::StatusCode::kNotFound);
   EXPECT_EQ(WriteExperimentCsv("/nonexistent-dir/a.csv", TwoRows()).code(),
-            absl::StatusCode::kInternal);
+            absl::StatusCode::kFailedPrecondition);
 }
 
 }  // namespace
