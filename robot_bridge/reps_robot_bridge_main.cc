@@ -634,7 +634,8 @@ int Run() {
 
   PolicyCacheOptions pco;
   pco.experiment = s.experiment;
-  pco.worker_id = s.loop.worker_id;
+  // An evaluation uploads nothing: it fetches without a worker id, so it is not listed as one.
+  pco.worker_id = s.evaluate > 0 ? "" : s.loop.worker_id;
   pco.expected_state_dim = s.loop.observation_dim();
   pco.expected_action_dim = 1;
   PolicyCache cache(client->get(), pco);
@@ -1002,15 +1003,16 @@ int main(int argc, char** argv) {
       "the robot pendulum of Sec. 3.8 / App. C as a worker of an NP-REPS "
       "learner (reps-server).\n"
       "  reps-robot-bridge --server=127.0.0.1:50051 --experiment=robot-vision --robot=sim "
-      "--camera=sim --lockstep --safety=sim-tuned --until_iteration=15\n"
+      "--camera=sim --lockstep --safety=servo --until_iteration=15\n"
       "Only --robot=sim is built in; a real robot plugs in through reps::RobotInterface (see "
       "--robot). The bridge holds (zero torque increment, App. C still applied) and says why "
       "when there is no policy, the learner is unreachable for --hold_after_unreachable, a "
       "frame is stale or unusable, a deadline is missed, or the joint leaves its safe range.\n"
       "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM; --evaluate: "
       "all N roll-outs run); 130 the same after SIGINT; 1 error (emergency stop, refused "
-      "roll-outs, a server that refuses the caller); 2 bad flags, an experiment the server does "
-      "not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir.");
+      "roll-outs, a server that refuses the caller); 2 a bad flag value, an experiment the server "
+      "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir. "
+      "The flag parser itself exits 1 on an unknown or malformed flag and after --help.");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }

@@ -31,6 +31,7 @@
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "client/cli/connection_flags.h"
+#include "client/plot/canvas.h"
 #include "client/plot/line_plot.h"
 #include "client/plot/phase_plot.h"
 #include "client/rpc/convert.h"
@@ -47,8 +48,8 @@ ABSL_FLAG(std::string, config, "",
           "experiments create: text-format reps.v1.ExperimentConfig file (e.g. "
           "deploy/experiments/pendulum.textproto).");
 ABSL_FLAG(std::string, format, "text",
-          "Output of status, policy get, policy act and curve: text | json (curve also: csv); "
-          "watch: text | csv.");
+          "Output of status, policy get, policy act, rollouts list and curve: text | json "
+          "(curve also: csv); watch: text | csv.");
 ABSL_FLAG(std::string, observation, "",
           "policy act: the observation, comma-separated numbers (e.g. 3.14,0 for the pendulum "
           "hanging at rest), as many as the experiment's observation.dim.");
@@ -98,7 +99,9 @@ constexpr char kUsage[] =
     "                                         Fig. 8a: their (theta, theta_dot) trajectories\n"
     "                                         coloured by the applied torque\n"
     "Connection: --server=host:port (default 127.0.0.1:50051), --tls_ca, --token_file.\n"
-    "Exit status: 0 success; 1 the server refused or could not be reached; 2 bad usage.";
+    "Exit status: 0 success; 1 the server refused or could not be reached, or has nothing to "
+    "show yet; 2 bad usage (a missing or invalid flag value, an unknown command). The flag "
+    "parser itself exits 1 on an unknown or malformed flag and after --help.";
 
 int Usage(const std::string& message) {
   std::fprintf(stderr, "reps-cli: %s\nRun 'reps-cli --help' for the commands.\n",
@@ -304,7 +307,10 @@ int Status(LearnerClient& client) {
                   "lag", "roll-outs", "last seen");
       for (const v1::WorkerStatus& w : e.workers()) {
         std::printf("               %-28s %8s %5lld %9lld  %s\n", w.worker_id().c_str(),
-                    absl::StrCat("v", w.last_fetched_version()).c_str(),
+                    // 0: no fetch since the server started (fetches are not stored)
+                    w.last_fetched_version() > 0
+                        ? absl::StrCat("v", w.last_fetched_version()).c_str()
+                        : "-",
                     static_cast<long long>(w.policy_lag()), static_cast<long long>(w.rollouts()),
                     FormatTime(w.last_seen_unix_ms()).c_str());
       }
@@ -319,7 +325,8 @@ absl::StatusOr<v1::GetPolicyResponse> FetchPolicy(LearnerClient& client,
                                                   const std::string& experiment) {
   v1::GetPolicyRequest req;
   req.set_experiment(experiment);
-  req.set_worker_id("reps-cli");
+  // No worker_id: the CLI reads policies, it runs no roll-outs, so it stays out of the status's
+  // worker list (before, "reps-cli" was listed there as a worker for good).
   req.set_regenerates_feature_maps(true);
   absl::StatusOr<v1::GetPolicyResponse> r = client.GetPolicy(req);
   if (r.ok() && !r->has_policy()) {
@@ -462,7 +469,7 @@ void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix 
 absl::Status WriteCurvePlot(const v1::ExperimentStatus& e, const std::string& png) {
   if (e.curve_size() == 0) {
     return absl::FailedPreconditionError(
-        absl::StrCat("--plot: experiment '", e.experiment(), "' has no iterations yet"));
+        absl::StrCat("experiment '", e.experiment(), "' has no iterations yet: no curve to plot"));
   }
   plot::Series s;
   s.label = "mean training reward per step";
@@ -504,10 +511,9 @@ int Curve(LearnerClient& client) {
   if (!status.ok()) return Fail(status.status());
   const v1::ExperimentStatus& e = *status;
   if (*format == "json") {
-    v1::ExperimentStatus only;
-    *only.mutable_curve() = e.curve();
-    only.set_experiment(e.experiment());
-    std::printf("%s", Json(only).c_str());
+    // The whole status with its curve: a curve-only message printed iteration 0, state "" and
+    // the other unset fields as if they were the experiment's.
+    std::printf("%s", Json(e).c_str());
   } else if (*format == "csv") {
     std::printf("%s", kCurveCsvHeader);
     for (const v1::IterationMetrics& m : e.curve()) PrintCurveCsvRow(m);
@@ -556,6 +562,11 @@ int Watch(LearnerClient& client) {
         "--recheck_seconds is ", recheck, "; expected a number of seconds >= 0 (0: never)")));
   }
   const std::string png = absl::GetFlag(FLAGS_plot);
+  if (!png.empty()) {  // redrawn for hours: a path that cannot be written fails now
+    if (absl::Status s = plot::CheckWritablePng(png); !s.ok()) {
+      return Fail(absl::FailedPreconditionError(absl::StrCat("--plot: ", s.message())));
+    }
+  }
   const bool text = *format == "text";
   // Progress and notes go to stderr with --format=csv, so stdout stays a CSV file.
   FILE* notes = text ? stdout : stderr;

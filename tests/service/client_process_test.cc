@@ -38,6 +38,7 @@
 namespace reps {
 namespace {
 
+using ::testing::AnyOf;
 using ::testing::HasSubstr;
 using ::testing::Not;
 using testing_util::ChildProcess;
@@ -200,6 +201,15 @@ TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
       dir.path());
   EXPECT_EQ(eval.exit_code, 0) << eval.err;
   EXPECT_THAT(eval.out, HasSubstr("swing-up: "));
+  // Readers (the evaluation, the CLI's policy get) are not listed as workers.
+  ASSERT_EQ(RunCommand(Cli(server.address(), {"policy", "get", "--experiment=pendulum-small"}),
+                       dir.path())
+                .exit_code,
+            0);
+  const v1::ExperimentStatus after = StatusOf(stub.get(), "pendulum-small");
+  for (const v1::WorkerStatus& w : after.workers()) {
+    EXPECT_THAT(w.worker_id(), Not(AnyOf(HasSubstr("evaluate"), HasSubstr("reps-cli"))));
+  }
   server.process().Signal(SIGTERM);
   EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
 }
@@ -289,6 +299,31 @@ TEST(SimProcessTest, SigtermStopsCleanlyAfterUploadingWhatIsQueued) {
   EXPECT_EQ(StatusOf(stub.get(), "stop").rollouts_total(), NumberBefore(out, "acknowledged"));
 }
 
+// Without --seed each run draws its own seed and prints it (before, every run and every
+// replica of a deployment used seed 1 and replayed the same noise); --seed repeats one.
+TEST(SimProcessTest, EachRunGetsItsOwnSeedUnlessOneIsGiven) {
+  TempDir dir;
+  FakeServer fake(dir, "seeds");
+  ASSERT_TRUE(fake.server->WaitListening()) << fake.server->log();
+  const auto seed_of = [&](std::vector<std::string> extra) -> std::string {
+    std::vector<std::string> args = {"--experiment=seeds", "--env=pendulum", "--max_rollouts=1",
+                                     "--rate_hz=0", "--pace=free"};
+    args.insert(args.end(), extra.begin(), extra.end());
+    CommandResult r = RunCommand(Sim(fake.server->address(), args), dir.path());
+    EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
+    const size_t at = r.out.find(", seed ");
+    if (at == std::string::npos) return "";
+    const size_t begin = at + 7;
+    return r.out.substr(begin, r.out.find(',', begin) - begin);
+  };
+  const std::string first = seed_of({});
+  const std::string second = seed_of({});
+  EXPECT_FALSE(first.empty());
+  EXPECT_NE(first, "0");
+  EXPECT_NE(first, second);
+  EXPECT_EQ(seed_of({"--seed=" + first}), first);
+}
+
 TEST(SimProcessTest, RefusesAnEnvironmentThatDoesNotFitTheExperiment) {
   TempDir dir;
   FakeServer fake(dir, "mismatch");
@@ -299,6 +334,12 @@ TEST(SimProcessTest, RefusesAnEnvironmentThatDoesNotFitTheExperiment) {
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr("environment 'reaching' vs experiment 'mismatch': observation.dim "
                                "is 2 but the environment observes 4"));
+  // --evaluate's options are named as flags, and refused as usage errors.
+  r = RunCommand(Sim(fake.server->address(), {"--experiment=mismatch", "--env=pendulum",
+                                              "--evaluate", "--eval_episodes=0"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--eval_episodes = 0: must be >= 1"));
 }
 
 TEST(CliProcessTest, CommandsAgainstAServer) {
@@ -477,6 +518,16 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &status).ok()) << r.out;
   ASSERT_EQ(status.experiments_size(), 1);
   EXPECT_GE(status.experiments(0).iteration(), 2);
+  // The curve's JSON carries the same status fields (before: iteration 0 and state "").
+  CommandResult curve_json = RunCommand(Cli(a, {"curve", "--experiment=cli", "--format=json"}),
+                                        dir.path());
+  v1::ExperimentStatus curve_status;
+  ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(curve_json.out, &curve_status).ok())
+      << curve_json.out;
+  EXPECT_EQ(curve_status.iteration(), status.experiments(0).iteration());
+  EXPECT_FALSE(curve_status.state().empty());
+  EXPECT_EQ(curve_status.policy_version(), status.experiments(0).policy_version());
+  EXPECT_GE(curve_status.curve_size(), 2);
   r = RunCommand(Cli(a, {"status"}), dir.path());
   EXPECT_THAT(r.out, HasSubstr("experiment 'cli': iteration"));
   EXPECT_THAT(r.out, HasSubstr(", policy KL "));
@@ -500,6 +551,17 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_THAT(r.err, HasSubstr("unknown command 'frobnicate'"));
   r = RunCommand(Cli(a, {"experiments", "create", "--config=/nonexistent.textproto"}), dir.path());
   EXPECT_THAT(r.err, HasSubstr("--config: cannot open '/nonexistent.textproto'"));
+  // A watch's plot path is checked before the watch starts, not at its first redraw.
+  r = RunCommand(Cli(a, {"watch", "--experiment=first", "--plot=/nonexistent-dir/w.png"}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--plot: cannot write '/nonexistent-dir/w.png': No such file or "
+                               "directory"));
+  // A client refuses a port the server could not listen on (gRPC dialled it modulo 65536).
+  r = RunCommand(Cli("127.0.0.1:117636", {"status"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--server: address '127.0.0.1:117636' is not host:port with a port "
+                               "1..65535"));
 }
 
 // Submits `n` small roll-outs to experiment `e` (ids prefix0...).
