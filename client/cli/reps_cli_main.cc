@@ -305,7 +305,17 @@ int Status(LearnerClient& client) {
     if (e.workers_size() > 0) {
       std::printf("  workers (%d): %-28s %8s %5s %9s  %s\n", e.workers_size(), "id", "fetched",
                   "lag", "roll-outs", "last seen");
+      // The server lists up to 1024 workers, the last seen first; every finished reps-sim run
+      // leaves its own (host/pid/w<i>). The newest kTextWorkers are enough to read.
+      constexpr int kTextWorkers = 16;
+      int shown = 0;
       for (const v1::WorkerStatus& w : e.workers()) {
+        if (++shown > kTextWorkers) {
+          std::printf("               ... and %d more, last seen %s or earlier (--format=json "
+                      "lists all)\n",
+                      e.workers_size() - kTextWorkers, FormatTime(w.last_seen_unix_ms()).c_str());
+          break;
+        }
         std::printf("               %-28s %8s %5lld %9lld  %s\n", w.worker_id().c_str(),
                     // 0: no fetch since the server started (fetches are not stored)
                     w.last_fetched_version() > 0

@@ -276,6 +276,17 @@ TEST(SimProcessTest, ThirtyTwoConcurrentWorkersRunWithoutErrors) {
   }
   EXPECT_EQ(load_workers, 32);
   EXPECT_THAT(fake.server->log(), Not(HasSubstr(" E ")));
+  // The status table lists the 16 last seen and counts the rest.
+  CommandResult status =
+      RunCommand(Cli(fake.server->address(), {"status", "--experiment=many"}), dir.path());
+  EXPECT_EQ(status.exit_code, 0) << status.err;
+  EXPECT_THAT(status.out, HasSubstr("workers (32): "));
+  EXPECT_THAT(status.out, HasSubstr("... and 16 more, last seen "));
+  int listed = 0;
+  for (absl::string_view line : absl::StrSplit(status.out, '\n')) {
+    listed += absl::StrContains(line, "load/w") ? 1 : 0;
+  }
+  EXPECT_EQ(listed, 16);
 }
 
 TEST(SimProcessTest, SigtermStopsCleanlyAfterUploadingWhatIsQueued) {
