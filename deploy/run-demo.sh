@@ -38,15 +38,24 @@ max_seconds=780
 skip_setup=0
 config="$here/deploy/experiments/pendulum-demo.textproto"
 init=uniform
+# The value of option $1 (the next argument); a missing one is a usage error, not bash's
+# "$2: unbound variable".
+value() {
+  if [[ $# -lt 2 || "$2" == --* ]]; then
+    echo "run-demo.sh: $1 needs a value (try --help)" >&2
+    exit 2
+  fi
+  printf '%s' "$2"
+}
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --iterations) iterations="$2"; shift 2 ;;
-    --workers) workers="$2"; shift 2 ;;
-    --out) out="$2"; shift 2 ;;
-    --max-seconds) max_seconds="$2"; shift 2 ;;
+    --iterations) iterations="$(value "$@")"; shift 2 ;;
+    --workers) workers="$(value "$@")"; shift 2 ;;
+    --out) out="$(value "$@")"; shift 2 ;;
+    --max-seconds) max_seconds="$(value "$@")"; shift 2 ;;
     --skip-setup) skip_setup=1; shift ;;
-    --config) config="$2"; shift 2 ;;
-    --init) init="$2"; shift 2 ;;
+    --config) config="$(value "$@")"; shift 2 ;;
+    --init) init="$(value "$@")"; shift 2 ;;
     -h|--help) sed -n '2,29p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
