@@ -1,5 +1,10 @@
 #include "server/service/learner_server.h"
 
+#include <netdb.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include <cerrno>
 #include <fstream>
 #include <sstream>
 #include <utility>
@@ -30,6 +35,38 @@ absl::StatusOr<std::string> ReadFile(const std::string& path, const char* flag) 
   std::ostringstream s;
   s << in.rdbuf();
   return s.str();
+}
+
+// "cannot listen on <listen> (address in use or not local?)": what a refused bind says.
+absl::Status CannotListen(const std::string& listen) {
+  return absl::UnavailableError(
+      absl::StrCat("cannot listen on ", listen, " (address in use or not local?)"));
+}
+
+// Whether `listen` (host:port, port > 0) can be bound, by binding it with a plain socket and
+// closing it again: so that a server whose port is taken stops before it opens (or creates)
+// its store and experiments. gRPC's own bind later stays the authority (a port can be taken in
+// between); a host that does not resolve here is left for gRPC to judge.
+absl::Status ProbeListen(const std::string& listen, const std::string& host, int port) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
+  addrinfo* found = nullptr;
+  const std::string service = absl::StrCat(port);
+  if (getaddrinfo(host.c_str(), service.c_str(), &hints, &found) != 0 || found == nullptr) {
+    return absl::OkStatus();
+  }
+  const int fd = socket(found->ai_family, found->ai_socktype | SOCK_CLOEXEC, found->ai_protocol);
+  int error = 0;
+  if (fd >= 0) {
+    const int one = 1;  // as gRPC binds: a port in TIME_WAIT after a restart is free
+    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
+    if (bind(fd, found->ai_addr, found->ai_addrlen) != 0) error = errno;
+    close(fd);
+  }
+  freeaddrinfo(found);
+  return error == EADDRINUSE ? CannotListen(listen) : absl::OkStatus();
 }
 
 }  // namespace
@@ -137,6 +174,12 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     configs.emplace_back(file, std::move(config));
   }
 
+  if (port > 0) {  // a busy port is refused before the store is touched
+    std::string listen_host;
+    int listen_port = 0;
+    RETURN_IF_ERROR(SplitHostPort(listen, &listen_host, &listen_port));
+    RETURN_IF_ERROR(ProbeListen(listen, listen_host, listen_port));
+  }
   ASSIGN_OR_RETURN(DataDirLock lock, DataDirLock::Acquire(options_.data_dir));
   data_lock_.emplace(std::move(lock));
   RolloutStoreOptions store_options;
@@ -183,10 +226,7 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   quota.SetMaxThreads(512);
   builder.SetResourceQuota(quota);
   server_ = builder.BuildAndStart();
-  if (server_ == nullptr || port_ == 0) {
-    return absl::UnavailableError(absl::StrCat("cannot listen on ", listen,
-                                               " (address in use or not local?)"));
-  }
+  if (server_ == nullptr || port_ == 0) return CannotListen(listen);
   std::string bound_host;
   int ignored = 0;
   RETURN_IF_ERROR(SplitHostPort(listen, &bound_host, &ignored));

@@ -276,6 +276,8 @@ TEST(ServerProcessTest, RefusesABusyPortAndADataDirectoryInUse) {
   EXPECT_NE(same_port.Wait(absl::Seconds(60)), 0);
   EXPECT_THAT(same_port.log(),
               HasSubstr(absl::StrCat("cannot listen on ", first.address(), " (address in use")));
+  // Refused before its store was opened: no learner.db was created for it.
+  EXPECT_FALSE(std::ifstream(dir.File("d2/learner.db")).good());
   ServerProcess same_dir(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d1")),
                                absl::StrCat("--experiments=", config)});
   EXPECT_NE(same_dir.Wait(absl::Seconds(60)), 0);
