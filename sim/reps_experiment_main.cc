@@ -642,6 +642,12 @@ int Run() {
       {"plot_policy", plot_policy}};
   for (const auto& [flag, path] : outputs) {
     if (path.empty()) continue;
+    for (const auto& [other_flag, other_path] : outputs) {
+      if (other_flag != flag && other_path == path) {  // the later one would overwrite
+        return Fail(absl::InvalidArgumentError(absl::StrCat(
+            "--", flag, " and --", other_flag, " name the same file '", path, "'")));
+      }
+    }
     const bool png = flag != std::string("csv");
     if (absl::Status s = png ? plot::CheckWritablePng(path) : plot::CheckWritable(path); !s.ok()) {
       return Fail(absl::FailedPreconditionError(absl::StrCat("--", flag, ": ", s.message())));

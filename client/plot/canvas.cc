@@ -1,6 +1,7 @@
 #include "client/plot/canvas.h"
 
 #include <fcntl.h>
+#include <sys/stat.h>
 #include <unistd.h>
 
 #include <algorithm>
@@ -158,6 +159,11 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
 }
 
 absl::Status CheckWritable(const std::string& path) {
+  struct stat st;
+  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {  // rename() would refuse it
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot write '", path, "': Is a directory"));
+  }
   // A name of its own (O_EXCL), so that a writer's "<path>.tmp" in the same place is left alone.
   const std::string probe = absl::StrCat(path, ".", getpid(), ".check");
   const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);

@@ -202,6 +202,8 @@ TEST(WritePngTest, CheckWritableSaysWhatWritingWouldSayAndLeavesNothing) {
   EXPECT_EQ(first_line(path + ".tmp"), "another writer's");
   std::remove((path + ".tmp").c_str());
   EXPECT_THAT(CheckWritablePng("/tmp/curve.jpg").message(), HasSubstr("must end in .png"));
+  // A directory in the file's place: its rename would fail after the work (before, only then).
+  EXPECT_EQ(CheckWritable("/tmp").message(), "cannot write '/tmp': Is a directory");
   EXPECT_THAT(CheckWritablePng("/nonexistent-dir/x.png").message(),
               HasSubstr("cannot write '/nonexistent-dir/x.png'"));
 }
