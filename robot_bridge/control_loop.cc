@@ -179,6 +179,7 @@ absl::StatusOr<std::unique_ptr<ControlLoop>> ControlLoop::Create(const ControlLo
 ControlLoop::ControlLoop(const ControlLoopOptions& options, const Deps& deps,
                          Preprocessor preprocessor, SafetyFeedback feedback)
     : options_(options),
+      hold_steps_(options.exploration_hold_steps),
       deps_(deps),
       preprocessor_(std::move(preprocessor)),
       feedback_(std::move(feedback)),
@@ -296,17 +297,17 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
     }
   }
   policy_ = std::move(cur.policy);
-  if (cur.exploratory && options_.exploration_hold_steps > 1) {
+  if (cur.exploratory && hold_steps_ > 1) {
     // Held exploration: one HeldDrawPolicy per roll-out, seeded from the loop's stream.
     absl::StatusOr<std::unique_ptr<HeldDrawPolicy>> held =
-        HeldDrawPolicy::Create(policy_, options_.exploration_hold_steps, rng_.NextU64());
+        HeldDrawPolicy::Create(policy_, hold_steps_, rng_.NextU64());
     if (!held.ok()) {
       return EmergencyStop(absl::StrCat("held exploration: ", held.status().message()));
     }
     policy_ = std::shared_ptr<const Policy>(*std::move(held));
     if (!logged_held_exploration_) {
       Log(absl::StrCat("exploratory policy v", cur.version, ": each draw held ",
-                       options_.exploration_hold_steps, " control steps"));
+                       hold_steps_, " control steps"));
       logged_held_exploration_ = true;
     }
   }

@@ -215,6 +215,9 @@ class ControlLoop {
   absl::StatusOr<TickResult> Tick();
   // Ticks until *stop is set or a fatal error; then holds, keeps the partial roll-out.
   absl::Status Run(const std::atomic<bool>* stop);
+  // The experiment's exploration_hold_steps when the bridge learns it after Create (the learner
+  // did not answer at start): used from the next roll-out on. Loop thread only; k < 1 means 1.
+  void SetExplorationHoldSteps(int k) { hold_steps_ = k < 1 ? 1 : k; }
   // Holds and ends the current roll-out (kShutdown). Safe to call at any time from the loop thread.
   absl::Status Shutdown();
 
@@ -241,6 +244,7 @@ class ControlLoop {
   absl::Duration control_period() const { return frame_period() * options_.frames_per_step; }
 
   const ControlLoopOptions options_;
+  int hold_steps_;  // options_.exploration_hold_steps, or SetExplorationHoldSteps's
   const Deps deps_;
   Preprocessor preprocessor_;
   SafetyFeedback feedback_;

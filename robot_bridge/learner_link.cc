@@ -34,6 +34,7 @@ void CachedPolicySource::NoteContact() {
 }
 
 absl::StatusOr<bool> CachedPolicySource::RefreshNow(const CallOptions& call) {
+  if (freeze_once_held_ && cache_->version() > 0) return false;
   absl::StatusOr<bool> r = cache_->Refresh(call);
   if (r.ok()) {
     NoteContact();

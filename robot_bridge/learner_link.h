@@ -18,6 +18,7 @@
 #ifndef REPS_ROBOT_BRIDGE_LEARNER_LINK_H_
 #define REPS_ROBOT_BRIDGE_LEARNER_LINK_H_
 
+#include <atomic>
 #include <cstdint>
 #include <functional>
 #include <set>
@@ -60,7 +61,13 @@ class CachedPolicySource : public PolicySource {
   std::string last_error() const ABSL_LOCKS_EXCLUDED(mu_);
   int64_t version() const { return cache_->version(); }
 
+  // From the first policy held on, RefreshNow asks for no newer one: an evaluation scores one
+  // version throughout (before, a version published mid-evaluation took over its later
+  // roll-outs and the verdict credited it with all of them). Call before Start().
+  void FreezeOnceHeld() { freeze_once_held_ = true; }
+
  private:
+  std::atomic<bool> freeze_once_held_{false};
   PolicyCache* const cache_;
   Clock* const clock_;
   Canceller cancel_;

@@ -70,7 +70,7 @@ ABSL_FLAG(std::string, camera, "sim",
 ABSL_FLAG(double, camera_fps, 30.0,
           "Nominal camera frame rate (the simulated camera's rate; a device's requested rate).");
 ABSL_FLAG(int, frames_per_step, 3,
-          "Loop rate: a control step at every Nth camera frame (3 at 30 Hz: ~10 Hz).");
+          "Loop rate: a control step at every Nth camera frame (3 at 30 Hz: ~10 Hz); 1..100.");
 ABSL_FLAG(int, steps_per_rollout, 50, "Control steps per roll-out before the reset.");
 ABSL_FLAG(std::string, safety, "paper",
           "App. C feedback constants: paper (as printed), sim-tuned (motor limit 2.5 N m, bound "
@@ -118,9 +118,9 @@ ABSL_FLAG(int64_t, until_iteration, 0,
           "Stop once the server has completed this many learner updates (0: no limit).");
 ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds of real time (0: no limit).");
 ABSL_FLAG(std::string, buffer_dir, "reps-robot-buffer",
-          "Directory of the offline buffer: every finished roll-out is stored here durably "
-          "first and removed once the learner acknowledged it; a restarted bridge sends what "
-          "is left.");
+          "Directory of the offline buffer: every finished roll-out is stored durably in "
+          "<buffer_dir>/<experiment>/ first and removed once the learner acknowledged it; a "
+          "bridge restarted with the same --buffer_dir and --experiment sends what is left.");
 ABSL_FLAG(absl::Duration, hold_after_unreachable, absl::Seconds(30),
           "Safe hold once the learner has not answered for this long (on the loop's clock: "
           "simulated time with --lockstep).");
@@ -151,7 +151,8 @@ ABSL_FLAG(std::string, eval_action, "mean",
 ABSL_FLAG(double, eval_radius, 0.3, "--evaluate: |theta| <= this (rad) counts as upright.");
 ABSL_FLAG(int, eval_last_steps, 10, "--evaluate: the roll-out's last this many steps must be upright.");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(15),
-          "On stop: how long to keep uploading buffered roll-outs (what is left stays on disk).");
+          "On stop: how long to keep uploading buffered roll-outs (what is left stays on disk). "
+          "An upload already in flight at the stop may add up to 10 s when the learner is away.");
 
 namespace reps {
 namespace {
@@ -261,6 +262,15 @@ absl::StatusOr<Settings> SettingsFromFlags() {
     return absl::InvalidArgumentError(
         absl::StrCat("--camera_fps=", s.camera_fps, " is not valid; need (0, 1000]"));
   }
+  if (s.camera == "sim") {
+    // The simulated camera's arrival jitter (3 ms) must stay below half a frame period.
+    const double max_fps = 0.5 / absl::ToDoubleSeconds(SimulatedCameraOptions().jitter);
+    if (s.camera_fps >= max_fps) {
+      return absl::InvalidArgumentError(absl::StrFormat(
+          "--camera_fps=%g is not valid with --camera=sim; need < %.1f (its 3 ms frame jitter "
+          "must stay below half a frame period)", s.camera_fps, max_fps));
+    }
+  }
   s.lockstep = absl::GetFlag(FLAGS_lockstep);
   if (s.lockstep && (s.robot != "sim" || s.camera != "sim")) {
     return absl::InvalidArgumentError(absl::StrCat(
@@ -282,9 +292,10 @@ absl::StatusOr<Settings> SettingsFromFlags() {
         absl::StrCat("--pace='", pace, "' is not valid; valid: auto, learner, free"));
   }
   s.loop.frames_per_step = absl::GetFlag(FLAGS_frames_per_step);
-  if (s.loop.frames_per_step < 1) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("--frames_per_step=", s.loop.frames_per_step, " is not valid; need >= 1"));
+  if (s.loop.frames_per_step < 1 || s.loop.frames_per_step > 100) {
+    // 100 frames at 30 fps is a 3.3 s control period, far beyond any swing-up controller.
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--frames_per_step=", s.loop.frames_per_step, " is not valid; need 1..100"));
   }
   s.loop.steps_per_rollout = absl::GetFlag(FLAGS_steps_per_rollout);
   if (s.loop.steps_per_rollout < 1) {
@@ -603,24 +614,40 @@ int Run() {
   }
   FrameTap tap(camera);
 
-  // --evaluate keeps its roll-outs apart (a sub-directory the learning buffer does not index)
-  // and deletes each one once it is scored: nothing of it reaches the learner.
+  // Each experiment buffers in its own sub-directory, <buffer_dir>/<experiment>: a buffered
+  // roll-out is sent only to the experiment it was recorded for (before, a bridge started with
+  // another --experiment sent them there, or had them refused and deleted). --evaluate keeps its
+  // roll-outs apart again (<buffer_dir>/<experiment>/evaluation, which the learning buffer does
+  // not index) and deletes each one once it is scored: nothing of it reaches the learner.
   const bool evaluating = s.evaluate > 0;
-  if (evaluating) {
-    if (mkdir(s.buffer_dir.c_str(), 0755) != 0 && errno != EEXIST) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(
-                      "--buffer_dir=", s.buffer_dir, " cannot be created: ", std::strerror(errno))),
+  const std::string experiment_buffer = absl::StrCat(s.buffer_dir, "/", s.experiment);
+  for (const std::string& dir : {s.buffer_dir, experiment_buffer}) {
+    if (mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
+      return Fail(absl::InvalidArgumentError(
+                      absl::StrCat("--buffer_dir: '", dir, "' cannot be created: ",
+                                   std::strerror(errno))),
                   2);
     }
   }
   absl::StatusOr<std::unique_ptr<RolloutBuffer>> buffer =
-      RolloutBuffer::Open(evaluating ? s.buffer_dir + "/evaluation" : s.buffer_dir);
+      RolloutBuffer::Open(evaluating ? experiment_buffer + "/evaluation" : experiment_buffer);
   if (!buffer.ok()) {
     return Fail(absl::InvalidArgumentError(
                     absl::StrCat("--buffer_dir=", s.buffer_dir, ": ", buffer.status().message())),
                 2);
   }
   const int64_t left_over = (*buffer)->size();
+  // Roll-outs a bridge before 2026-12-25 left directly in --buffer_dir carry no experiment:
+  // they are not sent, and the bridge says where they are.
+  if (absl::StatusOr<std::unique_ptr<RolloutBuffer>> legacy = RolloutBuffer::Open(s.buffer_dir);
+      legacy.ok() && (*legacy)->size() > 0) {
+    std::fprintf(stderr,
+                 "reps-robot-bridge: note: %lld roll-out(s) in %s were buffered by an older "
+                 "bridge, which did not record their experiment; they are not sent. If they are "
+                 "'%s''s, move them into %s/ to send them\n",
+                 static_cast<long long>((*legacy)->size()), s.buffer_dir.c_str(),
+                 s.experiment.c_str(), experiment_buffer.c_str());
+  }
 
   absl::StatusOr<std::unique_ptr<LearnerClient>> client = LearnerClient::Connect(s.client);
   if (!client.ok()) return Fail(client.status(), 2);
@@ -704,7 +731,13 @@ int Run() {
   StatusMonitor monitor(client->get(), s.experiment, &policy);
   if (!evaluating) (*pump)->Start();
   monitor.Start();
-  if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
+  if (evaluating) policy.FreezeOnceHeld();  // one version scored throughout
+  // A learner that did not answer at start has not checked the experiment against the flags
+  // yet: no policy is fetched (the loop holds) until it has (below), so no roll-out is recorded
+  // under settings the experiment refuses (before: 40-step roll-outs stored into a 50-step
+  // experiment, or a hold forever on a 601- vs 3-dim mismatch, and held exploration ignored).
+  bool experiment_checked = experiment_ok.ok();
+  if (!s.lockstep && experiment_checked) policy.Start(s.policy_poll, absl::Seconds(10));
 
   // What the simulated robot was built with (not the flag): the start line says what runs.
   const double sim_disturbance =
@@ -736,7 +769,7 @@ int Run() {
                   : "",
               s.pace_learner ? "learner" : "free",
               static_cast<unsigned long long>(s.seed), s.loop.rollout_id_prefix.c_str(),
-              s.buffer_dir.c_str(), static_cast<long long>(left_over),
+              experiment_buffer.c_str(), static_cast<long long>(left_over),
               experiment_ok.ok() ? ""
                                  : absl::StrCat("; the learner does not answer yet (",
                                                 experiment_ok.message(), ")")
@@ -754,9 +787,12 @@ int Run() {
   int64_t buffered_before = 0;
   std::string stop_reason;
   absl::Status fatal;
+  int fatal_code = 1;  // 2: the experiment does not fit the flags
+  double next_experiment_check = 0;
   std::deque<double> recent_rewards;
 
   const auto refresh_between_rollouts = [&] {
+    if (!experiment_checked) return;
     CallOptions once;
     once.max_attempts = 1;
     once.timeout = absl::Seconds(10);
@@ -810,7 +846,7 @@ int Run() {
       const UploadStats ps = (*pump)->stats();
       const StatusMonitor::Snapshot ms = monitor.last();
       std::printf(
-          "[%7.1fs] roll-out %s: %d steps, %s, mean reward/step %.3f (last %zu: %.3f) | "
+          "[%7.1fs] roll-out %s: %d steps, %s, mean reward/step %.4g (last %zu: %.4g) | "
           "roll-outs %lld done, %lld sent, %lld buffered | policy v%lld%s | holds: %s | "
           "overruns %lld\n",
           elapsed(), id.c_str(), rollout_steps,
@@ -867,6 +903,31 @@ int Run() {
       stop_reason = absl::StrCat("--evaluate=", s.evaluate, " done");
       break;
     }
+    if (!experiment_checked && elapsed() >= next_experiment_check) {
+      next_experiment_check = elapsed() + 1.0;
+      const absl::Status checked = CheckExperiment(**client, s);
+      if (checked.ok()) {
+        experiment_checked = true;
+        (*loop)->SetExplorationHoldSteps(s.loop.exploration_hold_steps);
+        std::printf("[%7.1fs] the learner answers: experiment '%s' fits the bridge%s\n", elapsed(),
+                    s.experiment.c_str(),
+                    s.loop.exploration_hold_steps > 1
+                        ? absl::StrFormat(" (exploratory draws held %d steps)",
+                                          s.loop.exploration_hold_steps)
+                              .c_str()
+                        : "");
+        std::fflush(stdout);
+        if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
+      } else if (checked.code() != absl::StatusCode::kUnavailable) {
+        fatal = checked;
+        fatal_code = checked.code() == absl::StatusCode::kInvalidArgument ||
+                             checked.code() == absl::StatusCode::kNotFound
+                         ? 2
+                         : 1;
+        stop_reason = "error";
+        break;
+      }
+    }
     if (s.max_rollouts > 0 && (*loop)->stats().rollouts_buffered >= s.max_rollouts) {
       stop_reason = absl::StrCat("--max_rollouts=", s.max_rollouts, " reached");
       break;
@@ -879,7 +940,7 @@ int Run() {
       } else {
         std::printf("[%7.1fs] the learner is unreachable (%s); finished roll-outs stay in %s "
                     "until it is back, safe hold after %s without an answer\n",
-                    elapsed(), ms.error.c_str(), s.buffer_dir.c_str(),
+                    elapsed(), ms.error.c_str(), experiment_buffer.c_str(),
                     absl::FormatDuration(s.loop.learner_timeout).c_str());
       }
       std::fflush(stdout);
@@ -937,11 +998,30 @@ int Run() {
   }
   report_rollout("cut by the stop");
   policy.Stop();
+  // --drain_timeout counts from the stop: the background upload in flight (which Stop() waits
+  // for, up to its own 10 s) and the drain below together.
+  const Steady::time_point drain_end =
+      Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
   monitor.Stop();
   (*pump)->Stop();
   if (evaluating) {
     // A roll-out cut by the stop is not part of the evaluation.
     for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
+    if (evaluated < s.evaluate) {
+      // No verdict from part of an evaluation (before: "0 of 0 ... -> swing-up NO", or a YES
+      // from the few roll-outs run before a stop).
+      std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld incomplete: %lld of %d "
+                  "roll-outs run, %lld of them upright (stopped: %s) -> no verdict\n",
+                  s.experiment.c_str(), static_cast<long long>(policy.version()),
+                  static_cast<long long>(evaluated), s.evaluate, static_cast<long long>(upright),
+                  stop_reason.c_str());
+      std::fflush(stdout);
+      (*client)->Shutdown();
+      if (!fatal.ok()) return Fail(fatal, fatal_code);
+      return Fail(absl::UnavailableError(
+          absl::StrCat("--evaluate=", s.evaluate, " stopped after ", evaluated,
+                       " roll-outs (", stop_reason, "); no verdict")));
+    }
     std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld (%s, seed %llu): "
                 "%lld of %lld roll-outs end within %.2f rad of upright for the last %d steps -> "
                 "swing-up %s (criterion: at least half)\n",
@@ -949,16 +1029,15 @@ int Run() {
                 s.eval_sample ? "sampled actions" : "mean action",
                 static_cast<unsigned long long>(s.seed), static_cast<long long>(upright),
                 static_cast<long long>(evaluated), s.eval_radius, s.eval_last_steps,
-                evaluated > 0 && 2 * upright >= evaluated ? "YES" : "NO");
+                2 * upright >= evaluated ? "YES" : "NO");
     std::fflush(stdout);
     (*client)->Shutdown();
-    if (!fatal.ok()) return Fail(fatal);
-    return evaluated >= s.evaluate ? 0 : 1;
+    if (!fatal.ok()) return Fail(fatal, fatal_code);
+    return 0;
   }
-  const Steady::time_point drain_end =
-      Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
   while ((*buffer)->size() > 0 && Steady::now() < drain_end) {
-    absl::StatusOr<int> n = (*pump)->PumpOnce();
+    absl::StatusOr<int> n = (*pump)->PumpOnce(
+        RealClock()->Now() + absl::FromChrono(drain_end - Steady::now()));
     if (!n.ok()) absl::SleepFor(absl::Milliseconds(200));
   }
   const int64_t unsent = uploader.Close(absl::Seconds(1));
@@ -975,11 +1054,11 @@ int Run() {
               static_cast<long long>(st.rollouts_completed),
               static_cast<long long>(st.rollouts_cut), static_cast<long long>(ps.uploaded),
               static_cast<long long>(us.duplicates), static_cast<long long>(sender.refused()),
-              static_cast<long long>(left), s.buffer_dir.c_str(), HoldCounts(st).c_str(),
+              static_cast<long long>(left), experiment_buffer.c_str(), HoldCounts(st).c_str(),
               static_cast<long long>(st.overruns), static_cast<long long>(policy.version()));
   std::fflush(stdout);
   (*client)->Shutdown();
-  if (!fatal.ok()) return Fail(fatal);
+  if (!fatal.ok()) return Fail(fatal, fatal_code);
   if (sender.refused() > 0) {
     return Fail(absl::InternalError(absl::StrCat(sender.refused(),
                                                  " roll-outs were refused by the server; last: ",
@@ -988,7 +1067,8 @@ int Run() {
   if (left > 0) {
     return Fail(absl::UnavailableError(absl::StrCat(
                     left, " roll-outs could not be uploaded within --drain_timeout; they stay in ",
-                    s.buffer_dir, " and a bridge started with the same --buffer_dir sends them")),
+                    experiment_buffer, " and a bridge started with the same --buffer_dir and "
+                    "--experiment sends them")),
                 3);
   }
   return g_signal.load() == SIGINT ? 130 : 0;
@@ -1011,7 +1091,8 @@ int main(int argc, char** argv) {
       "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM; --evaluate: "
       "all N roll-outs run); 130 the same after SIGINT; 1 error (emergency stop, refused "
       "roll-outs, a server that refuses the caller); 2 a bad flag value, an experiment the server "
-      "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir. "
+      "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir (a "
+      "second signal exits at once with 130, leaving what is unsent there). "
       "The flag parser itself exits 1 on an unknown or malformed flag and after --help.");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();

@@ -494,7 +494,7 @@ absl::StatusOr<std::unique_ptr<UploadPump>> UploadPump::Create(RolloutBuffer* bu
 
 UploadPump::~UploadPump() { Stop(); }
 
-absl::StatusOr<int> UploadPump::PumpOnce() {
+absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
   absl::MutexLock pump_lock(&pump_mu_);
   std::vector<std::string> ids = buffer_->Ids();
   if (ids.size() > static_cast<size_t>(options_.batch_size)) ids.resize(options_.batch_size);
@@ -513,7 +513,8 @@ absl::StatusOr<int> UploadPump::PumpOnce() {
     stats_.last_error = load_error;
   }
   if (batch.empty()) return 0;
-  const absl::Status sent = uploader_->Upload(batch, clock_->Now() + options_.upload_timeout);
+  const absl::Status sent =
+      uploader_->Upload(batch, std::min(clock_->Now() + options_.upload_timeout, deadline));
   if (!sent.ok()) {
     absl::MutexLock lock(&mu_);
     ++stats_.failed_attempts;

@@ -100,8 +100,10 @@ class UploadPump {
 
   // One attempt on the oldest batch_size roll-outs; the number uploaded (0 if the buffer is
   // empty) or the uploader's error (the roll-outs stay buffered). A roll-out that cannot be
-  // loaded any more is skipped and reported in last_error.
-  absl::StatusOr<int> PumpOnce();
+  // loaded any more is skipped and reported in last_error. The upload's deadline is
+  // options.upload_timeout from now, or `deadline` (on the pump's clock) when that is sooner:
+  // a drain bounded by --drain_timeout passes its end.
+  absl::StatusOr<int> PumpOnce(absl::Time deadline = absl::InfiniteFuture());
 
   // A background thread that calls PumpOnce() while the buffer is non-empty, backing off
   // exponentially after failures; Notify() wakes it (after a Put). Stop() joins it.

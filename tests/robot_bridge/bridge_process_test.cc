@@ -39,6 +39,7 @@ namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using testing_util::ChildProcess;
 using testing_util::CommandResult;
 using testing_util::RunCommand;
@@ -280,11 +281,12 @@ TEST(BridgeProcessTest, BuffersRolloutsOnDiskWhileTheLearnerIsDownAndSendsThemWh
   ASSERT_TRUE(server->WaitListening()) << server->log();
   const std::string address = server->address();
   const std::string port = server->port();
-  const std::string buffer = dir.File("buffer");
+  const std::string buffer_dir = dir.File("buffer");
+  const std::string buffer = buffer_dir + "/robot-buffer";  // the experiment's own
   ChildProcess bridge(
       Bridge(address, {"--experiment=robot-buffer", "--robot=sim", "--camera=sim", "--lockstep",
                        "--safety=sim-tuned", "--hold_after_unreachable=1h", "--max_seconds=120",
-                       "--progress_seconds=0.5", absl::StrCat("--buffer_dir=", buffer)}),
+                       "--progress_seconds=0.5", absl::StrCat("--buffer_dir=", buffer_dir)}),
       dir.File("bridge.out"), dir.File("bridge.err"));
   auto stub = Stub(address);
   ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "robot-buffer").rollouts_total() >= 2; }))
@@ -323,6 +325,122 @@ TEST(BridgeProcessTest, BuffersRolloutsOnDiskWhileTheLearnerIsDownAndSendsThemWh
   EXPECT_EQ(StoredIds(dir.File("data/learner.db"), "robot-buffer"), reported_set) << out;
 }
 
+// A buffered roll-out goes to the experiment it was recorded for and no other (before, the
+// next bridge on the same --buffer_dir sent it to whatever --experiment it named, or had it
+// refused there and deleted).
+TEST(BridgeProcessTest, BufferedRolloutsGoOnlyToTheirOwnExperiment) {
+  TempDir dir;
+  const std::string a = WriteConfig(dir, SmallRobotConfig("robot-a", 10000, 10, 30));
+  const std::string b = WriteConfig(dir, SmallRobotConfig("robot-b", 10000, 10, 30));
+  std::vector<std::string> args = {absl::StrCat("--data_dir=", dir.File("data")),
+                                   absl::StrCat("--experiments=", a, ",", b),
+                                   "--listen=127.0.0.1:0"};
+  auto server = std::make_unique<ServerChild>(REPS_SERVER_PATH, dir.path(), args, "first");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  const std::string address = server->address();
+  const std::string buffer = absl::StrCat("--buffer_dir=", dir.File("buffer"));
+  const std::vector<std::string> common = {"--lockstep", "--safety=servo", "--pace=free",
+                                           "--hold_after_unreachable=1h", buffer};
+  const auto with = [&](std::vector<std::string> extra) {
+    std::vector<std::string> v = common;
+    v.insert(v.end(), extra.begin(), extra.end());
+    return Bridge(address, v);
+  };
+  // robot-a records while the learner is away and stops with its roll-outs on disk (exit 3).
+  ChildProcess first(with({"--experiment=robot-a", "--drain_timeout=1s"}), dir.File("a.out"),
+                     dir.File("a.err"));
+  auto stub = Stub(address);
+  ASSERT_TRUE(WaitUntil([&] { return StatusOf(stub.get(), "robot-a").rollouts_total() >= 1; }))
+      << first.out() << first.err();
+  server->process().Signal(SIGKILL);
+  ASSERT_NE(server->process().Wait(absl::Seconds(30)), -1);
+  ASSERT_TRUE(WaitUntil([&] { return BufferedFiles(dir.File("buffer/robot-a")) >= 2; }))
+      << first.out() << first.err();
+  first.Signal(SIGTERM);
+  ASSERT_EQ(first.ExitCode(absl::Seconds(60)), 3) << first.out() << first.err();
+  const int left = BufferedFiles(dir.File("buffer/robot-a"));
+  ASSERT_GE(left, 2);
+  EXPECT_THAT(first.err(), HasSubstr("a bridge started with the same --buffer_dir and "
+                                     "--experiment sends them"));
+  // Back on the same port; robot-b's bridge sends its own roll-out only.
+  args.back() = absl::StrCat("--listen=", address);
+  server = std::make_unique<ServerChild>(REPS_SERVER_PATH, dir.path(), args, "second");
+  ASSERT_TRUE(server->WaitListening()) << server->log();
+  stub = Stub(address);
+  const int64_t a_stored = StatusOf(stub.get(), "robot-a").rollouts_total();
+  CommandResult other =
+      RunCommand(with({"--experiment=robot-b", "--max_rollouts=1"}), dir.path(), absl::Seconds(90));
+  EXPECT_EQ(other.exit_code, 0) << other.out << other.err;
+  EXPECT_EQ(StatusOf(stub.get(), "robot-b").rollouts_total(), 1);
+  EXPECT_EQ(StatusOf(stub.get(), "robot-a").rollouts_total(), a_stored);
+  EXPECT_EQ(BufferedFiles(dir.File("buffer/robot-a")), left);
+  // robot-a's next bridge sends them.
+  CommandResult again =
+      RunCommand(with({"--experiment=robot-a", "--max_rollouts=1"}), dir.path(), absl::Seconds(90));
+  EXPECT_EQ(again.exit_code, 0) << again.out << again.err;
+  EXPECT_THAT(again.out, HasSubstr(absl::StrCat("(", left, " left from before)")));
+  EXPECT_THAT(again.out, HasSubstr(" 0 refused, 0 left in "));
+  // (One of them may have been stored before the kill and be a resubmit now.)
+  const int64_t a_now = StatusOf(stub.get(), "robot-a").rollouts_total();
+  EXPECT_GE(a_now, a_stored + left);
+  EXPECT_LE(a_now, a_stored + left + 1);
+  EXPECT_EQ(BufferedFiles(dir.File("buffer/robot-a")), 0);
+  server->process().Signal(SIGTERM);
+  EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
+}
+
+// Started before its learner, the bridge checks the experiment against its flags once the
+// learner answers, before it fetches a policy: a misfit stops it (exit 2) with no roll-out
+// recorded (before: 40-step roll-outs went into a 50-step experiment), and a fit applies the
+// experiment's held exploration, which the start could not read.
+TEST(BridgeProcessTest, ChecksTheExperimentWhenALateLearnerAnswers) {
+  TempDir dir;
+  v1::ExperimentConfig held = SmallRobotConfig("robot-late", 10000, 10, 30);
+  held.set_exploration_hold_steps(5);
+  const std::vector<std::string> base = {absl::StrCat("--data_dir=", dir.File("data")),
+                                         absl::StrCat("--experiments=", WriteConfig(dir, held))};
+  std::string port;
+  {  // a free port for the learner to come up on later
+    std::vector<std::string> args = base;
+    args.push_back("--listen=127.0.0.1:0");
+    ServerChild probe(REPS_SERVER_PATH, dir.path(), args, "probe");
+    ASSERT_TRUE(probe.WaitListening()) << probe.log();
+    port = probe.port();
+    probe.process().Signal(SIGTERM);
+    ASSERT_EQ(probe.process().ExitCode(absl::Seconds(60)), 0);
+  }
+  const std::string address = absl::StrCat("127.0.0.1:", port);
+  const std::vector<std::string> common = {"--experiment=robot-late", "--lockstep",
+                                           "--safety=servo", "--pace=free",
+                                           absl::StrCat("--buffer_dir=", dir.File("buffer"))};
+  std::vector<std::string> misfit = common;
+  misfit.push_back("--steps_per_rollout=40");
+  ChildProcess wrong(Bridge(address, misfit), dir.File("wrong.out"), dir.File("wrong.err"));
+  std::vector<std::string> fit = common;
+  fit.push_back("--max_rollouts=1");
+  ChildProcess right(Bridge(address, fit), dir.File("right.out"), dir.File("right.err"));
+  ASSERT_TRUE(WaitUntil([&] {
+    return absl::StrContains(wrong.out(), "the learner does not answer yet") &&
+           absl::StrContains(right.out(), "the learner does not answer yet");
+  })) << wrong.out() << right.out();
+  std::vector<std::string> args = base;
+  args.push_back(absl::StrCat("--listen=", address));
+  ServerChild server(REPS_SERVER_PATH, dir.path(), args, "late");
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  EXPECT_EQ(wrong.ExitCode(absl::Seconds(60)), 2) << wrong.out() << wrong.err();
+  EXPECT_THAT(wrong.err(), HasSubstr("has fixed_rollout_steps 50 but --steps_per_rollout=40"));
+  EXPECT_THAT(wrong.out(), HasSubstr("0 roll-outs recorded"));
+  EXPECT_EQ(right.ExitCode(absl::Seconds(90)), 0) << right.out() << right.err();
+  EXPECT_THAT(right.out(), HasSubstr("the learner answers: experiment 'robot-late' fits the bridge "
+                                     "(exploratory draws held 5 steps)"));
+  EXPECT_THAT(right.out(), HasSubstr("[robot-bridge] exploratory policy v1: each draw held 5 "
+                                     "control steps"));
+  auto stub = Stub(address);
+  EXPECT_EQ(StatusOf(stub.get(), "robot-late").rollouts_total(), 1);
+  server.process().Signal(SIGTERM);
+  EXPECT_EQ(server.process().ExitCode(absl::Seconds(60)), 0);
+}
+
 TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
   TempDir dir;
   // Nothing listens on port 1: no policy ever arrives.
@@ -344,6 +462,16 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
   EXPECT_THAT(r.out, HasSubstr("holding (no policy)"));
   EXPECT_THAT(r.out, HasSubstr("stopped (--max_seconds=2 reached)"));
   EXPECT_THAT(r.out, HasSubstr("0 roll-outs recorded"));
+  // An evaluation that could not run all its roll-outs gives no verdict (before: "0 of 0
+  // roll-outs ... -> swing-up NO").
+  r = RunCommand(Bridge("127.0.0.1:1", {"--lockstep", "--evaluate=5", "--max_seconds=2",
+                                        absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
+                 dir.path(), absl::Seconds(60));
+  EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
+  EXPECT_THAT(r.out, HasSubstr("incomplete: 0 of 5 roll-outs run, 0 of them upright (stopped: "
+                               "--max_seconds=2 reached) -> no verdict"));
+  EXPECT_THAT(r.out, Not(HasSubstr("swing-up")));
+  EXPECT_THAT(r.err, HasSubstr("--evaluate=5 stopped after 0 roll-outs"));
 }
 
 TEST(BridgeProcessTest, HelpDescribesTheFlagsAndHowARealRobotPlugsIn) {
@@ -375,6 +503,8 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--safety=gentle"}, "--safety='gentle' is not valid"},
       {{"--observation=pixels"}, "--observation='pixels' is not valid"},
       {{"--frames_per_step=0"}, "--frames_per_step=0"},
+      {{"--frames_per_step=1000000"}, "--frames_per_step=1000000 is not valid; need 1..100"},
+      {{"--camera_fps=1000"}, "--camera_fps=1000 is not valid with --camera=sim; need < 166.7"},
       {{"--pace=learner"}, "--pace=learner needs --lockstep"},
       {{"--show_every=0"}, "--show_every=0"},
       {{"--hold_after_unreachable=0s"}, "--hold_after_unreachable=0"},

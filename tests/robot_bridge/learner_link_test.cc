@@ -130,5 +130,28 @@ TEST(CachedPolicySourceTest, ServesNothingBeforeTheFirstRefreshThenTheCachedPoli
   EXPECT_FALSE(source.last_error().empty());
 }
 
+// An evaluation's source keeps the first version it got (a newer one published mid-evaluation
+// must not take over its later roll-outs); before it has one, it asks as usual.
+TEST(CachedPolicySourceTest, FrozenOnceHeldKeepsTheFirstVersion) {
+  Link l;
+  ManualClock clock;
+  PolicyCache cache(l.client.get(), {"robot", "bridge", 2, 1});
+  CachedPolicySource source(&cache, &clock);
+  source.FreezeOnceHeld();
+  CallOptions once;
+  once.max_attempts = 1;
+  l.stub->Publish(testing_util::ExploratoryPolicyProto("robot", 2, 1.0, 3));
+  ASSERT_TRUE(*source.RefreshNow(once));
+  l.stub->Publish(testing_util::ExploratoryPolicyProto("robot", 2, 1.0, 4));
+  EXPECT_FALSE(*source.RefreshNow(once));
+  EXPECT_EQ(source.GetPolicy().version, 3);
+  EXPECT_EQ(source.version(), 3);
+  // Not frozen: the newer one is taken.
+  PolicyCache other_cache(l.client.get(), {"robot", "bridge", 2, 1});
+  CachedPolicySource other(&other_cache, &clock);
+  ASSERT_TRUE(*other.RefreshNow(once));
+  EXPECT_EQ(other.GetPolicy().version, 4);
+}
+
 }  // namespace
 }  // namespace reps
