@@ -23,6 +23,9 @@ PolicySource::Current CachedPolicySource::GetPolicy() {
 }
 
 absl::Time CachedPolicySource::LastContact() {
+  // Frozen with a policy (an evaluation), the loop needs nothing more from the learner: it is
+  // never "unreachable" (in --lockstep nothing else would note contact between roll-outs).
+  if (freeze_once_held_ && cache_->version() > 0) return clock_->Now();
   absl::MutexLock lock(&mu_);
   return last_contact_;
 }

@@ -3,6 +3,7 @@
 // feedback to the robot every third frame, finished 50-step roll-outs go to an on-disk buffer
 // and from there through the client library's uploader to the learner; the policy is refreshed
 // between roll-outs. Thin: flags -> objects (robot_bridge/*, client/rpc/*) -> ControlLoop::Tick.
+#include <dirent.h>
 #include <signal.h>
 #include <unistd.h>
 
@@ -26,6 +27,7 @@
 #include "absl/flags/usage.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -219,6 +221,16 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   s.client = *co;
   s.experiment = absl::GetFlag(FLAGS_experiment);
   if (s.experiment.empty()) return absl::InvalidArgumentError("--experiment is empty");
+  // The server's rule for names (1-64 of [a-z0-9_-]); the name is also a directory of the
+  // offline buffer, so "a/b" or ".." must not get that far.
+  if (s.experiment.size() > 64 || !absl::ascii_isalnum(s.experiment[0]) ||
+      !std::all_of(s.experiment.begin(), s.experiment.end(), [](char c) {
+        return absl::ascii_islower(c) || absl::ascii_isdigit(c) || c == '_' || c == '-';
+      })) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment='", s.experiment, "' is not an experiment name (1-64 of [a-z0-9_-], "
+        "first a letter or digit)"));
+  }
   const std::string obs = absl::GetFlag(FLAGS_observation);
   if (obs == "vision") {
     s.loop.observation = ObservationKind::kVision;
@@ -638,15 +650,23 @@ int Run() {
   }
   const int64_t left_over = (*buffer)->size();
   // Roll-outs a bridge before 2026-12-25 left directly in --buffer_dir carry no experiment:
-  // they are not sent, and the bridge says where they are.
-  if (absl::StatusOr<std::unique_ptr<RolloutBuffer>> legacy = RolloutBuffer::Open(s.buffer_dir);
-      legacy.ok() && (*legacy)->size() > 0) {
+  // they are not sent, and the bridge says where they are (counted only: the directory is not
+  // opened as a buffer, which would delete another bridge's temporaries there).
+  int64_t legacy = 0;
+  if (DIR* d = opendir(s.buffer_dir.c_str())) {
+    while (const dirent* e = readdir(d)) {
+      if (e->d_name[0] != '.' && absl::EndsWith(e->d_name, ".rollout")) ++legacy;
+    }
+    closedir(d);
+  }
+  if (legacy > 0) {
     std::fprintf(stderr,
-                 "reps-robot-bridge: note: %lld roll-out(s) in %s were buffered by an older "
+                 "reps-robot-bridge: note: %lld roll-out file(s) in %s were buffered by an older "
                  "bridge, which did not record their experiment; they are not sent. If they are "
-                 "'%s''s, move them into %s/ to send them\n",
-                 static_cast<long long>((*legacy)->size()), s.buffer_dir.c_str(),
-                 s.experiment.c_str(), experiment_buffer.c_str());
+                 "'%s''s, move them into %s/ while no bridge runs (renumber a file whose leading "
+                 "number is already there)\n",
+                 static_cast<long long>(legacy), s.buffer_dir.c_str(), s.experiment.c_str(),
+                 experiment_buffer.c_str());
   }
 
   absl::StatusOr<std::unique_ptr<LearnerClient>> client = LearnerClient::Connect(s.client);
@@ -816,8 +836,11 @@ int Run() {
     }
   };
 
-  // One line per roll-out that ended since the last call; `how` says how it ended.
-  const auto report_rollout = [&](const std::string& how) {
+  // One line per roll-out that ended since the last call; `how` says how it ended. With
+  // --evaluate, `scored` says whether it counts: a completed roll-out, or one the joint's safe
+  // range cut (the policy's failure); not one cut by the stop or by a hold that is not the
+  // policy's doing (the learner, the camera, a deadline), which would score the set-up.
+  const auto report_rollout = [&](const std::string& how, bool scored) {
     const LoopStats& st = (*loop)->stats();
     const int64_t ended = st.rollouts_completed + st.rollouts_cut;
     if (ended > ended_before) {
@@ -859,7 +882,12 @@ int Run() {
       std::fflush(stdout);
       rollout_steps = 0;
       rollout_reward = 0;
-      if (evaluating) {
+      if (evaluating && !scored) {
+        std::printf("[%7.1fs] evaluation: roll-out %s not scored (%s)\n", elapsed(), id.c_str(),
+                    how.c_str());
+        std::fflush(stdout);
+        (void)(*buffer)->Remove(id);
+      } else if (evaluating) {
         double worst = 0;
         const int n = static_cast<int>(rollout_theta.size());
         const bool long_enough = n >= s.eval_last_steps;
@@ -965,9 +993,10 @@ int Run() {
       next_lockstep_refresh = 0;
     }
     if (r->event == ControlLoop::Event::kRolloutCompleted) {
-      report_rollout("completed");
+      report_rollout("completed", true);
     } else if (r->event == ControlLoop::Event::kHold) {
-      report_rollout(absl::StrCat("cut by hold (", HoldReasonName(r->reason), ")"));
+      report_rollout(absl::StrCat("cut by hold (", HoldReasonName(r->reason), ")"),
+                     r->reason == HoldReason::kJointOutOfRange);
     }
     if (r->event == ControlLoop::Event::kHold) {
       // --lockstep: holds pass in real time, so the simulated clock does not race ahead of
@@ -996,7 +1025,7 @@ int Run() {
   if (fatal.ok()) {
     if (absl::Status e = (*loop)->Shutdown(); !e.ok()) fatal = e;
   }
-  report_rollout("cut by the stop");
+  report_rollout("cut by the stop", false);
   policy.Stop();
   // --drain_timeout counts from the stop: the background upload in flight (which Stop() waits
   // for, up to its own 10 s) and the drain below together.
@@ -1089,8 +1118,8 @@ int main(int argc, char** argv) {
       "when there is no policy, the learner is unreachable for --hold_after_unreachable, a "
       "frame is stale or unusable, a deadline is missed, or the joint leaves its safe range.\n"
       "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM; --evaluate: "
-      "all N roll-outs run); 130 the same after SIGINT; 1 error (emergency stop, refused "
-      "roll-outs, a server that refuses the caller); 2 a bad flag value, an experiment the server "
+      "all N roll-outs scored); 130 the same after SIGINT; 1 error (emergency stop, refused "
+      "roll-outs, a server that refuses the caller, an --evaluate stopped before N); 2 a bad flag value, an experiment the server "
       "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir (a "
       "second signal exits at once with 130, leaving what is unsent there). "
       "The flag parser itself exits 1 on an unknown or malformed flag and after --help.");

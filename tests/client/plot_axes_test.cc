@@ -201,6 +201,7 @@ TEST(WritePngTest, CheckWritableSaysWhatWritingWouldSayAndLeavesNothing) {
   EXPECT_EQ(first_line(path), "kept");  // an existing file and a temporary are untouched
   EXPECT_EQ(first_line(path + ".tmp"), "another writer's");
   std::remove((path + ".tmp").c_str());
+  std::remove(path.c_str());
   EXPECT_THAT(CheckWritablePng("/tmp/curve.jpg").message(), HasSubstr("must end in .png"));
   // A directory in the file's place: its rename would fail after the work (before, only then).
   EXPECT_EQ(CheckWritable("/tmp").message(), "cannot write '/tmp': Is a directory");

@@ -503,6 +503,7 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--safety=gentle"}, "--safety='gentle' is not valid"},
       {{"--observation=pixels"}, "--observation='pixels' is not valid"},
       {{"--frames_per_step=0"}, "--frames_per_step=0"},
+      {{"--experiment=../up"}, "--experiment='../up' is not an experiment name"},
       {{"--frames_per_step=1000000"}, "--frames_per_step=1000000 is not valid; need 1..100"},
       {{"--camera_fps=1000"}, "--camera_fps=1000 is not valid with --camera=sim; need < 166.7"},
       {{"--pace=learner"}, "--pace=learner needs --lockstep"},

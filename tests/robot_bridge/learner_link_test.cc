@@ -146,6 +146,10 @@ TEST(CachedPolicySourceTest, FrozenOnceHeldKeepsTheFirstVersion) {
   EXPECT_FALSE(*source.RefreshNow(once));
   EXPECT_EQ(source.GetPolicy().version, 3);
   EXPECT_EQ(source.version(), 3);
+  // It needs the learner no more, so it never looks unreachable (in --lockstep nothing else
+  // noted contact between roll-outs, and the loop cut evaluation roll-outs with a hold).
+  clock.AdvanceBy(absl::Hours(1));
+  EXPECT_EQ(source.LastContact(), clock.Now());
   // Not frozen: the newer one is taken.
   PolicyCache other_cache(l.client.get(), {"robot", "bridge", 2, 1});
   CachedPolicySource other(&other_cache, &clock);
