@@ -169,7 +169,10 @@ for obs in ${only//,/ }; do
     stop_server
     verdict="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \(.*\) (criterion.*/\1/p' \
       "$results/$name-eval.log" | tail -n 1)"
-    sampled="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \([0-9]* of [0-9]*\) roll-outs.*/\1/p' \
+    # (an incomplete evaluation prints "... incomplete: k of N roll-outs run ... -> no verdict":
+    # reported as such, not as a score)
+    sampled="$(sed -n -e 's/^reps-robot-bridge: evaluation of .* incomplete: \([0-9]* of [0-9]*\) roll-outs run.*/incomplete (\1 run)/p' \
+      -e 's/^reps-robot-bridge: evaluation of .*): \([0-9]* of [0-9]*\) roll-outs.*/\1/p' \
       "$results/$name-eval-sampled.log" | tail -n 1)"
     best="$(tail -n +2 "$results/$name-curve.csv" | cut -d, -f5 | sort -g | tail -n 1)"
     line="$(printf '%-14s learn exit %s, eval exit %s, %4ds; best training reward/step %s; %s; with sampled actions %s' \
