@@ -421,13 +421,19 @@ absl::StatusOr<Settings> SettingsFromFlags() {
 // The experiment as the server has it, checked against this bridge, and what the loop takes
 // from it (exploration_hold_steps). Unavailable if the server does not answer (the bridge then
 // starts holding, exploring with a new draw every step); other errors are final.
-absl::Status CheckExperiment(LearnerClient& client, Settings& s) {
+// `timeout` bounds the call: the late check runs on the loop thread between hold ticks.
+absl::Status CheckExperiment(LearnerClient& client, Settings& s,
+                             absl::Duration timeout = absl::Seconds(5)) {
   CallOptions once;
   once.max_attempts = 1;
-  once.timeout = absl::Seconds(5);
+  once.timeout = timeout;
   absl::StatusOr<v1::GetExperimentResponse> got = client.GetExperiment(s.experiment, once);
   if (!got.ok()) {
-    if (IsRetryable(got.status().code())) return absl::UnavailableError(got.status().message());
+    // A busy server (its thread quota: RESOURCE_EXHAUSTED) is asked again too.
+    if (IsRetryable(got.status().code()) ||
+        got.status().code() == absl::StatusCode::kResourceExhausted) {
+      return absl::UnavailableError(got.status().message());
+    }
     return absl::Status(got.status().code(),
                         absl::StrCat("--experiment=", s.experiment, ": ", got.status().message()));
   }
@@ -933,7 +939,7 @@ int Run() {
     }
     if (!experiment_checked && elapsed() >= next_experiment_check) {
       next_experiment_check = elapsed() + 1.0;
-      const absl::Status checked = CheckExperiment(**client, s);
+      const absl::Status checked = CheckExperiment(**client, s, absl::Seconds(1));
       if (checked.ok()) {
         experiment_checked = true;
         (*loop)->SetExplorationHoldSteps(s.loop.exploration_hold_steps);

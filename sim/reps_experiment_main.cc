@@ -7,6 +7,7 @@
 #include <chrono>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <string>
 #include <utility>
 #include <vector>
@@ -643,7 +644,10 @@ int Run() {
   for (const auto& [flag, path] : outputs) {
     if (path.empty()) continue;
     for (const auto& [other_flag, other_path] : outputs) {
-      if (other_flag != flag && other_path == path) {  // the later one would overwrite
+      std::error_code e1, e2;  // "run.png" and "./run.png" are one file
+      if (other_flag != flag && !other_path.empty() &&
+          std::filesystem::weakly_canonical(other_path, e1) ==
+              std::filesystem::weakly_canonical(path, e2)) {  // the later one would overwrite
         return Fail(absl::InvalidArgumentError(absl::StrCat(
             "--", flag, " and --", other_flag, " name the same file '", path, "'")));
       }

@@ -57,16 +57,19 @@ absl::Status ProbeListen(const std::string& listen, const std::string& host, int
   if (getaddrinfo(host.c_str(), service.c_str(), &hints, &found) != 0 || found == nullptr) {
     return absl::OkStatus();
   }
-  const int fd = socket(found->ai_family, found->ai_socktype | SOCK_CLOEXEC, found->ai_protocol);
-  int error = 0;
-  if (fd >= 0) {
+  // Every address the host names ("localhost": ::1 and 127.0.0.1): gRPC binds what it can and
+  // would start beside a server that holds only one of them.
+  bool busy = false;
+  for (const addrinfo* a = found; a != nullptr && !busy; a = a->ai_next) {
+    const int fd = socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC, a->ai_protocol);
+    if (fd < 0) continue;  // e.g. IPv6 disabled: nothing to collide with
     const int one = 1;  // as gRPC binds: a port in TIME_WAIT after a restart is free
     setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-    if (bind(fd, found->ai_addr, found->ai_addrlen) != 0) error = errno;
+    busy = bind(fd, a->ai_addr, a->ai_addrlen) != 0 && errno == EADDRINUSE;
     close(fd);
   }
   freeaddrinfo(found);
-  return error == EADDRINUSE ? CannotListen(listen) : absl::OkStatus();
+  return busy ? CannotListen(listen) : absl::OkStatus();
 }
 
 }  // namespace

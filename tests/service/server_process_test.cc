@@ -278,6 +278,13 @@ TEST(ServerProcessTest, RefusesABusyPortAndADataDirectoryInUse) {
               HasSubstr(absl::StrCat("cannot listen on ", first.address(), " (address in use")));
   // Refused before its store was opened: no learner.db was created for it.
   EXPECT_FALSE(std::ifstream(dir.File("d2/learner.db")).good());
+  // "localhost" names ::1 as well where IPv6 is on; gRPC would bind that one alone and run
+  // beside the first: every address is checked.
+  const std::string port = first.address().substr(first.address().rfind(':') + 1);
+  ServerProcess via_name(dir, {absl::StrCat("--listen=localhost:", port),
+                               absl::StrCat("--data_dir=", dir.File("d3"))});
+  EXPECT_NE(via_name.Wait(absl::Seconds(60)), 0) << via_name.log();
+  EXPECT_THAT(via_name.log(), HasSubstr(absl::StrCat("cannot listen on localhost:", port)));
   ServerProcess same_dir(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d1")),
                                absl::StrCat("--experiments=", config)});
   EXPECT_NE(same_dir.Wait(absl::Seconds(60)), 0);

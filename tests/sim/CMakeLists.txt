@@ -67,7 +67,7 @@ reps_experiment_refuses(reps_experiment_unwritable_csv_before_the_run
 reps_experiment_refuses(reps_experiment_output_is_a_directory
   "--env=pendulum --csv=/tmp" "--csv: cannot write '/tmp': Is a directory")
 reps_experiment_refuses(reps_experiment_outputs_name_one_file
-  "--env=pendulum --csv=run.png --plot=run.png"
+  "--env=pendulum --csv=run.png --plot=./run.png"
   "--csv and --plot name the same file 'run.png'")
 # The per-map feature counts reach the learner: the header names each, and one update runs.
 add_test(NAME reps_experiment_per_map_features_smoke
