@@ -169,9 +169,9 @@ for obs in ${only//,/ }; do
     stop_server
     verdict="$(sed -n 's/^reps-robot-bridge: evaluation of .*: \(.*\) (criterion.*/\1/p' \
       "$results/$name-eval.log" | tail -n 1)"
-    # (an incomplete evaluation prints "... incomplete: k of N roll-outs run ... -> no verdict":
+    # (an incomplete evaluation prints "... incomplete: k of N roll-outs scored ... -> no verdict":
     # reported as such, not as a score)
-    sampled="$(sed -n -e 's/^reps-robot-bridge: evaluation of .* incomplete: \([0-9]* of [0-9]*\) roll-outs run.*/incomplete (\1 run)/p' \
+    sampled="$(sed -n -e 's/^reps-robot-bridge: evaluation of .* incomplete: \([0-9]* of [0-9]*\) roll-outs scored.*/incomplete (\1 scored)/p' \
       -e 's/^reps-robot-bridge: evaluation of .*): \([0-9]* of [0-9]*\) roll-outs.*/\1/p' \
       "$results/$name-eval-sampled.log" | tail -n 1)"
     best="$(tail -n +2 "$results/$name-curve.csv" | cut -d, -f5 | sort -g | tail -n 1)"

@@ -1046,7 +1046,7 @@ int Run() {
       // No verdict from part of an evaluation (before: "0 of 0 ... -> swing-up NO", or a YES
       // from the few roll-outs run before a stop).
       std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld incomplete: %lld of %d "
-                  "roll-outs run, %lld of them upright (stopped: %s) -> no verdict\n",
+                  "roll-outs scored, %lld of them upright (stopped: %s) -> no verdict\n",
                   s.experiment.c_str(), static_cast<long long>(policy.version()),
                   static_cast<long long>(evaluated), s.evaluate, static_cast<long long>(upright),
                   stop_reason.c_str());
@@ -1055,7 +1055,7 @@ int Run() {
       if (!fatal.ok()) return Fail(fatal, fatal_code);
       return Fail(absl::UnavailableError(
           absl::StrCat("--evaluate=", s.evaluate, " stopped after ", evaluated,
-                       " roll-outs (", stop_reason, "); no verdict")));
+                       " scored roll-outs (", stop_reason, "); no verdict")));
     }
     std::printf("reps-robot-bridge: evaluation of '%s' policy v%lld (%s, seed %llu): "
                 "%lld of %lld roll-outs end within %.2f rad of upright for the last %d steps -> "

@@ -468,10 +468,10 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
                                         absl::StrCat("--buffer_dir=", dir.File("buffer"))}),
                  dir.path(), absl::Seconds(60));
   EXPECT_EQ(r.exit_code, 1) << r.out << r.err;
-  EXPECT_THAT(r.out, HasSubstr("incomplete: 0 of 5 roll-outs run, 0 of them upright (stopped: "
+  EXPECT_THAT(r.out, HasSubstr("incomplete: 0 of 5 roll-outs scored, 0 of them upright (stopped: "
                                "--max_seconds=2 reached) -> no verdict"));
   EXPECT_THAT(r.out, Not(HasSubstr("swing-up")));
-  EXPECT_THAT(r.err, HasSubstr("--evaluate=5 stopped after 0 roll-outs"));
+  EXPECT_THAT(r.err, HasSubstr("--evaluate=5 stopped after 0 scored roll-outs"));
 }
 
 TEST(BridgeProcessTest, HelpDescribesTheFlagsAndHowARealRobotPlugsIn) {
