@@ -644,10 +644,14 @@ int Run() {
   for (const auto& [flag, path] : outputs) {
     if (path.empty()) continue;
     for (const auto& [other_flag, other_path] : outputs) {
-      std::error_code e1, e2;  // "run.png" and "./run.png" are one file
+      // "run.png" and "./run.png" are one file (absolute first: weakly_canonical leaves a
+      // relative path whose first part does not exist as it is).
+      const auto normal = [](const std::string& p) {
+        std::error_code ec;
+        return std::filesystem::weakly_canonical(std::filesystem::absolute(p, ec), ec);
+      };
       if (other_flag != flag && !other_path.empty() &&
-          std::filesystem::weakly_canonical(other_path, e1) ==
-              std::filesystem::weakly_canonical(path, e2)) {  // the later one would overwrite
+          normal(other_path) == normal(path)) {  // the later one would overwrite
         return Fail(absl::InvalidArgumentError(absl::StrCat(
             "--", flag, " and --", other_flag, " name the same file '", path, "'")));
       }
