@@ -3,17 +3,14 @@
 // feedback to the robot every third frame, finished 50-step roll-outs go to an on-disk buffer
 // and from there through the client library's uploader to the learner; the policy is refreshed
 // between roll-outs. Thin: flags -> objects (robot_bridge/*, client/rpc/*) -> ControlLoop::Tick.
-#include <dirent.h>
 #include <signal.h>
 #include <unistd.h>
 
 #include <atomic>
 #include <chrono>
 #include <cstdio>
-#include <sys/stat.h>
 
 #include <algorithm>
-#include <cerrno>
 #include <cmath>
 #include <cstring>
 #include <deque>
@@ -421,6 +418,21 @@ absl::StatusOr<Settings> SettingsFromFlags() {
 // The experiment as the server has it, checked against this bridge, and what the loop takes
 // from it (exploration_hold_steps). Unavailable if the server does not answer (the bridge then
 // starts holding, exploring with a new draw every step); other errors are final.
+// The exit status for a failed CheckExperiment that is not UNAVAILABLE: the server answers an
+// unknown experiment with INVALID_ARGUMENT (or NOT_FOUND), and a misfit is INVALID_ARGUMENT:
+// a bad flag (2); anything else (a refused token, ...) is an error (1).
+int CheckExitCode(const absl::Status& s) {
+  return s.code() == absl::StatusCode::kInvalidArgument ||
+                 s.code() == absl::StatusCode::kNotFound
+             ? 2
+             : 1;
+}
+
+// " (exploratory draws held K steps)" when the experiment holds its draws, else "".
+std::string HeldDrawsText(int hold_steps) {
+  return hold_steps > 1 ? absl::StrFormat(" (exploratory draws held %d steps)", hold_steps) : "";
+}
+
 // `timeout` bounds the call: the late check runs on the loop thread between hold ticks.
 absl::Status CheckExperiment(LearnerClient& client, Settings& s,
                              absl::Duration timeout = absl::Seconds(5)) {
@@ -639,14 +651,6 @@ int Run() {
   // not index) and deletes each one once it is scored: nothing of it reaches the learner.
   const bool evaluating = s.evaluate > 0;
   const std::string experiment_buffer = absl::StrCat(s.buffer_dir, "/", s.experiment);
-  for (const std::string& dir : {s.buffer_dir, experiment_buffer}) {
-    if (mkdir(dir.c_str(), 0755) != 0 && errno != EEXIST) {
-      return Fail(absl::InvalidArgumentError(
-                      absl::StrCat("--buffer_dir: '", dir, "' cannot be created: ",
-                                   std::strerror(errno))),
-                  2);
-    }
-  }
   absl::StatusOr<std::unique_ptr<RolloutBuffer>> buffer =
       RolloutBuffer::Open(evaluating ? experiment_buffer + "/evaluation" : experiment_buffer);
   if (!buffer.ok()) {
@@ -658,14 +662,7 @@ int Run() {
   // Roll-outs a bridge before 2026-12-25 left directly in --buffer_dir carry no experiment:
   // they are not sent, and the bridge says where they are (counted only: the directory is not
   // opened as a buffer, which would delete another bridge's temporaries there).
-  int64_t legacy = 0;
-  if (DIR* d = opendir(s.buffer_dir.c_str())) {
-    while (const dirent* e = readdir(d)) {
-      if (e->d_name[0] != '.' && absl::EndsWith(e->d_name, ".rollout")) ++legacy;
-    }
-    closedir(d);
-  }
-  if (legacy > 0) {
+  if (const int64_t legacy = RolloutBuffer::CountFinished(s.buffer_dir); legacy > 0) {
     std::fprintf(stderr,
                  "reps-robot-bridge: note: %lld roll-out file(s) in %s were buffered by an older "
                  "bridge, which did not record their experiment; they are not sent. If they are "
@@ -679,10 +676,7 @@ int Run() {
   if (!client.ok()) return Fail(client.status(), 2);
   const absl::Status experiment_ok = CheckExperiment(**client, s);
   if (!experiment_ok.ok() && experiment_ok.code() != absl::StatusCode::kUnavailable) {
-    // The server answers an unknown experiment with INVALID_ARGUMENT (or NOT_FOUND): a bad flag.
-    const bool flag_problem = experiment_ok.code() == absl::StatusCode::kInvalidArgument ||
-                              experiment_ok.code() == absl::StatusCode::kNotFound;
-    return Fail(experiment_ok, flag_problem ? 2 : 1);
+    return Fail(experiment_ok, CheckExitCode(experiment_ok));
   }
 
   PolicyCacheOptions pco;
@@ -788,11 +782,7 @@ int Run() {
               absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
               s.loop.frames_per_step,
               s.loop.steps_per_rollout,
-              s.loop.exploration_hold_steps > 1
-                  ? absl::StrFormat(" (exploratory draws held %d steps)",
-                                    s.loop.exploration_hold_steps)
-                        .c_str()
-                  : "",
+              HeldDrawsText(s.loop.exploration_hold_steps).c_str(),
               s.pace_learner ? "learner" : "free",
               static_cast<unsigned long long>(s.seed), s.loop.rollout_id_prefix.c_str(),
               experiment_buffer.c_str(), static_cast<long long>(left_over),
@@ -944,20 +934,12 @@ int Run() {
         experiment_checked = true;
         (*loop)->SetExplorationHoldSteps(s.loop.exploration_hold_steps);
         std::printf("[%7.1fs] the learner answers: experiment '%s' fits the bridge%s\n", elapsed(),
-                    s.experiment.c_str(),
-                    s.loop.exploration_hold_steps > 1
-                        ? absl::StrFormat(" (exploratory draws held %d steps)",
-                                          s.loop.exploration_hold_steps)
-                              .c_str()
-                        : "");
+                    s.experiment.c_str(), HeldDrawsText(s.loop.exploration_hold_steps).c_str());
         std::fflush(stdout);
         if (!s.lockstep) policy.Start(s.policy_poll, absl::Seconds(10));
       } else if (checked.code() != absl::StatusCode::kUnavailable) {
         fatal = checked;
-        fatal_code = checked.code() == absl::StatusCode::kInvalidArgument ||
-                             checked.code() == absl::StatusCode::kNotFound
-                         ? 2
-                         : 1;
+        fatal_code = CheckExitCode(checked);
         stop_reason = "error";
         break;
       }

@@ -32,6 +32,19 @@ constexpr uint64_t kMaxElements = uint64_t{1} << 31;  // per array: rejects absu
 constexpr char kSuffix[] = ".rollout";
 constexpr char kTmpPrefix[] = ".tmp_";
 
+// A finished roll-out file is named "<order>_<id>.rollout": true and its parts for such a name.
+bool ParseFileName(const std::string& name, int64_t* order, std::string* id) {
+  const size_t suffix = name.size() >= sizeof(kSuffix) - 1 ? name.size() - (sizeof(kSuffix) - 1)
+                                                          : std::string::npos;
+  const size_t sep = name.find('_');
+  if (suffix == std::string::npos || name.compare(suffix, std::string::npos, kSuffix) != 0 ||
+      sep == std::string::npos || sep >= suffix || !absl::SimpleAtoi(name.substr(0, sep), order)) {
+    return false;
+  }
+  *id = name.substr(sep + 1, suffix - sep - 1);
+  return true;
+}
+
 uint64_t Fnv1a64(std::string_view bytes) {
   uint64_t h = 0xcbf29ce484222325ULL;
   for (unsigned char c : bytes) {
@@ -353,16 +366,10 @@ absl::StatusOr<std::unique_ptr<RolloutBuffer>> RolloutBuffer::Open(const std::st
       fs::remove(e.path(), ec);  // an interrupted Put(): never acknowledged
       continue;
     }
-    const size_t suffix = name.size() >= sizeof(kSuffix) - 1 ? name.size() - (sizeof(kSuffix) - 1)
-                                                            : std::string::npos;
-    const size_t sep = name.find('_');
     int64_t order = 0;
-    if (suffix == std::string::npos || name.compare(suffix, std::string::npos, kSuffix) != 0 ||
-        sep == std::string::npos || sep >= suffix ||
-        !absl::SimpleAtoi(name.substr(0, sep), &order)) {
-      continue;  // not ours
-    }
-    buf->entries_[order] = {name.substr(sep + 1, suffix - sep - 1), name};
+    std::string id;
+    if (!ParseFileName(name, &order, &id)) continue;  // not ours
+    buf->entries_[order] = {std::move(id), name};
     buf->next_order_ = std::max(buf->next_order_, order + 1);
   }
   if (ec) {
@@ -370,6 +377,18 @@ absl::StatusOr<std::unique_ptr<RolloutBuffer>> RolloutBuffer::Open(const std::st
         absl::StrCat("cannot list roll-out buffer directory ", directory, ": ", ec.message()));
   }
   return buf;
+}
+
+int64_t RolloutBuffer::CountFinished(const std::string& directory) {
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  int64_t n = 0;
+  for (const fs::directory_entry& e : fs::directory_iterator(directory, ec)) {
+    int64_t order = 0;
+    std::string id;
+    if (e.is_regular_file() && ParseFileName(e.path().filename().string(), &order, &id)) ++n;
+  }
+  return n;
 }
 
 absl::Status RolloutBuffer::Put(const Rollout& r) {

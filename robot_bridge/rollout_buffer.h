@@ -38,6 +38,9 @@ class RolloutBuffer {
   // Creates the directory if needed, deletes leftover temporaries of an interrupted Put() (never
   // acknowledged), and indexes the finished files (read and checked lazily, by Load()).
   static absl::StatusOr<std::unique_ptr<RolloutBuffer>> Open(const std::string& directory);
+  // The finished roll-out files in `directory` as Open() would index them, without opening it
+  // as a buffer (nothing created or deleted; 0 for a missing directory).
+  static int64_t CountFinished(const std::string& directory);
 
   // Durably stores r (its id: 1-200 chars of [A-Za-z0-9._-], not starting with '.'; unique in
   // the buffer). OK means it survives a crash.

@@ -127,9 +127,13 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   const bool tls = !options_.tls_cert_file.empty();
   const bool tokens = !options_.tokens_file.empty();
   std::string listen = options_.listen_address;
+  std::string listen_host = host;  // the host of `listen`
   // The first log line says how the server is secured.
   if (!tls && !tokens) {
-    listen = IsLoopbackHost(host) ? listen : absl::StrCat("127.0.0.1:", port);
+    if (!IsLoopbackHost(host)) {
+      listen_host = "127.0.0.1";
+      listen = absl::StrCat(listen_host, ":", port);
+    }
     security_summary_ = absl::StrCat(
         "INSECURE: no TLS certificate and no tokens file, so listening on loopback only (", listen,
         ") and every caller has the admin role",
@@ -177,12 +181,8 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     configs.emplace_back(file, std::move(config));
   }
 
-  if (port > 0) {  // a busy port is refused before the store is touched
-    std::string listen_host;
-    int listen_port = 0;
-    RETURN_IF_ERROR(SplitHostPort(listen, &listen_host, &listen_port));
-    RETURN_IF_ERROR(ProbeListen(listen, listen_host, listen_port));
-  }
+  // A busy port is refused before the store is touched.
+  if (port > 0) RETURN_IF_ERROR(ProbeListen(listen, listen_host, port));
   ASSIGN_OR_RETURN(DataDirLock lock, DataDirLock::Acquire(options_.data_dir));
   data_lock_.emplace(std::move(lock));
   RolloutStoreOptions store_options;
@@ -230,11 +230,8 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   builder.SetResourceQuota(quota);
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port_ == 0) return CannotListen(listen);
-  std::string bound_host;
-  int ignored = 0;
-  RETURN_IF_ERROR(SplitHostPort(listen, &bound_host, &ignored));
-  address_ = absl::StrCat(bound_host.find(':') != std::string::npos ? "[" : "", bound_host,
-                          bound_host.find(':') != std::string::npos ? "]" : "", ":", port_);
+  const bool ipv6 = listen_host.find(':') != std::string::npos;
+  address_ = absl::StrCat(ipv6 ? "[" : "", listen_host, ipv6 ? "]" : "", ":", port_);
   grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();
   if (health != nullptr) {
     health->SetServingStatus(true);

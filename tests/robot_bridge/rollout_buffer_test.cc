@@ -248,6 +248,26 @@ TEST(RolloutBufferTest, AnInterruptedPutLeavesNothingBehindAfterRestart) {
   EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/.tmp_0000000000000002_torn.rollout")));
 }
 
+// CountFinished counts what Open would index, and touches nothing: a temporary (another
+// bridge's write in progress), a sub-directory and a stray file stay as they are.
+TEST(RolloutBufferTest, CountFinishedCountsWhatOpenIndexesAndTouchesNothing) {
+  const std::string dir = FreshDir("count");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    ASSERT_TRUE((*buf)->Put(MakeRollout("a")).ok());
+    ASSERT_TRUE((*buf)->Put(MakeRollout("b")).ok());
+  }
+  const std::string tmp = absl::StrCat(dir, "/.tmp_0000000000000003_c.rollout");
+  std::ofstream(tmp) << "half";
+  std::ofstream(absl::StrCat(dir, "/notes.txt")) << "not a roll-out";
+  fs::create_directories(absl::StrCat(dir, "/sub"));
+  EXPECT_EQ(RolloutBuffer::CountFinished(dir), 2);
+  EXPECT_TRUE(fs::exists(tmp));
+  EXPECT_EQ(RolloutBuffer::CountFinished(absl::StrCat(dir, "/missing")), 0);
+  EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/missing")));
+  EXPECT_EQ((*RolloutBuffer::Open(dir))->size(), 2);
+}
+
 TEST(RolloutBufferTest, UnreadableFileIsQuarantinedNotDeleted) {
   const std::string dir = FreshDir("corrupt");
   {
