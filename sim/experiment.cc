@@ -855,20 +855,26 @@ std::string FormatMetrics(const TaskMetrics& m) {
   return s;
 }
 
+std::string FormatReward(double reward) {
+  if (reward != 0.0 && std::abs(reward) < 0.005) return absl::StrFormat("%.2g", reward);
+  return absl::StrFormat("%.2f", reward);
+}
+
 std::string FormatProgress(const IterationRecord& r, int iterations) {
   std::string s = absl::StrFormat("trial %d iter %d/%d: roll-outs %d", r.trial, r.iteration,
                                   iterations, r.rollouts);
   if (r.iteration == 0) {
-    absl::StrAppend(&s, absl::StrFormat(" | eval %.2f | exploratory policy", r.eval_mean_reward));
+    absl::StrAppend(
+        &s, absl::StrCat(" | eval ", FormatReward(r.eval_mean_reward), " | exploratory policy"));
   } else {
     absl::StrAppend(&s, absl::StrFormat(", window %d transitions", r.transitions));
     if (r.used_transitions > 0 && r.used_transitions != r.transitions) {
-      absl::StrAppend(&s, absl::StrFormat(" (%d sampled: reward %.2f)", r.used_transitions,
-                                          r.window_mean_reward));
+      absl::StrAppend(&s, absl::StrFormat(" (%d sampled: reward %s)", r.used_transitions,
+                                          FormatReward(r.window_mean_reward)));
     } else {
-      absl::StrAppend(&s, absl::StrFormat(" (reward %.2f)", r.window_mean_reward));
+      absl::StrAppend(&s, absl::StrCat(" (reward ", FormatReward(r.window_mean_reward), ")"));
     }
-    absl::StrAppend(&s, absl::StrFormat(" | eval %.2f", r.eval_mean_reward));
+    absl::StrAppend(&s, absl::StrCat(" | eval ", FormatReward(r.eval_mean_reward)));
     if (r.policy_updated) {
       absl::StrAppend(&s, absl::StrFormat(" | eta %.4g kl %.3f ess %.0f", r.eta, r.kl, r.ess));
       if (!std::isnan(r.policy_kl)) {
@@ -889,9 +895,9 @@ std::string FormatProgress(const IterationRecord& r, int iterations) {
   if (!metrics.empty()) absl::StrAppend(&s, " | ", metrics);
   if (!std::isnan(r.mean_policy_eval_reward)) {
     const std::string mean_metrics = FormatMetrics(r.mean_policy_metrics);
-    absl::StrAppend(&s, " | mean policy", MeanPolicyNoiseLabel(r.mean_policy_noise_std),
-                    absl::StrFormat(": eval %.2f", r.mean_policy_eval_reward),
-                    mean_metrics.empty() ? "" : ", ", mean_metrics);
+    absl::StrAppend(&s, " | mean policy", MeanPolicyNoiseLabel(r.mean_policy_noise_std), ": eval ",
+                    FormatReward(r.mean_policy_eval_reward), mean_metrics.empty() ? "" : ", ",
+                    mean_metrics);
   }
   return s;
 }

@@ -310,6 +310,10 @@ std::string FormatProgress(const IterationRecord& record, int iterations);
 // policy bw [0.9 2.8] prior var 210 noise var 95", with " ridge factor F" after it when the
 // regression-based sparse GP's l_2 factor is not 1.
 std::string FormatHyper(const HyperParameters& hyper);
+// A reward (or a reward's standard error) for a progress or summary line: two decimals, as
+// "-19.32", except that a nonzero value below 0.005 in magnitude keeps two significant digits
+// ("0.00012"), so the robot's small rewards do not all print as 0.00.
+std::string FormatReward(double reward);
 // The task metrics that apply, e.g. "goal reached in 87% of evaluation roll-outs"; empty if none.
 std::string FormatMetrics(const TaskMetrics& metrics);
 // " with noise sd X" for a mean-policy evaluation with noise (eval_mean_noise_std), else "".

@@ -386,9 +386,9 @@ int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> lab
     absl::StatusOr<CurveSummary> c =
         SummarizeCurve(*records, labels.empty() ? BaseName(files[i]) : labels[i]);
     if (!c.ok()) return Fail(c.status());
-    std::printf("%s: %d iterations; final mean %.2f +- %.2f (2 s.e., %d trials)\n",
-                c->label.c_str(), c->iterations.back(), c->mean.back(), c->two_se.back(),
-                c->trials.back());
+    std::printf("%s: %d iterations; final mean %s +- %s (2 s.e., %d trials)\n", c->label.c_str(),
+                c->iterations.back(), FormatReward(c->mean.back()).c_str(),
+                FormatReward(c->two_se.back()).c_str(), c->trials.back());
     curves.push_back(*std::move(c));
   }
   CurvePlotOptions po;
@@ -715,16 +715,17 @@ int Run() {
       o.eval_rollouts, static_cast<unsigned long long>(o.eval_seed),
       SearchesText(o.learner).c_str());
   if (absl::StatusOr<Evaluation> ref = EvaluateReference(o); ref.ok()) {
-    std::printf("reference controller (hand-written, not learned; what the task allows): eval %.2f"
-                " | %s\n", ref->mean_reward, FormatMetrics(ref->metrics).c_str());
+    std::printf(
+        "reference controller (hand-written, not learned; what the task allows): eval %s | %s\n",
+        FormatReward(ref->mean_reward).c_str(), FormatMetrics(ref->metrics).c_str());
   } else if (!absl::IsNotFound(ref.status())) {
     return Fail(ref.status());
   }
   for (double sd : *noisy_reference) {
     absl::StatusOr<Evaluation> ref = EvaluateReference(o, sd);
     if (!ref.ok()) return Fail(ref.status());
-    std::printf("reference controller with action noise sd %g: eval %.2f | %s\n", sd,
-                ref->mean_reward, FormatMetrics(ref->metrics).c_str());
+    std::printf("reference controller with action noise sd %g: eval %s | %s\n", sd,
+                FormatReward(ref->mean_reward).c_str(), FormatMetrics(ref->metrics).c_str());
   }
   std::fflush(stdout);
 
@@ -758,23 +759,25 @@ int Run() {
     ++updates;
     infeasible += !r.policy_updated;
   }
-  std::printf("summary: exploratory (random) policy %.2f +- %.2f", curve->mean.front(),
-              curve->two_se.front());
-  std::printf(" -> iteration %d: %.2f +- %.2f (mean +- 2 s.e. over %d trials)\n",
-              curve->iterations.back(), curve->mean.back(), curve->two_se.back(),
-              curve->trials.back());
+  std::printf("summary: exploratory (random) policy %s +- %s",
+              FormatReward(curve->mean.front()).c_str(),
+              FormatReward(curve->two_se.front()).c_str());
+  std::printf(" -> iteration %d: %s +- %s (mean +- 2 s.e. over %d trials)\n",
+              curve->iterations.back(), FormatReward(curve->mean.back()).c_str(),
+              FormatReward(curve->two_se.back()).c_str(), curve->trials.back());
   std::vector<TaskMetrics> initial_of_trials, final_of_trials, final_mean_policy;
   double mean_policy_sum = 0.0;
   for (const TrialResult& t : *trials) {
     const IterationRecord& last = t.records.back();
     const std::string m = FormatMetrics(last.metrics);
-    std::printf("  trial %d final: eval %.2f%s%s", last.trial, last.eval_mean_reward,
-                m.empty() ? "" : " | ", m.c_str());
+    std::printf("  trial %d final: eval %s%s%s", last.trial,
+                FormatReward(last.eval_mean_reward).c_str(), m.empty() ? "" : " | ", m.c_str());
     if (o.eval_mean_policy) {
       const std::string mm = FormatMetrics(last.mean_policy_metrics);
-      std::printf(" | mean policy%s: eval %.2f%s%s",
+      std::printf(" | mean policy%s: eval %s%s%s",
                   reps::MeanPolicyNoiseLabel(o.eval_mean_noise_std).c_str(),
-                  last.mean_policy_eval_reward, mm.empty() ? "" : ", ", mm.c_str());
+                  FormatReward(last.mean_policy_eval_reward).c_str(), mm.empty() ? "" : ", ",
+                  mm.c_str());
       mean_policy_sum += last.mean_policy_eval_reward;
       final_mean_policy.push_back(last.mean_policy_metrics);
     }
@@ -791,12 +794,12 @@ int Run() {
   }
   if (o.eval_mean_policy && !trials->empty()) {
     const std::string mm = FormatMetrics(MeanTaskMetrics(final_mean_policy));
-    std::printf("  mean over trials: final policy's mean (%s): eval %.2f%s%s\n",
+    std::printf("  mean over trials: final policy's mean (%s): eval %s%s%s\n",
                 o.eval_mean_noise_std > 0.0
                     ? absl::StrCat("noise sd ", o.eval_mean_noise_std).c_str()
                     : "no noise",
-                mean_policy_sum / static_cast<double>(trials->size()), mm.empty() ? "" : ", ",
-                mm.c_str());
+                FormatReward(mean_policy_sum / static_cast<double>(trials->size())).c_str(),
+                mm.empty() ? "" : ", ", mm.c_str());
   }
   std::printf(
       "  %d updates, %d with an infeasible dual (previous policy kept), mean update "

@@ -574,6 +574,24 @@ TEST(FormatProgressTest, SaysWhenTheUpdateFellBackToTheSearchBasis) {
   EXPECT_THAT(FormatProgress(r, 5), HasSubstr(UpdateDiagnostics::kUpdateBasisFallbackNote));
 }
 
+TEST(FormatRewardTest, TwoDecimalsUnlessASmallNonzeroValueWouldPrintAsZero) {
+  EXPECT_EQ(FormatReward(-19.3217), "-19.32");
+  EXPECT_EQ(FormatReward(-101.0), "-101.00");
+  EXPECT_EQ(FormatReward(0.0), "0.00");
+  EXPECT_EQ(FormatReward(0.0123), "0.01");
+  EXPECT_EQ(FormatReward(1.234e-4), "0.00012");
+  EXPECT_EQ(FormatReward(-0.0049), "-0.0049");
+  // The progress line uses it: the robot's rewards of about 1e-4 per step.
+  IterationRecord r;
+  r.iteration = 0;
+  r.eval_mean_reward = 2.5e-4;
+  EXPECT_THAT(FormatProgress(r, 5), HasSubstr("eval 0.00025 | exploratory policy"));
+  r.iteration = 1;
+  r.policy_updated = true;
+  r.window_mean_reward = -3.1e-5;
+  EXPECT_THAT(FormatProgress(r, 5), HasSubstr("(reward -3.1e-05) | eval 0.00025"));
+}
+
 TEST(RunTrialTest, MeanPolicyEvaluationIsTheMeansOwnAndLeavesTheProtocolUnchanged) {
   ExperimentOptions o = Tiny();
   o.trials = 1;
