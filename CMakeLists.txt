@@ -36,6 +36,9 @@ find_package(Threads REQUIRED)
 enable_testing()
 include(GoogleTest)
 
+set(REPS_TEST_TMPDIR ${CMAKE_BINARY_DIR}/test-tmp)
+file(MAKE_DIRECTORY ${REPS_TEST_TMPDIR})
+
 # reps_add_test(NAME SOURCES src... LIBS lib... [LABELS label] [TIMEOUT s])
 # One GoogleTest binary registered as one CTest test per TEST().
 function(reps_add_test name)
@@ -49,10 +52,13 @@ function(reps_add_test name)
     set(ARG_LABELS unit)
   endif()
   # gtest_discover_tests flattens list-valued PROPERTIES, so a test gets one label (its area).
+  # ::testing::TempDir() is $TEST_TMPDIR: the files tests write for a person to look at (plots,
+  # CSVs) go to <build>/test-tmp, not /tmp, and are overwritten by the next run.
   list(GET ARG_LABELS 0 label)
   gtest_discover_tests(${name}
     WORKING_DIRECTORY ${CMAKE_BINARY_DIR}
     PROPERTIES TIMEOUT ${ARG_TIMEOUT} LABELS ${label}
+      ENVIRONMENT TEST_TMPDIR=${REPS_TEST_TMPDIR}
     DISCOVERY_TIMEOUT 60)
 endfunction()
 
