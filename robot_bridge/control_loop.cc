@@ -512,6 +512,9 @@ void ControlLoop::EndRollout(bool completed) {
     measured_.pop_back();
   }
   const int steps = static_cast<int>(actions_.size());
+  stats_.last_rollout_transitions = steps;
+  stats_.last_rollout_reward_sum = 0;
+  for (double v : rewards_) stats_.last_rollout_reward_sum += v;
   if (steps >= 1) {
     Rollout r;
     r.id = absl::StrFormat("%s-%06d", options_.rollout_id_prefix, index);

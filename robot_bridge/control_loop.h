@@ -180,6 +180,10 @@ struct LoopStats {
   int64_t rollouts_completed = 0;  // ended by the 50-step reset
   int64_t rollouts_cut = 0;        // ended by a hold (kept if they had a transition)
   int64_t rollouts_buffered = 0;
+  // The roll-out that ended last, as recorded: its transitions (an action whose next
+  // observation never came is dropped) and the sum of their rewards.
+  int last_rollout_transitions = 0;
+  double last_rollout_reward_sum = 0;
   int64_t buffer_errors = 0;
   int64_t overruns = 0;            // control cycles skipped because the loop was late
   int64_t hold_ticks = 0;

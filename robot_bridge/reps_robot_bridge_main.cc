@@ -710,23 +710,18 @@ int Run() {
     view = *std::move(v);
   }
 
-  // Per roll-out bookkeeping from the loop's steps.
-  double rollout_reward = 0;
-  int rollout_steps = 0;
+  // Per roll-out bookkeeping from the loop's steps (its length and reward come from the loop's
+  // record of it, LoopStats::last_rollout_*, which drops an action whose next frame never came).
   int64_t rollout_version = 0;  // the policy version of the roll-out being recorded
   std::vector<double> rollout_theta;  // measured joint angle per step (--evaluate)
   int64_t evaluated = 0, upright = 0;
   std::string view_error;
   s.loop.on_step = [&](const StepRecord& rec) {
     if (rec.step == 0) {
-      rollout_reward = 0;
-      rollout_steps = 0;
       rollout_version = policy.version();  // the loop took its policy at this roll-out's start
       rollout_theta.clear();
     }
     rollout_theta.push_back(rec.joint.position);
-    rollout_reward += rec.reward;
-    ++rollout_steps;
     if (view) {
       if (absl::Status e = view->OnStep(rec, rollout_version); !e.ok() && view_error.empty()) {
         view_error = std::string(e.message());
@@ -849,12 +844,11 @@ int Run() {
                     "transition\n",
                     elapsed(), static_cast<long long>(index), how.c_str());
         std::fflush(stdout);
-        rollout_steps = 0;
-        rollout_reward = 0;
         return;
       }
       const std::string id = absl::StrFormat("%s-%06d", s.loop.rollout_id_prefix, index);
-      const double mean = rollout_steps > 0 ? rollout_reward / rollout_steps : 0.0;
+      const int rollout_steps = st.last_rollout_transitions;
+      const double mean = rollout_steps > 0 ? st.last_rollout_reward_sum / rollout_steps : 0.0;
       if (rollout_steps > 0) {
         recent_rewards.push_back(mean);
         if (recent_rewards.size() > 10) recent_rewards.pop_front();
@@ -876,8 +870,6 @@ int Run() {
           ms.iteration >= 0 ? absl::StrCat(" | iteration ", ms.iteration).c_str() : "",
           HoldCounts(st).c_str(), static_cast<long long>(st.overruns));
       std::fflush(stdout);
-      rollout_steps = 0;
-      rollout_reward = 0;
       if (evaluating && !scored) {
         std::printf("[%7.1fs] evaluation: roll-out %s not scored (%s)\n", elapsed(), id.c_str(),
                     how.c_str());
@@ -885,7 +877,7 @@ int Run() {
         (void)(*buffer)->Remove(id);
       } else if (evaluating) {
         double worst = 0;
-        const int n = static_cast<int>(rollout_theta.size());
+        const int n = std::min(static_cast<int>(rollout_theta.size()), rollout_steps);
         const bool long_enough = n >= s.eval_last_steps;
         for (int i = std::max(0, n - s.eval_last_steps); i < n; ++i) {
           worst = std::max(worst, std::abs(rollout_theta[i]));

@@ -11,6 +11,7 @@
 #include <cstdint>
 #include <fstream>
 #include <limits>
+#include <map>
 #include <memory>
 #include <set>
 #include <string>
@@ -139,9 +140,29 @@ std::vector<std::string> RolloutIds(const std::string& out) {
   return ids;
 }
 
-// The ids the store holds for `experiment` (read after the server stopped).
-std::set<std::string> StoredIds(const std::string& db, const std::string& experiment) {
-  std::set<std::string> ids;
+// Each roll-out line's id and its step count ("] roll-out ID: N steps, ...").
+std::map<std::string, int> ReportedSteps(const std::string& out) {
+  std::map<std::string, int> steps;
+  for (absl::string_view line : absl::StrSplit(out, '\n')) {
+    const size_t at = line.find("] roll-out ");
+    if (at == absl::string_view::npos) continue;
+    absl::string_view rest = line.substr(at + 11);
+    const size_t colon = rest.find(": ");
+    const size_t space = rest.find(" steps", colon);
+    int n = -1;
+    if (colon == absl::string_view::npos || space == absl::string_view::npos ||
+        !absl::SimpleAtoi(rest.substr(colon + 2, space - colon - 2), &n)) {
+      ADD_FAILURE() << "no step count in: " << line;
+      continue;
+    }
+    steps[std::string(rest.substr(0, colon))] = n;
+  }
+  return steps;
+}
+
+// The roll-outs the store holds for `experiment` (read after the server stopped): id -> steps.
+std::map<std::string, int> StoredSteps(const std::string& db, const std::string& experiment) {
+  std::map<std::string, int> ids;
   RolloutStoreOptions o;
   o.path = db;
   absl::StatusOr<std::unique_ptr<RolloutStore>> store = RolloutStore::Open(o);
@@ -153,8 +174,15 @@ std::set<std::string> StoredIds(const std::string& db, const std::string& experi
     absl::StatusOr<std::vector<std::pair<int64_t, v1::Rollout>>> rs =
         (*store)->NewestRollouts(e.experiment_id, std::numeric_limits<int64_t>::max(), 100000);
     if (!rs.ok()) return ids;
-    for (const auto& [seq, r] : *rs) ids.insert(r.id());
+    for (const auto& [seq, r] : *rs) ids[r.id()] = r.rewards_size();
   }
+  return ids;
+}
+
+// The ids the store holds for `experiment`.
+std::set<std::string> StoredIds(const std::string& db, const std::string& experiment) {
+  std::set<std::string> ids;
+  for (const auto& [id, steps] : StoredSteps(db, experiment)) ids.insert(id);
   return ids;
 }
 
@@ -323,6 +351,10 @@ TEST(BridgeProcessTest, BuffersRolloutsOnDiskWhileTheLearnerIsDownAndSendsThemWh
   EXPECT_EQ(reported_set.size(), reported.size()) << out;
   EXPECT_GE(reported.size(), 6u);
   EXPECT_EQ(StoredIds(dir.File("data/learner.db"), "robot-buffer"), reported_set) << out;
+  // With as many steps as the bridge said, also the roll-out the stop cut, when the stop came
+  // mid-roll-out (nearly always): it used to print one step more, the last action, whose next
+  // frame never came and which is not a transition.
+  EXPECT_EQ(StoredSteps(dir.File("data/learner.db"), "robot-buffer"), ReportedSteps(out)) << out;
 }
 
 // A buffered roll-out goes to the experiment it was recorded for and no other (before, the

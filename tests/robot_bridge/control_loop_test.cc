@@ -543,6 +543,7 @@ TEST(ControlLoopTest, UnusableFrameHolds) {
   EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kBadFrame);
   EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("expected 8-bit BGR"));
   EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 2);  // step 2's action had no next state
+  EXPECT_EQ(rig.loop->stats().last_rollout_transitions, 2);
 }
 
 TEST(ControlLoopTest, RunStopsOnRequestKeepingThePartialRolloutAndParksTheRobot) {
@@ -553,7 +554,13 @@ TEST(ControlLoopTest, RunStopsOnRequestKeepingThePartialRolloutAndParksTheRobot)
     if (s.step == 12) stop = true;
   };
   EXPECT_TRUE(rig.loop->Run(&stop).ok());
-  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 12);
+  const Rollout kept = rig.OnlyBufferedRollout();
+  EXPECT_EQ(kept.steps(), 12);
+  // Step 12's action never got its next frame: 13 steps ran, 12 transitions are recorded, and the
+  // loop's account of the roll-out (what the bridge prints) is the recorded one.
+  EXPECT_EQ(rig.steps.size(), 13u);
+  EXPECT_EQ(rig.loop->stats().last_rollout_transitions, 12);
+  EXPECT_DOUBLE_EQ(rig.loop->stats().last_rollout_reward_sum, kept.rewards.sum());
   EXPECT_THAT(rig.robot.starts, ElementsAre(DefaultStartAngles()[0], DefaultStartAngles()[0]));
   EXPECT_TRUE(rig.robot.estops.empty());
   EXPECT_EQ(rig.loop->Tick().status().code(), absl::StatusCode::kFailedPrecondition);
