@@ -130,7 +130,8 @@ ABSL_FLAG(std::string, show, "",
           "Directory for the live view: live.png (camera frame, the two 15x20 feature images, "
           "torque trace) every --show_every steps, trajectories.csv (the measured joint at "
           "every step) and phase.png (theta vs theta_dot coloured by torque, Fig. 8a) after "
-          "every roll-out. Empty: none.");
+          "every roll-out. Each run starts these files afresh; the learner's stored roll-outs "
+          "keep every run's joint states (reps-cli rollouts phase-plot). Empty: none.");
 ABSL_FLAG(int, show_every, 10, "--show: write live.png every this many control steps.");
 ABSL_FLAG(double, progress_seconds, 2.0,
           "A line per roll-out always; while holding, a status line every this many seconds "
