@@ -1081,34 +1081,46 @@ absl::StatusOr<v1::ListRolloutsResponse> ExperimentManager::ListRollouts(
                                 "; expected 0 (any) or a policy version >= 1"));
   }
   const int64_t id = e->stored().experiment_id;
-  // The answer must fit the message limit: read no more roll-outs than could fit at their
-  // largest, then keep the newest that do fit at their actual size.
+  // The answer must fit the message limit: keep the newest roll-outs that fit at their actual
+  // size. They are read newest first in pages of as many as could fit at their largest, so no
+  // page holds more than the limit whatever the roll-outs' lengths (before, one page was all
+  // that was read: a config whose longest roll-out is 40 times its usual one answered with a
+  // fortieth of what fits, flagged as truncated).
   const int64_t budget = options_.max_message_bytes - (int64_t{64} << 10);
   const int64_t largest = MaxRolloutBytes(e->config(), !req.omit_observations());
-  const int64_t readable = std::max<int64_t>(1, budget / std::max<int64_t>(largest, 1));
-  const int limit = static_cast<int>(std::min<int64_t>(req.newest(), readable));
-  ASSIGN_OR_RETURN(auto rows, store_->NewestRollouts(id, std::numeric_limits<int64_t>::max(),
-                                                     limit, req.min_policy_version()));
+  const int64_t newest = req.newest();
+  const int page = static_cast<int>(
+      std::clamp<int64_t>(budget / std::max<int64_t>(largest, 1), 1, newest));
+  std::vector<std::pair<int64_t, v1::Rollout>> kept;  // newest first
+  int64_t used = 0;
+  int64_t max_seq = std::numeric_limits<int64_t>::max();
+  bool full = false;  // a roll-out did not fit
+  while (!full && static_cast<int64_t>(kept.size()) < newest) {
+    const int want = static_cast<int>(
+        std::min<int64_t>(page, newest - static_cast<int64_t>(kept.size())));
+    ASSIGN_OR_RETURN(auto rows,
+                     store_->NewestRollouts(id, max_seq, want, req.min_policy_version()));
+    for (auto it = rows.rbegin(); it != rows.rend(); ++it) {
+      if (req.omit_observations()) it->second.clear_observations();
+      const int64_t size = static_cast<int64_t>(it->second.ByteSizeLong()) + 16;
+      if (used + size > budget) {
+        full = true;
+        break;
+      }
+      used += size;
+      kept.push_back(std::move(*it));
+    }
+    if (static_cast<int>(rows.size()) < want) break;  // nothing older is kept
+    max_seq = rows.front().first - 1;
+  }
   v1::ListRolloutsResponse resp;
   ASSIGN_OR_RETURN(int64_t total, store_->CountRollouts(id));
   resp.set_rollouts_total(total);
-  int64_t used = 0;
-  size_t first = rows.size();  // rows[first..] are answered (the newest that fit)
-  while (first > 0) {
-    v1::Rollout& r = rows[first - 1].second;
-    if (req.omit_observations()) r.clear_observations();
-    const int64_t size = static_cast<int64_t>(r.ByteSizeLong()) + 16;
-    if (used + size > budget) break;
-    used += size;
-    --first;
-  }
-  // Fewer than asked for although more are stored: some did not fit, or the cap stopped the read.
-  const bool capped = limit < static_cast<int>(req.newest()) &&
-                      static_cast<int>(rows.size()) == limit && total > limit;
-  resp.set_truncated(first > 0 || capped);
-  for (size_t i = first; i < rows.size(); ++i) {
-    resp.add_seqs(rows[i].first);
-    *resp.add_rollouts() = std::move(rows[i].second);
+  // Fewer than asked for although more are stored: the next one did not fit.
+  resp.set_truncated(full);
+  for (auto it = kept.rbegin(); it != kept.rend(); ++it) {
+    resp.add_seqs(it->first);
+    *resp.add_rollouts() = std::move(it->second);
   }
   return resp;
 }

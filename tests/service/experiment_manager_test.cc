@@ -655,6 +655,45 @@ TEST_F(ExperimentManagerTest, ListRolloutsKeepsTheNewestThatFitTheMessageLimit) 
   EXPECT_EQ(r->rollouts_size(), 3);
 }
 
+// Roll-outs far shorter than the config's longest all come back when they fit (before: only as
+// many as could fit at max_rollout_steps, here 1 of 15, flagged as truncated).
+TEST_F(ExperimentManagerTest, ListRolloutsAnswersAsManyAsFitAtTheirActualSize) {
+  v1::ExperimentConfig c = SmallConfig("long", 100, 10, 100);
+  c.mutable_observation()->set_dim(20);
+  c.set_max_rollout_steps(5000);  // about 0.8 MB at its largest: one fits the 1 MiB limit
+  Create(c);
+  for (int b = 0; b < 3; ++b) {
+    std::vector<v1::Rollout> batch;
+    for (int i = 0; i < 5; ++i) {
+      batch.push_back(MakeRolloutProto(absl::StrCat("r", 5 * b + i), 10, 20, 1, 1));
+    }
+    ASSERT_TRUE(Submit("long", std::move(batch)).ok());
+  }
+  v1::ListRolloutsRequest req;
+  req.set_experiment("long");
+  req.set_newest(15);
+  absl::StatusOr<v1::ListRolloutsResponse> r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_FALSE(r->truncated());
+  ASSERT_EQ(r->rollouts_size(), 15);
+  for (int i = 0; i < 15; ++i) {  // oldest first, each once
+    EXPECT_EQ(r->rollouts(i).id(), absl::StrCat("r", i));
+    EXPECT_EQ(r->seqs(i), i + 1);
+  }
+  // The newest 12; and asking for more than are stored answers all of them, not truncated.
+  req.set_newest(12);
+  r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->rollouts_size(), 12);
+  EXPECT_EQ(r->rollouts(0).id(), "r3");
+  EXPECT_FALSE(r->truncated());
+  req.set_newest(40);
+  r = manager_->ListRollouts(req);
+  ASSERT_TRUE(r.ok()) << r.status();
+  EXPECT_EQ(r->rollouts_size(), 15);
+  EXPECT_FALSE(r->truncated());
+}
+
 TEST_F(ExperimentManagerTest, MetricsNameEveryExperimentAndWorkerLag) {
   Create(SmallConfig("a"));
   SubmitN("a", "x", 4, 1, "w\"quoted");
