@@ -16,6 +16,8 @@ option(REPS_NATIVE_ARCH "Optimise for the build machine's CPU (-march=native)" O
 option(REPS_BUILD_BENCHMARKS "Build the Google Benchmark programs in tests/perf" ON)
 
 add_compile_options(-Wall -Wextra)
+# What every binary's --version prints after its name, and GetStatus's server_version.
+add_compile_definitions(REPS_VERSION="${PROJECT_VERSION}")
 if(REPS_NATIVE_ARCH AND NOT REPS_SANITIZE)
   add_compile_options(-march=native)
   # GCC 12's AVX-512 intrinsics (_mm512_undefined_pd) trip -Wmaybe-uninitialized inside Eigen

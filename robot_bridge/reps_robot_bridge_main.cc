@@ -1088,7 +1088,7 @@ int Run() {
 }  // namespace reps
 
 int main(int argc, char** argv) {
-  reps::LimitHelpToConnectionFlagsAnd("reps_robot_bridge_main.cc");
+  reps::LimitHelpToConnectionFlagsAnd("reps_robot_bridge_main.cc", "reps-robot-bridge");
   absl::SetProgramUsageMessage(
       "the robot pendulum of Sec. 3.8 / App. C as a worker of an NP-REPS "
       "learner (reps-server).\n"

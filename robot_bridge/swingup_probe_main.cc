@@ -626,7 +626,7 @@ int main(int argc, char** argv) {
       "(a hand-written controller, searched plans or feedbacks), and can the learner's policy "
       "do it from vision when fitted to such a feedback? (a diagnostic; see "
       "robot_bridge/README.md)");
-  reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"});
+  reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"}, "reps-swingup-probe");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();
 }

@@ -868,7 +868,7 @@ int main(int argc, char** argv) {
       "      --csv=down.csv --plot=down.png --plot_policy=down_policy.png\n"
       "  reps-experiment --csv_in=a.csv,b.csv --labels='eps 0.05,eps 0.5' --plot=eps.png\n"
       "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).");
-  reps::LimitHelpToFlagsFrom({"reps_experiment_main"});
+  reps::LimitHelpToFlagsFrom({"reps_experiment_main"}, "reps-experiment");
   // --env=robot: the bridge's offline robot environment (robot_bridge/ may not be a dependency
   // of sim/'s libraries, so the binary registers it).
   if (absl::Status s = reps::RegisterRobotEnvironment(); !s.ok()) {

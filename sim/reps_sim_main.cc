@@ -401,7 +401,7 @@ int Run() {
 }  // namespace reps
 
 int main(int argc, char** argv) {
-  reps::LimitHelpToConnectionFlagsAnd("reps_sim_main.cc");
+  reps::LimitHelpToConnectionFlagsAnd("reps_sim_main.cc", "reps-sim");
   absl::SetProgramUsageMessage(
       "simulator roll-out workers for an NP-REPS learner (reps-server).\n"
       "  reps-sim --server=127.0.0.1:50051 --experiment=pendulum --workers=4 --rate_hz=0 "

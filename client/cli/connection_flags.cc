@@ -63,8 +63,8 @@ absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags() {
   return o;
 }
 
-void LimitHelpToConnectionFlagsAnd(const char* main_file) {
-  LimitHelpToFlagsFrom({main_file, "connection_flags.cc"});
+void LimitHelpToConnectionFlagsAnd(const char* main_file, const char* program) {
+  LimitHelpToFlagsFrom({main_file, "connection_flags.cc"}, program);
 }
 
 }  // namespace reps

@@ -15,8 +15,9 @@ absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags();
 
 // Makes --help and --helpshort list only the flags defined in `main_file` (the binary's own
 // source file name, e.g. "reps_sim_main.cc") and these connection flags, not Abseil's and
-// gRPC's internal ones. Call before absl::ParseCommandLine.
-void LimitHelpToConnectionFlagsAnd(const char* main_file);
+// gRPC's internal ones; --version prints "<program> <version>". Call before
+// absl::ParseCommandLine.
+void LimitHelpToConnectionFlagsAnd(const char* main_file, const char* program);
 
 }  // namespace reps
 

@@ -11,9 +11,19 @@
 
 namespace reps {
 
-// Flags whose defining file's path contains one of `files` (e.g. "reps_sim_main.cc") are listed.
-// `version` (optional) is what --version prints. Call before absl::ParseCommandLine.
-inline void LimitHelpToFlagsFrom(std::vector<std::string> files, std::string version = "") {
+#ifndef REPS_VERSION
+#define REPS_VERSION "unknown"
+#endif
+
+// "<program> <project version>", e.g. "reps-cli 0.1.0": what --version prints.
+inline std::string VersionLine(const std::string& program) {
+  return program + " " + REPS_VERSION;
+}
+
+// Flags whose defining file's path contains one of `files` (e.g. "reps_sim_main.cc") are listed,
+// and --version prints VersionLine(program) (not Abseil's default, which names the build type
+// wrongly for Debian's Abseil). Call before absl::ParseCommandLine.
+inline void LimitHelpToFlagsFrom(std::vector<std::string> files, const std::string& program) {
   absl::FlagsUsageConfig usage;
   usage.contains_help_flags = [files](absl::string_view file) {
     for (const std::string& f : files) {
@@ -22,9 +32,8 @@ inline void LimitHelpToFlagsFrom(std::vector<std::string> files, std::string ver
     return false;
   };
   usage.contains_helpshort_flags = usage.contains_help_flags;
-  if (!version.empty()) {
-    usage.version_string = [version] { return version; };
-  }
+  const std::string version = VersionLine(program) + "\n";
+  usage.version_string = [version] { return version; };
   absl::SetFlagsUsageConfig(usage);
 }
 

@@ -1005,8 +1005,21 @@ int Dispatch(const std::vector<std::string>& args) {
 }  // namespace reps
 
 int main(int argc, char** argv) {
-  reps::LimitHelpToConnectionFlagsAnd("reps_cli_main.cc");
+  reps::LimitHelpToConnectionFlagsAnd("reps_cli_main.cc", "reps-cli");
   absl::SetProgramUsageMessage(reps::kUsage);
+  // Abseil's --version takes no value: --version=999 used to print the program's version, exit 0
+  // and run nothing, to a user asking for policy version 999.
+  for (int i = 1; i < argc; ++i) {
+    const absl::string_view arg(argv[i]);
+    if (arg == "--") break;
+    if (absl::StartsWith(arg, "--version=") || absl::StartsWith(arg, "-version=")) {
+      std::fprintf(stderr,
+                   "reps-cli: %s: --version prints reps-cli's own version and takes no value; "
+                   "'policy get' fetches the newest policy (see --help)\n",
+                   argv[i]);
+      return 2;
+    }
+  }
   std::vector<char*> positional = absl::ParseCommandLine(argc, argv);
   std::vector<std::string> args(positional.begin(), positional.end());
   return reps::Dispatch(args);

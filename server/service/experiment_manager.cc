@@ -1062,7 +1062,7 @@ absl::StatusOr<v1::GetStatusResponse> ExperimentManager::GetStatus(
   v1::GetStatusResponse resp;
   for (const auto& e : list) *resp.add_experiments() = e->Status(req.include_curve());
   resp.set_uptime_seconds(absl::ToDoubleSeconds(absl::Now() - started_));
-  resp.set_server_version("reps-server 0.1.0");
+  resp.set_server_version(absl::StrCat("reps-server ", REPS_VERSION));  // CMakeLists.txt
   return resp;
 }
 

@@ -81,7 +81,7 @@ absl::Status WritePortFile(const std::string& path, const LearnerServer& server)
 
 int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
   // --help lists this file's flags whatever the binary is called (reps-server or a test server).
-  LimitHelpToFlagsFrom({"server_main"}, "reps-server 0.1.0\n");
+  LimitHelpToFlagsFrom({"server_main"}, "reps-server");
   absl::SetProgramUsageMessage(
       "the NP-REPS learning service. Workers submit roll-outs and fetch versioned "
       "policies over gRPC (service reps.v1.Learner, proto/reps/v1); each experiment runs its own "
@@ -89,7 +89,12 @@ int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
       "Usage: reps-server [--listen=127.0.0.1:50051] [--data_dir=reps-data] "
       "[--experiments=a.textproto,...] [--tls_cert=c.pem --tls_key=k.pem] [--tokens_file=t] "
       "[--metrics_port=9464]\n"
-      "Data: <data_dir>/learner.db (inspect with sqlite3). Flags:");
+      "Data: <data_dir>/learner.db (inspect with sqlite3).\n"
+      "Exit status: 0 after SIGTERM or SIGINT (a graceful stop, also when an update had to be "
+      "abandoned); 1 it could not start (the log says why: the port in use, the data directory "
+      "held by another server, a bad experiment config or TLS file, ...); 2 a bad argument or "
+      "--malloc_retain_mib. The flag parser itself exits 1 on an unknown or malformed flag and "
+      "after --help. Flags:");
   std::vector<char*> rest = absl::ParseCommandLine(argc, argv);
   if (rest.size() > 1) {
     std::fprintf(stderr, "reps-server: unexpected argument '%s' (flags only; see --help)\n", rest[1]);

@@ -770,6 +770,26 @@ TEST(CliProcessTest, HelpListsTheCommandsAndFlags) {
   }
 }
 
+// --version names the program and the project's version (before: Abseil's default, "Debug build
+// (NDEBUG not #defined)" on a release build); reps-cli refuses a value for it (before,
+// "policy get --version=999" printed that and exited 0 without running the command).
+TEST(CliProcessTest, VersionNamesTheProgramAndTakesNoValue) {
+  TempDir dir;
+  CommandResult r = RunCommand({REPS_CLI_PATH, "--version"}, dir.path());
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.out, absl::StrCat("reps-cli ", REPS_VERSION, "\n")) << r.err;
+  r = RunCommand({REPS_SIM_PATH, "--version"}, dir.path());
+  EXPECT_EQ(r.exit_code, 0);
+  EXPECT_EQ(r.out, absl::StrCat("reps-sim ", REPS_VERSION, "\n")) << r.err;
+  r = RunCommand({REPS_CLI_PATH, "--server=127.0.0.1:1", "policy", "get", "--experiment=a",
+                  "--version=999"},
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--version=999: --version prints reps-cli's own version and "
+                               "takes no value"));
+  EXPECT_EQ(r.out, "");
+}
+
 TEST(CliProcessTest, TokensAndTlsAreUsed) {
   TempDir dir;
   const std::string key = dir.File("key.pem");

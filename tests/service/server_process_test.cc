@@ -210,12 +210,19 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
   (void)rc;  // absl exits with 1 after --help
   const std::string help = testing_util::ReadFileOrEmpty(out);
   EXPECT_THAT(help, HasSubstr(": the NP-REPS learning service"));
+  EXPECT_THAT(help, HasSubstr("Exit status: 0 after SIGTERM or SIGINT"));
   for (const char* flag : {"--listen", "--data_dir", "--experiments", "--tls_cert", "--tls_key",
                            "--tokens_file", "--max_message_bytes", "--metrics_port",
                            "--metrics_host", "--port_file", "--malloc_retain_mib",
                            "--shutdown_grace"}) {
     EXPECT_THAT(help, HasSubstr(absl::StrCat(flag, " ("))) << help;  // the flag's own entry
   }
+  const std::string version_out = dir.File("version.txt");
+  EXPECT_EQ(std::system(absl::StrCat(REPS_FAKE_SERVER_PATH, " --version > '", version_out, "'")
+                            .c_str()),
+            0);
+  EXPECT_EQ(testing_util::ReadFileOrEmpty(version_out), absl::StrCat("reps-server ", REPS_VERSION,
+                                                                     "\n"));
 }
 
 TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
