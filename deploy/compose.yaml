@@ -5,8 +5,9 @@
 #   docker compose -f deploy/compose.yaml up --build --scale sim=3
 #   docker compose -f deploy/compose.yaml run --rm cli curve --experiment=pendulum
 #
-# The learner listens on every interface inside its container with TLS and bearer tokens (it
-# refuses anything but loopback without them); the host sees gRPC on 127.0.0.1:50051 and the
+# The learner listens on every interface inside its container with TLS and bearer tokens (with
+# neither, reps-server starts anyway but rebinds to 127.0.0.1, logging "listening on loopback
+# only", and the sim containers cannot reach it); the host sees gRPC on 127.0.0.1:50051 and the
 # metrics page on 127.0.0.1:9090. Its store lives in the named volume learner-data, so
 # `docker compose down` (without -v) and `up` resume the experiment.
 name: np-reps

@@ -1,16 +1,19 @@
 #!/usr/bin/env bash
-# Makes what a networked reps-server needs (it refuses anything but loopback without them): a
-# self-signed TLS certificate and key, and a tokens file with one admin and one worker token,
-# plus each token in its own file for the clients (--token_file). For compose, Kubernetes and
-# systemd (deploy/README.md). A real deployment should use certificates from its own CA.
+# Makes what a networked reps-server needs (with neither TLS nor tokens it serves 127.0.0.1
+# only, whatever --listen asks, so no other host or container reaches it): a self-signed TLS
+# certificate and key, and a tokens file with one admin and one worker token, plus each token in
+# its own file for the clients (--token_file). For compose, Kubernetes and systemd
+# (deploy/README.md). A real deployment should use certificates from its own CA.
 #
 #   deploy/make-secrets.sh [--out DIR] [--names learner,reps-learner,...] [--days N]
 #                          [--world-readable]
 #
-# --out    where to write (default deploy/secrets; created mode 0755 with a .gitignore of *)
-# --names  DNS names the certificate is valid for (default: learner, reps-learner and its
-#          Kubernetes service names, localhost); 127.0.0.1 is always included
-# --days   certificate lifetime (default 365)
+# --out    where to write (default deploy/secrets; created mode 0755 with a .gitignore of *);
+#          for Kubernetes deploy/k8s/secrets, what deploy/kustomization.yaml reads
+# --names  comma-separated DNS names the certificate is valid for (default: learner,
+#          reps-learner and its Kubernetes service names, localhost); an IPv4 address becomes
+#          an IP entry; 127.0.0.1 is always included
+# --days   certificate lifetime, a positive number of days (default 365)
 # --world-readable  make the key and tokens mode 0644 (default 0600), for containers that run
 #          as another uid and read DIR through a bind mount (compose); the server then warns
 #          that its tokens file is readable by others, rightly: keep DIR on a private host.
@@ -22,29 +25,66 @@ out="$here/secrets"
 names="learner,reps-learner,reps-learner.default.svc,reps-learner.default.svc.cluster.local,localhost"
 days=365
 mode=0600
+# The value of option $1 (the next argument); a missing or empty one is a usage error, not
+# bash's "$2: unbound variable".
+value() {
+  if [[ $# -lt 2 || -z "$2" || "$2" == --* ]]; then
+    echo "make-secrets.sh: $1 needs a value (try --help)" >&2
+    exit 2
+  fi
+  printf '%s' "$2"
+}
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --out) out="$2"; shift 2 ;;
-    --names) names="$2"; shift 2 ;;
-    --days) days="$2"; shift 2 ;;
+    --out) out="$(value "$@")"; shift 2 ;;
+    --names) names="$(value "$@")"; shift 2 ;;
+    --days) days="$(value "$@")"; shift 2 ;;
     --world-readable) mode=0644; shift ;;
-    -h|--help) sed -n '2,18p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,21p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "make-secrets.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
+# Every value is checked before anything is written.
+if ! [[ "$days" =~ ^[1-9][0-9]{0,5}$ ]]; then
+  echo "make-secrets.sh: --days: '$days' is not a positive whole number of days (1 to 999999)" >&2
+  exit 2
+fi
+san="IP:127.0.0.1"
+first=""
+if [[ "$names" == ,* || "$names" == *, || "$names" == *,,* ]]; then
+  echo "make-secrets.sh: --names: empty name in '$names' (comma-separated DNS names)" >&2
+  exit 2
+fi
+IFS=',' read -ra list <<< "$names"
+for n in "${list[@]}"; do
+  if [[ "$n" =~ ^[0-9]+\.[0-9]+\.[0-9]+\.[0-9]+$ ]]; then
+    [[ "$n" == 127.0.0.1 ]] || san="$san,IP:$n"
+  elif [[ "$n" =~ ^(\*\.)?[A-Za-z0-9]([A-Za-z0-9-]*[A-Za-z0-9])?(\.[A-Za-z0-9]([A-Za-z0-9-]*[A-Za-z0-9])?)*$ ]]; then
+    san="$san,DNS:$n"
+    first="${first:-$n}"
+  else
+    echo "make-secrets.sh: --names: '$n' (in '$names') is not a DNS name or an IPv4 address" >&2
+    exit 2
+  fi
+done
+first="${first:-localhost}"
 command -v openssl >/dev/null || { echo "make-secrets.sh: openssl is not installed" >&2; exit 1; }
+if [[ -e "$out" && ! -d "$out" ]]; then
+  echo "make-secrets.sh: --out: '$out' exists and is not a directory" >&2
+  exit 2
+fi
 mkdir -p "$out"
 [[ -f "$out/.gitignore" ]] || printf '*\n' > "$out/.gitignore"
 
-san="IP:127.0.0.1"
-IFS=',' read -ra list <<< "$names"
-for n in "${list[@]}"; do san="$san,DNS:$n"; done
-first="${list[0]:-localhost}"
-
 if [[ ! -f "$out/server.pem" || ! -f "$out/server.key" ]]; then
-  openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days "$days" \
-    -subj "/CN=$first" -addext "subjectAltName=$san" \
-    -keyout "$out/server.key" -out "$out/server.pem" 2>/dev/null
+  # openssl's progress output is dropped; its error, when it fails, is shown.
+  if ! err="$(openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes \
+      -days "$days" -subj "/CN=$first" -addext "subjectAltName=$san" \
+      -keyout "$out/server.key" -out "$out/server.pem" 2>&1)"; then
+    rm -f "$out/server.key" "$out/server.pem" 2>/dev/null || true
+    printf 'make-secrets.sh: openssl could not make the certificate:\n%s\n' "$err" >&2
+    exit 1
+  fi
   echo "wrote $out/server.pem and server.key (valid for $san, $days days)"
 else
   echo "kept the existing $out/server.pem and server.key"

@@ -7,15 +7,22 @@
 # how long each experiment took.
 #
 #   deploy/run-experiments.sh                       # everything: 10 trials x 20 iterations
-#   deploy/run-experiments.sh --trials 2 --iterations 3 --only pendulum-uniform   # smoke run
+#   deploy/run-experiments.sh --trials 2 --iterations 3 --only pendulum-uniform   # smoke run,
+#                                                   # into build/scratch/run-experiments/
 #
 # Options:
-#   --results DIR      output folder (default: results/ in the repository)
+#   --results DIR      output folder (default: results/ in the repository for the full protocol,
+#                      that is every experiment with the default trials and iterations and no
+#                      --extra; any other run defaults to build/scratch/run-experiments/, ignored
+#                      by git and emptied at the start of such a run, so that a smoke run never
+#                      overwrites the committed results; name the repository's results/ with
+#                      --results to write into them, as when rerunning one row of the table)
 #   --trials N         trials per experiment (default 10)
 #   --iterations K     iterations per trial (default 20; the puddle-paper run uses 15)
 #   --only A,B         run only these experiments (names below)
 #   --build DIR        build folder holding sim/reps-experiment (default: build/, or
 #                      $REPS_BUILD_DIR); the target is (re)built there with -j2 first
+#   --skip-build       use the build folder's reps-experiment as it is (no cmake)
 #   --extra "FLAGS"    extra flags passed to every reps-experiment run
 # Experiments, in order: pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5
 #   pendulum-samples (the sample-based model, a baseline of Fig. 2a) pendulum-grid (REPS with
@@ -25,41 +32,88 @@
 #   puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-results="$here/results"
+results=""
 trials=10
 iterations=20
 only=""
 build="${REPS_BUILD_DIR:-$here/build}"
+skip_build=0
 extra=""
+# The value of option $1 (the next argument); a missing or empty one is a usage error, not
+# bash's "$2: unbound variable". --extra's value is flags, so it may start with --.
+value() {
+  if [[ $# -lt 2 || -z "$2" || ( "$2" == --* && "$1" != --extra ) ]]; then
+    echo "run-experiments.sh: $1 needs a value (try --help)" >&2
+    exit 2
+  fi
+  printf '%s' "$2"
+}
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --results) results="$2"; shift 2 ;;
-    --trials) trials="$2"; shift 2 ;;
-    --iterations) iterations="$2"; shift 2 ;;
-    --only) only="$2"; shift 2 ;;
-    --build) build="$2"; shift 2 ;;
-    --extra) extra="$2"; shift 2 ;;
-    -h|--help) sed -n '2,25p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    --results) results="$(value "$@")"; shift 2 ;;
+    --trials) trials="$(value "$@")"; shift 2 ;;
+    --iterations) iterations="$(value "$@")"; shift 2 ;;
+    --only) only="$(value "$@")"; shift 2 ;;
+    --build) build="$(value "$@")"; shift 2 ;;
+    --skip-build) skip_build=1; shift ;;
+    --extra) extra="$(value "$@")"; shift 2 ;;
+    -h|--help) sed -n '2,32p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-experiments.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
 
 all="pendulum-uniform pendulum-down pendulum-eps0.05 pendulum-eps5 pendulum-samples"
 all="$all pendulum-grid pendulum-exact reaching reaching-samples puddle puddle-paper"
+for option in trials:"$trials" iterations:"$iterations"; do
+  if ! [[ "${option#*:}" =~ ^[1-9][0-9]*$ ]]; then
+    echo "run-experiments.sh: --${option%%:*}: '${option#*:}' is not a positive integer" >&2
+    exit 2
+  fi
+done
+if [[ "$only" == ,* || "$only" == *, || "$only" == *,,* ]]; then
+  echo "run-experiments.sh: --only: empty entry in '$only' (a comma-separated list)" >&2
+  exit 2
+fi
 selected="${only//,/ }"
 selected="${selected:-$all}"
 for name in $selected; do
   if [[ " $all " != *" $name "* ]]; then
-    echo "run-experiments.sh: unknown experiment '$name'; valid: $all" >&2
+    echo "run-experiments.sh: --only: unknown experiment '$name'; valid: $all" >&2
     exit 2
   fi
 done
 
-if [[ ! -f "$build/CMakeCache.txt" ]]; then
-  cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
+# The full protocol (every experiment, 10 x 20, no extra flags) writes results/; any other run,
+# unless --results says where, a scratch folder git ignores, started afresh.
+sorted() { tr ' ' '\n' <<< "$1" | sed '/^$/d' | sort -u | tr '\n' ' '; }
+scratch=""
+if [[ -z "$results" ]]; then
+  if [[ $trials -eq 10 && $iterations -eq 20 && -z "$extra" &&
+        "$(sorted "$selected")" == "$(sorted "$all")" ]]; then
+    results="$here/results"
+  else
+    scratch="$here/build/scratch/run-experiments"
+    results="$scratch"
+  fi
 fi
-cmake --build "$build" -j2 --target reps-experiment >/dev/null
+
+if [[ $skip_build -eq 0 ]]; then
+  if [[ ! -f "$build/CMakeCache.txt" ]]; then
+    cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
+  fi
+  cmake --build "$build" -j2 --target reps-experiment >/dev/null
+fi
 bin="$build/sim/reps-experiment"
+if [[ ! -x "$bin" ]]; then
+  echo "run-experiments.sh: $bin is missing; build it (or drop --skip-build)" >&2
+  exit 1
+fi
+if [[ -n "$scratch" ]]; then
+  rm -rf "$scratch"
+  echo "run-experiments.sh: not the full protocol (--trials $trials --iterations $iterations," \
+    "${only:+--only $only, }${extra:+--extra \"$extra\", }no --results): writing to the scratch" \
+    "folder $scratch (git-ignored, emptied each such run), not results/"
+fi
 mkdir -p "$results"
 common=(--trials="$trials" --iterations="$iterations")
 
@@ -128,7 +182,11 @@ plot_together pendulum-baselines.png \
   "Pendulum (uniform starts): Fig. 2a's baselines, mean +- 2 s.e." \
   "pendulum-uniform:NP-REPS (rff 500)" "pendulum-samples:sample-based model" \
   "pendulum-grid:fixed RBF grid 10x10(x10)" "pendulum-exact:exact kernels"
-echo "results in $results"
+if [[ -n "$scratch" ]]; then
+  echo "results in $results (scratch, not the committed results/; --results DIR to keep them)"
+else
+  echo "results in $results"
+fi
 if [[ ${#failures[@]} -gt 0 ]]; then
   echo "failed: ${failures[*]}" >&2
   exit 1

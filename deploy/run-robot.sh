@@ -12,10 +12,15 @@
 # Runs one after another (each is CPU-heavy).
 #
 #   bash deploy/run-robot.sh                          # vision and joints, seeds 1 2 3
-#   bash deploy/run-robot.sh --only joints --seeds 1  # one run (about 2-3 min here)
+#   bash deploy/run-robot.sh --only joints --seeds 1  # one run (about 2-3 min here), into
+#                                                     # build/scratch/run-robot/
 #
 # Options:
-#   --results DIR      output folder (default: results/robot/service in the repository)
+#   --results DIR      output folder (default: results/robot/service in the repository for the
+#                      full protocol, that is both observations, seeds 1,2,3 and the default
+#                      iterations, safety and evaluation seed; any other run defaults to
+#                      build/scratch/run-robot/, ignored by git and emptied at the start of such
+#                      a run, so that it never overwrites the committed results)
 #   --seeds A,B        bridge seeds (exploration noise, camera timing and noise; default 1,2,3)
 #   --only A,B         observations to run: vision, joints (default both)
 #   --iterations K     learner updates before the evaluation (default 15)
@@ -31,7 +36,7 @@
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
-results="$here/results/robot/service"
+results=""
 seeds="1,2,3"
 only="vision,joints"
 iterations=15
@@ -39,19 +44,35 @@ safety="servo"
 eval_seed=1000
 build="${REPS_BUILD_DIR:-$here/build}"
 skip_build=0
+# The value of option $1 (the next argument); a missing or empty one is a usage error, not
+# bash's "$2: unbound variable".
+value() {
+  if [[ $# -lt 2 || -z "$2" || "$2" == --* ]]; then
+    echo "run-robot.sh: $1 needs a value (try --help)" >&2
+    exit 2
+  fi
+  printf '%s' "$2"
+}
 while [[ $# -gt 0 ]]; do
   case "$1" in
-    --results) results="$2"; shift 2 ;;
-    --seeds) seeds="$2"; shift 2 ;;
-    --only) only="$2"; shift 2 ;;
-    --iterations) iterations="$2"; shift 2 ;;
-    --safety) safety="$2"; shift 2 ;;
-    --eval-seed) eval_seed="$2"; shift 2 ;;
-    --build) build="$2"; shift 2 ;;
+    --results) results="$(value "$@")"; shift 2 ;;
+    --seeds) seeds="$(value "$@")"; shift 2 ;;
+    --only) only="$(value "$@")"; shift 2 ;;
+    --iterations) iterations="$(value "$@")"; shift 2 ;;
+    --safety) safety="$(value "$@")"; shift 2 ;;
+    --eval-seed) eval_seed="$(value "$@")"; shift 2 ;;
+    --build) build="$(value "$@")"; shift 2 ;;
     --skip-build) skip_build=1; shift ;;
-    -h|--help) sed -n '2,28p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,35p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-robot.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
+done
+for option in only:"$only" seeds:"$seeds"; do
+  list="${option#*:}"
+  if [[ "$list" == ,* || "$list" == *, || "$list" == *,,* ]]; then
+    echo "run-robot.sh: --${option%%:*}: empty entry in '$list' (a comma-separated list)" >&2
+    exit 2
+  fi
 done
 for o in ${only//,/ }; do
   if [[ "$o" != vision && "$o" != joints ]]; then
@@ -79,6 +100,22 @@ if ! [[ "$iterations" =~ ^[1-9][0-9]*$ ]]; then
   exit 2
 fi
 
+# The full protocol (both observations, seeds 1-3, the default settings) writes
+# results/robot/service; any other run, unless --results says where, a scratch folder git
+# ignores, started afresh.
+sorted() { tr ',' '\n' <<< "$1" | sed '/^$/d' | sort -u | tr '\n' ' '; }
+scratch=""
+if [[ -z "$results" ]]; then
+  if [[ "$(sorted "$only")" == "$(sorted vision,joints)" &&
+        "$(sorted "$seeds")" == "$(sorted 1,2,3)" && "$iterations" == 15 &&
+        "$safety" == servo && "$eval_seed" == 1000 ]]; then
+    results="$here/results/robot/service"
+  else
+    scratch="$here/build/scratch/run-robot"
+    results="$scratch"
+  fi
+fi
+
 if [[ $skip_build -eq 0 ]]; then
   if [[ ! -f "$build/CMakeCache.txt" ]]; then
     cmake -S "$here" -B "$build" -DCMAKE_BUILD_TYPE=Release
@@ -94,6 +131,12 @@ for b in "$server_bin" "$bridge" "$cli"; do
     exit 1
   fi
 done
+if [[ -n "$scratch" ]]; then
+  rm -rf "$scratch"
+  echo "run-robot.sh: not the full protocol (--only $only --seeds $seeds --iterations $iterations" \
+    "--safety $safety --eval-seed $eval_seed, no --results): writing to the scratch folder" \
+    "$scratch (git-ignored, emptied each such run), not results/robot/service"
+fi
 mkdir -p "$results"
 
 server_pid=""
@@ -187,5 +230,8 @@ done
 
 echo
 echo "================ robot protocol summary ($((SECONDS - start)) s; $results) ================"
+if [[ -n "$scratch" ]]; then
+  echo "(a scratch folder, not the committed results/robot/service; --results DIR to keep them)"
+fi
 printf '%s\n' "${summary[@]}" | tee "$results/summary.txt"
 exit $failed

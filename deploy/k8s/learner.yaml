@@ -60,9 +60,12 @@ spec:
             initialDelaySeconds: 30
             periodSeconds: 20
             failureThreshold: 6   # an update can keep the CPU busy; do not kill for that
+          # Half a CPU requested, so that the pod schedules on a 2-core node (the project's
+          # reference machine; system pods take part of it, so a request of 2 never fits). Each
+          # experiment's update is one busy thread in bursts; the limit lets it use both cores.
           resources:
-            requests: {cpu: "2", memory: 1Gi}
-            limits: {memory: 4Gi}
+            requests: {cpu: 500m, memory: 1Gi}
+            limits: {cpu: "2", memory: 4Gi}
           securityContext:
             allowPrivilegeEscalation: false
             readOnlyRootFilesystem: true

@@ -1,8 +1,9 @@
 # Simulator workers: a Deployment to scale freely. Each pod runs reps-sim with 4 worker threads
-# against the learner's Service; worker ids are <pod name>/w<i> (the pod's hostname), so the
-# learner's status shows each one's policy lag. No --seed: each pod draws its own (printed in its
-# log), so replicas do not replay one another's noise. SIGTERM on scale-down or rollout: reps-sim
-# cuts its roll-outs short, uploads what it holds and exits 0.
+# against the learner's Service; worker ids are <hostname>/<pid>/w<i> (reps-sim's default
+# --worker_prefix; in a pod the hostname is the pod's name), so the learner's status shows each
+# one's policy lag. No --seed: each pod draws its own (printed in its log), so replicas do not
+# replay one another's noise. SIGTERM on scale-down or rollout: reps-sim cuts its roll-outs
+# short, uploads what it holds and exits 0.
 apiVersion: apps/v1
 kind: Deployment
 metadata:
