@@ -27,6 +27,9 @@ target_link_libraries(reps_malloc_tuning PUBLIC absl::status absl::strings)
 # lines above are the learner's. The service links the learner only through a small interface
 # (PolicyUpdater), so everything but the adapter builds and tests without it.
 find_package(SQLite3 REQUIRED)
+# OpenSSL checks the TLS certificate and key before the server starts (libssl-dev comes with
+# libgrpc-dev, which builds on it).
+find_package(OpenSSL REQUIRED)
 add_library(reps_service
   service/auth.cc
   service/data_dir.cc
@@ -36,13 +39,14 @@ add_library(reps_service
   service/learner_service.cc
   service/logging.cc
   service/metrics_http.cc
-  service/rollout_store.cc)
+  service/rollout_store.cc
+  service/tls_files.cc)
 target_include_directories(reps_service PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_service
   PUBLIC reps_convert reps_runtime reps_proto gRPC::grpc++ absl::status absl::statusor
          absl::strings absl::str_format absl::synchronization absl::time
   PRIVATE reps_host_port gRPC::grpc++_reflection
-  PRIVATE SQLite::SQLite3 Threads::Threads)
+  PRIVATE SQLite::SQLite3 OpenSSL::Crypto Threads::Threads)
 
 # The command line of the daemon (flags, signals, port file), shared by reps-server and the
 # fake-learner test server in tests/service.

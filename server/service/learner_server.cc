@@ -23,6 +23,7 @@
 #include "server/service/learner_service.h"
 #include "server/service/logging.h"
 #include "server/service/metrics_http.h"
+#include "server/service/tls_files.h"
 
 namespace reps {
 namespace {
@@ -159,6 +160,7 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   if (tls) {
     ASSIGN_OR_RETURN(std::string cert, ReadFile(options_.tls_cert_file, "tls_cert"));
     ASSIGN_OR_RETURN(std::string key, ReadFile(options_.tls_key_file, "tls_key"));
+    RETURN_IF_ERROR(CheckTlsKeyPair(cert, options_.tls_cert_file, key, options_.tls_key_file));
     grpc::SslServerCredentialsOptions ssl;
     ssl.pem_key_cert_pairs.push_back({key, cert});
     creds = grpc::SslServerCredentials(ssl);
@@ -229,7 +231,13 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   quota.SetMaxThreads(512);
   builder.SetResourceQuota(quota);
   server_ = builder.BuildAndStart();
-  if (server_ == nullptr || port_ == 0) return CannotListen(listen);
+  if (server_ == nullptr || port_ == 0) {
+    if (!tls) return CannotListen(listen);
+    // The port was free a moment ago and the key pair checked: say what else gRPC may refuse.
+    return absl::UnavailableError(absl::StrCat(
+        "cannot listen on ", listen, ": gRPC did not start the TLS server (its log line above "
+        "says why: an unusable --tls_cert or --tls_key, or the address taken meanwhile)"));
+  }
   const bool ipv6 = listen_host.find(':') != std::string::npos;
   address_ = absl::StrCat(ipv6 ? "[" : "", listen_host, ipv6 ? "]" : "", ":", port_);
   grpc::HealthCheckServiceInterface* health = server_->GetHealthCheckService();

@@ -3,7 +3,7 @@
 # on free loopback ports chosen by the kernel and are stopped by the tests.
 reps_add_test(reps_service_unit_test
   SOURCES experiment_config_test.cc convert_test.cc rollout_store_test.cc
-    experiment_manager_test.cc data_dir_test.cc
+    experiment_manager_test.cc data_dir_test.cc tls_files_test.cc
   LIBS reps_service
   LABELS service)
 target_include_directories(reps_service_unit_test PRIVATE ${PROJECT_SOURCE_DIR})

@@ -35,6 +35,7 @@ namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using testing_util::MakeRolloutProto;
 using testing_util::SmallConfig;
 using testing_util::TempDir;
@@ -240,6 +241,31 @@ TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
     EXPECT_NE(server.Wait(absl::Seconds(60)), 0) << c.flag;
     EXPECT_THAT(server.log(), HasSubstr(c.message)) << c.flag;
   }
+}
+
+// A TLS key that is not the certificate's is refused by name before anything is created (before,
+// gRPC logged "Invalid private key." and the server said "cannot listen ... (address in use or
+// not local?)", after creating its store).
+TEST(ServerProcessTest, ATlsKeyThatIsNotTheCertificatesIsRefusedByName) {
+  TempDir dir;
+  for (const char* name : {"a", "b"}) {
+    const std::string cmd = absl::StrCat(
+        "openssl req -x509 -newkey ec -pkeyopt ec_paramgen_curve:prime256v1 -nodes -days 1 "
+        "-subj /CN=localhost -keyout '", dir.File(absl::StrCat(name, ".key")), "' -out '",
+        dir.File(absl::StrCat(name, ".pem")), "' 2>/dev/null");
+    ASSERT_EQ(std::system(cmd.c_str()), 0) << "openssl could not make a test certificate";
+  }
+  ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
+                             absl::StrCat("--tls_cert=", dir.File("a.pem")),
+                             absl::StrCat("--tls_key=", dir.File("b.key"))});
+  const int status = server.Wait(absl::Seconds(60));
+  EXPECT_TRUE(WIFEXITED(status) && WEXITSTATUS(status) == 1) << status;
+  EXPECT_THAT(server.log(),
+              HasSubstr(absl::StrCat("--tls_key '", dir.File("b.key"),
+                                     "' is not the key of the certificate in --tls_cert '",
+                                     dir.File("a.pem"), "'")));
+  EXPECT_THAT(server.log(), Not(HasSubstr("address in use")));
+  EXPECT_FALSE(std::ifstream(dir.File("d/learner.db")).good());  // nothing was created
 }
 
 // --experiments: every file is read and checked before any is created (before, a bad second
