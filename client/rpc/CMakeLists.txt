@@ -9,7 +9,7 @@ target_link_libraries(reps_convert PUBLIC reps_runtime reps_proto absl::status a
 # host:port parsing, shared by the server's --listen and the clients' --server (no gRPC).
 add_library(reps_host_port host_port.cc)
 target_include_directories(reps_host_port PUBLIC ${PROJECT_SOURCE_DIR})
-target_link_libraries(reps_host_port PUBLIC absl::status absl::strings)
+target_link_libraries(reps_host_port PUBLIC absl::status absl::strings absl::time)
 
 # The learner client: channel options, deadlines and retries (LearnerClient), the policy cache
 # and the background roll-out uploader. What workers (reps-sim, the robot bridge) and reps-cli

@@ -8,6 +8,7 @@
 #include <string>
 
 #include "absl/status/status.h"
+#include "absl/time/time.h"
 
 namespace reps {
 
@@ -18,6 +19,11 @@ absl::Status SplitHostPort(const std::string& address, std::string* host, int* p
 
 // localhost, ::1 or 127.x.y.z.
 bool IsLoopbackHost(const std::string& host);
+
+// Whether something accepts a plain TCP connection at `address` (host:port) within `timeout`
+// (any address the host resolves to; the connection is closed at once). For telling "nothing
+// listens there" from "a server listens but the gRPC connection failed" (a TLS mismatch).
+bool TcpAccepts(const std::string& address, absl::Duration timeout);
 
 }  // namespace reps
 

@@ -369,9 +369,20 @@ absl::Status LearnerClient::FinalError(const char* method, const grpc::Status& s
                                        int attempts) const {
   const std::string tries = Plural(attempts, "attempt");
   if (status.error_code() == grpc::StatusCode::UNAVAILABLE) {
-    return absl::UnavailableError(absl::StrCat(
-        method, ": cannot reach the learner at ", options_.address,
-        " (is reps-server running there?) after ", tries, ": ", status.error_message()));
+    // gRPC says the same ("tcp handshaker shutdown") for no server and for a TLS mismatch; a
+    // plain TCP connect tells them apart.
+    const bool tls = !options_.root_cert_file.empty() || !options_.root_cert_pem.empty();
+    const std::string why =
+        !TcpAccepts(options_.address, absl::Seconds(1))
+            ? "is reps-server running there?"
+            : absl::StrCat(
+                  "a server listens there but the connection failed: ",
+                  tls ? "with --tls_ca, the server must use TLS with a certificate that file "
+                        "signs, for the host or --tls_server_name"
+                      : "a server started with --tls_cert needs --tls_ca (its certificate)");
+    return absl::UnavailableError(absl::StrCat(method, ": cannot reach the learner at ",
+                                               options_.address, " (", why, ") after ", tries,
+                                               ": ", status.error_message()));
   }
   absl::Status s = FromGrpc(status);
   return absl::Status(s.code(), absl::StrCat(method, " (learner at ", options_.address, ", ",

@@ -814,6 +814,12 @@ TEST(CliProcessTest, TokensAndTlsAreUsed) {
   CommandResult r = RunCommand(Cli(a, {ca, "experiments", "list"}), dir.path());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("UNAUTHENTICATED"));
+  // Without --tls_ca the connection fails; the message says a server is there and what it needs
+  // (before: "is reps-server running there?", as for no server at all).
+  r = RunCommand(Cli(a, {"--rpc_timeout=2s", "experiments", "list"}), dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("a server listens there but the connection failed: a server "
+                               "started with --tls_cert needs --tls_ca (its certificate)"));
   r = RunCommand(Cli(a, {ca, absl::StrCat("--token_file=", dir.File("worker.token")),
                          "experiments", "list"}),
                  dir.path());

@@ -1,0 +1,47 @@
+#include "client/rpc/host_port.h"
+
+#include <netinet/in.h>
+#include <sys/socket.h>
+#include <unistd.h>
+
+#include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
+#include "gtest/gtest.h"
+
+namespace reps {
+namespace {
+
+// A loopback TCP socket on a free port, listening or only bound; closed at the end.
+struct LoopbackSocket {
+  explicit LoopbackSocket(bool listening) {
+    fd = socket(AF_INET, SOCK_STREAM, 0);
+    sockaddr_in a{};
+    a.sin_family = AF_INET;
+    a.sin_addr.s_addr = htonl(INADDR_LOOPBACK);
+    a.sin_port = 0;
+    EXPECT_EQ(bind(fd, reinterpret_cast<sockaddr*>(&a), sizeof(a)), 0);
+    socklen_t len = sizeof(a);
+    EXPECT_EQ(getsockname(fd, reinterpret_cast<sockaddr*>(&a), &len), 0);
+    port = ntohs(a.sin_port);
+    if (listening) {
+      EXPECT_EQ(listen(fd, 4), 0);
+    }
+  }
+  ~LoopbackSocket() { close(fd); }
+  int fd = -1;
+  int port = 0;
+};
+
+TEST(TcpAcceptsTest, TellsAListeningPortFromOneWhereNothingListens) {
+  LoopbackSocket open(/*listening=*/true);
+  EXPECT_TRUE(TcpAccepts(absl::StrCat("127.0.0.1:", open.port), absl::Seconds(1)));
+  EXPECT_TRUE(TcpAccepts(absl::StrCat("localhost:", open.port), absl::Seconds(1)));
+  LoopbackSocket bound(/*listening=*/false);  // holds the port, accepts nothing
+  EXPECT_FALSE(TcpAccepts(absl::StrCat("127.0.0.1:", bound.port), absl::Seconds(1)));
+  // Not an address, or port 0: false, not an error.
+  EXPECT_FALSE(TcpAccepts("127.0.0.1", absl::Seconds(1)));
+  EXPECT_FALSE(TcpAccepts("127.0.0.1:0", absl::Seconds(1)));
+}
+
+}  // namespace
+}  // namespace reps
