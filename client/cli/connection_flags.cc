@@ -36,6 +36,11 @@ absl::StatusOr<LearnerClientOptions> ClientOptionsFromFlags() {
   LearnerClientOptions o;
   o.address = absl::GetFlag(FLAGS_server);
   o.root_cert_file = absl::GetFlag(FLAGS_tls_ca);
+  if (!o.root_cert_file.empty() && !std::ifstream(o.root_cert_file)) {
+    // Named by the flag (the client library would say "root_cert_file").
+    return absl::InvalidArgumentError(
+        absl::StrCat("--tls_ca: cannot open '", o.root_cert_file, "'"));
+  }
   o.tls_server_name = absl::GetFlag(FLAGS_tls_server_name);
   o.token = absl::GetFlag(FLAGS_token);
   o.rpc_timeout = absl::GetFlag(FLAGS_rpc_timeout);

@@ -814,6 +814,9 @@ TEST(CliProcessTest, TokensAndTlsAreUsed) {
   CommandResult r = RunCommand(Cli(a, {ca, "experiments", "list"}), dir.path());
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("UNAUTHENTICATED"));
+  r = RunCommand(Cli(a, {"--tls_ca=/nonexistent/ca.pem", "experiments", "list"}), dir.path());
+  EXPECT_EQ(r.exit_code, 2);
+  EXPECT_THAT(r.err, HasSubstr("--tls_ca: cannot open '/nonexistent/ca.pem'"));
   // Without --tls_ca the connection fails; the message says a server is there and what it needs
   // (before: "is reps-server running there?", as for no server at all).
   r = RunCommand(Cli(a, {"--rpc_timeout=2s", "experiments", "list"}), dir.path());
