@@ -10,15 +10,18 @@
 #include <atomic>
 #include <cmath>
 #include <limits>
-#include <optional>
 #include <cstdio>
 #include <fstream>
+#include <optional>
+#include <set>
 #include <sstream>
 #include <string>
 #include <thread>
 #include <vector>
 
+#include "absl/flags/commandlineflag.h"
 #include "absl/flags/flag.h"
+#include "absl/flags/reflection.h"
 #include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/match.h"
@@ -168,6 +171,68 @@ absl::StatusOr<std::string> Format(std::initializer_list<const char*> valid) {
                                                  absl::StrJoin(valid, ", ")));
 }
 
+// An unwritable --plot path, a directory or a name without .png fails before anything is fetched
+// or printed, as a usage error naming the flag (exit 2); empty: no plot, OK.
+absl::Status CheckPlotFlag(const std::string& png) {
+  if (png.empty()) return absl::OkStatus();
+  if (absl::Status s = plot::CheckWritablePng(png); !s.ok()) {
+    return absl::InvalidArgumentError(absl::StrCat("--plot: ", s.message()));
+  }
+  return absl::OkStatus();
+}
+
+// The command-specific flags each command reads; any other one given is refused (before,
+// "status --plot=s.png" or "policy get --newest=5" ran and ignored it).
+struct CommandFlags {
+  const char* command;
+  std::vector<const char*> flags;
+};
+const std::vector<CommandFlags>& CommandFlagTable() {
+  static const auto* table = new std::vector<CommandFlags>{
+      {"experiments list", {"format"}},
+      {"experiments create", {"config"}},
+      {"experiments delete", {}},
+      {"status", {"experiment", "format"}},
+      {"policy get", {"experiment", "format"}},
+      {"policy act", {"experiment", "observation", "format"}},
+      {"curve", {"experiment", "format", "plot"}},
+      {"watch", {"experiment", "format", "plot", "until_iteration", "recheck_seconds"}},
+      {"rollouts list", {"experiment", "newest", "min_policy_version", "format"}},
+      {"rollouts phase-plot", {"experiment", "newest", "min_policy_version", "phase", "plot"}},
+  };
+  return *table;
+}
+
+// InvalidArgument "--F is not an option of 'C' (it is of A, B)" for the first command-specific
+// flag set on the command line that `command` does not read; OK otherwise (and for a command
+// not in the table, which Dispatch refuses itself).
+absl::Status CheckCommandFlags(const std::string& command) {
+  const std::vector<CommandFlags>& table = CommandFlagTable();
+  const auto own = std::find_if(table.begin(), table.end(), [&](const CommandFlags& c) {
+    return command == c.command;
+  });
+  if (own == table.end()) return absl::OkStatus();
+  std::set<std::string> all;
+  for (const CommandFlags& c : table) all.insert(c.flags.begin(), c.flags.end());
+  for (const std::string& flag : all) {
+    if (std::find(own->flags.begin(), own->flags.end(), flag) != own->flags.end()) continue;
+    const absl::CommandLineFlag* f = absl::FindCommandLineFlag(flag);
+    // Set away from its default (this Abseil keeps IsSpecifiedOnCommandLine private); a flag
+    // given with its default value changes nothing and passes.
+    if (f == nullptr || f->CurrentValue() == f->DefaultValue()) continue;
+    std::vector<std::string> users;
+    for (const CommandFlags& c : table) {
+      if (std::find(c.flags.begin(), c.flags.end(), flag) != c.flags.end()) {
+        users.push_back(c.command);
+      }
+    }
+    return absl::InvalidArgumentError(absl::StrCat("--", flag, " is not an option of '", command,
+                                                   "' (it is of ", absl::StrJoin(users, ", "),
+                                                   ")"));
+  }
+  return absl::OkStatus();
+}
+
 // --- experiments ---
 
 class CollectErrors : public google::protobuf::io::ErrorCollector {
@@ -185,9 +250,11 @@ class CollectErrors : public google::protobuf::io::ErrorCollector {
 };
 
 int ExperimentsList(LearnerClient& client) {
+  absl::StatusOr<std::string> format = Format({"text", "json"});
+  if (!format.ok()) return Fail(format.status());
   absl::StatusOr<v1::ListExperimentsResponse> r = client.ListExperiments();
   if (!r.ok()) return Fail(r.status());
-  if (absl::GetFlag(FLAGS_format) == "json") {
+  if (*format == "json") {
     std::printf("%s", Json(*r).c_str());
     return 0;
   }
@@ -517,6 +584,8 @@ int Curve(LearnerClient& client) {
   if (!experiment.ok()) return Fail(experiment.status());
   absl::StatusOr<std::string> format = Format({"text", "csv", "json"});
   if (!format.ok()) return Fail(format.status());
+  const std::string png = absl::GetFlag(FLAGS_plot);
+  if (absl::Status s = CheckPlotFlag(png); !s.ok()) return Fail(s);
   absl::StatusOr<v1::ExperimentStatus> status = FetchCurve(client, *experiment);
   if (!status.ok()) return Fail(status.status());
   const v1::ExperimentStatus& e = *status;
@@ -534,7 +603,6 @@ int Curve(LearnerClient& client) {
     PrintCurveTextHeader();
     for (const v1::IterationMetrics& m : e.curve()) PrintCurveTextRow(m);
   }
-  const std::string png = absl::GetFlag(FLAGS_plot);
   if (!png.empty()) {
     if (absl::Status st = WriteCurvePlot(e, png); !st.ok()) return Fail(st);
     std::fprintf(*format == "text" ? stdout : stderr, "wrote %s\n", png.c_str());
@@ -572,11 +640,8 @@ int Watch(LearnerClient& client) {
         "--recheck_seconds is ", recheck, "; expected a number of seconds >= 0 (0: never)")));
   }
   const std::string png = absl::GetFlag(FLAGS_plot);
-  if (!png.empty()) {  // redrawn for hours: a path that cannot be written fails now
-    if (absl::Status s = plot::CheckWritablePng(png); !s.ok()) {
-      return Fail(absl::FailedPreconditionError(absl::StrCat("--plot: ", s.message())));
-    }
-  }
+  // Redrawn for hours: a path that cannot be written fails now.
+  if (absl::Status s = CheckPlotFlag(png); !s.ok()) return Fail(s);
   const bool text = *format == "text";
   // Progress and notes go to stderr with --format=csv, so stdout stays a CSV file.
   FILE* notes = text ? stdout : stderr;
@@ -868,6 +933,7 @@ int RolloutsPhasePlot(LearnerClient& client) {
   if (png.empty()) {
     return Fail(absl::InvalidArgumentError("--plot=FILE.png is required for rollouts phase-plot"));
   }
+  if (absl::Status s = CheckPlotFlag(png); !s.ok()) return Fail(s);
   const std::string spec = absl::GetFlag(FLAGS_phase);
   std::optional<std::vector<PhaseSource>> fixed;
   if (spec != "auto") {
@@ -970,6 +1036,14 @@ int Dispatch(const std::vector<std::string>& args) {
     // Before the channel exists, so that every gRPC thread inherits the mask (see Watch).
     const sigset_t signals = StopSignals();
     pthread_sigmask(SIG_BLOCK, &signals, nullptr);
+  }
+  {
+    const std::string command =
+        args.size() > 2 && (args[1] == "experiments" || args[1] == "experiment" ||
+                            args[1] == "policy" || args[1] == "rollouts")
+            ? absl::StrCat(args[1] == "experiment" ? "experiments" : args[1], " ", args[2])
+            : args[1];
+    if (absl::Status s = CheckCommandFlags(command); !s.ok()) return Fail(s);
   }
   absl::StatusOr<LearnerClientOptions> options = ClientOptionsFromFlags();
   if (!options.ok()) return Fail(options.status());

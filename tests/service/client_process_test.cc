@@ -18,6 +18,7 @@
 #include "absl/strings/match.h"
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
+#include "absl/strings/str_join.h"
 #include "absl/strings/str_split.h"
 #include "absl/time/clock.h"
 #include "gmock/gmock.h"
@@ -768,6 +769,48 @@ TEST(CliProcessTest, HelpListsTheCommandsAndFlags) {
                         "--max_seconds (", "--evaluate (", "--server (", "--tls_ca ("}) {
     EXPECT_THAT(sim_help, HasSubstr(s)) << sim_help;
   }
+}
+
+// A command-specific flag the command does not read is refused before anything is sent (before,
+// "status --plot=s.png" ran and wrote nothing, "experiments list --format=xml" printed text), and
+// a --plot that cannot be written fails before the curve is fetched or printed (before: the
+// whole table, then the error, exit 1). No server is needed: nothing is sent.
+TEST(CliProcessTest, FlagsTheCommandDoesNotReadAndBadPlotPathsAreRefusedFirst) {
+  TempDir dir;
+  const struct {
+    std::vector<std::string> args;
+    const char* message;
+  } cases[] = {
+      {{"status", "--plot=s.png"},
+       "--plot is not an option of 'status' (it is of curve, watch, rollouts phase-plot)"},
+      {{"policy", "get", "--experiment=a", "--newest=5"},
+       "--newest is not an option of 'policy get' (it is of rollouts list, rollouts phase-plot)"},
+      {{"experiments", "list", "--experiment=a"},
+       "--experiment is not an option of 'experiments list'"},
+      {{"experiments", "list", "--format=xml"},
+       "--format 'xml' is not valid here; valid: text, json"},
+      {{"curve", "--experiment=a", "--plot=curve_noext"},
+       "--plot: png path 'curve_noext' must end in .png"},
+      {{"curve", "--experiment=a", absl::StrCat("--plot=", dir.File("missing/c.png"))},
+       "--plot: cannot write"},
+      {{"rollouts", "phase-plot", "--experiment=a", "--plot=p.jpg"},
+       "--plot: png path 'p.jpg' must end in .png"},
+  };
+  for (const auto& c : cases) {
+    std::vector<std::string> argv = {REPS_CLI_PATH, "--server=127.0.0.1:1"};
+    argv.insert(argv.end(), c.args.begin(), c.args.end());
+    CommandResult r = RunCommand(argv, dir.path());
+    EXPECT_EQ(r.exit_code, 2) << absl::StrJoin(c.args, " ") << ": " << r.err;
+    EXPECT_THAT(r.err, HasSubstr(c.message)) << absl::StrJoin(c.args, " ");
+    EXPECT_EQ(r.out, "") << absl::StrJoin(c.args, " ");
+    EXPECT_THAT(r.err, Not(HasSubstr("cannot reach"))) << absl::StrJoin(c.args, " ");
+  }
+  // A flag given at its default value changes nothing and passes the check.
+  CommandResult r = RunCommand({REPS_CLI_PATH, "--server=127.0.0.1:1", "--rpc_timeout=1s",
+                                "status", "--newest=20"},
+                               dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.err, HasSubstr("cannot reach"));
 }
 
 // --version names the program and the project's version (before: Abseil's default, "Debug build
