@@ -370,8 +370,13 @@ int Status(LearnerClient& client) {
                 e.update_running() ? " (an update is running)" : "");
     if (e.has_last_update()) PrintUpdate(e.last_update());
     if (e.workers_size() > 0) {
-      std::printf("  workers (%d): %-28s %8s %5s %9s  %s\n", e.workers_size(), "id", "fetched",
-                  "lag", "roll-outs", "last seen");
+      const int active = static_cast<int>(std::count_if(
+          e.workers().begin(), e.workers().end(), [](const v1::WorkerStatus& w) {
+            return w.active();
+          }));
+      // A worker not seen for the server's window (2 min) has stopped: its lag is not shown.
+      std::printf("  workers (%d, %d active): %-28s %8s %5s %9s  %s\n", e.workers_size(), active,
+                  "id", "fetched", "lag", "roll-outs", "last seen");
       // The server lists up to 1024 workers, the last seen first; every finished reps-sim run
       // leaves its own (host/pid/w<i>). The newest kTextWorkers are enough to read.
       constexpr int kTextWorkers = 16;
@@ -383,13 +388,14 @@ int Status(LearnerClient& client) {
                       e.workers_size() - kTextWorkers, FormatTime(w.last_seen_unix_ms()).c_str());
           break;
         }
-        std::printf("               %-28s %8s %5lld %9lld  %s\n", w.worker_id().c_str(),
+        std::printf("               %-28s %8s %5s %9lld  %s%s\n", w.worker_id().c_str(),
                     // 0: no fetch since the server started (fetches are not stored)
                     w.last_fetched_version() > 0
                         ? absl::StrCat("v", w.last_fetched_version()).c_str()
                         : "-",
-                    static_cast<long long>(w.policy_lag()), static_cast<long long>(w.rollouts()),
-                    FormatTime(w.last_seen_unix_ms()).c_str());
+                    w.active() ? absl::StrCat(w.policy_lag()).c_str() : "-",
+                    static_cast<long long>(w.rollouts()),
+                    FormatTime(w.last_seen_unix_ms()).c_str(), w.active() ? "" : " (gone)");
       }
     }
   }

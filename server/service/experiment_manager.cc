@@ -132,6 +132,10 @@ absl::Status ExperimentManagerOptions::Validate() const {
     return Invalid(absl::StrCat("ExperimentManagerOptions.max_workers_tracked is ",
                                 max_workers_tracked, "; expected >= 1"));
   }
+  if (active_worker_window <= absl::ZeroDuration()) {
+    return Invalid(absl::StrCat("ExperimentManagerOptions.active_worker_window is ",
+                                absl::FormatDuration(active_worker_window), "; expected > 0"));
+  }
   if (learner_nice < 0 || learner_nice > 19) {
     return Invalid(absl::StrCat("ExperimentManagerOptions.learner_nice is ", learner_nice,
                                 "; expected 0..19"));
@@ -357,6 +361,7 @@ class Experiment {
     s.set_state(StateLocked());
     if (!curve_.empty()) *s.mutable_last_update() = curve_.back();
     std::vector<std::pair<std::string, const WorkerInfo*>> workers;
+    const int64_t now = NowUnixMs();
     for (const auto& [id, w] : workers_) workers.emplace_back(id, &w);
     std::sort(workers.begin(), workers.end(), [](const auto& a, const auto& b) {
       return a.second->last_seen_unix_ms > b.second->last_seen_unix_ms;
@@ -370,6 +375,7 @@ class Experiment {
       ws->set_last_fetched_version(w->last_fetched_version);
       ws->set_rollouts(w->rollouts);
       ws->set_last_seen_unix_ms(w->last_seen_unix_ms);
+      ws->set_active(ActiveLocked(*w, now));
     }
     if (include_curve) {
       for (const v1::IterationMetrics& m : curve_) *s.add_curve() = m;
@@ -408,11 +414,16 @@ class Experiment {
         absl::StrAppend(out, "reps_last_update_seconds{", e, ",phase=\"", phase, "\"} ", sec, "\n");
       }
     }
+    const int64_t now = NowUnixMs();
+    int active = 0;
     for (const auto& [id, w] : workers_) {
+      if (!ActiveLocked(w, now)) continue;
+      ++active;
       if (w.last_rollout_version <= 0) continue;
       absl::StrAppend(out, "reps_worker_policy_lag{", e, ",worker=\"", PromLabel(id), "\"} ",
                       policy_->version() - w.last_rollout_version, "\n");
     }
+    absl::StrAppend(out, "reps_active_workers{", e, "} ", active, "\n");
   }
 
  private:
@@ -422,6 +433,10 @@ class Experiment {
     int64_t rollouts = 0;
     int64_t last_seen_unix_ms = 0;
   };
+
+  bool ActiveLocked(const WorkerInfo& w, int64_t now) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return now - w.last_seen_unix_ms <= absl::ToInt64Milliseconds(options_.active_worker_window);
+  }
 
   WorkerInfo& TouchWorkerLocked(const std::string& id, int64_t now)
       ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
@@ -694,17 +709,23 @@ class Experiment {
     }
   }
 
-  // "3 workers, policy lag max 1 (w1 1, w2 0, w3 0)", at most 8 named.
+  // "3 active workers of 5 seen, policy lag max 1 (w1 1, w2 0, w3 0)", at most 8 named; only
+  // the active ones count (a stopped worker's lag grows with every update).
   std::string WorkersLineLocked() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    const int64_t now = NowUnixMs();
     int64_t max_lag = 0;
+    int active = 0;
     std::vector<std::string> named;
     for (const auto& [id, w] : workers_) {
+      if (!ActiveLocked(w, now)) continue;
+      ++active;
       const int64_t lag = w.last_rollout_version > 0 ? policy_->version() - w.last_rollout_version : 0;
       max_lag = std::max(max_lag, lag);
       if (named.size() < 8) named.push_back(absl::StrCat(id.empty() ? "(unnamed)" : id, " ", lag));
     }
-    return absl::StrCat(workers_.size(), " workers, policy lag max ", max_lag, " (",
-                        absl::StrJoin(named, ", "), workers_.size() > 8 ? ", ..." : "", ")");
+    if (active == 0) return absl::StrCat("no active workers (", workers_.size(), " seen)");
+    return absl::StrCat(active, " active workers of ", workers_.size(), " seen, policy lag max ",
+                        max_lag, " (", absl::StrJoin(named, ", "), active > 8 ? ", ..." : "", ")");
   }
 
   void MarkIdle(const std::string& why) {
@@ -1159,7 +1180,9 @@ std::string ExperimentManager::RenderMetrics() {
       "# HELP reps_last_update_seconds Wall time of the last update by phase.\n"
       "# TYPE reps_last_update_seconds gauge\n"
       "# HELP reps_worker_policy_lag Latest version minus the version of the worker's newest "
-      "roll-out.\n# TYPE reps_worker_policy_lag gauge\n";
+      "roll-out (active workers only).\n# TYPE reps_worker_policy_lag gauge\n"
+      "# HELP reps_active_workers Workers seen within the active-worker window (2 minutes).\n"
+      "# TYPE reps_active_workers gauge\n";
   for (const auto& e : list) e->RenderMetrics(&out);
   return out;
 }

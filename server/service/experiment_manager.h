@@ -46,6 +46,9 @@ struct ExperimentManagerOptions {
   int64_t max_message_bytes = 64 << 20;
   // Workers remembered per experiment for the policy lag (the least recently seen is dropped).
   int max_workers_tracked = 1024;
+  // A worker seen (a submission or a fetch) within this long is active: the log's and
+  // /metrics' policy lag count only those (a stopped worker's lag grows with every update).
+  absl::Duration active_worker_window = absl::Minutes(2);
   // Roll-outs per SubmitRollouts batch.
   int max_batch_rollouts = 1000;
   // Nice value of the learner threads (Linux, 0..19): an update yields the CPU to RPC threads

@@ -17,6 +17,7 @@ namespace reps {
 namespace {
 
 using ::testing::HasSubstr;
+using ::testing::Not;
 using testing_util::FakeFactory;
 using testing_util::ExploratoryPolicyProto;
 using testing_util::FakeLearnerState;
@@ -42,6 +43,7 @@ class ExperimentManagerTest : public ::testing::Test {
     ExperimentManagerOptions options;
     options.idle_poll = absl::Milliseconds(50);
     options.max_message_bytes = 1 << 20;
+    options.active_worker_window = active_worker_window_;
     auto m = ExperimentManager::Create(options, store_, FakeFactory(fake_));
     ASSERT_TRUE(m.ok()) << m.status();
     manager_ = std::move(*m);
@@ -90,6 +92,7 @@ class ExperimentManagerTest : public ::testing::Test {
   }
 
   TempDir dir_;
+  absl::Duration active_worker_window_ = absl::Minutes(2);
   std::shared_ptr<FakeLearnerState> fake_;
   std::shared_ptr<RolloutStore> store_;
   std::unique_ptr<ExperimentManager> manager_;
@@ -692,6 +695,31 @@ TEST_F(ExperimentManagerTest, ListRolloutsAnswersAsManyAsFitAtTheirActualSize) {
   ASSERT_TRUE(r.ok()) << r.status();
   EXPECT_EQ(r->rollouts_size(), 15);
   EXPECT_FALSE(r->truncated());
+}
+
+// A worker that stopped stays listed, marked inactive, and drops out of the exported lag (before,
+// a stopped worker's lag grew with every update and the log's "policy lag max" with it).
+TEST_F(ExperimentManagerTest, AWorkerNotSeenForTheActiveWindowIsListedButNotInTheLag) {
+  Close();
+  active_worker_window_ = absl::Seconds(3);
+  Open();
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4, 1, "stopped");
+  ASSERT_TRUE(WaitVersion("a", 2));
+  absl::SleepFor(absl::Seconds(3.5));
+  SubmitN("a", "y", 2, 2, "running");
+  ASSERT_TRUE(WaitVersion("a", 3));
+  const v1::ExperimentStatus s = Status("a");
+  ASSERT_EQ(s.workers_size(), 2);
+  EXPECT_EQ(s.workers(0).worker_id(), "running");  // the last seen first
+  EXPECT_TRUE(s.workers(0).active());
+  EXPECT_EQ(s.workers(1).worker_id(), "stopped");
+  EXPECT_FALSE(s.workers(1).active());
+  EXPECT_EQ(s.workers(1).policy_lag(), 2);  // still reported in the list
+  const std::string text = manager_->RenderMetrics();
+  EXPECT_THAT(text, HasSubstr("reps_worker_policy_lag{experiment=\"a\",worker=\"running\"} 1\n"));
+  EXPECT_THAT(text, Not(HasSubstr("worker=\"stopped\"")));
+  EXPECT_THAT(text, HasSubstr("reps_active_workers{experiment=\"a\"} 1\n"));
 }
 
 TEST_F(ExperimentManagerTest, MetricsNameEveryExperimentAndWorkerLag) {
