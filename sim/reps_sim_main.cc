@@ -352,7 +352,9 @@ int Run() {
         }
         if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);
         if (u.retrying) absl::StrAppend(&line, " | upload retrying");
-        if (!p.last_warning.empty() && !u.retrying) {
+        // The server answers: a worker's "cannot reach" from before is stale (it used to end the
+        // first line after the server was back).
+        if (!p.last_warning.empty() && !u.retrying && !p.last_warning_unreachable) {
           absl::StrAppend(&line, " | ", p.last_warning.substr(0, 160));
         }
       }

@@ -190,9 +190,10 @@ void SimWorkerPool::Fail(const absl::Status& s) {
   RequestStop();
 }
 
-void SimWorkerPool::Warn(const std::string& warning) {
+void SimWorkerPool::Warn(const std::string& warning, bool unreachable) {
   absl::MutexLock lock(&mu_);
   progress_.last_warning = warning;
+  progress_.last_warning_unreachable = unreachable;
 }
 
 SimWorkerProgress SimWorkerPool::TakeProgress() {
@@ -219,6 +220,7 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
   progress_.window_reward = 0.0;
   progress_.window_newest_version = 0;
   progress_.last_warning.clear();
+  progress_.last_warning_unreachable = false;
   return p;
 }
 
@@ -270,6 +272,7 @@ bool SimWorkerPool::WaitForDemand(int64_t version) {
       } else if (!st.ok()) {
         status_until_update_ = -1;  // unknown while the server cannot be asked
         progress_.last_warning = absl::StrCat("waiting for the learner: ", st.status().message());
+        progress_.last_warning_unreachable = IsRetryable(st.status().code());
       }
     }
     if (!st.ok() && st.status().code() == absl::StatusCode::kNotFound) {
@@ -322,7 +325,7 @@ void SimWorkerPool::RunWorker(int index) {
         Fail(absl::Status(s.code(), absl::StrCat(state.worker_id, ": ", s.message())));
         break;
       }
-      Warn(absl::StrCat("policy refresh: ", s.message()));
+      Warn(absl::StrCat("policy refresh: ", s.message()), /*unreachable=*/true);  // retryable
       if (cache.current() == nullptr) {  // nothing to run yet: wait and ask again
         const absl::Duration wait = client_->Backoff(std::min(++failures, 10));
         SleepUntil(SteadyClock::now() + absl::ToChronoNanoseconds(wait),

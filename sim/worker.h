@@ -81,6 +81,9 @@ struct SimWorkerProgress {
   double window_reward = 0.0;  // sum of rewards
   int64_t window_newest_version = 0;  // newest version among the window's roll-outs
   std::string last_warning;    // e.g. "policy refresh: cannot reach ..." (cleared when taken)
+  // It came from a call that could not reach the server (UNAVAILABLE, DEADLINE_EXCEEDED): stale
+  // once the server answers again, so the progress line leaves it out then.
+  bool last_warning_unreachable = false;
 };
 
 class SimWorkerPool {
@@ -115,7 +118,7 @@ class SimWorkerPool {
   // newer one. False when stopping.
   bool WaitForDemand(int64_t version);
   void Fail(const absl::Status& s);
-  void Warn(const std::string& warning);
+  void Warn(const std::string& warning, bool unreachable = false);
   bool stopping() const { return stop_.load(std::memory_order_acquire); }
 
   LearnerClient* const client_;

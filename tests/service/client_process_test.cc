@@ -241,6 +241,11 @@ TEST(SimProcessTest, WorkersSurviveAServerRestartWithoutLosingOrDuplicatingRollo
   const std::string out = sim.out();
   EXPECT_THAT(out, HasSubstr("stopped (--max_rollouts=150 reached)"));
   EXPECT_THAT(out, HasSubstr("answers again"));
+  // The progress lines after it do not repeat what the workers noted during the outage (the
+  // first one used to end in "waiting for the learner: ... cannot reach ...").
+  const size_t back = out.find("answers again");
+  ASSERT_NE(back, std::string::npos);
+  EXPECT_THAT(out.substr(back), Not(HasSubstr("cannot reach"))) << out.substr(back);
   EXPECT_THAT(out, HasSubstr("150 roll-outs"));
   EXPECT_THAT(out, HasSubstr("150 acknowledged"));
   EXPECT_THAT(out, HasSubstr("0 refused, 0 unsent"));

@@ -180,6 +180,33 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
+// A worker that cannot reach the server says so, flagged as an unreachable-server warning, which
+// reps-sim's progress line drops once the server answers again (before, the first line after
+// the server was back still ended in "policy refresh: cannot reach ...").
+TEST(WorkerTest, AWarningFromAnUnreachableServerIsFlaggedAsSuch) {
+  FakeLearnerRig rig(5.0);
+  rig.stub->FailAlways("GetPolicy", grpc::StatusCode::UNAVAILABLE);
+  SimWorkerOptions wo;
+  wo.workers = 1;
+  wo.pace = SimWorkerOptions::Pace::kFree;
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  SimWorkerProgress p;
+  for (int i = 0; i < 200 && p.last_warning.empty(); ++i) {
+    absl::SleepFor(absl::Milliseconds(20));
+    p = (*pool)->TakeProgress();
+  }
+  (*pool)->RequestStop();
+  cancel.Cancel();
+  EXPECT_TRUE((*pool)->Join(absl::Seconds(30)));
+  EXPECT_THAT(p.last_warning, HasSubstr("policy refresh: "));
+  EXPECT_TRUE(p.last_warning_unreachable);
+  // Taken: the next window starts without it.
+  EXPECT_FALSE((*pool)->TakeProgress().last_warning_unreachable);
+}
+
 // One free-running worker against the fake learner until it has sent `rollouts` roll-outs:
 // the roll-outs as stored.
 std::vector<v1::Rollout> StoredRolloutsOfOneWorker(const v1::ExperimentConfig& config,
