@@ -229,7 +229,7 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
       }
       DrawLine(image, cv::Point2d(x0, cy), cv::Point2d(x0 + kSwatchLength, cy), *s.color,
                options_.line_thickness);
-      if (s.markers)
+      if (s.markers && s.x.size() <= kMaxMarkerPoints)  // as its line: no markers past that
         DrawDisc(image, cv::Point2d(x0 + kSwatchLength / 2.0, cy), options_.line_thickness + 1.5,
                  *s.color);
       out.legend_swatch[i] = cv::Point(x0 + kSwatchLength / 2, cy);

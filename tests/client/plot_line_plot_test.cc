@@ -97,6 +97,32 @@ TEST(LinePlotTest, LinesAndLegendSwatchesHaveTheirSeriesColours) {
   EXPECT_GT(testing_plot::InkPixels((*image)(text & layout.legend)), 30);
 }
 
+// A series of more points than get markers has none in the legend either (before, its swatch
+// showed a marker the line did not have).
+TEST(LinePlotTest, TheLegendSwatchHasAMarkerOnlyWhenTheLineHasThem) {
+  for (const int points : {11, 300}) {
+    Series s;
+    s.label = "curve";
+    for (int i = 0; i < points; ++i) {
+      s.x.push_back(i);
+      s.y.push_back(1.0);
+    }
+    LinePlot plot(FixedOptions());
+    ASSERT_TRUE(plot.AddSeries(std::move(s)).ok());
+    LinePlotLayout layout;
+    absl::StatusOr<cv::Mat> image = plot.Render(&layout);
+    ASSERT_TRUE(image.ok()) << image.status();
+    ASSERT_EQ(layout.legend_swatch.size(), 1u);
+    // 3 pixels above the swatch's centre: inside a marker disc (radius 3.5), off the 2-pixel line.
+    const cv::Point above = layout.legend_swatch[0] - cv::Point(0, 3);
+    if (points == 11) {
+      EXPECT_LT(ColorDistance(*image, above, SeriesColor(0)), 40) << points;
+    } else {
+      EXPECT_GT(ColorDistance(*image, above, SeriesColor(0)), 100) << points;
+    }
+  }
+}
+
 TEST(LinePlotTest, AutomaticLegendAvoidsTheData) {
   LinePlot plot(FixedOptions());
   ASSERT_TRUE(plot.AddSeries(Flat("top", 3.8)).ok());  // a line along the top of the area
