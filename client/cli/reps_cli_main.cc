@@ -74,7 +74,8 @@ ABSL_FLAG(std::string, phase, "auto",
           "rollouts phase-plot: where angle, velocity and torque come from, three comma-separated "
           "sources, each a measurement name (e.g. theta), obs:I (observation dim I) or act:I "
           "(action dim I). auto: the measurements theta,theta_dot,torque where a roll-out has "
-          "them (the robot bridge sends them), else obs:0,obs:1,act:0 (the pendulum's layout).");
+          "them (the robot bridge sends them), else obs:0,obs:1,act:0 where the observation is the "
+          "pendulum's (2 dims, the first periodic); other layouts need the sources named.");
 
 namespace reps {
 namespace {
@@ -981,8 +982,21 @@ int RolloutsPhasePlot(LearnerClient& client) {
   int64_t min_version = std::numeric_limits<int64_t>::max(), max_version = 0;
   std::vector<std::string> used;            // distinct source triples, in order of first use
   std::vector<std::string> axis_sources[3];  // distinct sources per axis
+  // The layout fallback is the pendulum's observation (angle, velocity): for another one (the
+  // puddle world's 400 pixels) obs:0 and obs:1 are not a phase space, and plotting them as one
+  // (before) drew a meaningless figure titled as if it were.
+  const bool pendulum_layout =
+      obs_dim == 2 && act_dim >= 1 && e->config().observation().periodic_dims_size() == 1 &&
+      e->config().observation().periodic_dims(0) == 0;
   for (const v1::Rollout& ro : r->rollouts()) {
     const std::vector<PhaseSource>* src = fixed ? &*fixed : nullptr;
+    if (!src && !has_measurements(ro) && !pendulum_layout) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--phase=auto: roll-out ", ro.id(), " of '", *experiment,
+          "' has no theta, theta_dot and torque measurements, and the experiment's observation (",
+          obs_dim, " dims) is not the pendulum's (angle, velocity); name the three sources with "
+          "--phase=SRC,SRC,SRC (e.g. --phase=obs:0,obs:1,act:0)")));
+    }
     if (!src) src = has_measurements(ro) ? &measured : &layout;
     plot::PhaseTrajectory t;
     for (int k = 0; k < 3; ++k) {
@@ -1019,11 +1033,13 @@ int RolloutsPhasePlot(LearnerClient& client) {
     return absl::StrJoin(parts, " / ");
   };
   plot::PhasePlotOptions o;
-  o.title = absl::StrFormat("%s: %d roll-outs, policy v%d-v%d (colour: torque)", *experiment,
-                            r->rollouts_size(), min_version, max_version);
   if (std::string l = label(axis_sources[0], "theta"); !l.empty()) o.angle_label = l;
   if (std::string l = label(axis_sources[1], "theta_dot"); !l.empty()) o.velocity_label = l;
-  if (std::string l = label(axis_sources[2], "torque"); !l.empty()) o.torque_label = l;
+  const std::string colour = label(axis_sources[2], "torque");
+  if (!colour.empty()) o.torque_label = colour;
+  o.title = absl::StrFormat("%s: %d roll-outs, policy v%d-v%d (colour: %s)", *experiment,
+                            r->rollouts_size(), min_version, max_version,
+                            colour.empty() ? "torque" : colour);
   if (absl::Status s = plot::WritePhasePlot(trajectories, o, png); !s.ok()) return Fail(s);
   std::printf("wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s%s\n",
               png.c_str(), r->rollouts_size(), experiment->c_str(),

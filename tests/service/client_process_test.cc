@@ -512,6 +512,38 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli"}), dir.path());
   EXPECT_EQ(r.exit_code, 2);
   EXPECT_THAT(r.err, HasSubstr("--plot=FILE.png is required for rollouts phase-plot"));
+  // An observation that is not the pendulum's (angle, velocity) and no measurements: auto refuses
+  // to plot obs:0 against obs:1 as a phase space (before, the puddle world's pixels were drawn
+  // as one); named sources still work.
+  {
+    v1::ExperimentConfig three = SmallConfig("three", 100, 2, 100);
+    three.mutable_observation()->set_dim(3);
+    ASSERT_EQ(RunCommand(Cli(a, {"experiments", "create",
+                                 absl::StrCat("--config=", WriteConfig(dir, three))}),
+                         dir.path())
+                  .exit_code,
+              0);
+    auto stub = Stub(a);
+    grpc::ClientContext ctx;
+    ctx.set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(30));
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("three");
+    *req.add_rollouts() = testing_util::MakeRolloutProto("t0", 5, 3);
+    v1::SubmitRolloutsResponse resp;
+    ASSERT_TRUE(stub->SubmitRollouts(&ctx, req, &resp).ok());
+    r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=three",
+                           absl::StrCat("--plot=", phase)}),
+                   dir.path());
+    EXPECT_EQ(r.exit_code, 2) << r.out;
+    EXPECT_THAT(r.err, HasSubstr("--phase=auto: roll-out t0 of 'three' has no theta, theta_dot "
+                                 "and torque measurements, and the experiment's observation (3 "
+                                 "dims) is not the pendulum's"));
+    r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=three",
+                           "--phase=obs:2,obs:1,act:0", absl::StrCat("--plot=", phase)}),
+                   dir.path());
+    EXPECT_EQ(r.exit_code, 0) << r.err;
+    EXPECT_THAT(r.out, HasSubstr("from obs:2,obs:1,act:0"));
+  }
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--format=json"}), dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
   v1::ListRolloutsResponse listed;
