@@ -243,8 +243,18 @@ int Run() {
   CallOptions patient;
   patient.max_attempts = 0;
   patient.total_timeout = absl::GetFlag(FLAGS_connect_timeout);
-  absl::StatusOr<v1::GetExperimentResponse> config =
-      (*client)->GetExperiment(experiment, patient);
+  // One attempt first, so that a learner that is not up (or a TLS mismatch) is said at once,
+  // not after --connect_timeout of silence.
+  CallOptions once;
+  once.max_attempts = 1;
+  absl::StatusOr<v1::GetExperimentResponse> config = (*client)->GetExperiment(experiment, once);
+  if (!config.ok() && IsRetryable(config.status().code())) {
+    std::printf("reps-sim: waiting for the learner, up to --connect_timeout=%s: %s\n",
+                absl::FormatDuration(patient.total_timeout).c_str(),
+                std::string(config.status().message()).c_str());
+    std::fflush(stdout);
+    config = (*client)->GetExperiment(experiment, patient);
+  }
   if (!config.ok()) return Fail(config.status());
 
   RolloutUploaderOptions uo;

@@ -780,6 +780,20 @@ TEST(CliProcessTest, WatchStopsOnInterruptWhileACallIsWaiting) {
   close(fd);
 }
 
+// reps-sim says at once that the learner does not answer and how long it will keep trying
+// (before: silence for --connect_timeout, a minute by default, then the error).
+TEST(SimProcessTest, AnUnreachableLearnerIsSaidAtOnce) {
+  TempDir dir;
+  CommandResult r = RunCommand(
+      Sim("127.0.0.1:1", {"--experiment=pendulum", "--env=pendulum", "--connect_timeout=2s"}),
+      dir.path());
+  EXPECT_EQ(r.exit_code, 1);
+  EXPECT_THAT(r.out, HasSubstr("reps-sim: waiting for the learner, up to --connect_timeout=2s: "
+                               "GetExperiment: cannot reach the learner at 127.0.0.1:1 (is "
+                               "reps-server running there?) after 1 attempt"));
+  EXPECT_THAT(r.err, HasSubstr("cannot reach the learner at 127.0.0.1:1"));
+}
+
 TEST(CliProcessTest, AnUnreachableServerIsNamed) {
   TempDir dir;
   CommandResult r = RunCommand({REPS_CLI_PATH, "--server=127.0.0.1:1", "status"}, dir.path());
