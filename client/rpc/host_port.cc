@@ -8,6 +8,7 @@
 
 #include <algorithm>
 #include <cerrno>
+#include <chrono>
 #include <cstdint>
 #include <string>
 
@@ -53,17 +54,20 @@ bool IsLoopbackHost(const std::string& host) {
   return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
 }
 
-bool TcpAccepts(const std::string& address, absl::Duration timeout) {
+std::optional<bool> TcpAccepts(const std::string& address, absl::Duration timeout) {
   std::string host;
   int port = 0;
-  if (!SplitHostPort(address, &host, &port).ok() || port == 0) return false;
+  if (!SplitHostPort(address, &host, &port).ok() || port == 0) return std::nullopt;
   addrinfo hints{};
   hints.ai_family = AF_UNSPEC;
   hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = AI_NUMERICSERV | (absl::EqualsIgnoreCase(host, "localhost") ? 0 : AI_NUMERICHOST);
   addrinfo* found = nullptr;
-  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) return false;
-  const int timeout_ms =
-      static_cast<int>(std::clamp<int64_t>(absl::ToInt64Milliseconds(timeout), 1, 60000));
+  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) {
+    return std::nullopt;  // a name (left to DNS) or not an address
+  }
+  const auto end = std::chrono::steady_clock::now() +
+                   std::chrono::milliseconds(std::max<int64_t>(1, absl::ToInt64Milliseconds(timeout)));
   bool accepted = false;
   for (addrinfo* a = found; a != nullptr && !accepted; a = a->ai_next) {
     const int fd = socket(a->ai_family, a->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
@@ -71,10 +75,12 @@ bool TcpAccepts(const std::string& address, absl::Duration timeout) {
     if (connect(fd, a->ai_addr, a->ai_addrlen) == 0) {
       accepted = true;
     } else if (errno == EINPROGRESS) {
+      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
+          end - std::chrono::steady_clock::now());
       pollfd p{fd, POLLOUT, 0};
       int error = 0;
       socklen_t len = sizeof(error);
-      accepted = poll(&p, 1, timeout_ms) == 1 &&
+      accepted = left.count() > 0 && poll(&p, 1, static_cast<int>(left.count())) == 1 &&
                  getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &len) == 0 && error == 0;
     }
     close(fd);

@@ -5,6 +5,7 @@
 #ifndef REPS_CLIENT_RPC_HOST_PORT_H_
 #define REPS_CLIENT_RPC_HOST_PORT_H_
 
+#include <optional>
 #include <string>
 
 #include "absl/status/status.h"
@@ -21,9 +22,11 @@ absl::Status SplitHostPort(const std::string& address, std::string* host, int* p
 bool IsLoopbackHost(const std::string& host);
 
 // Whether something accepts a plain TCP connection at `address` (host:port) within `timeout`
-// (any address the host resolves to; the connection is closed at once). For telling "nothing
-// listens there" from "a server listens but the gRPC connection failed" (a TLS mismatch).
-bool TcpAccepts(const std::string& address, absl::Duration timeout);
+// in all (the connection is closed at once). For telling "nothing listens there" from "a server
+// listens but the gRPC connection failed" (a TLS mismatch). Only for a numeric host or
+// localhost, which resolve without DNS (a lookup has no timeout); nullopt for any other host or
+// an address that is not host:port with a port 1..65535.
+std::optional<bool> TcpAccepts(const std::string& address, absl::Duration timeout);
 
 }  // namespace reps
 

@@ -200,7 +200,8 @@ absl::StatusOr<std::unique_ptr<LearnerClient>> LearnerClient::Connect(
   std::shared_ptr<grpc::Channel> channel =
       grpc::CreateCustomChannel(options.address, creds, args);
   std::shared_ptr<v1::Learner::StubInterface> stub = v1::Learner::NewStub(channel);
-  return std::unique_ptr<LearnerClient>(new LearnerClient(std::move(stub), options, nullptr));
+  return std::unique_ptr<LearnerClient>(
+      new LearnerClient(std::move(stub), options, nullptr, std::move(channel)));
 }
 
 absl::StatusOr<std::unique_ptr<LearnerClient>> LearnerClient::FromStub(
@@ -215,9 +216,11 @@ absl::StatusOr<std::unique_ptr<LearnerClient>> LearnerClient::FromStub(
 }
 
 LearnerClient::LearnerClient(std::shared_ptr<v1::Learner::StubInterface> stub,
-                             LearnerClientOptions options, Sleeper sleeper)
+                             LearnerClientOptions options, Sleeper sleeper,
+                             std::shared_ptr<grpc::Channel> channel)
     : options_(std::move(options)),
       stub_(std::move(stub)),
+      channel_(std::move(channel)),
       sleeper_(std::move(sleeper)),
       jitter_rng_(options_.jitter_seed != 0 ? options_.jitter_seed : ClockSeed(options_.address)) {}
 
@@ -365,24 +368,38 @@ absl::StatusOr<Response> LearnerClient::Call(
   }
 }
 
+std::string LearnerClient::ConnectFailureHint() const {
+  // gRPC says the same ("tcp handshaker shutdown") for no server and for a TLS mismatch; a
+  // plain TCP connect tells them apart where it needs no DNS (a fake stub: not probed).
+  const std::optional<bool> listens =
+      channel_ == nullptr ? std::nullopt : TcpAccepts(options_.address, absl::Milliseconds(500));
+  const bool tls = !options_.root_cert_file.empty() || !options_.root_cert_pem.empty();
+  if (!listens.has_value()) {
+    return channel_ == nullptr ? "is reps-server running there?"
+                               : "is reps-server running there, with TLS exactly when this "
+                                 "client has --tls_ca?";
+  }
+  if (!*listens) return "is reps-server running there?";
+  return absl::StrCat("a server listens there but the connection failed: ",
+                      tls ? "with --tls_ca, the server must use TLS with a certificate that file "
+                            "signs, for the host or --tls_server_name"
+                          : "a server started with --tls_cert needs --tls_ca (its certificate)");
+}
+
 absl::Status LearnerClient::FinalError(const char* method, const grpc::Status& status,
                                        int attempts) const {
   const std::string tries = Plural(attempts, "attempt");
   if (status.error_code() == grpc::StatusCode::UNAVAILABLE) {
-    // gRPC says the same ("tcp handshaker shutdown") for no server and for a TLS mismatch; a
-    // plain TCP connect tells them apart.
-    const bool tls = !options_.root_cert_file.empty() || !options_.root_cert_pem.empty();
-    const std::string why =
-        !TcpAccepts(options_.address, absl::Seconds(1))
-            ? "is reps-server running there?"
-            : absl::StrCat(
-                  "a server listens there but the connection failed: ",
-                  tls ? "with --tls_ca, the server must use TLS with a certificate that file "
-                        "signs, for the host or --tls_server_name"
-                      : "a server started with --tls_cert needs --tls_ca (its certificate)");
+    // A connected channel: the server itself answered UNAVAILABLE (shutting down, a busy
+    // store), and its message says why.
+    if (channel_ != nullptr && channel_->GetState(false) == GRPC_CHANNEL_READY) {
+      return absl::UnavailableError(absl::StrCat(method, ": the learner at ", options_.address,
+                                                 " is unavailable (", tries, "): ",
+                                                 status.error_message()));
+    }
     return absl::UnavailableError(absl::StrCat(method, ": cannot reach the learner at ",
-                                               options_.address, " (", why, ") after ", tries,
-                                               ": ", status.error_message()));
+                                               options_.address, " (", ConnectFailureHint(),
+                                               ") after ", tries, ": ", status.error_message()));
   }
   absl::Status s = FromGrpc(status);
   return absl::Status(s.code(), absl::StrCat(method, " (learner at ", options_.address, ", ",

@@ -214,7 +214,7 @@ class LearnerClient {
 
  private:
   LearnerClient(std::shared_ptr<v1::Learner::StubInterface> stub, LearnerClientOptions options,
-                Sleeper sleeper);
+                Sleeper sleeper, std::shared_ptr<grpc::Channel> channel = nullptr);
 
   // One call's state across its attempts (learner_client.cc): the total timeout on the steady
   // clock, cancellation by Shutdown() or CallOptions::cancel, and each attempt's context.
@@ -230,11 +230,16 @@ class LearnerClient {
   // cannot be reached; otherwise the server's code and message. Both name the RPC, the address
   // and the attempts.
   absl::Status FinalError(const char* method, const grpc::Status& status, int attempts) const;
+  // Why a channel could not connect, for FinalError: nothing listens at the address, or
+  // something does and TLS does not match (which flag each side needs).
+  std::string ConnectFailureHint() const;
   // The backoff wait; false when cancelled (by Shutdown or `cancel`).
   bool Sleep(absl::Duration d, Canceller* cancel);
 
   const LearnerClientOptions options_;
   const std::shared_ptr<v1::Learner::StubInterface> stub_;
+  // The channel of Connect() (null for FromStub): whether a failure was the transport's.
+  const std::shared_ptr<grpc::Channel> channel_;
   const Sleeper sleeper_;
   Canceller root_;  // Shutdown()
 

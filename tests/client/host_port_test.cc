@@ -34,13 +34,15 @@ struct LoopbackSocket {
 
 TEST(TcpAcceptsTest, TellsAListeningPortFromOneWhereNothingListens) {
   LoopbackSocket open(/*listening=*/true);
-  EXPECT_TRUE(TcpAccepts(absl::StrCat("127.0.0.1:", open.port), absl::Seconds(1)));
-  EXPECT_TRUE(TcpAccepts(absl::StrCat("localhost:", open.port), absl::Seconds(1)));
+  EXPECT_EQ(TcpAccepts(absl::StrCat("127.0.0.1:", open.port), absl::Seconds(1)), true);
+  EXPECT_EQ(TcpAccepts(absl::StrCat("localhost:", open.port), absl::Seconds(1)), true);
   LoopbackSocket bound(/*listening=*/false);  // holds the port, accepts nothing
-  EXPECT_FALSE(TcpAccepts(absl::StrCat("127.0.0.1:", bound.port), absl::Seconds(1)));
-  // Not an address, or port 0: false, not an error.
-  EXPECT_FALSE(TcpAccepts("127.0.0.1", absl::Seconds(1)));
-  EXPECT_FALSE(TcpAccepts("127.0.0.1:0", absl::Seconds(1)));
+  EXPECT_EQ(TcpAccepts(absl::StrCat("127.0.0.1:", bound.port), absl::Seconds(1)), false);
+  // Not probed: a name that needs DNS (no timeout on a lookup), not an address, or port 0.
+  EXPECT_EQ(TcpAccepts(absl::StrCat("learner.example:", open.port), absl::Seconds(1)),
+            std::nullopt);
+  EXPECT_EQ(TcpAccepts("127.0.0.1", absl::Seconds(1)), std::nullopt);
+  EXPECT_EQ(TcpAccepts("127.0.0.1:0", absl::Seconds(1)), std::nullopt);
 }
 
 }  // namespace
