@@ -24,6 +24,7 @@
 #include "client/rpc/convert.h"
 #include "client/runtime/policy_divergence.h"
 #include "client/runtime/status_macros.h"
+#include "google/protobuf/repeated_field.h"
 #include "google/protobuf/util/message_differencer.h"
 #include "server/service/experiment_config.h"
 #include "server/service/logging.h"
@@ -434,8 +435,13 @@ class Experiment {
     int64_t last_seen_unix_ms = 0;
   };
 
+  // Seen within the window; or, while an update runs, within the window before it started:
+  // workers that pace themselves on the learner (reps-sim's default, the bridge in --lockstep)
+  // make no call that names them while they wait for it.
   bool ActiveLocked(const WorkerInfo& w, int64_t now) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return now - w.last_seen_unix_ms <= absl::ToInt64Milliseconds(options_.active_worker_window);
+    const int64_t window = absl::ToInt64Milliseconds(options_.active_worker_window);
+    if (now - w.last_seen_unix_ms <= window) return true;
+    return update_running_ && absl::ToUnixMillis(update_started_) - w.last_seen_unix_ms <= window;
   }
 
   WorkerInfo& TouchWorkerLocked(const std::string& id, int64_t now)
@@ -698,8 +704,8 @@ class Experiment {
       }
       curve_.push_back(m);
       store_error_.clear();
+      workers = WorkersLineLocked();  // while the update still counts as running (ActiveLocked)
       update_running_ = false;
-      workers = WorkersLineLocked();
     }
     if (m.policy_version() > 0) {
       REPS_LOG(INFO) << "experiment '" << name() << "' " << StatusLine(m) << "; " << workers;
@@ -1103,12 +1109,13 @@ absl::StatusOr<v1::ListRolloutsResponse> ExperimentManager::ListRollouts(
   }
   const int64_t id = e->stored().experiment_id;
   // The answer must fit the message limit: keep the newest roll-outs that fit at their actual
-  // size. They are read newest first in pages of as many as could fit at their largest, so no
-  // page holds more than the limit whatever the roll-outs' lengths (before, one page was all
-  // that was read: a config whose longest roll-out is 40 times its usual one answered with a
-  // fortieth of what fits, flagged as truncated).
+  // size. They are read newest first in pages of as many as could fit at their largest with
+  // their observations (the store reads those either way), so no page holds more than the limit
+  // whatever the roll-outs' lengths (before, one page was all that was read: a config whose
+  // longest roll-out is 40 times its usual one answered with a fortieth of what fits, flagged
+  // as truncated). Dropped observations free their memory at once.
   const int64_t budget = options_.max_message_bytes - (int64_t{64} << 10);
-  const int64_t largest = MaxRolloutBytes(e->config(), !req.omit_observations());
+  const int64_t largest = MaxRolloutBytes(e->config(), /*observations=*/true);
   const int64_t newest = req.newest();
   const int page = static_cast<int>(
       std::clamp<int64_t>(budget / std::max<int64_t>(largest, 1), 1, newest));
@@ -1122,7 +1129,9 @@ absl::StatusOr<v1::ListRolloutsResponse> ExperimentManager::ListRollouts(
     ASSIGN_OR_RETURN(auto rows,
                      store_->NewestRollouts(id, max_seq, want, req.min_policy_version()));
     for (auto it = rows.rbegin(); it != rows.rend(); ++it) {
-      if (req.omit_observations()) it->second.clear_observations();
+      if (req.omit_observations()) {
+        google::protobuf::RepeatedField<float>().Swap(it->second.mutable_observations());
+      }
       const int64_t size = static_cast<int64_t>(it->second.ByteSizeLong()) + 16;
       if (used + size > budget) {
         full = true;

@@ -722,6 +722,31 @@ TEST_F(ExperimentManagerTest, AWorkerNotSeenForTheActiveWindowIsListedButNotInTh
   EXPECT_THAT(text, HasSubstr("reps_active_workers{experiment=\"a\"} 1\n"));
 }
 
+// Workers that wait for a long update make no call that names them: while it runs, those seen
+// within the window before it started stay active (review find: an update longer than the
+// window marked every waiting worker gone).
+TEST_F(ExperimentManagerTest, WorkersWaitingForALongUpdateStayActive) {
+  Close();
+  active_worker_window_ = absl::Seconds(2);
+  Open();
+  fake_->SetBlock(true);
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 4, 1, "waiting");
+  ASSERT_TRUE(WaitUntil([&] { return fake_->Blocked(); }));
+  absl::SleepFor(absl::Seconds(2.5));
+  v1::ExperimentStatus s = Status("a");
+  ASSERT_TRUE(s.update_running());
+  ASSERT_EQ(s.workers_size(), 1);
+  EXPECT_TRUE(s.workers(0).active());
+  EXPECT_THAT(manager_->RenderMetrics(), HasSubstr("reps_active_workers{experiment=\"a\"} 1\n"));
+  fake_->SetBlock(false);
+  ASSERT_TRUE(WaitVersion("a", 2));
+  // The update is over and the worker has not been seen since: gone.
+  s = Status("a");
+  EXPECT_FALSE(s.update_running());
+  EXPECT_FALSE(s.workers(0).active());
+}
+
 TEST_F(ExperimentManagerTest, MetricsNameEveryExperimentAndWorkerLag) {
   Create(SmallConfig("a"));
   SubmitN("a", "x", 4, 1, "w\"quoted");
