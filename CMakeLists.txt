@@ -40,6 +40,8 @@ include(GoogleTest)
 
 set(REPS_TEST_TMPDIR ${CMAKE_BINARY_DIR}/test-tmp)
 file(MAKE_DIRECTORY ${REPS_TEST_TMPDIR})
+# Made again by every build, so that deleting it does not fail the tests that write there.
+add_custom_target(reps_test_tmpdir ALL COMMAND ${CMAKE_COMMAND} -E make_directory ${REPS_TEST_TMPDIR})
 
 # reps_add_test(NAME SOURCES src... LIBS lib... [LABELS label] [TIMEOUT s])
 # One GoogleTest binary registered as one CTest test per TEST().

@@ -890,7 +890,7 @@ int Run() {
                     "rad, final theta %.3f)\n",
                     elapsed(), static_cast<long long>(evaluated), s.evaluate,
                     ok ? "UPRIGHT" : "not upright", s.eval_last_steps, worst,
-                    n > 0 ? rollout_theta.back() : 0.0);
+                    n > 0 ? rollout_theta[n - 1] : 0.0);
         std::fflush(stdout);
         (void)(*buffer)->Remove(id);
       }

@@ -245,15 +245,21 @@ int Run() {
   patient.total_timeout = absl::GetFlag(FLAGS_connect_timeout);
   // One attempt first, so that a learner that is not up (or a TLS mismatch) is said at once,
   // not after --connect_timeout of silence.
+  // It counts in --connect_timeout, and waits no longer than it.
+  const absl::Time connect_start = absl::Now();
   CallOptions once;
   once.max_attempts = 1;
+  once.timeout = std::min(co->rpc_timeout, patient.total_timeout);
   absl::StatusOr<v1::GetExperimentResponse> config = (*client)->GetExperiment(experiment, once);
   if (!config.ok() && IsRetryable(config.status().code())) {
     std::printf("reps-sim: waiting for the learner, up to --connect_timeout=%s: %s\n",
                 absl::FormatDuration(patient.total_timeout).c_str(),
                 std::string(config.status().message()).c_str());
     std::fflush(stdout);
-    config = (*client)->GetExperiment(experiment, patient);
+    patient.total_timeout -= absl::Now() - connect_start;
+    if (patient.total_timeout > absl::ZeroDuration()) {
+      config = (*client)->GetExperiment(experiment, patient);
+    }
   }
   if (!config.ok()) return Fail(config.status());
 
@@ -289,6 +295,8 @@ int Run() {
   // The progress lines say "unreachable" while it lasts, so no reminders.
   ReachabilityNotes outage(co->address, absl::InfiniteDuration());
   std::string server_state;
+  absl::Time answered_again = absl::InfinitePast();  // the server's last "answers again"
+  const absl::Duration stale_after = std::max(absl::Seconds(30), 3 * co->rpc_timeout);
   std::string stop_reason;
   while (stop_reason.empty()) {
     absl::SleepFor(absl::Milliseconds(50));
@@ -321,7 +329,10 @@ int Run() {
       if (st.ok() && st->experiments_size() == 1) {
         iteration = st->experiments(0).iteration();
         server_state = st->experiments(0).state();
-        if (auto n = outage.Answered(absl::Now())) std::printf("reps-sim: %s\n", n->text.c_str());
+        if (auto n = outage.Answered(absl::Now())) {
+          std::printf("reps-sim: %s\n", n->text.c_str());
+          answered_again = absl::Now();
+        }
         if (until_iteration > 0 && iteration >= until_iteration) {
           stop_reason = absl::StrCat("--until_iteration=", until_iteration, " reached");
         }
@@ -362,9 +373,11 @@ int Run() {
         }
         if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);
         if (u.retrying) absl::StrAppend(&line, " | upload retrying");
-        // The server answers: a worker's "cannot reach" from before is stale (it used to end the
-        // first line after the server was back).
-        if (!p.last_warning.empty() && !u.retrying && !p.last_warning_unreachable) {
+        // The server answers again: a worker's "cannot reach" from a call that began while it was
+        // away is stale (it used to end the first line after the server was back). Calls end
+        // within their attempts' deadlines, so after stale_after such warnings are news again.
+        const bool stale = p.last_warning_unreachable && absl::Now() - answered_again < stale_after;
+        if (!p.last_warning.empty() && !u.retrying && !stale) {
           absl::StrAppend(&line, " | ", p.last_warning.substr(0, 160));
         }
       }

@@ -376,8 +376,9 @@ int Status(LearnerClient& client) {
             return w.active();
           }));
       // A worker not seen for the server's window (2 min) has stopped: its lag is not shown.
-      std::printf("  workers (%d, %d active): %-28s %8s %5s %9s  %s\n", e.workers_size(), active,
-                  "id", "fetched", "lag", "roll-outs", "last seen");
+      std::printf("  workers: %d seen, %d active\n", e.workers_size(), active);
+      std::printf("               %-28s %8s %5s %9s  %s\n", "id", "fetched", "lag", "roll-outs",
+                  "last seen");
       // The server lists up to 1024 workers, the last seen first; every finished reps-sim run
       // leaves its own (host/pid/w<i>). The newest kTextWorkers are enough to read.
       constexpr int kTextWorkers = 16;
@@ -964,12 +965,30 @@ int RolloutsPhasePlot(LearnerClient& client) {
   };
   // Observations are fetched only when needed (20 vision roll-outs carry 2.4 MB of them): auto
   // asks without, and again with them if some roll-out lacks the measurements.
+  // The layout fallback is the pendulum's observation (angle, velocity): for another one (the
+  // puddle world's 400 pixels) obs:0 and obs:1 are not a phase space, and plotting them as one
+  // (before) drew a meaningless figure titled as if it were.
+  const bool pendulum_layout =
+      obs_dim == 2 && act_dim >= 1 && e->config().observation().periodic_dims_size() == 1 &&
+      e->config().observation().periodic_dims(0) == 0;
   absl::StatusOr<v1::ListRolloutsResponse> r =
       FetchRollouts(client, *experiment, !need_observations);
   if (!r.ok()) return Fail(r.status());
-  if (!fixed && !std::all_of(r->rollouts().begin(), r->rollouts().end(), has_measurements)) {
-    r = FetchRollouts(client, *experiment, /*omit_observations=*/false);
-    if (!r.ok()) return Fail(r.status());
+  if (!fixed) {
+    const auto lacking = std::find_if_not(r->rollouts().begin(), r->rollouts().end(),
+                                          has_measurements);
+    if (lacking != r->rollouts().end()) {
+      if (!pendulum_layout) {  // refused before fetching the observations
+        return Fail(absl::InvalidArgumentError(absl::StrCat(
+            "--phase=auto: roll-out ", lacking->id(), " of '", *experiment,
+            "' has no theta, theta_dot and torque measurements, and the experiment's "
+            "observation (", obs_dim, " dims) is not the pendulum's (angle, velocity); name the "
+            "three sources with --phase=SRC,SRC,SRC (obs:I or act:I, e.g. --phase=obs:I,obs:J,"
+            "act:K for the dims that are an angle, its velocity and the torque)")));
+      }
+      r = FetchRollouts(client, *experiment, /*omit_observations=*/false);
+      if (!r.ok()) return Fail(r.status());
+    }
   }
   if (r->rollouts_size() == 0) {
     return Fail(absl::FailedPreconditionError(absl::StrCat(
@@ -982,21 +1001,8 @@ int RolloutsPhasePlot(LearnerClient& client) {
   int64_t min_version = std::numeric_limits<int64_t>::max(), max_version = 0;
   std::vector<std::string> used;            // distinct source triples, in order of first use
   std::vector<std::string> axis_sources[3];  // distinct sources per axis
-  // The layout fallback is the pendulum's observation (angle, velocity): for another one (the
-  // puddle world's 400 pixels) obs:0 and obs:1 are not a phase space, and plotting them as one
-  // (before) drew a meaningless figure titled as if it were.
-  const bool pendulum_layout =
-      obs_dim == 2 && act_dim >= 1 && e->config().observation().periodic_dims_size() == 1 &&
-      e->config().observation().periodic_dims(0) == 0;
   for (const v1::Rollout& ro : r->rollouts()) {
     const std::vector<PhaseSource>* src = fixed ? &*fixed : nullptr;
-    if (!src && !has_measurements(ro) && !pendulum_layout) {
-      return Fail(absl::InvalidArgumentError(absl::StrCat(
-          "--phase=auto: roll-out ", ro.id(), " of '", *experiment,
-          "' has no theta, theta_dot and torque measurements, and the experiment's observation (",
-          obs_dim, " dims) is not the pendulum's (angle, velocity); name the three sources with "
-          "--phase=SRC,SRC,SRC (e.g. --phase=obs:0,obs:1,act:0)")));
-    }
     if (!src) src = has_measurements(ro) ? &measured : &layout;
     plot::PhaseTrajectory t;
     for (int k = 0; k < 3; ++k) {

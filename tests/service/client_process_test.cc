@@ -286,7 +286,7 @@ TEST(SimProcessTest, ThirtyTwoConcurrentWorkersRunWithoutErrors) {
   CommandResult status =
       RunCommand(Cli(fake.server->address(), {"status", "--experiment=many"}), dir.path());
   EXPECT_EQ(status.exit_code, 0) << status.err;
-  EXPECT_THAT(status.out, HasSubstr("workers (32, 32 active): "));
+  EXPECT_THAT(status.out, HasSubstr("workers: 32 seen, 32 active\n"));
   EXPECT_THAT(status.out, HasSubstr("... and 16 more, last seen "));
   int listed = 0;
   for (absl::string_view line : absl::StrSplit(status.out, '\n')) {
