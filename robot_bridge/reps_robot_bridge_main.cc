@@ -115,7 +115,9 @@ ABSL_FLAG(int64_t, max_rollouts, 0,
           "Stop after this many roll-outs were recorded (0: no limit).");
 ABSL_FLAG(int64_t, until_iteration, 0,
           "Stop once the server has completed this many learner updates (0: no limit).");
-ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds of real time (0: no limit).");
+ABSL_FLAG(double, max_seconds, 0.0,
+          "Begin the stop after this many seconds of real time: the roll-out is cut, the robot "
+          "parked and the buffer drained, which takes a little longer (0: no limit).");
 ABSL_FLAG(std::string, buffer_dir, "reps-robot-buffer",
           "Directory of the offline buffer: every finished roll-out is stored durably in "
           "<buffer_dir>/<experiment>/ first and removed once the learner acknowledged it; a "

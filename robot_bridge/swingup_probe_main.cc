@@ -625,7 +625,9 @@ int main(int argc, char** argv) {
       "can the simulated robot be swung up within one roll-out under the bridge's constraints "
       "(a hand-written controller, searched plans or feedbacks), and can the learner's policy "
       "do it from vision when fitted to such a feedback? (a diagnostic; see "
-      "robot_bridge/README.md)");
+      "robot_bridge/README.md)\n"
+      "Exit status: 0 done (the answer is in the output); 1 an error; 2 a bad flag value. The "
+      "flag parser itself exits 1 on an unknown or malformed flag and after --help.");
   reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"}, "reps-swingup-probe");
   absl::ParseCommandLine(argc, argv);
   return reps::Run();

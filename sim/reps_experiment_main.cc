@@ -867,7 +867,11 @@ int main(int argc, char** argv) {
       "  reps-experiment --env=pendulum --init=down --trials=10 --iterations=20 \\\n"
       "      --csv=down.csv --plot=down.png --plot_policy=down_policy.png\n"
       "  reps-experiment --csv_in=a.csv,b.csv --labels='eps 0.05,eps 0.5' --plot=eps.png\n"
-      "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).");
+      "Flag names use underscores; dashes are accepted too (--plot-policy=FILE).\n"
+      "Exit status: 0 every trial ran and its outputs were written; 1 an error, also a bad flag "
+      "value or an output path that cannot be written (the message names it); 2 a bad "
+      "--malloc_retain_mib. The flag parser itself exits 1 on an unknown or malformed flag and "
+      "after --help.");
   reps::LimitHelpToFlagsFrom({"reps_experiment_main"}, "reps-experiment");
   // --env=robot: the bridge's offline robot environment (robot_bridge/ may not be a dependency
   // of sim/'s libraries, so the binary registers it).
