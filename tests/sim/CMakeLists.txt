@@ -69,6 +69,13 @@ reps_experiment_refuses(reps_experiment_output_is_a_directory
 reps_experiment_refuses(reps_experiment_outputs_name_one_file
   "--env=pendulum --csv=run.png --plot=./run.png"
   "--csv and --plot name the same file 'run.png'")
+# --help gives the exit statuses and --version the program and version (both exit 1 or 0 by
+# Abseil's rules; the text is what is checked).
+add_test(NAME reps_experiment_help_names_exit_statuses_and_version
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --help; \"$<TARGET_FILE:reps-experiment>\" --version")
+set_tests_properties(reps_experiment_help_names_exit_statuses_and_version PROPERTIES
+  LABELS experiment TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "Exit status: 0 every trial ran.*reps-experiment ${PROJECT_VERSION}")
 # The per-map feature counts reach the learner: the header names each, and one update runs.
 add_test(NAME reps_experiment_per_map_features_smoke
   COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=pendulum --trials=1 --iterations=1 \
