@@ -11,6 +11,7 @@
 #include <chrono>
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
@@ -54,39 +55,61 @@ bool IsLoopbackHost(const std::string& host) {
   return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
 }
 
+namespace {
+
+// One non-blocking connect to `a`, waiting until `end` at most.
+bool ConnectsBefore(const addrinfo& a, std::chrono::steady_clock::time_point end) {
+  const int fd = socket(a.ai_family, a.ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
+  if (fd < 0) return false;
+  bool accepted = false;
+  if (connect(fd, a.ai_addr, a.ai_addrlen) == 0) {
+    accepted = true;
+  } else if (errno == EINPROGRESS) {
+    using std::chrono::milliseconds;
+    const auto left =
+        std::chrono::duration_cast<milliseconds>(end - std::chrono::steady_clock::now());
+    pollfd p{fd, POLLOUT, 0};
+    int error = 0;
+    socklen_t len = sizeof(error);
+    accepted = left.count() > 0 && poll(&p, 1, static_cast<int>(left.count())) == 1 &&
+               getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &len) == 0 && error == 0;
+  }
+  close(fd);
+  return accepted;
+}
+
+}  // namespace
+
 std::optional<bool> TcpAccepts(const std::string& address, absl::Duration timeout) {
   std::string host;
   int port = 0;
   if (!SplitHostPort(address, &host, &port).ok() || port == 0) return std::nullopt;
-  addrinfo hints{};
-  hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_STREAM;
-  hints.ai_flags = AI_NUMERICSERV | (absl::EqualsIgnoreCase(host, "localhost") ? 0 : AI_NUMERICHOST);
-  addrinfo* found = nullptr;
-  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) {
-    return std::nullopt;  // a name (left to DNS) or not an address
-  }
+  // localhost is the loopback addresses themselves, not what a resolver says (a minimal
+  // system may have no /etc/hosts entry for it); any other host must be numeric.
+  const std::vector<std::string> hosts = absl::EqualsIgnoreCase(host, "localhost")
+                                             ? std::vector<std::string>{"127.0.0.1", "::1"}
+                                             : std::vector<std::string>{host};
   const auto end = std::chrono::steady_clock::now() +
-                   std::chrono::milliseconds(std::max<int64_t>(1, absl::ToInt64Milliseconds(timeout)));
-  bool accepted = false;
-  for (addrinfo* a = found; a != nullptr && !accepted; a = a->ai_next) {
-    const int fd = socket(a->ai_family, a->ai_socktype | SOCK_NONBLOCK | SOCK_CLOEXEC, 0);
-    if (fd < 0) continue;
-    if (connect(fd, a->ai_addr, a->ai_addrlen) == 0) {
-      accepted = true;
-    } else if (errno == EINPROGRESS) {
-      const auto left = std::chrono::duration_cast<std::chrono::milliseconds>(
-          end - std::chrono::steady_clock::now());
-      pollfd p{fd, POLLOUT, 0};
-      int error = 0;
-      socklen_t len = sizeof(error);
-      accepted = left.count() > 0 && poll(&p, 1, static_cast<int>(left.count())) == 1 &&
-                 getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &len) == 0 && error == 0;
+                   std::chrono::milliseconds(
+                       std::max<int64_t>(1, absl::ToInt64Milliseconds(timeout)));
+  bool numeric = false;
+  for (const std::string& h : hosts) {
+    addrinfo hints{};
+    hints.ai_family = AF_UNSPEC;
+    hints.ai_socktype = SOCK_STREAM;
+    hints.ai_flags = AI_NUMERICSERV | AI_NUMERICHOST;
+    addrinfo* found = nullptr;
+    if (getaddrinfo(h.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) continue;
+    numeric = true;
+    bool accepted = false;
+    for (const addrinfo* a = found; a != nullptr && !accepted; a = a->ai_next) {
+      accepted = ConnectsBefore(*a, end);
     }
-    close(fd);
+    freeaddrinfo(found);
+    if (accepted) return true;
   }
-  freeaddrinfo(found);
-  return accepted;
+  if (!numeric) return std::nullopt;  // a name (left to DNS) or not an address
+  return false;
 }
 
 }  // namespace reps
