@@ -337,10 +337,11 @@ void PrintUpdate(const v1::IterationMetrics& m) {
               m.eta(), m.kl(), m.ess(),
               m.has_policy_kl() ? absl::StrFormat(", policy KL %.4g", m.policy_kl()).c_str() : "",
               m.dual_dimension(), m.mean_reward(), m.mean_reward_new());
-  std::printf("    %.2f s (hyper-parameters %.2f, embedding %.2f, dual %.2f, policy %.2f; "
-              "service %.2f)\n",
-              t.total(), t.hyperparameters(), t.embedding(), t.dual(), t.policy(),
-              t.service_total());
+  // The service's total is what curve and watch show as "update s".
+  std::printf("    update %.2f s in the service (the learner %.2f: hyper-parameters %.2f, embedding "
+              "%.2f, dual %.2f, policy %.2f)\n",
+              t.service_total(), t.total(), t.hyperparameters(), t.embedding(), t.dual(),
+              t.policy());
   if (!m.message().empty()) std::printf("    note: %s\n", m.message().c_str());
 }
 

@@ -562,6 +562,10 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_EQ(r.exit_code, 1);
   EXPECT_THAT(r.err, HasSubstr("experiment 'cli' has no stored roll-outs of that policy version "
                                "or newer"));
+  r = RunCommand(Cli(a, {"status", "--experiment=cli"}), dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  // The update's time: the service's total first, as curve's and watch's "update s" column.
+  EXPECT_THAT(r.out, HasSubstr(" s in the service (the learner "));
   r = RunCommand(Cli(a, {"status", "--experiment=cli", "--format=json"}), dir.path());
   v1::GetStatusResponse status;
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &status).ok()) << r.out;
