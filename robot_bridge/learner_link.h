@@ -88,6 +88,8 @@ class ClientRolloutSender : public RolloutSender {
 
   absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) override
       ABSL_LOCKS_EXCLUDED(mu_);
+  // Ends the uploader's Flush() that Upload() waits in.
+  void Interrupt() override { uploader_->InterruptFlush(); }
 
   // Roll-outs the server refused for good (dropped from the buffer), and the last refusal.
   int64_t refused() const ABSL_LOCKS_EXCLUDED(mu_);

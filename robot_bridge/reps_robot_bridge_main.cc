@@ -153,8 +153,8 @@ ABSL_FLAG(std::string, eval_action, "mean",
 ABSL_FLAG(double, eval_radius, 0.3, "--evaluate: |theta| <= this (rad) counts as upright.");
 ABSL_FLAG(int, eval_last_steps, 10, "--evaluate: the roll-out's last this many steps must be upright.");
 ABSL_FLAG(absl::Duration, drain_timeout, absl::Seconds(15),
-          "On stop: how long to keep uploading buffered roll-outs (what is left stays on disk). "
-          "An upload already in flight at the stop may add up to 10 s when the learner is away.");
+          "On stop: how long to keep uploading buffered roll-outs, the upload in flight at the "
+          "stop included (what is left stays on disk).");
 
 namespace reps {
 namespace {
@@ -1011,11 +1011,11 @@ int Run() {
   report_rollout("cut by the stop", false);
   policy.Stop();
   // --drain_timeout counts from the stop: the background upload in flight (which Stop() waits
-  // for, up to its own 10 s) and the drain below together.
+  // for, interrupting it at the drain's end) and the drain below together.
   const Steady::time_point drain_end =
       Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
   monitor.Stop();
-  (*pump)->Stop();
+  (*pump)->Stop(absl::Now() + absl::FromChrono(drain_end - Steady::now()));
   if (evaluating) {
     // A roll-out cut by the stop is not part of the evaluation.
     for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
@@ -1052,8 +1052,10 @@ int Run() {
         RealClock()->Now() + absl::FromChrono(drain_end - Steady::now()));
     if (!n.ok()) absl::SleepFor(absl::Milliseconds(200));
   }
-  const int64_t unsent = uploader.Close(absl::Seconds(1));
-  (void)unsent;  // what Close() gave up on is still on disk in the buffer
+  // What is left of the drain (what Close() gives up on is still on disk in the buffer).
+  const int64_t unsent = uploader.Close(
+      absl::FromChrono(std::max(drain_end - Steady::now(), Steady::duration::zero())));
+  (void)unsent;
   const LoopStats& st = (*loop)->stats();
   const UploadStats ps = (*pump)->stats();
   const RolloutUploaderStats us = uploader.stats();

@@ -559,7 +559,11 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
 void UploadPump::Start() {
   absl::MutexLock lock(&mu_);
   if (thread_.joinable() || stop_) return;
-  thread_ = std::thread([this] { Loop(); });
+  thread_ = std::thread([this] {
+    Loop();
+    absl::MutexLock done(&mu_);
+    loop_done_ = true;
+  });
 }
 
 void UploadPump::Notify() {
@@ -567,11 +571,16 @@ void UploadPump::Notify() {
   notified_ = true;
 }
 
-void UploadPump::Stop() {
+void UploadPump::Stop(absl::Time give_up) {
+  bool done = true;
   {
     absl::MutexLock lock(&mu_);
     stop_ = true;
+    if (thread_.joinable()) {
+      done = mu_.AwaitWithDeadline(absl::Condition(&loop_done_), give_up);
+    }
   }
+  if (!done) uploader_->Interrupt();  // its Upload() returns; the loop sees stop_
   if (thread_.joinable()) thread_.join();
 }
 

@@ -73,6 +73,9 @@ class RolloutSender {
   // Sends a batch; OK only once the learner has acknowledged every roll-out in it as durable.
   // Must return by `deadline` (on the pump's clock).
   virtual absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) = 0;
+  // Makes an Upload() in progress return soon, with an error (the batch stays buffered); later
+  // calls are unaffected. Thread-safe. Default: nothing (Upload() runs to its deadline).
+  virtual void Interrupt() {}
 };
 
 struct UploadPumpOptions {
@@ -109,10 +112,12 @@ class UploadPump {
   absl::StatusOr<int> PumpOnce(absl::Time deadline = absl::InfiniteFuture());
 
   // A background thread that calls PumpOnce() while the buffer is non-empty, backing off
-  // exponentially after failures; Notify() wakes it (after a Put). Stop() joins it.
+  // exponentially after failures; Notify() wakes it (after a Put). Stop() joins it: an upload
+  // in flight runs to its own deadline (options.upload_timeout) unless `give_up` (real time)
+  // comes first, when the sender is interrupted (a stop bounded by --drain_timeout).
   void Start();
   void Notify();
-  void Stop();
+  void Stop(absl::Time give_up = absl::InfiniteFuture());
   UploadStats stats() const;
 
  private:
@@ -131,6 +136,7 @@ class UploadPump {
   UploadStats stats_ ABSL_GUARDED_BY(mu_);
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   bool notified_ ABSL_GUARDED_BY(mu_) = false;
+  bool loop_done_ ABSL_GUARDED_BY(mu_) = false;  // the background thread has left Loop()
   std::thread thread_;
 };
 

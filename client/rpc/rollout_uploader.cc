@@ -90,16 +90,30 @@ absl::Status RolloutUploader::Enqueue(const Rollout& rollout, uint64_t feature_m
 
 absl::Status RolloutUploader::Flush(absl::Duration timeout) {
   absl::MutexLock lock(&mu_);
-  const auto idle = [this]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
-    return aborted_ || (queue_.empty() && stats_.in_flight == 0);
+  const int64_t interrupts = flush_interrupts_;
+  const auto idle = [this, interrupts]() ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return aborted_ || flush_interrupts_ != interrupts ||
+           (queue_.empty() && stats_.in_flight == 0);
   };
-  if (!mu_.AwaitWithTimeout(absl::Condition(&idle), timeout) || aborted_) {
+  const bool done = mu_.AwaitWithTimeout(absl::Condition(&idle), timeout);
+  if (done && !aborted_ && flush_interrupts_ != interrupts &&
+      !(queue_.empty() && stats_.in_flight == 0)) {
+    return absl::CancelledError(absl::StrCat("uploader: flush interrupted with ",
+                                             queue_.size() + stats_.in_flight,
+                                             " roll-outs still unacknowledged"));
+  }
+  if (!done || aborted_) {
     return absl::DeadlineExceededError(absl::StrCat(
         "uploader: ", queue_.size() + stats_.in_flight, " roll-outs still unacknowledged after ",
         absl::FormatDuration(timeout),
         stats_.last_error.empty() ? "" : absl::StrCat(" (last error: ", stats_.last_error, ")")));
   }
   return absl::OkStatus();
+}
+
+void RolloutUploader::InterruptFlush() {
+  absl::MutexLock lock(&mu_);
+  ++flush_interrupts_;
 }
 
 int64_t RolloutUploader::Close(absl::Duration drain) {

@@ -92,8 +92,11 @@ class RolloutUploader {
                        absl::Duration timeout);
 
   // Waits until everything enqueued so far has been acknowledged or refused, up to `timeout`
-  // (DEADLINE_EXCEEDED otherwise).
+  // (DEADLINE_EXCEEDED otherwise; CANCELLED when InterruptFlush() ends the wait).
   absl::Status Flush(absl::Duration timeout);
+  // Ends the Flush() calls waiting now (they return CANCELLED); the queue is untouched and sends
+  // on, and later Flush() calls wait as usual. For a caller whose own deadline came first.
+  void InterruptFlush();
 
   // Stops accepting roll-outs, keeps sending for up to `drain`, then cancels the rest and joins
   // the thread. Returns the number of roll-outs not acknowledged (also in stats().unsent).
@@ -121,6 +124,7 @@ class RolloutUploader {
   bool closing_ ABSL_GUARDED_BY(mu_) = false;  // no more Enqueue()
   bool aborted_ ABSL_GUARDED_BY(mu_) = false;  // stop sending (drain over)
   bool closed_ ABSL_GUARDED_BY(mu_) = false;   // thread joined
+  int64_t flush_interrupts_ ABSL_GUARDED_BY(mu_) = 0;  // InterruptFlush() calls
   RolloutUploaderStats stats_ ABSL_GUARDED_BY(mu_);
   std::thread thread_;
 };

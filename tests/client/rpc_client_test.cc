@@ -466,6 +466,34 @@ TEST(RolloutUploaderTest, RetriesTransientFailuresAndLostAnswersWithoutDuplicate
   EXPECT_EQ(s.refused, 0);
 }
 
+// InterruptFlush ends a Flush that waits now (CANCELLED), and leaves the queue sending: the robot
+// bridge's stop bounds its upload in flight with it.
+TEST(RolloutUploaderTest, InterruptFlushEndsAWaitingFlushAndLeavesTheQueue) {
+  Harness h(QuickRetries(), false);
+  h.stub->FailAlways("SubmitRollouts", grpc::StatusCode::UNAVAILABLE);
+  RolloutUploader up(h.client.get(), UploaderOptions(64, 4));
+  ASSERT_TRUE(up.Enqueue(MakeRollout("waiting"), 0, absl::Seconds(10)).ok());
+  std::atomic<bool> returned{false};
+  absl::Status flushed;
+  std::thread t([&] {
+    flushed = up.Flush(absl::Minutes(10));
+    returned = true;
+  });
+  // Until the flush is waiting (an interrupt before it starts is not its): liveness only.
+  for (int i = 0; i < 3000 && !returned; ++i) {
+    up.InterruptFlush();
+    absl::SleepFor(absl::Milliseconds(10));
+  }
+  t.join();
+  EXPECT_EQ(flushed.code(), absl::StatusCode::kCancelled) << flushed;
+  EXPECT_THAT(std::string(flushed.message()), HasSubstr("flush interrupted with 1 roll-outs"));
+  const RolloutUploaderStats s = up.stats();
+  EXPECT_EQ(s.queued + s.in_flight, 1);
+  // A later flush waits as usual (here: runs out its time).
+  EXPECT_EQ(up.Flush(absl::Milliseconds(50)).code(), absl::StatusCode::kDeadlineExceeded);
+  up.Close(absl::ZeroDuration());
+}
+
 TEST(RolloutUploaderTest, AFullQueueBlocksTheProducerThenTimesOut) {
   Harness h(QuickRetries(), false);
   h.stub->SetSubmitGate(true);  // the server holds every SubmitRollouts

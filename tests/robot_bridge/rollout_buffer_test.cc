@@ -410,5 +410,73 @@ TEST(UploadPumpTest, BackgroundThreadDrainsTheBuffer) {
   EXPECT_EQ((*buf)->size(), 0);
 }
 
+// A sender whose Upload() waits until it is interrupted (a learner that never answers).
+class HangingSender : public RolloutSender {
+ public:
+  absl::Status Upload(const std::vector<Rollout>&, absl::Time) override {
+    absl::MutexLock lock(&mu_);
+    uploading_ = true;
+    mu_.Await(absl::Condition(&interrupted_));
+    interrupted_ = false;
+    uploading_ = false;
+    return absl::UnavailableError("interrupted");
+  }
+  void Interrupt() override {
+    absl::MutexLock lock(&mu_);
+    interrupted_ = true;
+    ++interrupts_;
+  }
+  bool uploading() {
+    absl::MutexLock lock(&mu_);
+    return uploading_;
+  }
+  int interrupts() {
+    absl::MutexLock lock(&mu_);
+    return interrupts_;
+  }
+
+ private:
+  absl::Mutex mu_;
+  bool uploading_ = false;
+  bool interrupted_ = false;
+  int interrupts_ = 0;
+};
+
+// Stop(give_up) interrupts an upload still in flight at give_up, and the roll-out stays buffered
+// (before, Stop() waited for the upload's own deadline, 10 s, past the bridge's --drain_timeout).
+TEST(UploadPumpTest, StopInterruptsAnUploadInFlightAtItsGiveUpTime) {
+  auto buf = RolloutBuffer::Open(FreshDir("stop-interrupts"));
+  ASSERT_TRUE(buf.ok());
+  HangingSender sender;
+  UploadPumpOptions o;
+  o.idle_poll = absl::Milliseconds(5);
+  auto pump = UploadPump::Create(buf->get(), &sender, RealClock(), o);
+  ASSERT_TRUE(pump.ok());
+  (*pump)->Start();
+  ASSERT_TRUE((*buf)->Put(MakeRollout("stuck")).ok());
+  (*pump)->Notify();
+  for (int i = 0; i < 3000 && !sender.uploading(); ++i) absl::SleepFor(absl::Milliseconds(10));
+  ASSERT_TRUE(sender.uploading());
+  (*pump)->Stop(absl::Now() + absl::Milliseconds(50));  // returns: the sender was interrupted
+  EXPECT_EQ(sender.interrupts(), 1);
+  EXPECT_FALSE(sender.uploading());
+  EXPECT_EQ((*buf)->size(), 1);  // still on disk for the next run
+  EXPECT_EQ((*pump)->stats().uploaded, 0);
+}
+
+// Stop() of a pump whose thread is idle does not interrupt anything.
+TEST(UploadPumpTest, StopOfAnIdlePumpInterruptsNothing) {
+  auto buf = RolloutBuffer::Open(FreshDir("stop-idle"));
+  ASSERT_TRUE(buf.ok());
+  HangingSender sender;
+  UploadPumpOptions o;
+  o.idle_poll = absl::Milliseconds(5);
+  auto pump = UploadPump::Create(buf->get(), &sender, RealClock(), o);
+  ASSERT_TRUE(pump.ok());
+  (*pump)->Start();
+  (*pump)->Stop(absl::Now() + absl::Seconds(30));
+  EXPECT_EQ(sender.interrupts(), 0);
+}
+
 }  // namespace
 }  // namespace reps
