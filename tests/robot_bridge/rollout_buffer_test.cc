@@ -388,15 +388,32 @@ TEST(UploadPumpTest, UploadsOldestFirstInBatchesAndRemovesOnlyWhatWasAcknowledge
   EXPECT_EQ((*pump)->stats().last_success, clock.Now());
 }
 
+// A buffer in a fresh directory and a started background pump on the real clock that sends to
+// `sender` (polling an empty buffer every 5 ms).
+struct RunningPump {
+  RunningPump(const std::string& name, RolloutSender* sender) {
+    auto b = RolloutBuffer::Open(FreshDir(name));
+    EXPECT_TRUE(b.ok()) << b.status();
+    if (!b.ok()) return;
+    buffer = *std::move(b);
+    UploadPumpOptions o;
+    o.idle_poll = absl::Milliseconds(5);
+    auto p = UploadPump::Create(buffer.get(), sender, RealClock(), o);
+    EXPECT_TRUE(p.ok()) << p.status();
+    if (!p.ok()) return;
+    pump = *std::move(p);
+    pump->Start();
+  }
+  std::unique_ptr<RolloutBuffer> buffer;
+  std::unique_ptr<UploadPump> pump;
+};
+
 TEST(UploadPumpTest, BackgroundThreadDrainsTheBuffer) {
-  auto buf = RolloutBuffer::Open(FreshDir("background"));
-  ASSERT_TRUE(buf.ok());
   RecordingUploader up;
-  UploadPumpOptions o;
-  o.idle_poll = absl::Milliseconds(5);
-  auto pump = UploadPump::Create(buf->get(), &up, RealClock(), o);
-  ASSERT_TRUE(pump.ok());
-  (*pump)->Start();
+  RunningPump running("background", &up);
+  ASSERT_TRUE(running.pump != nullptr);
+  auto* buf = &running.buffer;
+  auto* pump = &running.pump;
   for (int i = 0; i < 3; ++i) {
     ASSERT_TRUE((*buf)->Put(MakeRollout(absl::StrCat("bg", i))).ok());
     (*pump)->Notify();
@@ -445,14 +462,11 @@ class HangingSender : public RolloutSender {
 // Stop(give_up) interrupts an upload still in flight at give_up, and the roll-out stays buffered
 // (before, Stop() waited for the upload's own deadline, 10 s, past the bridge's --drain_timeout).
 TEST(UploadPumpTest, StopInterruptsAnUploadInFlightAtItsGiveUpTime) {
-  auto buf = RolloutBuffer::Open(FreshDir("stop-interrupts"));
-  ASSERT_TRUE(buf.ok());
   HangingSender sender;
-  UploadPumpOptions o;
-  o.idle_poll = absl::Milliseconds(5);
-  auto pump = UploadPump::Create(buf->get(), &sender, RealClock(), o);
-  ASSERT_TRUE(pump.ok());
-  (*pump)->Start();
+  RunningPump running("stop-interrupts", &sender);
+  ASSERT_TRUE(running.pump != nullptr);
+  auto* buf = &running.buffer;
+  auto* pump = &running.pump;
   ASSERT_TRUE((*buf)->Put(MakeRollout("stuck")).ok());
   (*pump)->Notify();
   for (int i = 0; i < 3000 && !sender.uploading(); ++i) absl::SleepFor(absl::Milliseconds(10));
@@ -466,15 +480,10 @@ TEST(UploadPumpTest, StopInterruptsAnUploadInFlightAtItsGiveUpTime) {
 
 // Stop() of a pump whose thread is idle does not interrupt anything.
 TEST(UploadPumpTest, StopOfAnIdlePumpInterruptsNothing) {
-  auto buf = RolloutBuffer::Open(FreshDir("stop-idle"));
-  ASSERT_TRUE(buf.ok());
   HangingSender sender;
-  UploadPumpOptions o;
-  o.idle_poll = absl::Milliseconds(5);
-  auto pump = UploadPump::Create(buf->get(), &sender, RealClock(), o);
-  ASSERT_TRUE(pump.ok());
-  (*pump)->Start();
-  (*pump)->Stop(absl::Now() + absl::Seconds(30));
+  RunningPump running("stop-idle", &sender);
+  ASSERT_TRUE(running.pump != nullptr);
+  running.pump->Stop(absl::Now() + absl::Seconds(30));
   EXPECT_EQ(sender.interrupts(), 0);
 }
 
