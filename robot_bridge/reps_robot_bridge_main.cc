@@ -379,9 +379,10 @@ absl::StatusOr<Settings> SettingsFromFlags() {
         "--policy_poll=", absl::FormatDuration(s.policy_poll), " is not valid; need finite > 0"));
   }
   s.drain_timeout = absl::GetFlag(FLAGS_drain_timeout);
-  if (s.drain_timeout < absl::ZeroDuration()) {
-    return absl::InvalidArgumentError(absl::StrCat(
-        "--drain_timeout=", absl::FormatDuration(s.drain_timeout), " is not valid; need >= 0"));
+  if (s.drain_timeout < absl::ZeroDuration() || s.drain_timeout > absl::Hours(24)) {
+    return absl::InvalidArgumentError(absl::StrCat("--drain_timeout=",
+                                                   absl::FormatDuration(s.drain_timeout),
+                                                   " is not valid; need 0 to 24h"));
   }
   s.evaluate = absl::GetFlag(FLAGS_evaluate);
   const std::string eval_action = absl::GetFlag(FLAGS_eval_action);
@@ -1015,7 +1016,7 @@ int Run() {
   const Steady::time_point drain_end =
       Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
   monitor.Stop();
-  (*pump)->Stop(absl::Now() + absl::FromChrono(drain_end - Steady::now()));
+  (*pump)->Stop(absl::FromChrono(drain_end - Steady::now()));
   if (evaluating) {
     // A roll-out cut by the stop is not part of the evaluation.
     for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
@@ -1050,7 +1051,9 @@ int Run() {
   while ((*buffer)->size() > 0 && Steady::now() < drain_end) {
     absl::StatusOr<int> n = (*pump)->PumpOnce(
         RealClock()->Now() + absl::FromChrono(drain_end - Steady::now()));
-    if (!n.ok()) absl::SleepFor(absl::Milliseconds(200));
+    if (!n.ok()) {
+      absl::SleepFor(std::min(absl::Milliseconds(200), absl::FromChrono(drain_end - Steady::now())));
+    }
   }
   // What is left of the drain (what Close() gives up on is still on disk in the buffer).
   const int64_t unsent = uploader.Close(

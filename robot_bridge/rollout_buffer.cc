@@ -571,16 +571,22 @@ void UploadPump::Notify() {
   notified_ = true;
 }
 
-void UploadPump::Stop(absl::Time give_up) {
+void UploadPump::Stop(absl::Duration give_up_after) {
   bool done = true;
   {
     absl::MutexLock lock(&mu_);
     stop_ = true;
     if (thread_.joinable()) {
-      done = mu_.AwaitWithDeadline(absl::Condition(&loop_done_), give_up);
+      done = mu_.AwaitWithTimeout(absl::Condition(&loop_done_), give_up_after);
     }
   }
-  if (!done) uploader_->Interrupt();  // its Upload() returns; the loop sees stop_
+  // Its Upload() returns and the loop sees stop_. An interrupt that comes before the upload
+  // waits is not the upload's, so it is repeated until the thread has left.
+  while (!done) {
+    uploader_->Interrupt();
+    absl::MutexLock lock(&mu_);
+    done = mu_.AwaitWithTimeout(absl::Condition(&loop_done_), absl::Milliseconds(10));
+  }
   if (thread_.joinable()) thread_.join();
 }
 

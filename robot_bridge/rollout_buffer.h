@@ -113,11 +113,13 @@ class UploadPump {
 
   // A background thread that calls PumpOnce() while the buffer is non-empty, backing off
   // exponentially after failures; Notify() wakes it (after a Put). Stop() joins it: an upload
-  // in flight runs to its own deadline (options.upload_timeout) unless `give_up` (real time)
-  // comes first, when the sender is interrupted (a stop bounded by --drain_timeout).
+  // in flight runs to its own deadline (options.upload_timeout) unless `give_up_after` (real
+  // time, from the call) passes first; then the sender is interrupted, again every 10 ms until
+  // the thread has left (an interrupt before the upload waits is not the upload's), a stop
+  // bounded by --drain_timeout.
   void Start();
   void Notify();
-  void Stop(absl::Time give_up = absl::InfiniteFuture());
+  void Stop(absl::Duration give_up_after = absl::InfiniteDuration());
   UploadStats stats() const;
 
  private:

@@ -66,13 +66,17 @@ bool ConnectsBefore(const addrinfo& a, std::chrono::steady_clock::time_point end
     accepted = true;
   } else if (errno == EINPROGRESS) {
     using std::chrono::milliseconds;
-    const auto left =
-        std::chrono::duration_cast<milliseconds>(end - std::chrono::steady_clock::now());
     pollfd p{fd, POLLOUT, 0};
+    int polled = 0;
+    do {  // a signal (EINTR) is not an answer: poll again for what is left
+      const auto rest = std::chrono::duration_cast<milliseconds>(
+          end - std::chrono::steady_clock::now());
+      polled = rest.count() > 0 ? poll(&p, 1, static_cast<int>(rest.count())) : 0;
+    } while (polled < 0 && errno == EINTR);
     int error = 0;
     socklen_t len = sizeof(error);
-    accepted = left.count() > 0 && poll(&p, 1, static_cast<int>(left.count())) == 1 &&
-               getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &len) == 0 && error == 0;
+    accepted = polled == 1 && getsockopt(fd, SOL_SOCKET, SO_ERROR, &error, &len) == 0 &&
+               error == 0;
   }
   close(fd);
   return accepted;

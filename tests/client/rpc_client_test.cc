@@ -476,7 +476,7 @@ TEST(RolloutUploaderTest, InterruptFlushEndsAWaitingFlushAndLeavesTheQueue) {
   std::atomic<bool> returned{false};
   absl::Status flushed;
   std::thread t([&] {
-    flushed = up.Flush(absl::Minutes(10));
+    flushed = up.Flush(absl::Seconds(60));  // a regression fails (DEADLINE_EXCEEDED), not hangs
     returned = true;
   });
   // Until the flush is waiting (an interrupt before it starts is not its): liveness only.

@@ -540,6 +540,8 @@ TEST(BridgeProcessTest, RejectsBadFlagsWithAMessageNamingTheFlag) {
       {{"--camera_fps=1000"}, "--camera_fps=1000 is not valid with --camera=sim; need < 166.7"},
       {{"--pace=learner"}, "--pace=learner needs --lockstep"},
       {{"--show_every=0"}, "--show_every=0"},
+      // inf used to overflow the drain's end on the steady clock: no drain at all.
+      {{"--drain_timeout=inf"}, "--drain_timeout=inf is not valid; need 0 to 24h"},
       {{"--hold_after_unreachable=0s"}, "--hold_after_unreachable=0"},
       {{"--max_increment=-1"}, "--max_increment=-1"},
       {{"--eval_action=noisy"}, "--eval_action='noisy' is not valid; valid: mean, sample"},

@@ -427,25 +427,41 @@ TEST(UploadPumpTest, BackgroundThreadDrainsTheBuffer) {
   EXPECT_EQ((*buf)->size(), 0);
 }
 
-// A sender whose Upload() waits until it is interrupted (a learner that never answers).
+// A sender whose Upload() works for `prepare` first (loading, queueing), then waits until it is
+// interrupted (a learner that never answers), or 60 s at most, so that a regression fails the
+// test instead of hanging it. As ClientRolloutSender's, an interrupt counts only while the
+// upload waits: one before is lost.
 class HangingSender : public RolloutSender {
  public:
+  explicit HangingSender(absl::Duration prepare = absl::ZeroDuration()) : prepare_(prepare) {}
   absl::Status Upload(const std::vector<Rollout>&, absl::Time) override {
+    {
+      absl::MutexLock lock(&mu_);
+      preparing_ = true;
+    }
+    absl::SleepFor(prepare_);
     absl::MutexLock lock(&mu_);
-    uploading_ = true;
-    mu_.Await(absl::Condition(&interrupted_));
+    preparing_ = false;
+    waiting_ = true;
+    const bool interrupted = mu_.AwaitWithTimeout(absl::Condition(&interrupted_),
+                                                  absl::Seconds(60));
     interrupted_ = false;
-    uploading_ = false;
-    return absl::UnavailableError("interrupted");
+    waiting_ = false;
+    return interrupted ? absl::UnavailableError("interrupted")
+                       : absl::DeadlineExceededError("never interrupted");
   }
   void Interrupt() override {
     absl::MutexLock lock(&mu_);
-    interrupted_ = true;
     ++interrupts_;
+    if (waiting_) interrupted_ = true;  // not sticky
   }
-  bool uploading() {
+  bool busy() {
     absl::MutexLock lock(&mu_);
-    return uploading_;
+    return preparing_ || waiting_;
+  }
+  bool waiting() {
+    absl::MutexLock lock(&mu_);
+    return waiting_;
   }
   int interrupts() {
     absl::MutexLock lock(&mu_);
@@ -453,29 +469,51 @@ class HangingSender : public RolloutSender {
   }
 
  private:
+  const absl::Duration prepare_;
   absl::Mutex mu_;
-  bool uploading_ = false;
+  bool preparing_ = false;
+  bool waiting_ = false;
   bool interrupted_ = false;
   int interrupts_ = 0;
 };
 
-// Stop(give_up) interrupts an upload still in flight at give_up, and the roll-out stays buffered
+// Stop(give_up_after) interrupts an upload still in flight then, and the roll-out stays buffered
 // (before, Stop() waited for the upload's own deadline, 10 s, past the bridge's --drain_timeout).
 TEST(UploadPumpTest, StopInterruptsAnUploadInFlightAtItsGiveUpTime) {
   HangingSender sender;
   RunningPump running("stop-interrupts", &sender);
   ASSERT_TRUE(running.pump != nullptr);
-  auto* buf = &running.buffer;
-  auto* pump = &running.pump;
-  ASSERT_TRUE((*buf)->Put(MakeRollout("stuck")).ok());
-  (*pump)->Notify();
-  for (int i = 0; i < 3000 && !sender.uploading(); ++i) absl::SleepFor(absl::Milliseconds(10));
-  ASSERT_TRUE(sender.uploading());
-  (*pump)->Stop(absl::Now() + absl::Milliseconds(50));  // returns: the sender was interrupted
-  EXPECT_EQ(sender.interrupts(), 1);
-  EXPECT_FALSE(sender.uploading());
-  EXPECT_EQ((*buf)->size(), 1);  // still on disk for the next run
-  EXPECT_EQ((*pump)->stats().uploaded, 0);
+  ASSERT_TRUE(running.buffer->Put(MakeRollout("stuck")).ok());
+  running.pump->Notify();
+  for (int i = 0; i < 3000 && !sender.waiting(); ++i) absl::SleepFor(absl::Milliseconds(10));
+  ASSERT_TRUE(sender.waiting());
+  const absl::Time start = absl::Now();
+  running.pump->Stop(absl::Milliseconds(50));
+  // Far below the sender's 60 s: the interrupt ended the upload (a loose bound, not a timing).
+  EXPECT_LT(absl::Now() - start, absl::Seconds(30));
+  EXPECT_GE(sender.interrupts(), 1);
+  EXPECT_FALSE(sender.busy());
+  EXPECT_EQ(running.buffer->size(), 1);  // still on disk for the next run
+  EXPECT_EQ(running.pump->stats().uploaded, 0);
+  EXPECT_EQ(running.pump->stats().last_error, "interrupted");
+}
+
+// A stop whose time is up while the upload is still preparing (review find: the one interrupt
+// came before the upload waited and was lost, so Stop waited the upload's own deadline).
+TEST(UploadPumpTest, StopInterruptsAnUploadThatWasStillPreparing) {
+  HangingSender sender(absl::Milliseconds(300));
+  RunningPump running("stop-preparing", &sender);
+  ASSERT_TRUE(running.pump != nullptr);
+  ASSERT_TRUE(running.buffer->Put(MakeRollout("stuck")).ok());
+  running.pump->Notify();
+  for (int i = 0; i < 3000 && !sender.busy(); ++i) absl::SleepFor(absl::Milliseconds(1));
+  ASSERT_TRUE(sender.busy());
+  const absl::Time start = absl::Now();
+  running.pump->Stop(absl::ZeroDuration());
+  EXPECT_LT(absl::Now() - start, absl::Seconds(30));
+  EXPECT_EQ(running.pump->stats().last_error, "interrupted");  // not "never interrupted"
+  EXPECT_GE(sender.interrupts(), 2);  // the first one, during the preparation, was lost
+  EXPECT_EQ(running.buffer->size(), 1);
 }
 
 // Stop() of a pump whose thread is idle does not interrupt anything.
@@ -483,7 +521,7 @@ TEST(UploadPumpTest, StopOfAnIdlePumpInterruptsNothing) {
   HangingSender sender;
   RunningPump running("stop-idle", &sender);
   ASSERT_TRUE(running.pump != nullptr);
-  running.pump->Stop(absl::Now() + absl::Seconds(30));
+  running.pump->Stop(absl::Seconds(30));
   EXPECT_EQ(sender.interrupts(), 0);
 }
 
