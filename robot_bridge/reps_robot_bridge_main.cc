@@ -24,7 +24,6 @@
 #include "absl/flags/usage.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
-#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -32,6 +31,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "client/cli/connection_flags.h"
+#include "client/rpc/experiment_name.h"
 #include "client/rpc/learner_client.h"
 #include "client/rpc/policy_cache.h"
 #include "client/rpc/rollout_uploader.h"
@@ -221,12 +221,9 @@ absl::StatusOr<Settings> SettingsFromFlags() {
   s.client = *co;
   s.experiment = absl::GetFlag(FLAGS_experiment);
   if (s.experiment.empty()) return absl::InvalidArgumentError("--experiment is empty");
-  // The server's rule for names (1-64 of [a-z0-9_-]); the name is also a directory of the
-  // offline buffer, so "a/b" or ".." must not get that far.
-  if (s.experiment.size() > 64 || !absl::ascii_isalnum(s.experiment[0]) ||
-      !std::all_of(s.experiment.begin(), s.experiment.end(), [](char c) {
-        return absl::ascii_islower(c) || absl::ascii_isdigit(c) || c == '_' || c == '-';
-      })) {
+  // The server's rule for names; the name is also a directory of the offline buffer, so "a/b"
+  // or ".." must not get that far.
+  if (!ValidateExperimentName(s.experiment, "--experiment").ok()) {
     return absl::InvalidArgumentError(absl::StrCat(
         "--experiment='", s.experiment, "' is not an experiment name (1-64 of [a-z0-9_-], "
         "first a letter or digit)"));

@@ -1,7 +1,7 @@
 # client/rpc: the worker's side of the wire contract. `reps_convert` converts between reps.v1
 # messages and the policy runtime's types (no channels, no server code), so workers, the CLI
-# and the server share one definition of the layout.
-add_library(reps_convert convert.cc)
+# and the server share one definition of the layout (and of an experiment's name).
+add_library(reps_convert convert.cc experiment_name.cc)
 target_include_directories(reps_convert PUBLIC ${PROJECT_SOURCE_DIR})
 target_link_libraries(reps_convert PUBLIC reps_runtime reps_proto absl::status absl::statusor
   absl::strings)

@@ -190,22 +190,6 @@ absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
 
 }  // namespace
 
-absl::Status ValidateExperimentName(const std::string& name, const char* field) {
-  if (name.empty() || name.size() > 64) {
-    return Invalid(absl::StrCat(field, " '", name, "' has ", name.size(),
-                                " characters; expected 1-64 of [a-z0-9_-]"));
-  }
-  for (std::size_t i = 0; i < name.size(); ++i) {
-    const char ch = name[i];
-    const bool alnum = (ch >= 'a' && ch <= 'z') || (ch >= '0' && ch <= '9');
-    if (!(alnum || (i > 0 && (ch == '_' || ch == '-')))) {
-      return Invalid(absl::StrCat(field, " '", name, "': character ", i + 1,
-                                  " is not allowed; expected [a-z0-9_-], first a letter or digit"));
-    }
-  }
-  return absl::OkStatus();
-}
-
 v1::ExperimentConfig WithDefaults(v1::ExperimentConfig c) {
   if (c.method() == v1::METHOD_UNSPECIFIED) c.set_method(v1::METHOD_FOURIER_FEATURES);
   if (c.transition_model() == v1::TRANSITION_MODEL_UNSPECIFIED) {

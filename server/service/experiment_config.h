@@ -9,6 +9,7 @@
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "client/rpc/experiment_name.h"  // ValidateExperimentName, the names' rule
 #include "client/runtime/policy.h"
 #include "reps/v1/experiment.pb.h"
 #include "server/learner/learner.h"
@@ -45,9 +46,6 @@ absl::StatusOr<v1::ExperimentConfig> ParseExperimentConfigText(const std::string
                                                                const std::string& source);
 // Reads and parses a text-format file (not validated; call NormalizeExperimentConfig).
 absl::StatusOr<v1::ExperimentConfig> LoadExperimentConfigFile(const std::string& path);
-
-// Validates an experiment name: 1-64 characters of [a-z0-9_-], first a letter or digit.
-absl::Status ValidateExperimentName(const std::string& name, const char* field);
 
 // Per observation dim, its bandwidth group id (0..G-1), from bandwidth_group or group_sizes,
 // or 0..dim-1 when neither is given. Assumes a valid config.
