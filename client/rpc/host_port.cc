@@ -55,6 +55,23 @@ bool IsLoopbackHost(const std::string& host) {
   return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
 }
 
+std::optional<bool> AnyAddress(const std::string& host, int port, int flags,
+                               const std::function<bool(const addrinfo&)>& use) {
+  addrinfo hints{};
+  hints.ai_family = AF_UNSPEC;
+  hints.ai_socktype = SOCK_STREAM;
+  hints.ai_flags = flags;
+  addrinfo* found = nullptr;
+  if (getaddrinfo(host.c_str(), std::to_string(port).c_str(), &hints, &found) != 0 ||
+      found == nullptr) {
+    return std::nullopt;
+  }
+  bool used = false;
+  for (const addrinfo* a = found; a != nullptr && !used; a = a->ai_next) used = use(*a);
+  freeaddrinfo(found);
+  return used;
+}
+
 namespace {
 
 // One non-blocking connect to `a`, waiting until `end` at most.
@@ -98,19 +115,12 @@ std::optional<bool> TcpAccepts(const std::string& address, absl::Duration timeou
                        std::max<int64_t>(1, absl::ToInt64Milliseconds(timeout)));
   bool numeric = false;
   for (const std::string& h : hosts) {
-    addrinfo hints{};
-    hints.ai_family = AF_UNSPEC;
-    hints.ai_socktype = SOCK_STREAM;
-    hints.ai_flags = AI_NUMERICSERV | AI_NUMERICHOST;
-    addrinfo* found = nullptr;
-    if (getaddrinfo(h.c_str(), std::to_string(port).c_str(), &hints, &found) != 0) continue;
+    const std::optional<bool> accepted =
+        AnyAddress(h, port, AI_NUMERICSERV | AI_NUMERICHOST,
+                   [end](const addrinfo& a) { return ConnectsBefore(a, end); });
+    if (!accepted.has_value()) continue;
     numeric = true;
-    bool accepted = false;
-    for (const addrinfo* a = found; a != nullptr && !accepted; a = a->ai_next) {
-      accepted = ConnectsBefore(*a, end);
-    }
-    freeaddrinfo(found);
-    if (accepted) return true;
+    if (*accepted) return true;
   }
   if (!numeric) return std::nullopt;  // a name (left to DNS) or not an address
   return false;

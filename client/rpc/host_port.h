@@ -5,6 +5,9 @@
 #ifndef REPS_CLIENT_RPC_HOST_PORT_H_
 #define REPS_CLIENT_RPC_HOST_PORT_H_
 
+#include <netdb.h>
+
+#include <functional>
 #include <optional>
 #include <string>
 
@@ -20,6 +23,12 @@ absl::Status SplitHostPort(const std::string& address, std::string* host, int* p
 
 // localhost, ::1 or 127.x.y.z.
 bool IsLoopbackHost(const std::string& host);
+
+// Calls `use` on each TCP address getaddrinfo gives for host:port with `flags` (AI_*) until it
+// returns true: true then, false if it never did, nullopt if the host did not resolve. For the
+// server's bind probe and the clients' connect probe.
+std::optional<bool> AnyAddress(const std::string& host, int port, int flags,
+                               const std::function<bool(const addrinfo&)>& use);
 
 // Whether something accepts a plain TCP connection at `address` (host:port) within `timeout`
 // in all (the connection is closed at once). For telling "nothing listens there" from "a server

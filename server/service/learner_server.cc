@@ -6,6 +6,7 @@
 
 #include <cerrno>
 #include <fstream>
+#include <optional>
 #include <sstream>
 #include <utility>
 
@@ -49,28 +50,19 @@ absl::Status CannotListen(const std::string& listen) {
 // its store and experiments. gRPC's own bind later stays the authority (a port can be taken in
 // between); a host that does not resolve here is left for gRPC to judge.
 absl::Status ProbeListen(const std::string& listen, const std::string& host, int port) {
-  addrinfo hints{};
-  hints.ai_family = AF_UNSPEC;
-  hints.ai_socktype = SOCK_STREAM;
-  hints.ai_flags = AI_PASSIVE | AI_NUMERICSERV;
-  addrinfo* found = nullptr;
-  const std::string service = absl::StrCat(port);
-  if (getaddrinfo(host.c_str(), service.c_str(), &hints, &found) != 0 || found == nullptr) {
-    return absl::OkStatus();
-  }
   // Every address the host names ("localhost": ::1 and 127.0.0.1): gRPC binds what it can and
   // would start beside a server that holds only one of them.
-  bool busy = false;
-  for (const addrinfo* a = found; a != nullptr && !busy; a = a->ai_next) {
-    const int fd = socket(a->ai_family, a->ai_socktype | SOCK_CLOEXEC, a->ai_protocol);
-    if (fd < 0) continue;  // e.g. IPv6 disabled: nothing to collide with
-    const int one = 1;  // as gRPC binds: a port in TIME_WAIT after a restart is free
-    setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
-    busy = bind(fd, a->ai_addr, a->ai_addrlen) != 0 && errno == EADDRINUSE;
-    close(fd);
-  }
-  freeaddrinfo(found);
-  return busy ? CannotListen(listen) : absl::OkStatus();
+  const std::optional<bool> busy =
+      AnyAddress(host, port, AI_PASSIVE | AI_NUMERICSERV, [](const addrinfo& a) {
+        const int fd = socket(a.ai_family, a.ai_socktype | SOCK_CLOEXEC, a.ai_protocol);
+        if (fd < 0) return false;  // e.g. IPv6 disabled: nothing to collide with
+        const int one = 1;  // as gRPC binds: a port in TIME_WAIT after a restart is free
+        setsockopt(fd, SOL_SOCKET, SO_REUSEADDR, &one, sizeof(one));
+        const bool in_use = bind(fd, a.ai_addr, a.ai_addrlen) != 0 && errno == EADDRINUSE;
+        close(fd);
+        return in_use;
+      });
+  return busy.value_or(false) ? CannotListen(listen) : absl::OkStatus();
 }
 
 }  // namespace
