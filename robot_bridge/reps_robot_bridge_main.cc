@@ -1012,8 +1012,11 @@ int Run() {
   // for, interrupting it at the drain's end) and the drain below together.
   const Steady::time_point drain_end =
       Steady::now() + std::chrono::microseconds(absl::ToInt64Microseconds(s.drain_timeout));
+  const auto drain_left = [&drain_end] {
+    return absl::FromChrono(std::max(drain_end - Steady::now(), Steady::duration::zero()));
+  };
   monitor.Stop();
-  (*pump)->Stop(absl::FromChrono(drain_end - Steady::now()));
+  (*pump)->Stop(drain_left());
   if (evaluating) {
     // A roll-out cut by the stop is not part of the evaluation.
     for (const std::string& id : (*buffer)->Ids()) (void)(*buffer)->Remove(id);
@@ -1046,15 +1049,11 @@ int Run() {
     return 0;
   }
   while ((*buffer)->size() > 0 && Steady::now() < drain_end) {
-    absl::StatusOr<int> n = (*pump)->PumpOnce(
-        RealClock()->Now() + absl::FromChrono(drain_end - Steady::now()));
-    if (!n.ok()) {
-      absl::SleepFor(std::min(absl::Milliseconds(200), absl::FromChrono(drain_end - Steady::now())));
-    }
+    absl::StatusOr<int> n = (*pump)->PumpOnce(RealClock()->Now() + drain_left());
+    if (!n.ok()) absl::SleepFor(std::min(absl::Milliseconds(200), drain_left()));
   }
   // What is left of the drain (what Close() gives up on is still on disk in the buffer).
-  const int64_t unsent = uploader.Close(
-      absl::FromChrono(std::max(drain_end - Steady::now(), Steady::duration::zero())));
+  const int64_t unsent = uploader.Close(drain_left());
   (void)unsent;
   const LoopStats& st = (*loop)->stats();
   const UploadStats ps = (*pump)->stats();
