@@ -121,17 +121,27 @@ TEST(ServerProcessTest, KillNineDuringIngestionThenRestartLosesNoAcknowledgedRol
         acked.push_back(std::move(batch));
       }
     });
-    ASSERT_TRUE(WaitUntil([&] {
-      absl::MutexLock lock(&mu);
-      return acked.size() >= 40;
-    }));
-    version_seen = Status(stub.get(), "crash").policy_version();
+    // Kill once 40 batches are acknowledged and the learner has published at least one update:
+    // how soon that comes is the machine's business (on CI once, 40 batches came before any
+    // update), so the test waits for both rather than assuming an order.
+    const bool ready = WaitUntil([&] {
+      {
+        absl::MutexLock lock(&mu);
+        if (acked.size() < 40) return false;
+      }
+      version_seen = Status(stub.get(), "crash").policy_version();
+      return version_seen > 1;
+    });
+    if (!ready) {
+      stop = true;
+      client.join();
+      FAIL() << "no update published while ingesting; policy version " << version_seen;
+    }
     server.Signal(SIGKILL);  // the client is mid-stream: the kill lands during ingestion
     const int status = server.Wait(absl::Seconds(30));
     stop = true;
     client.join();
     ASSERT_TRUE(WIFSIGNALED(status));
-    EXPECT_GT(version_seen, 1);
   }
   ServerProcess server(dir, args);
   ASSERT_TRUE(server.WaitListening()) << server.log();
