@@ -25,6 +25,7 @@
 namespace reps {
 namespace {
 
+using ::testing::Each;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using testing_util::FakeLearnerStub;
@@ -445,7 +446,11 @@ TEST(RolloutUploaderTest, RetriesTransientFailuresAndLostAnswersWithoutDuplicate
   h.stub->LoseAnswerNext("SubmitRollouts", 2);
   h.stub->FailNext("SubmitRollouts",
                    std::vector<grpc::StatusCode>(7, grpc::StatusCode::UNAVAILABLE));
-  RolloutUploader up(h.client.get(), UploaderOptions(64, 4));
+  RolloutUploaderOptions o = UploaderOptions(64, 4);
+  // Batches of exactly 4 (the counts below depend on the first batch's size): the uploader
+  // waits for 4 instead of sending what a descheduled test thread has queued within 2 ms.
+  o.linger = absl::Seconds(10);
+  RolloutUploader up(h.client.get(), o);
   std::vector<std::string> ids;
   for (int i = 0; i < 12; ++i) {
     ids.push_back(absl::StrCat("id-", i));
@@ -464,6 +469,7 @@ TEST(RolloutUploaderTest, RetriesTransientFailuresAndLostAnswersWithoutDuplicate
   EXPECT_EQ(h.stub->Duplicates(), 8);  // the two resubmits of that batch
   EXPECT_GT(s.failed_rounds, 0);
   EXPECT_EQ(s.refused, 0);
+  EXPECT_THAT(h.stub->BatchSizes(), Each(4));
 }
 
 // InterruptFlush ends a Flush that waits now (CANCELLED), and leaves the queue sending: the robot

@@ -39,6 +39,7 @@
 namespace reps {
 namespace {
 
+using ::testing::ContainsRegex;
 using ::testing::HasSubstr;
 using ::testing::Not;
 using testing_util::ChildProcess;
@@ -197,20 +198,22 @@ TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
   CommandResult r = RunCommand(
       Bridge(server.address(),
              {"--experiment=robot-small", "--robot=sim", "--camera=sim", "--lockstep",
-              "--safety=sim-tuned", "--until_iteration=2", "--max_seconds=120",
+              "--safety=sim-tuned", "--until_iteration=3", "--max_seconds=120",
               absl::StrCat("--buffer_dir=", dir.File("buffer")),
               absl::StrCat("--show=", dir.File("show")), "--show_every=20"}),
       dir.path(), absl::Seconds(180));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
-  EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=2 reached)")) << r.out;
+  EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=3 reached)")) << r.out;
   EXPECT_THAT(r.out, HasSubstr("0 refused, 0 left in"));
-  // Roll-outs of the learned policies were run, not only of the exploratory one.
-  EXPECT_THAT(r.out, HasSubstr("| policy v2 |"));
+  // Roll-outs of the learned policies were run, not only of the exploratory one. Update 2 may
+  // use only roll-outs of v1 (recorded while update 1 ran), but the bridge paced to the learner
+  // records update 3's after it has fetched v2, so a learned policy's line must be there.
+  EXPECT_THAT(r.out, ContainsRegex("\\| policy v[2-9] \\|"));
   auto stub = Stub(server.address());
   const v1::ExperimentStatus st = StatusOf(stub.get(), "robot-small");
-  EXPECT_GE(st.iteration(), 2);
-  EXPECT_GE(st.policy_version(), 3);  // v1 exploratory, one more per update
-  EXPECT_GE(st.rollouts_total(), 6 + 3);
+  EXPECT_GE(st.iteration(), 3);
+  EXPECT_GE(st.policy_version(), 4);  // v1 exploratory, one more per update
+  EXPECT_GE(st.rollouts_total(), 6 + 3 + 3);
   EXPECT_EQ(static_cast<int64_t>(RolloutIds(r.out).size()), st.rollouts_total()) << r.out;
   // The live view and the phase plot were written.
   for (const char* f : {"live.png", "phase.png"}) {
@@ -412,13 +415,20 @@ TEST(BridgeProcessTest, BufferedRolloutsGoOnlyToTheirOwnExperiment) {
   EXPECT_EQ(again.exit_code, 0) << again.out << again.err;
   EXPECT_THAT(again.out, HasSubstr(absl::StrCat("(", left, " left from before)")));
   EXPECT_THAT(again.out, HasSubstr(" 0 refused, 0 left in "));
-  // (One of them may have been stored before the kill and be a resubmit now.)
-  const int64_t a_now = StatusOf(stub.get(), "robot-a").rollouts_total();
-  EXPECT_GE(a_now, a_stored + left);
-  EXPECT_LE(a_now, a_stored + left + 1);
   EXPECT_EQ(BufferedFiles(dir.File("buffer/robot-a")), 0);
+  const int64_t a_now = StatusOf(stub.get(), "robot-a").rollouts_total();
+  EXPECT_GT(a_now, a_stored);
   server->process().Signal(SIGTERM);
   EXPECT_EQ(server->process().ExitCode(absl::Seconds(60)), 0);
+  // robot-a holds exactly what its two bridges recorded. (Counting instead, a_stored + left
+  // plus at most one, assumed at most one buffered roll-out had been stored before the kill
+  // without its answer; a slow upload can have a batch of several in that state.)
+  std::set<std::string> recorded;
+  for (const std::string& id : RolloutIds(first.out())) recorded.insert(id);
+  for (const std::string& id : RolloutIds(again.out)) recorded.insert(id);
+  EXPECT_EQ(StoredIds(dir.File("data/learner.db"), "robot-a"), recorded)
+      << first.out() << again.out;
+  EXPECT_EQ(a_now, static_cast<int64_t>(recorded.size()));
 }
 
 // Started before its learner, the bridge checks the experiment against its flags once the
@@ -477,7 +487,7 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
   TempDir dir;
   // Nothing listens on port 1: no policy ever arrives.
   CommandResult r = RunCommand(
-      Bridge("127.0.0.1:1", {"--robot=sim", "--camera=sim", "--lockstep", "--max_seconds=2",
+      Bridge("127.0.0.1:1", {"--robot=sim", "--camera=sim", "--lockstep", "--max_seconds=4",
                              "--progress_seconds=0.5", "--safety=sim-envelope",
                              "--max_abs_torque=2", "--intensity_scale=0.2",
                              "--sim_disturbance_std=0.05",
@@ -492,7 +502,7 @@ TEST(BridgeProcessTest, HoldsAndSaysWhyWhileThereIsNoPolicy) {
   EXPECT_THAT(r.out, HasSubstr("the learner does not answer yet"));
   EXPECT_THAT(r.out, HasSubstr("safe hold (no policy): no policy from the learner yet"));
   EXPECT_THAT(r.out, HasSubstr("holding (no policy)"));
-  EXPECT_THAT(r.out, HasSubstr("stopped (--max_seconds=2 reached)"));
+  EXPECT_THAT(r.out, HasSubstr("stopped (--max_seconds=4 reached)"));
   EXPECT_THAT(r.out, HasSubstr("0 roll-outs recorded"));
   // An evaluation that could not run all its roll-outs gives no verdict (before: "0 of 0
   // roll-outs ... -> swing-up NO").

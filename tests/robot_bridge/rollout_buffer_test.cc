@@ -427,20 +427,22 @@ TEST(UploadPumpTest, BackgroundThreadDrainsTheBuffer) {
   EXPECT_EQ((*buf)->size(), 0);
 }
 
-// A sender whose Upload() works for `prepare` first (loading, queueing), then waits until it is
-// interrupted (a learner that never answers), or 60 s at most, so that a regression fails the
-// test instead of hanging it. As ClientRolloutSender's, an interrupt counts only while the
-// upload waits: one before is lost.
+// A sender whose Upload() waits until it is interrupted (a learner that never answers), or 60 s
+// at most, so that a regression fails the test instead of hanging it. As ClientRolloutSender's,
+// an interrupt counts only while the upload waits: one before is lost. With
+// `prepare_until_interrupted` it first prepares (loading, queueing) until an interrupt has come
+// and been lost that way, so the loss does not depend on how the threads are scheduled.
 class HangingSender : public RolloutSender {
  public:
-  explicit HangingSender(absl::Duration prepare = absl::ZeroDuration()) : prepare_(prepare) {}
+  explicit HangingSender(bool prepare_until_interrupted = false)
+      : prepare_until_interrupted_(prepare_until_interrupted) {}
   absl::Status Upload(const std::vector<Rollout>&, absl::Time) override {
-    {
-      absl::MutexLock lock(&mu_);
-      preparing_ = true;
-    }
-    absl::SleepFor(prepare_);
     absl::MutexLock lock(&mu_);
+    preparing_ = true;
+    if (prepare_until_interrupted_) {
+      mu_.AwaitWithTimeout(absl::Condition(this, &HangingSender::InterruptedOnce),
+                           absl::Seconds(60));
+    }
     preparing_ = false;
     waiting_ = true;
     const bool interrupted = mu_.AwaitWithTimeout(absl::Condition(&interrupted_),
@@ -469,7 +471,9 @@ class HangingSender : public RolloutSender {
   }
 
  private:
-  const absl::Duration prepare_;
+  bool InterruptedOnce() const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) { return interrupts_ >= 1; }
+
+  const bool prepare_until_interrupted_;
   absl::Mutex mu_;
   bool preparing_ = false;
   bool waiting_ = false;
@@ -501,7 +505,7 @@ TEST(UploadPumpTest, StopInterruptsAnUploadInFlightAtItsGiveUpTime) {
 // A stop whose time is up while the upload is still preparing (review find: the one interrupt
 // came before the upload waited and was lost, so Stop waited the upload's own deadline).
 TEST(UploadPumpTest, StopInterruptsAnUploadThatWasStillPreparing) {
-  HangingSender sender(absl::Milliseconds(300));
+  HangingSender sender(/*prepare_until_interrupted=*/true);
   RunningPump running("stop-preparing", &sender);
   ASSERT_TRUE(running.pump != nullptr);
   ASSERT_TRUE(running.buffer->Put(MakeRollout("stuck")).ok());

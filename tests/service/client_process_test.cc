@@ -6,6 +6,7 @@
 // TLS). Most tests use the fake-learner server so they do not depend on the learner's speed.
 #include <arpa/inet.h>
 #include <netinet/in.h>
+#include <poll.h>
 #include <sys/socket.h>
 #include <unistd.h>
 
@@ -776,7 +777,11 @@ TEST(CliProcessTest, WatchStopsOnInterruptWhileACallIsWaiting) {
   const std::string address = absl::StrCat("127.0.0.1:", ntohs(addr.sin_port));
   ChildProcess watch(Cli(address, {"watch", "--experiment=w", "--rpc_timeout=60s"}),
                      dir.File("mute.out"), dir.File("mute.err"));
-  absl::SleepFor(absl::Seconds(1));
+  // A connection in the listen queue means the watch has its channel, and so its signal mask
+  // (blocked before the channel starts): a SIGINT now tests the waiting call, not a process that
+  // has not yet loaded (a fixed 1 s sleep before this assumed it had).
+  pollfd pending{fd, POLLIN, 0};
+  ASSERT_EQ(poll(&pending, 1, /*timeout_ms=*/60000), 1) << "the watch never connected";
   EXPECT_TRUE(watch.running());  // waiting for the first GetStatus
   watch.Signal(SIGINT);
   EXPECT_EQ(watch.ExitCode(absl::Seconds(20)), 0) << watch.out() << watch.err();
