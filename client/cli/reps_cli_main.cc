@@ -75,7 +75,9 @@ ABSL_FLAG(std::string, phase, "auto",
           "sources, each a measurement name (e.g. theta), obs:I (observation dim I) or act:I "
           "(action dim I). auto: the measurements theta,theta_dot,torque where a roll-out has "
           "them (the robot bridge sends them), else obs:0,obs:1,act:0 where the observation is the "
-          "pendulum's (2 dims, the first periodic); other layouts need the sources named.");
+          "pendulum's (2 dims, the first periodic); other layouts need the sources named. A "
+          "line is broken where theta or a periodic observation dim jumps by more than pi, on "
+          "either axis.");
 
 namespace reps {
 namespace {
@@ -998,6 +1000,16 @@ int RolloutsPhasePlot(LearnerClient& client) {
   }
   const std::vector<PhaseSource> measured = *ParsePhase("theta,theta_dot,torque");
   const std::vector<PhaseSource> layout = *ParsePhase("obs:0,obs:1,act:0");
+  // The sources whose jumps of more than pi break a line: the bridge's joint angle and the
+  // experiment's periodic observation dims, on whichever axis they are (before: always x, so an
+  // angle on y drew each wrap as a line across the plot, and a velocity on x was broken).
+  const auto wraps = [&](const PhaseSource& src) {
+    if (src.kind == PhaseSource::kMeasurement) return src.name == "theta";
+    if (src.kind != PhaseSource::kObservation) return false;
+    const auto& periodic = e->config().observation().periodic_dims();
+    return std::find(periodic.begin(), periodic.end(), src.index) != periodic.end();
+  };
+  std::vector<std::string> broken_at;  // distinct wrapping sources, in order of first use
   std::vector<plot::PhaseTrajectory> trajectories;
   int64_t min_version = std::numeric_limits<int64_t>::max(), max_version = 0;
   std::vector<std::string> used;            // distinct source triples, in order of first use
@@ -1013,6 +1025,15 @@ int RolloutsPhasePlot(LearnerClient& client) {
       std::vector<std::string>& axis = axis_sources[k];
       if (std::find(axis.begin(), axis.end(), (*src)[k].text) == axis.end()) {
         axis.push_back((*src)[k].text);
+      }
+      if (k < 2) {
+        const bool wrapping = wraps((*src)[k]);
+        (k == 0 ? t.angle_break_jump : t.velocity_break_jump) =
+            wrapping ? M_PI : std::numeric_limits<double>::infinity();
+        if (wrapping &&
+            std::find(broken_at.begin(), broken_at.end(), (*src)[k].text) == broken_at.end()) {
+          broken_at.push_back((*src)[k].text);
+        }
       }
     }
     trajectories.push_back(std::move(t));
@@ -1048,14 +1069,17 @@ int RolloutsPhasePlot(LearnerClient& client) {
                             r->rollouts_size(), min_version, max_version,
                             colour.empty() ? "torque" : colour);
   if (absl::Status s = plot::WritePhasePlot(trajectories, o, png); !s.ok()) return Fail(s);
-  std::printf("wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s%s\n",
-              png.c_str(), r->rollouts_size(), experiment->c_str(),
-              static_cast<long long>(r->seqs(0)),
-              static_cast<long long>(r->seqs(r->seqs_size() - 1)),
-              absl::StrJoin(used, " and ").c_str(),
-              r->truncated() ? " (fewer than --newest: the rest did not fit the server's message "
-                               "limit)"
-                             : "");
+  std::printf(
+      "wrote %s: %d roll-outs of '%s' (seq %lld-%lld), angle,velocity,torque from %s%s%s\n",
+      png.c_str(), r->rollouts_size(), experiment->c_str(), static_cast<long long>(r->seqs(0)),
+      static_cast<long long>(r->seqs(r->seqs_size() - 1)), absl::StrJoin(used, " and ").c_str(),
+      r->truncated() ? " (fewer than --newest: the rest did not fit the server's message "
+                       "limit)"
+                     : "",
+      broken_at.empty() ? ""
+                        : absl::StrCat("; lines broken where ", absl::StrJoin(broken_at, " or "),
+                                       " jumps by more than pi")
+                              .c_str());
   return 0;
 }
 

@@ -51,7 +51,8 @@ absl::Status WritePhasePlot(const std::vector<PhaseTrajectory>& trajectories,
     g.y = t.velocity;
     g.value = t.torque;
     g.marker_radius = 2.0;
-    g.break_jump = options.break_jump;
+    g.break_jump = t.angle_break_jump;
+    g.y_break_jump = t.velocity_break_jump;
     if (absl::Status s = p.AddPoints(std::move(g)); !s.ok()) return s;
     ++groups;
   }

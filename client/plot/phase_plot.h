@@ -5,6 +5,7 @@
 #ifndef REPS_CLIENT_PLOT_PHASE_PLOT_H_
 #define REPS_CLIENT_PLOT_PHASE_PLOT_H_
 
+#include <limits>
 #include <string>
 #include <vector>
 
@@ -13,11 +14,17 @@
 namespace reps {
 namespace plot {
 
-// One trajectory; the three vectors have one entry per point.
+// One trajectory; the three vectors have one entry per point. Its line is broken where the x or
+// the y value jumps by more than that axis's break jump (a wrapped angle): pi on the angle suits
+// both a wrapped pendulum angle and a joint that cannot turn half a circle in one step; infinity
+// never breaks (a velocity, or an angle that does not wrap). reps-cli puts the jump on whichever
+// axis carries a periodic observation.
 struct PhaseTrajectory {
   std::vector<double> angle;     // x: rad
   std::vector<double> velocity;  // y: rad/s
   std::vector<double> torque;    // colour: N m
+  double angle_break_jump = 3.14159265358979323846;
+  double velocity_break_jump = std::numeric_limits<double>::infinity();
 };
 
 struct PhasePlotOptions {
@@ -27,9 +34,6 @@ struct PhasePlotOptions {
   std::string torque_label = "applied torque [N m]";
   int width = 900;
   int height = 650;
-  // A line is broken where the angle jumps by more than this (a wrapped angle): pi suits both
-  // a wrapped pendulum angle and a joint that cannot turn half a circle in one step.
-  double break_jump = 3.14159265358979323846;
 };
 
 // The colour scale: [-m, m] with m the largest finite |torque| (so zero torque is the map's

@@ -78,7 +78,10 @@ absl::StatusOr<cv::Mat> ScatterPlot::Render(cv::Rect* area) const {
   for (const ColoredPoints& g : groups_) {
     if (g.connect) {
       for (size_t i = 0; i + 1 < g.x.size(); ++i) {
-        if (std::fabs(g.x[i + 1] - g.x[i]) > g.break_jump) continue;
+        if (std::fabs(g.x[i + 1] - g.x[i]) > g.break_jump ||
+            std::fabs(g.y[i + 1] - g.y[i]) > g.y_break_jump) {
+          continue;
+        }
         DrawLine(image, axes.ToPixel(g.x[i], g.y[i]), axes.ToPixel(g.x[i + 1], g.y[i + 1]),
                  color(g.value[i]), g.thickness);
       }

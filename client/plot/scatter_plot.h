@@ -1,7 +1,8 @@
 // A scatter / line plot whose colour encodes a third value, with a colour bar, written to PNG:
 // e.g. phase-space trajectories (theta, theta') coloured by the applied torque (the paper's
 // Fig. 8a). Each group of points can be joined in order by line segments, each segment in the
-// colour of its first point, and broken where x jumps by more than break_jump (wrapped angles).
+// colour of its first point, and broken where x jumps by more than break_jump or y by more than
+// y_break_jump (wrapped angles).
 // Not thread-safe while adding points; Render() is const.
 #ifndef REPS_CLIENT_PLOT_SCATTER_PLOT_H_
 #define REPS_CLIENT_PLOT_SCATTER_PLOT_H_
@@ -27,7 +28,8 @@ struct ColoredPoints {
   bool connect = true;         // join consecutive points
   double marker_radius = 2.5;  // 0: no markers (then connect should be true)
   int thickness = 2;
-  double break_jump = std::numeric_limits<double>::infinity();
+  double break_jump = std::numeric_limits<double>::infinity();    // in x
+  double y_break_jump = std::numeric_limits<double>::infinity();  // in y
 };
 
 struct ScatterPlotOptions {

@@ -1,4 +1,5 @@
 #include <cmath>
+#include <limits>
 #include <string>
 
 #include "client/plot/phase_plot.h"
@@ -69,6 +70,63 @@ TEST(ScatterPlotTest, DoesNotJoinPointsAcrossAJump) {
   absl::StatusOr<cv::Mat> image = plot.Render(&area);
   ASSERT_TRUE(image.ok());
   EXPECT_EQ(image->at<cv::Vec3b>(Pixel(area, 5.1, 5)), cv::Vec3b(255, 255, 255));
+}
+
+// A jump in y breaks the line too (a wrapped angle on the y axis), and only with y_break_jump:
+// without it the same points are joined.
+TEST(ScatterPlotTest, DoesNotJoinPointsAcrossAJumpInY) {
+  for (const bool broken : {true, false}) {
+    ScatterPlot plot(Options());
+    ColoredPoints p;
+    p.x = {5, 5};
+    p.y = {1, 9};
+    p.value = {30, 30};
+    if (broken) p.y_break_jump = 4.0;
+    ASSERT_TRUE(plot.AddPoints(p).ok());
+    cv::Rect area;
+    absl::StatusOr<cv::Mat> image = plot.Render(&area);
+    ASSERT_TRUE(image.ok());
+    const cv::Vec3b mid = image->at<cv::Vec3b>(Pixel(area, 5, 5.1));
+    if (broken) {
+      EXPECT_EQ(mid, cv::Vec3b(255, 255, 255));
+    } else {
+      EXPECT_NE(mid, cv::Vec3b(255, 255, 255));
+    }
+  }
+}
+
+// WritePhasePlot breaks each trajectory where its own velocity_break_jump says: an angle on the
+// y axis that wraps draws no line across the plot.
+TEST(PhasePlotTest, EachTrajectoryBreaksOnItsOwnAxes) {
+  const auto render = [](double velocity_break_jump) {
+    PhaseTrajectory t{{0.0, 0.0}, {4.6, -1.5}, {1.0, 1.0}};
+    t.angle_break_jump = std::numeric_limits<double>::infinity();
+    t.velocity_break_jump = velocity_break_jump;
+    const std::string path = testing_plot::OutputPath("plot_phase_y_wrap.png");
+    EXPECT_TRUE(WritePhasePlot({t}, {}, path).ok());
+    return cv::imread(path);
+  };
+  const cv::Mat joined = render(std::numeric_limits<double>::infinity());
+  const cv::Mat broken = render(M_PI);
+  ASSERT_FALSE(joined.empty());
+  ASSERT_FALSE(broken.empty());
+  // The x data is one value, so the plot's centre column is where the line would run; half-way
+  // up, between the two points, only the joined plot has it.
+  const auto coloured_rows = [](const cv::Mat& m) {
+    int n = 0;
+    for (int row = m.rows * 2 / 5; row < m.rows * 3 / 5; ++row) {
+      for (int col = 0; col < m.cols * 4 / 5; ++col) {
+        const cv::Vec3b p = m.at<cv::Vec3b>(row, col);
+        if (p[2] > 150 && p[0] < 100 && p[1] < 100) {  // the top of the diverging map: red
+          ++n;
+          break;
+        }
+      }
+    }
+    return n;
+  };
+  EXPECT_GT(coloured_rows(joined), 10);
+  EXPECT_EQ(coloured_rows(broken), 0);
 }
 
 TEST(ScatterPlotTest, RejectsBadInputs) {

@@ -489,8 +489,16 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
                  dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("2 roll-outs of 'cli' (seq 5-6), angle,velocity,torque from "
-                               "theta,theta_dot,torque"));
+                               "theta,theta_dot,torque; lines broken where theta jumps by more "
+                               "than pi"));
   EXPECT_EQ(testing_util::ReadFileOrEmpty(phase).substr(0, 4), "\x89PNG");
+  // The periodic observation dim breaks the line on whichever axis it is (before: only on x).
+  r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=6",
+                         "--phase=obs:1,obs:0,act:0", absl::StrCat("--plot=", phase)}),
+                 dir.path());
+  EXPECT_EQ(r.exit_code, 0) << r.err;
+  EXPECT_THAT(r.out, HasSubstr("from obs:1,obs:0,act:0; lines broken where obs:0 jumps by more "
+                               "than pi\n"));
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=6",
                          absl::StrCat("--plot=", phase)}),
                  dir.path());
@@ -544,6 +552,7 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
                    dir.path());
     EXPECT_EQ(r.exit_code, 0) << r.err;
     EXPECT_THAT(r.out, HasSubstr("from obs:2,obs:1,act:0"));
+    EXPECT_THAT(r.out, Not(HasSubstr("lines broken")));  // neither dim is periodic
   }
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--format=json"}), dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
