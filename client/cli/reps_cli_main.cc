@@ -76,8 +76,8 @@ ABSL_FLAG(std::string, phase, "auto",
           "(action dim I). auto: the measurements theta,theta_dot,torque where a roll-out has "
           "them (the robot bridge sends them), else obs:0,obs:1,act:0 where the observation is the "
           "pendulum's (2 dims, the first periodic); other layouts need the sources named. A "
-          "line is broken where theta or a periodic observation dim jumps by more than pi, on "
-          "either axis.");
+          "line breaks wherever theta or a periodic observation dim (the experiment's "
+          "observation.periodic_dims) jumps by more than pi, on either axis.");
 
 namespace reps {
 namespace {
@@ -1077,7 +1077,7 @@ int RolloutsPhasePlot(LearnerClient& client) {
                        "limit)"
                      : "",
       broken_at.empty() ? ""
-                        : absl::StrCat("; lines broken where ", absl::StrJoin(broken_at, " or "),
+                        : absl::StrCat("; a line breaks wherever ", absl::StrJoin(broken_at, " or "),
                                        " jumps by more than pi")
                               .c_str());
   return 0;

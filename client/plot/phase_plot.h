@@ -17,8 +17,9 @@ namespace plot {
 // One trajectory; the three vectors have one entry per point. Its line is broken where the x or
 // the y value jumps by more than that axis's break jump (a wrapped angle): pi on the angle suits
 // both a wrapped pendulum angle and a joint that cannot turn half a circle in one step; infinity
-// never breaks (a velocity, or an angle that does not wrap). reps-cli puts the jump on whichever
-// axis carries a periodic observation.
+// never breaks (a velocity, or an angle that does not wrap). angle_break_jump is x's and
+// velocity_break_jump y's, whatever they carry: reps-cli --phase can put an angle on y, and sets
+// pi on whichever axis carries theta or a periodic observation.
 struct PhaseTrajectory {
   std::vector<double> angle;     // x: rad
   std::vector<double> velocity;  // y: rad/s

@@ -489,21 +489,22 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
                  dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("2 roll-outs of 'cli' (seq 5-6), angle,velocity,torque from "
-                               "theta,theta_dot,torque; lines broken where theta jumps by more "
-                               "than pi"));
+                               "theta,theta_dot,torque; a line breaks wherever theta jumps by "
+                               "more than pi"));
   EXPECT_EQ(testing_util::ReadFileOrEmpty(phase).substr(0, 4), "\x89PNG");
   // The periodic observation dim breaks the line on whichever axis it is (before: only on x).
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=6",
                          "--phase=obs:1,obs:0,act:0", absl::StrCat("--plot=", phase)}),
                  dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("from obs:1,obs:0,act:0; lines broken where obs:0 jumps by more "
-                               "than pi\n"));
+  EXPECT_THAT(r.out, HasSubstr("from obs:1,obs:0,act:0; a line breaks wherever obs:0 jumps by "
+                               "more than pi\n"));
   r = RunCommand(Cli(a, {"rollouts", "phase-plot", "--experiment=cli", "--newest=6",
                          absl::StrCat("--plot=", phase)}),
                  dir.path());
   EXPECT_EQ(r.exit_code, 0) << r.err;
-  EXPECT_THAT(r.out, HasSubstr("from obs:0,obs:1,act:0 and theta,theta_dot,torque"));
+  EXPECT_THAT(r.out, HasSubstr("from obs:0,obs:1,act:0 and theta,theta_dot,torque; a line breaks "
+                               "wherever obs:0 or theta jumps by more than pi\n"));
   for (const auto& [args, message] : std::vector<std::pair<std::vector<std::string>, std::string>>{
            {{"--phase=theta,theta_dot,torque", "--newest=6"},
             "--phase: roll-out 'r0' has no measurement 'theta' (it has: none)"},
@@ -552,7 +553,7 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
                    dir.path());
     EXPECT_EQ(r.exit_code, 0) << r.err;
     EXPECT_THAT(r.out, HasSubstr("from obs:2,obs:1,act:0"));
-    EXPECT_THAT(r.out, Not(HasSubstr("lines broken")));  // neither dim is periodic
+    EXPECT_THAT(r.out, Not(HasSubstr("a line breaks")));  // neither dim is periodic
   }
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--format=json"}), dir.path());
   ASSERT_EQ(r.exit_code, 0) << r.err;
@@ -790,7 +791,10 @@ TEST(CliProcessTest, WatchStopsOnInterruptWhileACallIsWaiting) {
   // (blocked before the channel starts): a SIGINT now tests the waiting call, not a process that
   // has not yet loaded (a fixed 1 s sleep before this assumed it had).
   pollfd pending{fd, POLLIN, 0};
-  ASSERT_EQ(poll(&pending, 1, /*timeout_ms=*/60000), 1) << "the watch never connected";
+  if (poll(&pending, 1, /*timeout_ms=*/60000) != 1) {
+    close(fd);
+    FAIL() << "the watch never connected";
+  }
   EXPECT_TRUE(watch.running());  // waiting for the first GetStatus
   watch.Signal(SIGINT);
   EXPECT_EQ(watch.ExitCode(absl::Seconds(20)), 0) << watch.out() << watch.err();

@@ -135,7 +135,9 @@ TEST(ServerProcessTest, KillNineDuringIngestionThenRestartLosesNoAcknowledgedRol
     if (!ready) {
       stop = true;
       client.join();
-      FAIL() << "no update published while ingesting; policy version " << version_seen;
+      FAIL() << "not both of 40 acknowledged batches and a published update: " << acked.size()
+             << " batches, policy version " << version_seen << "\n"
+             << server.log();
     }
     server.Signal(SIGKILL);  // the client is mid-stream: the kill lands during ingestion
     const int status = server.Wait(absl::Seconds(30));
