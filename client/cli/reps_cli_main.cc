@@ -862,6 +862,11 @@ int RolloutsList(LearnerClient& client) {
   return 0;
 }
 
+// Appends `s` to `seen` unless it is there: the distinct values in order of first use.
+void AppendOnce(std::vector<std::string>& seen, const std::string& s) {
+  if (std::find(seen.begin(), seen.end(), s) == seen.end()) seen.push_back(s);
+}
+
 // One of --phase's sources: a measurement name, obs:I or act:I.
 struct PhaseSource {
   enum Kind { kMeasurement, kObservation, kAction } kind = kMeasurement;
@@ -1022,24 +1027,16 @@ int RolloutsPhasePlot(LearnerClient& client) {
       absl::StatusOr<std::vector<double>> v = PhaseValues(ro, (*src)[k], obs_dim, act_dim);
       if (!v.ok()) return Fail(v.status());
       (k == 0 ? t.angle : k == 1 ? t.velocity : t.torque) = *std::move(v);
-      std::vector<std::string>& axis = axis_sources[k];
-      if (std::find(axis.begin(), axis.end(), (*src)[k].text) == axis.end()) {
-        axis.push_back((*src)[k].text);
-      }
+      AppendOnce(axis_sources[k], (*src)[k].text);
       if (k < 2) {
         const bool wrapping = wraps((*src)[k]);
         (k == 0 ? t.angle_break_jump : t.velocity_break_jump) =
             wrapping ? M_PI : std::numeric_limits<double>::infinity();
-        if (wrapping &&
-            std::find(broken_at.begin(), broken_at.end(), (*src)[k].text) == broken_at.end()) {
-          broken_at.push_back((*src)[k].text);
-        }
+        if (wrapping) AppendOnce(broken_at, (*src)[k].text);
       }
     }
     trajectories.push_back(std::move(t));
-    const std::string triple =
-        absl::StrCat((*src)[0].text, ",", (*src)[1].text, ",", (*src)[2].text);
-    if (std::find(used.begin(), used.end(), triple) == used.end()) used.push_back(triple);
+    AppendOnce(used, absl::StrCat((*src)[0].text, ",", (*src)[1].text, ",", (*src)[2].text));
     min_version = std::min(min_version, ro.policy_version());
     max_version = std::max(max_version, ro.policy_version());
   }
