@@ -371,8 +371,7 @@ class Experiment {
       v1::WorkerStatus* ws = s.add_workers();
       ws->set_worker_id(id);
       ws->set_last_rollout_policy_version(w->last_rollout_version);
-      ws->set_policy_lag(w->last_rollout_version > 0 ? policy_->version() - w->last_rollout_version
-                                                     : 0);
+      ws->set_policy_lag(PolicyLagLocked(*w));
       ws->set_last_fetched_version(w->last_fetched_version);
       ws->set_rollouts(w->rollouts);
       ws->set_last_seen_unix_ms(w->last_seen_unix_ms);
@@ -420,9 +419,9 @@ class Experiment {
     for (const auto& [id, w] : workers_) {
       if (!ActiveLocked(w, now)) continue;
       ++active;
-      if (w.last_rollout_version <= 0) continue;
+      if (w.last_rollout_version <= 0) continue;  // no roll-out yet: no lag to report
       absl::StrAppend(out, "reps_worker_policy_lag{", e, ",worker=\"", PromLabel(id), "\"} ",
-                      policy_->version() - w.last_rollout_version, "\n");
+                      PolicyLagLocked(w), "\n");
     }
     absl::StrAppend(out, "reps_active_workers{", e, "} ", active, "\n");
   }
@@ -442,6 +441,11 @@ class Experiment {
     const int64_t window = absl::ToInt64Milliseconds(options_.active_worker_window);
     if (now - w.last_seen_unix_ms <= window) return true;
     return update_running_ && absl::ToUnixMillis(update_started_) - w.last_seen_unix_ms <= window;
+  }
+
+  // Versions the served policy is ahead of the worker's last roll-out (0 before its first).
+  int64_t PolicyLagLocked(const WorkerInfo& w) const ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_) {
+    return w.last_rollout_version > 0 ? policy_->version() - w.last_rollout_version : 0;
   }
 
   WorkerInfo& TouchWorkerLocked(const std::string& id, int64_t now)
@@ -725,7 +729,7 @@ class Experiment {
     for (const auto& [id, w] : workers_) {
       if (!ActiveLocked(w, now)) continue;
       ++active;
-      const int64_t lag = w.last_rollout_version > 0 ? policy_->version() - w.last_rollout_version : 0;
+      const int64_t lag = PolicyLagLocked(w);
       max_lag = std::max(max_lag, lag);
       if (named.size() < 8) named.push_back(absl::StrCat(id.empty() ? "(unnamed)" : id, " ", lag));
     }
