@@ -83,9 +83,9 @@ std::string CachedPolicySource::last_error() const {
   return last_error_;
 }
 
-absl::Status ClientRolloutSender::Upload(const std::vector<Rollout>& batch, absl::Time deadline) {
+absl::StatusOr<UploadOutcome> ClientRolloutSender::Upload(const std::vector<Rollout>& batch,
+                                                          absl::Time deadline) {
   // UploadPump serialises Upload(); mu_ guards the bookkeeping only, never the wait.
-  const int64_t refused_before = uploader_->stats().refused;
   for (const Rollout& r : batch) {
     {
       absl::MutexLock lock(&mu_);
@@ -108,18 +108,26 @@ absl::Status ClientRolloutSender::Upload(const std::vector<Rollout>& batch, absl
         "the learner has not acknowledged ", st.queued + st.in_flight, " roll-out(s) yet",
         st.last_error.empty() ? "" : absl::StrCat(" (", st.last_error, ")")));
   }
-  // Everything handed over so far is acknowledged or refused for good.
-  const RolloutUploaderStats st = uploader_->stats();
+  // Everything handed over so far is acknowledged or refused for good. The refusals are taken
+  // by id, also those that came while no Upload() waited (an earlier one's Flush gave up and the
+  // uploader went on): each is reported with the batch that holds its roll-out.
+  UploadOutcome outcome;
   {
     absl::MutexLock lock(&mu_);
-    with_uploader_.clear();
-    if (st.refused > refused_before) {
-      refused_ += st.refused - refused_before;
-      last_refusal_ = st.last_error;
+    for (RolloutUploader::Refusal& r : uploader_->TakeRefusals()) {
+      refusals_[r.rollout_id] = std::string(r.status.message());
     }
+    with_uploader_.clear();
+    for (const Rollout& r : batch) {
+      auto it = refusals_.find(r.id);
+      if (it == refusals_.end()) continue;
+      last_refusal_ = it->second;
+      outcome.refused.insert(refusals_.extract(it));
+    }
+    refused_ += static_cast<int64_t>(outcome.refused.size());
   }
   if (on_ack_) on_ack_();
-  return absl::OkStatus();
+  return outcome;
 }
 
 int64_t ClientRolloutSender::refused() const {

@@ -21,6 +21,7 @@
 #include <atomic>
 #include <cstdint>
 #include <functional>
+#include <map>
 #include <set>
 #include <string>
 #include <thread>
@@ -28,6 +29,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "client/rpc/policy_cache.h"
@@ -86,12 +88,13 @@ class ClientRolloutSender : public RolloutSender {
                       std::function<void()> on_ack = nullptr)
       : uploader_(uploader), clock_(clock), on_ack_(std::move(on_ack)) {}
 
-  absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) override
-      ABSL_LOCKS_EXCLUDED(mu_);
+  absl::StatusOr<UploadOutcome> Upload(const std::vector<Rollout>& batch,
+                                       absl::Time deadline) override ABSL_LOCKS_EXCLUDED(mu_);
   // Ends the uploader's Flush() that Upload() waits in.
   void Interrupt() override { uploader_->InterruptFlush(); }
 
-  // Roll-outs the server refused for good (dropped from the buffer), and the last refusal.
+  // Roll-outs the server refused for good (reported to the pump, which sets them aside), and the
+  // last refusal.
   int64_t refused() const ABSL_LOCKS_EXCLUDED(mu_);
   std::string last_refusal() const ABSL_LOCKS_EXCLUDED(mu_);
 
@@ -101,6 +104,8 @@ class ClientRolloutSender : public RolloutSender {
   const std::function<void()> on_ack_;
   mutable absl::Mutex mu_;
   std::set<std::string> with_uploader_ ABSL_GUARDED_BY(mu_);  // enqueued, not yet flushed
+  // Refusals taken from the uploader whose roll-out no Upload() has reported yet: id -> reason.
+  std::map<std::string, std::string> refusals_ ABSL_GUARDED_BY(mu_);
   int64_t refused_ ABSL_GUARDED_BY(mu_) = 0;
   std::string last_refusal_ ABSL_GUARDED_BY(mu_);
 };

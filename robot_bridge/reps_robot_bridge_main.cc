@@ -72,7 +72,9 @@ ABSL_FLAG(int, frames_per_step, 3,
           "Loop rate: a control step at every Nth camera frame (3 at 30 Hz: ~10 Hz); 1..100.");
 ABSL_FLAG(int, steps_per_rollout, 50, "Control steps per roll-out before the reset.");
 ABSL_FLAG(std::string, safety, "paper",
-          "App. C feedback constants: paper (as printed), sim-tuned (motor limit 2.5 N m, bound "
+          "App. C feedback constants: paper (the printed constants; the damper opposes the "
+          "motion toward a limit, the reading of App. C's damper whose two printed branches "
+          "disagree, see robot_bridge/safety_feedback.h), sim-tuned (motor limit 2.5 N m, bound "
           "rate 1 N m/step, +-2 rad/s set-points, gravity term -4.5 sin theta) or sim-envelope "
           "(sim-tuned with the paper's set-points lowered by a braking envelope for the "
           "simulated rod where the brake cannot win), both applied by the bridge once per "
@@ -121,7 +123,9 @@ ABSL_FLAG(double, max_seconds, 0.0,
 ABSL_FLAG(std::string, buffer_dir, "reps-robot-buffer",
           "Directory of the offline buffer: every finished roll-out is stored durably in "
           "<buffer_dir>/<experiment>/ first and removed once the learner acknowledged it; a "
-          "bridge restarted with the same --buffer_dir and --experiment sends what is left.");
+          "bridge restarted with the same --buffer_dir and --experiment sends what is left. A "
+          "roll-out the learner refuses for good is moved to <buffer_dir>/<experiment>/refused/ "
+          "with the reason beside it, never deleted.");
 ABSL_FLAG(absl::Duration, hold_after_unreachable, absl::Seconds(30),
           "Safe hold once the learner has not answered for this long (on the loop's clock: "
           "simulated time with --lockstep).");
@@ -473,6 +477,15 @@ absl::Status CheckExperiment(LearnerClient& client, Settings& s,
     return absl::InvalidArgumentError(absl::StrCat(
         "--experiment=", s.experiment, " has fixed_rollout_steps ", c.fixed_rollout_steps(),
         " but --steps_per_rollout=", s.loop.steps_per_rollout));
+  }
+  // The server refuses a roll-out longer than max_rollout_steps (filled in at creation): every
+  // roll-out of this run would be refused, so the misfit is a usage error now, before any data.
+  if (c.max_rollout_steps() != 0 &&
+      static_cast<uint32_t>(s.loop.steps_per_rollout) > c.max_rollout_steps()) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "--experiment=", s.experiment, " has max_rollout_steps ", c.max_rollout_steps(),
+        " but --steps_per_rollout=", s.loop.steps_per_rollout,
+        ": the learner would refuse every roll-out"));
   }
   // The server refuses a hold above the experiment's max_rollout_steps, so this fits an int.
   s.loop.exploration_hold_steps = std::max<int>(1, static_cast<int>(c.exploration_hold_steps()));
@@ -1059,23 +1072,25 @@ int Run() {
   const UploadStats ps = (*pump)->stats();
   const RolloutUploaderStats us = uploader.stats();
   const int64_t left = (*buffer)->size();
+  const std::string refused_dir = absl::StrCat(experiment_buffer, "/refused");
   std::printf("reps-robot-bridge: stopped (%s) after %.1f s: %lld roll-outs recorded (%lld "
               "completed, %lld cut), %lld acknowledged by the learner (%lld were resubmits it "
-              "already had), %lld refused, %lld left in %s | holds: %s | overruns %lld | last "
+              "already had), %lld refused%s, %lld left in %s | holds: %s | overruns %lld | last "
               "policy v%lld\n",
               stop_reason.c_str(), elapsed(), static_cast<long long>(st.rollouts_buffered),
               static_cast<long long>(st.rollouts_completed),
               static_cast<long long>(st.rollouts_cut), static_cast<long long>(ps.uploaded),
-              static_cast<long long>(us.duplicates), static_cast<long long>(sender.refused()),
+              static_cast<long long>(us.duplicates), static_cast<long long>(ps.refused),
+              ps.refused > 0 ? absl::StrCat(" (kept in ", refused_dir, ")").c_str() : "",
               static_cast<long long>(left), experiment_buffer.c_str(), HoldCounts(st).c_str(),
               static_cast<long long>(st.overruns), static_cast<long long>(policy.version()));
   std::fflush(stdout);
   (*client)->Shutdown();
   if (!fatal.ok()) return Fail(fatal, fatal_code);
-  if (sender.refused() > 0) {
-    return Fail(absl::InternalError(absl::StrCat(sender.refused(),
-                                                 " roll-outs were refused by the server; last: ",
-                                                 sender.last_refusal())));
+  if (ps.refused > 0) {
+    return Fail(absl::InternalError(absl::StrCat(
+        ps.refused, " roll-outs were refused by the server and kept in ", refused_dir,
+        " with the reason beside each; last: ", ps.last_refusal)));
   }
   if (left > 0) {
     return Fail(absl::UnavailableError(absl::StrCat(

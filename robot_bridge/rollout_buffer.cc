@@ -466,6 +466,43 @@ absl::Status RolloutBuffer::Remove(const std::string& id) {
   return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
 }
 
+absl::Status RolloutBuffer::SetAside(const std::string& id, const std::string& reason) {
+  absl::MutexLock lock(&mu_);
+  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
+    if (it->second.first != id) continue;
+    const std::string refused = absl::StrCat(dir_, "/refused");
+    const std::string name = it->second.second;
+    std::error_code ec;
+    std::filesystem::create_directories(refused, ec);
+    if (ec) {
+      return absl::InternalError(absl::StrCat("cannot create ", refused, ": ", ec.message()));
+    }
+    // The reason first: a crash between the two leaves the roll-out buffered (sent again and
+    // refused again), never moved without it.
+    const std::string note = absl::StrCat(refused, "/", name, ".reason.txt");
+    if (absl::Status s = WriteFileDurably(absl::StrCat(refused, "/", kTmpPrefix, name), note,
+                                          refused, absl::StrCat(reason, "\n"));
+        !s.ok()) {
+      return s;
+    }
+    const std::string from = absl::StrCat(dir_, "/", name);
+    if (::rename(from.c_str(), absl::StrCat(refused, "/", name).c_str()) != 0) {
+      return absl::InternalError(absl::StrCat("move ", from, " to ", refused, ": ",
+                                              ErrnoText(errno)));
+    }
+    entries_.erase(it);
+    ++set_aside_;
+    if (absl::Status s = FsyncDirectory(refused); !s.ok()) return s;
+    return FsyncDirectory(dir_);
+  }
+  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+}
+
+int RolloutBuffer::set_aside() const {
+  absl::MutexLock lock(&mu_);
+  return set_aside_;
+}
+
 int64_t RolloutBuffer::size() const {
   absl::MutexLock lock(&mu_);
   return static_cast<int64_t>(entries_.size());
@@ -532,27 +569,37 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
     stats_.last_error = load_error;
   }
   if (batch.empty()) return 0;
-  const absl::Status sent =
+  const absl::StatusOr<UploadOutcome> sent =
       uploader_->Upload(batch, std::min(clock_->Now() + options_.upload_timeout, deadline));
   if (!sent.ok()) {
     absl::MutexLock lock(&mu_);
     ++stats_.failed_attempts;
-    stats_.last_error = std::string(sent.message());
-    return sent;
+    stats_.last_error = std::string(sent.status().message());
+    return sent.status();
   }
-  int removed = 0;
-  std::string remove_error;
+  // Acknowledged roll-outs leave the buffer; refused ones go to refused/ with the reason (before,
+  // they were deleted too, and a learner that answered a full disk with a final error cost the
+  // robot's data).
+  int64_t uploaded = 0, refused = 0;
+  std::string file_error, last_refusal;
   for (const Rollout& r : batch) {
-    if (absl::Status s = buffer_->Remove(r.id); s.ok()) {
-      ++removed;
+    const auto why = sent->refused.find(r.id);
+    const absl::Status s =
+        why == sent->refused.end() ? buffer_->Remove(r.id) : buffer_->SetAside(r.id, why->second);
+    if (!s.ok()) file_error = std::string(s.message());
+    if (why == sent->refused.end()) {
+      ++uploaded;
     } else {
-      remove_error = std::string(s.message());
+      ++refused;
+      last_refusal = why->second;
     }
   }
   absl::MutexLock lock(&mu_);
-  stats_.uploaded += static_cast<int64_t>(batch.size());
+  stats_.uploaded += uploaded;
+  stats_.refused += refused;
+  if (refused > 0) stats_.last_refusal = last_refusal;
   stats_.last_success = clock_->Now();
-  if (!remove_error.empty()) stats_.last_error = remove_error;
+  if (!file_error.empty()) stats_.last_error = file_error;
   return static_cast<int>(batch.size());
 }
 

@@ -3,9 +3,10 @@
 // and the directory fsync'ed: a crash at any instant leaves either no file or a complete one
 // under the final name, and a restart finds every roll-out Put() acknowledged (DESIGN §8).
 // Each file carries a checksum; one that fails it is moved to corrupt/ by Load(), not deleted.
-// UploadPump moves buffered roll-outs to a RolloutSender (the service client library will
-// implement it), oldest first, removing each batch only once the learner acknowledged it; ids
-// make a resend after a crash harmless (the service treats a known id as a no-op).
+// UploadPump moves buffered roll-outs to a RolloutSender (ClientRolloutSender, on the service
+// client library), oldest first, removing each roll-out only once the learner acknowledged it
+// as durable; one it refused for good is moved to refused/ with the reason beside it, never
+// deleted. Ids make a resend after a crash harmless (the service treats a known id as a no-op).
 // RolloutBuffer and UploadPump are thread-safe (one internal mutex each).
 #ifndef REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_
 #define REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_
@@ -51,9 +52,14 @@ class RolloutBuffer {
   // the buffer (kept for a person to inspect, out of the upload path).
   absl::StatusOr<Rollout> Load(const std::string& id);
   absl::Status Remove(const std::string& id);
+  // Moves the file out of the upload path to <directory>/refused/ and writes `reason` beside it
+  // (<file>.reason.txt): a roll-out the learner refused is kept for a person to look at.
+  absl::Status SetAside(const std::string& id, const std::string& reason);
   int64_t size() const;
   // Files moved to corrupt/ by Load().
   int quarantined() const;
+  // Files moved to refused/ by SetAside().
+  int set_aside() const;
   const std::string& directory() const { return dir_; }
 
  private:
@@ -62,17 +68,28 @@ class RolloutBuffer {
   const std::string dir_;
   mutable absl::Mutex mu_;
   int quarantined_ ABSL_GUARDED_BY(mu_) = 0;
+  int set_aside_ ABSL_GUARDED_BY(mu_) = 0;
   // put order -> (id, file name)
   std::map<int64_t, std::pair<std::string, std::string>> entries_ ABSL_GUARDED_BY(mu_);
   int64_t next_order_ ABSL_GUARDED_BY(mu_) = 1;
 };
 
+// What the learner said of a batch Upload() returned for.
+struct UploadOutcome {
+  // The batch's roll-outs it refused for good (id -> the reason); it acknowledged every other
+  // one as durable.
+  std::map<std::string, std::string> refused;
+};
+
 class RolloutSender {
  public:
   virtual ~RolloutSender() = default;
-  // Sends a batch; OK only once the learner has acknowledged every roll-out in it as durable.
-  // Must return by `deadline` (on the pump's clock).
-  virtual absl::Status Upload(const std::vector<Rollout>& batch, absl::Time deadline) = 0;
+  // Sends a batch; returns only once the learner has acknowledged every roll-out in it as
+  // durable or refused it for good (named in the outcome). An error otherwise (the learner is
+  // away, the deadline came): the batch stays buffered. Must return by `deadline` (on the
+  // pump's clock).
+  virtual absl::StatusOr<UploadOutcome> Upload(const std::vector<Rollout>& batch,
+                                               absl::Time deadline) = 0;
   // Makes an Upload() in progress return soon, with an error (the batch stays buffered); later
   // calls are unaffected. Thread-safe. Default: nothing (Upload() runs to its deadline).
   virtual void Interrupt() {}
@@ -90,6 +107,8 @@ struct UploadPumpOptions {
 
 struct UploadStats {
   int64_t uploaded = 0;         // roll-outs acknowledged and removed
+  int64_t refused = 0;          // roll-outs refused for good and moved to refused/
+  std::string last_refusal;     // the learner's reason for the last of them
   int64_t failed_attempts = 0;  // Upload() calls that failed
   std::string last_error;
   absl::Time last_success = absl::InfinitePast();
@@ -104,8 +123,9 @@ class UploadPump {
                                                             const UploadPumpOptions& options);
   ~UploadPump();  // Stop()
 
-  // One attempt on the oldest batch_size roll-outs; the number uploaded (0 if the buffer is
-  // empty) or the uploader's error (the roll-outs stay buffered). A roll-out that cannot be
+  // One attempt on the oldest batch_size roll-outs; the number that left the buffer, uploaded
+  // or refused and set aside (0 if the buffer is empty), or the uploader's error (the roll-outs
+  // stay buffered). A roll-out that cannot be
   // loaded any more is skipped and reported in last_error. The upload's deadline is
   // options.upload_timeout from now, or `deadline` (on the pump's clock) when that is sooner:
   // a drain bounded by --drain_timeout passes its end.

@@ -1,7 +1,9 @@
 #include "client/rpc/rollout_uploader.h"
 
 #include <algorithm>
+#include <iterator>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
@@ -198,17 +200,36 @@ void RolloutUploader::SendBatch(std::vector<v1::Rollout> batch) {
       }
       if (!one.ok()) {
         absl::MutexLock lock(&mu_);
-        ++stats_.refused;
-        stats_.last_error = std::string(one.message());
+        NoteRefusedLocked({&batch[i]}, one);
       }
       absl::MutexLock lock(&mu_);
       --stats_.in_flight;
     }
     return;
   }
+  std::vector<const v1::Rollout*> all;
+  all.reserve(batch.size());
+  for (const v1::Rollout& r : batch) all.push_back(&r);
   absl::MutexLock lock(&mu_);
-  stats_.refused += static_cast<int64_t>(batch.size());
+  NoteRefusedLocked(all, s);
+}
+
+void RolloutUploader::NoteRefusedLocked(const std::vector<const v1::Rollout*>& rollouts,
+                                        const absl::Status& s) {
+  stats_.refused += static_cast<int64_t>(rollouts.size());
   stats_.last_error = std::string(s.message());
+  for (const v1::Rollout* r : rollouts) {
+    refusals_.push_back({r->id(), s});
+    if (static_cast<int>(refusals_.size()) > kMaxKeptRefusals) refusals_.pop_front();
+  }
+}
+
+std::vector<RolloutUploader::Refusal> RolloutUploader::TakeRefusals() {
+  absl::MutexLock lock(&mu_);
+  std::vector<Refusal> out(std::make_move_iterator(refusals_.begin()),
+                           std::make_move_iterator(refusals_.end()));
+  refusals_.clear();
+  return out;
 }
 
 absl::Status RolloutUploader::SubmitUntilDone(const std::vector<v1::Rollout>& batch) {

@@ -13,7 +13,9 @@
 // - Refusals are final: a batch refused as INVALID_ARGUMENT / RESOURCE_EXHAUSTED is split and
 //   its roll-outs are sent one by one, so one bad roll-out does not take the others with it;
 //   a roll-out still refused (or any batch refused with another final code, e.g. NOT_FOUND,
-//   PERMISSION_DENIED) is counted in `refused` and its error kept in `last_error`.
+//   PERMISSION_DENIED) is counted in `refused` and its error kept in `last_error`; its id and
+//   error are kept for TakeRefusals() too, so a caller with its own copy (the robot bridge's
+//   disk buffer) can set exactly those roll-outs aside instead of deleting them.
 // - Close(drain) stops accepting, keeps sending for up to `drain`, then cancels what is left
 //   (reported as `unsent`).
 // Thread safety: every method may be called from any thread. The LearnerClient is not owned
@@ -105,6 +107,16 @@ class RolloutUploader {
 
   RolloutUploaderStats stats() const;
 
+  // One roll-out refused for good: its id and the server's error.
+  struct Refusal {
+    std::string rollout_id;
+    absl::Status status;
+  };
+  // The refusals since the last call, oldest first, and forgets them. At most
+  // kMaxKeptRefusals are kept (the oldest are dropped beyond; stats().refused counts all).
+  static constexpr int kMaxKeptRefusals = 10000;
+  std::vector<Refusal> TakeRefusals();
+
  private:
   void Run();
   // Sends one batch until it is acknowledged, refused or the uploader is aborted.
@@ -112,6 +124,9 @@ class RolloutUploader {
   // One SubmitRollouts with the client's finite retries; retries rounds while transient.
   // Returns the final status (OK, a refusal, or CANCELLED when aborted).
   absl::Status SubmitUntilDone(const std::vector<v1::Rollout>& batch);
+  // Counts the refusal of `rollouts` with `s` (their ids kept for TakeRefusals()).
+  void NoteRefusedLocked(const std::vector<const v1::Rollout*>& rollouts, const absl::Status& s)
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
 
   LearnerClient* const client_;
   const RolloutUploaderOptions options_;
@@ -126,6 +141,7 @@ class RolloutUploader {
   bool closed_ ABSL_GUARDED_BY(mu_) = false;   // thread joined
   int64_t flush_interrupts_ ABSL_GUARDED_BY(mu_) = 0;  // InterruptFlush() calls
   RolloutUploaderStats stats_ ABSL_GUARDED_BY(mu_);
+  std::deque<Refusal> refusals_ ABSL_GUARDED_BY(mu_);  // for TakeRefusals()
   std::thread thread_;
 };
 

@@ -256,7 +256,15 @@ class Experiment {
       if (inserted.status().code() == absl::StatusCode::kNotFound) {
         return Invalid(absl::StrCat(prefix, "experiment '", name(), "' does not exist (deleted)"));
       }
-      return inserted.status();
+      // The batch was valid and nothing of it is stored (one transaction, rolled back). A locked
+      // database, a full disk or an I/O error is the learner's trouble, not the roll-outs':
+      // UNAVAILABLE tells clients to keep them and retry (before, a full disk answered
+      // RESOURCE_EXHAUSTED or INTERNAL, final refusals, and workers dropped the roll-outs).
+      REPS_LOG(ERROR) << "experiment '" << name() << "': could not store a batch of "
+                      << req.rollouts_size() << " roll-outs: " << inserted.status();
+      return absl::UnavailableError(absl::StrCat(
+          "the learner could not store the batch (", inserted.status().message(),
+          "); nothing of it is acknowledged: retry later"));
     }
     v1::SubmitRolloutsResponse resp;
     absl::MutexLock lock(&mu_);

@@ -102,22 +102,37 @@ std::string Hex64(uint64_t v) { return absl::StrFormat("%016x", v); }
 
 uint64_t ParseHex64(const char* s) { return s == nullptr ? 0 : std::strtoull(s, nullptr, 16); }
 
+// A locked database (another writer, a person's `sqlite3 learner.db` session) is worth a retry:
+// UNAVAILABLE; a full disk or database RESOURCE_EXHAUSTED; anything else INTERNAL.
+absl::StatusCode SqliteCode(int rc) {
+  switch (rc & 0xff) {  // the primary code of an extended one
+    case SQLITE_BUSY:
+    case SQLITE_LOCKED:
+      return absl::StatusCode::kUnavailable;
+    case SQLITE_FULL:
+      return absl::StatusCode::kResourceExhausted;
+    default:
+      return absl::StatusCode::kInternal;
+  }
+}
+
 absl::Status SqliteError(sqlite3* db, int rc, const char* what) {
   const std::string msg = absl::StrCat("sqlite ", what, ": ",
                                        db != nullptr ? sqlite3_errmsg(db) : sqlite3_errstr(rc),
                                        " (code ", rc, ")");
-  if (rc == SQLITE_BUSY || rc == SQLITE_LOCKED) return absl::UnavailableError(msg);
-  if (rc == SQLITE_FULL) return absl::ResourceExhaustedError(msg);
-  return absl::InternalError(msg);
+  return absl::Status(SqliteCode(rc), msg);
 }
 
+// The same codes as SqliteError (before, every failure here was INTERNAL, so a BEGIN IMMEDIATE
+// that found the database locked, or a COMMIT on a full disk, read as a final error).
 absl::Status Exec(sqlite3* db, const char* sql) {
   char* err = nullptr;
   const int rc = sqlite3_exec(db, sql, nullptr, nullptr, &err);
   if (rc != SQLITE_OK) {
-    std::string msg = absl::StrCat("sqlite exec: ", err != nullptr ? err : sqlite3_errstr(rc));
+    std::string msg = absl::StrCat("sqlite exec: ", err != nullptr ? err : sqlite3_errstr(rc),
+                                   " (code ", rc, ")");
     sqlite3_free(err);
-    return absl::InternalError(msg);
+    return absl::Status(SqliteCode(rc), msg);
   }
   return absl::OkStatus();
 }
@@ -297,6 +312,10 @@ absl::Status RolloutStoreOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("RolloutStoreOptions.max_readers is ", max_readers, "; expected >= 1"));
   }
+  if (max_pages < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("RolloutStoreOptions.max_pages is ", max_pages, "; expected >= 0"));
+  }
   return absl::OkStatus();
 }
 
@@ -367,6 +386,10 @@ absl::Status RolloutStore::Init() {
                                                       "' has schema version ", version,
                                                       "; this server reads version ",
                                                       kStoreSchemaVersion));
+  }
+  if (options_.max_pages > 0) {
+    RETURN_IF_ERROR(
+        Exec(writer_, absl::StrCat("PRAGMA max_page_count = ", options_.max_pages).c_str()));
   }
   return absl::OkStatus();
 }

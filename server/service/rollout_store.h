@@ -51,6 +51,9 @@ struct RolloutStoreOptions {
   bool synchronous_full = true;                  // fsync the WAL on every commit (power-loss safe)
   absl::Duration busy_timeout = absl::Seconds(10);  // wait for a lock at most this long
   int max_readers = 8;                           // read connections kept open
+  // 0: no limit. Otherwise the database may grow to this many pages (SQLite's max_page_count,
+  // never below its size at open): writes beyond fail as on a full disk (tests fill it so).
+  int64_t max_pages = 0;
 
   absl::Status Validate() const;
 };

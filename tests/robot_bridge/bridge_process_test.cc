@@ -578,12 +578,18 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
   wide.mutable_action_bounds()->set_high(0, 2);
   v1::ExperimentConfig held = SmallRobotConfig("robot-held", 6, 3, 6);
   held.set_exploration_hold_steps(5);
+  // Roll-outs of at most 40 steps, none fixed: the bridge's 50-step roll-outs would all be
+  // refused (before, they were recorded, refused and dropped from the buffer).
+  v1::ExperimentConfig short_rollouts = SmallRobotConfig("robot-short", 6, 3, 6);
+  short_rollouts.set_fixed_rollout_steps(0);
+  short_rollouts.set_max_rollout_steps(40);
   const std::string c1 = WriteConfig(dir, SmallRobotConfig("robot-fit", 6, 3, 6));
   const std::string c2 = WriteConfig(dir, wide);
   const std::string c3 = WriteConfig(dir, held);
+  const std::string c4 = WriteConfig(dir, short_rollouts);
   ServerChild server(REPS_SERVER_PATH, dir.path(),
                      {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("data")),
-                      absl::StrCat("--experiments=", c1, ",", c2, ",", c3)},
+                      absl::StrCat("--experiments=", c1, ",", c2, ",", c3, ",", c4)},
                      "learner");
   ASSERT_TRUE(server.WaitListening()) << server.log();
   const std::string buffer = absl::StrCat("--buffer_dir=", dir.File("buffer"));
@@ -598,6 +604,13 @@ TEST(BridgeProcessTest, RefusesAnExperimentThatDoesNotFitTheBridge) {
       absl::Seconds(30));
   EXPECT_EQ(bounds.exit_code, 2) << bounds.out << bounds.err;
   EXPECT_THAT(bounds.err, HasSubstr("outside --max_increment=1"));
+  CommandResult too_long = RunCommand(
+      Bridge(server.address(), {"--experiment=robot-short", "--lockstep", "--max_rollouts=2",
+                                "--pace=free", "--safety=servo", buffer}),
+      dir.path(), absl::Seconds(30));
+  EXPECT_EQ(too_long.exit_code, 2) << too_long.out << too_long.err;
+  EXPECT_THAT(too_long.err, HasSubstr("has max_rollout_steps 40 but --steps_per_rollout=50"));
+  EXPECT_THAT(too_long.out, Not(HasSubstr("refused")));
   // exploration_hold_steps fits since 2026-12-24: the bridge holds the exploratory draws.
   CommandResult hold = RunCommand(
       Bridge(server.address(), {"--experiment=robot-held", "--lockstep", "--max_rollouts=2",

@@ -11,6 +11,7 @@
 #include <vector>
 
 #include "absl/status/status.h"
+#include "absl/status/statusor.h"
 #include "absl/strings/str_cat.h"
 #include "robot_bridge/camera_source.h"
 #include "robot_bridge/clock.h"
@@ -150,10 +151,10 @@ class FakeUploader : public RolloutSender {
  public:
   absl::Status failure;
   std::vector<std::string> ids;
-  absl::Status Upload(const std::vector<Rollout>& batch, absl::Time) override {
+  absl::StatusOr<UploadOutcome> Upload(const std::vector<Rollout>& batch, absl::Time) override {
     if (!failure.ok()) return failure;
     for (const Rollout& r : batch) ids.push_back(r.id);
-    return absl::OkStatus();
+    return UploadOutcome{};
   }
 };
 

@@ -1,6 +1,6 @@
 // The bridge's learner link against the client library's fake stub (tests/client): the
 // RolloutSender never queues an id twice however often the UploadPump retries while the learner
-// is away, reports done only once the learner acknowledged, drops (and counts) a roll-out the
+// is away, reports done only once the learner acknowledged, names (and counts) each roll-out the
 // server refuses for good; the PolicySource serves nothing before the first refresh, then the
 // cached policy, and records contact on the loop's clock.
 #include <memory>
@@ -61,7 +61,8 @@ TEST(ClientRolloutSenderTest, RetriedUploadsWhileTheLearnerIsAwayQueueEachIdOnce
   ClientRolloutSender sender(l.uploader.get(), RealClock());
   const std::vector<Rollout> batch = {MakeRollout("a"), MakeRollout("b")};
   for (int attempt = 0; attempt < 3; ++attempt) {
-    const absl::Status s = sender.Upload(batch, RealClock()->Now() + absl::Milliseconds(30));
+    const absl::Status s =
+        sender.Upload(batch, RealClock()->Now() + absl::Milliseconds(30)).status();
     EXPECT_EQ(s.code(), absl::StatusCode::kUnavailable) << s;
   }
   EXPECT_EQ(l.uploader->stats().enqueued, 2);
@@ -86,18 +87,47 @@ TEST(ClientRolloutSenderTest, SendsEachRolloutsOwnFingerprint) {
   EXPECT_EQ(stored[1].feature_map_fingerprint(), 0u);
 }
 
-TEST(ClientRolloutSenderTest, ARefusedRolloutCountsAsDoneAndIsReported) {
+TEST(ClientRolloutSenderTest, ARefusedRolloutCountsAsDoneAndIsReportedById) {
   Link l;
   l.stub->RefuseId("bad");
   int acks = 0;
   ClientRolloutSender sender(l.uploader.get(), RealClock(), [&acks] { ++acks; });
-  EXPECT_TRUE(sender.Upload({MakeRollout("good"), MakeRollout("bad")},
-                            RealClock()->Now() + absl::Seconds(30))
-                  .ok());
+  absl::StatusOr<UploadOutcome> out = sender.Upload({MakeRollout("good"), MakeRollout("bad")},
+                                                    RealClock()->Now() + absl::Seconds(30));
+  ASSERT_TRUE(out.ok()) << out.status();
   EXPECT_THAT(l.stub->StoredIds(), ElementsAre("good"));
+  ASSERT_EQ(out->refused.size(), 1u);
+  EXPECT_FALSE(out->refused.at("bad").empty());
   EXPECT_EQ(sender.refused(), 1);
-  EXPECT_FALSE(sender.last_refusal().empty());
+  EXPECT_EQ(sender.last_refusal(), out->refused.at("bad"));
   EXPECT_EQ(acks, 1);
+}
+
+// An Upload() whose wait gave up leaves the roll-outs with the uploader, which goes on sending;
+// a refusal that comes before the next Upload() is reported by that one. Before, each Upload()
+// counted only the refusals during its own wait, so this one read as acknowledged (and the pump
+// deleted the roll-out).
+TEST(ClientRolloutSenderTest, ARefusalBetweenTwoUploadsIsReportedByTheNext) {
+  Link l;
+  l.stub->FailAlways("SubmitRollouts", grpc::StatusCode::UNAVAILABLE);
+  ClientRolloutSender sender(l.uploader.get(), RealClock());
+  const std::vector<Rollout> batch = {MakeRollout("good"), MakeRollout("bad")};
+  EXPECT_EQ(sender.Upload(batch, RealClock()->Now() + absl::Milliseconds(30)).status().code(),
+            absl::StatusCode::kUnavailable);
+  l.stub->RefuseId("bad");
+  l.stub->FailAlways("SubmitRollouts", grpc::StatusCode::OK);
+  const absl::Time end = absl::Now() + absl::Seconds(30);
+  while (l.uploader->stats().refused < 1 && absl::Now() < end) {
+    absl::SleepFor(absl::Milliseconds(5));
+  }
+  ASSERT_EQ(l.uploader->stats().refused, 1);
+  absl::StatusOr<UploadOutcome> out = sender.Upload(batch, RealClock()->Now() + absl::Seconds(30));
+  ASSERT_TRUE(out.ok()) << out.status();
+  EXPECT_EQ(out->refused.size(), 1u);
+  EXPECT_EQ(out->refused.count("bad"), 1u);
+  EXPECT_EQ(sender.refused(), 1);
+  EXPECT_THAT(l.stub->StoredIds(), ElementsAre("good"));
+  EXPECT_EQ(l.uploader->stats().enqueued, 2);
 }
 
 TEST(CachedPolicySourceTest, ServesNothingBeforeTheFirstRefreshThenTheCachedPolicy) {

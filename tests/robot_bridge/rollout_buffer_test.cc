@@ -6,6 +6,8 @@
 #include <cmath>
 #include <filesystem>
 #include <fstream>
+#include <iterator>
+#include <map>
 #include <string>
 #include <vector>
 
@@ -299,16 +301,25 @@ TEST(RolloutBufferTest, RejectsUnsafeAndDuplicateIds) {
 
 class RecordingUploader : public RolloutSender {
  public:
-  absl::Status Upload(const std::vector<Rollout>& batch, absl::Time) override {
+  absl::StatusOr<UploadOutcome> Upload(const std::vector<Rollout>& batch, absl::Time) override {
     absl::MutexLock lock(&mu_);
     if (!fail_.ok()) return fail_;
-    for (const Rollout& r : batch) ids_.push_back(r.id);
+    UploadOutcome outcome;
+    for (const Rollout& r : batch) {
+      ids_.push_back(r.id);
+      if (auto it = refuse_.find(r.id); it != refuse_.end()) outcome.refused.insert(*it);
+    }
     batches_.push_back(static_cast<int>(batch.size()));
-    return absl::OkStatus();
+    return outcome;
   }
   void set_failure(absl::Status s) {
     absl::MutexLock lock(&mu_);
     fail_ = std::move(s);
+  }
+  // Answers `id` as refused for good with `reason`.
+  void refuse(const std::string& id, const std::string& reason) {
+    absl::MutexLock lock(&mu_);
+    refuse_[id] = reason;
   }
   std::vector<std::string> ids() {
     absl::MutexLock lock(&mu_);
@@ -326,6 +337,7 @@ class RecordingUploader : public RolloutSender {
  private:
   absl::Mutex mu_;
   absl::Status fail_;
+  std::map<std::string, std::string> refuse_;
   std::vector<std::string> ids_;
   std::vector<int> batches_;
 };
@@ -388,6 +400,44 @@ TEST(UploadPumpTest, UploadsOldestFirstInBatchesAndRemovesOnlyWhatWasAcknowledge
   EXPECT_EQ((*pump)->stats().last_success, clock.Now());
 }
 
+// A roll-out the learner refuses for good leaves the upload path but not the disk: it is moved to
+// refused/ with the learner's reason beside it, and counted apart from the uploaded ones. Before,
+// the pump deleted it like an acknowledged one (a learner that answered a full disk with a final
+// error cost the robot its data).
+TEST(UploadPumpTest, ARefusedRolloutIsSetAsideWithItsReasonNotDeleted) {
+  const std::string dir = FreshDir("refused");
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  for (const char* id : {"r0", "r1", "r2"}) ASSERT_TRUE((*buf)->Put(MakeRollout(id)).ok());
+  RecordingUploader up;
+  up.refuse("r1", "rollouts[1]: 50 steps is longer than the maximum of 40");
+  ManualClock clock;
+  auto pump = UploadPump::Create(buf->get(), &up, &clock, UploadPumpOptions{});
+  ASSERT_TRUE(pump.ok());
+  EXPECT_EQ(*(*pump)->PumpOnce(), 3);
+  EXPECT_EQ((*buf)->size(), 0);
+  EXPECT_EQ((*pump)->stats().uploaded, 2);
+  EXPECT_EQ((*pump)->stats().refused, 1);
+  EXPECT_EQ((*pump)->stats().last_refusal, "rollouts[1]: 50 steps is longer than the maximum of 40");
+  EXPECT_EQ((*buf)->set_aside(), 1);
+  const std::string kept = absl::StrCat(dir, "/refused/0000000000000002_r1.rollout");
+  ASSERT_TRUE(fs::exists(kept));
+  std::ifstream reason(kept + ".reason.txt");
+  std::string line;
+  std::getline(reason, line);
+  EXPECT_EQ(line, "rollouts[1]: 50 steps is longer than the maximum of 40");
+  // What is kept is the roll-out, whole, and no longer in the buffer after a restart.
+  std::ifstream in(kept, std::ios::binary);
+  const std::string bytes((std::istreambuf_iterator<char>(in)), std::istreambuf_iterator<char>());
+  absl::StatusOr<Rollout> back = DecodeRollout(bytes);
+  ASSERT_TRUE(back.ok()) << back.status();
+  EXPECT_EQ(back->id, "r1");
+  auto reopened = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(reopened.ok());
+  EXPECT_EQ((*reopened)->size(), 0);
+  EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/0000000000000001_r0.rollout")));
+}
+
 // A buffer in a fresh directory and a started background pump on the real clock that sends to
 // `sender` (polling an empty buffer every 5 ms).
 struct RunningPump {
@@ -436,7 +486,7 @@ class HangingSender : public RolloutSender {
  public:
   explicit HangingSender(bool prepare_until_interrupted = false)
       : prepare_until_interrupted_(prepare_until_interrupted) {}
-  absl::Status Upload(const std::vector<Rollout>&, absl::Time) override {
+  absl::StatusOr<UploadOutcome> Upload(const std::vector<Rollout>&, absl::Time) override {
     absl::MutexLock lock(&mu_);
     preparing_ = true;
     if (prepare_until_interrupted_) {

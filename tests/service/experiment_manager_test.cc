@@ -37,7 +37,9 @@ class ExperimentManagerTest : public ::testing::Test {
     Close();
   }
   void Open() {
-    auto store = RolloutStore::Open({dir_.File("learner.db")});
+    RolloutStoreOptions store_options{dir_.File("learner.db")};
+    store_options.max_pages = max_pages_;
+    auto store = RolloutStore::Open(store_options);
     ASSERT_TRUE(store.ok()) << store.status();
     store_ = std::shared_ptr<RolloutStore>(std::move(*store));
     ExperimentManagerOptions options;
@@ -93,6 +95,7 @@ class ExperimentManagerTest : public ::testing::Test {
 
   TempDir dir_;
   absl::Duration active_worker_window_ = absl::Minutes(2);
+  int64_t max_pages_ = 0;  // the store's size cap at the next Open()
   std::shared_ptr<FakeLearnerState> fake_;
   std::shared_ptr<RolloutStore> store_;
   std::unique_ptr<ExperimentManager> manager_;
@@ -366,6 +369,34 @@ TEST_F(ExperimentManagerTest, DuplicateIdsAreAcknowledgedButNotStoredTwice) {
   EXPECT_EQ(r->duplicate_ids_size(), 3);
   EXPECT_EQ(Status("a").rollouts_total(), 4);
   EXPECT_EQ(*store_->CountRollouts(1), 4);
+}
+
+// A full disk is the learner's trouble, not the batch's: it answers UNAVAILABLE, which clients
+// retry with the same roll-outs, stores nothing of the batch, and stores it once there is room.
+// Before, the store's RESOURCE_EXHAUSTED / INTERNAL went out as they were: final refusals, so
+// workers dropped the roll-outs and the robot bridge deleted them from its disk buffer.
+TEST_F(ExperimentManagerTest, AFullStoreAnswersUnavailableAndTheSameBatchIsStoredLater) {
+  Create(SmallConfig("a", 1000, 10, 30));
+  SubmitN("a", "before", 2);
+  Close();
+  max_pages_ = 1;  // no room beyond the file's size at open
+  Open();
+  std::vector<v1::Rollout> batch;
+  for (int i = 0; i < 100; ++i) batch.push_back(MakeRolloutProto(absl::StrCat("x", i), 100));
+  auto full = Submit("a", batch);
+  EXPECT_EQ(full.status().code(), absl::StatusCode::kUnavailable) << full.status();
+  EXPECT_THAT(std::string(full.status().message()),
+              HasSubstr("could not store the batch (sqlite"));
+  EXPECT_THAT(std::string(full.status().message()), HasSubstr("full"));
+  EXPECT_EQ(Status("a").rollouts_total(), 2);
+  EXPECT_EQ(*store_->CountRollouts(1), 2);
+  Close();
+  max_pages_ = 0;
+  Open();
+  auto later = Submit("a", batch);
+  ASSERT_TRUE(later.ok()) << later.status();
+  EXPECT_EQ(later->accepted(), 100u);
+  EXPECT_EQ(Status("a").rollouts_total(), 102);
 }
 
 struct BadRollout {

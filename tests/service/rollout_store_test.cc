@@ -1,6 +1,7 @@
 #include "server/service/rollout_store.h"
 
 #include <signal.h>
+#include <sqlite3.h>
 #include <sys/wait.h>
 #include <unistd.h>
 
@@ -13,6 +14,7 @@
 #include <vector>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
 #include "tests/service/test_util.h"
@@ -113,6 +115,53 @@ TEST(RolloutStoreTest, DuplicateIdsAreNotStoredTwice) {
   auto r1 = store->FindRollout(e->experiment_id, "r1");
   ASSERT_TRUE(r1.ok() && r1->has_value());
   EXPECT_EQ((*r1)->worker_id, "w0");
+}
+
+// Another connection holding the write lock (a person's `sqlite3 learner.db` in a transaction)
+// makes an insert wait busy_timeout and then answer UNAVAILABLE, which clients retry. Before,
+// BEGIN IMMEDIATE's failure was INTERNAL, a final refusal.
+TEST(RolloutStoreTest, ALockedDatabaseIsUnavailableAndStoresNothing) {
+  TempDir dir;
+  RolloutStoreOptions options{dir.File("learner.db")};
+  options.busy_timeout = absl::Milliseconds(100);
+  absl::StatusOr<std::unique_ptr<RolloutStore>> store = RolloutStore::Open(options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  auto e = (*store)->CreateExperiment(SmallConfig("a"), ExploratoryPolicyProto("a", 2, 1.0), 5);
+  ASSERT_TRUE(e.ok()) << e.status();
+  sqlite3* other = nullptr;
+  ASSERT_EQ(sqlite3_open(dir.File("learner.db").c_str(), &other), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(other, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  std::vector<v1::Rollout> batch = {MakeRolloutProto("r1", 3), MakeRolloutProto("r2", 4)};
+  auto locked = (*store)->InsertRollouts(e->experiment_id, Ptrs(batch), 10);
+  EXPECT_EQ(locked.status().code(), absl::StatusCode::kUnavailable) << locked.status();
+  ASSERT_EQ(sqlite3_exec(other, "ROLLBACK", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(other);
+  EXPECT_EQ(*(*store)->CountRollouts(e->experiment_id), 0);
+  auto later = (*store)->InsertRollouts(e->experiment_id, Ptrs(batch), 11);
+  ASSERT_TRUE(later.ok()) << later.status();
+  EXPECT_EQ(later->inserted, 2);
+}
+
+// A full database (max_pages here, a full disk in the field) answers RESOURCE_EXHAUSTED, not
+// INTERNAL, and rolls the whole batch back.
+TEST(RolloutStoreTest, AFullDatabaseIsResourceExhaustedAndStoresNothingOfTheBatch) {
+  TempDir dir;
+  int64_t experiment_id = 0;
+  {
+    auto store = OpenStore(dir.File("learner.db"));
+    auto e = store->CreateExperiment(SmallConfig("a"), ExploratoryPolicyProto("a", 2, 1.0), 5);
+    ASSERT_TRUE(e.ok()) << e.status();
+    experiment_id = e->experiment_id;
+  }
+  RolloutStoreOptions options{dir.File("learner.db")};
+  options.max_pages = 1;  // no room beyond what the file has now
+  absl::StatusOr<std::unique_ptr<RolloutStore>> store = RolloutStore::Open(options);
+  ASSERT_TRUE(store.ok()) << store.status();
+  std::vector<v1::Rollout> batch;
+  for (int i = 0; i < 100; ++i) batch.push_back(MakeRolloutProto(absl::StrCat("r", i), 100));
+  auto full = (*store)->InsertRollouts(experiment_id, Ptrs(batch), 10);
+  EXPECT_EQ(full.status().code(), absl::StatusCode::kResourceExhausted) << full.status();
+  EXPECT_EQ(*(*store)->CountRollouts(experiment_id), 0);
 }
 
 TEST(RolloutStoreTest, SameIdInAnotherExperimentIsIndependent) {
