@@ -418,7 +418,8 @@ TEST(UploadPumpTest, ARefusedRolloutIsSetAsideWithItsReasonNotDeleted) {
   EXPECT_EQ((*buf)->size(), 0);
   EXPECT_EQ((*pump)->stats().uploaded, 2);
   EXPECT_EQ((*pump)->stats().refused, 1);
-  EXPECT_EQ((*pump)->stats().last_refusal, "rollouts[1]: 50 steps is longer than the maximum of 40");
+  EXPECT_EQ((*pump)->stats().last_refusal,
+            "rollouts[1]: 50 steps is longer than the maximum of 40");
   EXPECT_EQ((*buf)->set_aside(), 1);
   const std::string kept = absl::StrCat(dir, "/refused/0000000000000002_r1.rollout");
   ASSERT_TRUE(fs::exists(kept));
