@@ -90,6 +90,10 @@ absl::Status LearnerServerOptions::Validate() const {
   if (watch_poll <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError("watch_poll must be > 0");
   }
+  if (max_watch_streams < 1 || max_watch_streams > kMaxWatchStreamsLimit) {
+    return absl::InvalidArgumentError(absl::StrCat("max_watch_streams is ", max_watch_streams,
+                                                   "; expected 1..", kMaxWatchStreamsLimit));
+  }
   return absl::OkStatus();
 }
 
@@ -204,7 +208,7 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
 
   stats_ = std::make_unique<RpcStats>();
   service_ = std::make_unique<LearnerServiceImpl>(manager_.get(), &auth_, stats_.get(),
-                                                  options_.watch_poll);
+                                                  options_.watch_poll, options_.max_watch_streams);
   grpc::EnableDefaultHealthCheckService(true);
   grpc::reflection::InitProtoReflectionServerBuilderPlugin();
   grpc::ServerBuilder builder;
@@ -220,7 +224,7 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MIN_RECV_PING_INTERVAL_WITHOUT_DATA_MS, 10000);
   builder.AddChannelArgument(GRPC_ARG_HTTP2_MAX_PING_STRIKES, 0);
   grpc::ResourceQuota quota("reps-server");
-  quota.SetMaxThreads(512);
+  quota.SetMaxThreads(kServerThreads);
   builder.SetResourceQuota(quota);
   server_ = builder.BuildAndStart();
   if (server_ == nullptr || port_ == 0) {

@@ -30,6 +30,11 @@ class LearnerServiceImpl;
 class MetricsHttpServer;
 class RpcStats;
 
+// Threads of the gRPC server (its resource quota), and the most of them WatchPolicy streams may
+// hold.
+inline constexpr int kServerThreads = 512;
+inline constexpr int kMaxWatchStreamsLimit = 256;
+
 struct LearnerServerOptions {
   // host:port to serve gRPC on; port 0 picks a free one. Without TLS and tokens a non-loopback
   // host is replaced by 127.0.0.1.
@@ -56,6 +61,9 @@ struct LearnerServerOptions {
   absl::Duration shutdown_grace = absl::Seconds(30);
   // How often a WatchPolicy stream re-checks for cancellation.
   absl::Duration watch_poll = absl::Seconds(1);
+  // WatchPolicy streams open at once, 1..kMaxWatchStreamsLimit. Each holds one of the server's
+  // kServerThreads threads while open; the rest stay for the calls workers make.
+  int max_watch_streams = 64;
   ExperimentManagerOptions manager;  // max_message_bytes is taken from above
 
   absl::Status Validate() const;

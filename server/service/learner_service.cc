@@ -132,6 +132,22 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
                                              grpc::ServerWriter<v1::GetPolicyResponse>* writer) {
   return Handle(ctx, "WatchPolicy", Role::kWorker, [&]() -> absl::Status {
     RETURN_IF_ERROR(CheckPolicyQuery(req->if_newer_than(), req->worker_id()));
+    {
+      absl::MutexLock lock(&mu_);
+      if (watch_streams_ >= max_watch_streams_) {
+        return absl::ResourceExhaustedError(absl::StrCat(
+            max_watch_streams_, " WatchPolicy streams are open, the server's limit "
+            "(--max_watch_streams); close one, or poll GetPolicy"));
+      }
+      ++watch_streams_;
+    }
+    struct Release {
+      LearnerServiceImpl* self;
+      ~Release() {
+        absl::MutexLock lock(&self->mu_);
+        --self->watch_streams_;
+      }
+    } release{this};
     ASSIGN_OR_RETURN(std::unique_ptr<PolicyWatch> watch, manager_->Watch(req->experiment()));
     std::vector<uint64_t> known(req->known_fingerprints().begin(),
                                 req->known_fingerprints().end());
@@ -159,6 +175,9 @@ grpc::Status LearnerServiceImpl::SubmitAndGetPolicy(grpc::ServerContext* ctx,
           absl::StrCat("policy.experiment '", req->policy().experiment(),
                        "' differs from submit.experiment '", experiment, "'; leave it empty"));
     }
+    // The whole request is checked before anything is stored.
+    RETURN_IF_ERROR(
+        CheckPolicyQuery(req->policy().if_newer_than(), req->policy().worker_id(), "policy."));
     ASSIGN_OR_RETURN(*resp->mutable_submit(), manager_->SubmitRollouts(req->submit(), "submit."));
     v1::GetPolicyRequest get = req->policy();
     get.set_experiment(experiment);

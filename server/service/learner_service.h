@@ -1,7 +1,9 @@
 // The gRPC face of the experiment manager: reps.v1.Learner (proto/reps/v1/learner_service.proto).
 // Each handler authorises the call (worker or admin role, auth.h), hands the request to the
 // ExperimentManager and maps its absl::Status to the gRPC status of the same code. WatchPolicy
-// streams new versions and re-checks for cancellation every `watch_poll`. Per-method call
+// streams new versions and re-checks for cancellation every `watch_poll`; each open stream holds
+// one of the server's threads, so at most `max_watch_streams` are open at once (a further one is
+// refused with RESOURCE_EXHAUSTED), and the unary calls workers make keep threads. Per-method call
 // counts and latencies are kept for the Prometheus page. Thread-safe (gRPC's sync server calls
 // handlers concurrently); the manager and authenticator must outlive the service.
 #ifndef REPS_SERVER_SERVICE_LEARNER_SERVICE_H_
@@ -41,8 +43,12 @@ grpc::Status ToGrpcStatus(const absl::Status& status);
 class LearnerServiceImpl final : public v1::Learner::Service {
  public:
   LearnerServiceImpl(ExperimentManager* manager, const TokenAuthenticator* auth, RpcStats* stats,
-                     absl::Duration watch_poll)
-      : manager_(manager), auth_(auth), stats_(stats), watch_poll_(watch_poll) {}
+                     absl::Duration watch_poll, int max_watch_streams)
+      : manager_(manager),
+        auth_(auth),
+        stats_(stats),
+        watch_poll_(watch_poll),
+        max_watch_streams_(max_watch_streams) {}
 
   grpc::Status CreateExperiment(grpc::ServerContext* ctx, const v1::CreateExperimentRequest* req,
                                 v1::CreateExperimentResponse* resp) override;
@@ -80,9 +86,11 @@ class LearnerServiceImpl final : public v1::Learner::Service {
   const TokenAuthenticator* const auth_;
   RpcStats* const stats_;
   const absl::Duration watch_poll_;
+  const int max_watch_streams_;
 
   absl::Mutex mu_;
   int in_flight_ ABSL_GUARDED_BY(mu_) = 0;
+  int watch_streams_ ABSL_GUARDED_BY(mu_) = 0;  // WatchPolicy streams open now
   bool draining_ ABSL_GUARDED_BY(mu_) = false;
 };
 

@@ -46,6 +46,10 @@ ABSL_FLAG(int64_t, max_message_bytes, 64 << 20,
           "Largest gRPC message received or sent, in bytes (1 MiB..1 GiB). A policy with 1000 "
           "features is about 4 MB; experiments whose largest roll-out or policy would not fit are "
           "refused at creation.");
+ABSL_FLAG(int, max_watch_streams, 64,
+          "WatchPolicy streams (reps-cli watch) open at once, 1..256; each holds one of the "
+          "server's 512 threads while open, so the rest stay for the calls workers make. A "
+          "further stream is refused with RESOURCE_EXHAUSTED.");
 ABSL_FLAG(int, metrics_port, -1,
           "Port of the Prometheus text page http://<metrics_host>:<port>/metrics (also "
           "/healthz); 0 picks a free port; -1 disables it.");
@@ -127,6 +131,7 @@ int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
   options.metrics_port = absl::GetFlag(FLAGS_metrics_port);
   options.metrics_host = absl::GetFlag(FLAGS_metrics_host);
   options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
+  options.max_watch_streams = absl::GetFlag(FLAGS_max_watch_streams);
 
   absl::StatusOr<std::unique_ptr<LearnerServer>> server =
       LearnerServer::Start(std::move(options), std::move(factory));

@@ -281,6 +281,18 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
     cases.push_back({"SubmitAndGetPolicy (roll-out)",
                      stub->SubmitAndGetPolicy(Ctx().get(), req, &resp),
                      "submit.rollouts[0]: rollout 's': actions has 5 values; expected 4"});
+    // A bad policy query with a valid batch: refused before the batch is stored (before, the
+    // roll-outs were stored and the call still answered INVALID_ARGUMENT).
+    req.mutable_submit()->mutable_rollouts(0)->mutable_actions()->RemoveLast();
+    req.mutable_policy()->set_if_newer_than(-1);
+    cases.push_back({"SubmitAndGetPolicy (policy.if_newer_than)",
+                     stub->SubmitAndGetPolicy(Ctx().get(), req, &resp),
+                     "policy.if_newer_than is -1"});
+    req.mutable_policy()->set_if_newer_than(0);
+    req.mutable_policy()->set_worker_id(std::string(129, 'w'));
+    cases.push_back({"SubmitAndGetPolicy (policy.worker_id)",
+                     stub->SubmitAndGetPolicy(Ctx().get(), req, &resp),
+                     "policy.worker_id has 129 characters"});
   }
   {
     v1::GetStatusRequest req;
@@ -432,6 +444,66 @@ TEST_F(LearnerServiceTest, WatchPolicyAheadOfTheLatestVersionGetsTheLatestFirst)
   while (reader->Read(&resp)) {
   }
   EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
+}
+
+// Each open WatchPolicy stream holds a server thread: past --max_watch_streams a further one is
+// refused at once, and the calls workers make keep answering. Before, 600 streams from one client
+// took every thread, and workers' SubmitRollouts were refused with RESOURCE_EXHAUSTED.
+TEST_F(LearnerServiceTest, WatchStreamsBeyondTheLimitAreRefusedAndWorkersKeepAnswering) {
+  LearnerServerOptions options;
+  options.max_watch_streams = 2;
+  StartServer(options);
+  auto stub = Stub();
+  ASSERT_TRUE(Create(stub.get(), SmallConfig("a")).ok());
+  v1::WatchPolicyRequest req;
+  req.set_experiment("a");
+  struct Open {
+    std::unique_ptr<grpc::ClientContext> ctx = std::make_unique<grpc::ClientContext>();
+    std::unique_ptr<grpc::ClientReader<v1::GetPolicyResponse>> reader;
+  };
+  const auto open = [&]() {
+    Open o;
+    o.ctx->set_deadline(std::chrono::system_clock::now() + std::chrono::seconds(60));
+    o.reader = stub->WatchPolicy(o.ctx.get(), req);
+    return o;
+  };
+  v1::GetPolicyResponse resp;
+  Open first = open(), second = open();
+  ASSERT_TRUE(first.reader->Read(&resp));
+  ASSERT_TRUE(second.reader->Read(&resp));
+  Open third = open();
+  EXPECT_FALSE(third.reader->Read(&resp));
+  const grpc::Status refused = third.reader->Finish();
+  EXPECT_EQ(refused.error_code(), grpc::StatusCode::RESOURCE_EXHAUSTED);
+  EXPECT_THAT(refused.error_message(), HasSubstr("2 WatchPolicy streams are open"));
+  EXPECT_THAT(refused.error_message(), HasSubstr("--max_watch_streams"));
+  v1::SubmitRolloutsResponse sresp;
+  EXPECT_TRUE(Submit(stub.get(), "a", Batch("x", 2), &sresp).ok());
+  v1::GetPolicyRequest get;
+  get.set_experiment("a");
+  v1::GetPolicyResponse got;
+  EXPECT_TRUE(stub->GetPolicy(Ctx().get(), get, &got).ok());
+  // A closed stream frees its place (the handler sees the cancellation within watch_poll).
+  first.ctx->TryCancel();
+  while (first.reader->Read(&resp)) {
+  }
+  first.reader->Finish();
+  bool reopened = false;
+  const absl::Time end = absl::Now() + absl::Seconds(30);
+  while (!reopened && absl::Now() < end) {
+    Open again = open();
+    reopened = again.reader->Read(&resp);
+    again.ctx->TryCancel();
+    while (again.reader->Read(&resp)) {
+    }
+    again.reader->Finish();
+    if (!reopened) absl::SleepFor(absl::Milliseconds(20));
+  }
+  EXPECT_TRUE(reopened);
+  second.ctx->TryCancel();
+  while (second.reader->Read(&resp)) {
+  }
+  second.reader->Finish();
 }
 
 TEST_F(LearnerServiceTest, GetPolicyAnswersWhileAnUpdateIsRunning) {
