@@ -4,24 +4,45 @@
 #include <netinet/in.h>
 #include <poll.h>
 #include <sys/socket.h>
-#include <sys/time.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
+#include <cstdint>
 #include <cstring>
 
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
+#include "absl/time/clock.h"
+#include "absl/time/time.h"
 #include "server/service/logging.h"
 
 namespace reps {
 namespace {
 
-void SendAll(int fd, const std::string& data) {
+constexpr absl::Duration kReadTimeout = absl::Seconds(2);   // the whole request
+constexpr absl::Duration kWriteTimeout = absl::Seconds(5);  // the whole answer
+
+// Waits until fd is ready for `events` or `deadline` passes (false then).
+bool WaitReady(int fd, short events, absl::Time deadline) {
+  for (;;) {
+    const int64_t ms = absl::ToInt64Milliseconds(deadline - absl::Now());
+    if (ms <= 0) return false;
+    pollfd p{fd, events, 0};
+    const int ready = poll(&p, 1, static_cast<int>(std::min<int64_t>(ms, 1000)));
+    if (ready > 0) return true;
+    if (ready < 0 && errno != EINTR) return false;
+  }
+}
+
+// Sends what it can by `deadline`: a scraper that stops reading cannot hold the responder.
+void SendAll(int fd, const std::string& data, absl::Time deadline) {
   const char* p = data.data();
   std::size_t left = data.size();
   while (left > 0) {
-    const ssize_t n = send(fd, p, left, MSG_NOSIGNAL);
+    if (!WaitReady(fd, POLLOUT, deadline)) return;
+    const ssize_t n = send(fd, p, left, MSG_NOSIGNAL | MSG_DONTWAIT);
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
     if (n <= 0) return;  // the scraper went away; nothing to do
     p += n;
     left -= static_cast<std::size_t>(n);
@@ -38,7 +59,8 @@ std::string Response(int code, const char* reason, const char* type, const std::
 absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
     const std::string& host, int port, std::function<std::string()> render) {
   if (port < 0 || port > 65535) {
-    return absl::InvalidArgumentError(absl::StrCat("metrics port is ", port, "; expected 0..65535"));
+    return absl::InvalidArgumentError(
+        absl::StrCat("metrics port is ", port, "; expected 0..65535"));
   }
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
@@ -83,38 +105,46 @@ void MetricsHttpServer::Loop() {
     if (ready <= 0) continue;
     const int client = accept4(fd_, nullptr, nullptr, SOCK_CLOEXEC);
     if (client < 0) continue;
-    timeval tv{2, 0};
-    setsockopt(client, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
-    setsockopt(client, SOL_SOCKET, SO_SNDTIMEO, &tv, sizeof tv);
     Serve(client);
     close(client);
   }
 }
 
 void MetricsHttpServer::Serve(int client) {
+  // Deadlines for the whole request and the whole answer, not per read or write: before, a
+  // client sending a byte every 1.5 s held the only responder (and /healthz, and the server's
+  // shutdown, which joins it) for as long as it liked.
+  const absl::Time read_deadline = absl::Now() + kReadTimeout;
   std::string request;
   char buf[1024];
   while (request.size() < 8192 && request.find("\r\n\r\n") == std::string::npos &&
          request.find("\n\n") == std::string::npos) {
-    const ssize_t n = recv(client, buf, sizeof buf, 0);
+    if (!WaitReady(client, POLLIN, read_deadline)) break;
+    const ssize_t n = recv(client, buf, sizeof buf, MSG_DONTWAIT);
+    if (n < 0 && (errno == EAGAIN || errno == EWOULDBLOCK || errno == EINTR)) continue;
     if (n <= 0) break;
     request.append(buf, static_cast<std::size_t>(n));
   }
   const std::string line = request.substr(0, request.find_first_of("\r\n"));
   if (!absl::StartsWith(line, "GET ")) {
-    SendAll(client, Response(405, "Method Not Allowed", "text/plain", "only GET\n"));
+    SendAll(client, Response(405, "Method Not Allowed", "text/plain", "only GET\n"),
+            absl::Now() + kWriteTimeout);
     return;
   }
   const std::size_t end = line.find(' ', 4);
   const std::string path = line.substr(4, end == std::string::npos ? std::string::npos : end - 4);
   if (path == "/metrics") {
-    SendAll(client, Response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", render_()));
+    const std::string page = render_();
+    SendAll(client, Response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", page),
+            absl::Now() + kWriteTimeout);
   } else if (path == "/healthz") {
-    SendAll(client, Response(200, "OK", "text/plain", "ok\n"));
+    SendAll(client, Response(200, "OK", "text/plain", "ok\n"), absl::Now() + kWriteTimeout);
   } else if (path == "/") {
-    SendAll(client, Response(200, "OK", "text/plain", "reps-server: metrics at /metrics\n"));
+    SendAll(client, Response(200, "OK", "text/plain", "reps-server: metrics at /metrics\n"),
+            absl::Now() + kWriteTimeout);
   } else {
-    SendAll(client, Response(404, "Not Found", "text/plain", "not found\n"));
+    SendAll(client, Response(404, "Not Found", "text/plain", "not found\n"),
+            absl::Now() + kWriteTimeout);
   }
 }
 

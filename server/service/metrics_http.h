@@ -1,6 +1,7 @@
 // A minimal HTTP/1.0 responder for Prometheus scrapes: GET /metrics answers the text exposition
 // format produced by `render`, GET /healthz answers "ok", anything else 404/405. One connection
-// at a time, each with 2 s socket deadlines; the accept loop polls its stop flag every 200 ms.
+// at a time, with 2 s for the whole request and 5 s for the whole answer (a slow client cannot
+// hold the responder longer); the accept loop polls its stop flag every 200 ms.
 // Thread-safe: render is called on the responder's own thread.
 #ifndef REPS_SERVER_SERVICE_METRICS_HTTP_H_
 #define REPS_SERVER_SERVICE_METRICS_HTTP_H_

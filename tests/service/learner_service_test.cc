@@ -6,8 +6,10 @@
 #include <arpa/inet.h>
 #include <netinet/in.h>
 #include <sys/socket.h>
+#include <sys/time.h>
 #include <unistd.h>
 
+#include <atomic>
 #include <cstdlib>
 #include <fstream>
 #include <memory>
@@ -751,34 +753,85 @@ TEST_F(LearnerServiceTest, HealthCheckingAndReflectionAreOn) {
   }
 }
 
+// A connected socket to 127.0.0.1:port, or -1; reads on it give up after `timeout`.
+int ConnectLoopback(int port, absl::Duration timeout) {
+  const int fd = socket(AF_INET, SOCK_STREAM, 0);
+  if (fd < 0) return -1;
+  timeval tv{static_cast<time_t>(absl::ToInt64Seconds(timeout)), 0};
+  setsockopt(fd, SOL_SOCKET, SO_RCVTIMEO, &tv, sizeof tv);
+  sockaddr_in addr{};
+  addr.sin_family = AF_INET;
+  addr.sin_port = htons(static_cast<uint16_t>(port));
+  inet_pton(AF_INET, "127.0.0.1", &addr.sin_addr);
+  if (connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr) != 0) {
+    close(fd);
+    return -1;
+  }
+  return fd;
+}
+
+// GET `path` from the metrics page: the whole answer, or what came before `timeout`.
+std::string HttpGet(int port, const std::string& path, absl::Duration timeout = absl::Seconds(30)) {
+  const int fd = ConnectLoopback(port, timeout);
+  if (fd < 0) return "";
+  const std::string req = absl::StrCat("GET ", path, " HTTP/1.0\r\n\r\n");
+  std::string page;
+  if (write(fd, req.data(), req.size()) == static_cast<ssize_t>(req.size())) {
+    char buf[4096];
+    ssize_t n;
+    while ((n = read(fd, buf, sizeof buf)) > 0) page.append(buf, static_cast<std::size_t>(n));
+  }
+  close(fd);
+  return page;
+}
+
 TEST_F(LearnerServiceTest, MetricsPageServesPrometheusText) {
   StartServer();
   auto stub = Stub();
   ASSERT_TRUE(Create(stub.get(), SmallConfig("a")).ok());
   ASSERT_GT(server_->metrics_port(), 0);
-  const int fd = socket(AF_INET, SOCK_STREAM, 0);
-  ASSERT_GE(fd, 0);
-  sockaddr_in addr{};
-  addr.sin_family = AF_INET;
-  addr.sin_port = htons(static_cast<uint16_t>(server_->metrics_port()));
-  inet_pton(AF_INET, "127.0.0.1", &addr.sin_addr);
-  ASSERT_EQ(connect(fd, reinterpret_cast<sockaddr*>(&addr), sizeof addr), 0);
-  const std::string req = "GET /metrics HTTP/1.0\r\n\r\n";
-  ASSERT_EQ(write(fd, req.data(), req.size()), static_cast<ssize_t>(req.size()));
-  std::string page;
-  char buf[4096];
-  ssize_t n;
-  while ((n = read(fd, buf, sizeof buf)) > 0) page.append(buf, static_cast<std::size_t>(n));
-  close(fd);
+  const std::string page = HttpGet(server_->metrics_port(), "/metrics");
   EXPECT_THAT(page, ::testing::StartsWith("HTTP/1.0 200 OK\r\n"));
   EXPECT_THAT(page, HasSubstr("text/plain; version=0.0.4"));
   EXPECT_THAT(page, HasSubstr("reps_policy_version{experiment=\"a\"} 1\n"));
   EXPECT_THAT(page, HasSubstr("reps_rpc_calls_total{method=\"CreateExperiment\",code=\"OK\"} 1\n"));
 }
 
+// The page has one responder: a client that sends its request a byte at a time (each within
+// the old per-read timeout of 2 s) is cut off after the request's 2 s, and /healthz answers.
+// Before, it held the responder until it stopped (here 60 s, past the probe's 30 s: the probe
+// got nothing), and the server's shutdown, which joins the responder, waited as long.
+TEST_F(LearnerServiceTest, ASlowMetricsClientDoesNotHoldTheHealthProbe) {
+  StartServer();
+  const int port = server_->metrics_port();
+  ASSERT_GT(port, 0);
+  std::atomic<bool> stop{false};
+  std::atomic<bool> started{false};
+  std::thread trickle([&] {
+    const int fd = ConnectLoopback(port, absl::Seconds(1));
+    if (fd < 0) return;
+    const std::string req = "GET /metrics HTTP/1.0\r\nX-Padding: ";
+    for (int i = 0; i < 120 && !stop; ++i) {
+      const char c = i < static_cast<int>(req.size()) ? req[i] : 'x';
+      if (send(fd, &c, 1, MSG_NOSIGNAL) != 1) break;
+      started = true;
+      absl::SleepFor(absl::Milliseconds(500));
+    }
+    close(fd);
+  });
+  while (!started) absl::SleepFor(absl::Milliseconds(10));
+  absl::SleepFor(absl::Milliseconds(200));  // the responder has taken the trickling connection
+  const std::string health = HttpGet(port, "/healthz");
+  stop = true;
+  trickle.join();
+  EXPECT_THAT(health, ::testing::StartsWith("HTTP/1.0 200 OK\r\n"));
+  EXPECT_THAT(health, HasSubstr("\r\n\r\nok\n"));
+}
+
 TEST_F(LearnerServiceTest, ExperimentFilesAreCreatedAtStartAndResumedOnRestart) {
   LearnerServerOptions options;
-  options.experiment_files = {std::string(REPS_SOURCE_DIR) + "/deploy/experiments/pendulum.textproto"};
+  options.experiment_files = {std::string(REPS_SOURCE_DIR) +
+                              "/deploy/experiments/pendulum.textproto"};
   options.data_dir = dir_.File("data");
   StartServer(options);
   EXPECT_EQ(server_->manager()->num_experiments(), 1);
