@@ -33,10 +33,29 @@ std::string RpcStats::Render() {
   return out;
 }
 
+std::string ShortenMessage(absl::string_view message, size_t max_bytes) {
+  if (message.size() <= max_bytes) return std::string(message);
+  // The head names the field, the tail says what was expected; the middle is usually the value
+  // a client sent. Cuts fall on UTF-8 character boundaries.
+  const auto boundary = [&](size_t i) {
+    while (i > 0 && i < message.size() && (static_cast<unsigned char>(message[i]) & 0xC0) == 0x80) {
+      --i;
+    }
+    return i;
+  };
+  const size_t head = boundary(max_bytes * 2 / 3);
+  const size_t tail_start = boundary(message.size() - max_bytes / 4);
+  return absl::StrCat(message.substr(0, head), " [... ", tail_start - head, " bytes left out ...] ",
+                      message.substr(tail_start));
+}
+
 grpc::Status ToGrpcStatus(const absl::Status& status) {
   if (status.ok()) return grpc::Status::OK;
-  // absl::StatusCode mirrors the gRPC codes value for value.
-  return grpc::Status(static_cast<grpc::StatusCode>(status.code()), std::string(status.message()));
+  // absl::StatusCode mirrors the gRPC codes value for value. The message travels in a header,
+  // which gRPC limits (8 KiB by default): one that echoes a 20 000-character id or name reached
+  // the client as RESOURCE_EXHAUSTED "received initial metadata size exceeds limit" instead.
+  return grpc::Status(static_cast<grpc::StatusCode>(status.code()),
+                      ShortenMessage(status.message(), kMaxStatusMessageBytes));
 }
 
 bool LearnerServiceImpl::Drain(absl::Duration timeout) {
@@ -135,9 +154,10 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
     {
       absl::MutexLock lock(&mu_);
       if (watch_streams_ >= max_watch_streams_) {
-        return absl::ResourceExhaustedError(absl::StrCat(
-            max_watch_streams_, " WatchPolicy streams are open, the server's limit "
-            "(--max_watch_streams); close one, or poll GetPolicy"));
+        return absl::ResourceExhaustedError(
+            absl::StrCat(max_watch_streams_,
+                         " WatchPolicy streams are open, the server's limit "
+                         "(--max_watch_streams); close one, or poll GetPolicy"));
       }
       ++watch_streams_;
     }
@@ -149,8 +169,7 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
       }
     } release{this};
     ASSIGN_OR_RETURN(std::unique_ptr<PolicyWatch> watch, manager_->Watch(req->experiment()));
-    std::vector<uint64_t> known(req->known_fingerprints().begin(),
-                                req->known_fingerprints().end());
+    std::vector<uint64_t> known(req->known_fingerprints().begin(), req->known_fingerprints().end());
     int64_t after = req->if_newer_than();
     while (!ctx->IsCancelled()) {
       ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> snap,

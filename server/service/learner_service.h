@@ -9,6 +9,7 @@
 #ifndef REPS_SERVER_SERVICE_LEARNER_SERVICE_H_
 #define REPS_SERVER_SERVICE_LEARNER_SERVICE_H_
 
+#include <cstddef>
 #include <cstdint>
 #include <functional>
 #include <map>
@@ -17,6 +18,7 @@
 
 #include "absl/base/thread_annotations.h"
 #include "absl/status/status.h"
+#include "absl/strings/string_view.h"
 #include "absl/synchronization/mutex.h"
 #include "absl/time/time.h"
 #include "grpcpp/grpcpp.h"
@@ -38,6 +40,12 @@ class RpcStats {
   std::map<std::string, double> seconds_ ABSL_GUARDED_BY(mu_);
 };
 
+// Longest status message sent (gRPC carries it in a header of at most 8 KiB by default).
+inline constexpr size_t kMaxStatusMessageBytes = 2048;
+// `message` if it has at most max_bytes bytes; else its head and tail with the number of bytes
+// left out between them, in at most about max_bytes + 40 bytes.
+std::string ShortenMessage(absl::string_view message, size_t max_bytes);
+// The same code; the message shortened to kMaxStatusMessageBytes.
 grpc::Status ToGrpcStatus(const absl::Status& status);
 
 class LearnerServiceImpl final : public v1::Learner::Service {

@@ -11,6 +11,7 @@
 
 #include <atomic>
 #include <cstdlib>
+#include <cstring>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -297,6 +298,20 @@ TEST_F(LearnerServiceTest, EveryRpcAnswersInvalidArgumentNamingTheField) {
                      "policy.worker_id has 129 characters"});
   }
   {
+    // A 200 000-character id: the answer still names the field and says what is expected (before,
+    // the message echoing it was too large for gRPC's header, and the client got
+    // RESOURCE_EXHAUSTED "received initial metadata size exceeds limit").
+    v1::SubmitRolloutsRequest req;
+    req.set_experiment("a");
+    *req.add_rollouts() = MakeRolloutProto(std::string(200000, 'i'), 4);
+    v1::SubmitRolloutsResponse resp;
+    const grpc::Status s = stub->SubmitRollouts(Ctx().get(), req, &resp);
+    EXPECT_LT(s.error_message().size(), kMaxStatusMessageBytes + 64);
+    cases.push_back({"SubmitRollouts (a huge id)", s, "rollouts[0].id 'iiii"});
+    cases.push_back(
+        {"SubmitRollouts (a huge id, the tail)", s, "without spaces, chosen by the client"});
+  }
+  {
     v1::GetStatusRequest req;
     req.set_experiment("zzz");
     v1::GetStatusResponse resp;
@@ -451,6 +466,36 @@ TEST_F(LearnerServiceTest, WatchPolicyAheadOfTheLatestVersionGetsTheLatestFirst)
 // Each open WatchPolicy stream holds a server thread: past --max_watch_streams a further one is
 // refused at once, and the calls workers make keep answering. Before, 600 streams from one client
 // took every thread, and workers' SubmitRollouts were refused with RESOURCE_EXHAUSTED.
+TEST(ShortenMessageTest, KeepsShortMessagesAndTheHeadAndTailOfLongOnes) {
+  EXPECT_EQ(ShortenMessage("rollouts[0].id 'x' is not valid", 100),
+            "rollouts[0].id 'x' is not valid");
+  const std::string head = "rollouts[3].id '";
+  const std::string tail = "' is not valid; expected 1-128 printable ASCII characters";
+  const std::string message = head + std::string(10000, 'v') + tail;
+  const std::string s = ShortenMessage(message, 600);
+  EXPECT_LE(s.size(), 600u + 40);
+  EXPECT_THAT(s, ::testing::StartsWith(head));
+  EXPECT_THAT(s, ::testing::EndsWith(tail));
+  // What is kept plus what it says it left out is the whole message.
+  const size_t open = s.find(" [... "), close = s.find(" bytes left out ...] ");
+  ASSERT_NE(open, std::string::npos);
+  ASSERT_NE(close, std::string::npos);
+  const size_t omitted = std::stoul(s.substr(open + 6, close - open - 6));
+  const size_t kept = open + (s.size() - close - std::strlen(" bytes left out ...] "));
+  EXPECT_EQ(kept + omitted, message.size());
+  EXPECT_EQ(message.substr(0, open), s.substr(0, open));
+  // A cut never splits a UTF-8 character (here 3-byte ones).
+  std::string wide;
+  for (int i = 0; i < 2000; ++i) wide += "\xe2\x82\xac";  // U+20AC
+  const std::string w = ShortenMessage(wide, 600);
+  const size_t cut = w.find(" [... ");
+  ASSERT_NE(cut, std::string::npos);
+  EXPECT_EQ(cut % 3, 0u);
+  const size_t rest = w.find("...] ") + 5;
+  EXPECT_EQ((w.size() - rest) % 3, 0u);
+  EXPECT_EQ(static_cast<unsigned char>(w[rest]), 0xe2);
+}
+
 TEST_F(LearnerServiceTest, WatchStreamsBeyondTheLimitAreRefusedAndWorkersKeepAnswering) {
   LearnerServerOptions options;
   options.max_watch_streams = 2;
