@@ -575,6 +575,21 @@ class Experiment {
       if (absl::Status s = rollout->Validate(obs_dim_, action_dim_, max_steps); !s.ok()) {
         return Invalid(absl::StrCat(at, ": ", s.message()));
       }
+      // The learner fits the actions as applied: a worker records them clipped to the bounds (its
+      // draws go in raw_actions). One outside was not applied as recorded; before, it was stored
+      // and learned from. The slack covers the float the action travels as.
+      const v1::ActionBounds& bounds = config().action_bounds();
+      for (Eigen::Index k = 0; k < rollout->actions.rows(); ++k) {
+        for (int d = 0; d < action_dim_; ++d) {
+          const double a = rollout->actions(k, d), lo = bounds.low(d), hi = bounds.high(d);
+          const double slack = 1e-6 * std::max({1.0, std::abs(lo), std::abs(hi)});
+          if (a < lo - slack || a > hi + slack) {
+            return Invalid(absl::StrCat(at, ".actions: step ", k, ", dim ", d, " is ", a,
+                                        ", outside the experiment's action_bounds [", lo, ", ",
+                                        hi, "]; record the action clipped to the bounds"));
+          }
+        }
+      }
     }
     return absl::OkStatus();
   }

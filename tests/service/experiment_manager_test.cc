@@ -357,6 +357,25 @@ TEST_F(ExperimentManagerTest, RestartResumesIterationVersionRolloutsAndWorkers) 
   EXPECT_EQ(Status("a").iteration(), 2);
 }
 
+// Clipped actions travel as floats: one at a bound that is not a float (0.1) is stored, and so is
+// one a float's rounding past it; past the slack it is refused (the table of bad submissions).
+TEST_F(ExperimentManagerTest, ActionsAtTheBoundsAreStoredWhateverTheFloatRounding) {
+  v1::ExperimentConfig c = SmallConfig("a", 10, 2, 10);
+  c.mutable_action_bounds()->set_low(0, -0.1);
+  c.mutable_action_bounds()->set_high(0, 0.1);
+  Create(c);
+  v1::Rollout r = MakeRolloutProto("edge", 3);
+  r.set_actions(0, static_cast<float>(0.1));   // 0.100000001 as a float
+  r.set_actions(1, static_cast<float>(-0.1));
+  r.set_actions(2, 0.f);
+  auto ok = Submit("a", {r});
+  ASSERT_TRUE(ok.ok()) << ok.status();
+  EXPECT_EQ(ok->accepted(), 1u);
+  r.set_id("past");
+  r.set_actions(0, 0.1001f);
+  EXPECT_EQ(Submit("a", {r}).status().code(), absl::StatusCode::kInvalidArgument);
+}
+
 TEST_F(ExperimentManagerTest, DuplicateIdsAreAcknowledgedButNotStoredTwice) {
   Create(SmallConfig("a", 10, 2, 10));
   SubmitN("a", "x", 3);
@@ -466,6 +485,10 @@ TEST_F(ExperimentManagerTest, BadSubmissionsAreRefusedNamingTheFieldAndChangeNot
       {"fingerprint",
        [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->set_feature_map_fingerprint(99); },
        "rollouts[1].feature_map_fingerprint is 0000000000000063 but policy version 1"},
+      // Bounds [-2, 2]: an action recorded unclipped (its draw belongs in raw_actions).
+      {"action outside the bounds",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->set_actions(2, 2.5f); },
+       "rollouts[1].actions: step 2, dim 0 is 2.5, outside the experiment's action_bounds [-2, 2]"},
   };
   (void)nan;
   for (const BadRollout& bad : cases) {
