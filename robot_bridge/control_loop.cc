@@ -428,6 +428,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ControlStep(const Frame& fr
   if (options_.on_step) {
     StepRecord rec;
     rec.rollout_index = rollout_index_;
+    rec.policy_version = policy_version_;
     rec.step = step_;
     rec.frame_sequence = frame.sequence;
     rec.frame_time = frame.timestamp;

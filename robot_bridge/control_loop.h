@@ -116,6 +116,7 @@ absl::Status BuildObservation(ObservationKind kind, const cv::Mat& frame, const 
 // One control step as it happened, for the live view, logs and benchmarks.
 struct StepRecord {
   int64_t rollout_index = 0;
+  int64_t policy_version = 0;  // of the policy this roll-out runs (taken at its start)
   int step = 0;             // within the roll-out
   int64_t frame_sequence = 0;
   absl::Time frame_time;

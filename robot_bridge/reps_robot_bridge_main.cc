@@ -732,7 +732,9 @@ int Run() {
   std::string view_error;
   s.loop.on_step = [&](const StepRecord& rec) {
     if (rec.step == 0) {
-      rollout_version = policy.version();  // the loop took its policy at this roll-out's start
+      // The loop's own version: the cache may have a newer one by now, installed during the
+      // reset to the start angle (before, the live view and trajectories.csv named that).
+      rollout_version = rec.policy_version;
       rollout_theta.clear();
     }
     rollout_theta.push_back(rec.joint.position);

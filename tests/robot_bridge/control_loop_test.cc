@@ -169,6 +169,27 @@ TEST(ControlLoopTest, ExploratoryDrawsAreHeldForTheConfiguredSteps) {
   EXPECT_THAT(o.Validate().message(), HasSubstr("exploration_hold_steps is 0; need >= 1"));
 }
 
+// Every step names the policy version its roll-out runs, taken before the reset: one published
+// during the reset (2 s in real time, while the bridge's background refresh runs) is the next
+// roll-out's. The bridge labels the live view and trajectories.csv from it (before, from the
+// cache's newest version, which could be that newer one).
+TEST(ControlLoopTest, StepsNameTheRolloutsPolicyVersionNotANewerOne) {
+  Rig rig(ObservationKind::kJoints);
+  rig.Build();
+  rig.robot.on_move_to_start = [&rig] { rig.policy.version = 4; };
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+  ASSERT_EQ(rig.steps.size(), 50u);
+  for (const StepRecord& s : rig.steps) EXPECT_EQ(s.policy_version, 3);
+  EXPECT_EQ(rig.OnlyBufferedRollout().policy_version, 3);
+  rig.steps.clear();
+  rig.robot.on_move_to_start = nullptr;
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+  ASSERT_EQ(rig.steps.size(), 50u);
+  for (const StepRecord& s : rig.steps) EXPECT_EQ(s.policy_version, 4);
+}
+
 TEST(ControlLoopTest, EveryThirdFrameIsAControlStep) {
   const int64_t before_ms = absl::ToUnixMillis(absl::Now());
   Rig rig(ObservationKind::kVision);

@@ -93,6 +93,7 @@ class FakeRobot : public RobotInterface {
   absl::Duration reset_duration = absl::Seconds(2);  // MoveToStart takes this long
   std::function<void(int)> on_read;     // called with the 1-based read count
   std::function<void(int)> on_command;  // called with the 1-based command count
+  std::function<void()> on_move_to_start;  // called while MoveToStart runs
   absl::Status read_error, command_error;
   std::vector<Command> commands;
   std::vector<double> starts;
@@ -115,6 +116,7 @@ class FakeRobot : public RobotInterface {
   absl::StatusOr<double> MoveToStart(double angle, absl::Time deadline) override {
     if (!estops.empty()) return absl::FailedPreconditionError("emergency stopped");
     clock_->AdvanceBy(reset_duration);
+    if (on_move_to_start) on_move_to_start();
     if (clock_->Now() > deadline) return absl::DeadlineExceededError("fake reset too slow");
     starts.push_back(angle);
     position = angle;
