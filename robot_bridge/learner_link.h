@@ -12,8 +12,10 @@
 // uploader to RolloutUploader::Enqueue and waits (in real time, until the deadline) for
 // RolloutUploader::Flush. While the learner is unreachable the uploader keeps retrying the
 // roll-outs it holds and a later Upload() of the same ids only waits again: nothing is queued
-// twice. A roll-out the server refuses for good (RolloutUploader's `refused`) is reported as
-// done, so it leaves the disk buffer instead of blocking it; refusals are counted and logged.
+// twice. A roll-out the server refuses for good is named, with the server's reason, in the
+// UploadOutcome of the Upload() whose batch holds it (also when the refusal came while no
+// Upload() waited), so the pump moves it to the buffer's refused/ instead of blocking the buffer.
+// The uploader must keep refusals (RolloutUploaderOptions.keep_refusals); refused() counts them.
 // Both classes are thread-safe; the client objects are borrowed and must outlive them.
 #ifndef REPS_ROBOT_BRIDGE_LEARNER_LINK_H_
 #define REPS_ROBOT_BRIDGE_LEARNER_LINK_H_

@@ -706,6 +706,7 @@ int Run() {
   RolloutUploaderOptions uo;
   uo.experiment = s.experiment;
   uo.max_batch_rollouts = 10;
+  uo.keep_refusals = true;  // the pump sets refused roll-outs aside by id
   if (absl::Status v = uo.Validate(); !v.ok()) return Fail(v, 2);
   RolloutUploader uploader(client->get(), uo);
   ClientRolloutSender sender(&uploader, RealClock(), [&policy] { policy.NoteContact(); });

@@ -580,18 +580,25 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
   // Acknowledged roll-outs leave the buffer; refused ones go to refused/ with the reason (before,
   // they were deleted too, and a learner that answered a full disk with a final error cost the
   // robot's data).
+  // A roll-out whose file could not be removed or moved (a full or read-only disk) stays
+  // buffered and is counted when that succeeds; the failure is an error, so the background loop
+  // backs off instead of resending it at once (as it did for a refused one: a tight loop).
   int64_t uploaded = 0, refused = 0;
   std::string file_error, last_refusal;
   for (const Rollout& r : batch) {
     const auto why = sent->refused.find(r.id);
+    const bool is_refused = why != sent->refused.end();
     const absl::Status s =
-        why == sent->refused.end() ? buffer_->Remove(r.id) : buffer_->SetAside(r.id, why->second);
-    if (!s.ok()) file_error = std::string(s.message());
-    if (why == sent->refused.end()) {
-      ++uploaded;
-    } else {
+        is_refused ? buffer_->SetAside(r.id, why->second) : buffer_->Remove(r.id);
+    if (!s.ok()) {
+      file_error = std::string(s.message());
+      continue;
+    }
+    if (is_refused) {
       ++refused;
       last_refusal = why->second;
+    } else {
+      ++uploaded;
     }
   }
   absl::MutexLock lock(&mu_);
@@ -599,7 +606,13 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
   stats_.refused += refused;
   if (refused > 0) stats_.last_refusal = last_refusal;
   stats_.last_success = clock_->Now();
-  if (!file_error.empty()) stats_.last_error = file_error;
+  if (!file_error.empty()) {
+    ++stats_.failed_attempts;
+    stats_.last_error = file_error;
+    return absl::InternalError(
+        absl::StrCat("the learner answered, but the buffer could not drop a roll-out: ",
+                     file_error));
+  }
   return static_cast<int>(batch.size());
 }
 

@@ -125,7 +125,8 @@ class UploadPump {
 
   // One attempt on the oldest batch_size roll-outs; the number that left the buffer, uploaded
   // or refused and set aside (0 if the buffer is empty), or the uploader's error (the roll-outs
-  // stay buffered). A roll-out that cannot be
+  // stay buffered), or INTERNAL when a file could not be removed or moved to refused/ (those
+  // stay buffered too, and are counted once that works). A roll-out that cannot be
   // loaded any more is skipped and reported in last_error. The upload's deadline is
   // options.upload_timeout from now, or `deadline` (on the pump's clock) when that is sooner:
   // a drain bounded by --drain_timeout passes its end.

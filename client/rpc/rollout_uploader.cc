@@ -218,9 +218,13 @@ void RolloutUploader::NoteRefusedLocked(const std::vector<const v1::Rollout*>& r
                                         const absl::Status& s) {
   stats_.refused += static_cast<int64_t>(rollouts.size());
   stats_.last_error = std::string(s.message());
+  if (!options_.keep_refusals) return;
   for (const v1::Rollout* r : rollouts) {
     refusals_.push_back({r->id(), s});
-    if (static_cast<int>(refusals_.size()) > kMaxKeptRefusals) refusals_.pop_front();
+    if (static_cast<int>(refusals_.size()) > kMaxKeptRefusals) {
+      refusals_.pop_front();
+      ++stats_.refusals_dropped;
+    }
   }
 }
 

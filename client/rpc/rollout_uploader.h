@@ -13,9 +13,10 @@
 // - Refusals are final: a batch refused as INVALID_ARGUMENT / RESOURCE_EXHAUSTED is split and
 //   its roll-outs are sent one by one, so one bad roll-out does not take the others with it;
 //   a roll-out still refused (or any batch refused with another final code, e.g. NOT_FOUND,
-//   PERMISSION_DENIED) is counted in `refused` and its error kept in `last_error`; its id and
-//   error are kept for TakeRefusals() too, so a caller with its own copy (the robot bridge's
-//   disk buffer) can set exactly those roll-outs aside instead of deleting them.
+//   PERMISSION_DENIED) is counted in `refused` and its error kept in `last_error`. With
+//   `keep_refusals` its id and error are kept for TakeRefusals() too, so a caller with its own
+//   copy (the robot bridge's disk buffer) can set exactly those roll-outs aside instead of
+//   deleting them.
 // - Close(drain) stops accepting, keeps sending for up to `drain`, then cancels what is left
 //   (reported as `unsent`).
 // Thread safety: every method may be called from any thread. The LearnerClient is not owned
@@ -54,6 +55,10 @@ struct RolloutUploaderOptions {
   absl::Duration linger = absl::Milliseconds(2);
   // Deadline of each SubmitRollouts attempt (a batch is stored in one SQLite transaction).
   absl::Duration rpc_timeout = absl::Seconds(30);
+  // Keep each refusal's id for TakeRefusals(), at most kMaxKeptRefusals between two calls (the
+  // oldest beyond are dropped and counted in refusals_dropped). A caller that keeps its own copy
+  // of the roll-outs and takes them at least once per kMaxKeptRefusals roll-outs loses none.
+  bool keep_refusals = false;
 
   absl::Status Validate() const;
 };
@@ -63,6 +68,7 @@ struct RolloutUploaderStats {
   int64_t accepted = 0;    // stored by the server as new
   int64_t duplicates = 0;  // the server already had them (a resubmit after a lost answer)
   int64_t refused = 0;     // refused with a final error (see last_error)
+  int64_t refusals_dropped = 0;  // with keep_refusals: ids dropped before TakeRefusals() came
   int64_t unsent = 0;      // given up by Close() (drain expired)
   int64_t batches = 0;     // acknowledged SubmitRollouts calls
   int64_t failed_rounds = 0;  // rounds of a batch that ended UNAVAILABLE / DEADLINE_EXCEEDED
@@ -112,8 +118,8 @@ class RolloutUploader {
     std::string rollout_id;
     absl::Status status;
   };
-  // The refusals since the last call, oldest first, and forgets them. At most
-  // kMaxKeptRefusals are kept (the oldest are dropped beyond; stats().refused counts all).
+  // With options.keep_refusals: the refusals since the last call, oldest first, and forgets
+  // them (stats().refused counts all; see keep_refusals for the bound). Empty otherwise.
   static constexpr int kMaxKeptRefusals = 10000;
   std::vector<Refusal> TakeRefusals();
 

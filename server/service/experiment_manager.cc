@@ -260,8 +260,16 @@ class Experiment {
       // database, a full disk or an I/O error is the learner's trouble, not the roll-outs':
       // UNAVAILABLE tells clients to keep them and retry (before, a full disk answered
       // RESOURCE_EXHAUSTED or INTERNAL, final refusals, and workers dropped the roll-outs).
-      REPS_LOG(ERROR) << "experiment '" << name() << "': could not store a batch of "
-                      << req.rollouts_size() << " roll-outs: " << inserted.status();
+      // One line per 10 s at most: with a full disk every worker retries every few seconds.
+      ++store_failures_unlogged_;
+      if (now - last_store_failure_log_ms_ >= 10000) {
+        REPS_LOG(ERROR) << "experiment '" << name() << "': could not store a batch of "
+                        << req.rollouts_size() << " roll-outs: " << inserted.status() << " ("
+                        << store_failures_unlogged_
+                        << " batch(es) failed since the last such line; clients retry them)";
+        last_store_failure_log_ms_ = now;
+        store_failures_unlogged_ = 0;
+      }
       return absl::UnavailableError(absl::StrCat(
           "the learner could not store the batch (", inserted.status().message(),
           "); nothing of it is acknowledged: retry later"));
@@ -827,6 +835,9 @@ class Experiment {
   const int action_dim_;
 
   absl::Mutex ingest_mu_ ABSL_ACQUIRED_BEFORE(mu_);
+  // Batches the store could not take since the last log line about it, and that line's time.
+  int64_t store_failures_unlogged_ ABSL_GUARDED_BY(ingest_mu_) = 0;
+  int64_t last_store_failure_log_ms_ ABSL_GUARDED_BY(ingest_mu_) = 0;
 
   absl::Mutex mu_;
   std::shared_ptr<const PolicySnapshot> policy_ ABSL_GUARDED_BY(mu_);

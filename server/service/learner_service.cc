@@ -1,5 +1,6 @@
 #include "server/service/learner_service.h"
 
+#include <algorithm>
 #include <vector>
 
 #include "absl/strings/str_cat.h"
@@ -37,14 +38,16 @@ std::string ShortenMessage(absl::string_view message, size_t max_bytes) {
   if (message.size() <= max_bytes) return std::string(message);
   // The head names the field, the tail says what was expected; the middle is usually the value
   // a client sent. Cuts fall on UTF-8 character boundaries.
+  // A UTF-8 character has at most 3 continuation bytes; invalid input is cut anywhere.
   const auto boundary = [&](size_t i) {
-    while (i > 0 && i < message.size() && (static_cast<unsigned char>(message[i]) & 0xC0) == 0x80) {
+    for (int k = 0; k < 3 && i > 0 && (static_cast<unsigned char>(message[i]) & 0xC0) == 0x80;
+         ++k) {
       --i;
     }
     return i;
   };
   const size_t head = boundary(max_bytes * 2 / 3);
-  const size_t tail_start = boundary(message.size() - max_bytes / 4);
+  const size_t tail_start = std::max(head, boundary(message.size() - max_bytes / 4));
   return absl::StrCat(message.substr(0, head), " [... ", tail_start - head, " bytes left out ...] ",
                       message.substr(tail_start));
 }

@@ -50,6 +50,7 @@ struct Link {
     });
     RolloutUploaderOptions uo;
     uo.experiment = "robot";
+    uo.keep_refusals = true;  // as the bridge's
     uploader = std::make_unique<RolloutUploader>(client.get(), uo);
   }
   ~Link() { uploader->Close(absl::ZeroDuration()); }

@@ -439,6 +439,36 @@ TEST(UploadPumpTest, ARefusedRolloutIsSetAsideWithItsReasonNotDeleted) {
   EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/0000000000000001_r0.rollout")));
 }
 
+// A refused roll-out whose file cannot be moved (here refused/ cannot be created: a file is in
+// its place; on a robot, a full or read-only disk) stays buffered, is not counted, and the attempt
+// is an error, so the background loop backs off. Before, it was counted as refused and the pump
+// resent it at once, without end (17 000 uploads in half a second).
+TEST(UploadPumpTest, ARefusedRolloutThatCannotBeMovedStaysBufferedAndIsAnError) {
+  const std::string dir = FreshDir("refused-blocked");
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  for (const char* id : {"r0", "r1"}) ASSERT_TRUE((*buf)->Put(MakeRollout(id)).ok());
+  std::ofstream(absl::StrCat(dir, "/refused")) << "in the way\n";
+  RecordingUploader up;
+  up.refuse("r1", "refused for a test");
+  ManualClock clock;
+  auto pump = UploadPump::Create(buf->get(), &up, &clock, UploadPumpOptions{});
+  ASSERT_TRUE(pump.ok());
+  const absl::StatusOr<int> n = (*pump)->PumpOnce();
+  EXPECT_EQ(n.status().code(), absl::StatusCode::kInternal);
+  EXPECT_THAT(n.status().message(), HasSubstr("could not drop a roll-out"));
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("r1"));
+  EXPECT_EQ((*pump)->stats().uploaded, 1);
+  EXPECT_EQ((*pump)->stats().refused, 0);
+  EXPECT_EQ((*pump)->stats().failed_attempts, 1);
+  // With room again it is set aside and counted once.
+  fs::remove(absl::StrCat(dir, "/refused"));
+  EXPECT_EQ(*(*pump)->PumpOnce(), 1);
+  EXPECT_EQ((*buf)->size(), 0);
+  EXPECT_EQ((*pump)->stats().refused, 1);
+  EXPECT_TRUE(fs::exists(absl::StrCat(dir, "/refused/0000000000000002_r1.rollout")));
+}
+
 // A buffer in a fresh directory and a started background pump on the real clock that sends to
 // `sender` (polling an empty buffer every 5 ms).
 struct RunningPump {

@@ -463,9 +463,6 @@ TEST_F(LearnerServiceTest, WatchPolicyAheadOfTheLatestVersionGetsTheLatestFirst)
   EXPECT_EQ(reader->Finish().error_code(), grpc::StatusCode::CANCELLED);
 }
 
-// Each open WatchPolicy stream holds a server thread: past --max_watch_streams a further one is
-// refused at once, and the calls workers make keep answering. Before, 600 streams from one client
-// took every thread, and workers' SubmitRollouts were refused with RESOURCE_EXHAUSTED.
 TEST(ShortenMessageTest, KeepsShortMessagesAndTheHeadAndTailOfLongOnes) {
   EXPECT_EQ(ShortenMessage("rollouts[0].id 'x' is not valid", 100),
             "rollouts[0].id 'x' is not valid");
@@ -484,18 +481,26 @@ TEST(ShortenMessageTest, KeepsShortMessagesAndTheHeadAndTailOfLongOnes) {
   const size_t kept = open + (s.size() - close - std::strlen(" bytes left out ...] "));
   EXPECT_EQ(kept + omitted, message.size());
   EXPECT_EQ(message.substr(0, open), s.substr(0, open));
-  // A cut never splits a UTF-8 character (here 3-byte ones).
+  // A cut never splits a UTF-8 character (here 3-byte ones; with 605 both cuts, at 403 and 5849,
+  // fall inside one).
   std::string wide;
   for (int i = 0; i < 2000; ++i) wide += "\xe2\x82\xac";  // U+20AC
-  const std::string w = ShortenMessage(wide, 600);
+  const std::string w = ShortenMessage(wide, 605);
   const size_t cut = w.find(" [... ");
   ASSERT_NE(cut, std::string::npos);
-  EXPECT_EQ(cut % 3, 0u);
+  EXPECT_EQ(cut, 402u);
   const size_t rest = w.find("...] ") + 5;
-  EXPECT_EQ((w.size() - rest) % 3, 0u);
+  EXPECT_EQ(w.size() - rest, 6000u - 5847u);
   EXPECT_EQ(static_cast<unsigned char>(w[rest]), 0xe2);
+  // Invalid UTF-8 (only continuation bytes) is still shortened, cut near the same places.
+  const std::string bad = ShortenMessage(std::string(20000, '\x80'), 600);
+  EXPECT_LE(bad.size(), 600u + 40);
+  EXPECT_THAT(bad, HasSubstr(" bytes left out ...] "));
 }
 
+// Each open WatchPolicy stream holds a server thread: past --max_watch_streams a further one is
+// refused at once, and the calls workers make keep answering. Before, 600 streams from one client
+// took every thread, and workers' SubmitRollouts were refused with RESOURCE_EXHAUSTED.
 TEST_F(LearnerServiceTest, WatchStreamsBeyondTheLimitAreRefusedAndWorkersKeepAnswering) {
   LearnerServerOptions options;
   options.max_watch_streams = 2;
@@ -851,10 +856,13 @@ TEST_F(LearnerServiceTest, ASlowMetricsClientDoesNotHoldTheHealthProbe) {
   const int port = server_->metrics_port();
   ASSERT_GT(port, 0);
   std::atomic<bool> stop{false};
-  std::atomic<bool> started{false};
+  std::atomic<bool> started{false}, failed{false};
   std::thread trickle([&] {
     const int fd = ConnectLoopback(port, absl::Seconds(1));
-    if (fd < 0) return;
+    if (fd < 0) {
+      failed = true;
+      return;
+    }
     const std::string req = "GET /metrics HTTP/1.0\r\nX-Padding: ";
     for (int i = 0; i < 120 && !stop; ++i) {
       const char c = i < static_cast<int>(req.size()) ? req[i] : 'x';
@@ -864,7 +872,11 @@ TEST_F(LearnerServiceTest, ASlowMetricsClientDoesNotHoldTheHealthProbe) {
     }
     close(fd);
   });
-  while (!started) absl::SleepFor(absl::Milliseconds(10));
+  while (!started && !failed) absl::SleepFor(absl::Milliseconds(10));
+  if (failed) {
+    trickle.join();
+    FAIL() << "could not connect to the metrics port " << port;
+  }
   absl::SleepFor(absl::Milliseconds(200));  // the responder has taken the trickling connection
   const std::string health = HttpGet(port, "/healthz");
   stop = true;
