@@ -952,6 +952,11 @@ absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment
   absl::MutexLock admin(&admin_mu_);
   if (shut_down_) return absl::UnavailableError("the server is shutting down");
   ReapRetired();
+  if (half_deleted_.count(config.name()) > 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("experiment '", config.name(), "' is half deleted (the store could not "
+                     "delete it); delete it again first"));
+  }
   {
     absl::MutexLock lock(&mu_);
     auto it = experiments_.find(config.name());
@@ -1052,17 +1057,35 @@ v1::ListExperimentsResponse ExperimentManager::ListExperiments() {
 absl::Status ExperimentManager::DeleteExperiment(const std::string& name) {
   absl::MutexLock admin(&admin_mu_);
   if (shut_down_) return absl::UnavailableError("the server is shutting down");
-  ASSIGN_OR_RETURN(std::shared_ptr<Experiment> e, Find(name, "experiment"));
-  {
-    absl::MutexLock lock(&mu_);
-    experiments_.erase(name);
+  int64_t experiment_id = 0;
+  if (auto h = half_deleted_.find(name); h != half_deleted_.end()) {
+    experiment_id = h->second;  // stopped and out of service already: only the store is left
+  } else {
+    ASSIGN_OR_RETURN(std::shared_ptr<Experiment> e, Find(name, "experiment"));
+    {
+      absl::MutexLock lock(&mu_);
+      experiments_.erase(name);
+    }
+    e->Stop(/*deleted=*/true);
+    e->Abandon();
+    experiment_id = e->stored().experiment_id;
+    retired_.push_back(std::move(e));
+    ReapRetired();
   }
-  e->Stop(/*deleted=*/true);
-  e->Abandon();
-  RETURN_IF_ERROR(store_->DeleteExperiment(e->stored().experiment_id));
+  // Before, a store that failed here (locked, full) left the experiment out of service but
+  // stored: a retry answered "does not exist", and a restart resumed it. It is kept as
+  // half-deleted instead, so that a retry finishes the delete.
+  if (absl::Status s = store_->DeleteExperiment(experiment_id); !s.ok()) {
+    half_deleted_[name] = experiment_id;
+    REPS_LOG(ERROR) << "experiment '" << name << "': stopped, but the store could not delete it: "
+                    << s;
+    return absl::Status(
+        s.code(), absl::StrCat("experiment '", name, "' is stopped and no longer served, but the "
+                               "store could not delete it (", s.message(), "); delete it again "
+                               "(a restart before that resumes it)"));
+  }
+  half_deleted_.erase(name);
   REPS_LOG(INFO) << "experiment '" << name << "' deleted";
-  retired_.push_back(std::move(e));
-  ReapRetired();
   return absl::OkStatus();
 }
 

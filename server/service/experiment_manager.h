@@ -118,7 +118,10 @@ class ExperimentManager {
   absl::StatusOr<v1::CreateExperimentResponse> CreateExperiment(const v1::ExperimentConfig& config);
   absl::StatusOr<v1::GetExperimentResponse> GetExperiment(const std::string& name);
   v1::ListExperimentsResponse ListExperiments();
-  // Stops its learner (a running update is abandoned) and deletes everything stored.
+  // Stops its learner (a running update is abandoned) and deletes everything stored. If the
+  // store's delete fails, the experiment stays stopped and unserved ("half deleted"): the error
+  // says so, a second call retries the store's delete, and a Create of the name is refused
+  // until then (a restart before that resumes it from the store).
   absl::Status DeleteExperiment(const std::string& name);
 
   // Validates the whole batch, then stores its new roll-outs in one transaction.
@@ -168,6 +171,8 @@ class ExperimentManager {
   // Serialises CreateExperiment / DeleteExperiment / Shutdown against each other.
   absl::Mutex admin_mu_ ABSL_ACQUIRED_BEFORE(mu_);
   std::vector<std::shared_ptr<Experiment>> retired_ ABSL_GUARDED_BY(admin_mu_);
+  // Deleted experiments the store has not deleted yet (its delete failed): name -> stored id.
+  std::map<std::string, int64_t> half_deleted_ ABSL_GUARDED_BY(admin_mu_);
   bool shut_down_ ABSL_GUARDED_BY(admin_mu_) = false;
 
   absl::Mutex mu_;

@@ -1,11 +1,14 @@
 #include "server/service/experiment_manager.h"
 
+#include <sqlite3.h>
+
 #include <cmath>
 #include <limits>
 #include <memory>
 #include <string>
 
 #include "absl/strings/str_cat.h"
+#include "absl/time/time.h"
 #include "client/rpc/convert.h"
 #include "client/runtime/policy_divergence.h"
 #include "gmock/gmock.h"
@@ -39,6 +42,7 @@ class ExperimentManagerTest : public ::testing::Test {
   void Open() {
     RolloutStoreOptions store_options{dir_.File("learner.db")};
     store_options.max_pages = max_pages_;
+    store_options.busy_timeout = busy_timeout_;
     auto store = RolloutStore::Open(store_options);
     ASSERT_TRUE(store.ok()) << store.status();
     store_ = std::shared_ptr<RolloutStore>(std::move(*store));
@@ -96,6 +100,7 @@ class ExperimentManagerTest : public ::testing::Test {
   TempDir dir_;
   absl::Duration active_worker_window_ = absl::Minutes(2);
   int64_t max_pages_ = 0;  // the store's size cap at the next Open()
+  absl::Duration busy_timeout_ = absl::Seconds(10);  // the store's, at the next Open()
   std::shared_ptr<FakeLearnerState> fake_;
   std::shared_ptr<RolloutStore> store_;
   std::unique_ptr<ExperimentManager> manager_;
@@ -582,6 +587,39 @@ TEST_F(ExperimentManagerTest, WatchSeesNewVersionsAndEndsOnDelete) {
   // Recreating starts from scratch.
   Create(SmallConfig("a"));
   EXPECT_EQ(Version("a"), 1);
+  EXPECT_EQ(Status("a").rollouts_total(), 0);
+}
+
+// A delete whose store step fails (here the database is locked by another connection) leaves the
+// experiment stopped and unserved; the error says so, and deleting again finishes it. Before, the
+// retry answered "does not exist" and the experiment came back at the next restart.
+TEST_F(ExperimentManagerTest, ADeleteTheStoreRefusesCanBeFinishedByDeletingAgain) {
+  Close();
+  busy_timeout_ = absl::Milliseconds(100);
+  Open();
+  Create(SmallConfig("a"));
+  SubmitN("a", "x", 2);
+  sqlite3* other = nullptr;
+  ASSERT_EQ(sqlite3_open(dir_.File("learner.db").c_str(), &other), SQLITE_OK);
+  ASSERT_EQ(sqlite3_exec(other, "BEGIN IMMEDIATE", nullptr, nullptr, nullptr), SQLITE_OK);
+  const absl::Status failed = manager_->DeleteExperiment("a");
+  EXPECT_EQ(failed.code(), absl::StatusCode::kUnavailable) << failed;
+  EXPECT_THAT(std::string(failed.message()),
+              HasSubstr("experiment 'a' is stopped and no longer served, but the store could not "
+                        "delete it"));
+  EXPECT_EQ(manager_->GetExperiment("a").status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(manager_->CreateExperiment(SmallConfig("a")).status().code(),
+            absl::StatusCode::kFailedPrecondition);
+  ASSERT_EQ(sqlite3_exec(other, "ROLLBACK", nullptr, nullptr, nullptr), SQLITE_OK);
+  sqlite3_close(other);
+  ASSERT_TRUE(manager_->DeleteExperiment("a").ok());
+  EXPECT_EQ(manager_->DeleteExperiment("a").code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_EQ(*store_->CountRollouts(1), 0);
+  // Gone from the store too: a restart does not bring it back, and the name is free.
+  Close();
+  Open();
+  EXPECT_EQ(manager_->GetExperiment("a").status().code(), absl::StatusCode::kInvalidArgument);
+  Create(SmallConfig("a"));
   EXPECT_EQ(Status("a").rollouts_total(), 0);
 }
 
