@@ -61,6 +61,14 @@ while [[ $# -gt 0 ]]; do
   esac
 done
 
+# Whole numbers >= 1: the binaries read 0 as "no limit" (before, --iterations 0 ran the workers
+# for the whole --max-seconds and --max-seconds 0 had no time limit at all).
+for pair in "iterations:$iterations" "workers:$workers" "max-seconds:$max_seconds"; do
+  if [[ ! "${pair#*:}" =~ ^[1-9][0-9]*$ ]]; then
+    echo "run-demo.sh: --${pair%%:*} '${pair#*:}' is not a whole number >= 1" >&2
+    exit 2
+  fi
+done
 if [[ "$init" != uniform && "$init" != down ]]; then
   echo "run-demo.sh: --init '$init' is not valid; valid: uniform, down" >&2
   exit 2

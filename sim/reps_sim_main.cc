@@ -142,6 +142,8 @@ absl::StatusOr<std::string> EnvironmentName(const std::string& experiment) {
       "--env=", absl::StrJoin(EnvironmentNames(), "|")));
 }
 
+constexpr double kMaxSeconds = 1e9;  // about 31 years
+
 int Evaluate(LearnerClient& client, const std::string& experiment, const std::string& env) {
   EvaluationOptions o;
   o.environment = env;
@@ -188,8 +190,12 @@ int Evaluate(LearnerClient& client, const std::string& experiment, const std::st
     } else {
       std::printf(" (never within %.2f rad)\n", o.upright_radius);
     }
-    std::printf("  noisy episodes from hanging ending within %.2f rad of upright: %d of %d\n",
-                o.upright_radius, r->noisy_swing_ups, r->episodes);
+    // The noisy episodes start from --init (hanging when it is empty), the noise-free run always
+    // from hanging; before, this line said "from hanging" whatever --init was.
+    const std::string starts =
+        o.init.empty() || o.init == "down" ? "from hanging" : absl::StrCat("from --init=", o.init);
+    std::printf("  noisy episodes %s ending within %.2f rad of upright: %d of %d\n",
+                starts.c_str(), o.upright_radius, r->noisy_swing_ups, r->episodes);
     std::printf("  swing-up: %s\n",
                 r->swings_up ? "YES - the mean policy swings the pendulum up and holds it"
                              : "NO - the mean policy does not end upright");
@@ -229,10 +235,29 @@ int Run() {
   const int64_t until_iteration = absl::GetFlag(FLAGS_until_iteration);
   const double max_seconds = absl::GetFlag(FLAGS_max_seconds);
   const double progress_seconds = absl::GetFlag(FLAGS_progress_seconds);
-  if (until_iteration < 0 || max_seconds < 0 || progress_seconds < 0) {
+  if (until_iteration < 0) {
     return Fail(absl::InvalidArgumentError(
-                    "--until_iteration, --max_seconds and --progress_seconds must be >= 0"),
+                    absl::StrCat("--until_iteration is ", until_iteration, "; must be >= 0")),
                 2);
+  }
+  // Seconds become steady-clock durations: beyond about 9e9 s that overflows (before, inf or
+  // 1e300 stopped at once, and --progress_seconds=inf printed a line every 50 ms).
+  for (const auto& [flag, v] : {std::pair<const char*, double>{"max_seconds", max_seconds},
+                                {"progress_seconds", progress_seconds}}) {
+    if (!(v >= 0 && v <= kMaxSeconds)) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat("--", flag, " is ", v, "; must be 0..",
+                                                          kMaxSeconds, " (0: none)")),
+                  2);
+    }
+  }
+  for (const auto& [flag, d] : {std::pair<const char*, absl::Duration>{
+                                    "connect_timeout", absl::GetFlag(FLAGS_connect_timeout)},
+                                {"drain_timeout", absl::GetFlag(FLAGS_drain_timeout)}}) {
+    if (d < absl::ZeroDuration()) {
+      return Fail(absl::InvalidArgumentError(
+                      absl::StrCat("--", flag, " is ", absl::FormatDuration(d), "; must be >= 0")),
+                  2);
+    }
   }
 
   SignalWatcher signals;  // before the channel's threads exist
@@ -392,8 +417,9 @@ int Run() {
   if (!(*pool)->Join(absl::Seconds(60))) {
     std::fprintf(stderr, "reps-sim: workers did not stop within 60 s\n");
   }
-  const int64_t unsent = uploader.Close(absl::GetFlag(FLAGS_drain_timeout));
   const SimWorkerProgress p = (*pool)->TakeProgress();
+  // What the uploader gave up on, and what never reached it (finished while the queue was full).
+  const int64_t unsent = uploader.Close(absl::GetFlag(FLAGS_drain_timeout)) + p.not_queued;
   const RolloutUploaderStats u = uploader.stats();
   (*client)->Shutdown();
   std::printf("reps-sim: stopped (%s) after %.1f s: %lld roll-outs (%lld steps) run, %lld "

@@ -397,7 +397,10 @@ void SimWorkerPool::RunWorker(int index) {
     --in_progress_;
     absl::MutexLock lock(&mu_);
     progress_.overruns += overruns;
-    if (!queued) continue;
+    if (!queued) {
+      ++progress_.not_queued;
+      continue;
+    }
     ++progress_.rollouts;
     progress_.steps += rollout->steps();
     ++progress_.window_rollouts;

@@ -65,6 +65,9 @@ struct SimWorkerOptions {
 // Counters since Start(), plus a window since the previous TakeProgress().
 struct SimWorkerProgress {
   int64_t rollouts = 0;  // finished and handed to the uploader
+  // Finished but never handed to it: the stop came while the worker waited for queue room (the
+  // learner away long enough to fill it). Counted as unsent at the end (before, not at all).
+  int64_t not_queued = 0;
   int64_t steps = 0;
   int64_t min_version = 0;  // policy versions the workers hold now (0: none yet)
   int64_t max_version = 0;

@@ -72,3 +72,10 @@ target_compile_definitions(reps_client_process_test PRIVATE
   REPS_FAKE_SERVER_PATH="$<TARGET_FILE:reps_fake_learner_server>"
   REPS_SIM_PATH="$<TARGET_FILE:reps-sim>"
   REPS_CLI_PATH="$<TARGET_FILE:reps-cli>")
+
+# deploy/run-demo.sh refuses counts the binaries would read as "no limit" (exit 2, before
+# anything starts; the demo itself is the README's main command, not a test).
+add_test(NAME run_demo_script_bad_counts
+  COMMAND sh -c "bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --iterations 0 2>&1; echo \"exit=$?\"; bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --max-seconds 0 2>&1; echo \"exit=$?\"")
+set_tests_properties(run_demo_script_bad_counts PROPERTIES LABELS unit TIMEOUT 30
+  PASS_REGULAR_EXPRESSION "--iterations '0' is not a whole number >= 1\nexit=2\n.*--max-seconds '0' is not a whole number >= 1\nexit=2")

@@ -203,6 +203,14 @@ TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
       dir.path());
   EXPECT_EQ(eval.exit_code, 0) << eval.err;
   EXPECT_THAT(eval.out, HasSubstr("swing-up: "));
+  EXPECT_THAT(eval.out, HasSubstr("noisy episodes from hanging ending within 0.30 rad"));
+  // The noisy episodes start from --init, and the line says so (before: "from hanging" always).
+  CommandResult uniform = RunCommand(
+      Sim(server.address(), {"--experiment=pendulum-small", "--env=pendulum", "--evaluate",
+                             "--eval_episodes=2", "--eval_steps=20", "--init=uniform"}),
+      dir.path());
+  EXPECT_EQ(uniform.exit_code, 0) << uniform.err;
+  EXPECT_THAT(uniform.out, HasSubstr("noisy episodes from --init=uniform ending within 0.30 rad"));
   // Readers (the evaluation, the CLI's policy get) are not listed as workers.
   ASSERT_EQ(RunCommand(Cli(server.address(), {"policy", "get", "--experiment=pendulum-small"}),
                        dir.path())
@@ -340,6 +348,30 @@ TEST(SimProcessTest, EachRunGetsItsOwnSeedUnlessOneIsGiven) {
   EXPECT_NE(first, "0");
   EXPECT_NE(first, second);
   EXPECT_EQ(seed_of({"--seed=" + first}), first);
+}
+
+// Times it cannot keep are usage errors before anything starts (nothing listens on port 1; the
+// checks come before the connection). Before, --max_seconds=inf stopped at once (an overflow of
+// the steady clock), --progress_seconds=inf printed a line every 50 ms, nan meant "no limit",
+// and negative timeouts were taken.
+TEST(SimProcessTest, RefusesTimesItCannotKeep) {
+  TempDir dir;
+  for (const auto& [flag, message] : std::vector<std::pair<std::string, std::string>>{
+           {"--max_seconds=inf", "--max_seconds is inf; must be 0..1e+09 (0: none)"},
+           {"--max_seconds=1e300", "--max_seconds is 1e+300; must be 0..1e+09"},
+           {"--max_seconds=nan", "--max_seconds is nan; must be 0..1e+09"},
+           {"--max_seconds=-1", "--max_seconds is -1; must be 0..1e+09"},
+           {"--progress_seconds=inf", "--progress_seconds is inf; must be 0..1e+09"},
+           {"--until_iteration=-1", "--until_iteration is -1; must be >= 0"},
+           {"--drain_timeout=-5s", "--drain_timeout is -5s; must be >= 0"},
+           {"--connect_timeout=-1s", "--connect_timeout is -1s; must be >= 0"}}) {
+    SCOPED_TRACE(flag);
+    CommandResult r = RunCommand(
+        Sim("127.0.0.1:1", {"--experiment=pendulum", "--env=pendulum", flag}), dir.path(),
+        absl::Seconds(30));
+    EXPECT_EQ(r.exit_code, 2) << r.out << r.err;
+    EXPECT_THAT(r.err, HasSubstr(message));
+  }
 }
 
 TEST(SimProcessTest, RefusesAnEnvironmentThatDoesNotFitTheExperiment) {

@@ -47,7 +47,7 @@ struct FakeLearnerRig {
   std::unique_ptr<LearnerClient> client;
   std::unique_ptr<RolloutUploader> uploader;
 
-  explicit FakeLearnerRig(double stddev) {
+  explicit FakeLearnerRig(double stddev, int queue_capacity = 256) {
     v1::Policy p;
     PolicyToProto(*GaussianPolicy::Exploratory(2, PendulumBounds(), stddev), {"p", 1, 0, 0},
                   false, &p);
@@ -57,6 +57,8 @@ struct FakeLearnerRig {
     client = *LearnerClient::FromStub(stub, co);
     RolloutUploaderOptions uo;
     uo.experiment = "p";
+    uo.queue_capacity = queue_capacity;
+    uo.linger = absl::ZeroDuration();
     uploader = std::make_unique<RolloutUploader>(client.get(), uo);
   }
 };
@@ -205,6 +207,35 @@ TEST(WorkerTest, AWarningFromAnUnreachableServerIsFlaggedAsSuch) {
   EXPECT_TRUE(p.last_warning_unreachable);
   // Taken: the next window starts without it.
   EXPECT_FALSE((*pool)->TakeProgress().last_warning_unreachable);
+}
+
+// A roll-out finished while the worker waits for queue room (the learner away) and the stop comes
+// is counted as not queued, so reps-sim reports it unsent. Before, it was dropped uncounted.
+TEST(WorkerTest, ARolloutFinishedWhileTheQueueIsFullAndTheStopComesIsCounted) {
+  FakeLearnerRig rig(5.0, /*queue_capacity=*/1);
+  rig.stub->FailAlways("SubmitRollouts", grpc::StatusCode::UNAVAILABLE);
+  SimWorkerOptions wo;
+  wo.workers = 1;
+  wo.pace = SimWorkerOptions::Pace::kFree;
+  wo.enqueue_wait = absl::Milliseconds(20);
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  // One roll-out in flight (retried), one queued, the third waiting for room.
+  SimWorkerProgress p;
+  for (int i = 0; i < 1500 && p.waiting == 0; ++i) {
+    absl::SleepFor(absl::Milliseconds(20));
+    p = (*pool)->TakeProgress();
+  }
+  ASSERT_EQ(p.waiting, 1);
+  (*pool)->RequestStop();
+  cancel.Cancel();
+  EXPECT_TRUE((*pool)->Join(absl::Seconds(30)));
+  p = (*pool)->TakeProgress();
+  EXPECT_EQ(p.not_queued, 1);
+  EXPECT_EQ(p.rollouts, rig.uploader->stats().enqueued);
+  rig.uploader->Close(absl::ZeroDuration());
 }
 
 // One free-running worker against the fake learner until it has sent `rollouts` roll-outs:
