@@ -191,6 +191,18 @@ if [[ $sim_status -ne 0 ]]; then
   echo "run-demo.sh: reps-sim exited with status $sim_status" >&2
 fi
 
+# The workers stop at the target iteration, but updates whose roll-outs were already in may still
+# run: wait (up to 2 minutes) until the learner is idle, so that the curve and the verdict are for
+# its newest policy (before, the evaluation could catch the version before the last).
+for _ in $(seq 1 600); do
+  pending="$("$cli" --server="$address" status --experiment="$experiment" 2>/dev/null |
+    sed -n 's/.* \([0-9]*\) more until the next update\(.*\)$/\1|\2/p' | head -n 1)"
+  if [[ -n "$pending" && "${pending%%|*}" != 0 && "${pending#*|}" != *"update is running"* ]]; then
+    break
+  fi
+  sleep 0.2
+done
+
 say "learning curve (reps-cli curve)"
 "$cli" --server="$address" curve --experiment="$experiment" --plot="$out/learning_curve.png"
 "$cli" --server="$address" curve --experiment="$experiment" --format=csv > "$out/learning_curve.csv"
