@@ -3,6 +3,7 @@
 #include <algorithm>
 #include <vector>
 
+#include "absl/cleanup/cleanup.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/clock.h"
 #include "client/runtime/status_macros.h"
@@ -79,13 +80,10 @@ grpc::Status LearnerServiceImpl::Handle(grpc::ServerContext* ctx, const char* me
     }
     ++in_flight_;
   }
-  struct Done {
-    LearnerServiceImpl* self;
-    ~Done() {
-      absl::MutexLock lock(&self->mu_);
-      --self->in_flight_;
-    }
-  } done{this};
+  absl::Cleanup done = [this] {
+    absl::MutexLock lock(&mu_);
+    --in_flight_;
+  };
   std::string authorization;
   const auto& md = ctx->client_metadata();
   auto it = md.find("authorization");
@@ -164,15 +162,13 @@ grpc::Status LearnerServiceImpl::WatchPolicy(grpc::ServerContext* ctx,
       }
       ++watch_streams_;
     }
-    struct Release {
-      LearnerServiceImpl* self;
-      ~Release() {
-        absl::MutexLock lock(&self->mu_);
-        --self->watch_streams_;
-      }
-    } release{this};
+    absl::Cleanup release = [this] {
+      absl::MutexLock lock(&mu_);
+      --watch_streams_;
+    };
     ASSIGN_OR_RETURN(std::unique_ptr<PolicyWatch> watch, manager_->Watch(req->experiment()));
-    std::vector<uint64_t> known(req->known_fingerprints().begin(), req->known_fingerprints().end());
+    std::vector<uint64_t> known(req->known_fingerprints().begin(),
+                                req->known_fingerprints().end());
     int64_t after = req->if_newer_than();
     while (!ctx->IsCancelled()) {
       ASSIGN_OR_RETURN(std::shared_ptr<const PolicySnapshot> snap,

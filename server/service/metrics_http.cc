@@ -35,8 +35,10 @@ bool WaitReady(int fd, short events, absl::Time deadline) {
   }
 }
 
-// Sends what it can by `deadline`: a scraper that stops reading cannot hold the responder.
-void SendAll(int fd, const std::string& data, absl::Time deadline) {
+// Sends what it can within kWriteTimeout: a scraper that stops reading cannot hold the
+// responder.
+void SendAll(int fd, const std::string& data) {
+  const absl::Time deadline = absl::Now() + kWriteTimeout;
   const char* p = data.data();
   std::size_t left = data.size();
   while (left > 0) {
@@ -59,8 +61,7 @@ std::string Response(int code, const char* reason, const char* type, const std::
 absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
     const std::string& host, int port, std::function<std::string()> render) {
   if (port < 0 || port > 65535) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("metrics port is ", port, "; expected 0..65535"));
+    return absl::InvalidArgumentError(absl::StrCat("metrics port is ", port, "; expected 0..65535"));
   }
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
@@ -127,24 +128,19 @@ void MetricsHttpServer::Serve(int client) {
   }
   const std::string line = request.substr(0, request.find_first_of("\r\n"));
   if (!absl::StartsWith(line, "GET ")) {
-    SendAll(client, Response(405, "Method Not Allowed", "text/plain", "only GET\n"),
-            absl::Now() + kWriteTimeout);
+    SendAll(client, Response(405, "Method Not Allowed", "text/plain", "only GET\n"));
     return;
   }
   const std::size_t end = line.find(' ', 4);
   const std::string path = line.substr(4, end == std::string::npos ? std::string::npos : end - 4);
   if (path == "/metrics") {
-    const std::string page = render_();
-    SendAll(client, Response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", page),
-            absl::Now() + kWriteTimeout);
+    SendAll(client, Response(200, "OK", "text/plain; version=0.0.4; charset=utf-8", render_()));
   } else if (path == "/healthz") {
-    SendAll(client, Response(200, "OK", "text/plain", "ok\n"), absl::Now() + kWriteTimeout);
+    SendAll(client, Response(200, "OK", "text/plain", "ok\n"));
   } else if (path == "/") {
-    SendAll(client, Response(200, "OK", "text/plain", "reps-server: metrics at /metrics\n"),
-            absl::Now() + kWriteTimeout);
+    SendAll(client, Response(200, "OK", "text/plain", "reps-server: metrics at /metrics\n"));
   } else {
-    SendAll(client, Response(404, "Not Found", "text/plain", "not found\n"),
-            absl::Now() + kWriteTimeout);
+    SendAll(client, Response(404, "Not Found", "text/plain", "not found\n"));
   }
 }
 
