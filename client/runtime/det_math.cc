@@ -46,7 +46,27 @@ inline double CosPoly(double r) {
   return 1.0 + r2 * p;
 }
 
-// Reduces x to r in about [-pi/4, pi/4] with x = r + q*pi/2; returns q mod 4 as
+// 2*pi as the double nearest it plus the rest: kTwoPiHi + kTwoPiLo = 2*pi to about 1e-32.
+constexpr double kTwoPiHi = 6.28318530717958647693e+00;
+constexpr double kTwoPiLo = 2.44929359829470635445e-16;
+// Reduce's three-part pi/2 is exact for |x| below this; larger arguments are brought below it
+// first (PreReduce).
+constexpr double kSmallArgument = 1048576.0;  // 2^20
+
+// For |x| >= kSmallArgument: x - k*2*pi for the integer k that std::fmod removes. fmod is exact
+// (IEEE 754), so only k*kTwoPiLo is rounded: the result is within about 1e-15 of the true
+// reduction while |x| < 2^52, where k is exact. From 2^52 on, where neighbouring doubles are at
+// least 1 apart and the phase carries no information, the kTwoPiLo correction is dropped: the
+// result is still a deterministic angle in (-2*pi, 2*pi), so cos and sin stay in [-1, 1]. NaN
+// and +-inf give NaN.
+double PreReduce(double x) {
+  const double r = std::fmod(x, kTwoPiHi);
+  if (!(std::abs(x) < 4503599627370496.0)) return r;  // 2^52, or NaN
+  const double k = std::round((x - r) / kTwoPiHi);
+  return r - k * kTwoPiLo;
+}
+
+// Reduces x (|x| < 2^20) to r in about [-pi/4, pi/4] with x = r + q*pi/2; returns q mod 4 as
 // (odd, half): j = odd + 2*half. All values are small integers held exactly in doubles.
 struct Reduced {
   double r;
@@ -54,7 +74,7 @@ struct Reduced {
   double half;
 };
 
-inline Reduced Reduce(double x) {
+inline Reduced ReduceSmall(double x) {
   const double q = std::floor(x * kTwoOverPi + 0.5);
   double r = x - q * kPio2_1;
   r = r - q * kPio2_2;
@@ -63,6 +83,11 @@ inline Reduced Reduce(double x) {
   const double half = std::floor(j * 0.5);
   const double odd = j - 2.0 * half;
   return {r, odd, half};
+}
+
+// Reduces any x; only |x| >= 2^20 (rare: a feature's phase is w^T x + b) takes the branch.
+inline Reduced Reduce(double x) {
+  return ReduceSmall(std::abs(x) < kSmallArgument ? x : PreReduce(x));
 }
 
 // cos(r + j*pi/2) for j = odd + 2*half: j=0 c, j=1 -s, j=2 -c, j=3 s.
@@ -109,7 +134,15 @@ double DetSin(double x) {
 }
 
 void DetScaledCosInPlace(double* x, std::size_t n, double scale) {
-  for (std::size_t i = 0; i < n; ++i) x[i] = scale * CosFromReduced(Reduce(x[i]));
+  // The common case, every |x| < 2^20, runs a loop without Reduce's rare branch so that it
+  // vectorises; the check is one cheap pass. A NaN also takes the general loop.
+  bool small = true;
+  for (std::size_t i = 0; i < n; ++i) small &= std::abs(x[i]) < kSmallArgument;
+  if (small) {
+    for (std::size_t i = 0; i < n; ++i) x[i] = scale * CosFromReduced(ReduceSmall(x[i]));
+  } else {
+    for (std::size_t i = 0; i < n; ++i) x[i] = scale * CosFromReduced(Reduce(x[i]));
+  }
 }
 
 }  // namespace reps

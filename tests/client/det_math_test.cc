@@ -54,12 +54,53 @@ TEST(DetMathTest, CosAndSinMatchLibm) {
   EXPECT_EQ(DetSin(0.0), 0.0);
 }
 
+// Beyond 2^20 the three-part pi/2 is no longer exact; glibc's cos/sin (a full reduction) is
+// the reference. Before the large-argument reduction DetCos(1e15) was off by 0.05 and
+// DetCos(1e20) was -5.5e35, so a feature of one huge observation poisoned a whole update.
+TEST(DetMathTest, CosAndSinMatchLibmForLargeArguments) {
+  int checked = 0;
+  for (double x = 1048576.0; x < 4.5e15; x *= 1.0137) {
+    for (double v : {x, -x, x + 0.3, std::nextafter(x, 0.0)}) {
+      EXPECT_NEAR(DetCos(v), std::cos(v), 1e-15) << "x=" << v;
+      EXPECT_NEAR(DetSin(v), std::sin(v), 1e-15) << "x=" << v;
+      ++checked;
+    }
+  }
+  EXPECT_GT(checked, 4000);
+}
+
+TEST(DetMathTest, CosAndSinStayBoundedForEveryFiniteArgument) {
+  for (double x = 4.5e15; std::isfinite(x); x *= 1.37) {
+    for (double v : {x, -x}) {
+      const double c = DetCos(v), s = DetSin(v);
+      EXPECT_LE(std::abs(c), 1.0) << "x=" << v;
+      EXPECT_LE(std::abs(s), 1.0) << "x=" << v;
+      EXPECT_NEAR(c * c + s * s, 1.0, 1e-15) << "x=" << v;
+    }
+  }
+  const double big = std::numeric_limits<double>::max();
+  EXPECT_LE(std::abs(DetCos(big)), 1.0);
+  const double inf = std::numeric_limits<double>::infinity();
+  for (double v : {inf, -inf, std::numeric_limits<double>::quiet_NaN()}) {
+    EXPECT_TRUE(std::isnan(DetCos(v))) << v;
+    EXPECT_TRUE(std::isnan(DetSin(v))) << v;
+  }
+}
+
 TEST(DetMathTest, ScaledCosLoopIsBitIdenticalToScalar) {
   std::vector<double> x(1001);
   for (std::size_t i = 0; i < x.size(); ++i) x[i] = -50.0 + 0.1 * static_cast<double>(i) + 1e-3;
   std::vector<double> y = x;
   DetScaledCosInPlace(y.data(), y.size(), 0.25);
   for (std::size_t i = 0; i < x.size(); ++i) EXPECT_EQ(y[i], 0.25 * DetCos(x[i])) << i;
+  // The same with large arguments among small ones (the loop's general branch).
+  x[17] = 3e7;
+  x[500] = -1e20;
+  x[999] = 1e300;
+  y = x;
+  DetScaledCosInPlace(y.data(), y.size(), 0.25);
+  for (std::size_t i = 0; i < x.size(); ++i) EXPECT_EQ(y[i], 0.25 * DetCos(x[i])) << i;
+  EXPECT_NEAR(y[17], 0.25 * std::cos(3e7), 1e-15);
 }
 
 }  // namespace

@@ -93,6 +93,31 @@ LearnerOptions BanditOptions() {
   return o;
 }
 
+// A diverged worker's observation (any finite float) is one far-away state, not a poisoned
+// update: before DetCos reduced large arguments, a phase above about 1e17 gave features of
+// 1e35 and an observation of 1e20 failed the embedding's Cholesky (the service's iteration then
+// published nothing for as long as the roll-out stayed in the window).
+TEST(LearnerTest, AHugeFiniteObservationInTheWindowStillGivesAPolicy) {
+  for (bool search : {false, true}) {
+    for (double huge : {1e20, -3e38}) {
+      LearnerOptions o = BanditOptions();
+      o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
+      std::vector<Rollout> window = BanditRollouts(20, 1);
+      window[3].observations(4, 0) = huge;
+      auto learner = Learner::Create(o);
+      ASSERT_TRUE(learner.ok()) << learner.status();
+      auto result = learner->Update(window);
+      ASSERT_TRUE(result.ok()) << "search " << search << ", observation " << huge << ": "
+                               << result.status();
+      ASSERT_TRUE(result->feature_policy.has_value());
+      EXPECT_TRUE(result->feature_policy->mean_weights().allFinite());
+      EXPECT_TRUE(result->feature_policy->covariance_factor().allFinite());
+      EXPECT_LE(result->diagnostics.dual.kl, o.epsilon * 1.01);
+      EXPECT_TRUE(result->weights.allFinite());
+    }
+  }
+}
+
 TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
   LearnerOptions o = BanditOptions();
   for (bool search : {false, true}) {
