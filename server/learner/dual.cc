@@ -372,9 +372,25 @@ class ReducedSolver {
 
 }  // namespace
 
+DualSolverOptions WithEtaBoundsForRewards(const DualSolverOptions& options,
+                                          const Eigen::VectorXd& rewards) {
+  DualSolverOptions widened = options;
+  if (rewards.size() == 0) return widened;
+  const double range = rewards.maxCoeff() - rewards.minCoeff();
+  if (!(range > 0.0)) return widened;  // equal rewards: any eta gives uniform weights
+  constexpr double kLowRange = 1e-3, kHighRange = 1e3;
+  if (range < kLowRange) {
+    widened.eta_min = std::max(options.eta_min * (range / kLowRange), 1e-300);
+  } else if (range > kHighRange) {
+    widened.eta_max = std::min(options.eta_max * (range / kHighRange), 1e300);
+  }
+  return widened;
+}
+
 DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design,
-                          double epsilon, double l2, const DualSolverOptions& options,
+                          double epsilon, double l2, const DualSolverOptions& given_options,
                           double eta0, const Eigen::VectorXd& alpha0) {
+  const DualSolverOptions options = WithEtaBoundsForRewards(given_options, rewards);
   DualSolution sol;
   const Eigen::Index n = rewards.size();
   const Eigen::Index m = design.cols();

@@ -57,7 +57,9 @@ struct DualSolverOptions {
   // newton_steps_per_round Newton steps on alpha at that fixed eta.
   int max_outer_iterations = 100;
   int newton_steps_per_round = 4;
-  double eta_min = 1e-8;              // bounds of the 1-D minimisation on log eta
+  // Bounds of the 1-D minimisation on log eta, for rewards whose range (max - min) is within
+  // [1e-3, 1e3]; MinimizeDual moves them with a range outside it (WithEtaBoundsForRewards).
+  double eta_min = 1e-8;
   double eta_max = 1e8;
   // Directions of alpha along which the squared singular value of the design is below
   // rank_tolerance x the largest do not change delta (to double precision) and are dropped.
@@ -88,8 +90,20 @@ struct DualSolution {
   double rank_tolerance_used = 0;  // the eigenvalue-ratio cut-off of that reduction
 };
 
-// Minimises g over eta in [eta_min, eta_max] and alpha in R^m. eta0 > 0 and alpha0 (size m)
-// are warm starts (eta0 <= 0 or an empty alpha0: start from the reward-only solution).
+// REPS is equivariant in the rewards' unit: rewards c r give eta c eta, alpha c alpha and the
+// same weights (with l2 / c). Fixed bounds on eta are not: rewards whose range was 1e-9 pinned
+// eta at eta_min with the KL far below epsilon (an update that hardly moves, reported as
+// feasible), and a range of 1e10 needed an eta above eta_max (reported as unmeetable
+// constraints). So the bounds move with the rewards' range R = max - min where it leaves
+// [1e-3, 1e3]: below it eta_min becomes eta_min R / 1e-3, above it eta_max becomes
+// eta_max R / 1e3 (kept within [1e-300, 1e300]). Ranges inside keep the given bounds exactly,
+// so every experiment of ordinary units solves bit for bit as before.
+DualSolverOptions WithEtaBoundsForRewards(const DualSolverOptions& options,
+                                          const Eigen::VectorXd& rewards);
+
+// Minimises g over eta in [eta_min, eta_max] (widened by WithEtaBoundsForRewards) and alpha in
+// R^m. eta0 > 0 and alpha0 (size m) are warm starts (eta0 <= 0 or an empty alpha0: start from
+// the reward-only solution).
 DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd& design,
                           double epsilon, double l2, const DualSolverOptions& options,
                           double eta0 = 0.0, const Eigen::VectorXd& alpha0 = Eigen::VectorXd());

@@ -326,6 +326,53 @@ TEST(DualTest, ReportsInfeasibleConstraintsInsteadOfGarbage) {
   EXPECT_THAT(sol.message, ::testing::HasSubstr("no feasible solution"));
 }
 
+// The dual is equivariant in the rewards' unit: rewards c r with the same design give eta c
+// eta, alpha c alpha and the same weights. Before the eta bounds moved with the rewards' range,
+// c = 1e-9 ended at eta_min with the KL below the bound and c = 1e12 was reported infeasible.
+TEST(DualTest, TheSolutionScalesWithTheRewardsUnit) {
+  const DesignCase c = testing::FeatureDesignCase(16);
+  const DualSolverOptions options;
+  const DualSolution ref = MinimizeDual(c.rewards, c.design, 0.5, 0.0, options);
+  ASSERT_TRUE(ref.feasible) << ref.message;
+  for (double unit : {1e-12, 1e-9, 1e6, 1e12, 1e60}) {
+    const Eigen::VectorXd rewards = unit * c.rewards;
+    const DualSolution sol = MinimizeDual(rewards, c.design, 0.5, 0.0, options);
+    ASSERT_TRUE(sol.feasible) << "unit " << unit << ": " << sol.message;
+    EXPECT_NEAR(sol.kl, ref.kl, 1e-6) << unit;
+    EXPECT_NEAR(sol.eta / unit, ref.eta, 1e-8 * ref.eta) << unit;
+    EXPECT_LE((sol.alpha / unit - ref.alpha).norm(), 1e-6 * ref.alpha.norm()) << unit;
+    EXPECT_LE((SoftmaxWeights(sol.delta, sol.eta) - SoftmaxWeights(ref.delta, ref.eta)).norm(),
+              1e-9)
+        << unit;
+  }
+}
+
+TEST(DualTest, EtaBoundsMoveOnlyWithARewardRangeOutsideOneThousandthToOneThousand) {
+  const DualSolverOptions given;
+  auto rewards_with_range = [](double range) {
+    Eigen::VectorXd r(3);
+    r << -7.0 * range, -6.5 * range, -6.0 * range;  // range = max - min
+    return r;
+  };
+  for (double range : {1e-3, 0.5, 1.0, 222.0, 1e3}) {
+    const DualSolverOptions o = WithEtaBoundsForRewards(given, rewards_with_range(range));
+    EXPECT_EQ(o.eta_min, given.eta_min) << range;  // bit for bit: ordinary units unchanged
+    EXPECT_EQ(o.eta_max, given.eta_max) << range;
+  }
+  DualSolverOptions o = WithEtaBoundsForRewards(given, rewards_with_range(1e-7));
+  EXPECT_NEAR(o.eta_min, given.eta_min * 1e-4, 1e-12 * given.eta_min * 1e-4);
+  EXPECT_EQ(o.eta_max, given.eta_max);
+  o = WithEtaBoundsForRewards(given, rewards_with_range(1e12));
+  EXPECT_EQ(o.eta_min, given.eta_min);
+  EXPECT_NEAR(o.eta_max, given.eta_max * 1e9, 1e-12 * given.eta_max * 1e9);
+  // Clamped at the extremes, and equal rewards (no range) keep the given bounds.
+  EXPECT_EQ(WithEtaBoundsForRewards(given, rewards_with_range(1e299)).eta_max, 1e300);
+  EXPECT_EQ(WithEtaBoundsForRewards(given, rewards_with_range(1e-299)).eta_min, 1e-300);
+  o = WithEtaBoundsForRewards(given, Eigen::VectorXd::Constant(4, 3.0));
+  EXPECT_EQ(o.eta_min, given.eta_min);
+  EXPECT_EQ(o.eta_max, given.eta_max);
+}
+
 TEST(DualTest, ConstantRewardsGiveUniformWeights) {
   // With no design and equal rewards every eta is optimal, the weights stay uniform (KL 0).
   const Eigen::VectorXd r = Eigen::VectorXd::Constant(30, -2.0);

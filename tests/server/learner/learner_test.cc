@@ -118,6 +118,43 @@ TEST(LearnerTest, AHugeFiniteObservationInTheWindowStillGivesAPolicy) {
   }
 }
 
+// REPS does not depend on the rewards' unit: rewards times c give eta times c and the same
+// weights, so the same policy. Before the dual's eta bounds moved with the rewards' range,
+// rewards in units of 1e-9 pinned eta at 1e-8 with the KL at 0.21 instead of 0.5 (an update
+// that hardly moved, reported as feasible), and rewards in units of 1e10 found no feasible
+// solution at all.
+TEST(LearnerTest, TheUpdateDoesNotDependOnTheRewardsUnit) {
+  for (bool search : {false, true}) {
+    LearnerOptions o = BanditOptions();
+    o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = search;
+    const std::vector<Rollout> window = BanditRollouts(20, 1);
+    auto reference_learner = Learner::Create(o);
+    ASSERT_TRUE(reference_learner.ok()) << reference_learner.status();
+    auto reference = reference_learner->Update(window);
+    ASSERT_TRUE(reference.ok()) << reference.status();
+    ASSERT_TRUE(reference->feature_policy.has_value());
+    const Eigen::MatrixXd& ref_mean = reference->feature_policy->mean_weights();
+    for (double unit : {1e-9, 1e-5, 1e5, 1e10, 1e60}) {
+      std::vector<Rollout> scaled = window;
+      for (Rollout& r : scaled) r.rewards *= unit;
+      auto learner = Learner::Create(o);
+      ASSERT_TRUE(learner.ok()) << learner.status();
+      auto result = learner->Update(scaled);
+      ASSERT_TRUE(result.ok()) << result.status();
+      const DualSolution& dual = result->diagnostics.dual;
+      ASSERT_TRUE(dual.feasible) << "search " << search << ", unit " << unit << ": "
+                                 << dual.message;
+      EXPECT_NEAR(dual.kl, reference->diagnostics.dual.kl, 1e-6) << unit;
+      EXPECT_NEAR(dual.eta / unit, reference->diagnostics.dual.eta,
+                  1e-8 * reference->diagnostics.dual.eta)
+          << unit;
+      ASSERT_TRUE(result->feature_policy.has_value());
+      EXPECT_LE((result->feature_policy->mean_weights() - ref_mean).norm(), 1e-9 * ref_mean.norm())
+          << "search " << search << ", unit " << unit;
+    }
+  }
+}
+
 TEST(LearnerTest, MovesThePolicyTowardsTheRewardedActionWithinTheKlBound) {
   LearnerOptions o = BanditOptions();
   for (bool search : {false, true}) {
