@@ -61,6 +61,12 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
       return absl::InvalidArgumentError(absl::StrCat("rollout '", id, "': rewards[", i, "] is ",
                                                      rewards(i), "; every value must be finite"));
     }
+    if (std::abs(rewards(i)) > kMaxAbsReward) {
+      return absl::InvalidArgumentError(
+          absl::StrCat("rollout '", id, "': rewards[", i, "] is ", rewards(i),
+                       "; |reward| must be at most 1e100 (in any unit: the learner does not "
+                       "depend on the rewards' scale)"));
+    }
   }
   return ValidateMeasurements();
 }

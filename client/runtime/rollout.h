@@ -44,13 +44,17 @@ struct Rollout {
   Eigen::MatrixXd measurements;
 
   static constexpr int kMaxMeasurements = 16;
+  // The largest |reward| accepted. The learner is equivariant in the rewards' unit (its dual's
+  // eta moves with their range), and its sums of squared Bellman errors stay finite up to
+  // about 1e150; a reward beyond 1e100 is a worker's bug, refused with its index.
+  static constexpr double kMaxAbsReward = 1e100;
 
   int steps() const { return static_cast<int>(rewards.size()); }
   // Column of the named measurement, or -1.
   int MeasurementIndex(const std::string& name) const;
 
   // Checks shapes against the experiment's layout, T >= 1, T <= max_steps (0: no cap),
-  // that every number is finite and that the measurements have one row per step and one
+  // that every number is finite, every |reward| <= kMaxAbsReward, and that the measurements have one row per step and one
   // column per name (names: 1-64 printable characters, distinct, at most kMaxMeasurements);
   // the message names the field, the index and the value.
   absl::Status Validate(int observation_dim, int action_dim, int max_steps = 0) const;

@@ -1,5 +1,6 @@
 #include "client/rpc/convert.h"
 
+#include <cmath>
 #include <string>
 
 #include "gmock/gmock.h"
@@ -212,6 +213,20 @@ TEST(ConvertTest, RawActionsRoundTripAndAreCheckedLikeActions) {
   r.raw_actions.resize(2, 1);
   EXPECT_THAT(std::string(r.Validate(2, 1).message()),
               HasSubstr("raw_actions must be empty or 3 x 1 (steps x action dims), got 2 x 1"));
+}
+
+// Rewards up to 1e100 in magnitude pass (any unit works: the learner's dual moves eta with the
+// rewards' range); beyond, the learner's squared Bellman errors near overflow, so refused.
+TEST(RolloutValidateTest, RewardsUpToOneE100InMagnitudePass) {
+  Rollout r = MakeRollout();
+  r.rewards(1) = -Rollout::kMaxAbsReward;
+  r.rewards(2) = Rollout::kMaxAbsReward;
+  EXPECT_TRUE(r.Validate(2, 1).ok());
+  r.rewards(2) = std::nextafter(Rollout::kMaxAbsReward, 1e300);
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()),
+              HasSubstr("rewards[2] is 1e+100; |reward| must be at most 1e100"));
+  r.rewards(2) = -1.7e308;
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()), HasSubstr("rewards[2] is -1.7e+308"));
 }
 
 TEST(RolloutValidateTest, MeasurementsNeedOneRowPerStepAndOneColumnPerName) {

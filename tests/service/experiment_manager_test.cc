@@ -471,6 +471,9 @@ TEST_F(ExperimentManagerTest, BadSubmissionsAreRefusedNamingTheFieldAndChangeNot
          r->mutable_rollouts(0)->set_rewards(2, std::numeric_limits<double>::infinity());
        },
        "rewards[2] is inf"},
+      {"reward beyond 1e100",
+       [](v1::SubmitRolloutsRequest* r) { r->mutable_rollouts(1)->set_rewards(0, -3e120); },
+       "rollouts[1]: rollout 'b1': rewards[0] is -3e+120; |reward| must be at most 1e100"},
       {"no steps",
        [](v1::SubmitRolloutsRequest* r) {
          v1::Rollout* x = r->mutable_rollouts(0);
