@@ -259,7 +259,8 @@ ABSL_FLAG(bool, separate_embedding_bandwidths, false,
           "(--action_bandwidth) they are V's at every update: no change.");
 ABSL_FLAG(double, min_policy_noise_std, 0.0,
           "Floor on the learned policy's noise standard deviation (a floor on exploration, in "
-          "action units); 0: the learner's default (1e-2).");
+          "action units); 0: the learner's default, 1e-2 for action ranges of +-1 or wider and "
+          "the same share of a narrower one (1e-2 x the largest half range).");
 ABSL_FLAG(double, policy_noise_std, 0.0,
           "Fix the policy's noise standard deviation (sqrt(1/beta) of Eq. 15, action units); "
           "needs --policy_prior_std and --policy_bandwidth, and turns the policy search off. "

@@ -187,6 +187,19 @@ const char* ValueCvCriterionName(ValueCvCriterion c) {
   return "?";
 }
 
+double LearnerOptions::NarrowActionRangeFactor() const {
+  double half = 0.0;
+  for (int a = 0; a < action_dim(); ++a) {
+    half = std::max(half, 0.5 * (action_bounds.high(a) - action_bounds.low(a)));
+  }
+  return std::min(1.0, half * half);
+}
+
+double LearnerOptions::PolicyNoiseFloor() const {
+  if (min_policy_noise_variance > 0.0) return min_policy_noise_variance;
+  return 1e-4 * NarrowActionRangeFactor();
+}
+
 int LearnerOptions::num_groups() const {
   if (bandwidth_groups.empty()) return state_dim;
   return *std::max_element(bandwidth_groups.begin(), bandwidth_groups.end()) + 1;
@@ -403,9 +416,10 @@ absl::Status LearnerOptions::Validate() const {
         "censored_policy_cv and policy_cv_weighted_noise are two different held-out policy "
         "losses; choose one");
   }
-  if (!(min_policy_noise_variance > 0.0) || !std::isfinite(min_policy_noise_variance)) {
+  if (!(min_policy_noise_variance >= 0.0) || !std::isfinite(min_policy_noise_variance)) {
     return absl::InvalidArgumentError(absl::StrCat(
-        "min_policy_noise_variance must be positive, got ", min_policy_noise_variance));
+        "min_policy_noise_variance must be >= 0 (0: 1e-4 x min(1, half action range^2)), got ",
+        min_policy_noise_variance));
   }
   return dual.Validate();
 }
@@ -614,7 +628,8 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
   for (int a = 0; a < o.action_dim(); ++a) {
     median_action[a] = MedianBandwidth(data.actions, {a}, std::vector<bool>(o.action_dim(), false));
   }
-  const double action_scale = std::max(MeanSquare(data.policy_actions), 1e-8);
+  const double action_scale =
+      std::max(MeanSquare(data.policy_actions), 1e-8 * o.NarrowActionRangeFactor());
   if (state_scale_.empty()) {
     state_scale_ = median_state;
     action_scale_ = median_action;
@@ -631,7 +646,7 @@ absl::StatusOr<Learner::Prepared> Learner::Prepare(
   if (h.embedding_regularizer <= 0) h.embedding_regularizer = 0.1;
   if (h.policy_prior_variance <= 0) h.policy_prior_variance = action_scale;
   if (h.policy_noise_variance <= 0) h.policy_noise_variance = action_scale;
-  h.policy_noise_variance = std::max(h.policy_noise_variance, o.min_policy_noise_variance);
+  h.policy_noise_variance = std::max(h.policy_noise_variance, o.PolicyNoiseFloor());
 
   return p;
 }
@@ -659,8 +674,9 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
       const double cap = o.max_policy_prior_half_ranges * o.max_policy_prior_half_ranges;
       bounds.CapUpper(cap * half * half, &params.back());
     }
-    params.push_back(bounds.Param(&h->policy_noise_variance, o.min_policy_noise_variance,
-                                  std::max(action_power_ * r2, 2 * o.min_policy_noise_variance)));
+    const double floor = o.PolicyNoiseFloor();
+    params.push_back(bounds.Param(&h->policy_noise_variance, floor,
+                                  std::max(action_power_ * r2, 2 * floor)));
     // The regression-based sparse GP's l_2 (Sec. 2.7's "additional regularization parameter"),
     // as a multiple of l / prior variance. The CV prefers well below 1 (pendulum: medians
     // 0.03-0.07, a fifth of the updates at 3^-4 when that was the floor), so the range reaches
@@ -681,7 +697,7 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
     const double noise = std::max(
         WeightedResidualVariance(*fitted.policy, data.states, data.policy_actions,
                                  NormalizePolicyWeights(weights)),
-        o.min_policy_noise_variance);
+        o.PolicyNoiseFloor());
     const double factor = noise / h->policy_noise_variance;
     h->policy_noise_variance = noise;
     h->policy_prior_variance *= factor;  // the same ratio, so the same mean

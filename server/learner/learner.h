@@ -361,8 +361,18 @@ struct LearnerOptions {
   // measured with update_value_basis_ratio = 1e-16: better on every pendulum seed set, the
   // same on the puddle world and reaching (README).
   double max_policy_prior_half_ranges = 1.0;
-  // Lower bound on the policy noise variance 1/beta (a floor on exploration), > 0.
-  double min_policy_noise_variance = 1e-4;
+  // Lower bound on the policy noise variance 1/beta (a floor on exploration): > 0 as given, or
+  // 0 (the default) for 1e-4 x min(1, h^2) with h the largest half action range (bounds high -
+  // low, over 2): sd 0.01 for every range of +-1 or wider, and the same share of a narrower
+  // one. Before 2026-12-25 the default was 1e-4 whatever the range, so actions in small units
+  // (+-5e-6) had a floor 4e6 times their range squared and a mean crushed to 0.
+  double min_policy_noise_variance = 0.0;
+  // The floor in use: min_policy_noise_variance, or its default as above.
+  double PolicyNoiseFloor() const;
+  // min(1, h^2) for the largest half action range h: the factor by which the learner's floors
+  // on action variances (the default noise floor, the actions' mean square) shrink for action
+  // ranges narrower than +-1, so that actions in small units are not swamped by them.
+  double NarrowActionRangeFactor() const;
 
   DualSolverOptions dual;
 

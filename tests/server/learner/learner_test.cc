@@ -10,6 +10,7 @@
 #include "absl/strings/str_cat.h"
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
+#include "client/runtime/status_macros.h"
 #include "server/learner/kernels.h"
 #include "server/learner/policy_fit.h"
 #include "server/learner/sparse_policy.h"
@@ -151,6 +152,57 @@ TEST(LearnerTest, TheUpdateDoesNotDependOnTheRewardsUnit) {
       ASSERT_TRUE(result->feature_policy.has_value());
       EXPECT_LE((result->feature_policy->mean_weights() - ref_mean).norm(), 1e-9 * ref_mean.norm())
           << "search " << search << ", unit " << unit;
+    }
+  }
+}
+
+TEST(LearnerTest, ThePolicyNoiseFloorFollowsANarrowActionRange) {
+  LearnerOptions o = BanditOptions();  // +-5
+  EXPECT_EQ(o.PolicyNoiseFloor(), 1e-4);
+  o.action_bounds = {Eigen::VectorXd::Constant(1, -1), Eigen::VectorXd::Constant(1, 1)};
+  EXPECT_EQ(o.PolicyNoiseFloor(), 1e-4);  // sd 0.01 for every range of +-1 or wider
+  o.action_bounds = {Eigen::Vector2d(-5e-6, -1e-6), Eigen::Vector2d(5e-6, 1e-6)};
+  EXPECT_NEAR(o.PolicyNoiseFloor(), 1e-4 * 25e-12, 1e-30);  // the largest half range, 5e-6
+  o.min_policy_noise_variance = 25.0;  // given: used as it is
+  EXPECT_EQ(o.PolicyNoiseFloor(), 25.0);
+}
+
+// Nor does the policy search depend on the actions' unit, among ranges narrower than +-1 where
+// the noise floor is the same share of the range (for wider ones it stays at sd 0.01, so a
+// search that reaches the floor may differ). With the floor at 1e-4 whatever the range,
+// actions in units of 1e-6 (bounds +-5e-6) had a floor 4e6 times their range squared and the
+// policy's mean came out 2e-5 of the reference's.
+TEST(LearnerTest, ThePolicyDoesNotDependOnTheActionsUnit) {
+  auto update_in_unit = [](double unit) -> absl::StatusOr<UpdateResult> {
+    LearnerOptions o = BanditOptions();
+    o.optimize_embedding = o.optimize_value_bandwidths = o.optimize_policy = true;
+    o.action_bounds = {o.action_bounds.low * unit, o.action_bounds.high * unit};
+    std::vector<Rollout> window = BanditRollouts(20, 1);
+    for (Rollout& r : window) r.actions *= unit;
+    ASSIGN_OR_RETURN(Learner learner, Learner::Create(o));
+    return learner.Update(window);
+  };
+  const double reference_unit = 0.1;  // bounds +-0.5
+  auto reference = update_in_unit(reference_unit);
+  ASSERT_TRUE(reference.ok()) << reference.status();
+  ASSERT_TRUE(reference->feature_policy.has_value());
+  for (double unit : {1e-6, 1e-3}) {
+    auto result = update_in_unit(unit);
+    ASSERT_TRUE(result.ok()) << result.status();
+    ASSERT_TRUE(result->feature_policy.has_value());
+    EXPECT_NEAR(result->diagnostics.dual.eta, reference->diagnostics.dual.eta,
+                1e-9 * reference->diagnostics.dual.eta);  // the dual does not see the actions
+    const double ratio = unit / reference_unit;
+    EXPECT_NEAR(result->diagnostics.hyper.policy_noise_variance / (ratio * ratio),
+                reference->diagnostics.hyper.policy_noise_variance,
+                1e-6 * reference->diagnostics.hyper.policy_noise_variance)
+        << unit;
+    for (double s : {-0.8, -0.3, 0.3, 0.8}) {
+      const Eigen::VectorXd state = Eigen::VectorXd::Constant(1, s);
+      const double expected = reference->feature_policy->Mean(state)(0) / reference_unit;
+      EXPECT_NEAR(result->feature_policy->Mean(state)(0) / unit, expected,
+                  1e-6 * std::abs(expected))
+          << "unit " << unit << ", state " << s;
     }
   }
 }
@@ -888,7 +940,7 @@ TEST(LearnerTest, SearchesChooseHyperParametersAndFixedOnesStay) {
   ASSERT_EQ(h.action_bandwidths.size(), 1u);
   ASSERT_EQ(h.policy_bandwidths.size(), 2u);
   EXPECT_GT(h.embedding_regularizer, 0.0);
-  EXPECT_GE(h.policy_noise_variance, o.min_policy_noise_variance);
+  EXPECT_GE(h.policy_noise_variance, o.PolicyNoiseFloor());
   EXPECT_GT(r->diagnostics.seconds.hyperparameters, 0.0);
 }
 
@@ -1431,7 +1483,7 @@ TEST(LearnerTest, OptionsValidateNamesTheFieldAndValue) {
   check([](LearnerOptions& o) { o.value_basis_ratio = 0; }, "value_basis_ratio");
   check([](LearnerOptions& o) { o.value_basis_components = -3; },
         "value_basis_components must be >= 0 (0: no cap), got -3");
-  check([](LearnerOptions& o) { o.min_policy_noise_variance = 0; }, "min_policy_noise_variance");
+  check([](LearnerOptions& o) { o.min_policy_noise_variance = -1; }, "min_policy_noise_variance");
   check([](LearnerOptions& o) { o.value_cv_folds = 1; }, "value_cv_folds must be >= 2, got 1");
   check([](LearnerOptions& o) { o.policy_cv_folds = 1; },
         "policy_cv_folds must be 0 (the method's own folds) or >= 2, got 1");
