@@ -581,14 +581,19 @@ absl::StatusOr<InsertResult> RolloutStore::InsertRollouts(
     result.seqs.push_back(seq);
     ++result.inserted;
   }
-  if (keep_data > 0 && result.inserted > 0 && seq > keep_data) {
-    Stmt prune(writer_,
-               "UPDATE rollouts SET data = NULL WHERE experiment_id = ? AND seq <= ? AND "
-               "data IS NOT NULL");
-    prune.Int(1, experiment_id).Int(2, seq - keep_data);
-    RETURN_IF_ERROR(prune.Run());
+  const int64_t prune_through = seq - keep_data;
+  const auto pruned = pruned_through_.find(experiment_id);
+  const int64_t pruned_before = pruned == pruned_through_.end() ? 0 : pruned->second;
+  const bool prune = keep_data > 0 && result.inserted > 0 && prune_through > pruned_before;
+  if (prune) {
+    Stmt q(writer_,
+           "UPDATE rollouts SET data = NULL WHERE experiment_id = ? AND seq > ? AND seq <= ? AND "
+           "data IS NOT NULL");
+    q.Int(1, experiment_id).Int(2, pruned_before).Int(3, prune_through);
+    RETURN_IF_ERROR(q.Run());
   }
   RETURN_IF_ERROR(tx.Commit());
+  if (prune) pruned_through_[experiment_id] = prune_through;  // only once it is durable
   result.total_rollouts = seq;
   return result;
 }

@@ -24,6 +24,7 @@
 #define REPS_SERVER_SERVICE_ROLLOUT_STORE_H_
 
 #include <cstdint>
+#include <map>
 #include <memory>
 #include <optional>
 #include <string>
@@ -163,6 +164,11 @@ class RolloutStore {
 
   absl::Mutex write_mu_;
   sqlite3* writer_ ABSL_GUARDED_BY(write_mu_) = nullptr;
+  // Per experiment id: every roll-out with seq <= this has had its data pruned (InsertRollouts
+  // with keep_data). Each prune then scans only the roll-outs that newly fell out of the kept
+  // ones; before, it rescanned every older row, so an insert took 27 times longer with 100 000
+  // roll-outs stored than with 1000. Empty after Open: the first prune per experiment scans all.
+  std::map<int64_t, int64_t> pruned_through_ ABSL_GUARDED_BY(write_mu_);
 
   absl::Mutex pool_mu_;
   std::vector<sqlite3*> idle_readers_ ABSL_GUARDED_BY(pool_mu_);

@@ -11,6 +11,9 @@
 //                                     idle p99 (ratio <= 3)
 //   BM_UpdateToWatcherPendulum        the same with the real learner on the pendulum (Sec. 3.5,
 //                                     500 features, window 30): overhead as a share of the update
+//   BM_InsertKeepingData/N            the store alone: a batch of 10 roll-outs into an experiment
+//                                     with keep_rollout_data = 30 and N roll-outs stored before
+//                                     (their data pruned); the time should not grow with N
 // Apart from the last, the learner is the test fake (tests/service/fake_updater.h), so the
 // numbers are the service's; the CPU-burning fake stands in for a learner update.
 #include <algorithm>
@@ -27,6 +30,7 @@
 #include "grpcpp/grpcpp.h"
 #include "reps/v1/learner_service.grpc.pb.h"
 #include "server/service/learner_server.h"
+#include "server/service/rollout_store.h"
 #include "server/service/logging.h"
 #include "tests/service/fake_updater.h"
 #include "tests/service/test_util.h"
@@ -41,6 +45,7 @@
 namespace reps {
 namespace {
 
+using testing_util::ExploratoryPolicyProto;
 using testing_util::FakeFactory;
 using testing_util::FakeLearnerState;
 using testing_util::MakeRolloutProto;
@@ -138,6 +143,39 @@ void BM_SubmitRobotRollouts(benchmark::State& state) {
   state.SetBytesProcessed(state.iterations() * static_cast<int64_t>(req.ByteSizeLong()));
 }
 BENCHMARK(BM_SubmitRobotRollouts)->UseRealTime()->Unit(benchmark::kMillisecond);
+
+// The store's insert with keep_rollout_data set: each insert prunes the data of roll-outs that
+// fell out of the kept ones. Small roll-outs and no fsync, so the prune's share shows.
+void BM_InsertKeepingData(benchmark::State& state) {
+  const int64_t stored_before = state.range(0);
+  constexpr int kKeep = 30;
+  TempDir dir;
+  RolloutStoreOptions options;
+  options.path = dir.File("store.db");
+  options.synchronous_full = false;
+  auto store = RolloutStore::Open(options);
+  if (!store.ok()) return state.SkipWithError(store.status().ToString().c_str());
+  auto experiment = (*store)->CreateExperiment(SmallConfig("keep"),
+                                               ExploratoryPolicyProto("keep", 2, 1.0), 1);
+  if (!experiment.ok()) return state.SkipWithError(experiment.status().ToString().c_str());
+  const int64_t id = experiment->experiment_id;
+  int64_t next = 0;
+  auto insert = [&](int count) -> absl::Status {
+    std::vector<v1::Rollout> batch;
+    for (int i = 0; i < count; ++i) batch.push_back(MakeRolloutProto(absl::StrCat("r", next++), 5));
+    std::vector<const v1::Rollout*> ptrs;
+    for (const v1::Rollout& r : batch) ptrs.push_back(&r);
+    return (*store)->InsertRollouts(id, ptrs, 1, kKeep).status();
+  };
+  while (next < stored_before) {
+    if (absl::Status s = insert(1000); !s.ok()) return state.SkipWithError(s.ToString().c_str());
+  }
+  for (auto _ : state) {
+    if (absl::Status s = insert(10); !s.ok()) return state.SkipWithError(s.ToString().c_str());
+  }
+  state.SetItemsProcessed(state.iterations() * 10);
+}
+BENCHMARK(BM_InsertKeepingData)->Arg(1000)->Arg(100000)->Unit(benchmark::kMicrosecond);
 
 // A WatchPolicy stream on its own thread that records when each version arrives.
 class Watcher {

@@ -210,6 +210,63 @@ TEST(RolloutStoreTest, PruningKeepsIdsButDropsOldData) {
   EXPECT_EQ(store->InsertRollouts(e->experiment_id, Ptrs(again), 2, 4)->inserted, 0);
 }
 
+// The prune scans only the roll-outs that newly fell out of the kept ones (it rescanned every
+// older row before, BM_InsertKeepingData). Whatever the batch sizes, the interleaving of two
+// experiments, inserts without keep_data, duplicates-only batches or a reopen in between,
+// exactly the newest keep_data roll-outs keep their data.
+TEST(RolloutStoreTest, IncrementalPruningKeepsExactlyTheNewest) {
+  TempDir dir;
+  const std::string path = dir.File("learner.db");
+  int64_t ids[2] = {0, 0};
+  int64_t stored[2] = {0, 0};
+  int next = 0;
+  auto insert = [&](RolloutStore* store, int e, int count, int keep) {
+    std::vector<v1::Rollout> batch;
+    for (int i = 0; i < count; ++i) batch.push_back(MakeRolloutProto(absl::StrCat("r", next++), 2));
+    auto r = store->InsertRollouts(ids[e], Ptrs(batch), 1, keep);
+    ASSERT_TRUE(r.ok()) << r.status();
+    stored[e] += count;
+  };
+  auto expect_kept = [&](RolloutStore* store, int e, int64_t kept) {
+    auto with_data = store->NewestRollouts(ids[e], 1 << 30, 1 << 20);
+    ASSERT_TRUE(with_data.ok()) << with_data.status();
+    ASSERT_EQ(static_cast<int64_t>(with_data->size()), std::min(kept, stored[e])) << e;
+    if (!with_data->empty()) {
+      EXPECT_EQ(with_data->back().first, stored[e]) << e;
+      EXPECT_EQ(with_data->front().first, stored[e] - std::min(kept, stored[e]) + 1) << e;
+    }
+  };
+  {
+    auto store = OpenStore(path);
+    for (int e = 0; e < 2; ++e) {
+      auto x = store->CreateExperiment(SmallConfig(absl::StrCat("e", e)),
+                                       ExploratoryPolicyProto(absl::StrCat("e", e), 2, 1.0), 5);
+      ASSERT_TRUE(x.ok()) << x.status();
+      ids[e] = x->experiment_id;
+    }
+    insert(store.get(), 0, 7, 0);  // no pruning yet: all 7 keep their data
+    expect_kept(store.get(), 0, 1000);
+    const int sizes[] = {1, 3, 1, 9, 2, 1, 1, 5};
+    for (int k = 0; k < 8; ++k) {
+      insert(store.get(), k % 2, sizes[k], 4);
+      expect_kept(store.get(), k % 2, 4);
+    }
+    // A batch of duplicates only stores nothing and prunes nothing.
+    std::vector<v1::Rollout> again = {MakeRolloutProto("r0", 2)};
+    EXPECT_EQ(store->InsertRollouts(ids[0], Ptrs(again), 2, 4)->inserted, 0);
+    expect_kept(store.get(), 0, 4);
+    insert(store.get(), 1, 6, 0);  // keep_data 0: no prune, so 4 + 6 with data
+    expect_kept(store.get(), 1, 10);
+  }
+  auto store = OpenStore(path);  // a fresh process: the first prune per experiment scans all
+  insert(store.get(), 1, 1, 3);
+  expect_kept(store.get(), 1, 3);
+  insert(store.get(), 0, 2, 3);
+  expect_kept(store.get(), 0, 3);
+  insert(store.get(), 0, 1, 3);
+  expect_kept(store.get(), 0, 3);
+}
+
 TEST(RolloutStoreTest, IterationsAndPoliciesPersistAcrossReopen) {
   TempDir dir;
   const std::string path = dir.File("learner.db");
