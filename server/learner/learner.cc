@@ -187,11 +187,16 @@ const char* ValueCvCriterionName(ValueCvCriterion c) {
   return "?";
 }
 
-double LearnerOptions::NarrowActionRangeFactor() const {
+double LearnerOptions::LargestHalfActionRange() const {
   double half = 0.0;
   for (int a = 0; a < action_dim(); ++a) {
     half = std::max(half, 0.5 * (action_bounds.high(a) - action_bounds.low(a)));
   }
+  return half;
+}
+
+double LearnerOptions::NarrowActionRangeFactor() const {
+  const double half = LargestHalfActionRange();
   return std::min(1.0, half * half);
 }
 
@@ -667,10 +672,7 @@ absl::Status Learner::SearchAndFitPolicy(const LearnerPath& path, const Transiti
     params.push_back(
         bounds.Param(&h->policy_prior_variance, action_power_ / r2, action_power_ * r2));
     if (o.max_policy_prior_half_ranges > 0.0) {
-      double half = 0.0;
-      for (int a = 0; a < o.action_dim(); ++a) {
-        half = std::max(half, 0.5 * (o.action_bounds.high(a) - o.action_bounds.low(a)));
-      }
+      const double half = o.LargestHalfActionRange();
       const double cap = o.max_policy_prior_half_ranges * o.max_policy_prior_half_ranges;
       bounds.CapUpper(cap * half * half, &params.back());
     }

@@ -373,6 +373,8 @@ struct LearnerOptions {
   // on action variances (the default noise floor, the actions' mean square) shrink for action
   // ranges narrower than +-1, so that actions in small units are not swamped by them.
   double NarrowActionRangeFactor() const;
+  // max over action dims of (high - low) / 2.
+  double LargestHalfActionRange() const;
 
   DualSolverOptions dual;
 
