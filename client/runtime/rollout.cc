@@ -2,7 +2,10 @@
 
 #include <algorithm>
 #include <cmath>
+#include <cstdio>
+#include <cstdlib>
 #include <limits>
+#include <string>
 
 #include "absl/strings/str_cat.h"
 
@@ -19,6 +22,17 @@ absl::Status CheckFinite(const Eigen::MatrixXd& m, const char* field) {
     }
   }
   return absl::OkStatus();
+}
+
+// The shortest decimal that reads back as x (6 digits, as StrCat, when they do): a value just
+// past a limit is not printed as the limit.
+std::string AllDigits(double x) {
+  char buf[32];
+  for (int digits = 6; digits <= 17; ++digits) {
+    std::snprintf(buf, sizeof buf, "%.*g", digits, x);
+    if (std::strtod(buf, nullptr) == x) break;
+  }
+  return buf;
 }
 
 }  // namespace
@@ -63,7 +77,7 @@ absl::Status Rollout::Validate(int observation_dim, int action_dim, int max_step
     }
     if (std::abs(rewards(i)) > kMaxAbsReward) {
       return absl::InvalidArgumentError(
-          absl::StrCat("rollout '", id, "': rewards[", i, "] is ", rewards(i),
+          absl::StrCat("rollout '", id, "': rewards[", i, "] is ", AllDigits(rewards(i)),
                        "; |reward| must be at most 1e100 (in any unit: the learner does not "
                        "depend on the rewards' scale)"));
     }

@@ -53,10 +53,10 @@ struct Rollout {
   // Column of the named measurement, or -1.
   int MeasurementIndex(const std::string& name) const;
 
-  // Checks shapes against the experiment's layout, T >= 1, T <= max_steps (0: no cap),
-  // that every number is finite, every |reward| <= kMaxAbsReward, and that the measurements have one row per step and one
-  // column per name (names: 1-64 printable characters, distinct, at most kMaxMeasurements);
-  // the message names the field, the index and the value.
+  // Checks shapes against the experiment's layout, T >= 1, T <= max_steps (0: no cap), that
+  // every number is finite, every |reward| <= kMaxAbsReward, and that the measurements have one
+  // row per step and one column per name (names: 1-64 printable characters, distinct, at most
+  // kMaxMeasurements); the message names the field, the index and the value.
   absl::Status Validate(int observation_dim, int action_dim, int max_steps = 0) const;
   // The measurement part of Validate alone.
   absl::Status ValidateMeasurements() const;

@@ -377,7 +377,9 @@ DualSolverOptions WithEtaBoundsForRewards(const DualSolverOptions& options,
   DualSolverOptions widened = options;
   if (rewards.size() == 0) return widened;
   const double range = rewards.maxCoeff() - rewards.minCoeff();
-  if (!(range > 0.0)) return widened;  // equal rewards: any eta gives uniform weights
+  // Equal rewards, or equal but for rounding: no unit to follow (widening there would fit eta
+  // to the last bits and throw half the samples away).
+  if (!(range > 1e-12 * rewards.cwiseAbs().maxCoeff())) return widened;
   constexpr double kLowRange = 1e-3, kHighRange = 1e3;
   if (range < kLowRange) {
     widened.eta_min = std::max(options.eta_min * (range / kLowRange), 1e-300);

@@ -97,7 +97,11 @@ struct DualSolution {
 // constraints). So the bounds move with the rewards' range R = max - min where it leaves
 // [1e-3, 1e3]: below it eta_min becomes eta_min R / 1e-3, above it eta_max becomes
 // eta_max R / 1e3 (kept within [1e-300, 1e300]). Ranges inside keep the given bounds exactly,
-// so every experiment of ordinary units solves bit for bit as before.
+// so every experiment of ordinary units solves bit for bit as before; so does a range at
+// rounding level (at most 1e-12 of the largest |reward|: rewards equal but for their last
+// bits). Tested for units 1e-12 ... 1e60 with alpha_l2 = 0 (with an l2 term the problem itself
+// changes with the unit unless l2 is scaled by 1 / unit); at units near 1e-300 the solver's
+// second derivatives underflow.
 DualSolverOptions WithEtaBoundsForRewards(const DualSolverOptions& options,
                                           const Eigen::VectorXd& rewards);
 

@@ -197,7 +197,7 @@ double LearnerOptions::LargestHalfActionRange() const {
 
 double LearnerOptions::NarrowActionRangeFactor() const {
   const double half = LargestHalfActionRange();
-  return std::min(1.0, half * half);
+  return std::clamp(half * half, 1e-300, 1.0);  // h^2 underflows below h = 1e-154
 }
 
 double LearnerOptions::PolicyNoiseFloor() const {

@@ -520,7 +520,9 @@ absl::Status RolloutStore::DeleteExperiment(int64_t experiment_id) {
   if (RowCountChanged(writer_) == 0) {
     return absl::NotFoundError(absl::StrCat("experiment id ", experiment_id, " is not stored"));
   }
-  return tx.Commit();
+  RETURN_IF_ERROR(tx.Commit());
+  pruned_through_.erase(experiment_id);  // ids are never reused
+  return absl::OkStatus();
 }
 
 absl::StatusOr<InsertResult> RolloutStore::InsertRollouts(

@@ -224,9 +224,9 @@ TEST(RolloutValidateTest, RewardsUpToOneE100InMagnitudePass) {
   EXPECT_TRUE(r.Validate(2, 1).ok());
   r.rewards(2) = std::nextafter(Rollout::kMaxAbsReward, 1e300);
   EXPECT_THAT(std::string(r.Validate(2, 1).message()),
-              HasSubstr("rewards[2] is 1e+100; |reward| must be at most 1e100"));
+              HasSubstr("rewards[2] is 1.0000000000000002e+100; |reward| must be at most 1e100"));
   r.rewards(2) = -1.7e308;
-  EXPECT_THAT(std::string(r.Validate(2, 1).message()), HasSubstr("rewards[2] is -1.7e+308"));
+  EXPECT_THAT(std::string(r.Validate(2, 1).message()), HasSubstr("rewards[2] is -1.7e+308;"));
 }
 
 TEST(RolloutValidateTest, MeasurementsNeedOneRowPerStepAndOneColumnPerName) {

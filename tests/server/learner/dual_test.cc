@@ -373,6 +373,27 @@ TEST(DualTest, EtaBoundsMoveOnlyWithARewardRangeOutsideOneThousandthToOneThousan
   EXPECT_EQ(o.eta_max, given.eta_max);
 }
 
+// Rewards equal but for rounding have no unit to follow: the given bounds stay, and the weights
+// stay uniform instead of being fitted to the last bits (a review found the first version of
+// the widening giving KL 0.5 and ESS 100 of 200 on such rewards, infeasible with a design).
+TEST(DualTest, RewardsEqualButForRoundingKeepUniformWeights) {
+  Eigen::VectorXd r(200);
+  for (Eigen::Index i = 0; i < r.size(); ++i) r(i) = -1.0 + static_cast<double>(i % 3) * 1e-16;
+  ASSERT_GT(r.maxCoeff() - r.minCoeff(), 0.0);
+  const DualSolverOptions given;
+  const DualSolverOptions o = WithEtaBoundsForRewards(given, r);
+  EXPECT_EQ(o.eta_min, given.eta_min);
+  EXPECT_EQ(o.eta_max, given.eta_max);
+  const DualSolution sol = MinimizeDual(r, Eigen::MatrixXd(200, 0), 0.5, 0.0, given);
+  ASSERT_TRUE(sol.feasible) << sol.message;
+  EXPECT_LT(sol.kl, 1e-6);
+  EXPECT_GT(sol.ess, 199.0);
+  // Rewards near zero whose differences are their whole size do have a unit (here 1e-12).
+  Eigen::VectorXd small(3);
+  small << 0.0, 1e-12, 2e-12;
+  EXPECT_LT(WithEtaBoundsForRewards(given, small).eta_min, given.eta_min);
+}
+
 TEST(DualTest, ConstantRewardsGiveUniformWeights) {
   // With no design and equal rewards every eta is optimal, the weights stay uniform (KL 0).
   const Eigen::VectorXd r = Eigen::VectorXd::Constant(30, -2.0);
