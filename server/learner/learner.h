@@ -364,8 +364,9 @@ struct LearnerOptions {
   // Lower bound on the policy noise variance 1/beta (a floor on exploration): > 0 as given, or
   // 0 (the default) for 1e-4 x min(1, h^2) with h the largest half action range (bounds high -
   // low, over 2): sd 0.01 where the widest action dim spans +-1 or more, and the same share of
-  // a narrower one (one floor for all dims, set by the widest). Before 2026-12-25 the default was 1e-4 whatever the range, so actions in small units
-  // (+-5e-6) had a floor 4e6 times their range squared and a mean crushed to 0.
+  // a narrower one (one floor for all dims, set by the widest). Before 2026-12-25 the default
+  // was 1e-4 whatever the range, so actions in small units (+-5e-6) had a floor 4e6 times their
+  // range squared and a mean crushed to 0.
   double min_policy_noise_variance = 0.0;
   // The floor in use: min_policy_noise_variance, or its default as above.
   double PolicyNoiseFloor() const;
