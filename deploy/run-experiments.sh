@@ -161,12 +161,20 @@ if [[ " $selected " == *" puddle-paper "* ]]; then
 fi
 
 # plot_together OUT TITLE NAME:LABEL...: one plot of the named experiments' curves, from
-# whichever of their CSVs exist (at least two).
+# whichever of their CSVs exist (at least two; a CSV left by an earlier run into the same
+# folder counts, as when one row is rerun into results/). An experiment that failed in this
+# run is left out: its CSV holds only the iterations before the failure (before 2026-12-25 it
+# was drawn as if complete).
 plot_together() {
   local out="$1" title="$2"; shift 2
-  local csvs=() labels=() pair file
+  local csvs=() labels=() pair file name
   for pair in "$@"; do
-    file="$results/${pair%%:*}.csv"
+    name="${pair%%:*}"
+    file="$results/$name.csv"
+    if [[ " ${failures[*]} " == *" $name "* ]]; then
+      echo "=== $out: leaving out $name (it failed in this run; its CSV is partial)" >&2
+      continue
+    fi
     if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
   done
   if [[ ${#csvs[@]} -ge 2 ]]; then

@@ -132,3 +132,10 @@ add_test(NAME reps_experiment_samples_smoke
 --trials=1 --iterations=2 --features=50 --eval_rollouts=10; echo \"exit=$?\"")
 set_tests_properties(reps_experiment_samples_smoke PROPERTIES LABELS experiment TIMEOUT 120
   PASS_REGULAR_EXPRESSION "${samples_smoke_regex}")
+# deploy/run-experiments.sh leaves an experiment that failed in the run out of its combined plots
+# (a stand-in binary; a second of work).
+add_test(NAME run_experiments_script_leaves_failed_runs_out_of_combined_plots
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_experiments_script_test.sh ${PROJECT_SOURCE_DIR}
+    ${CMAKE_CURRENT_BINARY_DIR}/run-experiments-fake)
+set_tests_properties(run_experiments_script_leaves_failed_runs_out_of_combined_plots PROPERTIES
+  LABELS unit TIMEOUT 60)

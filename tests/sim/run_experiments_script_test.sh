@@ -1,0 +1,55 @@
+#!/usr/bin/env bash
+# deploy/run-experiments.sh's combined plots (Fig. 2a, 2b) leave out an experiment that failed in
+# the same run: its CSV holds only the iterations before the failure. A stand-in for
+# sim/reps-experiment writes a one-row CSV for every experiment, fails (exit 1, CSV written)
+# for the names in FAKE_FAIL, and records the combined-plot calls (--csv_in) in FAKE_LOG.
+# Usage: run_experiments_script_test.sh SOURCE_DIR WORK_DIR
+set -euo pipefail
+source_dir="$1"
+work="$2"
+rm -rf "$work"
+mkdir -p "$work/build/sim"
+fake="$work/build/sim/reps-experiment"
+cat > "$fake" <<'EOF'
+#!/usr/bin/env bash
+csv=""
+for a in "$@"; do
+  case "$a" in
+    --csv_in=*) echo "$*" >> "$FAKE_LOG"; exit 0 ;;
+    --csv=*) csv="${a#--csv=}" ;;
+  esac
+done
+printf 'trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds\n' > "$csv"
+printf '0,0,0,0,-90,nan,nan,nan,0\n' >> "$csv"
+name="$(basename "$csv" .csv)"
+if [[ " $FAKE_FAIL " == *" $name "* ]]; then echo "fake: $name fails" >&2; exit 1; fi
+exit 0
+EOF
+chmod +x "$fake"
+fail() { echo "FAIL: $*" >&2; exit 1; }
+
+set +e
+FAKE_LOG="$work/combined.txt" FAKE_FAIL="pendulum-eps5 pendulum-samples" \
+  bash "$source_dir/deploy/run-experiments.sh" --skip-build --build "$work/build" \
+  --results "$work/results" --trials 1 --iterations 1 \
+  --only pendulum-uniform,pendulum-eps0.05,pendulum-eps5,pendulum-samples,pendulum-exact \
+  > "$work/out.txt" 2> "$work/err.txt"
+status=$?
+set -e
+[[ $status -eq 1 ]] || fail "exit $status, expected 1 (two experiments failed)"
+grep -q "failed: pendulum-eps5 pendulum-samples" "$work/err.txt" || fail "no failure summary"
+grep -q "pendulum-epsilon.png: leaving out pendulum-eps5" "$work/err.txt" ||
+  fail "the epsilon plot does not say it leaves out pendulum-eps5"
+grep -q "pendulum-baselines.png: leaving out pendulum-samples" "$work/err.txt" ||
+  fail "the baselines plot does not say it leaves out pendulum-samples"
+[[ -f "$work/results/pendulum-eps5.csv" ]] || fail "the fake did not leave its partial CSV"
+epsilon="$(grep -- 'pendulum-epsilon.png' "$work/combined.txt")" || fail "no epsilon plot"
+baselines="$(grep -- 'pendulum-baselines.png' "$work/combined.txt")" || fail "no baselines plot"
+[[ "$epsilon" == *pendulum-uniform.csv* && "$epsilon" == *pendulum-eps0.05.csv* ]] ||
+  fail "epsilon plot misses a finished run: $epsilon"
+[[ "$epsilon" != *pendulum-eps5.csv* ]] || fail "epsilon plot draws the failed run: $epsilon"
+[[ "$baselines" == *pendulum-uniform.csv* && "$baselines" == *pendulum-exact.csv* ]] ||
+  fail "baselines plot misses a finished run: $baselines"
+[[ "$baselines" != *pendulum-samples.csv* ]] ||
+  fail "baselines plot draws the failed run: $baselines"
+echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
