@@ -140,18 +140,33 @@ fi
 mkdir -p "$results"
 
 server_pid=""
+child_pgid=""
 tmp=""
+# stop_group PGID SECONDS: TERM to the process group, SIGKILL after SECONDS.
+stop_group() {
+  kill -TERM -- "-$1" 2>/dev/null || return 0
+  for _ in $(seq 1 $(($2 * 10))); do kill -0 -- "-$1" 2>/dev/null || return 0; sleep 0.1; done
+  kill -KILL -- "-$1" 2>/dev/null || true
+}
 stop_server() {
-  if [[ -n "$server_pid" ]]; then
-    kill -TERM "$server_pid" 2>/dev/null || true
-    for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1; done
-    kill -KILL "$server_pid" 2>/dev/null || true
-    server_pid=""
-  fi
+  if [[ -n "$child_pgid" ]]; then stop_group "$child_pgid" 15; child_pgid=""; fi
+  if [[ -n "$server_pid" ]]; then stop_group "$server_pid" 30; server_pid=""; fi
   if [[ -n "$tmp" ]]; then rm -rf "$tmp"; tmp=""; fi
 }
 trap stop_server EXIT
-trap 'echo; echo "run-robot.sh: interrupted; stopping the server"; exit 130' INT TERM
+trap 'echo; echo "run-robot.sh: interrupted; stopping the bridge and the server"; exit 130' INT TERM
+
+# in_group CMD...: runs CMD in its own process group (setsid) and waits for it; returns its exit
+# status. A foreground child would hold off a TERM sent to this script alone until it ended (a
+# learning run: many minutes); `wait` lets the trap run at once, and the trap stops the group.
+in_group() {
+  setsid "$@" &
+  child_pgid=$!
+  local status=0
+  wait "$child_pgid" || status=$?
+  child_pgid=""
+  return "$status"
+}
 
 summary=()
 failed=0
@@ -165,7 +180,7 @@ for obs in ${only//,/ }; do
     printf '\n=== [%4ds] %s: %s, --safety=%s, seed %s, %s updates\n' \
       $((SECONDS - start)) "$name" "$experiment" "$safety" "$seed" "$iterations"
     tmp="$(mktemp -d "${TMPDIR:-/tmp}/reps-robot.XXXXXX")"
-    "$server_bin" --listen=127.0.0.1:0 --data_dir="$tmp/data" --port_file="$tmp/port" \
+    setsid "$server_bin" --listen=127.0.0.1:0 --data_dir="$tmp/data" --port_file="$tmp/port" \
       --metrics_port=-1 --experiments="$config" >"$results/$name-server.log" 2>&1 </dev/null &
     server_pid=$!
     for _ in $(seq 1 600); do
@@ -185,22 +200,31 @@ for obs in ${only//,/ }; do
     common=(--server="$address" --experiment="$experiment" --observation="$obs" --robot=sim
             --camera=sim --lockstep --safety="$safety")
     set +e
-    "$bridge" "${common[@]}" --seed="$seed" --until_iteration="$iterations" \
-      --buffer_dir="$tmp/buffer" 2>&1 | tee "$results/$name-learn.log" |
+    # The learning run in its own process group, its log shown as it grows (one roll-out line
+    # per learner iteration) by a tail that ends with it.
+    : >"$results/$name-learn.log"
+    setsid "$bridge" "${common[@]}" --seed="$seed" --until_iteration="$iterations" \
+      --buffer_dir="$tmp/buffer" >>"$results/$name-learn.log" 2>&1 </dev/null &
+    child_pgid=$!
+    tail -n +1 -f --pid="$child_pgid" "$results/$name-learn.log" |
       awk '/^\[ *[0-9.]+s\] roll-out / {   # one roll-out line per learner iteration
              if (match($0, /iteration [0-9]+/) && substr($0, RSTART, RLENGTH) != last) {
                last = substr($0, RSTART, RLENGTH); print; fflush()
              }
              next
            }
-           { print; fflush() }'
-    learn_status=${PIPESTATUS[0]}
-    "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --buffer_dir="$tmp/eval-buffer" \
-      >"$results/$name-eval.log" 2>&1
+           { print; fflush() }' &
+    shown_pid=$!
+    wait "$child_pgid"
+    learn_status=$?
+    child_pgid=""
+    wait "$shown_pid"
+    in_group "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 \
+      --buffer_dir="$tmp/eval-buffer" >"$results/$name-eval.log" 2>&1 </dev/null
     eval_status=$?
     # The same 20 roll-outs with the policy's own noise (as learning runs it), for the record.
-    "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --eval_action=sample \
-      --buffer_dir="$tmp/eval-sample-buffer" >"$results/$name-eval-sampled.log" 2>&1
+    in_group "$bridge" "${common[@]}" --seed="$eval_seed" --evaluate=20 --eval_action=sample \
+      --buffer_dir="$tmp/eval-sample-buffer" >"$results/$name-eval-sampled.log" 2>&1 </dev/null
     sampled_status=$?
     "$cli" --server="$address" curve --experiment="$experiment" --format=csv \
       >"$results/$name-curve.csv"

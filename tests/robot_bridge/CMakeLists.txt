@@ -100,6 +100,11 @@ add_test(NAME reps_run_robot_script_smoke
     --only joints --seeds 7 --iterations 1 --results ${CMAKE_CURRENT_BINARY_DIR}/run-robot-smoke)
 set_tests_properties(reps_run_robot_script_smoke PROPERTIES LABELS service TIMEOUT 240
   PASS_REGULAR_EXPRESSION "joints-seed7 +learn exit 0, eval exit 0, .*[0-9]+ of 20 roll-outs end within 0.30 rad")
+# A TERM sent to run-robot.sh alone stops its learning bridge and server at once (exit 130).
+add_test(NAME reps_run_robot_script_stops_on_term
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_robot_script_term_test.sh ${PROJECT_SOURCE_DIR}
+    ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/run-robot-term)
+set_tests_properties(reps_run_robot_script_stops_on_term PROPERTIES LABELS service TIMEOUT 120)
 add_test(NAME reps_run_robot_script_bad_option
   COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/run-robot.sh --skip-build --only arm)
 set_tests_properties(reps_run_robot_script_bad_option PROPERTIES LABELS unit TIMEOUT 30

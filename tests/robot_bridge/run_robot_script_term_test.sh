@@ -1,0 +1,60 @@
+#!/usr/bin/env bash
+# deploy/run-robot.sh stops at once on a TERM sent to it alone (as `kill PID`, a timeout or a
+# service manager sends it), stopping the bridge and the server it started, and exits 130.
+# Before, the learning bridge ran in the foreground, so the trap waited for it to finish its
+# updates (here 500: many minutes). Usage: run_robot_script_term_test.sh SOURCE_DIR BUILD_DIR
+# WORK_DIR
+set -uo pipefail
+source_dir="$1"
+build="$2"
+work="$3"
+rm -rf "$work"
+mkdir -p "$work/tmp"
+marker="$work/tmp/reps-robot."  # every temporary path the script's children are given
+
+# Processes whose command line names the script's temporary folder (read without starting any
+# process, so the scan does not find itself).
+leftovers() {
+  local f line pids=()
+  for f in /proc/[0-9]*/cmdline; do
+    { line="$(tr '\0' ' ' < "$f")"; } 2>/dev/null || continue  # the process may have ended
+    [[ "$line" == *"$marker"* ]] && pids+=("${f//[^0-9]/}")
+  done
+  echo "${pids[*]}"
+}
+fail() {
+  echo "FAIL: $*" >&2
+  local left
+  left="$(leftovers)"
+  [[ -n "$left" ]] && kill -KILL $left 2>/dev/null
+  exit 1
+}
+
+TMPDIR="$work/tmp" bash "$source_dir/deploy/run-robot.sh" --skip-build --build "$build" \
+  --only joints --seeds 7 --iterations 500 --results "$work/results" >"$work/out.txt" 2>&1 &
+script=$!
+log="$work/results/joints-seed7-learn.log"
+for _ in $(seq 1 600); do
+  grep -q 'roll-out ' "$log" 2>/dev/null && break
+  kill -0 "$script" 2>/dev/null || break
+  sleep 0.1
+done
+grep -q 'roll-out ' "$log" 2>/dev/null || fail "the bridge never started learning: $(cat "$work/out.txt")"
+[[ -n "$(leftovers)" ]] || fail "found no bridge or server to stop (the check could not fail)"
+
+kill -TERM "$script"
+for _ in $(seq 1 300); do kill -0 "$script" 2>/dev/null || break; sleep 0.1; done
+if kill -0 "$script" 2>/dev/null; then
+  kill -KILL "$script"
+  fail "run-robot.sh still running 30 s after TERM"
+fi
+wait "$script"
+status=$?
+[[ $status -eq 130 ]] || fail "exit $status after TERM, expected 130"
+grep -q "interrupted; stopping the bridge and the server" "$work/out.txt" ||
+  fail "no interruption message: $(tail -n 5 "$work/out.txt")"
+sleep 0.5
+left="$(leftovers)"
+[[ -z "$left" ]] || fail "still running after the script ended: $left"
+compgen -G "$marker*" >/dev/null && fail "temporary folder left behind: $(ls "$work/tmp")"
+echo "run-robot.sh stops its bridge and server on TERM: ok"
