@@ -38,8 +38,10 @@ Eigen::MatrixXd IndicatorGram(const Eigen::Ref<const Eigen::MatrixXd>& x,
                               const Eigen::Ref<const Eigen::MatrixXd>& y);
 
 // Median heuristic for one bandwidth group: the median pairwise distance between the rows of x
-// (a deterministic subsample) over the group's dims, periodic dims measured on (cos, sin);
-// falls back to 1 for constant data.
+// (a deterministic subsample) over the group's dims, periodic dims measured on (cos, sin). When
+// that median is 0 (most pairs equal: a discrete dim), the median over the pairs that differ;
+// 1 for constant data. (Before 2026-12-25 every median of 1e-12 or less gave 1: a 0/1000 flag
+// got the scale 1, and a dim whose spread is below 1e-12 in its unit was ignored.)
 double MedianBandwidth(const Eigen::Ref<const Eigen::MatrixXd>& x, const std::vector<int>& dims,
                        const std::vector<bool>& periodic);
 

@@ -105,5 +105,21 @@ TEST(KernelsTest, MedianBandwidthIsTheMedianDistance) {
   EXPECT_DOUBLE_EQ(MedianBandwidth(Eigen::MatrixXd::Ones(4, 1), {0}, {false}), 1.0);
 }
 
+// A discrete dim where most pairs are equal: the median over the pairs that differ (a flag of
+// 0 or 1000 gets 1000, where the plain median, 0, fell back to 1); a spread far below 1e-12 is
+// still a spread.
+TEST(KernelsTest, MedianBandwidthOfMostlyEqualRowsUsesThePairsThatDiffer) {
+  Eigen::MatrixXd flag = Eigen::MatrixXd::Zero(10, 1);
+  flag(3, 0) = 1000.0;  // 9 of 45 pairs differ, all by 1000
+  EXPECT_DOUBLE_EQ(MedianBandwidth(flag, {0}, {false}), 1000.0);
+  Eigen::MatrixXd levels(10, 1);
+  // 28 of 45 pairs equal; those that differ: 8 by 2, 1 by 3, 8 by 5, so their median is 3.
+  levels << 0, 0, 0, 0, 0, 0, 0, 0, 2, 5;
+  EXPECT_DOUBLE_EQ(MedianBandwidth(levels, {0}, {false}), 3.0);
+  Eigen::MatrixXd tiny(5, 1);
+  tiny << 0, 1e-15, 2e-15, 3e-15, 4e-15;
+  EXPECT_NEAR(MedianBandwidth(tiny, {0}, {false}), 2e-15, 1e-28);
+}
+
 }  // namespace
 }  // namespace reps
