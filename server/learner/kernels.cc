@@ -87,20 +87,19 @@ double MedianBandwidth(const Eigen::Ref<const Eigen::MatrixXd>& x, const std::ve
       d2s.push_back(d2);
     }
   }
-  std::nth_element(d2s.begin(), d2s.begin() + d2s.size() / 2, d2s.end());
-  const double bw = std::sqrt(d2s[d2s.size() / 2]);
-  if (bw > 0.0 && std::isfinite(bw)) return bw;
-  // Most pairs equal (a discrete dim, or actions mostly at one bound): the median of the pairs
-  // that differ, so a 0/1000 flag gets about 1000 rather than 1. Only constant data falls back
-  // to 1 (any bandwidth is as good there).
-  std::vector<double> nonzero;
-  for (double d2 : d2s) {
-    if (d2 > 0.0) nonzero.push_back(d2);
+  const auto median_distance = [](std::vector<double>& squared) {
+    std::nth_element(squared.begin(), squared.begin() + squared.size() / 2, squared.end());
+    return std::sqrt(squared[squared.size() / 2]);
+  };
+  double bw = median_distance(d2s);
+  if (bw == 0.0) {
+    // Most pairs equal (a discrete dim, or actions mostly at one bound): the median of the pairs
+    // that differ, so a 0/1000 flag gets about 1000 rather than 1. Only constant data falls
+    // back to 1 (any bandwidth is as good there).
+    d2s.erase(std::remove(d2s.begin(), d2s.end(), 0.0), d2s.end());
+    if (!d2s.empty()) bw = median_distance(d2s);
   }
-  if (nonzero.empty()) return 1.0;
-  std::nth_element(nonzero.begin(), nonzero.begin() + nonzero.size() / 2, nonzero.end());
-  const double differing = std::sqrt(nonzero[nonzero.size() / 2]);
-  return std::isfinite(differing) ? differing : 1.0;
+  return (bw > 0.0 && std::isfinite(bw)) ? bw : 1.0;
 }
 
 }  // namespace reps
