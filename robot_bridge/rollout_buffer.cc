@@ -4,6 +4,7 @@
 #include <sys/stat.h>
 #include <unistd.h>
 
+#include <algorithm>
 #include <cerrno>
 #include <cstdio>
 #include <cstring>
@@ -189,6 +190,10 @@ absl::StatusOr<std::string> ReadFile(const std::string& path) {
   std::ostringstream ss;
   ss << in.rdbuf();
   return ss.str();
+}
+
+absl::Status NotBuffered(const std::string& id) {
+  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
 }
 
 }  // namespace
@@ -400,10 +405,8 @@ absl::Status RolloutBuffer::Put(const Rollout& r) {
   if (absl::Status s = r.ValidateRawActions(); !s.ok()) return s;
   const std::string bytes = EncodeRollout(r);
   absl::MutexLock lock(&mu_);
-  for (const auto& [order, entry] : entries_) {
-    if (entry.first == r.id) {
-      return absl::AlreadyExistsError(absl::StrCat("roll-out '", r.id, "' is already buffered"));
-    }
+  if (FindLocked(r.id) != entries_.end()) {
+    return absl::AlreadyExistsError(absl::StrCat("roll-out '", r.id, "' is already buffered"));
   }
   const int64_t order = next_order_;
   const std::string name = absl::StrFormat("%016d_%s%s", order, r.id, kSuffix);
@@ -425,77 +428,76 @@ std::vector<std::string> RolloutBuffer::Ids() const {
   return ids;
 }
 
+RolloutBuffer::Entries::iterator RolloutBuffer::FindLocked(const std::string& id) {
+  return std::find_if(entries_.begin(), entries_.end(),
+                      [&id](const auto& entry) { return entry.second.first == id; });
+}
+
 absl::StatusOr<Rollout> RolloutBuffer::Load(const std::string& id) {
   absl::MutexLock lock(&mu_);
-  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
-    if (it->second.first != id) continue;
-    const std::string path = absl::StrCat(dir_, "/", it->second.second);
-    absl::StatusOr<std::string> bytes = ReadFile(path);
-    absl::StatusOr<Rollout> r =
-        bytes.ok() ? DecodeRollout(*bytes) : absl::StatusOr<Rollout>(bytes.status());
-    if (r.ok() && r->id != id) {
-      r = absl::DataLossError(absl::StrCat("file holds roll-out '", r->id, "'"));
-    }
-    if (r.ok()) return r;
-    // Unreadable: keep it for a person to look at, out of the upload path.
-    namespace fs = std::filesystem;
-    std::error_code ec;
-    const std::string corrupt = absl::StrCat(dir_, "/corrupt");
-    fs::create_directories(corrupt, ec);
-    fs::rename(path, absl::StrCat(corrupt, "/", it->second.second), ec);
-    entries_.erase(it);
-    ++quarantined_;
-    return absl::DataLossError(absl::StrCat("buffered roll-out '", id, "' (", path,
-                                            ") is unreadable and was moved to ", corrupt, ": ",
-                                            r.status().message()));
+  const auto it = FindLocked(id);
+  if (it == entries_.end()) return NotBuffered(id);
+  const std::string path = absl::StrCat(dir_, "/", it->second.second);
+  absl::StatusOr<std::string> bytes = ReadFile(path);
+  absl::StatusOr<Rollout> r =
+      bytes.ok() ? DecodeRollout(*bytes) : absl::StatusOr<Rollout>(bytes.status());
+  if (r.ok() && r->id != id) {
+    r = absl::DataLossError(absl::StrCat("file holds roll-out '", r->id, "'"));
   }
-  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+  if (r.ok()) return r;
+  // Unreadable: keep it for a person to look at, out of the upload path.
+  namespace fs = std::filesystem;
+  std::error_code ec;
+  const std::string corrupt = absl::StrCat(dir_, "/corrupt");
+  fs::create_directories(corrupt, ec);
+  fs::rename(path, absl::StrCat(corrupt, "/", it->second.second), ec);
+  entries_.erase(it);
+  ++quarantined_;
+  return absl::DataLossError(absl::StrCat("buffered roll-out '", id, "' (", path,
+                                          ") is unreadable and was moved to ", corrupt, ": ",
+                                          r.status().message()));
 }
 
 absl::Status RolloutBuffer::Remove(const std::string& id) {
   absl::MutexLock lock(&mu_);
-  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
-    if (it->second.first != id) continue;
-    const std::string path = absl::StrCat(dir_, "/", it->second.second);
-    if (::unlink(path.c_str()) != 0 && errno != ENOENT) {
-      return absl::InternalError(absl::StrCat("remove ", path, ": ", ErrnoText(errno)));
-    }
-    entries_.erase(it);
-    return FsyncDirectory(dir_);
+  const auto it = FindLocked(id);
+  if (it == entries_.end()) return NotBuffered(id);
+  const std::string path = absl::StrCat(dir_, "/", it->second.second);
+  if (::unlink(path.c_str()) != 0 && errno != ENOENT) {
+    return absl::InternalError(absl::StrCat("remove ", path, ": ", ErrnoText(errno)));
   }
-  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+  entries_.erase(it);
+  return FsyncDirectory(dir_);
 }
 
 absl::Status RolloutBuffer::SetAside(const std::string& id, const std::string& reason) {
   absl::MutexLock lock(&mu_);
-  for (auto it = entries_.begin(); it != entries_.end(); ++it) {
-    if (it->second.first != id) continue;
-    const std::string refused = absl::StrCat(dir_, "/refused");
-    const std::string name = it->second.second;
-    std::error_code ec;
-    std::filesystem::create_directories(refused, ec);
-    if (ec) {
-      return absl::InternalError(absl::StrCat("cannot create ", refused, ": ", ec.message()));
-    }
-    // The reason first: a crash between the two leaves the roll-out buffered (sent again and
-    // refused again), never moved without it.
-    const std::string note = absl::StrCat(refused, "/", name, ".reason.txt");
-    if (absl::Status s = WriteFileDurably(absl::StrCat(refused, "/", kTmpPrefix, name), note,
-                                          refused, absl::StrCat(reason, "\n"));
-        !s.ok()) {
-      return s;
-    }
-    const std::string from = absl::StrCat(dir_, "/", name);
-    if (::rename(from.c_str(), absl::StrCat(refused, "/", name).c_str()) != 0) {
-      return absl::InternalError(absl::StrCat("move ", from, " to ", refused, ": ",
-                                              ErrnoText(errno)));
-    }
-    entries_.erase(it);
-    ++set_aside_;
-    if (absl::Status s = FsyncDirectory(refused); !s.ok()) return s;
-    return FsyncDirectory(dir_);
+  const auto it = FindLocked(id);
+  if (it == entries_.end()) return NotBuffered(id);
+  const std::string refused = absl::StrCat(dir_, "/refused");
+  const std::string name = it->second.second;
+  std::error_code ec;
+  std::filesystem::create_directories(refused, ec);
+  if (ec) {
+    return absl::InternalError(absl::StrCat("cannot create ", refused, ": ", ec.message()));
   }
-  return absl::NotFoundError(absl::StrCat("roll-out '", id, "' is not buffered"));
+  // The reason first: a crash between the two leaves the roll-out buffered (sent again and
+  // refused again), never moved without it.
+  const std::string note = absl::StrCat(refused, "/", name, ".reason.txt");
+  if (absl::Status s = WriteFileDurably(absl::StrCat(refused, "/", kTmpPrefix, name), note,
+                                        refused, absl::StrCat(reason, "\n"));
+      !s.ok()) {
+    return s;
+  }
+  const std::string from = absl::StrCat(dir_, "/", name);
+  if (::rename(from.c_str(), absl::StrCat(refused, "/", name).c_str()) != 0) {
+    return absl::InternalError(absl::StrCat("move ", from, " to ", refused, ": ",
+                                            ErrnoText(errno)));
+  }
+  entries_.erase(it);
+  ++set_aside_;
+  if (absl::Status s = FsyncDirectory(refused); !s.ok()) return s;
+  return FsyncDirectory(dir_);
 }
 
 int RolloutBuffer::set_aside() const {

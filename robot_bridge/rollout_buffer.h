@@ -65,12 +65,16 @@ class RolloutBuffer {
  private:
   explicit RolloutBuffer(std::string dir) : dir_(std::move(dir)) {}
 
+  // put order -> (id, file name)
+  using Entries = std::map<int64_t, std::pair<std::string, std::string>>;
+  // The entry of roll-out `id`, or entries_.end().
+  Entries::iterator FindLocked(const std::string& id) ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
+
   const std::string dir_;
   mutable absl::Mutex mu_;
   int quarantined_ ABSL_GUARDED_BY(mu_) = 0;
   int set_aside_ ABSL_GUARDED_BY(mu_) = 0;
-  // put order -> (id, file name)
-  std::map<int64_t, std::pair<std::string, std::string>> entries_ ABSL_GUARDED_BY(mu_);
+  Entries entries_ ABSL_GUARDED_BY(mu_);
   int64_t next_order_ ABSL_GUARDED_BY(mu_) = 1;
 };
 
