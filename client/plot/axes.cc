@@ -103,7 +103,13 @@ std::vector<std::string> FormatTicks(const std::vector<double>& ticks) {
   double largest = 0.0;
   for (double t : ticks) largest = std::max(largest, std::fabs(t));
   if (largest >= 1e6 || (largest > 0 && largest < 1e-4)) {
-    for (double t : ticks) out.push_back(absl::StrFormat("%.3g", t));
+    // Three significant digits, more where they would repeat a label (before, ticks over a
+    // narrow range of large values, around -1.23e8, were all labelled "-1.23e+08").
+    for (int digits = 3; digits <= 17; ++digits) {
+      out.clear();
+      for (double t : ticks) out.push_back(absl::StrFormat("%.*g", digits, t));
+      if (std::adjacent_find(out.begin(), out.end()) == out.end()) break;
+    }
     return out;
   }
   int decimals = 6;

@@ -20,7 +20,7 @@ namespace reps {
 namespace plot {
 
 struct AxisSpec {
-  std::string label;          // ASCII (Hershey fonts have no Greek letters)
+  std::string label;          // UTF-8, drawn as plot::AsciiText spells it
   std::optional<double> min;  // fixed limits; unset: from the data, padded
   std::optional<double> max;
   std::vector<double> ticks;             // custom tick positions; empty: automatic

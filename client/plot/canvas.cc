@@ -5,12 +5,14 @@
 #include <unistd.h>
 
 #include <algorithm>
+#include <atomic>
 #include <cerrno>
 #include <cmath>
 #include <cstdio>
+#include <cstdint>
 #include <cstring>
-#include <fstream>
 
+#include "absl/status/statusor.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "opencv2/imgcodecs.hpp"
@@ -30,32 +32,77 @@ cv::Point Fixed(cv::Point2d p) {
 
 }  // namespace
 
+std::string AsciiText(absl::string_view text) {
+  // The few non-ASCII signs this project's labels use, spelled as its ASCII text spells them.
+  static const std::pair<const char*, const char*> kSpelled[] = {
+      {"\u03b5", "eps"},   {"\u03b7", "eta"}, {"\u03b8", "theta"}, {"\u03c3", "sigma"},
+      {"\u03c0", "pi"},    {"\u03b3", "gamma"}, {"\u03bb", "lambda"}, {"\u03bc", "u"},
+      {"\u00b5", "u"},     {"\u00b1", "+-"},  {"\u2212", "-"},     {"\u2013", "-"},
+      {"\u2014", "-"},     {"\u00d7", "x"},   {"\u00b7", "*"},     {"\u2264", "<="},
+      {"\u2265", ">="},    {"\u2192", "->"},  {"\u2190", "<-"},    {"\u00b2", "^2"},
+      {"\u00b0", " deg"},  {"\u2026", "..."}, {"\u2248", "~"},     {"\u0394", "delta "},
+      {"\u2019", "'"},     {"\u201c", "\""}, {"\u201d", "\""}};
+  std::string out;
+  out.reserve(text.size());
+  for (std::size_t i = 0; i < text.size();) {
+    const unsigned char c = static_cast<unsigned char>(text[i]);
+    if (c < 0x80) {
+      out.push_back(static_cast<char>(c));
+      ++i;
+      continue;
+    }
+    bool spelled = false;
+    for (const auto& [sign, ascii] : kSpelled) {
+      if (absl::StartsWith(text.substr(i), sign)) {
+        out += ascii;
+        i += std::strlen(sign);
+        spelled = true;
+        break;
+      }
+    }
+    if (spelled) continue;
+    // Any other sign: one '?' for the whole UTF-8 sequence (a lead byte and its continuation
+    // bytes), not one per byte.
+    out.push_back('?');
+    ++i;
+    while (i < text.size() && (static_cast<unsigned char>(text[i]) & 0xC0) == 0x80) ++i;
+  }
+  return out;
+}
+
 cv::Size TextSize(const std::string& text, const TextStyle& style) {
   int baseline = 0;
-  cv::Size size = cv::getTextSize(text, style.font, style.scale, style.thickness, &baseline);
+  cv::Size size =
+      cv::getTextSize(AsciiText(text), style.font, style.scale, style.thickness, &baseline);
   return cv::Size(size.width, size.height + baseline);
+}
+
+std::string Ellipsize(const std::string& text, const TextStyle& style, int max_width) {
+  std::string cut = AsciiText(text);
+  if (TextSize(cut, style).width <= max_width) return cut;
+  while (!cut.empty() && TextSize(cut + "...", style).width > max_width) cut.pop_back();
+  return cut + "...";
 }
 
 std::pair<std::string, TextStyle> FitText(const std::string& text, const TextStyle& style,
                                           int max_width) {
-  const int width = TextSize(text, style).width;
-  if (width <= max_width || text.empty()) return {text, style};
+  const std::string ascii = AsciiText(text);
+  const int width = TextSize(ascii, style).width;
+  if (width <= max_width || ascii.empty()) return {ascii, style};
   // Text width is not exactly proportional to the scale (rounding, the stroke's thickness):
   // step down from the proportional guess until it fits or reaches 60 %.
   TextStyle fitted = style;
   const double floor = 0.6 * style.scale;
   fitted.scale = std::max(floor, style.scale * max_width / width);
-  while (TextSize(text, fitted).width > max_width && fitted.scale > floor) {
+  while (TextSize(ascii, fitted).width > max_width && fitted.scale > floor) {
     fitted.scale = std::max(floor, fitted.scale * 0.97);
   }
-  if (TextSize(text, fitted).width <= max_width) return {text, fitted};
-  std::string cut = text;
-  while (!cut.empty() && TextSize(cut + "...", fitted).width > max_width) cut.pop_back();
-  return {cut + "...", fitted};
+  return {Ellipsize(ascii, fitted, max_width), fitted};
 }
 
-void DrawText(cv::Mat& image, const std::string& text, cv::Point anchor, HAlign h, VAlign v,
+void DrawText(cv::Mat& image, const std::string& utf8, cv::Point anchor, HAlign h, VAlign v,
               const TextStyle& style) {
+  const std::string text = AsciiText(utf8);
   int baseline = 0;
   const cv::Size size = cv::getTextSize(text, style.font, style.scale, style.thickness, &baseline);
   const int total = size.height + baseline;
@@ -158,14 +205,58 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
       path, absl::string_view(reinterpret_cast<const char*>(bytes.data()), bytes.size()));
 }
 
-absl::Status CheckWritable(const std::string& path) {
-  struct stat st;
-  if (stat(path.c_str(), &st) == 0 && S_ISDIR(st.st_mode)) {  // rename() would refuse it
-    return absl::FailedPreconditionError(
-        absl::StrCat("cannot write '", path, "': Is a directory"));
+namespace {
+
+// What a write to `path` replaces: `path` itself, or, through its symbolic links (before, the
+// rename replaced the link itself and the file it named kept its old content), the file they
+// name, which need not exist yet. FailedPrecondition "cannot write '<path>': ..." for a
+// directory, something that is not a regular file (a device, a pipe: before, the rename
+// replaced /dev/full or a FIFO with an ordinary file), a link to an open file descriptor
+// (/dev/stdout, /proc/self/fd/N: renaming onto what it names would cut a shell's redirection
+// off its file), or a loop of links.
+absl::StatusOr<std::string> OutputTarget(const std::string& path) {
+  const auto refuse = [&path](const std::string& hop, absl::string_view what) {
+    return absl::FailedPreconditionError(absl::StrCat(
+        "cannot write '", path, "': ", hop == path ? "" : absl::StrCat("it links to '", hop, "', "),
+        what));
+  };
+  std::string p = path;
+  for (int hop = 0; hop < 40; ++hop) {
+    struct stat st;
+    if (lstat(p.c_str(), &st) != 0) return p;  // nothing there yet: the write creates it
+    if (S_ISREG(st.st_mode)) return p;
+    if (S_ISDIR(st.st_mode)) return refuse(p, "Is a directory");
+    if (!S_ISLNK(st.st_mode)) {
+      const char* kind = S_ISCHR(st.st_mode)    ? "a character device"
+                         : S_ISBLK(st.st_mode)  ? "a block device"
+                         : S_ISFIFO(st.st_mode) ? "a named pipe"
+                         : S_ISSOCK(st.st_mode) ? "a socket"
+                                                : "not a file";
+      return refuse(p, absl::StrCat(kind, ", not a regular file; give a file's path"));
+    }
+    if (absl::StartsWith(p, "/proc/")) {
+      return refuse(p, "an open file descriptor, not a file; give a file's path");
+    }
+    char buf[4096];
+    const ssize_t n = readlink(p.c_str(), buf, sizeof buf);
+    if (n < 0 || n == static_cast<ssize_t>(sizeof buf)) {
+      return refuse(p, absl::StrCat("cannot read the link: ", std::strerror(errno)));
+    }
+    std::string target(buf, static_cast<std::size_t>(n));
+    const std::size_t slash = p.find_last_of('/');
+    if (!target.empty() && target[0] != '/' && slash != std::string::npos) target = p.substr(0, slash + 1) + target;
+    p = std::move(target);
   }
-  // A name of its own (O_EXCL), so that a writer's "<path>.tmp" in the same place is left alone.
-  const std::string probe = absl::StrCat(path, ".", getpid(), ".check");
+  return refuse(path, "Too many levels of symbolic links");
+}
+
+}  // namespace
+
+absl::Status CheckWritable(const std::string& path) {
+  absl::StatusOr<std::string> target = OutputTarget(path);
+  if (!target.ok()) return target.status();
+  // A name of its own (O_EXCL), so that a writer's temporary in the same place is left alone.
+  const std::string probe = absl::StrCat(*target, ".", getpid(), ".check");
   const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
   if (fd < 0) {
     if (errno == EEXIST) return absl::OkStatus();  // a leftover probe: the directory is writable
@@ -183,24 +274,42 @@ absl::Status CheckWritablePng(const std::string& path) {
 }
 
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes) {
-  const std::string tmp = absl::StrCat(path, ".tmp");
-  {
-    std::ofstream out(tmp, std::ios::binary | std::ios::trunc);
-    if (!out) {
-      return absl::FailedPreconditionError(
-          absl::StrCat("cannot write '", path, "': ", std::strerror(errno)));
-    }
-    out.write(bytes.data(), static_cast<std::streamsize>(bytes.size()));
-    out.close();
-    if (!out) {
-      std::remove(tmp.c_str());
-      return absl::InternalError(
-          absl::StrCat("cannot write '", path, "': writing '", tmp, "' failed (disk full?)"));
-    }
+  absl::StatusOr<std::string> target = OutputTarget(path);
+  if (!target.ok()) return target.status();
+  // A temporary of this process's own (O_EXCL; before, every writer used "<path>.tmp", so two
+  // runs writing one path overwrote each other's temporary), created as the file itself would
+  // be (0666 less the umask).
+  static std::atomic<uint64_t> serial{0};
+  const std::string tmp = absl::StrCat(*target, ".", getpid(), ".", serial++, ".tmp");
+  const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
+  if (fd < 0) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot write '", path, "': ", std::strerror(errno)));
   }
-  if (std::rename(tmp.c_str(), path.c_str()) != 0) {
+  const char* p = bytes.data();
+  std::size_t left = bytes.size();
+  while (left > 0) {
+    const ssize_t n = write(fd, p, left);
+    if (n < 0 && errno == EINTR) continue;
+    if (n <= 0) {
+      const std::string reason = n < 0 ? std::strerror(errno) : "nothing written";
+      close(fd);
+      unlink(tmp.c_str());
+      return absl::InternalError(
+          absl::StrCat("cannot write '", path, "': writing '", tmp, "' failed: ", reason));
+    }
+    p += n;
+    left -= static_cast<std::size_t>(n);
+  }
+  if (close(fd) != 0) {
     const std::string reason = std::strerror(errno);
-    std::remove(tmp.c_str());
+    unlink(tmp.c_str());
+    return absl::InternalError(
+        absl::StrCat("cannot write '", path, "': writing '", tmp, "' failed: ", reason));
+  }
+  if (std::rename(tmp.c_str(), target->c_str()) != 0) {
+    const std::string reason = std::strerror(errno);
+    unlink(tmp.c_str());
     return absl::FailedPreconditionError(absl::StrCat("cannot write '", path, "': ", reason,
                                                       " (renaming '", tmp, "' onto it)"));
   }

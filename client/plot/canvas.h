@@ -1,7 +1,8 @@
-// Drawing primitives shared by the plots in client/plot: text placed by alignment (Hershey
-// fonts, ASCII only), vertical text, anti-aliased sub-pixel lines and polylines, the figure
-// size check, and PNG output. Pure OpenCV (no gRPC), so every tool can link it. Functions are
-// stateless and thread-safe on distinct images. Colours are BGR cv::Scalar, images CV_8UC3.
+// Drawing primitives shared by the plots in client/plot: text placed by alignment (Hershey fonts,
+// which draw ASCII; UTF-8 text is spelled in ASCII first, AsciiText), vertical text, anti-aliased
+// sub-pixel lines and polylines, the figure size check, and PNG output. Pure OpenCV (no gRPC), so
+// every tool can link it. Functions are stateless and thread-safe on distinct images. Colours are
+// BGR cv::Scalar, images CV_8UC3.
 #ifndef REPS_CLIENT_PLOT_CANVAS_H_
 #define REPS_CLIENT_PLOT_CANVAS_H_
 
@@ -27,8 +28,15 @@ struct TextStyle {
   int font = cv::FONT_HERSHEY_SIMPLEX;
 };
 
+// `text` (UTF-8) as the ASCII that OpenCV's Hershey fonts draw (they draw one '?' per byte of
+// anything else): the Greek letters and signs this project's labels use are spelled out (e.g.
+// eps, eta, theta, +-, <=, ->, deg), any other sign becomes one '?'. Every text function below
+// applies it, so labels and titles may be given in UTF-8.
+std::string AsciiText(absl::string_view text);
 // Size of the text's box (cap height plus descender) in pixels.
 cv::Size TextSize(const std::string& text, const TextStyle& style);
+// AsciiText(text), cut at the end with "..." appended when it is wider than `max_width` pixels.
+std::string Ellipsize(const std::string& text, const TextStyle& style, int max_width);
 // `text` and `style` made to fit in `max_width` pixels: unchanged if they do; else the font
 // shrunk to fit, down to 60% of its scale; else, at that scale, the text cut at the end and
 // "..." appended. (Long titles, e.g. a robot experiment's list of start angles.)
@@ -61,10 +69,12 @@ absl::Status ValidateFigureSize(int width, int height, const char* field);
 // end in ".png". InvalidArgument for a bad path or image; Internal when encoding fails;
 // WriteFileAtomically's errors when writing does (the message names the path and the reason).
 absl::Status WritePng(const cv::Mat& image, const std::string& path);
-// Writes `bytes` to `path` through `path`.tmp and a rename, so a reader sees the old file or
-// the whole new one, never a partial write; the temporary is removed on failure.
-// FailedPrecondition "cannot write '<path>': <reason> (...)" when the directory is missing or
-// not writable.
+// Writes `bytes` to `path` through a temporary of its own beside it and a rename, so a reader
+// sees the old file or the whole new one, never a partial write; the temporary is removed on
+// failure. A symbolic link is followed: the file it names is replaced (or created), the link
+// stays. FailedPrecondition "cannot write '<path>': <reason> (...)" when the directory is
+// missing or not writable, or when `path` (or what its links name) is a directory, not a
+// regular file (a device, a pipe, a socket) or an open file descriptor (/dev/stdout).
 absl::Status WriteFileAtomically(const std::string& path, absl::string_view bytes);
 // Whether a file can be created beside `path` as WriteFileAtomically(path, ...) creates its
 // temporary: the same error ("cannot write '<path>': <reason>"), at once. For programs that

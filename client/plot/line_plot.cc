@@ -163,16 +163,29 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
   bool any_label = false;
   for (const Series& s : series_) any_label |= !s.label.empty();
   if (options_.legend != LegendPlacement::kNone && any_label) {
-    const TextStyle text = axes.TickStyle();
-    const int row_h = std::max(TextSize("Ag", text).height, 10) + 6;
-    int text_w = 0, rows = 0;
+    const cv::Rect a = axes.area();
+    // The labels get at most 55 % of the area's width (before, a long label, such as a CSV's
+    // file name, made the box wider than the plot, over the y axis and off the image): the
+    // widest shrinks the font (FitText, to 60 % at most) and what is still too wide is cut.
+    const int overhead = 2 * kLegendPad + kSwatchLength + 8;
+    const int max_text = std::max(40, static_cast<int>(0.55 * a.width) - overhead);
+    std::string widest;
     for (const Series& s : series_) {
-      if (s.label.empty()) continue;
-      text_w = std::max(text_w, TextSize(s.label, text).width);
+      if (TextSize(s.label, axes.TickStyle()).width > TextSize(widest, axes.TickStyle()).width) {
+        widest = s.label;
+      }
+    }
+    const TextStyle text = FitText(widest, axes.TickStyle(), max_text).second;
+    const int row_h = std::max(TextSize("Ag", text).height, 10) + 6;
+    std::vector<std::string> labels(series_.size());
+    int text_w = 0, rows = 0;
+    for (size_t i = 0; i < series_.size(); ++i) {
+      if (series_[i].label.empty()) continue;
+      labels[i] = Ellipsize(series_[i].label, text, max_text);
+      text_w = std::max(text_w, TextSize(labels[i], text).width);
       ++rows;
     }
-    const cv::Size box(2 * kLegendPad + kSwatchLength + 8 + text_w, 2 * kLegendPad + rows * row_h);
-    const cv::Rect a = axes.area();
+    const cv::Size box(overhead + text_w, 2 * kLegendPad + rows * row_h);
     const int m = 10;
     const cv::Point ul(a.x + m, a.y + m), ur(a.br().x - m - box.width, a.y + m);
     const cv::Point ll(a.x + m, a.br().y - m - box.height);
@@ -233,7 +246,7 @@ absl::StatusOr<cv::Mat> LinePlot::Render(LinePlotLayout* layout) const {
         DrawDisc(image, cv::Point2d(x0 + kSwatchLength / 2.0, cy), options_.line_thickness + 1.5,
                  *s.color);
       out.legend_swatch[i] = cv::Point(x0 + kSwatchLength / 2, cy);
-      DrawText(image, s.label, cv::Point(x0 + kSwatchLength + 8, cy), HAlign::kLeft,
+      DrawText(image, labels[i], cv::Point(x0 + kSwatchLength + 8, cy), HAlign::kLeft,
                VAlign::kMiddle, text);
       ++row;
     }

@@ -19,7 +19,7 @@ namespace reps {
 namespace plot {
 
 struct Series {
-  std::string label;  // legend text (ASCII); empty: no legend entry
+  std::string label;  // legend text (UTF-8, drawn as AsciiText spells it); empty: no entry
   std::vector<double> x;
   std::vector<double> y;            // one per x
   std::vector<double> band;         // half-width of the band around y (>= 0); empty: none

@@ -1,6 +1,11 @@
+#include <sys/stat.h>
+
+#include <algorithm>
 #include <cmath>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
+#include <iterator>
 #include <string>
 #include <vector>
 
@@ -19,6 +24,7 @@ using ::testing::DoubleNear;
 using ::testing::ElementsAre;
 using ::testing::HasSubstr;
 using ::testing::Pointwise;
+namespace fs = std::filesystem;
 
 AxisSpec Labelled(const std::string& label) {
   AxisSpec s;
@@ -48,6 +54,28 @@ TEST(FitTextTest, KeepsShrinksOrElidesToTheWidth) {
   EXPECT_LT(cut.size(), long_text.size());
   EXPECT_LE(TextSize(cut, cut_style).width, 300);
   EXPECT_GT(TextSize(cut + "x", cut_style).width, 300 - TextSize("...", cut_style).width - 1);
+}
+
+// UTF-8 labels are drawn in ASCII: the signs this project writes spelled out, any other sign one
+// '?' (before, OpenCV drew one '?' per byte: "eps = 0.5" came out as "?? = 0.5").
+TEST(AsciiTextTest, SpellsKnownSignsAndMarksOthersOnce) {
+  EXPECT_EQ(AsciiText("pendulum, eps 0.5"), "pendulum, eps 0.5");
+  EXPECT_EQ(AsciiText("\u03b5 = 0.5 (\u03b7\u2192\u221e)"), "eps = 0.5 (eta->?)");
+  EXPECT_EQ(AsciiText("\u2212" "19.3 \u00b1 2.9, \u03b8\u0307"), "-19.3 +- 2.9, theta?");
+  EXPECT_EQ(AsciiText("caf\u00e9 \U0001F600!"), "caf? ?!");
+  EXPECT_EQ(AsciiText("\xff\xfe"), "??");  // stray bytes: one '?' each, nothing dropped
+  // Measured and drawn as the ASCII text: the same width.
+  const TextStyle style;
+  EXPECT_EQ(TextSize("\u03b5 = 0.5", style).width, TextSize("eps = 0.5", style).width);
+}
+
+TEST(EllipsizeTest, CutsOnlyWhatDoesNotFit) {
+  const TextStyle style;
+  EXPECT_EQ(Ellipsize("short", style, 400), "short");
+  const std::string cut = Ellipsize(std::string(100, 'x'), style, 200);
+  EXPECT_EQ(cut.substr(cut.size() - 3), "...");
+  EXPECT_LE(TextSize(cut, style).width, 200);
+  EXPECT_GT(TextSize(cut, style).width, 150);
 }
 
 TEST(NiceTicksTest, UnitRangeGetsSteps) {
@@ -92,6 +120,14 @@ TEST(FormatTicksTest, UsesFewestDecimalsAndNoNegativeZero) {
   EXPECT_THAT(FormatTicks({0, 50, 100}), ElementsAre("0", "50", "100"));
   EXPECT_THAT(FormatTicks({0.25, 0.5}), ElementsAre("0.25", "0.50"));
   EXPECT_THAT(FormatTicks({-1e-17, 1.0}), ElementsAre("0", "1"));
+  // Large or tiny values: three significant digits, more where labels would repeat (before,
+  // every tick of a narrow range around -1.23e8 read "-1.23e+08").
+  EXPECT_THAT(FormatTicks({1e6, 2e6, 3e6}), ElementsAre("1e+06", "2e+06", "3e+06"));
+  const std::vector<double> narrow = NiceTicks(-1.2302e8, -1.2298e8, 5, false);
+  const std::vector<std::string> labels = FormatTicks(narrow);
+  ASSERT_GE(labels.size(), 3u);
+  for (size_t i = 1; i < labels.size(); ++i) EXPECT_NE(labels[i], labels[i - 1]) << i;
+  EXPECT_THAT(FormatTicks({1e-5, 1.5e-5}), ElementsAre("1e-05", "1.5e-05"));
 }
 
 TEST(AxisLimitsTest, PadsDataAndHonoursFixedLimits) {
@@ -207,6 +243,92 @@ TEST(WritePngTest, CheckWritableSaysWhatWritingWouldSayAndLeavesNothing) {
   EXPECT_EQ(CheckWritable("/tmp").message(), "cannot write '/tmp': Is a directory");
   EXPECT_THAT(CheckWritablePng("/nonexistent-dir/x.png").message(),
               HasSubstr("cannot write '/nonexistent-dir/x.png'"));
+}
+
+std::string Contents(const std::string& file) {
+  std::ifstream in(file, std::ios::binary);
+  return std::string(std::istreambuf_iterator<char>(in), std::istreambuf_iterator<char>());
+}
+
+// A symbolic link is written through: the file it names gets the bytes and the link stays
+// (before, the rename replaced the link with a file and the linked file kept its old content).
+TEST(WriteFileAtomicallyTest, WritesThroughSymbolicLinks) {
+  const std::string dir = testing_plot::OutputPath("write_through_links");
+  fs::remove_all(dir);
+  fs::create_directories(dir + "/runs");
+  std::ofstream(dir + "/runs/target.csv") << "old";
+  fs::create_symlink("runs/target.csv", dir + "/latest.csv");  // relative to the link's folder
+  EXPECT_TRUE(CheckWritable(dir + "/latest.csv").ok());
+  ASSERT_TRUE(WriteFileAtomically(dir + "/latest.csv", "new").ok());
+  EXPECT_TRUE(fs::is_symlink(dir + "/latest.csv"));
+  EXPECT_EQ(Contents(dir + "/runs/target.csv"), "new");
+  // A link to a file not there yet creates it; a chain of links is followed.
+  fs::create_symlink(dir + "/runs/next.csv", dir + "/dangling.csv");
+  fs::create_symlink("dangling.csv", dir + "/chain.csv");
+  ASSERT_TRUE(WriteFileAtomically(dir + "/chain.csv", "first").ok());
+  EXPECT_TRUE(fs::is_symlink(dir + "/chain.csv"));
+  EXPECT_TRUE(fs::is_symlink(dir + "/dangling.csv"));
+  EXPECT_EQ(Contents(dir + "/runs/next.csv"), "first");
+  // A loop of links is refused, by the check and by the write.
+  fs::create_symlink("loop-b", dir + "/loop-a");
+  fs::create_symlink("loop-a", dir + "/loop-b");
+  EXPECT_THAT(CheckWritable(dir + "/loop-a").message(), HasSubstr("Too many levels"));
+  EXPECT_THAT(WriteFileAtomically(dir + "/loop-a", "x").message(), HasSubstr("Too many levels"));
+  // Nothing else is left in the folders: no temporary, no probe.
+  std::vector<std::string> names;
+  for (const auto& e : fs::recursive_directory_iterator(dir)) {
+    names.push_back(e.path().lexically_relative(dir).string());
+  }
+  std::sort(names.begin(), names.end());
+  EXPECT_THAT(names, ElementsAre("chain.csv", "dangling.csv", "latest.csv", "loop-a", "loop-b",
+                                 "runs", "runs/next.csv", "runs/target.csv"));
+  fs::remove_all(dir);
+}
+
+// Pipes and links to open file descriptors are refused before anything is written, by the check
+// and by the write, and stay what they are (before, a FIFO became a regular file; and as root,
+// --csv=/dev/full or --csv=/dev/stdout replaced the device or the link with one). Only files in
+// the test's own folder are used, so that a regression cannot replace a system file.
+TEST(WriteFileAtomicallyTest, RefusesWhatIsNotARegularFile) {
+  const std::string dir = testing_plot::OutputPath("write_refuses_special");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string fifo = dir + "/pipe.csv";
+  ASSERT_EQ(mkfifo(fifo.c_str(), 0600), 0);
+  EXPECT_EQ(CheckWritable(fifo).message(),
+            "cannot write '" + fifo + "': a named pipe, not a regular file; give a file's path");
+  EXPECT_EQ(WriteFileAtomically(fifo, "x").message(), CheckWritable(fifo).message());
+  EXPECT_TRUE(fs::is_fifo(fifo));
+  // A link to one names both.
+  fs::create_symlink("pipe.csv", dir + "/to-pipe.csv");
+  EXPECT_EQ(WriteFileAtomically(dir + "/to-pipe.csv", "x").message(),
+            "cannot write '" + dir + "/to-pipe.csv': it links to '" + dir +
+                "/pipe.csv', a named pipe, not a regular file; give a file's path");
+  EXPECT_TRUE(fs::is_symlink(dir + "/to-pipe.csv"));
+  // A link into /proc/self/fd, as /dev/stdout is: a descriptor, whatever it is open on.
+  const std::string out = dir + "/stdout.csv";
+  fs::create_symlink("/proc/self/fd/1", out);
+  EXPECT_THAT(CheckWritable(out).message(), HasSubstr("an open file descriptor"));
+  EXPECT_THAT(WriteFileAtomically(out, "x").message(),
+              HasSubstr("cannot write '" + out + "': it links to '/proc/self/fd/1', an open file "
+                        "descriptor, not a file"));
+  EXPECT_TRUE(fs::is_symlink(out));
+  std::vector<std::string> names;
+  for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
+  std::sort(names.begin(), names.end());
+  EXPECT_THAT(names, ElementsAre("pipe.csv", "stdout.csv", "to-pipe.csv"));
+  fs::remove_all(dir);
+}
+
+// The temporary is the writer's own: another writer's "<path>.tmp" is not touched.
+TEST(WriteFileAtomicallyTest, LeavesAnotherWritersTemporaryAlone) {
+  const std::string path = testing_plot::OutputPath("write_own_temporary.csv");
+  std::ofstream(path + ".tmp") << "another writer's";
+  ASSERT_TRUE(WriteFileAtomically(path, "mine").ok());
+  EXPECT_EQ(Contents(path), "mine");
+  EXPECT_EQ(Contents(path + ".tmp"), "another writer's");
+  std::remove((path + ".tmp").c_str());
+  std::remove(path.c_str());
 }
 
 }  // namespace

@@ -97,6 +97,25 @@ TEST(LinePlotTest, LinesAndLegendSwatchesHaveTheirSeriesColours) {
   EXPECT_GT(testing_plot::InkPixels((*image)(text & layout.legend)), 30);
 }
 
+// A label longer than the plot is wide (a CSV's file name used as the label) keeps the legend
+// inside the plot area, on the area's right side, with the label cut (before, the box grew to
+// the label's width, off the image's left edge and over the y axis).
+TEST(LinePlotTest, ALongLegendLabelIsCutToFitInsideTheArea) {
+  LinePlot plot(FixedOptions());
+  const std::string long_label =
+      "results/selection/s17-rff1500-seeds-202-eval-777-twenty-iterations-ten-trials-and-more";
+  ASSERT_TRUE(plot.AddSeries(Flat(long_label, 1.0)).ok());
+  ASSERT_TRUE(plot.AddSeries(Flat("short", 3.0)).ok());
+  LinePlotLayout layout;
+  absl::StatusOr<cv::Mat> image = plot.Render(&layout);
+  ASSERT_TRUE(image.ok()) << image.status();
+  EXPECT_LE(layout.legend.width, layout.area.width * 0.55 + 1);
+  EXPECT_EQ(layout.legend & layout.area, layout.legend);  // wholly inside the area
+  ASSERT_EQ(layout.legend_swatch.size(), 2u);
+  EXPECT_LT(ColorDistance(*image, layout.legend_swatch[0], SeriesColor(0)), 10);
+  EXPECT_LT(ColorDistance(*image, layout.legend_swatch[1], SeriesColor(1)), 10);
+}
+
 // A series of more points than get markers has none in the legend either (before, its swatch
 // showed a marker the line did not have).
 TEST(LinePlotTest, TheLegendSwatchHasAMarkerOnlyWhenTheLineHasThem) {
