@@ -108,6 +108,7 @@ if [[ ! -x "$bin" ]]; then
   echo "run-experiments.sh: $bin is missing; build it (or drop --skip-build)" >&2
   exit 1
 fi
+bin="$(realpath "$bin")"  # the combined plots run it from inside the results folder
 if [[ -n "$scratch" ]]; then
   rm -rf "$scratch"
   echo "run-experiments.sh: not the full protocol (--trials $trials --iterations $iterations," \
@@ -175,11 +176,13 @@ plot_together() {
       echo "=== $out: leaving out $name (it failed in this run; its CSV is partial)" >&2
       continue
     fi
-    if [[ -f "$file" ]]; then csvs+=("$file"); labels+=("${pair#*:}"); fi
+    if [[ -f "$file" ]]; then csvs+=("$name.csv"); labels+=("${pair#*:}"); fi
   done
+  # From inside the results folder, by file name: --csv_in splits at commas, which a folder's
+  # path may have (before, such a folder ended the script after every run, with no plots).
   if [[ ${#csvs[@]} -ge 2 ]]; then
-    (IFS=,; "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" --title="$title" \
-       --plot="$results/$out")
+    (cd "$results" && IFS=, && "$bin" --csv_in="${csvs[*]}" --labels="${labels[*]}" \
+       --title="$title" --plot="$out")
   fi
 }
 # Fig. 2b: the three KL bounds.

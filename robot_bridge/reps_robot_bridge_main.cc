@@ -20,7 +20,6 @@
 #include <thread>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -31,6 +30,7 @@
 #include "absl/synchronization/mutex.h"
 #include "absl/time/clock.h"
 #include "client/cli/connection_flags.h"
+#include "client/cli/help_flags.h"
 #include "client/rpc/experiment_name.h"
 #include "client/rpc/learner_client.h"
 #include "client/rpc/policy_cache.h"
@@ -1125,6 +1125,6 @@ int main(int argc, char** argv) {
       "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir (a "
       "second signal exits at once with 130, leaving what is unsent there). "
       "The flag parser itself exits 1 on an unknown or malformed flag and after --help.");
-  absl::ParseCommandLine(argc, argv);
+  reps::ParseFlagsOnly(argc, argv, "reps-robot-bridge", 2);
   return reps::Run();
 }

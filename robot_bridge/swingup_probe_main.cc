@@ -15,7 +15,6 @@
 #include <string>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
@@ -629,6 +628,6 @@ int main(int argc, char** argv) {
       "Exit status: 0 done (the answer is in the output); 1 an error; 2 a bad flag value. The "
       "flag parser itself exits 1 on an unknown or malformed flag and after --help.");
   reps::LimitHelpToFlagsFrom({"swingup_probe_main.cc"}, "reps-swingup-probe");
-  absl::ParseCommandLine(argc, argv);
+  reps::ParseFlagsOnly(argc, argv, "reps-swingup-probe", 2);
   return reps::Run();
 }

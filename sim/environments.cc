@@ -59,6 +59,22 @@ absl::Status RegisterEnvironment(const std::string& name, EnvironmentFactory fac
   return absl::OkStatus();
 }
 
+absl::StatusOr<ReachingOptions> ReachingOptionsFor(const EnvironmentOptions& options) {
+  ReachingOptions o = options.reaching;
+  // "stretched" or "stretched:DT", DT the control period in seconds (a study's knob; the
+  // default period is ReachingOptions::dt's).
+  absl::string_view dt = options.init;
+  if (absl::ConsumePrefix(&dt, "stretched:")) {
+    if (!absl::SimpleAtod(dt, &o.dt)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "init '", options.init, "': the control period '", dt, "' is not a number (seconds)"));
+    }
+  } else if (absl::Status s = CheckOnlyInit("reaching", options.init, "stretched"); !s.ok()) {
+    return s;
+  }
+  return o;
+}
+
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const std::string& name,
                                                              const EnvironmentOptions& options) {
   if (name == "pendulum") {
@@ -73,19 +89,9 @@ absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(const std::string& 
     return std::unique_ptr<Environment>(std::move(*env));
   }
   if (name == "reaching") {
-    ReachingOptions o = options.reaching;
-    // "stretched" or "stretched:DT", DT the control period in seconds (a study's knob; the
-    // default period is ReachingOptions::dt's).
-    absl::string_view dt = options.init;
-    if (absl::ConsumePrefix(&dt, "stretched:")) {
-      if (!absl::SimpleAtod(dt, &o.dt)) {
-        return absl::InvalidArgumentError(absl::StrCat(
-            "init '", options.init, "': the control period '", dt, "' is not a number (seconds)"));
-      }
-    } else if (absl::Status s = CheckOnlyInit(name, options.init, "stretched"); !s.ok()) {
-      return s;
-    }
-    absl::StatusOr<std::unique_ptr<Reaching>> env = Reaching::Create(o);
+    absl::StatusOr<ReachingOptions> o = ReachingOptionsFor(options);
+    if (!o.ok()) return o.status();
+    absl::StatusOr<std::unique_ptr<Reaching>> env = Reaching::Create(*o);
     if (!env.ok()) return env.status();
     return std::unique_ptr<Environment>(std::move(*env));
   }

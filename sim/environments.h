@@ -48,6 +48,12 @@ absl::Status RegisterEnvironment(const std::string& name, EnvironmentFactory fac
 absl::StatusOr<std::unique_ptr<Environment>> MakeEnvironment(
     const std::string& name, const EnvironmentOptions& options = {});
 
+// The reaching task's options as MakeEnvironment("reaching", options) uses them: `reaching` with
+// the control period of an init "stretched:DT". For whatever simulates the task outside the
+// environment (reps-experiment's --plot_policy; before, its plot kept the default period after
+// --init=stretched:DT). InvalidArgument as MakeEnvironment's for a bad init.
+absl::StatusOr<ReachingOptions> ReachingOptionsFor(const EnvironmentOptions& options);
+
 }  // namespace reps
 
 #endif  // REPS_SIM_ENVIRONMENTS_H_

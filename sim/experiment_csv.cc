@@ -6,7 +6,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <fstream>
+#include <map>
 #include <sstream>
+#include <utility>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -66,9 +68,14 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
   static const char* kColumns[] = {
       "trial", "iteration", "rollouts", "transitions",   "eval_mean_reward",
       "eta",   "kl",        "ess",      "update_seconds"};
+  // Where each (trial, iteration) was read: a row that repeats one is refused (before, it
+  // counted as one more trial and narrowed the error band).
+  std::map<std::pair<int, int>, int> seen;
   while (std::getline(in, line)) {
     ++number;
     absl::string_view view = absl::StripTrailingAsciiWhitespace(line);  // tolerates CRLF
+    if (number == 1) absl::ConsumePrefix(&view, "\xEF\xBB\xBF");  // a UTF-8 byte order mark
+    if (header && view == kExperimentCsvHeader) continue;  // files joined with cat
     if (!header) {
       if (view != kExperimentCsvHeader) {
         return absl::InvalidArgumentError(absl::StrCat(source, ":1: header is '", view,
@@ -87,6 +94,18 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
     int* ints[] = {&r.trial, &r.iteration, &r.rollouts, &r.transitions};
     for (int c = 0; c < 4; ++c) {
       if (!absl::SimpleAtoi(f[c], ints[c])) return BadField(source, number, kColumns[c], f[c]);
+      if (*ints[c] < 0) {
+        return absl::InvalidArgumentError(absl::StrCat(source, ":", number, ": column ",
+                                                       kColumns[c], ": ", *ints[c],
+                                                       " is negative"));
+      }
+    }
+    const auto [where, fresh] = seen.emplace(std::make_pair(r.trial, r.iteration), number);
+    if (!fresh) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          source, ":", number, ": trial ", r.trial, ", iteration ", r.iteration,
+          " is already on line ", where->second,
+          " (a run writes each once; to join the CSVs of reruns, leave out the rows they repeat)"));
     }
     double* doubles[] = {&r.eval_mean_reward, &r.eta, &r.kl, &r.ess, &r.update_seconds};
     for (int c = 4; c < 9; ++c) {

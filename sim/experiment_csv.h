@@ -28,9 +28,11 @@ std::string ExperimentCsv(const std::vector<IterationRecord>& records);
 // when it cannot be written (plot::WriteFileAtomically), naming the path.
 absl::Status WriteExperimentCsv(const std::string& path,
                                 const std::vector<IterationRecord>& records);
-// Parses a CSV written by WriteExperimentCsv: the header must match exactly; InvalidArgument
-// naming the line and column for a wrong field count or a malformed number. Only the CSV's
-// fields of the records are set. NotFound when the file cannot be opened.
+// Parses a CSV written by WriteExperimentCsv: the header must match exactly (after a UTF-8 byte
+// order mark, if any; a repeat of it later, as in CSVs joined with cat, is skipped);
+// InvalidArgument naming the line and column for a wrong field count, a malformed number or a
+// negative count, and naming both lines for a (trial, iteration) that appears twice. Only the
+// CSV's fields of the records are set. NotFound when the file cannot be opened.
 absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::string& text,
                                                                 const std::string& source);
 absl::StatusOr<std::vector<IterationRecord>> ReadExperimentCsv(const std::string& path);

@@ -8,13 +8,16 @@
 #include <cmath>
 #include <cstdio>
 #include <filesystem>
+#include <map>
 #include <string>
 #include <utility>
 #include <vector>
 
+#include "absl/container/flat_hash_set.h"
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
+#include "absl/flags/reflection.h"
 #include "absl/flags/usage.h"
+#include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
@@ -36,7 +39,8 @@ ABSL_FLAG(std::string, env, "pendulum",
 ABSL_FLAG(std::string, init, "",
           "Initial-state distribution. pendulum: uniform (theta uniform, at rest; the default) | "
           "down (hanging at rest). reaching: stretched (the only start), optionally "
-          "stretched:DT for a control period of DT seconds (default 0.1). robot: the "
+          "stretched:DT for a control period of DT seconds (default 0.1). puddle: uniform "
+          "(uniform outside the goal; the only start). robot: the "
           "observation, feedback and start angles, "
           "OBSERVATION[:FEEDBACK[:STARTS[:JITTER[:SCALE[:DISTURBANCE]]]]], empty parts their "
           "defaults "
@@ -372,13 +376,49 @@ std::string BaseName(const std::string& path) {
   return name;
 }
 
+// "+- X (2 s.e., N trials)", or, for one trial, which has no standard error, "(1 trial, no
+// standard error)" (before: "+- 0.00 (2 s.e., 1 trials)").
+std::string SpreadText(double two_se, int trials, const char* se_label) {
+  if (trials == 1) return "(1 trial, no standard error)";
+  return absl::StrCat("+- ", FormatReward(two_se), " (", se_label, trials, " trials)");
+}
+
+// --csv_in runs nothing: a flag of a run set with it (to other than its default) would have no
+// effect, so it is refused (before, --env=foo --trials=0 --plot_policy=p.png were all ignored
+// and p.png never written).
+absl::Status CheckOnlyPlotFlags() {
+  static const absl::flat_hash_set<absl::string_view> kPlotFlags = {
+      "csv_in", "labels", "plot", "plot_x", "title", "malloc_retain_mib"};
+  std::vector<std::string> ignored;
+  for (const auto& [name, flag] : absl::GetAllFlags()) {
+    if (absl::StrContains(flag->Filename(), "reps_experiment_main") &&
+        flag->CurrentValue() != flag->DefaultValue() && !kPlotFlags.contains(name)) {
+      ignored.push_back(absl::StrCat("--", name));
+    }
+  }
+  if (ignored.empty()) return absl::OkStatus();
+  std::sort(ignored.begin(), ignored.end());
+  return absl::InvalidArgumentError(absl::StrCat(
+      "--csv_in plots CSVs and runs nothing, so ", absl::StrJoin(ignored, ", "),
+      ignored.size() == 1 ? " has" : " have",
+      " no effect here; leave ", ignored.size() == 1 ? "it" : "them",
+      " out (with --csv_in: --labels, --plot, --plot_x, --title)"));
+}
+
 int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> labels,
              CurveAxis axis) {
+  if (absl::Status s = CheckOnlyPlotFlags(); !s.ok()) return Fail(s);
   const std::string out = absl::GetFlag(FLAGS_plot);
   if (out.empty()) return Fail(absl::InvalidArgumentError("--csv_in needs --plot=FILE.png"));
   if (!labels.empty() && labels.size() != files.size()) {
     return Fail(absl::InvalidArgumentError(
         absl::StrCat("--labels has ", labels.size(), " entries but --csv_in has ", files.size())));
+  }
+  for (size_t i = 0; i < labels.size(); ++i) {
+    if (labels[i].empty()) {
+      return Fail(absl::InvalidArgumentError(absl::StrCat(
+          "--labels: label ", i + 1, " (for ", files[i], ") is empty; give each curve a name")));
+    }
   }
   std::vector<CurveSummary> curves;
   for (size_t i = 0; i < files.size(); ++i) {
@@ -387,9 +427,32 @@ int PlotCsvs(const std::vector<std::string>& files, std::vector<std::string> lab
     absl::StatusOr<CurveSummary> c =
         SummarizeCurve(*records, labels.empty() ? BaseName(files[i]) : labels[i]);
     if (!c.ok()) return Fail(c.status());
-    std::printf("%s: %d iterations; final mean %s +- %s (2 s.e., %d trials)\n", c->label.c_str(),
-                c->iterations.back(), FormatReward(c->mean.back()).c_str(),
-                FormatReward(c->two_se.back()).c_str(), c->trials.back());
+    std::printf("%s: %d iterations; final mean %s %s\n", c->label.c_str(), c->iterations.back(),
+                FormatReward(c->mean.back()).c_str(),
+                SpreadText(c->two_se.back(), c->trials.back(), "2 s.e., ").c_str());
+    // Said, not refused: a curve over trials that stop at different iterations, or iterations
+    // that mix runs of other protocols, averages what it has.
+    const auto [fewest, most] = std::minmax_element(c->trials.begin(), c->trials.end());
+    if (*fewest != *most) {
+      const size_t k = static_cast<size_t>(fewest - c->trials.begin());
+      std::printf("  note: %s: not every trial has every iteration (iteration %d: %d of %d "
+                  "trials); each point is the mean over the trials that have it\n",
+                  files[i].c_str(), c->iterations[k], *fewest, *most);
+    }
+    std::map<int, std::pair<int, int>> rollouts;  // iteration -> (fewest, most) roll-outs
+    for (const IterationRecord& r : *records) {
+      auto [it, fresh] = rollouts.emplace(r.iteration, std::make_pair(r.rollouts, r.rollouts));
+      it->second.first = std::min(it->second.first, r.rollouts);
+      it->second.second = std::max(it->second.second, r.rollouts);
+    }
+    for (const auto& [iteration, range] : rollouts) {
+      if (range.first != range.second) {
+        std::printf("  note: %s: iteration %d has trials with %d and with %d roll-outs (runs of "
+                    "different protocols?); --plot_x=rollouts plots their mean\n",
+                    files[i].c_str(), iteration, range.first, range.second);
+        break;
+      }
+    }
     curves.push_back(*std::move(c));
   }
   CurvePlotOptions po;
@@ -743,10 +806,23 @@ int Run() {
     }
     std::fflush(stdout);
     records.push_back(r);
-    if (!csv.empty() && csv_status.ok()) csv_status = WriteExperimentCsv(csv, records);
+    if (csv.empty()) return;
+    // A failed write is said at once and retried after every iteration, and the run goes on: its
+    // other outputs are still written, and the exit status says 1 (before, the first failure
+    // was only reported at the end, and the plots and the summary were dropped).
+    absl::Status s = WriteExperimentCsv(csv, records);
+    if (!s.ok() && csv_status.ok()) {
+      std::fprintf(stderr,
+                   "reps-experiment: %s; the run goes on, and the CSV is written again after "
+                   "every iteration\n",
+                   std::string(s.message()).c_str());
+    } else if (s.ok() && !csv_status.ok()) {
+      std::fprintf(stderr, "reps-experiment: wrote %s again (%zu rows)\n", csv.c_str(),
+                   records.size());
+    }
+    csv_status = std::move(s);
   });
   if (!trials.ok()) return Fail(trials.status());
-  if (!csv_status.ok()) return Fail(csv_status);
   const double wall = SecondsSince(start);
 
   // Summary: the initial (random exploratory) and the final policies, over trials.
@@ -760,12 +836,14 @@ int Run() {
     ++updates;
     infeasible += !r.policy_updated;
   }
-  std::printf("summary: exploratory (random) policy %s +- %s",
-              FormatReward(curve->mean.front()).c_str(),
-              FormatReward(curve->two_se.front()).c_str());
-  std::printf(" -> iteration %d: %s +- %s (mean +- 2 s.e. over %d trials)\n",
-              curve->iterations.back(), FormatReward(curve->mean.back()).c_str(),
-              FormatReward(curve->two_se.back()).c_str(), curve->trials.back());
+  std::printf("summary: exploratory (random) policy %s%s", FormatReward(curve->mean.front()).c_str(),
+              curve->trials.front() > 1
+                  ? absl::StrCat(" +- ", FormatReward(curve->two_se.front())).c_str()
+                  : "");
+  std::printf(" -> iteration %d: %s %s\n", curve->iterations.back(),
+              FormatReward(curve->mean.back()).c_str(),
+              SpreadText(curve->two_se.back(), curve->trials.back(), "mean +- 2 s.e. over ")
+                  .c_str());
   std::vector<TaskMetrics> initial_of_trials, final_of_trials, final_mean_policy;
   double mean_policy_sum = 0.0;
   for (const TrialResult& t : *trials) {
@@ -806,7 +884,15 @@ int Run() {
       "  %d updates, %d with an infeasible dual (previous policy kept), mean update "
       "%.2f s; wall time %.1f s\n",
       updates, infeasible, updates > 0 ? update_total / updates : 0.0, wall);
-  if (!csv.empty()) std::printf("wrote %s\n", csv.c_str());
+  if (!csv.empty() && csv_status.ok()) std::printf("wrote %s\n", csv.c_str());
+  // Every output that can be written is, and then the first failure decides the exit status.
+  absl::Status failure;
+  const auto note = [&failure](const absl::Status& s) {
+    if (s.ok()) return;
+    std::fprintf(stderr, "reps-experiment: %s\n", std::string(s.message()).c_str());
+    if (failure.ok()) failure = s;
+  };
+  note(csv_status);  // said when it failed; said again here, where the run ends
 
   const std::string plot = absl::GetFlag(FLAGS_plot);
   if (!plot.empty()) {
@@ -820,8 +906,11 @@ int Run() {
     }
     CurveSummary c = *curve;
     c.label = absl::StrFormat("NP-REPS eps %g", o.learner.epsilon);
-    if (absl::Status s = WriteLearningCurvePlot({c}, po, plot); !s.ok()) return Fail(s);
-    std::printf("wrote %s\n", plot.c_str());
+    if (absl::Status s = WriteLearningCurvePlot({c}, po, plot); !s.ok()) {
+      note(s);
+    } else {
+      std::printf("wrote %s\n", plot.c_str());
+    }
   }
   // RunExperiment returns the trials run in order, the first being o.first_trial.
   const Policy* plotted =
@@ -831,31 +920,44 @@ int Run() {
     po.title = absl::StrFormat("Policy mean, trial %d", policy_trial);
     absl::StatusOr<PuddlePolicyPlotSummary> s =
         WritePuddlePolicyPlot(*plotted, o.env_options.puddle, po, plot_policy);
-    if (!s.ok()) return Fail(s.status());
-    std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
-                plot_policy.c_str(), s->reached_goal, s->trajectories);
+    if (s.ok()) {
+      std::printf("wrote %s: %d of %d noise-free mean-policy trajectories end in the goal\n",
+                  plot_policy.c_str(), s->reached_goal, s->trajectories);
+    }
+    note(s.status());
   } else if (!plot_policy.empty() && env == "reaching") {
     ReachingPolicyPlotOptions po;
     po.title =
         absl::StrFormat("Reaching, trial %d: end-effector distance over time", policy_trial);
+    EnvironmentOptions eo = o.env_options;
+    eo.init = o.init;  // the period of --init=stretched:DT
+    absl::StatusOr<ReachingOptions> task = ReachingOptionsFor(eo);
+    if (!task.ok()) return Fail(task.status());
     absl::StatusOr<ReachingPolicyPlotSummary> s =
-        WriteReachingPolicyPlot(*plotted, o.env_options.reaching, po, plot_policy);
-    if (!s.ok()) return Fail(s.status());
-    std::printf(
-        "wrote %s: distance over the last half of %d steps without resets: mean action %.3f, "
-        "with its noise (sd %.3g) %.3f; reference controller %.3f, with that noise %.3f\n",
-        plot_policy.c_str(), po.steps, s->mean_policy_last_half, s->noise_std,
-        s->stochastic_last_half, s->reference_last_half, s->noisy_reference_last_half);
+        WriteReachingPolicyPlot(*plotted, *task, po, plot_policy);
+    if (s.ok()) {
+      std::printf(
+          "wrote %s: distance over the last half of %d steps of %g s without resets: mean "
+          "action %.3f, with its noise (sd %.3g) %.3f; reference controller %.3f, with that "
+          "noise %.3f\n",
+          plot_policy.c_str(), po.steps, task->dt, s->mean_policy_last_half, s->noise_std,
+          s->stochastic_last_half, s->reference_last_half, s->noisy_reference_last_half);
+    }
+    note(s.status());
   } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
     po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
     absl::StatusOr<PendulumPolicyPlotSummary> s =
         WritePendulumPolicyPlot(*plotted, po, plot_policy);
-    if (!s.ok()) return Fail(s.status());
-    std::printf("wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright\n",
-                plot_policy.c_str(), s->reached_upright, s->trajectories);
+    if (s.ok()) {
+      std::printf(
+          "wrote %s: %d of %d noise-free mean-policy trajectories from rest end upright (the "
+          "first starts there)\n",
+          plot_policy.c_str(), s->reached_upright, s->trajectories);
+    }
+    note(s.status());
   }
-  return 0;
+  return failure.ok() ? 0 : 1;
 }
 
 }  // namespace
@@ -883,7 +985,7 @@ int main(int argc, char** argv) {
   std::vector<std::string> args = reps::NormalizeFlagNames(argc, argv);
   std::vector<char*> cargs;
   for (std::string& a : args) cargs.push_back(a.data());
-  absl::ParseCommandLine(static_cast<int>(cargs.size()), cargs.data());
+  reps::ParseFlagsOnly(static_cast<int>(cargs.size()), cargs.data(), "reps-experiment", 1);
   if (absl::Status s = reps::KeepFreedMemoryForReuse(absl::GetFlag(FLAGS_malloc_retain_mib));
       !s.ok() && !absl::IsUnimplemented(s)) {
     std::fprintf(stderr, "reps-experiment: %s\n", std::string(s.message()).c_str());

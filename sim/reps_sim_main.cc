@@ -18,7 +18,6 @@
 #include <utility>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/match.h"
 #include "absl/strings/str_cat.h"
@@ -26,6 +25,7 @@
 #include "absl/strings/str_join.h"
 #include "absl/time/clock.h"
 #include "client/cli/connection_flags.h"
+#include "client/cli/help_flags.h"
 #include "client/rpc/learner_client.h"
 #include "client/rpc/policy_cache.h"
 #include "client/rpc/reachability_notes.h"
@@ -462,6 +462,6 @@ int main(int argc, char** argv) {
       "SIGINT (Ctrl-C); 1 error; 2 a bad flag value; 3 some roll-outs could not be uploaded "
       "before the drain timeout. The flag parser itself exits 1 on an unknown or malformed flag "
       "and after --help.");
-  absl::ParseCommandLine(argc, argv);
+  reps::ParseFlagsOnly(argc, argv, "reps-sim", 2);
   return reps::Run();
 }

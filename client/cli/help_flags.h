@@ -3,10 +3,14 @@
 #ifndef REPS_CLIENT_CLI_HELP_FLAGS_H_
 #define REPS_CLIENT_CLI_HELP_FLAGS_H_
 
+#include <cstdio>
+#include <cstdlib>
 #include <string>
 #include <vector>
 
+#include "absl/flags/parse.h"
 #include "absl/flags/usage_config.h"
+#include "absl/strings/ascii.h"
 #include "absl/strings/match.h"
 
 namespace reps {
@@ -35,6 +39,23 @@ inline void LimitHelpToFlagsFrom(std::vector<std::string> files, const std::stri
   const std::string version = VersionLine(program) + "\n";
   usage.version_string = [version] { return version; };
   absl::SetFlagsUsageConfig(usage);
+}
+
+// absl::ParseCommandLine for a binary that takes flags only: an argument that is not a flag is
+// refused, "<program>: unexpected argument 'X' ...", exit status `exit_code` (before, it was
+// dropped without a word, so "--search false" ran with the searches on: the parser takes
+// "--search" as true and leaves "false" over).
+inline void ParseFlagsOnly(int argc, char** argv, const std::string& program, int exit_code) {
+  const std::vector<char*> rest = absl::ParseCommandLine(argc, argv);
+  if (rest.size() <= 1) return;
+  const std::string arg = absl::AsciiStrToLower(rest[1]);
+  const bool boolean = arg == "true" || arg == "false" || arg == "yes" || arg == "no" ||
+                       arg == "1" || arg == "0" || arg == "t" || arg == "f";
+  std::fprintf(stderr, "%s: unexpected argument '%s': it takes flags only%s; see --help\n",
+               program.c_str(), rest[1],
+               boolean ? " (a boolean flag takes its value as --flag=false, not '--flag false')"
+                       : "");
+  std::exit(exit_code);
 }
 
 }  // namespace reps

@@ -35,13 +35,13 @@ cv::Point Fixed(cv::Point2d p) {
 std::string AsciiText(absl::string_view text) {
   // The few non-ASCII signs this project's labels use, spelled as its ASCII text spells them.
   static const std::pair<const char*, const char*> kSpelled[] = {
-      {"\u03b5", "eps"},   {"\u03b7", "eta"}, {"\u03b8", "theta"}, {"\u03c3", "sigma"},
-      {"\u03c0", "pi"},    {"\u03b3", "gamma"}, {"\u03bb", "lambda"}, {"\u03bc", "u"},
-      {"\u00b5", "u"},     {"\u00b1", "+-"},  {"\u2212", "-"},     {"\u2013", "-"},
-      {"\u2014", "-"},     {"\u00d7", "x"},   {"\u00b7", "*"},     {"\u2264", "<="},
-      {"\u2265", ">="},    {"\u2192", "->"},  {"\u2190", "<-"},    {"\u00b2", "^2"},
-      {"\u00b0", " deg"},  {"\u2026", "..."}, {"\u2248", "~"},     {"\u0394", "delta "},
-      {"\u2019", "'"},     {"\u201c", "\""}, {"\u201d", "\""}};
+      {"\u03b5", "eps"},  {"\u03b7", "eta"},   {"\u03b8", "theta"},  {"\u03c3", "sigma"},
+      {"\u03c0", "pi"},   {"\u03b3", "gamma"}, {"\u03bb", "lambda"}, {"\u03bc", "u"},
+      {"\u00b5", "u"},    {"\u00b1", "+-"},    {"\u2212", "-"},      {"\u2013", "-"},
+      {"\u2014", "-"},    {"\u00d7", "x"},     {"\u00b7", "*"},      {"\u2264", "<="},
+      {"\u2265", ">="},   {"\u2192", "->"},    {"\u2190", "<-"},     {"\u00b2", "^2"},
+      {"\u00b0", " deg"}, {"\u2026", "..."},   {"\u2248", "~"},      {"\u0394", "delta "},
+      {"\u221e", "inf"},  {"\u2019", "'"},     {"\u201c", "\""},     {"\u201d", "\""}};
   std::string out;
   out.reserve(text.size());
   for (std::size_t i = 0; i < text.size();) {

@@ -11,7 +11,6 @@
 #include <vector>
 
 #include "absl/flags/flag.h"
-#include "absl/flags/parse.h"
 #include "absl/flags/usage.h"
 #include "absl/strings/str_cat.h"
 #include "absl/time/time.h"
@@ -99,11 +98,7 @@ int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
       "held by another server, a bad experiment config or TLS file, ...); 2 a bad argument or "
       "--malloc_retain_mib. The flag parser itself exits 1 on an unknown or malformed flag and "
       "after --help. Flags:");
-  std::vector<char*> rest = absl::ParseCommandLine(argc, argv);
-  if (rest.size() > 1) {
-    std::fprintf(stderr, "reps-server: unexpected argument '%s' (flags only; see --help)\n", rest[1]);
-    return 2;
-  }
+  ParseFlagsOnly(argc, argv, "reps-server", 2);
   if (absl::Status s = KeepFreedMemoryForReuse(absl::GetFlag(FLAGS_malloc_retain_mib));
       !s.ok()) {
     if (!absl::IsUnimplemented(s)) {

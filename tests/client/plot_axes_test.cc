@@ -60,7 +60,7 @@ TEST(FitTextTest, KeepsShrinksOrElidesToTheWidth) {
 // '?' (before, OpenCV drew one '?' per byte: "eps = 0.5" came out as "?? = 0.5").
 TEST(AsciiTextTest, SpellsKnownSignsAndMarksOthersOnce) {
   EXPECT_EQ(AsciiText("pendulum, eps 0.5"), "pendulum, eps 0.5");
-  EXPECT_EQ(AsciiText("\u03b5 = 0.5 (\u03b7\u2192\u221e)"), "eps = 0.5 (eta->?)");
+  EXPECT_EQ(AsciiText("\u03b5 = 0.5 (\u03b7\u2192\u221e)"), "eps = 0.5 (eta->inf)");
   EXPECT_EQ(AsciiText("\u2212" "19.3 \u00b1 2.9, \u03b8\u0307"), "-19.3 +- 2.9, theta?");
   EXPECT_EQ(AsciiText("caf\u00e9 \U0001F600!"), "caf? ?!");
   EXPECT_EQ(AsciiText("\xff\xfe"), "??");  // stray bytes: one '?' each, nothing dropped

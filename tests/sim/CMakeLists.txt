@@ -69,6 +69,29 @@ reps_experiment_refuses(reps_experiment_output_is_a_directory
 reps_experiment_refuses(reps_experiment_outputs_name_one_file
   "--env=pendulum --csv=run.png --plot=./run.png"
   "--csv and --plot name the same file 'run.png'")
+# --csv_in runs nothing: the flags of a run are refused with it, named (before, ignored).
+reps_experiment_refuses(reps_experiment_csv_in_refuses_the_flags_of_a_run
+  "--csv_in=a.csv --plot=a.png --trials=3 --env=reaching"
+  "--csv_in plots CSVs and runs nothing, so --env, --trials have no effect here; leave them out")
+reps_experiment_refuses(reps_experiment_csv_in_refuses_an_empty_label
+  "--csv_in=a.csv,b.csv --labels=rff, --plot=a.png"
+  "--labels: label 2 .for b.csv. is empty")
+# The reaching policy plot simulates the period of --init=stretched:DT (before, always 0.1 s).
+add_test(NAME reps_experiment_reaching_policy_plot_uses_the_init_period
+  COMMAND sh -c "\"$<TARGET_FILE:reps-experiment>\" --env=reaching --init=stretched:0.25 \
+--trials=1 --iterations=0 --eval_rollouts=5 \
+--plot_policy=\"${REPS_TEST_TMPDIR}/reaching-period-policy.png\"; echo \"exit=$?\"")
+set_tests_properties(reps_experiment_reaching_policy_plot_uses_the_init_period PROPERTIES
+  LABELS experiment TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "distance over the last half of 60 steps of 0.25 s without resets.*exit=0")
+# A CSV that stops being writable mid-run is said at once; the run goes on, its plots and
+# summary are written, and the exit status is 1 (before: all reported only at the end, the plots
+# dropped).
+add_test(NAME reps_experiment_csv_failure_mid_run_keeps_the_other_outputs
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/experiment_csv_failure_test.sh
+    $<TARGET_FILE:reps-experiment> ${CMAKE_CURRENT_BINARY_DIR}/csv-failure)
+set_tests_properties(reps_experiment_csv_failure_mid_run_keeps_the_other_outputs PROPERTIES
+  LABELS experiment TIMEOUT 120)
 # --help gives the exit statuses and --version the program and version (both exit 1 or 0 by
 # Abseil's rules; the text is what is checked).
 add_test(NAME reps_experiment_help_names_exit_statuses_and_version

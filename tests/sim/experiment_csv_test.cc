@@ -96,6 +96,36 @@ TEST(ExperimentCsvTest, AcceptsWindowsLineEndings) {
   EXPECT_EQ((*r)[0].eval_mean_reward, -1.5);
 }
 
+// A row that repeats a (trial, iteration) is refused, naming both lines (before, it counted as
+// one more trial: a two-trial CSV plus a rerun of trial 1 summarised as three trials).
+TEST(ExperimentCsvTest, RejectsARepeatedTrialAndIteration) {
+  const std::string header = std::string(kExperimentCsvHeader) + "\n";
+  const std::string rows = "0,0,0,0,-1,nan,nan,nan,0\n1,0,0,0,-2,nan,nan,nan,0\n";
+  const auto r = ParseExperimentCsv(header + rows + "1,0,0,0,-3,nan,nan,nan,0\n", "d.csv");
+  EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(r.status().message()),
+              StartsWith("d.csv:4: trial 1, iteration 0 is already on line 3"));
+  // The same trial at another iteration, or another trial, is fine.
+  EXPECT_TRUE(ParseExperimentCsv(header + rows + "1,1,0,0,-3,1,1,1,0\n", "e.csv").ok());
+}
+
+// Counts cannot be negative; a byte order mark and a repeated header (CSVs joined with cat) are
+// read as the file without them (before, a BOM gave a header message that looked right).
+TEST(ExperimentCsvTest, RefusesNegativeCountsAndReadsJoinedFilesWithABom) {
+  const std::string header = std::string(kExperimentCsvHeader) + "\n";
+  EXPECT_THAT(ParseExperimentCsv(header + "-1,0,0,0,-1,nan,nan,nan,0\n", "n.csv").status().message(),
+              HasSubstr("n.csv:2: column trial: -1 is negative"));
+  EXPECT_THAT(ParseExperimentCsv(header + "0,0,-30,0,-1,nan,nan,nan,0\n", "n.csv").status().message(),
+              HasSubstr("column rollouts: -30 is negative"));
+  const std::string joined = "\xEF\xBB\xBF" + header + "0,0,0,0,-1,nan,nan,nan,0\n" + header +
+                             "1,0,0,0,-2,nan,nan,nan,0\n";
+  absl::StatusOr<std::vector<IterationRecord>> r = ParseExperimentCsv(joined, "j.csv");
+  ASSERT_TRUE(r.ok()) << r.status();
+  ASSERT_EQ(r->size(), 2u);
+  EXPECT_EQ((*r)[1].trial, 1);
+  EXPECT_EQ((*r)[1].eval_mean_reward, -2);
+}
+
 TEST(ExperimentCsvTest, ReportsMissingAndUnwritableFiles) {
   EXPECT_EQ(ReadExperimentCsv("/nonexistent-dir/a.csv").status().code(),
             absl::StatusCode::kNotFound);

@@ -323,6 +323,12 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.eval_rollouts = 0; }, "eval_rollouts must be in [1"},
       {[](ExperimentOptions& o) { o.exploration_std = -1; }, "exploration_std must be >= 0"},
       {[](ExperimentOptions& o) { o.exploration_std = NAN; }, "exploration_std"},
+      // Their squares are variances (before: "GaussianPolicy.noise_variance must be positive").
+      {[](ExperimentOptions& o) { o.exploration_std = 1e-300; },
+       "exploration_std = 1e-300: its square, the policy's noise variance, is 0"},
+      {[](ExperimentOptions& o) { o.exploration_std = 1e300; },
+       "exploration_std = 1e+300: its square, the policy's noise variance, is not a finite"},
+      {[](ExperimentOptions& o) { o.eval_mean_noise_std = 1e-200; }, "eval_mean_noise_std = 1e-200"},
       {[](ExperimentOptions& o) { o.eval_mean_noise_std = -2; },
        "eval_mean_noise_std must be >= 0 and finite (0: no noise), got -2"},
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},

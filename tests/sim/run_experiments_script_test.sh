@@ -3,6 +3,8 @@
 # the same run: its CSV holds only the iterations before the failure. A stand-in for
 # sim/reps-experiment writes a one-row CSV for every experiment, fails (exit 1, CSV written)
 # for the names in FAKE_FAIL, and records the combined-plot calls (--csv_in) in FAKE_LOG.
+# The results folder's path has a comma, which --csv_in would split at (before, the script
+# ended after every run without its combined plots).
 # Usage: run_experiments_script_test.sh SOURCE_DIR WORK_DIR
 set -euo pipefail
 source_dir="$1"
@@ -15,7 +17,12 @@ cat > "$fake" <<'EOF'
 csv=""
 for a in "$@"; do
   case "$a" in
-    --csv_in=*) echo "$*" >> "$FAKE_LOG"; exit 0 ;;
+    --csv_in=*)
+      IFS=, read -ra files <<< "${a#--csv_in=}"
+      for f in "${files[@]}"; do
+        [[ -f "$f" ]] || { echo "fake: no CSV '$f' (from $PWD)" >&2; exit 1; }
+      done
+      echo "$*" >> "$FAKE_LOG"; exit 0 ;;
     --csv=*) csv="${a#--csv=}" ;;
   esac
 done
@@ -31,7 +38,7 @@ fail() { echo "FAIL: $*" >&2; exit 1; }
 set +e
 FAKE_LOG="$work/combined.txt" FAKE_FAIL="pendulum-eps5 pendulum-samples" \
   bash "$source_dir/deploy/run-experiments.sh" --skip-build --build "$work/build" \
-  --results "$work/results" --trials 1 --iterations 1 \
+  --results "$work/re,sults" --trials 1 --iterations 1 \
   --only pendulum-uniform,pendulum-eps0.05,pendulum-eps5,pendulum-samples,pendulum-exact \
   > "$work/out.txt" 2> "$work/err.txt"
 status=$?
@@ -42,7 +49,7 @@ grep -q "pendulum-epsilon.png: leaving out pendulum-eps5" "$work/err.txt" ||
   fail "the epsilon plot does not say it leaves out pendulum-eps5"
 grep -q "pendulum-baselines.png: leaving out pendulum-samples" "$work/err.txt" ||
   fail "the baselines plot does not say it leaves out pendulum-samples"
-[[ -f "$work/results/pendulum-eps5.csv" ]] || fail "the fake did not leave its partial CSV"
+[[ -f "$work/re,sults/pendulum-eps5.csv" ]] || fail "the fake did not leave its partial CSV"
 epsilon="$(grep -- 'pendulum-epsilon.png' "$work/combined.txt")" || fail "no epsilon plot"
 baselines="$(grep -- 'pendulum-baselines.png' "$work/combined.txt")" || fail "no baselines plot"
 [[ "$epsilon" == *pendulum-uniform.csv* && "$epsilon" == *pendulum-eps0.05.csv* ]] ||
