@@ -39,6 +39,7 @@ const char* HoldReasonName(HoldReason r) {
     case HoldReason::kMissedDeadline: return "missed deadline";
     case HoldReason::kBadFrame: return "unusable frame";
     case HoldReason::kJointOutOfRange: return "joint outside safe range";
+    case HoldReason::kCameraRate: return "camera rate";
     case HoldReason::kShutdown: return "shutdown";
   }
   return "?";
@@ -100,6 +101,14 @@ absl::Status ControlLoopOptions::Validate() const {
   if (steps_per_rollout < 1) {
     return absl::InvalidArgumentError(absl::StrCat("ControlLoopOptions.steps_per_rollout is ",
                                                    steps_per_rollout, "; need >= 1"));
+  }
+  if (rate_window_steps < 1 || rate_window_steps > 1000) {
+    return absl::InvalidArgumentError(absl::StrCat("ControlLoopOptions.rate_window_steps is ",
+                                                   rate_window_steps, "; need 1..1000"));
+  }
+  if (!(rate_tolerance > 0.0 && rate_tolerance < 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat("ControlLoopOptions.rate_tolerance is ",
+                                                   rate_tolerance, "; need (0, 1)"));
   }
   for (auto [name, v] :
        {std::pair<const char*, double>{"stale_frame_periods", stale_frame_periods},
@@ -321,6 +330,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   rewards_.clear();
   clipped_.clear();
   measured_.clear();
+  recent_intervals_.clear();
   state_ = State::kRunning;
   next_hold_tick_.reset();
   if (stats_.holding != HoldReason::kNone) {
@@ -344,7 +354,11 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ContinueRollout() {
       return Hold(HoldReason::kStaleFrame,
                   absl::StrCat("control frame #", next_control_seq_, " did not arrive (expected ",
                                Ms(control_period()), " after the previous one, waited ",
-                               Ms(control_period() + stale), "): ", f.status().message()));
+                               Ms(control_period() + stale), "): ", f.status().message(),
+                               "; if this repeats, the camera delivers fewer frames than its "
+                               "nominal ", absl::StrFormat("%.4g", 1.0 / absl::ToDoubleSeconds(
+                                                                         frame_period())),
+                               " fps (the bridge's --camera_fps)"));
     }
     return EmergencyStop(absl::StrCat("camera lost: ", f.status().message()));
   }
@@ -361,7 +375,29 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ContinueRollout() {
     return Hold(HoldReason::kStaleFrame, absl::StrCat("control frame #", f->sequence, " is ",
                                                       Ms(age), " old (limit ", Ms(stale), ")"));
   }
-  stats_.period.Add(f->timestamp - last_control_time_);
+  const absl::Duration interval = f->timestamp - last_control_time_;
+  stats_.period.Add(interval);
+  recent_intervals_.push_back(interval);
+  if (static_cast<int>(recent_intervals_.size()) > options_.rate_window_steps) {
+    recent_intervals_.pop_front();
+  }
+  if (static_cast<int>(recent_intervals_.size()) == options_.rate_window_steps) {
+    absl::Duration sum;
+    for (absl::Duration d : recent_intervals_) sum += d;
+    const absl::Duration mean = sum / options_.rate_window_steps;
+    if (mean < control_period() * (1.0 - options_.rate_tolerance)) {
+      const double fps =
+          options_.frames_per_step / absl::ToDoubleSeconds(std::max(mean, absl::Microseconds(1)));
+      return Hold(HoldReason::kCameraRate,
+                  absl::StrFormat("the last %d control frames came every %s on average, not "
+                                  "every %s (%d frames at the camera's nominal %.4g fps): the "
+                                  "camera runs at about %.3g fps; give its real rate (the "
+                                  "bridge's --camera_fps)",
+                                  options_.rate_window_steps, Ms(mean), Ms(control_period()),
+                                  options_.frames_per_step,
+                                  1.0 / absl::ToDoubleSeconds(frame_period()), fps));
+    }
+  }
   return ControlStep(*f);
 }
 
@@ -384,6 +420,16 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ControlStep(const Frame& fr
       !s.ok()) {
     return Hold(HoldReason::kBadFrame,
                 absl::StrCat("frame #", frame.sequence, " is unusable: ", s.message()));
+  }
+  // A non-finite number would reach the policy and the torque (the preprocessor's float images
+  // overflow near 1e38, e.g. with a huge intensity scale; before, the roll-out ran and the
+  // learner refused it afterwards).
+  for (Eigen::Index i = 0; i < obs.size(); ++i) {
+    if (!std::isfinite(obs(i))) {
+      return Hold(HoldReason::kBadFrame,
+                  absl::StrCat("frame #", frame.sequence, " is unusable: observation[", i,
+                               "] is ", obs(i), "; every value must be finite"));
+    }
   }
   observations_.push_back(std::move(obs));
   if (step_ == options_.steps_per_rollout) {

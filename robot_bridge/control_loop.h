@@ -33,6 +33,7 @@
 #include <array>
 #include <atomic>
 #include <cstdint>
+#include <deque>
 #include <functional>
 #include <memory>
 #include <optional>
@@ -88,9 +89,10 @@ enum class HoldReason {
   kMissedDeadline,
   kBadFrame,
   kJointOutOfRange,
+  kCameraRate,
   kShutdown,
 };
-inline constexpr int kNumHoldReasons = 9;
+inline constexpr int kNumHoldReasons = 10;
 const char* HoldReasonName(HoldReason r);
 
 // The ten start angles used by default: -pi + {-0.45, -0.35, ..., 0.45} (the paper does not list
@@ -136,6 +138,14 @@ struct ControlLoopOptions {
   int steps_per_rollout = 50;
   std::vector<double> start_angles = DefaultStartAngles();  // used in turn
   double stale_frame_periods = 2.0;  // a frame older than this many frame periods is stale
+  // The camera's real rate: when the last `rate_window_steps` control frames came, on average,
+  // more than `rate_tolerance` (a fraction) sooner than the control period, the camera runs
+  // faster than its nominal rate says (a device that ignores the requested rate, a stream at
+  // its own rate) and the loop holds (kCameraRate): its control steps would come too often
+  // (before, a 60 fps stream read as 30 ran the loop at 20 Hz without a word). A slower camera
+  // is a stale frame already.
+  int rate_window_steps = 10;
+  double rate_tolerance = 0.15;
   // The command must be sent within this many frame periods of its control frame's arrival.
   double step_budget_frame_periods = 1.0;
   absl::Duration learner_timeout = absl::Seconds(30);
@@ -264,6 +274,7 @@ class ControlLoop {
   int64_t last_sequence_ = 0;     // newest frame sequence seen
   int64_t next_control_seq_ = 0;  // the control frame the schedule expects next
   absl::Time last_control_time_;  // arrival of the previous control frame
+  std::deque<absl::Duration> recent_intervals_;  // the roll-out's last control intervals
   std::optional<absl::Time> next_hold_tick_;
   int64_t rollout_index_ = 0;     // roll-outs started so far
   // The roll-out being recorded.

@@ -771,13 +771,27 @@ int Run() {
   bool experiment_checked = experiment_ok.ok();
   if (!s.lockstep && experiment_checked) policy.Start(s.policy_poll, absl::Seconds(10));
 
+  // The control period the camera's rate gives: Sec. 3.8's loop runs at about 10 Hz, and a
+  // camera at another rate (a video file's own, a device's) makes another task of the same
+  // experiment, so it is said (before, a 120 fps file ran the loop at 40 Hz without a word).
+  const absl::Duration control_period = camera->frame_period() * s.loop.frames_per_step;
+  if (control_period < absl::Milliseconds(80) || control_period > absl::Milliseconds(125)) {
+    const double fps = 1.0 / absl::ToDoubleSeconds(camera->frame_period());
+    std::fprintf(stderr,
+                 "reps-robot-bridge: warning: a control step every %s (%.3g Hz), not the "
+                 "paper's 100 ms: the camera gives %.4g fps and --frames_per_step=%d; "
+                 "--frames_per_step=%d gives about 10 Hz\n",
+                 absl::FormatDuration(control_period).c_str(),
+                 1.0 / absl::ToDoubleSeconds(control_period), fps, s.loop.frames_per_step,
+                 std::max(1, static_cast<int>(std::lround(fps / 10.0))));
+  }
   // What the simulated robot was built with (not the flag): the start line says what runs.
   const double sim_disturbance =
       rig.robot != nullptr ? rig.robot->options().disturbance_std
       : sim_robot != nullptr ? sim_robot->options().disturbance_std
                              : 0.0;
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s%s, camera %s%s, %s, "
-              "safety %s (%s), control every %d frames, %d steps per roll-out%s, pace %s, "
+              "safety %s (%s), control every %d frames (%s), %d steps per roll-out%s, pace %s, "
               "seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(),
@@ -792,7 +806,7 @@ int Run() {
                         .c_str()
                   : "joints state",
               absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
-              s.loop.frames_per_step,
+              s.loop.frames_per_step, absl::FormatDuration(control_period).c_str(),
               s.loop.steps_per_rollout,
               HeldDrawsText(s.loop.exploration_hold_steps).c_str(),
               s.pace_learner ? "learner" : "free",

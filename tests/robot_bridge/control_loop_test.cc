@@ -553,6 +553,51 @@ TEST(ControlLoopTest, RobotErrorsAndALostCameraAreEmergencyStops) {
   }
 }
 
+// A camera that delivers frames faster than its nominal rate (a device that ignores the rate
+// asked for) would run the loop too often: after ten control steps the loop holds and says the
+// measured rate (before, a 60 fps stream read as 30 fps ran the loop at 20 Hz without a word).
+TEST(ControlLoopTest, CameraFasterThanItsNominalRateHolds) {
+  Rig rig;
+  rig.camera.nominal_period = 2 * kFrame;  // says 15 fps, delivers 30
+  rig.Build();
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kCameraRate);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail,
+              HasSubstr("the last 10 control frames came every 100.0 ms on average, not every "
+                        "200.0 ms (3 frames at the camera's nominal 15 fps): the camera runs at "
+                        "about 30 fps"));
+  // Ten steps ran; the tenth action's next observation was the held frame's, not recorded.
+  EXPECT_EQ(rig.steps.size(), 10u);
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 9);
+  EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kCameraRate)], 1);
+}
+
+// Within the tolerance (15 %), with jitter, the loop runs its roll-outs.
+TEST(ControlLoopTest, CameraAFewPercentFastOrJitteryRunsOn) {
+  Rig rig;
+  rig.camera.nominal_period = kFrame * 1.1;  // delivers 10 % faster than it says
+  rig.camera.jitter = [](int64_t k) { return absl::Milliseconds(k % 2 == 0 ? 3 : -3); };
+  rig.Build();
+  for (int i = 0; i < 3; ++i) {
+    EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted) << i;
+  }
+  EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kCameraRate)], 0);
+}
+
+// A frame whose features are not finite (here the red rod's 510 levels times a scale of 1e308
+// overflow) holds before the policy sees it (before, the roll-out ran and the learner refused
+// it afterwards; a user saw it with --intensity_scale=1e40 on 640 x 480 frames).
+TEST(ControlLoopTest, NonFiniteObservationHolds) {
+  Rig rig(ObservationKind::kVision);
+  rig.options.preprocessor.intensity_scale = 1e308;
+  rig.Build();
+  const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
+  EXPECT_EQ(r.reason, HoldReason::kBadFrame);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("every value must be finite"));
+  EXPECT_TRUE(rig.steps.empty());
+  EXPECT_TRUE(rig.buffer->Ids().empty());
+}
+
 TEST(ControlLoopTest, UnusableFrameHolds) {
   Rig rig(ObservationKind::kVision);
   rig.Build();

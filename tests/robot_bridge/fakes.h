@@ -7,6 +7,7 @@
 #include <functional>
 #include <limits>
 #include <memory>
+#include <optional>
 #include <string>
 #include <vector>
 
@@ -34,6 +35,8 @@ class FakeCamera : public CameraSource {
   std::function<cv::Mat(int64_t)> render;         // default: the constructor's image
   int64_t last_frame = std::numeric_limits<int64_t>::max();  // nothing after this one
   absl::Status end_status;  // returned after last_frame instead of DeadlineExceeded, if not OK
+  // What frame_period() says, if set: a camera whose nominal rate is not its real one.
+  std::optional<absl::Duration> nominal_period;
 
   absl::Time Arrival(int64_t k) const {
     return start_ + k * period_ + (jitter ? jitter(k) : absl::ZeroDuration());
@@ -52,7 +55,7 @@ class FakeCamera : public CameraSource {
     if (j > last_frame && !end_status.ok()) return end_status;
     return absl::DeadlineExceededError(absl::StrCat("fake camera: nothing after #", after));
   }
-  absl::Duration frame_period() const override { return period_; }
+  absl::Duration frame_period() const override { return nominal_period.value_or(period_); }
 
  private:
   int64_t NewestArrived(absl::Time now) const {
