@@ -393,7 +393,9 @@ int Run() {
         absl::StrAppend(&line, " | server unreachable, retrying");
       } else {
         if (p.waiting == wo.workers && wo.pace == SimWorkerOptions::Pace::kLearner) {
-          absl::StrAppend(&line, " | waiting for the learner (wants ", p.demand_until,
+          // demand_until is -1 while the server cannot say (before, printed as "wants -1").
+          absl::StrAppend(&line, " | waiting for the learner (wants ",
+                          p.demand_until >= 0 ? absl::StrCat(p.demand_until) : std::string("?"),
                           " more, ", p.demand_here, " here; newest v", p.demand_latest, ")");
         }
         if (!server_state.empty()) absl::StrAppend(&line, " | server: ", server_state);

@@ -275,7 +275,11 @@ bool SimWorkerPool::WaitForDemand(int64_t version) {
         progress_.last_warning_unreachable = IsRetryable(st.status().code());
       }
     }
-    if (!st.ok() && st.status().code() == absl::StatusCode::kNotFound) {
+    // The experiment is gone: the server says INVALID_ARGUMENT "does not exist" for a name it
+    // does not know (before, only NOT_FOUND ended the wait, so the workers of a deleted
+    // experiment polled forever). CANCELLED, from a stopping pool, is not a failure.
+    if (!st.ok() && (st.status().code() == absl::StatusCode::kNotFound ||
+                     st.status().code() == absl::StatusCode::kInvalidArgument)) {
       Fail(st.status());
       return false;
     }

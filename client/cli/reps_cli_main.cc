@@ -11,6 +11,7 @@
 #include <cmath>
 #include <limits>
 #include <cstdio>
+#include <filesystem>
 #include <fstream>
 #include <optional>
 #include <set>
@@ -100,7 +101,8 @@ constexpr char kUsage[] =
     "  rollouts list --experiment=NAME [--newest=20] [--min_policy_version=V]\n"
     "                                         the newest stored roll-outs: id, worker, policy\n"
     "                                         version, steps, return, measurements\n"
-    "                                         (--format=text|json)\n"
+    "                                         (--format=text|json; json has the\n"
+    "                                         observations too)\n"
     "  rollouts phase-plot --experiment=NAME --plot=F.png [--newest=20] [--phase=auto]\n"
     "                                         Fig. 8a: their (theta, theta_dot) trajectories\n"
     "                                         coloured by the applied torque\n"
@@ -284,6 +286,10 @@ int ExperimentsList(LearnerClient& client) {
 int ExperimentsCreate(LearnerClient& client) {
   const std::string path = absl::GetFlag(FLAGS_config);
   if (path.empty()) return Usage("experiments create needs --config=FILE (a .textproto)");
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {  // it opens, and reads as an empty config
+    return Usage(absl::StrCat("--config: '", path, "' is a directory, not a .textproto file"));
+  }
   std::ifstream in(path);
   if (!in) return Fail(absl::InvalidArgumentError(absl::StrCat("--config: cannot open '", path, "'")));
   std::stringstream text;
@@ -826,8 +832,10 @@ int RolloutsList(LearnerClient& client) {
   if (!experiment.ok()) return Fail(experiment.status());
   absl::StatusOr<std::string> format = Format({"text", "json"});
   if (!format.ok()) return Fail(format.status());
+  // JSON is for programs: the roll-outs whole, observations included (before, they were
+  // omitted and printed as "observations": [], which read as empty roll-outs).
   absl::StatusOr<v1::ListRolloutsResponse> r =
-      FetchRollouts(client, *experiment, /*omit_observations=*/true);
+      FetchRollouts(client, *experiment, /*omit_observations=*/*format != "json");
   if (!r.ok()) return Fail(r.status());
   if (*format == "json") {
     std::printf("%s", Json(*r).c_str());

@@ -1,5 +1,6 @@
 #include "client/rpc/host_port.h"
 
+#include <arpa/inet.h>
 #include <fcntl.h>
 #include <netdb.h>
 #include <poll.h>
@@ -52,7 +53,12 @@ absl::Status SplitHostPort(const std::string& address, std::string* host, int* p
 }
 
 bool IsLoopbackHost(const std::string& host) {
-  return host == "localhost" || host == "::1" || absl::StartsWith(host, "127.");
+  if (host == "localhost" || host == "::1") return true;
+  // An IPv4 address in 127.0.0.0/8, parsed: a name that only starts with "127." (such as
+  // "127.0.0.1.example.com") may resolve anywhere (before, it counted as loopback, so a server
+  // listened there without TLS or tokens).
+  in_addr addr{};
+  return inet_pton(AF_INET, host.c_str(), &addr) == 1 && (ntohl(addr.s_addr) >> 24) == 127;
 }
 
 std::optional<bool> AnyAddress(const std::string& host, int port, int flags,

@@ -21,7 +21,7 @@ namespace reps {
 // address otherwise.
 absl::Status SplitHostPort(const std::string& address, std::string* host, int* port);
 
-// localhost, ::1 or 127.x.y.z.
+// localhost, ::1 or an IPv4 address in 127.0.0.0/8 (parsed, not a prefix of a name).
 bool IsLoopbackHost(const std::string& host);
 
 // Calls `use` on each TCP address getaddrinfo gives for host:port with `flags` (AI_*) until it

@@ -380,10 +380,13 @@ std::string LearnerClient::ConnectFailureHint() const {
                                  "client has --tls_ca?";
   }
   if (!*listens) return "is reps-server running there?";
+  // Also seen for a few seconds after a server (re)starts, while gRPC's reconnect backoff runs
+  // out (before, that was blamed on TLS alone).
   return absl::StrCat("a server listens there but the connection failed: ",
                       tls ? "with --tls_ca, the server must use TLS with a certificate that file "
                             "signs, for the host or --tls_server_name"
-                          : "a server started with --tls_cert needs --tls_ca (its certificate)");
+                          : "a server started with --tls_cert needs --tls_ca (its certificate)",
+                      "; or, if it has just started, the next attempts connect");
 }
 
 absl::Status LearnerClient::FinalError(const char* method, const grpc::Status& status,

@@ -79,9 +79,11 @@ struct LearnerClientOptions {
   // gRPC's own reconnect backoff is capped here (its default of 120 s would leave a worker idle
   // for minutes after a server restart). >= 100 ms.
   absl::Duration max_reconnect_backoff = absl::Seconds(2);
-  // Largest message received, bytes (a 1000-feature policy is about 4 MB; the server's default
-  // limit is 64 MiB). 1 MiB .. 1 GiB.
-  int64_t max_receive_message_bytes = int64_t{64} << 20;
+  // Largest message received, bytes, 1 MiB .. 1 GiB. The default is the largest limit a
+  // server takes (reps-server --max_message_bytes), so that a client can receive any answer a
+  // server sizes to its own limit (before, 64 MiB: reps-cli failed on a 79 MB ListRollouts of a
+  // server at 256 MiB). A cap, not an allocation.
+  int64_t max_receive_message_bytes = int64_t{1} << 30;
   // Seed of the jitter generator; 0: from the clock, the pid and the address.
   uint64_t jitter_seed = 0;
 

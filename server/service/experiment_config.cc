@@ -1,6 +1,9 @@
 #include "server/service/experiment_config.h"
 
+#include <cerrno>
 #include <cmath>
+#include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <limits>
 #include <set>
@@ -401,10 +404,21 @@ absl::StatusOr<v1::ExperimentConfig> ParseExperimentConfigText(const std::string
 }
 
 absl::StatusOr<v1::ExperimentConfig> LoadExperimentConfigFile(const std::string& path) {
+  // A directory opens but reads nothing (before, it was parsed as an empty config: "name ''
+  // has 0 characters").
+  std::error_code ec;
+  if (std::filesystem::is_directory(path, ec)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("experiment config '", path, "' is a directory, not a .textproto file"));
+  }
   std::ifstream in(path, std::ios::binary);
   if (!in) return absl::NotFoundError(absl::StrCat("cannot open experiment config '", path, "'"));
   std::ostringstream text;
   text << in.rdbuf();
+  if (in.bad()) {
+    return absl::FailedPreconditionError(
+        absl::StrCat("cannot read experiment config '", path, "': ", std::strerror(errno)));
+  }
   return ParseExperimentConfigText(text.str(), path);
 }
 

@@ -1,5 +1,7 @@
 #include "server/service/learner_server.h"
 
+#include <arpa/inet.h>
+
 #include <netdb.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -84,8 +86,24 @@ absl::Status LearnerServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("metrics_port is ", metrics_port, "; expected -1 (off) or 0..65535"));
   }
-  if (rpc_drain < absl::ZeroDuration() || shutdown_grace < absl::ZeroDuration()) {
-    return absl::InvalidArgumentError("rpc_drain and shutdown_grace must be >= 0");
+  if (metrics_port >= 0 && metrics_host != "localhost") {
+    // Checked here, before the store is opened (before, only when the metrics page started,
+    // after the data directory, the store and the gRPC port).
+    in_addr addr{};
+    if (inet_pton(AF_INET, metrics_host.c_str(), &addr) != 1) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "metrics_host '", metrics_host, "' is not an IPv4 address or 'localhost'"));
+    }
+  }
+  // One message each, naming the option (before, "rpc_drain and shutdown_grace must be >= 0"
+  // for a negative --shutdown_grace; rpc_drain is no flag).
+  for (const auto& [name, d] : {std::pair<const char*, absl::Duration>{"shutdown_grace",
+                                                                       shutdown_grace},
+                                {"rpc_drain", rpc_drain}}) {
+    if (d < absl::ZeroDuration()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, " is ", absl::FormatDuration(d), "; it must be >= 0"));
+    }
   }
   if (watch_poll <= absl::ZeroDuration()) {
     return absl::InvalidArgumentError("watch_poll must be > 0");
@@ -175,6 +193,15 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     ASSIGN_OR_RETURN(v1::ExperimentConfig config, LoadExperimentConfigFile(file));
     if (absl::Status valid = NormalizeExperimentConfig(config).status(); !valid.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(file, ": ", valid.message()));
+    }
+    // Two files naming one experiment: which one ran depended on the list's order, and the log
+    // called the first "stored" (before, the second was dropped with that warning).
+    for (const auto& [other, earlier] : configs) {
+      if (earlier.name() == config.name()) {
+        return absl::InvalidArgumentError(absl::StrCat(
+            "--experiments: ", other, " and ", file, " both name experiment '", config.name(),
+            "'; list one of them (or rename one)"));
+      }
     }
     configs.emplace_back(file, std::move(config));
   }

@@ -128,6 +128,12 @@ int ServerMain(int argc, char** argv, PolicyUpdaterFactory factory) {
   options.shutdown_grace = absl::GetFlag(FLAGS_shutdown_grace);
   options.max_watch_streams = absl::GetFlag(FLAGS_max_watch_streams);
 
+  // A bad flag value is exit status 2, as --help says (before, 1 "cannot start", like a port in
+  // use or a held data directory).
+  if (absl::Status valid = options.Validate(); !valid.ok()) {
+    REPS_LOG(ERROR) << "reps-server: bad argument: " << valid.message() << "; see --help";
+    return 2;
+  }
   absl::StatusOr<std::unique_ptr<LearnerServer>> server =
       LearnerServer::Start(std::move(options), std::move(factory));
   if (!server.ok()) {

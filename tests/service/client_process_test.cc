@@ -593,7 +593,8 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   ASSERT_TRUE(google::protobuf::util::JsonStringToMessage(r.out, &listed).ok()) << r.out;
   EXPECT_EQ(listed.rollouts_size(), 6);
   EXPECT_EQ(listed.rollouts(5).measurement_names(2), "torque");
-  EXPECT_EQ(listed.rollouts(5).observations_size(), 0);  // list leaves them out
+  // JSON has the observations (before: "observations": [], as if the roll-outs were empty).
+  EXPECT_GT(listed.rollouts(5).observations_size(), listed.rollouts(5).actions_size());
   // Every roll-out here is of policy version 1: asking for newer finds none.
   r = RunCommand(Cli(a, {"rollouts", "list", "--experiment=cli", "--min_policy_version=2"}),
                  dir.path());

@@ -489,6 +489,10 @@ TEST(ExperimentConfigTest, TextParseErrorsNameFileAndLine) {
 TEST(ExperimentConfigTest, MissingFileIsNotFound) {
   EXPECT_EQ(LoadExperimentConfigFile("/nonexistent/x.textproto").status().code(),
             absl::StatusCode::kNotFound);
+  // A directory opens but reads nothing (before: parsed as an empty config, "name ''").
+  const absl::Status dir = LoadExperimentConfigFile(REPS_SOURCE_DIR).status();
+  EXPECT_EQ(dir.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(dir.message()), HasSubstr("is a directory, not a .textproto file"));
 }
 
 TEST(ExperimentConfigTest, BandwidthGroupsFromEitherForm) {

@@ -149,6 +149,17 @@ class WatchTest : public ::testing::Test {
   std::unique_ptr<LearnerServer> server_;
 };
 
+// A client takes any answer a server may send: its receive limit is the largest limit a server
+// accepts (before, clients stopped at 64 MiB while a server could send up to 1 GiB).
+TEST(MessageLimitTest, ClientsReceiveWhatTheLargestServerLimitSends) {
+  LearnerServerOptions server;
+  server.data_dir = "unused";  // Validate only reads the options
+  server.max_message_bytes = LearnerClientOptions{}.max_receive_message_bytes;
+  EXPECT_TRUE(server.Validate().ok()) << server.Validate();
+  server.max_message_bytes += 1;
+  EXPECT_FALSE(server.Validate().ok());
+}
+
 TEST_F(WatchTest, DeliversEachVersionOnceInOrderAndStopsWhenTheHandlerSaysSo) {
   StartServer();
   auto client = Client(server_->address());

@@ -12,6 +12,7 @@
 #include <atomic>
 #include <cstdlib>
 #include <cstring>
+#include <filesystem>
 #include <fstream>
 #include <memory>
 #include <string>
@@ -688,6 +689,18 @@ TEST(LearnerServerTest, RefusesBadOptionsNamingThem) {
   o.experiment_files = {dir.File("missing.textproto")};
   EXPECT_THAT(std::string(LearnerServer::Start(o, factory).status().message()),
               HasSubstr("cannot open experiment config"));
+  // Two files naming one experiment (the deployed pendulum.textproto and pendulum-demo.textproto
+  // both name "pendulum"): refused before the store is touched (before, the second was dropped
+  // and the log called the first "the stored config").
+  const std::string deployed = std::string(REPS_SOURCE_DIR) + "/deploy/experiments/";
+  o.data_dir = dir.File("dup");
+  o.experiment_files = {deployed + "pendulum-demo.textproto", deployed + "pendulum.textproto"};
+  const absl::Status twice = LearnerServer::Start(o, factory).status();
+  EXPECT_EQ(twice.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(twice.message()),
+              HasSubstr("pendulum-demo.textproto and " + deployed +
+                        "pendulum.textproto both name experiment 'pendulum'"));
+  EXPECT_FALSE(std::filesystem::exists(dir.File("dup") + "/learner.db"));
 }
 
 TEST(LearnerServerTest, TlsWithASelfSignedCertificate) {

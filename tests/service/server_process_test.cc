@@ -10,6 +10,7 @@
 #include <fstream>
 #include <memory>
 #include <sstream>
+#include <filesystem>
 #include <string>
 #include <thread>
 #include <vector>
@@ -238,6 +239,9 @@ TEST(ServerProcessTest, HelpDocumentsEveryFlag) {
                                                                      "\n"));
 }
 
+// A bad flag value exits 2, as --help says, before the data directory is created (before, they
+// exited 1 "cannot start"; a bad --metrics_host only after the store and the port were opened;
+// a negative --shutdown_grace named "rpc_drain", which is no flag).
 TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
   const struct {
     const char* flag;
@@ -245,13 +249,20 @@ TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
   } cases[] = {
       {"--tls_cert=/nonexistent/cert.pem", "tls_cert and tls_key: give both"},
       {"--malloc_retain_mib=-5", "malloc_retain_mib must be in [0, 2047] (MiB), got -5"},
+      {"--metrics_host=foo", "metrics_host 'foo' is not an IPv4 address or 'localhost'"},
+      {"--shutdown_grace=-1s", "shutdown_grace is -1s; it must be >= 0"},
+      {"--max_message_bytes=0", "max_message_bytes is 0; expected 1 MiB..1 GiB"},
+      {"--metrics_port=70000", "metrics_port is 70000"},
   };
   for (const auto& c : cases) {
     TempDir dir;
     ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
-                               c.flag});
-    EXPECT_NE(server.Wait(absl::Seconds(60)), 0) << c.flag;
+                               "--metrics_port=0", c.flag});
+    const int status = server.Wait(absl::Seconds(60));
+    EXPECT_TRUE(status >= 0 && WIFEXITED(status) && WEXITSTATUS(status) == 2)
+        << c.flag << ": wait status " << status;
     EXPECT_THAT(server.log(), HasSubstr(c.message)) << c.flag;
+    EXPECT_FALSE(std::filesystem::exists(dir.File("d"))) << c.flag;
   }
 }
 

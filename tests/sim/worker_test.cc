@@ -182,6 +182,29 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
+// Paced workers whose experiment is deleted stop with the server's error: it says
+// INVALID_ARGUMENT "does not exist" for a name it does not know (before, only NOT_FOUND ended
+// the wait, so reps-sim printed "waiting for the learner" every second, for ever).
+TEST(WorkerTest, PacedWorkersStopWhenTheExperimentIsGone) {
+  FakeLearnerRig rig(5.0);
+  rig.stub->FailAlways("GetStatus", grpc::StatusCode::INVALID_ARGUMENT);
+  SimWorkerOptions wo;
+  wo.workers = 2;
+  wo.demand_poll = absl::Milliseconds(5);
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  const bool finished = (*pool)->Join(absl::Seconds(30));  // a bound against the old hang
+  if (!finished) {
+    (*pool)->RequestStop();
+    cancel.Cancel();
+    (*pool)->Join(absl::Seconds(30));
+  }
+  ASSERT_TRUE(finished) << "the workers kept waiting for a learner that cannot answer";
+  EXPECT_EQ((*pool)->status().code(), absl::StatusCode::kInvalidArgument) << (*pool)->status();
+}
+
 // A worker that cannot reach the server says so, flagged as an unreachable-server warning, which
 // reps-sim's progress line drops once the server answers again (before, the first line after
 // the server was back still ended in "policy refresh: cannot reach ...").
