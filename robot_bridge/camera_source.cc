@@ -141,6 +141,18 @@ absl::StatusOr<std::unique_ptr<OpenCvCamera>> OpenCvCamera::Open(
     // Fixed before the grabber starts (frame_period() is read by other threads unlocked).
     const double fps = cam->capture_->Get(cv::CAP_PROP_FPS);
     if (std::isfinite(fps) && fps > 0.0 && fps < 10000.0) cam->period_ = absl::Seconds(1.0 / fps);
+    // A video's frame size is known now (before, a file of another size opened, every frame
+    // was refused, and the bridge held until the file ended, then stopped as if the camera had
+    // been lost).
+    const double w = cam->capture_->Get(cv::CAP_PROP_FRAME_WIDTH);
+    const double h = cam->capture_->Get(cv::CAP_PROP_FRAME_HEIGHT);
+    if (w > 0 && h > 0 && options.expected_width > 0 && options.expected_height > 0 &&
+        (static_cast<int>(w) != options.expected_width ||
+         static_cast<int>(h) != options.expected_height)) {
+      return absl::InvalidArgumentError(absl::StrCat(
+          "the video '", options.source, "' is ", static_cast<int>(w), "x", static_cast<int>(h),
+          "; expected ", options.expected_width, "x", options.expected_height, " frames"));
+    }
   }
   cam->grabber_ = std::thread([c = cam.get()] { c->GrabLoop(); });
   return cam;

@@ -27,11 +27,13 @@ absl::Time CachedPolicySource::LastContact() {
   // never "unreachable" (in --lockstep nothing else would note contact between roll-outs).
   if (freeze_once_held_ && cache_->version() > 0) return clock_->Now();
   absl::MutexLock lock(&mu_);
-  return last_contact_;
+  if (last_contact_ == absl::InfinitePast()) return last_contact_;
+  if (contact_clock_ == clock_) return last_contact_;
+  return clock_->Now() - (contact_clock_->Now() - last_contact_);  // its age, on the loop clock
 }
 
 void CachedPolicySource::NoteContact() {
-  const absl::Time now = clock_->Now();
+  const absl::Time now = contact_clock_->Now();
   absl::MutexLock lock(&mu_);
   last_contact_ = std::max(last_contact_, now);
 }

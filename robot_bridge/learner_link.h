@@ -44,8 +44,13 @@ namespace reps {
 
 class CachedPolicySource : public PolicySource {
  public:
-  // `clock` is the control loop's (LastContact is on it).
-  CachedPolicySource(PolicyCache* cache, Clock* clock) : cache_(cache), clock_(clock) {}
+  // `clock` is the control loop's (LastContact is on it). The age of the last contact is
+  // measured on `contact_clock` (default: `clock`): a --lockstep bridge, whose loop clock runs
+  // faster than real time while the learner answers in real time, measures it in real time
+  // (before, 4 s of simulated time without a contact note held the loop "learner unreachable"
+  // while the learner was answering).
+  CachedPolicySource(PolicyCache* cache, Clock* clock, Clock* contact_clock = nullptr)
+      : cache_(cache), clock_(clock), contact_clock_(contact_clock ? contact_clock : clock) {}
   ~CachedPolicySource() override;  // Stop()
 
   Current GetPolicy() override;
@@ -74,9 +79,10 @@ class CachedPolicySource : public PolicySource {
   std::atomic<bool> freeze_once_held_{false};
   PolicyCache* const cache_;
   Clock* const clock_;
+  Clock* const contact_clock_;
   Canceller cancel_;
   mutable absl::Mutex mu_;
-  absl::Time last_contact_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();
+  absl::Time last_contact_ ABSL_GUARDED_BY(mu_) = absl::InfinitePast();  // on contact_clock_
   std::string last_error_ ABSL_GUARDED_BY(mu_);
   bool stop_ ABSL_GUARDED_BY(mu_) = false;
   std::thread thread_;

@@ -700,7 +700,9 @@ int Run() {
   pco.expected_state_dim = s.loop.observation_dim();
   pco.expected_action_dim = 1;
   PolicyCache cache(client->get(), pco);
-  CachedPolicySource policy(&cache, clock);
+  // In --lockstep the loop's clock runs ahead of real time; the learner's silence is measured
+  // in real time.
+  CachedPolicySource policy(&cache, clock, RealClock());
   MeanPolicySource mean_policy(&policy);
 
   RolloutUploaderOptions uo;
@@ -710,8 +712,13 @@ int Run() {
   if (absl::Status v = uo.Validate(); !v.ok()) return Fail(v, 2);
   RolloutUploader uploader(client->get(), uo);
   ClientRolloutSender sender(&uploader, RealClock(), [&policy] { policy.NoteContact(); });
+  UploadPumpOptions pump_options;
+  pump_options.log = [](std::string_view line) {
+    std::printf("[robot-bridge] %.*s\n", static_cast<int>(line.size()), line.data());
+    std::fflush(stdout);
+  };
   absl::StatusOr<std::unique_ptr<UploadPump>> pump =
-      UploadPump::Create(buffer->get(), &sender, RealClock(), UploadPumpOptions{});
+      UploadPump::Create(buffer->get(), &sender, RealClock(), pump_options);
   if (!pump.ok()) return Fail(pump.status(), 2);
 
   std::unique_ptr<LiveView> view;
@@ -1090,15 +1097,18 @@ int Run() {
   const RolloutUploaderStats us = uploader.stats();
   const int64_t left = (*buffer)->size();
   const std::string refused_dir = absl::StrCat(experiment_buffer, "/refused");
+  const std::string corrupt_dir = absl::StrCat(experiment_buffer, "/corrupt");
   std::printf("reps-robot-bridge: stopped (%s) after %.1f s: %lld roll-outs recorded (%lld "
               "completed, %lld cut), %lld acknowledged by the learner (%lld were resubmits it "
-              "already had), %lld refused%s, %lld left in %s | holds: %s | overruns %lld | last "
-              "policy v%lld\n",
+              "already had), %lld refused%s, %lld unreadable%s, %lld left in %s | holds: %s | "
+              "overruns %lld | last policy v%lld\n",
               stop_reason.c_str(), elapsed(), static_cast<long long>(st.rollouts_buffered),
               static_cast<long long>(st.rollouts_completed),
               static_cast<long long>(st.rollouts_cut), static_cast<long long>(ps.uploaded),
               static_cast<long long>(us.duplicates), static_cast<long long>(ps.refused),
               ps.refused > 0 ? absl::StrCat(" (kept in ", refused_dir, ")").c_str() : "",
+              static_cast<long long>(ps.quarantined),
+              ps.quarantined > 0 ? absl::StrCat(" (moved to ", corrupt_dir, ")").c_str() : "",
               static_cast<long long>(left), experiment_buffer.c_str(), HoldCounts(st).c_str(),
               static_cast<long long>(st.overruns), static_cast<long long>(policy.version()));
   std::fflush(stdout);
@@ -1108,6 +1118,11 @@ int Run() {
     return Fail(absl::InternalError(absl::StrCat(
         ps.refused, " roll-outs were refused by the server and kept in ", refused_dir,
         " with the reason beside each; last: ", ps.last_refusal)));
+  }
+  if (ps.quarantined > 0) {
+    return Fail(absl::DataLossError(absl::StrCat(
+        ps.quarantined, " buffered roll-outs were unreadable and were moved to ", corrupt_dir,
+        "; last: ", ps.last_quarantine)));
   }
   if (left > 0) {
     return Fail(absl::UnavailableError(absl::StrCat(
@@ -1135,7 +1150,8 @@ int main(int argc, char** argv) {
       "frame is stale or unusable, a deadline is missed, or the joint leaves its safe range.\n"
       "Exit status: 0 stopped with every roll-out acknowledged (also after SIGTERM; --evaluate: "
       "all N roll-outs scored); 130 the same after SIGINT; 1 error (emergency stop, refused "
-      "roll-outs, a server that refuses the caller, an --evaluate stopped before N); 2 a bad flag value, an experiment the server "
+      "roll-outs, unreadable buffered roll-outs set aside in corrupt/, a server that refuses "
+      "the caller, an --evaluate stopped before N); 2 a bad flag value, an experiment the server "
       "does not know or one that does not fit the bridge; 3 roll-outs left in --buffer_dir (a "
       "second signal exits at once with 130, leaving what is unsent there). "
       "The flag parser itself exits 1 on an unknown or malformed flag and after --help.");

@@ -11,7 +11,9 @@
 #include <filesystem>
 #include <fstream>
 #include <sstream>
+#include <tuple>
 #include <utility>
+#include <vector>
 
 #include "absl/strings/numbers.h"
 #include "absl/strings/str_cat.h"
@@ -364,6 +366,11 @@ absl::StatusOr<std::unique_ptr<RolloutBuffer>> RolloutBuffer::Open(const std::st
   }
   std::unique_ptr<RolloutBuffer> buf(new RolloutBuffer(directory));
   absl::MutexLock lock(&buf->mu_);
+  struct Found {
+    int64_t order;
+    std::string name, id;
+  };
+  std::vector<Found> found;
   for (const fs::directory_entry& e : fs::directory_iterator(directory, ec)) {
     if (!e.is_regular_file()) continue;
     const std::string name = e.path().filename().string();
@@ -374,13 +381,26 @@ absl::StatusOr<std::unique_ptr<RolloutBuffer>> RolloutBuffer::Open(const std::st
     int64_t order = 0;
     std::string id;
     if (!ParseFileName(name, &order, &id)) continue;  // not ours
-    buf->entries_[order] = {std::move(id), name};
-    buf->next_order_ = std::max(buf->next_order_, order + 1);
+    found.push_back({order, name, std::move(id)});
   }
   if (ec) {
     return absl::InternalError(
         absl::StrCat("cannot list roll-out buffer directory ", directory, ": ", ec.message()));
   }
+  // Two files with one order prefix (copied in by hand, or from two buffers merged): both are
+  // kept, the later name after every other file (before, one replaced the other in the index,
+  // so it was neither sent nor counted until a restart happened to list it first).
+  std::sort(found.begin(), found.end(), [](const Found& a, const Found& b) {
+    return std::tie(a.order, a.name) < std::tie(b.order, b.name);
+  });
+  std::vector<Found*> repeated;
+  for (Found& f : found) {
+    if (!buf->entries_.emplace(f.order, std::make_pair(f.id, f.name)).second) {
+      repeated.push_back(&f);
+    }
+    buf->next_order_ = std::max(buf->next_order_, f.order + 1);
+  }
+  for (Found* f : repeated) buf->entries_[buf->next_order_++] = {f->id, f->name};
   return buf;
 }
 
@@ -558,17 +578,26 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
   if (ids.size() > static_cast<size_t>(options_.batch_size)) ids.resize(options_.batch_size);
   std::vector<Rollout> batch;
   std::string load_error;
+  int64_t quarantined = 0;
   for (const std::string& id : ids) {
     absl::StatusOr<Rollout> r = buffer_->Load(id);
     if (r.ok()) {
       batch.push_back(*std::move(r));
-    } else {
-      load_error = std::string(r.status().message());
+      continue;
+    }
+    load_error = std::string(r.status().message());
+    // Unreadable, moved to corrupt/: said and counted (before, only kept as last_error, which
+    // nothing printed, so a bridge ended "0 left" with files set aside without a word).
+    if (absl::IsDataLoss(r.status())) {
+      ++quarantined;
+      if (options_.log) options_.log(load_error);
     }
   }
   if (!load_error.empty()) {
     absl::MutexLock lock(&mu_);
     stats_.last_error = load_error;
+    stats_.quarantined += quarantined;
+    if (quarantined > 0) stats_.last_quarantine = load_error;
   }
   if (batch.empty()) return 0;
   const absl::StatusOr<UploadOutcome> sent =

@@ -12,6 +12,7 @@
 #define REPS_ROBOT_BRIDGE_ROLLOUT_BUFFER_H_
 
 #include <cstdint>
+#include <functional>
 #include <map>
 #include <memory>
 #include <string>
@@ -105,6 +106,8 @@ struct UploadPumpOptions {
   absl::Duration initial_backoff = absl::Milliseconds(200);
   absl::Duration max_backoff = absl::Seconds(10);
   absl::Duration idle_poll = absl::Seconds(1);  // background thread: recheck an empty buffer
+  // Told each buffered roll-out found unreadable and moved to corrupt/ (optional).
+  std::function<void(std::string_view)> log;
   // batch_size >= 1; durations > 0; initial_backoff <= max_backoff.
   absl::Status Validate() const;
 };
@@ -115,6 +118,8 @@ struct UploadStats {
   std::string last_refusal;     // the learner's reason for the last of them
   int64_t failed_attempts = 0;  // Upload() calls that failed
   std::string last_error;
+  int64_t quarantined = 0;      // buffered roll-outs found unreadable and moved to corrupt/
+  std::string last_quarantine;  // the message of the last of them
   absl::Time last_success = absl::InfinitePast();
 };
 

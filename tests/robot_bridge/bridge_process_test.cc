@@ -204,7 +204,7 @@ TEST(BridgeProcessTest, LockstepBridgeDrivesTheRealLearnerThroughUpdates) {
       dir.path(), absl::Seconds(180));
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=3 reached)")) << r.out;
-  EXPECT_THAT(r.out, HasSubstr("0 refused, 0 left in"));
+  EXPECT_THAT(r.out, HasSubstr("0 refused, 0 unreadable, 0 left in"));
   // Roll-outs of the learned policies were run, not only of the exploratory one. Update 2 may
   // use only roll-outs of v1 (recorded while update 1 ran), but the bridge paced to the learner
   // records update 3's after it has fetched v2, so a learned policy's line must be there.
@@ -344,7 +344,7 @@ TEST(BridgeProcessTest, BuffersRolloutsOnDiskWhileTheLearnerIsDownAndSendsThemWh
   bridge.Signal(SIGTERM);
   ASSERT_EQ(bridge.ExitCode(absl::Seconds(60)), 0) << bridge.out() << bridge.err();
   const std::string out = bridge.out();
-  EXPECT_THAT(out, HasSubstr("0 refused, 0 left in"));
+  EXPECT_THAT(out, HasSubstr("0 refused, 0 unreadable, 0 left in"));
   EXPECT_EQ(BufferedFiles(buffer), 0);
   server->process().Signal(SIGTERM);
   ASSERT_EQ(server->process().ExitCode(absl::Seconds(60)), 0) << server->log();
@@ -414,7 +414,7 @@ TEST(BridgeProcessTest, BufferedRolloutsGoOnlyToTheirOwnExperiment) {
       RunCommand(with({"--experiment=robot-a", "--max_rollouts=1"}), dir.path(), absl::Seconds(90));
   EXPECT_EQ(again.exit_code, 0) << again.out << again.err;
   EXPECT_THAT(again.out, HasSubstr(absl::StrCat("(", left, " left from before)")));
-  EXPECT_THAT(again.out, HasSubstr(" 0 refused, 0 left in "));
+  EXPECT_THAT(again.out, HasSubstr(" 0 refused, 0 unreadable, 0 left in "));
   EXPECT_EQ(BufferedFiles(dir.File("buffer/robot-a")), 0);
   const int64_t a_now = StatusOf(stub.get(), "robot-a").rollouts_total();
   EXPECT_GT(a_now, a_stored);

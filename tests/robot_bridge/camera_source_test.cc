@@ -147,7 +147,9 @@ TEST(OpenCvCameraTest, KeepsOnlyTheNewestFrame) {
   std::remove(path.c_str());
 }
 
-TEST(OpenCvCameraTest, RejectsFramesOfTheWrongSize) {
+// A video of another size is refused when it is opened (before, it opened, every frame was
+// refused, and the bridge held until the file ended, then stopped as if the camera were lost).
+TEST(OpenCvCameraTest, RefusesAVideoOfTheWrongSizeWhenOpened) {
   const std::string path = WriteTestVideo("size");
   ManualClock clock;
   OpenCvCameraOptions o = FileOptions(path);
@@ -155,15 +157,12 @@ TEST(OpenCvCameraTest, RejectsFramesOfTheWrongSize) {
   o.expected_height = 480;
   o.pace_file = false;
   auto cam = OpenCvCamera::Open(o, &clock);
-  ASSERT_TRUE(cam.ok()) << cam.status();
-  absl::Status end;
-  EXPECT_TRUE(Drain(**cam, clock, &end).empty());
-  EXPECT_EQ(end.code(), absl::StatusCode::kOutOfRange);
-  EXPECT_THAT(end.message(), HasSubstr("returned a 160x120 frame; expected 640x480"));
-  EXPECT_EQ((*cam)->stats().rejected_size, kFrames);
-  EXPECT_EQ((*cam)->stats().frames, 0);
+  EXPECT_EQ(cam.status().code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(cam.status().message(), HasSubstr("is 160x120; expected 640x480 frames"));
   std::remove(path.c_str());
 }
+
+
 
 TEST(OpenCvCameraTest, AcceptsTheFirstFramesSizeWhenNoneIsExpected) {
   const std::string path = WriteTestVideo("anysize");
@@ -239,6 +238,24 @@ OpenCvCameraOptions StreamOptions() {
   o.backoff_multiplier = 2.0;
   o.no_frame_timeout = absl::Seconds(1);
   return o;
+}
+
+// A source whose size is not known when it opens (a device, a stream) has each frame of another
+// size refused and counted.
+TEST(OpenCvCameraTest, RejectsFramesOfTheWrongSize) {
+  ScriptedBackend::Script script;
+  script.opens = {true};
+  script.reads.assign(5, ScriptedBackend::kGood);  // 160 x 120 frames, then failures
+  ManualClock clock;
+  OpenCvCameraOptions o = StreamOptions();
+  o.expected_width = 640;
+  o.expected_height = 480;
+  auto cam = OpenCvCamera::Open(o, &clock, std::make_unique<ScriptedBackend>(&script));
+  ASSERT_TRUE(cam.ok()) << cam.status();
+  absl::Status end;
+  EXPECT_TRUE(Drain(**cam, clock, &end).empty());
+  EXPECT_EQ((*cam)->stats().rejected_size, 5);
+  EXPECT_EQ((*cam)->stats().frames, 0);
 }
 
 TEST(OpenCvCameraTest, UnpluggedCamerasEmptyFramesAreRejectedThenItReconnectsAndGivesUp) {

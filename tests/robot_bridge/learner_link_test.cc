@@ -161,6 +161,23 @@ TEST(CachedPolicySourceTest, ServesNothingBeforeTheFirstRefreshThenTheCachedPoli
   EXPECT_FALSE(source.last_error().empty());
 }
 
+// With a contact clock of its own (a --lockstep bridge: the loop's clock runs ahead of real
+// time), the last contact's age is the contact clock's, given on the loop's clock (before, ten
+// seconds of simulated time made a learner that answered a second ago "unreachable").
+TEST(CachedPolicySourceTest, TheContactsAgeIsMeasuredOnTheContactClock) {
+  Link l;
+  ManualClock loop_clock, real_clock;
+  PolicyCache cache(l.client.get(), {"robot", "bridge", 2, 1});
+  CachedPolicySource source(&cache, &loop_clock, &real_clock);
+  EXPECT_EQ(source.LastContact(), absl::InfinitePast());
+  source.NoteContact();
+  loop_clock.AdvanceBy(absl::Seconds(10));
+  real_clock.AdvanceBy(absl::Seconds(1));
+  EXPECT_EQ(source.LastContact(), loop_clock.Now() - absl::Seconds(1));
+  source.NoteContact();
+  EXPECT_EQ(source.LastContact(), loop_clock.Now());
+}
+
 // An evaluation's source keeps the first version it got (a newer one published mid-evaluation
 // must not take over its later roll-outs); before it has one, it asks as usual.
 TEST(CachedPolicySourceTest, FrozenOnceHeldKeepsTheFirstVersion) {

@@ -289,6 +289,28 @@ TEST(RolloutBufferTest, UnreadableFileIsQuarantinedNotDeleted) {
   EXPECT_EQ((*buf)->quarantined(), 1);
 }
 
+// Two files with one order prefix are both indexed, the later name last (before, one replaced
+// the other in the index: it was neither sent nor counted, and the bridge said "0 left").
+TEST(RolloutBufferTest, TwoFilesWithOnePrefixAreBothKept) {
+  const std::string dir = FreshDir("prefix");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    for (const char* id : {"a", "b", "c"}) ASSERT_TRUE((*buf)->Put(MakeRollout(id)).ok());
+  }
+  fs::rename(absl::StrCat(dir, "/0000000000000002_b.rollout"),
+             absl::StrCat(dir, "/0000000000000001_b.rollout"));
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("a", "c", "b"));
+  ASSERT_TRUE((*buf)->Load("b").ok());
+  ASSERT_TRUE((*buf)->Put(MakeRollout("d")).ok());
+  EXPECT_THAT((*buf)->Ids(), ElementsAre("a", "c", "b", "d"));
+  ASSERT_TRUE((*buf)->Remove("b").ok());
+  EXPECT_FALSE(fs::exists(absl::StrCat(dir, "/0000000000000001_b.rollout")));
+  EXPECT_TRUE(fs::exists(absl::StrCat(dir, "/0000000000000001_a.rollout")));
+  EXPECT_EQ((*RolloutBuffer::Open(dir))->size(), 3);
+}
+
 TEST(RolloutBufferTest, RejectsUnsafeAndDuplicateIds) {
   auto buf = RolloutBuffer::Open(FreshDir("ids"));
   ASSERT_TRUE(buf.ok());
@@ -398,6 +420,36 @@ TEST(UploadPumpTest, UploadsOldestFirstInBatchesAndRemovesOnlyWhatWasAcknowledge
   EXPECT_EQ((*buf)->size(), 0);
   EXPECT_EQ((*pump)->stats().uploaded, 5);
   EXPECT_EQ((*pump)->stats().last_success, clock.Now());
+}
+
+// An unreadable buffered roll-out is told to the log and counted (before, it was moved to
+// corrupt/ with only last_error set, which nothing printed, and the bridge exited 0).
+TEST(UploadPumpTest, AnUnreadableRolloutIsLoggedAndCounted) {
+  const std::string dir = FreshDir("pump-corrupt");
+  {
+    auto buf = RolloutBuffer::Open(dir);
+    for (const char* id : {"good", "bad", "worse"}) ASSERT_TRUE((*buf)->Put(MakeRollout(id)).ok());
+  }
+  fs::resize_file(absl::StrCat(dir, "/0000000000000002_bad.rollout"), 1000);
+  std::ofstream(absl::StrCat(dir, "/0000000000000003_worse.rollout"), std::ios::trunc) << "text";
+  auto buf = RolloutBuffer::Open(dir);
+  ASSERT_TRUE(buf.ok());
+  RecordingUploader up;
+  ManualClock clock;
+  UploadPumpOptions o;
+  std::vector<std::string> logged;
+  o.log = [&logged](std::string_view line) { logged.emplace_back(line); };
+  auto pump = UploadPump::Create(buf->get(), &up, &clock, o);
+  ASSERT_TRUE(pump.ok());
+  EXPECT_EQ(*(*pump)->PumpOnce(), 1);
+  EXPECT_THAT(up.ids(), ElementsAre("good"));
+  ASSERT_EQ(logged.size(), 2u);
+  EXPECT_THAT(logged[0], HasSubstr("buffered roll-out 'bad'"));
+  EXPECT_THAT(logged[1], HasSubstr("buffered roll-out 'worse'"));
+  EXPECT_THAT(logged[1], HasSubstr("moved to " + dir + "/corrupt"));
+  EXPECT_EQ((*pump)->stats().quarantined, 2);
+  EXPECT_EQ((*pump)->stats().last_quarantine, logged[1]);
+  EXPECT_EQ((*buf)->size(), 0);
 }
 
 // A roll-out the learner refuses for good leaves the upload path but not the disk: it is moved to
