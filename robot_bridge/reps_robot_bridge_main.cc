@@ -785,10 +785,10 @@ int Run() {
   if (control_period < absl::Milliseconds(80) || control_period > absl::Milliseconds(125)) {
     const double fps = 1.0 / absl::ToDoubleSeconds(camera->frame_period());
     std::fprintf(stderr,
-                 "reps-robot-bridge: warning: a control step every %s (%.3g Hz), not the "
+                 "reps-robot-bridge: warning: a control step every %.1f ms (%.3g Hz), not the "
                  "paper's 100 ms: the camera gives %.4g fps and --frames_per_step=%d; "
                  "--frames_per_step=%d gives about 10 Hz\n",
-                 absl::FormatDuration(control_period).c_str(),
+                 absl::ToDoubleMilliseconds(control_period),
                  1.0 / absl::ToDoubleSeconds(control_period), fps, s.loop.frames_per_step,
                  std::max(1, static_cast<int>(std::lround(fps / 10.0))));
   }
@@ -798,7 +798,7 @@ int Run() {
       : sim_robot != nullptr ? sim_robot->options().disturbance_std
                              : 0.0;
   std::printf("reps-robot-bridge: experiment '%s' at %s, robot %s%s, camera %s%s, %s, "
-              "safety %s (%s), control every %d frames (%s), %d steps per roll-out%s, pace %s, "
+              "safety %s (%s), control every %d frames (%.1f ms), %d steps per roll-out%s, pace %s, "
               "seed %llu; "
               "roll-out ids %s-NNNNNN; buffer %s (%lld left from before)%s\n",
               s.experiment.c_str(), s.client.address.c_str(), s.robot.c_str(),
@@ -813,7 +813,7 @@ int Run() {
                         .c_str()
                   : "joints state",
               absl::GetFlag(FLAGS_safety).c_str(), DescribeFeedback(s.loop.feedback).c_str(),
-              s.loop.frames_per_step, absl::FormatDuration(control_period).c_str(),
+              s.loop.frames_per_step, absl::ToDoubleMilliseconds(control_period),
               s.loop.steps_per_rollout,
               HeldDrawsText(s.loop.exploration_hold_steps).c_str(),
               s.pace_learner ? "learner" : "free",

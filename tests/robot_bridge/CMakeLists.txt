@@ -145,3 +145,12 @@ add_test(NAME reps_swingup_probe_joint_dual_bad_iterations
   COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --controller=joint-dual --iterations=-1 2>&1; echo \"exit=$?\"")
 set_tests_properties(reps_swingup_probe_joint_dual_bad_iterations PROPERTIES LABELS unit
   TIMEOUT 60 PASS_REGULAR_EXPRESSION "iterations -1 \\(need >= 0\\).*exit=2([^0-9]|$)")
+# A control period outside 80-125 ms (here a 60 fps camera, every third frame: 50 ms) is warned
+# about at start, with the --frames_per_step that gives about 10 Hz, and the start line gives the
+# period (before, a 120 fps video ran the loop at 40 Hz without a word). No learner is needed:
+# the bridge holds for want of a policy until --max_seconds.
+add_test(NAME reps_robot_bridge_warns_of_a_control_period_far_from_100_ms
+  COMMAND sh -c "\"$<TARGET_FILE:reps-robot-bridge>\" --server=127.0.0.1:1 --experiment=robot-joints --observation=joints --robot=sim --camera=sim --lockstep --safety=servo --camera_fps=60 --max_seconds=1 --buffer_dir=\"${REPS_TEST_TMPDIR}/bridge-rate-warning\" 2>&1; echo \"exit=$?\"")
+set_tests_properties(reps_robot_bridge_warns_of_a_control_period_far_from_100_ms PROPERTIES
+  LABELS unit TIMEOUT 60 PASS_REGULAR_EXPRESSION
+  "warning: a control step every 50.0 ms \\(20 Hz\\), not the paper's 100 ms: the camera gives 60 fps and --frames_per_step=3; --frames_per_step=6 gives about 10 Hz.*control every 3 frames \\(50.0 ms\\).*exit=0([^0-9]|$)")
