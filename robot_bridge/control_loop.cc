@@ -209,7 +209,9 @@ std::optional<std::string> ControlLoop::LearnerProblem() const {
   const absl::Duration since = deps_.clock->Now() - last;
   if (last == absl::InfinitePast() || since > options_.learner_timeout) {
     return absl::StrCat("no answer from the learner for ",
-                        last == absl::InfinitePast() ? "ever" : absl::FormatDuration(since),
+                        last == absl::InfinitePast()
+                            ? "ever"
+                            : absl::FormatDuration(absl::Trunc(since, absl::Milliseconds(1))),
                         " (learner_timeout ", absl::FormatDuration(options_.learner_timeout),
                         ")");
   }
@@ -233,6 +235,7 @@ absl::Status ControlLoop::Run(const std::atomic<bool>* stop) {
   while (!stop->load()) {
     absl::StatusOr<TickResult> r = Tick();
     if (!r.ok()) return r.status();
+    if (r->event == Event::kSourceEnded) break;
   }
   return Shutdown();
 }
@@ -250,6 +253,15 @@ absl::Status ControlLoop::Shutdown() {
   state_ = State::kStopped;
   stop_reason_ = "shut down";
   return absl::OkStatus();
+}
+
+absl::StatusOr<ControlLoop::TickResult> ControlLoop::SourceEnded(const absl::Status& why) {
+  // A recorded video's end (OutOfRange) is a replay's normal end (before, an emergency stop and
+  // exit 1): hold, keep the partial roll-out, and let the caller stop.
+  if (absl::Status s = CommandHold(); !s.ok()) return EmergencyStop(std::string(s.message()));
+  if (state_ == State::kRunning) EndRollout(/*completed=*/false);
+  Log(absl::StrCat("the camera's input ended (", why.message(), "): holding; the loop stops"));
+  return TickResult{Event::kSourceEnded};
 }
 
 absl::Status ControlLoop::EmergencyStop(const std::string& why) {
@@ -297,6 +309,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
         return Hold(HoldReason::kStaleFrame,
                     absl::StrCat("no camera frame after the reset: ", f.status().message()));
       }
+      if (absl::IsOutOfRange(f.status())) return SourceEnded(f.status());
       return EmergencyStop(absl::StrCat("camera lost: ", f.status().message()));
     }
     last_sequence_ = f->sequence;
@@ -360,6 +373,7 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ContinueRollout() {
                                                                          frame_period())),
                                " fps (the bridge's --camera_fps)"));
     }
+    if (absl::IsOutOfRange(f.status())) return SourceEnded(f.status());
     return EmergencyStop(absl::StrCat("camera lost: ", f.status().message()));
   }
   last_sequence_ = std::max(last_sequence_, f->sequence);

@@ -220,7 +220,9 @@ class ControlLoop {
   static absl::StatusOr<std::unique_ptr<ControlLoop>> Create(const ControlLoopOptions& options,
                                                              const Deps& deps);
 
-  enum class Event { kRolloutStarted, kStep, kRolloutCompleted, kHold };
+  // kSourceEnded: the camera's recorded video ended (a replay's normal end, not a fault): the
+  // robot holds, the partial roll-out is kept, and the caller stops (Shutdown parks the robot).
+  enum class Event { kRolloutStarted, kStep, kRolloutCompleted, kHold, kSourceEnded };
   struct TickResult {
     Event event = Event::kStep;
     HoldReason reason = HoldReason::kNone;  // for kHold
@@ -252,6 +254,7 @@ class ControlLoop {
   absl::StatusOr<TickResult> Hold(HoldReason reason, const std::string& detail);
   absl::Status CommandHold();
   absl::Status EmergencyStop(const std::string& why);
+  absl::StatusOr<TickResult> SourceEnded(const absl::Status& why);
   void EndRollout(bool completed);
   std::optional<std::string> LearnerProblem() const;
   void Log(const std::string& line) const;

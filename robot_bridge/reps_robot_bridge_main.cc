@@ -1003,6 +1003,10 @@ int Run() {
       stop_reason = "error";
       break;
     }
+    if (r->event == ControlLoop::Event::kSourceEnded) {
+      stop_reason = "the camera's video ended";
+      break;
+    }
     const LoopStats& st = (*loop)->stats();
     if (r->event == ControlLoop::Event::kRolloutStarted || r->event == ControlLoop::Event::kStep) {
       idle = false;
@@ -1098,13 +1102,21 @@ int Run() {
   const int64_t left = (*buffer)->size();
   const std::string refused_dir = absl::StrCat(experiment_buffer, "/refused");
   const std::string corrupt_dir = absl::StrCat(experiment_buffer, "/corrupt");
+  // Roll-outs started = completed + cut; a cut one is recorded only if it had a transition
+  // (before, "65 recorded (65 completed, 1 cut)" counted the cut one as if recorded).
+  const int64_t cut_recorded = st.rollouts_buffered - st.rollouts_completed;
+  const int64_t cut_empty = st.rollouts_cut - cut_recorded;
   std::printf("reps-robot-bridge: stopped (%s) after %.1f s: %lld roll-outs recorded (%lld "
-              "completed, %lld cut), %lld acknowledged by the learner (%lld were resubmits it "
+              "completed, %lld cut%s), %lld acknowledged by the learner (%lld were resubmits it "
               "already had), %lld refused%s, %lld unreadable%s, %lld left in %s | holds: %s | "
               "overruns %lld | last policy v%lld\n",
               stop_reason.c_str(), elapsed(), static_cast<long long>(st.rollouts_buffered),
-              static_cast<long long>(st.rollouts_completed),
-              static_cast<long long>(st.rollouts_cut), static_cast<long long>(ps.uploaded),
+              static_cast<long long>(st.rollouts_completed), static_cast<long long>(cut_recorded),
+              cut_empty > 0
+                  ? absl::StrCat("; ", cut_empty, " more cut before a transition, not recorded")
+                        .c_str()
+                  : "",
+              static_cast<long long>(ps.uploaded),
               static_cast<long long>(us.duplicates), static_cast<long long>(ps.refused),
               ps.refused > 0 ? absl::StrCat(" (kept in ", refused_dir, ")").c_str() : "",
               static_cast<long long>(ps.quarantined),

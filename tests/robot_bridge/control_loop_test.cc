@@ -547,10 +547,28 @@ TEST(ControlLoopTest, RobotErrorsAndALostCameraAreEmergencyStops) {
     rig.Build();
     rig.MustTick();
     rig.camera.last_frame = rig.steps[0].frame_sequence + 2;
-    rig.camera.end_status = absl::OutOfRangeError("video ended");
-    EXPECT_THAT(rig.loop->Tick().status().message(), HasSubstr("camera lost: video ended"));
+    rig.camera.end_status = absl::UnavailableError("camera has failed");
+    EXPECT_THAT(rig.loop->Tick().status().message(), HasSubstr("camera lost: camera has failed"));
     EXPECT_EQ(rig.robot.estops.size(), 1u);
   }
+}
+
+// A recorded video's end is a replay's normal end: the robot holds, the partial roll-out is kept,
+// and the loop says so and stops; no emergency stop (before, one, and the bridge exited 1).
+TEST(ControlLoopTest, AVideoThatEndsStopsTheLoopWithoutAnEmergencyStop) {
+  Rig rig;
+  rig.Build();
+  rig.MustTick();
+  rig.camera.last_frame = rig.steps[0].frame_sequence + 3 * 4;  // four more control frames
+  rig.camera.end_status = absl::OutOfRangeError("video 'x.avi' ended after 13 good frames");
+  ControlLoop::TickResult r;
+  for (int i = 0; i < 10 && r.event != ControlLoop::Event::kSourceEnded; ++i) r = rig.MustTick();
+  EXPECT_EQ(r.event, ControlLoop::Event::kSourceEnded);
+  EXPECT_TRUE(rig.robot.estops.empty());
+  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 4);
+  EXPECT_THAT(rig.logs.back(), HasSubstr("the camera's input ended (video 'x.avi' ended"));
+  EXPECT_TRUE(rig.loop->Shutdown().ok());
+  EXPECT_TRUE(rig.robot.estops.empty());
 }
 
 // A camera that delivers frames faster than its nominal rate (a device that ignores the rate
