@@ -725,10 +725,16 @@ absl::StatusOr<TrialResult> RunTrial(const ExperimentOptions& options, int trial
   int total = 0;
   auto collect = [&](int count) -> absl::Status {
     for (int i = 0; i < count; ++i) {
+      // With held or feedback exploration every roll-out before the first update runs its own
+      // random policy (the first the one iteration 0 evaluated). `current` stays the policy in
+      // force, which the evaluations, the first update's policy KL and a run of no iterations'
+      // final policy (--plot_policy) refer to (before, `current` became each draw, so those
+      // took the last draw).
+      std::shared_ptr<const Policy> behaviour = current;
       if (version == 0 && options.exploration != "white" && total > 0) {
-        ASSIGN_OR_RETURN(current, DrawExploratoryPolicy(options, *env, explore_rng));
+        ASSIGN_OR_RETURN(behaviour, DrawExploratoryPolicy(options, *env, explore_rng));
       }
-      ASSIGN_OR_RETURN(Rollout r, RunRollout(*env, *current, rng, ro));
+      ASSIGN_OR_RETURN(Rollout r, RunRollout(*env, *behaviour, rng, ro));
       r.id = absl::StrCat("trial", trial, "-rollout", total);
       r.policy_version = version;
       window.push_back(std::move(r));

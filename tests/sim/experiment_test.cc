@@ -794,6 +794,24 @@ TEST(ExplorationTest, FeedbackTrialsAreRepeatablePerSeedAndDrawsDiffer) {
             (*p2)->MeanAction(Eigen::Vector2d(M_PI, 0.0))(0));
 }
 
+// With feedback exploration each initial roll-out draws its own random policy; the policy in
+// force stays the one iteration 0 evaluated, so a run of no updates ends with it (before, with the
+// last draw, which --plot_policy drew for --iterations=0).
+TEST(ExplorationTest, TheFinalPolicyOfARunWithoutUpdatesIsTheOneEvaluated) {
+  ExperimentOptions o = Tiny();
+  o.trials = 1;
+  o.iterations = 0;
+  ASSERT_TRUE(ApplyExplorationSpec("feedback", "1,4", &o).ok());
+  auto t = RunTrial(o, 0);
+  ASSERT_TRUE(t.ok()) << t.status();
+  ASSERT_EQ(t->records.size(), 1u);
+  auto env = MakeEnvironment("pendulum", {});
+  ASSERT_TRUE(env.ok());
+  absl::StatusOr<Evaluation> again = EvaluatePolicy(**env, *t->final_policy, o);
+  ASSERT_TRUE(again.ok()) << again.status();
+  EXPECT_EQ(again->mean_reward, t->records[0].eval_mean_reward);
+}
+
 TEST(ExplorationTest, HeldDrawsAreKeptForTheHoldAndClipped) {
   ExperimentOptions o = Defaults("pendulum", "down");
   ASSERT_TRUE(ApplyExplorationSpec("held", "", &o, 4).ok());
