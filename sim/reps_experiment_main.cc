@@ -946,7 +946,10 @@ int Run() {
     note(s.status());
   } else if (!plot_policy.empty()) {
     PendulumPolicyPlotOptions po;
-    po.title = absl::StrFormat("Policy mean, %s starts, trial %d", init_name, policy_trial);
+    // Learned from --init's starts; its 15 trajectories start from rest around the circle,
+    // whatever --eval_init is (before, the title read "down, evaluated from uniform starts").
+    po.title = absl::StrFormat("Policy mean, learned from %s starts, trial %d",
+                               o.init.empty() ? std::string("default") : o.init, policy_trial);
     absl::StatusOr<PendulumPolicyPlotSummary> s =
         WritePendulumPolicyPlot(*plotted, po, plot_policy);
     if (s.ok()) {
