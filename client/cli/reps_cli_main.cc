@@ -111,6 +111,28 @@ constexpr char kUsage[] =
     "show yet; 2 bad usage (a missing or invalid flag value, an unknown command). The flag "
     "parser itself exits 1 on an unknown or malformed flag and after --help.";
 
+// `text` on one line: control characters escaped (\n, \t, \r, \xNN), everything else (UTF-8
+// included) as it is. For the experiments table, where a description's newline split its row
+// and a NUL cut it (before 2026-12-25).
+std::string OneLine(const std::string& text) {
+  std::string out;
+  for (const char ch : text) {
+    const unsigned char u = static_cast<unsigned char>(ch);
+    if (ch == '\n') {
+      out += "\\n";
+    } else if (ch == '\t') {
+      out += "\\t";
+    } else if (ch == '\r') {
+      out += "\\r";
+    } else if (u < 0x20 || u == 0x7f) {
+      out += absl::StrFormat("\\x%02x", u);
+    } else {
+      out += ch;
+    }
+  }
+  return out;
+}
+
 int Usage(const std::string& message) {
   std::fprintf(stderr, "reps-cli: %s\nRun 'reps-cli --help' for the commands.\n",
                message.c_str());
@@ -278,7 +300,8 @@ int ExperimentsList(LearnerClient& client) {
                              c.features().policy())
                     .c_str(),
                 c.window_rollouts(), c.rollouts_per_update(), c.initial_rollouts(),
-                FormatTime(e.created_unix_ms()).c_str(), c.description().c_str());
+                FormatTime(e.created_unix_ms()).c_str(),
+                OneLine(c.description()).c_str());
   }
   return 0;
 }

@@ -948,17 +948,6 @@ absl::StatusOr<std::shared_ptr<Experiment>> ExperimentManager::Find(const std::s
 
 absl::StatusOr<v1::CreateExperimentResponse> ExperimentManager::CreateExperiment(
     const v1::ExperimentConfig& raw) {
-  // One line of text for listings: a control character broke `reps-cli experiments list`'s
-  // table (a newline split the row, a NUL cut it). Checked at creation only, so that an
-  // experiment stored before this check still starts.
-  for (size_t i = 0; i < raw.description().size(); ++i) {
-    const unsigned char ch = static_cast<unsigned char>(raw.description()[i]);
-    if (ch < 0x20 || ch == 0x7f) {
-      return Invalid(absl::StrFormat(
-          "description has a control character (0x%02x) at byte %d; expected one line of text",
-          ch, i));
-    }
-  }
   ASSIGN_OR_RETURN(v1::ExperimentConfig config, NormalizeExperimentConfig(raw));
   absl::MutexLock admin(&admin_mu_);
   if (shut_down_) return absl::UnavailableError("the server is shutting down");

@@ -408,6 +408,9 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_THAT(r.out, HasSubstr("unchanged"));
   v1::ExperimentConfig halton = SmallConfig("cli-halton", 4, 2, 4);
   halton.mutable_features()->set_value_draw(v1::FEATURE_DRAW_HALTON_PAIRED);
+  // A description's control characters are shown escaped, so the row stays one line (before, a
+  // newline split it and a NUL cut it); UTF-8 stays as it is.
+  halton.set_description(std::string("two\nlines\tand a \0 nul, \u03b5 = 0.5", 31));
   r = RunCommand(Cli(a, {"experiments", "create",
                          absl::StrCat("--config=", WriteConfig(dir, halton))}),
                  dir.path());
@@ -419,6 +422,7 @@ TEST(CliProcessTest, CommandsAgainstAServer) {
   EXPECT_EQ(r.exit_code, 0) << r.err;
   EXPECT_THAT(r.out, HasSubstr("first"));
   EXPECT_THAT(r.out, HasSubstr("cli"));
+  EXPECT_THAT(r.out, HasSubstr("two\\nlines\\tand a \\x00 nul, \u03b5 = 0.5\n"));
 
   // policy get: JSON that parses back into the message.
   r = RunCommand(Cli(a, {"policy", "get", "--experiment=cli", "--format=json"}), dir.path());

@@ -648,20 +648,7 @@ TEST_F(ExperimentManagerTest, CreateIsIdempotentForTheSameConfigOnly) {
   huge.set_max_rollout_steps(1000);  // ~20 MB per roll-out, over the 1 MiB test limit
   auto too_big = manager_->CreateExperiment(huge);
   EXPECT_THAT(std::string(too_big.status().message()), HasSubstr("over the server's message limit"));
-  // A description is one line of text (before, a newline split `experiments list`'s row and a
-  // NUL cut it); UTF-8 is fine.
-  for (const std::string& text : {std::string("a\nb"), std::string("tab\there"),
-                                  std::string("nul\0cut", 7)}) {
-    v1::ExperimentConfig d = SmallConfig("d");
-    d.set_description(text);
-    const auto r = manager_->CreateExperiment(d);
-    EXPECT_EQ(r.status().code(), absl::StatusCode::kInvalidArgument) << text;
-    EXPECT_THAT(std::string(r.status().message()), HasSubstr("description has a control character"));
-  }
-  v1::ExperimentConfig utf8 = SmallConfig("e");
-  utf8.set_description("pendulum, \u03b5 = 0.5");
-  EXPECT_TRUE(manager_->CreateExperiment(utf8).ok());
-  EXPECT_EQ(manager_->num_experiments(), 2);
+  EXPECT_EQ(manager_->num_experiments(), 1);
 }
 
 TEST_F(ExperimentManagerTest, CreateMatchesAConfigStoredBeforeNewerFieldsExisted) {
