@@ -214,6 +214,23 @@ namespace {
 // replaced /dev/full or a FIFO with an ordinary file), a link to an open file descriptor
 // (/dev/stdout, /proc/self/fd/N: renaming onto what it names would cut a shell's redirection
 // off its file), or a loop of links.
+// The device of /proc's file system (or an impossible one if there is none).
+dev_t ProcDevice() {
+  static const dev_t device = [] {
+    struct stat st;
+    return stat("/proc/self", &st) == 0 ? st.st_dev : static_cast<dev_t>(-1);
+  }();
+  return device;
+}
+
+// A name in `target`'s folder for a file of this writer's own: short, so that a target whose
+// name is near the file system's limit can still be written (before, "<target>.<pid>.<n>.tmp").
+std::string BesideTarget(const std::string& target, absl::string_view name) {
+  const std::size_t slash = target.find_last_of('/');
+  return slash == std::string::npos ? std::string(name)
+                                    : absl::StrCat(target.substr(0, slash + 1), name);
+}
+
 absl::StatusOr<std::string> OutputTarget(const std::string& path) {
   const auto refuse = [&path](const std::string& hop, absl::string_view what) {
     return absl::FailedPreconditionError(absl::StrCat(
@@ -224,27 +241,32 @@ absl::StatusOr<std::string> OutputTarget(const std::string& path) {
   for (int hop = 0; hop < 40; ++hop) {
     struct stat st;
     if (lstat(p.c_str(), &st) != 0) return p;  // nothing there yet: the write creates it
-    if (S_ISREG(st.st_mode)) return p;
+    if (S_ISREG(st.st_mode) && st.st_dev != ProcDevice()) return p;
     if (S_ISDIR(st.st_mode)) return refuse(p, "Is a directory");
     if (!S_ISLNK(st.st_mode)) {
-      const char* kind = S_ISCHR(st.st_mode)    ? "a character device"
+      const char* kind = S_ISREG(st.st_mode)    ? "a file of /proc"
+                         : S_ISCHR(st.st_mode)  ? "a character device"
                          : S_ISBLK(st.st_mode)  ? "a block device"
                          : S_ISFIFO(st.st_mode) ? "a named pipe"
                          : S_ISSOCK(st.st_mode) ? "a socket"
                                                 : "not a file";
       return refuse(p, absl::StrCat(kind, ", not a regular file; give a file's path"));
     }
-    if (absl::StartsWith(p, "/proc/")) {
+    // A link on /proc's file system (/proc/self/fd/N, and /dev/stdout or /dev/fd/N, whose path
+    // leads there) names an open descriptor: judged by the device, not the name (before, by the
+    // prefix "/proc/", which /dev/fd/3 passed).
+    if (st.st_dev == ProcDevice()) {
       return refuse(p, "an open file descriptor, not a file; give a file's path");
     }
     char buf[4096];
     const ssize_t n = readlink(p.c_str(), buf, sizeof buf);
-    if (n < 0 || n == static_cast<ssize_t>(sizeof buf)) {
-      return refuse(p, absl::StrCat("cannot read the link: ", std::strerror(errno)));
-    }
+    if (n < 0) return refuse(p, absl::StrCat("cannot read the link: ", std::strerror(errno)));
+    if (n == static_cast<ssize_t>(sizeof buf)) return refuse(p, "the link's target is too long");
     std::string target(buf, static_cast<std::size_t>(n));
     const std::size_t slash = p.find_last_of('/');
-    if (!target.empty() && target[0] != '/' && slash != std::string::npos) target = p.substr(0, slash + 1) + target;
+    if (!target.empty() && target[0] != '/' && slash != std::string::npos) {
+      target = p.substr(0, slash + 1) + target;
+    }
     p = std::move(target);
   }
   return refuse(path, "Too many levels of symbolic links");
@@ -256,7 +278,7 @@ absl::Status CheckWritable(const std::string& path) {
   absl::StatusOr<std::string> target = OutputTarget(path);
   if (!target.ok()) return target.status();
   // A name of its own (O_EXCL), so that a writer's temporary in the same place is left alone.
-  const std::string probe = absl::StrCat(*target, ".", getpid(), ".check");
+  const std::string probe = BesideTarget(*target, absl::StrCat(".reps-check-", getpid()));
   const int fd = open(probe.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0600);
   if (fd < 0) {
     if (errno == EEXIST) return absl::OkStatus();  // a leftover probe: the directory is writable
@@ -277,15 +299,18 @@ absl::Status WriteFileAtomically(const std::string& path, absl::string_view byte
   absl::StatusOr<std::string> target = OutputTarget(path);
   if (!target.ok()) return target.status();
   // A temporary of this process's own (O_EXCL; before, every writer used "<path>.tmp", so two
-  // runs writing one path overwrote each other's temporary), created as the file itself would
-  // be (0666 less the umask).
+  // runs writing one path overwrote each other's temporary), created as a new file would be
+  // (0666 less the umask), or with the mode of the file it replaces.
   static std::atomic<uint64_t> serial{0};
-  const std::string tmp = absl::StrCat(*target, ".", getpid(), ".", serial++, ".tmp");
+  const std::string tmp =
+      BesideTarget(*target, absl::StrCat(".reps-", getpid(), "-", serial++, ".tmp"));
   const int fd = open(tmp.c_str(), O_WRONLY | O_CREAT | O_EXCL | O_CLOEXEC, 0666);
   if (fd < 0) {
     return absl::FailedPreconditionError(
         absl::StrCat("cannot write '", path, "': ", std::strerror(errno)));
   }
+  struct stat old;
+  if (stat(target->c_str(), &old) == 0) fchmod(fd, old.st_mode & 07777);
   const char* p = bytes.data();
   std::size_t left = bytes.size();
   while (left > 0) {

@@ -1,4 +1,6 @@
+#include <fcntl.h>
 #include <sys/stat.h>
+#include <unistd.h>
 
 #include <algorithm>
 #include <cmath>
@@ -313,10 +315,43 @@ TEST(WriteFileAtomicallyTest, RefusesWhatIsNotARegularFile) {
               HasSubstr("cannot write '" + out + "': it links to '/proc/self/fd/1', an open file "
                         "descriptor, not a file"));
   EXPECT_TRUE(fs::is_symlink(out));
+  // A descriptor reached through a folder that leads to /proc (as /dev/fd/N does), here one open
+  // on a file of the test's: judged by the file system, not the name (before, the "/proc/"
+  // prefix check let /dev/fd/3 through, and the rename replaced the file it was open on).
+  const std::string log = dir + "/log.txt";
+  std::ofstream(log) << "kept";
+  const int fd = open(log.c_str(), O_WRONLY | O_APPEND | O_CLOEXEC);
+  ASSERT_GE(fd, 0);
+  fs::create_symlink("/proc/self/fd", dir + "/fd");
+  const std::string via = dir + "/fd/" + std::to_string(fd);
+  EXPECT_THAT(CheckWritable(via).message(), HasSubstr("an open file descriptor"));
+  EXPECT_EQ(WriteFileAtomically(via, "x").message(),
+            "cannot write '" + via + "': an open file descriptor, not a file; give a file's path");
+  close(fd);
+  EXPECT_EQ(Contents(log), "kept");
   std::vector<std::string> names;
   for (const auto& e : fs::directory_iterator(dir)) names.push_back(e.path().filename().string());
   std::sort(names.begin(), names.end());
-  EXPECT_THAT(names, ElementsAre("pipe.csv", "stdout.csv", "to-pipe.csv"));
+  EXPECT_THAT(names, ElementsAre("fd", "log.txt", "pipe.csv", "stdout.csv", "to-pipe.csv"));
+  fs::remove_all(dir);
+}
+
+// The temporary's name does not grow with the target's (a 250-character name is written; before,
+// "<name>.<pid>.<n>.tmp" passed the file system's 255), and a replaced file keeps its mode.
+TEST(WriteFileAtomicallyTest, WritesLongNamesAndKeepsTheMode) {
+  const std::string dir = testing_plot::OutputPath("write_long_names");
+  fs::remove_all(dir);
+  fs::create_directories(dir);
+  const std::string name = dir + "/" + std::string(246, 'n') + ".csv";
+  ASSERT_TRUE(CheckWritable(name).ok()) << CheckWritable(name);
+  ASSERT_TRUE(WriteFileAtomically(name, "long").ok());
+  EXPECT_EQ(Contents(name), "long");
+  const std::string kept = dir + "/private.csv";
+  std::ofstream(kept) << "old";
+  fs::permissions(kept, fs::perms::owner_read | fs::perms::owner_write);
+  ASSERT_TRUE(WriteFileAtomically(kept, "new").ok());
+  EXPECT_EQ(fs::status(kept).permissions(), fs::perms::owner_read | fs::perms::owner_write);
+  EXPECT_EQ(Contents(kept), "new");
   fs::remove_all(dir);
 }
 
