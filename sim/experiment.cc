@@ -537,9 +537,13 @@ absl::Status ExperimentOptions::Validate() const {
   for (const auto& [name, sd] : {std::pair<const char*, double>{"exploration_std", exploration_std},
                                  {"eval_mean_noise_std", eval_mean_noise_std}}) {
     if (sd > 0.0 && !std::isnormal(sd * sd)) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          name, " = ", sd, ": its square, the policy's noise variance, is ",
-          sd * sd == 0.0 ? "0" : "not a finite double", "; give a value from 1e-150 to 1e150"));
+      const double v = sd * sd;
+      return absl::InvalidArgumentError(
+          absl::StrCat(name, " = ", sd, ": its square, the policy's noise variance, is ",
+                       v == 0.0                ? "0"
+                       : std::isfinite(v)      ? "below the smallest normal double"
+                                               : "not a finite double",
+                       "; give a value from 1e-150 to 1e150"));
     }
   }
   if (!(ExplorationStd(*this) > 0.0)) {

@@ -74,7 +74,7 @@ absl::StatusOr<std::vector<IterationRecord>> ParseExperimentCsv(const std::strin
   while (std::getline(in, line)) {
     ++number;
     absl::string_view view = absl::StripTrailingAsciiWhitespace(line);  // tolerates CRLF
-    if (number == 1) absl::ConsumePrefix(&view, "\xEF\xBB\xBF");  // a UTF-8 byte order mark
+    absl::ConsumePrefix(&view, "\xEF\xBB\xBF");  // a UTF-8 byte order mark (of each file joined)
     if (header && view == kExperimentCsvHeader) continue;  // files joined with cat
     if (!header) {
       if (view != kExperimentCsvHeader) {

@@ -9,6 +9,7 @@
 #include <cstdio>
 #include <filesystem>
 #include <map>
+#include <set>
 #include <string>
 #include <utility>
 #include <vector>
@@ -346,7 +347,14 @@ int Fail(const absl::Status& status) {
   return 1;
 }
 
-// --foo-bar[=v] -> --foo_bar[=v] for every argument before a bare "--".
+// The names of the flags on the command line (after NormalizeFlagNames; "--nofoo" as "foo").
+std::set<std::string>& GivenFlags() {
+  static std::set<std::string> names;
+  return names;
+}
+
+// --foo-bar[=v] -> --foo_bar[=v] for every argument before a bare "--"; their names go to
+// GivenFlags().
 std::vector<std::string> NormalizeFlagNames(int argc, char** argv) {
   std::vector<std::string> args(argv, argv + argc);
   for (size_t i = 1; i < args.size(); ++i) {
@@ -358,6 +366,7 @@ std::vector<std::string> NormalizeFlagNames(int argc, char** argv) {
     for (size_t k = start; k < end && start != std::string::npos; ++k) {
       if (a[k] == '-') a[k] = '_';
     }
+    if (start != std::string::npos && start < end) GivenFlags().insert(a.substr(start, end - start));
   }
   return args;
 }
@@ -383,16 +392,20 @@ std::string SpreadText(double two_se, int trials, const char* se_label) {
   return absl::StrCat("+- ", FormatReward(two_se), " (", se_label, trials, " trials)");
 }
 
-// --csv_in runs nothing: a flag of a run set with it (to other than its default) would have no
-// effect, so it is refused (before, --env=foo --trials=0 --plot_policy=p.png were all ignored
-// and p.png never written).
+// --csv_in runs nothing: a flag of a run given with it would have no effect, so it is refused
+// (before, --env=foo --trials=0 --plot_policy=p.png were all ignored and p.png never written).
+// Judged by the command line, so a flag given at its default value counts too.
 absl::Status CheckOnlyPlotFlags() {
   static const absl::flat_hash_set<absl::string_view> kPlotFlags = {
       "csv_in", "labels", "plot", "plot_x", "title", "malloc_retain_mib"};
+  const auto all = absl::GetAllFlags();
   std::vector<std::string> ignored;
-  for (const auto& [name, flag] : absl::GetAllFlags()) {
-    if (absl::StrContains(flag->Filename(), "reps_experiment_main") &&
-        flag->CurrentValue() != flag->DefaultValue() && !kPlotFlags.contains(name)) {
+  for (const std::string& given : GivenFlags()) {
+    std::string name = given;
+    if (all.find(name) == all.end() && absl::StartsWith(name, "no")) name = name.substr(2);
+    const auto it = all.find(name);
+    if (it != all.end() && absl::StrContains(it->second->Filename(), "reps_experiment_main") &&
+        !kPlotFlags.contains(name)) {
       ignored.push_back(absl::StrCat("--", name));
     }
   }

@@ -86,7 +86,7 @@ absl::Status LearnerServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("metrics_port is ", metrics_port, "; expected -1 (off) or 0..65535"));
   }
-  if (metrics_port >= 0 && metrics_host != "localhost") {
+  if (metrics_host != "localhost") {  // also while the page is off: a typo shows at once
     // Checked here, before the store is opened (before, only when the metrics page started,
     // after the data directory, the store and the gRPC port).
     in_addr addr{};

@@ -257,7 +257,7 @@ TEST(ServerProcessTest, RefusesToStartWithAClearMessage) {
   for (const auto& c : cases) {
     TempDir dir;
     ServerProcess server(dir, {"--listen=127.0.0.1:0", absl::StrCat("--data_dir=", dir.File("d")),
-                               "--metrics_port=0", c.flag});
+                               c.flag});
     const int status = server.Wait(absl::Seconds(60));
     EXPECT_TRUE(status >= 0 && WIFEXITED(status) && WEXITSTATUS(status) == 2)
         << c.flag << ": wait status " << status;

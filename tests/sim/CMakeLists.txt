@@ -73,6 +73,10 @@ reps_experiment_refuses(reps_experiment_outputs_name_one_file
 reps_experiment_refuses(reps_experiment_csv_in_refuses_the_flags_of_a_run
   "--csv_in=a.csv --plot=a.png --trials=3 --env=reaching"
   "--csv_in plots CSVs and runs nothing, so --env, --trials have no effect here; leave them out")
+# ... also at their defaults, and a negated boolean.
+reps_experiment_refuses(reps_experiment_csv_in_refuses_run_flags_at_their_defaults
+  "--csv_in=a.csv --plot=a.png --trials=10 --env=pendulum --nosearch"
+  "--csv_in plots CSVs and runs nothing, so --env, --search, --trials have no effect here")
 reps_experiment_refuses(reps_experiment_csv_in_refuses_an_empty_label
   "--csv_in=a.csv,b.csv --labels=rff, --plot=a.png"
   "--labels: label 2 .for b.csv. is empty")

@@ -9,12 +9,16 @@ mkdir -p "$dir/csv" "$dir/plots"
 "$bin" --env=pendulum --trials=2 --iterations=3 --features=60 --eval_rollouts=5 \
   --csv="$dir/csv/run.csv" --plot="$dir/plots/run.png" >"$dir/out.txt" 2>"$dir/err.txt" &
 pid=$!
-# The CSV is written after every iteration: remove its folder once the first one is written.
+# The CSV is written after every iteration: once the first one is there, the run is paused
+# and the folder moved away in one rename (an rm -rf could race a write into the folder, and
+# the run must not finish before the folder is gone), then the run goes on.
 for _ in $(seq 1 3000); do
   [[ -f "$dir/csv/run.csv" ]] && break
   sleep 0.01
 done
-rm -rf "$dir/csv"
+kill -STOP "$pid"
+mv "$dir/csv" "$dir/csv.gone"
+kill -CONT "$pid"
 wait "$pid"
 code=$?
 fail() {

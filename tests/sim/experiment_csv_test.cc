@@ -117,8 +117,8 @@ TEST(ExperimentCsvTest, RefusesNegativeCountsAndReadsJoinedFilesWithABom) {
               HasSubstr("n.csv:2: column trial: -1 is negative"));
   EXPECT_THAT(ParseExperimentCsv(header + "0,0,-30,0,-1,nan,nan,nan,0\n", "n.csv").status().message(),
               HasSubstr("column rollouts: -30 is negative"));
-  const std::string joined = "\xEF\xBB\xBF" + header + "0,0,0,0,-1,nan,nan,nan,0\n" + header +
-                             "1,0,0,0,-2,nan,nan,nan,0\n";
+  const std::string joined = "\xEF\xBB\xBF" + header + "0,0,0,0,-1,nan,nan,nan,0\n" +
+                             "\xEF\xBB\xBF" + header + "1,0,0,0,-2,nan,nan,nan,0\n";
   absl::StatusOr<std::vector<IterationRecord>> r = ParseExperimentCsv(joined, "j.csv");
   ASSERT_TRUE(r.ok()) << r.status();
   ASSERT_EQ(r->size(), 2u);

@@ -329,6 +329,8 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.exploration_std = 1e300; },
        "exploration_std = 1e+300: its square, the policy's noise variance, is not a finite"},
       {[](ExperimentOptions& o) { o.eval_mean_noise_std = 1e-200; }, "eval_mean_noise_std = 1e-200"},
+      {[](ExperimentOptions& o) { o.exploration_std = 1e-160; },
+       "its square, the policy's noise variance, is below the smallest normal double"},
       {[](ExperimentOptions& o) { o.eval_mean_noise_std = -2; },
        "eval_mean_noise_std must be >= 0 and finite (0: no noise), got -2"},
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
