@@ -255,6 +255,26 @@ absl::Status ControlLoop::Shutdown() {
   return absl::OkStatus();
 }
 
+int ControlLoop::RateWindow() const {
+  return std::max(1, std::min(options_.rate_window_steps, options_.steps_per_rollout));
+}
+
+std::optional<std::string> ControlLoop::RateProblem(absl::Duration frame_interval,
+                                                    const std::string& how) const {
+  const absl::Duration nominal = frame_period();
+  if (frame_interval >= nominal * (1.0 - options_.rate_tolerance) &&
+      frame_interval <= nominal * (1.0 + options_.rate_tolerance)) {
+    return std::nullopt;
+  }
+  const double fps = 1.0 / absl::ToDoubleSeconds(std::max(frame_interval, absl::Microseconds(1)));
+  return absl::StrFormat(
+      "the camera delivers a frame every %s (about %.3g fps, %s), not every %s (its nominal "
+      "%.4g fps): the control steps would come every %s, not %s; give the camera's real rate "
+      "(the bridge's --camera_fps)",
+      Ms(frame_interval), fps, how, Ms(nominal), 1.0 / absl::ToDoubleSeconds(nominal),
+      Ms(frame_interval * options_.frames_per_step), Ms(control_period()));
+}
+
 absl::StatusOr<ControlLoop::TickResult> ControlLoop::SourceEnded(const absl::Status& why) {
   // A recorded video's end (OutOfRange) is a replay's normal end (before, an emergency stop and
   // exit 1): hold, keep the partial roll-out, and let the caller stop.
@@ -287,6 +307,42 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   }
   if (std::optional<std::string> p = LearnerProblem()) {
     return Hold(HoldReason::kLearnerUnreachable, *p);
+  }
+  if (rate_suspect_) {
+    // After a camera-rate hold: the frame interval over as many frames as the check's window
+    // has control steps, before the robot is moved.
+    const int frames = RateWindow() * options_.frames_per_step;
+    const absl::Duration wait = frame_period() * (4.0 + options_.stale_frame_periods);
+    absl::StatusOr<Frame> first =
+        deps_.camera->WaitForFrame(last_sequence_, deps_.clock->Now() + wait);
+    Frame last = first.ok() ? *first : Frame{};
+    while (first.ok() && last.sequence - first->sequence < frames) {
+      absl::StatusOr<Frame> f = deps_.camera->WaitForFrame(last.sequence, deps_.clock->Now() + wait);
+      if (!f.ok()) {
+        first = f.status();
+        break;
+      }
+      last = *std::move(f);
+    }
+    if (!first.ok()) {
+      if (absl::IsDeadlineExceeded(first.status())) {
+        return Hold(HoldReason::kStaleFrame, absl::StrCat("measuring the camera's rate: ",
+                                                          first.status().message()));
+      }
+      if (absl::IsOutOfRange(first.status())) return SourceEnded(first.status());
+      return EmergencyStop(absl::StrCat("camera lost: ", first.status().message()));
+    }
+    last_sequence_ = std::max(last_sequence_, last.sequence);
+    const absl::Duration interval =
+        (last.timestamp - first->timestamp) / (last.sequence - first->sequence);
+    if (std::optional<std::string> p =
+            RateProblem(interval, absl::StrCat("measured over ", frames, " frames"))) {
+      return Hold(HoldReason::kCameraRate, *p);
+    }
+    Log(absl::StrCat("the camera delivers a frame every ", Ms(interval),
+                     " again, as its nominal rate says"));
+    rate_suspect_ = false;
+    recent_intervals_.clear();
   }
   const double angle = options_.start_angles[rollout_index_ % options_.start_angles.size()];
   absl::StatusOr<double> holding =
@@ -343,7 +399,6 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   rewards_.clear();
   clipped_.clear();
   measured_.clear();
-  recent_intervals_.clear();
   state_ = State::kRunning;
   next_hold_tick_.reset();
   if (stats_.holding != HoldReason::kNone) {
@@ -392,24 +447,17 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ContinueRollout() {
   const absl::Duration interval = f->timestamp - last_control_time_;
   stats_.period.Add(interval);
   recent_intervals_.push_back(interval);
-  if (static_cast<int>(recent_intervals_.size()) > options_.rate_window_steps) {
-    recent_intervals_.pop_front();
-  }
-  if (static_cast<int>(recent_intervals_.size()) == options_.rate_window_steps) {
+  const int window = RateWindow();
+  while (static_cast<int>(recent_intervals_.size()) > window) recent_intervals_.pop_front();
+  if (static_cast<int>(recent_intervals_.size()) == window) {
     absl::Duration sum;
     for (absl::Duration d : recent_intervals_) sum += d;
-    const absl::Duration mean = sum / options_.rate_window_steps;
-    if (mean < control_period() * (1.0 - options_.rate_tolerance)) {
-      const double fps =
-          options_.frames_per_step / absl::ToDoubleSeconds(std::max(mean, absl::Microseconds(1)));
-      return Hold(HoldReason::kCameraRate,
-                  absl::StrFormat("the last %d control frames came every %s on average, not "
-                                  "every %s (%d frames at the camera's nominal %.4g fps): the "
-                                  "camera runs at about %.3g fps; give its real rate (the "
-                                  "bridge's --camera_fps)",
-                                  options_.rate_window_steps, Ms(mean), Ms(control_period()),
-                                  options_.frames_per_step,
-                                  1.0 / absl::ToDoubleSeconds(frame_period()), fps));
+    if (std::optional<std::string> p = RateProblem(
+            sum / (window * options_.frames_per_step),
+            absl::StrCat("over the last ", window, " control steps"))) {
+      rate_suspect_ = true;
+      discard_rollout_ = true;
+      return Hold(HoldReason::kCameraRate, *p);
     }
   }
   return ControlStep(*f);
@@ -576,7 +624,14 @@ void ControlLoop::EndRollout(bool completed) {
   stats_.last_rollout_transitions = steps;
   stats_.last_rollout_reward_sum = 0;
   for (double v : rewards_) stats_.last_rollout_reward_sum += v;
-  if (steps >= 1) {
+  const bool discarded = discard_rollout_;
+  discard_rollout_ = false;
+  if (discarded && steps >= 1) {
+    Log(absl::StrCat("roll-out ", index, " is not recorded: its ", steps,
+                     " steps came at the camera's wrong rate"));
+    stats_.last_rollout_transitions = 0;
+  }
+  if (steps >= 1 && !discarded) {
     Rollout r;
     r.id = absl::StrFormat("%s-%06d", options_.rollout_id_prefix, index);
     r.worker_id = options_.worker_id;

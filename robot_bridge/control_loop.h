@@ -138,12 +138,13 @@ struct ControlLoopOptions {
   int steps_per_rollout = 50;
   std::vector<double> start_angles = DefaultStartAngles();  // used in turn
   double stale_frame_periods = 2.0;  // a frame older than this many frame periods is stale
-  // The camera's real rate: when the last `rate_window_steps` control frames came, on average,
-  // more than `rate_tolerance` (a fraction) sooner than the control period, the camera runs
-  // faster than its nominal rate says (a device that ignores the requested rate, a stream at
-  // its own rate) and the loop holds (kCameraRate): its control steps would come too often
-  // (before, a 60 fps stream read as 30 ran the loop at 20 Hz without a word). A slower camera
-  // is a stale frame already.
+  // The camera's real rate: when the last `rate_window_steps` control frames (at most a
+  // roll-out's steps; counted across roll-outs) came, on average, more than `rate_tolerance` (a
+  // fraction) sooner or later than the control period, the camera does not run at its nominal
+  // rate (a device that ignores the requested rate, a stream at its own rate) and the loop
+  // holds (kCameraRate): its steps would come too often or too seldom (before, a 60 fps stream
+  // read as 30 ran the loop at 20 Hz without a word). The roll-out is not recorded, and no new
+  // one starts until the rate, measured again over as many frames, is right.
   int rate_window_steps = 10;
   double rate_tolerance = 0.15;
   // The command must be sent within this many frame periods of its control frame's arrival.
@@ -255,6 +256,11 @@ class ControlLoop {
   absl::Status CommandHold();
   absl::Status EmergencyStop(const std::string& why);
   absl::StatusOr<TickResult> SourceEnded(const absl::Status& why);
+  // The frame interval's problem, if it is off the nominal one by more than rate_tolerance
+  // (`how` says how it was measured), for the camera-rate hold.
+  std::optional<std::string> RateProblem(absl::Duration frame_interval,
+                                         const std::string& how) const;
+  int RateWindow() const;
   void EndRollout(bool completed);
   std::optional<std::string> LearnerProblem() const;
   void Log(const std::string& line) const;
@@ -277,7 +283,9 @@ class ControlLoop {
   int64_t last_sequence_ = 0;     // newest frame sequence seen
   int64_t next_control_seq_ = 0;  // the control frame the schedule expects next
   absl::Time last_control_time_;  // arrival of the previous control frame
-  std::deque<absl::Duration> recent_intervals_;  // the roll-out's last control intervals
+  std::deque<absl::Duration> recent_intervals_;  // the last control intervals (across roll-outs)
+  bool rate_suspect_ = false;    // a camera-rate hold happened: measure before the next roll-out
+  bool discard_rollout_ = false;  // EndRollout drops the roll-out (taken at the wrong rate)
   std::optional<absl::Time> next_hold_tick_;
   int64_t rollout_index_ = 0;     // roll-outs started so far
   // The roll-out being recorded.

@@ -1113,7 +1113,9 @@ int Run() {
               stop_reason.c_str(), elapsed(), static_cast<long long>(st.rollouts_buffered),
               static_cast<long long>(st.rollouts_completed), static_cast<long long>(cut_recorded),
               cut_empty > 0
-                  ? absl::StrCat("; ", cut_empty, " more cut before a transition, not recorded")
+                  ? absl::StrCat("; ", cut_empty,
+                                 " more cut and not recorded: no transition, or taken at the "
+                                 "camera's wrong rate")
                         .c_str()
                   : "",
               static_cast<long long>(ps.uploaded),

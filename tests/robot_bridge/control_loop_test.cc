@@ -574,6 +574,7 @@ TEST(ControlLoopTest, AVideoThatEndsStopsTheLoopWithoutAnEmergencyStop) {
 // A camera that delivers frames faster than its nominal rate (a device that ignores the rate
 // asked for) would run the loop too often: after ten control steps the loop holds and says the
 // measured rate (before, a 60 fps stream read as 30 fps ran the loop at 20 Hz without a word).
+// The roll-out is not recorded, and no new one starts until the rate, measured again, is right.
 TEST(ControlLoopTest, CameraFasterThanItsNominalRateHolds) {
   Rig rig;
   rig.camera.nominal_period = 2 * kFrame;  // says 15 fps, delivers 30
@@ -581,13 +582,43 @@ TEST(ControlLoopTest, CameraFasterThanItsNominalRateHolds) {
   const ControlLoop::TickResult r = rig.TickUntilRolloutEnds();
   EXPECT_EQ(r.reason, HoldReason::kCameraRate);
   EXPECT_THAT(rig.loop->stats().last_hold_detail,
-              HasSubstr("the last 10 control frames came every 100.0 ms on average, not every "
-                        "200.0 ms (3 frames at the camera's nominal 15 fps): the camera runs at "
-                        "about 30 fps"));
-  // Ten steps ran; the tenth action's next observation was the held frame's, not recorded.
+              HasSubstr("the camera delivers a frame every 33.3 ms (about 30 fps, over the last "
+                        "10 control steps), not every 66.7 ms (its nominal 15 fps): the control "
+                        "steps would come every 100.0 ms, not 200.0 ms"));
   EXPECT_EQ(rig.steps.size(), 10u);
-  EXPECT_EQ(rig.OnlyBufferedRollout().steps(), 9);
+  EXPECT_TRUE(rig.buffer->Ids().empty());  // taken at the wrong rate: not recorded
+  // It stays held: each later tick measures the rate again, without moving the robot.
+  for (int i = 0; i < 3; ++i) EXPECT_EQ(rig.MustTick().reason, HoldReason::kCameraRate) << i;
+  EXPECT_EQ(rig.loop->stats().rollouts_started, 1);
   EXPECT_EQ(rig.loop->stats().holds[static_cast<int>(HoldReason::kCameraRate)], 1);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("measured over 30 frames"));
+  // Told the right rate (a camera that settles), the next tick measures it and starts.
+  rig.camera.nominal_period.reset();
+  EXPECT_EQ(rig.MustTick().event, ControlLoop::Event::kRolloutStarted);
+  EXPECT_EQ(rig.TickUntilRolloutEnds().event, ControlLoop::Event::kRolloutCompleted);
+  EXPECT_EQ(rig.buffer->Ids().size(), 1u);
+}
+
+// A camera slower than it says (45 fps nominal, 30 delivered) runs the loop too seldom; the
+// stale-frame limit (two frame periods late) lets it through, the rate check does not (before,
+// it ran at 6.7 Hz without a hold).
+TEST(ControlLoopTest, CameraSlowerThanItsNominalRateHolds) {
+  Rig rig;
+  rig.camera.nominal_period = kFrame / 1.5;
+  rig.Build();
+  EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kCameraRate);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("about 30 fps"));
+  EXPECT_TRUE(rig.buffer->Ids().empty());
+}
+
+// Roll-outs shorter than the window: the check uses a roll-out's steps as its window.
+TEST(ControlLoopTest, TheRateWindowIsAtMostARollout) {
+  Rig rig;
+  rig.options.steps_per_rollout = 4;
+  rig.camera.nominal_period = 2 * kFrame;
+  rig.Build();
+  EXPECT_EQ(rig.TickUntilRolloutEnds().reason, HoldReason::kCameraRate);
+  EXPECT_THAT(rig.loop->stats().last_hold_detail, HasSubstr("over the last 4 control steps"));
 }
 
 // Within the tolerance (15 %), with jitter, the loop runs its roll-outs.
