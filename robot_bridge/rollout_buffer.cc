@@ -470,12 +470,16 @@ absl::StatusOr<Rollout> RolloutBuffer::Load(const std::string& id) {
   std::error_code ec;
   const std::string corrupt = absl::StrCat(dir_, "/corrupt");
   fs::create_directories(corrupt, ec);
-  fs::rename(path, absl::StrCat(corrupt, "/", it->second.second), ec);
+  if (!ec) fs::rename(path, absl::StrCat(corrupt, "/", it->second.second), ec);
   entries_.erase(it);
   ++quarantined_;
-  return absl::DataLossError(absl::StrCat("buffered roll-out '", id, "' (", path,
-                                          ") is unreadable and was moved to ", corrupt, ": ",
-                                          r.status().message()));
+  // Out of the upload path either way; the message says where the file is.
+  return absl::DataLossError(absl::StrCat(
+      "buffered roll-out '", id, "' (", path, ") is unreadable and ",
+      ec ? absl::StrCat("could not be moved to ", corrupt, " (", ec.message(),
+                        "), so it stays where it is, not sent")
+         : absl::StrCat("was moved to ", corrupt),
+      ": ", r.status().message()));
 }
 
 absl::Status RolloutBuffer::Remove(const std::string& id) {

@@ -58,7 +58,12 @@ bool IsLoopbackHost(const std::string& host) {
   // "127.0.0.1.example.com") may resolve anywhere (before, it counted as loopback, so a server
   // listened there without TLS or tokens).
   in_addr addr{};
-  return inet_pton(AF_INET, host.c_str(), &addr) == 1 && (ntohl(addr.s_addr) >> 24) == 127;
+  if (inet_pton(AF_INET, host.c_str(), &addr) == 1) return (ntohl(addr.s_addr) >> 24) == 127;
+  // IPv6 loopback in any spelling (0:0:0:0:0:0:0:1), and IPv4-mapped 127/8 (::ffff:127.0.0.1).
+  in6_addr addr6{};
+  if (inet_pton(AF_INET6, host.c_str(), &addr6) != 1) return false;
+  return IN6_IS_ADDR_LOOPBACK(&addr6) ||
+         (IN6_IS_ADDR_V4MAPPED(&addr6) && addr6.s6_addr[12] == 127);
 }
 
 std::optional<bool> AnyAddress(const std::string& host, int port, int flags,

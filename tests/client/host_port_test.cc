@@ -35,11 +35,13 @@ struct LoopbackSocket {
 // Loopback is localhost, ::1 or an IPv4 address in 127.0.0.0/8, parsed (before, any name that
 // started with "127.", so "127.0.0.1.example.com" was served without TLS or tokens).
 TEST(IsLoopbackHostTest, OnlyLoopbackAddressesAndLocalhost) {
-  for (const char* host : {"localhost", "::1", "127.0.0.1", "127.1.2.3", "127.255.255.255"}) {
+  for (const char* host : {"localhost", "::1", "127.0.0.1", "127.1.2.3", "127.255.255.255",
+                           "0:0:0:0:0:0:0:1", "::ffff:127.0.0.1"}) {
     EXPECT_TRUE(IsLoopbackHost(host)) << host;
   }
   for (const char* host : {"127.0.0.1.example.com", "127.evil", "127.", "128.0.0.1", "0.0.0.0",
-                           "10.0.0.1", "example.com", "", "::", "127.0.0.256"}) {
+                           "10.0.0.1", "example.com", "", "::", "127.0.0.256", "::2",
+                           "::ffff:10.0.0.1"}) {
     EXPECT_FALSE(IsLoopbackHost(host)) << host;
   }
 }
