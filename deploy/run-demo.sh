@@ -41,7 +41,7 @@ init=uniform
 # The value of option $1 (the next argument); a missing one is a usage error, not bash's
 # "$2: unbound variable".
 value() {
-  if [[ $# -lt 2 || "$2" == --* ]]; then
+  if [[ $# -lt 2 || -z "$2" || "$2" == --* ]]; then
     echo "run-demo.sh: $1 needs a value (try --help)" >&2
     exit 2
   fi
@@ -77,9 +77,18 @@ if [[ ! -f "$config" ]]; then
   echo "run-demo.sh: --config '$config' does not exist" >&2
   exit 2
 fi
-experiment="$(sed -n 's/^name: *"\([^"]*\)".*/\1/p' "$config" | head -n 1)"
+# The first `name:` line, indented or not, its value in double or single quotes (before, only
+# an unindented name: "..." was found, so valid configs were refused).
+experiment="$(sed -n "s/^[[:space:]]*name[[:space:]]*:[[:space:]]*[\"']\([^\"']*\)[\"'].*/\1/p" \
+  "$config" | head -n 1)"
 if [[ -z "$experiment" ]]; then
-  echo "run-demo.sh: --config '$config' has no top-level name: \"...\" line" >&2
+  echo "run-demo.sh: --config '$config' has no name: \"...\" line" >&2
+  exit 2
+fi
+# The output folder is made before the set-up, so a path that cannot be written fails at once
+# (before, only after the packages and the build).
+if ! mkdir -p "$out" 2>/dev/null || [[ ! -w "$out" ]]; then
+  echo "run-demo.sh: --out '$out' cannot be created or written" >&2
   exit 2
 fi
 
@@ -225,6 +234,12 @@ kill -TERM "$server_pid" 2>/dev/null || true
 for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1; done
 
 total=$((SECONDS - start))
+# Learning that stopped short of the target (--max-seconds, a worker error) is a failed run
+# (before, reps-sim exited 0 at --max_seconds and so did the demo, without a word).
+short=0
+if [[ ! "${iter_done:-0}" =~ ^[0-9]+$ || ${iter_done:-0} -lt $iterations ]]; then
+  short=1
+fi
 echo
 echo "================ NP-REPS demo summary ================"
 printf 'iterations completed:     %s (target %s; learning phase %dm%02ds; whole demo %dm%02ds)\n' \
@@ -240,4 +255,8 @@ printf 'with control noise:       %s episodes from hanging end within 0.3 rad of
 printf 'swing-up:                 %s\n' "${verdict:-unknown}"
 printf 'learning curve:           %s\n' "$out/learning_curve.png"
 echo "======================================================"
-[[ $sim_status -eq 0 && -s "$out/learning_curve.png" ]]
+if [[ $short -eq 1 ]]; then
+  echo "run-demo.sh: learning stopped at iteration ${iter_done:-?} of $iterations" \
+    "(--max-seconds $max_seconds reached, or the workers stopped; see $out/sim.log)" >&2
+fi
+[[ $sim_status -eq 0 && $short -eq 0 && -s "$out/learning_curve.png" ]]

@@ -118,18 +118,39 @@ fi
 mkdir -p "$results"
 common=(--trials="$trials" --iterations="$iterations")
 
+# Each experiment runs in its own process group (setsid) and the script waits for it: a TERM or
+# HUP sent to the script alone (`kill PID`, a job runner's cancel) stops it at once, with its
+# experiment, and exits 130 (before, the experiment ran on as an orphan, writing into the
+# results folder; only Ctrl-C, which reaches the whole group, stopped it).
+child_pgid=""
+current=""
+stop_child() {
+  [[ -n "$child_pgid" ]] || return 0
+  kill -TERM -- "-$child_pgid" 2>/dev/null || { child_pgid=""; return 0; }
+  for _ in $(seq 1 100); do kill -0 -- "-$child_pgid" 2>/dev/null || break; sleep 0.1; done
+  kill -KILL -- "-$child_pgid" 2>/dev/null || true
+  child_pgid=""
+}
+trap stop_child EXIT
+trap 'echo; echo "run-experiments.sh: interrupted; stopping ${current:-the run}" >&2; exit 130' \
+  INT TERM HUP
+
 # run NAME FLAGS...: one experiment, its progress on stdout and in NAME.log.
 run() {
   local name="$1"; shift
   [[ " $selected " == *" $name "* ]] || return 0
   echo "=== $name: $* ${common[*]} $extra ($(date '+%F %T'))"
   local start=$SECONDS
-  set +e
+  current="$name"
+  local status=0
   # shellcheck disable=SC2086  # $extra is a list of flags
-  "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" \
-    2>&1 | tee "$results/$name.log"
-  local status=${PIPESTATUS[0]}
-  set -e
+  REPS_RUN_LOG="$results/$name.log" setsid bash -c \
+    'set -o pipefail; "$@" 2>&1 | tee "$REPS_RUN_LOG"' run-experiment \
+    "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" &
+  child_pgid=$!
+  wait "$child_pgid" || status=$?
+  child_pgid=""
+  current=""
   local took=$((SECONDS - start))
   local verdict="done"
   if [[ $status -ne 0 ]]; then verdict="FAILED (exit $status)"; failures+=("$name"); fi

@@ -79,3 +79,19 @@ add_test(NAME run_demo_script_bad_counts
   COMMAND sh -c "bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --iterations 0 2>&1; echo \"exit=$?\"; bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --max-seconds 0 2>&1; echo \"exit=$?\"")
 set_tests_properties(run_demo_script_bad_counts PROPERTIES LABELS unit TIMEOUT 30
   PASS_REGULAR_EXPRESSION "--iterations '0' is not a whole number >= 1\nexit=2\n.*--max-seconds '0' is not a whole number >= 1\nexit=2")
+# ... an empty --out, and one that cannot be made, before the set-up (before: after the
+# packages and the build); a config whose name: line is indented and single-quoted is read
+# (before, refused), so the error that follows is --out's.
+file(WRITE ${REPS_TEST_TMPDIR}/demo-quoted-name.textproto "  name: 'pendq'\n")
+add_test(NAME run_demo_script_checks_out_and_reads_any_name_line
+  COMMAND sh -c "bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --out '' 2>&1; echo \"exit=$?\"; bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --config '${REPS_TEST_TMPDIR}/demo-quoted-name.textproto' --out /proc/reps-demo 2>&1; echo \"exit=$?\"")
+set_tests_properties(run_demo_script_checks_out_and_reads_any_name_line PROPERTIES LABELS unit
+  TIMEOUT 30 PASS_REGULAR_EXPRESSION
+  "--out needs a value .try --help.\nexit=2\n.*--out '/proc/reps-demo' cannot be created or written\nexit=2")
+# A demo whose learning stops short of its target (--max-seconds) fails, saying so (before, it
+# exited 0 without a word). About 12 s: 3 s of learning, then the curve and the evaluation.
+add_test(NAME run_demo_script_stopped_short_is_a_failure
+  COMMAND sh -c "REPS_BUILD_DIR='${CMAKE_BINARY_DIR}' bash '${PROJECT_SOURCE_DIR}/deploy/run-demo.sh' --skip-setup --iterations 30 --workers 2 --max-seconds 3 --out '${REPS_TEST_TMPDIR}/demo-short' 2>&1; echo \"exit=$?\"")
+set_tests_properties(run_demo_script_stopped_short_is_a_failure PROPERTIES LABELS service
+  TIMEOUT 180 PASS_REGULAR_EXPRESSION
+  "run-demo.sh: learning stopped at iteration [0-9]+ of 30 .--max-seconds 3 reached, or the workers stopped.*exit=1")

@@ -26,6 +26,7 @@ for a in "$@"; do
     --csv=*) csv="${a#--csv=}" ;;
   esac
 done
+if [[ -n "${FAKE_PIDFILE:-}" ]]; then echo $$ > "$FAKE_PIDFILE"; exec sleep 300; fi
 printf 'trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds\n' > "$csv"
 printf '0,0,0,0,-90,nan,nan,nan,0\n' >> "$csv"
 name="$(basename "$csv" .csv)"
@@ -60,3 +61,34 @@ baselines="$(grep -- 'pendulum-baselines.png' "$work/combined.txt")" || fail "no
 [[ "$baselines" != *pendulum-samples.csv* ]] ||
   fail "baselines plot draws the failed run: $baselines"
 echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
+
+# A TERM to the script alone stops it at once, with the experiment it runs, and exits 130
+# (before, the experiment ran on as an orphan).
+rm -f "$work/fake.pid"
+FAKE_PIDFILE="$work/fake.pid" bash "$source_dir/deploy/run-experiments.sh" --skip-build \
+  --build "$work/build" --results "$work/term" --trials 1 --iterations 1 \
+  --only pendulum-uniform > "$work/term-out.txt" 2>&1 &
+script=$!
+for _ in $(seq 1 300); do [[ -s "$work/fake.pid" ]] && break; sleep 0.1; done
+[[ -s "$work/fake.pid" ]] || fail "the experiment never started: $(cat "$work/term-out.txt")"
+experiment="$(cat "$work/fake.pid")"
+kill -0 "$experiment" 2>/dev/null || fail "no experiment process to stop (the check could not fail)"
+kill -TERM "$script"
+for _ in $(seq 1 300); do kill -0 "$script" 2>/dev/null || break; sleep 0.1; done
+if kill -0 "$script" 2>/dev/null; then
+  kill -KILL "$script"; kill -KILL "$experiment" 2>/dev/null
+  fail "run-experiments.sh still running 30 s after TERM"
+fi
+set +e
+wait "$script"
+status=$?
+set -e
+for _ in $(seq 1 50); do kill -0 "$experiment" 2>/dev/null || break; sleep 0.1; done
+if kill -0 "$experiment" 2>/dev/null; then
+  kill -KILL "$experiment"
+  fail "the experiment still runs after the script ended"
+fi
+[[ $status -eq 130 ]] || fail "exit $status after TERM, expected 130"
+grep -q "interrupted; stopping pendulum-uniform" "$work/term-out.txt" ||
+  fail "no interruption message: $(cat "$work/term-out.txt")"
+echo "run-experiments.sh stops its experiment on TERM: ok"
