@@ -57,7 +57,13 @@ if [[ "$names" == ,* || "$names" == *, || "$names" == *,,* ]]; then
 fi
 IFS=',' read -ra list <<< "$names"
 for n in "${list[@]}"; do
-  if [[ "$n" =~ ^[0-9]+\.[0-9]+\.[0-9]+\.[0-9]+$ ]]; then
+  if [[ "$n" =~ ^([0-9]+)\.([0-9]+)\.([0-9]+)\.([0-9]+)$ ]]; then
+    for octet in "${BASH_REMATCH[@]:1}"; do
+      if [[ ${#octet} -gt 3 || $((10#$octet)) -gt 255 ]]; then  # before: openssl's "bad ip address"
+        echo "make-secrets.sh: --names: '$n' is not an IPv4 address (each part 0..255)" >&2
+        exit 2
+      fi
+    done
     [[ "$n" == 127.0.0.1 ]] || san="$san,IP:$n"
   elif [[ "$n" =~ ^(\*\.)?[A-Za-z0-9]([A-Za-z0-9-]*[A-Za-z0-9])?(\.[A-Za-z0-9]([A-Za-z0-9-]*[A-Za-z0-9])?)*$ ]]; then
     san="$san,DNS:$n"
@@ -100,6 +106,18 @@ if [[ ! -f "$out/tokens" ]]; then
   echo "wrote $out/tokens, admin.token and worker.token"
 else
   echo "kept the existing $out/tokens"
+  # A deleted admin.token or worker.token is written again from the tokens file (before, the
+  # chmod below failed on it with a raw error).
+  for role in admin worker; do
+    [[ -f "$out/$role.token" ]] && continue
+    value="$(awk -v r="$role" '$1 == r { print $2; exit }' "$out/tokens")"
+    if [[ -z "$value" ]]; then
+      echo "make-secrets.sh: $out/tokens has no $role line; delete it to make new tokens" >&2
+      exit 1
+    fi
+    printf '%s\n' "$value" > "$out/$role.token"
+    echo "wrote $out/$role.token again from $out/tokens"
+  done
 fi
 chmod 0644 "$out/server.pem"
 chmod "$mode" "$out/server.key" "$out/tokens" "$out/admin.token" "$out/worker.token"

@@ -35,6 +35,7 @@
 #include "absl/time/clock.h"
 #include "absl/time/time.h"
 #include "client/cli/connection_flags.h"
+#include "client/cli/text_table.h"
 #include "client/plot/canvas.h"
 #include "client/plot/line_plot.h"
 #include "client/plot/phase_plot.h"
@@ -572,10 +573,11 @@ void PrintCurveTextHeader(const char* prefix = "") {
 }
 
 void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix = "") {
-  std::printf("%s%5lld %7s %14.4f %12.2f %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
+  std::printf("%s%5lld %7s %s %s %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
               prefix.c_str(), static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
-              m.mean_reward_new(), m.mean_return_new(), m.eta(), m.kl(),
+              TableNumber(m.mean_reward_new(), 14, 4).c_str(),
+              TableNumber(m.mean_return_new(), 12, 2).c_str(), m.eta(), m.kl(),
               m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-", m.ess(),
               m.dual_dimension(), m.seconds().service_total(),
               m.feasible() ? m.message().c_str()

@@ -8,7 +8,7 @@ reps_add_test(reps_plot_test
 # The learner client (client/rpc) against a fake StubInterface (rpc_fake_stub.h), and its
 # reachability notes.
 reps_add_test(reps_rpc_client_test
-  SOURCES rpc_client_test.cc reachability_notes_test.cc host_port_test.cc
+  SOURCES rpc_client_test.cc reachability_notes_test.cc host_port_test.cc text_table_test.cc
     learner_client_channel_test.cc
   LIBS reps_client LABELS client)
 target_include_directories(reps_rpc_client_test PRIVATE ${PROJECT_SOURCE_DIR})

@@ -95,3 +95,12 @@ add_test(NAME run_demo_script_stopped_short_is_a_failure
 set_tests_properties(run_demo_script_stopped_short_is_a_failure PROPERTIES LABELS service
   TIMEOUT 180 PASS_REGULAR_EXPRESSION
   "run-demo.sh: learning stopped at iteration [0-9]+ of 30 .--max-seconds 3 reached, or the workers stopped.*exit=1")
+
+# deploy/make-secrets.sh: an IPv4 name with a part above 255 is refused before anything is written
+# (before, openssl refused it after the folder was made), and a deleted admin.token is written
+# again from the tokens file (before, a raw chmod error). Needs openssl, as the script does.
+add_test(NAME make_secrets_script_checks_ips_and_restores_a_token_file
+  COMMAND sh -c "d='${REPS_TEST_TMPDIR}/make-secrets'; rm -rf \"$d\"; bash '${PROJECT_SOURCE_DIR}/deploy/make-secrets.sh' --out \"$d\" --names 999.1.1.1 2>&1; echo \"exit=$? made=$(test -e \"$d\" && echo yes || echo no)\"; bash '${PROJECT_SOURCE_DIR}/deploy/make-secrets.sh' --out \"$d\" --names learner >/dev/null && rm \"$d/admin.token\" && bash '${PROJECT_SOURCE_DIR}/deploy/make-secrets.sh' --out \"$d\" --names learner 2>&1; echo \"exit=$?\"; grep -q \"$(cat \"$d/admin.token\")\" \"$d/tokens\" && echo same-token; rm -rf \"$d\"")
+set_tests_properties(make_secrets_script_checks_ips_and_restores_a_token_file PROPERTIES
+  LABELS unit TIMEOUT 60 PASS_REGULAR_EXPRESSION
+  "'999.1.1.1' is not an IPv4 address .each part 0..255.\nexit=2 made=no\n.*wrote [^ ]*/admin.token again from [^ ]*/tokens\nexit=0\nsame-token")
