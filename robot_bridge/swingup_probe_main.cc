@@ -433,6 +433,23 @@ int RunJointDual(RobotEnvironmentOptions o) {
 }
 
 int Run() {
+  // Checked first, each naming itself (before, --radius=nan was accepted, --frame_jitter_ms=nan
+  // was reported as "jitter is inf", and --steps=0 got a message about --episodes).
+  if (const double r = absl::GetFlag(FLAGS_radius); !(r > 0.0 && r < 3.15)) {
+    std::fprintf(stderr, "reps-swingup-probe: --radius is %g; need (0, pi] rad\n", r);
+    return 2;
+  }
+  const double jitter_ms = absl::GetFlag(FLAGS_frame_jitter_ms);
+  if (!(jitter_ms >= 0.0 && std::isfinite(jitter_ms))) {
+    std::fprintf(stderr, "reps-swingup-probe: --frame_jitter_ms is %g; need finite >= 0\n",
+                 jitter_ms);
+    return 2;
+  }
+  if (absl::GetFlag(FLAGS_steps) < 1) {
+    std::fprintf(stderr, "reps-swingup-probe: --steps is %d; need >= 1\n",
+                 absl::GetFlag(FLAGS_steps));
+    return 2;
+  }
   RobotEnvironmentOptions o;
   o.observation = ObservationKind::kJoints;
   o.robot.pendulum.torque_limit = absl::GetFlag(FLAGS_torque_limit);

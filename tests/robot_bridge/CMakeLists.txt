@@ -154,3 +154,9 @@ add_test(NAME reps_robot_bridge_warns_of_a_control_period_far_from_100_ms
 set_tests_properties(reps_robot_bridge_warns_of_a_control_period_far_from_100_ms PROPERTIES
   LABELS unit TIMEOUT 60 PASS_REGULAR_EXPRESSION
   "warning: a control step every 50.0 ms \\(20 Hz\\), not the paper's 100 ms: the camera gives 60 fps and --frames_per_step=3; --frames_per_step=6 gives about 10 Hz.*control every 3 frames \\(50.0 ms\\).*exit=0([^0-9]|$)")
+# Bad values of the probe's own flags are refused naming each (before, --radius=nan was accepted,
+# --frame_jitter_ms=nan was "jitter is inf", --steps=0 got a message about --episodes).
+add_test(NAME reps_swingup_probe_names_its_bad_flags
+  COMMAND sh -c "\"$<TARGET_FILE:reps-swingup-probe>\" --radius=nan 2>&1; echo \"exit=$?\"; \"$<TARGET_FILE:reps-swingup-probe>\" --frame_jitter_ms=nan 2>&1; echo \"exit=$?\"; \"$<TARGET_FILE:reps-swingup-probe>\" --steps=0 2>&1; echo \"exit=$?\"")
+set_tests_properties(reps_swingup_probe_names_its_bad_flags PROPERTIES LABELS unit TIMEOUT 60
+  PASS_REGULAR_EXPRESSION "--radius is nan; need \\(0, pi\\] rad\nexit=2\n.*--frame_jitter_ms is nan; need finite >= 0\nexit=2\n.*--steps is 0; need >= 1\nexit=2")
