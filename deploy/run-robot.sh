@@ -86,6 +86,16 @@ for s in ${seeds//,/ }; do
     exit 2
   fi
 done
+# A repeated entry would run twice into the same files (and --seeds 1,2,3,3 counted as the full
+# protocol, whose check compares the sorted unique lists).
+for option in only:"$only" seeds:"$seeds"; do
+  list="${option#*:}"
+  repeated="$(tr ',' '\n' <<< "$list" | sort | uniq -d | head -n 1)"
+  if [[ -n "$repeated" ]]; then
+    echo "run-robot.sh: --${option%%:*}: '$repeated' is listed twice in '$list'" >&2
+    exit 2
+  fi
+done
 case "$safety" in
   paper|sim-tuned|sim-envelope|servo) ;;
   *) echo "run-robot.sh: --safety: unknown preset '$safety'; valid: paper, sim-tuned, sim-envelope, servo" >&2

@@ -109,6 +109,12 @@ add_test(NAME reps_run_robot_script_bad_option
   COMMAND bash ${PROJECT_SOURCE_DIR}/deploy/run-robot.sh --skip-build --only arm)
 set_tests_properties(reps_run_robot_script_bad_option PROPERTIES LABELS unit TIMEOUT 30
   PASS_REGULAR_EXPRESSION "--only: unknown observation 'arm'; valid: vision, joints")
+# A seed listed twice is refused (before, --seeds 1,2,3,3 counted as the full protocol, writing
+# results/robot/service, and ran seed 3 twice into the same files).
+add_test(NAME reps_run_robot_script_refuses_a_repeated_seed
+  COMMAND sh -c "bash '${PROJECT_SOURCE_DIR}/deploy/run-robot.sh' --skip-build --seeds 1,2,3,3 2>&1; echo \"exit=$?\"")
+set_tests_properties(reps_run_robot_script_refuses_a_repeated_seed PROPERTIES LABELS unit
+  TIMEOUT 30 PASS_REGULAR_EXPRESSION "--seeds: '3' is listed twice in '1,2,3,3'\nexit=2")
 # --controller=imitate: a teacher, the learner's policy fitted to it over two rounds (the second
 # a DAgger round), each scored beside the teacher, exit 0; bad settings are refused by name with
 # exit 2.
