@@ -60,6 +60,14 @@ absl::Status RolloutOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("rollout max_steps must be >= 1, got ", max_steps));
   }
+  if (gamma.has_value() && !(*gamma >= 0.0 && *gamma < 1.0)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "rollout gamma must be in [0, 1) (a reset probability 1 - gamma > 0), got ", *gamma));
+  }
+  if (fixed_steps < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("rollout fixed_steps must be >= 0 (0: none), got ", fixed_steps));
+  }
   return absl::OkStatus();
 }
 
@@ -72,8 +80,14 @@ absl::StatusOr<Rollout> RunRollout(Environment& env, const Policy& policy, Rng& 
   Rng policy_rng(rng.NextU64());
   Rng reset_rng(rng.NextU64());
 
-  const Termination term = env.termination();
-  const double reset_probability = 1.0 - env.gamma();
+  Termination term = env.termination();
+  if (options.fixed_steps > 0) {
+    term.kind = Termination::Kind::kFixedLength;
+    term.length = options.fixed_steps;
+  } else if (options.gamma.has_value()) {
+    term.kind = Termination::Kind::kRandomReset;
+  }
+  const double reset_probability = 1.0 - options.gamma.value_or(env.gamma());
   const int obs_dim = env.observation_dim();
   const int act_dim = policy.action_dim();
 

@@ -13,6 +13,7 @@
 #define REPS_SIM_ROLLOUT_LOOP_H_
 
 #include <functional>
+#include <optional>
 #include <vector>
 
 #include "Eigen/Core"
@@ -38,6 +39,12 @@ struct RolloutOptions {
   // Hard cap on the steps of one roll-out; a roll-out cut here has ended_by_reset = false.
   // Default 2000: with gamma = 0.98 a random reset comes later only with probability 2e-18.
   int max_steps = 2000;
+  // The experiment's own reset: when set, each step ends the roll-out with probability
+  // 1 - gamma (in (0, 1]) instead of the environment's; with fixed_steps > 0, the roll-out is
+  // exactly that many steps (ended_by_reset) instead. A worker takes both from the experiment's
+  // config (before, reps-sim used the environment's constants whatever the experiment said).
+  std::optional<double> gamma;
+  int fixed_steps = 0;
   // Optional hook called after every step, e.g. to pace a worker at its control rate (10 Hz)
   // or to stop on shutdown. Returning false ends the roll-out after that step, with
   // ended_by_reset = false unless the reset came at that very step. Runs on the calling thread.

@@ -300,8 +300,14 @@ void SimWorkerPool::RunWorker(int index) {
   RolloutOptions ro;
   ro.max_steps = config_.max_rollout_steps() > 0 ? static_cast<int>(config_.max_rollout_steps())
                                                  : 2000;
+  // The experiment's resets, not the environment's: exactly fixed_rollout_steps, or a reset
+  // with probability 1 - gamma after every step (before, reps-sim used the environment's
+  // constants, so an experiment's gamma of 0.5 or its fixed steps were ignored).
   if (config_.fixed_rollout_steps() > 0) {
     ro.max_steps = std::min(ro.max_steps, static_cast<int>(config_.fixed_rollout_steps()));
+    ro.fixed_steps = static_cast<int>(config_.fixed_rollout_steps());
+  } else if (config_.gamma() > 0.0 && config_.gamma() < 1.0) {
+    ro.gamma = config_.gamma();
   }
   SteadyClock::time_point next;
   int64_t overruns = 0;

@@ -225,6 +225,46 @@ TEST(RolloutLoopTest, FixedLengthEndsByResetEvenWhenItEqualsTheCap) {
   }
 }
 
+// The experiment's resets override the environment's: its gamma (here 0.5 on an environment of
+// 0.98: mean length 2) or its fixed steps (exactly 7); the same gamma as the environment's draws
+// the same roll-outs, bit for bit (before, workers used the environment's constants only).
+TEST(RolloutLoopTest, TheExperimentsGammaOrFixedStepsOverrideTheEnvironments) {
+  CountingEnvironment env(0.98, {});
+  const FunctionPolicy policy = ConstantPolicy(1, Unit(), 0.0);
+  RolloutOptions half;
+  half.gamma = 0.5;
+  Rng rng(8);
+  const int n = 4000;
+  double sum = 0.0;
+  for (int i = 0; i < n; ++i) {
+    auto r = RunRollout(env, policy, rng, half);
+    ASSERT_TRUE(r.ok());
+    ASSERT_TRUE(r->ended_by_reset);
+    sum += r->steps();
+  }
+  const double se = std::sqrt(0.5) / 0.5 / std::sqrt(static_cast<double>(n));
+  EXPECT_NEAR(sum / n, 2.0, 4.0 * se);
+  RolloutOptions fixed;
+  fixed.fixed_steps = 7;
+  for (int i = 0; i < 3; ++i) {
+    auto r = RunRollout(env, policy, rng, fixed);
+    ASSERT_TRUE(r.ok());
+    EXPECT_EQ(r->steps(), 7);
+    EXPECT_TRUE(r->ended_by_reset);
+  }
+  RolloutOptions same;
+  same.gamma = 0.98;
+  Rng a(9), b(9);
+  for (int i = 0; i < 20; ++i) {
+    auto x = RunRollout(env, policy, a), y = RunRollout(env, policy, b, same);
+    ASSERT_TRUE(x.ok() && y.ok());
+    EXPECT_EQ(x->steps(), y->steps()) << i;
+  }
+  RolloutOptions bad;
+  bad.gamma = 1.0;
+  EXPECT_THAT(std::string(bad.Validate().message()), HasSubstr("rollout gamma must be in [0, 1)"));
+}
+
 TEST(RolloutLoopTest, StepHookSeesEveryStepAndCanStopTheRollout) {
   CountingEnvironment env(0.5, {Termination::Kind::kFixedLength, 10});
   const FunctionPolicy policy = ConstantPolicy(1, Unit(), 0.25);

@@ -182,6 +182,31 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
+// Workers reset as the experiment says: exactly its fixed_rollout_steps (before, the
+// environment's random resets, whatever the experiment said).
+TEST(WorkerTest, RolloutsFollowTheExperimentsFixedSteps) {
+  FakeLearnerRig rig(5.0);
+  v1::ExperimentConfig c = PendulumConfig();
+  c.set_fixed_rollout_steps(7);
+  c.set_gamma(1.0);
+  SimWorkerOptions wo;
+  wo.workers = 1;
+  wo.pace = SimWorkerOptions::Pace::kFree;
+  wo.max_rollouts = 6;
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), c, wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  ASSERT_TRUE((*pool)->Join(absl::Seconds(60)));
+  ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  const std::vector<v1::Rollout> stored = rig.stub->StoredRollouts();
+  ASSERT_EQ(stored.size(), 6u);
+  for (const v1::Rollout& r : stored) {
+    EXPECT_EQ(r.rewards_size(), 7) << r.id();
+    EXPECT_TRUE(r.ended_by_reset()) << r.id();
+  }
+}
+
 // Paced workers whose experiment is deleted stop with the server's error: it says
 // INVALID_ARGUMENT "does not exist" for a name it does not know (before, only NOT_FOUND ended
 // the wait, so reps-sim printed "waiting for the learner" every second, for ever).
