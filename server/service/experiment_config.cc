@@ -173,8 +173,8 @@ absl::Status ValidateHyper(const v1::ExperimentConfig& c) {
       }
     }
   }
-  if (h.search_sweeps() < 1 || h.search_sweeps() > 100) {
-    return Invalid(absl::StrCat("hyper.search_sweeps is ", h.search_sweeps(), "; expected 1..100"));
+  if (h.search_sweeps() < 1 || h.search_sweeps() > 10) {  // the learner's range (before, 1..100)
+    return Invalid(absl::StrCat("hyper.search_sweeps is ", h.search_sweeps(), "; expected 1..10"));
   }
   if (h.value_cv_folds() < 2 || h.value_cv_folds() > 100) {
     return Invalid(absl::StrCat("hyper.value_cv_folds is ", h.value_cv_folds(),
@@ -300,10 +300,11 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
         "method is METHOD_FEATURES_EXACT_DUAL, which needs pca.enabled false (not implemented "
         "with the PCA projection)");
   }
-  if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() <= 1.0)) {
+  if (!(c.pca().min_ratio() > 0.0 && c.pca().min_ratio() < 1.0)) {  // the learner's (0, 1)
     return Invalid(absl::StrCat("pca.min_ratio is ", c.pca().min_ratio(),
-                                "; expected a value in (0, 1]"));
+                                "; expected a value in (0, 1) (0: the default, 0.05)"));
   }
+
   if (!(c.value_basis_ratio() > 0.0 && c.value_basis_ratio() < 1.0)) {
     return Invalid(absl::StrCat("value_basis_ratio is ", c.value_basis_ratio(),
                                 "; expected a value in (0, 1)"));
@@ -333,6 +334,13 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   if (!(c.exploration_std() > 0.0) || !Finite(c.exploration_std())) {
     return Invalid(absl::StrCat("exploration_std is ", c.exploration_std(),
                                 "; expected a finite value > 0 (required)"));
+  }
+  // Its square is the exploratory policy's variance (before, 1e300 or 1e-300 failed at creation
+  // with "GaussianPolicy.noise_variance must be positive and finite").
+  if (!std::isnormal(c.exploration_std() * c.exploration_std())) {
+    return Invalid(absl::StrCat("exploration_std is ", c.exploration_std(),
+                                "; its square, the exploratory policy's variance, must be a "
+                                "positive finite double: expected 1e-150 to 1e150"));
   }
   if (c.max_rollout_steps() > static_cast<uint32_t>(kMaxRolloutStepsLimit)) {
     return Invalid(absl::StrCat("max_rollout_steps is ", c.max_rollout_steps(), "; expected <= ",

@@ -191,8 +191,15 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     const std::string file(absl::StripAsciiWhitespace(entry));
     if (file.empty()) continue;
     ASSIGN_OR_RETURN(v1::ExperimentConfig config, LoadExperimentConfigFile(file));
-    if (absl::Status valid = NormalizeExperimentConfig(config).status(); !valid.ok()) {
-      return absl::InvalidArgumentError(absl::StrCat(file, ": ", valid.message()));
+    absl::StatusOr<v1::ExperimentConfig> normalized = NormalizeExperimentConfig(config);
+    if (!normalized.ok()) {
+      return absl::InvalidArgumentError(absl::StrCat(file, ": ", normalized.status().message()));
+    }
+    // What the learner would refuse at creation is refused here too, so that a bad file creates
+    // none of them (before, the files before it were created, then the server stopped).
+    if (absl::StatusOr<std::unique_ptr<PolicyUpdater>> u = factory(*normalized); !u.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": the learner refuses this config: ", u.status().message()));
     }
     // Two files naming one experiment: which one ran depended on the list's order, and the log
     // called the first "stored" (before, the second was dropped with that warning).

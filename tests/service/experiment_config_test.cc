@@ -437,6 +437,16 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "exploration_hold_steps is 5000; expected <= max_rollout_steps"},
       {"pca", [](v1::ExperimentConfig* c) { c->mutable_pca()->set_min_ratio(2); },
        "pca.min_ratio is 2"},
+      // The learner's own ranges (before, the server took 1 and 50, the learner refused them).
+      {"pca 1", [](v1::ExperimentConfig* c) { c->mutable_pca()->set_min_ratio(1); },
+       "pca.min_ratio is 1; expected a value in (0, 1)"},
+      {"sweeps", [](v1::ExperimentConfig* c) { c->mutable_hyper()->set_search_sweeps(50); },
+       "hyper.search_sweeps is 50; expected 1..10"},
+      // A variance that is not a positive finite double (before: "GaussianPolicy.noise_variance").
+      {"exploration square", [](v1::ExperimentConfig* c) { c->set_exploration_std(1e300); },
+       "exploration_std is 1e+300; its square, the exploratory policy's variance"},
+      {"exploration tiny", [](v1::ExperimentConfig* c) { c->set_exploration_std(1e-300); },
+       "exploration_std is 1e-300; its square"},
       {"value basis", [](v1::ExperimentConfig* c) { c->set_value_basis_ratio(1.5); },
        "value_basis_ratio is 1.5"},
       {"update basis", [](v1::ExperimentConfig* c) { c->set_update_value_basis_ratio(-1e-3); },

@@ -701,6 +701,28 @@ TEST(LearnerServerTest, RefusesBadOptionsNamingThem) {
               HasSubstr("pendulum-demo.textproto and " + deployed +
                         "pendulum.textproto both name experiment 'pendulum'"));
   EXPECT_FALSE(std::filesystem::exists(dir.File("dup") + "/learner.db"));
+  // A file the learner refuses (here a factory that refuses one name) creates none of them
+  // (before, the files before it were created, then the server stopped).
+  const std::string good = dir.File("good.textproto"), bad = dir.File("bad.textproto");
+  {
+    std::ofstream(good) << "name: \"good\" observation { dim: 2 } action_bounds { low: -1 high: 1 }"
+                           " gamma: 0.98 epsilon: 0.5 exploration_std: 1";
+    std::ofstream(bad) << "name: \"bad\" observation { dim: 2 } action_bounds { low: -1 high: 1 }"
+                          " gamma: 0.98 epsilon: 0.5 exploration_std: 1";
+  }
+  PolicyUpdaterFactory refusing =
+      [inner = factory](const v1::ExperimentConfig& c)
+      -> absl::StatusOr<std::unique_ptr<PolicyUpdater>> {
+    if (c.name() == "bad") return absl::InvalidArgumentError("search_sweeps must be in [1, 10]");
+    return inner(c);
+  };
+  o.data_dir = dir.File("none");
+  o.experiment_files = {good, bad};
+  const absl::Status refused = LearnerServer::Start(o, refusing).status();
+  EXPECT_EQ(refused.code(), absl::StatusCode::kInvalidArgument);
+  EXPECT_THAT(std::string(refused.message()),
+              HasSubstr("bad.textproto: the learner refuses this config: search_sweeps"));
+  EXPECT_FALSE(std::filesystem::exists(dir.File("none") + "/learner.db"));
 }
 
 TEST(LearnerServerTest, TlsWithASelfSignedCertificate) {
