@@ -469,12 +469,28 @@ DualSolution MinimizeDual(const Eigen::VectorXd& rewards, const Eigen::MatrixXd&
     if (!finite) {
       sol.message = "dual minimisation produced non-finite values";
     } else if (run.grad_rel > options.usable_gradient_tolerance) {
+      // At the smallest eta the KL bound no longer binds: a larger epsilon cannot help, and one
+      // above log N, the largest KL N weights can have, never binds at all (before, the advice
+      // was "try a larger epsilon" whatever the case).
+      const bool at_eta_min = run.eta <= options.eta_min * (1.0 + 1e-9);
+      const double max_kl = std::log(static_cast<double>(rewards.size()));
+      const std::string advice =
+          !at_eta_min ? std::string("try a larger epsilon, fewer value features, the PCA "
+                                    "projection or an l2 term")
+          : epsilon >= max_kl
+              ? absl::StrFormat("epsilon %.3g is above log N = %.3g, the largest KL the "
+                                "weights of these N = %d transitions can have, so it never "
+                                "binds: use a smaller epsilon; or fewer value features, the "
+                                "PCA projection or an l2 term",
+                                epsilon, max_kl, static_cast<int>(rewards.size()))
+              : std::string("at the smallest eta the KL bound does not bind, so a larger "
+                            "epsilon cannot help: try fewer value features, the PCA "
+                            "projection or an l2 term");
       sol.message = absl::StrFormat(
           "no feasible solution: after %d rounds the relative gradient in alpha is %.3g and "
           "the weights have KL %.3g at eta %.3g (the feature constraints cannot be met within "
-          "KL %.3g, even keeping only the %d strongest constraint directions; try a larger "
-          "epsilon, fewer value features, the PCA projection or an l2 term)",
-          sol.iterations, run.grad_rel, sol.kl, run.eta, epsilon, sol.reduced_dimension);
+          "KL %.3g, even keeping only the %d strongest constraint directions; %s)",
+          sol.iterations, run.grad_rel, sol.kl, run.eta, epsilon, sol.reduced_dimension, advice);
     } else if (!kl_ok) {
       sol.message = absl::StrFormat(
           "achieved KL %.4g is not within %.2g%% of epsilon %.4g (eta %.3g)", sol.kl,
