@@ -357,18 +357,34 @@ int ExperimentsDelete(LearnerClient& client, const std::vector<std::string>& arg
 
 // --- status ---
 
+// An update that ended in an error (the service's message "update failed: ..."), not in an
+// infeasible dual: it computed no eta, KL, ESS or dual, so they are shown as "-" (before, as
+// zeros, under "no policy (infeasible)").
+bool UpdateFailed(const v1::IterationMetrics& m) {
+  return !m.feasible() && absl::StartsWith(m.message(), "update failed");
+}
+
 void PrintUpdate(const v1::IterationMetrics& m) {
   const v1::PhaseSeconds& t = m.seconds();
+  const bool failed = UpdateFailed(m);
   std::printf("  last update: iteration %lld -> %s; window %u roll-outs (%llu transitions)\n",
               static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("policy v", m.policy_version()).c_str()
+              : failed     ? "no policy (the update failed)"
                            : "no policy (infeasible)",
               m.num_rollouts(), static_cast<unsigned long long>(m.num_transitions()));
-  std::printf("    eta %.4g, KL %.4g, ESS %.1f%s, dual dimension %d, mean reward/step %.4g "
-              "(new roll-outs %.4g)\n",
-              m.eta(), m.kl(), m.ess(),
-              m.has_policy_kl() ? absl::StrFormat(", policy KL %.4g", m.policy_kl()).c_str() : "",
-              m.dual_dimension(), m.mean_reward(), m.mean_reward_new());
+  if (failed) {
+    std::printf("    eta -, KL -, ESS -, dual dimension -, mean reward/step - (new roll-outs "
+                "%.4g)\n",
+                m.mean_reward_new());
+  } else {
+    std::printf("    eta %.4g, KL %.4g, ESS %.1f%s, dual dimension %d, mean reward/step %.4g "
+                "(new roll-outs %.4g)\n",
+                m.eta(), m.kl(), m.ess(),
+                m.has_policy_kl() ? absl::StrFormat(", policy KL %.4g", m.policy_kl()).c_str()
+                                  : "",
+                m.dual_dimension(), m.mean_reward(), m.mean_reward_new());
+  }
   // The service's total is what curve and watch show as "update s".
   std::printf("    update %.2f s in the service (the learner %.2f: hyper-parameters %.2f, embedding "
               "%.2f, dual %.2f, policy %.2f)\n",
@@ -573,13 +589,17 @@ void PrintCurveTextHeader(const char* prefix = "") {
 }
 
 void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix = "") {
-  std::printf("%s%5lld %7s %s %s %10.4g %8.4f %9s %9.1f %8d %9.2f  %s\n",
+  const bool failed = UpdateFailed(m);  // no eta, KL, ESS or dual: "-", not zeros
+  std::printf("%s%5lld %7s %s %s %10s %8s %9s %9s %8s %9.2f  %s\n",
               prefix.c_str(), static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",
               TableNumber(m.mean_reward_new(), 14, 4).c_str(),
-              TableNumber(m.mean_return_new(), 12, 2).c_str(), m.eta(), m.kl(),
-              m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-", m.ess(),
-              m.dual_dimension(), m.seconds().service_total(),
+              TableNumber(m.mean_return_new(), 12, 2).c_str(),
+              failed ? "-" : absl::StrFormat("%.4g", m.eta()).c_str(),
+              failed ? "-" : absl::StrFormat("%.4f", m.kl()).c_str(),
+              m.has_policy_kl() ? absl::StrFormat("%.4f", m.policy_kl()).c_str() : "-",
+              failed ? "-" : absl::StrFormat("%.1f", m.ess()).c_str(),
+              failed ? "-" : absl::StrCat(m.dual_dimension()).c_str(), m.seconds().service_total(),
               m.feasible() ? m.message().c_str()
                            : absl::StrCat("no policy: ", m.message()).c_str());
 }

@@ -764,6 +764,28 @@ TEST(CliProcessTest, WatchShowsAnInfeasibleUpdateByRereadingTheCurve) {
   EXPECT_THAT(r.err, HasSubstr("--recheck_seconds is -1"));
 }
 
+// An update that failed with an error computed no eta, KL, ESS or dual: status and curve show
+// them as "-" and say the update failed (before, zeros under "no policy (infeasible)").
+TEST(CliProcessTest, AFailedUpdateShowsNoMetrics) {
+  TempDir dir;
+  FakeServer fake(dir, "f", {}, "failing", {"REPS_FAKE_ERROR=1"});
+  ServerChild& server = *fake.server;
+  ASSERT_TRUE(server.WaitListening()) << server.log();
+  auto stub = Stub(server.address());
+  SubmitSmall(stub.get(), "f", "a", 6);
+  CommandResult curve;
+  ASSERT_TRUE(WaitUntil([&] {
+    curve = RunCommand(Cli(server.address(), {"curve", "--experiment=f"}), dir.path());
+    return curve.exit_code == 0 && absl::StrContains(curve.out, "update failed");
+  })) << curve.out << curve.err;
+  EXPECT_THAT(curve.out, ::testing::ContainsRegex(" - +- +- +- +- +[0-9.]+  no policy: update failed"));
+  const CommandResult status =
+      RunCommand(Cli(server.address(), {"status", "--experiment=f"}), dir.path());
+  EXPECT_EQ(status.exit_code, 0) << status.err;
+  EXPECT_THAT(status.out, HasSubstr("-> no policy (the update failed)"));
+  EXPECT_THAT(status.out, HasSubstr("eta -, KL -, ESS -, dual dimension -, mean reward/step -"));
+}
+
 // A watch rides out a server crash and restart with one note when the server goes and one
 // when it is back (before the fix: a note per failed attempt, several a second), then goes on
 // showing updates.
