@@ -324,18 +324,8 @@ TEST(DualTest, ReportsInfeasibleConstraintsInsteadOfGarbage) {
   EXPECT_FALSE(sol.feasible);
   EXPECT_FALSE(sol.converged);
   EXPECT_THAT(sol.message, ::testing::HasSubstr("no feasible solution"));
-}
-
-// The advice of an infeasible dual fits the case: with eta at its floor and epsilon above log N
-// (the largest KL N weights can have) it says to use a smaller epsilon (before, "try a larger
-// epsilon" in every case).
-TEST(DualTest, InfeasibleAdviceNamesAnEpsilonAboveLogN) {
-  Rng rng(23);
-  Eigen::MatrixXd d = testing::RandomMatrix(50, 3, rng);
-  d.col(0) = d.col(0).cwiseAbs().array() + 1.0;
-  const Eigen::VectorXd r = testing::RandomMatrix(50, 1, rng);
-  DualSolverOptions options;
-  options.max_outer_iterations = 30;
+  // The advice fits the case: with eta at its floor and epsilon above log N (the largest KL N
+  // weights can have) it says to use a smaller epsilon (before, "try a larger epsilon" always).
   const DualSolution big = MinimizeDual(r, d, 20.0, 0.0, options);
   ASSERT_FALSE(big.feasible);
   EXPECT_EQ(big.eta, options.eta_min);
@@ -345,10 +335,8 @@ TEST(DualTest, InfeasibleAdviceNamesAnEpsilonAboveLogN) {
                                "smaller epsilon"));
   EXPECT_THAT(big.message, ::testing::Not(::testing::HasSubstr("try a larger epsilon")));
   // Where eta is not at its floor, a larger epsilon may help, and the advice says so.
-  const DualSolution small = MinimizeDual(r, d, 0.5, 0.0, options);
-  ASSERT_FALSE(small.feasible);
-  EXPECT_GT(small.eta, options.eta_min);
-  EXPECT_THAT(small.message, ::testing::HasSubstr("try a larger epsilon"));
+  EXPECT_GT(sol.eta, options.eta_min);
+  EXPECT_THAT(sol.message, ::testing::HasSubstr("try a larger epsilon"));
 }
 
 // The dual is equivariant in the rewards' unit: rewards c r with the same design give eta c
