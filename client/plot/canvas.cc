@@ -207,13 +207,6 @@ absl::Status WritePng(const cv::Mat& image, const std::string& path) {
 
 namespace {
 
-// What a write to `path` replaces: `path` itself, or, through its symbolic links (before, the
-// rename replaced the link itself and the file it named kept its old content), the file they
-// name, which need not exist yet. FailedPrecondition "cannot write '<path>': ..." for a
-// directory, something that is not a regular file (a device, a pipe: before, the rename
-// replaced /dev/full or a FIFO with an ordinary file), a link to an open file descriptor
-// (/dev/stdout, /proc/self/fd/N: renaming onto what it names would cut a shell's redirection
-// off its file), or a loop of links.
 // The device of /proc's file system (or an impossible one if there is none).
 dev_t ProcDevice() {
   static const dev_t device = [] {
@@ -223,7 +216,8 @@ dev_t ProcDevice() {
   return device;
 }
 
-// A name in `target`'s folder for a file of this writer's own: short, so that a target whose
+// `name` in `target`'s folder (`name` itself when `target` has none): where a link's relative
+// target lies, and where this writer's files of its own go, short names so that a target whose
 // name is near the file system's limit can still be written (before, "<target>.<pid>.<n>.tmp").
 std::string BesideTarget(const std::string& target, absl::string_view name) {
   const std::size_t slash = target.find_last_of('/');
@@ -231,6 +225,13 @@ std::string BesideTarget(const std::string& target, absl::string_view name) {
                                     : absl::StrCat(target.substr(0, slash + 1), name);
 }
 
+// What a write to `path` replaces: `path` itself, or, through its symbolic links (before, the
+// rename replaced the link itself and the file it named kept its old content), the file they
+// name, which need not exist yet. FailedPrecondition "cannot write '<path>': ..." for a
+// directory, something that is not a regular file (a device, a pipe: before, the rename
+// replaced /dev/full or a FIFO with an ordinary file), a link to an open file descriptor
+// (/dev/stdout, /proc/self/fd/N: renaming onto what it names would cut a shell's redirection
+// off its file), or a loop of links.
 absl::StatusOr<std::string> OutputTarget(const std::string& path) {
   const auto refuse = [&path](const std::string& hop, absl::string_view what) {
     return absl::FailedPreconditionError(absl::StrCat(
@@ -262,12 +263,9 @@ absl::StatusOr<std::string> OutputTarget(const std::string& path) {
     const ssize_t n = readlink(p.c_str(), buf, sizeof buf);
     if (n < 0) return refuse(p, absl::StrCat("cannot read the link: ", std::strerror(errno)));
     if (n == static_cast<ssize_t>(sizeof buf)) return refuse(p, "the link's target is too long");
-    std::string target(buf, static_cast<std::size_t>(n));
-    const std::size_t slash = p.find_last_of('/');
-    if (!target.empty() && target[0] != '/' && slash != std::string::npos) {
-      target = p.substr(0, slash + 1) + target;
-    }
-    p = std::move(target);
+    const std::string target(buf, static_cast<std::size_t>(n));
+    // A relative target is relative to the link's folder.
+    p = !target.empty() && target[0] == '/' ? target : BesideTarget(p, target);
   }
   return refuse(path, "Too many levels of symbolic links");
 }
