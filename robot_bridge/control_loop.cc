@@ -275,6 +275,28 @@ std::optional<std::string> ControlLoop::RateProblem(absl::Duration frame_interva
       Ms(frame_interval * options_.frames_per_step), Ms(control_period()));
 }
 
+absl::StatusOr<ControlLoop::TickResult> ControlLoop::CameraProblem(
+    const absl::Status& s, const std::string& stale_detail) {
+  if (absl::IsDeadlineExceeded(s)) return Hold(HoldReason::kStaleFrame, stale_detail);
+  if (absl::IsOutOfRange(s)) return SourceEnded(s);
+  return EmergencyStop(absl::StrCat("camera lost: ", s.message()));
+}
+
+absl::StatusOr<absl::Duration> ControlLoop::MeasureFrameInterval(int frames) {
+  const absl::Duration wait = frame_period() * (4.0 + options_.stale_frame_periods);
+  absl::StatusOr<Frame> first =
+      deps_.camera->WaitForFrame(last_sequence_, deps_.clock->Now() + wait);
+  if (!first.ok()) return first.status();
+  Frame last = *first;
+  while (last.sequence - first->sequence < frames) {
+    absl::StatusOr<Frame> f = deps_.camera->WaitForFrame(last.sequence, deps_.clock->Now() + wait);
+    if (!f.ok()) return f.status();
+    last = *std::move(f);
+  }
+  last_sequence_ = std::max(last_sequence_, last.sequence);
+  return (last.timestamp - first->timestamp) / (last.sequence - first->sequence);
+}
+
 absl::StatusOr<ControlLoop::TickResult> ControlLoop::SourceEnded(const absl::Status& why) {
   // A recorded video's end (OutOfRange) is a replay's normal end (before, an emergency stop and
   // exit 1): hold, keep the partial roll-out, and let the caller stop.
@@ -312,34 +334,16 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
     // After a camera-rate hold: the frame interval over as many frames as the check's window
     // has control steps, before the robot is moved.
     const int frames = RateWindow() * options_.frames_per_step;
-    const absl::Duration wait = frame_period() * (4.0 + options_.stale_frame_periods);
-    absl::StatusOr<Frame> first =
-        deps_.camera->WaitForFrame(last_sequence_, deps_.clock->Now() + wait);
-    Frame last = first.ok() ? *first : Frame{};
-    while (first.ok() && last.sequence - first->sequence < frames) {
-      absl::StatusOr<Frame> f = deps_.camera->WaitForFrame(last.sequence, deps_.clock->Now() + wait);
-      if (!f.ok()) {
-        first = f.status();
-        break;
-      }
-      last = *std::move(f);
+    absl::StatusOr<absl::Duration> interval = MeasureFrameInterval(frames);
+    if (!interval.ok()) {
+      return CameraProblem(interval.status(), absl::StrCat("measuring the camera's rate: ",
+                                                           interval.status().message()));
     }
-    if (!first.ok()) {
-      if (absl::IsDeadlineExceeded(first.status())) {
-        return Hold(HoldReason::kStaleFrame, absl::StrCat("measuring the camera's rate: ",
-                                                          first.status().message()));
-      }
-      if (absl::IsOutOfRange(first.status())) return SourceEnded(first.status());
-      return EmergencyStop(absl::StrCat("camera lost: ", first.status().message()));
-    }
-    last_sequence_ = std::max(last_sequence_, last.sequence);
-    const absl::Duration interval =
-        (last.timestamp - first->timestamp) / (last.sequence - first->sequence);
     if (std::optional<std::string> p =
-            RateProblem(interval, absl::StrCat("measured over ", frames, " frames"))) {
+            RateProblem(*interval, absl::StrCat("measured over ", frames, " frames"))) {
       return Hold(HoldReason::kCameraRate, *p);
     }
-    Log(absl::StrCat("the camera delivers a frame every ", Ms(interval),
+    Log(absl::StrCat("the camera delivers a frame every ", Ms(*interval),
                      " again, as its nominal rate says"));
     rate_suspect_ = false;
     recent_intervals_.clear();
@@ -361,12 +365,8 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::StartRollout() {
   for (;;) {
     absl::StatusOr<Frame> f = deps_.camera->WaitForFrame(last_sequence_, deadline);
     if (!f.ok()) {
-      if (f.status().code() == absl::StatusCode::kDeadlineExceeded) {
-        return Hold(HoldReason::kStaleFrame,
-                    absl::StrCat("no camera frame after the reset: ", f.status().message()));
-      }
-      if (absl::IsOutOfRange(f.status())) return SourceEnded(f.status());
-      return EmergencyStop(absl::StrCat("camera lost: ", f.status().message()));
+      return CameraProblem(f.status(),
+                           absl::StrCat("no camera frame after the reset: ", f.status().message()));
     }
     last_sequence_ = f->sequence;
     if (f->timestamp >= reset_done) {
@@ -418,18 +418,14 @@ absl::StatusOr<ControlLoop::TickResult> ControlLoop::ContinueRollout() {
   const absl::Time expected = last_control_time_ + control_period();
   absl::StatusOr<Frame> f = deps_.camera->WaitForFrame(next_control_seq_ - 1, expected + stale);
   if (!f.ok()) {
-    if (f.status().code() == absl::StatusCode::kDeadlineExceeded) {
-      return Hold(HoldReason::kStaleFrame,
-                  absl::StrCat("control frame #", next_control_seq_, " did not arrive (expected ",
-                               Ms(control_period()), " after the previous one, waited ",
-                               Ms(control_period() + stale), "): ", f.status().message(),
-                               "; if this repeats, the camera delivers fewer frames than its "
-                               "nominal ", absl::StrFormat("%.4g", 1.0 / absl::ToDoubleSeconds(
-                                                                         frame_period())),
-                               " fps (the bridge's --camera_fps)"));
-    }
-    if (absl::IsOutOfRange(f.status())) return SourceEnded(f.status());
-    return EmergencyStop(absl::StrCat("camera lost: ", f.status().message()));
+    return CameraProblem(
+        f.status(),
+        absl::StrCat("control frame #", next_control_seq_, " did not arrive (expected ",
+                     Ms(control_period()), " after the previous one, waited ",
+                     Ms(control_period() + stale), "): ", f.status().message(),
+                     "; if this repeats, the camera delivers fewer frames than its nominal ",
+                     absl::StrFormat("%.4g", 1.0 / absl::ToDoubleSeconds(frame_period())),
+                     " fps (the bridge's --camera_fps)"));
   }
   last_sequence_ = std::max(last_sequence_, f->sequence);
   if (f->sequence > next_control_seq_) {

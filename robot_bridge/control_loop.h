@@ -256,6 +256,11 @@ class ControlLoop {
   absl::Status CommandHold();
   absl::Status EmergencyStop(const std::string& why);
   absl::StatusOr<TickResult> SourceEnded(const absl::Status& why);
+  // What a failed WaitForFrame means: DeadlineExceeded a stale-frame hold (`stale_detail`),
+  // OutOfRange the end of a recorded video (SourceEnded), anything else a lost camera.
+  absl::StatusOr<TickResult> CameraProblem(const absl::Status& s, const std::string& stale_detail);
+  // The camera's frame interval over the next `frames` frames, or WaitForFrame's error.
+  absl::StatusOr<absl::Duration> MeasureFrameInterval(int frames);
   // The frame interval's problem, if it is off the nominal one by more than rate_tolerance
   // (`how` says how it was measured), for the camera-rate hold.
   std::optional<std::string> RateProblem(absl::Duration frame_interval,
