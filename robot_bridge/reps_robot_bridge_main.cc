@@ -173,6 +173,12 @@ void OnSignal(int sig) {
   }
 }
 
+// One line of the loop's or the upload pump's log, "[robot-bridge] ...", on stdout.
+void BridgeLog(std::string_view line) {
+  std::printf("[robot-bridge] %.*s\n", static_cast<int>(line.size()), line.data());
+  std::fflush(stdout);
+}
+
 int Fail(const absl::Status& s, int code = 1) {
   std::fprintf(stderr, "reps-robot-bridge: %s\n", std::string(s.message()).c_str());
   return code;
@@ -713,10 +719,7 @@ int Run() {
   RolloutUploader uploader(client->get(), uo);
   ClientRolloutSender sender(&uploader, RealClock(), [&policy] { policy.NoteContact(); });
   UploadPumpOptions pump_options;
-  pump_options.log = [](std::string_view line) {
-    std::printf("[robot-bridge] %.*s\n", static_cast<int>(line.size()), line.data());
-    std::fflush(stdout);
-  };
+  pump_options.log = BridgeLog;
   absl::StatusOr<std::unique_ptr<UploadPump>> pump =
       UploadPump::Create(buffer->get(), &sender, RealClock(), pump_options);
   if (!pump.ok()) return Fail(pump.status(), 2);
@@ -753,10 +756,7 @@ int Run() {
       }
     }
   };
-  s.loop.log = [](std::string_view line) {
-    std::printf("[robot-bridge] %.*s\n", static_cast<int>(line.size()), line.data());
-    std::fflush(stdout);
-  };
+  s.loop.log = BridgeLog;
   ControlLoop::Deps deps;
   deps.clock = clock;
   deps.camera = &tap;
@@ -1102,6 +1102,7 @@ int Run() {
   const int64_t left = (*buffer)->size();
   const std::string refused_dir = absl::StrCat(experiment_buffer, "/refused");
   const std::string corrupt_dir = absl::StrCat(experiment_buffer, "/corrupt");
+  const int64_t unreadable = (*buffer)->quarantined();
   // Roll-outs started = completed + cut; a cut one is recorded only if it had a transition
   // (before, "65 recorded (65 completed, 1 cut)" counted the cut one as if recorded).
   const int64_t cut_recorded = st.rollouts_buffered - st.rollouts_completed;
@@ -1121,8 +1122,8 @@ int Run() {
               static_cast<long long>(ps.uploaded),
               static_cast<long long>(us.duplicates), static_cast<long long>(ps.refused),
               ps.refused > 0 ? absl::StrCat(" (kept in ", refused_dir, ")").c_str() : "",
-              static_cast<long long>(ps.quarantined),
-              ps.quarantined > 0 ? absl::StrCat(" (moved to ", corrupt_dir, ")").c_str() : "",
+              static_cast<long long>(unreadable),
+              unreadable > 0 ? absl::StrCat(" (moved to ", corrupt_dir, ")").c_str() : "",
               static_cast<long long>(left), experiment_buffer.c_str(), HoldCounts(st).c_str(),
               static_cast<long long>(st.overruns), static_cast<long long>(policy.version()));
   std::fflush(stdout);
@@ -1133,9 +1134,9 @@ int Run() {
         ps.refused, " roll-outs were refused by the server and kept in ", refused_dir,
         " with the reason beside each; last: ", ps.last_refusal)));
   }
-  if (ps.quarantined > 0) {
+  if (unreadable > 0) {
     return Fail(absl::DataLossError(absl::StrCat(
-        ps.quarantined, " buffered roll-outs were unreadable and were moved to ", corrupt_dir,
+        unreadable, " buffered roll-outs were unreadable and were moved to ", corrupt_dir,
         "; last: ", ps.last_quarantine)));
   }
   if (left > 0) {

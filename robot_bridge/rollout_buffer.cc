@@ -582,7 +582,7 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
   if (ids.size() > static_cast<size_t>(options_.batch_size)) ids.resize(options_.batch_size);
   std::vector<Rollout> batch;
   std::string load_error;
-  int64_t quarantined = 0;
+  std::string quarantine;
   for (const std::string& id : ids) {
     absl::StatusOr<Rollout> r = buffer_->Load(id);
     if (r.ok()) {
@@ -592,16 +592,15 @@ absl::StatusOr<int> UploadPump::PumpOnce(absl::Time deadline) {
     load_error = std::string(r.status().message());
     // Unreadable, moved to corrupt/: said and counted (before, only kept as last_error, which
     // nothing printed, so a bridge ended "0 left" with files set aside without a word).
-    if (absl::IsDataLoss(r.status())) {
-      ++quarantined;
+    if (absl::IsDataLoss(r.status())) {  // the buffer counts them (quarantined())
+      quarantine = load_error;
       if (options_.log) options_.log(load_error);
     }
   }
   if (!load_error.empty()) {
     absl::MutexLock lock(&mu_);
     stats_.last_error = load_error;
-    stats_.quarantined += quarantined;
-    if (quarantined > 0) stats_.last_quarantine = load_error;
+    if (!quarantine.empty()) stats_.last_quarantine = quarantine;
   }
   if (batch.empty()) return 0;
   const absl::StatusOr<UploadOutcome> sent =

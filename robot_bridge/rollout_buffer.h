@@ -118,8 +118,9 @@ struct UploadStats {
   std::string last_refusal;     // the learner's reason for the last of them
   int64_t failed_attempts = 0;  // Upload() calls that failed
   std::string last_error;
-  int64_t quarantined = 0;      // buffered roll-outs found unreadable and moved to corrupt/
-  std::string last_quarantine;  // the message of the last of them
+  // The message of the last buffered roll-out found unreadable and moved to corrupt/ (the
+  // buffer counts them: RolloutBuffer::quarantined()).
+  std::string last_quarantine;
   absl::Time last_success = absl::InfinitePast();
 };
 

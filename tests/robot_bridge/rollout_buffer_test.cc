@@ -447,7 +447,7 @@ TEST(UploadPumpTest, AnUnreadableRolloutIsLoggedAndCounted) {
   EXPECT_THAT(logged[0], HasSubstr("buffered roll-out 'bad'"));
   EXPECT_THAT(logged[1], HasSubstr("buffered roll-out 'worse'"));
   EXPECT_THAT(logged[1], HasSubstr("moved to " + dir + "/corrupt"));
-  EXPECT_EQ((*pump)->stats().quarantined, 2);
+  EXPECT_EQ((*buf)->quarantined(), 2);
   EXPECT_EQ((*pump)->stats().last_quarantine, logged[1]);
   EXPECT_EQ((*buf)->size(), 0);
 }
