@@ -1,7 +1,5 @@
 #include "server/service/learner_server.h"
 
-#include <arpa/inet.h>
-
 #include <netdb.h>
 #include <sys/socket.h>
 #include <unistd.h>
@@ -86,14 +84,12 @@ absl::Status LearnerServerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("metrics_port is ", metrics_port, "; expected -1 (off) or 0..65535"));
   }
-  if (metrics_host != "localhost") {  // also while the page is off: a typo shows at once
-    // Checked here, before the store is opened (before, only when the metrics page started,
-    // after the data directory, the store and the gRPC port).
-    in_addr addr{};
-    if (inet_pton(AF_INET, metrics_host.c_str(), &addr) != 1) {
-      return absl::InvalidArgumentError(absl::StrCat(
-          "metrics_host '", metrics_host, "' is not an IPv4 address or 'localhost'"));
-    }
+  // Checked here, before the store is opened, also while the page is off, so a typo shows at
+  // once (before, only when the metrics page started, after the data directory, the store and
+  // the gRPC port).
+  if (in_addr addr{}; !MetricsHostAddress(metrics_host, &addr)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        "metrics_host '", metrics_host, "' is not an IPv4 address or 'localhost'"));
   }
   // One message each, naming the option (before, "rpc_drain and shutdown_grace must be >= 0"
   // for a negative --shutdown_grace; rpc_drain is no flag).
@@ -195,12 +191,6 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
     if (!normalized.ok()) {
       return absl::InvalidArgumentError(absl::StrCat(file, ": ", normalized.status().message()));
     }
-    // What the learner would refuse at creation is refused here too, so that a bad file creates
-    // none of them (before, the files before it were created, then the server stopped).
-    if (absl::StatusOr<std::unique_ptr<PolicyUpdater>> u = factory(*normalized); !u.ok()) {
-      return absl::InvalidArgumentError(
-          absl::StrCat(file, ": the learner refuses this config: ", u.status().message()));
-    }
     // Two files naming one experiment: which one ran depended on the list's order, and the log
     // called the first "stored" (before, the second was dropped with that warning).
     for (const auto& [other, earlier] : configs) {
@@ -209,6 +199,12 @@ absl::Status LearnerServer::Init(LearnerServerOptions options, PolicyUpdaterFact
             "--experiments: ", other, " and ", file, " both name experiment '", config.name(),
             "'; list one of them (or rename one)"));
       }
+    }
+    // What the learner would refuse at creation is refused here too, so that a bad file creates
+    // none of them (before, the files before it were created, then the server stopped).
+    if (absl::StatusOr<std::unique_ptr<PolicyUpdater>> u = factory(*normalized); !u.ok()) {
+      return absl::InvalidArgumentError(
+          absl::StrCat(file, ": the learner refuses this config: ", u.status().message()));
     }
     configs.emplace_back(file, std::move(config));
   }

@@ -58,6 +58,10 @@ std::string Response(int code, const char* reason, const char* type, const std::
 
 }  // namespace
 
+bool MetricsHostAddress(const std::string& host, in_addr* address) {
+  return inet_pton(AF_INET, host == "localhost" ? "127.0.0.1" : host.c_str(), address) == 1;
+}
+
 absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
     const std::string& host, int port, std::function<std::string()> render) {
   if (port < 0 || port > 65535) {
@@ -66,8 +70,7 @@ absl::StatusOr<std::unique_ptr<MetricsHttpServer>> MetricsHttpServer::Start(
   sockaddr_in addr{};
   addr.sin_family = AF_INET;
   addr.sin_port = htons(static_cast<uint16_t>(port));
-  const std::string ip = host == "localhost" ? "127.0.0.1" : host;
-  if (inet_pton(AF_INET, ip.c_str(), &addr.sin_addr) != 1) {
+  if (!MetricsHostAddress(host, &addr.sin_addr)) {
     return absl::InvalidArgumentError(
         absl::StrCat("metrics host '", host, "' is not an IPv4 address or 'localhost'"));
   }

@@ -6,6 +6,8 @@
 #ifndef REPS_SERVER_SERVICE_METRICS_HTTP_H_
 #define REPS_SERVER_SERVICE_METRICS_HTTP_H_
 
+#include <netinet/in.h>
+
 #include <atomic>
 #include <functional>
 #include <memory>
@@ -15,6 +17,11 @@
 #include "absl/status/statusor.h"
 
 namespace reps {
+
+// The IPv4 address of a metrics host: an IPv4 literal, or "localhost" (127.0.0.1). False for
+// anything else. What MetricsHttpServer::Start listens on, and what the server's options check
+// before anything starts.
+bool MetricsHostAddress(const std::string& host, in_addr* address);
 
 class MetricsHttpServer {
  public:
