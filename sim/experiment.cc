@@ -532,19 +532,11 @@ absl::Status ExperimentOptions::Validate() const {
         absl::StrCat("exploration_std must be >= 0 and finite (0: the environment's default), got ",
                      exploration_std));
   }
-  // Each becomes a policy's variance: its square must be a positive, finite double (before,
-  // 1e-300 or 1e300 failed with "GaussianPolicy.noise_variance must be positive and finite").
-  for (const auto& [name, sd] : {std::pair<const char*, double>{"exploration_std", exploration_std},
-                                 {"eval_mean_noise_std", eval_mean_noise_std}}) {
-    if (sd > 0.0 && !std::isnormal(sd * sd)) {
-      const double v = sd * sd;
-      return absl::InvalidArgumentError(
-          absl::StrCat(name, " = ", sd, ": its square, the policy's noise variance, is ",
-                       v == 0.0                ? "0"
-                       : std::isfinite(v)      ? "below the smallest normal double"
-                                               : "not a finite double",
-                       "; give a value from 1e-150 to 1e150"));
-    }
+  // Each becomes a policy's variance (before, 1e-300 or 1e300 failed with
+  // "GaussianPolicy.noise_variance must be positive and finite").
+  if (exploration_std > 0.0) RETURN_IF_ERROR(CheckNoiseStd("exploration_std", exploration_std));
+  if (eval_mean_noise_std > 0.0) {
+    RETURN_IF_ERROR(CheckNoiseStd("eval_mean_noise_std", eval_mean_noise_std));
   }
   if (!(ExplorationStd(*this) > 0.0)) {
     return absl::InvalidArgumentError(absl::StrCat("exploration_std: environment '", env,

@@ -9,6 +9,21 @@
 
 namespace reps {
 
+absl::Status CheckNoiseStd(absl::string_view field, double stddev) {
+  if (!(stddev > 0.0) || !std::isfinite(stddev)) {
+    return absl::InvalidArgumentError(
+        absl::StrCat(field, " is ", stddev, "; expected a finite value > 0"));
+  }
+  const double v = stddev * stddev;
+  if (!std::isnormal(v)) {
+    return absl::InvalidArgumentError(absl::StrCat(
+        field, " is ", stddev, "; its square, a policy's noise variance, is ",
+        v == 0.0 ? "0" : std::isfinite(v) ? "below the smallest normal double" : "not a finite double",
+        "; expected 1e-150 to 1e150"));
+  }
+  return absl::OkStatus();
+}
+
 absl::StatusOr<GaussianPolicy> GaussianPolicy::Create(FeatureMap features,
                                                       Eigen::MatrixXd mean_weights,
                                                       Eigen::MatrixXd covariance_factor,
@@ -60,10 +75,7 @@ absl::StatusOr<GaussianPolicy> GaussianPolicy::Exploratory(int state_dim, Action
     return absl::InvalidArgumentError(
         absl::StrCat("Exploratory policy: state_dim must be >= 1, got ", state_dim));
   }
-  if (!(stddev > 0.0) || !std::isfinite(stddev)) {
-    return absl::InvalidArgumentError(
-        absl::StrCat("Exploratory policy: stddev must be positive and finite, got ", stddev));
-  }
+  RETURN_IF_ERROR(CheckNoiseStd("Exploratory policy: stddev", stddev));
   ASSIGN_OR_RETURN(FeatureMap empty,
                    FeatureMap::Create({std::vector<bool>(state_dim, false),
                                        std::vector<double>(state_dim, 1.0), 0, 0}));

@@ -8,11 +8,21 @@
 #define REPS_CLIENT_RUNTIME_GAUSSIAN_POLICY_H_
 
 #include "Eigen/Core"
+#include "absl/status/status.h"
 #include "absl/status/statusor.h"
+#include "absl/strings/string_view.h"
 #include "client/runtime/feature_map.h"
 #include "client/runtime/policy.h"
 
 namespace reps {
+
+// A standard deviation whose square can be a GaussianPolicy's noise variance: positive, finite
+// and normal, so roughly 1e-150 to 1e150 (1e-300 squares to 0, 1e300 to infinity). The one check
+// behind every place that turns a configured std into a policy's variance (reps-experiment's
+// flags, the service's experiment configs, Exploratory below); `field` names it in the message,
+// for example "exploration_std is 1e+300; its square, a policy's noise variance, is not a finite
+// double; expected 1e-150 to 1e150".
+absl::Status CheckNoiseStd(absl::string_view field, double stddev);
 
 class GaussianPolicy : public Policy {
  public:

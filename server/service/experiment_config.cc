@@ -15,6 +15,7 @@
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
 #include "client/runtime/feature_map.h"
+#include "client/runtime/gaussian_policy.h"
 #include "client/runtime/rollout.h"
 #include "client/runtime/status_macros.h"
 #include "google/protobuf/io/tokenizer.h"
@@ -337,11 +338,7 @@ absl::Status ValidateExperimentConfig(const v1::ExperimentConfig& raw) {
   }
   // Its square is the exploratory policy's variance (before, 1e300 or 1e-300 failed at creation
   // with "GaussianPolicy.noise_variance must be positive and finite").
-  if (!std::isnormal(c.exploration_std() * c.exploration_std())) {
-    return Invalid(absl::StrCat("exploration_std is ", c.exploration_std(),
-                                "; its square, the exploratory policy's variance, must be a "
-                                "positive finite double: expected 1e-150 to 1e150"));
-  }
+  RETURN_IF_ERROR(CheckNoiseStd("exploration_std", c.exploration_std()));
   if (c.max_rollout_steps() > static_cast<uint32_t>(kMaxRolloutStepsLimit)) {
     return Invalid(absl::StrCat("max_rollout_steps is ", c.max_rollout_steps(), "; expected <= ",
                                 kMaxRolloutStepsLimit));

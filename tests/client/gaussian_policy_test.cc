@@ -132,5 +132,37 @@ TEST(GaussianPolicyTest, RejectsInconsistentParameters) {
   EXPECT_THAT(bad_bounds.status().message(), HasSubstr("low < high"));
 }
 
+// The one check for a std that becomes a variance: every std from 1e-150 to 1e150 passes and is a
+// usable variance for Exploratory; outside, the message names the field, the value and why.
+TEST(CheckNoiseStdTest, AcceptsExactlyTheStdsWhoseSquareIsANormalDouble) {
+  for (double sd : {1e-150, 1e-3, 1.0, 30.0, 1e150}) {
+    EXPECT_TRUE(CheckNoiseStd("x", sd).ok()) << sd;
+    EXPECT_TRUE(std::isnormal(sd * sd)) << sd;  // the slow reference: the square itself
+    EXPECT_TRUE(GaussianPolicy::Exploratory(1, Bounds(-1, 1), sd).ok()) << sd;
+  }
+  const struct {
+    double sd;
+    const char* message;
+  } cases[] = {
+      {0.0, "exploration_std is 0; expected a finite value > 0"},
+      {-1.0, "exploration_std is -1; expected a finite value > 0"},
+      {std::nan(""), "exploration_std is nan; expected a finite value > 0"},
+      {1e-300, "exploration_std is 1e-300; its square, a policy's noise variance, is 0; "
+               "expected 1e-150 to 1e150"},
+      {1e-160, "exploration_std is 1e-160; its square, a policy's noise variance, is below the "
+               "smallest normal double"},
+      {1e300, "exploration_std is 1e+300; its square, a policy's noise variance, is not a finite "
+              "double"},
+  };
+  for (const auto& c : cases) {
+    const absl::Status s = CheckNoiseStd("exploration_std", c.sd);
+    EXPECT_EQ(s.code(), absl::StatusCode::kInvalidArgument) << c.sd;
+    EXPECT_THAT(s.message(), HasSubstr(c.message));
+  }
+  // Exploratory names its own argument (before: the variance's "noise_variance" message).
+  EXPECT_THAT(GaussianPolicy::Exploratory(1, Bounds(-1, 1), 1e300).status().message(),
+              HasSubstr("Exploratory policy: stddev is 1e+300; its square"));
+}
+
 }  // namespace
 }  // namespace reps

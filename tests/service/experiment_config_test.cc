@@ -444,9 +444,9 @@ TEST(ExperimentConfigTest, RejectsBadFieldsNamingThem) {
        "hyper.search_sweeps is 50; expected 1..10"},
       // A variance that is not a positive finite double (before: "GaussianPolicy.noise_variance").
       {"exploration square", [](v1::ExperimentConfig* c) { c->set_exploration_std(1e300); },
-       "exploration_std is 1e+300; its square, the exploratory policy's variance"},
+       "exploration_std is 1e+300; its square, a policy's noise variance, is not a finite double"},
       {"exploration tiny", [](v1::ExperimentConfig* c) { c->set_exploration_std(1e-300); },
-       "exploration_std is 1e-300; its square"},
+       "exploration_std is 1e-300; its square, a policy's noise variance, is 0"},
       {"value basis", [](v1::ExperimentConfig* c) { c->set_value_basis_ratio(1.5); },
        "value_basis_ratio is 1.5"},
       {"update basis", [](v1::ExperimentConfig* c) { c->set_update_value_basis_ratio(-1e-3); },

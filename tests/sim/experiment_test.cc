@@ -325,12 +325,13 @@ TEST(ExperimentOptionsTest, RejectsBadValuesNamingTheField) {
       {[](ExperimentOptions& o) { o.exploration_std = NAN; }, "exploration_std"},
       // Their squares are variances (before: "GaussianPolicy.noise_variance must be positive").
       {[](ExperimentOptions& o) { o.exploration_std = 1e-300; },
-       "exploration_std = 1e-300: its square, the policy's noise variance, is 0"},
+       "exploration_std is 1e-300; its square, a policy's noise variance, is 0"},
       {[](ExperimentOptions& o) { o.exploration_std = 1e300; },
-       "exploration_std = 1e+300: its square, the policy's noise variance, is not a finite"},
-      {[](ExperimentOptions& o) { o.eval_mean_noise_std = 1e-200; }, "eval_mean_noise_std = 1e-200"},
+       "exploration_std is 1e+300; its square, a policy's noise variance, is not a finite"},
+      {[](ExperimentOptions& o) { o.eval_mean_noise_std = 1e-200; }, "eval_mean_noise_std is 1e-200; its square"},
       {[](ExperimentOptions& o) { o.exploration_std = 1e-160; },
-       "its square, the policy's noise variance, is below the smallest normal double"},
+       "exploration_std is 1e-160; its square, a policy's noise variance, is below the smallest "
+       "normal double; expected 1e-150 to 1e150"},
       {[](ExperimentOptions& o) { o.eval_mean_noise_std = -2; },
        "eval_mean_noise_std must be >= 0 and finite (0: no noise), got -2"},
       {[](ExperimentOptions& o) { o.env = "cartpole"; }, "environment 'cartpole' is unknown"},
