@@ -357,16 +357,11 @@ int ExperimentsDelete(LearnerClient& client, const std::vector<std::string>& arg
 
 // --- status ---
 
-// An update that ended in an error (the service's message "update failed: ..."), not in an
-// infeasible dual: it computed no eta, KL, ESS or dual, so they are shown as "-" (before, as
-// zeros, under "no policy (infeasible)").
-bool UpdateFailed(const v1::IterationMetrics& m) {
-  return !m.feasible() && absl::StartsWith(m.message(), "update failed");
-}
-
 void PrintUpdate(const v1::IterationMetrics& m) {
   const v1::PhaseSeconds& t = m.seconds();
-  const bool failed = UpdateFailed(m);
+  // An update that ended in an error computed no eta, KL, ESS or dual: "-" (before, zeros under
+  // "no policy (infeasible)").
+  const bool failed = m.update_failed();
   std::printf("  last update: iteration %lld -> %s; window %u roll-outs (%llu transitions)\n",
               static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("policy v", m.policy_version()).c_str()
@@ -589,7 +584,7 @@ void PrintCurveTextHeader(const char* prefix = "") {
 }
 
 void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix = "") {
-  const bool failed = UpdateFailed(m);  // no eta, KL, ESS or dual: "-", not zeros
+  const bool failed = m.update_failed();  // no eta, KL, ESS or dual: "-", not zeros
   std::printf("%s%5lld %7s %s %s %10s %8s %9s %9s %8s %9.2f  %s\n",
               prefix.c_str(), static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",

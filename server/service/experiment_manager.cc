@@ -676,6 +676,7 @@ class Experiment {
         m.set_mean_return_new(new_rollouts > 0 ? new_reward / new_rollouts : 0);
         absl::StatusOr<UpdateResult> result = updater_->Update(window);
         if (!result.ok()) {
+          m.set_update_failed(true);
           m.set_message(absl::StrCat("update failed: ", result.status().ToString()));
         } else {
           FillDiagnostics(result->diagnostics, &m);

@@ -773,6 +773,10 @@ absl::StatusOr<ExperimentState> RolloutStore::LoadState(int64_t experiment_id, i
       if (!row) break;
       v1::IterationMetrics m;
       if (!q.ColProto(0, &m)) return absl::DataLossError("store: iteration row does not parse");
+      // Rows written before IterationMetrics.update_failed existed said so only in their message.
+      if (!m.feasible() && absl::StartsWith(m.message(), "update failed: ")) {
+        m.set_update_failed(true);
+      }
       st.iterations.push_back(std::move(m));
     }
   }

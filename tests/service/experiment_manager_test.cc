@@ -291,6 +291,7 @@ TEST_F(ExperimentManagerTest, InfeasibleUpdateKeepsThePreviousPolicyAndSaysWhy) 
   v1::ExperimentStatus s = Status("a");
   EXPECT_EQ(s.policy_version(), 1);
   EXPECT_FALSE(s.last_update().feasible());
+  EXPECT_FALSE(s.last_update().update_failed());  // the dual ran: eta, KL and ESS are its own
   EXPECT_EQ(s.last_update().policy_version(), 0);
   EXPECT_THAT(s.state(), HasSubstr("published no policy: fake: no eta meets the KL bound"));
   EXPECT_THAT(s.state(), HasSubstr("version 1 stays"));
@@ -299,6 +300,7 @@ TEST_F(ExperimentManagerTest, InfeasibleUpdateKeepsThePreviousPolicyAndSaysWhy) 
   SubmitN("a", "y", 2);
   ASSERT_TRUE(WaitUntil([&] { return Status("a").iteration() == 2; }));
   EXPECT_THAT(Status("a").last_update().message(), HasSubstr("fake learner error"));
+  EXPECT_TRUE(Status("a").last_update().update_failed());
   fake_->SetMode(FakeLearnerState::Mode::kFeasible);
   SubmitN("a", "z", 2);
   ASSERT_TRUE(WaitVersion("a", 2));

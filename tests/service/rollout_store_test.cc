@@ -287,6 +287,19 @@ TEST(RolloutStoreTest, IterationsAndPoliciesPersistAcrossReopen) {
     // The same iteration twice is refused and changes nothing.
     EXPECT_EQ(store->RecordIteration(id, Iteration(2, 0), nullptr).code(),
               absl::StatusCode::kAlreadyExists);
+    // A failed update as rows were written before IterationMetrics.update_failed: the message
+    // alone says it; and one written today. An infeasible dual's remark that merely mentions a
+    // failure is not one.
+    v1::IterationMetrics old_failed = Iteration(3, 0);
+    old_failed.set_message("update failed: INTERNAL: the learner broke");
+    ASSERT_TRUE(store->RecordIteration(id, old_failed, nullptr).ok());
+    v1::IterationMetrics new_failed = Iteration(4, 0);
+    new_failed.set_update_failed(true);
+    new_failed.set_message("update failed: INTERNAL: again");
+    ASSERT_TRUE(store->RecordIteration(id, new_failed, nullptr).ok());
+    v1::IterationMetrics remark = Iteration(5, 0);
+    remark.set_message("no eta meets the KL bound; update failed: to publish");
+    ASSERT_TRUE(store->RecordIteration(id, remark, nullptr).ok());
   }
   auto store = OpenStore(path);
   auto experiments = store->ListExperiments();
@@ -299,8 +312,13 @@ TEST(RolloutStoreTest, IterationsAndPoliciesPersistAcrossReopen) {
   ASSERT_TRUE(st->latest_policy.has_value());
   EXPECT_EQ(st->latest_policy->version(), 2);
   EXPECT_EQ(st->policy_fingerprints.size(), 2u);
-  ASSERT_EQ(st->iterations.size(), 2u);
+  ASSERT_EQ(st->iterations.size(), 5u);
   EXPECT_FALSE(st->iterations[1].feasible());
+  EXPECT_FALSE(st->iterations[0].update_failed());
+  EXPECT_FALSE(st->iterations[1].update_failed());  // infeasible, not failed
+  EXPECT_TRUE(st->iterations[2].update_failed());   // the old row, read from its message
+  EXPECT_TRUE(st->iterations[3].update_failed());
+  EXPECT_FALSE(st->iterations[4].update_failed());
   ASSERT_EQ(st->window.size(), 4u);
   EXPECT_EQ(st->window.front().seq, 3);
   ASSERT_EQ(st->workers.size(), 2u);
