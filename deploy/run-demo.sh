@@ -26,7 +26,8 @@
 #                    pendulum-down.textproto); the verdict is always from hanging
 # Output: DIR/learning_curve.png (redrawn after every update while it runs),
 # DIR/learning_curve.csv, DIR/server.log, DIR/sim.log, DIR/watch.log, DIR/evaluation.txt.
-# Exit status 0 when the run completed (whatever the verdict), 1 otherwise.
+# Exit status 0 when the run completed (whatever the verdict), 1 otherwise; 130, 143 or 129
+# when stopped by INT (Ctrl-C), TERM or HUP, after stopping what it started.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -56,7 +57,7 @@ while [[ $# -gt 0 ]]; do
     --skip-setup) skip_setup=1; shift ;;
     --config) config="$(value "$@")"; shift 2 ;;
     --init) init="$(value "$@")"; shift 2 ;;
-    -h|--help) sed -n '2,29p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,30p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-demo.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -95,28 +96,24 @@ fi
 start=$SECONDS
 say() { printf '\n=== [%3ds] %s\n' $((SECONDS - start)) "$*"; }
 
-# --- Everything started below is recorded here and stopped on exit, Ctrl-C or TERM. ---
+# --- Everything started below is recorded here and stopped on exit, Ctrl-C, TERM or HUP. ---
+source "$here/deploy/process-groups.sh"  # stop_group, trap_signals
 pgids=()
 tmp=""
 cleanup() {
   local status=$?
-  trap - EXIT INT TERM
-  # Newest first: the workers upload what they hold before the server stops.
-  local i pg
-  for ((i = ${#pgids[@]} - 1; i >= 0; i--)); do
-    pg="${pgids[$i]}"
-    kill -TERM -- "-$pg" 2>/dev/null || continue
-    for _ in $(seq 1 150); do  # up to 15 s for a graceful stop, then SIGKILL
-      kill -0 -- "-$pg" 2>/dev/null || break
-      sleep 0.1
-    done
-    kill -KILL -- "-$pg" 2>/dev/null || true
-  done
+  trap - EXIT INT TERM HUP
+  # Newest first: the workers upload what they hold before the server stops (up to 15 s each
+  # for a graceful stop, then SIGKILL).
+  local i
+  for ((i = ${#pgids[@]} - 1; i >= 0; i--)); do stop_group "${pgids[$i]}" 15; done
   if [[ -n "$tmp" ]]; then rm -rf "$tmp"; fi
   exit "$status"
 }
 trap cleanup EXIT
-trap 'echo; echo "run-demo.sh: interrupted; stopping what it started"; exit 130' INT TERM
+# shellcheck disable=SC2317  # called from the signal traps
+interrupted() { echo; echo "run-demo.sh: interrupted; stopping what it started"; }
+trap_signals interrupted
 
 # start_bg LOG CMD...: runs CMD in its own process group (setsid), output to LOG; sets $bg_pid.
 start_bg() {

@@ -30,6 +30,8 @@
 #   kernels, no random features; about 20 min) reaching reaching-samples (the sample-based
 #   model of Sec. 3.4 / Fig. 1) puddle
 #   puddle-paper (Sec. 3.6: 20 roll-outs per iteration, window 60, 15 iterations)
+# Exit status: 0 when every experiment completed, 1 when one failed (the others still run), 2 for
+# a bad option; 130, 143 or 129 when stopped by INT (Ctrl-C), TERM or HUP, with its experiment.
 set -euo pipefail
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
 results=""
@@ -57,7 +59,7 @@ while [[ $# -gt 0 ]]; do
     --build) build="$(value "$@")"; shift 2 ;;
     --skip-build) skip_build=1; shift ;;
     --extra) extra="$(value "$@")"; shift 2 ;;
-    -h|--help) sed -n '2,32p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,34p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-experiments.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -118,22 +120,19 @@ fi
 mkdir -p "$results"
 common=(--trials="$trials" --iterations="$iterations")
 
-# Each experiment runs in its own process group (setsid) and the script waits for it: a TERM or
+# Each experiment runs in its own process group (in_group) and the script waits for it: a TERM or
 # HUP sent to the script alone (`kill PID`, a job runner's cancel) stops it at once, with its
-# experiment, and exits 130 (before, the experiment ran on as an orphan, writing into the
-# results folder; only Ctrl-C, which reaches the whole group, stopped it).
-child_pgid=""
+# experiment (before, the experiment ran on as an orphan, writing into the results folder; only
+# Ctrl-C, which reaches the whole group, stopped it).
+source "$here/deploy/process-groups.sh"
 current=""
 stop_child() {
-  [[ -n "$child_pgid" ]] || return 0
-  kill -TERM -- "-$child_pgid" 2>/dev/null || { child_pgid=""; return 0; }
-  for _ in $(seq 1 100); do kill -0 -- "-$child_pgid" 2>/dev/null || break; sleep 0.1; done
-  kill -KILL -- "-$child_pgid" 2>/dev/null || true
-  child_pgid=""
+  if [[ -n "$child_pgid" ]]; then stop_group "$child_pgid" 10; child_pgid=""; fi
 }
 trap stop_child EXIT
-trap 'echo; echo "run-experiments.sh: interrupted; stopping ${current:-the run}" >&2; exit 130' \
-  INT TERM HUP
+# shellcheck disable=SC2317  # called from the signal traps
+interrupted() { echo; echo "run-experiments.sh: interrupted; stopping ${current:-the run}" >&2; }
+trap_signals interrupted
 
 # run NAME FLAGS...: one experiment, its progress on stdout and in NAME.log.
 run() {
@@ -144,12 +143,10 @@ run() {
   current="$name"
   local status=0
   # shellcheck disable=SC2086  # $extra is a list of flags
-  REPS_RUN_LOG="$results/$name.log" setsid bash -c \
+  REPS_RUN_LOG="$results/$name.log" in_group bash -c \
     'set -o pipefail; "$@" 2>&1 | tee "$REPS_RUN_LOG"' run-experiment \
-    "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" &
-  child_pgid=$!
-  wait "$child_pgid" || status=$?
-  child_pgid=""
+    "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" ||
+    status=$?
   current=""
   local took=$((SECONDS - start))
   local verdict="done"

@@ -32,7 +32,8 @@
 #   --build DIR        build folder with the binaries (default build/ or $REPS_BUILD_DIR; the
 #                      three targets are (re)built there with -j2 first)
 #   --skip-build       use the binaries in the build folder as they are (the test suite does)
-# Exit status: 0 when every run completed (whatever the verdicts), 1 otherwise.
+# Exit status: 0 when every run completed (whatever the verdicts), 1 otherwise; 130, 143 or 129
+# when stopped by INT (Ctrl-C), TERM or HUP, after stopping the bridge and the server.
 set -euo pipefail
 
 here="$(cd "$(dirname "${BASH_SOURCE[0]}")/.." && pwd)"
@@ -63,7 +64,7 @@ while [[ $# -gt 0 ]]; do
     --eval-seed) eval_seed="$(value "$@")"; shift 2 ;;
     --build) build="$(value "$@")"; shift 2 ;;
     --skip-build) skip_build=1; shift ;;
-    -h|--help) sed -n '2,35p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
+    -h|--help) sed -n '2,36p' "${BASH_SOURCE[0]}" | sed 's/^# \{0,1\}//'; exit 0 ;;
     *) echo "run-robot.sh: unknown option '$1' (try --help)" >&2; exit 2 ;;
   esac
 done
@@ -149,34 +150,19 @@ if [[ -n "$scratch" ]]; then
 fi
 mkdir -p "$results"
 
+# stop_group, in_group (which sets child_pgid) and trap_signals.
+source "$here/deploy/process-groups.sh"
 server_pid=""
-child_pgid=""
 tmp=""
-# stop_group PGID SECONDS: TERM to the process group, SIGKILL after SECONDS.
-stop_group() {
-  kill -TERM -- "-$1" 2>/dev/null || return 0
-  for _ in $(seq 1 $(($2 * 10))); do kill -0 -- "-$1" 2>/dev/null || return 0; sleep 0.1; done
-  kill -KILL -- "-$1" 2>/dev/null || true
-}
 stop_server() {
   if [[ -n "$child_pgid" ]]; then stop_group "$child_pgid" 15; child_pgid=""; fi
   if [[ -n "$server_pid" ]]; then stop_group "$server_pid" 30; server_pid=""; fi
   if [[ -n "$tmp" ]]; then rm -rf "$tmp"; tmp=""; fi
 }
 trap stop_server EXIT
-trap 'echo; echo "run-robot.sh: interrupted; stopping the bridge and the server"; exit 130' INT TERM
-
-# in_group CMD...: runs CMD in its own process group (setsid) and waits for it; returns its exit
-# status. A foreground child would hold off a TERM sent to this script alone until it ended (a
-# learning run: many minutes); `wait` lets the trap run at once, and the trap stops the group.
-in_group() {
-  setsid "$@" &
-  child_pgid=$!
-  local status=0
-  wait "$child_pgid" || status=$?
-  child_pgid=""
-  return "$status"
-}
+# shellcheck disable=SC2317  # called from the signal traps
+interrupted() { echo; echo "run-robot.sh: interrupted; stopping the bridge and the server"; }
+trap_signals interrupted
 
 summary=()
 failed=0

@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # deploy/run-robot.sh stops at once on a TERM sent to it alone (as `kill PID`, a timeout or a
-# service manager sends it), stopping the bridge and the server it started, and exits 130.
+# service manager sends it), stopping the bridge and the server it started, and exits 143.
 # Before, the learning bridge ran in the foreground, so the trap waited for it to finish its
 # updates (here 500: many minutes). Usage: run_robot_script_term_test.sh SOURCE_DIR BUILD_DIR
 # WORK_DIR
@@ -50,7 +50,7 @@ if kill -0 "$script" 2>/dev/null; then
 fi
 wait "$script"
 status=$?
-[[ $status -eq 130 ]] || fail "exit $status after TERM, expected 130"
+[[ $status -eq 143 ]] || fail "exit $status after TERM, expected 143 (128 + 15)"
 grep -q "interrupted; stopping the bridge and the server" "$work/out.txt" ||
   fail "no interruption message: $(tail -n 5 "$work/out.txt")"
 sleep 0.5

@@ -95,6 +95,11 @@ add_test(NAME run_demo_script_stopped_short_is_a_failure
 set_tests_properties(run_demo_script_stopped_short_is_a_failure PROPERTIES LABELS service
   TIMEOUT 180 PASS_REGULAR_EXPRESSION
   "run-demo.sh: learning stopped at iteration [0-9]+ of 30 .--max-seconds 3 reached, or the workers stopped.*exit=1")
+# A HUP to the demo alone stops the server, workers and watch it started and exits 129 (about 10 s).
+add_test(NAME run_demo_script_stops_on_hup
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_demo_script_signal_test.sh ${PROJECT_SOURCE_DIR}
+    ${PROJECT_BINARY_DIR} ${CMAKE_CURRENT_BINARY_DIR}/run-demo-hup)
+set_tests_properties(run_demo_script_stops_on_hup PROPERTIES LABELS service TIMEOUT 120)
 
 # deploy/make-secrets.sh: an IPv4 name with a part above 255 is refused before anything is written
 # (before, openssl refused it after the folder was made), and a deleted admin.token is written

@@ -62,33 +62,40 @@ baselines="$(grep -- 'pendulum-baselines.png' "$work/combined.txt")" || fail "no
   fail "baselines plot draws the failed run: $baselines"
 echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
 
-# A TERM to the script alone stops it at once, with the experiment it runs, and exits 130
-# (before, the experiment ran on as an orphan).
-rm -f "$work/fake.pid"
-FAKE_PIDFILE="$work/fake.pid" bash "$source_dir/deploy/run-experiments.sh" --skip-build \
-  --build "$work/build" --results "$work/term" --trials 1 --iterations 1 \
-  --only pendulum-uniform > "$work/term-out.txt" 2>&1 &
-script=$!
-for _ in $(seq 1 300); do [[ -s "$work/fake.pid" ]] && break; sleep 0.1; done
-[[ -s "$work/fake.pid" ]] || fail "the experiment never started: $(cat "$work/term-out.txt")"
-experiment="$(cat "$work/fake.pid")"
-kill -0 "$experiment" 2>/dev/null || fail "no experiment process to stop (the check could not fail)"
-kill -TERM "$script"
-for _ in $(seq 1 300); do kill -0 "$script" 2>/dev/null || break; sleep 0.1; done
-if kill -0 "$script" 2>/dev/null; then
-  kill -KILL "$script"; kill -KILL "$experiment" 2>/dev/null
-  fail "run-experiments.sh still running 30 s after TERM"
-fi
-set +e
-wait "$script"
-status=$?
-set -e
-for _ in $(seq 1 50); do kill -0 "$experiment" 2>/dev/null || break; sleep 0.1; done
-if kill -0 "$experiment" 2>/dev/null; then
-  kill -KILL "$experiment"
-  fail "the experiment still runs after the script ended"
-fi
-[[ $status -eq 130 ]] || fail "exit $status after TERM, expected 130"
-grep -q "interrupted; stopping pendulum-uniform" "$work/term-out.txt" ||
-  fail "no interruption message: $(cat "$work/term-out.txt")"
-echo "run-experiments.sh stops its experiment on TERM: ok"
+# A TERM or HUP to the script alone stops it at once, with the experiment it runs, and exits
+# 128 + the signal's number (before, the experiment ran on as an orphan; and the exit was 130,
+# Ctrl-C's, for either). INT cannot be sent this way: a background job starts with INT ignored.
+stop_with() {
+  local signal="$1" expected="$2"
+  rm -f "$work/fake.pid"
+  FAKE_PIDFILE="$work/fake.pid" bash "$source_dir/deploy/run-experiments.sh" --skip-build \
+    --build "$work/build" --results "$work/term-$signal" --trials 1 --iterations 1 \
+    --only pendulum-uniform > "$work/term-out.txt" 2>&1 &
+  local script=$!
+  for _ in $(seq 1 300); do [[ -s "$work/fake.pid" ]] && break; sleep 0.1; done
+  [[ -s "$work/fake.pid" ]] || fail "the experiment never started: $(cat "$work/term-out.txt")"
+  local experiment
+  experiment="$(cat "$work/fake.pid")"
+  kill -0 "$experiment" 2>/dev/null || fail "no experiment process to stop (the check could not fail)"
+  kill "-$signal" "$script"
+  for _ in $(seq 1 300); do kill -0 "$script" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$script" 2>/dev/null; then
+    kill -KILL "$script"; kill -KILL "$experiment" 2>/dev/null
+    fail "run-experiments.sh still running 30 s after $signal"
+  fi
+  set +e
+  wait "$script"
+  local status=$?
+  set -e
+  for _ in $(seq 1 50); do kill -0 "$experiment" 2>/dev/null || break; sleep 0.1; done
+  if kill -0 "$experiment" 2>/dev/null; then
+    kill -KILL "$experiment"
+    fail "the experiment still runs after the script ended ($signal)"
+  fi
+  [[ $status -eq $expected ]] || fail "exit $status after $signal, expected $expected"
+  grep -q "interrupted; stopping pendulum-uniform" "$work/term-out.txt" ||
+    fail "no interruption message after $signal: $(cat "$work/term-out.txt")"
+  echo "run-experiments.sh stops its experiment on $signal with exit $expected: ok"
+}
+stop_with TERM 143
+stop_with HUP 129
