@@ -78,7 +78,11 @@ if [[ "$only" == ,* || "$only" == *, || "$only" == *,,* ]]; then
 fi
 selected="${only//,/ }"
 selected="${selected:-$all}"
-for name in $selected; do
+# Split on blanks without expanding globs (before, `--only '*'` or `--extra --x=*` expanded to
+# the current folder's file names).
+read -ra selected_names <<< "$selected"
+read -ra extra_flags <<< "$extra"
+for name in "${selected_names[@]}"; do
   if [[ " $all " != *" $name "* ]]; then
     echo "run-experiments.sh: --only: unknown experiment '$name'; valid: $all" >&2
     exit 2
@@ -142,10 +146,9 @@ run() {
   local start=$SECONDS
   current="$name"
   local status=0
-  # shellcheck disable=SC2086  # $extra is a list of flags
   REPS_RUN_LOG="$results/$name.log" in_group bash -c \
     'set -o pipefail; "$@" 2>&1 | tee "$REPS_RUN_LOG"' run-experiment \
-    "$bin" "$@" "${common[@]}" $extra --csv="$results/$name.csv" --plot="$results/$name.png" ||
+    "$bin" "$@" "${common[@]}" "${extra_flags[@]}" --csv="$results/$name.csv" --plot="$results/$name.png" ||
     status=$?
   current=""
   local took=$((SECONDS - start))

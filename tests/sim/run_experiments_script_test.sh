@@ -26,6 +26,7 @@ for a in "$@"; do
     --csv=*) csv="${a#--csv=}" ;;
   esac
 done
+if [[ -n "${FAKE_ARGS:-}" ]]; then printf '%s\n' "$@" > "$FAKE_ARGS"; fi
 if [[ -n "${FAKE_PIDFILE:-}" ]]; then echo $$ > "$FAKE_PIDFILE"; exec sleep 300; fi
 printf 'trial,iteration,rollouts,transitions,eval_mean_reward,eta,kl,ess,update_seconds\n' > "$csv"
 printf '0,0,0,0,-90,nan,nan,nan,0\n' >> "$csv"
@@ -61,6 +62,26 @@ baselines="$(grep -- 'pendulum-baselines.png' "$work/combined.txt")" || fail "no
 [[ "$baselines" != *pendulum-samples.csv* ]] ||
   fail "baselines plot draws the failed run: $baselines"
 echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
+
+# --only and --extra are split on blanks, never expanded as globs (before, `*` became the names
+# of the files in the current folder).
+(
+  cd "$work"
+  set +e
+  out="$(bash "$source_dir/deploy/run-experiments.sh" --skip-build --build "$work/build" \
+    --only '*' 2>&1)"
+  status=$?
+  set -e
+  [[ $status -eq 2 && "$out" == *"unknown experiment '*'"* ]] ||
+    fail "--only '*': exit $status: $out"
+  FAKE_ARGS="$work/args.txt" bash "$source_dir/deploy/run-experiments.sh" --skip-build \
+    --build "$work/build" --results "$work/globs" --trials 1 --iterations 1 \
+    --only pendulum-uniform --extra '--seed=7  --label=*' > "$work/globs-out.txt" 2>&1 ||
+    fail "the run with --extra failed: $(cat "$work/globs-out.txt")"
+  grep -qx -- '--seed=7' "$work/args.txt" && grep -qx -- '--label=\*' "$work/args.txt" ||
+    fail "--extra's flags did not arrive as given: $(cat "$work/args.txt")"
+)
+echo "run-experiments.sh passes --only and --extra without expanding globs: ok"
 
 # A TERM or HUP to the script alone stops it at once, with the experiment it runs, and exits
 # 128 + the signal's number (before, the experiment ran on as an orphan; and the exit was 130,
