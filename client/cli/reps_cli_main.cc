@@ -1089,14 +1089,17 @@ int RolloutsPhasePlot(LearnerClient& client) {
     max_version = std::max(max_version, ro.policy_version());
   }
   // An axis label says what is on it: the physical name for the bridge's measurements, the
-  // observation/action dim otherwise, every source when roll-outs differ.
-  const auto label = [](const std::vector<std::string>& sources, const char* physical) {
+  // observation dim with its group's name from the config (group_names: "theta
+  // (observation[0])"; before, only "observation[0]") or the action dim otherwise, every source
+  // when roll-outs differ.
+  const auto label = [&](const std::vector<std::string>& sources, const char* physical) {
     if (sources.size() == 1 && sources[0] == physical) return std::string();
     std::vector<std::string> parts;
     for (const std::string& src : sources) {
       absl::string_view rest = src;
-      if (absl::ConsumePrefix(&rest, "obs:")) {
-        parts.push_back(absl::StrCat("observation[", rest, "]"));
+      int dim = 0;
+      if (absl::ConsumePrefix(&rest, "obs:") && absl::SimpleAtoi(rest, &dim)) {
+        parts.push_back(ObservationDimLabel(e->config().observation(), dim));
       } else if (absl::ConsumePrefix(&rest, "act:")) {
         parts.push_back(absl::StrCat("action[", rest, "]"));
       } else {

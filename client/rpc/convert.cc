@@ -1,5 +1,6 @@
 #include "client/rpc/convert.h"
 
+#include <algorithm>
 #include <utility>
 #include <vector>
 
@@ -31,6 +32,30 @@ Eigen::MatrixXd FromRowMajor(const google::protobuf::RepeatedField<float>& in, E
 }
 
 }  // namespace
+
+std::vector<int> BandwidthGroupsOf(const v1::ObservationLayout& o) {
+  std::vector<int> groups;
+  groups.reserve(o.dim());
+  if (o.bandwidth_group_size() > 0) {
+    for (uint32_t g : o.bandwidth_group()) groups.push_back(static_cast<int>(g));
+  } else if (o.group_sizes_size() > 0) {
+    for (int g = 0; g < o.group_sizes_size(); ++g) groups.insert(groups.end(), o.group_sizes(g), g);
+  } else {
+    for (uint32_t d = 0; d < o.dim(); ++d) groups.push_back(static_cast<int>(d));
+  }
+  return groups;
+}
+
+std::string ObservationDimLabel(const v1::ObservationLayout& layout, int dim) {
+  const std::string plain = absl::StrCat("observation[", dim, "]");
+  const std::vector<int> groups = BandwidthGroupsOf(layout);
+  if (dim < 0 || dim >= static_cast<int>(groups.size())) return plain;
+  const int g = groups[dim];
+  if (g < 0 || g >= layout.group_names_size() || layout.group_names(g).empty()) return plain;
+  const std::string& name = layout.group_names(g);
+  if (std::count(groups.begin(), groups.end(), g) == 1) return absl::StrCat(name, " (", plain, ")");
+  return absl::StrCat(plain, " (", name, ")");
+}
 
 void ActionBoundsToProto(const ActionBounds& bounds, v1::ActionBounds* out) {
   out->Clear();

@@ -10,6 +10,7 @@
 
 #include <cstdint>
 #include <string>
+#include <vector>
 
 #include "absl/status/status.h"
 #include "absl/status/statusor.h"
@@ -22,6 +23,16 @@
 #include "reps/v1/rollout.pb.h"
 
 namespace reps {
+
+// --- Observation layout ---
+// Per observation dim its bandwidth group id (ObservationLayout: bandwidth_group, or group_sizes
+// as runs of dims, or with neither one group per dim). The layout is assumed valid (the server
+// checks it at creation: ValidateExperimentConfig).
+std::vector<int> BandwidthGroupsOf(const v1::ObservationLayout& layout);
+// A person's name for observation dim `dim`: "theta (observation[0])" when the dim is alone in a
+// group with a name (group_names), "observation[17] (image)" in a named group of several dims,
+// "observation[3]" otherwise.
+std::string ObservationDimLabel(const v1::ObservationLayout& layout, int dim);
 
 // --- Action bounds ---
 void ActionBoundsToProto(const ActionBounds& bounds, v1::ActionBounds* out);

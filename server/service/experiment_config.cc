@@ -14,6 +14,7 @@
 #include "absl/strings/str_cat.h"
 #include "absl/strings/str_format.h"
 #include "absl/strings/str_join.h"
+#include "client/rpc/convert.h"
 #include "client/runtime/feature_map.h"
 #include "client/runtime/gaussian_policy.h"
 #include "client/runtime/rollout.h"
@@ -428,17 +429,7 @@ absl::StatusOr<v1::ExperimentConfig> LoadExperimentConfigFile(const std::string&
 }
 
 std::vector<int> BandwidthGroups(const v1::ExperimentConfig& c) {
-  const v1::ObservationLayout& o = c.observation();
-  std::vector<int> groups;
-  groups.reserve(o.dim());
-  if (o.bandwidth_group_size() > 0) {
-    for (uint32_t g : o.bandwidth_group()) groups.push_back(static_cast<int>(g));
-  } else if (o.group_sizes_size() > 0) {
-    for (int g = 0; g < o.group_sizes_size(); ++g) groups.insert(groups.end(), o.group_sizes(g), g);
-  } else {
-    for (uint32_t d = 0; d < o.dim(); ++d) groups.push_back(static_cast<int>(d));
-  }
-  return groups;
+  return BandwidthGroupsOf(c.observation());
 }
 
 int NumBandwidthGroups(const v1::ExperimentConfig& c) {

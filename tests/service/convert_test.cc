@@ -2,6 +2,7 @@
 
 #include <cmath>
 #include <string>
+#include <vector>
 
 #include "gmock/gmock.h"
 #include "gtest/gtest.h"
@@ -29,6 +30,43 @@ GaussianPolicy MakePolicy(int num_features) {
       GaussianPolicy::Create(*std::move(map), w, f, 0.25, b);
   EXPECT_TRUE(p.ok()) << p.status();
   return *std::move(p);
+}
+
+// Per dim its group, from each of the three ways a layout gives groups; and the names a plot's
+// axis gets from group_names (the deployed pendulum's and robot's layouts).
+TEST(ObservationLayoutTest, GroupsAndDimLabels) {
+  v1::ObservationLayout pendulum;
+  pendulum.set_dim(2);
+  pendulum.add_periodic_dims(0);
+  pendulum.add_group_names("theta");
+  pendulum.add_group_names("theta_dot");
+  EXPECT_EQ(BandwidthGroupsOf(pendulum), (std::vector<int>{0, 1}));
+  EXPECT_EQ(ObservationDimLabel(pendulum, 0), "theta (observation[0])");
+  EXPECT_EQ(ObservationDimLabel(pendulum, 1), "theta_dot (observation[1])");
+  EXPECT_EQ(ObservationDimLabel(pendulum, 2), "observation[2]");  // no such dim: as it is
+
+  v1::ObservationLayout robot;
+  robot.set_dim(601);
+  for (int n : {300, 300, 1}) robot.add_group_sizes(n);
+  for (const char* n : {"image", "image_difference", "previous_torque"}) robot.add_group_names(n);
+  const std::vector<int> groups = BandwidthGroupsOf(robot);
+  ASSERT_EQ(groups.size(), 601u);
+  EXPECT_EQ(groups[299], 0);
+  EXPECT_EQ(groups[300], 1);
+  EXPECT_EQ(groups[600], 2);
+  EXPECT_EQ(ObservationDimLabel(robot, 17), "observation[17] (image)");
+  EXPECT_EQ(ObservationDimLabel(robot, 600), "previous_torque (observation[600])");
+
+  v1::ObservationLayout tied;  // bandwidth_group, one name left empty
+  tied.set_dim(3);
+  for (int g : {1, 0, 1}) tied.add_bandwidth_group(g);
+  tied.add_group_names("speed");
+  tied.add_group_names("");
+  EXPECT_EQ(BandwidthGroupsOf(tied), (std::vector<int>{1, 0, 1}));
+  EXPECT_EQ(ObservationDimLabel(tied, 1), "speed (observation[1])");
+  EXPECT_EQ(ObservationDimLabel(tied, 0), "observation[0]");
+  tied.clear_group_names();
+  EXPECT_EQ(ObservationDimLabel(tied, 1), "observation[1]");
 }
 
 TEST(ConvertTest, PolicyRoundTripIsExact) {
