@@ -57,7 +57,9 @@ ABSL_FLAG(uint64_t, seed, 0,
           "runs either way.");
 ABSL_FLAG(int64_t, max_rollouts, 0, "Stop after this many roll-outs in total (0: no limit).");
 ABSL_FLAG(int64_t, until_iteration, 0,
-          "Stop once the server has completed this many learner updates (0: no limit).");
+          "Stop once the server has completed this many learner updates (0: no limit): the "
+          "workers stop on receiving that iteration's policy (roll-outs already running "
+          "finish, and now and then fill one more update).");
 ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds (0: no limit).");
 ABSL_FLAG(double, progress_seconds, 2.0, "Seconds between progress lines (0: none).");
 ABSL_FLAG(std::string, worker_prefix, "",
@@ -240,6 +242,7 @@ int Run() {
                     absl::StrCat("--until_iteration is ", until_iteration, "; must be >= 0")),
                 2);
   }
+  wo.until_iteration = until_iteration;  // workers stop on the target policy itself
   // Seconds become steady-clock durations: beyond about 9e9 s that overflows (before, inf or
   // 1e300 stopped at once, and --progress_seconds=inf printed a line every 50 ms).
   for (const auto& [flag, v] : {std::pair<const char*, double>{"max_seconds", max_seconds},
@@ -332,6 +335,10 @@ int Run() {
     }
     if (!(*pool)->status().ok()) {
       stop_reason = "error";
+      break;
+    }
+    if ((*pool)->until_iteration_reached()) {
+      stop_reason = absl::StrCat("--until_iteration=", until_iteration, " reached");
       break;
     }
     if ((*pool)->done()) {

@@ -55,6 +55,10 @@ absl::Status SimWorkerOptions::Validate() const {
     return absl::InvalidArgumentError(
         absl::StrCat("max_rollouts = ", max_rollouts, ": must be >= 0 (0: no limit)"));
   }
+  if (until_iteration < 0) {
+    return absl::InvalidArgumentError(
+        absl::StrCat("until_iteration = ", until_iteration, ": must be >= 0 (0: no limit)"));
+  }
   if (worker_prefix.empty() || worker_prefix.size() > 100) {
     return absl::InvalidArgumentError(absl::StrCat(
         "worker_prefix '", worker_prefix, "': must be 1-100 characters (ids are <= 128)"));
@@ -357,6 +361,10 @@ void SimWorkerPool::RunWorker(int index) {
         policy = cache.current();
         state.version = policy->version;
       }
+    }
+    if (options_.until_iteration > 0 && policy->iteration >= options_.until_iteration) {
+      until_reached_ = true;
+      break;
     }
     if (options_.max_rollouts > 0 && claimed_.fetch_add(1) >= options_.max_rollouts) break;
     next = SteadyClock::now();

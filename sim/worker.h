@@ -51,6 +51,13 @@ struct SimWorkerOptions {
   // Roll-outs to run in total over all workers; 0: no limit. A roll-out counts when it is
   // handed to the uploader.
   int64_t max_rollouts = 0;
+  // 0: no limit. A worker whose policy came from this learner iteration or a later one
+  // (Policy.iteration) starts no more roll-outs, and until_iteration_reached() says so. Without
+  // it, paced workers fed the next update within the second before the caller's status poll saw
+  // the target (reps-sim --until_iteration=20 ended after 21 updates). Roll-outs already running
+  // still finish, so another update can still start now and then; an update that publishes no
+  // policy is seen only by that poll.
+  int64_t until_iteration = 0;
   // Worker ids are "<prefix>/w<i>"; roll-out ids "<worker id>/<run>/<n>", where <run> is a
   // random tag chosen at Start (clock-seeded), so a restarted process never reuses an id.
   std::string worker_prefix = "reps-sim";
@@ -106,6 +113,8 @@ class SimWorkerPool {
   bool Join(absl::Duration timeout);
   // True once every worker has exited (max_rollouts reached, stop, or a fatal error).
   bool done() const;
+  // True once a worker has held a policy of iteration >= options.until_iteration (> 0).
+  bool until_iteration_reached() const { return until_reached_.load(); }
   // The first fatal error (a policy that does not fit the environment, ...), OK otherwise.
   absl::Status status() const;
 
@@ -132,6 +141,7 @@ class SimWorkerPool {
   std::string run_tag_;
   std::atomic<bool> stop_{false};
   std::atomic<int64_t> claimed_{0};  // roll-out slots taken (max_rollouts)
+  std::atomic<bool> until_reached_{false};
   std::atomic<int> running_{0};
   std::atomic<int64_t> in_progress_{0};  // roll-outs running or waiting for queue room
   std::vector<std::thread> threads_;

@@ -193,7 +193,7 @@ class FakeLearnerStub : public v1::Learner::StubInterface {
         while (since_update_ >= per_update_) {
           since_update_ -= per_update_;
           policy_.set_version(policy_.version() + 1);
-          ++iteration_;
+          policy_.set_iteration(++iteration_);
         }
         resp->set_rollouts_until_update(per_update_ - since_update_);
       }

@@ -151,6 +151,42 @@ TEST(WorkerTest, OptionsAreValidatedNamingTheField) {
   o.rate_hz = 10;
   o.worker_prefix = "has space";
   EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("worker_prefix 'has space'"));
+  o.worker_prefix = "w";
+  o.until_iteration = -1;
+  EXPECT_THAT(std::string(o.Validate().message()), HasSubstr("until_iteration = -1"));
+}
+
+// With until_iteration, the workers stop by themselves on the policy of that iteration. The fake
+// learner updates after every 3 roll-outs; before, the pool ran on until its caller's status
+// poll, up to a second later, saw the target (reps-sim --until_iteration=20 ended after 21
+// updates), and here it would run until the Join bound.
+TEST(WorkerTest, PacedWorkersStopOnThePolicyOfTheTargetIteration) {
+  FakeLearnerRig rig(5.0);
+  rig.stub->SetLearner(3);
+  SimWorkerOptions wo;
+  wo.workers = 4;
+  wo.until_iteration = 5;
+  wo.demand_poll = absl::Milliseconds(5);
+  Canceller cancel;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+  ASSERT_TRUE(pool.ok()) << pool.status();
+  const bool finished = (*pool)->Join(absl::Seconds(60));
+  if (!finished) {
+    (*pool)->RequestStop();
+    cancel.Cancel();
+    (*pool)->Join(absl::Seconds(30));
+  }
+  ASSERT_TRUE(finished) << "the workers ran past iteration 5: "
+                        << rig.stub->StoredIds().size() << " roll-outs";
+  EXPECT_TRUE((*pool)->until_iteration_reached());
+  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+  ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  // Five updates of 3, and at most one more: roll-outs that started before the fifth update's
+  // acknowledgement reached their worker still finish and are uploaded (in 2 of 200 runs here,
+  // 3 of them, which made a sixth update: the demand pacing's own slack).
+  EXPECT_GE(rig.stub->StoredIds().size(), 15u);
+  EXPECT_LE(rig.stub->StoredIds().size(), 18u);
 }
 
 // Workers paced by the learner's demand keep producing through many policy versions: the
