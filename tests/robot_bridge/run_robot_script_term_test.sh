@@ -12,23 +12,8 @@ rm -rf "$work"
 mkdir -p "$work/tmp"
 marker="$work/tmp/reps-robot."  # every temporary path the script's children are given
 
-# Processes whose command line names the script's temporary folder (read without starting any
-# process, so the scan does not find itself).
-leftovers() {
-  local f line pids=()
-  for f in /proc/[0-9]*/cmdline; do
-    { line="$(tr '\0' ' ' < "$f")"; } 2>/dev/null || continue  # the process may have ended
-    [[ "$line" == *"$marker"* ]] && pids+=("${f//[^0-9]/}")
-  done
-  echo "${pids[*]}"
-}
-fail() {
-  echo "FAIL: $*" >&2
-  local left
-  left="$(leftovers)"
-  [[ -n "$left" ]] && kill -KILL $left 2>/dev/null
-  exit 1
-}
+source "$source_dir/tests/script_signal_lib.sh"  # leftovers, fail, stop_script, expect_nothing_left
+leftover_patterns=("$marker")
 
 TMPDIR="$work/tmp" bash "$source_dir/deploy/run-robot.sh" --skip-build --build "$build" \
   --only joints --seeds 7 --iterations 500 --results "$work/results" >"$work/out.txt" 2>&1 &
@@ -42,19 +27,9 @@ done
 grep -q 'roll-out ' "$log" 2>/dev/null || fail "the bridge never started learning: $(cat "$work/out.txt")"
 [[ -n "$(leftovers)" ]] || fail "found no bridge or server to stop (the check could not fail)"
 
-kill -TERM "$script"
-for _ in $(seq 1 300); do kill -0 "$script" 2>/dev/null || break; sleep 0.1; done
-if kill -0 "$script" 2>/dev/null; then
-  kill -KILL "$script"
-  fail "run-robot.sh still running 30 s after TERM"
-fi
-wait "$script"
-status=$?
-[[ $status -eq 143 ]] || fail "exit $status after TERM, expected 143 (128 + 15)"
+stop_script "$script" TERM run-robot.sh
+[[ $script_status -eq 143 ]] || fail "exit $script_status after TERM, expected 143 (128 + 15)"
 grep -q "interrupted; stopping the bridge and the server" "$work/out.txt" ||
   fail "no interruption message: $(tail -n 5 "$work/out.txt")"
-sleep 0.5
-left="$(leftovers)"
-[[ -z "$left" ]] || fail "still running after the script ended: $left"
-compgen -G "$marker*" >/dev/null && fail "temporary folder left behind: $(ls "$work/tmp")"
+expect_nothing_left "$marker"
 echo "run-robot.sh stops its bridge and server on TERM: ok"
