@@ -32,6 +32,7 @@ fail() {
 
 # stop_script PID SIGNAL NAME: sends SIGNAL to the script PID alone, waits up to 30 s for it to
 # end (a failure otherwise) and sets script_status to its exit status.
+# shellcheck disable=SC2034  # script_status is read by the sourcing test
 stop_script() {
   kill "-$2" "$1"
   for _ in $(seq 1 300); do kill -0 "$1" 2>/dev/null || break; sleep 0.1; done
@@ -39,7 +40,6 @@ stop_script() {
     kill -KILL "$1"
     fail "$3 still running 30 s after $2"
   fi
-  # shellcheck disable=SC2034  # read by the sourcing test
   script_status=0
   wait "$1" || script_status=$?
 }
