@@ -58,8 +58,8 @@ ABSL_FLAG(uint64_t, seed, 0,
 ABSL_FLAG(int64_t, max_rollouts, 0, "Stop after this many roll-outs in total (0: no limit).");
 ABSL_FLAG(int64_t, until_iteration, 0,
           "Stop once the server has completed this many learner updates (0: no limit): the "
-          "workers stop on receiving that iteration's policy (roll-outs already running "
-          "finish, and now and then fill one more update).");
+          "workers stop on receiving that iteration's policy; roll-outs already running are cut "
+          "and uploaded, and now and then fill one more update.");
 ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds (0: no limit).");
 ABSL_FLAG(double, progress_seconds, 2.0, "Seconds between progress lines (0: none).");
 ABSL_FLAG(std::string, worker_prefix, "",
