@@ -27,12 +27,13 @@ in_group() {
 
 # trap_signals FUNCTION: on INT, TERM or HUP, FUNCTION prints why the script stops, and the script
 # exits 128 + the signal's number (130, 143, 129), the shells' convention, so a caller can tell
-# Ctrl-C from a TERM. The script's EXIT trap then stops what it started.
+# Ctrl-C from a TERM. The script's EXIT trap then stops what it started. A failed message (after a
+# HUP the terminal may be gone) does not stop the handler early under set -e.
 trap_signals() {
   # shellcheck disable=SC2064  # the function's name is meant to be expanded now
-  trap "$1; exit 130" INT
+  trap "$1 || true; exit 130" INT
   # shellcheck disable=SC2064
-  trap "$1; exit 143" TERM
+  trap "$1 || true; exit 143" TERM
   # shellcheck disable=SC2064
-  trap "$1; exit 129" HUP
+  trap "$1 || true; exit 129" HUP
 }

@@ -78,10 +78,11 @@ if [[ "$only" == ,* || "$only" == *, || "$only" == *,,* ]]; then
 fi
 selected="${only//,/ }"
 selected="${selected:-$all}"
-# Split on blanks without expanding globs (before, `--only '*'` or `--extra --x=*` expanded to
-# the current folder's file names).
-read -ra selected_names <<< "$selected"
-read -ra extra_flags <<< "$extra"
+# Split on blanks and newlines without expanding globs (before, `--only '*'` or `--extra --x=*`
+# expanded to the current folder's file names); read -d '' reads past the first line.
+read -r -d '' -a selected_names <<< "$selected" || true
+read -r -d '' -a extra_flags <<< "$extra" || true
+selected="${selected_names[*]}"  # as run() below matches it: one blank between names
 for name in "${selected_names[@]}"; do
   if [[ " $all " != *" $name "* ]]; then
     echo "run-experiments.sh: --only: unknown experiment '$name'; valid: $all" >&2

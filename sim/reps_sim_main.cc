@@ -338,18 +338,21 @@ int Run() {
       break;
     }
     if ((*pool)->until_iteration_reached()) {
+      // No break: the progress line below is printed once more with the final counts, as when
+      // the status poll sees the target.
       stop_reason = absl::StrCat("--until_iteration=", until_iteration, " reached");
-      break;
-    }
-    if ((*pool)->done()) {
+    } else if ((*pool)->done()) {
       stop_reason = absl::StrCat("--max_rollouts=", wo.max_rollouts, " reached");
       break;
     }
-    if (max_seconds > 0 && now - start >= seconds(max_seconds)) {
+    if (stop_reason.empty() && max_seconds > 0 && now - start >= seconds(max_seconds)) {
       stop_reason = absl::StrCat("--max_seconds=", max_seconds, " reached");
       break;
     }
-    if ((until_iteration > 0 || progress_seconds > 0) && now >= next_status) {
+    // Also once more at the stop by --until_iteration, so the last progress line has the
+    // server's iteration.
+    if ((until_iteration > 0 || progress_seconds > 0) &&
+        (now >= next_status || !stop_reason.empty())) {
       next_status = now + seconds(1);
       v1::GetStatusRequest req;
       req.set_experiment(experiment);

@@ -357,11 +357,18 @@ int ExperimentsDelete(LearnerClient& client, const std::vector<std::string>& arg
 
 // --- status ---
 
+// An update that ended in an error: IterationMetrics.update_failed, or from a server older than
+// that field (before 2026-12-25) its message's prefix, which those servers wrote for every failed
+// update.
+bool UpdateFailed(const v1::IterationMetrics& m) {
+  return m.update_failed() || (!m.feasible() && absl::StartsWith(m.message(), "update failed: "));
+}
+
 void PrintUpdate(const v1::IterationMetrics& m) {
   const v1::PhaseSeconds& t = m.seconds();
   // An update that ended in an error computed no eta, KL, ESS or dual: "-" (before, zeros under
   // "no policy (infeasible)").
-  const bool failed = m.update_failed();
+  const bool failed = UpdateFailed(m);
   std::printf("  last update: iteration %lld -> %s; window %u roll-outs (%llu transitions)\n",
               static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("policy v", m.policy_version()).c_str()
@@ -584,7 +591,7 @@ void PrintCurveTextHeader(const char* prefix = "") {
 }
 
 void PrintCurveTextRow(const v1::IterationMetrics& m, const std::string& prefix = "") {
-  const bool failed = m.update_failed();  // no eta, KL, ESS or dual: "-", not zeros
+  const bool failed = UpdateFailed(m);  // no eta, KL, ESS or dual: "-", not zeros
   std::printf("%s%5lld %7s %s %s %10s %8s %9s %9s %8s %9.2f  %s\n",
               prefix.c_str(), static_cast<long long>(m.iteration()),
               m.feasible() ? absl::StrCat("v", m.policy_version()).c_str() : "-",

@@ -95,6 +95,10 @@ add_test(NAME run_demo_script_stopped_short_is_a_failure
 set_tests_properties(run_demo_script_stopped_short_is_a_failure PROPERTIES LABELS service
   TIMEOUT 180 PASS_REGULAR_EXPRESSION
   "run-demo.sh: learning stopped at iteration [0-9]+ of 30 .--max-seconds 3 reached, or the workers stopped.*exit=1")
+# deploy/process-groups.sh, the three scripts' signal and process-group helper, on its own.
+add_test(NAME deploy_process_groups_helper
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/process_groups_test.sh ${PROJECT_SOURCE_DIR})
+set_tests_properties(deploy_process_groups_helper PROPERTIES LABELS unit TIMEOUT 60)
 # A HUP to the demo alone stops the server, workers and watch it started and exits 129 (about 10 s).
 add_test(NAME run_demo_script_stops_on_hup
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/run_demo_script_signal_test.sh ${PROJECT_SOURCE_DIR}

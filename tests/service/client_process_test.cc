@@ -177,6 +177,10 @@ TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
   EXPECT_EQ(r.exit_code, 0) << r.out << r.err;
   EXPECT_THAT(r.out, HasSubstr("stopped (--until_iteration=3 reached)")) << r.out;
   EXPECT_THAT(r.out, HasSubstr("0 refused, 0 unsent"));
+  // The last progress line comes just before the stop line, with the server's iteration (the
+  // workers' own stop on the iteration-3 policy once skipped it).
+  EXPECT_THAT(r.out, ::testing::ContainsRegex("[|] iteration [3-9][^\n]*\nreps-sim: stopped"))
+      << r.out;
   auto stub = Stub(server.address());
   const v1::ExperimentStatus st = StatusOf(stub.get(), "pendulum-small", /*curve=*/true);
   EXPECT_GE(st.iteration(), 3);

@@ -295,7 +295,7 @@ TEST(RolloutStoreTest, IterationsAndPoliciesPersistAcrossReopen) {
     ASSERT_TRUE(store->RecordIteration(id, old_failed, nullptr).ok());
     v1::IterationMetrics new_failed = Iteration(4, 0);
     new_failed.set_update_failed(true);
-    new_failed.set_message("update failed: INTERNAL: again");
+    new_failed.set_message("INTERNAL: again");  // no prefix: only the stored field can say it
     ASSERT_TRUE(store->RecordIteration(id, new_failed, nullptr).ok());
     v1::IterationMetrics remark = Iteration(5, 0);
     remark.set_message("no eta meets the KL bound; update failed: to publish");

@@ -67,6 +67,7 @@ echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
 # of the files in the current folder).
 (
   cd "$work"
+  touch -- "$work/--label=expanded"  # what an expanded `--label=*` would become
   set +e
   out="$(bash "$source_dir/deploy/run-experiments.sh" --skip-build --build "$work/build" \
     --only '*' 2>&1)"
@@ -80,6 +81,13 @@ echo "run-experiments.sh leaves failed runs out of its combined plots: ok"
     fail "the run with --extra failed: $(cat "$work/globs-out.txt")"
   grep -qx -- '--seed=7' "$work/args.txt" && grep -qx -- '--label=\*' "$work/args.txt" ||
     fail "--extra's flags did not arrive as given: $(cat "$work/args.txt")"
+  # Names on two lines are two names (before, the check read the first line only and then no
+  # experiment matched: nothing ran, exit 0).
+  bash "$source_dir/deploy/run-experiments.sh" --skip-build --build "$work/build" \
+    --results "$work/lines" --trials 1 --iterations 1 --only $'pendulum-uniform\npendulum-down' \
+    > "$work/lines-out.txt" 2>&1 || fail "the run with two lines failed: $(cat "$work/lines-out.txt")"
+  [[ -f "$work/lines/pendulum-uniform.csv" && -f "$work/lines/pendulum-down.csv" ]] ||
+    fail "--only on two lines did not run both: $(ls "$work/lines")"
 )
 echo "run-experiments.sh passes --only and --extra without expanding globs: ok"
 
