@@ -95,6 +95,12 @@ add_test(NAME run_demo_script_stopped_short_is_a_failure
 set_tests_properties(run_demo_script_stopped_short_is_a_failure PROPERTIES LABELS service
   TIMEOUT 180 PASS_REGULAR_EXPRESSION
   "run-demo.sh: learning stopped at iteration [0-9]+ of 30 .--max-seconds 3 reached, or the workers stopped.*exit=1")
+# The command lines of the manifests never started here (systemd, Kubernetes, Compose) parse with
+# the binaries' flags.
+add_test(NAME deploy_manifest_flags_parse
+  COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/deploy_manifest_flags_test.sh ${PROJECT_SOURCE_DIR}
+    ${PROJECT_BINARY_DIR})
+set_tests_properties(deploy_manifest_flags_parse PROPERTIES LABELS service TIMEOUT 60)
 # deploy/process-groups.sh, the three scripts' signal and process-group helper, on its own.
 add_test(NAME deploy_process_groups_helper
   COMMAND bash ${CMAKE_CURRENT_SOURCE_DIR}/process_groups_test.sh ${PROJECT_SOURCE_DIR})
