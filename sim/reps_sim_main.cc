@@ -47,8 +47,8 @@ ABSL_FLAG(double, rate_hz, 0.0,
           "Control steps per second per worker: 10 runs in real time at the robot's rate; 0 "
           "runs as fast as possible.");
 ABSL_FLAG(std::string, pace, "learner",
-          "learner: start roll-outs only while the server still needs data for its next "
-          "update (or once a newer policy is out), so fast simulators do not flood it; free: "
+          "learner: start exactly the roll-outs the server still needs for its next update "
+          "(under each new policy, its demand again), so fast simulators do not flood it; free: "
           "produce continuously (load tests), limited only by the upload queue.");
 ABSL_FLAG(uint64_t, seed, 0,
           "Seeds the workers' roll-outs (worker i uses stream i). 0: a fresh seed from the "
@@ -58,8 +58,8 @@ ABSL_FLAG(uint64_t, seed, 0,
 ABSL_FLAG(int64_t, max_rollouts, 0, "Stop after this many roll-outs in total (0: no limit).");
 ABSL_FLAG(int64_t, until_iteration, 0,
           "Stop once the server has completed this many learner updates (0: no limit): the "
-          "workers stop on receiving that iteration's policy; roll-outs already running are cut "
-          "and uploaded, and now and then fill one more update.");
+          "workers stop on receiving that iteration's policy (with --pace=free, roll-outs "
+          "still running are cut and uploaded and can start one more update).");
 ABSL_FLAG(double, max_seconds, 0.0, "Stop after this many seconds (0: no limit).");
 ABSL_FLAG(double, progress_seconds, 2.0, "Seconds between progress lines (0: none).");
 ABSL_FLAG(std::string, worker_prefix, "",

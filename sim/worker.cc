@@ -228,21 +228,31 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
   return p;
 }
 
-bool SimWorkerPool::WaitForDemand(int64_t version) {
+SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version) {
   for (;;) {
-    if (stopping()) return false;
-    const RolloutUploaderStats u = uploader_->stats();
-    int64_t latest, until;
+    if (stopping()) return Demand::kStop;
     {
-      absl::MutexLock lock(&mu_);
-      latest = std::max(status_version_, u.latest_policy_version);
-      // The newer of the two views: an acknowledgement after the last status poll, or the poll.
-      until = u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
+      absl::MutexLock reserve(&demand_mu_);
+      const RolloutUploaderStats u = uploader_->stats();
+      int64_t latest, until;
+      {
+        absl::MutexLock lock(&mu_);
+        latest = std::max(status_version_, u.latest_policy_version);
+        // The newer of the two views: an acknowledgement after the last status poll, or the
+        // poll.
+        until = u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
+      }
+      if (latest > version) return Demand::kNewerPolicy;  // the caller refreshes
+      // Roll-outs queued here or still running count toward the server's demand. Before the
+      // reservation, every worker that saw the last slot between this check and its roll-out's
+      // start took it (the fake learner of the tests, asking 3 per update of 4 workers, got 16
+      // where 15 were due now and then, and another update).
+      const int64_t here = u.queued + u.in_flight + in_progress_.load();
+      if (until >= 0 && until - here > 0) {
+        ++in_progress_;
+        return Demand::kGo;
+      }
     }
-    if (latest > version) return true;  // a newer policy: the caller refreshes
-    // Roll-outs queued here or still running count toward the server's demand.
-    const int64_t here = u.queued + u.in_flight + in_progress_.load();
-    if (until >= 0 && until - here > 0) return true;
     // No demand known: one worker at a time asks the server, at most every demand_poll.
     bool poll = false;
     {
@@ -285,7 +295,7 @@ bool SimWorkerPool::WaitForDemand(int64_t version) {
     if (!st.ok() && (st.status().code() == absl::StatusCode::kNotFound ||
                      st.status().code() == absl::StatusCode::kInvalidArgument)) {
       Fail(st.status());
-      return false;
+      return Demand::kStop;
     }
   }
 }
@@ -352,21 +362,35 @@ void SimWorkerPool::RunWorker(int index) {
     }
     std::shared_ptr<const CachedPolicy> policy = cache.current();
     state.version = policy->version;
+    bool reserved = false;  // a slot in in_progress_ taken by WaitForDemand for this roll-out
     if (options_.pace == SimWorkerOptions::Pace::kLearner) {
       state.waiting = true;
-      const bool go = WaitForDemand(policy->version);
-      state.waiting = false;
-      if (!go) break;
-      if (cache.Refresh(call).value_or(false)) {
+      Demand demand = WaitForDemand(policy->version);
+      // A newer policy: fetch it and wait for demand under it (before, every waiting worker ran
+      // at once, whatever the server still wanted). If it cannot be fetched now, run the held
+      // one, as before.
+      while (demand == Demand::kNewerPolicy && cache.Refresh(call).value_or(false)) {
         policy = cache.current();
         state.version = policy->version;
+        demand = WaitForDemand(policy->version);
       }
+      state.waiting = false;
+      if (demand == Demand::kStop) break;
+      reserved = demand == Demand::kGo;
     }
+    const auto release = [&] {
+      if (reserved) --in_progress_;
+      reserved = false;
+    };
     if (options_.until_iteration > 0 && policy->iteration >= options_.until_iteration) {
+      release();
       until_reached_ = true;
       break;
     }
-    if (options_.max_rollouts > 0 && claimed_.fetch_add(1) >= options_.max_rollouts) break;
+    if (options_.max_rollouts > 0 && claimed_.fetch_add(1) >= options_.max_rollouts) {
+      release();
+      break;
+    }
     next = SteadyClock::now();
     overruns = 0;
     // Held exploration (ExperimentConfig.exploration_hold_steps): the exploratory policy's
@@ -377,13 +401,14 @@ void SimWorkerPool::RunWorker(int index) {
           std::shared_ptr<const Policy>(policy, &policy->policy),
           static_cast<int>(config_.exploration_hold_steps()), rng.NextU64());
       if (!h.ok()) {
+        release();
         Fail(absl::Status(h.status().code(),
                           absl::StrCat(state.worker_id, ": ", h.status().message())));
         break;
       }
       held = *std::move(h);
     }
-    ++in_progress_;
+    if (!reserved) ++in_progress_;  // the slot this roll-out holds until it is queued
     absl::StatusOr<Rollout> rollout =
         RunRollout(env, held ? static_cast<const Policy&>(*held) : policy->policy, rng, ro);
     if (!rollout.ok()) {

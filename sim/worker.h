@@ -54,8 +54,9 @@ struct SimWorkerOptions {
   // 0: no limit. A worker whose policy came from this learner iteration or a later one
   // (Policy.iteration) starts no more roll-outs, and until_iteration_reached() says so. Without
   // it, paced workers fed the next update within the second before the caller's status poll saw
-  // the target (reps-sim --until_iteration=20 ended after 21 updates). Roll-outs already running
-  // still finish, so another update can still start now and then; an update that publishes no
+  // the target (reps-sim --until_iteration=20 ended after 21 updates). Paced workers have no
+  // roll-out running then (the update's last one was the last one asked for); with Pace::kFree
+  // the running ones still finish and can start one more update. An update that publishes no
   // policy is seen only by that poll.
   int64_t until_iteration = 0;
   // Worker ids are "<prefix>/w<i>"; roll-out ids "<worker id>/<run>/<n>", where <run> is a
@@ -126,9 +127,12 @@ class SimWorkerPool {
   SimWorkerPool(LearnerClient* client, RolloutUploader* uploader, v1::ExperimentConfig config,
                 SimWorkerOptions options, Canceller* cancel);
   void RunWorker(int index);
-  // Pace::kLearner: waits until the server wants roll-outs of version >= `version` or has a
-  // newer one. False when stopping.
-  bool WaitForDemand(int64_t version);
+  enum class Demand { kStop, kNewerPolicy, kGo };
+  // Pace::kLearner: waits until the server has a policy newer than `version` (kNewerPolicy: the
+  // caller refreshes and asks again with it) or wants more roll-outs than are running, queued or
+  // in flight here (kGo: one slot is reserved in in_progress_ for the caller's roll-out, so two
+  // workers cannot both take the last one). kStop when stopping.
+  Demand WaitForDemand(int64_t version);
   void Fail(const absl::Status& s);
   void Warn(const std::string& warning, bool unreachable = false);
   bool stopping() const { return stop_.load(std::memory_order_acquire); }
@@ -144,6 +148,9 @@ class SimWorkerPool {
   std::atomic<bool> until_reached_{false};
   std::atomic<int> running_{0};
   std::atomic<int64_t> in_progress_{0};  // roll-outs running or waiting for queue room
+  // Held from reading the demand to reserving a slot in in_progress_ (WaitForDemand), so the
+  // check and the reservation are one step for the workers. Taken before mu_, never inside it.
+  absl::Mutex demand_mu_;
   std::vector<std::thread> threads_;
   std::vector<std::unique_ptr<WorkerState>> states_;
 

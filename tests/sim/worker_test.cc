@@ -182,11 +182,11 @@ TEST(WorkerTest, PacedWorkersStopOnThePolicyOfTheTargetIteration) {
   EXPECT_TRUE((*pool)->until_iteration_reached());
   EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
   ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
-  // Five updates of 3, and at most one more: roll-outs that started before the fifth update's
-  // acknowledgement reached their worker still finish and are uploaded (in 2 of 200 runs here,
-  // 3 of them, which made a sixth update: the demand pacing's own slack).
-  EXPECT_GE(rig.stub->StoredIds().size(), 15u);
-  EXPECT_LE(rig.stub->StoredIds().size(), 18u);
+  // Exactly five updates of 3: paced workers run only what the learner asks for. Before the pool
+  // reserved each slot as it saw it, and waited for demand again under a newer policy, every
+  // waiting worker started on a new version (4 where 3 were wanted): 16 to 18 stored, and now
+  // and then a sixth update.
+  EXPECT_EQ(rig.stub->StoredIds().size(), 15u);
 }
 
 // Workers paced by the learner's demand keep producing through many policy versions: the
