@@ -215,7 +215,8 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
     p.waiting += s->waiting.load() ? 1 : 0;
   }
   const RolloutUploaderStats u = uploader_->stats();
-  p.demand_latest = std::max(status_version_, u.latest_policy_version);
+  p.demand_latest =
+      u.batches > status_after_batches_ ? u.latest_policy_version : status_version_;
   p.demand_until =
       u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
   p.demand_here = u.queued + u.in_flight + in_progress_.load();
@@ -228,26 +229,35 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
   return p;
 }
 
-SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version) {
+SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version, int64_t ignored_latest,
+                                                   int64_t* latest_seen) {
   for (;;) {
     if (stopping()) return Demand::kStop;
     {
       absl::MutexLock reserve(&demand_mu_);
+      // in_progress_ before the uploader's counts: a roll-out handed over in between (queued,
+      // then in_progress_ decremented) is then counted twice, never not at all.
+      const int64_t running = in_progress_.load();
       const RolloutUploaderStats u = uploader_->stats();
       int64_t latest, until;
       {
         absl::MutexLock lock(&mu_);
-        latest = std::max(status_version_, u.latest_policy_version);
         // The newer of the two views: an acknowledgement after the last status poll, or the
-        // poll.
-        until = u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
+        // poll (before, the larger version of the two, which after a store replacement was the
+        // old store's).
+        const bool ack_newer = u.batches > status_after_batches_;
+        latest = ack_newer ? u.latest_policy_version : status_version_;
+        until = ack_newer ? u.rollouts_until_update : status_until_update_;
       }
-      if (latest > version) return Demand::kNewerPolicy;  // the caller refreshes
+      if (latest > version && latest != ignored_latest) {  // the caller refreshes
+        *latest_seen = latest;
+        return Demand::kNewerPolicy;
+      }
       // Roll-outs queued here or still running count toward the server's demand. Before the
       // reservation, every worker that saw the last slot between this check and its roll-out's
       // start took it (the fake learner of the tests, asking 3 per update of 4 workers, got 16
       // where 15 were due now and then, and another update).
-      const int64_t here = u.queued + u.in_flight + in_progress_.load();
+      const int64_t here = u.queued + u.in_flight + running;
       if (until >= 0 && until - here > 0) {
         ++in_progress_;
         return Demand::kGo;
@@ -363,16 +373,30 @@ void SimWorkerPool::RunWorker(int index) {
     std::shared_ptr<const CachedPolicy> policy = cache.current();
     state.version = policy->version;
     bool reserved = false;  // a slot in in_progress_ taken by WaitForDemand for this roll-out
-    if (options_.pace == SimWorkerOptions::Pace::kLearner) {
+    const auto at_target = [&] {
+      return options_.until_iteration > 0 && policy->iteration >= options_.until_iteration;
+    };
+    if (options_.pace == SimWorkerOptions::Pace::kLearner && !at_target()) {
       state.waiting = true;
-      Demand demand = WaitForDemand(policy->version);
+      int64_t latest = 0;
+      Demand demand = WaitForDemand(policy->version, /*ignored_latest=*/-1, &latest);
       // A newer policy: fetch it and wait for demand under it (before, every waiting worker ran
-      // at once, whatever the server still wanted). If it cannot be fetched now, run the held
-      // one, as before.
-      while (demand == Demand::kNewerPolicy && cache.Refresh(call).value_or(false)) {
-        policy = cache.current();
-        state.version = policy->version;
-        demand = WaitForDemand(policy->version);
+      // at once, whatever the server still wanted). A worker that receives the target
+      // iteration's policy stops without waiting.
+      while (demand == Demand::kNewerPolicy) {
+        int64_t ignored = -1;
+        if (cache.Refresh(call).value_or(false)) {
+          policy = cache.current();
+          state.version = policy->version;
+          if (at_target()) break;
+        } else {
+          // Nothing newer to fetch although `latest` said so: the server's store was replaced
+          // (an acknowledgement from the old store said `latest`) or GetPolicy failed. Wait for
+          // demand under the held policy, woken by any other version, instead of running
+          // unpaced (before, until the new store's versions passed the old one's).
+          ignored = latest;
+        }
+        demand = WaitForDemand(policy->version, ignored, &latest);
       }
       state.waiting = false;
       if (demand == Demand::kStop) break;
@@ -382,7 +406,11 @@ void SimWorkerPool::RunWorker(int index) {
       if (reserved) --in_progress_;
       reserved = false;
     };
-    if (options_.until_iteration > 0 && policy->iteration >= options_.until_iteration) {
+    if (stopping()) {  // a stop during the refresh: no one-step roll-out (before, one was sent)
+      release();
+      break;
+    }
+    if (at_target()) {
       release();
       until_reached_ = true;
       break;

@@ -128,11 +128,12 @@ class SimWorkerPool {
                 SimWorkerOptions options, Canceller* cancel);
   void RunWorker(int index);
   enum class Demand { kStop, kNewerPolicy, kGo };
-  // Pace::kLearner: waits until the server has a policy newer than `version` (kNewerPolicy: the
-  // caller refreshes and asks again with it) or wants more roll-outs than are running, queued or
-  // in flight here (kGo: one slot is reserved in in_progress_ for the caller's roll-out, so two
-  // workers cannot both take the last one). kStop when stopping.
-  Demand WaitForDemand(int64_t version);
+  // Pace::kLearner: waits until the server reports a policy version above `version` other than
+  // `ignored_latest` (kNewerPolicy, the version in *latest_seen: the caller refreshes and asks
+  // again) or wants more roll-outs than are running, queued or in flight here (kGo: one slot is
+  // reserved in in_progress_ for the caller's roll-out, so two workers cannot both take the last
+  // one). kStop when stopping.
+  Demand WaitForDemand(int64_t version, int64_t ignored_latest, int64_t* latest_seen);
   void Fail(const absl::Status& s);
   void Warn(const std::string& warning, bool unreachable = false);
   bool stopping() const { return stop_.load(std::memory_order_acquire); }

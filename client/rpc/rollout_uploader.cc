@@ -251,8 +251,9 @@ absl::Status RolloutUploader::SubmitUntilDone(const std::vector<v1::Rollout>& ba
       stats_.duplicates += resp->duplicate_ids_size();
       ++stats_.batches;
       stats_.retrying = false;
-      stats_.latest_policy_version =
-          std::max(stats_.latest_policy_version, resp->latest_policy_version());
+      // The last acknowledgement's, not the largest ever: after the server's store is replaced
+      // its versions start again lower (before, the old store's stayed "latest" for good).
+      stats_.latest_policy_version = resp->latest_policy_version();
       stats_.rollouts_until_update = resp->rollouts_until_update();
       return absl::OkStatus();
     }

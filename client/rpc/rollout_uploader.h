@@ -75,7 +75,9 @@ struct RolloutUploaderStats {
   int64_t queued = 0;      // waiting now
   int64_t in_flight = 0;   // in the batch being sent now
   bool retrying = false;   // the current batch's last round failed and is being retried
-  int64_t latest_policy_version = 0;  // newest version the server reported
+  // The server's latest policy version as of the last acknowledgement (lower than before after
+  // its store was replaced; 0: no acknowledgement yet).
+  int64_t latest_policy_version = 0;
   // From the last acknowledgement (number `batches`): roll-outs the server still needs before
   // its next update (0: due or running; -1: no acknowledgement yet).
   int64_t rollouts_until_update = -1;

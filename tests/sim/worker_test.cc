@@ -218,6 +218,43 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
+// After the server's store is replaced, its versions start again below the newest one the
+// uploader saw acknowledged; paced workers still run only what is asked for. Before, every
+// worker took that old version for a newer policy it could not fetch and ran unpaced until the
+// new store's versions passed it. Two pools on one uploader: 4 updates, the store replaced, 3
+// more (the fake's iterations go on counting, so the second pool stops at iteration 7).
+TEST(WorkerTest, PacingHoldsAfterTheServersStoreIsReplaced) {
+  FakeLearnerRig rig(5.0);
+  rig.stub->SetLearner(3);
+  const auto run_until = [&](int64_t iteration) {
+    SimWorkerOptions wo;
+    wo.workers = 4;
+    wo.until_iteration = iteration;
+    wo.demand_poll = absl::Milliseconds(5);
+    Canceller cancel;
+    absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
+        SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
+    ASSERT_TRUE(pool.ok()) << pool.status();
+    const bool finished = (*pool)->Join(absl::Seconds(60));
+    if (!finished) {
+      (*pool)->RequestStop();
+      cancel.Cancel();
+      (*pool)->Join(absl::Seconds(30));
+    }
+    ASSERT_TRUE(finished) << "no stop at iteration " << iteration;
+    ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
+  };
+  run_until(4);
+  ASSERT_EQ(rig.stub->StoredIds().size(), 12u);
+  ASSERT_EQ(rig.uploader->stats().latest_policy_version, 5);
+  v1::Policy fresh;  // the replaced store's first policy: version 1 again
+  PolicyToProto(*GaussianPolicy::Exploratory(2, PendulumBounds(), 5.0), {"p", 1, 0, 0}, false,
+                &fresh);
+  rig.stub->Publish(fresh);
+  run_until(7);
+  EXPECT_EQ(rig.stub->StoredIds().size(), 21u);
+}
+
 // Workers reset as the experiment says: exactly its fixed_rollout_steps (before, the
 // environment's random resets, whatever the experiment said).
 TEST(WorkerTest, RolloutsFollowTheExperimentsFixedSteps) {
