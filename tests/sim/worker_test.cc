@@ -63,6 +63,29 @@ struct FakeLearnerRig {
   }
 };
 
+// A worker pool on the rig's fake learner, started and joined within `bound`; one that has not
+// ended by then is stopped and cancelled (finished false), so a regression fails, not hangs.
+struct JoinedPool {
+  std::unique_ptr<Canceller> cancel = std::make_unique<Canceller>();  // outlives the pool
+  std::unique_ptr<SimWorkerPool> pool;
+  bool finished = false;
+};
+JoinedPool StartAndJoin(FakeLearnerRig& rig, const SimWorkerOptions& wo, absl::Duration bound) {
+  JoinedPool j;
+  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool = SimWorkerPool::Start(
+      rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, j.cancel.get());
+  EXPECT_TRUE(pool.ok()) << pool.status();
+  if (!pool.ok()) return j;
+  j.pool = *std::move(pool);
+  j.finished = j.pool->Join(bound);
+  if (!j.finished) {
+    j.pool->RequestStop();
+    j.cancel->Cancel();
+    j.pool->Join(absl::Seconds(30));
+  }
+  return j;
+}
+
 // Energy pumping far from upright, a PD catch near it (theta = 0 is upright).
 Eigen::VectorXd SwingUp(const Eigen::VectorXd& s) {
   const double theta = std::atan2(std::sin(s(0)), std::cos(s(0)));
@@ -167,20 +190,12 @@ TEST(WorkerTest, PacedWorkersStopOnThePolicyOfTheTargetIteration) {
   wo.workers = 4;
   wo.until_iteration = 5;
   wo.demand_poll = absl::Milliseconds(5);
-  Canceller cancel;
-  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
-  ASSERT_TRUE(pool.ok()) << pool.status();
-  const bool finished = (*pool)->Join(absl::Seconds(60));
-  if (!finished) {
-    (*pool)->RequestStop();
-    cancel.Cancel();
-    (*pool)->Join(absl::Seconds(30));
-  }
-  ASSERT_TRUE(finished) << "the workers ran past iteration 5: "
-                        << rig.stub->StoredIds().size() << " roll-outs";
-  EXPECT_TRUE((*pool)->until_iteration_reached());
-  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
+  const JoinedPool j = StartAndJoin(rig, wo, absl::Seconds(60));
+  ASSERT_NE(j.pool, nullptr);
+  ASSERT_TRUE(j.finished) << "the workers ran past iteration 5: "
+                          << rig.stub->StoredIds().size() << " roll-outs";
+  EXPECT_TRUE(j.pool->until_iteration_reached());
+  EXPECT_TRUE(j.pool->status().ok()) << j.pool->status();
   ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
   // Exactly five updates of 3: paced workers run only what the learner asks for. Before the pool
   // reserved each slot as it saw it, and waited for demand again under a newer policy, every
@@ -197,25 +212,17 @@ TEST(WorkerTest, PacedWorkersFollowTheLearnerThroughManyVersions) {
   FakeLearnerRig rig(5.0);
   auto& stub = rig.stub;
   stub->SetLearner(3);
-  RolloutUploader& uploader = *rig.uploader;
   SimWorkerOptions wo;
   wo.workers = 4;
   wo.max_rollouts = 90;
   wo.demand_poll = absl::Milliseconds(5);
-  Canceller cancel;
-  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-      SimWorkerPool::Start(rig.client.get(), &uploader, PendulumConfig(), wo, &cancel);
-  ASSERT_TRUE(pool.ok()) << pool.status();
-  const bool finished = (*pool)->Join(absl::Seconds(60));  // a bound against a hang
-  if (!finished) {
-    (*pool)->RequestStop();
-    cancel.Cancel();
-  }
-  ASSERT_TRUE(finished) << "the workers stopped producing at " << stub->StoredIds().size();
-  EXPECT_TRUE((*pool)->status().ok()) << (*pool)->status();
-  ASSERT_TRUE(uploader.Flush(absl::Seconds(30)).ok());
+  const JoinedPool j = StartAndJoin(rig, wo, absl::Seconds(60));  // a bound against a hang
+  ASSERT_NE(j.pool, nullptr);
+  ASSERT_TRUE(j.finished) << "the workers stopped producing at " << stub->StoredIds().size();
+  EXPECT_TRUE(j.pool->status().ok()) << j.pool->status();
+  ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
   EXPECT_EQ(stub->StoredIds().size(), 90u);
-  EXPECT_GE((*pool)->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
+  EXPECT_GE(j.pool->TakeProgress().max_version, 25);  // ~30 versions; the last ones in use
 }
 
 // After the server's store is replaced, its versions start again below the newest one the
@@ -231,17 +238,9 @@ TEST(WorkerTest, PacingHoldsAfterTheServersStoreIsReplaced) {
     wo.workers = 4;
     wo.until_iteration = iteration;
     wo.demand_poll = absl::Milliseconds(5);
-    Canceller cancel;
-    absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-        SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
-    ASSERT_TRUE(pool.ok()) << pool.status();
-    const bool finished = (*pool)->Join(absl::Seconds(60));
-    if (!finished) {
-      (*pool)->RequestStop();
-      cancel.Cancel();
-      (*pool)->Join(absl::Seconds(30));
-    }
-    ASSERT_TRUE(finished) << "no stop at iteration " << iteration;
+    const JoinedPool j = StartAndJoin(rig, wo, absl::Seconds(60));
+    ASSERT_NE(j.pool, nullptr);
+    ASSERT_TRUE(j.finished) << "no stop at iteration " << iteration;
     ASSERT_TRUE(rig.uploader->Flush(absl::Seconds(30)).ok());
   };
   run_until(4);
@@ -289,18 +288,10 @@ TEST(WorkerTest, PacedWorkersStopWhenTheExperimentIsGone) {
   SimWorkerOptions wo;
   wo.workers = 2;
   wo.demand_poll = absl::Milliseconds(5);
-  Canceller cancel;
-  absl::StatusOr<std::unique_ptr<SimWorkerPool>> pool =
-      SimWorkerPool::Start(rig.client.get(), rig.uploader.get(), PendulumConfig(), wo, &cancel);
-  ASSERT_TRUE(pool.ok()) << pool.status();
-  const bool finished = (*pool)->Join(absl::Seconds(30));  // a bound against the old hang
-  if (!finished) {
-    (*pool)->RequestStop();
-    cancel.Cancel();
-    (*pool)->Join(absl::Seconds(30));
-  }
-  ASSERT_TRUE(finished) << "the workers kept waiting for a learner that cannot answer";
-  EXPECT_EQ((*pool)->status().code(), absl::StatusCode::kInvalidArgument) << (*pool)->status();
+  const JoinedPool j = StartAndJoin(rig, wo, absl::Seconds(30));  // a bound against the old hang
+  ASSERT_NE(j.pool, nullptr);
+  ASSERT_TRUE(j.finished) << "the workers kept waiting for a learner that cannot answer";
+  EXPECT_EQ(j.pool->status().code(), absl::StatusCode::kInvalidArgument) << j.pool->status();
 }
 
 // A worker that cannot reach the server says so, flagged as an unreachable-server warning, which
