@@ -186,10 +186,18 @@ TEST(SimProcessTest, WorkersDriveTheRealLearnerThroughSeveralIterations) {
   // Paced workers run exactly what the learner asks for and stop on the policy of iteration 3:
   // 10 initial roll-outs and 5 for each of the two updates after the first (before 2026-12-25,
   // a new version let both workers start whatever the demand, and the stop came a status poll
-  // later, so the learner usually ran past 3 on more roll-outs).
-  EXPECT_EQ(st.iteration(), 3);
-  EXPECT_EQ(st.curve_size(), 3);
-  EXPECT_EQ(st.rollouts_total(), 10 + 5 + 5);
+  // later, so the learner usually ran past 3 on more roll-outs). An update that publishes no
+  // policy is seen only by reps-sim's status poll, so the count is exact when all published.
+  bool all_published = true;
+  for (const v1::IterationMetrics& m : st.curve()) all_published &= m.feasible();
+  if (all_published) {
+    EXPECT_EQ(st.iteration(), 3);
+    EXPECT_EQ(st.curve_size(), 3);
+    EXPECT_EQ(st.rollouts_total(), 10 + 5 + 5);
+  } else {
+    EXPECT_GE(st.iteration(), 3);
+    EXPECT_GE(st.rollouts_total(), 10 + 5 + 5);
+  }
   EXPECT_GE(st.policy_version(), 2);  // at least one learned policy was published and used
   int64_t newest_fetched = 0;
   for (const v1::WorkerStatus& w : st.workers()) {
