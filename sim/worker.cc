@@ -215,10 +215,9 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
     p.waiting += s->waiting.load() ? 1 : 0;
   }
   const RolloutUploaderStats u = uploader_->stats();
-  p.demand_latest =
-      u.batches > status_after_batches_ ? u.latest_policy_version : status_version_;
-  p.demand_until =
-      u.batches > status_after_batches_ ? u.rollouts_until_update : status_until_update_;
+  const ServerView view = ServerViewLocked(u);
+  p.demand_latest = view.latest;
+  p.demand_until = view.until;
   p.demand_here = u.queued + u.in_flight + in_progress_.load();
   progress_.window_rollouts = 0;
   progress_.window_steps = 0;
@@ -227,6 +226,13 @@ SimWorkerProgress SimWorkerPool::TakeProgress() {
   progress_.last_warning.clear();
   progress_.last_warning_unreachable = false;
   return p;
+}
+
+SimWorkerPool::ServerView SimWorkerPool::ServerViewLocked(const RolloutUploaderStats& u) const {
+  // The newer of the two: an acknowledgement after the last status poll, or the poll (before,
+  // the larger version of the two, which after a store replacement was the old store's).
+  if (u.batches > status_after_batches_) return {u.latest_policy_version, u.rollouts_until_update};
+  return {status_version_, status_until_update_};
 }
 
 SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version, int64_t ignored_latest,
@@ -239,18 +245,13 @@ SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version, int64_t igno
       // then in_progress_ decremented) is then counted twice, never not at all.
       const int64_t running = in_progress_.load();
       const RolloutUploaderStats u = uploader_->stats();
-      int64_t latest, until;
+      ServerView view;
       {
         absl::MutexLock lock(&mu_);
-        // The newer of the two views: an acknowledgement after the last status poll, or the
-        // poll (before, the larger version of the two, which after a store replacement was the
-        // old store's).
-        const bool ack_newer = u.batches > status_after_batches_;
-        latest = ack_newer ? u.latest_policy_version : status_version_;
-        until = ack_newer ? u.rollouts_until_update : status_until_update_;
+        view = ServerViewLocked(u);
       }
-      if (latest > version && latest != ignored_latest) {  // the caller refreshes
-        *latest_seen = latest;
+      if (view.latest > version && view.latest != ignored_latest) {  // the caller refreshes
+        *latest_seen = view.latest;
         return Demand::kNewerPolicy;
       }
       // Roll-outs queued here or still running count toward the server's demand. Before the
@@ -258,7 +259,7 @@ SimWorkerPool::Demand SimWorkerPool::WaitForDemand(int64_t version, int64_t igno
       // start took it (the fake learner of the tests, asking 3 per update of 4 workers, got 16
       // where 15 were due now and then, and another update).
       const int64_t here = u.queued + u.in_flight + running;
-      if (until >= 0 && until - here > 0) {
+      if (view.until >= 0 && view.until - here > 0) {
         ++in_progress_;
         return Demand::kGo;
       }

@@ -127,6 +127,14 @@ class SimWorkerPool {
   SimWorkerPool(LearnerClient* client, RolloutUploader* uploader, v1::ExperimentConfig config,
                 SimWorkerOptions options, Canceller* cancel);
   void RunWorker(int index);
+  // The server's latest policy version and the roll-outs it still wants (-1: unknown), as the
+  // newer of the last acknowledgement (`u`) and the last status poll says them.
+  struct ServerView {
+    int64_t latest = 0;
+    int64_t until = -1;
+  };
+  ServerView ServerViewLocked(const RolloutUploaderStats& u) const
+      ABSL_EXCLUSIVE_LOCKS_REQUIRED(mu_);
   enum class Demand { kStop, kNewerPolicy, kGo };
   // Pace::kLearner: waits until the server reports a policy version above `version` other than
   // `ignored_latest` (kNewerPolicy, the version in *latest_seen: the caller refreshes and asks
