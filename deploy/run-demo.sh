@@ -190,8 +190,7 @@ set -e
 # The watch ends by itself at the last iteration; if the workers stopped short (--max-seconds),
 # it is told to stop. Its lines after the workers' last one:
 for _ in $(seq 1 50); do kill -0 "$watch_pid" 2>/dev/null || break; sleep 0.1; done
-kill -TERM -- "-$watch_pid" 2>/dev/null || true
-for _ in $(seq 1 50); do kill -0 "$watch_pid" 2>/dev/null || break; sleep 0.1; done
+stop_group "$watch_pid" 5
 learn_seconds=$((SECONDS - learn_start))
 if [[ $sim_status -ne 0 ]]; then
   echo "run-demo.sh: reps-sim exited with status $sim_status" >&2
@@ -227,8 +226,7 @@ final_angle="$(sed -n 's/.*after [0-9.]* s: \([0-9.]*\) rad from upright.*/\1/p'
 noisy="$(sed -n 's/.*upright: \([0-9]* of [0-9]*\)$/\1/p' "$out/evaluation.txt")"
 
 say "stopping reps-server"
-kill -TERM "$server_pid" 2>/dev/null || true
-for _ in $(seq 1 300); do kill -0 "$server_pid" 2>/dev/null || break; sleep 0.1; done
+stop_group "$server_pid" 30
 
 total=$((SECONDS - start))
 # Learning that stopped short of the target (--max-seconds, a worker error) is a failed run
